@@ -1,0 +1,153 @@
+"""The tidy CSV interchange format (DESIGN.md): one row per sample, SI units, trial metadata as constant columns."""
+
+from __future__ import annotations
+
+import csv
+import gzip
+import io
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kinencode.io._atomic import atomic_write
+from kinencode.trials import Trial, TrialSet
+
+__all__ = ["read_csv", "write_csv"]
+
+_BASE = ("trial", "participant", "label", "t")
+_POS = ("x", "y", "z")
+_VEL = ("vx", "vy", "vz")
+_START = ("x0", "y0", "z0")
+# Columns a writer adds for altered trials; they vary within a trial, so they are per-sample extras.
+SAMPLE_EXTRAS = ("c", "eps", "alpha_x", "alpha_y", "alpha_z")
+
+
+def _parse_value(text: str) -> Any:
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    return text
+
+
+def _format_value(value: Any) -> str:
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (np.floating,)):
+        return repr(float(value))
+    return str(value)
+
+
+def _open_text(path: Path):
+    # A ".csv.gz" study (the embedded default) reads like a plain one.
+    if path.suffix == ".gz":
+        return io.TextIOWrapper(gzip.open(path, "rb"), newline="")
+    return path.open(newline="")
+
+
+def read_csv(path: str | Path, *, dt: float | None = None) -> TrialSet:
+    """Read a tidy CSV [m, m/s, s]; errors name the file, the trial and the row."""
+    path = Path(path)
+    with _open_text(path) as f:
+        reader = csv.DictReader(f)
+        if reader.fieldnames is None:
+            raise ValueError(f"{path}: empty file, expected a header {','.join(_BASE + _POS)}")
+        cols = [c.strip() for c in reader.fieldnames]
+        missing = [c for c in ("trial", "t") if c not in cols]
+        if missing:
+            raise ValueError(f"{path}: missing column(s) {', '.join(missing)}; has {', '.join(cols)}")
+        has_pos = all(c in cols for c in _POS)
+        has_vel = all(c in cols for c in _VEL)
+        if not (has_pos or has_vel):
+            raise ValueError(f"{path}: needs x,y,z (m) and/or vx,vy,vz (m/s) columns; has {', '.join(cols)}")
+        rows: dict[str, list[dict[str, str]]] = {}
+        for lineno, row in enumerate(reader, start=2):
+            if None in row:
+                raise ValueError(f"{path}: row {lineno} has more cells than the header")
+            row["_line"] = str(lineno)
+            rows.setdefault(row["trial"], []).append(row)
+    if not rows:
+        raise ValueError(f"{path}: no samples")
+
+    numeric = set(_BASE[3:] + _POS + _VEL)
+    meta_cols = [c for c in cols if c not in set(_BASE) | numeric | set(_START) | set(SAMPLE_EXTRAS)]
+    trials = []
+    for trial_id, trows in rows.items():
+        def column(name: str) -> np.ndarray:
+            out = np.empty(len(trows))
+            for i, r in enumerate(trows):
+                try:
+                    out[i] = float(r[name])
+                except (TypeError, ValueError):
+                    raise ValueError(f"{path}: trial {trial_id}, line {r['_line']}: column {name} is not a number: {r[name]!r}") from None
+                if not math.isfinite(out[i]):
+                    raise ValueError(f"{path}: trial {trial_id}, line {r['_line']}: column {name} is not finite (a gap?)")
+            return out
+
+        t = column("t")
+        if len(t) > 1 and np.any(np.diff(t) <= 0):
+            bad = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
+            raise ValueError(f"{path}: trial {trial_id}, line {trows[bad]['_line']}: time does not increase")
+        trial_dt = dt if dt is not None else (float(np.median(np.diff(t))) if len(t) > 1 else 0.01)
+        meta: dict[str, Any] = {}
+        for c in meta_cols:
+            values = {r[c] for r in trows}
+            if len(values) != 1:
+                raise ValueError(f"{path}: trial {trial_id}: column {c!r} is not constant within the trial")
+            v = values.pop()
+            if v != "":
+                meta[c] = _parse_value(v)
+        label_text = trows[0].get("label", "") or ""
+        label = None if label_text.strip() == "" else int(float(label_text))
+        participant = trows[0].get("participant", "") or ""
+        try:
+            if has_pos and has_vel:
+                trial = Trial(trial_id, participant, label, trial_dt, np.stack([column(c) for c in _POS], 1),
+                              np.stack([column(c) for c in _VEL], 1), meta)
+            elif has_pos:
+                trial = Trial.from_position(trial_id, participant, label, trial_dt, np.stack([column(c) for c in _POS], 1), **meta)
+            else:
+                p0 = [float(trows[0][c]) if c in cols and trows[0][c] != "" else 0.0 for c in _START]
+                trial = Trial.from_velocity(trial_id, participant, label, trial_dt, np.stack([column(c) for c in _VEL], 1), p0, **meta)
+        except ValueError as e:
+            raise ValueError(f"{path}: {e}") from None
+        trials.append(trial)
+    return TrialSet(trials, name=path.stem)
+
+
+def write_csv(trials: TrialSet | list[Trial], path: str | Path, *, extras: dict[str, dict[str, np.ndarray]] | None = None) -> Path:
+    """Write trials as tidy CSV [m, m/s, s], atomically; ``extras[trial_id][column]`` adds per-sample columns."""
+    trials = list(trials)
+    if not trials:
+        raise ValueError(f"{path}: nothing to write (no trials)")
+    meta_cols: list[str] = []
+    for t in trials:
+        for k in t.metadata:
+            if k not in meta_cols and k not in _BASE + _POS + _VEL:
+                meta_cols.append(k)
+    extra_cols: list[str] = []
+    for cols in (extras or {}).values():
+        for k in cols:
+            if k not in extra_cols:
+                extra_cols.append(k)
+    header = list(_BASE + _POS + _VEL) + extra_cols + meta_cols
+    gz = str(path).endswith(".gz")
+    with atomic_write(path, "wb" if gz else "w", **({} if gz else {"newline": ""})) as raw:
+        f = io.TextIOWrapper(gzip.GzipFile(fileobj=raw, mode="wb", mtime=0), newline="") if gz else raw
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(header)
+        for tr in trials:
+            label = "" if tr.label is None else str(tr.label)
+            ex = (extras or {}).get(tr.id, {})
+            meta = [_format_value(tr.metadata[k]) if k in tr.metadata else "" for k in meta_cols]
+            for i in range(tr.n_samples):
+                row = [tr.id, tr.participant, label, repr(round(i * tr.dt, 12))]
+                row += [repr(float(x)) for x in tr.position[i]] + [repr(float(x)) for x in tr.velocity[i]]
+                row += [repr(float(ex[k][i])) if k in ex else "" for k in extra_cols]
+                w.writerow(row + meta)
+        if gz:
+            f.close()
+    return Path(path)
