@@ -35,7 +35,7 @@ class Trial:
     metadata: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for name in ("position", "velocity"):
+        for name in ("velocity", "position"):
             arr = np.asarray(getattr(self, name), dtype=np.float64)
             if arr.ndim != 2 or arr.shape[1] != 3:
                 raise ValueError(f"trial {self.id}: {name} must be (T, 3), got {arr.shape}")

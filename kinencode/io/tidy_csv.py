@@ -91,7 +91,8 @@ def read_csv(path: str | Path, *, dt: float | None = None) -> TrialSet:
         if len(t) > 1 and np.any(np.diff(t) <= 0):
             bad = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
             raise ValueError(f"{path}: trial {trial_id}, line {trows[bad]['_line']}: time does not increase")
-        trial_dt = dt if dt is not None else (float(np.median(np.diff(t))) if len(t) > 1 else 0.01)
+        # The rate is what a lab sets (100 Hz); rounding it undoes the float noise of the written times.
+        trial_dt = dt if dt is not None else (1.0 / round(1.0 / float(np.median(np.diff(t))), 3) if len(t) > 1 else 0.01)
         meta: dict[str, Any] = {}
         for c in meta_cols:
             values = {r[c] for r in trows}
