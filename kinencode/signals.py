@@ -37,6 +37,8 @@ def integrate(velocity: np.ndarray, p0: np.ndarray, dt: float) -> np.ndarray:
     """Positions [m] from velocities [m/s] by eq. (1), ``p[0] = p0``; works on (T, 3) or (N, T, 3)."""
     v = np.asarray(velocity, dtype=np.float64)
     p0 = np.asarray(p0, dtype=np.float64)
+    if v.shape[-2] == 0:
+        return v.copy()
     steps = np.cumsum(v[..., :-1, :], axis=-2) * dt
     out = np.empty_like(v)
     out[..., 0, :] = p0
