@@ -1,0 +1,144 @@
+"""IK benchmarks for ``kinencode bench``: our damped least squares against pink's QP IK on the same reach.
+
+Both solvers track the same lab-frame wrist path to the same tolerance per frame, measured side by side in one run
+(repeats interleaved, medians reported), so ``ratio`` (pink's ms over ours) compares equal accuracy.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from kinencode import lab
+from kinencode.ik import solve_trajectory
+from kinencode.robots import Robot, load_robot
+
+__all__ = ["bench_ik", "benchmark_targets", "min_jerk_reach", "pink_solve_trajectory"]
+
+GRASP_OFFSET = np.array([0.0, -0.005, 0.08])
+"""Wrist at grasp relative to the cube's centre [m] (lab.py: about 8 cm above and 0.5 cm before it)."""
+
+
+def min_jerk_reach(cube: str = "blue", *, n_frames: int = 100, lift: float = 0.06) -> np.ndarray:
+    """A reach-to-grasp wrist path (n_frames, 3) [m]: minimum-jerk from the start to above a cube, arcing up by ``lift``."""
+    s = np.linspace(0.0, 1.0, n_frames)
+    profile = 10 * s**3 - 15 * s**4 + 6 * s**5
+    path = lab.START_POSITION + (lab.CUBE_POSITIONS[cube] + GRASP_OFFSET - lab.START_POSITION) * profile[:, None]
+    path[:, 2] += lift * np.sin(np.pi * profile)
+    return path
+
+
+def benchmark_targets(max_trials: int = 4) -> tuple[list[np.ndarray], str]:
+    """Wrist paths (T, 3) [m] to benchmark on: trials of the embedded study when present, else synthetic reaches."""
+    try:
+        import kinencode_assets
+        from kinencode import io
+
+        if kinencode_assets.DEFAULT_STUDY.is_file():
+            study = io.read(kinencode_assets.DEFAULT_STUDY)
+            return [trial.position for trial in list(study)[:max_trials]], f"study:{kinencode_assets.DEFAULT_STUDY.name}"
+    except ImportError:
+        pass
+    return [min_jerk_reach("blue"), min_jerk_reach("yellow")], "min_jerk_reach(blue, yellow), 100 frames"
+
+
+def pink_solve_trajectory(robot: Robot, targets: np.ndarray, *, tol: float = 1e-3, max_iters: int = 50,
+                          dt: float = 0.01, solver: str = "daqp") -> tuple[np.ndarray, np.ndarray]:
+    """The same tracking with pink: FrameTask (position only) + PostureTask, solve_ik and integrate until ``tol``.
+
+    Returns the postures (T, nq) [rad] and residuals (T,) [m].
+    """
+    import pink
+    from pink.tasks import FrameTask, PostureTask
+
+    configuration = pink.Configuration(robot.model, robot.data, robot.q_home.copy())
+    frame_task = FrameTask(robot.spec.ee_frame, position_cost=1.0, orientation_cost=0.0)
+    posture_task = PostureTask(cost=1e-3)
+    posture_task.set_target(robot.q_home)
+    tasks = (frame_task, posture_task)
+    base_targets = robot.lab_to_base(targets)
+    qs = np.empty((len(targets), robot.model.nq))
+    residual = np.empty(len(targets))
+    for t, target in enumerate(base_targets):
+        frame_task.set_target(pin.SE3(np.eye(3), target))
+        for _ in range(max_iters):
+            err = np.linalg.norm(configuration.get_transform_frame_to_world(robot.spec.ee_frame).translation - target)
+            if err < tol:
+                break
+            velocity = pink.solve_ik(configuration, tasks, dt, solver=solver)
+            configuration.integrate_inplace(velocity, dt)
+        else:
+            err = np.linalg.norm(configuration.get_transform_frame_to_world(robot.spec.ee_frame).translation - target)
+        qs[t] = configuration.q
+        residual[t] = err
+    return qs, residual
+
+
+def _pink_available() -> str | None:
+    """Why pink cannot run here, or None when it can."""
+    try:
+        import pink  # noqa: F401
+        import qpsolvers
+    except ImportError as err:
+        return f"pink not installed ({err})"
+    if "daqp" not in qpsolvers.available_solvers:
+        return f"QP solver daqp not installed (available: {qpsolvers.available_solvers})"
+    return None
+
+
+def _time_ms(fn) -> float:
+    start = time.perf_counter()
+    fn()
+    return (time.perf_counter() - start) * 1e3
+
+
+def bench_ik(n_repeats: int = 7, *, tol: float = 1e-3) -> list[dict[str, Any]]:
+    """Per-frame IK time [ms] of ours (Panda and the avatar) and pink's (Panda), medians over ``n_repeats`` runs."""
+    paths, source = benchmark_targets()
+    n_frames = sum(len(p) for p in paths)
+    panda, avatar = load_robot("panda"), load_robot("avatar")
+    pink_missing = _pink_available()
+
+    def ours(robot: Robot) -> list:
+        return [solve_trajectory(robot, p, tol=tol) for p in paths]
+
+    def pink_all() -> list:
+        return [pink_solve_trajectory(panda, p, tol=tol) for p in paths]
+
+    ours(panda), ours(avatar)  # warm-up: first calls pay for imports and allocations
+    if pink_missing is None:
+        pink_all()
+    t_ours, t_avatar, t_pink = [], [], []
+    for _ in range(n_repeats):
+        t_ours.append(_time_ms(lambda: ours(panda)) / n_frames)
+        t_avatar.append(_time_ms(lambda: ours(avatar)) / n_frames)
+        if pink_missing is None:
+            t_pink.append(_time_ms(pink_all) / n_frames)
+
+    def accuracy(results) -> dict[str, Any]:
+        residual = np.concatenate([r.residual for r in results])
+        return {"max_residual_mm": float(residual.max() * 1e3), "within_tol": float(np.mean(residual <= tol)),
+                "max_joint_step_rad": float(max(r.max_joint_step for r in results)),
+                "iterations_per_frame": float(np.mean(np.concatenate([r.iterations for r in results])))}
+
+    common = {"frames": n_frames, "repeats": n_repeats, "targets": source, "tol_mm": tol * 1e3}
+    ours_ms = float(np.median(t_ours))
+    records = []
+    panda_record = {"name": "ik.panda.per_frame", "value": ours_ms, "unit": "ms", "baseline": "ik.pink.per_frame",
+                    "ratio": None, "detail": {**common, **accuracy(ours(panda))}}
+    records.append(panda_record)
+    if pink_missing is None:
+        pink_ms = float(np.median(t_pink))
+        panda_record["ratio"] = pink_ms / ours_ms
+        residual = np.concatenate([pink_solve_trajectory(panda, p, tol=tol)[1] for p in paths])
+        records.append({"name": "ik.pink.per_frame", "value": pink_ms, "unit": "ms", "baseline": None, "ratio": None,
+                        "detail": {**common, "solver": "daqp", "max_residual_mm": float(residual.max() * 1e3),
+                                   "within_tol": float(np.mean(residual <= tol))}})
+    else:
+        panda_record["detail"]["baseline_skipped"] = pink_missing
+    records.append({"name": "ik.avatar.per_frame", "value": float(np.median(t_avatar)), "unit": "ms",
+                    "baseline": None, "ratio": None, "detail": {**common, **accuracy(ours(avatar))}})
+    return records
