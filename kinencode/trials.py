@@ -15,7 +15,7 @@ import numpy as np
 
 from kinencode import signals
 
-__all__ = ["CONTRASTS", "Contrast", "Trial", "TrialSet"]
+__all__ = ["CONTRASTS", "CONTROL_OF", "DEFAULT_CONTRAST", "Contrast", "Trial", "TrialSet"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -111,6 +111,7 @@ CONTRASTS: dict[str, Contrast] = {
                  "the control: CS- against baseline, i.e. the phase (practice) without the threat"),
     )
 }
+DEFAULT_CONTRAST = "cs+_vs_baseline"
 # The control that tells whether a classifier of a contrast learned the threat or the phase.
 CONTROL_OF = {"cs+_vs_baseline": "cs-_vs_baseline", "cs+_vs_cs-": "cs-_vs_baseline"}
 
@@ -230,6 +231,15 @@ class TrialSet(Sequence[Trial]):
         if not kept:
             raise ValueError(f"{self.name or 'trial set'}: no trial matches contrast {c.name!r} (needs phase/condition metadata)")
         return TrialSet(kept, name=f"{self.name}:{c.name}")
+
+    def contrast_of_labels(self) -> str:
+        """The name of the contrast this set's own labels follow, or "labels" when they follow none of CONTRASTS."""
+        if self.has_metadata("phase") and self.has_metadata("condition"):
+            lab = self.labelled()
+            for name, c in CONTRASTS.items():
+                if all((t.label == 1 and c.encodes(t)) or (t.label == 0 and c.does_not(t)) for t in lab):
+                    return name
+        return "labels"
 
     def has_metadata(self, key: str) -> bool:
         """Whether every trial carries metadata ``key``."""

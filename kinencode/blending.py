@@ -1,0 +1,177 @@
+"""Blending (Sec. III): eq. (7), problem (8) and the restricted solution function w̃ (Algorithm 1), ŵ (eq. (11)).
+
+``v_a = c·v_h + (1−c)·v_r`` (7). Problem (8) asks for the largest c of the grid C for which the classifier says
+e_des. The reference implementation's rule, used here: the largest c with score ≥ ``threshold`` (0.9), and if no c
+reaches it, the largest c whose score is at least ``threshold`` times the pure reference's own score. The score is
+ε̂ for e_des = 1 and 1 − ε̂ for e_des = 0 (removing the information mirrors adding it).
+
+The w̃ table holds that c for every pair (v_ne ∈ D_¬e, v_r ∈ D_e), as an index into C. It is computed vectorised:
+resampling and the classifier's first layer are affine, so wherever the blend's duration does not depend on c (the
+longer of the two movements, for every 0 < c < 1) the first layer's output is ``c·z(v_h) + (1−c)·z(v_r)``; a pair
+costs two cached first-layer rows plus |C| evaluations of the small head, batched over pairs. The ends of the grid
+(c = 0 and c = 1, where the duration is the reference's or the human's own) are the pure signals' scores.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import TYPE_CHECKING
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from kinencode import signals
+
+if TYPE_CHECKING:
+    from kinencode.encoder import Encoder
+
+__all__ = [
+    "C_GRID",
+    "WTable",
+    "best_c",
+    "blend",
+    "blend_positions",
+    "literal_table",
+    "score",
+    "w_hat",
+    "w_table",
+]
+
+C_GRID = np.linspace(0.0, 1.0, 50)
+"""C: 50 equally spaced values of [0, 1], both ends included (Sec. V)."""
+
+
+def blend(v_h: np.ndarray, v_r: np.ndarray, c: float | np.ndarray) -> np.ndarray:
+    """Eq. (7): ``c·v_h + (1−c)·v_r`` [m/s]; both zero-padded to one horizon, c broadcasts over leading axes."""
+    c = np.asarray(c, dtype=np.float64)[..., None, None]
+    return c * v_h + (1.0 - c) * v_r
+
+
+def blend_positions(v_a: np.ndarray, p_start: np.ndarray, dt: float) -> np.ndarray:
+    """Positions [m] of an altered velocity, integrated by eq. (1) from the human's start ``p_a(1) = p_h(1)``."""
+    return signals.integrate(v_a, p_start, dt)
+
+
+def score(eps: np.ndarray, e_des: int) -> np.ndarray:
+    """How strongly a classifier output says e_des: ε̂ for e_des = 1, 1 − ε̂ for e_des = 0."""
+    return eps if e_des == 1 else 1.0 - eps
+
+
+def _choose(scores: np.ndarray, ref_score: np.ndarray, threshold: float) -> np.ndarray:
+    """Index of the largest grid value accepted by the rule, for scores (..., |C|) ordered like C (ascending)."""
+    n_c = scores.shape[-1]
+    ok = scores >= threshold
+    fallback = scores >= threshold * ref_score[..., None]
+    top = n_c - 1 - np.argmax(ok[..., ::-1], axis=-1)
+    top_fb = n_c - 1 - np.argmax(fallback[..., ::-1], axis=-1)
+    # c = 0 is the reference itself, so the fallback always accepts at least index 0.
+    return np.where(ok.any(axis=-1), top, np.where(fallback.any(axis=-1), top_fb, 0))
+
+
+def best_c(encoder: Encoder, v_h: np.ndarray, v_r: np.ndarray, *, e_des: int = 1, grid: np.ndarray = C_GRID,
+           threshold: float = 0.9) -> tuple[float, float]:
+    """Problem (8) for one pair: the largest c ∈ C the rule accepts, and ε̂ of the blend at that c (exact)."""
+    h = max(len(v_h), len(v_r))
+    v_h, v_r = _pad(v_h, h), _pad(v_r, h)
+    eps = encoder.predict(blend(v_h, v_r, grid))
+    s = score(eps, e_des)
+    k = int(_choose(s, np.asarray(s[0]), threshold))
+    return float(grid[k]), float(eps[k])
+
+
+@dataclasses.dataclass(frozen=True)
+class WTable:
+    """w̃(e_des, ·, ·) on a training set: ``index[i, j]`` is the grid index of c for (D_¬e[i], D_e[j])."""
+
+    e_des: int
+    index: np.ndarray
+    grid: np.ndarray
+    not_encoding_ids: tuple[str, ...]
+    encoding_ids: tuple[str, ...]
+    fallback: np.ndarray
+
+    def c(self, i: int | np.ndarray, j: int | np.ndarray) -> np.ndarray:
+        """The c of pair(s) (D_¬e[i], D_e[j])."""
+        return self.grid[self.index[i, j]]
+
+    @property
+    def fallback_rate(self) -> float:
+        """Fraction of pairs where no c reached the threshold and the relative rule decided."""
+        return float(self.fallback.mean())
+
+
+def w_table(encoder: Encoder, not_encoding: np.ndarray, encoding: np.ndarray, *, e_des: int = 1,
+            grid: np.ndarray = C_GRID, threshold: float = 0.9, batch_pairs: int = 1024, progress: bool = True,
+            not_encoding_ids: tuple[str, ...] = (), encoding_ids: tuple[str, ...] = ()) -> WTable:
+    """Algorithm 1 for every pair at once: velocities (N_ne, H, 3) and (N_e, H, 3) [m/s] on one horizon."""
+    ne = np.asarray(not_encoding, np.float64)
+    en = np.asarray(encoding, np.float64)
+    if ne.shape[1:] != en.shape[1:]:
+        raise ValueError(f"both sets must share a horizon, got {ne.shape} and {en.shape}")
+    len_ne, len_en = signals.signal_length(ne), signals.signal_length(en)
+    all_v = np.concatenate([ne, en])
+    all_len = np.concatenate([len_ne, len_en])
+
+    # First-layer rows of every signal resampled over every duration a blend can take (the longer of the pair).
+    durations = np.unique(np.maximum(len_ne[:, None], len_en[None, :]))
+    z = np.stack([encoder.first_layer(encoder.features(all_v, np.full(len(all_v), d))) for d in durations])
+    eps_pure = encoder.predict(all_v, all_len)
+    s_pure = score(eps_pure, e_des)
+    s_h, s_r = s_pure[: len(ne)], s_pure[len(ne):]
+
+    ii, jj = np.meshgrid(np.arange(len(ne)), np.arange(len(en)), indexing="ij")
+    ii, jj = ii.ravel(), jj.ravel()
+    n_pairs = len(ii)
+    scores = np.empty((n_pairs, len(grid)))
+    inner = (grid > 0.0) & (grid < 1.0)
+    c_in = grid[inner][None, :, None]
+    with tqdm(total=n_pairs, desc=f"w̃ table (e_des={e_des})", unit="pair", disable=not progress) as bar:
+        for start in range(0, n_pairs, batch_pairs):
+            i, j = ii[start:start + batch_pairs], jj[start:start + batch_pairs]
+            d = np.searchsorted(durations, np.maximum(len_ne[i], len_en[j]))
+            zh = z[d, i][:, None, :]
+            zr = z[d, len(ne) + j][:, None, :]
+            pre = c_in * zh + (1.0 - c_in) * zr
+            scores[start:start + len(i), inner] = score(encoder.from_first_layer(pre), e_des)
+            bar.update(len(i))
+    # The ends of the grid are the pure signals, over their own durations.
+    scores[:, grid == 0.0] = s_r[jj][:, None]
+    scores[:, grid == 1.0] = s_h[ii][:, None]
+    index = _choose(scores, s_r[jj], threshold)
+    fallback = ~(scores >= threshold).any(axis=-1)
+    return WTable(e_des, index.reshape(len(ne), len(en)).astype(np.uint8), np.asarray(grid), tuple(not_encoding_ids),
+                  tuple(encoding_ids), fallback.reshape(len(ne), len(en)))
+
+
+def literal_table(encoder: Encoder, not_encoding: np.ndarray, encoding: np.ndarray, *, e_des: int = 1,
+                  grid: np.ndarray = C_GRID, threshold: float = 0.9) -> np.ndarray:
+    """Algorithm 1 run literally, the baseline for tests and benchmarks: pair by pair, c from 1 down, one call per step."""
+    out = np.empty((len(not_encoding), len(encoding)), dtype=np.uint8)
+    for i, v_ne in enumerate(not_encoding):
+        for j, v_r in enumerate(encoding):
+            s_ref = float(score(encoder.predict(v_r[None])[0], e_des))
+            chosen = None
+            for k in range(len(grid) - 1, -1, -1):
+                if float(score(encoder.predict(blend(v_ne, v_r, grid[k])[None])[0], e_des)) >= threshold:
+                    chosen = k
+                    break
+            if chosen is None:
+                for k in range(len(grid) - 1, -1, -1):
+                    if float(score(encoder.predict(blend(v_ne, v_r, grid[k])[None])[0], e_des)) >= threshold * s_ref:
+                        chosen = k
+                        break
+            out[i, j] = chosen
+    return out
+
+
+def w_hat(table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, v_h: np.ndarray) -> tuple[float, int, int]:
+    """Eq. (11): c = w̃(proj_{D_¬e}(v_h), v_r) with v_r = proj_{D_e}(v_h); returns c and both indices."""
+    i, _ = signals.proj(v_h, not_encoding)
+    j, _ = signals.proj(v_h, encoding)
+    return float(table.c(i, j)), i, j
+
+
+def _pad(v: np.ndarray, horizon: int) -> np.ndarray:
+    out = np.zeros((horizon, 3))
+    out[: len(v)] = v[:horizon]
+    return out

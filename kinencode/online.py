@@ -1,0 +1,210 @@
+"""The streaming alterer (Sec. III-C): push one human velocity sample, get one altered sample.
+
+c(t) is piecewise constant. Before ``T0`` the output is the human signal (c = 1). At ``T0`` the reference v_r is
+chosen once, as the encoding trial nearest to the first T0 samples. At every ``T_i = T0 + i·ΔT`` the partial human
+signal ψ_i (the first T_i samples) is projected onto D_¬e restricted to T_i samples (φ_i), expanded to the full
+training signal η_i whose restriction it is, and c_i = w̃(e_des, η_i, v_r) is read from the table.
+
+Where this follows the paper and where the reference implementation, and why:
+
+* Causality. The paper's indexing (13) would apply c_i to samples before T_i, which a stream cannot do. Here c_i
+  is computed from samples ``[0, T_i)`` and applies from sample ``T_i`` on: the decision is taken when sample
+  ``T_i − 1`` arrives and used from the next one, as in the reference implementation. Output t never depends on an
+  input after t.
+* Projection. The paper projects the human signal ψ_i (``match="human"``, the default: w̃ was computed for human
+  movements, so its row must be chosen by one). The reference implementation matches the altered buffer instead
+  (``match="altered"``, available for comparison). Both use the plain dist of eq. (3) over the samples so far,
+  updated incrementally: O(N) per sample, not O(N·t).
+* Reference. Chosen once at T0 by dist over the first T0 samples (the reference implementation's mean per-sample
+  Euclidean distance ranks differently only in ties of its own metric; ours is the paper's eq. (3)).
+* Horizon. After the person stops, ``finish()`` keeps emitting ``(1 − c)·v_r`` until the longer of the two
+  movements ends, H = max(len v_r, len v_h), as the reference implementation does.
+* Corrector (Sec. IV, eq. (16)): an optional policy choosing α ∈ {0,1}³ every ΔT samples from T0 on; the output
+  then adds ``k_u·α⊙(p_h − p_a)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import TYPE_CHECKING, Protocol
+
+import numpy as np
+
+from kinencode import signals
+from kinencode.blending import WTable
+
+if TYPE_CHECKING:
+    from kinencode.encoder import Encoder
+    from kinencode.trials import Trial
+
+__all__ = ["AlteredTrial", "Corrector", "OnlineAlterer", "OnlineConfig", "alter_online"]
+
+
+class Corrector(Protocol):
+    """A terminal-condition corrector: chooses α ∈ {0,1}³ from the stream's state (Sec. IV)."""
+
+    def act(self, t: int, p_h: np.ndarray, p_a: np.ndarray, v_h: np.ndarray, v_a: np.ndarray) -> np.ndarray:
+        """α for samples t … t+ΔT−1, from positions p(t) [m] relative to the start and the last velocities v(t−1) [m/s]."""
+        ...
+
+
+@dataclasses.dataclass(frozen=True)
+class OnlineConfig:
+    """Settings of the streaming alterer."""
+
+    t0: int = 10
+    """T0 [samples]: output copies the human before it; the reference is chosen at it."""
+    delta_t: int = 10
+    """ΔT [samples]: c is re-read from the table every ΔT samples."""
+    match: str = "human"
+    """Which signal is projected onto D_¬e: "human" (the paper) or "altered" (the reference implementation)."""
+    k_u: float = 6.0
+    """Corrector gain k_u [1/s] of eq. (16)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class AlteredTrial:
+    """A whole altered movement with its per-sample record; velocities [m/s], positions [m], (H, 3)."""
+
+    source: Trial
+    velocity: np.ndarray
+    position: np.ndarray
+    human_velocity: np.ndarray
+    human_position: np.ndarray
+    reference_velocity: np.ndarray
+    reference_position: np.ndarray
+    c: np.ndarray
+    alpha: np.ndarray
+    nearest: np.ndarray
+    reference_index: int
+    e_des: int
+
+
+class OnlineAlterer:
+    """Alters a velocity stream sample by sample (Sec. III-C); one instance per movement.
+
+    Args:
+        encoder: ε̂, used only for ``eps_so_far``.
+        table: w̃ for the wanted e_des.
+        not_encoding: D_¬e velocities (N_ne, H, 3) [m/s], the table's rows in order.
+        encoding: D_e velocities (N_e, H, 3) [m/s], the table's columns in order.
+        config: T0, ΔT, matching, k_u.
+        corrector: optional policy of eq. (16).
+        p_start: the person's start position [m] (for positions and the corrector).
+        dt: sampling time [s].
+    """
+
+    def __init__(self, table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, *, dt: float,
+                 config: OnlineConfig = OnlineConfig(), corrector: Corrector | None = None,
+                 p_start: np.ndarray | None = None, encoder: Encoder | None = None) -> None:
+        if config.t0 < 1 or config.delta_t < 1:
+            raise ValueError(f"T0 and ΔT must be at least one sample, got T0={config.t0}, ΔT={config.delta_t}")
+        if config.match not in ("human", "altered"):
+            raise ValueError(f"match must be 'human' or 'altered', got {config.match!r}")
+        self.table, self.config, self.corrector, self.encoder, self.dt = table, config, corrector, encoder, dt
+        self._ne = np.asarray(not_encoding, np.float64)
+        self._en = np.asarray(encoding, np.float64)
+        self.horizon = self._ne.shape[1]
+        signals.check_assumption_1(self._ne, min(config.t0, self.horizon), ids=list(table.not_encoding_ids) or None)
+        self._cum_ne = np.zeros(len(self._ne))
+        self._cum_en = np.zeros(len(self._en))
+        self.t = 0
+        self.c = 1.0
+        self.alpha = np.zeros(3)
+        self.reference: int | None = None
+        self.nearest: int | None = None
+        p0 = np.zeros(3) if p_start is None else np.asarray(p_start, np.float64)
+        self.p_start = p0
+        self.p_h = p0.copy()
+        self.p_a = p0.copy()
+        self._v_h: list[np.ndarray] = []
+        self._v_a: list[np.ndarray] = []
+        self.c_history: list[float] = []
+        self.alpha_history: list[np.ndarray] = []
+        self.nearest_history: list[int] = []
+
+    def _ref_sample(self, t: int) -> np.ndarray:
+        if self.reference is None or t >= self.horizon:
+            return np.zeros(3)
+        return self._en[self.reference, t]
+
+    def push(self, v_h: np.ndarray) -> np.ndarray:
+        """Take the human velocity sample at t [m/s]; return the altered one [m/s] and advance t."""
+        v_h = np.asarray(v_h, np.float64).reshape(3)
+        t = self.t
+        if t < self.config.t0:
+            v_a = v_h.copy()
+        else:
+            v_a = self.c * v_h + (1.0 - self.c) * self._ref_sample(t)
+            if self.corrector is not None:
+                v_a = v_a + self.config.k_u * self.alpha * (self.p_h - self.p_a)
+        self.c_history.append(self.c if t >= self.config.t0 else 1.0)
+        self.alpha_history.append(self.alpha.copy())
+        self._v_h.append(v_h)
+        self._v_a.append(v_a)
+        # Incremental dist² over the samples so far (eq. (3) restricted to [0, t]).
+        if t < self.horizon:
+            matched = v_h if self.config.match == "human" else v_a
+            self._cum_ne += np.sum((self._ne[:, t] - matched) ** 2, axis=1)
+            if t < self.config.t0:
+                self._cum_en += np.sum((self._en[:, t] - v_h) ** 2, axis=1)
+        self.nearest = int(np.argmin(self._cum_ne))
+        self.nearest_history.append(self.nearest)
+        self.p_h = self.p_h + self.dt * v_h
+        self.p_a = self.p_a + self.dt * v_a
+        self.t = t + 1
+        self._decide(v_h, v_a)
+        return v_a
+
+    def _decide(self, v_h: np.ndarray, v_a: np.ndarray) -> None:
+        """After sample t-1 arrived: at t = T_i choose c_i (and α) for samples T_i, T_i+1, ... ."""
+        t = self.t
+        t0, dT = self.config.t0, self.config.delta_t
+        if t == t0:
+            self.reference = int(np.argmin(self._cum_en))
+        if t >= t0 and (t - t0) % dT == 0:
+            self.c = float(self.table.c(self.nearest, self.reference))
+            if self.corrector is not None:
+                self.alpha = np.asarray(self.corrector.act(t, self.p_h - self.p_start, self.p_a - self.p_start, v_h, v_a), np.float64)
+
+    def finish(self, human_length: int | None = None) -> np.ndarray:
+        """Emit the rest of the altered movement after the person stopped: up to H = max(len v_r, len v_h)."""
+        ref_len = int(signals.signal_length(self._en[self.reference])) if self.reference is not None else 0
+        end = max(ref_len, human_length or self.t, self.t)
+        tail = [self.push(np.zeros(3)) for _ in range(self.t, end)]
+        return np.array(tail).reshape(-1, 3)
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """The altered velocities so far (t, 3) [m/s]."""
+        return np.array(self._v_a).reshape(-1, 3)
+
+    def eps_so_far(self) -> float:
+        """ε̂ of the altered signal so far."""
+        if self.encoder is None:
+            raise ValueError("this alterer was built without an encoder")
+        return float(self.encoder.predict(self.velocity[None])[0])
+
+
+def alter_online(trial: Trial, table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, *,
+                 config: OnlineConfig = OnlineConfig(), corrector: Corrector | None = None) -> AlteredTrial:
+    """Run the stream over a recorded trial and return the whole altered movement with c(t)."""
+    if trial.n_samples < config.t0:
+        raise ValueError(f"trial {trial.id}: {trial.n_samples} samples, shorter than T0 = {config.t0}")
+    alterer = OnlineAlterer(table, not_encoding, encoding, dt=trial.dt, config=config, corrector=corrector,
+                            p_start=trial.position[0])
+    for v in trial.velocity:
+        alterer.push(v)
+    alterer.finish(trial.n_samples)
+    h = alterer.t
+    v_a = alterer.velocity
+    v_h = np.zeros((h, 3))
+    v_h[: trial.n_samples] = trial.velocity
+    v_r = np.zeros((h, 3))
+    ref = alterer.reference
+    n = min(h, encoding.shape[1])
+    v_r[:n] = encoding[ref, :n]
+    p0 = trial.position[0]
+    return AlteredTrial(trial, v_a, signals.integrate(v_a, p0, trial.dt), v_h, signals.integrate(v_h, p0, trial.dt),
+                        v_r, signals.integrate(v_r, p0, trial.dt), np.array(alterer.c_history),
+                        np.array(alterer.alpha_history), np.array(alterer.nearest_history), int(ref), table.e_des)

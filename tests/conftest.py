@@ -1,0 +1,45 @@
+"""Shared fixtures: a small two-class study of reaches and an encoder trained on it (real training, kept short)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kinencode import Trial, TrialSet
+
+SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+
+def reach(rng: np.random.Generator, n: int, peak: float, dt: float = 0.01) -> np.ndarray:
+    """A bell-shaped (minimum-jerk) reach of n samples whose speed peaks near ``peak`` [m/s], forward and up."""
+    s = np.linspace(0, 1, n)
+    profile = 30 * s**2 * (1 - s) ** 2
+    direction = np.array([-0.18, 0.97, 0.14]) + rng.normal(scale=0.03, size=3)
+    v = profile[:, None] * direction * peak / 1.875
+    v += rng.normal(scale=0.004, size=v.shape)
+    return v
+
+
+@pytest.fixture(scope="session")
+def toy_study() -> TrialSet:
+    """60 reaches: class 1 faster and a little shorter than class 0, durations overlapping, 4 participants."""
+    rng = np.random.default_rng(7)
+    trials = []
+    for i in range(60):
+        label = i % 2
+        n = int(rng.integers(60, 95)) if label else int(rng.integers(70, 105))
+        peak = rng.normal(1.1, 0.08) if label else rng.normal(0.85, 0.08)
+        trials.append(Trial.from_velocity(f"T{i:02d}", f"P{i % 4}", label, 0.01, reach(rng, n, peak), (0.0, 0.0, 0.05),
+                                          phase="baseline" if label == 0 else "association",
+                                          condition="" if label == 0 else "CS+"))
+    return TrialSet(trials, name="toy")
+
+
+@pytest.fixture(scope="session")
+def toy_encoder(toy_study):
+    from kinencode.encoder import EncoderConfig, train_encoder
+
+    enc, report = train_encoder(toy_study, EncoderConfig(repetitions=1, max_epochs=80, patience=10, seed=1), progress=False)
+    return enc
