@@ -1,0 +1,128 @@
+"""Position-only IK: reproduces the wrist path within its reported residual, respects limits, moves smoothly."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from kinencode import ik, lab, robots
+from kinencode._bench_ik import min_jerk_reach
+
+NAMES = robots.robot_names()
+TOL = 1e-3
+MAX_STEP = 0.1
+"""Largest joint step between 100 Hz frames on a reach [rad]: 0.1 rad per 10 ms, i.e. under 10 rad/s."""
+
+try:
+    import kinencode_assets
+
+    STUDY = kinencode_assets.DEFAULT_STUDY
+except ImportError:
+    STUDY = None
+
+
+def perturbed_reach(cube: str, seed: int) -> np.ndarray:
+    """A min-jerk reach plus a random smooth detour (a few sines, up to ~3 cm) that vanishes at both ends [m]."""
+    rng = np.random.default_rng(seed)
+    path = min_jerk_reach(cube, n_frames=120)
+    s = np.linspace(0.0, 1.0, len(path))[:, None]
+    detour = sum(rng.normal(0.0, 0.01, 3) * np.sin(np.pi * k * s) for k in (1, 2, 3))
+    return path + detour
+
+
+def within_limits(robot, q):
+    return np.all(q >= robot.lower - 1e-12) and np.all(q <= robot.upper + 1e-12)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_fk_of_the_solution_reproduces_the_target_within_the_reported_residual(name):
+    robot = robots.load_robot(name)
+    targets = min_jerk_reach("yellow")
+    result = ik.solve_trajectory(robot, targets)
+    reached = robot.fk(result.q)
+    assert np.allclose(np.linalg.norm(reached - targets, axis=1), result.residual, atol=1e-12)
+    assert np.array_equal(result.reachable, result.residual <= TOL)
+    assert result.q.shape == (len(targets), robot.model.nq) and result.joint_names == robot.joint_names
+
+
+@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("cube", list(lab.CUBE_POSITIONS))
+def test_a_reach_is_tracked_within_a_millimetre_smoothly_and_within_limits(name, cube):
+    robot = robots.load_robot(name)
+    for seed, targets in [(None, min_jerk_reach(cube))] + [(s, perturbed_reach(cube, s)) for s in range(3)]:
+        result = ik.solve_trajectory(robot, targets)
+        assert result.reachable_fraction >= 0.99, f"{name} seed {seed}: {result.reachable_fraction:.3f}"
+        assert within_limits(robot, result.q)
+        assert result.max_joint_step < MAX_STEP, f"{name} seed {seed}: step {result.max_joint_step:.3f} rad"
+        assert result.limit_hits.max() == 0
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_a_target_out_of_reach_is_flagged_not_raised(name):
+    robot = robots.load_robot(name)
+    targets = min_jerk_reach("blue", n_frames=30)
+    targets[15] = lab.START_POSITION + np.array([0.0, 2.0, 0.0])
+    result = ik.solve_trajectory(robot, targets)
+    assert not result.reachable[15] and result.residual[15] > 0.5
+    assert np.all(np.isfinite(result.q)) and within_limits(robot, result.q)
+    assert result.reachable[:15].all(), "frames before the far target are unaffected"
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.sampled_from(NAMES), st.lists(st.tuples(st.floats(-0.6, 0.5), st.floats(-0.5, 0.9), st.floats(-0.3, 0.6)),
+                                         min_size=1, max_size=6))
+def test_limits_hold_for_random_targets_around_the_workspace(name, points):
+    robot = robots.load_robot(name)
+    result = ik.solve_trajectory(robot, np.array(points), first_iters=30)
+    assert np.all(np.isfinite(result.q)) and within_limits(robot, result.q)
+    assert np.allclose(np.linalg.norm(robot.fk(result.q) - np.array(points), axis=1), result.residual)
+
+
+def test_warm_start_from_q0_and_bad_targets():
+    robot = robots.load_robot("panda")
+    targets = min_jerk_reach("blue", n_frames=20)
+    first = ik.solve_trajectory(robot, targets)
+    again = ik.solve_trajectory(robot, targets[-1:], q0=first.q[-1])
+    assert again.iterations[0] == 0, "starting at the solution needs no iteration"
+    with pytest.raises(ValueError, match=r"\(T, 3\)"):
+        ik.solve_trajectory(robot, np.zeros((4, 2)))
+    with pytest.raises(ValueError, match="not finite at frame 2"):
+        ik.solve_trajectory(robot, np.where(np.arange(4)[:, None] == 2, np.nan, targets[:4]))
+
+
+def test_solve_trajectories_solves_each_path():
+    robot = robots.load_robot("ur5")
+    paths = [min_jerk_reach("blue", n_frames=40), min_jerk_reach("yellow", n_frames=60)]
+    results = ik.solve_trajectories(robot, paths)
+    assert [len(r.q) for r in results] == [40, 60]
+    assert all(r.reachable.all() for r in results)
+
+
+def test_joint_csv_round_trips(tmp_path):
+    robot = robots.load_robot("xarm7")
+    result = ik.solve_trajectory(robot, min_jerk_reach("blue", n_frames=25))
+    path = ik.write_joint_csv(result, 0.01, tmp_path / "out" / "joints.csv")
+    with path.open(newline="") as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ["t", *robot.joint_names]
+    table = np.array(rows[1:], dtype=np.float64)
+    assert np.allclose(table[:, 0], 0.01 * np.arange(25))
+    assert np.array_equal(table[:, 1:], result.q), "joint angles are written losslessly"
+    assert list(tmp_path.joinpath("out").iterdir()) == [path], "no temporary file left behind"
+
+
+@pytest.mark.skipif(STUDY is None or not STUDY.is_file(), reason="assets/study.csv.gz is not built yet")
+@pytest.mark.parametrize("name", ["panda", "avatar"])
+def test_every_trial_of_the_study_is_tracked(name):
+    from kinencode import io
+
+    robot = robots.load_robot(name)
+    study = io.read(STUDY)
+    results = ik.solve_trajectories(robot, [trial.position for trial in study])
+    reachable = np.concatenate([r.reachable for r in results])
+    assert reachable.mean() >= 0.99, f"{name}: {reachable.mean():.4f} of the study's frames within 1 mm"
+    assert all(within_limits(robot, r.q) for r in results)
