@@ -84,7 +84,8 @@ def solve_trajectory(
         raise ValueError(f"targets must be (T, 3), got {targets.shape}")
     if not np.all(np.isfinite(targets)):
         raise ValueError(f"targets are not finite at frame {int(np.flatnonzero(~np.isfinite(targets).all(1))[0])}")
-    model, data, fid = robot.model, robot.data, robot.ee_frame_id
+    # A data buffer of its own, so that sessions in separate threads can solve at the same time.
+    model, data, fid = robot.model, robot.model.createData(), robot.ee_frame_id
     lo, hi = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
     q_home = robot.q_home
     q = np.clip(robot.q_home if q0 is None else np.asarray(q0, dtype=np.float64), lo, hi)

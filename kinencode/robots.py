@@ -162,7 +162,7 @@ class Robot:
     Attributes:
         spec: The description it was built from.
         model: Reduced kinematic model; its configuration is the moving joints in ``joint_names`` order.
-        data: A data buffer for ``model`` (not thread-safe: one solver at a time).
+        data: A data buffer for ``model``, for the caller's own computations (fk and the IK use their own).
         visual_model: Visual geometry of the reduced model (meshes resolved).
         collision_model: Collision geometry of the reduced model.
         ee_frame_id: Index of the end-effector frame in ``model``.
@@ -214,10 +214,11 @@ class Robot:
         """Lab-frame end-effector position(s) [m] of posture(s) q: (nq,) -> (3,), (T, nq) -> (T, 3)."""
         q = np.asarray(q, dtype=np.float64)
         qs = np.atleast_2d(q)
+        data = self.model.createData()
         out = np.empty((len(qs), 3))
         for i, qi in enumerate(qs):
-            pin.framesForwardKinematics(self.model, self.data, qi)
-            out[i] = self.data.oMf[self.ee_frame_id].translation
+            pin.forwardKinematics(self.model, data, qi)
+            out[i] = pin.updateFramePlacement(self.model, data, self.ee_frame_id).translation
         out = self.base_to_lab(out)
         return out[0] if q.ndim == 1 else out
 

@@ -97,26 +97,22 @@ def test_unknown_robot_lists_the_names():
 
 
 def test_missing_mesh_is_a_clear_error(tmp_path, monkeypatch):
-    robot_dir = tmp_path / "robots" / "toy_description" / "urdf"
-    robot_dir.mkdir(parents=True)
-    (robot_dir / "toy.urdf").write_text(
+    root = tmp_path / "share" / "example-robot-data" / "robots"
+    (root / "toy_description" / "urdf").mkdir(parents=True)
+    (root / "toy_description" / "urdf" / "toy.urdf").write_text(
         '<robot name="toy"><link name="base"><visual><geometry>'
         '<mesh filename="package://example-robot-data/robots/toy_description/meshes/base.dae"/>'
         "</geometry></visual></link></robot>"
     )
-    spec = robots.RobotSpec(name="toy", urdf="toy_description/urdf/toy.urdf", joints=(), ee_frame="base",
-                            q_home=(), lab_in_base=pin.SE3.Identity())
-    monkeypatch.setitem(robots.ROBOTS, "toy", spec)
-    monkeypatch.setattr(robots, "erd_root", lambda: tmp_path / "share" / "example-robot-data" / "robots")
-    (tmp_path / "share" / "example-robot-data").mkdir(parents=True)
-    (tmp_path / "share" / "example-robot-data" / "robots").symlink_to(tmp_path / "robots")
+    toy = robots.RobotSpec(name="toy", urdf="toy_description/urdf/toy.urdf", joints=(), ee_frame="base",
+                           q_home=(), lab_in_base=pin.SE3.Identity())
+    monkeypatch.setattr(robots, "erd_root", lambda: root)
+    monkeypatch.setitem(robots.ROBOTS, "toy", toy)
     robots.load_robot.cache_clear()
     try:
         with pytest.raises(FileNotFoundError, match="mesh"):
             robots.load_robot("toy")
-        spec_missing = robots.RobotSpec(name="toy", urdf="nowhere/toy.urdf", joints=(), ee_frame="base",
-                                        q_home=(), lab_in_base=pin.SE3.Identity())
-        monkeypatch.setitem(robots.ROBOTS, "toy", spec_missing)
+        monkeypatch.setitem(robots.ROBOTS, "toy", robots.RobotSpec(**{**toy.__dict__, "urdf": "nowhere/toy.urdf"}))
         with pytest.raises(FileNotFoundError, match="URDF"):
             robots.load_robot("toy")
     finally:
