@@ -1,0 +1,338 @@
+"""Helpers shared by the motion-capture readers (C3D, Vicon Nexus CSV): marker lookup, units, gaps, reach cuts.
+
+All functions take the file's ``source`` (its path or name) only to name it in error messages.
+
+Segmentation (:func:`find_reaches`) works on the wrist speed ``||p(t+1) - p(t)|| / dt`` (eq. (1)), smoothed by a
+zero-phase 2nd-order Butterworth low-pass at 10 Hz (``scipy.signal.sosfiltfilt``; the cut-off is lowered to
+0.4 x Nyquist for slow recordings). The filter is used only to find the frames; the returned positions are the
+recorded (gap-filled) ones.
+
+- The main reach is the one with the largest speed peak. Its **onset** is the first frame after which the speed
+  stays above ``onset_speed`` up to the peak (the frame after the last one at or below it); its **offset** is the
+  first frame after the peak where the speed drops below ``offset_speed`` -- unless a new movement starts first
+  (the speed falls below ``min_peak_speed`` and rises above it again before dropping below ``offset_speed``, as in a
+  grasp followed by a lift), then it is the slowest frame between the peak and that new movement. So a cut starts and ends at a speed
+  threshold, like the original recordings (PAPER_NOTES.md section 5). A recording that is already moving when it
+  starts (or still moving when it ends) is cut at its first (last) frame.
+- With several reaches, the peaks above ``min_peak_speed`` are taken in time order; a peak inside the window of an
+  earlier one belongs to that reach. A later reach's onset is searched only after the earlier reach's offset; if the
+  speed never falls to ``onset_speed`` in between, the onset is the slowest frame there.
+- Long gaps (more than ``max_gap`` frames) are bridged linearly for the speed only; a cut that overlaps one raises.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import scipy.interpolate
+import scipy.signal
+
+from kinencode.trials import Trial
+
+__all__ = [
+    "Reach",
+    "TO_METRES",
+    "cut_by_events",
+    "fill_gaps",
+    "find_reaches",
+    "lookup_marker",
+    "main_reach",
+    "marker_positions",
+    "speed",
+    "split_label",
+    "to_metres",
+    "trials_from_points",
+]
+
+TO_METRES = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
+SMOOTHING_CUTOFF_HZ = 10.0
+
+
+def split_label(label: str) -> tuple[str, str]:
+    """``"Subject:Marker"`` -> ``("Subject", "Marker")``; a label without prefix -> ``("", label)``."""
+    label = label.strip()
+    if ":" in label:
+        subject, name = label.rsplit(":", 1)
+        return subject.strip(), name.strip()
+    return "", label
+
+
+def lookup_marker(labels: Sequence[str], name: str, source: str | Path) -> int:
+    """Index of marker ``name`` in ``labels``, with or without subject prefix, case-insensitive.
+
+    ``"WRIST"`` matches ``"Daphnee:WRIST"``; ``"Daphnee:WRIST"`` matches only that subject's marker.
+    A missing (or ambiguous) marker raises a ValueError naming the file and listing its labels.
+    """
+    want = name.strip().lower()
+    clean = [lab.strip() for lab in labels]
+    exact = [i for i, lab in enumerate(clean) if lab.lower() == want]
+    if len(exact) == 1:
+        return exact[0]
+    if ":" not in want:
+        short = [i for i, lab in enumerate(clean) if split_label(lab)[1].lower() == want]
+        if len(short) == 1:
+            return short[0]
+        if len(short) > 1:
+            raise ValueError(f"{source}: marker {name!r} is ambiguous, it matches {', '.join(clean[i] for i in short)}; "
+                             "give the subject prefix")
+    raise ValueError(f"{source}: no marker {name!r}; the file has {len(clean)} labels: {', '.join(clean) or '(none)'}")
+
+
+def to_metres(values: np.ndarray, unit: str, source: str | Path) -> np.ndarray:
+    """``values`` in ``unit`` (mm, cm or m) converted to metres; an unknown unit raises naming the file."""
+    key = str(unit).strip().lower()
+    if key not in TO_METRES:
+        raise ValueError(f"{source}: unknown position unit {unit!r} (known: {', '.join(TO_METRES)})")
+    return np.asarray(values, dtype=np.float64) * TO_METRES[key]
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) of each run of True in ``mask``, stop exclusive."""
+    m = np.concatenate([[False], np.asarray(mask, bool), [False]])
+    d = np.diff(m.astype(np.int8))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+
+
+def fill_gaps(position: np.ndarray, max_gap: int, source: str | Path, marker: str,
+              *, frame_offset: int = 0, strict: bool = True) -> np.ndarray:
+    """Fill NaN runs of at most ``max_gap`` frames by a cubic spline through the valid frames; (T, 3) -> (T, 3).
+
+    Runs touching the start or end cannot be interpolated and count as long. With ``strict`` a long gap raises a
+    ValueError naming the file, the marker and the frames (numbered from ``frame_offset``); otherwise it stays NaN.
+    """
+    p = np.array(position, dtype=np.float64)
+    missing = ~np.isfinite(p).all(axis=1)
+    if not missing.any():
+        return p
+    valid = np.flatnonzero(~missing)
+    if len(valid) == 0:
+        if strict:
+            raise ValueError(f"{source}: marker {marker} is missing in every frame "
+                             f"({frame_offset}-{frame_offset + len(p) - 1})")
+        return p
+    long_runs = []
+    short = np.zeros(len(p), bool)
+    for a, b in _runs(missing):
+        if b - a > max_gap or a == 0 or b == len(p):
+            long_runs.append((a, b))
+        else:
+            short[a:b] = True
+    if long_runs and strict:
+        a, b = long_runs[0]
+        raise ValueError(f"{source}: marker {marker} has a gap of {b - a} frames ({frame_offset + a}-{frame_offset + b - 1}), "
+                         f"longer than max_gap={max_gap} (or at an end of the recording)")
+    if short.any():
+        if len(valid) >= 2:
+            spline = scipy.interpolate.CubicSpline(valid, p[valid], axis=0) if len(valid) >= 4 else None
+            idx = np.flatnonzero(short)
+            if spline is not None:
+                p[idx] = spline(idx)
+            else:
+                for k in range(3):
+                    p[idx, k] = np.interp(idx, valid, p[valid, k])
+    return p
+
+
+def marker_positions(labels: Sequence[str], points: np.ndarray, marker: str | Sequence[str], source: str | Path,
+                     *, max_gap: int, frame_offset: int = 0, strict: bool = True) -> tuple[np.ndarray, str, list[int]]:
+    """(T, 3) positions (file units) of a marker, or the centroid of several, gap-filled marker by marker.
+
+    ``points`` is (n_markers, T, 3) with NaN for missing samples. Returns the positions, the name to record
+    (``"A+B"`` for a centroid) and the marker indices used.
+    """
+    names = [marker] if isinstance(marker, str) else list(marker)
+    if not names:
+        raise ValueError(f"{source}: no marker name given")
+    idx = [lookup_marker(labels, n, source) for n in names]
+    filled = [fill_gaps(points[i], max_gap, source, labels[i].strip(), frame_offset=frame_offset, strict=strict) for i in idx]
+    pos = np.mean(filled, axis=0)
+    shown = "+".join(split_label(labels[i])[1] for i in idx) if len(idx) > 1 else split_label(labels[idx[0]])[1]
+    return pos, shown, idx
+
+
+def speed(position: np.ndarray, dt: float, *, smooth: bool = True) -> np.ndarray:
+    """Speed [units/s] per frame, eq. (1) (the last frame repeats the one before), optionally low-pass filtered."""
+    p = np.asarray(position, dtype=np.float64)
+    if len(p) < 2:
+        return np.zeros(len(p))
+    s = np.linalg.norm(np.diff(p, axis=0), axis=1) / dt
+    s = np.append(s, s[-1])
+    if smooth and len(s) > 9:
+        nyquist = 0.5 / dt
+        cutoff = min(SMOOTHING_CUTOFF_HZ, 0.4 * nyquist)
+        sos = scipy.signal.butter(2, cutoff / nyquist, output="sos")
+        s = np.abs(scipy.signal.sosfiltfilt(sos, s, padlen=min(len(s) - 1, 15)))
+    return s
+
+
+@dataclasses.dataclass(frozen=True)
+class Reach:
+    """One reach: frames ``onset`` .. ``offset`` (inclusive) and the frame and value of its speed peak."""
+
+    onset: int
+    offset: int
+    peak: int
+    peak_speed: float
+
+
+def _bridge(position: np.ndarray) -> np.ndarray:
+    """NaN runs replaced by linear interpolation (ends held), for computing the speed across long gaps."""
+    p = np.array(position, dtype=np.float64)
+    ok = np.isfinite(p).all(axis=1)
+    if ok.all() or not ok.any():
+        return p
+    t = np.arange(len(p))
+    for k in range(3):
+        p[~ok, k] = np.interp(t[~ok], t[ok], p[ok, k])
+    return p
+
+
+def find_reaches(position_m: np.ndarray, dt: float, source: str | Path, *, onset_speed: float = 0.024,
+                 offset_speed: float = 0.040, min_peak_speed: float = 0.1) -> list[Reach]:
+    """Reaches in a recording of wrist positions [m], in time order (see the module doc for the rule).
+
+    Speeds in m/s. A recording whose smoothed speed never reaches ``min_peak_speed`` has no movement: ValueError.
+    """
+    p = np.asarray(position_m, dtype=np.float64)
+    if len(p) < 3:
+        raise ValueError(f"{source}: recording too short to find a reach ({len(p)} frames)")
+    if not np.isfinite(p).any():
+        raise ValueError(f"{source}: the marker is missing in every frame")
+    s = speed(_bridge(p), dt)
+    peaks, _ = scipy.signal.find_peaks(s, height=min_peak_speed)
+    if s[0] >= min_peak_speed and s[0] >= s[1]:
+        peaks = np.concatenate([[0], peaks])
+    if s[-1] >= min_peak_speed and s[-1] > s[-2]:
+        peaks = np.concatenate([peaks, [len(s) - 1]])
+    if len(peaks) == 0:
+        raise ValueError(f"{source}: no movement found: the wrist speed peaks at {float(np.max(s)):.3f} m/s, "
+                         f"below min_peak_speed={min_peak_speed} m/s")
+    reaches: list[Reach] = []
+    for pk in sorted(int(x) for x in peaks):
+        if reaches and pk <= reaches[-1].offset:
+            last = reaches[-1]
+            if s[pk] > last.peak_speed:
+                reaches[-1] = dataclasses.replace(last, peak=pk, peak_speed=float(s[pk]))
+            continue
+        start = reaches[-1].offset + 1 if reaches else 0
+        before = s[start:pk + 1]
+        low = np.flatnonzero(before <= onset_speed)
+        if len(low):
+            onset = start + int(low[-1]) + 1
+        elif reaches:
+            onset = start + int(np.argmin(before))
+        else:
+            onset = 0
+        onset = min(onset, pk)
+        after = np.flatnonzero(s[pk:] < offset_speed)
+        offset = pk + int(after[0]) if len(after) else len(s) - 1
+        # A new movement (the speed back above min_peak_speed) before the hand ever gets that slow: the reach ends
+        # at the slowest frame in between (e.g. a grasp followed by a lift without a pause).
+        dropped = np.flatnonzero(s[pk:offset + 1] < min_peak_speed)
+        if len(dropped):
+            d = pk + int(dropped[0])
+            rise = np.flatnonzero(s[d:offset + 1] >= min_peak_speed)
+            if len(rise):
+                r = d + int(rise[0])
+                offset = d + int(np.argmin(s[d:r]))
+        reaches.append(Reach(onset, offset, pk, float(s[pk])))
+    return reaches
+
+
+def main_reach(reaches: Sequence[Reach]) -> Reach:
+    """The reach with the largest speed peak."""
+    return max(reaches, key=lambda r: r.peak_speed)
+
+
+def cut_by_events(labels: Sequence[str], frames: Sequence[int], events: tuple[str, str], n_frames: int,
+                  source: str | Path) -> list[tuple[int, int]]:
+    """(start, stop) frame pairs (inclusive) from event labels and frames: each start event with the next stop event.
+
+    Only events whose label equals ``events[0]`` (start) or ``events[1]`` (stop), case-insensitively, are used;
+    any other event (``Foot Strike``, ...) is ignored. No usable pair raises a ValueError listing the events.
+    """
+    if len(events) != 2:
+        raise ValueError(f"{source}: events must be a pair (start label, stop label), got {events!r}")
+    start_lab, stop_lab = (e.strip().lower() for e in events)
+    marks = sorted((int(f), lab.strip().lower()) for lab, f in zip(labels, frames))
+    pairs = []
+    open_at = None
+    for f, lab in marks:
+        if lab == start_lab and open_at is None:
+            open_at = f
+        elif lab == stop_lab and open_at is not None:
+            a, b = max(open_at, 0), min(f, n_frames - 1)
+            if b > a:
+                pairs.append((a, b))
+            open_at = None
+    if not pairs:
+        have = ", ".join(sorted({lab.strip() for lab in labels})) or "(none)"
+        raise ValueError(f"{source}: no {events[0]!r} ... {events[1]!r} event pair inside the recording; events: {have}")
+    return pairs
+
+
+def trials_from_points(labels: Sequence[str], points: np.ndarray, unit: str, rate: float, source: str | Path, *,
+                       stem: str, marker: str | Sequence[str] = "WRIST", onset_speed: float = 0.024,
+                       offset_speed: float = 0.040, max_gap: int = 10, segment: bool = True, all_reaches: bool = False,
+                       min_peak_speed: float = 0.1, event_frames: list[tuple[int, int]] | None = None,
+                       participant: str | None = None, label: int | None = None, frame_offset: int = 0,
+                       metadata: dict | None = None) -> list[Trial]:
+    """The common pipeline of the mocap readers: marker(s) -> gap filling -> metres -> cuts -> trials.
+
+    ``points`` is (n_markers, T, 3) in ``unit`` with NaN for missing samples, ``rate`` in Hz. ``event_frames``
+    (inclusive, file-relative frame pairs) replaces speed segmentation when given. A long gap is an error only when
+    it overlaps a returned cut. Trial ids: ``stem``, or ``stem_r{k}`` (k from 1) when several reaches are returned.
+    """
+    if not rate > 0:
+        raise ValueError(f"{source}: the point rate must be positive, got {rate}")
+    n_frames = points.shape[1] if points.ndim == 3 else 0
+    if n_frames == 0:
+        raise ValueError(f"{source}: empty recording (no frames)")
+    dt = 1.0 / float(rate)
+    names = [marker] if isinstance(marker, str) else list(marker)
+    if not names:
+        raise ValueError(f"{source}: no marker name given")
+    idx = [lookup_marker(labels, n, source) for n in names]
+    to_metres(np.zeros(1), unit, source)  # an unknown unit fails before any work
+    filled = [fill_gaps(points[i], max_gap, source, labels[i].strip(), frame_offset=frame_offset, strict=False) for i in idx]
+    pos = to_metres(np.mean(filled, axis=0), unit, source)
+    shown = "+".join(split_label(labels[i])[1] for i in idx)
+    if event_frames is not None:
+        cuts = list(event_frames)
+        peak_speeds = [None] * len(cuts)
+    elif segment:
+        reaches = find_reaches(pos, dt, source, onset_speed=onset_speed, offset_speed=offset_speed,
+                               min_peak_speed=min_peak_speed)
+        chosen = reaches if all_reaches else [main_reach(reaches)]
+        cuts = [(r.onset, r.offset) for r in chosen]
+        peak_speeds = [r.peak_speed for r in chosen]
+    else:
+        cuts = [(0, n_frames - 1)]
+        peak_speeds = [None]
+    subject = participant if participant is not None else split_label(labels[idx[0]])[0]
+    trials = []
+    for k, ((a, b), pk) in enumerate(zip(cuts, peak_speeds), start=1):
+        for i, f in zip(idx, filled):
+            bad = ~np.isfinite(f).all(axis=1)
+            if bad[a:b + 1].any():
+                for ra, rb in _runs(bad):
+                    if rb > a and ra <= b:
+                        raise ValueError(f"{source}: marker {labels[i].strip()} has a gap of {rb - ra} frames "
+                                         f"({frame_offset + ra}-{frame_offset + rb - 1}) inside the cut "
+                                         f"{frame_offset + a}-{frame_offset + b}, longer than max_gap={max_gap} "
+                                         "(or at an end of the recording)")
+        if b - a + 1 < 2:
+            raise ValueError(f"{source}: the cut at frame {frame_offset + a} is empty (fewer than 2 frames)")
+        tid = stem if len(cuts) == 1 else f"{stem}_r{k}"
+        meta = dict(metadata or {})
+        meta.update(source=Path(str(source)).name, marker=shown, first_frame=int(frame_offset + a))
+        if pk is not None:
+            meta["peak_speed"] = round(float(pk), 6)
+        try:
+            trials.append(Trial.from_position(tid, subject, label, dt, pos[a:b + 1], **meta))
+        except ValueError as e:
+            raise ValueError(f"{source}: {e}") from None
+    return trials

@@ -1,0 +1,268 @@
+"""C3D motion-capture files (via ezc3d): one recording -> the wrist marker's reach(es) as trials [m, m/s, s].
+
+Reading
+    Units from ``POINT:UNITS`` (mm, cm or m; an absent parameter means mm, the C3D default), rate from
+    ``POINT:RATE``. Analog, force-platform and other groups are ignored. A point is missing when ezc3d marks it
+    (residual < 0, returned as NaN) or when all three coordinates are exactly 0. Gaps, marker lookup and the reach
+    cut follow :mod:`kinencode.io._mocap`. ``first_frame`` metadata is the cut's first frame in ezc3d's 0-based
+    numbering of the file (the header's first frame, 0-based, plus the index in the data). With
+    ``events=("Reach start", "Reach end")`` the cut comes from the ``EVENT`` group instead of the speed: an event at
+    time t [s] is at 0-based frame ``round(t * rate)``; events with other labels (``Foot Strike``...) are ignored.
+
+    Before ezc3d sees a file, its header and parameter section are checked here (ezc3d loops for ever on some
+    truncated parameter sections, and silently pads a truncated data section), so a truncated or corrupt file is
+    one ValueError naming it.
+
+Writing
+    One trial per file (a C3D holds one recording): one point ``Participant:MARKER`` (or ``MARKER`` without a
+    participant) in ``units``, ``POINT:RATE = 1/dt``, the header's first frame from the ``first_frame`` metadata.
+    Per-sample extras (``c``, ``eps``, ``alpha_x``...) are written as **analog channels** sampled at the point rate
+    (one analog sample per frame, ``ANALOG:SCALE = 1``, ``OFFSET = 0``, ``GEN_SCALE = 1``), labelled by their names;
+    :func:`read_c3d_analogs` reads them back. The label is kept in a ``KINENCODE:LABEL`` parameter (-1 = unknown).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import struct
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kinencode.io import _mocap
+from kinencode.io._atomic import atomic_path
+from kinencode.trials import Trial, TrialSet
+
+__all__ = ["read_c3d", "read_c3d_analogs", "write_c3d"]
+
+_BLOCK = 512
+
+
+def _check_structure(path: Path) -> None:
+    """Raise a ValueError if the file's header, parameter section or data section is short or inconsistent."""
+    size = path.stat().st_size
+    bad = f"{path}: not a readable C3D file"
+    if size < _BLOCK:
+        raise ValueError(f"{bad}: {size} bytes, shorter than the 512-byte header (truncated?)")
+    with path.open("rb") as f:
+        head = f.read(_BLOCK)
+        pblock = head[0]
+        if head[1] != 0x50 or pblock < 2:
+            raise ValueError(f"{bad}: bad header signature (byte 2 is {head[1]:#x}, expected 0x50)")
+        pstart = (pblock - 1) * _BLOCK
+        if size < pstart + 4:
+            raise ValueError(f"{bad}: truncated before the parameter section (file has {size} bytes)")
+        f.seek(pstart)
+        phead = f.read(4)
+        nblocks, proc = phead[2], phead[3]
+        if proc not in (84, 85, 86):
+            raise ValueError(f"{bad}: unknown processor type {proc} in the parameter section")
+        end = "<" if proc in (84, 85) else ">"
+        pend = pstart + nblocks * _BLOCK
+        if nblocks == 0 or size < pend:
+            raise ValueError(f"{bad}: truncated in the parameter section ({size} bytes, the section ends at byte {pend})")
+        f.seek(pstart)
+        params = f.read(nblocks * _BLOCK)
+    # Walk the parameter entries: each one must lie inside the section and point forwards to the next.
+    pos = 4
+    n_entries = 0
+    while True:
+        if pos + 2 > len(params):
+            raise ValueError(f"{bad}: corrupt parameter section (entry at byte {pstart + pos} runs past its end)")
+        nchars = abs(struct.unpack_from("b", params, pos)[0])
+        if nchars == 0:
+            break
+        off_at = pos + 2 + nchars
+        if off_at + 2 > len(params):
+            raise ValueError(f"{bad}: corrupt parameter section (entry at byte {pstart + pos} runs past its end)")
+        nxt = struct.unpack_from(end + "h", params, off_at)[0]
+        n_entries += 1
+        if nxt == 0:
+            break
+        new = off_at + nxt
+        if new <= pos or new > len(params):
+            raise ValueError(f"{bad}: corrupt parameter section (entry at byte {pstart + pos} points outside it)")
+        pos = new
+    if n_entries == 0:
+        raise ValueError(f"{bad}: the parameter section is empty")
+    words = struct.unpack_from(end + "hHHHHhxxxxH", head, 0)
+    npoints, analogs, first, last, data_start = words[1], words[2], words[3], words[4], words[6]
+    scale_bytes = head[12:16]
+    is_float = (scale_bytes[1] & 0x80) if proc == 85 else (struct.unpack(end + "f", scale_bytes)[0] < 0)
+    n_frames = max(last - first + 1, 0) if last >= first else 0
+    per_frame = (4 * npoints + analogs) * (4 if is_float else 2)
+    if data_start < pblock + nblocks:
+        raise ValueError(f"{bad}: the data section (block {data_start}) overlaps the parameter section")
+    need = (data_start - 1) * _BLOCK + n_frames * per_frame
+    if size < need:
+        raise ValueError(f"{bad}: truncated data section ({size} bytes, {need} expected for {n_frames} frames)")
+
+
+def _load(path: Path):
+    import ezc3d
+
+    _check_structure(path)
+    try:
+        return ezc3d.c3d(str(path))
+    except Exception as e:  # ezc3d raises RuntimeError, OSError, ValueError... on bad files
+        raise ValueError(f"{path}: not a readable C3D file: {e}") from None
+
+
+def _param(c, group: str, name: str, default: Any = None) -> Any:
+    try:
+        return c["parameters"][group][name]["value"]
+    except KeyError:
+        return default
+
+
+def read_c3d(
+    path: str | Path,
+    *,
+    marker: str | Sequence[str] = "WRIST",
+    onset_speed: float = 0.024,
+    offset_speed: float = 0.040,
+    max_gap: int = 10,
+    segment: bool = True,
+    events: tuple[str, str] | None = None,
+    all_reaches: bool = False,
+    min_peak_speed: float = 0.1,
+    participant: str | None = None,
+    label: int | None = None,
+) -> TrialSet:
+    """Read a C3D recording as trials [m, m/s, s]: the main reach of ``marker`` (speeds in m/s), or all reaches.
+
+    ``marker`` is a name with or without subject prefix, or several names (their centroid). ``segment=False``
+    keeps the whole recording; ``events`` cuts by a (start, stop) pair of event labels instead of the speed.
+    """
+    path = Path(path)
+    c = _load(path)
+    labels = [str(s) for s in (_param(c, "POINT", "LABELS", []) or [])]
+    pts = np.asarray(c["data"]["points"], dtype=np.float64)  # (4, n, T)
+    n = pts.shape[1] if pts.ndim == 3 else 0
+    labels = labels[:n] + [f"point{i}" for i in range(len(labels), n)]
+    points = np.transpose(pts[:3], (1, 2, 0)).copy() if n else np.zeros((0, 0, 3))
+    if n:
+        resid = np.asarray(c["data"]["meta_points"]["residuals"], dtype=np.float64)[0]
+        points[resid < 0] = np.nan
+        points[np.all(points == 0.0, axis=2)] = np.nan
+    units_v = _param(c, "POINT", "UNITS", None)
+    unit = str(units_v[0]).strip() if units_v else "mm"
+    rate_v = _param(c, "POINT", "RATE", None)
+    rate = float(np.ravel(rate_v)[0]) if rate_v is not None and np.size(rate_v) else float(c["header"]["points"]["frame_rate"])
+    first = int(c["header"]["points"]["first_frame"])
+    if label is None:
+        stored = _param(c, "KINENCODE", "LABEL", None)
+        if stored is not None and np.size(stored) and int(np.ravel(stored)[0]) in (0, 1):
+            label = int(np.ravel(stored)[0])
+    event_frames = None
+    if events is not None:
+        ev_labels = [str(s) for s in (_param(c, "EVENT", "LABELS", []) or [])]
+        times = np.asarray(_param(c, "EVENT", "TIMES", np.zeros((2, 0))), dtype=np.float64).reshape(2, -1)
+        seconds = times[0] * 60.0 + times[1]
+        frames = [int(round(t * rate)) - first for t in seconds[: len(ev_labels)]]
+        event_frames = _mocap.cut_by_events(ev_labels, frames, tuple(events), points.shape[1], path)
+        if not all_reaches:
+            event_frames = event_frames[:1]
+    if n == 0:
+        raise ValueError(f"{path}: no points in the file (no marker {marker!r})")
+    trials = _mocap.trials_from_points(
+        labels, points, unit, rate, path, stem=path.stem, marker=marker, onset_speed=onset_speed,
+        offset_speed=offset_speed, max_gap=max_gap, segment=segment, all_reaches=all_reaches,
+        min_peak_speed=min_peak_speed, event_frames=event_frames, participant=participant, label=label,
+        frame_offset=first)
+    return TrialSet(trials, name=path.stem)
+
+
+def read_c3d_analogs(path: str | Path) -> tuple[float, dict[str, np.ndarray]]:
+    """(analog rate [Hz], {channel label: samples}) of a C3D file, e.g. the per-sample extras :func:`write_c3d` adds."""
+    path = Path(path)
+    c = _load(path)
+    labels = [str(s).strip() for s in (_param(c, "ANALOG", "LABELS", []) or [])]
+    data = np.asarray(c["data"]["analogs"], dtype=np.float64)
+    rate = float(np.ravel(_param(c, "ANALOG", "RATE", [0.0]))[0]) if labels else 0.0
+    return rate, {lab: data[0, i].copy() for i, lab in enumerate(labels)}
+
+
+def _fits_uint16(x: Any) -> bool:
+    return isinstance(x, (int, np.integer)) and 0 <= int(x) < 65535
+
+
+def write_c3d(
+    trials: TrialSet | Sequence[Trial] | Trial,
+    path: str | Path,
+    *,
+    marker: str = "WRIST",
+    extras: dict[str, dict[str, np.ndarray]] | None = None,
+    units: str = "mm",
+) -> Path:
+    """Write each trial as one C3D file [positions in ``units``], atomically; returns the file (or the folder).
+
+    One trial: ``path`` is the file (or an existing folder, then ``{trial id}.c3d`` inside). Several trials:
+    ``path`` must be a folder (``{trial id}.c3d`` each); a ``.c3d`` path raises. ``extras[trial_id][name]`` adds
+    per-sample analog channels. Nothing is written if any trial fails.
+    """
+    import ezc3d
+
+    items = [trials] if isinstance(trials, Trial) else list(trials)
+    path = Path(path)
+    if not items:
+        raise ValueError(f"{path}: nothing to write (no trials)")
+    if units.strip().lower() not in _mocap.TO_METRES:
+        raise ValueError(f"{path}: unknown position unit {units!r} (known: {', '.join(_mocap.TO_METRES)})")
+    if ":" in marker or not marker.strip():
+        raise ValueError(f"{path}: marker name {marker!r} must be non-empty and without a subject prefix")
+    if len(items) > 1 and path.suffix.lower() == ".c3d":
+        raise ValueError(f"{path}: a C3D file holds one recording; {len(items)} trials need a folder, not a .c3d path")
+    as_folder = len(items) > 1 or path.is_dir() or path.suffix.lower() != ".c3d"
+    targets = []
+    for t in items:
+        if as_folder:
+            if not t.id or any(ch in t.id for ch in "/\\\0") or t.id in (".", ".."):
+                raise ValueError(f"{path}: trial {t.id!r}: id is not usable as a file name")
+            targets.append(path / f"{t.id}.c3d")
+        else:
+            targets.append(path)
+        ex = (extras or {}).get(t.id, {})
+        for k, v in ex.items():
+            if np.shape(v) != (t.n_samples,):
+                raise ValueError(f"{path}: trial {t.id}: extra {k!r} has shape {np.shape(v)}, expected ({t.n_samples},)")
+            if len(k.strip()) == 0 or len(k) > 255:
+                raise ValueError(f"{path}: trial {t.id}: extra name {k!r} is not a valid channel label")
+    scale = 1.0 / _mocap.TO_METRES[units.strip().lower()]
+    created = as_folder and not path.exists()
+    try:
+        with contextlib.ExitStack() as stack:
+            for t, target in zip(items, targets):
+                tmp = stack.enter_context(atomic_path(target))
+                c = ezc3d.c3d()
+                rate = 1.0 / t.dt
+                name = f"{t.participant}:{marker}" if t.participant else marker
+                c["parameters"]["POINT"]["RATE"]["value"] = [rate]
+                c["parameters"]["POINT"]["LABELS"]["value"] = [name]
+                c["parameters"]["POINT"]["UNITS"]["value"] = [units.strip()]
+                pts = np.ones((4, 1, t.n_samples))
+                pts[:3, 0, :] = (t.position * scale).T
+                c["data"]["points"] = pts
+                ex = (extras or {}).get(t.id, {})
+                if ex:
+                    c["parameters"]["ANALOG"]["RATE"]["value"] = [rate]
+                    c["parameters"]["ANALOG"]["LABELS"]["value"] = list(ex)
+                    c["parameters"]["ANALOG"]["UNITS"]["value"] = [""] * len(ex)
+                    c["data"]["analogs"] = np.stack([np.asarray(v, np.float64) for v in ex.values()])[None]
+                c.add_parameter("KINENCODE", "LABEL", [-1 if t.label is None else int(t.label)])
+                ff = t.metadata.get("first_frame", 0)
+                c["header"]["points"]["first_frame"] = int(ff) if _fits_uint16(ff) and int(ff) + t.n_samples < 65535 else 0
+                try:
+                    c.write(str(tmp))
+                except Exception as e:
+                    raise ValueError(f"{target}: trial {t.id}: ezc3d could not write it: {e}") from None
+    except BaseException:
+        if created:
+            with contextlib.suppress(OSError):
+                os.rmdir(path)
+        raise
+    return path if as_folder else targets[0]
+

@@ -1,0 +1,201 @@
+"""The original study's MATLAB files: ``VelocityData.<participant>(k)`` trial structs -> velocity-only trials.
+
+Each trial struct has ``Phase`` (BASELINE / ASSOCIATION / EXTINCTION), ``Subphase``, ``Condition`` (1 = CS+,
+0 = CS-), ``Movement_Time`` (kept as stored), ``Trial_Number`` and ``Vxyzf`` (T x 3 filtered wrist velocity, mm/s).
+Velocities are converted to m/s; positions are integrated from the origin; dt = 0.01 s (100 Hz).
+
+Labels (PAPER_NOTES.md section 3): 1 for CS+ trials of association subphase 3 and extinction subphase 1, 0 for all
+baseline trials, None for the rest. Metadata: ``phase`` (lower case), ``subphase``, ``condition`` ("CS+" / "CS-",
+"" for baseline), ``trial_number``, ``movement_time`` -- the keys :data:`kinencode.trials.CONTRASTS` reads.
+Trial ids are ``{participant}_T{trial number:03d}`` (``_2``, ``_3``... appended to repeats).
+
+Both MAT v5 (scipy.io.loadmat) and v7.3 (HDF5, h5py) files are read. In v7.3 MATLAB stores a struct as a group
+(``MATLAB_class = "struct"``); a scalar struct's fields are its members, a struct array's fields are datasets of
+object references (one per element, the array's dims reversed) into ``/#refs#``; char arrays are uint16 codes;
+numeric arrays are stored transposed (a T x 3 matrix is a (3, T) dataset).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kinencode.trials import Trial, TrialSet
+
+__all__ = ["read_mat"]
+
+DT = 0.01
+_FIELDS = ("Phase", "Subphase", "Condition", "Movement_Time", "Trial_Number", "Vxyzf")
+_PHASES = ("baseline", "association", "extinction")
+
+
+# --- v5 ---------------------------------------------------------------------------------------------------------
+
+def _v5_value(x: Any) -> Any:
+    """A loadmat (struct_as_record, unsqueezed) value as a plain Python value, string or array."""
+    if isinstance(x, np.ndarray):
+        if x.dtype.kind in "US":
+            return "".join(str(s) for s in x.ravel())
+        if x.dtype == object and x.size == 1:
+            return _v5_value(x.ravel()[0])
+    return x
+
+
+def _v5_trials(path: Path) -> dict[str, list[dict[str, Any]]]:
+    import scipy.io
+
+    try:
+        mat = scipy.io.loadmat(str(path), squeeze_me=False, struct_as_record=True, chars_as_strings=True)
+    except Exception as e:
+        raise ValueError(f"{path}: not a readable MATLAB file: {e}") from None
+    if "VelocityData" not in mat:
+        have = ", ".join(k for k in mat if not k.startswith("__")) or "none"
+        raise ValueError(f"{path}: no variable 'VelocityData' (variables: {have})")
+    vd = mat["VelocityData"]
+    if vd.dtype.names is None or vd.size != 1:
+        raise ValueError(f"{path}: 'VelocityData' must be a 1x1 struct with one field per participant")
+    out: dict[str, list[dict[str, Any]]] = {}
+    for pid in vd.dtype.names:
+        arr = vd[pid].ravel()[0]
+        if isinstance(arr, np.ndarray) and arr.dtype == object and arr.size == 1:
+            arr = arr.ravel()[0]
+        if not isinstance(arr, np.ndarray) or arr.dtype.names is None:
+            raise ValueError(f"{path}: VelocityData.{pid} is not a struct array of trials")
+        rows = []
+        for rec in arr.ravel(order="F"):
+            rows.append({name: _v5_value(rec[name]) for name in arr.dtype.names})
+        out[pid] = rows
+    return out
+
+
+# --- v7.3 (HDF5) ------------------------------------------------------------------------------------------------
+
+def _h5_attr(obj: Any, name: str) -> str:
+    v = obj.attrs.get(name)
+    if v is None:
+        return ""
+    if isinstance(v, (bytes, np.bytes_)):
+        return v.decode()
+    return str(v)
+
+
+def _h5_value(f: Any, obj: Any) -> Any:
+    """An HDF5 object of a v7.3 MAT file as a Python value: str, array, dict (scalar struct) or list of dicts."""
+    import h5py
+
+    if isinstance(obj, h5py.Group):
+        if _h5_attr(obj, "MATLAB_class") not in ("struct", ""):
+            raise ValueError(f"unsupported MATLAB class {_h5_attr(obj, 'MATLAB_class')!r} at {obj.name}")
+        members = {k: obj[k] for k in obj}
+        is_array = members and all(isinstance(d, h5py.Dataset) and d.dtype == h5py.ref_dtype
+                                   and _h5_attr(d, "MATLAB_class") != "cell" for d in members.values())
+        if is_array:
+            refs = {k: d[()] for k, d in members.items()}
+            shape = next(iter(refs.values())).shape
+            # MATLAB dims are reversed in HDF5: an element order of MATLAB's column-major = C order of the dataset.
+            return [{k: _h5_value(f, f[r[idx]]) for k, r in refs.items()} for idx in np.ndindex(*shape)]
+        return {k: _h5_value(f, d) for k, d in members.items()}
+    cls = _h5_attr(obj, "MATLAB_class")
+    data = obj[()]
+    if obj.attrs.get("MATLAB_empty") is not None and int(np.ravel(obj.attrs["MATLAB_empty"])[0]):
+        return "" if cls == "char" else np.zeros((0, 0))
+    if cls == "char":
+        return "".join(chr(int(c)) for c in np.asarray(data).T.ravel())
+    if cls == "cell":
+        return [_h5_value(f, f[r]) for r in np.asarray(data).T.ravel()]
+    return np.asarray(data).T
+
+
+def _v73_trials(path: Path) -> dict[str, list[dict[str, Any]]]:
+    import h5py
+
+    try:
+        f = h5py.File(str(path), "r")
+    except Exception as e:
+        raise ValueError(f"{path}: not a readable MATLAB v7.3 file: {e}") from None
+    with f:
+        if "VelocityData" not in f:
+            have = ", ".join(k for k in f if not k.startswith("#")) or "none"
+            raise ValueError(f"{path}: no variable 'VelocityData' (variables: {have})")
+        out: dict[str, list[dict[str, Any]]] = {}
+        vd = f["VelocityData"]
+        if not isinstance(vd, h5py.Group):
+            raise ValueError(f"{path}: 'VelocityData' must be a struct with one field per participant")
+        for pid in vd:
+            try:
+                val = _h5_value(f, vd[pid])
+            except (ValueError, KeyError) as e:
+                raise ValueError(f"{path}: VelocityData.{pid}: {e}") from None
+            out[pid] = val if isinstance(val, list) else [val]
+    return out
+
+
+# --- common -----------------------------------------------------------------------------------------------------
+
+def _scalar(v: Any, path: Path, where: str, field: str) -> float:
+    a = np.asarray(v, dtype=np.float64).ravel() if not isinstance(v, str) else None
+    if a is None or a.size != 1:
+        raise ValueError(f"{path}: {where}: field {field} must be a number, got {v!r}")
+    return float(a[0])
+
+
+def _trial(rec: dict[str, Any], pid: str, k: int, path: Path) -> tuple[int, dict[str, Any], np.ndarray, int | None]:
+    where = f"VelocityData.{pid}({k + 1})"
+    missing = [n for n in _FIELDS if n not in rec]
+    if missing:
+        raise ValueError(f"{path}: {where}: missing field(s) {', '.join(missing)}; has {', '.join(rec)}")
+    phase = str(rec["Phase"]).strip().lower()
+    if phase not in _PHASES:
+        raise ValueError(f"{path}: {where}: unknown Phase {rec['Phase']!r} (expected BASELINE, ASSOCIATION or EXTINCTION)")
+    number = int(_scalar(rec["Trial_Number"], path, where, "Trial_Number"))
+    where = f"{where} (trial {number})"
+    sub = int(_scalar(rec["Subphase"], path, where, "Subphase"))
+    mt = _scalar(rec["Movement_Time"], path, where, "Movement_Time")
+    if phase == "baseline":
+        condition = ""
+    else:
+        cond = _scalar(rec["Condition"], path, where, "Condition")
+        if cond not in (0.0, 1.0):
+            raise ValueError(f"{path}: {where}: Condition must be 1 (CS+) or 0 (CS-), got {cond}")
+        condition = "CS+" if cond == 1.0 else "CS-"
+    v = np.asarray(rec["Vxyzf"], dtype=np.float64)
+    if v.ndim != 2 or v.shape[1] != 3 or v.shape[0] == 0:
+        raise ValueError(f"{path}: {where}: Vxyzf must be a non-empty T x 3 matrix, got shape {v.shape}")
+    if not np.all(np.isfinite(v)):
+        frame = int(np.flatnonzero(~np.isfinite(v).all(axis=1))[0])
+        raise ValueError(f"{path}: {where}: Vxyzf is not finite at sample {frame}")
+    if phase == "baseline":
+        label: int | None = 0
+    elif condition == "CS+" and ((phase == "association" and sub == 3) or (phase == "extinction" and sub == 1)):
+        label = 1
+    else:
+        label = None
+    meta = {"phase": phase, "subphase": sub, "condition": condition, "trial_number": number, "movement_time": mt}
+    return number, meta, v * 1e-3, label
+
+
+def read_mat(path: str | Path) -> TrialSet:
+    """Read the original study's ``VelocityData`` MAT file (v5 or v7.3) as velocity-only trials [m/s, m, s]."""
+    import h5py
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such file")
+    by_participant = _v73_trials(path) if h5py.is_hdf5(str(path)) else _v5_trials(path)
+    trials = []
+    seen: set[str] = set()
+    for pid, recs in by_participant.items():
+        for k, rec in enumerate(recs):
+            number, meta, v, label = _trial(rec, pid, k, path)
+            base = f"{pid}_T{number:03d}"
+            tid, rep = base, 1
+            while tid in seen:
+                rep += 1
+                tid = f"{base}_{rep}"
+            seen.add(tid)
+            trials.append(Trial.from_velocity(tid, pid, label, DT, v, **meta))
+    if not trials:
+        raise ValueError(f"{path}: VelocityData holds no trials")
+    return TrialSet(trials, name=path.stem)

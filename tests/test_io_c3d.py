@@ -1,0 +1,248 @@
+"""C3D reader/writer: the real Vicon recording, round trips through ezc3d and the `c3d` package, bad input."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import c3d as c3d_pkg
+import ezc3d
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from kinencode.io import read
+from kinencode.io.c3d import read_c3d, read_c3d_analogs, write_c3d
+from kinencode.trials import Trial, TrialSet
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+VICON = DATA / "vicon_box_reach.c3d"
+needs_vicon = pytest.mark.skipif(not VICON.is_file(), reason=f"real recording {VICON} absent (shared data folder missing)")
+
+
+def _reach(n: int = 90, dt: float = 0.01, participant: str = "P001", tid: str = "trial", label=1, **meta) -> Trial:
+    s = np.linspace(0, 1, n)
+    prog = 10 * s**3 - 15 * s**4 + 6 * s**5  # minimum jerk
+    p = np.stack([0.05 - 0.07 * prog, 0.1 + 0.38 * prog, 0.02 + 0.09 * np.sin(np.pi * s)], 1)
+    return Trial.from_position(tid, participant, label, dt, p, **meta)
+
+
+# --- the real recording ------------------------------------------------------------------------------------------
+
+@needs_vicon
+def test_real_recording_marker_with_or_without_prefix():
+    a, b, c = read_c3d(VICON, marker="WRIST"), read_c3d(VICON, marker="Daphnee:WRIST"), read_c3d(VICON, marker="wrist")
+    assert len(a) == 1 and a.ids == ["vicon_box_reach"]
+    for other in (b, c):
+        np.testing.assert_array_equal(a[0].position, other[0].position)
+    t = a[0]
+    assert t.participant == "Daphnee" and t.dt == 0.01
+    assert t.metadata["source"] == "vicon_box_reach.c3d" and t.metadata["marker"] == "WRIST"
+
+
+@needs_vicon
+def test_real_recording_units_and_reach_window():
+    t = read_c3d(VICON)[0]
+    raw = ezc3d.c3d(str(VICON))
+    i = list(raw["parameters"]["POINT"]["LABELS"]["value"]).index("Daphnee:WRIST")
+    onset = t.metadata["first_frame"]
+    offset = onset + t.n_samples - 1
+    assert 25 <= onset <= 45 and 135 <= offset <= 165, (onset, offset)
+    # mm -> m: the same numbers divided by 1000, a reach of a few decimetres, peak speed near 1.5 m/s.
+    np.testing.assert_allclose(t.position, raw["data"]["points"][:3, i, onset:offset + 1].T / 1000.0)
+    assert 0.2 < np.linalg.norm(t.position[-1] - t.position[0]) < 0.8
+    assert 0.8 < np.linalg.norm(t.velocity, axis=1).max() < 3.0
+    # The cut starts and ends slow.
+    assert np.linalg.norm(t.velocity[0]) < 0.1 and np.linalg.norm(t.velocity[-2]) < 0.15
+
+
+@needs_vicon
+def test_real_recording_all_reaches_and_whole():
+    many = read_c3d(VICON, all_reaches=True)
+    assert len(many) >= 2 and many.ids[0] == "vicon_box_reach_r1"
+    starts = [t.metadata["first_frame"] for t in many]
+    assert starts == sorted(starts)
+    main = read_c3d(VICON)[0]
+    assert main.metadata["first_frame"] in starts
+    whole = read_c3d(VICON, segment=False)[0]
+    assert whole.n_samples == 580 and whole.metadata["first_frame"] == 0
+
+
+@needs_vicon
+def test_real_recording_centroid_between_markers():
+    cen = read_c3d(VICON, marker=["STYLr", "STYLu"], segment=False, max_gap=40)[0]
+    r = read_c3d(VICON, marker="STYLr", segment=False, max_gap=40)[0]
+    u = read_c3d(VICON, marker="STYLu", segment=False, max_gap=40)[0]
+    np.testing.assert_allclose(cen.position, (r.position + u.position) / 2)
+    lo, hi = np.minimum(r.position, u.position), np.maximum(r.position, u.position)
+    assert np.all(cen.position >= lo - 1e-12) and np.all(cen.position <= hi + 1e-12)
+    assert cen.metadata["marker"] == "STYLr+STYLu"
+
+
+@needs_vicon
+def test_real_recording_long_gap_names_marker_and_frames():
+    # STYLu is occluded from frame 137 on (ezc3d gives NaN for residual < 0).
+    with pytest.raises(ValueError, match=r"vicon_box_reach\.c3d.*STYLu.*gap of \d+ frames \(137-\d+\)"):
+        read_c3d(VICON, marker="STYLu", segment=False)
+
+
+@needs_vicon
+def test_real_recording_missing_marker_lists_labels():
+    with pytest.raises(ValueError, match=r"vicon_box_reach\.c3d.*'ELBOW'.*51 labels.*boite:gauche_ext.*Daphnee:WRIST"):
+        read_c3d(VICON, marker="ELBOW")
+
+
+@needs_vicon
+@pytest.mark.parametrize("cut", [0, 100, 511, 700, 900, 1024, 6000, 14000, 20000, 1_000_000, 2_250_000])
+def test_truncated_file_is_one_clear_error(tmp_path, cut):
+    # ezc3d itself hangs on some of these cuts (700, 900) and silently pads others (20000+): checked first.
+    p = tmp_path / f"cut{cut}.c3d"
+    p.write_bytes(VICON.read_bytes()[:cut])
+    with pytest.raises(ValueError, match=rf"cut{cut}\.c3d"):
+        read_c3d(p)
+
+
+# --- round trips ---------------------------------------------------------------------------------------------------
+
+def test_round_trip_ezc3d_and_c3d_package(tmp_path):
+    t = _reach(first_frame=12)
+    n = t.n_samples
+    extras = {t.id: {"c": np.linspace(1, 0.3, n), "eps": np.linspace(0, 1, n), "alpha_x": (np.arange(n) % 2).astype(float)}}
+    out = write_c3d(TrialSet([t]), tmp_path / "rt.c3d", extras=extras)
+    assert out == tmp_path / "rt.c3d" and not list(tmp_path.glob(".*"))
+    back = read_c3d(out, segment=False)[0]
+    assert back.id == "rt" and back.participant == "P001" and back.label == 1 and back.dt == pytest.approx(0.01)
+    assert back.metadata["first_frame"] == 12
+    np.testing.assert_allclose(back.position, t.position, rtol=0, atol=1e-6)  # float32 mm
+    # The independent pure-Python reader sees the same point, rate, frames and analog extras.
+    with out.open("rb") as f:
+        r = c3d_pkg.Reader(f)
+        assert [s.strip() for s in r.point_labels] == ["P001:WRIST"]
+        assert r.point_rate == pytest.approx(100.0)
+        assert r.header.first_frame == 13  # 1-based in the file
+        frames = list(r.read_frames())
+    pts = np.array([fr[1][0, :3] for fr in frames]) / 1000.0
+    ana = np.array([fr[2][:, 0] for fr in frames])
+    np.testing.assert_allclose(pts, t.position, atol=1e-6)
+    assert [s.strip() for s in r.analog_labels] == ["c", "eps", "alpha_x"]
+    np.testing.assert_allclose(ana, np.stack([extras[t.id][k] for k in ("c", "eps", "alpha_x")], 1), atol=1e-6)
+    rate, ch = read_c3d_analogs(out)
+    assert rate == pytest.approx(100.0)
+    np.testing.assert_allclose(ch["eps"], extras[t.id]["eps"], atol=1e-6)
+
+
+def test_round_trip_then_segment_finds_the_reach(tmp_path):
+    # Rest before and after: segmentation returns the moving part, starting and ending near the thresholds.
+    t = _reach(n=80)
+    p = np.concatenate([np.repeat(t.position[:1], 30, 0), t.position, np.repeat(t.position[-1:], 30, 0)])
+    whole = Trial.from_position("pad", "", None, 0.01, p)
+    out = write_c3d(whole, tmp_path / "pad.c3d", units="m")
+    got = read(out)[0]
+    assert 25 <= got.metadata["first_frame"] <= 36
+    assert 75 <= got.n_samples <= 90
+    assert got.participant == "" and got.label is None
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(units=st.sampled_from(["mm", "cm", "m"]), n=st.integers(2, 60), scale=st.floats(0.01, 2.0),
+       rate=st.sampled_from([50.0, 100.0, 120.0, 250.0]))
+def test_round_trip_property(tmp_path, units, n, scale, rate):
+    rng = np.random.default_rng(n)
+    p = rng.normal(size=(n, 3)) * scale
+    t = Trial.from_position("x", "S", 0, 1.0 / rate, p)
+    back = read_c3d(write_c3d(t, tmp_path / f"p_{units}.c3d", units=units), segment=False)[0]
+    assert back.dt == pytest.approx(1.0 / rate)
+    np.testing.assert_allclose(back.position, p, rtol=2e-7, atol=1e-7 * scale)
+
+
+def test_several_trials_need_a_folder(tmp_path):
+    ts = TrialSet([_reach(tid="a"), _reach(tid="b", label=0)])
+    with pytest.raises(ValueError, match=r"two\.c3d.*folder"):
+        write_c3d(ts, tmp_path / "two.c3d")
+    assert not any(tmp_path.iterdir())
+    folder = write_c3d(ts, tmp_path / "out")
+    assert sorted(q.name for q in folder.iterdir()) == ["a.c3d", "b.c3d"]
+    assert read_c3d(folder / "b.c3d", segment=False)[0].label == 0
+
+
+def test_failed_write_leaves_nothing(tmp_path):
+    ts = TrialSet([_reach(tid="a"), _reach(tid="b")])
+    bad = {"b": {"c": np.zeros(3)}}  # wrong length
+    with pytest.raises(ValueError, match=r"trial b.*extra 'c'"):
+        write_c3d(ts, tmp_path / "out", extras=bad)
+    assert not (tmp_path / "out").exists()
+    with pytest.raises(ValueError, match=r"unknown position unit 'inch'"):
+        write_c3d(_reach(), tmp_path / "u.c3d", units="inch")
+    assert not any(tmp_path.iterdir())
+
+
+# --- bad input -----------------------------------------------------------------------------------------------------
+
+def _raw_c3d(path: Path, positions_mm: np.ndarray, *, units="mm", labels=("S:WRIST",), events=None) -> Path:
+    c = ezc3d.c3d()
+    c["parameters"]["POINT"]["RATE"]["value"] = [100.0]
+    c["parameters"]["POINT"]["LABELS"]["value"] = list(labels)
+    c["parameters"]["POINT"]["UNITS"]["value"] = [units]
+    pts = np.ones((4, len(labels), positions_mm.shape[1]))
+    pts[:3] = np.nan_to_num(positions_mm.transpose(2, 0, 1), nan=0.0)  # zeros = missing
+    c["data"]["points"] = pts
+    if events:
+        c.add_parameter("EVENT", "USED", [len(events)])
+        c.add_parameter("EVENT", "LABELS", [e[0] for e in events])
+        c.add_parameter("EVENT", "CONTEXTS", ["Right"] * len(events))
+        c.add_parameter("EVENT", "TIMES", np.array([[0.0] * len(events), [e[1] for e in events]]))
+    c.write(str(path))
+    return path
+
+
+def test_unknown_units(tmp_path):
+    p = _raw_c3d(tmp_path / "furlong.c3d", _reach().position[None] * 1000, units="furlong")
+    with pytest.raises(ValueError, match=r"furlong\.c3d.*unknown position unit 'furlong'"):
+        read_c3d(p)
+
+
+def test_gap_filling_short_and_long(tmp_path):
+    t = _reach(n=120)
+    pos = t.position[None] * 1000
+    short = pos.copy()
+    short[0, 40:48] = np.nan
+    got = read_c3d(_raw_c3d(tmp_path / "short.c3d", short), segment=False)[0]
+    np.testing.assert_allclose(got.position, t.position, atol=2e-4)  # cubic fill of a smooth path
+    long = pos.copy()
+    long[0, 40:60] = np.nan
+    with pytest.raises(ValueError, match=r"long\.c3d.*S:WRIST.*gap of 20 frames \(40-59\)"):
+        read_c3d(_raw_c3d(tmp_path / "long.c3d", long), segment=False)
+    assert read_c3d(tmp_path / "long.c3d", segment=False, max_gap=25)[0].n_samples == 120
+
+
+def test_no_movement_and_empty(tmp_path):
+    still = np.repeat(np.array([[[100.0, 200.0, 50.0]]]), 200, axis=1)
+    still += np.random.default_rng(0).normal(scale=0.01, size=still.shape)
+    with pytest.raises(ValueError, match=r"still\.c3d.*no movement"):
+        read_c3d(_raw_c3d(tmp_path / "still.c3d", still))
+    # ezc3d cannot write a 0-frame file; a one-frame recording is the smallest "empty" one.
+    one = _raw_c3d(tmp_path / "one.c3d", np.ones((1, 1, 3)))
+    with pytest.raises(ValueError, match=r"one\.c3d.*too short"):
+        read_c3d(one)
+    with pytest.raises(ValueError, match=r"one\.c3d.*fewer than 2 frames"):
+        read_c3d(one, segment=False)
+    with pytest.raises(ValueError, match=r"none\.c3d.*nothing to write"):
+        write_c3d(TrialSet([]), tmp_path / "none.c3d")
+
+
+def test_events_cut_and_other_events_ignored(tmp_path):
+    t = _reach(n=100)
+    ev = [("Foot Strike", 0.05), ("Reach start", 0.20), ("Foot Strike", 0.30), ("Reach end", 0.70)]
+    p = _raw_c3d(tmp_path / "ev.c3d", t.position[None] * 1000, events=ev)
+    got = read_c3d(p, events=("Reach start", "Reach end"))[0]
+    assert got.metadata["first_frame"] == 20 and got.n_samples == 51
+    np.testing.assert_allclose(got.position, t.position[20:71], atol=1e-6)
+    with pytest.raises(ValueError, match=r"ev\.c3d.*'Grasp'.*Foot Strike"):
+        read_c3d(p, events=("Grasp", "Release"))
+
+
+def test_not_a_c3d(tmp_path):
+    p = tmp_path / "noise.c3d"
+    p.write_bytes(bytes(range(256)) * 8)
+    with pytest.raises(ValueError, match=r"noise\.c3d.*not a readable C3D"):
+        read_c3d(p)

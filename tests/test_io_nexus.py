@@ -1,0 +1,101 @@
+"""Vicon Nexus CSV reader, on files written by a fixture from known data (with Devices/Model Outputs blocks)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kinencode.io import read
+from kinencode.io.nexus import read_nexus, write_nexus
+from kinencode.trials import Trial
+
+
+def _path_mm(n_rest: int = 25, n_move: int = 80) -> np.ndarray:
+    s = np.linspace(0, 1, n_move)
+    prog = 10 * s**3 - 15 * s**4 + 6 * s**5
+    move = np.stack([50 - 70 * prog, 100 + 380 * prog, 20 + 90 * np.sin(np.pi * s)], 1)
+    return np.concatenate([np.repeat(move[:1], n_rest, 0), move, np.repeat(move[-1:], n_rest, 0)])
+
+
+def write_export(path: Path, markers: dict[str, np.ndarray], *, rate: float = 100.0, first_frame: int = 1,
+                 units: str = "mm", gaps: dict[str, slice] | None = None) -> Path:
+    """A Nexus-style export: a Devices block, the Trajectories block (empty cells for gaps), a Model Outputs block."""
+    n = len(next(iter(markers.values())))
+    lines = ["Devices", "1000", ",,Force Plate 1 - Force,,", "Frame,Sub Frame,Fx,Fy,Fz", ",,N,N,N"]
+    lines += [f"{first_frame + i // 10},{i % 10},0.1,0.2,0.3" for i in range(20)]
+    lines += ["", "Trajectories", f"{rate:g}"]
+    lines.append(",," + ",".join(f"{name},," for name in markers).rstrip(","))
+    lines.append("Frame,Sub Frame," + ",".join("X,Y,Z" for _ in markers))
+    lines.append(",," + ",".join(f"{units},{units},{units}" for _ in markers))
+    for i in range(n):
+        cells = []
+        for name, p in markers.items():
+            g = (gaps or {}).get(name)
+            cells += ["", "", ""] if g is not None and g.start <= i < g.stop else [repr(float(x)) for x in p[i]]
+        lines.append(f"{first_frame + i},0," + ",".join(cells))
+    lines += ["", "Model Outputs", "100", ",,Daphnee:LAngle,,", "Frame,Sub Frame,X,Y,Z", ",,deg,deg,deg", "1,0,1,2,3", ""]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.fixture
+def export(tmp_path):
+    wrist = _path_mm()
+    elbow = wrist + [0.0, -250.0, 80.0]
+    return write_export(tmp_path / "session1.csv", {"Daphnee:WRIST": wrist, "Daphnee:ELB": elbow}, first_frame=101), wrist
+
+
+def test_read_whole_and_segmented(export):
+    path, wrist = export
+    whole = read_nexus(path, segment=False)[0]
+    assert whole.id == "session1" and whole.participant == "Daphnee" and whole.dt == 0.01
+    assert whole.metadata["first_frame"] == 100  # Frame 101 -> 0-based 100
+    np.testing.assert_allclose(whole.position, wrist / 1000.0)
+    cut = read_nexus(path)[0]
+    start = cut.metadata["first_frame"] - 100
+    assert 20 <= start <= 30 and 75 <= cut.n_samples <= 90
+    np.testing.assert_allclose(cut.position, wrist[start:start + cut.n_samples] / 1000.0)
+    # Dispatch by content (first line "Devices"), the centroid and the prefix.
+    assert read(path).ids == ["session1"]
+    both = read_nexus(path, marker=["WRIST", "Daphnee:ELB"], segment=False)[0]
+    np.testing.assert_allclose(both.position, (wrist + wrist + [0.0, -250.0, 80.0]) / 2000.0)
+
+
+def test_gaps(tmp_path):
+    wrist = _path_mm()
+    short = write_export(tmp_path / "short.csv", {"S:WRIST": wrist}, gaps={"S:WRIST": slice(50, 56)})
+    np.testing.assert_allclose(read_nexus(short, segment=False)[0].position, wrist / 1000.0, atol=3e-4)
+    long = write_export(tmp_path / "long.csv", {"S:WRIST": wrist}, gaps={"S:WRIST": slice(50, 70)})
+    with pytest.raises(ValueError, match=r"long\.csv.*S:WRIST.*gap of 20 frames \(50-69\)"):
+        read_nexus(long, segment=False)
+
+
+def test_bad_input(tmp_path):
+    wrist = _path_mm()
+    p = write_export(tmp_path / "m.csv", {"S:WRIST": wrist})
+    with pytest.raises(ValueError, match=r"m\.csv.*no marker 'INDEX'.*S:WRIST"):
+        read_nexus(p, marker="INDEX")
+    u = write_export(tmp_path / "u.csv", {"S:WRIST": wrist}, units="yd")
+    with pytest.raises(ValueError, match=r"u\.csv.*unknown position unit 'yd'"):
+        read_nexus(u)
+    still = write_export(tmp_path / "still.csv", {"S:WRIST": np.repeat(wrist[:1], 100, 0)})
+    with pytest.raises(ValueError, match=r"still\.csv.*no movement"):
+        read_nexus(still)
+    empty = tmp_path / "empty.csv"
+    empty.write_text("Trajectories\n100\n,,S:WRIST,,\nFrame,Sub Frame,X,Y,Z\n,,mm,mm,mm\n\n")
+    with pytest.raises(ValueError, match=r"empty\.csv.*no frames"):
+        read_nexus(empty)
+    none = tmp_path / "devices_only.csv"
+    none.write_text("Devices\n1000\n,,FP,,\nFrame,Sub Frame,Fx,Fy,Fz\n,,N,N,N\n1,0,1,2,3\n")
+    with pytest.raises(ValueError, match=r"devices_only\.csv.*no 'Trajectories' block.*Devices"):
+        read_nexus(none)
+
+
+def test_write_nexus_round_trip(tmp_path):
+    t = Trial.from_position("x", "P3", 1, 0.01, _path_mm() / 1000.0, first_frame=7)
+    out = write_nexus(t, tmp_path / "w.csv")
+    back = read(out, segment=False)[0]
+    assert back.participant == "P3" and back.metadata["first_frame"] == 7
+    np.testing.assert_allclose(back.position, t.position, atol=1e-12)
