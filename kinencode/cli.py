@@ -75,7 +75,157 @@ def convert(src: Path, dst: Path, /, marker: tuple[str, ...] = ()) -> None:
     print(f"wrote {len(trials)} trial(s) from {src} to {dst}")
 
 
-COMMANDS = {"synth": synth, "convert": convert}
+def load_bundle_or_default(bundle: Path | None):
+    """The bundle at ``bundle``, or the embedded one."""
+    from kinencode.bundle import load_bundle
+
+    return load_bundle(bundle if bundle is not None else _default_bundle())
+
+
+def train(
+    data: Path | None = None,
+    out: Path = Path("bundle"),
+    seed: int = 0,
+    contrast: Literal["labels", "cs+_vs_baseline", "cs+_vs_cs-", "cs-_vs_baseline"] = "labels",
+    split: Literal["trial", "participant"] = "trial",
+    corrector: bool = True,
+    control: bool = True,
+    corrector_episodes: int | None = None,
+    json: Path | None = None,
+) -> None:
+    """Train ε̂, the w̃ tables and the corrector on a labelled study and write them as one bundle folder.
+
+    Args:
+        data: the study (any readable format); default: the embedded synthetic study.
+        out: the bundle folder to write (replaced whole, atomically).
+        seed: seeds the splits, the networks and the corrector.
+        contrast: which classes to learn: the study's own labels, or a contrast chosen from phase/condition metadata.
+        split: validation split of the classifier protocol: random by trial (the paper) or by participant.
+        corrector: train the DQN terminal-condition corrector (Sec. IV); --no-corrector skips it.
+        control: also train a classifier on the control contrast (CS- vs baseline) to show what the first learned.
+        corrector_episodes: cap on corrector training episodes (default: the paper's 1100, stopping at σ).
+        json: also write the bundle's metrics here.
+    """
+    from kinencode.bundle import save_bundle, train_bundle
+    from kinencode.encoder import EncoderConfig
+
+    study = load_study(data)
+    bundle, _ = train_bundle(study, contrast=None if contrast == "labels" else contrast,
+                             encoder_config=EncoderConfig(seed=seed, split=split), control=control)
+    if corrector:
+        import dataclasses
+
+        from kinencode.corrector import CorrectorConfig, train_corrector
+
+        config = CorrectorConfig(seed=seed)
+        if corrector_episodes is not None:
+            config = dataclasses.replace(config, episodes=corrector_episodes)
+        policy, history = train_corrector(bundle, config=config)
+        bundle.corrector = policy
+        bundle.manifest["metrics"]["corrector"] = history.summary()
+        bundle.manifest["config"]["corrector"] = dataclasses.asdict(config)
+    save_bundle(bundle, out)
+    _write_json(json, bundle.manifest["metrics"])
+    cl = bundle.manifest["metrics"]["classifier"]
+    print(f"wrote bundle {out} (fingerprint {bundle.fingerprint}): classifier at 0.5 "
+          f"{cl['accuracy_encoding']:.3f} / {cl['accuracy_not_encoding']:.3f} (encoding / not)")
+
+
+def evaluate(
+    data: Path | None = None,
+    bundle: Path | None = None,
+    e_des: Literal[0, 1] = 1,
+    t0: int = 10,
+    delta_t: int = 10,
+    json: Path | None = None,
+    figures: Path | None = None,
+) -> None:
+    """The paper's validation: alter every held-out trial that does not encode, by each method, and score it.
+
+    Args:
+        data: the study (default: the embedded one); its held-out trials are used when it is the training study.
+        bundle: the bundle folder (default: the embedded one).
+        e_des: 1 adds the information, 0 removes it.
+        t0: T0 of the online scheme [samples].
+        delta_t: ΔT of the online scheme [samples].
+        json: write the machine-readable results here (DESIGN.md schema).
+        figures: write PNG figures here (training curves, the w̃ heat map, an example alteration).
+    """
+    from kinencode.evaluate import evaluate as run, format_report
+    from kinencode.online import OnlineConfig
+
+    b = load_bundle_or_default(bundle)
+    study = load_study(data)
+    report = run(b, study, e_des=e_des, online=OnlineConfig(t0=t0, delta_t=delta_t))
+    print(format_report(report))
+    _write_json(json, report)
+    if figures is not None:
+        from kinencode.figures import write_figures
+
+        for path in write_figures(b, study, figures, e_des=e_des, online=OnlineConfig(t0=t0, delta_t=delta_t)):
+            print(f"wrote {path}")
+
+
+def alter(
+    data: Path | None = None,
+    bundle: Path | None = None,
+    out: Path = Path("altered.csv"),
+    trial: tuple[str, ...] = (),
+    method: Literal["online", "online_corrector", "offline_exact", "offline_table"] = "online",
+    e_des: Literal[0, 1] = 1,
+    c: float | None = None,
+    t0: int = 10,
+    delta_t: int = 10,
+) -> None:
+    """Alter trials so they encode (e_des=1) or stop encoding (e_des=0) the information; write them with c(t).
+
+    Args:
+        data: the study holding the trials (default: the embedded one).
+        bundle: the bundle folder (default: the embedded one).
+        out: output file: tidy CSV (.csv/.csv.gz) with per-sample c and eps columns, or C3D (a folder for several).
+        trial: trial ids to alter; default: every trial labelled as not encoding e_des.
+        method: online (Sec. III-C), online_corrector (Sec. IV), offline_exact (problem (8)), offline_table (eq. (11)).
+        e_des: 1 adds the information, 0 removes it.
+        c: a fixed blend weight in [0, 1] for the offline methods instead of the best one.
+        t0: T0 of the online scheme [samples].
+        delta_t: ΔT of the online scheme [samples].
+    """
+    from kinencode.export import altered_trial_set
+    from kinencode.evaluate import alter as run
+    from kinencode.online import OnlineConfig
+
+    if c is not None and not 0.0 <= c <= 1.0:
+        raise ValueError(f"--c must be in [0, 1], got {c}")
+    if c is not None and method.startswith("online"):
+        raise ValueError("--c fixes the weight of the offline methods; the online methods read c from the table")
+    b = load_bundle_or_default(bundle)
+    study = load_study(data)
+    chosen = [study.by_id(t) for t in trial] if trial else [t for t in study if t.label == 1 - e_des]
+    if not chosen:
+        raise ValueError(f"{study.name}: no trial labelled as not encoding e_des={e_des}; name trials with --trial")
+    alterations = [run(b, t, method, e_des=e_des, online=OnlineConfig(t0=t0, delta_t=delta_t), c=c) for t in chosen]
+    trials, extras = altered_trial_set(alterations, b.encoder)
+    io.write(trials, out, extras=extras)
+    ok = sum(a.score > 0.5 for a in alterations)
+    print(f"wrote {len(alterations)} altered trial(s) to {out}; ε̂ says e_des={e_des} for {ok} of them")
+
+
+def bench(only: tuple[str, ...] = (), repeats: int = 5, json: Path | None = None) -> None:
+    """Measure the hot paths side by side (medians, ratios to their baselines) on the embedded bundle and study.
+
+    Args:
+        only: benchmark groups to run (table, online, encoder, ik, corrector, ...); default: all.
+        repeats: repeats per timed figure (the median is reported).
+        json: write the records here (DESIGN.md schema).
+    """
+    from kinencode.bench import format_records, run_benchmarks
+
+    records = run_benchmarks(only, repeats=repeats)
+    print(format_records(records))
+    _write_json(json, records)
+
+
+COMMANDS = {"synth": synth, "convert": convert, "train": train, "alter": alter, "evaluate": evaluate, "bench": bench}
 
 
 def entrypoint(argv: list[str] | None = None) -> None:

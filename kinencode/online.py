@@ -37,7 +37,7 @@ if TYPE_CHECKING:
     from kinencode.encoder import Encoder
     from kinencode.trials import Trial
 
-__all__ = ["AlteredTrial", "Corrector", "OnlineAlterer", "OnlineConfig", "alter_online"]
+__all__ = ["AlteredTrial", "Corrector", "OnlineAlterer", "OnlineConfig", "alter_online", "eps_so_far"]
 
 
 class Corrector(Protocol):
@@ -208,3 +208,11 @@ def alter_online(trial: Trial, table: WTable, not_encoding: np.ndarray, encoding
     return AlteredTrial(trial, v_a, signals.integrate(v_a, p0, trial.dt), v_h, signals.integrate(v_h, p0, trial.dt),
                         v_r, signals.integrate(v_r, p0, trial.dt), np.array(alterer.c_history),
                         np.array(alterer.alpha_history), np.array(alterer.nearest_history), int(ref), table.e_des)
+
+
+def eps_so_far(encoder: Encoder, velocity: np.ndarray) -> np.ndarray:
+    """ε̂(t) of the signal so far, for every t: (T, 3) [m/s] -> (T,), one batched classifier call."""
+    v = np.asarray(velocity, np.float64)
+    n = len(v)
+    prefixes = np.where(np.tril(np.ones((n, n), bool))[:, :, None], v[None], 0.0)
+    return np.asarray(encoder.predict(prefixes, np.arange(1, n + 1)))

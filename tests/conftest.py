@@ -43,3 +43,14 @@ def toy_encoder(toy_study):
 
     enc, report = train_encoder(toy_study, EncoderConfig(repetitions=1, max_epochs=80, patience=10, seed=1), progress=False)
     return enc
+
+
+@pytest.fixture(scope="session")
+def toy_bundle(toy_study):
+    """A real bundle (ε̂ + both tables) trained on the toy study, without the corrector."""
+    from kinencode.bundle import train_bundle
+    from kinencode.encoder import EncoderConfig
+
+    bundle, _ = train_bundle(toy_study, encoder_config=EncoderConfig(repetitions=1, max_epochs=80, patience=10, seed=1),
+                             progress=False, control=False)
+    return bundle

@@ -1,0 +1,158 @@
+"""`kinencode bench`: speed figures of the hot paths, measured side by side in one run, medians over repeats.
+
+Each record is ``{"name", "value", "unit", "baseline", "ratio", "detail"}`` (DESIGN.md). ``ratio`` is the
+baseline's figure over this one from the same run (higher is better), or None. The machines are shared and noisy:
+trust ratios over absolute figures.
+"""
+
+from __future__ import annotations
+
+import gc
+import statistics
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from kinencode import blending
+from kinencode.bundle import Bundle
+from kinencode.online import OnlineConfig
+from kinencode.trials import TrialSet
+
+__all__ = ["GROUPS", "format_records", "record", "run_benchmarks"]
+
+
+def record(name: str, value: float, unit: str, *, baseline: str | None = None, ratio: float | None = None,
+           **detail: Any) -> dict[str, Any]:
+    """One benchmark figure in the DESIGN.md schema."""
+    return {"name": name, "value": float(value), "unit": unit, "baseline": baseline,
+            "ratio": None if ratio is None else float(ratio), "detail": detail}
+
+
+def _median_time(fn: Callable[[], Any], repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        gc.collect()
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def bench_table(bundle: Bundle, *, repeats: int = 3, n_rows: int = 12, n_cols: int = 10) -> list[dict[str, Any]]:
+    """The w̃ table vectorised against Algorithm 1 run literally on the same pairs, and the whole study's tables."""
+    ne, en = bundle.sets(1)
+    rows, cols = ne[:n_rows], en[:n_cols]
+    enc = bundle.encoder
+    fast_out = blending.w_table(enc, rows, cols, progress=False).index
+    literal_out = blending.literal_table(enc, rows, cols)
+    identical = bool(np.array_equal(fast_out, literal_out))
+    t_literal = t_fast = 0.0
+    literal_times, fast_times = [], []
+    for _ in range(repeats):  # interleaved so that both see the same machine load
+        literal_times.append(_median_time(lambda: blending.literal_table(enc, rows, cols), 1))
+        fast_times.append(_median_time(lambda: blending.w_table(enc, rows, cols, progress=False), 1))
+    t_literal, t_fast = statistics.median(literal_times), statistics.median(fast_times)
+    t_full = _median_time(lambda: [blending.w_table(enc, *bundle.sets(e), e_des=e, progress=False) for e in (1, 0)],
+                          max(1, repeats // 2))
+    pairs = len(rows) * len(cols)
+    n_full = sum(np.prod(bundle.tables[e].index.shape) for e in (1, 0))
+    return [
+        record("table.literal", t_literal, "s", pairs=pairs),
+        record("table.vectorised", t_fast, "s", baseline="table.literal", ratio=t_literal / t_fast, pairs=pairs,
+               identical_to_literal=identical),
+        record("table.full_study", t_full, "s", pairs=int(n_full), tables="e_des = 1 and 0", target_s=5.0),
+    ]
+
+
+def bench_online(bundle: Bundle, study: TrialSet, *, corrector: bool = False, limit: int | None = None) -> list[dict[str, Any]]:
+    """Per-sample latency of the streaming alterer over every validation trial (budget: 10 ms at 100 Hz)."""
+    from kinencode.evaluate import validation_trials
+
+    trials, _ = validation_trials(bundle, study, 1)
+    trials = list(trials)[:limit] if limit else list(trials)
+    lat = []
+    for trial in trials:
+        alterer = bundle.alterer(1, corrector=corrector, p_start=trial.position[0])
+        for v in trial.velocity:
+            t = time.perf_counter()
+            alterer.push(v)
+            lat.append(time.perf_counter() - t)
+    ms = 1e3 * np.array(lat)
+    detail = dict(samples=len(ms), trials=len(trials), max_ms=float(ms.max()), budget_ms=10.0, corrector=corrector)
+    return [record("online.per_sample_median", float(np.median(ms)), "ms", **detail),
+            record("online.per_sample_p99", float(np.percentile(ms, 99)), "ms", **detail)]
+
+
+def bench_predict(bundle: Bundle, study: TrialSet, *, repeats: int = 5) -> list[dict[str, Any]]:
+    """Throughput of the batched classifier over the whole study, and one trial at a time as the baseline."""
+    v = study.velocities(bundle.horizon)
+    batched = _median_time(lambda: bundle.encoder.predict(v), repeats)
+    one = _median_time(lambda: [bundle.encoder.predict(x) for x in v[:50]], repeats) / 50
+    return [record("encoder.predict", len(v) / batched, "trials/s", baseline="encoder.predict_one_by_one",
+                   ratio=(len(v) / batched) / (1.0 / one), trials=len(v)),
+            record("encoder.predict_one_by_one", 1.0 / one, "trials/s")]
+
+
+def _load():
+    from kinencode.cli import load_bundle_or_default, load_study
+
+    return load_bundle_or_default(None), load_study(None)
+
+
+def _group_table(b, s, repeats):
+    return bench_table(b, repeats=repeats)
+
+
+def _group_online(b, s, repeats):
+    return bench_online(b, s)
+
+
+def _group_predict(b, s, repeats):
+    return bench_predict(b, s, repeats=repeats)
+
+
+def _group_ik(b, s, repeats):
+    from kinencode._bench_ik import bench_ik
+
+    return bench_ik(n_repeats=max(repeats, 3))
+
+
+def _group_corrector(b, s, repeats):
+    from kinencode.corrector import bench_corrector
+
+    return bench_corrector(b)
+
+
+GROUPS: dict[str, Callable[[Bundle, TrialSet, int], list[dict[str, Any]]]] = {
+    "table": _group_table,
+    "online": _group_online,
+    "encoder": _group_predict,
+    "ik": _group_ik,
+    "corrector": _group_corrector,
+}
+
+
+def run_benchmarks(only: tuple[str, ...] = (), *, repeats: int = 5, progress: bool = True) -> list[dict[str, Any]]:
+    """Run the benchmark groups (all, or those named in ``only``) on the embedded bundle and study."""
+    from tqdm.auto import tqdm
+
+    unknown = [g for g in only if g not in GROUPS]
+    if unknown:
+        raise ValueError(f"unknown benchmark group(s) {', '.join(unknown)}; groups: {', '.join(GROUPS)}")
+    bundle, study = _load()
+    names = list(only) or list(GROUPS)
+    out: list[dict[str, Any]] = []
+    for name in tqdm(names, desc="bench", unit="group", disable=not progress):
+        out.extend(GROUPS[name](bundle, study, repeats))
+    return out
+
+
+def format_records(records: list[dict[str, Any]]) -> str:
+    """A readable table of benchmark records."""
+    lines = [f"{'name':<30}{'value':>14} {'unit':<10}{'baseline':<28}{'ratio':>9}"]
+    for r in records:
+        ratio = "" if r["ratio"] is None else f"{r['ratio']:.1f}×"
+        lines.append(f"{r['name']:<30}{r['value']:>14.4g} {r['unit']:<10}{r['baseline'] or '':<28}{ratio:>9}")
+    return "\n".join(lines)

@@ -1,0 +1,232 @@
+"""The trained artefacts as one versioned folder (DESIGN.md, "Model bundle").
+
+A bundle holds ε̂, the w̃ tables for adding (e_des = 1) and removing (e_des = 0) the information, the training
+velocities the tables index (so online alteration needs nothing else), the optional corrector policy, and a
+``manifest.json`` with the format version, the kinencode version, the configuration, the dataset's fingerprint,
+the metrics, the creation time and a SHA-256 per file. Loading checks all of it; saving writes a temporary folder
+renamed into place.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import hashlib
+import json
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import kinencode
+from kinencode.blending import C_GRID, WTable, w_table
+from kinencode.encoder import Encoder, EncoderConfig, accuracy_report, train_encoder
+from kinencode.io._atomic import atomic_dir
+from kinencode.online import OnlineAlterer, OnlineConfig
+from kinencode.trials import CONTROL_OF, TrialSet
+
+__all__ = ["FORMAT_VERSION", "Bundle", "BundleError", "load_bundle", "save_bundle", "train_bundle"]
+
+FORMAT_VERSION = 1
+MIN_HORIZON = 200
+"""Signals are zero-padded to at least 200 samples, as in the reference implementation."""
+
+
+class BundleError(ValueError):
+    """A bundle that cannot be used: missing, corrupt, from another format version, or inconsistent."""
+
+
+@dataclasses.dataclass
+class Bundle:
+    """ε̂, both w̃ tables and the training signals they index, with the manifest."""
+
+    encoder: Encoder
+    tables: dict[int, WTable]
+    train_velocities: np.ndarray
+    train_ids: tuple[str, ...]
+    train_labels: np.ndarray
+    validation_ids: tuple[str, ...]
+    manifest: dict[str, Any]
+    corrector: Any = None
+
+    @property
+    def horizon(self) -> int:
+        """Samples every stored signal is padded to."""
+        return int(self.train_velocities.shape[1])
+
+    @property
+    def dt(self) -> float:
+        """Sampling time [s] of the training data."""
+        return float(self.manifest["config"]["dt"])
+
+    @property
+    def contrast(self) -> str:
+        """Name of the contrast the encoder learned."""
+        return str(self.manifest["config"]["contrast"])
+
+    @property
+    def fingerprint(self) -> str:
+        """A short SHA-256 of the bundle's files: two bundles with the same one hold the same models."""
+        files = self.manifest.get("files", {})
+        return hashlib.sha256(json.dumps(files, sort_keys=True).encode()).hexdigest()[:16]
+
+    def sets(self, e_des: int) -> tuple[np.ndarray, np.ndarray]:
+        """(D_¬e, D_e) training velocities (N, H, 3) [m/s] for e_des, in the order of that table's rows and columns."""
+        _check_e_des(e_des)
+        return (self.train_velocities[self.train_labels == 1 - e_des], self.train_velocities[self.train_labels == e_des])
+
+    def pad(self, velocity: np.ndarray) -> np.ndarray:
+        """A (T, 3) signal zero-padded (or cut) to the bundle's horizon."""
+        out = np.zeros((self.horizon, 3))
+        n = min(len(velocity), self.horizon)
+        out[:n] = velocity[:n]
+        return out
+
+    def alterer(self, e_des: int = 1, *, config: OnlineConfig = OnlineConfig(), corrector: bool = False,
+                p_start: np.ndarray | None = None) -> OnlineAlterer:
+        """A fresh streaming alterer for one movement (Sec. III-C), with the corrector if asked and present."""
+        if corrector and self.corrector is None:
+            raise BundleError("this bundle has no corrector policy (trained with --no-corrector)")
+        ne, en = self.sets(e_des)
+        return OnlineAlterer(self.tables[e_des], ne, en, dt=self.dt, config=config,
+                             corrector=self.corrector if corrector else None, p_start=p_start, encoder=self.encoder)
+
+
+def _check_e_des(e_des: int) -> None:
+    if e_des not in (0, 1):
+        raise ValueError(f"e_des must be 1 (encode) or 0 (remove), got {e_des!r}")
+
+
+def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config: EncoderConfig = EncoderConfig(),
+                 threshold: float = 0.9, progress: bool = True, control: bool = True) -> tuple[Bundle, dict[str, Any]]:
+    """Train ε̂ by the paper's protocol, then both w̃ tables on the kept network's training split.
+
+    ``contrast`` picks the classes from metadata (e.g. "cs+_vs_cs-"); by default the study's own labels.
+    With ``control`` and CS− trials present, a second network is trained on the control contrast and its
+    accuracies go into the metrics, to show whether the first learned the threat or the phase.
+    """
+    data = study.with_contrast(contrast) if contrast else study.labelled()
+    contrast_name = contrast or study.contrast_of_labels()
+    encoder, report = train_encoder(data, encoder_config, progress=progress)
+    train = data.subset([data.ids.index(i) for i in report.train_ids])
+    horizon = max(MIN_HORIZON, data.horizon())
+    v = train.velocities(horizon)
+    labels = train.labels
+    tables = {}
+    for e_des in (1, 0):
+        ne, en = train.subset(labels == 1 - e_des), train.subset(labels == e_des)
+        tables[e_des] = w_table(encoder, v[labels == 1 - e_des], v[labels == e_des], e_des=e_des, threshold=threshold,
+                                progress=progress, not_encoding_ids=tuple(ne.ids), encoding_ids=tuple(en.ids))
+    metrics: dict[str, Any] = {
+        "classifier": {k: getattr(report, k) for k in ("accuracy_encoding", "accuracy_not_encoding", "clipped_accuracy_encoding",
+                                                       "clipped_accuracy_not_encoding", "undecided_rate")},
+        "table": {str(e): {"mean_c": float(t.c(*np.indices(t.index.shape)).mean()), "fallback_rate": t.fallback_rate}
+                  for e, t in tables.items()},
+        "training_curve": {"train_loss": list(map(float, report.train_loss)), "val_loss": list(map(float, report.val_loss))},
+    }
+    control_name = CONTROL_OF.get(contrast_name)
+    if control and control_name and study.has_metadata("condition"):
+        try:
+            control_set = study.with_contrast(control_name)
+        except ValueError:
+            control_set = None
+        if control_set is not None and len(set(control_set.labels.tolist())) == 2:
+            _, control_report = train_encoder(control_set, encoder_config, progress=progress)
+            metrics["control"] = {"contrast": control_name, **{k: getattr(control_report, k) for k in (
+                "accuracy_encoding", "accuracy_not_encoding", "clipped_accuracy_encoding", "clipped_accuracy_not_encoding",
+                "undecided_rate")}}
+            cs_minus = study.with_contrast("cs+_vs_cs-").partition(1)[1]
+            metrics["control"]["cs-_called_encoding_rate"] = float(np.mean(encoder.predict(cs_minus.velocities()) > 0.5))
+    manifest = {
+        "format_version": FORMAT_VERSION,
+        "kinencode_version": kinencode.__version__,
+        "created_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "config": {"encoder": dataclasses.asdict(encoder_config), "contrast": contrast_name, "threshold": threshold,
+                   "grid_size": len(C_GRID), "horizon": horizon, "dt": study.dt},
+        "dataset": {"name": study.name, "fingerprint": study.fingerprint(), "n_trials": len(study),
+                    "n_train": report.n_train, "n_validation": report.n_validation},
+        "metrics": metrics,
+    }
+    bundle = Bundle(encoder, tables, v, tuple(train.ids), labels, tuple(report.validation_ids), manifest)
+    return bundle, {"report": report}
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def save_bundle(bundle: Bundle, path: str | Path) -> Path:
+    """Write the bundle folder atomically (a temporary folder renamed into place); returns its path."""
+    path = Path(path)
+    with atomic_dir(path) as tmp:
+        np.savez_compressed(tmp / "encoder.npz", **bundle.encoder.state_dict())
+        np.savez_compressed(tmp / "tables.npz", **{f"index_e{e}": t.index for e, t in bundle.tables.items()},
+                            **{f"fallback_e{e}": t.fallback for e, t in bundle.tables.items()})
+        np.savez_compressed(tmp / "train.npz", velocities=bundle.train_velocities, labels=bundle.train_labels,
+                            ids=np.array(bundle.train_ids), validation_ids=np.array(bundle.validation_ids))
+        if bundle.corrector is not None:
+            bundle.corrector.save(tmp / "corrector.npz")
+        manifest = dict(bundle.manifest)
+        manifest["files"] = {p.name: _sha256(p) for p in sorted(tmp.iterdir())}
+        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+        bundle.manifest = manifest
+    return path
+
+
+def _load_npz(path: Path) -> dict[str, np.ndarray]:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
+        raise BundleError(f"{path}: corrupt or unreadable ({e})") from None
+
+
+def load_bundle(path: str | Path) -> Bundle:
+    """Read and check a bundle folder; any problem is a :class:`BundleError` naming the file."""
+    path = Path(path)
+    mpath = path / "manifest.json"
+    if not mpath.is_file():
+        raise BundleError(f"{path}: not a kinencode bundle (no manifest.json)")
+    try:
+        manifest = json.loads(mpath.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise BundleError(f"{mpath}: corrupt manifest ({e})") from None
+    version = manifest.get("format_version")
+    if version != FORMAT_VERSION:
+        raise BundleError(f"{path}: bundle format version {version!r}, this kinencode ({kinencode.__version__}) reads "
+                          f"version {FORMAT_VERSION}; retrain it with `kinencode train`")
+    for name, digest in manifest.get("files", {}).items():
+        f = path / name
+        if not f.is_file():
+            raise BundleError(f"{f}: missing from the bundle")
+        if _sha256(f) != digest:
+            raise BundleError(f"{f}: checksum does not match the manifest (corrupt or edited)")
+    config = manifest["config"]
+    try:
+        encoder = Encoder.from_state_dict(_load_npz(path / "encoder.npz"), EncoderConfig(**config["encoder"]))
+    except ValueError as e:
+        raise BundleError(f"{path / 'encoder.npz'}: {e}") from None
+    tables_npz = _load_npz(path / "tables.npz")
+    train = _load_npz(path / "train.npz")
+    v, labels, ids = train["velocities"], train["labels"], tuple(str(i) for i in train["ids"])
+    if v.ndim != 3 or v.shape[2] != 3 or len(v) != len(labels) or len(ids) != len(v):
+        raise BundleError(f"{path / 'train.npz'}: inconsistent shapes {v.shape}, {labels.shape}, {len(ids)} ids")
+    tables = {}
+    for e in (1, 0):
+        idx = tables_npz.get(f"index_e{e}")
+        shape = (int(np.sum(labels == 1 - e)), int(np.sum(labels == e)))
+        if idx is None or idx.shape != shape:
+            raise BundleError(f"{path / 'tables.npz'}: table for e_des={e} has shape "
+                              f"{None if idx is None else idx.shape}, the training set needs {shape}")
+        if idx.size and int(idx.max()) >= config["grid_size"]:
+            raise BundleError(f"{path / 'tables.npz'}: table for e_des={e} indexes past the {config['grid_size']}-value grid")
+        np_ids = np.array(ids)
+        tables[e] = WTable(e, idx, np.linspace(0.0, 1.0, config["grid_size"]), tuple(np_ids[labels == 1 - e]),
+                           tuple(np_ids[labels == e]), tables_npz[f"fallback_e{e}"])
+    corrector = None
+    if (path / "corrector.npz").is_file():
+        from kinencode.corrector import Policy
+
+        corrector = Policy.load(path / "corrector.npz")
+    return Bundle(encoder, tables, v, ids, labels, tuple(str(i) for i in train["validation_ids"]), manifest, corrector)
