@@ -225,7 +225,68 @@ def bench(only: tuple[str, ...] = (), repeats: int = 5, json: Path | None = None
     _write_json(json, records)
 
 
-COMMANDS = {"synth": synth, "convert": convert, "train": train, "alter": alter, "evaluate": evaluate, "bench": bench}
+def serve(
+    data: Path | None = None,
+    bundle: Path | None = None,
+    robot: Literal["panda", "ur5", "xarm7", "avatar"] = "panda",
+    host: str = "127.0.0.1",
+    port: int = 8080,
+    out: Path = Path("kinencode-exports"),
+) -> None:
+    """Start the viser web app on the study and bundle (default: the embedded ones) and print its URL.
+
+    Args:
+        data: the study whose trials the app offers (any readable format).
+        bundle: the bundle folder.
+        robot: the arm or avatar shown first.
+        host: interface to listen on; 127.0.0.1 unless you mean to serve other machines.
+        port: port to listen on (the next free one if taken; the URL printed is the real one).
+        out: the only folder the app writes exports into.
+    """
+    from kinencode_app.server import serve as run
+
+    run(data=data, bundle=bundle, robot=robot, host=host, port=port, out_dir=out)
+
+
+def export(
+    data: Path | None = None,
+    bundle: Path | None = None,
+    out: Path = Path("stimuli"),
+    trials: tuple[str, ...] = (),
+    n: int = 5,
+    methods: tuple[Literal["online", "online_corrector", "offline_exact", "offline_table"], ...] = ("online",),
+    e_des: Literal[0, 1] = 1,
+    robot: Literal["panda", "ur5", "xarm7", "avatar"] = "avatar",
+    video: Literal["point-light", "robot", "none"] = "point-light",
+    view: Literal["side", "front", "top", "observer"] = "observer",
+    fps: int = 50,
+    seed: int = 0,
+) -> None:
+    """Export a stimulus set for a perception study: CSV, C3D, joint trajectories, MP4, manifest and conditions.
+
+    Args:
+        data: the study (default: the embedded one).
+        bundle: the bundle folder (default: the embedded one).
+        out: the stimulus folder to write (written whole into a temporary folder, then renamed).
+        trials: trial ids to export; default: the n best-ranked plausible trials.
+        n: how many trials when none are named.
+        methods: alteration methods to export per trial.
+        e_des: 1 adds the information, 0 removes it.
+        robot: the arm or avatar whose joint trajectory is exported (and rendered with --video robot).
+        video: MP4 of a point-light wrist, of the robot/avatar, or none.
+        view: the observer's viewpoint of the video.
+        fps: video frame rate (the movement is resampled to it).
+        seed: seeds the counterbalanced order of the conditions file.
+    """
+    from kinencode.stimuli import export_stimuli
+
+    path = export_stimuli(load_bundle_or_default(bundle), load_study(data), out, trial_ids=trials, n=n,
+                          methods=methods, e_des=e_des, robot=robot, video=video, view=view, fps=fps, seed=seed)
+    print(f"wrote stimulus set {path}")
+
+
+COMMANDS = {"synth": synth, "convert": convert, "train": train, "alter": alter, "evaluate": evaluate, "export": export, "bench": bench,
+            "serve": serve}
 
 
 def entrypoint(argv: list[str] | None = None) -> None:
