@@ -1,0 +1,211 @@
+"""The corrector (Sec. IV): shaped reward, the environment as the online scheme, the policy, reproducible training."""
+
+import numpy as np
+import pytest
+import torch
+
+from kinencode import blending
+from kinencode.bundle import Bundle
+from kinencode.corrector import (ALPHAS, CorrectionEnv, CorrectorConfig, Policy, QNetwork, reward,
+                                 save_training_curve, shaping_constants, train_corrector)
+from kinencode.online import OnlineAlterer, OnlineConfig
+
+
+@pytest.fixture(scope="module")
+def toy(toy_study, toy_encoder):
+    v = toy_study.velocities(120)
+    lab = toy_study.labels
+    ne, en = v[lab == 0], v[lab == 1]
+    table = blending.w_table(toy_encoder, ne, en, progress=False)
+    bundle = Bundle(toy_encoder, {1: table}, v, tuple(toy_study.ids), lab, (), {"config": {"dt": 0.01}})
+    return ne, en, table, bundle
+
+
+class _Scripted:
+    """A corrector that plays a fixed α sequence, one entry per decision instant, and records what it saw."""
+
+    def __init__(self, alphas):
+        self.alphas, self.calls = list(alphas), []
+
+    def act(self, t, p_h, p_a, v_h, v_a):
+        self.calls.append((t, p_h.copy(), p_a.copy(), v_h.copy(), v_a.copy()))
+        return self.alphas[len(self.calls) - 1]
+
+
+def _stream(table, ne, en, velocity, n, corrector=None, config=OnlineConfig(), p_start=None):
+    """Push ``n`` samples of a (zero-padded) human velocity through the online alterer."""
+    a = OnlineAlterer(table, ne, en, dt=0.01, config=config, corrector=corrector, p_start=p_start)
+    padded = np.zeros((n, 3))
+    padded[: min(n, len(velocity))] = velocity[:n]
+    return np.array([a.push(x) for x in padded]), a
+
+
+def _run_env(env, trials, actions_at_decisions):
+    """Step an env to its end; actions_at_decisions[i] (B,) is taken at the i-th decision instant and held."""
+    obs = [env.reset(trials)]
+    rewards, terms, v_a, alive = [], [], [], []
+    i, action = 0, None
+    while True:
+        if env.deciding:
+            action = actions_at_decisions[i]
+            i += 1
+        alive.append(env.alive.copy())
+        o, r, term, trunc = env.step(action)
+        obs.append(o), rewards.append(r), terms.append(term), v_a.append(env.v_a.copy())
+        if trunc:
+            break
+    return np.array(obs), np.array(rewards), np.array(terms), np.array(v_a), np.array(alive)
+
+
+def test_shaping_constants_match_the_tabulated_values():
+    r_in, r_exit = shaping_constants(1e4, 0.99, 168.3, 200)
+    assert r_in == pytest.approx(542.7, rel=1e-3)
+    assert r_exit == pytest.approx(-2.76e5, rel=5e-3)
+    r_in, r_exit = shaping_constants(1e4, 0.99, 100, 200)
+    assert r_in == pytest.approx(273.2, rel=1e-3)
+    assert r_exit == pytest.approx(-1.02e5, rel=5e-3)
+
+
+def test_outside_for_k_s_steps_then_inside_for_ever_earns_exactly_sigma():
+    gamma, k_s = 0.99, 120
+    r_in, r_exit = shaping_constants(1e4, gamma, k_s, 200)
+    k = np.arange(k_s, 20_000)
+    assert np.sum(gamma ** k * r_in) == pytest.approx(1e4, rel=1e-6)
+    # Leaving at any step within k_out undoes everything earned inside: the return falls below σ - σ.
+    assert r_exit + r_in * (1 - gamma ** 200) / (1 - gamma) < 0
+
+
+def test_goal_region_bookkeeping_on_a_hand_made_trajectory():
+    cfg = CorrectorConfig()
+    r_in, r_exit = 100.0, -5000.0
+    dist_mm = np.array([50.0, 30.0, 15.0, 15.0, 10.0, 25.0, 10.0, 5.0])
+    speed = np.array([1.0, 0.5, 0.5, 0.0, 0.0, 0.0, 0.0, 0.03])  # [m/s]: inside needs the person stopped too
+    alpha = ALPHAS[[0, 7, 1, 0, 0, 2, 0, 0]]
+    expected_r_c = [0, 0, 0, r_in, r_in, r_exit, r_in, r_in]
+    was_inside = np.zeros(1, bool)
+    for k in range(len(dist_mm)):
+        error = np.array([[0.0, dist_mm[k] / 1e3, 0.0]])
+        v_h = np.array([[speed[k], 0.0, 0.0]])
+        r, inside, left = reward(error, alpha[k][None], v_h, was_inside, config=cfg, r_in=r_in, r_exit=r_exit)
+        base = -cfg.k_r * dist_mm[k] / 1e3 - cfg.k_alpha * alpha[k].max()
+        assert r[0] == pytest.approx(base + expected_r_c[k]), k
+        assert left[0] == (k == 5)
+        was_inside = inside
+    # 0.01 per mm and 10 per corrected sample, in SI.
+    r, _, _ = reward(np.array([[0.1, 0.0, 0.0]]), ALPHAS[[4]], np.ones((1, 3)), np.zeros(1, bool), config=cfg,
+                     r_in=r_in, r_exit=r_exit)
+    assert r[0] == pytest.approx(-1.0 - 10.0)
+
+
+def test_with_alpha_zero_the_corrector_path_is_the_plain_online_stream(toy, toy_study):
+    ne, en, table, _ = toy
+    trial = toy_study.partition(0)[1][3]
+    plain, _ = _stream(table, ne, en, trial.velocity, 150, p_start=trial.position[0])
+    zero, _ = _stream(table, ne, en, trial.velocity, 150, _Scripted([np.zeros(3)] * 100), p_start=trial.position[0])
+    np.testing.assert_array_equal(zero, plain)
+    # The environment with α ≡ 0 replays the same stream for a D_¬e trial.
+    env = CorrectionEnv(table, ne, en, dt=0.01)
+    _, _, _, v_a, _ = _run_env(env, [4], [np.zeros(1, int)] * 100)
+    plain, _ = _stream(table, ne, en, ne[4], env.t_end)
+    np.testing.assert_array_equal(v_a[:, 0], plain[env.config.online.t0:])
+
+
+@pytest.mark.parametrize("match", ["human", "altered"])
+def test_the_environment_gives_the_online_alterers_output_for_the_same_alpha(toy, match):
+    ne, en, table, _ = toy
+    cfg = CorrectorConfig(online=OnlineConfig(match=match))
+    env = CorrectionEnv(table, ne, en, dt=0.01, config=cfg)
+    rng = np.random.default_rng(3)
+    actions = [rng.integers(0, 8, size=1) for _ in range(40)]
+    obs, _, _, v_a, _ = _run_env(env, [6], actions)
+    scripted = _Scripted([ALPHAS[a[0]] for a in actions])
+    out, alterer = _stream(table, ne, en, ne[6], env.t_end, scripted, config=cfg.online)
+    np.testing.assert_allclose(v_a[:, 0], out[cfg.online.t0:], rtol=0, atol=1e-12)
+    # The policy is asked at the same instants with the same state the environment shows the network.
+    t_dec = [c[0] for c in scripted.calls]
+    assert t_dec == list(range(cfg.online.t0, env.t_end, cfg.online.delta_t))
+    policy_view = np.array([np.concatenate([p_h / 0.1, p_a / 0.1, v_h, v_a_]) for _, p_h, p_a, v_h, v_a_ in scripted.calls])
+    np.testing.assert_allclose(obs[np.array(t_dec) - cfg.online.t0, 0, :12], policy_view, atol=1e-12)
+    assert np.any(np.diff(alterer.c_history) != 0) or match == "human"
+
+
+def test_the_vectorised_environment_gives_the_transitions_of_one_episode_alone(toy):
+    ne, en, table, _ = toy
+    env = CorrectionEnv(table, ne, en, dt=0.01)
+    rng = np.random.default_rng(5)
+    trials = np.array([2, 9, 2, 17])
+    actions = [rng.integers(0, 8, size=4) for _ in range(40)]
+    batch = _run_env(env, trials, actions)
+    for b, trial in enumerate(trials):
+        alone = _run_env(CorrectionEnv(table, ne, en, dt=0.01), [trial], [a[b:b + 1] for a in actions])
+        for got, want in zip(batch, alone):
+            np.testing.assert_array_equal(got[:, b], want[:, 0])
+
+
+def test_an_episode_ends_on_leaving_the_goal_region(toy):
+    ne, en, table, _ = toy
+    env = CorrectionEnv(table, ne, en, dt=0.01)
+    # Correct on every axis until the person has stopped and the error is inside, then stop correcting: the
+    # reference's remaining motion takes the altered wrist out of the region, which ends the episode with r_exit.
+    obs = env.reset([0])
+    seen_inside, ended = False, False
+    while env.t < env.t_end:
+        action = np.array([7 if not seen_inside else 0])
+        _, r, term, trunc = env.step(action)
+        seen_inside |= bool(env.inside[0])
+        if term[0]:
+            assert r[0] < env.r_exit / 2
+            ended = True
+            break
+    assert seen_inside
+    assert ended or env.inside[0]
+
+
+def test_policy_matches_the_network_and_survives_a_save_load_round_trip(tmp_path):
+    torch.manual_seed(0)
+    net = QNetwork()
+    policy = Policy.from_network(net, k_s=150.0, config=CorrectorConfig())
+    x = np.random.default_rng(0).normal(size=(50, 13))
+    with torch.no_grad():
+        want = net(torch.from_numpy(x.astype(np.float32))).double().numpy()
+    np.testing.assert_allclose(policy.q_values(x), want, rtol=1e-5, atol=1e-5)
+    path = policy.save(tmp_path / "corrector.npz")
+    loaded = Policy.load(path)
+    np.testing.assert_array_equal(loaded.q_values(x), policy.q_values(x))
+    assert (loaded.k_s, loaded.position_scale, loaded.velocity_scale, loaded.k_out) == (150.0, 0.1, 1.0, 200)
+    p = np.array([0.01, 0.3, 0.05])
+    a = loaded.act(10, p, p * 0.9, np.ones(3), np.ones(3))
+    assert a.shape == (3,) and set(a.tolist()) <= {0.0, 1.0}
+
+
+def test_a_policy_file_with_wrong_shapes_is_a_value_error_naming_it(tmp_path):
+    torch.manual_seed(0)
+    policy = Policy.from_network(QNetwork(), k_s=150.0, config=CorrectorConfig())
+    policy.save(tmp_path / "good.npz")
+    d = dict(np.load(tmp_path / "good.npz"))
+    d["w1"] = d["w1"][:, :64]
+    np.savez(tmp_path / "bad.npz", **d)
+    with pytest.raises(ValueError, match=r"bad\.npz.*w1 has shape \(128, 64\)"):
+        Policy.load(tmp_path / "bad.npz")
+    (tmp_path / "junk.npz").write_text("not a zip")
+    with pytest.raises(ValueError, match=r"junk\.npz"):
+        Policy.load(tmp_path / "junk.npz")
+
+
+def test_training_is_deterministic_with_a_seed(toy, tmp_path):
+    _, _, _, bundle = toy
+    cfg = CorrectorConfig(episodes=16, n_envs=8, batch_size=128, learning_starts=128, seed=4, average_window=8, k_out=60,
+                          sigma_patience=4, stop_at_sigma=False)
+    p1, h1 = train_corrector(bundle, config=cfg, progress=False)
+    p2, h2 = train_corrector(bundle, config=cfg, progress=False)
+    for (w1, b1), (w2, b2) in zip(p1.weights, p2.weights):
+        np.testing.assert_array_equal(w1, w2)
+        np.testing.assert_array_equal(b1, b2)
+    assert h1.returns == h2.returns and len(h1.returns) == 16
+    assert h1.epsilons[0] == 1.0 and h1.epsilons[-1] == pytest.approx(0.995 ** 15)
+    p3, _ = train_corrector(bundle, config=CorrectorConfig(**{**cfg.__dict__, "seed": 5}), progress=False)
+    assert not np.array_equal(p3.weights[0][0], p1.weights[0][0])
+    csv_path, png_path = save_training_curve(h1, tmp_path)
+    rows = csv_path.read_text().splitlines()
+    assert rows[0] == "episode,discounted_return,moving_average,epsilon" and len(rows) == 17
+    assert png_path.stat().st_size > 0
