@@ -1,5 +1,5 @@
 # Everything from nothing into .venv: `make demo` runs the app, `make test` the tests, `make bench` the benchmarks.
-PYTHON ?= python3.11
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed

@@ -125,13 +125,16 @@ def w_table(encoder: Encoder, not_encoding: np.ndarray, encoding: np.ndarray, *,
     scores = np.empty((n_pairs, len(grid)))
     inner = (grid > 0.0) & (grid < 1.0)
     c_in = grid[inner][None, :, None]
+    buf = np.empty((batch_pairs, int(inner.sum()), z.shape[-1]))
     with tqdm(total=n_pairs, desc=f"w̃ table (e_des={e_des})", unit="pair", disable=not progress) as bar:
         for start in range(0, n_pairs, batch_pairs):
             i, j = ii[start:start + batch_pairs], jj[start:start + batch_pairs]
             d = np.searchsorted(durations, np.maximum(len_ne[i], len_en[j]))
-            zh = z[d, i][:, None, :]
             zr = z[d, len(ne) + j][:, None, :]
-            pre = c_in * zh + (1.0 - c_in) * zr
+            pre = buf[: len(i)]
+            # pre = z_r + c (z_h - z_r), then the head, all in one preallocated buffer (memory-bound otherwise).
+            np.multiply(c_in, z[d, i][:, None, :] - zr, out=pre)
+            pre += zr
             scores[start:start + len(i), inner] = score(encoder.from_first_layer(pre), e_des)
             bar.update(len(i))
     # The ends of the grid are the pure signals, over their own durations.

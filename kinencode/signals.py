@@ -146,7 +146,7 @@ def resample(
     # Signals of equal length share one interpolation matrix: group by length instead of looping per trial.
     for length in np.unique(lens):
         idx = np.flatnonzero(lens == length)
-        out[idx] = np.einsum("qt,ntk->nqk", resampling_matrix(int(length), n, kind), vs[idx, : int(length)])
+        out[idx] = resampling_matrix(int(length), n, kind) @ vs[idx, : int(length)]
     return out[0] if single else out
 
 
