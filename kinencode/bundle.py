@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 import kinencode
-from kinencode.blending import C_GRID, WTable, w_table
+from kinencode.blending import C_GRID, WTable, score, w_table
 from kinencode.encoder import Encoder, EncoderConfig, accuracy_report, train_encoder
 from kinencode.io._atomic import atomic_dir
 from kinencode.online import OnlineAlterer, OnlineConfig
@@ -48,6 +48,7 @@ class Bundle:
     train_labels: np.ndarray
     validation_ids: tuple[str, ...]
     manifest: dict[str, Any]
+    references: dict[int, np.ndarray]
     corrector: Any = None
 
     @property
@@ -72,9 +73,12 @@ class Bundle:
         return hashlib.sha256(json.dumps(files, sort_keys=True).encode()).hexdigest()[:16]
 
     def sets(self, e_des: int) -> tuple[np.ndarray, np.ndarray]:
-        """(D_¬e, D_e) training velocities (N, H, 3) [m/s] for e_des, in the order of that table's rows and columns."""
+        """(D_¬e, D_e) training velocities (N, H, 3) [m/s] for e_des, in the order of that table's rows and columns.
+
+        D_e holds the reference pool: the training trials labelled e_des that ε̂ also accepts (see train_bundle).
+        """
         _check_e_des(e_des)
-        return (self.train_velocities[self.train_labels == 1 - e_des], self.train_velocities[self.train_labels == e_des])
+        return (self.train_velocities[self.train_labels == 1 - e_des], self.train_velocities[self.references[e_des]])
 
     def pad(self, velocity: np.ndarray) -> np.ndarray:
         """A (T, 3) signal zero-padded (or cut) to the bundle's horizon."""
@@ -99,12 +103,19 @@ def _check_e_des(e_des: int) -> None:
 
 
 def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config: EncoderConfig = EncoderConfig(),
-                 threshold: float = 0.9, progress: bool = True, control: bool = True) -> tuple[Bundle, dict[str, Any]]:
+                 threshold: float = 0.9, reference_threshold: float | None = None, progress: bool = True,
+                 control: bool = True) -> tuple[Bundle, dict[str, Any]]:
     """Train ε̂ by the paper's protocol, then both w̃ tables on the kept network's training split.
 
     ``contrast`` picks the classes from metadata (e.g. "cs+_vs_cs-"); by default the study's own labels.
     With ``control`` and CS− trials present, a second network is trained on the control contrast and its
     accuracies go into the metrics, to show whether the first learned the threat or the phase.
+
+    The reference pool D_e is the training trials labelled e_des whose score reaches ``reference_threshold``
+    (default: the table's own ``threshold``). The paper takes every trial with ε = e_des and relies on ε̂ agreeing
+    with ε on them (an overfitted network does); a reference that ε̂ rejects makes problem (8) infeasible even at
+    c = 0, which is what the reference implementation's fallback rule patches. Requiring the pool to pass the rule
+    keeps c = 0 feasible for every pair. ``reference_threshold=0`` restores the paper's pool.
     """
     data = study.with_contrast(contrast) if contrast else study.labelled()
     contrast_name = contrast or study.contrast_of_labels()
@@ -113,20 +124,27 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
     horizon = max(MIN_HORIZON, data.horizon())
     v = train.velocities(horizon)
     labels = train.labels
-    tables = {}
+    eps_train = encoder.predict(v, train.lengths)
+    ref_thr = threshold if reference_threshold is None else reference_threshold
+    references, tables = {}, {}
     for e_des in (1, 0):
-        ne, en = train.subset(labels == 1 - e_des), train.subset(labels == e_des)
-        tables[e_des] = w_table(encoder, v[labels == 1 - e_des], v[labels == e_des], e_des=e_des, threshold=threshold,
+        references[e_des] = (labels == e_des) & (score(eps_train, e_des) >= ref_thr)
+        if not references[e_des].any():
+            raise ValueError(f"{study.name or 'the study'}: ε̂ accepts none of the {int((labels == e_des).sum())} training "
+                             f"trials labelled {e_des} at {ref_thr}; lower reference_threshold")
+        ne, en = train.subset(labels == 1 - e_des), train.subset(references[e_des])
+        tables[e_des] = w_table(encoder, v[labels == 1 - e_des], v[references[e_des]], e_des=e_des, threshold=threshold,
                                 progress=progress, not_encoding_ids=tuple(ne.ids), encoding_ids=tuple(en.ids))
     metrics: dict[str, Any] = {
         "classifier": {k: getattr(report, k) for k in ("accuracy_encoding", "accuracy_not_encoding", "clipped_accuracy_encoding",
                                                        "clipped_accuracy_not_encoding", "undecided_rate")},
-        "table": {str(e): {"mean_c": float(t.c(*np.indices(t.index.shape)).mean()), "fallback_rate": t.fallback_rate}
+        "table": {str(e): {"mean_c": float(t.c(*np.indices(t.index.shape)).mean()), "fallback_rate": t.fallback_rate,
+                           "references": int(references[e].sum()), "labelled": int((labels == e).sum())}
                   for e, t in tables.items()},
         "training_curve": {"train_loss": list(map(float, report.train_loss)), "val_loss": list(map(float, report.val_loss))},
     }
     control_name = CONTROL_OF.get(contrast_name)
-    if control and control_name and study.has_metadata("condition"):
+    if control and control_name and study.has_metadata("phase"):
         try:
             control_set = study.with_contrast(control_name)
         except ValueError:
@@ -143,12 +161,13 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
         "kinencode_version": kinencode.__version__,
         "created_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "config": {"encoder": dataclasses.asdict(encoder_config), "contrast": contrast_name, "threshold": threshold,
+                   "reference_threshold": ref_thr,
                    "grid_size": len(C_GRID), "horizon": horizon, "dt": study.dt},
         "dataset": {"name": study.name, "fingerprint": study.fingerprint(), "n_trials": len(study),
                     "n_train": report.n_train, "n_validation": report.n_validation},
         "metrics": metrics,
     }
-    bundle = Bundle(encoder, tables, v, tuple(train.ids), labels, tuple(report.validation_ids), manifest)
+    bundle = Bundle(encoder, tables, v, tuple(train.ids), labels, tuple(report.validation_ids), manifest, references)
     return bundle, {"report": report}
 
 
@@ -164,7 +183,8 @@ def save_bundle(bundle: Bundle, path: str | Path) -> Path:
         np.savez_compressed(tmp / "tables.npz", **{f"index_e{e}": t.index for e, t in bundle.tables.items()},
                             **{f"fallback_e{e}": t.fallback for e, t in bundle.tables.items()})
         np.savez_compressed(tmp / "train.npz", velocities=bundle.train_velocities, labels=bundle.train_labels,
-                            ids=np.array(bundle.train_ids), validation_ids=np.array(bundle.validation_ids))
+                            ids=np.array(bundle.train_ids), validation_ids=np.array(bundle.validation_ids),
+                            **{f"references_e{e}": m for e, m in bundle.references.items()})
         if bundle.corrector is not None:
             bundle.corrector.save(tmp / "corrector.npz")
         manifest = dict(bundle.manifest)
@@ -212,10 +232,14 @@ def load_bundle(path: str | Path) -> Bundle:
     v, labels, ids = train["velocities"], train["labels"], tuple(str(i) for i in train["ids"])
     if v.ndim != 3 or v.shape[2] != 3 or len(v) != len(labels) or len(ids) != len(v):
         raise BundleError(f"{path / 'train.npz'}: inconsistent shapes {v.shape}, {labels.shape}, {len(ids)} ids")
-    tables = {}
+    tables, references = {}, {}
     for e in (1, 0):
+        refs = train.get(f"references_e{e}")
+        if refs is None or refs.shape != labels.shape or refs.dtype != bool or np.any(refs & (labels != e)):
+            raise BundleError(f"{path / 'train.npz'}: missing or inconsistent reference pool for e_des={e}")
+        references[e] = refs
         idx = tables_npz.get(f"index_e{e}")
-        shape = (int(np.sum(labels == 1 - e)), int(np.sum(labels == e)))
+        shape = (int(np.sum(labels == 1 - e)), int(np.sum(refs)))
         if idx is None or idx.shape != shape:
             raise BundleError(f"{path / 'tables.npz'}: table for e_des={e} has shape "
                               f"{None if idx is None else idx.shape}, the training set needs {shape}")
@@ -223,10 +247,11 @@ def load_bundle(path: str | Path) -> Bundle:
             raise BundleError(f"{path / 'tables.npz'}: table for e_des={e} indexes past the {config['grid_size']}-value grid")
         np_ids = np.array(ids)
         tables[e] = WTable(e, idx, np.linspace(0.0, 1.0, config["grid_size"]), tuple(np_ids[labels == 1 - e]),
-                           tuple(np_ids[labels == e]), tables_npz[f"fallback_e{e}"])
+                           tuple(np_ids[refs]), tables_npz[f"fallback_e{e}"])
     corrector = None
     if (path / "corrector.npz").is_file():
         from kinencode.corrector import Policy
 
         corrector = Policy.load(path / "corrector.npz")
-    return Bundle(encoder, tables, v, ids, labels, tuple(str(i) for i in train["validation_ids"]), manifest, corrector)
+    return Bundle(encoder, tables, v, ids, labels, tuple(str(i) for i in train["validation_ids"]), manifest, references,
+                  corrector)

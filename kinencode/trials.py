@@ -234,7 +234,8 @@ class TrialSet(Sequence[Trial]):
 
     def contrast_of_labels(self) -> str:
         """The name of the contrast this set's own labels follow, or "labels" when they follow none of CONTRASTS."""
-        if self.has_metadata("phase") and self.has_metadata("condition"):
+        # A missing condition reads as empty (baseline trials have none once written to CSV).
+        if self.has_metadata("phase"):
             lab = self.labelled()
             for name, c in CONTRASTS.items():
                 if all((t.label == 1 and c.encodes(t)) or (t.label == 0 and c.does_not(t)) for t in lab):
