@@ -1,0 +1,61 @@
+"""The paper's validation: the report's schema, its definitions, and determinism."""
+
+import json
+
+import numpy as np
+import pytest
+
+from kinencode import blending, signals
+from kinencode.evaluate import DELTA_POS, alter, evaluate, format_report
+
+
+def test_report_follows_the_design_schema(toy_bundle, toy_study):
+    r = evaluate(toy_bundle, toy_study, progress=False)
+    assert set(r["dataset"]) >= {"n_train", "n_validation", "contrast"}
+    assert set(r["classifier"]) == {"accuracy_encoding", "accuracy_not_encoding", "clipped_accuracy_encoding",
+                                    "clipped_accuracy_not_encoding", "undecided_rate"}
+    assert set(r["methods"]) == {"offline_exact", "offline_table", "online"}
+    for m in r["methods"].values():
+        assert set(m) == {"success_rate", "success_rate_clipped", "final_position_rate", "mean_final_distance_m", "mean_c", "n"}
+        assert all(0.0 <= m[k] <= 1.0 for k in ("success_rate", "success_rate_clipped", "final_position_rate", "mean_c"))
+        assert m["success_rate_clipped"] <= m["success_rate"]
+    assert "offline_exact" in format_report(r)
+
+
+def test_the_same_run_twice_gives_the_same_json(toy_bundle, toy_study):
+    a = json.dumps(evaluate(toy_bundle, toy_study, progress=False), sort_keys=True)
+    b = json.dumps(evaluate(toy_bundle, toy_study, progress=False), sort_keys=True)
+    assert a == b
+
+
+def test_only_held_out_trials_that_do_not_encode_are_altered(toy_bundle, toy_study):
+    r = evaluate(toy_bundle, toy_study, progress=False, methods=("online",))
+    held = set(toy_bundle.validation_ids)
+    n = sum(1 for t in toy_study if t.id in held and t.label == 0)
+    assert r["dataset"]["held_out"] and r["methods"]["online"]["n"] == n > 0
+
+
+def test_offline_exact_is_the_blend_at_the_best_c(toy_bundle, toy_study):
+    trial = next(t for t in toy_study if t.label == 0)
+    a = alter(toy_bundle, trial, "offline_exact")
+    ne, en = toy_bundle.sets(1)
+    h = toy_bundle.horizon
+    v_h = toy_bundle.pad(trial.velocity)
+    j, _ = signals.proj(v_h, en)
+    c, eps = blending.best_c(toy_bundle.encoder, v_h, en[j])
+    assert a.c[0] == c and a.eps == pytest.approx(eps)
+    # The final position is judged at H = max(len v_h, len v_r), from the person's start.
+    horizon = max(trial.n_samples, int(signals.signal_length(en[j])))
+    assert len(a.velocity) == horizon
+    p_a = trial.position[0] + trial.dt * np.sum(a.velocity[:-1], axis=0)
+    p_h = trial.position[0] + trial.dt * np.sum(a.human_velocity[:-1], axis=0)
+    assert a.final_distance == pytest.approx(np.linalg.norm(p_a - p_h))
+    assert a.distance_to_human == pytest.approx(abs(1 - c) * signals.dist(a.human_velocity, a.reference_velocity))
+    assert DELTA_POS == 0.020
+
+
+def test_unknown_method_and_missing_corrector_are_clear(toy_bundle, toy_study):
+    with pytest.raises(ValueError, match="unknown method 'magic'"):
+        alter(toy_bundle, toy_study[0], "magic")
+    with pytest.raises(ValueError, match="needs a bundle trained with the corrector"):
+        alter(toy_bundle, toy_study[0], "online_corrector")
