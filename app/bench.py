@@ -1,0 +1,86 @@
+"""App benchmarks: server-side time from a control change to the scene update, and the playback rate.
+
+A :class:`~kinencode_app.gui.Tab` is driven directly with the server itself as its target (no browser): the
+time measured is the session update, the (uncached) library calls and the batched scene and plot update.
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from typing import Any
+
+import numpy as np
+import viser
+
+from kinencode.bench import record
+from kinencode.bundle import Bundle
+from kinencode.trials import TrialSet
+from kinencode_app.gui import Tab
+from kinencode_app.server import FRAME_S, Player
+from kinencode_app.session import Computations
+
+__all__ = ["bench_app"]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _stats(ms: list[float]) -> dict[str, float]:
+    a = np.asarray(ms)
+    return {"median_ms": float(np.median(a)), "p95_ms": float(np.percentile(a, 95)), "max_ms": float(a.max()),
+            "n": len(a)}
+
+
+def _timed(fn) -> float:
+    t = time.perf_counter()
+    fn()
+    return 1e3 * (time.perf_counter() - t)
+
+
+def bench_app(bundle: Bundle, study: TrialSet, *, n_changes: int = 30, n_trials: int = 12,
+              playback_s: float = 3.0, n_playing: int = 2) -> list[dict[str, Any]]:
+    """``app.change_c_p95``, ``app.new_trial_p95`` [ms] and ``app.playback_fps`` [frames/s] (DESIGN.md records)."""
+    server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
+    try:
+        t = time.perf_counter()
+        comp = Computations(bundle, study)
+        comp.summaries()
+        startup = time.perf_counter() - t
+        tab = Tab(server, comp, robot="panda")
+
+        tab._change(mode="offline")
+        rng = np.random.default_rng(0)
+        cs = rng.permutation(np.round(np.linspace(0.01, 0.99, 99), 2))[:n_changes]
+        change_c = [_timed(lambda c=c: tab._change(c=float(c))) for c in cs]
+
+        corrector = comp.has_corrector
+        tab._change(mode="online", corrector=corrector)
+        ids = [t.id for t in study if t.id != tab.session.settings.trial_id][:n_trials]
+        new_trial = [_timed(lambda i=i: tab._change(trial_id=i)) for i in ids]
+
+        tabs = {0: tab, **{k: Tab(server, comp, robot="panda", prefix=f"/tab{k}") for k in range(1, n_playing)}}
+        for other in tabs.values():
+            other.playing = True
+        player = Player(tabs, threading.Lock())
+        player.start()
+        time.sleep(playback_s)
+        player.stop()
+        fps = player.frames / playback_s
+        draw_ms = [1e3 * t.last_draw_s for t in tabs.values()]
+    finally:
+        server.stop()
+    c_stats, trial_stats = _stats(change_c), _stats(new_trial)
+    return [
+        record("app.change_c_p95", c_stats["p95_ms"], "ms", **c_stats, robot="panda", ik=True, mode="offline",
+               target_ms=50.0),
+        record("app.new_trial_p95", trial_stats["p95_ms"], "ms", **trial_stats, robot="panda", mode="online",
+               corrector=corrector, target_ms=150.0),
+        record("app.playback_fps", fps, "frames/s", target_fps=1.0 / FRAME_S, tabs_playing=n_playing,
+               late_frames=player.late, frames=player.frames, last_draw_ms=max(draw_ms)),
+        record("app.startup", startup, "s", trials=len(study), what="trial menu: ε̂ and best c of every trial"),
+    ]

@@ -1,0 +1,255 @@
+"""One browser tab: its controls (Trial, Alteration, Avatar, Playback, Readout, Export), its scene and plots.
+
+The controls only change the tab's :class:`~kinencode_app.session.Session`; what they show is read back from the
+session's view. Setting a handle's value from here fires its callback with ``event.client`` None; the callbacks
+that would loop (the time slider, the trial menu) ignore those.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import viser
+
+from kinencode.robots import ROBOTS
+from kinencode_app.plots import Plots
+from kinencode_app.scene import CAMERA_LOOK_AT, CAMERA_POSITION, Scene
+from kinencode_app.session import Computations, Session, Settings, View
+
+__all__ = ["ROBOT_LABELS", "SPEEDS", "Tab"]
+
+ROBOT_LABELS = {"panda": "Panda", "ur5": "UR5", "xarm7": "xArm7", "avatar": "Human avatar"}
+SPEEDS = ("0.25×", "0.5×", "1×", "1.5×", "2×")
+_ALL = "all"
+
+
+def _speed(label: str) -> float:
+    return float(label.rstrip("×"))
+
+
+class Tab:
+    """A session with its GUI, scene and plots in one client (or any target with ``gui``/``scene``/``atomic``)."""
+
+    def __init__(self, target: Any, computations: Computations, *, robot: str = "panda", out_dir: Path | None = None,
+                 prefix: str = "/kinencode") -> None:
+        self.target = target
+        self.computations = computations
+        self.out_dir = out_dir
+        comp = computations
+        first = comp.first_trial()
+        self.session = Session(comp, Settings(first, e_des=comp.default_e_des(comp.trial(first)), robot=robot,
+                                              corrector=False))
+        self.playing = False
+        self.speed = 1.0
+        self.loop = True
+        self.time = 0.0
+        self.last_draw_s = 0.0
+        self._lock = threading.RLock()
+        self._summaries = {s.trial_id: s for s in comp.summaries()}
+        self.scene = Scene(target, prefix=prefix)
+        self._build_gui()
+        self.refresh()
+
+    # -- GUI -------------------------------------------------------------------------------------------------
+    def _build_gui(self) -> None:
+        gui, s = self.target.gui, self.session.settings
+        comp = self.computations
+        gui.configure_theme(control_width="large", show_share_button=False)
+        gui.set_panel_label("kinencode")
+        gui.main_panel.dock_right()
+        participants = sorted({t.participant for t in comp.study})
+        with gui.add_folder("Trial"):
+            self.participant = gui.add_dropdown("Participant", (_ALL, *participants), initial_value=_ALL)
+            self.label = gui.add_dropdown("Label", (_ALL, "1 (encodes)", "0 (does not)"), initial_value=_ALL)
+            options = self._options()
+            self.trial = gui.add_dropdown("Trial", options, initial_value=self._summaries[s.trial_id].option)
+            buttons = gui.add_button_group("Step", ("◀ previous", "next ▶"))
+        with gui.add_folder("Alteration"):
+            self.e_des = gui.add_dropdown("e_des", ("encode (1)", "remove (0)"),
+                                          initial_value="encode (1)" if s.e_des == 1 else "remove (0)")
+            self.mode = gui.add_dropdown("Mode", ("online", "offline"), initial_value=s.mode)
+            self.c = gui.add_slider("c", 0.0, 1.0, 0.01, round(self.computations.best_c(s.trial_id, s.e_des), 2),
+                                    disabled=s.mode != "offline", hint="Blend weight of eq. (7) (offline mode)")
+            self.best = gui.add_button("Best c", disabled=s.mode != "offline", hint="Jump to problem (8)'s c")
+            self.t0 = gui.add_slider("T0", 1, 60, 1, s.t0, disabled=s.mode != "online", hint="samples")
+            self.delta_t = gui.add_slider("ΔT", 1, 40, 1, s.delta_t, disabled=s.mode != "online", hint="samples")
+            note = None if comp.has_corrector else "This bundle has no corrector (trained with --no-corrector)"
+            self.corrector = gui.add_checkbox("Corrector", False, disabled=not comp.has_corrector or s.mode != "online",
+                                              hint=note or "Sec. IV terminal-condition corrector (online mode)")
+        with gui.add_folder("Avatar"):
+            self.robot = gui.add_dropdown("Robot", tuple(ROBOT_LABELS[n] for n in ROBOTS), initial_value=ROBOT_LABELS[s.robot])
+            self.ghost = gui.add_checkbox("Ghost (human path)", s.ghost)
+        with gui.add_folder("Playback"):
+            self.play = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
+            self.time_slider = gui.add_slider("Time [s]", 0.0, 1.0, 0.01, 0.0)
+            self.speed_dd = gui.add_dropdown("Speed", SPEEDS, initial_value="1×")
+            self.loop_cb = gui.add_checkbox("Loop", True)
+        with gui.add_folder("Readout"):
+            self.readout = gui.add_markdown("")
+        with gui.add_folder("Export", expand_by_default=False):
+            self.export_btn = gui.add_button("Download CSV, C3D, joints, JSON", icon=viser.Icon.DOWNLOAD,
+                                             disabled=self.out_dir is None)
+            self.export_note = gui.add_markdown("Files are also kept in the server's output folder."
+                                                if self.out_dir is not None else "Export is off (no output folder).")
+        panel = gui.add_panel()
+        with panel.add_tab("Signals (Fig. 6)"):
+            self.plots = Plots(gui)
+        panel.float(x=15, y=-15, width=680, height=330)
+
+        self.participant.on_update(lambda e: self._refilter())
+        self.label.on_update(lambda e: self._refilter())
+        self.trial.on_update(self._on_trial)
+        buttons.on_click(lambda e: self._step(-1 if "previous" in e.target.value else 1))
+        self.e_des.on_update(lambda e: self._change(e_des=1 if "1" in self.e_des.value else 0, c=None))
+        self.mode.on_update(lambda e: self._change(mode=self.mode.value))
+        self.c.on_update(self._on_c)
+        self.best.on_click(lambda e: self._jump_best())
+        self.t0.on_update(lambda e: self._change(t0=int(self.t0.value)))
+        self.delta_t.on_update(lambda e: self._change(delta_t=int(self.delta_t.value)))
+        self.corrector.on_update(lambda e: self._change(corrector=bool(self.corrector.value)))
+        self.robot.on_update(lambda e: self._change(robot={v: k for k, v in ROBOT_LABELS.items()}[self.robot.value]))
+        self.ghost.on_update(lambda e: self._change(ghost=bool(self.ghost.value)))
+        self.play.on_click(lambda e: self.toggle_play())
+        self.time_slider.on_update(self._on_time)
+        self.speed_dd.on_update(lambda e: setattr(self, "speed", _speed(self.speed_dd.value)))
+        self.loop_cb.on_update(lambda e: setattr(self, "loop", bool(self.loop_cb.value)))
+        self.export_btn.on_click(lambda e: self.export())
+
+    def _options(self) -> tuple[str, ...]:
+        p, lab = self.participant.value, self.label.value
+        keep = [s for s in self._summaries.values()
+                if (p == _ALL or s.participant == p) and (lab == _ALL or str(s.label) == lab[0])]
+        return tuple(s.option for s in keep) or ("(no trial matches the filter)",)
+
+    def _id_of(self, option: str) -> str | None:
+        trial_id = option.split(" · ", 1)[0]
+        return trial_id if trial_id in self._summaries else None
+
+    def _refilter(self) -> None:
+        options = self._options()
+        current = self.trial.value
+        self.trial.options = options
+        if current in options:
+            self.trial.value = current
+        elif self._id_of(options[0]):
+            self.trial.value = options[0]
+
+    def _on_trial(self, event: viser.GuiEvent) -> None:
+        trial_id = self._id_of(self.trial.value)
+        if trial_id is not None and trial_id != self.session.settings.trial_id:
+            self._change(trial_id=trial_id)
+
+    def _step(self, delta: int) -> None:
+        options = [o for o in self.trial.options if self._id_of(o)]
+        if not options:
+            return
+        i = options.index(self.trial.value) if self.trial.value in options else -1
+        self.trial.value = options[(i + delta) % len(options)]
+
+    def _on_c(self, event: viser.GuiEvent) -> None:
+        if event.client is None:
+            return
+        self._change(c=float(self.c.value))
+
+    def _jump_best(self) -> None:
+        self._change(c=None)
+
+    def _on_time(self, event: viser.GuiEvent) -> None:
+        if event.client is None:
+            return
+        with self._lock:
+            self.time = float(self.time_slider.value)
+            self.draw_frame(plots=True)
+
+    # -- state -> page ---------------------------------------------------------------------------------------
+    def _change(self, **changes: Any) -> View:
+        """Apply setting changes to the session and redraw what they changed."""
+        with self._lock:
+            view, changed = self.session.update(**changes)
+            if changed:
+                self.refresh()
+            return view
+
+    def refresh(self) -> None:
+        """Recompute (cached) and redraw the whole tab for the current settings, scene in one batch."""
+        with self._lock:
+            view = self.session.view
+            s = view.settings
+            self.time = min(self.time, view.dt * (view.n_frames - 1))
+            offline = s.mode == "offline"
+            self.c.disabled = self.best.disabled = not offline
+            self.t0.disabled = self.delta_t.disabled = offline
+            self.corrector.disabled = offline or not self.computations.has_corrector
+            self.c.marks = ((round(view.best_c, 2), "best"),)
+            if offline and s.c is None:
+                self.c.value = round(view.best_c, 2)
+            self.time_slider.max = round(view.dt * (view.n_frames - 1), 2)
+            self.readout.content = view.readout.markdown()
+            with self.target.atomic():
+                self.scene.show(view, self.frame)
+                self.plots.show(view, self.time)
+
+    @property
+    def frame(self) -> int:
+        """The sample shown at the playback time."""
+        view = self.session.view
+        return int(round(self.time / view.dt))
+
+    def draw_frame(self, *, plots: bool = False) -> None:
+        """Move the scene (and, when asked, the plot cursor) to the playback time."""
+        t = time.perf_counter()
+        self.scene.pose(self.frame)
+        if plots:
+            self.plots.cursor(self.time)
+        self.last_draw_s = time.perf_counter() - t
+
+    def toggle_play(self) -> None:
+        """Play or pause."""
+        with self._lock:
+            self.playing = not self.playing
+            self.play.label = "Pause" if self.playing else "Play"
+            self.play.icon = viser.Icon.PLAYER_PAUSE if self.playing else viser.Icon.PLAYER_PLAY
+
+    def tick(self, elapsed: float, *, sync_gui: bool) -> None:
+        """Advance playback by ``elapsed`` wall seconds (times the speed) and draw; called by the server's player."""
+        with self._lock:
+            if not self.playing:
+                return
+            view = self.session.view
+            end = view.dt * (view.n_frames - 1)
+            self.time += elapsed * self.speed
+            if self.time > end:
+                if self.loop:
+                    self.time = 0.0
+                else:
+                    self.time = end
+                    self.toggle_play()
+            self.draw_frame(plots=sync_gui)
+            if sync_gui:
+                self.time_slider.value = round(self.time, 2)
+
+    def export(self) -> list[Path]:
+        """Write the current alteration into the output folder and offer each file as a download."""
+        if self.out_dir is None:
+            return []
+        paths = self.session.export(self.out_dir)
+        for p in paths:
+            self.target.send_file_download(p.name, p.read_bytes(), save_immediately=True)
+        self.export_note.content = "Downloaded: " + ", ".join(f"`{p.name}`" for p in paths)
+        return paths
+
+    def camera(self, client: viser.ClientHandle) -> None:
+        """The initial view: the arm, the table and both cubes."""
+        client.camera.up_direction = (0.0, 0.0, 1.0)
+        client.camera.position = CAMERA_POSITION
+        client.camera.look_at = CAMERA_LOOK_AT
+
+    @property
+    def end_time(self) -> float:
+        """Duration of the shown movement [s]."""
+        view = self.session.view
+        return view.dt * (view.n_frames - 1)
+

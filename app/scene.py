@@ -1,0 +1,164 @@
+"""The 3D scene of one tab: the table and cubes, the three wrist paths with their markers, the arm (and its ghost).
+
+Colours follow the paper's figure: human red, reference green, altered blue. Everything is drawn into the
+``scene`` of a target (a viser ``ClientHandle`` for a tab, or the server for benchmarks) under one name prefix.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+import trimesh
+from pinocchio.visualize import ViserVisualizer
+
+from kinencode import lab
+from kinencode.robots import Robot, load_robot
+
+from kinencode_app.session import View
+
+__all__ = ["COLOURS", "Scene"]
+
+COLOURS = {"human": (220, 40, 40), "reference": (30, 160, 60), "altered": (30, 90, 230)}
+"""RGB of the three signals (the paper's Fig. 6)."""
+
+_GHOST_RGBA = (0.55, 0.55, 0.6, 0.35)
+CAMERA_POSITION = (1.15, 1.05, 0.95)
+CAMERA_LOOK_AT = (-0.1, -0.05, -0.05)
+"""An observer's three-quarter view from across the table, to the right: the arm reaches toward it [m, lab frame]."""
+
+
+@functools.lru_cache(maxsize=256)
+def _mesh(path: str, scale: tuple[float, float, float], single: bool) -> Any:
+    """A mesh file loaded once per process (loading COLLADA is the slow part of drawing an arm)."""
+    mesh = trimesh.load_mesh(path, force="mesh") if single else trimesh.load_scene(path)
+    mesh.apply_scale(scale)
+    return mesh
+
+
+class _RobotDrawing(ViserVisualizer):
+    """Pinocchio's viser visualizer drawing into one target's scene under ``root``, meshes from a shared cache."""
+
+    def __init__(self, target: Any, robot: Robot, root: str, rgba: tuple[float, float, float, float] | None) -> None:
+        super().__init__(robot.model, None, robot.visual_model)
+        self.viewer = target
+        self.frames = {}
+        self._rgba = rgba
+        base = robot.base_in_lab()
+        target.scene.add_frame(root, position=base.translation, wxyz=pin.Quaternion(base.rotation).coeffs()[[3, 0, 1, 2]],
+                               show_axes=False)
+        self.loadViewerModel(rootNodeName=root, visual_color=list(rgba) if rgba else None)
+
+    def _add_mesh_from_path(self, name, mesh_path, color, scale):
+        if self._rgba is None:
+            # The URDF's own materials (COLLADA scenes keep their textures and colours).
+            return self.viewer.scene.add_mesh_trimesh(name, _mesh(mesh_path, tuple(map(float, scale)), False))
+        mesh = _mesh(mesh_path, tuple(map(float, scale)), True)
+        return self.viewer.scene.add_mesh_simple(name, mesh.vertices, mesh.faces, color=tuple(color[:3]),
+                                                 opacity=float(color[3]))
+
+    def displayCollisions(self, visibility):  # noqa: N802 (Pinocchio's name) — no collision model is drawn
+        pass
+
+    def displayFrames(self, visibility):  # noqa: N802
+        pass
+
+    def display(self, q=None):
+        if q is not None:
+            pin.forwardKinematics(self.model, self.data, q)
+        self.updatePlacements(pin.GeometryType.VISUAL)
+
+    def loadViewerModel(self, rootNodeName="pinocchio", collision_color=None, visual_color=None, **_):  # noqa: N802,N803
+        self.viewerRootNodeName = rootNodeName
+        self.visualRootNodeName = rootNodeName + "/visual"
+        self.visualRootFrame = self.viewer.scene.add_frame(self.visualRootNodeName, show_axes=False)
+        for visual in self.visual_model.geometryObjects:
+            self.loadViewerGeometryObject(visual, self.visualRootNodeName, visual_color)
+
+    def remove(self) -> None:
+        """Take the drawing out of the scene."""
+        for handle in self.frames.values():
+            handle.remove()
+        self.visualRootFrame.remove()
+
+
+def _segments(path: np.ndarray) -> np.ndarray:
+    return np.stack([path[:-1], path[1:]], axis=1).astype(np.float32)
+
+
+class Scene:
+    """One tab's scene; :meth:`show` draws a view, :meth:`pose` moves everything to a frame of it."""
+
+    def __init__(self, target: Any, *, prefix: str = "/kinencode") -> None:
+        self.target = target
+        self.prefix = prefix
+        self.robot_name: str | None = None
+        self._robot: _RobotDrawing | None = None
+        self._ghost: _RobotDrawing | None = None
+        self._paths: dict[str, Any] = {}
+        self._markers: dict[str, Any] = {}
+        self._view: View | None = None
+        self._draw_static()
+
+    def _draw_static(self) -> None:
+        scene, p = self.target.scene, self.prefix
+        scene.set_up_direction("+z")
+        centre = lab.TABLE_CENTRE
+        scene.add_box(f"{p}/table", dimensions=(*lab.TABLE_SIZE, 0.03), color=(205, 185, 160),
+                      position=(centre[0], centre[1], -0.015))
+        for colour, pos in lab.CUBE_POSITIONS.items():
+            scene.add_box(f"{p}/cube_{colour}", dimensions=(lab.CUBE_SIZE,) * 3, color=lab.CUBE_COLOURS[colour],
+                          position=tuple(pos))
+        scene.add_grid(f"{p}/floor", width=3.0, height=3.0, position=(0.0, 0.0, -0.72), cell_size=0.25)
+        for name, rgb in COLOURS.items():
+            self._markers[name] = scene.add_icosphere(f"{p}/marker_{name}", radius=0.012, color=rgb,
+                                                      position=tuple(lab.START_POSITION))
+
+    def set_robot(self, name: str, ghost: bool) -> None:
+        """Draw ``name`` (replacing the previous arm) and its ghost when asked."""
+        if name != self.robot_name:
+            for drawing in (self._robot, self._ghost):
+                if drawing is not None:
+                    drawing.remove()
+            self._robot = _RobotDrawing(self.target, load_robot(name), f"{self.prefix}/robot", None)
+            self._ghost = None
+            self.robot_name = name
+        if ghost and self._ghost is None:
+            self._ghost = _RobotDrawing(self.target, load_robot(name), f"{self.prefix}/ghost", _GHOST_RGBA)
+        elif not ghost and self._ghost is not None:
+            self._ghost.remove()
+            self._ghost = None
+
+    def show(self, view: View, frame: int) -> None:
+        """Draw a whole view (paths, arm, ghost) at ``frame``, in one batch."""
+        s, a = view.settings, view.alteration
+        with self.target.atomic():
+            self.set_robot(s.robot, s.ghost)
+            paths = {"human": a.human_position, "reference": a.reference_position, "altered": a.position}
+            for name, path in paths.items():
+                self._paths[name] = self.target.scene.add_line_segments(
+                    f"{self.prefix}/path_{name}", _segments(path), COLOURS[name],
+                    thickness=4.0 if name == "altered" else 3.0, thickness_units="screen")
+            self._view = view
+            self._pose(frame)
+
+    def pose(self, frame: int) -> None:
+        """Move the arm, ghost and markers to ``frame`` of the shown view, in one batch."""
+        with self.target.atomic():
+            self._pose(frame)
+
+    def _pose(self, frame: int) -> None:
+        view = self._view
+        if view is None:
+            return
+        a = view.alteration
+        k = int(np.clip(frame, 0, view.n_frames - 1))
+        self._markers["altered"].position = tuple(a.position[k])
+        self._markers["human"].position = tuple(a.human_position[min(k, len(a.human_position) - 1)])
+        self._markers["reference"].position = tuple(a.reference_position[min(k, len(a.reference_position) - 1)])
+        if self._robot is not None:
+            self._robot.display(view.ik.q[k])
+        if self._ghost is not None and view.ghost is not None:
+            self._ghost.display(view.ghost.q[min(k, len(view.ghost.q) - 1)])

@@ -1,0 +1,129 @@
+"""`kinencode serve`: the viser server, one :class:`~kinencode_app.gui.Tab` per browser tab, and the player.
+
+The player is one thread for all tabs: every 20 ms it advances each playing tab and moves its scene (50 pose
+updates a second, under the browser's ~60); the time slider and the plots' cursor follow at a tenth of that.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import viser
+
+from kinencode.bundle import Bundle
+from kinencode.trials import TrialSet
+from kinencode_app.gui import Tab
+from kinencode_app.session import Computations
+
+__all__ = ["App", "Player", "serve"]
+
+FRAME_S = 0.02
+"""Playback period [s]: 50 pose updates a second."""
+GUI_EVERY = 10
+"""The time slider and plot cursor move every 10th playback frame (5 a second)."""
+
+
+class Player:
+    """Advances every playing tab at 50 Hz on one thread; keeps wall-clock time so a slow frame is not drift."""
+
+    def __init__(self, tabs: dict[int, Tab], lock: threading.Lock) -> None:
+        self.tabs, self.lock = tabs, lock
+        self.frames = 0
+        self.late = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="kinencode-player", daemon=True)
+
+    def start(self) -> None:
+        """Start the thread."""
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the thread and wait for it."""
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+
+    def step(self, elapsed: float) -> None:
+        """One playback frame for every tab."""
+        with self.lock:
+            tabs = list(self.tabs.values())
+        sync = self.frames % GUI_EVERY == 0
+        for tab in tabs:
+            tab.tick(elapsed, sync_gui=sync)
+        self.frames += 1
+
+    def _run(self) -> None:
+        last = time.perf_counter()
+        deadline = last + FRAME_S
+        while not self._stop.is_set():
+            now = time.perf_counter()
+            self.step(now - last)
+            last = now
+            deadline += FRAME_S
+            wait = deadline - time.perf_counter()
+            if wait > 0:
+                self._stop.wait(wait)
+            else:
+                self.late += 1
+                deadline = time.perf_counter()
+
+
+class App:
+    """A running app: the viser server, the shared computations and one tab per connected client."""
+
+    def __init__(self, bundle: Bundle, study: TrialSet, *, robot: str = "panda", host: str = "127.0.0.1",
+                 port: int = 8080, out_dir: Path | None = None) -> None:
+        self.computations = Computations(bundle, study)
+        self.computations.summaries()
+        self.robot = robot
+        self.out_dir = None if out_dir is None else Path(out_dir).resolve()
+        self.tabs: dict[int, Tab] = {}
+        self._lock = threading.Lock()
+        self.server = viser.ViserServer(host=host, port=port, label="kinencode", verbose=False)
+        self.server.scene.set_up_direction("+z")
+        self.server.on_client_connect(self._connect)
+        self.server.on_client_disconnect(self._disconnect)
+        self.player = Player(self.tabs, self._lock)
+        self.player.start()
+
+    @property
+    def url(self) -> str:
+        """The real address (the port may have moved to the next free one)."""
+        host = self.server.get_host()
+        return f"http://{'127.0.0.1' if host in ('0.0.0.0', '') else host}:{self.server.get_port()}"
+
+    def _connect(self, client: viser.ClientHandle) -> None:
+        tab = Tab(client, self.computations, robot=self.robot, out_dir=self.out_dir)
+        tab.camera(client)
+        with self._lock:
+            self.tabs[client.client_id] = tab
+
+    def _disconnect(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            self.tabs.pop(client.client_id, None)
+
+    def stop(self) -> None:
+        """Stop the player and the server."""
+        self.player.stop()
+        self.server.stop()
+
+
+def serve(*, data: Path | None = None, bundle: Path | None = None, robot: str = "panda", host: str = "127.0.0.1",
+          port: int = 8080, out_dir: Path | None = Path("kinencode-exports")) -> None:
+    """Load the study and bundle (default: the embedded ones), start the app, print its URL and serve until Ctrl-C."""
+    from kinencode.cli import load_bundle_or_default, load_study
+
+    b = load_bundle_or_default(bundle)
+    study = load_study(data)
+    print(f"kinencode: preparing {len(study)} trials of {study.name or data or 'the embedded study'} "
+          f"(bundle {b.fingerprint})", flush=True)
+    app = App(b, study, robot=robot, host=host, port=port, out_dir=out_dir)
+    print(f"kinencode: serving on {app.url}  (exports go to {app.out_dir}; Ctrl-C stops)", flush=True)
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        app.stop()

@@ -1,0 +1,91 @@
+"""Fixtures for the app tests: the embedded study and bundle, an in-process server on a free port, and Playwright
+pages in Debian's Chromium (skipped with a reason when it is missing, failing instead under CI)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+from pathlib import Path
+
+import pytest
+
+CHROMIUM = os.environ.get("KINENCODE_CHROMIUM", "/usr/bin/chromium")
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+                 "--disable-background-networking", "--disable-component-update"]
+IN_CI = os.environ.get("CI", "").lower() == "true"
+
+
+def _missing(reason: str) -> None:
+    if IN_CI:
+        pytest.fail(f"{reason} (CI=true: the browser tests must run)")
+    pytest.skip(reason)
+
+
+@pytest.fixture(scope="session")
+def app_data():
+    """(bundle, study): the embedded defaults, or $KINENCODE_TEST_BUNDLE / $KINENCODE_TEST_STUDY when set."""
+    from kinencode_assets import DEFAULT_BUNDLE, DEFAULT_STUDY
+
+    from kinencode import io
+    from kinencode.bundle import load_bundle
+
+    bundle_dir = Path(os.environ.get("KINENCODE_TEST_BUNDLE", DEFAULT_BUNDLE))
+    study_path = Path(os.environ.get("KINENCODE_TEST_STUDY", DEFAULT_STUDY))
+    if not (bundle_dir / "manifest.json").is_file() or not study_path.is_file():
+        pytest.skip(f"no embedded study and bundle yet ({study_path}, {bundle_dir}); run `kinencode train` "
+                    "or set KINENCODE_TEST_BUNDLE and KINENCODE_TEST_STUDY")
+    return load_bundle(bundle_dir), io.read(study_path)
+
+
+def free_port() -> int:
+    """A port nobody listens on right now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture(scope="module")
+def app(app_data, tmp_path_factory):
+    """The app served in-process on 127.0.0.1 and a free port, exports into a temporary folder; stopped after."""
+    from kinencode_app.server import App
+
+    bundle, study = app_data
+    running = App(bundle, study, robot="panda", port=free_port(), out_dir=tmp_path_factory.mktemp("exports"))
+    yield running
+    running.stop()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """Debian's Chromium through Playwright."""
+    if shutil.which(CHROMIUM) is None and not Path(CHROMIUM).is_file():
+        _missing(f"Chromium not found at {CHROMIUM} (apt-get install chromium; .ci/run does)")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        _missing("the playwright Python package is not installed (pip install -e '.[test]')")
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+def open_page(browser, app, tmp_path: Path, *, name: str = "page"):
+    """A new tab on the app, waited for until its session exists (the client sent its camera); returns (page, tab)."""
+    import time
+
+    context = browser.new_context(viewport={"width": 1400, "height": 900}, accept_downloads=True)
+    page = context.new_page()
+    before = set(app.tabs)
+    page.goto(app.url)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        new = set(app.tabs) - before
+        if new:
+            tab = app.tabs[new.pop()]
+            page.get_by_text("Readout").first.wait_for(timeout=30_000)
+            return page, tab
+        page.wait_for_timeout(100)
+    page.screenshot(path=str(tmp_path / f"{name}-no-session.png"))
+    raise AssertionError(f"no session appeared for {name} within 60 s")

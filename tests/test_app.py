@@ -1,0 +1,152 @@
+"""The app's session logic without a browser: the cache, independent sessions, readouts equal to the library's
+figures, exports that stay in their folder and load back, and a tab driven with the server as its target."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import socket
+
+import numpy as np
+import pytest
+
+from kinencode import io
+from kinencode.evaluate import alter
+from kinencode.ik import solve_trajectory
+from kinencode.online import OnlineConfig
+from kinencode.robots import load_robot
+from kinencode.trials import TrialSet
+from kinencode_app.session import Computations, LRUCache, Readout, Session, Settings, export_files, safe_stem
+
+from browser import app_data  # noqa: F401  (fixture: the embedded study and bundle, or a skip)
+
+
+@pytest.fixture(scope="module")
+def comp(app_data):  # noqa: F811
+    bundle, study = app_data
+    return Computations(bundle, study)
+
+
+@pytest.fixture(scope="module")
+def trial_id(comp):
+    return comp.first_trial()
+
+
+def test_lru_cache_counts_hits_and_evicts_the_oldest():
+    cache = LRUCache(maxsize=2)
+    calls = []
+    for key in ("a", "b", "a", "c", "b"):
+        cache.get(key, lambda k=key: calls.append(k) or k)
+    assert calls == ["a", "b", "c", "b"]  # "b" was evicted by "c" after "a" was used again
+    assert (cache.hits, cache.misses, len(cache)) == (1, 4, 2)
+
+
+def test_the_same_settings_hit_the_cache_and_a_new_robot_reuses_the_alteration(comp, trial_id):
+    s = Settings(trial_id, mode="online", t0=10, delta_t=7)
+    first = comp.view(s)
+    misses = comp.cache.misses
+    again = comp.view(s)
+    assert comp.cache.misses == misses and again.alteration is first.alteration and again.ik is first.ik
+    other_robot = comp.view(dataclasses.replace(s, robot="ur5"))
+    assert other_robot.alteration is first.alteration
+    assert comp.cache.misses == misses + 1  # only the UR5's IK was computed
+
+
+def test_two_sessions_keep_their_own_settings(comp, trial_id):
+    a = Session(comp, Settings(trial_id, mode="offline", c=0.3))
+    b = Session(comp, Settings(trial_id, mode="offline", c=0.3))
+    a.update(c=0.8)
+    assert a.settings.c == 0.8 and b.settings.c == 0.3
+    assert a.view.readout.eps != pytest.approx(b.view.readout.eps, abs=1e-12) or a.view.alteration.c[0] != b.view.alteration.c[0]
+    assert b.view.alteration.c[0] == pytest.approx(0.3)
+
+
+@pytest.mark.parametrize("settings", [
+    {"mode": "offline", "c": 0.42},
+    {"mode": "offline", "c": None},
+    {"mode": "online", "t0": 12, "delta_t": 5},
+    {"mode": "online", "t0": 10, "delta_t": 20, "e_des": 0},
+])
+def test_readout_equals_the_library(comp, trial_id, settings):
+    s = Settings(trial_id, **settings)
+    view = comp.view(s)
+    trial = comp.trial(trial_id)
+    a = alter(comp.bundle, trial, s.method, e_des=s.e_des, online=OnlineConfig(t0=s.t0, delta_t=s.delta_t),
+              c=s.c if s.mode == "offline" else None)
+    ik = solve_trajectory(load_robot(s.robot), a.position)
+    r = view.readout
+    assert r == Readout.of(a, ik)
+    assert r.eps == pytest.approx(a.eps) and r.eps_original == pytest.approx(a.eps_original)
+    assert r.final_distance_mm == pytest.approx(1000 * a.final_distance)
+    assert r.distance_to_human == pytest.approx(a.distance_to_human)
+    assert r.success == (a.score > 0.5)
+    assert r.ik_residual_max_mm == pytest.approx(1000 * ik.residual.max())
+    assert r.unreachable_frames == int((~ik.reachable).sum())
+    if s.mode == "offline" and s.c is None:
+        assert view.best_c == pytest.approx(a.c[0])
+
+
+def test_a_new_trial_resets_c_to_the_best_and_e_des_to_its_direction(comp, trial_id):
+    session = Session(comp, Settings(trial_id, mode="offline", c=0.2))
+    other = next(t for t in comp.study if t.id != trial_id and t.label == 1)
+    view, changed = session.update(trial_id=other.id)
+    assert changed and session.settings.c is None and session.settings.e_des == 0
+    assert view.alteration.c[0] == pytest.approx(comp.best_c(other.id, 0))
+
+
+@pytest.mark.parametrize("evil", ["../../../etc/passwd", "/abs/path", "..", "a/b\\c:d*?", "", "ü" * 200])
+def test_safe_stem_is_a_plain_name(evil):
+    stem = safe_stem(evil)
+    assert stem and "/" not in stem and "\\" not in stem and not stem.startswith(".") and len(stem) <= 80
+
+
+def test_export_never_leaves_the_folder_and_loads_back(comp, trial_id, tmp_path):
+    trial = comp.trial(trial_id)
+    hostile = TrialSet([trial.replace(id="../../outside/../../x")], name="hostile")
+    c = Computations(comp.bundle, hostile)
+    view = c.view(Settings(hostile[0].id, mode="online"))
+    out = tmp_path / "exports"
+    paths = export_files(view, c.bundle, hostile, out)
+    assert len(paths) == 4
+    assert all(p.parent == out.resolve() for p in paths)
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in paths)
+    assert [p for p in tmp_path.rglob("*") if p.is_file() and p.parent != out.resolve()] == []
+    csv = next(p for p in paths if p.suffix == ".csv" and not p.name.endswith("_joints.csv"))
+    back = io.read(csv)
+    assert len(back) == 1
+    np.testing.assert_allclose(back[0].position, view.alteration.position, atol=1e-6)
+    c3d = io.read(next(p for p in paths if p.suffix == ".c3d"))
+    n = len(c3d[0].position)  # the C3D reader drops the trailing samples where the wrist is held still
+    assert n > 0.9 * len(view.alteration.position)
+    np.testing.assert_allclose(c3d[0].position, view.alteration.position[:n], atol=1e-4)
+    sidecar = json.loads(next(p for p in paths if p.suffix == ".json").read_text())
+    assert sidecar["bundle_fingerprint"] == comp.bundle.fingerprint
+    assert sidecar["readout"]["eps"] == pytest.approx(view.readout.eps)
+    assert sidecar["settings"]["method"] == "online"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_tab_driven_without_a_browser_shows_the_library_readout(comp, trial_id, tmp_path):
+    import viser
+
+    from kinencode_app.gui import Tab
+
+    server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
+    try:
+        tab = Tab(server, comp, robot="panda", out_dir=tmp_path)
+        tab._change(mode="offline", c=0.55)
+        a = alter(comp.bundle, comp.trial(trial_id), "offline_exact", e_des=tab.session.settings.e_des, c=0.55)
+        assert f"ε̂ altered: **{a.eps:.3f}**" in tab.readout.content
+        assert f"final distance: {1000 * a.final_distance:.1f} mm" in tab.readout.content
+        tab.playing = True
+        before = tab.time
+        tab.tick(0.1, sync_gui=True)
+        assert tab.time == pytest.approx(before + 0.1)
+        assert tab.time_slider.value == pytest.approx(round(tab.time, 2))
+    finally:
+        server.stop()
