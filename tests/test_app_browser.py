@@ -1,0 +1,181 @@
+"""The app in a real Chromium (Playwright): the page connects, the controls exist, each control changes the readout
+to what :func:`kinencode.evaluate.alter` computes for those settings, two tabs keep their own state, an export
+downloads files the readers load back, and the scene's screenshot shows the arm and the paths."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+from kinencode import io
+from kinencode.evaluate import alter
+from kinencode.online import OnlineConfig
+
+from browser import app, app_data, browser, open_page  # noqa: F401  (fixtures)
+
+pytestmark = pytest.mark.browser
+
+LABELS = ("Trial", "Participant", "Label", "e_des", "Mode", "c", "Best c", "T0", "ΔT", "Corrector", "Robot",
+          "Ghost (human path)", "Play", "Time [s]", "Speed", "Loop", "Readout", "Export")
+
+
+@pytest.fixture(scope="module")
+def page(browser, app, tmp_path_factory):  # noqa: F811
+    folder = tmp_path_factory.mktemp("page")
+    p, tab = open_page(browser, app, folder)
+    yield p, tab
+    p.context.close()
+
+
+def _row(page, label: str):
+    """The GUI row holding the control labelled ``label``."""
+    return page.locator("label", has_text=re.compile(f"^{re.escape(label)}$")).first.locator("xpath=../../..")
+
+
+def _set_number(page, label: str, value) -> None:
+    box = _row(page, label).locator("input").last
+    box.fill(str(value))
+    box.press("Enter")
+
+
+def _choose(page, label: str, option: str) -> None:
+    page.get_by_label(label, exact=True).click()
+    page.get_by_role("option", name=option, exact=True).click()
+
+
+def _expect_readout(page, a) -> None:
+    from playwright.sync_api import expect
+
+    readout = page.locator("li", has_text="ε̂ altered:")
+    expect(readout).to_have_text(f"ε̂ altered: {a.eps:.3f}", timeout=30_000)
+    expect(page.locator("li", has_text="final distance:")).to_have_text(
+        f"final distance: {1000 * a.final_distance:.1f} mm", timeout=10_000)
+    expect(page.locator("li", has_text="ε̂ original:")).to_have_text(f"ε̂ original: {a.eps_original:.3f}")
+
+
+def test_the_page_connects_and_shows_every_control(page, app):  # noqa: F811
+    p, tab = page
+    assert tab.session.settings.trial_id in app.computations.study.ids
+    for label in LABELS:
+        assert p.get_by_text(label, exact=True).count() >= 1, f"no control labelled {label!r}"
+    assert p.get_by_text("c(t) and ε̂(t) of the signal so far").count() == 1
+
+
+def test_choosing_another_trial_shows_its_alteration(page, app):  # noqa: F811
+    p, tab = page
+    comp = app.computations
+    current = tab.session.settings.trial_id
+    other = next(s for s in comp.summaries() if s.trial_id != current and s.label == 0)
+    _choose(p, "Trial", other.option)
+    a = alter(comp.bundle, comp.trial(other.trial_id), "online", e_des=1, online=OnlineConfig(10, 10))
+    _expect_readout(p, a)
+    assert tab.session.settings.trial_id == other.trial_id
+
+
+def test_moving_c_offline_shows_the_blend_at_that_c(page, app):  # noqa: F811
+    p, tab = page
+    comp = app.computations
+    _choose(p, "Mode", "offline")
+    trial = comp.trial(tab.session.settings.trial_id)
+    _expect_readout(p, alter(comp.bundle, trial, "offline_exact", e_des=1))  # offline starts at the best c
+    _set_number(p, "c", 0.37)
+    _expect_readout(p, alter(comp.bundle, trial, "offline_exact", e_des=1, c=0.37))
+    p.get_by_role("button", name="Best c").click()
+    _expect_readout(p, alter(comp.bundle, trial, "offline_exact", e_des=1))
+
+
+def test_online_with_another_delta_t_shows_the_stream_for_it(page, app):  # noqa: F811
+    p, tab = page
+    comp = app.computations
+    _choose(p, "Mode", "online")
+    _set_number(p, "ΔT", 5)
+    trial = comp.trial(tab.session.settings.trial_id)
+    _expect_readout(p, alter(comp.bundle, trial, "online", e_des=1, online=OnlineConfig(t0=10, delta_t=5)))
+
+
+def test_the_corrector_toggle_shows_the_corrected_stream(page, app):  # noqa: F811
+    p, tab = page
+    comp = app.computations
+    box = p.get_by_label("Corrector", exact=True)
+    if not comp.has_corrector:
+        assert box.is_disabled()
+        pytest.skip("the bundle has no corrector: the toggle is disabled, as it should be")
+    box.check()
+    trial = comp.trial(tab.session.settings.trial_id)
+    _expect_readout(p, alter(comp.bundle, trial, "online_corrector", e_des=1, online=OnlineConfig(t0=10, delta_t=5)))
+    box.uncheck()
+    _expect_readout(p, alter(comp.bundle, trial, "online", e_des=1, online=OnlineConfig(t0=10, delta_t=5)))
+
+
+def test_two_pages_keep_independent_state(page, browser, app, tmp_path):  # noqa: F811
+    p1, tab1 = page
+    before = tab1.session.settings
+    text_before = p1.locator("li", has_text="ε̂ altered:").inner_text()
+    p2, tab2 = open_page(browser, app, tmp_path, name="second")
+    try:
+        assert tab2 is not tab1 and tab2.session is not tab1.session
+        _choose(p2, "Mode", "offline")
+        _set_number(p2, "c", 0.8)
+        comp = app.computations
+        trial2 = comp.trial(tab2.session.settings.trial_id)
+        _expect_readout(p2, alter(comp.bundle, trial2, "offline_exact", e_des=tab2.session.settings.e_des, c=0.8))
+        assert tab1.session.settings == before
+        assert p1.locator("li", has_text="ε̂ altered:").inner_text() == text_before
+    finally:
+        p2.context.close()
+
+
+def test_export_downloads_files_that_load_back(page, app, tmp_path):  # noqa: F811
+    p, tab = page
+    p.get_by_text("Export", exact=True).click()
+    downloads = []
+    p.on("download", lambda d: downloads.append(d))
+    p.get_by_role("button", name=re.compile("Download CSV")).click()
+    p.wait_for_timeout(500)
+    for _ in range(100):
+        if len(downloads) >= 4:
+            break
+        p.wait_for_timeout(200)
+    names = sorted(d.suggested_filename for d in downloads)
+    assert len(names) == 4, names
+    saved = {}
+    for d in downloads:
+        path = tmp_path / d.suggested_filename
+        d.save_as(path)
+        saved[path.name] = path
+    view = tab.session.view
+    csv = next(v for k, v in saved.items() if k.endswith(".csv") and not k.endswith("_joints.csv"))
+    back = io.read(csv)
+    np.testing.assert_allclose(back[0].position, view.alteration.position, atol=1e-6)
+    c3d = io.read(next(v for k, v in saved.items() if k.endswith(".c3d")))
+    n = len(c3d[0].position)
+    np.testing.assert_allclose(c3d[0].position, view.alteration.position[:n], atol=1e-4)
+    joints = next(v for k, v in saved.items() if k.endswith("_joints.csv")).read_text().splitlines()
+    assert joints[0].startswith("t,") and len(joints) == 1 + len(view.ik.q)
+    sidecar = json.loads(next(v for k, v in saved.items() if k.endswith(".json")).read_text())
+    assert sidecar["bundle_fingerprint"] == app.computations.bundle.fingerprint
+    assert sidecar["readout"]["eps"] == pytest.approx(view.readout.eps)
+    assert all(f.parent == app.out_dir for f in app.out_dir.iterdir())
+
+
+def test_the_scene_screenshot_shows_the_arm_and_paths(page, tmp_path):
+    from PIL import Image
+
+    p, tab = page
+    p.wait_for_timeout(1500)
+    shot = tmp_path / "scene.png"
+    p.screenshot(path=str(shot))
+    img = np.asarray(Image.open(shot).convert("RGB")).astype(int)
+    # The scene region: left of the control panel, above the plots.
+    scene = img[: int(0.6 * img.shape[0]), : int(0.7 * img.shape[1])]
+    r, g, b = scene[..., 0], scene[..., 1], scene[..., 2]
+    blue = (b > 170) & (r < 90) & (g < 140)
+    red = (r > 170) & (g < 90) & (b < 90)
+    grey = (abs(r - g) < 8) & (abs(g - b) < 8) & (r > 120) & (r < 235)
+    assert scene.std() > 10, f"blank scene ({shot})"
+    assert blue.sum() > 150, f"altered path not visible ({blue.sum()} blue pixels, {shot})"
+    assert red.sum() > 50, f"human path not visible ({red.sum()} red pixels, {shot})"
+    assert grey.sum() > 2000, f"arm not visible ({grey.sum()} grey pixels, {shot})"
