@@ -1,0 +1,220 @@
+"""Stimuli: the trial ranking, and a whole exported stimulus set that reloads, checks out and plays.
+
+Uses the embedded study and bundle; without the embedded bundle, a dev pair named by KINENCODE_TEST_STUDY and
+KINENCODE_TEST_BUNDLE, else the tests are skipped.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kinencode import stimuli
+from kinencode.export import sha256
+from kinencode.stimuli import _counterbalanced, export_stimuli, rank_trials
+
+ASSETS = Path(__file__).resolve().parents[1] / "assets"
+
+
+@pytest.fixture(scope="module")
+def pair():
+    study_path, bundle_path = ASSETS / "study.csv.gz", ASSETS / "bundle"
+    if not (bundle_path / "manifest.json").is_file():
+        study_path = Path(os.environ.get("KINENCODE_TEST_STUDY", "/nonexistent"))
+        bundle_path = Path(os.environ.get("KINENCODE_TEST_BUNDLE", "/nonexistent"))
+        if not (study_path.is_file() and (bundle_path / "manifest.json").is_file()):
+            pytest.skip("the embedded bundle (assets/bundle) is absent and no KINENCODE_TEST_STUDY/_BUNDLE dev pair is set")
+    from kinencode.bundle import load_bundle
+    from kinencode.io import read
+
+    return load_bundle(bundle_path), read(study_path)
+
+
+def test_ranking_covers_every_not_encoding_trial_by_each_method_and_is_cached(pair):
+    bundle, study = pair
+    methods = ("online", "offline_exact")
+    t = time.perf_counter()
+    rows = rank_trials(bundle, study, methods=methods)
+    cold = time.perf_counter() - t
+    not_encoding = stimuli._contrast_sets(bundle, study, 1)[1]
+    assert len(rows) == 2 * len(not_encoding)
+    assert {r.trial for r in rows} == set(not_encoding.ids)
+    assert {r.method for r in rows} == set(methods)
+    assert len({(r.trial, r.method) for r in rows}) == len(rows)
+    t = time.perf_counter()
+    again = rank_trials(bundle, study, methods=methods, sort_by="distance", plausible_only=True)
+    assert time.perf_counter() - t < 0.1 * cold + 0.05  # sorting and filtering reuse the cached alterations
+    assert again and all(r.plausible and not r.failed for r in again)
+    assert [r.distance for r in again] == sorted(r.distance for r in again)
+    assert [r.score for r in rows] == sorted((r.score for r in rows), reverse=True)
+
+
+def test_rows_hold_the_figures_and_the_participants_matched_encoding_trial(pair):
+    bundle, study = pair
+    rows = rank_trials(bundle, study, methods=("offline_exact",))
+    labels = {t.id: t.label for t in study}
+    people = {t.id: t.participant for t in study}
+    for r in rows[:20]:
+        assert 0 <= r.eps_before <= 1 and 0 <= r.eps_after <= 1 and 0 <= r.c <= 1
+        assert r.duration > 0 and r.peak_speed > 0 and 0 <= r.peak_time <= r.duration
+        assert r.plausible == all(c.passed for c in r.checks)
+        if r.matched:
+            assert people[r.matched] == r.participant and labels[r.matched] == 1
+    # The offline blend with the best c says e_des for every trial (problem (8)'s fallback aside).
+    assert np.mean([r.success for r in rows]) > 0.9
+    one = rows[0].participant
+    assert {r.participant for r in rank_trials(bundle, study, methods=("offline_exact",), participants=[one])} == {one}
+    with pytest.raises(ValueError, match="cannot sort by"):
+        rank_trials(bundle, study, methods=("offline_exact",), sort_by="nonsense")
+
+
+def test_online_rows_are_checked_at_t0_and_at_every_change_of_c(pair):
+    from kinencode.plausibility import switching_instants
+
+    bundle, study = pair
+    ranking = stimuli._ranking(bundle, study, ("online",), 1, stimuli.OnlineConfig())
+    a = next(iter(ranking.alterations.values()))
+    s = switching_instants(a)
+    assert s[0] == a.t0
+    assert set(np.flatnonzero(np.diff(a.c)) + 1) <= set(s.tolist())
+
+
+def test_latin_square_shows_each_trial_once_per_block_and_in_every_version():
+    trials, versions = [f"T{i}" for i in range(5)], ("original", "online", "offline_exact")
+    order = _counterbalanced(trials, versions, seed=3)
+    assert len(order) == len(trials) * len(versions)
+    assert len({(t, v) for _, t, v in order}) == len(order)
+    for b in range(len(versions)):
+        assert sorted(t for blk, t, _ in order if blk == b) == sorted(trials)
+    for t in trials:
+        assert sorted(v for _, tt, v in order if tt == t) == sorted(versions)
+    assert order == _counterbalanced(trials, versions, seed=3) != _counterbalanced(trials, versions, seed=4)
+
+
+def _probe(path: Path) -> dict:
+    out = subprocess.run(["ffprobe", "-v", "error", "-select_streams", "v:0", "-count_frames", "-show_entries",
+                          "stream=codec_name,pix_fmt,nb_read_frames,width,height,r_frame_rate", "-of", "json", str(path)],
+                         check=True, capture_output=True, text=True).stdout
+    audio = subprocess.run(["ffprobe", "-v", "error", "-select_streams", "a", "-show_entries", "stream=index",
+                            "-of", "json", str(path)], check=True, capture_output=True, text=True).stdout
+    return {**json.loads(out)["streams"][0], "audio": json.loads(audio).get("streams", [])}
+
+
+@pytest.fixture(scope="module")
+def exported(pair, tmp_path_factory):
+    bundle, study = pair
+    out = tmp_path_factory.mktemp("stim") / "set"
+    return export_stimuli(bundle, study, out, n=5, methods=("online",), fps=50, seed=1, progress=False)
+
+
+needs_ffprobe = pytest.mark.skipif(shutil.which("ffprobe") is None, reason="ffprobe is not installed")
+
+
+@needs_ffprobe
+def test_export_writes_every_file_and_each_reloads(exported, pair):
+    import c3d
+
+    from kinencode.io import read_csv
+    from kinencode.io.c3d import read_c3d, read_c3d_analogs
+
+    _, study = pair
+    manifest = json.loads((exported / "manifest.json").read_text())
+    assert manifest["kind"] == "kinencode-stimuli" and len(manifest["trials"]) == 5
+    stims = manifest["stimuli"]
+    assert len(stims) == 10 and {s["method"] for s in stims} == {"original", "online"}
+    for s in stims:
+        files = s["files"]
+        assert set(files) == {"csv", "c3d", "joints", "video"}
+        tr = read_csv(exported / files["csv"])[0]
+        assert tr.n_samples == s["n_samples"]
+        with open(exported / files["csv"]) as f:
+            header = next(csv.reader(f))
+        assert {"x", "y", "z", "vx", "vy", "vz", "c", "eps"} <= set(header)
+        if s["method"] == "original":
+            orig = study.by_id(s["trial"])
+            np.testing.assert_array_equal(tr.position, orig.position)
+        rate, analogs = read_c3d_analogs(exported / files["c3d"])
+        assert rate == pytest.approx(1 / tr.dt) and {"c", "eps"} <= set(analogs)
+        np.testing.assert_allclose(analogs["c"], np.loadtxt(exported / files["csv"], delimiter=",", skiprows=1,
+                                                            usecols=header.index("c")))
+        with open(exported / files["c3d"], "rb") as f:
+            reader = c3d.Reader(f)
+            pts = np.array([p[:, :3] for _, p, _ in reader.read_frames()])[:, 0]
+        np.testing.assert_allclose(pts / 1000.0, tr.position, atol=2e-5)
+        joints = np.loadtxt(exported / files["joints"], delimiter=",", skiprows=1)
+        assert joints.shape[0] == tr.n_samples and np.all(np.isfinite(joints))
+        info = _probe(exported / files["video"])
+        assert info["codec_name"] == "h264" and info["pix_fmt"] == "yuv420p" and info["r_frame_rate"] == "50/1"
+        assert int(info["nb_read_frames"]) == round(tr.n_samples * tr.dt * 50) == s["n_frames"]
+        assert info["width"] % 2 == 0 and info["height"] % 2 == 0 and info["audio"] == []
+    for s in stims:
+        from kinencode.io import read
+
+        assert len(read(exported / s["files"]["c3d"])) >= 1
+
+
+def test_manifest_checksums_match_and_conditions_name_every_stimulus(exported):
+    manifest = json.loads((exported / "manifest.json").read_text())
+    on_disk = {p.relative_to(exported).as_posix() for p in exported.rglob("*") if p.is_file()} - {"manifest.json"}
+    assert set(manifest["files"]) == on_disk
+    for rel, digest in manifest["files"].items():
+        assert sha256(exported / rel) == digest, rel
+    assert manifest["bundle"]["fingerprint"] and manifest["settings"]["seed"] == 1
+    with open(exported / "conditions.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == len(manifest["stimuli"])
+    assert sorted(r["stimulus"] for r in rows) == sorted(s["stimulus"] for s in manifest["stimuli"])
+    assert [int(r["order"]) for r in rows] == list(range(1, len(rows) + 1))
+    for r in rows:
+        for col in ("video", "csv", "c3d", "joints"):
+            assert not Path(r[col]).is_absolute() and (exported / r[col]).is_file()
+        assert r["condition"] == ("control" if r["method"] == "original" else "altered")
+        assert r["eps_before"] and r["eps_after"]
+
+
+@needs_ffprobe
+def test_named_trial_with_a_robot_video(pair, tmp_path):
+    bundle, study = pair
+    trial = next(t for t in study if t.label == 1)  # any trial can be named, even one that already encodes
+    out = export_stimuli(bundle, study, tmp_path / "robot", trial_ids=[trial.id], methods=("offline_exact",),
+                         robot="panda", video="robot", view="side", fps=30, progress=False)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["trials"] == [trial.id] and len(manifest["stimuli"]) == 2
+    info = _probe(out / manifest["stimuli"][1]["files"]["video"])
+    assert info["codec_name"] == "h264" and info["r_frame_rate"] == "30/1"
+
+
+def test_a_failure_midway_leaves_no_partial_folder(pair, tmp_path, monkeypatch):
+    bundle, study = pair
+    calls = []
+    real = stimuli.render_video
+
+    def flaky(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 2:
+            raise RuntimeError("disk full")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(stimuli, "render_video", flaky)
+    with pytest.raises(RuntimeError, match="disk full"):
+        export_stimuli(bundle, study, tmp_path / "set", n=1, methods=("offline_table",), progress=False)
+    assert len(calls) == 2
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_export_refuses_to_replace_a_folder_that_is_not_a_stimulus_set(pair, tmp_path):
+    bundle, study = pair
+    precious = tmp_path / "thesis"
+    precious.mkdir()
+    (precious / "chapter1.tex").write_text("...")
+    with pytest.raises(ValueError, match="not a kinencode stimulus folder"):
+        export_stimuli(bundle, study, precious, n=1, video="none", progress=False)
+    assert (precious / "chapter1.tex").read_text() == "..."
