@@ -28,7 +28,7 @@ from kinencode.io._atomic import atomic_path
 if TYPE_CHECKING:
     from kinencode.robots import Robot
 
-__all__ = ["VIEWS", "Camera", "VideoInfo", "ffmpeg_exe", "frame_count", "point_light_frames", "render_video",
+__all__ = ["VIEWS", "Camera", "VideoInfo", "camera_for", "ffmpeg_exe", "frame_count", "point_light_frames", "render_video",
            "stick_frames", "write_mp4"]
 
 
@@ -82,6 +82,18 @@ VIEWS: dict[str, Camera] = {
     "top": Camera(eye=(-0.05, 0.15, 1.40), target=(-0.05, 0.15, 0.0), up=(0.0, 1.0, 0.0)),
 }
 """The named viewpoints (lab frame: z up, y forward, x to the person's right)."""
+
+
+def camera_for(view: str, kind: str = "point-light", size: tuple[int, int] = (640, 480)) -> Camera:
+    """The named view at an image size; for a stick figure widened and raised to hold a whole arm or seated body."""
+    if view not in VIEWS:
+        raise ValueError(f"unknown view {view!r}; choose one of {', '.join(VIEWS)}")
+    camera = VIEWS[view].sized(*size)
+    if kind == "robot":
+        tx, ty, tz = camera.target
+        target = (tx, ty - 0.1, tz) if view == "top" else (tx, ty - 0.1, 0.35)
+        camera = dataclasses.replace(camera, fov_deg=65.0, target=target)
+    return camera
 
 
 def frame_count(n_samples: int, dt: float, fps: float) -> int:
@@ -291,13 +303,8 @@ def render_video(path: str | Path, *, positions: np.ndarray, dt: float, fps: flo
                  kind: str = "point-light", robot: Robot | None = None, q: np.ndarray | None = None,
                  scene: bool = True, size: tuple[int, int] = (640, 480)) -> VideoInfo:
     """Render one stimulus to MP4: ``kind`` "point-light" (wrist positions (T, 3) [m]) or "robot" (stick figure of
-    ``robot`` posed by q (T, nq) [rad]), seen from a named view of :data:`VIEWS` or a :class:`Camera`."""
-    if isinstance(view, str):
-        if view not in VIEWS:
-            raise ValueError(f"unknown view {view!r}; choose one of {', '.join(VIEWS)}")
-        camera = VIEWS[view].sized(*size)
-    else:
-        camera = view
+    ``robot`` posed by q (T, nq) [rad]), seen from a named view (:func:`camera_for`) or a :class:`Camera`."""
+    camera = camera_for(view, kind, size) if isinstance(view, str) else view
     if kind == "point-light":
         frames = point_light_frames(positions, dt, fps=fps, camera=camera, scene=scene)
     elif kind == "robot":

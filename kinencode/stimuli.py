@@ -51,7 +51,7 @@ from kinencode.evaluate import METHODS, Alteration, alter
 from kinencode.io._atomic import atomic_dir
 from kinencode.online import OnlineConfig
 from kinencode.plausibility import Check, HumanRanges, check, figures
-from kinencode.render import VIEWS, frame_count, render_video
+from kinencode.render import VIEWS, camera_for, frame_count, render_video
 from kinencode.trials import CONTRASTS, Trial, TrialSet
 
 __all__ = ["Row", "STIMULUS_KIND", "bench_render", "export_stimuli", "human_ranges", "rank_trials"]
@@ -406,7 +406,7 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
         raise ValueError(f"unknown robot {robot!r}; choose one of {', '.join(ROBOTS)}")
     if not fps > 0:
         raise ValueError(f"fps must be positive, got {fps}")
-    camera = VIEWS[view].sized(*size)
+    camera = camera_for(view, video, size)
     _check_out(out)
     trials, rows, alts = _choose(bundle, study, tuple(trial_ids), n, methods, e_des, online)
     ranges = human_ranges(study)

@@ -155,10 +155,8 @@ def test_export_writes_every_file_and_each_reloads(exported, pair):
         assert info["codec_name"] == "h264" and info["pix_fmt"] == "yuv420p" and info["r_frame_rate"] == "50/1"
         assert int(info["nb_read_frames"]) == round(tr.n_samples * tr.dt * 50) == s["n_frames"]
         assert info["width"] % 2 == 0 and info["height"] % 2 == 0 and info["audio"] == []
-    for s in stims:
-        from kinencode.io import read
-
-        assert len(read(exported / s["files"]["c3d"])) >= 1
+    for s in stims:  # kinencode's own C3D reader opens every file too (it cuts the reach by speed)
+        assert len(read_c3d(exported / s["files"]["c3d"])) >= 1
 
 
 def test_manifest_checksums_match_and_conditions_name_every_stimulus(exported):
@@ -218,3 +216,16 @@ def test_export_refuses_to_replace_a_folder_that_is_not_a_stimulus_set(pair, tmp
     with pytest.raises(ValueError, match="not a kinencode stimulus folder"):
         export_stimuli(bundle, study, precious, n=1, video="none", progress=False)
     assert (precious / "chapter1.tex").read_text() == "..."
+
+
+def test_camera_projects_its_target_to_the_image_centre_and_refuses_odd_sizes():
+    from kinencode.render import VIEWS, Camera, camera_for
+
+    for name in VIEWS:
+        for kind in ("point-light", "robot"):
+            cam = camera_for(name, kind, (320, 240))
+            px, depth = cam.project(np.array(cam.target))
+            np.testing.assert_allclose(px, [160, 120], atol=1e-9)
+            assert depth > 0
+    with pytest.raises(ValueError, match="even"):
+        Camera(eye=(0, 1, 0), target=(0, 0, 0), width=321, height=240)
