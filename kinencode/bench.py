@@ -125,12 +125,19 @@ def _group_corrector(b, s, repeats):
     return bench_corrector(b)
 
 
+def _group_stimuli(b, s, repeats):
+    from kinencode.stimuli import bench_render
+
+    return bench_render(b, s, repeats=max(1, repeats // 2))
+
+
 GROUPS: dict[str, Callable[[Bundle, TrialSet, int], list[dict[str, Any]]]] = {
     "table": _group_table,
     "online": _group_online,
     "encoder": _group_predict,
     "ik": _group_ik,
     "corrector": _group_corrector,
+    "stimuli": _group_stimuli,
 }
 
 
