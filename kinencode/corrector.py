@@ -24,9 +24,14 @@ that policy with DQN and reads top to bottom like a single-file RL algorithm:
 
 Deviations from the reference implementation, all for speed and all measured (see ``bench_corrector``):
 
-* ``n_envs`` episodes run at once; one gradient step (``gradient_steps``) per vectorised sample step instead of
-  one per sample of every episode, and the target network is copied after every batch of ``n_envs`` episodes
-  (not after every single episode). Each episode still has its own ε = max(ε_floor, 0.995^episode).
+* ``n_envs`` episodes run at once, collected with the current network, then learned from: ``gradient_steps``
+  gradient steps per sample step of the batch (one step per ``n_envs`` stored transitions instead of one per
+  transition), after which the target network is copied — once per batch of ``n_envs`` episodes, not after every
+  single episode. Each episode still has its own ε = max(ε_floor, 0.995^episode).
+* Targets are n-step (``n_step`` = ΔT = 10 samples of reward, then the target network's max): with one-step
+  targets the value of entering the goal region, ~100 samples after T0, travels back one sample per target copy,
+  and ~70 copies (1100 episodes / 16) are far too few; n = ΔT also makes a decision's target span exactly the
+  samples its action is held for. ``n_step=1`` is plain DQN.
 * The network learns ``reward_scale``·r (1e-3 by default) so that its targets are of order 1–100 instead of
   1e4–1e5; scaling every reward by one positive constant leaves the greedy policy unchanged. Returns and the
   curve against σ are reported in the unscaled reward.
@@ -128,6 +133,12 @@ class CorrectorConfig:
     """Transitions in the buffer before the first gradient step."""
     gradient_steps: int = 1
     """Gradient steps per vectorised sample step (one covers ``n_envs`` stored transitions)."""
+    dueling: bool = True
+    """Dueling head (V + A − mean A) instead of a plain 8-output layer; see :class:`QNetwork`."""
+    double_q: bool = False
+    """Double DQN targets: the online network picks the next action, the target network values it."""
+    n_step: int = 10
+    """Samples of reward summed in a target before bootstrapping (1: the one-step target of plain DQN)."""
     epsilon_start: float = 1.0
     """ε of the first episode."""
     epsilon_decay: float = 0.995
@@ -313,20 +324,40 @@ class CorrectionEnv:
 
 
 class QNetwork(nn.Module):
-    """Q(ξ, ·): 13 scaled state values -> 8 action values, two hidden ReLU layers."""
+    """Q(ξ, ·): 13 scaled state values -> 8 action values through two hidden ReLU layers.
 
-    def __init__(self, hidden: int = 128) -> None:
+    With ``dueling`` the output layer is split into a value V(ξ) and advantages A(ξ, a), Q = V + A − mean_a A
+    (Wang et al. 2016): the argmax then depends on A alone, whose small differences (a corrected sample costs 10
+    against values of order 1e4) are not drowned by the error in V. The head is still linear in the last hidden
+    layer, so :meth:`output_layer` folds it into one Linear of 8 outputs.
+    """
+
+    def __init__(self, hidden: int = 128, *, dueling: bool = True) -> None:
         super().__init__()
-        self.network = nn.Sequential(nn.Linear(N_STATE, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(),
-                                     nn.Linear(hidden, len(ALPHAS)))
+        self.dueling = dueling
+        self.network = nn.Sequential(nn.Linear(N_STATE, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU())
+        self.head = nn.Linear(hidden, 1 + len(ALPHAS) if dueling else len(ALPHAS))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Action values (..., 8)."""
-        return self.network(x)
+        out = self.head(self.network(x))
+        if not self.dueling:
+            return out
+        value, advantage = out[..., :1], out[..., 1:]
+        return value + advantage - advantage.mean(dim=-1, keepdim=True)
+
+    def output_layer(self) -> tuple[np.ndarray, np.ndarray]:
+        """The head as one equivalent Linear (8, hidden) weight and (8,) bias, float64."""
+        w = self.head.weight.detach().double().numpy()
+        b = self.head.bias.detach().double().numpy()
+        if not self.dueling:
+            return w.copy(), b.copy()
+        return (w[:1] + w[1:] - w[1:].mean(axis=0, keepdims=True),
+                b[:1] + b[1:] - b[1:].mean(keepdims=True))
 
 
 class _ReplayBuffer:
-    """A ring buffer of transitions (ξ, a, r, ξ', terminated), float32 for the network."""
+    """A ring buffer of n-step transitions (ξ, a, R, ξ_{+n}, γ^m, terminated), float32 for the network."""
 
     def __init__(self, size: int) -> None:
         self.size, self.n, self.pos = size, 0, 0
@@ -334,17 +365,38 @@ class _ReplayBuffer:
         self.next_obs = np.zeros((size, N_STATE), np.float32)
         self.action = np.zeros(size, np.int64)
         self.reward = np.zeros(size, np.float32)
+        self.discount = np.zeros(size, np.float32)
         self.done = np.zeros(size, np.float32)
 
-    def add(self, obs: np.ndarray, action: np.ndarray, reward: np.ndarray, next_obs: np.ndarray, done: np.ndarray) -> None:
+    def add(self, obs: np.ndarray, action: np.ndarray, reward: np.ndarray, next_obs: np.ndarray, discount: np.ndarray,
+            done: np.ndarray) -> None:
         idx = (self.pos + np.arange(len(obs))) % self.size
-        self.obs[idx], self.action[idx], self.reward[idx], self.next_obs[idx], self.done[idx] = obs, action, reward, next_obs, done
+        for name, value in zip(("obs", "action", "reward", "next_obs", "discount", "done"),
+                               (obs, action, reward, next_obs, discount, done)):
+            getattr(self, name)[idx] = value
         self.pos = int((self.pos + len(obs)) % self.size)
         self.n = min(self.n + len(obs), self.size)
 
     def sample(self, rng: np.random.Generator, batch: int) -> tuple[torch.Tensor, ...]:
         idx = rng.integers(0, self.n, size=batch)
-        return tuple(torch.from_numpy(a[idx]) for a in (self.obs, self.action, self.reward, self.next_obs, self.done))
+        return tuple(torch.from_numpy(a[idx]) for a in (self.obs, self.action, self.reward, self.next_obs, self.discount,
+                                                         self.done))
+
+
+def _n_step(rewards: np.ndarray, next_obs: np.ndarray, terminated: np.ndarray, n: int,
+            gamma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """n-step targets' parts for a rollout (K, B): R = Σ_{j<m} γ^j r_{k+j}, ξ_{k+m}, γ^m and terminated, m ≤ n.
+
+    Rewards after an episode's end are 0 and its terminated flag stays set, so a window that crosses the end
+    simply stops there; at the time limit the window is cut and bootstraps from the last state.
+    """
+    k_len = len(rewards)
+    ret = np.zeros_like(rewards)
+    for j in range(n):
+        ret[: k_len - j] += gamma ** j * rewards[j:]
+    last = np.minimum(np.arange(k_len) + n - 1, k_len - 1)
+    m = (last - np.arange(k_len) + 1).astype(np.float64)
+    return ret, next_obs[last], np.broadcast_to((gamma ** m)[:, None], rewards.shape), terminated[last]
 
 
 # ----------------------------------------------------------------------------------------------------------------------
@@ -390,6 +442,7 @@ class Policy:
         """The policy of a trained Q-network."""
         linears = [m for m in net.network if isinstance(m, nn.Linear)]
         weights = [(m.weight.detach().double().numpy().copy(), m.bias.detach().double().numpy().copy()) for m in linears]
+        weights.append(net.output_layer())
         return cls(weights, k_s=k_s, position_scale=config.position_scale, velocity_scale=config.velocity_scale,
                    k_out=config.k_out)
 
@@ -471,8 +524,8 @@ def train_corrector(bundle: Bundle, *, e_des: int = 1, config: CorrectorConfig =
     rng = np.random.default_rng(config.seed)
     with torch.random.fork_rng():
         torch.manual_seed(config.seed)
-        q_network = QNetwork(config.hidden)
-    target_network = QNetwork(config.hidden)
+        q_network = QNetwork(config.hidden, dueling=config.dueling)
+    target_network = QNetwork(config.hidden, dueling=config.dueling)
     target_network.load_state_dict(q_network.state_dict())
     optimizer = torch.optim.Adam(q_network.parameters(), lr=config.lr)
     buffer = _ReplayBuffer(config.buffer_size)
@@ -485,13 +538,13 @@ def train_corrector(bundle: Bundle, *, e_des: int = 1, config: CorrectorConfig =
     start = time.perf_counter()
     bar = tqdm(total=config.episodes, desc="corrector (DQN)", unit="episode", disable=not progress)
     while len(returns) < config.episodes:
+        # Collect: n_envs episodes, each with its own ε, actions held between decision instants.
         n = min(config.n_envs, config.episodes - len(returns))
         episode = len(returns) + np.arange(n)
         eps = np.asarray(config.epsilon(episode))
         obs = env.reset(rng.integers(0, len(not_encoding), size=n))
         action = np.zeros(n, np.int64)
-        ret = np.zeros(n)
-        k = 0
+        rollout: dict[str, list[np.ndarray]] = {k: [] for k in ("obs", "action", "reward", "next_obs", "terminated", "alive")}
         while True:
             if env.deciding:
                 with torch.no_grad():
@@ -500,23 +553,35 @@ def train_corrector(bundle: Bundle, *, e_des: int = 1, config: CorrectorConfig =
                 action = np.where(explore, rng.integers(0, len(ALPHAS), size=n), greedy)
             alive = env.alive.copy()
             next_obs, r, terminated, truncated = env.step(action)
-            ret += discount_0[k] * r
-            k += 1
-            buffer.add(obs[alive], action[alive], (config.reward_scale * r)[alive], next_obs[alive], terminated[alive])
+            for key, value in zip(rollout, (obs, action, r, next_obs, terminated, alive)):
+                rollout[key].append(value)
             obs = next_obs
-
-            if buffer.n >= config.learning_starts:
-                for _ in range(config.gradient_steps):
-                    b_obs, b_act, b_rew, b_next, b_done = buffer.sample(rng, config.batch_size)
-                    with torch.no_grad():
-                        target = b_rew + config.gamma * target_network(b_next).max(dim=1).values * (1.0 - b_done)
-                    q = q_network(b_obs).gather(1, b_act[:, None]).squeeze(1)
-                    loss = nn.functional.mse_loss(q, target)
-                    optimizer.zero_grad()
-                    loss.backward()
-                    optimizer.step()
             if truncated or not env.alive.any():
                 break
+        rewards = np.array(rollout["reward"])
+        ret = discount_0[: len(rewards)] @ rewards
+        n_ret, n_next, n_discount, n_done = _n_step(rewards, np.array(rollout["next_obs"]), np.array(rollout["terminated"]),
+                                                    config.n_step, config.gamma)
+        alive = np.array(rollout["alive"])
+        buffer.add(np.array(rollout["obs"])[alive], np.array(rollout["action"])[alive], config.reward_scale * n_ret[alive],
+                   n_next[alive], n_discount[alive], n_done[alive])
+
+        # Learn: gradient_steps per stored sample step of the batch, then copy the target network.
+        if buffer.n >= config.learning_starts:
+            for _ in range(config.gradient_steps * len(rewards)):
+                b_obs, b_act, b_ret, b_next, b_discount, b_done = buffer.sample(rng, config.batch_size)
+                with torch.no_grad():
+                    if config.double_q:
+                        best = q_network(b_next).argmax(dim=1, keepdim=True)
+                        bootstrap = target_network(b_next).gather(1, best).squeeze(1)
+                    else:
+                        bootstrap = target_network(b_next).max(dim=1).values
+                    target = b_ret + b_discount * bootstrap * (1.0 - b_done)
+                q = q_network(b_obs).gather(1, b_act[:, None]).squeeze(1)
+                loss = nn.functional.mse_loss(q, target)
+                optimizer.zero_grad()
+                loss.backward()
+                optimizer.step()
         target_network.load_state_dict(q_network.state_dict())
 
         returns.extend(ret.tolist())

@@ -17,7 +17,7 @@ def toy(toy_study, toy_encoder):
     lab = toy_study.labels
     ne, en = v[lab == 0], v[lab == 1]
     table = blending.w_table(toy_encoder, ne, en, progress=False)
-    bundle = Bundle(toy_encoder, {1: table}, v, tuple(toy_study.ids), lab, (), {"config": {"dt": 0.01}})
+    bundle = Bundle(toy_encoder, {1: table}, v, tuple(toy_study.ids), lab, (), {"config": {"dt": 0.01}}, {1: lab == 1})
     return ne, en, table, bundle
 
 
@@ -145,20 +145,26 @@ def test_the_vectorised_environment_gives_the_transitions_of_one_episode_alone(t
 def test_an_episode_ends_on_leaving_the_goal_region(toy):
     ne, en, table, _ = toy
     env = CorrectionEnv(table, ne, en, dt=0.01)
-    # Correct on every axis until the person has stopped and the error is inside, then stop correcting: the
-    # reference's remaining motion takes the altered wrist out of the region, which ends the episode with r_exit.
-    obs = env.reset([0])
-    seen_inside, ended = False, False
+    # Correct on every axis until inside, then stop correcting: the reference's remaining motion carries the altered
+    # wrist out of the region in some episodes, and that step ends them with r_exit.
+    env.reset(np.arange(len(ne)))
+    seen_inside = np.zeros(len(ne), bool)
+    ended_at = np.full(len(ne), -1)
+    rewards = []
     while env.t < env.t_end:
-        action = np.array([7 if not seen_inside else 0])
-        _, r, term, trunc = env.step(action)
-        seen_inside |= bool(env.inside[0])
-        if term[0]:
-            assert r[0] < env.r_exit / 2
-            ended = True
-            break
-    assert seen_inside
-    assert ended or env.inside[0]
+        was_alive = env.alive.copy()
+        _, r, term, _ = env.step(np.where(seen_inside, 0, 7))
+        rewards.append(r)
+        seen_inside |= env.inside
+        ended_at[was_alive & term] = len(rewards) - 1
+    rewards = np.array(rewards)
+    ended = np.flatnonzero(ended_at >= 0)
+    assert len(ended) > 0 and seen_inside.all()
+    for b in ended:
+        assert rewards[ended_at[b], b] < env.r_exit / 2
+        assert np.all(rewards[ended_at[b] + 1:, b] == 0.0)
+        assert not env.alive[b]
+    assert np.all(env.alive[ended_at < 0])
 
 
 def test_policy_matches_the_network_and_survives_a_save_load_round_trip(tmp_path):
@@ -209,3 +215,20 @@ def test_training_is_deterministic_with_a_seed(toy, tmp_path):
     rows = csv_path.read_text().splitlines()
     assert rows[0] == "episode,discounted_return,moving_average,epsilon" and len(rows) == 17
     assert png_path.stat().st_size > 0
+
+
+def test_n_step_targets_sum_the_window_and_stop_at_an_episodes_end():
+    from kinencode.corrector import _n_step
+
+    gamma = 0.5
+    rewards = np.array([[1.0], [2.0], [4.0], [0.0], [0.0]])  # the episode ends on the third step
+    terminated = np.array([[False], [False], [True], [True], [True]])
+    next_obs = np.arange(5, dtype=float)[:, None, None] * np.ones((5, 1, 13))
+    ret, boot, discount, done = _n_step(rewards, next_obs, terminated, 2, gamma)
+    np.testing.assert_allclose(ret[:, 0], [1 + 0.5 * 2, 2 + 0.5 * 4, 4, 0, 0])
+    np.testing.assert_array_equal(done[:, 0], [False, True, True, True, True])
+    np.testing.assert_array_equal(boot[:, 0, 0], [1, 2, 3, 4, 4])
+    np.testing.assert_allclose(discount[:, 0], [0.25, 0.25, 0.25, 0.25, 0.5])  # the last window is cut by the time limit
+    one = _n_step(rewards, next_obs, terminated, 1, gamma)
+    np.testing.assert_array_equal(one[0], rewards)
+    np.testing.assert_array_equal(one[1], next_obs)
