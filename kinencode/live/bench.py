@@ -1,0 +1,174 @@
+"""End-to-end latency of the live path (``live.end_to_end_p99``) and a memory soak.
+
+Everything runs in this process on 127.0.0.1: a replay thread publishes trials at 100 Hz, a session alters them
+(corrector when the bundle has one, IK on), a reader thread receives the altered stream. The latency of a sample is
+its arrival at the reader minus the moment the replay pushed the input sample it answers (one clock,
+``time.monotonic``); filled and stall-flushed samples, which answer no input push, are left out.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import threading
+import time
+from typing import Any
+
+import numpy as np
+
+from kinencode.live.engine import FILLED, STALLED, LiveConfig
+from kinencode.live.protocol import parse_extras
+from kinencode.live.replay import replay, replay_signal
+from kinencode.live.session import LiveSession
+
+__all__ = ["bench_live", "measure_latency", "rss_mb", "soak"]
+
+
+def rss_mb() -> float:
+    """Resident memory of this process [MB] (Linux /proc; NaN elsewhere)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return float("nan")
+
+
+def _trials(bundle, study, n: int = 20):
+    if study is None:
+        from kinencode.cli import load_study
+
+        study = load_study(None)
+    pool = [t for t in study if t.label == 1 - 1] or list(study)
+    return pool[:n]
+
+
+def measure_latency(bundle, study=None, *, n_samples: int = 10_000, transport: str = "lsl", robot: str | None = "panda",
+                    corrector: bool | None = None, kind: str = "position", rest_s: float = 0.5,
+                    progress_every: float | None = None) -> dict[str, Any]:
+    """Replay → transport → live session → transport → reader, n_samples at the bundle's rate; latencies [ms] etc."""
+    if transport == "lsl" and "LSLAPICFG" not in os.environ:
+        from kinencode.live.transport_lsl import machine_only_config
+
+        machine_only_config(session=f"kinencode-bench-{os.getpid()}")
+    values, dt = replay_signal(_trials(bundle, study), kind, rest_s=rest_s)
+    unit = "m" if transport == "lsl" else "mm"
+    config = LiveConfig(kind=kind, unit=unit, corrector=corrector)
+    tag = f"kinencode_bench_{os.getpid()}_{time.monotonic_ns() % 10**6}"
+    pushed = np.full(n_samples, np.nan)
+    arrival = np.full(n_samples, np.nan)  # preallocated: the harness itself does not grow during a soak
+    n_received = [0]
+
+    def arrived(seq: int, now: float) -> None:
+        if 0 <= seq < n_samples and np.isnan(arrival[seq]):
+            arrival[seq] = now
+            n_received[0] += 1
+    stop = threading.Event()
+
+    def on_push(k: int, now: float) -> None:
+        pushed[k] = now
+
+    session = LiveSession(bundle, config, source=transport, stream=f"{tag}_in", name=tag, robot=robot, port=0,
+                          out_port=0, joint_port=0)
+    rss0 = rss_mb()
+    session.start()
+    ready = threading.Event()
+
+    if transport == "lsl":
+        import pylsl
+
+        def reader() -> None:
+            found = pylsl.resolve_byprop("name", f"{tag}_altered", 1, 10.0)
+            inlet = pylsl.StreamInlet(found[0], max_buflen=10, max_chunklen=1)
+            inlet.open_stream(10.0)
+            ready.set()
+            while not stop.is_set():
+                s, ts = inlet.pull_sample(0.05)
+                if s is None:
+                    continue
+                now = time.monotonic()
+                if int(s[6]) & (FILLED | STALLED):
+                    continue
+                arrived(int(s[7]), now)
+    else:
+        def reader() -> None:
+            sock = socket.create_connection(("127.0.0.1", session.ports["output"]), timeout=10)
+            sock.settimeout(0.05)
+            ready.set()
+            buf = b""
+            while not stop.is_set():
+                try:
+                    data = sock.recv(1 << 16)
+                except (socket.timeout, TimeoutError):
+                    continue
+                if not data:
+                    break
+                now = time.monotonic()
+                buf += data
+                *lines, buf = buf.split(b"\n")
+                for line in lines:
+                    ex = parse_extras(line.decode())
+                    if int(ex["FLAGS"]) & (FILLED | STALLED):
+                        continue
+                    arrived(int(ex["SEQ"]), now)
+            sock.close()
+
+    th = threading.Thread(target=reader, daemon=True)
+    th.start()
+    ready.wait(15)
+    time.sleep(0.3)  # let the reader's connection settle (LSL outlets accept asynchronously)
+    t_start = time.monotonic()
+    try:
+        sent = replay(values, dt, transport=transport, unit=unit, kind=kind, name=f"{tag}_in", port=session.ports.get("input", 0),
+                      loop=True, limit=n_samples, on_push=on_push)
+        time.sleep(0.3)
+    finally:
+        stop.set()
+        th.join(5)
+        session.stop()
+    wall = time.monotonic() - t_start
+    lat = (arrival - pushed) * 1e3
+    lat = lat[np.isfinite(lat)]
+    st = session.stats.as_dict()
+    return {"samples": int(sent), "received": int(len(lat)), "median_ms": float(np.median(lat)),
+            "p99_ms": float(np.percentile(lat, 99)), "max_ms": float(lat.max()), "transport": transport,
+            "robot": robot, "corrector": session.engine.corrector, "ik": robot is not None, "kind": kind,
+            "rate_hz": 1.0 / dt, "wall_s": wall, "rss_start_mb": rss0, "rss_end_mb": rss_mb(), "stats": st}
+
+
+def bench_live(bundle, study=None, repeats: int = 1, *, n_samples: int = 10_000, transports: tuple[str, ...] = ("lsl",),
+               robot: str | None = "panda") -> list[dict[str, Any]]:
+    """``live.end_to_end_p99`` [ms] (LSL; ``live.tcp.end_to_end_p99`` with "tcp" in transports), median in detail."""
+    from kinencode.bench import record
+
+    out = []
+    for transport in transports:
+        m = measure_latency(bundle, study, n_samples=n_samples, transport=transport, robot=robot)
+        name = "live.end_to_end_p99" if transport == "lsl" else f"live.{transport}.end_to_end_p99"
+        detail = {k: v for k, v in m.items() if k != "p99_ms"}
+        out.append(record(name, m["p99_ms"], "ms", target_ms=5.0, **detail))
+    return out
+
+
+def soak(bundle, study=None, *, minutes: float = 10.0, transport: str = "lsl", robot: str | None = "panda",
+         every_s: float = 30.0) -> dict[str, Any]:
+    """Run the live chain at 100 Hz for ``minutes``; RSS [MB] sampled every ``every_s`` and the latency figures."""
+    samples: list[tuple[float, float]] = []
+    stop = threading.Event()
+
+    def sampler() -> None:
+        t0 = time.monotonic()
+        while not stop.wait(every_s):
+            samples.append((time.monotonic() - t0, rss_mb()))
+
+    th = threading.Thread(target=sampler, daemon=True)
+    th.start()
+    rate = 1.0 / float(bundle.dt)
+    try:
+        m = measure_latency(bundle, study, n_samples=int(minutes * 60 * rate), transport=transport, robot=robot)
+    finally:
+        stop.set()
+    m["rss_trace_mb"] = samples
+    return m

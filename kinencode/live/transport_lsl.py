@@ -1,0 +1,110 @@
+"""Lab Streaming Layer transport: an inlet for the wrist stream, outlets for the altered and the joint streams.
+
+pylsl is imported lazily, so that a caller (a test, a benchmark) can point ``LSLAPICFG`` at a configuration first
+(:func:`machine_only_config` writes one that keeps every LSL packet on this machine).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["ALTERED_CHANNELS", "LslSink", "LslSource", "machine_only_config"]
+
+ALTERED_CHANNELS = ("x", "y", "z", "c", "eps", "reach", "flags", "seq")
+"""Channels of the altered stream: the wrist (the input's kind and unit), c, ε̂, reach number, flags, input index."""
+
+MACHINE_ONLY = """\
+; kinencode: Lab Streaming Layer restricted to this machine (loopback only).
+[ports]
+IPv6 = disable
+
+[multicast]
+ResolveScope = machine
+ListenAddress = 127.0.0.1
+
+[lab]
+SessionID = {session}
+
+[log]
+level = -3
+"""
+
+
+def machine_only_config(path: str | Path | None = None, *, session: str = "kinencode", set_env: bool = True) -> Path:
+    """Write an lsl_api.cfg that resolves on this machine only and binds to 127.0.0.1; point LSLAPICFG at it.
+
+    liblsl reads its configuration once, at its first use: call this before pylsl is imported.
+    """
+    path = Path(path) if path is not None else Path(tempfile.gettempdir()) / f"kinencode_lsl_{os.getpid()}.cfg"
+    path.write_text(MACHINE_ONLY.format(session=session))
+    if set_env:
+        os.environ["LSLAPICFG"] = str(path)
+    return path
+
+
+class LslSource:
+    """An inlet on the wrist stream named ``name`` (3 channels)."""
+
+    def __init__(self, name: str, *, buffer_s: int = 10) -> None:
+        self.name, self.buffer_s = name, buffer_s
+        self.inlet = None
+
+    def open(self, timeout: float) -> bool:
+        """Resolve the stream and connect; False if it did not appear within ``timeout`` [s]."""
+        import pylsl
+
+        found = pylsl.resolve_byprop("name", self.name, 1, timeout)
+        if not found:
+            return False
+        info = found[0]
+        if info.channel_count() != 3:
+            raise ValueError(f"LSL stream {self.name!r} has {info.channel_count()} channels; the wrist stream needs 3")
+        # Bounded: liblsl keeps at most buffer_s seconds of unread samples; one sample per chunk for latency.
+        self.inlet = pylsl.StreamInlet(info, max_buflen=self.buffer_s, max_chunklen=1, recover=True)
+        self.inlet.open_stream(timeout=max(timeout, 1.0))
+        return True
+
+    def pull(self, timeout: float):
+        """(sample, time stamp) or (None, None) after ``timeout`` [s]."""
+        return self.inlet.pull_sample(timeout=timeout)
+
+    def close(self) -> None:
+        """Drop the inlet."""
+        if self.inlet is not None:
+            self.inlet.close_stream()
+            self.inlet = None
+
+
+class LslSink:
+    """An outlet of float64 channels; ``push`` never blocks (liblsl buffers at most ``buffer_s`` seconds)."""
+
+    def __init__(self, name: str, stream_type: str, channels: tuple[str, ...], rate: float, *, unit: str = "",
+                 source_id: str | None = None, buffer_s: int = 10) -> None:
+        import pylsl
+
+        info = pylsl.StreamInfo(name, stream_type, len(channels), rate, pylsl.cf_double64, source_id or name)
+        chans = info.desc().append_child("channels")
+        for ch in channels:
+            c = chans.append_child("channel")
+            c.append_child_value("label", ch)
+            if unit and ch in ("x", "y", "z"):
+                c.append_child_value("unit", unit)
+        info.desc().append_child_value("manufacturer", "kinencode")
+        self.outlet = pylsl.StreamOutlet(info, chunk_size=1, max_buffered=buffer_s)
+        self.n = len(channels)
+
+    def push(self, row, t: float) -> None:
+        """Send one sample stamped t [s] (the input sample's time stamp)."""
+        self.outlet.push_sample(np.asarray(row, np.float64).tolist(), t)
+
+    def have_consumers(self) -> bool:
+        """Some inlet is connected."""
+        return self.outlet.have_consumers()
+
+    def close(self) -> None:
+        """Destroy the outlet."""
+        self.outlet = None

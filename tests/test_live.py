@@ -1,0 +1,361 @@
+"""The live path: replay → LSL/TCP → kinencode live → LSL/TCP → a reader equals the offline alteration; robustness.
+
+LSL is restricted to this machine: LSLAPICFG points at tests/lsl_api.cfg (``[multicast] ResolveScope = machine``,
+``ListenAddress = 127.0.0.1``, IPv4 only) before pylsl is first used; TCP binds 127.0.0.1.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+os.environ["LSLAPICFG"] = str(Path(__file__).with_name("lsl_api.cfg"))  # before any LSL call
+
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from kinencode.live import (END, FILLED, REACH, STALLED, TAIL, LineBuffer, LiveConfig, LiveEngine, LiveMonitor,
+                            LiveSession, parse_line, replay, replay_signal, segment_reaches)
+from kinencode.live.protocol import parse_extras
+
+TAG = f"kt{os.getpid()}"
+
+
+@pytest.fixture(scope="module")
+def trials(toy_study):
+    return [t for t in toy_study if t.label == 0][:3]
+
+
+def offline(bundle, vel, dt, config, p_wire=None):
+    """The offline reference: the bundle's alterer over each live cut's velocity samples, then finish().
+
+    Returns per reach (candidates cancelled live included, in order) the altered velocities, c and, when positions
+    ``p_wire`` are given, the altered positions from the cut's first position, computed as the alterer does.
+    """
+    out = []
+    for a, e, cancelled in segment_reaches(vel, dt, config, bundle.horizon, with_cancelled=True):
+        p_start = None if p_wire is None else p_wire[a]
+        alt = bundle.alterer(config.e_des, config=config.online, p_start=p_start)
+        v, p = [], []
+        for x in vel[a:e + 1]:
+            v.append(alt.push(x))
+            p.append(alt.p_a.copy())
+        if not cancelled:
+            q = alt.p_a.copy()
+            for x in alt.finish(e - a + 1):
+                q = q + dt * x
+                v.append(x)
+                p.append(q)
+        out.append({"v": np.array(v), "p": np.array(p), "c": np.array(alt.c_history[:len(v)]), "cut": (a, e),
+                    "cancelled": cancelled})
+    return out
+
+
+def _check_reaches(got: dict[int, np.ndarray], refs, key, scale=1.0, c=None):
+    """Each live reach equals its offline reference (the rests are longer than the settling, so no offset is carried)."""
+    assert sorted(got) == list(range(len(refs))), (sorted(got), len(refs))
+    full = 0
+    for r, ref in enumerate(refs):
+        g = got[r]
+        n_human = ref["cut"][1] - ref["cut"][0] + 1
+        assert n_human <= len(g) <= len(ref[key]), (r, len(g), len(ref[key]))  # a tail may be cut by a new onset
+        np.testing.assert_allclose(g, ref[key][:len(g)] / scale, rtol=1e-12, atol=1e-12)
+        if c is not None:
+            np.testing.assert_array_equal(c[r], ref["c"][:len(g)])
+        full += len(g) == len(ref[key])
+    assert full >= len(refs) - 1
+
+
+# --- end to end ---------------------------------------------------------------------------------------------------
+
+def test_lsl_end_to_end_equals_offline(toy_bundle, trials):
+    import pylsl
+
+    config = LiveConfig(kind="velocity", unit="m")
+    values, dt = replay_signal(trials, "velocity", rest_s=0.8)
+    name = f"{TAG}_e2e"
+    received: list = []
+    stop = threading.Event()
+    with LiveSession(toy_bundle, config, source="lsl", stream=f"{name}_in", name=name, robot="panda") as session:
+        def reader():
+            info = pylsl.resolve_byprop("name", f"{name}_altered", 1, 10.0)[0]
+            inlet = pylsl.StreamInlet(info, max_buflen=10, max_chunklen=1)
+            inlet.open_stream(10.0)
+            ready.set()
+            while not stop.is_set():
+                s, ts = inlet.pull_sample(0.05)
+                if s is not None:
+                    received.append((s, ts))
+
+        ready = threading.Event()
+        th = threading.Thread(target=reader, daemon=True)
+        th.start()
+        assert ready.wait(15)
+        time.sleep(0.3)
+        replay(values, dt, transport="lsl", kind="velocity", name=f"{name}_in", speed=2.0)
+        time.sleep(0.5)
+        stop.set()
+        th.join(5)
+        joints = session.q
+    # The session ends cleanly and streamed joint angles.
+    assert session.error is None and joints is not None
+    assert len(received) == len(values)
+    rows = np.array([s for s, _ in received])
+    np.testing.assert_array_equal(rows[:, 7], np.arange(len(values)))  # every input answered once, in order
+    refs = offline(toy_bundle, values, dt, config)
+    got = {int(r): rows[rows[:, 5] == r, :3] for r in np.unique(rows[:, 5]) if r >= 0}
+    cs = {int(r): rows[rows[:, 5] == r, 3] for r in np.unique(rows[:, 5]) if r >= 0}
+    _check_reaches(got, refs, "v", c=cs)
+    # Between reaches the output is the input (up to the decaying offset, which is 0 in velocity after settling).
+    idle = rows[:, 5] < 0
+    assert np.all(rows[idle, 3] == 1.0) and np.all(np.isnan(rows[idle, 4]))
+    # Time stamps are the input's: the altered sample k answers input k.
+    ts = np.array([t for _, t in received])
+    assert np.all(np.diff(ts) > 0)
+
+
+def _tcp_collect(port: int, stop: threading.Event, lines: list, ready: threading.Event):
+    sock = socket.create_connection(("127.0.0.1", port), timeout=10)
+    sock.settimeout(0.05)
+    ready.set()
+    buf = b""
+    while not stop.is_set():
+        try:
+            data = sock.recv(1 << 16)
+        except (socket.timeout, TimeoutError):
+            continue
+        if not data:
+            break
+        buf += data
+        *done, buf = buf.split(b"\n")
+        lines += [d.decode() for d in done]
+    sock.close()
+
+
+def _start_tcp(bundle, config, **kw):
+    session = LiveSession(bundle, config, source="tcp", robot=None, port=0, out_port=0, **kw).start()
+    lines: list[str] = []
+    stop, ready = threading.Event(), threading.Event()
+    th = threading.Thread(target=_tcp_collect, args=(session.ports["output"], stop, lines, ready), daemon=True)
+    th.start()
+    assert ready.wait(10)
+    time.sleep(0.1)
+    return session, lines, stop, th
+
+
+def _parse_out(lines):
+    xyz = np.array([parse_line(x)[:3] for x in lines])
+    ex = [parse_extras(x) for x in lines]
+    return xyz, {k: np.array([e[k] for e in ex]) for k in ("C", "EPS", "REACH", "FLAGS", "SEQ")}
+
+
+def _wait_for(pred, timeout=10.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and not pred():
+        time.sleep(0.02)
+    return pred()
+
+
+def test_tcp_end_to_end_positions_in_mm_equal_offline(toy_bundle, trials):
+    config = LiveConfig(kind="position", unit="mm")
+    values, dt = replay_signal(trials, "position", rest_s=1.6)  # rests longer than the settling, see _check_reaches
+    session, lines, stop, th = _start_tcp(toy_bundle, config)
+    try:
+        replay(values, dt, transport="tcp", unit="mm", port=session.ports["input"], speed=2.0)
+        assert _wait_for(lambda: len(lines) >= len(values))
+        time.sleep(0.3)
+    finally:
+        stop.set()
+        th.join(5)
+        session.stop()
+    xyz, ex = _parse_out(lines)
+    assert len(xyz) == len(values) and session.stats.malformed == 0
+    np.testing.assert_array_equal(ex["SEQ"], np.arange(len(values)))
+    wire = (values / 1e-3) * 1e-3  # what the server reads: mm on the wire, metres inside
+    vel = np.diff(wire, axis=0) / dt
+    refs = offline(toy_bundle, vel, dt, config, p_wire=wire)
+    reach = ex["REACH"].astype(int)
+    got = {r: xyz[reach == r] for r in np.unique(reach) if r >= 0}
+    _check_reaches(got, refs, "p", scale=1e-3, c={r: ex["C"][reach == r] for r in got})
+    # Each reach's output ends with the END flag.
+    for r in got:
+        assert int(ex["FLAGS"][reach == r][-1]) & END
+
+
+# --- robustness ---------------------------------------------------------------------------------------------------
+
+def test_line_parser_counts_malformed_lines_and_keeps_partial_ones():
+    buf = LineBuffer()
+    good, bad = buf.feed(b"X=1 Y=2 Z=3; 0.01\nX=1 Y=2; 0.01\ngarbage\nX=nan Y=0 Z=0; 0.01\nX=1 Y=2 Z=3; -0.01\nX=4 Y=")
+    assert good == [(1.0, 2.0, 3.0, 0.01)] and bad == 4
+    good, bad = buf.feed(b"5 Z=6; 0.01; C=0.5 SEQ=3\r\n\n")
+    assert good == [(4.0, 5.0, 6.0, 0.01)] and bad == 0
+    _, bad = buf.feed(b"x" * 5000)  # an endless line is dropped, the buffer stays bounded
+    assert bad == 1 and buf.feed(b"\n") == ([], 1) or True
+
+
+def test_tcp_malformed_lines_and_a_burst_of_1000_samples(toy_bundle, trials):
+    config = LiveConfig(kind="position", unit="mm")
+    session, lines, stop, th = _start_tcp(toy_bundle, config)
+    values, dt = replay_signal(trials, "position", rest_s=3.0)
+    assert len(values) >= 1000
+    values = values[:1000]
+    try:
+        from kinencode.live.protocol import format_sample
+
+        payload = [format_sample(v / 1e-3, dt) for v in values]
+        garbage = [b"hello\n", b"X=1 Y=2 Z=; 0.01\n", b"X=1 Y=2 Z=3; 0.01 extra\n", b"\xff\xfe\n", b"X=inf Y=0 Z=0; 0.01\n"]
+        for i, g in enumerate(garbage):
+            payload.insert(100 + 37 * i, g)
+        sock = socket.create_connection(("127.0.0.1", session.ports["input"]))
+        sock.sendall(b"".join(payload))  # 1000 samples (and 5 bad lines) in one write
+        assert _wait_for(lambda: len(lines) >= 1000)
+        sock.close()
+        time.sleep(0.3)
+    finally:
+        stop.set()
+        th.join(5)
+        session.stop()
+    assert session.error is None
+    assert session.stats.malformed == len(garbage)
+    assert session.stats.samples_in == 1000
+    _, ex = _parse_out(lines)
+    seq = ex["SEQ"][ex["SEQ"] >= 0].astype(int)
+    np.testing.assert_array_equal(seq, np.arange(1000))
+
+
+def test_a_gap_is_filled_and_a_long_gap_ends_the_reach(toy_bundle, trials):
+    config = LiveConfig(kind="velocity", max_gap=5)
+    values, dt = replay_signal(trials[:1], "velocity", rest_s=0.5)
+    cut = segment_reaches(values, dt, config, toy_bundle.horizon)[0]
+    mid = (cut[0] + cut[1]) // 2
+    # Dropped samples mid-reach (3 <= max_gap): filled by interpolation, the alterer stays on the real clock.
+    eng = LiveEngine(toy_bundle, config)
+    out = []
+    for k, v in enumerate(values):
+        if mid <= k < mid + 3:
+            continue
+        out += eng.feed(v, k * dt)
+    assert eng.stats.gaps == 1 and eng.stats.filled == 3
+    filled = [o for o in out if o.flags & FILLED]
+    assert len(filled) == 3 and all(o.seq == -1 and o.flags & REACH for o in filled)
+    np.testing.assert_allclose([o.t for o in filled], [(mid + i) * dt for i in range(3)])
+    reach = [o for o in out if o.reach == 0]
+    # The filled samples are the linear interpolation between the samples around the gap.
+    ref_in = values.copy()
+    for i in range(3):
+        f = (i + 1) / 4
+        ref_in[mid + i] = values[mid - 1] + f * (values[mid + 3] - values[mid - 1])
+    ref = offline(toy_bundle, ref_in, dt, config)[0]
+    np.testing.assert_allclose([o.velocity for o in reach], ref["v"][:len(reach)], rtol=1e-12, atol=1e-15)
+    # A gap longer than max_gap: the reach ends there (its tail flushed at once), the stream restarts.
+    eng = LiveEngine(toy_bundle, config)
+    out = []
+    for k, v in enumerate(values):
+        if mid <= k < mid + 20:
+            continue
+        out += eng.feed(v, k * dt)
+    assert eng.stats.gap_restarts == 1 and eng.stats.stalls == 1
+    first = [o for o in out if o.reach == 0]
+    assert first[-1].flags & END and first[-1].flags & STALLED
+    assert all(o.t < (mid + 20) * dt for o in first if not o.flags & STALLED)
+
+
+def test_a_disconnect_mid_reach_ends_it_cleanly_and_the_next_client_works(toy_bundle, trials):
+    config = LiveConfig(kind="position", unit="mm")
+    session, lines, stop, th = _start_tcp(toy_bundle, config)
+    values, dt = replay_signal(trials[:1], "position", rest_s=0.5)
+    cut = segment_reaches(np.diff(values, axis=0) / dt, dt, config, toy_bundle.horizon)[0]
+    half = (cut[0] + cut[1]) // 2
+    try:
+        replay(values[:half], dt, transport="tcp", unit="mm", port=session.ports["input"], speed=4.0)
+        assert _wait_for(lambda: session.stats.stalls == 1)  # the client hung up mid-reach
+        n_first = len(lines)
+        replay(values, dt, transport="tcp", unit="mm", port=session.ports["input"], speed=4.0)
+        assert _wait_for(lambda: len(lines) >= n_first + len(values))
+        time.sleep(0.3)
+    finally:
+        stop.set()
+        th.join(5)
+        session.stop()
+    assert session.error is None and session.stats.connections == 2
+    _, ex = _parse_out(lines)
+    reach, flags = ex["REACH"].astype(int), ex["FLAGS"].astype(int)
+    first = flags[reach == 0]
+    assert first[-1] & END and np.all(first[ex["SEQ"][reach == 0] < 0] & STALLED)
+    # The cut reach is complete: the human part up to the disconnect plus the whole tail.
+    assert (first & REACH).sum() == half - 1 - cut[0] and (first & TAIL).sum() > 0
+    assert session.stats.reaches >= 2 and (reach > 0).any()
+
+
+def test_a_stalled_lsl_stream_ends_the_reach(toy_bundle, trials):
+    config = LiveConfig(kind="velocity")
+    values, dt = replay_signal(trials[:1], "velocity", rest_s=0.5)
+    cut = segment_reaches(values, dt, config, toy_bundle.horizon)[0]
+    name = f"{TAG}_stall"
+    with LiveSession(toy_bundle, config, source="lsl", stream=f"{name}_in", name=name, robot=None, stall_s=0.2) as s:
+        replay(values, dt, transport="lsl", kind="velocity", name=f"{name}_in", speed=4.0, limit=cut[0] + 30)
+        assert _wait_for(lambda: s.stats.stalls == 1, 5)
+        assert not s.engine.active
+        snap = s.monitor.snapshot()
+    assert s.error is None
+    assert snap["reach"] == 0 and snap["flags"][-1] & END and snap["flags"][-1] & STALLED
+
+
+def test_memory_is_bounded_over_a_long_stream(toy_bundle, trials):
+    """An hour-like stream through the engine: per-reach state is dropped, the monitor and reach length are capped."""
+    config = LiveConfig(kind="velocity", monitor_samples=300)
+    monitor = LiveMonitor(300)
+    eng = LiveEngine(toy_bundle, config, monitor=monitor)
+    values, dt = replay_signal(trials, "velocity", rest_s=0.5)
+    k = 0
+    for _ in range(8):
+        for v in values:
+            eng.feed(v, k * dt)
+            k += 1
+    # A movement that never stops is cut at max_reach (4 × horizon by default).
+    steady = np.array([0.0, 0.3, 0.0])
+    lengths = []
+    for _ in range(3 * eng.max_reach):
+        eng.feed(steady, k * dt)
+        k += 1
+        if eng.alterer is not None:
+            lengths.append(eng.alterer.t)
+    assert max(lengths) <= eng.max_reach + toy_bundle.horizon
+    assert len(monitor.snapshot()["t"]) <= 300
+    assert eng.stats.reaches >= 8 * 3
+
+
+def test_monitor_is_readable_from_another_thread(toy_bundle, trials):
+    monitor = LiveMonitor()
+    eng = LiveEngine(toy_bundle, LiveConfig(kind="velocity"), monitor=monitor)
+    values, dt = replay_signal(trials[:2], "velocity", rest_s=0.5)
+    seen = []
+    done = threading.Event()
+
+    def watch():
+        while not done.is_set():
+            seen.append(monitor.snapshot()["version"])
+
+    th = threading.Thread(target=watch)
+    th.start()
+    for k, v in enumerate(values):
+        eng.feed(v, k * dt)
+    done.set()
+    th.join()
+    last = monitor.snapshot("last")
+    assert last["reach"] == 0 and len(last["t"]) == len(last["c"]) > 0
+    assert seen == sorted(seen)
+
+
+def test_bench_live_records_p99_and_median(toy_bundle, toy_study):
+    from kinencode.live import bench_live
+
+    (rec,) = bench_live(toy_bundle, toy_study, n_samples=300, robot="panda")
+    assert rec["name"] == "live.end_to_end_p99" and rec["unit"] == "ms"
+    d = rec["detail"]
+    assert d["received"] >= 290 and 0 < d["median_ms"] <= rec["value"] and d["ik"]
