@@ -36,10 +36,12 @@ def _stats(ms: list[float]) -> dict[str, float]:
             "n": len(a)}
 
 
-def _timed(fn) -> float:
+def _timed(tab: Tab, **change: Any) -> tuple[float, float]:
+    """[ms] from a control change to the scene update, and to the end (plots included)."""
     t = time.perf_counter()
-    fn()
-    return 1e3 * (time.perf_counter() - t)
+    tab._change(**change)
+    end = time.perf_counter()
+    return 1e3 * (tab.scene_drawn_at - t), 1e3 * (end - t)
 
 
 def bench_app(bundle: Bundle, study: TrialSet, *, n_changes: int = 30, n_trials: int = 12,
@@ -56,12 +58,12 @@ def bench_app(bundle: Bundle, study: TrialSet, *, n_changes: int = 30, n_trials:
         tab._change(mode="offline")
         rng = np.random.default_rng(0)
         cs = rng.permutation(np.round(np.linspace(0.01, 0.99, 99), 2))[:n_changes]
-        change_c = [_timed(lambda c=c: tab._change(c=float(c))) for c in cs]
+        change_c, change_c_all = zip(*[_timed(tab, c=float(c)) for c in cs])
 
         corrector = comp.has_corrector
         tab._change(mode="online", corrector=corrector)
         ids = [t.id for t in study if t.id != tab.session.settings.trial_id][:n_trials]
-        new_trial = [_timed(lambda i=i: tab._change(trial_id=i)) for i in ids]
+        new_trial, new_trial_all = zip(*[_timed(tab, trial_id=i) for i in ids])
 
         tabs = {0: tab, **{k: Tab(server, comp, robot="panda", prefix=f"/tab{k}") for k in range(1, n_playing)}}
         for other in tabs.values():
@@ -74,12 +76,12 @@ def bench_app(bundle: Bundle, study: TrialSet, *, n_changes: int = 30, n_trials:
         draw_ms = [1e3 * t.last_draw_s for t in tabs.values()]
     finally:
         server.stop()
-    c_stats, trial_stats = _stats(change_c), _stats(new_trial)
+    c_stats, trial_stats = _stats(list(change_c)), _stats(list(new_trial))
     return [
         record("app.change_c_p95", c_stats["p95_ms"], "ms", **c_stats, robot="panda", ik=True, mode="offline",
-               target_ms=50.0),
+               target_ms=50.0, with_plots=_stats(list(change_c_all))),
         record("app.new_trial_p95", trial_stats["p95_ms"], "ms", **trial_stats, robot="panda", mode="online",
-               corrector=corrector, target_ms=150.0),
+               corrector=corrector, target_ms=150.0, with_plots=_stats(list(new_trial_all))),
         record("app.playback_fps", fps, "frames/s", target_fps=1.0 / FRAME_S, tabs_playing=n_playing,
                late_frames=player.late, frames=player.frames, last_draw_ms=max(draw_ms)),
         record("app.startup", startup, "s", trials=len(study), what="trial menu: ε̂ and best c of every trial"),

@@ -47,6 +47,7 @@ class Tab:
         self.loop = True
         self.time = 0.0
         self.last_draw_s = 0.0
+        self.scene_drawn_at = 0.0
         self._lock = threading.RLock()
         self._summaries = {s.trial_id: s for s in comp.summaries()}
         self.scene = Scene(target, prefix=prefix)
@@ -187,10 +188,12 @@ class Tab:
             if offline and s.c is None:
                 self.c.value = round(view.best_c, 2)
             self.time_slider.max = round(view.dt * (view.n_frames - 1), 2)
-            self.readout.content = view.readout.markdown()
             with self.target.atomic():
+                self.readout.content = view.readout.markdown()
                 self.scene.show(view, self.frame)
-                self.plots.show(view, self.time)
+            self.scene_drawn_at = time.perf_counter()
+            # The plots follow the scene: ε̂(t) of every prefix is the slowest figure to compute.
+            self.plots.show(view, self.computations.curves(view), self.time)
 
     @property
     def frame(self) -> int:

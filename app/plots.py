@@ -77,12 +77,12 @@ class Plots:
                 scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(range=(0.0, 1.0))},
                 legend=viser.uplot.Legend(show=True), height=130, aspect=3.0)
 
-    def show(self, view: View, at: float) -> None:
-        """New signals (a new view) with the cursor at ``at`` [s]."""
+    def show(self, view: View, eps: tuple[np.ndarray, np.ndarray], at: float) -> None:
+        """New signals (a new view and its ε̂(t) curves, altered and human) with the cursor at ``at`` [s]."""
         self._view = view
         a = view.alteration
         n = view.n_frames
-        curves = self._curves(view)
+        curves = self._curves(view, eps)
         for key, cs in curves.items():
             lo, hi = (-0.05, 1.05) if key == "c" else _range(*cs)
             self._ranges[key] = (lo, hi)
@@ -92,11 +92,11 @@ class Plots:
         self._curves_cache = curves
         self.cursor(at)
 
-    def _curves(self, view: View) -> dict[str, list[np.ndarray]]:
+    def _curves(self, view: View, eps: tuple[np.ndarray, np.ndarray]) -> dict[str, list[np.ndarray]]:
         a = view.alteration
         n = view.n_frames
         h, r = _pad(a.human_velocity, n), _pad(a.reference_velocity, n)
-        out = {"c": [a.c.astype(np.float64), _pad(view.eps_altered, n), _pad(view.eps_human, n)]}
+        out = {"c": [a.c.astype(np.float64), _pad(eps[0], n), _pad(eps[1], n)]}
         for axis, key in enumerate(("vx", "vy", "vz")):
             out[key] = [h[:, axis], r[:, axis], a.velocity[:, axis]]
         return out

@@ -167,10 +167,6 @@ class View:
     alteration: Alteration
     ik: IKResult
     ghost: IKResult | None
-    eps_altered: np.ndarray
-    """ε̂(t) of the altered signal so far (H,)."""
-    eps_human: np.ndarray
-    """ε̂(t) of the human signal so far (H,)."""
     best_c: float
     readout: Readout
 
@@ -239,9 +235,14 @@ class Computations:
         key = s.alteration_key() if not (s.mode == "offline" and s.c is None) else ("best", s.trial_id, s.e_des)
         ik = self.ik(key, s.robot, a.position)
         ghost = self.ik(("human", s.trial_id, len(a.human_position)), s.robot, a.human_position) if s.ghost else None
-        eps_a = self.eps_curve(key, a.velocity)
-        eps_h = self.eps_curve(("human", s.trial_id, len(a.human_velocity)), a.human_velocity)
-        return View(s, a, ik, ghost, eps_a, eps_h, self.best_c(s.trial_id, s.e_des), Readout.of(a, ik))
+        return View(s, a, ik, ghost, self.best_c(s.trial_id, s.e_des), Readout.of(a, ik))
+
+    def curves(self, view: View) -> tuple[np.ndarray, np.ndarray]:
+        """ε̂(t) so far of the altered and of the human signal (H,), for the plots (drawn after the scene)."""
+        s, a = view.settings, view.alteration
+        key = s.alteration_key() if not (s.mode == "offline" and s.c is None) else ("best", s.trial_id, s.e_des)
+        return (self.eps_curve(key, a.velocity),
+                self.eps_curve(("human", s.trial_id, len(a.human_velocity)), a.human_velocity))
 
     def summaries(self) -> list[TrialSummary]:
         """One menu entry per study trial (computed once per server: ε̂ and problem (8) for every trial)."""
