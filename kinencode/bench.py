@@ -31,13 +31,15 @@ def record(name: str, value: float, unit: str, *, baseline: str | None = None, r
 
 
 def _median_time(fn: Callable[[], Any], repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        gc.collect()
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
+    fn()  # warm-up: caches (resampling matrices, imports) are not what is measured
+    return statistics.median(_time_once(fn) for _ in range(repeats))
+
+
+def _time_once(fn: Callable[[], Any]) -> float:
+    gc.collect()
+    t = time.perf_counter()
+    fn()
+    return time.perf_counter() - t
 
 
 def bench_table(bundle: Bundle, *, repeats: int = 3, n_rows: int = 12, n_cols: int = 10) -> list[dict[str, Any]]:
@@ -48,11 +50,10 @@ def bench_table(bundle: Bundle, *, repeats: int = 3, n_rows: int = 12, n_cols: i
     fast_out = blending.w_table(enc, rows, cols, progress=False).index
     literal_out = blending.literal_table(enc, rows, cols)
     identical = bool(np.array_equal(fast_out, literal_out))
-    t_literal = t_fast = 0.0
     literal_times, fast_times = [], []
     for _ in range(repeats):  # interleaved so that both see the same machine load
-        literal_times.append(_median_time(lambda: blending.literal_table(enc, rows, cols), 1))
-        fast_times.append(_median_time(lambda: blending.w_table(enc, rows, cols, progress=False), 1))
+        literal_times.append(_time_once(lambda: blending.literal_table(enc, rows, cols)))
+        fast_times.append(_time_once(lambda: blending.w_table(enc, rows, cols, progress=False)))
     t_literal, t_fast = statistics.median(literal_times), statistics.median(fast_times)
     t_full = _median_time(lambda: [blending.w_table(enc, *bundle.sets(e), e_des=e, progress=False) for e in (1, 0)],
                           max(1, repeats // 2))

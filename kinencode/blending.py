@@ -8,8 +8,9 @@ reaches it, the largest c whose score is at least ``threshold`` times the pure r
 The w̃ table holds that c for every pair (v_ne ∈ D_¬e, v_r ∈ D_e), as an index into C. It is computed vectorised:
 resampling and the classifier's first layer are affine, so wherever the blend's duration does not depend on c (the
 longer of the two movements, for every 0 < c < 1) the first layer's output is ``c·z(v_h) + (1−c)·z(v_r)``; a pair
-costs two cached first-layer rows plus |C| evaluations of the small head, batched over pairs. The ends of the grid
-(c = 0 and c = 1, where the duration is the reference's or the human's own) are the pure signals' scores.
+costs two cached first-layer rows, and the head over all of C follows from each hidden unit's breakpoint in c
+(:func:`_head_on_grid`), batched over pairs. The ends of the grid (c = 0 and c = 1, where the duration is the
+reference's or the human's own) are the pure signals' scores.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from kinencode import signals
+from kinencode.encoder import sigmoid
 
 if TYPE_CHECKING:
     from kinencode.encoder import Encoder
@@ -101,9 +103,12 @@ class WTable:
 
 
 def w_table(encoder: Encoder, not_encoding: np.ndarray, encoding: np.ndarray, *, e_des: int = 1,
-            grid: np.ndarray = C_GRID, threshold: float = 0.9, batch_pairs: int = 1024, progress: bool = True,
+            grid: np.ndarray = C_GRID, threshold: float = 0.9, batch_pairs: int = 128, progress: bool = True,
             not_encoding_ids: tuple[str, ...] = (), encoding_ids: tuple[str, ...] = ()) -> WTable:
-    """Algorithm 1 for every pair at once: velocities (N_ne, H, 3) and (N_e, H, 3) [m/s] on one horizon."""
+    """Algorithm 1 for every pair at once: velocities (N_ne, H, 3) and (N_e, H, 3) [m/s] on one horizon.
+
+    ``batch_pairs`` trades memory for speed; ~128 pairs keep the (pairs, |C|, hidden) buffer in cache.
+    """
     ne = np.asarray(not_encoding, np.float64)
     en = np.asarray(encoding, np.float64)
     if ne.shape[1:] != en.shape[1:]:
@@ -124,18 +129,15 @@ def w_table(encoder: Encoder, not_encoding: np.ndarray, encoding: np.ndarray, *,
     n_pairs = len(ii)
     scores = np.empty((n_pairs, len(grid)))
     inner = (grid > 0.0) & (grid < 1.0)
-    c_in = grid[inner][None, :, None]
-    buf = np.empty((batch_pairs, int(inner.sum()), z.shape[-1]))
+    c_in = grid[inner]
+    w2, b2 = encoder.head
     with tqdm(total=n_pairs, desc=f"w̃ table (e_des={e_des})", unit="pair", disable=not progress) as bar:
         for start in range(0, n_pairs, batch_pairs):
             i, j = ii[start:start + batch_pairs], jj[start:start + batch_pairs]
             d = np.searchsorted(durations, np.maximum(len_ne[i], len_en[j]))
-            zr = z[d, len(ne) + j][:, None, :]
-            pre = buf[: len(i)]
-            # pre = z_r + c (z_h - z_r), then the head, all in one preallocated buffer (memory-bound otherwise).
-            np.multiply(c_in, z[d, i][:, None, :] - zr, out=pre)
-            pre += zr
-            scores[start:start + len(i), inner] = score(encoder.from_first_layer(pre), e_des)
+            zr = z[d, len(ne) + j]
+            logits = _head_on_grid(zr, z[d, i] - zr, c_in, w2, b2)
+            scores[start:start + len(i), inner] = score(sigmoid(logits), e_des)
             bar.update(len(i))
     # The ends of the grid are the pure signals, over their own durations.
     scores[:, grid == 0.0] = s_r[jj][:, None]
@@ -144,6 +146,32 @@ def w_table(encoder: Encoder, not_encoding: np.ndarray, encoding: np.ndarray, *,
     fallback = ~(scores >= threshold).any(axis=-1)
     return WTable(e_des, index.reshape(len(ne), len(en)).astype(np.uint8), np.asarray(grid), tuple(not_encoding_ids),
                   tuple(encoding_ids), fallback.reshape(len(ne), len(en)))
+
+
+def _head_on_grid(z_r: np.ndarray, delta: np.ndarray, c: np.ndarray, w: np.ndarray, b: float) -> np.ndarray:
+    """Logits ``b + w·relu(z_r + c_g·delta)`` (P, G) for every pair and every grid value c_g (ascending).
+
+    A hidden unit's pre-activation is linear in c, so it is active on one side of its breakpoint
+    ``−z_r/delta``: each unit adds ``w_k z_r,k + c·w_k delta_k`` to the logits of a contiguous run of grid values.
+    Summing those runs with difference arrays costs O(P·H + P·G) instead of forming the (P, G, H) blend.
+    """
+    n_pairs, hidden = z_r.shape
+    n_c = len(c)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = -z_r / delta
+    pos = np.searchsorted(c, t.ravel(), side="right").reshape(t.shape)
+    neg = np.searchsorted(c, t.ravel(), side="left").reshape(t.shape)
+    always = (delta == 0) & (z_r > 0)
+    first = np.where(delta > 0, pos, np.where((delta < 0) | always, 0, n_c))
+    last = np.where(delta < 0, neg, n_c)
+    rows = (np.arange(n_pairs) * (n_c + 1))[:, None]
+    size = n_pairs * (n_c + 1)
+
+    def runs(weights: np.ndarray) -> np.ndarray:
+        acc = np.bincount((rows + first).ravel(), weights.ravel(), size) - np.bincount((rows + last).ravel(), weights.ravel(), size)
+        return np.cumsum(acc.reshape(n_pairs, n_c + 1), axis=1)[:, :n_c]
+
+    return b + runs(w * z_r) + c * runs(w * delta)
 
 
 def literal_table(encoder: Encoder, not_encoding: np.ndarray, encoding: np.ndarray, *, e_des: int = 1,

@@ -131,7 +131,12 @@ class Encoder:
     def from_first_layer(self, pre: np.ndarray) -> np.ndarray:
         """ReLU -> output Linear -> sigmoid in eval mode (no dropout): (..., hidden) -> (...) probabilities."""
         logits = np.maximum(np.asarray(pre, dtype=np.float64), 0.0) @ self._w2 + self._b2
-        return _sigmoid(logits)
+        return sigmoid(logits)
+
+    @property
+    def head(self) -> tuple[np.ndarray, float]:
+        """(w, b) of the output layer: ε̂ = sigmoid(w · relu(pre) + b) for first-layer pre-activations ``pre``."""
+        return self._w2, self._b2
 
     def predict(self, velocities: np.ndarray, lengths: np.ndarray | None = None) -> np.ndarray | float:
         """ε̂ of velocities [m/s]: (N, T, 3) -> (N,) probabilities, (T, 3) -> float."""
@@ -161,8 +166,8 @@ class Encoder:
         return cls(config, d["mean"], d["std"], net)
 
 
-def _sigmoid(x: np.ndarray) -> np.ndarray:
-    # Split by sign so that neither branch overflows.
+def sigmoid(x: np.ndarray) -> np.ndarray:
+    """The logistic function, computed without overflow."""
     x = np.asarray(x, dtype=np.float64)
     e = np.exp(-np.abs(x))
     return np.where(x >= 0, 1.0 / (1.0 + e), e / (1.0 + e))

@@ -60,3 +60,14 @@ def test_w_hat_reads_the_table_at_the_projections(toy_study, toy_encoder):
     c, i, j = blending.w_hat(table, ne, en, v_h)
     assert i == 3 and j == signals.proj(v_h, en)[0]
     assert c == blending.C_GRID[table.index[3, j]]
+
+
+def test_the_breakpoint_head_equals_the_blended_forward_pass():
+    """Each hidden unit is active on one side of its breakpoint in c: summing runs equals relu then dot."""
+    rng = np.random.default_rng(3)
+    z_r, delta = rng.normal(size=(40, 200)), rng.normal(size=(40, 200))
+    delta[:, :5] = 0.0  # units whose activity does not depend on c
+    c = blending.C_GRID[1:-1]
+    w, b = rng.normal(size=200), 0.3
+    brute = np.maximum(z_r[:, None, :] + c[None, :, None] * delta[:, None, :], 0.0) @ w + b
+    np.testing.assert_allclose(blending._head_on_grid(z_r, delta, c, w, b), brute, rtol=1e-12, atol=1e-11)
