@@ -142,18 +142,24 @@ GROUPS: dict[str, Callable[[Bundle, TrialSet, int], list[dict[str, Any]]]] = {
 }
 
 
-def run_benchmarks(only: tuple[str, ...] = (), *, repeats: int = 5, progress: bool = True) -> list[dict[str, Any]]:
-    """Run the benchmark groups (all, or those named in ``only``) on the embedded bundle and study."""
+def run_benchmarks(only: tuple[str, ...] = (), *, repeats: int = 5, progress: bool = True,
+                   extra_groups: dict[str, Callable[[Bundle, TrialSet, int], list[dict[str, Any]]]] | None = None,
+                   ) -> list[dict[str, Any]]:
+    """Run the benchmark groups (all, or those named in ``only``) on the embedded bundle and study.
+
+    ``extra_groups`` adds groups from outside the library (the CLI adds the app's, which the library never imports).
+    """
     from tqdm.auto import tqdm
 
-    unknown = [g for g in only if g not in GROUPS]
+    groups = {**GROUPS, **(extra_groups or {})}
+    unknown = [g for g in only if g not in groups]
     if unknown:
-        raise ValueError(f"unknown benchmark group(s) {', '.join(unknown)}; groups: {', '.join(GROUPS)}")
+        raise ValueError(f"unknown benchmark group(s) {', '.join(unknown)}; groups: {', '.join(groups)}")
     bundle, study = _load()
-    names = list(only) or list(GROUPS)
+    names = list(only) or list(groups)
     out: list[dict[str, Any]] = []
     for name in tqdm(names, desc="bench", unit="group", disable=not progress):
-        out.extend(GROUPS[name](bundle, study, repeats))
+        out.extend(groups[name](bundle, study, repeats))
     return out
 
 

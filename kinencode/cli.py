@@ -214,13 +214,18 @@ def bench(only: tuple[str, ...] = (), repeats: int = 5, json: Path | None = None
     """Measure the hot paths side by side (medians, ratios to their baselines) on the embedded bundle and study.
 
     Args:
-        only: benchmark groups to run (table, online, encoder, ik, corrector, ...); default: all.
+        only: benchmark groups to run (table, online, encoder, ik, corrector, stimuli, app); default: all.
         repeats: repeats per timed figure (the median is reported).
         json: write the records here (DESIGN.md schema).
     """
     from kinencode.bench import format_records, run_benchmarks
 
-    records = run_benchmarks(only, repeats=repeats)
+    def app_group(b, s, r):
+        from kinencode_app.bench import bench_app
+
+        return bench_app(b, s)
+
+    records = run_benchmarks(only, repeats=repeats, extra_groups={"app": app_group})
     print(format_records(records))
     _write_json(json, records)
 
