@@ -359,3 +359,60 @@ def test_bench_live_records_p99_and_median(toy_bundle, toy_study):
     assert rec["name"] == "live.end_to_end_p99" and rec["unit"] == "ms"
     d = rec["detail"]
     assert d["received"] >= 290 and 0 < d["median_ms"] <= rec["value"] and d["ik"]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_cli_functions_run_the_chain_over_tcp(toy_bundle, toy_study, tmp_path):
+    """`kinencode live run` and `kinencode live replay` as processes: replay → TCP → live → TCP → this reader."""
+    import subprocess
+    import sys
+
+    from kinencode.bundle import save_bundle
+    from kinencode.io import write
+
+    bundle_dir = save_bundle(toy_bundle, tmp_path / "bundle")
+    data = tmp_path / "study.csv"
+    write(toy_study, data)
+    ids = [t.id for t in toy_study if t.label == 0][:2]
+    port, out_port = _free_port(), _free_port()
+    env = dict(os.environ)
+    log = open(tmp_path / "run.log", "w")
+    run = subprocess.Popen([sys.executable, "-c", "import sys; from kinencode.live.commands import live_run; "
+                            f"live_run(bundle=sys.argv[1], source='tcp', port={port}, out_port={out_port}, robot='none', "
+                            "duration=25.0)", str(bundle_dir)], env=env, stdout=log, stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 30
+        while True:
+            try:
+                reader = socket.create_connection(("127.0.0.1", out_port), timeout=1)
+                break
+            except OSError:
+                assert time.monotonic() < deadline and run.poll() is None, (tmp_path / "run.log").read_text()
+                time.sleep(0.2)
+        reader.settimeout(0.2)
+        rep = subprocess.run([sys.executable, "-c", "import sys; from kinencode.live.commands import live_replay; "
+                              f"live_replay(data=sys.argv[1], trial=tuple(sys.argv[2:]), transport='tcp', port={port}, "
+                              "speed=4.0, rest=0.5)", str(data), *ids], env=env, capture_output=True, text=True, timeout=60)
+        assert rep.returncode == 0, rep.stdout + rep.stderr
+        n_sent = int(rep.stdout.strip().split()[-2])
+        buf = b""
+        end = time.monotonic() + 10
+        while buf.count(b"\n") < n_sent and time.monotonic() < end:
+            try:
+                buf += reader.recv(1 << 16)
+            except (socket.timeout, TimeoutError):
+                pass
+        reader.close()
+    finally:
+        run.terminate()
+        run.wait(10)
+        log.close()
+    lines = [x for x in buf.decode().splitlines() if x]
+    assert len(lines) >= n_sent
+    _, ex = _parse_out(lines)
+    assert (ex["REACH"] >= 0).any() and ex["SEQ"].max() == n_sent - 1

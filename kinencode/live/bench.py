@@ -41,7 +41,7 @@ def _trials(bundle, study, n: int = 20):
         from kinencode.cli import load_study
 
         study = load_study(None)
-    pool = [t for t in study if t.label == 1 - 1] or list(study)
+    pool = [t for t in study if t.label == 0] or list(study)  # the trials e_des = 1 alters
     return pool[:n]
 
 

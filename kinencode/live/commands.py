@@ -17,7 +17,7 @@ def live_run(
     kind: Literal["position", "velocity"] = "position",
     unit: Literal["mm", "cm", "m"] | None = None,
     e_des: Literal[0, 1] = 1,
-    corrector: bool | None = None,
+    corrector: Literal["auto", "on", "off"] = "auto",
     robot: Literal["panda", "ur5", "xarm7", "avatar", "none"] = "panda",
     host: str = "127.0.0.1",
     port: int = 7007,
@@ -41,7 +41,7 @@ def live_run(
         kind: the input samples are wrist positions or velocities (the output is the same kind).
         unit: length unit on the wire; default m for LSL, mm for TCP (the line protocol's).
         e_des: 1 adds the information, 0 removes it.
-        corrector: use the bundle's corrector (default: when it has one); --no-corrector turns it off.
+        corrector: the bundle's corrector (Sec. IV): auto uses it when the bundle has one.
         robot: the arm or avatar whose joint angles are streamed; none: no IK.
         host: TCP interface; 127.0.0.1 unless you mean to serve other machines.
         port: TCP input port.
@@ -69,7 +69,8 @@ def live_run(
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
     b = load_bundle_or_default(bundle)
     config = LiveConfig(kind=kind, unit=unit or ("mm" if source == "tcp" else "m"), e_des=e_des,
-                        online=OnlineConfig(t0=t0, delta_t=delta_t), corrector=corrector, max_gap=max_gap)
+                        online=OnlineConfig(t0=t0, delta_t=delta_t), max_gap=max_gap,
+                        corrector={"auto": None, "on": True, "off": False}[corrector])
     session = LiveSession(b, config, source=source, sink=sink, stream=stream, name=name,
                           robot=None if robot == "none" else robot, host=host, port=port, out_port=out_port,
                           joint_port=joint_port, stall_s=stall_s)

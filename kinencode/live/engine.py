@@ -167,6 +167,7 @@ class LiveStats:
     ik_dropped: int = 0
     ik_unreachable: int = 0
     connections: int = 0
+    errors: int = 0
 
     def as_dict(self) -> dict[str, int]:
         """The counters as a plain dict."""
@@ -482,7 +483,10 @@ class LiveEngine:
 
     def _eps_now(self, a, force: bool = False) -> float:
         if force or a.t % self.config.eps_every == 0 or a.t == 1:
-            self._eps = a.eps_so_far()
+            try:
+                self._eps = a.eps_so_far()
+            except ValueError:  # e.g. a signal that is still all zeros has no length to resample: ε̂ undefined
+                self._eps = math.nan
         return self._eps
 
     def _start(self, p_start: np.ndarray) -> None:

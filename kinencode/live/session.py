@@ -214,6 +214,20 @@ class LiveSession:
             time.sleep(0.01)
 
     # --- input ---------------------------------------------------------------------------------------------------
+    def _feed(self, value: np.ndarray, t: float) -> None:
+        """Engine + outputs for one input sample; an unexpected error is logged and counted, the stream goes on."""
+        try:
+            self._emit(self.engine.feed(value, t))
+        except Exception:
+            self.stats.errors += 1
+            if self.stats.errors <= 3 or self.stats.errors % 1000 == 0:
+                log.exception("error while altering a sample (%d so far): the reach is ended, the stream goes on",
+                              self.stats.errors)
+            try:
+                self._emit(self.engine.end_stream("error"))
+            except Exception:
+                self.engine._restart()
+
     def _stall_check(self, last_arrival: float) -> None:
         if self.engine.active and time.monotonic() - last_arrival > self.stall_s:
             self._emit(self.engine.end_stream("stalled"))
@@ -238,7 +252,7 @@ class LiveSession:
                     self._stall_check(last)
                     continue
                 last = time.monotonic()
-                self._emit(self.engine.feed(np.asarray(sample, np.float64) * scale, ts))
+                self._feed(np.asarray(sample, np.float64) * scale, ts)
         finally:
             self._emit(self.engine.end_stream("stopped"))
             src.close()
@@ -287,13 +301,13 @@ class LiveSession:
                 _warn_rate_limited(self.stats.malformed, f"{bad} malformed TCP line(s) skipped")
             for x, y, z, dt in samples:
                 t += dt
-                self._emit(self.engine.feed(np.array((x, y, z)) * scale, t))
+                self._feed(np.array((x, y, z)) * scale, t)
         else:
             reason = "stopped"
         samples, bad = buf.flush()
         self.stats.malformed += bad
         for x, y, z, dt in samples:
             t += dt
-            self._emit(self.engine.feed(np.array((x, y, z)) * scale, t))
+            self._feed(np.array((x, y, z)) * scale, t)
         self._emit(self.engine.end_stream(reason))
         log.info("TCP input client %s", reason)
