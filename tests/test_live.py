@@ -416,3 +416,30 @@ def test_cli_functions_run_the_chain_over_tcp(toy_bundle, toy_study, tmp_path):
     assert len(lines) >= n_sent
     _, ex = _parse_out(lines)
     assert (ex["REACH"] >= 0).any() and ex["SEQ"].max() == n_sent - 1
+
+
+def test_lsl_in_tcp_out(toy_bundle, trials):
+    """The output may go over the other transport: LSL wrist stream in, TCP lines out."""
+    config = LiveConfig(kind="velocity", unit="m")
+    values, dt = replay_signal(trials[:1], "velocity", rest_s=0.5)
+    name = f"{TAG}_cross"
+    session, lines, stop, th = None, [], threading.Event(), None
+    session = LiveSession(toy_bundle, config, source="lsl", sink="tcp", stream=f"{name}_in", name=name, robot=None,
+                          out_port=0).start()
+    ready = threading.Event()
+    th = threading.Thread(target=_tcp_collect, args=(session.ports["output"], stop, lines, ready), daemon=True)
+    th.start()
+    try:
+        assert ready.wait(10)
+        time.sleep(0.1)
+        replay(values, dt, transport="lsl", kind="velocity", name=f"{name}_in", speed=4.0)
+        assert _wait_for(lambda: len(lines) >= len(values))
+    finally:
+        stop.set()
+        th.join(5)
+        session.stop()
+    xyz, ex = _parse_out(lines[:len(values)])
+    np.testing.assert_array_equal(ex["SEQ"], np.arange(len(values)))
+    ref = offline(toy_bundle, values, dt, config)
+    reach = ex["REACH"].astype(int)
+    _check_reaches({r: xyz[reach == r] for r in np.unique(reach) if r >= 0}, ref, "v")

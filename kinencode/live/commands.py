@@ -27,6 +27,7 @@ def live_run(
     delta_t: int = 10,
     max_gap: int = 10,
     stall_s: float = 0.25,
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.05),
     duration: float | None = None,
     machine_only: bool = False,
 ) -> None:
@@ -51,6 +52,7 @@ def live_run(
         delta_t: ΔT of the online scheme [samples].
         max_gap: dropped input samples filled by interpolation; a longer gap ends the reach.
         stall_s: no input for this long [s] during a reach ends it.
+        origin: with velocity input, the lab-frame position [m] the wrist path is integrated from (for the IK).
         duration: stop after this many seconds (default: run until Ctrl-C).
         machine_only: keep LSL on this machine (resolve scope machine, loopback only).
     """
@@ -69,7 +71,7 @@ def live_run(
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
     b = load_bundle_or_default(bundle)
     config = LiveConfig(kind=kind, unit=unit or ("mm" if source == "tcp" else "m"), e_des=e_des,
-                        online=OnlineConfig(t0=t0, delta_t=delta_t), max_gap=max_gap,
+                        online=OnlineConfig(t0=t0, delta_t=delta_t), max_gap=max_gap, origin=tuple(origin),
                         corrector={"auto": None, "on": True, "off": False}[corrector])
     session = LiveSession(b, config, source=source, sink=sink, stream=stream, name=name,
                           robot=None if robot == "none" else robot, host=host, port=port, out_port=out_port,

@@ -99,8 +99,8 @@ class LiveConfig:
     """ε̂ of the altered signal so far is re-evaluated every this many samples of a reach (and at its end)."""
     max_reach: int | None = None
     """A reach is ended after this many samples; default 4 × the bundle's horizon."""
-    origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    """[m] start of the integrated position for velocity input (the lab frame)."""
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.05)
+    """[m] start of the integrated position for velocity input, lab frame (default: 5 cm above the table origin)."""
     monitor_samples: int = 2000
     """Samples a :class:`LiveMonitor` keeps."""
 
