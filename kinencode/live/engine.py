@@ -132,7 +132,9 @@ class LiveSample:
         c: Blend weight in force (1 outside reaches).
         eps: ε̂ of the reach's altered signal so far (NaN outside reaches).
         reach: Reach number (from 0), −1 between reaches.
-        flags: Bits REACH, TAIL, FILLED, END, STALLED.
+        flags: Bits REACH, TAIL, FILLED, END, STALLED. END is on the wire when the end is known at that sample (the
+            tail's last sample, a flushed tail); a reach cut short by a new onset or cancelled ends where the reach
+            number changes or REACH/TAIL disappear (the monitor's copy gets END afterwards).
     """
 
     t: float

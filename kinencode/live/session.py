@@ -148,6 +148,8 @@ class LiveSession:
         end = None if duration is None else time.monotonic() + duration
         while not self._stop.is_set() and (end is None or time.monotonic() < end):
             time.sleep(0.05)
+        if isinstance(self.error, (ValueError, OSError)):
+            raise self.error  # bad input (a stream of the wrong shape or rate): the CLI's one-line error
         if self.error is not None:
             raise RuntimeError(f"live session failed: {self.error}") from self.error
 
@@ -235,7 +237,7 @@ class LiveSession:
     def _run_lsl(self) -> None:
         from kinencode.live.transport_lsl import LslSource
 
-        src = LslSource(self.stream)
+        src = LslSource(self.stream, rate=1.0 / self._dt)
         while not self._stop.is_set():
             if src.open(timeout=0.5):
                 break

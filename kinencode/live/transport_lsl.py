@@ -49,8 +49,8 @@ def machine_only_config(path: str | Path | None = None, *, session: str = "kinen
 class LslSource:
     """An inlet on the wrist stream named ``name`` (3 channels)."""
 
-    def __init__(self, name: str, *, buffer_s: int = 10) -> None:
-        self.name, self.buffer_s = name, buffer_s
+    def __init__(self, name: str, *, rate: float | None = None, buffer_s: int = 10) -> None:
+        self.name, self.rate, self.buffer_s = name, rate, buffer_s
         self.inlet = None
 
     def open(self, timeout: float) -> bool:
@@ -63,6 +63,10 @@ class LslSource:
         info = found[0]
         if info.channel_count() != 3:
             raise ValueError(f"LSL stream {self.name!r} has {info.channel_count()} channels; the wrist stream needs 3")
+        srate = info.nominal_srate()
+        if self.rate and srate > 0 and abs(srate - self.rate) > 0.01 * self.rate:
+            raise ValueError(f"LSL stream {self.name!r} runs at {srate:g} Hz, the bundle at {self.rate:g} Hz; "
+                             "resample the stream (the online scheme counts samples)")
         # Bounded: liblsl keeps at most buffer_s seconds of unread samples; one sample per chunk for latency.
         self.inlet = pylsl.StreamInlet(info, max_buflen=self.buffer_s, max_chunklen=1, recover=True)
         self.inlet.open_stream(timeout=max(timeout, 1.0))
