@@ -9,9 +9,10 @@ that policy with DQN and reads top to bottom like a single-file RL algorithm:
    trial of D_¬e through exactly the online scheme of :class:`kinencode.online.OnlineAlterer` (pass-through before
    T0, reference chosen at T0, nearest D_¬e trial, c from the w̃ table every ΔT samples, eq. (16) applied as the
    alterer applies it); a test checks that both give the same v_a for the same α sequence. The state is
-   ξ = [p_h, p_a, v_h, v_a] plus k_s (13 values): positions relative to the trial's start divided by
-   ``position_scale`` (0.1 m), the last velocities divided by ``velocity_scale`` (1 m/s), k_s divided by k_out, so
-   every input is of order one. 8 discrete actions: all α ∈ {0,1}³ (:data:`ALPHAS`, action a has bit i = α_i).
+   ξ = [p_h, p_a, v_h, v_a] plus k_s (13 values), shown to the network in the equivalent coordinates
+   [p_h / 0.1 m, (p_h − p_a) / 20 mm, v_h / 1 m/s, (v_h − v_a) / 1 m/s, k_s / k_out] (positions relative to the
+   trial's start, the last velocities), so every input is of order one and the error the goal region is about is
+   an input of its own. 8 discrete actions: all α ∈ {0,1}³ (:data:`ALPHAS`, action a has bit i = α_i).
    A new action every ΔT samples, held in between; a transition is stored every sample (as the reference).
 2. **Reward** (:func:`reward`): ``−k_r‖p_a − p_h‖ − k_α‖α‖∞ + r^c``, r^c = r_in inside the goal region
    (``‖p_h − p_a‖ ≤ δ_pos`` and ``‖v_h‖ ≤ δ_vel``), r_exit on the step that leaves it, 0 otherwise; r_in and r_exit
@@ -148,7 +149,9 @@ class CorrectorConfig:
     reward_scale: float = 1e-3
     """The network learns reward_scale × r (a positive scale leaves the greedy policy unchanged)."""
     position_scale: float = 0.1
-    """Positions [m] are divided by this in the state."""
+    """The human's position [m] is divided by this in the state."""
+    error_scale: float = 0.020
+    """The position error p_h − p_a [m] is divided by this in the state (δ_pos: the region's edge at 1)."""
     velocity_scale: float = 1.0
     """Velocities [m/s] are divided by this in the state."""
     seed: int = 0
@@ -199,11 +202,17 @@ def reward(error: np.ndarray, alpha: np.ndarray, v_h: np.ndarray, was_inside: np
 
 
 def _state(p_h: np.ndarray, p_a: np.ndarray, v_h: np.ndarray, v_a: np.ndarray, k_s: float, *, position_scale: float,
-           velocity_scale: float, k_out: int) -> np.ndarray:
-    """ξ scaled to order one: (..., 3) each -> (..., 13)."""
+           error_scale: float, velocity_scale: float, k_out: int) -> np.ndarray:
+    """ξ in the network's coordinates, each of order one: (..., 3) each -> (..., 13).
+
+    [p_h / position_scale, (p_h − p_a) / error_scale, v_h / velocity_scale, (v_h − v_a) / velocity_scale, k_s / k_out]:
+    an invertible linear map of [p_h, p_a, v_h, v_a, k_s], so the same information, but the quantity the terminal
+    condition is about, p_h − p_a (tens of mm), is an input of its own with the goal region's edge at 1 instead of a
+    small difference of two inputs of order 4.
+    """
     k = np.broadcast_to(k_s / k_out, p_h.shape[:-1] + (1,))
-    return np.concatenate([p_h / position_scale, p_a / position_scale, v_h / velocity_scale, v_a / velocity_scale, k],
-                          axis=-1)
+    return np.concatenate([p_h / position_scale, (p_h - p_a) / error_scale, v_h / velocity_scale,
+                           (v_h - v_a) / velocity_scale, k], axis=-1)
 
 
 # ----------------------------------------------------------------------------------------------------------------------
@@ -273,7 +282,7 @@ class CorrectionEnv:
         """ξ of every episode, scaled (B, 13)."""
         c = self.config
         return _state(self.p_h, self.p_a, self.v_h, self.v_a, self.k_s, position_scale=c.position_scale,
-                      velocity_scale=c.velocity_scale, k_out=c.k_out)
+                      error_scale=c.error_scale, velocity_scale=c.velocity_scale, k_out=c.k_out)
 
     def _advance(self, alpha: np.ndarray) -> None:
         """One sample of the online scheme for every episode (OnlineAlterer.push and _decide, vectorised)."""
@@ -409,16 +418,18 @@ class Policy:
     Args:
         weights: [(W1, b1), (W2, b2), (W3, b3)] with W of shape (out, in), as in ``torch.nn.Linear``.
         k_s: the settling time [samples] the policy was trained with (part of its state).
-        position_scale: positions [m] are divided by this in the state.
+        position_scale: the human's position [m] is divided by this in the state.
+        error_scale: the position error p_h − p_a [m] is divided by this.
         velocity_scale: velocities [m/s] are divided by this.
         k_out: the episode horizon [samples]; k_s enters the state as k_s / k_out.
     """
 
     def __init__(self, weights: list[tuple[np.ndarray, np.ndarray]], *, k_s: float, position_scale: float,
-                 velocity_scale: float, k_out: int) -> None:
+                 error_scale: float, velocity_scale: float, k_out: int) -> None:
         self.weights = [(np.ascontiguousarray(w, np.float64), np.asarray(b, np.float64)) for w, b in weights]
-        self.k_s, self.position_scale, self.velocity_scale, self.k_out = float(k_s), float(position_scale), \
-            float(velocity_scale), int(k_out)
+        self.k_s, self.k_out = float(k_s), int(k_out)
+        self.position_scale, self.error_scale, self.velocity_scale = float(position_scale), float(error_scale), \
+            float(velocity_scale)
 
     def q_values(self, state: np.ndarray) -> np.ndarray:
         """Q of scaled states (..., 13) -> (..., 8)."""
@@ -434,7 +445,7 @@ class Policy:
         """α (3,) for samples t … t+ΔT−1 from positions [m] relative to the start and the last velocities [m/s]."""
         s = _state(np.asarray(p_h, np.float64), np.asarray(p_a, np.float64), np.asarray(v_h, np.float64),
                    np.asarray(v_a, np.float64), self.k_s, position_scale=self.position_scale,
-                   velocity_scale=self.velocity_scale, k_out=self.k_out)
+                   error_scale=self.error_scale, velocity_scale=self.velocity_scale, k_out=self.k_out)
         return ALPHAS[int(np.argmax(self.q_values(s)))]
 
     @classmethod
@@ -443,7 +454,8 @@ class Policy:
         linears = [m for m in net.network if isinstance(m, nn.Linear)]
         weights = [(m.weight.detach().double().numpy().copy(), m.bias.detach().double().numpy().copy()) for m in linears]
         weights.append(net.output_layer())
-        return cls(weights, k_s=k_s, position_scale=config.position_scale, velocity_scale=config.velocity_scale,
+        return cls(weights, k_s=k_s, position_scale=config.position_scale, error_scale=config.error_scale,
+                   velocity_scale=config.velocity_scale,
                    k_out=config.k_out)
 
     def save(self, path: str | Path) -> Path:
@@ -451,7 +463,7 @@ class Policy:
         path = Path(path)
         arrays = {f"w{i}": w for i, (w, _) in enumerate(self.weights)} | {f"b{i}": b for i, (_, b) in enumerate(self.weights)}
         np.savez_compressed(path, **arrays, k_s=self.k_s, position_scale=self.position_scale,
-                            velocity_scale=self.velocity_scale, k_out=self.k_out)
+                            error_scale=self.error_scale, velocity_scale=self.velocity_scale, k_out=self.k_out)
         return path
 
     @classmethod
@@ -463,7 +475,8 @@ class Policy:
                 d = {k: z[k] for k in z.files}
         except Exception as e:  # noqa: BLE001 - any unreadable file is the same error for the user
             raise ValueError(f"{path}: not a readable corrector policy ({e})") from None
-        for key in ("w0", "b0", "w1", "b1", "w2", "b2", "k_s", "position_scale", "velocity_scale", "k_out"):
+        scalars = ("k_s", "position_scale", "error_scale", "velocity_scale", "k_out")
+        for key in ("w0", "b0", "w1", "b1", "w2", "b2", *scalars):
             if key not in d:
                 raise ValueError(f"{path}: corrector policy lacks {key!r} (has {', '.join(sorted(d))})")
         hidden = d["w0"].shape[0] if d["w0"].ndim == 2 else -1
@@ -472,11 +485,12 @@ class Policy:
         for key, shape in expected.items():
             if d[key].shape != shape:
                 raise ValueError(f"{path}: corrector policy {key} has shape {d[key].shape}, expected {shape}")
-        for key in ("k_s", "position_scale", "velocity_scale", "k_out"):
+        for key in scalars:
             if d[key].shape != ():
                 raise ValueError(f"{path}: corrector policy {key} should be a scalar, has shape {d[key].shape}")
         return cls([(d[f"w{i}"], d[f"b{i}"]) for i in range(3)], k_s=float(d["k_s"]),
-                   position_scale=float(d["position_scale"]), velocity_scale=float(d["velocity_scale"]),
+                   position_scale=float(d["position_scale"]), error_scale=float(d["error_scale"]),
+                   velocity_scale=float(d["velocity_scale"]),
                    k_out=int(d["k_out"]))
 
 

@@ -124,7 +124,8 @@ def test_the_environment_gives_the_online_alterers_output_for_the_same_alpha(toy
     # The policy is asked at the same instants with the same state the environment shows the network.
     t_dec = [c[0] for c in scripted.calls]
     assert t_dec == list(range(cfg.online.t0, env.t_end, cfg.online.delta_t))
-    policy_view = np.array([np.concatenate([p_h / 0.1, p_a / 0.1, v_h, v_a_]) for _, p_h, p_a, v_h, v_a_ in scripted.calls])
+    policy_view = np.array([np.concatenate([p_h / 0.1, (p_h - p_a) / 0.02, v_h, v_h - v_a_])
+                            for _, p_h, p_a, v_h, v_a_ in scripted.calls])
     np.testing.assert_allclose(obs[np.array(t_dec) - cfg.online.t0, 0, :12], policy_view, atol=1e-12)
     assert np.any(np.diff(alterer.c_history) != 0) or match == "human"
 
@@ -178,7 +179,8 @@ def test_policy_matches_the_network_and_survives_a_save_load_round_trip(tmp_path
     path = policy.save(tmp_path / "corrector.npz")
     loaded = Policy.load(path)
     np.testing.assert_array_equal(loaded.q_values(x), policy.q_values(x))
-    assert (loaded.k_s, loaded.position_scale, loaded.velocity_scale, loaded.k_out) == (150.0, 0.1, 1.0, 200)
+    assert (loaded.k_s, loaded.position_scale, loaded.error_scale, loaded.velocity_scale, loaded.k_out) == \
+        (150.0, 0.1, 0.02, 1.0, 200)
     p = np.array([0.01, 0.3, 0.05])
     a = loaded.act(10, p, p * 0.9, np.ones(3), np.ones(3))
     assert a.shape == (3,) and set(a.tolist()) <= {0.0, 1.0}
