@@ -37,6 +37,12 @@ Deviations from the reference implementation, all for speed and all measured (se
   1e4–1e5; scaling every reward by one positive constant leaves the greedy policy unchanged. Returns and the
   curve against σ are reported in the unscaled reward.
 * The cut at t = k_out − 2 is a time limit, not a terminal state: its target bootstraps (the state holds no time).
+
+What the shaped reward asks for, measured on the default study (``python`` diagnostics, not a test): correcting on
+every axis all the time earns a mean discounted return of ≈ 12 800, more than "correct only once the person slows
+below 0.5 m/s" (≈ 10 400), because entering the goal region with an error near δ_pos risks being dragged out by the
+reference's tail (r_exit ≈ −2.7e5), and a corrected sample costs only k_α = 10 against r_in ≈ 530. So the reward's
+optimum corrects during the movement too, which costs encoding success; the learned policies sit between the two.
 """
 
 from __future__ import annotations
@@ -113,7 +119,10 @@ class CorrectorConfig:
     episodes: int = 1100
     """E: episodes at most."""
     stop_at_sigma: bool = True
-    """Stop early once the moving average has stayed ≥ σ for ``sigma_patience`` consecutive episodes."""
+    """Stop early once the moving average has stayed ≥ σ for ``sigma_patience`` consecutive episodes (checked after
+    each batch of ``n_envs`` episodes). On the default study even the exploring policy averages more than σ —
+    correcting on some axis most of the time, which random α does, already satisfies the terminal condition — so
+    the first 100-episode average (episode 99) is often ≥ σ and the early stop comes at about episode 200."""
     sigma_patience: int = 100
     """Episodes the moving average must stay ≥ σ before an early stop."""
     average_window: int = 100
@@ -617,10 +626,7 @@ def train_corrector(bundle: Bundle, *, e_des: int = 1, config: CorrectorConfig =
 
 def save_training_curve(history: TrainingHistory, out_dir: str | Path) -> tuple[Path, Path]:
     """Write the per-episode return, its moving average and ε as CSV, and the curve against σ as PNG."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # not pyplot: no global backend or figure state is touched
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -631,7 +637,8 @@ def save_training_curve(history: TrainingHistory, out_dir: str | Path) -> tuple[
         w.writerow(["episode", "discounted_return", "moving_average", "epsilon"])
         for i, (r, a, e) in enumerate(zip(history.returns, avg, history.epsilons)):
             w.writerow([i, f"{r:.6g}", "" if np.isnan(a) else f"{a:.6g}", f"{e:.6g}"])
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig = Figure(figsize=(7, 4))
+    ax = fig.subplots()
     ax.plot(history.returns, color="0.75", lw=0.6, label="discounted return")
     ax.plot(avg, color="tab:blue", lw=1.6, label=f"moving average ({history.window} episodes)")
     ax.axhline(history.sigma, color="tab:red", ls="--", lw=1.0, label="σ")
@@ -645,7 +652,6 @@ def save_training_curve(history: TrainingHistory, out_dir: str | Path) -> tuple[
     fig.tight_layout()
     png_path = out / "corrector_training.png"
     fig.savefig(png_path, dpi=120)
-    plt.close(fig)
     return csv_path, png_path
 
 

@@ -234,3 +234,27 @@ def test_n_step_targets_sum_the_window_and_stop_at_an_episodes_end():
     one = _n_step(rewards, next_obs, terminated, 1, gamma)
     np.testing.assert_array_equal(one[0], rewards)
     np.testing.assert_array_equal(one[1], next_obs)
+
+
+@pytest.mark.slow
+def test_on_the_default_study_the_corrector_brings_more_endpoints_within_delta_pos(tmp_path):
+    """Sec. IV's claim, on the embedded study's validation trials that do not encode: final positions within 20 mm."""
+    from kinencode.bundle import train_bundle
+    from kinencode.online import alter_online
+    from kinencode.synth import make_study
+
+    torch.set_num_threads(1)
+    study = make_study(0)
+    bundle, _ = train_bundle(study, control=False, progress=False)
+    policy, history = train_corrector(bundle, progress=False)
+    assert history.episode_reached_sigma is not None
+    ne, en = bundle.sets(1)
+    trials = [t for t in (study.by_id(i) for i in bundle.validation_ids) if t.label == 0]
+
+    def final_rate(corrector):
+        ok = [np.linalg.norm((a := alter_online(t, bundle.tables[1], ne, en, corrector=corrector)).position[-1]
+                             - a.human_position[-1]) <= 0.02 for t in trials]
+        return float(np.mean(ok))
+
+    without, with_policy = final_rate(None), final_rate(policy)
+    assert with_policy >= max(2 * without, 0.4), (without, with_policy)
