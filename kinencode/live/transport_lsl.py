@@ -35,9 +35,11 @@ level = -3
 
 
 def machine_only_config(path: str | Path | None = None, *, session: str = "kinencode", set_env: bool = True) -> Path:
-    """Write an lsl_api.cfg that resolves on this machine only and binds to 127.0.0.1; point LSLAPICFG at it.
+    """Write an lsl_api.cfg that resolves on this machine only (``[multicast] ResolveScope = machine``, IPv4, the
+    responder on 127.0.0.1); point LSLAPICFG at it.
 
-    liblsl reads its configuration once, at its first use: call this before pylsl is imported.
+    liblsl reads its configuration once, at its first use: call this before pylsl is first used. (liblsl 1.18 still
+    opens the outlets' data acceptors on 0.0.0.0; with machine scope they are advertised to this host only.)
     """
     path = Path(path) if path is not None else Path(tempfile.gettempdir()) / f"kinencode_lsl_{os.getpid()}.cfg"
     path.write_text(MACHINE_ONLY.format(session=session))
