@@ -13,26 +13,36 @@ that policy with DQN and reads top to bottom like a single-file RL algorithm:
    [p_h / 0.1 m, (p_h − p_a) / 20 mm, v_h / 1 m/s, (v_h − v_a) / 1 m/s, k_s / k_out] (positions relative to the
    trial's start, the last velocities), so every input is of order one and the error the goal region is about is
    an input of its own. 8 discrete actions: all α ∈ {0,1}³ (:data:`ALPHAS`, action a has bit i = α_i).
-   A new action every ΔT samples, held in between; a transition is stored every sample (as the reference).
+   A new action every ΔT samples, held in between; one transition per decision (the reference: every sample).
 2. **Reward** (:func:`reward`): ``−k_r‖p_a − p_h‖ − k_α‖α‖∞ + r^c``, r^c = r_in inside the goal region
    (``‖p_h − p_a‖ ≤ δ_pos`` and ``‖v_h‖ ≤ δ_vel``), r_exit on the step that leaves it, 0 otherwise; r_in and r_exit
    from the closed forms of :func:`shaping_constants`. An episode ends (terminally) on leaving the goal region, or
    is cut at t = k_out − 2; returns are discounted from T0.
-3. **DQN** (:func:`train_corrector`): a 2 × 128 ReLU Q-network, Adam, replay buffer, MSE on one-step targets,
+3. **DQN** (:func:`train_corrector`): a 2 × 128 ReLU Q-network, Adam, replay buffer, MSE on semi-MDP targets,
    a target network, ε-greedy per episode; the 100-episode moving average of the discounted return against σ.
 4. **Policy** (:class:`Policy`): the greedy network as a pure NumPy forward pass, implementing the online
    :class:`kinencode.online.Corrector` protocol; saved to / loaded from ``.npz``.
 
-Deviations from the reference implementation, all for speed and all measured (see ``bench_corrector``):
+Deviations from the reference implementation, each measured on the default study (seeds 0–2, table below):
 
 * ``n_envs`` episodes run at once, collected with the current network, then learned from: ``gradient_steps``
-  gradient steps per sample step of the batch (one step per ``n_envs`` stored transitions instead of one per
-  transition), after which the target network is copied — once per batch of ``n_envs`` episodes, not after every
+  gradient steps per decision step of the batch, after which the target network is copied — once per batch of ``n_envs`` episodes, not after every
   single episode. Each episode still has its own ε = max(ε_floor, 0.995^episode).
-* Targets are n-step (``n_step`` = ΔT = 10 samples of reward, then the target network's max): with one-step
-  targets the value of entering the goal region, ~100 samples after T0, travels back one sample per target copy,
-  and ~70 copies (1100 episodes / 16) are far too few; n = ΔT also makes a decision's target span exactly the
-  samples its action is held for. ``n_step=1`` is plain DQN.
+* **Semi-MDP transitions** (:meth:`CorrectionEnv.step_decision`): the action is held for ΔT samples, so one
+  transition is stored per decision instant, not per sample: (ξ at the decision, a, R = Σ_{k<m} γ^k r over the m
+  held samples, ξ at the next decision, γ^m, terminated if the episode left the goal region in between). Q-learning
+  on the intermediate samples (as the reference does) would max over actions the agent cannot take until the next
+  decision, an ill-posed target; with ~19 decisions per episode values also propagate in few target copies. The
+  last decision before the time limit holds for 8 samples (γ^8). ``gradient_steps`` gradient steps per decision step
+  of the batch.
+* **Model selection on training trials** (``select_every``, ``select_by``): every ``select_every`` episodes (and at
+  the end) the greedy policy runs once, without exploration, on every D_¬e training trial; the weights with the best
+  mean discounted return (``select_by="return"``, the default; ties by the fraction of trials satisfying the terminal
+  condition as ``evaluate`` judges it) are the trained policy. The validation trials are never seen. The greedy
+  policy's quality fluctuates by several thousand in return from one evaluation to the next, so the last weights are
+  a lottery ticket; the selection removes most of the seed-to-seed spread.
+* ``stop_at_sigma`` is off by default: the moving average reaches σ by episode ~99 whatever the policy (random α
+  already earns more than σ), so stopping there would only shorten the model selection's search.
 * The network learns ``reward_scale``·r (1e-3 by default) so that its targets are of order 1–100 instead of
   1e4–1e5; scaling every reward by one positive constant leaves the greedy policy unchanged. Returns and the
   curve against σ are reported in the unscaled reward.
@@ -118,7 +128,7 @@ class CorrectorConfig:
     """k_s = max(settling_factor × longest training trial, length of v_r) [samples]."""
     episodes: int = 1100
     """E: episodes at most."""
-    stop_at_sigma: bool = True
+    stop_at_sigma: bool = False
     """Stop early once the moving average has stayed ≥ σ for ``sigma_patience`` consecutive episodes (checked after
     each batch of ``n_envs`` episodes). On the default study even the exploring policy averages more than σ —
     correcting on some axis most of the time, which random α does, already satisfies the terminal condition — so
@@ -141,14 +151,24 @@ class CorrectorConfig:
     """Transitions per gradient step."""
     learning_starts: int = 1024
     """Transitions in the buffer before the first gradient step."""
-    gradient_steps: int = 1
-    """Gradient steps per vectorised sample step (one covers ``n_envs`` stored transitions)."""
+    gradient_steps: int = 4
+    """Gradient steps per vectorised decision step (each such step stores up to ``n_envs`` transitions)."""
+    loss: str = "mse"
+    """"mse" (the reference) or "huber" (smooth L1 with ``huber_delta``, in scaled reward units)."""
+    huber_delta: float = 1.0
+    """Where the Huber loss turns from quadratic to linear (scaled units)."""
+    grad_clip: float = 0.0
+    """Clip the gradient's global norm to this (0: no clipping)."""
+    select_every: int = 48
+    """Every this many episodes (and at the end) the greedy policy is run on every training trial and the weights
+    are kept if they are the best so far by ``select_by``; 0 returns the last weights."""
+    select_by: str = "return"
+    """"return": the best mean discounted return of the greedy policy (ties: the constraint rate);
+    "constraint": the best fraction of training trials satisfying the terminal condition (ties: the return)."""
     dueling: bool = True
     """Dueling head (V + A − mean A) instead of a plain 8-output layer; see :class:`QNetwork`."""
     double_q: bool = False
     """Double DQN targets: the online network picks the next action, the target network values it."""
-    n_step: int = 10
-    """Samples of reward summed in a target before bootstrapping (1: the one-step target of plain DQN)."""
     epsilon_start: float = 1.0
     """ε of the first episode."""
     epsilon_decay: float = 0.995
@@ -336,6 +356,34 @@ class CorrectionEnv:
         self.alive = self.alive & ~left
         return self.state(), r, terminated, self.t >= self.t_end
 
+    def step_decision(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+        """Hold action indices (B,) from this decision instant to the next one (or the time limit): one semi-MDP step.
+
+        Returns (ξ at the next decision, R = Σ_k γ^k r_k over the held samples, the discount γ^m with m the samples
+        held, terminated, truncated). An episode that ends in between gets R up to and including its end (r_exit)
+        and terminated = True; rewards after its end are 0. Must be called at a decision instant.
+        """
+        if not self.deciding:
+            raise RuntimeError(f"step_decision at t = {self.t}, not a decision instant")
+        gamma = self.config.gamma
+        ret = np.zeros(len(self.alive))
+        terminated = ~self.alive
+        m = 0
+        while True:
+            obs, r, term, truncated = self.step(action)
+            ret += gamma ** m * r
+            terminated = terminated | term
+            m += 1
+            if truncated or self.deciding:
+                break
+        return obs, ret, np.full(len(ret), gamma ** m), terminated, truncated
+
+    @property
+    def final_time(self) -> np.ndarray:
+        """t at which each episode's p is judged, H − 1 with H = max(len v_h, len v_r) (as ``evaluate``), (B,)."""
+        h = np.maximum(signals.signal_length(self._ne[self.trials]), signals.signal_length(self._en[self.reference]))
+        return np.minimum(np.asarray(h, np.int64) - 1, self.t_end)
+
 
 # ----------------------------------------------------------------------------------------------------------------------
 # Q-network and replay buffer
@@ -399,22 +447,6 @@ class _ReplayBuffer:
         idx = rng.integers(0, self.n, size=batch)
         return tuple(torch.from_numpy(a[idx]) for a in (self.obs, self.action, self.reward, self.next_obs, self.discount,
                                                          self.done))
-
-
-def _n_step(rewards: np.ndarray, next_obs: np.ndarray, terminated: np.ndarray, n: int,
-            gamma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """n-step targets' parts for a rollout (K, B): R = Σ_{j<m} γ^j r_{k+j}, ξ_{k+m}, γ^m and terminated, m ≤ n.
-
-    Rewards after an episode's end are 0 and its terminated flag stays set, so a window that crosses the end
-    simply stops there; at the time limit the window is cut and bootstraps from the last state.
-    """
-    k_len = len(rewards)
-    ret = np.zeros_like(rewards)
-    for j in range(n):
-        ret[: k_len - j] += gamma ** j * rewards[j:]
-    last = np.minimum(np.arange(k_len) + n - 1, k_len - 1)
-    m = (last - np.arange(k_len) + 1).astype(np.float64)
-    return ret, next_obs[last], np.broadcast_to((gamma ** m)[:, None], rewards.shape), terminated[last]
 
 
 # ----------------------------------------------------------------------------------------------------------------------
@@ -524,6 +556,31 @@ class TrainingHistory:
     k_s: float
     r_in: float
     r_exit: float
+    evaluations: list[dict[str, float]] = dataclasses.field(default_factory=list)
+    """The model-selection runs: greedy policy on every training trial (episode, return, constraint_rate,
+    final_distance [m])."""
+    selected_episode: int | None = None
+    """Episodes run when the kept weights were taken (None: the last weights, no selection)."""
+    select_by: str = "return"
+    """The model-selection criterion (see ``CorrectorConfig.select_by``)."""
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready facts of the run (for the bundle's manifest)."""
+        avg = self.moving_average
+        chosen = next((e for e in self.evaluations if e["episode"] == self.selected_episode), None)
+        return {
+            "episodes_run": len(self.returns),
+            "episode_reached_sigma": self.episode_reached_sigma,
+            "seconds_to_sigma": None if self.seconds_to_sigma is None else round(float(self.seconds_to_sigma), 3),
+            "final_moving_average": float(avg[-1]) if len(avg) and np.isfinite(avg[-1]) else None,
+            "sigma": float(self.sigma),
+            "k_s": float(self.k_s), "r_in": float(self.r_in), "r_exit": float(self.r_exit),
+            "seconds": round(float(self.seconds), 3),
+            "select_by": self.select_by,
+            "selected_episode": self.selected_episode,
+            "selected_training_return": None if chosen is None else float(chosen["return"]),
+            "selected_training_constraint_rate": None if chosen is None else float(chosen["constraint_rate"]),
+        }
 
     @property
     def moving_average(self) -> np.ndarray:
@@ -539,11 +596,45 @@ def _moving_average(returns: np.ndarray, window: int) -> np.ndarray:
     return out
 
 
+def _greedy_evaluation(env: CorrectionEnv, q_network: QNetwork, trials: np.ndarray) -> dict[str, float]:
+    """Run the greedy policy (no exploration) once on every trial in ``trials``, all at once.
+
+    Returns the mean discounted return from T0 (unscaled), the fraction of episodes that satisfy the terminal
+    condition as ``evaluate`` judges it (‖p_h − p_a‖ ≤ δ_pos at t = H − 1, H = max(len v_h, len v_r)) and never left
+    the goal region, and the mean of that final distance [m].
+    """
+    gamma = env.config.gamma
+    obs = env.reset(trials)
+    final_t = env.final_time
+    final_dist = np.full(len(trials), np.nan)
+    ret = np.zeros(len(trials))
+    k = 0
+    while True:
+        if env.deciding:
+            with torch.no_grad():
+                action = q_network(torch.from_numpy(obs.astype(np.float32))).argmax(dim=1).numpy()
+        obs, r, _, truncated = env.step(action)
+        ret += gamma ** k * r
+        k += 1
+        at_final = env.t == final_t
+        final_dist[at_final] = np.linalg.norm(env.p_h - env.p_a, axis=1)[at_final]
+        if truncated:
+            break
+    ok = (final_dist <= env.config.delta_pos) & env.alive
+    return {"return": float(np.mean(ret)), "constraint_rate": float(np.mean(ok)),
+            "final_distance": float(np.nanmean(final_dist))}
+
+
 def train_corrector(bundle: Bundle, *, e_des: int = 1, config: CorrectorConfig = CorrectorConfig(),
                     progress: bool = True) -> tuple[Policy, TrainingHistory]:
-    """Train the corrector by DQN on the bundle's D_¬e training trials (Sec. IV); returns the greedy policy."""
+    """Train the corrector by DQN on the bundle's D_¬e training trials (Sec. IV); returns the greedy policy.
+
+    The policy returned is the one the model selection kept (``select_by``), on training trials only.
+    """
     not_encoding, encoding = bundle.sets(e_des)
     env = CorrectionEnv(bundle.tables[e_des], not_encoding, encoding, dt=bundle.dt, config=config)
+    eval_env = CorrectionEnv(bundle.tables[e_des], not_encoding, encoding, dt=bundle.dt, config=config)
+    all_trials = np.arange(len(not_encoding))
     rng = np.random.default_rng(config.seed)
     with torch.random.fork_rng():
         torch.manual_seed(config.seed)
@@ -552,75 +643,101 @@ def train_corrector(bundle: Bundle, *, e_des: int = 1, config: CorrectorConfig =
     target_network.load_state_dict(q_network.state_dict())
     optimizer = torch.optim.Adam(q_network.parameters(), lr=config.lr)
     buffer = _ReplayBuffer(config.buffer_size)
-    discount_0 = config.gamma ** np.arange(env.t_end - config.online.t0)
+    gamma, t0 = config.gamma, config.online.t0
 
     returns: list[float] = []
     epsilons: list[float] = []
+    evaluations: list[dict[str, float]] = []
+    best: tuple[tuple[float, float], dict[str, torch.Tensor], int] | None = None
     reached: int | None = None
     seconds_to_sigma: float | None = None
     start = time.perf_counter()
     bar = tqdm(total=config.episodes, desc="corrector (DQN)", unit="episode", disable=not progress)
+
+    def select() -> None:
+        nonlocal best
+        ev = _greedy_evaluation(eval_env, q_network, all_trials)
+        ev["episode"] = len(returns)
+        evaluations.append(ev)
+        key = (ev["return"], ev["constraint_rate"]) if config.select_by == "return" else \
+            (ev["constraint_rate"], ev["return"])
+        if best is None or key > best[0]:
+            best = (key, {k: v.clone() for k, v in q_network.state_dict().items()}, len(returns))
+
     while len(returns) < config.episodes:
-        # Collect: n_envs episodes, each with its own ε, actions held between decision instants.
+        # Collect: n_envs episodes, each with its own ε; one semi-MDP transition per decision instant.
         n = min(config.n_envs, config.episodes - len(returns))
         episode = len(returns) + np.arange(n)
         eps = np.asarray(config.epsilon(episode))
         obs = env.reset(rng.integers(0, len(not_encoding), size=n))
-        action = np.zeros(n, np.int64)
-        rollout: dict[str, list[np.ndarray]] = {k: [] for k in ("obs", "action", "reward", "next_obs", "terminated", "alive")}
+        ret = np.zeros(n)
+        k = 0  # samples since T0
+        steps = 0
         while True:
-            if env.deciding:
-                with torch.no_grad():
-                    greedy = q_network(torch.from_numpy(obs.astype(np.float32))).argmax(dim=1).numpy()
-                explore = rng.random(n) < eps
-                action = np.where(explore, rng.integers(0, len(ALPHAS), size=n), greedy)
+            with torch.no_grad():
+                greedy = q_network(torch.from_numpy(obs.astype(np.float32))).argmax(dim=1).numpy()
+            explore = rng.random(n) < eps
+            action = np.where(explore, rng.integers(0, len(ALPHAS), size=n), greedy)
             alive = env.alive.copy()
-            next_obs, r, terminated, truncated = env.step(action)
-            for key, value in zip(rollout, (obs, action, r, next_obs, terminated, alive)):
-                rollout[key].append(value)
+            t_before = env.t
+            next_obs, r, discount, terminated, truncated = env.step_decision(action)
+            ret += gamma ** k * r
+            k += env.t - t_before
+            steps += 1
+            buffer.add(obs[alive], action[alive], config.reward_scale * r[alive], next_obs[alive], discount[alive],
+                       terminated[alive].astype(np.float64))
             obs = next_obs
             if truncated or not env.alive.any():
                 break
-        rewards = np.array(rollout["reward"])
-        ret = discount_0[: len(rewards)] @ rewards
-        n_ret, n_next, n_discount, n_done = _n_step(rewards, np.array(rollout["next_obs"]), np.array(rollout["terminated"]),
-                                                    config.n_step, config.gamma)
-        alive = np.array(rollout["alive"])
-        buffer.add(np.array(rollout["obs"])[alive], np.array(rollout["action"])[alive], config.reward_scale * n_ret[alive],
-                   n_next[alive], n_discount[alive], n_done[alive])
 
-        # Learn: gradient_steps per stored sample step of the batch, then copy the target network.
+        # Learn: gradient_steps per decision step of the batch, then copy the target network.
         if buffer.n >= config.learning_starts:
-            for _ in range(config.gradient_steps * len(rewards)):
+            for _ in range(config.gradient_steps * steps):
                 b_obs, b_act, b_ret, b_next, b_discount, b_done = buffer.sample(rng, config.batch_size)
                 with torch.no_grad():
                     if config.double_q:
-                        best = q_network(b_next).argmax(dim=1, keepdim=True)
-                        bootstrap = target_network(b_next).gather(1, best).squeeze(1)
+                        best_a = q_network(b_next).argmax(dim=1, keepdim=True)
+                        bootstrap = target_network(b_next).gather(1, best_a).squeeze(1)
                     else:
                         bootstrap = target_network(b_next).max(dim=1).values
                     target = b_ret + b_discount * bootstrap * (1.0 - b_done)
                 q = q_network(b_obs).gather(1, b_act[:, None]).squeeze(1)
-                loss = nn.functional.mse_loss(q, target)
+                if config.loss == "huber":
+                    loss = nn.functional.smooth_l1_loss(q, target, beta=config.huber_delta)
+                else:
+                    loss = nn.functional.mse_loss(q, target)
                 optimizer.zero_grad()
                 loss.backward()
+                if config.grad_clip:
+                    nn.utils.clip_grad_norm_(q_network.parameters(), config.grad_clip)
                 optimizer.step()
         target_network.load_state_dict(q_network.state_dict())
 
+        before = len(returns)
         returns.extend(ret.tolist())
         epsilons.extend(eps.tolist())
         avg = _moving_average(np.asarray(returns), config.average_window)
         if reached is None and np.any(avg >= config.sigma):
             reached = int(np.argmax(avg >= config.sigma))
             seconds_to_sigma = time.perf_counter() - start
+        if config.select_every and (len(returns) // config.select_every > before // config.select_every
+                                    or len(returns) >= config.episodes):
+            select()
         bar.update(n)
         bar.set_postfix(avg_return=f"{avg[-1]:.0f}" if np.isfinite(avg[-1]) else "-", eps=f"{eps[-1]:.3f}")
         recent = avg[-config.sigma_patience:]
         if config.stop_at_sigma and len(recent) == config.sigma_patience and np.all(recent >= config.sigma):
+            if config.select_every and (not evaluations or evaluations[-1]["episode"] != len(returns)):
+                select()
             break
     bar.close()
+    selected = None
+    if best is not None:
+        q_network.load_state_dict(best[1])
+        selected = best[2]
     history = TrainingHistory(returns, epsilons, config.sigma, config.average_window, reached, seconds_to_sigma,
-                              time.perf_counter() - start, env.k_s, env.r_in, env.r_exit)
+                              time.perf_counter() - start, env.k_s, env.r_in, env.r_exit, evaluations, selected,
+                              config.select_by)
     return Policy.from_network(q_network, k_s=env.k_s, config=config), history
 
 

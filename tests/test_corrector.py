@@ -219,21 +219,103 @@ def test_training_is_deterministic_with_a_seed(toy, tmp_path):
     assert png_path.stat().st_size > 0
 
 
-def test_n_step_targets_sum_the_window_and_stop_at_an_episodes_end():
-    from kinencode.corrector import _n_step
+def _run_decisions(env, trials, actions_at_decisions):
+    """Step an env by decisions to its end: the semi-MDP transitions (ξ, a, R, ξ', γ^m, terminated) stacked (D, B)."""
+    obs = env.reset(trials)
+    out = {k: [] for k in ("obs", "action", "ret", "next_obs", "discount", "terminated", "alive", "v_a")}
+    for action in actions_at_decisions:
+        alive = env.alive.copy()
+        nxt, ret, discount, term, trunc = env.step_decision(action)
+        for k, v in zip(out, (obs, action, ret, nxt, discount, term, alive, env.v_a.copy())):
+            out[k].append(v)
+        obs = nxt
+        if trunc:
+            break
+    return {k: np.array(v) for k, v in out.items()}
 
-    gamma = 0.5
-    rewards = np.array([[1.0], [2.0], [4.0], [0.0], [0.0]])  # the episode ends on the third step
-    terminated = np.array([[False], [False], [True], [True], [True]])
-    next_obs = np.arange(5, dtype=float)[:, None, None] * np.ones((5, 1, 13))
-    ret, boot, discount, done = _n_step(rewards, next_obs, terminated, 2, gamma)
-    np.testing.assert_allclose(ret[:, 0], [1 + 0.5 * 2, 2 + 0.5 * 4, 4, 0, 0])
-    np.testing.assert_array_equal(done[:, 0], [False, True, True, True, True])
-    np.testing.assert_array_equal(boot[:, 0, 0], [1, 2, 3, 4, 4])
-    np.testing.assert_allclose(discount[:, 0], [0.25, 0.25, 0.25, 0.25, 0.5])  # the last window is cut by the time limit
-    one = _n_step(rewards, next_obs, terminated, 1, gamma)
-    np.testing.assert_array_equal(one[0], rewards)
-    np.testing.assert_array_equal(one[1], next_obs)
+
+def test_a_decision_step_is_the_discounted_sum_of_the_held_samples(toy):
+    ne, en, table, _ = toy
+    cfg = CorrectorConfig()
+    rng = np.random.default_rng(7)
+    trials = np.arange(len(ne))
+    actions = [rng.integers(0, 8, size=len(ne)) for _ in range(40)]
+    per_sample = _run_env(CorrectionEnv(table, ne, en, dt=0.01), trials, actions)
+    obs_s, r_s, term_s = per_sample[0], per_sample[1], per_sample[2]
+    dec = _run_decisions(CorrectionEnv(table, ne, en, dt=0.01), trials, actions)
+    t0, dT, gamma = cfg.online.t0, cfg.online.delta_t, cfg.gamma
+    env = CorrectionEnv(table, ne, en, dt=0.01)
+    starts = list(range(0, env.t_end - t0, dT))
+    assert len(dec["ret"]) == len(starts)
+    for i, k in enumerate(starts):
+        m = min(dT, env.t_end - t0 - k)
+        np.testing.assert_allclose(dec["ret"][i], (gamma ** np.arange(m)) @ r_s[k:k + m], rtol=1e-12, atol=1e-9)
+        np.testing.assert_array_equal(dec["obs"][i], obs_s[k])
+        np.testing.assert_array_equal(dec["next_obs"][i], obs_s[k + m])
+        np.testing.assert_allclose(dec["discount"][i], gamma ** m)
+        np.testing.assert_array_equal(dec["terminated"][i], term_s[k + m - 1])
+    assert dec["discount"][-1][0] == pytest.approx(gamma ** 8)  # the last decision is cut by the time limit
+    # An episode that ended inside a held interval is terminated there, with r_exit in its R, and 0 afterwards.
+    ended = dec["alive"] & dec["terminated"]
+    if ended.any():
+        assert np.all(dec["ret"][ended] < env.r_exit / 2)
+        later = np.cumsum(ended, axis=0) > ended
+        assert np.all(dec["ret"][later & ~dec["alive"]] == 0.0)
+    with pytest.raises(RuntimeError, match="decision"):
+        env.reset([0])
+        env.step(np.zeros(1, int))
+        env.step_decision(np.zeros(1, int))
+
+
+def test_the_vectorised_decision_steps_give_the_transitions_of_one_episode_alone(toy):
+    ne, en, table, _ = toy
+    rng = np.random.default_rng(11)
+    trials = np.array([3, 8, 3, 15])
+    actions = [rng.integers(0, 8, size=4) for _ in range(40)]
+    batch = _run_decisions(CorrectionEnv(table, ne, en, dt=0.01), trials, actions)
+    for b, trial in enumerate(trials):
+        alone = _run_decisions(CorrectionEnv(table, ne, en, dt=0.01), [trial], [a[b:b + 1] for a in actions])
+        for key in batch:
+            np.testing.assert_array_equal(batch[key][:, b], alone[key][:, 0], err_msg=key)
+
+
+def test_decision_steps_give_the_online_alterers_output_for_the_same_alpha(toy):
+    ne, en, table, _ = toy
+    env = CorrectionEnv(table, ne, en, dt=0.01)
+    rng = np.random.default_rng(13)
+    actions = [rng.integers(0, 8, size=1) for _ in range(40)]
+    v_a = []
+    env.reset([5])
+    for a in actions:
+        while True:
+            _, _, _, trunc = env.step(a)
+            v_a.append(env.v_a[0].copy())
+            if trunc or env.deciding:
+                break
+        if trunc:
+            break
+    scripted = _Scripted([ALPHAS[a[0]] for a in actions])
+    out, _ = _stream(table, ne, en, ne[5], env.t_end, scripted)
+    np.testing.assert_allclose(np.array(v_a), out[env.config.online.t0:], rtol=0, atol=1e-12)
+    dec = _run_decisions(CorrectionEnv(table, ne, en, dt=0.01), [5], actions)
+    np.testing.assert_allclose(dec["v_a"][:, 0], out[np.minimum(np.arange(1, len(dec["v_a"]) + 1) * 10 + 9,
+                                                                  env.t_end - 1)], rtol=0, atol=1e-12)
+
+
+def test_model_selection_keeps_the_best_greedy_policy_on_training_trials(toy):
+    _, _, _, bundle = toy
+    cfg = CorrectorConfig(episodes=32, n_envs=8, batch_size=64, learning_starts=64, seed=2, average_window=8,
+                          k_out=60, stop_at_sigma=False, select_every=8)
+    policy, hist = train_corrector(bundle, config=cfg, progress=False)
+    assert [e["episode"] for e in hist.evaluations] == [8, 16, 24, 32]
+    best = max(hist.evaluations, key=lambda e: (e["return"], e["constraint_rate"]))
+    assert hist.selected_episode == best["episode"]
+    s = hist.summary()
+    import json
+    json.dumps(s)
+    assert s["episodes_run"] == 32 and s["selected_episode"] == best["episode"]
+    assert {"episode_reached_sigma", "seconds_to_sigma", "final_moving_average", "k_s", "r_in", "r_exit",
+            "seconds"} <= set(s)
 
 
 @pytest.mark.slow
