@@ -130,7 +130,8 @@ class LiveSample:
         position: Altered wrist position [m], lab frame.
         velocity: Altered wrist velocity [m/s].
         c: Blend weight in force (1 outside reaches).
-        eps: ε̂ of the reach's altered signal so far (NaN outside reaches).
+        eps: ε̂ of the reach's altered signal up to its last evaluation (every ``eps_every`` samples, computed after
+            the sample that triggered it went out, so one sample late; NaN outside reaches and before the first).
         reach: Reach number (from 0), −1 between reaches.
         flags: Bits REACH, TAIL, FILLED, END, STALLED. END is on the wire when the end is known at that sample (the
             tail's last sample, a flushed tail); a reach cut short by a new onset or cancelled ends where the reach
@@ -348,6 +349,10 @@ class LiveEngine:
         self._off_step = np.zeros(3)
         self._off_left = 0
         self._n_reach = 0
+        self._pending = None
+        self._pending_final = False
+        self._pending_sample: LiveSample | None = None
+        self.last_eps = math.nan
         self.new_stream()
 
     # --- stream state -------------------------------------------------------------------------------------------
@@ -375,6 +380,7 @@ class LiveEngine:
     # --- input ----------------------------------------------------------------------------------------------------
     def feed(self, value: Sequence[float] | np.ndarray, t: float | None = None) -> list[LiveSample]:
         """Take one input sample (SI: m or m/s, per ``config.kind``) stamped t [s]; return the output samples."""
+        self.update_eps()
         v = np.asarray(value, np.float64).reshape(-1)
         if v.shape != (3,) or not np.all(np.isfinite(v)) or (t is not None and not math.isfinite(t)):
             self.stats.malformed += 1
@@ -484,12 +490,30 @@ class LiveEngine:
         return out
 
     def _eps_now(self, a, force: bool = False) -> float:
+        """The ε̂ to report now (the last evaluation's); schedules an evaluation when one is due."""
         if force or a.t % self.config.eps_every == 0 or a.t == 1:
-            try:
-                self._eps = a.eps_so_far()
-            except ValueError:  # e.g. a signal that is still all zeros has no length to resample: ε̂ undefined
-                self._eps = math.nan
+            self._pending = a
+            self._pending_final = force
         return self._eps
+
+    def update_eps(self) -> None:
+        """Evaluate a due ε̂ (a classifier call, milliseconds): the session calls it after the sample went out, so it
+        is off the latency path; :meth:`feed` calls it first if nobody did. The END sample of a reach, already sent,
+        gets its final ε̂ afterwards (seen by the monitor and in ``last_eps``)."""
+        a = self._pending
+        if a is None:
+            return
+        self._pending = None
+        try:
+            e = a.eps_so_far()
+        except ValueError:  # e.g. a signal that is still all zeros has no length to resample: ε̂ undefined
+            e = math.nan
+        if self._pending_final and self._pending_sample is not None:
+            self._pending_sample.eps = e
+        self._pending_sample = None
+        if self.alterer is a:
+            self._eps = e
+        self.last_eps = e
 
     def _start(self, p_start: np.ndarray) -> None:
         self.alterer = self.bundle.alterer(self.config.e_des, config=self.config.online, corrector=self.corrector,
@@ -537,6 +561,8 @@ class LiveEngine:
         reach = self._reach_id if flags & (REACH | TAIL) else -1
         s = LiveSample(float(t), int(seq), np.array(p, np.float64), np.array(v, np.float64), float(c), float(eps), reach, flags)
         self._last_out = s
+        if flags & END and self._pending is not None:
+            self._pending_sample = s
         self.stats.samples_out += 1
         if self.monitor is not None:
             self.monitor.add(s, self._p_h.copy())

@@ -220,6 +220,7 @@ class LiveSession:
         """Engine + outputs for one input sample; an unexpected error is logged and counted, the stream goes on."""
         try:
             self._emit(self.engine.feed(value, t))
+            self.engine.update_eps()  # the classifier call, after the sample went out
         except Exception:
             self.stats.errors += 1
             if self.stats.errors <= 3 or self.stats.errors % 1000 == 0:
