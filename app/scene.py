@@ -25,8 +25,10 @@ COLOURS = {"human": (220, 40, 40), "reference": (30, 160, 60), "altered": (30, 9
 """RGB of the three signals (the paper's Fig. 6)."""
 
 _GHOST_RGBA = (0.55, 0.55, 0.6, 0.35)
-CAMERA_POSITION = (1.15, 1.05, 0.95)
-CAMERA_LOOK_AT = (-0.1, -0.05, -0.05)
+_FLOOR_Z = -0.72
+"""The floor [m, lab frame]: a table top 72 cm high."""
+CAMERA_POSITION = (0.8, 0.75, 0.55)
+CAMERA_LOOK_AT = (-0.05, 0.08, 0.08)
 """An observer's three-quarter view from across the table, to the right: the arm reaches toward it [m, lab frame]."""
 
 
@@ -111,7 +113,7 @@ class Scene:
         for colour, pos in lab.CUBE_POSITIONS.items():
             scene.add_box(f"{p}/cube_{colour}", dimensions=(lab.CUBE_SIZE,) * 3, color=lab.CUBE_COLOURS[colour],
                           position=tuple(pos))
-        scene.add_grid(f"{p}/floor", width=3.0, height=3.0, position=(0.0, 0.0, -0.72), cell_size=0.25)
+        scene.add_grid(f"{p}/floor", width=3.0, height=3.0, position=(0.0, 0.0, _FLOOR_Z), cell_size=0.25)
         for name, rgb in COLOURS.items():
             self._markers[name] = scene.add_icosphere(f"{p}/marker_{name}", radius=0.012, color=rgb,
                                                       position=tuple(lab.START_POSITION))
@@ -122,14 +124,27 @@ class Scene:
             for drawing in (self._robot, self._ghost):
                 if drawing is not None:
                     drawing.remove()
-            self._robot = _RobotDrawing(self.target, load_robot(name), f"{self.prefix}/robot", None)
+            robot = load_robot(name)
+            self._robot = _RobotDrawing(self.target, robot, f"{self.prefix}/robot", None)
             self._ghost = None
             self.robot_name = name
+            self._draw_pedestal(robot)
         if ghost and self._ghost is None:
             self._ghost = _RobotDrawing(self.target, load_robot(name), f"{self.prefix}/ghost", _GHOST_RGBA)
         elif not ghost and self._ghost is not None:
             self._ghost.remove()
             self._ghost = None
+
+    def _draw_pedestal(self, robot) -> None:
+        # The arms stand behind the table's near edge: a column from the floor carries the base (the avatar sits).
+        name = f"{self.prefix}/pedestal"
+        if robot.name == "avatar":
+            self.target.scene.remove_by_name(name)
+            return
+        x, y, z = robot.base_in_lab().translation
+        height = z - _FLOOR_Z
+        self.target.scene.add_box(name, dimensions=(0.16, 0.16, height), color=(120, 120, 130),
+                                  position=(x, y, _FLOOR_Z + height / 2))
 
     def show(self, view: View, frame: int) -> None:
         """Draw a whole view (paths, arm, ghost) at ``frame``, in one batch."""
