@@ -195,7 +195,7 @@ def test_line_parser_counts_malformed_lines_and_keeps_partial_ones():
     good, bad = buf.feed(b"5 Z=6; 0.01; C=0.5 SEQ=3\r\n\n")
     assert good == [(4.0, 5.0, 6.0, 0.01)] and bad == 0
     _, bad = buf.feed(b"x" * 5000)  # an endless line is dropped, the buffer stays bounded
-    assert bad == 1 and buf.feed(b"\n") == ([], 1) or True
+    assert bad == 1 and buf.feed(b"\n") == ([], 0)
 
 
 def test_tcp_malformed_lines_and_a_burst_of_1000_samples(toy_bundle, trials):

@@ -30,6 +30,9 @@ Rules (documented here once):
 * **Stall / disconnect** (:meth:`LiveEngine.end_stream`): the running reach is finished at once with ``finish()``,
   its tail emitted in one go with time stamps extrapolated at dt (flags ``TAIL | STALLED``), so a consumer playing by
   time stamps still sees the whole movement.
+* **ε̂** of the altered signal so far (a classifier call, milliseconds) is evaluated every ``eps_every`` samples of a
+  reach, after the sample that made it due went out (:meth:`LiveEngine.update_eps`), so it never adds latency; the
+  channel carries the latest value.
 * Non-finite input is counted as malformed and skipped (the next sample then sees a one-sample gap).
 """
 
