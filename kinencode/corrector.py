@@ -35,18 +35,38 @@ Deviations from the reference implementation, each measured on the default study
   decision, an ill-posed target; with ~19 decisions per episode values also propagate in few target copies. The
   last decision before the time limit holds for 8 samples (γ^8). ``gradient_steps`` gradient steps per decision step
   of the batch.
-* **Model selection on training trials** (``select_every``, ``select_by``): every ``select_every`` episodes (and at
-  the end) the greedy policy runs once, without exploration, on every D_¬e training trial; the weights with the best
-  mean discounted return (``select_by="return"``, the default; ties by the fraction of trials satisfying the terminal
-  condition as ``evaluate`` judges it) are the trained policy. The validation trials are never seen. The greedy
-  policy's quality fluctuates by several thousand in return from one evaluation to the next, so the last weights are
-  a lottery ticket; the selection removes most of the seed-to-seed spread.
+* **Model selection on training trials** (``select_every``, ``select_by``): every ``select_every`` = 16 episodes
+  (and at the end) the greedy policy runs once, without exploration, on every D_¬e training trial; the weights with
+  the best fraction of trials satisfying the terminal condition as ``evaluate`` judges it (‖p_h − p_a‖ ≤ δ_pos at
+  H − 1 and never left the goal region; ``select_by="constraint"``, the default; ties by the mean discounted return)
+  are the trained policy. The validation trials are never seen. The greedy policy's quality fluctuates from one
+  evaluation to the next (constraint rate 0.62–0.85, return 1.0e4–1.36e4 on seed 0) and does not improve steadily,
+  so the last weights are a lottery ticket. ``select_by="return"`` (the paper's objective) picked weaker policies on
+  seed 1 (validation 0.625 / 0.537); ``"joint"`` (terminal condition and ε̂ success, problem (15)'s two
+  requirements) favours encoding (seed 0: 0.613 / 0.625, seed 1: 0.637 / 0.662).
 * ``stop_at_sigma`` is off by default: the moving average reaches σ by episode ~99 whatever the policy (random α
   already earns more than σ), so stopping there would only shorten the model selection's search.
 * The network learns ``reward_scale``·r (1e-3 by default) so that its targets are of order 1–100 instead of
   1e4–1e5; scaling every reward by one positive constant leaves the greedy policy unchanged. Returns and the
   curve against σ are reported in the unscaled reward.
 * The cut at t = k_out − 2 is a time limit, not a terminal state: its target bootstraps (the state holds no time).
+
+Measured on the default study (validation trials that do not encode, n = 80; final ≤ 20 mm / success ε̂ > 0.5 /
+clipped ε̂ > 0.9 / mean final distance; online without corrector: 0.175 / 0.838 / 0.550 / 36.9 mm):
+
+=========================================  ==========================  ==========================  ==========================
+online_corrector                           seed 0                      seed 1                      seed 2
+=========================================  ==========================  ==========================  ==========================
+per-sample n-step DQN (previous)           0.65 / 0.46                 0.46–0.68 / 0.41–0.53 (seeds 1–3)
+semi-MDP, select by return every 48        0.812 / 0.550 / 0.500 / 14.0  0.625 / 0.537 / 0.512 / 17.2  0.938 / 0.512 / 0.475 / 11.7
+semi-MDP, select by constraint every 16    0.850 / 0.575 / 0.512 / 13.2  0.750 / 0.550 / 0.487 / 15.1  0.938 / 0.512 / 0.475 / 11.7
+  + Huber loss                             0.887 / 0.487 / 0.412 / 12.9
+  + Huber, lr 3e-4                                                     0.875 / 0.400 / 0.362 / 13.6
+  + double DQN                                                         0.762 / 0.588 / 0.487 / 15.1
+=========================================  ==========================  ==========================  ==========================
+
+Training: 1100 episodes in 40–60 s on 2 shared cores (about 20 s of it the model selection); the moving average
+reaches σ at episode 99–230. The default is the "select by constraint every 16" row.
 
 What the shaped reward asks for, measured on the default study (``python`` diagnostics, not a test): correcting on
 every axis all the time earns a mean discounted return of ≈ 12 800, more than "correct only once the person slows
@@ -68,7 +88,7 @@ import torch
 from torch import nn
 from tqdm.auto import tqdm
 
-from kinencode import signals
+from kinencode import blending, signals
 from kinencode.blending import WTable
 from kinencode.online import OnlineConfig
 
@@ -159,12 +179,13 @@ class CorrectorConfig:
     """Where the Huber loss turns from quadratic to linear (scaled units)."""
     grad_clip: float = 0.0
     """Clip the gradient's global norm to this (0: no clipping)."""
-    select_every: int = 48
+    select_every: int = 16
     """Every this many episodes (and at the end) the greedy policy is run on every training trial and the weights
     are kept if they are the best so far by ``select_by``; 0 returns the last weights."""
-    select_by: str = "return"
+    select_by: str = "constraint"
     """"return": the best mean discounted return of the greedy policy (ties: the constraint rate);
-    "constraint": the best fraction of training trials satisfying the terminal condition (ties: the return)."""
+    "constraint": the best fraction of training trials satisfying the terminal condition (ties: the return);
+    "joint": the best fraction satisfying it and scored as encoding by ε̂ (ties: the return)."""
     dueling: bool = True
     """Dueling head (V + A − mean A) instead of a plain 8-output layer; see :class:`QNetwork`."""
     double_q: bool = False
@@ -596,12 +617,15 @@ def _moving_average(returns: np.ndarray, window: int) -> np.ndarray:
     return out
 
 
-def _greedy_evaluation(env: CorrectionEnv, q_network: QNetwork, trials: np.ndarray) -> dict[str, float]:
+def _greedy_evaluation(env: CorrectionEnv, q_network: QNetwork, trials: np.ndarray, encoder: Any = None,
+                       e_des: int = 1) -> dict[str, float]:
     """Run the greedy policy (no exploration) once on every trial in ``trials``, all at once.
 
     Returns the mean discounted return from T0 (unscaled), the fraction of episodes that satisfy the terminal
     condition as ``evaluate`` judges it (‖p_h − p_a‖ ≤ δ_pos at t = H − 1, H = max(len v_h, len v_r)) and never left
-    the goal region, and the mean of that final distance [m].
+    the goal region, and the mean of that final distance [m]. With an ``encoder``, also the fraction whose v_a, cut to
+    the reference's length as ``evaluate`` cuts it, the classifier scores > 0.5 for e_des (``success_rate``), and the
+    fraction meeting both, problem (15)'s two requirements (``joint_rate``).
     """
     gamma = env.config.gamma
     obs = env.reset(trials)
@@ -609,11 +633,13 @@ def _greedy_evaluation(env: CorrectionEnv, q_network: QNetwork, trials: np.ndarr
     final_dist = np.full(len(trials), np.nan)
     ret = np.zeros(len(trials))
     k = 0
+    v_a = [env.v_h_all[:, :env.t]]  # before T0 the output is the human's
     while True:
         if env.deciding:
             with torch.no_grad():
                 action = q_network(torch.from_numpy(obs.astype(np.float32))).argmax(dim=1).numpy()
         obs, r, _, truncated = env.step(action)
+        v_a.append(env.v_a[:, None])
         ret += gamma ** k * r
         k += 1
         at_final = env.t == final_t
@@ -621,8 +647,16 @@ def _greedy_evaluation(env: CorrectionEnv, q_network: QNetwork, trials: np.ndarr
         if truncated:
             break
     ok = (final_dist <= env.config.delta_pos) & env.alive
-    return {"return": float(np.mean(ret)), "constraint_rate": float(np.mean(ok)),
-            "final_distance": float(np.nanmean(final_dist))}
+    out = {"return": float(np.mean(ret)), "constraint_rate": float(np.mean(ok)),
+           "final_distance": float(np.nanmean(final_dist))}
+    if encoder is not None:
+        v = np.concatenate(v_a, axis=1)
+        ref_len = np.maximum(np.asarray(signals.signal_length(env._en[env.reference])), 1)
+        v = np.where(np.arange(v.shape[1])[None, :, None] < ref_len[:, None, None], v, 0.0)
+        encodes = blending.score(np.asarray(encoder.predict(v)), e_des) > 0.5
+        out["success_rate"] = float(np.mean(encodes))
+        out["joint_rate"] = float(np.mean(encodes & ok))
+    return out
 
 
 def train_corrector(bundle: Bundle, *, e_des: int = 1, config: CorrectorConfig = CorrectorConfig(),
@@ -656,11 +690,12 @@ def train_corrector(bundle: Bundle, *, e_des: int = 1, config: CorrectorConfig =
 
     def select() -> None:
         nonlocal best
-        ev = _greedy_evaluation(eval_env, q_network, all_trials)
+        ev = _greedy_evaluation(eval_env, q_network, all_trials, bundle.encoder if config.select_by == "joint" else None,
+                                e_des)
         ev["episode"] = len(returns)
         evaluations.append(ev)
-        key = (ev["return"], ev["constraint_rate"]) if config.select_by == "return" else \
-            (ev["constraint_rate"], ev["return"])
+        key = {"return": (ev["return"], ev["constraint_rate"]), "constraint": (ev["constraint_rate"], ev["return"]),
+               "joint": (ev.get("joint_rate", 0.0), ev["return"])}[config.select_by]
         if best is None or key > best[0]:
             best = (key, {k: v.clone() for k, v in q_network.state_dict().items()}, len(returns))
 

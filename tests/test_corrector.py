@@ -308,7 +308,7 @@ def test_model_selection_keeps_the_best_greedy_policy_on_training_trials(toy):
                           k_out=60, stop_at_sigma=False, select_every=8)
     policy, hist = train_corrector(bundle, config=cfg, progress=False)
     assert [e["episode"] for e in hist.evaluations] == [8, 16, 24, 32]
-    best = max(hist.evaluations, key=lambda e: (e["return"], e["constraint_rate"]))
+    best = max(hist.evaluations, key=lambda e: (e["constraint_rate"], e["return"]))
     assert hist.selected_episode == best["episode"]
     s = hist.summary()
     import json
