@@ -63,6 +63,7 @@ semi-MDP, select by constraint every 16    0.850 / 0.575 / 0.512 / 13.2  0.750 /
   + Huber loss                             0.887 / 0.487 / 0.412 / 12.9
   + Huber, lr 3e-4                                                     0.875 / 0.400 / 0.362 / 13.6
   + double DQN                                                         0.762 / 0.588 / 0.487 / 15.1
+  + 8 gradient steps per decision step     0.800 / 0.338 / 0.287 / 14.1  0.762 / 0.500 / 0.463 / 15.8
 =========================================  ==========================  ==========================  ==========================
 
 Training: 1100 episodes in 40–60 s on 2 shared cores (about 20 s of it the model selection); the moving average
