@@ -132,6 +132,12 @@ def _group_stimuli(b, s, repeats):
     return bench_render(b, s, repeats=max(1, repeats // 2))
 
 
+def _group_live(b, s, repeats):
+    from kinencode.live.bench import bench_live
+
+    return bench_live(b, s, transports=("lsl", "tcp"))
+
+
 GROUPS: dict[str, Callable[[Bundle, TrialSet, int], list[dict[str, Any]]]] = {
     "table": _group_table,
     "online": _group_online,
@@ -139,6 +145,7 @@ GROUPS: dict[str, Callable[[Bundle, TrialSet, int], list[dict[str, Any]]]] = {
     "ik": _group_ik,
     "corrector": _group_corrector,
     "stimuli": _group_stimuli,
+    "live": _group_live,
 }
 
 

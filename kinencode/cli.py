@@ -214,7 +214,7 @@ def bench(only: tuple[str, ...] = (), repeats: int = 5, json: Path | None = None
     """Measure the hot paths side by side (medians, ratios to their baselines) on the embedded bundle and study.
 
     Args:
-        only: benchmark groups to run (table, online, encoder, ik, corrector, stimuli, app); default: all.
+        only: benchmark groups to run (table, online, encoder, ik, corrector, stimuli, live, app); default: all.
         repeats: repeats per timed figure (the median is reported).
         json: write the records here (DESIGN.md schema).
     """
@@ -290,14 +290,29 @@ def export(
     print(f"wrote stimulus set {path}")
 
 
+def live() -> None:
+    """Live streams: `kinencode live run …` alters a mocap stream (LSL or TCP), `kinencode live replay …` publishes trials."""
+    _live_cli(["--help"])
+
+
+def _live_cli(args: list[str]) -> None:
+    from kinencode.live.commands import live_replay, live_run
+
+    tyro.extras.subcommand_cli_from_dict({"run": live_run, "replay": live_replay}, prog="kinencode live", args=args,
+                                         description="Alter a motion-capture stream in real time, or replay recorded trials.")
+
+
 COMMANDS = {"synth": synth, "convert": convert, "train": train, "alter": alter, "evaluate": evaluate, "export": export, "bench": bench,
-            "serve": serve}
+            "serve": serve, "live": live}
 
 
 def entrypoint(argv: list[str] | None = None) -> None:
     """The console script: dispatch to a subcommand, turning expected errors into one clean line."""
     args = sys.argv[1:] if argv is None else argv
     try:
+        if args[:1] == ["live"]:  # two levels: `kinencode live run …`, `kinencode live replay …`
+            _live_cli(args[1:])
+            return
         tyro.extras.subcommand_cli_from_dict(COMMANDS, prog="kinencode", args=args,
                                              description="Encode information in the kinematics of reach-to-grasp movements.")
     except (ValueError, FileNotFoundError, KeyError, OSError) as e:
