@@ -50,6 +50,8 @@ class Bundle:
     manifest: dict[str, Any]
     references: dict[int, np.ndarray]
     corrector: Any = None
+    corrector_history: Any = None
+    """The corrector's training history, written beside it as CSV and PNG when the bundle is saved (not loaded back)."""
 
     @property
     def horizon(self) -> int:
@@ -187,6 +189,10 @@ def save_bundle(bundle: Bundle, path: str | Path) -> Path:
                             **{f"references_e{e}": m for e, m in bundle.references.items()})
         if bundle.corrector is not None:
             bundle.corrector.save(tmp / "corrector.npz")
+        if bundle.corrector_history is not None:
+            from kinencode.corrector import save_training_curve
+
+            save_training_curve(bundle.corrector_history, tmp)
         manifest = dict(bundle.manifest)
         manifest["files"] = {p.name: _sha256(p) for p in sorted(tmp.iterdir())}
         (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")

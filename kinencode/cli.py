@@ -121,7 +121,7 @@ def train(
         if corrector_episodes is not None:
             config = dataclasses.replace(config, episodes=corrector_episodes)
         policy, history = train_corrector(bundle, config=config)
-        bundle.corrector = policy
+        bundle.corrector, bundle.corrector_history = policy, history
         bundle.manifest["metrics"]["corrector"] = history.summary()
         bundle.manifest["config"]["corrector"] = dataclasses.asdict(config)
     save_bundle(bundle, out)
