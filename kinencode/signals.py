@@ -158,9 +158,8 @@ def resampling_matrix(length: int, n: int, kind: str = "cubic") -> np.ndarray:
     key = (length, n, kind)
     if key not in _MATRIX_CACHE:
         if length < 2:
-            m = np.zeros((n, max(length, 1)))
-            if length == 1:
-                m[:, 0] = 1.0
+            # An all-zero (length 0) signal resamples to zeros; a single sample is held.
+            m = np.ones((n, length))
         elif length == n:
             m = np.eye(n)
         else:

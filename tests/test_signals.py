@@ -108,3 +108,10 @@ def test_terminal_instant_and_length():
     assert signals.terminal_instant(v, 0.01) == 8
     assert signals.signal_length(v) == 8
     np.testing.assert_array_equal(signals.signal_length(np.stack([v, np.zeros((10, 3))])), [8, 0])
+
+
+def test_resampling_an_all_zero_or_one_sample_signal():
+    np.testing.assert_array_equal(signals.resample(np.zeros((30, 3)), 20), np.zeros((20, 3)))
+    one = np.zeros((30, 3))
+    one[0] = [1.0, 2.0, 3.0]
+    np.testing.assert_array_equal(signals.resample(one, 20), np.tile([1.0, 2.0, 3.0], (20, 1)))
