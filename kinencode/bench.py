@@ -42,7 +42,7 @@ def _time_once(fn: Callable[[], Any]) -> float:
     return time.perf_counter() - t
 
 
-def bench_table(bundle: Bundle, *, repeats: int = 3, n_rows: int = 12, n_cols: int = 10) -> list[dict[str, Any]]:
+def bench_table(bundle: Bundle, *, repeats: int = 3, n_rows: int = 24, n_cols: int = 24) -> list[dict[str, Any]]:
     """The w̃ table vectorised against Algorithm 1 run literally on the same pairs, and the whole study's tables."""
     ne, en = bundle.sets(1)
     rows, cols = ne[:n_rows], en[:n_cols]

@@ -159,11 +159,11 @@ def _head_on_grid(z_r: np.ndarray, delta: np.ndarray, c: np.ndarray, w: np.ndarr
     n_c = len(c)
     with np.errstate(divide="ignore", invalid="ignore"):
         t = -z_r / delta
-    pos = np.searchsorted(c, t.ravel(), side="right").reshape(t.shape)
-    neg = np.searchsorted(c, t.ravel(), side="left").reshape(t.shape)
+    # Grid values above the breakpoint; a grid value exactly at it has pre-activation 0, so either side will do.
+    above = np.searchsorted(c, t.ravel(), side="right").reshape(t.shape)
     always = (delta == 0) & (z_r > 0)
-    first = np.where(delta > 0, pos, np.where((delta < 0) | always, 0, n_c))
-    last = np.where(delta < 0, neg, n_c)
+    first = np.where(delta > 0, above, np.where((delta < 0) | always, 0, n_c))
+    last = np.where(delta < 0, above, n_c)
     rows = (np.arange(n_pairs) * (n_c + 1))[:, None]
     size = n_pairs * (n_c + 1)
 
