@@ -178,8 +178,13 @@ def _sha256(path: Path) -> str:
 
 
 def save_bundle(bundle: Bundle, path: str | Path) -> Path:
-    """Write the bundle folder atomically (a temporary folder renamed into place); returns its path."""
+    """Write the bundle folder atomically (a temporary folder renamed into place); returns its path.
+
+    An existing folder is replaced only if it is empty or a bundle: anything else is refused, never deleted.
+    """
     path = Path(path)
+    if path.exists() and (not path.is_dir() or (any(path.iterdir()) and not (path / "manifest.json").is_file())):
+        raise BundleError(f"{path}: exists and is not a kinencode bundle; choose another --out or remove it yourself")
     with atomic_dir(path) as tmp:
         np.savez_compressed(tmp / "encoder.npz", **bundle.encoder.state_dict())
         np.savez_compressed(tmp / "tables.npz", **{f"index_e{e}": t.index for e, t in bundle.tables.items()},

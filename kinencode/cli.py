@@ -47,7 +47,7 @@ def _write_json(path: Path | None, payload) -> None:
         f.write("\n")
 
 
-def synth(out: Path = Path("study.csv"), /, seed: int = 0, n_participants: int = 11) -> None:
+def synth(out: Path = Path("study.csv"), seed: int = 0, n_participants: int = 11) -> None:
     """Generate the synthetic study (the embedded default's model) as tidy CSV.
 
     Args:
@@ -59,7 +59,9 @@ def synth(out: Path = Path("study.csv"), /, seed: int = 0, n_participants: int =
 
     study = make_study(seed, n_participants=n_participants)
     io.write(study, out)
-    print(f"wrote {len(study)} trials ({int((study.labels == 1).sum())} encode, {int((study.labels == 0).sum())} do not) to {out}")
+    lab = study.labels
+    print(f"wrote {len(study)} trials ({int((lab == 1).sum())} encode, {int((lab == 0).sum())} do not, "
+          f"{int((lab == -1).sum())} unlabelled CS-) to {out}")
 
 
 def convert(src: Path, dst: Path, /, marker: tuple[str, ...] = ()) -> None:

@@ -34,7 +34,9 @@ def write_figures(bundle: Bundle, study: TrialSet, out_dir: str | Path, *, e_des
     from kinencode.evaluate import alter, validation_trials
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out}: exists and is not a folder (--figures names a folder for the PNG files)")
+    out.mkdir(exist_ok=True)
     written = []
 
     curve = bundle.manifest["metrics"]["training_curve"]
@@ -58,13 +60,15 @@ def write_figures(bundle: Bundle, study: TrialSet, out_dir: str | Path, *, e_des
     a = alter(bundle, trial, "online", e_des=e_des, online=online)
     t = np.arange(len(a.velocity)) * trial.dt
     fig, axes = plt.subplots(4, 1, figsize=(7, 8), sharex=True)
+    n_h = trial.n_samples - 1  # the last velocity sample has no successor position (eq. (1)): not drawn
     for k, axis in enumerate("xyz"):
-        axes[k].plot(t, a.human_velocity[:, k], color=COLOURS["human"], label="human v_h")
+        axes[k].plot(t[:n_h], a.human_velocity[:n_h, k], color=COLOURS["human"], label="human v_h")
         axes[k].plot(t, a.reference_velocity[:, k], color=COLOURS["reference"], label="reference v_r")
         axes[k].plot(t, a.velocity[:, k], color=COLOURS["altered"], label="altered v_a")
         axes[k].set_ylabel(f"v{axis} [m/s]")
-    axes[0].legend(loc="upper right", fontsize=8)
-    axes[0].set_title(f"trial {trial.id}: ε̂ {a.eps_original:.2f} → {a.eps:.2f}, final distance {1000 * a.final_distance:.0f} mm")
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="upper center", ncol=3, fontsize=8, bbox_to_anchor=(0.5, 1.0))
+    axes[0].set_title(f"online alteration of trial {trial.id}: ε̂ {a.eps_original:.2f} → {a.eps:.2f}, "
+                      f"final distance {1000 * a.final_distance:.0f} mm", pad=22)
     axes[3].step(t, a.c, where="post", color="k")
     axes[3].set(ylabel="c(t)", xlabel="time [s]", ylim=(-0.05, 1.05))
     written.append(_save(fig, out / "example_alteration.png"))

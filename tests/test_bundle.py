@@ -65,3 +65,16 @@ def test_a_study_with_one_class_only_is_a_clear_error():
     one = TrialSet([Trial.from_velocity(f"t{i}", "P", 1, 0.01, rng.normal(size=(30, 3))) for i in range(10)], name="onlyfear")
     with pytest.raises(ValueError, match="onlyfear: the set has only class 1"):
         train_bundle(one, progress=False)
+
+
+def test_saving_never_deletes_a_folder_that_is_not_a_bundle(toy_bundle, tmp_path, monkeypatch):
+    other = tmp_path / "notes"
+    other.mkdir()
+    (other / "precious.txt").write_text("keep me")
+    with pytest.raises(BundleError, match="not a kinencode bundle"):
+        save_bundle(toy_bundle, other)
+    assert (other / "precious.txt").read_text() == "keep me"
+    monkeypatch.chdir(tmp_path / "notes")
+    (tmp_path / "notes" / "precious.txt").unlink()
+    with pytest.raises(ValueError, match="current folder"):
+        save_bundle(toy_bundle, ".")

@@ -24,7 +24,7 @@ def test_help_lists_every_command():
 
 def test_synth_writes_a_study_that_reads_back(tmp_path):
     out = tmp_path / "study.csv"
-    entrypoint(["synth", str(out), "--n-participants", "2"])
+    entrypoint(["synth", "--out", str(out), "--n-participants", "2"])
     study = io.read(out)
     assert len(study) > 40 and set(study.labels.tolist()) == {-1, 0, 1}
 

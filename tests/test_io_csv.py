@@ -66,3 +66,22 @@ def test_a_failed_write_leaves_nothing(tmp_path, monkeypatch):
         io.write(s, target)
     assert target.read_text() == "precious"
     assert [p.name for p in tmp_path.iterdir()] == ["out.csv"]
+
+
+def test_mocap_options_on_a_tidy_csv_are_a_clear_error(tmp_path):
+    io.write(_study(), tmp_path / "s.csv")
+    with pytest.raises(ValueError, match="s.csv: the option.*marker.*apply only to motion-capture files"):
+        io.read(tmp_path / "s.csv", marker="WRIST")
+
+
+def test_writing_into_a_missing_folder_is_an_error_not_a_new_tree(tmp_path):
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        io.write(_study(), tmp_path / "no" / "such" / "s.csv")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_several_trials_to_a_folder_become_one_c3d_each(tmp_path):
+    s = _study()
+    (tmp_path / "c3d").mkdir()
+    io.write(s, tmp_path / "c3d")
+    assert sorted(p.name for p in (tmp_path / "c3d").iterdir()) == sorted(f"{i}.c3d" for i in s.ids)

@@ -21,38 +21,42 @@ def _is_nexus_csv(path: Path) -> bool:
 
 
 def read(path: str | Path, **options: Any) -> TrialSet:
-    """Read a study in any supported format: tidy CSV, Vicon Nexus CSV, C3D or MATLAB (.mat)."""
+    """Read a study in any supported format: tidy CSV, Vicon Nexus CSV, C3D or MATLAB (.mat).
+
+    ``options`` go to the mocap readers (C3D, Nexus CSV: marker, thresholds, frame, ...); the other formats take none.
+    """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
     suffix = "".join(path.suffixes[-2:]).lower() if path.name.lower().endswith(".csv.gz") else path.suffix.lower()
-    if suffix == ".csv.gz":
-        return read_csv(path, **options)
     if suffix == ".c3d":
         from kinencode.io.c3d import read_c3d
 
         return read_c3d(path, **options)
+    if suffix == ".csv" and _is_nexus_csv(path):
+        from kinencode.io.nexus import read_nexus
+
+        return read_nexus(path, **options)
+    if suffix not in (".csv", ".csv.gz", ".mat"):
+        raise ValueError(f"{path}: unknown format {suffix or '(no extension)'!r} (readable: .csv, .csv.gz, .c3d, .mat)")
+    if options:
+        raise ValueError(f"{path}: the option(s) {', '.join(sorted(options))} apply only to motion-capture files "
+                         f"(C3D, Nexus CSV); this is a {'MATLAB' if suffix == '.mat' else 'tidy CSV'} study")
     if suffix == ".mat":
         from kinencode.io.mat import read_mat
 
-        return read_mat(path, **options)
-    if suffix == ".csv":
-        if _is_nexus_csv(path):
-            from kinencode.io.nexus import read_nexus
-
-            return read_nexus(path, **options)
-        return read_csv(path, **options)
-    raise ValueError(f"{path}: unknown format {suffix!r} (readable: .csv, .c3d, .mat)")
+        return read_mat(path)
+    return read_csv(path)
 
 
 def write(trials: TrialSet, path: str | Path, **options: Any) -> Path:
-    """Write trials as tidy CSV or C3D, chosen by the extension; atomically."""
+    """Write trials atomically: tidy CSV (.csv, .csv.gz), C3D (.c3d), or a folder of C3D files (one per trial)."""
     path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix == ".csv" or path.name.lower().endswith(".csv.gz"):
+    name = path.name.lower()
+    if name.endswith((".csv", ".csv.gz")):
         return write_csv(trials, path, **options)
-    if suffix == ".c3d":
+    if name.endswith(".c3d") or path.suffix == "" or path.is_dir():
         from kinencode.io.c3d import write_c3d
 
         return write_c3d(trials, path, **options)
-    raise ValueError(f"{path}: cannot write {suffix!r} (writable: .csv, .c3d)")
+    raise ValueError(f"{path}: cannot write {path.suffix!r} (writable: .csv, .csv.gz, .c3d, or a folder of .c3d files)")

@@ -16,11 +16,17 @@ _FILE_MODE = 0o644
 _DIR_MODE = 0o755
 
 
+def _check_parent(path: Path) -> None:
+    # A typo in an output path should be an error, not a new folder tree somewhere.
+    if not path.parent.is_dir():
+        raise FileNotFoundError(f"{path}: the folder {path.parent} does not exist")
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """A temporary file path beside ``path`` for libraries that write by name (ezc3d, ffmpeg); renamed on success."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    _check_parent(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
     os.close(fd)
     os.chmod(tmp, _FILE_MODE)
@@ -43,8 +49,10 @@ def atomic_write(path: str | Path, mode: str = "w", **open_kwargs) -> Iterator[I
 @contextlib.contextmanager
 def atomic_dir(path: str | Path) -> Iterator[Path]:
     """A temporary folder beside ``path``; on success it replaces ``path`` whole, on error it is removed."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    path = Path(path).resolve()
+    if path == Path.cwd() or path in Path.cwd().parents or path.parent == path:
+        raise ValueError(f"{path}: will not replace the current folder or one above it; name a new folder")
+    _check_parent(path)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
     os.chmod(tmp, _DIR_MODE)
     try:

@@ -198,4 +198,4 @@ def read_mat(path: str | Path) -> TrialSet:
             trials.append(Trial.from_velocity(tid, pid, label, DT, v, **meta))
     if not trials:
         raise ValueError(f"{path}: VelocityData holds no trials")
-    return TrialSet(trials, name=path.stem)
+    return TrialSet(trials, name=path.name)

@@ -104,19 +104,20 @@ def read_csv(path: str | Path, *, dt: float | None = None) -> TrialSet:
         label_text = trows[0].get("label", "") or ""
         label = None if label_text.strip() == "" else int(float(label_text))
         participant = trows[0].get("participant", "") or ""
+        pos = np.stack([column(c) for c in _POS], 1) if has_pos else None
+        vel = np.stack([column(c) for c in _VEL], 1) if has_vel else None
         try:
-            if has_pos and has_vel:
-                trial = Trial(trial_id, participant, label, trial_dt, np.stack([column(c) for c in _POS], 1),
-                              np.stack([column(c) for c in _VEL], 1), meta)
-            elif has_pos:
-                trial = Trial.from_position(trial_id, participant, label, trial_dt, np.stack([column(c) for c in _POS], 1), **meta)
+            if pos is not None and vel is not None:
+                trial = Trial(trial_id, participant, label, trial_dt, pos, vel, meta)
+            elif pos is not None:
+                trial = Trial.from_position(trial_id, participant, label, trial_dt, pos, **meta)
             else:
                 p0 = [float(trows[0][c]) if c in cols and trows[0][c] != "" else 0.0 for c in _START]
-                trial = Trial.from_velocity(trial_id, participant, label, trial_dt, np.stack([column(c) for c in _VEL], 1), p0, **meta)
+                trial = Trial.from_velocity(trial_id, participant, label, trial_dt, vel, p0, **meta)
         except ValueError as e:
             raise ValueError(f"{path}: {e}") from None
         trials.append(trial)
-    return TrialSet(trials, name=path.stem)
+    return TrialSet(trials, name=path.name)
 
 
 def write_csv(trials: TrialSet | list[Trial], path: str | Path, *, extras: dict[str, dict[str, np.ndarray]] | None = None) -> Path:
