@@ -208,8 +208,13 @@ def alter(
     alterations = [run(b, t, method, e_des=e_des, online=OnlineConfig(t0=t0, delta_t=delta_t), c=c) for t in chosen]
     trials, extras = altered_trial_set(alterations, b.encoder)
     io.write(trials, out, extras=extras)
+    from kinencode.evaluate import DELTA_POS
+
     ok = sum(a.score > 0.5 for a in alterations)
-    print(f"wrote {len(alterations)} altered trial(s) to {out}; ε̂ says e_des={e_des} for {ok} of them")
+    ends = sum(a.final_distance <= DELTA_POS for a in alterations)
+    worst = max(a.final_distance for a in alterations)
+    print(f"wrote {len(alterations)} altered trial(s) to {out}; ε̂ says e_des={e_des} for {ok} of them; "
+          f"{ends} end within {1000 * DELTA_POS:.0f} mm of the person's endpoint (worst {1000 * worst:.0f} mm)")
 
 
 def bench(only: tuple[str, ...] = (), repeats: int = 5, json: Path | None = None) -> None:

@@ -77,7 +77,9 @@ def live_run(
                           robot=None if robot == "none" else robot, host=host, port=port, out_port=out_port,
                           joint_port=joint_port, stall_s=stall_s)
     where = f"LSL stream {stream!r}" if source == "lsl" else f"TCP {host}:{session.ports['input']}"
-    print(f"kinencode live: reading {where}; outputs: {session.sink} {session.ports or ''}; Ctrl-C stops", flush=True)
+    ports = ", ".join(f"{k} port {v}" for k, v in session.ports.items())
+    print(f"kinencode live: reading {where}; outputs: {session.sink}{' (' + ports + ')' if ports else ''}; Ctrl-C stops",
+          flush=True)
     try:
         with session:
             session.wait(duration)
