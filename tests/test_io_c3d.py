@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 from kinencode.io import read
 from kinencode.io.c3d import read_c3d, read_c3d_analogs, write_c3d
+from kinencode.lab import START_POSITION
 from kinencode.trials import Trial, TrialSet
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
@@ -42,7 +43,7 @@ def test_real_recording_marker_with_or_without_prefix():
 
 @needs_vicon
 def test_real_recording_units_and_reach_window():
-    t = read_c3d(VICON)[0]
+    t = read_c3d(VICON, frame="file")[0]
     raw = ezc3d.c3d(str(VICON))
     i = list(raw["parameters"]["POINT"]["LABELS"]["value"]).index("Daphnee:WRIST")
     onset = t.metadata["first_frame"]
@@ -54,6 +55,88 @@ def test_real_recording_units_and_reach_window():
     assert 0.8 < np.linalg.norm(t.velocity, axis=1).max() < 3.0
     # The cut starts and ends slow.
     assert np.linalg.norm(t.velocity[0]) < 0.1 and np.linalg.norm(t.velocity[-2]) < 0.15
+
+
+def _transform(t: Trial) -> tuple[np.ndarray, np.ndarray]:
+    rot = np.array([float(v) for v in t.metadata["lab_rotation"].split()]).reshape(3, 3)
+    off = np.array([float(v) for v in t.metadata["lab_offset"].split()])
+    return rot, off
+
+
+@needs_vicon
+def test_real_recording_in_the_lab_frame():
+    # Vicon's frame: the reach runs along -x/-y and rises in z. The default lab frame turns it to +y from START_POSITION.
+    raw, lab = read_c3d(VICON, frame="file")[0], read_c3d(VICON)[0]
+    assert raw.metadata["frame"] == "file" and "lab_rotation" not in raw.metadata
+    assert lab.metadata["frame"] == "lab" and lab.metadata["up"] == "z"
+    assert lab.metadata["first_frame"] == raw.metadata["first_frame"] and lab.n_samples == raw.n_samples
+    d_file = raw.position[-1] - raw.position[0]
+    horizontal = float(np.hypot(d_file[0], d_file[1]))
+    assert 0.4 < horizontal < 0.7 and d_file[0] < 0 and d_file[1] < 0
+    np.testing.assert_allclose(lab.position[0], START_POSITION, atol=1e-12)
+    np.testing.assert_allclose(lab.position[-1] - lab.position[0], [0.0, horizontal, d_file[2]], atol=1e-12)
+    rot, off = _transform(lab)
+    np.testing.assert_allclose(rot @ rot.T, np.eye(3), atol=1e-10)
+    assert np.linalg.det(rot) == pytest.approx(1.0, abs=1e-10)
+    np.testing.assert_allclose(rot[2], [0, 0, 1], atol=1e-12)  # z stays the file's vertical
+    # Rigid: p_lab = R p_file + o, v_lab = R v_file, speeds unchanged; the metadata maps results back.
+    np.testing.assert_allclose(lab.position, raw.position @ rot.T + off, atol=1e-9)
+    np.testing.assert_allclose((lab.position - off) @ rot, raw.position, atol=1e-9)
+    np.testing.assert_allclose(lab.velocity, raw.velocity @ rot.T, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(lab.velocity, axis=1), np.linalg.norm(raw.velocity, axis=1), atol=1e-9)
+    # Each reach of a multi-reach read gets its own transform, each starting at START_POSITION, heading +y.
+    for t in read_c3d(VICON, all_reaches=True):
+        np.testing.assert_allclose(t.position[0], START_POSITION, atol=1e-12)
+        d = t.position[-1] - t.position[0]
+        assert abs(d[0]) < 1e-12 and d[1] > 0
+
+
+@needs_vicon
+@pytest.mark.parametrize("up, to_file", [
+    ("y", lambda p: p[:, [1, 2, 0]]),    # (x, y, z) -> (y, z, x): the vertical is the file's y
+    ("-x", lambda p: np.stack([-p[:, 2], p[:, 0], -p[:, 1]], 1)),  # a proper rotation with the vertical along -x
+])
+def test_up_option_on_a_permuted_copy(tmp_path, up, to_file):
+    whole = read_c3d(VICON, segment=False, frame="file")[0]
+    moved = to_file(whole.position)
+    assert np.linalg.det(to_file(np.eye(3))) == pytest.approx(1.0)
+    p = _raw_c3d(tmp_path / f"up_{up}.c3d", moved[None] * 1000, labels=("Daphnee:WRIST",))
+    ref = read_c3d(VICON)[0]
+    got = read_c3d(p, up=up)[0]
+    assert got.metadata["up"] == up and got.metadata["first_frame"] == ref.metadata["first_frame"]
+    np.testing.assert_allclose(got.position, ref.position, atol=1e-6)  # float32 mm in the copy
+    np.testing.assert_allclose(got.velocity, ref.velocity, atol=1e-3)
+    # With the wrong vertical the reach's rise lands in the horizontal plane: net z is not the file's rise.
+    wrong = read_c3d(p)[0]
+    assert abs((wrong.position[-1] - wrong.position[0])[2] - (ref.position[-1] - ref.position[0])[2]) > 0.1
+
+
+def test_frame_options_and_kinencode_files(tmp_path):
+    t = _reach()
+    # A file written by kinencode is in the lab frame already: kept as it is, with an identity transform.
+    back = read_c3d(write_c3d(t, tmp_path / "lab.c3d"), segment=False)[0]
+    np.testing.assert_allclose(back.position, t.position, atol=1e-6)
+    assert back.metadata["frame"] == "lab"
+    rot, off = _transform(back)
+    np.testing.assert_array_equal(rot, np.eye(3))
+    np.testing.assert_array_equal(off, np.zeros(3))
+    # A trial read in the file's frame is written as such, and moved to the lab frame when read back.
+    f = write_c3d(t.replace(metadata={"frame": "file"}), tmp_path / "file.c3d")
+    moved = read_c3d(f, segment=False)[0]
+    np.testing.assert_allclose(moved.position[0], START_POSITION, atol=1e-9)
+    assert abs(moved.position[-1, 0] - START_POSITION[0]) < 1e-9
+    np.testing.assert_allclose(read_c3d(f, segment=False, frame="file")[0].position, t.position, atol=1e-6)
+    with pytest.raises(ValueError, match=r"file\.c3d.*unknown frame 'world'"):
+        read_c3d(f, frame="world")
+    with pytest.raises(ValueError, match=r"file\.c3d.*unknown up axis 'up'"):
+        read_c3d(f, up="up")
+    # A purely vertical movement has no forward direction: one clear error, or frame="file".
+    s = np.linspace(0, 1, 100)
+    lift = np.stack([np.full(100, 300.0), np.full(100, 200.0), 100 + 300 * (10 * s**3 - 15 * s**4 + 6 * s**5)], 1)
+    p = _raw_c3d(tmp_path / "lift.c3d", lift[None])
+    with pytest.raises(ValueError, match=r"lift\.c3d.*trial lift.*horizontal.*frame='file'"):
+        read_c3d(p, segment=False)
+    assert read_c3d(p, segment=False, frame="file")[0].metadata["frame"] == "file"
 
 
 @needs_vicon
@@ -70,9 +153,9 @@ def test_real_recording_all_reaches_and_whole():
 
 @needs_vicon
 def test_real_recording_centroid_between_markers():
-    cen = read_c3d(VICON, marker=["STYLr", "STYLu"], segment=False, max_gap=40)[0]
-    r = read_c3d(VICON, marker="STYLr", segment=False, max_gap=40)[0]
-    u = read_c3d(VICON, marker="STYLu", segment=False, max_gap=40)[0]
+    cen = read_c3d(VICON, marker=["STYLr", "STYLu"], segment=False, max_gap=40, frame="file")[0]
+    r = read_c3d(VICON, marker="STYLr", segment=False, max_gap=40, frame="file")[0]
+    u = read_c3d(VICON, marker="STYLu", segment=False, max_gap=40, frame="file")[0]
     np.testing.assert_allclose(cen.position, (r.position + u.position) / 2)
     lo, hi = np.minimum(r.position, u.position), np.maximum(r.position, u.position)
     assert np.all(cen.position >= lo - 1e-12) and np.all(cen.position <= hi + 1e-12)
@@ -206,7 +289,7 @@ def test_gap_filling_short_and_long(tmp_path):
     pos = t.position[None] * 1000
     short = pos.copy()
     short[0, 40:48] = np.nan
-    got = read_c3d(_raw_c3d(tmp_path / "short.c3d", short), segment=False)[0]
+    got = read_c3d(_raw_c3d(tmp_path / "short.c3d", short), segment=False, frame="file")[0]
     np.testing.assert_allclose(got.position, t.position, atol=2e-4)  # cubic fill of a smooth path
     long = pos.copy()
     long[0, 40:60] = np.nan
@@ -234,7 +317,7 @@ def test_events_cut_and_other_events_ignored(tmp_path):
     t = _reach(n=100)
     ev = [("Foot Strike", 0.05), ("Reach start", 0.20), ("Foot Strike", 0.30), ("Reach end", 0.70)]
     p = _raw_c3d(tmp_path / "ev.c3d", t.position[None] * 1000, events=ev)
-    got = read_c3d(p, events=("Reach start", "Reach end"))[0]
+    got = read_c3d(p, events=("Reach start", "Reach end"), frame="file")[0]
     assert got.metadata["first_frame"] == 20 and got.n_samples == 51
     np.testing.assert_allclose(got.position, t.position[20:71], atol=1e-6)
     with pytest.raises(ValueError, match=r"ev\.c3d.*'Grasp'.*Foot Strike"):

@@ -9,6 +9,7 @@ import pytest
 
 from kinencode.io import read
 from kinencode.io.nexus import read_nexus, write_nexus
+from kinencode.lab import START_POSITION
 from kinencode.trials import Trial
 
 
@@ -49,24 +50,44 @@ def export(tmp_path):
 
 def test_read_whole_and_segmented(export):
     path, wrist = export
-    whole = read_nexus(path, segment=False)[0]
+    whole = read_nexus(path, segment=False, frame="file")[0]
     assert whole.id == "session1" and whole.participant == "Daphnee" and whole.dt == 0.01
     assert whole.metadata["first_frame"] == 100  # Frame 101 -> 0-based 100
     np.testing.assert_allclose(whole.position, wrist / 1000.0)
-    cut = read_nexus(path)[0]
+    cut = read_nexus(path, frame="file")[0]
     start = cut.metadata["first_frame"] - 100
     assert 20 <= start <= 30 and 75 <= cut.n_samples <= 90
     np.testing.assert_allclose(cut.position, wrist[start:start + cut.n_samples] / 1000.0)
     # Dispatch by content (first line "Devices"), the centroid and the prefix.
     assert read(path).ids == ["session1"]
-    both = read_nexus(path, marker=["WRIST", "Daphnee:ELB"], segment=False)[0]
+    both = read_nexus(path, marker=["WRIST", "Daphnee:ELB"], segment=False, frame="file")[0]
     np.testing.assert_allclose(both.position, (wrist + wrist + [0.0, -250.0, 80.0]) / 2000.0)
+
+
+def test_lab_frame(export, tmp_path):
+    path, wrist = export
+    raw, lab = read_nexus(path, frame="file")[0], read_nexus(path)[0]
+    assert lab.metadata["frame"] == "lab" and raw.metadata["frame"] == "file"
+    d = raw.position[-1] - raw.position[0]
+    np.testing.assert_allclose(lab.position[0], START_POSITION, atol=1e-12)
+    np.testing.assert_allclose(lab.position[-1] - lab.position[0], [0.0, np.hypot(d[0], d[1]), d[2]], atol=1e-12)
+    rot = np.array([float(v) for v in lab.metadata["lab_rotation"].split()]).reshape(3, 3)
+    off = np.array([float(v) for v in lab.metadata["lab_offset"].split()])
+    np.testing.assert_allclose(rot @ rot.T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(rot) == pytest.approx(1.0)
+    np.testing.assert_allclose(lab.position, raw.position @ rot.T + off, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(lab.velocity, axis=1), np.linalg.norm(raw.velocity, axis=1), atol=1e-12)
+    # up: the same path with the file's vertical along y gives the same lab-frame reach.
+    yup = write_export(tmp_path / "yup.csv", {"Daphnee:WRIST": wrist[:, [1, 2, 0]]}, first_frame=101)
+    np.testing.assert_allclose(read_nexus(yup, up="y")[0].position, lab.position, atol=1e-12)
+    with pytest.raises(ValueError, match=r"yup\.csv.*unknown frame 'Lab'"):
+        read_nexus(yup, frame="Lab")
 
 
 def test_gaps(tmp_path):
     wrist = _path_mm()
     short = write_export(tmp_path / "short.csv", {"S:WRIST": wrist}, gaps={"S:WRIST": slice(50, 56)})
-    np.testing.assert_allclose(read_nexus(short, segment=False)[0].position, wrist / 1000.0, atol=3e-4)
+    np.testing.assert_allclose(read_nexus(short, segment=False, frame="file")[0].position, wrist / 1000.0, atol=3e-4)
     long = write_export(tmp_path / "long.csv", {"S:WRIST": wrist}, gaps={"S:WRIST": slice(50, 70)})
     with pytest.raises(ValueError, match=r"long\.csv.*S:WRIST.*gap of 20 frames \(50-69\)"):
         read_nexus(long, segment=False)
@@ -96,6 +117,6 @@ def test_bad_input(tmp_path):
 def test_write_nexus_round_trip(tmp_path):
     t = Trial.from_position("x", "P3", 1, 0.01, _path_mm() / 1000.0, first_frame=7)
     out = write_nexus(t, tmp_path / "w.csv")
-    back = read(out, segment=False)[0]
+    back = read(out, segment=False, frame="file")[0]
     assert back.participant == "P3" and back.metadata["first_frame"] == 7
     np.testing.assert_allclose(back.position, t.position, atol=1e-12)

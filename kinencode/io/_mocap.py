@@ -18,6 +18,18 @@ recorded (gap-filled) ones.
   earlier one belongs to that reach. A later reach's onset is searched only after the earlier reach's offset; if the
   speed never falls to ``onset_speed`` in between, the onset is the slowest frame there.
 - Long gaps (more than ``max_gap`` frames) are bridged linearly for the speed only; a cut that overlaps one raises.
+
+Frame (``frame="lab"``, the default; :func:`lab_transform`): after gap filling and cutting, each reach is moved
+rigidly (rotation + translation, no scaling) into kinencode's lab frame (DESIGN.md): z = the recording's vertical
+axis ``up``, y = the horizontal direction (orthogonal to ``up``) from the reach's first sample to its last, x = y x z
+(lateral, right-handed), and the first sample at :data:`kinencode.lab.START_POSITION` -- i.e. the table is
+*assumed* to lie 5 cm below the wrist's start, whatever its height in the file. Velocities are those of the moved
+positions (eq. (1) is linear, so they are the file's velocities rotated; speeds are unchanged). The transform is
+kept in the trial metadata: ``frame="lab"``, ``up``, ``lab_rotation`` (the 3x3 rotation R, row-major, as a string of
+9 numbers) and ``lab_offset`` (o [m], a string of 3 numbers), with ``p_lab = R @ p_file + o`` and back
+``p_file = R.T @ (p_lab - o)`` (velocities: ``v_lab = R @ v_file``). ``frame="file"`` keeps the file's coordinates
+(in metres) and records ``frame="file"``. A file that says it is already in the lab frame (written by kinencode,
+``file_frame="lab"``) is kept as it is, with an identity transform.
 """
 
 from __future__ import annotations
@@ -25,12 +37,17 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import scipy.interpolate
 import scipy.signal
 
+from kinencode.lab import START_POSITION
 from kinencode.trials import Trial
+
+Frame = Literal["lab", "file"]
+Up = Literal["x", "y", "z", "-x", "-y", "-z"]
 
 __all__ = [
     "Reach",
@@ -38,6 +55,7 @@ __all__ = [
     "cut_by_events",
     "fill_gaps",
     "find_reaches",
+    "lab_transform",
     "lookup_marker",
     "main_reach",
     "marker_positions",
@@ -49,6 +67,45 @@ __all__ = [
 
 TO_METRES = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
 SMOOTHING_CUTOFF_HZ = 10.0
+FRAMES = ("lab", "file")
+UP_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0),
+           "-x": (-1.0, 0.0, 0.0), "-y": (0.0, -1.0, 0.0), "-z": (0.0, 0.0, -1.0)}
+MIN_HORIZONTAL_M = 0.005
+"""Shortest horizontal start-to-end displacement [m] that defines the lab frame's forward axis."""
+
+
+def check_frame(frame: str, up: str, source: str | Path) -> None:
+    """Raise a ValueError naming the file if ``frame`` or ``up`` is not one of the known values."""
+    if frame not in FRAMES:
+        raise ValueError(f"{source}: unknown frame {frame!r} (known: {', '.join(FRAMES)})")
+    if up not in UP_AXES:
+        raise ValueError(f"{source}: unknown up axis {up!r} (known: {', '.join(UP_AXES)})")
+
+
+def lab_transform(position_m: np.ndarray, up: str, source: str | Path, trial: str = "") -> tuple[np.ndarray, np.ndarray]:
+    """(R, o) moving a reach [m] into the lab frame, ``p_lab = R @ p + o`` (see the module doc); rigid, det R = +1.
+
+    Rows of R are the lab's x, y, z axes in file coordinates. A reach whose horizontal start-to-end displacement is
+    under :data:`MIN_HORIZONTAL_M` has no forward direction: ValueError naming the file and trial.
+    """
+    p = np.asarray(position_m, dtype=np.float64)
+    ez = np.array(UP_AXES[up])
+    d = p[-1] - p[0]
+    h = d - (d @ ez) * ez
+    n = float(np.linalg.norm(h))
+    if not n >= MIN_HORIZONTAL_M:
+        raise ValueError(f"{source}: trial {trial}: cannot express it in the lab frame: its horizontal start-to-end "
+                         f"displacement (up={up}) is {n * 1000:.1f} mm, under {MIN_HORIZONTAL_M * 1000:g} mm, "
+                         "so there is no forward direction; use frame='file' (or check up=)")
+    ey = h / n
+    ex = np.cross(ey, ez)
+    rot = np.stack([ex, ey, ez])
+    offset = START_POSITION - rot @ p[0]
+    return rot, offset
+
+
+def _numbers(values: np.ndarray) -> str:
+    return " ".join(f"{float(v) + 0.0:.12g}" for v in np.ravel(values))
 
 
 def split_label(label: str) -> tuple[str, str]:
@@ -279,13 +336,17 @@ def trials_from_points(labels: Sequence[str], points: np.ndarray, unit: str, rat
                        offset_speed: float = 0.040, max_gap: int = 10, segment: bool = True, all_reaches: bool = False,
                        min_peak_speed: float = 0.1, event_frames: list[tuple[int, int]] | None = None,
                        participant: str | None = None, label: int | None = None, frame_offset: int = 0,
-                       metadata: dict | None = None) -> list[Trial]:
-    """The common pipeline of the mocap readers: marker(s) -> gap filling -> metres -> cuts -> trials.
+                       metadata: dict | None = None, frame: Frame = "lab", up: Up = "z",
+                       file_frame: str | None = None) -> list[Trial]:
+    """The common pipeline of the mocap readers: marker(s) -> gap filling -> metres -> cuts -> frame -> trials.
 
     ``points`` is (n_markers, T, 3) in ``unit`` with NaN for missing samples, ``rate`` in Hz. ``event_frames``
     (inclusive, file-relative frame pairs) replaces speed segmentation when given. A long gap is an error only when
     it overlaps a returned cut. Trial ids: ``stem``, or ``stem_r{k}`` (k from 1) when several reaches are returned.
+    ``frame``/``up``: each cut is moved into the lab frame or kept in the file's (module doc); ``file_frame="lab"``
+    says the file's coordinates are already the lab frame's.
     """
+    check_frame(frame, up, source)
     if not rate > 0:
         raise ValueError(f"{source}: the point rate must be positive, got {rate}")
     n_frames = points.shape[1] if points.ndim == 3 else 0
@@ -331,8 +392,19 @@ def trials_from_points(labels: Sequence[str], points: np.ndarray, unit: str, rat
         meta.update(source=Path(str(source)).name, marker=shown, first_frame=int(frame_offset + a))
         if pk is not None:
             meta["peak_speed"] = round(float(pk), 6)
+        cut = pos[a:b + 1]
+        if frame == "lab":
+            if file_frame == "lab":
+                rot, off, used_up = np.eye(3), np.zeros(3), "z"
+            else:
+                rot, off = lab_transform(cut, up, source, tid)
+                cut = cut @ rot.T + off
+                used_up = up
+            meta.update(frame="lab", up=used_up, lab_rotation=_numbers(rot), lab_offset=_numbers(off))
+        else:
+            meta["frame"] = "file"
         try:
-            trials.append(Trial.from_position(tid, subject, label, dt, pos[a:b + 1], **meta))
+            trials.append(Trial.from_position(tid, subject, label, dt, cut, **meta))
         except ValueError as e:
             raise ValueError(f"{source}: {e}") from None
     return trials

@@ -8,6 +8,11 @@ Reading
     numbering of the file (the header's first frame, 0-based, plus the index in the data). With
     ``events=("Reach start", "Reach end")`` the cut comes from the ``EVENT`` group instead of the speed: an event at
     time t [s] is at 0-based frame ``round(t * rate)``; events with other labels (``Foot Strike``...) are ignored.
+    With ``frame="lab"`` (the default) each reach is moved rigidly into kinencode's lab frame (z = the file's
+    ``up`` axis, y = the reach's horizontal direction, start at ``lab.START_POSITION``, so the table is assumed 5 cm
+    below the wrist's start; see :mod:`kinencode.io._mocap`), the transform kept in the ``frame``, ``up``,
+    ``lab_rotation`` and ``lab_offset`` metadata; ``frame="file"`` keeps the file's coordinates. A file whose
+    ``KINENCODE:FRAME`` parameter is ``lab`` (written by :func:`write_c3d`) is already in the lab frame and kept.
 
     Before ezc3d sees a file, its header and parameter section are checked here (ezc3d loops for ever on some
     truncated parameter sections, and silently pads a truncated data section), so a truncated or corrupt file is
@@ -18,7 +23,9 @@ Writing
     participant) in ``units``, ``POINT:RATE = 1/dt``, the header's first frame from the ``first_frame`` metadata.
     Per-sample extras (``c``, ``eps``, ``alpha_x``...) are written as **analog channels** sampled at the point rate
     (one analog sample per frame, ``ANALOG:SCALE = 1``, ``OFFSET = 0``, ``GEN_SCALE = 1``), labelled by their names;
-    :func:`read_c3d_analogs` reads them back. The label is kept in a ``KINENCODE:LABEL`` parameter (-1 = unknown).
+    :func:`read_c3d_analogs` reads them back. The label is kept in a ``KINENCODE:LABEL`` parameter (-1 = unknown),
+    the frame in ``KINENCODE:FRAME`` (``file`` for a trial read with ``frame="file"``, else ``lab``: kinencode's
+    trials are in the lab frame).
 """
 
 from __future__ import annotations
@@ -131,13 +138,21 @@ def read_c3d(
     min_peak_speed: float = 0.1,
     participant: str | None = None,
     label: int | None = None,
+    frame: _mocap.Frame = "lab",
+    up: _mocap.Up = "z",
 ) -> TrialSet:
     """Read a C3D recording as trials [m, m/s, s]: the main reach of ``marker`` (speeds in m/s), or all reaches.
 
     ``marker`` is a name with or without subject prefix, or several names (their centroid). ``segment=False``
     keeps the whole recording; ``events`` cuts by a (start, stop) pair of event labels instead of the speed.
+    ``frame="lab"`` (default) expresses each reach in the lab frame: z = the file's vertical axis ``up`` (Vicon:
+    ``"z"``), y = the horizontal direction from the reach's start to its end, x = y x z, and the start moved to
+    ``lab.START_POSITION`` -- the table is assumed to be 5 cm below the wrist's start. Rigid (rotation +
+    translation); ``p_lab = R @ p_file + o`` with R, o in the ``lab_rotation`` / ``lab_offset`` metadata.
+    ``frame="file"`` keeps the file's coordinates (in metres).
     """
     path = Path(path)
+    _mocap.check_frame(frame, up, path)
     c = _load(path)
     labels = [str(s) for s in (_param(c, "POINT", "LABELS", []) or [])]
     pts = np.asarray(c["data"]["points"], dtype=np.float64)  # (4, n, T)
@@ -168,11 +183,13 @@ def read_c3d(
             event_frames = event_frames[:1]
     if n == 0:
         raise ValueError(f"{path}: no points in the file (no marker {marker!r})")
+    stored_frame = _param(c, "KINENCODE", "FRAME", None)
+    file_frame = str(stored_frame[0]).strip().lower() if stored_frame is not None and len(stored_frame) else None
     trials = _mocap.trials_from_points(
         labels, points, unit, rate, path, stem=path.stem, marker=marker, onset_speed=onset_speed,
         offset_speed=offset_speed, max_gap=max_gap, segment=segment, all_reaches=all_reaches,
         min_peak_speed=min_peak_speed, event_frames=event_frames, participant=participant, label=label,
-        frame_offset=first)
+        frame_offset=first, frame=frame, up=up, file_frame=file_frame)
     return TrialSet(trials, name=path.stem)
 
 
@@ -233,6 +250,10 @@ def write_c3d(
                 raise ValueError(f"{path}: trial {t.id}: extra name {k!r} is not a valid channel label")
     scale = 1.0 / _mocap.TO_METRES[units.strip().lower()]
     created = as_folder and not path.exists()
+    if created:
+        if not path.parent.is_dir():
+            raise FileNotFoundError(f"{path}: the folder {path.parent} does not exist")
+        path.mkdir()  # the output folder itself (one level); removed again if a write fails
     try:
         with contextlib.ExitStack() as stack:
             for t, target in zip(items, targets):
@@ -253,6 +274,7 @@ def write_c3d(
                     c["parameters"]["ANALOG"]["UNITS"]["value"] = [""] * len(ex)
                     c["data"]["analogs"] = np.stack([np.asarray(v, np.float64) for v in ex.values()])[None]
                 c.add_parameter("KINENCODE", "LABEL", [-1 if t.label is None else int(t.label)])
+                c.add_parameter("KINENCODE", "FRAME", ["file" if t.metadata.get("frame") == "file" else "lab"])
                 ff = t.metadata.get("first_frame", 0)
                 c["header"]["points"]["first_frame"] = int(ff) if _fits_uint16(ff) and int(ff) + t.n_samples < 65535 else 0
                 try:

@@ -5,6 +5,10 @@ column (from the third), a ``Frame,Sub Frame,X,Y,Z,...`` line, a units line (``m
 until a blank line or the end. Empty cells are gaps. Other blocks (``Devices``, ``Model Outputs``, ...) before or
 after are skipped. Options, gap filling and segmentation are those of :func:`kinencode.io.c3d.read_c3d` (see
 :mod:`kinencode.io._mocap`); ``first_frame`` metadata is the file's ``Frame`` number minus 1 (0-based, like C3D).
+``frame="lab"`` (the default) moves each reach into the lab frame as :func:`read_c3d` does (the table assumed 5 cm
+below the wrist's start); ``frame="file"`` keeps the file's coordinates. A Nexus export has nowhere to say its
+frame, so a file written by :func:`write_nexus` is transformed like any other (read it with ``frame="file"`` to
+get the written coordinates back).
 """
 
 from __future__ import annotations
@@ -41,9 +45,12 @@ def read_nexus(
     min_peak_speed: float = 0.1,
     participant: str | None = None,
     label: int | None = None,
+    frame: _mocap.Frame = "lab",
+    up: _mocap.Up = "z",
 ) -> TrialSet:
-    """Read a Vicon Nexus CSV export as trials [m, m/s, s] (speeds in m/s); options as :func:`read_c3d`."""
+    """Read a Vicon Nexus CSV export as trials [m, m/s, s] (speeds in m/s); options (``frame``, ``up``...) as :func:`read_c3d`."""
     path = Path(path)
+    _mocap.check_frame(frame, up, path)
     if events is not None:
         raise ValueError(f"{path}: a Nexus CSV export has no event block to cut by; use segment=True or a C3D file")
     with path.open(newline="", errors="replace") as f:
@@ -101,7 +108,8 @@ def read_nexus(
     trials = _mocap.trials_from_points(
         labels, points, unit, rate, path, stem=path.stem, marker=marker, onset_speed=onset_speed,
         offset_speed=offset_speed, max_gap=max_gap, segment=segment, all_reaches=all_reaches,
-        min_peak_speed=min_peak_speed, participant=participant, label=label, frame_offset=int(frames[0]) - 1)
+        min_peak_speed=min_peak_speed, participant=participant, label=label, frame_offset=int(frames[0]) - 1,
+        frame=frame, up=up)
     return TrialSet(trials, name=path.stem)
 
 
