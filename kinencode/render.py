@@ -162,17 +162,33 @@ class _Canvas:
         self.img[inside] = np.maximum(self.img[inside], np.rint(255.0 * np.asarray(colour)).astype(np.uint8))
 
 
-def _scene(camera: Camera, faint: float = 0.22) -> np.ndarray:
-    """The static background: the table top and both cubes, faint on black."""
+SCENE_TABLE = 0.16
+"""Grey level of the table top in [0, 1] (its edge is drawn at twice this): clearly visible, well below the dot."""
+
+SCENE_CUBES = 0.5
+"""Fraction of each cube's own colour it is drawn at (its visible faces' edges at 1.4 times this, capped at 1)."""
+
+
+def _scene(camera: Camera, table: float = SCENE_TABLE, cubes: float = SCENE_CUBES) -> np.ndarray:
+    """The static background: the table top (with its edge) and both cubes (with their edges), faint on black.
+
+    Faint but clearly visible: the table's fill is 16 % grey and its outline 32 %, a cube is drawn at half of its
+    colour and its edges at 70 %, while the wrist dot stays pure white, so it is by far the brightest thing in view.
+    """
     canvas = _Canvas(camera)
     cx, cy = lab.TABLE_CENTRE[:2]
     sx, sy = lab.TABLE_SIZE / 2
-    table = np.array([[cx - sx, cy - sy, 0], [cx + sx, cy - sy, 0], [cx + sx, cy + sy, 0], [cx - sx, cy + sy, 0]])
-    canvas.polygon(camera.project(table)[0], (0.35 * faint,) * 3)
-    corners = np.array([[i, j, k] for i in (-0.5, 0.5) for j in (-0.5, 0.5) for k in (-0.5, 0.5)]) * lab.CUBE_SIZE
+    corners_t = np.array([[cx - sx, cy - sy, 0], [cx + sx, cy - sy, 0], [cx + sx, cy + sy, 0], [cx - sx, cy + sy, 0]])
+    px = camera.project(corners_t)[0]
+    canvas.polygon(px, (table,) * 3)
+    canvas.lines(px, np.roll(px, -1, axis=0), 2.0, (min(2 * table, 1.0),) * 3)
+    unit = np.array([[i, j, k] for i in (-0.5, 0.5) for j in (-0.5, 0.5) for k in (-0.5, 0.5)])
+    edges = np.array([(a, b) for a in range(8) for b in range(a + 1, 8) if np.abs(unit[a] - unit[b]).sum() == 1])
     for name, centre in lab.CUBE_POSITIONS.items():
-        colour = tuple(faint * c / 255.0 for c in lab.CUBE_COLOURS[name])
-        canvas.polygon(camera.project(centre + corners)[0], colour)
+        rgb = np.asarray(lab.CUBE_COLOURS[name]) / 255.0
+        cpx = camera.project(centre + unit * lab.CUBE_SIZE)[0]
+        canvas.polygon(cpx, tuple(cubes * rgb))
+        canvas.lines(cpx[edges[:, 0]], cpx[edges[:, 1]], 1.5, tuple(np.minimum(1.4 * cubes * rgb, 1.0)))
     return canvas.img
 
 

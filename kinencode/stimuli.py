@@ -20,6 +20,11 @@ each altered version into one folder, built in a temporary folder and renamed in
 
 ``<stimulus>`` is ``<trial>_<method>``. Paths in ``conditions.csv`` are relative to the folder, with ``/``.
 
+The automatic choice (no trials named) is :data:`SELECTION_RULE`: stimuli that encode, are plausible and still
+end on the object (final distance ≤ δ_pos) come first, held-out trials before trained ones, then the closest to the
+person's own movement, at most ⌈n / participants⌉ per participant; the manifest's ``selection`` records the rule,
+how the methods were chosen and each chosen trial's figures (c, dist, final distance, held out).
+
 Counterbalancing (the order of ``conditions.csv``): a Latin square over k = 1 + len(methods) versions (original
 first, then the methods in the order given). There are k blocks; in block b, the i-th chosen trial is shown in
 version ``(i + b) mod k``. So every block holds each trial exactly once (no trial repeats within a block), every
@@ -47,14 +52,15 @@ from tqdm.auto import tqdm
 import kinencode
 from kinencode import export, signals
 from kinencode.bundle import Bundle
-from kinencode.evaluate import METHODS, Alteration, alter
+from kinencode.evaluate import DELTA_POS, METHODS, Alteration, alter
 from kinencode.io._atomic import atomic_dir
 from kinencode.online import OnlineConfig
 from kinencode.plausibility import Check, HumanRanges, check, figures
 from kinencode.render import VIEWS, camera_for, frame_count, render_video
 from kinencode.trials import CONTRASTS, Trial, TrialSet
 
-__all__ = ["Row", "STIMULUS_KIND", "bench_render", "export_stimuli", "human_ranges", "rank_trials"]
+__all__ = ["CLOSENESS", "Row", "SELECTION_RULE", "STIMULUS_KIND", "bench_render", "export_stimuli", "human_ranges",
+           "rank_trials", "usable"]
 
 STIMULUS_KIND = "kinencode-stimuli"
 """The ``kind`` of a stimulus folder's manifest (an existing folder is replaced only when it is one)."""
@@ -125,6 +131,27 @@ class Row:
 
 _DESCENDING = {"score", "eps_after", "eps_before", "c", "success", "plausible", "held_out"}
 """Sort keys whose better end is the high one; every other key sorts ascending by default."""
+
+CLOSENESS = "closeness"
+"""The sort key of a psychologist's stimuli: rows that :func:`usable` first, then the smallest dist(v_h, v_a)
+(the altered movement closest to the person's own), then the largest c."""
+
+SELECTION_RULE = (
+    "usable = success (score > 0.5) and plausible (every check passed) and final_distance <= delta_pos; "
+    "trials ranked: usable by every method first, then held out from training first, then by mean "
+    "dist(v_h, v_a) over the methods (low first), then mean c (high first), then trial id; the n trials taken in "
+    "that order with at most ceil(n / participants) per participant (participants: those with a ranked trial), "
+    "the rest filled in the same order without the cap only if too few remain")
+"""The automatic choice of :func:`export_stimuli`, as recorded in its manifest."""
+
+
+def usable(row: Row, delta_pos: float = DELTA_POS) -> bool:
+    """The row encodes (score > 0.5), is plausible and ends within δ_pos of the person's own final position."""
+    return bool(row.success and row.plausible and row.final_distance <= delta_pos)
+
+
+def _closeness(row: Row) -> tuple:
+    return (not usable(row), row.distance, -row.c)
 
 
 @dataclasses.dataclass
@@ -252,8 +279,11 @@ def rank_trials(bundle: Bundle, study: TrialSet, *, methods: Iterable[str] | Non
         study: The study whose trials are ranked (its real trials also give the human ranges).
         methods: Methods of :data:`kinencode.evaluate.METHODS`; default every one the bundle supports.
         e_des: 1 adds the information, 0 removes it.
-        sort_by: A :class:`Row` field; ties are broken by trial id then method.
-        descending: Sort order; default high-first for score, ε̂, c and the verdicts, low-first for the rest.
+        sort_by: A :class:`Row` field, or ``"closeness"`` (:data:`CLOSENESS`: successful, plausible and ending
+            within δ_pos first, then the smallest dist(v_h, v_a), then the largest c); ties are broken by trial
+            id then method.
+        descending: Sort order; default high-first for score, ε̂, c and the verdicts, low-first for the rest
+            (closeness: best first; ``True`` reverses it).
         plausible_only: Keep only rows whose every plausibility check passed.
         successful_only: Keep only rows whose alteration reached score > 0.5.
         held_out_only: Keep only trials the bundle was not trained on.
@@ -263,12 +293,15 @@ def rank_trials(bundle: Bundle, study: TrialSet, *, methods: Iterable[str] | Non
     """
     methods = _default_methods(bundle) if methods is None else _check_methods(methods)
     fields = {f.name for f in dataclasses.fields(Row)} - {"checks"}
-    if sort_by not in fields:
-        raise ValueError(f"cannot sort by {sort_by!r}; choose one of {', '.join(sorted(fields))}")
+    if sort_by not in fields | {CLOSENESS}:
+        raise ValueError(f"cannot sort by {sort_by!r}; choose one of {', '.join(sorted(fields | {CLOSENESS}))}")
     rows = _ranking(bundle, study, methods, e_des, online, progress).rows
     keep = set(participants) if participants is not None else None
     rows = [r for r in rows if (not plausible_only or r.plausible) and (not successful_only or r.success)
             and (not held_out_only or r.held_out) and (keep is None or r.participant in keep)]
+    if sort_by == CLOSENESS:
+        rows.sort(key=lambda r: (r.trial, r.method))
+        return sorted(rows, key=_closeness, reverse=bool(descending))
     desc = sort_by in _DESCENDING if descending is None else descending
 
     def key(r: Row):
@@ -295,12 +328,30 @@ def _original_row(trial: Trial, eps: float, e_des: int, ranges: HumanRanges, hel
                matched_distance=float("nan"), checks=checks)
 
 
-def _choose(bundle: Bundle, study: TrialSet, trial_ids: Sequence[str], n: int, methods: tuple[str, ...],
-            e_des: int, online: OnlineConfig) -> tuple[list[Trial], dict[tuple[str, str], Row], dict[tuple[str, str], Alteration]]:
-    """The trials to export with the rows and alterations of each method: named ones, else the n best-ranked.
+def _best_methods(bundle: Bundle, study: TrialSet, n: int, e_des: int, online: OnlineConfig) -> tuple[tuple[str, ...], str]:
+    """The best available method when the caller names none, and why.
 
-    Best-ranked: trials whose every method gives a plausible alteration first, then by mean score (high first),
-    then by mean dist(v_h, v_a) (low first).
+    ``online_corrector`` when the bundle has a corrector, else ``offline_exact``; the corrector is passed over for
+    ``offline_exact`` when it cannot give n trials that are :func:`usable` (successful, plausible, final ≤ δ_pos)
+    and ``offline_exact`` gives more.
+    """
+    if bundle.corrector is None:
+        return ("offline_exact",), "offline_exact: the bundle has no corrector"
+    count = {m: sum(usable(r) for r in _ranking(bundle, study, (m,), e_des, online).rows)
+             for m in ("online_corrector", "offline_exact")}
+    if count["online_corrector"] >= n or count["online_corrector"] >= count["offline_exact"]:
+        return ("online_corrector",), (f"online_corrector: the bundle has a corrector and it gives "
+                                       f"{count['online_corrector']} usable trial(s)")
+    return ("offline_exact",), (f"offline_exact: the bundle has a corrector, but online_corrector gives only "
+                                f"{count['online_corrector']} usable trial(s) (successful, plausible and final "
+                                f"distance <= delta_pos) for n = {n}, offline_exact {count['offline_exact']}")
+
+
+def _choose(bundle: Bundle, study: TrialSet, trial_ids: Sequence[str], n: int, methods: tuple[str, ...],
+            e_des: int, online: OnlineConfig) -> tuple[list[Trial], dict[tuple[str, str], Row],
+                                                     dict[tuple[str, str], Alteration], dict[str, Any]]:
+    """The trials to export with the rows and alterations of each method, and how they were chosen: named ones,
+    else the n best by :data:`SELECTION_RULE`.
     """
     ranking = _ranking(bundle, study, methods, e_des, online)
     rows = {(r.trial, r.method): r for r in ranking.rows}
@@ -315,18 +366,44 @@ def _choose(bundle: Bundle, study: TrialSet, trial_ids: Sequence[str], n: int, m
             for r, a in zip(_rows(extra, ranking.ranges, encoding, set(bundle.validation_ids) if same else None), extra):
                 rows[(r.trial, r.method)] = r
                 alts[(a.trial.id, a.method)] = a
-        return chosen, rows, alts
+        return chosen, rows, alts, {"rule": "trials named by the caller", "sort_by": None}
     if n < 1:
         raise ValueError(f"n must be at least 1, got {n}")
     by_trial: dict[str, list[Row]] = collections.defaultdict(list)
     for r in ranking.rows:
         by_trial[r.trial].append(r)
-    order = sorted(by_trial, key=lambda t: (not all(r.plausible for r in by_trial[t]),
-                                            -np.mean([r.score for r in by_trial[t]]),
-                                            np.mean([r.distance for r in by_trial[t]]), t))
-    chosen_ids = order[:n]
+
+    def key(t: str) -> tuple:
+        rs = by_trial[t]
+        return (not all(usable(r) for r in rs), not rs[0].held_out, float(np.mean([r.distance for r in rs])),
+                -float(np.mean([r.c for r in rs])), t)
+
+    order = sorted(by_trial, key=key)
+    people = {by_trial[t][0].participant for t in order}
+    cap = -(-n // max(len(people), 1))
+    per: collections.Counter[str] = collections.Counter()
+    chosen_ids: list[str] = []
+    for t in order:
+        if len(chosen_ids) == n:
+            break
+        p = by_trial[t][0].participant
+        if per[p] < cap:
+            chosen_ids.append(t)
+            per[p] += 1
+    for t in order:  # too few participants left for the cap: fill in ranking order
+        if len(chosen_ids) == n:
+            break
+        if t not in chosen_ids:
+            chosen_ids.append(t)
+    chosen_ids.sort(key=order.index)
+    n_usable = sum(all(usable(r) for r in by_trial[t]) for t in order)
+    selection = {"rule": SELECTION_RULE, "sort_by": CLOSENESS, "delta_pos_m": DELTA_POS,
+                 "per_participant_cap": cap, "participants": len(people), "candidates": len(order),
+                 "usable_candidates": n_usable,
+                 "usable_held_out_candidates": sum(all(usable(r) for r in by_trial[t]) and by_trial[t][0].held_out
+                                                   for t in order)}
     trials = {t.id: t for t in study}
-    return [trials[t] for t in chosen_ids], rows, alts
+    return [trials[t] for t in chosen_ids], rows, alts, selection
 
 
 def _counterbalanced(trial_ids: Sequence[str], versions: Sequence[str], seed: int) -> list[tuple[int, str, str]]:
@@ -364,7 +441,7 @@ _CONDITION_COLUMNS = ("order", "block", "stimulus", "trial", "participant", "met
 
 
 def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_ids: Sequence[str] = (), n: int = 5,
-                   methods: Iterable[str] = ("online",), e_des: int = 1, robot: str = "avatar",
+                   methods: Iterable[str] | None = (), e_des: int = 1, robot: str = "avatar",
                    video: str = "point-light", view: str = "observer", fps: float = 50, seed: int = 0,
                    online: OnlineConfig = OnlineConfig(), size: tuple[int, int] = (640, 480), scene: bool = True,
                    progress: bool = True) -> Path:
@@ -375,9 +452,13 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
         study: The study holding the trials.
         out: The stimulus folder; written whole into a temporary sibling, then renamed. An existing folder is
             replaced only if it is empty or an earlier stimulus set.
-        trial_ids: Trials to export; default the ``n`` best-ranked (see :func:`rank_trials`, plausible first).
+        trial_ids: Trials to export; default the ``n`` best by :data:`SELECTION_RULE`: successful, plausible
+            and ending within δ_pos first, held out from training first, closest to the original movement
+            (smallest dist(v_h, v_a)), spread over participants.
         n: How many trials when none are named.
-        methods: Alteration methods per trial; the original is always added as the control.
+        methods: Alteration methods per trial; the original is always added as the control. None or empty: the
+            best available (``online_corrector`` with the bundle's corrector, else ``offline_exact``; see
+            :func:`_best_methods`).
         e_des: 1 adds the information, 0 removes it.
         robot: Robot or avatar of :mod:`kinencode.robots` for the joint trajectory (and the "robot" video).
         video: "point-light" (white wrist dot on black), "robot" (stick figure from FK of the IK joints) or "none".
@@ -395,7 +476,10 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
     from kinencode.robots import ROBOTS, load_robot
 
     out = Path(out)
-    methods = _check_methods(methods)
+    methods = tuple(methods or ())
+    methods_rule = "given by the caller"
+    if methods:
+        methods = _check_methods(methods)
     if "original" in methods:
         raise ValueError("'original' is always exported as the control; list only alteration methods")
     if video not in VIDEO_KINDS:
@@ -408,7 +492,19 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
         raise ValueError(f"fps must be positive, got {fps}")
     camera = camera_for(view, video, size)
     _check_out(out)
-    trials, rows, alts = _choose(bundle, study, tuple(trial_ids), n, methods, e_des, online)
+    if not methods:
+        methods, methods_rule = _best_methods(bundle, study, n, e_des, online)
+    trials, rows, alts, selection = _choose(bundle, study, tuple(trial_ids), n, methods, e_des, online)
+    selection["methods"] = list(methods)
+    selection["methods_rule"] = methods_rule
+    selection["chosen"] = [
+        {"trial": t.id, "participant": t.participant,
+         "held_out": bool(rows[(t.id, methods[0])].held_out),
+         "usable": all(usable(rows[(t.id, m)]) for m in methods),
+         "methods": {m: {k: rows[(t.id, m)].as_dict()[k]
+                         for k in ("success", "plausible", "score", "c", "distance", "final_distance", "failed")}
+                     for m in methods}}
+        for t in trials]
     ranges = human_ranges(study)
     same = study.fingerprint() == bundle.manifest["dataset"]["fingerprint"]
     held = set(bundle.validation_ids) if same else None
@@ -482,6 +578,7 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
             "study": {"name": study.name, "fingerprint": study.fingerprint(), "n_trials": len(study),
                       "is_training_study": same},
             "human_ranges": ranges.to_dict(),
+            "selection": selection,
             "counterbalancing": {"design": "latin-square", "blocks": len(versions), "versions": list(versions),
                                  "rule": "block b shows the i-th trial in version (i + b) mod k; "
                                          "within-block order: numpy.random.default_rng(seed).permutation per block",

@@ -229,3 +229,54 @@ def test_camera_projects_its_target_to_the_image_centre_and_refuses_odd_sizes():
             assert depth > 0
     with pytest.raises(ValueError, match="even"):
         Camera(eye=(0, 1, 0), target=(0, 0, 0), width=321, height=240)
+
+
+def test_closeness_ranks_usable_rows_first_then_the_closest(pair):
+    bundle, study = pair
+    rows = rank_trials(bundle, study, methods=("offline_exact",), sort_by="closeness")
+    ok = [stimuli.usable(r) for r in rows]
+    assert any(ok) and ok == sorted(ok, reverse=True)
+    good = [r for r in rows if stimuli.usable(r)]
+    assert all(r.success and r.plausible and r.final_distance <= 0.020 for r in good)
+    assert [r.distance for r in good] == sorted(r.distance for r in good)
+
+
+def test_default_export_picks_usable_held_out_stimuli_close_to_the_original(pair, tmp_path):
+    """With no methods named, the best available one; with candidates that encode, are plausible and end within
+    δ_pos, the chosen trials are such, held out when there are enough, one per participant, and their c is not
+    identically 0 (the stimulus is the person's movement blended, not another person's)."""
+    bundle, study = pair
+    n = 4
+    out = export_stimuli(bundle, study, tmp_path / "set", n=n, video="none", progress=False)
+    manifest = json.loads((out / "manifest.json").read_text())
+    sel = manifest["selection"]
+    methods = sel["methods"]
+    assert methods == manifest["settings"]["methods"] and len(methods) == 1
+    if bundle.corrector is None:
+        assert methods == ["offline_exact"]
+    else:  # the corrector, unless it cannot give n usable stimuli (then the rule says so)
+        assert methods == ["online_corrector"] or (methods == ["offline_exact"]
+                                                   and "online_corrector gives only" in sel["methods_rule"])
+    assert sel["sort_by"] == "closeness" and sel["rule"] == stimuli.SELECTION_RULE
+    ranking = rank_trials(bundle, study, methods=methods, sort_by="closeness")
+    usable_ids = [r.trial for r in ranking if stimuli.usable(r)]
+    if len(usable_ids) < n:
+        pytest.skip(f"only {len(usable_ids)} usable candidates by {methods}")
+    chosen = sel["chosen"]
+    assert [c["trial"] for c in chosen] == manifest["trials"] and len(chosen) == n
+    assert all(c["usable"] for c in chosen)
+    held = [r.trial for r in ranking if stimuli.usable(r) and r.held_out]
+    if len(held) >= n:
+        assert all(c["held_out"] for c in chosen)
+    assert len({c["participant"] for c in chosen}) == min(n, len({r.participant for r in ranking}))
+    with open(out / "conditions.csv", newline="") as f:
+        altered = [r for r in csv.DictReader(f) if r["condition"] == "altered"]
+    assert len(altered) == n
+    for r in altered:
+        assert r["success"] == "1" and r["plausible"] == "1" and float(r["final_distance"]) <= 0.020
+        assert float(r["c"]) > 0
+        with open(out / r["csv"]) as f:
+            header = next(csv.reader(f))
+        c = np.loadtxt(out / r["csv"], delimiter=",", skiprows=1, usecols=header.index("c"))
+        t0 = manifest["settings"]["online"]["t0"] if methods[0].startswith("online") else 0
+        assert np.any(c[t0:] > 0), r["stimulus"]
