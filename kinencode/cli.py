@@ -30,10 +30,11 @@ def _default_bundle() -> Path:
     return DEFAULT_BUNDLE
 
 
-def load_study(data: Path | None, *, marker: tuple[str, ...] = ()):
-    """The study at ``data`` in any readable format, or the embedded synthetic study."""
+def load_study(data: Path | None, *, marker: tuple[str, ...] = (), **mocap_options):
+    """The study at ``data`` in any readable format, or the embedded synthetic study; options go to mocap readers."""
     path = data if data is not None else _default_study()
     options = {"marker": list(marker) if len(marker) > 1 else marker[0]} if marker else {}
+    options.update({k: v for k, v in mocap_options.items() if v is not None})
     return io.read(path, **options)
 
 
@@ -64,15 +65,19 @@ def synth(out: Path = Path("study.csv"), seed: int = 0, n_participants: int = 11
           f"{int((lab == -1).sum())} unlabelled CS-) to {out}")
 
 
-def convert(src: Path, dst: Path, /, marker: tuple[str, ...] = ()) -> None:
+def convert(src: Path, dst: Path, /, marker: tuple[str, ...] = (), frame: Literal["lab", "file"] | None = None,
+            up: Literal["x", "y", "z", "-x", "-y", "-z"] | None = None) -> None:
     """Convert a study between formats: any reader (CSV, Nexus CSV, C3D, .mat) to tidy CSV or C3D.
 
     Args:
         src: input file.
-        dst: output file (.csv, .csv.gz or .c3d; a folder for several trials to C3D).
-        marker: wrist marker name(s) for mocap input; several names give their centroid.
+        dst: output file (.csv, .csv.gz or .c3d; an existing folder for several trials to C3D).
+        marker: wrist marker name(s) for mocap input (default WRIST); several names give their centroid.
+        frame: mocap input only: "lab" (the reader's default) turns each reach into the lab frame (z up, y along the
+            reach, start 5 cm above the table); "file" keeps the file's coordinates.
+        up: mocap input only: the file's vertical axis (the reader's default: z).
     """
-    trials = load_study(src, marker=marker)
+    trials = load_study(src, marker=marker, frame=frame, up=up)
     io.write(trials, dst)
     print(f"wrote {len(trials)} trial(s) from {src} to {dst}")
 
@@ -266,7 +271,7 @@ def export(
     out: Path = Path("stimuli"),
     trials: tuple[str, ...] = (),
     n: int = 5,
-    methods: tuple[Literal["online", "online_corrector", "offline_exact", "offline_table"], ...] = ("online",),
+    methods: tuple[Literal["online", "online_corrector", "offline_exact", "offline_table"], ...] = (),
     e_des: Literal[0, 1] = 1,
     robot: Literal["panda", "ur5", "xarm7", "avatar"] = "avatar",
     video: Literal["point-light", "robot", "none"] = "point-light",
@@ -280,9 +285,11 @@ def export(
         data: the study (default: the embedded one).
         bundle: the bundle folder (default: the embedded one).
         out: the stimulus folder to write (written whole into a temporary folder, then renamed).
-        trials: trial ids to export; default: the n best-ranked plausible trials.
+        trials: trial ids to export; default: the n closest stimuli that encode, are plausible and end within 20 mm,
+            held out first, spread over participants.
         n: how many trials when none are named.
-        methods: alteration methods to export per trial.
+        methods: alteration methods to export per trial; default: the best available (online_corrector with the
+            bundle's corrector, else offline_exact; offline_exact when the corrector gives too few usable stimuli).
         e_des: 1 adds the information, 0 removes it.
         robot: the arm or avatar whose joint trajectory is exported (and rendered with --video robot).
         video: MP4 of a point-light wrist, of the robot/avatar, or none.

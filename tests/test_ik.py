@@ -105,6 +105,7 @@ def test_solve_trajectories_solves_each_path():
 def test_joint_csv_round_trips(tmp_path):
     robot = robots.load_robot("xarm7")
     result = ik.solve_trajectory(robot, min_jerk_reach("blue", n_frames=25))
+    (tmp_path / "out").mkdir()
     path = ik.write_joint_csv(result, 0.01, tmp_path / "out" / "joints.csv")
     with path.open(newline="") as f:
         rows = list(csv.reader(f))
@@ -126,3 +127,23 @@ def test_every_trial_of_the_study_is_tracked(name):
     reachable = np.concatenate([r.reachable for r in results])
     assert reachable.mean() >= 0.99, f"{name}: {reachable.mean():.4f} of the study's frames within 1 mm"
     assert all(within_limits(robot, r.q) for r in results)
+    assert max(r.max_joint_step for r in results) < 0.1, "joint steps between 100 Hz frames stay small"
+
+
+@pytest.mark.skipif(STUDY is None or not STUDY.is_file(), reason="assets/study.csv.gz is not built yet")
+@pytest.mark.parametrize("name", ["panda", "avatar"])
+def test_every_online_altered_path_of_the_study_is_tracked(name):
+    """The altered wrist paths (with and without the corrector) stay inside the arm's or avatar's reach."""
+    from kinencode import io
+    from kinencode.cli import load_bundle_or_default
+    from kinencode.evaluate import alter
+
+    robot = robots.load_robot(name)
+    bundle, study = load_bundle_or_default(None), io.read(STUDY)
+    methods = ["online"] + (["online_corrector"] if bundle.corrector is not None else [])
+    paths = [alter(bundle, t, m).position for t in study if t.label == 0 for m in methods]
+    results = ik.solve_trajectories(robot, paths)
+    reachable = np.concatenate([r.reachable for r in results])
+    assert reachable.mean() >= 0.99, f"{name}: {reachable.mean():.4f} of the altered frames within 1 mm"
+    assert all(within_limits(robot, r.q) for r in results)
+    assert max(r.max_joint_step for r in results) < 0.1
