@@ -138,7 +138,8 @@ def write_csv(trials: TrialSet | list[Trial], path: str | Path, *, extras: dict[
     header = list(_BASE + _POS + _VEL) + extra_cols + meta_cols
     gz = str(path).endswith(".gz")
     with atomic_write(path, "wb" if gz else "w", **({} if gz else {"newline": ""})) as raw:
-        f = io.TextIOWrapper(gzip.GzipFile(fileobj=raw, mode="wb", mtime=0), newline="") if gz else raw
+        # No name and no time in the gzip header: the same trials give the same bytes.
+        f = io.TextIOWrapper(gzip.GzipFile(filename="", fileobj=raw, mode="wb", mtime=0), newline="") if gz else raw
         w = csv.writer(f, lineterminator="\n")
         w.writerow(header)
         for tr in trials:
