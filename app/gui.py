@@ -15,14 +15,16 @@ from typing import Any
 import viser
 
 from kinencode.robots import ROBOTS
+from kinencode_app.live import LiveFollower
 from kinencode_app.plots import Plots
 from kinencode_app.scene import CAMERA_LOOK_AT, CAMERA_POSITION, Scene
 from kinencode_app.session import Computations, Session, Settings, View
 
-__all__ = ["ROBOT_LABELS", "SPEEDS", "Tab"]
+__all__ = ["ROBOT_LABELS", "SOURCES", "SPEEDS", "Tab"]
 
 ROBOT_LABELS = {"panda": "Panda", "ur5": "UR5", "xarm7": "xArm7", "avatar": "Human avatar"}
 SPEEDS = ("0.25×", "0.5×", "1×", "1.5×", "2×")
+SOURCES = ("recorded", "live")
 _ALL = "all"
 
 
@@ -34,8 +36,11 @@ class Tab:
     """A session with its GUI, scene and plots in one client (or any target with ``gui``/``scene``/``atomic``)."""
 
     def __init__(self, target: Any, computations: Computations, *, robot: str = "panda", out_dir: Path | None = None,
-                 prefix: str = "/kinencode") -> None:
+                 prefix: str = "/kinencode", live: Any = None) -> None:
         self.target = target
+        self.live = None if live is None else LiveFollower(live)
+        """The follower of the server's live session (None: the app serves recorded trials only)."""
+        self.source = "recorded"
         self.computations = computations
         self.out_dir = out_dir
         comp = computations
@@ -63,6 +68,10 @@ class Tab:
         gui.main_panel.dock_right()
         participants = sorted({t.participant for t in comp.study})
         with gui.add_folder("Trial"):
+            self.source_dd = gui.add_dropdown(
+                "Source", SOURCES, initial_value="recorded", disabled=self.live is None,
+                hint="A recorded study trial, or the live TCP stream" if self.live is not None
+                else "The server was started without a live port")
             self.participant = gui.add_dropdown("Participant", (_ALL, *participants), initial_value=_ALL)
             self.label = gui.add_dropdown("Label", (_ALL, "1 (encodes)", "0 (does not)"), initial_value=_ALL)
             options = self._options()
@@ -100,6 +109,7 @@ class Tab:
             self.plots = Plots(gui)
         panel.float(x=15, y=-15, width=680, height=330)
 
+        self.source_dd.on_update(lambda e: self.set_source(self.source_dd.value))
         self.participant.on_update(lambda e: self._refilter())
         self.label.on_update(lambda e: self._refilter())
         self.trial.on_update(self._on_trial)
@@ -188,12 +198,50 @@ class Tab:
             if offline and s.c is None:
                 self.c.value = round(view.best_c, 2)
             self.time_slider.max = round(view.dt * (view.n_frames - 1), 2)
+            if self.live_mode:
+                self.live.reset()
+                self.draw_live(force=True)
+                return
             with self.target.atomic():
                 self.readout.content = view.readout.markdown()
                 self.scene.show(view, self.frame)
             self.scene_drawn_at = time.perf_counter()
             # The plots follow the scene: ε̂(t) of every prefix is the slowest figure to compute.
             self.plots.show(view, self.computations.curves(view), self.time)
+
+    @property
+    def live_mode(self) -> bool:
+        """Whether the tab shows the live stream."""
+        return self.live is not None and self.source == "live"
+
+    def set_source(self, source: str) -> None:
+        """Show a recorded trial ("recorded") or the live stream ("live"; only when the server has one)."""
+        if source not in SOURCES:
+            raise ValueError(f"source must be one of {SOURCES}, got {source!r}")
+        if source == "live" and self.live is None:
+            raise ValueError("this server has no live stream (start it with live_port)")
+        with self._lock:
+            if source == self.source:
+                return
+            self.source = source
+            if self.source_dd.value != source:
+                self.source_dd.value = source
+            if self.playing:
+                self.toggle_play()
+            self.play.disabled = self.time_slider.disabled = source == "live"
+            self.refresh()
+
+    def draw_live(self, *, force: bool = False) -> bool:
+        """Redraw the live reach when the monitor changed (≤ 20 Hz); returns whether it drew."""
+        with self._lock:
+            frame = self.live.poll(self.session.settings.robot, force=force)
+            if frame is None:
+                return False
+            with self.target.atomic():
+                self.readout.content = frame.markdown()
+                self.scene.show_live(self.session.settings.robot, frame.human, frame.altered, frame.q)
+            self.scene_drawn_at = time.perf_counter()
+            return True
 
     @property
     def frame(self) -> int:
@@ -219,6 +267,9 @@ class Tab:
     def tick(self, elapsed: float, *, sync_gui: bool) -> None:
         """Advance playback by ``elapsed`` wall seconds (times the speed) and draw; called by the server's player."""
         with self._lock:
+            if self.live_mode:
+                self.draw_live()
+                return
             if not self.playing:
                 return
             view = self.session.view

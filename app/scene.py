@@ -157,7 +157,29 @@ class Scene:
                     f"{self.prefix}/path_{name}", _segments(path), COLOURS[name],
                     thickness=4.0 if name == "altered" else 3.0, thickness_units="screen")
             self._view = view
+            self._markers["reference"].visible = True
             self._pose(frame)
+
+    def show_live(self, robot: str, human: np.ndarray, altered: np.ndarray, q: np.ndarray | None) -> None:
+        """Draw a live reach (human red, altered blue; no reference) with the arm at ``q``, in one batch."""
+        with self.target.atomic():
+            self.set_robot(robot, False)
+            self._view = None
+            for name, path in (("human", human), ("altered", altered)):
+                if len(path) == 0:
+                    path = np.repeat(np.asarray(lab.START_POSITION, np.float64)[None], 2, axis=0)
+                elif len(path) == 1:
+                    path = np.repeat(path, 2, axis=0)
+                self._paths[name] = self.target.scene.add_line_segments(
+                    f"{self.prefix}/path_{name}", _segments(path), COLOURS[name],
+                    thickness=4.0 if name == "altered" else 3.0, thickness_units="screen")
+                self._markers[name].position = tuple(path[-1])
+            if "reference" in self._paths:
+                self._paths["reference"].remove()
+                del self._paths["reference"]
+            self._markers["reference"].visible = False
+            if self._robot is not None and q is not None:
+                self._robot.display(q)
 
     def pose(self, frame: int) -> None:
         """Move the arm, ghost and markers to ``frame`` of the shown view, in one batch."""

@@ -13,8 +13,10 @@ from pathlib import Path
 import viser
 
 from kinencode.bundle import Bundle
+from kinencode.live import LiveConfig, LiveSession
 from kinencode.trials import TrialSet
 from kinencode_app.gui import Tab
+from kinencode_app.live import start_live
 from kinencode_app.session import Computations
 
 __all__ = ["App", "Player", "serve"]
@@ -73,14 +75,24 @@ class App:
     """A running app: the viser server, the shared computations and one tab per connected client."""
 
     def __init__(self, bundle: Bundle, study: TrialSet, *, robot: str = "panda", host: str = "127.0.0.1",
-                 port: int = 8080, out_dir: Path | None = None) -> None:
+                 port: int = 8080, out_dir: Path | None = None, live_port: int | None = None,
+                 live_config: LiveConfig | None = None) -> None:
         self.computations = Computations(bundle, study)
         self.computations.summaries()
         self.robot = robot
         self.out_dir = None if out_dir is None else Path(out_dir).resolve()
         self.tabs: dict[int, Tab] = {}
         self._lock = threading.Lock()
-        self.server = viser.ViserServer(host=host, port=port, label="kinencode", verbose=False)
+        self.live: LiveSession | None = None
+        """The live session all tabs share (TCP line input on 127.0.0.1:live_port), when a live port is given."""
+        if live_port is not None:
+            self.live = start_live(bundle, int(live_port), config=live_config)
+        try:
+            self.server = viser.ViserServer(host=host, port=port, label="kinencode", verbose=False)
+        except BaseException:
+            if self.live is not None:
+                self.live.stop()
+            raise
         self.server.scene.set_up_direction("+z")
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
@@ -93,33 +105,47 @@ class App:
         host = self.server.get_host()
         return f"http://{'127.0.0.1' if host in ('0.0.0.0', '') else host}:{self.server.get_port()}"
 
-    def _connect(self, client: viser.ClientHandle) -> None:
-        tab = Tab(client, self.computations, robot=self.robot, out_dir=self.out_dir)
-        tab.camera(client)
+    def open_tab(self, target, key: int) -> Tab:
+        """A tab drawing into ``target`` (a client, or the server itself), advanced by the player under ``key``."""
+        tab = Tab(target, self.computations, robot=self.robot, out_dir=self.out_dir, live=self.live)
         with self._lock:
-            self.tabs[client.client_id] = tab
+            self.tabs[key] = tab
+        return tab
+
+    def _connect(self, client: viser.ClientHandle) -> None:
+        tab = self.open_tab(client, client.client_id)
+        tab.camera(client)
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
             self.tabs.pop(client.client_id, None)
 
     def stop(self) -> None:
-        """Stop the player and the server."""
+        """Stop the player, the live session and the server."""
         self.player.stop()
+        if self.live is not None:
+            self.live.stop()
         self.server.stop()
 
 
 def serve(*, data: Path | None = None, bundle: Path | None = None, robot: str = "panda", host: str = "127.0.0.1",
-          port: int = 8080, out_dir: Path | None = Path("kinencode-exports")) -> None:
-    """Load the study and bundle (default: the embedded ones), start the app, print its URL and serve until Ctrl-C."""
+          port: int = 8080, out_dir: Path | None = Path("kinencode-exports"), live_port: int | None = None) -> None:
+    """Load the study and bundle (default: the embedded ones), start the app, print its URL and serve until Ctrl-C.
+
+    With ``live_port``, the app also listens on 127.0.0.1:live_port for a TCP wrist stream
+    (``X=<mm> Y=<mm> Z=<mm>; <delta_t s>`` per line) and every tab can show it (Trial → Source → live).
+    """
     from kinencode.cli import load_bundle_or_default, load_study
 
     b = load_bundle_or_default(bundle)
     study = load_study(data)
     print(f"kinencode: preparing {len(study)} trials of {study.name or data or 'the embedded study'} "
           f"(bundle {b.fingerprint})", flush=True)
-    app = App(b, study, robot=robot, host=host, port=port, out_dir=out_dir)
+    app = App(b, study, robot=robot, host=host, port=port, out_dir=out_dir, live_port=live_port)
     print(f"kinencode: serving on {app.url}  (exports go to {app.out_dir}; Ctrl-C stops)", flush=True)
+    if app.live is not None:
+        print(f"kinencode: live TCP input on 127.0.0.1:{app.live.ports['input']} (mm positions; altered stream "
+              f"out on port {app.live.ports['output']})", flush=True)
     try:
         while True:
             time.sleep(1.0)
