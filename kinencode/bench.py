@@ -1,8 +1,9 @@
 """`kinencode bench`: speed figures of the hot paths, measured side by side in one run, medians over repeats.
 
 Each record is ``{"name", "value", "unit", "baseline", "ratio", "detail"}`` (DESIGN.md). ``ratio`` is the
-baseline's figure over this one from the same run (higher is better), or None. The machines are shared and noisy:
-trust ratios over absolute figures.
+speed-up over the baseline measured in the same run, or None: the baseline's time over this one for times, this
+rate over the baseline's for rates (trials/s), so that above 1 always means better than the baseline. The machines
+are shared and noisy: trust ratios over absolute figures.
 """
 
 from __future__ import annotations
