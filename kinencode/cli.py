@@ -249,6 +249,7 @@ def serve(
     host: str = "127.0.0.1",
     port: int = 8080,
     out: Path = Path("kinencode-exports"),
+    live_port: int | None = None,
 ) -> None:
     """Start the viser web app on the study and bundle (default: the embedded ones) and print its URL.
 
@@ -259,10 +260,12 @@ def serve(
         host: interface to listen on; 127.0.0.1 unless you mean to serve other machines.
         port: port to listen on (the next free one if taken; the URL printed is the real one).
         out: the only folder the app writes exports into.
+        live_port: also listen on 127.0.0.1:PORT for a live TCP wrist stream (`X=<mm> Y=<mm> Z=<mm>; <dt s>` per
+            line, e.g. from `kinencode live replay --transport tcp --port PORT`); each tab can show it (Source: live).
     """
     from kinencode_app.server import serve as run
 
-    run(data=data, bundle=bundle, robot=robot, host=host, port=port, out_dir=out)
+    run(data=data, bundle=bundle, robot=robot, host=host, port=port, out_dir=out, live_port=live_port)
 
 
 def export(
