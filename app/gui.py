@@ -1,4 +1,4 @@
-"""One browser tab: its controls (Trial, Alteration, Avatar, Playback, Readout, Export), its scene and plots.
+"""One browser tab: its controls (Trial, Alteration, Avatar, Playback, Readout, Export, Stimuli), its scene and plots.
 
 The controls only change the tab's :class:`~kinencode_app.session.Session`; what they show is read back from the
 session's view. Setting a handle's value from here fires its callback with ``event.client`` None; the callbacks
@@ -19,6 +19,7 @@ from kinencode_app.live import LiveFollower
 from kinencode_app.plots import Plots
 from kinencode_app.scene import CAMERA_LOOK_AT, CAMERA_POSITION, Scene
 from kinencode_app.session import Computations, Session, Settings, View
+from kinencode_app.stimuli import StimuliPanel
 
 __all__ = ["ROBOT_LABELS", "SOURCES", "SPEEDS", "Tab"]
 
@@ -104,6 +105,7 @@ class Tab:
                                              disabled=self.out_dir is None)
             self.export_note = gui.add_markdown("Files are also kept in the server's output folder."
                                                 if self.out_dir is not None else "Export is off (no output folder).")
+        self.stimuli = StimuliPanel(self.target, comp, lambda: self.session.settings.trial_id, out_dir=self.out_dir)
         panel = gui.add_panel()
         with panel.add_tab("Signals (Fig. 6)"):
             self.plots = Plots(gui)

@@ -18,6 +18,7 @@ from kinencode.trials import TrialSet
 from kinencode_app.gui import Tab
 from kinencode_app.live import start_live
 from kinencode_app.session import Computations
+from kinencode_app.stimuli import ranker_for
 
 __all__ = ["App", "Player", "serve"]
 
@@ -79,6 +80,9 @@ class App:
                  live_config: LiveConfig | None = None) -> None:
         self.computations = Computations(bundle, study)
         self.computations.summaries()
+        self.ranker = ranker_for(self.computations)
+        """The study's ranking for the tabs' Stimuli panels, computed on a background thread from the start."""
+        self.ranker.start(1)
         self.robot = robot
         self.out_dir = None if out_dir is None else Path(out_dir).resolve()
         self.tabs: dict[int, Tab] = {}
