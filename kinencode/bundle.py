@@ -52,6 +52,8 @@ class Bundle:
     corrector: Any = None
     corrector_history: Any = None
     """The corrector's training history, written beside it as CSV and PNG when the bundle is saved (not loaded back)."""
+    _sets: dict[int, tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict, init=False, repr=False)
+    _checked: set[tuple[int, int]] = dataclasses.field(default_factory=set, init=False, repr=False)
 
     @property
     def horizon(self) -> int:
@@ -80,7 +82,11 @@ class Bundle:
         D_e holds the reference pool: the training trials labelled e_des that ε̂ also accepts (see train_bundle).
         """
         _check_e_des(e_des)
-        return (self.train_velocities[self.train_labels == 1 - e_des], self.train_velocities[self.references[e_des]])
+        # Cached: every alterer (one per live reach) would otherwise copy the training set anew.
+        if e_des not in self._sets:
+            self._sets[e_des] = (self.train_velocities[self.train_labels == 1 - e_des],
+                                 self.train_velocities[self.references[e_des]])
+        return self._sets[e_des]
 
     def pad(self, velocity: np.ndarray) -> np.ndarray:
         """A (T, 3) signal zero-padded (or cut) to the bundle's horizon."""
@@ -95,8 +101,13 @@ class Bundle:
         if corrector and self.corrector is None:
             raise BundleError("this bundle has no corrector policy (trained with --no-corrector)")
         ne, en = self.sets(e_des)
-        return OnlineAlterer(self.tables[e_des], ne, en, dt=self.dt, config=config,
-                             corrector=self.corrector if corrector else None, p_start=p_start, encoder=self.encoder)
+        # Assumption 1 is a property of D_¬e and T0, not of a movement: check it once per bundle, not per alterer.
+        checked = (e_des, config.t0) in self._checked
+        alterer = OnlineAlterer(self.tables[e_des], ne, en, dt=self.dt, config=config,
+                                corrector=self.corrector if corrector else None, p_start=p_start, encoder=self.encoder,
+                                assumption_checked=checked)
+        self._checked.add((e_des, config.t0))
+        return alterer
 
 
 def _check_e_des(e_des: int) -> None:

@@ -92,11 +92,13 @@ class OnlineAlterer:
         corrector: optional policy of eq. (16).
         p_start: the person's start position [m] (for positions and the corrector).
         dt: sampling time [s].
+        assumption_checked: skip the Assumption 1 check (the caller did it once for these D_¬e and T0).
     """
 
     def __init__(self, table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, *, dt: float,
                  config: OnlineConfig = OnlineConfig(), corrector: Corrector | None = None,
-                 p_start: np.ndarray | None = None, encoder: Encoder | None = None) -> None:
+                 p_start: np.ndarray | None = None, encoder: Encoder | None = None,
+                 assumption_checked: bool = False) -> None:
         if config.t0 < 1 or config.delta_t < 1:
             raise ValueError(f"T0 and ΔT must be at least one sample, got T0={config.t0}, ΔT={config.delta_t}")
         if config.match not in ("human", "altered"):
@@ -105,7 +107,8 @@ class OnlineAlterer:
         self._ne = np.asarray(not_encoding, np.float64)
         self._en = np.asarray(encoding, np.float64)
         self.horizon = self._ne.shape[1]
-        signals.check_assumption_1(self._ne, min(config.t0, self.horizon), ids=list(table.not_encoding_ids) or None)
+        if not assumption_checked:
+            signals.check_assumption_1(self._ne, min(config.t0, self.horizon), ids=list(table.not_encoding_ids) or None)
         self._cum_ne = np.zeros(len(self._ne))
         self._cum_en = np.zeros(len(self._en))
         self.t = 0
