@@ -20,6 +20,7 @@ from kinencode_app.plots import Plots
 from kinencode_app.scene import CAMERA_LOOK_AT, CAMERA_POSITION, Scene
 from kinencode_app.session import Computations, Session, Settings, View
 from kinencode_app.stimuli import StimuliPanel
+from kinencode.errors import InputError
 
 __all__ = ["ROBOT_LABELS", "SOURCES", "SPEEDS", "Tab"]
 
@@ -219,9 +220,9 @@ class Tab:
     def set_source(self, source: str) -> None:
         """Show a recorded trial ("recorded") or the live stream ("live"; only when the server has one)."""
         if source not in SOURCES:
-            raise ValueError(f"source must be one of {SOURCES}, got {source!r}")
+            raise InputError(f"source must be one of {SOURCES}, got {source!r}")
         if source == "live" and self.live is None:
-            raise ValueError("this server has no live stream (start it with live_port)")
+            raise InputError("this server has no live stream (start it with live_port)")
         with self._lock:
             if source == self.source:
                 return

@@ -27,6 +27,7 @@ from kinencode.ik import IKResult, solve_trajectory, write_joint_csv
 from kinencode.online import OnlineConfig, eps_so_far
 from kinencode.robots import load_robot
 from kinencode.trials import Trial, TrialSet
+from kinencode.errors import InputError
 
 __all__ = ["Computations", "LRUCache", "Readout", "Session", "Settings", "TrialSummary", "View", "export_files",
            "safe_stem"]
@@ -317,7 +318,7 @@ def _inside(out_dir: Path, name: str) -> Path:
     root = out_dir.resolve()
     path = (root / name).resolve()
     if path.parent != root:
-        raise ValueError(f"export file {name!r} would leave the output folder {root}")
+        raise InputError(f"export file {name!r} would leave the output folder {root}")
     return path
 
 

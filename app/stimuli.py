@@ -22,6 +22,7 @@ import viser
 
 from kinencode.stimuli import Row, export_stimuli, rank_trials
 from kinencode_app.session import Computations, _inside
+from kinencode.errors import InputError
 
 __all__ = ["ROWS_SHOWN", "SORTS", "Ranker", "StimuliPanel", "ranker_for", "study_name"]
 
@@ -250,7 +251,7 @@ class StimuliPanel:
             trial_ids = tuple(self.marked)
             e_des, video = self.e_des_value, self.video.value
         if video not in VIDEOS:
-            raise ValueError(f"unknown video {video!r}")
+            raise InputError(f"unknown video {video!r}")
         out_dir = Path(self.out_dir).resolve()
         out_dir.mkdir(parents=True, exist_ok=True)
         name = study_name(trial_ids)

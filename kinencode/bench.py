@@ -20,6 +20,7 @@ from kinencode import blending
 from kinencode.bundle import Bundle
 from kinencode.online import OnlineConfig
 from kinencode.trials import TrialSet
+from kinencode.errors import InputError
 
 __all__ = ["GROUPS", "format_records", "record", "run_benchmarks"]
 
@@ -162,7 +163,7 @@ def run_benchmarks(only: tuple[str, ...] = (), *, repeats: int = 5, progress: bo
     groups = {**GROUPS, **(extra_groups or {})}
     unknown = [g for g in only if g not in groups]
     if unknown:
-        raise ValueError(f"unknown benchmark group(s) {', '.join(unknown)}; groups: {', '.join(groups)}")
+        raise InputError(f"unknown benchmark group(s) {', '.join(unknown)}; groups: {', '.join(groups)}")
     bundle, study = _load()
     names = list(only) or list(groups)
     out: list[dict[str, Any]] = []

@@ -23,6 +23,7 @@ from tqdm.auto import tqdm
 
 from kinencode import signals
 from kinencode.encoder import sigmoid
+from kinencode.errors import InputError
 
 if TYPE_CHECKING:
     from kinencode.encoder import Encoder
@@ -112,7 +113,7 @@ def w_table(encoder: Encoder, not_encoding: np.ndarray, encoding: np.ndarray, *,
     ne = np.asarray(not_encoding, np.float64)
     en = np.asarray(encoding, np.float64)
     if ne.shape[1:] != en.shape[1:]:
-        raise ValueError(f"both sets must share a horizon, got {ne.shape} and {en.shape}")
+        raise InputError(f"both sets must share a horizon, got {ne.shape} and {en.shape}")
     len_ne, len_en = signals.signal_length(ne), signals.signal_length(en)
     all_v = np.concatenate([ne, en])
     all_len = np.concatenate([len_ne, len_en])

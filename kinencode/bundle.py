@@ -22,9 +22,10 @@ import numpy as np
 import kinencode
 from kinencode.blending import C_GRID, WTable, score, w_table
 from kinencode.encoder import Encoder, EncoderConfig, accuracy_report, train_encoder
-from kinencode.io._atomic import atomic_dir
+from kinencode.io.atomic import atomic_dir
 from kinencode.online import OnlineAlterer, OnlineConfig
 from kinencode.trials import CONTROL_OF, TrialSet
+from kinencode.errors import InputError
 
 __all__ = ["FORMAT_VERSION", "Bundle", "BundleError", "load_bundle", "save_bundle", "train_bundle"]
 
@@ -33,7 +34,7 @@ MIN_HORIZON = 200
 """Signals are zero-padded to at least 200 samples, as in the reference implementation."""
 
 
-class BundleError(ValueError):
+class BundleError(InputError):
     """A bundle that cannot be used: missing, corrupt, from another format version, or inconsistent."""
 
 
@@ -112,7 +113,7 @@ class Bundle:
 
 def _check_e_des(e_des: int) -> None:
     if e_des not in (0, 1):
-        raise ValueError(f"e_des must be 1 (encode) or 0 (remove), got {e_des!r}")
+        raise InputError(f"e_des must be 1 (encode) or 0 (remove), got {e_des!r}")
 
 
 def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config: EncoderConfig = EncoderConfig(),
@@ -143,7 +144,7 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
     for e_des in (1, 0):
         references[e_des] = (labels == e_des) & (score(eps_train, e_des) >= ref_thr)
         if not references[e_des].any():
-            raise ValueError(f"{study.name or 'the study'}: ε̂ accepts none of the {int((labels == e_des).sum())} training "
+            raise InputError(f"{study.name or 'the study'}: ε̂ accepts none of the {int((labels == e_des).sum())} training "
                              f"trials labelled {e_des} at {ref_thr}; lower reference_threshold")
         ne, en = train.subset(labels == 1 - e_des), train.subset(references[e_des])
         tables[e_des] = w_table(encoder, v[labels == 1 - e_des], v[references[e_des]], e_des=e_des, threshold=threshold,

@@ -14,6 +14,7 @@ from typing import Annotated, Literal
 import tyro
 
 from kinencode import io
+from kinencode.errors import InputError
 
 __all__ = ["entrypoint"]
 
@@ -41,7 +42,7 @@ def load_study(data: Path | None, *, marker: tuple[str, ...] = (), **mocap_optio
 def _write_json(path: Path | None, payload) -> None:
     if path is None:
         return
-    from kinencode.io._atomic import atomic_write
+    from kinencode.io.atomic import atomic_write
 
     with atomic_write(path) as f:
         json.dump(payload, f, indent=2, sort_keys=True)
@@ -202,14 +203,14 @@ def alter(
     from kinencode.online import OnlineConfig
 
     if c is not None and not 0.0 <= c <= 1.0:
-        raise ValueError(f"--c must be in [0, 1], got {c}")
+        raise InputError(f"--c must be in [0, 1], got {c}")
     if c is not None and method.startswith("online"):
-        raise ValueError("--c fixes the weight of the offline methods; the online methods read c from the table")
+        raise InputError("--c fixes the weight of the offline methods; the online methods read c from the table")
     b = load_bundle_or_default(bundle)
     study = load_study(data)
     chosen = [study.by_id(t) for t in trial] if trial else [t for t in study if t.label == 1 - e_des]
     if not chosen:
-        raise ValueError(f"{study.name}: no trial labelled as not encoding e_des={e_des}; name trials with --trial")
+        raise InputError(f"{study.name}: no trial labelled as not encoding e_des={e_des}; name trials with --trial")
     alterations = [run(b, t, method, e_des=e_des, online=OnlineConfig(t0=t0, delta_t=delta_t), c=c) for t in chosen]
     trials, extras = altered_trial_set(alterations, b.encoder)
     io.write(trials, out, extras=extras)
@@ -324,19 +325,27 @@ COMMANDS = {"synth": synth, "convert": convert, "train": train, "alter": alter, 
 
 
 def entrypoint(argv: list[str] | None = None) -> None:
-    """The console script: dispatch to a subcommand, turning expected errors into one clean line."""
+    """The console script: dispatch to a subcommand; bad input is one line and exit 2, a bug exit 1."""
     args = sys.argv[1:] if argv is None else argv
+    cmd = next((a for a in args if a in COMMANDS), "")
     try:
         if args[:1] == ["live"]:  # two levels: `kinencode live run …`, `kinencode live replay …`
             _live_cli(args[1:])
             return
         tyro.extras.subcommand_cli_from_dict(COMMANDS, prog="kinencode", args=args,
                                              description="Encode information in the kinematics of reach-to-grasp movements.")
-    except (ValueError, FileNotFoundError, KeyError, OSError) as e:
-        cmd = next((a for a in args if a in COMMANDS), "")
-        message = e.args[0] if isinstance(e, KeyError) and e.args else e
-        print(f"kinencode {cmd}: error: {message}".replace("  ", " "), file=sys.stderr)
+    except (InputError, FileNotFoundError, NotADirectoryError, IsADirectoryError, PermissionError) as e:
+        print(f"kinencode {cmd}: error: {e}".replace("  ", " "), file=sys.stderr)
         raise SystemExit(2) from None
+    except KeyboardInterrupt:
+        raise SystemExit(130) from None
+    except Exception:
+        import traceback
+
+        traceback.print_exc()
+        print(f"kinencode {cmd}: internal error (a bug in kinencode, not in your input): the traceback is above",
+              file=sys.stderr)
+        raise SystemExit(1) from None
 
 
 if __name__ == "__main__":

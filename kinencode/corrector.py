@@ -92,6 +92,7 @@ from tqdm.auto import tqdm
 from kinencode import blending, signals
 from kinencode.blending import WTable
 from kinencode.online import OnlineConfig
+from kinencode.errors import InputError
 
 if TYPE_CHECKING:
     from kinencode.bundle import Bundle
@@ -298,7 +299,7 @@ class CorrectionEnv:
                                                    config.r_g_max)
         self.t_end = config.k_out - 2
         if self.t_end <= config.online.t0:
-            raise ValueError(f"k_out = {config.k_out} leaves no step after T0 = {config.online.t0}")
+            raise InputError(f"k_out = {config.k_out} leaves no step after T0 = {config.online.t0}")
 
     @property
     def deciding(self) -> bool:
@@ -537,20 +538,20 @@ class Policy:
             with np.load(path, allow_pickle=False) as z:
                 d = {k: z[k] for k in z.files}
         except Exception as e:  # noqa: BLE001 - any unreadable file is the same error for the user
-            raise ValueError(f"{path}: not a readable corrector policy ({e})") from None
+            raise InputError(f"{path}: not a readable corrector policy ({e})") from None
         scalars = ("k_s", "position_scale", "error_scale", "velocity_scale", "k_out")
         for key in ("w0", "b0", "w1", "b1", "w2", "b2", *scalars):
             if key not in d:
-                raise ValueError(f"{path}: corrector policy lacks {key!r} (has {', '.join(sorted(d))})")
+                raise InputError(f"{path}: corrector policy lacks {key!r} (has {', '.join(sorted(d))})")
         hidden = d["w0"].shape[0] if d["w0"].ndim == 2 else -1
         expected = {"w0": (hidden, N_STATE), "b0": (hidden,), "w1": (hidden, hidden), "b1": (hidden,),
                     "w2": (len(ALPHAS), hidden), "b2": (len(ALPHAS),)}
         for key, shape in expected.items():
             if d[key].shape != shape:
-                raise ValueError(f"{path}: corrector policy {key} has shape {d[key].shape}, expected {shape}")
+                raise InputError(f"{path}: corrector policy {key} has shape {d[key].shape}, expected {shape}")
         for key in scalars:
             if d[key].shape != ():
-                raise ValueError(f"{path}: corrector policy {key} should be a scalar, has shape {d[key].shape}")
+                raise InputError(f"{path}: corrector policy {key} should be a scalar, has shape {d[key].shape}")
         return cls([(d[f"w{i}"], d[f"b{i}"]) for i in range(3)], k_s=float(d["k_s"]),
                    position_scale=float(d["position_scale"]), error_scale=float(d["error_scale"]),
                    velocity_scale=float(d["velocity_scale"]),

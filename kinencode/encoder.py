@@ -28,6 +28,7 @@ from tqdm.auto import tqdm
 
 from kinencode import signals
 from kinencode.trials import TrialSet
+from kinencode.errors import InputError
 
 __all__ = ["Encoder", "EncoderConfig", "EncoderReport", "accuracy_report", "train_encoder"]
 
@@ -66,14 +67,14 @@ class EncoderConfig:
 
     def __post_init__(self) -> None:
         if self.split not in ("trial", "participant"):
-            raise ValueError(f"EncoderConfig.split must be 'trial' or 'participant', got {self.split!r}")
+            raise InputError(f"EncoderConfig.split must be 'trial' or 'participant', got {self.split!r}")
         if not 0.5 <= self.clip < 1.0:
-            raise ValueError(f"EncoderConfig.clip must be in [0.5, 1), got {self.clip}")
+            raise InputError(f"EncoderConfig.clip must be in [0.5, 1), got {self.clip}")
         if not 0.0 < self.validation_fraction < 1.0:
-            raise ValueError(f"EncoderConfig.validation_fraction must be in (0, 1), got {self.validation_fraction}")
+            raise InputError(f"EncoderConfig.validation_fraction must be in (0, 1), got {self.validation_fraction}")
         for name in ("n_points", "hidden", "batch_size", "max_epochs", "patience", "repetitions"):
             if getattr(self, name) < 1:
-                raise ValueError(f"EncoderConfig.{name} must be >= 1, got {getattr(self, name)}")
+                raise InputError(f"EncoderConfig.{name} must be >= 1, got {getattr(self, name)}")
 
     @property
     def n_inputs(self) -> int:
@@ -158,9 +159,9 @@ class Encoder:
                     "out.weight": (1, h), "out.bias": (1,)}
         for k, shape in expected.items():
             if k not in d:
-                raise ValueError(f"encoder weights: missing {k!r} (has {', '.join(sorted(d))})")
+                raise InputError(f"encoder weights: missing {k!r} (has {', '.join(sorted(d))})")
             if tuple(np.shape(d[k])) != shape:
-                raise ValueError(f"encoder weights: {k} has shape {tuple(np.shape(d[k]))}, the config needs {shape}")
+                raise InputError(f"encoder weights: {k} has shape {tuple(np.shape(d[k]))}, the config needs {shape}")
         net = _Net(n_in, h, config.dropout).double()
         net.load_state_dict({k: torch.as_tensor(np.asarray(d[k], dtype=np.float64)) for k in _PARAMS})
         return cls(config, d["mean"], d["std"], net)
@@ -214,12 +215,12 @@ def _check_two_classes(trials: TrialSet, what: str) -> None:
     labels = labels[labels >= 0]
     name = trials.name or "trial set"
     if len(labels) == 0:
-        raise ValueError(f"{name}: {what} has no labelled trial; the encoder needs trials labelled 1 and 0")
+        raise InputError(f"{name}: {what} has no labelled trial; the encoder needs trials labelled 1 and 0")
     present = set(np.unique(labels).tolist())
     if present != {0, 1}:
         only = present.pop()
         kind = "1 (encodes)" if only == 1 else "0 (does not encode)"
-        raise ValueError(f"{name}: {what} has only class {kind} ({len(labels)} trials); the encoder needs both classes")
+        raise InputError(f"{name}: {what} has only class {kind} ({len(labels)} trials); the encoder needs both classes")
 
 
 def _scores(p: np.ndarray, y: np.ndarray, clip: float) -> dict[str, float]:
@@ -245,7 +246,7 @@ def accuracy_report(encoder: Encoder, trials: TrialSet, clip: float = 0.9) -> di
     """Per-class accuracy at 0.5 and after clipping, undecided rate and overall accuracy on a labelled set."""
     labelled = trials.labelled()
     if len(labelled) == 0:
-        raise ValueError(f"{trials.name or 'trial set'}: no labelled trial to score")
+        raise InputError(f"{trials.name or 'trial set'}: no labelled trial to score")
     p = np.atleast_1d(encoder.predict(labelled.velocities()))
     return _scores(p, labelled.labels, clip)
 

@@ -21,6 +21,7 @@ from kinencode import blending, signals
 from kinencode.bundle import Bundle
 from kinencode.online import AlteredTrial, OnlineConfig, alter_online
 from kinencode.trials import CONTRASTS, Trial, TrialSet
+from kinencode.errors import InputError
 
 __all__ = ["METHODS", "Alteration", "alter", "evaluate", "format_report", "validation_trials"]
 
@@ -76,7 +77,7 @@ def alter(bundle: Bundle, trial: Trial, method: str = "online", *, e_des: int = 
           online: OnlineConfig = OnlineConfig(), c: float | None = None) -> Alteration:
     """Alter one trial with a method of :data:`METHODS`; ``c`` forces the blend weight of the offline methods."""
     if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+        raise InputError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
     ne, en = bundle.sets(e_des)
     enc = bundle.encoder
     eps_orig = float(enc.predict(trial.velocity))
@@ -115,7 +116,7 @@ def _corrector(bundle: Bundle, method: str):
     if method != "online_corrector":
         return None
     if bundle.corrector is None:
-        raise ValueError("method online_corrector needs a bundle trained with the corrector")
+        raise InputError("method online_corrector needs a bundle trained with the corrector")
     return bundle.corrector
 
 
@@ -131,7 +132,7 @@ def validation_trials(bundle: Bundle, study: TrialSet, e_des: int = 1) -> tuple[
         held = set(bundle.validation_ids)
         not_enc = not_enc.subset([i for i, t in enumerate(not_enc) if t.id in held])
     if len(not_enc) == 0:
-        raise ValueError(f"{study.name or 'the study'}: no trial that does not encode e_des={e_des} to validate on")
+        raise InputError(f"{study.name or 'the study'}: no trial that does not encode e_des={e_des} to validate on")
     return not_enc, same
 
 

@@ -7,9 +7,10 @@ from pathlib import Path
 import numpy as np
 
 from kinencode.bundle import Bundle
-from kinencode.io._atomic import atomic_path
+from kinencode.io.atomic import atomic_path
 from kinencode.online import OnlineConfig
 from kinencode.trials import TrialSet
+from kinencode.errors import InputError
 
 __all__ = ["COLOURS", "write_figures"]
 
@@ -35,7 +36,7 @@ def write_figures(bundle: Bundle, study: TrialSet, out_dir: str | Path, *, e_des
 
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
-        raise ValueError(f"{out}: exists and is not a folder (--figures names a folder for the PNG files)")
+        raise InputError(f"{out}: exists and is not a folder (--figures names a folder for the PNG files)")
     out.mkdir(exist_ok=True)
     written = []
 

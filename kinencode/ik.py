@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from kinencode.io._atomic import atomic_write
+from kinencode.io.atomic import atomic_write
 from kinencode.robots import Robot
+from kinencode.errors import InputError
 
 __all__ = ["IKResult", "solve_trajectories", "solve_trajectory", "write_joint_csv"]
 
@@ -81,9 +82,9 @@ def solve_trajectory(
     """
     targets = np.asarray(targets, dtype=np.float64)
     if targets.ndim != 2 or targets.shape[1] != 3:
-        raise ValueError(f"targets must be (T, 3), got {targets.shape}")
+        raise InputError(f"targets must be (T, 3), got {targets.shape}")
     if not np.all(np.isfinite(targets)):
-        raise ValueError(f"targets are not finite at frame {int(np.flatnonzero(~np.isfinite(targets).all(1))[0])}")
+        raise InputError(f"targets are not finite at frame {int(np.flatnonzero(~np.isfinite(targets).all(1))[0])}")
     # A data buffer of its own, so that sessions in separate threads can solve at the same time.
     model, data, fid = robot.model, robot.model.createData(), robot.ee_frame_id
     lo, hi = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
@@ -140,7 +141,7 @@ def solve_trajectories(robot: Robot, trajectories: Iterable[np.ndarray], **optio
 def write_joint_csv(result: IKResult, dt: float, path: str | Path, *, t0: float = 0.0) -> Path:
     """Write the joint trajectory as CSV: column ``t`` [s] then one column per joint [rad], atomically."""
     if not dt > 0:
-        raise ValueError(f"sampling time must be positive, got {dt}")
+        raise InputError(f"sampling time must be positive, got {dt}")
     path = Path(path)
     times = t0 + dt * np.arange(len(result.q))
     with atomic_write(path, "w", newline="") as f:

@@ -32,6 +32,7 @@ import numpy as np
 
 from kinencode import signals
 from kinencode.blending import WTable
+from kinencode.errors import InputError
 
 if TYPE_CHECKING:
     from kinencode.encoder import Encoder
@@ -100,9 +101,9 @@ class OnlineAlterer:
                  p_start: np.ndarray | None = None, encoder: Encoder | None = None,
                  assumption_checked: bool = False) -> None:
         if config.t0 < 1 or config.delta_t < 1:
-            raise ValueError(f"T0 and ΔT must be at least one sample, got T0={config.t0}, ΔT={config.delta_t}")
+            raise InputError(f"T0 and ΔT must be at least one sample, got T0={config.t0}, ΔT={config.delta_t}")
         if config.match not in ("human", "altered"):
-            raise ValueError(f"match must be 'human' or 'altered', got {config.match!r}")
+            raise InputError(f"match must be 'human' or 'altered', got {config.match!r}")
         self.table, self.config, self.corrector, self.encoder, self.dt = table, config, corrector, encoder, dt
         self._ne = np.asarray(not_encoding, np.float64)
         self._en = np.asarray(encoding, np.float64)
@@ -185,7 +186,7 @@ class OnlineAlterer:
     def eps_so_far(self) -> float:
         """ε̂ of the altered signal so far."""
         if self.encoder is None:
-            raise ValueError("this alterer was built without an encoder")
+            raise InputError("this alterer was built without an encoder")
         return float(self.encoder.predict(self.velocity[None])[0])
 
 
@@ -193,7 +194,7 @@ def alter_online(trial: Trial, table: WTable, not_encoding: np.ndarray, encoding
                  config: OnlineConfig = OnlineConfig(), corrector: Corrector | None = None) -> AlteredTrial:
     """Run the stream over a recorded trial and return the whole altered movement with c(t)."""
     if trial.n_samples < config.t0:
-        raise ValueError(f"trial {trial.id}: {trial.n_samples} samples, shorter than T0 = {config.t0}")
+        raise InputError(f"trial {trial.id}: {trial.n_samples} samples, shorter than T0 = {config.t0}")
     alterer = OnlineAlterer(table, not_encoding, encoding, dt=trial.dt, config=config, corrector=corrector,
                             p_start=trial.position[0])
     for v in trial.velocity:

@@ -28,6 +28,7 @@ import numpy as np
 import scipy.signal
 
 from kinencode import signals
+from kinencode.errors import InputError
 
 if TYPE_CHECKING:
     from kinencode.evaluate import Alteration
@@ -126,10 +127,10 @@ class HumanRanges:
         """The ranges of a set of real trials (e.g. a whole study, every label)."""
         items = list(trials)
         if not items:
-            raise ValueError("human ranges need at least one real trial")
+            raise InputError("human ranges need at least one real trial")
         dts = {round(t.dt, 12) for t in items}
         if len(dts) > 1:
-            raise ValueError(f"trials have different sampling times {sorted(dts)}")
+            raise InputError(f"trials have different sampling times {sorted(dts)}")
         lens = np.array([t.n_samples for t in items])
         v = np.zeros((len(items), int(lens.max()), 3))
         for i, t in enumerate(items):
@@ -193,7 +194,7 @@ def check(movement: Alteration | Trial | np.ndarray, ranges: HumanRanges, *, dt:
         v, step = np.asarray(movement, np.float64), ranges.dt
     step = dt if dt is not None else step
     if v.ndim != 2 or v.shape[1] != 3:
-        raise ValueError(f"a movement's velocity must be (T, 3), got {v.shape}")
+        raise InputError(f"a movement's velocity must be (T, 3), got {v.shape}")
     n = int(signals.signal_length(v)) or len(v)
     v = v[:n]
     f = {k: float(x[0]) for k, x in figures(v[None], np.array([n]), dt=step).items()}

@@ -23,7 +23,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from kinencode import lab
-from kinencode.io._atomic import atomic_path
+from kinencode.io.atomic import atomic_path
+from kinencode.errors import InputError
 
 if TYPE_CHECKING:
     from kinencode.robots import Robot
@@ -45,9 +46,9 @@ class Camera:
 
     def __post_init__(self) -> None:
         if self.width % 2 or self.height % 2 or self.width < 2 or self.height < 2:
-            raise ValueError(f"video size must be even and positive (yuv420p), got {self.width}x{self.height}")
+            raise InputError(f"video size must be even and positive (yuv420p), got {self.width}x{self.height}")
         if not 1.0 < self.fov_deg < 170.0:
-            raise ValueError(f"field of view must be in (1, 170) degrees, got {self.fov_deg}")
+            raise InputError(f"field of view must be in (1, 170) degrees, got {self.fov_deg}")
 
     def sized(self, width: int, height: int) -> Camera:
         """The same view at another image size."""
@@ -59,7 +60,7 @@ class Camera:
         f /= np.linalg.norm(f)
         r = np.cross(f, self.up)
         if np.linalg.norm(r) < 1e-9:
-            raise ValueError("the camera's up vector is parallel to its viewing direction")
+            raise InputError("the camera's up vector is parallel to its viewing direction")
         r /= np.linalg.norm(r)
         return np.stack([r, np.cross(r, f), f])
 
@@ -87,7 +88,7 @@ VIEWS: dict[str, Camera] = {
 def camera_for(view: str, kind: str = "point-light", size: tuple[int, int] = (640, 480)) -> Camera:
     """The named view at an image size; for a stick figure widened and raised to hold a whole arm or seated body."""
     if view not in VIEWS:
-        raise ValueError(f"unknown view {view!r}; choose one of {', '.join(VIEWS)}")
+        raise InputError(f"unknown view {view!r}; choose one of {', '.join(VIEWS)}")
     camera = VIEWS[view].sized(*size)
     if kind == "robot":
         tx, ty, tz = camera.target
@@ -275,15 +276,15 @@ class VideoInfo:
 def write_mp4(frames: Iterable[np.ndarray], path: str | Path, *, fps: float, crf: int = 18) -> VideoInfo:
     """Encode RGB frames (H, W, 3) uint8 as H.264 / yuv420p MP4 at a constant ``fps``, no audio; atomically."""
     if not fps > 0:
-        raise ValueError(f"frame rate must be positive, got {fps}")
+        raise InputError(f"frame rate must be positive, got {fps}")
     path = Path(path)
     it = iter(frames)
     first = next(it, None)
     if first is None:
-        raise ValueError(f"{path}: no frames to encode")
+        raise InputError(f"{path}: no frames to encode")
     h, w = first.shape[:2]
     if first.shape != (h, w, 3) or first.dtype != np.uint8 or h % 2 or w % 2:
-        raise ValueError(f"{path}: frames must be (H, W, 3) uint8 with even H and W, got {first.shape} {first.dtype}")
+        raise InputError(f"{path}: frames must be (H, W, 3) uint8 with even H and W, got {first.shape} {first.dtype}")
     exe = ffmpeg_exe()
     rate = f"{fps:g}"
     with atomic_path(path) as tmp:
@@ -296,7 +297,7 @@ def write_mp4(frames: Iterable[np.ndarray], path: str | Path, *, fps: float, crf
         try:
             for frame in _chain(first, it):
                 if frame.shape != first.shape:
-                    raise ValueError(f"{path}: frame {n} has shape {frame.shape}, the first {first.shape}")
+                    raise InputError(f"{path}: frame {n} has shape {frame.shape}, the first {first.shape}")
                 proc.stdin.write(np.ascontiguousarray(frame, np.uint8).tobytes())
                 n += 1
             proc.stdin.close()
@@ -325,8 +326,8 @@ def render_video(path: str | Path, *, positions: np.ndarray, dt: float, fps: flo
         frames = point_light_frames(positions, dt, fps=fps, camera=camera, scene=scene)
     elif kind == "robot":
         if robot is None or q is None:
-            raise ValueError("a robot video needs the robot and its joint trajectory q")
+            raise InputError("a robot video needs the robot and its joint trajectory q")
         frames = stick_frames(robot, q, dt, fps=fps, camera=camera, scene=scene)
     else:
-        raise ValueError(f"unknown video kind {kind!r}; choose point-light or robot")
+        raise InputError(f"unknown video kind {kind!r}; choose point-light or robot")
     return write_mp4(frames, path, fps=fps)

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+from kinencode.errors import InputError
 
 __all__ = ["ROBOTS", "Robot", "RobotSpec", "erd_root", "load_robot", "robot_names"]
 
@@ -231,7 +232,7 @@ class Robot:
 def load_robot(name: str) -> Robot:
     """Build (once per process) the reduced model, data and geometry of a registered robot."""
     if name not in ROBOTS:
-        raise ValueError(f"unknown robot {name!r}; registered robots: {', '.join(ROBOTS)}")
+        raise InputError(f"unknown robot {name!r}; registered robots: {', '.join(ROBOTS)}")
     spec = ROBOTS[name]
     root = erd_root()
     package_dir = root.parents[1]  # ".../share": package://example-robot-data/robots/... resolves against it
@@ -245,11 +246,11 @@ def load_robot(name: str) -> Robot:
 
     unknown = [j for j in spec.joints + tuple(j for j, _ in spec.locked) if not full.existJointName(j)]
     if unknown:
-        raise ValueError(f"robot {name!r}: joints {unknown} are not in {urdf.name}")
+        raise InputError(f"robot {name!r}: joints {unknown} are not in {urdf.name}")
     if not full.existFrame(spec.ee_frame):
-        raise ValueError(f"robot {name!r}: frame {spec.ee_frame!r} is not in {urdf.name}")
+        raise InputError(f"robot {name!r}: frame {spec.ee_frame!r} is not in {urdf.name}")
     if len(spec.q_home) != len(spec.joints):
-        raise ValueError(f"robot {name!r}: q_home has {len(spec.q_home)} values for {len(spec.joints)} joints")
+        raise InputError(f"robot {name!r}: q_home has {len(spec.q_home)} values for {len(spec.joints)} joints")
 
     q_full = pin.neutral(full)
     for joint, value in spec.locked:
@@ -262,7 +263,7 @@ def load_robot(name: str) -> Robot:
     for joint, value in zip(spec.joints, spec.q_home):
         q_home[model.joints[model.getJointId(joint)].idx_q] = value
     if np.any(q_home < model.lowerPositionLimit) or np.any(q_home > model.upperPositionLimit):
-        raise ValueError(f"robot {name!r}: q_home is outside the joint limits")
+        raise InputError(f"robot {name!r}: q_home is outside the joint limits")
     joint_names = tuple(model.names[j] for j in range(1, model.njoints))
     return Robot(spec=spec, model=model, data=model.createData(), visual_model=visual_model,
                  collision_model=collision_model, ee_frame_id=model.getFrameId(spec.ee_frame), q_home=q_home,

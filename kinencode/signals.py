@@ -14,6 +14,7 @@ from typing import Literal
 
 import numpy as np
 import scipy.interpolate
+from kinencode.errors import InputError
 
 __all__ = [
     "AssumptionError",
@@ -29,7 +30,7 @@ __all__ = [
 ]
 
 
-class AssumptionError(ValueError):
+class AssumptionError(InputError):
     """Raised when Assumption 1 (no two signals share a restriction) does not hold."""
 
 
@@ -91,7 +92,7 @@ def proj(x: np.ndarray, candidates: np.ndarray) -> tuple[int, np.ndarray]:
 def restrict(signal: np.ndarray, tau: int) -> np.ndarray:
     """The tau-restriction: the first ``tau`` samples of a signal or a set of signals."""
     if tau < 0:
-        raise ValueError(f"restriction length must be >= 0, got {tau}")
+        raise InputError(f"restriction length must be >= 0, got {tau}")
     return np.asarray(signal)[..., :tau, :]
 
 
@@ -106,7 +107,7 @@ def expand(restricted: np.ndarray, candidates: np.ndarray, *, ids: list[str] | N
     matches = np.flatnonzero(np.all(np.abs(heads - restricted[None]) <= atol, axis=(-2, -1)))
     names = ids if ids is not None else [str(i) for i in range(len(candidates))]
     if len(matches) == 0:
-        raise ValueError(f"no candidate signal has this {tau}-sample restriction")
+        raise InputError(f"no candidate signal has this {tau}-sample restriction")
     if len(matches) > 1:
         shared = ", ".join(names[i] for i in matches[:2])
         raise AssumptionError(f"Assumption 1 fails: signals {shared} share their first {tau} samples")

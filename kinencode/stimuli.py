@@ -53,11 +53,12 @@ import kinencode
 from kinencode import export, signals
 from kinencode.bundle import Bundle
 from kinencode.evaluate import DELTA_POS, METHODS, Alteration, alter
-from kinencode.io._atomic import atomic_dir
+from kinencode.io.atomic import atomic_dir
 from kinencode.online import OnlineConfig
 from kinencode.plausibility import Check, HumanRanges, check, figures
 from kinencode.render import VIEWS, camera_for, frame_count, render_video
 from kinencode.trials import CONTRASTS, Trial, TrialSet
+from kinencode.errors import InputError
 
 __all__ = ["CLOSENESS", "Row", "SELECTION_RULE", "STIMULUS_KIND", "bench_render", "export_stimuli", "human_ranges",
            "rank_trials", "usable"]
@@ -261,9 +262,9 @@ def _check_methods(methods: Iterable[str]) -> tuple[str, ...]:
     methods = tuple(methods)
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
-        raise ValueError(f"unknown method(s) {', '.join(unknown)}; choose from {', '.join(METHODS)}")
+        raise InputError(f"unknown method(s) {', '.join(unknown)}; choose from {', '.join(METHODS)}")
     if not methods:
-        raise ValueError("no alteration method given")
+        raise InputError("no alteration method given")
     return methods
 
 
@@ -294,7 +295,7 @@ def rank_trials(bundle: Bundle, study: TrialSet, *, methods: Iterable[str] | Non
     methods = _default_methods(bundle) if methods is None else _check_methods(methods)
     fields = {f.name for f in dataclasses.fields(Row)} - {"checks"}
     if sort_by not in fields | {CLOSENESS}:
-        raise ValueError(f"cannot sort by {sort_by!r}; choose one of {', '.join(sorted(fields | {CLOSENESS}))}")
+        raise InputError(f"cannot sort by {sort_by!r}; choose one of {', '.join(sorted(fields | {CLOSENESS}))}")
     rows = _ranking(bundle, study, methods, e_des, online, progress).rows
     keep = set(participants) if participants is not None else None
     rows = [r for r in rows if (not plausible_only or r.plausible) and (not successful_only or r.success)
@@ -368,7 +369,7 @@ def _choose(bundle: Bundle, study: TrialSet, trial_ids: Sequence[str], n: int, m
                 alts[(a.trial.id, a.method)] = a
         return chosen, rows, alts, {"rule": "trials named by the caller", "sort_by": None}
     if n < 1:
-        raise ValueError(f"n must be at least 1, got {n}")
+        raise InputError(f"n must be at least 1, got {n}")
     by_trial: dict[str, list[Row]] = collections.defaultdict(list)
     for r in ranking.rows:
         by_trial[r.trial].append(r)
@@ -422,7 +423,7 @@ def _check_out(out: Path) -> None:
     if not out.exists():
         return
     if not out.is_dir():
-        raise ValueError(f"{out}: exists and is not a folder; choose another --out")
+        raise InputError(f"{out}: exists and is not a folder; choose another --out")
     if not any(out.iterdir()):
         return
     try:
@@ -430,7 +431,7 @@ def _check_out(out: Path) -> None:
     except (OSError, ValueError, AttributeError):
         kind = None
     if kind != STIMULUS_KIND:
-        raise ValueError(f"{out}: exists and is not a kinencode stimulus folder; it would be replaced whole, "
+        raise InputError(f"{out}: exists and is not a kinencode stimulus folder; it would be replaced whole, "
                          "so choose another --out")
 
 
@@ -481,15 +482,15 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
     if methods:
         methods = _check_methods(methods)
     if "original" in methods:
-        raise ValueError("'original' is always exported as the control; list only alteration methods")
+        raise InputError("'original' is always exported as the control; list only alteration methods")
     if video not in VIDEO_KINDS:
-        raise ValueError(f"unknown video {video!r}; choose one of {', '.join(VIDEO_KINDS)}")
+        raise InputError(f"unknown video {video!r}; choose one of {', '.join(VIDEO_KINDS)}")
     if view not in VIEWS:
-        raise ValueError(f"unknown view {view!r}; choose one of {', '.join(VIEWS)}")
+        raise InputError(f"unknown view {view!r}; choose one of {', '.join(VIEWS)}")
     if robot not in ROBOTS:
-        raise ValueError(f"unknown robot {robot!r}; choose one of {', '.join(ROBOTS)}")
+        raise InputError(f"unknown robot {robot!r}; choose one of {', '.join(ROBOTS)}")
     if not fps > 0:
-        raise ValueError(f"fps must be positive, got {fps}")
+        raise InputError(f"fps must be positive, got {fps}")
     camera = camera_for(view, video, size)
     _check_out(out)
     if not methods:

@@ -57,6 +57,7 @@ import scipy.special
 
 from kinencode import lab
 from kinencode.trials import Trial, TrialSet
+from kinencode.errors import InputError
 
 __all__ = ["SynthConfig", "make_study", "study_statistics"]
 
@@ -141,12 +142,12 @@ class SynthConfig:
         per = {"n_baseline": 24, "n_cs_plus": 18, "n_cs_minus": 18}
         for name, each in per.items():
             if not 1 <= getattr(self, name) <= each * self.n_participants:
-                raise ValueError(f"SynthConfig.{name} must be in [1, {each * self.n_participants}] "
+                raise InputError(f"SynthConfig.{name} must be in [1, {each * self.n_participants}] "
                                  f"for {self.n_participants} participants, got {getattr(self, name)}")
         if not (self.start_threshold > 0 and self.end_threshold > 0):
-            raise ValueError("SynthConfig thresholds must be positive")
+            raise InputError("SynthConfig thresholds must be positive")
         if self.n_slow_fear > self.n_participants:
-            raise ValueError(f"SynthConfig.n_slow_fear ({self.n_slow_fear}) exceeds n_participants ({self.n_participants})")
+            raise InputError(f"SynthConfig.n_slow_fear ({self.n_slow_fear}) exceeds n_participants ({self.n_participants})")
 
 
 # The original's trial numbers (PAPER_NOTES §5): baseline 1–24, conditioning 61–96 in two blocks of 18.

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from kinencode import signals
+from kinencode.errors import InputError
 
 __all__ = ["CONTRASTS", "CONTROL_OF", "DEFAULT_CONTRAST", "Contrast", "Trial", "TrialSet"]
 
@@ -38,19 +39,19 @@ class Trial:
         for name in ("velocity", "position"):
             arr = np.asarray(getattr(self, name), dtype=np.float64)
             if arr.ndim != 2 or arr.shape[1] != 3:
-                raise ValueError(f"trial {self.id}: {name} must be (T, 3), got {arr.shape}")
+                raise InputError(f"trial {self.id}: {name} must be (T, 3), got {arr.shape}")
             if not np.all(np.isfinite(arr)):
                 frame = int(np.flatnonzero(~np.isfinite(arr).all(axis=1))[0])
-                raise ValueError(f"trial {self.id}: {name} is not finite at frame {frame}")
+                raise InputError(f"trial {self.id}: {name} is not finite at frame {frame}")
             object.__setattr__(self, name, arr)
         if self.position.shape != self.velocity.shape:
-            raise ValueError(f"trial {self.id}: position {self.position.shape} and velocity {self.velocity.shape} differ")
+            raise InputError(f"trial {self.id}: position {self.position.shape} and velocity {self.velocity.shape} differ")
         if len(self.velocity) == 0:
-            raise ValueError(f"trial {self.id}: empty trial (no samples)")
+            raise InputError(f"trial {self.id}: empty trial (no samples)")
         if self.label not in (0, 1, None):
-            raise ValueError(f"trial {self.id}: label must be 1, 0 or empty, got {self.label!r}")
+            raise InputError(f"trial {self.id}: label must be 1, 0 or empty, got {self.label!r}")
         if not self.dt > 0:
-            raise ValueError(f"trial {self.id}: sampling time must be positive, got {self.dt}")
+            raise InputError(f"trial {self.id}: sampling time must be positive, got {self.dt}")
 
     @classmethod
     def from_position(cls, id: str, participant: str, label: int | None, dt: float, position: np.ndarray, **metadata: Any) -> Trial:
@@ -124,11 +125,11 @@ class TrialSet(Sequence[Trial]):
         self.name = name
         dts = {round(t.dt, 12) for t in self.trials}
         if len(dts) > 1:
-            raise ValueError(f"{name or 'trial set'}: trials have different sampling times {sorted(dts)}")
+            raise InputError(f"{name or 'trial set'}: trials have different sampling times {sorted(dts)}")
         ids = [t.id for t in self.trials]
         if len(set(ids)) != len(ids):
             dup = next(i for i in ids if ids.count(i) > 1)
-            raise ValueError(f"{name or 'trial set'}: trial id {dup!r} appears twice")
+            raise InputError(f"{name or 'trial set'}: trial id {dup!r} appears twice")
 
     def __len__(self) -> int:
         return len(self.trials)
@@ -149,7 +150,7 @@ class TrialSet(Sequence[Trial]):
     def dt(self) -> float:
         """Sampling time [s]."""
         if not self.trials:
-            raise ValueError(f"{self.name or 'trial set'} is empty")
+            raise InputError(f"{self.name or 'trial set'} is empty")
         return self.trials[0].dt
 
     @property
@@ -203,11 +204,11 @@ class TrialSet(Sequence[Trial]):
         return TrialSet([self.trials[int(i)] for i in idx], name=self.name if name is None else name)
 
     def by_id(self, trial_id: str) -> Trial:
-        """The trial with this id (a KeyError lists a few ids when missing)."""
+        """The trial with this id (an InputError lists a few ids when missing)."""
         for t in self.trials:
             if t.id == trial_id:
                 return t
-        raise KeyError(f"{self.name or 'trial set'}: no trial {trial_id!r} (ids are e.g. {', '.join(self.ids[:5])})")
+        raise InputError(f"{self.name or 'trial set'}: no trial {trial_id!r} (ids are e.g. {', '.join(self.ids[:5])})")
 
     def partition(self, e_des: int = 1) -> tuple[TrialSet, TrialSet]:
         """(D_e, D_not_e): trials whose label equals ``e_des`` and those labelled the other way; unknown dropped."""
@@ -229,7 +230,7 @@ class TrialSet(Sequence[Trial]):
             elif c.does_not(t):
                 kept.append(t.replace(label=0))
         if not kept:
-            raise ValueError(f"{self.name or 'trial set'}: no trial matches contrast {c.name!r} (needs phase/condition metadata)")
+            raise InputError(f"{self.name or 'trial set'}: no trial matches contrast {c.name!r} (needs phase/condition metadata)")
         return TrialSet(kept, name=f"{self.name}:{c.name}")
 
     def contrast_of_labels(self) -> str:
@@ -261,7 +262,7 @@ class TrialSet(Sequence[Trial]):
         """(train, validation) with whole participants held out (at least one on each side)."""
         people = sorted(set(self.participants.tolist()))
         if len(people) < 2:
-            raise ValueError(f"{self.name or 'trial set'}: a split by participant needs two participants, has {len(people)}")
+            raise InputError(f"{self.name or 'trial set'}: a split by participant needs two participants, has {len(people)}")
         rng = np.random.default_rng(seed)
         n_val = int(np.clip(round(validation_fraction * len(people)), 1, len(people) - 1))
         held = set(rng.permutation(people)[:n_val].tolist())

@@ -10,6 +10,7 @@ from typing import Any
 
 from kinencode.io.tidy_csv import read_csv, write_csv
 from kinencode.trials import TrialSet
+from kinencode.errors import InputError
 
 __all__ = ["read", "read_csv", "write", "write_csv"]
 
@@ -38,9 +39,9 @@ def read(path: str | Path, **options: Any) -> TrialSet:
 
         return read_nexus(path, **options)
     if suffix not in (".csv", ".csv.gz", ".mat"):
-        raise ValueError(f"{path}: unknown format {suffix or '(no extension)'!r} (readable: .csv, .csv.gz, .c3d, .mat)")
+        raise InputError(f"{path}: unknown format {suffix or '(no extension)'!r} (readable: .csv, .csv.gz, .c3d, .mat)")
     if options:
-        raise ValueError(f"{path}: the option(s) {', '.join(sorted(options))} apply only to motion-capture files "
+        raise InputError(f"{path}: the option(s) {', '.join(sorted(options))} apply only to motion-capture files "
                          f"(C3D, Nexus CSV); this is a {'MATLAB' if suffix == '.mat' else 'tidy CSV'} study")
     if suffix == ".mat":
         from kinencode.io.mat import read_mat
@@ -59,4 +60,4 @@ def write(trials: TrialSet, path: str | Path, **options: Any) -> Path:
         from kinencode.io.c3d import write_c3d
 
         return write_c3d(trials, path, **options)
-    raise ValueError(f"{path}: cannot write {path.suffix!r} (writable: .csv, .csv.gz, .c3d, or a folder of .c3d files)")
+    raise InputError(f"{path}: cannot write {path.suffix!r} (writable: .csv, .csv.gz, .c3d, or a folder of .c3d files)")

@@ -4,13 +4,13 @@ Reading
     Units from ``POINT:UNITS`` (mm, cm or m; an absent parameter means mm, the C3D default), rate from
     ``POINT:RATE``. Analog, force-platform and other groups are ignored. A point is missing when ezc3d marks it
     (residual < 0, returned as NaN) or when all three coordinates are exactly 0. Gaps, marker lookup and the reach
-    cut follow :mod:`kinencode.io._mocap`. ``first_frame`` metadata is the cut's first frame in ezc3d's 0-based
+    cut follow :mod:`kinencode.io.mocap`. ``first_frame`` metadata is the cut's first frame in ezc3d's 0-based
     numbering of the file (the header's first frame, 0-based, plus the index in the data). With
     ``events=("Reach start", "Reach end")`` the cut comes from the ``EVENT`` group instead of the speed: an event at
     time t [s] is at 0-based frame ``round(t * rate)``; events with other labels (``Foot Strike``...) are ignored.
     With ``frame="lab"`` (the default) each reach is moved rigidly into kinencode's lab frame (z = the file's
     ``up`` axis, y = the reach's horizontal direction, start at ``lab.START_POSITION``, so the table is assumed 5 cm
-    below the wrist's start; see :mod:`kinencode.io._mocap`), the transform kept in the ``frame``, ``up``,
+    below the wrist's start; see :mod:`kinencode.io.mocap`), the transform kept in the ``frame``, ``up``,
     ``lab_rotation`` and ``lab_offset`` metadata; ``frame="file"`` keeps the file's coordinates. A file whose
     ``KINENCODE:FRAME`` parameter is ``lab`` (written by :func:`write_c3d`) is already in the lab frame and kept.
 
@@ -39,9 +39,10 @@ from typing import Any
 
 import numpy as np
 
-from kinencode.io import _mocap
-from kinencode.io._atomic import atomic_path
+from kinencode.io import mocap
+from kinencode.io.atomic import atomic_path
 from kinencode.trials import Trial, TrialSet
+from kinencode.errors import InputError
 
 __all__ = ["read_c3d", "read_c3d_analogs", "write_c3d"]
 
@@ -53,24 +54,24 @@ def _check_structure(path: Path) -> None:
     size = path.stat().st_size
     bad = f"{path}: not a readable C3D file"
     if size < _BLOCK:
-        raise ValueError(f"{bad}: {size} bytes, shorter than the 512-byte header (truncated?)")
+        raise InputError(f"{bad}: {size} bytes, shorter than the 512-byte header (truncated?)")
     with path.open("rb") as f:
         head = f.read(_BLOCK)
         pblock = head[0]
         if head[1] != 0x50 or pblock < 2:
-            raise ValueError(f"{bad}: bad header signature (byte 2 is {head[1]:#x}, expected 0x50)")
+            raise InputError(f"{bad}: bad header signature (byte 2 is {head[1]:#x}, expected 0x50)")
         pstart = (pblock - 1) * _BLOCK
         if size < pstart + 4:
-            raise ValueError(f"{bad}: truncated before the parameter section (file has {size} bytes)")
+            raise InputError(f"{bad}: truncated before the parameter section (file has {size} bytes)")
         f.seek(pstart)
         phead = f.read(4)
         nblocks, proc = phead[2], phead[3]
         if proc not in (84, 85, 86):
-            raise ValueError(f"{bad}: unknown processor type {proc} in the parameter section")
+            raise InputError(f"{bad}: unknown processor type {proc} in the parameter section")
         end = "<" if proc in (84, 85) else ">"
         pend = pstart + nblocks * _BLOCK
         if nblocks == 0 or size < pend:
-            raise ValueError(f"{bad}: truncated in the parameter section ({size} bytes, the section ends at byte {pend})")
+            raise InputError(f"{bad}: truncated in the parameter section ({size} bytes, the section ends at byte {pend})")
         f.seek(pstart)
         params = f.read(nblocks * _BLOCK)
     # Walk the parameter entries: each one must lie inside the section and point forwards to the next.
@@ -78,23 +79,23 @@ def _check_structure(path: Path) -> None:
     n_entries = 0
     while True:
         if pos + 2 > len(params):
-            raise ValueError(f"{bad}: corrupt parameter section (entry at byte {pstart + pos} runs past its end)")
+            raise InputError(f"{bad}: corrupt parameter section (entry at byte {pstart + pos} runs past its end)")
         nchars = abs(struct.unpack_from("b", params, pos)[0])
         if nchars == 0:
             break
         off_at = pos + 2 + nchars
         if off_at + 2 > len(params):
-            raise ValueError(f"{bad}: corrupt parameter section (entry at byte {pstart + pos} runs past its end)")
+            raise InputError(f"{bad}: corrupt parameter section (entry at byte {pstart + pos} runs past its end)")
         nxt = struct.unpack_from(end + "h", params, off_at)[0]
         n_entries += 1
         if nxt == 0:
             break
         new = off_at + nxt
         if new <= pos or new > len(params):
-            raise ValueError(f"{bad}: corrupt parameter section (entry at byte {pstart + pos} points outside it)")
+            raise InputError(f"{bad}: corrupt parameter section (entry at byte {pstart + pos} points outside it)")
         pos = new
     if n_entries == 0:
-        raise ValueError(f"{bad}: the parameter section is empty")
+        raise InputError(f"{bad}: the parameter section is empty")
     words = struct.unpack_from(end + "hHHHHhxxxxH", head, 0)
     npoints, analogs, first, last, data_start = words[1], words[2], words[3], words[4], words[6]
     scale_bytes = head[12:16]
@@ -102,10 +103,10 @@ def _check_structure(path: Path) -> None:
     n_frames = max(last - first + 1, 0) if last >= first else 0
     per_frame = (4 * npoints + analogs) * (4 if is_float else 2)
     if data_start < pblock + nblocks:
-        raise ValueError(f"{bad}: the data section (block {data_start}) overlaps the parameter section")
+        raise InputError(f"{bad}: the data section (block {data_start}) overlaps the parameter section")
     need = (data_start - 1) * _BLOCK + n_frames * per_frame
     if size < need:
-        raise ValueError(f"{bad}: truncated data section ({size} bytes, {need} expected for {n_frames} frames)")
+        raise InputError(f"{bad}: truncated data section ({size} bytes, {need} expected for {n_frames} frames)")
 
 
 def _load(path: Path):
@@ -115,7 +116,7 @@ def _load(path: Path):
     try:
         return ezc3d.c3d(str(path))
     except Exception as e:  # ezc3d raises RuntimeError, OSError, ValueError... on bad files
-        raise ValueError(f"{path}: not a readable C3D file: {e}") from None
+        raise InputError(f"{path}: not a readable C3D file: {e}") from None
 
 
 def _param(c, group: str, name: str, default: Any = None) -> Any:
@@ -138,8 +139,8 @@ def read_c3d(
     min_peak_speed: float = 0.1,
     participant: str | None = None,
     label: int | None = None,
-    frame: _mocap.Frame = "lab",
-    up: _mocap.Up = "z",
+    frame: mocap.Frame = "lab",
+    up: mocap.Up = "z",
 ) -> TrialSet:
     """Read a C3D recording as trials [m, m/s, s]: the main reach of ``marker`` (speeds in m/s), or all reaches.
 
@@ -152,7 +153,7 @@ def read_c3d(
     ``frame="file"`` keeps the file's coordinates (in metres).
     """
     path = Path(path)
-    _mocap.check_frame(frame, up, path)
+    mocap.check_frame(frame, up, path)
     c = _load(path)
     labels = [str(s) for s in (_param(c, "POINT", "LABELS", []) or [])]
     pts = np.asarray(c["data"]["points"], dtype=np.float64)  # (4, n, T)
@@ -178,14 +179,14 @@ def read_c3d(
         times = np.asarray(_param(c, "EVENT", "TIMES", np.zeros((2, 0))), dtype=np.float64).reshape(2, -1)
         seconds = times[0] * 60.0 + times[1]
         frames = [int(round(t * rate)) - first for t in seconds[: len(ev_labels)]]
-        event_frames = _mocap.cut_by_events(ev_labels, frames, tuple(events), points.shape[1], path)
+        event_frames = mocap.cut_by_events(ev_labels, frames, tuple(events), points.shape[1], path)
         if not all_reaches:
             event_frames = event_frames[:1]
     if n == 0:
-        raise ValueError(f"{path}: no points in the file (no marker {marker!r})")
+        raise InputError(f"{path}: no points in the file (no marker {marker!r})")
     stored_frame = _param(c, "KINENCODE", "FRAME", None)
     file_frame = str(stored_frame[0]).strip().lower() if stored_frame is not None and len(stored_frame) else None
-    trials = _mocap.trials_from_points(
+    trials = mocap.trials_from_points(
         labels, points, unit, rate, path, stem=path.stem, marker=marker, onset_speed=onset_speed,
         offset_speed=offset_speed, max_gap=max_gap, segment=segment, all_reaches=all_reaches,
         min_peak_speed=min_peak_speed, event_frames=event_frames, participant=participant, label=label,
@@ -226,29 +227,29 @@ def write_c3d(
     items = [trials] if isinstance(trials, Trial) else list(trials)
     path = Path(path)
     if not items:
-        raise ValueError(f"{path}: nothing to write (no trials)")
-    if units.strip().lower() not in _mocap.TO_METRES:
-        raise ValueError(f"{path}: unknown position unit {units!r} (known: {', '.join(_mocap.TO_METRES)})")
+        raise InputError(f"{path}: nothing to write (no trials)")
+    if units.strip().lower() not in mocap.TO_METRES:
+        raise InputError(f"{path}: unknown position unit {units!r} (known: {', '.join(mocap.TO_METRES)})")
     if ":" in marker or not marker.strip():
-        raise ValueError(f"{path}: marker name {marker!r} must be non-empty and without a subject prefix")
+        raise InputError(f"{path}: marker name {marker!r} must be non-empty and without a subject prefix")
     if len(items) > 1 and path.suffix.lower() == ".c3d":
-        raise ValueError(f"{path}: a C3D file holds one recording; {len(items)} trials need a folder, not a .c3d path")
+        raise InputError(f"{path}: a C3D file holds one recording; {len(items)} trials need a folder, not a .c3d path")
     as_folder = len(items) > 1 or path.is_dir() or path.suffix.lower() != ".c3d"
     targets = []
     for t in items:
         if as_folder:
             if not t.id or any(ch in t.id for ch in "/\\\0") or t.id in (".", ".."):
-                raise ValueError(f"{path}: trial {t.id!r}: id is not usable as a file name")
+                raise InputError(f"{path}: trial {t.id!r}: id is not usable as a file name")
             targets.append(path / f"{t.id}.c3d")
         else:
             targets.append(path)
         ex = (extras or {}).get(t.id, {})
         for k, v in ex.items():
             if np.shape(v) != (t.n_samples,):
-                raise ValueError(f"{path}: trial {t.id}: extra {k!r} has shape {np.shape(v)}, expected ({t.n_samples},)")
+                raise InputError(f"{path}: trial {t.id}: extra {k!r} has shape {np.shape(v)}, expected ({t.n_samples},)")
             if len(k.strip()) == 0 or len(k) > 255:
-                raise ValueError(f"{path}: trial {t.id}: extra name {k!r} is not a valid channel label")
-    scale = 1.0 / _mocap.TO_METRES[units.strip().lower()]
+                raise InputError(f"{path}: trial {t.id}: extra name {k!r} is not a valid channel label")
+    scale = 1.0 / mocap.TO_METRES[units.strip().lower()]
     created = as_folder and not path.exists()
     if created:
         if not path.parent.is_dir():
@@ -280,7 +281,7 @@ def write_c3d(
                 try:
                     c.write(str(tmp))
                 except Exception as e:
-                    raise ValueError(f"{target}: trial {t.id}: ezc3d could not write it: {e}") from None
+                    raise InputError(f"{target}: trial {t.id}: ezc3d could not write it: {e}") from None
     except BaseException:
         if created:
             with contextlib.suppress(OSError):

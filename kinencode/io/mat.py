@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from kinencode.trials import Trial, TrialSet
+from kinencode.errors import InputError
 
 __all__ = ["read_mat"]
 
@@ -49,20 +50,20 @@ def _v5_trials(path: Path) -> dict[str, list[dict[str, Any]]]:
     try:
         mat = scipy.io.loadmat(str(path), squeeze_me=False, struct_as_record=True, chars_as_strings=True)
     except Exception as e:
-        raise ValueError(f"{path}: not a readable MATLAB file: {e}") from None
+        raise InputError(f"{path}: not a readable MATLAB file: {e}") from None
     if "VelocityData" not in mat:
         have = ", ".join(k for k in mat if not k.startswith("__")) or "none"
-        raise ValueError(f"{path}: no variable 'VelocityData' (variables: {have})")
+        raise InputError(f"{path}: no variable 'VelocityData' (variables: {have})")
     vd = mat["VelocityData"]
     if vd.dtype.names is None or vd.size != 1:
-        raise ValueError(f"{path}: 'VelocityData' must be a 1x1 struct with one field per participant")
+        raise InputError(f"{path}: 'VelocityData' must be a 1x1 struct with one field per participant")
     out: dict[str, list[dict[str, Any]]] = {}
     for pid in vd.dtype.names:
         arr = vd[pid].ravel()[0]
         if isinstance(arr, np.ndarray) and arr.dtype == object and arr.size == 1:
             arr = arr.ravel()[0]
         if not isinstance(arr, np.ndarray) or arr.dtype.names is None:
-            raise ValueError(f"{path}: VelocityData.{pid} is not a struct array of trials")
+            raise InputError(f"{path}: VelocityData.{pid} is not a struct array of trials")
         rows = []
         for rec in arr.ravel(order="F"):
             rows.append({name: _v5_value(rec[name]) for name in arr.dtype.names})
@@ -87,7 +88,7 @@ def _h5_value(f: Any, obj: Any) -> Any:
 
     if isinstance(obj, h5py.Group):
         if _h5_attr(obj, "MATLAB_class") not in ("struct", ""):
-            raise ValueError(f"unsupported MATLAB class {_h5_attr(obj, 'MATLAB_class')!r} at {obj.name}")
+            raise InputError(f"unsupported MATLAB class {_h5_attr(obj, 'MATLAB_class')!r} at {obj.name}")
         members = {k: obj[k] for k in obj}
         is_array = members and all(isinstance(d, h5py.Dataset) and d.dtype == h5py.ref_dtype
                                    and _h5_attr(d, "MATLAB_class") != "cell" for d in members.values())
@@ -114,20 +115,20 @@ def _v73_trials(path: Path) -> dict[str, list[dict[str, Any]]]:
     try:
         f = h5py.File(str(path), "r")
     except Exception as e:
-        raise ValueError(f"{path}: not a readable MATLAB v7.3 file: {e}") from None
+        raise InputError(f"{path}: not a readable MATLAB v7.3 file: {e}") from None
     with f:
         if "VelocityData" not in f:
             have = ", ".join(k for k in f if not k.startswith("#")) or "none"
-            raise ValueError(f"{path}: no variable 'VelocityData' (variables: {have})")
+            raise InputError(f"{path}: no variable 'VelocityData' (variables: {have})")
         out: dict[str, list[dict[str, Any]]] = {}
         vd = f["VelocityData"]
         if not isinstance(vd, h5py.Group):
-            raise ValueError(f"{path}: 'VelocityData' must be a struct with one field per participant")
+            raise InputError(f"{path}: 'VelocityData' must be a struct with one field per participant")
         for pid in vd:
             try:
                 val = _h5_value(f, vd[pid])
             except (ValueError, KeyError) as e:
-                raise ValueError(f"{path}: VelocityData.{pid}: {e}") from None
+                raise InputError(f"{path}: VelocityData.{pid}: {e}") from None
             out[pid] = val if isinstance(val, list) else [val]
     return out
 
@@ -137,7 +138,7 @@ def _v73_trials(path: Path) -> dict[str, list[dict[str, Any]]]:
 def _scalar(v: Any, path: Path, where: str, field: str) -> float:
     a = np.asarray(v, dtype=np.float64).ravel() if not isinstance(v, str) else None
     if a is None or a.size != 1:
-        raise ValueError(f"{path}: {where}: field {field} must be a number, got {v!r}")
+        raise InputError(f"{path}: {where}: field {field} must be a number, got {v!r}")
     return float(a[0])
 
 
@@ -145,10 +146,10 @@ def _trial(rec: dict[str, Any], pid: str, k: int, path: Path) -> tuple[int, dict
     where = f"VelocityData.{pid}({k + 1})"
     missing = [n for n in _FIELDS if n not in rec]
     if missing:
-        raise ValueError(f"{path}: {where}: missing field(s) {', '.join(missing)}; has {', '.join(rec)}")
+        raise InputError(f"{path}: {where}: missing field(s) {', '.join(missing)}; has {', '.join(rec)}")
     phase = str(rec["Phase"]).strip().lower()
     if phase not in _PHASES:
-        raise ValueError(f"{path}: {where}: unknown Phase {rec['Phase']!r} (expected BASELINE, ASSOCIATION or EXTINCTION)")
+        raise InputError(f"{path}: {where}: unknown Phase {rec['Phase']!r} (expected BASELINE, ASSOCIATION or EXTINCTION)")
     number = int(_scalar(rec["Trial_Number"], path, where, "Trial_Number"))
     where = f"{where} (trial {number})"
     sub = int(_scalar(rec["Subphase"], path, where, "Subphase"))
@@ -158,14 +159,14 @@ def _trial(rec: dict[str, Any], pid: str, k: int, path: Path) -> tuple[int, dict
     else:
         cond = _scalar(rec["Condition"], path, where, "Condition")
         if cond not in (0.0, 1.0):
-            raise ValueError(f"{path}: {where}: Condition must be 1 (CS+) or 0 (CS-), got {cond}")
+            raise InputError(f"{path}: {where}: Condition must be 1 (CS+) or 0 (CS-), got {cond}")
         condition = "CS+" if cond == 1.0 else "CS-"
     v = np.asarray(rec["Vxyzf"], dtype=np.float64)
     if v.ndim != 2 or v.shape[1] != 3 or v.shape[0] == 0:
-        raise ValueError(f"{path}: {where}: Vxyzf must be a non-empty T x 3 matrix, got shape {v.shape}")
+        raise InputError(f"{path}: {where}: Vxyzf must be a non-empty T x 3 matrix, got shape {v.shape}")
     if not np.all(np.isfinite(v)):
         frame = int(np.flatnonzero(~np.isfinite(v).all(axis=1))[0])
-        raise ValueError(f"{path}: {where}: Vxyzf is not finite at sample {frame}")
+        raise InputError(f"{path}: {where}: Vxyzf is not finite at sample {frame}")
     if phase == "baseline":
         label: int | None = 0
     elif condition == "CS+" and ((phase == "association" and sub == 3) or (phase == "extinction" and sub == 1)):
@@ -197,5 +198,5 @@ def read_mat(path: str | Path) -> TrialSet:
             seen.add(tid)
             trials.append(Trial.from_velocity(tid, pid, label, DT, v, **meta))
     if not trials:
-        raise ValueError(f"{path}: VelocityData holds no trials")
+        raise InputError(f"{path}: VelocityData holds no trials")
     return TrialSet(trials, name=path.name)

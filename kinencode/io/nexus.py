@@ -4,7 +4,7 @@ The block is: a ``Trajectories`` line, a line with the rate [Hz], a line with ``
 column (from the third), a ``Frame,Sub Frame,X,Y,Z,...`` line, a units line (``mm``), then one line per frame
 until a blank line or the end. Empty cells are gaps. Other blocks (``Devices``, ``Model Outputs``, ...) before or
 after are skipped. Options, gap filling and segmentation are those of :func:`kinencode.io.c3d.read_c3d` (see
-:mod:`kinencode.io._mocap`); ``first_frame`` metadata is the file's ``Frame`` number minus 1 (0-based, like C3D).
+:mod:`kinencode.io.mocap`); ``first_frame`` metadata is the file's ``Frame`` number minus 1 (0-based, like C3D).
 ``frame="lab"`` (the default) moves each reach into the lab frame as :func:`read_c3d` does (the table assumed 5 cm
 below the wrist's start); ``frame="file"`` keeps the file's coordinates. A Nexus export has nowhere to say its
 frame, so a file written by :func:`write_nexus` is transformed like any other (read it with ``frame="file"`` to
@@ -19,9 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from kinencode.io import _mocap
-from kinencode.io._atomic import atomic_write
+from kinencode.io import mocap
+from kinencode.io.atomic import atomic_write
 from kinencode.trials import Trial, TrialSet
+from kinencode.errors import InputError
 
 __all__ = ["read_nexus", "write_nexus"]
 
@@ -45,39 +46,39 @@ def read_nexus(
     min_peak_speed: float = 0.1,
     participant: str | None = None,
     label: int | None = None,
-    frame: _mocap.Frame = "lab",
-    up: _mocap.Up = "z",
+    frame: mocap.Frame = "lab",
+    up: mocap.Up = "z",
 ) -> TrialSet:
     """Read a Vicon Nexus CSV export as trials [m, m/s, s] (speeds in m/s); options (``frame``, ``up``...) as :func:`read_c3d`."""
     path = Path(path)
-    _mocap.check_frame(frame, up, path)
+    mocap.check_frame(frame, up, path)
     if events is not None:
-        raise ValueError(f"{path}: a Nexus CSV export has no event block to cut by; use segment=True or a C3D file")
+        raise InputError(f"{path}: a Nexus CSV export has no event block to cut by; use segment=True or a C3D file")
     with path.open(newline="", errors="replace") as f:
         rows = list(csv.reader(f))
     start = next((i for i, r in enumerate(rows) if r and r[0].strip().lower() == "trajectories"), None)
     if start is None:
-        raise ValueError(f"{path}: no 'Trajectories' block (blocks found: "
+        raise InputError(f"{path}: no 'Trajectories' block (blocks found: "
                          f"{', '.join(r[0].strip() for r in rows if r and r[0].strip().lower() in _BLOCKS) or 'none'})")
     if len(rows) < start + 5:
-        raise ValueError(f"{path}: the Trajectories block at line {start + 1} is truncated (needs rate, names, header, units)")
+        raise InputError(f"{path}: the Trajectories block at line {start + 1} is truncated (needs rate, names, header, units)")
     try:
         rate = float(rows[start + 1][0])
     except (ValueError, IndexError):
-        raise ValueError(f"{path}: line {start + 2}: expected the rate in Hz, got {','.join(rows[start + 1])!r}") from None
+        raise InputError(f"{path}: line {start + 2}: expected the rate in Hz, got {','.join(rows[start + 1])!r}") from None
     names_row, header, units_row = rows[start + 2], rows[start + 3], rows[start + 4]
     if len(header) < 2 or header[0].strip().lower() != "frame":
-        raise ValueError(f"{path}: line {start + 4}: expected 'Frame,Sub Frame,X,Y,Z,...', got {','.join(header[:5])!r}")
+        raise InputError(f"{path}: line {start + 4}: expected 'Frame,Sub Frame,X,Y,Z,...', got {','.join(header[:5])!r}")
     labels, cols = [], []
     for j in range(2, len(names_row)):
         if names_row[j].strip():
             labels.append(names_row[j].strip())
             cols.append(j)
     if not labels:
-        raise ValueError(f"{path}: line {start + 3}: no marker names in the Trajectories block")
+        raise InputError(f"{path}: line {start + 3}: no marker names in the Trajectories block")
     units = {units_row[j + k].strip() for j in cols for k in range(3) if j + k < len(units_row) and units_row[j + k].strip()}
     if len(units) > 1:
-        raise ValueError(f"{path}: line {start + 5}: mixed position units {sorted(units)}")
+        raise InputError(f"{path}: line {start + 5}: mixed position units {sorted(units)}")
     unit = units.pop() if units else "mm"
     data_rows = []
     for i in range(start + 5, len(rows)):
@@ -86,7 +87,7 @@ def read_nexus(
             break
         data_rows.append((i + 1, r))
     if not data_rows:
-        raise ValueError(f"{path}: the Trajectories block has no frames")
+        raise InputError(f"{path}: the Trajectories block has no frames")
     n_frames = len(data_rows)
     points = np.full((len(labels), n_frames, 3), np.nan)
     frames = np.empty(n_frames, dtype=np.int64)
@@ -94,18 +95,18 @@ def read_nexus(
         try:
             frames[t] = int(float(r[0]))
         except (ValueError, IndexError):
-            raise ValueError(f"{path}: line {lineno}: frame number {r[0] if r else ''!r} is not a number") from None
+            raise InputError(f"{path}: line {lineno}: frame number {r[0] if r else ''!r} is not a number") from None
         for m, j in enumerate(cols):
             cells = [r[j + k].strip() if j + k < len(r) else "" for k in range(3)]
             if all(cells):
                 try:
                     points[m, t] = [float(c) for c in cells]
                 except ValueError:
-                    raise ValueError(f"{path}: line {lineno}: marker {labels[m]}: not a number in {cells}") from None
+                    raise InputError(f"{path}: line {lineno}: marker {labels[m]}: not a number in {cells}") from None
     if n_frames > 1 and np.any(np.diff(frames) != 1):
         bad = int(np.flatnonzero(np.diff(frames) != 1)[0]) + 1
-        raise ValueError(f"{path}: line {data_rows[bad][0]}: frame {frames[bad]} does not follow frame {frames[bad - 1]}")
-    trials = _mocap.trials_from_points(
+        raise InputError(f"{path}: line {data_rows[bad][0]}: frame {frames[bad]} does not follow frame {frames[bad - 1]}")
+    trials = mocap.trials_from_points(
         labels, points, unit, rate, path, stem=path.stem, marker=marker, onset_speed=onset_speed,
         offset_speed=offset_speed, max_gap=max_gap, segment=segment, all_reaches=all_reaches,
         min_peak_speed=min_peak_speed, participant=participant, label=label, frame_offset=int(frames[0]) - 1,
@@ -116,9 +117,9 @@ def read_nexus(
 def write_nexus(trial: Trial, path: str | Path, *, marker: str = "WRIST", units: str = "mm") -> Path:
     """Write one trial as a Vicon Nexus CSV ``Trajectories`` block [positions in ``units``], atomically."""
     key = units.strip().lower()
-    if key not in _mocap.TO_METRES:
-        raise ValueError(f"{path}: unknown position unit {units!r} (known: {', '.join(_mocap.TO_METRES)})")
-    scale = 1.0 / _mocap.TO_METRES[key]
+    if key not in mocap.TO_METRES:
+        raise InputError(f"{path}: unknown position unit {units!r} (known: {', '.join(mocap.TO_METRES)})")
+    scale = 1.0 / mocap.TO_METRES[key]
     name = f"{trial.participant}:{marker}" if trial.participant else marker
     first = int(trial.metadata.get("first_frame", 0)) + 1
     with atomic_write(path, "w", newline="") as f:

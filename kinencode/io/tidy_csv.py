@@ -11,8 +11,9 @@ from typing import Any
 
 import numpy as np
 
-from kinencode.io._atomic import atomic_write
+from kinencode.io.atomic import atomic_write
 from kinencode.trials import Trial, TrialSet
+from kinencode.errors import InputError
 
 __all__ = ["read_csv", "write_csv"]
 
@@ -54,23 +55,23 @@ def read_csv(path: str | Path, *, dt: float | None = None) -> TrialSet:
     with _open_text(path) as f:
         reader = csv.DictReader(f)
         if reader.fieldnames is None:
-            raise ValueError(f"{path}: empty file, expected a header {','.join(_BASE + _POS)}")
+            raise InputError(f"{path}: empty file, expected a header {','.join(_BASE + _POS)}")
         cols = [c.strip() for c in reader.fieldnames]
         missing = [c for c in ("trial", "t") if c not in cols]
         if missing:
-            raise ValueError(f"{path}: missing column(s) {', '.join(missing)}; has {', '.join(cols)}")
+            raise InputError(f"{path}: missing column(s) {', '.join(missing)}; has {', '.join(cols)}")
         has_pos = all(c in cols for c in _POS)
         has_vel = all(c in cols for c in _VEL)
         if not (has_pos or has_vel):
-            raise ValueError(f"{path}: needs x,y,z (m) and/or vx,vy,vz (m/s) columns; has {', '.join(cols)}")
+            raise InputError(f"{path}: needs x,y,z (m) and/or vx,vy,vz (m/s) columns; has {', '.join(cols)}")
         rows: dict[str, list[dict[str, str]]] = {}
         for lineno, row in enumerate(reader, start=2):
             if None in row:
-                raise ValueError(f"{path}: row {lineno} has more cells than the header")
+                raise InputError(f"{path}: row {lineno} has more cells than the header")
             row["_line"] = str(lineno)
             rows.setdefault(row["trial"], []).append(row)
     if not rows:
-        raise ValueError(f"{path}: no samples")
+        raise InputError(f"{path}: no samples")
 
     numeric = set(_BASE[3:] + _POS + _VEL)
     meta_cols = [c for c in cols if c not in set(_BASE) | numeric | set(_START) | set(SAMPLE_EXTRAS)]
@@ -82,22 +83,22 @@ def read_csv(path: str | Path, *, dt: float | None = None) -> TrialSet:
                 try:
                     out[i] = float(r[name])
                 except (TypeError, ValueError):
-                    raise ValueError(f"{path}: trial {trial_id}, line {r['_line']}: column {name} is not a number: {r[name]!r}") from None
+                    raise InputError(f"{path}: trial {trial_id}, line {r['_line']}: column {name} is not a number: {r[name]!r}") from None
                 if not math.isfinite(out[i]):
-                    raise ValueError(f"{path}: trial {trial_id}, line {r['_line']}: column {name} is not finite (a gap?)")
+                    raise InputError(f"{path}: trial {trial_id}, line {r['_line']}: column {name} is not finite (a gap?)")
             return out
 
         t = column("t")
         if len(t) > 1 and np.any(np.diff(t) <= 0):
             bad = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
-            raise ValueError(f"{path}: trial {trial_id}, line {trows[bad]['_line']}: time does not increase")
+            raise InputError(f"{path}: trial {trial_id}, line {trows[bad]['_line']}: time does not increase")
         # The rate is what a lab sets (100 Hz); rounding it undoes the float noise of the written times.
         trial_dt = dt if dt is not None else (1.0 / round(1.0 / float(np.median(np.diff(t))), 3) if len(t) > 1 else 0.01)
         meta: dict[str, Any] = {}
         for c in meta_cols:
             values = {r[c] for r in trows}
             if len(values) != 1:
-                raise ValueError(f"{path}: trial {trial_id}: column {c!r} is not constant within the trial")
+                raise InputError(f"{path}: trial {trial_id}: column {c!r} is not constant within the trial")
             v = values.pop()
             if v != "":
                 meta[c] = _parse_value(v)
@@ -115,7 +116,7 @@ def read_csv(path: str | Path, *, dt: float | None = None) -> TrialSet:
                 p0 = [float(trows[0][c]) if c in cols and trows[0][c] != "" else 0.0 for c in _START]
                 trial = Trial.from_velocity(trial_id, participant, label, trial_dt, vel, p0, **meta)
         except ValueError as e:
-            raise ValueError(f"{path}: {e}") from None
+            raise InputError(f"{path}: {e}") from None
         trials.append(trial)
     return TrialSet(trials, name=path.name)
 
@@ -124,7 +125,7 @@ def write_csv(trials: TrialSet | list[Trial], path: str | Path, *, extras: dict[
     """Write trials as tidy CSV [m, m/s, s], atomically; ``extras[trial_id][column]`` adds per-sample columns."""
     trials = list(trials)
     if not trials:
-        raise ValueError(f"{path}: nothing to write (no trials)")
+        raise InputError(f"{path}: nothing to write (no trials)")
     meta_cols: list[str] = []
     for t in trials:
         for k in t.metadata:

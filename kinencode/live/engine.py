@@ -8,7 +8,7 @@ only feed it.
 Rules (documented here once):
 
 * **Segmentation** (:class:`ReachSegmenter`) uses the loaders' speed thresholds (``find_reaches`` in
-  :mod:`kinencode.io._mocap`: onset, offset, minimum peak) on the speed ‖v‖ smoothed by a *causal* 2nd-order
+  :mod:`kinencode.io.mocap`: onset, offset, minimum peak) on the speed ‖v‖ smoothed by a *causal* 2nd-order
   Butterworth low-pass at the loaders' cut-off (the loaders' zero-phase filter needs the future). A reach starts at the
   first sample above ``onset_speed``; it is confirmed once its speed reaches ``min_peak_speed`` and cancelled if it
   falls back to ``onset_speed`` before (a twitch: before T0 the output copied the input anyway). After a reach, the next
@@ -51,8 +51,9 @@ import numpy as np
 import scipy.signal
 
 from kinencode import signals
-from kinencode.io._mocap import SMOOTHING_CUTOFF_HZ, TO_METRES, find_reaches
+from kinencode.io.mocap import SMOOTHING_CUTOFF_HZ, TO_METRES, find_reaches
 from kinencode.online import OnlineConfig
+from kinencode.errors import InputError
 
 __all__ = ["END", "FILLED", "REACH", "STALLED", "TAIL", "LiveConfig", "LiveEngine", "LiveMonitor", "LiveSample",
            "LiveStats", "ReachSegmenter", "segment_reaches"]
@@ -109,13 +110,13 @@ class LiveConfig:
 
     def __post_init__(self) -> None:
         if self.kind not in ("position", "velocity"):
-            raise ValueError(f"kind must be 'position' or 'velocity', got {self.kind!r}")
+            raise InputError(f"kind must be 'position' or 'velocity', got {self.kind!r}")
         if str(self.unit).lower() not in TO_METRES:
-            raise ValueError(f"unknown unit {self.unit!r} (known: {', '.join(TO_METRES)})")
+            raise InputError(f"unknown unit {self.unit!r} (known: {', '.join(TO_METRES)})")
         if self.e_des not in (0, 1):
-            raise ValueError(f"e_des must be 0 or 1, got {self.e_des!r}")
+            raise InputError(f"e_des must be 0 or 1, got {self.e_des!r}")
         if not 0 < self.onset_speed < self.min_peak_speed:
-            raise ValueError("need 0 < onset_speed < min_peak_speed")
+            raise InputError("need 0 < onset_speed < min_peak_speed")
 
     @property
     def scale(self) -> float:
@@ -340,7 +341,7 @@ class LiveEngine:
         self.dt = float(bundle.dt)
         self.corrector = (bundle.corrector is not None) if config.corrector is None else bool(config.corrector)
         if self.corrector and bundle.corrector is None:
-            raise ValueError("the bundle has no corrector policy (trained with --no-corrector)")
+            raise InputError("the bundle has no corrector policy (trained with --no-corrector)")
         self._encoding = bundle.sets(config.e_des)[1]
         self.max_reach = config.max_reach or 4 * bundle.horizon
         self.segmenter = ReachSegmenter(self.dt, onset_speed=config.onset_speed, offset_speed=config.offset_speed,

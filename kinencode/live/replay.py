@@ -14,8 +14,9 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from kinencode.io._mocap import TO_METRES
+from kinencode.io.mocap import TO_METRES
 from kinencode.live.protocol import format_sample
+from kinencode.errors import InputError
 
 __all__ = ["replay", "replay_signal"]
 
@@ -23,10 +24,10 @@ __all__ = ["replay", "replay_signal"]
 def replay_signal(trials: Sequence, kind: str = "position", *, rest_s: float = 1.0, return_s: float = 0.8) -> tuple[np.ndarray, float]:
     """The continuous signal a replay publishes: (N, 3) positions [m] or velocities [m/s], and dt [s]."""
     if not trials:
-        raise ValueError("no trials to replay")
+        raise InputError("no trials to replay")
     dt = float(trials[0].dt)
     if any(abs(t.dt - dt) > 1e-12 for t in trials):
-        raise ValueError("the replayed trials must share one sampling time")
+        raise InputError("the replayed trials must share one sampling time")
     n_rest = max(1, int(round(rest_s / dt)))
     parts = []
     if kind == "velocity":
@@ -35,7 +36,7 @@ def replay_signal(trials: Sequence, kind: str = "position", *, rest_s: float = 1
         parts.append(np.zeros((n_rest, 3)))
         return np.concatenate(parts), dt
     if kind != "position":
-        raise ValueError(f"kind must be 'position' or 'velocity', got {kind!r}")
+        raise InputError(f"kind must be 'position' or 'velocity', got {kind!r}")
     n_ret = max(2, int(round(return_s / dt)))
     s = np.linspace(0.0, 1.0, n_ret)
     jerk = (10 * s**3 - 15 * s**4 + 6 * s**5)[:, None]
@@ -110,7 +111,7 @@ def replay(values: np.ndarray, dt: float, *, transport: str = "lsl", unit: str =
                 sock.sendall(b"".join(pending))
                 pending.clear()
     else:
-        raise ValueError(f"transport must be 'lsl' or 'tcp', got {transport!r}")
+        raise InputError(f"transport must be 'lsl' or 'tcp', got {transport!r}")
     period = dt / speed
     t0 = time.monotonic()
     k = 0

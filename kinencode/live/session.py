@@ -20,6 +20,7 @@ from kinencode.live.engine import LiveConfig, LiveEngine, LiveMonitor, LiveSampl
 from kinencode.live.protocol import LineBuffer, format_joints, format_sample
 from kinencode.live.transport_lsl import ALTERED_CHANNELS
 from kinencode.live.transport_tcp import TcpBroadcast, listen
+from kinencode.errors import InputError
 
 __all__ = ["LiveSession"]
 
@@ -53,10 +54,10 @@ class LiveSession:
                  stall_s: float = 0.25, ik_iters: int = 4, queue_size: int = 256,
                  on_sample: Callable[[LiveSample], None] | None = None) -> None:
         if source not in ("lsl", "tcp"):
-            raise ValueError(f"source must be 'lsl' or 'tcp', got {source!r}")
+            raise InputError(f"source must be 'lsl' or 'tcp', got {source!r}")
         sink = source if sink == "same" else sink
         if sink not in ("lsl", "tcp", "both"):
-            raise ValueError(f"sink must be 'same', 'lsl', 'tcp' or 'both', got {sink!r}")
+            raise InputError(f"sink must be 'same', 'lsl', 'tcp' or 'both', got {sink!r}")
         self.bundle, self.config, self.source, self.sink = bundle, config, source, sink
         self.stream, self.name, self.host, self.stall_s, self.ik_iters = stream, name, host, stall_s, ik_iters
         self.stats = LiveStats()

@@ -11,6 +11,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from kinencode.errors import InputError
 
 __all__ = ["ALTERED_CHANNELS", "LslSink", "LslSource", "machine_only_config"]
 
@@ -64,10 +65,10 @@ class LslSource:
             return False
         info = found[0]
         if info.channel_count() != 3:
-            raise ValueError(f"LSL stream {self.name!r} has {info.channel_count()} channels; the wrist stream needs 3")
+            raise InputError(f"LSL stream {self.name!r} has {info.channel_count()} channels; the wrist stream needs 3")
         srate = info.nominal_srate()
         if self.rate and srate > 0 and abs(srate - self.rate) > 0.01 * self.rate:
-            raise ValueError(f"LSL stream {self.name!r} runs at {srate:g} Hz, the bundle at {self.rate:g} Hz; "
+            raise InputError(f"LSL stream {self.name!r} runs at {srate:g} Hz, the bundle at {self.rate:g} Hz; "
                              "resample the stream (the online scheme counts samples)")
         # Bounded: liblsl keeps at most buffer_s seconds of unread samples; one sample per chunk for latency.
         self.inlet = pylsl.StreamInlet(info, max_buflen=self.buffer_s, max_chunklen=1, recover=True)

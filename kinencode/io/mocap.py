@@ -45,6 +45,7 @@ import scipy.signal
 
 from kinencode.lab import START_POSITION
 from kinencode.trials import Trial
+from kinencode.errors import InputError
 
 Frame = Literal["lab", "file"]
 Up = Literal["x", "y", "z", "-x", "-y", "-z"]
@@ -77,9 +78,9 @@ MIN_HORIZONTAL_M = 0.005
 def check_frame(frame: str, up: str, source: str | Path) -> None:
     """Raise a ValueError naming the file if ``frame`` or ``up`` is not one of the known values."""
     if frame not in FRAMES:
-        raise ValueError(f"{source}: unknown frame {frame!r} (known: {', '.join(FRAMES)})")
+        raise InputError(f"{source}: unknown frame {frame!r} (known: {', '.join(FRAMES)})")
     if up not in UP_AXES:
-        raise ValueError(f"{source}: unknown up axis {up!r} (known: {', '.join(UP_AXES)})")
+        raise InputError(f"{source}: unknown up axis {up!r} (known: {', '.join(UP_AXES)})")
 
 
 def lab_transform(position_m: np.ndarray, up: str, source: str | Path, trial: str = "") -> tuple[np.ndarray, np.ndarray]:
@@ -94,7 +95,7 @@ def lab_transform(position_m: np.ndarray, up: str, source: str | Path, trial: st
     h = d - (d @ ez) * ez
     n = float(np.linalg.norm(h))
     if not n >= MIN_HORIZONTAL_M:
-        raise ValueError(f"{source}: trial {trial}: cannot express it in the lab frame: its horizontal start-to-end "
+        raise InputError(f"{source}: trial {trial}: cannot express it in the lab frame: its horizontal start-to-end "
                          f"displacement (up={up}) is {n * 1000:.1f} mm, under {MIN_HORIZONTAL_M * 1000:g} mm, "
                          "so there is no forward direction; use frame='file' (or check up=)")
     ey = h / n
@@ -133,16 +134,16 @@ def lookup_marker(labels: Sequence[str], name: str, source: str | Path) -> int:
         if len(short) == 1:
             return short[0]
         if len(short) > 1:
-            raise ValueError(f"{source}: marker {name!r} is ambiguous, it matches {', '.join(clean[i] for i in short)}; "
+            raise InputError(f"{source}: marker {name!r} is ambiguous, it matches {', '.join(clean[i] for i in short)}; "
                              "give the subject prefix")
-    raise ValueError(f"{source}: no marker {name!r}; the file has {len(clean)} labels: {', '.join(clean) or '(none)'}")
+    raise InputError(f"{source}: no marker {name!r}; the file has {len(clean)} labels: {', '.join(clean) or '(none)'}")
 
 
 def to_metres(values: np.ndarray, unit: str, source: str | Path) -> np.ndarray:
     """``values`` in ``unit`` (mm, cm or m) converted to metres; an unknown unit raises naming the file."""
     key = str(unit).strip().lower()
     if key not in TO_METRES:
-        raise ValueError(f"{source}: unknown position unit {unit!r} (known: {', '.join(TO_METRES)})")
+        raise InputError(f"{source}: unknown position unit {unit!r} (known: {', '.join(TO_METRES)})")
     return np.asarray(values, dtype=np.float64) * TO_METRES[key]
 
 
@@ -167,7 +168,7 @@ def fill_gaps(position: np.ndarray, max_gap: int, source: str | Path, marker: st
     valid = np.flatnonzero(~missing)
     if len(valid) == 0:
         if strict:
-            raise ValueError(f"{source}: marker {marker} is missing in every frame "
+            raise InputError(f"{source}: marker {marker} is missing in every frame "
                              f"({frame_offset}-{frame_offset + len(p) - 1})")
         return p
     long_runs = []
@@ -179,7 +180,7 @@ def fill_gaps(position: np.ndarray, max_gap: int, source: str | Path, marker: st
             short[a:b] = True
     if long_runs and strict:
         a, b = long_runs[0]
-        raise ValueError(f"{source}: marker {marker} has a gap of {b - a} frames ({frame_offset + a}-{frame_offset + b - 1}), "
+        raise InputError(f"{source}: marker {marker} has a gap of {b - a} frames ({frame_offset + a}-{frame_offset + b - 1}), "
                          f"longer than max_gap={max_gap} (or at an end of the recording)")
     if short.any():
         if len(valid) >= 2:
@@ -202,7 +203,7 @@ def marker_positions(labels: Sequence[str], points: np.ndarray, marker: str | Se
     """
     names = [marker] if isinstance(marker, str) else list(marker)
     if not names:
-        raise ValueError(f"{source}: no marker name given")
+        raise InputError(f"{source}: no marker name given")
     idx = [lookup_marker(labels, n, source) for n in names]
     filled = [fill_gaps(points[i], max_gap, source, labels[i].strip(), frame_offset=frame_offset, strict=strict) for i in idx]
     pos = np.mean(filled, axis=0)
@@ -255,9 +256,9 @@ def find_reaches(position_m: np.ndarray, dt: float, source: str | Path, *, onset
     """
     p = np.asarray(position_m, dtype=np.float64)
     if len(p) < 3:
-        raise ValueError(f"{source}: recording too short to find a reach ({len(p)} frames)")
+        raise InputError(f"{source}: recording too short to find a reach ({len(p)} frames)")
     if not np.isfinite(p).any():
-        raise ValueError(f"{source}: the marker is missing in every frame")
+        raise InputError(f"{source}: the marker is missing in every frame")
     s = speed(_bridge(p), dt)
     peaks, _ = scipy.signal.find_peaks(s, height=min_peak_speed)
     if s[0] >= min_peak_speed and s[0] >= s[1]:
@@ -265,7 +266,7 @@ def find_reaches(position_m: np.ndarray, dt: float, source: str | Path, *, onset
     if s[-1] >= min_peak_speed and s[-1] > s[-2]:
         peaks = np.concatenate([peaks, [len(s) - 1]])
     if len(peaks) == 0:
-        raise ValueError(f"{source}: no movement found: the wrist speed peaks at {float(np.max(s)):.3f} m/s, "
+        raise InputError(f"{source}: no movement found: the wrist speed peaks at {float(np.max(s)):.3f} m/s, "
                          f"below min_peak_speed={min_peak_speed} m/s")
     reaches: list[Reach] = []
     for pk in sorted(int(x) for x in peaks):
@@ -312,7 +313,7 @@ def cut_by_events(labels: Sequence[str], frames: Sequence[int], events: tuple[st
     any other event (``Foot Strike``, ...) is ignored. No usable pair raises a ValueError listing the events.
     """
     if len(events) != 2:
-        raise ValueError(f"{source}: events must be a pair (start label, stop label), got {events!r}")
+        raise InputError(f"{source}: events must be a pair (start label, stop label), got {events!r}")
     start_lab, stop_lab = (e.strip().lower() for e in events)
     marks = sorted((int(f), lab.strip().lower()) for lab, f in zip(labels, frames))
     pairs = []
@@ -327,7 +328,7 @@ def cut_by_events(labels: Sequence[str], frames: Sequence[int], events: tuple[st
             open_at = None
     if not pairs:
         have = ", ".join(sorted({lab.strip() for lab in labels})) or "(none)"
-        raise ValueError(f"{source}: no {events[0]!r} ... {events[1]!r} event pair inside the recording; events: {have}")
+        raise InputError(f"{source}: no {events[0]!r} ... {events[1]!r} event pair inside the recording; events: {have}")
     return pairs
 
 
@@ -348,14 +349,14 @@ def trials_from_points(labels: Sequence[str], points: np.ndarray, unit: str, rat
     """
     check_frame(frame, up, source)
     if not rate > 0:
-        raise ValueError(f"{source}: the point rate must be positive, got {rate}")
+        raise InputError(f"{source}: the point rate must be positive, got {rate}")
     n_frames = points.shape[1] if points.ndim == 3 else 0
     if n_frames == 0:
-        raise ValueError(f"{source}: empty recording (no frames)")
+        raise InputError(f"{source}: empty recording (no frames)")
     dt = 1.0 / float(rate)
     names = [marker] if isinstance(marker, str) else list(marker)
     if not names:
-        raise ValueError(f"{source}: no marker name given")
+        raise InputError(f"{source}: no marker name given")
     idx = [lookup_marker(labels, n, source) for n in names]
     to_metres(np.zeros(1), unit, source)  # an unknown unit fails before any work
     filled = [fill_gaps(points[i], max_gap, source, labels[i].strip(), frame_offset=frame_offset, strict=False) for i in idx]
@@ -381,12 +382,12 @@ def trials_from_points(labels: Sequence[str], points: np.ndarray, unit: str, rat
             if bad[a:b + 1].any():
                 for ra, rb in _runs(bad):
                     if rb > a and ra <= b:
-                        raise ValueError(f"{source}: marker {labels[i].strip()} has a gap of {rb - ra} frames "
+                        raise InputError(f"{source}: marker {labels[i].strip()} has a gap of {rb - ra} frames "
                                          f"({frame_offset + ra}-{frame_offset + rb - 1}) inside the cut "
                                          f"{frame_offset + a}-{frame_offset + b}, longer than max_gap={max_gap} "
                                          "(or at an end of the recording)")
         if b - a + 1 < 2:
-            raise ValueError(f"{source}: the cut at frame {frame_offset + a} is empty (fewer than 2 frames)")
+            raise InputError(f"{source}: the cut at frame {frame_offset + a} is empty (fewer than 2 frames)")
         tid = stem if len(cuts) == 1 else f"{stem}_r{k}"
         meta = dict(metadata or {})
         meta.update(source=Path(str(source)).name, marker=shown, first_frame=int(frame_offset + a))
@@ -406,5 +407,5 @@ def trials_from_points(labels: Sequence[str], points: np.ndarray, unit: str, rat
         try:
             trials.append(Trial.from_position(tid, subject, label, dt, cut, **meta))
         except ValueError as e:
-            raise ValueError(f"{source}: {e}") from None
+            raise InputError(f"{source}: {e}") from None
     return trials

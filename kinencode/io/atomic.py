@@ -9,6 +9,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
+from kinencode.errors import InputError
 
 
 # mkstemp/mkdtemp create private (0600/0700) entries; what we publish should read like any other file.
@@ -51,7 +52,7 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
     """A temporary folder beside ``path``; on success it replaces ``path`` whole, on error it is removed."""
     path = Path(path).resolve()
     if path == Path.cwd() or path in Path.cwd().parents or path.parent == path:
-        raise ValueError(f"{path}: will not replace the current folder or one above it; name a new folder")
+        raise InputError(f"{path}: will not replace the current folder or one above it; name a new folder")
     _check_parent(path)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
     os.chmod(tmp, _DIR_MODE)
