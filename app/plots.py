@@ -12,6 +12,8 @@ from typing import Any
 import numpy as np
 import viser.uplot
 
+from kinencode import signals
+
 from kinencode_app.scene import COLOURS
 from kinencode_app.session import View
 
@@ -44,12 +46,6 @@ def _range(*curves: np.ndarray) -> tuple[float, float]:
     hi = float(max(np.max(c) for c in curves))
     pad = 0.08 * max(hi - lo, 1e-3)
     return lo - pad, hi + pad
-
-
-def _pad(y: np.ndarray, n: int) -> np.ndarray:
-    out = np.zeros(n) if y.ndim == 1 else np.zeros((n, y.shape[1]))
-    out[: min(n, len(y))] = y[:n]
-    return out
 
 
 class Plots:
@@ -95,8 +91,8 @@ class Plots:
     def _curves(self, view: View, eps: tuple[np.ndarray, np.ndarray]) -> dict[str, list[np.ndarray]]:
         a = view.alteration
         n = view.n_frames
-        h, r = _pad(a.human_velocity, n), _pad(a.reference_velocity, n)
-        out = {"c": [a.c.astype(np.float64), _pad(eps[0], n), _pad(eps[1], n)]}
+        h, r = signals.pad(a.human_velocity, n), signals.pad(a.reference_velocity, n)
+        out = {"c": [a.c.astype(np.float64), signals.pad(eps[0], n), signals.pad(eps[1], n)]}
         for axis, key in enumerate(("vx", "vy", "vz")):
             out[key] = [h[:, axis], r[:, axis], a.velocity[:, axis]]
         return out

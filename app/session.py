@@ -21,7 +21,8 @@ import numpy as np
 
 from kinencode import blending, io
 from kinencode.bundle import Bundle
-from kinencode.evaluate import Alteration, alter, validation_trials
+from kinencode.alteration import Alteration, alter
+from kinencode.evaluate import validation_trials
 from kinencode.export import altered_trial_set
 from kinencode.ik import IKResult, solve_trajectory, write_joint_csv
 from kinencode.online import OnlineConfig, eps_so_far
@@ -57,7 +58,7 @@ class Settings:
 
     @property
     def method(self) -> str:
-        """The :data:`kinencode.evaluate.METHODS` entry these settings run."""
+        """The :data:`kinencode.alteration.METHODS` entry these settings run."""
         if self.mode == "offline":
             return "offline_exact"
         return "online_corrector" if self.corrector else "online"
@@ -137,7 +138,7 @@ class Readout:
     @classmethod
     def of(cls, a: Alteration, ik: IKResult) -> Readout:
         """The readout of an alteration and its joint trajectory."""
-        return cls(eps=a.eps, eps_original=a.eps_original, e_des=a.e_des, success=a.score > 0.5,
+        return cls(eps=a.eps, eps_original=a.eps_original, e_des=a.e_des, success=a.success,
                    final_distance_mm=1000 * a.final_distance, distance_to_human=a.distance_to_human,
                    ik_residual_max_mm=1000 * float(np.max(ik.residual)), unreachable_frames=int(np.sum(~ik.reachable)),
                    n_frames=len(ik.residual), mean_c=a.mean_c)
@@ -215,7 +216,7 @@ class Computations:
         return float(self.best(trial_id, e_des).c[0])
 
     def alteration(self, s: Settings) -> Alteration:
-        """:func:`kinencode.evaluate.alter` for the settings."""
+        """:func:`kinencode.alteration.alter` for the settings."""
         if s.mode == "offline" and s.c is None:
             return self.best(s.trial_id, s.e_des)
         return self.cache.get(("alter", *s.alteration_key()), lambda: alter(

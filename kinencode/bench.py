@@ -18,7 +18,6 @@ import numpy as np
 
 from kinencode import blending
 from kinencode.bundle import Bundle
-from kinencode.online import OnlineConfig
 from kinencode.trials import TrialSet
 from kinencode.errors import InputError
 

@@ -45,8 +45,14 @@ C_GRID = np.linspace(0.0, 1.0, 50)
 
 
 def blend(v_h: np.ndarray, v_r: np.ndarray, c: float | np.ndarray) -> np.ndarray:
-    """Eq. (7): ``c·v_h + (1−c)·v_r`` [m/s]; both zero-padded to one horizon, c broadcasts over leading axes."""
-    c = np.asarray(c, dtype=np.float64)[..., None, None]
+    """Eq. (7): ``c·v_h + (1−c)·v_r`` [m/s], for whole signals or single samples.
+
+    ``c`` is a scalar, or one weight per signal along the leading axes of v: c of shape (B,) with v of shape (B, 3)
+    (a sample per episode) or (B, T, 3); a grid of weights over one signal is ``blend(v_h[None], v_r[None], grid)``.
+    """
+    c = np.asarray(c, dtype=np.float64)
+    if c.ndim:
+        c = c.reshape(c.shape + (1,) * (np.ndim(v_h) - c.ndim))
     return c * v_h + (1.0 - c) * v_r
 
 
@@ -75,8 +81,8 @@ def best_c(encoder: Encoder, v_h: np.ndarray, v_r: np.ndarray, *, e_des: int = 1
            threshold: float = 0.9) -> tuple[float, float]:
     """Problem (8) for one pair: the largest c ∈ C the rule accepts, and ε̂ of the blend at that c (exact)."""
     h = max(len(v_h), len(v_r))
-    v_h, v_r = _pad(v_h, h), _pad(v_r, h)
-    eps = encoder.predict(blend(v_h, v_r, grid))
+    v_h, v_r = signals.pad(v_h, h), signals.pad(v_r, h)
+    eps = encoder.predict(blend(v_h[None], v_r[None], grid))
     s = score(eps, e_des)
     k = int(_choose(s, np.asarray(s[0]), threshold))
     return float(grid[k]), float(eps[k])
@@ -201,9 +207,3 @@ def w_hat(table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, v_h: np
     i, _ = signals.proj(v_h, not_encoding)
     j, _ = signals.proj(v_h, encoding)
     return float(table.c(i, j)), i, j
-
-
-def _pad(v: np.ndarray, horizon: int) -> np.ndarray:
-    out = np.zeros((horizon, 3))
-    out[: len(v)] = v[:horizon]
-    return out

@@ -20,8 +20,10 @@ from typing import Any
 import numpy as np
 
 import kinencode
+from kinencode import signals
 from kinencode.blending import C_GRID, WTable, score, w_table
-from kinencode.encoder import Encoder, EncoderConfig, accuracy_report, train_encoder
+from kinencode.corrector import CorrectorConfig, train_corrector
+from kinencode.encoder import SUCCESS_THRESHOLD, Encoder, EncoderConfig, train_encoder
 from kinencode.io.atomic import atomic_dir
 from kinencode.online import OnlineAlterer, OnlineConfig
 from kinencode.trials import CONTROL_OF, TrialSet
@@ -91,10 +93,7 @@ class Bundle:
 
     def pad(self, velocity: np.ndarray) -> np.ndarray:
         """A (T, 3) signal zero-padded (or cut) to the bundle's horizon."""
-        out = np.zeros((self.horizon, 3))
-        n = min(len(velocity), self.horizon)
-        out[:n] = velocity[:n]
-        return out
+        return signals.pad(velocity, self.horizon)
 
     def alterer(self, e_des: int = 1, *, config: OnlineConfig = OnlineConfig(), corrector: bool = False,
                 p_start: np.ndarray | None = None) -> OnlineAlterer:
@@ -118,8 +117,11 @@ def _check_e_des(e_des: int) -> None:
 
 def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config: EncoderConfig = EncoderConfig(),
                  threshold: float = 0.9, reference_threshold: float | None = None, progress: bool = True,
-                 control: bool = True) -> tuple[Bundle, dict[str, Any]]:
-    """Train ε̂ by the paper's protocol, then both w̃ tables on the kept network's training split.
+                 control: bool = True, corrector: CorrectorConfig | None = None) -> tuple[Bundle, dict[str, Any]]:
+    """Train ε̂ by the paper's protocol, both w̃ tables on the kept network's training split, and the corrector.
+
+    With a ``corrector`` config, the DQN corrector of Sec. IV is trained for e_des = 1 on the bundle's own training
+    trials and kept with its training history; None leaves the bundle without one.
 
     ``contrast`` picks the classes from metadata (e.g. "cs+_vs_cs-"); by default the study's own labels.
     With ``control`` and CS− trials present, a second network is trained on the control contrast and its
@@ -169,7 +171,7 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
                 "accuracy_encoding", "accuracy_not_encoding", "clipped_accuracy_encoding", "clipped_accuracy_not_encoding",
                 "undecided_rate")}}
             cs_minus = study.with_contrast("cs+_vs_cs-").partition(1)[1]
-            metrics["control"]["cs-_called_encoding_rate"] = float(np.mean(encoder.predict(cs_minus.velocities()) > 0.5))
+            metrics["control"]["cs-_called_encoding_rate"] = float(np.mean(encoder.predict(cs_minus.velocities()) > SUCCESS_THRESHOLD))
     manifest = {
         "format_version": FORMAT_VERSION,
         "kinencode_version": kinencode.__version__,
@@ -182,6 +184,12 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
         "metrics": metrics,
     }
     bundle = Bundle(encoder, tables, v, tuple(train.ids), labels, tuple(report.validation_ids), manifest, references)
+    if corrector is not None:
+        not_encoding, encoding = bundle.sets(1)
+        bundle.corrector, bundle.corrector_history = train_corrector(
+            tables[1], not_encoding, encoding, dt=bundle.dt, encoder=encoder, config=corrector, progress=progress)
+        metrics["corrector"] = bundle.corrector_history.summary()
+        manifest["config"]["corrector"] = dataclasses.asdict(corrector)
     return bundle, {"report": report}
 
 
@@ -207,9 +215,9 @@ def save_bundle(bundle: Bundle, path: str | Path) -> Path:
         if bundle.corrector is not None:
             bundle.corrector.save(tmp / "corrector.npz")
         if bundle.corrector_history is not None:
-            from kinencode.corrector import save_training_curve
+            from kinencode.figures import write_training_curve
 
-            save_training_curve(bundle.corrector_history, tmp)
+            write_training_curve(bundle.corrector_history, tmp)
         manifest = dict(bundle.manifest)
         manifest["files"] = {p.name: _sha256(p) for p in sorted(tmp.iterdir())}
         (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
@@ -273,7 +281,7 @@ def load_bundle(path: str | Path) -> Bundle:
                            tuple(np_ids[refs]), tables_npz[f"fallback_e{e}"])
     corrector = None
     if (path / "corrector.npz").is_file():
-        from kinencode.corrector import Policy
+        from kinencode.corrector.policy import Policy
 
         corrector = Policy.load(path / "corrector.npz")
     return Bundle(encoder, tables, v, ids, labels, tuple(str(i) for i in train["validation_ids"]), manifest, references,

@@ -6,10 +6,11 @@ input exits with status 2 and one line naming the file, trial and problem, havin
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Literal
 
 import tyro
 
@@ -115,23 +116,18 @@ def train(
         json: also write the bundle's metrics here.
     """
     from kinencode.bundle import save_bundle, train_bundle
+    from kinencode.corrector import CorrectorConfig
     from kinencode.encoder import EncoderConfig
 
     study = load_study(data)
-    bundle, _ = train_bundle(study, contrast=None if contrast == "labels" else contrast,
-                             encoder_config=EncoderConfig(seed=seed, split=split), control=control)
+    corrector_config = None
     if corrector:
-        import dataclasses
-
-        from kinencode.corrector import CorrectorConfig, train_corrector
-
-        config = CorrectorConfig(seed=seed)
+        corrector_config = CorrectorConfig(seed=seed)
         if corrector_episodes is not None:
-            config = dataclasses.replace(config, episodes=corrector_episodes)
-        policy, history = train_corrector(bundle, config=config)
-        bundle.corrector, bundle.corrector_history = policy, history
-        bundle.manifest["metrics"]["corrector"] = history.summary()
-        bundle.manifest["config"]["corrector"] = dataclasses.asdict(config)
+            corrector_config = dataclasses.replace(corrector_config, episodes=corrector_episodes)
+    bundle, _ = train_bundle(study, contrast=None if contrast == "labels" else contrast,
+                             encoder_config=EncoderConfig(seed=seed, split=split), control=control,
+                             corrector=corrector_config)
     save_bundle(bundle, out)
     _write_json(json, bundle.manifest["metrics"])
     cl = bundle.manifest["metrics"]["classifier"]
@@ -199,7 +195,7 @@ def alter(
         delta_t: ΔT of the online scheme [samples].
     """
     from kinencode.export import altered_trial_set
-    from kinencode.evaluate import alter as run
+    from kinencode.alteration import alter as run
     from kinencode.online import OnlineConfig
 
     if c is not None and not 0.0 <= c <= 1.0:
@@ -214,10 +210,10 @@ def alter(
     alterations = [run(b, t, method, e_des=e_des, online=OnlineConfig(t0=t0, delta_t=delta_t), c=c) for t in chosen]
     trials, extras = altered_trial_set(alterations, b.encoder)
     io.write(trials, out, extras=extras)
-    from kinencode.evaluate import DELTA_POS
+    from kinencode.alteration import DELTA_POS
 
-    ok = sum(a.score > 0.5 for a in alterations)
-    ends = sum(a.final_distance <= DELTA_POS for a in alterations)
+    ok = sum(a.success for a in alterations)
+    ends = sum(a.ends_on_object for a in alterations)
     worst = max(a.final_distance for a in alterations)
     print(f"wrote {len(alterations)} altered trial(s) to {out}; ε̂ says e_des={e_des} for {ok} of them; "
           f"{ends} end within {1000 * DELTA_POS:.0f} mm of the person's endpoint (worst {1000 * worst:.0f} mm)")

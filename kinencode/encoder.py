@@ -30,7 +30,10 @@ from kinencode import signals
 from kinencode.trials import TrialSet
 from kinencode.errors import InputError
 
-__all__ = ["Encoder", "EncoderConfig", "EncoderReport", "accuracy_report", "train_encoder"]
+__all__ = ["SUCCESS_THRESHOLD", "Encoder", "EncoderConfig", "EncoderReport", "accuracy_report", "train_encoder"]
+
+SUCCESS_THRESHOLD = 0.5
+"""ε̂ above this says "encodes": the classifier's decision, and the success criterion of every alteration."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -231,9 +234,9 @@ def _scores(p: np.ndarray, y: np.ndarray, clip: float) -> dict[str, float]:
         return float(mask[of].mean()) if of.any() else float("nan")
 
     return {
-        "accuracy": float(((p > 0.5) == pos).mean()),
-        "accuracy_encoding": frac(p > 0.5, pos),
-        "accuracy_not_encoding": frac(p <= 0.5, neg),
+        "accuracy": float(((p > SUCCESS_THRESHOLD) == pos).mean()),
+        "accuracy_encoding": frac(p > SUCCESS_THRESHOLD, pos),
+        "accuracy_not_encoding": frac(p <= SUCCESS_THRESHOLD, neg),
         "clipped_accuracy_encoding": frac(p > clip, pos),
         "clipped_accuracy_not_encoding": frac(p < 1.0 - clip, neg),
         "undecided_rate": float(undecided.mean()),

@@ -1,123 +1,23 @@
 """The paper's validation (Sec. V): alter every validation trial that does not encode and score the result.
 
-Methods: ``offline_exact`` (problem (8) solved for the trial itself, v_r = proj_{D_e}(v_h)), ``offline_table``
-(ŵ of eq. (11)), ``online`` (Sec. III-C) and ``online_corrector`` (Sec. IV), each giving altered velocities v_a.
-
-Success is ``score(ε̂(v_a)) > 0.5`` and, clipped, ``> 0.9`` (score = ε̂ for e_des = 1, 1 − ε̂ for e_des = 0).
-For the online methods ε̂ is taken on v_a cut to the reference's length, as the reference implementation does;
-for the offline methods on the whole blend, the signal problem (8) judged. Final position: ``‖p_h(H−1) −
-p_a(H−1)‖ ≤ δ_pos`` with H = max(len v_r, len v_h) and positions integrated from the person's start.
+The methods and how each is scored are those of :mod:`kinencode.alteration`.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import numpy as np
 from tqdm.auto import tqdm
 
-from kinencode import blending, signals
+from kinencode.alteration import METHODS, alter
 from kinencode.bundle import Bundle
-from kinencode.online import AlteredTrial, OnlineConfig, alter_online
-from kinencode.trials import CONTRASTS, Trial, TrialSet
+from kinencode.encoder import SUCCESS_THRESHOLD
 from kinencode.errors import InputError
+from kinencode.online import OnlineConfig
+from kinencode.trials import CONTRASTS, TrialSet
 
-__all__ = ["METHODS", "Alteration", "alter", "evaluate", "format_report", "validation_trials"]
-
-METHODS = ("offline_exact", "offline_table", "online", "online_corrector")
-DELTA_POS = 0.020
-"""δ_pos [m]: the terminal condition's radius (20 mm)."""
-
-
-@dataclasses.dataclass(frozen=True)
-class Alteration:
-    """One altered movement: the signals on a common horizon H and the figures the paper scores."""
-
-    trial: Trial
-    method: str
-    e_des: int
-    velocity: np.ndarray
-    position: np.ndarray
-    human_velocity: np.ndarray
-    human_position: np.ndarray
-    reference_velocity: np.ndarray
-    reference_position: np.ndarray
-    reference_id: str
-    c: np.ndarray
-    alpha: np.ndarray
-    eps: float
-    eps_original: float
-    final_distance: float
-    t0: int = 0
-
-    @property
-    def score(self) -> float:
-        """How strongly ε̂ says e_des for the altered movement."""
-        return float(blending.score(self.eps, self.e_des))
-
-    @property
-    def mean_c(self) -> float:
-        """Mean c over the altered samples (from T0 on for the online methods)."""
-        return float(np.mean(self.c[self.t0:])) if len(self.c) > self.t0 else 1.0
-
-    @property
-    def distance_to_human(self) -> float:
-        """dist(v_h, v_a) [m/s, L2 over the signal]."""
-        return float(signals.dist(self.human_velocity, self.velocity))
-
-
-def _padded(v: np.ndarray, h: int) -> np.ndarray:
-    out = np.zeros((h, 3))
-    out[: min(h, len(v))] = v[:h]
-    return out
-
-
-def alter(bundle: Bundle, trial: Trial, method: str = "online", *, e_des: int = 1,
-          online: OnlineConfig = OnlineConfig(), c: float | None = None) -> Alteration:
-    """Alter one trial with a method of :data:`METHODS`; ``c`` forces the blend weight of the offline methods."""
-    if method not in METHODS:
-        raise InputError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
-    ne, en = bundle.sets(e_des)
-    enc = bundle.encoder
-    eps_orig = float(enc.predict(trial.velocity))
-    if method.startswith("online"):
-        alt: AlteredTrial = alter_online(trial, bundle.tables[e_des], ne, en, config=online,
-                                         corrector=_corrector(bundle, method))
-        ref_len = int(signals.signal_length(alt.reference_velocity))
-        eps = float(enc.predict(alt.velocity[: max(ref_len, 1)]))
-        ref_id = bundle.tables[e_des].encoding_ids[alt.reference_index] if bundle.tables[e_des].encoding_ids else str(alt.reference_index)
-        return Alteration(trial, method, e_des, alt.velocity, alt.position, alt.human_velocity, alt.human_position,
-                          alt.reference_velocity, alt.reference_position, ref_id, alt.c, alt.alpha, eps, eps_orig,
-                          float(np.linalg.norm(alt.human_position[-1] - alt.position[-1])), online.t0)
-    h = max(bundle.horizon, trial.n_samples)
-    v_h = _padded(trial.velocity, h)
-    en_h = np.pad(en, ((0, 0), (0, h - en.shape[1]), (0, 0)))
-    j, _ = signals.proj(v_h, en_h)
-    v_r = en_h[j]
-    if c is None:
-        if method == "offline_exact":
-            c, _ = blending.best_c(enc, v_h, v_r, e_des=e_des)
-        else:
-            ne_h = np.pad(ne, ((0, 0), (0, h - ne.shape[1]), (0, 0)))
-            c, _, _ = blending.w_hat(bundle.tables[e_des], ne_h, en_h, v_h)
-    v_a = blending.blend(v_h, v_r, c)
-    horizon = max(trial.n_samples, int(signals.signal_length(v_r)))
-    v_a, v_h, v_r = v_a[:horizon], v_h[:horizon], v_r[:horizon]
-    p0 = trial.position[0]
-    p_a, p_h, p_r = (signals.integrate(x, p0, trial.dt) for x in (v_a, v_h, v_r))
-    ref_ids = bundle.tables[e_des].encoding_ids
-    return Alteration(trial, method, e_des, v_a, p_a, v_h, p_h, v_r, p_r, ref_ids[j] if ref_ids else str(j),
-                      np.full(horizon, float(c)), np.zeros((horizon, 3)), float(enc.predict(v_a)), eps_orig,
-                      float(np.linalg.norm(p_h[-1] - p_a[-1])))
-
-
-def _corrector(bundle: Bundle, method: str):
-    if method != "online_corrector":
-        return None
-    if bundle.corrector is None:
-        raise InputError("method online_corrector needs a bundle trained with the corrector")
-    return bundle.corrector
+__all__ = ["evaluate", "format_report", "validation_trials"]
 
 
 def validation_trials(bundle: Bundle, study: TrialSet, e_des: int = 1) -> tuple[TrialSet, bool]:
@@ -158,9 +58,9 @@ def evaluate(bundle: Bundle, study: TrialSet, *, e_des: int = 1, methods: tuple[
         scores = np.array([a.score for a in alts])
         final = np.array([a.final_distance for a in alts])
         report["methods"][method] = {
-            "success_rate": float(np.mean(scores > 0.5)),
+            "success_rate": float(np.mean(scores > SUCCESS_THRESHOLD)),
             "success_rate_clipped": float(np.mean(scores > 0.9)),
-            "final_position_rate": float(np.mean(final <= DELTA_POS)),
+            "final_position_rate": float(np.mean([a.ends_on_object for a in alts])),
             "mean_final_distance_m": float(np.mean(final)),
             "mean_c": float(np.mean([a.mean_c for a in alts])),
             "n": len(alts),

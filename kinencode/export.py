@@ -17,7 +17,7 @@ from kinencode.trials import Trial, TrialSet
 
 if TYPE_CHECKING:
     from kinencode.encoder import Encoder
-    from kinencode.evaluate import Alteration
+    from kinencode.alteration import Alteration
 
 __all__ = ["altered_trial", "altered_trial_set", "original_trial", "sha256"]
 

@@ -31,14 +31,13 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 
 from kinencode import signals
-from kinencode.blending import WTable
+from kinencode.blending import WTable, blend
 from kinencode.errors import InputError
 
 if TYPE_CHECKING:
     from kinencode.encoder import Encoder
-    from kinencode.trials import Trial
 
-__all__ = ["AlteredTrial", "Corrector", "OnlineAlterer", "OnlineConfig", "alter_online", "eps_so_far"]
+__all__ = ["Corrector", "OnlineAlterer", "OnlineConfig", "correction", "eps_so_far"]
 
 
 class Corrector(Protocol):
@@ -63,22 +62,12 @@ class OnlineConfig:
     """Corrector gain k_u [1/s] of eq. (16)."""
 
 
-@dataclasses.dataclass(frozen=True)
-class AlteredTrial:
-    """A whole altered movement with its per-sample record; velocities [m/s], positions [m], (H, 3)."""
+def correction(p_h: np.ndarray, p_a: np.ndarray, alpha: np.ndarray, k_u: float) -> np.ndarray:
+    """Eq. (16)'s corrective velocity ``v_u = k_u·α⊙(p_h − p_a)`` [m/s], from positions [m] and gain k_u [1/s].
 
-    source: Trial
-    velocity: np.ndarray
-    position: np.ndarray
-    human_velocity: np.ndarray
-    human_position: np.ndarray
-    reference_velocity: np.ndarray
-    reference_position: np.ndarray
-    c: np.ndarray
-    alpha: np.ndarray
-    nearest: np.ndarray
-    reference_index: int
-    e_des: int
+    Shapes broadcast: (3,) for one stream, (B, 3) for the corrector's batch of episodes.
+    """
+    return k_u * alpha * (p_h - p_a)
 
 
 class OnlineAlterer:
@@ -139,9 +128,9 @@ class OnlineAlterer:
         if t < self.config.t0:
             v_a = v_h.copy()
         else:
-            v_a = self.c * v_h + (1.0 - self.c) * self._ref_sample(t)
+            v_a = blend(v_h, self._ref_sample(t), self.c)
             if self.corrector is not None:
-                v_a = v_a + self.config.k_u * self.alpha * (self.p_h - self.p_a)
+                v_a = v_a + correction(self.p_h, self.p_a, self.alpha, self.config.k_u)
         self.c_history.append(self.c if t >= self.config.t0 else 1.0)
         self.alpha_history.append(self.alpha.copy())
         self._v_h.append(v_h)
@@ -188,30 +177,6 @@ class OnlineAlterer:
         if self.encoder is None:
             raise InputError("this alterer was built without an encoder")
         return float(self.encoder.predict(self.velocity[None])[0])
-
-
-def alter_online(trial: Trial, table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, *,
-                 config: OnlineConfig = OnlineConfig(), corrector: Corrector | None = None) -> AlteredTrial:
-    """Run the stream over a recorded trial and return the whole altered movement with c(t)."""
-    if trial.n_samples < config.t0:
-        raise InputError(f"trial {trial.id}: {trial.n_samples} samples, shorter than T0 = {config.t0}")
-    alterer = OnlineAlterer(table, not_encoding, encoding, dt=trial.dt, config=config, corrector=corrector,
-                            p_start=trial.position[0])
-    for v in trial.velocity:
-        alterer.push(v)
-    alterer.finish(trial.n_samples)
-    h = alterer.t
-    v_a = alterer.velocity
-    v_h = np.zeros((h, 3))
-    v_h[: trial.n_samples] = trial.velocity
-    v_r = np.zeros((h, 3))
-    ref = alterer.reference
-    n = min(h, encoding.shape[1])
-    v_r[:n] = encoding[ref, :n]
-    p0 = trial.position[0]
-    return AlteredTrial(trial, v_a, signals.integrate(v_a, p0, trial.dt), v_h, signals.integrate(v_h, p0, trial.dt),
-                        v_r, signals.integrate(v_r, p0, trial.dt), np.array(alterer.c_history),
-                        np.array(alterer.alpha_history), np.array(alterer.nearest_history), int(ref), table.e_des)
 
 
 def eps_so_far(encoder: Encoder, velocity: np.ndarray) -> np.ndarray:

@@ -31,7 +31,7 @@ from kinencode import signals
 from kinencode.errors import InputError
 
 if TYPE_CHECKING:
-    from kinencode.evaluate import Alteration
+    from kinencode.alteration import Alteration
     from kinencode.trials import Trial
 
 __all__ = ["CHECKS", "Check", "HumanRanges", "check", "figures", "is_plausible"]
@@ -181,7 +181,7 @@ def check(movement: Alteration | Trial | np.ndarray, ranges: HumanRanges, *, dt:
     The jumps are taken at ``switches`` (samples); default: an alteration's T0 and changes of c, every sample of
     a trial or a bare velocity.
     """
-    from kinencode.evaluate import Alteration
+    from kinencode.alteration import Alteration
     from kinencode.trials import Trial
 
     if isinstance(movement, Alteration):

@@ -10,6 +10,7 @@ lengths (the position is then held). Integration starts from ``p(1) = p_h(1)`` a
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
@@ -21,6 +22,8 @@ __all__ = [
     "differentiate",
     "dist",
     "expand",
+    "pad",
+    "pad_stack",
     "integrate",
     "proj",
     "resample",
@@ -32,6 +35,24 @@ __all__ = [
 
 class AssumptionError(InputError):
     """Raised when Assumption 1 (no two signals share a restriction) does not hold."""
+
+
+def pad(signal: np.ndarray, horizon: int) -> np.ndarray:
+    """A signal (T, ...) zero-padded or cut to ``horizon`` samples along its first axis."""
+    signal = np.asarray(signal, np.float64)
+    out = np.zeros((horizon,) + signal.shape[1:])
+    n = min(horizon, len(signal))
+    out[:n] = signal[:n]
+    return out
+
+
+def pad_stack(signals_: Sequence[np.ndarray], horizon: int) -> np.ndarray:
+    """Signals of different lengths, each (T_i, 3), as one zero-padded (N, horizon, 3) array."""
+    out = np.zeros((len(signals_), horizon, 3))
+    for i, v in enumerate(signals_):
+        n = min(horizon, len(v))
+        out[i, :n] = v[:n]
+    return out
 
 
 def integrate(velocity: np.ndarray, p0: np.ndarray, dt: float) -> np.ndarray:

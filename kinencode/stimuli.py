@@ -52,7 +52,8 @@ from tqdm.auto import tqdm
 import kinencode
 from kinencode import export, signals
 from kinencode.bundle import Bundle
-from kinencode.evaluate import DELTA_POS, METHODS, Alteration, alter
+from kinencode.alteration import DELTA_POS, METHODS, Alteration, alter
+from kinencode.encoder import SUCCESS_THRESHOLD
 from kinencode.io.atomic import atomic_dir
 from kinencode.online import OnlineConfig
 from kinencode.plausibility import Check, HumanRanges, check, figures
@@ -80,7 +81,7 @@ class Row:
         e_des: 1 adds the information, 0 removes it.
         held_out: The trial was not used to train the bundle (always true for another study).
         eps_before: ε̂ of the original movement.
-        eps_after: ε̂ of the altered movement (as :func:`kinencode.evaluate.alter` scores it).
+        eps_after: ε̂ of the altered movement (as :func:`kinencode.alteration.alter` scores it).
         score: How strongly ε̂ says e_des after the alteration (ε̂, or 1 − ε̂ for e_des = 0).
         success: score > 0.5.
         c: The blend weight: the best c of the offline methods, the mean c from T0 on for the online ones.
@@ -187,13 +188,6 @@ def _default_methods(bundle: Bundle) -> tuple[str, ...]:
     return tuple(m for m in METHODS if m != "online_corrector" or bundle.corrector is not None)
 
 
-def _stack(vs: Sequence[np.ndarray], h: int) -> np.ndarray:
-    out = np.zeros((len(vs), h, 3))
-    for i, v in enumerate(vs):
-        out[i, : min(h, len(v))] = v[:h]
-    return out
-
-
 def _rows(alts: list[Alteration], ranges: HumanRanges, encoding: TrialSet, held: set[str] | None) -> list[Row]:
     """Rows of a list of alterations: figures vectorised over the set, matched pairs by one distance matrix."""
     if not alts:
@@ -201,7 +195,7 @@ def _rows(alts: list[Alteration], ranges: HumanRanges, encoding: TrialSet, held:
     dt = alts[0].trial.dt
     lens = np.array([max(int(signals.signal_length(a.velocity)), 1) for a in alts])
     h = max(int(lens.max()), encoding.horizon() if len(encoding) else 0)
-    va = _stack([a.velocity for a in alts], h)
+    va = signals.pad_stack([a.velocity for a in alts], h)
     f = figures(va, lens, dt=dt)
     if len(encoding):
         ve = encoding.velocities(h).reshape(len(encoding), -1)
@@ -220,7 +214,7 @@ def _rows(alts: list[Alteration], ranges: HumanRanges, encoding: TrialSet, held:
         rows.append(Row(
             trial=a.trial.id, participant=a.trial.participant, method=a.method, e_des=a.e_des,
             held_out=held is None or a.trial.id in held, eps_before=a.eps_original, eps_after=a.eps,
-            score=a.score, success=a.score > 0.5, c=a.mean_c, distance=a.distance_to_human,
+            score=a.score, success=a.success, c=a.mean_c, distance=a.distance_to_human,
             final_distance=a.final_distance, duration=float(f["duration"][k]), peak_speed=float(f["peak_speed"][k]),
             peak_time=peak * float(max(lens[k] - 1, 1)) * dt, peak_time_fraction=peak,
             normalised_jerk=float(f["normalised_jerk"][k]), plausible=all(c.passed for c in checks),
@@ -278,7 +272,7 @@ def rank_trials(bundle: Bundle, study: TrialSet, *, methods: Iterable[str] | Non
     Args:
         bundle: The trained bundle.
         study: The study whose trials are ranked (its real trials also give the human ranges).
-        methods: Methods of :data:`kinencode.evaluate.METHODS`; default every one the bundle supports.
+        methods: Methods of :data:`kinencode.alteration.METHODS`; default every one the bundle supports.
         e_des: 1 adds the information, 0 removes it.
         sort_by: A :class:`Row` field, or ``"closeness"`` (:data:`CLOSENESS`: successful, plausible and ending
             within δ_pos first, then the smallest dist(v_h, v_a), then the largest c); ties are broken by trial
@@ -321,7 +315,7 @@ def _original_row(trial: Trial, eps: float, e_des: int, ranges: HumanRanges, hel
     checks = tuple(check(trial, ranges))
     score = eps if e_des == 1 else 1.0 - eps
     return Row(trial=trial.id, participant=trial.participant, method="original", e_des=e_des, held_out=held,
-               eps_before=eps, eps_after=eps, score=score, success=score > 0.5, c=1.0, distance=0.0,
+               eps_before=eps, eps_after=eps, score=score, success=score > SUCCESS_THRESHOLD, c=1.0, distance=0.0,
                final_distance=0.0, duration=f["duration"], peak_speed=f["peak_speed"],
                peak_time=f["peak_time"] * max(trial.n_samples - 1, 1) * trial.dt, peak_time_fraction=f["peak_time"],
                normalised_jerk=f["normalised_jerk"], plausible=all(c.passed for c in checks),

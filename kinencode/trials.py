@@ -179,12 +179,7 @@ class TrialSet(Sequence[Trial]):
 
     def velocities(self, horizon: int | None = None) -> np.ndarray:
         """(N, H, 3) velocities [m/s], zero-padded (or cut) to ``horizon`` samples."""
-        h = self.horizon() if horizon is None else horizon
-        out = np.zeros((len(self), h, 3))
-        for i, t in enumerate(self.trials):
-            n = min(h, t.n_samples)
-            out[i, :n] = t.velocity[:n]
-        return out
+        return signals.pad_stack([t.velocity for t in self.trials], self.horizon() if horizon is None else horizon)
 
     def positions(self, horizon: int | None = None) -> np.ndarray:
         """(N, H, 3) positions [m], the last position held to ``horizon`` samples."""

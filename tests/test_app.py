@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from kinencode import io
-from kinencode.evaluate import alter
+from kinencode.alteration import alter
 from kinencode.ik import solve_trajectory
 from kinencode.online import OnlineConfig
 from kinencode.robots import load_robot

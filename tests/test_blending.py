@@ -35,7 +35,7 @@ def test_best_c_is_the_largest_c_the_clipped_classifier_accepts(toy_study, toy_e
     for i in range(6):
         c, eps = blending.best_c(toy_encoder, ne[i], en[i])
         grid = blending.C_GRID
-        scores = toy_encoder.predict(blending.blend(ne[i], en[i], grid))
+        scores = toy_encoder.predict(blending.blend(ne[i][None], en[i][None], grid))
         k = int(np.flatnonzero(grid == c)[0])
         assert eps == pytest.approx(scores[k])
         if (scores >= 0.9).any():

@@ -7,7 +7,16 @@ import torch
 from kinencode import blending
 from kinencode.bundle import Bundle
 from kinencode.corrector import (ALPHAS, CorrectionEnv, CorrectorConfig, Policy, QNetwork, reward,
-                                 save_training_curve, shaping_constants, train_corrector)
+                                 shaping_constants)
+from kinencode.corrector import train_corrector as _train
+from kinencode.corrector.dqn import policy_of
+from kinencode.figures import write_training_curve
+
+
+def train_corrector(bundle, *, e_des=1, **kw):
+    """Train on a bundle's own sets, as train_bundle does."""
+    ne, en = bundle.sets(e_des)
+    return _train(bundle.tables[e_des], ne, en, dt=bundle.dt, encoder=bundle.encoder, **kw)
 from kinencode.online import OnlineAlterer, OnlineConfig
 
 
@@ -171,7 +180,7 @@ def test_an_episode_ends_on_leaving_the_goal_region(toy):
 def test_policy_matches_the_network_and_survives_a_save_load_round_trip(tmp_path):
     torch.manual_seed(0)
     net = QNetwork()
-    policy = Policy.from_network(net, k_s=150.0, config=CorrectorConfig())
+    policy = policy_of(net, k_s=150.0, config=CorrectorConfig())
     x = np.random.default_rng(0).normal(size=(50, 13))
     with torch.no_grad():
         want = net(torch.from_numpy(x.astype(np.float32))).double().numpy()
@@ -188,7 +197,7 @@ def test_policy_matches_the_network_and_survives_a_save_load_round_trip(tmp_path
 
 def test_a_policy_file_with_wrong_shapes_is_a_value_error_naming_it(tmp_path):
     torch.manual_seed(0)
-    policy = Policy.from_network(QNetwork(), k_s=150.0, config=CorrectorConfig())
+    policy = policy_of(QNetwork(), k_s=150.0, config=CorrectorConfig())
     policy.save(tmp_path / "good.npz")
     d = dict(np.load(tmp_path / "good.npz"))
     d["w1"] = d["w1"][:, :64]
@@ -213,7 +222,7 @@ def test_training_is_deterministic_with_a_seed(toy, tmp_path):
     assert h1.epsilons[0] == 1.0 and h1.epsilons[-1] == pytest.approx(0.995 ** 15)
     p3, _ = train_corrector(bundle, config=CorrectorConfig(**{**cfg.__dict__, "seed": 5}), progress=False)
     assert not np.array_equal(p3.weights[0][0], p1.weights[0][0])
-    csv_path, png_path = save_training_curve(h1, tmp_path)
+    csv_path, png_path = write_training_curve(h1, tmp_path)
     rows = csv_path.read_text().splitlines()
     assert rows[0] == "episode,discounted_return,moving_average,epsilon" and len(rows) == 17
     assert png_path.stat().st_size > 0
@@ -322,7 +331,7 @@ def test_model_selection_keeps_the_best_greedy_policy_on_training_trials(toy):
 def test_on_the_default_study_the_corrector_brings_more_endpoints_within_delta_pos(tmp_path):
     """Sec. IV's claim, on the embedded study's validation trials that do not encode: final positions within 20 mm."""
     from kinencode.bundle import train_bundle
-    from kinencode.online import alter_online
+    from kinencode.alteration import alter_online
     from kinencode.synth import make_study
 
     torch.set_num_threads(1)

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from kinencode import blending, signals
-from kinencode.evaluate import DELTA_POS, alter, evaluate, format_report
+from kinencode.alteration import DELTA_POS, alter
+from kinencode.evaluate import evaluate, format_report
 
 
 def test_report_follows_the_design_schema(toy_bundle, toy_study):

@@ -136,7 +136,7 @@ def test_every_online_altered_path_of_the_study_is_tracked(name):
     """The altered wrist paths (with and without the corrector) stay inside the arm's or avatar's reach."""
     from kinencode import io
     from kinencode.cli import load_bundle_or_default
-    from kinencode.evaluate import alter
+    from kinencode.alteration import alter
 
     robot = robots.load_robot(name)
     bundle, study = load_bundle_or_default(None), io.read(STUDY)

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from kinencode import blending
-from kinencode.online import OnlineAlterer, OnlineConfig, alter_online
+from kinencode.alteration import alter_online
+from kinencode.online import OnlineAlterer, OnlineConfig
 
 
 @pytest.fixture(scope="module")

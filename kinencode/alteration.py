@@ -1,0 +1,171 @@
+"""One altered movement, by any method: the :class:`Alteration` record, :data:`METHODS` and :func:`alter`.
+
+Methods: ``offline_exact`` (problem (8) solved for the trial itself, v_r = proj_{D_e}(v_h)), ``offline_table``
+(ŵ of eq. (11)), ``online`` (Sec. III-C) and ``online_corrector`` (Sec. IV), each giving altered velocities v_a.
+
+Success is ``score(ε̂(v_a)) > 0.5`` (:data:`kinencode.encoder.SUCCESS_THRESHOLD`; score = ε̂ for e_des = 1,
+1 − ε̂ for e_des = 0). For the online methods ε̂ is taken on v_a cut to the reference's length, as the reference
+implementation does; for the offline methods on the whole blend, the signal problem (8) judged. Final position:
+``‖p_h(H−1) − p_a(H−1)‖ ≤ δ_pos`` with H = max(len v_r, len v_h) and positions integrated from the person's start.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from kinencode import blending, signals
+from kinencode.blending import WTable
+from kinencode.encoder import SUCCESS_THRESHOLD, Encoder
+from kinencode.errors import InputError
+from kinencode.online import Corrector, OnlineAlterer, OnlineConfig
+from kinencode.trials import Trial
+
+if TYPE_CHECKING:
+    from kinencode.bundle import Bundle
+    from kinencode.plausibility import HumanRanges
+
+__all__ = ["DELTA_POS", "METHODS", "Alteration", "alter", "alter_online"]
+
+METHODS = ("offline_exact", "offline_table", "online", "online_corrector")
+DELTA_POS = 0.020
+"""δ_pos [m]: the terminal condition's radius (20 mm)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Alteration:
+    """One altered movement: the signals on a common horizon H (velocities [m/s], positions [m], (H, 3)) and the
+    figures the paper scores."""
+
+    trial: Trial
+    method: str
+    e_des: int
+    velocity: np.ndarray
+    position: np.ndarray
+    human_velocity: np.ndarray
+    human_position: np.ndarray
+    reference_velocity: np.ndarray
+    reference_position: np.ndarray
+    reference_id: str
+    c: np.ndarray
+    """c(t), (H,): 1 before T0 for the online methods, constant for the offline ones."""
+    alpha: np.ndarray
+    """α(t) of eq. (16), (H, 3); zeros without a corrector."""
+    eps: float
+    """ε̂ of the altered movement (NaN when altered without an encoder)."""
+    eps_original: float
+    """ε̂ of the person's movement (NaN when altered without an encoder)."""
+    final_distance: float
+    """‖p_h(H−1) − p_a(H−1)‖ [m]."""
+    t0: int = 0
+    """First altered sample (T0 for the online methods, 0 for the offline ones)."""
+    reference_index: int = -1
+    """Column of v_r in the w̃ table (its index in D_e)."""
+    nearest: np.ndarray | None = None
+    """Online methods: the nearest D_¬e row after each sample, (H,)."""
+
+    @property
+    def score(self) -> float:
+        """How strongly ε̂ says e_des for the altered movement."""
+        return float(blending.score(self.eps, self.e_des))
+
+    @property
+    def success(self) -> bool:
+        """ε̂ says e_des: score > 0.5."""
+        return self.score > SUCCESS_THRESHOLD
+
+    @property
+    def ends_on_object(self) -> bool:
+        """The terminal condition of problem (15): the altered movement ends within δ_pos of the person's."""
+        return self.final_distance <= DELTA_POS
+
+    def usable(self, ranges: HumanRanges) -> bool:
+        """Encodes, ends within δ_pos and passes every plausibility check against ``ranges``, at once."""
+        from kinencode.plausibility import check
+
+        return self.success and self.ends_on_object and all(c.passed for c in check(self, ranges))
+
+    @property
+    def mean_c(self) -> float:
+        """Mean c over the altered samples (from T0 on for the online methods)."""
+        return float(np.mean(self.c[self.t0:])) if len(self.c) > self.t0 else 1.0
+
+    @property
+    def distance_to_human(self) -> float:
+        """dist(v_h, v_a) [m/s, L2 over the signal]."""
+        return float(signals.dist(self.human_velocity, self.velocity))
+
+
+def alter_online(trial: Trial, table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, *,
+                 config: OnlineConfig = OnlineConfig(), corrector: Corrector | None = None,
+                 encoder: Encoder | None = None, method: str = "online") -> Alteration:
+    """Run the stream (Sec. III-C) over a recorded trial; the whole altered movement with c(t), α(t).
+
+    With an ``encoder``, ε̂ of v_a (cut to the reference's length) and of the person's movement are filled in.
+    """
+    if trial.n_samples < config.t0:
+        raise InputError(f"trial {trial.id}: {trial.n_samples} samples, shorter than T0 = {config.t0}")
+    alterer = OnlineAlterer(table, not_encoding, encoding, dt=trial.dt, config=config, corrector=corrector,
+                            p_start=trial.position[0])
+    for v in trial.velocity:
+        alterer.push(v)
+    alterer.finish(trial.n_samples)
+    h = alterer.t
+    v_a = alterer.velocity
+    v_h = signals.pad(trial.velocity, h)
+    ref = int(alterer.reference)
+    v_r = signals.pad(encoding[ref], h)
+    p0 = trial.position[0]
+    p_a, p_h, p_r = (signals.integrate(x, p0, trial.dt) for x in (v_a, v_h, v_r))
+    eps = eps_orig = float("nan")
+    if encoder is not None:
+        ref_len = int(signals.signal_length(v_r))
+        eps = float(encoder.predict(v_a[: max(ref_len, 1)]))
+        eps_orig = float(encoder.predict(trial.velocity))
+    ref_id = table.encoding_ids[ref] if table.encoding_ids else str(ref)
+    return Alteration(trial, method, table.e_des, v_a, p_a, v_h, p_h, v_r, p_r, ref_id, np.array(alterer.c_history),
+                      np.array(alterer.alpha_history), eps, eps_orig, float(np.linalg.norm(p_h[-1] - p_a[-1])),
+                      config.t0, ref, np.array(alterer.nearest_history))
+
+
+def alter(bundle: Bundle, trial: Trial, method: str = "online", *, e_des: int = 1,
+          online: OnlineConfig = OnlineConfig(), c: float | None = None) -> Alteration:
+    """Alter one trial with a method of :data:`METHODS`; ``c`` forces the blend weight of the offline methods."""
+    if method not in METHODS:
+        raise InputError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    ne, en = bundle.sets(e_des)
+    enc = bundle.encoder
+    table = bundle.tables[e_des]
+    if method.startswith("online"):
+        return alter_online(trial, table, ne, en, config=online, corrector=_corrector(bundle, method), encoder=enc,
+                            method=method)
+    h = max(bundle.horizon, trial.n_samples)
+    v_h = signals.pad(trial.velocity, h)
+    en_h = np.pad(en, ((0, 0), (0, h - en.shape[1]), (0, 0)))
+    j, _ = signals.proj(v_h, en_h)
+    v_r = en_h[j]
+    if c is None:
+        if method == "offline_exact":
+            c, _ = blending.best_c(enc, v_h, v_r, e_des=e_des)
+        else:
+            ne_h = np.pad(ne, ((0, 0), (0, h - ne.shape[1]), (0, 0)))
+            c, _, _ = blending.w_hat(table, ne_h, en_h, v_h)
+    v_a = blending.blend(v_h, v_r, c)
+    horizon = max(trial.n_samples, int(signals.signal_length(v_r)))
+    v_a, v_h, v_r = v_a[:horizon], v_h[:horizon], v_r[:horizon]
+    p0 = trial.position[0]
+    p_a, p_h, p_r = (signals.integrate(x, p0, trial.dt) for x in (v_a, v_h, v_r))
+    return Alteration(trial, method, e_des, v_a, p_a, v_h, p_h, v_r, p_r,
+                      table.encoding_ids[j] if table.encoding_ids else str(j), np.full(horizon, float(c)),
+                      np.zeros((horizon, 3)), float(enc.predict(v_a)), float(enc.predict(trial.velocity)),
+                      float(np.linalg.norm(p_h[-1] - p_a[-1])), 0, int(j))
+
+
+def _corrector(bundle: Bundle, method: str) -> Corrector | None:
+    if method != "online_corrector":
+        return None
+    if bundle.corrector is None:
+        raise InputError("method online_corrector needs a bundle trained with the corrector")
+    return bundle.corrector

@@ -1,0 +1,36 @@
+"""The terminal-condition corrector (Sec. IV): environment, shaped reward, DQN, training and policy.
+
+The online alterer (:mod:`kinencode.online`) encodes the information but its endpoint drifts from the person's:
+eq. (16) adds ``v_u = k_u·α⊙(p_h − p_a)`` with α ∈ {0,1}³ chosen by a policy every ΔT samples, so that the
+terminal condition of problem (15), ``‖p_h − p_a‖ ≤ δ_pos`` once the person has stopped, holds. This module trains
+that policy with DQN and reads top to bottom like a single-file RL algorithm:
+
+1. **Environment** (:class:`CorrectionEnv`, :mod:`kinencode.corrector.env`): a batch of episodes stepped together. An episode replays one training
+   trial of D_¬e through exactly the online scheme of :class:`kinencode.online.OnlineAlterer` (pass-through before
+   T0, reference chosen at T0, nearest D_¬e trial, c from the w̃ table every ΔT samples, eq. (16) applied as the
+   alterer applies it); a test checks that both give the same v_a for the same α sequence. The state is
+   ξ = [p_h, p_a, v_h, v_a] plus k_s (13 values), shown to the network in the equivalent coordinates
+   [p_h / 0.1 m, (p_h − p_a) / 20 mm, v_h / 1 m/s, (v_h − v_a) / 1 m/s, k_s / k_out] (positions relative to the
+   trial's start, the last velocities), so every input is of order one and the error the goal region is about is
+   an input of its own. 8 discrete actions: all α ∈ {0,1}³ (:data:`ALPHAS`, action a has bit i = α_i).
+   A new action every ΔT samples, held in between; one transition per decision (the reference: every sample).
+2. **Reward** (:func:`reward`): ``−k_r‖p_a − p_h‖ − k_α‖α‖∞ + r^c``, r^c = r_in inside the goal region
+   (``‖p_h − p_a‖ ≤ δ_pos`` and ``‖v_h‖ ≤ δ_vel``), r_exit on the step that leaves it, 0 otherwise; r_in and r_exit
+   from the closed forms of :func:`shaping_constants`. An episode ends (terminally) on leaving the goal region, or
+   is cut at t = k_out − 2; returns are discounted from T0.
+3. **DQN** (:func:`train_corrector`, :mod:`kinencode.corrector.dqn`): a 2 × 128 ReLU Q-network, Adam, replay buffer, MSE on semi-MDP targets,
+   a target network, ε-greedy per episode; the 100-episode moving average of the discounted return against σ.
+4. **Policy** (:class:`Policy`, :mod:`kinencode.corrector.policy`): the greedy network as a pure NumPy forward pass, implementing the online
+   :class:`kinencode.online.Corrector` protocol; saved to / loaded from ``.npz``.
+
+The deviations from the reference implementation, and the measurements behind each setting, are in
+``docs/corrector.md``.
+"""
+
+from kinencode.corrector.config import CorrectorConfig
+from kinencode.corrector.dqn import QNetwork, TrainingHistory, train_corrector
+from kinencode.corrector.env import ALPHAS, N_STATE, CorrectionEnv, reward, settling_time, shaping_constants, state
+from kinencode.corrector.policy import Policy
+
+__all__ = ["ALPHAS", "N_STATE", "CorrectionEnv", "CorrectorConfig", "Policy", "QNetwork", "TrainingHistory", "reward",
+           "settling_time", "shaping_constants", "state", "train_corrector"]

@@ -1,0 +1,314 @@
+"""DQN for the corrector, top to bottom: Q-network, replay buffer, greedy evaluation, the training loop.
+
+Semi-MDP transitions (one per decision instant, the action held ΔT samples), a target network copied after each
+batch of ``n_envs`` episodes, ε-greedy per episode, and model selection of the greedy policy on training trials.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+from tqdm.auto import tqdm
+
+from kinencode import blending, signals
+from kinencode.blending import WTable
+from kinencode.corrector.config import CorrectorConfig
+from kinencode.corrector.env import ALPHAS, N_STATE, CorrectionEnv
+from kinencode.corrector.policy import Policy
+from kinencode.encoder import SUCCESS_THRESHOLD, Encoder
+
+__all__ = ["QNetwork", "TrainingHistory", "policy_of", "train_corrector"]
+
+
+class QNetwork(nn.Module):
+    """Q(ξ, ·): 13 scaled state values -> 8 action values through two hidden ReLU layers.
+
+    With ``dueling`` the output layer is split into a value V(ξ) and advantages A(ξ, a), Q = V + A − mean_a A
+    (Wang et al. 2016): the argmax then depends on A alone, whose small differences (a corrected sample costs 10
+    against values of order 1e4) are not drowned by the error in V. The head is still linear in the last hidden
+    layer, so :meth:`output_layer` folds it into one Linear of 8 outputs.
+    """
+
+    def __init__(self, hidden: int = 128, *, dueling: bool = True) -> None:
+        super().__init__()
+        self.dueling = dueling
+        self.network = nn.Sequential(nn.Linear(N_STATE, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU())
+        self.head = nn.Linear(hidden, 1 + len(ALPHAS) if dueling else len(ALPHAS))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Action values (..., 8)."""
+        out = self.head(self.network(x))
+        if not self.dueling:
+            return out
+        value, advantage = out[..., :1], out[..., 1:]
+        return value + advantage - advantage.mean(dim=-1, keepdim=True)
+
+    def output_layer(self) -> tuple[np.ndarray, np.ndarray]:
+        """The head as one equivalent Linear (8, hidden) weight and (8,) bias, float64."""
+        w = self.head.weight.detach().double().numpy()
+        b = self.head.bias.detach().double().numpy()
+        if not self.dueling:
+            return w.copy(), b.copy()
+        return (w[:1] + w[1:] - w[1:].mean(axis=0, keepdims=True),
+                b[:1] + b[1:] - b[1:].mean(keepdims=True))
+
+
+class _ReplayBuffer:
+    """A ring buffer of n-step transitions (ξ, a, R, ξ_{+n}, γ^m, terminated), float32 for the network."""
+
+    def __init__(self, size: int) -> None:
+        self.size, self.n, self.pos = size, 0, 0
+        self.obs = np.zeros((size, N_STATE), np.float32)
+        self.next_obs = np.zeros((size, N_STATE), np.float32)
+        self.action = np.zeros(size, np.int64)
+        self.reward = np.zeros(size, np.float32)
+        self.discount = np.zeros(size, np.float32)
+        self.done = np.zeros(size, np.float32)
+
+    def add(self, obs: np.ndarray, action: np.ndarray, reward: np.ndarray, next_obs: np.ndarray, discount: np.ndarray,
+            done: np.ndarray) -> None:
+        idx = (self.pos + np.arange(len(obs))) % self.size
+        for name, value in zip(("obs", "action", "reward", "next_obs", "discount", "done"),
+                               (obs, action, reward, next_obs, discount, done)):
+            getattr(self, name)[idx] = value
+        self.pos = int((self.pos + len(obs)) % self.size)
+        self.n = min(self.n + len(obs), self.size)
+
+    def sample(self, rng: np.random.Generator, batch: int) -> tuple[torch.Tensor, ...]:
+        idx = rng.integers(0, self.n, size=batch)
+        return tuple(torch.from_numpy(a[idx]) for a in (self.obs, self.action, self.reward, self.next_obs, self.discount,
+                                                         self.done))
+
+
+def policy_of(net: QNetwork, *, k_s: float, config: CorrectorConfig) -> Policy:
+        """The policy of a trained Q-network."""
+        linears = [m for m in net.network if isinstance(m, nn.Linear)]
+        weights = [(m.weight.detach().double().numpy().copy(), m.bias.detach().double().numpy().copy()) for m in linears]
+        weights.append(net.output_layer())
+        return Policy(weights, k_s=k_s, position_scale=config.position_scale, error_scale=config.error_scale,
+                   velocity_scale=config.velocity_scale,
+                   k_out=config.k_out)
+
+
+@dataclasses.dataclass
+class TrainingHistory:
+    """Per-episode record of a training run; returns are discounted from T0 in the unscaled reward."""
+
+    returns: list[float]
+    epsilons: list[float]
+    sigma: float
+    window: int
+    episode_reached_sigma: int | None
+    """First episode (0-based) at which the moving average reached σ, or None."""
+    seconds_to_sigma: float | None
+    """Wall time [s] from the start of training to the end of the batch of episodes where σ was first reached."""
+    seconds: float
+    """Wall time [s] of the whole training."""
+    k_s: float
+    r_in: float
+    r_exit: float
+    evaluations: list[dict[str, float]] = dataclasses.field(default_factory=list)
+    """The model-selection runs: greedy policy on every training trial (episode, return, constraint_rate,
+    final_distance [m])."""
+    selected_episode: int | None = None
+    """Episodes run when the kept weights were taken (None: the last weights, no selection)."""
+    select_by: str = "return"
+    """The model-selection criterion (see ``CorrectorConfig.select_by``)."""
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready facts of the run (for the bundle's manifest)."""
+        avg = self.moving_average
+        chosen = next((e for e in self.evaluations if e["episode"] == self.selected_episode), None)
+        return {
+            "episodes_run": len(self.returns),
+            "episode_reached_sigma": self.episode_reached_sigma,
+            "seconds_to_sigma": None if self.seconds_to_sigma is None else round(float(self.seconds_to_sigma), 3),
+            "final_moving_average": float(avg[-1]) if len(avg) and np.isfinite(avg[-1]) else None,
+            "sigma": float(self.sigma),
+            "k_s": float(self.k_s), "r_in": float(self.r_in), "r_exit": float(self.r_exit),
+            "seconds": round(float(self.seconds), 3),
+            "select_by": self.select_by,
+            "selected_episode": self.selected_episode,
+            "selected_training_return": None if chosen is None else float(chosen["return"]),
+            "selected_training_constraint_rate": None if chosen is None else float(chosen["constraint_rate"]),
+        }
+
+    @property
+    def moving_average(self) -> np.ndarray:
+        """The ``window``-episode trailing mean of the return, NaN before ``window`` episodes have run."""
+        return _moving_average(np.asarray(self.returns), self.window)
+
+
+def _moving_average(returns: np.ndarray, window: int) -> np.ndarray:
+    out = np.full(len(returns), np.nan)
+    if len(returns) >= window:
+        c = np.concatenate([[0.0], np.cumsum(returns)])
+        out[window - 1:] = (c[window:] - c[:-window]) / window
+    return out
+
+
+def _greedy_evaluation(env: CorrectionEnv, q_network: QNetwork, trials: np.ndarray, encoder: Any = None,
+                       e_des: int = 1) -> dict[str, float]:
+    """Run the greedy policy (no exploration) once on every trial in ``trials``, all at once.
+
+    Returns the mean discounted return from T0 (unscaled), the fraction of episodes that satisfy the terminal
+    condition as ``evaluate`` judges it (‖p_h − p_a‖ ≤ δ_pos at t = H − 1, H = max(len v_h, len v_r)) and never left
+    the goal region, and the mean of that final distance [m]. With an ``encoder``, also the fraction whose v_a, cut to
+    the reference's length as ``evaluate`` cuts it, the classifier scores > 0.5 for e_des (``success_rate``), and the
+    fraction meeting both, problem (15)'s two requirements (``joint_rate``).
+    """
+    gamma = env.config.gamma
+    obs = env.reset(trials)
+    final_t = env.final_time
+    final_dist = np.full(len(trials), np.nan)
+    ret = np.zeros(len(trials))
+    k = 0
+    v_a = [env.v_h_all[:, :env.t]]  # before T0 the output is the human's
+    while True:
+        if env.deciding:
+            with torch.no_grad():
+                action = q_network(torch.from_numpy(obs.astype(np.float32))).argmax(dim=1).numpy()
+        obs, r, _, truncated = env.step(action)
+        v_a.append(env.v_a[:, None])
+        ret += gamma ** k * r
+        k += 1
+        at_final = env.t == final_t
+        final_dist[at_final] = np.linalg.norm(env.p_h - env.p_a, axis=1)[at_final]
+        if truncated:
+            break
+    ok = (final_dist <= env.config.delta_pos) & env.alive
+    out = {"return": float(np.mean(ret)), "constraint_rate": float(np.mean(ok)),
+           "final_distance": float(np.nanmean(final_dist))}
+    if encoder is not None:
+        v = np.concatenate(v_a, axis=1)
+        ref_len = np.maximum(np.asarray(signals.signal_length(env._en[env.reference])), 1)
+        v = np.where(np.arange(v.shape[1])[None, :, None] < ref_len[:, None, None], v, 0.0)
+        encodes = blending.score(np.asarray(encoder.predict(v)), e_des) > SUCCESS_THRESHOLD
+        out["success_rate"] = float(np.mean(encodes))
+        out["joint_rate"] = float(np.mean(encodes & ok))
+    return out
+
+
+def train_corrector(table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, *, dt: float,
+                    encoder: Encoder | None = None, config: CorrectorConfig = CorrectorConfig(),
+                    progress: bool = True) -> tuple[Policy, TrainingHistory]:
+    """Train the corrector by DQN on D_¬e training trials (Sec. IV); returns the greedy policy and the history.
+
+    ``table`` is w̃ for the wanted e_des, ``not_encoding`` and ``encoding`` its rows' and columns' velocities
+    (N, H, 3) [m/s]; ``encoder`` is needed only by ``select_by="joint"``. The policy returned is the one the model
+    selection kept (``select_by``), on training trials only.
+    """
+    e_des = table.e_des
+    env = CorrectionEnv(table, not_encoding, encoding, dt=dt, config=config)
+    eval_env = CorrectionEnv(table, not_encoding, encoding, dt=dt, config=config)
+    all_trials = np.arange(len(not_encoding))
+    rng = np.random.default_rng(config.seed)
+    with torch.random.fork_rng():
+        torch.manual_seed(config.seed)
+        q_network = QNetwork(config.hidden, dueling=config.dueling)
+    target_network = QNetwork(config.hidden, dueling=config.dueling)
+    target_network.load_state_dict(q_network.state_dict())
+    optimizer = torch.optim.Adam(q_network.parameters(), lr=config.lr)
+    buffer = _ReplayBuffer(config.buffer_size)
+    gamma = config.gamma
+
+    returns: list[float] = []
+    epsilons: list[float] = []
+    evaluations: list[dict[str, float]] = []
+    best: tuple[tuple[float, float], dict[str, torch.Tensor], int] | None = None
+    reached: int | None = None
+    seconds_to_sigma: float | None = None
+    start = time.perf_counter()
+    bar = tqdm(total=config.episodes, desc="corrector (DQN)", unit="episode", disable=not progress)
+
+    def select() -> None:
+        nonlocal best
+        ev = _greedy_evaluation(eval_env, q_network, all_trials, encoder if config.select_by == "joint" else None,
+                                e_des)
+        ev["episode"] = len(returns)
+        evaluations.append(ev)
+        key = {"return": (ev["return"], ev["constraint_rate"]), "constraint": (ev["constraint_rate"], ev["return"]),
+               "joint": (ev.get("joint_rate", 0.0), ev["return"])}[config.select_by]
+        if best is None or key > best[0]:
+            best = (key, {k: v.clone() for k, v in q_network.state_dict().items()}, len(returns))
+
+    while len(returns) < config.episodes:
+        # Collect: n_envs episodes, each with its own ε; one semi-MDP transition per decision instant.
+        n = min(config.n_envs, config.episodes - len(returns))
+        episode = len(returns) + np.arange(n)
+        eps = np.asarray(config.epsilon(episode))
+        obs = env.reset(rng.integers(0, len(not_encoding), size=n))
+        ret = np.zeros(n)
+        k = 0  # samples since T0
+        steps = 0
+        while True:
+            with torch.no_grad():
+                greedy = q_network(torch.from_numpy(obs.astype(np.float32))).argmax(dim=1).numpy()
+            explore = rng.random(n) < eps
+            action = np.where(explore, rng.integers(0, len(ALPHAS), size=n), greedy)
+            alive = env.alive.copy()
+            t_before = env.t
+            next_obs, r, discount, terminated, truncated = env.step_decision(action)
+            ret += gamma ** k * r
+            k += env.t - t_before
+            steps += 1
+            buffer.add(obs[alive], action[alive], config.reward_scale * r[alive], next_obs[alive], discount[alive],
+                       terminated[alive].astype(np.float64))
+            obs = next_obs
+            if truncated or not env.alive.any():
+                break
+
+        # Learn: gradient_steps per decision step of the batch, then copy the target network.
+        if buffer.n >= config.learning_starts:
+            for _ in range(config.gradient_steps * steps):
+                b_obs, b_act, b_ret, b_next, b_discount, b_done = buffer.sample(rng, config.batch_size)
+                with torch.no_grad():
+                    if config.double_q:
+                        best_a = q_network(b_next).argmax(dim=1, keepdim=True)
+                        bootstrap = target_network(b_next).gather(1, best_a).squeeze(1)
+                    else:
+                        bootstrap = target_network(b_next).max(dim=1).values
+                    target = b_ret + b_discount * bootstrap * (1.0 - b_done)
+                q = q_network(b_obs).gather(1, b_act[:, None]).squeeze(1)
+                if config.loss == "huber":
+                    loss = nn.functional.smooth_l1_loss(q, target, beta=config.huber_delta)
+                else:
+                    loss = nn.functional.mse_loss(q, target)
+                optimizer.zero_grad()
+                loss.backward()
+                if config.grad_clip:
+                    nn.utils.clip_grad_norm_(q_network.parameters(), config.grad_clip)
+                optimizer.step()
+        target_network.load_state_dict(q_network.state_dict())
+
+        before = len(returns)
+        returns.extend(ret.tolist())
+        epsilons.extend(eps.tolist())
+        avg = _moving_average(np.asarray(returns), config.average_window)
+        if reached is None and np.any(avg >= config.sigma):
+            reached = int(np.argmax(avg >= config.sigma))
+            seconds_to_sigma = time.perf_counter() - start
+        if config.select_every and (len(returns) // config.select_every > before // config.select_every
+                                    or len(returns) >= config.episodes):
+            select()
+        bar.update(n)
+        bar.set_postfix(avg_return=f"{avg[-1]:.0f}" if np.isfinite(avg[-1]) else "-", eps=f"{eps[-1]:.3f}")
+        recent = avg[-config.sigma_patience:]
+        if config.stop_at_sigma and len(recent) == config.sigma_patience and np.all(recent >= config.sigma):
+            if config.select_every and (not evaluations or evaluations[-1]["episode"] != len(returns)):
+                select()
+            break
+    bar.close()
+    selected = None
+    if best is not None:
+        q_network.load_state_dict(best[1])
+        selected = best[2]
+    history = TrainingHistory(returns, epsilons, config.sigma, config.average_window, reached, seconds_to_sigma,
+                              time.perf_counter() - start, env.k_s, env.r_in, env.r_exit, evaluations, selected,
+                              config.select_by)
+    return policy_of(q_network, k_s=env.k_s, config=config), history
