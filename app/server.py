@@ -139,9 +139,9 @@ def serve(*, data: Path | None = None, bundle: Path | None = None, robot: str = 
     With ``live_port``, the app also listens on 127.0.0.1:live_port for a TCP wrist stream
     (``X=<mm> Y=<mm> Z=<mm>; <delta_t s>`` per line) and every tab can show it (Trial → Source → live).
     """
-    from kinencode.cli import load_bundle_or_default, load_study
+    from kinencode.data import load_bundle, load_study
 
-    b = load_bundle_or_default(bundle)
+    b = load_bundle(bundle)
     study = load_study(data)
     print(f"kinencode: preparing {len(study)} trials of {study.name or data or 'the embedded study'} "
           f"(bundle {b.fingerprint})", flush=True)

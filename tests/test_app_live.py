@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from kinencode.cli import load_bundle_or_default, load_study
+from kinencode.data import load_bundle, load_study
 from kinencode.live import replay, replay_signal
 from kinencode.robots import load_robot
 
@@ -31,7 +31,7 @@ def _wait_for(pred, timeout=10.0) -> bool:
 def live_app():
     from kinencode_app.server import App
 
-    bundle, study = load_bundle_or_default(None), load_study(None)
+    bundle, study = load_bundle(None), load_study(None)
     app = App(bundle, study, robot="panda", port=_free_port(), out_dir=None, live_port=_free_port())
     yield app
     app.stop()

@@ -12,7 +12,7 @@ import zipfile
 
 import pytest
 
-from kinencode.cli import load_bundle_or_default, load_study
+from kinencode.data import load_bundle, load_study
 from kinencode.stimuli import STIMULUS_KIND, rank_trials
 
 
@@ -27,7 +27,7 @@ def app(tmp_path_factory):
     from kinencode_app.server import App
 
     out = tmp_path_factory.mktemp("exports")
-    app = App(load_bundle_or_default(None), load_study(None), robot="panda", port=_free_port(), out_dir=out)
+    app = App(load_bundle(None), load_study(None), robot="panda", port=_free_port(), out_dir=out)
     yield app
     app.stop()
 

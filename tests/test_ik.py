@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from kinencode import ik, lab, robots
-from kinencode._bench_ik import min_jerk_reach
+from kinencode.bench.ik import min_jerk_reach
 
 NAMES = robots.robot_names()
 TOL = 1e-3
@@ -135,11 +135,11 @@ def test_every_trial_of_the_study_is_tracked(name):
 def test_every_online_altered_path_of_the_study_is_tracked(name):
     """The altered wrist paths (with and without the corrector) stay inside the arm's or avatar's reach."""
     from kinencode import io
-    from kinencode.cli import load_bundle_or_default
+    from kinencode.data import load_bundle
     from kinencode.alteration import alter
 
     robot = robots.load_robot(name)
-    bundle, study = load_bundle_or_default(None), io.read(STUDY)
+    bundle, study = load_bundle(None), io.read(STUDY)
     methods = ["online"] + (["online_corrector"] if bundle.corrector is not None else [])
     paths = [alter(bundle, t, m).position for t in study if t.label == 0 for m in methods]
     results = ik.solve_trajectories(robot, paths)

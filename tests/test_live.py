@@ -353,7 +353,7 @@ def test_monitor_is_readable_from_another_thread(toy_bundle, trials):
 
 
 def test_bench_live_records_p99_and_median(toy_bundle, toy_study):
-    from kinencode.live import bench_live
+    from kinencode.bench.live import bench_live
 
     (rec,) = bench_live(toy_bundle, toy_study, n_samples=300, robot="panda")
     assert rec["name"] == "live.end_to_end_p99" and rec["unit"] == "ms"

@@ -19,7 +19,10 @@ import pytest
 
 from kinencode import stimuli
 from kinencode.export import sha256
-from kinencode.stimuli import _counterbalanced, export_stimuli, rank_trials
+from kinencode.online import OnlineConfig
+from kinencode.stimuli import export_stimuli, rank_trials, write
+from kinencode.stimuli.rank import contrast_sets, ranking
+from kinencode.stimuli.select import counterbalanced
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
 
@@ -44,7 +47,7 @@ def test_ranking_covers_every_not_encoding_trial_by_each_method_and_is_cached(pa
     t = time.perf_counter()
     rows = rank_trials(bundle, study, methods=methods)
     cold = time.perf_counter() - t
-    not_encoding = stimuli._contrast_sets(bundle, study, 1)[1]
+    not_encoding = contrast_sets(bundle, study, 1)[1]
     assert len(rows) == 2 * len(not_encoding)
     assert {r.trial for r in rows} == set(not_encoding.ids)
     assert {r.method for r in rows} == set(methods)
@@ -80,8 +83,8 @@ def test_online_rows_are_checked_at_t0_and_at_every_change_of_c(pair):
     from kinencode.plausibility import switching_instants
 
     bundle, study = pair
-    ranking = stimuli._ranking(bundle, study, ("online",), 1, stimuli.OnlineConfig())
-    a = next(iter(ranking.alterations.values()))
+    ranked = ranking(bundle, study, ("online",), 1, OnlineConfig())
+    a = next(iter(ranked.alterations.values()))
     s = switching_instants(a)
     assert s[0] == a.t0
     assert set(np.flatnonzero(np.diff(a.c)) + 1) <= set(s.tolist())
@@ -89,14 +92,14 @@ def test_online_rows_are_checked_at_t0_and_at_every_change_of_c(pair):
 
 def test_latin_square_shows_each_trial_once_per_block_and_in_every_version():
     trials, versions = [f"T{i}" for i in range(5)], ("original", "online", "offline_exact")
-    order = _counterbalanced(trials, versions, seed=3)
+    order = counterbalanced(trials, versions, seed=3)
     assert len(order) == len(trials) * len(versions)
     assert len({(t, v) for _, t, v in order}) == len(order)
     for b in range(len(versions)):
         assert sorted(t for blk, t, _ in order if blk == b) == sorted(trials)
     for t in trials:
         assert sorted(v for _, tt, v in order if tt == t) == sorted(versions)
-    assert order == _counterbalanced(trials, versions, seed=3) != _counterbalanced(trials, versions, seed=4)
+    assert order == counterbalanced(trials, versions, seed=3) != counterbalanced(trials, versions, seed=4)
 
 
 def _probe(path: Path) -> dict:
@@ -193,7 +196,7 @@ def test_named_trial_with_a_robot_video(pair, tmp_path):
 def test_a_failure_midway_leaves_no_partial_folder(pair, tmp_path, monkeypatch):
     bundle, study = pair
     calls = []
-    real = stimuli.render_video
+    real = write.render_video
 
     def flaky(*args, **kwargs):
         calls.append(1)
@@ -201,7 +204,7 @@ def test_a_failure_midway_leaves_no_partial_folder(pair, tmp_path, monkeypatch):
             raise RuntimeError("disk full")
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(stimuli, "render_video", flaky)
+    monkeypatch.setattr(write, "render_video", flaky)
     with pytest.raises(RuntimeError, match="disk full"):
         export_stimuli(bundle, study, tmp_path / "set", n=1, methods=("offline_table",), progress=False)
     assert len(calls) == 2

@@ -2,7 +2,7 @@
 
 ``LiveEngine`` is the transport-free core (segmentation, one online alterer per reach, gaps, stalls);
 ``LiveSession`` wires it to the transports; ``LiveMonitor`` is the thread-safe view an app shows;
-``replay`` publishes recorded trials at their real rate; ``bench_live`` / ``soak`` measure the chain.
+``replay`` publishes recorded trials at their real rate. The chain's benchmarks are in :mod:`kinencode.bench.live`.
 """
 
 from kinencode.live.engine import (END, FILLED, REACH, STALLED, TAIL, LiveConfig, LiveEngine, LiveMonitor, LiveSample,
@@ -13,13 +13,6 @@ from kinencode.live.session import LiveSession
 from kinencode.live.transport_lsl import machine_only_config
 
 __all__ = ["END", "FILLED", "REACH", "STALLED", "TAIL", "LineBuffer", "LiveConfig", "LiveEngine", "LiveMonitor",
-           "LiveSample", "LiveSession", "LiveStats", "ReachSegmenter", "bench_live", "format_sample",
-           "machine_only_config", "parse_line", "replay", "replay_signal", "segment_reaches", "soak"]
+           "LiveSample", "LiveSession", "LiveStats", "ReachSegmenter", "format_sample", "machine_only_config", "parse_line",
+           "replay", "replay_signal", "segment_reaches"]
 
-
-def __getattr__(name):
-    if name in ("bench_live", "soak"):
-        from kinencode.live import bench
-
-        return getattr(bench, name)
-    raise AttributeError(name)

@@ -16,12 +16,13 @@ from typing import Any
 
 import numpy as np
 
+from kinencode.bench.records import Record, record
 from kinencode.live.engine import FILLED, STALLED, LiveConfig
 from kinencode.live.protocol import parse_extras
 from kinencode.live.replay import replay, replay_signal
 from kinencode.live.session import LiveSession
 
-__all__ = ["bench_live", "measure_latency", "rss_mb", "soak"]
+__all__ = ["bench_live", "measure_latency", "rss_mb", "run", "soak"]
 
 
 def rss_mb() -> float:
@@ -38,7 +39,7 @@ def rss_mb() -> float:
 
 def _trials(bundle, study, n: int = 20):
     if study is None:
-        from kinencode.cli import load_study
+        from kinencode.data import load_study
 
         study = load_study(None)
     pool = [t for t in study if t.label == 0] or list(study)  # the trials e_des = 1 alters
@@ -141,8 +142,6 @@ def measure_latency(bundle, study=None, *, n_samples: int = 10_000, transport: s
 def bench_live(bundle, study=None, repeats: int = 1, *, n_samples: int = 10_000, transports: tuple[str, ...] = ("lsl",),
                robot: str | None = "panda") -> list[dict[str, Any]]:
     """``live.end_to_end_p99`` [ms] (LSL; ``live.tcp.end_to_end_p99`` with "tcp" in transports), median in detail."""
-    from kinencode.bench import record
-
     out = []
     for transport in transports:
         m = measure_latency(bundle, study, n_samples=n_samples, transport=transport, robot=robot)
@@ -172,3 +171,8 @@ def soak(bundle, study=None, *, minutes: float = 10.0, transport: str = "lsl", r
         stop.set()
     m["rss_trace_mb"] = samples
     return m
+
+
+def run(bundle, study, repeats: int) -> list[Record]:
+    """The ``live`` group: end-to-end p99 over LSL and over TCP."""
+    return bench_live(bundle, study, transports=("lsl", "tcp"))

@@ -14,14 +14,14 @@ from typing import Any
 import numpy as np
 import viser
 
-from kinencode.bench import record
+from kinencode.bench.records import Record, record
 from kinencode.bundle import Bundle
 from kinencode.trials import TrialSet
 from kinencode_app.gui import Tab
 from kinencode_app.server import FRAME_S, Player
 from kinencode_app.session import Computations
 
-__all__ = ["bench_app"]
+__all__ = ["bench_app", "run"]
 
 
 def _free_port() -> int:
@@ -86,3 +86,8 @@ def bench_app(bundle: Bundle, study: TrialSet, *, n_changes: int = 30, n_trials:
                late_frames=player.late, frames=player.frames, last_draw_ms=max(draw_ms)),
         record("app.startup", startup, "s", trials=len(study), what="trial menu: ε̂ and best c of every trial"),
     ]
+
+
+def run(bundle: Bundle, study: TrialSet, repeats: int) -> list[Record]:
+    """The ``app`` group."""
+    return bench_app(bundle, study)

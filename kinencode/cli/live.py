@@ -59,7 +59,7 @@ def live_run(
     import dataclasses
     import logging
 
-    from kinencode.cli import load_bundle_or_default
+    from kinencode.data import load_bundle
     from kinencode.live.engine import LiveConfig
     from kinencode.live.session import LiveSession
     from kinencode.online import OnlineConfig
@@ -69,7 +69,7 @@ def live_run(
 
         machine_only_config()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
-    b = load_bundle_or_default(bundle)
+    b = load_bundle(bundle)
     config = LiveConfig(kind=kind, unit=unit or ("mm" if source == "tcp" else "m"), e_des=e_des,
                         online=OnlineConfig(t0=t0, delta_t=delta_t), max_gap=max_gap, origin=tuple(origin),
                         corrector={"auto": None, "on": True, "off": False}[corrector])
@@ -118,7 +118,7 @@ def live_replay(
         loop: replay until Ctrl-C.
         machine_only: keep LSL on this machine (resolve scope machine, loopback only).
     """
-    from kinencode.cli import load_study
+    from kinencode.data import load_study
     from kinencode.live.replay import replay, replay_signal
 
     if machine_only:

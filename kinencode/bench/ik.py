@@ -13,10 +13,11 @@ import numpy as np
 import pinocchio as pin
 
 from kinencode import lab
+from kinencode.bench.records import Record, record
 from kinencode.ik import solve_trajectory
 from kinencode.robots import Robot, load_robot
 
-__all__ = ["bench_ik", "benchmark_targets", "min_jerk_reach", "pink_solve_trajectory"]
+__all__ = ["bench_ik", "benchmark_targets", "min_jerk_reach", "pink_solve_trajectory", "run"]
 
 GRASP_OFFSET = np.array([0.0, -0.005, 0.08])
 """Wrist at grasp relative to the cube's centre [m] (lab.py: about 8 cm above and 0.5 cm before it)."""
@@ -127,18 +128,20 @@ def bench_ik(n_repeats: int = 7, *, tol: float = 1e-3) -> list[dict[str, Any]]:
     common = {"frames": n_frames, "repeats": n_repeats, "targets": source, "tol_mm": tol * 1e3}
     ours_ms = float(np.median(t_ours))
     records = []
-    panda_record = {"name": "ik.panda.per_frame", "value": ours_ms, "unit": "ms", "baseline": "ik.pink.per_frame",
-                    "ratio": None, "detail": {**common, **accuracy(ours(panda))}}
-    records.append(panda_record)
     if pink_missing is None:
         pink_ms = float(np.median(t_pink))
-        panda_record["ratio"] = pink_ms / ours_ms
         residual = np.concatenate([pink_solve_trajectory(panda, p, tol=tol)[1] for p in paths])
-        records.append({"name": "ik.pink.per_frame", "value": pink_ms, "unit": "ms", "baseline": None, "ratio": None,
-                        "detail": {**common, "solver": "daqp", "max_residual_mm": float(residual.max() * 1e3),
-                                   "within_tol": float(np.mean(residual <= tol))}})
+        records.append(record("ik.panda.per_frame", ours_ms, "ms", baseline="ik.pink.per_frame", ratio=pink_ms / ours_ms,
+                              **common, **accuracy(ours(panda))))
+        records.append(record("ik.pink.per_frame", pink_ms, "ms", **common, solver="daqp",
+                              max_residual_mm=float(residual.max() * 1e3), within_tol=float(np.mean(residual <= tol))))
     else:
-        panda_record["detail"]["baseline_skipped"] = pink_missing
-    records.append({"name": "ik.avatar.per_frame", "value": float(np.median(t_avatar)), "unit": "ms",
-                    "baseline": None, "ratio": None, "detail": {**common, **accuracy(ours(avatar))}})
+        records.append(record("ik.panda.per_frame", ours_ms, "ms", baseline="ik.pink.per_frame", **common,
+                              **accuracy(ours(panda)), baseline_skipped=pink_missing))
+    records.append(record("ik.avatar.per_frame", float(np.median(t_avatar)), "ms", **common, **accuracy(ours(avatar))))
     return records
+
+
+def run(bundle, study, repeats: int) -> list[Record]:
+    """The ``ik`` group."""
+    return bench_ik(n_repeats=max(repeats, 3))

@@ -1,4 +1,4 @@
-"""`kinencode …`: the command line (tyro subcommands, one function each).
+"""`kinencode …`: the command line (tyro subcommands, one function each); it calls the library, never the reverse.
 
 Every command reads SI data through :mod:`kinencode.io`, defaults to the embedded study and bundle, and on bad
 input exits with status 2 and one line naming the file, trial and problem, having written nothing.
@@ -15,29 +15,10 @@ from typing import Literal
 import tyro
 
 from kinencode import io
+from kinencode.data import load_bundle, load_study
 from kinencode.errors import InputError
 
 __all__ = ["entrypoint"]
-
-
-def _default_study() -> Path:
-    from kinencode_assets import DEFAULT_STUDY
-
-    return DEFAULT_STUDY
-
-
-def _default_bundle() -> Path:
-    from kinencode_assets import DEFAULT_BUNDLE
-
-    return DEFAULT_BUNDLE
-
-
-def load_study(data: Path | None, *, marker: tuple[str, ...] = (), **mocap_options):
-    """The study at ``data`` in any readable format, or the embedded synthetic study; options go to mocap readers."""
-    path = data if data is not None else _default_study()
-    options = {"marker": list(marker) if len(marker) > 1 else marker[0]} if marker else {}
-    options.update({k: v for k, v in mocap_options.items() if v is not None})
-    return io.read(path, **options)
 
 
 def _write_json(path: Path | None, payload) -> None:
@@ -82,13 +63,6 @@ def convert(src: Path, dst: Path, /, marker: tuple[str, ...] = (), frame: Litera
     trials = load_study(src, marker=marker, frame=frame, up=up)
     io.write(trials, dst)
     print(f"wrote {len(trials)} trial(s) from {src} to {dst}")
-
-
-def load_bundle_or_default(bundle: Path | None):
-    """The bundle at ``bundle``, or the embedded one."""
-    from kinencode.bundle import load_bundle
-
-    return load_bundle(bundle if bundle is not None else _default_bundle())
 
 
 def train(
@@ -158,7 +132,7 @@ def evaluate(
     from kinencode.evaluate import evaluate as run, format_report
     from kinencode.online import OnlineConfig
 
-    b = load_bundle_or_default(bundle)
+    b = load_bundle(bundle)
     study = load_study(data)
     report = run(b, study, e_des=e_des, online=OnlineConfig(t0=t0, delta_t=delta_t))
     print(format_report(report))
@@ -202,7 +176,7 @@ def alter(
         raise InputError(f"--c must be in [0, 1], got {c}")
     if c is not None and method.startswith("online"):
         raise InputError("--c fixes the weight of the offline methods; the online methods read c from the table")
-    b = load_bundle_or_default(bundle)
+    b = load_bundle(bundle)
     study = load_study(data)
     chosen = [study.by_id(t) for t in trial] if trial else [t for t in study if t.label == 1 - e_des]
     if not chosen:
@@ -229,12 +203,7 @@ def bench(only: tuple[str, ...] = (), repeats: int = 5, json: Path | None = None
     """
     from kinencode.bench import format_records, run_benchmarks
 
-    def app_group(b, s, r):
-        from kinencode_app.bench import bench_app
-
-        return bench_app(b, s)
-
-    records = run_benchmarks(only, repeats=repeats, extra_groups={"app": app_group})
+    records = run_benchmarks(only, repeats=repeats)
     print(format_records(records))
     _write_json(json, records)
 
@@ -299,7 +268,7 @@ def export(
     """
     from kinencode.stimuli import export_stimuli
 
-    path = export_stimuli(load_bundle_or_default(bundle), load_study(data), out, trial_ids=trials, n=n,
+    path = export_stimuli(load_bundle(bundle), load_study(data), out, trial_ids=trials, n=n,
                           methods=methods, e_des=e_des, robot=robot, video=video, view=view, fps=fps, seed=seed)
     print(f"wrote stimulus set {path}")
 
@@ -310,7 +279,7 @@ def live() -> None:
 
 
 def _live_cli(args: list[str]) -> None:
-    from kinencode.live.commands import live_replay, live_run
+    from kinencode.cli.live import live_replay, live_run
 
     tyro.extras.subcommand_cli_from_dict({"run": live_run, "replay": live_replay}, prog="kinencode live", args=args,
                                          description="Alter a motion-capture stream in real time, or replay recorded trials.")

@@ -1,0 +1,5 @@
+"""`python -m kinencode …` is `kinencode …`."""
+
+from kinencode.cli.main import entrypoint
+
+entrypoint()

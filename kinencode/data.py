@@ -1,0 +1,48 @@
+"""Where a command's study and bundle come from: a path the user gave, or the embedded defaults.
+
+The embedded defaults are the synthetic study and the bundle trained on it, installed as ``kinencode_assets``
+(see assets/PROVENANCE.md). Every front end (the command line, the app, the benchmarks, the live commands) loads
+through here, so that they all mean the same thing by "the default".
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from kinencode import io
+from kinencode.bundle import Bundle
+from kinencode.bundle import load_bundle as _read_bundle
+from kinencode.trials import TrialSet
+
+__all__ = ["default_bundle_path", "default_study_path", "load_bundle", "load_study"]
+
+
+def default_study_path() -> Path:
+    """The embedded synthetic study (tidy CSV, gzip)."""
+    from kinencode_assets import DEFAULT_STUDY
+
+    return DEFAULT_STUDY
+
+
+def default_bundle_path() -> Path:
+    """The embedded bundle folder, trained on the embedded study."""
+    from kinencode_assets import DEFAULT_BUNDLE
+
+    return DEFAULT_BUNDLE
+
+
+def load_study(data: str | Path | None = None, *, marker: tuple[str, ...] = (), **mocap_options: Any) -> TrialSet:
+    """The study at ``data`` in any readable format, or the embedded one; ``marker`` and options go to mocap readers.
+
+    Options left at None are the reader's defaults (so a command can pass its unset flags through).
+    """
+    path = Path(data) if data is not None else default_study_path()
+    options: dict[str, Any] = {"marker": list(marker) if len(marker) > 1 else marker[0]} if marker else {}
+    options.update({k: v for k, v in mocap_options.items() if v is not None})
+    return io.read(path, **options)
+
+
+def load_bundle(bundle: str | Path | None = None) -> Bundle:
+    """The bundle folder at ``bundle``, or the embedded one."""
+    return _read_bundle(bundle if bundle is not None else default_bundle_path())

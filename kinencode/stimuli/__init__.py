@@ -1,0 +1,41 @@
+"""Stimuli for perception studies: rank the trials worth showing, check them, export a whole stimulus set at once.
+
+:func:`rank_trials` alters every trial of the study that does not encode (in the bundle's contrast) by each method
+and gives one :class:`Row` per trial and method: ε̂ before and after, c, dist(v_h, v_a), the final distance, the
+movement's duration and peak speed, the plausibility verdict of :mod:`kinencode.plausibility` against the study's
+own human ranges, and the matched pair: the participant's own encoding trial nearest to the altered movement (by
+dist on the velocities), so an experiment can show a real fearful reach beside an altered one. The alterations and
+figures are computed once per (bundle, study, methods, e_des, online settings) and cached; sorting and filtering
+are then free, which is what the app's panel needs.
+
+:func:`export_stimuli` writes, for each chosen trial, the original movement (method ``original``, the control) and
+each altered version into one folder, built in a temporary folder and renamed into place when complete::
+
+    csv/<stimulus>.csv           tidy CSV at the data's own rate: x, y, z [m], vx, vy, vz [m/s], c(t), ε̂(t)
+    c3d/<stimulus>.c3d           the wrist as one C3D point [mm], c(t) and ε̂(t) as analog channels
+    joints/<stimulus>_<robot>.csv  the IK joint trajectory [rad] at the data's rate
+    video/<stimulus>.mp4         the rendered stimulus (H.264, yuv420p, constant fps, no audio)
+    conditions.csv               one row per stimulus, in presentation order, for PsychoPy / jsPsych
+    manifest.json                every setting, seed, the bundle's fingerprint, figures, checks, SHA-256 of each file
+
+``<stimulus>`` is ``<trial>_<method>``. Paths in ``conditions.csv`` are relative to the folder, with ``/``.
+
+The automatic choice (no trials named) is :data:`SELECTION_RULE`: stimuli that encode, are plausible and still
+end on the object (final distance ≤ δ_pos) come first, held-out trials before trained ones, then the closest to the
+person's own movement, at most ⌈n / participants⌉ per participant; the manifest's ``selection`` records the rule,
+how the methods were chosen and each chosen trial's figures (c, dist, final distance, held out).
+
+Counterbalancing (the order of ``conditions.csv``): a Latin square over k = 1 + len(methods) versions (original
+first, then the methods in the order given). There are k blocks; in block b, the i-th chosen trial is shown in
+version ``(i + b) mod k``. So every block holds each trial exactly once (no trial repeats within a block), every
+trial appears in every version exactly once over the k blocks, and each version is spread evenly over the blocks.
+Within a block the order is a shuffle seeded by ``seed`` (``numpy.random.default_rng(seed)``, one permutation per
+block in block order). To rotate blocks across observers, present them starting at a different ``block``.
+"""
+
+from kinencode.stimuli.rank import CLOSENESS, Row, human_ranges, rank_trials, usable
+from kinencode.stimuli.select import SELECTION_RULE
+from kinencode.stimuli.write import STIMULUS_KIND, VIDEO_KINDS, export_stimuli
+
+__all__ = ["CLOSENESS", "SELECTION_RULE", "STIMULUS_KIND", "VIDEO_KINDS", "Row", "export_stimuli", "human_ranges",
+           "rank_trials", "usable"]

@@ -1,0 +1,274 @@
+"""Rank the trials worth showing: one :class:`Row` per trial and method, with every figure a psychologist sorts by.
+
+See :mod:`kinencode.stimuli` for what a row holds; the alterations and figures are computed once per (bundle, study,
+methods, e_des, online settings) and cached, so that sorting and filtering are free.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import weakref
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from kinencode import signals
+from kinencode.alteration import DELTA_POS, METHODS, Alteration, alter
+from kinencode.bundle import Bundle
+from kinencode.encoder import SUCCESS_THRESHOLD
+from kinencode.errors import InputError
+from kinencode.online import OnlineConfig
+from kinencode.plausibility import Check, HumanRanges, check, figures
+from kinencode.trials import CONTRASTS, Trial, TrialSet
+
+__all__ = ["CLOSENESS", "Ranking", "Row", "check_methods", "contrast_sets", "default_methods", "human_ranges",
+           "original_row", "rank_trials", "ranking", "rows_of", "usable"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Row:
+    """One trial altered by one method, with the figures a psychologist chooses stimuli by.
+
+    Attributes:
+        trial: The original trial's id.
+        participant: Its participant.
+        method: The alteration method (or ``original`` for the unaltered control).
+        e_des: 1 adds the information, 0 removes it.
+        held_out: The trial was not used to train the bundle (always true for another study).
+        eps_before: ε̂ of the original movement.
+        eps_after: ε̂ of the altered movement (as :func:`kinencode.alteration.alter` scores it).
+        score: How strongly ε̂ says e_des after the alteration (ε̂, or 1 − ε̂ for e_des = 0).
+        success: score > 0.5.
+        c: The blend weight: the best c of the offline methods, the mean c from T0 on for the online ones.
+        distance: dist(v_h, v_a) [m/s, L2 over the signal].
+        final_distance: ‖p_h − p_a‖ at the end [m].
+        duration: Duration of the altered movement [s].
+        peak_speed: Its peak speed [m/s].
+        peak_time: Time of the peak speed from the start [s].
+        peak_time_fraction: The same over the duration.
+        normalised_jerk: Dimensionless jerk (:mod:`kinencode.plausibility`).
+        plausible: Every plausibility check passed.
+        failed: Names of the checks that failed.
+        reference: Id of the encoding trial v_r the alteration blends towards.
+        matched: The participant's own encoding trial nearest to the altered movement ("" if they have none).
+        matched_distance: dist(v_a, v_matched) [m/s] (NaN without a match).
+        checks: Every check with its figure and range.
+    """
+
+    trial: str
+    participant: str
+    method: str
+    e_des: int
+    held_out: bool
+    eps_before: float
+    eps_after: float
+    score: float
+    success: bool
+    c: float
+    distance: float
+    final_distance: float
+    duration: float
+    peak_speed: float
+    peak_time: float
+    peak_time_fraction: float
+    normalised_jerk: float
+    plausible: bool
+    failed: tuple[str, ...]
+    reference: str
+    matched: str
+    matched_distance: float
+    checks: tuple[Check, ...] = dataclasses.field(default=(), repr=False)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The row's figures as plain JSON-ready values (checks left out, failed joined by ``;``)."""
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "checks"}
+        d["failed"] = ";".join(self.failed)
+        return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in d.items()}
+
+
+_DESCENDING = {"score", "eps_after", "eps_before", "c", "success", "plausible", "held_out"}
+"""Sort keys whose better end is the high one; every other key sorts ascending by default."""
+
+CLOSENESS = "closeness"
+"""The sort key of a psychologist's stimuli: rows that :func:`usable` first, then the smallest dist(v_h, v_a)
+(the altered movement closest to the person's own), then the largest c."""
+
+def usable(row: Row, delta_pos: float = DELTA_POS) -> bool:
+    """The row encodes (score > 0.5), is plausible and ends within δ_pos of the person's own final position."""
+    return bool(row.success and row.plausible and row.final_distance <= delta_pos)
+
+
+def _closeness(row: Row) -> tuple:
+    return (not usable(row), row.distance, -row.c)
+
+
+@dataclasses.dataclass
+class Ranking:
+    rows: list[Row]
+    alterations: dict[tuple[str, str], Alteration]
+    ranges: HumanRanges
+
+
+_CACHE: dict[int, tuple[weakref.ref, collections.OrderedDict]] = {}
+_RANGES: collections.OrderedDict[str, HumanRanges] = collections.OrderedDict()
+_CACHE_SIZE = 8
+
+
+def human_ranges(study: TrialSet) -> HumanRanges:
+    """The plausibility ranges of a study's real trials (all of them, any label), cached per study fingerprint."""
+    fp = study.fingerprint()
+    if fp not in _RANGES:
+        _RANGES[fp] = HumanRanges.from_trials(study)
+        while len(_RANGES) > _CACHE_SIZE:
+            _RANGES.popitem(last=False)
+    return _RANGES[fp]
+
+
+def contrast_sets(bundle: Bundle, study: TrialSet, e_des: int) -> tuple[TrialSet, TrialSet]:
+    """(D_e, D_¬e) of the study in the bundle's contrast."""
+    data = study.with_contrast(bundle.contrast) if bundle.contrast in CONTRASTS else study.labelled()
+    return data.partition(e_des)
+
+
+def default_methods(bundle: Bundle) -> tuple[str, ...]:
+    return tuple(m for m in METHODS if m != "online_corrector" or bundle.corrector is not None)
+
+
+def rows_of(alts: list[Alteration], ranges: HumanRanges, encoding: TrialSet, held: set[str] | None) -> list[Row]:
+    """Rows of a list of alterations: figures vectorised over the set, matched pairs by one distance matrix."""
+    if not alts:
+        return []
+    dt = alts[0].trial.dt
+    lens = np.array([max(int(signals.signal_length(a.velocity)), 1) for a in alts])
+    h = max(int(lens.max()), encoding.horizon() if len(encoding) else 0)
+    va = signals.pad_stack([a.velocity for a in alts], h)
+    f = figures(va, lens, dt=dt)
+    if len(encoding):
+        ve = encoding.velocities(h).reshape(len(encoding), -1)
+        flat = va.reshape(len(alts), -1)
+        d2 = (flat**2).sum(1)[:, None] + (ve**2).sum(1)[None] - 2 * flat @ ve.T
+        same = np.array([a.trial.participant for a in alts], object)[:, None] == encoding.participants[None]
+        d = np.where(same, np.sqrt(np.maximum(d2, 0.0)), np.inf)
+        j = np.argmin(d, axis=1)
+        has = np.isfinite(d[np.arange(len(alts)), j])
+    rows = []
+    for k, a in enumerate(alts):
+        checks = tuple(check(a, ranges))
+        m_id = encoding.ids[j[k]] if len(encoding) and has[k] else ""
+        m_d = float(d[k, j[k]]) if m_id else float("nan")
+        peak = float(f["peak_time"][k])
+        rows.append(Row(
+            trial=a.trial.id, participant=a.trial.participant, method=a.method, e_des=a.e_des,
+            held_out=held is None or a.trial.id in held, eps_before=a.eps_original, eps_after=a.eps,
+            score=a.score, success=a.success, c=a.mean_c, distance=a.distance_to_human,
+            final_distance=a.final_distance, duration=float(f["duration"][k]), peak_speed=float(f["peak_speed"][k]),
+            peak_time=peak * float(max(lens[k] - 1, 1)) * dt, peak_time_fraction=peak,
+            normalised_jerk=float(f["normalised_jerk"][k]), plausible=all(c.passed for c in checks),
+            failed=tuple(c.name for c in checks if not c.passed), reference=str(a.reference_id), matched=str(m_id),
+            matched_distance=m_d, checks=checks))
+    return rows
+
+
+def ranking(bundle: Bundle, study: TrialSet, methods: tuple[str, ...], e_des: int, online: OnlineConfig,
+             progress: bool = False) -> Ranking:
+    """The cached alterations and rows of every not-encoding trial of the study by each method."""
+    ref, per_bundle = _CACHE.get(id(bundle), (None, None))
+    if ref is None or ref() is not bundle:
+        per_bundle = collections.OrderedDict()
+        _CACHE[id(bundle)] = (weakref.ref(bundle, lambda _, k=id(bundle): _CACHE.pop(k, None)), per_bundle)
+    fp = study.fingerprint()
+    key = (fp, methods, e_des, online)
+    if key in per_bundle:
+        per_bundle.move_to_end(key)
+        return per_bundle[key]
+    encoding, not_encoding = contrast_sets(bundle, study, e_des)
+    same = fp == bundle.manifest["dataset"]["fingerprint"]
+    held = set(bundle.validation_ids) if same else None
+    alts: list[Alteration] = []
+    with tqdm(total=len(methods) * len(not_encoding), desc="rank", unit="alteration", disable=not progress) as bar:
+        for method in methods:
+            for t in not_encoding:
+                alts.append(alter(bundle, t, method, e_des=e_des, online=online))
+                bar.update(1)
+    ranges = human_ranges(study)
+    result = Ranking(rows_of(alts, ranges, encoding, held), {(a.trial.id, a.method): a for a in alts}, ranges)
+    per_bundle[key] = result
+    while len(per_bundle) > _CACHE_SIZE:
+        per_bundle.popitem(last=False)
+    return result
+
+
+def check_methods(methods: Iterable[str]) -> tuple[str, ...]:
+    methods = tuple(methods)
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise InputError(f"unknown method(s) {', '.join(unknown)}; choose from {', '.join(METHODS)}")
+    if not methods:
+        raise InputError("no alteration method given")
+    return methods
+
+
+def rank_trials(bundle: Bundle, study: TrialSet, *, methods: Iterable[str] | None = None, e_des: int = 1,
+                sort_by: str = "score", descending: bool | None = None, plausible_only: bool = False,
+                successful_only: bool = False, held_out_only: bool = False,
+                participants: Iterable[str] | None = None, online: OnlineConfig = OnlineConfig(),
+                progress: bool = False) -> list[Row]:
+    """Every trial of the study that does not encode e_des, altered by each method: one :class:`Row` each, sorted.
+
+    Args:
+        bundle: The trained bundle.
+        study: The study whose trials are ranked (its real trials also give the human ranges).
+        methods: Methods of :data:`kinencode.alteration.METHODS`; default every one the bundle supports.
+        e_des: 1 adds the information, 0 removes it.
+        sort_by: A :class:`Row` field, or ``"closeness"`` (:data:`CLOSENESS`: successful, plausible and ending
+            within δ_pos first, then the smallest dist(v_h, v_a), then the largest c); ties are broken by trial
+            id then method.
+        descending: Sort order; default high-first for score, ε̂, c and the verdicts, low-first for the rest
+            (closeness: best first; ``True`` reverses it).
+        plausible_only: Keep only rows whose every plausibility check passed.
+        successful_only: Keep only rows whose alteration reached score > 0.5.
+        held_out_only: Keep only trials the bundle was not trained on.
+        participants: Keep only these participants.
+        online: T0, ΔT and matching of the online methods.
+        progress: Show a progress bar while computing (the first call for a bundle and study only).
+    """
+    methods = default_methods(bundle) if methods is None else check_methods(methods)
+    fields = {f.name for f in dataclasses.fields(Row)} - {"checks"}
+    if sort_by not in fields | {CLOSENESS}:
+        raise InputError(f"cannot sort by {sort_by!r}; choose one of {', '.join(sorted(fields | {CLOSENESS}))}")
+    rows = ranking(bundle, study, methods, e_des, online, progress).rows
+    keep = set(participants) if participants is not None else None
+    rows = [r for r in rows if (not plausible_only or r.plausible) and (not successful_only or r.success)
+            and (not held_out_only or r.held_out) and (keep is None or r.participant in keep)]
+    if sort_by == CLOSENESS:
+        rows.sort(key=lambda r: (r.trial, r.method))
+        return sorted(rows, key=_closeness, reverse=bool(descending))
+    desc = sort_by in _DESCENDING if descending is None else descending
+
+    def key(r: Row):
+        v = getattr(r, sort_by)
+        if isinstance(v, float) and not np.isfinite(v):
+            v = -np.inf if desc else np.inf  # NaN (no match) sorts last either way
+        return v
+
+    rows.sort(key=lambda r: (r.trial, r.method))
+    return sorted(rows, key=key, reverse=desc)
+
+
+def original_row(trial: Trial, eps: float, e_des: int, ranges: HumanRanges, held: bool) -> Row:
+    """The unaltered control as a row: c = 1, no distance, its own figures and checks."""
+    f = {k: float(x[0]) for k, x in figures(trial.velocity[None], np.array([trial.n_samples]), dt=trial.dt).items()}
+    checks = tuple(check(trial, ranges))
+    score = eps if e_des == 1 else 1.0 - eps
+    return Row(trial=trial.id, participant=trial.participant, method="original", e_des=e_des, held_out=held,
+               eps_before=eps, eps_after=eps, score=score, success=score > SUCCESS_THRESHOLD, c=1.0, distance=0.0,
+               final_distance=0.0, duration=f["duration"], peak_speed=f["peak_speed"],
+               peak_time=f["peak_time"] * max(trial.n_samples - 1, 1) * trial.dt, peak_time_fraction=f["peak_time"],
+               normalised_jerk=f["normalised_jerk"], plausible=all(c.passed for c in checks),
+               failed=tuple(c.name for c in checks if not c.passed), reference="", matched="",
+               matched_distance=float("nan"), checks=checks)
+
+

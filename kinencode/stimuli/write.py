@@ -1,0 +1,227 @@
+"""Write a stimulus set: every file of every stimulus into a temporary folder, renamed into place when complete."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import datetime
+import json
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+import kinencode
+from kinencode import export
+from kinencode.bundle import Bundle
+from kinencode.errors import InputError
+from kinencode.io.atomic import atomic_dir
+from kinencode.online import OnlineConfig
+from kinencode.render import VIEWS, camera_for, frame_count, render_video
+from kinencode.stimuli.rank import check_methods, human_ranges, original_row, usable
+from kinencode.stimuli.select import best_methods, choose, counterbalanced
+from kinencode.trials import TrialSet
+
+__all__ = ["STIMULUS_KIND", "VIDEO_KINDS", "export_stimuli"]
+
+STIMULUS_KIND = "kinencode-stimuli"
+"""The ``kind`` of a stimulus folder's manifest (an existing folder is replaced only when it is one)."""
+
+VIDEO_KINDS = ("point-light", "robot", "none")
+
+
+def _check_out(out: Path) -> None:
+    """Refuse to replace anything but an earlier stimulus folder (or an empty one)."""
+    if not out.exists():
+        return
+    if not out.is_dir():
+        raise InputError(f"{out}: exists and is not a folder; choose another --out")
+    if not any(out.iterdir()):
+        return
+    try:
+        kind = json.loads((out / "manifest.json").read_text()).get("kind")
+    except (OSError, ValueError, AttributeError):
+        kind = None
+    if kind != STIMULUS_KIND:
+        raise InputError(f"{out}: exists and is not a kinencode stimulus folder; it would be replaced whole, "
+                         "so choose another --out")
+
+
+_CONDITION_COLUMNS = ("order", "block", "stimulus", "trial", "participant", "method", "condition", "e_des",
+                      "source_label", "eps_before", "eps_after", "score", "success", "c", "distance",
+                      "final_distance", "duration", "peak_speed", "peak_time", "normalised_jerk", "plausible",
+                      "failed", "reference", "matched", "n_frames", "fps", "video", "csv", "c3d", "joints")
+
+
+def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_ids: Sequence[str] = (), n: int = 5,
+                   methods: Iterable[str] | None = (), e_des: int = 1, robot: str = "avatar",
+                   video: str = "point-light", view: str = "observer", fps: float = 50, seed: int = 0,
+                   online: OnlineConfig = OnlineConfig(), size: tuple[int, int] = (640, 480), scene: bool = True,
+                   progress: bool = True) -> Path:
+    """Write a complete stimulus set (layout and counterbalancing in the module docstring) and return its folder.
+
+    Args:
+        bundle: The trained bundle.
+        study: The study holding the trials.
+        out: The stimulus folder; written whole into a temporary sibling, then renamed. An existing folder is
+            replaced only if it is empty or an earlier stimulus set.
+        trial_ids: Trials to export; default the ``n`` best by :data:`SELECTION_RULE`: successful, plausible
+            and ending within δ_pos first, held out from training first, closest to the original movement
+            (smallest dist(v_h, v_a)), spread over participants.
+        n: How many trials when none are named.
+        methods: Alteration methods per trial; the original is always added as the control. None or empty: the
+            best available (``online_corrector`` with the bundle's corrector, else ``offline_exact``; see
+            :func:`best_methods`).
+        e_des: 1 adds the information, 0 removes it.
+        robot: Robot or avatar of :mod:`kinencode.robots` for the joint trajectory (and the "robot" video).
+        video: "point-light" (white wrist dot on black), "robot" (stick figure from FK of the IK joints) or "none".
+        view: Viewpoint of :data:`kinencode.render.VIEWS`.
+        fps: Video frame rate [frames/s].
+        seed: Seeds the within-block shuffles of the presentation order.
+        online: T0, ΔT and matching of the online methods.
+        size: Video width and height [px], both even.
+        scene: Draw the table and the cubes faintly behind the movement.
+        progress: Show a progress bar.
+    """
+    from kinencode.ik import solve_trajectory, write_joint_csv
+    from kinencode.io.c3d import write_c3d
+    from kinencode.io.tidy_csv import write_csv
+    from kinencode.robots import ROBOTS, load_robot
+
+    out = Path(out)
+    methods = tuple(methods or ())
+    methods_rule = "given by the caller"
+    if methods:
+        methods = check_methods(methods)
+    if "original" in methods:
+        raise InputError("'original' is always exported as the control; list only alteration methods")
+    if video not in VIDEO_KINDS:
+        raise InputError(f"unknown video {video!r}; choose one of {', '.join(VIDEO_KINDS)}")
+    if view not in VIEWS:
+        raise InputError(f"unknown view {view!r}; choose one of {', '.join(VIEWS)}")
+    if robot not in ROBOTS:
+        raise InputError(f"unknown robot {robot!r}; choose one of {', '.join(ROBOTS)}")
+    if not fps > 0:
+        raise InputError(f"fps must be positive, got {fps}")
+    camera = camera_for(view, video, size)
+    _check_out(out)
+    if not methods:
+        methods, methods_rule = best_methods(bundle, study, n, e_des, online)
+    trials, rows, alts, selection = choose(bundle, study, tuple(trial_ids), n, methods, e_des, online)
+    selection["methods"] = list(methods)
+    selection["methods_rule"] = methods_rule
+    selection["chosen"] = [
+        {"trial": t.id, "participant": t.participant,
+         "held_out": bool(rows[(t.id, methods[0])].held_out),
+         "usable": all(usable(rows[(t.id, m)]) for m in methods),
+         "methods": {m: {k: rows[(t.id, m)].as_dict()[k]
+                         for k in ("success", "plausible", "score", "c", "distance", "final_distance", "failed")}
+                     for m in methods}}
+        for t in trials]
+    ranges = human_ranges(study)
+    same = study.fingerprint() == bundle.manifest["dataset"]["fingerprint"]
+    held = set(bundle.validation_ids) if same else None
+    rob = load_robot(robot)
+    versions = ("original", *methods)
+    settings = dict(trial_ids=list(trial_ids), n=n, methods=list(methods), e_des=e_des, robot=robot, video=video,
+                    view=view, fps=fps, seed=seed, size=list(size), scene=scene, online=dataclasses.asdict(online))
+
+    stimuli: dict[str, dict[str, Any]] = {}
+    with atomic_dir(out) as tmp:
+        for sub in ("csv", "c3d", "joints") + (("video",) if video != "none" else ()):
+            (tmp / sub).mkdir()
+        bar = tqdm(total=len(trials) * len(versions), desc="export", unit="stimulus", disable=not progress)
+        for trial in trials:
+            eps0 = float(bundle.encoder.predict(trial.velocity))
+            for version in versions:
+                if version == "original":
+                    row = original_row(trial, eps0, e_des, ranges, held is None or trial.id in held)
+                    stim, extras = export.original_trial(trial, bundle.encoder)
+                else:
+                    row = rows[(trial.id, version)]
+                    stim, extras = export.altered_trial(alts[(trial.id, version)], bundle.encoder)
+                sid = f"{trial.id}_{version}"
+                files = {"csv": f"csv/{sid}.csv", "c3d": f"c3d/{sid}.c3d", "joints": f"joints/{sid}_{robot}.csv"}
+                write_csv([stim], tmp / files["csv"], extras={stim.id: extras})
+                write_c3d(stim, tmp / files["c3d"], extras={stim.id: extras})
+                ik = solve_trajectory(rob, stim.position)
+                write_joint_csv(ik, stim.dt, tmp / files["joints"])
+                info = None
+                if video != "none":
+                    files["video"] = f"video/{sid}.mp4"
+                    info = render_video(tmp / files["video"], positions=stim.position, dt=stim.dt, fps=fps, view=camera,
+                                        kind=video, robot=rob, q=ik.q, scene=scene)
+                stimuli[sid] = {
+                    "stimulus": sid, "trial": trial.id, "participant": trial.participant, "method": version,
+                    "condition": "control" if version == "original" else "altered",
+                    "source_label": "" if trial.label is None else trial.label,
+                    "figures": row.as_dict(), "checks": [dataclasses.asdict(c) for c in row.checks],
+                    "n_samples": stim.n_samples, "dt": stim.dt,
+                    "n_frames": info.n_frames if info else frame_count(stim.n_samples, stim.dt, fps),
+                    "ik": {"reachable_fraction": ik.reachable_fraction, "max_residual_m": float(ik.residual.max()),
+                           "max_joint_step_rad": ik.max_joint_step, "tol_m": ik.tol},
+                    "files": files,
+                }
+                bar.update(1)
+        bar.close()
+
+        order = counterbalanced([t.id for t in trials], versions, seed)
+        with (tmp / "conditions.csv").open("w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=_CONDITION_COLUMNS, lineterminator="\n")
+            w.writeheader()
+            for k, (block, tid, version) in enumerate(order, start=1):
+                s = stimuli[f"{tid}_{version}"]
+                fig = s["figures"]
+                w.writerow({"order": k, "block": block + 1, "stimulus": s["stimulus"], "trial": tid,
+                            "participant": s["participant"], "method": version, "condition": s["condition"],
+                            "e_des": e_des, "source_label": s["source_label"],
+                            **{c: _cell(fig[c]) for c in ("eps_before", "eps_after", "score", "success", "c", "distance",
+                                                          "final_distance", "duration", "peak_speed", "peak_time",
+                                                          "normalised_jerk", "plausible", "failed", "reference",
+                                                          "matched")},
+                            "n_frames": s["n_frames"], "fps": f"{fps:g}", "video": s["files"].get("video", ""),
+                            "csv": s["files"]["csv"], "c3d": s["files"]["c3d"], "joints": s["files"]["joints"]})
+
+        manifest = {
+            "kind": STIMULUS_KIND, "format_version": 1, "kinencode_version": kinencode.__version__,
+            "created_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            "settings": settings, "seed": seed,
+            "bundle": {"fingerprint": bundle.fingerprint, "contrast": bundle.contrast,
+                       "dataset_fingerprint": bundle.manifest["dataset"]["fingerprint"]},
+            "study": {"name": study.name, "fingerprint": study.fingerprint(), "n_trials": len(study),
+                      "is_training_study": same},
+            "human_ranges": ranges.to_dict(),
+            "selection": selection,
+            "counterbalancing": {"design": "latin-square", "blocks": len(versions), "versions": list(versions),
+                                 "rule": "block b shows the i-th trial in version (i + b) mod k; "
+                                         "within-block order: numpy.random.default_rng(seed).permutation per block",
+                                 "seed": seed, "order": [f"{t}_{v}" for _, t, v in order]},
+            "video": None if video == "none" else {
+                "kind": video, "view": view, "camera": dataclasses.asdict(camera), "fps": fps, "codec": "h264",
+                "pix_fmt": "yuv420p", "audio": False, "frames": "round(n_samples * dt * fps); frame k shows t = k / fps"},
+            "trials": [t.id for t in trials],
+            "stimuli": list(stimuli.values()),
+            "files": {p.relative_to(tmp).as_posix(): export.sha256(p) for p in sorted(tmp.rglob("*")) if p.is_file()},
+        }
+        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True, default=_json) + "\n")
+    return out
+
+
+def _cell(v: Any) -> Any:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return int(v)
+    if isinstance(v, float):
+        return repr(v)
+    return v
+
+
+def _json(v: Any) -> Any:
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    raise TypeError(f"not JSON-serialisable: {type(v).__name__}")
