@@ -20,7 +20,7 @@ demo: $(STAMP)
 	$(BIN)/kinencode serve
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -rs
 
 bench: $(STAMP)
 	$(BIN)/kinencode bench --json bench.json

@@ -1,0 +1,92 @@
+"""The layout's rules, read from the source: dependencies point one way, and the wheel lists every package.
+
+cli, bench and the app call the library; the library never imports them, and the app never imports the CLI.
+Imports inside functions count too: a lazy import is still a dependency.
+"""
+
+from __future__ import annotations
+
+import ast
+import tomllib
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+LIBRARY = ROOT / "kinencode"
+APP = ROOT / "app"
+FRONT_ENDS = ("kinencode.cli", "kinencode.bench", "kinencode.__main__")
+
+
+def _module_name(path: Path) -> str:
+    if path.is_relative_to(APP):
+        parts = ("kinencode_app",) + path.relative_to(APP).with_suffix("").parts
+    else:
+        parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(p for p in parts if p != "__init__")
+
+
+def _imports(path: Path) -> list[tuple[str, tuple[str, ...], int]]:
+    """(module, names, line) of every import in the file, relative imports resolved."""
+    out = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            out.extend((a.name, (), node.lineno) for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            module = node.module or ""
+            if node.level:
+                base = _module_name(path).split(".")
+                base = base[: len(base) - node.level + (path.name == "__init__.py")]
+                module = ".".join(base + ([module] if module else []))
+            out.append((module, tuple(a.name for a in node.names), node.lineno))
+    return out
+
+
+def _sources(root: Path) -> list[Path]:
+    return sorted(p for p in root.rglob("*.py") if "__pycache__" not in p.parts)
+
+
+def _is_under(module: str, package: str) -> bool:
+    return module == package or module.startswith(package + ".")
+
+
+LIBRARY_FILES = [p for p in _sources(LIBRARY) if not any(_is_under(_module_name(p), f) for f in FRONT_ENDS)]
+
+
+@pytest.mark.parametrize("path", LIBRARY_FILES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_the_library_never_imports_the_cli_the_benchmarks_or_the_app(path):
+    bad = [(m, line) for m, _, line in _imports(path)
+           if any(_is_under(m, f) for f in (*FRONT_ENDS, "kinencode_app"))]
+    assert not bad, f"{path.relative_to(ROOT)} imports a front end: {bad}"
+
+
+@pytest.mark.parametrize("path", _sources(APP), ids=lambda p: str(p.relative_to(ROOT)))
+def test_the_app_never_imports_the_cli(path):
+    bad = [(m, line) for m, _, line in _imports(path) if _is_under(m, "kinencode.cli")]
+    assert not bad, f"{path.relative_to(ROOT)} imports the CLI: {bad}"
+
+
+def test_the_corrector_never_imports_the_bundle():
+    """The bundle trains and stores the corrector, so the dependency goes bundle → corrector only."""
+    for path in _sources(LIBRARY / "corrector"):
+        assert not [m for m, _, _ in _imports(path) if _is_under(m, "kinencode.bundle")], path
+
+
+@pytest.mark.parametrize("path", _sources(LIBRARY) + _sources(APP), ids=lambda p: str(p.relative_to(ROOT)))
+def test_no_module_imports_a_private_name_of_another(path):
+    own = _module_name(path)
+    bad = [(m, n, line) for m, names, line in _imports(path) for n in names
+           if n.startswith("_") and not n.startswith("__") and _is_under(m, "kinencode") and m != own]
+    bad += [(m, "", line) for m, _, line in _imports(path)
+            if any(part.startswith("_") and not part.startswith("__") for part in m.split("."))
+            and (_is_under(m, "kinencode") or _is_under(m, "kinencode_app"))]
+    assert not bad, f"{path.relative_to(ROOT)} imports private names: {bad}"
+
+
+def test_the_wheel_lists_every_package():
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    listed = set(config["packages"])
+    on_disk = {_module_name(p) for p in LIBRARY.rglob("__init__.py") if "__pycache__" not in p.parts}
+    assert on_disk <= listed, f"packages missing from pyproject.toml: {sorted(on_disk - listed)}"
+    assert {"kinencode_app", "kinencode_assets"} <= listed
+    assert config["package-dir"] == {"kinencode": "kinencode", "kinencode_app": "app", "kinencode_assets": "assets"}
