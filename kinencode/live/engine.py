@@ -1,21 +1,13 @@
-"""The transport-free core of the live path: causal reach segmentation and per-reach online alteration.
+"""The transport-free core of the live path: one online alterer per segmented reach, gaps, stalls, the way back.
 
 :class:`LiveEngine` takes wrist samples one at a time (position [m] or velocity [m/s], with their time stamps [s])
 and returns the altered samples, each with c(t), ε̂ and flags. It holds no thread and no socket, so it is tested and
 benchmarked on its own; the transports (:mod:`kinencode.live.transport_lsl`, :mod:`kinencode.live.transport_tcp`)
 only feed it.
 
-Rules (documented here once):
+Rules (documented here once; the state of a stream is one :class:`Mode`):
 
-* **Segmentation** (:class:`ReachSegmenter`) uses the loaders' speed thresholds (``find_reaches`` in
-  :mod:`kinencode.io.mocap`: onset, offset, minimum peak) on the speed ‖v‖ smoothed by a *causal* 2nd-order
-  Butterworth low-pass at the loaders' cut-off (the loaders' zero-phase filter needs the future). A reach starts at the
-  first sample above ``onset_speed``; it is confirmed once its speed reaches ``min_peak_speed`` and cancelled if it
-  falls back to ``onset_speed`` before (a twitch: before T0 the output copied the input anyway). After a reach, the next
-  onset waits until the speed has fallen to ``onset_speed`` (or rises to ``min_peak_speed`` again), as the loaders search
-  a later onset only after the earlier offset. A confirmed reach ends at the first sample below ``offset_speed`` (inclusive), or, when the speed dips below ``min_peak_speed`` and rises
-  above it again first (a grasp then a lift), just before the rise, where a new reach starts (the loaders cut at the
-  slowest sample in between, which a stream only knows afterwards). A reach longer than ``max_reach`` samples ends there.
+* **Segmentation**: :mod:`kinencode.live.segment` (the loaders' thresholds, applied causally).
 * **Alteration**: each reach gets a fresh :meth:`Bundle.alterer`. After the end, the tail of the online scheme
   (``finish()``: the reference goes on until H = max(len v_r, len v_h)) is emitted one sample per incoming sample,
   pushing zero human velocity, exactly as ``finish`` does. A new onset during a tail cuts the tail short.
@@ -38,290 +30,34 @@ Rules (documented here once):
 
 from __future__ import annotations
 
-import collections
-import dataclasses
-import inspect
+import enum
 import logging
 import math
-import threading
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
-import scipy.signal
 
 from kinencode import signals
-from kinencode.io.mocap import SMOOTHING_CUTOFF_HZ, TO_METRES, find_reaches
-from kinencode.online import OnlineConfig
 from kinencode.errors import InputError
+from kinencode.live.config import LiveConfig
+from kinencode.live.monitor import LiveMonitor, LiveStats
+from kinencode.live.sample import END, FILLED, REACH, STALLED, TAIL, LiveSample
+from kinencode.live.segment import Event, ReachSegmenter
 
-__all__ = ["END", "FILLED", "REACH", "STALLED", "TAIL", "LiveConfig", "LiveEngine", "LiveMonitor", "LiveSample",
-           "LiveStats", "ReachSegmenter", "segment_reaches"]
+__all__ = ["LiveEngine", "Mode", "warn_rate_limited"]
 
 log = logging.getLogger("kinencode.live")
 
-_FIND = inspect.signature(find_reaches).parameters
-ONSET_SPEED = float(_FIND["onset_speed"].default)
-"""[m/s] the loaders' onset threshold (read from :func:`find_reaches` so the two never disagree)."""
-OFFSET_SPEED = float(_FIND["offset_speed"].default)
-"""[m/s] the loaders' offset threshold."""
-MIN_PEAK_SPEED = float(_FIND["min_peak_speed"].default)
-"""[m/s] the loaders' minimum peak speed of a reach."""
 
-REACH, TAIL, FILLED, END, STALLED = 1, 2, 4, 8, 16
-"""Flags of a :class:`LiveSample`: inside a reach; in its tail after the person stopped; synthesised for a dropped
-input sample; the last sample of a reach's output; emitted at once because the input stopped."""
+class Mode(enum.Enum):
+    """Where a :class:`LiveEngine`'s stream stands."""
 
-
-@dataclasses.dataclass(frozen=True)
-class LiveConfig:
-    """Settings of the live path."""
-
-    kind: str = "position"
-    """What the input samples are: "position" or "velocity"."""
-    unit: str = "m"
-    """Length unit of the transport (mm, cm or m; velocities in unit/s). Inside: SI."""
-    e_des: int = 1
-    """1 adds the information, 0 removes it."""
-    online: OnlineConfig = OnlineConfig()
-    """T0, ΔT, matching, k_u of the online scheme."""
-    corrector: bool | None = None
-    """Use the bundle's corrector: None = when the bundle has one."""
-    onset_speed: float = ONSET_SPEED
-    """[m/s] a reach starts above it."""
-    offset_speed: float = OFFSET_SPEED
-    """[m/s] a confirmed reach ends below it."""
-    min_peak_speed: float = MIN_PEAK_SPEED
-    """[m/s] a movement is a reach only once it is this fast."""
-    smooth_hz: float | None = SMOOTHING_CUTOFF_HZ
-    """Cut-off [Hz] of the causal speed filter (None: raw speed)."""
-    max_gap: int = 10
-    """Dropped samples filled by interpolation; a longer gap restarts the stream."""
-    settle: int = 50
-    """Samples over which the output returns to the human after a reach."""
-    eps_every: int = 10
-    """ε̂ of the altered signal so far is re-evaluated every this many samples of a reach (and at its end)."""
-    max_reach: int | None = None
-    """A reach is ended after this many samples; default 4 × the bundle's horizon."""
-    origin: tuple[float, float, float] = (0.0, 0.0, 0.05)
-    """[m] start of the integrated position for velocity input, lab frame (default: 5 cm above the table origin)."""
-    monitor_samples: int = 2000
-    """Samples a :class:`LiveMonitor` keeps."""
-
-    def __post_init__(self) -> None:
-        if self.kind not in ("position", "velocity"):
-            raise InputError(f"kind must be 'position' or 'velocity', got {self.kind!r}")
-        if str(self.unit).lower() not in TO_METRES:
-            raise InputError(f"unknown unit {self.unit!r} (known: {', '.join(TO_METRES)})")
-        if self.e_des not in (0, 1):
-            raise InputError(f"e_des must be 0 or 1, got {self.e_des!r}")
-        if not 0 < self.onset_speed < self.min_peak_speed:
-            raise InputError("need 0 < onset_speed < min_peak_speed")
-
-    @property
-    def scale(self) -> float:
-        """Transport unit -> metres."""
-        return TO_METRES[str(self.unit).lower()]
-
-
-@dataclasses.dataclass(slots=True)
-class LiveSample:
-    """One altered output sample.
-
-    Attributes:
-        t: Time stamp [s] of the input sample it answers (in the input's clock).
-        seq: Index of that input sample in its stream (−1 for a filled or stall-flushed one).
-        position: Altered wrist position [m], lab frame.
-        velocity: Altered wrist velocity [m/s].
-        c: Blend weight in force (1 outside reaches).
-        eps: ε̂ of the reach's altered signal up to its last evaluation (every ``eps_every`` samples, computed after
-            the sample that triggered it went out, so one sample late; NaN outside reaches and before the first).
-        reach: Reach number (from 0), −1 between reaches.
-        flags: Bits REACH, TAIL, FILLED, END, STALLED. END is on the wire when the end is known at that sample (the
-            tail's last sample, a flushed tail); a reach cut short by a new onset or cancelled ends where the reach
-            number changes or REACH/TAIL disappear (the monitor's copy gets END afterwards).
-    """
-
-    t: float
-    seq: int
-    position: np.ndarray
-    velocity: np.ndarray
-    c: float
-    eps: float
-    reach: int
-    flags: int
-
-    def value(self, kind: str) -> np.ndarray:
-        """The output in the input's kind [m or m/s]."""
-        return self.position if kind == "position" else self.velocity
-
-
-@dataclasses.dataclass
-class LiveStats:
-    """Counters of a live session (read them any time; ints only, so reads are atomic)."""
-
-    samples_in: int = 0
-    samples_out: int = 0
-    malformed: int = 0
-    gaps: int = 0
-    filled: int = 0
-    gap_restarts: int = 0
-    reaches: int = 0
-    cancelled: int = 0
-    tails_cut: int = 0
-    stalls: int = 0
-    out_dropped: int = 0
-    ik_dropped: int = 0
-    ik_unreachable: int = 0
-    connections: int = 0
-    errors: int = 0
-
-    def as_dict(self) -> dict[str, int]:
-        """The counters as a plain dict."""
-        return dataclasses.asdict(self)
-
-
-class LiveMonitor:
-    """Thread-safe view of a live session for a GUI: the latest reach's samples and the counters.
-
-    The engine calls :meth:`add`; a reader calls :meth:`snapshot` from any thread. Memory is bounded by
-    ``max_samples`` per kept reach.
-    """
-
-    def __init__(self, max_samples: int = 2000) -> None:
-        self._lock = threading.Lock()
-        self._max = max_samples
-        self._current: collections.deque = collections.deque(maxlen=max_samples)
-        self._last: list = []
-        self._reach = -1
-        self.version = 0
-        self.stats: LiveStats | None = None
-        self.latest: LiveSample | None = None
-
-    def add(self, sample: LiveSample, human_position: np.ndarray) -> None:
-        """Record one output sample with the human position [m] it answers."""
-        with self._lock:
-            if sample.reach >= 0 and sample.reach != self._reach:
-                if self._current:
-                    self._last = list(self._current)
-                self._current.clear()
-                self._reach = sample.reach
-            if sample.reach >= 0:
-                self._current.append((sample, human_position))
-            self.latest = sample
-            self.version += 1
-
-    def snapshot(self, which: str = "current") -> dict[str, Any]:
-        """Arrays of the latest ("current") or the last finished ("last") reach: t, human/altered position, c, eps, flags."""
-        with self._lock:
-            rows = list(self._current) if which == "current" else list(self._last)
-            version = self.version
-        if not rows:
-            z = np.zeros((0, 3))
-            return {"reach": -1, "t": np.zeros(0), "human_position": z, "position": z, "velocity": z, "c": np.zeros(0),
-                    "eps": np.zeros(0), "flags": np.zeros(0, int), "version": version}
-        s = [r[0] for r in rows]
-        return {"reach": s[-1].reach, "t": np.array([x.t for x in s]), "human_position": np.array([r[1] for r in rows]),
-                "position": np.array([x.position for x in s]), "velocity": np.array([x.velocity for x in s]),
-                "c": np.array([x.c for x in s]), "eps": np.array([x.eps for x in s]),
-                "flags": np.array([x.flags for x in s]), "version": version}
-
-
-class ReachSegmenter:
-    """Causal onset/offset detection on the wrist speed (the module doc gives the rule); one ``update`` per sample."""
-
-    def __init__(self, dt: float, *, onset_speed: float = ONSET_SPEED, offset_speed: float = OFFSET_SPEED,
-                 min_peak_speed: float = MIN_PEAK_SPEED, smooth_hz: float | None = SMOOTHING_CUTOFF_HZ,
-                 max_reach: int | None = None) -> None:
-        self.dt, self.onset, self.offset, self.min_peak = dt, onset_speed, offset_speed, min_peak_speed
-        self.max_reach = max_reach
-        nyquist = 0.5 / dt
-        self._sos = None
-        if smooth_hz:
-            self._sos = scipy.signal.butter(2, min(smooth_hz, 0.4 * nyquist) / nyquist, output="sos")
-            self._zi0 = scipy.signal.sosfilt_zi(self._sos)
-        self.reset()
-
-    def reset(self) -> None:
-        """Forget the past (a new stream)."""
-        self.moving = False
-        self.armed = True
-        self.peak = 0.0
-        self.dipped = False
-        self.n = 0
-        self.speed = 0.0
-        self._zi = None
-
-    def _smooth(self, s: float) -> float:
-        if self._sos is None:
-            return s
-        if self._zi is None:
-            self._zi = self._zi0 * s
-        y, self._zi = scipy.signal.sosfilt(self._sos, [s], zi=self._zi)
-        return abs(float(y[0]))
-
-    def update(self, v: np.ndarray) -> str | None:
-        """Take velocity sample v [m/s]; return "onset", "offset" (this sample is the last), "cancel" / "split" (the
-        reach ended before this sample; with "split" a new one starts at it) or None."""
-        s = self.speed = self._smooth(math.sqrt(float(v[0]) ** 2 + float(v[1]) ** 2 + float(v[2]) ** 2))
-        if not self.moving:
-            if not self.armed:  # after an offset: wait for the hand to come to rest, or for a new fast movement
-                if s <= self.onset:
-                    self.armed = True
-                elif s >= self.min_peak:
-                    self.moving, self.peak, self.dipped, self.n = True, s, False, 1
-                    return "onset"
-                return None
-            if s > self.onset:
-                self.moving, self.peak, self.dipped, self.n = True, s, False, 1
-                return "onset"
-            return None
-        self.n += 1
-        if self.peak < self.min_peak:
-            self.peak = max(self.peak, s)
-            if self.peak < self.min_peak and s <= self.onset:
-                self.moving = False
-                return "cancel"
-            return None
-        if s < self.offset or (self.max_reach is not None and self.n >= self.max_reach):
-            self.moving = self.armed = False
-            return "offset"
-        if s < self.min_peak:
-            self.dipped = True
-        elif self.dipped:
-            self.peak, self.dipped, self.n = s, False, 1
-            return "split"
-        self.peak = max(self.peak, s)
-        return None
-
-
-def segment_reaches(velocity: np.ndarray, dt: float, config: LiveConfig = LiveConfig(),
-                    horizon: int | None = None, *, with_cancelled: bool = False) -> list[tuple[int, int]]:
-    """The live cuts of a recorded velocity signal (T, 3) [m/s]: (first, last) sample pairs, inclusive.
-
-    Runs :class:`ReachSegmenter` over the signal as the live path would (so an offline check can alter the same
-    samples); a reach still open at the end is cut at the last sample. With ``with_cancelled`` the candidates that
-    were cancelled (they too got an alterer and a reach number live) are included, as (first, last, True) triples,
-    the others as (first, last, False).
-    """
-    max_reach = config.max_reach or (4 * horizon if horizon else None)
-    seg = ReachSegmenter(dt, onset_speed=config.onset_speed, offset_speed=config.offset_speed,
-                         min_peak_speed=config.min_peak_speed, smooth_hz=config.smooth_hz, max_reach=max_reach)
-    cuts: list[tuple[int, int]] = []
-    start = None
-    for t, v in enumerate(np.asarray(velocity, np.float64)):
-        ev = seg.update(v)
-        if ev in ("cancel", "split") and start is not None:
-            cuts.append((start, t - 1, ev == "cancel"))
-            start = t if ev == "split" else None
-        elif ev == "onset":
-            start = t
-        elif ev == "offset" and start is not None:
-            cuts.append((start, t, False))
-            start = None
-    if start is not None:
-        cuts.append((start, len(velocity) - 1, False))
-    return cuts if with_cancelled else [(a, b) for a, b, c in cuts if not c]
+    IDLE = "idle"
+    """Between reaches: the output is the human's (plus the decaying offset)."""
+    REACH = "reach"
+    """Inside a reach: each human sample goes through the reach's online alterer."""
+    TAIL = "tail"
+    """After the person stopped: the alterer's tail goes out, one sample per incoming sample."""
 
 
 class LiveEngine:
@@ -370,7 +106,7 @@ class LiveEngine:
     def _restart(self) -> None:
         self._p_prev: np.ndarray | None = None
         self.segmenter.reset()
-        self.mode = "idle"
+        self.mode = Mode.IDLE
         self.alterer = None
         self._tail_end = 0
         self._eps = math.nan
@@ -379,7 +115,7 @@ class LiveEngine:
     @property
     def active(self) -> bool:
         """A reach (or its tail) is being emitted."""
-        return self.mode != "idle"
+        return self.mode is not Mode.IDLE
 
     # --- input ----------------------------------------------------------------------------------------------------
     def feed(self, value: Sequence[float] | np.ndarray, t: float | None = None) -> list[LiveSample]:
@@ -388,7 +124,7 @@ class LiveEngine:
         v = np.asarray(value, np.float64).reshape(-1)
         if v.shape != (3,) or not np.all(np.isfinite(v)) or (t is not None and not math.isfinite(t)):
             self.stats.malformed += 1
-            _warn_rate_limited(self.stats.malformed, f"non-finite or wrong-sized sample {value!r} skipped")
+            warn_rate_limited(self.stats.malformed, f"non-finite or wrong-sized sample {value!r} skipped")
             return []
         self.stats.samples_in += 1
         out: list[LiveSample] = []
@@ -418,7 +154,7 @@ class LiveEngine:
     def end_stream(self, reason: str = "stalled") -> list[LiveSample]:
         """The input stopped (stall, disconnect, long gap): finish the running reach at once and restart."""
         out: list[LiveSample] = []
-        if self.mode != "idle":
+        if self.mode is not Mode.IDLE:
             self.stats.stalls += 1
             log.info("input %s during reach %d: its tail is emitted at once", reason, self._n_reach - 1)
             a = self.alterer
@@ -456,36 +192,36 @@ class LiveEngine:
         self._p_h = p_after
         event = self.segmenter.update(v)
         out: list[LiveSample] = []
-        if event in ("cancel", "split") and self.mode == "reach":
-            if event == "cancel":
+        if event in (Event.CANCEL, Event.SPLIT) and self.mode is Mode.REACH:
+            if event is Event.CANCEL:
                 self.stats.cancelled += 1
             else:
                 self.stats.tails_cut += 1
             if self._last_out is not None:
                 self._last_out.flags |= END
             self._close(p_before)
-        if event in ("onset", "split"):
-            if self.mode == "tail":
+        if event in (Event.ONSET, Event.SPLIT):
+            if self.mode is Mode.TAIL:
                 self.stats.tails_cut += 1
                 if self._last_out is not None:
                     self._last_out.flags |= END
                 self._close(p_before)
             self._start(p_before)
-        if self.mode == "idle":
+        if self.mode is Mode.IDLE:
             out.append(self._idle(t, seq, v, extra))
             return out
         a = self.alterer
-        if self.mode == "reach":
+        if self.mode is Mode.REACH:
             v_a = a.push(v)
             flags = REACH | extra
-            if event == "offset":
+            if event is Event.OFFSET:
                 ref_len = int(signals.signal_length(self._encoding[a.reference])) if a.reference is not None else 0
                 self._tail_end = max(ref_len, a.t)
-                self.mode = "tail"
+                self.mode = Mode.TAIL
         else:
             v_a = a.push(self._zero)
             flags = TAIL | extra
-        done = self.mode == "tail" and a.t >= self._tail_end
+        done = self.mode is Mode.TAIL and a.t >= self._tail_end
         if done:
             flags |= END
         out.append(self._emit(t, seq, a.p_a, v_a, a.c_history[-1], self._eps_now(a, force=done), flags))
@@ -522,7 +258,7 @@ class LiveEngine:
     def _start(self, p_start: np.ndarray) -> None:
         self.alterer = self.bundle.alterer(self.config.e_des, config=self.config.online, corrector=self.corrector,
                                            p_start=p_start)
-        self.mode = "reach"
+        self.mode = Mode.REACH
         self._eps = math.nan
         self._reach_id = self._n_reach
         self._n_reach += 1
@@ -538,7 +274,7 @@ class LiveEngine:
         else:
             self._off = np.zeros(3)
             self._off_left = 0
-        self.mode = "idle"
+        self.mode = Mode.IDLE
         self.alterer = None
         self._eps = math.nan
 
@@ -573,7 +309,7 @@ class LiveEngine:
         return s
 
 
-def _warn_rate_limited(count: int, message: str) -> None:
+def warn_rate_limited(count: int, message: str) -> None:
     """Log the first 10 occurrences, then every 1000th (a flood of bad input never floods the log)."""
     if count <= 10 or count % 1000 == 0:
         log.warning("%s (%d so far)", message, count)

@@ -16,7 +16,10 @@ from collections.abc import Callable
 
 import numpy as np
 
-from kinencode.live.engine import LiveConfig, LiveEngine, LiveMonitor, LiveSample, LiveStats, _warn_rate_limited
+from kinencode.live.config import LiveConfig
+from kinencode.live.engine import LiveEngine, warn_rate_limited
+from kinencode.live.monitor import LiveMonitor, LiveStats
+from kinencode.live.sample import LiveSample
 from kinencode.live.protocol import LineBuffer, format_joints, format_sample
 from kinencode.live.transport_lsl import ALTERED_CHANNELS
 from kinencode.live.transport_tcp import TcpBroadcast, listen
@@ -302,7 +305,7 @@ class LiveSession:
             samples, bad = buf.feed(data)
             if bad:
                 self.stats.malformed += bad
-                _warn_rate_limited(self.stats.malformed, f"{bad} malformed TCP line(s) skipped")
+                warn_rate_limited(self.stats.malformed, f"{bad} malformed TCP line(s) skipped")
             for x, y, z, dt in samples:
                 t += dt
                 self._feed(np.array((x, y, z)) * scale, t)
