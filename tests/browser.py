@@ -1,5 +1,5 @@
 """Fixtures for the app tests: the embedded study and bundle, an in-process server on a free port, and Playwright
-pages in Debian's Chromium (skipped with a reason when it is missing, failing instead under CI)."""
+pages in Debian's Chromium (skipped with a reason when it is missing, failing instead under CI: see ``require``)."""
 
 from __future__ import annotations
 
@@ -9,17 +9,11 @@ import socket
 from pathlib import Path
 
 import pytest
+from conftest import require
 
 CHROMIUM = os.environ.get("KINENCODE_CHROMIUM", "/usr/bin/chromium")
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
                  "--disable-background-networking", "--disable-component-update"]
-IN_CI = os.environ.get("CI", "").lower() == "true"
-
-
-def _missing(reason: str) -> None:
-    if IN_CI:
-        pytest.fail(f"{reason} (CI=true: the browser tests must run)")
-    pytest.skip(reason)
 
 
 @pytest.fixture(scope="session")
@@ -32,9 +26,9 @@ def app_data():
 
     bundle_dir = Path(os.environ.get("KINENCODE_TEST_BUNDLE", DEFAULT_BUNDLE))
     study_path = Path(os.environ.get("KINENCODE_TEST_STUDY", DEFAULT_STUDY))
-    if not (bundle_dir / "manifest.json").is_file() or not study_path.is_file():
-        pytest.skip(f"no embedded study and bundle yet ({study_path}, {bundle_dir}); run `kinencode train` "
-                    "or set KINENCODE_TEST_BUNDLE and KINENCODE_TEST_STUDY")
+    require((bundle_dir / "manifest.json").is_file() and study_path.is_file(),
+            f"no embedded study and bundle ({study_path}, {bundle_dir}); run `kinencode train` "
+            "or set KINENCODE_TEST_BUNDLE and KINENCODE_TEST_STUDY")
     return load_bundle(bundle_dir), io.read(study_path)
 
 
@@ -59,12 +53,12 @@ def app(app_data, tmp_path_factory):
 @pytest.fixture(scope="module")
 def browser():
     """Debian's Chromium through Playwright."""
-    if shutil.which(CHROMIUM) is None and not Path(CHROMIUM).is_file():
-        _missing(f"Chromium not found at {CHROMIUM} (apt-get install chromium; .ci/run does)")
+    require(shutil.which(CHROMIUM) is not None or Path(CHROMIUM).is_file(),
+            f"Chromium not found at {CHROMIUM} (apt-get install chromium; .ci/run does)")
     try:
         from playwright.sync_api import sync_playwright
     except ImportError:
-        _missing("the playwright Python package is not installed (pip install -e '.[test]')")
+        require(False, "the playwright Python package is not installed (pip install -e '.[test]')")
     with sync_playwright() as p:
         b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
         yield b

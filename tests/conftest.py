@@ -1,7 +1,9 @@
-"""Shared fixtures: a small two-class study of reaches and an encoder trained on it (real training, kept short)."""
+"""Shared fixtures: a small two-class study of reaches and an encoder trained on it (real training, kept short),
+and :func:`require`, the one way a test says what it needs from the machine."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -9,7 +11,22 @@ import pytest
 
 from kinencode import Trial, TrialSet
 
-SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+IN_CI = os.environ.get("CI", "").lower() == "true"
+"""Under CI every test must run: a missing recording, browser or tool is a failure there, not a skip."""
+
+_REPO = Path(__file__).resolve().parents[1]
+SHARED_DATA = next((d for d in (_REPO.parent / "shared" / "data", Path("/work/shared/data")) if d.is_dir()),
+                   _REPO.parent / "shared" / "data")
+"""The shared real recordings (../shared/data beside the repository, else /work/shared/data)."""
+
+
+def require(condition: bool, reason: str) -> None:
+    """Go on if ``condition`` holds; else skip the calling test with ``reason``, or fail it under CI=true."""
+    if condition:
+        return
+    if IN_CI:
+        pytest.fail(f"{reason} (CI=true: this test must run, not skip)", pytrace=False)
+    pytest.skip(reason)
 
 
 def reach(rng: np.random.Generator, n: int, peak: float, dt: float = 0.01) -> np.ndarray:

@@ -57,8 +57,13 @@ def test_two_sessions_keep_their_own_settings(comp, trial_id):
     b = Session(comp, Settings(trial_id, mode="offline", c=0.3))
     a.update(c=0.8)
     assert a.settings.c == 0.8 and b.settings.c == 0.3
-    assert a.view.readout.eps != pytest.approx(b.view.readout.eps, abs=1e-12) or a.view.alteration.c[0] != b.view.alteration.c[0]
-    assert b.view.alteration.c[0] == pytest.approx(0.3)
+    trial = comp.trial(trial_id)
+    for session, c in ((a, 0.8), (b, 0.3)):  # each session shows the library's blend at its own c
+        expected = alter(comp.bundle, trial, "offline_exact", e_des=session.settings.e_des, c=c)
+        assert session.view.alteration.c[0] == pytest.approx(c)
+        np.testing.assert_allclose(session.view.alteration.velocity, expected.velocity, rtol=0, atol=1e-12)
+        assert session.view.readout.eps == pytest.approx(expected.eps)
+    assert not np.allclose(a.view.alteration.velocity, b.view.alteration.velocity)
 
 
 @pytest.mark.parametrize("settings", [
@@ -91,7 +96,9 @@ def test_a_new_trial_resets_c_to_the_best_and_e_des_to_its_direction(comp, trial
     other = next(t for t in comp.study if t.id != trial_id and t.label == 1)
     view, changed = session.update(trial_id=other.id)
     assert changed and session.settings.c is None and session.settings.e_des == 0
-    assert view.alteration.c[0] == pytest.approx(comp.best_c(other.id, 0))
+    library = alter(comp.bundle, other, "offline_exact", e_des=0)  # problem (8), not the app's own cached copy
+    assert view.alteration.c[0] == pytest.approx(library.c[0])
+    np.testing.assert_allclose(view.alteration.velocity, library.velocity, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("evil", ["../../../etc/passwd", "/abs/path", "..", "a/b\\c:d*?", "", "ü" * 200])

@@ -158,7 +158,9 @@ def test_export_downloads_files_that_load_back(page, app, tmp_path):  # noqa: F8
     sidecar = json.loads(next(v for k, v in saved.items() if k.endswith(".json")).read_text())
     assert sidecar["bundle_fingerprint"] == app.computations.bundle.fingerprint
     assert sidecar["readout"]["eps"] == pytest.approx(view.readout.eps)
-    assert all(f.parent == app.out_dir for f in app.out_dir.iterdir())
+    # The export wrote exactly the downloaded files into the app's folder, byte for byte, and nothing else.
+    assert sorted(f.name for f in app.out_dir.iterdir()) == names
+    assert all((app.out_dir / name).read_bytes() == path.read_bytes() for name, path in saved.items())
 
 
 def test_the_scene_screenshot_shows_the_arm_and_paths(page, tmp_path):

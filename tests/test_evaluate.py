@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from kinencode import blending, signals
+from kinencode import signals
 from kinencode.evaluate import DELTA_POS, alter, evaluate, format_report
 
 
@@ -35,6 +35,21 @@ def test_only_held_out_trials_that_do_not_encode_are_altered(toy_bundle, toy_stu
     assert r["dataset"]["held_out"] and r["methods"]["online"]["n"] == n > 0
 
 
+def _literal_best_c(encoder, v_h: np.ndarray, v_r: np.ndarray) -> tuple[float, float]:
+    """Problem (8) scanned literally, one classifier call per c from 1 down (the reference implementation's rule):
+    the first c with ε̂ ≥ 0.9, else the first with ε̂ ≥ 0.9 × ε̂(v_r); signals zero-padded to the longer one."""
+    h = max(len(v_h), len(v_r))
+    v_h = np.concatenate([v_h, np.zeros((h - len(v_h), 3))])
+    v_r = np.concatenate([v_r, np.zeros((h - len(v_r), 3))])
+    grid = np.linspace(0.0, 1.0, 50)
+    eps = {c: float(encoder.predict((c * v_h + (1 - c) * v_r)[None])[0]) for c in grid[::-1]}
+    for bar in (0.9, 0.9 * eps[grid[0]]):
+        for c in grid[::-1]:
+            if eps[c] >= bar:
+                return float(c), eps[c]
+    raise AssertionError("unreachable: c = 0 meets 0.9 × the pure reference's own score")
+
+
 def test_offline_exact_is_the_blend_at_the_best_c(toy_bundle, toy_study):
     trial = next(t for t in toy_study if t.label == 0)
     a = alter(toy_bundle, trial, "offline_exact")
@@ -42,8 +57,8 @@ def test_offline_exact_is_the_blend_at_the_best_c(toy_bundle, toy_study):
     h = toy_bundle.horizon
     v_h = toy_bundle.pad(trial.velocity)
     j, _ = signals.proj(v_h, en)
-    c, eps = blending.best_c(toy_bundle.encoder, v_h, en[j])
-    assert a.c[0] == c and a.eps == pytest.approx(eps)
+    c, eps = _literal_best_c(toy_bundle.encoder, trial.velocity, en[j])
+    assert a.c[0] == pytest.approx(c, abs=1e-12) and a.eps == pytest.approx(eps, abs=1e-6)
     # The final position is judged at H = max(len v_h, len v_r), from the person's start.
     horizon = max(trial.n_samples, int(signals.signal_length(en[j])))
     assert len(a.velocity) == horizon

@@ -17,12 +17,21 @@ TOL = 1e-3
 MAX_STEP = 0.1
 """Largest joint step between 100 Hz frames on a reach [rad]: 0.1 rad per 10 ms, i.e. under 10 rad/s."""
 
+from conftest import require
+
 try:
     import kinencode_assets
 
     STUDY = kinencode_assets.DEFAULT_STUDY
 except ImportError:
     STUDY = None
+
+
+@pytest.fixture(scope="module")
+def study_path():
+    """The embedded study's file: skipped when it is not built, a failure under CI=true."""
+    require(STUDY is not None and STUDY.is_file(), f"the embedded study ({STUDY or 'kinencode_assets'}) is not built")
+    return STUDY
 
 
 def perturbed_reach(cube: str, seed: int) -> np.ndarray:
@@ -116,13 +125,12 @@ def test_joint_csv_round_trips(tmp_path):
     assert list(tmp_path.joinpath("out").iterdir()) == [path], "no temporary file left behind"
 
 
-@pytest.mark.skipif(STUDY is None or not STUDY.is_file(), reason="assets/study.csv.gz is not built yet")
 @pytest.mark.parametrize("name", ["panda", "avatar"])
-def test_every_trial_of_the_study_is_tracked(name):
+def test_every_trial_of_the_study_is_tracked(name, study_path):
     from kinencode import io
 
     robot = robots.load_robot(name)
-    study = io.read(STUDY)
+    study = io.read(study_path)
     results = ik.solve_trajectories(robot, [trial.position for trial in study])
     reachable = np.concatenate([r.reachable for r in results])
     assert reachable.mean() >= 0.99, f"{name}: {reachable.mean():.4f} of the study's frames within 1 mm"
@@ -130,16 +138,15 @@ def test_every_trial_of_the_study_is_tracked(name):
     assert max(r.max_joint_step for r in results) < 0.1, "joint steps between 100 Hz frames stay small"
 
 
-@pytest.mark.skipif(STUDY is None or not STUDY.is_file(), reason="assets/study.csv.gz is not built yet")
 @pytest.mark.parametrize("name", ["panda", "avatar"])
-def test_every_online_altered_path_of_the_study_is_tracked(name):
+def test_every_online_altered_path_of_the_study_is_tracked(name, study_path):
     """The altered wrist paths (with and without the corrector) stay inside the arm's or avatar's reach."""
     from kinencode import io
     from kinencode.cli import load_bundle_or_default
     from kinencode.evaluate import alter
 
     robot = robots.load_robot(name)
-    bundle, study = load_bundle_or_default(None), io.read(STUDY)
+    bundle, study = load_bundle_or_default(None), io.read(study_path)
     methods = ["online"] + (["online_corrector"] if bundle.corrector is not None else [])
     paths = [alter(bundle, t, m).position for t in study if t.label == 0 for m in methods]
     results = ik.solve_trajectories(robot, paths)

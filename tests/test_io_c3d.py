@@ -16,9 +16,19 @@ from kinencode.io.c3d import read_c3d, read_c3d_analogs, write_c3d
 from kinencode.lab import START_POSITION
 from kinencode.trials import Trial, TrialSet
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
-VICON = DATA / "vicon_box_reach.c3d"
-needs_vicon = pytest.mark.skipif(not VICON.is_file(), reason=f"real recording {VICON} absent (shared data folder missing)")
+from conftest import SHARED_DATA, require
+
+VICON = SHARED_DATA / "vicon_box_reach.c3d"
+
+
+@pytest.fixture(scope="module")
+def vicon_recording() -> Path:
+    """The real Vicon recording: skipped when absent, a failure under CI=true."""
+    require(VICON.is_file(), f"real recording {VICON} absent (shared data folder missing)")
+    return VICON
+
+
+needs_vicon = pytest.mark.usefixtures("vicon_recording")
 
 
 def _reach(n: int = 90, dt: float = 0.01, participant: str = "P001", tid: str = "trial", label=1, **meta) -> Trial:

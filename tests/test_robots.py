@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from xml.etree import ElementTree
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -37,7 +39,13 @@ def test_robot_loads_with_its_moving_joints_and_visuals(name):
     assert robot.joint_names == spec.joints
     assert robot.model.nq == len(spec.joints) == len(robot.q_home)
     assert robot.model.frames[robot.ee_frame_id].name == spec.ee_frame
-    assert robot.visual_model.ngeoms > 0 and robot.collision_model.ngeoms >= 0
+    # Reducing the model to its moving joints keeps every visual and collision element of the URDF (the avatar's
+    # URDF has no collision elements), each attached to a joint of the reduced model.
+    urdf = ElementTree.parse(robots.erd_root() / spec.urdf).getroot()
+    assert robot.visual_model.ngeoms == len(urdf.findall("link/visual")) > 0
+    assert robot.collision_model.ngeoms == len(urdf.findall("link/collision"))
+    for geometry in (*robot.visual_model.geometryObjects, *robot.collision_model.geometryObjects):
+        assert 0 <= geometry.parentJoint < robot.model.njoints, geometry.name
     assert np.all(robot.q_home >= robot.lower) and np.all(robot.q_home <= robot.upper)
     assert robots.load_robot(name) is robot, "loading is cached per process"
 

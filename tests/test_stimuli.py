@@ -1,7 +1,7 @@
 """Stimuli: the trial ranking, and a whole exported stimulus set that reloads, checks out and plays.
 
 Uses the embedded study and bundle; without the embedded bundle, a dev pair named by KINENCODE_TEST_STUDY and
-KINENCODE_TEST_BUNDLE, else the tests are skipped.
+KINENCODE_TEST_BUNDLE, else the tests are skipped (they fail under CI=true, as do the video tests without ffprobe).
 """
 
 from __future__ import annotations
@@ -21,6 +21,8 @@ from kinencode import stimuli
 from kinencode.export import sha256
 from kinencode.stimuli import _counterbalanced, export_stimuli, rank_trials
 
+from conftest import require
+
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
 
 
@@ -30,8 +32,8 @@ def pair():
     if not (bundle_path / "manifest.json").is_file():
         study_path = Path(os.environ.get("KINENCODE_TEST_STUDY", "/nonexistent"))
         bundle_path = Path(os.environ.get("KINENCODE_TEST_BUNDLE", "/nonexistent"))
-        if not (study_path.is_file() and (bundle_path / "manifest.json").is_file()):
-            pytest.skip("the embedded bundle (assets/bundle) is absent and no KINENCODE_TEST_STUDY/_BUNDLE dev pair is set")
+        require(study_path.is_file() and (bundle_path / "manifest.json").is_file(),
+                "the embedded bundle (assets/bundle) is absent and no KINENCODE_TEST_STUDY/_BUNDLE dev pair is set")
     from kinencode.bundle import load_bundle
     from kinencode.io import read
 
@@ -115,7 +117,15 @@ def exported(pair, tmp_path_factory):
     return export_stimuli(bundle, study, out, n=5, methods=("online",), fps=50, seed=1, progress=False)
 
 
-needs_ffprobe = pytest.mark.skipif(shutil.which("ffprobe") is None, reason="ffprobe is not installed")
+@pytest.fixture(scope="module")
+def ffprobe() -> str:
+    """The path of ffprobe: skipped when it is not installed, a failure under CI=true."""
+    path = shutil.which("ffprobe")
+    require(path is not None, "ffprobe is not installed (apt-get install ffmpeg; .ci/run does)")
+    return path
+
+
+needs_ffprobe = pytest.mark.usefixtures("ffprobe")
 
 
 @needs_ffprobe
@@ -260,8 +270,7 @@ def test_default_export_picks_usable_held_out_stimuli_close_to_the_original(pair
     assert sel["sort_by"] == "closeness" and sel["rule"] == stimuli.SELECTION_RULE
     ranking = rank_trials(bundle, study, methods=methods, sort_by="closeness")
     usable_ids = [r.trial for r in ranking if stimuli.usable(r)]
-    if len(usable_ids) < n:
-        pytest.skip(f"only {len(usable_ids)} usable candidates by {methods}")
+    assert len(usable_ids) >= n, f"the study gives only {len(usable_ids)} usable candidates by {methods}"
     chosen = sel["chosen"]
     assert [c["trial"] for c in chosen] == manifest["trials"] and len(chosen) == n
     assert all(c["usable"] for c in chosen)
