@@ -127,7 +127,13 @@ def test_the_environment_gives_the_online_alterers_output_for_the_same_alpha(toy
     policy_view = np.array([np.concatenate([p_h / 0.1, (p_h - p_a) / 0.02, v_h, v_h - v_a_])
                             for _, p_h, p_a, v_h, v_a_ in scripted.calls])
     np.testing.assert_allclose(obs[np.array(t_dec) - cfg.online.t0, 0, :12], policy_view, atol=1e-12)
-    assert np.any(np.diff(alterer.c_history) != 0) or match == "human"
+    # Matching the human buffer, D_¬e[6] projects onto itself at every T_i, so c is set once and never changes;
+    # matching the altered buffer, the projection moves and c with it.
+    c_after = np.asarray(alterer.c_history)[cfg.online.t0 + 1:]
+    if match == "human":
+        assert np.all(c_after == c_after[0]) and len(c_after) > cfg.online.delta_t
+    else:
+        assert np.any(np.diff(c_after) != 0)
 
 
 def test_the_vectorised_environment_gives_the_transitions_of_one_episode_alone(toy):
