@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 
 from kinencode.bench.records import Record, record
-from kinencode.live.engine import FILLED, STALLED, LiveConfig
+from kinencode.live.config import LiveConfig
+from kinencode.live.sample import FILLED, STALLED
 from kinencode.live.protocol import parse_extras
 from kinencode.live.replay import replay, replay_signal
 from kinencode.live.session import LiveSession

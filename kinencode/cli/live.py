@@ -60,7 +60,7 @@ def live_run(
     import logging
 
     from kinencode.data import load_bundle
-    from kinencode.live.engine import LiveConfig
+    from kinencode.live.config import LiveConfig
     from kinencode.live.session import LiveSession
     from kinencode.online import OnlineConfig
 
