@@ -21,17 +21,16 @@ import numpy as np
 
 from kinencode import blending, io
 from kinencode.bundle import Bundle
-from kinencode.alteration import Alteration, alter
+from kinencode.alteration import Alteration, alter, altered_trial_set
 from kinencode.evaluate import validation_trials
-from kinencode.export import altered_trial_set
+from kinencode.names import inside, safe_name
 from kinencode.ik import IKResult, solve_trajectory, write_joint_csv
 from kinencode.online import OnlineConfig, eps_so_far
 from kinencode.robots import load_robot
 from kinencode.trials import Trial, TrialSet
 from kinencode.errors import InputError
 
-__all__ = ["Computations", "LRUCache", "Readout", "Session", "Settings", "TrialSummary", "View", "export_files",
-           "safe_stem"]
+__all__ = ["Computations", "LRUCache", "Readout", "Session", "Settings", "TrialSummary", "View", "export_files"]
 
 Mode = Literal["offline", "online"]
 
@@ -309,20 +308,6 @@ class Session:
         return export_files(view, self.computations.bundle, self.computations.study, out_dir)
 
 
-def safe_stem(text: str, *, limit: int = 80) -> str:
-    """A file-name stem from any text: letters, digits, '-' and '_' only, never empty, never a path."""
-    stem = re.sub(r"[^A-Za-z0-9_-]+", "_", text).strip("_-")[:limit]
-    return stem or "trial"
-
-
-def _inside(out_dir: Path, name: str) -> Path:
-    root = out_dir.resolve()
-    path = (root / name).resolve()
-    if path.parent != root:
-        raise InputError(f"export file {name!r} would leave the output folder {root}")
-    return path
-
-
 def export_files(view: View, bundle: Bundle, study: TrialSet, out_dir: Path) -> list[Path]:
     """The view's tidy CSV (with c(t), ε̂(t)), C3D, joint CSV and JSON sidecar, written into ``out_dir`` only.
 
@@ -334,11 +319,11 @@ def export_files(view: View, bundle: Bundle, study: TrialSet, out_dir: Path) -> 
     out_dir.mkdir(parents=True, exist_ok=True)
     settings = dataclasses.asdict(s) | {"method": s.method, "c_used": float(a.c[-1]) if s.mode == "offline" else None}
     digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:8]
-    stem = f"{safe_stem(s.trial_id)}_{s.method}_{digest}"
+    stem = f"{safe_name(s.trial_id)}_{s.method}_{digest}"
     trials, extras = altered_trial_set([a], bundle.encoder)
-    csv_path = io.write(trials, _inside(out_dir, f"{stem}.csv"), extras=extras)
-    c3d_path = io.write(trials, _inside(out_dir, f"{stem}.c3d"), extras=extras)
-    joints = write_joint_csv(view.ik, a.trial.dt, _inside(out_dir, f"{stem}_{safe_stem(s.robot)}_joints.csv"))
+    csv_path = io.write(trials, inside(out_dir, f"{stem}.csv"), extras=extras)
+    c3d_path = io.write(trials, inside(out_dir, f"{stem}.c3d"), extras=extras)
+    joints = write_joint_csv(view.ik, a.trial.dt, inside(out_dir, f"{stem}_{safe_name(s.robot)}_joints.csv"))
     sidecar = {
         "settings": settings,
         "trial": s.trial_id,
@@ -350,6 +335,6 @@ def export_files(view: View, bundle: Bundle, study: TrialSet, out_dir: Path) -> 
         "c_grid_size": len(blending.C_GRID),
         "files": [p.name for p in (csv_path, c3d_path, joints)],
     }
-    json_path = _inside(out_dir, f"{stem}.json")
+    json_path = inside(out_dir, f"{stem}.json")
     json_path.write_text(json.dumps(sidecar, indent=2, sort_keys=True) + "\n")
     return [csv_path, c3d_path, joints, json_path]

@@ -21,7 +21,8 @@ from typing import Any, Callable
 import viser
 
 from kinencode.stimuli import Row, export_stimuli, rank_trials
-from kinencode_app.session import Computations, _inside
+from kinencode.names import inside
+from kinencode_app.session import Computations
 from kinencode.errors import InputError
 
 __all__ = ["ROWS_SHOWN", "SORTS", "Ranker", "StimuliPanel", "ranker_for", "study_name"]
@@ -255,14 +256,14 @@ class StimuliPanel:
         out_dir = Path(self.out_dir).resolve()
         out_dir.mkdir(parents=True, exist_ok=True)
         name = study_name(trial_ids)
-        folder = _inside(out_dir, name)
+        folder = inside(out_dir, name)
         self.export_btn.disabled = True
         self.export_note.content = "*Exporting the study…*"
         try:
             comp = self.computations
             path = export_stimuli(comp.bundle, comp.study, folder, trial_ids=trial_ids, n=5, e_des=e_des,
                                   video=video, progress=False)
-            zip_path = _inside(out_dir, f"{name}.zip")
+            zip_path = inside(out_dir, f"{name}.zip")
             made = Path(shutil.make_archive(str(zip_path.with_suffix("")), "zip", root_dir=out_dir, base_dir=name))
             if made.resolve() != zip_path:
                 raise RuntimeError(f"the archive went to {made}, not {zip_path}")

@@ -1,4 +1,5 @@
-"""One altered movement, by any method: the :class:`Alteration` record, :data:`METHODS` and :func:`alter`.
+"""One altered movement, by any method: the :class:`Alteration` record, :data:`METHODS`, :func:`alter`, and the
+movement as a trial for the writers (:func:`altered_trial`; :func:`original_trial` is the unaltered control).
 
 Methods: ``offline_exact`` (problem (8) solved for the trial itself, v_r = proj_{D_e}(v_h)), ``offline_table``
 (ŵ of eq. (11)), ``online`` (Sec. III-C) and ``online_corrector`` (Sec. IV), each giving altered velocities v_a.
@@ -20,14 +21,15 @@ from kinencode import blending, signals
 from kinencode.blending import WTable
 from kinencode.encoder import SUCCESS_THRESHOLD, Encoder
 from kinencode.errors import InputError
-from kinencode.online import Corrector, OnlineAlterer, OnlineConfig
-from kinencode.trials import Trial
+from kinencode.online import Corrector, OnlineAlterer, OnlineConfig, eps_so_far
+from kinencode.trials import Trial, TrialSet
 
 if TYPE_CHECKING:
     from kinencode.bundle import Bundle
     from kinencode.plausibility import HumanRanges
 
-__all__ = ["DELTA_POS", "METHODS", "Alteration", "alter", "alter_online"]
+__all__ = ["DELTA_POS", "METHODS", "Alteration", "alter", "alter_online", "altered_trial", "altered_trial_set",
+           "original_trial"]
 
 METHODS = ("offline_exact", "offline_table", "online", "online_corrector")
 DELTA_POS = 0.020
@@ -169,3 +171,38 @@ def _corrector(bundle: Bundle, method: str) -> Corrector | None:
     if bundle.corrector is None:
         raise InputError("method online_corrector needs a bundle trained with the corrector")
     return bundle.corrector
+
+
+# Export: an alteration as a trial with its per-sample record, ready for the tidy CSV and C3D writers.
+
+
+def altered_trial(a: Alteration, encoder: Encoder | None = None) -> tuple[Trial, dict[str, np.ndarray]]:
+    """The altered movement as a :class:`Trial` (label unknown) and its per-sample columns c, α and, with an encoder, ε̂(t)."""
+    meta = dict(a.trial.metadata)
+    meta.update(source_trial=a.trial.id, method=a.method, e_des=a.e_des, reference_trial=a.reference_id,
+                eps_altered=round(a.eps, 6), eps_original=round(a.eps_original, 6))
+    trial = Trial(f"{a.trial.id}_{a.method}", a.trial.participant, None, a.trial.dt, a.position, a.velocity, meta)
+    extras = {"c": a.c, "alpha_x": a.alpha[:, 0], "alpha_y": a.alpha[:, 1], "alpha_z": a.alpha[:, 2]}
+    if encoder is not None:
+        extras["eps"] = eps_so_far(encoder, a.velocity)
+    return trial, extras
+
+
+def altered_trial_set(alterations: list[Alteration], encoder: Encoder | None = None) -> tuple[TrialSet, dict[str, dict[str, np.ndarray]]]:
+    """Several altered movements as one set, with their per-sample columns keyed by trial id."""
+    pairs = [altered_trial(a, encoder) for a in alterations]
+    return TrialSet([t for t, _ in pairs], name="altered"), {t.id: ex for t, ex in pairs}
+
+
+def original_trial(trial: Trial, encoder: Encoder | None = None) -> tuple[Trial, dict[str, np.ndarray]]:
+    """The unaltered movement as an export :class:`Trial` (label unknown, method "original") with c(t) = 1 and, with
+    an encoder, ε̂(t): the same columns as :func:`altered_trial` gives, α left out."""
+    meta = dict(trial.metadata)
+    meta.update(source_trial=trial.id, method="original")
+    if encoder is not None:
+        meta["eps_original"] = round(float(encoder.predict(trial.velocity)), 6)
+    out = Trial(f"{trial.id}_original", trial.participant, None, trial.dt, trial.position, trial.velocity, meta)
+    extras = {"c": np.ones(trial.n_samples)}
+    if encoder is not None:
+        extras["eps"] = eps_so_far(encoder, trial.velocity)
+    return out, extras

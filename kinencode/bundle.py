@@ -24,7 +24,7 @@ from kinencode import signals
 from kinencode.blending import C_GRID, WTable, score, w_table
 from kinencode.corrector import CorrectorConfig, train_corrector
 from kinencode.encoder import SUCCESS_THRESHOLD, Encoder, EncoderConfig, train_encoder
-from kinencode.io.atomic import atomic_dir
+from kinencode.io.atomic import atomic_dir, sha256
 from kinencode.online import OnlineAlterer, OnlineConfig
 from kinencode.trials import CONTROL_OF, TrialSet
 from kinencode.errors import InputError
@@ -193,10 +193,6 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
     return bundle, {"report": report}
 
 
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def save_bundle(bundle: Bundle, path: str | Path) -> Path:
     """Write the bundle folder atomically (a temporary folder renamed into place); returns its path.
 
@@ -219,7 +215,7 @@ def save_bundle(bundle: Bundle, path: str | Path) -> Path:
 
             write_training_curve(bundle.corrector_history, tmp)
         manifest = dict(bundle.manifest)
-        manifest["files"] = {p.name: _sha256(p) for p in sorted(tmp.iterdir())}
+        manifest["files"] = {p.name: sha256(p) for p in sorted(tmp.iterdir())}
         (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
         bundle.manifest = manifest
     return path
@@ -251,7 +247,7 @@ def load_bundle(path: str | Path) -> Bundle:
         f = path / name
         if not f.is_file():
             raise BundleError(f"{f}: missing from the bundle")
-        if _sha256(f) != digest:
+        if sha256(f) != digest:
             raise BundleError(f"{f}: checksum does not match the manifest (corrupt or edited)")
     config = manifest["config"]
     try:

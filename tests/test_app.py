@@ -16,7 +16,7 @@ from kinencode.ik import solve_trajectory
 from kinencode.online import OnlineConfig
 from kinencode.robots import load_robot
 from kinencode.trials import TrialSet
-from kinencode_app.session import Computations, LRUCache, Readout, Session, Settings, export_files, safe_stem
+from kinencode_app.session import Computations, LRUCache, Readout, Session, Settings, export_files
 
 from browser import app_data  # noqa: F401  (fixture: the embedded study and bundle, or a skip)
 
@@ -99,12 +99,6 @@ def test_a_new_trial_resets_c_to_the_best_and_e_des_to_its_direction(comp, trial
     library = alter(comp.bundle, other, "offline_exact", e_des=0)  # problem (8), not the app's own cached copy
     assert view.alteration.c[0] == pytest.approx(library.c[0])
     np.testing.assert_allclose(view.alteration.velocity, library.velocity, rtol=0, atol=1e-12)
-
-
-@pytest.mark.parametrize("evil", ["../../../etc/passwd", "/abs/path", "..", "a/b\\c:d*?", "", "ü" * 200])
-def test_safe_stem_is_a_plain_name(evil):
-    stem = safe_stem(evil)
-    assert stem and "/" not in stem and "\\" not in stem and not stem.startswith(".") and len(stem) <= 80
 
 
 def test_export_never_leaves_the_folder_and_loads_back(comp, trial_id, tmp_path):

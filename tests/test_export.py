@@ -6,7 +6,8 @@ import hashlib
 
 import numpy as np
 
-from kinencode.export import original_trial, sha256
+from kinencode.alteration import original_trial
+from kinencode.io.atomic import sha256
 from kinencode.io import read_csv, write_csv
 
 

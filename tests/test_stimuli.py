@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from kinencode import stimuli
-from kinencode.export import sha256
+from kinencode.io.atomic import sha256
 from kinencode.online import OnlineConfig
 from kinencode.stimuli import export_stimuli, rank_trials, write
 from kinencode.stimuli.rank import contrast_sets, ranking
@@ -292,3 +292,24 @@ def test_default_export_picks_usable_held_out_stimuli_close_to_the_original(pair
         c = np.loadtxt(out / r["csv"], delimiter=",", skiprows=1, usecols=header.index("c"))
         t0 = manifest["settings"]["online"]["t0"] if methods[0].startswith("online") else 0
         assert np.any(c[t0:] > 0), r["stimulus"]
+
+
+@pytest.mark.parametrize("hostile", ["../../../pwn", "/tmp/abs", "a\\..\\..\\b", ".."])
+def test_a_study_with_hostile_trial_ids_cannot_write_outside_out(pair, tmp_path, hostile):
+    """Trial ids are data: an id naming a path writes inside --out under a cleaned name, the manifest keeps the id."""
+    from kinencode.trials import TrialSet
+
+    bundle, study = pair
+    victim = next(t for t in study if t.label == 0)
+    evil = TrialSet([victim.replace(id=hostile) if t.id == victim.id else t for t in study], name="hostile")
+    box = tmp_path / "box"
+    out = box / "deep" / "stimuli"
+    out.parent.mkdir(parents=True)
+    export_stimuli(bundle, evil, out, trial_ids=[hostile], methods=("offline_exact",), video="none", progress=False)
+    written = [p for p in tmp_path.rglob("*") if p.is_file()]
+    assert written and all(p.resolve().is_relative_to(out.resolve()) for p in written), written
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["trials"] == [hostile]
+    assert {s["trial"] for s in manifest["stimuli"]} == {hostile}
+    for s in manifest["stimuli"]:
+        assert all(not Path(f).is_absolute() and ".." not in Path(f).parts for f in s["files"].values())

@@ -168,7 +168,7 @@ def alter(
         t0: T0 of the online scheme [samples].
         delta_t: ΔT of the online scheme [samples].
     """
-    from kinencode.export import altered_trial_set
+    from kinencode.alteration import altered_trial_set
     from kinencode.alteration import alter as run
     from kinencode.online import OnlineConfig
 

@@ -14,10 +14,11 @@ import numpy as np
 from tqdm.auto import tqdm
 
 import kinencode
-from kinencode import export
 from kinencode.bundle import Bundle
 from kinencode.errors import InputError
-from kinencode.io.atomic import atomic_dir
+from kinencode.alteration import altered_trial, original_trial
+from kinencode.io.atomic import atomic_dir, sha256
+from kinencode.names import safe_names
 from kinencode.online import OnlineConfig
 from kinencode.render import VIEWS, camera_for, frame_count, render_video
 from kinencode.stimuli.rank import check_methods, human_ranges, original_row, usable
@@ -133,16 +134,18 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
         for sub in ("csv", "c3d", "joints") + (("video",) if video != "none" else ()):
             (tmp / sub).mkdir()
         bar = tqdm(total=len(trials) * len(versions), desc="export", unit="stimulus", disable=not progress)
+        # File names come from trial ids, i.e. from data: cleaned, and never outside the folder.
+        names = safe_names([t.id for t in trials])
         for trial in trials:
             eps0 = float(bundle.encoder.predict(trial.velocity))
             for version in versions:
                 if version == "original":
                     row = original_row(trial, eps0, e_des, ranges, held is None or trial.id in held)
-                    stim, extras = export.original_trial(trial, bundle.encoder)
+                    stim, extras = original_trial(trial, bundle.encoder)
                 else:
                     row = rows[(trial.id, version)]
-                    stim, extras = export.altered_trial(alts[(trial.id, version)], bundle.encoder)
-                sid = f"{trial.id}_{version}"
+                    stim, extras = altered_trial(alts[(trial.id, version)], bundle.encoder)
+                sid = f"{names[trial.id]}_{version}"
                 files = {"csv": f"csv/{sid}.csv", "c3d": f"c3d/{sid}.c3d", "joints": f"joints/{sid}_{robot}.csv"}
                 write_csv([stim], tmp / files["csv"], extras={stim.id: extras})
                 write_c3d(stim, tmp / files["c3d"], extras={stim.id: extras})
@@ -172,7 +175,7 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
             w = csv.DictWriter(fh, fieldnames=_CONDITION_COLUMNS, lineterminator="\n")
             w.writeheader()
             for k, (block, tid, version) in enumerate(order, start=1):
-                s = stimuli[f"{tid}_{version}"]
+                s = stimuli[f"{names[tid]}_{version}"]
                 fig = s["figures"]
                 w.writerow({"order": k, "block": block + 1, "stimulus": s["stimulus"], "trial": tid,
                             "participant": s["participant"], "method": version, "condition": s["condition"],
@@ -203,7 +206,7 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
                 "pix_fmt": "yuv420p", "audio": False, "frames": "round(n_samples * dt * fps); frame k shows t = k / fps"},
             "trials": [t.id for t in trials],
             "stimuli": list(stimuli.values()),
-            "files": {p.relative_to(tmp).as_posix(): export.sha256(p) for p in sorted(tmp.rglob("*")) if p.is_file()},
+            "files": {p.relative_to(tmp).as_posix(): sha256(p) for p in sorted(tmp.rglob("*")) if p.is_file()},
         }
         (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True, default=_json) + "\n")
     return out
