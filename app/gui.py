@@ -18,7 +18,7 @@ from kinencode.robots import ROBOTS
 from kinencode_app.live import LiveFollower
 from kinencode_app.plots import Plots
 from kinencode_app.scene import CAMERA_LOOK_AT, CAMERA_POSITION, Scene
-from kinencode_app.session import Computations, Session, Settings, View
+from kinencode_app.session import Computations, Session, Settings, View, t0_limit
 from kinencode_app.stimuli import StimuliPanel
 from kinencode.errors import InputError
 
@@ -28,6 +28,10 @@ ROBOT_LABELS = {"panda": "Panda", "ur5": "UR5", "xarm7": "xArm7", "avatar": "Hum
 SPEEDS = ("0.25×", "0.5×", "1×", "1.5×", "2×")
 SOURCES = ("recorded", "live")
 _ALL = "all"
+
+
+T0_MAX = 60
+"""The T0 slider's upper end [samples] for trials long enough."""
 
 
 def _speed(label: str) -> float:
@@ -86,7 +90,7 @@ class Tab:
             self.c = gui.add_slider("c", 0.0, 1.0, 0.01, round(self.computations.best_c(s.trial_id, s.e_des), 2),
                                     disabled=s.mode != "offline", hint="Blend weight of eq. (7) (offline mode)")
             self.best = gui.add_button("Best c", disabled=s.mode != "offline", hint="Jump to problem (8)'s c")
-            self.t0 = gui.add_slider("T0", 1, 60, 1, s.t0, disabled=s.mode != "online", hint="samples")
+            self.t0 = gui.add_slider("T0", 1, T0_MAX, 1, s.t0, disabled=s.mode != "online", hint="samples")
             self.delta_t = gui.add_slider("ΔT", 1, 40, 1, s.delta_t, disabled=s.mode != "online", hint="samples")
             note = None if comp.has_corrector else "This bundle has no corrector (trained with --no-corrector)"
             self.corrector = gui.add_checkbox("Corrector", False, disabled=not comp.has_corrector or s.mode != "online",
@@ -100,6 +104,8 @@ class Tab:
             self.speed_dd = gui.add_dropdown("Speed", SPEEDS, initial_value="1×")
             self.loop_cb = gui.add_checkbox("Loop", True)
         with gui.add_folder("Readout"):
+            self.notice = gui.add_markdown("")
+            """A setting this tab's trial cannot take, said here (and only in this tab)."""
             self.readout = gui.add_markdown("")
         with gui.add_folder("Export", expand_by_default=False):
             self.export_btn = gui.add_button("Download CSV, C3D, joints, JSON", icon=viser.Icon.DOWNLOAD,
@@ -180,12 +186,27 @@ class Tab:
 
     # -- state -> page ---------------------------------------------------------------------------------------
     def _change(self, **changes: Any) -> View:
-        """Apply setting changes to the session and redraw what they changed."""
+        """Apply setting changes to the session and redraw what they changed.
+
+        A setting the trial cannot take is refused with a notice in this tab; the controls go back to the settings
+        still in force, and nothing else (other tabs, the player) is affected.
+        """
         with self._lock:
-            view, changed = self.session.update(**changes)
+            try:
+                view, changed = self.session.update(**changes)
+            except InputError as e:
+                self.notice.content = f"**Not applied:** {e}"
+                self._show_settings()
+                return self.session.view
+            self.notice.content = ""
             if changed:
                 self.refresh()
             return view
+
+    def _show_settings(self) -> None:
+        """Put the controls whose values a refused change may have moved back to the session's settings."""
+        s = self.session.settings
+        self.t0.value, self.delta_t.value = s.t0, s.delta_t
 
     def refresh(self) -> None:
         """Recompute (cached) and redraw the whole tab for the current settings, scene in one batch."""
@@ -201,6 +222,9 @@ class Tab:
             if offline and s.c is None:
                 self.c.value = round(view.best_c, 2)
             self.time_slider.max = round(view.dt * (view.n_frames - 1), 2)
+            if self.t0.value != s.t0:  # a new trial may have brought T0 within its length
+                self.t0.value = s.t0
+            self.t0.max = min(T0_MAX, t0_limit(view.alteration.trial))  # the slider offers only what the trial takes
             if self.live_mode:
                 self.live.reset()
                 self.draw_live(force=True)

@@ -6,6 +6,7 @@ updates a second, under the browser's ~60); the time slider and the plots' curso
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from pathlib import Path
@@ -19,6 +20,8 @@ from kinencode_app.gui import Tab
 from kinencode_app.live import start_live
 from kinencode_app.session import Computations
 from kinencode_app.stimuli import ranker_for
+
+_log = logging.getLogger(__name__)
 
 __all__ = ["App", "Player", "serve"]
 
@@ -35,6 +38,8 @@ class Player:
         self.tabs, self.lock = tabs, lock
         self.frames = 0
         self.late = 0
+        self.errors = 0
+        """Ticks that raised; that tab was paused, the others went on."""
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="kinencode-player", daemon=True)
 
@@ -53,7 +58,13 @@ class Player:
             tabs = list(self.tabs.values())
         sync = self.frames % GUI_EVERY == 0
         for tab in tabs:
-            tab.tick(elapsed, sync_gui=sync)
+            try:
+                tab.tick(elapsed, sync_gui=sync)
+            except Exception:  # noqa: BLE001 - one tab's failure must never stop the others' playback
+                self.errors += 1
+                if tab.playing:
+                    tab.toggle_play()
+                _log.exception("playback of one tab failed; it is paused, the other tabs play on")
         self.frames += 1
 
     def _run(self) -> None:

@@ -30,7 +30,8 @@ from kinencode.robots import load_robot
 from kinencode.trials import Trial, TrialSet
 from kinencode.errors import InputError
 
-__all__ = ["Computations", "LRUCache", "Readout", "Session", "Settings", "TrialSummary", "View", "export_files"]
+__all__ = ["Computations", "LRUCache", "Readout", "Session", "Settings", "TrialSummary", "View", "check_settings",
+           "export_files", "t0_limit"]
 
 Mode = Literal["offline", "online"]
 
@@ -269,6 +270,24 @@ class Computations:
             return self.study[0].id
 
 
+def t0_limit(trial: Trial) -> int:
+    """The largest T0 [samples] the online scheme takes for a trial: the stream must reach T0 (its length)."""
+    return max(1, trial.n_samples)
+
+
+def check_settings(s: Settings, trial: Trial) -> None:
+    """Refuse, with a message naming the setting and the trial, settings the trial cannot take."""
+    if s.e_des not in (0, 1):
+        raise InputError(f"e_des must be 0 or 1, got {s.e_des}")
+    if s.c is not None and not 0.0 <= s.c <= 1.0:
+        raise InputError(f"c must be in [0, 1], got {s.c}")
+    if s.t0 < 1 or s.delta_t < 1:
+        raise InputError(f"T0 and ΔT must be at least 1 sample, got T0 = {s.t0}, ΔT = {s.delta_t}")
+    if s.mode == "online" and s.t0 > t0_limit(trial):
+        raise InputError(f"T0 = {s.t0} samples is past the end of trial {trial.id} ({trial.n_samples} samples); "
+                         f"choose T0 ≤ {t0_limit(trial)}")
+
+
 class Session:
     """One browser tab's state: its settings and the view they give, changed under the tab's own lock."""
 
@@ -289,17 +308,23 @@ class Session:
     def update(self, **changes: Any) -> tuple[View, bool]:
         """Apply setting changes; returns the view and whether anything changed.
 
-        A new trial resets e_des to its natural direction and the offline c to the best one, unless given.
+        A new trial resets e_des to its natural direction and the offline c to the best one, unless given; a T0 the
+        new trial is too short for is brought within it. The view is computed before the settings are stored, so a
+        setting the trial cannot take raises an InputError and leaves the session as it was.
         """
         with self.lock:
             if "trial_id" in changes and changes["trial_id"] != self.settings.trial_id:
                 trial = self.computations.trial(changes["trial_id"])
                 changes.setdefault("e_des", self.computations.default_e_des(trial))
                 changes.setdefault("c", None)
+                changes.setdefault("t0", min(self.settings.t0, t0_limit(trial)))
             new = dataclasses.replace(self.settings, **changes)
-            changed = new != self.settings
-            self.settings = new
-            return self.view, changed
+            if new == self.settings:
+                return self.view, False
+            check_settings(new, self.computations.trial(new.trial_id))
+            view = self.computations.view(new)
+            self.settings, self._view = new, view
+            return view, True
 
     def export(self, out_dir: Path) -> list[Path]:
         """Write the current alteration's files into ``out_dir`` (see :func:`export_files`)."""

@@ -151,3 +151,42 @@ def test_a_tab_driven_without_a_browser_shows_the_library_readout(comp, trial_id
         assert tab.time_slider.value == pytest.approx(round(tab.time, 2))
     finally:
         server.stop()
+
+
+def test_an_impossible_t0_in_one_tab_is_refused_there_and_the_other_tab_plays_on(comp, trial_id):
+    """Issue: a T0 past a trial's end used to be stored, then the shared player raised and stopped every tab."""
+    import viser
+
+    from kinencode_app.gui import T0_MAX, Tab
+    from kinencode_app.server import Player
+
+    short = min(comp.study, key=lambda t: t.n_samples)
+    assert short.n_samples < T0_MAX, "the study needs a trial shorter than the slider's range for this test"
+    server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
+    try:
+        a, b = Tab(server, comp, robot="panda", prefix="/a"), Tab(server, comp, robot="panda", prefix="/b")
+        a._change(trial_id=short.id, mode="online")
+        assert a.t0.max == short.n_samples  # the slider's range follows the trial
+        before = a.session.settings
+        a._change(t0=short.n_samples + 1)
+        assert a.session.settings == before, "a refused setting must not be stored"
+        assert f"trial {short.id}" in a.notice.content and "T0" in a.notice.content
+        assert a.t0.value == before.t0 and b.notice.content == ""
+
+        player = Player({1: a, 2: b}, __import__("threading").Lock())
+        a.playing = b.playing = True
+        a.tick = lambda *args, **kw: (_ for _ in ()).throw(RuntimeError("this tab is broken"))  # any failure
+        t_b = b.time
+        for _ in range(5):
+            player.step(0.02)
+        assert player.errors >= 1 and not a.playing
+        assert b.playing and b.time == pytest.approx(t_b + 5 * 0.02)
+    finally:
+        server.stop()
+
+
+def test_a_new_trial_brings_t0_within_its_length(comp):
+    session = Session(comp, Settings(max(comp.study, key=lambda t: t.n_samples).id, t0=60))
+    short = min(comp.study, key=lambda t: t.n_samples)
+    view, changed = session.update(trial_id=short.id)
+    assert changed and session.settings.t0 <= short.n_samples and view.settings == session.settings
