@@ -11,7 +11,6 @@ import collections
 import dataclasses
 import hashlib
 import json
-import re
 import threading
 from collections.abc import Callable, Hashable
 from pathlib import Path
