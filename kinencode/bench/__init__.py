@@ -16,27 +16,36 @@ from kinencode.data import load_bundle, load_study
 from kinencode.errors import InputError
 from kinencode.trials import TrialSet
 
-__all__ = ["GROUPS", "Record", "format_records", "record", "run_benchmarks"]
+__all__ = ["GROUPS", "ON_REQUEST", "Record", "format_records", "record", "run_benchmarks"]
 
 GROUPS = ("table", "online", "encoder", "ik", "corrector", "stimuli", "live", "app")
-"""The groups, in the order they run; group ``g`` is ``kinencode.bench.<g>.run``."""
+"""The groups a plain ``kinencode bench`` runs, in order; group ``g`` is ``kinencode.bench.<g>.run``."""
+
+ON_REQUEST = ("soak",)
+"""Groups run only when named with ``--only``: ``soak`` runs the live chain for ``soak_minutes`` (an hour)."""
 
 
 def _group(name: str) -> Callable[[Bundle, TrialSet, int], list[Record]]:
     return importlib.import_module(f"kinencode.bench.{name}").run
 
 
-def run_benchmarks(only: tuple[str, ...] = (), *, repeats: int = 5, progress: bool = True) -> list[Record]:
-    """Run the benchmark groups (all, or those named in ``only``) on the embedded bundle and study."""
+def run_benchmarks(only: tuple[str, ...] = (), *, repeats: int = 5, progress: bool = True,
+                   soak_minutes: float = 60.0) -> list[Record]:
+    """Run the benchmark groups (those of :data:`GROUPS`, or those named in ``only``) on the embedded defaults."""
     from tqdm.auto import tqdm
 
-    unknown = [g for g in only if g not in GROUPS]
+    unknown = [g for g in only if g not in GROUPS + ON_REQUEST]
     if unknown:
-        raise InputError(f"unknown benchmark group(s) {', '.join(unknown)}; groups: {', '.join(GROUPS)}")
+        raise InputError(f"unknown benchmark group(s) {', '.join(unknown)}; groups: {', '.join(GROUPS + ON_REQUEST)}")
     bundle, study = load_bundle(None), load_study(None)
     out: list[Record] = []
     for name in tqdm(list(only) or list(GROUPS), desc="bench", unit="group", disable=not progress):
-        out.extend(_group(name)(bundle, study, repeats))
+        if name == "soak":
+            from kinencode.bench.live import soak_records
+
+            out.extend(soak_records(bundle, study, minutes=soak_minutes))
+        else:
+            out.extend(_group(name)(bundle, study, repeats))
     return out
 
 

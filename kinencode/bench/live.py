@@ -23,7 +23,7 @@ from kinencode.live.protocol import parse_extras
 from kinencode.live.replay import replay, replay_signal
 from kinencode.live.session import LiveSession
 
-__all__ = ["bench_live", "measure_latency", "rss_mb", "run", "soak"]
+__all__ = ["bench_live", "measure_latency", "rss_mb", "run", "soak", "soak_records"]
 
 
 def rss_mb() -> float:
@@ -177,3 +177,41 @@ def soak(bundle, study=None, *, minutes: float = 10.0, transport: str = "lsl", r
 def run(bundle, study, repeats: int) -> list[Record]:
     """The ``live`` group: end-to-end p99 over LSL and over TCP."""
     return bench_live(bundle, study, transports=("lsl", "tcp"))
+
+
+def soak_records(bundle, study=None, *, minutes: float = 60.0, robot: str | None = "panda") -> list[Record]:
+    """``live.soak.tcp`` and ``live.soak.lsl``: both transports soaked at once for ``minutes`` at the bundle's rate.
+
+    The value is the number of input samples whose altered sample never arrived (the target is 0); the detail has
+    samples in and out, the session's error counters, the latency figures and RSS [MB] at the start, the end and
+    every 30 s (the whole process: both sessions and their readers).
+    """
+    results: dict[str, dict[str, Any]] = {}
+    errors: dict[str, str] = {}
+
+    def one(transport: str) -> None:
+        try:
+            results[transport] = soak(bundle, study, minutes=minutes, transport=transport, robot=robot)
+        except Exception as e:  # noqa: BLE001 - a soak reports its failure as a figure, it does not hide it
+            errors[transport] = f"{type(e).__name__}: {e}"
+
+    threads = [threading.Thread(target=one, args=(t,), name=f"soak-{t}") for t in ("tcp", "lsl")]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    out = []
+    for transport in ("tcp", "lsl"):
+        if transport in errors:
+            out.append(record(f"live.soak.{transport}", float("nan"), "samples lost", error=errors[transport],
+                              minutes=minutes))
+            continue
+        m = results[transport]
+        st = m["stats"]
+        out.append(record(f"live.soak.{transport}", m["samples"] - m["received"], "samples lost", minutes=minutes,
+                          samples_in=m["samples"], samples_out=m["received"], p99_ms=m["p99_ms"],
+                          median_ms=m["median_ms"], max_ms=m["max_ms"],
+                          session_stats=st, errors=st["errors"] + st["malformed"] + st["out_dropped"],
+                          rss_start_mb=m["rss_start_mb"], rss_end_mb=m["rss_end_mb"], rss_trace_mb=m["rss_trace_mb"],
+                          wall_s=m["wall_s"]))
+    return out

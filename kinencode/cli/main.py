@@ -193,17 +193,23 @@ def alter(
           f"{ends} end within {1000 * DELTA_POS:.0f} mm of the person's endpoint (worst {1000 * worst:.0f} mm)")
 
 
-def bench(only: tuple[str, ...] = (), repeats: int = 5, json: Path | None = None) -> None:
+def bench(only: tuple[str, ...] = (), repeats: int = 5, json: Path | None = None, soak_minutes: float = 60.0) -> None:
     """Measure the hot paths side by side (medians, ratios to their baselines) on the embedded bundle and study.
 
     Args:
-        only: benchmark groups to run (table, online, encoder, ik, corrector, stimuli, live, app); default: all.
+        only: benchmark groups to run (table, online, encoder, ik, corrector, stimuli, live, app; and soak, run only
+            when named: the live chain over TCP and LSL at once for --soak-minutes); default: all but soak.
         repeats: repeats per timed figure (the median is reported).
-        json: write the records here (DESIGN.md schema).
+        json: write the records here (docs/design.md schema).
+        soak_minutes: how long --only soak runs [min].
     """
     from kinencode.bench import format_records, run_benchmarks
 
-    records = run_benchmarks(only, repeats=repeats)
+    if repeats < 1:
+        raise InputError(f"--repeats must be at least 1, got {repeats}")
+    if soak_minutes <= 0:
+        raise InputError(f"--soak-minutes must be positive, got {soak_minutes}")
+    records = run_benchmarks(only, repeats=repeats, soak_minutes=soak_minutes)
     print(format_records(records))
     _write_json(json, records)
 
