@@ -37,6 +37,7 @@ __all__ = [
     "literal_table",
     "score",
     "w_hat",
+    "choose",
     "w_table",
 ]
 
@@ -66,7 +67,7 @@ def score(eps: np.ndarray, e_des: int) -> np.ndarray:
     return eps if e_des == 1 else 1.0 - eps
 
 
-def _choose(scores: np.ndarray, ref_score: np.ndarray, threshold: float) -> np.ndarray:
+def choose(scores: np.ndarray, ref_score: np.ndarray, threshold: float) -> np.ndarray:
     """Index of the largest grid value accepted by the rule, for scores (..., |C|) ordered like C (ascending)."""
     n_c = scores.shape[-1]
     ok = scores >= threshold
@@ -84,7 +85,7 @@ def best_c(encoder: Encoder, v_h: np.ndarray, v_r: np.ndarray, *, e_des: int = 1
     v_h, v_r = signals.pad(v_h, h), signals.pad(v_r, h)
     eps = encoder.predict(blend(v_h[None], v_r[None], grid))
     s = score(eps, e_des)
-    k = int(_choose(s, np.asarray(s[0]), threshold))
+    k = int(choose(s, np.asarray(s[0]), threshold))
     return float(grid[k]), float(eps[k])
 
 
@@ -149,7 +150,7 @@ def w_table(encoder: Encoder, not_encoding: np.ndarray, encoding: np.ndarray, *,
     # The ends of the grid are the pure signals, over their own durations.
     scores[:, grid == 0.0] = s_r[jj][:, None]
     scores[:, grid == 1.0] = s_h[ii][:, None]
-    index = _choose(scores, s_r[jj], threshold)
+    index = choose(scores, s_r[jj], threshold)
     fallback = ~(scores >= threshold).any(axis=-1)
     return WTable(e_des, index.reshape(len(ne), len(en)).astype(np.uint8), np.asarray(grid), tuple(not_encoding_ids),
                   tuple(encoding_ids), fallback.reshape(len(ne), len(en)))
@@ -159,26 +160,40 @@ def _head_on_grid(z_r: np.ndarray, delta: np.ndarray, c: np.ndarray, w: np.ndarr
     """Logits ``b + w·relu(z_r + c_g·delta)`` (P, G) for every pair and every grid value c_g (ascending).
 
     A hidden unit's pre-activation is linear in c, so it is active on one side of its breakpoint
-    ``−z_r/delta``: each unit adds ``w_k z_r,k + c·w_k delta_k`` to the logits of a contiguous run of grid values.
-    Summing those runs with difference arrays costs O(P·H + P·G) instead of forming the (P, G, H) blend.
+    ``−z_r/delta``: above it when delta > 0, at or below it when delta < 0. Each unit's weight goes into one bin of
+    a per-pair histogram (the number of grid values at or below its breakpoint, one histogram per side), and
+    cumulative sums over the bins give every grid value's active sum: O(P·H + P·G) instead of the (P, G, H) blend.
     """
     n_pairs, hidden = z_r.shape
     n_c = len(c)
+    pos, neg = delta > 0, delta < 0
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = -z_r / delta
-    # Grid values above the breakpoint; a grid value exactly at it has pre-activation 0, so either side will do.
-    above = np.searchsorted(c, t.ravel(), side="right").reshape(t.shape)
-    always = (delta == 0) & (z_r > 0)
-    first = np.where(delta > 0, above, np.where((delta < 0) | always, 0, n_c))
-    last = np.where(delta < 0, above, n_c)
-    rows = (np.arange(n_pairs) * (n_c + 1))[:, None]
-    size = n_pairs * (n_c + 1)
+        t = np.where(pos | neg, -z_r / np.where(pos | neg, delta, 1.0), 0.0)
+    m = _count_at_or_below(c, t)
+    # A unit with delta = 0 is active everywhere (z_r > 0) or nowhere: as "above" with no grid value below or all.
+    m = np.where(pos | neg, m, np.where(z_r > 0, 0, n_c))
+    bins = (np.arange(n_pairs) * (2 * (n_c + 1)))[:, None] + m + neg * (n_c + 1)
+    size = n_pairs * 2 * (n_c + 1)
 
-    def runs(weights: np.ndarray) -> np.ndarray:
-        acc = np.bincount((rows + first).ravel(), weights.ravel(), size) - np.bincount((rows + last).ravel(), weights.ravel(), size)
-        return np.cumsum(acc.reshape(n_pairs, n_c + 1), axis=1)[:, :n_c]
+    def active_sums(weights: np.ndarray) -> np.ndarray:
+        hist = np.bincount(bins.ravel(), weights.ravel(), size).reshape(n_pairs, 2, n_c + 1)
+        up, down = np.cumsum(hist[:, 0, :n_c], axis=1), np.cumsum(hist[:, 1], axis=1)
+        return up + (down[:, -1:] - down[:, :n_c])  # above: breakpoint bin ≤ g; at or below: bin > g
 
-    return b + runs(w * z_r) + c * runs(w * delta)
+    return b + active_sums(w * z_r) + c * active_sums(w * delta)
+
+
+def _count_at_or_below(c: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """How many grid values are ≤ t, for every t; arithmetic on a uniform grid, a binary search otherwise.
+
+    At a grid value exactly on a breakpoint the unit's pre-activation is 0, so either count gives the same logit.
+    """
+    n_c = len(c)
+    step = (c[-1] - c[0]) / (n_c - 1) if n_c > 1 else 0.0
+    if n_c > 1 and np.allclose(np.diff(c), step, rtol=1e-12, atol=0.0):
+        k = np.floor((np.clip(t, c[0] - step, c[-1] + step) - c[0]) / step) + 1
+        return np.clip(k, 0, n_c).astype(np.int64)
+    return np.searchsorted(c, t.ravel(), side="right").reshape(t.shape)
 
 
 def literal_table(encoder: Encoder, not_encoding: np.ndarray, encoding: np.ndarray, *, e_des: int = 1,
