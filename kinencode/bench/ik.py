@@ -46,36 +46,42 @@ def benchmark_targets(max_trials: int = 4) -> tuple[list[np.ndarray], str]:
     return [min_jerk_reach("blue"), min_jerk_reach("yellow")], "min_jerk_reach(blue, yellow), 100 frames"
 
 
-def pink_solve_trajectory(robot: Robot, targets: np.ndarray, *, tol: float = 1e-3, max_iters: int = 50,
-                          dt: float = 0.01, solver: str = "daqp") -> tuple[np.ndarray, np.ndarray]:
-    """The same tracking with pink: FrameTask (position only) + PostureTask, solve_ik and integrate until ``tol``.
+def pink_solve_trajectory(robot: Robot, targets: np.ndarray, *, tol: float = 1e-3, iters: int = 4,
+                          first_iters: int = 100, posture_gain: float = 0.05, damping: float = 1e-2, dt: float = 0.01,
+                          solver: str = "daqp") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The same problem as :func:`kinencode.ik.solve_trajectory`, solved by pink's QP.
 
-    Returns the postures (T, nq) [rad] and residuals (T,) [m].
+    The same objective: our damped least-squares step ``pull + Jᵀ(JJᵀ + λ²I)⁻¹(e − J·pull)`` is the minimiser of
+    ``‖J·dq − e‖² + λ²‖dq − pull‖²`` with ``pull = posture_gain·(q_home − q)``, which is pink's FrameTask (position
+    only, cost 1) plus a PostureTask of cost λ and gain ``posture_gain`` (pink weighs each task's error by its
+    cost, squared). The same limits: the configuration limits only (no velocity cap; ours clips to the limits). The
+    same tolerance and iteration caps, each frame warm-started from the last. Returns postures (T, nq) [rad],
+    residuals (T,) [m] and iterations (T,).
     """
     import pink
+    from pink.limits import ConfigurationLimit
     from pink.tasks import FrameTask, PostureTask
 
     configuration = pink.Configuration(robot.model, robot.data, robot.q_home.copy())
     frame_task = FrameTask(robot.spec.ee_frame, position_cost=1.0, orientation_cost=0.0)
-    posture_task = PostureTask(cost=1e-3)
+    posture_task = PostureTask(cost=damping, gain=posture_gain)
     posture_task.set_target(robot.q_home)
-    tasks = (frame_task, posture_task)
+    limits = [ConfigurationLimit(robot.model)]
     base_targets = robot.lab_to_base(targets)
     qs = np.empty((len(targets), robot.model.nq))
     residual = np.empty(len(targets))
+    spent = np.zeros(len(targets), dtype=np.int64)
     for t, target in enumerate(base_targets):
         frame_task.set_target(pin.SE3(np.eye(3), target))
-        for _ in range(max_iters):
+        budget = first_iters if t == 0 else iters
+        for k in range(budget + 1):
             err = np.linalg.norm(configuration.get_transform_frame_to_world(robot.spec.ee_frame).translation - target)
-            if err < tol:
+            if err < tol or k == budget:
                 break
-            velocity = pink.solve_ik(configuration, tasks, dt, solver=solver)
+            velocity = pink.solve_ik(configuration, [frame_task, posture_task], dt, solver=solver, limits=limits)
             configuration.integrate_inplace(velocity, dt)
-        else:
-            err = np.linalg.norm(configuration.get_transform_frame_to_world(robot.spec.ee_frame).translation - target)
-        qs[t] = configuration.q
-        residual[t] = err
-    return qs, residual
+        qs[t], residual[t], spent[t] = configuration.q, err, k
+    return qs, residual, spent
 
 
 def _pink_available() -> str | None:
@@ -130,11 +136,17 @@ def bench_ik(n_repeats: int = 7, *, tol: float = 1e-3) -> list[dict[str, Any]]:
     records = []
     if pink_missing is None:
         pink_ms = float(np.median(t_pink))
-        residual = np.concatenate([pink_solve_trajectory(panda, p, tol=tol)[1] for p in paths])
+        pink_runs = pink_all()
+        residual = np.concatenate([r[1] for r in pink_runs])
+        pink_iters = np.concatenate([r[2] for r in pink_runs])
+        mine = accuracy(ours(panda))
+        pink_accuracy = {"max_residual_mm": float(residual.max() * 1e3), "within_tol": float(np.mean(residual <= tol)),
+                         "iterations_per_frame": float(np.mean(pink_iters))}
         records.append(record("ik.panda.per_frame", ours_ms, "ms", baseline="ik.pink.per_frame", ratio=pink_ms / ours_ms,
-                              **common, **accuracy(ours(panda))))
-        records.append(record("ik.pink.per_frame", pink_ms, "ms", **common, solver="daqp",
-                              max_residual_mm=float(residual.max() * 1e3), within_tol=float(np.mean(residual <= tol))))
+                              **common, **mine, pink=pink_accuracy,
+                              same_problem="min |J dq - e|^2 + 0.01^2 |dq - 0.05 (q_home - q)|^2, configuration "
+                                           "limits only, same tol and iteration caps (4 per frame, 100 first)"))
+        records.append(record("ik.pink.per_frame", pink_ms, "ms", **common, solver="daqp", **pink_accuracy))
     else:
         records.append(record("ik.panda.per_frame", ours_ms, "ms", baseline="ik.pink.per_frame", **common,
                               **accuracy(ours(panda)), baseline_skipped=pink_missing))
