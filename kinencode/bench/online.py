@@ -31,8 +31,42 @@ def bench_online(bundle: Bundle, study: TrialSet, *, corrector: bool = False, li
             record("online.per_sample_p99", float(np.percentile(ms, 99)), "ms", **detail)]
 
 
+def bench_online_corrector(bundle: Bundle, study: TrialSet, *, method: str = "online_corrector", eps_every: int = 10,
+                           limit: int | None = None) -> list[Record]:
+    """The per-sample path as a user runs it: the alterer with the corrector, and ε̂ of the signal so far.
+
+    As in the live path, ε̂ of the altered signal so far is evaluated every ``eps_every`` samples after the sample
+    went out (off the latency path); the records time ``push`` alone, every sample and the decision samples (where
+    the policy acts) apart, and the detail gives the ε̂ call's own cost.
+    """
+    if bundle.corrector is None:
+        return [record("online.corrector.per_sample_p99", float("nan"), "ms", skipped="the bundle has no corrector")]
+    trials, _ = validation_trials(bundle, study, 1)
+    trials = list(trials)[:limit] if limit else list(trials)
+    push, decision, eps_call = [], [], []
+    for trial in trials:
+        alterer = bundle.alterer(1, corrector=True, p_start=trial.position[0])
+        on = alterer.config
+        for k, v in enumerate(trial.velocity):
+            t = time.perf_counter()
+            alterer.push(v)
+            elapsed = time.perf_counter() - t
+            push.append(elapsed)
+            if k + 1 >= on.t0 and (k + 1 - on.t0) % on.delta_t == 0:  # push() took a decision for the next sample
+                decision.append(elapsed)
+            if (k + 1) % eps_every == 0:
+                t = time.perf_counter()
+                alterer.eps_so_far()
+                eps_call.append(time.perf_counter() - t)
+    ms, dec, eps = (1e3 * np.array(x) for x in (push, decision, eps_call))
+    detail = dict(samples=len(ms), decisions=len(dec), trials=len(trials), method=method, max_ms=float(ms.max()),
+                  eps_every=eps_every, eps_call_median_ms=float(np.median(eps)),
+                  eps_call_p99_ms=float(np.percentile(eps, 99)), target_p99_ms=0.05)
+    return [record("online.corrector.per_sample_median", float(np.median(ms)), "ms", **detail),
+            record("online.corrector.per_sample_p99", float(np.percentile(ms, 99)), "ms", **detail),
+            record("online.corrector.decision_p99", float(np.percentile(dec, 99)), "ms", **detail)]
 
 
 def run(bundle: Bundle, study: TrialSet, repeats: int) -> list[Record]:
-    """The ``online`` group."""
-    return bench_online(bundle, study)
+    """The ``online`` group: without and with the corrector."""
+    return bench_online(bundle, study) + bench_online_corrector(bundle, study)
