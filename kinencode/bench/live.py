@@ -61,12 +61,18 @@ def measure_latency(bundle, study=None, *, n_samples: int = 10_000, transport: s
     tag = f"kinencode_bench_{os.getpid()}_{time.monotonic_ns() % 10**6}"
     pushed = np.full(n_samples, np.nan)
     arrival = np.full(n_samples, np.nan)  # preallocated: the harness itself does not grow during a soak
+    joint_arrival = np.full(n_samples, np.nan)
+    seq_of_time: dict[float, int] = {}  # LSL joint samples carry the altered sample's time stamp, not its seq
     n_received = [0]
 
     def arrived(seq: int, now: float) -> None:
         if 0 <= seq < n_samples and np.isnan(arrival[seq]):
             arrival[seq] = now
             n_received[0] += 1
+
+    def joint_arrived(seq: int, now: float) -> None:
+        if 0 <= seq < n_samples and np.isnan(joint_arrival[seq]):
+            joint_arrival[seq] = now
     stop = threading.Event()
 
     def on_push(k: int, now: float) -> None:
@@ -94,6 +100,26 @@ def measure_latency(bundle, study=None, *, n_samples: int = 10_000, transport: s
                 if int(s[6]) & (FILLED | STALLED):
                     continue
                 arrived(int(s[7]), now)
+                if len(seq_of_time) > 4096:
+                    seq_of_time.clear()
+                seq_of_time[ts] = int(s[7])
+
+        def joint_reader() -> None:
+            found = pylsl.resolve_byprop("name", f"{tag}_joints", 1, 10.0)
+            inlet = pylsl.StreamInlet(found[0], max_buflen=10, max_chunklen=1)
+            inlet.open_stream(10.0)
+            joints_ready.set()
+            while not stop.is_set():
+                s, ts = inlet.pull_sample(0.05)
+                if s is None:
+                    continue
+                now = time.monotonic()
+                for _ in range(20):  # the altered sample of the same time stamp may still be on its way
+                    seq = seq_of_time.get(ts)
+                    if seq is not None:
+                        joint_arrived(seq, now)
+                        break
+                    time.sleep(0.0005)
     else:
         def reader() -> None:
             sock = socket.create_connection(("127.0.0.1", session.ports["output"]), timeout=10)
@@ -117,8 +143,33 @@ def measure_latency(bundle, study=None, *, n_samples: int = 10_000, transport: s
                     arrived(int(ex["SEQ"]), now)
             sock.close()
 
+        def joint_reader() -> None:
+            sock = socket.create_connection(("127.0.0.1", session.ports["joints"]), timeout=10)
+            sock.settimeout(0.05)
+            joints_ready.set()
+            buf = b""
+            while not stop.is_set():
+                try:
+                    data = sock.recv(1 << 16)
+                except (socket.timeout, TimeoutError):
+                    continue
+                if not data:
+                    break
+                now = time.monotonic()
+                buf += data
+                *lines, buf = buf.split(b"\n")
+                for line in lines:
+                    joint_arrived(int(parse_extras(line.decode())["SEQ"]), now)
+            sock.close()
+
+    joints_ready = threading.Event()
     th = threading.Thread(target=reader, daemon=True)
     th.start()
+    jth = None
+    if robot is not None:
+        jth = threading.Thread(target=joint_reader, daemon=True)
+        jth.start()
+        joints_ready.wait(15)
     ready.wait(15)
     time.sleep(0.3)  # let the reader's connection settle (LSL outlets accept asynchronously)
     t_start = time.monotonic()
@@ -129,12 +180,19 @@ def measure_latency(bundle, study=None, *, n_samples: int = 10_000, transport: s
     finally:
         stop.set()
         th.join(5)
+        if jth is not None:
+            jth.join(5)
         session.stop()
     wall = time.monotonic() - t_start
     lat = (arrival - pushed) * 1e3
     lat = lat[np.isfinite(lat)]
+    joint_lat = (joint_arrival - pushed) * 1e3
+    joint_lat = joint_lat[np.isfinite(joint_lat)]
     st = session.stats.as_dict()
-    return {"samples": int(sent), "received": int(len(lat)), "median_ms": float(np.median(lat)),
+    joints = {} if robot is None or not len(joint_lat) else {
+        "joints_received": int(len(joint_lat)), "joints_median_ms": float(np.median(joint_lat)),
+        "joints_p99_ms": float(np.percentile(joint_lat, 99)), "joints_max_ms": float(joint_lat.max())}
+    return {**joints, "samples": int(sent), "received": int(len(lat)), "median_ms": float(np.median(lat)),
             "p99_ms": float(np.percentile(lat, 99)), "max_ms": float(lat.max()), "transport": transport,
             "robot": robot, "corrector": session.engine.corrector, "ik": robot is not None, "kind": kind,
             "rate_hz": 1.0 / dt, "wall_s": wall, "rss_start_mb": rss0, "rss_end_mb": rss_mb(), "stats": st}
@@ -146,9 +204,12 @@ def bench_live(bundle, study=None, repeats: int = 1, *, n_samples: int = 10_000,
     out = []
     for transport in transports:
         m = measure_latency(bundle, study, n_samples=n_samples, transport=transport, robot=robot)
-        name = "live.end_to_end_p99" if transport == "lsl" else f"live.{transport}.end_to_end_p99"
+        prefix = "live" if transport == "lsl" else f"live.{transport}"
         detail = {k: v for k, v in m.items() if k != "p99_ms"}
-        out.append(record(name, m["p99_ms"], "ms", target_ms=5.0, **detail))
+        out.append(record(f"{prefix}.end_to_end_p99", m["p99_ms"], "ms", target_ms=1.0, **detail))
+        if "joints_p99_ms" in m:
+            out.append(record(f"{prefix}.joints.end_to_end_p99", m["joints_p99_ms"], "ms", target_ms=1.5,
+                              what="input sample pushed -> its joint angles received", **detail))
     return out
 
 
