@@ -190,3 +190,13 @@ def test_a_new_trial_brings_t0_within_its_length(comp):
     short = min(comp.study, key=lambda t: t.n_samples)
     view, changed = session.update(trial_id=short.id)
     assert changed and session.settings.t0 <= short.n_samples and view.settings == session.settings
+
+
+def test_websocket_clients_that_behave_like_tabs_get_every_change_answered(app_data):  # noqa: F811
+    """The load test's clients, three for a few seconds: every change of c or trial gets its new readout, no errors."""
+    from kinencode.bench.load import app_load
+
+    bundle, study = app_data
+    load, errors = app_load(bundle, study, tabs=3, seconds=6)
+    assert errors["value"] == 0, errors["detail"]
+    assert load["detail"]["changes"] >= 3 * 5 and all(np.isfinite(load["detail"]["per_tab_p95_ms"]))
