@@ -55,12 +55,16 @@ class Player:
     def step(self, elapsed: float) -> None:
         """One playback frame for every tab."""
         with self.lock:
-            tabs = list(self.tabs.values())
+            tabs = list(self.tabs.items())
         sync = self.frames % GUI_EVERY == 0
-        for tab in tabs:
+        for key, tab in tabs:
             try:
                 tab.tick(elapsed, sync_gui=sync)
             except Exception:  # noqa: BLE001 - one tab's failure must never stop the others' playback
+                with self.lock:
+                    closed = key not in self.tabs
+                if closed:  # its browser tab went away during the frame: nothing is wrong
+                    continue
                 self.errors += 1
                 if tab.playing:
                     tab.toggle_play()

@@ -1,6 +1,6 @@
 """`kinencode bench`: speed figures of the hot paths, measured side by side in one run, medians over repeats.
 
-One module per group, each with the same entry point ``run(bundle, study, repeats) -> list[Record]``, and one
+One module per group, each with the same entry point ``run(bundle, study, repeats, quick) -> list[Record]``, and one
 record builder (:func:`kinencode.bench.records.record`). The machines are shared and noisy: trust ratios over
 absolute figures. Benchmarks call the library and the app; nothing in the library imports them.
 """
@@ -25,13 +25,16 @@ ON_REQUEST = ("soak",)
 """Groups run only when named with ``--only``: ``soak`` runs the live chain for ``soak_minutes`` (an hour)."""
 
 
-def _group(name: str) -> Callable[[Bundle, TrialSet, int], list[Record]]:
+def _group(name: str) -> Callable[[Bundle, TrialSet, int, bool], list[Record]]:
     return importlib.import_module(f"kinencode.bench.{name}").run
 
 
 def run_benchmarks(only: tuple[str, ...] = (), *, repeats: int = 5, progress: bool = True,
-                   soak_minutes: float = 60.0) -> list[Record]:
-    """Run the benchmark groups (those of :data:`GROUPS`, or those named in ``only``) on the embedded defaults."""
+                   soak_minutes: float = 60.0, quick: bool = False) -> list[Record]:
+    """Run the benchmark groups (those of :data:`GROUPS`, or those named in ``only``) on the embedded defaults.
+
+    ``quick`` runs every group on less (fewer trials, samples, tabs, episodes, repeats): under 2 minutes, for a
+    check that everything runs, not for the figures."""
     from tqdm.auto import tqdm
 
     unknown = [g for g in only if g not in GROUPS + ON_REQUEST]
@@ -45,7 +48,7 @@ def run_benchmarks(only: tuple[str, ...] = (), *, repeats: int = 5, progress: bo
 
             out.extend(soak_records(bundle, study, minutes=soak_minutes))
         else:
-            out.extend(_group(name)(bundle, study, repeats))
+            out.extend(_group(name)(bundle, study, 1 if quick else repeats, quick))
     return out
 
 

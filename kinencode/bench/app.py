@@ -88,6 +88,7 @@ def bench_app(bundle: Bundle, study: TrialSet, *, n_changes: int = 30, n_trials:
     ]
 
 
-def run(bundle: Bundle, study: TrialSet, repeats: int) -> list[Record]:
+def run(bundle: Bundle, study: TrialSet, repeats: int, quick: bool) -> list[Record]:
     """The ``app`` group."""
-    return bench_app(bundle, study)
+    return bench_app(bundle, study, n_changes=10 if quick else 30, n_trials=5 if quick else 12,
+                     playback_s=1.0 if quick else 3.0)

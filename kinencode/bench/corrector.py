@@ -66,6 +66,10 @@ def bench_corrector(bundle: Bundle, *, e_des: int = 1, config: CorrectorConfig =
     return records
 
 
-def run(bundle: Bundle, study: TrialSet, repeats: int) -> list[Record]:
+def run(bundle: Bundle, study: TrialSet, repeats: int, quick: bool) -> list[Record]:
     """The ``corrector`` group."""
-    return bench_corrector(bundle)
+    import dataclasses
+
+    config = CorrectorConfig()
+    return bench_corrector(bundle, config=dataclasses.replace(config, episodes=48, select_every=48) if quick else config,
+                           repeats=1 if quick else 3)

@@ -23,6 +23,6 @@ def bench_predict(bundle: Bundle, study: TrialSet, *, repeats: int = 5) -> list[
 
 
 
-def run(bundle: Bundle, study: TrialSet, repeats: int) -> list[Record]:
+def run(bundle: Bundle, study: TrialSet, repeats: int, quick: bool) -> list[Record]:
     """The ``encoder`` group."""
     return bench_predict(bundle, study, repeats=repeats)

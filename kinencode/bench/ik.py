@@ -154,6 +154,6 @@ def bench_ik(n_repeats: int = 7, *, tol: float = 1e-3) -> list[dict[str, Any]]:
     return records
 
 
-def run(bundle, study, repeats: int) -> list[Record]:
+def run(bundle, study, repeats: int, quick: bool) -> list[Record]:
     """The ``ik`` group."""
-    return bench_ik(n_repeats=max(repeats, 3))
+    return bench_ik(n_repeats=repeats if quick else max(repeats, 3))

@@ -235,9 +235,9 @@ def soak(bundle, study=None, *, minutes: float = 10.0, transport: str = "lsl", r
     return m
 
 
-def run(bundle, study, repeats: int) -> list[Record]:
+def run(bundle, study, repeats: int, quick: bool) -> list[Record]:
     """The ``live`` group: end-to-end p99 over LSL and over TCP."""
-    return bench_live(bundle, study, transports=("lsl", "tcp"))
+    return bench_live(bundle, study, transports=("lsl", "tcp"), n_samples=2_000 if quick else 10_000)
 
 
 def soak_records(bundle, study=None, *, minutes: float = 60.0, robot: str | None = "panda") -> list[Record]:

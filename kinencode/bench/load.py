@@ -201,6 +201,6 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def run(bundle: Bundle, study: TrialSet, repeats: int) -> list[Record]:
+def run(bundle: Bundle, study: TrialSet, repeats: int, quick: bool) -> list[Record]:
     """The ``load`` group: 20 tabs for 60 s."""
-    return app_load(bundle, study)
+    return app_load(bundle, study, tabs=5 if quick else 20, seconds=10.0 if quick else 60.0)

@@ -67,6 +67,7 @@ def bench_online_corrector(bundle: Bundle, study: TrialSet, *, method: str = "on
             record("online.corrector.decision_p99", float(np.percentile(dec, 99)), "ms", **detail)]
 
 
-def run(bundle: Bundle, study: TrialSet, repeats: int) -> list[Record]:
+def run(bundle: Bundle, study: TrialSet, repeats: int, quick: bool) -> list[Record]:
     """The ``online`` group: without and with the corrector."""
-    return bench_online(bundle, study) + bench_online_corrector(bundle, study)
+    limit = 10 if quick else None
+    return bench_online(bundle, study, limit=limit) + bench_online_corrector(bundle, study, limit=limit)

@@ -39,6 +39,6 @@ def bench_render(bundle: Bundle, study: TrialSet, *, repeats: int = 3, size: tup
     return out
 
 
-def run(bundle: Bundle, study: TrialSet, repeats: int) -> list[Record]:
+def run(bundle: Bundle, study: TrialSet, repeats: int, quick: bool) -> list[Record]:
     """The ``stimuli`` group."""
-    return bench_render(bundle, study, repeats=max(1, repeats // 2))
+    return bench_render(bundle, study, repeats=1 if quick else max(1, repeats // 2))

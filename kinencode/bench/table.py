@@ -56,6 +56,6 @@ def bench_table(bundle: Bundle, *, repeats: int = 3, n_rows: int = 24, n_cols: i
     ]
 
 
-def run(bundle: Bundle, study: TrialSet, repeats: int) -> list[Record]:
+def run(bundle: Bundle, study: TrialSet, repeats: int, quick: bool) -> list[Record]:
     """The ``table`` group."""
-    return bench_table(bundle, repeats=repeats)
+    return bench_table(bundle, repeats=repeats, n_rows=12 if quick else 24, n_cols=12 if quick else 24)

@@ -193,7 +193,8 @@ def alter(
           f"{ends} end within {1000 * DELTA_POS:.0f} mm of the person's endpoint (worst {1000 * worst:.0f} mm)")
 
 
-def bench(only: tuple[str, ...] = (), repeats: int = 5, json: Path | None = None, soak_minutes: float = 60.0) -> None:
+def bench(only: tuple[str, ...] = (), repeats: int = 5, json: Path | None = None, soak_minutes: float = 60.0,
+          quick: bool = False) -> None:
     """Measure the hot paths side by side (medians, ratios to their baselines) on the embedded bundle and study.
 
     Args:
@@ -202,6 +203,7 @@ def bench(only: tuple[str, ...] = (), repeats: int = 5, json: Path | None = None
         repeats: repeats per timed figure (the median is reported).
         json: write the records here (docs/design.md schema).
         soak_minutes: how long --only soak runs [min].
+        quick: every group on less data (under 2 minutes): a check that everything runs, not the figures.
     """
     from kinencode.bench import format_records, run_benchmarks
 
@@ -209,7 +211,7 @@ def bench(only: tuple[str, ...] = (), repeats: int = 5, json: Path | None = None
         raise InputError(f"--repeats must be at least 1, got {repeats}")
     if soak_minutes <= 0:
         raise InputError(f"--soak-minutes must be positive, got {soak_minutes}")
-    records = run_benchmarks(only, repeats=repeats, soak_minutes=soak_minutes)
+    records = run_benchmarks(only, repeats=repeats, soak_minutes=soak_minutes, quick=quick)
     print(format_records(records))
     _write_json(json, records)
 
