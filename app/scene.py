@@ -7,7 +7,7 @@ Colours follow the paper's figure: human red, reference green, altered blue. Eve
 from __future__ import annotations
 
 import functools
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import pinocchio as pin
@@ -32,22 +32,47 @@ CAMERA_LOOK_AT = (-0.05, 0.08, 0.08)
 """An observer's three-quarter view from across the table, to the right: the arm reaches toward it [m, lab frame]."""
 
 
+Follow = Literal["altered", "human"]
+"""Which movement a scene's arm follows: the altered one (the app), or the person's own (the original, alone)."""
+
+
 @functools.lru_cache(maxsize=256)
-def _mesh(path: str, scale: tuple[float, float, float], single: bool) -> Any:
-    """A mesh file loaded once per process (loading COLLADA is the slow part of drawing an arm)."""
+def _mesh(path: str, scale: tuple[float, float, float], single: bool, max_faces: int | None = None) -> Any:
+    """A mesh file loaded once per process (loading COLLADA is the slow part of drawing an arm).
+
+    With ``max_faces``, every part with more faces is decimated to that many (quadric decimation), keeping its
+    colour: a published demo embeds the meshes, and the Panda's full meshes are most of its size.
+    """
     mesh = trimesh.load_mesh(path, force="mesh") if single else trimesh.load_scene(path)
     mesh.apply_scale(scale)
+    if max_faces is None:
+        return mesh
+    if single:
+        return _decimated(mesh, max_faces)
+    for name, part in list(mesh.geometry.items()):
+        mesh.geometry[name] = _decimated(part, max_faces)
     return mesh
+
+
+def _decimated(mesh: trimesh.Trimesh, max_faces: int) -> trimesh.Trimesh:
+    if len(mesh.faces) <= max_faces:
+        return mesh
+    colour = mesh.visual.main_color if mesh.visual.kind != "texture" else mesh.visual.material.main_color
+    simple = mesh.simplify_quadric_decimation(face_count=max_faces)
+    simple.visual = trimesh.visual.ColorVisuals(simple, face_colors=colour)
+    return simple
 
 
 class _RobotDrawing(ViserVisualizer):
     """Pinocchio's viser visualizer drawing into one target's scene under ``root``, meshes from a shared cache."""
 
-    def __init__(self, target: Any, robot: Robot, root: str, rgba: tuple[float, float, float, float] | None) -> None:
+    def __init__(self, target: Any, robot: Robot, root: str, rgba: tuple[float, float, float, float] | None,
+                 max_faces: int | None = None) -> None:
         super().__init__(robot.model, None, robot.visual_model)
         self.viewer = target
         self.frames = {}
         self._rgba = rgba
+        self._max_faces = max_faces
         base = robot.base_in_lab()
         target.scene.add_frame(root, position=base.translation, wxyz=pin.Quaternion(base.rotation).coeffs()[[3, 0, 1, 2]],
                                show_axes=False)
@@ -56,8 +81,9 @@ class _RobotDrawing(ViserVisualizer):
     def _add_mesh_from_path(self, name, mesh_path, color, scale):
         if self._rgba is None:
             # The URDF's own materials (COLLADA scenes keep their textures and colours).
-            return self.viewer.scene.add_mesh_trimesh(name, _mesh(mesh_path, tuple(map(float, scale)), False))
-        mesh = _mesh(mesh_path, tuple(map(float, scale)), True)
+            return self.viewer.scene.add_mesh_trimesh(name, _mesh(mesh_path, tuple(map(float, scale)), False,
+                                                                  self._max_faces))
+        mesh = _mesh(mesh_path, tuple(map(float, scale)), True, self._max_faces)
         return self.viewer.scene.add_mesh_simple(name, mesh.vertices, mesh.faces, color=tuple(color[:3]),
                                                  opacity=float(color[3]))
 
@@ -91,11 +117,16 @@ def _segments(path: np.ndarray) -> np.ndarray:
 
 
 class Scene:
-    """One tab's scene; :meth:`show` draws a view, :meth:`pose` moves everything to a frame of it."""
+    """One tab's scene; :meth:`show` draws a view, :meth:`pose` moves everything to a frame of it.
 
-    def __init__(self, target: Any, *, prefix: str = "/kinencode") -> None:
+    ``max_faces`` decimates the arm's meshes (see :func:`_mesh`); the app draws them whole.
+    """
+
+    def __init__(self, target: Any, *, prefix: str = "/kinencode", max_faces: int | None = None) -> None:
         self.target = target
         self.prefix = prefix
+        self.max_faces = max_faces
+        self._follow: Follow = "altered"
         self.robot_name: str | None = None
         self._robot: _RobotDrawing | None = None
         self._ghost: _RobotDrawing | None = None
@@ -125,12 +156,13 @@ class Scene:
                 if drawing is not None:
                     drawing.remove()
             robot = load_robot(name)
-            self._robot = _RobotDrawing(self.target, robot, f"{self.prefix}/robot", None)
+            self._robot = _RobotDrawing(self.target, robot, f"{self.prefix}/robot", None, self.max_faces)
             self._ghost = None
             self.robot_name = name
             self._draw_pedestal(robot)
         if ghost and self._ghost is None:
-            self._ghost = _RobotDrawing(self.target, load_robot(name), f"{self.prefix}/ghost", _GHOST_RGBA)
+            self._ghost = _RobotDrawing(self.target, load_robot(name), f"{self.prefix}/ghost", _GHOST_RGBA,
+                                        self.max_faces)
         elif not ghost and self._ghost is not None:
             self._ghost.remove()
             self._ghost = None
@@ -146,18 +178,30 @@ class Scene:
         self.target.scene.add_box(name, dimensions=(0.16, 0.16, height), color=(120, 120, 130),
                                   position=(x, y, _FLOOR_Z + height / 2))
 
-    def show(self, view: View, frame: int) -> None:
-        """Draw a whole view (paths, arm, ghost) at ``frame``, in one batch."""
+    def show(self, view: View, frame: int, *, follow: Follow = "altered") -> None:
+        """Draw a whole view (paths, arm, ghost) at ``frame``, in one batch.
+
+        ``follow="human"`` draws the original movement alone: the human path, the arm on it (``view.ghost``, which
+        must be solved), no reference, no altered path and no ghost.
+        """
         s, a = view.settings, view.alteration
+        original = follow == "human"
+        if original and view.ghost is None:
+            raise ValueError("following the human path needs the view's ghost (the IK of the human path)")
         with self.target.atomic():
-            self.set_robot(s.robot, s.ghost)
-            paths = {"human": a.human_position, "reference": a.reference_position, "altered": a.position}
+            self.set_robot(s.robot, s.ghost and not original)
+            paths = {"human": a.human_position}
+            if not original:
+                paths |= {"reference": a.reference_position, "altered": a.position}
+            for name in set(self._paths) - set(paths):
+                self._paths.pop(name).remove()
             for name, path in paths.items():
                 self._paths[name] = self.target.scene.add_line_segments(
                     f"{self.prefix}/path_{name}", _segments(path), COLOURS[name],
                     thickness=4.0 if name == "altered" else 3.0, thickness_units="screen")
             self._view = view
-            self._markers["reference"].visible = True
+            self._follow = follow
+            self._markers["reference"].visible = self._markers["altered"].visible = not original
             self._pose(frame)
 
     def show_live(self, robot: str, human: np.ndarray, altered: np.ndarray, q: np.ndarray | None) -> None:
@@ -178,6 +222,8 @@ class Scene:
                 self._paths["reference"].remove()
                 del self._paths["reference"]
             self._markers["reference"].visible = False
+            self._markers["altered"].visible = True
+            self._follow = "altered"
             if self._robot is not None and q is not None:
                 self._robot.display(q)
 
@@ -195,7 +241,9 @@ class Scene:
         self._markers["altered"].position = tuple(a.position[k])
         self._markers["human"].position = tuple(a.human_position[min(k, len(a.human_position) - 1)])
         self._markers["reference"].position = tuple(a.reference_position[min(k, len(a.reference_position) - 1)])
-        if self._robot is not None:
+        if self._robot is not None and self._follow == "human":
+            self._robot.display(view.ghost.q[min(k, len(view.ghost.q) - 1)])
+        elif self._robot is not None:
             self._robot.display(view.ik.q[k])
         if self._ghost is not None and view.ghost is not None:
             self._ghost.display(view.ghost.q[min(k, len(view.ghost.q) - 1)])
