@@ -55,7 +55,7 @@ def demo_html(view: View, *, compare: bool = False, original: bool = False, max_
 
     Args:
         view: What to show; its ghost (the IK of the human path) must be solved for ``compare`` and ``original``.
-        compare: The original movement (left, arm on the human path) and the altered one (right) in one scene,
+        compare: The original movement (on the left, its arm on the human path) and the altered one (right) in one scene,
             playing in sync.
         original: The original movement alone (the control stimulus of a set).
         max_faces: Faces per mesh part of the arm (None: the full meshes).
@@ -69,7 +69,8 @@ def demo_html(view: View, *, compare: bool = False, original: bool = False, max_
 
 def _record(server: viser.ViserServer, view: View, *, compare: bool, original: bool, max_faces: int | None) -> str:
     if compare:
-        sides = [("/original", -COMPARE_OFFSET, "human"), ("/altered", COMPARE_OFFSET, "altered")]
+        # The camera looks back at the arms from across the table, so the lab's +x is on the observer's left.
+        sides = [("/original", COMPARE_OFFSET, "human"), ("/altered", -COMPARE_OFFSET, "altered")]
     else:
         sides = [("/kinencode", 0.0, "human" if original else "altered")]
     scenes = []

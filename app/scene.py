@@ -58,7 +58,11 @@ def _decimated(mesh: trimesh.Trimesh, max_faces: int) -> trimesh.Trimesh:
     if len(mesh.faces) <= max_faces:
         return mesh
     colour = mesh.visual.main_color if mesh.visual.kind != "texture" else mesh.visual.material.main_color
-    simple = mesh.simplify_quadric_decimation(face_count=max_faces)
+    # COLLADA parts come as triangle soups (vertices split at every face): welded first, or decimation tears them.
+    welded = trimesh.Trimesh(mesh.vertices, mesh.faces, process=True)
+    welded.merge_vertices(merge_tex=True, merge_norm=True)
+    simple = welded.simplify_quadric_decimation(face_count=max_faces)
+    trimesh.repair.fix_normals(simple)
     simple.visual = trimesh.visual.ColorVisuals(simple, face_colors=colour)
     return simple
 
