@@ -16,7 +16,9 @@ import viser
 
 from kinencode.robots import ROBOTS
 from kinencode_app.live import LiveFollower
+from kinencode.names import safe_name
 from kinencode_app.plots import Plots
+from kinencode_app.publish import publish as publish_html
 from kinencode_app.scene import CAMERA_LOOK_AT, CAMERA_POSITION, Scene
 from kinencode_app.session import Computations, Session, Settings, View, t0_limit
 from kinencode_app.stimuli import StimuliPanel
@@ -112,6 +114,9 @@ class Tab:
                                              disabled=self.out_dir is None)
             self.export_note = gui.add_markdown("Files are also kept in the server's output folder."
                                                 if self.out_dir is not None else "Export is off (no output folder).")
+            self.publish_btn = gui.add_button("Publish (one HTML file)", icon=viser.Icon.WORLD_UPLOAD,
+                                              hint="This trial and these settings as one HTML page that plays "
+                                                   "offline, without a server")
         self.stimuli = StimuliPanel(self.target, comp, lambda: self.session.settings.trial_id, out_dir=self.out_dir)
         panel = gui.add_panel()
         with panel.add_tab("Signals (Fig. 6)"):
@@ -137,6 +142,7 @@ class Tab:
         self.speed_dd.on_update(lambda e: setattr(self, "speed", _speed(self.speed_dd.value)))
         self.loop_cb.on_update(lambda e: setattr(self, "loop", bool(self.loop_cb.value)))
         self.export_btn.on_click(lambda e: self.export())
+        self.publish_btn.on_click(lambda e: self.publish())
 
     def _options(self) -> tuple[str, ...]:
         p, lab = self.participant.value, self.label.value
@@ -321,6 +327,19 @@ class Tab:
             self.target.send_file_download(p.name, p.read_bytes(), save_immediately=True)
         self.export_note.content = "Downloaded: " + ", ".join(f"`{p.name}`" for p in paths)
         return paths
+
+    def publish(self) -> str:
+        """Offer the current trial and settings as one self-contained HTML page (see :mod:`kinencode_app.publish`)."""
+        settings = self.session.settings
+        self.publish_btn.disabled = True
+        try:
+            page = publish_html(self.computations, settings)
+        finally:
+            self.publish_btn.disabled = False
+        name = f"{safe_name(settings.trial_id)}_{settings.method}.html"
+        self.target.send_file_download(name, page.encode("utf-8"), save_immediately=True)
+        self.export_note.content = f"Published: `{name}`"
+        return name
 
     def camera(self, client: viser.ClientHandle) -> None:
         """The initial view: the arm, the table and both cubes."""

@@ -12,9 +12,7 @@ The CLI (``kinencode publish``, ``kinencode export --html``) and the app's Publi
 from __future__ import annotations
 
 import dataclasses
-import html
 import socket
-from collections.abc import Sequence
 from pathlib import Path
 
 import viser
@@ -25,7 +23,7 @@ from kinencode.io.atomic import atomic_write
 from kinencode_app.scene import CAMERA_LOOK_AT, CAMERA_POSITION, Scene
 from kinencode_app.session import Computations, Readout, Settings, View
 
-__all__ = ["COMPARE_OFFSET", "MAX_FACES", "demo_html", "index_html", "publish", "stimulus_html", "write_html"]
+__all__ = ["COMPARE_OFFSET", "MAX_FACES", "demo_html", "frames_of", "legend", "publish", "stimulus_html", "write_html"]
 
 MAX_FACES = 2000
 """Faces per mesh part of a published arm (the Panda's 135 000 faces become about 48 000)."""
@@ -118,13 +116,6 @@ def stimulus_html(alteration: Alteration, ik: IKResult, human: IKResult, robot: 
     a = alteration
     view = View(Settings(a.trial.id, e_des=a.e_des, robot=robot), a, ik, human, float(a.c[0]), Readout.of(a, ik))
     return demo_html(view, original=original)
-
-
-def index_html(title: str, pages: Sequence[tuple[str, str]]) -> str:
-    """A page linking the stimulus pages: (relative path, caption) each."""
-    items = "\n".join(f'<li><a href="{html.escape(href)}">{html.escape(caption)}</a></li>' for href, caption in pages)
-    return (f'<!doctype html>\n<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title></head>\n'
-            f"<body><h1>{html.escape(title)}</h1>\n<ul>\n{items}\n</ul>\n</body></html>\n")
 
 
 def write_html(text: str, path: str | Path) -> Path:

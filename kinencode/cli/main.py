@@ -6,7 +6,9 @@ input exits with status 2 and one line naming the file, trial and problem, havin
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import io as io_
 import json
 import sys
 from pathlib import Path
@@ -253,6 +255,7 @@ def export(
     view: Literal["side", "front", "top", "observer"] = "observer",
     fps: int = 50,
     seed: int = 0,
+    html: bool = False,
 ) -> None:
     """Export a stimulus set for a perception study: CSV, C3D, joint trajectories, MP4, manifest and conditions.
 
@@ -271,12 +274,68 @@ def export(
         view: the observer's viewpoint of the video.
         fps: video frame rate (the movement is resampled to it).
         seed: seeds the counterbalanced order of the conditions file.
+        html: also one self-contained HTML page per stimulus (html/, as `kinencode publish` writes) and an
+            index.html linking them.
     """
     from kinencode.stimuli import export_stimuli
 
+    page = None
+    if html:
+        from kinencode_app.publish import stimulus_html as page
     path = export_stimuli(load_bundle(bundle), load_study(data), out, trial_ids=trials, n=n,
-                          methods=methods, e_des=e_des, robot=robot, video=video, view=view, fps=fps, seed=seed)
+                          methods=methods, e_des=e_des, robot=robot, video=video, view=view, fps=fps, seed=seed,
+                          html=page)
     print(f"wrote stimulus set {path}")
+
+
+def publish(
+    out: Path = Path("demo.html"),
+    data: Path | None = None,
+    bundle: Path | None = None,
+    trial: str | None = None,
+    method: Literal["online", "online_corrector", "offline_exact"] = "online",
+    e_des: Literal[0, 1] | None = None,
+    c: float | None = None,
+    t0: int = 10,
+    delta_t: int = 10,
+    robot: Literal["panda", "ur5", "xarm7", "avatar"] = "panda",
+    ghost: bool = False,
+    compare: bool = False,
+) -> None:
+    """Publish one alteration as one self-contained HTML file that plays offline in any browser (no server).
+
+    Args:
+        out: the HTML file to write.
+        data: the study holding the trial (default: the embedded one).
+        bundle: the bundle folder (default: the embedded one).
+        trial: the trial id; default: the app's first trial (a held-out trial that does not encode).
+        method: online (Sec. III-C), online_corrector (Sec. IV) or offline_exact (problem (8)), as in `alter`.
+        e_des: 1 adds the information, 0 removes it; default: the opposite of the trial's label, as in `serve`.
+        c: a fixed blend weight in [0, 1] for offline_exact instead of the best one.
+        t0: T0 of the online scheme [samples].
+        delta_t: ΔT of the online scheme [samples].
+        robot: the arm or avatar that follows the altered wrist path.
+        ghost: also show a translucent arm on the human path.
+        compare: the original and the altered movement side by side, two arms playing in sync.
+    """
+    from kinencode_app.publish import publish as build, write_html
+    from kinencode_app.session import Computations, Settings, check_settings
+
+    comp = Computations(load_bundle(bundle), load_study(data))
+    trial_id = comp.first_trial() if trial is None else comp.trial(trial).id
+    if c is not None and method != "offline_exact":
+        raise InputError("--c fixes the weight of offline_exact; the online methods read c from the table")
+    if method == "online_corrector" and not comp.has_corrector:
+        raise InputError("this bundle has no corrector (trained with --no-corrector); choose --method online")
+    settings = Settings(trial_id, e_des=comp.default_e_des(comp.trial(trial_id)) if e_des is None else e_des,
+                        mode="offline" if method == "offline_exact" else "online", c=c, t0=t0, delta_t=delta_t,
+                        corrector=method == "online_corrector", robot=robot, ghost=ghost)
+    check_settings(settings, comp.trial(trial_id))
+    with contextlib.redirect_stdout(io_.StringIO()):  # the recording server's banner is not this command's output
+        page = build(comp, settings, compare=compare)
+    path = write_html(page, out)
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB): trial {trial_id}, {settings.method}, "
+          f"e_des={settings.e_des}{', compare' if compare else ''}; open it in a browser, no server needed")
 
 
 def live() -> None:
@@ -292,7 +351,7 @@ def _live_cli(args: list[str]) -> None:
 
 
 COMMANDS = {"synth": synth, "convert": convert, "train": train, "alter": alter, "evaluate": evaluate, "export": export, "bench": bench,
-            "serve": serve, "live": live}
+            "serve": serve, "publish": publish, "live": live}
 
 
 def entrypoint(argv: list[str] | None = None) -> None:

@@ -6,9 +6,9 @@ import csv
 import dataclasses
 import datetime
 import json
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -16,7 +16,7 @@ from tqdm.auto import tqdm
 import kinencode
 from kinencode.bundle import Bundle
 from kinencode.errors import InputError
-from kinencode.alteration import altered_trial, original_trial
+from kinencode.alteration import Alteration, altered_trial, original_trial
 from kinencode.io.atomic import atomic_dir, sha256
 from kinencode.names import safe_names
 from kinencode.online import OnlineConfig
@@ -25,7 +25,15 @@ from kinencode.stimuli.rank import check_methods, human_ranges, original_row, us
 from kinencode.stimuli.select import best_methods, choose, counterbalanced
 from kinencode.trials import TrialSet
 
-__all__ = ["STIMULUS_KIND", "VIDEO_KINDS", "export_stimuli"]
+if TYPE_CHECKING:
+    from kinencode.ik import IKResult
+
+__all__ = ["STIMULUS_KIND", "VIDEO_KINDS", "PageWriter", "export_stimuli"]
+
+PageWriter = Callable[[Alteration, "IKResult", "IKResult", str, bool], str]
+"""Builds one stimulus's HTML page: (alteration, IK of the altered path, IK of the human path, robot, original) to
+the page's text; ``original`` asks for the person's own movement. The app provides one
+(``kinencode_app.publish.stimulus_html``); the library writes what it returns and never imports it."""
 
 STIMULUS_KIND = "kinencode-stimuli"
 """The ``kind`` of a stimulus folder's manifest (an existing folder is replaced only when it is one)."""
@@ -60,7 +68,7 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
                    methods: Iterable[str] | None = (), e_des: int = 1, robot: str = "avatar",
                    video: str = "point-light", view: str = "observer", fps: float = 50, seed: int = 0,
                    online: OnlineConfig = OnlineConfig(), size: tuple[int, int] = (640, 480), scene: bool = True,
-                   progress: bool = True) -> Path:
+                   html: PageWriter | None = None, progress: bool = True) -> Path:
     """Write a complete stimulus set (layout and counterbalancing in the module docstring) and return its folder.
 
     Args:
@@ -84,6 +92,8 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
         online: T0, ΔT and matching of the online methods.
         size: Video width and height [px], both even.
         scene: Draw the table and the cubes faintly behind the movement.
+        html: Also write one HTML page per stimulus (``html/<stimulus>.html``, built by this function) and an
+            ``index.html`` linking them.
         progress: Show a progress bar.
     """
     from kinencode.ik import solve_trajectory, write_joint_csv
@@ -127,11 +137,12 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
     rob = load_robot(robot)
     versions = ("original", *methods)
     settings = dict(trial_ids=list(trial_ids), n=n, methods=list(methods), e_des=e_des, robot=robot, video=video,
-                    view=view, fps=fps, seed=seed, size=list(size), scene=scene, online=dataclasses.asdict(online))
+                    view=view, fps=fps, seed=seed, size=list(size), scene=scene, online=dataclasses.asdict(online),
+                    html=html is not None)
 
     stimuli: dict[str, dict[str, Any]] = {}
     with atomic_dir(out) as tmp:
-        for sub in ("csv", "c3d", "joints") + (("video",) if video != "none" else ()):
+        for sub in ("csv", "c3d", "joints") + (("video",) if video != "none" else ()) + (("html",) if html else ()):
             (tmp / sub).mkdir()
         bar = tqdm(total=len(trials) * len(versions), desc="export", unit="stimulus", disable=not progress)
         # File names come from trial ids, i.e. from data: cleaned, and never outside the folder.
@@ -151,6 +162,13 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
                 write_c3d(stim, tmp / files["c3d"], extras={stim.id: extras})
                 ik = solve_trajectory(rob, stim.position)
                 write_joint_csv(ik, stim.dt, tmp / files["joints"])
+                if version == "original":
+                    human_ik = ik
+                if html is not None:
+                    files["html"] = f"html/{sid}.html"
+                    page = html(alts[(trial.id, methods[0] if version == "original" else version)],
+                                human_ik if version == "original" else ik, human_ik, robot, version == "original")
+                    (tmp / files["html"]).write_text(page, encoding="utf-8")
                 info = None
                 if video != "none":
                     files["video"] = f"video/{sid}.mp4"
@@ -170,6 +188,8 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
                 bar.update(1)
         bar.close()
 
+        if html is not None:
+            (tmp / "index.html").write_text(_index_html(study.name, stimuli.values()), encoding="utf-8")
         order = counterbalanced([t.id for t in trials], versions, seed)
         with (tmp / "conditions.csv").open("w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=_CONDITION_COLUMNS, lineterminator="\n")
@@ -210,6 +230,18 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
         }
         (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True, default=_json) + "\n")
     return out
+
+
+def _index_html(title: str, stimuli: Iterable[dict[str, Any]]) -> str:
+    """A page linking every stimulus page of the set."""
+    from html import escape
+
+    items = "\n".join(f'<li><a href="{escape(s["files"]["html"])}">{escape(s["stimulus"])}</a> · trial '
+                      f'{escape(s["trial"])} · {escape(s["method"])} ({s["condition"]})</li>' for s in stimuli)
+    heading = escape(f"kinencode stimuli: {title}" if title else "kinencode stimuli")
+    return (f'<!doctype html>\n<html lang="en"><head><meta charset="utf-8"><title>{heading}</title></head>\n'
+            f"<body><h1>{heading}</h1>\n<p>Each page plays one stimulus offline (open it from disk).</p>\n"
+            f"<ul>\n{items}\n</ul>\n</body></html>\n")
 
 
 def _cell(v: Any) -> Any:
