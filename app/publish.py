@@ -111,8 +111,9 @@ def publish(computations: Computations, settings: Settings, *, compare: bool = F
     return demo_html(view, compare=compare, max_faces=max_faces)
 
 
-def stimulus_html(alteration: Alteration, ik: IKResult, human: IKResult, robot: str, *, original: bool) -> str:
-    """The page of one stimulus of a set: the altered movement, or (``original``) the person's own."""
+def stimulus_html(alteration: Alteration, ik: IKResult, human: IKResult, robot: str, original: bool) -> str:
+    """The page of one stimulus of a set (a :data:`kinencode.stimuli.write.PageWriter`): the altered movement, or
+    (``original``) the person's own."""
     a = alteration
     view = View(Settings(a.trial.id, e_des=a.e_des, robot=robot), a, ik, human, float(a.c[0]), Readout.of(a, ik))
     return demo_html(view, original=original)
