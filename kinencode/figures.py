@@ -17,7 +17,7 @@ if TYPE_CHECKING:  # figures are drawn of a bundle, never imported by it at run 
     from kinencode.bundle import Bundle
     from kinencode.corrector import TrainingHistory
 
-__all__ = ["COLOURS", "write_figures", "write_training_curve"]
+__all__ = ["COLOURS", "write_figures", "write_readout_figures", "write_training_curve"]
 
 COLOURS = {"human": "#d62728", "reference": "#2ca02c", "altered": "#1f77b4"}
 """Human red, reference green, altered blue (the paper's figure)."""
@@ -112,3 +112,55 @@ def write_training_curve(history: TrainingHistory, out_dir: str | Path) -> tuple
     png_path = out / "corrector_training.png"
     fig.savefig(png_path, dpi=120)
     return csv_path, png_path
+
+
+def write_readout_figures(report: dict, out_dir: str | Path) -> list[Path]:
+    """The readout's PNGs (:func:`kinencode.stimuli.readout.readout`): P("encodes") against ε̂ with the logistic fit,
+    d′ per method with its 95 % interval, and each observer's d′ per method."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    normal = [s for s in report["stimuli"] if s["display"] == "normal" and s["eps_after"] is not None]
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    for cond, colour in (("control", COLOURS["human"]), ("altered", COLOURS["altered"])):
+        pts = [s for s in normal if s["condition"] == cond]
+        ax.scatter([s["eps_after"] for s in pts], [s["p_encodes"] for s in pts], s=[12 + 2 * s["n"] for s in pts],
+                   color=colour, alpha=0.7, label=f"{cond} stimuli")
+    fit = report["eps_slope"]
+    x = np.linspace(0, 1, 101)
+    ax.plot(x, 1 / (1 + np.exp(-(fit["intercept"] + fit["slope"] * x))), color="k",
+            label=f"logistic fit, slope {fit['slope']:.2f} [{fit['ci'][0]:.2f}, {fit['ci'][1]:.2f}]")
+    ax.set(xlabel="ε̂ of the stimulus (the classifier)", ylabel='P("encodes") (the observers)', xlim=(-0.02, 1.02),
+           ylim=(-0.02, 1.02), title=f"{report['n_observers']} observers, {report['n_responses']} responses")
+    ax.legend(loc="upper left", fontsize=8)
+    paths.append(_save(fig, out_dir / "psychometric.png"))
+    plt.close(fig)
+
+    methods = list(report["methods"])
+    fig, ax = plt.subplots(figsize=(max(4, 1.2 * len(methods) + 2), 3.5))
+    d = np.array([report["methods"][m]["d_prime"] for m in methods])
+    ci = np.array([report["methods"][m]["d_prime_ci"] for m in methods]).reshape(-1, 2)
+    ax.bar(range(len(methods)), d, color=COLOURS["altered"], yerr=np.abs(ci.T - d), capsize=6)
+    ax.axhline(0, color="k", lw=0.8)
+    ax.set_xticks(range(len(methods)), methods, rotation=20, ha="right")
+    ax.set(ylabel="d′ (95 % bootstrap CI over observers)", title="altered against the controls")
+    paths.append(_save(fig, out_dir / "d_prime.png"))
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(max(4, 1.2 * len(methods) + 2), 3.5))
+    for k, m in enumerate(methods):
+        vals = [o[m] for o in report["observers"].values() if m in o]
+        jitter = np.random.default_rng(k).uniform(-0.15, 0.15, len(vals))
+        ax.scatter(k + jitter, vals, s=14, color=COLOURS["altered"], alpha=0.6)
+        ax.plot([k - 0.3, k + 0.3], [report["methods"][m]["d_prime"]] * 2, color="k")
+    ax.axhline(0, color="k", lw=0.8)
+    ax.set_xticks(range(len(methods)), methods, rotation=20, ha="right")
+    ax.set(ylabel="d′ of each observer", title="per observer (line: pooled d′)")
+    paths.append(_save(fig, out_dir / "observer_d_prime.png"))
+    plt.close(fig)
+    return paths

@@ -215,12 +215,14 @@ def _full_posture(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
 
 
 def stick_frames(robot: Robot, q: np.ndarray, dt: float, *, fps: float, camera: Camera, scene: bool = True,
-                 width_px: float = 3.0, radius_px: float = 6.0) -> Iterator[np.ndarray]:
+                 width_px: float = 3.0, radius_px: float = 6.0, scramble: int | None = None) -> Iterator[np.ndarray]:
     """Frames of the robot or avatar as a stick figure, posed by FK of joint trajectory q (T, nq) [rad], with the
     end effector as a white dot.
 
     The bones join every joint of the complete URDF tree (locked ones included: the avatar's body and left arm)
-    to its parent, and the end effector to its joint; bones wholly below the table top are not drawn.
+    to its parent, and the end effector to its joint; bones wholly below the table top are not drawn. With
+    ``scramble`` (a seed), the biological-motion control: no bones, one dot per joint seen in the first frame, each
+    moved to a start drawn uniformly in the figure's first-frame bounding box and keeping its own trajectory.
     """
     import pinocchio as pin
 
@@ -232,6 +234,7 @@ def stick_frames(robot: Robot, q: np.ndarray, dt: float, *, fps: float, camera: 
     children = np.arange(1, full.njoints)
     background = _scene(camera) if scene else None
     q_full = robot.q_full.copy()
+    offsets = seen = None
     for qk in _resample(np.asarray(q, np.float64), dt, fps):
         q_full[dst] = qk[src]
         pin.forwardKinematics(full, data, q_full)
@@ -244,6 +247,14 @@ def stick_frames(robot: Robot, q: np.ndarray, dt: float, *, fps: float, camera: 
         # Bones under the table top (the avatar's legs) are out of the observer's sight.
         long = (np.linalg.norm(pts[a] - pts[b], axis=1) > 1e-4) & ((pts[a, 2] >= 0) | (pts[b, 2] >= 0))
         canvas = _Canvas(camera, background)
+        if scramble is not None:
+            if offsets is None:
+                seen = np.unique(np.append(b[long], a[long]))
+                lo, hi = pts[seen].min(0), pts[seen].max(0)
+                offsets = np.random.default_rng(scramble).uniform(lo, hi, (len(seen), 3)) - pts[seen]
+            canvas.discs(camera.project(pts[seen] + offsets)[0], radius_px, (1.0, 1.0, 1.0))
+            yield canvas.img
+            continue
         canvas.lines(px[a[long]], px[b[long]], width_px, (0.7, 0.7, 0.7))
         canvas.discs(px[-1][None], radius_px, (1.0, 1.0, 1.0))
         yield canvas.img
@@ -318,16 +329,22 @@ def _chain(first: np.ndarray, rest: Iterator[np.ndarray]) -> Iterator[np.ndarray
 
 def render_video(path: str | Path, *, positions: np.ndarray, dt: float, fps: float = 50.0, view: str | Camera = "observer",
                  kind: str = "point-light", robot: Robot | None = None, q: np.ndarray | None = None,
-                 scene: bool = True, size: tuple[int, int] = (640, 480)) -> VideoInfo:
+                 scene: bool = True, size: tuple[int, int] = (640, 480), inverted: bool = False,
+                 scramble: int | None = None) -> VideoInfo:
     """Render one stimulus to MP4: ``kind`` "point-light" (wrist positions (T, 3) [m]) or "robot" (stick figure of
-    ``robot`` posed by q (T, nq) [rad]), seen from a named view (:func:`camera_for`) or a :class:`Camera`."""
+    ``robot`` posed by q (T, nq) [rad]), seen from a named view (:func:`camera_for`) or a :class:`Camera`;
+    ``inverted`` turns the picture upside down, ``scramble`` (a seed, robot only) scrambles the joints' dots."""
     camera = camera_for(view, kind, size) if isinstance(view, str) else view
     if kind == "point-light":
         frames = point_light_frames(positions, dt, fps=fps, camera=camera, scene=scene)
     elif kind == "robot":
         if robot is None or q is None:
             raise InputError("a robot video needs the robot and its joint trajectory q")
-        frames = stick_frames(robot, q, dt, fps=fps, camera=camera, scene=scene)
+        frames = stick_frames(robot, q, dt, fps=fps, camera=camera, scene=scene, scramble=scramble)
     else:
         raise InputError(f"unknown video kind {kind!r}; choose point-light or robot")
+    if scramble is not None and kind != "robot":
+        raise InputError("only the stick figure (video kind robot) can be scrambled")
+    if inverted:
+        frames = (np.ascontiguousarray(f[::-1]) for f in frames)
     return write_mp4(frames, path, fps=fps)

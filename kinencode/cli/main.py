@@ -253,8 +253,19 @@ def export(
     view: Literal["side", "front", "top", "observer"] = "observer",
     fps: int = 50,
     seed: int = 0,
+    control_max: float = 0.1,
+    altered_min: float = 0.9,
+    controls: bool = False,
+    experiment: bool = True,
+    jspsych: Path | None = None,
+    encodes_key: str = "f",
+    other_key: str = "j",
+    encodes_label: str = "afraid",
+    other_label: str = "not afraid",
+    practice: int = 2,
 ) -> None:
-    """Export a stimulus set for a perception study: CSV, C3D, joint trajectories, MP4, manifest and conditions.
+    """Export a stimulus set for a perception study: CSV, C3D, joint trajectories, MP4, a browser experiment
+    (experiment/index.html, jsPsych), manifest and conditions.
 
     Args:
         data: the study (default: the embedded one).
@@ -271,12 +282,84 @@ def export(
         view: the observer's viewpoint of the video.
         fps: video frame rate (the movement is resampled to it).
         seed: seeds the counterbalanced order of the conditions file.
+        control_max: a control (original) is shown only when its ε̂ is below this (clear non-encoder; the paper's
+            0.1); raise it to relax. Applies to the automatic choice; for e_des=0, mirrored.
+        altered_min: an altered stimulus is shown only when its ε̂ is above this (clear encoder; 0.9), plausible and
+            within 20 mm at the end; lower it to relax.
+        controls: also export the display controls of every stimulus: inverted, time-reversed, duration-matched,
+            and with --video robot, scrambled.
+        experiment: write experiment/index.html, the jsPsych experiment (needs a video); --no-experiment skips it.
+        jspsych: the node_modules folder holding jsPsych (default: $KINENCODE_JSPSYCH, else the repository's,
+            filled by `npm ci`).
+        encodes_key: the key of the answer "encodes" (response 1).
+        other_key: the key of the other answer.
+        encodes_label: what observers read for encodes_key.
+        other_label: what observers read for other_key.
+        practice: practice trials before the test.
     """
-    from kinencode.stimuli import export_stimuli
+    from kinencode.stimuli import CONTROLS, export_stimuli
+    from kinencode.stimuli.experiment import ExperimentConfig
+    from kinencode.stimuli.select import Clarity
 
+    kinds = [c for c in CONTROLS if c != "scrambled" or video == "robot"] if controls else []
+    config = ExperimentConfig(encodes_key=encodes_key, other_key=other_key, encodes_label=encodes_label,
+                              other_label=other_label, n_practice=practice) if experiment else None
     path = export_stimuli(load_bundle(bundle), load_study(data), out, trial_ids=trials, n=n,
-                          methods=methods, e_des=e_des, robot=robot, video=video, view=view, fps=fps, seed=seed)
-    print(f"wrote stimulus set {path}")
+                          methods=methods, e_des=e_des, robot=robot, video=video, view=view, fps=fps, seed=seed,
+                          clarity=Clarity(control_max=control_max, altered_min=altered_min), controls=kinds,
+                          experiment=config, jspsych=jspsych)
+    manifest = json.loads((path / "manifest.json").read_text())
+    eps = {c: [s["figures"]["eps_after"] for s in manifest["stimuli"] if s["condition"] == c and s["display"] == "normal"]
+           for c in ("control", "altered")}
+    print(f"wrote stimulus set {path}: {len(manifest['stimuli'])} stimuli; ε̂ of the controls "
+          f"{min(eps['control']):.3f}-{max(eps['control']):.3f}, of the altered {min(eps['altered']):.3f}-"
+          f"{max(eps['altered']):.3f}" + ("; open experiment/index.html in a browser" if manifest["experiment"] else ""))
+
+
+def readout(
+    stimuli: Path,
+    responses: tuple[Path, ...],
+    json: Path | None = None,
+    figures: Path | None = None,
+    encodes_key: str | None = None,
+    n_boot: int = 2000,
+    seed: int = 0,
+) -> None:
+    """What observers read: per stimulus, per method against the controls (d′, c), and P("encodes") against ε̂.
+
+    Args:
+        stimuli: the stimulus set the observers saw (the folder of `kinencode export`).
+        responses: response files: the set's experiment CSV, PsychoPy's CSV, or observer,stimulus,response,rt_ms.
+        json: write the report here (n_observers, n_responses, stimuli, methods, observers, eps_slope).
+        figures: write the psychometric plot, d′ per method and per-observer d′ here (PNG).
+        encodes_key: the key meaning "encodes" in a PsychoPy file (default: the set's experiment's).
+        n_boot: bootstrap resamples over observers for the 95 % intervals.
+        seed: seeds the bootstrap.
+    """
+    from kinencode.stimuli.readout import read_responses, read_set
+    from kinencode.stimuli.readout import readout as run
+
+    if not responses:
+        raise InputError("give at least one response file (--responses FILE …)")
+    if n_boot < 100:
+        raise InputError(f"--n-boot must be at least 100, got {n_boot}")
+    info, manifest = read_set(stimuli)
+    key = encodes_key or ((manifest.get("experiment") or {}).get("config") or {}).get("encodes_key")
+    report = run(info, read_responses(responses, info, encodes_key=key), n_boot=n_boot, seed=seed)
+    print(f"{report['n_observers']} observer(s), {report['n_responses']} response(s)")
+    print(f"{'method':<28} {'hit':>6} {'FA':>6} {'d′':>6}  {'95 % CI':<15} {'c':>6}")
+    for m, r in report["methods"].items():
+        lo, hi = r["d_prime_ci"]
+        print(f"{m:<28} {r['hit_rate']:6.3f} {r['false_alarm_rate']:6.3f} {r['d_prime']:6.2f}  "
+              f"[{lo:5.2f}, {hi:5.2f}]  {r['criterion']:6.2f}")
+    s = report["eps_slope"]
+    print(f"P(encodes) = σ({s['intercept']:.2f} + {s['slope']:.2f} ε̂), slope 95 % CI [{s['ci'][0]:.2f}, {s['ci'][1]:.2f}]")
+    _write_json(json, report)
+    if figures is not None:
+        from kinencode.figures import write_readout_figures
+
+        for path in write_readout_figures(report, figures):
+            print(f"wrote {path}")
 
 
 def live() -> None:
@@ -291,7 +374,8 @@ def _live_cli(args: list[str]) -> None:
                                          description="Alter a motion-capture stream in real time, or replay recorded trials.")
 
 
-COMMANDS = {"synth": synth, "convert": convert, "train": train, "alter": alter, "evaluate": evaluate, "export": export, "bench": bench,
+COMMANDS = {"synth": synth, "convert": convert, "train": train, "alter": alter, "evaluate": evaluate, "export": export, "readout": readout,
+            "bench": bench,
             "serve": serve, "live": live}
 
 

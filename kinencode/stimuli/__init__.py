@@ -15,14 +15,16 @@ each altered version into one folder, built in a temporary folder and renamed in
     c3d/<stimulus>.c3d           the wrist as one C3D point [mm], c(t) and ε̂(t) as analog channels
     joints/<stimulus>_<robot>.csv  the IK joint trajectory [rad] at the data's rate
     video/<stimulus>.mp4         the rendered stimulus (H.264, yuv420p, constant fps, no audio)
+    experiment/index.html        the browser experiment on jsPsych (lib/: its files, copied from node_modules)
     conditions.csv               one row per stimulus, in presentation order, for PsychoPy / jsPsych
     manifest.json                every setting, seed, the bundle's fingerprint, figures, checks, SHA-256 of each file
 
 ``<stimulus>`` is ``<trial>_<method>``. Paths in ``conditions.csv`` are relative to the folder, with ``/``.
 
-The automatic choice (no trials named) is :data:`SELECTION_RULE`: stimuli that encode, are plausible and still
-end on the object (final distance ≤ δ_pos) come first, held-out trials before trained ones, then the closest to the
-person's own movement, at most ⌈n / participants⌉ per participant; the manifest's ``selection`` records the rule,
+The automatic choice (no trials named) is :data:`SELECTION_RULE`: only clear stimuli are shown (:class:`Clarity`:
+a control's ε̂ < 0.1, an altered one's ε̂ > 0.9, plausible and still ending on the object, final distance ≤ δ_pos;
+fewer than n such trials is an error naming the thresholds that excluded the rest), held-out trials before trained
+ones, then the closest to the person's own movement, at most ⌈n / participants⌉ per participant; the manifest's ``selection`` records the rule,
 how the methods were chosen and each chosen trial's figures (c, dist, final distance, held out).
 
 Counterbalancing (the order of ``conditions.csv``): a Latin square over k = 1 + len(methods) versions (original
@@ -31,11 +33,18 @@ version ``(i + b) mod k``. So every block holds each trial exactly once (no tria
 trial appears in every version exactly once over the k blocks, and each version is spread evenly over the blocks.
 Within a block the order is a shuffle seeded by ``seed`` (``numpy.random.default_rng(seed)``, one permutation per
 block in block order). To rotate blocks across observers, present them starting at a different ``block``.
+
+Display controls (:data:`CONTROLS`: inverted, reversed, duration_matched, scrambled) add a video of every stimulus,
+``<stimulus>_<control>``, labelled by ``display`` in ``conditions.csv`` (``normal`` for the others) and the
+manifest; each control is a Latin square of its own after the normal blocks. :mod:`kinencode.stimuli.readout`
+reads what observers answered.
 """
 
 from kinencode.stimuli.rank import CLOSENESS, Row, human_ranges, rank_trials, usable
-from kinencode.stimuli.select import SELECTION_RULE
-from kinencode.stimuli.write import STIMULUS_KIND, VIDEO_KINDS, export_stimuli
+from kinencode.stimuli.experiment import ExperimentConfig
+from kinencode.stimuli.select import ALTERED_MIN, CONTROL_MAX, SELECTION_RULE, Clarity
+from kinencode.stimuli.write import CONTROLS, STIMULUS_KIND, VIDEO_KINDS, export_stimuli
 
-__all__ = ["CLOSENESS", "SELECTION_RULE", "STIMULUS_KIND", "VIDEO_KINDS", "Row", "export_stimuli", "human_ranges",
+__all__ = ["ALTERED_MIN", "CLOSENESS", "CONTROLS", "CONTROL_MAX", "SELECTION_RULE", "STIMULUS_KIND", "VIDEO_KINDS",
+           "Clarity", "ExperimentConfig", "Row", "export_stimuli", "human_ranges",
            "rank_trials", "usable"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import collections
+import dataclasses
 from collections.abc import Sequence
 from typing import Any
 
@@ -15,15 +16,52 @@ from kinencode.online import OnlineConfig
 from kinencode.stimuli.rank import CLOSENESS, Row, contrast_sets, ranking, rows_of, usable
 from kinencode.trials import Trial, TrialSet
 
-__all__ = ["SELECTION_RULE", "best_methods", "choose", "counterbalanced"]
+__all__ = ["ALTERED_MIN", "CONTROL_MAX", "SELECTION_RULE", "Clarity", "best_methods", "choose", "counterbalanced"]
+
+CONTROL_MAX = 0.1
+"""A control is a clear non-encoder when ε̂ of the original is below this (the paper's clipping; mirrored for
+e_des = 0: above 1 − this)."""
+
+ALTERED_MIN = 0.9
+"""An altered stimulus is a clear encoder when its score (ε̂, or 1 − ε̂ for e_des = 0) is above this."""
 
 SELECTION_RULE = (
-    "usable = success (score > 0.5) and plausible (every check passed) and final_distance <= delta_pos; "
-    "trials ranked: usable by every method first, then held out from training first, then by mean "
-    "dist(v_h, v_a) over the methods (low first), then mean c (high first), then trial id; the n trials taken in "
-    "that order with at most ceil(n / participants) per participant (participants: those with a ranked trial), "
-    "the rest filled in the same order without the cap only if too few remain")
+    "qualifying trial = its original is a clear control (score of the original < control_max, i.e. eps < 0.1 for "
+    "e_des = 1) and, by every method, the altered movement is a clear encoder (score > altered_min, i.e. eps > 0.9), "
+    "plausible (every check passed) and ends within delta_pos; only qualifying trials are chosen, and export fails "
+    "naming the thresholds that excluded the rest when fewer than n qualify; qualifying trials ranked: held out from "
+    "training first, then by mean dist(v_h, v_a) over the methods (low first), then mean c (high first), then trial "
+    "id; the n trials taken in that order with at most ceil(n / participants) per participant (participants: those "
+    "with a qualifying trial), the rest filled from the qualifying trials in the same order without the cap only if "
+    "too few remain")
 """The automatic choice of :func:`export_stimuli`, as recorded in its manifest."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Clarity:
+    """The thresholds a stimulus must pass to be shown: clear controls and clear encoders (scores in [0, 1])."""
+
+    control_max: float = CONTROL_MAX
+    altered_min: float = ALTERED_MIN
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.control_max <= 1.0:
+            raise InputError(f"control_max must be in (0, 1], got {self.control_max}")
+        if not 0.0 <= self.altered_min < 1.0:
+            raise InputError(f"altered_min must be in [0, 1), got {self.altered_min}")
+
+    def failures(self, control_score: float, rows: Sequence[Row], delta_pos: float = DELTA_POS) -> list[str]:
+        """The thresholds a trial fails: its original's score (ε̂ for e_des = 1) and each method's row."""
+        out = []
+        if not control_score < self.control_max:
+            out.append(f"control eps < {self.control_max:g}")
+        if not all(r.score > self.altered_min for r in rows):
+            out.append(f"altered eps > {self.altered_min:g}")
+        if not all(r.plausible for r in rows):
+            out.append("altered plausible")
+        if not all(r.final_distance <= delta_pos for r in rows):
+            out.append(f"altered final distance <= {1000 * delta_pos:g} mm")
+        return out
 
 
 def best_methods(bundle: Bundle, study: TrialSet, n: int, e_des: int, online: OnlineConfig) -> tuple[tuple[str, ...], str]:
@@ -46,10 +84,13 @@ def best_methods(bundle: Bundle, study: TrialSet, n: int, e_des: int, online: On
 
 
 def choose(bundle: Bundle, study: TrialSet, trial_ids: Sequence[str], n: int, methods: tuple[str, ...],
-            e_des: int, online: OnlineConfig) -> tuple[list[Trial], dict[tuple[str, str], Row],
-                                                     dict[tuple[str, str], Alteration], dict[str, Any]]:
-    """The trials to export with the rows and alterations of each method, and how they were chosen: named ones,
-    else the n best by :data:`SELECTION_RULE`.
+            e_des: int, online: OnlineConfig, clarity: Clarity = Clarity()) -> tuple[
+        list[Trial], dict[tuple[str, str], Row], dict[tuple[str, str], Alteration], dict[str, Any]]:
+    """The trials to export with the rows and alterations of each method, and how they were chosen: named ones
+    (taken as they are; the manifest says which fail ``clarity``), else the n best by :data:`SELECTION_RULE`.
+
+    Raises:
+        InputError: fewer than n trials qualify; the message says how many did and how many each threshold excluded.
     """
     ranked = ranking(bundle, study, methods, e_des, online)
     rows = {(r.trial, r.method): r for r in ranked.rows}
@@ -64,7 +105,8 @@ def choose(bundle: Bundle, study: TrialSet, trial_ids: Sequence[str], n: int, me
             for r, a in zip(rows_of(extra, ranked.ranges, encoding, set(bundle.validation_ids) if same else None), extra):
                 rows[(r.trial, r.method)] = r
                 alts[(a.trial.id, a.method)] = a
-        return chosen, rows, alts, {"rule": "trials named by the caller", "sort_by": None}
+        return chosen, rows, alts, {"rule": "trials named by the caller", "sort_by": None,
+                                    "clarity": dataclasses.asdict(clarity)}
     if n < 1:
         raise InputError(f"n must be at least 1, got {n}")
     by_trial: dict[str, list[Row]] = collections.defaultdict(list)
@@ -73,10 +115,21 @@ def choose(bundle: Bundle, study: TrialSet, trial_ids: Sequence[str], n: int, me
 
     def key(t: str) -> tuple:
         rs = by_trial[t]
-        return (not all(usable(r) for r in rs), not rs[0].held_out, float(np.mean([r.distance for r in rs])),
-                -float(np.mean([r.c for r in rs])), t)
+        return (not rs[0].held_out, float(np.mean([r.distance for r in rs])), -float(np.mean([r.c for r in rs])), t)
 
-    order = sorted(by_trial, key=key)
+    # Every ranked trial does not encode (in the bundle's contrast), but only a clear non-encoder makes a control.
+    trials = {t.id: t for t in study}
+    originals = np.array([float(bundle.encoder.predict(trials[t].velocity)) for t in by_trial])
+    control_scores = dict(zip(by_trial, originals if e_des == 1 else 1.0 - originals))
+    failed = {t: clarity.failures(control_scores[t], rs) for t, rs in by_trial.items()}
+    order = sorted((t for t in by_trial if not failed[t]), key=key)
+    if len(order) < n:
+        excluded = collections.Counter(f for fs in failed.values() for f in fs)
+        why = ", ".join(f"{k} excludes {v}" for k, v in excluded.most_common()) or "none excluded"
+        raise InputError(
+            f"{study.name}: only {len(order)} of {len(by_trial)} candidate trials qualify as clear stimuli for "
+            f"n = {n} (methods {', '.join(methods)}; e_des = {e_des}): {why} (a trial may fail several); "
+            "export fewer (--n), or relax the thresholds explicitly (--control-max, --altered-min)")
     people = {by_trial[t][0].participant for t in order}
     cap = -(-n // max(len(people), 1))
     per: collections.Counter[str] = collections.Counter()
@@ -94,13 +147,13 @@ def choose(bundle: Bundle, study: TrialSet, trial_ids: Sequence[str], n: int, me
         if t not in chosen_ids:
             chosen_ids.append(t)
     chosen_ids.sort(key=order.index)
-    n_usable = sum(all(usable(r) for r in by_trial[t]) for t in order)
+    excluded = collections.Counter(f for fs in failed.values() for f in fs)
     selection = {"rule": SELECTION_RULE, "sort_by": CLOSENESS, "delta_pos_m": DELTA_POS,
-                 "per_participant_cap": cap, "participants": len(people), "candidates": len(order),
-                 "usable_candidates": n_usable,
-                 "usable_held_out_candidates": sum(all(usable(r) for r in by_trial[t]) and by_trial[t][0].held_out
-                                                   for t in order)}
-    trials = {t.id: t for t in study}
+                 "clarity": dataclasses.asdict(clarity), "per_participant_cap": cap, "participants": len(people),
+                 "candidates": len(by_trial), "qualifying_candidates": len(order),
+                 "qualifying_held_out_candidates": sum(by_trial[t][0].held_out for t in order),
+                 "excluded_by": dict(excluded),
+                 "usable_candidates": sum(all(usable(r) for r in rs) for rs in by_trial.values())}
     return [trials[t] for t in chosen_ids], rows, alts, selection
 
 

@@ -21,16 +21,27 @@ from kinencode.io.atomic import atomic_dir, sha256
 from kinencode.names import safe_names
 from kinencode.online import OnlineConfig
 from kinencode.render import VIEWS, camera_for, frame_count, render_video
+from kinencode.stimuli.experiment import ExperimentConfig, jspsych_dir, write_experiment
 from kinencode.stimuli.rank import check_methods, human_ranges, original_row, usable
-from kinencode.stimuli.select import best_methods, choose, counterbalanced
+from kinencode.stimuli.select import Clarity, best_methods, choose, counterbalanced
 from kinencode.trials import TrialSet
 
-__all__ = ["STIMULUS_KIND", "VIDEO_KINDS", "export_stimuli"]
+__all__ = ["CONTROLS", "STIMULUS_KIND", "VIDEO_KINDS", "export_stimuli"]
 
 STIMULUS_KIND = "kinencode-stimuli"
 """The ``kind`` of a stimulus folder's manifest (an existing folder is replaced only when it is one)."""
 
 VIDEO_KINDS = ("point-light", "robot", "none")
+
+CONTROLS = {
+    "inverted": "the video upside down (the picture turned by 180 degrees about the horizontal axis)",
+    "reversed": "the movement played backwards in time",
+    "duration_matched": "the movement resampled to the median duration of the set's stimuli (speed cues removed)",
+    "scrambled": "stick figure only: one dot per joint, each moved to a random start in the figure's bounding box, "
+                 "keeping its own trajectory (seeded by the set's seed and the stimulus)",
+}
+"""The display controls of biological-motion research: each is a video of a stimulus shown differently; the
+stimulus's csv, c3d and joints files are those of the movement as recorded or altered."""
 
 
 def _check_out(out: Path) -> None:
@@ -50,7 +61,7 @@ def _check_out(out: Path) -> None:
                          "so choose another --out")
 
 
-_CONDITION_COLUMNS = ("order", "block", "stimulus", "trial", "participant", "method", "condition", "e_des",
+_CONDITION_COLUMNS = ("order", "block", "stimulus", "trial", "participant", "method", "condition", "display", "e_des",
                       "source_label", "eps_before", "eps_after", "score", "success", "c", "distance",
                       "final_distance", "duration", "peak_speed", "peak_time", "normalised_jerk", "plausible",
                       "failed", "reference", "matched", "n_frames", "fps", "video", "csv", "c3d", "joints")
@@ -60,6 +71,8 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
                    methods: Iterable[str] | None = (), e_des: int = 1, robot: str = "avatar",
                    video: str = "point-light", view: str = "observer", fps: float = 50, seed: int = 0,
                    online: OnlineConfig = OnlineConfig(), size: tuple[int, int] = (640, 480), scene: bool = True,
+                   clarity: Clarity = Clarity(), controls: Sequence[str] = (),
+                   experiment: ExperimentConfig | None = ExperimentConfig(), jspsych: str | Path | None = None,
                    progress: bool = True) -> Path:
     """Write a complete stimulus set (layout and counterbalancing in the module docstring) and return its folder.
 
@@ -84,6 +97,13 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
         online: T0, ΔT and matching of the online methods.
         size: Video width and height [px], both even.
         scene: Draw the table and the cubes faintly behind the movement.
+        clarity: The thresholds of a clear control and a clear encoder for the automatic choice (named trials are
+            taken as they are); fewer than ``n`` qualifying trials is an error that names the thresholds.
+        controls: Display controls of :data:`CONTROLS` to add for every stimulus (a video each, labelled by
+            ``display`` in conditions.csv and the manifest); "scrambled" needs ``video="robot"``.
+        experiment: The browser experiment's task (``experiment/index.html``, on jsPsych); None: none. Written only
+            with a video.
+        jspsych: The node_modules folder holding jsPsych (:func:`kinencode.stimuli.experiment.jspsych_dir`).
         progress: Show a progress bar.
     """
     from kinencode.ik import solve_trajectory, write_joint_csv
@@ -106,11 +126,20 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
         raise InputError(f"unknown robot {robot!r}; choose one of {', '.join(ROBOTS)}")
     if not fps > 0:
         raise InputError(f"fps must be positive, got {fps}")
+    controls = tuple(dict.fromkeys(controls))
+    unknown = [c for c in controls if c not in CONTROLS]
+    if unknown:
+        raise InputError(f"unknown control(s) {', '.join(unknown)}; choose from {', '.join(CONTROLS)}")
+    if controls and video == "none":
+        raise InputError("the display controls are videos; export with --video point-light or robot")
+    if "scrambled" in controls and video != "robot":
+        raise InputError("the scrambled control needs the stick figure (--video robot)")
     camera = camera_for(view, video, size)
+    node_modules = jspsych_dir(jspsych) if experiment is not None and video != "none" else None
     _check_out(out)
     if not methods:
         methods, methods_rule = best_methods(bundle, study, n, e_des, online)
-    trials, rows, alts, selection = choose(bundle, study, tuple(trial_ids), n, methods, e_des, online)
+    trials, rows, alts, selection = choose(bundle, study, tuple(trial_ids), n, methods, e_des, online, clarity)
     selection["methods"] = list(methods)
     selection["methods_rule"] = methods_rule
     selection["chosen"] = [
@@ -127,9 +156,11 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
     rob = load_robot(robot)
     versions = ("original", *methods)
     settings = dict(trial_ids=list(trial_ids), n=n, methods=list(methods), e_des=e_des, robot=robot, video=video,
-                    view=view, fps=fps, seed=seed, size=list(size), scene=scene, online=dataclasses.asdict(online))
+                    view=view, fps=fps, seed=seed, size=list(size), scene=scene, online=dataclasses.asdict(online),
+                    clarity=dataclasses.asdict(clarity), controls=list(controls))
 
     stimuli: dict[str, dict[str, Any]] = {}
+    movements: dict[str, tuple] = {}
     with atomic_dir(out) as tmp:
         for sub in ("csv", "c3d", "joints") + (("video",) if video != "none" else ()):
             (tmp / sub).mkdir()
@@ -156,9 +187,10 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
                     files["video"] = f"video/{sid}.mp4"
                     info = render_video(tmp / files["video"], positions=stim.position, dt=stim.dt, fps=fps, view=camera,
                                         kind=video, robot=rob, q=ik.q, scene=scene)
+                movements[sid] = (stim, ik)
                 stimuli[sid] = {
                     "stimulus": sid, "trial": trial.id, "participant": trial.participant, "method": version,
-                    "condition": "control" if version == "original" else "altered",
+                    "condition": "control" if version == "original" else "altered", "display": "normal",
                     "source_label": "" if trial.label is None else trial.label,
                     "figures": row.as_dict(), "checks": [dataclasses.asdict(c) for c in row.checks],
                     "n_samples": stim.n_samples, "dt": stim.dt,
@@ -170,15 +202,43 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
                 bar.update(1)
         bar.close()
 
-        order = counterbalanced([t.id for t in trials], versions, seed)
+        median_duration = float(np.median([m.n_samples * m.dt for m, _ in movements.values()]))
+        for j, display in enumerate(controls):
+            for k, (sid, (stim, ik)) in enumerate(tqdm(list(movements.items()), desc=display, unit="video",
+                                                       disable=not progress)):
+                src = stimuli[sid]
+                cid = f"{sid}_{display}"
+                pos, q, dt = stim.position, ik.q, stim.dt
+                if display == "reversed":
+                    pos, q = pos[::-1], q[::-1]
+                elif display == "duration_matched":
+                    dt = median_duration / stim.n_samples
+                files = {**src["files"], "video": f"video/{cid}.mp4"}
+                info = render_video(tmp / files["video"], positions=pos, dt=dt, fps=fps, view=camera, kind=video,
+                                    robot=rob, q=q, scene=scene, inverted=display == "inverted",
+                                    scramble=seed * 1_000_003 + k if display == "scrambled" else None)
+                stimuli[cid] = {**src, "stimulus": cid, "display": display, "source_stimulus": sid,
+                                "n_frames": info.n_frames, "duration_s": info.n_frames / fps, "files": files}
+
+        order = [(block, tid, version, "normal") for block, tid, version in
+                 counterbalanced([t.id for t in trials], versions, seed)]
+        for j, display in enumerate(controls):
+            # Each display control is a Latin square of its own, after the normal blocks, with its own shuffle.
+            order += [((j + 1) * len(versions) + block, tid, version, display) for block, tid, version in
+                      counterbalanced([t.id for t in trials], versions, seed + j + 1)]
+        presented = []
         with (tmp / "conditions.csv").open("w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=_CONDITION_COLUMNS, lineterminator="\n")
             w.writeheader()
-            for k, (block, tid, version) in enumerate(order, start=1):
-                s = stimuli[f"{names[tid]}_{version}"]
+            for k, (block, tid, version, display) in enumerate(order, start=1):
+                sid = f"{names[tid]}_{version}"
+                s = stimuli[sid if display == "normal" else f"{sid}_{display}"]
                 fig = s["figures"]
+                presented.append({"order": k, "block": block + 1, "stimulus": s["stimulus"], "video": s["files"].get("video"),
+                                  "condition": s["condition"], "method": version, "display": display})
                 w.writerow({"order": k, "block": block + 1, "stimulus": s["stimulus"], "trial": tid,
                             "participant": s["participant"], "method": version, "condition": s["condition"],
+                            "display": display,
                             "e_des": e_des, "source_label": s["source_label"],
                             **{c: _cell(fig[c]) for c in ("eps_before", "eps_after", "score", "success", "c", "distance",
                                                           "final_distance", "duration", "peak_speed", "peak_time",
@@ -200,10 +260,15 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
             "counterbalancing": {"design": "latin-square", "blocks": len(versions), "versions": list(versions),
                                  "rule": "block b shows the i-th trial in version (i + b) mod k; "
                                          "within-block order: numpy.random.default_rng(seed).permutation per block",
-                                 "seed": seed, "order": [f"{t}_{v}" for _, t, v in order]},
+                                 "seed": seed, "order": [p["stimulus"] for p in presented],
+                                 "display_controls": "each display control is a Latin square of its own, after the "
+                                                     "normal blocks, shuffled with seed + 1, seed + 2, ... in turn"},
+            "controls": {c: CONTROLS[c] for c in controls},
             "video": None if video == "none" else {
                 "kind": video, "view": view, "camera": dataclasses.asdict(camera), "fps": fps, "codec": "h264",
                 "pix_fmt": "yuv420p", "audio": False, "frames": "round(n_samples * dt * fps); frame k shows t = k / fps"},
+            "experiment": (write_experiment(tmp, presented, experiment, node_modules) if node_modules is not None
+                           else None),
             "trials": [t.id for t in trials],
             "stimuli": list(stimuli.values()),
             "files": {p.relative_to(tmp).as_posix(): sha256(p) for p in sorted(tmp.rglob("*")) if p.is_file()},
