@@ -282,8 +282,13 @@ def test_default_export_picks_usable_held_out_stimuli_close_to_the_original(pair
         assert all(c["held_out"] for c in chosen)
     assert len({c["participant"] for c in chosen}) == min(n, len({r.participant for r in ranking}))
     with open(out / "conditions.csv", newline="") as f:
-        altered = [r for r in csv.DictReader(f) if r["condition"] == "altered"]
+        rows = list(csv.DictReader(f))
+    altered = [r for r in rows if r["condition"] == "altered"]
     assert len(altered) == n
+    # Clear stimuli (issue 17): the controls are clear non-encoders, the altered ones clear encoders.
+    controls = [float(r["eps_after"]) for r in rows if r["condition"] == "control"]
+    assert len(controls) == n and max(controls) < stimuli.CONTROL_MAX, controls
+    assert min(float(r["eps_after"]) for r in altered) > stimuli.ALTERED_MIN
     for r in altered:
         assert r["success"] == "1" and r["plausible"] == "1" and float(r["final_distance"]) <= 0.020
         assert float(r["c"]) > 0
@@ -313,3 +318,64 @@ def test_a_study_with_hostile_trial_ids_cannot_write_outside_out(pair, tmp_path,
     assert {s["trial"] for s in manifest["stimuli"]} == {hostile}
     for s in manifest["stimuli"]:
         assert all(not Path(f).is_absolute() and ".." not in Path(f).parts for f in s["files"].values())
+
+
+def test_too_few_clear_trials_is_an_error_that_names_the_thresholds_and_flags_relax_them(pair, tmp_path):
+    from kinencode.stimuli.select import Clarity, choose
+
+    bundle, study = pair
+    methods = ("offline_exact",)
+    with pytest.raises(ValueError, match=r"only \d+ of \d+ candidate trials qualify as clear stimuli for n = 500.*"
+                                         r"control eps < 0.1 excludes \d+"):
+        export_stimuli(bundle, study, tmp_path / "set", n=500, methods=methods, video="none", progress=False)
+    assert not (tmp_path / "set").exists()
+    strict = choose(bundle, study, (), 1, methods, 1, OnlineConfig())[3]
+    relaxed = choose(bundle, study, (), 1, methods, 1, OnlineConfig(), Clarity(control_max=0.5, altered_min=0.6))[3]
+    assert strict["clarity"] == {"control_max": 0.1, "altered_min": 0.9}
+    assert relaxed["qualifying_candidates"] > strict["qualifying_candidates"] > 0
+    assert strict["excluded_by"]["control eps < 0.1"] > relaxed["excluded_by"].get("control eps < 0.5", 0)
+    with pytest.raises(ValueError, match="control_max"):
+        Clarity(control_max=0)
+
+
+def _frames(path: Path) -> np.ndarray:
+    import imageio_ffmpeg
+
+    gen = imageio_ffmpeg.read_frames(str(path))
+    meta = next(gen)
+    w, h = meta["size"]
+    return np.stack([np.frombuffer(f, np.uint8).reshape(h, w, 3) for f in gen]).astype(float)
+
+
+@needs_ffprobe
+def test_display_controls_are_inverted_reversed_duration_matched_and_scrambled_videos(pair, tmp_path):
+    bundle, study = pair
+    trial = next(t for t in study if t.label == 0)
+    out = export_stimuli(bundle, study, tmp_path / "set", trial_ids=[trial.id], methods=("offline_exact",),
+                         video="robot", robot="panda", fps=20, size=(160, 120), controls=tuple(write.CONTROLS),
+                         experiment=None, progress=False)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["controls"] == write.CONTROLS
+    with open(out / "conditions.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2 * 5 and [int(r["block"]) for r in rows] == [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]
+    by = {(r["method"], r["display"]): r for r in rows}
+    assert {d for _, d in by} == {"normal", *write.CONTROLS}
+    sid = f"{trial.id}_original"
+    assert by[("original", "inverted")]["stimulus"] == f"{sid}_inverted"
+    assert by[("original", "inverted")]["eps_after"] == by[("original", "normal")]["eps_after"]
+    video = {d: _frames(out / by[("original", d)]["video"]) for d in ("normal", *write.CONTROLS)}
+    normal = video["normal"]
+    assert np.abs(video["inverted"] - normal[:, ::-1]).mean() < 2.0
+    assert np.abs(video["inverted"] - normal).mean() > 4 * np.abs(video["inverted"] - normal[:, ::-1]).mean()
+    assert len(video["reversed"]) == len(normal)
+    assert np.abs(video["reversed"][0] - normal[-1]).mean() < np.abs(video["reversed"][0] - normal[0]).mean()
+    stims = {s["stimulus"]: s for s in manifest["stimuli"]}
+    median = np.median([stims[f"{trial.id}_{m}"]["n_samples"] * stims[f"{trial.id}_{m}"]["dt"]
+                        for m in ("original", "offline_exact")])
+    assert len(video["duration_matched"]) == round(median * 20) == stims[f"{sid}_duration_matched"]["n_frames"]
+    assert video["scrambled"].shape == normal.shape and np.abs(video["scrambled"] - normal).mean() > 1.0
+    assert stims[f"{sid}_scrambled"]["display"] == "scrambled" and stims[sid]["display"] == "normal"
+    with pytest.raises(ValueError, match="stick figure"):
+        export_stimuli(bundle, study, tmp_path / "x", trial_ids=[trial.id], methods=("offline_exact",),
+                       controls=("scrambled",), progress=False)
