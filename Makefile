@@ -3,6 +3,8 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# jsPsych for the exported browser experiment, at the versions package-lock.json pins (never copied into the repository).
+JSPSYCH := node_modules/.package-lock.json
 
 .PHONY: setup demo test bench clean
 
@@ -14,16 +16,19 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install -e '.[test]'
 	touch $(STAMP)
 
-setup: $(STAMP)
+$(JSPSYCH): package.json package-lock.json
+	npm ci --no-audit --no-fund
 
-demo: $(STAMP)
+setup: $(STAMP) $(JSPSYCH)
+
+demo: $(STAMP) $(JSPSYCH)
 	$(BIN)/kinencode serve
 
-test: $(STAMP)
+test: $(STAMP) $(JSPSYCH)
 	$(BIN)/python -m pytest -q -rs
 
 bench: $(STAMP)
 	$(BIN)/kinencode bench --json bench.json
 
 clean:
-	rm -rf $(VENV)
+	rm -rf $(VENV) node_modules
