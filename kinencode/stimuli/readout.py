@@ -34,7 +34,7 @@ import numpy as np
 
 from kinencode.errors import InputError
 
-__all__ = ["Response", "StimulusInfo", "d_prime", "logistic_fit", "read_responses", "read_set", "readout"]
+__all__ = ["Response", "StimulusInfo", "d_prime", "logistic_fit", "rates", "read_responses", "read_set", "readout"]
 
 _Z = NormalDist().inv_cdf
 
