@@ -21,6 +21,7 @@ from typing import Any, Callable
 import viser
 
 from kinencode.stimuli import Row, export_stimuli, rank_trials
+from kinencode.stimuli.experiment import ExperimentConfig, jspsych_dir
 from kinencode.names import inside
 from kinencode_app.session import Computations
 from kinencode.errors import InputError
@@ -261,8 +262,14 @@ class StimuliPanel:
         self.export_note.content = "*Exporting the study…*"
         try:
             comp = self.computations
+            # The browser experiment needs jsPsych (npm ci); a server without it still exports the stimuli.
+            try:
+                jspsych_dir()
+                experiment, missing = (ExperimentConfig() if video != "none" else None), ""
+            except InputError:
+                experiment, missing = None, " (no browser experiment: jsPsych is not installed on the server)"
             path = export_stimuli(comp.bundle, comp.study, folder, trial_ids=trial_ids, n=5, e_des=e_des,
-                                  video=video, progress=False)
+                                  video=video, experiment=experiment, progress=False)
             zip_path = inside(out_dir, f"{name}.zip")
             made = Path(shutil.make_archive(str(zip_path.with_suffix("")), "zip", root_dir=out_dir, base_dir=name))
             if made.resolve() != zip_path:
@@ -274,5 +281,6 @@ class StimuliPanel:
         finally:
             self.export_btn.disabled = False
         self.last_export, self.last_zip = path, zip_path
-        self.export_note.content = f"Downloaded `{zip_path.name}` (also kept in the server's output folder)."
+        self.export_note.content = (f"Downloaded `{zip_path.name}` (also kept in the server's output folder)"
+                                    f"{missing}.")
         return path
