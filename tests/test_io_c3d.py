@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import os
+import statistics
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import c3d as c3d_pkg
@@ -11,11 +16,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from kinencode.errors import InputError
 from kinencode.io import read
 from kinencode.io.c3d import read_c3d, read_c3d_analogs, write_c3d
 from kinencode.lab import START_POSITION
 from kinencode.trials import Trial, TrialSet
 
+import c3d_vendors
 from conftest import SHARED_DATA, require
 
 VICON = SHARED_DATA / "vicon_box_reach.c3d"
@@ -186,13 +193,101 @@ def test_real_recording_missing_marker_lists_labels():
 
 
 @needs_vicon
-@pytest.mark.parametrize("cut", [0, 100, 511, 700, 900, 1024, 6000, 14000, 20000, 1_000_000, 2_250_000])
-def test_truncated_file_is_one_clear_error(tmp_path, cut):
-    # ezc3d itself hangs on some of these cuts (700, 900) and silently pads others (20000+): checked first.
+@pytest.mark.parametrize("cut", [0, 100, 511, 700, 900, 1024, 6000, 14000, 20000])
+def test_truncated_before_the_reach_is_one_clear_error(tmp_path, cut):
+    # ezc3d loops for ever on some of these cuts (700, 900 did with earlier versions): its process is then stopped.
     p = tmp_path / f"cut{cut}.c3d"
     p.write_bytes(VICON.read_bytes()[:cut])
-    with pytest.raises(ValueError, match=rf"cut{cut}\.c3d"):
-        read_c3d(p)
+    start = time.perf_counter()
+    with pytest.raises(InputError, match=rf"cut{cut}\.c3d"):
+        read_c3d(p, timeout=5.0)
+    assert time.perf_counter() - start < 15.0
+
+
+@needs_vicon
+@pytest.mark.parametrize("cut", [1_000_000, 2_250_000])
+def test_truncated_after_the_reach_reads_the_frames_it_holds(tmp_path, cut):
+    # A data section cut short is read up to its last whole frame (3856 bytes a frame here), as ezc3d reads it.
+    p = tmp_path / f"cut{cut}.c3d"
+    p.write_bytes(VICON.read_bytes()[:cut])
+    whole, short = read_c3d(VICON, segment=False, frame="file")[0], read_c3d(p, segment=False, frame="file")[0]
+    held = (cut - 28 * 512) // 3856
+    assert short.n_samples == held
+    np.testing.assert_array_equal(short.position, whole.position[:held])
+    np.testing.assert_array_equal(read_c3d(p)[0].position, read_c3d(VICON)[0].position)
+
+
+@needs_vicon
+def test_a_file_ezc3d_loops_on_times_out_and_the_next_read_works(tmp_path):
+    # One bit of the parameter section (found by flipping bits at random) sends ezc3d 1.7.2 into an endless loop.
+    b = bytearray(VICON.read_bytes())
+    b[14110] ^= 0x02
+    p = tmp_path / "loops.c3d"
+    p.write_bytes(bytes(b))
+    start = time.perf_counter()
+    with pytest.raises(InputError, match=r"loops\.c3d: not a readable C3D file: ezc3d did not finish reading it in 2 s"):
+        read_c3d(p, timeout=2.0)
+    assert time.perf_counter() - start < 6.0
+    assert read_c3d(VICON).ids == ["vicon_box_reach"]
+
+
+# --- vendors' peculiarities (files written to reproduce them; see c3d_vendors) -------------------------------------
+
+@pytest.mark.parametrize("vendor", sorted(c3d_vendors.VENDORS))
+def test_vendor_files_are_read_as_ezc3d_reads_them(tmp_path, vendor):
+    path, markers = c3d_vendors.VENDORS[vendor](tmp_path)
+    whole = read_c3d(path, marker=list(markers), segment=False, frame="file")[0]
+    raw = ezc3d.c3d(str(path))
+    labels = [str(s).strip().lower() for s in raw["parameters"]["POINT"]["LABELS"]["value"]]
+    idx = [next(i for i, lab in enumerate(labels) if lab.split(":")[-1] == m.lower()) for m in markers]
+    pts = raw["data"]["points"][:3, idx].mean(axis=1).T
+    unit = {"mm": 1e-3, "m": 1.0}[raw["parameters"]["POINT"]["UNITS"]["value"][0].strip()]
+    ok = np.all(pts != 0.0, axis=1)
+    assert whole.n_samples == raw["data"]["points"].shape[2]
+    assert whole.dt == pytest.approx(1.0 / raw["parameters"]["POINT"]["RATE"]["value"][0])
+    np.testing.assert_allclose(whole.position[ok], pts[ok] * unit, atol=1e-6)
+    # The reach (about 40 cm, at most 1 s) is found and cut.
+    reach = read_c3d(path, marker=list(markers))[0]
+    assert 0.35 < np.linalg.norm(reach.position[-1] - reach.position[0]) < 0.45
+    assert reach.n_samples * reach.dt <= 1.2
+
+
+def test_plug_in_gait_25hz_whose_block_counts_disagree_converts(tmp_path):
+    path, _ = c3d_vendors.vicon_plug_in_gait_25hz(tmp_path)
+    out = tmp_path / "pig.csv"
+    r = subprocess.run([_console_script(), "convert", str(path), str(out), "--marker", "RWRA", "RWRB"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    t = read(out)[0]
+    assert t.dt == 0.04 and t.metadata["marker"] == "RWRA+RWRB" and t.participant == "Subj"
+
+
+def test_optotrak_whose_header_counts_1149_frames_is_read_not_called_truncated(tmp_path):
+    path, markers = c3d_vendors.optotrak(tmp_path)
+    assert int.from_bytes(path.read_bytes()[8:10], "little") == 1149
+    whole = read_c3d(path, marker=markers[0], segment=False)[0]
+    assert whole.n_samples == 29 and whole.dt == pytest.approx(1 / 30)
+
+
+def _console_script() -> str:
+    script = Path(sys.executable).with_name("kinencode")
+    assert script.is_file(), f"no console script beside {sys.executable}"
+    return str(script)
+
+
+def test_isolation_is_cheap_per_file(tmp_path):
+    # ezc3d runs in one long-lived process: after its start, a small file costs milliseconds, not a new interpreter.
+    paths = []
+    for i in range(20):
+        (tmp_path / str(i)).mkdir()
+        paths.append(c3d_vendors.bts(tmp_path / str(i))[0])
+    read_c3d(paths[0], marker="r.wrist")
+    times = []
+    for p in paths:
+        start = time.perf_counter()
+        read_c3d(p, marker="r.wrist")
+        times.append(time.perf_counter() - start)
+    assert statistics.median(times) < 0.1, times
 
 
 # --- round trips ---------------------------------------------------------------------------------------------------

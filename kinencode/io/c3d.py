@@ -14,9 +14,12 @@ Reading
     ``lab_rotation`` and ``lab_offset`` metadata; ``frame="file"`` keeps the file's coordinates. A file whose
     ``KINENCODE:FRAME`` parameter is ``lab`` (written by :func:`write_c3d`) is already in the lab frame and kept.
 
-    Before ezc3d sees a file, its header and parameter section are checked here (ezc3d loops for ever on some
-    truncated parameter sections, and silently pads a truncated data section), so a truncated or corrupt file is
-    one ValueError naming it.
+    ezc3d reads the file in a process of its own (:mod:`kinencode.io._c3d_worker`), started once and reused, with a
+    time limit: ezc3d loops for ever on some corrupt parameter sections, and such a file then costs a timeout and
+    a restart, not a hung command. Whatever ezc3d reads is read, whatever the header's block counts say (real files
+    often disagree with them); only a file shorter than the header or without the C3D signature is refused before.
+    A data section cut short is read up to its last whole frame, as ezc3d does. Every failure is one
+    :class:`~kinencode.errors.InputError` naming the file.
 
 Writing
     One trial per file (a C3D holds one recording): one point ``Participant:MARKER`` (or ``MARKER`` without a
@@ -30,10 +33,15 @@ Writing
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import os
-import struct
+import signal
+import subprocess
+import sys
+import threading
 from collections.abc import Sequence
+from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
@@ -49,81 +57,157 @@ __all__ = ["read_c3d", "read_c3d_analogs", "write_c3d"]
 _BLOCK = 512
 
 
-def _check_structure(path: Path) -> None:
-    """Raise a ValueError if the file's header, parameter section or data section is short or inconsistent."""
+READ_TIMEOUT_S = 10.0
+"""Time ezc3d gets to read a C3D file [s], plus 1 s per 10 MB; past it the file is called unreadable."""
+
+_STARTUP_TIMEOUT_S = 60.0
+_WORKER = Path(__file__).with_name("_c3d_worker.py")
+
+
+def _cheap_checks(path: Path) -> None:
+    """Refuse only what no C3D reader could read: a file shorter than its header, or without the C3D signature."""
     size = path.stat().st_size
-    bad = f"{path}: not a readable C3D file"
+    if size == 0:
+        raise InputError(f"{path}: not a readable C3D file: the file is empty")
     if size < _BLOCK:
-        raise InputError(f"{bad}: {size} bytes, shorter than the 512-byte header (truncated?)")
+        raise InputError(f"{path}: not a readable C3D file: {size} bytes, shorter than the 512-byte header (truncated?)")
     with path.open("rb") as f:
-        head = f.read(_BLOCK)
-        pblock = head[0]
-        if head[1] != 0x50 or pblock < 2:
-            raise InputError(f"{bad}: bad header signature (byte 2 is {head[1]:#x}, expected 0x50)")
-        pstart = (pblock - 1) * _BLOCK
-        if size < pstart + 4:
-            raise InputError(f"{bad}: truncated before the parameter section (file has {size} bytes)")
-        f.seek(pstart)
-        phead = f.read(4)
-        nblocks, proc = phead[2], phead[3]
-        if proc not in (84, 85, 86):
-            raise InputError(f"{bad}: unknown processor type {proc} in the parameter section")
-        end = "<" if proc in (84, 85) else ">"
-        pend = pstart + nblocks * _BLOCK
-        if nblocks == 0 or size < pend:
-            raise InputError(f"{bad}: truncated in the parameter section ({size} bytes, the section ends at byte {pend})")
-        f.seek(pstart)
-        params = f.read(nblocks * _BLOCK)
-    # Walk the parameter entries: each one must lie inside the section and point forwards to the next.
-    pos = 4
-    n_entries = 0
-    while True:
-        if pos + 2 > len(params):
-            raise InputError(f"{bad}: corrupt parameter section (entry at byte {pstart + pos} runs past its end)")
-        nchars = abs(struct.unpack_from("b", params, pos)[0])
-        if nchars == 0:
-            break
-        off_at = pos + 2 + nchars
-        if off_at + 2 > len(params):
-            raise InputError(f"{bad}: corrupt parameter section (entry at byte {pstart + pos} runs past its end)")
-        nxt = struct.unpack_from(end + "h", params, off_at)[0]
-        n_entries += 1
-        if nxt == 0:
-            break
-        new = off_at + nxt
-        if new <= pos or new > len(params):
-            raise InputError(f"{bad}: corrupt parameter section (entry at byte {pstart + pos} points outside it)")
-        pos = new
-    if n_entries == 0:
-        raise InputError(f"{bad}: the parameter section is empty")
-    words = struct.unpack_from(end + "hHHHHhxxxxH", head, 0)
-    npoints, analogs, first, last, data_start = words[1], words[2], words[3], words[4], words[6]
-    scale_bytes = head[12:16]
-    is_float = (scale_bytes[1] & 0x80) if proc == 85 else (struct.unpack(end + "f", scale_bytes)[0] < 0)
-    n_frames = max(last - first + 1, 0) if last >= first else 0
-    per_frame = (4 * npoints + analogs) * (4 if is_float else 2)
-    if data_start < pblock + nblocks:
-        raise InputError(f"{bad}: the data section (block {data_start}) overlaps the parameter section")
-    need = (data_start - 1) * _BLOCK + n_frames * per_frame
-    if size < need:
-        raise InputError(f"{bad}: truncated data section ({size} bytes, {need} expected for {n_frames} frames)")
+        head = f.read(2)
+    if head[1] != 0x50:
+        raise InputError(f"{path}: not a readable C3D file: bad header signature (byte 2 is {head[1]:#04x}, expected 0x50)")
 
 
-def _load(path: Path):
-    import ezc3d
+class _Ezc3dProcess:
+    """One ezc3d process, started at first use and reused; replaced after it hangs or dies on a file.
 
-    _check_structure(path)
+    ezc3d loops for ever on some corrupt parameter sections and can crash on others; in a process of its own that
+    costs a timeout and a restart, not the caller. Requests are serialised (one lock), so threads may share it.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._proc: subprocess.Popen | None = None
+        self._pid = 0
+        self._requests: Connection | None = None
+        self._answers: Connection | None = None
+
+    def _start(self) -> None:
+        req_r, req_w = os.pipe()
+        ans_r, ans_w = os.pipe()
+        try:
+            proc = subprocess.Popen([sys.executable, str(_WORKER), str(req_r), str(ans_w)], pass_fds=(req_r, ans_w),
+                                    stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        except BaseException:
+            for fd in (req_r, req_w, ans_r, ans_w):
+                os.close(fd)
+            raise
+        finally:
+            with contextlib.suppress(OSError):
+                os.close(req_r)
+                os.close(ans_w)
+        self._proc, self._pid = proc, os.getpid()
+        self._requests, self._answers = Connection(req_w, readable=False), Connection(ans_r, writable=False)
+        try:
+            if not self._answers.poll(_STARTUP_TIMEOUT_S):
+                raise RuntimeError(f"the C3D reader process did not start within {_STARTUP_TIMEOUT_S:g} s")
+            kind, detail = self._answers.recv()
+        except (EOFError, OSError):
+            kind, detail = "error", f"it exited with status {proc.wait()}"
+        except BaseException:
+            self._stop()
+            raise
+        if kind != "ready":
+            self._stop()
+            raise RuntimeError(f"the C3D reader process ({_WORKER}) could not start: {detail}")
+
+    def _stop(self) -> int | None:
+        proc, self._proc = self._proc, None
+        for conn in (self._requests, self._answers):
+            if conn is not None:
+                conn.close()
+        self._requests = self._answers = None
+        if proc is None:
+            return None
+        if proc.poll() is None:
+            proc.kill()
+        return proc.wait()
+
+    def read(self, path: Path, with_analogs: bool, timeout: float) -> dict[str, Any]:
+        """ezc3d's reading of ``path`` as plain data (see ``_c3d_worker.extract``), or an InputError naming it."""
+        with self._lock:
+            if self._pid != os.getpid():  # a fork inherited the parent's process: never share it
+                self._proc = self._requests = self._answers = None
+            if self._proc is None or self._proc.poll() is not None:
+                self._stop()
+                self._start()
+            try:
+                self._requests.send((str(path.absolute()), with_analogs))
+                if self._answers.poll(timeout):
+                    kind, detail = self._answers.recv()
+                    if kind == "ok":
+                        return detail
+                    raise InputError(f"{path}: not a readable C3D file (ezc3d: {_one_line(detail)})")
+            except (EOFError, OSError):
+                status = self._stop()
+                raise InputError(f"{path}: not a readable C3D file: ezc3d crashed reading it "
+                                 f"({_describe_exit(status)})") from None
+            self._stop()
+            raise InputError(f"{path}: not a readable C3D file: ezc3d did not finish reading it in {timeout:g} s "
+                             "(it loops on some corrupt or truncated files)")
+
+    def close(self) -> None:
+        """Stop the process (at exit; the next read starts a new one)."""
+        with self._lock:
+            if self._pid == os.getpid():
+                self._stop()
+
+
+def _one_line(message: str) -> str:
+    # ezc3d's messages end with advice about its C++ options, which a kinencode user cannot set.
+    message = " ".join(message.split())
+    for advice in (" If you want to ignore this error, set ignoreBadFormatting to true", ": iostream error"):
+        message = message.replace(advice, "")
+    return message
+
+
+def _describe_exit(status: int | None) -> str:
+    if status is not None and status < 0:
+        with contextlib.suppress(ValueError):
+            return f"killed by {signal.Signals(-status).name}"
+    return f"exit status {status}"
+
+
+_EZC3D = _Ezc3dProcess()
+atexit.register(_EZC3D.close)
+
+
+def _load(path: Path, *, with_analogs: bool = False, timeout: float | None = None) -> dict[str, Any]:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such file")
+    _cheap_checks(path)
+    if timeout is None:
+        timeout = READ_TIMEOUT_S + path.stat().st_size / 10e6
+    return _EZC3D.read(path, with_analogs, timeout)
+
+
+def _param(c: dict[str, Any], group: str, name: str, default: Any = None) -> Any:
+    return c["parameters"].get(group, {}).get(name, default)
+
+
+def _strings(c: dict[str, Any], group: str, name: str) -> list[str]:
+    value = _param(c, group, name, [])
+    return [str(v) for v in value] if isinstance(value, (list, tuple)) else []
+
+
+def _number(c: dict[str, Any], group: str, name: str, default: float) -> float:
+    """The first number of a numeric parameter, or ``default`` when it is absent, empty or not numeric."""
+    value = _param(c, group, name, None)
     try:
-        return ezc3d.c3d(str(path))
-    except Exception as e:  # ezc3d raises RuntimeError, OSError, ValueError... on bad files
-        raise InputError(f"{path}: not a readable C3D file: {e}") from None
-
-
-def _param(c, group: str, name: str, default: Any = None) -> Any:
-    try:
-        return c["parameters"][group][name]["value"]
-    except KeyError:
+        a = np.ravel(np.asarray(value, dtype=np.float64))
+    except (TypeError, ValueError):
         return default
+    return float(a[0]) if a.size else default
 
 
 def read_c3d(
@@ -141,6 +225,7 @@ def read_c3d(
     label: int | None = None,
     frame: mocap.Frame = "lab",
     up: mocap.Up = "z",
+    timeout: float | None = None,
 ) -> TrialSet:
     """Read a C3D recording as trials [m, m/s, s]: the main reach of ``marker`` (speeds in m/s), or all reaches.
 
@@ -150,42 +235,47 @@ def read_c3d(
     ``"z"``), y = the horizontal direction from the reach's start to its end, x = y x z, and the start moved to
     ``lab.START_POSITION`` -- the table is assumed to be 5 cm below the wrist's start. Rigid (rotation +
     translation); ``p_lab = R @ p_file + o`` with R, o in the ``lab_rotation`` / ``lab_offset`` metadata.
-    ``frame="file"`` keeps the file's coordinates (in metres).
+    ``frame="file"`` keeps the file's coordinates (in metres). ``timeout`` [s] bounds ezc3d's reading (default
+    :data:`READ_TIMEOUT_S` plus 1 s per 10 MB).
     """
     path = Path(path)
     mocap.check_frame(frame, up, path)
-    c = _load(path)
-    labels = [str(s) for s in (_param(c, "POINT", "LABELS", []) or [])]
-    pts = np.asarray(c["data"]["points"], dtype=np.float64)  # (4, n, T)
+    c = _load(path, timeout=timeout)
+    labels = [str(s) for s in _strings(c, "POINT", "LABELS")]
+    pts = c["points"]  # (4, n, T)
     n = pts.shape[1] if pts.ndim == 3 else 0
     labels = labels[:n] + [f"point{i}" for i in range(len(labels), n)]
     points = np.transpose(pts[:3], (1, 2, 0)).copy() if n else np.zeros((0, 0, 3))
     if n:
-        resid = np.asarray(c["data"]["meta_points"]["residuals"], dtype=np.float64)[0]
-        points[resid < 0] = np.nan
+        points[c["residuals"][0] < 0] = np.nan
         points[np.all(points == 0.0, axis=2)] = np.nan
-    units_v = _param(c, "POINT", "UNITS", None)
+    units_v = _strings(c, "POINT", "UNITS")
     unit = str(units_v[0]).strip() if units_v else "mm"
-    rate_v = _param(c, "POINT", "RATE", None)
-    rate = float(np.ravel(rate_v)[0]) if rate_v is not None and np.size(rate_v) else float(c["header"]["points"]["frame_rate"])
+    rate = _number(c, "POINT", "RATE", float(c["header"]["points"]["frame_rate"]))
+    if not (np.isfinite(rate) and rate > 0):
+        raise InputError(f"{path}: not a usable C3D file: the point rate (POINT:RATE) is {rate:g} Hz")
     first = int(c["header"]["points"]["first_frame"])
     if label is None:
-        stored = _param(c, "KINENCODE", "LABEL", None)
-        if stored is not None and np.size(stored) and int(np.ravel(stored)[0]) in (0, 1):
-            label = int(np.ravel(stored)[0])
+        stored = _number(c, "KINENCODE", "LABEL", -1.0)
+        if stored in (0.0, 1.0):
+            label = int(stored)
     event_frames = None
     if events is not None:
-        ev_labels = [str(s) for s in (_param(c, "EVENT", "LABELS", []) or [])]
-        times = np.asarray(_param(c, "EVENT", "TIMES", np.zeros((2, 0))), dtype=np.float64).reshape(2, -1)
-        seconds = times[0] * 60.0 + times[1]
+        ev_labels = [str(s) for s in _strings(c, "EVENT", "LABELS")]
+        times = np.asarray(_param(c, "EVENT", "TIMES", np.zeros((2, 0))), dtype=np.float64)
+        if times.size % 2 or not np.all(np.isfinite(times)):
+            raise InputError(f"{path}: not a usable C3D file: EVENT:TIMES is not a finite 2 x n array")
+        seconds = times.reshape(2, -1)
+        seconds = seconds[0] * 60.0 + seconds[1]
         frames = [int(round(t * rate)) - first for t in seconds[: len(ev_labels)]]
         event_frames = mocap.cut_by_events(ev_labels, frames, tuple(events), points.shape[1], path)
         if not all_reaches:
             event_frames = event_frames[:1]
-    if n == 0:
-        raise InputError(f"{path}: no points in the file (no marker {marker!r})")
-    stored_frame = _param(c, "KINENCODE", "FRAME", None)
-    file_frame = str(stored_frame[0]).strip().lower() if stored_frame is not None and len(stored_frame) else None
+    if n == 0 or points.shape[1] == 0:
+        what = "no points" if n == 0 else f"{n} points but no frames"
+        raise InputError(f"{path}: {what} in the file (no marker {marker!r} to read)")
+    stored_frame = _strings(c, "KINENCODE", "FRAME")
+    file_frame = str(stored_frame[0]).strip().lower() if stored_frame else None
     trials = mocap.trials_from_points(
         labels, points, unit, rate, path, stem=path.stem, marker=marker, onset_speed=onset_speed,
         offset_speed=offset_speed, max_gap=max_gap, segment=segment, all_reaches=all_reaches,
@@ -194,14 +284,14 @@ def read_c3d(
     return TrialSet(trials, name=path.stem)
 
 
-def read_c3d_analogs(path: str | Path) -> tuple[float, dict[str, np.ndarray]]:
+def read_c3d_analogs(path: str | Path, *, timeout: float | None = None) -> tuple[float, dict[str, np.ndarray]]:
     """(analog rate [Hz], {channel label: samples}) of a C3D file, e.g. the per-sample extras :func:`write_c3d` adds."""
     path = Path(path)
-    c = _load(path)
-    labels = [str(s).strip() for s in (_param(c, "ANALOG", "LABELS", []) or [])]
-    data = np.asarray(c["data"]["analogs"], dtype=np.float64)
-    rate = float(np.ravel(_param(c, "ANALOG", "RATE", [0.0]))[0]) if labels else 0.0
-    return rate, {lab: data[0, i].copy() for i, lab in enumerate(labels)}
+    c = _load(path, with_analogs=True, timeout=timeout)
+    labels = [str(s).strip() for s in _strings(c, "ANALOG", "LABELS")]
+    data = c["analogs"]
+    rate = _number(c, "ANALOG", "RATE", 0.0) if labels else 0.0
+    return rate, {lab: data[0, i].copy() for i, lab in enumerate(labels[: data.shape[1]])}
 
 
 def _fits_uint16(x: Any) -> bool:
