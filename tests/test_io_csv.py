@@ -1,9 +1,12 @@
 """The tidy CSV contract: lossless round trip, velocity-only trials, and clear errors that write nothing."""
 
+import gzip
+
 import numpy as np
 import pytest
 
 from kinencode import Trial, TrialSet, io
+from kinencode.errors import InputError
 
 
 def _study():
@@ -85,3 +88,62 @@ def test_several_trials_to_a_folder_become_one_c3d_each(tmp_path):
     (tmp_path / "c3d").mkdir()
     io.write(s, tmp_path / "c3d")
     assert sorted(p.name for p in (tmp_path / "c3d").iterdir()) == sorted(f"{i}.c3d" for i in s.ids)
+
+
+def _tidy_text() -> str:
+    return "trial,participant,label,t,x,y,z\n" + "".join(f"a,P,1,{i / 100},0,{i / 100},0\n" for i in range(5))
+
+
+@pytest.mark.parametrize("bom, newline", [(True, "\n"), (False, "\r\n"), (True, "\r\n")])
+def test_byte_order_mark_and_crlf_line_ends(tmp_path, bom, newline):
+    for name in ("s.csv", "s.csv.gz"):
+        data = (b"\xef\xbb\xbf" if bom else b"") + _tidy_text().replace("\n", newline).encode()
+        path = tmp_path / name
+        path.write_bytes(gzip.compress(data) if name.endswith(".gz") else data)
+        (t,) = io.read(path)
+        assert t.id == "a" and t.label == 1 and t.n_samples == 5
+        np.testing.assert_allclose(t.position[:, 1], np.arange(5) / 100)
+
+
+@pytest.mark.parametrize("label", ["2", "yes", "-1", "0.5", "nan"])
+def test_a_label_other_than_0_1_or_empty_names_file_trial_and_line(tmp_path, label):
+    path = tmp_path / "labels.csv"
+    path.write_text(_tidy_text().replace("a,P,1,0.02,", f"b,P,{label},0.02,"))
+    with pytest.raises(InputError, match=rf"labels\.csv: trial b, line 4: label '{label}' is not 0, 1 or empty"):
+        io.read(path)
+
+
+def test_labels_1_0_and_empty_are_read_and_a_label_may_not_change_within_a_trial(tmp_path):
+    path = tmp_path / "ok.csv"
+    path.write_text(_tidy_text().replace(",1,", ",1.0,"))
+    assert io.read(path)[0].label == 1
+    path.write_text(_tidy_text().replace("a,P,1,0.03,", "a,P,0,0.03,"))
+    with pytest.raises(InputError, match=r"ok\.csv: trial a, line 5: the label changes within the trial"):
+        io.read(path)
+
+
+@pytest.mark.parametrize("cut", [5, 30, -20, -4])
+def test_a_truncated_csv_gz_is_one_clear_error(tmp_path, cut):
+    whole = gzip.compress((_tidy_text() + "".join(
+        f"c,P,0,{i / 100},0,{i / 100},0\n" for i in range(400))).encode())
+    path = tmp_path / "cut.csv.gz"
+    path.write_bytes(whole[:cut])
+    with pytest.raises(InputError, match=r"cut\.csv\.gz: .*(truncated|gzip)"):
+        io.read(path)
+
+
+@pytest.mark.parametrize("data, message", [
+    ("trial,t,x,y,z\n".encode("utf-16"), r"UTF-16 text"),
+    (b"trial;participant;label;t;x;y;z\na;P;1;0;0;0;0\n", r"separated by ';'"),
+    (b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\xff\xd8", r"not UTF-8 text"),
+    (b"trial,t,x,y,z\na,0,1,2,3\na,0.01,1,2\n", r"line 3 has fewer cells than the header"),
+    (b"trial,t,x,y,z\na,0.01,1,2,3\na,0.01,1,2,3\n", r"trial a, line 3: time does not increase"),
+    (b"trial,t,x,y,z\na,0,1,2,inf\n", r"trial a, line 2: column z is not finite"),
+    (b"trial,participant,label,t\n", r"needs x,y,z"),
+    (b"trial,t,x,y,z\n", r"no samples"),
+])
+def test_bytes_that_are_no_tidy_csv_are_one_clear_error(tmp_path, data, message):
+    path = tmp_path / "bad.csv"
+    path.write_bytes(data)
+    with pytest.raises(InputError, match=rf"bad\.csv: .*{message}"):
+        io.read(path)

@@ -120,3 +120,48 @@ def test_write_nexus_round_trip(tmp_path):
     back = read(out, segment=False, frame="file")[0]
     assert back.participant == "P3" and back.metadata["first_frame"] == 7
     np.testing.assert_allclose(back.position, t.position, atol=1e-12)
+
+
+@pytest.mark.parametrize("bom, newline", [(True, "\n"), (False, "\r\n"), (True, "\r\n")])
+def test_byte_order_mark_and_crlf_line_ends(tmp_path, bom, newline):
+    # A real Nexus export starts with a UTF-8 BOM right before "Trajectories"; on Windows its lines end in CRLF.
+    wrist = _path_mm()
+    text = write_export(tmp_path / "plain.csv", {"Daphnee:WRIST": wrist}).read_text()
+    text = text[text.index("Trajectories"):]
+    p = tmp_path / "export.csv"
+    p.write_bytes((b"\xef\xbb\xbf" if bom else b"") + text.replace("\n", newline).encode())
+    assert p.read_bytes().startswith(b"\xef\xbb\xbfTrajectories" if bom else b"Trajectories")
+    got = read(p, marker="WRIST", segment=False, frame="file")[0]
+    np.testing.assert_allclose(got.position, wrist / 1000.0, atol=1e-12)
+    assert got.participant == "Daphnee"
+
+
+def test_byte_order_mark_export_converts_on_the_command_line(tmp_path):
+    import subprocess
+    import sys
+
+    wrist = _path_mm()
+    text = write_export(tmp_path / "plain.csv", {"Daphnee:WRIST": wrist}).read_text()
+    p = tmp_path / "bom.csv"
+    p.write_bytes(b"\xef\xbb\xbf" + text[text.index("Trajectories"):].encode())
+    out = tmp_path / "out.csv"
+    r = subprocess.run([str(Path(sys.executable).with_name("kinencode")), "convert", str(p), str(out), "--marker", "WRIST"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert read(out)[0].participant == "Daphnee"
+
+
+def test_infinite_or_bad_numbers_are_clear_errors(tmp_path):
+    wrist = _path_mm()
+    text = write_export(tmp_path / "ok.csv", {"S:WRIST": wrist}).read_text()
+    rate = tmp_path / "rate.csv"
+    rate.write_text(text.replace("Trajectories\n100\n", "Trajectories\n0\n"))
+    with pytest.raises(ValueError, match=r"rate\.csv: line \d+: the rate must be a positive number of Hz, got 0"):
+        read_nexus(rate)
+    inf = tmp_path / "inf.csv"
+    lines = text.split("\n")
+    k = lines.index("Trajectories") + 7
+    lines[k] = lines[k].split(",")[0] + ",0,inf,1,2"
+    inf.write_text("\n".join(lines))
+    with pytest.raises(ValueError, match=rf"inf\.csv: line {k + 1}: marker S:WRIST: an infinite coordinate"):
+        read_nexus(inf)

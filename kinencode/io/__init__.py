@@ -16,8 +16,9 @@ __all__ = ["read", "read_csv", "write", "write_csv"]
 
 
 def _is_nexus_csv(path: Path) -> bool:
-    with path.open(errors="replace") as f:
-        first = f.readline().strip().strip(",").lower()
+    # Nexus, like Excel, may start the file with a UTF-8 byte-order mark: "utf-8-sig" drops it.
+    with path.open(encoding="utf-8-sig", errors="replace") as f:
+        first = f.readline(200).strip().strip(",").strip().lower()
     return first in ("trajectories", "model outputs", "devices")
 
 

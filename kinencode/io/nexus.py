@@ -54,8 +54,12 @@ def read_nexus(
     mocap.check_frame(frame, up, path)
     if events is not None:
         raise InputError(f"{path}: a Nexus CSV export has no event block to cut by; use segment=True or a C3D file")
-    with path.open(newline="", errors="replace") as f:
-        rows = list(csv.reader(f))
+    # "utf-8-sig": a Nexus export may start with a byte-order mark; newline="": CRLF line ends read like LF.
+    try:
+        with path.open(newline="", encoding="utf-8-sig", errors="replace") as f:
+            rows = list(csv.reader(f))
+    except csv.Error as e:
+        raise InputError(f"{path}: not a readable CSV file ({e})") from None
     start = next((i for i, r in enumerate(rows) if r and r[0].strip().lower() == "trajectories"), None)
     if start is None:
         raise InputError(f"{path}: no 'Trajectories' block (blocks found: "
@@ -66,6 +70,8 @@ def read_nexus(
         rate = float(rows[start + 1][0])
     except (ValueError, IndexError):
         raise InputError(f"{path}: line {start + 2}: expected the rate in Hz, got {','.join(rows[start + 1])!r}") from None
+    if not (np.isfinite(rate) and rate > 0):
+        raise InputError(f"{path}: line {start + 2}: the rate must be a positive number of Hz, got {rate:g}")
     names_row, header, units_row = rows[start + 2], rows[start + 3], rows[start + 4]
     if len(header) < 2 or header[0].strip().lower() != "frame":
         raise InputError(f"{path}: line {start + 4}: expected 'Frame,Sub Frame,X,Y,Z,...', got {','.join(header[:5])!r}")
@@ -94,7 +100,7 @@ def read_nexus(
     for t, (lineno, r) in enumerate(data_rows):
         try:
             frames[t] = int(float(r[0]))
-        except (ValueError, IndexError):
+        except (ValueError, IndexError, OverflowError):
             raise InputError(f"{path}: line {lineno}: frame number {r[0] if r else ''!r} is not a number") from None
         for m, j in enumerate(cols):
             cells = [r[j + k].strip() if j + k < len(r) else "" for k in range(3)]
@@ -103,6 +109,8 @@ def read_nexus(
                     points[m, t] = [float(c) for c in cells]
                 except ValueError:
                     raise InputError(f"{path}: line {lineno}: marker {labels[m]}: not a number in {cells}") from None
+                if np.isinf(points[m, t]).any():
+                    raise InputError(f"{path}: line {lineno}: marker {labels[m]}: an infinite coordinate in {cells}")
     if n_frames > 1 and np.any(np.diff(frames) != 1):
         bad = int(np.flatnonzero(np.diff(frames) != 1)[0]) + 1
         raise InputError(f"{path}: line {data_rows[bad][0]}: frame {frames[bad]} does not follow frame {frames[bad - 1]}")

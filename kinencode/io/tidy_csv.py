@@ -6,6 +6,7 @@ import csv
 import gzip
 import io
 import math
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -43,10 +44,72 @@ def _format_value(value: Any) -> str:
 
 
 def _open_text(path: Path):
-    # A ".csv.gz" study (the embedded default) reads like a plain one.
-    if path.suffix == ".gz":
-        return io.TextIOWrapper(gzip.open(path, "rb"), newline="")
-    return path.open(newline="")
+    # A ".csv.gz" study (the embedded default) reads like a plain one; "utf-8-sig" drops the byte-order mark that
+    # Excel and Nexus write, and newline="" lets the csv module take CRLF line ends.
+    raw = gzip.open(path, "rb") if path.suffix == ".gz" else path.open("rb")
+    try:
+        start = raw.peek(2)[:2] if hasattr(raw, "peek") else b""
+    except (EOFError, OSError, zlib.error) as e:
+        raw.close()
+        raise InputError(f"{path}: {_decode_problem(e)}") from None
+    if start in (b"\xff\xfe", b"\xfe\xff"):
+        raw.close()
+        raise InputError(f"{path}: the file is UTF-16 text; kinencode reads UTF-8 CSV (save it as UTF-8)")
+    return io.TextIOWrapper(raw, encoding="utf-8-sig", newline="")
+
+
+def _decode_problem(e: BaseException) -> str:
+    """What a read failure of the bytes under the CSV says about the file, in one line."""
+    if isinstance(e, EOFError):
+        return "truncated: the compressed stream ends before its end marker (an interrupted copy or download?)"
+    if isinstance(e, (gzip.BadGzipFile, zlib.error)):
+        return f"not a readable gzip file ({e})"
+    if isinstance(e, UnicodeDecodeError):
+        return f"not UTF-8 text (a {e.object[e.start:e.start + 1]!r} byte); is it a CSV file?"
+    return " ".join(str(e).split())
+
+
+def _label(text: str, path: Path, trial_id: str, line: str) -> int | None:
+    """A label cell: 1 (encodes), 0 (does not) or empty (unknown); anything else names the file, trial and line."""
+    text = text.strip()
+    if text == "":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if value not in (0.0, 1.0):
+        raise InputError(f"{path}: trial {trial_id}, line {line}: label {text!r} is not 0, 1 or empty")
+    return int(value)
+
+
+def _read_rows(reader: csv.DictReader, path: Path) -> tuple[list[str], dict[str, list[dict[str, str]]]]:
+    """(columns, rows by trial id, in order): checks the header, then that every row has the header's cells."""
+    if reader.fieldnames is None:
+        raise InputError(f"{path}: empty file, expected a header {','.join(_BASE + _POS)}")
+    cols = [c.strip() for c in reader.fieldnames]
+    missing = [c for c in ("trial", "t") if c not in cols]
+    if missing:
+        hint = ""
+        if len(cols) == 1 and ";" in cols[0]:
+            hint = " (the columns are separated by ';': kinencode reads comma-separated CSV)"
+        elif len(cols) == 1 and "\t" in cols[0]:
+            hint = " (the columns are separated by tabs: kinencode reads comma-separated CSV)"
+        shown = ", ".join(cols) if len(", ".join(cols)) <= 200 else ", ".join(cols)[:200] + "..."
+        raise InputError(f"{path}: missing column(s) {', '.join(missing)}{hint}; has {shown!r}")
+    if not (all(c in cols for c in _POS) or all(c in cols for c in _VEL)):
+        raise InputError(f"{path}: needs x,y,z (m) and/or vx,vy,vz (m/s) columns; has {', '.join(cols)}")
+    reader.fieldnames = cols
+    rows: dict[str, list[dict[str, str]]] = {}
+    for row in reader:
+        lineno = reader.line_num
+        if None in row:
+            raise InputError(f"{path}: line {lineno} has more cells than the header")
+        if None in row.values():
+            raise InputError(f"{path}: line {lineno} has fewer cells than the header ({len(cols)})")
+        row["_line"] = str(lineno)
+        rows.setdefault(row["trial"], []).append(row)
+    return cols, rows
 
 
 def read_csv(path: str | Path, *, dt: float | None = None) -> TrialSet:
@@ -54,22 +117,13 @@ def read_csv(path: str | Path, *, dt: float | None = None) -> TrialSet:
     path = Path(path)
     with _open_text(path) as f:
         reader = csv.DictReader(f)
-        if reader.fieldnames is None:
-            raise InputError(f"{path}: empty file, expected a header {','.join(_BASE + _POS)}")
-        cols = [c.strip() for c in reader.fieldnames]
-        missing = [c for c in ("trial", "t") if c not in cols]
-        if missing:
-            raise InputError(f"{path}: missing column(s) {', '.join(missing)}; has {', '.join(cols)}")
+        try:
+            cols, rows = _read_rows(reader, path)
+        except (UnicodeDecodeError, EOFError, zlib.error, gzip.BadGzipFile, csv.Error) as e:
+            where = f"near line {reader.line_num + 1}: " if reader.line_num else ""
+            raise InputError(f"{path}: {where}{_decode_problem(e)}") from None
         has_pos = all(c in cols for c in _POS)
         has_vel = all(c in cols for c in _VEL)
-        if not (has_pos or has_vel):
-            raise InputError(f"{path}: needs x,y,z (m) and/or vx,vy,vz (m/s) columns; has {', '.join(cols)}")
-        rows: dict[str, list[dict[str, str]]] = {}
-        for lineno, row in enumerate(reader, start=2):
-            if None in row:
-                raise InputError(f"{path}: row {lineno} has more cells than the header")
-            row["_line"] = str(lineno)
-            rows.setdefault(row["trial"], []).append(row)
     if not rows:
         raise InputError(f"{path}: no samples")
 
@@ -102,8 +156,11 @@ def read_csv(path: str | Path, *, dt: float | None = None) -> TrialSet:
             v = values.pop()
             if v != "":
                 meta[c] = _parse_value(v)
-        label_text = trows[0].get("label", "") or ""
-        label = None if label_text.strip() == "" else int(float(label_text))
+        label = _label(trows[0].get("label", "") or "", path, trial_id, trows[0]["_line"])
+        changed = next((r for r in trows if (r.get("label") or "").strip() != (trows[0].get("label") or "").strip()), None)
+        if changed is not None:
+            raise InputError(f"{path}: trial {trial_id}, line {changed['_line']}: the label changes within the trial "
+                             f"({trows[0].get('label')!r}, then {changed.get('label')!r})")
         participant = trows[0].get("participant", "") or ""
         pos = np.stack([column(c) for c in _POS], 1) if has_pos else None
         vel = np.stack([column(c) for c in _VEL], 1) if has_vel else None
