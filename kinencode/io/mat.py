@@ -49,8 +49,8 @@ def _v5_trials(path: Path) -> dict[str, list[dict[str, Any]]]:
 
     try:
         mat = scipy.io.loadmat(str(path), squeeze_me=False, struct_as_record=True, chars_as_strings=True)
-    except Exception as e:
-        raise InputError(f"{path}: not a readable MATLAB file: {e}") from None
+    except Exception as e:  # scipy raises ValueError, TypeError, OSError, zlib errors... on bad files
+        raise InputError(f"{path}: not a readable MATLAB file: {' '.join(str(e).split())}") from None
     if "VelocityData" not in mat:
         have = ", ".join(k for k in mat if not k.startswith("__")) or "none"
         raise InputError(f"{path}: no variable 'VelocityData' (variables: {have})")
@@ -59,7 +59,7 @@ def _v5_trials(path: Path) -> dict[str, list[dict[str, Any]]]:
         raise InputError(f"{path}: 'VelocityData' must be a 1x1 struct with one field per participant")
     out: dict[str, list[dict[str, Any]]] = {}
     for pid in vd.dtype.names:
-        arr = vd[pid].ravel()[0]
+        arr = vd[pid].ravel()[0] if vd[pid].size else None
         if isinstance(arr, np.ndarray) and arr.dtype == object and arr.size == 1:
             arr = arr.ravel()[0]
         if not isinstance(arr, np.ndarray) or arr.dtype.names is None:
@@ -115,7 +115,7 @@ def _v73_trials(path: Path) -> dict[str, list[dict[str, Any]]]:
     try:
         f = h5py.File(str(path), "r")
     except Exception as e:
-        raise InputError(f"{path}: not a readable MATLAB v7.3 file: {e}") from None
+        raise InputError(f"{path}: not a readable MATLAB v7.3 file: {' '.join(str(e).split())}") from None
     with f:
         if "VelocityData" not in f:
             have = ", ".join(k for k in f if not k.startswith("#")) or "none"
@@ -127,32 +127,62 @@ def _v73_trials(path: Path) -> dict[str, list[dict[str, Any]]]:
         for pid in vd:
             try:
                 val = _h5_value(f, vd[pid])
-            except (ValueError, KeyError) as e:
+            except InputError as e:
                 raise InputError(f"{path}: VelocityData.{pid}: {e}") from None
+            except (ValueError, KeyError, TypeError, IndexError, OSError, RuntimeError) as e:
+                # h5py reports a corrupt object as one of these, with HDF5's own words
+                raise InputError(f"{path}: VelocityData.{pid}: not readable ({' '.join(str(e).split())})") from None
             out[pid] = val if isinstance(val, list) else [val]
     return out
 
 
 # --- common -----------------------------------------------------------------------------------------------------
 
+def _numbers(v: Any) -> np.ndarray | None:
+    """``v`` as a float array, or None when it is not numeric (a string, a struct, a cell of mixed things)."""
+    if isinstance(v, (str, dict, list)):
+        return None
+    try:
+        return np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+
+
 def _scalar(v: Any, path: Path, where: str, field: str) -> float:
-    a = np.asarray(v, dtype=np.float64).ravel() if not isinstance(v, str) else None
+    a = _numbers(v)
+    a = a.ravel() if a is not None else None
     if a is None or a.size != 1:
-        raise InputError(f"{path}: {where}: field {field} must be a number, got {v!r}")
+        raise InputError(f"{path}: {where}: field {field} must be a number, got {_describe(v)}")
     return float(a[0])
+
+
+def _integer(v: Any, path: Path, where: str, field: str) -> int:
+    x = _scalar(v, path, where, field)
+    if not (np.isfinite(x) and x == int(x)):
+        raise InputError(f"{path}: {where}: field {field} must be a whole number, got {x:g}")
+    return int(x)
+
+
+def _describe(v: Any) -> str:
+    """A value in a few words on one line, for a message (a whole array would span many lines)."""
+    if isinstance(v, np.ndarray) and v.size != 1:
+        return f"a {'x'.join(map(str, v.shape))} {v.dtype} array"
+    text = " ".join(repr(v).split())
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _trial(rec: dict[str, Any], pid: str, k: int, path: Path) -> tuple[int, dict[str, Any], np.ndarray, int | None]:
     where = f"VelocityData.{pid}({k + 1})"
     missing = [n for n in _FIELDS if n not in rec]
     if missing:
-        raise InputError(f"{path}: {where}: missing field(s) {', '.join(missing)}; has {', '.join(rec)}")
+        raise InputError(f"{path}: {where}: missing field(s) {', '.join(missing)}; has {', '.join(map(str, rec))}")
     phase = str(rec["Phase"]).strip().lower()
     if phase not in _PHASES:
-        raise InputError(f"{path}: {where}: unknown Phase {rec['Phase']!r} (expected BASELINE, ASSOCIATION or EXTINCTION)")
-    number = int(_scalar(rec["Trial_Number"], path, where, "Trial_Number"))
+        raise InputError(f"{path}: {where}: unknown Phase {_describe(rec['Phase'])} "
+                         "(expected BASELINE, ASSOCIATION or EXTINCTION)")
+    number = _integer(rec["Trial_Number"], path, where, "Trial_Number")
     where = f"{where} (trial {number})"
-    sub = int(_scalar(rec["Subphase"], path, where, "Subphase"))
+    sub = _integer(rec["Subphase"], path, where, "Subphase")
     mt = _scalar(rec["Movement_Time"], path, where, "Movement_Time")
     if phase == "baseline":
         condition = ""
@@ -161,7 +191,9 @@ def _trial(rec: dict[str, Any], pid: str, k: int, path: Path) -> tuple[int, dict
         if cond not in (0.0, 1.0):
             raise InputError(f"{path}: {where}: Condition must be 1 (CS+) or 0 (CS-), got {cond}")
         condition = "CS+" if cond == 1.0 else "CS-"
-    v = np.asarray(rec["Vxyzf"], dtype=np.float64)
+    v = _numbers(rec["Vxyzf"])
+    if v is None:
+        raise InputError(f"{path}: {where}: Vxyzf must be a T x 3 matrix of numbers, got a {type(rec['Vxyzf']).__name__}")
     if v.ndim != 2 or v.shape[1] != 3 or v.shape[0] == 0:
         raise InputError(f"{path}: {where}: Vxyzf must be a non-empty T x 3 matrix, got shape {v.shape}")
     if not np.all(np.isfinite(v)):
@@ -189,6 +221,8 @@ def read_mat(path: str | Path) -> TrialSet:
     seen: set[str] = set()
     for pid, recs in by_participant.items():
         for k, rec in enumerate(recs):
+            if not isinstance(rec, dict):
+                raise InputError(f"{path}: VelocityData.{pid}({k + 1}) is {_describe(rec)}, not a trial struct")
             number, meta, v, label = _trial(rec, pid, k, path)
             base = f"{pid}_T{number:03d}"
             tid, rep = base, 1
