@@ -6,6 +6,8 @@ pylsl is imported lazily, so that a caller (a test, a benchmark) can point ``LSL
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import os
 import tempfile
 from pathlib import Path
@@ -39,14 +41,33 @@ def machine_only_config(path: str | Path | None = None, *, session: str = "kinen
     """Write an lsl_api.cfg that resolves on this machine only (``[multicast] ResolveScope = machine``, IPv4, the
     responder on 127.0.0.1); point LSLAPICFG at it.
 
+    Without ``path`` the file is a new private one (mode 0600, a fresh random name in the temporary folder, created
+    exclusively, so that no other user can plant a file or a symlink there first) and is removed at exit. A given
+    ``path`` is written atomically (a temporary file renamed over it), so a symlink there is replaced, never followed.
     liblsl reads its configuration once, at its first use: call this before pylsl is first used. (liblsl 1.18 still
     opens the outlets' data acceptors on 0.0.0.0; with machine scope they are advertised to this host only.)
     """
-    path = Path(path) if path is not None else Path(tempfile.gettempdir()) / f"kinencode_lsl_{os.getpid()}.cfg"
-    path.write_text(MACHINE_ONLY.format(session=session))
+    text = MACHINE_ONLY.format(session=session)
+    if path is None:
+        fd, name = tempfile.mkstemp(prefix="kinencode_lsl_", suffix=".cfg")
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        path = Path(name)
+        atexit.register(_remove, path)
+    else:
+        from kinencode.io.atomic import atomic_write
+
+        path = Path(path)
+        with atomic_write(path) as f:
+            f.write(text)
     if set_env:
         os.environ["LSLAPICFG"] = str(path)
     return path
+
+
+def _remove(path: Path) -> None:
+    with contextlib.suppress(OSError):
+        path.unlink()
 
 
 class LslSource:
