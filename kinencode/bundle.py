@@ -239,6 +239,8 @@ def load_bundle(path: str | Path) -> Bundle:
         manifest = json.loads(mpath.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise BundleError(f"{mpath}: corrupt manifest ({e})") from None
+    if not isinstance(manifest, dict):
+        raise BundleError(f"{mpath}: corrupt manifest (a JSON {type(manifest).__name__}, not an object)")
     version = manifest.get("format_version")
     if version != FORMAT_VERSION:
         raise BundleError(f"{path}: bundle format version {version!r}, this kinencode ({kinencode.__version__}) reads "

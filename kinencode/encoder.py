@@ -305,9 +305,10 @@ def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, 
     feats = probe.features(velocities)
     index = {tid: i for i, tid in enumerate(data.ids)}
 
-    runs = []
-    bar = tqdm(range(config.repetitions), desc="encoder", unit="rep", disable=not progress)
-    for rep in bar:
+    # Every split is drawn and checked before the first epoch, so that a set too small to split fails at once,
+    # with no progress bar started.
+    splits = []
+    for rep in range(config.repetitions):
         split_seed = config.seed * 1000 + rep
         if config.split == "trial":
             train, val = data.split_random(config.validation_fraction, seed=split_seed)
@@ -315,6 +316,12 @@ def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, 
             train, val = data.split_by_participant(config.validation_fraction, seed=split_seed)
         _check_two_classes(train, f"the training split of repetition {rep}")
         _check_two_classes(val, f"the validation split of repetition {rep}")
+        splits.append((split_seed, train, val))
+
+    runs = []
+    bar = tqdm(range(config.repetitions), desc="encoder", unit="rep", disable=not progress)
+    for rep in bar:
+        split_seed, train, val = splits[rep]
         tr = np.array([index[t] for t in train.ids])
         va = np.array([index[t] for t in val.ids])
         mean = feats[tr].mean(axis=0)

@@ -57,7 +57,7 @@ __all__ = ["read_c3d", "read_c3d_analogs", "write_c3d"]
 _BLOCK = 512
 
 
-READ_TIMEOUT_S = 10.0
+READ_TIMEOUT_S = 5.0
 """Time ezc3d gets to read a C3D file [s], plus 1 s per 10 MB; past it the file is called unreadable."""
 
 _STARTUP_TIMEOUT_S = 60.0
