@@ -14,7 +14,7 @@ Reading
     ``lab_rotation`` and ``lab_offset`` metadata; ``frame="file"`` keeps the file's coordinates. A file whose
     ``KINENCODE:FRAME`` parameter is ``lab`` (written by :func:`write_c3d`) is already in the lab frame and kept.
 
-    ezc3d reads the file in a process of its own (:mod:`kinencode.io._c3d_worker`), started once and reused, with a
+    ezc3d reads the file in a process of its own (:mod:`kinencode.io._isolated`), started once and reused, with a
     time limit: ezc3d loops for ever on some corrupt parameter sections, and such a file then costs a timeout and
     a restart, not a hung command. Whatever ezc3d reads is read, whatever the header's block counts say (real files
     often disagree with them); only a file shorter than the header or without the C3D signature is refused before.
@@ -33,20 +33,15 @@ Writing
 
 from __future__ import annotations
 
-import atexit
 import contextlib
 import os
-import signal
-import subprocess
-import sys
-import threading
 from collections.abc import Sequence
-from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from kinencode.io import _isolated as isolated
 from kinencode.io import mocap
 from kinencode.io.atomic import atomic_path
 from kinencode.trials import Trial, TrialSet
@@ -57,12 +52,7 @@ __all__ = ["read_c3d", "read_c3d_analogs", "write_c3d"]
 _BLOCK = 512
 
 
-READ_TIMEOUT_S = 5.0
-"""Time ezc3d gets to read a C3D file [s], plus 1 s per 10 MB; past it the file is called unreadable."""
-
-_STARTUP_TIMEOUT_S = 60.0
-_WORKER = Path(__file__).with_name("_c3d_worker.py")
-
+READ_TIMEOUT_S = isolated.READ_TIMEOUT_S
 
 def _cheap_checks(path: Path) -> None:
     """Refuse only what no C3D reader could read: a file shorter than its header, or without the C3D signature."""
@@ -77,118 +67,12 @@ def _cheap_checks(path: Path) -> None:
         raise InputError(f"{path}: not a readable C3D file: bad header signature (byte 2 is {head[1]:#04x}, expected 0x50)")
 
 
-class _Ezc3dProcess:
-    """One ezc3d process, started at first use and reused; replaced after it hangs or dies on a file.
-
-    ezc3d loops for ever on some corrupt parameter sections and can crash on others; in a process of its own that
-    costs a timeout and a restart, not the caller. Requests are serialised (one lock), so threads may share it.
-    """
-
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self._proc: subprocess.Popen | None = None
-        self._pid = 0
-        self._requests: Connection | None = None
-        self._answers: Connection | None = None
-
-    def _start(self) -> None:
-        req_r, req_w = os.pipe()
-        ans_r, ans_w = os.pipe()
-        try:
-            proc = subprocess.Popen([sys.executable, str(_WORKER), str(req_r), str(ans_w)], pass_fds=(req_r, ans_w),
-                                    stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        except BaseException:
-            for fd in (req_r, req_w, ans_r, ans_w):
-                os.close(fd)
-            raise
-        finally:
-            with contextlib.suppress(OSError):
-                os.close(req_r)
-                os.close(ans_w)
-        self._proc, self._pid = proc, os.getpid()
-        self._requests, self._answers = Connection(req_w, readable=False), Connection(ans_r, writable=False)
-        try:
-            if not self._answers.poll(_STARTUP_TIMEOUT_S):
-                raise RuntimeError(f"the C3D reader process did not start within {_STARTUP_TIMEOUT_S:g} s")
-            kind, detail = self._answers.recv()
-        except (EOFError, OSError):
-            kind, detail = "error", f"it exited with status {proc.wait()}"
-        except BaseException:
-            self._stop()
-            raise
-        if kind != "ready":
-            self._stop()
-            raise RuntimeError(f"the C3D reader process ({_WORKER}) could not start: {detail}")
-
-    def _stop(self) -> int | None:
-        proc, self._proc = self._proc, None
-        for conn in (self._requests, self._answers):
-            if conn is not None:
-                conn.close()
-        self._requests = self._answers = None
-        if proc is None:
-            return None
-        if proc.poll() is None:
-            proc.kill()
-        return proc.wait()
-
-    def read(self, path: Path, with_analogs: bool, timeout: float) -> dict[str, Any]:
-        """ezc3d's reading of ``path`` as plain data (see ``_c3d_worker.extract``), or an InputError naming it."""
-        with self._lock:
-            if self._pid != os.getpid():  # a fork inherited the parent's process: never share it
-                self._proc = self._requests = self._answers = None
-            if self._proc is None or self._proc.poll() is not None:
-                self._stop()
-                self._start()
-            try:
-                self._requests.send((str(path.absolute()), with_analogs))
-                if self._answers.poll(timeout):
-                    kind, detail = self._answers.recv()
-                    if kind == "ok":
-                        return detail
-                    raise InputError(f"{path}: not a readable C3D file (ezc3d: {_one_line(detail)})")
-            except (EOFError, OSError):
-                status = self._stop()
-                raise InputError(f"{path}: not a readable C3D file: ezc3d crashed reading it "
-                                 f"({_describe_exit(status)})") from None
-            self._stop()
-            raise InputError(f"{path}: not a readable C3D file: ezc3d did not finish reading it in {timeout:g} s "
-                             "(it loops on some corrupt or truncated files)")
-
-    def close(self) -> None:
-        """Stop the process (at exit; the next read starts a new one)."""
-        with self._lock:
-            if self._pid == os.getpid():
-                self._stop()
-
-
-def _one_line(message: str) -> str:
-    # ezc3d's messages end with advice about its C++ options, which a kinencode user cannot set.
-    message = " ".join(message.split())
-    for advice in (" If you want to ignore this error, set ignoreBadFormatting to true", ": iostream error"):
-        message = message.replace(advice, "")
-    return message
-
-
-def _describe_exit(status: int | None) -> str:
-    if status is not None and status < 0:
-        with contextlib.suppress(ValueError):
-            return f"killed by {signal.Signals(-status).name}"
-    return f"exit status {status}"
-
-
-_EZC3D = _Ezc3dProcess()
-atexit.register(_EZC3D.close)
-
-
 def _load(path: Path, *, with_analogs: bool = False, timeout: float | None = None) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
     _cheap_checks(path)
-    if timeout is None:
-        timeout = READ_TIMEOUT_S + path.stat().st_size / 10e6
-    return _EZC3D.read(path, with_analogs, timeout)
+    return isolated.run("c3d", path, what="C3D", library="ezc3d", timeout=timeout, with_analogs=with_analogs)
 
 
 def _param(c: dict[str, Any], group: str, name: str, default: Any = None) -> Any:

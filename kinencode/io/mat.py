@@ -13,6 +13,9 @@ Both MAT v5 (scipy.io.loadmat) and v7.3 (HDF5, h5py) files are read. In v7.3 MAT
 (``MATLAB_class = "struct"``); a scalar struct's fields are its members, a struct array's fields are datasets of
 object references (one per element, the array's dims reversed) into ``/#refs#``; char arrays are uint16 codes;
 numeric arrays are stored transposed (a T x 3 matrix is a (3, T) dataset).
+
+The file is opened in the reader process of :mod:`kinencode.io._isolated` (scipy can crash on a damaged file), which
+returns the records; the trials are built here.
 """
 
 from __future__ import annotations
@@ -116,23 +119,29 @@ def _v73_trials(path: Path) -> dict[str, list[dict[str, Any]]]:
         f = h5py.File(str(path), "r")
     except Exception as e:
         raise InputError(f"{path}: not a readable MATLAB v7.3 file: {' '.join(str(e).split())}") from None
-    with f:
-        if "VelocityData" not in f:
-            have = ", ".join(k for k in f if not k.startswith("#")) or "none"
-            raise InputError(f"{path}: no variable 'VelocityData' (variables: {have})")
-        out: dict[str, list[dict[str, Any]]] = {}
-        vd = f["VelocityData"]
-        if not isinstance(vd, h5py.Group):
-            raise InputError(f"{path}: 'VelocityData' must be a struct with one field per participant")
-        for pid in vd:
-            try:
-                val = _h5_value(f, vd[pid])
-            except InputError as e:
-                raise InputError(f"{path}: VelocityData.{pid}: {e}") from None
-            except (ValueError, KeyError, TypeError, IndexError, OSError, RuntimeError) as e:
-                # h5py reports a corrupt object as one of these, with HDF5's own words
-                raise InputError(f"{path}: VelocityData.{pid}: not readable ({' '.join(str(e).split())})") from None
-            out[pid] = val if isinstance(val, list) else [val]
+    pid = None
+    try:
+        with f:
+            if "VelocityData" not in f:
+                have = ", ".join(k for k in f if not k.startswith("#")) or "none"
+                raise InputError(f"{path}: no variable 'VelocityData' (variables: {have})")
+            out: dict[str, list[dict[str, Any]]] = {}
+            vd = f["VelocityData"]
+            if not isinstance(vd, h5py.Group):
+                raise InputError(f"{path}: 'VelocityData' must be a struct with one field per participant")
+            for pid in vd:
+                try:
+                    val = _h5_value(f, vd[pid])
+                except InputError as e:
+                    raise InputError(f"{path}: VelocityData.{pid}: {e}") from None
+                out[pid] = val if isinstance(val, list) else [val]
+    except (ValueError, KeyError, TypeError, IndexError, OSError, RuntimeError) as e:
+        # h5py reports a corrupt object as one of these (HDF5's "wrong B-tree signature"...); InputError is a
+        # ValueError, and already names the file.
+        if isinstance(e, InputError):
+            raise
+        where = f"VelocityData.{pid}: " if pid is not None else ""
+        raise InputError(f"{path}: {where}not a readable MATLAB v7.3 file ({' '.join(str(e).split())})") from None
     return out
 
 
@@ -211,12 +220,13 @@ def _trial(rec: dict[str, Any], pid: str, k: int, path: Path) -> tuple[int, dict
 
 def read_mat(path: str | Path) -> TrialSet:
     """Read the original study's ``VelocityData`` MAT file (v5 or v7.3) as velocity-only trials [m/s, m, s]."""
-    import h5py
+    from kinencode.io import _isolated
 
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
-    by_participant = _v73_trials(path) if h5py.is_hdf5(str(path)) else _v5_trials(path)
+    # scipy.io.loadmat can crash on a damaged file (a segmentation fault): the file is read in a process of its own.
+    by_participant = _isolated.run("mat", path, what="MATLAB", library="scipy.io/h5py")
     trials = []
     seen: set[str] = set()
     for pid, recs in by_participant.items():
