@@ -162,3 +162,20 @@ def test_corrupt_file(tmp_path):
     p.write_bytes(b"MATLAB 5.0 MAT-file" + b"\x00" * 50)
     with pytest.raises(ValueError, match=r"junk\.mat"):
         read_mat(p)
+
+
+def test_a_file_that_crashes_scipy_is_one_clear_error_and_the_next_read_works(tmp_path):
+    # One flipped bit (found by the fuzz test) makes scipy 1.x's loadmat die of SIGSEGV: the reader process dies
+    # instead of the command, and the next file gets a new one.
+    from kinencode.errors import InputError
+
+    good = tmp_path / "good.mat"
+    _write_v5(good, {"P006": _records(0), "P007": _records(3)[:1]})
+    b = bytearray(good.read_bytes())
+    b[1889] ^= 0x80
+    bad = tmp_path / "bad.mat"
+    bad.write_bytes(bytes(b))
+    with pytest.raises(InputError, match=r"bad\.mat: not a readable MATLAB file") as err:
+        read_mat(bad)
+    assert "\n" not in str(err.value)
+    assert len(read_mat(good)) == 8
