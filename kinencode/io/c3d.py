@@ -14,7 +14,7 @@ Reading
     ``lab_rotation`` and ``lab_offset`` metadata; ``frame="file"`` keeps the file's coordinates. A file whose
     ``KINENCODE:FRAME`` parameter is ``lab`` (written by :func:`write_c3d`) is already in the lab frame and kept.
 
-    ezc3d reads the file in a process of its own (:mod:`kinencode.io._isolated`), started once and reused, with a
+    ezc3d reads the file in a process of its own (:mod:`kinencode.io.isolated`), started once and reused, with a
     time limit: ezc3d loops for ever on some corrupt parameter sections, and such a file then costs a timeout and
     a restart, not a hung command. Whatever ezc3d reads is read, whatever the header's block counts say (real files
     often disagree with them); only a file shorter than the header or without the C3D signature is refused before.
@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from kinencode.io import _isolated as isolated
+from kinencode.io import isolated
 from kinencode.io import mocap
 from kinencode.io.atomic import atomic_path
 from kinencode.trials import Trial, TrialSet
@@ -51,8 +51,6 @@ __all__ = ["read_c3d", "read_c3d_analogs", "write_c3d"]
 
 _BLOCK = 512
 
-
-READ_TIMEOUT_S = isolated.READ_TIMEOUT_S
 
 def _cheap_checks(path: Path) -> None:
     """Refuse only what no C3D reader could read: a file shorter than its header, or without the C3D signature."""
@@ -120,7 +118,7 @@ def read_c3d(
     ``lab.START_POSITION`` -- the table is assumed to be 5 cm below the wrist's start. Rigid (rotation +
     translation); ``p_lab = R @ p_file + o`` with R, o in the ``lab_rotation`` / ``lab_offset`` metadata.
     ``frame="file"`` keeps the file's coordinates (in metres). ``timeout`` [s] bounds ezc3d's reading (default
-    :data:`READ_TIMEOUT_S` plus 1 s per 10 MB).
+    :data:`kinencode.io.isolated.READ_TIMEOUT_S` plus 1 s per 10 MB).
     """
     path = Path(path)
     mocap.check_frame(frame, up, path)

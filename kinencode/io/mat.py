@@ -14,7 +14,7 @@ Both MAT v5 (scipy.io.loadmat) and v7.3 (HDF5, h5py) files are read. In v7.3 MAT
 object references (one per element, the array's dims reversed) into ``/#refs#``; char arrays are uint16 codes;
 numeric arrays are stored transposed (a T x 3 matrix is a (3, T) dataset).
 
-The file is opened in the reader process of :mod:`kinencode.io._isolated` (scipy can crash on a damaged file), which
+The file is opened (:func:`load_records`) in the reader process of :mod:`kinencode.io.isolated` (scipy can crash on a damaged file), which
 returns the records; the trials are built here.
 """
 
@@ -28,7 +28,7 @@ import numpy as np
 from kinencode.trials import Trial, TrialSet
 from kinencode.errors import InputError
 
-__all__ = ["read_mat"]
+__all__ = ["load_records", "read_mat"]
 
 DT = 0.01
 _FIELDS = ("Phase", "Subphase", "Condition", "Movement_Time", "Trial_Number", "Vxyzf")
@@ -218,15 +218,22 @@ def _trial(rec: dict[str, Any], pid: str, k: int, path: Path) -> tuple[int, dict
     return number, meta, v * 1e-3, label
 
 
+def load_records(path: Path) -> dict[str, list[dict[str, Any]]]:
+    """The trial structs of a MAT file, v5 (scipy) or v7.3 (h5py), as plain dicts by participant, in file order."""
+    import h5py
+
+    return _v73_trials(path) if h5py.is_hdf5(str(path)) else _v5_trials(path)
+
+
 def read_mat(path: str | Path) -> TrialSet:
     """Read the original study's ``VelocityData`` MAT file (v5 or v7.3) as velocity-only trials [m/s, m, s]."""
-    from kinencode.io import _isolated
+    from kinencode.io import isolated
 
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
     # scipy.io.loadmat can crash on a damaged file (a segmentation fault): the file is read in a process of its own.
-    by_participant = _isolated.run("mat", path, what="MATLAB", library="scipy.io/h5py")
+    by_participant = isolated.run("mat", path, what="MATLAB", library="scipy.io/h5py")
     trials = []
     seen: set[str] = set()
     for pid, recs in by_participant.items():

@@ -2,7 +2,7 @@
 
 ezc3d loops for ever on some corrupt C3D parameter sections, and scipy.io.loadmat can crash on a damaged MAT file
 (a segmentation fault, found by the fuzz test). In the caller's process either would hang or kill the command with
-no message; in :mod:`kinencode.io._worker` it costs a timeout or a restart, and the caller gets one
+no message; in :mod:`kinencode.io.isolated_worker` it costs a timeout or a restart, and the caller gets one
 :class:`~kinencode.errors.InputError` naming the file. The process is started at first use and reused, so a read
 costs the transfer of its arrays (milliseconds), not a new interpreter; requests are serialised by one lock, so
 threads may share it, and a forked child starts its own.
@@ -29,7 +29,7 @@ READ_TIMEOUT_S = 5.0
 """Time a native reader gets for one file [s], plus 1 s per 10 MB; past it the file is called unreadable."""
 
 _STARTUP_TIMEOUT_S = 60.0
-_WORKER = Path(__file__).with_name("_worker.py")
+_WORKER = Path(__file__).with_name("isolated_worker.py")
 
 
 class _ReaderProcess:

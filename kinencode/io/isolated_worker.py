@@ -1,6 +1,6 @@
-"""The process in which :mod:`kinencode.io._isolated` runs the readers' native libraries (ezc3d, scipy, h5py).
+"""The process in which :mod:`kinencode.io.isolated` runs the readers' native libraries (ezc3d, scipy, h5py).
 
-Run as a script (``python _worker.py READ_FD WRITE_FD``). It answers one request at a time on a
+Run as a script (``python isolated_worker.py READ_FD WRITE_FD``). It answers one request at a time on a
 :class:`multiprocessing.connection.Connection`: a request is ``(task, path as given, absolute path, the caller's
 folder, options)``, the answer
 ``("ok", value)`` with plain values and arrays, ``("input", message)`` for a file the task cannot read (the message
@@ -69,13 +69,11 @@ def mat(path: str, shown: str) -> dict[str, list[dict[str, Any]]]:
     """The trial records of a MATLAB file (v5 through scipy, v7.3 through h5py), as :mod:`kinencode.io.mat` reads them."""
     from pathlib import Path
 
-    import h5py
-
     from kinencode.errors import InputError
     from kinencode.io import mat as reader
 
     try:
-        return reader._v73_trials(Path(path)) if h5py.is_hdf5(path) else reader._v5_trials(Path(path))
+        return reader.load_records(Path(path))
     except InputError as e:
         raise _Unreadable(str(e)) from None
 
