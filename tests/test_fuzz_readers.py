@@ -7,7 +7,6 @@ so the whole file runs in well under a minute and fails the same way twice.
 
 from __future__ import annotations
 
-import os
 import time
 from pathlib import Path
 
@@ -17,13 +16,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import c3d_vendors
+from conftest import SHARED_DATA, require
 from kinencode import Trial, TrialSet, io
 from kinencode.errors import InputError
 from kinencode.io.c3d import write_c3d
 from kinencode.io.nexus import write_nexus
 from test_io_mat import _records, _write_v5, _write_v73
 
-VICON = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "vicon_box_reach.c3d"
+VICON = SHARED_DATA / "vicon_box_reach.c3d"
 LIMIT_S = 10.0
 EXAMPLES = 60
 
@@ -53,7 +53,7 @@ def _seeds(folder: Path) -> dict[str, tuple[bytes, str, dict]]:
         (folder / vendor).mkdir()
         path, markers = c3d_vendors.VENDORS[vendor](folder / vendor)
         out[f"c3d_{vendor}"] = (path.read_bytes(), path.name, {"marker": list(markers), "timeout": 3.0})
-    if VICON.is_file() or os.environ.get("CI") == "true":
+    if VICON.is_file():
         out["c3d_vicon_real"] = (VICON.read_bytes(), "v.c3d", {"marker": "WRIST", "timeout": 3.0})
     data = {"P006": _records(0), "P007": _records(3)[:1]}
     _write_v5(folder / "m5.mat", data)
@@ -87,8 +87,7 @@ def _check_usable(result: TrialSet) -> None:
 @pytest.mark.parametrize("name", ["tidy_csv", "tidy_csv_gz", "nexus", "c3d_kinencode", "c3d_vicon_pig_25hz",
                                   "c3d_motion_analysis_int16", "c3d_vicon_real", "mat_v5", "mat_v73"])
 def test_a_damaged_file_is_read_or_one_clear_error(seeds, tmp_path_factory, name):
-    if name not in seeds:
-        pytest.skip(f"real recording {VICON} absent (shared data folder missing)")
+    require(name in seeds, f"real recording {VICON} absent (shared data folder missing)")
     data, filename, options = seeds[name]
     folder = tmp_path_factory.mktemp(name)
     # Flips are drawn over the whole file for small ones, over the header and metadata for the large C3D ones

@@ -1,6 +1,6 @@
 """The process in which :mod:`kinencode.io.isolated` runs the readers' native libraries (ezc3d, scipy, h5py).
 
-Run as a script (``python isolated_worker.py READ_FD WRITE_FD``). It answers one request at a time on a
+Run as a script (``python isolated_worker.py READ_FD WRITE_FD PARENT_PID``). It answers one request at a time on a
 :class:`multiprocessing.connection.Connection`: a request is ``(task, path as given, absolute path, the caller's
 folder, options)``, the answer
 ``("ok", value)`` with plain values and arrays, ``("input", message)`` for a file the task cannot read (the message
@@ -94,12 +94,29 @@ def _limit_memory() -> None:
         pass
 
 
-def main(read_fd: int, write_fd: int) -> None:
+def _die_with(parent: int) -> None:
+    # A caller killed outright (SIGKILL) closes the request pipe, which ends the loop below, but not a read that
+    # ezc3d is looping in: on Linux the kernel kills this process with its parent.
+    import os
+    import signal
+
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        raise SystemExit(0)
+
+
+def main(read_fd: int, write_fd: int, parent: int) -> None:
     """Serve requests until the request pipe closes."""
     import os
     import traceback
     from multiprocessing.connection import Connection
 
+    _die_with(parent)
     _limit_memory()
     requests, answers = Connection(read_fd, writable=False), Connection(write_fd, readable=False)
     try:
@@ -134,4 +151,4 @@ def main(read_fd: int, write_fd: int) -> None:
 if __name__ == "__main__":
     # Run as a script, this folder is sys.path[0]: drop it, so that kinencode's c3d.py never shadows a package.
     sys.path.pop(0)
-    main(int(sys.argv[1]), int(sys.argv[2]))
+    main(int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]))
