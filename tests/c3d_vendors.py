@@ -1,9 +1,12 @@
 """C3D files written to reproduce the peculiarities of vendors' files, for the reader's tests.
 
-No vendor's sample file is available offline (none of the motion-capture packages on PyPI ships one), so each
-builder writes a file with ezc3d (or, for 16-bit integer storage, the ``c3d`` package) and then patches its header
-or parameter section the way that vendor's files are known to differ from the header's own arithmetic. The one
-real file is the Vicon recording in the shared data folder.
+No vendor's sample file could be had offline (none in the PyPI packages looked in: pyomeca, pyCGM2, biomechzoo,
+c3d-parser, kineticstoolkit, gaitalytics, mokka; nor in Debian's), so each builder writes a file with ezc3d (or, for
+16-bit integer storage, the ``c3d`` package) and patches its header or parameter section. The Plug-in-Gait and
+Optotrak files reproduce the two refusals of issue 14 to the byte count of the old messages; the Qualisys, Motion
+Analysis and BTS files stand for storage choices those systems make (analog rates, integer storage, units in metres,
+padded labels) and were not checked against their real files. The one real file is the Vicon recording in the
+shared data folder.
 
 Each builder returns the path and the wrist marker(s) whose reach the file holds.
 """
