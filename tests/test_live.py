@@ -382,7 +382,7 @@ def test_cli_functions_run_the_chain_over_tcp(toy_bundle, toy_study, tmp_path):
     port, out_port = _free_port(), _free_port()
     env = dict(os.environ)
     log = open(tmp_path / "run.log", "w")
-    run = subprocess.Popen([sys.executable, "-c", "import sys; from kinencode.live.commands import live_run; "
+    run = subprocess.Popen([sys.executable, "-c", "import sys; from kinencode.cli.live import live_run; "
                             f"live_run(bundle=sys.argv[1], source='tcp', port={port}, out_port={out_port}, robot='none', "
                             "duration=25.0)", str(bundle_dir)], env=env, stdout=log, stderr=subprocess.STDOUT)
     try:
@@ -395,7 +395,7 @@ def test_cli_functions_run_the_chain_over_tcp(toy_bundle, toy_study, tmp_path):
                 assert time.monotonic() < deadline and run.poll() is None, (tmp_path / "run.log").read_text()
                 time.sleep(0.2)
         reader.settimeout(0.2)
-        rep = subprocess.run([sys.executable, "-c", "import sys; from kinencode.live.commands import live_replay; "
+        rep = subprocess.run([sys.executable, "-c", "import sys; from kinencode.cli.live import live_replay; "
                               f"live_replay(data=sys.argv[1], trial=tuple(sys.argv[2:]), transport='tcp', port={port}, "
                               "speed=4.0, rest=0.5)", str(data), *ids], env=env, capture_output=True, text=True, timeout=60)
         assert rep.returncode == 0, rep.stdout + rep.stderr
