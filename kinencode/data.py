@@ -8,12 +8,13 @@ through here, so that they all mean the same thing by "the default".
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from kinencode import io
-from kinencode.bundle import Bundle
-from kinencode.bundle import load_bundle as _read_bundle
-from kinencode.trials import TrialSet
+
+if TYPE_CHECKING:  # the bundle brings torch: a command that only reads a study starts without it
+    from kinencode.bundle import Bundle
+    from kinencode.trials import TrialSet
 
 __all__ = ["default_bundle_path", "default_study_path", "load_bundle", "load_study"]
 
@@ -45,4 +46,6 @@ def load_study(data: str | Path | None = None, *, marker: tuple[str, ...] = (), 
 
 def load_bundle(bundle: str | Path | None = None) -> Bundle:
     """The bundle folder at ``bundle``, or the embedded one."""
-    return _read_bundle(bundle if bundle is not None else default_bundle_path())
+    from kinencode.bundle import load_bundle as read_bundle
+
+    return read_bundle(bundle if bundle is not None else default_bundle_path())

@@ -23,6 +23,15 @@ from kinencode.errors import InputError
 __all__ = ["entrypoint"]
 
 
+def _online(t0: int, delta_t: int):
+    """The online scheme's settings from --t0 and --delta-t, checked before anything is loaded."""
+    from kinencode.online import OnlineConfig
+
+    if t0 < 1 or delta_t < 1:
+        raise InputError(f"--t0 and --delta-t must be at least 1 sample, got --t0 {t0}, --delta-t {delta_t}")
+    return OnlineConfig(t0=t0, delta_t=delta_t)
+
+
 def _write_json(path: Path | None, payload) -> None:
     if path is None:
         return
@@ -132,17 +141,17 @@ def evaluate(
         figures: write PNG figures here (training curves, the w̃ heat map, an example alteration).
     """
     from kinencode.evaluate import evaluate as run, format_report
-    from kinencode.online import OnlineConfig
 
+    online = _online(t0, delta_t)
     b = load_bundle(bundle)
     study = load_study(data)
-    report = run(b, study, e_des=e_des, online=OnlineConfig(t0=t0, delta_t=delta_t))
+    report = run(b, study, e_des=e_des, online=online)
     print(format_report(report))
     _write_json(json, report)
     if figures is not None:
         from kinencode.figures import write_figures
 
-        for path in write_figures(b, study, figures, e_des=e_des, online=OnlineConfig(t0=t0, delta_t=delta_t)):
+        for path in write_figures(b, study, figures, e_des=e_des, online=online):
             print(f"wrote {path}")
 
 
@@ -172,18 +181,18 @@ def alter(
     """
     from kinencode.alteration import altered_trial_set
     from kinencode.alteration import alter as run
-    from kinencode.online import OnlineConfig
 
     if c is not None and not 0.0 <= c <= 1.0:
         raise InputError(f"--c must be in [0, 1], got {c}")
     if c is not None and method.startswith("online"):
         raise InputError("--c fixes the weight of the offline methods; the online methods read c from the table")
+    online = _online(t0, delta_t)
     b = load_bundle(bundle)
     study = load_study(data)
     chosen = [study.by_id(t) for t in trial] if trial else [t for t in study if t.label == 1 - e_des]
     if not chosen:
         raise InputError(f"{study.name}: no trial labelled as not encoding e_des={e_des}; name trials with --trial")
-    alterations = [run(b, t, method, e_des=e_des, online=OnlineConfig(t0=t0, delta_t=delta_t), c=c) for t in chosen]
+    alterations = [run(b, t, method, e_des=e_des, online=online, c=c) for t in chosen]
     trials, extras = altered_trial_set(alterations, b.encoder)
     io.write(trials, out, extras=extras)
     from kinencode.alteration import DELTA_POS
@@ -438,21 +447,55 @@ COMMANDS = {"synth": synth, "convert": convert, "train": train, "alter": alter, 
             "readout": readout, "bench": bench, "serve": serve, "publish": publish, "live": live}
 
 
+def _parse_and_run(args: list[str]) -> None:
+    """tyro's parsing and the command; a flag tyro refuses (an unknown choice, a missing value) is one line too.
+
+    tyro draws its parse errors as a multi-line box on stderr and exits 2; the box is kept aside and condensed to
+    the one line the contract promises. Help (stdout, exit 0) and the commands' own output pass through untouched.
+    """
+    box = io_.StringIO()
+    try:
+        with contextlib.redirect_stderr(box):
+            if args[:1] == ["live"]:  # two levels: `kinencode live run …`, `kinencode live replay …`
+                _live_cli(args[1:])
+            else:
+                tyro.extras.subcommand_cli_from_dict(COMMANDS, prog="kinencode", args=args, description=DESCRIPTION)
+    except SystemExit as e:
+        if e.code not in (0, None) and box.getvalue().strip():
+            raise InputError(_condensed(box.getvalue())) from None
+        sys.stderr.write(box.getvalue())
+        raise
+    sys.stderr.write(box.getvalue())  # a command's own warnings and progress bars, once it ran
+
+
+def _condensed(box: str) -> str:
+    """tyro's error box as one line: its text without the frame, the help hint left out."""
+    lines = [" ".join(line.strip(" │╭╮╰╯─┃━┏┓┗┛").split()) for line in box.splitlines()]
+    lines = [line for line in lines if line and not line.lower().startswith(("for full helptext", "usage:"))]
+    # The box's title usually repeats the first words of its text ("Invalid choice" / "invalid choice 'gif' …").
+    kept = [a for a, b in zip(lines, lines[1:] + [""]) if not b.lower().startswith(a.lower())]
+    return " ".join(kept)
+
+
+DESCRIPTION = "Encode information in the kinematics of reach-to-grasp movements."
+
+
 def entrypoint(argv: list[str] | None = None) -> None:
     """The console script: dispatch to a subcommand; bad input is one line and exit 2, a bug exit 1."""
     args = sys.argv[1:] if argv is None else argv
     cmd = next((a for a in args if a in COMMANDS), "")
     try:
-        if args[:1] == ["live"]:  # two levels: `kinencode live run …`, `kinencode live replay …`
-            _live_cli(args[1:])
-            return
-        tyro.extras.subcommand_cli_from_dict(COMMANDS, prog="kinencode", args=args,
-                                             description="Encode information in the kinematics of reach-to-grasp movements.")
+        _parse_and_run(args)
     except (InputError, FileNotFoundError, NotADirectoryError, IsADirectoryError, PermissionError) as e:
         print(f"kinencode {cmd}: error: {e}".replace("  ", " "), file=sys.stderr)
         raise SystemExit(2) from None
     except KeyboardInterrupt:
         raise SystemExit(130) from None
+    except BrokenPipeError:  # the reader went away (`kinencode --help | head`): nothing left to say
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        raise SystemExit(0) from None
     except Exception:
         import traceback
 
