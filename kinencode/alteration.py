@@ -1,7 +1,9 @@
 """One altered movement, by any method: the :class:`Alteration` record, :data:`METHODS` and :func:`alter`.
 
 Methods: ``offline_exact`` (problem (8) solved for the trial itself, v_r = proj_{D_e}(v_h)), ``offline_table``
-(ŵ of eq. (11)), ``online`` (Sec. III-C) and ``online_corrector`` (Sec. IV), each giving altered velocities v_a.
+(ŵ of eq. (11)), ``online`` (Sec. III-C) and ``online_corrector`` (Sec. IV), the paper's, and ``online_smooth`` and
+``online_smooth_corrector`` (:mod:`kinencode.smooth`: the same decisions with c and the correction gain ramped, so
+the stream has no step a person never makes), each giving altered velocities v_a.
 
 Success is ``score(ε̂(v_a)) > 0.5`` (:data:`kinencode.encoder.SUCCESS_THRESHOLD`; score = ε̂ for e_des = 1,
 1 − ε̂ for e_des = 0). For the online methods ε̂ is taken on v_a cut to the reference's length, as the reference
@@ -21,15 +23,18 @@ from kinencode.blending import WTable
 from kinencode.encoder import SUCCESS_THRESHOLD, Encoder
 from kinencode.errors import InputError
 from kinencode.online import Corrector, OnlineAlterer, OnlineConfig
+from kinencode.smooth import GainCorrector, SmoothAlterer
 from kinencode.trials import Trial
 
 if TYPE_CHECKING:
     from kinencode.bundle import Bundle
     from kinencode.plausibility import HumanRanges
 
-__all__ = ["DELTA_POS", "METHODS", "Alteration", "alter", "alter_online"]
+__all__ = ["CORRECTED", "DELTA_POS", "METHODS", "Alteration", "alter", "alter_online"]
 
-METHODS = ("offline_exact", "offline_table", "online", "online_corrector")
+METHODS = ("offline_exact", "offline_table", "online", "online_corrector", "online_smooth", "online_smooth_corrector")
+CORRECTED = ("online_corrector", "online_smooth_corrector")
+"""The methods that need a corrector trained for the e_des asked."""
 DELTA_POS = 0.020
 """δ_pos [m]: the terminal condition's radius (20 mm)."""
 
@@ -99,16 +104,19 @@ class Alteration:
 
 
 def alter_online(trial: Trial, table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, *,
-                 config: OnlineConfig = OnlineConfig(), corrector: Corrector | None = None,
+                 config: OnlineConfig = OnlineConfig(), corrector: Corrector | GainCorrector | None = None,
                  encoder: Encoder | None = None, method: str = "online") -> Alteration:
     """Run the stream (Sec. III-C) over a recorded trial; the whole altered movement with c(t), α(t).
 
-    With an ``encoder``, ε̂ of v_a (cut to the reference's length) and of the person's movement are filled in.
+    ``method`` "online_smooth…" runs :class:`kinencode.smooth.SmoothAlterer` (``corrector`` a GainCorrector; α(t)
+    then holds the gain g(t) on every axis), any other the paper's :class:`OnlineAlterer`. With an ``encoder``, ε̂ of
+    v_a (cut to the reference's length) and of the person's movement are filled in.
     """
     if trial.n_samples < config.t0:
         raise InputError(f"trial {trial.id}: {trial.n_samples} samples, shorter than T0 = {config.t0}")
-    alterer = OnlineAlterer(table, not_encoding, encoding, dt=trial.dt, config=config, corrector=corrector,
-                            p_start=trial.position[0])
+    kind = SmoothAlterer if method.startswith("online_smooth") else OnlineAlterer
+    alterer = kind(table, not_encoding, encoding, dt=trial.dt, config=config, corrector=corrector,
+                   p_start=trial.position[0])
     for v in trial.velocity:
         alterer.push(v)
     alterer.finish(trial.n_samples)
@@ -139,8 +147,8 @@ def alter(bundle: Bundle, trial: Trial, method: str = "online", *, e_des: int = 
     enc = bundle.encoder
     table = bundle.tables[e_des]
     if method.startswith("online"):
-        return alter_online(trial, table, ne, en, config=online, corrector=_corrector(bundle, method), encoder=enc,
-                            method=method)
+        return alter_online(trial, table, ne, en, config=online, corrector=corrector_for(bundle, method, e_des),
+                            encoder=enc, method=method)
     h = max(bundle.horizon, trial.n_samples)
     v_h = signals.pad(trial.velocity, h)
     en_h = np.pad(en, ((0, 0), (0, h - en.shape[1]), (0, 0)))
@@ -163,9 +171,16 @@ def alter(bundle: Bundle, trial: Trial, method: str = "online", *, e_des: int = 
                       float(np.linalg.norm(p_h[-1] - p_a[-1])), 0, int(j))
 
 
-def _corrector(bundle: Bundle, method: str) -> Corrector | None:
-    if method != "online_corrector":
+def corrector_for(bundle: Bundle, method: str, e_des: int) -> Corrector | GainCorrector | None:
+    """The bundle's corrector for a method and e_des; None for a method without one.
+
+    A corrector is trained for one e_des: asking for another is an InputError, never the other one's policy.
+    """
+    if method not in CORRECTED:
         return None
-    if bundle.corrector is None:
-        raise InputError("method online_corrector needs a bundle trained with the corrector")
-    return bundle.corrector
+    pool = bundle.correctors if method == "online_corrector" else bundle.smooth_correctors
+    if e_des not in pool:
+        have = ", ".join(f"e_des={e}" for e in sorted(pool)) or "none"
+        raise InputError(f"method {method} needs a corrector trained for e_des={e_des}; this bundle has {have} "
+                         f"(retrain with `kinencode train`)")
+    return pool[e_des]

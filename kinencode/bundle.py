@@ -26,6 +26,8 @@ from kinencode.corrector import CorrectorConfig, train_corrector
 from kinencode.encoder import SUCCESS_THRESHOLD, Encoder, EncoderConfig, train_encoder
 from kinencode.io.atomic import atomic_dir
 from kinencode.online import OnlineAlterer, OnlineConfig
+from kinencode.plausibility import HumanRanges
+from kinencode.smooth import SmoothAlterer
 from kinencode.trials import CONTROL_OF, TrialSet
 from kinencode.errors import InputError
 
@@ -34,6 +36,13 @@ __all__ = ["FORMAT_VERSION", "Bundle", "BundleError", "load_bundle", "save_bundl
 FORMAT_VERSION = 1
 MIN_HORIZON = 200
 """Signals are zero-padded to at least 200 samples, as in the reference implementation."""
+
+
+SMOOTH_TRAINING: dict[str, Any] = {"episodes": 400, "select_every": 32}
+"""How the smooth correctors' training differs from the paper corrector's config: fewer episodes (two of them must
+fit in the bundle's time budget), selection every 32 episodes."""
+USABLE_TARGET = {1: 0.80, 0: 0.70}
+"""The usable rate the smooth corrector of each e_des is timed to reach on the training trials (issue 11)."""
 
 
 class BundleError(InputError):
@@ -53,10 +62,20 @@ class Bundle:
     manifest: dict[str, Any]
     references: dict[int, np.ndarray]
     corrector: Any = None
+    """The paper's corrector (Sec. IV), trained for e_des = 1 only."""
     corrector_history: Any = None
     """The corrector's training history, written beside it as CSV and PNG when the bundle is saved (not loaded back)."""
+    smooth_correctors: dict[int, Any] = dataclasses.field(default_factory=dict)
+    """The smooth scheme's graded correctors (:class:`kinencode.corrector.SmoothPolicy`), one per e_des trained."""
+    smooth_histories: dict[int, Any] = dataclasses.field(default_factory=dict)
+    """Their training histories (not loaded back)."""
     _sets: dict[int, tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict, init=False, repr=False)
     _checked: set[tuple[int, int]] = dataclasses.field(default_factory=set, init=False, repr=False)
+
+    @property
+    def correctors(self) -> dict[int, Any]:
+        """The paper's correctors by the e_des they were trained for (only e_des = 1 is trained)."""
+        return {} if self.corrector is None else {1: self.corrector}
 
     @property
     def horizon(self) -> int:
@@ -96,16 +115,21 @@ class Bundle:
         return signals.pad(velocity, self.horizon)
 
     def alterer(self, e_des: int = 1, *, config: OnlineConfig = OnlineConfig(), corrector: bool = False,
-                p_start: np.ndarray | None = None) -> OnlineAlterer:
-        """A fresh streaming alterer for one movement (Sec. III-C), with the corrector if asked and present."""
-        if corrector and self.corrector is None:
-            raise BundleError("this bundle has no corrector policy (trained with --no-corrector)")
+                p_start: np.ndarray | None = None, smooth: bool = False) -> OnlineAlterer:
+        """A fresh streaming alterer for one movement: the paper's (Sec. III-C) or, with ``smooth``, the smooth
+        scheme (:mod:`kinencode.smooth`); with the corrector trained for this e_des if asked."""
+        pool = self.smooth_correctors if smooth else self.correctors
+        if corrector and e_des not in pool:
+            have = ", ".join(f"e_des={e}" for e in sorted(pool)) or "none"
+            raise BundleError(f"this bundle has no {'smooth ' if smooth else ''}corrector for e_des={e_des} "
+                              f"(it has {have}; retrain with `kinencode train`)")
         ne, en = self.sets(e_des)
         # Assumption 1 is a property of D_¬e and T0, not of a movement: check it once per bundle, not per alterer.
         checked = (e_des, config.t0) in self._checked
-        alterer = OnlineAlterer(self.tables[e_des], ne, en, dt=self.dt, config=config,
-                                corrector=self.corrector if corrector else None, p_start=p_start, encoder=self.encoder,
-                                assumption_checked=checked)
+        kind = SmoothAlterer if smooth else OnlineAlterer
+        alterer = kind(self.tables[e_des], ne, en, dt=self.dt, config=config,
+                       corrector=pool[e_des] if corrector else None, p_start=p_start, encoder=self.encoder,
+                       assumption_checked=checked)
         self._checked.add((e_des, config.t0))
         return alterer
 
@@ -117,11 +141,14 @@ def _check_e_des(e_des: int) -> None:
 
 def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config: EncoderConfig = EncoderConfig(),
                  threshold: float = 0.9, reference_threshold: float | None = None, progress: bool = True,
-                 control: bool = True, corrector: CorrectorConfig | None = None) -> tuple[Bundle, dict[str, Any]]:
+                 control: bool = True, corrector: CorrectorConfig | None = None,
+                 smooth_corrector: CorrectorConfig | None = None) -> tuple[Bundle, dict[str, Any]]:
     """Train ε̂ by the paper's protocol, both w̃ tables on the kept network's training split, and the corrector.
 
     With a ``corrector`` config, the DQN corrector of Sec. IV is trained for e_des = 1 on the bundle's own training
-    trials and kept with its training history; None leaves the bundle without one.
+    trials and kept with its training history, and the smooth scheme's graded corrector is trained once per e_des
+    (``smooth_corrector``, default: ``corrector`` with :data:`SMOOTH_TRAINING`), selected on the training trials by
+    the usable rate against the training trials' own human ranges; None leaves the bundle without correctors.
 
     ``contrast`` picks the classes from metadata (e.g. "cs+_vs_cs-"); by default the study's own labels.
     With ``control`` and CS− trials present, a second network is trained on the control contrast and its
@@ -190,6 +217,17 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
             tables[1], not_encoding, encoding, dt=bundle.dt, encoder=encoder, config=corrector, progress=progress)
         metrics["corrector"] = bundle.corrector_history.summary()
         manifest["config"]["corrector"] = dataclasses.asdict(corrector)
+        smooth = smooth_corrector or dataclasses.replace(corrector, **SMOOTH_TRAINING)
+        ranges = HumanRanges.from_trials(train)
+        manifest["config"]["smooth_corrector"] = dataclasses.asdict(smooth)
+        metrics["smooth_corrector"] = {}
+        for e in (1, 0):
+            ne, en = bundle.sets(e)
+            cfg = dataclasses.replace(smooth, usable_target=USABLE_TARGET[e])
+            bundle.smooth_correctors[e], bundle.smooth_histories[e] = train_corrector(
+                tables[e], ne, en, dt=bundle.dt, encoder=encoder, config=cfg, progress=progress, smooth=True,
+                ranges=ranges)
+            metrics["smooth_corrector"][str(e)] = bundle.smooth_histories[e].summary()
     return bundle, {"report": report}
 
 
@@ -218,6 +256,8 @@ def save_bundle(bundle: Bundle, path: str | Path) -> Path:
             from kinencode.figures import write_training_curve
 
             write_training_curve(bundle.corrector_history, tmp)
+        for e, policy in bundle.smooth_correctors.items():
+            policy.save(tmp / f"smooth_corrector_e{e}.npz")
         manifest = dict(bundle.manifest)
         manifest["files"] = {p.name: _sha256(p) for p in sorted(tmp.iterdir())}
         (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
@@ -284,5 +324,11 @@ def load_bundle(path: str | Path) -> Bundle:
         from kinencode.corrector.policy import Policy
 
         corrector = Policy.load(path / "corrector.npz")
+    smooth = {}
+    for e in (1, 0):
+        if (path / f"smooth_corrector_e{e}.npz").is_file():
+            from kinencode.corrector.policy import SmoothPolicy
+
+            smooth[e] = SmoothPolicy.load(path / f"smooth_corrector_e{e}.npz")
     return Bundle(encoder, tables, v, ids, labels, tuple(str(i) for i in train["validation_ids"]), manifest, references,
-                  corrector)
+                  corrector, smooth_correctors=smooth)

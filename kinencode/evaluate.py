@@ -1,6 +1,10 @@
 """The paper's validation (Sec. V): alter every validation trial that does not encode and score the result.
 
-The methods and how each is scored are those of :mod:`kinencode.alteration`.
+The methods and how each is scored are those of :mod:`kinencode.alteration`. Beside the paper's rates, each method
+gets the figure of merit of issue 11: ``plausible_rate`` (every check of :func:`kinencode.plausibility.check`
+passes against the study's own unaltered trials' ranges, every trial of the study, any label, as
+``stimuli.human_ranges`` takes them; the jumps at T0, at every change of c and at every change of the correction
+α or gain, where a step can appear) and ``usable_rate`` (encodes at 0.5, ends within δ_pos and plausible, at once).
 """
 
 from __future__ import annotations
@@ -10,14 +14,28 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from kinencode.alteration import METHODS, alter
+from kinencode.alteration import CORRECTED, METHODS, Alteration, alter
 from kinencode.bundle import Bundle
 from kinencode.encoder import SUCCESS_THRESHOLD
 from kinencode.errors import InputError
 from kinencode.online import OnlineConfig
+from kinencode.plausibility import HumanRanges, check, switching_instants
 from kinencode.trials import CONTRASTS, TrialSet
 
-__all__ = ["evaluate", "format_report", "validation_trials"]
+__all__ = ["available_methods", "evaluate", "format_report", "plausible", "validation_trials"]
+
+
+def available_methods(bundle: Bundle, e_des: int = 1) -> tuple[str, ...]:
+    """The methods of :data:`METHODS` this bundle can run for e_des (those needing a corrector only if it has one)."""
+    pools = {"online_corrector": bundle.correctors, "online_smooth_corrector": bundle.smooth_correctors}
+    return tuple(m for m in METHODS if m not in CORRECTED or e_des in pools[m])
+
+
+def plausible(alteration: Alteration, ranges: HumanRanges) -> bool:
+    """Every plausibility check passes, the jumps taken at T0, at changes of c and at changes of α (or the gain)."""
+    alpha_changes = np.flatnonzero(np.any(np.diff(alteration.alpha, axis=0) != 0, axis=1)) + 1
+    switches = np.union1d(switching_instants(alteration), alpha_changes)
+    return all(c.passed for c in check(alteration, ranges, switches=switches))
 
 
 def validation_trials(bundle: Bundle, study: TrialSet, e_des: int = 1) -> tuple[TrialSet, bool]:
@@ -40,8 +58,9 @@ def evaluate(bundle: Bundle, study: TrialSet, *, e_des: int = 1, methods: tuple[
              online: OnlineConfig = OnlineConfig(), progress: bool = True) -> dict[str, Any]:
     """The paper's validation as the JSON of DESIGN.md (plus the control contrast when the bundle has it)."""
     if methods is None:
-        methods = tuple(m for m in METHODS if m != "online_corrector" or bundle.corrector is not None)
+        methods = available_methods(bundle, e_des)
     trials, held_out = validation_trials(bundle, study, e_des)
+    ranges = HumanRanges.from_trials(study)
     ds = bundle.manifest["dataset"]
     report: dict[str, Any] = {
         "dataset": {"n_train": int(ds["n_train"]), "n_validation": int(ds["n_validation"]), "contrast": bundle.contrast,
@@ -57,10 +76,15 @@ def evaluate(bundle: Bundle, study: TrialSet, *, e_des: int = 1, methods: tuple[
             bar.update(1)
         scores = np.array([a.score for a in alts])
         final = np.array([a.final_distance for a in alts])
+        ok = np.array([plausible(a, ranges) for a in alts])
+        encodes = scores > SUCCESS_THRESHOLD
+        ends = np.array([a.ends_on_object for a in alts])
         report["methods"][method] = {
-            "success_rate": float(np.mean(scores > SUCCESS_THRESHOLD)),
+            "success_rate": float(np.mean(encodes)),
             "success_rate_clipped": float(np.mean(scores > 0.9)),
-            "final_position_rate": float(np.mean([a.ends_on_object for a in alts])),
+            "final_position_rate": float(np.mean(ends)),
+            "plausible_rate": float(np.mean(ok)),
+            "usable_rate": float(np.mean(encodes & ends & ok)),
             "mean_final_distance_m": float(np.mean(final)),
             "mean_c": float(np.mean([a.mean_c for a in alts])),
             "n": len(alts),
@@ -86,8 +110,10 @@ def format_report(report: dict[str, Any]) -> str:
                      + (f"; CS- trials called encoding by the main classifier: {c['cs-_called_encoding_rate']:.3f}"
                         if "cs-_called_encoding_rate" in c else ""))
     lines.append("")
-    lines.append(f"{'method':<18}{'success':>9}{'clipped':>9}{'final<=20mm':>13}{'final mm':>10}{'mean c':>8}{'n':>5}")
+    lines.append(f"{'method':<25}{'success':>9}{'clipped':>9}{'final<=20mm':>13}{'plausible':>11}{'usable':>8}"
+                 f"{'final mm':>10}{'mean c':>8}{'n':>5}")
     for name, m in report["methods"].items():
-        lines.append(f"{name:<18}{m['success_rate']:>9.3f}{m['success_rate_clipped']:>9.3f}{m['final_position_rate']:>13.3f}"
+        lines.append(f"{name:<25}{m['success_rate']:>9.3f}{m['success_rate_clipped']:>9.3f}{m['final_position_rate']:>13.3f}"
+                     f"{m['plausible_rate']:>11.3f}{m['usable_rate']:>8.3f}"
                      f"{1000 * m['mean_final_distance_m']:>10.1f}{m['mean_c']:>8.3f}{m['n']:>5}")
     return "\n".join(lines)

@@ -30,7 +30,9 @@ The deviations from the reference implementation, and the measurements behind ea
 from kinencode.corrector.config import CorrectorConfig
 from kinencode.corrector.dqn import QNetwork, TrainingHistory, train_corrector
 from kinencode.corrector.env import ALPHAS, N_STATE, CorrectionEnv, reward, settling_time, shaping_constants, state
-from kinencode.corrector.policy import Policy
+from kinencode.corrector.policy import Policy, SmoothPolicy
+from kinencode.corrector.smooth_env import GAINS, N_SMOOTH_STATE, SmoothCorrectionEnv, smooth_state
 
-__all__ = ["ALPHAS", "N_STATE", "CorrectionEnv", "CorrectorConfig", "Policy", "QNetwork", "TrainingHistory", "reward",
-           "settling_time", "shaping_constants", "state", "train_corrector"]
+__all__ = ["ALPHAS", "GAINS", "N_SMOOTH_STATE", "N_STATE", "CorrectionEnv", "CorrectorConfig", "Policy", "QNetwork",
+           "SmoothCorrectionEnv", "SmoothPolicy", "TrainingHistory", "reward", "settling_time", "shaping_constants",
+           "smooth_state", "state", "train_corrector"]

@@ -37,6 +37,16 @@ class CorrectorConfig:
     """Upper bound of the base reward inside the goal region."""
     settling_factor: float = 1.1
     """k_s = max(settling_factor × longest training trial, length of v_r) [samples]."""
+    k_eps: float = 1e4
+    """Smooth corrector: the encoding reward k_eps·(2·score(ε̂(v_a)) − 1) at the sample the endpoint is judged."""
+    k_gain: float = 5.0
+    """Smooth corrector: cost of the correction gain g per sample (k_alpha's graded counterpart)."""
+    k_jerk: float = 0.1
+    """Smooth corrector: weight of the squared jerk ‖Δ²v_a/Δt²‖²Δt [m²/s⁵] of each altered sample."""
+    k_switch: float = 20.0
+    """Smooth corrector: cost of changing the gain level by |Δg| at a decision."""
+    usable_target: float | None = 0.8
+    """Smooth corrector: the usable rate on training trials whose first meeting is timed (``seconds_to_target``)."""
     episodes: int = 1100
     """E: episodes at most."""
     stop_at_sigma: bool = False

@@ -19,7 +19,9 @@ from kinencode import blending, signals
 from kinencode.blending import WTable
 from kinencode.corrector.config import CorrectorConfig
 from kinencode.corrector.env import ALPHAS, N_STATE, CorrectionEnv
-from kinencode.corrector.policy import Policy
+from kinencode.corrector.policy import Policy, SmoothPolicy
+from kinencode.corrector.smooth_env import SmoothCorrectionEnv
+from kinencode.plausibility import HumanRanges, figures
 from kinencode.encoder import SUCCESS_THRESHOLD, Encoder
 
 __all__ = ["QNetwork", "TrainingHistory", "policy_of", "train_corrector"]
@@ -34,11 +36,12 @@ class QNetwork(nn.Module):
     layer, so :meth:`output_layer` folds it into one Linear of 8 outputs.
     """
 
-    def __init__(self, hidden: int = 128, *, dueling: bool = True) -> None:
+    def __init__(self, hidden: int = 128, *, dueling: bool = True, n_state: int = N_STATE,
+                 n_actions: int = len(ALPHAS)) -> None:
         super().__init__()
         self.dueling = dueling
-        self.network = nn.Sequential(nn.Linear(N_STATE, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU())
-        self.head = nn.Linear(hidden, 1 + len(ALPHAS) if dueling else len(ALPHAS))
+        self.network = nn.Sequential(nn.Linear(n_state, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU())
+        self.head = nn.Linear(hidden, 1 + n_actions if dueling else n_actions)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Action values (..., 8)."""
@@ -61,10 +64,10 @@ class QNetwork(nn.Module):
 class _ReplayBuffer:
     """A ring buffer of n-step transitions (ξ, a, R, ξ_{+n}, γ^m, terminated), float32 for the network."""
 
-    def __init__(self, size: int) -> None:
+    def __init__(self, size: int, n_state: int = N_STATE) -> None:
         self.size, self.n, self.pos = size, 0, 0
-        self.obs = np.zeros((size, N_STATE), np.float32)
-        self.next_obs = np.zeros((size, N_STATE), np.float32)
+        self.obs = np.zeros((size, n_state), np.float32)
+        self.next_obs = np.zeros((size, n_state), np.float32)
         self.action = np.zeros(size, np.int64)
         self.reward = np.zeros(size, np.float32)
         self.discount = np.zeros(size, np.float32)
@@ -85,12 +88,12 @@ class _ReplayBuffer:
                                                          self.done))
 
 
-def policy_of(net: QNetwork, *, k_s: float, config: CorrectorConfig) -> Policy:
-        """The policy of a trained Q-network."""
+def policy_of(net: QNetwork, *, k_s: float, config: CorrectorConfig, kind: type[Policy] = Policy) -> Policy:
+        """The policy (``kind``: Policy or SmoothPolicy) of a trained Q-network."""
         linears = [m for m in net.network if isinstance(m, nn.Linear)]
         weights = [(m.weight.detach().double().numpy().copy(), m.bias.detach().double().numpy().copy()) for m in linears]
         weights.append(net.output_layer())
-        return Policy(weights, k_s=k_s, position_scale=config.position_scale, error_scale=config.error_scale,
+        return kind(weights, k_s=k_s, position_scale=config.position_scale, error_scale=config.error_scale,
                    velocity_scale=config.velocity_scale,
                    k_out=config.k_out)
 
@@ -119,6 +122,10 @@ class TrainingHistory:
     """Episodes run when the kept weights were taken (None: the last weights, no selection)."""
     select_by: str = "return"
     """The model-selection criterion (see ``CorrectorConfig.select_by``)."""
+    seconds_to_target: float | None = None
+    """Smooth corrector: wall time [s] until the kept policy first met ``usable_target`` on the training trials."""
+    usable_target: float | None = None
+    """The usable rate on training trials that ``seconds_to_target`` waits for."""
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready facts of the run (for the bundle's manifest)."""
@@ -136,6 +143,9 @@ class TrainingHistory:
             "selected_episode": self.selected_episode,
             "selected_training_return": None if chosen is None else float(chosen["return"]),
             "selected_training_constraint_rate": None if chosen is None else float(chosen["constraint_rate"]),
+            "selected_training_usable_rate": None if chosen is None else chosen.get("usable_rate"),
+            "usable_target": self.usable_target,
+            "seconds_to_target": None if self.seconds_to_target is None else round(float(self.seconds_to_target), 3),
         }
 
     @property
@@ -194,27 +204,102 @@ def _greedy_evaluation(env: CorrectionEnv, q_network: QNetwork, trials: np.ndarr
     return out
 
 
+def _smooth_evaluation(env: SmoothCorrectionEnv, q_network: QNetwork, trials: np.ndarray,
+                       ranges: HumanRanges | None) -> dict[str, float]:
+    """The greedy smooth policy once on every trial in ``trials``: return, and the rates ``evaluate`` reports.
+
+    ``constraint_rate``: final distance ≤ δ_pos at H − 1 and never left the goal region; ``success_rate``: ε̂ of v_a
+    (cut to the reference's length) scores > 0.5; ``plausible_rate``: every plausibility check within ``ranges``
+    (jumps at T0 and wherever c or g changes, as ``evaluate`` takes them); ``usable_rate``: all three at once.
+    """
+    gamma = env.config.gamma
+    obs = env.reset(trials)
+    ret = np.zeros(len(trials))
+    k = 0
+    while True:
+        action = None
+        if env.deciding:
+            with torch.no_grad():
+                action = q_network(torch.from_numpy(obs.astype(np.float32))).argmax(dim=1).numpy()
+        obs, r, _, truncated = env.step(action)
+        ret += gamma ** k * r
+        k += 1
+        if truncated:
+            break
+    ok = (env.final_distance <= env.config.delta_pos) & env.alive
+    encodes = env.scores > SUCCESS_THRESHOLD
+    out = {"return": float(np.mean(ret)), "constraint_rate": float(np.mean(ok)),
+           "final_distance": float(np.nanmean(env.final_distance)), "success_rate": float(np.mean(encodes))}
+    if ranges is not None:
+        plausible = plausible_episodes(env.v_a_all, env.final_time + 1, env.c_all, env.g_all, env.config.online.t0,
+                                       ranges, env.dt)
+        out["plausible_rate"] = float(np.mean(plausible))
+        out["usable_rate"] = float(np.mean(plausible & ok & encodes))
+    return out
+
+
+def plausible_episodes(v_a: np.ndarray, horizon: np.ndarray, c: np.ndarray, gain: np.ndarray, t0: int,
+                       ranges: HumanRanges, dt: float) -> np.ndarray:
+    """Whether each episode's v_a (B, T, 3) [m/s], cut to its horizon (B,), passes every check of
+    :func:`kinencode.plausibility.check`, the jumps taken at T0 and wherever c (B, T) or the gain (B, T) changes."""
+    b, n = v_a.shape[:2]
+    t = np.arange(n)
+    v = np.where(t[None, :, None] < horizon[:, None, None], v_a, 0.0)
+    lens = np.maximum(np.asarray(signals.signal_length(v), np.int64), 1)
+    f = figures(v, lens, dt=dt)
+    m = min(c.shape[1], gain.shape[1], n)
+    switch = np.zeros((b, n), bool)
+    switch[:, 1:m] = (np.diff(c[:, :m], axis=1) != 0) | (np.diff(gain[:, :m], axis=1) != 0)
+    switch[:, t0] = True
+    d1 = np.linalg.norm(np.diff(v, axis=1), axis=-1)  # d1[:, s-1] = ‖v(s) − v(s−1)‖
+    d2 = np.linalg.norm(v[:, 2:] - 2 * v[:, 1:-1] + v[:, :-2], axis=-1) / dt  # d2[:, s-1] is centred at s
+    s1 = switch[:, 1:] & (t[None, 1:] < lens[:, None])
+    s2 = switch[:, 1:-1] & (t[None, 1:-1] < lens[:, None] - 1)
+    vel_jump = np.where(s1, d1, 0.0).max(axis=1)
+    acc_jump = np.where(s2, d2, 0.0).max(axis=1)
+    ok = f["n_peaks"] == 1
+    for name, value in (("peak_time", f["peak_time"]), ("peak_speed", f["peak_speed"]), ("duration", f["duration"]),
+                        ("normalised_jerk", f["normalised_jerk"]), ("velocity_jump", vel_jump),
+                        ("acceleration_jump", acc_jump)):
+        lo, hi = ranges.range(name)
+        ok &= (value >= lo) & (value <= hi)
+    return ok
+
+
 def train_corrector(table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, *, dt: float,
                     encoder: Encoder | None = None, config: CorrectorConfig = CorrectorConfig(),
-                    progress: bool = True) -> tuple[Policy, TrainingHistory]:
+                    progress: bool = True, smooth: bool = False,
+                    ranges: HumanRanges | None = None) -> tuple[Policy, TrainingHistory]:
     """Train the corrector by DQN on D_¬e training trials (Sec. IV); returns the greedy policy and the history.
 
     ``table`` is w̃ for the wanted e_des, ``not_encoding`` and ``encoding`` its rows' and columns' velocities
-    (N, H, 3) [m/s]; ``encoder`` is needed only by ``select_by="joint"``. The policy returned is the one the model
-    selection kept (``select_by``), on training trials only.
+    (N, H, 3) [m/s]; ``encoder`` is needed by ``select_by="joint"`` and by the smooth corrector. The policy returned
+    is the one the model selection kept (``select_by``), on training trials only.
+
+    ``smooth`` trains the graded corrector of the smooth scheme (:class:`SmoothCorrectionEnv`, a
+    :class:`SmoothPolicy`) and selects by ``select_by="usable"``: the fraction of training trials that encode, end
+    within δ_pos and pass every plausibility check against ``ranges`` (the training trials' own human ranges).
     """
     e_des = table.e_des
-    env = CorrectionEnv(table, not_encoding, encoding, dt=dt, config=config)
-    eval_env = CorrectionEnv(table, not_encoding, encoding, dt=dt, config=config)
+    if smooth:
+        env = SmoothCorrectionEnv(table, not_encoding, encoding, dt=dt, encoder=encoder, config=config)
+        eval_env = SmoothCorrectionEnv(table, not_encoding, encoding, dt=dt, encoder=encoder, config=config)
+        n_state, n_actions = SmoothCorrectionEnv.n_state, SmoothCorrectionEnv.n_actions
+    else:
+        env = CorrectionEnv(table, not_encoding, encoding, dt=dt, config=config)
+        eval_env = CorrectionEnv(table, not_encoding, encoding, dt=dt, config=config)
+        n_state, n_actions = N_STATE, len(ALPHAS)
     all_trials = np.arange(len(not_encoding))
     rng = np.random.default_rng(config.seed)
     with torch.random.fork_rng():
         torch.manual_seed(config.seed)
-        q_network = QNetwork(config.hidden, dueling=config.dueling)
-    target_network = QNetwork(config.hidden, dueling=config.dueling)
+        q_network = QNetwork(config.hidden, dueling=config.dueling, n_state=n_state, n_actions=n_actions)
+    target_network = QNetwork(config.hidden, dueling=config.dueling, n_state=n_state, n_actions=n_actions)
     target_network.load_state_dict(q_network.state_dict())
     optimizer = torch.optim.Adam(q_network.parameters(), lr=config.lr)
-    buffer = _ReplayBuffer(config.buffer_size)
+    buffer = _ReplayBuffer(config.buffer_size, n_state)
+    select_by = "usable" if smooth else config.select_by
+    seconds_to_target: float | None = None
     gamma = config.gamma
 
     returns: list[float] = []
@@ -227,15 +312,22 @@ def train_corrector(table: WTable, not_encoding: np.ndarray, encoding: np.ndarra
     bar = tqdm(total=config.episodes, desc="corrector (DQN)", unit="episode", disable=not progress)
 
     def select() -> None:
-        nonlocal best
-        ev = _greedy_evaluation(eval_env, q_network, all_trials, encoder if config.select_by == "joint" else None,
-                                e_des)
+        nonlocal best, seconds_to_target
+        if smooth:
+            ev = _smooth_evaluation(eval_env, q_network, all_trials, ranges)
+        else:
+            ev = _greedy_evaluation(eval_env, q_network, all_trials, encoder if config.select_by == "joint" else None,
+                                    e_des)
         ev["episode"] = len(returns)
         evaluations.append(ev)
         key = {"return": (ev["return"], ev["constraint_rate"]), "constraint": (ev["constraint_rate"], ev["return"]),
-               "joint": (ev.get("joint_rate", 0.0), ev["return"])}[config.select_by]
+               "joint": (ev.get("joint_rate", 0.0), ev["return"]),
+               "usable": (ev.get("usable_rate", 0.0), ev["success_rate"] + ev["constraint_rate"])}[select_by]
         if best is None or key > best[0]:
             best = (key, {k: v.clone() for k, v in q_network.state_dict().items()}, len(returns))
+            if (seconds_to_target is None and smooth and config.usable_target is not None
+                    and ev.get("usable_rate", 0.0) >= config.usable_target):
+                seconds_to_target = time.perf_counter() - start
 
     while len(returns) < config.episodes:
         # Collect: n_envs episodes, each with its own ε; one semi-MDP transition per decision instant.
@@ -250,7 +342,7 @@ def train_corrector(table: WTable, not_encoding: np.ndarray, encoding: np.ndarra
             with torch.no_grad():
                 greedy = q_network(torch.from_numpy(obs.astype(np.float32))).argmax(dim=1).numpy()
             explore = rng.random(n) < eps
-            action = np.where(explore, rng.integers(0, len(ALPHAS), size=n), greedy)
+            action = np.where(explore, rng.integers(0, n_actions, size=n), greedy)
             alive = env.alive.copy()
             t_before = env.t
             next_obs, r, discount, terminated, truncated = env.step_decision(action)
@@ -310,5 +402,5 @@ def train_corrector(table: WTable, not_encoding: np.ndarray, encoding: np.ndarra
         selected = best[2]
     history = TrainingHistory(returns, epsilons, config.sigma, config.average_window, reached, seconds_to_sigma,
                               time.perf_counter() - start, env.k_s, env.r_in, env.r_exit, evaluations, selected,
-                              config.select_by)
-    return policy_of(q_network, k_s=env.k_s, config=config), history
+                              select_by, seconds_to_target, config.usable_target if smooth else None)
+    return policy_of(q_network, k_s=env.k_s, config=config, kind=SmoothPolicy if smooth else Policy), history

@@ -6,10 +6,12 @@ from pathlib import Path
 
 import numpy as np
 
+from kinencode.corrector.config import CorrectorConfig
 from kinencode.corrector.env import ALPHAS, N_STATE, state
+from kinencode.corrector.smooth_env import GAINS, N_SMOOTH_STATE, smooth_state
 from kinencode.errors import InputError
 
-__all__ = ["Policy"]
+__all__ = ["Policy", "SmoothPolicy"]
 
 
 class Policy:
@@ -23,6 +25,9 @@ class Policy:
         velocity_scale: velocities [m/s] are divided by this.
         k_out: the episode horizon [samples]; k_s enters the state as k_s / k_out.
     """
+
+    n_state = N_STATE
+    n_actions = len(ALPHAS)
 
     def __init__(self, weights: list[tuple[np.ndarray, np.ndarray]], *, k_s: float, position_scale: float,
                  error_scale: float, velocity_scale: float, k_out: int) -> None:
@@ -70,8 +75,8 @@ class Policy:
             if key not in d:
                 raise InputError(f"{path}: corrector policy lacks {key!r} (has {', '.join(sorted(d))})")
         hidden = d["w0"].shape[0] if d["w0"].ndim == 2 else -1
-        expected = {"w0": (hidden, N_STATE), "b0": (hidden,), "w1": (hidden, hidden), "b1": (hidden,),
-                    "w2": (len(ALPHAS), hidden), "b2": (len(ALPHAS),)}
+        expected = {"w0": (hidden, cls.n_state), "b0": (hidden,), "w1": (hidden, hidden), "b1": (hidden,),
+                    "w2": (cls.n_actions, hidden), "b2": (cls.n_actions,)}
         for key, shape in expected.items():
             if d[key].shape != shape:
                 raise InputError(f"{path}: corrector policy {key} has shape {d[key].shape}, expected {shape}")
@@ -82,3 +87,23 @@ class Policy:
                    position_scale=float(d["position_scale"]), error_scale=float(d["error_scale"]),
                    velocity_scale=float(d["velocity_scale"]),
                    k_out=int(d["k_out"]))
+
+
+class SmoothPolicy(Policy):
+    """The greedy smooth corrector: a gain level GAINS[argmax Q(state)]; implements ``smooth.GainCorrector``.
+
+    Same weights and scaling as :class:`Policy`; the state is :func:`kinencode.corrector.smooth_env.smooth_state`.
+    """
+
+    n_state = N_SMOOTH_STATE
+    n_actions = len(GAINS)
+
+    def act(self, t: int, p_h: np.ndarray, p_a: np.ndarray, v_h: np.ndarray, v_a: np.ndarray, c: float,  # type: ignore[override]
+            gain: float, reference_length: int) -> float:
+        """Target gain g for the ramp starting at t (see :class:`kinencode.smooth.GainCorrector`)."""
+        if not hasattr(self, "_config"):
+            self._config = CorrectorConfig(position_scale=self.position_scale, error_scale=self.error_scale,
+                                           velocity_scale=self.velocity_scale, k_out=self.k_out)
+        s = smooth_state(t, np.asarray(p_h, np.float64), np.asarray(p_a, np.float64), np.asarray(v_h, np.float64),
+                         np.asarray(v_a, np.float64), c, gain, reference_length, self.k_s, config=self._config)
+        return float(GAINS[int(np.argmax(self.q_values(s)))])

@@ -1,0 +1,240 @@
+"""The smooth corrector's problem: problem (15) plus what an observer sees, as batched episodes of the smooth scheme.
+
+Episodes replay D_¬e training trials through exactly the arithmetic of :class:`kinencode.smooth.SmoothAlterer`
+(c ramped to each new table value, the gain g ramped to each chosen level; a test checks both give the same v_a).
+
+* **State** (:data:`N_SMOOTH_STATE` = 18 values, each of order one): the paper's ξ in the scaled coordinates of
+  :func:`kinencode.corrector.env.state` (p_h, p_h − p_a, v_h, v_h − v_a, k_s) plus what the person is doing and
+  what the scheme will do: their speed ‖v_h‖, the progress t / k_s, the c the ramp is heading to, the gain now
+  and the reference's remaining share of its length (1 − t / len v_r, floored at 0).
+* **Actions**: a target gain level g ∈ :data:`GAINS` (graded: 0 to 2 × k_u), reached along a minimum-jerk ramp
+  over the next ΔT samples.
+* **Reward** per sample: ``−k_r‖p_h − p_a‖ − k_g·g − k_jerk·‖Δ²v_a/Δt²‖² Δt + r^c`` with the TCST shaping
+  r^c of :func:`kinencode.corrector.env.reward` (r_in inside the goal region, r_exit on leaving it), so the
+  endpoint guarantee of the shaped reward holds unchanged; at each decision ``−k_switch·|Δg|``; and at the sample
+  the endpoint is judged (H − 1, H = max(len v_h, len v_r)), ``k_eps·(2·score(ε̂(v_a)) − 1)`` with ε̂ on v_a cut to
+  the reference's length, exactly as ``evaluate`` scores it: the information must still be there at the end.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from kinencode import blending, signals
+from kinencode.blending import WTable, blend
+from kinencode.corrector.config import CorrectorConfig
+from kinencode.corrector.env import reward, settling_time, shaping_constants, state
+from kinencode.errors import InputError
+from kinencode.smooth import REST, come_to_rest, ramp, resting
+
+if TYPE_CHECKING:
+    from kinencode.encoder import Encoder
+
+__all__ = ["GAINS", "N_SMOOTH_STATE", "SmoothCorrectionEnv", "smooth_state"]
+
+GAINS = np.array([0.0, 0.25, 0.5, 1.0, 2.0])
+"""The graded actions: target gain levels g (the correction is k_u·g·(p_h − p_a))."""
+
+N_SMOOTH_STATE = 18
+
+
+def smooth_state(t: np.ndarray | int, p_h: np.ndarray, p_a: np.ndarray, v_h: np.ndarray, v_a: np.ndarray,
+                 c: np.ndarray | float, gain: np.ndarray | float, ref_len: np.ndarray | int, k_s: float, *,
+                 config: CorrectorConfig) -> np.ndarray:
+    """The smooth corrector's state (..., 18) from positions [m] relative to the start and the last velocities [m/s]."""
+    base = state(p_h, p_a, v_h, v_a, k_s, position_scale=config.position_scale, error_scale=config.error_scale,
+                 velocity_scale=config.velocity_scale, k_out=config.k_out)
+    shape = p_h.shape[:-1]
+    t = np.broadcast_to(np.asarray(t, np.float64), shape)
+    extra = np.stack([np.linalg.norm(v_h, axis=-1) / config.velocity_scale, t / k_s,
+                      np.broadcast_to(np.asarray(c, np.float64), shape), np.broadcast_to(np.asarray(gain, np.float64), shape),
+                      np.maximum(1.0 - t / np.maximum(np.asarray(ref_len, np.float64), 1.0), 0.0)], axis=-1)
+    return np.concatenate([base, extra], axis=-1)
+
+
+class SmoothCorrectionEnv:
+    """B episodes of the smooth scheme with a graded correction, stepped together one sample at a time.
+
+    Args:
+        table: w̃ for the wanted e_des.
+        not_encoding: D_¬e velocities (N_ne, H, 3) [m/s], the table's rows (the episodes' trials).
+        encoding: D_e velocities (N_e, H, 3) [m/s], the table's columns.
+        dt: sampling time [s].
+        encoder: ε̂, for the end-of-movement encoding reward (None: that term is 0).
+        config: reward, horizon and online settings.
+    """
+
+    n_state = N_SMOOTH_STATE
+    n_actions = len(GAINS)
+
+    def __init__(self, table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, *, dt: float,
+                 encoder: Encoder | None = None, config: CorrectorConfig = CorrectorConfig()) -> None:
+        self.table, self.config, self.dt, self.encoder = table, config, dt, encoder
+        self.e_des = table.e_des
+        self._ne = np.asarray(not_encoding, np.float64)
+        self._en = np.asarray(encoding, np.float64)
+        self.horizon = self._ne.shape[1]
+        self._ne_len = np.asarray(signals.signal_length(self._ne), np.int64)
+        self._en_len = np.asarray(signals.signal_length(self._en), np.int64)
+        rest = [come_to_rest(v, REST, self.horizon) for v in self._en]
+        self._en_rest = np.zeros((len(rest), max(len(r) for r in rest), 3))
+        for i, r in enumerate(rest):
+            self._en_rest[i, : len(r)] = r
+        self.k_s = settling_time(self._ne, self._en, config.settling_factor)
+        self.r_in, self.r_exit = shaping_constants(config.sigma, config.gamma, self.k_s, config.k_out, config.r_max,
+                                                   config.r_g_max)
+        self.t_end = config.k_out - 2
+        if self.t_end <= config.online.t0:
+            raise InputError(f"k_out = {config.k_out} leaves no step after T0 = {config.online.t0}")
+
+    @property
+    def deciding(self) -> bool:
+        """Whether the current sample is a decision instant T0 + iΔT."""
+        return self.t >= self.config.online.t0 and (self.t - self.config.online.t0) % self.config.online.delta_t == 0
+
+    def reset(self, trials: np.ndarray) -> np.ndarray:
+        """Start one episode per D_¬e index (B,); run the pass-through up to T0; return the state at T0 (B, 18)."""
+        trials = np.asarray(trials, dtype=np.int64)
+        b = len(trials)
+        length = max(self.horizon, self.t_end) + 1
+        self.v_h_all = np.zeros((b, length, 3))
+        self.v_h_all[:, : self.horizon] = self._ne[trials]
+        self.v_a_all = np.zeros((b, length, 3))
+        self.c_all = np.ones((b, length))
+        self.g_all = np.zeros((b, length))
+        self.trials = trials
+        self.t = 0
+        self.c_from = np.ones(b)
+        self.c_to = np.ones(b)
+        self.g_from = np.zeros(b)
+        self.g_to = np.zeros(b)
+        self.gain = np.zeros(b)
+        self.ramp_start = 0
+        self.reference = np.zeros(b, dtype=np.int64)
+        self.nearest = np.zeros(b, dtype=np.int64)
+        self._cum_ne = np.zeros((b, len(self._ne)))
+        self._cum_en = np.zeros((b, len(self._en)))
+        self.p_h = np.zeros((b, 3))
+        self.p_a = np.zeros((b, 3))
+        self.v_h = np.zeros((b, 3))
+        self.v_a = np.zeros((b, 3))
+        self._moving = np.zeros((b, 3))
+        self._since_moving = np.zeros(b, np.int64)
+        self.inside = np.zeros(b, dtype=bool)
+        self.alive = np.ones(b, dtype=bool)
+        self.scores = np.full(b, np.nan)
+        self.final_distance = np.full(b, np.nan)
+        while self.t < self.config.online.t0:
+            self._advance()
+        return self.state()
+
+    @property
+    def final_time(self) -> np.ndarray:
+        """t at which each episode's endpoint is judged, H − 1 with H = max(len v_h, len v_r) (as ``evaluate``)."""
+        h = np.maximum(self._ne_len[self.trials], self._en_len[self.reference])
+        return np.minimum(h - 1, self.t_end)
+
+    def state(self) -> np.ndarray:
+        """The state of every episode (B, 18)."""
+        return smooth_state(self.t, self.p_h, self.p_a, self.v_h, self.v_a, self.c_to, self.g_from,
+                            self._en_len[self.reference], self.k_s, config=self.config)
+
+    def _advance(self) -> None:
+        """One sample of the smooth scheme for every episode (SmoothAlterer.push, vectorised)."""
+        on = self.config.online
+        t = self.t
+        k = t - self.ramp_start
+        c = ramp(self.c_from, self.c_to, k, on.delta_t)
+        self.gain = ramp(self.g_from, self.g_to, k, on.delta_t)
+        v_h = self.v_h_all[:, t]
+        v_r = self._en_rest[self.reference, t] if t < self._en_rest.shape[1] else np.zeros_like(v_h)
+        moving = np.any(v_h != 0, axis=1) | (t == 0)
+        self._since_moving = np.where(moving, 0, self._since_moving + 1)
+        self._moving = np.where(moving[:, None], v_h, self._moving)
+        v_blend = np.where(moving[:, None], v_h, resting(self._moving, self._since_moving, REST))
+        v_a = blend(v_blend, v_r, c[:, None]) + on.k_u * self.gain[:, None] * (self.p_h - self.p_a)
+        if t < self.horizon:
+            matched = v_h if on.match == "human" else v_a
+            self._cum_ne += np.sum((self._ne[None, :, t] - matched[:, None]) ** 2, axis=2)
+            if t < on.t0:
+                self._cum_en += np.sum((self._en[None, :, t] - v_h[:, None]) ** 2, axis=2)
+        self.p_h = self.p_h + self.dt * v_h
+        self.p_a = self.p_a + self.dt * v_a
+        self.v_h, self.v_a = v_h, v_a
+        self.v_a_all[:, t] = v_a
+        self.c_all[:, t] = c
+        self.g_all[:, t] = self.gain
+        self.t = t + 1
+        if self.t == on.t0:
+            self.reference = np.argmin(self._cum_en, axis=1)
+        if self.deciding:
+            # SmoothAlterer._decide: the last ramp has ended; c heads for the table's new value, g holds until the
+            # action of this instant (step) sets its target.
+            k = self.t - self.ramp_start
+            self.c_from = ramp(self.c_from, self.c_to, k, on.delta_t)
+            self.g_from = ramp(self.g_from, self.g_to, k, on.delta_t)
+            self.g_to = self.g_from.copy()
+            self.nearest = np.argmin(self._cum_ne, axis=1)
+            self.c_to = self.table.c(self.nearest, self.reference).astype(np.float64)
+            self.ramp_start = self.t
+
+    def _encoding_reward(self, judged: np.ndarray) -> np.ndarray:
+        """k_eps·(2·score − 1) for the episodes whose endpoint is judged now, 0 for the others (B,)."""
+        out = np.zeros(len(judged))
+        if not judged.any():
+            return out
+        idx = np.flatnonzero(judged)
+        if self.encoder is not None:
+            ref_len = np.maximum(self._en_len[self.reference[idx]], 1)
+            v = self.v_a_all[idx]
+            v = np.where(np.arange(v.shape[1])[None, :, None] < ref_len[:, None, None], v, 0.0)
+            self.scores[idx] = blending.score(np.atleast_1d(self.encoder.predict(v)), self.e_des)
+            out[idx] = self.config.k_eps * (2.0 * self.scores[idx] - 1.0)
+        return out
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """Advance one sample; at a decision instant ``action`` (B,) picks the new gain level. (state, r, terminated,
+        truncated) as :meth:`CorrectionEnv.step`."""
+        cfg = self.config
+        switch = np.zeros(len(self.alive))
+        if self.deciding and action is not None:
+            self.g_to = GAINS[np.asarray(action)]
+            switch = np.abs(self.g_to - self.g_from)
+        prev = self.v_a_all[:, self.t - 1].copy()
+        prev2 = self.v_a_all[:, self.t - 2].copy()
+        self._advance()
+        t = self.t - 1  # the sample just produced
+        jerk = np.sum(((self.v_a - 2 * prev + prev2) / self.dt**2) ** 2, axis=-1) * self.dt
+        r, inside, left = reward(self.p_h - self.p_a, np.zeros((len(self.alive), 1)), self.v_h, self.inside,
+                                 config=cfg, r_in=self.r_in, r_exit=self.r_exit)
+        r = r - cfg.k_gain * self.gain - cfg.k_jerk * jerk - cfg.k_switch * switch
+        judged = t == self.final_time
+        self.final_distance[judged] = np.linalg.norm(self.p_h - self.p_a, axis=1)[judged]
+        r = r + self._encoding_reward(judged & self.alive)
+        terminated = left | ~self.alive
+        r = np.where(self.alive, r, 0.0)
+        self.inside = inside
+        self.alive = self.alive & ~left
+        return self.state(), r, terminated, self.t >= self.t_end
+
+    def step_decision(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+        """Hold a gain level (B,) from this decision instant to the next one: one semi-MDP step, as
+        :meth:`CorrectionEnv.step_decision`."""
+        if not self.deciding:
+            raise RuntimeError(f"step_decision at t = {self.t}, not a decision instant")
+        gamma = self.config.gamma
+        ret = np.zeros(len(self.alive))
+        terminated = ~self.alive
+        m = 0
+        a: np.ndarray | None = action
+        while True:
+            obs, r, term, truncated = self.step(a)
+            a = None
+            ret += gamma ** m * r
+            terminated = terminated | term
+            m += 1
+            if truncated or self.deciding:
+                break
+        return obs, ret, np.full(len(ret), gamma ** m), terminated, truncated
