@@ -15,10 +15,18 @@ the same decisions are taken at the same instants from the same samples, but not
   altered movement. So where the reference ends, its last sample is brought to 0 along the ramp over the ΔT
   samples after it (:data:`REST`, :func:`come_to_rest`), and when the person's stream gives a zero sample after a moving one, the
   blend takes their last moving sample brought to rest the same way (the person's own p_h is untouched).
-* **A graded, rate-limited correction.** ``v_a = c·v_h + (1−c)·v_r + k_u·g(t)·(p_h − p_a)`` (eq. (16) with one
-  gain on every axis). A corrector chooses a target gain level g_i ∈ [0, g_max] at every T_i; g ramps to it
-  along the same minimum-jerk ramp, so the correction engages and lets go without a step, and its rate is bounded by
-  1.875·|Δg|/ΔT per sample. p_h − p_a is itself continuous, so v_u is.
+* **A graded, rate-limited correction that aims at the end.** Eq. (16)'s ``k_u·α⊙(p_h − p_a)`` pulls the
+  altered hand back to the person's *now*, which undoes the encoding during the movement and, once both recordings
+  have ended, leaves a slow creep that lengthens the movement (its duration and normalised jerk leave the human
+  range). Here the correction steers towards the person's predicted *end* and is spread over the rest of the
+  movement in proportion to its speed (:func:`aim_correction`):
+  ``v_u = g·ê·‖v_b‖ / max(L_b, L_MIN)``, with v_b = c·v_h + (1−c)·v_r the blend, ê = (p_h − p_a) + (1−c)·(D_η − D_r)
+  the error predicted at the end (D the displacement still to come of the nearest D_¬e trial η — the person's
+  predicted future, the same trial whose row of w̃ gives c — and of v_r), and L_b = c·L_η + (1−c)·L_r the path still
+  to come. With g = 1 and a right prediction the error closes exactly as the movement ends, and the correction is
+  part of the main speed peak, not a second one; it stops when the movement does. A corrector chooses a target gain
+  level g_i at every T_i; g ramps to it along the same minimum-jerk ramp, so the correction engages and lets go
+  without a step, at a rate bounded by 1.875·|Δg|/ΔT per sample.
 
 Causal (output t depends on inputs up to t: a decision at T_i uses samples [0, T_i) and moves c and g only from
 T_i on, where the ramp starts at its old value) and O(N) per sample like the paper's scheme.
@@ -38,12 +46,15 @@ from kinencode.online import OnlineAlterer, OnlineConfig
 if TYPE_CHECKING:
     from kinencode.encoder import Encoder
 
+L_MIN = 0.02
+"""[m]: the remaining path below which the aim correction no longer speeds up (it would divide by ~0 at the end)."""
+
 REST = 6
 """Samples over which an ended recording is brought to rest (6 left fewer trials above the human jerk range than 3,
 10 or 20 on the embedded study's online_smooth: 14, 18, 17, 25 of 80; longer rests lengthen the movement, and the
 normalised jerk grows with duration⁵)."""
 
-__all__ = ["REST", "GainCorrector", "SmoothAlterer", "come_to_rest", "min_jerk", "ramp", "resting"]
+__all__ = ["L_MIN", "REST", "GainCorrector", "aim_correction", "remaining", "SmoothAlterer", "come_to_rest", "min_jerk", "ramp", "resting"]
 
 
 def min_jerk(tau: np.ndarray | float) -> np.ndarray | float:
@@ -75,13 +86,52 @@ def come_to_rest(velocity: np.ndarray, length: int, horizon: int) -> np.ndarray:
     return out
 
 
+def remaining(velocities: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """What is still to come from each sample t on (t included), for signals (..., T, 3) [m/s]: the displacement
+    D(t) = Σ_{s≥t} v(s)·dt (..., T, 3) [m] and the path L(t) = Σ_{s≥t} ‖v(s)‖·dt (..., T) [m]."""
+    v = np.asarray(velocities, np.float64)
+    d = np.flip(np.cumsum(np.flip(v, axis=-2), axis=-2), axis=-2) * dt
+    path = np.flip(np.cumsum(np.flip(np.linalg.norm(v, axis=-1), axis=-1), axis=-1), axis=-1) * dt
+    return d, path
+
+
+def aim_correction(error: np.ndarray, c: np.ndarray | float, d_eta: np.ndarray, d_ref: np.ndarray,
+                   l_eta: np.ndarray | float, l_ref: np.ndarray | float, v_blend: np.ndarray,
+                   gain: np.ndarray | float) -> np.ndarray:
+    """The smooth scheme's correction v_u [m/s] (module docstring), (3,) or batched (B, 3).
+
+    ``error`` = p_h − p_a [m]; ``d_eta``, ``d_ref`` the displacements [m] and ``l_eta``, ``l_ref`` the paths [m]
+    still to come of η and v_r; ``v_blend`` the blend's velocity [m/s] at this sample; ``gain`` g.
+    """
+    c = np.asarray(c, np.float64)
+    predicted = error + (1.0 - c)[..., None] * (d_eta - d_ref)
+    path = np.maximum(c * l_eta + (1.0 - c) * l_ref, L_MIN)
+    return (np.asarray(gain, np.float64) * np.linalg.norm(v_blend, axis=-1) / path)[..., None] * predicted
+
+
+_REMAINING: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _remaining_of(velocities: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`remaining` of a training set, computed once per array (every alterer of a bundle shares its D_¬e)."""
+    key = id(velocities)
+    hit = _REMAINING.get(key)
+    if hit is None or hit[0] is not velocities:
+        hit = (velocities, *remaining(velocities, dt))
+        _REMAINING[key] = hit
+        while len(_REMAINING) > 8:
+            _REMAINING.pop(next(iter(_REMAINING)))
+    return hit[1], hit[2]
+
+
 class GainCorrector(Protocol):
     """A smooth corrector: chooses the target gain level of the correction at every decision instant."""
 
     def act(self, t: int, p_h: np.ndarray, p_a: np.ndarray, v_h: np.ndarray, v_a: np.ndarray, c: float,
-            gain: float, reference_length: int) -> float:
+            gain: float, reference_length: int, predicted_error: np.ndarray) -> float:
         """Target gain g ∈ [0, g_max] for the ramp starting at t, from positions [m] relative to the start, the last
-        velocities [m/s], the target c just read, the gain now and the reference's length [samples]."""
+        velocities [m/s], the target c just read, the gain now, the reference's length [samples] and the error
+        predicted at the end [m] (ê of :func:`aim_correction`)."""
         ...
 
 
@@ -99,6 +149,8 @@ class SmoothAlterer(OnlineAlterer):
         super().__init__(table, not_encoding, encoding, dt=dt, config=config, corrector=None, p_start=p_start,
                          encoder=encoder, assumption_checked=assumption_checked)
         self.gain_corrector = corrector
+        self._rem_ne = _remaining_of(not_encoding, dt) if corrector is not None else None
+        self._rem_ref: tuple[np.ndarray, np.ndarray] | None = None
         self._c_from = self._c_to = 1.0
         self._g_from = self._g_to = 0.0
         self._ramp_start = 0
@@ -107,6 +159,16 @@ class SmoothAlterer(OnlineAlterer):
         self._moving = np.zeros(3)
         self._since_moving = 0
         self.gain = 0.0
+
+    def _future(self, t: int) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """(D_η, D_r, L_η, L_r) at sample t, η the nearest D_¬e trial after sample t − 1 (zeros past the ends)."""
+        d_ne, l_ne = self._rem_ne
+        d_r, l_r = self._rem_ref
+        zero = np.zeros(3)
+        at_ne = t < d_ne.shape[1]
+        at_r = t < len(d_r)
+        return (d_ne[self.nearest, t] if at_ne else zero, d_r[t] if at_r else zero,
+                float(l_ne[self.nearest, t]) if at_ne else 0.0, float(l_r[t]) if at_r else 0.0)
 
     def _ref_sample(self, t: int) -> np.ndarray:
         if self._ref is None or t >= len(self._ref):
@@ -128,8 +190,8 @@ class SmoothAlterer(OnlineAlterer):
             self._since_moving += 1
             v_blend = resting(self._moving, self._since_moving, REST)
         v_a = blend(v_blend, self._ref_sample(t), self.c)
-        if self.gain_corrector is not None:
-            v_a = v_a + self.config.k_u * self.gain * (self.p_h - self.p_a)
+        if self.gain_corrector is not None and self._rem_ref is not None:
+            v_a = v_a + aim_correction(self.p_h - self.p_a, self.c, *self._future(t), v_a, self.gain)
         self.c_history.append(self.c)
         self.alpha_history.append(np.full(3, self.gain))
         self._v_h.append(v_h)
@@ -155,6 +217,8 @@ class SmoothAlterer(OnlineAlterer):
             self.reference = int(np.argmin(self._cum_en))
             self._ref_len = int(signals.signal_length(self._en[self.reference]))
             self._ref = come_to_rest(self._en[self.reference], REST, self.horizon)
+            if self.gain_corrector is not None:
+                self._rem_ref = remaining(self._ref, self.dt)
         if t >= t0 and (t - t0) % dT == 0:
             # The ramp begun at the last decision has ended (it lasts ΔT): its target is the value now.
             k = t - self._ramp_start
@@ -163,6 +227,8 @@ class SmoothAlterer(OnlineAlterer):
             self._g_to = self._g_from
             self._c_to = float(self.table.c(self.nearest, self.reference))
             if self.gain_corrector is not None:
+                d_eta, d_ref, _, _ = self._future(t)
+                predicted = (self.p_h - self.p_a) + (1.0 - self._c_to) * (d_eta - d_ref)
                 self._g_to = float(self.gain_corrector.act(t, self.p_h - self.p_start, self.p_a - self.p_start, v_h,
-                                                           v_a, self._c_to, self._g_from, self._ref_len))
+                                                           v_a, self._c_to, self._g_from, self._ref_len, predicted))
             self._ramp_start = t

@@ -99,11 +99,12 @@ class SmoothPolicy(Policy):
     n_actions = len(GAINS)
 
     def act(self, t: int, p_h: np.ndarray, p_a: np.ndarray, v_h: np.ndarray, v_a: np.ndarray, c: float,  # type: ignore[override]
-            gain: float, reference_length: int) -> float:
+            gain: float, reference_length: int, predicted_error: np.ndarray) -> float:
         """Target gain g for the ramp starting at t (see :class:`kinencode.smooth.GainCorrector`)."""
         if not hasattr(self, "_config"):
             self._config = CorrectorConfig(position_scale=self.position_scale, error_scale=self.error_scale,
                                            velocity_scale=self.velocity_scale, k_out=self.k_out)
         s = smooth_state(t, np.asarray(p_h, np.float64), np.asarray(p_a, np.float64), np.asarray(v_h, np.float64),
-                         np.asarray(v_a, np.float64), c, gain, reference_length, self.k_s, config=self._config)
+                         np.asarray(v_a, np.float64), c, gain, reference_length,
+                         np.asarray(predicted_error, np.float64), self.k_s, config=self._config)
         return float(GAINS[int(np.argmax(self.q_values(s)))])

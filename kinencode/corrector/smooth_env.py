@@ -5,10 +5,11 @@ Episodes replay D_¬e training trials through exactly the arithmetic of :class:`
 
 * **State** (:data:`N_SMOOTH_STATE` = 18 values, each of order one): the paper's ξ in the scaled coordinates of
   :func:`kinencode.corrector.env.state` (p_h, p_h − p_a, v_h, v_h − v_a, k_s) plus what the person is doing and
-  what the scheme will do: their speed ‖v_h‖, the progress t / k_s, the c the ramp is heading to, the gain now
-  and the reference's remaining share of its length (1 − t / len v_r, floored at 0).
-* **Actions**: a target gain level g ∈ :data:`GAINS` (graded: 0 to 2 × k_u), reached along a minimum-jerk ramp
-  over the next ΔT samples.
+  what the scheme will do: their speed ‖v_h‖, the progress t / k_s, the c the ramp is heading to, the gain now,
+  the reference's remaining share of its length (1 − t / len v_r, floored at 0) and the error predicted at the end
+  ê / δ_pos (:func:`kinencode.smooth.aim_correction`).
+* **Actions**: a target gain level g ∈ :data:`GAINS` of the aim correction (graded, 0 to 1.5), reached along a
+  minimum-jerk ramp over the next ΔT samples.
 * **Reward** per sample: ``−k_r‖p_h − p_a‖ − k_g·g − k_jerk·‖Δ²v_a/Δt²‖² Δt + r^c`` with the TCST shaping
   r^c of :func:`kinencode.corrector.env.reward` (r_in inside the goal region, r_exit on leaving it), so the
   endpoint guarantee of the shaped reward holds unchanged; at each decision ``−k_switch·|Δg|``; and at the sample
@@ -27,23 +28,25 @@ from kinencode.blending import WTable, blend
 from kinencode.corrector.config import CorrectorConfig
 from kinencode.corrector.env import reward, settling_time, shaping_constants, state
 from kinencode.errors import InputError
-from kinencode.smooth import REST, come_to_rest, ramp, resting
+from kinencode.smooth import REST, aim_correction, come_to_rest, ramp, remaining, resting
 
 if TYPE_CHECKING:
     from kinencode.encoder import Encoder
 
 __all__ = ["GAINS", "N_SMOOTH_STATE", "SmoothCorrectionEnv", "smooth_state"]
 
-GAINS = np.array([0.0, 0.25, 0.5, 1.0, 2.0])
-"""The graded actions: target gain levels g (the correction is k_u·g·(p_h − p_a))."""
+GAINS = np.array([0.0, 0.25, 0.5, 0.75, 1.0, 1.5])
+"""The graded actions: target gain levels g of :func:`kinencode.smooth.aim_correction` (1: close the predicted
+error exactly as the movement ends)."""
 
-N_SMOOTH_STATE = 18
+N_SMOOTH_STATE = 21
 
 
 def smooth_state(t: np.ndarray | int, p_h: np.ndarray, p_a: np.ndarray, v_h: np.ndarray, v_a: np.ndarray,
-                 c: np.ndarray | float, gain: np.ndarray | float, ref_len: np.ndarray | int, k_s: float, *,
-                 config: CorrectorConfig) -> np.ndarray:
-    """The smooth corrector's state (..., 18) from positions [m] relative to the start and the last velocities [m/s]."""
+                 c: np.ndarray | float, gain: np.ndarray | float, ref_len: np.ndarray | int, predicted: np.ndarray,
+                 k_s: float, *, config: CorrectorConfig) -> np.ndarray:
+    """The smooth corrector's state (..., 21) from positions [m] relative to the start, the last velocities [m/s]
+    and the error predicted at the end [m]."""
     base = state(p_h, p_a, v_h, v_a, k_s, position_scale=config.position_scale, error_scale=config.error_scale,
                  velocity_scale=config.velocity_scale, k_out=config.k_out)
     shape = p_h.shape[:-1]
@@ -51,7 +54,7 @@ def smooth_state(t: np.ndarray | int, p_h: np.ndarray, p_a: np.ndarray, v_h: np.
     extra = np.stack([np.linalg.norm(v_h, axis=-1) / config.velocity_scale, t / k_s,
                       np.broadcast_to(np.asarray(c, np.float64), shape), np.broadcast_to(np.asarray(gain, np.float64), shape),
                       np.maximum(1.0 - t / np.maximum(np.asarray(ref_len, np.float64), 1.0), 0.0)], axis=-1)
-    return np.concatenate([base, extra], axis=-1)
+    return np.concatenate([base, extra, predicted / config.error_scale], axis=-1)
 
 
 class SmoothCorrectionEnv:
@@ -82,6 +85,13 @@ class SmoothCorrectionEnv:
         self._en_rest = np.zeros((len(rest), max(len(r) for r in rest), 3))
         for i, r in enumerate(rest):
             self._en_rest[i, : len(r)] = r
+        # Per reference, exactly what SmoothAlterer computes for its one reference: remaining() of come_to_rest().
+        rem = [remaining(r, dt) for r in rest]
+        self._d_ref = np.zeros_like(self._en_rest)
+        self._l_ref = np.zeros(self._en_rest.shape[:2])
+        for i, (d, l) in enumerate(rem):
+            self._d_ref[i, : len(d)], self._l_ref[i, : len(l)] = d, l
+        self._d_ne, self._l_ne = remaining(self._ne, dt)
         self.k_s = settling_time(self._ne, self._en, config.settling_factor)
         self.r_in, self.r_exit = shaping_constants(config.sigma, config.gamma, self.k_s, config.k_out, config.r_max,
                                                    config.r_g_max)
@@ -114,6 +124,7 @@ class SmoothCorrectionEnv:
         self.ramp_start = 0
         self.reference = np.zeros(b, dtype=np.int64)
         self.nearest = np.zeros(b, dtype=np.int64)
+        self.nearest_now = np.zeros(b, dtype=np.int64)
         self._cum_ne = np.zeros((b, len(self._ne)))
         self._cum_en = np.zeros((b, len(self._en)))
         self.p_h = np.zeros((b, 3))
@@ -138,8 +149,23 @@ class SmoothCorrectionEnv:
 
     def state(self) -> np.ndarray:
         """The state of every episode (B, 18)."""
+        d_eta, d_ref, _, _ = self._future(self.t)
+        predicted = (self.p_h - self.p_a) + (1.0 - self.c_to)[:, None] * (d_eta - d_ref)
         return smooth_state(self.t, self.p_h, self.p_a, self.v_h, self.v_a, self.c_to, self.g_from,
-                            self._en_len[self.reference], self.k_s, config=self.config)
+                            self._en_len[self.reference], predicted, self.k_s, config=self.config)
+
+    def _future(self, t: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(D_η, D_r, L_η, L_r) at sample t for every episode, η the nearest D_¬e trial after sample t − 1."""
+        b = len(self.trials)
+        if t < self._d_ne.shape[1]:
+            d_eta, l_eta = self._d_ne[self.nearest_now, t], self._l_ne[self.nearest_now, t]
+        else:
+            d_eta, l_eta = np.zeros((b, 3)), np.zeros(b)
+        if t < self._d_ref.shape[1]:
+            d_ref, l_ref = self._d_ref[self.reference, t], self._l_ref[self.reference, t]
+        else:
+            d_ref, l_ref = np.zeros((b, 3)), np.zeros(b)
+        return d_eta, d_ref, l_eta, l_ref
 
     def _advance(self) -> None:
         """One sample of the smooth scheme for every episode (SmoothAlterer.push, vectorised)."""
@@ -154,12 +180,15 @@ class SmoothCorrectionEnv:
         self._since_moving = np.where(moving, 0, self._since_moving + 1)
         self._moving = np.where(moving[:, None], v_h, self._moving)
         v_blend = np.where(moving[:, None], v_h, resting(self._moving, self._since_moving, REST))
-        v_a = blend(v_blend, v_r, c[:, None]) + on.k_u * self.gain[:, None] * (self.p_h - self.p_a)
+        v_a = blend(v_blend, v_r, c[:, None])
+        if t >= on.t0:
+            v_a = v_a + aim_correction(self.p_h - self.p_a, c, *self._future(t), v_a, self.gain)
         if t < self.horizon:
             matched = v_h if on.match == "human" else v_a
             self._cum_ne += np.sum((self._ne[None, :, t] - matched[:, None]) ** 2, axis=2)
             if t < on.t0:
                 self._cum_en += np.sum((self._en[None, :, t] - v_h[:, None]) ** 2, axis=2)
+        self.nearest_now = np.argmin(self._cum_ne, axis=1)
         self.p_h = self.p_h + self.dt * v_h
         self.p_a = self.p_a + self.dt * v_a
         self.v_h, self.v_a = v_h, v_a
@@ -176,7 +205,7 @@ class SmoothCorrectionEnv:
             self.c_from = ramp(self.c_from, self.c_to, k, on.delta_t)
             self.g_from = ramp(self.g_from, self.g_to, k, on.delta_t)
             self.g_to = self.g_from.copy()
-            self.nearest = np.argmin(self._cum_ne, axis=1)
+            self.nearest = self.nearest_now
             self.c_to = self.table.c(self.nearest, self.reference).astype(np.float64)
             self.ramp_start = self.t
 

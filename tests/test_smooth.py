@@ -1,0 +1,152 @@
+"""The smooth online scheme: continuous at every switching instant, causal, replayed exactly by its environment,
+and a corrector trained for one e_des is never used for the other."""
+
+import numpy as np
+import pytest
+
+from kinencode import blending
+from kinencode.alteration import alter
+from kinencode.corrector import GAINS, CorrectorConfig, SmoothCorrectionEnv
+from kinencode.errors import InputError
+from kinencode.online import OnlineConfig
+from kinencode.smooth import SmoothAlterer, min_jerk
+
+
+@pytest.fixture(scope="module")
+def setup(toy_study, toy_encoder):
+    v = toy_study.velocities(120)
+    lab = toy_study.labels
+    ne, en = v[lab == 0], v[lab == 1]
+    table = blending.w_table(toy_encoder, ne, en, progress=False)
+    return ne, en, table
+
+
+class _Scripted:
+    """A gain corrector playing a fixed sequence of levels, one per decision instant."""
+
+    def __init__(self, gains):
+        self.gains, self.calls = list(gains), []
+
+    def act(self, t, p_h, p_a, v_h, v_a, c, gain, reference_length, predicted_error):
+        self.calls.append(t)
+        return self.gains[len(self.calls) - 1]
+
+
+def _stream(setup, velocity, n, corrector=None, config=OnlineConfig()):
+    ne, en, table = setup
+    a = SmoothAlterer(table, ne, en, dt=0.01, config=config, corrector=corrector)
+    padded = np.zeros((n, 3))
+    padded[: min(n, len(velocity))] = velocity[:n]
+    return np.array([a.push(x) for x in padded]), a
+
+
+def test_the_minimum_jerk_ramp_is_flat_at_both_ends():
+    tau = np.array([0.0, 1e-4, 1 - 1e-4, 1.0])
+    np.testing.assert_allclose(min_jerk(tau), [0.0, 0.0, 1.0, 1.0], atol=1e-10)
+    assert np.all(np.diff(min_jerk(np.linspace(0, 1, 101))) >= 0)
+
+
+def test_c_and_the_gain_are_continuous_and_change_only_along_ramps(setup, toy_study):
+    """At T0, at every change of c and when the correction engages, c(t) and g(t) move by less than one full
+    ramp's steepest step; they never jump from one value to the next."""
+    trial = toy_study.partition(1)[1][5]
+    gains = [0.0, 1.5, 0.0, 1.0, 1.5, 0.25] + [0.5] * 20
+    out, a = _stream(setup, trial.velocity, 130, _Scripted(gains))
+    c, g = np.array(a.c_history), np.array(a.alpha_history)[:, 0]
+    dT = a.config.delta_t
+    steepest = 1.875 / dT  # max of s'(τ)/ΔT: the largest per-sample change of a unit ramp
+    assert np.max(np.abs(np.diff(c))) <= steepest * 1.0 + 1e-12
+    assert np.max(np.abs(np.diff(g))) <= steepest * GAINS.max() + 1e-12
+    assert np.any(np.diff(c) != 0) and np.any(np.diff(g) != 0)
+    # Before T0 the output is the person's, exactly; the first altered sample is still theirs (the ramp starts at 1).
+    np.testing.assert_array_equal(out[: a.config.t0 + 1], trial.velocity[: a.config.t0 + 1])
+
+
+def test_no_step_in_velocity_or_acceleration_at_the_switching_instants(setup, toy_study):
+    """The paper's stream steps at T0 and at changes of c; at those instants and at its own (where c and the gain
+    start their ramps) the smooth one's second difference stays within the person's own largest."""
+    from kinencode.online import OnlineAlterer
+
+    ne, en, table = setup
+    worst_smooth, worst_paper, worst_human = 0.0, 0.0, 0.0
+    for trial in toy_study.partition(1)[1][:10]:
+        smooth, a = _stream(setup, trial.velocity, trial.n_samples, _Scripted([0.0, 1.0, 1.5, 0.5] * 10))
+        paper = OnlineAlterer(table, ne, en, dt=0.01)
+        p = np.array([paper.push(x) for x in trial.velocity])
+        switches = np.flatnonzero(np.diff(paper.c_history) != 0) + 1
+        switches = switches[(switches >= 1) & (switches < trial.n_samples - 1)]
+        d2 = lambda v, s: np.linalg.norm(v[s + 1] - 2 * v[s] + v[s - 1], axis=-1)  # noqa: E731
+        worst_paper = max(worst_paper, d2(p, switches).max(initial=0.0))
+        # The smooth stream's own switching instants: T0 + iΔT, where c and g start their ramps.
+        decisions = np.arange(a.config.t0, trial.n_samples - 1, a.config.delta_t)
+        worst_smooth = max(worst_smooth, d2(smooth, np.union1d(switches, decisions)).max())
+        worst_human = max(worst_human, d2(trial.velocity, np.arange(1, trial.n_samples - 1)).max())
+    assert worst_smooth <= worst_human < worst_paper
+
+
+def test_the_smooth_stream_is_causal(setup, toy_study):
+    trial = toy_study.partition(1)[1][5]
+    gains = [0.0, 1.5, 1.0, 0.25] * 10
+    full, _ = _stream(setup, trial.velocity, 120, _Scripted(gains))
+    changed = trial.velocity.copy()
+    changed[30:] *= 3.0
+    other, _ = _stream(setup, changed, 120, _Scripted(gains))
+    np.testing.assert_array_equal(other[:30], full[:30])
+    for t in (1, 10, 11, 31, 60):
+        cut, _ = _stream(setup, trial.velocity[:t], t, _Scripted(gains))
+        np.testing.assert_array_equal(cut, full[:t])
+
+
+@pytest.mark.parametrize("match", ["human", "altered"])
+def test_the_environment_gives_the_smooth_alterers_output_for_the_same_gains(setup, match):
+    ne, en, table = setup
+    cfg = CorrectorConfig(online=OnlineConfig(match=match))
+    env = SmoothCorrectionEnv(table, ne, en, dt=0.01, config=cfg)
+    rng = np.random.default_rng(3)
+    actions = rng.integers(0, len(GAINS), size=40)
+    trials = np.array([6, 2])
+    env.reset(trials)
+    i, v_a = 0, []
+    while True:
+        a = None
+        if env.deciding:
+            a = np.array([actions[i], actions[i]])
+            i += 1
+        _, _, _, truncated = env.step(a)
+        v_a.append(env.v_a.copy())
+        if truncated:
+            break
+    for b, trial in enumerate(trials):
+        scripted = _Scripted(GAINS[actions])
+        out, alterer = _stream(setup, ne[trial], env.t_end, scripted, config=cfg.online)
+        np.testing.assert_allclose(np.array(v_a)[:, b], out[cfg.online.t0:], rtol=0, atol=1e-12)
+        assert scripted.calls == list(range(cfg.online.t0, env.t_end, cfg.online.delta_t))
+
+
+def test_a_corrector_for_one_e_des_is_never_used_for_the_other(toy_bundle, toy_study):
+    """A bundle with a smooth corrector for e_des = 1 only refuses online_smooth_corrector for e_des = 0."""
+    import dataclasses
+
+    used = []
+
+    class _Tagged:
+        def act(self, *args):
+            used.append(1)
+            return 1.0
+
+    bundle = dataclasses.replace(toy_bundle, smooth_correctors={1: _Tagged()})
+    trial = toy_study.partition(1)[1][0]
+    alter(bundle, trial, "online_smooth_corrector", e_des=1)
+    assert used
+    used.clear()
+    encoding_trial = toy_study.partition(1)[0][0]
+    with pytest.raises(InputError, match="e_des=0"):
+        alter(bundle, encoding_trial, "online_smooth_corrector", e_des=0)
+    with pytest.raises(InputError, match="e_des=0"):
+        bundle.alterer(0, corrector=True, smooth=True)
+    assert not used
+    # The paper's corrector is trained for e_des = 1 only: e_des = 0 says so instead of borrowing it.
+    paper = dataclasses.replace(toy_bundle, corrector=_Tagged())
+    with pytest.raises(InputError, match="e_des=0"):
+        alter(paper, encoding_trial, "online_corrector", e_des=0)
+    assert not used
