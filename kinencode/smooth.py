@@ -21,7 +21,7 @@ the same decisions are taken at the same instants from the same samples, but not
   range). Here the correction steers towards the person's predicted *end* and is spread over the rest of the
   movement in proportion to its speed (:func:`aim_correction`):
   ``v_u = g·ê·‖v_b‖ / max(L_b, L_MIN)``, with v_b = c·v_h + (1−c)·v_r the blend, ê = (p_h − p_a) + (1−c)·(D_η − D_r)
-  the error predicted at the end (D the displacement still to come of the nearest D_¬e trial η — the person's
+  the error predicted at the end less :data:`AIM_RADIUS` (D the displacement still to come of the nearest D_¬e trial η — the person's
   predicted future, the same trial whose row of w̃ gives c — and of v_r), and L_b = c·L_η + (1−c)·L_r the path still
   to come. With g = 1 and a right prediction the error closes exactly as the movement ends, and the correction is
   part of the main speed peak, not a second one; it stops when the movement does. A corrector chooses a target gain
@@ -46,6 +46,11 @@ from kinencode.online import OnlineAlterer, OnlineConfig
 if TYPE_CHECKING:
     from kinencode.encoder import Encoder
 
+AIM_RADIUS = 0.010
+"""[m]: the correction aims at the edge of a ball this wide around the predicted end, not its centre: only what
+exceeds it is corrected (the terminal condition asks for δ_pos = 20 mm; the other 10 mm are left for the
+prediction's error). The smaller the correction, the more of the encoding survives it (on the training trials of the
+embedded study, constant g = 0.5: encodes 0.44 → 0.50 at 0 → 8 mm, 0.53 at 12 mm)."""
 L_MIN = 0.02
 """[m]: the remaining path below which the aim correction no longer speeds up (it would divide by ~0 at the end)."""
 
@@ -54,7 +59,7 @@ REST = 6
 10 or 20 on the embedded study's online_smooth: 14, 18, 17, 25 of 80; longer rests lengthen the movement, and the
 normalised jerk grows with duration⁵)."""
 
-__all__ = ["L_MIN", "REST", "GainCorrector", "aim_correction", "remaining", "SmoothAlterer", "come_to_rest", "min_jerk", "ramp", "resting"]
+__all__ = ["AIM_RADIUS", "L_MIN", "REST", "GainCorrector", "aim_correction", "remaining", "SmoothAlterer", "come_to_rest", "min_jerk", "ramp", "resting"]
 
 
 def min_jerk(tau: np.ndarray | float) -> np.ndarray | float:
@@ -105,6 +110,9 @@ def aim_correction(error: np.ndarray, c: np.ndarray | float, d_eta: np.ndarray, 
     """
     c = np.asarray(c, np.float64)
     predicted = error + (1.0 - c)[..., None] * (d_eta - d_ref)
+    # Aim at the edge of the AIM_RADIUS ball: correct only the excess.
+    norm = np.linalg.norm(predicted, axis=-1, keepdims=True)
+    predicted = predicted * np.maximum(0.0, 1.0 - AIM_RADIUS / np.maximum(norm, 1e-12))
     path = np.maximum(c * l_eta + (1.0 - c) * l_ref, L_MIN)
     return (np.asarray(gain, np.float64) * np.linalg.norm(v_blend, axis=-1) / path)[..., None] * predicted
 
@@ -151,6 +159,7 @@ class SmoothAlterer(OnlineAlterer):
         self.gain_corrector = corrector
         self._rem_ne = _remaining_of(not_encoding, dt) if corrector is not None else None
         self._rem_ref: tuple[np.ndarray, np.ndarray] | None = None
+        self._eta_from = self._eta_to = 0
         self._c_from = self._c_to = 1.0
         self._g_from = self._g_to = 0.0
         self._ramp_start = 0
@@ -160,15 +169,16 @@ class SmoothAlterer(OnlineAlterer):
         self._since_moving = 0
         self.gain = 0.0
 
-    def _future(self, t: int) -> tuple[np.ndarray, np.ndarray, float, float]:
-        """(D_η, D_r, L_η, L_r) at sample t, η the nearest D_¬e trial after sample t − 1 (zeros past the ends)."""
+    def _future(self, t: int, s: float) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """(D_η, D_r, L_η, L_r) at sample t (zeros past the ends). η is the nearest D_¬e trial of the last decision,
+        reached from the one before along the ramp (weight ``s`` of the new one): the prediction never jumps."""
         d_ne, l_ne = self._rem_ne
         d_r, l_r = self._rem_ref
-        zero = np.zeros(3)
         at_ne = t < d_ne.shape[1]
         at_r = t < len(d_r)
-        return (d_ne[self.nearest, t] if at_ne else zero, d_r[t] if at_r else zero,
-                float(l_ne[self.nearest, t]) if at_ne else 0.0, float(l_r[t]) if at_r else 0.0)
+        d_eta = (1.0 - s) * d_ne[self._eta_from, t] + s * d_ne[self._eta_to, t] if at_ne else np.zeros(3)
+        l_eta = float((1.0 - s) * l_ne[self._eta_from, t] + s * l_ne[self._eta_to, t]) if at_ne else 0.0
+        return d_eta, d_r[t] if at_r else np.zeros(3), l_eta, float(l_r[t]) if at_r else 0.0
 
     def _ref_sample(self, t: int) -> np.ndarray:
         if self._ref is None or t >= len(self._ref):
@@ -191,7 +201,8 @@ class SmoothAlterer(OnlineAlterer):
             v_blend = resting(self._moving, self._since_moving, REST)
         v_a = blend(v_blend, self._ref_sample(t), self.c)
         if self.gain_corrector is not None and self._rem_ref is not None:
-            v_a = v_a + aim_correction(self.p_h - self.p_a, self.c, *self._future(t), v_a, self.gain)
+            v_a = v_a + aim_correction(self.p_h - self.p_a, self.c, *self._future(t, float(min_jerk(k / n))), v_a,
+                                       self.gain)
         self.c_history.append(self.c)
         self.alpha_history.append(np.full(3, self.gain))
         self._v_h.append(v_h)
@@ -226,8 +237,10 @@ class SmoothAlterer(OnlineAlterer):
             self._g_from = float(ramp(self._g_from, self._g_to, k, dT))
             self._g_to = self._g_from
             self._c_to = float(self.table.c(self.nearest, self.reference))
+            self._eta_from = self.nearest if t == t0 else self._eta_to
+            self._eta_to = self.nearest
             if self.gain_corrector is not None:
-                d_eta, d_ref, _, _ = self._future(t)
+                d_eta, d_ref, _, _ = self._future(t, 1.0)
                 predicted = (self.p_h - self.p_a) + (1.0 - self._c_to) * (d_eta - d_ref)
                 self._g_to = float(self.gain_corrector.act(t, self.p_h - self.p_start, self.p_a - self.p_start, v_h,
                                                            v_a, self._c_to, self._g_from, self._ref_len, predicted))

@@ -282,8 +282,10 @@ def train_corrector(table: WTable, not_encoding: np.ndarray, encoding: np.ndarra
     """
     e_des = table.e_des
     if smooth:
-        env = SmoothCorrectionEnv(table, not_encoding, encoding, dt=dt, encoder=encoder, config=config)
-        eval_env = SmoothCorrectionEnv(table, not_encoding, encoding, dt=dt, encoder=encoder, config=config)
+        env = SmoothCorrectionEnv(table, not_encoding, encoding, dt=dt, encoder=encoder, config=config,
+                                  leave_one_out=True)
+        eval_env = SmoothCorrectionEnv(table, not_encoding, encoding, dt=dt, encoder=encoder, config=config,
+                                       leave_one_out=True)
         n_state, n_actions = SmoothCorrectionEnv.n_state, SmoothCorrectionEnv.n_actions
     else:
         env = CorrectionEnv(table, not_encoding, encoding, dt=dt, config=config)

@@ -28,7 +28,7 @@ from kinencode.blending import WTable, blend
 from kinencode.corrector.config import CorrectorConfig
 from kinencode.corrector.env import reward, settling_time, shaping_constants, state
 from kinencode.errors import InputError
-from kinencode.smooth import REST, aim_correction, come_to_rest, ramp, remaining, resting
+from kinencode.smooth import REST, aim_correction, come_to_rest, min_jerk, ramp, remaining, resting
 
 if TYPE_CHECKING:
     from kinencode.encoder import Encoder
@@ -67,14 +67,19 @@ class SmoothCorrectionEnv:
         dt: sampling time [s].
         encoder: ε̂, for the end-of-movement encoding reward (None: that term is 0).
         config: reward, horizon and online settings.
+        leave_one_out: an episode's own trial is never its nearest D_¬e trial η (training: the stream then sees its
+            trial as it would a new person's, whose future η only predicts; without it η is the trial itself from
+            T0 on and the predicted end is exact). The episode is then the alterer run on D_¬e without that trial.
     """
 
     n_state = N_SMOOTH_STATE
     n_actions = len(GAINS)
 
     def __init__(self, table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, *, dt: float,
-                 encoder: Encoder | None = None, config: CorrectorConfig = CorrectorConfig()) -> None:
+                 encoder: Encoder | None = None, config: CorrectorConfig = CorrectorConfig(),
+                 leave_one_out: bool = False) -> None:
         self.table, self.config, self.dt, self.encoder = table, config, dt, encoder
+        self.leave_one_out = leave_one_out
         self.e_des = table.e_des
         self._ne = np.asarray(not_encoding, np.float64)
         self._en = np.asarray(encoding, np.float64)
@@ -125,7 +130,12 @@ class SmoothCorrectionEnv:
         self.reference = np.zeros(b, dtype=np.int64)
         self.nearest = np.zeros(b, dtype=np.int64)
         self.nearest_now = np.zeros(b, dtype=np.int64)
+        self.eta_from = np.zeros(b, dtype=np.int64)
+        self.eta_to = np.zeros(b, dtype=np.int64)
         self._cum_ne = np.zeros((b, len(self._ne)))
+        if self.leave_one_out:
+            # The episode's own trial is not among its candidates for η: a new person's movement never is.
+            self._cum_ne[np.arange(b), trials] = np.inf
         self._cum_en = np.zeros((b, len(self._en)))
         self.p_h = np.zeros((b, 3))
         self.p_a = np.zeros((b, 3))
@@ -149,16 +159,17 @@ class SmoothCorrectionEnv:
 
     def state(self) -> np.ndarray:
         """The state of every episode (B, 18)."""
-        d_eta, d_ref, _, _ = self._future(self.t)
+        d_eta, d_ref, _, _ = self._future(self.t, 1.0)
         predicted = (self.p_h - self.p_a) + (1.0 - self.c_to)[:, None] * (d_eta - d_ref)
         return smooth_state(self.t, self.p_h, self.p_a, self.v_h, self.v_a, self.c_to, self.g_from,
                             self._en_len[self.reference], predicted, self.k_s, config=self.config)
 
-    def _future(self, t: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(D_η, D_r, L_η, L_r) at sample t for every episode, η the nearest D_¬e trial after sample t − 1."""
+    def _future(self, t: int, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(D_η, D_r, L_η, L_r) at sample t for every episode, η blended as in ``SmoothAlterer._future``."""
         b = len(self.trials)
         if t < self._d_ne.shape[1]:
-            d_eta, l_eta = self._d_ne[self.nearest_now, t], self._l_ne[self.nearest_now, t]
+            d_eta = (1.0 - s) * self._d_ne[self.eta_from, t] + s * self._d_ne[self.eta_to, t]
+            l_eta = (1.0 - s) * self._l_ne[self.eta_from, t] + s * self._l_ne[self.eta_to, t]
         else:
             d_eta, l_eta = np.zeros((b, 3)), np.zeros(b)
         if t < self._d_ref.shape[1]:
@@ -182,7 +193,8 @@ class SmoothCorrectionEnv:
         v_blend = np.where(moving[:, None], v_h, resting(self._moving, self._since_moving, REST))
         v_a = blend(v_blend, v_r, c[:, None])
         if t >= on.t0:
-            v_a = v_a + aim_correction(self.p_h - self.p_a, c, *self._future(t), v_a, self.gain)
+            v_a = v_a + aim_correction(self.p_h - self.p_a, c, *self._future(t, float(min_jerk(k / on.delta_t))), v_a,
+                                       self.gain)
         if t < self.horizon:
             matched = v_h if on.match == "human" else v_a
             self._cum_ne += np.sum((self._ne[None, :, t] - matched[:, None]) ** 2, axis=2)
@@ -206,6 +218,8 @@ class SmoothCorrectionEnv:
             self.g_from = ramp(self.g_from, self.g_to, k, on.delta_t)
             self.g_to = self.g_from.copy()
             self.nearest = self.nearest_now
+            self.eta_from = self.nearest if self.t == on.t0 else self.eta_to
+            self.eta_to = self.nearest
             self.c_to = self.table.c(self.nearest, self.reference).astype(np.float64)
             self.ramp_start = self.t
 
