@@ -15,12 +15,32 @@ def test_report_follows_the_design_schema(toy_bundle, toy_study):
     assert set(r["dataset"]) >= {"n_train", "n_validation", "contrast"}
     assert set(r["classifier"]) == {"accuracy_encoding", "accuracy_not_encoding", "clipped_accuracy_encoding",
                                     "clipped_accuracy_not_encoding", "undecided_rate"}
-    assert set(r["methods"]) == {"offline_exact", "offline_table", "online"}
+    # Without correctors, the methods needing one are left out (not borrowed, not failed).
+    assert set(r["methods"]) == {"offline_exact", "offline_table", "online", "online_smooth"}
     for m in r["methods"].values():
-        assert set(m) == {"success_rate", "success_rate_clipped", "final_position_rate", "mean_final_distance_m", "mean_c", "n"}
-        assert all(0.0 <= m[k] <= 1.0 for k in ("success_rate", "success_rate_clipped", "final_position_rate", "mean_c"))
+        assert set(m) == {"success_rate", "success_rate_clipped", "final_position_rate", "plausible_rate", "usable_rate",
+                          "mean_final_distance_m", "mean_c", "n"}
+        assert all(0.0 <= m[k] <= 1.0 for k in ("success_rate", "success_rate_clipped", "final_position_rate",
+                                                 "plausible_rate", "usable_rate", "mean_c"))
         assert m["success_rate_clipped"] <= m["success_rate"]
-    assert "offline_exact" in format_report(r)
+        assert m["usable_rate"] <= min(m["success_rate"], m["final_position_rate"], m["plausible_rate"])
+    assert "offline_exact" in format_report(r) and "usable" in format_report(r)
+
+
+def test_usable_is_encodes_and_ends_and_plausible_at_once(toy_bundle, toy_study):
+    """usable_rate counts the trials meeting all three, with ranges from every trial of the study."""
+    from kinencode.evaluate import plausible, validation_trials
+    from kinencode.plausibility import HumanRanges
+
+    r = evaluate(toy_bundle, toy_study, progress=False, methods=("online", "online_smooth"))
+    ranges = HumanRanges.from_trials(toy_study)
+    trials, _ = validation_trials(toy_bundle, toy_study)
+    for method in ("online", "online_smooth"):
+        alts = [alter(toy_bundle, t, method) for t in trials]
+        ok = [plausible(a, ranges) for a in alts]
+        usable = [a.success and a.ends_on_object and p for a, p in zip(alts, ok)]
+        assert r["methods"][method]["plausible_rate"] == pytest.approx(np.mean(ok))
+        assert r["methods"][method]["usable_rate"] == pytest.approx(np.mean(usable))
 
 
 def test_the_same_run_twice_gives_the_same_json(toy_bundle, toy_study):
@@ -58,5 +78,6 @@ def test_offline_exact_is_the_blend_at_the_best_c(toy_bundle, toy_study):
 def test_unknown_method_and_missing_corrector_are_clear(toy_bundle, toy_study):
     with pytest.raises(ValueError, match="unknown method 'magic'"):
         alter(toy_bundle, toy_study[0], "magic")
-    with pytest.raises(ValueError, match="needs a bundle trained with the corrector"):
-        alter(toy_bundle, toy_study[0], "online_corrector")
+    for method in ("online_corrector", "online_smooth_corrector"):
+        with pytest.raises(ValueError, match=f"{method} needs a corrector trained for e_des=1"):
+            alter(toy_bundle, toy_study[0], method)

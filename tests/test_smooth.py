@@ -150,3 +150,42 @@ def test_a_corrector_for_one_e_des_is_never_used_for_the_other(toy_bundle, toy_s
     with pytest.raises(InputError, match="e_des=0"):
         alter(paper, encoding_trial, "online_corrector", e_des=0)
     assert not used
+
+
+def test_a_bundle_trains_saves_and_loads_one_smooth_corrector_per_e_des(toy_study, tmp_path):
+    """corrector_e… files per e_des round-trip; a bundle of the earlier layout (no smooth corrector) still loads and
+    says clearly that online_smooth_corrector needs one."""
+    import shutil
+
+    from kinencode.bundle import load_bundle, save_bundle, train_bundle
+    from kinencode.encoder import EncoderConfig
+
+    cfg = CorrectorConfig(episodes=32, select_every=16, n_envs=16, learning_starts=64, batch_size=64)
+    bundle, _ = train_bundle(toy_study, encoder_config=EncoderConfig(repetitions=1, max_epochs=40, patience=5, seed=1),
+                             progress=False, control=False, corrector=cfg, smooth_corrector=cfg)
+    assert set(bundle.smooth_correctors) == {0, 1}
+    for e in (0, 1):
+        summary = bundle.manifest["metrics"]["smooth_corrector"][str(e)]
+        assert summary["selected_training_usable_rate"] is not None and "seconds_to_target" in summary
+    save_bundle(bundle, tmp_path / "b")
+    loaded = load_bundle(tmp_path / "b")
+    trial = toy_study.partition(1)[1][0]
+    for e in (0, 1):
+        t = toy_study.partition(e)[1][0]
+        np.testing.assert_array_equal(alter(loaded, t, "online_smooth_corrector", e_des=e).velocity,
+                                      alter(bundle, t, "online_smooth_corrector", e_des=e).velocity)
+    # The earlier layout: no smooth_corrector_e*.npz (the manifest lists the files it has).
+    import json
+
+    old = tmp_path / "old"
+    shutil.copytree(tmp_path / "b", old)
+    manifest = json.loads((old / "manifest.json").read_text())
+    for e in (0, 1):
+        (old / f"smooth_corrector_e{e}.npz").unlink()
+        del manifest["files"][f"smooth_corrector_e{e}.npz"]
+    (old / "manifest.json").write_text(json.dumps(manifest))
+    earlier = load_bundle(old)
+    assert earlier.smooth_correctors == {} and earlier.corrector is not None
+    alter(earlier, trial, "online_corrector")
+    with pytest.raises(InputError, match="online_smooth_corrector needs a corrector trained for e_des=1"):
+        alter(earlier, trial, "online_smooth_corrector")

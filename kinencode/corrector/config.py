@@ -39,6 +39,8 @@ class CorrectorConfig:
     """k_s = max(settling_factor × longest training trial, length of v_r) [samples]."""
     k_eps: float = 1e4
     """Smooth corrector: the encoding reward k_eps·(2·score(ε̂(v_a)) − 1) at the sample the endpoint is judged."""
+    k_plausible: float = 1e4
+    """Smooth corrector: ±k_plausible at the sample the endpoint is judged, as the movement is plausible or not."""
     k_gain: float = 5.0
     """Smooth corrector: cost of the correction gain g per sample (k_alpha's graded counterpart)."""
     k_jerk: float = 0.1

@@ -20,8 +20,8 @@ from kinencode.blending import WTable
 from kinencode.corrector.config import CorrectorConfig
 from kinencode.corrector.env import ALPHAS, N_STATE, CorrectionEnv
 from kinencode.corrector.policy import Policy, SmoothPolicy
-from kinencode.corrector.smooth_env import SmoothCorrectionEnv
-from kinencode.plausibility import HumanRanges, figures
+from kinencode.corrector.smooth_env import GAINS, SmoothCorrectionEnv
+from kinencode.plausibility import HumanRanges
 from kinencode.encoder import SUCCESS_THRESHOLD, Encoder
 
 __all__ = ["QNetwork", "TrainingHistory", "policy_of", "train_corrector"]
@@ -231,39 +231,10 @@ def _smooth_evaluation(env: SmoothCorrectionEnv, q_network: QNetwork, trials: np
     out = {"return": float(np.mean(ret)), "constraint_rate": float(np.mean(ok)),
            "final_distance": float(np.nanmean(env.final_distance)), "success_rate": float(np.mean(encodes))}
     if ranges is not None:
-        plausible = plausible_episodes(env.v_a_all, env.final_time + 1, env.c_all, env.g_all, env.config.online.t0,
-                                       ranges, env.dt)
+        plausible = env.plausible
         out["plausible_rate"] = float(np.mean(plausible))
         out["usable_rate"] = float(np.mean(plausible & ok & encodes))
     return out
-
-
-def plausible_episodes(v_a: np.ndarray, horizon: np.ndarray, c: np.ndarray, gain: np.ndarray, t0: int,
-                       ranges: HumanRanges, dt: float) -> np.ndarray:
-    """Whether each episode's v_a (B, T, 3) [m/s], cut to its horizon (B,), passes every check of
-    :func:`kinencode.plausibility.check`, the jumps taken at T0 and wherever c (B, T) or the gain (B, T) changes."""
-    b, n = v_a.shape[:2]
-    t = np.arange(n)
-    v = np.where(t[None, :, None] < horizon[:, None, None], v_a, 0.0)
-    lens = np.maximum(np.asarray(signals.signal_length(v), np.int64), 1)
-    f = figures(v, lens, dt=dt)
-    m = min(c.shape[1], gain.shape[1], n)
-    switch = np.zeros((b, n), bool)
-    switch[:, 1:m] = (np.diff(c[:, :m], axis=1) != 0) | (np.diff(gain[:, :m], axis=1) != 0)
-    switch[:, t0] = True
-    d1 = np.linalg.norm(np.diff(v, axis=1), axis=-1)  # d1[:, s-1] = ‖v(s) − v(s−1)‖
-    d2 = np.linalg.norm(v[:, 2:] - 2 * v[:, 1:-1] + v[:, :-2], axis=-1) / dt  # d2[:, s-1] is centred at s
-    s1 = switch[:, 1:] & (t[None, 1:] < lens[:, None])
-    s2 = switch[:, 1:-1] & (t[None, 1:-1] < lens[:, None] - 1)
-    vel_jump = np.where(s1, d1, 0.0).max(axis=1)
-    acc_jump = np.where(s2, d2, 0.0).max(axis=1)
-    ok = f["n_peaks"] == 1
-    for name, value in (("peak_time", f["peak_time"]), ("peak_speed", f["peak_speed"]), ("duration", f["duration"]),
-                        ("normalised_jerk", f["normalised_jerk"]), ("velocity_jump", vel_jump),
-                        ("acceleration_jump", acc_jump)):
-        lo, hi = ranges.range(name)
-        ok &= (value >= lo) & (value <= hi)
-    return ok
 
 
 def train_corrector(table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, *, dt: float,
@@ -278,14 +249,17 @@ def train_corrector(table: WTable, not_encoding: np.ndarray, encoding: np.ndarra
 
     ``smooth`` trains the graded corrector of the smooth scheme (:class:`SmoothCorrectionEnv`, a
     :class:`SmoothPolicy`) and selects by ``select_by="usable"``: the fraction of training trials that encode, end
-    within δ_pos and pass every plausibility check against ``ranges`` (the training trials' own human ranges).
+    within δ_pos and pass every plausibility check against ``ranges`` (the training trials' own human ranges). The
+    candidates are the greedy network every ``select_every`` episodes and, first, the constant policies that hold one
+    gain level throughout (a network with a zero-weight head), so the kept policy is never worse on the training
+    trials than the best fixed gain. Each episode leaves its own trial out of the candidates for η.
     """
     e_des = table.e_des
     if smooth:
         env = SmoothCorrectionEnv(table, not_encoding, encoding, dt=dt, encoder=encoder, config=config,
-                                  leave_one_out=True)
+                                  leave_one_out=True, ranges=ranges)
         eval_env = SmoothCorrectionEnv(table, not_encoding, encoding, dt=dt, encoder=encoder, config=config,
-                                       leave_one_out=True)
+                                       leave_one_out=True, ranges=ranges)
         n_state, n_actions = SmoothCorrectionEnv.n_state, SmoothCorrectionEnv.n_actions
     else:
         env = CorrectionEnv(table, not_encoding, encoding, dt=dt, config=config)
@@ -313,23 +287,38 @@ def train_corrector(table: WTable, not_encoding: np.ndarray, encoding: np.ndarra
     start = time.perf_counter()
     bar = tqdm(total=config.episodes, desc="corrector (DQN)", unit="episode", disable=not progress)
 
-    def select() -> None:
+    def select(candidate: QNetwork | None = None, constant: float | None = None) -> None:
         nonlocal best, seconds_to_target
+        net = q_network if candidate is None else candidate
         if smooth:
-            ev = _smooth_evaluation(eval_env, q_network, all_trials, ranges)
+            ev = _smooth_evaluation(eval_env, net, all_trials, ranges)
+            if constant is not None:
+                ev["constant_gain"] = constant
         else:
             ev = _greedy_evaluation(eval_env, q_network, all_trials, encoder if config.select_by == "joint" else None,
                                     e_des)
         ev["episode"] = len(returns)
         evaluations.append(ev)
-        key = {"return": (ev["return"], ev["constraint_rate"]), "constraint": (ev["constraint_rate"], ev["return"]),
-               "joint": (ev.get("joint_rate", 0.0), ev["return"]),
-               "usable": (ev.get("usable_rate", 0.0), ev["success_rate"] + ev["constraint_rate"])}[select_by]
+        if select_by == "usable":
+            key = (ev.get("usable_rate", 0.0), ev["success_rate"] + ev["constraint_rate"])
+        else:
+            key = {"return": (ev["return"], ev["constraint_rate"]), "constraint": (ev["constraint_rate"], ev["return"]),
+                   "joint": (ev.get("joint_rate", 0.0), ev["return"])}[select_by]
         if best is None or key > best[0]:
-            best = (key, {k: v.clone() for k, v in q_network.state_dict().items()}, len(returns))
+            best = (key, {k: v.clone() for k, v in net.state_dict().items()}, len(returns))
             if (seconds_to_target is None and smooth and config.usable_target is not None
                     and ev.get("usable_rate", 0.0) >= config.usable_target):
                 seconds_to_target = time.perf_counter() - start
+
+    if smooth and config.select_every:
+        # The simplest candidates first: hold one gain level throughout (a network whose head ignores the state).
+        for level in range(n_actions):
+            constant = QNetwork(config.hidden, dueling=config.dueling, n_state=n_state, n_actions=n_actions)
+            with torch.no_grad():
+                constant.head.weight.zero_()
+                constant.head.bias.zero_()
+                constant.head.bias[level + (1 if config.dueling else 0)] = 1.0
+            select(constant, float(GAINS[level]))
 
     while len(returns) < config.episodes:
         # Collect: n_envs episodes, each with its own ε; one semi-MDP transition per decision instant.

@@ -14,7 +14,9 @@ Episodes replay D_¬e training trials through exactly the arithmetic of :class:`
   r^c of :func:`kinencode.corrector.env.reward` (r_in inside the goal region, r_exit on leaving it), so the
   endpoint guarantee of the shaped reward holds unchanged; at each decision ``−k_switch·|Δg|``; and at the sample
   the endpoint is judged (H − 1, H = max(len v_h, len v_r)), ``k_eps·(2·score(ε̂(v_a)) − 1)`` with ε̂ on v_a cut to
-  the reference's length, exactly as ``evaluate`` scores it: the information must still be there at the end.
+  the reference's length, exactly as ``evaluate`` scores it: the information must still be there at the end;
+  and then ``k_plausible·(±1)`` as the movement passes every plausibility check against the training trials'
+  ranges or not (:func:`plausible_episodes`, the checks of ``evaluate``).
 """
 
 from __future__ import annotations
@@ -28,12 +30,13 @@ from kinencode.blending import WTable, blend
 from kinencode.corrector.config import CorrectorConfig
 from kinencode.corrector.env import reward, settling_time, shaping_constants, state
 from kinencode.errors import InputError
+from kinencode.plausibility import HumanRanges, figures
 from kinencode.smooth import REST, aim_correction, come_to_rest, min_jerk, ramp, remaining, resting
 
 if TYPE_CHECKING:
     from kinencode.encoder import Encoder
 
-__all__ = ["GAINS", "N_SMOOTH_STATE", "SmoothCorrectionEnv", "smooth_state"]
+__all__ = ["GAINS", "N_SMOOTH_STATE", "SmoothCorrectionEnv", "plausible_episodes", "smooth_state"]
 
 GAINS = np.array([0.0, 0.25, 0.5, 0.75, 1.0, 1.5])
 """The graded actions: target gain levels g of :func:`kinencode.smooth.aim_correction` (1: close the predicted
@@ -57,6 +60,34 @@ def smooth_state(t: np.ndarray | int, p_h: np.ndarray, p_a: np.ndarray, v_h: np.
     return np.concatenate([base, extra, predicted / config.error_scale], axis=-1)
 
 
+def plausible_episodes(v_a: np.ndarray, horizon: np.ndarray, c: np.ndarray, gain: np.ndarray, t0: int,
+                       ranges: HumanRanges, dt: float) -> np.ndarray:
+    """Whether each episode's v_a (B, T, 3) [m/s], cut to its horizon (B,), passes every check of
+    :func:`kinencode.plausibility.check`, the jumps taken at T0 and wherever c (B, T) or the gain (B, T) changes."""
+    b, n = v_a.shape[:2]
+    t = np.arange(n)
+    v = np.where(t[None, :, None] < horizon[:, None, None], v_a, 0.0)
+    lens = np.maximum(np.asarray(signals.signal_length(v), np.int64), 1)
+    f = figures(v, lens, dt=dt)
+    m = min(c.shape[1], gain.shape[1], n)
+    switch = np.zeros((b, n), bool)
+    switch[:, 1:m] = (np.diff(c[:, :m], axis=1) != 0) | (np.diff(gain[:, :m], axis=1) != 0)
+    switch[:, t0] = True
+    d1 = np.linalg.norm(np.diff(v, axis=1), axis=-1)  # d1[:, s-1] = ‖v(s) − v(s−1)‖
+    d2 = np.linalg.norm(v[:, 2:] - 2 * v[:, 1:-1] + v[:, :-2], axis=-1) / dt  # d2[:, s-1] is centred at s
+    s1 = switch[:, 1:] & (t[None, 1:] < lens[:, None])
+    s2 = switch[:, 1:-1] & (t[None, 1:-1] < lens[:, None] - 1)
+    vel_jump = np.where(s1, d1, 0.0).max(axis=1)
+    acc_jump = np.where(s2, d2, 0.0).max(axis=1)
+    ok = f["n_peaks"] == 1
+    for name, value in (("peak_time", f["peak_time"]), ("peak_speed", f["peak_speed"]), ("duration", f["duration"]),
+                        ("normalised_jerk", f["normalised_jerk"]), ("velocity_jump", vel_jump),
+                        ("acceleration_jump", acc_jump)):
+        lo, hi = ranges.range(name)
+        ok &= (value >= lo) & (value <= hi)
+    return ok
+
+
 class SmoothCorrectionEnv:
     """B episodes of the smooth scheme with a graded correction, stepped together one sample at a time.
 
@@ -70,6 +101,7 @@ class SmoothCorrectionEnv:
         leave_one_out: an episode's own trial is never its nearest D_¬e trial η (training: the stream then sees its
             trial as it would a new person's, whose future η only predicts; without it η is the trial itself from
             T0 on and the predicted end is exact). The episode is then the alterer run on D_¬e without that trial.
+        ranges: the human ranges of the plausibility reward (None: that term is 0).
     """
 
     n_state = N_SMOOTH_STATE
@@ -77,8 +109,8 @@ class SmoothCorrectionEnv:
 
     def __init__(self, table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, *, dt: float,
                  encoder: Encoder | None = None, config: CorrectorConfig = CorrectorConfig(),
-                 leave_one_out: bool = False) -> None:
-        self.table, self.config, self.dt, self.encoder = table, config, dt, encoder
+                 leave_one_out: bool = False, ranges: HumanRanges | None = None) -> None:
+        self.table, self.config, self.dt, self.encoder, self.ranges = table, config, dt, encoder, ranges
         self.leave_one_out = leave_one_out
         self.e_des = table.e_des
         self._ne = np.asarray(not_encoding, np.float64)
@@ -146,6 +178,7 @@ class SmoothCorrectionEnv:
         self.inside = np.zeros(b, dtype=bool)
         self.alive = np.ones(b, dtype=bool)
         self.scores = np.full(b, np.nan)
+        self.plausible = np.zeros(b, bool)
         self.final_distance = np.full(b, np.nan)
         while self.t < self.config.online.t0:
             self._advance()
@@ -224,7 +257,8 @@ class SmoothCorrectionEnv:
             self.ramp_start = self.t
 
     def _encoding_reward(self, judged: np.ndarray) -> np.ndarray:
-        """k_eps·(2·score − 1) for the episodes whose endpoint is judged now, 0 for the others (B,)."""
+        """What an observer and ε̂ make of the movement, for the episodes whose endpoint is judged now (0 for the
+        others, (B,)): k_eps·(2·score − 1) + k_plausible·(±1 as every plausibility check passes or not)."""
         out = np.zeros(len(judged))
         if not judged.any():
             return out
@@ -235,6 +269,10 @@ class SmoothCorrectionEnv:
             v = np.where(np.arange(v.shape[1])[None, :, None] < ref_len[:, None, None], v, 0.0)
             self.scores[idx] = blending.score(np.atleast_1d(self.encoder.predict(v)), self.e_des)
             out[idx] = self.config.k_eps * (2.0 * self.scores[idx] - 1.0)
+        if self.ranges is not None:
+            self.plausible[idx] = plausible_episodes(self.v_a_all[idx], self.final_time[idx] + 1, self.c_all[idx],
+                                                     self.g_all[idx], self.config.online.t0, self.ranges, self.dt)
+            out[idx] += self.config.k_plausible * (2.0 * self.plausible[idx] - 1.0)
         return out
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
