@@ -35,6 +35,7 @@ T_i on, where the ramp starts at its old value) and O(N) per sample like the pap
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
@@ -64,19 +65,24 @@ __all__ = ["AIM_RADIUS", "L_MIN", "REST", "GainCorrector", "aim_correction", "re
 
 def min_jerk(tau: np.ndarray | float) -> np.ndarray | float:
     """The minimum-jerk ramp s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ on τ ∈ [0, 1] (clipped outside): 0 → 1, flat at both ends."""
-    s = np.clip(tau, 0.0, 1.0)
-    return s**3 * (10.0 + s * (-15.0 + 6.0 * s))
+    if isinstance(tau, float):  # the stream's scalar path: plain floats, no array overhead per sample
+        s = min(max(tau, 0.0), 1.0)
+    else:
+        s = np.clip(tau, 0.0, 1.0)
+    return s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
 
 
 def ramp(start: np.ndarray | float, target: np.ndarray | float, k: np.ndarray | int, length: int) -> np.ndarray | float:
     """The value k samples after a ramp from ``start`` to ``target`` over ``length`` samples began (k = 0: start)."""
-    return start + (target - start) * min_jerk(np.asarray(k, np.float64) / length)
+    tau = k / length if isinstance(k, int) else np.asarray(k, np.float64) / length
+    return start + (target - start) * min_jerk(tau)
 
 
 def resting(last: np.ndarray, k: np.ndarray | int, length: int) -> np.ndarray:
     """A velocity ``last`` (..., 3) [m/s] brought to rest: its value k ≥ 1 samples on, along the ramp of ``length``."""
-    k = np.asarray(k, np.float64)
-    return last * (1.0 - min_jerk(k / length))[..., None]
+    if isinstance(k, int):
+        return last * (1.0 - min_jerk(k / length))
+    return last * (1.0 - min_jerk(np.asarray(k, np.float64) / length))[..., None]
 
 
 def come_to_rest(velocity: np.ndarray, length: int, horizon: int) -> np.ndarray:
@@ -108,13 +114,20 @@ def aim_correction(error: np.ndarray, c: np.ndarray | float, d_eta: np.ndarray, 
     ``error`` = p_h − p_a [m]; ``d_eta``, ``d_ref`` the displacements [m] and ``l_eta``, ``l_ref`` the paths [m]
     still to come of η and v_r; ``v_blend`` the blend's velocity [m/s] at this sample; ``gain`` g.
     """
+    if isinstance(c, float):  # one stream: (3,) vectors and floats
+        predicted = error + (1.0 - c) * (d_eta - d_ref)
+        norm = math.sqrt(float(predicted @ predicted))
+        path = max(c * l_eta + (1.0 - c) * l_ref, L_MIN)
+        # Aim at the edge of the AIM_RADIUS ball: correct only the excess.
+        shrink = max(0.0, 1.0 - AIM_RADIUS / max(norm, 1e-12))
+        return (gain * math.sqrt(float(v_blend @ v_blend)) / path * shrink) * predicted
     c = np.asarray(c, np.float64)
     predicted = error + (1.0 - c)[..., None] * (d_eta - d_ref)
-    # Aim at the edge of the AIM_RADIUS ball: correct only the excess.
-    norm = np.linalg.norm(predicted, axis=-1, keepdims=True)
-    predicted = predicted * np.maximum(0.0, 1.0 - AIM_RADIUS / np.maximum(norm, 1e-12))
+    norm = np.sqrt(np.sum(predicted * predicted, axis=-1))
     path = np.maximum(c * l_eta + (1.0 - c) * l_ref, L_MIN)
-    return (np.asarray(gain, np.float64) * np.linalg.norm(v_blend, axis=-1) / path)[..., None] * predicted
+    shrink = np.maximum(0.0, 1.0 - AIM_RADIUS / np.maximum(norm, 1e-12))
+    speed = np.sqrt(np.sum(v_blend * v_blend, axis=-1))
+    return (np.asarray(gain, np.float64) * speed / path * shrink)[..., None] * predicted
 
 
 _REMAINING: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -191,8 +204,8 @@ class SmoothAlterer(OnlineAlterer):
         t = self.t
         k = t - self._ramp_start
         n = self.config.delta_t
-        self.c = float(ramp(self._c_from, self._c_to, k, n))
-        self.gain = float(ramp(self._g_from, self._g_to, k, n))
+        self.c = ramp(self._c_from, self._c_to, k, n)
+        self.gain = ramp(self._g_from, self._g_to, k, n)
         if np.any(v_h != 0) or t == 0:
             self._moving, self._since_moving = v_h, 0
             v_blend = v_h
@@ -201,7 +214,7 @@ class SmoothAlterer(OnlineAlterer):
             v_blend = resting(self._moving, self._since_moving, REST)
         v_a = blend(v_blend, self._ref_sample(t), self.c)
         if self.gain_corrector is not None and self._rem_ref is not None:
-            v_a = v_a + aim_correction(self.p_h - self.p_a, self.c, *self._future(t, float(min_jerk(k / n))), v_a,
+            v_a = v_a + aim_correction(self.p_h - self.p_a, self.c, *self._future(t, min_jerk(k / n)), v_a,
                                        self.gain)
         self.c_history.append(self.c)
         self.alpha_history.append(np.full(3, self.gain))

@@ -189,3 +189,21 @@ def test_a_bundle_trains_saves_and_loads_one_smooth_corrector_per_e_des(toy_stud
     alter(earlier, trial, "online_corrector")
     with pytest.raises(InputError, match="online_smooth_corrector needs a corrector trained for e_des=1"):
         alter(earlier, trial, "online_smooth_corrector")
+
+
+def test_the_policys_state_of_one_stream_is_the_environments_state():
+    from kinencode.corrector import N_SMOOTH_STATE, SmoothPolicy, smooth_state
+
+    rng = np.random.default_rng(0)
+    h = 8
+    weights = [(rng.normal(size=(h, N_SMOOTH_STATE)), rng.normal(size=h)), (rng.normal(size=(h, h)), rng.normal(size=h)),
+               (rng.normal(size=(len(GAINS), h)), rng.normal(size=len(GAINS)))]
+    cfg = CorrectorConfig()
+    policy = SmoothPolicy(weights, k_s=150.0, position_scale=cfg.position_scale, error_scale=cfg.error_scale,
+                          velocity_scale=cfg.velocity_scale, k_out=cfg.k_out)
+    for _ in range(20):
+        p_h, p_a, v_h, v_a, pred = (rng.normal(scale=0.1, size=3) for _ in range(5))
+        t, c, g, n = int(rng.integers(10, 190)), float(rng.random()), float(rng.random()), int(rng.integers(50, 150))
+        expected = smooth_state(t, p_h, p_a, v_h, v_a, c, g, n, pred, 150.0, config=cfg)
+        np.testing.assert_allclose(policy.state(t, p_h, p_a, v_h, v_a, c, g, n, pred), expected, rtol=1e-12)
+        assert policy.act(t, p_h, p_a, v_h, v_a, c, g, n, pred) == GAINS[np.argmax(policy.q_values(expected))]

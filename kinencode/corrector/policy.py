@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 
-from kinencode.corrector.config import CorrectorConfig
 from kinencode.corrector.env import ALPHAS, N_STATE, state
-from kinencode.corrector.smooth_env import GAINS, N_SMOOTH_STATE, smooth_state
+from kinencode.corrector.smooth_env import GAINS, N_SMOOTH_STATE
 from kinencode.errors import InputError
 
 __all__ = ["Policy", "SmoothPolicy"]
@@ -101,10 +101,30 @@ class SmoothPolicy(Policy):
     def act(self, t: int, p_h: np.ndarray, p_a: np.ndarray, v_h: np.ndarray, v_a: np.ndarray, c: float,  # type: ignore[override]
             gain: float, reference_length: int, predicted_error: np.ndarray) -> float:
         """Target gain g for the ramp starting at t (see :class:`kinencode.smooth.GainCorrector`)."""
-        if not hasattr(self, "_config"):
-            self._config = CorrectorConfig(position_scale=self.position_scale, error_scale=self.error_scale,
-                                           velocity_scale=self.velocity_scale, k_out=self.k_out)
-        s = smooth_state(t, np.asarray(p_h, np.float64), np.asarray(p_a, np.float64), np.asarray(v_h, np.float64),
-                         np.asarray(v_a, np.float64), c, gain, reference_length,
-                         np.asarray(predicted_error, np.float64), self.k_s, config=self._config)
+        s = self.state(t, p_h, p_a, v_h, v_a, c, gain, reference_length, predicted_error)
         return float(GAINS[int(np.argmax(self.q_values(s)))])
+
+    def state(self, t: int, p_h: np.ndarray, p_a: np.ndarray, v_h: np.ndarray, v_a: np.ndarray, c: float, gain: float,
+              reference_length: int, predicted_error: np.ndarray) -> np.ndarray:
+        """:func:`kinencode.corrector.smooth_env.smooth_state` of one stream (21,), written out: no array building
+        per decision (a test checks both agree)."""
+        s = np.empty(N_SMOOTH_STATE)
+        s[0:3] = p_h
+        s[0:3] /= self.position_scale
+        s[3:6] = p_h
+        s[3:6] -= p_a
+        s[3:6] /= self.error_scale
+        s[6:9] = v_h
+        s[6:9] /= self.velocity_scale
+        s[9:12] = v_h
+        s[9:12] -= v_a
+        s[9:12] /= self.velocity_scale
+        s[12] = self.k_s / self.k_out
+        s[13] = math.sqrt(float(v_h @ v_h)) / self.velocity_scale
+        s[14] = t / self.k_s
+        s[15] = c
+        s[16] = gain
+        s[17] = max(1.0 - t / max(float(reference_length), 1.0), 0.0)
+        s[18:21] = predicted_error
+        s[18:21] /= self.error_scale
+        return s
