@@ -23,6 +23,16 @@ that policy with DQN and reads top to bottom like a single-file RL algorithm:
 4. **Policy** (:class:`Policy`, :mod:`kinencode.corrector.policy`): the greedy network as a pure NumPy forward pass, implementing the online
    :class:`kinencode.online.Corrector` protocol; saved to / loaded from ``.npz``.
 
+The smooth scheme's corrector (issue 11) reuses the same loop: :class:`SmoothCorrectionEnv`
+(:mod:`kinencode.corrector.smooth_env`) replays :class:`kinencode.smooth.SmoothAlterer` exactly; its state adds the
+person's speed, the progress, c, the gain, the reference's remaining share and the end error predicted from the
+nearest D_¬e trial; its 6 graded actions are target levels of the aim correction's gain, ramped; its reward keeps
+the shaped terminal reward above and adds, where the endpoint is judged, ε̂ of the altered movement and whether it
+passes every plausibility check, with penalties on the gain, the jerk and switching. ``train_corrector(...,
+smooth=True)`` selects among the constant gain levels and the DQN snapshots by the usable rate on the training
+trials (each episode's own trial left out of η's candidates) and times when that first meets the target
+(``TrainingHistory.seconds_to_target``). :class:`SmoothPolicy` is its NumPy policy.
+
 The deviations from the reference implementation, and the measurements behind each setting, are in
 ``docs/corrector.md``.
 """
