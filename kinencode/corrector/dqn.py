@@ -126,11 +126,16 @@ class TrainingHistory:
     """Smooth corrector: wall time [s] until the kept policy first met ``usable_target`` on the training trials."""
     usable_target: float | None = None
     """The usable rate on training trials that ``seconds_to_target`` waits for."""
+    selected_index: int | None = None
+    """Which of ``evaluations`` the kept weights are (several candidates can share an episode count)."""
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready facts of the run (for the bundle's manifest)."""
         avg = self.moving_average
-        chosen = next((e for e in self.evaluations if e["episode"] == self.selected_episode), None)
+        if self.selected_index is not None:
+            chosen = self.evaluations[self.selected_index]
+        else:
+            chosen = next((e for e in self.evaluations if e["episode"] == self.selected_episode), None)
         return {
             "episodes_run": len(self.returns),
             "episode_reached_sigma": self.episode_reached_sigma,
@@ -144,6 +149,9 @@ class TrainingHistory:
             "selected_training_return": None if chosen is None else float(chosen["return"]),
             "selected_training_constraint_rate": None if chosen is None else float(chosen["constraint_rate"]),
             "selected_training_usable_rate": None if chosen is None else chosen.get("usable_rate"),
+            "selected_training_success_rate": None if chosen is None else chosen.get("success_rate"),
+            "selected_training_plausible_rate": None if chosen is None else chosen.get("plausible_rate"),
+            "selected_constant_gain": None if chosen is None else chosen.get("constant_gain"),
             "usable_target": self.usable_target,
             "seconds_to_target": None if self.seconds_to_target is None else round(float(self.seconds_to_target), 3),
         }
@@ -281,7 +289,7 @@ def train_corrector(table: WTable, not_encoding: np.ndarray, encoding: np.ndarra
     returns: list[float] = []
     epsilons: list[float] = []
     evaluations: list[dict[str, float]] = []
-    best: tuple[tuple[float, float], dict[str, torch.Tensor], int] | None = None
+    best: tuple[tuple[float, float], dict[str, torch.Tensor], int, int] | None = None
     reached: int | None = None
     seconds_to_sigma: float | None = None
     start = time.perf_counter()
@@ -305,7 +313,7 @@ def train_corrector(table: WTable, not_encoding: np.ndarray, encoding: np.ndarra
             key = {"return": (ev["return"], ev["constraint_rate"]), "constraint": (ev["constraint_rate"], ev["return"]),
                    "joint": (ev.get("joint_rate", 0.0), ev["return"])}[select_by]
         if best is None or key > best[0]:
-            best = (key, {k: v.clone() for k, v in net.state_dict().items()}, len(returns))
+            best = (key, {k: v.clone() for k, v in net.state_dict().items()}, len(returns), len(evaluations) - 1)
             if (seconds_to_target is None and smooth and config.usable_target is not None
                     and ev.get("usable_rate", 0.0) >= config.usable_target):
                 seconds_to_target = time.perf_counter() - start
@@ -387,11 +395,11 @@ def train_corrector(table: WTable, not_encoding: np.ndarray, encoding: np.ndarra
                 select()
             break
     bar.close()
-    selected = None
+    selected = selected_index = None
     if best is not None:
         q_network.load_state_dict(best[1])
-        selected = best[2]
+        selected, selected_index = best[2], best[3]
     history = TrainingHistory(returns, epsilons, config.sigma, config.average_window, reached, seconds_to_sigma,
                               time.perf_counter() - start, env.k_s, env.r_in, env.r_exit, evaluations, selected,
-                              select_by, seconds_to_target, config.usable_target if smooth else None)
+                              select_by, seconds_to_target, config.usable_target if smooth else None, selected_index)
     return policy_of(q_network, k_s=env.k_s, config=config, kind=SmoothPolicy if smooth else Policy), history
