@@ -56,9 +56,10 @@ L_MIN = 0.02
 """[m]: the remaining path below which the aim correction no longer speeds up (it would divide by ~0 at the end)."""
 
 REST = 6
-"""Samples over which an ended recording is brought to rest (6 left fewer trials above the human jerk range than 3,
-10 or 20 on the embedded study's online_smooth: 14, 18, 17, 25 of 80; longer rests lengthen the movement, and the
-normalised jerk grows with duration⁵)."""
+"""Samples over which an ended recording is brought to rest. On the embedded study's training trials (seed-0 bundle,
+e_des = 1, the smooth stream without correction) 3, 6, 10 and 20 leave 0.768, 0.845, 0.807 and 0.757 of the
+movements plausible: shorter rests jerk, longer ones lengthen the movement (the normalised jerk grows with
+duration⁵)."""
 
 __all__ = ["AIM_RADIUS", "L_MIN", "REST", "GainCorrector", "aim_correction", "remaining", "SmoothAlterer", "come_to_rest", "min_jerk", "ramp", "resting"]
 
