@@ -23,6 +23,16 @@ that policy with DQN and reads top to bottom like a single-file RL algorithm:
 4. **Policy** (:class:`Policy`, :mod:`kinencode.corrector.policy`): the greedy network as a pure NumPy forward pass, implementing the online
    :class:`kinencode.online.Corrector` protocol; saved to / loaded from ``.npz``.
 
+The smooth scheme's corrector (issue 11) reuses the same loop: :class:`SmoothCorrectionEnv`
+(:mod:`kinencode.corrector.smooth_env`) replays :class:`kinencode.smooth.SmoothAlterer` exactly; its state adds the
+person's speed, the progress, c, the gain, the reference's remaining share and the end error predicted from the
+nearest D_¬e trial; its 6 graded actions are target levels of the aim correction's gain, ramped; its reward keeps
+the shaped terminal reward above and adds, where the endpoint is judged, ε̂ of the altered movement and whether it
+passes every plausibility check, with penalties on the gain, the jerk and switching. ``train_corrector(...,
+smooth=True)`` selects among the constant gain levels and the DQN snapshots by the usable rate on the training
+trials (each episode's own trial left out of η's candidates) and times when that first meets the target
+(``TrainingHistory.seconds_to_target``). :class:`SmoothPolicy` is its NumPy policy.
+
 The deviations from the reference implementation, and the measurements behind each setting, are in
 ``docs/corrector.md``.
 """
@@ -30,7 +40,9 @@ The deviations from the reference implementation, and the measurements behind ea
 from kinencode.corrector.config import CorrectorConfig
 from kinencode.corrector.dqn import QNetwork, TrainingHistory, train_corrector
 from kinencode.corrector.env import ALPHAS, N_STATE, CorrectionEnv, reward, settling_time, shaping_constants, state
-from kinencode.corrector.policy import Policy
+from kinencode.corrector.policy import Policy, SmoothPolicy
+from kinencode.corrector.smooth_env import GAINS, N_SMOOTH_STATE, SmoothCorrectionEnv, smooth_state
 
-__all__ = ["ALPHAS", "N_STATE", "CorrectionEnv", "CorrectorConfig", "Policy", "QNetwork", "TrainingHistory", "reward",
-           "settling_time", "shaping_constants", "state", "train_corrector"]
+__all__ = ["ALPHAS", "GAINS", "N_SMOOTH_STATE", "N_STATE", "CorrectionEnv", "CorrectorConfig", "Policy", "QNetwork",
+           "SmoothCorrectionEnv", "SmoothPolicy", "TrainingHistory", "reward", "settling_time", "shaping_constants",
+           "smooth_state", "state", "train_corrector"]

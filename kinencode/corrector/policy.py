@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 
 from kinencode.corrector.env import ALPHAS, N_STATE, state
+from kinencode.corrector.smooth_env import GAINS, N_SMOOTH_STATE
 from kinencode.errors import InputError
 
-__all__ = ["Policy"]
+__all__ = ["Policy", "SmoothPolicy"]
 
 
 class Policy:
@@ -23,6 +25,9 @@ class Policy:
         velocity_scale: velocities [m/s] are divided by this.
         k_out: the episode horizon [samples]; k_s enters the state as k_s / k_out.
     """
+
+    n_state = N_STATE
+    n_actions = len(ALPHAS)
 
     def __init__(self, weights: list[tuple[np.ndarray, np.ndarray]], *, k_s: float, position_scale: float,
                  error_scale: float, velocity_scale: float, k_out: int) -> None:
@@ -70,8 +75,8 @@ class Policy:
             if key not in d:
                 raise InputError(f"{path}: corrector policy lacks {key!r} (has {', '.join(sorted(d))})")
         hidden = d["w0"].shape[0] if d["w0"].ndim == 2 else -1
-        expected = {"w0": (hidden, N_STATE), "b0": (hidden,), "w1": (hidden, hidden), "b1": (hidden,),
-                    "w2": (len(ALPHAS), hidden), "b2": (len(ALPHAS),)}
+        expected = {"w0": (hidden, cls.n_state), "b0": (hidden,), "w1": (hidden, hidden), "b1": (hidden,),
+                    "w2": (cls.n_actions, hidden), "b2": (cls.n_actions,)}
         for key, shape in expected.items():
             if d[key].shape != shape:
                 raise InputError(f"{path}: corrector policy {key} has shape {d[key].shape}, expected {shape}")
@@ -82,3 +87,44 @@ class Policy:
                    position_scale=float(d["position_scale"]), error_scale=float(d["error_scale"]),
                    velocity_scale=float(d["velocity_scale"]),
                    k_out=int(d["k_out"]))
+
+
+class SmoothPolicy(Policy):
+    """The greedy smooth corrector: a gain level GAINS[argmax Q(state)]; implements ``smooth.GainCorrector``.
+
+    Same weights and scaling as :class:`Policy`; the state is :func:`kinencode.corrector.smooth_env.smooth_state`.
+    """
+
+    n_state = N_SMOOTH_STATE
+    n_actions = len(GAINS)
+
+    def act(self, t: int, p_h: np.ndarray, p_a: np.ndarray, v_h: np.ndarray, v_a: np.ndarray, c: float,  # type: ignore[override]
+            gain: float, reference_length: int, predicted_error: np.ndarray) -> float:
+        """Target gain g for the ramp starting at t (see :class:`kinencode.smooth.GainCorrector`)."""
+        s = self.state(t, p_h, p_a, v_h, v_a, c, gain, reference_length, predicted_error)
+        return float(GAINS[int(np.argmax(self.q_values(s)))])
+
+    def state(self, t: int, p_h: np.ndarray, p_a: np.ndarray, v_h: np.ndarray, v_a: np.ndarray, c: float, gain: float,
+              reference_length: int, predicted_error: np.ndarray) -> np.ndarray:
+        """:func:`kinencode.corrector.smooth_env.smooth_state` of one stream (21,), written out: no array building
+        per decision (a test checks both agree)."""
+        s = np.empty(N_SMOOTH_STATE)
+        s[0:3] = p_h
+        s[0:3] /= self.position_scale
+        s[3:6] = p_h
+        s[3:6] -= p_a
+        s[3:6] /= self.error_scale
+        s[6:9] = v_h
+        s[6:9] /= self.velocity_scale
+        s[9:12] = v_h
+        s[9:12] -= v_a
+        s[9:12] /= self.velocity_scale
+        s[12] = self.k_s / self.k_out
+        s[13] = math.sqrt(float(v_h @ v_h)) / self.velocity_scale
+        s[14] = t / self.k_s
+        s[15] = c
+        s[16] = gain
+        s[17] = max(1.0 - t / max(float(reference_length), 1.0), 0.0)
+        s[18:21] = predicted_error
+        s[18:21] /= self.error_scale
+        return s
