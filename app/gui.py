@@ -20,7 +20,7 @@ from kinencode.names import safe_name
 from kinencode_app.plots import Plots
 from kinencode_app.publish import publish as publish_html
 from kinencode_app.scene import CAMERA_LOOK_AT, CAMERA_POSITION, Scene
-from kinencode_app.session import Computations, Session, Settings, View, t0_limit
+from kinencode_app.session import SCHEMES, Computations, Session, Settings, View, t0_limit
 from kinencode_app.stimuli import StimuliPanel
 from kinencode.errors import InputError
 
@@ -89,14 +89,19 @@ class Tab:
             self.e_des = gui.add_dropdown("e_des", ("encode (1)", "remove (0)"),
                                           initial_value="encode (1)" if s.e_des == 1 else "remove (0)")
             self.mode = gui.add_dropdown("Mode", ("online", "offline"), initial_value=s.mode)
+            self.scheme = gui.add_dropdown("Scheme", SCHEMES, initial_value=s.scheme, disabled=s.mode != "online",
+                                           hint="smooth: no kink at T0, at a change of c or when the correction "
+                                                "engages; paper: Sec. III-C as published")
             self.c = gui.add_slider("c", 0.0, 1.0, 0.01, round(self.computations.best_c(s.trial_id, s.e_des), 2),
                                     disabled=s.mode != "offline", hint="Blend weight of eq. (7) (offline mode)")
             self.best = gui.add_button("Best c", disabled=s.mode != "offline", hint="Jump to problem (8)'s c")
             self.t0 = gui.add_slider("T0", 1, T0_MAX, 1, s.t0, disabled=s.mode != "online", hint="samples")
             self.delta_t = gui.add_slider("ΔT", 1, 40, 1, s.delta_t, disabled=s.mode != "online", hint="samples")
             note = None if comp.has_corrector else "This bundle has no corrector (trained with --no-corrector)"
-            self.corrector = gui.add_checkbox("Corrector", False, disabled=not comp.has_corrector or s.mode != "online",
-                                              hint=note or "Sec. IV terminal-condition corrector (online mode)")
+            self.corrector = gui.add_checkbox(
+                "Corrector", False, disabled=not comp.corrector_available(s.scheme, s.e_des) or s.mode != "online",
+                hint=note or "The scheme's corrector (online mode): the paper's DQN of Sec. IV, or the smooth "
+                             "scheme's graded one; offered only where the bundle has one for this e_des")
         with gui.add_folder("Avatar"):
             self.robot = gui.add_dropdown("Robot", tuple(ROBOT_LABELS[n] for n in ROBOTS), initial_value=ROBOT_LABELS[s.robot])
             self.ghost = gui.add_checkbox("Ghost (human path)", s.ghost)
@@ -130,6 +135,7 @@ class Tab:
         buttons.on_click(lambda e: self._step(-1 if "previous" in e.target.value else 1))
         self.e_des.on_update(lambda e: self._change(e_des=1 if "1" in self.e_des.value else 0, c=None))
         self.mode.on_update(lambda e: self._change(mode=self.mode.value))
+        self.scheme.on_update(lambda e: self._change(scheme=self.scheme.value))
         self.c.on_update(self._on_c)
         self.best.on_click(lambda e: self._jump_best())
         self.t0.on_update(lambda e: self._change(t0=int(self.t0.value)))
@@ -213,6 +219,7 @@ class Tab:
         """Put the controls whose values a refused change may have moved back to the session's settings."""
         s = self.session.settings
         self.t0.value, self.delta_t.value = s.t0, s.delta_t
+        self.scheme.value, self.corrector.value = s.scheme, s.corrector
 
     def refresh(self) -> None:
         """Recompute (cached) and redraw the whole tab for the current settings, scene in one batch."""
@@ -223,7 +230,9 @@ class Tab:
             offline = s.mode == "offline"
             self.c.disabled = self.best.disabled = not offline
             self.t0.disabled = self.delta_t.disabled = offline
-            self.corrector.disabled = offline or not self.computations.has_corrector
+            self.scheme.disabled = offline
+            # A corrector is offered only where the bundle has the scheme's own for this e_des (never borrowed).
+            self.corrector.disabled = offline or not self.computations.corrector_available(s.scheme, s.e_des)
             self.c.marks = ((round(view.best_c, 2), "best"),)
             if offline and s.c is None:
                 self.c.value = round(view.best_c, 2)

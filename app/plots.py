@@ -58,8 +58,9 @@ class Plots:
         self.handles: dict[str, Any] = {}
         signal_series = [viser.uplot.Series(label=n, stroke=_rgb(n), width=2) for n in ("human", "reference", "altered")]
         for key, title, series in (
-            ("c", "c(t) and ε̂(t) of the signal so far", [
+            ("c", "c(t), the correction α(t) or gain, and ε̂(t) of the signal so far", [
                 viser.uplot.Series(label="c", stroke="rgb(120,60,170)", width=2),
+                viser.uplot.Series(label="α / gain", stroke="rgb(230,140,20)", width=2),
                 viser.uplot.Series(label="ε̂ altered", stroke=_rgb("altered"), width=2, dash=[6, 3]),
                 viser.uplot.Series(label="ε̂ human", stroke=_rgb("human"), width=2, dash=[6, 3])]),
             ("vy", "v_y [m/s] (forward)", signal_series),
@@ -80,7 +81,7 @@ class Plots:
         n = view.n_frames
         curves = self._curves(view, eps)
         for key, cs in curves.items():
-            lo, hi = (-0.05, 1.05) if key == "c" else _range(*cs)
+            lo, hi = (-0.05, max(1.05, 1.05 * float(max(np.max(c) for c in cs)))) if key == "c" else _range(*cs)
             self._ranges[key] = (lo, hi)
             self.handles[key].scales = {"x": viser.uplot.Scale(time=False, auto=True),
                                         "y": viser.uplot.Scale(range=(lo, hi))}
@@ -92,7 +93,9 @@ class Plots:
         a = view.alteration
         n = view.n_frames
         h, r = signals.pad(a.human_velocity, n), signals.pad(a.reference_velocity, n)
-        out = {"c": [a.c.astype(np.float64), signals.pad(eps[0], n), signals.pad(eps[1], n)]}
+        # The correction: eq. (16)'s α (largest over the axes) or the smooth scheme's gain, which is the same on each.
+        correction = np.max(np.asarray(a.alpha, np.float64).reshape(n, -1), axis=1)
+        out = {"c": [a.c.astype(np.float64), correction, signals.pad(eps[0], n), signals.pad(eps[1], n)]}
         for axis, key in enumerate(("vx", "vy", "vz")):
             out[key] = [h[:, axis], r[:, axis], a.velocity[:, axis]]
         return out

@@ -20,12 +20,14 @@ import numpy as np
 
 from kinencode import blending, io
 from kinencode.bundle import Bundle
-from kinencode.alteration import Alteration, alter, altered_trial_set
+from kinencode.alteration import Alteration, alter, altered_trial_set, available_methods
 from kinencode.evaluate import validation_trials
 from kinencode.names import inside, safe_name
 from kinencode.ik import IKResult, solve_trajectory, write_joint_csv
 from kinencode.online import OnlineConfig, eps_so_far
+from kinencode.plausibility import HumanRanges, check
 from kinencode.robots import load_robot
+from kinencode.stimuli import human_ranges
 from kinencode.trials import Trial, TrialSet
 from kinencode.errors import InputError
 
@@ -33,6 +35,8 @@ __all__ = ["Computations", "LRUCache", "Readout", "Session", "Settings", "TrialS
            "export_files", "t0_limit"]
 
 Mode = Literal["offline", "online"]
+Scheme = Literal["smooth", "paper"]
+SCHEMES = ("smooth", "paper")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,7 +54,10 @@ class Settings:
     delta_t: int = 10
     """ΔT [samples] of the online scheme."""
     corrector: bool = False
-    """The Sec. IV corrector (online mode only)."""
+    """The corrector of the scheme (online mode only): eq. (16)'s DQN (paper) or the graded one (smooth)."""
+    scheme: Scheme = "smooth"
+    """The online scheme: "smooth" (no step at its switching instants, the default) or "paper" (Sec. III-C as
+    published, kinks and all)."""
     robot: str = "panda"
     ghost: bool = False
     """Also solve the IK for the human path (a ghost arm)."""
@@ -60,7 +67,8 @@ class Settings:
         """The :data:`kinencode.alteration.METHODS` entry these settings run."""
         if self.mode == "offline":
             return "offline_exact"
-        return "online_corrector" if self.corrector else "online"
+        base = "online_smooth" if self.scheme == "smooth" else "online"
+        return f"{base}_corrector" if self.corrector else base
 
     def alteration_key(self) -> tuple[Hashable, ...]:
         """The settings the alteration depends on (and only those, so unrelated changes hit the cache)."""
@@ -133,14 +141,22 @@ class Readout:
     unreachable_frames: int
     n_frames: int
     mean_c: float
+    failed_checks: tuple[str, ...]
+    """The plausibility checks (against the study's human ranges) the altered movement fails; empty: plausible."""
 
     @classmethod
-    def of(cls, a: Alteration, ik: IKResult) -> Readout:
-        """The readout of an alteration and its joint trajectory."""
+    def of(cls, a: Alteration, ik: IKResult, ranges: HumanRanges) -> Readout:
+        """The readout of an alteration and its joint trajectory, judged against the study's human ranges."""
         return cls(eps=a.eps, eps_original=a.eps_original, e_des=a.e_des, success=a.success,
                    final_distance_mm=1000 * a.final_distance, distance_to_human=a.distance_to_human,
                    ik_residual_max_mm=1000 * float(np.max(ik.residual)), unreachable_frames=int(np.sum(~ik.reachable)),
-                   n_frames=len(ik.residual), mean_c=a.mean_c)
+                   n_frames=len(ik.residual), mean_c=a.mean_c,
+                   failed_checks=tuple(c.name for c in check(a, ranges) if not c.passed))
+
+    @property
+    def plausible(self) -> bool:
+        """Every plausibility check passes."""
+        return not self.failed_checks
 
     def markdown(self) -> str:
         """The readout as the page shows it (the browser tests parse these lines)."""
@@ -149,6 +165,8 @@ class Readout:
             f"- ε̂ original: {self.eps_original:.3f}",
             f"- success (e_des = {self.e_des}): **{'yes' if self.success else 'no'}**",
             f"- final distance: {self.final_distance_mm:.1f} mm",
+            f"- plausible: **{'yes' if self.plausible else 'no'}**"
+            + ("" if self.plausible else f" (fails {', '.join(self.failed_checks)})"),
             f"- dist(v_h, v_a): {self.distance_to_human:.4f}",
             f"- mean c: {self.mean_c:.3f}",
             f"- IK residual (max): {self.ik_residual_max_mm:.2f} mm",
@@ -157,7 +175,8 @@ class Readout:
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready figures."""
-        return {k: (bool(v) if isinstance(v, (bool, np.bool_)) else v) for k, v in dataclasses.asdict(self).items()}
+        d = {k: (bool(v) if isinstance(v, (bool, np.bool_)) else v) for k, v in dataclasses.asdict(self).items()}
+        return d | {"failed_checks": list(self.failed_checks), "plausible": self.plausible}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -196,6 +215,16 @@ class Computations:
     def has_corrector(self) -> bool:
         """Whether the bundle carries the Sec. IV policy."""
         return self.bundle.corrector is not None
+
+    def corrector_available(self, scheme: str, e_des: int) -> bool:
+        """Whether the bundle has the corrector of ``scheme`` for ``e_des`` (none is ever borrowed from the other)."""
+        method = "online_smooth_corrector" if scheme == "smooth" else "online_corrector"
+        return method in available_methods(self.bundle, e_des)
+
+    @property
+    def ranges(self) -> HumanRanges:
+        """The study's human ranges, the plausibility checks' reference (computed once per study)."""
+        return human_ranges(self.study)
 
     def trial(self, trial_id: str) -> Trial:
         """A study trial by id."""
@@ -236,7 +265,7 @@ class Computations:
         key = s.alteration_key() if not (s.mode == "offline" and s.c is None) else ("best", s.trial_id, s.e_des)
         ik = self.ik(key, s.robot, a.position)
         ghost = self.ik(("human", s.trial_id, len(a.human_position)), s.robot, a.human_position) if s.ghost else None
-        return View(s, a, ik, ghost, self.best_c(s.trial_id, s.e_des), Readout.of(a, ik))
+        return View(s, a, ik, ghost, self.best_c(s.trial_id, s.e_des), Readout.of(a, ik, self.ranges))
 
     def curves(self, view: View) -> tuple[np.ndarray, np.ndarray]:
         """ε̂(t) so far of the altered and of the human signal (H,), for the plots (drawn after the scene)."""
@@ -278,6 +307,8 @@ def check_settings(s: Settings, trial: Trial) -> None:
     """Refuse, with a message naming the setting and the trial, settings the trial cannot take."""
     if s.e_des not in (0, 1):
         raise InputError(f"e_des must be 0 or 1, got {s.e_des}")
+    if s.scheme not in SCHEMES:
+        raise InputError(f"scheme must be one of {SCHEMES}, got {s.scheme!r}")
     if s.c is not None and not 0.0 <= s.c <= 1.0:
         raise InputError(f"c must be in [0, 1], got {s.c}")
     if s.t0 < 1 or s.delta_t < 1:

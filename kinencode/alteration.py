@@ -31,7 +31,7 @@ if TYPE_CHECKING:
     from kinencode.bundle import Bundle
     from kinencode.plausibility import HumanRanges
 
-__all__ = ["CORRECTED", "DELTA_POS", "METHODS", "Alteration", "alter", "alter_online", "altered_trial",
+__all__ = ["CORRECTED", "DELTA_POS", "METHODS", "Alteration", "alter", "alter_online", "altered_trial", "available_methods",
            "altered_trial_set", "original_trial"]
 
 METHODS = ("offline_exact", "offline_table", "online", "online_corrector", "online_smooth", "online_smooth_corrector")
@@ -92,7 +92,7 @@ class Alteration:
         """Encodes, ends within δ_pos and passes every plausibility check against ``ranges``, at once."""
         from kinencode.plausibility import check
 
-        return self.success and self.ends_on_object and all(c.passed for c in check(self, ranges))
+        return self.success and self.ends_on_object and all(c.passed for c in check(self, ranges))  # every switch
 
     @property
     def mean_c(self) -> float:
@@ -171,6 +171,12 @@ def alter(bundle: Bundle, trial: Trial, method: str = "online", *, e_des: int = 
                       table.encoding_ids[j] if table.encoding_ids else str(j), np.full(horizon, float(c)),
                       np.zeros((horizon, 3)), float(enc.predict(v_a)), float(enc.predict(trial.velocity)),
                       float(np.linalg.norm(p_h[-1] - p_a[-1])), 0, int(j))
+
+
+def available_methods(bundle: Bundle, e_des: int = 1) -> tuple[str, ...]:
+    """The methods of :data:`METHODS` this bundle can run for e_des (those needing a corrector only if it has one)."""
+    pools = {"online_corrector": bundle.correctors, "online_smooth_corrector": bundle.smooth_correctors}
+    return tuple(m for m in METHODS if m not in CORRECTED or e_des in pools[m])
 
 
 def corrector_for(bundle: Bundle, method: str, e_des: int) -> Corrector | GainCorrector | None:

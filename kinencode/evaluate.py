@@ -14,28 +14,20 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from kinencode.alteration import CORRECTED, METHODS, Alteration, alter
+from kinencode.alteration import Alteration, alter, available_methods
 from kinencode.bundle import Bundle
 from kinencode.encoder import SUCCESS_THRESHOLD
 from kinencode.errors import InputError
 from kinencode.online import OnlineConfig
-from kinencode.plausibility import HumanRanges, check, switching_instants
+from kinencode.plausibility import HumanRanges, check
 from kinencode.trials import CONTRASTS, TrialSet
 
 __all__ = ["available_methods", "evaluate", "format_report", "plausible", "validation_trials"]
 
 
-def available_methods(bundle: Bundle, e_des: int = 1) -> tuple[str, ...]:
-    """The methods of :data:`METHODS` this bundle can run for e_des (those needing a corrector only if it has one)."""
-    pools = {"online_corrector": bundle.correctors, "online_smooth_corrector": bundle.smooth_correctors}
-    return tuple(m for m in METHODS if m not in CORRECTED or e_des in pools[m])
-
-
 def plausible(alteration: Alteration, ranges: HumanRanges) -> bool:
-    """Every plausibility check passes, the jumps taken at T0, at changes of c and at changes of α (or the gain)."""
-    alpha_changes = np.flatnonzero(np.any(np.diff(alteration.alpha, axis=0) != 0, axis=1)) + 1
-    switches = np.union1d(switching_instants(alteration), alpha_changes)
-    return all(c.passed for c in check(alteration, ranges, switches=switches))
+    """Every plausibility check passes (the jumps taken at every switching instant: T0, c, α or the gain)."""
+    return all(c.passed for c in check(alteration, ranges))
 
 
 def validation_trials(bundle: Bundle, study: TrialSet, e_des: int = 1) -> tuple[TrialSet, bool]:

@@ -157,11 +157,14 @@ class HumanRanges:
 
 
 def switching_instants(alteration: Alteration) -> np.ndarray:
-    """The samples where an alteration starts blending (T0) or changes c: where a step can appear."""
+    """The samples where an alteration starts blending (T0), changes c, or changes α or the correction gain: where
+    a step can appear."""
     c = np.asarray(alteration.c)
     changes = np.flatnonzero(np.diff(c) != 0) + 1
+    alpha = np.asarray(alteration.alpha).reshape(len(c), -1)
+    corrections = np.flatnonzero(np.any(np.diff(alpha, axis=0) != 0, axis=1)) + 1
     starts = [alteration.t0] if 0 < alteration.t0 < len(c) else []
-    return np.unique(np.concatenate([np.asarray(starts, np.int64), changes]))
+    return np.unique(np.concatenate([np.asarray(starts, np.int64), changes, corrections]))
 
 
 def _jumps_at(v: np.ndarray, at: np.ndarray, dt: float) -> tuple[float, float]:

@@ -14,6 +14,7 @@ from kinencode import io
 from kinencode.alteration import alter
 from kinencode.ik import solve_trajectory
 from kinencode.online import OnlineConfig
+from kinencode.plausibility import HumanRanges, check
 from kinencode.robots import load_robot
 from kinencode.trials import TrialSet
 from kinencode_app.session import Computations, LRUCache, Readout, Session, Settings, export_files
@@ -71,6 +72,8 @@ def test_two_sessions_keep_their_own_settings(comp, trial_id):
     {"mode": "offline", "c": None},
     {"mode": "online", "t0": 12, "delta_t": 5},
     {"mode": "online", "t0": 10, "delta_t": 20, "e_des": 0},
+    {"mode": "online", "scheme": "paper"},
+    {"mode": "online", "scheme": "smooth", "t0": 12},
 ])
 def test_readout_equals_the_library(comp, trial_id, settings):
     s = Settings(trial_id, **settings)
@@ -80,7 +83,10 @@ def test_readout_equals_the_library(comp, trial_id, settings):
               c=s.c if s.mode == "offline" else None)
     ik = solve_trajectory(load_robot(s.robot), a.position)
     r = view.readout
-    assert r == Readout.of(a, ik)
+    ranges = HumanRanges.from_trials(comp.study)  # the study's own human ranges, computed here anew
+    assert r == Readout.of(a, ik, ranges)
+    assert r.plausible == all(c.passed for c in check(a, ranges))
+    assert ("plausible: **yes**" in r.markdown()) == r.plausible
     assert r.eps == pytest.approx(a.eps) and r.eps_original == pytest.approx(a.eps_original)
     assert r.final_distance_mm == pytest.approx(1000 * a.final_distance)
     assert r.distance_to_human == pytest.approx(a.distance_to_human)
@@ -123,7 +129,8 @@ def test_export_never_leaves_the_folder_and_loads_back(comp, trial_id, tmp_path)
     sidecar = json.loads(next(p for p in paths if p.suffix == ".json").read_text())
     assert sidecar["bundle_fingerprint"] == comp.bundle.fingerprint
     assert sidecar["readout"]["eps"] == pytest.approx(view.readout.eps)
-    assert sidecar["settings"]["method"] == "online"
+    assert sidecar["settings"]["method"] == view.settings.method == "online_smooth"  # the app's default scheme
+    assert sidecar["readout"]["plausible"] == view.readout.plausible
 
 
 def _free_port() -> int:

@@ -18,7 +18,7 @@ from browser import app, app_data, browser, open_page  # noqa: F401  (fixtures)
 
 pytestmark = pytest.mark.browser
 
-LABELS = ("Trial", "Participant", "Label", "e_des", "Mode", "c", "Best c", "T0", "ΔT", "Corrector", "Robot",
+LABELS = ("Trial", "Participant", "Label", "e_des", "Mode", "Scheme", "c", "Best c", "T0", "ΔT", "Corrector", "Robot",
           "Ghost (human path)", "Play", "Time [s]", "Speed", "Loop", "Readout", "Export")
 
 
@@ -61,7 +61,7 @@ def test_the_page_connects_and_shows_every_control(page, app):  # noqa: F811
     assert tab.session.settings.trial_id in app.computations.study.ids
     for label in LABELS:
         assert p.get_by_text(label, exact=True).count() >= 1, f"no control labelled {label!r}"
-    assert p.get_by_text("c(t) and ε̂(t) of the signal so far").count() == 1
+    assert p.get_by_text("c(t), the correction α(t) or gain, and ε̂(t) of the signal so far").count() == 1
 
 
 def test_choosing_another_trial_shows_its_alteration(page, app):  # noqa: F811
@@ -70,7 +70,7 @@ def test_choosing_another_trial_shows_its_alteration(page, app):  # noqa: F811
     current = tab.session.settings.trial_id
     other = next(s for s in comp.summaries() if s.trial_id != current and s.label == 0)
     _choose(p, "Trial", other.option)
-    a = alter(comp.bundle, comp.trial(other.trial_id), "online", e_des=1, online=OnlineConfig(10, 10))
+    a = alter(comp.bundle, comp.trial(other.trial_id), "online_smooth", e_des=1, online=OnlineConfig(10, 10))
     _expect_readout(p, a)
     assert tab.session.settings.trial_id == other.trial_id
 
@@ -93,21 +93,26 @@ def test_online_with_another_delta_t_shows_the_stream_for_it(page, app):  # noqa
     _choose(p, "Mode", "online")
     _set_number(p, "ΔT", 5)
     trial = comp.trial(tab.session.settings.trial_id)
+    _expect_readout(p, alter(comp.bundle, trial, "online_smooth", e_des=1, online=OnlineConfig(t0=10, delta_t=5)))
+    _choose(p, "Scheme", "paper")  # the paper's scheme, as published, is still one choice away
     _expect_readout(p, alter(comp.bundle, trial, "online", e_des=1, online=OnlineConfig(t0=10, delta_t=5)))
+    _choose(p, "Scheme", "smooth")
 
 
 def test_the_corrector_toggle_shows_the_corrected_stream(page, app):  # noqa: F811
     p, tab = page
     comp = app.computations
     box = p.get_by_label("Corrector", exact=True)
-    if not comp.has_corrector:
+    s = tab.session.settings
+    if not comp.corrector_available(s.scheme, s.e_des):
         assert box.is_disabled()
-        pytest.skip("the bundle has no corrector: the toggle is disabled, as it should be")
+        pytest.skip(f"the bundle has no {s.scheme} corrector for e_des={s.e_des}: the toggle is disabled, as it should be")
     box.check()
-    trial = comp.trial(tab.session.settings.trial_id)
-    _expect_readout(p, alter(comp.bundle, trial, "online_corrector", e_des=1, online=OnlineConfig(t0=10, delta_t=5)))
+    trial = comp.trial(s.trial_id)
+    _expect_readout(p, alter(comp.bundle, trial, "online_smooth_corrector", e_des=1,
+                             online=OnlineConfig(t0=10, delta_t=5)))
     box.uncheck()
-    _expect_readout(p, alter(comp.bundle, trial, "online", e_des=1, online=OnlineConfig(t0=10, delta_t=5)))
+    _expect_readout(p, alter(comp.bundle, trial, "online_smooth", e_des=1, online=OnlineConfig(t0=10, delta_t=5)))
 
 
 def test_two_pages_keep_independent_state(page, browser, app, tmp_path):  # noqa: F811

@@ -22,6 +22,10 @@ from kinencode.errors import InputError
 
 __all__ = ["entrypoint"]
 
+MethodName = Literal["offline_exact", "offline_table", "online", "online_corrector", "online_smooth",
+                     "online_smooth_corrector"]
+"""The names of :data:`kinencode.alteration.METHODS` (tests/test_cli.py checks that the two agree)."""
+
 
 def _online(t0: int, delta_t: int):
     """The online scheme's settings from --t0 and --delta-t, checked before anything is loaded."""
@@ -160,7 +164,7 @@ def alter(
     bundle: Path | None = None,
     out: Path = Path("altered.csv"),
     trial: tuple[str, ...] = (),
-    method: Literal["online", "online_corrector", "offline_exact", "offline_table"] = "online",
+    method: MethodName = "online",
     e_des: Literal[0, 1] = 1,
     c: float | None = None,
     t0: int = 10,
@@ -259,7 +263,7 @@ def export(
     out: Path = Path("stimuli"),
     trials: tuple[str, ...] = (),
     n: int = 5,
-    methods: tuple[Literal["online", "online_corrector", "offline_exact", "offline_table"], ...] = (),
+    methods: tuple[MethodName, ...] = (),
     e_des: Literal[0, 1] = 1,
     robot: Literal["panda", "ur5", "xarm7", "avatar"] = "avatar",
     video: Literal["point-light", "robot", "none"] = "point-light",

@@ -16,7 +16,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from kinencode import signals
-from kinencode.alteration import DELTA_POS, METHODS, Alteration, alter
+from kinencode.alteration import DELTA_POS, METHODS, Alteration, alter, available_methods
 from kinencode.bundle import Bundle
 from kinencode.encoder import SUCCESS_THRESHOLD
 from kinencode.errors import InputError
@@ -133,8 +133,9 @@ def contrast_sets(bundle: Bundle, study: TrialSet, e_des: int) -> tuple[TrialSet
     return data.partition(e_des)
 
 
-def default_methods(bundle: Bundle) -> tuple[str, ...]:
-    return tuple(m for m in METHODS if m != "online_corrector" or bundle.corrector is not None)
+def default_methods(bundle: Bundle, e_des: int) -> tuple[str, ...]:
+    """Every method the bundle can run for e_des."""
+    return available_methods(bundle, e_des)
 
 
 def rows_of(alts: list[Alteration], ranges: HumanRanges, encoding: TrialSet, held: set[str] | None) -> list[Row]:
@@ -235,7 +236,7 @@ def rank_trials(bundle: Bundle, study: TrialSet, *, methods: Iterable[str] | Non
         online: T0, ΔT and matching of the online methods.
         progress: Show a progress bar while computing (the first call for a bundle and study only).
     """
-    methods = default_methods(bundle) if methods is None else check_methods(methods)
+    methods = default_methods(bundle, e_des) if methods is None else check_methods(methods)
     fields = {f.name for f in dataclasses.fields(Row)} - {"checks"}
     if sort_by not in fields | {CLOSENESS}:
         raise InputError(f"cannot sort by {sort_by!r}; choose one of {', '.join(sorted(fields | {CLOSENESS}))}")

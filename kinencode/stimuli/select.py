@@ -9,14 +9,15 @@ from typing import Any
 
 import numpy as np
 
-from kinencode.alteration import DELTA_POS, Alteration, alter
+from kinencode.alteration import DELTA_POS, Alteration, alter, available_methods
 from kinencode.bundle import Bundle
 from kinencode.errors import InputError
 from kinencode.online import OnlineConfig
 from kinencode.stimuli.rank import CLOSENESS, Row, contrast_sets, ranking, rows_of, usable
 from kinencode.trials import Trial, TrialSet
 
-__all__ = ["ALTERED_MIN", "CONTROL_MAX", "SELECTION_RULE", "Clarity", "best_methods", "choose", "counterbalanced"]
+__all__ = ["ALTERED_MIN", "BEST_CANDIDATES", "CONTROL_MAX", "SELECTION_RULE", "Clarity", "best_methods", "choose",
+           "counterbalanced"]
 
 CONTROL_MAX = 0.1
 """A control is a clear non-encoder when ε̂ of the original is below this (the paper's clipping; mirrored for
@@ -64,23 +65,19 @@ class Clarity:
         return out
 
 
-def best_methods(bundle: Bundle, study: TrialSet, n: int, e_des: int, online: OnlineConfig) -> tuple[tuple[str, ...], str]:
-    """The best available method when the caller names none, and why.
+BEST_CANDIDATES = ("online_smooth_corrector", "offline_exact", "online_corrector")
+"""The methods the automatic choice weighs, in order of preference when they give as many usable stimuli: the
+smooth scheme with its corrector (causal, so the same as a live stream), the offline optimum, the paper's corrector."""
 
-    ``online_corrector`` when the bundle has a corrector, else ``offline_exact``; the corrector is passed over for
-    ``offline_exact`` when it cannot give n trials that are :func:`usable` (successful, plausible, final ≤ δ_pos)
-    and ``offline_exact`` gives more.
-    """
-    if bundle.corrector is None:
-        return ("offline_exact",), "offline_exact: the bundle has no corrector"
-    count = {m: sum(usable(r) for r in ranking(bundle, study, (m,), e_des, online).rows)
-             for m in ("online_corrector", "offline_exact")}
-    if count["online_corrector"] >= n or count["online_corrector"] >= count["offline_exact"]:
-        return ("online_corrector",), (f"online_corrector: the bundle has a corrector and it gives "
-                                       f"{count['online_corrector']} usable trial(s)")
-    return ("offline_exact",), (f"offline_exact: the bundle has a corrector, but online_corrector gives only "
-                                f"{count['online_corrector']} usable trial(s) (successful, plausible and final "
-                                f"distance <= delta_pos) for n = {n}, offline_exact {count['offline_exact']}")
+
+def best_methods(bundle: Bundle, study: TrialSet, n: int, e_des: int, online: OnlineConfig) -> tuple[tuple[str, ...], str]:
+    """The best available method when the caller names none, and why: of :data:`BEST_CANDIDATES` the bundle can run
+    for e_des, the one giving the most :func:`usable` stimuli (encode, plausible, final ≤ δ_pos)."""
+    candidates = [m for m in BEST_CANDIDATES if m in available_methods(bundle, e_des)]
+    count = {m: sum(usable(r) for r in ranking(bundle, study, (m,), e_des, online).rows) for m in candidates}
+    best = max(candidates, key=lambda m: (count[m], -candidates.index(m)))
+    others = ", ".join(f"{m} {count[m]}" for m in candidates if m != best) or "no other candidate"
+    return (best,), f"{best}: the most usable stimuli ({count[best]}; {others}) for e_des={e_des}"
 
 
 def choose(bundle: Bundle, study: TrialSet, trial_ids: Sequence[str], n: int, methods: tuple[str, ...],
