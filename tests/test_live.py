@@ -39,7 +39,7 @@ def offline(bundle, vel, dt, config, p_wire=None):
     out = []
     for a, e, cancelled in segment_reaches(vel, dt, config, bundle.horizon, with_cancelled=True):
         p_start = None if p_wire is None else p_wire[a]
-        alt = bundle.alterer(config.e_des, config=config.online, p_start=p_start)
+        alt = bundle.alterer(config.e_des, config=config.online, p_start=p_start, smooth=config.smooth)
         v, p = [], []
         for x in vel[a:e + 1]:
             v.append(alt.push(x))
@@ -355,10 +355,13 @@ def test_monitor_is_readable_from_another_thread(toy_bundle, trials):
 def test_bench_live_records_p99_and_median(toy_bundle, toy_study):
     from kinencode.bench.live import bench_live
 
-    (rec,) = bench_live(toy_bundle, toy_study, n_samples=300, robot="panda")
+    rec, joints = bench_live(toy_bundle, toy_study, n_samples=300, robot="panda")
     assert rec["name"] == "live.end_to_end_p99" and rec["unit"] == "ms"
     d = rec["detail"]
     assert d["received"] >= 290 and 0 < d["median_ms"] <= rec["value"] and d["ik"]
+    # The joint stream answers the same inputs, later than the altered wrist (IK runs after the sample went out).
+    assert joints["name"] == "live.joints.end_to_end_p99" and d["joints_received"] >= 250
+    assert 0 < d["joints_median_ms"] <= joints["value"] and d["joints_median_ms"] >= d["median_ms"] * 0.5
 
 
 def _free_port() -> int:

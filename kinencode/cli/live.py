@@ -18,6 +18,7 @@ def live_run(
     unit: Literal["mm", "cm", "m"] | None = None,
     e_des: Literal[0, 1] = 1,
     corrector: Literal["auto", "on", "off"] = "auto",
+    scheme: Literal["smooth", "paper"] = "smooth",
     robot: Literal["panda", "ur5", "xarm7", "avatar", "none"] = "panda",
     host: str = "127.0.0.1",
     port: int = 7007,
@@ -42,7 +43,8 @@ def live_run(
         kind: the input samples are wrist positions or velocities (the output is the same kind).
         unit: length unit on the wire; default m for LSL, mm for TCP (the line protocol's).
         e_des: 1 adds the information, 0 removes it.
-        corrector: the bundle's corrector (Sec. IV): auto uses it when the bundle has one.
+        corrector: the scheme's corrector for e_des: auto uses it when the bundle has one.
+        scheme: smooth (no kink at T0, at a change of c or when the correction engages) or paper (Sec. III-C).
         robot: the arm or avatar whose joint angles are streamed; none: no IK.
         host: TCP interface; 127.0.0.1 unless you mean to serve other machines.
         port: TCP input port.
@@ -72,7 +74,7 @@ def live_run(
     b = load_bundle(bundle)
     config = LiveConfig(kind=kind, unit=unit or ("mm" if source == "tcp" else "m"), e_des=e_des,
                         online=OnlineConfig(t0=t0, delta_t=delta_t), max_gap=max_gap, origin=tuple(origin),
-                        corrector={"auto": None, "on": True, "off": False}[corrector])
+                        corrector={"auto": None, "on": True, "off": False}[corrector], smooth=scheme == "smooth")
     session = LiveSession(b, config, source=source, sink=sink, stream=stream, name=name,
                           robot=None if robot == "none" else robot, host=host, port=port, out_port=out_port,
                           joint_port=joint_port, stall_s=stall_s)

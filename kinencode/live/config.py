@@ -33,7 +33,9 @@ class LiveConfig:
     online: OnlineConfig = OnlineConfig()
     """T0, ΔT, matching, k_u of the online scheme."""
     corrector: bool | None = None
-    """Use the bundle's corrector: None = when the bundle has one."""
+    """Use the scheme's corrector for e_des: None = when the bundle has one (never another e_des's)."""
+    smooth: bool = True
+    """The smooth online scheme (no kink at its switching instants); False: the paper's Sec. III-C as published."""
     onset_speed: float = ONSET_SPEED
     """[m/s] a reach starts above it."""
     offset_speed: float = OFFSET_SPEED

@@ -75,9 +75,12 @@ class LiveEngine:
         self.bundle, self.config, self.monitor = bundle, config, monitor
         self.stats = stats or LiveStats()
         self.dt = float(bundle.dt)
-        self.corrector = (bundle.corrector is not None) if config.corrector is None else bool(config.corrector)
-        if self.corrector and bundle.corrector is None:
-            raise InputError("the bundle has no corrector policy (trained with --no-corrector)")
+        pool = bundle.smooth_correctors if config.smooth else bundle.correctors
+        has = config.e_des in pool
+        self.corrector = has if config.corrector is None else bool(config.corrector)
+        if self.corrector and not has:
+            raise InputError(f"the bundle has no {'smooth' if config.smooth else 'paper'} corrector for "
+                             f"e_des={config.e_des} (retrain it with `kinencode train`, or --corrector off)")
         self._encoding = bundle.sets(config.e_des)[1]
         self.max_reach = config.max_reach or 4 * bundle.horizon
         self.segmenter = ReachSegmenter(self.dt, onset_speed=config.onset_speed, offset_speed=config.offset_speed,
@@ -257,7 +260,7 @@ class LiveEngine:
 
     def _start(self, p_start: np.ndarray) -> None:
         self.alterer = self.bundle.alterer(self.config.e_des, config=self.config.online, corrector=self.corrector,
-                                           p_start=p_start)
+                                           p_start=p_start, smooth=self.config.smooth)
         self.mode = Mode.REACH
         self._eps = math.nan
         self._reach_id = self._n_reach
