@@ -111,11 +111,12 @@ class WTable:
 
 
 def w_table(encoder: Encoder, not_encoding: np.ndarray, encoding: np.ndarray, *, e_des: int = 1,
-            grid: np.ndarray = C_GRID, threshold: float = 0.9, batch_pairs: int = 128, progress: bool = True,
+            grid: np.ndarray = C_GRID, threshold: float = 0.9, batch_pairs: int = 512, progress: bool = True,
             not_encoding_ids: tuple[str, ...] = (), encoding_ids: tuple[str, ...] = ()) -> WTable:
     """Algorithm 1 for every pair at once: velocities (N_ne, H, 3) and (N_e, H, 3) [m/s] on one horizon.
 
-    ``batch_pairs`` trades memory for speed; ~128 pairs keep the (pairs, |C|, hidden) buffer in cache.
+    ``batch_pairs`` pairs are evaluated at once (their (pairs, hidden) breakpoint arrays stay in cache); only each
+    pair's chosen index and fallback flag are kept, so memory grows with N_ne · N_e, not with |C|.
     """
     ne = np.asarray(not_encoding, np.float64)
     en = np.asarray(encoding, np.float64)
@@ -135,7 +136,9 @@ def w_table(encoder: Encoder, not_encoding: np.ndarray, encoding: np.ndarray, *,
     ii, jj = np.meshgrid(np.arange(len(ne)), np.arange(len(en)), indexing="ij")
     ii, jj = ii.ravel(), jj.ravel()
     n_pairs = len(ii)
-    scores = np.empty((n_pairs, len(grid)))
+    # Only the chosen index and the fallback flag are kept per pair: memory grows with the pairs, not with |C|.
+    index = np.empty(n_pairs, dtype=np.uint8)
+    fallback = np.empty(n_pairs, dtype=bool)
     inner = (grid > 0.0) & (grid < 1.0)
     c_in = grid[inner]
     w2, b2 = encoder.head
@@ -144,15 +147,15 @@ def w_table(encoder: Encoder, not_encoding: np.ndarray, encoding: np.ndarray, *,
             i, j = ii[start:start + batch_pairs], jj[start:start + batch_pairs]
             d = np.searchsorted(durations, np.maximum(len_ne[i], len_en[j]))
             zr = z[d, len(ne) + j]
-            logits = _head_on_grid(zr, z[d, i] - zr, c_in, w2, b2)
-            scores[start:start + len(i), inner] = score(sigmoid(logits), e_des)
+            scores = np.empty((len(i), len(grid)))
+            scores[:, inner] = score(sigmoid(_head_on_grid(zr, z[d, i] - zr, c_in, w2, b2)), e_des)
+            # The ends of the grid are the pure signals, over their own durations.
+            scores[:, grid == 0.0] = s_r[j][:, None]
+            scores[:, grid == 1.0] = s_h[i][:, None]
+            index[start:start + len(i)] = choose(scores, s_r[j], threshold)
+            fallback[start:start + len(i)] = ~(scores >= threshold).any(axis=-1)
             bar.update(len(i))
-    # The ends of the grid are the pure signals, over their own durations.
-    scores[:, grid == 0.0] = s_r[jj][:, None]
-    scores[:, grid == 1.0] = s_h[ii][:, None]
-    index = choose(scores, s_r[jj], threshold)
-    fallback = ~(scores >= threshold).any(axis=-1)
-    return WTable(e_des, index.reshape(len(ne), len(en)).astype(np.uint8), np.asarray(grid), tuple(not_encoding_ids),
+    return WTable(e_des, index.reshape(len(ne), len(en)), np.asarray(grid), tuple(not_encoding_ids),
                   tuple(encoding_ids), fallback.reshape(len(ne), len(en)))
 
 
