@@ -12,24 +12,36 @@ order. The CS+ cube is the feared colour, counterbalanced (even participants fea
 Labels follow the paper's contrast: 1 for CS+ trials, 0 for baseline, None for CS−. Trials are then dropped at
 random (seeded) to hit the original counts (261 baseline, 197 CS+, 191 CS−).
 
-Kinematic model of one trial (all parameters in :class:`SynthConfig`):
+Kinematic model of one trial (all parameters in :class:`SynthConfig`, each with the PAPER_NOTES §5/§5b figure it
+was calibrated against; the §5b targets are :data:`RECORDED_PROFILE_MEAN`, :data:`RECORDED_PROFILE_SD` and
+:data:`RECORDED_SMOOTHNESS`):
 
-* Normalised time ``s = t / D`` over the whole movement of duration ``D`` [s]. The speed along the path is a
-  split bell ``(1 − x²)^m`` with ``x = (s − r) / r`` before the peak at ``r`` and ``(s − r) / (1 − r)`` after it
-  (``m = 2``, ``r = 0.5`` is the minimum-jerk profile); the path fraction ``B(s)`` is its integral, a regularised
-  incomplete beta function per half. The original's peak speed over its mean speed needs a narrow bell
-  (``bell_order`` m ≈ 12) and its time of peak an early one (``peak_location`` r ≈ 0.41).
-* Path: ``p(s) = p_start + Δ·B + 4·B·(1 − B)·(h·e_z + n)``: the straight displacement ``Δ`` to the grasp point
-  plus a lift of height ``h`` and a small lateral/vertical path deviation ``n``, both largest mid-reach and both
-  with zero velocity at the ends. The grasp point is the cube centre raised by ``grasp_height`` and moved back by
-  ``grasp_setback``; laterally the wrist ends a fraction ``target_x_gain`` of the way from the two cubes' midline
-  to the cube's centre (the hand closes around the cube from the side of the start).
+* Normalised time ``s = t / D`` over the whole movement of duration ``D`` [s]. The main submovement's speed along
+  the straight line to the grasp point is a split bell ``(1 − x²)^m`` with ``x = (s − r) / r`` before the peak at
+  ``r`` and ``(s − r) / (1 − r)`` after it (``m = 2``, ``r = 0.5`` is the minimum-jerk profile); its path fraction
+  ``B(s)`` is the integral, a regularised incomplete beta function per half.
+* Two curved axes, as a person's hand moves (§5b): the hand lifts early and lowers slowly, and drifts outwards
+  before crossing inwards, then corrects outwards at the end.
+
+  - Lift: ``z += h · L(s)``, an excursion ``L = s^a (1 − s)^b`` (scaled to a peak of 1) whose rise ``a`` is short
+    and fall ``b`` long, so v_z peaks at about 30 % and descends over the whole second half. A fraction
+    ``lift_kept`` of a trial's extra lift stays at the end (the grasp point is higher after a higher lift).
+  - Outward drift: ``x += e · L_x(s / w)``, the same kind of excursion over the first ``w`` of the movement, away
+    from the cubes' midline.
+  - Terminal correction: the lateral leg overshoots inwards by ``c`` from ``s_c`` on (an excursion of the same
+    kind) and the hand corrects outwards at the end, so the recordings end in outward motion, as the original's.
+  - Settling: a late minimum-jerk lowering of ``settle`` onto the cube, from ``settle_onset`` for
+    ``settle_duration``, with the main submovement's vertical leg made as much higher (net z unchanged).
+  - A small mid-reach path deviation ``4·B·(1 − B)·n`` per axis, so no two trials share their first samples.
+* The grasp point is the cube centre raised by ``grasp_height`` and moved back by ``grasp_setback``; laterally the
+  wrist ends a fraction ``target_x_gain`` of the way from the two cubes' midline to the cube's centre.
 * Participant level (drawn once per participant): log-duration offset (sd ``duration_between_sd``), lift height
   (gamma distributed, mean ``lift_mean``, sd ``lift_between_sd``), session drift, grasp offset (sd ``endpoint_between_sd``
   per axis), peak location (sd ``peak_between_sd``), practice rate (mean ``practice_mean``, sd ``practice_sd``)
-  and fear effect. Trial level: log-duration (sd ``duration_within_sd``), lift (sd ``lift_within_sd``), grasp
-  point (sd ``endpoint_within_sd``), peak location (sd ``peak_within_sd``), bell order (sd
-  ``bell_order_within_sd``) and path deviation (sd ``path_noise_sd``), so no two trials share their first samples.
+  and fear effect. Trial level: log-duration (sd ``duration_within_sd``), lift (sd ``lift_within_sd``) and its
+  timing (log-sd ``lift_skew_within_sd`` of the rise/fall ratio), outward drift and correction sizes, grasp point
+  (sd ``endpoint_within_sd``), peak location (sd ``peak_within_sd``), bell order (sd ``bell_order_within_sd``)
+  and path deviation (sd ``path_noise_sd``).
 * Practice: the log-duration falls by ``practice · (1 − exp(−n / practice_tau))`` with the trial number ``n``, so
   conditioning trials are faster and shorter than baseline ones; with the same progress each participant's lift,
   grasp point and path deviation drift in a direction of their own (sds ``drift_*_sd``), as movements do over a
@@ -37,10 +49,15 @@ Kinematic model of one trial (all parameters in :class:`SynthConfig`):
 * Fear (heterogeneous): on CS+ trials the log-duration changes by the participant's fear effect, drawn
   N(``fear_mean``, ``fear_sd``) for most participants (faster, shorter) and set to ``fear_slow`` (slower, longer)
   for ``n_slow_fear`` of them (the first participants of a seeded permutation).
-* Recording: sampled every ``dt`` by eq. (1) from the analytic path, then cut where the speed first exceeds
+* Recording: the position is sampled every ``dt`` with ``rest_padding`` of rest on either side, plus marker noise
+  (white, sd ``marker_noise_sd``) and physiological tremor (noise band-passed to ``tremor_band``, sd
+  ``tremor_sd``), both scaled per trial by a log-normal factor (log-sd ``noise_scale_sd``: some people and trials
+  are steadier). It is then filtered as a motion-capture pipeline does (a zero-phase Butterworth low-pass of order
+  ``filter_order`` at ``filter_cutoff``), differentiated by eq. (1), and cut where the speed first exceeds
   ``start_threshold`` and after it last exceeds ``end_threshold`` [m/s], so recordings start and end in motion
-  like the original's. Trials are built with :meth:`kinencode.trials.Trial.from_velocity` from the cut velocity
-  and the first cut position, so positions and velocities obey eq. (1) exactly.
+  like the original's. The filtered noise is what puts the normalised jerk and the sample-to-sample jumps in the
+  recorded ranges (§5b "Smoothness"). Trials are built with :meth:`kinencode.trials.Trial.from_velocity` from the
+  cut velocity and the first cut position, so positions and velocities obey eq. (1) exactly.
 
 The same seed gives the same study, byte for byte in its CSV form. :func:`study_statistics` computes the §5
 table rows (in mm and samples, as the paper's notes) for any study with ``phase``/``condition`` metadata.
@@ -55,11 +72,12 @@ import numpy as np
 import scipy.signal
 import scipy.special
 
-from kinencode import lab
+from kinencode import lab, signals
 from kinencode.trials import Trial, TrialSet
 from kinencode.errors import InputError
 
-__all__ = ["SynthConfig", "make_study", "study_statistics"]
+__all__ = ["RECORDED_PROFILE_MEAN", "RECORDED_PROFILE_SD", "RECORDED_SMOOTHNESS", "SynthConfig", "baseline_profile",
+           "make_study", "study_statistics"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,36 +89,73 @@ class SynthConfig:
         n_baseline: baseline trials kept in total (dropped at random from 24 per participant).
         n_cs_plus: CS+ trials kept in total (from 18 per participant).
         n_cs_minus: CS− trials kept in total (from 18 per participant).
-        dt: sampling time (100 Hz).
-        start_threshold: speed where a recording starts (24 mm/s).
-        end_threshold: speed after which a recording ends (40 mm/s).
-        duration_mean: whole-movement duration of a first trial, population median.
-        duration_between_sd: sd of the participants' log-duration offsets.
-        duration_within_sd: sd of the trial-to-trial log-duration noise.
-        practice_mean: mean over participants of the practice shortening (log-duration, fully practised).
-        practice_sd: its sd over participants.
-        practice_tau: trial numbers for practice to reach 63 % of its effect.
-        fear_mean: mean CS+ log-duration change of the faster-under-threat participants.
-        fear_sd: its sd over those participants.
-        fear_slow: CS+ log-duration change of the slower-under-threat participants.
-        n_slow_fear: how many participants are slower under threat.
-        peak_location: population mean of the time of peak over the whole movement's duration.
-        peak_between_sd: sd over participants of the peak location.
-        peak_within_sd: sd over trials of the peak location.
-        bell_order: exponent ``m`` of the speed bell ``(1 − x²)^m`` (2 is minimum jerk; higher is narrower).
-        bell_order_within_sd: sd over trials of ``m`` (peak speed at a given duration).
-        lift_mean: mean lift height ``h`` over participants.
-        lift_between_sd: sd of ``h`` over participants (gamma distributed, so never negative).
-        lift_within_sd: sd of ``h`` over a participant's trials.
-        grasp_height: grasp point above a cube's centre.
-        grasp_setback: grasp point before a cube's centre (towards the start, along y).
-        target_x_gain: lateral grasp point as a fraction of the way from the cubes' midline to the cube centre.
-        endpoint_between_sd: sd over participants of the grasp point offset, per axis (x, y, z).
-        endpoint_within_sd: sd over trials of the grasp point offset, per axis (x, y, z).
-        path_noise_sd: sd of the mid-reach path deviation, per axis (x, y, z).
-        drift_lift_sd: sd over participants of the session drift of the lift height (at full practice).
-        drift_endpoint_sd: sd over participants of the session drift of the grasp point, per axis.
-        drift_path_sd: sd over participants of the session drift of the path deviation, per axis.
+        dt: sampling time (§5: Vicon at 100 Hz).
+        start_threshold: speed where a recording starts (§5: 24 mm/s).
+        end_threshold: speed after which a recording ends (§5: 40 mm/s).
+        duration_mean: whole-movement duration of a first trial, population median (§5: 98.9 samples baseline).
+        duration_between_sd: sd of the participants' log-duration offsets (§5: between-participant sd 18.4 samples).
+        duration_within_sd: sd of the trial-to-trial log-duration noise (§5: within-participant sd 8.5 samples).
+        practice_mean: mean over participants of the practice shortening (log-duration, fully practised) (§5: CS−
+            88.6 samples against baseline 98.9; CS− vs baseline separability 0.86).
+        practice_sd: its sd over participants (§5: CS− samples sd 18.4).
+        practice_tau: trial numbers for practice to reach 63 % of its effect (§5: trial numbers 1–24 and 61–96).
+        fear_mean: mean CS+ log-duration change of the faster-under-threat participants (§5: fear vs CS− 0.64).
+        fear_sd: its sd over those participants (§5: CS+ samples sd 26.7).
+        fear_slow: CS+ log-duration change of the slower-under-threat participants (§5: one participant 48 samples
+            longer).
+        n_slow_fear: how many participants are slower under threat (§5: one).
+        peak_location: population mean of the main submovement's time of peak over the whole movement's duration
+            (§5: time of peak / duration 0.44; §5b: v_y peaks at points 9–10).
+        peak_between_sd: sd over participants of the peak location (§5: time of peak sd 0.07).
+        peak_within_sd: sd over trials of the peak location (§5: time of peak sd 0.07, 0.06 for CS+/CS−).
+        bell_order: exponent ``m`` of the speed bell ``(1 − x²)^m`` (2 is minimum jerk; higher is narrower) (§5:
+            peak speed 942 mm/s; §5b: the v_y profile).
+        bell_order_within_sd: sd over trials of ``m`` (peak speed at a given duration) (§5: peak speed sd 175 mm/s;
+            §5b: v_y sd around its peak).
+        lift_mean: mean lift height ``h`` over participants (§5: highest z 88 mm; §5b: v_z peak 0.28 m/s).
+        lift_between_sd: sd of ``h`` over participants (gamma distributed, so never negative) (§5: between-participant
+            sd of highest z 29.7 mm).
+        lift_within_sd: sd of ``h`` over a participant's trials (§5: within-participant sd of highest z 9.6 mm).
+        grasp_height: grasp point above a cube's centre (§5: net z 54 mm).
+        grasp_setback: grasp point before a cube's centre (towards the start, along y) (§5: net y 384 mm).
+        target_x_gain: lateral grasp point as a fraction of the way from the cubes' midline to the cube centre (§5:
+            net x −70 mm).
+        endpoint_between_sd: sd over participants of the grasp point offset, per axis (x, y, z) (§5: net
+            displacement sds 20, 20, 17 mm).
+        endpoint_within_sd: sd over trials of the grasp point offset, per axis (x, y, z) (as above).
+        path_noise_sd: sd of the mid-reach path deviation, per axis (x, y, z) (§5: path length sd 41 mm).
+        drift_lift_sd: sd over participants of the session drift of the lift height (at full practice) (§5: CS− vs
+            baseline 0.86; CS+/CS− highest z sd 34 mm).
+        drift_endpoint_sd: sd over participants of the session drift of the grasp point, per axis (§5: CS− vs
+            baseline 0.86; CS+/CS− net displacement sds).
+        drift_path_sd: sd over participants of the session drift of the path deviation, per axis (§5: CS− vs
+            baseline 0.86).
+        lift_rise: rise exponent ``a`` of the lift excursion (§5b: v_z peaks at point 6 of 20).
+        lift_fall: fall exponent ``b`` of the lift excursion (§5b: v_z < 0 from point 12 to 19).
+        lift_skew_within_sd: log-sd over trials of the lift's rise/fall ratio (§5b: v_z sd around its zero crossing).
+        lift_kept: fraction of a participant's lift above ``lift_mean`` kept at the grasp (§5: highest z sd 32 mm
+            with net z sd 17 mm; §5b: v_z sd of the descent).
+        settle: size of the late lowering submovement onto the cube [m] (§5b: v_z −0.08 m/s over points 14–18).
+        settle_onset: its start, as a fraction of the movement's duration.
+        settle_duration: its duration, as a fraction of the movement's duration.
+        outward: size of the early outward excursion [m] (§5b: v_x > 0 at points 1–5, up to 0.05 m/s).
+        outward_within_sd: its sd over trials (§5b: v_x sd at points 3–6).
+        outward_rise: rise exponent of the outward excursion.
+        outward_fall: fall exponent of the outward excursion.
+        outward_window: fraction of the movement the outward excursion spans (§5b: v_x crosses zero at point 6).
+        correction: inward overshoot of the lateral leg [m], which the hand corrects outwards before the end (§5b:
+            v_x +0.03 m/s at point 20).
+        correction_within_sd: its sd over trials (§5b: v_x sd at points 16–19).
+        correction_onset: its start, as a fraction of the movement's duration (it ends with the movement).
+        correction_fall: fall exponent of the overshoot excursion (its rise is 2).
+        marker_noise_sd: sd of the white marker noise on each position coordinate, before filtering (§5b
+            smoothness: normalised jerk median 41.8, largest acceleration jump median 0.56 m/s²).
+        tremor_sd: sd of the physiological tremor on each position coordinate, before filtering (as above).
+        tremor_band: the tremor's frequency band [Hz] (physiological tremor, 8–12 Hz).
+        noise_scale_sd: log-sd over trials of the noise's scale (§5b: normalised jerk 99th percentile 92.2).
+        filter_cutoff: cut-off of the pipeline's zero-phase Butterworth low-pass [Hz].
+        filter_order: its order (applied forwards and backwards, so the effective order is twice this).
+        rest_padding: rest recorded before and after the movement [s], so the filter's edges fall outside it.
     """
 
     n_participants: int = 11
@@ -110,9 +165,9 @@ class SynthConfig:
     dt: float = 0.01
     start_threshold: float = 0.024
     end_threshold: float = 0.040
-    duration_mean: float = 2.0
-    duration_between_sd: float = 0.21
-    duration_within_sd: float = 0.08
+    duration_mean: float = 1.334
+    duration_between_sd: float = 0.214
+    duration_within_sd: float = 0.03839
     practice_mean: float = 0.2
     practice_sd: float = 0.03
     practice_tau: float = 30.0
@@ -120,23 +175,46 @@ class SynthConfig:
     fear_sd: float = 0.08
     fear_slow: float = 0.6
     n_slow_fear: int = 1
-    peak_location: float = 0.41
-    peak_between_sd: float = 0.03
-    peak_within_sd: float = 0.06
-    bell_order: float = 12.0
-    bell_order_within_sd: float = 0.0
-    lift_mean: float = 0.048
-    lift_between_sd: float = 0.035
-    lift_within_sd: float = 0.010
-    grasp_height: float = 0.075
-    grasp_setback: float = 0.005
-    target_x_gain: float = 0.25
+    peak_location: float = 0.375
+    peak_between_sd: float = 0.03442
+    peak_within_sd: float = 0.022
+    bell_order: float = 5.691
+    bell_order_within_sd: float = 1.081
+    lift_mean: float = 0.0473
+    lift_between_sd: float = 0.03
+    lift_within_sd: float = 0.00075
+    grasp_height: float = 0.07332
+    grasp_setback: float = 0.00395
+    target_x_gain: float = 0.36
     endpoint_between_sd: tuple[float, float, float] = (0.016, 0.014, 0.013)
     endpoint_within_sd: tuple[float, float, float] = (0.007, 0.008, 0.007)
     path_noise_sd: tuple[float, float, float] = (0.006, 0.004, 0.004)
-    drift_lift_sd: float = 0.03
-    drift_endpoint_sd: tuple[float, float, float] = (0.02, 0.02, 0.02)
+    drift_lift_sd: float = 0.00816
+    drift_endpoint_sd: tuple[float, float, float] = (0.008, 0.02, 0.015)
     drift_path_sd: tuple[float, float, float] = (0.03, 0.02, 0.02)
+    lift_rise: float = 4.745
+    lift_fall: float = 7.203
+    outward: float = 0.02265
+    outward_within_sd: float = 0.01006
+    outward_rise: float = 3.902
+    outward_fall: float = 5.229
+    outward_window: float = 0.9853
+    correction: float = 0.0042
+    correction_within_sd: float = 0.003
+    correction_onset: float = 0.6177
+    correction_fall: float = 2.0
+    lift_skew_within_sd: float = 0.06781
+    lift_kept: float = 0.5
+    settle: float = 0.01188
+    settle_onset: float = 0.6087
+    settle_duration: float = 0.2311
+    marker_noise_sd: float = 0.00012
+    tremor_sd: float = 0.0001
+    tremor_band: tuple[float, float] = (8.0, 12.0)
+    noise_scale_sd: float = 0.1179
+    filter_cutoff: float = 9.5
+    filter_order: int = 4
+    rest_padding: float = 0.3
 
     def __post_init__(self) -> None:
         per = {"n_baseline": 24, "n_cs_plus": 18, "n_cs_minus": 18}
@@ -148,6 +226,42 @@ class SynthConfig:
             raise InputError("SynthConfig thresholds must be positive")
         if self.n_slow_fear > self.n_participants:
             raise InputError(f"SynthConfig.n_slow_fear ({self.n_slow_fear}) exceeds n_participants ({self.n_participants})")
+
+
+# PAPER_NOTES §5b: the original baseline recordings (261 trials) resampled to 20 points over each trial's own
+# duration, as the classifier sees them; mean and sd over trials at points 1…20 [m/s], columns x (lateral),
+# y (forward), z (up). The calibration targets of the model's shape, variability and noise.
+RECORDED_PROFILE_MEAN = np.array([
+    [.008, .031, .050, .049, .025, -.014, -.062, -.112, -.154, -.181, -.192, -.187, -.168, -.143, -.118, -.095, -.074, -.051, -.018, .030],
+    [.006, .036, .101, .207, .348, .510, .667, .786, .848, .845, .784, .689, .577, .461, .353, .258, .178, .114, .063, .017],
+    [.018, .068, .140, .209, .264, .281, .254, .205, .142, .073, .012, -.032, -.055, -.068, -.076, -.082, -.087, -.086, -.063, -.007],
+]).T
+RECORDED_PROFILE_SD = np.array([
+    [.009, .023, .041, .055, .066, .071, .068, .071, .079, .084, .081, .069, .058, .054, .052, .050, .051, .050, .038, .023],
+    [.007, .030, .084, .149, .199, .228, .237, .226, .203, .189, .197, .216, .225, .212, .180, .140, .100, .065, .037, .019],
+    [.006, .032, .070, .093, .107, .106, .101, .102, .108, .104, .092, .082, .071, .062, .056, .052, .050, .051, .044, .019],
+]).T
+# PAPER_NOTES §5b "Smoothness", :func:`kinencode.plausibility.figures` on the 261 original baseline trials:
+# 1st percentile, median, 99th percentile.
+RECORDED_SMOOTHNESS = {
+    "normalised_jerk": (18.4, 41.8, 92.2),
+    "acceleration_jump": (0.33, 0.56, 1.77),  # [m/s²]
+    "velocity_jump": (0.027, 0.042, 0.116),  # [m/s]
+    "peak_time": (0.31, 0.44, 0.63),
+}
+
+
+def baseline_profile(trials: TrialSet, n_points: int = 20) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and sd over the baseline trials of their velocity resampled to ``n_points`` over each one's duration.
+
+    The classifier's view of a reach (:func:`kinencode.signals.resample`); (n_points, 3) each [m/s], comparable
+    with :data:`RECORDED_PROFILE_MEAN` and :data:`RECORDED_PROFILE_SD`.
+    """
+    base = [t.velocity for t, c in zip(trials, (_class_of(t) for t in trials)) if c == "baseline"]
+    if not base:
+        raise InputError("baseline_profile needs baseline trials (metadata phase='baseline')")
+    profiles = np.stack([signals.resample(v, n_points) for v in base])
+    return profiles.mean(axis=0), profiles.std(axis=0, ddof=1)
 
 
 # The original's trial numbers (PAPER_NOTES §5): baseline 1–24, conditioning 61–96 in two blocks of 18.
@@ -221,6 +335,33 @@ def _progress(s: np.ndarray, where: float, order: float) -> np.ndarray:
     return covered / 0.5
 
 
+def _bump(s: np.ndarray, rise: float, fall: float) -> np.ndarray:
+    """A position excursion ``u^rise (1 − u)^fall`` scaled to a maximum of 1, zero outside [0, 1].
+
+    With rise, fall > 1 it leaves and returns with zero velocity; its peak is at ``u = rise / (rise + fall)``, so
+    a fall longer than the rise gives a fast excursion and a slow return.
+    """
+    u = np.clip(s, 0.0, 1.0)
+    top = rise / (rise + fall)
+    return u**rise * (1.0 - u) ** fall / (top**rise * (1.0 - top) ** fall)
+
+
+def _step(s: np.ndarray) -> np.ndarray:
+    """The minimum-jerk step ``10u³ − 15u⁴ + 6u⁵`` from 0 to 1 over u in [0, 1] (Flash & Hogan)."""
+    u = np.clip(s, 0.0, 1.0)
+    return u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
+
+
+def _pipeline_noise(n: int, cfg: SynthConfig, scale: float, rng: np.random.Generator) -> np.ndarray:
+    """Marker noise plus physiological tremor (n, 3) [m], before the pipeline's filter: white noise of sd
+    ``marker_noise_sd`` and noise band-passed to ``tremor_band`` [Hz] of sd ``tremor_sd``, both times ``scale``."""
+    nyquist = 0.5 / cfg.dt
+    band = scipy.signal.butter(2, [f / nyquist for f in cfg.tremor_band], btype="bandpass", output="sos")
+    tremor = scipy.signal.sosfiltfilt(band, rng.standard_normal((n, 3)), axis=0)
+    tremor *= cfg.tremor_sd / max(float(tremor.std()), 1e-12)
+    return scale * (cfg.marker_noise_sd * rng.standard_normal((n, 3)) + tremor)
+
+
 def _movement(person: _Participant, meta: dict[str, Any], cfg: SynthConfig, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """One reach: (velocity (T, 3) [m/s], first position (3,) [m]) of the recording, cut at the thresholds."""
     practised = 1.0 - np.exp(-meta["trial_number"] / cfg.practice_tau)
@@ -233,15 +374,36 @@ def _movement(person: _Participant, meta: dict[str, Any], cfg: SynthConfig, rng:
     lift = max(person.lift + drift[0] + cfg.lift_within_sd * rng.standard_normal(), 0.0)
     end = (_grasp_point(meta["target"], cfg) + person.endpoint + drift[1:4]
            + np.asarray(cfg.endpoint_within_sd) * rng.standard_normal(3))
+    # A participant who lifts higher also grasps a little higher (their own grasp, not a session drift).
+    end[2] += cfg.lift_kept * (person.lift - cfg.lift_mean)
     deviation = drift[4:7] + np.asarray(cfg.path_noise_sd) * rng.standard_normal(3)
+    # Outwards is away from the cubes' midline seen from the start: the sign opposite to the reach's lateral leg.
+    outwards = -np.sign(end[0] - lab.START_POSITION[0]) or 1.0
+    excursion = max(cfg.outward + cfg.outward_within_sd * rng.standard_normal(), 0.0) * outwards
+    correction = max(cfg.correction + cfg.correction_within_sd * rng.standard_normal(), 0.0) * outwards
+    noise_scale = float(np.exp(cfg.noise_scale_sd * rng.standard_normal()))
+    skew = float(np.exp(cfg.lift_skew_within_sd * rng.standard_normal()))
 
-    frac = _progress(np.arange(int(np.ceil(duration / cfg.dt)) + 2) * cfg.dt / duration, where, order)[:, None]
-    bump = 4.0 * frac * (1.0 - frac)
-    position = (lab.START_POSITION + (end - lab.START_POSITION) * frac
-                + bump * (deviation + np.array([0.0, 0.0, lift])))
+    pad = int(round(cfg.rest_padding / cfg.dt))
+    span = max(1.0, cfg.settle_onset + cfg.settle_duration) * duration
+    s = np.arange(-pad, int(np.ceil(span / cfg.dt)) + 2 + pad) * cfg.dt / duration
+    frac = _progress(s, where, order)
+    lateral = excursion * _bump(s / cfg.outward_window, cfg.outward_rise, cfg.outward_fall)
+    # The lateral leg overshoots inwards and returns: the recordings end in this outward correction (§5b).
+    lateral -= correction * _bump((s - cfg.correction_onset) / (1.0 - cfg.correction_onset), 2.0, cfg.correction_fall)
+    vertical = lift * _bump(s, cfg.lift_rise * skew, cfg.lift_fall / skew)
+    vertical -= cfg.settle * (_step((s - cfg.settle_onset) / cfg.settle_duration) - frac)
+    position = (lab.START_POSITION + (end - lab.START_POSITION) * frac[:, None]
+                + (4.0 * frac * (1.0 - frac))[:, None] * deviation
+                + np.stack([lateral, np.zeros_like(s), vertical], axis=1))
+    # The noise has a generator of its own: its length follows the duration, and the study's stream must not.
+    position += _pipeline_noise(len(s), cfg, noise_scale, np.random.default_rng(int(rng.integers(2**32))))
+    low_pass = scipy.signal.butter(cfg.filter_order, cfg.filter_cutoff / (0.5 / cfg.dt), output="sos")
+    position = scipy.signal.sosfiltfilt(low_pass, position, axis=0)  # zero-phase, as the recording pipeline
     velocity = np.diff(position, axis=0) / cfg.dt  # eq. (1)
     speed = np.linalg.norm(velocity, axis=1)
-    first = int(np.argmax(speed > cfg.start_threshold))
+    moving = np.flatnonzero(speed > cfg.start_threshold)
+    first = int(moving[0])
     last = len(speed) - 1 - int(np.argmax(speed[::-1] > cfg.end_threshold))
     return velocity[first: last + 1], position[first]
 

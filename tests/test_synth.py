@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 import torch
 
-from kinencode import signals
+from kinencode import plausibility, signals
 from kinencode.encoder import EncoderConfig, train_encoder
 from kinencode.io.tidy_csv import read_csv, write_csv
-from kinencode.synth import make_study, study_statistics
+from kinencode.synth import (RECORDED_PROFILE_MEAN, RECORDED_PROFILE_SD, RECORDED_SMOOTHNESS, baseline_profile, make_study,
+                             study_statistics)
 from kinencode_assets import DEFAULT_STUDY
 
 # PAPER_NOTES §5, the original recordings: (mean, sd) over trials per class.
@@ -34,6 +35,14 @@ def study():
     return make_study(0)
 
 
+# PAPER_NOTES §5b: how close the shape, its variability and its noise must come to the original recordings'.
+PROFILE_MEAN_TOLERANCE = 0.03  # [m/s], at every one of the 20 points, per axis
+PROFILE_SD_TOLERANCE = 0.30  # relative, at every point where the recorded sd is at least PROFILE_SD_FLOOR
+PROFILE_SD_FLOOR = 0.03  # [m/s]
+JERK_TOLERANCE = {50: 0.20, 99: 0.30}  # relative, per percentile of the normalised jerk
+JUMP_TOLERANCE = 0.25  # relative, medians of the largest acceleration and velocity jumps
+
+
 @pytest.fixture(scope="module")
 def stats(study):
     return study_statistics(study)
@@ -45,6 +54,47 @@ def test_statistics_match_the_original(stats, cls):
     for name, (mean, sd) in ORIGINAL[cls].items():
         assert row[f"{name}_mean"] == pytest.approx(mean, rel=MEAN_TOLERANCE), f"{cls} {name} mean"
         assert row[f"{name}_sd"] == pytest.approx(sd, rel=SD_TOLERANCE), f"{cls} {name} sd"
+
+
+def test_the_mean_profile_has_the_recorded_shape(study):
+    # Outwards first, inwards, a small outward correction at the end; an early lift, a slow descent (§5b).
+    mean, _ = baseline_profile(study)
+    deviation = np.abs(mean - RECORDED_PROFILE_MEAN)
+    for axis, name in enumerate("xyz"):
+        worst = int(np.argmax(deviation[:, axis]))
+        assert deviation[worst, axis] <= PROFILE_MEAN_TOLERANCE, f"v_{name} at point {worst + 1}: {mean[worst, axis]:.3f}"
+    assert np.all(mean[:4, 0] > 0) and mean[-1, 0] > 0 and mean[9, 0] < 0
+    assert int(np.argmax(mean[:, 2])) + 1 in (5, 6, 7) and np.all(mean[11:19, 2] < 0)
+
+
+def test_trial_to_trial_variability_is_the_recorded_one(study):
+    _, sd = baseline_profile(study)
+    where = RECORDED_PROFILE_SD >= PROFILE_SD_FLOOR
+    ratio = sd[where] / RECORDED_PROFILE_SD[where]
+    assert np.all(np.abs(ratio - 1.0) <= PROFILE_SD_TOLERANCE), f"sd ratios {np.round(ratio, 2)}"
+
+
+@pytest.fixture(scope="module")
+def smoothness(study):
+    base = [t for t in study if t.metadata["phase"] == "baseline"]
+    lengths = np.array([t.n_samples for t in base])
+    padded = np.zeros((len(base), lengths.max(), 3))
+    for row, t in zip(padded, base):
+        row[: t.n_samples] = t.velocity
+    return plausibility.figures(padded, lengths, dt=base[0].dt)
+
+
+@pytest.mark.parametrize("percentile", sorted(JERK_TOLERANCE))
+def test_normalised_jerk_is_the_recorded_one(smoothness, percentile):
+    # The recordings carry filtered tremor and marker noise: smoother than this is smoother than people are.
+    recorded = dict(zip((1, 50, 99), RECORDED_SMOOTHNESS["normalised_jerk"]))[percentile]
+    measured = np.percentile(smoothness["normalised_jerk"], percentile)
+    assert measured == pytest.approx(recorded, rel=JERK_TOLERANCE[percentile])
+
+
+@pytest.mark.parametrize("name", ["acceleration_jump", "velocity_jump"])
+def test_sample_to_sample_jumps_are_the_recorded_ones(smoothness, name):
+    assert np.median(smoothness[name]) == pytest.approx(RECORDED_SMOOTHNESS[name][1], rel=JUMP_TOLERANCE)
 
 
 def test_speed_profiles_are_single_peaked(stats):
