@@ -171,9 +171,9 @@ class SynthConfig:
     practice_mean: float = 0.2
     practice_sd: float = 0.03
     practice_tau: float = 30.0
-    fear_mean: float = -0.02
-    fear_sd: float = 0.08
-    fear_slow: float = 0.6
+    fear_mean: float = -0.08
+    fear_sd: float = 0.1
+    fear_slow: float = 0.52
     n_slow_fear: int = 1
     peak_location: float = 0.375
     peak_between_sd: float = 0.03442
@@ -188,9 +188,9 @@ class SynthConfig:
     target_x_gain: float = 0.36
     endpoint_between_sd: tuple[float, float, float] = (0.016, 0.014, 0.013)
     endpoint_within_sd: tuple[float, float, float] = (0.007, 0.008, 0.007)
-    path_noise_sd: tuple[float, float, float] = (0.006, 0.004, 0.004)
-    drift_lift_sd: float = 0.00816
-    drift_endpoint_sd: tuple[float, float, float] = (0.008, 0.02, 0.015)
+    path_noise_sd: tuple[float, float, float] = (0.0055, 0.004, 0.004)
+    drift_lift_sd: float = 0.02
+    drift_endpoint_sd: tuple[float, float, float] = (0.008, 0.025, 0.015)
     drift_path_sd: tuple[float, float, float] = (0.03, 0.02, 0.02)
     lift_rise: float = 4.745
     lift_fall: float = 7.203
