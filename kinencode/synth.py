@@ -171,7 +171,7 @@ class SynthConfig:
     practice_mean: float = 0.2
     practice_sd: float = 0.03
     practice_tau: float = 30.0
-    fear_mean: float = -0.08
+    fear_mean: float = -0.1
     fear_sd: float = 0.1
     fear_slow: float = 0.52
     n_slow_fear: int = 1
