@@ -1,4 +1,4 @@
-"""The trained artefacts as one versioned folder (DESIGN.md, "Model bundle").
+"""The trained artefacts as one versioned folder (docs/design.md, "Model bundle").
 
 A bundle holds ε̂, the w̃ tables for adding (e_des = 1) and removing (e_des = 0) the information, the training
 velocities the tables index (so online alteration needs nothing else), the optional corrector policy, and a

@@ -10,7 +10,7 @@ affine in the features, and the features are linear in the velocity, so the blen
 whole grid of c from two pre-activation vectors (:mod:`kinencode.blending`); :meth:`Encoder.from_first_layer`
 finishes the pass.
 
-Protocol (PAPER_NOTES §2–3): ``repetitions`` random 70/30 splits (by trial by default, by participant as an
+Protocol (docs/method.md §2–3): ``repetitions`` random 70/30 splits (by trial by default, by participant as an
 option), Adam, binary cross-entropy, mini-batches, early stopping on the validation loss with the best epoch
 restored; the network kept is the one with the best balanced accuracy at 0.5 on its own validation split (ties: the
 lower validation loss). Clipping: output > ``clip`` encodes, < 1 − ``clip`` does not, undecided otherwise.
@@ -204,7 +204,7 @@ class EncoderReport:
 
     @property
     def mean_accuracy(self) -> float:
-        """Mean over repetitions of the validation accuracy at 0.5 (the separability figure of PAPER_NOTES §5)."""
+        """Mean over repetitions of the validation accuracy at 0.5 (the separability figure of docs/method.md §5)."""
         return float(np.mean([r["accuracy"] for r in self.repetitions]))
 
     @property

@@ -48,7 +48,7 @@ def validation_trials(bundle: Bundle, study: TrialSet, e_des: int = 1) -> tuple[
 
 def evaluate(bundle: Bundle, study: TrialSet, *, e_des: int = 1, methods: tuple[str, ...] | None = None,
              online: OnlineConfig = OnlineConfig(), progress: bool = True) -> dict[str, Any]:
-    """The paper's validation as the JSON of DESIGN.md (plus the control contrast when the bundle has it)."""
+    """The paper's validation as the JSON of docs/design.md (plus the control contrast when the bundle has it)."""
     if methods is None:
         methods = available_methods(bundle, e_des)
     trials, held_out = validation_trials(bundle, study, e_des)

@@ -1,7 +1,7 @@
 """Robot and avatar registry: the URDFs of example-robot-data placed in the lab frame.
 
 One :class:`RobotSpec` per robot holds typed constants only (URDF path, moving joints, end-effector frame, home
-posture, placement); :func:`load_robot` builds the Pinocchio models from it. The lab frame is DESIGN.md's: z up,
+posture, placement); :func:`load_robot` builds the Pinocchio models from it. The lab frame is docs/design.md's: z up,
 y forward (the reach direction), x lateral (to the person's right), origin on the table below the start position.
 Each robot stands where the study's workspace (the start and both cubes, wrist 5–15 cm above the table) lies well
 inside its reach, away from singularities and joint limits.

@@ -1,6 +1,6 @@
 """Signal maths of the paper, vectorised over sets of trials.
 
-Conventions (DESIGN.md): a signal is a (T, 3) float64 array, a set of signals an (N, T, 3) array,
+Conventions (docs/design.md): a signal is a (T, 3) float64 array, a set of signals an (N, T, 3) array,
 velocities in m/s, positions in m, the sampling time ``dt`` in s.
 
 Eq. (1) is ``v(t) = (p(t+1) - p(t)) / dt``. A recording of T positions therefore defines T-1 velocities; the

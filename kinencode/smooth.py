@@ -2,7 +2,7 @@
 
 The paper's scheme (:class:`kinencode.online.OnlineAlterer`) switches c from 1 to c_0 at T0 and from c_i to
 c_{i+1} at every T_i in one sample, and eq. (16) switches the correction on and off the same way: each switch is a
-step in acceleration (PAPER_NOTES §5c: the acceleration jump at a switching instant fails 56 of 64 trials). Here
+step in acceleration (docs/method.md §5c: the acceleration jump at a switching instant fails 56 of 64 trials). Here
 the same decisions are taken at the same instants from the same samples, but nothing the output depends on jumps:
 
 * **c ramps.** At T_i the new target c_i (w̃ of the nearest D_¬e trial, exactly as the paper's scheme reads it)
@@ -10,7 +10,7 @@ the same decisions are taken at the same instants from the same samples, but not
   ends before the next decision, so c(t) is continuous with zero first and second derivative at each T_i.
 * **The pass-through blends in.** Before T0 the output is the human's (c = 1); at T0 the ramp starts from c = 1, so
   v_a leaves v_h with the velocity and the acceleration continuous.
-* **Recordings come to rest.** A recording starts and ends at a speed threshold, not at rest (PAPER_NOTES §5): the
+* **Recordings come to rest.** A recording starts and ends at a speed threshold, not at rest (docs/method.md §5): the
   blend of a movement that has ended with one that goes on would step by the ended one's last speed, inside the
   altered movement. So where the reference ends, its last sample is brought to 0 along the ramp over the ΔT
   samples after it (:data:`REST`, :func:`come_to_rest`), and when the person's stream gives a zero sample after a moving one, the

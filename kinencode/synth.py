@@ -1,6 +1,6 @@
 """The synthetic study: a stand-in for the original recordings, the embedded default dataset.
 
-The original data (PAPER_NOTES §5) are not redistributable; this module generates a study with the same design and
+The original data (docs/method.md §5) are not redistributable; this module generates a study with the same design and
 calibrated to the same aggregate figures, so that the whole pipeline can be run, tested and demonstrated.
 
 Design (as the original): participants P006, P007, ... reach from :data:`kinencode.lab.START_POSITION` to grasp one
@@ -12,7 +12,7 @@ order. The CS+ cube is the feared colour, counterbalanced (even participants fea
 Labels follow the paper's contrast: 1 for CS+ trials, 0 for baseline, None for CS−. Trials are then dropped at
 random (seeded) to hit the original counts (261 baseline, 197 CS+, 191 CS−).
 
-Kinematic model of one trial (all parameters in :class:`SynthConfig`, each with the PAPER_NOTES §5/§5b figure it
+Kinematic model of one trial (all parameters in :class:`SynthConfig`, each with the docs/method.md §5/§5b figure it
 was calibrated against; the §5b targets are :data:`RECORDED_PROFILE_MEAN`, :data:`RECORDED_PROFILE_SD` and
 :data:`RECORDED_SMOOTHNESS`):
 
@@ -45,7 +45,7 @@ was calibrated against; the §5b targets are :data:`RECORDED_PROFILE_MEAN`, :dat
 * Practice: the log-duration falls by ``practice · (1 − exp(−n / practice_tau))`` with the trial number ``n``, so
   conditioning trials are faster and shorter than baseline ones; with the same progress each participant's lift,
   grasp point and path deviation drift in a direction of their own (sds ``drift_*_sd``), as movements do over a
-  session. Practice and drift are what make CS− separable from baseline (PAPER_NOTES §5: 0.86).
+  session. Practice and drift are what make CS− separable from baseline (docs/method.md §5: 0.86).
 * Fear (heterogeneous): on CS+ trials the log-duration changes by the participant's fear effect, drawn
   N(``fear_mean``, ``fear_sd``) for most participants (faster, shorter) and set to ``fear_slow`` (slower, longer)
   for ``n_slow_fear`` of them (the first participants of a seeded permutation).
@@ -228,7 +228,7 @@ class SynthConfig:
             raise InputError(f"SynthConfig.n_slow_fear ({self.n_slow_fear}) exceeds n_participants ({self.n_participants})")
 
 
-# PAPER_NOTES §5b: the original baseline recordings (261 trials) resampled to 20 points over each trial's own
+# docs/method.md §5b: the original baseline recordings (261 trials) resampled to 20 points over each trial's own
 # duration, as the classifier sees them; mean and sd over trials at points 1…20 [m/s], columns x (lateral),
 # y (forward), z (up). The calibration targets of the model's shape, variability and noise.
 RECORDED_PROFILE_MEAN = np.array([
@@ -241,7 +241,7 @@ RECORDED_PROFILE_SD = np.array([
     [.007, .030, .084, .149, .199, .228, .237, .226, .203, .189, .197, .216, .225, .212, .180, .140, .100, .065, .037, .019],
     [.006, .032, .070, .093, .107, .106, .101, .102, .108, .104, .092, .082, .071, .062, .056, .052, .050, .051, .044, .019],
 ]).T
-# PAPER_NOTES §5b "Smoothness", :func:`kinencode.plausibility.figures` on the 261 original baseline trials:
+# docs/method.md §5b "Smoothness", :func:`kinencode.plausibility.figures` on the 261 original baseline trials:
 # 1st percentile, median, 99th percentile.
 RECORDED_SMOOTHNESS = {
     "normalised_jerk": (18.4, 41.8, 92.2),
@@ -264,7 +264,7 @@ def baseline_profile(trials: TrialSet, n_points: int = 20) -> tuple[np.ndarray, 
     return profiles.mean(axis=0), profiles.std(axis=0, ddof=1)
 
 
-# The original's trial numbers (PAPER_NOTES §5): baseline 1–24, conditioning 61–96 in two blocks of 18.
+# The original's trial numbers (docs/method.md §5): baseline 1–24, conditioning 61–96 in two blocks of 18.
 _BASELINE_NUMBERS = np.arange(1, 25)
 _BLOCKS = (("association", 3, np.arange(61, 79)), ("extinction", 1, np.arange(79, 97)))
 
@@ -447,7 +447,7 @@ def _single_peaked(speed: np.ndarray, prominence: float = 0.05) -> bool:
 
 
 def study_statistics(trials: TrialSet) -> dict[str, dict[str, float]]:
-    """The PAPER_NOTES §5 table per class ("baseline", "CS+", "CS-"): means and sds in samples, mm, mm/s.
+    """The docs/method.md §5 table per class ("baseline", "CS+", "CS-"): means and sds in samples, mm, mm/s.
 
     Per trial: ``samples`` (its length), ``peak_speed`` [mm/s], ``peak_time`` (index of the peak over the last
     index), ``net_x``/``net_y``/``net_z`` (last minus first position [mm]), ``highest_z`` (highest z above the

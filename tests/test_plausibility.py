@@ -53,7 +53,7 @@ def test_ranges_are_the_studys_1st_to_99th_percentiles(study, ranges):
         assert lo < hi and 0.96 <= inside <= 1.0, name
     assert ranges.n_trials == len(study)
     assert ranges.single_peaked_fraction >= 0.95
-    # Units are SI: a reach peaks around 1 m/s and lasts about a second (PAPER_NOTES §5).
+    # Units are SI: a reach peaks around 1 m/s and lasts about a second (docs/method.md §5).
     assert 0.4 < ranges.peak_speed[0] < 1.0 < ranges.peak_speed[1] < 2.5
     assert 0.3 < ranges.duration[0] < 1.0 < ranges.duration[1] < 2.5
 

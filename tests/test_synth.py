@@ -1,4 +1,4 @@
-"""The synthetic study matches the original's design and aggregate figures (PAPER_NOTES §5) and is reproducible."""
+"""The synthetic study matches the original's design and aggregate figures (docs/method.md §5) and is reproducible."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from kinencode.synth import (RECORDED_PROFILE_MEAN, RECORDED_PROFILE_SD, RECORDE
                              study_statistics)
 from kinencode_assets import DEFAULT_STUDY
 
-# PAPER_NOTES §5, the original recordings: (mean, sd) over trials per class.
+# docs/method.md §5, the original recordings: (mean, sd) over trials per class.
 ORIGINAL = {
     "baseline": {"samples": (98.9, 20.3), "peak_speed": (942, 175), "peak_time": (0.44, 0.07), "net_x": (-70, 20),
                  "net_y": (384, 20), "net_z": (54, 17), "highest_z": (88, 32)},
@@ -35,7 +35,7 @@ def study():
     return make_study(0)
 
 
-# PAPER_NOTES §5b: how close the shape, its variability and its noise must come to the original recordings'.
+# docs/method.md §5b: how close the shape, its variability and its noise must come to the original recordings'.
 PROFILE_MEAN_TOLERANCE = 0.03  # [m/s], at every one of the 20 points, per axis
 PROFILE_SD_TOLERANCE = 0.30  # relative, at every point where the recorded sd is at least PROFILE_SD_FLOOR
 PROFILE_SD_FLOOR = 0.03  # [m/s]

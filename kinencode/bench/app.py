@@ -46,7 +46,7 @@ def _timed(tab: Tab, **change: Any) -> tuple[float, float]:
 
 def bench_app(bundle: Bundle, study: TrialSet, *, n_changes: int = 30, n_trials: int = 12,
               playback_s: float = 3.0, n_playing: int = 2) -> list[dict[str, Any]]:
-    """``app.change_c_p95``, ``app.new_trial_p95`` [ms] and ``app.playback_fps`` [frames/s] (DESIGN.md records)."""
+    """``app.change_c_p95``, ``app.new_trial_p95`` [ms] and ``app.playback_fps`` [frames/s] (docs/design.md records)."""
     server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
     try:
         t = time.perf_counter()

@@ -141,7 +141,7 @@ def evaluate(
         e_des: 1 adds the information, 0 removes it.
         t0: T0 of the online scheme [samples].
         delta_t: ΔT of the online scheme [samples].
-        json: write the machine-readable results here (DESIGN.md schema).
+        json: write the machine-readable results here (docs/design.md schema).
         figures: write PNG figures here (training curves, the w̃ heat map, an example alteration).
     """
     from kinencode.evaluate import evaluate as run, format_report

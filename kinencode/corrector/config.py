@@ -13,7 +13,7 @@ __all__ = ["CorrectorConfig"]
 
 @dataclasses.dataclass(frozen=True)
 class CorrectorConfig:
-    """Settings of the corrector's environment, reward and DQN training (PAPER_NOTES §2–3)."""
+    """Settings of the corrector's environment, reward and DQN training (docs/method.md §2–3)."""
 
     online: OnlineConfig = OnlineConfig()
     """T0, ΔT, matching and k_u [1/s] of the online scheme the episodes replay (the alterer's defaults)."""

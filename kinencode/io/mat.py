@@ -4,7 +4,7 @@ Each trial struct has ``Phase`` (BASELINE / ASSOCIATION / EXTINCTION), ``Subphas
 0 = CS-), ``Movement_Time`` (kept as stored), ``Trial_Number`` and ``Vxyzf`` (T x 3 filtered wrist velocity, mm/s).
 Velocities are converted to m/s; positions are integrated from the origin; dt = 0.01 s (100 Hz).
 
-Labels (PAPER_NOTES.md section 3): 1 for CS+ trials of association subphase 3 and extinction subphase 1, 0 for all
+Labels (docs/method.md §3): 1 for CS+ trials of association subphase 3 and extinction subphase 1, 0 for all
 baseline trials, None for the rest. Metadata: ``phase`` (lower case), ``subphase``, ``condition`` ("CS+" / "CS-",
 "" for baseline), ``trial_number``, ``movement_time`` -- the keys :data:`kinencode.trials.CONTRASTS` reads.
 Trial ids are ``{participant}_T{trial number:03d}`` (``_2``, ``_3``... appended to repeats).

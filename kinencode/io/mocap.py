@@ -12,7 +12,7 @@ recorded (gap-filled) ones.
   first frame after the peak where the speed drops below ``offset_speed`` -- unless a new movement starts first
   (the speed falls below ``min_peak_speed`` and rises above it again before dropping below ``offset_speed``, as in a
   grasp followed by a lift), then it is the slowest frame between the peak and that new movement. So a cut starts and ends at a speed
-  threshold, like the original recordings (PAPER_NOTES.md section 5). A recording that is already moving when it
+  threshold, like the original recordings (docs/method.md §5). A recording that is already moving when it
   starts (or still moving when it ends) is cut at its first (last) frame.
 - With several reaches, the peaks above ``min_peak_speed`` are taken in time order; a peak inside the window of an
   earlier one belongs to that reach. A later reach's onset is searched only after the earlier reach's offset; if the
@@ -20,7 +20,7 @@ recorded (gap-filled) ones.
 - Long gaps (more than ``max_gap`` frames) are bridged linearly for the speed only; a cut that overlaps one raises.
 
 Frame (``frame="lab"``, the default; :func:`lab_transform`): after gap filling and cutting, each reach is moved
-rigidly (rotation + translation, no scaling) into kinencode's lab frame (DESIGN.md): z = the recording's vertical
+rigidly (rotation + translation, no scaling) into kinencode's lab frame (docs/design.md): z = the recording's vertical
 axis ``up``, y = the horizontal direction (orthogonal to ``up``) from the reach's first sample to its last, x = y x z
 (lateral, right-handed), and the first sample at :data:`kinencode.lab.START_POSITION` -- i.e. the table is
 *assumed* to lie 5 cm below the wrist's start, whatever its height in the file. Velocities are those of the moved
