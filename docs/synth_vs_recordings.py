@@ -1,4 +1,4 @@
-"""Draw the embedded synthetic study's baseline velocity profile against the original recordings' (PAPER_NOTES §5b).
+"""Draw the embedded synthetic study's baseline velocity profile against the original recordings' (docs/method.md §5b).
 
 Each baseline trial is resampled to 20 points over its own duration, as the classifier sees it; the figure shows the
 mean ± sd over trials per axis, for the embedded study and for the published aggregates of the recordings.
