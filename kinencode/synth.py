@@ -434,6 +434,18 @@ def make_study(seed: int = 0, *, n_participants: int = 11, config: SynthConfig |
     return TrialSet([t for t, k in zip(trials, keep) if k], name=f"synthetic-study-{seed}")
 
 
+
+def study_of_size(n_trials: int, seed: int = 0, *, config: SynthConfig | None = None) -> TrialSet:
+    """A synthetic study of exactly ``n_trials`` trials: as many participants of the default design as it takes
+    (59 trials each), the last one cut short."""
+    if n_trials < 2:
+        raise InputError(f"a study needs at least 2 trials, got {n_trials}")
+    cfg = config if config is not None else SynthConfig()
+    per_person = cfg.n_baseline + cfg.n_cs_plus + cfg.n_cs_minus
+    study = make_study(seed, n_participants=max(1, -(-n_trials * cfg.n_participants // per_person)), config=cfg)
+    return study.subset(list(range(min(n_trials, len(study)))), name=f"synthetic study of {n_trials} trials")
+
+
 def _class_of(t: Trial) -> str:
     phase = str(t.metadata.get("phase", "")).lower()
     if phase == "baseline":

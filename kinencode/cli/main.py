@@ -46,17 +46,18 @@ def _write_json(path: Path | None, payload) -> None:
         f.write("\n")
 
 
-def synth(out: Path = Path("study.csv"), seed: int = 0, n_participants: int = 11) -> None:
+def synth(out: Path = Path("study.csv"), seed: int = 0, n_participants: int = 11, n_trials: int | None = None) -> None:
     """Generate the synthetic study (the embedded default's model) as tidy CSV.
 
     Args:
         out: where to write the study (.csv or .csv.gz).
         seed: the same seed gives the same study, byte for byte.
         n_participants: number of participants (the original: 11).
+        n_trials: exactly this many trials instead (as many participants as it takes, the last one cut short).
     """
-    from kinencode.synth import make_study
+    from kinencode.synth import make_study, study_of_size
 
-    study = make_study(seed, n_participants=n_participants)
+    study = study_of_size(n_trials, seed) if n_trials is not None else make_study(seed, n_participants=n_participants)
     io.write(study, out)
     lab = study.labels
     print(f"wrote {len(study)} trials ({int((lab == 1).sum())} encode, {int((lab == 0).sum())} do not, "
