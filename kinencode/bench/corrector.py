@@ -1,75 +1,46 @@
-"""Benchmarks of the corrector (Sec. IV): training time, and the policy's cost per online sample."""
+"""Benchmarks of the corrector: how long training takes to meet the usable target."""
 
 from __future__ import annotations
 
-import time
+import dataclasses
 
-import numpy as np
 
-from kinencode import signals
 from kinencode.bench.records import Record, record
-from kinencode.bundle import Bundle
+from kinencode.bundle import SMOOTH_TRAINING, USABLE_TARGET, Bundle
 from kinencode.corrector import CorrectorConfig, train_corrector
-from kinencode.online import OnlineAlterer
+from kinencode.plausibility import HumanRanges
 from kinencode.trials import TrialSet
 
 __all__ = ["bench_corrector", "run"]
 
 
-def bench_corrector(bundle: Bundle, *, e_des: int = 1, config: CorrectorConfig = CorrectorConfig(),
-                    repeats: int = 3, n_trials: int = 20) -> list[Record]:
-    """`kinencode bench` records: training time to σ [s], and the policy's added latency per online sample [ms].
+def bench_corrector(bundle: Bundle, study: TrialSet, *, e_des: int = 1,
+                    config: CorrectorConfig | None = None) -> list[Record]:
+    """``corrector.train_to_target`` [s]: the smooth corrector trained as the bundle trains it, and the seconds
+    until the selected policy first meets the usable target on the training trials (NaN: never met).
 
-    The latency is measured side by side: the same D_¬e trials streamed through the online alterer without and
-    with the trained policy, interleaved, ``repeats`` times; the record is the difference of the per-sample medians
-    (the policy acts only every ΔT samples, so the detail also gives the median of the decision samples alone and
-    of one ``Policy.act`` call).
+    It replaces ``corrector.train_to_sigma``: the paper's σ says nothing here, as a random policy's moving average
+    already exceeded it on the earlier embedded study. The per-sample cost of a corrected stream is in
+    ``online.corrector.*``.
     """
+    base = config or dataclasses.replace(CorrectorConfig(), **SMOOTH_TRAINING)
+    cfg = dataclasses.replace(base, usable_target=USABLE_TARGET[e_des])
+    train_ids = set(bundle.train_ids)  # the training trials' own human ranges, as train_bundle takes them
+    ranges = HumanRanges.from_trials(study.subset([k for k, t in enumerate(study) if t.id in train_ids]))
     not_encoding, encoding = bundle.sets(e_des)
-    policy, history = train_corrector(bundle.tables[e_des], not_encoding, encoding, dt=bundle.dt,
-                                      encoder=bundle.encoder, config=config, progress=False)
-    records = [record("corrector.train_to_sigma", float("nan") if history.seconds_to_sigma is None else
-                      history.seconds_to_sigma, "s", episode=history.episode_reached_sigma,
-                      episodes_run=len(history.returns), seconds_total=history.seconds, n_envs=config.n_envs)]
-    trials = not_encoding[: n_trials]
-    lengths = signals.signal_length(trials)
-    plain: list[float] = []
-    with_policy: list[float] = []
-    decisions: list[float] = []
-    on = config.online
-    for _ in range(repeats):
-        for v, n in zip(trials, lengths):
-            for corrector, sink in ((None, plain), (policy, with_policy)):
-                alterer = OnlineAlterer(bundle.tables[e_des], not_encoding, encoding, dt=bundle.dt, config=on,
-                                        corrector=corrector)
-                for t in range(int(n)):
-                    t_start = time.perf_counter()
-                    alterer.push(v[t])
-                    elapsed = time.perf_counter() - t_start
-                    sink.append(elapsed)
-                    if corrector is not None and t + 1 >= on.t0 and (t + 1 - on.t0) % on.delta_t == 0:
-                        decisions.append(elapsed)
-    act_times = []
-    z = np.zeros(3)
-    for _ in range(2000):
-        t_start = time.perf_counter()
-        policy.act(0, z, z, z, z)
-        act_times.append(time.perf_counter() - t_start)
-    ms = 1e3
-    base, withp = float(np.median(plain)) * ms, float(np.median(with_policy)) * ms
-    added = withp - base
-    records.append(record("corrector.policy_per_sample", added, "ms", baseline="online.per_sample_median",
-                          ratio=base / added if added > 0 else None, median_without_ms=base, median_with_ms=withp,
-                          n_samples=len(plain), decision_sample_median_ms=float(np.median(decisions)) * ms,
-                          act_median_ms=float(np.median(act_times)) * ms,
-                          act_p99_ms=float(np.percentile(act_times, 99)) * ms))
-    return records
+    _, history = train_corrector(bundle.tables[e_des], not_encoding, encoding, dt=bundle.dt, encoder=bundle.encoder,
+                                 config=cfg, progress=False, smooth=True, ranges=ranges)
+    summary = history.summary()
+    seconds = summary["seconds_to_target"]
+    return [record("corrector.train_to_target", float("nan") if seconds is None else seconds, "s",
+                   usable_target=cfg.usable_target, met=seconds is not None,
+                   selected_training_usable_rate=summary.get("selected_training_usable_rate"),
+                   selected_constant_gain=summary.get("selected_constant_gain"), episodes_run=summary["episodes_run"],
+                   seconds_total=summary["seconds"], e_des=e_des)]
 
 
 def run(bundle: Bundle, study: TrialSet, repeats: int, quick: bool) -> list[Record]:
     """The ``corrector`` group."""
-    import dataclasses
-
-    config = CorrectorConfig()
-    return bench_corrector(bundle, config=dataclasses.replace(config, episodes=48, select_every=48) if quick else config,
-                           repeats=1 if quick else 3)
+    config = dataclasses.replace(CorrectorConfig(), **SMOOTH_TRAINING)
+    return bench_corrector(bundle, study, config=dataclasses.replace(config, episodes=32, select_every=32) if quick
+                           else config)
