@@ -44,7 +44,7 @@ class Tab:
     """A session with its GUI, scene and plots in one client (or any target with ``gui``/``scene``/``atomic``)."""
 
     def __init__(self, target: Any, computations: Computations, *, robot: str = "panda", out_dir: Path | None = None,
-                 prefix: str = "/kinencode", live: Any = None) -> None:
+                 prefix: str = "/kinencode", live: Any = None, max_faces: int | None = None) -> None:
         self.target = target
         self.live = None if live is None else LiveFollower(live)
         """The follower of the server's live session (None: the app serves recorded trials only)."""
@@ -63,7 +63,7 @@ class Tab:
         self.scene_drawn_at = 0.0
         self._lock = threading.RLock()
         self._summaries = {s.trial_id: s for s in comp.summaries()}
-        self.scene = Scene(target, prefix=prefix)
+        self.scene = Scene(target, prefix=prefix, max_faces=max_faces)
         self._build_gui()
         self.refresh()
 

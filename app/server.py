@@ -23,6 +23,9 @@ from kinencode_app.stimuli import ranker_for
 
 _log = logging.getLogger(__name__)
 
+LIGHT_MAX_FACES = 2000
+"""Faces per mesh part in the light scene (as in a published demo)."""
+
 __all__ = ["App", "Player", "serve"]
 
 FRAME_S = 0.02
@@ -92,7 +95,7 @@ class App:
 
     def __init__(self, bundle: Bundle, study: TrialSet, *, robot: str = "panda", host: str = "127.0.0.1",
                  port: int = 8080, out_dir: Path | None = None, live_port: int | None = None,
-                 live_config: LiveConfig | None = None) -> None:
+                 live_config: LiveConfig | None = None, light: bool = False) -> None:
         self.computations = Computations(bundle, study)
         self.computations.summaries()
         self.ranker = ranker_for(self.computations)
@@ -113,6 +116,11 @@ class App:
                 self.live.stop()
             raise
         self.server.scene.set_up_direction("+z")
+        self.light = light
+        """The light scene for browsers without GPU acceleration: decimated meshes, no shadows, no environment map."""
+        if light:
+            self.server.scene.configure_default_lights(enabled=True, cast_shadow=False)
+            self.server.scene.configure_environment_map(hdri=None)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
         self.player = Player(self.tabs, self._lock)
@@ -126,7 +134,8 @@ class App:
 
     def open_tab(self, target, key: int) -> Tab:
         """A tab drawing into ``target`` (a client, or the server itself), advanced by the player under ``key``."""
-        tab = Tab(target, self.computations, robot=self.robot, out_dir=self.out_dir, live=self.live)
+        tab = Tab(target, self.computations, robot=self.robot, out_dir=self.out_dir, live=self.live,
+                  max_faces=LIGHT_MAX_FACES if self.light else None)
         with self._lock:
             self.tabs[key] = tab
         return tab
@@ -148,7 +157,8 @@ class App:
 
 
 def serve(*, data: Path | None = None, bundle: Path | None = None, robot: str = "panda", host: str = "127.0.0.1",
-          port: int = 8080, out_dir: Path | None = Path("kinencode-exports"), live_port: int | None = None) -> None:
+          port: int = 8080, out_dir: Path | None = Path("kinencode-exports"), live_port: int | None = None,
+          light: bool = False) -> None:
     """Load the study and bundle (default: the embedded ones), start the app, print its URL and serve until Ctrl-C.
 
     With ``live_port``, the app also listens on 127.0.0.1:live_port for a TCP wrist stream
@@ -160,7 +170,7 @@ def serve(*, data: Path | None = None, bundle: Path | None = None, robot: str = 
     study = load_study(data)
     print(f"kinencode: preparing {len(study)} trials of {study.name or data or 'the embedded study'} "
           f"(bundle {b.fingerprint})", flush=True)
-    app = App(b, study, robot=robot, host=host, port=port, out_dir=out_dir, live_port=live_port)
+    app = App(b, study, robot=robot, host=host, port=port, out_dir=out_dir, live_port=live_port, light=light)
     print(f"kinencode: serving on {app.url}  (exports go to {app.out_dir}; Ctrl-C stops)", flush=True)
     if app.live is not None:
         print(f"kinencode: live TCP input on 127.0.0.1:{app.live.ports['input']} (mm positions; altered stream "

@@ -240,6 +240,7 @@ def serve(
     port: int = 8080,
     out: Path = Path("kinencode-exports"),
     live_port: int | None = None,
+    light: bool = False,
 ) -> None:
     """Start the viser web app on the study and bundle (default: the embedded ones) and print its URL.
 
@@ -252,10 +253,12 @@ def serve(
         out: the only folder the app writes exports into.
         live_port: also listen on 127.0.0.1:PORT for a live TCP wrist stream (`X=<mm> Y=<mm> Z=<mm>; <dt s>` per
             line, e.g. from `kinencode live replay --transport tcp --port PORT`); each tab can show it (Source: live).
+        light: a light scene for browsers that render without GPU acceleration (a VM, a remote desktop): decimated
+            meshes, no shadows, no environment map.
     """
     from kinencode_app.server import serve as run
 
-    run(data=data, bundle=bundle, robot=robot, host=host, port=port, out_dir=out, live_port=live_port)
+    run(data=data, bundle=bundle, robot=robot, host=host, port=port, out_dir=out, live_port=live_port, light=light)
 
 
 def export(
