@@ -115,7 +115,8 @@ def stimulus_html(alteration: Alteration, ik: IKResult, human: IKResult, robot: 
     """The page of one stimulus of a set (a :data:`kinencode.stimuli.write.PageWriter`): the altered movement, or
     (``original``) the person's own."""
     a = alteration
-    view = View(Settings(a.trial.id, e_des=a.e_des, robot=robot), a, ik, human, float(a.c[0]), Readout.of(a, ik))
+    view = View(Settings(a.trial.id, e_des=a.e_des, robot=robot), a, ik, human, float(a.c[0]),
+                Readout.of(a, ik, None))  # a page of a set: the set's manifest has the plausibility checks
     return demo_html(view, original=original)
 
 

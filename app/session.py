@@ -141,22 +141,24 @@ class Readout:
     unreachable_frames: int
     n_frames: int
     mean_c: float
-    failed_checks: tuple[str, ...]
-    """The plausibility checks (against the study's human ranges) the altered movement fails; empty: plausible."""
+    failed_checks: tuple[str, ...] | None
+    """The plausibility checks (against the study's human ranges) the altered movement fails; empty: plausible;
+    None: not judged (no ranges given)."""
 
     @classmethod
-    def of(cls, a: Alteration, ik: IKResult, ranges: HumanRanges) -> Readout:
-        """The readout of an alteration and its joint trajectory, judged against the study's human ranges."""
+    def of(cls, a: Alteration, ik: IKResult, ranges: HumanRanges | None) -> Readout:
+        """The readout of an alteration and its joint trajectory, judged against the study's human ranges (None:
+        plausibility not judged)."""
         return cls(eps=a.eps, eps_original=a.eps_original, e_des=a.e_des, success=a.success,
                    final_distance_mm=1000 * a.final_distance, distance_to_human=a.distance_to_human,
                    ik_residual_max_mm=1000 * float(np.max(ik.residual)), unreachable_frames=int(np.sum(~ik.reachable)),
                    n_frames=len(ik.residual), mean_c=a.mean_c,
-                   failed_checks=tuple(c.name for c in check(a, ranges) if not c.passed))
+                   failed_checks=None if ranges is None else tuple(c.name for c in check(a, ranges) if not c.passed))
 
     @property
-    def plausible(self) -> bool:
-        """Every plausibility check passes."""
-        return not self.failed_checks
+    def plausible(self) -> bool | None:
+        """Every plausibility check passes (None: not judged)."""
+        return None if self.failed_checks is None else not self.failed_checks
 
     def markdown(self) -> str:
         """The readout as the page shows it (the browser tests parse these lines)."""
@@ -165,7 +167,7 @@ class Readout:
             f"- ε̂ original: {self.eps_original:.3f}",
             f"- success (e_des = {self.e_des}): **{'yes' if self.success else 'no'}**",
             f"- final distance: {self.final_distance_mm:.1f} mm",
-            f"- plausible: **{'yes' if self.plausible else 'no'}**"
+            "- plausible: not judged" if self.plausible is None else f"- plausible: **{'yes' if self.plausible else 'no'}**"
             + ("" if self.plausible else f" (fails {', '.join(self.failed_checks)})"),
             f"- dist(v_h, v_a): {self.distance_to_human:.4f}",
             f"- mean c: {self.mean_c:.3f}",
@@ -176,7 +178,8 @@ class Readout:
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready figures."""
         d = {k: (bool(v) if isinstance(v, (bool, np.bool_)) else v) for k, v in dataclasses.asdict(self).items()}
-        return d | {"failed_checks": list(self.failed_checks), "plausible": self.plausible}
+        return d | {"failed_checks": None if self.failed_checks is None else list(self.failed_checks),
+                    "plausible": self.plausible}
 
 
 @dataclasses.dataclass(frozen=True)

@@ -10,7 +10,7 @@ import socket
 import numpy as np
 import pytest
 
-from kinencode import io
+from kinencode import io, signals
 from kinencode.alteration import alter
 from kinencode.ik import solve_trajectory
 from kinencode.online import OnlineConfig
@@ -123,8 +123,9 @@ def test_export_never_leaves_the_folder_and_loads_back(comp, trial_id, tmp_path)
     assert len(back) == 1
     np.testing.assert_allclose(back[0].position, view.alteration.position, atol=1e-6)
     c3d = io.read(next(p for p in paths if p.suffix == ".c3d"))
-    n = len(c3d[0].position)  # the C3D reader drops the trailing samples where the wrist is held still
-    assert n > 0.9 * len(view.alteration.position)
+    n = len(c3d[0].position)
+    # The C3D reader cuts the reach at the offset speed (40 mm/s): it keeps every sample up to the terminal instant.
+    assert n >= signals.terminal_instant(view.alteration.velocity, 0.040) > 0.5 * len(view.alteration.position)
     np.testing.assert_allclose(c3d[0].position, view.alteration.position[:n], atol=1e-4)
     sidecar = json.loads(next(p for p in paths if p.suffix == ".json").read_text())
     assert sidecar["bundle_fingerprint"] == comp.bundle.fingerprint

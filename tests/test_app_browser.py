@@ -42,8 +42,9 @@ def _set_number(page, label: str, value) -> None:
 
 
 def _choose(page, label: str, option: str) -> None:
-    page.get_by_label(label, exact=True).click()
-    page.get_by_role("option", name=option, exact=True).click()
+    # no_wait_after: a dropdown navigates nowhere, and waiting for "scheduled navigations" stalls a loaded machine
+    page.get_by_label(label, exact=True).click(no_wait_after=True)
+    page.get_by_role("option", name=option, exact=True).click(no_wait_after=True)
 
 
 def _expect_readout(page, a) -> None:

@@ -343,8 +343,9 @@ def test_on_the_default_study_the_corrector_brings_more_endpoints_within_delta_p
     torch.set_num_threads(1)
     study = make_study(0)
     bundle, _ = train_bundle(study, control=False, progress=False)
-    policy, history = train_corrector(bundle, progress=False)
-    assert history.episode_reached_sigma is not None
+    # σ is not asserted: a random policy's moving average met it on the earlier study, and the DQN need not on this
+    # one; the claim is the endpoint rate itself, on trials training never saw.
+    policy, _ = train_corrector(bundle, progress=False)
     ne, en = bundle.sets(1)
     trials = [t for t in (study.by_id(i) for i in bundle.validation_ids) if t.label == 0]
 

@@ -87,8 +87,9 @@ def test_the_recorded_frames_hold_the_joint_angles_of_the_alterer_and_the_ik(com
     for k in (1, n // 3, 2 * n // 3, n - 1):
         _assert_arm_at(frames[k], "/altered/robot", "panda", altered.q[k])
         _assert_arm_at(frames[k], "/original/robot", "panda", human.q[k])
-        np.testing.assert_allclose(frames[k]["/altered/marker_altered"]["position"], a.position[k], atol=1e-9)
-        np.testing.assert_allclose(frames[k]["/original/marker_human"]["position"], a.human_position[k], atol=1e-9)
+        # 1 µm, as for the arm's parts: the page carries float32 poses, and a change below that may not be sent.
+        np.testing.assert_allclose(frames[k]["/altered/marker_altered"]["position"], a.position[k], atol=1e-6)
+        np.testing.assert_allclose(frames[k]["/original/marker_human"]["position"], a.human_position[k], atol=1e-6)
     assert not np.allclose(altered.q[n // 3], altered.q[2 * n // 3]), "the arm moves between the frames checked"
 
 

@@ -265,11 +265,14 @@ def test_default_export_picks_usable_held_out_stimuli_close_to_the_original(pair
     sel = manifest["selection"]
     methods = sel["methods"]
     assert methods == manifest["settings"]["methods"] and len(methods) == 1
-    if bundle.corrector is None:
-        assert methods == ["offline_exact"]
-    else:  # the corrector, unless it cannot give n usable stimuli (then the rule says so)
-        assert methods == ["online_corrector"] or (methods == ["offline_exact"]
-                                                   and "online_corrector gives only" in sel["methods_rule"])
+    # The candidate giving the most usable stimuli, of those the bundle can run for e_des = 1.
+    from kinencode.alteration import available_methods
+    from kinencode.stimuli.select import BEST_CANDIDATES
+
+    candidates = [m for m in BEST_CANDIDATES if m in available_methods(bundle, 1)]
+    counts = {m: sum(stimuli.usable(r) for r in rank_trials(bundle, study, methods=(m,))) for m in candidates}
+    assert methods[0] in candidates and counts[methods[0]] == max(counts.values()), (methods, counts)
+    assert methods[0] in sel["methods_rule"]
     assert sel["sort_by"] == "closeness" and sel["rule"] == stimuli.SELECTION_RULE
     ranking = rank_trials(bundle, study, methods=methods, sort_by="closeness")
     usable_ids = [r.trial for r in ranking if stimuli.usable(r)]

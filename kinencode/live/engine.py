@@ -198,6 +198,8 @@ class LiveEngine:
         if event in (Event.CANCEL, Event.SPLIT) and self.mode is Mode.REACH:
             if event is Event.CANCEL:
                 self.stats.cancelled += 1
+                if self.monitor is not None:
+                    self.monitor.cancel_current()
             else:
                 self.stats.tails_cut += 1
             if self._last_out is not None:

@@ -69,6 +69,12 @@ class LiveMonitor:
             self.latest = sample
             self.version += 1
 
+    def cancel_current(self) -> None:
+        """The running candidate was a twitch, not a reach (the engine cancelled it): show the last reach again."""
+        with self._lock:
+            self._current = collections.deque(self._last, maxlen=self._max)
+            self.version += 1
+
     def snapshot(self, which: str = "current") -> dict[str, Any]:
         """Arrays of the latest ("current") or the last finished ("last") reach: t, human/altered position, c, eps, flags."""
         with self._lock:
