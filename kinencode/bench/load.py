@@ -72,12 +72,17 @@ class _FakeTab:
             self.uuids.setdefault(f"{kind}:{props['label']}", m["uuid"])
             if kind == "GuiDropdownMessage" and props["label"] == "Trial":
                 self.trial_options = list(props.get("options", ()))
+                self.trial = props.get("value", self.trial)  # the tab's own first trial: never "changed" to
+            if kind == "GuiSliderMessage" and props["label"] == "c":
+                self.c = props.get("value", self.c)
         elif kind == "GuiMarkdownMessage":
             self.markdowns.add(m["uuid"])
         elif kind == "GuiUpdateMessage":
             updates = m.get("updates", {})
             if "options" in updates and m["uuid"] == self.uuids.get("GuiDropdownMessage:Trial"):
                 self.trial_options = list(updates["options"])
+            if "value" in updates and m["uuid"] == self.uuids.get("GuiSliderMessage:c"):
+                self.c = updates["value"]  # the server moved c (to a new trial's best): a change must differ from it
             content = updates.get("_markdown")  # a markdown's text travels as its "_markdown" property
             if isinstance(content, str) and m["uuid"] in self.markdowns and "ε̂ altered" in content:
                 self.readout = m["uuid"]
