@@ -121,10 +121,11 @@ def measure_latency(bundle, study=None, *, n_samples: int = 10_000, transport: s
                         break
                     time.sleep(0.0005)
     else:
-        def reader() -> None:
-            sock = socket.create_connection(("127.0.0.1", session.ports["output"]), timeout=10)
+        def read_lines(port: int, ready_event: threading.Event, on_line) -> None:
+            """Every line of a TCP output stream, with its arrival time, until the stop."""
+            sock = socket.create_connection(("127.0.0.1", port), timeout=10)
             sock.settimeout(0.05)
-            ready.set()
+            ready_event.set()
             buf = b""
             while not stop.is_set():
                 try:
@@ -137,30 +138,18 @@ def measure_latency(bundle, study=None, *, n_samples: int = 10_000, transport: s
                 buf += data
                 *lines, buf = buf.split(b"\n")
                 for line in lines:
-                    ex = parse_extras(line.decode())
-                    if int(ex["FLAGS"]) & (FILLED | STALLED):
-                        continue
-                    arrived(int(ex["SEQ"]), now)
+                    on_line(parse_extras(line.decode()), now)
             sock.close()
 
+        def on_altered(ex: dict[str, float], now: float) -> None:
+            if not int(ex["FLAGS"]) & (FILLED | STALLED):
+                arrived(int(ex["SEQ"]), now)
+
+        def reader() -> None:
+            read_lines(session.ports["output"], ready, on_altered)
+
         def joint_reader() -> None:
-            sock = socket.create_connection(("127.0.0.1", session.ports["joints"]), timeout=10)
-            sock.settimeout(0.05)
-            joints_ready.set()
-            buf = b""
-            while not stop.is_set():
-                try:
-                    data = sock.recv(1 << 16)
-                except (socket.timeout, TimeoutError):
-                    continue
-                if not data:
-                    break
-                now = time.monotonic()
-                buf += data
-                *lines, buf = buf.split(b"\n")
-                for line in lines:
-                    joint_arrived(int(parse_extras(line.decode())["SEQ"]), now)
-            sock.close()
+            read_lines(session.ports["joints"], joints_ready, lambda ex, now: joint_arrived(int(ex["SEQ"]), now))
 
     joints_ready = threading.Event()
     th = threading.Thread(target=reader, daemon=True)
