@@ -131,11 +131,14 @@ class OnlineAlterer:
             v_a = blend(v_h, self._ref_sample(t), self.c)
             if self.corrector is not None:
                 v_a = v_a + correction(self.p_h, self.p_a, self.alpha, self.config.k_u)
-        self.c_history.append(self.c if t >= self.config.t0 else 1.0)
-        self.alpha_history.append(self.alpha.copy())
+        return self._advance(t, v_h, v_a, self.c if t >= self.config.t0 else 1.0, self.alpha.copy())
+
+    def _advance(self, t: int, v_h: np.ndarray, v_a: np.ndarray, c: float, alpha: np.ndarray) -> np.ndarray:
+        """After output sample t: its record, the incremental dist² (eq. (3) on [0, t]), positions, the decision."""
+        self.c_history.append(c)
+        self.alpha_history.append(alpha)
         self._v_h.append(v_h)
         self._v_a.append(v_a)
-        # Incremental dist² over the samples so far (eq. (3) restricted to [0, t]).
         if t < self.horizon:
             matched = v_h if self.config.match == "human" else v_a
             self._cum_ne += np.sum((self._ne[:, t] - matched) ** 2, axis=1)

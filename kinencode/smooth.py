@@ -217,22 +217,7 @@ class SmoothAlterer(OnlineAlterer):
         if self.gain_corrector is not None and self._rem_ref is not None:
             v_a = v_a + aim_correction(self.p_h - self.p_a, self.c, *self._future(t, min_jerk(k / n)), v_a,
                                        self.gain)
-        self.c_history.append(self.c)
-        self.alpha_history.append(np.full(3, self.gain))
-        self._v_h.append(v_h)
-        self._v_a.append(v_a)
-        if t < self.horizon:
-            matched = v_h if self.config.match == "human" else v_a
-            self._cum_ne += np.sum((self._ne[:, t] - matched) ** 2, axis=1)
-            if t < self.config.t0:
-                self._cum_en += np.sum((self._en[:, t] - v_h) ** 2, axis=1)
-        self.nearest = int(np.argmin(self._cum_ne))
-        self.nearest_history.append(self.nearest)
-        self.p_h = self.p_h + self.dt * v_h
-        self.p_a = self.p_a + self.dt * v_a
-        self.t = t + 1
-        self._decide(v_h, v_a)
-        return v_a
+        return self._advance(t, v_h, v_a, self.c, np.full(3, self.gain))
 
     def _decide(self, v_h: np.ndarray, v_a: np.ndarray) -> None:
         """After sample t−1: at t = T_i start the ramps of c (and g) towards their new targets from sample t on."""
