@@ -6,14 +6,13 @@ Both solvers track the same lab-frame wrist path to the same tolerance per frame
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from kinencode import lab
-from kinencode.bench.records import Record, record
+from kinencode.bench.records import Record, record, time_once
 from kinencode.ik import solve_trajectory
 from kinencode.robots import Robot, load_robot
 
@@ -96,12 +95,6 @@ def _pink_available() -> str | None:
     return None
 
 
-def _time_ms(fn) -> float:
-    start = time.perf_counter()
-    fn()
-    return (time.perf_counter() - start) * 1e3
-
-
 def bench_ik(n_repeats: int = 7, *, tol: float = 1e-3) -> list[dict[str, Any]]:
     """Per-frame IK time [ms] of ours (Panda and the avatar) and pink's (Panda), medians over ``n_repeats`` runs."""
     paths, source = benchmark_targets()
@@ -120,10 +113,10 @@ def bench_ik(n_repeats: int = 7, *, tol: float = 1e-3) -> list[dict[str, Any]]:
         pink_all()
     t_ours, t_avatar, t_pink = [], [], []
     for _ in range(n_repeats):
-        t_ours.append(_time_ms(lambda: ours(panda)) / n_frames)
-        t_avatar.append(_time_ms(lambda: ours(avatar)) / n_frames)
+        t_ours.append(1e3 * time_once(lambda: ours(panda)) / n_frames)
+        t_avatar.append(1e3 * time_once(lambda: ours(avatar)) / n_frames)
         if pink_missing is None:
-            t_pink.append(_time_ms(pink_all) / n_frames)
+            t_pink.append(1e3 * time_once(pink_all) / n_frames)
 
     def accuracy(results) -> dict[str, Any]:
         residual = np.concatenate([r.residual for r in results])

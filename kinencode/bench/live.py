@@ -87,39 +87,39 @@ def measure_latency(bundle, study=None, *, n_samples: int = 10_000, transport: s
     if transport == "lsl":
         import pylsl
 
-        def reader() -> None:
-            found = pylsl.resolve_byprop("name", f"{tag}_altered", 1, 10.0)
+        def read_samples(stream: str, ready_event: threading.Event, on_sample) -> None:
+            """Every sample of an LSL output stream, with its time stamp and arrival time, until the stop."""
+            found = pylsl.resolve_byprop("name", stream, 1, 10.0)
             inlet = pylsl.StreamInlet(found[0], max_buflen=10, max_chunklen=1)
             inlet.open_stream(10.0)
-            ready.set()
+            ready_event.set()
             while not stop.is_set():
                 s, ts = inlet.pull_sample(0.05)
-                if s is None:
-                    continue
-                now = time.monotonic()
-                if int(s[6]) & (FILLED | STALLED):
-                    continue
-                arrived(int(s[7]), now)
-                if len(seq_of_time) > 4096:
-                    seq_of_time.clear()
-                seq_of_time[ts] = int(s[7])
+                if s is not None:
+                    on_sample(s, ts, time.monotonic())
+
+        def on_altered(s, ts: float, now: float) -> None:
+            if int(s[6]) & (FILLED | STALLED):
+                return
+            arrived(int(s[7]), now)
+            if len(seq_of_time) > 4096:
+                seq_of_time.clear()
+            seq_of_time[ts] = int(s[7])
+
+        def on_joints(s, ts: float, now: float) -> None:
+            for _ in range(20):  # the altered sample of the same time stamp may still be on its way
+                seq = seq_of_time.get(ts)
+                if seq is not None:
+                    joint_arrived(seq, now)
+                    return
+                time.sleep(0.0005)
+
+        def reader() -> None:
+            read_samples(f"{tag}_altered", ready, on_altered)
 
         def joint_reader() -> None:
-            found = pylsl.resolve_byprop("name", f"{tag}_joints", 1, 10.0)
-            inlet = pylsl.StreamInlet(found[0], max_buflen=10, max_chunklen=1)
-            inlet.open_stream(10.0)
-            joints_ready.set()
-            while not stop.is_set():
-                s, ts = inlet.pull_sample(0.05)
-                if s is None:
-                    continue
-                now = time.monotonic()
-                for _ in range(20):  # the altered sample of the same time stamp may still be on its way
-                    seq = seq_of_time.get(ts)
-                    if seq is not None:
-                        joint_arrived(seq, now)
-                        break
-                    time.sleep(0.0005)
+            read_samples(f"{tag}_joints", joints_ready, on_joints)
+
     else:
         def read_lines(port: int, ready_event: threading.Event, on_line) -> None:
             """Every line of a TCP output stream, with its arrival time, until the stop."""

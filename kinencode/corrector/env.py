@@ -14,7 +14,8 @@ from kinencode.corrector.config import CorrectorConfig
 from kinencode.errors import InputError
 from kinencode.online import correction
 
-__all__ = ["ALPHAS", "N_STATE", "CorrectionEnv", "reward", "settling_time", "shaping_constants", "state"]
+__all__ = ["ALPHAS", "N_STATE", "CorrectionEnv", "episode_constants", "reward", "semi_mdp_step", "settling_time",
+           "shaping_constants", "state"]
 
 ALPHAS = np.array([[(a >> i) & 1 for i in range(3)] for a in range(8)], dtype=np.float64)
 """The 8 actions: row a is α ∈ {0,1}³ with α_i = bit i of a (x, y, z)."""
@@ -72,6 +73,39 @@ def state(p_h: np.ndarray, p_a: np.ndarray, v_h: np.ndarray, v_a: np.ndarray, k_
                            (v_h - v_a) / velocity_scale, k], axis=-1)
 
 
+def episode_constants(not_encoding: np.ndarray, encoding: np.ndarray,
+                      config: CorrectorConfig) -> tuple[float, float, float, int]:
+    """(k_s [samples], r_in, r_exit, the time limit t_end [samples]) of the episodes over these sets."""
+    k_s = settling_time(not_encoding, encoding, config.settling_factor)
+    r_in, r_exit = shaping_constants(config.sigma, config.gamma, k_s, config.k_out, config.r_max, config.r_g_max)
+    t_end = config.k_out - 2
+    if t_end <= config.online.t0:
+        raise InputError(f"k_out = {config.k_out} leaves no step after T0 = {config.online.t0}")
+    return k_s, r_in, r_exit, t_end
+
+
+def semi_mdp_step(env, action: np.ndarray, *, then: np.ndarray | None):
+    """From a decision instant to the next one (or the time limit): ``action`` on the first sample, ``then`` on the
+    held ones. Returns (state at the next decision, R = Σ_k γ^k r_k, γ^m with m the samples held, terminated,
+    truncated); an episode that ends in between gets R up to its end and terminated = True."""
+    if not env.deciding:
+        raise RuntimeError(f"step_decision at t = {env.t}, not a decision instant")
+    gamma = env.config.gamma
+    ret = np.zeros(len(env.alive))
+    terminated = ~env.alive
+    m = 0
+    a = action
+    while True:
+        obs, r, term, truncated = env.step(a)
+        a = then
+        ret += gamma ** m * r
+        terminated = terminated | term
+        m += 1
+        if truncated or env.deciding:
+            break
+    return obs, ret, np.full(len(ret), gamma ** m), terminated, truncated
+
+
 class CorrectionEnv:
     """B episodes of the online scheme with eq. (16), stepped together one sample at a time.
 
@@ -95,12 +129,7 @@ class CorrectionEnv:
         self._ne = np.asarray(not_encoding, np.float64)
         self._en = np.asarray(encoding, np.float64)
         self.horizon = self._ne.shape[1]
-        self.k_s = settling_time(self._ne, self._en, config.settling_factor)
-        self.r_in, self.r_exit = shaping_constants(config.sigma, config.gamma, self.k_s, config.k_out, config.r_max,
-                                                   config.r_g_max)
-        self.t_end = config.k_out - 2
-        if self.t_end <= config.online.t0:
-            raise InputError(f"k_out = {config.k_out} leaves no step after T0 = {config.online.t0}")
+        self.k_s, self.r_in, self.r_exit, self.t_end = episode_constants(self._ne, self._en, config)
 
     @property
     def deciding(self) -> bool:
@@ -185,20 +214,7 @@ class CorrectionEnv:
         held, terminated, truncated). An episode that ends in between gets R up to and including its end (r_exit)
         and terminated = True; rewards after its end are 0. Must be called at a decision instant.
         """
-        if not self.deciding:
-            raise RuntimeError(f"step_decision at t = {self.t}, not a decision instant")
-        gamma = self.config.gamma
-        ret = np.zeros(len(self.alive))
-        terminated = ~self.alive
-        m = 0
-        while True:
-            obs, r, term, truncated = self.step(action)
-            ret += gamma ** m * r
-            terminated = terminated | term
-            m += 1
-            if truncated or self.deciding:
-                break
-        return obs, ret, np.full(len(ret), gamma ** m), terminated, truncated
+        return semi_mdp_step(self, action, then=action)
 
     @property
     def final_time(self) -> np.ndarray:

@@ -28,8 +28,7 @@ import numpy as np
 from kinencode import blending, signals
 from kinencode.blending import WTable, blend
 from kinencode.corrector.config import CorrectorConfig
-from kinencode.corrector.env import reward, settling_time, shaping_constants, state
-from kinencode.errors import InputError
+from kinencode.corrector.env import episode_constants, reward, semi_mdp_step, state
 from kinencode.plausibility import HumanRanges, figures
 from kinencode.smooth import REST, aim_correction, come_to_rest, min_jerk, ramp, remaining, resting
 
@@ -129,12 +128,7 @@ class SmoothCorrectionEnv:
         for i, (d, l) in enumerate(rem):
             self._d_ref[i, : len(d)], self._l_ref[i, : len(l)] = d, l
         self._d_ne, self._l_ne = remaining(self._ne, dt)
-        self.k_s = settling_time(self._ne, self._en, config.settling_factor)
-        self.r_in, self.r_exit = shaping_constants(config.sigma, config.gamma, self.k_s, config.k_out, config.r_max,
-                                                   config.r_g_max)
-        self.t_end = config.k_out - 2
-        if self.t_end <= config.online.t0:
-            raise InputError(f"k_out = {config.k_out} leaves no step after T0 = {config.online.t0}")
+        self.k_s, self.r_in, self.r_exit, self.t_end = episode_constants(self._ne, self._en, config)
 
     @property
     def deciding(self) -> bool:
@@ -303,19 +297,4 @@ class SmoothCorrectionEnv:
     def step_decision(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
         """Hold a gain level (B,) from this decision instant to the next one: one semi-MDP step, as
         :meth:`CorrectionEnv.step_decision`."""
-        if not self.deciding:
-            raise RuntimeError(f"step_decision at t = {self.t}, not a decision instant")
-        gamma = self.config.gamma
-        ret = np.zeros(len(self.alive))
-        terminated = ~self.alive
-        m = 0
-        a: np.ndarray | None = action
-        while True:
-            obs, r, term, truncated = self.step(a)
-            a = None
-            ret += gamma ** m * r
-            terminated = terminated | term
-            m += 1
-            if truncated or self.deciding:
-                break
-        return obs, ret, np.full(len(ret), gamma ** m), terminated, truncated
+        return semi_mdp_step(self, action, then=None)  # None: the level ramps on, no new target
