@@ -228,14 +228,14 @@ class Tab:
             s = view.settings
             self.time = min(self.time, view.dt * (view.n_frames - 1))
             offline = s.mode == "offline"
+            if offline and s.c is None:  # before enabling c, so that nothing typed into it is then overwritten
+                self.c.value = round(view.best_c, 2)
             self.c.disabled = self.best.disabled = not offline
             self.t0.disabled = self.delta_t.disabled = offline
             self.scheme.disabled = offline
             # A corrector is offered only where the bundle has the scheme's own for this e_des (never borrowed).
             self.corrector.disabled = offline or not self.computations.corrector_available(s.scheme, s.e_des)
             self.c.marks = ((round(view.best_c, 2), "best"),)
-            if offline and s.c is None:
-                self.c.value = round(view.best_c, 2)
             self.time_slider.max = round(view.dt * (view.n_frames - 1), 2)
             if self.t0.value != s.t0:  # a new trial may have brought T0 within its length
                 self.t0.value = s.t0

@@ -123,10 +123,12 @@ def test_two_pages_keep_independent_state(page, browser, app, tmp_path):  # noqa
     p2, tab2 = open_page(browser, app, tmp_path, name="second")
     try:
         assert tab2 is not tab1 and tab2.session is not tab1.session
-        _choose(p2, "Mode", "offline")
-        _set_number(p2, "c", 0.8)
         comp = app.computations
         trial2 = comp.trial(tab2.session.settings.trial_id)
+        _choose(p2, "Mode", "offline")
+        # switching to offline moves c to the best c: wait for that reply before typing, or it overwrites the 0.8
+        _expect_readout(p2, alter(comp.bundle, trial2, "offline_exact", e_des=tab2.session.settings.e_des))
+        _set_number(p2, "c", 0.8)
         _expect_readout(p2, alter(comp.bundle, trial2, "offline_exact", e_des=tab2.session.settings.e_des, c=0.8))
         assert tab1.session.settings == before
         assert p1.locator("li", has_text="ε̂ altered:").inner_text() == text_before
