@@ -2,9 +2,10 @@
 movement as a trial for the writers (:func:`altered_trial`; :func:`original_trial` is the unaltered control).
 
 Methods: ``offline_exact`` (problem (8) solved for the trial itself, v_r = proj_{D_e}(v_h)), ``offline_table``
-(ŵ of eq. (11)), ``online`` (Sec. III-C) and ``online_corrector`` (Sec. IV), the paper's, and ``online_smooth`` and
+(ŵ of eq. (11)), ``online`` (Sec. III-C) and ``online_corrector`` (Sec. IV), the paper's; ``online_smooth`` and
 ``online_smooth_corrector`` (:mod:`kinencode.smooth`: the same decisions with c and the correction gain ramped, so
-the stream has no step a person never makes), each giving altered velocities v_a.
+the stream has no step a person never makes); and ``offline_retimed`` (:mod:`kinencode.retime`: problem (8) over the
+nearest references, each blend retimed to end where the person ends), each giving altered velocities v_a.
 
 Success is ``score(ε̂(v_a)) > 0.5`` (:data:`kinencode.encoder.SUCCESS_THRESHOLD`; score = ε̂ for e_des = 1,
 1 − ε̂ for e_des = 0). For the online methods ε̂ is taken on v_a cut to the reference's length, as the reference
@@ -19,7 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from kinencode import blending, signals
+from kinencode import blending, retime, signals
 from kinencode.blending import WTable
 from kinencode.encoder import SUCCESS_THRESHOLD, Encoder
 from kinencode.errors import InputError
@@ -34,7 +35,8 @@ if TYPE_CHECKING:
 __all__ = ["CORRECTED", "DELTA_POS", "METHODS", "Alteration", "alter", "alter_online", "altered_trial", "available_methods",
            "altered_trial_set", "original_trial"]
 
-METHODS = ("offline_exact", "offline_table", "online", "online_corrector", "online_smooth", "online_smooth_corrector")
+METHODS = ("offline_exact", "offline_table", "offline_retimed", "online", "online_corrector", "online_smooth",
+           "online_smooth_corrector")
 CORRECTED = ("online_corrector", "online_smooth_corrector")
 """The methods that need a corrector trained for the e_des asked."""
 DELTA_POS = 0.020
@@ -151,6 +153,8 @@ def alter(bundle: Bundle, trial: Trial, method: str = "online", *, e_des: int = 
     if method.startswith("online"):
         return alter_online(trial, table, ne, en, config=online, corrector=corrector_for(bundle, method, e_des),
                             encoder=enc, method=method)
+    if method == "offline_retimed":
+        return _alter_retimed(bundle, trial, e_des, c)
     h = max(bundle.horizon, trial.n_samples)
     v_h = signals.pad(trial.velocity, h)
     en_h = np.pad(en, ((0, 0), (0, h - en.shape[1]), (0, 0)))
@@ -171,6 +175,25 @@ def alter(bundle: Bundle, trial: Trial, method: str = "online", *, e_des: int = 
                       table.encoding_ids[j] if table.encoding_ids else str(j), np.full(horizon, float(c)),
                       np.zeros((horizon, 3)), float(enc.predict(v_a)), float(enc.predict(trial.velocity)),
                       float(np.linalg.norm(p_h[-1] - p_a[-1])), 0, int(j))
+
+
+def _alter_retimed(bundle: Bundle, trial: Trial, e_des: int, c: float | None) -> Alteration:
+    """``offline_retimed`` as an Alteration on the horizon of the longer of v_a, v_h and v_r."""
+    if c is not None:
+        raise InputError("offline_retimed chooses c for each candidate reference itself; a fixed c applies to "
+                         "offline_exact and offline_table")
+    r = retime.retimed(bundle, trial, e_des)
+    _, en = bundle.sets(e_des)
+    v_r = en[r.reference_index, : int(signals.signal_length(en[r.reference_index]))]
+    h = max(len(r.velocity), trial.n_samples, len(v_r))
+    v_a, v_h, v_r = (signals.pad(x, h) for x in (r.velocity, trial.velocity, v_r))
+    p0 = trial.position[0]
+    p_a, p_h, p_r = (signals.integrate(x, p0, trial.dt) for x in (v_a, v_h, v_r))
+    ids = bundle.tables[e_des].encoding_ids
+    return Alteration(trial, "offline_retimed", e_des, v_a, p_a, v_h, p_h, v_r, p_r,
+                      ids[r.reference_index] if ids else str(r.reference_index), np.full(h, r.c), np.zeros((h, 3)),
+                      r.eps, float(bundle.encoder.predict(trial.velocity)), float(np.linalg.norm(p_h[-1] - p_a[-1])),
+                      0, r.reference_index)
 
 
 def available_methods(bundle: Bundle, e_des: int = 1) -> tuple[str, ...]:

@@ -71,6 +71,8 @@ class Bundle:
     """Their training histories (not loaded back)."""
     _sets: dict[int, tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict, init=False, repr=False)
     _checked: set[tuple[int, int]] = dataclasses.field(default_factory=set, init=False, repr=False)
+    _ranges: dict[tuple[float, float], HumanRanges] = dataclasses.field(default_factory=dict, init=False,
+                                                                        repr=False)
 
     @property
     def correctors(self) -> dict[int, Any]:
@@ -109,6 +111,15 @@ class Bundle:
             self._sets[e_des] = (self.train_velocities[self.train_labels == 1 - e_des],
                                  self.train_velocities[self.references[e_des]])
         return self._sets[e_des]
+
+    def training_ranges(self, percentiles: tuple[float, float] = (1.0, 99.0)) -> HumanRanges:
+        """The human ranges (plausibility) of the training trials, both labels: what a method may judge its own
+        candidates against without looking at the trials it is evaluated on. Computed once per percentiles."""
+        if percentiles not in self._ranges:
+            v = self.train_velocities
+            self._ranges[percentiles] = HumanRanges.from_velocities(v, signals.signal_length(v), dt=self.dt,
+                                                                    percentiles=percentiles)
+        return self._ranges[percentiles]
 
     def pad(self, velocity: np.ndarray) -> np.ndarray:
         """A (T, 3) signal zero-padded (or cut) to the bundle's horizon."""

@@ -135,7 +135,15 @@ class HumanRanges:
         v = np.zeros((len(items), int(lens.max()), 3))
         for i, t in enumerate(items):
             v[i, : t.n_samples] = t.velocity
-        f = figures(v, lens, dt=items[0].dt)
+        return cls.from_velocities(v, lens, dt=items[0].dt, percentiles=percentiles)
+
+    @classmethod
+    def from_velocities(cls, velocities: np.ndarray, lengths: np.ndarray, *, dt: float,
+                        percentiles: tuple[float, float] = (1.0, 99.0)) -> HumanRanges:
+        """The ranges of real movements given as zero-padded velocities (N, H, 3) [m/s] and their lengths."""
+        if len(velocities) == 0:
+            raise InputError("human ranges need at least one real trial")
+        f = figures(velocities, lengths, dt=dt)
         lo, hi = percentiles
 
         def span(name: str) -> tuple[float, float]:
@@ -144,7 +152,7 @@ class HumanRanges:
 
         jumps = {k: (0.0, span(k)[1]) for k in ("velocity_jump", "acceleration_jump")}
         return cls(peak_speed=span("peak_speed"), duration=span("duration"), peak_time=span("peak_time"),
-                   normalised_jerk=span("normalised_jerk"), dt=items[0].dt, n_trials=len(items),
+                   normalised_jerk=span("normalised_jerk"), dt=dt, n_trials=len(velocities),
                    single_peaked_fraction=float(np.mean(f["n_peaks"] == 1)), percentiles=(lo, hi), **jumps)
 
     def range(self, name: str) -> tuple[float, float]:

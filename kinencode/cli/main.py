@@ -22,8 +22,8 @@ from kinencode.errors import InputError
 
 __all__ = ["entrypoint"]
 
-MethodName = Literal["offline_exact", "offline_table", "online", "online_corrector", "online_smooth",
-                     "online_smooth_corrector"]
+MethodName = Literal["offline_exact", "offline_table", "offline_retimed", "online", "online_corrector",
+                     "online_smooth", "online_smooth_corrector"]
 """The names of :data:`kinencode.alteration.METHODS` (tests/test_cli.py checks that the two agree)."""
 
 
@@ -178,9 +178,11 @@ def alter(
         bundle: the bundle folder (default: the embedded one).
         out: output file: tidy CSV (.csv/.csv.gz) with per-sample c and eps columns, or C3D (a folder for several).
         trial: trial ids to alter; default: every trial labelled as not encoding e_des.
-        method: online (Sec. III-C), online_corrector (Sec. IV), offline_exact (problem (8)), offline_table (eq. (11)).
+        method: online (Sec. III-C), online_corrector (Sec. IV), offline_exact (problem (8)), offline_table (eq. (11)),
+            offline_retimed (problem (8) over the nearest references, retimed to end where the person ends),
+            online_smooth and online_smooth_corrector (the smooth scheme).
         e_des: 1 adds the information, 0 removes it.
-        c: a fixed blend weight in [0, 1] for the offline methods instead of the best one.
+        c: a fixed blend weight in [0, 1] for offline_exact and offline_table instead of the best one.
         t0: T0 of the online scheme [samples].
         delta_t: ΔT of the online scheme [samples].
     """
@@ -296,8 +298,8 @@ def export(
         trials: trial ids to export; default: the n closest stimuli that encode, are plausible and end within 20 mm,
             held out first, spread over participants.
         n: how many trials when none are named.
-        methods: alteration methods to export per trial; default: the best available (online_corrector with the
-            bundle's corrector, else offline_exact; offline_exact when the corrector gives too few usable stimuli).
+        methods: alteration methods to export per trial; default: of offline_retimed, online_smooth_corrector,
+            offline_exact and online_corrector, the one giving the most usable stimuli.
         e_des: 1 adds the information, 0 removes it.
         robot: the arm or avatar whose joint trajectory is exported (and rendered with --video robot).
         video: MP4 of a point-light wrist, of the robot/avatar, or none.

@@ -65,9 +65,10 @@ class Clarity:
         return out
 
 
-BEST_CANDIDATES = ("online_smooth_corrector", "offline_exact", "online_corrector")
+BEST_CANDIDATES = ("offline_retimed", "online_smooth_corrector", "offline_exact", "online_corrector")
 """The methods the automatic choice weighs, in order of preference when they give as many usable stimuli: the
-smooth scheme with its corrector (causal, so the same as a live stream), the offline optimum, the paper's corrector."""
+retimed offline blend (built to be usable), the smooth scheme with its corrector (causal, so the same as a live
+stream), the offline optimum, the paper's corrector."""
 
 
 def best_methods(bundle: Bundle, study: TrialSet, n: int, e_des: int, online: OnlineConfig) -> tuple[tuple[str, ...], str]:
