@@ -20,7 +20,7 @@ from kinencode.names import safe_name
 from kinencode_app.plots import Plots
 from kinencode_app.publish import publish as publish_html
 from kinencode_app.scene import CAMERA_LOOK_AT, CAMERA_POSITION, Scene
-from kinencode_app.session import SCHEMES, Computations, Session, Settings, View, t0_limit
+from kinencode_app.session import MODES, SCHEMES, Computations, Session, Settings, View, t0_limit
 from kinencode_app.stimuli import StimuliPanel
 from kinencode.errors import InputError
 
@@ -88,7 +88,9 @@ class Tab:
         with gui.add_folder("Alteration"):
             self.e_des = gui.add_dropdown("e_des", ("encode (1)", "remove (0)"),
                                           initial_value="encode (1)" if s.e_des == 1 else "remove (0)")
-            self.mode = gui.add_dropdown("Mode", ("online", "offline"), initial_value=s.mode)
+            self.mode = gui.add_dropdown("Mode", MODES, initial_value=s.mode,
+                                         hint="online: a stream (Sec. III-C); offline: problem (8) at c; retimed: "
+                                              "the blend retimed to end where the person ends")
             self.scheme = gui.add_dropdown("Scheme", SCHEMES, initial_value=s.scheme, disabled=s.mode != "online",
                                            hint="smooth: no kink at T0, at a change of c or when the correction "
                                                 "engages; paper: Sec. III-C as published")
@@ -227,14 +229,14 @@ class Tab:
             view = self.session.view
             s = view.settings
             self.time = min(self.time, view.dt * (view.n_frames - 1))
-            offline = s.mode == "offline"
+            offline, online = s.mode == "offline", s.mode == "online"
             if offline and s.c is None:  # before enabling c, so that nothing typed into it is then overwritten
                 self.c.value = round(view.best_c, 2)
             self.c.disabled = self.best.disabled = not offline
-            self.t0.disabled = self.delta_t.disabled = offline
-            self.scheme.disabled = offline
+            self.t0.disabled = self.delta_t.disabled = not online
+            self.scheme.disabled = not online
             # A corrector is offered only where the bundle has the scheme's own for this e_des (never borrowed).
-            self.corrector.disabled = offline or not self.computations.corrector_available(s.scheme, s.e_des)
+            self.corrector.disabled = not online or not self.computations.corrector_available(s.scheme, s.e_des)
             self.c.marks = ((round(view.best_c, 2), "best"),)
             self.time_slider.max = round(view.dt * (view.n_frames - 1), 2)
             if self.t0.value != s.t0:  # a new trial may have brought T0 within its length

@@ -31,10 +31,13 @@ from kinencode.stimuli import human_ranges
 from kinencode.trials import Trial, TrialSet
 from kinencode.errors import InputError
 
-__all__ = ["Computations", "LRUCache", "Readout", "Session", "Settings", "TrialSummary", "View", "check_settings",
+__all__ = ["MODES", "Computations", "LRUCache", "Readout", "Session", "Settings", "TrialSummary", "View", "check_settings",
            "export_files", "t0_limit"]
 
-Mode = Literal["offline", "online"]
+Mode = Literal["online", "offline", "retimed"]
+MODES = ("online", "offline", "retimed")
+"""online: a scheme of Sec. III-C as a stream; offline: problem (8) at a chosen or the best c (offline_exact);
+retimed: offline_retimed, the blend retimed to end where the person ends (the most usable stimuli)."""
 Scheme = Literal["smooth", "paper"]
 SCHEMES = ("smooth", "paper")
 
@@ -67,13 +70,28 @@ class Settings:
         """The :data:`kinencode.alteration.METHODS` entry these settings run."""
         if self.mode == "offline":
             return "offline_exact"
+        if self.mode == "retimed":
+            return "offline_retimed"
         base = "online_smooth" if self.scheme == "smooth" else "online"
         return f"{base}_corrector" if self.corrector else base
+
+    @classmethod
+    def for_method(cls, trial_id: str, method: str, **others: Any) -> Settings:
+        """The settings that run ``method`` (a :data:`kinencode.alteration.METHODS` entry the app shows)."""
+        modes = {"offline_exact": ("offline", "smooth", False), "offline_retimed": ("retimed", "smooth", False),
+                 "online": ("online", "paper", False), "online_corrector": ("online", "paper", True),
+                 "online_smooth": ("online", "smooth", False), "online_smooth_corrector": ("online", "smooth", True)}
+        if method not in modes:
+            raise InputError(f"the app shows {', '.join(modes)}; not {method!r}")
+        mode, scheme, corrector = modes[method]
+        return cls(trial_id, mode=mode, scheme=scheme, corrector=corrector, **others)
 
     def alteration_key(self) -> tuple[Hashable, ...]:
         """The settings the alteration depends on (and only those, so unrelated changes hit the cache)."""
         if self.mode == "offline":
             return (self.trial_id, self.e_des, self.method, None if self.c is None else round(float(self.c), 6))
+        if self.mode == "retimed":
+            return (self.trial_id, self.e_des, self.method)
         return (self.trial_id, self.e_des, self.method, int(self.t0), int(self.delta_t))
 
 
@@ -310,6 +328,8 @@ def check_settings(s: Settings, trial: Trial) -> None:
     """Refuse, with a message naming the setting and the trial, settings the trial cannot take."""
     if s.e_des not in (0, 1):
         raise InputError(f"e_des must be 0 or 1, got {s.e_des}")
+    if s.mode not in MODES:
+        raise InputError(f"mode must be one of {MODES}, got {s.mode!r}")
     if s.scheme not in SCHEMES:
         raise InputError(f"scheme must be one of {SCHEMES}, got {s.scheme!r}")
     if s.c is not None and not 0.0 <= s.c <= 1.0:
@@ -375,7 +395,7 @@ def export_files(view: View, bundle: Bundle, study: TrialSet, out_dir: Path) -> 
     s, a = view.settings, view.alteration
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    settings = dataclasses.asdict(s) | {"method": s.method, "c_used": float(a.c[-1]) if s.mode == "offline" else None}
+    settings = dataclasses.asdict(s) | {"method": s.method, "c_used": float(a.c[-1]) if s.mode != "online" else None}
     digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:8]
     stem = f"{safe_name(s.trial_id)}_{s.method}_{digest}"
     trials, extras = altered_trial_set([a], bundle.encoder)

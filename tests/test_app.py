@@ -74,6 +74,7 @@ def test_two_sessions_keep_their_own_settings(comp, trial_id):
     {"mode": "online", "t0": 10, "delta_t": 20, "e_des": 0},
     {"mode": "online", "scheme": "paper"},
     {"mode": "online", "scheme": "smooth", "t0": 12},
+    {"mode": "retimed"},
 ])
 def test_readout_equals_the_library(comp, trial_id, settings):
     s = Settings(trial_id, **settings)
@@ -95,6 +96,19 @@ def test_readout_equals_the_library(comp, trial_id, settings):
     assert r.unreachable_frames == int((~ik.reachable).sum())
     if s.mode == "offline" and s.c is None:
         assert view.best_c == pytest.approx(a.c[0])
+
+
+def test_the_retimed_mode_shows_a_usable_stimulus(comp, trial_id):
+    view = comp.view(Settings(trial_id, mode="retimed"))
+    assert view.settings.method == "offline_retimed"
+    r = view.readout
+    assert r.success and r.plausible and r.final_distance_mm <= 20.0, r.markdown()
+
+
+@pytest.mark.parametrize("method", ["offline_exact", "offline_retimed", "online", "online_corrector", "online_smooth",
+                                    "online_smooth_corrector"])
+def test_settings_for_a_method_run_that_method(trial_id, method):
+    assert Settings.for_method(trial_id, method, e_des=0).method == method
 
 
 def test_a_new_trial_resets_c_to_the_best_and_e_des_to_its_direction(comp, trial_id):

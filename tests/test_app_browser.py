@@ -47,6 +47,16 @@ def _choose(page, label: str, option: str) -> None:
     page.get_by_role("option", name=option, exact=True).click(no_wait_after=True)
 
 
+def _disabled(page, label: str) -> bool:
+    """Whether the control is disabled as the page shows it: a slider by its thumb (viser leaves a disabled
+    slider's number box enabled), anything else by its input."""
+    row = _row(page, label)
+    thumb = row.locator("[role=slider]")
+    if thumb.count():
+        return thumb.first.get_attribute("aria-disabled") == "true"
+    return row.locator("input").last.is_disabled()
+
+
 def _expect_readout(page, a) -> None:
     from playwright.sync_api import expect
 
@@ -98,6 +108,18 @@ def test_online_with_another_delta_t_shows_the_stream_for_it(page, app):  # noqa
     _choose(p, "Scheme", "paper")  # the paper's scheme, as published, is still one choice away
     _expect_readout(p, alter(comp.bundle, trial, "online", e_des=1, online=OnlineConfig(t0=10, delta_t=5)))
     _choose(p, "Scheme", "smooth")
+
+
+def test_the_retimed_mode_shows_the_retimed_stimulus_and_disables_what_it_does_not_use(page, app):  # noqa: F811
+    p, tab = page
+    comp = app.computations
+    _choose(p, "Mode", "retimed")
+    trial = comp.trial(tab.session.settings.trial_id)
+    _expect_readout(p, alter(comp.bundle, trial, "offline_retimed", e_des=1))
+    for label in ("c", "T0", "ΔT", "Scheme", "Corrector"):
+        assert _disabled(p, label), label
+    _choose(p, "Mode", "online")
+    _expect_readout(p, alter(comp.bundle, trial, "online_smooth", e_des=1, online=OnlineConfig(t0=10, delta_t=5)))
 
 
 def test_the_corrector_toggle_shows_the_corrected_stream(page, app):  # noqa: F811

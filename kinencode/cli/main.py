@@ -396,7 +396,8 @@ def publish(
     data: Path | None = None,
     bundle: Path | None = None,
     trial: str | None = None,
-    method: Literal["online", "online_corrector", "offline_exact"] = "online",
+    method: Literal["online_smooth", "online_smooth_corrector", "online", "online_corrector", "offline_exact",
+                    "offline_retimed"] = "online_smooth",
     e_des: Literal[0, 1] | None = None,
     c: float | None = None,
     t0: int = 10,
@@ -412,7 +413,8 @@ def publish(
         data: the study holding the trial (default: the embedded one).
         bundle: the bundle folder (default: the embedded one).
         trial: the trial id; default: the app's first trial (a held-out trial that does not encode).
-        method: online (Sec. III-C), online_corrector (Sec. IV) or offline_exact (problem (8)), as in `alter`.
+        method: as in `alter`: online_smooth (the app's default view) and online_smooth_corrector, the paper's online
+            and online_corrector, offline_exact (problem (8)) or offline_retimed (retimed to end on the object).
         e_des: 1 adds the information, 0 removes it; default: the opposite of the trial's label, as in `serve`.
         c: a fixed blend weight in [0, 1] for offline_exact instead of the best one.
         t0: T0 of the online scheme [samples].
@@ -427,12 +429,12 @@ def publish(
     comp = Computations(load_bundle(bundle), load_study(data))
     trial_id = comp.first_trial() if trial is None else comp.trial(trial).id
     if c is not None and method != "offline_exact":
-        raise InputError("--c fixes the weight of offline_exact; the online methods read c from the table")
-    if method == "online_corrector" and not comp.has_corrector:
-        raise InputError("this bundle has no corrector (trained with --no-corrector); choose --method online")
-    settings = Settings(trial_id, e_des=comp.default_e_des(comp.trial(trial_id)) if e_des is None else e_des,
-                        mode="offline" if method == "offline_exact" else "online", c=c, t0=t0, delta_t=delta_t,
-                        corrector=method == "online_corrector", robot=robot, ghost=ghost)
+        raise InputError("--c fixes the weight of offline_exact; the other methods choose c themselves")
+    settings = Settings.for_method(trial_id, method, e_des=comp.default_e_des(comp.trial(trial_id)) if e_des is None
+                                   else e_des, c=c, t0=t0, delta_t=delta_t, robot=robot, ghost=ghost)
+    if settings.corrector and not comp.corrector_available(settings.scheme, settings.e_des):
+        raise InputError(f"this bundle has no corrector for {method} with e_des={settings.e_des} "
+                         f"(retrain with `kinencode train`); choose a method without one")
     check_settings(settings, comp.trial(trial_id))
     with contextlib.redirect_stdout(io_.StringIO()):  # the recording server's banner is not this command's output
         page = build(comp, settings, compare=compare)
