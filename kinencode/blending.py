@@ -51,6 +51,8 @@ def blend(v_h: np.ndarray, v_r: np.ndarray, c: float | np.ndarray) -> np.ndarray
     ``c`` is a scalar, or one weight per signal along the leading axes of v: c of shape (B,) with v of shape (B, 3)
     (a sample per episode) or (B, T, 3); a grid of weights over one signal is ``blend(v_h[None], v_r[None], grid)``.
     """
+    if isinstance(c, float):  # one stream's sample: no array conversion on the per-sample path
+        return c * v_h + (1.0 - c) * v_r
     c = np.asarray(c, dtype=np.float64)
     if c.ndim:
         c = c.reshape(c.shape + (1,) * (np.ndim(v_h) - c.ndim))

@@ -99,6 +99,8 @@ class OnlineAlterer:
         self.horizon = self._ne.shape[1]
         if not assumption_checked:
             signals.check_assumption_1(self._ne, min(config.t0, self.horizon), ids=list(table.not_encoding_ids) or None)
+        self._ne_by_t = _time_major(self._ne)
+        self._en_by_t = _time_major(self._en)
         self._cum_ne = np.zeros(len(self._ne))
         self._cum_en = np.zeros(len(self._en))
         self.t = 0
@@ -141,9 +143,9 @@ class OnlineAlterer:
         self._v_a.append(v_a)
         if t < self.horizon:
             matched = v_h if self.config.match == "human" else v_a
-            self._cum_ne += np.sum((self._ne[:, t] - matched) ** 2, axis=1)
+            self._cum_ne += _squared_distances(self._ne_by_t[t], matched)
             if t < self.config.t0:
-                self._cum_en += np.sum((self._en[:, t] - v_h) ** 2, axis=1)
+                self._cum_en += _squared_distances(self._en_by_t[t], v_h)
         self.nearest = int(np.argmin(self._cum_ne))
         self.nearest_history.append(self.nearest)
         self.p_h = self.p_h + self.dt * v_h
@@ -180,6 +182,30 @@ class OnlineAlterer:
         if self.encoder is None:
             raise InputError("this alterer was built without an encoder")
         return float(self.encoder.predict(self.velocity[None])[0])
+
+
+_ONES3 = np.ones(3)
+_TIME_MAJOR: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _time_major(velocities: np.ndarray) -> np.ndarray:
+    """A training set (N, H, 3) as a contiguous (H, N, 3) copy, made once per array: sample t of every signal is then
+    one contiguous block, which the per-sample distance update reads (every alterer of a bundle shares it)."""
+    key = id(velocities)
+    hit = _TIME_MAJOR.get(key)
+    if hit is None or hit[0] is not velocities:
+        hit = (velocities, np.ascontiguousarray(np.swapaxes(velocities, 0, 1)))
+        _TIME_MAJOR[key] = hit
+        while len(_TIME_MAJOR) > 8:
+            _TIME_MAJOR.pop(next(iter(_TIME_MAJOR)))
+    return hit[1]
+
+
+def _squared_distances(samples: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """‖samples[i] − v‖² for every row of samples (N, 3): the per-sample term of eq. (3)'s dist², in one temporary."""
+    d = samples - v
+    d *= d
+    return d @ _ONES3
 
 
 def eps_so_far(encoder: Encoder, velocity: np.ndarray) -> np.ndarray:

@@ -61,7 +61,8 @@ e_des = 1, the smooth stream without correction) 3, 6, 10 and 20 leave 0.768, 0.
 movements plausible: shorter rests jerk, longer ones lengthen the movement (the normalised jerk grows with
 duration⁵)."""
 
-__all__ = ["AIM_RADIUS", "L_MIN", "REST", "GainCorrector", "aim_correction", "remaining", "SmoothAlterer", "come_to_rest", "min_jerk", "ramp", "resting"]
+__all__ = ["AIM_RADIUS", "L_MIN", "REST", "GainCorrector", "aim_correction", "remaining", "SmoothAlterer", "come_to_rest",
+           "min_jerk", "ramp", "rested_references", "resting"]
 
 
 def min_jerk(tau: np.ndarray | float) -> np.ndarray | float:
@@ -146,6 +147,42 @@ def _remaining_of(velocities: np.ndarray, dt: float) -> tuple[np.ndarray, np.nda
     return hit[1], hit[2]
 
 
+_RESTED: dict[tuple[int, float, int], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def rested_references(encoding: np.ndarray, dt: float, horizon: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every reference of D_e (N, H, 3) brought to rest (:func:`come_to_rest`, zero-padded to one length) with its
+    :func:`remaining` displacement and path: (rested (N, H', 3), D (N, H', 3), L (N, H')). Computed once per array,
+    so that choosing the reference at T0 is a lookup, not a pass over the signal (it fell on 1 % of the samples and set
+    the stream's p99); trailing zeros change none of the values."""
+    key = (id(encoding), float(dt), int(horizon))
+    hit = _RESTED.get(key)
+    if hit is None or hit[0] is not encoding:
+        rest = [come_to_rest(v, REST, horizon) for v in np.asarray(encoding, np.float64)]
+        rested = np.zeros((len(rest), max(len(r) for r in rest), 3))
+        for i, r in enumerate(rest):
+            rested[i, : len(r)] = r
+        hit = (encoding, rested, *remaining(rested, dt))
+        _RESTED[key] = hit
+        while len(_RESTED) > 8:
+            _RESTED.pop(next(iter(_RESTED)))
+    return hit[1], hit[2], hit[3]
+
+
+_LENGTHS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _lengths_of(velocities: np.ndarray) -> np.ndarray:
+    """:func:`kinencode.signals.signal_length` of a training set, computed once per array."""
+    hit = _LENGTHS.get(id(velocities))
+    if hit is None or hit[0] is not velocities:
+        hit = (velocities, np.asarray(signals.signal_length(velocities)))
+        _LENGTHS[id(velocities)] = hit
+        while len(_LENGTHS) > 8:
+            _LENGTHS.pop(next(iter(_LENGTHS)))
+    return hit[1]
+
+
 class GainCorrector(Protocol):
     """A smooth corrector: chooses the target gain level of the correction at every decision instant."""
 
@@ -207,7 +244,7 @@ class SmoothAlterer(OnlineAlterer):
         n = self.config.delta_t
         self.c = ramp(self._c_from, self._c_to, k, n)
         self.gain = ramp(self._g_from, self._g_to, k, n)
-        if np.any(v_h != 0) or t == 0:
+        if v_h.any() or t == 0:
             self._moving, self._since_moving = v_h, 0
             v_blend = v_h
         else:
@@ -225,10 +262,11 @@ class SmoothAlterer(OnlineAlterer):
         t0, dT = self.config.t0, self.config.delta_t
         if t == t0:
             self.reference = int(np.argmin(self._cum_en))
-            self._ref_len = int(signals.signal_length(self._en[self.reference]))
-            self._ref = come_to_rest(self._en[self.reference], REST, self.horizon)
+            rested, d_ref, l_ref = rested_references(self._en, self.dt, self.horizon)
+            self._ref_len = int(_lengths_of(self._en)[self.reference])
+            self._ref = rested[self.reference]
             if self.gain_corrector is not None:
-                self._rem_ref = remaining(self._ref, self.dt)
+                self._rem_ref = d_ref[self.reference], l_ref[self.reference]
         if t >= t0 and (t - t0) % dT == 0:
             # The ramp begun at the last decision has ended (it lasts ΔT): its target is the value now.
             k = t - self._ramp_start

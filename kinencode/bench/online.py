@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 
+from kinencode.alteration import available_methods
 from kinencode.bench.records import Record, record
 from kinencode.bundle import Bundle
 from kinencode.evaluate import validation_trials
@@ -31,21 +32,26 @@ def bench_online(bundle: Bundle, study: TrialSet, *, corrector: bool = False, li
             record("online.per_sample_p99", float(np.percentile(ms, 99)), "ms", **detail)]
 
 
-def bench_online_corrector(bundle: Bundle, study: TrialSet, *, method: str = "online_corrector", eps_every: int = 10,
+def bench_online_corrector(bundle: Bundle, study: TrialSet, *, smooth: bool = True, eps_every: int = 10,
                            limit: int | None = None) -> list[Record]:
     """The per-sample path as a user runs it: the alterer with the corrector, and ε̂ of the signal so far.
+
+    ``smooth``: the smooth scheme with its graded corrector, what `kinencode live run` runs by default (records
+    ``online.corrector.*``); otherwise the paper's scheme with eq. (16)'s DQN (``online.corrector.paper.*``).
 
     As in the live path, ε̂ of the altered signal so far is evaluated every ``eps_every`` samples after the sample
     went out (off the latency path); the records time ``push`` alone, every sample and the decision samples (where
     the policy acts) apart, and the detail gives the ε̂ call's own cost.
     """
-    if bundle.corrector is None:
-        return [record("online.corrector.per_sample_p99", float("nan"), "ms", skipped="the bundle has no corrector")]
+    prefix = "online.corrector" if smooth else "online.corrector.paper"
+    method = "online_smooth_corrector" if smooth else "online_corrector"
+    if method not in available_methods(bundle, 1):
+        return [record(f"{prefix}.per_sample_p99", float("nan"), "ms", skipped=f"the bundle has no corrector for {method}")]
     trials, _ = validation_trials(bundle, study, 1)
     trials = list(trials)[:limit] if limit else list(trials)
     push, decision, eps_call = [], [], []
     for trial in trials:
-        alterer = bundle.alterer(1, corrector=True, p_start=trial.position[0])
+        alterer = bundle.alterer(1, corrector=True, p_start=trial.position[0], smooth=smooth)
         on = alterer.config
         for k, v in enumerate(trial.velocity):
             t = time.perf_counter()
@@ -62,12 +68,13 @@ def bench_online_corrector(bundle: Bundle, study: TrialSet, *, method: str = "on
     detail = dict(samples=len(ms), decisions=len(dec), trials=len(trials), method=method, max_ms=float(ms.max()),
                   eps_every=eps_every, eps_call_median_ms=float(np.median(eps)),
                   eps_call_p99_ms=float(np.percentile(eps, 99)), target_p99_ms=0.05)
-    return [record("online.corrector.per_sample_median", float(np.median(ms)), "ms", **detail),
-            record("online.corrector.per_sample_p99", float(np.percentile(ms, 99)), "ms", **detail),
-            record("online.corrector.decision_p99", float(np.percentile(dec, 99)), "ms", **detail)]
+    return [record(f"{prefix}.per_sample_median", float(np.median(ms)), "ms", **detail),
+            record(f"{prefix}.per_sample_p99", float(np.percentile(ms, 99)), "ms", **detail),
+            record(f"{prefix}.decision_p99", float(np.percentile(dec, 99)), "ms", **detail)]
 
 
 def run(bundle: Bundle, study: TrialSet, repeats: int, quick: bool) -> list[Record]:
     """The ``online`` group: without and with the corrector."""
     limit = 10 if quick else None
-    return bench_online(bundle, study, limit=limit) + bench_online_corrector(bundle, study, limit=limit)
+    return (bench_online(bundle, study, limit=limit) + bench_online_corrector(bundle, study, limit=limit)
+            + bench_online_corrector(bundle, study, smooth=False, limit=limit))

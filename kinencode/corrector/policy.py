@@ -32,6 +32,9 @@ class Policy:
     def __init__(self, weights: list[tuple[np.ndarray, np.ndarray]], *, k_s: float, position_scale: float,
                  error_scale: float, velocity_scale: float, k_out: int) -> None:
         self.weights = [(np.ascontiguousarray(w, np.float64), np.asarray(b, np.float64)) for w, b in weights]
+        # (in, out) copies for the forward pass: a contiguous right operand and no per-call transpose (half the
+        # cost of a decision on the stream's path).
+        self._forward = [(np.ascontiguousarray(w.T), b) for w, b in self.weights]
         self.k_s, self.k_out = float(k_s), int(k_out)
         self.position_scale, self.error_scale, self.velocity_scale = float(position_scale), float(error_scale), \
             float(velocity_scale)
@@ -39,11 +42,13 @@ class Policy:
     def q_values(self, state: np.ndarray) -> np.ndarray:
         """Q of scaled states (..., 13) -> (..., 8)."""
         h = np.asarray(state, np.float64)
-        last = len(self.weights) - 1
-        for i, (w, b) in enumerate(self.weights):
-            h = h @ w.T + b
-            if i < last:
-                h = np.maximum(h, 0.0)
+        *hidden, (w_out, b_out) = self._forward
+        for w, b in hidden:
+            h = h @ w
+            h += b
+            np.maximum(h, 0.0, out=h)
+        h = h @ w_out
+        h += b_out
         return h
 
     def act(self, t: int, p_h: np.ndarray, p_a: np.ndarray, v_h: np.ndarray, v_a: np.ndarray) -> np.ndarray:
@@ -106,25 +111,16 @@ class SmoothPolicy(Policy):
 
     def state(self, t: int, p_h: np.ndarray, p_a: np.ndarray, v_h: np.ndarray, v_a: np.ndarray, c: float, gain: float,
               reference_length: int, predicted_error: np.ndarray) -> np.ndarray:
-        """:func:`kinencode.corrector.smooth_env.smooth_state` of one stream (21,), written out: no array building
-        per decision (a test checks both agree)."""
-        s = np.empty(N_SMOOTH_STATE)
-        s[0:3] = p_h
-        s[0:3] /= self.position_scale
-        s[3:6] = p_h
-        s[3:6] -= p_a
-        s[3:6] /= self.error_scale
-        s[6:9] = v_h
-        s[6:9] /= self.velocity_scale
-        s[9:12] = v_h
-        s[9:12] -= v_a
-        s[9:12] /= self.velocity_scale
-        s[12] = self.k_s / self.k_out
-        s[13] = math.sqrt(float(v_h @ v_h)) / self.velocity_scale
-        s[14] = t / self.k_s
-        s[15] = c
-        s[16] = gain
-        s[17] = max(1.0 - t / max(float(reference_length), 1.0), 0.0)
-        s[18:21] = predicted_error
-        s[18:21] /= self.error_scale
+        """:func:`kinencode.corrector.smooth_env.smooth_state` of one stream (21,), written out: one array built and
+        scaled in one multiplication per decision (a test checks both agree)."""
+        scale = getattr(self, "_state_scale", None)
+        if scale is None:
+            pos, err, vel = 1.0 / self.position_scale, 1.0 / self.error_scale, 1.0 / self.velocity_scale
+            scale = self._state_scale = np.array([pos] * 3 + [err] * 3 + [vel] * 6 + [1.0, vel, 1.0, 1.0, 1.0, 1.0]
+                                                 + [err] * 3)
+        progress = max(1.0 - t / max(float(reference_length), 1.0), 0.0)
+        s = np.concatenate((p_h, p_h - p_a, v_h, v_h - v_a,
+                            (self.k_s / self.k_out, math.sqrt(float(v_h @ v_h)), t / self.k_s, c, gain, progress),
+                            predicted_error))
+        s *= scale
         return s

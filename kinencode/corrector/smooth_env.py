@@ -30,7 +30,7 @@ from kinencode.blending import WTable, blend
 from kinencode.corrector.config import CorrectorConfig
 from kinencode.corrector.env import episode_constants, reward, semi_mdp_step, state
 from kinencode.plausibility import HumanRanges, figures
-from kinencode.smooth import REST, aim_correction, come_to_rest, min_jerk, ramp, remaining, resting
+from kinencode.smooth import REST, aim_correction, min_jerk, ramp, remaining, rested_references, resting
 
 if TYPE_CHECKING:
     from kinencode.encoder import Encoder
@@ -117,16 +117,8 @@ class SmoothCorrectionEnv:
         self.horizon = self._ne.shape[1]
         self._ne_len = np.asarray(signals.signal_length(self._ne), np.int64)
         self._en_len = np.asarray(signals.signal_length(self._en), np.int64)
-        rest = [come_to_rest(v, REST, self.horizon) for v in self._en]
-        self._en_rest = np.zeros((len(rest), max(len(r) for r in rest), 3))
-        for i, r in enumerate(rest):
-            self._en_rest[i, : len(r)] = r
-        # Per reference, exactly what SmoothAlterer computes for its one reference: remaining() of come_to_rest().
-        rem = [remaining(r, dt) for r in rest]
-        self._d_ref = np.zeros_like(self._en_rest)
-        self._l_ref = np.zeros(self._en_rest.shape[:2])
-        for i, (d, l) in enumerate(rem):
-            self._d_ref[i, : len(d)], self._l_ref[i, : len(l)] = d, l
+        # Exactly what SmoothAlterer reads for its one reference: the references brought to rest, what is to come.
+        self._en_rest, self._d_ref, self._l_ref = rested_references(self._en, dt, self.horizon)
         self._d_ne, self._l_ne = remaining(self._ne, dt)
         self.k_s, self.r_in, self.r_exit, self.t_end = episode_constants(self._ne, self._en, config)
 
