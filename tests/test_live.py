@@ -362,6 +362,40 @@ def test_bench_live_records_p99_and_median(toy_bundle, toy_study):
     # The joint stream answers the same inputs, later than the altered wrist (IK runs after the sample went out).
     assert joints["name"] == "live.joints.end_to_end_p99" and d["joints_received"] >= 250
     assert 0 < d["joints_median_ms"] <= joints["value"] and d["joints_median_ms"] >= d["median_ms"] * 0.5
+    # The same run measured liblsl alone (one hop, and a relay: the floor of the chain) and the IK-thread design.
+    assert 0 < d["lsl_hop_median_ms"] <= d["lsl_hop_p99_ms"] and 0 < d["lsl_relay_median_ms"] <= d["lsl_relay_p99_ms"]
+    assert 0 < joints["detail"]["ik_thread_joints_median_ms"] <= joints["detail"]["ik_thread_joints_p99_ms"]
+
+
+@pytest.mark.parametrize("ik_thread", [False, True])
+def test_the_joint_stream_is_the_ik_of_the_altered_stream_inline_or_threaded(toy_bundle, trials, ik_thread):
+    """Inline (the default) or in a thread of its own, each altered sample's joints are the warm-started IK of its
+    wrist position, in order, one per altered sample."""
+    from kinencode.ik import solve_trajectory
+
+    got = []
+    session = LiveSession(toy_bundle, LiveConfig(kind="velocity"), source="tcp", sink="tcp", robot="panda", port=0,
+                          out_port=0, joint_port=0, ik_thread=ik_thread)
+    sent = []
+    session.on_sample = lambda s: sent.append(s.position.copy())
+    original = session._send_joints
+    session._send_joints = lambda t, seq, p: (original(t, seq, p), got.append(session.q.copy()))
+    values, dt = replay_signal(trials[:1], "velocity", rest_s=0.2)
+    for k, v in enumerate(values):
+        session._feed(v, k * dt)
+    if ik_thread:
+        session.start()
+        deadline = time.monotonic() + 10
+        while len(got) < len(sent) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        session.stop()
+    assert len(sent) > 20 and len(got) == len(sent)
+    q = None
+    for p, q_got in zip(sent, got):
+        res = solve_trajectory(session.robot, p[None], q0=q, iters=session.ik_iters,
+                               first_iters=100 if q is None else session.ik_iters)
+        q = res.q[0]
+        np.testing.assert_allclose(q_got, q, atol=1e-12)
 
 
 def _free_port() -> int:

@@ -49,7 +49,7 @@ def _trials(bundle, study, n: int = 20):
 
 def measure_latency(bundle, study=None, *, n_samples: int = 10_000, transport: str = "lsl", robot: str | None = "panda",
                     corrector: bool | None = None, kind: str = "position", rest_s: float = 0.5,
-                    progress_every: float | None = None) -> dict[str, Any]:
+                    progress_every: float | None = None, ik_thread: bool = False) -> dict[str, Any]:
     """Replay → transport → live session → transport → reader, n_samples at the bundle's rate; latencies [ms] etc."""
     if transport == "lsl" and "LSLAPICFG" not in os.environ:
         from kinencode.live.transport_lsl import machine_only_config
@@ -79,7 +79,7 @@ def measure_latency(bundle, study=None, *, n_samples: int = 10_000, transport: s
         pushed[k] = now
 
     session = LiveSession(bundle, config, source=transport, stream=f"{tag}_in", name=tag, robot=robot, port=0,
-                          out_port=0, joint_port=0)
+                          out_port=0, joint_port=0, ik_thread=ik_thread)
     rss0 = rss_mb()
     session.start()
     ready = threading.Event()
@@ -187,6 +187,72 @@ def measure_latency(bundle, study=None, *, n_samples: int = 10_000, transport: s
             "rate_hz": 1.0 / dt, "wall_s": wall, "rss_start_mb": rss0, "rss_end_mb": rss_mb(), "stats": st}
 
 
+def lsl_floor(n_samples: int = 3_000, rate: float = 100.0) -> dict[str, float]:
+    """liblsl alone on this machine, nothing of kinencode in between [ms]: samples pushed at ``rate`` on one outlet,
+    read by an inlet as the live bench reads (``hop``), and relayed by a thread that pulls each sample and pushes it on
+    to a second outlet (what a live session does, minus the alteration), read the same way (``relay``). The live
+    chain cannot be faster than ``relay``."""
+    import pylsl
+
+    if "LSLAPICFG" not in os.environ:
+        from kinencode.live.transport_lsl import machine_only_config
+
+        machine_only_config(session=f"kinencode-bench-{os.getpid()}")
+    tag = f"kinencode_floor_{os.getpid()}_{time.monotonic_ns() % 10**6}"
+    first = pylsl.StreamOutlet(pylsl.StreamInfo(f"{tag}_a", "Bench", 1, rate, "double64", f"{tag}_a"))
+    second = pylsl.StreamOutlet(pylsl.StreamInfo(f"{tag}_b", "Bench", 1, rate, "double64", f"{tag}_b"))
+    pushed, hop, relay = (np.full(n_samples, np.nan) for _ in range(3))
+    stop = threading.Event()
+    ready = [threading.Event() for _ in range(3)]
+
+    def inlet(name: str, ready_event: threading.Event):
+        found = pylsl.resolve_byprop("name", name, 1, 10.0)
+        s = pylsl.StreamInlet(found[0], max_buflen=10, max_chunklen=1)
+        s.open_stream(10.0)
+        ready_event.set()
+        return s
+
+    def read(name: str, ready_event: threading.Event, arrival: np.ndarray) -> None:
+        s = inlet(name, ready_event)
+        while not stop.is_set():
+            x, _ = s.pull_sample(0.05)
+            if x is not None and 0 <= int(x[0]) < n_samples:
+                arrival[int(x[0])] = time.monotonic()
+
+    def forward() -> None:
+        s = inlet(f"{tag}_a", ready[2])
+        while not stop.is_set():
+            x, ts = s.pull_sample(0.05)
+            if x is not None:
+                second.push_sample(x, ts)
+
+    threads = [threading.Thread(target=read, args=(f"{tag}_a", ready[0], hop), daemon=True),
+               threading.Thread(target=read, args=(f"{tag}_b", ready[1], relay), daemon=True),
+               threading.Thread(target=forward, daemon=True)]
+    for th in threads:
+        th.start()
+    for r in ready:
+        r.wait(15)
+    time.sleep(0.3)
+    step, next_t = 1.0 / rate, time.monotonic()
+    for k in range(n_samples):
+        next_t += step
+        time.sleep(max(0.0, next_t - time.monotonic()))
+        pushed[k] = time.monotonic()
+        first.push_sample([float(k)], pylsl.local_clock())
+    time.sleep(0.3)
+    stop.set()
+    for th in threads:
+        th.join(5)
+    out: dict[str, float] = {}
+    for name, arrival in (("hop", hop), ("relay", relay)):
+        lat = (arrival - pushed) * 1e3
+        lat = lat[np.isfinite(lat)]
+        out[f"lsl_{name}_median_ms"] = float(np.median(lat))
+        out[f"lsl_{name}_p99_ms"] = float(np.percentile(lat, 99))
+    return out
+
+
 def bench_live(bundle, study=None, repeats: int = 1, *, n_samples: int = 10_000, transports: tuple[str, ...] = ("lsl",),
                robot: str | None = "panda") -> list[dict[str, Any]]:
     """``live.end_to_end_p99`` [ms] (LSL; ``live.tcp.end_to_end_p99`` with "tcp" in transports), median in detail."""
@@ -195,10 +261,19 @@ def bench_live(bundle, study=None, repeats: int = 1, *, n_samples: int = 10_000,
         m = measure_latency(bundle, study, n_samples=n_samples, transport=transport, robot=robot)
         prefix = "live" if transport == "lsl" else f"live.{transport}"
         detail = {k: v for k, v in m.items() if k != "p99_ms"}
+        if transport == "lsl":  # liblsl's own floor, measured right after on the same machine
+            detail |= lsl_floor(max(n_samples // 3, 500), 1.0 / float(bundle.dt))
         out.append(record(f"{prefix}.end_to_end_p99", m["p99_ms"], "ms", target_ms=1.0, **detail))
         if "joints_p99_ms" in m:
+            # What dominates the joint stream: the same chain with the IK handed to a thread of its own (the
+            # previous design), run right after on a third of the samples.
+            threaded = measure_latency(bundle, study, n_samples=max(n_samples // 3, 500), transport=transport,
+                                       robot=robot, ik_thread=True)
             out.append(record(f"{prefix}.joints.end_to_end_p99", m["joints_p99_ms"], "ms", target_ms=1.5,
-                              what="input sample pushed -> its joint angles received", **detail))
+                              what="input sample pushed -> its joint angles received (IK inline, after the wrist "
+                                   "sample went out)", ik_thread_joints_p99_ms=threaded.get("joints_p99_ms"),
+                              ik_thread_joints_median_ms=threaded.get("joints_median_ms"),
+                              ik_thread_wrist_p99_ms=threaded["p99_ms"], **detail))
     return out
 
 

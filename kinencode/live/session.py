@@ -1,8 +1,11 @@
 """A live session: an input transport feeding a :class:`LiveEngine`, the altered and joint streams going out.
 
-Threads: one reads the input and runs the engine (the only one touching it), one solves the IK, one does the TCP
-housekeeping (accepting output clients, flushing their buffers). Between them, bounded queues that drop the oldest
-item when full; every send is non-blocking, so the output never blocks the input.
+Threads: one reads the input, runs the engine (the only one touching it) and, right after each altered sample went
+out, solves that sample's IK and sends the joints; one does the TCP housekeeping (accepting output clients, flushing
+their buffers). Every send is non-blocking, so the output never blocks the input. The IK runs inline because it is
+bounded (a few warm-started iterations, ~0.03 ms a frame) while a hand-over to an IK thread waits for the
+interpreter's scheduling: on 2 cores that hop was most of the joint stream's latency (``kinencode bench --only
+live`` measures both, ``ik_thread=True`` keeps the old hand-over through a bounded queue that drops the oldest pose).
 """
 
 from __future__ import annotations
@@ -47,14 +50,15 @@ class LiveSession:
         joint_port: TCP joint-output port.
         stall_s: no input for this long [s] during a reach ends it (see :meth:`LiveEngine.end_stream`).
         ik_iters: damped least-squares iterations per frame (warm-started from the previous posture).
-        queue_size: bound of the IK queue.
+        ik_thread: solve the IK in a thread of its own, fed by a bounded queue (the default solves it inline).
+        queue_size: bound of that queue.
         on_sample: optional callback for every output sample (runs in the input thread: keep it short).
     """
 
     def __init__(self, bundle, config: LiveConfig = LiveConfig(), *, source: str = "lsl", sink: str = "same",
                  stream: str = "kinencode_wrist", name: str = "kinencode", robot: str | None = "panda",
                  host: str = "127.0.0.1", port: int = 7007, out_port: int = 7008, joint_port: int = 7009,
-                 stall_s: float = 0.25, ik_iters: int = 4, queue_size: int = 256,
+                 stall_s: float = 0.25, ik_iters: int = 4, ik_thread: bool = False, queue_size: int = 256,
                  on_sample: Callable[[LiveSample], None] | None = None) -> None:
         if source not in ("lsl", "tcp"):
             raise InputError(f"source must be 'lsl' or 'tcp', got {source!r}")
@@ -79,6 +83,7 @@ class LiveSession:
             from kinencode.robots import load_robot
 
             self.robot = load_robot(robot)
+        self.ik_thread = ik_thread
         self._ik_q: queue.Queue = queue.Queue(maxsize=queue_size)
         self.q: np.ndarray | None = None
         self.error: BaseException | None = None
@@ -116,7 +121,7 @@ class LiveSession:
         """Start the threads; returns self."""
         target = self._run_lsl if self.source == "lsl" else self._run_tcp
         self._spawn(target, "kinencode-live-input")
-        if self.robot is not None:
+        if self.robot is not None and self.ik_thread:
             self._spawn(self._run_ik, "kinencode-live-ik")
         if self._tcp_out is not None:
             self._spawn(self._run_housekeeping, "kinencode-live-tcp")
@@ -174,7 +179,9 @@ class LiveSession:
                 dt = self._dt if self._last_out_t is None else max(0.0, s.t - self._last_out_t)
                 self._tcp_out.send(format_sample(value, dt, c=s.c, eps=s.eps, reach=s.reach, flags=s.flags, seq=s.seq))
             self._last_out_t = s.t
-            if self.robot is not None:
+            if self.robot is not None and not self.ik_thread:
+                self._send_joints(s.t, s.seq, s.position)
+            elif self.robot is not None:
                 item = (s.t, s.seq, s.position)
                 try:
                     self._ik_q.put_nowait(item)
@@ -188,27 +195,29 @@ class LiveSession:
             if self.on_sample is not None:
                 self.on_sample(s)
 
-    def _run_ik(self) -> None:
+    def _send_joints(self, t: float, seq: int, p: np.ndarray) -> None:
+        """The IK of one altered wrist position [m], warm-started from the last posture, sent on the joint streams."""
         from kinencode.ik import solve_trajectory
 
-        q = None
+        first = 100 if self.q is None else self.ik_iters
+        res = solve_trajectory(self.robot, p[None], q0=self.q, iters=self.ik_iters, first_iters=first)
+        self.q = q = res.q[0]
+        if not res.reachable[0]:
+            self.stats.ik_unreachable += 1
+        if self._lsl_joints is not None:
+            self._lsl_joints.push((*q, res.residual[0]), t)
+        if self._tcp_joints is not None:
+            dt = self._dt if self._last_joint_t is None else max(0.0, t - self._last_joint_t)
+            self._tcp_joints.send(format_joints(q, dt, res.residual[0], seq))
+        self._last_joint_t = t
+
+    def _run_ik(self) -> None:
         while not self._stop.is_set():
             try:
                 t, seq, p = self._ik_q.get(timeout=0.1)
             except queue.Empty:
                 continue
-            first = 100 if q is None else self.ik_iters
-            res = solve_trajectory(self.robot, p[None], q0=q, iters=self.ik_iters, first_iters=first)
-            q = res.q[0]
-            self.q = q
-            if not res.reachable[0]:
-                self.stats.ik_unreachable += 1
-            if self._lsl_joints is not None:
-                self._lsl_joints.push((*q, res.residual[0]), t)
-            if self._tcp_joints is not None:
-                dt = self._dt if self._last_joint_t is None else max(0.0, t - self._last_joint_t)
-                self._tcp_joints.send(format_joints(q, dt, res.residual[0], seq))
-            self._last_joint_t = t
+            self._send_joints(t, seq, p)
 
     def _run_housekeeping(self) -> None:
         outs = [o for o in (self._tcp_out, self._tcp_joints) if o is not None]
