@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import math
 from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dgesv
 
 from kinencode.io.atomic import atomic_write
 from kinencode.robots import Robot
@@ -98,32 +100,26 @@ def solve_trajectory(
     spent = np.zeros(n_frames, dtype=np.int64)
     damp = damping**2 * np.eye(3)
     world = pin.LOCAL_WORLD_ALIGNED
-    # Pinocchio's C++ calls do the kinematics; per iteration Python only forms one 3x3 system.
-    jacobian, integrate, solve, norm = pin.computeFrameJacobian, pin.integrate, np.linalg.solve, np.linalg.norm
+    # Pinocchio's C++ calls do the kinematics; per iteration Python only forms one 3x3 system. Each call below is
+    # the cheapest of its kind (LAPACK's dgesv without np.linalg.solve's checks, ‖e‖ as √(e·e), the limits as
+    # max/min), since the per-call overhead is most of an iteration's time: the app waits for this loop.
+    jacobian, integrate, lower, upper = pin.computeFrameJacobian, pin.integrate, np.maximum, np.minimum
     for t in range(n_frames):
         target = base_targets[t]
         budget = first_iters if t == 0 else iters
         for k in range(budget + 1):
             J = jacobian(model, data, q, fid, world)[:3]
             e = target - data.oMf[fid].translation
-            err = norm(e)
+            err = math.sqrt(e @ e)
             if err < tol or k == budget:
                 break
             if err > max_error:
                 e *= max_error / err
             pull = posture_gain * (q_home - q)
-            dq = J.T @ solve(J @ J.T + damp, e - J @ pull) + pull
+            dq = J.T @ _solve(J @ J.T + damp, e - J @ pull) + pull
             q_next = integrate(model, q, dq)
-            blocked = ((q_next < lo) & (dq < 0)) | ((q_next > hi) & (dq > 0))
-            if blocked.any():
-                # Joints pushing past a limit drop out of this step; the free ones take up the task.
-                free = ~blocked
-                Jf = J[:, free]
-                pf = pull[free]
-                dq = np.zeros(nq)
-                dq[free] = Jf.T @ solve(Jf @ Jf.T + damp, e - Jf @ pf) + pf
-                q_next = integrate(model, q, dq)
-            q = np.clip(q_next, lo, hi)
+            clipped = upper(lower(q_next, lo), hi)
+            q = clipped if (clipped == q_next).all() else _limited_step(model, q, q_next, dq, J, e, pull, damp)
         out_q[t] = q
         residual[t] = err
         spent[t] = k
@@ -131,6 +127,29 @@ def solve_trajectory(
     step = float(np.abs(np.diff(out_q, axis=0)).max()) if n_frames > 1 else 0.0
     return IKResult(q=out_q, residual=residual, reachable=residual <= tol, limit_hits=limit_hits,
                     max_joint_step=step, joint_names=robot.joint_names, tol=tol, iterations=spent)
+
+
+def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x of a·x = b for the loop's damped 3x3 systems (never singular: JJᵀ + λ²I), by LAPACK's dgesv directly."""
+    return dgesv(a, b)[2]
+
+
+def _limited_step(model: pin.Model, q: np.ndarray, q_next: np.ndarray, dq: np.ndarray, J: np.ndarray,
+                  e: np.ndarray, pull: np.ndarray, damp: np.ndarray) -> np.ndarray:
+    """The posture after a step from q that took some joint past a limit (to q_next), clipped to the limits.
+
+    Joints pushing past a limit drop out of this step; the free ones take up the task.
+    """
+    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+    blocked = ((q_next < lo) & (dq < 0)) | ((q_next > hi) & (dq > 0))
+    if blocked.any():
+        free = ~blocked
+        Jf = J[:, free]
+        pf = pull[free]
+        dq = np.zeros_like(dq)
+        dq[free] = Jf.T @ _solve(Jf @ Jf.T + damp, e - Jf @ pf) + pf
+        q_next = pin.integrate(model, q, dq)
+    return np.clip(q_next, lo, hi)
 
 
 def solve_trajectories(robot: Robot, trajectories: Iterable[np.ndarray], **options) -> list[IKResult]:
