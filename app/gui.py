@@ -222,34 +222,43 @@ class Tab:
         self.scheme.value, self.corrector.value = s.scheme, s.corrector
 
     def refresh(self) -> None:
-        """Recompute (cached) and redraw the whole tab for the current settings, scene in one batch."""
+        """Recompute (cached) and redraw the whole tab for the current settings: the controls, the readout and the
+        scene in one batch, then the plots."""
         with self._lock:
             view = self.session.view
-            s = view.settings
             self.time = min(self.time, view.dt * (view.n_frames - 1))
-            offline = s.mode == "offline"
-            if offline and s.c is None:  # before enabling c, so that nothing typed into it is then overwritten
-                self.c.value = round(view.best_c, 2)
-            self.c.disabled = self.best.disabled = not offline
-            self.t0.disabled = self.delta_t.disabled = offline
-            self.scheme.disabled = offline
-            # A corrector is offered only where the bundle has the scheme's own for this e_des (never borrowed).
-            self.corrector.disabled = offline or not self.computations.corrector_available(s.scheme, s.e_des)
-            self.c.marks = ((round(view.best_c, 2), "best"),)
-            self.time_slider.max = round(view.dt * (view.n_frames - 1), 2)
-            if self.t0.value != s.t0:  # a new trial may have brought T0 within its length
-                self.t0.value = s.t0
-            self.t0.max = min(T0_MAX, t0_limit(view.alteration.trial))  # the slider offers only what the trial takes
-            if self.live_mode:
-                self.live.reset()
-                self.draw_live(force=True)
-                return
+            # One batch: the page applies the controls, readout and scene together, and the server's event loop is
+            # woken once instead of once per message (each wake-up takes the GIL away from this thread).
             with self.target.atomic():
+                self._show_controls(view)
+                if self.live_mode:
+                    self.live.reset()
+                    self.draw_live(force=True)
+                    return
                 self.readout.content = view.readout.markdown()
                 self.scene.show(view, self.frame)
             self.scene_drawn_at = time.perf_counter()
             # The plots follow the scene: ε̂(t) of every prefix is the slowest figure to compute.
-            self.plots.show(view, self.computations.curves(view), self.time)
+            curves = self.computations.curves(view)
+            with self.target.atomic():
+                self.plots.show(view, curves, self.time)
+
+    def _show_controls(self, view: View) -> None:
+        """Enable the controls the view's mode takes and bound the sliders by its trial."""
+        s = view.settings
+        offline = s.mode == "offline"
+        if offline and s.c is None:  # before enabling c, so that nothing typed into it is then overwritten
+            self.c.value = round(view.best_c, 2)
+        self.c.disabled = self.best.disabled = not offline
+        self.t0.disabled = self.delta_t.disabled = offline
+        self.scheme.disabled = offline
+        # A corrector is offered only where the bundle has the scheme's own for this e_des (never borrowed).
+        self.corrector.disabled = offline or not self.computations.corrector_available(s.scheme, s.e_des)
+        self.c.marks = ((round(view.best_c, 2), "best"),)
+        self.time_slider.max = round(view.dt * (view.n_frames - 1), 2)
+        if self.t0.value != s.t0:  # a new trial may have brought T0 within its length
+            self.t0.value = s.t0
+        self.t0.max = min(T0_MAX, t0_limit(view.alteration.trial))  # the slider offers only what the trial takes
 
     @property
     def live_mode(self) -> bool:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import functools
 import hashlib
 import json
 import threading
@@ -213,6 +214,9 @@ class Computations:
         self.cache = LRUCache(maxsize)
         self._summaries: list[TrialSummary] | None = None
         self._summary_lock = threading.Lock()
+        self._best_c: dict[tuple[str, int], float] = {}
+        """Problem (8)'s c per (trial, e_des), kept apart from the LRU: the menu computes it for every trial, more
+        alterations than the LRU holds, and a new trial's view needs it."""
 
     @property
     def has_corrector(self) -> bool:
@@ -224,9 +228,11 @@ class Computations:
         method = "online_smooth_corrector" if scheme == "smooth" else "online_corrector"
         return method in available_methods(self.bundle, e_des)
 
-    @property
+    @functools.cached_property
     def ranges(self) -> HumanRanges:
         """The study's human ranges, the plausibility checks' reference (computed once per study)."""
+        # Kept here: human_ranges finds its cache entry by the study's fingerprint, a hash of every sample, which
+        # costs more than the rest of a new trial's readout.
         return human_ranges(self.study)
 
     def trial(self, trial_id: str) -> Trial:
@@ -239,12 +245,16 @@ class Computations:
 
     def best(self, trial_id: str, e_des: int) -> Alteration:
         """The offline alteration at the best c (problem (8))."""
-        return self.cache.get(("best", trial_id, e_des),
-                              lambda: alter(self.bundle, self.trial(trial_id), "offline_exact", e_des=e_des))
+        a = self.cache.get(("best", trial_id, e_des),
+                           lambda: alter(self.bundle, self.trial(trial_id), "offline_exact", e_des=e_des))
+        self._best_c[trial_id, e_des] = float(a.c[0])
+        return a
 
     def best_c(self, trial_id: str, e_des: int) -> float:
         """Problem (8)'s c for a trial."""
-        return float(self.best(trial_id, e_des).c[0])
+        if (trial_id, e_des) not in self._best_c:
+            self.best(trial_id, e_des)
+        return self._best_c[trial_id, e_des]
 
     def alteration(self, s: Settings) -> Alteration:
         """:func:`kinencode.alteration.alter` for the settings."""
