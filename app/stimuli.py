@@ -51,6 +51,7 @@ class Ranker:
     def __init__(self, computations: Computations) -> None:
         self.computations = computations
         self._lock = threading.Lock()
+        self._done = threading.Condition(self._lock)
         self._ready: set[int] = set()
         self._errors: dict[int, str] = {}
         self._running: set[int] = set()
@@ -78,6 +79,7 @@ class Ranker:
             with self._lock:
                 self._running.discard(e_des)
                 listeners = [m() for m in self._listeners]
+                self._done.notify_all()
         for fn in listeners:
             if fn is not None:
                 try:
@@ -89,6 +91,12 @@ class Ranker:
         """Call the bound method ``fn`` when a ranking finishes (held weakly: a closed tab is dropped)."""
         with self._lock:
             self._listeners.append(weakref.WeakMethod(fn))
+
+    def wait(self, e_des: int, timeout: float | None = None) -> bool:
+        """Block until the ranking for e_des is no longer being computed (or ``timeout`` [s]); whether it is ready."""
+        with self._lock:
+            self._done.wait_for(lambda: e_des not in self._running, timeout)
+            return e_des in self._ready
 
     def error(self, e_des: int) -> str | None:
         with self._lock:

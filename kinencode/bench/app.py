@@ -1,7 +1,8 @@
 """App benchmarks: server-side time from a control change to the scene update, and the playback rate.
 
 A :class:`~kinencode_app.gui.Tab` is driven directly with the server itself as its target (no browser): the
-time measured is the session update, the (uncached) library calls and the batched scene and plot update.
+time measured is the session update, the (uncached) library calls and the batched scene and plot update, once the
+Stimuli ranking that the server's first tab starts in the background has finished (the records say so).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from kinencode.trials import TrialSet
 from kinencode_app.gui import Tab
 from kinencode_app.server import FRAME_S, Player
 from kinencode_app.session import Computations
+from kinencode_app.stimuli import ranker_for
 
 __all__ = ["bench_app", "run"]
 
@@ -54,6 +56,11 @@ def bench_app(bundle: Bundle, study: TrialSet, *, n_changes: int = 30, n_trials:
         comp.summaries()
         startup = time.perf_counter() - t
         tab = Tab(server, comp, robot="panda")
+        # A server's first tab starts the Stimuli ranking (seconds of Python on a background thread, once per server):
+        # timed while it runs, a change would measure its share of the GIL, not the tab's own work.
+        ranking_s = time.perf_counter()
+        ranked = ranker_for(comp).wait(1, timeout=600.0)
+        ranking_s = time.perf_counter() - ranking_s
 
         tab._change(mode="offline")
         rng = np.random.default_rng(0)
@@ -77,11 +84,12 @@ def bench_app(bundle: Bundle, study: TrialSet, *, n_changes: int = 30, n_trials:
     finally:
         server.stop()
     c_stats, trial_stats = _stats(list(change_c)), _stats(list(new_trial))
+    ranking = {"ranking": "done before timing" if ranked else "not ready", "ranking_wait_s": ranking_s}
     return [
         record("app.change_c_p95", c_stats["p95_ms"], "ms", **c_stats, robot="panda", ik=True, mode="offline",
-               target_ms=50.0, with_plots=_stats(list(change_c_all))),
+               target_ms=50.0, with_plots=_stats(list(change_c_all)), **ranking),
         record("app.new_trial_p95", trial_stats["p95_ms"], "ms", **trial_stats, robot="panda", mode="online",
-               corrector=corrector, target_ms=150.0, with_plots=_stats(list(new_trial_all))),
+               corrector=corrector, target_ms=20.0, with_plots=_stats(list(new_trial_all)), **ranking),
         record("app.playback_fps", fps, "frames/s", target_fps=1.0 / FRAME_S, tabs_playing=n_playing,
                late_frames=player.late, frames=player.frames, last_draw_ms=max(draw_ms)),
         record("app.startup", startup, "s", trials=len(study), what="trial menu: ε̂ and best c of every trial"),
