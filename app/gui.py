@@ -19,6 +19,7 @@ from kinencode_app.live import LiveFollower
 from kinencode.names import safe_name
 from kinencode_app.plots import Plots
 from kinencode_app.publish import publish as publish_html
+from kinencode_app.rendering import plain
 from kinencode_app.scene import CAMERA_LOOK_AT, CAMERA_POSITION, Scene
 from kinencode_app.session import SCHEMES, Computations, Session, Settings, View, t0_limit
 from kinencode_app.stimuli import StimuliPanel
@@ -61,6 +62,8 @@ class Tab:
         self.time = 0.0
         self.last_draw_s = 0.0
         self.scene_drawn_at = 0.0
+        self.renderer: str | None = None
+        """The WebGL renderer its browser reported (None: not asked, or unknown)."""
         self._lock = threading.RLock()
         self._summaries = {s.trial_id: s for s in comp.summaries()}
         self.scene = Scene(target, prefix=prefix, max_faces=max_faces)
@@ -105,6 +108,8 @@ class Tab:
         with gui.add_folder("Avatar"):
             self.robot = gui.add_dropdown("Robot", tuple(ROBOT_LABELS[n] for n in ROBOTS), initial_value=ROBOT_LABELS[s.robot])
             self.ghost = gui.add_checkbox("Ghost (human path)", s.ghost)
+            self.scene_note = gui.add_markdown("")
+            """Which scene this tab draws, when it is not the full one."""
         with gui.add_folder("Playback"):
             self.play = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
             self.time_slider = gui.add_slider("Time [s]", 0.0, 1.0, 0.01, 0.0)
@@ -259,6 +264,14 @@ class Tab:
         if self.t0.value != s.t0:  # a new trial may have brought T0 within its length
             self.t0.value = s.t0
         self.t0.max = min(T0_MAX, t0_limit(view.alteration.trial))  # the slider offers only what the trial takes
+
+    def use_light_scene(self, renderer: str) -> None:
+        """Draw this tab's scene light (simplified meshes, no shadows), saying why: its browser renders in software."""
+        with self._lock:
+            self.scene.lighten()
+            self.scene_note.content = (f"**Light scene** (simplified meshes, no shadows): this browser renders WebGL "
+                                       f"in software ({plain(renderer)}).")
+            self.refresh()
 
     @property
     def live_mode(self) -> bool:

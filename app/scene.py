@@ -19,7 +19,7 @@ from kinencode.robots import Robot, load_robot
 
 from kinencode_app.session import View
 
-__all__ = ["COLOURS", "Scene"]
+__all__ = ["COLOURS", "LIGHT_MAX_FACES", "Scene", "light_lighting"]
 
 COLOURS = {"human": (220, 40, 40), "reference": (30, 160, 60), "altered": (30, 90, 230)}
 """RGB of the three signals (the paper's Fig. 6)."""
@@ -27,6 +27,8 @@ COLOURS = {"human": (220, 40, 40), "reference": (30, 160, 60), "altered": (30, 9
 _GHOST_RGBA = (0.55, 0.55, 0.6, 0.35)
 _FLOOR_Z = -0.72
 """The floor [m, lab frame]: a table top 72 cm high."""
+LIGHT_MAX_FACES = 2000
+"""Faces per mesh part in the light scene (as in a published demo)."""
 CAMERA_POSITION = (0.8, 0.75, 0.55)
 CAMERA_LOOK_AT = (-0.05, 0.08, 0.08)
 """An observer's three-quarter view from across the table, to the right: the arm reaches toward it [m, lab frame]."""
@@ -116,6 +118,13 @@ class _RobotDrawing(ViserVisualizer):
         self.visualRootFrame.remove()
 
 
+def light_lighting(scene: Any) -> None:
+    """The light scene's lighting on a viser scene (a server's, for all clients, or one client's): the default
+    lights without shadows, and no environment map."""
+    scene.configure_default_lights(enabled=True, cast_shadow=False)
+    scene.configure_environment_map(hdri=None)
+
+
 def _segments(path: np.ndarray) -> np.ndarray:
     return np.stack([path[:-1], path[1:]], axis=1).astype(np.float32)
 
@@ -156,12 +165,9 @@ class Scene:
     def set_robot(self, name: str, ghost: bool) -> None:
         """Draw ``name`` (replacing the previous arm) and its ghost when asked."""
         if name != self.robot_name:
-            for drawing in (self._robot, self._ghost):
-                if drawing is not None:
-                    drawing.remove()
+            self._remove_robot()
             robot = load_robot(name)
             self._robot = _RobotDrawing(self.target, robot, f"{self.prefix}/robot", None, self.max_faces)
-            self._ghost = None
             self.robot_name = name
             self._draw_pedestal(robot)
         if ghost and self._ghost is None:
@@ -170,6 +176,21 @@ class Scene:
         elif not ghost and self._ghost is not None:
             self._ghost.remove()
             self._ghost = None
+
+    def _remove_robot(self) -> None:
+        for drawing in (self._robot, self._ghost):
+            if drawing is not None:
+                drawing.remove()
+        self._robot = self._ghost = None
+        self.robot_name = None
+
+    def lighten(self) -> None:
+        """Switch to the light scene: decimated meshes for the arm (redrawn by the next :meth:`show`) and
+        :func:`light_lighting` in this target's scene."""
+        with self.target.atomic():
+            self.max_faces = LIGHT_MAX_FACES
+            self._remove_robot()
+            light_lighting(self.target.scene)
 
     def _draw_pedestal(self, robot) -> None:
         # The arms stand behind the table's near edge: a column from the floor carries the base (the avatar sits).

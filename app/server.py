@@ -18,15 +18,14 @@ from kinencode.live import LiveConfig, LiveSession
 from kinencode.trials import TrialSet
 from kinencode_app.gui import Tab
 from kinencode_app.live import start_live
+from kinencode_app.rendering import is_software, probe_renderer
+from kinencode_app.scene import LIGHT_MAX_FACES, light_lighting
 from kinencode_app.session import Computations
 from kinencode_app.stimuli import ranker_for
 
 _log = logging.getLogger(__name__)
 
-LIGHT_MAX_FACES = 2000
-"""Faces per mesh part in the light scene (as in a published demo)."""
-
-__all__ = ["App", "Player", "serve"]
+__all__ = ["App", "LIGHT_MAX_FACES", "Player", "serve"]
 
 FRAME_S = 0.02
 """Playback period [s]: 50 pose updates a second."""
@@ -95,7 +94,7 @@ class App:
 
     def __init__(self, bundle: Bundle, study: TrialSet, *, robot: str = "panda", host: str = "127.0.0.1",
                  port: int = 8080, out_dir: Path | None = None, live_port: int | None = None,
-                 live_config: LiveConfig | None = None, light: bool = False) -> None:
+                 live_config: LiveConfig | None = None, light: bool = False, auto_light: bool = True) -> None:
         self.computations = Computations(bundle, study)
         self.computations.summaries()
         self.ranker = ranker_for(self.computations)
@@ -119,8 +118,9 @@ class App:
         self.light = light
         """The light scene for browsers without GPU acceleration: decimated meshes, no shadows, no environment map."""
         if light:
-            self.server.scene.configure_default_lights(enabled=True, cast_shadow=False)
-            self.server.scene.configure_environment_map(hdri=None)
+            light_lighting(self.server.scene)
+        self.auto_light = auto_light and not light
+        """Each tab asks its browser for its WebGL renderer and switches to the light scene when it is software."""
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
         self.player = Player(self.tabs, self._lock)
@@ -143,6 +143,19 @@ class App:
     def _connect(self, client: viser.ClientHandle) -> None:
         tab = self.open_tab(client, client.client_id)
         tab.camera(client)
+        if self.auto_light:
+            # Off the connect callback: the answer comes back through the client's messages.
+            threading.Thread(target=self._pick_scene, args=(client, tab), name="kinencode-renderer",
+                             daemon=True).start()
+
+    def _pick_scene(self, client: viser.ClientHandle, tab: Tab) -> None:
+        """Switch the client's tab to the light scene when its browser renders WebGL in software."""
+        renderer = probe_renderer(client)
+        tab.renderer = renderer
+        with self._lock:
+            open_still = self.tabs.get(client.client_id) is tab
+        if open_still and is_software(renderer):
+            tab.use_light_scene(renderer)
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
@@ -158,7 +171,7 @@ class App:
 
 def serve(*, data: Path | None = None, bundle: Path | None = None, robot: str = "panda", host: str = "127.0.0.1",
           port: int = 8080, out_dir: Path | None = Path("kinencode-exports"), live_port: int | None = None,
-          light: bool = False) -> None:
+          light: bool = False, auto_light: bool = True) -> None:
     """Load the study and bundle (default: the embedded ones), start the app, print its URL and serve until Ctrl-C.
 
     With ``live_port``, the app also listens on 127.0.0.1:live_port for a TCP wrist stream
@@ -170,7 +183,8 @@ def serve(*, data: Path | None = None, bundle: Path | None = None, robot: str = 
     study = load_study(data)
     print(f"kinencode: preparing {len(study)} trials of {study.name or data or 'the embedded study'} "
           f"(bundle {b.fingerprint})", flush=True)
-    app = App(b, study, robot=robot, host=host, port=port, out_dir=out_dir, live_port=live_port, light=light)
+    app = App(b, study, robot=robot, host=host, port=port, out_dir=out_dir, live_port=live_port, light=light,
+              auto_light=auto_light)
     print(f"kinencode: serving on {app.url}  (exports go to {app.out_dir}; Ctrl-C stops)", flush=True)
     if app.live is not None:
         print(f"kinencode: live TCP input on 127.0.0.1:{app.live.ports['input']} (mm positions; altered stream "

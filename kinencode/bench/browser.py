@@ -63,7 +63,8 @@ def measure_page(bundle: Bundle, study: TrialSet, *, light: bool, n_changes: int
 
     from kinencode_app.server import App
 
-    app = App(bundle, study, robot="panda", port=_free_port(), out_dir=None, light=light)
+    # The full scene stays full in this software-rendering Chromium: it is the figure to compare against.
+    app = App(bundle, study, robot="panda", port=_free_port(), out_dir=None, light=light, auto_light=False)
     try:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)

@@ -164,7 +164,8 @@ def app_load(bundle: Bundle, study: TrialSet, *, tabs: int = 20, seconds: float 
 
     errors = _Errors()
     logging.getLogger().addHandler(errors)
-    app = App(bundle, study, robot="panda", host="127.0.0.1", port=_free_port(), out_dir=None)
+    # auto_light off: these clients are not browsers, there is no WebGL renderer to ask them about.
+    app = App(bundle, study, robot="panda", host="127.0.0.1", port=_free_port(), out_dir=None, auto_light=False)
     try:
         url = f"ws://127.0.0.1:{app.server.get_port()}"
         rss_start = rss_mb()

@@ -241,6 +241,7 @@ def serve(
     out: Path = Path("kinencode-exports"),
     live_port: int | None = None,
     light: bool = False,
+    auto_light: bool = True,
 ) -> None:
     """Start the viser web app on the study and bundle (default: the embedded ones) and print its URL.
 
@@ -255,10 +256,13 @@ def serve(
             line, e.g. from `kinencode live replay --transport tcp --port PORT`); each tab can show it (Source: live).
         light: a light scene for browsers that render without GPU acceleration (a VM, a remote desktop): decimated
             meshes, no shadows, no environment map.
+        auto_light: without --light, switch a tab to the light scene when its browser reports a software WebGL
+            renderer (SwiftShader, llvmpipe), with a notice in its Avatar folder.
     """
     from kinencode_app.server import serve as run
 
-    run(data=data, bundle=bundle, robot=robot, host=host, port=port, out_dir=out, live_port=live_port, light=light)
+    run(data=data, bundle=bundle, robot=robot, host=host, port=port, out_dir=out, live_port=live_port, light=light,
+        auto_light=auto_light)
 
 
 def export(
