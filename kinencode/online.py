@@ -140,11 +140,13 @@ class OnlineAlterer:
         self._v_h.append(v_h)
         self._v_a.append(v_a)
         if t < self.horizon:
-            matched = v_h if self.config.match == "human" else v_a
-            self._cum_ne += np.sum((self._ne[:, t] - matched) ** 2, axis=1)
+            # Per sample of a stream, so the ufuncs' methods themselves (the same sums as np.sum, np.argmin).
+            d = self._ne[:, t] - (v_h if self.config.match == "human" else v_a)
+            self._cum_ne += np.add.reduce(d * d, axis=1)
             if t < self.config.t0:
-                self._cum_en += np.sum((self._en[:, t] - v_h) ** 2, axis=1)
-        self.nearest = int(np.argmin(self._cum_ne))
+                d = self._en[:, t] - v_h
+                self._cum_en += np.add.reduce(d * d, axis=1)
+        self.nearest = int(self._cum_ne.argmin())
         self.nearest_history.append(self.nearest)
         self.p_h = self.p_h + self.dt * v_h
         self.p_a = self.p_a + self.dt * v_a

@@ -207,7 +207,7 @@ class SmoothAlterer(OnlineAlterer):
         n = self.config.delta_t
         self.c = ramp(self._c_from, self._c_to, k, n)
         self.gain = ramp(self._g_from, self._g_to, k, n)
-        if np.any(v_h != 0) or t == 0:
+        if (v_h != 0).any() or t == 0:
             self._moving, self._since_moving = v_h, 0
             v_blend = v_h
         else:
