@@ -89,7 +89,9 @@ def bench_app(bundle: Bundle, study: TrialSet, *, n_changes: int = 30, n_trials:
         record("app.change_c_p95", c_stats["p95_ms"], "ms", **c_stats, robot="panda", ik=True, mode="offline",
                target_ms=50.0, with_plots=_stats(list(change_c_all)), **ranking),
         record("app.new_trial_p95", trial_stats["p95_ms"], "ms", **trial_stats, robot="panda", mode="online",
-               corrector=corrector, target_ms=20.0, with_plots=_stats(list(new_trial_all)), **ranking),
+               corrector=corrector, target_ms=20.0, with_plots=_stats(list(new_trial_all)), **ranking,
+               includes="the session update (online alteration, IK of every frame, readout) and the one batch of "
+                        "controls, readout and scene; with_plots adds the plots (ε̂(t) of every prefix) that follow"),
         record("app.playback_fps", fps, "frames/s", target_fps=1.0 / FRAME_S, tabs_playing=n_playing,
                late_frames=player.late, frames=player.frames, last_draw_ms=max(draw_ms)),
         record("app.startup", startup, "s", trials=len(study), what="trial menu: ε̂ and best c of every trial"),
