@@ -19,7 +19,7 @@ from kinencode.bench.records import Record, record
 from kinencode.bundle import Bundle
 from kinencode.trials import TrialSet
 from kinencode_app.gui import Tab
-from kinencode_app.server import FRAME_S, Player
+from kinencode_app.server import FRAME_S, Player, single_threaded_blas
 from kinencode_app.session import Computations
 from kinencode_app.stimuli import ranker_for
 
@@ -49,6 +49,14 @@ def _timed(tab: Tab, **change: Any) -> tuple[float, float]:
 def bench_app(bundle: Bundle, study: TrialSet, *, n_changes: int = 30, n_trials: int = 12,
               playback_s: float = 3.0, n_playing: int = 2) -> list[dict[str, Any]]:
     """``app.change_c_p95``, ``app.new_trial_p95`` [ms] and ``app.playback_fps`` [frames/s] (docs/design.md records)."""
+    # BLAS on one thread, as the app's server runs it (kinencode_app.server.App); restored after.
+    with single_threaded_blas():
+        return _bench_app(bundle, study, n_changes=n_changes, n_trials=n_trials, playback_s=playback_s,
+                          n_playing=n_playing)
+
+
+def _bench_app(bundle: Bundle, study: TrialSet, *, n_changes: int, n_trials: int, playback_s: float,
+               n_playing: int) -> list[dict[str, Any]]:
     server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
     try:
         t = time.perf_counter()
@@ -84,7 +92,8 @@ def bench_app(bundle: Bundle, study: TrialSet, *, n_changes: int = 30, n_trials:
     finally:
         server.stop()
     c_stats, trial_stats = _stats(list(change_c)), _stats(list(new_trial))
-    ranking = {"ranking": "done before timing" if ranked else "not ready", "ranking_wait_s": ranking_s}
+    ranking = {"ranking": "done before timing" if ranked else "not ready", "ranking_wait_s": ranking_s,
+               "blas_threads": 1}
     return [
         record("app.change_c_p95", c_stats["p95_ms"], "ms", **c_stats, robot="panda", ik=True, mode="offline",
                target_ms=50.0, with_plots=_stats(list(change_c_all)), **ranking),
