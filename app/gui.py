@@ -19,6 +19,7 @@ from kinencode_app.live import LiveFollower
 from kinencode.names import safe_name
 from kinencode_app.plots import Plots
 from kinencode_app.publish import publish as publish_html
+from kinencode_app.rendering import plain
 from kinencode_app.scene import CAMERA_LOOK_AT, CAMERA_POSITION, Scene
 from kinencode_app.session import MODES, SCHEMES, Computations, Session, Settings, View, t0_limit
 from kinencode_app.stimuli import StimuliPanel
@@ -61,6 +62,8 @@ class Tab:
         self.time = 0.0
         self.last_draw_s = 0.0
         self.scene_drawn_at = 0.0
+        self.renderer: str | None = None
+        """The WebGL renderer its browser reported (None: not asked, or unknown)."""
         self._lock = threading.RLock()
         self._summaries = {s.trial_id: s for s in comp.summaries()}
         self.scene = Scene(target, prefix=prefix, max_faces=max_faces)
@@ -107,6 +110,8 @@ class Tab:
         with gui.add_folder("Avatar"):
             self.robot = gui.add_dropdown("Robot", tuple(ROBOT_LABELS[n] for n in ROBOTS), initial_value=ROBOT_LABELS[s.robot])
             self.ghost = gui.add_checkbox("Ghost (human path)", s.ghost)
+            self.scene_note = gui.add_markdown("")
+            """Which scene this tab draws, when it is not the full one."""
         with gui.add_folder("Playback"):
             self.play = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
             self.time_slider = gui.add_slider("Time [s]", 0.0, 1.0, 0.01, 0.0)
@@ -224,34 +229,51 @@ class Tab:
         self.scheme.value, self.corrector.value = s.scheme, s.corrector
 
     def refresh(self) -> None:
-        """Recompute (cached) and redraw the whole tab for the current settings, scene in one batch."""
+        """Recompute (cached) and redraw the whole tab for the current settings: the controls, the readout and the
+        scene in one batch, then the plots."""
         with self._lock:
             view = self.session.view
-            s = view.settings
             self.time = min(self.time, view.dt * (view.n_frames - 1))
-            offline, online = s.mode == "offline", s.mode == "online"
-            if offline and s.c is None:  # before enabling c, so that nothing typed into it is then overwritten
-                self.c.value = round(view.best_c, 2)
-            self.c.disabled = self.best.disabled = not offline
-            self.t0.disabled = self.delta_t.disabled = not online
-            self.scheme.disabled = not online
-            # A corrector is offered only where the bundle has the scheme's own for this e_des (never borrowed).
-            self.corrector.disabled = not online or not self.computations.corrector_available(s.scheme, s.e_des)
-            self.c.marks = ((round(view.best_c, 2), "best"),)
-            self.time_slider.max = round(view.dt * (view.n_frames - 1), 2)
-            if self.t0.value != s.t0:  # a new trial may have brought T0 within its length
-                self.t0.value = s.t0
-            self.t0.max = min(T0_MAX, t0_limit(view.alteration.trial))  # the slider offers only what the trial takes
-            if self.live_mode:
-                self.live.reset()
-                self.draw_live(force=True)
-                return
+            # One batch: the page applies the controls, readout and scene together, and the server's event loop is
+            # woken once instead of once per message (each wake-up takes the GIL away from this thread).
             with self.target.atomic():
+                self._show_controls(view)
+                if self.live_mode:
+                    self.live.reset()
+                    self.draw_live(force=True)
+                    return
                 self.readout.content = view.readout.markdown()
                 self.scene.show(view, self.frame)
             self.scene_drawn_at = time.perf_counter()
             # The plots follow the scene: ε̂(t) of every prefix is the slowest figure to compute.
-            self.plots.show(view, self.computations.curves(view), self.time)
+            curves = self.computations.curves(view)
+            with self.target.atomic():
+                self.plots.show(view, curves, self.time)
+
+    def _show_controls(self, view: View) -> None:
+        """Enable the controls the view's mode takes and bound the sliders by its trial."""
+        s = view.settings
+        offline, online = s.mode == "offline", s.mode == "online"
+        if offline and s.c is None:  # before enabling c, so that nothing typed into it is then overwritten
+            self.c.value = round(view.best_c, 2)
+        self.c.disabled = self.best.disabled = not offline
+        self.t0.disabled = self.delta_t.disabled = not online
+        self.scheme.disabled = not online
+        # A corrector is offered only where the bundle has the scheme's own for this e_des (never borrowed).
+        self.corrector.disabled = not online or not self.computations.corrector_available(s.scheme, s.e_des)
+        self.c.marks = ((round(view.best_c, 2), "best"),)
+        self.time_slider.max = round(view.dt * (view.n_frames - 1), 2)
+        if self.t0.value != s.t0:  # a new trial may have brought T0 within its length
+            self.t0.value = s.t0
+        self.t0.max = min(T0_MAX, t0_limit(view.alteration.trial))  # the slider offers only what the trial takes
+
+    def use_light_scene(self, renderer: str) -> None:
+        """Draw this tab's scene light (simplified meshes, no shadows), saying why: its browser renders in software."""
+        with self._lock:
+            self.scene.lighten()
+            self.scene_note.content = (f"**Light scene** (simplified meshes, no shadows): this browser renders WebGL "
+                                       f"in software ({plain(renderer)}).")
+            self.refresh()
 
     @property
     def live_mode(self) -> bool:

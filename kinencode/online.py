@@ -146,7 +146,7 @@ class OnlineAlterer:
             self._cum_ne += _squared_distances(self._ne_by_t[t], matched)
             if t < self.config.t0:
                 self._cum_en += _squared_distances(self._en_by_t[t], v_h)
-        self.nearest = int(np.argmin(self._cum_ne))
+        self.nearest = int(self._cum_ne.argmin())
         self.nearest_history.append(self.nearest)
         self.p_h = self.p_h + self.dt * v_h
         self.p_a = self.p_a + self.dt * v_a
