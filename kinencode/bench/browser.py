@@ -3,11 +3,13 @@
 Two figures per scene (the full one, and the light one of ``serve --light``):
 
 * ``change_c``: from the first input event of a new c in the page (typing in the slider's number box, or the
-  Enter that commits it, stamped by capturing listeners on the document) to the moment the readout's new text is
-  in the page (a
-  MutationObserver on the readout, which React fills from the websocket message carrying the new result). Both
-  are ``performance.now()`` of the page, so the figure is the network and server path plus React's update, and
-  leaves out the WebGL frames drawn after it.
+  Enter that commits it, stamped by capturing listeners on the document) to the arrival in the page of the
+  websocket message that carries the new readout (viser reads its websocket in a worker, which decodes each batch
+  and posts it to the page: a listener on that worker, installed before the page's scripts run, stamps the batch
+  holding the readout's update when the page receives it). Both are ``performance.now()`` of the page: the figure
+  is the page's send, the network, the server's computation and the worker's decoding. The detail adds the time
+  until the readout's new text is in the page (a MutationObserver): viser applies the messages it received at its
+  next animation frame, so that figure also waits for the WebGL frame being drawn.
 * ``fps``: animation frames the page draws per second at 1280×800 (``requestAnimationFrame`` counted over 5 s).
 """
 
@@ -32,6 +34,28 @@ CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
                  "--disable-background-networking", "--disable-component-update"]
 VIEWPORT = {"width": 1280, "height": 800}
+
+_ARRIVALS = """(() => {
+  // Before the page's scripts: every worker the page creates (viser's websocket client is one) reports the
+  // message batches it posts, and the one carrying the readout's new text is stamped on arrival.
+  window.__kinArrive = [];
+  const Native = window.Worker;
+  window.Worker = class extends Native {
+    constructor(...args) {
+      super(...args);
+      this.addEventListener('message', (e) => {
+        const d = e.data;
+        if (!d || d.type !== 'message_batch') return;
+        for (const m of d.messages || []) {
+          if (m.type === 'GuiUpdateMessage' && JSON.stringify(m.updates || {}).includes('altered:')) {
+            window.__kinArrive.push(performance.now());
+            return;
+          }
+        }
+      });
+    }
+  };
+})();"""
 
 _WATCH = """() => {
   window.__kin = {enter: [], readout: []};
@@ -68,7 +92,9 @@ def measure_page(bundle: Bundle, study: TrialSet, *, light: bool, n_changes: int
     try:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
-            page = browser.new_context(viewport=VIEWPORT).new_page()
+            context = browser.new_context(viewport=VIEWPORT)
+            context.add_init_script(_ARRIVALS)
+            page = context.new_page()
             page.goto(app.url)
             page.locator("li", has_text="ε̂ altered:").first.wait_for(timeout=120_000)
             page.wait_for_timeout(2000)  # the first frames compile shaders: not what is measured
@@ -82,21 +108,24 @@ def measure_page(bundle: Bundle, study: TrialSet, *, light: bool, n_changes: int
             box = row.locator("input").last  # the slider's number box
             rng = np.random.default_rng(0)
             values = rng.permutation(np.round(np.linspace(0.05, 0.95, 91), 2))[:n_changes]
-            latencies = []
+            latencies, shown = [], []
             for c in values:
-                marks = page.evaluate("() => [window.__kin.enter.length, window.__kin.readout.length]")
+                marks = page.evaluate("() => [window.__kin.enter.length, window.__kin.readout.length, "
+                                      "window.__kinArrive.length]")
                 box.fill(f"{c:.2f}")
                 box.press("Enter")
-                page.wait_for_function(f"() => window.__kin.readout.length > {marks[1]}", timeout=30_000)
+                page.wait_for_function(f"() => window.__kin.readout.length > {marks[1]} && "
+                                       f"window.__kinArrive.length > {marks[2]}", timeout=30_000)
                 page.wait_for_timeout(150)  # the readout's last mutation of this change
-                enter, readout = page.evaluate("() => [window.__kin.enter, window.__kin.readout]")
+                enter, readout, arrive = page.evaluate("() => [window.__kin.enter, window.__kin.readout, "
+                                                       "window.__kinArrive]")
                 start = enter[marks[0]]  # the first input event of this change
-                first = min(t for t in readout[marks[1]:] if t >= start)
-                latencies.append(first - start)
+                latencies.append(min(t for t in arrive[marks[2]:] if t >= start) - start)
+                shown.append(min(t for t in readout[marks[1]:] if t >= start) - start)
             browser.close()
     finally:
         app.stop()
-    return {"fps": fps, "change_c_ms": latencies, "light": light}
+    return {"fps": fps, "change_c_ms": latencies, "readout_shown_ms": shown, "light": light}
 
 
 def run(bundle: Bundle, study: TrialSet, repeats: int, quick: bool) -> list[Record]:
@@ -114,7 +143,9 @@ def run(bundle: Bundle, study: TrialSet, repeats: int, quick: bool) -> list[Reco
     return [
         record("app.browser.change_c_p95", stats(full["change_c_ms"])["p95_ms"], "ms", **common, **stats(full["change_c_ms"]),
                light_scene=stats(light["change_c_ms"]), target_ms=50.0,
-               what="first input event of a new c -> the readout's new text in the page (network, server, React; no WebGL)"),
+               readout_shown=stats(full["readout_shown_ms"]), readout_shown_light=stats(light["readout_shown_ms"]),
+               what="first input event of a new c -> arrival in the page of the message carrying the new readout "
+                    "(send, network, server, decoding); readout_shown: until its text is in the page (next frame)"),
         record("app.browser.fps", full["fps"], "frames/s", **common, what="requestAnimationFrame rate, full scene"),
         record("app.browser.fps_light", light["fps"], "frames/s", **common, baseline="app.browser.fps",
                ratio=light["fps"] / full["fps"], target=15.0,
