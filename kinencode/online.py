@@ -15,8 +15,12 @@ Where this follows the paper and where the reference implementation, and why:
   movements, so its row must be chosen by one). The reference implementation matches the altered buffer instead
   (``match="altered"``, available for comparison). Both use the plain dist of eq. (3) over the samples so far,
   updated incrementally: O(N) per sample, not O(N·t).
-* Reference. Chosen once at T0 by dist over the first T0 samples (the reference implementation's mean per-sample
-  Euclidean distance ranks differently only in ties of its own metric; ours is the paper's eq. (3)).
+* Reference. Chosen once at T0: v_r = argmin over D_e of eq. (3)'s dist between the person's first T0 samples and
+  each encoding trial's first T0 samples, as the reference implementation does (its mean per-sample Euclidean
+  distance ranks differently only in ties). This is **not** the paper's ``proj_{D_e}(η_0)``, the encoding trial
+  nearest to the whole expanded signal η_0 (the D_¬e trial nearest to the first T0 samples): on the embedded
+  study's held-out trials the two choices differ in 68 of 71 trials for e_des = 1 and 40 of 47 for e_des = 0.
+  The reference code's choice is kept because the paper's figures were produced with it.
 * Horizon. After the person stops, ``finish()`` keeps emitting ``(1 − c)·v_r`` until the longer of the two
   movements ends, H = max(len v_r, len v_h), as the reference implementation does.
 * Corrector (Sec. IV, eq. (16)): an optional policy choosing α ∈ {0,1}³ every ΔT samples from T0 on; the output
