@@ -115,10 +115,11 @@ class Encoder:
         self._w2 = self.net.out.weight.detach().numpy()[0].copy()
         self._b2 = float(self.net.out.bias.detach().numpy()[0])
 
-    def features(self, velocities: np.ndarray, lengths: np.ndarray | None = None) -> np.ndarray:
+    def features(self, velocities: np.ndarray, lengths: np.ndarray | int | None = None) -> np.ndarray:
         """Raw inputs: (N, T, 3) velocities [m/s] -> (N, 3·n_points), each axis resampled over its own duration.
 
-        ``lengths`` are the unpadded lengths; by default :func:`kinencode.signals.signal_length`.
+        ``lengths`` are the unpadded lengths (one int: the same for all); by default
+        :func:`kinencode.signals.signal_length`.
         A (T, 3) signal gives a (3·n_points,) vector.
         """
         v = np.asarray(velocities, dtype=np.float64)
@@ -136,6 +137,11 @@ class Encoder:
         """ReLU -> output Linear -> sigmoid in eval mode (no dropout): (..., hidden) -> (...) probabilities."""
         logits = np.maximum(np.asarray(pre, dtype=np.float64), 0.0) @ self._w2 + self._b2
         return sigmoid(logits)
+
+    @property
+    def first_affine(self) -> tuple[np.ndarray, np.ndarray]:
+        """(W, b) of :meth:`first_layer`, standardisation folded in: ``pre = features @ W + b``, W (3·n_points, hidden)."""
+        return self._w1, self._b1
 
     @property
     def head(self) -> tuple[np.ndarray, float]:

@@ -163,6 +163,10 @@ def resample(
     v = np.asarray(velocity, dtype=np.float64)
     single = v.ndim == 2
     vs = v[None] if single else v
+    if lengths is not None and np.ndim(lengths) == 0:
+        # One duration for all (the blends of the w̃ table): one matrix, no grouping and no scattered copies.
+        out = resampling_matrix(int(lengths), n, kind) @ vs[:, : int(lengths)]
+        return out[0] if single else out
     lens = signal_length(vs) if lengths is None else np.broadcast_to(np.asarray(lengths), (len(vs),))
     out = np.empty((len(vs), n, vs.shape[-1]))
     # Signals of equal length share one interpolation matrix: group by length instead of looping per trial.
