@@ -7,22 +7,33 @@ reaches it, the largest c whose score is at least ``threshold`` times the pure r
 
 The w̃ table holds that c for every pair (v_ne ∈ D_¬e, v_r ∈ D_e), as an index into C. It is computed vectorised:
 resampling and the classifier's first layer are affine, so wherever the blend's duration does not depend on c (the
-longer of the two movements, for every 0 < c < 1) the first layer's output is ``c·z(v_h) + (1−c)·z(v_r)``; a pair
-costs two cached first-layer rows, and the head over all of C follows from each hidden unit's breakpoint in c
-(:func:`_head_on_grid`), batched over pairs. The ends of the grid (c = 0 and c = 1, where the duration is the
+longer of the two movements, for every 0 < c < 1) the first layer's output is ``c·z(v_h) + (1−c)·z(v_r)``. The
+first-layer rows are computed once per signal and per duration it is actually blended over (the lengths of its
+longer partners, and its own if a partner is not longer). A compiled kernel (:mod:`kinencode.wkernel`, numba, on
+every core) then takes each pair in one pass: the head over all of C from each hidden unit's breakpoint in c, and the
+rule from the top of C down, in logit space. The ends of the grid (c = 0 and c = 1, where the duration is the
 reference's or the human's own) are the pure signals' scores.
+
+The table equals Algorithm 1 run literally (:func:`literal_table`), not just nearly: the two compute the same exact
+values in different orders, so their logits differ by at most a rounding bound (:func:`_logit_error_bound`,
+Higham's γ_n), and a comparison with a threshold can only come out differently where the logit lies within that
+bound of it. Such a pair, and a pair whose blend ends early at some c (its last sample cancels, so the literal
+duration is shorter), is decided by the literal algorithm itself (``WTable.rechecked`` counts them).
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import os
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING
 
 import numpy as np
 from tqdm.auto import tqdm
 
 from kinencode import signals
-from kinencode.encoder import sigmoid
 from kinencode.errors import InputError
 
 if TYPE_CHECKING:
@@ -99,6 +110,9 @@ class WTable:
     not_encoding_ids: tuple[str, ...]
     encoding_ids: tuple[str, ...]
     fallback: np.ndarray
+    rechecked: int = 0
+    """Pairs that :func:`w_table` left to Algorithm 1 run literally (a logit within its rounding bound of a
+    threshold, or a blend that ends early); 0 for a table read from a bundle."""
 
     def c(self, i: int | np.ndarray, j: int | np.ndarray) -> np.ndarray:
         """The c of pair(s) (D_¬e[i], D_e[j])."""
@@ -111,92 +125,216 @@ class WTable:
 
 
 def w_table(encoder: Encoder, not_encoding: np.ndarray, encoding: np.ndarray, *, e_des: int = 1,
-            grid: np.ndarray = C_GRID, threshold: float = 0.9, batch_pairs: int = 512, progress: bool = True,
+            grid: np.ndarray = C_GRID, threshold: float = 0.9, batch_pairs: int = 4096, progress: bool = True,
             not_encoding_ids: tuple[str, ...] = (), encoding_ids: tuple[str, ...] = ()) -> WTable:
     """Algorithm 1 for every pair at once: velocities (N_ne, H, 3) and (N_e, H, 3) [m/s] on one horizon.
 
-    ``batch_pairs`` pairs are evaluated at once (their (pairs, hidden) breakpoint arrays stay in cache); only each
-    pair's chosen index and fallback flag are kept, so memory grows with N_ne · N_e, not with |C|.
+    Blocks of about ``batch_pairs`` pairs (whole rows) go to the compiled kernel, on as many threads as there are
+    cores (it releases the GIL); only each pair's chosen index and fallback flag are kept, so memory grows with
+    N_ne · N_e, not with |C|. ``grid`` must be ascending within [0, 1].
     """
     ne = np.asarray(not_encoding, np.float64)
     en = np.asarray(encoding, np.float64)
     if ne.shape[1:] != en.shape[1:]:
         raise InputError(f"both sets must share a horizon, got {ne.shape} and {en.shape}")
-    len_ne, len_en = signals.signal_length(ne), signals.signal_length(en)
+    grid = np.asarray(grid, np.float64)
+    if grid.ndim != 1 or len(grid) == 0 or np.any(np.diff(grid) <= 0) or grid[0] < 0.0 or grid[-1] > 1.0:
+        raise InputError("the grid of c must be strictly ascending within [0, 1]")
+    if not 0.0 < threshold < 1.0:
+        raise InputError(f"the threshold must lie in (0, 1), got {threshold}")
+    if len(grid) > 256:
+        raise InputError(f"the table stores grid indices as uint8: at most 256 values of c, got {len(grid)}")
+    n_ne, n_en = len(ne), len(en)
+    if n_ne == 0 or n_en == 0:
+        empty = np.zeros((n_ne, n_en), dtype=np.uint8)
+        return WTable(e_des, empty, grid, tuple(not_encoding_ids), tuple(encoding_ids), empty.astype(bool))
     all_v = np.concatenate([ne, en])
-    all_len = np.concatenate([len_ne, len_en])
+    all_len = signals.signal_length(all_v)
+    len_ne, len_en = all_len[:n_ne], all_len[n_ne:]
 
-    # First-layer rows of every signal resampled over every duration a blend can take (the longer of the pair).
-    durations = np.unique(np.maximum(len_ne[:, None], len_en[None, :]))
-    z = np.stack([encoder.first_layer(encoder.features(all_v, np.full(len(all_v), d))) for d in durations])
-    eps_pure = encoder.predict(all_v, all_len)
-    s_pure = score(eps_pure, e_des)
-    s_h, s_r = s_pure[: len(ne)], s_pure[len(ne):]
+    with _one_blas_thread(), ThreadPoolExecutor(max_workers=_n_cores()) as pool:
+        index, fallback, near = _decide_pairs(encoder, all_v, all_len, n_ne, e_des=e_des, grid=grid,
+                                              threshold=threshold, batch_pairs=batch_pairs, progress=progress,
+                                              pool=pool)
+    # Pairs the fast path cannot vouch for are decided by the literal algorithm itself.
+    recheck = near | _blends_that_shorten(ne, en, len_ne, len_en, grid[(grid > 0.0) & (grid < 1.0)])
+    for i, j in zip(*np.nonzero(recheck)):
+        index[i, j], fallback[i, j] = _literal_pair(encoder, ne[i], en[j], e_des=e_des, grid=grid, threshold=threshold)
+    return WTable(e_des, index, grid, tuple(not_encoding_ids), tuple(encoding_ids), fallback,
+                  rechecked=int(recheck.sum()))
 
-    ii, jj = np.meshgrid(np.arange(len(ne)), np.arange(len(en)), indexing="ij")
-    ii, jj = ii.ravel(), jj.ravel()
-    n_pairs = len(ii)
-    # Only the chosen index and the fallback flag are kept per pair: memory grows with the pairs, not with |C|.
-    index = np.empty(n_pairs, dtype=np.uint8)
-    fallback = np.empty(n_pairs, dtype=bool)
-    inner = (grid > 0.0) & (grid < 1.0)
-    c_in = grid[inner]
+
+def _decide_pairs(encoder: Encoder, all_v: np.ndarray, all_len: np.ndarray, n_ne: int, *, e_des: int,
+                  grid: np.ndarray, threshold: float, batch_pairs: int, progress: bool,
+                  pool: ThreadPoolExecutor) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The fast path over every pair of rows all_v[:n_ne] and columns all_v[n_ne:]: index, fallback and the pairs
+    it cannot vouch for (``near``), each (N_ne, N_e); blocks of rows on the pool's threads."""
+    from kinencode import wkernel  # numba: imported (and compiled, or loaded from its cache) on first use
+
+    n_en = len(all_v) - n_ne
+    z, pos = _first_layer_rows(encoder, all_v, _rows_needed(all_len[:n_ne], all_len[n_ne:], all_v.shape[1]), pool)
+    s_pure = score(encoder.predict(all_v, all_len), e_des)
+    c_in = grid[(grid > 0.0) & (grid < 1.0)]
     w2, b2 = encoder.head
-    with tqdm(total=n_pairs, desc=f"w̃ table (e_des={e_des})", unit="pair", disable=not progress) as bar:
-        for start in range(0, n_pairs, batch_pairs):
-            i, j = ii[start:start + batch_pairs], jj[start:start + batch_pairs]
-            d = np.searchsorted(durations, np.maximum(len_ne[i], len_en[j]))
-            zr = z[d, len(ne) + j]
-            scores = np.empty((len(i), len(grid)))
-            scores[:, inner] = score(sigmoid(_head_on_grid(zr, z[d, i] - zr, c_in, w2, b2)), e_des)
-            # The ends of the grid are the pure signals, over their own durations.
-            scores[:, grid == 0.0] = s_r[j][:, None]
-            scores[:, grid == 1.0] = s_h[i][:, None]
-            index[start:start + len(i)] = choose(scores, s_r[j], threshold)
-            fallback[start:start + len(i)] = ~(scores >= threshold).any(axis=-1)
-            bar.update(len(i))
-    return WTable(e_des, index.reshape(len(ne), len(en)), np.asarray(grid), tuple(not_encoding_ids),
-                  tuple(encoding_ids), fallback.reshape(len(ne), len(en)))
+    sign = 1.0 if e_des == 1 else -1.0  # score = sigmoid(sign · logit): the kernel compares sign · logit
+    bound = _logit_error_bound(encoder, all_v, np.flatnonzero(pos.max(axis=0) >= 0), len(grid))
+    # The rule's thresholds: the absolute one, then each column's relative one (the fallback).
+    rules = _threshold_rules(np.r_[threshold, threshold * s_pure[n_ne:]], bound)
+    step = _uniform_step(c_in)
+
+    index = np.empty((n_ne, n_en), dtype=np.uint8)
+    fallback = np.empty((n_ne, n_en), dtype=bool)
+    near = np.empty((n_ne, n_en), dtype=bool)
+    rows_per_block = max(1, batch_pairs // max(n_en, 1))
+
+    def run_block(start: int) -> int:
+        stop = min(start + rows_per_block, n_ne)
+        wkernel.decide_rows(start, stop, z, pos, all_len, n_ne, s_pure, c_in, 1.0 / step if step else 0.0,
+                            int(grid[0] == 0.0), bool(grid[-1] == 1.0), sign * w2, sign * b2, rules,
+                            index, fallback, near)
+        return (stop - start) * n_en
+
+    with tqdm(total=n_ne * n_en, desc=f"w̃ table (e_des={e_des})", unit="pair", disable=not progress) as bar:
+        for done in pool.map(run_block, range(0, n_ne, rows_per_block)):
+            bar.update(done)
+    return index, fallback, near
 
 
-def _head_on_grid(z_r: np.ndarray, delta: np.ndarray, c: np.ndarray, w: np.ndarray, b: float) -> np.ndarray:
-    """Logits ``b + w·relu(z_r + c_g·delta)`` (P, G) for every pair and every grid value c_g (ascending).
+_BLAS: list = []
 
-    A hidden unit's pre-activation is linear in c, so it is active on one side of its breakpoint
-    ``−z_r/delta``: above it when delta > 0, at or below it when delta < 0. Each unit's weight goes into one bin of
-    a per-pair histogram (the number of grid values at or below its breakpoint, one histogram per side), and
-    cumulative sums over the bins give every grid value's active sum: O(P·H + P·G) instead of the (P, G, H) blend.
+
+@contextlib.contextmanager
+def _one_blas_thread() -> Iterator[None]:
+    """BLAS limited to one thread while the table is computed (process-wide): the table runs its own threads, and
+    a multi-threaded BLAS on a loaded 2-core machine turned its many mid-sized products ten times slower."""
+    if not _BLAS:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS.append(ThreadpoolController())  # finding the loaded libraries takes ~0.5 ms: once
+    with _BLAS[0].limit(limits=1, user_api="blas"):
+        yield
+
+
+def _n_cores() -> int:
+    """Cores this process may run on (the kernel's threads)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _uniform_step(c: np.ndarray) -> float:
+    """The grid's spacing if it is uniform (the kernel then counts breakpoints by arithmetic), else 0."""
+    if len(c) < 2:
+        return 0.0
+    step = (c[-1] - c[0]) / (len(c) - 1)
+    return float(step) if np.allclose(np.diff(c), step, rtol=1e-12, atol=0.0) else 0.0
+
+
+_ROUNDING = 64 * 2.0**-53
+"""Slack for the few roundings of a sigmoid, a log or a product next to a comparison (≈ 7e-15, generous)."""
+
+
+def _threshold_rules(t: np.ndarray, bound: float) -> np.ndarray:
+    """(t, logit(t), margin in logit, margin in score) per threshold t, for the kernel's comparisons.
+
+    Literally, a score sigmoid(x) is compared with t; the kernel compares its own logit with logit(t), which agrees
+    unless its logit lies within ``bound`` (the two logits' largest difference) plus the literal sigmoid's rounding
+    seen through its slope t(1 − t) at the threshold; a pure score is compared with t directly, within bound/4 (the
+    sigmoid's largest slope). A relative threshold carries its pure score's error too: margins doubled. A t outside
+    (0, 1) (a pure score of 0) gets infinite margins: the literal algorithm decides those pairs.
     """
-    n_pairs, hidden = z_r.shape
-    n_c = len(c)
-    pos, neg = delta > 0, delta < 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(pos | neg, -z_r / np.where(pos | neg, delta, 1.0), 0.0)
-    m = _count_at_or_below(c, t)
-    # A unit with delta = 0 is active everywhere (z_r > 0) or nowhere: as "above" with no grid value below or all.
-    m = np.where(pos | neg, m, np.where(z_r > 0, 0, n_c))
-    bins = (np.arange(n_pairs) * (2 * (n_c + 1)))[:, None] + m + neg * (n_c + 1)
-    size = n_pairs * 2 * (n_c + 1)
-
-    def active_sums(weights: np.ndarray) -> np.ndarray:
-        hist = np.bincount(bins.ravel(), weights.ravel(), size).reshape(n_pairs, 2, n_c + 1)
-        up, down = np.cumsum(hist[:, 0, :n_c], axis=1), np.cumsum(hist[:, 1], axis=1)
-        return up + (down[:, -1:] - down[:, :n_c])  # above: breakpoint bin ≤ g; at or below: bin > g
-
-    return b + active_sums(w * z_r) + c * active_sums(w * delta)
+    t = np.asarray(t, np.float64)
+    ok = (t > 0.0) & (t < 1.0)
+    ts = np.where(ok, t, 0.5)
+    logit = np.log(ts / (1.0 - ts))
+    margin_x = bound + _ROUNDING * (1.0 + np.abs(logit) + 1.0 / (ts * (1.0 - ts)))
+    margin_s = np.full(t.shape, 0.25 * bound + _ROUNDING)
+    relative = np.arange(len(t)) > 0
+    margin_x, margin_s = np.where(relative, 2.0, 1.0) * margin_x, np.where(relative, 2.0, 1.0) * margin_s
+    return np.stack([t, np.where(ok, logit, 0.0), np.where(ok, margin_x, np.inf), np.where(ok, margin_s, np.inf)], -1)
 
 
-def _count_at_or_below(c: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """How many grid values are ≤ t, for every t; arithmetic on a uniform grid, a binary search otherwise.
+def _rows_needed(len_ne: np.ndarray, len_en: np.ndarray, horizon: int) -> np.ndarray:
+    """need[s, d]: whether signal s (rows of D_¬e, then D_e) is needed resampled over d samples, the duration of a
+    blend with one of its partners (the longer of the two): (N_ne + N_e, horizon + 1) booleans."""
+    d = np.maximum(len_ne[:, None], len_en[None, :])
+    need = np.zeros((len(len_ne) + len(len_en), horizon + 1), dtype=bool)
+    need[np.arange(len(len_ne))[:, None], d] = True
+    need[len(len_ne) + np.arange(len(len_en))[None, :], d] = True
+    return need
 
-    At a grid value exactly on a breakpoint the unit's pre-activation is 0, so either count gives the same logit.
+
+def _first_layer_rows(encoder: Encoder, velocities: np.ndarray, need: np.ndarray,
+                      pool: ThreadPoolExecutor) -> tuple[np.ndarray, np.ndarray]:
+    """First-layer rows of every needed (signal, duration): rows (R, hidden) and pos (N, horizon + 1), the row of
+    signal s over d samples at pos[s, d] (−1 where not needed). One resampling matrix and two products per duration,
+    the durations shared out over the pool's threads (NumPy releases the GIL in them)."""
+    durations, signals_ = np.nonzero(need.T)  # ordered by duration, so each duration's rows are contiguous
+    pos = np.full(need.shape, -1, dtype=np.int64)
+    pos[signals_, durations] = np.arange(len(signals_))
+    z = np.empty((len(signals_), encoder.first_affine[0].shape[1]))
+    bounds = np.flatnonzero(np.diff(durations)) + 1
+
+    def rows_over(a: int, b: int) -> None:
+        d = int(durations[a])
+        z[a:b] = encoder.first_layer(encoder.features(velocities[signals_[a:b], :d], d))
+
+    # One task per duration: no two threads build the same resampling matrix into signals' cache.
+    for _ in pool.map(rows_over, np.r_[0, bounds], np.r_[bounds, len(signals_)]):
+        pass
+    return z, pos
+
+
+def _logit_error_bound(encoder: Encoder, velocities: np.ndarray, durations: np.ndarray, n_grid: int) -> float:
+    """An upper bound on how far a logit of the kernel and the literal algorithm's logit of the same blend can differ.
+
+    Both compute the same exact value (resampling and the first layer are linear) in different orders; each result
+    is within γ_K·S of it (Higham's bound for sums and dot products, γ_K = K·u / (1 − K·u), u = 2⁻⁵³), where K counts
+    the operations in a chain (resampling over d samples, the first layer, the head, the grid's prefix sum) and S
+    bounds the sum of the magnitudes involved: |resampled value| ≤ Λ·V (Λ the largest absolute row sum of a
+    resampling matrix, V the largest |velocity|), then through |W1|, |b1| and |w2|. The factor 8 covers the kernel's
+    extra roundings (differences of rows, the histogram's added and removed terms, a unit put on the wrong side of
+    its breakpoint at a grid value where its pre-activation is a rounding error) with room to spare.
     """
-    n_c = len(c)
-    step = (c[-1] - c[0]) / (n_c - 1) if n_c > 1 else 0.0
-    if n_c > 1 and np.allclose(np.diff(c), step, rtol=1e-12, atol=0.0):
-        k = np.floor((np.clip(t, c[0] - step, c[-1] + step) - c[0]) / step) + 1
-        return np.clip(k, 0, n_c).astype(np.int64)
-    return np.searchsorted(c, t.ravel(), side="right").reshape(t.shape)
+    n_points = encoder.config.n_points
+    if len(durations) == 0:
+        return 0.0
+    lam = max(np.abs(signals.resampling_matrix(int(d), n_points, "cubic")).sum(axis=1).max(initial=0.0)
+              for d in durations)
+    v_max = float(np.abs(velocities).max(initial=0.0))
+    w1, b1 = encoder.first_affine
+    w2, b2 = encoder.head
+    s = float(np.abs(w2) @ (lam * v_max * np.abs(w1).sum(axis=0) + np.abs(b1)) + abs(b2))
+    k = int(durations.max()) + w1.shape[0] + w1.shape[1] + n_grid + 8
+    u = 2.0**-53
+    return 8.0 * k * u / (1.0 - k * u) * s
+
+
+def _blends_that_shorten(ne: np.ndarray, en: np.ndarray, len_ne: np.ndarray, len_en: np.ndarray,
+                         c: np.ndarray) -> np.ndarray:
+    """Pairs (N_ne, N_e) whose blend at some inner c is zero at the longer signal's last sample, so that its
+    duration (the literal algorithm's resampling span) is shorter than the pair's: never for real movements, checked.
+
+    Only two kinds of pair can: signals of equal length (their last samples could cancel), and a longer signal whose
+    last sample is so small that c times it underflows; those are blended exactly as :func:`blend` does.
+    """
+    tiny = 1e-290  # far above the sizes that underflow when scaled by a c of the grid
+    small_ne, small_en = np.abs(_last_samples(ne, len_ne)).max(-1) < tiny, np.abs(_last_samples(en, len_en)).max(-1) < tiny
+    suspect = ((len_ne[:, None] == len_en[None, :]) | (small_ne[:, None] & (len_ne[:, None] >= len_en[None, :]))
+               | (small_en[None, :] & (len_en[None, :] >= len_ne[:, None])))
+    out = np.zeros(suspect.shape, dtype=bool)
+    i, j = np.nonzero(suspect)
+    if len(i):
+        t = np.maximum(len_ne[i], len_en[j]) - 1
+        ends = blend(ne[i, t][:, None], en[j, t][:, None], c[None, :])  # (pairs, |c|, 3)
+        out[i, j] = np.any(np.all(ends == 0.0, axis=-1), axis=-1)
+    return out
+
+
+def _last_samples(v: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Each signal's last sample of its own length (N, 3); zeros for an empty signal."""
+    return np.where((lengths > 0)[:, None], v[np.arange(len(v)), np.maximum(lengths - 1, 0)], 0.0)
 
 
 def literal_table(encoder: Encoder, not_encoding: np.ndarray, encoding: np.ndarray, *, e_des: int = 1,
@@ -205,19 +343,21 @@ def literal_table(encoder: Encoder, not_encoding: np.ndarray, encoding: np.ndarr
     out = np.empty((len(not_encoding), len(encoding)), dtype=np.uint8)
     for i, v_ne in enumerate(not_encoding):
         for j, v_r in enumerate(encoding):
-            s_ref = float(score(encoder.predict(v_r[None])[0], e_des))
-            chosen = None
-            for k in range(len(grid) - 1, -1, -1):
-                if float(score(encoder.predict(blend(v_ne, v_r, grid[k])[None])[0], e_des)) >= threshold:
-                    chosen = k
-                    break
-            if chosen is None:
-                for k in range(len(grid) - 1, -1, -1):
-                    if float(score(encoder.predict(blend(v_ne, v_r, grid[k])[None])[0], e_des)) >= threshold * s_ref:
-                        chosen = k
-                        break
-            out[i, j] = chosen
+            out[i, j] = _literal_pair(encoder, v_ne, v_r, e_des=e_des, grid=grid, threshold=threshold)[0]
     return out
+
+
+def _literal_pair(encoder: Encoder, v_ne: np.ndarray, v_r: np.ndarray, *, e_des: int, grid: np.ndarray,
+                  threshold: float) -> tuple[int, bool]:
+    """Algorithm 1 for one pair, literally: the chosen grid index, and whether no c reached the threshold."""
+    s_ref = float(score(encoder.predict(v_r[None])[0], e_des))
+    for k in range(len(grid) - 1, -1, -1):
+        if float(score(encoder.predict(blend(v_ne, v_r, grid[k])[None])[0], e_des)) >= threshold:
+            return k, False
+    for k in range(len(grid) - 1, -1, -1):
+        if float(score(encoder.predict(blend(v_ne, v_r, grid[k])[None])[0], e_des)) >= threshold * s_ref:
+            return k, True
+    return 0, True
 
 
 def w_hat(table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, v_h: np.ndarray) -> tuple[float, int, int]:

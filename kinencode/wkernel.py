@@ -1,0 +1,160 @@
+"""The compiled inner loop of the w̃ table (:func:`kinencode.blending.w_table`): one pass per pair, numba.
+
+For a pair (row i of D_¬e, column j of D_e) the kernel reads the two cached first-layer rows at the blend's duration,
+computes the head's logit at every inner grid value from each hidden unit's breakpoint in c (one histogram and one
+prefix sum instead of the (|C|, hidden) blend), and runs the rule of problem (8) from the top of the grid down,
+comparing logits with the logit of the threshold (the sigmoid is monotone, so no exp per grid value).
+
+Every comparison that decides a pair is also checked against a margin: a pair where a logit (or a pure score) lies
+within the caller's rounding bound of its threshold is flagged ``near``, and the caller decides it by Algorithm 1 run
+literally. That is what keeps the table identical to :func:`kinencode.blending.literal_table` although the two sum
+in different orders.
+
+Compiled on first use and cached on disk (``cache=True``); where no cache directory is writable (a read-only
+install and home), numba refuses to cache, and the functions are compiled in memory once per process instead.
+They release the GIL, so the caller runs blocks of rows on several threads.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["breakpoint_logits", "decide_rows"]
+
+
+def _compiled(fn=None, *, inline: bool = False):
+    """``njit`` with an on-disk cache where one can be written, else in memory: numba raises at decoration time
+    when it finds no writable cache directory. ``inline``: inlined into its callers by numba itself, so that no
+    call passes arrays (each such call costs atomic reference counts, which dominated the per-pair time)."""
+    if fn is None:
+        return lambda f: _compiled(f, inline=inline)
+    # numpy's error model: x / 0 gives inf, without an exception check in the loop.
+    options = {"nogil": True, "error_model": "numpy", "inline": "always" if inline else "never"}
+    try:
+        return njit(cache=True, **options)(fn)
+    except RuntimeError:
+        return njit(cache=False, **options)(fn)
+
+
+@_compiled
+def _units_uniform(z_h, z_r, c, inv_step, w, bins, terms_a, terms_b):
+    """Per hidden unit: the count m of grid values at or below its breakpoint ``−z_r/delta`` (``bins``) on a
+    uniform grid, by arithmetic; and its two head terms w·z_r and w·delta, negated for a unit active below its
+    breakpoint (delta < 0). One loop of selects without branches.
+
+    Near a grid value m may be off by one through rounding; the unit's pre-activation is then a rounding error
+    there, which the caller's bound covers. A unit with delta = 0 is active everywhere (z_r > 0: m = 0) or nowhere
+    (m = len(c)).
+    """
+    top, c0 = float(len(c)), c[0]  # read once: the stores below might alias c, as far as the compiler knows
+    for h in range(len(w)):
+        r = z_r[h]
+        d = z_h[h] - r
+        m = min(max((-r / (d if d != 0.0 else 1.0) - c0) * inv_step + 1.0, 0.0), top)  # ±inf clamped too
+        m = m if d != 0.0 else (0.0 if r > 0.0 else top)
+        bins[h] = int(m)
+        a = w[h] * r
+        s = w[h] * d
+        terms_a[h] = -a if d < 0.0 else a
+        terms_b[h] = -s if d < 0.0 else s
+
+
+@_compiled(inline=True)
+def _units_sorted(z_h, z_r, c, w, bins, terms_a, terms_b):
+    """:func:`_units_uniform` on any ascending grid: m by binary search."""
+    for h in range(len(w)):
+        r = z_r[h]
+        d = z_h[h] - r
+        bins[h] = np.searchsorted(c, -r / d, side="right") if d != 0.0 else (0 if r > 0.0 else len(c))
+        a = w[h] * r
+        s = w[h] * d
+        terms_a[h] = -a if d < 0.0 else a
+        terms_b[h] = -s if d < 0.0 else s
+
+
+@_compiled
+def breakpoint_logits(z_h, z_r, c, inv_step, w, b, scratch, bins, out):
+    """Logits ``b + w·relu(z_r + c_g·(z_h − z_r))`` of one pair at every grid value c_g (ascending), into ``out``.
+
+    A hidden unit's pre-activation is linear in c, so it is active on one side of its breakpoint: above it (grid
+    indices ≥ m) when delta > 0, at or below it (indices < m: always, less indices ≥ m) when delta < 0. Its terms go
+    into histogram bin m, signed, and a prefix sum over the bins gives every grid value's logit: O(hidden + |C|).
+    ``scratch`` is (4, max(hidden, len(c) + 1)) floats, ``bins`` one int per unit.
+    """
+    n_c = len(c)
+    terms_a, terms_b, hist_a, hist_b = scratch[0], scratch[1], scratch[2], scratch[3]
+    if inv_step > 0.0:
+        _units_uniform(z_h, z_r, c, inv_step, w, bins, terms_a, terms_b)
+    else:
+        _units_sorted(z_h, z_r, c, w, bins, terms_a, terms_b)
+    hist_a[: n_c + 1] = 0.0
+    hist_b[: n_c + 1] = 0.0
+    base_a, base_b = b, 0.0
+    for h in range(len(w)):
+        m, a, s = bins[h], terms_a[h], terms_b[h]  # loaded once: the histogram's stores might alias them
+        hist_a[m] += a
+        hist_b[m] += s
+        if z_h[h] < z_r[h]:  # active at every index below m: counted in the base, removed again from bin m on
+            base_a -= a
+            base_b -= s
+    for g in range(n_c):
+        base_a += hist_a[g]
+        base_b += hist_b[g]
+        out[g] = base_a + c[g] * base_b
+
+
+@_compiled(inline=True)
+def _scan(y, lo, s_lo, s_hi, has_hi, rule):
+    """The largest grid index the threshold accepts, or −1, and whether a deciding comparison was within its margin.
+
+    ``rule`` is (t, logit(t), margin in logit, margin in score). Grid index lo + k holds the inner logit y[k]; index 0
+    is the reference (score ``s_lo``) when lo = 1, the last index the human (score ``s_hi``) when ``has_hi``.
+    The comparisons are those of Algorithm 1, from the top down, ending at the first accepted value.
+    """
+    t, logit_t, margin_x, margin_s = rule[0], rule[1], rule[2], rule[3]
+    near = False
+    if has_hi:
+        near = abs(s_hi - t) <= margin_s
+        if s_hi >= t:
+            return lo + len(y), near
+    for k in range(len(y) - 1, -1, -1):
+        near |= abs(y[k] - logit_t) <= margin_x
+        if y[k] >= logit_t:
+            return lo + k, near
+    if lo == 1:
+        near |= abs(s_lo - t) <= margin_s
+        if s_lo >= t:
+            return 0, near
+    return -1, near
+
+
+@_compiled
+def decide_rows(row_start, row_stop, z, pos, lengths, n_rows, s_pure, c, inv_step, lo, has_hi, w, b, rules,
+                index, fallback, near):
+    """Decide every pair of table rows row_start … row_stop − 1 into ``index``, ``fallback`` and ``near`` (N_ne, N_e).
+
+    ``z`` holds the cached first-layer rows and ``pos[s, d]`` the row of signal s (rows of D_¬e first, then the
+    columns of D_e) at duration d; ``lengths`` and ``s_pure`` are every signal's length and pure score; ``w``, ``b``
+    the head, negated for e_des = 0 so that a larger logit always means a higher score; ``c`` the inner grid values
+    (``inv_step`` > 0 if uniform) at grid indices lo …; ``rules[0]`` the threshold's (t, logit, margins),
+    ``rules[1 + j]`` those of column j's relative threshold (the fallback, t = threshold · its pure score).
+    """
+    n_cols = index.shape[1]
+    hidden = len(w)
+    scratch = np.empty((4, max(hidden, len(c) + 1)))
+    bins = np.empty(hidden, dtype=np.int64)
+    y = np.empty(len(c))
+    for i in range(row_start, row_stop):
+        for j in range(n_cols):
+            col = n_rows + j
+            d = max(lengths[i], lengths[col])
+            breakpoint_logits(z[pos[i, d]], z[pos[col, d]], c, inv_step, w, b, scratch, bins, y)
+            k, nr = _scan(y, lo, s_pure[col], s_pure[i], has_hi, rules[0])
+            fb = k < 0
+            if fb:
+                k, nr_fb = _scan(y, lo, s_pure[col], s_pure[i], has_hi, rules[1 + j])
+                nr |= nr_fb
+            index[i, j] = max(k, 0)  # c = 0 is the reference itself: the fallback accepts at least index 0
+            fallback[i, j] = fb
+            near[i, j] = nr
