@@ -25,9 +25,11 @@ def batched_table(encoder, not_encoding: np.ndarray, encoding: np.ndarray, *, e_
     return out
 
 
-def bench_table(bundle: Bundle, *, repeats: int = 3, n_rows: int = 24, n_cols: int = 24) -> list[Record]:
+def bench_table(bundle: Bundle, *, repeats: int = 3, n_rows: int = 24, n_cols: int = 24,
+                n_full_samples: int = 100) -> list[Record]:
     """The w̃ table vectorised against Algorithm 1 run literally and batched per pair on the same pairs (interleaved,
-    medians), and both tables of the whole study; every table is checked equal to the literal one in the same run."""
+    medians), and both tables of the whole study; every small table is checked equal to the literal one in the same
+    run, the full ones on ``n_full_samples`` random pairs each and against the tables stored in the bundle."""
     ne, en = bundle.sets(1)
     rows, cols = ne[:n_rows], en[:n_cols]
     enc = bundle.encoder
@@ -43,8 +45,10 @@ def bench_table(bundle: Bundle, *, repeats: int = 3, n_rows: int = 24, n_cols: i
     fastest_baseline = min(("literal", "batched"), key=t.get)
     t_full = median_time(lambda: [blending.w_table(enc, *bundle.sets(e), e_des=e, progress=False) for e in (1, 0)],
                          max(3, repeats))
+    full = {e: blending.w_table(enc, *bundle.sets(e), e_des=e, progress=False) for e in (1, 0)}
     pairs = len(rows) * len(cols)
-    n_full = sum(np.prod(bundle.tables[e].index.shape) for e in (1, 0))
+    n_full = sum(t.index.size for t in full.values())
+    sampled = _sampled_identical(enc, bundle, full, n_full_samples)
     return [
         record("table.literal", t["literal"], "s", pairs=pairs),
         record("table.batched", t["batched"], "s", baseline="table.literal", ratio=t["literal"] / t["batched"],
@@ -52,10 +56,27 @@ def bench_table(bundle: Bundle, *, repeats: int = 3, n_rows: int = 24, n_cols: i
         record("table.vectorised", t["vectorised"], "s", baseline=f"table.{fastest_baseline}",
                ratio=t[fastest_baseline] / t["vectorised"], pairs=pairs, identical_to_literal=fast_identical,
                ratio_to_literal=t["literal"] / t["vectorised"], ratio_to_batched=t["batched"] / t["vectorised"]),
-        record("table.full_study", t_full, "s", pairs=int(n_full), tables="e_des = 1 and 0", target_s=0.1),
+        record("table.full_study", t_full, "s", pairs=int(n_full), tables="e_des = 1 and 0", target_s=0.1,
+               sampled_pairs=n_full_samples * 2, identical_to_literal=sampled,
+               identical_to_bundle=all(np.array_equal(full[e].index, bundle.tables[e].index) for e in full),
+               rechecked_literally=sum(t.rechecked for t in full.values()), threads=blending._n_cores()),
     ]
+
+
+def _sampled_identical(enc, bundle: Bundle, tables: dict[int, blending.WTable], n: int) -> bool:
+    """Whether ``n`` random pairs of each full table equal Algorithm 1 run literally on them (the whole study
+    literally would take a minute; tests/test_blending.py checks every pair against a dense float64 evaluation)."""
+    rng = np.random.default_rng(0)
+    for e, table in tables.items():
+        ne, en = bundle.sets(e)
+        for k in rng.choice(table.index.size, min(n, table.index.size), replace=False):
+            i, j = np.unravel_index(k, table.index.shape)
+            if table.index[i, j] != blending.literal_table(enc, ne[i:i + 1], en[j:j + 1], e_des=e)[0, 0]:
+                return False
+    return True
 
 
 def run(bundle: Bundle, study: TrialSet, repeats: int, quick: bool) -> list[Record]:
     """The ``table`` group."""
-    return bench_table(bundle, repeats=repeats, n_rows=12 if quick else 24, n_cols=12 if quick else 24)
+    return bench_table(bundle, repeats=repeats, n_rows=12 if quick else 24, n_cols=12 if quick else 24,
+                       n_full_samples=20 if quick else 100)
