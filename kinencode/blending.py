@@ -23,10 +23,9 @@ duration is shorter), is decided by the literal algorithm itself (``WTable.reche
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import os
-from collections.abc import Iterator
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING
 
@@ -152,7 +151,7 @@ def w_table(encoder: Encoder, not_encoding: np.ndarray, encoding: np.ndarray, *,
     all_len = signals.signal_length(all_v)
     len_ne, len_en = all_len[:n_ne], all_len[n_ne:]
 
-    with _one_blas_thread(), ThreadPoolExecutor(max_workers=_n_cores()) as pool:
+    with _one_blas_thread, ThreadPoolExecutor(max_workers=_n_cores()) as pool:
         index, fallback, near = _decide_pairs(encoder, all_v, all_len, n_ne, e_des=e_des, grid=grid,
                                               threshold=threshold, batch_pairs=batch_pairs, progress=progress,
                                               pool=pool)
@@ -200,19 +199,35 @@ def _decide_pairs(encoder: Encoder, all_v: np.ndarray, all_len: np.ndarray, n_ne
     return index, fallback, near
 
 
-_BLAS: list = []
+class _OneBlasThread:
+    """BLAS limited to one thread while any table is being computed (the limit is process-wide): the table runs its
+    own threads, and a multi-threaded BLAS on a loaded 2-core machine made its many mid-sized products up to ten
+    times slower. Tables computed at once from several threads share the limit; the last one to finish lifts it."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._users = 0
+        self._limit = None
+        self._controller = None
+
+    def __enter__(self) -> None:
+        with self._lock:
+            if self._users == 0:
+                if self._controller is None:
+                    from threadpoolctl import ThreadpoolController
+
+                    self._controller = ThreadpoolController()  # finding the loaded libraries takes ~0.5 ms: once
+                self._limit = self._controller.limit(limits=1, user_api="blas")
+            self._users += 1
+
+    def __exit__(self, *exc: object) -> None:
+        with self._lock:
+            self._users -= 1
+            if self._users == 0:
+                self._limit.restore_original_limits()
 
 
-@contextlib.contextmanager
-def _one_blas_thread() -> Iterator[None]:
-    """BLAS limited to one thread while the table is computed (process-wide): the table runs its own threads, and
-    a multi-threaded BLAS on a loaded 2-core machine turned its many mid-sized products ten times slower."""
-    if not _BLAS:
-        from threadpoolctl import ThreadpoolController
-
-        _BLAS.append(ThreadpoolController())  # finding the loaded libraries takes ~0.5 ms: once
-    with _BLAS[0].limit(limits=1, user_api="blas"):
-        yield
+_one_blas_thread = _OneBlasThread()
 
 
 def _n_cores() -> int:
@@ -275,10 +290,11 @@ def _first_layer_rows(encoder: Encoder, velocities: np.ndarray, need: np.ndarray
     pos[signals_, durations] = np.arange(len(signals_))
     z = np.empty((len(signals_), encoder.first_affine[0].shape[1]))
     bounds = np.flatnonzero(np.diff(durations)) + 1
+    by_axis = np.ascontiguousarray(velocities.transpose(0, 2, 1))  # each axis's samples contiguous: one gather
 
     def rows_over(a: int, b: int) -> None:
         d = int(durations[a])
-        z[a:b] = encoder.first_layer(encoder.features(velocities[signals_[a:b], :d], d))
+        z[a:b] = encoder.first_layer(encoder.features_by_axis(by_axis[signals_[a:b], :, :d]))
 
     # One task per duration: no two threads build the same resampling matrix into signals' cache.
     for _ in pool.map(rows_over, np.r_[0, bounds], np.r_[bounds, len(signals_)]):

@@ -129,6 +129,14 @@ class Encoder:
         f = np.ascontiguousarray(r.transpose(0, 2, 1)).reshape(len(vs), -1)
         return f[0] if single else f
 
+    def features_by_axis(self, velocities: np.ndarray) -> np.ndarray:
+        """:meth:`features` of signals given axis by axis, (N, 3, d) [m/s], each resampled over all its d samples:
+        (N, 3·n_points), as one matrix product (the w̃ table's many signals over one blend duration)."""
+        v = np.asarray(velocities, dtype=np.float64)
+        n, axes, d = v.shape
+        m = signals.resampling_matrix(d, self.config.n_points, "cubic")
+        return (v.reshape(n * axes, d) @ m.T).reshape(n, axes * self.config.n_points)
+
     def first_layer(self, features: np.ndarray) -> np.ndarray:
         """Standardisation + first Linear: (..., 3·n_points) -> (..., hidden) pre-activations, affine in the features."""
         return np.asarray(features, dtype=np.float64) @ self._w1 + self._b1
