@@ -172,7 +172,8 @@ def _decide_pairs(encoder: Encoder, all_v: np.ndarray, all_len: np.ndarray, n_ne
 
     n_en = len(all_v) - n_ne
     z, pos = _first_layer_rows(encoder, all_v, _rows_needed(all_len[:n_ne], all_len[n_ne:], all_v.shape[1]), pool)
-    s_pure = score(encoder.predict(all_v, all_len), e_des)
+    # The pure signals' scores from their rows over their own length: ε̂ as predict() computes it, within the bound.
+    s_pure = score(encoder.from_first_layer(z[pos[np.arange(len(all_v)), all_len]]), e_des)
     c_in = grid[(grid > 0.0) & (grid < 1.0)]
     w2, b2 = encoder.head
     sign = 1.0 if e_des == 1 else -1.0  # score = sigmoid(sign · logit): the kernel compares sign · logit
@@ -271,10 +272,11 @@ def _threshold_rules(t: np.ndarray, bound: float) -> np.ndarray:
 
 
 def _rows_needed(len_ne: np.ndarray, len_en: np.ndarray, horizon: int) -> np.ndarray:
-    """need[s, d]: whether signal s (rows of D_¬e, then D_e) is needed resampled over d samples, the duration of a
-    blend with one of its partners (the longer of the two): (N_ne + N_e, horizon + 1) booleans."""
+    """need[s, d]: whether signal s (rows of D_¬e, then D_e) is needed resampled over d samples: the duration of a
+    blend with one of its partners (the longer of the two), and its own (its pure score): (N, horizon + 1) booleans."""
     d = np.maximum(len_ne[:, None], len_en[None, :])
     need = np.zeros((len(len_ne) + len(len_en), horizon + 1), dtype=bool)
+    need[np.arange(need.shape[0]), np.r_[len_ne, len_en]] = True
     need[np.arange(len(len_ne))[:, None], d] = True
     need[len(len_ne) + np.arange(len(len_en))[None, :], d] = True
     return need
@@ -294,7 +296,7 @@ def _first_layer_rows(encoder: Encoder, velocities: np.ndarray, need: np.ndarray
 
     def rows_over(a: int, b: int) -> None:
         d = int(durations[a])
-        z[a:b] = encoder.first_layer(encoder.features_by_axis(by_axis[signals_[a:b], :, :d]))
+        encoder.first_layer(encoder.features_by_axis(by_axis[signals_[a:b], :, :d]), out=z[a:b])
 
     # One task per duration: no two threads build the same resampling matrix into signals' cache.
     for _ in pool.map(rows_over, np.r_[0, bounds], np.r_[bounds, len(signals_)]):

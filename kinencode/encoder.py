@@ -137,9 +137,13 @@ class Encoder:
         m = signals.resampling_matrix(d, self.config.n_points, "cubic")
         return (v.reshape(n * axes, d) @ m.T).reshape(n, axes * self.config.n_points)
 
-    def first_layer(self, features: np.ndarray) -> np.ndarray:
-        """Standardisation + first Linear: (..., 3·n_points) -> (..., hidden) pre-activations, affine in the features."""
-        return np.asarray(features, dtype=np.float64) @ self._w1 + self._b1
+    def first_layer(self, features: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Standardisation + first Linear: (..., 3·n_points) -> (..., hidden) pre-activations, affine in the features.
+
+        ``out``: an array to write them into (no temporaries; the w̃ table's rows go straight into one array)."""
+        out = np.matmul(np.asarray(features, dtype=np.float64), self._w1, out=out)
+        out += self._b1
+        return out
 
     def from_first_layer(self, pre: np.ndarray) -> np.ndarray:
         """ReLU -> output Linear -> sigmoid in eval mode (no dropout): (..., hidden) -> (...) probabilities."""

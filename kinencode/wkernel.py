@@ -39,38 +39,37 @@ def _compiled(fn=None, *, inline: bool = False):
 
 @_compiled
 def _units_uniform(z_h, z_r, c, inv_step, w, bins, terms_a, terms_b):
-    """Per hidden unit: the count m of grid values at or below its breakpoint ``−z_r/delta`` (``bins``) on a
-    uniform grid, by arithmetic; and its two head terms w·z_r and w·delta, negated for a unit active below its
-    breakpoint (delta < 0). One loop of selects without branches.
+    """Per hidden unit: its histogram bin (``bins``) on a uniform grid, by arithmetic, and its two head terms w·z_r
+    and w·delta. One loop of selects without branches, which the compiler vectorises.
 
-    Near a grid value m may be off by one through rounding; the unit's pre-activation is then a rounding error
-    there, which the caller's bound covers. A unit with delta = 0 is active everywhere (z_r > 0: m = 0) or nowhere
-    (m = len(c)).
+    The bin is m, the count of grid values at or below the unit's breakpoint ``−z_r/delta``, for a unit active
+    above it (delta > 0), and len(c) + 1 + m for one active at or below it (delta < 0). Near a grid value m may be
+    off by one through rounding; the unit's pre-activation is then a rounding error there, which the caller's bound
+    covers. A unit with delta = 0 is active everywhere (z_r > 0: m = 0) or nowhere (m = len(c)).
     """
-    top, c0 = float(len(c)), c[0]  # read once: the stores below might alias c, as far as the compiler knows
+    n_c = len(c)
+    top, c0 = float(n_c), c[0]  # read once: the stores below might alias c, as far as the compiler knows
     for h in range(len(w)):
         r = z_r[h]
         d = z_h[h] - r
         m = min(max((-r / (d if d != 0.0 else 1.0) - c0) * inv_step + 1.0, 0.0), top)  # ±inf clamped too
         m = m if d != 0.0 else (0.0 if r > 0.0 else top)
-        bins[h] = int(m)
-        a = w[h] * r
-        s = w[h] * d
-        terms_a[h] = -a if d < 0.0 else a
-        terms_b[h] = -s if d < 0.0 else s
+        bins[h] = int(m) + (n_c + 1 if d < 0.0 else 0)
+        terms_a[h] = w[h] * r
+        terms_b[h] = w[h] * d
 
 
 @_compiled(inline=True)
 def _units_sorted(z_h, z_r, c, w, bins, terms_a, terms_b):
     """:func:`_units_uniform` on any ascending grid: m by binary search."""
+    n_c = len(c)
     for h in range(len(w)):
         r = z_r[h]
         d = z_h[h] - r
-        bins[h] = np.searchsorted(c, -r / d, side="right") if d != 0.0 else (0 if r > 0.0 else len(c))
-        a = w[h] * r
-        s = w[h] * d
-        terms_a[h] = -a if d < 0.0 else a
-        terms_b[h] = -s if d < 0.0 else s
+        m = np.searchsorted(c, -r / d, side="right") if d != 0.0 else (0 if r > 0.0 else n_c)
+        bins[h] = m + (n_c + 1 if d < 0.0 else 0)
+        terms_a[h] = w[h] * r
+        terms_b[h] = w[h] * d
 
 
 @_compiled
@@ -78,9 +77,9 @@ def breakpoint_logits(z_h, z_r, c, inv_step, w, b, scratch, bins, out):
     """Logits ``b + w·relu(z_r + c_g·(z_h − z_r))`` of one pair at every grid value c_g (ascending), into ``out``.
 
     A hidden unit's pre-activation is linear in c, so it is active on one side of its breakpoint: above it (grid
-    indices ≥ m) when delta > 0, at or below it (indices < m: always, less indices ≥ m) when delta < 0. Its terms go
-    into histogram bin m, signed, and a prefix sum over the bins gives every grid value's logit: O(hidden + |C|).
-    ``scratch`` is (4, max(hidden, len(c) + 1)) floats, ``bins`` one int per unit.
+    indices ≥ m) when delta > 0, at or below it (indices < m) when delta < 0. Its terms go into bin m of the "above"
+    histogram or of the "below" one; a prefix sum over the first and a suffix sum over the second give every grid
+    value's logit: O(hidden + |C|). ``scratch`` is (4, max(hidden, 2·len(c) + 2)) floats, ``bins`` one int per unit.
     """
     n_c = len(c)
     terms_a, terms_b, hist_a, hist_b = scratch[0], scratch[1], scratch[2], scratch[3]
@@ -88,20 +87,23 @@ def breakpoint_logits(z_h, z_r, c, inv_step, w, b, scratch, bins, out):
         _units_uniform(z_h, z_r, c, inv_step, w, bins, terms_a, terms_b)
     else:
         _units_sorted(z_h, z_r, c, w, bins, terms_a, terms_b)
-    hist_a[: n_c + 1] = 0.0
-    hist_b[: n_c + 1] = 0.0
-    base_a, base_b = b, 0.0
+    hist_a[: 2 * n_c + 2] = 0.0
+    hist_b[: 2 * n_c + 2] = 0.0
     for h in range(len(w)):
         m, a, s = bins[h], terms_a[h], terms_b[h]  # loaded once: the histogram's stores might alias them
         hist_a[m] += a
         hist_b[m] += s
-        if z_h[h] < z_r[h]:  # active at every index below m: counted in the base, removed again from bin m on
-            base_a -= a
-            base_b -= s
+    # Below: a unit in bin m is active at the indices g < m, so index g sums the bins above g (a suffix sum).
+    below_a, below_b = 0.0, 0.0
+    for g in range(n_c - 1, -1, -1):
+        below_a += hist_a[n_c + 2 + g]
+        below_b += hist_b[n_c + 2 + g]
+        out[g] = below_a + c[g] * below_b
+    above_a, above_b = b, 0.0
     for g in range(n_c):
-        base_a += hist_a[g]
-        base_b += hist_b[g]
-        out[g] = base_a + c[g] * base_b
+        above_a += hist_a[g]
+        above_b += hist_b[g]
+        out[g] += above_a + c[g] * above_b
 
 
 @_compiled(inline=True)
@@ -142,7 +144,7 @@ def decide_rows(row_start, row_stop, z, pos, lengths, n_rows, s_pure, c, inv_ste
     """
     n_cols = index.shape[1]
     hidden = len(w)
-    scratch = np.empty((4, max(hidden, len(c) + 1)))
+    scratch = np.empty((4, max(hidden, 2 * len(c) + 2)))
     bins = np.empty(hidden, dtype=np.int64)
     y = np.empty(len(c))
     for i in range(row_start, row_stop):

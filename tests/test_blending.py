@@ -158,7 +158,7 @@ from kinencode import wkernel
 assert type(wkernel.decide_rows._cache).__name__ == "NullCache", "expected no on-disk cache"
 c = np.linspace(0, 1, 50)[1:-1]
 out = np.empty(len(c))
-wkernel.breakpoint_logits(np.ones(4), -np.ones(4), c, 49.0, np.ones(4), 0.0, np.empty((4, 49)), np.empty(4, np.int64),
+wkernel.breakpoint_logits(np.ones(4), -np.ones(4), c, 49.0, np.ones(4), 0.0, np.empty((4, 98)), np.empty(4, np.int64),
                           out)
 assert np.allclose(out, 4 * np.maximum(-1 + 2 * c, 0)), out
 print("ok")
