@@ -338,7 +338,8 @@ def _blends_that_shorten(ne: np.ndarray, en: np.ndarray, len_ne: np.ndarray, len
     last sample is so small that c times it underflows; those are blended exactly as :func:`blend` does.
     """
     tiny = 1e-290  # far above the sizes that underflow when scaled by a c of the grid
-    small_ne, small_en = np.abs(_last_samples(ne, len_ne)).max(-1) < tiny, np.abs(_last_samples(en, len_en)).max(-1) < tiny
+    small_ne = np.abs(_last_samples(ne, len_ne)).max(-1) < tiny
+    small_en = np.abs(_last_samples(en, len_en)).max(-1) < tiny
     suspect = ((len_ne[:, None] == len_en[None, :]) | (small_ne[:, None] & (len_ne[:, None] >= len_en[None, :]))
                | (small_en[None, :] & (len_en[None, :] >= len_ne[:, None])))
     out = np.zeros(suspect.shape, dtype=bool)

@@ -152,7 +152,8 @@ class Encoder:
 
     @property
     def first_affine(self) -> tuple[np.ndarray, np.ndarray]:
-        """(W, b) of :meth:`first_layer`, standardisation folded in: ``pre = features @ W + b``, W (3·n_points, hidden)."""
+        """(W, b) of :meth:`first_layer`, standardisation folded in: ``pre = features @ W + b``, W of shape
+        (3·n_points, hidden)."""
         return self._w1, self._b1
 
     @property

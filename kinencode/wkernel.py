@@ -1,9 +1,13 @@
 """The compiled inner loop of the w̃ table (:func:`kinencode.blending.w_table`): one pass per pair, numba.
 
 For a pair (row i of D_¬e, column j of D_e) the kernel reads the two cached first-layer rows at the blend's duration,
-computes the head's logit at every inner grid value from each hidden unit's breakpoint in c (one histogram and one
-prefix sum instead of the (|C|, hidden) blend), and runs the rule of problem (8) from the top of the grid down,
-comparing logits with the logit of the threshold (the sigmoid is monotone, so no exp per grid value).
+computes the head's logit at every inner grid value from each hidden unit's breakpoint in c (two histograms and
+their prefix and suffix sums instead of the (|C|, hidden) blend), and runs the rule of problem (8) from the top of the
+grid down, comparing logits with the logit of the threshold (the sigmoid is monotone, so no exp per grid value).
+
+The loops are written for the compiler: the per-unit loop has no branches (it vectorises), and values read from one
+array are held in locals before another array is written (numba cannot tell that two arrays do not overlap, so
+otherwise it reloads them; that alone doubled the time per pair).
 
 Every comparison that decides a pair is also checked against a margin: a pair where a logit (or a pure score) lies
 within the caller's rounding bound of its threshold is flagged ``near``, and the caller decides it by Algorithm 1 run
@@ -25,8 +29,7 @@ __all__ = ["breakpoint_logits", "decide_rows"]
 
 def _compiled(fn=None, *, inline: bool = False):
     """``njit`` with an on-disk cache where one can be written, else in memory: numba raises at decoration time
-    when it finds no writable cache directory. ``inline``: inlined into its callers by numba itself, so that no
-    call passes arrays (each such call costs atomic reference counts, which dominated the per-pair time)."""
+    when it finds no writable cache directory. ``inline``: a small per-pair helper, inlined by numba itself."""
     if fn is None:
         return lambda f: _compiled(f, inline=inline)
     # numpy's error model: x / 0 gives inf, without an exception check in the loop.
