@@ -115,10 +115,11 @@ class Encoder:
         self._w2 = self.net.out.weight.detach().numpy()[0].copy()
         self._b2 = float(self.net.out.bias.detach().numpy()[0])
 
-    def features(self, velocities: np.ndarray, lengths: np.ndarray | None = None) -> np.ndarray:
+    def features(self, velocities: np.ndarray, lengths: np.ndarray | int | None = None) -> np.ndarray:
         """Raw inputs: (N, T, 3) velocities [m/s] -> (N, 3·n_points), each axis resampled over its own duration.
 
-        ``lengths`` are the unpadded lengths; by default :func:`kinencode.signals.signal_length`.
+        ``lengths`` are the unpadded lengths (one int: the same for all); by default
+        :func:`kinencode.signals.signal_length`.
         A (T, 3) signal gives a (3·n_points,) vector.
         """
         v = np.asarray(velocities, dtype=np.float64)
@@ -128,14 +129,32 @@ class Encoder:
         f = np.ascontiguousarray(r.transpose(0, 2, 1)).reshape(len(vs), -1)
         return f[0] if single else f
 
-    def first_layer(self, features: np.ndarray) -> np.ndarray:
-        """Standardisation + first Linear: (..., 3·n_points) -> (..., hidden) pre-activations, affine in the features."""
-        return np.asarray(features, dtype=np.float64) @ self._w1 + self._b1
+    def features_by_axis(self, velocities: np.ndarray) -> np.ndarray:
+        """:meth:`features` of signals given axis by axis, (N, 3, d) [m/s], each resampled over all its d samples:
+        (N, 3·n_points), as one matrix product (the w̃ table's many signals over one blend duration)."""
+        v = np.asarray(velocities, dtype=np.float64)
+        n, axes, d = v.shape
+        m = signals.resampling_matrix(d, self.config.n_points, "cubic")
+        return (v.reshape(n * axes, d) @ m.T).reshape(n, axes * self.config.n_points)
+
+    def first_layer(self, features: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Standardisation + first Linear: (..., 3·n_points) -> (..., hidden) pre-activations, affine in the features.
+
+        ``out``: an array to write them into (no temporaries; the w̃ table's rows go straight into one array)."""
+        out = np.matmul(np.asarray(features, dtype=np.float64), self._w1, out=out)
+        out += self._b1
+        return out
 
     def from_first_layer(self, pre: np.ndarray) -> np.ndarray:
         """ReLU -> output Linear -> sigmoid in eval mode (no dropout): (..., hidden) -> (...) probabilities."""
         logits = np.maximum(np.asarray(pre, dtype=np.float64), 0.0) @ self._w2 + self._b2
         return sigmoid(logits)
+
+    @property
+    def first_affine(self) -> tuple[np.ndarray, np.ndarray]:
+        """(W, b) of :meth:`first_layer`, standardisation folded in: ``pre = features @ W + b``, W of shape
+        (3·n_points, hidden)."""
+        return self._w1, self._b1
 
     @property
     def head(self) -> tuple[np.ndarray, float]:
