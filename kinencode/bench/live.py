@@ -1,13 +1,15 @@
 """End-to-end latency of the live path (``live.end_to_end_p99``) and a memory soak.
 
-Everything runs in this process on 127.0.0.1: a replay thread publishes trials at 100 Hz, a session alters them
-(corrector when the bundle has one, IK on), a reader thread receives the altered stream. The latency of a sample is
-its arrival at the reader minus the moment the replay pushed the input sample it answers (one clock,
-``time.monotonic``); filled and stall-flushed samples, which answer no input push, are left out.
+On 127.0.0.1: a replay thread publishes trials at 100 Hz, a session in the same process alters them (corrector
+when the bundle has one, IK on), and a reader *process*, as a robot's or an avatar's would be, receives the altered
+and the joint streams. The latency of a sample is its arrival at the reader minus the moment the replay pushed the
+input sample it answers (``time.monotonic``, the system's one monotonic clock in both processes); filled and
+stall-flushed samples, which answer no input push, are left out.
 """
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import socket
 import threading
@@ -24,6 +26,77 @@ from kinencode.live.replay import replay, replay_signal
 from kinencode.live.session import LiveSession
 
 __all__ = ["bench_live", "measure_latency", "rss_mb", "run", "soak", "soak_records"]
+
+
+def _read_outputs(transport: str, where: dict[str, Any], lsl_config: str | None, ready, stop, conn) -> None:
+    """The reader process: every altered sample (seq, time stamp, arrival) and joint sample (LSL: the altered sample's
+    time stamp; TCP: its seq; and the arrival) until ``stop``, sent back through ``conn``."""
+    if lsl_config:
+        os.environ["LSLAPICFG"] = lsl_config
+    altered: list[tuple[int, float, float]] = []
+    joints: list[tuple[float, float]] = []
+    threads = []
+    opened = []
+
+    def lsl_reader(name: str, on_sample) -> None:
+        import pylsl
+
+        inlet = pylsl.StreamInlet(pylsl.resolve_byprop("name", name, 1, 20.0)[0], max_buflen=10, max_chunklen=1)
+        inlet.open_stream(20.0)
+        opened.append(name)
+        while not stop.is_set():
+            x, ts = inlet.pull_sample(0.05)
+            if x is not None:
+                on_sample(x, ts, time.monotonic())
+
+    def tcp_reader(port: int, on_line) -> None:
+        sock = socket.create_connection(("127.0.0.1", port), timeout=10)
+        sock.settimeout(0.05)
+        opened.append(port)
+        buf = b""
+        while not stop.is_set():
+            try:
+                data = sock.recv(1 << 16)
+            except (socket.timeout, TimeoutError):
+                continue
+            if not data:
+                break
+            now = time.monotonic()
+            buf += data
+            *lines, buf = buf.split(b"\n")
+            for line in lines:
+                on_line(parse_extras(line.decode()), now)
+        sock.close()
+
+    def on_altered_lsl(x, ts: float, now: float) -> None:
+        if not int(x[6]) & (FILLED | STALLED):
+            altered.append((int(x[7]), ts, now))
+
+    def on_altered_tcp(ex: dict[str, float], now: float) -> None:
+        if not int(ex["FLAGS"]) & (FILLED | STALLED):
+            altered.append((int(ex["SEQ"]), 0.0, now))
+
+    if transport == "lsl":
+        targets = [(lsl_reader, where["altered"], on_altered_lsl)]
+        if where["joints"] is not None:
+            targets.append((lsl_reader, where["joints"], lambda x, ts, now: joints.append((ts, now))))
+    else:
+        targets = [(tcp_reader, where["altered"], on_altered_tcp)]
+        if where["joints"] is not None:
+            targets.append((tcp_reader, where["joints"], lambda ex, now: joints.append((float(ex["SEQ"]), now))))
+    for fn, target, callback in targets:
+        th = threading.Thread(target=fn, args=(target, callback), daemon=True)
+        th.start()
+        threads.append(th)
+    deadline = time.monotonic() + 30
+    while len(opened) < len(targets) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    ready.set()
+    stop.wait()
+    for th in threads:
+        th.join(5)
+    conn.send({"altered": altered, "joints": joints})
+    conn.close()
 
 
 def rss_mb() -> float:
@@ -62,18 +135,6 @@ def measure_latency(bundle, study=None, *, n_samples: int = 10_000, transport: s
     pushed = np.full(n_samples, np.nan)
     arrival = np.full(n_samples, np.nan)  # preallocated: the harness itself does not grow during a soak
     joint_arrival = np.full(n_samples, np.nan)
-    seq_of_time: dict[float, int] = {}  # LSL joint samples carry the altered sample's time stamp, not its seq
-    n_received = [0]
-
-    def arrived(seq: int, now: float) -> None:
-        if 0 <= seq < n_samples and np.isnan(arrival[seq]):
-            arrival[seq] = now
-            n_received[0] += 1
-
-    def joint_arrived(seq: int, now: float) -> None:
-        if 0 <= seq < n_samples and np.isnan(joint_arrival[seq]):
-            joint_arrival[seq] = now
-    stop = threading.Event()
 
     def on_push(k: int, now: float) -> None:
         pushed[k] = now
@@ -82,84 +143,22 @@ def measure_latency(bundle, study=None, *, n_samples: int = 10_000, transport: s
                           out_port=0, joint_port=0, ik_thread=ik_thread)
     rss0 = rss_mb()
     session.start()
-    ready = threading.Event()
-
-    if transport == "lsl":
-        import pylsl
-
-        def read_samples(stream: str, ready_event: threading.Event, on_sample) -> None:
-            """Every sample of an LSL output stream, with its time stamp and arrival time, until the stop."""
-            found = pylsl.resolve_byprop("name", stream, 1, 10.0)
-            inlet = pylsl.StreamInlet(found[0], max_buflen=10, max_chunklen=1)
-            inlet.open_stream(10.0)
-            ready_event.set()
-            while not stop.is_set():
-                s, ts = inlet.pull_sample(0.05)
-                if s is not None:
-                    on_sample(s, ts, time.monotonic())
-
-        def on_altered(s, ts: float, now: float) -> None:
-            if int(s[6]) & (FILLED | STALLED):
-                return
-            arrived(int(s[7]), now)
-            if len(seq_of_time) > 4096:
-                seq_of_time.clear()
-            seq_of_time[ts] = int(s[7])
-
-        def on_joints(s, ts: float, now: float) -> None:
-            for _ in range(20):  # the altered sample of the same time stamp may still be on its way
-                seq = seq_of_time.get(ts)
-                if seq is not None:
-                    joint_arrived(seq, now)
-                    return
-                time.sleep(0.0005)
-
-        def reader() -> None:
-            read_samples(f"{tag}_altered", ready, on_altered)
-
-        def joint_reader() -> None:
-            read_samples(f"{tag}_joints", joints_ready, on_joints)
-
-    else:
-        def read_lines(port: int, ready_event: threading.Event, on_line) -> None:
-            """Every line of a TCP output stream, with its arrival time, until the stop."""
-            sock = socket.create_connection(("127.0.0.1", port), timeout=10)
-            sock.settimeout(0.05)
-            ready_event.set()
-            buf = b""
-            while not stop.is_set():
-                try:
-                    data = sock.recv(1 << 16)
-                except (socket.timeout, TimeoutError):
-                    continue
-                if not data:
-                    break
-                now = time.monotonic()
-                buf += data
-                *lines, buf = buf.split(b"\n")
-                for line in lines:
-                    on_line(parse_extras(line.decode()), now)
-            sock.close()
-
-        def on_altered(ex: dict[str, float], now: float) -> None:
-            if not int(ex["FLAGS"]) & (FILLED | STALLED):
-                arrived(int(ex["SEQ"]), now)
-
-        def reader() -> None:
-            read_lines(session.ports["output"], ready, on_altered)
-
-        def joint_reader() -> None:
-            read_lines(session.ports["joints"], joints_ready, lambda ex, now: joint_arrived(int(ex["SEQ"]), now))
-
-    joints_ready = threading.Event()
-    th = threading.Thread(target=reader, daemon=True)
-    th.start()
-    jth = None
-    if robot is not None:
-        jth = threading.Thread(target=joint_reader, daemon=True)
-        jth.start()
-        joints_ready.wait(15)
-    ready.wait(15)
+    # The readers are a process of their own, as a robot's or an avatar's would be: a reader thread here would wait
+    # for this process's interpreter lock (held, e.g., by the ε̂ call that follows every tenth sample) before it
+    # could stamp an arrival, and the figure would be the harness's.
+    ctx = multiprocessing.get_context("spawn")
+    ready, stop = ctx.Event(), ctx.Event()
+    parent_end, child_end = ctx.Pipe(duplex=False)
+    where = ({"altered": f"{tag}_altered", "joints": f"{tag}_joints" if robot is not None else None}
+             if transport == "lsl" else
+             {"altered": session.ports["output"], "joints": session.ports.get("joints") if robot is not None else None})
+    reader = ctx.Process(target=_read_outputs, args=(transport, where, os.environ.get("LSLAPICFG"), ready, stop,
+                                                      child_end), daemon=True)
+    reader.start()
+    if not ready.wait(30):
+        reader.kill()
+        session.stop()
+        raise RuntimeError("the live bench's reader process did not connect to the session's outputs")
     time.sleep(0.3)  # let the reader's connection settle (LSL outlets accept asynchronously)
     t_start = time.monotonic()
     try:
@@ -168,10 +167,18 @@ def measure_latency(bundle, study=None, *, n_samples: int = 10_000, transport: s
         time.sleep(0.3)
     finally:
         stop.set()
-        th.join(5)
-        if jth is not None:
-            jth.join(5)
+        got = parent_end.recv() if parent_end.poll(30) else {"altered": [], "joints": []}
+        reader.join(10)
         session.stop()
+    seq_of_time: dict[float, int] = {}
+    for seq, ts, now in got["altered"]:  # (seq, time stamp, arrival), filled and stalled samples already left out
+        if 0 <= seq < n_samples and np.isnan(arrival[seq]):
+            arrival[seq] = now
+        seq_of_time[ts] = seq
+    for key, now in got["joints"]:  # LSL: the altered sample's time stamp; TCP: its seq
+        seq = seq_of_time.get(key) if transport == "lsl" else int(key)
+        if seq is not None and 0 <= seq < n_samples and np.isnan(joint_arrival[seq]):
+            joint_arrival[seq] = now
     wall = time.monotonic() - t_start
     lat = (arrival - pushed) * 1e3
     lat = lat[np.isfinite(lat)]
@@ -188,10 +195,10 @@ def measure_latency(bundle, study=None, *, n_samples: int = 10_000, transport: s
 
 
 def lsl_floor(n_samples: int = 3_000, rate: float = 100.0) -> dict[str, float]:
-    """liblsl alone on this machine, nothing of kinencode in between [ms]: samples pushed at ``rate`` on one outlet,
-    read by an inlet as the live bench reads (``hop``), and relayed by a thread that pulls each sample and pushes it on
-    to a second outlet (what a live session does, minus the alteration), read the same way (``relay``). The live
-    chain cannot be faster than ``relay``."""
+    """liblsl alone on this machine, nothing of kinencode in between [ms]: samples pushed at ``rate`` on one outlet and
+    read by the same reader process as the live chain's (``hop``), and relayed by a thread of this process that pulls
+    each sample and pushes it on to a second outlet (what a live session does, minus the alteration), read the same
+    way (``relay``). The live chain cannot be faster than ``relay``."""
     import pylsl
 
     if "LSLAPICFG" not in os.environ:
@@ -199,57 +206,61 @@ def lsl_floor(n_samples: int = 3_000, rate: float = 100.0) -> dict[str, float]:
 
         machine_only_config(session=f"kinencode-bench-{os.getpid()}")
     tag = f"kinencode_floor_{os.getpid()}_{time.monotonic_ns() % 10**6}"
-    first = pylsl.StreamOutlet(pylsl.StreamInfo(f"{tag}_a", "Bench", 1, rate, "double64", f"{tag}_a"))
-    second = pylsl.StreamOutlet(pylsl.StreamInfo(f"{tag}_b", "Bench", 1, rate, "double64", f"{tag}_b"))
-    pushed, hop, relay = (np.full(n_samples, np.nan) for _ in range(3))
-    stop = threading.Event()
-    ready = [threading.Event() for _ in range(3)]
-
-    def inlet(name: str, ready_event: threading.Event):
-        found = pylsl.resolve_byprop("name", name, 1, 10.0)
-        s = pylsl.StreamInlet(found[0], max_buflen=10, max_chunklen=1)
-        s.open_stream(10.0)
-        ready_event.set()
-        return s
-
-    def read(name: str, ready_event: threading.Event, arrival: np.ndarray) -> None:
-        s = inlet(name, ready_event)
-        while not stop.is_set():
-            x, _ = s.pull_sample(0.05)
-            if x is not None and 0 <= int(x[0]) < n_samples:
-                arrival[int(x[0])] = time.monotonic()
+    n_ch = 8  # the altered stream's layout: seq in the last channel, flags (0) before it
+    first = pylsl.StreamOutlet(pylsl.StreamInfo(f"{tag}_a", "Bench", n_ch, rate, "double64", f"{tag}_a"))
+    second = pylsl.StreamOutlet(pylsl.StreamInfo(f"{tag}_b", "Bench", n_ch, rate, "double64", f"{tag}_b"))
+    stop_relay = threading.Event()
+    relay_ready = threading.Event()
 
     def forward() -> None:
-        s = inlet(f"{tag}_a", ready[2])
-        while not stop.is_set():
-            x, ts = s.pull_sample(0.05)
+        inlet = pylsl.StreamInlet(pylsl.resolve_byprop("name", f"{tag}_a", 1, 10.0)[0], max_buflen=10, max_chunklen=1)
+        inlet.open_stream(10.0)
+        relay_ready.set()
+        while not stop_relay.is_set():
+            x, ts = inlet.pull_sample(0.05)
             if x is not None:
                 second.push_sample(x, ts)
 
-    threads = [threading.Thread(target=read, args=(f"{tag}_a", ready[0], hop), daemon=True),
-               threading.Thread(target=read, args=(f"{tag}_b", ready[1], relay), daemon=True),
-               threading.Thread(target=forward, daemon=True)]
-    for th in threads:
-        th.start()
-    for r in ready:
-        r.wait(15)
+    relay = threading.Thread(target=forward, daemon=True)
+    relay.start()
+    ctx = multiprocessing.get_context("spawn")
+    ready, stop = ctx.Event(), ctx.Event()
+    parent_end, child_end = ctx.Pipe(duplex=False)
+    reader = ctx.Process(target=_read_outputs, args=("lsl", {"altered": f"{tag}_a", "joints": f"{tag}_b"},
+                                                      os.environ.get("LSLAPICFG"), ready, stop, child_end), daemon=True)
+    reader.start()
+    relay_ready.wait(15)
+    ready.wait(30)
     time.sleep(0.3)
+    pushed = np.full(n_samples, np.nan)
     step, next_t = 1.0 / rate, time.monotonic()
     for k in range(n_samples):
         next_t += step
         time.sleep(max(0.0, next_t - time.monotonic()))
         pushed[k] = time.monotonic()
-        first.push_sample([float(k)], pylsl.local_clock())
+        first.push_sample([0.0] * (n_ch - 1) + [float(k)], pylsl.local_clock())
     time.sleep(0.3)
     stop.set()
-    for th in threads:
-        th.join(5)
+    got = parent_end.recv() if parent_end.poll(30) else {"altered": [], "joints": []}
+    reader.join(10)
+    stop_relay.set()
+    relay.join(5)
+    hop, relayed = np.full(n_samples, np.nan), np.full(n_samples, np.nan)
+    seq_of_time = {}
+    for seq, ts, now in got["altered"]:
+        if 0 <= seq < n_samples:
+            hop[seq] = now
+            seq_of_time[ts] = seq
+    for ts, now in got["joints"]:
+        seq = seq_of_time.get(ts)
+        if seq is not None:
+            relayed[seq] = now
     out: dict[str, float] = {}
-    for name, arrival in (("hop", hop), ("relay", relay)):
+    for name, arrival in (("hop", hop), ("relay", relayed)):
         lat = (arrival - pushed) * 1e3
         lat = lat[np.isfinite(lat)]
-        out[f"lsl_{name}_median_ms"] = float(np.median(lat))
-        out[f"lsl_{name}_p99_ms"] = float(np.percentile(lat, 99))
+        out[f"lsl_{name}_median_ms"] = float(np.median(lat)) if len(lat) else float("nan")
+        out[f"lsl_{name}_p99_ms"] = float(np.percentile(lat, 99)) if len(lat) else float("nan")
     return out
 
 
@@ -262,12 +273,12 @@ def bench_live(bundle, study=None, repeats: int = 1, *, n_samples: int = 10_000,
         prefix = "live" if transport == "lsl" else f"live.{transport}"
         detail = {k: v for k, v in m.items() if k != "p99_ms"}
         if transport == "lsl":  # liblsl's own floor, measured right after on the same machine
-            detail |= lsl_floor(max(n_samples // 3, 500), 1.0 / float(bundle.dt))
+            detail |= lsl_floor(max(n_samples // 5, 500), 1.0 / float(bundle.dt))
         out.append(record(f"{prefix}.end_to_end_p99", m["p99_ms"], "ms", target_ms=1.0, **detail))
         if "joints_p99_ms" in m:
             # What dominates the joint stream: the same chain with the IK handed to a thread of its own (the
-            # previous design), run right after on a third of the samples.
-            threaded = measure_latency(bundle, study, n_samples=max(n_samples // 3, 500), transport=transport,
+            # previous design), run right after on a fifth of the samples.
+            threaded = measure_latency(bundle, study, n_samples=max(n_samples // 5, 500), transport=transport,
                                        robot=robot, ik_thread=True)
             out.append(record(f"{prefix}.joints.end_to_end_p99", m["joints_p99_ms"], "ms", target_ms=1.5,
                               what="input sample pushed -> its joint angles received (IK inline, after the wrist "
