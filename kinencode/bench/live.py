@@ -1,10 +1,10 @@
 """End-to-end latency of the live path (``live.end_to_end_p99``) and a memory soak.
 
-On 127.0.0.1: a replay thread publishes trials at 100 Hz, a session in the same process alters them (corrector
-when the bundle has one, IK on), and a reader *process*, as a robot's or an avatar's would be, receives the altered
-and the joint streams. The latency of a sample is its arrival at the reader minus the moment the replay pushed the
-input sample it answers (``time.monotonic``, the system's one monotonic clock in both processes); filled and
-stall-flushed samples, which answer no input push, are left out.
+On 127.0.0.1, in two processes as when deployed: a device process publishes trials at 100 Hz (the replay) and
+reads the altered and the joint streams (a robot's or an avatar's reader); the session, alone in this process,
+alters them (corrector when the bundle has one, IK on). The latency of a sample is its arrival at the reader minus
+the moment the device pushed the input sample it answers (``time.monotonic``, the system's one monotonic clock in
+both processes); filled and stall-flushed samples, which answer no input push, are left out.
 """
 
 from __future__ import annotations
@@ -28,9 +28,12 @@ from kinencode.live.session import LiveSession
 __all__ = ["bench_live", "measure_latency", "rss_mb", "run", "soak", "soak_records"]
 
 
-def _read_outputs(transport: str, where: dict[str, Any], lsl_config: str | None, ready, stop, conn) -> None:
+def _read_outputs(transport: str, where: dict[str, Any], lsl_config: str | None, ready, stop, conn,
+                  device: dict[str, Any] | None = None) -> None:
     """The reader process: every altered sample (seq, time stamp, arrival) and joint sample (LSL: the altered sample's
-    time stamp; TCP: its seq; and the arrival) until ``stop``, sent back through ``conn``."""
+    time stamp; TCP: its seq; and the arrival) until ``stop``, sent back through ``conn``. With ``device`` (the
+    arguments of :func:`kinencode.live.replay.replay`), this process is also the motion-capture device: it publishes
+    the input once its readers are connected, records when it pushed each sample, and stops by itself."""
     if lsl_config:
         os.environ["LSLAPICFG"] = lsl_config
     altered: list[tuple[int, float, float]] = []
@@ -92,10 +95,17 @@ def _read_outputs(transport: str, where: dict[str, Any], lsl_config: str | None,
     while len(opened) < len(targets) and time.monotonic() < deadline:
         time.sleep(0.01)
     ready.set()
+    pushed: list[tuple[int, float]] = []
+    sent = 0
+    if device is not None:
+        time.sleep(0.3)  # let the readers' connections settle (LSL outlets accept asynchronously)
+        sent = replay(on_push=lambda k, now: pushed.append((k, now)), **device)
+        time.sleep(0.3)
+        stop.set()
     stop.wait()
     for th in threads:
         th.join(5)
-    conn.send({"altered": altered, "joints": joints})
+    conn.send({"altered": altered, "joints": joints, "pushed": pushed, "sent": sent})
     conn.close()
 
 
@@ -136,40 +146,41 @@ def measure_latency(bundle, study=None, *, n_samples: int = 10_000, transport: s
     arrival = np.full(n_samples, np.nan)  # preallocated: the harness itself does not grow during a soak
     joint_arrival = np.full(n_samples, np.nan)
 
-    def on_push(k: int, now: float) -> None:
-        pushed[k] = now
-
     session = LiveSession(bundle, config, source=transport, stream=f"{tag}_in", name=tag, robot=robot, port=0,
                           out_port=0, joint_port=0, ik_thread=ik_thread)
     rss0 = rss_mb()
     session.start()
-    # The readers are a process of their own, as a robot's or an avatar's would be: a reader thread here would wait
-    # for this process's interpreter lock (held, e.g., by the ε̂ call that follows every tenth sample) before it
-    # could stamp an arrival, and the figure would be the harness's.
+    # The device (the replay) and the readers are a process of their own, as a motion-capture system and a robot
+    # or an avatar would be: here, a replay or reader thread would wait for this process's interpreter lock (held,
+    # e.g., by the ε̂ call that follows every tenth sample) before it could push or stamp, and the figure would be
+    # the harness's. The session runs alone in this process, as it does when deployed.
     ctx = multiprocessing.get_context("spawn")
     ready, stop = ctx.Event(), ctx.Event()
     parent_end, child_end = ctx.Pipe(duplex=False)
     where = ({"altered": f"{tag}_altered", "joints": f"{tag}_joints" if robot is not None else None}
              if transport == "lsl" else
              {"altered": session.ports["output"], "joints": session.ports.get("joints") if robot is not None else None})
+    device = dict(values=values, dt=dt, transport=transport, unit=unit, kind=kind, name=f"{tag}_in",
+                  port=session.ports.get("input", 0), loop=True, limit=n_samples)
     reader = ctx.Process(target=_read_outputs, args=(transport, where, os.environ.get("LSLAPICFG"), ready, stop,
-                                                      child_end), daemon=True)
-    reader.start()
-    if not ready.wait(30):
-        reader.kill()
-        session.stop()
-        raise RuntimeError("the live bench's reader process did not connect to the session's outputs")
-    time.sleep(0.3)  # let the reader's connection settle (LSL outlets accept asynchronously)
+                                                      child_end, device), daemon=True)
     t_start = time.monotonic()
+    reader.start()
     try:
-        sent = replay(values, dt, transport=transport, unit=unit, kind=kind, name=f"{tag}_in", port=session.ports.get("input", 0),
-                      loop=True, limit=n_samples, on_push=on_push)
-        time.sleep(0.3)
+        if not ready.wait(30):
+            raise RuntimeError("the live bench's reader process did not connect to the session's outputs")
+        timeout = n_samples * dt + 60.0
+        got = parent_end.recv() if parent_end.poll(timeout) else {"altered": [], "joints": [], "pushed": [], "sent": 0}
     finally:
         stop.set()
-        got = parent_end.recv() if parent_end.poll(30) else {"altered": [], "joints": []}
         reader.join(10)
+        if reader.is_alive():
+            reader.kill()
         session.stop()
+    sent = int(got["sent"])
+    for k, now in got["pushed"]:
+        if 0 <= k < n_samples:
+            pushed[k] = now
     seq_of_time: dict[float, int] = {}
     for seq, ts, now in got["altered"]:  # (seq, time stamp, arrival), filled and stalled samples already left out
         if 0 <= seq < n_samples and np.isnan(arrival[seq]):
@@ -312,7 +323,7 @@ def soak(bundle, study=None, *, minutes: float = 10.0, transport: str = "lsl", r
 
 def run(bundle, study, repeats: int, quick: bool) -> list[Record]:
     """The ``live`` group: end-to-end p99 over LSL and over TCP."""
-    return bench_live(bundle, study, transports=("lsl", "tcp"), n_samples=2_000 if quick else 10_000)
+    return bench_live(bundle, study, transports=("lsl", "tcp"), n_samples=2_000 if quick else 8_000)
 
 
 def soak_records(bundle, study=None, *, minutes: float = 60.0, robot: str | None = "panda") -> list[Record]:
