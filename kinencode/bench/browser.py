@@ -141,8 +141,10 @@ def run(bundle: Bundle, study: TrialSet, repeats: int, quick: bool) -> list[Reco
         return {"median_ms": statistics.median(ms), "p95_ms": float(np.percentile(ms, 95)), "n": len(ms)}
 
     return [
-        record("app.browser.change_c_p95", stats(full["change_c_ms"])["p95_ms"], "ms", **common, **stats(full["change_c_ms"]),
-               light_scene=stats(light["change_c_ms"]), target_ms=50.0,
+        # The value is the scene `kinencode serve` gives this browser: it reports software WebGL, so the light one.
+        record("app.browser.change_c_p95", stats(light["change_c_ms"])["p95_ms"], "ms", **common,
+               **stats(light["change_c_ms"]), scene="light (picked for a software-rendering browser)",
+               full_scene=stats(full["change_c_ms"]), target_ms=50.0,
                readout_shown=stats(full["readout_shown_ms"]), readout_shown_light=stats(light["readout_shown_ms"]),
                what="first input event of a new c -> arrival in the page of the message carrying the new readout "
                     "(send, network, server, decoding); readout_shown: until its text is in the page (next frame)"),

@@ -23,6 +23,19 @@ SIZES = (500, 1000, 2000, 5000)
 SHARDS = 8
 
 
+def _peak_rss_mb() -> float:
+    """This process's own peak resident memory [MB]: VmHWM of /proc/self/status. Not ``ru_maxrss``, which Linux carries
+    over an exec from the parent (a child spawned by a 1.8 GB bench process reports 1.8 GB before it does anything)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def _one_size(n_trials: int, shard: bool, out: Any) -> None:
     import numpy as np
 
@@ -33,7 +46,7 @@ def _one_size(n_trials: int, shard: bool, out: Any) -> None:
     bundle = load_bundle(None)
     study = study_of_size(n_trials, seed=0)
     horizon = max(bundle.horizon, study.horizon())
-    rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    rss_before = _peak_rss_mb()
     v = study.velocities(horizon)
     labels = study.labels
     sets = {e: (v[labels == 1 - e], v[labels == e]) for e in (1, 0)}
@@ -46,7 +59,7 @@ def _one_size(n_trials: int, shard: bool, out: Any) -> None:
         pairs += len(ne) * len(en)
     seconds = time.perf_counter() - t
     out.put({"n_trials": n_trials, "seconds": seconds, "pairs": pairs, "shard": shard,
-             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+             "peak_rss_mb": _peak_rss_mb(),
              "rss_before_tables_mb": rss_before, "n_not_encoding": int((labels == 0).sum()),
              "n_encoding": int((labels == 1).sum())})
 
