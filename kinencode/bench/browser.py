@@ -132,9 +132,9 @@ def run(bundle: Bundle, study: TrialSet, repeats: int, quick: bool) -> list[Reco
     """The ``browser`` group: ``app.browser.change_c_p95``, ``app.browser.fps`` and ``app.browser.fps_light``."""
     if shutil.which(CHROMIUM) is None and not Path(CHROMIUM).is_file():
         return [record("app.browser.change_c_p95", float("nan"), "ms", skipped=f"no Chromium at {CHROMIUM}")]
-    n = 5 if quick else 20
-    full = measure_page(bundle, study, light=False, n_changes=n, fps_seconds=2.0 if quick else 5.0)
-    light = measure_page(bundle, study, light=True, n_changes=n, fps_seconds=2.0 if quick else 5.0)
+    n = 3 if quick else 20
+    full = measure_page(bundle, study, light=False, n_changes=n, fps_seconds=1.0 if quick else 5.0)
+    light = measure_page(bundle, study, light=True, n_changes=n, fps_seconds=1.0 if quick else 5.0)
     common = {"viewport": f"{VIEWPORT['width']}x{VIEWPORT['height']}", "renderer": "headless Chromium, SwiftShader"}
 
     def stats(ms: list[float]) -> dict[str, float]:

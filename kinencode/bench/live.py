@@ -276,17 +276,20 @@ def lsl_floor(n_samples: int = 3_000, rate: float = 100.0) -> dict[str, float]:
 
 
 def bench_live(bundle, study=None, repeats: int = 1, *, n_samples: int = 10_000, transports: tuple[str, ...] = ("lsl",),
-               robot: str | None = "panda") -> list[dict[str, Any]]:
+               robot: str | None = "panda", compare: bool = True) -> list[dict[str, Any]]:
     """``live.end_to_end_p99`` [ms] (LSL; ``live.tcp.end_to_end_p99`` with "tcp" in transports), median in detail."""
     out = []
     for transport in transports:
         m = measure_latency(bundle, study, n_samples=n_samples, transport=transport, robot=robot)
         prefix = "live" if transport == "lsl" else f"live.{transport}"
         detail = {k: v for k, v in m.items() if k != "p99_ms"}
-        if transport == "lsl":  # liblsl's own floor, measured right after on the same machine
+        if transport == "lsl" and compare:  # liblsl's own floor, measured right after on the same machine
             detail |= lsl_floor(max(n_samples // 5, 500), 1.0 / float(bundle.dt))
         out.append(record(f"{prefix}.end_to_end_p99", m["p99_ms"], "ms", target_ms=1.0, **detail))
-        if "joints_p99_ms" in m:
+        if "joints_p99_ms" in m and not compare:
+            out.append(record(f"{prefix}.joints.end_to_end_p99", m["joints_p99_ms"], "ms", target_ms=1.5,
+                              what="input sample pushed -> its joint angles received (IK inline)", **detail))
+        elif "joints_p99_ms" in m:
             # What dominates the joint stream: the same chain with the IK handed to a thread of its own (the
             # previous design), run right after on a fifth of the samples.
             threaded = measure_latency(bundle, study, n_samples=max(n_samples // 5, 500), transport=transport,
@@ -323,7 +326,8 @@ def soak(bundle, study=None, *, minutes: float = 10.0, transport: str = "lsl", r
 
 def run(bundle, study, repeats: int, quick: bool) -> list[Record]:
     """The ``live`` group: end-to-end p99 over LSL and over TCP."""
-    return bench_live(bundle, study, transports=("lsl", "tcp"), n_samples=2_000 if quick else 8_000)
+    # --quick checks that the chain runs: fewer samples, and no floor or IK-thread comparison runs.
+    return bench_live(bundle, study, transports=("lsl", "tcp"), n_samples=500 if quick else 8_000, compare=not quick)
 
 
 def soak_records(bundle, study=None, *, minutes: float = 60.0, robot: str | None = "panda") -> list[Record]:
