@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from kinencode.bench.records import Record, record
+from kinencode.bench.records import Record, memory_mb, record
 from kinencode.live.config import LiveConfig
 from kinencode.live.sample import FILLED, STALLED
 from kinencode.live.protocol import parse_extras
@@ -111,14 +111,7 @@ def _read_outputs(transport: str, where: dict[str, Any], lsl_config: str | None,
 
 def rss_mb() -> float:
     """Resident memory of this process [MB] (Linux /proc; NaN elsewhere)."""
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1]) / 1024
-    except OSError:
-        pass
-    return float("nan")
+    return memory_mb("VmRSS")
 
 
 def _trials(bundle, study, n: int = 20):

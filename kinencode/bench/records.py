@@ -13,7 +13,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["Record", "median_time", "record", "time_once"]
+__all__ = ["Record", "median_time", "memory_mb", "record", "time_once"]
 
 Record = dict[str, Any]
 
@@ -35,3 +35,16 @@ def time_once(fn: Callable[[], Any]) -> float:
     t = time.perf_counter()
     fn()
     return time.perf_counter() - t
+
+
+def memory_mb(field: str = "VmRSS") -> float:
+    """A memory figure of this process from Linux's /proc/self/status [MB]: ``VmRSS`` (resident now) or ``VmHWM``
+    (its own peak; unlike ``ru_maxrss``, not carried over an exec from the parent). NaN where there is no /proc."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith(f"{field}:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return float("nan")

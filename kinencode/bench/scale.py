@@ -1,7 +1,7 @@
 """How training's table step scales with the study: both w̃ tables of synthetic studies of 500 to 5 000 trials.
 
-Each size runs in a fresh process (so that its peak memory is its own): a synthetic study of that many trials
-(:func:`kinencode.synth.study_of_size`), the embedded bundle's ε̂, and both tables of Algorithm 1 over every
+Each size runs in a fresh process, so that its peak memory is its own (``VmHWM``, not ``ru_maxrss``, which Linux
+carries over an exec from the parent): a synthetic study of that many trials (:func:`kinencode.synth.study_of_size`), the embedded bundle's ε̂, and both tables of Algorithm 1 over every
 baseline trial against every CS+ trial (the table grows as N_¬e · N_e). One shard, an eighth of the rows, is also
 timed: the rows of the table are independent, so that is what one worker of a sharded run would do.
 """
@@ -9,11 +9,10 @@ timed: the rows of the table are independent, so that is what one worker of a sh
 from __future__ import annotations
 
 import multiprocessing
-import resource
 import time
 from typing import Any
 
-from kinencode.bench.records import Record, record
+from kinencode.bench.records import Record, memory_mb, record
 from kinencode.bundle import Bundle
 from kinencode.trials import TrialSet
 
@@ -21,19 +20,6 @@ __all__ = ["SIZES", "measure", "run"]
 
 SIZES = (500, 1000, 2000, 5000)
 SHARDS = 8
-
-
-def _peak_rss_mb() -> float:
-    """This process's own peak resident memory [MB]: VmHWM of /proc/self/status. Not ``ru_maxrss``, which Linux carries
-    over an exec from the parent (a child spawned by a 1.8 GB bench process reports 1.8 GB before it does anything)."""
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) / 1024
-    except OSError:
-        pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def _one_size(n_trials: int, shard: bool, out: Any) -> None:
@@ -46,7 +32,7 @@ def _one_size(n_trials: int, shard: bool, out: Any) -> None:
     bundle = load_bundle(None)
     study = study_of_size(n_trials, seed=0)
     horizon = max(bundle.horizon, study.horizon())
-    rss_before = _peak_rss_mb()
+    rss_before = memory_mb("VmHWM")
     v = study.velocities(horizon)
     labels = study.labels
     sets = {e: (v[labels == 1 - e], v[labels == e]) for e in (1, 0)}
@@ -59,7 +45,7 @@ def _one_size(n_trials: int, shard: bool, out: Any) -> None:
         pairs += len(ne) * len(en)
     seconds = time.perf_counter() - t
     out.put({"n_trials": n_trials, "seconds": seconds, "pairs": pairs, "shard": shard,
-             "peak_rss_mb": _peak_rss_mb(),
+             "peak_rss_mb": memory_mb("VmHWM"),
              "rss_before_tables_mb": rss_before, "n_not_encoding": int((labels == 0).sum()),
              "n_encoding": int((labels == 1).sum())})
 
