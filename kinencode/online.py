@@ -30,7 +30,8 @@ Where this follows the paper and where the reference implementation, and why:
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING, Protocol
+from collections.abc import Callable, Hashable
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -41,7 +42,7 @@ from kinencode.errors import InputError
 if TYPE_CHECKING:
     from kinencode.encoder import Encoder
 
-__all__ = ["Corrector", "OnlineAlterer", "OnlineConfig", "correction", "eps_so_far"]
+__all__ = ["Corrector", "OnlineAlterer", "OnlineConfig", "correction", "eps_so_far", "per_array"]
 
 
 class Corrector(Protocol):
@@ -189,20 +190,27 @@ class OnlineAlterer:
 
 
 _ONES3 = np.ones(3)
-_TIME_MAJOR: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+_PER_ARRAY: dict[tuple[Hashable, ...], tuple[np.ndarray, Any]] = {}
+
+
+def per_array(velocities: np.ndarray, compute: Callable[[], Any], *key: Hashable) -> Any:
+    """``compute()``, a figure of a training-set array, computed once per array (and ``key``) and shared by every
+    alterer of a bundle: one reach's alterer is built per movement, and none may redo a pass over the whole set.
+    Keyed by the array's identity, which is kept alive with the entry; the few most recent entries are kept."""
+    k = (id(velocities), *key)
+    hit = _PER_ARRAY.get(k)
+    if hit is None or hit[0] is not velocities:
+        hit = (velocities, compute())
+        _PER_ARRAY[k] = hit
+        while len(_PER_ARRAY) > 32:
+            _PER_ARRAY.pop(next(iter(_PER_ARRAY)))
+    return hit[1]
 
 
 def _time_major(velocities: np.ndarray) -> np.ndarray:
-    """A training set (N, H, 3) as a contiguous (H, N, 3) copy, made once per array: sample t of every signal is then
-    one contiguous block, which the per-sample distance update reads (every alterer of a bundle shares it)."""
-    key = id(velocities)
-    hit = _TIME_MAJOR.get(key)
-    if hit is None or hit[0] is not velocities:
-        hit = (velocities, np.ascontiguousarray(np.swapaxes(velocities, 0, 1)))
-        _TIME_MAJOR[key] = hit
-        while len(_TIME_MAJOR) > 8:
-            _TIME_MAJOR.pop(next(iter(_TIME_MAJOR)))
-    return hit[1]
+    """A training set (N, H, 3) as a contiguous (H, N, 3) copy: sample t of every signal is then one contiguous
+    block, which the per-sample distance update reads."""
+    return per_array(velocities, lambda: np.ascontiguousarray(np.swapaxes(velocities, 0, 1)), "time-major")
 
 
 def _squared_distances(samples: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -42,7 +42,7 @@ import numpy as np
 
 from kinencode import signals
 from kinencode.blending import WTable, blend
-from kinencode.online import OnlineAlterer, OnlineConfig
+from kinencode.online import OnlineAlterer, OnlineConfig, per_array
 
 if TYPE_CHECKING:
     from kinencode.encoder import Encoder
@@ -132,22 +132,9 @@ def aim_correction(error: np.ndarray, c: np.ndarray | float, d_eta: np.ndarray, 
     return (np.asarray(gain, np.float64) * speed / path * shrink)[..., None] * predicted
 
 
-_REMAINING: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-
-
 def _remaining_of(velocities: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """:func:`remaining` of a training set, computed once per array (every alterer of a bundle shares its D_¬e)."""
-    key = id(velocities)
-    hit = _REMAINING.get(key)
-    if hit is None or hit[0] is not velocities:
-        hit = (velocities, *remaining(velocities, dt))
-        _REMAINING[key] = hit
-        while len(_REMAINING) > 8:
-            _REMAINING.pop(next(iter(_REMAINING)))
-    return hit[1], hit[2]
-
-
-_RESTED: dict[tuple[int, float, int], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+    return per_array(velocities, lambda: remaining(velocities, dt), "remaining", float(dt))
 
 
 def rested_references(encoding: np.ndarray, dt: float, horizon: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -155,32 +142,19 @@ def rested_references(encoding: np.ndarray, dt: float, horizon: int) -> tuple[np
     :func:`remaining` displacement and path: (rested (N, H', 3), D (N, H', 3), L (N, H')). Computed once per array,
     so that choosing the reference at T0 is a lookup, not a pass over the signal (it fell on 1 % of the samples and set
     the stream's p99); trailing zeros change none of the values."""
-    key = (id(encoding), float(dt), int(horizon))
-    hit = _RESTED.get(key)
-    if hit is None or hit[0] is not encoding:
+    def compute() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         rest = [come_to_rest(v, REST, horizon) for v in np.asarray(encoding, np.float64)]
         rested = np.zeros((len(rest), max(len(r) for r in rest), 3))
         for i, r in enumerate(rest):
             rested[i, : len(r)] = r
-        hit = (encoding, rested, *remaining(rested, dt))
-        _RESTED[key] = hit
-        while len(_RESTED) > 8:
-            _RESTED.pop(next(iter(_RESTED)))
-    return hit[1], hit[2], hit[3]
+        return (rested, *remaining(rested, dt))
 
-
-_LENGTHS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    return per_array(encoding, compute, "rested", float(dt), int(horizon))
 
 
 def _lengths_of(velocities: np.ndarray) -> np.ndarray:
     """:func:`kinencode.signals.signal_length` of a training set, computed once per array."""
-    hit = _LENGTHS.get(id(velocities))
-    if hit is None or hit[0] is not velocities:
-        hit = (velocities, np.asarray(signals.signal_length(velocities)))
-        _LENGTHS[id(velocities)] = hit
-        while len(_LENGTHS) > 8:
-            _LENGTHS.pop(next(iter(_LENGTHS)))
-    return hit[1]
+    return per_array(velocities, lambda: np.asarray(signals.signal_length(velocities)), "lengths")
 
 
 class GainCorrector(Protocol):
