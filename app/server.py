@@ -12,8 +12,8 @@ import time
 from pathlib import Path
 
 import viser
-from threadpoolctl import threadpool_limits
 
+from kinencode.blas import one_blas_thread
 from kinencode.bundle import Bundle
 from kinencode.live import LiveConfig, LiveSession
 from kinencode.trials import TrialSet
@@ -26,23 +26,12 @@ from kinencode_app.stimuli import ranker_for
 
 _log = logging.getLogger(__name__)
 
-__all__ = ["App", "LIGHT_MAX_FACES", "Player", "serve", "single_threaded_blas"]
+__all__ = ["App", "LIGHT_MAX_FACES", "Player", "serve"]
 
 FRAME_S = 0.02
 """Playback period [s]: 50 pose updates a second."""
 GUI_EVERY = 10
 """The time slider and plot cursor move every 10th playback frame (5 a second)."""
-
-
-def single_threaded_blas() -> threadpool_limits:
-    """BLAS on one thread in this process until the returned limiter's ``restore_original_limits()``.
-
-    The app's products are small (a 3x3 system, one signal through ε̂, the prefixes of one trial) and come from many
-    threads: a BLAS worker thread gains nothing on them, and after each call it spins, taking a core from the
-    thread that waits for the next result: measured on 2 shared cores, the process's CPU time for a new trial
-    doubled, for the same results.
-    """
-    return threadpool_limits(limits=1, user_api="blas")
 
 
 class Player:
@@ -107,7 +96,7 @@ class App:
     def __init__(self, bundle: Bundle, study: TrialSet, *, robot: str = "panda", host: str = "127.0.0.1",
                  port: int = 8080, out_dir: Path | None = None, live_port: int | None = None,
                  live_config: LiveConfig | None = None, light: bool = False, auto_light: bool = True) -> None:
-        self._blas = single_threaded_blas()
+        one_blas_thread.acquire()  # the app's products are small and come from many threads (kinencode.blas)
         self.computations = Computations(bundle, study)
         self.computations.summaries()
         self.ranker = ranker_for(self.computations)
@@ -126,7 +115,7 @@ class App:
         except BaseException:
             if self.live is not None:
                 self.live.stop()
-            self._blas.restore_original_limits()
+            one_blas_thread.release()
             raise
         self.server.scene.set_up_direction("+z")
         self.light = light
@@ -181,7 +170,7 @@ class App:
         if self.live is not None:
             self.live.stop()
         self.server.stop()
-        self._blas.restore_original_limits()
+        one_blas_thread.release()
 
 
 def serve(*, data: Path | None = None, bundle: Path | None = None, robot: str = "panda", host: str = "127.0.0.1",

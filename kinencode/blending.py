@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import threading
 from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING
 
@@ -33,6 +32,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from kinencode import signals
+from kinencode.blas import one_blas_thread
 from kinencode.errors import InputError
 
 if TYPE_CHECKING:
@@ -153,7 +153,7 @@ def w_table(encoder: Encoder, not_encoding: np.ndarray, encoding: np.ndarray, *,
     all_len = signals.signal_length(all_v)
     len_ne, len_en = all_len[:n_ne], all_len[n_ne:]
 
-    with _one_blas_thread, ThreadPoolExecutor(max_workers=_n_cores()) as pool:
+    with one_blas_thread, ThreadPoolExecutor(max_workers=_n_cores()) as pool:
         index, fallback, near = _decide_pairs(encoder, all_v, all_len, n_ne, e_des=e_des, grid=grid,
                                               threshold=threshold, batch_pairs=batch_pairs, progress=progress,
                                               pool=pool)
@@ -200,37 +200,6 @@ def _decide_pairs(encoder: Encoder, all_v: np.ndarray, all_len: np.ndarray, n_ne
         for done in pool.map(run_block, range(0, n_ne, rows_per_block)):
             bar.update(done)
     return index, fallback, near
-
-
-class _OneBlasThread:
-    """BLAS limited to one thread while any table is being computed (the limit is process-wide): the table runs its
-    own threads, and a multi-threaded BLAS on a loaded 2-core machine made its many mid-sized products up to ten
-    times slower. Tables computed at once from several threads share the limit; the last one to finish lifts it."""
-
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self._users = 0
-        self._limit = None
-        self._controller = None
-
-    def __enter__(self) -> None:
-        with self._lock:
-            if self._users == 0:
-                if self._controller is None:
-                    from threadpoolctl import ThreadpoolController
-
-                    self._controller = ThreadpoolController()  # finding the loaded libraries takes ~0.5 ms: once
-                self._limit = self._controller.limit(limits=1, user_api="blas")
-            self._users += 1
-
-    def __exit__(self, *exc: object) -> None:
-        with self._lock:
-            self._users -= 1
-            if self._users == 0:
-                self._limit.restore_original_limits()
-
-
-_one_blas_thread = _OneBlasThread()
 
 
 def _n_cores() -> int:

@@ -20,6 +20,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from kinencode.blas import one_blas_thread
 from kinencode.live.config import LiveConfig
 from kinencode.live.engine import LiveEngine, warn_rate_limited
 from kinencode.live.monitor import LiveMonitor, LiveStats
@@ -74,6 +75,7 @@ class LiveSession:
         self.engine = LiveEngine(bundle, config, monitor=self.monitor, stats=self.stats)
         self.on_sample = on_sample
         self._stop = threading.Event()
+        self._holds_blas = False
         self._threads: list[threading.Thread] = []
         self._scale = config.scale
         self._dt = float(bundle.dt)
@@ -119,7 +121,10 @@ class LiveSession:
         return out
 
     def start(self) -> LiveSession:
-        """Start the threads; returns self."""
+        """Start the threads, with BLAS on one thread until :meth:`stop` (:mod:`kinencode.blas`); returns self."""
+        if not self._holds_blas:
+            one_blas_thread.acquire()  # a spinning BLAS worker takes a core from the stream's threads
+            self._holds_blas = True
         target = self._run_lsl if self.source == "lsl" else self._run_tcp
         self._spawn(target, "kinencode-live-input")
         if self.robot is not None and self.ik_thread:
@@ -152,6 +157,9 @@ class LiveSession:
         if self._listener is not None:
             self._listener.close()
         self._lsl_out = self._lsl_joints = None
+        if self._holds_blas:
+            one_blas_thread.release()
+            self._holds_blas = False
 
     def wait(self, duration: float | None = None) -> None:
         """Block until ``duration`` [s] passed (None: until stopped or interrupted)."""
