@@ -41,7 +41,8 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 
 from kinencode import signals
-from kinencode.blending import WTable, blend
+from kinencode import smooth_step as kernel
+from kinencode.blending import WTable
 from kinencode.online import OnlineAlterer, OnlineConfig, per_array
 
 if TYPE_CHECKING:
@@ -105,7 +106,7 @@ def remaining(velocities: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray
     v = np.asarray(velocities, np.float64)
     d = np.flip(np.cumsum(np.flip(v, axis=-2), axis=-2), axis=-2) * dt
     path = np.flip(np.cumsum(np.flip(np.linalg.norm(v, axis=-1), axis=-1), axis=-1), axis=-1) * dt
-    return d, path
+    return np.ascontiguousarray(d), np.ascontiguousarray(path)  # contiguous: the compiled stream step reads them
 
 
 def aim_correction(error: np.ndarray, c: np.ndarray | float, d_eta: np.ndarray, d_ref: np.ndarray,
@@ -168,91 +169,90 @@ class GainCorrector(Protocol):
         ...
 
 
+def _index_property(slot: int, doc: str) -> property:
+    """An index of the compiled step's integer state as an attribute: None where the state holds −1."""
+    def get(self) -> int | None:
+        i = int(self._n[slot])
+        return None if i < 0 else i
+
+    def put(self, i: int | None) -> None:
+        self._n[slot] = -1 if i is None else i
+
+    return property(get, put, doc=doc)
+
+
 class SmoothAlterer(OnlineAlterer):
     """The smooth online scheme (module docstring); same arguments as :class:`OnlineAlterer`.
 
     ``corrector`` is a :class:`GainCorrector`; ``alpha_history`` records the gain g(t) on every axis, and
-    ``c_history`` the ramped c(t).
+    ``c_history`` the ramped c(t). Each sample is one call of the compiled step (:mod:`kinencode.smooth_step`); a
+    corrector with ``as_arrays()`` (the trained :class:`kinencode.corrector.SmoothPolicy`) runs inside it, any other
+    is asked from Python at each decision.
     """
 
     def __init__(self, table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, *, dt: float,
                  config: OnlineConfig = OnlineConfig(), corrector: GainCorrector | None = None,
                  p_start: np.ndarray | None = None, encoder: Encoder | None = None,
                  assumption_checked: bool = False) -> None:
+        # The stream's state, which the compiled step reads and writes (the attributes below are views of it).
+        self._f = np.zeros(kernel.N_F)
+        self._n = np.zeros(kernel.N_N, np.int64)
+        self._f[[kernel.C_FROM, kernel.C_TO, kernel.C]] = 1.0
+        self._n[[kernel.ETA_FROM, kernel.ETA_TO, kernel.NEAREST, kernel.REFERENCE]] = -1
         super().__init__(table, not_encoding, encoding, dt=dt, config=config, corrector=None, p_start=p_start,
                          encoder=encoder, assumption_checked=assumption_checked)
         self.gain_corrector = corrector
-        self._rem_ne = _remaining_of(not_encoding, dt) if corrector is not None else None
-        self._rem_ref: tuple[np.ndarray, np.ndarray] | None = None
-        self._eta_from = self._eta_to = 0
-        self._c_from = self._c_to = 1.0
-        self._g_from = self._g_to = 0.0
-        self._ramp_start = 0
-        self._ref_len = 0
-        self._ref: np.ndarray | None = None
-        self._moving = np.zeros(3)
-        self._since_moving = 0
-        self.gain = 0.0
+        self._f[kernel.PSTART: kernel.PSTART + 3] = self.p_start
+        policy = getattr(corrector, "as_arrays", None)
+        mode = 0 if corrector is None else 1 if policy is not None else 2
+        rested, d_ref, l_ref = rested_references(self._en, dt, self.horizon)
+        if corrector is None:
+            d_ne, l_ne = np.zeros((0, 0, 3)), np.zeros((0, 0))
+        else:
+            d_ne, l_ne = _remaining_of(not_encoding, dt)
+        if policy is not None:
+            weights = policy()
+            k_s, k_out = weights.pop("k_s"), weights.pop("k_out")
+            forward = tuple(weights[k] for k in ("scale", "w0", "b0", "w1", "b1", "w2", "b2", "gains"))
+        else:
+            k_s, k_out = 1.0, 1.0
+            forward = (np.ones(21), np.zeros((21, 1)), np.zeros(1), np.zeros((1, 1)), np.zeros(1), np.zeros((1, 1)),
+                       np.zeros(1), np.zeros(1))
+        self._config = np.array([config.t0, config.delta_t, config.match == "altered", mode, dt, REST, AIM_RADIUS,
+                                 L_MIN, k_s / k_out, k_s], np.float64)
+        self._arrays = (self._ne_by_t, self._en_by_t, self._cum_ne, self._cum_en, rested, d_ref, l_ref,
+                        _lengths_of(self._en).astype(np.int64), d_ne, l_ne, np.ascontiguousarray(table.index),
+                        np.asarray(table.grid, np.float64), *forward)
+        self._alpha = np.zeros(3)
 
-    def _future(self, t: int, s: float) -> tuple[np.ndarray, np.ndarray, float, float]:
-        """(D_η, D_r, L_η, L_r) at sample t (zeros past the ends). η is the nearest D_¬e trial of the last decision,
-        reached from the one before along the ramp (weight ``s`` of the new one): the prediction never jumps."""
-        d_ne, l_ne = self._rem_ne
-        d_r, l_r = self._rem_ref
-        at_ne = t < d_ne.shape[1]
-        at_r = t < len(d_r)
-        d_eta = (1.0 - s) * d_ne[self._eta_from, t] + s * d_ne[self._eta_to, t] if at_ne else np.zeros(3)
-        l_eta = float((1.0 - s) * l_ne[self._eta_from, t] + s * l_ne[self._eta_to, t]) if at_ne else 0.0
-        return d_eta, d_r[t] if at_r else np.zeros(3), l_eta, float(l_r[t]) if at_r else 0.0
+    # The state as attributes, read and written through the arrays the step advances.
+    t = property(lambda self: int(self._n[kernel.T]), lambda self, v: self._n.__setitem__(kernel.T, v))
+    c = property(lambda self: float(self._f[kernel.C]), lambda self, v: self._f.__setitem__(kernel.C, v))
+    gain = property(lambda self: float(self._f[kernel.GAIN]))
+    p_h = property(lambda self: self._f[kernel.PH: kernel.PH + 3].copy(),
+                   lambda self, v: self._f.__setitem__(slice(kernel.PH, kernel.PH + 3), v))
+    p_a = property(lambda self: self._f[kernel.PA: kernel.PA + 3].copy(),
+                   lambda self, v: self._f.__setitem__(slice(kernel.PA, kernel.PA + 3), v))
 
-    def _ref_sample(self, t: int) -> np.ndarray:
-        if self._ref is None or t >= len(self._ref):
-            return np.zeros(3)
-        return self._ref[t]
+    nearest = _index_property(kernel.NEAREST, "The D_¬e trial nearest to the samples so far (None before the first).")
+    reference = _index_property(kernel.REFERENCE, "The reference v_r, chosen at T0 (None before).")
 
     def push(self, v_h: np.ndarray) -> np.ndarray:
         """Take the human velocity sample at t [m/s]; return the altered one [m/s] and advance t."""
-        v_h = np.asarray(v_h, np.float64).reshape(3)
-        t = self.t
-        k = t - self._ramp_start
-        n = self.config.delta_t
-        self.c = ramp(self._c_from, self._c_to, k, n)
-        self.gain = ramp(self._g_from, self._g_to, k, n)
-        if v_h.any() or t == 0:
-            self._moving, self._since_moving = v_h, 0
-            v_blend = v_h
-        else:
-            self._since_moving += 1
-            v_blend = resting(self._moving, self._since_moving, REST)
-        v_a = blend(v_blend, self._ref_sample(t), self.c)
-        if self.gain_corrector is not None and self._rem_ref is not None:
-            v_a = v_a + aim_correction(self.p_h - self.p_a, self.c, *self._future(t, min_jerk(k / n)), v_a,
-                                       self.gain)
-        return self._advance(t, v_h, v_a, self.c, np.full(3, self.gain))
-
-    def _decide(self, v_h: np.ndarray, v_a: np.ndarray) -> None:
-        """After sample t−1: at t = T_i start the ramps of c (and g) towards their new targets from sample t on."""
-        t = self.t
-        t0, dT = self.config.t0, self.config.delta_t
-        if t == t0:
-            self.reference = int(np.argmin(self._cum_en))
-            rested, d_ref, l_ref = rested_references(self._en, self.dt, self.horizon)
-            self._ref_len = int(_lengths_of(self._en)[self.reference])
-            self._ref = rested[self.reference]
-            if self.gain_corrector is not None:
-                self._rem_ref = d_ref[self.reference], l_ref[self.reference]
-        if t >= t0 and (t - t0) % dT == 0:
-            # The ramp begun at the last decision has ended (it lasts ΔT): its target is the value now.
-            k = t - self._ramp_start
-            self._c_from = float(ramp(self._c_from, self._c_to, k, dT))
-            self._g_from = float(ramp(self._g_from, self._g_to, k, dT))
-            self._g_to = self._g_from
-            self._c_to = float(self.table.c(self.nearest, self.reference))
-            self._eta_from = self.nearest if t == t0 else self._eta_to
-            self._eta_to = self.nearest
-            if self.gain_corrector is not None:
-                d_eta, d_ref, _, _ = self._future(t, 1.0)
-                predicted = (self.p_h - self.p_a) + (1.0 - self._c_to) * (d_eta - d_ref)
-                self._g_to = float(self.gain_corrector.act(t, self.p_h - self.p_start, self.p_a - self.p_start, v_h,
-                                                           v_a, self._c_to, self._g_from, self._ref_len, predicted))
-            self._ramp_start = t
+        v_h = np.ascontiguousarray(v_h, np.float64).reshape(3)
+        v_a = np.empty(3)
+        f, n = self._f, self._n
+        if kernel.step(f, n, v_h, v_a, self._config, *self._arrays) == kernel.ASK:
+            p0 = self.p_start
+            f[kernel.G_TO] = float(self.gain_corrector.act(
+                int(n[kernel.T]), self.p_h - p0, self.p_a - p0, v_h, v_a, float(f[kernel.C_TO]),
+                float(f[kernel.G_FROM]), int(n[kernel.REF_LEN]), f[kernel.PRED: kernel.PRED + 3].copy()))
+        gain = f[kernel.GAIN]
+        if gain != self._alpha[0]:  # the history shares one array per gain level held (nobody writes into them)
+            self._alpha = np.full(3, gain)
+        self.c_history.append(float(f[kernel.C]))
+        self.alpha_history.append(self._alpha)
+        self.nearest_history.append(int(n[kernel.NEAREST]))
+        self._v_h.append(v_h)
+        self._v_a.append(v_a)
+        return v_a

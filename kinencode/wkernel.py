@@ -14,33 +14,20 @@ within the caller's rounding bound of its threshold is flagged ``near``, and the
 literally. That is what keeps the table identical to :func:`kinencode.blending.literal_table` although the two sum
 in different orders.
 
-Compiled on first use and cached on disk (``cache=True``); where no cache directory is writable (a read-only
-install and home), numba refuses to cache, and the functions are compiled in memory once per process instead.
-They release the GIL, so the caller runs blocks of rows on several threads.
+Compiled on first use and cached on disk (:func:`kinencode.compiled.compiled`). The functions release the GIL, so
+the caller runs blocks of rows on several threads.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from kinencode.compiled import compiled
 
 __all__ = ["breakpoint_logits", "decide_rows"]
 
 
-def _compiled(fn=None, *, inline: bool = False):
-    """``njit`` with an on-disk cache where one can be written, else in memory: numba raises at decoration time
-    when it finds no writable cache directory. ``inline``: a small per-pair helper, inlined by numba itself."""
-    if fn is None:
-        return lambda f: _compiled(f, inline=inline)
-    # numpy's error model: x / 0 gives inf, without an exception check in the loop.
-    options = {"nogil": True, "error_model": "numpy", "inline": "always" if inline else "never"}
-    try:
-        return njit(cache=True, **options)(fn)
-    except RuntimeError:
-        return njit(cache=False, **options)(fn)
-
-
-@_compiled
+@compiled
 def _units_uniform(z_h, z_r, c, inv_step, w, bins, terms_a, terms_b):
     """Per hidden unit: its histogram bin (``bins``) on a uniform grid, by arithmetic, and its two head terms w·z_r
     and w·delta. One loop of selects without branches, which the compiler vectorises.
@@ -62,7 +49,7 @@ def _units_uniform(z_h, z_r, c, inv_step, w, bins, terms_a, terms_b):
         terms_b[h] = w[h] * d
 
 
-@_compiled(inline=True)
+@compiled(inline=True)
 def _units_sorted(z_h, z_r, c, w, bins, terms_a, terms_b):
     """:func:`_units_uniform` on any ascending grid: m by binary search."""
     n_c = len(c)
@@ -75,7 +62,7 @@ def _units_sorted(z_h, z_r, c, w, bins, terms_a, terms_b):
         terms_b[h] = w[h] * d
 
 
-@_compiled
+@compiled
 def breakpoint_logits(z_h, z_r, c, inv_step, w, b, scratch, bins, out):
     """Logits ``b + w·relu(z_r + c_g·(z_h − z_r))`` of one pair at every grid value c_g (ascending), into ``out``.
 
@@ -109,7 +96,7 @@ def breakpoint_logits(z_h, z_r, c, inv_step, w, b, scratch, bins, out):
         out[g] += above_a + c[g] * above_b
 
 
-@_compiled(inline=True)
+@compiled(inline=True)
 def _scan(y, lo, s_lo, s_hi, has_hi, rule):
     """The largest grid index the threshold accepts, or −1, and whether a deciding comparison was within its margin.
 
@@ -134,7 +121,7 @@ def _scan(y, lo, s_lo, s_hi, has_hi, rule):
     return -1, near
 
 
-@_compiled
+@compiled
 def decide_rows(row_start, row_stop, z, pos, lengths, n_rows, s_pure, c, inv_step, lo, has_hi, w, b, rules,
                 index, fallback, near):
     """Decide every pair of table rows row_start … row_stop − 1 into ``index``, ``fallback`` and ``near`` (N_ne, N_e).

@@ -207,3 +207,35 @@ def test_the_policys_state_of_one_stream_is_the_environments_state():
         expected = smooth_state(t, p_h, p_a, v_h, v_a, c, g, n, pred, 150.0, config=cfg)
         np.testing.assert_allclose(policy.state(t, p_h, p_a, v_h, v_a, c, g, n, pred), expected, rtol=1e-12)
         assert policy.act(t, p_h, p_a, v_h, v_a, c, g, n, pred) == GAINS[np.argmax(policy.q_values(expected))]
+
+
+class _AskedFromPython:
+    """The same policy, asked from Python at each decision (no ``as_arrays``): NumPy's forward pass decides."""
+
+    def __init__(self, policy):
+        self.policy = policy
+
+    def act(self, *args):
+        return self.policy.act(*args)
+
+
+def test_the_compiled_step_decides_as_the_policys_numpy_forward_pass(setup, toy_study):
+    from kinencode.corrector import N_SMOOTH_STATE, SmoothPolicy
+
+    rng = np.random.default_rng(5)
+    h = 32
+    weights = [(rng.normal(size=(h, N_SMOOTH_STATE)), rng.normal(size=h)), (rng.normal(size=(h, h)) / 4, rng.normal(size=h)),
+               (rng.normal(size=(len(GAINS), h)), rng.normal(size=len(GAINS)))]
+    cfg = CorrectorConfig()
+    policy = SmoothPolicy(weights, k_s=150.0, position_scale=cfg.position_scale, error_scale=cfg.error_scale,
+                          velocity_scale=cfg.velocity_scale, k_out=cfg.k_out)
+    ne = setup[0]
+    levels = set()
+    for trial in (0, 3, 7, 11):
+        inside, a = _stream(setup, ne[trial], 150, policy)
+        asked, b = _stream(setup, ne[trial], 150, _AskedFromPython(policy))
+        np.testing.assert_array_equal(np.array(a.alpha_history), np.array(b.alpha_history))
+        np.testing.assert_array_equal(inside, asked)
+        on = a.config
+        levels |= set(np.array(a.alpha_history)[on.t0 + on.delta_t:: on.delta_t, 0])  # where each ramp has ended
+    assert levels <= set(GAINS) and len(levels) >= 2  # the policy's choices were compared, not one constant

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
 
@@ -113,14 +114,23 @@ class SmoothPolicy(Policy):
               reference_length: int, predicted_error: np.ndarray) -> np.ndarray:
         """:func:`kinencode.corrector.smooth_env.smooth_state` of one stream (21,), written out: one array built and
         scaled in one multiplication per decision (a test checks both agree)."""
-        scale = getattr(self, "_state_scale", None)
-        if scale is None:
-            pos, err, vel = 1.0 / self.position_scale, 1.0 / self.error_scale, 1.0 / self.velocity_scale
-            scale = self._state_scale = np.array([pos] * 3 + [err] * 3 + [vel] * 6 + [1.0, vel, 1.0, 1.0, 1.0, 1.0]
-                                                 + [err] * 3)
         progress = max(1.0 - t / max(float(reference_length), 1.0), 0.0)
         s = np.concatenate((p_h, p_h - p_a, v_h, v_h - v_a,
                             (self.k_s / self.k_out, math.sqrt(float(v_h @ v_h)), t / self.k_s, c, gain, progress),
                             predicted_error))
-        s *= scale
+        s *= self.state_scale
         return s
+
+    @functools.cached_property
+    def state_scale(self) -> np.ndarray:
+        """What :meth:`state` multiplies the raw state by (21,): the position, error and velocity scales."""
+        pos, err, vel = 1.0 / self.position_scale, 1.0 / self.error_scale, 1.0 / self.velocity_scale
+        return np.array([pos] * 3 + [err] * 3 + [vel] * 6 + [1.0, vel, 1.0, 1.0, 1.0, 1.0] + [err] * 3)
+
+    def as_arrays(self) -> dict[str, np.ndarray | float]:
+        """This greedy policy for the smooth stream's compiled step (:mod:`kinencode.smooth_step`), which builds the
+        state and runs the forward pass itself: the state's scale, the weights as (in, out), the biases, the gain
+        levels, k_s and k_out."""
+        (w0, b0), (w1, b1), (w2, b2) = self._forward
+        return dict(scale=self.state_scale, w0=w0, b0=b0, w1=w1, b1=b1, w2=w2, b2=b2,
+                    gains=np.ascontiguousarray(GAINS, np.float64), k_s=self.k_s, k_out=float(self.k_out))
