@@ -21,7 +21,7 @@ from kinencode.io.atomic import atomic_write
 from kinencode.robots import Robot
 from kinencode.errors import InputError
 
-__all__ = ["IKResult", "solve_trajectories", "solve_trajectory", "write_joint_csv"]
+__all__ = ["FrameSolver", "IKResult", "StreamSolver", "solve_trajectories", "solve_trajectory", "write_joint_csv"]
 
 _LIMIT_MARGIN = 1e-6
 """A joint within this distance of a limit [rad] counts as at the limit."""
@@ -87,26 +87,45 @@ def solve_trajectory(
         raise InputError(f"targets must be (T, 3), got {targets.shape}")
     if not np.all(np.isfinite(targets)):
         raise InputError(f"targets are not finite at frame {int(np.flatnonzero(~np.isfinite(targets).all(1))[0])}")
-    # A data buffer of its own, so that sessions in separate threads can solve at the same time.
-    model, data, fid = robot.model, robot.model.createData(), robot.ee_frame_id
-    lo, hi = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
-    q_home = robot.q_home
-    q = np.clip(robot.q_home if q0 is None else np.asarray(q0, dtype=np.float64), lo, hi)
+    solver = FrameSolver(robot, tol=tol, damping=damping, posture_gain=posture_gain, max_error=max_error)
+    q = np.clip(robot.q_home if q0 is None else np.asarray(q0, dtype=np.float64), solver.lo, solver.hi)
     base_targets = robot.lab_to_base(targets)
-    n_frames, nq = len(targets), model.nq
-
-    out_q = np.empty((n_frames, nq))
+    n_frames = len(targets)
+    out_q = np.empty((n_frames, robot.model.nq))
     residual = np.empty(n_frames)
     spent = np.zeros(n_frames, dtype=np.int64)
-    damp = damping**2 * np.eye(3)
-    world = pin.LOCAL_WORLD_ALIGNED
-    # Pinocchio's C++ calls do the kinematics; per iteration Python only forms one 3x3 system. Each call below is
-    # the cheapest of its kind (LAPACK's dgesv without np.linalg.solve's checks, ‖e‖ as √(e·e), the limits as
-    # max/min), since the per-call overhead is most of an iteration's time: the app waits for this loop.
-    jacobian, integrate, lower, upper = pin.computeFrameJacobian, pin.integrate, np.maximum, np.minimum
     for t in range(n_frames):
-        target = base_targets[t]
-        budget = first_iters if t == 0 else iters
+        q, residual[t], spent[t] = solver.solve(q, base_targets[t], first_iters if t == 0 else iters)
+        out_q[t] = q
+    lo, hi = solver.lo, solver.hi
+    limit_hits = ((out_q <= lo + _LIMIT_MARGIN) | (out_q >= hi - _LIMIT_MARGIN)).sum(axis=1)
+    step = float(np.abs(np.diff(out_q, axis=0)).max()) if n_frames > 1 else 0.0
+    return IKResult(q=out_q, residual=residual, reachable=residual <= tol, limit_hits=limit_hits,
+                    max_joint_step=step, joint_names=robot.joint_names, tol=tol, iterations=spent)
+
+
+class FrameSolver:
+    """One robot's damped least squares, set up once (its own Pinocchio data buffer, so that solvers in separate
+    threads can run at once); :meth:`solve` takes one base-frame target from a posture. Arguments as
+    :func:`solve_trajectory`'s."""
+
+    def __init__(self, robot: Robot, *, tol: float = 1e-3, damping: float = 1e-2, posture_gain: float = 0.05,
+                 max_error: float = 0.05) -> None:
+        self.robot, self.tol, self.posture_gain, self.max_error = robot, tol, posture_gain, max_error
+        self.model, self.data, self.fid = robot.model, robot.model.createData(), robot.ee_frame_id
+        self.lo, self.hi = self.model.lowerPositionLimit.copy(), self.model.upperPositionLimit.copy()
+        self.damp = damping**2 * np.eye(3)
+
+    def solve(self, q: np.ndarray, target: np.ndarray, budget: int) -> tuple[np.ndarray, float, int]:
+        """(posture, residual [m], iterations spent) for a base-frame target (3,) [m] from posture q, in at most
+        ``budget`` iterations; the residual is that of the returned posture."""
+        model, data, fid, lo, hi, damp = self.model, self.data, self.fid, self.lo, self.hi, self.damp
+        q_home, tol, max_error, gain = self.robot.q_home, self.tol, self.max_error, self.posture_gain
+        # Pinocchio's C++ calls do the kinematics; per iteration Python only forms one 3x3 system. Each call below is
+        # the cheapest of its kind (LAPACK's dgesv without np.linalg.solve's checks, ‖e‖ as √(e·e), the limits as
+        # max/min), since the per-call overhead is most of an iteration's time: the app and the live path wait here.
+        jacobian, integrate, lower, upper, world = pin.computeFrameJacobian, pin.integrate, np.maximum, np.minimum, \
+            pin.LOCAL_WORLD_ALIGNED
         for k in range(budget + 1):
             J = jacobian(model, data, q, fid, world)[:3]
             e = target - data.oMf[fid].translation
@@ -115,18 +134,37 @@ def solve_trajectory(
                 break
             if err > max_error:
                 e *= max_error / err
-            pull = posture_gain * (q_home - q)
+            pull = gain * (q_home - q)
             dq = J.T @ _solve(J @ J.T + damp, e - J @ pull) + pull
             q_next = integrate(model, q, dq)
             clipped = upper(lower(q_next, lo), hi)
             q = clipped if (clipped == q_next).all() else _limited_step(model, q, q_next, dq, J, e, pull, damp)
-        out_q[t] = q
-        residual[t] = err
-        spent[t] = k
-    limit_hits = ((out_q <= lo + _LIMIT_MARGIN) | (out_q >= hi - _LIMIT_MARGIN)).sum(axis=1)
-    step = float(np.abs(np.diff(out_q, axis=0)).max()) if n_frames > 1 else 0.0
-    return IKResult(q=out_q, residual=residual, reachable=residual <= tol, limit_hits=limit_hits,
-                    max_joint_step=step, joint_names=robot.joint_names, tol=tol, iterations=spent)
+        return q, err, k
+
+
+class StreamSolver:
+    """The IK of a stream of lab-frame targets, one at a time, each warm-started from the last posture: frame by
+    frame what :func:`solve_trajectory` gives for the whole path (the first frame gets ``first_iters`` iterations,
+    the others ``iters``), without its per-call set-up. Used by the live path, one sample at a time."""
+
+    def __init__(self, robot: Robot, *, iters: int = 4, first_iters: int = 100, **options) -> None:
+        self.solver = FrameSolver(robot, **options)
+        self.iters, self.first_iters = iters, first_iters
+        self._rotation_t = np.ascontiguousarray(robot.lab_in_base.rotation.T)
+        self._translation = np.array(robot.lab_in_base.translation)
+        self.q: np.ndarray | None = None
+
+    def solve(self, target: np.ndarray) -> tuple[np.ndarray, float, bool]:
+        """(posture (nq,) [rad], residual [m], within tolerance) for one lab-frame target (3,) [m]."""
+        target = np.asarray(target, dtype=np.float64)
+        if not (math.isfinite(target[0]) and math.isfinite(target[1]) and math.isfinite(target[2])):
+            raise InputError(f"IK target {target.tolist()} is not finite")
+        first = self.q is None
+        q = np.clip(self.solver.robot.q_home, self.solver.lo, self.solver.hi) if first else self.q
+        q, err, _ = self.solver.solve(q, target @ self._rotation_t + self._translation,
+                                      self.first_iters if first else self.iters)
+        self.q = q
+        return q, err, err <= self.solver.tol
 
 
 def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -71,6 +71,23 @@ def test_a_reach_is_tracked_within_a_millimetre_smoothly_and_within_limits(name,
 
 
 @pytest.mark.parametrize("name", NAMES)
+def test_the_stream_solver_gives_the_trajectorys_postures_frame_by_frame(name):
+    """The live path's one-target-at-a-time IK is solve_trajectory's, without its per-call set-up; a target out
+    of reach is flagged, and a non-finite one refused."""
+    robot = robots.load_robot(name)
+    targets = np.concatenate([perturbed_reach("blue", 1), [[5.0, 5.0, 5.0]]])
+    whole = ik.solve_trajectory(robot, targets)
+    stream = ik.StreamSolver(robot)
+    for t, target in enumerate(targets):
+        q, residual, reachable = stream.solve(target)
+        np.testing.assert_allclose(q, whole.q[t], rtol=0, atol=1e-12)
+        assert abs(residual - whole.residual[t]) < 1e-12 and reachable == whole.reachable[t]
+    assert not reachable and whole.reachable[:-1].mean() >= 0.99
+    with pytest.raises(ik.InputError, match="not finite"):
+        stream.solve(np.array([0.1, np.nan, 0.2]))
+
+
+@pytest.mark.parametrize("name", NAMES)
 def test_a_target_out_of_reach_is_flagged_not_raised(name):
     robot = robots.load_robot(name)
     targets = min_jerk_reach("blue", n_frames=30)

@@ -188,6 +188,23 @@ def test_tcp_end_to_end_positions_in_mm_equal_offline(toy_bundle, trials):
 
 # --- robustness ---------------------------------------------------------------------------------------------------
 
+def test_the_segmenters_speed_filter_is_scipys_sosfilt_started_at_rest():
+    """One sample at a time in plain floats, the speed is what scipy.signal.sosfilt gives for the whole signal,
+    started at rest at the first sample's value (as the segmenter was written before, one sosfilt call a sample)."""
+    import scipy.signal
+
+    from kinencode.live.segment import ReachSegmenter
+
+    rng = np.random.default_rng(2)
+    v = np.cumsum(rng.normal(0.0, 0.05, (400, 3)), axis=0)
+    seg = ReachSegmenter(0.01, smooth_hz=8.0)
+    got = [(seg.update(x), seg.speed)[1] for x in v]
+    speed = np.linalg.norm(v, axis=1)
+    sos = scipy.signal.butter(2, 8.0 / 50.0, output="sos")
+    expected, _ = scipy.signal.sosfilt(sos, speed, zi=scipy.signal.sosfilt_zi(sos) * speed[0])
+    np.testing.assert_allclose(got, np.abs(expected), rtol=1e-13, atol=1e-15)
+
+
 def test_line_parser_counts_malformed_lines_and_keeps_partial_ones():
     buf = LineBuffer()
     good, bad = buf.feed(b"X=1 Y=2 Z=3; 0.01\nX=1 Y=2; 0.01\ngarbage\nX=nan Y=0 Z=0; 0.01\nX=1 Y=2 Z=3; -0.01\nX=4 Y=")

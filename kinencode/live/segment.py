@@ -53,8 +53,10 @@ class ReachSegmenter:
         nyquist = 0.5 / dt
         self._sos = None
         if smooth_hz:
-            self._sos = scipy.signal.butter(2, min(smooth_hz, 0.4 * nyquist) / nyquist, output="sos")
-            self._zi0 = scipy.signal.sosfilt_zi(self._sos)
+            sos = scipy.signal.butter(2, min(smooth_hz, 0.4 * nyquist) / nyquist, output="sos")
+            # Plain floats: one sample through scipy.signal.sosfilt cost ~0.2 ms of call overhead on the live path.
+            self._sos = [tuple(float(x) for x in section) for section in sos]
+            self._zi0 = [tuple(float(x) for x in z) for z in scipy.signal.sosfilt_zi(sos)]
         self.reset()
 
     def reset(self) -> None:
@@ -68,12 +70,19 @@ class ReachSegmenter:
         self._zi = None
 
     def _smooth(self, s: float) -> float:
+        """One sample through the Butterworth sections, started at rest at the first sample's value: the transposed
+        direct form II of scipy.signal.sosfilt, in the same order of operations (a test checks equality)."""
         if self._sos is None:
             return s
         if self._zi is None:
-            self._zi = self._zi0 * s
-        y, self._zi = scipy.signal.sosfilt(self._sos, [s], zi=self._zi)
-        return abs(float(y[0]))
+            self._zi = [[z0 * s, z1 * s] for z0, z1 in self._zi0]
+        x = s
+        for (b0, b1, b2, _, a1, a2), z in zip(self._sos, self._zi):
+            y = b0 * x + z[0]
+            z[0] = b1 * x - a1 * y + z[1]
+            z[1] = b2 * x - a2 * y
+            x = y
+        return abs(x)
 
     def update(self, v: np.ndarray) -> Event | None:
         """Take velocity sample v [m/s]; return what it did to the segmentation, or None."""

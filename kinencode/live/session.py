@@ -81,11 +81,13 @@ class LiveSession:
         self._dt = float(bundle.dt)
         self._last_out_t: float | None = None
         self._last_joint_t: float | None = None
-        self.robot = None
+        self.robot = self._ik = None
         if robot:
+            from kinencode.ik import StreamSolver
             from kinencode.robots import load_robot
 
             self.robot = load_robot(robot)
+            self._ik = StreamSolver(self.robot, iters=ik_iters, first_iters=100)
         self.ik_thread = ik_thread
         self._ik_q: queue.Queue = queue.Queue(maxsize=queue_size)
         self.q: np.ndarray | None = None
@@ -206,18 +208,15 @@ class LiveSession:
 
     def _send_joints(self, t: float, seq: int, p: np.ndarray) -> None:
         """The IK of one altered wrist position [m], warm-started from the last posture, sent on the joint streams."""
-        from kinencode.ik import solve_trajectory
-
-        first = 100 if self.q is None else self.ik_iters
-        res = solve_trajectory(self.robot, p[None], q0=self.q, iters=self.ik_iters, first_iters=first)
-        self.q = q = res.q[0]
-        if not res.reachable[0]:
+        q, residual, reachable = self._ik.solve(p)
+        self.q = q
+        if not reachable:
             self.stats.ik_unreachable += 1
         if self._lsl_joints is not None:
-            self._lsl_joints.push((*q, res.residual[0]), t)
+            self._lsl_joints.push((*q, residual), t)
         if self._tcp_joints is not None:
             dt = self._dt if self._last_joint_t is None else max(0.0, t - self._last_joint_t)
-            self._tcp_joints.send(format_joints(q, dt, res.residual[0], seq))
+            self._tcp_joints.send(format_joints(q, dt, residual, seq))
         self._last_joint_t = t
 
     def _run_ik(self) -> None:
