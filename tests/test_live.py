@@ -382,6 +382,9 @@ def test_bench_live_records_p99_and_median(toy_bundle, toy_study):
     # The same run measured liblsl alone (one hop, and a relay: the floor of the chain) and the IK-thread design.
     assert 0 < d["lsl_hop_median_ms"] <= d["lsl_hop_p99_ms"] and 0 < d["lsl_relay_median_ms"] <= d["lsl_relay_p99_ms"]
     assert 0 < joints["detail"]["ik_thread_joints_median_ms"] <= joints["detail"]["ik_thread_joints_p99_ms"]
+    # And kinencode's own work per sample, back to back and after the stream's idle time, as it runs live.
+    for name in ("warm", "after_idle"):
+        assert 0 < d[f"work_{name}_median_ms"] <= d[f"work_{name}_p99_ms"] < rec["value"] * 10
 
 
 @pytest.mark.parametrize("ik_thread", [False, True])

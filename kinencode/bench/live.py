@@ -25,7 +25,7 @@ from kinencode.live.protocol import parse_extras
 from kinencode.live.replay import replay, replay_signal
 from kinencode.live.session import LiveSession
 
-__all__ = ["bench_live", "measure_latency", "rss_mb", "run", "soak", "soak_records"]
+__all__ = ["bench_live", "measure_latency", "rss_mb", "run", "session_work", "soak", "soak_records"]
 
 
 def _read_outputs(transport: str, where: dict[str, Any], lsl_config: str | None, ready, stop, conn,
@@ -268,6 +268,35 @@ def lsl_floor(n_samples: int = 3_000, rate: float = 100.0) -> dict[str, float]:
     return out
 
 
+def session_work(bundle, study=None, *, n_samples: int = 1_000, robot: str | None = "panda") -> dict[str, float]:
+    """What the session does for one input sample without the transports (the engine's feed, the IK of each output
+    sample, the due ε̂ after it) [ms]: back to back, and with the stream's own idle time (dt) before each sample, as
+    it runs live. On a shared virtual machine the second is several times the first: between samples the core goes
+    idle or serves others, and the same Python runs from cold caches."""
+    from kinencode.ik import StreamSolver
+    from kinencode.live.engine import LiveEngine
+    from kinencode.robots import load_robot
+
+    values, dt = replay_signal(_trials(bundle, study), "position", rest_s=0.5)
+    out: dict[str, float] = {}
+    for name, idle in (("warm", 0.0), ("after_idle", float(bundle.dt))):
+        engine = LiveEngine(bundle, LiveConfig(kind="position", unit="m"))
+        ik = StreamSolver(load_robot(robot)) if robot is not None else None
+        spent = np.empty(n_samples)
+        for k in range(n_samples):
+            if idle:
+                time.sleep(idle)
+            t = time.perf_counter()
+            for s in engine.feed(values[k % len(values)], k * dt):
+                if ik is not None:
+                    ik.solve(s.position)
+            spent[k] = time.perf_counter() - t
+            engine.update_eps()
+        out[f"work_{name}_median_ms"] = float(np.median(spent) * 1e3)
+        out[f"work_{name}_p99_ms"] = float(np.percentile(spent, 99) * 1e3)
+    return out
+
+
 def bench_live(bundle, study=None, repeats: int = 1, *, n_samples: int = 10_000, transports: tuple[str, ...] = ("lsl",),
                robot: str | None = "panda", compare: bool = True) -> list[dict[str, Any]]:
     """``live.end_to_end_p99`` [ms] (LSL; ``live.tcp.end_to_end_p99`` with "tcp" in transports), median in detail."""
@@ -278,6 +307,7 @@ def bench_live(bundle, study=None, repeats: int = 1, *, n_samples: int = 10_000,
         detail = {k: v for k, v in m.items() if k != "p99_ms"}
         if transport == "lsl" and compare:  # liblsl's own floor, measured right after on the same machine
             detail |= lsl_floor(max(n_samples // 5, 500), 1.0 / float(bundle.dt))
+            detail |= session_work(bundle, study, n_samples=min(n_samples, 1_000), robot=robot)  # and kinencode's own work, warm and as it runs live
         out.append(record(f"{prefix}.end_to_end_p99", m["p99_ms"], "ms", target_ms=1.0, **detail))
         if "joints_p99_ms" in m and not compare:
             out.append(record(f"{prefix}.joints.end_to_end_p99", m["joints_p99_ms"], "ms", target_ms=1.5,
