@@ -133,13 +133,17 @@ def run(bundle: Bundle, study: TrialSet, repeats: int, quick: bool) -> list[Reco
     if shutil.which(CHROMIUM) is None and not Path(CHROMIUM).is_file():
         return [record("app.browser.change_c_p95", float("nan"), "ms", skipped=f"no Chromium at {CHROMIUM}")]
     n = 3 if quick else 20
-    full = measure_page(bundle, study, light=False, n_changes=n, fps_seconds=1.0 if quick else 5.0)
     light = measure_page(bundle, study, light=True, n_changes=n, fps_seconds=1.0 if quick else 5.0)
     common = {"viewport": f"{VIEWPORT['width']}x{VIEWPORT['height']}", "renderer": "headless Chromium, SwiftShader"}
 
     def stats(ms: list[float]) -> dict[str, float]:
         return {"median_ms": statistics.median(ms), "p95_ms": float(np.percentile(ms, 95)), "n": len(ms)}
 
+    if quick:  # a check that the page runs: the scene serve gives this browser only (the full one takes ~25 s more)
+        return [record("app.browser.change_c_p95", stats(light["change_c_ms"])["p95_ms"], "ms", **common,
+                       **stats(light["change_c_ms"]), scene="light", quick=True, target_ms=50.0),
+                record("app.browser.fps_light", light["fps"], "frames/s", **common, quick=True, target=15.0)]
+    full = measure_page(bundle, study, light=False, n_changes=n, fps_seconds=5.0)
     return [
         # The value is the scene `kinencode serve` gives this browser: it reports software WebGL, so the light one.
         record("app.browser.change_c_p95", stats(light["change_c_ms"])["p95_ms"], "ms", **common,
