@@ -141,7 +141,15 @@ def test_same_seed_same_bytes(tmp_path):
 
 
 def test_embedded_study_is_make_study_0(study):
-    assert read_csv(DEFAULT_STUDY).fingerprint() == study.fingerprint()
+    """The embedded study is the generator's seed 0: the same trials, participants, labels and sampling, and the same
+    samples up to rounding. Not to the bit: numpy's and scipy's releases round the generator's filters and noise
+    differently in the last bits (numpy 2.4.6 with scipy 1.17.1: 4.4e-14 m/s at most, against the file written with
+    the versions of its day), and the embedded bundle was trained on the file, which does not change."""
+    embedded = read_csv(DEFAULT_STUDY)
+    assert [(t.id, t.participant, t.label, t.dt) for t in embedded] == [(t.id, t.participant, t.label, t.dt) for t in study]
+    for a, b in zip(embedded, study):
+        np.testing.assert_allclose(a.velocity, b.velocity, rtol=0, atol=1e-9, err_msg=a.id)
+        np.testing.assert_allclose(a.position, b.position, rtol=0, atol=1e-9, err_msg=a.id)
 
 
 @pytest.mark.slow
