@@ -4,6 +4,7 @@ requested, nothing fails, the canvas is drawn, it plays, and the legend names th
 from __future__ import annotations
 
 import io
+import time
 
 import numpy as np
 import pytest
@@ -59,14 +60,21 @@ def test_the_page_plays_from_disk_with_the_network_refused(browser, published, t
         page.wait_for_selector("canvas", timeout=60_000)
         page.wait_for_function(f"window.__measured.some(t => t.includes({trial_id!r}))", timeout=60_000)
         page.wait_for_timeout(2000)
-        first = page.screenshot()
-        page.wait_for_timeout(1000)
-        second = page.screenshot()
-        a = np.asarray(Image.open(io.BytesIO(first)).convert("RGB"), dtype=np.int16)
-        b = np.asarray(Image.open(io.BytesIO(second)).convert("RGB"), dtype=np.int16)
+
+        def shot():
+            return np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB"), dtype=np.int16)
+
+        # Software WebGL on a loaded 2-core machine can draw under one frame a second: a later screenshot, taken a
+        # second apart up to 20 s, must show another frame.
+        a, deadline = shot(), time.monotonic() + 20.0
+        while True:
+            page.wait_for_timeout(1000)
+            b = shot()
+            if np.abs(a - b).max() > 30 or time.monotonic() > deadline:
+                break
         assert refused == [] and errors == []
         assert a.std() > 10, "the canvas is drawn, not blank"
-        assert np.abs(a - b).max() > 30, "two screenshots a second apart differ: it plays"
+        assert np.abs(a - b).max() > 30, "screenshots a second apart differ within 20 s: it plays"
         assert any(f"trial {trial_id} · online" in t for t in page.evaluate("window.__measured"))
     except AssertionError:
         page.screenshot(path=str(tmp_path / "published.png"))
