@@ -150,9 +150,8 @@ class StreamSolver:
     def __init__(self, robot: Robot, *, iters: int = 4, first_iters: int = 100, **options) -> None:
         self.solver = FrameSolver(robot, **options)
         self.iters, self.first_iters = iters, first_iters
-        self._rotation_t = np.ascontiguousarray(robot.lab_in_base.rotation.T)
-        self._translation = np.array(robot.lab_in_base.translation)
         self.q: np.ndarray | None = None
+        """The last posture (None before the first target)."""
 
     def solve(self, target: np.ndarray) -> tuple[np.ndarray, float, bool]:
         """(posture (nq,) [rad], residual [m], within tolerance) for one lab-frame target (3,) [m]."""
@@ -161,8 +160,7 @@ class StreamSolver:
             raise InputError(f"IK target {target.tolist()} is not finite")
         first = self.q is None
         q = np.clip(self.solver.robot.q_home, self.solver.lo, self.solver.hi) if first else self.q
-        q, err, _ = self.solver.solve(q, target @ self._rotation_t + self._translation,
-                                      self.first_iters if first else self.iters)
+        q, err, _ = self.solver.solve(q, self.solver.robot.lab_to_base(target), self.first_iters if first else self.iters)
         self.q = q
         return q, err, err <= self.solver.tol
 

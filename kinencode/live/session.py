@@ -91,7 +91,6 @@ class LiveSession:
             self._ik = StreamSolver(self.robot, iters=ik_iters, first_iters=100)
         self.ik_thread = ik_thread
         self._ik_q: queue.Queue = queue.Queue(maxsize=queue_size)
-        self.q: np.ndarray | None = None
         self.error: BaseException | None = None
         # Outputs are created up front so that readers can connect before the input appears.
         self._lsl_out = self._lsl_joints = None
@@ -207,10 +206,14 @@ class LiveSession:
             if self.on_sample is not None:
                 self.on_sample(s)
 
+    @property
+    def q(self) -> np.ndarray | None:
+        """The last posture sent on the joint streams (None before the first, or without a robot)."""
+        return None if self._ik is None else self._ik.q
+
     def _send_joints(self, t: float, seq: int, p: np.ndarray) -> None:
         """The IK of one altered wrist position [m], warm-started from the last posture, sent on the joint streams."""
         q, residual, reachable = self._ik.solve(p)
-        self.q = q
         if not reachable:
             self.stats.ik_unreachable += 1
         if self._lsl_joints is not None:
