@@ -14,9 +14,9 @@ from typing import Any
 
 import viser
 
-from kinencode.robots import ROBOTS
+from kinencode.robots.registry import ROBOTS
 from kinencode_app.live import LiveFollower
-from kinencode.names import safe_name
+from kinencode.io.filenames import safe_name
 from kinencode_app.plots import Plots
 from kinencode_app.publish import publish as publish_html
 from kinencode_app.rendering import plain

@@ -2,7 +2,7 @@
 
 The app only reads the session's :class:`~kinencode.live.LiveMonitor`: a tab in live mode shows the current
 reach (or the last finished one) and moves its arm to the newest altered wrist position, solving the IK
-(:func:`kinencode.ik.solve_trajectory`, warm-started) for the frames that arrived since its last redraw.
+(:func:`kinencode.robots.ik.solve_trajectory`, warm-started) for the frames that arrived since its last redraw.
 """
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from kinencode.ik import solve_trajectory
+from kinencode.robots.ik import solve_trajectory
 from kinencode.live import LiveConfig, LiveSession
-from kinencode.robots import load_robot
+from kinencode.robots.registry import load_robot
 
 __all__ = ["LIVE_PERIOD_S", "LiveFollower", "LiveFrame", "start_live"]
 

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import viser
 
-from kinencode.alteration import Alteration
-from kinencode.ik import IKResult
+from kinencode.alter.alteration import Alteration
+from kinencode.robots.ik import IKResult
 from kinencode.io.atomic import atomic_write
 from kinencode_app.scene import CAMERA_LOOK_AT, CAMERA_POSITION, Scene
 from kinencode_app.session import Computations, Readout, Settings, View

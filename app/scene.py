@@ -15,7 +15,7 @@ import trimesh
 from pinocchio.visualize import ViserVisualizer
 
 from kinencode import lab
-from kinencode.robots import Robot, load_robot
+from kinencode.robots.registry import Robot, load_robot
 
 from kinencode_app.session import View
 

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import viser
 
-from kinencode.blas import one_blas_thread
-from kinencode.bundle import Bundle
+from kinencode import one_blas_thread
+from kinencode.model.bundle import Bundle
 from kinencode.live import LiveConfig, LiveSession
 from kinencode.trials import TrialSet
 from kinencode_app.gui import Tab
@@ -96,7 +96,7 @@ class App:
     def __init__(self, bundle: Bundle, study: TrialSet, *, robot: str = "panda", host: str = "127.0.0.1",
                  port: int = 8080, out_dir: Path | None = None, live_port: int | None = None,
                  live_config: LiveConfig | None = None, light: bool = False, auto_light: bool = True) -> None:
-        one_blas_thread.acquire()  # the app's products are small and come from many threads (kinencode.blas)
+        one_blas_thread.acquire()  # the app's products are small and come from many threads (kinencode._threads)
         self.computations = Computations(bundle, study)
         self.computations.summaries()
         self.ranker = ranker_for(self.computations)
@@ -181,7 +181,7 @@ def serve(*, data: Path | None = None, bundle: Path | None = None, robot: str = 
     With ``live_port``, the app also listens on 127.0.0.1:live_port for a TCP wrist stream
     (``X=<mm> Y=<mm> Z=<mm>; <delta_t s>`` per line) and every tab can show it (Trial → Source → live).
     """
-    from kinencode.data import load_bundle, load_study
+    from kinencode.defaults import load_bundle, load_study
 
     b = load_bundle(bundle)
     study = load_study(data)

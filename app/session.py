@@ -19,15 +19,17 @@ from typing import Any, Literal
 
 import numpy as np
 
-from kinencode import blending, io
-from kinencode.bundle import Bundle
-from kinencode.alteration import Alteration, alter, altered_trial_set, available_methods
-from kinencode.evaluate import validation_trials
-from kinencode.names import inside, safe_name
-from kinencode.ik import IKResult, solve_trajectory, write_joint_csv
-from kinencode.online import OnlineConfig, eps_so_far
-from kinencode.plausibility import HumanRanges, check
-from kinencode.robots import load_robot
+from kinencode import io
+
+from kinencode.model import blending
+from kinencode.model.bundle import Bundle
+from kinencode.alter.alteration import Alteration, alter, altered_trial_set, available_methods
+from kinencode.model.evaluate import validation_trials
+from kinencode.io.filenames import inside, safe_name
+from kinencode.robots.ik import IKResult, solve_trajectory, write_joint_csv
+from kinencode.alter.online import OnlineConfig, eps_so_far
+from kinencode.model.plausibility import HumanRanges, check
+from kinencode.robots.registry import load_robot
 from kinencode.stimuli import human_ranges
 from kinencode.trials import Trial, TrialSet
 from kinencode.errors import InputError
@@ -68,7 +70,7 @@ class Settings:
 
     @property
     def method(self) -> str:
-        """The :data:`kinencode.alteration.METHODS` entry these settings run."""
+        """The :data:`kinencode.alter.alteration.METHODS` entry these settings run."""
         if self.mode == "offline":
             return "offline_exact"
         if self.mode == "retimed":
@@ -78,7 +80,7 @@ class Settings:
 
     @classmethod
     def for_method(cls, trial_id: str, method: str, **others: Any) -> Settings:
-        """The settings that run ``method`` (a :data:`kinencode.alteration.METHODS` entry the app shows)."""
+        """The settings that run ``method`` (a :data:`kinencode.alter.alteration.METHODS` entry the app shows)."""
         modes = {"offline_exact": ("offline", "smooth", False), "offline_retimed": ("retimed", "smooth", False),
                  "online": ("online", "paper", False), "online_corrector": ("online", "paper", True),
                  "online_smooth": ("online", "smooth", False), "online_smooth_corrector": ("online", "smooth", True)}
@@ -275,7 +277,7 @@ class Computations:
         return self._best_c[trial_id, e_des]
 
     def alteration(self, s: Settings) -> Alteration:
-        """:func:`kinencode.alteration.alter` for the settings."""
+        """:func:`kinencode.alter.alteration.alter` for the settings."""
         if s.mode == "offline" and s.c is None:
             return self.best(s.trial_id, s.e_des)
         return self.cache.get(("alter", *s.alteration_key()), lambda: alter(
@@ -283,11 +285,11 @@ class Computations:
             online=OnlineConfig(t0=int(s.t0), delta_t=int(s.delta_t)), c=s.c if s.mode == "offline" else None))
 
     def eps_curve(self, key: Hashable, velocity: np.ndarray) -> np.ndarray:
-        """ε̂(t) of a signal so far (:func:`kinencode.online.eps_so_far`), cached under ``key``."""
+        """ε̂(t) of a signal so far (:func:`kinencode.alter.online.eps_so_far`), cached under ``key``."""
         return self.cache.get(("eps", key), lambda: eps_so_far(self.bundle.encoder, velocity))
 
     def ik(self, key: Hashable, robot: str, path: np.ndarray) -> IKResult:
-        """:func:`kinencode.ik.solve_trajectory` of a lab-frame path for a robot, cached under ``key``."""
+        """:func:`kinencode.robots.ik.solve_trajectory` of a lab-frame path for a robot, cached under ``key``."""
         return self.cache.get(("ik", robot, key), lambda: solve_trajectory(load_robot(robot), path))
 
     def view(self, s: Settings) -> View:

@@ -22,7 +22,7 @@ import viser
 
 from kinencode.stimuli import Row, export_stimuli, rank_trials
 from kinencode.stimuli.experiment import ExperimentConfig, jspsych_dir
-from kinencode.names import inside
+from kinencode.io.filenames import inside
 from kinencode_app.session import Computations
 from kinencode.errors import InputError
 

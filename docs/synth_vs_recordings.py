@@ -18,7 +18,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from kinencode.io.tidy_csv import read_csv  # noqa: E402
-from kinencode.synth import RECORDED_PROFILE_MEAN, RECORDED_PROFILE_SD, baseline_profile  # noqa: E402
+from kinencode.synth.generator import RECORDED_PROFILE_MEAN, RECORDED_PROFILE_SD, baseline_profile  # noqa: E402
 from kinencode_assets import DEFAULT_STUDY  # noqa: E402
 
 

@@ -1,11 +1,44 @@
 """kinencode: encode information (e.g. fear) in the kinematics of reach-to-grasp movements.
 
 Implements De Lellis et al., "Data-driven architecture to encode information in the kinematics of robots and
-artificial avatars", IEEE Control Systems Letters 8 (2024).
+artificial avatars", IEEE Control Systems Letters 8 (2024). The public API is re-exported here; the names that
+bring torch or Pinocchio (the bundle, the alterations) load on first use, so that ``import kinencode`` stays light.
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from kinencode.errors import InputError
 from kinencode.trials import CONTRASTS, Contrast, Trial, TrialSet
 
 __version__ = "0.1.0"
 
-__all__ = ["CONTRASTS", "Contrast", "Trial", "TrialSet", "__version__"]
+_LAZY = {
+    "load_study": "kinencode.defaults", "load_bundle": "kinencode.defaults",
+    "Bundle": "kinencode.model.bundle", "train_bundle": "kinencode.model.bundle", "save_bundle": "kinencode.model.bundle",
+    "evaluate": "kinencode.model.evaluate",
+    "Alteration": "kinencode.alter.alteration", "alter": "kinencode.alter.alteration",
+    "METHODS": "kinencode.alter.alteration",
+    "one_blas_thread": "kinencode._threads",
+}
+
+if TYPE_CHECKING:
+    from kinencode._threads import one_blas_thread
+    from kinencode.alter.alteration import METHODS, Alteration, alter
+    from kinencode.defaults import load_bundle, load_study
+    from kinencode.model.bundle import Bundle, save_bundle, train_bundle
+    from kinencode.model.evaluate import evaluate
+
+
+def __getattr__(name: str) -> Any:
+    """The heavy names, imported when first asked for (PEP 562)."""
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'kinencode' has no attribute {name!r}")
+
+
+__all__ = ["CONTRASTS", "Contrast", "InputError", "Trial", "TrialSet", "__version__", *_LAZY]

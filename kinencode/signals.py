@@ -157,7 +157,7 @@ def resample(
     """Resample each signal to ``n`` points per axis over its own duration (its first ``lengths`` samples).
 
     (T, 3) -> (n, 3), (N, T, 3) -> (N, n, 3). Cubic is the paper's choice (a not-a-knot spline); both kinds are
-    linear in the signal, which :mod:`kinencode.blending` relies on. A signal already ``n`` samples long is
+    linear in the signal, which :mod:`kinencode.model.blending` relies on. A signal already ``n`` samples long is
     returned unchanged.
     """
     v = np.asarray(velocity, dtype=np.float64)

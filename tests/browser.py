@@ -22,7 +22,7 @@ def app_data():
     from kinencode_assets import DEFAULT_BUNDLE, DEFAULT_STUDY
 
     from kinencode import io
-    from kinencode.bundle import load_bundle
+    from kinencode.model.bundle import load_bundle
 
     bundle_dir = Path(os.environ.get("KINENCODE_TEST_BUNDLE", DEFAULT_BUNDLE))
     study_path = Path(os.environ.get("KINENCODE_TEST_STUDY", DEFAULT_STUDY))

@@ -56,7 +56,7 @@ def toy_study() -> TrialSet:
 
 @pytest.fixture(scope="session")
 def toy_encoder(toy_study):
-    from kinencode.encoder import EncoderConfig, train_encoder
+    from kinencode.model.encoder import EncoderConfig, train_encoder
 
     enc, report = train_encoder(toy_study, EncoderConfig(repetitions=1, max_epochs=80, patience=10, seed=1), progress=False)
     return enc
@@ -65,8 +65,8 @@ def toy_encoder(toy_study):
 @pytest.fixture(scope="session")
 def toy_bundle(toy_study):
     """A real bundle (ε̂ + both tables) trained on the toy study, without the corrector."""
-    from kinencode.bundle import train_bundle
-    from kinencode.encoder import EncoderConfig
+    from kinencode.model.bundle import train_bundle
+    from kinencode.model.encoder import EncoderConfig
 
     bundle, _ = train_bundle(toy_study, encoder_config=EncoderConfig(repetitions=1, max_epochs=80, patience=10, seed=1),
                              progress=False, control=False)

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from kinencode import io, signals
-from kinencode.alteration import alter
-from kinencode.ik import solve_trajectory
-from kinencode.online import OnlineConfig
-from kinencode.plausibility import HumanRanges, check
-from kinencode.robots import load_robot
+from kinencode.alter.alteration import alter
+from kinencode.robots.ik import solve_trajectory
+from kinencode.alter.online import OnlineConfig
+from kinencode.model.plausibility import HumanRanges, check
+from kinencode.robots.registry import load_robot
 from kinencode.trials import TrialSet
 from kinencode_app.session import Computations, LRUCache, Readout, Session, Settings, export_files
 

@@ -1,5 +1,5 @@
 """The app in a real Chromium (Playwright): the page connects, the controls exist, each control changes the readout
-to what :func:`kinencode.alteration.alter` computes for those settings, two tabs keep their own state, an export
+to what :func:`kinencode.alter.alteration.alter` computes for those settings, two tabs keep their own state, an export
 downloads files the readers load back, and the scene's screenshot shows the arm and the paths."""
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from kinencode import io
-from kinencode.alteration import alter
-from kinencode.online import OnlineConfig
+from kinencode.alter.alteration import alter
+from kinencode.alter.online import OnlineConfig
 
 from browser import app, app_data, browser, open_page  # noqa: F401  (fixtures)
 

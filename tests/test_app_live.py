@@ -9,9 +9,9 @@ import time
 import numpy as np
 import pytest
 
-from kinencode.data import load_bundle, load_study
+from kinencode.defaults import load_bundle, load_study
 from kinencode.live import replay, replay_signal
-from kinencode.robots import load_robot
+from kinencode.robots.registry import load_robot
 
 
 def _free_port() -> int:

@@ -12,7 +12,7 @@ import zipfile
 
 import pytest
 
-from kinencode.data import load_bundle, load_study
+from kinencode.defaults import load_bundle, load_study
 from kinencode.stimuli import STIMULUS_KIND, rank_trials
 
 

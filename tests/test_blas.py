@@ -1,11 +1,11 @@
-"""BLAS on one thread while the app, a live session or a table runs, lifted by the last of them (kinencode.blas)."""
+"""BLAS on one thread while the app, a live session or a table runs, lifted by the last of them (kinencode._threads)."""
 
 from __future__ import annotations
 
 import pytest
 from threadpoolctl import threadpool_info, threadpool_limits
 
-from kinencode.blas import OneBlasThread, one_blas_thread
+from kinencode._threads import OneBlasThread, one_blas_thread
 from kinencode.live import LiveConfig, LiveSession
 
 

@@ -8,7 +8,9 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
-from kinencode import blending, signals
+from kinencode import signals
+
+from kinencode.model import blending
 from kinencode.errors import InputError
 
 
@@ -72,7 +74,7 @@ def test_w_hat_reads_the_table_at_the_projections(toy_study, toy_encoder):
                          ids=["uniform", "non-uniform"])
 def test_the_breakpoint_head_equals_the_blended_forward_pass(grid):
     """Each hidden unit is active on one side of its breakpoint in c: summing runs equals relu then dot."""
-    from kinencode import wkernel
+    from kinencode.model import table_kernel as wkernel
 
     rng = np.random.default_rng(3)
     z_r, delta = rng.normal(size=(40, 200)), rng.normal(size=(40, 200))
@@ -154,7 +156,7 @@ tempfile.TemporaryFile = refuse  # numba probes every cache directory by writing
 import warnings
 warnings.simplefilter("error")
 import numpy as np
-from kinencode import wkernel
+from kinencode.model import table_kernel as wkernel
 assert type(wkernel.decide_rows._cache).__name__ == "NullCache", "expected no on-disk cache"
 c = np.linspace(0, 1, 50)[1:-1]
 out = np.empty(len(c))
@@ -194,7 +196,7 @@ def test_the_full_study_table_equals_a_dense_float64_evaluation_and_the_literal_
     """The embedded study's whole table (both e_des: 44 460 pairs) against the rule applied to a dense float64
     evaluation of every pair over C, batched; 300 random pairs against Algorithm 1 run literally; and the table
     stored in the embedded bundle."""
-    from kinencode.data import load_bundle
+    from kinencode.defaults import load_bundle
 
     bundle = load_bundle(None)
     enc, (ne, en) = bundle.encoder, bundle.sets(e_des)
@@ -217,8 +219,8 @@ def test_the_kernel_logits_lie_well_within_the_rounding_bound_of_the_literal_one
     """The margin that sends a pair to the literal algorithm rests on a bound of how far the kernel's logit and the
     literal forward pass of the blended signal can differ: on 200 pairs of the study the largest difference is
     orders of magnitude below it."""
-    from kinencode import wkernel
-    from kinencode.data import load_bundle
+    from kinencode.model import table_kernel as wkernel
+    from kinencode.defaults import load_bundle
 
     bundle = load_bundle(None)
     enc, (ne, en) = bundle.encoder, bundle.sets(1)

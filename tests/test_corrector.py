@@ -4,20 +4,20 @@ import numpy as np
 import pytest
 import torch
 
-from kinencode import blending
-from kinencode.bundle import Bundle
+from kinencode.model import blending
+from kinencode.model.bundle import Bundle
 from kinencode.corrector import (ALPHAS, CorrectionEnv, CorrectorConfig, Policy, QNetwork, reward,
                                  shaping_constants)
 from kinencode.corrector import train_corrector as _train
 from kinencode.corrector.dqn import policy_of
-from kinencode.figures import write_training_curve
+from kinencode.model.figures import write_training_curve
 
 
 def train_corrector(bundle, *, e_des=1, **kw):
     """Train on a bundle's own sets, as train_bundle does."""
     ne, en = bundle.sets(e_des)
     return _train(bundle.tables[e_des], ne, en, dt=bundle.dt, encoder=bundle.encoder, **kw)
-from kinencode.online import OnlineAlterer, OnlineConfig
+from kinencode.alter.online import OnlineAlterer, OnlineConfig
 
 
 @pytest.fixture(scope="module")
@@ -336,9 +336,9 @@ def test_model_selection_keeps_the_best_greedy_policy_on_training_trials(toy):
 @pytest.mark.slow
 def test_on_the_default_study_the_corrector_brings_more_endpoints_within_delta_pos(tmp_path):
     """Sec. IV's claim, on the embedded study's validation trials that do not encode: final positions within 20 mm."""
-    from kinencode.bundle import train_bundle
-    from kinencode.alteration import alter_online
-    from kinencode.synth import make_study
+    from kinencode.model.bundle import train_bundle
+    from kinencode.alter.alteration import alter_online
+    from kinencode.synth.generator import make_study
 
     torch.set_num_threads(1)
     study = make_study(0)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from kinencode.encoder import Encoder, EncoderConfig, accuracy_report, train_encoder
+from kinencode.model.encoder import Encoder, EncoderConfig, accuracy_report, train_encoder
 from kinencode.trials import Trial, TrialSet
 
 FAST = EncoderConfig(max_epochs=40, patience=5, repetitions=2, seed=3)

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from kinencode import signals
-from kinencode.alteration import DELTA_POS, alter
-from kinencode.evaluate import evaluate, format_report
+from kinencode.alter.alteration import DELTA_POS, alter
+from kinencode.model.evaluate import evaluate, format_report
 
 
 def test_report_follows_the_design_schema(toy_bundle, toy_study):
@@ -29,8 +29,8 @@ def test_report_follows_the_design_schema(toy_bundle, toy_study):
 
 def test_usable_is_encodes_and_ends_and_plausible_at_once(toy_bundle, toy_study):
     """usable_rate counts the trials meeting all three, with ranges from every trial of the study."""
-    from kinencode.evaluate import plausible, validation_trials
-    from kinencode.plausibility import HumanRanges
+    from kinencode.model.evaluate import plausible, validation_trials
+    from kinencode.model.plausibility import HumanRanges
 
     r = evaluate(toy_bundle, toy_study, progress=False, methods=("online", "online_smooth"))
     ranges = HumanRanges.from_trials(toy_study)

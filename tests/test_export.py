@@ -6,7 +6,7 @@ import hashlib
 
 import numpy as np
 
-from kinencode.alteration import original_trial
+from kinencode.alter.alteration import original_trial
 from kinencode.io.atomic import sha256
 from kinencode.io import read_csv, write_csv
 

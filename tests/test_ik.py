@@ -9,7 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from kinencode import ik, lab, robots
+from kinencode import lab
+
+from kinencode.robots import ik, registry as robots
 from kinencode.bench.ik import min_jerk_reach
 
 NAMES = robots.robot_names()
@@ -159,12 +161,12 @@ def test_every_trial_of_the_study_is_tracked(name, study_path):
 def test_every_online_altered_path_of_the_study_is_tracked(name, study_path):
     """The altered wrist paths (with and without the corrector) stay inside the arm's or avatar's reach."""
     from kinencode import io
-    from kinencode.data import load_bundle
-    from kinencode.alteration import alter
+    from kinencode.defaults import load_bundle
+    from kinencode.alter.alteration import alter
 
     robot = robots.load_robot(name)
     bundle, study = load_bundle(None), io.read(study_path)
-    from kinencode.alteration import available_methods
+    from kinencode.alter.alteration import available_methods
 
     methods = [m for m in ("online", "online_corrector", "online_smooth", "online_smooth_corrector")
                if m in available_methods(bundle, 1)]

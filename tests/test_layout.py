@@ -69,7 +69,7 @@ def test_the_app_never_imports_the_cli(path):
 def test_the_corrector_never_imports_the_bundle():
     """The bundle trains and stores the corrector, so the dependency goes bundle → corrector only."""
     for path in _sources(LIBRARY / "corrector"):
-        assert not [m for m, _, _ in _imports(path) if _is_under(m, "kinencode.bundle")], path
+        assert not [m for m, _, _ in _imports(path) if _is_under(m, "kinencode.model.bundle")], path
 
 
 @pytest.mark.parametrize("path", _sources(LIBRARY) + _sources(APP), ids=lambda p: str(p.relative_to(ROOT)))
@@ -79,8 +79,20 @@ def test_no_module_imports_a_private_name_of_another(path):
            if n.startswith("_") and not n.startswith("__") and _is_under(m, "kinencode") and m != own]
     bad += [(m, "", line) for m, _, line in _imports(path)
             if any(part.startswith("_") and not part.startswith("__") for part in m.split("."))
-            and (_is_under(m, "kinencode") or _is_under(m, "kinencode_app"))]
+            and (_is_under(m, "kinencode") or _is_under(m, "kinencode_app"))
+            and not (_is_private_helper(m) and path.is_relative_to(LIBRARY))]
     assert not bad, f"{path.relative_to(ROOT)} imports private names: {bad}"
+
+
+def _is_private_helper(module: str) -> bool:
+    """kinencode._numba, ._threads, ._cache: helpers private to the library, which its own modules share."""
+    parts = module.split(".")
+    return len(parts) == 2 and parts[0] == "kinencode" and parts[1].startswith("_") and not parts[1].startswith("__")
+
+
+def test_the_top_level_holds_at_most_ten_modules_beside_the_subpackages():
+    modules = sorted(p.name for p in LIBRARY.glob("*.py"))
+    assert len(modules) <= 10, modules
 
 
 def test_the_wheel_lists_every_package():

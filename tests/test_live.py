@@ -391,7 +391,7 @@ def test_bench_live_records_p99_and_median(toy_bundle, toy_study):
 def test_the_joint_stream_is_the_ik_of_the_altered_stream_inline_or_threaded(toy_bundle, trials, ik_thread):
     """Inline (the default) or in a thread of its own, each altered sample's joints are the warm-started IK of its
     wrist position, in order, one per altered sample."""
-    from kinencode.ik import solve_trajectory
+    from kinencode.robots.ik import solve_trajectory
 
     got = []
     session = LiveSession(toy_bundle, LiveConfig(kind="velocity"), source="tcp", sink="tcp", robot="panda", port=0,
@@ -429,7 +429,7 @@ def test_cli_functions_run_the_chain_over_tcp(toy_bundle, toy_study, tmp_path):
     import subprocess
     import sys
 
-    from kinencode.bundle import save_bundle
+    from kinencode.model.bundle import save_bundle
     from kinencode.io import write
 
     bundle_dir = save_bundle(toy_bundle, tmp_path / "bundle")

@@ -5,7 +5,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from kinencode.errors import InputError
-from kinencode.names import inside, safe_name, safe_names
+from kinencode.io.filenames import inside, safe_name, safe_names
 
 HOSTILE = ["..", ".", "../../../pwn", "/etc/passwd", "a/b", "a\\b", "C:\\x", "nul\x00byte", ".hidden", "...",
            "-rf", "CON", "nul", "", " ", "ü" * 300, "x" * 500, "a b", "trial\n2", "%2e%2e%2f"]

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from kinencode import blending
-from kinencode.alteration import alter_online
-from kinencode.online import OnlineAlterer, OnlineConfig
+from kinencode.model import blending
+from kinencode.alter.alteration import alter_online
+from kinencode.alter.online import OnlineAlterer, OnlineConfig
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from kinencode.plausibility import CHECKS, HumanRanges, check, figures, is_plausible
+from kinencode.model.plausibility import CHECKS, HumanRanges, check, figures, is_plausible
 from kinencode.trials import Trial
 
 STUDY = Path(__file__).resolve().parents[1] / "assets" / "study.csv.gz"
@@ -19,7 +19,7 @@ def study():
         from kinencode.io import read
 
         return read(STUDY)
-    from kinencode.synth import make_study
+    from kinencode.synth.generator import make_study
 
     return make_study(0)
 

@@ -12,10 +12,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from kinencode.alteration import alter
-from kinencode.ik import solve_trajectory
-from kinencode.online import OnlineConfig
-from kinencode.robots import load_robot
+from kinencode.alter.alteration import alter
+from kinencode.robots.ik import solve_trajectory
+from kinencode.alter.online import OnlineConfig
+from kinencode.robots.registry import load_robot
 from kinencode_app.publish import frames_of, publish
 from kinencode_app.session import Computations, Settings
 

@@ -1,4 +1,4 @@
-"""offline_retimed (kinencode.retime): retiming keeps ε̂ and scales the reach; the method's stimuli encode, end on the
+"""offline_retimed (kinencode.alter.retime): retiming keeps ε̂ and scales the reach; the method's stimuli encode, end on the
 object and pass for a person's, keep more of the person than the paper's offline optimum, and are chosen without
 looking at the trials they are judged on."""
 
@@ -7,16 +7,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from kinencode import retime, signals
-from kinencode.alteration import alter
+from kinencode import signals
+
+from kinencode.alter import retime
+from kinencode.alter.alteration import alter
 from kinencode.errors import InputError
-from kinencode.evaluate import evaluate
-from kinencode.plausibility import HumanRanges
+from kinencode.model.evaluate import evaluate
+from kinencode.model.plausibility import HumanRanges
 
 
 @pytest.fixture(scope="module")
 def embedded():
-    from kinencode.data import load_bundle, load_study
+    from kinencode.defaults import load_bundle, load_study
 
     return load_bundle(), load_study()
 

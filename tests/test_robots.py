@@ -8,8 +8,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from kinencode import lab, robots
-from kinencode.ik import solve_trajectory
+from kinencode import lab
+
+from kinencode.robots import registry as robots
+from kinencode.robots.ik import solve_trajectory
 
 NAMES = robots.robot_names()
 

@@ -4,12 +4,12 @@ and a corrector trained for one e_des is never used for the other."""
 import numpy as np
 import pytest
 
-from kinencode import blending
-from kinencode.alteration import alter
+from kinencode.model import blending
+from kinencode.alter.alteration import alter
 from kinencode.corrector import GAINS, CorrectorConfig, SmoothCorrectionEnv
 from kinencode.errors import InputError
-from kinencode.online import OnlineConfig
-from kinencode.smooth import SmoothAlterer, min_jerk
+from kinencode.alter.online import OnlineConfig
+from kinencode.alter.smooth import SmoothAlterer, min_jerk
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +65,7 @@ def test_c_and_the_gain_are_continuous_and_change_only_along_ramps(setup, toy_st
 def test_no_step_in_velocity_or_acceleration_at_the_switching_instants(setup, toy_study):
     """The paper's stream steps at T0 and at changes of c; at those instants and at its own (where c and the gain
     start their ramps) the smooth one's second difference stays within the person's own largest."""
-    from kinencode.online import OnlineAlterer
+    from kinencode.alter.online import OnlineAlterer
 
     ne, en, table = setup
     worst_smooth, worst_paper, worst_human = 0.0, 0.0, 0.0
@@ -157,8 +157,8 @@ def test_a_bundle_trains_saves_and_loads_one_smooth_corrector_per_e_des(toy_stud
     says clearly that online_smooth_corrector needs one."""
     import shutil
 
-    from kinencode.bundle import load_bundle, save_bundle, train_bundle
-    from kinencode.encoder import EncoderConfig
+    from kinencode.model.bundle import load_bundle, save_bundle, train_bundle
+    from kinencode.model.encoder import EncoderConfig
 
     cfg = CorrectorConfig(episodes=32, select_every=16, n_envs=16, learning_starts=64, batch_size=64)
     bundle, _ = train_bundle(toy_study, encoder_config=EncoderConfig(repetitions=1, max_epochs=40, patience=5, seed=1),

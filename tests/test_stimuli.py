@@ -19,7 +19,7 @@ import pytest
 
 from kinencode import stimuli
 from kinencode.io.atomic import sha256
-from kinencode.online import OnlineConfig
+from kinencode.alter.online import OnlineConfig
 from kinencode.stimuli import export_stimuli, rank_trials, write
 from kinencode.stimuli.rank import contrast_sets, ranking
 from kinencode.stimuli.select import counterbalanced
@@ -37,7 +37,7 @@ def pair():
         bundle_path = Path(os.environ.get("KINENCODE_TEST_BUNDLE", "/nonexistent"))
         require(study_path.is_file() and (bundle_path / "manifest.json").is_file(),
                 "the embedded bundle (assets/bundle) is absent and no KINENCODE_TEST_STUDY/_BUNDLE dev pair is set")
-    from kinencode.bundle import load_bundle
+    from kinencode.model.bundle import load_bundle
     from kinencode.io import read
 
     return load_bundle(bundle_path), read(study_path)
@@ -82,7 +82,7 @@ def test_rows_hold_the_figures_and_the_participants_matched_encoding_trial(pair)
 
 
 def test_online_rows_are_checked_at_t0_and_at_every_change_of_c(pair):
-    from kinencode.plausibility import switching_instants
+    from kinencode.model.plausibility import switching_instants
 
     bundle, study = pair
     ranked = ranking(bundle, study, ("online",), 1, OnlineConfig())
@@ -232,7 +232,7 @@ def test_export_refuses_to_replace_a_folder_that_is_not_a_stimulus_set(pair, tmp
 
 
 def test_camera_projects_its_target_to_the_image_centre_and_refuses_odd_sizes():
-    from kinencode.render import VIEWS, Camera, camera_for
+    from kinencode.stimuli.video import VIEWS, Camera, camera_for
 
     for name in VIEWS:
         for kind in ("point-light", "robot"):
@@ -266,7 +266,7 @@ def test_default_export_picks_usable_held_out_stimuli_close_to_the_original(pair
     methods = sel["methods"]
     assert methods == manifest["settings"]["methods"] and len(methods) == 1
     # The candidate giving the most usable stimuli, of those the bundle can run for e_des = 1.
-    from kinencode.alteration import available_methods
+    from kinencode.alter.alteration import available_methods
     from kinencode.stimuli.select import BEST_CANDIDATES
 
     candidates = [m for m in BEST_CANDIDATES if m in available_methods(bundle, 1)]

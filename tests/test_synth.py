@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 import torch
 
-from kinencode import plausibility, signals
-from kinencode.encoder import EncoderConfig, train_encoder
+from kinencode import signals
+
+from kinencode.model import plausibility
+from kinencode.model.encoder import EncoderConfig, train_encoder
 from kinencode.io.tidy_csv import read_csv, write_csv
-from kinencode.synth import (RECORDED_PROFILE_MEAN, RECORDED_PROFILE_SD, RECORDED_SMOOTHNESS, baseline_profile, make_study,
+from kinencode.synth.generator import (RECORDED_PROFILE_MEAN, RECORDED_PROFILE_SD, RECORDED_SMOOTHNESS, baseline_profile, make_study,
                              study_statistics)
 from kinencode_assets import DEFAULT_STUDY
 

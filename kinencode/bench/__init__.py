@@ -11,8 +11,8 @@ import importlib
 from collections.abc import Callable
 
 from kinencode.bench.records import Record, record
-from kinencode.bundle import Bundle
-from kinencode.data import load_bundle, load_study
+from kinencode.model.bundle import Bundle
+from kinencode.defaults import load_bundle, load_study
 from kinencode.errors import InputError
 from kinencode.trials import TrialSet
 

@@ -16,8 +16,8 @@ import numpy as np
 import viser
 
 from kinencode.bench.records import Record, record
-from kinencode.blas import one_blas_thread
-from kinencode.bundle import Bundle
+from kinencode._threads import one_blas_thread
+from kinencode.model.bundle import Bundle
 from kinencode.trials import TrialSet
 from kinencode_app.gui import Tab
 from kinencode_app.server import FRAME_S, Player
@@ -50,7 +50,7 @@ def _timed(tab: Tab, **change: Any) -> tuple[float, float]:
 def bench_app(bundle: Bundle, study: TrialSet, *, n_changes: int = 30, n_trials: int = 12,
               playback_s: float = 3.0, n_playing: int = 2) -> list[dict[str, Any]]:
     """``app.change_c_p95``, ``app.new_trial_p95`` [ms] and ``app.playback_fps`` [frames/s] (docs/design.md records)."""
-    # BLAS on one thread, as the app's server runs it (kinencode.blas); restored after.
+    # BLAS on one thread, as the app's server runs it (kinencode._threads); restored after.
     with one_blas_thread:
         return _bench_app(bundle, study, n_changes=n_changes, n_trials=n_trials, playback_s=playback_s,
                           n_playing=n_playing)

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from kinencode.bench.records import Record, record
-from kinencode.bundle import Bundle
+from kinencode.model.bundle import Bundle
 from kinencode.trials import TrialSet
 
 __all__ = ["CHROMIUM", "CHROMIUM_ARGS", "measure_page", "run"]

@@ -6,9 +6,9 @@ import dataclasses
 
 
 from kinencode.bench.records import Record, record
-from kinencode.bundle import SMOOTH_TRAINING, USABLE_TARGET, Bundle
+from kinencode.model.bundle import SMOOTH_TRAINING, USABLE_TARGET, Bundle
 from kinencode.corrector import CorrectorConfig, train_corrector
-from kinencode.plausibility import HumanRanges
+from kinencode.model.plausibility import HumanRanges
 from kinencode.trials import TrialSet
 
 __all__ = ["bench_corrector", "run"]

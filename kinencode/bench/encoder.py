@@ -5,7 +5,7 @@ from __future__ import annotations
 
 
 from kinencode.bench.records import Record, median_time, record
-from kinencode.bundle import Bundle
+from kinencode.model.bundle import Bundle
 from kinencode.trials import TrialSet
 
 __all__ = ["run"]

@@ -13,8 +13,8 @@ import pinocchio as pin
 
 from kinencode import lab
 from kinencode.bench.records import Record, record, time_once
-from kinencode.ik import solve_trajectory
-from kinencode.robots import Robot, load_robot
+from kinencode.robots.ik import solve_trajectory
+from kinencode.robots.registry import Robot, load_robot
 
 __all__ = ["bench_ik", "benchmark_targets", "min_jerk_reach", "pink_solve_trajectory", "run"]
 
@@ -48,7 +48,7 @@ def benchmark_targets(max_trials: int = 4) -> tuple[list[np.ndarray], str]:
 def pink_solve_trajectory(robot: Robot, targets: np.ndarray, *, tol: float = 1e-3, iters: int = 4,
                           first_iters: int = 100, posture_gain: float = 0.05, damping: float = 1e-2, dt: float = 0.01,
                           solver: str = "daqp") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The same problem as :func:`kinencode.ik.solve_trajectory`, solved by pink's QP.
+    """The same problem as :func:`kinencode.robots.ik.solve_trajectory`, solved by pink's QP.
 
     The same objective: our damped least-squares step ``pull + Jᵀ(JJᵀ + λ²I)⁻¹(e − J·pull)`` is the minimiser of
     ``‖J·dq − e‖² + λ²‖dq − pull‖²`` with ``pull = posture_gain·(q_home − q)``, which is pink's FrameTask (position

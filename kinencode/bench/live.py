@@ -116,7 +116,7 @@ def rss_mb() -> float:
 
 def _trials(bundle, study, n: int = 20):
     if study is None:
-        from kinencode.data import load_study
+        from kinencode.defaults import load_study
 
         study = load_study(None)
     pool = [t for t in study if t.label == 0] or list(study)  # the trials e_des = 1 alters
@@ -273,9 +273,9 @@ def session_work(bundle, study=None, *, n_samples: int = 1_000, robot: str | Non
     sample, the due ε̂ after it) [ms]: back to back, and with the stream's own idle time (dt) before each sample, as
     it runs live. On a shared virtual machine the second is several times the first: between samples the core goes
     idle or serves others, and the same Python runs from cold caches."""
-    from kinencode.ik import StreamSolver
+    from kinencode.robots.ik import StreamSolver
     from kinencode.live.engine import LiveEngine
-    from kinencode.robots import load_robot
+    from kinencode.robots.registry import load_robot
 
     values, dt = replay_signal(_trials(bundle, study), "position", rest_s=0.5)
     out: dict[str, float] = {}

@@ -21,7 +21,7 @@ import numpy as np
 
 from kinencode.bench.live import rss_mb
 from kinencode.bench.records import Record, record
-from kinencode.bundle import Bundle
+from kinencode.model.bundle import Bundle
 from kinencode.trials import TrialSet
 
 __all__ = ["app_load", "run"]

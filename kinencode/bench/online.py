@@ -6,10 +6,10 @@ import time
 
 import numpy as np
 
-from kinencode.alteration import available_methods
+from kinencode.alter.alteration import available_methods
 from kinencode.bench.records import Record, record
-from kinencode.bundle import Bundle
-from kinencode.evaluate import validation_trials
+from kinencode.model.bundle import Bundle
+from kinencode.model.evaluate import validation_trials
 from kinencode.trials import TrialSet
 
 __all__ = ["run"]

@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 
 from kinencode.bench.records import Record, record
-from kinencode.bundle import Bundle
-from kinencode.ik import solve_trajectory
-from kinencode.render import render_video
-from kinencode.robots import load_robot
+from kinencode.model.bundle import Bundle
+from kinencode.robots.ik import solve_trajectory
+from kinencode.stimuli.video import render_video
+from kinencode.robots.registry import load_robot
 from kinencode.trials import TrialSet
 
 __all__ = ["bench_render", "run"]

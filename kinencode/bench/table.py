@@ -6,9 +6,9 @@ import statistics
 
 import numpy as np
 
-from kinencode import blending
+from kinencode.model import blending
 from kinencode.bench.records import Record, median_time, record, time_once
-from kinencode.bundle import Bundle
+from kinencode.model.bundle import Bundle
 from kinencode.trials import TrialSet
 
 __all__ = ["run"]

@@ -61,10 +61,10 @@ def live_run(
     import dataclasses
     import logging
 
-    from kinencode.data import load_bundle
+    from kinencode.defaults import load_bundle
     from kinencode.live.config import LiveConfig
     from kinencode.live.session import LiveSession
-    from kinencode.online import OnlineConfig
+    from kinencode.alter.online import OnlineConfig
 
     if machine_only:
         from kinencode.live.transport_lsl import machine_only_config
@@ -120,7 +120,7 @@ def live_replay(
         loop: replay until Ctrl-C.
         machine_only: keep LSL on this machine (resolve scope machine, loopback only).
     """
-    from kinencode.data import load_study
+    from kinencode.defaults import load_study
     from kinencode.live.replay import replay, replay_signal
 
     if machine_only:

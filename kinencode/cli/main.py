@@ -17,19 +17,19 @@ from typing import Literal
 import tyro
 
 from kinencode import io
-from kinencode.data import load_bundle, load_study
+from kinencode.defaults import load_bundle, load_study
 from kinencode.errors import InputError
 
 __all__ = ["entrypoint"]
 
 MethodName = Literal["offline_exact", "offline_table", "offline_retimed", "online", "online_corrector",
                      "online_smooth", "online_smooth_corrector"]
-"""The names of :data:`kinencode.alteration.METHODS` (tests/test_cli.py checks that the two agree)."""
+"""The names of :data:`kinencode.alter.alteration.METHODS` (tests/test_cli.py checks that the two agree)."""
 
 
 def _online(t0: int, delta_t: int):
     """The online scheme's settings from --t0 and --delta-t, checked before anything is loaded."""
-    from kinencode.online import OnlineConfig
+    from kinencode.alter.online import OnlineConfig
 
     if t0 < 1 or delta_t < 1:
         raise InputError(f"--t0 and --delta-t must be at least 1 sample, got --t0 {t0}, --delta-t {delta_t}")
@@ -55,7 +55,7 @@ def synth(out: Path = Path("study.csv"), seed: int = 0, n_participants: int = 11
         n_participants: number of participants (the original: 11).
         n_trials: exactly this many trials instead (as many participants as it takes, the last one cut short).
     """
-    from kinencode.synth import make_study, study_of_size
+    from kinencode.synth.generator import make_study, study_of_size
 
     study = study_of_size(n_trials, seed) if n_trials is not None else make_study(seed, n_participants=n_participants)
     io.write(study, out)
@@ -105,9 +105,9 @@ def train(
         corrector_episodes: cap on corrector training episodes (default: the paper's 1100, stopping at σ).
         json: also write the bundle's metrics here.
     """
-    from kinencode.bundle import save_bundle, train_bundle
+    from kinencode.model.bundle import save_bundle, train_bundle
     from kinencode.corrector import CorrectorConfig
-    from kinencode.encoder import EncoderConfig
+    from kinencode.model.encoder import EncoderConfig
 
     study = load_study(data)
     corrector_config = None
@@ -145,7 +145,7 @@ def evaluate(
         json: write the machine-readable results here (docs/design.md schema).
         figures: write PNG figures here (training curves, the w̃ heat map, an example alteration).
     """
-    from kinencode.evaluate import evaluate as run, format_report
+    from kinencode.model.evaluate import evaluate as run, format_report
 
     online = _online(t0, delta_t)
     b = load_bundle(bundle)
@@ -154,7 +154,7 @@ def evaluate(
     print(format_report(report))
     _write_json(json, report)
     if figures is not None:
-        from kinencode.figures import write_figures
+        from kinencode.model.figures import write_figures
 
         for path in write_figures(b, study, figures, e_des=e_des, online=online):
             print(f"wrote {path}")
@@ -186,8 +186,8 @@ def alter(
         t0: T0 of the online scheme [samples].
         delta_t: ΔT of the online scheme [samples].
     """
-    from kinencode.alteration import altered_trial_set
-    from kinencode.alteration import alter as run
+    from kinencode.alter.alteration import altered_trial_set
+    from kinencode.alter.alteration import alter as run
 
     if c is not None and not 0.0 <= c <= 1.0:
         raise InputError(f"--c must be in [0, 1], got {c}")
@@ -202,7 +202,7 @@ def alter(
     alterations = [run(b, t, method, e_des=e_des, online=online, c=c) for t in chosen]
     trials, extras = altered_trial_set(alterations, b.encoder)
     io.write(trials, out, extras=extras)
-    from kinencode.alteration import DELTA_POS
+    from kinencode.alter.alteration import DELTA_POS
 
     ok = sum(a.success for a in alterations)
     ends = sum(a.ends_on_object for a in alterations)
@@ -389,7 +389,7 @@ def readout(
     print(f"P(encodes) = σ({s['intercept']:.2f} + {s['slope']:.2f} ε̂), slope 95 % CI [{s['ci'][0]:.2f}, {s['ci'][1]:.2f}]")
     _write_json(json, report)
     if figures is not None:
-        from kinencode.figures import write_readout_figures
+        from kinencode.model.figures import write_readout_figures
 
         for path in write_readout_figures(report, figures):
             print(f"wrote {path}")

@@ -1,12 +1,12 @@
 """The terminal-condition corrector (Sec. IV): environment, shaped reward, DQN, training and policy.
 
-The online alterer (:mod:`kinencode.online`) encodes the information but its endpoint drifts from the person's:
+The online alterer (:mod:`kinencode.alter.online`) encodes the information but its endpoint drifts from the person's:
 eq. (16) adds ``v_u = k_u·α⊙(p_h − p_a)`` with α ∈ {0,1}³ chosen by a policy every ΔT samples, so that the
 terminal condition of problem (15), ``‖p_h − p_a‖ ≤ δ_pos`` once the person has stopped, holds. This module trains
 that policy with DQN and reads top to bottom like a single-file RL algorithm:
 
 1. **Environment** (:class:`CorrectionEnv`, :mod:`kinencode.corrector.env`): a batch of episodes stepped together. An episode replays one training
-   trial of D_¬e through exactly the online scheme of :class:`kinencode.online.OnlineAlterer` (pass-through before
+   trial of D_¬e through exactly the online scheme of :class:`kinencode.alter.online.OnlineAlterer` (pass-through before
    T0, reference chosen at T0, nearest D_¬e trial, c from the w̃ table every ΔT samples, eq. (16) applied as the
    alterer applies it); a test checks that both give the same v_a for the same α sequence. The state is
    ξ = [p_h, p_a, v_h, v_a] plus k_s (13 values), shown to the network in the equivalent coordinates
@@ -21,10 +21,10 @@ that policy with DQN and reads top to bottom like a single-file RL algorithm:
 3. **DQN** (:func:`train_corrector`, :mod:`kinencode.corrector.dqn`): a 2 × 128 ReLU Q-network, Adam, replay buffer, MSE on semi-MDP targets,
    a target network, ε-greedy per episode; the 100-episode moving average of the discounted return against σ.
 4. **Policy** (:class:`Policy`, :mod:`kinencode.corrector.policy`): the greedy network as a pure NumPy forward pass, implementing the online
-   :class:`kinencode.online.Corrector` protocol; saved to / loaded from ``.npz``.
+   :class:`kinencode.alter.online.Corrector` protocol; saved to / loaded from ``.npz``.
 
 The smooth scheme's corrector (issue 11) reuses the same loop: :class:`SmoothCorrectionEnv`
-(:mod:`kinencode.corrector.smooth_env`) replays :class:`kinencode.smooth.SmoothAlterer` exactly; its state adds the
+(:mod:`kinencode.corrector.smooth_env`) replays :class:`kinencode.alter.smooth.SmoothAlterer` exactly; its state adds the
 person's speed, the progress, c, the gain, the reference's remaining share and the end error predicted from the
 nearest D_¬e trial; its 6 graded actions are target levels of the aim correction's gain, ramped; its reward keeps
 the shaped terminal reward above and adds, where the endpoint is judged, ε̂ of the altered movement and whether it

@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 
-from kinencode.online import OnlineConfig
+from kinencode.alter.online import OnlineConfig
 
 __all__ = ["CorrectorConfig"]
 

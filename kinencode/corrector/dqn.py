@@ -15,14 +15,16 @@ import torch
 from torch import nn
 from tqdm.auto import tqdm
 
-from kinencode import blending, signals
-from kinencode.blending import WTable
+from kinencode import signals
+
+from kinencode.model import blending
+from kinencode.model.blending import WTable
 from kinencode.corrector.config import CorrectorConfig
 from kinencode.corrector.env import ALPHAS, N_STATE, CorrectionEnv
 from kinencode.corrector.policy import Policy, SmoothPolicy
 from kinencode.corrector.smooth_env import GAINS, SmoothCorrectionEnv
-from kinencode.plausibility import HumanRanges
-from kinencode.encoder import SUCCESS_THRESHOLD, Encoder
+from kinencode.model.plausibility import HumanRanges
+from kinencode.model.encoder import SUCCESS_THRESHOLD, Encoder
 
 __all__ = ["QNetwork", "TrainingHistory", "policy_of", "train_corrector"]
 

@@ -9,10 +9,10 @@ from __future__ import annotations
 import numpy as np
 
 from kinencode import signals
-from kinencode.blending import WTable, blend
+from kinencode.model.blending import WTable, blend
 from kinencode.corrector.config import CorrectorConfig
 from kinencode.errors import InputError
-from kinencode.online import correction
+from kinencode.alter.online import correction
 
 __all__ = ["ALPHAS", "N_STATE", "CorrectionEnv", "episode_constants", "reward", "semi_mdp_step", "settling_time",
            "shaping_constants", "state"]

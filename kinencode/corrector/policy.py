@@ -106,7 +106,7 @@ class SmoothPolicy(Policy):
 
     def act(self, t: int, p_h: np.ndarray, p_a: np.ndarray, v_h: np.ndarray, v_a: np.ndarray, c: float,  # type: ignore[override]
             gain: float, reference_length: int, predicted_error: np.ndarray) -> float:
-        """Target gain g for the ramp starting at t (see :class:`kinencode.smooth.GainCorrector`)."""
+        """Target gain g for the ramp starting at t (see :class:`kinencode.alter.smooth.GainCorrector`)."""
         s = self.state(t, p_h, p_a, v_h, v_a, c, gain, reference_length, predicted_error)
         return float(GAINS[int(np.argmax(self.q_values(s)))])
 
@@ -128,7 +128,7 @@ class SmoothPolicy(Policy):
         return np.array([pos] * 3 + [err] * 3 + [vel] * 6 + [1.0, vel, 1.0, 1.0, 1.0, 1.0] + [err] * 3)
 
     def as_arrays(self) -> dict[str, np.ndarray | float]:
-        """This greedy policy for the smooth stream's compiled step (:mod:`kinencode.smooth_step`), which builds the
+        """This greedy policy for the smooth stream's compiled step (:mod:`kinencode.alter.smooth_step`), which builds the
         state and runs the forward pass itself: the state's scale, the weights as (in, out), the biases, the gain
         levels, k_s and k_out."""
         (w0, b0), (w1, b1), (w2, b2) = self._forward

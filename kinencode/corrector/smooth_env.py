@@ -1,13 +1,13 @@
 """The smooth corrector's problem: problem (15) plus what an observer sees, as batched episodes of the smooth scheme.
 
-Episodes replay D_¬e training trials through exactly the arithmetic of :class:`kinencode.smooth.SmoothAlterer`
+Episodes replay D_¬e training trials through exactly the arithmetic of :class:`kinencode.alter.smooth.SmoothAlterer`
 (c ramped to each new table value, the gain g ramped to each chosen level; a test checks both give the same v_a).
 
 * **State** (:data:`N_SMOOTH_STATE` = 18 values, each of order one): the paper's ξ in the scaled coordinates of
   :func:`kinencode.corrector.env.state` (p_h, p_h − p_a, v_h, v_h − v_a, k_s) plus what the person is doing and
   what the scheme will do: their speed ‖v_h‖, the progress t / k_s, the c the ramp is heading to, the gain now,
   the reference's remaining share of its length (1 − t / len v_r, floored at 0) and the error predicted at the end
-  ê / δ_pos (:func:`kinencode.smooth.aim_correction`).
+  ê / δ_pos (:func:`kinencode.alter.smooth.aim_correction`).
 * **Actions**: a target gain level g ∈ :data:`GAINS` of the aim correction (graded, 0 to 1.5), reached along a
   minimum-jerk ramp over the next ΔT samples.
 * **Reward** per sample: ``−k_r‖p_h − p_a‖ − k_g·g − k_jerk·‖Δ²v_a/Δt²‖² Δt + r^c`` with the TCST shaping
@@ -25,20 +25,22 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from kinencode import blending, signals
-from kinencode.blending import WTable, blend
+from kinencode import signals
+
+from kinencode.model import blending
+from kinencode.model.blending import WTable, blend
 from kinencode.corrector.config import CorrectorConfig
 from kinencode.corrector.env import episode_constants, reward, semi_mdp_step, state
-from kinencode.plausibility import HumanRanges, figures
-from kinencode.smooth import REST, aim_correction, min_jerk, ramp, remaining, rested_references, resting
+from kinencode.model.plausibility import HumanRanges, figures
+from kinencode.alter.smooth import REST, aim_correction, min_jerk, ramp, remaining, rested_references, resting
 
 if TYPE_CHECKING:
-    from kinencode.encoder import Encoder
+    from kinencode.model.encoder import Encoder
 
 __all__ = ["GAINS", "N_SMOOTH_STATE", "SmoothCorrectionEnv", "plausible_episodes", "smooth_state"]
 
 GAINS = np.array([0.0, 0.25, 0.5, 0.75, 1.0, 1.5])
-"""The graded actions: target gain levels g of :func:`kinencode.smooth.aim_correction` (1: close the predicted
+"""The graded actions: target gain levels g of :func:`kinencode.alter.smooth.aim_correction` (1: close the predicted
 error exactly as the movement ends)."""
 
 N_SMOOTH_STATE = 21
@@ -62,7 +64,7 @@ def smooth_state(t: np.ndarray | int, p_h: np.ndarray, p_a: np.ndarray, v_h: np.
 def plausible_episodes(v_a: np.ndarray, horizon: np.ndarray, c: np.ndarray, gain: np.ndarray, t0: int,
                        ranges: HumanRanges, dt: float) -> np.ndarray:
     """Whether each episode's v_a (B, T, 3) [m/s], cut to its horizon (B,), passes every check of
-    :func:`kinencode.plausibility.check`, the jumps taken at T0 and wherever c (B, T) or the gain (B, T) changes."""
+    :func:`kinencode.model.plausibility.check`, the jumps taken at T0 and wherever c (B, T) or the gain (B, T) changes."""
     b, n = v_a.shape[:2]
     t = np.arange(n)
     v = np.where(t[None, :, None] < horizon[:, None, None], v_a, 0.0)

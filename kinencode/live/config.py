@@ -7,7 +7,7 @@ import inspect
 
 from kinencode.errors import InputError
 from kinencode.io.mocap import SMOOTHING_CUTOFF_HZ, TO_METRES, find_reaches
-from kinencode.online import OnlineConfig
+from kinencode.alter.online import OnlineConfig
 
 __all__ = ["MIN_PEAK_SPEED", "OFFSET_SPEED", "ONSET_SPEED", "LiveConfig"]
 

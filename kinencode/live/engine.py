@@ -96,7 +96,7 @@ class LiveEngine:
         self._pending_final = False
         self._pending_sample: LiveSample | None = None
         self.last_eps = math.nan
-        # The first reach must not wait for the compiled step (kinencode.smooth_step) to be loaded from its cache, or
+        # The first reach must not wait for the compiled step (kinencode.alter.smooth_step) to be loaded from its cache, or
         # compiled on a fresh install (~5 s): an alterer of this very kind takes one sample now.
         self.bundle.alterer(config.e_des, config=config.online, corrector=self.corrector, p_start=self._p_h,
                             smooth=config.smooth).push(self._zero)

@@ -3,11 +3,11 @@
 Threads: one reads the input, runs the engine (the only one touching it) and, right after each altered sample went
 out, solves that sample's IK and sends the joints; one does the TCP housekeeping (accepting output clients, flushing
 their buffers). Every send is non-blocking, so the output never blocks the input. The IK runs inline because it is
-bounded (a few warm-started iterations of a solver set up once, :class:`kinencode.ik.StreamSolver`), while a
+bounded (a few warm-started iterations of a solver set up once, :class:`kinencode.robots.ik.StreamSolver`), while a
 hand-over to an IK thread adds a wait for the interpreter's scheduling to every joint sample. ``ik_thread=True`` keeps
 that hand-over, through a bounded queue that drops the oldest pose; ``kinencode bench --only live`` measures both
 designs side by side, with liblsl's own relay and the session's own work per sample (``session_work``). While a
-session runs, BLAS is limited to one thread (:mod:`kinencode.blas`).
+session runs, BLAS is limited to one thread (:mod:`kinencode._threads`).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from kinencode.blas import one_blas_thread
+from kinencode._threads import one_blas_thread
 from kinencode.live.config import LiveConfig
 from kinencode.live.engine import LiveEngine, warn_rate_limited
 from kinencode.live.monitor import LiveMonitor, LiveStats
@@ -84,8 +84,8 @@ class LiveSession:
         self._last_joint_t: float | None = None
         self.robot = self._ik = None
         if robot:
-            from kinencode.ik import StreamSolver
-            from kinencode.robots import load_robot
+            from kinencode.robots.ik import StreamSolver
+            from kinencode.robots.registry import load_robot
 
             self.robot = load_robot(robot)
             self._ik = StreamSolver(self.robot, iters=ik_iters, first_iters=100)
@@ -123,7 +123,7 @@ class LiveSession:
         return out
 
     def start(self) -> LiveSession:
-        """Start the threads, with BLAS on one thread until :meth:`stop` (:mod:`kinencode.blas`); returns self."""
+        """Start the threads, with BLAS on one thread until :meth:`stop` (:mod:`kinencode._threads`); returns self."""
         if not self._holds_blas:
             one_blas_thread.acquire()  # a spinning BLAS worker takes a core from the stream's threads
             self._holds_blas = True

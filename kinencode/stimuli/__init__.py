@@ -2,7 +2,7 @@
 
 :func:`rank_trials` alters every trial of the study that does not encode (in the bundle's contrast) by each method
 and gives one :class:`Row` per trial and method: ε̂ before and after, c, dist(v_h, v_a), the final distance, the
-movement's duration and peak speed, the plausibility verdict of :mod:`kinencode.plausibility` against the study's
+movement's duration and peak speed, the plausibility verdict of :mod:`kinencode.model.plausibility` against the study's
 own human ranges, and the matched pair: the participant's own encoding trial nearest to the altered movement (by
 dist on the velocities), so an experiment can show a real fearful reach beside an altered one. The alterations and
 figures are computed once per (bundle, study, methods, e_des, online settings) and cached; sorting and filtering

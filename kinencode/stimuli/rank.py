@@ -16,12 +16,12 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from kinencode import signals
-from kinencode.alteration import DELTA_POS, METHODS, Alteration, alter, available_methods
-from kinencode.bundle import Bundle
-from kinencode.encoder import SUCCESS_THRESHOLD
+from kinencode.alter.alteration import DELTA_POS, METHODS, Alteration, alter, available_methods
+from kinencode.model.bundle import Bundle
+from kinencode.model.encoder import SUCCESS_THRESHOLD
 from kinencode.errors import InputError
-from kinencode.online import OnlineConfig
-from kinencode.plausibility import Check, HumanRanges, check, figures
+from kinencode.alter.online import OnlineConfig
+from kinencode.model.plausibility import Check, HumanRanges, check, figures
 from kinencode.trials import CONTRASTS, Trial, TrialSet
 
 __all__ = ["CLOSENESS", "Ranking", "Row", "check_methods", "contrast_sets", "default_methods", "human_ranges",
@@ -39,7 +39,7 @@ class Row:
         e_des: 1 adds the information, 0 removes it.
         held_out: The trial was not used to train the bundle (always true for another study).
         eps_before: ε̂ of the original movement.
-        eps_after: ε̂ of the altered movement (as :func:`kinencode.alteration.alter` scores it).
+        eps_after: ε̂ of the altered movement (as :func:`kinencode.alter.alteration.alter` scores it).
         score: How strongly ε̂ says e_des after the alteration (ε̂, or 1 − ε̂ for e_des = 0).
         success: score > 0.5.
         c: The blend weight: the best c of the offline methods, the mean c from T0 on for the online ones.
@@ -49,7 +49,7 @@ class Row:
         peak_speed: Its peak speed [m/s].
         peak_time: Time of the peak speed from the start [s].
         peak_time_fraction: The same over the duration.
-        normalised_jerk: Dimensionless jerk (:mod:`kinencode.plausibility`).
+        normalised_jerk: Dimensionless jerk (:mod:`kinencode.model.plausibility`).
         plausible: Every plausibility check passed.
         failed: Names of the checks that failed.
         reference: Id of the encoding trial v_r the alteration blends towards.
@@ -222,7 +222,7 @@ def rank_trials(bundle: Bundle, study: TrialSet, *, methods: Iterable[str] | Non
     Args:
         bundle: The trained bundle.
         study: The study whose trials are ranked (its real trials also give the human ranges).
-        methods: Methods of :data:`kinencode.alteration.METHODS`; default every one the bundle supports.
+        methods: Methods of :data:`kinencode.alter.alteration.METHODS`; default every one the bundle supports.
         e_des: 1 adds the information, 0 removes it.
         sort_by: A :class:`Row` field, or ``"closeness"`` (:data:`CLOSENESS`: successful, plausible and ending
             within δ_pos first, then the smallest dist(v_h, v_a), then the largest c); ties are broken by trial

@@ -9,10 +9,10 @@ from typing import Any
 
 import numpy as np
 
-from kinencode.alteration import DELTA_POS, Alteration, alter, available_methods
-from kinencode.bundle import Bundle
+from kinencode.alter.alteration import DELTA_POS, Alteration, alter, available_methods
+from kinencode.model.bundle import Bundle
 from kinencode.errors import InputError
-from kinencode.online import OnlineConfig
+from kinencode.alter.online import OnlineConfig
 from kinencode.stimuli.rank import CLOSENESS, Row, contrast_sets, ranking, rows_of, usable
 from kinencode.trials import Trial, TrialSet
 

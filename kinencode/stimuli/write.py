@@ -14,20 +14,20 @@ import numpy as np
 from tqdm.auto import tqdm
 
 import kinencode
-from kinencode.bundle import Bundle
+from kinencode.model.bundle import Bundle
 from kinencode.errors import InputError
-from kinencode.alteration import Alteration, altered_trial, original_trial
+from kinencode.alter.alteration import Alteration, altered_trial, original_trial
 from kinencode.io.atomic import atomic_dir, sha256
-from kinencode.names import safe_names
-from kinencode.online import OnlineConfig
-from kinencode.render import VIEWS, camera_for, frame_count, render_video
+from kinencode.io.filenames import safe_names
+from kinencode.alter.online import OnlineConfig
+from kinencode.stimuli.video import VIEWS, camera_for, frame_count, render_video
 from kinencode.stimuli.experiment import ExperimentConfig, jspsych_dir, write_experiment
 from kinencode.stimuli.rank import check_methods, human_ranges, original_row, usable
 from kinencode.stimuli.select import Clarity, best_methods, choose, counterbalanced
 from kinencode.trials import TrialSet
 
 if TYPE_CHECKING:
-    from kinencode.ik import IKResult
+    from kinencode.robots.ik import IKResult
 
 __all__ = ["CONTROLS", "STIMULUS_KIND", "VIDEO_KINDS", "PageWriter", "export_stimuli"]
 
@@ -97,9 +97,9 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
             best available: of :data:`kinencode.stimuli.select.BEST_CANDIDATES` the one giving the most usable stimuli (see
             :func:`best_methods`).
         e_des: 1 adds the information, 0 removes it.
-        robot: Robot or avatar of :mod:`kinencode.robots` for the joint trajectory (and the "robot" video).
+        robot: Robot or avatar of :mod:`kinencode.robots.registry` for the joint trajectory (and the "robot" video).
         video: "point-light" (white wrist dot on black), "robot" (stick figure from FK of the IK joints) or "none".
-        view: Viewpoint of :data:`kinencode.render.VIEWS`.
+        view: Viewpoint of :data:`kinencode.stimuli.video.VIEWS`.
         fps: Video frame rate [frames/s].
         seed: Seeds the within-block shuffles of the presentation order.
         online: T0, ΔT and matching of the online methods.
@@ -116,10 +116,10 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
         jspsych: The node_modules folder holding jsPsych (:func:`kinencode.stimuli.experiment.jspsych_dir`).
         progress: Show a progress bar.
     """
-    from kinencode.ik import solve_trajectory, write_joint_csv
+    from kinencode.robots.ik import solve_trajectory, write_joint_csv
     from kinencode.io.c3d import write_c3d
     from kinencode.io.tidy_csv import write_csv
-    from kinencode.robots import ROBOTS, load_robot
+    from kinencode.robots.registry import ROBOTS, load_robot
 
     out = Path(out)
     methods = tuple(methods or ())

@@ -3,7 +3,7 @@
 Every figure is computed on a movement's own samples (a (T, 3) velocity [m/s] cut to its unpadded length):
 
 * ``single_peaked``: the speed ‖v‖ has one peak of prominence ≥ 5 % of its maximum (as in
-  :func:`kinencode.synth.study_statistics`; 99 % of the original recordings have one, docs/method.md §5).
+  :func:`kinencode.synth.generator.study_statistics`; 99 % of the original recordings have one, docs/method.md §5).
 * ``peak_time``: index of the peak speed over the last index (a fraction of the movement, 0.44 ± 0.07 originally).
 * ``peak_speed`` [m/s] and ``duration`` [s] (samples × dt).
 * ``normalised_jerk``: the dimensionless jerk ``NJ = sqrt(½ · T⁵ / L² · ∫ ‖d³p/dt³‖² dt)`` with T the duration
@@ -31,7 +31,7 @@ from kinencode import signals
 from kinencode.errors import InputError
 
 if TYPE_CHECKING:
-    from kinencode.alteration import Alteration
+    from kinencode.alter.alteration import Alteration
     from kinencode.trials import Trial
 
 __all__ = ["CHECKS", "Check", "HumanRanges", "check", "figures", "is_plausible"]
@@ -192,7 +192,7 @@ def check(movement: Alteration | Trial | np.ndarray, ranges: HumanRanges, *, dt:
     The jumps are taken at ``switches`` (samples); default: an alteration's T0 and changes of c, every sample of
     a trial or a bare velocity.
     """
-    from kinencode.alteration import Alteration
+    from kinencode.alter.alteration import Alteration
     from kinencode.trials import Trial
 
     if isinstance(movement, Alteration):

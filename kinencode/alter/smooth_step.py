@@ -1,6 +1,6 @@
-"""The smooth stream's per-sample step, compiled (numba): :meth:`kinencode.smooth.SmoothAlterer.push` in one call.
+"""The smooth stream's per-sample step, compiled (numba): :meth:`kinencode.alter.smooth.SmoothAlterer.push` in one call.
 
-The arithmetic is :mod:`kinencode.smooth`'s, written out for one stream (its module docstring says what it does and
+The arithmetic is :mod:`kinencode.alter.smooth`'s, written out for one stream (its module docstring says what it does and
 why); :class:`kinencode.corrector.SmoothCorrectionEnv` replays the same arithmetic batched, and a test checks that
 both give the same output. One sample in ten is a decision (the table, the predicted end and the corrector's
 21→128→128→6 forward pass); in NumPy a sample took ~30 small array operations, each paying the interpreter's and
@@ -8,7 +8,7 @@ NumPy's dispatch, and a decision as many again: the p99 of the stream was set by
 arithmetic. Here the whole step is one call.
 
 The stream's state lives in two arrays the alterer owns, indexed by the constants below: ``f`` (floats) and ``n``
-(integers). A corrector that is not the trained policy (any :class:`kinencode.smooth.GainCorrector`) is asked from
+(integers). A corrector that is not the trained policy (any :class:`kinencode.alter.smooth.GainCorrector`) is asked from
 Python: the step then stops at the decision with :data:`ASK` and leaves the predicted error in ``f[PRED]``.
 """
 
@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from kinencode.compiled import compiled
+from kinencode._numba import compiled
 
 __all__ = ["ASK", "C", "C_FROM", "C_TO", "DECIDED", "ETA_FROM", "ETA_TO", "G_FROM", "G_TO", "GAIN", "MOVING",
            "N_F", "N_N", "NEAREST", "PA", "PH", "PRED", "PSTART", "RAMP_START", "REF_LEN", "REFERENCE", "SINCE",
@@ -108,7 +108,7 @@ def step(f, n, v_h, v_a, config, ne_by_t, en_by_t, cum_ne, cum_en, rested, d_ref
 
     ``config`` = (t0, ΔT, match by the altered signal (1) or the human's (0), corrector: 0 none, 1 the policy given
     by ``w*``, ``b*``, 2 the caller's; dt, REST, AIM_RADIUS, L_MIN, k_s / k_out, k_s) as floats. The arrays are those
-    of :class:`kinencode.smooth.SmoothAlterer` (time-major D_¬e and D_e, running dist², the rested references with
+    of :class:`kinencode.alter.smooth.SmoothAlterer` (time-major D_¬e and D_e, running dist², the rested references with
     their remaining displacement and path and their lengths, D_¬e's remaining displacement and path, the table, the
     policy's state scale, weights and gain levels).
     """

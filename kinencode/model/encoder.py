@@ -7,7 +7,7 @@ dropout, a sigmoid output: ε̂(v) in [0, 1], 1 meaning "encodes".
 
 The forward pass is split in two on purpose: :meth:`Encoder.first_layer` (standardisation and the first Linear) is
 affine in the features, and the features are linear in the velocity, so the blend of eq. (7) can be scored for a
-whole grid of c from two pre-activation vectors (:mod:`kinencode.blending`); :meth:`Encoder.from_first_layer`
+whole grid of c from two pre-activation vectors (:mod:`kinencode.model.blending`); :meth:`Encoder.from_first_layer`
 finishes the pass.
 
 Protocol (docs/method.md §2–3): ``repetitions`` random 70/30 splits (by trial by default, by participant as an

@@ -2,7 +2,7 @@
 ends, the one closest to the person kept among those that encode, end on the object and pass for a person's.
 
 Why retiming. ε̂ reads a movement's velocity profile over the movement's own duration (its inputs are the three
-velocity components resampled to a fixed number of points over the duration, :meth:`kinencode.encoder.Encoder.features`).
+velocity components resampled to a fixed number of points over the duration, :meth:`kinencode.model.encoder.Encoder.features`).
 Played slower or faster, a velocity profile keeps its values at every fraction of the movement, so ε̂ barely moves,
 while the displacement (Σ v·dt) scales with the duration. The endpoint and the encoding, which fight each other in
 every correction that adds velocity (docs/corrector.md: the pure reference brought within 10 mm of the person's end
@@ -12,7 +12,7 @@ and the choice of reference its direction.
 For one recorded trial v_h (the whole movement is known, so this is an offline method, like ``offline_exact``):
 
 1. **Candidates**: the :data:`CANDIDATES` references of D_e nearest to v_h by eq. (3), nearest first.
-2. **Blend**: for each, c = problem (8)'s solution (:func:`kinencode.blending.best_c`, the paper's rule) and
+2. **Blend**: for each, c = problem (8)'s solution (:func:`kinencode.model.blending.best_c`, the paper's rule) and
    v_b = c·v_h + (1−c)·v_r (7), on the longer of the two durations, as ``offline_exact`` does.
 3. **Retime**: the duration factor s minimising ‖s·D_b − D_h‖ (D the displacements; least squares over the three
    axes), clipped to [:data:`RETIME_MIN`, :data:`RETIME_MAX`]; v_a is v_b resampled to round(s·L_b) samples with the
@@ -32,12 +32,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from kinencode import blending, signals
-from kinencode.encoder import SUCCESS_THRESHOLD
-from kinencode.plausibility import check
+from kinencode import signals
+
+from kinencode.model import blending
+from kinencode.model.encoder import SUCCESS_THRESHOLD
+from kinencode.model.plausibility import check
 
 if TYPE_CHECKING:
-    from kinencode.bundle import Bundle
+    from kinencode.model.bundle import Bundle
     from kinencode.trials import Trial
 
 __all__ = ["CANDIDATES", "RETIME_MAX", "RETIME_MIN", "Retimed", "duration_factor", "retime", "retimed"]

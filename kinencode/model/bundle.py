@@ -21,13 +21,13 @@ import numpy as np
 
 import kinencode
 from kinencode import signals
-from kinencode.blending import C_GRID, WTable, score, w_table
+from kinencode.model.blending import C_GRID, WTable, score, w_table
 from kinencode.corrector import CorrectorConfig, train_corrector
-from kinencode.encoder import SUCCESS_THRESHOLD, Encoder, EncoderConfig, train_encoder
+from kinencode.model.encoder import SUCCESS_THRESHOLD, Encoder, EncoderConfig, train_encoder
 from kinencode.io.atomic import atomic_dir, sha256
-from kinencode.online import OnlineAlterer, OnlineConfig
-from kinencode.plausibility import HumanRanges
-from kinencode.smooth import SmoothAlterer
+from kinencode.alter.online import OnlineAlterer, OnlineConfig
+from kinencode.model.plausibility import HumanRanges
+from kinencode.alter.smooth import SmoothAlterer
 from kinencode.trials import CONTROL_OF, TrialSet
 from kinencode.errors import InputError
 
@@ -128,7 +128,7 @@ class Bundle:
     def alterer(self, e_des: int = 1, *, config: OnlineConfig = OnlineConfig(), corrector: bool = False,
                 p_start: np.ndarray | None = None, smooth: bool = False) -> OnlineAlterer:
         """A fresh streaming alterer for one movement: the paper's (Sec. III-C) or, with ``smooth``, the smooth
-        scheme (:mod:`kinencode.smooth`); with the corrector trained for this e_des if asked."""
+        scheme (:mod:`kinencode.alter.smooth`); with the corrector trained for this e_des if asked."""
         pool = self.smooth_correctors if smooth else self.correctors
         if corrector and e_des not in pool:
             have = ", ".join(f"e_des={e}" for e in sorted(pool)) or "none"
@@ -260,7 +260,7 @@ def save_bundle(bundle: Bundle, path: str | Path) -> Path:
         if bundle.corrector is not None:
             bundle.corrector.save(tmp / "corrector.npz")
         if bundle.corrector_history is not None:
-            from kinencode.figures import write_training_curve
+            from kinencode.model.figures import write_training_curve
 
             write_training_curve(bundle.corrector_history, tmp)
         for e, policy in bundle.smooth_correctors.items():

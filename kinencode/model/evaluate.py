@@ -1,7 +1,7 @@
 """The paper's validation (Sec. V): alter every validation trial that does not encode and score the result.
 
-The methods and how each is scored are those of :mod:`kinencode.alteration`. Beside the paper's rates, each method
-gets the figure of merit of issue 11: ``plausible_rate`` (every check of :func:`kinencode.plausibility.check`
+The methods and how each is scored are those of :mod:`kinencode.alter.alteration`. Beside the paper's rates, each method
+gets the figure of merit of issue 11: ``plausible_rate`` (every check of :func:`kinencode.model.plausibility.check`
 passes against the study's own unaltered trials' ranges, every trial of the study, any label, as
 ``stimuli.human_ranges`` takes them; the jumps at T0, at every change of c and at every change of the correction
 α or gain, where a step can appear) and ``usable_rate`` (encodes at 0.5, ends within δ_pos and plausible, at once).
@@ -14,12 +14,12 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from kinencode.alteration import Alteration, alter, available_methods
-from kinencode.bundle import Bundle
-from kinencode.encoder import SUCCESS_THRESHOLD
+from kinencode.alter.alteration import Alteration, alter, available_methods
+from kinencode.model.bundle import Bundle
+from kinencode.model.encoder import SUCCESS_THRESHOLD
 from kinencode.errors import InputError
-from kinencode.online import OnlineConfig
-from kinencode.plausibility import HumanRanges, check
+from kinencode.alter.online import OnlineConfig
+from kinencode.model.plausibility import HumanRanges, check
 from kinencode.trials import CONTRASTS, TrialSet
 
 __all__ = ["available_methods", "evaluate", "format_report", "plausible", "validation_trials"]

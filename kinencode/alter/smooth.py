@@ -1,6 +1,6 @@
 """The smooth streaming alterer: the online scheme of Sec. III-C without steps a person never makes.
 
-The paper's scheme (:class:`kinencode.online.OnlineAlterer`) switches c from 1 to c_0 at T0 and from c_i to
+The paper's scheme (:class:`kinencode.alter.online.OnlineAlterer`) switches c from 1 to c_0 at T0 and from c_i to
 c_{i+1} at every T_i in one sample, and eq. (16) switches the correction on and off the same way: each switch is a
 step in acceleration (docs/method.md §5c: the acceleration jump at a switching instant fails 56 of 64 trials). Here
 the same decisions are taken at the same instants from the same samples, but nothing the output depends on jumps:
@@ -41,12 +41,12 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 
 from kinencode import signals
-from kinencode import smooth_step as kernel
-from kinencode.blending import WTable
-from kinencode.online import OnlineAlterer, OnlineConfig, per_array
+from kinencode.alter import smooth_step as kernel
+from kinencode.model.blending import WTable
+from kinencode.alter.online import OnlineAlterer, OnlineConfig, per_array
 
 if TYPE_CHECKING:
-    from kinencode.encoder import Encoder
+    from kinencode.model.encoder import Encoder
 
 AIM_RADIUS = 0.010
 """[m]: the correction aims at the edge of a ball this wide around the predicted end, not its centre: only what
@@ -185,7 +185,7 @@ class SmoothAlterer(OnlineAlterer):
     """The smooth online scheme (module docstring); same arguments as :class:`OnlineAlterer`.
 
     ``corrector`` is a :class:`GainCorrector`; ``alpha_history`` records the gain g(t) on every axis, and
-    ``c_history`` the ramped c(t). Each sample is one call of the compiled step (:mod:`kinencode.smooth_step`); a
+    ``c_history`` the ramped c(t). Each sample is one call of the compiled step (:mod:`kinencode.alter.smooth_step`); a
     corrector with ``as_arrays()`` (the trained :class:`kinencode.corrector.SmoothPolicy`) runs inside it, any other
     is asked from Python at each decision.
     """

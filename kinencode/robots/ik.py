@@ -18,7 +18,7 @@ import pinocchio as pin
 from scipy.linalg.lapack import dgesv
 
 from kinencode.io.atomic import atomic_write
-from kinencode.robots import Robot
+from kinencode.robots.registry import Robot
 from kinencode.errors import InputError
 
 __all__ = ["FrameSolver", "IKResult", "StreamSolver", "solve_trajectories", "solve_trajectory", "write_joint_csv"]
@@ -72,7 +72,7 @@ def solve_trajectory(
     """Joint trajectory whose end effector follows lab-frame targets (T, 3) [m].
 
     Args:
-        robot: A loaded robot (:func:`kinencode.robots.load_robot`).
+        robot: A loaded robot (:func:`kinencode.robots.registry.load_robot`).
         targets: Wrist positions in the lab frame (T, 3) [m].
         tol: Residual [m] at which a frame stops iterating and counts as reached.
         iters: Maximum iterations per frame after the first.

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 from kinencode import io
 
 if TYPE_CHECKING:  # the bundle brings torch: a command that only reads a study starts without it
-    from kinencode.bundle import Bundle
+    from kinencode.model.bundle import Bundle
     from kinencode.trials import TrialSet
 
 __all__ = ["default_bundle_path", "default_study_path", "load_bundle", "load_study"]
@@ -46,6 +46,6 @@ def load_study(data: str | Path | None = None, *, marker: tuple[str, ...] = (), 
 
 def load_bundle(bundle: str | Path | None = None) -> Bundle:
     """The bundle folder at ``bundle``, or the embedded one."""
-    from kinencode.bundle import load_bundle as read_bundle
+    from kinencode.model.bundle import load_bundle as read_bundle
 
     return read_bundle(bundle if bundle is not None else default_bundle_path())

@@ -1,4 +1,4 @@
-"""The compiled inner loop of the w̃ table (:func:`kinencode.blending.w_table`): one pass per pair, numba.
+"""The compiled inner loop of the w̃ table (:func:`kinencode.model.blending.w_table`): one pass per pair, numba.
 
 For a pair (row i of D_¬e, column j of D_e) the kernel reads the two cached first-layer rows at the blend's duration,
 computes the head's logit at every inner grid value from each hidden unit's breakpoint in c (two histograms and
@@ -11,10 +11,10 @@ otherwise it reloads them; that alone doubled the time per pair).
 
 Every comparison that decides a pair is also checked against a margin: a pair where a logit (or a pure score) lies
 within the caller's rounding bound of its threshold is flagged ``near``, and the caller decides it by Algorithm 1 run
-literally. That is what keeps the table identical to :func:`kinencode.blending.literal_table` although the two sum
+literally. That is what keeps the table identical to :func:`kinencode.model.blending.literal_table` although the two sum
 in different orders.
 
-Compiled on first use and cached on disk (:func:`kinencode.compiled.compiled`). The functions release the GIL, so
+Compiled on first use and cached on disk (:func:`kinencode._numba.compiled`). The functions release the GIL, so
 the caller runs blocks of rows on several threads.
 """
 
@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from kinencode.compiled import compiled
+from kinencode._numba import compiled
 
 __all__ = ["breakpoint_logits", "decide_rows"]
 

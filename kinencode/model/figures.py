@@ -10,11 +10,11 @@ import numpy as np
 
 from kinencode.errors import InputError
 from kinencode.io.atomic import atomic_path
-from kinencode.online import OnlineConfig
+from kinencode.alter.online import OnlineConfig
 from kinencode.trials import TrialSet
 
 if TYPE_CHECKING:  # figures are drawn of a bundle, never imported by it at run time
-    from kinencode.bundle import Bundle
+    from kinencode.model.bundle import Bundle
     from kinencode.corrector import TrainingHistory
 
 __all__ = ["COLOURS", "write_figures", "write_readout_figures", "write_training_curve"]
@@ -37,8 +37,8 @@ def write_figures(bundle: Bundle, study: TrialSet, out_dir: str | Path, *, e_des
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from kinencode.alteration import alter
-    from kinencode.evaluate import validation_trials
+    from kinencode.alter.alteration import alter
+    from kinencode.model.evaluate import validation_trials
 
     out = Path(out_dir)
     if out.exists() and not out.is_dir():

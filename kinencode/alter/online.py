@@ -36,11 +36,11 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from kinencode import signals
-from kinencode.blending import WTable, blend
+from kinencode.model.blending import WTable, blend
 from kinencode.errors import InputError
 
 if TYPE_CHECKING:
-    from kinencode.encoder import Encoder
+    from kinencode.model.encoder import Encoder
 
 __all__ = ["Corrector", "OnlineAlterer", "OnlineConfig", "correction", "eps_so_far", "per_array"]
 

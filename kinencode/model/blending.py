@@ -9,7 +9,7 @@ The w̃ table holds that c for every pair (v_ne ∈ D_¬e, v_r ∈ D_e), as an i
 resampling and the classifier's first layer are affine, so wherever the blend's duration does not depend on c (the
 longer of the two movements, for every 0 < c < 1) the first layer's output is ``c·z(v_h) + (1−c)·z(v_r)``. The
 first-layer rows are computed once per signal and per duration it is actually blended over (the lengths of its
-longer partners, and its own if a partner is not longer). A compiled kernel (:mod:`kinencode.wkernel`, numba, on
+longer partners, and its own if a partner is not longer). A compiled kernel (:mod:`kinencode.model.table_kernel`, numba, on
 every core) then takes each pair in one pass: the head over all of C from each hidden unit's breakpoint in c, and the
 rule from the top of C down, in logit space. The ends of the grid (c = 0 and c = 1, where the duration is the
 reference's or the human's own) are the pure signals' scores.
@@ -32,11 +32,11 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from kinencode import signals
-from kinencode.blas import one_blas_thread
+from kinencode._threads import one_blas_thread
 from kinencode.errors import InputError
 
 if TYPE_CHECKING:
-    from kinencode.encoder import Encoder
+    from kinencode.model.encoder import Encoder
 
 __all__ = [
     "C_GRID",
@@ -170,7 +170,7 @@ def _decide_pairs(encoder: Encoder, all_v: np.ndarray, all_len: np.ndarray, n_ne
                   pool: ThreadPoolExecutor) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The fast path over every pair of rows all_v[:n_ne] and columns all_v[n_ne:]: index, fallback and the pairs
     it cannot vouch for (``near``), each (N_ne, N_e); blocks of rows on the pool's threads."""
-    from kinencode import wkernel  # numba: imported (and compiled, or loaded from its cache) on first use
+    from kinencode.model import table_kernel as wkernel  # numba: imported (and compiled, or loaded from its cache) on first use
 
     n_en = len(all_v) - n_ne
     z, pos = _first_layer_rows(encoder, all_v, _rows_needed(all_len[:n_ne], all_len[n_ne:], all_v.shape[1]), pool)

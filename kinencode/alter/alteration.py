@@ -3,11 +3,11 @@ movement as a trial for the writers (:func:`altered_trial`; :func:`original_tria
 
 Methods: ``offline_exact`` (problem (8) solved for the trial itself, v_r = proj_{D_e}(v_h)), ``offline_table``
 (ŵ of eq. (11)), ``online`` (Sec. III-C) and ``online_corrector`` (Sec. IV), the paper's; ``online_smooth`` and
-``online_smooth_corrector`` (:mod:`kinencode.smooth`: the same decisions with c and the correction gain ramped, so
-the stream has no step a person never makes); and ``offline_retimed`` (:mod:`kinencode.retime`: problem (8) over the
+``online_smooth_corrector`` (:mod:`kinencode.alter.smooth`: the same decisions with c and the correction gain ramped, so
+the stream has no step a person never makes); and ``offline_retimed`` (:mod:`kinencode.alter.retime`: problem (8) over the
 nearest references, each blend retimed to end where the person ends), each giving altered velocities v_a.
 
-Success is ``score(ε̂(v_a)) > 0.5`` (:data:`kinencode.encoder.SUCCESS_THRESHOLD`; score = ε̂ for e_des = 1,
+Success is ``score(ε̂(v_a)) > 0.5`` (:data:`kinencode.model.encoder.SUCCESS_THRESHOLD`; score = ε̂ for e_des = 1,
 1 − ε̂ for e_des = 0). For the online methods ε̂ is taken on v_a cut to the reference's length, as the reference
 implementation does; for the offline methods on the whole blend, the signal problem (8) judged. Final position:
 ``‖p_h(H−1) − p_a(H−1)‖ ≤ δ_pos`` with H = max(len v_r, len v_h) and positions integrated from the person's start.
@@ -20,17 +20,21 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from kinencode import blending, retime, signals
-from kinencode.blending import WTable
-from kinencode.encoder import SUCCESS_THRESHOLD, Encoder
+from kinencode import signals
+
+from kinencode.model import blending
+
+from kinencode.alter import retime
+from kinencode.model.blending import WTable
+from kinencode.model.encoder import SUCCESS_THRESHOLD, Encoder
 from kinencode.errors import InputError
-from kinencode.online import Corrector, OnlineAlterer, OnlineConfig, eps_so_far
-from kinencode.smooth import GainCorrector, SmoothAlterer
+from kinencode.alter.online import Corrector, OnlineAlterer, OnlineConfig, eps_so_far
+from kinencode.alter.smooth import GainCorrector, SmoothAlterer
 from kinencode.trials import Trial, TrialSet
 
 if TYPE_CHECKING:
-    from kinencode.bundle import Bundle
-    from kinencode.plausibility import HumanRanges
+    from kinencode.model.bundle import Bundle
+    from kinencode.model.plausibility import HumanRanges
 
 __all__ = ["CORRECTED", "DELTA_POS", "METHODS", "Alteration", "alter", "alter_online", "altered_trial", "available_methods",
            "altered_trial_set", "original_trial"]
@@ -92,7 +96,7 @@ class Alteration:
 
     def usable(self, ranges: HumanRanges) -> bool:
         """Encodes, ends within δ_pos and passes every plausibility check against ``ranges``, at once."""
-        from kinencode.plausibility import check
+        from kinencode.model.plausibility import check
 
         return self.success and self.ends_on_object and all(c.passed for c in check(self, ranges))  # every switch
 
@@ -112,7 +116,7 @@ def alter_online(trial: Trial, table: WTable, not_encoding: np.ndarray, encoding
                  encoder: Encoder | None = None, method: str = "online") -> Alteration:
     """Run the stream (Sec. III-C) over a recorded trial; the whole altered movement with c(t), α(t).
 
-    ``method`` "online_smooth…" runs :class:`kinencode.smooth.SmoothAlterer` (``corrector`` a GainCorrector; α(t)
+    ``method`` "online_smooth…" runs :class:`kinencode.alter.smooth.SmoothAlterer` (``corrector`` a GainCorrector; α(t)
     then holds the gain g(t) on every axis), any other the paper's :class:`OnlineAlterer`. With an ``encoder``, ε̂ of
     v_a (cut to the reference's length) and of the person's movement are filled in.
     """

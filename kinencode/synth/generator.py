@@ -241,7 +241,7 @@ RECORDED_PROFILE_SD = np.array([
     [.007, .030, .084, .149, .199, .228, .237, .226, .203, .189, .197, .216, .225, .212, .180, .140, .100, .065, .037, .019],
     [.006, .032, .070, .093, .107, .106, .101, .102, .108, .104, .092, .082, .071, .062, .056, .052, .050, .051, .044, .019],
 ]).T
-# docs/method.md §5b "Smoothness", :func:`kinencode.plausibility.figures` on the 261 original baseline trials:
+# docs/method.md §5b "Smoothness", :func:`kinencode.model.plausibility.figures` on the 261 original baseline trials:
 # 1st percentile, median, 99th percentile.
 RECORDED_SMOOTHNESS = {
     "normalised_jerk": (18.4, 41.8, 92.2),

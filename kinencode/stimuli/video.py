@@ -27,7 +27,7 @@ from kinencode.io.atomic import atomic_path
 from kinencode.errors import InputError
 
 if TYPE_CHECKING:
-    from kinencode.robots import Robot
+    from kinencode.robots.registry import Robot
 
 __all__ = ["VIEWS", "Camera", "VideoInfo", "camera_for", "ffmpeg_exe", "frame_count", "point_light_frames", "render_video",
            "stick_frames", "write_mp4"]

@@ -1,0 +1,1 @@
+"""Synthetic studies of reach-to-grasp movements (the embedded default)."""
