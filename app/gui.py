@@ -21,7 +21,8 @@ from kinencode_app.plots import Plots
 from kinencode_app.publish import publish as publish_html
 from kinencode_app.rendering import plain
 from kinencode_app.scene import CAMERA_LOOK_AT, CAMERA_POSITION, Scene
-from kinencode_app.session import MODES, SCHEMES, Computations, Session, Settings, View, t0_limit
+from kinencode_app.session import Computations, Session, View
+from kinencode_app.settings import SCHEMES, Settings, modes, t0_limit
 from kinencode_app.stimuli import StimuliPanel
 from kinencode.errors import InputError
 
@@ -91,20 +92,22 @@ class Tab:
         with gui.add_folder("Alteration"):
             self.e_des = gui.add_dropdown("e_des", ("encode (1)", "remove (0)"),
                                           initial_value="encode (1)" if s.e_des == 1 else "remove (0)")
-            self.mode = gui.add_dropdown("Mode", MODES, initial_value=s.mode,
+            m = s.entry
+            self.mode = gui.add_dropdown("Mode", modes(), initial_value=s.mode,
                                          hint="online: a stream (Sec. III-C); offline: problem (8) at c; retimed: "
                                               "the blend retimed to end where the person ends")
-            self.scheme = gui.add_dropdown("Scheme", SCHEMES, initial_value=s.scheme, disabled=s.mode != "online",
+            self.scheme = gui.add_dropdown("Scheme", SCHEMES, initial_value=s.scheme, disabled=not s.offers_scheme,
                                            hint="smooth: no kink at T0, at a change of c or when the correction "
                                                 "engages; paper: Sec. III-C as published")
             self.c = gui.add_slider("c", 0.0, 1.0, 0.01, round(self.computations.best_c(s.trial_id, s.e_des), 2),
-                                    disabled=s.mode != "offline", hint="Blend weight of eq. (7) (offline mode)")
-            self.best = gui.add_button("Best c", disabled=s.mode != "offline", hint="Jump to problem (8)'s c")
-            self.t0 = gui.add_slider("T0", 1, T0_MAX, 1, s.t0, disabled=s.mode != "online", hint="samples")
-            self.delta_t = gui.add_slider("ΔT", 1, 40, 1, s.delta_t, disabled=s.mode != "online", hint="samples")
+                                    disabled=not m.takes_c, hint="Blend weight of eq. (7) (offline mode)")
+            self.best = gui.add_button("Best c", disabled=not m.takes_c, hint="Jump to problem (8)'s c")
+            self.t0 = gui.add_slider("T0", 1, T0_MAX, 1, s.t0, disabled=m.timing != "online", hint="samples")
+            self.delta_t = gui.add_slider("ΔT", 1, 40, 1, s.delta_t, disabled=m.timing != "online", hint="samples")
             note = None if comp.has_corrector else "This bundle has no corrector (trained with --no-corrector)"
             self.corrector = gui.add_checkbox(
-                "Corrector", False, disabled=not comp.corrector_available(s.scheme, s.e_des) or s.mode != "online",
+                "Corrector", False,
+                disabled=not s.offers_corrector or not comp.corrector_available(s.scheme, s.e_des),
                 hint=note or "The scheme's corrector (online mode): the paper's DQN of Sec. IV, or the smooth "
                              "scheme's graded one; offered only where the bundle has one for this e_des")
         with gui.add_folder("Avatar"):
@@ -140,16 +143,16 @@ class Tab:
         self.label.on_update(lambda e: self._refilter())
         self.trial.on_update(self._on_trial)
         buttons.on_click(lambda e: self._step(-1 if "previous" in e.target.value else 1))
-        self.e_des.on_update(lambda e: self._change(e_des=1 if "1" in self.e_des.value else 0, c=None))
-        self.mode.on_update(lambda e: self._change(mode=self.mode.value))
-        self.scheme.on_update(lambda e: self._change(scheme=self.scheme.value))
+        self.e_des.on_update(lambda e: self.change(e_des=1 if "1" in self.e_des.value else 0, c=None))
+        self.mode.on_update(lambda e: self.change(mode=self.mode.value))
+        self.scheme.on_update(lambda e: self.change(scheme=self.scheme.value))
         self.c.on_update(self._on_c)
         self.best.on_click(lambda e: self._jump_best())
-        self.t0.on_update(lambda e: self._change(t0=int(self.t0.value)))
-        self.delta_t.on_update(lambda e: self._change(delta_t=int(self.delta_t.value)))
-        self.corrector.on_update(lambda e: self._change(corrector=bool(self.corrector.value)))
-        self.robot.on_update(lambda e: self._change(robot={v: k for k, v in ROBOT_LABELS.items()}[self.robot.value]))
-        self.ghost.on_update(lambda e: self._change(ghost=bool(self.ghost.value)))
+        self.t0.on_update(lambda e: self.change(t0=int(self.t0.value)))
+        self.delta_t.on_update(lambda e: self.change(delta_t=int(self.delta_t.value)))
+        self.corrector.on_update(lambda e: self.change(corrector=bool(self.corrector.value)))
+        self.robot.on_update(lambda e: self.change(robot={v: k for k, v in ROBOT_LABELS.items()}[self.robot.value]))
+        self.ghost.on_update(lambda e: self.change(ghost=bool(self.ghost.value)))
         self.play.on_click(lambda e: self.toggle_play())
         self.time_slider.on_update(self._on_time)
         self.speed_dd.on_update(lambda e: setattr(self, "speed", _speed(self.speed_dd.value)))
@@ -179,7 +182,7 @@ class Tab:
     def _on_trial(self, event: viser.GuiEvent) -> None:
         trial_id = self._id_of(self.trial.value)
         if trial_id is not None and trial_id != self.session.settings.trial_id:
-            self._change(trial_id=trial_id)
+            self.change(trial_id=trial_id)
 
     def _step(self, delta: int) -> None:
         options = [o for o in self.trial.options if self._id_of(o)]
@@ -191,10 +194,10 @@ class Tab:
     def _on_c(self, event: viser.GuiEvent) -> None:
         if event.client is None:
             return
-        self._change(c=float(self.c.value))
+        self.change(c=float(self.c.value))
 
     def _jump_best(self) -> None:
-        self._change(c=None)
+        self.change(c=None)
 
     def _on_time(self, event: viser.GuiEvent) -> None:
         if event.client is None:
@@ -204,7 +207,7 @@ class Tab:
             self.draw_frame(plots=True)
 
     # -- state -> page ---------------------------------------------------------------------------------------
-    def _change(self, **changes: Any) -> View:
+    def change(self, **changes: Any) -> View:
         """Apply setting changes to the session and redraw what they changed.
 
         A setting the trial cannot take is refused with a notice in this tab; the controls go back to the settings
@@ -253,14 +256,15 @@ class Tab:
     def _show_controls(self, view: View) -> None:
         """Enable the controls the view's mode takes and bound the sliders by its trial."""
         s = view.settings
-        offline, online = s.mode == "offline", s.mode == "online"
-        if offline and s.c is None:  # before enabling c, so that nothing typed into it is then overwritten
+        m = s.entry
+        if m.takes_c and s.c is None:  # before enabling c, so that nothing typed into it is then overwritten
             self.c.value = round(view.best_c, 2)
-        self.c.disabled = self.best.disabled = not offline
-        self.t0.disabled = self.delta_t.disabled = not online
-        self.scheme.disabled = not online
+        self.c.disabled = self.best.disabled = not m.takes_c
+        self.t0.disabled = self.delta_t.disabled = m.timing != "online"
+        self.scheme.disabled = not s.offers_scheme
         # A corrector is offered only where the bundle has the scheme's own for this e_des (never borrowed).
-        self.corrector.disabled = not online or not self.computations.corrector_available(s.scheme, s.e_des)
+        self.corrector.disabled = (not s.offers_corrector
+                                   or not self.computations.corrector_available(s.scheme, s.e_des))
         self.c.marks = ((round(view.best_c, 2), "best"),)
         self.time_slider.max = round(view.dt * (view.n_frames - 1), 2)
         if self.t0.value != s.t0:  # a new trial may have brought T0 within its length

@@ -21,7 +21,8 @@ from kinencode.alter.alteration import Alteration
 from kinencode.robots.ik import IKResult
 from kinencode.io.atomic import atomic_write
 from kinencode_app.scene import CAMERA_LOOK_AT, CAMERA_POSITION, Scene
-from kinencode_app.session import Computations, Readout, Settings, View
+from kinencode_app.session import Computations, Readout, View
+from kinencode_app.settings import Settings
 
 __all__ = ["COMPARE_OFFSET", "MAX_FACES", "demo_html", "frames_of", "legend", "publish", "stimulus_html", "write_html"]
 
@@ -43,7 +44,7 @@ def legend(view: View, *, original: bool = False) -> str:
     a = view.alteration
     if original:
         return f"trial {a.trial.id} · original (control)\nε̂ = {a.eps_original:.2f}"
-    c = f"c = {a.c[-1]:.2f}" if a.method.startswith("offline") else f"mean c = {a.mean_c:.2f}"
+    c = f"c = {a.c[-1]:.2f}" if view.settings.entry.timing == "offline" else f"mean c = {a.mean_c:.2f}"
     return (f"trial {a.trial.id} · {a.method} · e_des = {a.e_des}\n{c}\n"
             f"ε̂ {a.eps_original:.2f} → {a.eps:.2f}\nfinal distance {1000 * a.final_distance:.1f} mm")
 

@@ -15,7 +15,7 @@ import json
 import threading
 from collections.abc import Callable, Hashable
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
@@ -23,7 +23,8 @@ from kinencode import io
 
 from kinencode.model import blending
 from kinencode.model.bundle import Bundle
-from kinencode.alter.alteration import Alteration, alter, altered_trial_set, available_methods
+from kinencode.alter.alteration import Alteration, altered_trial_set
+from kinencode.alter.registry import alter
 from kinencode.model.evaluate import validation_trials
 from kinencode.io.filenames import inside, safe_name
 from kinencode.robots.ik import IKResult, solve_trajectory, write_joint_csv
@@ -32,71 +33,10 @@ from kinencode.model.plausibility import HumanRanges, check
 from kinencode.robots.registry import load_robot
 from kinencode.stimuli import human_ranges
 from kinencode.trials import Trial, TrialSet
+from kinencode_app.settings import Settings, check_settings, t0_limit
 from kinencode.errors import InputError
 
-__all__ = ["MODES", "Computations", "LRUCache", "Readout", "Session", "Settings", "TrialSummary", "View", "check_settings",
-           "export_files", "t0_limit"]
-
-Mode = Literal["online", "offline", "retimed"]
-MODES = ("online", "offline", "retimed")
-"""online: a scheme of Sec. III-C as a stream; offline: problem (8) at a chosen or the best c (offline_exact);
-retimed: offline_retimed, the blend retimed to end where the person ends (the most usable stimuli)."""
-Scheme = Literal["smooth", "paper"]
-SCHEMES = ("smooth", "paper")
-
-
-@dataclasses.dataclass(frozen=True)
-class Settings:
-    """Everything one tab chose: which trial, how it is altered, what follows it."""
-
-    trial_id: str
-    e_des: int = 1
-    """1 encodes the information, 0 removes it."""
-    mode: Mode = "online"
-    c: float | None = None
-    """Offline blend weight c ∈ [0, 1]; None is the best c (problem (8))."""
-    t0: int = 10
-    """T0 [samples] of the online scheme."""
-    delta_t: int = 10
-    """ΔT [samples] of the online scheme."""
-    corrector: bool = False
-    """The corrector of the scheme (online mode only): eq. (16)'s DQN (paper) or the graded one (smooth)."""
-    scheme: Scheme = "smooth"
-    """The online scheme: "smooth" (no step at its switching instants, the default) or "paper" (Sec. III-C as
-    published, kinks and all)."""
-    robot: str = "panda"
-    ghost: bool = False
-    """Also solve the IK for the human path (a ghost arm)."""
-
-    @property
-    def method(self) -> str:
-        """The :data:`kinencode.alter.alteration.METHODS` entry these settings run."""
-        if self.mode == "offline":
-            return "offline_exact"
-        if self.mode == "retimed":
-            return "offline_retimed"
-        base = "online_smooth" if self.scheme == "smooth" else "online"
-        return f"{base}_corrector" if self.corrector else base
-
-    @classmethod
-    def for_method(cls, trial_id: str, method: str, **others: Any) -> Settings:
-        """The settings that run ``method`` (a :data:`kinencode.alter.alteration.METHODS` entry the app shows)."""
-        modes = {"offline_exact": ("offline", "smooth", False), "offline_retimed": ("retimed", "smooth", False),
-                 "online": ("online", "paper", False), "online_corrector": ("online", "paper", True),
-                 "online_smooth": ("online", "smooth", False), "online_smooth_corrector": ("online", "smooth", True)}
-        if method not in modes:
-            raise InputError(f"the app shows {', '.join(modes)}; not {method!r}")
-        mode, scheme, corrector = modes[method]
-        return cls(trial_id, mode=mode, scheme=scheme, corrector=corrector, **others)
-
-    def alteration_key(self) -> tuple[Hashable, ...]:
-        """The settings the alteration depends on (and only those, so unrelated changes hit the cache)."""
-        if self.mode == "offline":
-            return (self.trial_id, self.e_des, self.method, None if self.c is None else round(float(self.c), 6))
-        if self.mode == "retimed":
-            return (self.trial_id, self.e_des, self.method)
-        return (self.trial_id, self.e_des, self.method, int(self.t0), int(self.delta_t))
-
+__all__ = ["Computations", "LRUCache", "Readout", "Session", "TrialSummary", "View", "export_files"]
 
 class LRUCache:
     """A small least-recently-used map shared by sessions; computes a missing value outside the lock."""
@@ -240,13 +180,12 @@ class Computations:
 
     @property
     def has_corrector(self) -> bool:
-        """Whether the bundle carries the Sec. IV policy."""
-        return self.bundle.corrector is not None
+        """Whether the bundle carries any trained corrector."""
+        return any(self.bundle.correctors.values())
 
     def corrector_available(self, scheme: str, e_des: int) -> bool:
         """Whether the bundle has the corrector of ``scheme`` for ``e_des`` (none is ever borrowed from the other)."""
-        method = "online_smooth_corrector" if scheme == "smooth" else "online_corrector"
-        return method in available_methods(self.bundle, e_des)
+        return e_des in self.bundle.correctors.get(scheme, {})
 
     @functools.cached_property
     def ranges(self) -> HumanRanges:
@@ -264,9 +203,8 @@ class Computations:
         return 0 if trial.label == 1 else 1
 
     def best(self, trial_id: str, e_des: int) -> Alteration:
-        """The offline alteration at the best c (problem (8))."""
-        a = self.cache.get(("best", trial_id, e_des),
-                           lambda: alter(self.bundle, self.trial(trial_id), "offline_exact", e_des=e_des))
+        """The offline alteration at the best c (problem (8)): offline_exact without a fixed c."""
+        a = self.alteration(Settings.for_method(trial_id, "offline_exact", e_des=e_des))
         self._best_c[trial_id, e_des] = float(a.c[0])
         return a
 
@@ -278,11 +216,9 @@ class Computations:
 
     def alteration(self, s: Settings) -> Alteration:
         """:func:`kinencode.alter.alteration.alter` for the settings."""
-        if s.mode == "offline" and s.c is None:
-            return self.best(s.trial_id, s.e_des)
         return self.cache.get(("alter", *s.alteration_key()), lambda: alter(
             self.bundle, self.trial(s.trial_id), s.method, e_des=s.e_des,
-            online=OnlineConfig(t0=int(s.t0), delta_t=int(s.delta_t)), c=s.c if s.mode == "offline" else None))
+            online=OnlineConfig(t0=int(s.t0), delta_t=int(s.delta_t)), c=s.c if s.entry.takes_c else None))
 
     def eps_curve(self, key: Hashable, velocity: np.ndarray) -> np.ndarray:
         """ε̂(t) of a signal so far (:func:`kinencode.alter.online.eps_so_far`), cached under ``key``."""
@@ -295,16 +231,14 @@ class Computations:
     def view(self, s: Settings) -> View:
         """Everything a tab draws for its settings."""
         a = self.alteration(s)
-        key = s.alteration_key() if not (s.mode == "offline" and s.c is None) else ("best", s.trial_id, s.e_des)
-        ik = self.ik(key, s.robot, a.position)
+        ik = self.ik(s.alteration_key(), s.robot, a.position)
         ghost = self.ik(("human", s.trial_id, len(a.human_position)), s.robot, a.human_position) if s.ghost else None
         return View(s, a, ik, ghost, self.best_c(s.trial_id, s.e_des), Readout.of(a, ik, self.ranges))
 
     def curves(self, view: View) -> tuple[np.ndarray, np.ndarray]:
         """ε̂(t) so far of the altered and of the human signal (H,), for the plots (drawn after the scene)."""
         s, a = view.settings, view.alteration
-        key = s.alteration_key() if not (s.mode == "offline" and s.c is None) else ("best", s.trial_id, s.e_des)
-        return (self.eps_curve(key, a.velocity),
+        return (self.eps_curve(s.alteration_key(), a.velocity),
                 self.eps_curve(("human", s.trial_id, len(a.human_velocity)), a.human_velocity))
 
     def summaries(self) -> list[TrialSummary]:
@@ -329,28 +263,6 @@ class Computations:
             return trials[0].id
         except ValueError:
             return self.study[0].id
-
-
-def t0_limit(trial: Trial) -> int:
-    """The largest T0 [samples] the online scheme takes for a trial: the stream must reach T0 (its length)."""
-    return max(1, trial.n_samples)
-
-
-def check_settings(s: Settings, trial: Trial) -> None:
-    """Refuse, with a message naming the setting and the trial, settings the trial cannot take."""
-    if s.e_des not in (0, 1):
-        raise InputError(f"e_des must be 0 or 1, got {s.e_des}")
-    if s.mode not in MODES:
-        raise InputError(f"mode must be one of {MODES}, got {s.mode!r}")
-    if s.scheme not in SCHEMES:
-        raise InputError(f"scheme must be one of {SCHEMES}, got {s.scheme!r}")
-    if s.c is not None and not 0.0 <= s.c <= 1.0:
-        raise InputError(f"c must be in [0, 1], got {s.c}")
-    if s.t0 < 1 or s.delta_t < 1:
-        raise InputError(f"T0 and ΔT must be at least 1 sample, got T0 = {s.t0}, ΔT = {s.delta_t}")
-    if s.mode == "online" and s.t0 > t0_limit(trial):
-        raise InputError(f"T0 = {s.t0} samples is past the end of trial {trial.id} ({trial.n_samples} samples); "
-                         f"choose T0 ≤ {t0_limit(trial)}")
 
 
 class Session:
@@ -407,7 +319,7 @@ def export_files(view: View, bundle: Bundle, study: TrialSet, out_dir: Path) -> 
     s, a = view.settings, view.alteration
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    settings = dataclasses.asdict(s) | {"method": s.method, "c_used": float(a.c[-1]) if s.mode != "online" else None}
+    settings = dataclasses.asdict(s) | {"method": s.method, "c_used": float(a.c[-1]) if s.entry.timing == "offline" else None}
     digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:8]
     stem = f"{safe_name(s.trial_id)}_{s.method}_{digest}"
     trials, extras = altered_trial_set([a], bundle.encoder)

@@ -19,14 +19,15 @@ _LAZY = {
     "load_study": "kinencode.defaults", "load_bundle": "kinencode.defaults",
     "Bundle": "kinencode.model.bundle", "train_bundle": "kinencode.model.bundle", "save_bundle": "kinencode.model.bundle",
     "evaluate": "kinencode.model.evaluate",
-    "Alteration": "kinencode.alter.alteration", "alter": "kinencode.alter.alteration",
-    "METHODS": "kinencode.alter.alteration",
+    "Alteration": "kinencode.alter.alteration", "alter": "kinencode.alter.registry",
+    "METHODS": "kinencode.alter.registry",
     "one_blas_thread": "kinencode._threads",
 }
 
 if TYPE_CHECKING:
     from kinencode._threads import one_blas_thread
-    from kinencode.alter.alteration import METHODS, Alteration, alter
+    from kinencode.alter.alteration import Alteration
+    from kinencode.alter.registry import METHODS, alter
     from kinencode.defaults import load_bundle, load_study
     from kinencode.model.bundle import Bundle, save_bundle, train_bundle
     from kinencode.model.evaluate import evaluate

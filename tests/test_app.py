@@ -11,13 +11,14 @@ import numpy as np
 import pytest
 
 from kinencode import io, signals
-from kinencode.alter.alteration import alter
+from kinencode.alter.registry import alter
 from kinencode.robots.ik import solve_trajectory
 from kinencode.alter.online import OnlineConfig
 from kinencode.model.plausibility import HumanRanges, check
 from kinencode.robots.registry import load_robot
 from kinencode.trials import TrialSet
-from kinencode_app.session import Computations, LRUCache, Readout, Session, Settings, export_files
+from kinencode_app.session import Computations, LRUCache, Readout, Session, export_files
+from kinencode_app.settings import Settings
 
 from browser import app_data  # noqa: F401  (fixture: the embedded study and bundle, or a skip)
 
@@ -162,7 +163,7 @@ def test_a_tab_driven_without_a_browser_shows_the_library_readout(comp, trial_id
     server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
     try:
         tab = Tab(server, comp, robot="panda", out_dir=tmp_path)
-        tab._change(mode="offline", c=0.55)
+        tab.change(mode="offline", c=0.55)
         a = alter(comp.bundle, comp.trial(trial_id), "offline_exact", e_des=tab.session.settings.e_des, c=0.55)
         assert f"ε̂ altered: **{a.eps:.3f}**" in tab.readout.content
         assert f"final distance: {1000 * a.final_distance:.1f} mm" in tab.readout.content
@@ -187,10 +188,10 @@ def test_an_impossible_t0_in_one_tab_is_refused_there_and_the_other_tab_plays_on
     server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
     try:
         a, b = Tab(server, comp, robot="panda", prefix="/a"), Tab(server, comp, robot="panda", prefix="/b")
-        a._change(trial_id=short.id, mode="online")
+        a.change(trial_id=short.id, mode="online")
         assert a.t0.max == short.n_samples  # the slider's range follows the trial
         before = a.session.settings
-        a._change(t0=short.n_samples + 1)
+        a.change(t0=short.n_samples + 1)
         assert a.session.settings == before, "a refused setting must not be stored"
         assert f"trial {short.id}" in a.notice.content and "T0" in a.notice.content
         assert a.t0.value == before.t0 and b.notice.content == ""

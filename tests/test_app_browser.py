@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from kinencode import io
-from kinencode.alter.alteration import alter
+from kinencode.alter.registry import alter
 from kinencode.alter.online import OnlineConfig
 
 from browser import app, app_data, browser, open_page  # noqa: F401  (fixtures)

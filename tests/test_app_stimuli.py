@@ -66,10 +66,10 @@ def test_marked_trials_are_exported_inside_the_output_folder_and_offered_as_a_zi
                         lambda name, content, **kw: sent.append((name, content)), raising=False)
     ids = [t.id for t in app.computations.study if t.label == 0][:2]
     for trial_id in ids:  # mark the tab's current trial, as the button would
-        tab._change(trial_id=trial_id)
+        tab.change(trial_id=trial_id)
         panel.mark()
     assert panel.marked == ids and all(f"`{t}`" in panel.marked_md.content for t in ids)
-    tab._change(trial_id=ids[0])
+    tab.change(trial_id=ids[0])
     panel.unmark()
     panel.mark()
     assert sorted(panel.marked) == sorted(ids)

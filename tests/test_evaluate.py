@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from kinencode import signals
-from kinencode.alter.alteration import DELTA_POS, alter
+from kinencode.alter.alteration import DELTA_POS
+from kinencode.alter.registry import alter
 from kinencode.model.evaluate import evaluate, format_report
 
 

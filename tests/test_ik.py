@@ -162,11 +162,11 @@ def test_every_online_altered_path_of_the_study_is_tracked(name, study_path):
     """The altered wrist paths (with and without the corrector) stay inside the arm's or avatar's reach."""
     from kinencode import io
     from kinencode.defaults import load_bundle
-    from kinencode.alter.alteration import alter
+    from kinencode.alter.registry import alter
 
     robot = robots.load_robot(name)
     bundle, study = load_bundle(None), io.read(study_path)
-    from kinencode.alter.alteration import available_methods
+    from kinencode.alter.registry import available_methods
 
     methods = [m for m in ("online", "online_corrector", "online_smooth", "online_smooth_corrector")
                if m in available_methods(bundle, 1)]

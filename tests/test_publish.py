@@ -12,12 +12,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from kinencode.alter.alteration import alter
+from kinencode.alter.registry import alter
 from kinencode.robots.ik import solve_trajectory
 from kinencode.alter.online import OnlineConfig
 from kinencode.robots.registry import load_robot
 from kinencode_app.publish import frames_of, publish
-from kinencode_app.session import Computations, Settings
+from kinencode_app.session import Computations
+from kinencode_app.settings import Settings
 
 from browser import app_data  # noqa: F401  (fixture: the embedded study and bundle, or a skip)
 
@@ -171,7 +172,7 @@ def test_the_publish_button_offers_the_tabs_trial_and_settings_as_one_page(comp)
     server.send_file_download = lambda name, content, **_: sent.append((name, content))
     try:
         tab = Tab(server, comp, robot="panda")
-        tab._change(mode="offline", c=0.4)
+        tab.change(mode="offline", c=0.4)
         name = tab.publish()
     finally:
         server.stop()

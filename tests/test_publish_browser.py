@@ -17,7 +17,8 @@ pytestmark = pytest.mark.browser
 @pytest.fixture(scope="module")
 def published(app_data, tmp_path_factory):  # noqa: F811
     from kinencode_app.publish import publish, write_html
-    from kinencode_app.session import Computations, Settings
+    from kinencode_app.session import Computations
+    from kinencode_app.settings import Settings
 
     comp = Computations(*app_data)
     trial_id = comp.first_trial()

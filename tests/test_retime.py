@@ -10,7 +10,7 @@ import pytest
 from kinencode import signals
 
 from kinencode.alter import retime
-from kinencode.alter.alteration import alter
+from kinencode.alter.registry import alter
 from kinencode.errors import InputError
 from kinencode.model.evaluate import evaluate
 from kinencode.model.plausibility import HumanRanges

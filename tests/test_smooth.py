@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from kinencode.model import blending
-from kinencode.alter.alteration import alter
+from kinencode.alter.registry import alter
 from kinencode.corrector import GAINS, CorrectorConfig, SmoothCorrectionEnv
 from kinencode.errors import InputError
 from kinencode.alter.online import OnlineConfig
@@ -134,7 +134,7 @@ def test_a_corrector_for_one_e_des_is_never_used_for_the_other(toy_bundle, toy_s
             used.append(1)
             return 1.0
 
-    bundle = dataclasses.replace(toy_bundle, smooth_correctors={1: _Tagged()})
+    bundle = dataclasses.replace(toy_bundle, correctors={"paper": {}, "smooth": {1: _Tagged()}})
     trial = toy_study.partition(1)[1][0]
     alter(bundle, trial, "online_smooth_corrector", e_des=1)
     assert used
@@ -146,7 +146,7 @@ def test_a_corrector_for_one_e_des_is_never_used_for_the_other(toy_bundle, toy_s
         bundle.alterer(0, corrector=True, smooth=True)
     assert not used
     # The paper's corrector is trained for e_des = 1 only: e_des = 0 says so instead of borrowing it.
-    paper = dataclasses.replace(toy_bundle, corrector=_Tagged())
+    paper = dataclasses.replace(toy_bundle, correctors={"paper": {1: _Tagged()}, "smooth": {}})
     with pytest.raises(InputError, match="e_des=0"):
         alter(paper, encoding_trial, "online_corrector", e_des=0)
     assert not used
@@ -163,7 +163,7 @@ def test_a_bundle_trains_saves_and_loads_one_smooth_corrector_per_e_des(toy_stud
     cfg = CorrectorConfig(episodes=32, select_every=16, n_envs=16, learning_starts=64, batch_size=64)
     bundle, _ = train_bundle(toy_study, encoder_config=EncoderConfig(repetitions=1, max_epochs=40, patience=5, seed=1),
                              progress=False, control=False, corrector=cfg, smooth_corrector=cfg)
-    assert set(bundle.smooth_correctors) == {0, 1}
+    assert set(bundle.correctors["smooth"]) == {0, 1} and set(bundle.correctors["paper"]) == {1}
     for e in (0, 1):
         summary = bundle.manifest["metrics"]["smooth_corrector"][str(e)]
         assert summary["selected_training_usable_rate"] is not None and "seconds_to_target" in summary
@@ -185,7 +185,7 @@ def test_a_bundle_trains_saves_and_loads_one_smooth_corrector_per_e_des(toy_stud
         del manifest["files"][f"smooth_corrector_e{e}.npz"]
     (old / "manifest.json").write_text(json.dumps(manifest))
     earlier = load_bundle(old)
-    assert earlier.smooth_correctors == {} and earlier.corrector is not None
+    assert earlier.correctors["smooth"] == {} and set(earlier.correctors["paper"]) == {1}
     alter(earlier, trial, "online_corrector")
     with pytest.raises(InputError, match="online_smooth_corrector needs a corrector trained for e_des=1"):
         alter(earlier, trial, "online_smooth_corrector")

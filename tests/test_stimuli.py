@@ -266,7 +266,7 @@ def test_default_export_picks_usable_held_out_stimuli_close_to_the_original(pair
     methods = sel["methods"]
     assert methods == manifest["settings"]["methods"] and len(methods) == 1
     # The candidate giving the most usable stimuli, of those the bundle can run for e_des = 1.
-    from kinencode.alter.alteration import available_methods
+    from kinencode.alter.registry import available_methods
     from kinencode.stimuli.select import BEST_CANDIDATES
 
     candidates = [m for m in BEST_CANDIDATES if m in available_methods(bundle, 1)]

@@ -1,4 +1,5 @@
-"""One altered movement, by any method: the :class:`Alteration` record, :data:`METHODS`, :func:`alter`, and the
+"""One altered movement, by any method: the :class:`Alteration` record, the methods' functions (``run_*``, named and
+called by :mod:`kinencode.alter.registry`, whose :func:`~kinencode.alter.registry.alter` is the entry point), and the
 movement as a trial for the writers (:func:`altered_trial`; :func:`original_trial` is the unaltered control).
 
 Methods: ``offline_exact`` (problem (8) solved for the trial itself, v_r = proj_{D_e}(v_h)), ``offline_table``
@@ -16,7 +17,7 @@ implementation does; for the offline methods on the whole blend, the signal prob
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -36,13 +37,9 @@ if TYPE_CHECKING:
     from kinencode.model.bundle import Bundle
     from kinencode.model.plausibility import HumanRanges
 
-__all__ = ["CORRECTED", "DELTA_POS", "METHODS", "Alteration", "alter", "alter_online", "altered_trial", "available_methods",
-           "altered_trial_set", "original_trial"]
+__all__ = ["DELTA_POS", "Alteration", "alter_online", "altered_trial", "altered_trial_set", "original_trial",
+           "run_offline_exact", "run_offline_retimed", "run_offline_table", "run_online"]
 
-METHODS = ("offline_exact", "offline_table", "offline_retimed", "online", "online_corrector", "online_smooth",
-           "online_smooth_corrector")
-CORRECTED = ("online_corrector", "online_smooth_corrector")
-"""The methods that need a corrector trained for the e_des asked."""
 DELTA_POS = 0.020
 """δ_pos [m]: the terminal condition's radius (20 mm)."""
 
@@ -113,16 +110,16 @@ class Alteration:
 
 def alter_online(trial: Trial, table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, *,
                  config: OnlineConfig = OnlineConfig(), corrector: Corrector | GainCorrector | None = None,
-                 encoder: Encoder | None = None, method: str = "online") -> Alteration:
+                 encoder: Encoder | None = None, method: str = "online", smooth: bool = False) -> Alteration:
     """Run the stream (Sec. III-C) over a recorded trial; the whole altered movement with c(t), α(t).
 
-    ``method`` "online_smooth…" runs :class:`kinencode.alter.smooth.SmoothAlterer` (``corrector`` a GainCorrector; α(t)
-    then holds the gain g(t) on every axis), any other the paper's :class:`OnlineAlterer`. With an ``encoder``, ε̂ of
-    v_a (cut to the reference's length) and of the person's movement are filled in.
+    ``smooth`` runs :class:`kinencode.alter.smooth.SmoothAlterer` (``corrector`` a GainCorrector; α(t) then holds the
+    gain g(t) on every axis), otherwise the paper's :class:`OnlineAlterer`; ``method`` names the result. With an
+    ``encoder``, ε̂ of v_a (cut to the reference's length) and of the person's movement are filled in.
     """
     if trial.n_samples < config.t0:
         raise InputError(f"trial {trial.id}: {trial.n_samples} samples, shorter than T0 = {config.t0}")
-    kind = SmoothAlterer if method.startswith("online_smooth") else OnlineAlterer
+    kind = SmoothAlterer if smooth else OnlineAlterer
     alterer = kind(table, not_encoding, encoding, dt=trial.dt, config=config, corrector=corrector,
                    p_start=trial.position[0])
     for v in trial.velocity:
@@ -146,26 +143,41 @@ def alter_online(trial: Trial, table: WTable, not_encoding: np.ndarray, encoding
                       config.t0, ref, np.array(alterer.nearest_history))
 
 
-def alter(bundle: Bundle, trial: Trial, method: str = "online", *, e_des: int = 1,
-          online: OnlineConfig = OnlineConfig(), c: float | None = None) -> Alteration:
-    """Alter one trial with a method of :data:`METHODS`; ``c`` forces the blend weight of the offline methods."""
-    if method not in METHODS:
-        raise InputError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+# The methods' functions, as kinencode.alter.registry calls them (its Method.run); alter() is the entry point.
+
+
+def run_online(bundle: Bundle, trial: Trial, *, method: str, scheme: str, e_des: int, online: OnlineConfig | None,
+               corrector: Corrector | GainCorrector | None, **_: Any) -> Alteration:
+    """An online method: the stream of ``scheme`` ("paper" or "smooth") over the recorded trial."""
+    ne, en = bundle.sets(e_des)
+    return alter_online(trial, bundle.tables[e_des], ne, en, config=online or OnlineConfig(), corrector=corrector,
+                        encoder=bundle.encoder, method=method, smooth=scheme == "smooth")
+
+
+def run_offline_exact(bundle: Bundle, trial: Trial, *, method: str, e_des: int, c: float | None,
+                      **_: Any) -> Alteration:
+    """``offline_exact``: problem (8) solved for the trial itself (or the blend at a given c)."""
+    return _alter_offline(bundle, trial, method, e_des, c, exact=True)
+
+
+def run_offline_table(bundle: Bundle, trial: Trial, *, method: str, e_des: int, c: float | None,
+                      **_: Any) -> Alteration:
+    """``offline_table``: c = ŵ of eq. (11) read from the w̃ table (or the blend at a given c)."""
+    return _alter_offline(bundle, trial, method, e_des, c, exact=False)
+
+
+def _alter_offline(bundle: Bundle, trial: Trial, method: str, e_des: int, c: float | None, *,
+                   exact: bool) -> Alteration:
     ne, en = bundle.sets(e_des)
     enc = bundle.encoder
     table = bundle.tables[e_des]
-    if method.startswith("online"):
-        return alter_online(trial, table, ne, en, config=online, corrector=corrector_for(bundle, method, e_des),
-                            encoder=enc, method=method)
-    if method == "offline_retimed":
-        return _alter_retimed(bundle, trial, e_des, c)
     h = max(bundle.horizon, trial.n_samples)
     v_h = signals.pad(trial.velocity, h)
     en_h = np.pad(en, ((0, 0), (0, h - en.shape[1]), (0, 0)))
     j, _ = signals.proj(v_h, en_h)
     v_r = en_h[j]
     if c is None:
-        if method == "offline_exact":
+        if exact:
             c, _ = blending.best_c(enc, v_h, v_r, e_des=e_des)
         else:
             ne_h = np.pad(ne, ((0, 0), (0, h - ne.shape[1]), (0, 0)))
@@ -181,11 +193,8 @@ def alter(bundle: Bundle, trial: Trial, method: str = "online", *, e_des: int = 
                       float(np.linalg.norm(p_h[-1] - p_a[-1])), 0, int(j))
 
 
-def _alter_retimed(bundle: Bundle, trial: Trial, e_des: int, c: float | None) -> Alteration:
+def run_offline_retimed(bundle: Bundle, trial: Trial, *, method: str, e_des: int, **_: Any) -> Alteration:
     """``offline_retimed`` as an Alteration on the horizon of the longer of v_a, v_h and v_r."""
-    if c is not None:
-        raise InputError("offline_retimed chooses c for each candidate reference itself; a fixed c applies to "
-                         "offline_exact and offline_table")
     r = retime.retimed(bundle, trial, e_des)
     _, en = bundle.sets(e_des)
     v_r = en[r.reference_index, : int(signals.signal_length(en[r.reference_index]))]
@@ -194,31 +203,10 @@ def _alter_retimed(bundle: Bundle, trial: Trial, e_des: int, c: float | None) ->
     p0 = trial.position[0]
     p_a, p_h, p_r = (signals.integrate(x, p0, trial.dt) for x in (v_a, v_h, v_r))
     ids = bundle.tables[e_des].encoding_ids
-    return Alteration(trial, "offline_retimed", e_des, v_a, p_a, v_h, p_h, v_r, p_r,
+    return Alteration(trial, method, e_des, v_a, p_a, v_h, p_h, v_r, p_r,
                       ids[r.reference_index] if ids else str(r.reference_index), np.full(h, r.c), np.zeros((h, 3)),
                       r.eps, float(bundle.encoder.predict(trial.velocity)), float(np.linalg.norm(p_h[-1] - p_a[-1])),
                       0, r.reference_index)
-
-
-def available_methods(bundle: Bundle, e_des: int = 1) -> tuple[str, ...]:
-    """The methods of :data:`METHODS` this bundle can run for e_des (those needing a corrector only if it has one)."""
-    pools = {"online_corrector": bundle.correctors, "online_smooth_corrector": bundle.smooth_correctors}
-    return tuple(m for m in METHODS if m not in CORRECTED or e_des in pools[m])
-
-
-def corrector_for(bundle: Bundle, method: str, e_des: int) -> Corrector | GainCorrector | None:
-    """The bundle's corrector for a method and e_des; None for a method without one.
-
-    A corrector is trained for one e_des: asking for another is an InputError, never the other one's policy.
-    """
-    if method not in CORRECTED:
-        return None
-    pool = bundle.correctors if method == "online_corrector" else bundle.smooth_correctors
-    if e_des not in pool:
-        have = ", ".join(f"e_des={e}" for e in sorted(pool)) or "none"
-        raise InputError(f"method {method} needs a corrector trained for e_des={e_des}; this bundle has {have} "
-                         f"(retrain with `kinencode train`)")
-    return pool[e_des]
 
 
 # Export: an alteration as a trial with its per-sample record, ready for the tidy CSV and C3D writers.

@@ -42,7 +42,7 @@ def _stats(ms: list[float]) -> dict[str, float]:
 def _timed(tab: Tab, **change: Any) -> tuple[float, float]:
     """[ms] from a control change to the scene update, and to the end (plots included)."""
     t = time.perf_counter()
-    tab._change(**change)
+    tab.change(**change)
     end = time.perf_counter()
     return 1e3 * (tab.scene_drawn_at - t), 1e3 * (end - t)
 
@@ -71,13 +71,13 @@ def _bench_app(bundle: Bundle, study: TrialSet, *, n_changes: int, n_trials: int
         ranked = ranker_for(comp).wait(1, timeout=600.0)
         ranking_s = time.perf_counter() - ranking_s
 
-        tab._change(mode="offline")
+        tab.change(mode="offline")
         rng = np.random.default_rng(0)
         cs = rng.permutation(np.round(np.linspace(0.01, 0.99, 99), 2))[:n_changes]
         change_c, change_c_all = zip(*[_timed(tab, c=float(c)) for c in cs])
 
         corrector = comp.has_corrector
-        tab._change(mode="online", corrector=corrector)
+        tab.change(mode="online", corrector=corrector)
         ids = [t.id for t in study if t.id != tab.session.settings.trial_id][:n_trials]
         new_trial, new_trial_all = zip(*[_timed(tab, trial_id=i) for i in ids])
 

@@ -6,7 +6,6 @@ import time
 
 import numpy as np
 
-from kinencode.alter.alteration import available_methods
 from kinencode.bench.records import Record, record
 from kinencode.model.bundle import Bundle
 from kinencode.model.evaluate import validation_trials
@@ -44,9 +43,9 @@ def bench_online_corrector(bundle: Bundle, study: TrialSet, *, smooth: bool = Tr
     the policy acts) apart, and the detail gives the ε̂ call's own cost.
     """
     prefix = "online.corrector" if smooth else "online.corrector.paper"
-    method = "online_smooth_corrector" if smooth else "online_corrector"
-    if method not in available_methods(bundle, 1):
-        return [record(f"{prefix}.per_sample_p99", float("nan"), "ms", skipped=f"the bundle has no corrector for {method}")]
+    scheme = "smooth" if smooth else "paper"
+    if 1 not in bundle.correctors[scheme]:
+        return [record(f"{prefix}.per_sample_p99", float("nan"), "ms", skipped=f"the bundle has no {scheme} corrector")]
     trials, _ = validation_trials(bundle, study, 1)
     trials = list(trials)[:limit] if limit else list(trials)
     push, decision, eps_call = [], [], []
@@ -65,7 +64,7 @@ def bench_online_corrector(bundle: Bundle, study: TrialSet, *, smooth: bool = Tr
                 alterer.eps_so_far()
                 eps_call.append(time.perf_counter() - t)
     ms, dec, eps = (1e3 * np.array(x) for x in (push, decision, eps_call))
-    detail = dict(samples=len(ms), decisions=len(dec), trials=len(trials), method=method, max_ms=float(ms.max()),
+    detail = dict(samples=len(ms), decisions=len(dec), trials=len(trials), scheme=scheme, max_ms=float(ms.max()),
                   eps_every=eps_every, eps_call_median_ms=float(np.median(eps)),
                   eps_call_p99_ms=float(np.percentile(eps, 99)), target_p99_ms=0.05)
     return [record(f"{prefix}.per_sample_median", float(np.median(ms)), "ms", **detail),

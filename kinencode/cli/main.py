@@ -17,14 +17,27 @@ from typing import Literal
 import tyro
 
 from kinencode import io
+from kinencode.alter.registry import METHODS
 from kinencode.defaults import load_bundle, load_study
 from kinencode.errors import InputError
 
 __all__ = ["entrypoint"]
 
-MethodName = Literal["offline_exact", "offline_table", "offline_retimed", "online", "online_corrector",
-                     "online_smooth", "online_smooth_corrector"]
-"""The names of :data:`kinencode.alter.alteration.METHODS` (tests/test_cli.py checks that the two agree)."""
+MethodName = Literal[tuple(METHODS)]  # type: ignore[valid-type]
+"""The names of :data:`kinencode.alter.registry.METHODS`, read when this module is imported."""
+AppMethodName = Literal[tuple(name for name, m in METHODS.items() if m.app_mode)]  # type: ignore[valid-type]
+"""The methods the app shows (`publish` draws the app's page)."""
+
+
+def _check_c(c: float | None, method: str) -> None:
+    """--c is a blend weight in [0, 1], for a method that takes a fixed c (the registry's ``takes_c``)."""
+    if c is None:
+        return
+    if not 0.0 <= c <= 1.0:
+        raise InputError(f"--c must be in [0, 1], got {c}")
+    if not METHODS[method].takes_c:
+        takes = ", ".join(name for name, m in METHODS.items() if m.takes_c)
+        raise InputError(f"--c fixes the weight of {takes}; {method} chooses c itself")
 
 
 def _online(t0: int, delta_t: int):
@@ -178,21 +191,16 @@ def alter(
         bundle: the bundle folder (default: the embedded one).
         out: output file: tidy CSV (.csv/.csv.gz) with per-sample c and eps columns, or C3D (a folder for several).
         trial: trial ids to alter; default: every trial labelled as not encoding e_des.
-        method: online (Sec. III-C), online_corrector (Sec. IV), offline_exact (problem (8)), offline_table (eq. (11)),
-            offline_retimed (problem (8) over the nearest references, retimed to end where the person ends),
-            online_smooth and online_smooth_corrector (the smooth scheme).
+        method: the alteration method (kinencode.alter.registry.METHODS; `kinencode evaluate` compares them).
         e_des: 1 adds the information, 0 removes it.
-        c: a fixed blend weight in [0, 1] for offline_exact and offline_table instead of the best one.
+        c: a fixed blend weight in [0, 1] instead of the method's own, for the methods that take one.
         t0: T0 of the online scheme [samples].
         delta_t: ΔT of the online scheme [samples].
     """
     from kinencode.alter.alteration import altered_trial_set
-    from kinencode.alter.alteration import alter as run
+    from kinencode.alter.registry import alter as run
 
-    if c is not None and not 0.0 <= c <= 1.0:
-        raise InputError(f"--c must be in [0, 1], got {c}")
-    if c is not None and method.startswith("online"):
-        raise InputError("--c fixes the weight of the offline methods; the online methods read c from the table")
+    _check_c(c, method)
     online = _online(t0, delta_t)
     b = load_bundle(bundle)
     study = load_study(data)
@@ -400,8 +408,7 @@ def publish(
     data: Path | None = None,
     bundle: Path | None = None,
     trial: str | None = None,
-    method: Literal["online_smooth", "online_smooth_corrector", "online", "online_corrector", "offline_exact",
-                    "offline_retimed"] = "online_smooth",
+    method: AppMethodName = "online_smooth",
     e_des: Literal[0, 1] | None = None,
     c: float | None = None,
     t0: int = 10,
@@ -417,10 +424,9 @@ def publish(
         data: the study holding the trial (default: the embedded one).
         bundle: the bundle folder (default: the embedded one).
         trial: the trial id; default: the app's first trial (a held-out trial that does not encode).
-        method: as in `alter`: online_smooth (the app's default view) and online_smooth_corrector, the paper's online
-            and online_corrector, offline_exact (problem (8)) or offline_retimed (retimed to end on the object).
+        method: as in `alter`, one the app shows (online_smooth is the app's default view).
         e_des: 1 adds the information, 0 removes it; default: the opposite of the trial's label, as in `serve`.
-        c: a fixed blend weight in [0, 1] for offline_exact instead of the best one.
+        c: a fixed blend weight in [0, 1] instead of the method's own, for the methods that take one.
         t0: T0 of the online scheme [samples].
         delta_t: ΔT of the online scheme [samples].
         robot: the arm or avatar that follows the altered wrist path.
@@ -428,12 +434,12 @@ def publish(
         compare: the original and the altered movement side by side, two arms playing in sync.
     """
     from kinencode_app.publish import publish as build, write_html
-    from kinencode_app.session import Computations, Settings, check_settings
+    from kinencode_app.session import Computations
+    from kinencode_app.settings import Settings, check_settings
 
     comp = Computations(load_bundle(bundle), load_study(data))
     trial_id = comp.first_trial() if trial is None else comp.trial(trial).id
-    if c is not None and method != "offline_exact":
-        raise InputError("--c fixes the weight of offline_exact; the other methods choose c themselves")
+    _check_c(c, method)
     settings = Settings.for_method(trial_id, method, e_des=comp.default_e_des(comp.trial(trial_id)) if e_des is None
                                    else e_des, c=c, t0=t0, delta_t=delta_t, robot=robot, ghost=ghost)
     if settings.corrector and not comp.corrector_available(settings.scheme, settings.e_des):

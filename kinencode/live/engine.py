@@ -75,11 +75,11 @@ class LiveEngine:
         self.bundle, self.config, self.monitor = bundle, config, monitor
         self.stats = stats or LiveStats()
         self.dt = float(bundle.dt)
-        pool = bundle.smooth_correctors if config.smooth else bundle.correctors
-        has = config.e_des in pool
+        scheme = "smooth" if config.smooth else "paper"
+        has = config.e_des in bundle.correctors[scheme]
         self.corrector = has if config.corrector is None else bool(config.corrector)
         if self.corrector and not has:
-            raise InputError(f"the bundle has no {'smooth' if config.smooth else 'paper'} corrector for "
+            raise InputError(f"the bundle has no {scheme} corrector for "
                              f"e_des={config.e_des} (retrain it with `kinencode train`, or --corrector off)")
         self._encoding = bundle.sets(config.e_des)[1]
         self.max_reach = config.max_reach or 4 * bundle.horizon

@@ -22,7 +22,7 @@ import numpy as np
 import kinencode
 from kinencode import signals
 from kinencode.model.blending import C_GRID, WTable, score, w_table
-from kinencode.corrector import CorrectorConfig, train_corrector
+from kinencode.corrector import CorrectorConfig, Policy, SmoothPolicy, train_corrector
 from kinencode.model.encoder import SUCCESS_THRESHOLD, Encoder, EncoderConfig, train_encoder
 from kinencode.io.atomic import atomic_dir, sha256
 from kinencode.alter.online import OnlineAlterer, OnlineConfig
@@ -61,23 +61,18 @@ class Bundle:
     validation_ids: tuple[str, ...]
     manifest: dict[str, Any]
     references: dict[int, np.ndarray]
-    corrector: Any = None
-    """The paper's corrector (Sec. IV), trained for e_des = 1 only."""
+    correctors: dict[str, dict[int, Any]] = dataclasses.field(default_factory=lambda: {"paper": {}, "smooth": {}})
+    """The trained correctors by scheme and e_des: ``correctors["paper"]`` the paper's DQN (Sec. IV, e_des = 1 only),
+    ``correctors["smooth"]`` the smooth scheme's graded ones (:class:`kinencode.corrector.SmoothPolicy`)."""
     corrector_history: Any = None
-    """The corrector's training history, written beside it as CSV and PNG when the bundle is saved (not loaded back)."""
-    smooth_correctors: dict[int, Any] = dataclasses.field(default_factory=dict)
-    """The smooth scheme's graded correctors (:class:`kinencode.corrector.SmoothPolicy`), one per e_des trained."""
+    """The paper corrector's training history, written beside it as CSV and PNG when the bundle is saved (not loaded
+    back)."""
     smooth_histories: dict[int, Any] = dataclasses.field(default_factory=dict)
     """Their training histories (not loaded back)."""
     _sets: dict[int, tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict, init=False, repr=False)
     _checked: set[tuple[int, int]] = dataclasses.field(default_factory=set, init=False, repr=False)
     _ranges: dict[tuple[float, float], HumanRanges] = dataclasses.field(default_factory=dict, init=False,
                                                                         repr=False)
-
-    @property
-    def correctors(self) -> dict[int, Any]:
-        """The paper's correctors by the e_des they were trained for (only e_des = 1 is trained)."""
-        return {} if self.corrector is None else {1: self.corrector}
 
     @property
     def horizon(self) -> int:
@@ -129,7 +124,7 @@ class Bundle:
                 p_start: np.ndarray | None = None, smooth: bool = False) -> OnlineAlterer:
         """A fresh streaming alterer for one movement: the paper's (Sec. III-C) or, with ``smooth``, the smooth
         scheme (:mod:`kinencode.alter.smooth`); with the corrector trained for this e_des if asked."""
-        pool = self.smooth_correctors if smooth else self.correctors
+        pool = self.correctors["smooth" if smooth else "paper"]
         if corrector and e_des not in pool:
             have = ", ".join(f"e_des={e}" for e in sorted(pool)) or "none"
             raise BundleError(f"this bundle has no {'smooth ' if smooth else ''}corrector for e_des={e_des} "
@@ -224,7 +219,7 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
     bundle = Bundle(encoder, tables, v, tuple(train.ids), labels, tuple(report.validation_ids), manifest, references)
     if corrector is not None:
         not_encoding, encoding = bundle.sets(1)
-        bundle.corrector, bundle.corrector_history = train_corrector(
+        bundle.correctors["paper"][1], bundle.corrector_history = train_corrector(
             tables[1], not_encoding, encoding, dt=bundle.dt, encoder=encoder, config=corrector, progress=progress)
         metrics["corrector"] = bundle.corrector_history.summary()
         manifest["config"]["corrector"] = dataclasses.asdict(corrector)
@@ -235,7 +230,7 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
         for e in (1, 0):
             ne, en = bundle.sets(e)
             cfg = dataclasses.replace(smooth, usable_target=USABLE_TARGET[e])
-            bundle.smooth_correctors[e], bundle.smooth_histories[e] = train_corrector(
+            bundle.correctors["smooth"][e], bundle.smooth_histories[e] = train_corrector(
                 tables[e], ne, en, dt=bundle.dt, encoder=encoder, config=cfg, progress=progress, smooth=True,
                 ranges=ranges)
             metrics["smooth_corrector"][str(e)] = bundle.smooth_histories[e].summary()
@@ -257,14 +252,13 @@ def save_bundle(bundle: Bundle, path: str | Path) -> Path:
         np.savez_compressed(tmp / "train.npz", velocities=bundle.train_velocities, labels=bundle.train_labels,
                             ids=np.array(bundle.train_ids), validation_ids=np.array(bundle.validation_ids),
                             **{f"references_e{e}": m for e, m in bundle.references.items()})
-        if bundle.corrector is not None:
-            bundle.corrector.save(tmp / "corrector.npz")
+        for scheme, pool in bundle.correctors.items():
+            for e, policy in pool.items():
+                policy.save(tmp / _corrector_file(scheme, e))
         if bundle.corrector_history is not None:
             from kinencode.model.figures import write_training_curve
 
             write_training_curve(bundle.corrector_history, tmp)
-        for e, policy in bundle.smooth_correctors.items():
-            policy.save(tmp / f"smooth_corrector_e{e}.npz")
         manifest = dict(bundle.manifest)
         manifest["files"] = {p.name: sha256(p) for p in sorted(tmp.iterdir())}
         (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
@@ -328,16 +322,15 @@ def load_bundle(path: str | Path) -> Bundle:
         np_ids = np.array(ids)
         tables[e] = WTable(e, idx, np.linspace(0.0, 1.0, config["grid_size"]), tuple(np_ids[labels == 1 - e]),
                            tuple(np_ids[refs]), tables_npz[f"fallback_e{e}"])
-    corrector = None
-    if (path / "corrector.npz").is_file():
-        from kinencode.corrector.policy import Policy
-
-        corrector = Policy.load(path / "corrector.npz")
-    smooth = {}
-    for e in (1, 0):
-        if (path / f"smooth_corrector_e{e}.npz").is_file():
-            from kinencode.corrector.policy import SmoothPolicy
-
-            smooth[e] = SmoothPolicy.load(path / f"smooth_corrector_e{e}.npz")
+    kinds = {"paper": Policy, "smooth": SmoothPolicy}
+    correctors = {scheme: {e: kind.load(path / _corrector_file(scheme, e)) for e in (1, 0)
+                           if (path / _corrector_file(scheme, e)).is_file()} for scheme, kind in kinds.items()}
     return Bundle(encoder, tables, v, ids, labels, tuple(str(i) for i in train["validation_ids"]), manifest, references,
-                  corrector, smooth_correctors=smooth)
+                  correctors)
+
+
+def _corrector_file(scheme: str, e_des: int) -> str:
+    """The file of ``correctors[scheme][e_des]`` (the paper's e_des = 1 policy keeps its first name)."""
+    if scheme == "paper":
+        return "corrector.npz" if e_des == 1 else f"corrector_e{e_des}.npz"
+    return f"{scheme}_corrector_e{e_des}.npz"

@@ -14,7 +14,8 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from kinencode.alter.alteration import Alteration, alter, available_methods
+from kinencode.alter.alteration import Alteration
+from kinencode.alter.registry import alter, available_methods
 from kinencode.model.bundle import Bundle
 from kinencode.model.encoder import SUCCESS_THRESHOLD
 from kinencode.errors import InputError

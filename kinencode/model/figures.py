@@ -37,7 +37,7 @@ def write_figures(bundle: Bundle, study: TrialSet, out_dir: str | Path, *, e_des
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from kinencode.alter.alteration import alter
+    from kinencode.alter.registry import alter
     from kinencode.model.evaluate import validation_trials
 
     out = Path(out_dir)

@@ -16,7 +16,8 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from kinencode import signals
-from kinencode.alter.alteration import DELTA_POS, METHODS, Alteration, alter, available_methods
+from kinencode.alter.alteration import DELTA_POS, Alteration
+from kinencode.alter.registry import METHODS, alter, available_methods
 from kinencode.model.bundle import Bundle
 from kinencode.model.encoder import SUCCESS_THRESHOLD
 from kinencode.errors import InputError

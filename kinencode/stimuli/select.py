@@ -9,7 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from kinencode.alter.alteration import DELTA_POS, Alteration, alter, available_methods
+from kinencode.alter.alteration import DELTA_POS, Alteration
+from kinencode.alter.registry import alter, available_methods
 from kinencode.model.bundle import Bundle
 from kinencode.errors import InputError
 from kinencode.alter.online import OnlineConfig

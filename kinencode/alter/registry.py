@@ -1,0 +1,129 @@
+"""The alteration methods by name: one :class:`Method` record each in :data:`METHODS`, and the lookups on it.
+
+:func:`alter` runs a method on one trial, :func:`available_methods` lists those a bundle can run,
+:func:`corrector_for` gives a method's trained corrector. The CLI's choices and ``--c`` rule, the app's Mode list
+and evaluate's method list are read from :data:`METHODS`; adding a method is one function and one entry here.
+
+Reading the registry imports nothing heavy (a method's function is named by its import path and loaded on first
+use), so that the command line can build its choices without torch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, Literal
+
+from kinencode.errors import InputError
+
+if TYPE_CHECKING:
+    from kinencode.alter.alteration import Alteration
+    from kinencode.alter.online import OnlineConfig
+    from kinencode.model.bundle import Bundle
+    from kinencode.trials import Trial
+
+__all__ = ["METHODS", "SCHEMES", "Method", "alter", "available_methods", "corrector_for", "lookup"]
+
+Scheme = Literal["paper", "smooth"]
+SCHEMES: tuple[Scheme, ...] = ("paper", "smooth")
+"""The online schemes: Sec. III-C as published, and :mod:`kinencode.alter.smooth` (no step at a switch)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Method:
+    """One alteration method.
+
+    ``run`` is called as ``run(bundle, trial, method=name, scheme=scheme, e_des=…, online=OnlineConfig | None,
+    c=float | None, corrector=policy | None)`` and returns an :class:`~kinencode.alter.alteration.Alteration`.
+    """
+
+    name: str
+    timing: Literal["offline", "online"]
+    """offline: the whole recorded movement is known; online: a causal stream (Sec. III-C)."""
+    run: str | Callable[..., Alteration]
+    """The function that runs it, or its import path ``"module:function"`` (loaded on first use)."""
+    scheme: Scheme | None = None
+    """The online scheme it streams with (None for the offline methods)."""
+    corrector: Scheme | None = None
+    """The corrector pool it needs, ``bundle.correctors[corrector][e_des]`` (None: none)."""
+    takes_c: bool = False
+    """Whether a fixed blend weight c may be given instead of the one the method chooses."""
+    app_mode: str | None = None
+    """The app's Mode entry that shows it (the scheme and the Corrector box pick among a mode's methods); None: the
+    app does not offer it."""
+    summary: str = ""
+    """One line for the help texts."""
+
+    @property
+    def runner(self) -> Callable[..., Alteration]:
+        """The function that runs the method (imported on first use)."""
+        if callable(self.run):
+            return self.run
+        module, _, name = self.run.partition(":")
+        return getattr(importlib.import_module(module), name)
+
+
+_ALTERATION = "kinencode.alter.alteration"
+
+METHODS: dict[str, Method] = {m.name: m for m in (
+    Method("offline_exact", "offline", f"{_ALTERATION}:run_offline_exact", takes_c=True, app_mode="offline",
+           summary="problem (8) solved for the trial itself"),
+    Method("offline_table", "offline", f"{_ALTERATION}:run_offline_table", takes_c=True,
+           summary="ŵ of eq. (11), c read from the w̃ table"),
+    Method("offline_retimed", "offline", f"{_ALTERATION}:run_offline_retimed", app_mode="retimed",
+           summary="problem (8) over the nearest references, retimed to end where the person ends"),
+    Method("online", "online", f"{_ALTERATION}:run_online", scheme="paper", app_mode="online",
+           summary="the stream of Sec. III-C"),
+    Method("online_corrector", "online", f"{_ALTERATION}:run_online", scheme="paper", corrector="paper",
+           app_mode="online", summary="the stream with eq. (16)'s DQN corrector (Sec. IV)"),
+    Method("online_smooth", "online", f"{_ALTERATION}:run_online", scheme="smooth", app_mode="online",
+           summary="the smooth scheme: the same decisions, c ramped"),
+    Method("online_smooth_corrector", "online", f"{_ALTERATION}:run_online", scheme="smooth", corrector="smooth",
+           app_mode="online", summary="the smooth scheme with its graded corrector"),
+)}
+"""Every method by name, in the order the reports list them."""
+
+
+def lookup(name: str) -> Method:
+    """The registry entry of ``name``; an unknown name is an InputError listing the known ones."""
+    try:
+        return METHODS[name]
+    except KeyError:
+        raise InputError(f"unknown method {name!r}; choose one of {', '.join(METHODS)}") from None
+
+
+def corrector_for(bundle: Bundle, name: str, e_des: int) -> Any:
+    """The bundle's corrector for a method and e_des; None for a method without one.
+
+    A corrector is trained for one e_des: asking for another is an InputError, never the other one's policy.
+    """
+    pool = lookup(name).corrector
+    if pool is None:
+        return None
+    trained = bundle.correctors.get(pool, {})
+    if e_des not in trained:
+        have = ", ".join(f"e_des={e}" for e in sorted(trained)) or "none"
+        raise InputError(f"method {name} needs a corrector trained for e_des={e_des}; this bundle has {have} "
+                         f"(retrain with `kinencode train`)")
+    return trained[e_des]
+
+
+def available_methods(bundle: Bundle, e_des: int = 1) -> tuple[str, ...]:
+    """The methods this bundle can run for e_des (those needing a corrector only if it has one for e_des)."""
+    return tuple(name for name, m in METHODS.items()
+                 if m.corrector is None or e_des in bundle.correctors.get(m.corrector, {}))
+
+
+def alter(bundle: Bundle, trial: Trial, method: str = "online", *, e_des: int = 1,
+          online: OnlineConfig | None = None, c: float | None = None) -> Alteration:
+    """Alter one trial with a method of :data:`METHODS`; ``c`` forces the blend weight of a method that takes one.
+
+    ``online`` sets T0 and ΔT of the online methods (None: :class:`~kinencode.alter.online.OnlineConfig`'s defaults).
+    """
+    m = lookup(method)
+    if c is not None and not m.takes_c:
+        takes = ", ".join(n for n, x in METHODS.items() if x.takes_c)
+        raise InputError(f"{method} chooses c itself; a fixed c applies to {takes}")
+    return m.runner(bundle, trial, method=method, scheme=m.scheme, e_des=e_des, online=online, c=c,
+                    corrector=corrector_for(bundle, method, e_des))
