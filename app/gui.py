@@ -15,6 +15,7 @@ from typing import Any
 import viser
 
 from kinencode.robots.registry import ROBOTS
+from kinencode_app.export import export_files
 from kinencode_app.live import LiveFollower
 from kinencode.io.filenames import safe_name
 from kinencode_app.plots import Plots
@@ -359,7 +360,8 @@ class Tab:
         """Write the current alteration into the output folder and offer each file as a download."""
         if self.out_dir is None:
             return []
-        paths = self.session.export(self.out_dir)
+        comp = self.computations
+        paths = export_files(self.session.view, comp.bundle, comp.study, self.out_dir)
         for p in paths:
             self.target.send_file_download(p.name, p.read_bytes(), save_immediately=True)
         self.export_note.content = "Downloaded: " + ", ".join(f"`{p.name}`" for p in paths)

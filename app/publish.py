@@ -21,7 +21,8 @@ from kinencode.alter.alteration import Alteration
 from kinencode.robots.ik import IKResult
 from kinencode.io.atomic import atomic_write
 from kinencode_app.scene import CAMERA_LOOK_AT, CAMERA_POSITION, Scene
-from kinencode_app.session import Computations, Readout, View
+from kinencode_app.readout import Readout
+from kinencode_app.session import Computations, View
 from kinencode_app.settings import Settings
 
 __all__ = ["COMPARE_OFFSET", "MAX_FACES", "demo_html", "frames_of", "legend", "publish", "stimulus_html", "write_html"]

@@ -1,72 +1,36 @@
-"""Per-tab settings, the computation they ask for (from :mod:`kinencode` only) and a small LRU shared by tabs.
+"""The computations behind a tab (from :mod:`kinencode` only, cached and shared by tabs) and one tab's session.
 
-A :class:`Session` holds one tab's :class:`Settings`; :meth:`Session.view` turns them into a :class:`View` (the
-alteration, the joint trajectories, ε̂(t) and the readout) through :class:`Computations`, which caches every
-result per (trial, settings) under a lock so that tabs and repeated moves of a slider share the work.
+A :class:`Session` holds one tab's :class:`~kinencode_app.settings.Settings`; :meth:`Session.view` turns them into a
+:class:`View` (the alteration, the joint trajectories and the :class:`~kinencode_app.readout.Readout`) through
+:class:`Computations`, which caches every result per (trial, settings) so that tabs and repeated moves of a slider
+share the work.
 """
 
 from __future__ import annotations
 
-import collections
 import dataclasses
 import functools
-import hashlib
-import json
 import threading
-from collections.abc import Callable, Hashable
-from pathlib import Path
+from collections.abc import Hashable
 from typing import Any
 
 import numpy as np
 
-from kinencode import io
-
-from kinencode.model import blending
-from kinencode.model.bundle import Bundle
-from kinencode.alter.alteration import Alteration, altered_trial_set
-from kinencode.alter.registry import alter
-from kinencode.model.evaluate import validation_trials
-from kinencode.io.filenames import inside, safe_name
-from kinencode.robots.ik import IKResult, solve_trajectory, write_joint_csv
+from kinencode import LRUCache
+from kinencode.alter.alteration import Alteration
 from kinencode.alter.online import OnlineConfig, eps_so_far
-from kinencode.model.plausibility import HumanRanges, check
+from kinencode.alter.registry import alter
+from kinencode.model.bundle import Bundle
+from kinencode.model.evaluate import validation_trials
+from kinencode.model.plausibility import HumanRanges
+from kinencode.robots.ik import IKResult, solve_trajectory
 from kinencode.robots.registry import load_robot
 from kinencode.stimuli import human_ranges
 from kinencode.trials import Trial, TrialSet
+from kinencode_app.readout import Readout
 from kinencode_app.settings import Settings, check_settings, t0_limit
-from kinencode.errors import InputError
 
-__all__ = ["Computations", "LRUCache", "Readout", "Session", "TrialSummary", "View", "export_files"]
-
-class LRUCache:
-    """A small least-recently-used map shared by sessions; computes a missing value outside the lock."""
-
-    def __init__(self, maxsize: int = 128) -> None:
-        self.maxsize = maxsize
-        self._data: collections.OrderedDict[Hashable, Any] = collections.OrderedDict()
-        self._lock = threading.Lock()
-        self.hits = 0
-        self.misses = 0
-
-    def get(self, key: Hashable, compute: Callable[[], Any]) -> Any:
-        """The cached value of ``key``, computing and storing it on a miss."""
-        with self._lock:
-            if key in self._data:
-                self._data.move_to_end(key)
-                self.hits += 1
-                return self._data[key]
-            self.misses += 1
-        value = compute()
-        with self._lock:
-            self._data[key] = value
-            self._data.move_to_end(key)
-            while len(self._data) > self.maxsize:
-                self._data.popitem(last=False)
-        return value
-
-    def __len__(self) -> int:
-        return len(self._data)
-
+__all__ = ["Computations", "Session", "TrialSummary", "View"]
 
 @dataclasses.dataclass(frozen=True)
 class TrialSummary:
@@ -86,61 +50,6 @@ class TrialSummary:
         label = "?" if self.label is None else str(self.label)
         return (f"{self.trial_id} · {self.participant} · label {label} · ε̂ {self.eps_original:.2f} · "
                 f"best c {self.best_c:.2f} · {1000 * self.final_distance:.0f} mm")
-
-
-@dataclasses.dataclass(frozen=True)
-class Readout:
-    """The figures the Readout folder shows, all read off library results."""
-
-    eps: float
-    eps_original: float
-    e_des: int
-    success: bool
-    final_distance_mm: float
-    distance_to_human: float
-    ik_residual_max_mm: float
-    unreachable_frames: int
-    n_frames: int
-    mean_c: float
-    failed_checks: tuple[str, ...] | None
-    """The plausibility checks (against the study's human ranges) the altered movement fails; empty: plausible;
-    None: not judged (no ranges given)."""
-
-    @classmethod
-    def of(cls, a: Alteration, ik: IKResult, ranges: HumanRanges | None) -> Readout:
-        """The readout of an alteration and its joint trajectory, judged against the study's human ranges (None:
-        plausibility not judged)."""
-        return cls(eps=a.eps, eps_original=a.eps_original, e_des=a.e_des, success=a.success,
-                   final_distance_mm=1000 * a.final_distance, distance_to_human=a.distance_to_human,
-                   ik_residual_max_mm=1000 * float(np.max(ik.residual)), unreachable_frames=int(np.sum(~ik.reachable)),
-                   n_frames=len(ik.residual), mean_c=a.mean_c,
-                   failed_checks=None if ranges is None else tuple(c.name for c in check(a, ranges) if not c.passed))
-
-    @property
-    def plausible(self) -> bool | None:
-        """Every plausibility check passes (None: not judged)."""
-        return None if self.failed_checks is None else not self.failed_checks
-
-    def markdown(self) -> str:
-        """The readout as the page shows it (the browser tests parse these lines)."""
-        return "\n".join([
-            f"- ε̂ altered: **{self.eps:.3f}**",
-            f"- ε̂ original: {self.eps_original:.3f}",
-            f"- success (e_des = {self.e_des}): **{'yes' if self.success else 'no'}**",
-            f"- final distance: {self.final_distance_mm:.1f} mm",
-            "- plausible: not judged" if self.plausible is None else f"- plausible: **{'yes' if self.plausible else 'no'}**"
-            + ("" if self.plausible else f" (fails {', '.join(self.failed_checks)})"),
-            f"- dist(v_h, v_a): {self.distance_to_human:.4f}",
-            f"- mean c: {self.mean_c:.3f}",
-            f"- IK residual (max): {self.ik_residual_max_mm:.2f} mm",
-            f"- unreachable frames: {self.unreachable_frames} / {self.n_frames}",
-        ])
-
-    def as_dict(self) -> dict[str, Any]:
-        """JSON-ready figures."""
-        d = {k: (bool(v) if isinstance(v, (bool, np.bool_)) else v) for k, v in dataclasses.asdict(self).items()}
-        return d | {"failed_checks": None if self.failed_checks is None else list(self.failed_checks),
-                    "plausible": self.plausible}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -302,41 +211,3 @@ class Session:
             view = self.computations.view(new)
             self.settings, self._view = new, view
             return view, True
-
-    def export(self, out_dir: Path) -> list[Path]:
-        """Write the current alteration's files into ``out_dir`` (see :func:`export_files`)."""
-        with self.lock:
-            view = self.view
-        return export_files(view, self.computations.bundle, self.computations.study, out_dir)
-
-
-def export_files(view: View, bundle: Bundle, study: TrialSet, out_dir: Path) -> list[Path]:
-    """The view's tidy CSV (with c(t), ε̂(t)), C3D, joint CSV and JSON sidecar, written into ``out_dir`` only.
-
-    File names are built here from the sanitised trial id, the method and a hash of the settings; nothing in
-    them comes from the browser.
-    """
-    s, a = view.settings, view.alteration
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    settings = dataclasses.asdict(s) | {"method": s.method, "c_used": float(a.c[-1]) if s.entry.timing == "offline" else None}
-    digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:8]
-    stem = f"{safe_name(s.trial_id)}_{s.method}_{digest}"
-    trials, extras = altered_trial_set([a], bundle.encoder)
-    csv_path = io.write(trials, inside(out_dir, f"{stem}.csv"), extras=extras)
-    c3d_path = io.write(trials, inside(out_dir, f"{stem}.c3d"), extras=extras)
-    joints = write_joint_csv(view.ik, a.trial.dt, inside(out_dir, f"{stem}_{safe_name(s.robot)}_joints.csv"))
-    sidecar = {
-        "settings": settings,
-        "trial": s.trial_id,
-        "reference_trial": a.reference_id,
-        "bundle_fingerprint": bundle.fingerprint,
-        "study_fingerprint": study.fingerprint(),
-        "readout": view.readout.as_dict(),
-        "best_c": view.best_c,
-        "c_grid_size": len(blending.C_GRID),
-        "files": [p.name for p in (csv_path, c3d_path, joints)],
-    }
-    json_path = inside(out_dir, f"{stem}.json")
-    json_path.write_text(json.dumps(sidecar, indent=2, sort_keys=True) + "\n")
-    return [csv_path, c3d_path, joints, json_path]

@@ -21,10 +21,11 @@ _LAZY = {
     "evaluate": "kinencode.model.evaluate",
     "Alteration": "kinencode.alter.alteration", "alter": "kinencode.alter.registry",
     "METHODS": "kinencode.alter.registry",
-    "one_blas_thread": "kinencode._threads",
+    "one_blas_thread": "kinencode._threads", "LRUCache": "kinencode._cache",
 }
 
 if TYPE_CHECKING:
+    from kinencode._cache import LRUCache
     from kinencode._threads import one_blas_thread
     from kinencode.alter.alteration import Alteration
     from kinencode.alter.registry import METHODS, alter

@@ -15,6 +15,8 @@ from typing import Literal
 
 import numpy as np
 import scipy.interpolate
+
+from kinencode._cache import LRUCache
 from kinencode.errors import InputError
 
 __all__ = [
@@ -176,25 +178,27 @@ def resample(
     return out[0] if single else out
 
 
-_MATRIX_CACHE: dict[tuple[int, int, str], np.ndarray] = {}
+_MATRICES = LRUCache(maxsize=None)
 
 
 def resampling_matrix(length: int, n: int, kind: str = "cubic") -> np.ndarray:
-    """The (n, length) matrix M with ``resample(v) = M @ v[:length]`` (interpolation is linear in the data)."""
-    key = (length, n, kind)
-    if key not in _MATRIX_CACHE:
-        if length < 2:
-            # An all-zero (length 0) signal resamples to zeros; a single sample is held.
-            m = np.ones((n, length))
-        elif length == n:
-            m = np.eye(n)
+    """The (n, length) matrix M with ``resample(v) = M @ v[:length]`` (interpolation is linear in the data), built
+    once per (length, n, kind)."""
+    return _MATRICES.get((length, n, kind), lambda: _resampling_matrix(length, n, kind))
+
+
+def _resampling_matrix(length: int, n: int, kind: str) -> np.ndarray:
+    if length < 2:
+        # An all-zero (length 0) signal resamples to zeros; a single sample is held.
+        m = np.ones((n, length))
+    elif length == n:
+        m = np.eye(n)
+    else:
+        grid = np.arange(length, dtype=np.float64)
+        query = np.linspace(0.0, length - 1.0, n)
+        basis = np.eye(length)
+        if kind == "cubic" and length >= 4:
+            m = scipy.interpolate.CubicSpline(grid, basis, axis=0)(query)
         else:
-            grid = np.arange(length, dtype=np.float64)
-            query = np.linspace(0.0, length - 1.0, n)
-            basis = np.eye(length)
-            if kind == "cubic" and length >= 4:
-                m = scipy.interpolate.CubicSpline(grid, basis, axis=0)(query)
-            else:
-                m = np.stack([np.interp(query, grid, basis[:, j]) for j in range(length)], axis=1)
-        _MATRIX_CACHE[key] = m
-    return _MATRIX_CACHE[key]
+            m = np.stack([np.interp(query, grid, basis[:, j]) for j in range(length)], axis=1)
+    return m

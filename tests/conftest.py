@@ -1,5 +1,6 @@
-"""Shared fixtures: a small two-class study of reaches and an encoder trained on it (real training, kept short),
-and :func:`require`, the one way a test says what it needs from the machine."""
+"""Shared fixtures: a small two-class study of reaches, an encoder and a bundle trained on it (real training, kept
+short), its sets and w̃ table; :func:`stream`, a human movement pushed through an alterer; and :func:`require`, the
+one way a test says what it needs from the machine."""
 
 from __future__ import annotations
 
@@ -71,3 +72,25 @@ def toy_bundle(toy_study):
     bundle, _ = train_bundle(toy_study, encoder_config=EncoderConfig(repetitions=1, max_epochs=80, patience=10, seed=1),
                              progress=False, control=False)
     return bundle
+
+
+@pytest.fixture(scope="session")
+def toy_sets(toy_study, toy_encoder):
+    """(D_¬e, D_e, w̃ table) of the toy study for e_des = 1, padded to 120 samples."""
+    from kinencode.model import blending
+
+    v = toy_study.velocities(120)
+    lab = toy_study.labels
+    ne, en = v[lab == 0], v[lab == 1]
+    return ne, en, blending.w_table(toy_encoder, ne, en, progress=False)
+
+
+def stream(kind, sets, velocity: np.ndarray, n: int | None = None, **options):
+    """Push a human velocity, zero-padded or cut to ``n`` samples (default: its length), through a fresh alterer
+    ``kind(table, D_¬e, D_e, dt=0.01, **options)`` on ``sets`` = (D_¬e, D_e, table); (outputs (n, 3), the alterer)."""
+    ne, en, table = sets
+    a = kind(table, ne, en, dt=0.01, **options)
+    n = len(velocity) if n is None else n
+    padded = np.zeros((n, 3))
+    padded[: min(n, len(velocity))] = velocity[:n]
+    return np.array([a.push(x) for x in padded]), a

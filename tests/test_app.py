@@ -17,7 +17,9 @@ from kinencode.alter.online import OnlineConfig
 from kinencode.model.plausibility import HumanRanges, check
 from kinencode.robots.registry import load_robot
 from kinencode.trials import TrialSet
-from kinencode_app.session import Computations, LRUCache, Readout, Session, export_files
+from kinencode_app.export import export_files
+from kinencode_app.readout import Readout
+from kinencode_app.session import Computations, Session
 from kinencode_app.settings import Settings
 
 from browser import app_data  # noqa: F401  (fixture: the embedded study and bundle, or a skip)
@@ -32,15 +34,6 @@ def comp(app_data):  # noqa: F811
 @pytest.fixture(scope="module")
 def trial_id(comp):
     return comp.first_trial()
-
-
-def test_lru_cache_counts_hits_and_evicts_the_oldest():
-    cache = LRUCache(maxsize=2)
-    calls = []
-    for key in ("a", "b", "a", "c", "b"):
-        cache.get(key, lambda k=key: calls.append(k) or k)
-    assert calls == ["a", "b", "c", "b"]  # "b" was evicted by "c" after "a" was used again
-    assert (cache.hits, cache.misses, len(cache)) == (1, 4, 2)
 
 
 def test_the_same_settings_hit_the_cache_and_a_new_robot_reuses_the_alteration(comp, trial_id):

@@ -4,13 +4,14 @@ import numpy as np
 import pytest
 import torch
 
-from kinencode.model import blending
 from kinencode.model.bundle import Bundle
 from kinencode.corrector import (ALPHAS, CorrectionEnv, CorrectorConfig, Policy, QNetwork, reward,
                                  shaping_constants)
 from kinencode.corrector import train_corrector as _train
 from kinencode.corrector.dqn import policy_of
 from kinencode.model.figures import write_training_curve
+
+from conftest import stream
 
 
 def train_corrector(bundle, *, e_des=1, **kw):
@@ -21,11 +22,9 @@ from kinencode.alter.online import OnlineAlterer, OnlineConfig
 
 
 @pytest.fixture(scope="module")
-def toy(toy_study, toy_encoder):
-    v = toy_study.velocities(120)
-    lab = toy_study.labels
-    ne, en = v[lab == 0], v[lab == 1]
-    table = blending.w_table(toy_encoder, ne, en, progress=False)
+def toy(toy_sets, toy_study, toy_encoder):
+    ne, en, table = toy_sets
+    v, lab = toy_study.velocities(120), toy_study.labels
     bundle = Bundle(toy_encoder, {1: table}, v, tuple(toy_study.ids), lab, (), {"config": {"dt": 0.01}}, {1: lab == 1})
     return ne, en, table, bundle
 
@@ -39,14 +38,6 @@ class _Scripted:
     def act(self, t, p_h, p_a, v_h, v_a):
         self.calls.append((t, p_h.copy(), p_a.copy(), v_h.copy(), v_a.copy()))
         return self.alphas[len(self.calls) - 1]
-
-
-def _stream(table, ne, en, velocity, n, corrector=None, config=OnlineConfig(), p_start=None):
-    """Push ``n`` samples of a (zero-padded) human velocity through the online alterer."""
-    a = OnlineAlterer(table, ne, en, dt=0.01, config=config, corrector=corrector, p_start=p_start)
-    padded = np.zeros((n, 3))
-    padded[: min(n, len(velocity))] = velocity[:n]
-    return np.array([a.push(x) for x in padded]), a
 
 
 def _run_env(env, trials, actions_at_decisions):
@@ -109,13 +100,14 @@ def test_goal_region_bookkeeping_on_a_hand_made_trajectory():
 def test_with_alpha_zero_the_corrector_path_is_the_plain_online_stream(toy, toy_study):
     ne, en, table, _ = toy
     trial = toy_study.partition(0)[1][3]
-    plain, _ = _stream(table, ne, en, trial.velocity, 150, p_start=trial.position[0])
-    zero, _ = _stream(table, ne, en, trial.velocity, 150, _Scripted([np.zeros(3)] * 100), p_start=trial.position[0])
+    plain, _ = stream(OnlineAlterer, (ne, en, table), trial.velocity, 150, p_start=trial.position[0])
+    zero, _ = stream(OnlineAlterer, (ne, en, table), trial.velocity, 150, corrector=_Scripted([np.zeros(3)] * 100),
+                     p_start=trial.position[0])
     np.testing.assert_array_equal(zero, plain)
     # The environment with α ≡ 0 replays the same stream for a D_¬e trial.
     env = CorrectionEnv(table, ne, en, dt=0.01)
     _, _, _, v_a, _ = _run_env(env, [4], [np.zeros(1, int)] * 100)
-    plain, _ = _stream(table, ne, en, ne[4], env.t_end)
+    plain, _ = stream(OnlineAlterer, (ne, en, table), ne[4], env.t_end)
     np.testing.assert_array_equal(v_a[:, 0], plain[env.config.online.t0:])
 
 
@@ -128,7 +120,7 @@ def test_the_environment_gives_the_online_alterers_output_for_the_same_alpha(toy
     actions = [rng.integers(0, 8, size=1) for _ in range(40)]
     obs, _, _, v_a, _ = _run_env(env, [6], actions)
     scripted = _Scripted([ALPHAS[a[0]] for a in actions])
-    out, alterer = _stream(table, ne, en, ne[6], env.t_end, scripted, config=cfg.online)
+    out, alterer = stream(OnlineAlterer, (ne, en, table), ne[6], env.t_end, corrector=scripted, config=cfg.online)
     np.testing.assert_allclose(v_a[:, 0], out[cfg.online.t0:], rtol=0, atol=1e-12)
     # The policy is asked at the same instants with the same state the environment shows the network.
     t_dec = [c[0] for c in scripted.calls]
@@ -310,7 +302,7 @@ def test_decision_steps_give_the_online_alterers_output_for_the_same_alpha(toy):
         if trunc:
             break
     scripted = _Scripted([ALPHAS[a[0]] for a in actions])
-    out, _ = _stream(table, ne, en, ne[5], env.t_end, scripted)
+    out, _ = stream(OnlineAlterer, (ne, en, table), ne[5], env.t_end, corrector=scripted)
     np.testing.assert_allclose(np.array(v_a), out[env.config.online.t0:], rtol=0, atol=1e-12)
     dec = _run_decisions(CorrectionEnv(table, ne, en, dt=0.01), [5], actions)
     np.testing.assert_allclose(dec["v_a"][:, 0], out[np.minimum(np.arange(1, len(dec["v_a"]) + 1) * 10 + 9,

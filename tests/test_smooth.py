@@ -4,21 +4,13 @@ and a corrector trained for one e_des is never used for the other."""
 import numpy as np
 import pytest
 
-from kinencode.model import blending
 from kinencode.alter.registry import alter
 from kinencode.corrector import GAINS, CorrectorConfig, SmoothCorrectionEnv
 from kinencode.errors import InputError
 from kinencode.alter.online import OnlineConfig
 from kinencode.alter.smooth import SmoothAlterer, min_jerk
 
-
-@pytest.fixture(scope="module")
-def setup(toy_study, toy_encoder):
-    v = toy_study.velocities(120)
-    lab = toy_study.labels
-    ne, en = v[lab == 0], v[lab == 1]
-    table = blending.w_table(toy_encoder, ne, en, progress=False)
-    return ne, en, table
+from conftest import stream
 
 
 class _Scripted:
@@ -32,26 +24,18 @@ class _Scripted:
         return self.gains[len(self.calls) - 1]
 
 
-def _stream(setup, velocity, n, corrector=None, config=OnlineConfig()):
-    ne, en, table = setup
-    a = SmoothAlterer(table, ne, en, dt=0.01, config=config, corrector=corrector)
-    padded = np.zeros((n, 3))
-    padded[: min(n, len(velocity))] = velocity[:n]
-    return np.array([a.push(x) for x in padded]), a
-
-
 def test_the_minimum_jerk_ramp_is_flat_at_both_ends():
     tau = np.array([0.0, 1e-4, 1 - 1e-4, 1.0])
     np.testing.assert_allclose(min_jerk(tau), [0.0, 0.0, 1.0, 1.0], atol=1e-10)
     assert np.all(np.diff(min_jerk(np.linspace(0, 1, 101))) >= 0)
 
 
-def test_c_and_the_gain_are_continuous_and_change_only_along_ramps(setup, toy_study):
+def test_c_and_the_gain_are_continuous_and_change_only_along_ramps(toy_sets, toy_study):
     """At T0, at every change of c and when the correction engages, c(t) and g(t) move by less than one full
     ramp's steepest step; they never jump from one value to the next."""
     trial = toy_study.partition(1)[1][5]
     gains = [0.0, 1.5, 0.0, 1.0, 1.5, 0.25] + [0.5] * 20
-    out, a = _stream(setup, trial.velocity, 130, _Scripted(gains))
+    out, a = stream(SmoothAlterer, toy_sets, trial.velocity, 130, corrector=_Scripted(gains))
     c, g = np.array(a.c_history), np.array(a.alpha_history)[:, 0]
     dT = a.config.delta_t
     steepest = 1.875 / dT  # max of s'(τ)/ΔT: the largest per-sample change of a unit ramp
@@ -62,15 +46,15 @@ def test_c_and_the_gain_are_continuous_and_change_only_along_ramps(setup, toy_st
     np.testing.assert_array_equal(out[: a.config.t0 + 1], trial.velocity[: a.config.t0 + 1])
 
 
-def test_no_step_in_velocity_or_acceleration_at_the_switching_instants(setup, toy_study):
+def test_no_step_in_velocity_or_acceleration_at_the_switching_instants(toy_sets, toy_study):
     """The paper's stream steps at T0 and at changes of c; at those instants and at its own (where c and the gain
     start their ramps) the smooth one's second difference stays within the person's own largest."""
     from kinencode.alter.online import OnlineAlterer
 
-    ne, en, table = setup
+    ne, en, table = toy_sets
     worst_smooth, worst_paper, worst_human = 0.0, 0.0, 0.0
     for trial in toy_study.partition(1)[1][:10]:
-        smooth, a = _stream(setup, trial.velocity, trial.n_samples, _Scripted([0.0, 1.0, 1.5, 0.5] * 10))
+        smooth, a = stream(SmoothAlterer, toy_sets, trial.velocity, trial.n_samples, corrector=_Scripted([0.0, 1.0, 1.5, 0.5] * 10))
         paper = OnlineAlterer(table, ne, en, dt=0.01)
         p = np.array([paper.push(x) for x in trial.velocity])
         switches = np.flatnonzero(np.diff(paper.c_history) != 0) + 1
@@ -84,22 +68,22 @@ def test_no_step_in_velocity_or_acceleration_at_the_switching_instants(setup, to
     assert worst_smooth <= worst_human < worst_paper
 
 
-def test_the_smooth_stream_is_causal(setup, toy_study):
+def test_the_smooth_stream_is_causal(toy_sets, toy_study):
     trial = toy_study.partition(1)[1][5]
     gains = [0.0, 1.5, 1.0, 0.25] * 10
-    full, _ = _stream(setup, trial.velocity, 120, _Scripted(gains))
+    full, _ = stream(SmoothAlterer, toy_sets, trial.velocity, 120, corrector=_Scripted(gains))
     changed = trial.velocity.copy()
     changed[30:] *= 3.0
-    other, _ = _stream(setup, changed, 120, _Scripted(gains))
+    other, _ = stream(SmoothAlterer, toy_sets, changed, 120, corrector=_Scripted(gains))
     np.testing.assert_array_equal(other[:30], full[:30])
     for t in (1, 10, 11, 31, 60):
-        cut, _ = _stream(setup, trial.velocity[:t], t, _Scripted(gains))
+        cut, _ = stream(SmoothAlterer, toy_sets, trial.velocity[:t], t, corrector=_Scripted(gains))
         np.testing.assert_array_equal(cut, full[:t])
 
 
 @pytest.mark.parametrize("match", ["human", "altered"])
-def test_the_environment_gives_the_smooth_alterers_output_for_the_same_gains(setup, match):
-    ne, en, table = setup
+def test_the_environment_gives_the_smooth_alterers_output_for_the_same_gains(toy_sets, match):
+    ne, en, table = toy_sets
     cfg = CorrectorConfig(online=OnlineConfig(match=match))
     env = SmoothCorrectionEnv(table, ne, en, dt=0.01, config=cfg)
     rng = np.random.default_rng(3)
@@ -118,7 +102,7 @@ def test_the_environment_gives_the_smooth_alterers_output_for_the_same_gains(set
             break
     for b, trial in enumerate(trials):
         scripted = _Scripted(GAINS[actions])
-        out, alterer = _stream(setup, ne[trial], env.t_end, scripted, config=cfg.online)
+        out, alterer = stream(SmoothAlterer, toy_sets, ne[trial], env.t_end, corrector=scripted, config=cfg.online)
         np.testing.assert_allclose(np.array(v_a)[:, b], out[cfg.online.t0:], rtol=0, atol=1e-12)
         assert scripted.calls == list(range(cfg.online.t0, env.t_end, cfg.online.delta_t))
 
@@ -219,7 +203,7 @@ class _AskedFromPython:
         return self.policy.act(*args)
 
 
-def test_the_compiled_step_decides_as_the_policys_numpy_forward_pass(setup, toy_study):
+def test_the_compiled_step_decides_as_the_policys_numpy_forward_pass(toy_sets, toy_study):
     from kinencode.corrector import N_SMOOTH_STATE, SmoothPolicy
 
     rng = np.random.default_rng(5)
@@ -229,11 +213,11 @@ def test_the_compiled_step_decides_as_the_policys_numpy_forward_pass(setup, toy_
     cfg = CorrectorConfig()
     policy = SmoothPolicy(weights, k_s=150.0, position_scale=cfg.position_scale, error_scale=cfg.error_scale,
                           velocity_scale=cfg.velocity_scale, k_out=cfg.k_out)
-    ne = setup[0]
+    ne = toy_sets[0]
     levels = set()
     for trial in (0, 3, 7, 11):
-        inside, a = _stream(setup, ne[trial], 150, policy)
-        asked, b = _stream(setup, ne[trial], 150, _AskedFromPython(policy))
+        inside, a = stream(SmoothAlterer, toy_sets, ne[trial], 150, corrector=policy)
+        asked, b = stream(SmoothAlterer, toy_sets, ne[trial], 150, corrector=_AskedFromPython(policy))
         np.testing.assert_array_equal(np.array(a.alpha_history), np.array(b.alpha_history))
         np.testing.assert_array_equal(inside, asked)
         on = a.config

@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from kinencode import signals
+from kinencode._cache import LRUCache
 from kinencode.model.blending import WTable, blend
 from kinencode.errors import InputError
 
@@ -190,21 +191,14 @@ class OnlineAlterer:
 
 
 _ONES3 = np.ones(3)
-_PER_ARRAY: dict[tuple[Hashable, ...], tuple[np.ndarray, Any]] = {}
+_PER_ARRAY = LRUCache(32)
 
 
 def per_array(velocities: np.ndarray, compute: Callable[[], Any], *key: Hashable) -> Any:
-    """``compute()``, a figure of a training-set array, computed once per array (and ``key``) and shared by every
-    alterer of a bundle: one reach's alterer is built per movement, and none may redo a pass over the whole set.
-    Keyed by the array's identity, which is kept alive with the entry; the few most recent entries are kept."""
-    k = (id(velocities), *key)
-    hit = _PER_ARRAY.get(k)
-    if hit is None or hit[0] is not velocities:
-        hit = (velocities, compute())
-        _PER_ARRAY[k] = hit
-        while len(_PER_ARRAY) > 32:
-            _PER_ARRAY.pop(next(iter(_PER_ARRAY)))
-    return hit[1]
+    """``compute()``, a figure of a training-set array, computed once per array (by identity) and ``key`` and shared
+    by every alterer of a bundle: one reach's alterer is built per movement, and none may redo a pass over the whole
+    set. The 32 most recently used entries are kept."""
+    return _PER_ARRAY.get_for(velocities, compute, *key)
 
 
 def _time_major(velocities: np.ndarray) -> np.ndarray:
