@@ -7,6 +7,7 @@ reach (or the last finished one) and moves its arm to the newest altered wrist p
 
 from __future__ import annotations
 
+import threading
 import time
 from typing import Any
 
@@ -87,6 +88,7 @@ class LiveFollower:
         """Frames handed out so far."""
         self.solved = 0
         """IK frames solved for the shown reach (each sample once)."""
+        self._followed = threading.Condition()
 
     def reset(self) -> None:
         """Draw again on the next poll (a new robot, or the tab came back to live)."""
@@ -115,7 +117,14 @@ class LiveFollower:
             res = solve_trajectory(self._robot, targets, q0=self.q, first_iters=100 if self.q is None else 10)
             self.q, self.target, self._last_t = res.q[-1], targets[-1], float(t[new[-1]])
             self.solved += len(new)
-        self.version, self.drawn_at = int(snap["version"]), now
         self.draws += 1
         self.frame = LiveFrame(snap, self.q, self.target, self.session.stats.as_dict())
+        with self._followed:
+            self.version, self.drawn_at = int(snap["version"]), now
+            self._followed.notify_all()
         return self.frame
+
+    def wait_for_version(self, version: int, timeout: float | None = None) -> bool:
+        """Block until a frame of the monitor's ``version`` or a later one was handed out (or ``timeout`` [s])."""
+        with self._followed:
+            return self._followed.wait_for(lambda: self.version >= version, timeout)

@@ -106,6 +106,7 @@ class App:
         self.out_dir = None if out_dir is None else Path(out_dir).resolve()
         self.tabs: dict[int, Tab] = {}
         self._lock = threading.Lock()
+        self._tab_opened = threading.Condition(self._lock)
         self.live: LiveSession | None = None
         """The live session all tabs share (TCP line input on 127.0.0.1:live_port), when a live port is given."""
         if live_port is not None:
@@ -141,7 +142,16 @@ class App:
                   max_faces=LIGHT_MAX_FACES if self.light else None)
         with self._lock:
             self.tabs[key] = tab
+            self._tab_opened.notify_all()
         return tab
+
+    def wait_for_tab(self, known: set[int], timeout: float | None = None) -> Tab | None:
+        """The first tab opened under a key not in ``known`` (a client that connected), waiting up to ``timeout``
+        [s] for one; None if none did."""
+        with self._tab_opened:
+            self._tab_opened.wait_for(lambda: set(self.tabs) - known, timeout)
+            new = sorted(set(self.tabs) - known)
+            return self.tabs[new[0]] if new else None
 
     def _connect(self, client: viser.ClientHandle) -> None:
         tab = self.open_tab(client, client.client_id)

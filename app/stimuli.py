@@ -2,9 +2,10 @@
 "Export study" button writing the same folder as ``kinencode stimuli`` into the app's output folder, offered as
 a zip download.
 
-The ranking (:func:`kinencode.stimuli.rank_trials`, cached per bundle and study) takes a few seconds the first
+The ranking (:func:`kinencode.stimuli.rank_trials`, cached per bundle, study and method) takes seconds the first
 time: a :class:`Ranker` shared by the tabs of one :class:`~kinencode_app.session.Computations` computes it on a
-background thread and tells every panel when it is ready. Nothing the browser sends is used as a path: the
+background thread one method at a time, the streams (the cheaper) first, and tells every panel after each method,
+so that a panel shows the methods ranked so far until every one is. Nothing the browser sends is used as a path: the
 study folder and the zip are named on the server (``study_<timestamp>_<hash>``) inside the output folder.
 """
 
@@ -20,7 +21,9 @@ from typing import Any, Callable
 
 import viser
 
+from kinencode.alter.registry import METHODS
 from kinencode.stimuli import Row, export_stimuli, rank_trials
+from kinencode.stimuli.rank import default_methods
 from kinencode.stimuli.experiment import ExperimentConfig, jspsych_dir
 from kinencode.io.filenames import inside
 from kinencode_app.session import Computations
@@ -53,6 +56,8 @@ class Ranker:
         self._lock = threading.Lock()
         self._done = threading.Condition(self._lock)
         self._ready: set[int] = set()
+        self._ranked: dict[int, tuple[str, ...]] = {}
+        """The methods ranked so far per e_des, in the order they are computed."""
         self._errors: dict[int, str] = {}
         self._running: set[int] = set()
         self._listeners: list[weakref.WeakMethod] = []
@@ -65,21 +70,37 @@ class Ranker:
             self._running.add(e_des)
         threading.Thread(target=self._run, args=(e_des,), name=f"kinencode-ranking-{e_des}", daemon=True).start()
 
+    def order(self, e_des: int) -> tuple[str, ...]:
+        """The methods in the order they are ranked, the cheaper first: the smooth scheme's streams (one compiled
+        step per sample, its corrector's first), then the paper's, then the offline methods (problem (8) per trial,
+        over 40 references for the retimed one); the registry's order within each."""
+        methods = default_methods(self.computations.bundle, e_des)
+        return tuple(sorted(methods, key=lambda m: (METHODS[m].timing != "online", METHODS[m].scheme != "smooth",
+                                                    METHODS[m].corrector is None)))
+
     def _run(self, e_des: int) -> None:
         comp = self.computations
+        methods = self.order(e_des)
         try:
-            rank_trials(comp.bundle, comp.study, e_des=e_des)
+            for k in range(1, len(methods) + 1):
+                rank_trials(comp.bundle, comp.study, e_des=e_des, methods=methods[:k])  # computes method k only
+                with self._lock:
+                    self._ranked[e_des] = methods[:k]
+                    if k == len(methods):
+                        self._ready.add(e_des)
+                        self._running.discard(e_des)
+                        self._done.notify_all()
+                self._tell()
         except Exception as exc:  # noqa: BLE001  (shown in the panel)
             with self._lock:
                 self._errors[e_des] = f"{type(exc).__name__}: {exc}"
-        else:
-            with self._lock:
-                self._ready.add(e_des)
-        finally:
-            with self._lock:
                 self._running.discard(e_des)
-                listeners = [m() for m in self._listeners]
                 self._done.notify_all()
+            self._tell()
+
+    def _tell(self) -> None:
+        with self._lock:
+            listeners = [m() for m in self._listeners]
         for fn in listeners:
             if fn is not None:
                 try:
@@ -87,8 +108,14 @@ class Ranker:
                 except Exception:  # noqa: BLE001  (a closed tab)
                     pass
 
+    def progress(self, e_des: int) -> tuple[int, int]:
+        """(methods ranked so far, methods to rank) for e_des."""
+        with self._lock:
+            done = len(self._ranked.get(e_des, ()))
+        return done, len(self.order(e_des))
+
     def listen(self, fn: Callable[[], None]) -> None:
-        """Call the bound method ``fn`` when a ranking finishes (held weakly: a closed tab is dropped)."""
+        """Call the bound method ``fn`` after each method is ranked (held weakly: a closed tab is dropped)."""
         with self._lock:
             self._listeners.append(weakref.WeakMethod(fn))
 
@@ -103,14 +130,17 @@ class Ranker:
             return self._errors.get(e_des)
 
     def rows(self, e_des: int, sort_by: str, *, plausible_only: bool = False) -> list[Row] | None:
-        """The sorted rows, or None while the ranking is still being computed (and then it is started)."""
+        """The sorted rows of the methods ranked so far, or None before the first one is (and then it is started)."""
         with self._lock:
+            ranked = self._ranked.get(e_des, ())
             ready = e_des in self._ready
         if not ready:
             self.start(e_des)
+        if not ranked:
             return None
         comp = self.computations
-        return rank_trials(comp.bundle, comp.study, e_des=e_des, sort_by=sort_by, plausible_only=plausible_only)
+        return rank_trials(comp.bundle, comp.study, e_des=e_des, methods=ranked, sort_by=sort_by,
+                           plausible_only=plausible_only)
 
 
 _RANKERS: "weakref.WeakKeyDictionary[Computations, Ranker]" = weakref.WeakKeyDictionary()
@@ -150,6 +180,10 @@ class StimuliPanel:
         self.rows: list[Row] | None = None
         self.last_export: Path | None = None
         self.last_zip: Path | None = None
+        self.shown = threading.Event()
+        """Set once the table has shown a ranking (the first method's rows or more, either direction)."""
+        self.complete = threading.Event()
+        """Set once the table has shown the ranking by every method."""
         self._lock = threading.RLock()
         gui = target.gui
         with gui.add_folder("Stimuli", expand_by_default=False):
@@ -197,9 +231,17 @@ class StimuliPanel:
                 self.rows = None
                 self.table.content = f"Ranking failed: `{err}`"
                 return None
+            done, total = self.ranker.progress(e_des)
             rows = self.ranker.rows(e_des, self.sort_by, plausible_only=bool(self.plausible.value))
             self.rows = rows
-            self.table.content = "*Computing the ranking… (a few seconds)*" if rows is None else self._markdown(rows)
+            if rows is None:
+                self.table.content = "*Computing the ranking… (a few seconds)*"
+                return None
+            more = "" if done == total else f"*{done} of {total} methods ranked so far; the others follow.*\n\n"
+            self.table.content = more + self._markdown(rows)
+            self.shown.set()
+            if done == total:
+                self.complete.set()
             return rows
 
     def _markdown(self, rows: list[Row]) -> str:

@@ -15,6 +15,10 @@ from kinencode import Trial, TrialSet
 IN_CI = os.environ.get("CI", "").lower() == "true"
 """Under CI every test must run: a missing recording, browser or tool is a failure there, not a skip."""
 
+HANG_S = 900.0
+"""The cap on a wait for background work that signals its end (an event, a condition, a future): long enough that
+only a hang reaches it on a loaded machine; a test never waits a fixed time instead."""
+
 _REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = next((d for d in (_REPO.parent / "shared" / "data", Path("/work/shared/data")) if d.is_dir()),
                    _REPO.parent / "shared" / "data")

@@ -4,7 +4,6 @@ a tab switched to live shows the monitor's reach (paths, arm on the newest alter
 from __future__ import annotations
 
 import socket
-import time
 
 import numpy as np
 import pytest
@@ -13,18 +12,13 @@ from kinencode.defaults import load_bundle, load_study
 from kinencode.live import replay, replay_signal
 from kinencode.robots.registry import load_robot
 
+from conftest import HANG_S
+
 
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def _wait_for(pred, timeout=10.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end and not pred():
-        time.sleep(0.02)
-    return pred()
 
 
 @pytest.fixture(scope="module")
@@ -55,8 +49,8 @@ def test_a_live_tab_shows_the_monitors_reach_and_moves_the_arm(live_app):
     replay(values, dt, transport="tcp", unit="mm", port=app.live.ports["input"], speed=4.0)
 
     monitor, stats = app.live.monitor, app.live.stats
-    assert _wait_for(lambda: stats.samples_out >= len(values) and stats.reaches >= 1)
-    assert _wait_for(lambda: tab.live.version == monitor.version)  # the player thread redrew the last change
+    assert stats.wait_for(lambda: stats.samples_out >= len(values) and stats.reaches >= 1, HANG_S)
+    assert tab.live.wait_for_version(monitor.version, HANG_S)  # the player thread redrew the last change
     with tab._lock:
         snap = monitor.snapshot("current")
         frame = tab.live.frame

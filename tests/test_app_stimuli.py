@@ -7,13 +7,14 @@ from __future__ import annotations
 import csv
 import json
 import socket
-import time
 import zipfile
 
 import pytest
 
 from kinencode.defaults import load_bundle, load_study
 from kinencode.stimuli import STIMULUS_KIND, rank_trials
+
+from conftest import HANG_S
 
 
 def _free_port() -> int:
@@ -32,17 +33,13 @@ def app(tmp_path_factory):
     app.stop()
 
 
-def _wait_for(pred, timeout=60.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end and not pred():
-        time.sleep(0.05)
-    return pred()
-
-
 def test_the_panel_shows_the_library_ranking_for_the_chosen_sort(app):
     tab = app.open_tab(app.server, key=-1)
     panel = tab.stimuli
-    assert _wait_for(lambda: panel.rows is not None)  # the App's background ranking told the panel
+    assert panel.shown.wait(HANG_S)  # the first method's rows, which the App's background ranking told the panel
+    shown = {r.method for r in panel.rows}
+    assert panel.complete.wait(HANG_S)  # then every method's
+    assert shown <= {r.method for r in panel.rows}
     comp = app.computations
     for label, key in (("closeness", "closeness"), ("c", "c"), ("final distance", "final_distance")):
         panel.sort.value = label  # as the dropdown would

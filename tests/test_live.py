@@ -22,6 +22,8 @@ from kinencode.live import (END, FILLED, REACH, STALLED, TAIL, LineBuffer, LiveC
                             LiveSession, parse_line, replay, replay_signal, segment_reaches)
 from kinencode.live.protocol import parse_extras
 
+from conftest import HANG_S
+
 TAG = f"kt{os.getpid()}"
 
 
@@ -78,7 +80,7 @@ def test_lsl_end_to_end_equals_offline(toy_bundle, trials):
     config = LiveConfig(kind="velocity", unit="m")
     values, dt = replay_signal(trials, "velocity", rest_s=0.8)
     name = f"{TAG}_e2e"
-    received: list = []
+    received = _Lines()
     stop = threading.Event()
     with LiveSession(toy_bundle, config, source="lsl", stream=f"{name}_in", name=name, robot="panda") as session:
         def reader():
@@ -89,7 +91,7 @@ def test_lsl_end_to_end_equals_offline(toy_bundle, trials):
             while not stop.is_set():
                 s, ts = inlet.pull_sample(0.05)
                 if s is not None:
-                    received.append((s, ts))
+                    received.add([(s, ts)])
 
         ready = threading.Event()
         th = threading.Thread(target=reader, daemon=True)
@@ -97,7 +99,7 @@ def test_lsl_end_to_end_equals_offline(toy_bundle, trials):
         assert ready.wait(15)
         time.sleep(0.3)
         replay(values, dt, transport="lsl", kind="velocity", name=f"{name}_in", speed=2.0)
-        time.sleep(0.5)
+        assert received.wait_for(len(values))  # every input answered
         stop.set()
         th.join(5)
         joints = session.q
@@ -118,7 +120,25 @@ def test_lsl_end_to_end_equals_offline(toy_bundle, trials):
     assert np.all(np.diff(ts) > 0)
 
 
-def _tcp_collect(port: int, stop: threading.Event, lines: list, ready: threading.Event):
+class _Lines(list):
+    """Lines read from the session's output, with a condition set at every new line."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.arrived = threading.Condition()
+
+    def add(self, lines: list[str]) -> None:
+        with self.arrived:
+            self.extend(lines)
+            self.arrived.notify_all()
+
+    def wait_for(self, n: int) -> bool:
+        """Block until ``n`` lines have arrived (only a hang reaches the cap)."""
+        with self.arrived:
+            return self.arrived.wait_for(lambda: len(self) >= n, HANG_S)
+
+
+def _tcp_collect(port: int, stop: threading.Event, lines: _Lines, ready: threading.Event):
     sock = socket.create_connection(("127.0.0.1", port), timeout=10)
     sock.settimeout(0.05)
     ready.set()
@@ -132,18 +152,18 @@ def _tcp_collect(port: int, stop: threading.Event, lines: list, ready: threading
             break
         buf += data
         *done, buf = buf.split(b"\n")
-        lines += [d.decode() for d in done]
+        lines.add([d.decode() for d in done])
     sock.close()
 
 
 def _start_tcp(bundle, config, **kw):
     session = LiveSession(bundle, config, source="tcp", robot=None, port=0, out_port=0, **kw).start()
-    lines: list[str] = []
+    lines = _Lines()
     stop, ready = threading.Event(), threading.Event()
     th = threading.Thread(target=_tcp_collect, args=(session.ports["output"], stop, lines, ready), daemon=True)
     th.start()
-    assert ready.wait(10)
-    time.sleep(0.1)
+    assert ready.wait(HANG_S)
+    assert session.wait_for_output_client(HANG_S)  # the session took the reader: no output is sent before
     return session, lines, stop, th
 
 
@@ -153,25 +173,17 @@ def _parse_out(lines):
     return xyz, {k: np.array([e[k] for e in ex]) for k in ("C", "EPS", "REACH", "FLAGS", "SEQ")}
 
 
-def _wait_for(pred, timeout=10.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end and not pred():
-        time.sleep(0.02)
-    return pred()
-
-
 def test_tcp_end_to_end_positions_in_mm_equal_offline(toy_bundle, trials):
     config = LiveConfig(kind="position", unit="mm")
     values, dt = replay_signal(trials, "position", rest_s=1.6)  # rests longer than the settling, see _check_reaches
     session, lines, stop, th = _start_tcp(toy_bundle, config)
     try:
         replay(values, dt, transport="tcp", unit="mm", port=session.ports["input"], speed=2.0)
-        assert _wait_for(lambda: len(lines) >= len(values))
-        time.sleep(0.3)
+        assert lines.wait_for(len(values))
     finally:
+        session.stop()  # closes the output: the reader gets every line the session sent, then EOF
+        th.join(HANG_S)
         stop.set()
-        th.join(5)
-        session.stop()
     xyz, ex = _parse_out(lines)
     assert len(xyz) == len(values) and session.stats.malformed == 0
     np.testing.assert_array_equal(ex["SEQ"], np.arange(len(values)))
@@ -230,13 +242,12 @@ def test_tcp_malformed_lines_and_a_burst_of_1000_samples(toy_bundle, trials):
             payload.insert(100 + 37 * i, g)
         sock = socket.create_connection(("127.0.0.1", session.ports["input"]))
         sock.sendall(b"".join(payload))  # 1000 samples (and 5 bad lines) in one write
-        assert _wait_for(lambda: len(lines) >= 1000)
+        assert lines.wait_for(1000)
         sock.close()
-        time.sleep(0.3)
     finally:
+        session.stop()  # closes the output: the reader gets every line the session sent, then EOF
+        th.join(HANG_S)
         stop.set()
-        th.join(5)
-        session.stop()
     assert session.error is None
     assert session.stats.malformed == len(garbage)
     assert session.stats.samples_in == 1000
@@ -290,15 +301,14 @@ def test_a_disconnect_mid_reach_ends_it_cleanly_and_the_next_client_works(toy_bu
     half = (cut[0] + cut[1]) // 2
     try:
         replay(values[:half], dt, transport="tcp", unit="mm", port=session.ports["input"], speed=4.0)
-        assert _wait_for(lambda: session.stats.stalls == 1)  # the client hung up mid-reach
+        assert session.stats.wait_for(lambda: session.stats.stalls == 1, HANG_S)  # the client hung up mid-reach
         n_first = len(lines)
         replay(values, dt, transport="tcp", unit="mm", port=session.ports["input"], speed=4.0)
-        assert _wait_for(lambda: len(lines) >= n_first + len(values))
-        time.sleep(0.3)
+        assert lines.wait_for(n_first + len(values))
     finally:
+        session.stop()  # closes the output: the reader gets every line the session sent, then EOF
+        th.join(HANG_S)
         stop.set()
-        th.join(5)
-        session.stop()
     assert session.error is None and session.stats.connections == 2
     _, ex = _parse_out(lines)
     reach, flags = ex["REACH"].astype(int), ex["FLAGS"].astype(int)
@@ -316,7 +326,7 @@ def test_a_stalled_lsl_stream_ends_the_reach(toy_bundle, trials):
     name = f"{TAG}_stall"
     with LiveSession(toy_bundle, config, source="lsl", stream=f"{name}_in", name=name, robot=None, stall_s=0.2) as s:
         replay(values, dt, transport="lsl", kind="velocity", name=f"{name}_in", speed=4.0, limit=cut[0] + 30)
-        assert _wait_for(lambda: s.stats.stalls == 1, 5)
+        assert s.stats.wait_for(lambda: s.stats.stalls == 1, HANG_S)
         assert not s.engine.active
         snap = s.monitor.snapshot()
     assert s.error is None
@@ -399,15 +409,21 @@ def test_the_joint_stream_is_the_ik_of_the_altered_stream_inline_or_threaded(toy
     sent = []
     session.on_sample = lambda s: sent.append(s.position.copy())
     original = session._send_joints
-    session._send_joints = lambda t, seq, p: (original(t, seq, p), got.append(session.q.copy()))
+    all_sent = threading.Event()
+
+    def send_joints(t, seq, p):
+        original(t, seq, p)
+        got.append(session.q.copy())
+        if len(got) >= len(sent):
+            all_sent.set()
+
+    session._send_joints = send_joints
     values, dt = replay_signal(trials[:1], "velocity", rest_s=0.2)
     for k, v in enumerate(values):
         session._feed(v, k * dt)
     if ik_thread:
         session.start()
-        deadline = time.monotonic() + 10
-        while len(got) < len(sent) and time.monotonic() < deadline:
-            time.sleep(0.01)
+        assert all_sent.wait(HANG_S)  # the IK thread answered every sample
         session.stop()
     assert len(sent) > 20 and len(got) == len(sent)
     q = None
@@ -443,7 +459,7 @@ def test_cli_functions_run_the_chain_over_tcp(toy_bundle, toy_study, tmp_path):
                             f"live_run(bundle=sys.argv[1], source='tcp', port={port}, out_port={out_port}, robot='none', "
                             "duration=25.0)", str(bundle_dir)], env=env, stdout=log, stderr=subprocess.STDOUT)
     try:
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + HANG_S  # the command is up when it accepts a reader
         while True:
             try:
                 reader = socket.create_connection(("127.0.0.1", out_port), timeout=1)
@@ -458,7 +474,7 @@ def test_cli_functions_run_the_chain_over_tcp(toy_bundle, toy_study, tmp_path):
         assert rep.returncode == 0, rep.stdout + rep.stderr
         n_sent = int(rep.stdout.strip().split()[-2])
         buf = b""
-        end = time.monotonic() + 10
+        end = time.monotonic() + HANG_S
         while buf.count(b"\n") < n_sent and time.monotonic() < end:
             try:
                 buf += reader.recv(1 << 16)
@@ -480,20 +496,20 @@ def test_lsl_in_tcp_out(toy_bundle, trials):
     config = LiveConfig(kind="velocity", unit="m")
     values, dt = replay_signal(trials[:1], "velocity", rest_s=0.5)
     name = f"{TAG}_cross"
-    session, lines, stop, th = None, [], threading.Event(), None
+    session, lines, stop, th = None, _Lines(), threading.Event(), None
     session = LiveSession(toy_bundle, config, source="lsl", sink="tcp", stream=f"{name}_in", name=name, robot=None,
                           out_port=0).start()
     ready = threading.Event()
     th = threading.Thread(target=_tcp_collect, args=(session.ports["output"], stop, lines, ready), daemon=True)
     th.start()
     try:
-        assert ready.wait(10)
-        time.sleep(0.1)
+        assert ready.wait(HANG_S)
+        assert session.wait_for_output_client(HANG_S)
         replay(values, dt, transport="lsl", kind="velocity", name=f"{name}_in", speed=4.0)
-        assert _wait_for(lambda: len(lines) >= len(values))
+        assert lines.wait_for(len(values))
     finally:
         stop.set()
-        th.join(5)
+        th.join(HANG_S)
         session.stop()
     xyz, ex = _parse_out(lines[:len(values)])
     np.testing.assert_array_equal(ex["SEQ"], np.arange(len(values)))

@@ -15,6 +15,8 @@ from kinencode.alter.registry import METHODS, Method, alter, available_methods, 
 from kinencode.errors import InputError
 from kinencode.model.evaluate import evaluate
 
+from conftest import HANG_S
+
 TOY_C = 0.5
 
 
@@ -83,9 +85,9 @@ def test_a_toy_method_is_in_the_apps_mode_list_and_runs_there(toy_method, toy_bu
 
     from kinencode_app.gui import Tab
     from kinencode_app.session import Computations
-    from kinencode_app.stimuli import ranker_for
 
     comp = Computations(toy_bundle, toy_study)
+    tab = None
     server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
     try:
         tab = Tab(server, comp, robot="panda")
@@ -97,7 +99,8 @@ def test_a_toy_method_is_in_the_apps_mode_list_and_runs_there(toy_method, toy_bu
         assert f"mean c: {TOY_C:.3f}" in tab.readout.content
         assert tab.t0.disabled and tab.c.disabled  # an offline method that chooses its own c
     finally:
-        ranker_for(comp).wait(1, timeout=600.0)  # the panel's background ranking, before the server goes
+        if tab is not None:  # the panel drew its whole ranking: nothing is drawn after the server goes
+            tab.stimuli.complete.wait(HANG_S)
         server.stop()
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import threading
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -16,7 +17,8 @@ __all__ = ["LiveMonitor", "LiveStats"]
 
 @dataclasses.dataclass
 class LiveStats:
-    """Counters of a live session (read them any time; ints only, so reads are atomic)."""
+    """Counters of a live session (read them any time; ints only, so reads are atomic); :meth:`wait_for` waits on
+    them."""
 
     samples_in: int = 0
     samples_out: int = 0
@@ -33,6 +35,26 @@ class LiveStats:
     ik_unreachable: int = 0
     connections: int = 0
     errors: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_changed", threading.Condition())
+        object.__setattr__(self, "_waiting", 0)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        object.__setattr__(self, name, value)
+        # A counter change wakes the readers in wait_for; with none waiting it costs one attribute read.
+        if self.__dict__.get("_waiting"):
+            with self._changed:
+                self._changed.notify_all()
+
+    def wait_for(self, predicate: Callable[[], bool], timeout: float | None = None) -> bool:
+        """Block until ``predicate()`` holds, re-checked at every counter change (or ``timeout`` [s]); its value."""
+        with self._changed:
+            object.__setattr__(self, "_waiting", self._waiting + 1)
+            try:
+                return self._changed.wait_for(predicate, timeout)
+            finally:
+                object.__setattr__(self, "_waiting", self._waiting - 1)
 
     def as_dict(self) -> dict[str, int]:
         """The counters as a plain dict."""

@@ -231,6 +231,12 @@ class LiveSession:
                 continue
             self._send_joints(t, seq, p)
 
+    def wait_for_output_client(self, timeout: float | None = None) -> bool:
+        """Block until a client reads the altered TCP stream (or ``timeout`` [s]); whether one does."""
+        if self._tcp_out is None:
+            raise InputError("this session has no TCP output (sink='tcp' with an out_port)")
+        return self._tcp_out.wait_clients(1, timeout)
+
     def _run_housekeeping(self) -> None:
         outs = [o for o in (self._tcp_out, self._tcp_joints) if o is not None]
         while not self._stop.is_set():

@@ -38,6 +38,7 @@ class TcpBroadcast:
         self.port = self.sock.getsockname()[1]
         self._clients: dict[socket.socket, bytearray] = {}
         self._lock = threading.Lock()
+        self._joined = threading.Condition(self._lock)
         self.dropped_clients = 0
 
     def accept(self) -> None:
@@ -51,6 +52,12 @@ class TcpBroadcast:
             c.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             with self._lock:
                 self._clients[c] = bytearray()
+                self._joined.notify_all()
+
+    def wait_clients(self, n: int = 1, timeout: float | None = None) -> bool:
+        """Block until at least ``n`` clients are connected (or ``timeout`` [s]); whether they are."""
+        with self._joined:
+            return self._joined.wait_for(lambda: len(self._clients) >= n, timeout)
 
     @property
     def n_clients(self) -> int:

@@ -116,6 +116,8 @@ class Ranking:
 _CACHE: dict[int, tuple[weakref.ref, collections.OrderedDict]] = {}
 _RANGES: collections.OrderedDict[str, HumanRanges] = collections.OrderedDict()
 _CACHE_SIZE = 8
+_PARTS_KEPT = 64
+"""Per-method parts of rankings kept per bundle (every method of a few studies, both e_des)."""
 
 
 def human_ranges(study: TrialSet) -> HumanRanges:
@@ -175,32 +177,36 @@ def rows_of(alts: list[Alteration], ranges: HumanRanges, encoding: TrialSet, hel
 
 
 def ranking(bundle: Bundle, study: TrialSet, methods: tuple[str, ...], e_des: int, online: OnlineConfig,
-             progress: bool = False) -> Ranking:
-    """The cached alterations and rows of every not-encoding trial of the study by each method."""
+            progress: bool = False) -> Ranking:
+    """The cached alterations and rows of every not-encoding trial of the study by each method (each method's part
+    is cached on its own, so that a ranking by more methods reuses the parts already computed)."""
     ref, per_bundle = _CACHE.get(id(bundle), (None, None))
     if ref is None or ref() is not bundle:
         per_bundle = collections.OrderedDict()
         _CACHE[id(bundle)] = (weakref.ref(bundle, lambda _, k=id(bundle): _CACHE.pop(k, None)), per_bundle)
     fp = study.fingerprint()
-    key = (fp, methods, e_des, online)
-    if key in per_bundle:
-        per_bundle.move_to_end(key)
-        return per_bundle[key]
     encoding, not_encoding = contrast_sets(bundle, study, e_des)
     same = fp == bundle.manifest["dataset"]["fingerprint"]
     held = set(bundle.validation_ids) if same else None
-    alts: list[Alteration] = []
-    with tqdm(total=len(methods) * len(not_encoding), desc="rank", unit="alteration", disable=not progress) as bar:
-        for method in methods:
-            for t in not_encoding:
-                alts.append(alter(bundle, t, method, e_des=e_des, online=online))
-                bar.update(1)
     ranges = human_ranges(study)
-    result = Ranking(rows_of(alts, ranges, encoding, held), {(a.trial.id, a.method): a for a in alts}, ranges)
-    per_bundle[key] = result
-    while len(per_bundle) > _CACHE_SIZE:
+    parts = []
+    todo = [m for m in methods if (fp, m, e_des, online) not in per_bundle]
+    with tqdm(total=len(todo) * len(not_encoding), desc="rank", unit="alteration", disable=not progress) as bar:
+        for method in methods:
+            key = (fp, method, e_des, online)
+            if key not in per_bundle:
+                alts = []
+                for t in not_encoding:
+                    alts.append(alter(bundle, t, method, e_des=e_des, online=online))
+                    bar.update(1)
+                per_bundle[key] = Ranking(rows_of(alts, ranges, encoding, held),
+                                          {(a.trial.id, a.method): a for a in alts}, ranges)
+            per_bundle.move_to_end(key)
+            parts.append(per_bundle[key])
+    while len(per_bundle) > _PARTS_KEPT:
         per_bundle.popitem(last=False)
-    return result
+    return Ranking([r for p in parts for r in p.rows], {k: a for p in parts for k, a in p.alterations.items()},
+                   ranges)
 
 
 def check_methods(methods: Iterable[str]) -> tuple[str, ...]:
@@ -223,7 +229,7 @@ def rank_trials(bundle: Bundle, study: TrialSet, *, methods: Iterable[str] | Non
     Args:
         bundle: The trained bundle.
         study: The study whose trials are ranked (its real trials also give the human ranges).
-        methods: Methods of :data:`kinencode.alter.alteration.METHODS`; default every one the bundle supports.
+        methods: Methods of :data:`kinencode.alter.registry.METHODS`; default every one the bundle supports.
         e_des: 1 adds the information, 0 removes it.
         sort_by: A :class:`Row` field, or ``"closeness"`` (:data:`CLOSENESS`: successful, plausible and ending
             within δ_pos first, then the smallest dist(v_h, v_a), then the largest c); ties are broken by trial
