@@ -1,8 +1,9 @@
-"""App benchmarks: server-side time from a control change to the scene update, and the playback rate.
+"""App benchmarks: server-side time from a control change to the tab's last message, the playback rate, and the
+seconds until the Stimuli panel shows its ranking.
 
 A :class:`~kinencode_app.gui.Tab` is driven directly with the server itself as its target (no browser): the
-time measured is the session update, the (uncached) library calls and the batched scene and plot update, once the
-Stimuli ranking that the server's first tab starts in the background has finished (the records say so).
+time measured is the session update, the (uncached) library calls and the batched controls, readout, scene and
+plots, handed to viser, once the Stimuli ranking that the server starts in the background has finished.
 """
 
 from __future__ import annotations
@@ -20,11 +21,14 @@ from kinencode._threads import one_blas_thread
 from kinencode.model.bundle import Bundle
 from kinencode.trials import TrialSet
 from kinencode_app.gui import Tab
-from kinencode_app.server import FRAME_S, Player
+from kinencode_app.server import FRAME_S, App, Player
 from kinencode_app.session import Computations
 from kinencode_app.stimuli import ranker_for
 
 __all__ = ["bench_app", "run"]
+
+WAIT_CAP_S = 900.0
+"""The cap on a wait for the ranking: only a hang reaches it."""
 
 
 def _free_port() -> int:
@@ -40,7 +44,7 @@ def _stats(ms: list[float]) -> dict[str, float]:
 
 
 def _timed(tab: Tab, **change: Any) -> tuple[float, float]:
-    """[ms] from a control change to the scene update, and to the end (plots included)."""
+    """[ms] from a control change to the scene's batch, and to the tab's last batch (the plots)."""
     t = time.perf_counter()
     tab.change(**change)
     end = time.perf_counter()
@@ -49,11 +53,36 @@ def _timed(tab: Tab, **change: Any) -> tuple[float, float]:
 
 def bench_app(bundle: Bundle, study: TrialSet, *, n_changes: int = 30, n_trials: int = 12,
               playback_s: float = 3.0, n_playing: int = 2) -> list[dict[str, Any]]:
-    """``app.change_c_p95``, ``app.new_trial_p95`` [ms] and ``app.playback_fps`` [frames/s] (docs/design.md records)."""
+    """``app.ranking_ready_s`` [s], ``app.change_c_p95``, ``app.new_trial_p95`` [ms] and ``app.playback_fps``
+    [frames/s] (docs/design.md records)."""
     # BLAS on one thread, as the app's server runs it (kinencode._threads); restored after.
     with one_blas_thread:
-        return _bench_app(bundle, study, n_changes=n_changes, n_trials=n_trials, playback_s=playback_s,
-                          n_playing=n_playing)
+        ranking = _ranking_ready(bundle, study)
+        return ranking + _bench_app(bundle, study, n_changes=n_changes, n_trials=n_trials, playback_s=playback_s,
+                                    n_playing=n_playing)
+
+
+def _ranking_ready(bundle: Bundle, study: TrialSet) -> list[Record]:
+    """Seconds from the start of the app (as `kinencode serve` starts it, bundle and study loaded) until a tab's
+    Stimuli panel shows a ranking, and until it shows every method's."""
+    t = time.perf_counter()
+    app = App(bundle, study, robot="panda", port=_free_port(), out_dir=None)
+    try:
+        started = time.perf_counter() - t
+        panel = app.open_tab(app.server, key=-1).stimuli
+        shown = panel.shown.wait(WAIT_CAP_S)
+        shown_s = time.perf_counter() - t
+        ranked = panel.ranker.progress(1)
+        complete = panel.complete.wait(WAIT_CAP_S)
+        complete_s = time.perf_counter() - t
+    finally:
+        app.stop()
+    return [record("app.ranking_ready_s", shown_s if shown else float("nan"), "s", target_s=3.0,
+                   app_started_s=started, methods_shown=ranked[0], methods=ranked[1],
+                   every_method_s=complete_s if complete else float("nan"), trials=len(study),
+                   includes="from App(...) (the trial menu's ε̂ and best c of every trial, the ranking started on "
+                            "its thread) to the first tab's Stimuli table showing the rows of the methods ranked so "
+                            "far; loading the bundle and the study before it is not included")]
 
 
 def _bench_app(bundle: Bundle, study: TrialSet, *, n_changes: int, n_trials: int, playback_s: float,
@@ -92,16 +121,17 @@ def _bench_app(bundle: Bundle, study: TrialSet, *, n_changes: int, n_trials: int
         draw_ms = [1e3 * t.last_draw_s for t in tabs.values()]
     finally:
         server.stop()
-    c_stats, trial_stats = _stats(list(change_c)), _stats(list(new_trial))
+    c_stats, trial_stats = _stats(list(change_c)), _stats(list(new_trial_all))
     ranking = {"ranking": "done before timing" if ranked else "not ready", "ranking_wait_s": ranking_s,
                "blas_threads": 1}
     return [
         record("app.change_c_p95", c_stats["p95_ms"], "ms", **c_stats, robot="panda", ik=True, mode="offline",
                target_ms=50.0, with_plots=_stats(list(change_c_all)), **ranking),
         record("app.new_trial_p95", trial_stats["p95_ms"], "ms", **trial_stats, robot="panda", mode="online",
-               corrector=corrector, target_ms=20.0, with_plots=_stats(list(new_trial_all)), **ranking,
-               includes="the session update (online alteration, IK of every frame, readout) and the one batch of "
-                        "controls, readout and scene; with_plots adds the plots (ε̂(t) of every prefix) that follow"),
+               corrector=corrector, target_ms=20.0, scene_only=_stats(list(new_trial)), **ranking,
+               includes="the session update (online alteration, IK of every frame, readout), the batch of controls, "
+                        "readout and scene, and the plots' batch (ε̂(t) of every prefix): until the tab's last "
+                        "message of the new trial is handed to viser; scene_only stops at the scene's batch"),
         record("app.playback_fps", fps, "frames/s", target_fps=1.0 / FRAME_S, tabs_playing=n_playing,
                late_frames=player.late, frames=player.frames, last_draw_ms=max(draw_ms)),
         record("app.startup", startup, "s", trials=len(study), what="trial menu: ε̂ and best c of every trial"),

@@ -64,12 +64,15 @@ def bench_online_corrector(bundle: Bundle, study: TrialSet, *, smooth: bool = Tr
                 alterer.eps_so_far()
                 eps_call.append(time.perf_counter() - t)
     ms, dec, eps = (1e3 * np.array(x) for x in (push, decision, eps_call))
+    target = {"target_ms": 0.05} if smooth else {}  # the smooth scheme is what `live run` runs by default
     detail = dict(samples=len(ms), decisions=len(dec), trials=len(trials), scheme=scheme, max_ms=float(ms.max()),
                   eps_every=eps_every, eps_call_median_ms=float(np.median(eps)),
-                  eps_call_p99_ms=float(np.percentile(eps, 99)), target_p99_ms=0.05)
+                  eps_call_p99_ms=float(np.percentile(eps, 99)))
     return [record(f"{prefix}.per_sample_median", float(np.median(ms)), "ms", **detail),
-            record(f"{prefix}.per_sample_p99", float(np.percentile(ms, 99)), "ms", **detail),
-            record(f"{prefix}.decision_p99", float(np.percentile(dec, 99)), "ms", **detail)]
+            record(f"{prefix}.per_sample_p99", float(np.percentile(ms, 99)), "ms", **detail, **target,
+                   times="push() of every sample, the decision samples among them"),
+            record(f"{prefix}.decision_p99", float(np.percentile(dec, 99)), "ms", **detail, **target,
+                   times="push() of the samples where the corrector decides (T0, then every ΔT) alone")]
 
 
 def run(bundle: Bundle, study: TrialSet, repeats: int, quick: bool) -> list[Record]:
