@@ -1,14 +1,9 @@
 """BLAS on one thread while kinencode's latency-bound work runs: one process-wide, reference-counted limit.
 
-Every product kinencode computes while someone waits is small: a 128×128 layer of the corrector per decision, one
-signal through ε̂, a 3×3 system of the IK, the table's blocks (which run their own threads). OpenBLAS splits such
-products over its worker threads, and after each call a worker spins for a while, taking a core from the thread
-that waits for the next sample. Measured on 2 shared cores: a live session over LSL with BLAS on one thread had a
-p99 of 4.9–5.8 ms against 8.2–8.7 ms with the default two (3 000 samples each, alternated in one run); the app's CPU
-time for a new trial halved; a table's mid-sized products ran up to ten times faster.
-
-The limit is process-wide (threadpoolctl), and the app, a live session and a table can hold it at once and end in
-any order: it is taken by the first holder and lifted by the last, to what it was before the first.
+kinencode's products while someone waits are small (a corrector layer, one signal through ε̂, the IK's 3×3 system),
+and OpenBLAS's spinning workers take a core from the thread waiting for the next sample (docs/rationale.md,
+"_threads.py"). The limit (threadpoolctl) may be held by the app, a live session and a table at once, in any
+order: the first holder takes it, the last lifts it back to what it was before the first.
 """
 
 from __future__ import annotations

@@ -102,3 +102,57 @@ def test_the_wheel_lists_every_package():
     assert on_disk <= listed, f"packages missing from pyproject.toml: {sorted(on_disk - listed)}"
     assert {"kinencode_app", "kinencode_assets"} <= listed
     assert config["package-dir"] == {"kinencode": "kinencode", "kinencode_app": "app", "kinencode_assets": "assets"}
+
+
+def _picture(path: Path) -> str:
+    """The layout picture of a page: the code block that starts with ``kinencode/``."""
+    text = path.read_text()
+    start = text.index("```\nkinencode/") + 4
+    return text[start: text.index("```", start)]
+
+
+def _entries(picture: str) -> dict[str, str]:
+    """Every path the picture names (``kinencode/alter/registry.py``, ``app/``…) with the text that describes it.
+
+    A line is ``<indent><names>  <description>``: two spaces per level, names apart by one space, folders ending in
+    ``/``; a line indented deeper than any name continues the description above it.
+    """
+    out: dict[str, str] = {}
+    stack: list[str] = []
+    last: list[str] = []
+    for line in picture.splitlines():
+        indent = len(line) - len(line.lstrip(" "))
+        if not line.strip():
+            continue
+        if indent > 8:  # a description's continuation
+            for name in last:
+                out[name] += " " + line.strip()
+            continue
+        names, _, description = line.strip().partition("  ")
+        stack = stack[: indent // 2]
+        parent = "".join(stack)
+        last = [parent + n for n in names.split()]
+        for name in last:
+            out[name] = description.strip()
+        folders = [n for n in names.split() if n.endswith("/")]
+        if folders:
+            stack.append(folders[0])
+    return out
+
+
+@pytest.mark.parametrize("page", ["README.md", "docs/design.md"])
+def test_the_layout_pictures_match_the_tree(page):
+    """Every path a picture names exists; every package is there, with each of its modules named under it or in
+    its description."""
+    entries = _entries(_picture(ROOT / page))
+    missing = [name for name in entries if not (ROOT / name).exists()]
+    assert not missing, f"{page} names what is not in the tree: {missing}"
+    for package in [LIBRARY, APP, *(p.parent for p in LIBRARY.rglob("__init__.py") if "__pycache__" not in p.parts)]:
+        folder = package.relative_to(ROOT).as_posix() + "/"
+        assert folder in entries, f"{page} leaves out {folder}"
+        known = " ".join([entries[folder]] + [n for n in entries if n.startswith(folder)])
+        for module in sorted(package.glob("*.py")):
+            if module.name == "__init__.py" and package in (LIBRARY, APP):
+                continue
+            if module.name != "__init__.py":
+                assert folder + module.name in entries or module.stem in known, f"{page}: {folder}{module.name}"

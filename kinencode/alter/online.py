@@ -1,30 +1,18 @@
 """The streaming alterer (Sec. III-C): push one human velocity sample, get one altered sample.
 
 c(t) is piecewise constant. Before ``T0`` the output is the human signal (c = 1). At ``T0`` the reference v_r is
-chosen once, as the encoding trial nearest to the first T0 samples. At every ``T_i = T0 + i·ΔT`` the partial human
-signal ψ_i (the first T_i samples) is projected onto D_¬e restricted to T_i samples (φ_i), expanded to the full
-training signal η_i whose restriction it is, and c_i = w̃(e_des, η_i, v_r) is read from the table.
+chosen once, as the encoding trial nearest (eq. (3)) to the first T0 samples. At every ``T_i = T0 + i·ΔT`` the
+partial human signal (the first T_i samples) is projected onto D_¬e restricted to T_i samples, expanded to the
+full training signal η_i, and c_i = w̃(e_des, η_i, v_r) is read from the table.
 
-Where this follows the paper and where the reference implementation, and why:
-
-* Causality. The paper's indexing (13) would apply c_i to samples before T_i, which a stream cannot do. Here c_i
-  is computed from samples ``[0, T_i)`` and applies from sample ``T_i`` on: the decision is taken when sample
-  ``T_i − 1`` arrives and used from the next one, as in the reference implementation. Output t never depends on an
-  input after t.
-* Projection. The paper projects the human signal ψ_i (``match="human"``, the default: w̃ was computed for human
-  movements, so its row must be chosen by one). The reference implementation matches the altered buffer instead
-  (``match="altered"``, available for comparison). Both use the plain dist of eq. (3) over the samples so far,
-  updated incrementally: O(N) per sample, not O(N·t).
-* Reference. Chosen once at T0: v_r = argmin over D_e of eq. (3)'s dist between the person's first T0 samples and
-  each encoding trial's first T0 samples, as the reference implementation does (its mean per-sample Euclidean
-  distance ranks differently only in ties). This is **not** the paper's ``proj_{D_e}(η_0)``, the encoding trial
-  nearest to the whole expanded signal η_0 (the D_¬e trial nearest to the first T0 samples): on the embedded
-  study's held-out trials the two choices differ in 68 of 71 trials for e_des = 1 and 40 of 47 for e_des = 0.
-  The reference code's choice is kept because the paper's figures were produced with it.
-* Horizon. After the person stops, ``finish()`` keeps emitting ``(1 − c)·v_r`` until the longer of the two
-  movements ends, H = max(len v_r, len v_h), as the reference implementation does.
+* Causal: c_i is computed from samples ``[0, T_i)`` and applies from sample ``T_i`` on; output t never depends on
+  an input after t. O(N) work per sample.
+* ``match="human"`` (default) projects the person's samples, ``match="altered"`` the altered buffer.
+* ``finish()`` emits ``(1 − c)·v_r`` until H = max(len v_r, len v_h).
 * Corrector (Sec. IV, eq. (16)): an optional policy choosing α ∈ {0,1}³ every ΔT samples from T0 on; the output
   then adds ``k_u·α⊙(p_h − p_a)``.
+
+Where and why this follows the reference implementation rather than the paper: docs/rationale.md, "online.py".
 """
 
 from __future__ import annotations

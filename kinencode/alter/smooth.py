@@ -1,36 +1,20 @@
 """The smooth streaming alterer: the online scheme of Sec. III-C without steps a person never makes.
 
-The paper's scheme (:class:`kinencode.alter.online.OnlineAlterer`) switches c from 1 to c_0 at T0 and from c_i to
-c_{i+1} at every T_i in one sample, and eq. (16) switches the correction on and off the same way: each switch is a
-step in acceleration (docs/method.md §5c: the acceleration jump at a switching instant fails 56 of 64 trials). Here
-the same decisions are taken at the same instants from the same samples, but nothing the output depends on jumps:
+The same decisions as :class:`kinencode.alter.online.OnlineAlterer`, at the same instants from the same samples,
+but nothing the output depends on jumps:
 
-* **c ramps.** At T_i the new target c_i (w̃ of the nearest D_¬e trial, exactly as the paper's scheme reads it)
-  is reached along a minimum-jerk ramp ``s(τ) = 10τ³ − 15τ⁴ + 6τ⁵`` over the ΔT samples that follow; the ramp
-  ends before the next decision, so c(t) is continuous with zero first and second derivative at each T_i.
-* **The pass-through blends in.** Before T0 the output is the human's (c = 1); at T0 the ramp starts from c = 1, so
-  v_a leaves v_h with the velocity and the acceleration continuous.
-* **Recordings come to rest.** A recording starts and ends at a speed threshold, not at rest (docs/method.md §5): the
-  blend of a movement that has ended with one that goes on would step by the ended one's last speed, inside the
-  altered movement. So where the reference ends, its last sample is brought to 0 along the ramp over the ΔT
-  samples after it (:data:`REST`, :func:`come_to_rest`), and when the person's stream gives a zero sample after a moving one, the
-  blend takes their last moving sample brought to rest the same way (the person's own p_h is untouched).
-* **A graded, rate-limited correction that aims at the end.** Eq. (16)'s ``k_u·α⊙(p_h − p_a)`` pulls the
-  altered hand back to the person's *now*, which undoes the encoding during the movement and, once both recordings
-  have ended, leaves a slow creep that lengthens the movement (its duration and normalised jerk leave the human
-  range). Here the correction steers towards the person's predicted *end* and is spread over the rest of the
-  movement in proportion to its speed (:func:`aim_correction`):
-  ``v_u = g·ê·‖v_b‖ / max(L_b, L_MIN)``, with v_b = c·v_h + (1−c)·v_r the blend, ê = (p_h − p_a) + (1−c)·(D_η − D_r)
-  the error predicted at the end less :data:`AIM_RADIUS` (D the displacement still to come of the nearest D_¬e trial η — the person's
-  predicted future, the same trial whose row of w̃ gives c — and of v_r), and L_b = c·L_η + (1−c)·L_r the path still
-  to come. With g = 1 and a right prediction the error closes exactly as the movement ends, and the correction is
-  part of the main speed peak, not a second one; it stops when the movement does. A corrector chooses a target gain
-  level g_i at every T_i; g ramps to it along the same minimum-jerk ramp, so the correction engages and lets go
-  without a step, at a rate bounded by 1.875·|Δg|/ΔT per sample.
+* **c ramps**: at T_i the new target c_i is reached along the minimum-jerk ramp ``s(τ) = 10τ³ − 15τ⁴ + 6τ⁵``
+  over the ΔT samples that follow (from c = 1 at T0), so c(t) is continuous with zero first and second derivative.
+* **Recordings come to rest**: where the reference ends, and where the person's stream gives a zero sample after a
+  moving one, the last moving sample is brought to 0 along the ramp (:data:`REST`, :func:`come_to_rest`).
+* **The correction aims at the end** (:func:`aim_correction`): ``v_u = g·ê·‖v_b‖ / max(L_b, L_MIN)``, with
+  v_b = c·v_h + (1−c)·v_r, ê = (p_h − p_a) + (1−c)·(D_η − D_r) the end error predicted from the nearest D_¬e trial
+  η less :data:`AIM_RADIUS` (D: displacement still to come), L_b = c·L_η + (1−c)·L_r the path still to come. A
+  corrector picks a gain level g_i at every T_i; g ramps to it along the same ramp (rate ≤ 1.875·|Δg|/ΔT per
+  sample).
 
-Causal (output t depends on inputs up to t: a decision at T_i uses samples [0, T_i) and moves c and g only from
-T_i on, where the ramp starts at its old value) and O(N) per sample like the paper's scheme.
-:class:`kinencode.corrector.SmoothCorrectionEnv` replays exactly this arithmetic, batched.
+Causal and O(N) per sample like the paper's scheme; :class:`kinencode.corrector.SmoothCorrectionEnv` replays
+exactly this arithmetic, batched. Why each rule: docs/rationale.md, "smooth.py".
 """
 
 from __future__ import annotations
