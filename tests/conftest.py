@@ -71,3 +71,14 @@ def toy_bundle(toy_study):
     bundle, _ = train_bundle(toy_study, encoder_config=EncoderConfig(repetitions=1, max_epochs=80, patience=10, seed=1),
                              progress=False, control=False)
     return bundle
+
+
+@pytest.fixture(scope="session")
+def toy_sets(toy_study, toy_encoder):
+    """(D_¬e, D_e, w̃ for e_des = 1) of the toy study on a 120-sample horizon, for the streaming alterers' tests."""
+    from kinencode.model import blending
+
+    v = toy_study.velocities(120)
+    lab = toy_study.labels
+    ne, en = v[lab == 0], v[lab == 1]
+    return ne, en, blending.w_table(toy_encoder, ne, en, progress=False)
