@@ -8,7 +8,7 @@ import pytest
 from kinencode import Trial
 from kinencode.alter.goal import RATES, GoalAlterer, GoalConfig, retimed_references
 from kinencode.alter.goal_eval import endpoint, judge, learned_goals, run_goal
-from kinencode.alter.smooth import REST
+from kinencode.alter.smooth import REST, ramp
 from kinencode.errors import InputError
 from kinencode.model.plausibility import HumanRanges
 
@@ -76,6 +76,14 @@ def test_c_zero_is_the_retimed_reference_alone_after_the_ramp(setup, toy_study):
     after = a.config.t0 + a.config.delta_t
     n = min(len(out), v.shape[2])
     np.testing.assert_allclose(out[after:n], v[a.reference, a.rate_index, after:n], atol=1e-15)
+
+
+def test_the_first_ramp_leaves_the_person_over_first_ramp_delta_t(setup, toy_study):
+    person = toy_study[1].velocity
+    _, a = _stream(setup, person, person.sum(axis=0) * 0.01, config=GoalConfig(c=0.0, late_gain=0.0, first_ramp=2))
+    t0, length = a.config.t0, 2 * a.config.delta_t
+    expected = [ramp(1.0, 0.0, k, length) for k in range(length + 1)]
+    np.testing.assert_allclose(a.c_history[t0: t0 + length + 1], expected, atol=1e-15)
 
 
 def test_retimed_references_are_played_rate_times_as_long_then_brought_to_rest(setup):

@@ -55,6 +55,8 @@ class GoalConfig:
     """The gain g the correction ramps to (1 closes the predicted error exactly as the movement ends)."""
     c_scale: float = 1.0
     """The table's c is scaled by this at every decision (below 1: less of the person, more of the reference)."""
+    first_ramp: int = 1
+    """The ramp from the pass-through (c = 1) at T0 lasts this many ΔT (the decisions in between are skipped)."""
     c: float | None = None
     """A fixed c target at every decision instead of the table's (0: the retimed reference alone, the baseline)."""
 
@@ -137,6 +139,7 @@ class GoalAlterer:
         self.c_from = self.c_to = 1.0
         self.g_from = self.g_to = 0.0
         self.ramp_start = 0
+        self._ramp_len = config.delta_t
         self.reference: int | None = None
         self.rate_index: int | None = None
         self.late_at = 0
@@ -162,8 +165,8 @@ class GoalAlterer:
         v_h = np.asarray(v_h, np.float64).reshape(3)
         t, dT = self.t, self.config.delta_t
         k = t - self.ramp_start
-        c = ramp(self.c_from, self.c_to, k, dT)
-        gain = ramp(self.g_from, self.g_to, k, dT)
+        c = ramp(self.c_from, self.c_to, k, self._ramp_len)
+        gain = ramp(self.g_from, self.g_to, k, self._ramp_len)
         if t == 0 or np.any(v_h != 0.0):
             self._moving, self._since = v_h, 0
             v_person = v_h
@@ -222,11 +225,12 @@ class GoalAlterer:
                 pick = miss
             self.reference, self.rate_index = (int(i) for i in np.unravel_index(np.argmin(pick), pick.shape))
             self.late_at = int(math.ceil(gc.late_from * self.reference_length))
-        if t < t0 or (t - t0) % dT:
+        if t < t0 or (t - t0) % dT or t0 < t < t0 + gc.first_ramp * dT:
             return
         k = t - self.ramp_start
-        self.c_from = ramp(self.c_from, self.c_to, k, dT)
-        self.g_from = ramp(self.g_from, self.g_to, k, dT)
+        self.c_from = ramp(self.c_from, self.c_to, k, self._ramp_len)
+        self.g_from = ramp(self.g_from, self.g_to, k, self._ramp_len)
+        self._ramp_len = gc.first_ramp * dT if t == t0 else dT
         self.c_to = (gc.c_scale * float(self.table.c(self.nearest, self.reference)) if gc.c is None
                      else float(gc.c))
         late = t >= self.late_at or self._since > 0

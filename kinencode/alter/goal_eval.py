@@ -40,7 +40,8 @@ __all__ = ["SELECTED", "SELECTION_GRID", "SELECTION_PERCENTILES", "endpoint", "g
 SELECTION_PERCENTILES = (2.5, 97.5)
 """The training trials' ranges the reference choice holds retimed references against (as ``offline_retimed``)."""
 SELECTION_GRID = tuple(GoalConfig(tolerance=t, late_from=f, late_gain=g) for t in (0.010, 0.015, 0.020, 0.030)
-                       for f in (0.3, 0.5, 0.7) for g in (0.5, 1.0)) + tuple(GoalConfig(c_scale=s) for s in (0.8, 0.6))
+                       for f in (0.3, 0.5, 0.7) for g in (0.5, 1.0)) + tuple(GoalConfig(c_scale=s) for s in (0.8, 0.6)) + tuple(
+                           GoalConfig(first_ramp=m) for m in (2, 3))
 """The settings :func:`select_on_training` compares (docs/goal.md)."""
 SELECTED = {1: GoalConfig(), 0: GoalConfig(c_scale=0.6)}
 """Per e_des, the settings :func:`select_on_training` kept on the embedded bundle's training trials (ties: the
