@@ -11,13 +11,16 @@ import numpy as np
 import pytest
 
 from kinencode import io, signals
-from kinencode.alter.alteration import alter
+from kinencode.alter.registry import alter
 from kinencode.robots.ik import solve_trajectory
 from kinencode.alter.online import OnlineConfig
 from kinencode.model.plausibility import HumanRanges, check
 from kinencode.robots.registry import load_robot
 from kinencode.trials import TrialSet
-from kinencode_app.session import Computations, LRUCache, Readout, Session, Settings, export_files
+from kinencode_app.export import export_files
+from kinencode_app.readout import Readout
+from kinencode_app.session import Computations, Session
+from kinencode_app.settings import Settings
 
 from browser import app_data  # noqa: F401  (fixture: the embedded study and bundle, or a skip)
 
@@ -31,15 +34,6 @@ def comp(app_data):  # noqa: F811
 @pytest.fixture(scope="module")
 def trial_id(comp):
     return comp.first_trial()
-
-
-def test_lru_cache_counts_hits_and_evicts_the_oldest():
-    cache = LRUCache(maxsize=2)
-    calls = []
-    for key in ("a", "b", "a", "c", "b"):
-        cache.get(key, lambda k=key: calls.append(k) or k)
-    assert calls == ["a", "b", "c", "b"]  # "b" was evicted by "c" after "a" was used again
-    assert (cache.hits, cache.misses, len(cache)) == (1, 4, 2)
 
 
 def test_the_same_settings_hit_the_cache_and_a_new_robot_reuses_the_alteration(comp, trial_id):
@@ -162,7 +156,7 @@ def test_a_tab_driven_without_a_browser_shows_the_library_readout(comp, trial_id
     server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
     try:
         tab = Tab(server, comp, robot="panda", out_dir=tmp_path)
-        tab._change(mode="offline", c=0.55)
+        tab.change(mode="offline", c=0.55)
         a = alter(comp.bundle, comp.trial(trial_id), "offline_exact", e_des=tab.session.settings.e_des, c=0.55)
         assert f"ε̂ altered: **{a.eps:.3f}**" in tab.readout.content
         assert f"final distance: {1000 * a.final_distance:.1f} mm" in tab.readout.content
@@ -187,10 +181,10 @@ def test_an_impossible_t0_in_one_tab_is_refused_there_and_the_other_tab_plays_on
     server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
     try:
         a, b = Tab(server, comp, robot="panda", prefix="/a"), Tab(server, comp, robot="panda", prefix="/b")
-        a._change(trial_id=short.id, mode="online")
+        a.change(trial_id=short.id, mode="online")
         assert a.t0.max == short.n_samples  # the slider's range follows the trial
         before = a.session.settings
-        a._change(t0=short.n_samples + 1)
+        a.change(t0=short.n_samples + 1)
         assert a.session.settings == before, "a refused setting must not be stored"
         assert f"trial {short.id}" in a.notice.content and "T0" in a.notice.content
         assert a.t0.value == before.t0 and b.notice.content == ""

@@ -4,6 +4,7 @@ from earlier trials, every sample judged."""
 
 import numpy as np
 import pytest
+from conftest import stream
 
 from kinencode import Trial
 from kinencode.alter.goal import RATES, GoalAlterer, GoalConfig, retimed_references
@@ -19,11 +20,7 @@ def setup(toy_sets):
 
 
 def _stream(setup, velocity, goal, n=160, config=GoalConfig()):
-    ne, en, table = setup
-    a = GoalAlterer(table, ne, en, dt=0.01, goal=goal, p_start=np.zeros(3), goal_config=config)
-    padded = np.zeros((n, 3))
-    padded[: min(n, len(velocity))] = velocity[:n]
-    return np.array([a.push(x) for x in padded]), a
+    return stream(GoalAlterer, setup, velocity, n, goal=goal, p_start=np.zeros(3), goal_config=config)
 
 
 def test_the_stream_uses_no_future_sample(setup, toy_study):

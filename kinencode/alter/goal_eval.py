@@ -21,9 +21,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from kinencode import signals
-from kinencode.alter.alteration import DELTA_POS, alter
+from kinencode.alter.alteration import DELTA_POS
 from kinencode.alter.goal import RATES, GoalAlterer, GoalConfig, plausible_references, retimed_references
 from kinencode.alter.online import OnlineConfig
+from kinencode.alter.registry import alter
 from kinencode.model import blending
 from kinencode.model.encoder import SUCCESS_THRESHOLD
 from kinencode.model.evaluate import validation_trials
@@ -161,7 +162,7 @@ def goal_report(bundle: Bundle, study: TrialSet, e_des: int = 1, *, goal_config:
     trial order; trials without k earlier reaches are counted apart, under ``no_goal``, altered by
     ``online_smooth_corrector`` when the bundle has it). Methods: ``goal`` (the scheme), ``goal_c0`` (the same with
     c fixed at 0 and no correction: the retimed reference alone after T0), ``pure_reference``
-    (:func:`pure_reference`), and any method of :func:`kinencode.alter.alteration.alter` named in ``compare``.
+    (:func:`pure_reference`), and any method of :func:`kinencode.alter.registry.alter` named in ``compare``.
     """
     from tqdm.auto import tqdm
 
@@ -175,7 +176,7 @@ def goal_report(bundle: Bundle, study: TrialSet, e_des: int = 1, *, goal_config:
     for trial in tqdm(list(trials), desc=f"goal ({goals})", unit="trial", disable=not progress):
         goal = endpoint(trial) if goal_of is None else goal_of[trial.id]
         if goal is None:
-            if e_des in bundle.smooth_correctors:
+            if e_des in bundle.correctors["smooth"]:
                 a = alter(bundle, trial, "online_smooth_corrector", e_des=e_des)
                 rows["no_goal:online_smooth_corrector"].append(judge(a.velocity, trial, enc, e_des, ranges))
             continue
