@@ -67,19 +67,15 @@ def browser():
 
 def open_page(browser, app, tmp_path: Path, *, name: str = "page"):
     """A new tab on the app, waited for until its session exists (the client sent its camera); returns (page, tab)."""
-    import time
+    from conftest import HANG_S
 
     context = browser.new_context(viewport={"width": 1400, "height": 900}, accept_downloads=True)
     page = context.new_page()
     before = set(app.tabs)
     page.goto(app.url)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        new = set(app.tabs) - before
-        if new:
-            tab = app.tabs[new.pop()]
-            page.get_by_text("Readout").first.wait_for(timeout=30_000)
-            return page, tab
-        page.wait_for_timeout(100)
-    page.screenshot(path=str(tmp_path / f"{name}-no-session.png"))
-    raise AssertionError(f"no session appeared for {name} within 60 s")
+    tab = app.wait_for_tab(before, HANG_S)  # the server opens the tab when the client connects
+    if tab is None:
+        page.screenshot(path=str(tmp_path / f"{name}-no-session.png"))
+        raise AssertionError(f"no session appeared for {name} within {HANG_S:.0f} s")
+    page.get_by_text("Readout").first.wait_for(timeout=1000 * HANG_S)
+    return page, tab

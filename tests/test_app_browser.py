@@ -15,6 +15,7 @@ from kinencode.alter.registry import alter
 from kinencode.alter.online import OnlineConfig
 
 from browser import app, app_data, browser, open_page  # noqa: F401  (fixtures)
+from conftest import HANG_S
 
 pytestmark = pytest.mark.browser
 
@@ -164,11 +165,8 @@ def test_export_downloads_files_that_load_back(page, app, tmp_path):  # noqa: F8
     downloads = []
     p.on("download", lambda d: downloads.append(d))
     p.get_by_role("button", name=re.compile("Download CSV")).click()
-    p.wait_for_timeout(500)
-    for _ in range(100):
-        if len(downloads) >= 4:
-            break
-        p.wait_for_timeout(200)
+    if len(downloads) < 4:  # events are delivered while Playwright waits: the ones before arrived in click()
+        p.wait_for_event("download", predicate=lambda _: len(downloads) >= 4, timeout=1000 * HANG_S)
     names = sorted(d.suggested_filename for d in downloads)
     assert len(names) == 4, names
     saved = {}
