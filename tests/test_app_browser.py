@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import re
+import time
 
 import numpy as np
 import pytest
@@ -195,16 +196,26 @@ def test_the_scene_screenshot_shows_the_arm_and_paths(page, tmp_path):
     from PIL import Image
 
     p, tab = page
-    p.wait_for_timeout(1500)
     shot = tmp_path / "scene.png"
-    p.screenshot(path=str(shot))
-    img = np.asarray(Image.open(shot).convert("RGB")).astype(int)
-    # The scene region: left of the control panel, above the plots.
-    scene = img[: int(0.6 * img.shape[0]), : int(0.7 * img.shape[1])]
-    r, g, b = scene[..., 0], scene[..., 1], scene[..., 2]
-    blue = (b > 170) & (r < 90) & (g < 140)
-    red = (r > 170) & (g < 90) & (b < 90)
-    grey = (abs(r - g) < 8) & (abs(g - b) < 8) & (r > 120) & (r < 235)
+
+    def counts():
+        """The scene region's blue (altered path), red (human path) and grey (arm) pixels in a new screenshot."""
+        p.screenshot(path=str(shot))
+        img = np.asarray(Image.open(shot).convert("RGB")).astype(int)
+        scene = img[: int(0.6 * img.shape[0]), : int(0.7 * img.shape[1])]  # left of the panel, above the plots
+        r, g, b = scene[..., 0], scene[..., 1], scene[..., 2]
+        blue = (b > 170) & (r < 90) & (g < 140)
+        red = (r > 170) & (g < 90) & (b < 90)
+        grey = (abs(r - g) < 8) & (abs(g - b) < 8) & (r > 120) & (r < 235)
+        return scene, blue, red, grey
+
+    # The page draws the scene when its WebGL gets to it (software here, slow under load): screenshots until the
+    # paths and the arm are there, at most HANG_S, instead of one taken after a fixed wait.
+    deadline = time.monotonic() + HANG_S
+    scene, blue, red, grey = counts()
+    while not (blue.sum() > 150 and red.sum() > 50 and grey.sum() > 2000) and time.monotonic() < deadline:
+        p.wait_for_timeout(250)
+        scene, blue, red, grey = counts()
     assert scene.std() > 10, f"blank scene ({shot})"
     assert blue.sum() > 150, f"altered path not visible ({blue.sum()} blue pixels, {shot})"
     assert red.sum() > 50, f"human path not visible ({red.sum()} red pixels, {shot})"

@@ -35,7 +35,6 @@ from kinencode.trials import Trial, TrialSet
 
 if TYPE_CHECKING:
     from kinencode.model.bundle import Bundle
-    from kinencode.model.plausibility import HumanRanges
 
 __all__ = ["DELTA_POS", "Alteration", "alter_online", "altered_trial", "altered_trial_set", "original_trial",
            "run_offline_exact", "run_offline_retimed", "run_offline_table", "run_online"]
@@ -90,12 +89,6 @@ class Alteration:
     def ends_on_object(self) -> bool:
         """The terminal condition of problem (15): the altered movement ends within δ_pos of the person's."""
         return self.final_distance <= DELTA_POS
-
-    def usable(self, ranges: HumanRanges) -> bool:
-        """Encodes, ends within δ_pos and passes every plausibility check against ``ranges``, at once."""
-        from kinencode.model.plausibility import check
-
-        return self.success and self.ends_on_object and all(c.passed for c in check(self, ranges))  # every switch
 
     @property
     def mean_c(self) -> float:
