@@ -66,6 +66,8 @@ class Tab:
         self.scene_drawn_at = 0.0
         self.renderer: str | None = None
         """The WebGL renderer its browser reported (None: not asked, or unknown)."""
+        self.scene_picked = threading.Event()
+        """Set once the server has chosen this tab's scene (full or light) for its browser."""
         self._lock = threading.RLock()
         self._summaries = {s.trial_id: s for s in comp.summaries()}
         self.scene = Scene(target, prefix=prefix, max_faces=max_faces)

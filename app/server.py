@@ -160,15 +160,20 @@ class App:
             # Off the connect callback: the answer comes back through the client's messages.
             threading.Thread(target=self._pick_scene, args=(client, tab), name="kinencode-renderer",
                              daemon=True).start()
+        else:
+            tab.scene_picked.set()
 
     def _pick_scene(self, client: viser.ClientHandle, tab: Tab) -> None:
         """Switch the client's tab to the light scene when its browser renders WebGL in software."""
-        renderer = probe_renderer(client)
-        tab.renderer = renderer
-        with self._lock:
-            open_still = self.tabs.get(client.client_id) is tab
-        if open_still and is_software(renderer):
-            tab.use_light_scene(renderer)
+        try:
+            renderer = probe_renderer(client)
+            tab.renderer = renderer
+            with self._lock:
+                open_still = self.tabs.get(client.client_id) is tab
+            if open_still and is_software(renderer):
+                tab.use_light_scene(renderer)
+        finally:
+            tab.scene_picked.set()
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:

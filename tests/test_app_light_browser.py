@@ -9,6 +9,7 @@ from kinencode_app.rendering import is_software, plain
 from kinencode_app.scene import LIGHT_MAX_FACES
 
 from browser import app, app_data, browser, free_port, open_page  # noqa: F401  (fixtures)
+from conftest import HANG_S
 
 
 @pytest.mark.parametrize("renderer, software", [
@@ -34,7 +35,8 @@ def test_a_software_rendering_page_switches_to_the_light_scene(browser, app, tmp
 
     page, tab = open_page(browser, app, tmp_path)
     try:
-        expect(page.get_by_text("Light scene", exact=False).first).to_be_visible(timeout=60_000)
+        assert tab.scene_picked.wait(HANG_S)  # the server asked the browser for its renderer and chose
+        expect(page.get_by_text("Light scene", exact=False).first).to_be_visible(timeout=1000 * HANG_S)
         assert "swiftshader" in tab.renderer.lower()
         assert tab.scene.max_faces == LIGHT_MAX_FACES and tab.scene.robot_name == tab.session.settings.robot
         readout = tab.session.view.readout
@@ -51,7 +53,7 @@ def test_without_auto_light_the_page_keeps_the_full_scene(browser, app_data, tmp
     full = App(bundle, study, robot="panda", port=free_port(), out_dir=None, auto_light=False)
     try:
         page, tab = open_page(browser, full, tmp_path)
-        page.wait_for_timeout(3000)  # longer than the probe takes when it runs
+        assert tab.scene_picked.wait(HANG_S)  # chosen without asking the browser
         assert tab.renderer is None and tab.scene.max_faces is None
         assert page.get_by_text("Light scene", exact=False).count() == 0
         page.context.close()
