@@ -63,9 +63,9 @@ def _expect_readout(page, a) -> None:
     from playwright.sync_api import expect
 
     readout = page.locator("li", has_text="ε̂ altered:")
-    expect(readout).to_have_text(f"ε̂ altered: {a.eps:.3f}", timeout=30_000)
+    expect(readout).to_have_text(f"ε̂ altered: {a.eps:.3f}", timeout=1000 * HANG_S)
     expect(page.locator("li", has_text="final distance:")).to_have_text(
-        f"final distance: {1000 * a.final_distance:.1f} mm", timeout=10_000)
+        f"final distance: {1000 * a.final_distance:.1f} mm", timeout=1000 * HANG_S)
     expect(page.locator("li", has_text="ε̂ original:")).to_have_text(f"ε̂ original: {a.eps_original:.3f}")
 
 

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from browser import app_data, browser  # noqa: F401  (fixtures)
+from conftest import HANG_S
 
 pytestmark = pytest.mark.browser
 
@@ -58,8 +59,8 @@ def test_the_page_plays_from_disk_with_the_network_refused(browser, published, t
     page.on("pageerror", lambda e: errors.append(str(e)))
     try:
         page.goto(path.as_uri())
-        page.wait_for_selector("canvas", timeout=60_000)
-        page.wait_for_function(f"window.__measured.some(t => t.includes({trial_id!r}))", timeout=60_000)
+        page.wait_for_selector("canvas", timeout=1000 * HANG_S)
+        page.wait_for_function(f"window.__measured.some(t => t.includes({trial_id!r}))", timeout=1000 * HANG_S)
         page.wait_for_timeout(2000)
 
         def shot():
