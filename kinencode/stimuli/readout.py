@@ -1,23 +1,31 @@
 """What observers read: the answers of a perception study against the stimulus set they saw.
 
-Input is one or more response files, each in one of three forms, told apart by their header:
+Input is one or more response files, each in one of three forms, told apart by their header, or the database of
+``kinencode collect`` (:mod:`kinencode.stimuli.collect`):
 
 - the set's own browser experiment (``experiment/index.html``, jsPsych): rows with ``task`` = ``choice`` and
   ``phase`` = ``test`` carry ``observer``, ``stimulus_id``, ``encodes`` (1 when the observer chose the "encodes"
-  key) and ``rt`` [ms]; the ``confidence`` row that follows each choice carries its rating;
+  key), ``rt`` [ms], ``order_index`` and ``order_seed``; the ``confidence`` row that follows each choice carries
+  its rating;
 - PsychoPy's trial-by-trial CSV of a loop over ``conditions.csv``: ``participant``, ``stimulus`` and a keyboard
   component's ``<name>.keys`` and ``<name>.rt`` [s]; the key of "encodes" comes from the set's manifest (or is given);
 - a tidy file: ``observer, stimulus, response, rt_ms`` (response 1 = "encodes"; rt_ms may be empty).
 
-Signal detection per method: the altered stimuli of the method are the signal, the controls (the originals) the
-noise; "encodes" is a yes. Rates use the log-linear correction, (k + 0.5) / (n + 1), so that rates of 0 and 1 give
-finite z; d′ = z(H) − z(F) and c = −(z(H) + z(F)) / 2, computed from the counts pooled over observers. Intervals are
-95 % percentile intervals of a bootstrap over observers (resampled with replacement, ``n_boot`` times, seeded).
+Practice stimuli (``phase`` = ``practice`` in ``conditions.csv``) are never scored: an answer to one in the test
+phase (or in a PsychoPy or tidy file without a ``phase`` column saying practice) is an error, as is a second answer
+of one observer to one stimulus.
 
-Against ε̂: a logistic regression P("encodes") = σ(a + b ε̂) over every test response, ε̂ being the stimulus's
-``eps_after`` (ε̂ of the original for a control), fitted by Newton's method; its slope's interval is a bootstrap
-over observers too. Stimuli shown in a display control (inverted, reversed, …) are their own "methods"
-(``<method>/<display>``, against the controls in the same display) and stay out of the regression.
+Signal detection per method (:mod:`kinencode.stimuli.sdt`): the altered stimuli of the method are the signal, the
+controls (the originals) the noise; "encodes" is a yes. The figures to report are per observer (log-linear rates,
+d′, c), their mean with a 95 % interval crossed over observers and stimuli, and a probit mixed model
+(:mod:`kinencode.stimuli.mixed`). The pooled figures (``hit_rate``, ``false_alarm_rate``, ``d_prime``, ``criterion``)
+come from counts pooled over observers, with 95 % percentile intervals of a bootstrap over observers; they stay for
+comparison, and are biased toward 0 when the observers' criteria differ.
+
+Against ε̂: P("encodes") = σ(a + b ε̂), ε̂ being the stimulus's ``eps_after`` (ε̂ of the original for a control):
+pooled over every test answer (its interval a bootstrap over observers), per observer, their mean slope with the
+crossed interval, and a logit mixed model. Stimuli shown in a display control (inverted, reversed, …) are their own
+"methods" (``<method>/<display>``, against the controls in the same display) and stay out of the slope.
 """
 
 from __future__ import annotations
@@ -27,16 +35,15 @@ import dataclasses
 import json
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-from statistics import NormalDist
 from typing import Any
 
 import numpy as np
 
 from kinencode.errors import InputError
+from kinencode.stimuli.mixed import signal_model, slope_model
+from kinencode.stimuli.sdt import crossed_mean, d_prime, logistic_fit, observer_sdt, observer_slopes, rates
 
 __all__ = ["Response", "StimulusInfo", "d_prime", "logistic_fit", "rates", "read_responses", "read_set", "readout"]
-
-_Z = NormalDist().inv_cdf
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,6 +56,7 @@ class StimulusInfo:
     display: str
     eps_before: float
     eps_after: float
+    phase: str = "test"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,7 +82,7 @@ def read_set(folder: str | Path) -> tuple[dict[str, StimulusInfo], dict[str, Any
         for row in csv.DictReader(fh):
             out[row["stimulus"]] = StimulusInfo(row["stimulus"], row["condition"], row["method"],
                                                 row.get("display") or "normal", _float(row["eps_before"]),
-                                                _float(row["eps_after"]))
+                                                _float(row["eps_after"]), row.get("phase") or "test")
     return out, manifest
 
 
@@ -90,8 +98,8 @@ def read_responses(paths: Iterable[str | Path], stimuli: dict[str, StimulusInfo]
     """Every test response of the files (experiment, PsychoPy or tidy form, by header), checked against the set.
 
     Raises:
-        InputError: a file of no known form, a PsychoPy file without the key of "encodes", or a response to a
-            stimulus the set does not hold (the file, row and stimulus named).
+        InputError: a file of no known form, a PsychoPy file without the key of "encodes", a response to a
+            stimulus the set does not hold or to a practice stimulus (the file, row and stimulus named).
     """
     out: list[Response] = []
     for path in map(Path, paths):
@@ -110,6 +118,9 @@ def read_responses(paths: Iterable[str | Path], stimuli: dict[str, StimulusInfo]
         for line, r in got:
             if r.stimulus not in stimuli:
                 raise InputError(f"{path}: row {line}: stimulus {r.stimulus!r} is not in the stimulus set")
+            if stimuli[r.stimulus].phase == "practice":
+                raise InputError(f"{path}: row {line}: stimulus {r.stimulus!r} is a practice stimulus answered in "
+                                 "the test phase; practice is never scored")
             out.append(r)
     if not out:
         raise InputError("no test responses in " + ", ".join(map(str, paths)))
@@ -133,6 +144,8 @@ def _experiment(rows: list[dict[str, str]]) -> list[tuple[int, Response]]:
 def _tidy(path: Path, rows: list[dict[str, str]]) -> list[tuple[int, Response]]:
     out = []
     for i, row in enumerate(rows, start=2):
+        if row.get("phase") == "practice":
+            continue
         if row["response"] not in ("0", "1"):
             raise InputError(f"{path}: row {i}: response must be 1 (encodes) or 0, got {row['response']!r}")
         out.append((i, Response(row["observer"], row["stimulus"], int(row["response"]), _float(row.get("rt_ms")),
@@ -149,64 +162,68 @@ def _psychopy(path: Path, rows: list[dict[str, str]], encodes_key: str | None) -
     comp = max(comps, key=lambda c: answered[c])
     out = []
     for i, row in enumerate(rows, start=2):
-        if not row["stimulus"] or not row[f"{comp}.keys"]:
-            continue  # instructions, practice without a stimulus, or a missed answer
+        if not row["stimulus"] or not row[f"{comp}.keys"] or row.get("phase") == "practice":
+            continue  # instructions, practice, or a missed answer
         key = row[f"{comp}.keys"].strip("[]'\" ").split("'")[0]
         out.append((i, Response(row["participant"] or path.stem, row["stimulus"], int(key == encodes_key),
                                 1000.0 * _float(row.get(f"{comp}.rt", "").strip("[]")))))
     return out
 
 
-def rates(yes: np.ndarray, n: np.ndarray) -> np.ndarray:
-    """The log-linear corrected rate (yes + 0.5) / (n + 1), element-wise."""
-    return (np.asarray(yes, float) + 0.5) / (np.asarray(n, float) + 1.0)
-
-
-def d_prime(hits: np.ndarray, n_signal: np.ndarray, fas: np.ndarray, n_noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(d′, c) of counts, log-linear corrected: d′ = z(H) − z(F), c = −(z(H) + z(F)) / 2, element-wise."""
-    z = np.vectorize(_Z, otypes=[float])
-    zh, zf = z(rates(hits, n_signal)), z(rates(fas, n_noise))
-    return zh - zf, -(zh + zf) / 2.0
-
-
-def logistic_fit(x: np.ndarray, y: np.ndarray, w: np.ndarray | None = None, iterations: int = 50) -> tuple[float, float]:
-    """(a, b) of P(y = 1) = σ(a + b x) by Newton's method (weights w; a tiny ridge keeps separable data finite)."""
-    X = np.column_stack([np.ones_like(x), x])
-    w = np.ones_like(x) if w is None else w
-    beta = np.zeros(2)
-    for _ in range(iterations):
-        p = 1.0 / (1.0 + np.exp(-X @ beta))
-        g = X.T @ (w * (y - p)) - 1e-6 * beta
-        H = (X * (w * p * (1 - p))[:, None]).T @ X + 1e-6 * np.eye(2)
-        step = np.linalg.solve(H, g)
-        beta += step
-        if np.abs(step).max() < 1e-9:
-            break
-    return float(beta[0]), float(beta[1])
-
-
 def _interval(samples: np.ndarray) -> list[float]:
     return [float(np.nanpercentile(samples, 2.5)), float(np.nanpercentile(samples, 97.5))]
 
 
-def readout(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], *, n_boot: int = 2000,
-            seed: int = 0) -> dict[str, Any]:
-    """The report: per stimulus, per method (against the controls), per observer, and the slope on ε̂.
+POOLED = ("hit_rate, false_alarm_rate, d_prime, d_prime_ci, criterion, criterion_ci of each method and intercept, "
+          "slope, ci of eps_slope are pooled over observers (counts summed, intervals a bootstrap over observers): "
+          "biased toward 0 when the observers' criteria differ; report per_observer, d_prime_mean with "
+          "d_prime_mean_ci (crossed over observers and stimuli) and mixed_model")
+"""What the report says of its pooled figures."""
 
-    Keys: ``n_observers``, ``n_responses``, ``stimuli`` (a list), ``methods.<m>.{hit_rate, false_alarm_rate,
-    d_prime, d_prime_ci, criterion, criterion_ci, n_signal, n_noise}`` (rates as observed; d′ and c from the
-    corrected ones), ``observers.<id>.<m>`` (d′ of each observer), ``eps_slope.{intercept, slope, ci}``.
+
+def _group(info: StimulusInfo) -> str:
+    """The group of a stimulus: its method (or ``control``), with ``/<display>`` outside the normal display."""
+    base = "control" if info.condition == "control" else info.method
+    return base if info.display == "normal" else f"{base}/{info.display}"
+
+
+def _matrix(stimuli: dict[str, StimulusInfo], responses: Sequence[Response]) -> tuple[list[str], list[str], np.ndarray]:
+    """(observers, stimuli, answers): answers[o, s] is 1, 0 or NaN (not shown), rows and columns sorted by id."""
+    observers = sorted({r.observer for r in responses})
+    sids = sorted({r.stimulus for r in responses})
+    oi, si = {o: k for k, o in enumerate(observers)}, {s: k for k, s in enumerate(sids)}
+    y = np.full((len(observers), len(sids)), np.nan)
+    for r in responses:
+        if np.isfinite(y[oi[r.observer], si[r.stimulus]]):
+            raise InputError(f"observer {r.observer!r} answered stimulus {r.stimulus!r} twice; keep one answer")
+        y[oi[r.observer], si[r.stimulus]] = r.response
+    return observers, sids, y
+
+
+def readout(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], *, n_boot: int = 2000,
+            seed: int = 0, mixed: bool = True) -> dict[str, Any]:
+    """The report: per stimulus, per method (against the controls) per observer and across them, the slope on ε̂.
+
+    The result depends on the answers only, not on their order. Keys: ``n_observers``, ``n_responses``,
+    ``stimuli`` (a list), ``methods.<m>`` with the pooled ``hit_rate, false_alarm_rate`` (as observed), ``d_prime,
+    d_prime_ci, criterion, criterion_ci, n_signal, n_noise, n_observers`` and ``per_observer`` (a list of
+    ``{observer, hit_rate, false_alarm_rate, d_prime, criterion, n}``, rates log-linear corrected),
+    ``d_prime_mean``, ``d_prime_mean_ci``, ``d_prime_mean_se``, ``criterion_mean``, ``criterion_mean_ci``,
+    ``mixed_model`` (``{estimate, ci, method}``, None with ``mixed=False``); ``observers.<id>.<m>`` (d′);
+    ``eps_slope`` with the pooled ``intercept, slope, ci, intercept_ci, n`` and ``per_observer`` (``{observer,
+    intercept, slope, n}``), ``slope_mean``, ``slope_mean_ci``, ``mixed_model``.
 
     Raises:
-        InputError: no responses to the controls, or none to an altered stimulus.
+        InputError: no responses to the controls, none to an altered stimulus, or two answers of one observer to
+            one stimulus.
     """
-    observers = sorted({r.observer for r in responses})
-    oi = {o: k for k, o in enumerate(observers)}
+    responses = sorted(responses, key=lambda r: (r.observer, r.stimulus))
+    observers, sids, y = _matrix(stimuli, responses)
     by_stim: dict[str, list[Response]] = {}
     for r in responses:
         by_stim.setdefault(r.stimulus, []).append(r)
     per_stimulus = []
-    for sid in sorted(by_stim):
+    for sid in sids:
         rs, info = by_stim[sid], stimuli[sid]
         rt = np.array([r.rt_ms for r in rs])
         conf = np.array([r.confidence for r in rs])
@@ -218,17 +235,10 @@ def readout(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], *, 
             "confidence_mean": _nan(np.nanmean(conf)) if np.isfinite(conf).any() else None,
             "eps_before": _nan(info.eps_before), "eps_after": _nan(info.eps_after)})
 
-    # Counts per (group, observer): a group is a method (or control) in one display.
-    def group(info: StimulusInfo) -> str:
-        base = "control" if info.condition == "control" else info.method
-        return base if info.display == "normal" else f"{base}/{info.display}"
-
-    yes: dict[str, np.ndarray] = {}
-    n: dict[str, np.ndarray] = {}
-    for r in responses:
-        g = group(stimuli[r.stimulus])
-        yes.setdefault(g, np.zeros(len(observers)))[oi[r.observer]] += r.response
-        n.setdefault(g, np.zeros(len(observers)))[oi[r.observer]] += 1
+    groups = np.array([_group(stimuli[s]) for s in sids])
+    seen = np.isfinite(y)
+    yes = {g: np.where(seen, y, 0)[:, groups == g].sum(1) for g in set(groups)}
+    n = {g: seen[:, groups == g].sum(1).astype(float) for g in set(groups)}
     rng = np.random.default_rng(seed)
     boot = rng.integers(0, len(observers), size=(n_boot, len(observers)))
     weights = np.stack([np.bincount(b, minlength=len(observers)) for b in boot])  # (n_boot, observers)
@@ -243,30 +253,53 @@ def readout(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], *, 
         hs, ns, fs, nn = yes[g], n[g], yes[noise], n[noise]
         d, c = d_prime(hs.sum(), ns.sum(), fs.sum(), nn.sum())
         db, cb = d_prime(weights @ hs, weights @ ns, weights @ fs, weights @ nn)
+        both = (ns > 0) & (nn > 0)
+        cols = (groups == g) | (groups == noise)
+        sub, signal = y[both][:, cols], groups[cols] == g
+        do, co = d_prime(hs[both], ns[both], fs[both], nn[both])
+        mean_d = crossed_mean(sub, lambda m: observer_sdt(m, signal)[0])
+        mean_c = crossed_mean(sub, lambda m: observer_sdt(m, signal)[1])
+        rows = [{"observer": o, "hit_rate": float(h), "false_alarm_rate": float(f), "d_prime": float(dd),
+                 "criterion": float(cc), "n": int(k)}
+                for o, h, f, dd, cc, k in zip(np.array(observers)[both], rates(hs[both], ns[both]),
+                                             rates(fs[both], nn[both]), do, co, ns[both] + nn[both])]
         methods[g] = {"hit_rate": float(hs.sum() / ns.sum()), "false_alarm_rate": float(fs.sum() / nn.sum()),
                       "d_prime": float(d), "d_prime_ci": _interval(db), "criterion": float(c),
                       "criterion_ci": _interval(cb), "n_signal": int(ns.sum()), "n_noise": int(nn.sum()),
-                      "n_observers": int(((ns > 0) & (nn > 0)).sum())}
-        do, _ = d_prime(hs, ns, fs, nn)
-        for o, k in oi.items():
-            if ns[k] and nn[k]:
-                per_observer[o][g] = float(do[k])
+                      "n_observers": int(both.sum()), "per_observer": rows,
+                      "d_prime_mean": mean_d["mean"], "d_prime_mean_ci": mean_d["ci"], "d_prime_mean_se": mean_d["se"],
+                      "criterion_mean": mean_c["mean"], "criterion_mean_ci": mean_c["ci"],
+                      "mixed_model": signal_model(sub, signal, seed=seed) if mixed else None}
+        for row in rows:
+            per_observer[row["observer"]][g] = row["d_prime"]
     if not methods:
         raise InputError("no responses to an altered stimulus: nothing to compare with the controls")
 
-    normal = [r for r in responses if stimuli[r.stimulus].display == "normal"]
-    x = np.array([stimuli[r.stimulus].eps_after for r in normal])
-    y = np.array([r.response for r in normal], float)
-    obs = np.array([oi[r.observer] for r in normal])
-    a, b = logistic_fit(x, y)
-    slopes = np.array([logistic_fit(x, y, wk[obs].astype(float)) for wk in weights[: min(n_boot, 1000)]])
+    normal = np.array([stimuli[s].display == "normal" for s in sids])
+    eps = np.array([stimuli[s].eps_after for s in sids])
+    ys, xs = y[:, normal], eps[normal]
+    mask = np.isfinite(ys)
+    obs = np.repeat(np.arange(len(observers)), mask.sum(1))
+    x_all, y_all = np.broadcast_to(xs, ys.shape)[mask], ys[mask]
+    a, b = logistic_fit(x_all, y_all)
+    slopes = np.array([logistic_fit(x_all, y_all, wk[obs].astype(float)) for wk in weights[: min(n_boot, 1000)]])
+    answered = mask.sum(1) > 0
+    ia, ib = observer_slopes(ys[answered], xs)
+    mean_b = crossed_mean(ys[answered], lambda m: observer_slopes(m, xs)[1])
     return {"n_observers": len(observers), "n_responses": len(responses), "stimuli": per_stimulus,
             "methods": methods, "observers": per_observer,
             "eps_slope": {"intercept": a, "slope": b, "ci": _interval(slopes[:, 1]),
-                          "intercept_ci": _interval(slopes[:, 0]), "n": len(normal)},
-            "correction": "log-linear: (k + 0.5) / (n + 1)",
-            "interval": f"95 % percentile bootstrap over observers, {n_boot} resamples (slope: "
-                        f"{min(n_boot, 1000)}), seed {seed}"}
+                          "intercept_ci": _interval(slopes[:, 0]), "n": int(mask.sum()),
+                          "per_observer": [{"observer": o, "intercept": float(p), "slope": float(q), "n": int(k)}
+                                           for o, p, q, k in zip(np.array(observers)[answered], ia, ib,
+                                                                 mask.sum(1)[answered])],
+                          "slope_mean": mean_b["mean"], "slope_mean_ci": mean_b["ci"],
+                          "mixed_model": slope_model(ys[answered], xs, seed=seed) if mixed else None},
+            "pooled": POOLED, "correction": "log-linear: (k + 0.5) / (n + 1)",
+            "interval": f"pooled: 95 % percentile bootstrap over observers, {n_boot} resamples (slope: "
+                        f"{min(n_boot, 1000)}), seed {seed}; means: t interval crossed over observers and stimuli "
+                        "(kinencode.stimuli.sdt.crossed_mean)"}
+
 
 
 def _nan(v: float) -> float | None:
