@@ -16,7 +16,7 @@ each altered version into one folder, built in a temporary folder and renamed in
     joints/<stimulus>_<robot>.csv  the IK joint trajectory [rad] at the data's rate
     video/<stimulus>.mp4         the rendered stimulus (H.264, yuv420p, constant fps, no audio)
     experiment/index.html        the browser experiment on jsPsych (lib/: its files, copied from node_modules)
-    conditions.csv               one row per stimulus, in presentation order, for PsychoPy / jsPsych
+    conditions.csv               one row per stimulus (practice first), with how each observer's order is formed
     manifest.json                every setting, seed, the bundle's fingerprint, figures, checks, SHA-256 of each file
 
 ``<stimulus>`` is ``<trial>_<method>``. Paths in ``conditions.csv`` are relative to the folder, with ``/``.
@@ -27,12 +27,13 @@ fewer than n such trials is an error naming the thresholds that excluded the res
 ones, then the closest to the person's own movement, at most ⌈n / participants⌉ per participant; the manifest's ``selection`` records the rule,
 how the methods were chosen and each chosen trial's figures (c, dist, final distance, held out).
 
-Counterbalancing (the order of ``conditions.csv``): a Latin square over k = 1 + len(methods) versions (original
-first, then the methods in the order given). There are k blocks; in block b, the i-th chosen trial is shown in
-version ``(i + b) mod k``. So every block holds each trial exactly once (no trial repeats within a block), every
-trial appears in every version exactly once over the k blocks, and each version is spread evenly over the blocks.
-Within a block the order is a shuffle seeded by ``seed`` (``numpy.random.default_rng(seed)``, one permutation per
-block in block order). To rotate blocks across observers, present them starting at a different ``block``.
+Orders (:mod:`kinencode.stimuli.orders`): each observer gets an order of their own, from the observer id and
+``seed``: a Latin square over k = 1 + len(methods) versions (original first, then the methods in the order given),
+its row rotated by the observer's number, shuffled within each block by a seed derived from the id. Every block
+holds each trial once, every trial appears in every version once per display, and observers numbered in turn see
+each trial first in each version equally often. ``conditions.csv`` gives each test stimulus's ``trial_index``,
+``version_index`` and ``display_index`` and the rule (``order_rule``). Practice stimuli, with a browser experiment,
+are other trials (:func:`kinencode.stimuli.select.practice_trials`), ``phase`` = ``practice``, never scored.
 
 Display controls (:data:`CONTROLS`: inverted, reversed, duration_matched, scrambled) add a video of every stimulus,
 ``<stimulus>_<control>``, labelled by ``display`` in ``conditions.csv`` (``normal`` for the others) and the

@@ -43,7 +43,8 @@ from kinencode.errors import InputError
 from kinencode.stimuli.mixed import signal_model, slope_model
 from kinencode.stimuli.sdt import crossed_mean, d_prime, logistic_fit, observer_sdt, observer_slopes, rates
 
-__all__ = ["Response", "StimulusInfo", "d_prime", "logistic_fit", "rates", "read_responses", "read_set", "readout"]
+__all__ = ["POOLED", "Response", "StimulusInfo", "d_prime", "logistic_fit", "method_matrices", "rates", "read_responses",
+           "read_set", "readout"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -200,6 +201,33 @@ def _matrix(stimuli: dict[str, StimulusInfo], responses: Sequence[Response]) -> 
     return observers, sids, y
 
 
+def _groups(stimuli: dict[str, StimulusInfo], observers: list[str], sids: list[str],
+            y: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Per method (or ``<method>/<display>``): (answers of the observers who saw it and its controls, those
+    observers × its and the controls' stimuli; True for its own stimuli; those observers' rows in y)."""
+    groups = np.array([_group(stimuli[s]) for s in sids])
+    seen = np.isfinite(y)
+    out = {}
+    for g in sorted(k for k in set(groups) if not k.startswith("control")):
+        display = g.split("/", 1)[1] if "/" in g else None
+        noise = "control" if display is None else f"control/{display}"
+        if noise not in groups:
+            raise InputError(f"no responses to the controls{'' if display is None else ' in display ' + display}: "
+                             f"d' of {g} needs them")
+        rows = np.flatnonzero(seen[:, groups == g].any(1) & seen[:, groups == noise].any(1))
+        cols = (groups == g) | (groups == noise)
+        out[g] = (y[rows][:, cols], groups[cols] == g, rows)
+    return out
+
+
+def method_matrices(stimuli: dict[str, StimulusInfo], responses: Sequence[Response]) -> dict[
+        str, tuple[np.ndarray, np.ndarray]]:
+    """Per method (or ``<method>/<display>``): the answers (observers × its and the controls' stimuli; 1, 0, NaN
+    where not shown) of the observers who saw both, and True for the method's own stimuli (the signal)."""
+    observers, sids, y = _matrix(stimuli, responses)
+    return {g: (sub, signal) for g, (sub, signal, _) in _groups(stimuli, observers, sids, y).items()}
+
+
 def readout(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], *, n_boot: int = 2000,
             seed: int = 0, mixed: bool = True) -> dict[str, Any]:
     """The report: per stimulus, per method (against the controls) per observer and across them, the slope on ε̂.
@@ -235,42 +263,33 @@ def readout(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], *, 
             "confidence_mean": _nan(np.nanmean(conf)) if np.isfinite(conf).any() else None,
             "eps_before": _nan(info.eps_before), "eps_after": _nan(info.eps_after)})
 
-    groups = np.array([_group(stimuli[s]) for s in sids])
-    seen = np.isfinite(y)
-    yes = {g: np.where(seen, y, 0)[:, groups == g].sum(1) for g in set(groups)}
-    n = {g: seen[:, groups == g].sum(1).astype(float) for g in set(groups)}
     rng = np.random.default_rng(seed)
     boot = rng.integers(0, len(observers), size=(n_boot, len(observers)))
     weights = np.stack([np.bincount(b, minlength=len(observers)) for b in boot])  # (n_boot, observers)
     methods: dict[str, Any] = {}
     per_observer: dict[str, dict[str, float]] = {o: {} for o in observers}
-    for g in sorted(k for k in yes if not k.startswith("control")):
-        display = g.split("/", 1)[1] if "/" in g else None
-        noise = "control" if display is None else f"control/{display}"
-        if noise not in yes:
-            raise InputError(f"no responses to the controls{'' if display is None else ' in display ' + display}: "
-                             f"d' of {g} needs them")
-        hs, ns, fs, nn = yes[g], n[g], yes[noise], n[noise]
+    for g, (sub, signal, members) in _groups(stimuli, observers, sids, y).items():
+        seen = np.isfinite(sub)
+        yy = np.where(seen, sub, 0.0)
+        hs, ns = (yy * signal).sum(1), (seen * signal).sum(1)
+        fs, nn = (yy * ~signal).sum(1), (seen * ~signal).sum(1)
+        w = weights[:, members]
         d, c = d_prime(hs.sum(), ns.sum(), fs.sum(), nn.sum())
-        db, cb = d_prime(weights @ hs, weights @ ns, weights @ fs, weights @ nn)
-        both = (ns > 0) & (nn > 0)
-        cols = (groups == g) | (groups == noise)
-        sub, signal = y[both][:, cols], groups[cols] == g
-        do, co = d_prime(hs[both], ns[both], fs[both], nn[both])
+        db, cb = d_prime(w @ hs, w @ ns, w @ fs, w @ nn)
+        do, co = d_prime(hs, ns, fs, nn)
         mean_d = crossed_mean(sub, lambda m: observer_sdt(m, signal)[0])
         mean_c = crossed_mean(sub, lambda m: observer_sdt(m, signal)[1])
-        rows = [{"observer": o, "hit_rate": float(h), "false_alarm_rate": float(f), "d_prime": float(dd),
-                 "criterion": float(cc), "n": int(k)}
-                for o, h, f, dd, cc, k in zip(np.array(observers)[both], rates(hs[both], ns[both]),
-                                             rates(fs[both], nn[both]), do, co, ns[both] + nn[both])]
+        listed = [{"observer": observers[k], "hit_rate": float(h), "false_alarm_rate": float(f), "d_prime": float(dd),
+                   "criterion": float(cc), "n": int(m)}
+                  for k, h, f, dd, cc, m in zip(members, rates(hs, ns), rates(fs, nn), do, co, ns + nn)]
         methods[g] = {"hit_rate": float(hs.sum() / ns.sum()), "false_alarm_rate": float(fs.sum() / nn.sum()),
                       "d_prime": float(d), "d_prime_ci": _interval(db), "criterion": float(c),
                       "criterion_ci": _interval(cb), "n_signal": int(ns.sum()), "n_noise": int(nn.sum()),
-                      "n_observers": int(both.sum()), "per_observer": rows,
+                      "n_observers": len(members), "per_observer": listed,
                       "d_prime_mean": mean_d["mean"], "d_prime_mean_ci": mean_d["ci"], "d_prime_mean_se": mean_d["se"],
                       "criterion_mean": mean_c["mean"], "criterion_mean_ci": mean_c["ci"],
                       "mixed_model": signal_model(sub, signal, seed=seed) if mixed else None}
-        for row in rows:
+        for row in listed:
             per_observer[row["observer"]][g] = row["d_prime"]
     if not methods:
         raise InputError("no responses to an altered stimulus: nothing to compare with the controls")
@@ -299,7 +318,6 @@ def readout(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], *, 
             "interval": f"pooled: 95 % percentile bootstrap over observers, {n_boot} resamples (slope: "
                         f"{min(n_boot, 1000)}), seed {seed}; means: t interval crossed over observers and stimuli "
                         "(kinencode.stimuli.sdt.crossed_mean)"}
-
 
 
 def _nan(v: float) -> float | None:

@@ -1,4 +1,4 @@
-"""Choose the stimuli to export: the trials named, or the n best by :data:`SELECTION_RULE`; the counterbalanced order."""
+"""Choose the stimuli to export: the trials named, or the n best by :data:`SELECTION_RULE`; the practice trials."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from kinencode.stimuli.rank import CLOSENESS, Row, contrast_sets, ranking, rows_
 from kinencode.trials import Trial, TrialSet
 
 __all__ = ["ALTERED_MIN", "BEST_CANDIDATES", "CONTROL_MAX", "SELECTION_RULE", "Clarity", "best_methods", "choose",
-           "counterbalanced"]
+           "practice_trials"]
 
 CONTROL_MAX = 0.1
 """A control is a clear non-encoder when ε̂ of the original is below this (the paper's clipping; mirrored for
@@ -155,14 +155,19 @@ def choose(bundle: Bundle, study: TrialSet, trial_ids: Sequence[str], n: int, me
     return [trials[t] for t in chosen_ids], rows, alts, selection
 
 
-def counterbalanced(trial_ids: Sequence[str], versions: Sequence[str], seed: int) -> list[tuple[int, str, str]]:
-    """(block, trial, version) in presentation order: the Latin square of the module docstring, shuffled per block."""
-    rng = np.random.default_rng(seed)
-    k = len(versions)
-    out = []
-    for b in range(k):
-        block = [(b, t, versions[(i + b) % k]) for i, t in enumerate(trial_ids)]
-        out.extend(block[i] for i in rng.permutation(len(block)))
-    return out
+def practice_trials(rows: dict[tuple[str, str], Row], chosen: Sequence[str], methods: Sequence[str],
+                    n: int) -> list[str]:
+    """n trials for practice, none of them chosen for the test: usable by every method first, then the closest to
+    the person's own movement (mean dist over the methods), then by id.
 
-
+    Raises:
+        InputError: fewer than n other trials.
+    """
+    taken = set(chosen)
+    candidates = sorted({t for t, _ in rows} - taken)
+    candidates = [t for t in candidates if all((t, m) in rows for m in methods)]
+    if len(candidates) < n:
+        raise InputError(f"{n} practice trials asked for, but only {len(candidates)} trials are left beside the "
+                         f"{len(taken)} of the test; ask for fewer (--practice)")
+    return sorted(candidates, key=lambda t: (not all(usable(rows[(t, m)]) for m in methods),
+                                             float(np.mean([rows[(t, m)].distance for m in methods])), t))[:n]

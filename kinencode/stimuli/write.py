@@ -23,7 +23,8 @@ from kinencode.alter.online import OnlineConfig
 from kinencode.stimuli.video import VIEWS, camera_for, frame_count, render_video
 from kinencode.stimuli.experiment import ExperimentConfig, jspsych_dir, write_experiment
 from kinencode.stimuli.rank import check_methods, human_ranges, original_row, usable
-from kinencode.stimuli.select import Clarity, best_methods, choose, counterbalanced
+from kinencode.stimuli.orders import ORDER_RULE, OrderDesign
+from kinencode.stimuli.select import Clarity, best_methods, choose, practice_trials
 from kinencode.trials import TrialSet
 
 if TYPE_CHECKING:
@@ -69,10 +70,11 @@ def _check_out(out: Path) -> None:
                          "so choose another --out")
 
 
-_CONDITION_COLUMNS = ("order", "block", "stimulus", "trial", "participant", "method", "condition", "display", "e_des",
-                      "source_label", "eps_before", "eps_after", "score", "success", "c", "distance",
+_CONDITION_COLUMNS = ("phase", "stimulus", "trial", "trial_index", "version_index", "display_index", "participant",
+                      "method", "condition", "display", "e_des", "source_label", "eps_before", "eps_after", "score", "success", "c", "distance",
                       "final_distance", "duration", "peak_speed", "peak_time", "normalised_jerk", "plausible",
-                      "failed", "reference", "matched", "n_frames", "fps", "video", "csv", "c3d", "joints")
+                      "failed", "reference", "matched", "n_frames", "fps", "video", "csv", "c3d", "joints",
+                      "order_rule")
 
 
 def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_ids: Sequence[str] = (), n: int = 5,
@@ -101,7 +103,7 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
         video: "point-light" (white wrist dot on black), "robot" (stick figure from FK of the IK joints) or "none".
         view: Viewpoint of :data:`kinencode.stimuli.video.VIEWS`.
         fps: Video frame rate [frames/s].
-        seed: Seeds the within-block shuffles of the presentation order.
+        seed: With each observer's id, seeds that observer's order (:mod:`kinencode.stimuli.orders`).
         online: T0, ΔT and matching of the online methods.
         size: Video width and height [px], both even.
         scene: Draw the table and the cubes faintly behind the movement.
@@ -165,62 +167,72 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
     held = set(bundle.validation_ids) if same else None
     rob = load_robot(robot)
     versions = ("original", *methods)
+    n_practice = experiment.n_practice if experiment is not None and video != "none" else 0
+    practice = [study.by_id(t) for t in practice_trials(rows, [t.id for t in trials], methods, n_practice)]
+    selection["practice"] = {"rule": "trials not chosen for the test: usable by every method first, then the "
+                                     "closest (mean dist), then id; the p-th shown in version p mod k",
+                             "trials": [t.id for t in practice]}
     settings = dict(trial_ids=list(trial_ids), n=n, methods=list(methods), e_des=e_des, robot=robot, video=video,
                     view=view, fps=fps, seed=seed, size=list(size), scene=scene, online=dataclasses.asdict(online),
-                    html=html is not None, clarity=dataclasses.asdict(clarity), controls=list(controls))
+                    html=html is not None, clarity=dataclasses.asdict(clarity), controls=list(controls),
+                    n_practice=n_practice)
+    # (trial, version, phase): every test trial in every version, then each practice trial in one version.
+    jobs = [(t, v, "test") for t in trials for v in versions]
+    jobs += [(t, versions[p % len(versions)], "practice") for p, t in enumerate(practice)]
 
     stimuli: dict[str, dict[str, Any]] = {}
     movements: dict[str, tuple] = {}
     with atomic_dir(out) as tmp:
         for sub in ("csv", "c3d", "joints") + (("video",) if video != "none" else ()) + (("html",) if html else ()):
             (tmp / sub).mkdir()
-        bar = tqdm(total=len(trials) * len(versions), desc="export", unit="stimulus", disable=not progress)
+        bar = tqdm(total=len(jobs), desc="export", unit="stimulus", disable=not progress)
         # File names come from trial ids, i.e. from data: cleaned, and never outside the folder.
-        names = safe_names([t.id for t in trials])
-        for trial in trials:
-            eps0 = float(bundle.encoder.predict(trial.velocity))
-            for version in versions:
-                if version == "original":
-                    row = original_row(trial, eps0, e_des, ranges, held is None or trial.id in held)
-                    stim, extras = original_trial(trial, bundle.encoder)
-                else:
-                    row = rows[(trial.id, version)]
-                    stim, extras = altered_trial(alts[(trial.id, version)], bundle.encoder)
-                sid = f"{names[trial.id]}_{version}"
-                files = {"csv": f"csv/{sid}.csv", "c3d": f"c3d/{sid}.c3d", "joints": f"joints/{sid}_{robot}.csv"}
-                write_csv([stim], tmp / files["csv"], extras={stim.id: extras})
-                write_c3d(stim, tmp / files["c3d"], extras={stim.id: extras})
-                ik = solve_trajectory(rob, stim.position)
-                write_joint_csv(ik, stim.dt, tmp / files["joints"])
-                if version == "original":
-                    human_ik = ik
-                if html is not None:
-                    files["html"] = f"html/{sid}.html"
-                    page = html(alts[(trial.id, methods[0] if version == "original" else version)],
-                                human_ik if version == "original" else ik, human_ik, robot, version == "original")
-                    (tmp / files["html"]).write_text(page, encoding="utf-8")
-                info = None
-                if video != "none":
-                    files["video"] = f"video/{sid}.mp4"
-                    info = render_video(tmp / files["video"], positions=stim.position, dt=stim.dt, fps=fps, view=camera,
-                                        kind=video, robot=rob, q=ik.q, scene=scene)
+        names = safe_names([t.id for t in trials + practice])
+        for trial, version, phase in jobs:
+            if version == "original":
+                eps0 = float(bundle.encoder.predict(trial.velocity))
+                row = original_row(trial, eps0, e_des, ranges, held is None or trial.id in held)
+                stim, extras = original_trial(trial, bundle.encoder)
+            else:
+                row = rows[(trial.id, version)]
+                stim, extras = altered_trial(alts[(trial.id, version)], bundle.encoder)
+            sid = f"{names[trial.id]}_{version}"
+            files = {"csv": f"csv/{sid}.csv", "c3d": f"c3d/{sid}.c3d", "joints": f"joints/{sid}_{robot}.csv"}
+            write_csv([stim], tmp / files["csv"], extras={stim.id: extras})
+            write_c3d(stim, tmp / files["c3d"], extras={stim.id: extras})
+            ik = solve_trajectory(rob, stim.position)
+            write_joint_csv(ik, stim.dt, tmp / files["joints"])
+            if version == "original":
+                human_ik = ik
+            if html is not None and phase == "test":
+                files["html"] = f"html/{sid}.html"
+                page = html(alts[(trial.id, methods[0] if version == "original" else version)],
+                            human_ik if version == "original" else ik, human_ik, robot, version == "original")
+                (tmp / files["html"]).write_text(page, encoding="utf-8")
+            info = None
+            if video != "none":
+                files["video"] = f"video/{sid}.mp4"
+                info = render_video(tmp / files["video"], positions=stim.position, dt=stim.dt, fps=fps, view=camera,
+                                    kind=video, robot=rob, q=ik.q, scene=scene)
+            if phase == "test":
                 movements[sid] = (stim, ik)
-                stimuli[sid] = {
-                    "stimulus": sid, "trial": trial.id, "participant": trial.participant, "method": version,
-                    "condition": "control" if version == "original" else "altered", "display": "normal",
-                    "source_label": "" if trial.label is None else trial.label,
-                    "figures": row.as_dict(), "checks": [dataclasses.asdict(c) for c in row.checks],
-                    "n_samples": stim.n_samples, "dt": stim.dt,
-                    "n_frames": info.n_frames if info else frame_count(stim.n_samples, stim.dt, fps),
-                    "ik": {"reachable_fraction": ik.reachable_fraction, "max_residual_m": float(ik.residual.max()),
-                           "max_joint_step_rad": ik.max_joint_step, "tol_m": ik.tol},
-                    "files": files,
-                }
-                bar.update(1)
+            stimuli[sid] = {
+                "stimulus": sid, "trial": trial.id, "participant": trial.participant, "method": version,
+                "condition": "control" if version == "original" else "altered", "display": "normal", "phase": phase,
+                "source_label": "" if trial.label is None else trial.label,
+                "figures": row.as_dict(), "checks": [dataclasses.asdict(c) for c in row.checks],
+                "n_samples": stim.n_samples, "dt": stim.dt,
+                "n_frames": info.n_frames if info else frame_count(stim.n_samples, stim.dt, fps),
+                "ik": {"reachable_fraction": ik.reachable_fraction, "max_residual_m": float(ik.residual.max()),
+                       "max_joint_step_rad": ik.max_joint_step, "tol_m": ik.tol},
+                "files": files,
+            }
+            bar.update(1)
         bar.close()
 
         if html is not None:
-            (tmp / "index.html").write_text(_index_html(study.name, stimuli.values()), encoding="utf-8")
+            (tmp / "index.html").write_text(_index_html(study.name, [s for s in stimuli.values()
+                                                                    if s["phase"] == "test"]), encoding="utf-8")
         median_duration = float(np.median([m.n_samples * m.dt for m, _ in movements.values()]))
         for j, display in enumerate(controls):
             for k, (sid, (stim, ik)) in enumerate(tqdm(list(movements.items()), desc=display, unit="video",
@@ -239,32 +251,31 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
                 stimuli[cid] = {**src, "stimulus": cid, "display": display, "source_stimulus": sid,
                                 "n_frames": info.n_frames, "duration_s": info.n_frames / fps, "files": files}
 
-        order = [(block, tid, version, "normal") for block, tid, version in
-                 counterbalanced([t.id for t in trials], versions, seed)]
-        for j, display in enumerate(controls):
-            # Each display control is a Latin square of its own, after the normal blocks, with its own shuffle.
-            order += [((j + 1) * len(versions) + block, tid, version, display) for block, tid, version in
-                      counterbalanced([t.id for t in trials], versions, seed + j + 1)]
-        presented = []
+        displays = ("normal", *controls)
+        design = OrderDesign(n_trials=len(trials), n_versions=len(versions), n_displays=len(displays), seed=seed)
+        listed = [(stimuli[f"{names[t.id]}_{v}"], None) for t, v, phase in jobs if phase == "practice"]
+        listed += [(stimuli[f"{names[t.id]}_{v}" + ("" if d == "normal" else f"_{d}")], (i, j, di))
+                   for di, d in enumerate(displays) for i, t in enumerate(trials) for j, v in enumerate(versions)]
+        items = []
         with (tmp / "conditions.csv").open("w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=_CONDITION_COLUMNS, lineterminator="\n")
             w.writeheader()
-            for k, (block, tid, version, display) in enumerate(order, start=1):
-                sid = f"{names[tid]}_{version}"
-                s = stimuli[sid if display == "normal" else f"{sid}_{display}"]
+            for s, where in listed:
                 fig = s["figures"]
-                presented.append({"order": k, "block": block + 1, "stimulus": s["stimulus"], "video": s["files"].get("video"),
-                                  "condition": s["condition"], "method": version, "display": display})
-                w.writerow({"order": k, "block": block + 1, "stimulus": s["stimulus"], "trial": tid,
-                            "participant": s["participant"], "method": version, "condition": s["condition"],
-                            "display": display,
-                            "e_des": e_des, "source_label": s["source_label"],
+                index = dict(zip(("trial_index", "version_index", "display_index"), where or ("", "", "")))
+                items.append({"stimulus": s["stimulus"], "video": s["files"].get("video"), "condition": s["condition"],
+                              "method": s["method"], "display": s["display"], "phase": s["phase"], **index})
+                w.writerow({"phase": s["phase"], "stimulus": s["stimulus"], "trial": s["trial"], **index,
+                            "participant": s["participant"], "method": s["method"], "condition": s["condition"],
+                            "display": s["display"], "e_des": e_des, "source_label": s["source_label"],
                             **{c: _cell(fig[c]) for c in ("eps_before", "eps_after", "score", "success", "c", "distance",
                                                           "final_distance", "duration", "peak_speed", "peak_time",
                                                           "normalised_jerk", "plausible", "failed", "reference",
                                                           "matched")},
                             "n_frames": s["n_frames"], "fps": f"{fps:g}", "video": s["files"].get("video", ""),
-                            "csv": s["files"]["csv"], "c3d": s["files"]["c3d"], "joints": s["files"]["joints"]})
+                            "csv": s["files"]["csv"], "c3d": s["files"]["c3d"], "joints": s["files"]["joints"],
+                            "order_rule": ORDER_RULE if where else "practice: the rows of phase practice, in this "
+                                                                   "order, before the test, for every observer"})
 
         manifest = {
             "kind": STIMULUS_KIND, "format_version": 1, "kinencode_version": kinencode.__version__,
@@ -276,17 +287,15 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
                       "is_training_study": same},
             "human_ranges": ranges.to_dict(),
             "selection": selection,
-            "counterbalancing": {"design": "latin-square", "blocks": len(versions), "versions": list(versions),
-                                 "rule": "block b shows the i-th trial in version (i + b) mod k; "
-                                         "within-block order: numpy.random.default_rng(seed).permutation per block",
-                                 "seed": seed, "order": [p["stimulus"] for p in presented],
-                                 "display_controls": "each display control is a Latin square of its own, after the "
-                                                     "normal blocks, shuffled with seed + 1, seed + 2, ... in turn"},
+            "counterbalancing": {"design": "latin-square per observer", **dataclasses.asdict(design),
+                                 "versions": list(versions), "displays": list(displays), "rule": ORDER_RULE,
+                                 "blocks": len(versions) * len(displays),
+                                 "practice": [s["stimulus"] for s, where in listed if where is None]},
             "controls": {c: CONTROLS[c] for c in controls},
             "video": None if video == "none" else {
                 "kind": video, "view": view, "camera": dataclasses.asdict(camera), "fps": fps, "codec": "h264",
                 "pix_fmt": "yuv420p", "audio": False, "frames": "round(n_samples * dt * fps); frame k shows t = k / fps"},
-            "experiment": (write_experiment(tmp, presented, experiment, node_modules) if node_modules is not None
+            "experiment": (write_experiment(tmp, items, design, experiment, node_modules) if node_modules is not None
                            else None),
             "trials": [t.id for t in trials],
             "stimuli": list(stimuli.values()),
