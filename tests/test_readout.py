@@ -1,4 +1,6 @@
-"""Readout: simulated observers of known sensitivity are read back with d′ in its interval; every input form reads."""
+"""Readout: simulated observers of known sensitivity are read back with d′ in its interval; the mean of per-observer
+d′ recovers the truth where pooling is biased, and its interval covers it at about its nominal rate; c has its sign;
+every input form reads, practice answers never count."""
 
 from __future__ import annotations
 
@@ -12,7 +14,9 @@ from scipy.stats import norm
 
 from kinencode.cli.main import entrypoint
 from kinencode.errors import InputError
-from kinencode.stimuli.readout import Response, d_prime, read_responses, read_set, readout
+from kinencode.stimuli.readout import Response, StimulusInfo, d_prime, read_responses, read_set, readout
+from kinencode.stimuli.sdt import crossed_mean, observer_sdt
+from kinencode.stimuli.simulate import SimulatedObservers, simulate
 
 N_STIM = 10
 
@@ -27,6 +31,10 @@ def _fake_set(folder: Path, n: int = N_STIM) -> Path:
                      "eps_before": eps0, "eps_after": eps0})
         rows.append({"stimulus": f"T{i}_online", "condition": "altered", "method": "online", "display": "normal",
                      "eps_before": eps0, "eps_after": 0.91 + 0.08 * i / (n - 1)})
+    for r in rows:
+        r["phase"] = "test"
+    rows.append({"stimulus": "P0_online", "condition": "altered", "method": "online", "display": "normal",
+                 "eps_before": 0.05, "eps_after": 0.95, "phase": "practice"})
     with (folder / "conditions.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
@@ -36,11 +44,11 @@ def _fake_set(folder: Path, n: int = N_STIM) -> Path:
     return folder
 
 
-def _simulate(n_observers: int, hit: float, fa: float, seed: int = 0) -> list[Response]:
+def _simulate(n_observers: int, hit: float, fa: float, seed: int = 0, n: int = N_STIM) -> list[Response]:
     rng = np.random.default_rng(seed)
     out = []
     for o in range(n_observers):
-        for i in range(N_STIM):
+        for i in range(n):
             for sid, p in ((f"T{i}_online", hit), (f"T{i}_original", fa)):
                 out.append(Response(f"obs{o:02d}", sid, int(rng.random() < p), float(rng.normal(900, 150))))
     return out
@@ -126,8 +134,16 @@ def test_the_command_writes_the_json_contract_and_the_figures(tmp_path, capsys):
                 "--figures", str(tmp_path / "fig"), "--n-boot", "500"])
     report = json.loads((tmp_path / "o.json").read_text())
     assert {"n_observers", "n_responses", "stimuli", "methods", "eps_slope"} <= set(report)
-    assert {"hit_rate", "false_alarm_rate", "d_prime", "d_prime_ci", "criterion"} <= set(report["methods"]["online"])
+    m = report["methods"]["online"]
+    assert {"hit_rate", "false_alarm_rate", "d_prime", "d_prime_ci", "criterion"} <= set(m)  # pooled, as before
+    assert {"per_observer", "d_prime_mean", "d_prime_mean_ci", "mixed_model"} <= set(m)  # DESIGN.md's study keys
+    assert {"estimate", "ci", "method"} == set(m["mixed_model"]) and len(m["mixed_model"]["ci"]) == 2
+    assert [set(o) for o in m["per_observer"]] == [{"observer", "hit_rate", "false_alarm_rate", "d_prime",
+                                                    "criterion", "n"}] * 12
     assert {"slope", "ci"} <= set(report["eps_slope"]) and isinstance(report["stimuli"], list)
+    s = report["eps_slope"]
+    assert len(s["per_observer"]) == 12 and s["slope_mean_ci"][0] < s["slope_mean"] < s["slope_mean_ci"][1]
+    assert s["slope_mean_ci"][0] > 0 and s["mixed_model"]["estimate"] > 0 and "pooled" in report["pooled"]
     for name in ("psychometric.png", "d_prime.png", "observer_d_prime.png"):
         assert (tmp_path / "fig" / name).read_bytes()[:4] == b"\x89PNG"
     assert "d′" in capsys.readouterr().out
@@ -135,3 +151,137 @@ def test_the_command_writes_the_json_contract_and_the_figures(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         entrypoint(["readout", "--stimuli", str(folder), "--responses", str(tmp_path / "bad.csv")])
     assert e.value.code == 2
+
+
+def _stimuli(n: int) -> dict[str, StimulusInfo]:
+    """n controls and n altered stimuli (one method), as read_set gives them."""
+    out = {}
+    for i in range(n):
+        out[f"T{i:02d}_original"] = StimulusInfo(f"T{i:02d}_original", "control", "original", "normal", 0.05, 0.05)
+        out[f"T{i:02d}_online"] = StimulusInfo(f"T{i:02d}_online", "altered", "online", "normal", 0.05, 0.95)
+    return out
+
+
+@pytest.mark.parametrize("hit, fa", [(0.9, 0.4), (0.6, 0.1)])
+def test_criterion_has_the_sign_of_the_bias_with_asymmetric_rates(tmp_path, hit, fa):
+    """c = −(z(H) + z(F)) / 2: liberal observers (many "encodes", H 0.9, F 0.4) have c < 0, conservative ones
+    (H 0.6, F 0.1) c > 0, by the same amount here; a sign error in c flips both."""
+    info, _ = read_set(_fake_set(tmp_path / "set", n=40))
+    true_c = -(norm.ppf(hit) + norm.ppf(fa)) / 2
+    assert abs(true_c) == pytest.approx(0.514, abs=1e-3)
+    m = readout(info, _simulate(40, hit, fa, seed=5, n=40), n_boot=500, mixed=False)["methods"]["online"]
+    print(f"H {hit}, F {fa}: true c {true_c:+.3f}; pooled c {m['criterion']:+.3f} {m['criterion_ci']}, mean c "
+          f"{m['criterion_mean']:+.3f} {m['criterion_mean_ci']}")
+    for c, ci in ((m["criterion"], m["criterion_ci"]), (m["criterion_mean"], m["criterion_mean_ci"])):
+        assert np.sign(c) == np.sign(true_c) and abs(c - true_c) < 0.12 and ci[0] < c < ci[1]
+        assert np.sign(ci[0]) == np.sign(ci[1]) == np.sign(true_c)
+    assert m["criterion_ci"][0] < true_c < m["criterion_ci"][1]
+    per = m["per_observer"]
+    assert np.mean([np.sign(o["criterion"]) == np.sign(true_c) for o in per]) > 0.8
+    o = per[0]  # each observer's c and d′ from their own log-linear rates
+    assert o["criterion"] == pytest.approx(-(norm.ppf(o["hit_rate"]) + norm.ppf(o["false_alarm_rate"])) / 2)
+    assert o["d_prime"] == pytest.approx(norm.ppf(o["hit_rate"]) - norm.ppf(o["false_alarm_rate"]))
+    assert o["n"] == 2 * 40
+
+
+def test_per_observer_mean_recovers_the_true_d_prime_where_pooling_is_biased():
+    """Observers whose criteria differ (sd 0.8) and stimuli of different strengths: pooling the counts pulls d′
+    toward 0 (its interval excludes the truth); the mean of per-observer d′ and the mixed model recover it."""
+    obs = SimulatedObservers(n=30, d_prime=1.5, d_prime_sd=0.2, criterion_sd=0.8, stimulus_sd=0.2)
+    responses, truth = simulate(_stimuli(40), obs, seed=1)
+    m = readout(_stimuli(40), responses, n_boot=1000, seed=0)["methods"]["online"]
+    true = truth["true_d_prime"]
+    print(f"true mean d' {true:.3f}: per-observer mean {m['d_prime_mean']:.3f} {m['d_prime_mean_ci']}, pooled "
+          f"{m['d_prime']:.3f} {m['d_prime_ci']}; mixed model {m['mixed_model']['estimate']:.3f} "
+          f"{m['mixed_model']['ci']} (its truth: d' at a typical stimulus, {truth['conditional_d_prime']})")
+    lo, hi = m["d_prime_mean_ci"]
+    assert lo < true < hi and abs(m["d_prime_mean"] - true) < 0.15
+    assert m["d_prime"] < true - 0.2 and m["d_prime_ci"][1] < true, "pooling over criteria is biased toward 0"
+    assert abs(m["mixed_model"]["estimate"] - truth["conditional_d_prime"]) < 0.25
+    assert m["mixed_model"]["method"].startswith("statsmodels BinomialBayesMixedGLM")
+    assert len(m["per_observer"]) == 30 and m["d_prime_mean"] == pytest.approx(
+        np.mean([o["d_prime"] for o in m["per_observer"]]))
+
+
+def test_the_mean_d_prime_interval_covers_the_truth_at_about_95_percent_in_200_simulated_studies():
+    """24 observers, 12 trials in 2 versions (12 signal, 12 noise stimuli), criteria and stimulus strengths that
+    vary: the interval crossed over observers and stimuli covers the true mean d′ in 0.90-0.98 of 200 studies; the
+    t interval over observers alone (the stimuli taken as fixed) covers it less often (docs/design.md: other
+    designs, and the log-linear rule's bias that lowers the coverage with fewer stimuli)."""
+    stimuli = _stimuli(12)
+    sids = sorted(stimuli)
+    signal = np.array([stimuli[s].condition == "altered" for s in sids])
+    obs = SimulatedObservers(n=24, d_prime=1.5, d_prime_sd=0.3, criterion_sd=0.5, stimulus_sd=0.3)
+    crossed = observers_only = 0
+    for k in range(200):
+        responses, truth = simulate(stimuli, obs, seed=1000 + k)
+        y = np.array([r.response for r in sorted(responses, key=lambda r: (r.observer, r.stimulus))], float)
+        y = y.reshape(obs.n, len(sids))
+        ci = crossed_mean(y, lambda m: observer_sdt(m, signal)[0])["ci"]
+        crossed += ci[0] < truth["true_d_prime"] < ci[1]
+        d = observer_sdt(y, signal)[0]
+        half = float(student_t_ppf(0.975, obs.n - 1)) * d.std(ddof=1) / np.sqrt(obs.n)
+        observers_only += abs(d.mean() - truth["true_d_prime"]) < half
+    print(f"coverage of the mean d' 95 % CI in 200 studies: crossed {crossed / 200:.3f}, "
+          f"over observers only {observers_only / 200:.3f}")
+    assert 0.90 <= crossed / 200 <= 0.98
+    assert observers_only < crossed
+
+
+def student_t_ppf(q: float, df: int) -> float:
+    from scipy.stats import t
+
+    return t.ppf(q, df)
+
+
+def test_a_practice_stimulus_answered_in_the_test_is_an_error_and_practice_rows_are_skipped(tmp_path):
+    info, _ = read_set(_fake_set(tmp_path / "set"))
+    assert info["P0_online"].phase == "practice" and info["T0_online"].phase == "test"
+    bad = tmp_path / "bad.csv"
+    bad.write_text("observer,stimulus,response,rt_ms\nA,T0_online,1,800\nA,P0_online,1,700\n")
+    with pytest.raises(InputError, match="row 3: stimulus 'P0_online' is a practice stimulus"):
+        read_responses([bad], info)
+    exp = tmp_path / "exp.csv"
+    exp.write_text("task,phase,stimulus_id,encodes,rt,observer\nchoice,practice,P0_online,1,500,C\n"
+                   "choice,test,P0_online,1,640,C\n")
+    with pytest.raises(InputError, match="row 3: .*practice stimulus"):
+        read_responses([exp], info)
+    fine = tmp_path / "fine.csv"
+    fine.write_text("task,phase,stimulus_id,encodes,rt,observer\nchoice,practice,P0_online,1,500,C\n"
+                    "choice,test,T0_online,1,640,C\n")
+    assert [r.stimulus for r in read_responses([fine], info)] == ["T0_online"]
+    twice = [Response("A", "T0_online", 1), Response("A", "T0_online", 0), Response("A", "T0_original", 0)]
+    with pytest.raises(InputError, match="answered stimulus 'T0_online' twice"):
+        readout(info, twice, n_boot=100, mixed=False)
+
+
+def test_the_report_does_not_depend_on_the_order_of_the_answers(tmp_path):
+    info, _ = read_set(_fake_set(tmp_path / "set"))
+    answers = _simulate(6, 0.8, 0.3, seed=3)
+    shuffled = [answers[i] for i in np.random.default_rng(0).permutation(len(answers))]
+    assert readout(info, answers, n_boot=200, mixed=False) == readout(info, shuffled, n_boot=200, mixed=False)
+
+
+def test_simulate_and_plan_from_the_command_line(tmp_path, capsys):
+    folder = _fake_set(tmp_path / "set")
+    sim, truth = tmp_path / "sim.csv", tmp_path / "truth.json"
+    entrypoint(["readout", "--stimuli", str(folder), "--simulate", "--out", str(sim), "--observers", "10",
+                "--d-prime", "2", "--criterion-sd", "0.4", "--json", str(truth), "--seed", "4"])
+    t = json.loads(truth.read_text())
+    assert t["parameters"]["n"] == 10 and t["conditional_d_prime"] == 2.0
+    info, _ = read_set(folder)
+    answers = read_responses([sim], info)
+    assert len(answers) == 10 * 2 * N_STIM and {r.observer for r in answers} == {f"S{k:02d}" for k in range(1, 11)}
+    assert "P0_online" not in {r.stimulus for r in answers}  # practice is not answered
+    plan_json = tmp_path / "plan.json"
+    entrypoint(["readout", "--stimuli", str(folder), "--responses", str(sim), "--plan", "--target-ci", "0.9",
+                "--json", str(plan_json), "--figures", str(tmp_path / "fig")])
+    p = json.loads(plan_json.read_text())["methods"]["online"]
+    widths = p["ci_width_median"]
+    print(dict(zip(p["n_observers"], widths)), "needed", p["needed"])
+    assert widths[0] > widths[-1] and all(a >= b - 0.05 for a, b in zip(widths, widths[1:]))
+    assert p["needed"] is not None and widths[p["n_observers"].index(p["needed"])] <= 0.9
+    k = p["n_observers"].index(p["needed"])
+    assert k == 0 or widths[k - 1] > 0.9
+    assert (tmp_path / "fig" / "plan.png").read_bytes()[:4] == b"\x89PNG"
+    assert "observers for a mean-d′ 95 % CI" in capsys.readouterr().out

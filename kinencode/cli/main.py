@@ -351,48 +351,139 @@ def export(
 
 def readout(
     stimuli: Path,
-    responses: tuple[Path, ...],
+    responses: tuple[Path, ...] = (),
+    db: Path | None = None,
     json: Path | None = None,
     figures: Path | None = None,
     encodes_key: str | None = None,
     n_boot: int = 2000,
     seed: int = 0,
+    simulate: bool = False,
+    out: Path = Path("responses_simulated.csv"),
+    observers: int = 24,
+    d_prime: float = 1.5,
+    d_prime_sd: float = 0.3,
+    criterion: float = 0.0,
+    criterion_sd: float = 0.5,
+    stimulus_sd: float = 0.3,
+    plan: bool = False,
+    target_ci: float = 0.5,
 ) -> None:
-    """What observers read: per stimulus, per method against the controls (d′, c), and P("encodes") against ε̂.
+    """What observers read: per stimulus, per method against the controls (d′, c per observer, their mean, a mixed
+    model, the pooled figures), and P("encodes") against ε̂. Or --simulate answers, or --plan a study's size.
 
     Args:
         stimuli: the stimulus set the observers saw (the folder of `kinencode export`).
         responses: response files: the set's experiment CSV, PsychoPy's CSV, or observer,stimulus,response,rt_ms.
-        json: write the report here (n_observers, n_responses, stimuli, methods, observers, eps_slope).
-        figures: write the psychometric plot, d′ per method and per-observer d′ here (PNG).
+        db: the answers database of `kinencode collect` (instead of, or beside, response files).
+        json: write the report here (n_observers, n_responses, stimuli, methods, observers, eps_slope); with
+            --simulate the truth the answers were drawn from; with --plan the plan.
+        figures: write the psychometric plot, d′ per method and per-observer d′ here (PNG); with --plan the CI width
+            against the number of observers (plan.png).
         encodes_key: the key meaning "encodes" in a PsychoPy file (default: the set's experiment's).
-        n_boot: bootstrap resamples over observers for the 95 % intervals.
-        seed: seeds the bootstrap.
+        n_boot: bootstrap resamples over observers for the pooled figures' 95 % intervals.
+        seed: seeds the bootstrap, the mixed models' fits, --simulate and --plan.
+        simulate: write simulated observers' answers to every test stimulus of the set to --out (tidy CSV), drawn
+            from --observers, --d-prime, --d-prime-sd, --criterion, --criterion-sd, --stimulus-sd (probit units).
+        out: where --simulate writes.
+        observers: --simulate: how many observers (S01, S02, …).
+        d_prime: --simulate: their mean d′ at a typical stimulus.
+        d_prime_sd: --simulate: the sd of their d′.
+        criterion: --simulate: their mean criterion c.
+        criterion_sd: --simulate: the sd of their criteria.
+        stimulus_sd: --simulate: the sd of the stimuli's strengths.
+        plan: from the pilot's answers (--responses / --db), how many observers give a mean-d′ 95 % CI at most
+            --target-ci wide (resampling the pilot's observers and stimuli).
+        target_ci: --plan: the target width of the CI.
     """
     from kinencode.stimuli.readout import read_responses, read_set
     from kinencode.stimuli.readout import readout as run
 
-    if not responses:
-        raise InputError("give at least one response file (--responses FILE …)")
     if n_boot < 100:
         raise InputError(f"--n-boot must be at least 100, got {n_boot}")
     info, manifest = read_set(stimuli)
+    if simulate:
+        from kinencode.stimuli.simulate import SimulatedObservers, simulate as draw, write_responses
+
+        params = SimulatedObservers(n=observers, d_prime=d_prime, d_prime_sd=d_prime_sd, criterion=criterion,
+                                    criterion_sd=criterion_sd, stimulus_sd=stimulus_sd)
+        answers, truth = draw(info, params, seed=seed)
+        write_responses(answers, out)
+        print(f"wrote {len(answers)} simulated answers of {observers} observers to {out}; the truth: mean d′ over "
+              f"observers {truth['true_d_prime']:.3f} (d′ {d_prime:g} at a typical stimulus, stimulus sd "
+              f"{stimulus_sd:g})")
+        _write_json(json, truth)
+        return
+    if not responses and db is None:
+        raise InputError("give response files (--responses FILE …) or the database of kinencode collect (--db FILE)")
     key = encodes_key or ((manifest.get("experiment") or {}).get("config") or {}).get("encodes_key")
-    report = run(info, read_responses(responses, info, encodes_key=key), n_boot=n_boot, seed=seed)
+    answers = read_responses(responses, info, encodes_key=key) if responses else []
+    if db is not None:
+        from kinencode.stimuli.store import AnswerStore, set_sha256
+
+        store = AnswerStore(db, set_sha256(stimuli), create=False)
+        try:
+            answers += store.responses()
+        finally:
+            store.close()
+        if not answers:
+            raise InputError(f"{db}: no answers yet")
+    if plan:
+        from kinencode.stimuli.plan import plan as size, write_plan_figure
+
+        result = size(info, answers, target_ci, seed=seed)
+        for m, r in result["methods"].items():
+            widths = ", ".join(f"{n}: {w:.2f}" for n, w in zip(r["n_observers"], r["ci_width_median"]))
+            print(f"{m}: {r['needed'] or 'more than ' + str(max(r['n_observers']))} observers for a mean-d′ 95 % CI "
+                  f"at most {target_ci:g} wide (median width by observers: {widths})")
+        _write_json(json, result)
+        if figures is not None:
+            figures.mkdir(parents=True, exist_ok=True)
+            print(f"wrote {write_plan_figure(result, figures / 'plan.png')}")
+        return
+    report = run(info, answers, n_boot=n_boot, seed=seed)
     print(f"{report['n_observers']} observer(s), {report['n_responses']} response(s)")
-    print(f"{'method':<28} {'hit':>6} {'FA':>6} {'d′':>6}  {'95 % CI':<15} {'c':>6}")
+    print(f"{'method':<24} {'mean d′':>7}  {'95 % CI':<15} {'mixed d′':>8}  {'95 % CI':<15} {'pooled d′':>9} "
+          f"{'pooled c':>8}")
     for m, r in report["methods"].items():
-        lo, hi = r["d_prime_ci"]
-        print(f"{m:<28} {r['hit_rate']:6.3f} {r['false_alarm_rate']:6.3f} {r['d_prime']:6.2f}  "
-              f"[{lo:5.2f}, {hi:5.2f}]  {r['criterion']:6.2f}")
+        mm = r["mixed_model"] or {"estimate": float("nan"), "ci": [float("nan")] * 2}
+        print(f"{m:<24} {r['d_prime_mean']:7.2f}  [{r['d_prime_mean_ci'][0]:5.2f}, {r['d_prime_mean_ci'][1]:5.2f}]  "
+              f"{mm['estimate']:8.2f}  [{mm['ci'][0]:5.2f}, {mm['ci'][1]:5.2f}]  {r['d_prime']:9.2f} "
+              f"{r['criterion']:8.2f}")
     s = report["eps_slope"]
-    print(f"P(encodes) = σ({s['intercept']:.2f} + {s['slope']:.2f} ε̂), slope 95 % CI [{s['ci'][0]:.2f}, {s['ci'][1]:.2f}]")
+    print(f"slope of P(encodes) on ε̂ (logit): mean over observers {s['slope_mean']:.2f} "
+          f"[{s['slope_mean_ci'][0]:.2f}, {s['slope_mean_ci'][1]:.2f}]; pooled σ({s['intercept']:.2f} + "
+          f"{s['slope']:.2f} ε̂), 95 % CI [{s['ci'][0]:.2f}, {s['ci'][1]:.2f}]")
     _write_json(json, report)
     if figures is not None:
         from kinencode.model.figures import write_readout_figures
 
         for path in write_readout_figures(report, figures):
             print(f"wrote {path}")
+
+
+def collect(stimuli: Path, db: Path = Path("responses.sqlite"), host: str = "127.0.0.1", port: int = 8090,
+            token: str | None = None) -> None:
+    """Serve a stimulus set's experiment to observers' browsers and store each answer as it is given (SQLite).
+
+    Args:
+        stimuli: the stimulus set (the folder of `kinencode export`, with its experiment).
+        db: the answers database (created when missing; one set per database); `kinencode readout --db` reads it.
+        host: interface to listen on; 127.0.0.1 unless observers use other machines.
+        port: port to listen on.
+        token: when given, every request must carry it (observers open experiment/?observer=ID&token=TOKEN).
+    """
+    import uvicorn
+
+    from kinencode.stimuli.collect import build_app, listen
+
+    app = build_app(stimuli, db, token=token)
+    sock = listen(host, port)
+    url = f"http://{host}:{sock.getsockname()[1]}/"
+    query = f"&token={token}" if token else ""
+    print(f"collecting answers to {stimuli} into {db}; progress: {url}{'?token=' + token if token else ''}; "
+          f"observers open {url}experiment/?observer=ID{query}", flush=True)
+    uvicorn.Server(uvicorn.Config(app, log_level="warning", access_log=False)).run(sockets=[sock])
 
 
 def publish(
@@ -460,7 +551,8 @@ def _live_cli(args: list[str]) -> None:
 
 
 COMMANDS = {"synth": synth, "convert": convert, "train": train, "alter": alter, "evaluate": evaluate, "export": export,
-            "readout": readout, "bench": bench, "serve": serve, "publish": publish, "live": live}
+            "readout": readout, "collect": collect, "bench": bench, "serve": serve, "publish": publish,
+            "live": live}
 
 
 def _parse_and_run(args: list[str]) -> None:

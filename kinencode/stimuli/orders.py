@@ -20,8 +20,8 @@ from __future__ import annotations
 import dataclasses
 import re
 
-__all__ = ["ORDER_RULE", "OBSERVER_ID", "OrderDesign", "Presented", "check_observer", "observer_index",
-           "observer_order", "order_seed"]
+__all__ = ["ORDER_RULE", "OBSERVER_ID", "OrderDesign", "Presented", "observer_index", "observer_order",
+           "order_seed"]
 
 OBSERVER_ID = re.compile(r"[A-Za-z0-9_-]{1,64}")
 """A valid observer id (the experiment and ``kinencode collect`` refuse others)."""
@@ -51,15 +51,6 @@ def _lowbias32(x: int) -> int:
     x = (x * 0x846CA68B) & _MASK
     x ^= x >> 16
     return x
-
-
-def check_observer(observer: str) -> str:
-    """The id itself when it is ``[A-Za-z0-9_-]{1,64}``; else ValueError (an InputError)."""
-    from kinencode.errors import InputError
-
-    if not isinstance(observer, str) or not OBSERVER_ID.fullmatch(observer):
-        raise InputError(f"observer id {observer!r} is not 1 to 64 of A-Z, a-z, 0-9, _ and -")
-    return observer
 
 
 def observer_index(observer: str) -> int:
