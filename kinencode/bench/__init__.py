@@ -18,7 +18,8 @@ from kinencode.trials import TrialSet
 
 __all__ = ["GROUPS", "ON_REQUEST", "Record", "format_records", "record", "run_benchmarks"]
 
-GROUPS = ("table", "online", "encoder", "ik", "corrector", "stimuli", "live", "app", "load", "browser", "scale")
+GROUPS = ("table", "online", "encoder", "ik", "corrector", "stimuli", "live", "app", "load", "browser", "scale",
+          "collect")
 """The groups a plain ``kinencode bench`` runs, in order; group ``g`` is ``kinencode.bench.<g>.run``."""
 
 ON_REQUEST = ("soak",)

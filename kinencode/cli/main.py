@@ -216,7 +216,8 @@ def bench(only: tuple[str, ...] = (), repeats: int = 5, json: Path | None = None
     """Measure the hot paths side by side (medians, ratios to their baselines) on the embedded bundle and study.
 
     Args:
-        only: benchmark groups to run (table, online, encoder, ik, corrector, stimuli, live, app; and soak, run only
+        only: benchmark groups to run (table, online, encoder, ik, corrector, stimuli, live, app, load, browser, scale,
+            collect; and soak, run only
             when named: the live chain over TCP and LSL at once for --soak-minutes); default: all but soak.
         repeats: repeats per timed figure (the median is reported).
         json: write the records here (docs/design.md schema).

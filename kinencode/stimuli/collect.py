@@ -197,8 +197,6 @@ def build_app(folder: str | Path, db: str | Path, *, token: str | None = None):
         return FileResponse(path)
 
     async def gate(request: Request, call_next):
-        if token is None:
-            return await call_next(request)
         given = (request.query_params.get("token") or request.cookies.get(_COOKIE)
                  or request.headers.get("x-kinencode-token") or "")
         if not hmac.compare_digest(given.encode(), token.encode()):
@@ -216,7 +214,8 @@ def build_app(folder: str | Path, db: str | Path, *, token: str | None = None):
         yield
         store.close()
 
-    app = Starlette(routes=routes, middleware=[Middleware(BaseHTTPMiddleware, dispatch=gate)], lifespan=lifespan)
+    gated = [Middleware(BaseHTTPMiddleware, dispatch=gate)] if token is not None else []
+    app = Starlette(routes=routes, middleware=gated, lifespan=lifespan)
     app.state.store = store
     return app
 
