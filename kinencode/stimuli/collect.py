@@ -64,10 +64,9 @@ class _Study:
         self.n_trials = len(self.by_index)
         config = (self.manifest.get("experiment") or {}).get("config") or {}
         self.confidence_levels = int(config.get("confidence_levels", 9))
-        self.files = {"experiment/index.html": folder / "experiment" / "index.html"} if self.manifest.get("experiment") else {}
-        for rel in self.manifest.get("files", {}):
-            if rel.startswith(("experiment/lib/", "video/")):
-                self.files[rel] = folder / rel
+        listed = ["experiment/index.html", *self.manifest.get("files", {})]
+        self.files = {rel: folder / rel for rel in listed
+                      if rel.startswith(("experiment/", "video/")) and (folder / rel).is_file()}
 
     @functools.lru_cache(maxsize=4096)
     def places(self, observer: str) -> dict[str, int]:
