@@ -1,5 +1,6 @@
 """The exported browser experiment, run end to end in Chromium from disk with the network refused: instructions,
-practice, every stimulus video playing from the set, answers by key presses, a CSV download that readout reads."""
+practice (other trials), every stimulus video playing from the set in the observer's own order (the page's order is
+kinencode.stimuli.orders's), answers by key presses, a CSV download that readout reads."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import json
 import pytest
 
 from kinencode.cli.main import entrypoint
+from kinencode.stimuli.orders import OrderDesign, observer_order, order_seed
 
 from browser import app_data, browser  # noqa: F401  (fixtures)
 from conftest import require
@@ -33,11 +35,25 @@ def stimulus_set(app_data, tmp_path_factory):  # noqa: F811
                           progress=False)
 
 
-def test_the_experiment_runs_offline_from_disk_and_its_answers_read_back(browser, stimulus_set, tmp_path):  # noqa: F811
+def expected_order(stimulus_set, observer: str) -> tuple[list[str], list[str]]:
+    """(practice stimuli, the observer's test order) of the set, computed in Python."""
     with open(stimulus_set / "conditions.csv", newline="") as f:
-        order = [r["stimulus"] for r in csv.DictReader(f)]
+        rows = list(csv.DictReader(f))
+    c = json.loads((stimulus_set / "manifest.json").read_text())["counterbalancing"]
+    design = OrderDesign(c["n_trials"], c["n_versions"], c["n_displays"], c["seed"])
+    by = {(int(r["display_index"]), int(r["trial_index"]), int(r["version_index"])): r["stimulus"]
+          for r in rows if r["phase"] == "test"}
+    return ([r["stimulus"] for r in rows if r["phase"] == "practice"],
+            [by[(p.display_index, p.trial_index, p.version_index)] for p in observer_order(design, observer)])
+
+
+def test_the_experiment_runs_offline_from_disk_and_its_answers_read_back(browser, stimulus_set, tmp_path):  # noqa: F811
+    practice, order = expected_order(stimulus_set, "obs-7")
     manifest = json.loads((stimulus_set / "manifest.json").read_text())
     n_practice = manifest["experiment"]["n_practice"]
+    assert n_practice == len(practice) == 2 and not set(practice) & set(order)
+    assert {s.rsplit("_", 1)[0] for s in practice}.isdisjoint(s.rsplit("_", 1)[0] for s in order), \
+        "practice shows other trials than the test"
     context = browser.new_context(accept_downloads=True, offline=True)
     asked = []  # anything but the set's own files is refused, and recorded
 
@@ -77,12 +93,16 @@ def test_the_experiment_runs_offline_from_disk_and_its_answers_read_back(browser
         raise
     finally:
         context.close()
-    assert shown == order[:n_practice] + order, "the videos follow the counterbalanced order of conditions.csv"
+    assert shown == practice + order, "the practice, then the observer's own order (kinencode.stimuli.orders)"
     assert asked == [], f"the experiment asked the network for {asked}"
     report_path = tmp_path / "report.json"
     entrypoint(["readout", "--stimuli", str(stimulus_set), "--responses", str(saved), "--json", str(report_path),
                 "--n-boot", "200"])
     report = json.loads(report_path.read_text())
+    with open(saved, newline="") as f:
+        choices = [r for r in csv.DictReader(f) if r["task"] == "choice" and r["phase"] == "test"]
+    assert [int(r["order_index"]) for r in choices] == list(range(1, len(order) + 1))
+    assert {r["order_seed"] for r in choices} == {str(order_seed(3, "obs-7"))}
     assert report["n_observers"] == 1 and report["n_responses"] == len(order)
     per = {s["stimulus"]: s for s in report["stimuli"]}
     assert set(per) == set(order)
@@ -92,16 +112,39 @@ def test_the_experiment_runs_offline_from_disk_and_its_answers_read_back(browser
     assert "offline_exact" in report["methods"]
 
 
-def test_without_an_observer_in_the_url_a_first_screen_asks_for_it(browser, stimulus_set, tmp_path):  # noqa: F811
+def test_without_an_observer_in_the_url_a_first_screen_asks_for_a_valid_one(browser, stimulus_set, tmp_path):  # noqa: F811
     context = browser.new_context(offline=True)
     page = context.new_page()
     try:
         page.goto((stimulus_set / "experiment" / "index.html").as_uri())
         page.get_by_text("Your observer id").wait_for(timeout=30_000)
+        page.locator("input[type=text]").fill("obs 9/..")
+        page.locator("#jspsych-survey-text-next").click()
+        page.get_by_text("Use 1 to 64 letters").wait_for(timeout=10_000)
         page.locator("input[type=text]").fill("obs-9")
         page.locator("#jspsych-survey-text-next").click()
         page.get_by_text("moving dots").wait_for(timeout=10_000)
-        observer = page.evaluate("() => jsPsych.data.get().values().at(-1).observer")
+        observer = page.evaluate("() => [KINENCODE.observer, new URL(location.href).searchParams.get('observer')]")
     finally:
         context.close()
-    assert observer == "obs-9"
+    assert observer == ["obs-9", "obs-9"]
+
+
+def test_the_pages_orders_are_the_pythons(browser, stimulus_set):  # noqa: F811
+    """The page computes each observer's order itself; for ids with a number and without, it is the Python one."""
+    context = browser.new_context(offline=True)
+    page = context.new_page()
+    ids = ["S01", "S02", "S0000000017", "anna", "x_y-z", "Obs123456789012"]
+    designs = [OrderDesign(2, 2, 1, 3), OrderDesign(9, 4, 3, 123456789), OrderDesign(40, 2, 1, 0)]
+    try:
+        page.goto((stimulus_set / "experiment" / "index.html").as_uri() + "?observer=S01")
+        page.get_by_text("moving dots").wait_for(timeout=30_000)
+        for d in designs:
+            got = page.evaluate("([d, ids]) => ids.map((id) => KINENCODE_ORDERS.observerOrder(d, id))",
+                                [d.__dict__, ids])
+            for oid, js in zip(ids, got):
+                assert js == [p.__dict__ for p in observer_order(d, oid)], (d, oid)
+        seeds = page.evaluate("(ids) => ids.map((id) => KINENCODE_ORDERS.orderSeed(7, id))", ids)
+    finally:
+        context.close()
+    assert seeds == [order_seed(7, i) for i in ids]

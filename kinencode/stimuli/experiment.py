@@ -365,10 +365,11 @@ async function run(observer) {
     const videos = SETTINGS.practice.concat(todo.map((p) => p.item)).map((t) => t.video);
     await new Promise((resolve) => jsPsych.pluginAPI.preloadVideo(videos, resolve, () => {}, resolve));
   }
-  window.KINENCODE = {observer: observer, order: order, outbox: outbox};
+  window.KINENCODE = {observer: observer, order: order, outbox: outbox, jsPsych: jsPsych};
   jsPsych.run(timeline);
 }
 
+window.KINENCODE_ORDERS = {observerOrder: observerOrder, orderSeed: orderSeed, observerIndex: observerIndex};
 const given = new URLSearchParams(location.search).get("observer");
 if (given && ID.test(given)) run(given); else askObserver();
 </script>
