@@ -206,7 +206,7 @@ def test_per_observer_mean_recovers_the_true_d_prime_where_pooling_is_biased():
 def test_the_mean_d_prime_interval_covers_the_truth_at_about_95_percent_in_200_simulated_studies():
     """24 observers, 12 trials in 2 versions (12 signal, 12 noise stimuli), criteria and stimulus strengths that
     vary: the interval crossed over observers and stimuli covers the true mean d′ in 0.90-0.98 of 200 studies; the
-    t interval over observers alone (the stimuli taken as fixed) covers it less often (docs/design.md: other
+    t interval over observers alone (the stimuli taken as fixed) covers it less often (docs/perception_study.md: other
     designs, and the log-linear rule's bias that lowers the coverage with fewer stimuli)."""
     stimuli = _stimuli(12)
     sids = sorted(stimuli)

@@ -22,7 +22,7 @@ from kinencode.io.atomic import sha256
 from kinencode.alter.online import OnlineConfig
 from kinencode.stimuli import export_stimuli, rank_trials, write
 from kinencode.stimuli.rank import contrast_sets, ranking
-from kinencode.stimuli.select import counterbalanced
+from kinencode.stimuli.orders import ORDER_RULE
 
 from conftest import require
 
@@ -92,18 +92,6 @@ def test_online_rows_are_checked_at_t0_and_at_every_change_of_c(pair):
     assert set(np.flatnonzero(np.diff(a.c)) + 1) <= set(s.tolist())
 
 
-def test_latin_square_shows_each_trial_once_per_block_and_in_every_version():
-    trials, versions = [f"T{i}" for i in range(5)], ("original", "online", "offline_exact")
-    order = counterbalanced(trials, versions, seed=3)
-    assert len(order) == len(trials) * len(versions)
-    assert len({(t, v) for _, t, v in order}) == len(order)
-    for b in range(len(versions)):
-        assert sorted(t for blk, t, _ in order if blk == b) == sorted(trials)
-    for t in trials:
-        assert sorted(v for _, tt, v in order if tt == t) == sorted(versions)
-    assert order == counterbalanced(trials, versions, seed=3) != counterbalanced(trials, versions, seed=4)
-
-
 def _probe(path: Path) -> dict:
     out = subprocess.run(["ffprobe", "-v", "error", "-select_streams", "v:0", "-count_frames", "-show_entries",
                           "stream=codec_name,pix_fmt,nb_read_frames,width,height,r_frame_rate", "-of", "json", str(path)],
@@ -142,7 +130,11 @@ def test_export_writes_every_file_and_each_reloads(exported, pair):
     manifest = json.loads((exported / "manifest.json").read_text())
     assert manifest["kind"] == "kinencode-stimuli" and len(manifest["trials"]) == 5
     stims = manifest["stimuli"]
-    assert len(stims) == 10 and {s["method"] for s in stims} == {"original", "online"}
+    test = [s for s in stims if s["phase"] == "test"]
+    assert len(test) == 10 and {s["method"] for s in test} == {"original", "online"}
+    practice = [s for s in stims if s["phase"] == "practice"]  # other trials, one version each (issue 23)
+    assert len(practice) == 2 and {s["method"] for s in practice} == {"original", "online"}
+    assert not {s["trial"] for s in practice} & set(manifest["trials"])
     for s in stims:
         files = s["files"]
         assert set(files) == {"csv", "c3d", "joints", "video"}
@@ -183,7 +175,14 @@ def test_manifest_checksums_match_and_conditions_name_every_stimulus(exported):
         rows = list(csv.DictReader(f))
     assert len(rows) == len(manifest["stimuli"])
     assert sorted(r["stimulus"] for r in rows) == sorted(s["stimulus"] for s in manifest["stimuli"])
-    assert [int(r["order"]) for r in rows] == list(range(1, len(rows) + 1))
+    phases = [r["phase"] for r in rows]
+    assert phases == ["practice"] * 2 + ["test"] * 10, "practice rows first"
+    test = [r for r in rows if r["phase"] == "test"]
+    assert sorted((int(r["trial_index"]), int(r["version_index"])) for r in test) == [(i, v) for i in range(5)
+                                                                                       for v in range(2)]
+    assert {r["order_rule"] for r in test} == {ORDER_RULE} and {r["display_index"] for r in test} == {"0"}
+    c = manifest["counterbalancing"]
+    assert (c["n_trials"], c["n_versions"], c["n_displays"], c["seed"]) == (5, 2, 1, 1) and c["rule"] == ORDER_RULE
     for r in rows:
         for col in ("video", "csv", "c3d", "joints"):
             assert not Path(r[col]).is_absolute() and (exported / r[col]).is_file()
@@ -198,7 +197,8 @@ def test_named_trial_with_a_robot_video(pair, tmp_path):
     out = export_stimuli(bundle, study, tmp_path / "robot", trial_ids=[trial.id], methods=("offline_exact",),
                          robot="panda", video="robot", view="side", fps=30, progress=False)
     manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["trials"] == [trial.id] and len(manifest["stimuli"]) == 2
+    phases = [s["phase"] for s in manifest["stimuli"]]
+    assert manifest["trials"] == [trial.id] and phases == ["test"] * 2 + ["practice"] * 2
     info = _probe(out / manifest["stimuli"][1]["files"]["video"])
     assert info["codec_name"] == "h264" and info["r_frame_rate"] == "30/1"
 
@@ -361,7 +361,8 @@ def test_display_controls_are_inverted_reversed_duration_matched_and_scrambled_v
     assert manifest["controls"] == write.CONTROLS
     with open(out / "conditions.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == 2 * 5 and [int(r["block"]) for r in rows] == [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]
+    assert len(rows) == 2 * 5 and [int(r["display_index"]) for r in rows] == [0, 0, 1, 1, 2, 2, 3, 3, 4, 4]
+    assert manifest["counterbalancing"]["displays"] == ["normal", *write.CONTROLS]
     by = {(r["method"], r["display"]): r for r in rows}
     assert {d for _, d in by} == {"normal", *write.CONTROLS}
     sid = f"{trial.id}_original"

@@ -326,7 +326,7 @@ def export(
         other_key: the key of the other answer.
         encodes_label: what observers read for encodes_key.
         other_label: what observers read for other_key.
-        practice: practice trials before the test.
+        practice: practice stimuli before the test: other trials than the test's, one version each, never scored.
     """
     from kinencode.stimuli import CONTROLS, export_stimuli
     from kinencode.stimuli.experiment import ExperimentConfig

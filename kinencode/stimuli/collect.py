@@ -62,7 +62,10 @@ class _Study:
                     key = (int(row["display_index"]), int(row["trial_index"]), int(row["version_index"]))
                     self.by_index[key] = row["stimulus"]
         self.n_trials = len(self.by_index)
-        config = (self.manifest.get("experiment") or {}).get("config") or {}
+        if not self.manifest.get("experiment"):
+            raise InputError(f"{folder}: the set has no browser experiment to serve; export it with a video and "
+                             "without --no-experiment")
+        config = self.manifest["experiment"].get("config") or {}
         self.confidence_levels = int(config.get("confidence_levels", 9))
         listed = ["experiment/index.html", *self.manifest.get("files", {})]
         self.files = {rel: folder / rel for rel in listed

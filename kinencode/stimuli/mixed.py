@@ -12,7 +12,7 @@ recommends for binomial data). statsmodels fits these crossed models with the lo
 - :func:`slope_model`: logit P("encodes") = β0 + β1 ε̂ + a_o + b_o ε̂ + u_s, the slope on ε̂ β1 (logit, like the
   pooled slope).
 
-Variational Bayes underestimates posterior spread; the coverage of these intervals is not what docs/design.md
+Variational Bayes underestimates posterior spread; the coverage of these intervals is not what docs/perception_study.md
 measured (that is the crossed interval of :mod:`kinencode.stimuli.sdt`).
 """
 

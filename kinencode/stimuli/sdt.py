@@ -10,7 +10,7 @@ sample variance of f_o over observers, s²_f, estimates B_o + W_e (W_e: the answ
 stimulus term B_s comes from two jackknives over stimuli: V_s of T (leaving one stimulus out for everybody), which
 estimates B_s + W_e / R, and the mean over observers of each f_o's own jackknife variance, W, which estimates
 B_s + W_e. So B_s = (R V_s − W) / (R − 1), and Var T = s²_f / R + max(0, B_s). The interval is T ± t(R − 1) √Var T
-(docs/design.md has the derivation and the coverage measured in simulated studies).
+(docs/perception_study.md has the derivation and the coverage measured in simulated studies).
 """
 
 from __future__ import annotations

@@ -71,10 +71,10 @@ def _check_out(out: Path) -> None:
 
 
 _CONDITION_COLUMNS = ("phase", "stimulus", "trial", "trial_index", "version_index", "display_index", "participant",
-                      "method", "condition", "display", "e_des", "source_label", "eps_before", "eps_after", "score", "success", "c", "distance",
-                      "final_distance", "duration", "peak_speed", "peak_time", "normalised_jerk", "plausible",
-                      "failed", "reference", "matched", "n_frames", "fps", "video", "csv", "c3d", "joints",
-                      "order_rule")
+                      "method", "condition", "display", "e_des", "source_label", "eps_before", "eps_after", "score",
+                      "success", "c", "distance", "final_distance", "duration", "peak_speed", "peak_time",
+                      "normalised_jerk", "plausible", "failed", "reference", "matched", "n_frames", "fps", "video",
+                      "csv", "c3d", "joints", "order_rule")
 
 
 def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_ids: Sequence[str] = (), n: int = 5,
