@@ -151,6 +151,17 @@ def test_a_token_gates_every_request(tmp_path):
         server.stop()
 
 
+def test_a_set_without_an_experiment_or_of_an_older_kinencode_is_refused(tmp_path):
+    folder = answer_set(tmp_path / "set", n_trials=2)
+    manifest = json.loads((folder / "manifest.json").read_text())
+    (folder / "manifest.json").write_text(json.dumps({**manifest, "experiment": None}))
+    with pytest.raises(InputError, match="no browser experiment"):
+        Collector(folder, tmp_path / "a.sqlite")
+    (folder / "manifest.json").write_text(json.dumps({**manifest, "counterbalancing": {"seed": 0}}))
+    with pytest.raises(InputError, match="older kinencode"):
+        Collector(folder, tmp_path / "a.sqlite")
+
+
 def test_the_server_listens_on_127_0_0_1_unless_told():
     assert inspect.signature(collect).parameters["host"].default == "127.0.0.1"
     assert inspect.signature(Collector).parameters["host"].default == "127.0.0.1"
@@ -172,6 +183,8 @@ def test_many_observers_at_once_and_resent_answers_leave_exactly_one_row_per_ans
     assert _count(server) == 12 * 12
     progress = _request(server.url + "api/progress")[1]["observers"]
     assert [(p["observer"], p["answered"]) for p in progress] == [(o, 12) for o in observers]
+    page = urllib.request.urlopen(server.url).read().decode()  # the progress page, per observer
+    assert all(f"<td>{o}</td><td>12 / 12</td>" in page for o in observers)
 
 
 def test_readout_of_the_database_equals_readout_of_the_same_answers_in_a_csv(served, tmp_path):
@@ -197,3 +210,16 @@ def test_readout_of_the_database_equals_readout_of_the_same_answers_in_a_csv(ser
     with pytest.raises(SystemExit) as e:
         entrypoint(["readout", "--stimuli", str(other), "--db", str(db)])
     assert e.value.code == 2
+
+
+def test_fifty_observers_posting_eighty_answers_each_at_once_lose_nothing():
+    """The benchmark's load (the server as its own process): 0 errors and all 4 000 answers stored; its speed is
+    a record of `kinencode bench --only collect`, not checked here."""
+    from kinencode.bench.collect import bench_collect
+
+    rate, p99 = bench_collect(n_observers=50)
+    d = rate["detail"]
+    print(f"{d['stored']} of {d['expected']} stored, {d['errors']} errors; {rate['value']:.0f} answers/s, "
+          f"p99 {p99['value']:.0f} ms")
+    assert d["errors"] == 0 and d["stored"] == d["expected"] == 50 * 80
+    assert rate["name"] == "collect.answers_per_s" and p99["name"] == "collect.answer_p99_ms"
