@@ -237,7 +237,8 @@ def readout(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], *, 
     d_prime_ci, criterion, criterion_ci, n_signal, n_noise, n_observers`` and ``per_observer`` (a list of
     ``{observer, hit_rate, false_alarm_rate, d_prime, criterion, n}``, rates log-linear corrected),
     ``d_prime_mean``, ``d_prime_mean_ci``, ``d_prime_mean_se``, ``criterion_mean``, ``criterion_mean_ci``,
-    ``mixed_model`` (``{estimate, ci, method}``, None with ``mixed=False``); ``observers.<id>.<m>`` (d′);
+    ``mixed_model`` (``{estimate, ci, method}``; None with ``mixed=False`` or when the answers are all alike);
+    ``observers.<id>.<m>`` (d′);
     ``eps_slope`` with the pooled ``intercept, slope, ci, intercept_ci, n`` and ``per_observer`` (``{observer,
     intercept, slope, n}``), ``slope_mean``, ``slope_mean_ci``, ``mixed_model``.
 
