@@ -1,4 +1,5 @@
-"""The synthetic study matches the original's design and aggregate figures (docs/method.md §5) and is reproducible."""
+"""The embedded study (sampled from the study model of the recordings, assets/PROVENANCE.md) matches the original's
+design and aggregate figures (docs/method.md §5, §5b); the old parametric generator stays reproducible."""
 
 from __future__ import annotations
 
@@ -8,24 +9,17 @@ import torch
 
 from kinencode import signals
 
-from kinencode.model import plausibility
 from kinencode.model.encoder import EncoderConfig, train_encoder
 from kinencode.io.tidy_csv import read_csv, write_csv
-from kinencode.synth.generator import (RECORDED_PROFILE_MEAN, RECORDED_PROFILE_SD, RECORDED_SMOOTHNESS, baseline_profile, make_study,
-                             study_statistics)
+from kinencode.synth import embedded
+from kinencode.synth.embedded import (JERK_TOLERANCE, JUMP_TOLERANCE, MEAN_TOLERANCE, PROFILE_MEAN_TOLERANCE,
+                                      PROFILE_SD_FLOOR, PROFILE_SD_TOLERANCE, SD_TOLERANCE)
+from kinencode.synth.generator import (RECORDED_PROFILE_MEAN, RECORDED_PROFILE_SD, RECORDED_SMOOTHNESS,
+                                       RECORDED_STATISTICS, baseline_profile, make_study, study_statistics)
 from kinencode_assets import DEFAULT_STUDY
 
 # docs/method.md §5, the original recordings: (mean, sd) over trials per class.
-ORIGINAL = {
-    "baseline": {"samples": (98.9, 20.3), "peak_speed": (942, 175), "peak_time": (0.44, 0.07), "net_x": (-70, 20),
-                 "net_y": (384, 20), "net_z": (54, 17), "highest_z": (88, 32)},
-    "CS+": {"samples": (91.5, 26.7), "peak_speed": (1016, 199), "peak_time": (0.44, 0.06), "net_x": (-71, 17),
-            "net_y": (392, 19), "net_z": (62, 19), "highest_z": (84, 34)},
-    "CS-": {"samples": (88.6, 18.4), "peak_speed": (1006, 174), "peak_time": (0.45, 0.06), "net_x": (-76, 16),
-            "net_y": (390, 19), "net_z": (59, 18), "highest_z": (85, 34)},
-}
-MEAN_TOLERANCE = 0.15
-SD_TOLERANCE = 0.30
+ORIGINAL = RECORDED_STATISTICS
 COUNTS = {"baseline": 261, "CS+": 197, "CS-": 191}
 # Separability with the paper's classifier protocol (random 70/30, 5 repetitions, accuracy at 0.5): allowed ranges
 # around the original's 0.92, 0.64 and 0.86.
@@ -34,15 +28,7 @@ SEPARABILITY = {"cs+_vs_baseline": (0.85, 0.95), "cs+_vs_cs-": (0.55, 0.72), "cs
 
 @pytest.fixture(scope="module")
 def study():
-    return make_study(0)
-
-
-# docs/method.md §5b: how close the shape, its variability and its noise must come to the original recordings'.
-PROFILE_MEAN_TOLERANCE = 0.03  # [m/s], at every one of the 20 points, per axis
-PROFILE_SD_TOLERANCE = 0.30  # relative, at every point where the recorded sd is at least PROFILE_SD_FLOOR
-PROFILE_SD_FLOOR = 0.03  # [m/s]
-JERK_TOLERANCE = {50: 0.20, 99: 0.30}  # relative, per percentile of the normalised jerk
-JUMP_TOLERANCE = 0.25  # relative, medians of the largest acceleration and velocity jumps
+    return read_csv(DEFAULT_STUDY)
 
 
 @pytest.fixture(scope="module")
@@ -78,12 +64,7 @@ def test_trial_to_trial_variability_is_the_recorded_one(study):
 
 @pytest.fixture(scope="module")
 def smoothness(study):
-    base = [t for t in study if t.metadata["phase"] == "baseline"]
-    lengths = np.array([t.n_samples for t in base])
-    padded = np.zeros((len(base), lengths.max(), 3))
-    for row, t in zip(padded, base):
-        row[: t.n_samples] = t.velocity
-    return plausibility.figures(padded, lengths, dt=base[0].dt)
+    return embedded.smoothness(study)
 
 
 @pytest.mark.parametrize("percentile", sorted(JERK_TOLERANCE))
@@ -134,24 +115,12 @@ def test_no_two_trials_share_their_first_samples(study):
     signals.check_assumption_1(study.velocities(), 3, ids=study.ids)
 
 
-def test_same_seed_same_bytes(tmp_path):
+def test_the_old_generator_gives_the_same_bytes_for_the_same_seed(tmp_path):
     a, b = tmp_path / "a.csv.gz", tmp_path / "b.csv.gz"
     write_csv(make_study(0), a)
     write_csv(make_study(0), b)
     assert a.read_bytes() == b.read_bytes()
     assert make_study(1).fingerprint() != make_study(0).fingerprint()
-
-
-def test_embedded_study_is_make_study_0(study):
-    """The embedded study is the generator's seed 0: the same trials, participants, labels and sampling, and the same
-    samples up to rounding. Not to the bit: numpy's and scipy's releases round the generator's filters and noise
-    differently in the last bits (numpy 2.4.6 with scipy 1.17.1: 4.4e-14 m/s at most, against the file written with
-    the versions of its day), and the embedded bundle was trained on the file, which does not change."""
-    embedded = read_csv(DEFAULT_STUDY)
-    assert [(t.id, t.participant, t.label, t.dt) for t in embedded] == [(t.id, t.participant, t.label, t.dt) for t in study]
-    for a, b in zip(embedded, study):
-        np.testing.assert_allclose(a.velocity, b.velocity, rtol=0, atol=1e-9, err_msg=a.id)
-        np.testing.assert_allclose(a.position, b.position, rtol=0, atol=1e-9, err_msg=a.id)
 
 
 @pytest.mark.slow

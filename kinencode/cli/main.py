@@ -46,18 +46,46 @@ def _write_json(path: Path | None, payload) -> None:
         f.write("\n")
 
 
-def synth(out: Path = Path("study.csv"), seed: int = 0, n_participants: int = 11, n_trials: int | None = None) -> None:
-    """Generate the synthetic study (the embedded default's model) as tidy CSV.
+def synth(out: Path = Path("study.csv"), fit: Path | None = None, model: Path | None = None, seed: int | None = None,
+          n_participants: int | None = None, n_trials: int | None = None) -> None:
+    """Sample a study from a study model (default: the embedded model of the recordings), or fit one with --fit.
 
     Args:
-        out: where to write the study (.csv or .csv.gz).
-        seed: the same seed gives the same study, byte for byte.
-        n_participants: number of participants (the original: 11).
+        out: where to write: the study (.csv or .csv.gz), or with --fit the model (.npz).
+        fit: fit a study model to this study (any readable format; phase/condition metadata) and write it to --out.
+        model: sample from this study model (a .npz that --fit wrote); default: the embedded model.
+        seed: the same seed gives the same study, byte for byte (default: the embedded study's seed, which with the
+            embedded model and its 11 participants gives the embedded study).
+        n_participants: participants to sample (default: the model's; the trials per group scale with them).
         n_trials: exactly this many trials instead (as many participants as it takes, the last one cut short).
     """
-    from kinencode.synth.generator import make_study, study_of_size
+    from kinencode.synth import model as study_model
 
-    study = study_of_size(n_trials, seed) if n_trials is not None else make_study(seed, n_participants=n_participants)
+    if fit is not None:
+        if model is not None or n_participants is not None or n_trials is not None or seed is not None:
+            raise InputError("--fit writes a model: --model, --n-participants, --n-trials and --seed sample one, not with --fit")
+        if out.suffix != ".npz":
+            raise InputError(f"{out}: --fit writes a study model, give --out a .npz name")
+        fitted = study_model.fit(load_study(fit))
+        study_model.save(fitted, out)
+        groups = ", ".join(f"{name} {g.n_trials} trials / {g.n_participants} participants / {len(g.components)} "
+                           f"components" for name, g in fitted.groups.items())
+        print(f"wrote study model {out} ({groups}; coupling {fitted.coupling:.2f}; data {fitted.fingerprint[:12]})")
+        return
+    from kinencode.synth.embedded import EMBEDDED_SEED
+    from kinencode_assets import DEFAULT_MODEL
+
+    source = study_model.load(model if model is not None else DEFAULT_MODEL)
+    seed = EMBEDDED_SEED if seed is None else seed
+    if n_trials is not None:
+        if n_trials < 1:
+            raise InputError(f"--n-trials must be at least 1, got {n_trials}")
+        total = sum(g.n_trials for g in source.groups.values())
+        people = max(1, -(-n_trials * source.n_participants // total))
+        study = study_model.sample(source, people, seed=seed)
+        study = study.subset(list(range(min(n_trials, len(study)))), name=f"sampled study of {n_trials} trials")
+    else:
+        study = study_model.sample(source, n_participants, seed=seed)
     io.write(study, out)
     lab = study.labels
     print(f"wrote {len(study)} trials ({int((lab == 1).sum())} encode, {int((lab == 0).sum())} do not, "

@@ -66,6 +66,7 @@ table rows (in mm and samples, as the paper's notes) for any study with ``phase`
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Any
 
 import numpy as np
@@ -75,9 +76,10 @@ import scipy.special
 from kinencode import lab, signals
 from kinencode.trials import Trial, TrialSet
 from kinencode.errors import InputError
+from kinencode.synth.design import class_of, feared_colour, keep_counts, label_of, participant_name, schedule
 
-__all__ = ["RECORDED_PROFILE_MEAN", "RECORDED_PROFILE_SD", "RECORDED_SMOOTHNESS", "SynthConfig", "baseline_profile",
-           "make_study", "study_statistics"]
+__all__ = ["RECORDED_NET_DISPLACEMENT", "RECORDED_PROFILE_MEAN", "RECORDED_PROFILE_SD", "RECORDED_SMOOTHNESS", "RECORDED_STATISTICS", "SynthConfig", "baseline_profile",
+           "make_study", "recording_noise", "study_statistics"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -241,6 +243,23 @@ RECORDED_PROFILE_SD = np.array([
     [.007, .030, .084, .149, .199, .228, .237, .226, .203, .189, .197, .216, .225, .212, .180, .140, .100, .065, .037, .019],
     [.006, .032, .070, .093, .107, .106, .101, .102, .108, .104, .092, .082, .071, .062, .056, .052, .050, .051, .044, .019],
 ]).T
+# docs/method.md §5, the original recordings' table: (mean, sd) over trials per class, in samples, mm, mm/s (the
+# units of :func:`study_statistics`).
+RECORDED_STATISTICS = {
+    "baseline": {"samples": (98.9, 20.3), "peak_speed": (942, 175), "peak_time": (0.44, 0.07), "net_x": (-70, 20),
+                 "net_y": (384, 20), "net_z": (54, 17), "highest_z": (88, 32)},
+    "CS+": {"samples": (91.5, 26.7), "peak_speed": (1016, 199), "peak_time": (0.44, 0.06), "net_x": (-71, 17),
+            "net_y": (392, 19), "net_z": (62, 19), "highest_z": (84, 34)},
+    "CS-": {"samples": (88.6, 18.4), "peak_speed": (1006, 174), "peak_time": (0.45, 0.06), "net_x": (-76, 16),
+            "net_y": (390, 19), "net_z": (59, 18), "highest_z": (85, 34)},
+}
+# docs/method.md §5: net displacement (last minus first position) of the original recordings per class, (mean, sd)
+# over trials per axis (x, y, z) [m].
+RECORDED_NET_DISPLACEMENT = {
+    "baseline": ((-0.070, 0.384, 0.054), (0.020, 0.020, 0.017)),
+    "CS+": ((-0.071, 0.392, 0.062), (0.017, 0.019, 0.019)),
+    "CS-": ((-0.076, 0.390, 0.059), (0.016, 0.019, 0.018)),
+}
 # docs/method.md §5b "Smoothness", :func:`kinencode.model.plausibility.figures` on the 261 original baseline trials:
 # 1st percentile, median, 99th percentile.
 RECORDED_SMOOTHNESS = {
@@ -257,16 +276,11 @@ def baseline_profile(trials: TrialSet, n_points: int = 20) -> tuple[np.ndarray, 
     The classifier's view of a reach (:func:`kinencode.signals.resample`); (n_points, 3) each [m/s], comparable
     with :data:`RECORDED_PROFILE_MEAN` and :data:`RECORDED_PROFILE_SD`.
     """
-    base = [t.velocity for t, c in zip(trials, (_class_of(t) for t in trials)) if c == "baseline"]
+    base = [t.velocity for t, c in zip(trials, (class_of(t) for t in trials)) if c == "baseline"]
     if not base:
         raise InputError("baseline_profile needs baseline trials (metadata phase='baseline')")
     profiles = np.stack([signals.resample(v, n_points) for v in base])
     return profiles.mean(axis=0), profiles.std(axis=0, ddof=1)
-
-
-# The original's trial numbers (docs/method.md §5): baseline 1–24, conditioning 61–96 in two blocks of 18.
-_BASELINE_NUMBERS = np.arange(1, 25)
-_BLOCKS = (("association", 3, np.arange(61, 79)), ("extinction", 1, np.arange(79, 97)))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -294,25 +308,8 @@ def _participants(cfg: SynthConfig, rng: np.random.Generator) -> list[_Participa
     endpoint = np.asarray(cfg.endpoint_between_sd) * rng.standard_normal((n, 3))
     drift_sd = np.array([cfg.drift_lift_sd, *cfg.drift_endpoint_sd, *cfg.drift_path_sd])
     drift = drift_sd * rng.standard_normal((n, len(drift_sd)))
-    colours = sorted(lab.CUBE_POSITIONS)
-    return [_Participant(f"P{6 + i:03d}", colours[i % 2], float(log_d[i]), float(practice[i]), float(fear[i]),
+    return [_Participant(participant_name(i), feared_colour(i), float(log_d[i]), float(practice[i]), float(fear[i]),
                          float(peak[i]), float(lift[i]), endpoint[i], drift[i]) for i in range(n)]
-
-
-def _schedule(person: _Participant, rng: np.random.Generator) -> list[dict[str, Any]]:
-    """The participant's trials in order: metadata only."""
-    colours = sorted(lab.CUBE_POSITIONS)
-    other = next(c for c in colours if c != person.feared)
-    rows: list[dict[str, Any]] = []
-    targets = rng.permutation(np.repeat(colours, len(_BASELINE_NUMBERS) // 2))
-    for n, target in zip(_BASELINE_NUMBERS, targets):
-        rows.append(dict(trial_number=int(n), phase="baseline", subphase=1, condition="", target=str(target)))
-    for phase, subphase, numbers in _BLOCKS:
-        cs = rng.permutation(np.repeat(["CS+", "CS-"], len(numbers) // 2))
-        for n, c in zip(numbers, cs):
-            rows.append(dict(trial_number=int(n), phase=phase, subphase=subphase, condition=str(c),
-                             target=person.feared if c == "CS+" else other))
-    return rows
 
 
 def _grasp_point(target: str, cfg: SynthConfig) -> np.ndarray:
@@ -355,11 +352,36 @@ def _step(s: np.ndarray) -> np.ndarray:
 def _pipeline_noise(n: int, cfg: SynthConfig, scale: float, rng: np.random.Generator) -> np.ndarray:
     """Marker noise plus physiological tremor (n, 3) [m], before the pipeline's filter: white noise of sd
     ``marker_noise_sd`` and noise band-passed to ``tremor_band`` [Hz] of sd ``tremor_sd``, both times ``scale``."""
-    nyquist = 0.5 / cfg.dt
-    band = scipy.signal.butter(2, [f / nyquist for f in cfg.tremor_band], btype="bandpass", output="sos")
-    tremor = scipy.signal.sosfiltfilt(band, rng.standard_normal((n, 3)), axis=0)
+    tremor = scipy.signal.sosfiltfilt(_tremor_band(cfg), rng.standard_normal((n, 3)), axis=0)
     tremor *= cfg.tremor_sd / max(float(tremor.std()), 1e-12)
     return scale * (cfg.marker_noise_sd * rng.standard_normal((n, 3)) + tremor)
+
+
+@functools.lru_cache(maxsize=8)
+def _low_pass(cfg: SynthConfig) -> np.ndarray:
+    """The recording pipeline's Butterworth low-pass (second-order sections)."""
+    return scipy.signal.butter(cfg.filter_order, cfg.filter_cutoff / (0.5 / cfg.dt), output="sos")
+
+
+@functools.lru_cache(maxsize=8)
+def _tremor_band(cfg: SynthConfig) -> np.ndarray:
+    """The tremor's band-pass (second-order sections)."""
+    return scipy.signal.butter(2, [f / (0.5 / cfg.dt) for f in cfg.tremor_band], btype="bandpass", output="sos")
+
+
+def recording_noise(n_samples: int, rng: np.random.Generator, *, gain: float = 1.0,
+                    config: SynthConfig | None = None) -> np.ndarray:
+    """The recording's high-frequency velocity noise (n_samples, 3) [m/s] at ``config.dt``.
+
+    Marker noise and tremor as in a synthetic trial (scaled by a per-trial log-normal factor times ``gain``),
+    filtered by the pipeline's zero-phase low-pass over ``rest_padding`` more on either side, differentiated by
+    eq. (1). A smooth velocity profile plus this noise has the recordings' jerk and jumps (linearity of the filter).
+    """
+    cfg = config if config is not None else SynthConfig()
+    pad = int(round(cfg.rest_padding / cfg.dt))
+    scale = gain * float(np.exp(cfg.noise_scale_sd * rng.standard_normal()))
+    noise = scipy.signal.sosfiltfilt(_low_pass(cfg), _pipeline_noise(n_samples + 2 * pad + 1, cfg, scale, rng), axis=0)
+    return np.diff(noise, axis=0)[pad: pad + n_samples] / cfg.dt
 
 
 def _movement(person: _Participant, meta: dict[str, Any], cfg: SynthConfig, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -398,8 +420,7 @@ def _movement(person: _Participant, meta: dict[str, Any], cfg: SynthConfig, rng:
                 + np.stack([lateral, np.zeros_like(s), vertical], axis=1))
     # The noise has a generator of its own: its length follows the duration, and the study's stream must not.
     position += _pipeline_noise(len(s), cfg, noise_scale, np.random.default_rng(int(rng.integers(2**32))))
-    low_pass = scipy.signal.butter(cfg.filter_order, cfg.filter_cutoff / (0.5 / cfg.dt), output="sos")
-    position = scipy.signal.sosfiltfilt(low_pass, position, axis=0)  # zero-phase, as the recording pipeline
+    position = scipy.signal.sosfiltfilt(_low_pass(cfg), position, axis=0)  # zero-phase, as the recording pipeline
     velocity = np.diff(position, axis=0) / cfg.dt  # eq. (1)
     speed = np.linalg.norm(velocity, axis=1)
     moving = np.flatnonzero(speed > cfg.start_threshold)
@@ -419,18 +440,15 @@ def make_study(seed: int = 0, *, n_participants: int = 11, config: SynthConfig |
     people = _participants(cfg, rng)
     trials: list[Trial] = []
     for person in people:
-        for meta in _schedule(person, rng):
+        for meta in schedule(person.feared, rng):
             velocity, p0 = _movement(person, meta, cfg, rng)
-            label = 0 if meta["phase"] == "baseline" else (1 if meta["condition"] == "CS+" else None)
+            label = label_of(meta)
             tid = f"{person.name}_T{meta['trial_number']:03d}"
             trials.append(Trial.from_velocity(tid, person.name, label, cfg.dt, velocity, p0,
                                               participant_feared=person.feared, **meta))
     # Drop at random, per class, down to the original's counts.
-    keep = np.ones(len(trials), dtype=bool)
-    classes = np.array([_class_of(t) for t in trials])
-    for cls, count in (("baseline", cfg.n_baseline), ("CS+", cfg.n_cs_plus), ("CS-", cfg.n_cs_minus)):
-        idx = np.flatnonzero(classes == cls)
-        keep[rng.choice(idx, size=len(idx) - count, replace=False)] = False
+    classes = np.array([class_of(t) for t in trials])
+    keep = keep_counts(classes, {"baseline": cfg.n_baseline, "CS+": cfg.n_cs_plus, "CS-": cfg.n_cs_minus}, rng)
     return TrialSet([t for t, k in zip(trials, keep) if k], name=f"synthetic-study-{seed}")
 
 
@@ -444,13 +462,6 @@ def study_of_size(n_trials: int, seed: int = 0, *, config: SynthConfig | None = 
     per_person = cfg.n_baseline + cfg.n_cs_plus + cfg.n_cs_minus
     study = make_study(seed, n_participants=max(1, -(-n_trials * cfg.n_participants // per_person)), config=cfg)
     return study.subset(list(range(min(n_trials, len(study)))), name=f"synthetic study of {n_trials} trials")
-
-
-def _class_of(t: Trial) -> str:
-    phase = str(t.metadata.get("phase", "")).lower()
-    if phase == "baseline":
-        return "baseline"
-    return str(t.metadata.get("condition", "")).upper()
 
 
 def _single_peaked(speed: np.ndarray, prominence: float = 0.05) -> bool:
@@ -469,7 +480,7 @@ def study_statistics(trials: TrialSet) -> dict[str, dict[str, float]]:
     ``<name>_within_sd`` (pooled sd around them) for samples, peak speed and highest z.
     """
     out: dict[str, dict[str, float]] = {}
-    classes = np.array([_class_of(t) for t in trials])
+    classes = np.array([class_of(t) for t in trials])
     for cls in ("baseline", "CS+", "CS-"):
         members = [t for t, c in zip(trials, classes) if c == cls]
         if not members:
