@@ -158,7 +158,7 @@ def test_the_shared_layout_needs_read_layout(tmp_path, shared):
 
 def test_too_few_trials_is_an_input_error(embedded):
     mine = [i for i, t in enumerate(embedded) if t.participant == "P006"]
-    plus = [i for i in mine if embedded[i].metadata["condition"] == "CS+"]
+    plus = [i for i in mine if embedded[i].metadata.get("condition") == "CS+"]
     few = embedded.subset([i for i in mine if embedded[i].metadata["phase"] == "baseline"] + plus[:5])
     with pytest.raises(InputError, match="5 CS\\+ trial"):
         study_model.fit(few)
