@@ -7,33 +7,43 @@ import pytest
 
 from kinencode import signals
 from kinencode.alter.alteration import DELTA_POS, alter
-from kinencode.model.evaluate import evaluate, format_report
+from kinencode.model.evaluate import evaluate, format_markdown, format_report
+from kinencode.model.plausibility import CHECKS
 
 
 def test_report_follows_the_design_schema(toy_bundle, toy_study):
     r = evaluate(toy_bundle, toy_study, progress=False)
-    assert set(r["dataset"]) >= {"n_train", "n_validation", "contrast"}
+    assert set(r["dataset"]) >= {"n_train", "n_validation", "contrast", "split", "n_select", "n_test"}
+    assert r["dataset"]["split"] == "test"
+    assert 0.0 <= r["unaltered"]["discriminability"] <= 1.0
+    base = r["baseline"]["reference_retimed"]
+    assert base["mean_c"] == 0.0 and 0.0 <= base["usable_rate"] <= 1.0
     assert set(r["classifier"]) == {"accuracy_encoding", "accuracy_not_encoding", "clipped_accuracy_encoding",
                                     "clipped_accuracy_not_encoding", "undecided_rate"}
     # Without correctors, the methods needing one are left out (not borrowed, not failed).
     assert set(r["methods"]) == {"offline_exact", "offline_table", "offline_retimed", "online", "online_smooth"}
     for m in r["methods"].values():
         assert set(m) == {"success_rate", "success_rate_clipped", "final_position_rate", "plausible_rate", "usable_rate",
-                          "mean_final_distance_m", "mean_c", "n"}
+                          "mean_final_distance_m", "mean_c", "n", "discriminability", "failing_checks", "steps"}
+        assert 0.0 <= m["discriminability"] <= 1.0
+        assert set(m["failing_checks"]) == set(CHECKS)
         assert all(0.0 <= m[k] <= 1.0 for k in ("success_rate", "success_rate_clipped", "final_position_rate",
                                                  "plausible_rate", "usable_rate", "mean_c"))
         assert m["success_rate_clipped"] <= m["success_rate"]
         assert m["usable_rate"] <= min(m["success_rate"], m["final_position_rate"], m["plausible_rate"])
     assert "offline_exact" in format_report(r) and "usable" in format_report(r)
+    table = format_markdown(r)
+    assert f"| **{r['methods']['offline_retimed']['usable_rate']:.3f}** |" in table and "(the floor)" in table
 
 
 def test_usable_is_encodes_and_ends_and_plausible_at_once(toy_bundle, toy_study):
-    """usable_rate counts the trials meeting all three, with ranges from every trial of the study."""
+    """usable_rate counts the trials meeting all three, with ranges from the study's trials outside the test split."""
     from kinencode.model.evaluate import plausible, validation_trials
     from kinencode.model.plausibility import HumanRanges
 
     r = evaluate(toy_bundle, toy_study, progress=False, methods=("online", "online_smooth"))
-    ranges = HumanRanges.from_trials(toy_study)
+    test = set(toy_bundle.validation_ids)
+    ranges = HumanRanges.from_trials(toy_study.subset([i for i, t in enumerate(toy_study) if t.id not in test]))
     trials, _ = validation_trials(toy_bundle, toy_study)
     for method in ("online", "online_smooth"):
         alts = [alter(toy_bundle, t, method) for t in trials]
@@ -57,13 +67,14 @@ def test_only_held_out_trials_that_do_not_encode_are_altered(toy_bundle, toy_stu
 
 
 def _literal_best_c(encoder, v_h: np.ndarray, v_r: np.ndarray) -> tuple[float, float]:
-    """Problem (8) scanned literally, one classifier call per c from 1 down (the reference implementation's rule):
-    the first c with ε̂ ≥ 0.9, else the first with ε̂ ≥ 0.9 × ε̂(v_r); signals zero-padded to the longer one."""
-    h = max(len(v_h), len(v_r))
-    v_h = np.concatenate([v_h, np.zeros((h - len(v_h), 3))])
-    v_r = np.concatenate([v_r, np.zeros((h - len(v_r), 3))])
+    """Problem (8) scanned literally on the normalised-time blend, one classifier call per c from 1 down: the first
+    c with ε̂ ≥ 0.9, else the first with ε̂ ≥ 0.9 × ε̂(v_r)."""
     grid = np.linspace(0.0, 1.0, 50)
-    eps = {c: float(encoder.predict((c * v_h + (1 - c) * v_r)[None])[0]) for c in grid[::-1]}
+    eps = {}
+    for c in grid[::-1]:
+        n = max(2, int(np.rint(c * len(v_h) + (1 - c) * len(v_r))))
+        a, b = (signals.resample(x, n, kind="cubic") for x in (v_h, v_r))
+        eps[c] = float(encoder.predict((c * a + (1 - c) * b)[None])[0])
     for bar in (0.9, 0.9 * eps[grid[0]]):
         for c in grid[::-1]:
             if eps[c] >= bar:
@@ -71,22 +82,26 @@ def _literal_best_c(encoder, v_h: np.ndarray, v_r: np.ndarray) -> tuple[float, f
     raise AssertionError("unreachable: c = 0 meets 0.9 × the pure reference's own score")
 
 
-def test_offline_exact_is_the_blend_at_the_best_c(toy_bundle, toy_study):
+def test_offline_exact_is_the_normalised_time_blend_at_the_best_c(toy_bundle, toy_study):
     trial = next(t for t in toy_study if t.label == 0)
     a = alter(toy_bundle, trial, "offline_exact")
     ne, en = toy_bundle.sets(1)
-    h = toy_bundle.horizon
     v_h = toy_bundle.pad(trial.velocity)
     j, _ = signals.proj(v_h, en)
-    c, eps = _literal_best_c(toy_bundle.encoder, trial.velocity, en[j])
+    v_r = en[j, : int(signals.signal_length(en[j]))]
+    c, eps = _literal_best_c(toy_bundle.encoder, trial.velocity, v_r)
     assert a.c[0] == pytest.approx(c, abs=1e-12) and a.eps == pytest.approx(eps, abs=1e-6)
-    # The final position is judged at H = max(len v_h, len v_r), from the person's start.
-    horizon = max(trial.n_samples, int(signals.signal_length(en[j])))
+    # Both signals end together: the blend lasts round(c·L_h + (1−c)·L_r) samples, within the horizon.
+    n = max(2, int(np.rint(c * trial.n_samples + (1 - c) * len(v_r))))
+    assert int(signals.signal_length(a.velocity)) == n
+    horizon = max(trial.n_samples, len(v_r))
     assert len(a.velocity) == horizon
     p_a = trial.position[0] + trial.dt * np.sum(a.velocity[:-1], axis=0)
     p_h = trial.position[0] + trial.dt * np.sum(a.human_velocity[:-1], axis=0)
     assert a.final_distance == pytest.approx(np.linalg.norm(p_a - p_h))
-    assert a.distance_to_human == pytest.approx(abs(1 - c) * signals.dist(a.human_velocity, a.reference_velocity))
+    # Lemma 1 on the normalised time axis: dist(ṽ_h, ṽ_a) = |1 − c|·dist(ṽ_h, ṽ_r).
+    h_n, r_n = (signals.resample(x, n, kind="cubic") for x in (trial.velocity, v_r))
+    assert signals.dist(h_n, a.velocity[:n]) == pytest.approx(abs(1 - c) * signals.dist(h_n, r_n))
     assert DELTA_POS == 0.020
 
 

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from kinencode.model.plausibility import CHECKS, HumanRanges, check, figures, is_plausible
+from kinencode import signals
+from kinencode.model.plausibility import CHECKS, HumanRanges, check, figures, is_plausible, steps
 from kinencode.trials import Trial
 
 STUDY = Path(__file__).resolve().parents[1] / "assets" / "study.csv.gz"
@@ -87,16 +89,36 @@ def test_a_double_peaked_profile_fails_single_peaked(typical, ranges):
     assert next(c for c in checks if c.name == "single_peaked").value == 2
 
 
-def test_a_step_in_velocity_at_t0_fails_the_jump_checks(typical, ranges):
+def test_a_step_in_velocity_fails_the_jump_checks_wherever_it_is(typical, ranges):
     t0 = 10
     direction = typical.velocity[t0] / np.linalg.norm(typical.velocity[t0])
     stepped = typical.velocity.copy()
     stepped[t0:] += 0.3 * direction * np.exp(-np.arange(typical.n_samples - t0) / 15)[:, None]
-    assert not failed(check(typical.velocity, ranges, switches=np.array([t0])))
-    assert {"velocity_jump", "acceleration_jump"} <= failed(check(stepped, ranges, switches=np.array([t0])))
-    # Judged at every sample (a bare velocity), the step is found too; a switch elsewhere does not see it.
-    assert "velocity_jump" in failed(check(stepped, ranges))
-    assert "velocity_jump" not in failed(check(stepped, ranges, switches=np.array([t0 + 20])))
+    assert not failed(check(typical.velocity, ranges))
+    assert {"velocity_jump", "acceleration_jump"} <= failed(check(stepped, ranges))
+    assert {s.sample for s in steps(stepped, ranges)} >= {t0}
+
+
+def test_a_step_at_no_switching_instant_fails_for_every_method(toy_bundle, toy_study):
+    """Issue 21: the jumps are judged at every sample of every method's movement, the switching instants only say
+    where a step is."""
+    from kinencode.alter.alteration import CORRECTED, METHODS, alter
+    from kinencode.model.plausibility import switching_instants
+
+    trial = next(t for t in toy_study if t.label == 0)
+    toy_ranges = HumanRanges.from_trials(toy_study)
+    base = alter(toy_bundle, trial, "offline_exact")
+    for method in METHODS:
+        a = base if method in CORRECTED else alter(toy_bundle, trial, method)
+        a = dataclasses.replace(a, method=method)
+        switches = set(switching_instants(a).tolist())
+        s = next(k for k in range(a.t0 + 15, len(a.c)) if k not in switches and k + 1 not in switches)
+        v = a.velocity.copy()
+        v[s:int(signals.signal_length(v))] += 0.5 * v[s] / np.linalg.norm(v[s])
+        stepped = dataclasses.replace(a, velocity=v)
+        assert {"velocity_jump", "acceleration_jump"} <= failed(check(stepped, toy_ranges)), method
+        found = [st for st in steps(stepped, toy_ranges) if st.sample == s]
+        assert found and not any(st.at_switch for st in found), method
 
 
 def test_a_too_slow_movement_fails_duration_and_peak_speed(typical, ranges):

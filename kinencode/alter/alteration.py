@@ -166,13 +166,14 @@ def alter(bundle: Bundle, trial: Trial, method: str = "online", *, e_des: int = 
     v_r = en_h[j]
     if c is None:
         if method == "offline_exact":
-            c, _ = blending.best_c(enc, v_h, v_r, e_des=e_des)
+            c, _ = blending.best_c_normalised(enc, v_h, v_r, e_des=e_des)
         else:
             ne_h = np.pad(ne, ((0, 0), (0, h - ne.shape[1]), (0, 0)))
             c, _, _ = blending.w_hat(table, ne_h, en_h, v_h)
-    v_a = blending.blend(v_h, v_r, c)
+    # Eq. (7) on the movements' normalised time: both end together (no step where the shorter one runs out).
     horizon = max(trial.n_samples, int(signals.signal_length(v_r)))
-    v_a, v_h, v_r = v_a[:horizon], v_h[:horizon], v_r[:horizon]
+    v_a = signals.pad(blending.blend_normalised(v_h, v_r, float(c))[0][0], horizon)
+    v_h, v_r = v_h[:horizon], v_r[:horizon]
     p0 = trial.position[0]
     p_a, p_h, p_r = (signals.integrate(x, p0, trial.dt) for x in (v_a, v_h, v_r))
     return Alteration(trial, method, e_des, v_a, p_a, v_h, p_h, v_r, p_r,

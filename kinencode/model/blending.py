@@ -1,5 +1,9 @@
 """Blending (Sec. III): eq. (7), problem (8) and the restricted solution function w̃ (Algorithm 1), ŵ (eq. (11)).
 
+:func:`blend` is eq. (7) as written, sample by sample on the longer horizon (the w̃ table and the online schemes
+use it); :func:`blend_normalised` is eq. (7) on each movement's own normalised time, what the offline methods
+output (docs/method.md, "The normalised-time blend", says where and why it departs from eq. (7)).
+
 ``v_a = c·v_h + (1−c)·v_r`` (7). Problem (8) asks for the largest c of the grid C for which the classifier says
 e_des. The reference implementation's rule, used here: the largest c with score ≥ ``threshold`` (0.9), and if no c
 reaches it, the largest c whose score is at least ``threshold`` times the pure reference's own score. The score is
@@ -42,9 +46,12 @@ __all__ = [
     "C_GRID",
     "WTable",
     "best_c",
+    "best_c_normalised",
     "blend",
+    "blend_normalised",
     "blend_positions",
     "literal_table",
+    "normalised_length",
     "score",
     "w_hat",
     "choose",
@@ -96,6 +103,42 @@ def best_c(encoder: Encoder, v_h: np.ndarray, v_r: np.ndarray, *, e_des: int = 1
     h = max(len(v_h), len(v_r))
     v_h, v_r = signals.pad(v_h, h), signals.pad(v_r, h)
     eps = encoder.predict(blend(v_h[None], v_r[None], grid))
+    s = score(eps, e_des)
+    k = int(choose(s, np.asarray(s[0]), threshold))
+    return float(grid[k]), float(eps[k])
+
+
+def normalised_length(n_h: int, n_r: int, c: float | np.ndarray) -> np.ndarray:
+    """Samples of the normalised-time blend: round(c·L_h + (1−c)·L_r), at least 2 (the duration blends too)."""
+    return np.maximum(2, np.rint(np.asarray(c, np.float64) * n_h + (1.0 - np.asarray(c, np.float64)) * n_r)).astype(np.int64)
+
+
+def blend_normalised(v_h: np.ndarray, v_r: np.ndarray, c: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. (7) on the movements' own normalised time: v_h and v_r (T, 3) [m/s] are each resampled (cubic, as ε̂
+    reads them) over their unpadded lengths to L = :func:`normalised_length` samples, then ``c·ṽ_h + (1−c)·ṽ_r``.
+
+    Both signals end together, so the blend has no step where the shorter one runs out; c = 1 is v_h and c = 0 is
+    v_r exactly. Returns the blends (K, H, 3) zero-padded to H = max(L_h, L_r) and their lengths (K,), K = the
+    number of values of c (a scalar c gives K = 1).
+    """
+    n_h, n_r = int(signals.signal_length(v_h)), int(signals.signal_length(v_r))
+    cs = np.atleast_1d(np.asarray(c, np.float64))
+    lengths = normalised_length(n_h, n_r, cs)
+    out = np.zeros((len(cs), max(n_h, n_r, int(lengths.max())), 3))
+    for length in np.unique(lengths):
+        k = np.flatnonzero(lengths == length)
+        a = signals.resample(np.asarray(v_h, np.float64)[:n_h], int(length), kind="cubic")
+        b = signals.resample(np.asarray(v_r, np.float64)[:n_r], int(length), kind="cubic")
+        out[k, :length] = blend(a[None], b[None], cs[k])
+    return out, lengths
+
+
+def best_c_normalised(encoder: Encoder, v_h: np.ndarray, v_r: np.ndarray, *, e_des: int = 1,
+                      grid: np.ndarray = C_GRID, threshold: float = 0.9) -> tuple[float, float]:
+    """Problem (8) with the normalised-time blend (:func:`blend_normalised`): the largest c ∈ C the rule accepts,
+    and ε̂ of that blend."""
+    blends, lengths = blend_normalised(v_h, v_r, grid)
+    eps = np.asarray(encoder.predict(blends, lengths))
     s = score(eps, e_des)
     k = int(choose(s, np.asarray(s[0]), threshold))
     return float(grid[k]), float(eps[k])

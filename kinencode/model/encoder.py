@@ -1,19 +1,16 @@
 """ε̂: the classifier that approximates the encoding function ε (paper Sec. III-A, step (i)).
 
-Inputs are the wrist velocity [m/s] resampled to ``n_points`` per axis over the movement's own duration (cubic,
-:func:`kinencode.signals.resample`), flattened axis by axis (all x, then y, then z) to ``3 * n_points`` values and
-standardised with the training set's mean and sd (stored with the weights). One hidden layer of ReLU units with
-dropout, a sigmoid output: ε̂(v) in [0, 1], 1 meaning "encodes".
-
-The forward pass is split in two on purpose: :meth:`Encoder.first_layer` (standardisation and the first Linear) is
-affine in the features, and the features are linear in the velocity, so the blend of eq. (7) can be scored for a
-whole grid of c from two pre-activation vectors (:mod:`kinencode.model.blending`); :meth:`Encoder.from_first_layer`
+Inputs: the wrist velocity [m/s] resampled to ``n_points`` per axis over the movement's own duration (cubic),
+flattened axis by axis to ``3 * n_points`` values and standardised with the training set's mean and sd. One hidden
+layer of ReLU units with dropout, a sigmoid output: ε̂(v) ∈ [0, 1], 1 meaning "encodes".
+:meth:`Encoder.first_layer` is affine in the features (the w̃ table relies on it); :meth:`Encoder.from_first_layer`
 finishes the pass.
 
-Protocol (docs/method.md §2–3): ``repetitions`` random 70/30 splits (by trial by default, by participant as an
-option), Adam, binary cross-entropy, mini-batches, early stopping on the validation loss with the best epoch
-restored; the network kept is the one with the best balanced accuracy at 0.5 on its own validation split (ties: the
-lower validation loss). Clipping: output > ``clip`` encodes, < 1 − ``clip`` does not, undecided otherwise.
+Protocol: ``repetitions`` trainings (Adam, binary cross-entropy, early stopping on a held-out loss, the best epoch
+restored), the one with the best balanced accuracy at 0.5 on its held-out trials kept (ties: the lower loss). With
+``select`` (:func:`train_encoder`) every repetition trains on the given trials and stops and is chosen on the select
+split; without it, the paper's random 70/30 splits (docs/method.md §2–3). Clipping: > ``clip`` encodes,
+< 1 − ``clip`` does not, undecided otherwise.
 """
 
 from __future__ import annotations
@@ -314,10 +311,19 @@ def _train_one(x_tr: np.ndarray, y_tr: np.ndarray, x_va: np.ndarray, y_va: np.nd
     return net, train_curve, val_curve, best_epoch
 
 
-def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, progress: bool = True) -> tuple[Encoder, EncoderReport]:
-    """Train ε̂ on the labelled trials of ``trials`` by the paper's protocol; the best repetition is returned."""
+def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, progress: bool = True,
+                  select: TrialSet | None = None) -> tuple[Encoder, EncoderReport]:
+    """Train ε̂ on the labelled trials of ``trials``; the best repetition is returned.
+
+    Without ``select``, the paper's protocol (random validation splits of ``trials``). With ``select``, every
+    repetition trains on all of ``trials`` (its own seed) and early-stops and is chosen on ``select`` only.
+    """
     data = trials.labelled()
     _check_two_classes(data, "the set")
+    if select is not None:
+        chosen = select.labelled()
+        _check_two_classes(chosen, "the select split")
+        data = TrialSet(list(data) + list(chosen), name=data.name)
     velocities = data.velocities()
     y_all = data.labels.astype(np.float64)
     probe = Encoder(config, np.zeros(config.n_inputs), np.ones(config.n_inputs), _Net(config.n_inputs, config.hidden, config.dropout))
@@ -329,6 +335,10 @@ def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, 
     splits = []
     for rep in range(config.repetitions):
         split_seed = config.seed * 1000 + rep
+        if select is not None:
+            n_fit = len(data) - len(chosen)
+            splits.append((split_seed, data.subset(np.arange(n_fit)), data.subset(np.arange(n_fit, len(data)))))
+            continue
         if config.split == "trial":
             train, val = data.split_random(config.validation_fraction, seed=split_seed)
         else:

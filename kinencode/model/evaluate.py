@@ -1,87 +1,164 @@
-"""The paper's validation (Sec. V): alter every validation trial that does not encode and score the result.
+"""The paper's validation (Sec. V) on trials no choice has seen: alter every test trial that does not encode and
+score the result, as the JSON of docs/design.md (``kinencode evaluate --json``).
 
-The methods and how each is scored are those of :mod:`kinencode.alter.alteration`. Beside the paper's rates, each method
-gets the figure of merit of issue 11: ``plausible_rate`` (every check of :func:`kinencode.model.plausibility.check`
-passes against the study's own unaltered trials' ranges, every trial of the study, any label, as
-``stimuli.human_ranges`` takes them; the jumps at T0, at every change of c and at every change of the correction
-α or gain, where a step can appear) and ``usable_rate`` (encodes at 0.5, ends within δ_pos and plausible, at once).
+Per method: the paper's rates; ``plausible_rate`` (every check of :func:`kinencode.model.plausibility.check`, every
+sample of the movement, against the human ranges of the study's recorded trials outside the test split);
+``usable_rate`` (encodes at 0.5, ends within δ_pos and plausible, at once); ``failing_checks`` ({check: trials});
+``steps`` (jumps beyond the human range, at a switching instant or elsewhere: where the step is); and
+``discriminability`` (:mod:`kinencode.model.judge`: altered test movements against recorded movements of the other
+participants). ``unaltered.discriminability`` is the same judge on the unaltered test trials (the floor);
+``baseline.reference_retimed`` is the trivial way to the rates: the retimed search with c = 0 (another person's
+encoding movement whole, retimed).
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from tqdm.auto import tqdm
 
+from kinencode import signals
+from kinencode.alter import retime
 from kinencode.alter.alteration import Alteration, alter, available_methods
+from kinencode.alter.online import OnlineConfig
+from kinencode.errors import InputError
+from kinencode.model import judge
+from kinencode.model.blending import score
 from kinencode.model.bundle import Bundle
 from kinencode.model.encoder import SUCCESS_THRESHOLD
-from kinencode.errors import InputError
-from kinencode.alter.online import OnlineConfig
-from kinencode.model.plausibility import HumanRanges, check
+from kinencode.model.plausibility import CHECKS, HumanRanges, check, steps
 from kinencode.trials import CONTRASTS, TrialSet
 
-__all__ = ["available_methods", "evaluate", "format_report", "plausible", "validation_trials"]
+__all__ = ["available_methods", "evaluate", "format_markdown", "format_report", "plausible", "validation_trials"]
+
+BASELINE = "reference_retimed"
+"""The trivial baseline's name in the report."""
 
 
 def plausible(alteration: Alteration, ranges: HumanRanges) -> bool:
-    """Every plausibility check passes (the jumps taken at every switching instant: T0, c, α or the gain)."""
+    """Every plausibility check passes (every sample judged)."""
     return all(c.passed for c in check(alteration, ranges))
 
 
-def validation_trials(bundle: Bundle, study: TrialSet, e_des: int = 1) -> tuple[TrialSet, bool]:
-    """The study's trials that do not encode e_des and were held out from training; (trials, is_held_out).
+def _same_study(bundle: Bundle, study: TrialSet) -> bool:
+    return study.fingerprint() == bundle.manifest["dataset"]["fingerprint"]
 
-    When the study is not the one the bundle was trained on, every trial of it that does not encode is used.
-    """
+
+def validation_trials(bundle: Bundle, study: TrialSet, e_des: int = 1,
+                      split: Literal["test", "select"] = "test") -> tuple[TrialSet, bool]:
+    """The study's trials that do not encode e_des in the bundle's ``split`` (test: only reports; select: chose);
+    (trials, is_held_out). On a study other than the bundle's, every trial of it that does not encode."""
     data = study.with_contrast(bundle.contrast) if bundle.contrast in CONTRASTS else study.labelled()
     not_enc = data.partition(e_des)[1]
-    same = study.fingerprint() == bundle.manifest["dataset"]["fingerprint"]
+    same = _same_study(bundle, study)
     if same:
-        held = set(bundle.validation_ids)
+        held = set(bundle.validation_ids if split == "test" else bundle.select_ids)
         not_enc = not_enc.subset([i for i, t in enumerate(not_enc) if t.id in held])
     if len(not_enc) == 0:
         raise InputError(f"{study.name or 'the study'}: no trial that does not encode e_des={e_des} to validate on")
     return not_enc, same
 
 
+def _recorded_others(bundle: Bundle, study: TrialSet, judged: TrialSet, same: bool) -> TrialSet:
+    """Recorded trials of the participants not judged (all trials outside the judged ones when too few remain)."""
+    people = set(judged.participants.tolist())
+    held = set(bundle.validation_ids) if same else set(judged.ids)
+    others = study.subset([i for i, t in enumerate(study) if t.participant not in people and t.id not in held])
+    if len(others) < judge.FOLDS:
+        others = study.subset([i for i, t in enumerate(study) if t.id not in held])
+    return others
+
+
+def _cut(v: np.ndarray) -> np.ndarray:
+    return v[: int(signals.signal_length(v)) or len(v)]
+
+
+def _scores(alts: list[Alteration], ranges: HumanRanges, recorded: list[np.ndarray], dt: float) -> dict[str, Any]:
+    scores = np.array([a.score for a in alts])
+    checks = [check(a, ranges) for a in alts]
+    ok = np.array([all(c.passed for c in cs) for cs in checks])
+    encodes = scores > SUCCESS_THRESHOLD
+    ends = np.array([a.ends_on_object for a in alts])
+    where = [steps(a, ranges) for a in alts]
+    return {
+        "success_rate": float(np.mean(encodes)),
+        "success_rate_clipped": float(np.mean(scores > 0.9)),
+        "final_position_rate": float(np.mean(ends)),
+        "plausible_rate": float(np.mean(ok)),
+        "usable_rate": float(np.mean(encodes & ends & ok)),
+        "mean_final_distance_m": float(np.mean([a.final_distance for a in alts])),
+        "mean_c": float(np.mean([a.mean_c for a in alts])),
+        "n": len(alts),
+        "failing_checks": {name: int(sum(not c.passed for cs in checks for c in cs if c.name == name))
+                           for name in CHECKS},
+        "steps": {"trials_at_switching_instant": int(sum(any(s.at_switch for s in w) for w in where)),
+                  "trials_elsewhere": int(sum(any(not s.at_switch for s in w) for w in where))},
+        "discriminability": judge.discriminability([_cut(a.velocity) for a in alts], recorded, dt=dt),
+    }
+
+
+def _baseline(bundle: Bundle, trials: TrialSet, e_des: int) -> list[Alteration]:
+    """The trivial baseline as Alterations: retimed search over the same candidates with c = 0."""
+    out = []
+    ids = bundle.tables[e_des].encoding_ids
+    _, en = bundle.sets(e_des)
+    for t in trials:
+        r = retime.retimed(bundle, t, e_des, c=0.0)
+        v_r = _cut(en[r.reference_index])
+        h = max(len(r.velocity), t.n_samples, len(v_r))
+        v_a, v_h, v_r = (signals.pad(x, h) for x in (r.velocity, t.velocity, v_r))
+        p0 = t.position[0]
+        p_a, p_h, p_r = (signals.integrate(x, p0, t.dt) for x in (v_a, v_h, v_r))
+        out.append(Alteration(t, BASELINE, e_des, v_a, p_a, v_h, p_h, v_r, p_r,
+                              ids[r.reference_index] if ids else str(r.reference_index), np.zeros(h),
+                              np.zeros((h, 3)), r.eps, float(bundle.encoder.predict(t.velocity)),
+                              float(np.linalg.norm(p_h[-1] - p_a[-1])), 0, r.reference_index))
+    return out
+
+
 def evaluate(bundle: Bundle, study: TrialSet, *, e_des: int = 1, methods: tuple[str, ...] | None = None,
-             online: OnlineConfig = OnlineConfig(), progress: bool = True) -> dict[str, Any]:
-    """The paper's validation as the JSON of docs/design.md (plus the control contrast when the bundle has it)."""
+             online: OnlineConfig = OnlineConfig(), progress: bool = True,
+             split: Literal["test", "select"] = "test", baseline: bool = True) -> dict[str, Any]:
+    """The validation as the JSON of docs/design.md (plus the control contrast when the bundle has it)."""
     if methods is None:
         methods = available_methods(bundle, e_des)
-    trials, held_out = validation_trials(bundle, study, e_des)
-    ranges = HumanRanges.from_trials(study)
+    trials, held_out = validation_trials(bundle, study, e_des, split)
+    others = _recorded_others(bundle, study, trials, held_out)
+    held = set(bundle.validation_ids) if held_out else set(trials.ids)
+    seen = study.subset([i for i, t in enumerate(study) if t.id not in held])
+    ranges = HumanRanges.from_trials(seen if len(seen) else study)
+    recorded = [t.velocity for t in others]
     ds = bundle.manifest["dataset"]
+    sp = bundle.split
+    name = ("paper" if sp["protocol"] == "paper" else split) if held_out else "other study"
     report: dict[str, Any] = {
         "dataset": {"n_train": int(ds["n_train"]), "n_validation": int(ds["n_validation"]), "contrast": bundle.contrast,
-                    "n_evaluated": len(trials), "held_out": held_out, "e_des": e_des},
+                    "split": name, "protocol": sp["protocol"], "n_select": int(sp["n_select"]),
+                    "n_test": int(sp["n_test"]), "n_evaluated": len(trials), "held_out": held_out, "e_des": e_des,
+                    "n_recorded_for_judge": len(recorded), "retimed_candidates":
+                        int(bundle.manifest["config"].get("retimed_candidates", retime.CANDIDATES))},
         "classifier": dict(bundle.manifest["metrics"]["classifier"]),
         "methods": {},
     }
-    bar = tqdm(total=len(methods) * len(trials), desc="evaluate", unit="trial", disable=not progress)
+    bar = tqdm(total=(len(methods) + baseline) * len(trials), desc="evaluate", unit="trial", disable=not progress)
     for method in methods:
         alts = []
         for t in trials:
             alts.append(alter(bundle, t, method, e_des=e_des, online=online))
             bar.update(1)
-        scores = np.array([a.score for a in alts])
-        final = np.array([a.final_distance for a in alts])
-        ok = np.array([plausible(a, ranges) for a in alts])
-        encodes = scores > SUCCESS_THRESHOLD
-        ends = np.array([a.ends_on_object for a in alts])
-        report["methods"][method] = {
-            "success_rate": float(np.mean(encodes)),
-            "success_rate_clipped": float(np.mean(scores > 0.9)),
-            "final_position_rate": float(np.mean(ends)),
-            "plausible_rate": float(np.mean(ok)),
-            "usable_rate": float(np.mean(encodes & ends & ok)),
-            "mean_final_distance_m": float(np.mean(final)),
-            "mean_c": float(np.mean([a.mean_c for a in alts])),
-            "n": len(alts),
-        }
+        report["methods"][method] = _scores(alts, ranges, recorded, study.dt)
+    if baseline:
+        alts = _baseline(bundle, trials, e_des)
+        bar.update(len(trials))
+        report["baseline"] = {BASELINE: _scores(alts, ranges, recorded, study.dt)}
     bar.close()
+    eps = np.atleast_1d(bundle.encoder.predict(trials.velocities()))
+    report["unaltered"] = {
+        "discriminability": judge.discriminability([t.velocity for t in trials], recorded, dt=study.dt),
+        "plausible_rate": float(np.mean([all(c.passed for c in check(t, ranges)) for t in trials])),
+        "success_rate": float(np.mean(score(eps, e_des) > SUCCESS_THRESHOLD)),
+        "n": len(trials)}
     control = bundle.manifest["metrics"].get("control")
     if control:
         report["control"] = dict(control)
@@ -91,8 +168,9 @@ def evaluate(bundle: Bundle, study: TrialSet, *, e_des: int = 1, methods: tuple[
 def format_report(report: dict[str, Any]) -> str:
     """The readable table printed beside the JSON."""
     ds, cl = report["dataset"], report["classifier"]
-    lines = [f"contrast {ds['contrast']}: {ds['n_train']} training, {ds['n_validation']} validation trials; "
-             f"{ds['n_evaluated']} {'held-out ' if ds['held_out'] else ''}trials altered (e_des = {ds['e_des']})",
+    lines = [f"contrast {ds['contrast']}: {ds['n_train']} training trials, split {ds['split']} "
+             f"(protocol {ds['protocol']}; {ds['n_select']} select, {ds['n_test']} test); {ds['n_evaluated']} "
+             f"trials altered (e_des = {ds['e_des']}); judge against {ds['n_recorded_for_judge']} recorded trials",
              f"classifier at 0.5: encoding {cl['accuracy_encoding']:.3f}, not {cl['accuracy_not_encoding']:.3f}; "
              f"clipped: {cl['clipped_accuracy_encoding']:.3f} / {cl['clipped_accuracy_not_encoding']:.3f}, "
              f"undecided {cl['undecided_rate']:.3f}"]
@@ -103,9 +181,36 @@ def format_report(report: dict[str, Any]) -> str:
                         if "cs-_called_encoding_rate" in c else ""))
     lines.append("")
     lines.append(f"{'method':<25}{'success':>9}{'clipped':>9}{'final<=20mm':>13}{'plausible':>11}{'usable':>8}"
-                 f"{'final mm':>10}{'mean c':>8}{'n':>5}")
-    for name, m in report["methods"].items():
+                 f"{'discrim':>9}{'final mm':>10}{'mean c':>8}{'n':>5}  failing checks")
+    for name, m in _rows(report):
+        fails = ", ".join(f"{k} {v}" for k, v in m["failing_checks"].items() if v)
         lines.append(f"{name:<25}{m['success_rate']:>9.3f}{m['success_rate_clipped']:>9.3f}{m['final_position_rate']:>13.3f}"
-                     f"{m['plausible_rate']:>11.3f}{m['usable_rate']:>8.3f}"
-                     f"{1000 * m['mean_final_distance_m']:>10.1f}{m['mean_c']:>8.3f}{m['n']:>5}")
+                     f"{m['plausible_rate']:>11.3f}{m['usable_rate']:>8.3f}{m['discriminability']:>9.3f}"
+                     f"{1000 * m['mean_final_distance_m']:>10.1f}{m['mean_c']:>8.3f}{m['n']:>5}  {fails}")
+    u = report["unaltered"]
+    lines.append(f"{'unaltered (the floor)':<25}{'':>9}{'':>9}{'':>13}{u['plausible_rate']:>11.3f}{'':>8}"
+                 f"{u['discriminability']:>9.3f}{'':>10}{'':>8}{u['n']:>5}")
     return "\n".join(lines)
+
+
+def _rows(report: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
+    return list(report["methods"].items()) + [(f"{k} (trivial, c = 0)", v) for k, v in report.get("baseline", {}).items()]
+
+
+def format_markdown(report: dict[str, Any]) -> str:
+    """The evaluation table as Markdown, as the README quotes it (`kinencode evaluate --markdown`)."""
+    ds = report["dataset"]
+    out = [f"*{ds['split']} split ({ds['protocol']} protocol), e_des = {ds['e_des']}, n = {ds['n_evaluated']}; "
+           f"`offline_retimed` over {ds['retimed_candidates']} candidates; judge against "
+           f"{ds['n_recorded_for_judge']} recorded trials of other participants.*", "",
+           "| method | encodes (ε̂ > 0.5) | clipped (ε̂ > 0.9) | final ≤ 20 mm | plausible | **usable** | "
+           "discriminability | mean final distance | mean c |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    for name, m in _rows(report):
+        out.append(f"| `{name}` | {m['success_rate']:.3f} | {m['success_rate_clipped']:.3f} | "
+                   f"{m['final_position_rate']:.3f} | {m['plausible_rate']:.3f} | **{m['usable_rate']:.3f}** | "
+                   f"{m['discriminability']:.3f} | {1000 * m['mean_final_distance_m']:.1f} mm | {m['mean_c']:.3f} |")
+    u = report["unaltered"]
+    out.append(f"| unaltered test trials (the floor) | {u['success_rate']:.3f} | — | — | {u['plausible_rate']:.3f} | — | "
+               f"{u['discriminability']:.3f} | — | — |")
+    return "\n".join(out)

@@ -9,9 +9,10 @@ Every figure is computed on a movement's own samples (a (T, 3) velocity [m/s] cu
 * ``normalised_jerk``: the dimensionless jerk ``NJ = sqrt(½ · T⁵ / L² · ∫ ‖d³p/dt³‖² dt)`` with T the duration
   [s], L the path length [m] and the jerk taken as the second difference of the velocity over dt². A
   minimum-jerk reach has NJ = √360 ≈ 19 whatever its size and duration; tremor, noise or a kink raise it.
-* ``velocity_jump`` [m/s]: ``‖v(s) − v(s−1)‖`` and ``acceleration_jump`` [m/s²]: ``‖v(s+1) − 2v(s) + v(s−1)‖ / dt``
-  at the switching instants s of an alteration (T0 and every change of c); on a bare velocity, at every sample.
-  A blend that starts or changes its weight abruptly shows there as a step the person never made.
+* ``velocity_jump`` [m/s]: the largest ``‖v(s) − v(s−1)‖`` and ``acceleration_jump`` [m/s²]: the largest
+  ``‖v(s+1) − 2v(s) + v(s−1)‖ / dt`` over every sample s of the movement, whatever the method (as the human ranges
+  are measured). :func:`steps` says where a jump leaves the human range and whether that sample is a switching
+  instant (:func:`switching_instants`): a diagnosis, never a filter.
 
 :class:`HumanRanges` holds, per figure, the 1st–99th percentile over the real trials (for the jumps, of each
 trial's largest jump over all its samples: the human data's own sample-to-sample range). A check passes when the
@@ -34,7 +35,7 @@ if TYPE_CHECKING:
     from kinencode.alter.alteration import Alteration
     from kinencode.trials import Trial
 
-__all__ = ["CHECKS", "Check", "HumanRanges", "check", "figures", "is_plausible"]
+__all__ = ["CHECKS", "Check", "HumanRanges", "Step", "check", "figures", "is_plausible", "steps", "switching_instants"]
 
 PEAK_PROMINENCE = 0.05
 """A speed peak counts when its prominence is at least this fraction of the maximum speed."""
@@ -175,47 +176,61 @@ def switching_instants(alteration: Alteration) -> np.ndarray:
     return np.unique(np.concatenate([np.asarray(starts, np.int64), changes, corrections]))
 
 
-def _jumps_at(v: np.ndarray, at: np.ndarray, dt: float) -> tuple[float, float]:
-    """Largest velocity jump [m/s] and acceleration jump [m/s²] at the samples ``at`` of v (T, 3)."""
-    n = len(v)
-    s1 = at[(at >= 1) & (at < n)]
-    s2 = at[(at >= 1) & (at < n - 1)]
-    dv = np.linalg.norm(v[s1] - v[s1 - 1], axis=-1).max(initial=0.0)
-    da = np.linalg.norm(v[s2 + 1] - 2 * v[s2] + v[s2 - 1], axis=-1).max(initial=0.0) / dt
-    return float(dv), float(da)
-
-
-def check(movement: Alteration | Trial | np.ndarray, ranges: HumanRanges, *, dt: float | None = None,
-          switches: np.ndarray | None = None) -> list[Check]:
-    """Every check of :data:`CHECKS` for an alteration, a trial or a velocity (T, 3) [m/s] (dt from the ranges).
-
-    The jumps are taken at ``switches`` (samples); default: an alteration's T0 and changes of c, every sample of
-    a trial or a bare velocity.
-    """
+def _velocity_of(movement: Alteration | Trial | np.ndarray, ranges: HumanRanges,
+                 dt: float | None) -> tuple[np.ndarray, float]:
+    """A movement's velocity cut to its unpadded length (T, 3) [m/s] and its sampling time [s]."""
     from kinencode.alter.alteration import Alteration
     from kinencode.trials import Trial
 
     if isinstance(movement, Alteration):
         v, step = movement.velocity, movement.trial.dt
-        if switches is None:
-            switches = switching_instants(movement)
     elif isinstance(movement, Trial):
         v, step = movement.velocity, movement.dt
     else:
         v, step = np.asarray(movement, np.float64), ranges.dt
-    step = dt if dt is not None else step
     if v.ndim != 2 or v.shape[1] != 3:
         raise InputError(f"a movement's velocity must be (T, 3), got {v.shape}")
     n = int(signals.signal_length(v)) or len(v)
-    v = v[:n]
-    f = {k: float(x[0]) for k, x in figures(v[None], np.array([n]), dt=step).items()}
-    if switches is not None:
-        f["velocity_jump"], f["acceleration_jump"] = _jumps_at(v, np.asarray(switches, np.int64), step)
+    return v[:n], (dt if dt is not None else step)
+
+
+def check(movement: Alteration | Trial | np.ndarray, ranges: HumanRanges, *, dt: float | None = None) -> list[Check]:
+    """Every check of :data:`CHECKS` for an alteration, a trial or a velocity (T, 3) [m/s] (dt from the ranges);
+    the jumps at every sample, for every method."""
+    v, step = _velocity_of(movement, ranges, dt)
+    f = {k: float(x[0]) for k, x in figures(v[None], np.array([len(v)]), dt=step).items()}
     out = [Check("single_peaked", bool(f["n_peaks"] == 1), f["n_peaks"], 1.0, 1.0, _UNITS["single_peaked"])]
     for name in CHECKS[1:]:
         lo, hi = ranges.range(name)
         out.append(Check(name, bool(lo <= f[name] <= hi), f[name], lo, hi, _UNITS[name]))
     return out
+
+
+@dataclasses.dataclass(frozen=True)
+class Step:
+    """A sample where a jump leaves the human range: which jump, its size (m/s or m/s²), and whether the sample is
+    a switching instant of the alteration."""
+
+    sample: int
+    name: str
+    value: float
+    at_switch: bool
+
+
+def steps(movement: Alteration | Trial | np.ndarray, ranges: HumanRanges, *, dt: float | None = None) -> list[Step]:
+    """Where the movement's velocity or acceleration jump exceeds the human range, sample by sample (a diagnosis:
+    :func:`check` judges every sample whatever this says)."""
+    from kinencode.alter.alteration import Alteration
+
+    v, step = _velocity_of(movement, ranges, dt)
+    switches = set(switching_instants(movement).tolist()) if isinstance(movement, Alteration) else set()
+    dv = np.linalg.norm(np.diff(v, axis=0), axis=-1)  # dv[s - 1]: the jump into sample s
+    da = np.linalg.norm(v[2:] - 2 * v[1:-1] + v[:-2], axis=-1) / step if len(v) >= 3 else np.zeros(0)  # at s = k + 1
+    out = [Step(int(k + 1), "velocity_jump", float(dv[k]), int(k + 1) in switches)
+           for k in np.flatnonzero(dv > ranges.velocity_jump[1])]
+    out += [Step(int(k + 1), "acceleration_jump", float(da[k]), int(k + 1) in switches)
+            for k in np.flatnonzero(da > ranges.acceleration_jump[1])]
+    return sorted(out, key=lambda s: (s.sample, s.name))
 
 
 def is_plausible(checks: Iterable[Check]) -> bool:

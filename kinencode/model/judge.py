@@ -1,0 +1,63 @@
+"""An independent judge of realism: can a classifier tell altered movements from recorded ones?
+
+:func:`discriminability` is the cross-validated balanced accuracy of a logistic regression (scikit-learn) trained
+to tell one set of movements (e.g. a method's altered test trials) from recorded movements of other participants:
+0.5 means indistinguishable, 1.0 always told apart. Its features (:func:`features`) go beyond ε̂'s inputs: per
+movement, the three velocity components, the speed, the acceleration's and the jerk's magnitudes, each resampled
+to :data:`N_POINTS` points over the movement's own duration, plus the duration, the peak speed, the path length,
+the log normalised jerk and the largest velocity and acceleration jumps. No method uses it to choose anything.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from kinencode import signals
+from kinencode.errors import InputError
+from kinencode.model.plausibility import figures
+
+__all__ = ["FOLDS", "N_POINTS", "discriminability", "features"]
+
+N_POINTS = 20
+"""Points per profile (as ε̂ reads a movement)."""
+FOLDS = 5
+"""Cross-validation folds (stratified, shuffled with the seed; fewer when a side has fewer movements)."""
+
+
+def features(velocities: list[np.ndarray], dt: float) -> np.ndarray:
+    """(N, 6·N_POINTS + 6) features of movements given as unpadded velocities (T_i, 3) [m/s]."""
+    rows = []
+    for v in velocities:
+        v = np.asarray(v, np.float64)
+        n = len(v)
+        if n < 4:
+            raise InputError(f"the judge needs movements of at least 4 samples, got {n}")
+        acc = np.diff(v, axis=0) / dt
+        jerk = np.diff(acc, axis=0) / dt
+        profiles = [signals.resample(v, N_POINTS, kind="cubic").T.ravel()]
+        for x in (np.linalg.norm(v, axis=1), np.linalg.norm(acc, axis=1), np.linalg.norm(jerk, axis=1)):
+            profiles.append(signals.resample(x[:, None], N_POINTS, kind="linear")[:, 0])
+        f = {k: float(a[0]) for k, a in figures(v[None], np.array([n]), dt=dt).items()}
+        path = float(np.linalg.norm(v, axis=1).sum() * dt)
+        rows.append(np.concatenate(profiles + [np.array([n * dt, f["peak_speed"], path, np.log(min(max(f["normalised_jerk"], 1.0), 1e6)),
+                                                         f["velocity_jump"], f["acceleration_jump"]])]))
+    return np.array(rows)
+
+
+def discriminability(movements: list[np.ndarray], recorded: list[np.ndarray], *, dt: float, seed: int = 0) -> float:
+    """Cross-validated balanced accuracy of telling ``movements`` from ``recorded`` (both lists of unpadded
+    velocities (T, 3) [m/s]); 0.5 = indistinguishable."""
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.model_selection import StratifiedKFold, cross_val_score
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import StandardScaler
+
+    folds_n = min(FOLDS, len(movements), len(recorded))
+    if folds_n < 2:
+        raise InputError(f"the judge needs at least 2 movements on each side, got {len(movements)} and "
+                         f"{len(recorded)}")
+    x = np.concatenate([features(movements, dt), features(recorded, dt)])
+    y = np.r_[np.ones(len(movements)), np.zeros(len(recorded))]
+    model = make_pipeline(StandardScaler(), LogisticRegression(C=1.0, class_weight="balanced", max_iter=5000))
+    folds = StratifiedKFold(folds_n, shuffle=True, random_state=seed)
+    return float(np.mean(cross_val_score(model, x, y, cv=folds, scoring="balanced_accuracy")))
