@@ -78,3 +78,61 @@ def test_saving_never_deletes_a_folder_that_is_not_a_bundle(toy_bundle, tmp_path
     (tmp_path / "notes" / "precious.txt").unlink()
     with pytest.raises(ValueError, match="current folder"):
         save_bundle(toy_bundle, ".")
+
+
+def _six_people(study: TrialSet) -> TrialSet:
+    """The toy study's trials spread over 6 participants (both classes each): three splits by participant."""
+    return TrialSet([Trial.from_velocity(t.id, f"P{(k // 2) % 6}", t.label, t.dt, t.velocity, tuple(t.position[0]),
+                                         **t.metadata) for k, t in enumerate(study)], name="six")
+
+
+def _replaced(study: TrialSet, ids: set[str], seed: int) -> TrialSet:
+    """The same study with the trials ``ids`` replaced by other movements (same id, participant and label)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for t in study:
+        v = t.velocity * rng.uniform(0.6, 1.5) + rng.normal(scale=0.02, size=t.velocity.shape) if t.id in ids else t.velocity
+        out.append(Trial.from_velocity(t.id, t.participant, t.label, t.dt, v, tuple(t.position[0]), **t.metadata))
+    return TrialSet(out, name=study.name)
+
+
+def test_what_the_select_split_chooses_never_sees_a_test_trial(toy_study):
+    """Issue 21: three splits by participant; replacing every test trial changes nothing that was chosen (the
+    encoder's stopping and kept run, offline_retimed's candidate count, the ranges its candidates are held to),
+    while replacing the select trials does change the choice."""
+    from kinencode.alter.retime import SELECTION_PERCENTILES
+    from kinencode.model.encoder import EncoderConfig
+
+    study = _six_people(toy_study)
+    cfg = EncoderConfig(repetitions=2, max_epochs=80, patience=10, seed=1)
+
+    def fit(s):
+        return train_bundle(s, encoder_config=cfg, progress=False, control=False, reference_threshold=0.0)[0]
+
+    base = fit(study)
+    sp = base.split
+    assert sp["protocol"] == "participant" and sp["n_test"] > 0 and sp["n_select"] > 0
+    people = {k: set(sp[f"{k}_participants"]) for k in ("train", "select", "test")}
+    assert not (people["train"] & people["select"]) and not (people["train"] | people["select"]) & people["test"]
+    test, select = set(base.validation_ids), set(base.select_ids)
+    assert not (test & select) and not (test | select) & set(base.train_ids)
+
+    same = fit(_replaced(study, test, 1))
+    for k, v in base.encoder.state_dict().items():
+        np.testing.assert_array_equal(same.encoder.state_dict()[k], v, err_msg=k)
+    assert same.manifest["metrics"]["classifier_select"] == base.manifest["metrics"]["classifier_select"]
+    assert same.manifest["config"]["retimed_candidates"] == base.manifest["config"]["retimed_candidates"]
+    assert same.manifest["metrics"]["selection"] == base.manifest["metrics"]["selection"]
+    assert same.training_ranges(SELECTION_PERCENTILES) == base.training_ranges(SELECTION_PERCENTILES)
+
+    moved = fit(_replaced(study, select, 2))
+    assert any(not np.array_equal(moved.encoder.state_dict()[k], v) for k, v in base.encoder.state_dict().items())
+
+
+def test_the_paper_split_is_kept_reproducible(toy_study):
+    from kinencode.model.encoder import EncoderConfig
+
+    b, _ = train_bundle(toy_study, encoder_config=EncoderConfig(repetitions=1, max_epochs=20, patience=5, seed=1),
+                        progress=False, control=False, split="paper")
+    assert b.split["protocol"] == "paper" and b.select_ids == b.validation_ids
+    assert b.manifest["config"]["retimed_candidates"] == 40

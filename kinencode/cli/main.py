@@ -86,7 +86,7 @@ def train(
     out: Path = Path("bundle"),
     seed: int = 0,
     contrast: Literal["labels", "cs+_vs_baseline", "cs+_vs_cs-", "cs-_vs_baseline"] = "labels",
-    split: Literal["trial", "participant"] = "trial",
+    split: Literal["auto", "participant", "trial", "paper"] = "auto",
     corrector: bool = True,
     control: bool = True,
     corrector_episodes: int | None = None,
@@ -99,7 +99,10 @@ def train(
         out: the bundle folder to write (replaced whole, atomically).
         seed: seeds the splits, the networks and the corrector.
         contrast: which classes to learn: the study's own labels, or a contrast chosen from phase/condition metadata.
-        split: validation split of the classifier protocol: random by trial (the paper) or by participant.
+        split: auto, participant or trial: three splits (train fits; select chooses the encoder's stopping and run
+            and offline_retimed's candidate count; test only reports), by participant when the study has 6 or more
+            (auto), else by trial; paper: the paper's protocol (5 random 70/30 splits by trial, the best on its own
+            validation trials kept, which evaluate then reports on).
         corrector: train the DQN terminal-condition corrector (Sec. IV); --no-corrector skips it.
         control: also train a classifier on the control contrast (CS- vs baseline) to show what the first learned.
         corrector_episodes: cap on corrector training episodes (default: the paper's 1100, stopping at σ).
@@ -116,12 +119,15 @@ def train(
         if corrector_episodes is not None:
             corrector_config = dataclasses.replace(corrector_config, episodes=corrector_episodes)
     bundle, _ = train_bundle(study, contrast=None if contrast == "labels" else contrast,
-                             encoder_config=EncoderConfig(seed=seed, split=split), control=control,
-                             corrector=corrector_config)
+                             encoder_config=EncoderConfig(seed=seed), control=control,
+                             corrector=corrector_config, split=split)
     save_bundle(bundle, out)
     _write_json(json, bundle.manifest["metrics"])
     cl = bundle.manifest["metrics"]["classifier"]
-    print(f"wrote bundle {out} (fingerprint {bundle.fingerprint}): classifier at 0.5 "
+    sp = bundle.split
+    print(f"wrote bundle {out} (fingerprint {bundle.fingerprint}): split {sp['protocol']} ({sp['n_train']} train, "
+          f"{sp['n_select']} select, {sp['n_test']} test); classifier at 0.5 on the "
+          f"{'validation' if sp['protocol'] == 'paper' else 'test'} trials "
           f"{cl['accuracy_encoding']:.3f} / {cl['accuracy_not_encoding']:.3f} (encoding / not)")
 
 
@@ -133,8 +139,10 @@ def evaluate(
     delta_t: int = 10,
     json: Path | None = None,
     figures: Path | None = None,
+    split: Literal["test", "select"] = "test",
+    markdown: bool = False,
 ) -> None:
-    """The paper's validation: alter every held-out trial that does not encode, by each method, and score it.
+    """The paper's validation: alter every test trial that does not encode, by each method, and score it.
 
     Args:
         data: the study (default: the embedded one); its held-out trials are used when it is the training study.
@@ -144,14 +152,16 @@ def evaluate(
         delta_t: ΔT of the online scheme [samples].
         json: write the machine-readable results here (docs/design.md schema).
         figures: write PNG figures here (training curves, the w̃ heat map, an example alteration).
+        split: test (trials no choice has seen; the default) or select (the trials that chose).
+        markdown: print the evaluation table as Markdown (the README's) instead of the readable table.
     """
-    from kinencode.model.evaluate import evaluate as run, format_report
+    from kinencode.model.evaluate import evaluate as run, format_markdown, format_report
 
     online = _online(t0, delta_t)
     b = load_bundle(bundle)
     study = load_study(data)
-    report = run(b, study, e_des=e_des, online=online)
-    print(format_report(report))
+    report = run(b, study, e_des=e_des, online=online, split=split)
+    print(format_markdown(report) if markdown else format_report(report))
     _write_json(json, report)
     if figures is not None:
         from kinencode.model.figures import write_figures

@@ -24,7 +24,8 @@ import kinencode
 from kinencode import signals
 from kinencode.model.blending import C_GRID, WTable, score, w_table
 from kinencode.corrector import CorrectorConfig, train_corrector
-from kinencode.model.encoder import SUCCESS_THRESHOLD, Encoder, EncoderConfig, accuracy_report, train_encoder
+from kinencode.model.encoder import (SUCCESS_THRESHOLD, Encoder, EncoderConfig, accuracy_report, check_two_classes,
+                                     train_encoder)
 from kinencode.io.atomic import atomic_dir, sha256
 from kinencode.alter.online import OnlineAlterer, OnlineConfig
 from kinencode.alter.retime import CANDIDATES
@@ -81,6 +82,7 @@ def split_study(data: TrialSet, protocol: str = "auto", *, seed: int = 0) -> Spl
     By participant (whole people in each), or by trial; ``auto`` picks participants when there are at least
     :data:`MIN_PARTICIPANTS`. Not for ``paper`` (that protocol's splits are the encoder's own).
     """
+    check_two_classes(data, "the set")
     people = sorted(set(data.participants.tolist()))
     if protocol == "auto":
         protocol = "participant" if len(people) >= MIN_PARTICIPANTS else "trial"

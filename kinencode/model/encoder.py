@@ -229,7 +229,8 @@ class EncoderReport:
         return float(np.std([r["accuracy"] for r in self.repetitions]))
 
 
-def _check_two_classes(trials: TrialSet, what: str) -> None:
+def check_two_classes(trials: TrialSet, what: str) -> None:
+    """An InputError naming the set unless ``trials`` holds labelled trials of both classes."""
     labels = trials.labels
     labels = labels[labels >= 0]
     name = trials.name or "trial set"
@@ -319,10 +320,10 @@ def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, 
     repetition trains on all of ``trials`` (its own seed) and early-stops and is chosen on ``select`` only.
     """
     data = trials.labelled()
-    _check_two_classes(data, "the set")
+    check_two_classes(data, "the set")
     if select is not None:
         chosen = select.labelled()
-        _check_two_classes(chosen, "the select split")
+        check_two_classes(chosen, "the select split")
         data = TrialSet(list(data) + list(chosen), name=data.name)
     velocities = data.velocities()
     y_all = data.labels.astype(np.float64)
@@ -343,8 +344,8 @@ def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, 
             train, val = data.split_random(config.validation_fraction, seed=split_seed)
         else:
             train, val = data.split_by_participant(config.validation_fraction, seed=split_seed)
-        _check_two_classes(train, f"the training split of repetition {rep}")
-        _check_two_classes(val, f"the validation split of repetition {rep}")
+        check_two_classes(train, f"the training split of repetition {rep}")
+        check_two_classes(val, f"the validation split of repetition {rep}")
         splits.append((split_seed, train, val))
 
     runs = []
