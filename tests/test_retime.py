@@ -66,15 +66,16 @@ def test_each_stimulus_is_the_blend_of_its_reference_retimed_within_bounds(embed
     a = alter(bundle, trial, "offline_retimed", e_des=1)
     r = retime.retimed(bundle, trial, 1)
     assert retime.RETIME_MIN <= r.factor <= retime.RETIME_MAX
-    assert 1 <= r.n_usable <= r.n_candidates == retime.CANDIDATES
+    assert 1 <= r.n_usable <= r.n_candidates == bundle.manifest["config"]["retimed_candidates"]
     assert np.allclose(a.velocity[: len(r.velocity)], r.velocity) and not a.velocity[len(r.velocity):].any()
     assert a.eps == pytest.approx(bundle.encoder.predict(r.velocity[None])[0])
     # The stimulus is the person blended with one reference at c, retimed: rebuilt here from those two alone.
     _, en = bundle.sets(1)
     v_r = en[a.reference_index, : signals.signal_length(en[a.reference_index])]
-    n = max(trial.n_samples, len(v_r))
-    v_b = r.c * signals.pad(trial.velocity, n) + (1 - r.c) * signals.pad(v_r, n)
-    assert np.allclose(retime.retime(v_b[: signals.signal_length(v_b)], r.factor), r.velocity)
+    # On normalised time: both resampled to round(c·L_h + (1−c)·L_r) samples, blended, then retimed.
+    n = max(2, int(np.rint(r.c * trial.n_samples + (1 - r.c) * len(v_r))))
+    v_b = r.c * signals.resample(trial.velocity, n) + (1 - r.c) * signals.resample(v_r, n)
+    assert np.allclose(retime.retime(v_b, r.factor), r.velocity)
     assert np.all(a.c == r.c) and a.t0 == 0
 
 

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from kinencode import signals
+from kinencode._threads import one_blas_thread
 
 from kinencode.model import blending
 from kinencode.model.encoder import SUCCESS_THRESHOLD
@@ -81,7 +82,8 @@ def retimed(bundle: Bundle, trial: Trial, e_des: int = 1, *, candidates: int | N
     """The retimed alteration of one trial (module docstring). ``candidates`` defaults to the count the bundle
     chose on its select split (:data:`CANDIDATES` for a bundle without one); ``c`` forces the blend weight of every
     candidate (c = 0: another person's encoding movement whole, retimed, the trivial baseline)."""
-    flags, kept = candidate_table(bundle, trial, e_des, candidates=candidates, delta_pos=delta_pos, c=c)
+    with one_blas_thread:  # many small products: OpenBLAS's threads cost more than they give (30x here)
+        flags, kept = candidate_table(bundle, trial, e_des, candidates=candidates, delta_pos=delta_pos, c=c)
     return kept[best_index(flags)]
 
 
@@ -107,11 +109,9 @@ def candidate_table(bundle: Bundle, trial: Trial, e_des: int = 1, *, candidates:
     order = np.argsort(signals.dist(en_h, signals.pad(v_h, h)[None]), kind="stable")[:candidates]
     d_h = v_h.sum(axis=0) * trial.dt
     flags, out = [], []
-    for j in order:
-        if c is None:
-            c_j, _ = blending.best_c_normalised(enc, v_h, en_h[j], e_des=e_des)
-        else:
-            c_j = float(c)
+    c_all = (blending.best_c_normalised_many(enc, v_h, en_h[order], e_des=e_des)[0] if c is None
+             else np.full(len(order), float(c)))
+    for j, c_j in zip(order, c_all):
         blends, lengths = blending.blend_normalised(v_h, en_h[j], c_j)
         v_b = blends[0, : int(lengths[0])]
         s = duration_factor(v_b, v_h)

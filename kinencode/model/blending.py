@@ -47,6 +47,7 @@ __all__ = [
     "WTable",
     "best_c",
     "best_c_normalised",
+    "best_c_normalised_many",
     "blend",
     "blend_normalised",
     "blend_positions",
@@ -125,10 +126,11 @@ def blend_normalised(v_h: np.ndarray, v_r: np.ndarray, c: float | np.ndarray) ->
     cs = np.atleast_1d(np.asarray(c, np.float64))
     lengths = normalised_length(n_h, n_r, cs)
     out = np.zeros((len(cs), max(n_h, n_r, int(lengths.max())), 3))
+    h, r = np.asarray(v_h, np.float64)[:n_h], np.asarray(v_r, np.float64)[:n_r]
     for length in np.unique(lengths):
         k = np.flatnonzero(lengths == length)
-        a = signals.resample(np.asarray(v_h, np.float64)[:n_h], int(length), kind="cubic")
-        b = signals.resample(np.asarray(v_r, np.float64)[:n_r], int(length), kind="cubic")
+        a = signals.resampling_matrix(n_h, int(length), "cubic") @ h
+        b = signals.resampling_matrix(n_r, int(length), "cubic") @ r
         out[k, :length] = blend(a[None], b[None], cs[k])
     return out, lengths
 
@@ -137,11 +139,21 @@ def best_c_normalised(encoder: Encoder, v_h: np.ndarray, v_r: np.ndarray, *, e_d
                       grid: np.ndarray = C_GRID, threshold: float = 0.9) -> tuple[float, float]:
     """Problem (8) with the normalised-time blend (:func:`blend_normalised`): the largest c ∈ C the rule accepts,
     and ε̂ of that blend."""
-    blends, lengths = blend_normalised(v_h, v_r, grid)
-    eps = np.asarray(encoder.predict(blends, lengths))
+    c, eps = best_c_normalised_many(encoder, v_h, np.asarray(v_r)[None], e_des=e_des, grid=grid, threshold=threshold)
+    return float(c[0]), float(eps[0])
+
+
+def best_c_normalised_many(encoder: Encoder, v_h: np.ndarray, references: np.ndarray, *, e_des: int = 1,
+                           grid: np.ndarray = C_GRID, threshold: float = 0.9) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`best_c_normalised` for one v_h (T, 3) and several references (K, T', 3), in one classifier call:
+    c (K,) and ε̂ of each chosen blend (K,)."""
+    parts = [blend_normalised(v_h, v_r, grid) for v_r in references]
+    h = max(p[0].shape[1] for p in parts)
+    blends = np.concatenate([np.pad(b, ((0, 0), (0, h - b.shape[1]), (0, 0))) for b, _ in parts])
+    eps = np.asarray(encoder.predict(blends, np.concatenate([n for _, n in parts]))).reshape(len(parts), len(grid))
     s = score(eps, e_des)
-    k = int(choose(s, np.asarray(s[0]), threshold))
-    return float(grid[k]), float(eps[k])
+    k = choose(s, s[:, 0], threshold)
+    return grid[k], eps[np.arange(len(parts)), k]
 
 
 @dataclasses.dataclass(frozen=True)

@@ -22,6 +22,7 @@ from tqdm.auto import tqdm
 
 import kinencode
 from kinencode import signals
+from kinencode._threads import one_blas_thread
 from kinencode.model.blending import C_GRID, WTable, score, w_table
 from kinencode.corrector import CorrectorConfig, train_corrector
 from kinencode.model.encoder import (SUCCESS_THRESHOLD, Encoder, EncoderConfig, accuracy_report, check_two_classes,
@@ -354,10 +355,11 @@ def _choose_candidates(bundle: Bundle, select: TrialSet, *, progress: bool) -> t
     hits = np.zeros(len(counts))
     n = 0
     trials = [(e, t) for e in (1, 0) for t in select.partition(e)[1]]
-    for e, t in tqdm(trials, desc="candidate count (select split)", unit="trial", disable=not progress):
-        flags, _ = retime.candidate_table(bundle, t, e, candidates=max(counts))
-        hits += [bool(flags[:k, 0].any()) for k in counts]
-        n += 1
+    with one_blas_thread:
+        for e, t in tqdm(trials, desc="candidate count (select split)", unit="trial", disable=not progress):
+            flags, _ = retime.candidate_table(bundle, t, e, candidates=max(counts))
+            hits += [bool(flags[:k, 0].any()) for k in counts]
+            n += 1
     rates = hits / max(n, 1)
     chosen = next(k for k, r in zip(counts, rates) if r >= rates.max() - 0.01)
     return int(chosen), {"retimed_usable_by_candidates": {str(k): float(r) for k, r in zip(counts, rates)},

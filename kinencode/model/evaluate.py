@@ -19,6 +19,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from kinencode import signals
+from kinencode._threads import one_blas_thread
 from kinencode.alter import retime
 from kinencode.alter.alteration import Alteration, alter, available_methods
 from kinencode.alter.online import OnlineConfig
@@ -141,28 +142,36 @@ def evaluate(bundle: Bundle, study: TrialSet, *, e_des: int = 1, methods: tuple[
         "classifier": dict(bundle.manifest["metrics"]["classifier"]),
         "methods": {},
     }
+    with one_blas_thread:
+        _run(report, bundle, trials, methods, e_des, online, ranges, recorded, study.dt, baseline, progress)
+    control = bundle.manifest["metrics"].get("control")
+    if control:
+        report["control"] = dict(control)
+    return report
+
+
+def _run(report: dict[str, Any], bundle: Bundle, trials: TrialSet, methods: tuple[str, ...], e_des: int,
+         online: OnlineConfig, ranges: HumanRanges, recorded: list[np.ndarray], dt: float, baseline: bool,
+         progress: bool) -> None:
+    """Alter and score every trial by every method, the baseline and the unaltered floor, into ``report``."""
     bar = tqdm(total=(len(methods) + baseline) * len(trials), desc="evaluate", unit="trial", disable=not progress)
     for method in methods:
         alts = []
         for t in trials:
             alts.append(alter(bundle, t, method, e_des=e_des, online=online))
             bar.update(1)
-        report["methods"][method] = _scores(alts, ranges, recorded, study.dt)
+        report["methods"][method] = _scores(alts, ranges, recorded, dt)
     if baseline:
         alts = _baseline(bundle, trials, e_des)
         bar.update(len(trials))
-        report["baseline"] = {BASELINE: _scores(alts, ranges, recorded, study.dt)}
+        report["baseline"] = {BASELINE: _scores(alts, ranges, recorded, dt)}
     bar.close()
     eps = np.atleast_1d(bundle.encoder.predict(trials.velocities()))
     report["unaltered"] = {
-        "discriminability": judge.discriminability([t.velocity for t in trials], recorded, dt=study.dt),
+        "discriminability": judge.discriminability([t.velocity for t in trials], recorded, dt=dt),
         "plausible_rate": float(np.mean([all(c.passed for c in check(t, ranges)) for t in trials])),
         "success_rate": float(np.mean(score(eps, e_des) > SUCCESS_THRESHOLD)),
         "n": len(trials)}
-    control = bundle.manifest["metrics"].get("control")
-    if control:
-        report["control"] = dict(control)
-    return report
 
 
 def format_report(report: dict[str, Any]) -> str:
