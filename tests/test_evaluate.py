@@ -33,7 +33,7 @@ def test_report_follows_the_design_schema(toy_bundle, toy_study):
         assert m["usable_rate"] <= min(m["success_rate"], m["final_position_rate"], m["plausible_rate"])
     assert "offline_exact" in format_report(r) and "usable" in format_report(r)
     table = format_markdown(r)
-    assert f"| **{r['methods']['offline_retimed']['usable_rate']:.3f}** |" in table and "(the floor)" in table
+    assert f"| **{r['methods']['offline_retimed']['usable_rate']:.3f}** |" in table and "floor" in table
 
 
 def test_usable_is_encodes_and_ends_and_plausible_at_once(toy_bundle, toy_study):

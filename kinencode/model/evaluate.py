@@ -5,8 +5,10 @@ Per method: the paper's rates; ``plausible_rate`` (every check of :func:`kinenco
 sample of the movement, against the human ranges of the study's recorded trials outside the test split);
 ``usable_rate`` (encodes at 0.5, ends within δ_pos and plausible, at once); ``failing_checks`` ({check: trials});
 ``steps`` (jumps beyond the human range, at a switching instant or elsewhere: where the step is); and
-``discriminability`` (:mod:`kinencode.model.judge`: altered test movements against recorded movements of the other
-participants). ``unaltered.discriminability`` is the same judge on the unaltered test trials (the floor);
+``discriminability`` (:mod:`kinencode.model.judge`: altered test movements against recorded movements that encode
+e_des of the participants outside the test split). ``unaltered.discriminability`` is the same judge on the test
+split's recorded movements that encode e_des (the floor: real movements of that class, other people);
+``unaltered.discriminability_source`` on the unaltered test trials that were altered (the class difference);
 ``baseline.reference_retimed`` is the trivial way to the rates: the retimed search with c = 0 (another person's
 encoding movement whole, retimed).
 """
@@ -61,14 +63,20 @@ def validation_trials(bundle: Bundle, study: TrialSet, e_des: int = 1,
     return not_enc, same
 
 
-def _recorded_others(bundle: Bundle, study: TrialSet, judged: TrialSet, same: bool) -> TrialSet:
-    """Recorded trials of the participants not judged (all trials outside the judged ones when too few remain)."""
+def _judged_pools(bundle: Bundle, study: TrialSet, judged: TrialSet, same: bool,
+                  e_des: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """(recorded, floor) for the judge: recorded movements that encode e_des of the participants outside the test
+    split (what an altered movement claims to be), and the test split's own recorded movements that encode e_des (the
+    floor: another person's real movement of that class). On another study: its trials outside ``judged``."""
+    data = study.with_contrast(bundle.contrast) if bundle.contrast in CONTRASTS else study.labelled()
+    test = set(bundle.validation_ids) if same else set(judged.ids)
     people = set(judged.participants.tolist())
-    held = set(bundle.validation_ids) if same else set(judged.ids)
-    others = study.subset([i for i, t in enumerate(study) if t.participant not in people and t.id not in held])
-    if len(others) < judge.FOLDS:
-        others = study.subset([i for i, t in enumerate(study) if t.id not in held])
-    return others
+    encoding = [t for t in data if t.label == e_des]
+    recorded = [t.velocity for t in encoding if t.id not in test and t.participant not in people]
+    if len(recorded) < judge.FOLDS:  # by trial (or too few people): every encoding trial outside the test split
+        recorded = [t.velocity for t in encoding if t.id not in test]
+    floor = [t.velocity for t in encoding if t.id in test] if same else []
+    return recorded, floor
 
 
 def _cut(v: np.ndarray) -> np.ndarray:
@@ -125,11 +133,10 @@ def evaluate(bundle: Bundle, study: TrialSet, *, e_des: int = 1, methods: tuple[
     if methods is None:
         methods = available_methods(bundle, e_des)
     trials, held_out = validation_trials(bundle, study, e_des, split)
-    others = _recorded_others(bundle, study, trials, held_out)
+    recorded, floor = _judged_pools(bundle, study, trials, held_out, e_des)
     held = set(bundle.validation_ids) if held_out else set(trials.ids)
     seen = study.subset([i for i, t in enumerate(study) if t.id not in held])
     ranges = HumanRanges.from_trials(seen if len(seen) else study)
-    recorded = [t.velocity for t in others]
     ds = bundle.manifest["dataset"]
     sp = bundle.split
     name = ("paper" if sp["protocol"] == "paper" else split) if held_out else "other study"
@@ -144,6 +151,11 @@ def evaluate(bundle: Bundle, study: TrialSet, *, e_des: int = 1, methods: tuple[
     }
     with one_blas_thread:
         _run(report, bundle, trials, methods, e_des, online, ranges, recorded, study.dt, baseline, progress)
+        u = report["unaltered"]
+        u["discriminability_source"] = u.pop("discriminability")
+        u["discriminability"] = (judge.discriminability(floor, recorded, dt=study.dt) if len(floor) >= 2
+                                 else float("nan"))
+        u["n_floor"] = len(floor)
     control = bundle.manifest["metrics"].get("control")
     if control:
         report["control"] = dict(control)
@@ -179,7 +191,8 @@ def format_report(report: dict[str, Any]) -> str:
     ds, cl = report["dataset"], report["classifier"]
     lines = [f"contrast {ds['contrast']}: {ds['n_train']} training trials, split {ds['split']} "
              f"(protocol {ds['protocol']}; {ds['n_select']} select, {ds['n_test']} test); {ds['n_evaluated']} "
-             f"trials altered (e_des = {ds['e_des']}); judge against {ds['n_recorded_for_judge']} recorded trials",
+             f"trials altered (e_des = {ds['e_des']}); judge against {ds['n_recorded_for_judge']} recorded trials that "
+             f"encode",
              f"classifier at 0.5: encoding {cl['accuracy_encoding']:.3f}, not {cl['accuracy_not_encoding']:.3f}; "
              f"clipped: {cl['clipped_accuracy_encoding']:.3f} / {cl['clipped_accuracy_not_encoding']:.3f}, "
              f"undecided {cl['undecided_rate']:.3f}"]
@@ -197,8 +210,10 @@ def format_report(report: dict[str, Any]) -> str:
                      f"{m['plausible_rate']:>11.3f}{m['usable_rate']:>8.3f}{m['discriminability']:>9.3f}"
                      f"{1000 * m['mean_final_distance_m']:>10.1f}{m['mean_c']:>8.3f}{m['n']:>5}  {fails}")
     u = report["unaltered"]
-    lines.append(f"{'unaltered (the floor)':<25}{'':>9}{'':>9}{'':>13}{u['plausible_rate']:>11.3f}{'':>8}"
-                 f"{u['discriminability']:>9.3f}{'':>10}{'':>8}{u['n']:>5}")
+    lines.append(f"{'unaltered (own movement)':<25}{u['success_rate']:>9.3f}{'':>9}{'':>13}{u['plausible_rate']:>11.3f}"
+                 f"{'':>8}{u['discriminability_source']:>9.3f}{'':>10}{'':>8}{u['n']:>5}")
+    lines.append(f"{'encoding test (floor)':<25}{'':>9}{'':>9}{'':>13}{'':>11}{'':>8}"
+                 f"{u['discriminability']:>9.3f}{'':>10}{'':>8}{u['n_floor']:>5}")
     return "\n".join(lines)
 
 
@@ -211,7 +226,7 @@ def format_markdown(report: dict[str, Any]) -> str:
     ds = report["dataset"]
     out = [f"*{ds['split']} split ({ds['protocol']} protocol), e_des = {ds['e_des']}, n = {ds['n_evaluated']}; "
            f"`offline_retimed` over {ds['retimed_candidates']} candidates; judge against "
-           f"{ds['n_recorded_for_judge']} recorded trials of other participants.*", "",
+           f"{ds['n_recorded_for_judge']} recorded trials that encode e_des, of other participants.*", "",
            "| method | encodes (ε̂ > 0.5) | clipped (ε̂ > 0.9) | final ≤ 20 mm | plausible | **usable** | "
            "discriminability | mean final distance | mean c |",
            "|---|---|---|---|---|---|---|---|---|"]
@@ -220,6 +235,8 @@ def format_markdown(report: dict[str, Any]) -> str:
                    f"{m['final_position_rate']:.3f} | {m['plausible_rate']:.3f} | **{m['usable_rate']:.3f}** | "
                    f"{m['discriminability']:.3f} | {1000 * m['mean_final_distance_m']:.1f} mm | {m['mean_c']:.3f} |")
     u = report["unaltered"]
-    out.append(f"| unaltered test trials (the floor) | {u['success_rate']:.3f} | — | — | {u['plausible_rate']:.3f} | — | "
+    out.append(f"| the same test trials unaltered | {u['success_rate']:.3f} | — | — | {u['plausible_rate']:.3f} | — | "
+               f"{u['discriminability_source']:.3f} | — | 1 |")
+    out.append(f"| recorded test trials that encode (the judge's floor, n = {u['n_floor']}) | — | — | — | — | — | "
                f"{u['discriminability']:.3f} | — | — |")
     return "\n".join(out)
