@@ -102,14 +102,14 @@ def test_a_step_in_velocity_fails_the_jump_checks_wherever_it_is(typical, ranges
 def test_a_step_at_no_switching_instant_fails_for_every_method(toy_bundle, toy_study):
     """Issue 21: the jumps are judged at every sample of every method's movement, the switching instants only say
     where a step is."""
-    from kinencode.alter.alteration import CORRECTED, METHODS, alter
+    from kinencode.alter.registry import METHODS, alter
     from kinencode.model.plausibility import switching_instants
 
     trial = next(t for t in toy_study if t.label == 0)
     toy_ranges = HumanRanges.from_trials(toy_study)
     base = alter(toy_bundle, trial, "offline_exact")
     for method in METHODS:
-        a = base if method in CORRECTED else alter(toy_bundle, trial, method)
+        a = base if METHODS[method].corrector else alter(toy_bundle, trial, method)
         a = dataclasses.replace(a, method=method)
         switches = set(switching_instants(a).tolist())
         s = next(k for k in range(a.t0 + 15, len(a.c)) if k not in switches and k + 1 not in switches)

@@ -23,8 +23,9 @@ from tqdm.auto import tqdm
 from kinencode import signals
 from kinencode._threads import one_blas_thread
 from kinencode.alter import retime
-from kinencode.alter.alteration import Alteration, alter, available_methods
+from kinencode.alter.alteration import Alteration
 from kinencode.alter.online import OnlineConfig
+from kinencode.alter.registry import alter, available_methods
 from kinencode.errors import InputError
 from kinencode.model import judge
 from kinencode.model.blending import score
