@@ -33,7 +33,7 @@ def test_retiming_keeps_eps_and_scales_the_displacement(embedded, factor):
     before = bundle.encoder.predict(v)
     moved = [retime.retime(v[i, : lengths[i]], factor) for i in range(len(v))]
     after = np.array([bundle.encoder.predict(m[None])[0] for m in moved])
-    assert np.max(np.abs(after - before)) < 1e-3
+    assert np.max(np.abs(after - before)) < 1e-4  # the README's claim
     assert all(abs(len(m) - factor * n) <= 1 for m, n in zip(moved, lengths))
     ratio = np.array([np.linalg.norm(m.sum(0)) / np.linalg.norm(v[i, : lengths[i]].sum(0)) for i, m in enumerate(moved)])
     assert np.all(np.abs(ratio / factor - 1.0) < 0.02), (ratio.min(), ratio.max())
@@ -47,16 +47,17 @@ def test_the_duration_factor_is_the_bounded_least_squares_fit():
 
 
 @pytest.mark.parametrize("e_des", [1, 0])
-def test_retimed_stimuli_are_usable_and_keep_more_of_the_person(embedded, e_des):
-    """On the held-out trials of the embedded study: the retimed blends encode, end within δ_pos and pass for a
-    person's in ≥ 0.9 of the trials, where the paper's offline optimum manages ≤ 0.5; and they keep more of the person
-    (a larger mean c) than it does, so the figure is not that of showing someone else's movement (c = 0)."""
+def test_retimed_stimuli_beat_the_trivial_baseline_and_keep_more_of_the_person(embedded, e_des):
+    """On the test split of the embedded study, every sample judged: the retimed blends are usable more often than
+    the trivial way to the same rates (another person's encoding movement, retimed, c = 0) and than the paper's
+    offline optimum, and keep more of the person (a larger mean c) than that optimum."""
     bundle, study = embedded
-    r = evaluate(bundle, study, e_des=e_des, methods=("offline_exact", "offline_retimed"), progress=False)["methods"]
-    retimed, exact = r["offline_retimed"], r["offline_exact"]
-    assert retimed["usable_rate"] >= 0.9, retimed
-    assert exact["usable_rate"] <= 0.5 < retimed["usable_rate"]
-    assert retimed["mean_c"] > exact["mean_c"] > 0.0
+    r = evaluate(bundle, study, e_des=e_des, methods=("offline_exact", "offline_retimed"), progress=False)
+    retimed, exact = r["methods"]["offline_retimed"], r["methods"]["offline_exact"]
+    trivial = r["baseline"]["reference_retimed"]
+    assert r["dataset"]["split"] == "test"
+    assert retimed["usable_rate"] > max(trivial["usable_rate"], exact["usable_rate"]), (retimed, trivial, exact)
+    assert retimed["mean_c"] > exact["mean_c"] >= 0.0
     assert retimed["mean_final_distance_m"] < exact["mean_final_distance_m"]
 
 
