@@ -9,7 +9,9 @@ finishes the pass.
 Protocol: ``repetitions`` trainings (Adam, binary cross-entropy, early stopping on a held-out loss, the best epoch
 restored), the one with the best balanced accuracy at 0.5 on its held-out trials kept (ties: the lower loss). With
 ``select`` (:func:`train_encoder`) every repetition trains on the given trials and stops and is chosen on the select
-split; without it, the paper's random 70/30 splits (docs/method.md §2–3). Clipping: > ``clip`` encodes,
+split, stopping at its best balanced accuracy (a network that does not carry over to new people has its lowest
+select loss at the first epochs, before it learned anything: docs/method.md §1c); without it, the paper's random
+70/30 splits, stopping on the validation loss (docs/method.md §2–3). Clipping: > ``clip`` encodes,
 < 1 − ``clip`` does not, undecided otherwise.
 """
 
@@ -271,9 +273,15 @@ def accuracy_report(encoder: Encoder, trials: TrialSet, clip: float = 0.9) -> di
     return _scores(p, labelled.labels, clip)
 
 
+def _balanced(decided: np.ndarray, y: np.ndarray) -> float:
+    """Balanced accuracy of decisions (N,) bool against labels (N,) in {0, 1}."""
+    return 0.5 * (float(decided[y == 1].mean()) + float((~decided[y == 0]).mean()))
+
+
 def _train_one(x_tr: np.ndarray, y_tr: np.ndarray, x_va: np.ndarray, y_va: np.ndarray, config: EncoderConfig,
-               seed: int, bar: tqdm | None) -> tuple[_Net, list[float], list[float], int]:
-    """One repetition: Adam on BCE with early stopping on the validation loss; returns the best epoch's net."""
+               seed: int, bar: tqdm | None, stop_on: str = "loss") -> tuple[_Net, list[float], list[float], int]:
+    """One repetition: Adam on BCE with early stopping on the held-out loss (``stop_on="loss"``) or balanced
+    accuracy at 0.5 (``"balanced"``, ties by the loss); returns the best epoch's net."""
     torch.manual_seed(seed)
     gen = torch.Generator().manual_seed(seed)
     net = _Net(x_tr.shape[1], config.hidden, config.dropout)
@@ -297,11 +305,13 @@ def _train_one(x_tr: np.ndarray, y_tr: np.ndarray, x_va: np.ndarray, y_va: np.nd
             total += loss.item() * len(idx)
         net.eval()
         with torch.no_grad():
-            val = float(loss_fn(net(xv), yv))
+            logits = net(xv)
+            val = float(loss_fn(logits, yv))
         train_curve.append(total / len(xt))
         val_curve.append(val)
-        if val < best:
-            best, best_epoch = val, epoch
+        key = val if stop_on == "loss" else -_balanced(logits.numpy() > 0.0, y_va) + 1e-9 * val
+        if key < best:
+            best, best_epoch = key, epoch
             best_state = {k: v.clone() for k, v in net.state_dict().items()}
         if bar is not None:
             bar.set_postfix(epoch=epoch + 1, val_loss=f"{val:.3f}", refresh=False)
@@ -358,7 +368,8 @@ def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, 
         std = feats[tr].std(axis=0)
         std = np.where(std > 1e-12, std, 1.0)
         net, tc, vc, best_epoch = _train_one((feats[tr] - mean) / std, y_all[tr], (feats[va] - mean) / std, y_all[va],
-                                             config, split_seed, bar if progress else None)
+                                             config, split_seed, bar if progress else None,
+                                             "loss" if select is None else "balanced")
         enc = Encoder(config, mean, std, net)
         p = enc.from_first_layer(enc.first_layer(feats[va]))
         scores = _scores(p, data.labels[va], config.clip)
