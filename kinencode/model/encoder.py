@@ -1,19 +1,18 @@
 """ε̂: the classifier that approximates the encoding function ε (paper Sec. III-A, step (i)).
 
-Inputs are the wrist velocity [m/s] resampled to ``n_points`` per axis over the movement's own duration (cubic,
-:func:`kinencode.signals.resample`), flattened axis by axis (all x, then y, then z) to ``3 * n_points`` values and
-standardised with the training set's mean and sd (stored with the weights). One hidden layer of ReLU units with
-dropout, a sigmoid output: ε̂(v) in [0, 1], 1 meaning "encodes".
-
-The forward pass is split in two on purpose: :meth:`Encoder.first_layer` (standardisation and the first Linear) is
-affine in the features, and the features are linear in the velocity, so the blend of eq. (7) can be scored for a
-whole grid of c from two pre-activation vectors (:mod:`kinencode.model.blending`); :meth:`Encoder.from_first_layer`
+Inputs: the wrist velocity [m/s] resampled to ``n_points`` per axis over the movement's own duration (cubic),
+flattened axis by axis to ``3 * n_points`` values and standardised with the training set's mean and sd. One hidden
+layer of ReLU units with dropout, a sigmoid output: ε̂(v) ∈ [0, 1], 1 meaning "encodes".
+:meth:`Encoder.first_layer` is affine in the features (the w̃ table relies on it); :meth:`Encoder.from_first_layer`
 finishes the pass.
 
-Protocol (docs/method.md §2–3): ``repetitions`` random 70/30 splits (by trial by default, by participant as an
-option), Adam, binary cross-entropy, mini-batches, early stopping on the validation loss with the best epoch
-restored; the network kept is the one with the best balanced accuracy at 0.5 on its own validation split (ties: the
-lower validation loss). Clipping: output > ``clip`` encodes, < 1 − ``clip`` does not, undecided otherwise.
+Protocol: ``repetitions`` trainings (Adam, binary cross-entropy, early stopping on a held-out loss, the best epoch
+restored), the one with the best balanced accuracy at 0.5 on its held-out trials kept (ties: the lower loss). With
+``select`` (:func:`train_encoder`) every repetition trains on the given trials and stops and is chosen on the select
+split, stopping at its best balanced accuracy (a network that does not carry over to new people has its lowest
+select loss at the first epochs, before it learned anything: docs/method.md §1c); without it, the paper's random
+70/30 splits, stopping on the validation loss (docs/method.md §2–3). Clipping: > ``clip`` encodes,
+< 1 − ``clip`` does not, undecided otherwise.
 """
 
 from __future__ import annotations
@@ -232,7 +231,8 @@ class EncoderReport:
         return float(np.std([r["accuracy"] for r in self.repetitions]))
 
 
-def _check_two_classes(trials: TrialSet, what: str) -> None:
+def check_two_classes(trials: TrialSet, what: str) -> None:
+    """An InputError naming the set unless ``trials`` holds labelled trials of both classes."""
     labels = trials.labels
     labels = labels[labels >= 0]
     name = trials.name or "trial set"
@@ -273,9 +273,15 @@ def accuracy_report(encoder: Encoder, trials: TrialSet, clip: float = 0.9) -> di
     return _scores(p, labelled.labels, clip)
 
 
+def _balanced(decided: np.ndarray, y: np.ndarray) -> float:
+    """Balanced accuracy of decisions (N,) bool against labels (N,) in {0, 1}."""
+    return 0.5 * (float(decided[y == 1].mean()) + float((~decided[y == 0]).mean()))
+
+
 def _train_one(x_tr: np.ndarray, y_tr: np.ndarray, x_va: np.ndarray, y_va: np.ndarray, config: EncoderConfig,
-               seed: int, bar: tqdm | None) -> tuple[_Net, list[float], list[float], int]:
-    """One repetition: Adam on BCE with early stopping on the validation loss; returns the best epoch's net."""
+               seed: int, bar: tqdm | None, stop_on: str = "loss") -> tuple[_Net, list[float], list[float], int]:
+    """One repetition: Adam on BCE with early stopping on the held-out loss (``stop_on="loss"``) or balanced
+    accuracy at 0.5 (``"balanced"``, ties by the loss); returns the best epoch's net."""
     torch.manual_seed(seed)
     gen = torch.Generator().manual_seed(seed)
     net = _Net(x_tr.shape[1], config.hidden, config.dropout)
@@ -299,11 +305,13 @@ def _train_one(x_tr: np.ndarray, y_tr: np.ndarray, x_va: np.ndarray, y_va: np.nd
             total += loss.item() * len(idx)
         net.eval()
         with torch.no_grad():
-            val = float(loss_fn(net(xv), yv))
+            logits = net(xv)
+            val = float(loss_fn(logits, yv))
         train_curve.append(total / len(xt))
         val_curve.append(val)
-        if val < best:
-            best, best_epoch = val, epoch
+        key = val if stop_on == "loss" else -_balanced(logits.numpy() > 0.0, y_va) + 1e-9 * val
+        if key < best:
+            best, best_epoch = key, epoch
             best_state = {k: v.clone() for k, v in net.state_dict().items()}
         if bar is not None:
             bar.set_postfix(epoch=epoch + 1, val_loss=f"{val:.3f}", refresh=False)
@@ -314,10 +322,19 @@ def _train_one(x_tr: np.ndarray, y_tr: np.ndarray, x_va: np.ndarray, y_va: np.nd
     return net, train_curve, val_curve, best_epoch
 
 
-def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, progress: bool = True) -> tuple[Encoder, EncoderReport]:
-    """Train ε̂ on the labelled trials of ``trials`` by the paper's protocol; the best repetition is returned."""
+def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, progress: bool = True,
+                  select: TrialSet | None = None) -> tuple[Encoder, EncoderReport]:
+    """Train ε̂ on the labelled trials of ``trials``; the best repetition is returned.
+
+    Without ``select``, the paper's protocol (random validation splits of ``trials``). With ``select``, every
+    repetition trains on all of ``trials`` (its own seed) and early-stops and is chosen on ``select`` only.
+    """
     data = trials.labelled()
-    _check_two_classes(data, "the set")
+    check_two_classes(data, "the set")
+    if select is not None:
+        chosen = select.labelled()
+        check_two_classes(chosen, "the select split")
+        data = TrialSet(list(data) + list(chosen), name=data.name)
     velocities = data.velocities()
     y_all = data.labels.astype(np.float64)
     probe = Encoder(config, np.zeros(config.n_inputs), np.ones(config.n_inputs), _Net(config.n_inputs, config.hidden, config.dropout))
@@ -329,12 +346,16 @@ def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, 
     splits = []
     for rep in range(config.repetitions):
         split_seed = config.seed * 1000 + rep
+        if select is not None:
+            n_fit = len(data) - len(chosen)
+            splits.append((split_seed, data.subset(np.arange(n_fit)), data.subset(np.arange(n_fit, len(data)))))
+            continue
         if config.split == "trial":
             train, val = data.split_random(config.validation_fraction, seed=split_seed)
         else:
             train, val = data.split_by_participant(config.validation_fraction, seed=split_seed)
-        _check_two_classes(train, f"the training split of repetition {rep}")
-        _check_two_classes(val, f"the validation split of repetition {rep}")
+        check_two_classes(train, f"the training split of repetition {rep}")
+        check_two_classes(val, f"the validation split of repetition {rep}")
         splits.append((split_seed, train, val))
 
     runs = []
@@ -347,7 +368,8 @@ def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, 
         std = feats[tr].std(axis=0)
         std = np.where(std > 1e-12, std, 1.0)
         net, tc, vc, best_epoch = _train_one((feats[tr] - mean) / std, y_all[tr], (feats[va] - mean) / std, y_all[va],
-                                             config, split_seed, bar if progress else None)
+                                             config, split_seed, bar if progress else None,
+                                             "loss" if select is None else "balanced")
         enc = Encoder(config, mean, std, net)
         p = enc.from_first_layer(enc.first_layer(feats[va]))
         scores = _scores(p, data.labels[va], config.clip)
