@@ -17,7 +17,7 @@ __version__ = "0.1.0"
 
 _LAZY = {
     "load_study": "kinencode.defaults", "load_bundle": "kinencode.defaults",
-    "Bundle": "kinencode.model.bundle", "train_bundle": "kinencode.model.bundle", "save_bundle": "kinencode.model.bundle",
+    "Bundle": "kinencode.model.bundle", "train_bundle": "kinencode.model.train", "save_bundle": "kinencode.model.bundle",
     "evaluate": "kinencode.model.evaluate",
     "Alteration": "kinencode.alter.alteration", "alter": "kinencode.alter.registry",
     "METHODS": "kinencode.alter.registry",
@@ -30,7 +30,8 @@ if TYPE_CHECKING:
     from kinencode.alter.alteration import Alteration
     from kinencode.alter.registry import METHODS, alter
     from kinencode.defaults import load_bundle, load_study
-    from kinencode.model.bundle import Bundle, save_bundle, train_bundle
+    from kinencode.model.bundle import Bundle, save_bundle
+    from kinencode.model.train import train_bundle
     from kinencode.model.evaluate import evaluate
 
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from kinencode import Trial, TrialSet
-from kinencode.model.bundle import BundleError, load_bundle, save_bundle, train_bundle
+from kinencode.model.bundle import BundleError, load_bundle, save_bundle
+from kinencode.model.train import train_bundle
 
 
 def test_round_trip_predicts_and_alters_the_same(toy_bundle, toy_study, tmp_path):

@@ -9,7 +9,7 @@ from kinencode.corrector import (ALPHAS, CorrectionEnv, CorrectorConfig, Policy,
                                  shaping_constants)
 from kinencode.corrector import train_corrector as _train
 from kinencode.corrector.dqn import policy_of
-from kinencode.model.figures import write_training_curve
+from kinencode.corrector.curve import write_training_curve
 
 from conftest import stream
 
@@ -328,8 +328,8 @@ def test_model_selection_keeps_the_best_greedy_policy_on_training_trials(toy):
 @pytest.mark.slow
 def test_on_the_default_study_the_corrector_brings_more_endpoints_within_delta_pos(tmp_path):
     """Sec. IV's claim, on the embedded study's validation trials that do not encode: final positions within 20 mm."""
-    from kinencode.model.bundle import train_bundle
-    from kinencode.alter.alteration import alter_online
+    from kinencode.model.train import train_bundle
+    from kinencode.alter.methods import alter_online
     from kinencode.synth.generator import make_study
 
     torch.set_num_threads(1)

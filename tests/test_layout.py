@@ -7,6 +7,7 @@ Imports inside functions count too: a lazy import is still a dependency.
 from __future__ import annotations
 
 import ast
+import re
 import tomllib
 from pathlib import Path
 
@@ -156,3 +157,126 @@ def test_the_layout_pictures_match_the_tree(page):
                 continue
             if module.name != "__init__.py":
                 assert folder + module.name in entries or module.stem in known, f"{page}: {folder}{module.name}"
+
+
+# The import graph: every import of the library and the app, at module level, inside functions and under
+# TYPE_CHECKING, plus the registry's "module:function" names. A package's lazy re-exports (the names of its
+# ``_LAZY`` table, imported under TYPE_CHECKING for the type checker and loaded by ``__getattr__`` on first use) are
+# not an edge: nothing imports them when the package is imported.
+
+_REGISTRY_NAME = re.compile(r"^(kinencode(?:\.\w+)+):\w+$")
+MODULES = {_module_name(p): p for p in _sources(LIBRARY) + _sources(APP)}
+
+
+def _lazy_names(tree: ast.Module) -> set[str]:
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == "_LAZY" for t in node.targets):
+            return set(ast.literal_eval(node.value))
+    return set()
+
+
+def _type_checking_blocks(tree: ast.Module) -> list[ast.If]:
+    return [n for n in tree.body if isinstance(n, ast.If) and "TYPE_CHECKING" in ast.unparse(n.test)]
+
+
+def _edges(path: Path) -> dict[str, int]:
+    """The modules of the library and the app that ``path`` imports, each with the line of its first import."""
+    tree = ast.parse(path.read_text(), str(path))
+    declared: set[int] = set()  # lines of the lazy re-exports' declarations
+    if path.name == "__init__.py" and (lazy := _lazy_names(tree)):
+        for block in _type_checking_blocks(tree):
+            declared |= {n.lineno for n in ast.walk(block) if isinstance(n, ast.ImportFrom)
+                         and {a.name for a in n.names} <= lazy}
+    out: dict[str, int] = {}
+    for module, names, line in _imports(path):
+        if line in declared or module not in MODULES:
+            continue
+        submodules = [f"{module}.{n}" for n in names if f"{module}.{n}" in MODULES]
+        for target in submodules + ([module] if len(submodules) < len(names) or not names else []):
+            out.setdefault(target, line)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Constant) and isinstance(node.value, str) and (m := _REGISTRY_NAME.match(node.value)):
+            out.setdefault(m.group(1), node.lineno)
+    out.pop(_module_name(path), None)
+    return out
+
+
+def _circles(graph: dict[str, dict[str, int]]) -> list[list[str]]:
+    """One circle through each strongly connected component of more than one module (Tarjan's algorithm)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    components = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while (w := stack.pop()) != v:
+                component.append(w)
+            components.append({v, *component})
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return [_circle_through(graph, c) for c in components if len(c) > 1]
+
+
+def _circle_through(graph: dict[str, dict[str, int]], component: set[str]) -> list[str]:
+    """A shortest circle inside the component through its first module: [m, …, m]."""
+    start = min(component)
+    parent: dict[str, str] = {}
+    frontier = [start]
+    while frontier:  # breadth first from the start, inside the component, until an edge leads back to it
+        closing = next((v for v in frontier if start in graph[v]), None)
+        if closing is not None:
+            path = [closing]
+            while path[0] != start:
+                path.insert(0, parent[path[0]])
+            return path + [start]
+        nxt = []
+        for v in frontier:
+            for w in graph[v]:
+                if w in component and w != start and w not in parent:
+                    parent[w] = v
+                    nxt.append(w)
+        frontier = nxt
+    raise AssertionError("a strongly connected component always holds a circle")
+
+
+def test_there_is_no_import_circle():
+    graph = {m: _edges(p) for m, p in MODULES.items()}
+    circles = _circles(graph)
+    shown = ["  " + " → ".join(f"{a}:{graph[a][b]}" for a, b in zip(c, c[1:])) + f" → {c[-1]}" for c in circles]
+    assert not circles, "import circles:\n" + "\n".join(shown)
+
+
+def test_the_circle_finder_finds_a_circle_through_type_only_imports():
+    """The check above can fail: a circle closed only by a TYPE_CHECKING import is found."""
+    graph = {"a": {"b": 1}, "b": {"c": 2}, "c": {"a": 3}, "d": {"a": 4}}
+    assert [sorted(c) for c in _circles(graph)] == [["a", "a", "b", "c"]]
+    assert _circles({"a": {"b": 1}, "b": {}}) == []
+
+
+@pytest.mark.parametrize("path", [p for p in MODULES.values() if p.is_relative_to(LIBRARY)],
+                         ids=lambda p: str(p.relative_to(ROOT)))
+def test_the_library_imports_each_name_from_the_module_that_defines_it(path):
+    """Never a name re-exported by ``kinencode/__init__.py``: from inside, the package's own imports come first."""
+    tree = ast.parse(path.read_text(), str(path))
+    init = ast.parse((LIBRARY / "__init__.py").read_text())
+    defined = {t.id for n in init.body if isinstance(n, ast.Assign) for t in n.targets if isinstance(t, ast.Name)}
+    defined |= {n.name for n in init.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))}
+    used = [(n, line) for m, names, line in _imports(path) if m == "kinencode" for n in names
+            if f"kinencode.{n}" not in MODULES]
+    if any(m == "kinencode" and not names for m, names, _ in _imports(path)):
+        used += [(n.attr, n.lineno) for n in ast.walk(tree) if isinstance(n, ast.Attribute)
+                 and isinstance(n.value, ast.Name) and n.value.id == "kinencode" and f"kinencode.{n.attr}" not in MODULES]
+    bad = [(n, line) for n, line in used if n not in defined]
+    assert not bad, f"{path.relative_to(ROOT)} takes re-exported names from kinencode: {bad}"

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from kinencode.alter.alteration import alter_online
+from kinencode.alter.methods import alter_online
 from kinencode.alter.online import OnlineAlterer, OnlineConfig
 
 from conftest import stream

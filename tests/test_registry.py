@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from kinencode.alter import registry
-from kinencode.alter.alteration import run_offline_exact
+from kinencode.alter.methods import run_offline_exact
 from kinencode.alter.registry import METHODS, Method, alter, available_methods, corrector_for
 from kinencode.errors import InputError
 from kinencode.model.evaluate import evaluate

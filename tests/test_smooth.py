@@ -141,7 +141,8 @@ def test_a_bundle_trains_saves_and_loads_one_smooth_corrector_per_e_des(toy_stud
     says clearly that online_smooth_corrector needs one."""
     import shutil
 
-    from kinencode.model.bundle import load_bundle, save_bundle, train_bundle
+    from kinencode.model.bundle import load_bundle, save_bundle
+    from kinencode.model.train import train_bundle
     from kinencode.model.encoder import EncoderConfig
 
     cfg = CorrectorConfig(episodes=32, select_every=16, n_envs=16, learning_starts=64, batch_size=64)

@@ -64,23 +64,21 @@ class Method:
         return getattr(importlib.import_module(module), name)
 
 
-_ALTERATION = "kinencode.alter.alteration"
-
 METHODS: dict[str, Method] = {m.name: m for m in (
-    Method("offline_exact", "offline", f"{_ALTERATION}:run_offline_exact", takes_c=True, app_mode="offline",
+    Method("offline_exact", "offline", "kinencode.alter.methods:run_offline_exact", takes_c=True, app_mode="offline",
            summary="problem (8) solved for the trial itself"),
-    Method("offline_table", "offline", f"{_ALTERATION}:run_offline_table", takes_c=True,
+    Method("offline_table", "offline", "kinencode.alter.methods:run_offline_table", takes_c=True,
            summary="ŵ of eq. (11), c read from the w̃ table"),
-    Method("offline_retimed", "offline", f"{_ALTERATION}:run_offline_retimed", app_mode="retimed",
+    Method("offline_retimed", "offline", "kinencode.alter.methods:run_offline_retimed", app_mode="retimed",
            summary="problem (8) over the nearest references, retimed to end where the person ends"),
-    Method("online", "online", f"{_ALTERATION}:run_online", scheme="paper", app_mode="online",
+    Method("online", "online", "kinencode.alter.methods:run_online", scheme="paper", app_mode="online",
            summary="the stream of Sec. III-C"),
-    Method("online_corrector", "online", f"{_ALTERATION}:run_online", scheme="paper", corrector="paper",
+    Method("online_corrector", "online", "kinencode.alter.methods:run_online", scheme="paper", corrector="paper",
            app_mode="online", summary="the stream with eq. (16)'s DQN corrector (Sec. IV)"),
-    Method("online_smooth", "online", f"{_ALTERATION}:run_online", scheme="smooth", app_mode="online",
+    Method("online_smooth", "online", "kinencode.alter.methods:run_online", scheme="smooth", app_mode="online",
            summary="the smooth scheme: the same decisions, c ramped"),
-    Method("online_smooth_corrector", "online", f"{_ALTERATION}:run_online", scheme="smooth", corrector="smooth",
-           app_mode="online", summary="the smooth scheme with its graded corrector"),
+    Method("online_smooth_corrector", "online", "kinencode.alter.methods:run_online", scheme="smooth",
+           corrector="smooth", app_mode="online", summary="the smooth scheme with its graded corrector"),
 )}
 """Every method by name, in the order the reports list them."""
 

@@ -6,7 +6,8 @@ import dataclasses
 
 
 from kinencode.bench.records import Record, record
-from kinencode.model.bundle import SMOOTH_TRAINING, USABLE_TARGET, Bundle
+from kinencode.model.bundle import Bundle
+from kinencode.model.train import SMOOTH_TRAINING, USABLE_TARGET
 from kinencode.corrector import CorrectorConfig, train_corrector
 from kinencode.model.plausibility import HumanRanges
 from kinencode.trials import TrialSet

@@ -121,7 +121,8 @@ def train(
         corrector_episodes: cap on corrector training episodes (default: the paper's 1100, stopping at σ).
         json: also write the bundle's metrics here.
     """
-    from kinencode.model.bundle import save_bundle, train_bundle
+    from kinencode.model.bundle import save_bundle
+    from kinencode.model.train import train_bundle
     from kinencode.corrector import CorrectorConfig
     from kinencode.model.encoder import EncoderConfig
 

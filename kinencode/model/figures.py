@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -13,11 +12,10 @@ from kinencode.io.atomic import atomic_path
 from kinencode.alter.online import OnlineConfig
 from kinencode.trials import TrialSet
 
-if TYPE_CHECKING:  # figures are drawn of a bundle, never imported by it at run time
+if TYPE_CHECKING:
     from kinencode.model.bundle import Bundle
-    from kinencode.corrector import TrainingHistory
 
-__all__ = ["COLOURS", "write_figures", "write_readout_figures", "write_training_curve"]
+__all__ = ["COLOURS", "write_figures", "write_readout_figures"]
 
 COLOURS = {"human": "#d62728", "reference": "#2ca02c", "altered": "#1f77b4"}
 """Human red, reference green, altered blue (the paper's figure)."""
@@ -81,37 +79,6 @@ def write_figures(bundle: Bundle, study: TrialSet, out_dir: str | Path, *, e_des
     written.append(_save(fig, out / "example_alteration.png"))
     plt.close(fig)
     return written
-
-
-def write_training_curve(history: TrainingHistory, out_dir: str | Path) -> tuple[Path, Path]:
-    """Write the per-episode return, its moving average and ε as CSV, and the curve against σ as PNG."""
-    from matplotlib.figure import Figure  # not pyplot: no global backend or figure state is touched
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    avg = history.moving_average
-    csv_path = out / "corrector_training.csv"
-    with csv_path.open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["episode", "discounted_return", "moving_average", "epsilon"])
-        for i, (r, a, e) in enumerate(zip(history.returns, avg, history.epsilons)):
-            w.writerow([i, f"{r:.6g}", "" if np.isnan(a) else f"{a:.6g}", f"{e:.6g}"])
-    fig = Figure(figsize=(7, 4))
-    ax = fig.subplots()
-    ax.plot(history.returns, color="0.75", lw=0.6, label="discounted return")
-    ax.plot(avg, color="tab:blue", lw=1.6, label=f"moving average ({history.window} episodes)")
-    ax.axhline(history.sigma, color="tab:red", ls="--", lw=1.0, label="σ")
-    if history.episode_reached_sigma is not None:
-        ax.axvline(history.episode_reached_sigma, color="tab:red", ls=":", lw=1.0)
-    ax.set_xlabel("episode")
-    ax.set_ylabel("discounted return")
-    ax.set_ylim(bottom=max(np.min(history.returns), -3 * history.sigma) if history.returns else None,
-                top=max(2 * history.sigma, np.nanmax(avg) * 1.1 if np.isfinite(avg).any() else 0))
-    ax.legend(loc="lower right")
-    fig.tight_layout()
-    png_path = out / "corrector_training.png"
-    fig.savefig(png_path, dpi=120)
-    return csv_path, png_path
 
 
 def write_readout_figures(report: dict, out_dir: str | Path) -> list[Path]:

@@ -1,0 +1,232 @@
+"""train_bundle: ε̂, both w̃ tables, the reference pools and the correctors trained on a study's training split
+(:func:`split_study`'s three splits, or the paper's protocol), as one :class:`~kinencode.model.bundle.Bundle`."""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+import kinencode
+from kinencode._threads import one_blas_thread
+from kinencode.alter import retime
+from kinencode.alter.retime import CANDIDATES
+from kinencode.corrector import CorrectorConfig, train_corrector
+from kinencode.errors import InputError
+from kinencode.model.blending import C_GRID, score, w_table
+from kinencode.model.bundle import FORMAT_VERSION, Bundle
+from kinencode.model.encoder import (SUCCESS_THRESHOLD, EncoderConfig, accuracy_report, check_two_classes,
+                                     train_encoder)
+from kinencode.model.plausibility import HumanRanges
+from kinencode.trials import CONTROL_OF, TrialSet
+
+__all__ = ["SPLITS", "Split", "split_study", "train_bundle"]
+
+MIN_HORIZON = 200
+"""Signals are zero-padded to at least 200 samples, as in the reference implementation."""
+
+
+SMOOTH_TRAINING: dict[str, Any] = {"episodes": 400, "select_every": 32}
+"""How the smooth correctors' training differs from the paper corrector's config: fewer episodes (two of them must
+fit in the bundle's time budget), selection every 32 episodes."""
+USABLE_TARGET = {1: 0.80, 0: 0.70}
+"""The usable rate the smooth corrector of each e_des is timed to reach on the training trials (issue 11)."""
+
+
+SPLITS = ("auto", "participant", "trial", "paper")
+"""Protocols of `kinencode train --split`: three splits (train fits, select chooses, test only reports) by
+participant, or by trial, or ``auto`` (by participant when the study has :data:`MIN_PARTICIPANTS` or more); and
+``paper``, the paper's (5 random 70/30 splits by trial, the held-out trials both choose and report)."""
+SPLIT_FRACTIONS = (0.6, 0.2, 0.2)
+"""Shares of participants (or trials) in train, select and test."""
+MIN_PARTICIPANTS = 6
+"""Fewest participants for the three splits to be by participant under ``auto``."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Split:
+    """Which trials fit (train), choose (select) and only report (test), by id; ``protocol`` names the rule."""
+
+    protocol: str
+    train: tuple[str, ...]
+    select: tuple[str, ...]
+    test: tuple[str, ...]
+
+    def to_manifest(self, study: TrialSet) -> dict[str, Any]:
+        """The manifest's record of the split: protocol, counts and, by participant, who is where."""
+        who = dict(zip(study.ids, study.participants.tolist()))
+        return {"protocol": self.protocol, "n_train": len(self.train), "n_select": len(self.select),
+                "n_test": len(self.test),
+                **{f"{k}_participants": sorted({who[i] for i in getattr(self, k)}) for k in ("train", "select", "test")}}
+
+
+def split_study(data: TrialSet, protocol: str = "auto", *, seed: int = 0) -> Split:
+    """Three disjoint splits of a labelled study (:data:`SPLIT_FRACTIONS`), each holding both classes.
+
+    By participant (whole people in each), or by trial; ``auto`` picks participants when there are at least
+    :data:`MIN_PARTICIPANTS`. Not for ``paper`` (that protocol's splits are the encoder's own).
+    """
+    check_two_classes(data, "the set")
+    people = sorted(set(data.participants.tolist()))
+    if protocol == "auto":
+        protocol = "participant" if len(people) >= MIN_PARTICIPANTS else "trial"
+    if protocol not in ("participant", "trial"):
+        raise InputError(f"unknown split protocol {protocol!r}; choose one of {', '.join(SPLITS)}")
+    units = people if protocol == "participant" else list(data.ids)
+    if len(units) < 3:
+        raise InputError(f"{data.name or 'the study'}: three splits by {protocol} need 3 {protocol}s, has {len(units)}")
+    n_test = max(1, int(round(SPLIT_FRACTIONS[2] * len(units))))
+    n_select = max(1, int(round(SPLIT_FRACTIONS[1] * len(units))))
+    key = data.participants if protocol == "participant" else np.array(data.ids, dtype=object)
+    for attempt in range(100):
+        order = np.random.default_rng([seed, attempt]).permutation(len(units))
+        test = {units[k] for k in order[:n_test]}
+        select = {units[k] for k in order[n_test:n_test + n_select]}
+        parts = {"test": np.array([u in test for u in key]), "select": np.array([u in select for u in key])}
+        parts["train"] = ~(parts["test"] | parts["select"])
+        if all(set(data.labels[m].tolist()) == {0, 1} for m in parts.values()):
+            ids = np.array(data.ids, dtype=object)
+            return Split(protocol, *(tuple(ids[parts[k]].tolist()) for k in ("train", "select", "test")))
+    raise InputError(f"{data.name or 'the study'}: no split by {protocol} gives every part both classes")
+
+
+def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config: EncoderConfig = EncoderConfig(),
+                 threshold: float = 0.9, reference_threshold: float | None = None, progress: bool = True,
+                 control: bool = True, corrector: CorrectorConfig | None = None,
+                 smooth_corrector: CorrectorConfig | None = None, split: str = "auto") -> tuple[Bundle, dict[str, Any]]:
+    """Train ε̂, both w̃ tables on the training split, and the correctors.
+
+    ``split`` is a protocol of :data:`SPLITS`: three splits (:func:`split_study`, seeded by the encoder's seed) in
+    which train fits ε̂, the tables, the reference pools and the correctors, select chooses (ε̂'s early stopping and
+    kept run, ``offline_retimed``'s candidate count) and test is left for evaluate; or ``paper``, the paper's.
+
+    With a ``corrector`` config, the DQN corrector of Sec. IV is trained for e_des = 1 on the bundle's own training
+    trials and kept with its training history, and the smooth scheme's graded corrector is trained once per e_des
+    (``smooth_corrector``, default: ``corrector`` with :data:`SMOOTH_TRAINING`), selected on the training trials by
+    the usable rate against the training trials' own human ranges; None leaves the bundle without correctors.
+
+    ``contrast`` picks the classes from metadata (e.g. "cs+_vs_cs-"); by default the study's own labels.
+    With ``control`` and CS− trials present, a second network is trained on the control contrast and its
+    accuracies go into the metrics, to show whether the first learned the threat or the phase.
+
+    The reference pool D_e is the training trials labelled e_des whose score reaches ``reference_threshold``
+    (default: the table's own ``threshold``). The paper takes every trial with ε = e_des and relies on ε̂ agreeing
+    with ε on them (an overfitted network does); a reference that ε̂ rejects makes problem (8) infeasible even at
+    c = 0, which is what the reference implementation's fallback rule patches. Requiring the pool to pass the rule
+    keeps c = 0 feasible for every pair. ``reference_threshold=0`` restores the paper's pool.
+    """
+    if split not in SPLITS:
+        raise InputError(f"unknown split protocol {split!r}; choose one of {', '.join(SPLITS)}")
+    data = study.with_contrast(contrast) if contrast else study.labelled()
+    contrast_name = contrast or study.contrast_of_labels()
+    by_id = {tid: k for k, tid in enumerate(data.ids)}
+    if split == "paper":
+        encoder, report = train_encoder(data, encoder_config, progress=progress)
+        select_ids = test_ids = tuple(report.validation_ids)
+        split_record = {"protocol": "paper", "n_train": report.n_train, "n_select": report.n_validation,
+                        "n_test": report.n_validation}
+        classifier = {k: getattr(report, k) for k in _CLASSIFIER_KEYS}
+    else:
+        sp = split_study(data, split, seed=encoder_config.seed)
+        fit, chooser, tester = (data.subset([by_id[i] for i in ids]) for ids in (sp.train, sp.select, sp.test))
+        encoder, report = train_encoder(fit, encoder_config, progress=progress, select=chooser)
+        select_ids, test_ids = sp.select, sp.test
+        split_record = sp.to_manifest(data)
+        scored = accuracy_report(encoder, tester, encoder_config.clip)
+        classifier = {k: scored[k] for k in _CLASSIFIER_KEYS}
+    train = data.subset([by_id[i] for i in report.train_ids])
+    horizon = max(MIN_HORIZON, data.horizon())
+    v = train.velocities(horizon)
+    labels = train.labels
+    eps_train = encoder.predict(v, train.lengths)
+    ref_thr = threshold if reference_threshold is None else reference_threshold
+    references, tables = {}, {}
+    for e_des in (1, 0):
+        references[e_des] = (labels == e_des) & (score(eps_train, e_des) >= ref_thr)
+        if not references[e_des].any():
+            raise InputError(f"{study.name or 'the study'}: ε̂ accepts none of the {int((labels == e_des).sum())} training "
+                             f"trials labelled {e_des} at {ref_thr}; lower reference_threshold")
+        ne, en = train.subset(labels == 1 - e_des), train.subset(references[e_des])
+        tables[e_des] = w_table(encoder, v[labels == 1 - e_des], v[references[e_des]], e_des=e_des, threshold=threshold,
+                                progress=progress, not_encoding_ids=tuple(ne.ids), encoding_ids=tuple(en.ids))
+    metrics: dict[str, Any] = {
+        "classifier": classifier,
+        "classifier_select": {k: getattr(report, k) for k in _CLASSIFIER_KEYS},
+        "table": {str(e): {"mean_c": float(t.c(*np.indices(t.index.shape)).mean()), "fallback_rate": t.fallback_rate,
+                           "references": int(references[e].sum()), "labelled": int((labels == e).sum())}
+                  for e, t in tables.items()},
+        "training_curve": {"train_loss": list(map(float, report.train_loss)), "val_loss": list(map(float, report.val_loss))},
+    }
+    control_name = CONTROL_OF.get(contrast_name)
+    if control and control_name and study.has_metadata("phase"):
+        try:
+            control_set = study.with_contrast(control_name)
+        except ValueError:
+            control_set = None
+        if control_set is not None and len(set(control_set.labels.tolist())) == 2:
+            _, control_report = train_encoder(control_set, encoder_config, progress=progress)
+            metrics["control"] = {"contrast": control_name, **{k: getattr(control_report, k) for k in (
+                "accuracy_encoding", "accuracy_not_encoding", "clipped_accuracy_encoding", "clipped_accuracy_not_encoding",
+                "undecided_rate")}}
+            cs_minus = study.with_contrast("cs+_vs_cs-").partition(1)[1]
+            metrics["control"]["cs-_called_encoding_rate"] = float(np.mean(encoder.predict(cs_minus.velocities()) > SUCCESS_THRESHOLD))
+    manifest = {
+        "format_version": FORMAT_VERSION,
+        "kinencode_version": kinencode.__version__,
+        "created_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "config": {"encoder": dataclasses.asdict(encoder_config), "contrast": contrast_name, "threshold": threshold,
+                   "reference_threshold": ref_thr,
+                   "grid_size": len(C_GRID), "horizon": horizon, "dt": study.dt},
+        "dataset": {"name": study.name, "fingerprint": study.fingerprint(), "n_trials": len(study),
+                    "n_train": len(train), "n_validation": len(test_ids), "split": split_record,
+                    "select_ids": list(select_ids)},
+        "metrics": metrics,
+    }
+    bundle = Bundle(encoder, tables, v, tuple(train.ids), labels, tuple(test_ids), manifest, references)
+    manifest["config"]["retimed_candidates"], metrics["selection"] = (
+        (CANDIDATES, {"retimed_candidates": "fixed (the paper's protocol has no select split)"}) if split == "paper"
+        else _choose_candidates(bundle, data.subset([by_id[i] for i in select_ids]), progress=progress))
+    if corrector is not None:
+        not_encoding, encoding = bundle.sets(1)
+        bundle.correctors["paper"][1], bundle.corrector_history = train_corrector(
+            tables[1], not_encoding, encoding, dt=bundle.dt, encoder=encoder, config=corrector, progress=progress)
+        metrics["corrector"] = bundle.corrector_history.summary()
+        manifest["config"]["corrector"] = dataclasses.asdict(corrector)
+        smooth = smooth_corrector or dataclasses.replace(corrector, **SMOOTH_TRAINING)
+        ranges = HumanRanges.from_trials(train)
+        manifest["config"]["smooth_corrector"] = dataclasses.asdict(smooth)
+        metrics["smooth_corrector"] = {}
+        for e in (1, 0):
+            ne, en = bundle.sets(e)
+            cfg = dataclasses.replace(smooth, usable_target=USABLE_TARGET[e])
+            bundle.correctors["smooth"][e], bundle.smooth_histories[e] = train_corrector(
+                tables[e], ne, en, dt=bundle.dt, encoder=encoder, config=cfg, progress=progress, smooth=True,
+                ranges=ranges)
+            metrics["smooth_corrector"][str(e)] = bundle.smooth_histories[e].summary()
+    return bundle, {"report": report}
+
+
+_CLASSIFIER_KEYS = ("accuracy_encoding", "accuracy_not_encoding", "clipped_accuracy_encoding",
+                    "clipped_accuracy_not_encoding", "undecided_rate")
+
+
+def _choose_candidates(bundle: Bundle, select: TrialSet, *, progress: bool) -> tuple[int, dict[str, Any]]:
+    """``offline_retimed``'s candidate count, chosen on the select split: the smallest of
+    :data:`kinencode.alter.retime.CANDIDATE_COUNTS` whose usable rate there (against the training trials'
+    selection ranges, both e_des pooled) is within 0.01 of the best count's."""
+    counts = retime.CANDIDATE_COUNTS
+    hits = np.zeros(len(counts))
+    n = 0
+    trials = [(e, t) for e in (1, 0) for t in select.partition(e)[1]]
+    with one_blas_thread:
+        for e, t in tqdm(trials, desc="candidate count (select split)", unit="trial", disable=not progress):
+            flags, _ = retime.candidate_table(bundle, t, e, candidates=max(counts))
+            hits += [bool(flags[:k, 0].any()) for k in counts]
+            n += 1
+    rates = hits / max(n, 1)
+    chosen = next(k for k, r in zip(counts, rates) if r >= rates.max() - 0.01)
+    return int(chosen), {"retimed_usable_by_candidates": {str(k): float(r) for k, r in zip(counts, rates)},
+                         "retimed_candidates": int(chosen), "n_select_trials": n}
