@@ -364,7 +364,9 @@ def export(
            for c in ("control", "altered")}
     print(f"wrote stimulus set {path}: {len(manifest['stimuli'])} stimuli; ε̂ of the controls "
           f"{min(eps['control']):.3f}-{max(eps['control']):.3f}, of the altered {min(eps['altered']):.3f}-"
-          f"{max(eps['altered']):.3f}" + ("; open experiment/index.html in a browser" if manifest["experiment"] else ""))
+          f"{max(eps['altered']):.3f} ({manifest['selection']['qualifying_candidates']} of "
+          f"{manifest['selection']['candidates']} candidate trials qualify)"
+          + ("; open experiment/index.html in a browser" if manifest["experiment"] else ""))
 
 
 def readout(
