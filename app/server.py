@@ -106,6 +106,7 @@ class App:
         self.out_dir = None if out_dir is None else Path(out_dir).resolve()
         self.tabs: dict[int, Tab] = {}
         self._lock = threading.Lock()
+        self._tab_opened = threading.Condition(self._lock)
         self.live: LiveSession | None = None
         """The live session all tabs share (TCP line input on 127.0.0.1:live_port), when a live port is given."""
         if live_port is not None:
@@ -141,7 +142,16 @@ class App:
                   max_faces=LIGHT_MAX_FACES if self.light else None)
         with self._lock:
             self.tabs[key] = tab
+            self._tab_opened.notify_all()
         return tab
+
+    def wait_for_tab(self, known: set[int], timeout: float | None = None) -> Tab | None:
+        """The first tab opened under a key not in ``known`` (a client that connected), waiting up to ``timeout``
+        [s] for one; None if none did."""
+        with self._tab_opened:
+            self._tab_opened.wait_for(lambda: set(self.tabs) - known, timeout)
+            new = sorted(set(self.tabs) - known)
+            return self.tabs[new[0]] if new else None
 
     def _connect(self, client: viser.ClientHandle) -> None:
         tab = self.open_tab(client, client.client_id)
@@ -150,15 +160,20 @@ class App:
             # Off the connect callback: the answer comes back through the client's messages.
             threading.Thread(target=self._pick_scene, args=(client, tab), name="kinencode-renderer",
                              daemon=True).start()
+        else:
+            tab.scene_picked.set()
 
     def _pick_scene(self, client: viser.ClientHandle, tab: Tab) -> None:
         """Switch the client's tab to the light scene when its browser renders WebGL in software."""
-        renderer = probe_renderer(client)
-        tab.renderer = renderer
-        with self._lock:
-            open_still = self.tabs.get(client.client_id) is tab
-        if open_still and is_software(renderer):
-            tab.use_light_scene(renderer)
+        try:
+            renderer = probe_renderer(client)
+            tab.renderer = renderer
+            with self._lock:
+                open_still = self.tabs.get(client.client_id) is tab
+            if open_still and is_software(renderer):
+                tab.use_light_scene(renderer)
+        finally:
+            tab.scene_picked.set()
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
