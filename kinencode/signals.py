@@ -179,6 +179,7 @@ def resample(
 
 
 _MATRICES = LRUCache(maxsize=None)
+_SPLINES = LRUCache(maxsize=None)
 
 
 def resampling_matrix(length: int, n: int, kind: str = "cubic") -> np.ndarray:
@@ -196,9 +197,11 @@ def _resampling_matrix(length: int, n: int, kind: str) -> np.ndarray:
     else:
         grid = np.arange(length, dtype=np.float64)
         query = np.linspace(0.0, length - 1.0, n)
-        basis = np.eye(length)
         if kind == "cubic" and length >= 4:
-            m = scipy.interpolate.CubicSpline(grid, basis, axis=0)(query)
+            # The spline of the identity basis, built once per length (its banded solve is the costly part) and
+            # evaluated at each n's points.
+            m = _SPLINES.get(length, lambda: scipy.interpolate.CubicSpline(grid, np.eye(length), axis=0))(query)
         else:
+            basis = np.eye(length)
             m = np.stack([np.interp(query, grid, basis[:, j]) for j in range(length)], axis=1)
     return m
