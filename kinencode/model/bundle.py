@@ -4,13 +4,12 @@ A bundle holds ε̂, the w̃ tables for adding (e_des = 1) and removing (e_des =
 velocities the tables index (so online alteration needs nothing else), the optional corrector policy, and a
 ``manifest.json`` with the format version, the kinencode version, the configuration, the dataset's fingerprint,
 the metrics, the creation time and a SHA-256 per file. Loading checks all of it; saving writes a temporary folder
-renamed into place.
+renamed into place. :func:`kinencode.model.train.train_bundle` makes one.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import datetime
 import hashlib
 import json
 import zipfile
@@ -21,28 +20,19 @@ import numpy as np
 
 import kinencode
 from kinencode import signals
-from kinencode.model.blending import C_GRID, WTable, score, w_table
-from kinencode.corrector import CorrectorConfig, Policy, SmoothPolicy, train_corrector
-from kinencode.model.encoder import SUCCESS_THRESHOLD, Encoder, EncoderConfig, train_encoder
+from kinencode.model.blending import WTable
+from kinencode.corrector import Policy, SmoothPolicy
+from kinencode.corrector.curve import write_training_curve
+from kinencode.model.encoder import Encoder, EncoderConfig
 from kinencode.io.atomic import atomic_dir, sha256
 from kinencode.alter.online import OnlineAlterer, OnlineConfig
 from kinencode.model.plausibility import HumanRanges
 from kinencode.alter.smooth import SmoothAlterer
-from kinencode.trials import CONTROL_OF, TrialSet
 from kinencode.errors import InputError
 
-__all__ = ["FORMAT_VERSION", "Bundle", "BundleError", "load_bundle", "save_bundle", "train_bundle"]
+__all__ = ["FORMAT_VERSION", "Bundle", "BundleError", "load_bundle", "save_bundle"]
 
 FORMAT_VERSION = 1
-MIN_HORIZON = 200
-"""Signals are zero-padded to at least 200 samples, as in the reference implementation."""
-
-
-SMOOTH_TRAINING: dict[str, Any] = {"episodes": 400, "select_every": 32}
-"""How the smooth correctors' training differs from the paper corrector's config: fewer episodes (two of them must
-fit in the bundle's time budget), selection every 32 episodes."""
-USABLE_TARGET = {1: 0.80, 0: 0.70}
-"""The usable rate the smooth corrector of each e_des is timed to reach on the training trials (issue 11)."""
 
 
 class BundleError(InputError):
@@ -59,6 +49,7 @@ class Bundle:
     train_ids: tuple[str, ...]
     train_labels: np.ndarray
     validation_ids: tuple[str, ...]
+    """The trials evaluate reports on: the test split (the paper's validation trials under ``--split paper``)."""
     manifest: dict[str, Any]
     references: dict[int, np.ndarray]
     correctors: dict[str, dict[int, Any]] = dataclasses.field(default_factory=lambda: {"paper": {}, "smooth": {}})
@@ -73,6 +64,18 @@ class Bundle:
     _checked: set[tuple[int, int]] = dataclasses.field(default_factory=set, init=False, repr=False)
     _ranges: dict[tuple[float, float], HumanRanges] = dataclasses.field(default_factory=dict, init=False,
                                                                         repr=False)
+
+    @property
+    def split(self) -> dict[str, Any]:
+        """The manifest's record of the split (protocol "paper" for a bundle that predates the three splits)."""
+        ds = self.manifest["dataset"]
+        return ds.get("split", {"protocol": "paper", "n_train": ds["n_train"], "n_select": ds["n_validation"],
+                                "n_test": ds["n_validation"]})
+
+    @property
+    def select_ids(self) -> tuple[str, ...]:
+        """The trials that chose (encoder stopping and run, candidate count); the test ids under ``paper``."""
+        return tuple(self.manifest["dataset"].get("select_ids", self.validation_ids))
 
     @property
     def horizon(self) -> int:
@@ -145,98 +148,6 @@ def _check_e_des(e_des: int) -> None:
         raise InputError(f"e_des must be 1 (encode) or 0 (remove), got {e_des!r}")
 
 
-def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config: EncoderConfig = EncoderConfig(),
-                 threshold: float = 0.9, reference_threshold: float | None = None, progress: bool = True,
-                 control: bool = True, corrector: CorrectorConfig | None = None,
-                 smooth_corrector: CorrectorConfig | None = None) -> tuple[Bundle, dict[str, Any]]:
-    """Train ε̂ by the paper's protocol, both w̃ tables on the kept network's training split, and the corrector.
-
-    With a ``corrector`` config, the DQN corrector of Sec. IV is trained for e_des = 1 on the bundle's own training
-    trials and kept with its training history, and the smooth scheme's graded corrector is trained once per e_des
-    (``smooth_corrector``, default: ``corrector`` with :data:`SMOOTH_TRAINING`), selected on the training trials by
-    the usable rate against the training trials' own human ranges; None leaves the bundle without correctors.
-
-    ``contrast`` picks the classes from metadata (e.g. "cs+_vs_cs-"); by default the study's own labels.
-    With ``control`` and CS− trials present, a second network is trained on the control contrast and its
-    accuracies go into the metrics, to show whether the first learned the threat or the phase.
-
-    The reference pool D_e is the training trials labelled e_des whose score reaches ``reference_threshold``
-    (default: the table's own ``threshold``). The paper takes every trial with ε = e_des and relies on ε̂ agreeing
-    with ε on them (an overfitted network does); a reference that ε̂ rejects makes problem (8) infeasible even at
-    c = 0, which is what the reference implementation's fallback rule patches. Requiring the pool to pass the rule
-    keeps c = 0 feasible for every pair. ``reference_threshold=0`` restores the paper's pool.
-    """
-    data = study.with_contrast(contrast) if contrast else study.labelled()
-    contrast_name = contrast or study.contrast_of_labels()
-    encoder, report = train_encoder(data, encoder_config, progress=progress)
-    train = data.subset([data.ids.index(i) for i in report.train_ids])
-    horizon = max(MIN_HORIZON, data.horizon())
-    v = train.velocities(horizon)
-    labels = train.labels
-    eps_train = encoder.predict(v, train.lengths)
-    ref_thr = threshold if reference_threshold is None else reference_threshold
-    references, tables = {}, {}
-    for e_des in (1, 0):
-        references[e_des] = (labels == e_des) & (score(eps_train, e_des) >= ref_thr)
-        if not references[e_des].any():
-            raise InputError(f"{study.name or 'the study'}: ε̂ accepts none of the {int((labels == e_des).sum())} training "
-                             f"trials labelled {e_des} at {ref_thr}; lower reference_threshold")
-        ne, en = train.subset(labels == 1 - e_des), train.subset(references[e_des])
-        tables[e_des] = w_table(encoder, v[labels == 1 - e_des], v[references[e_des]], e_des=e_des, threshold=threshold,
-                                progress=progress, not_encoding_ids=tuple(ne.ids), encoding_ids=tuple(en.ids))
-    metrics: dict[str, Any] = {
-        "classifier": {k: getattr(report, k) for k in ("accuracy_encoding", "accuracy_not_encoding", "clipped_accuracy_encoding",
-                                                       "clipped_accuracy_not_encoding", "undecided_rate")},
-        "table": {str(e): {"mean_c": float(t.c(*np.indices(t.index.shape)).mean()), "fallback_rate": t.fallback_rate,
-                           "references": int(references[e].sum()), "labelled": int((labels == e).sum())}
-                  for e, t in tables.items()},
-        "training_curve": {"train_loss": list(map(float, report.train_loss)), "val_loss": list(map(float, report.val_loss))},
-    }
-    control_name = CONTROL_OF.get(contrast_name)
-    if control and control_name and study.has_metadata("phase"):
-        try:
-            control_set = study.with_contrast(control_name)
-        except ValueError:
-            control_set = None
-        if control_set is not None and len(set(control_set.labels.tolist())) == 2:
-            _, control_report = train_encoder(control_set, encoder_config, progress=progress)
-            metrics["control"] = {"contrast": control_name, **{k: getattr(control_report, k) for k in (
-                "accuracy_encoding", "accuracy_not_encoding", "clipped_accuracy_encoding", "clipped_accuracy_not_encoding",
-                "undecided_rate")}}
-            cs_minus = study.with_contrast("cs+_vs_cs-").partition(1)[1]
-            metrics["control"]["cs-_called_encoding_rate"] = float(np.mean(encoder.predict(cs_minus.velocities()) > SUCCESS_THRESHOLD))
-    manifest = {
-        "format_version": FORMAT_VERSION,
-        "kinencode_version": kinencode.__version__,
-        "created_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "config": {"encoder": dataclasses.asdict(encoder_config), "contrast": contrast_name, "threshold": threshold,
-                   "reference_threshold": ref_thr,
-                   "grid_size": len(C_GRID), "horizon": horizon, "dt": study.dt},
-        "dataset": {"name": study.name, "fingerprint": study.fingerprint(), "n_trials": len(study),
-                    "n_train": report.n_train, "n_validation": report.n_validation},
-        "metrics": metrics,
-    }
-    bundle = Bundle(encoder, tables, v, tuple(train.ids), labels, tuple(report.validation_ids), manifest, references)
-    if corrector is not None:
-        not_encoding, encoding = bundle.sets(1)
-        bundle.correctors["paper"][1], bundle.corrector_history = train_corrector(
-            tables[1], not_encoding, encoding, dt=bundle.dt, encoder=encoder, config=corrector, progress=progress)
-        metrics["corrector"] = bundle.corrector_history.summary()
-        manifest["config"]["corrector"] = dataclasses.asdict(corrector)
-        smooth = smooth_corrector or dataclasses.replace(corrector, **SMOOTH_TRAINING)
-        ranges = HumanRanges.from_trials(train)
-        manifest["config"]["smooth_corrector"] = dataclasses.asdict(smooth)
-        metrics["smooth_corrector"] = {}
-        for e in (1, 0):
-            ne, en = bundle.sets(e)
-            cfg = dataclasses.replace(smooth, usable_target=USABLE_TARGET[e])
-            bundle.correctors["smooth"][e], bundle.smooth_histories[e] = train_corrector(
-                tables[e], ne, en, dt=bundle.dt, encoder=encoder, config=cfg, progress=progress, smooth=True,
-                ranges=ranges)
-            metrics["smooth_corrector"][str(e)] = bundle.smooth_histories[e].summary()
-    return bundle, {"report": report}
-
-
 def save_bundle(bundle: Bundle, path: str | Path) -> Path:
     """Write the bundle folder atomically (a temporary folder renamed into place); returns its path.
 
@@ -256,8 +167,6 @@ def save_bundle(bundle: Bundle, path: str | Path) -> Path:
             for e, policy in pool.items():
                 policy.save(tmp / _corrector_file(scheme, e))
         if bundle.corrector_history is not None:
-            from kinencode.model.figures import write_training_curve
-
             write_training_curve(bundle.corrector_history, tmp)
         manifest = dict(bundle.manifest)
         manifest["files"] = {p.name: sha256(p) for p in sorted(tmp.iterdir())}
