@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import io as io_
 import json
 import sys
@@ -594,7 +595,8 @@ def live() -> None:
 def _live_cli(args: list[str]) -> None:
     from kinencode.cli.live import live_replay, live_run
 
-    tyro.extras.subcommand_cli_from_dict({"run": live_run, "replay": live_replay}, prog="kinencode live", args=args,
+    tyro.extras.subcommand_cli_from_dict({"run": _released(live_run), "replay": _released(live_replay)},
+                                         prog="kinencode live", args=args,
                                          description="Alter a motion-capture stream in real time, or replay recorded trials.")
 
 
@@ -603,25 +605,72 @@ COMMANDS = {"synth": synth, "convert": convert, "train": train, "alter": alter, 
             "live": live}
 
 
+class _HeldUntilRun(io_.StringIO):
+    """stderr while tyro parses: held back (a parse error is condensed to one line); once the command runs, every
+    write goes straight to the real stderr, so progress bars and warnings show as they happen."""
+
+    def __init__(self, real) -> None:
+        super().__init__()
+        self.real = real
+        self.running = False
+
+    def release(self) -> None:
+        self.running = True
+        self.real.write(self.getvalue())
+        self.real.flush()
+
+    def write(self, text: str) -> int:
+        return self.real.write(text) if self.running else super().write(text)
+
+    def flush(self) -> None:
+        if self.running:
+            self.real.flush()
+
+    def isatty(self) -> bool:
+        return self.running and self.real.isatty()
+
+
+_HELD: list[_HeldUntilRun] = []
+
+
+def _released(command):
+    """``command`` for tyro, releasing the held stderr when it starts (parsing is over by then)."""
+
+    @functools.wraps(command)
+    def run(*args, **kwargs):
+        if _HELD:
+            _HELD[-1].release()
+        return command(*args, **kwargs)
+
+    return run
+
+
 def _parse_and_run(args: list[str]) -> None:
     """tyro's parsing and the command; a flag tyro refuses (an unknown choice, a missing value) is one line too.
 
     tyro draws its parse errors as a multi-line box on stderr and exits 2; the box is kept aside and condensed to
-    the one line the contract promises. Help (stdout, exit 0) and the commands' own output pass through untouched.
+    the one line the contract promises. Help (stdout, exit 0) and the commands' own output pass through untouched;
+    the commands' stderr (progress bars, warnings) as it is written.
     """
-    box = io_.StringIO()
+    box = _HeldUntilRun(sys.stderr)
+    _HELD.append(box)
     try:
         with contextlib.redirect_stderr(box):
             if args[:1] == ["live"]:  # two levels: `kinencode live run …`, `kinencode live replay …`
                 _live_cli(args[1:])
             else:
-                tyro.extras.subcommand_cli_from_dict(COMMANDS, prog="kinencode", args=args, description=DESCRIPTION)
+                commands = {name: _released(fn) for name, fn in COMMANDS.items()}
+                tyro.extras.subcommand_cli_from_dict(commands, prog="kinencode", args=args, description=DESCRIPTION)
     except SystemExit as e:
-        if e.code not in (0, None) and box.getvalue().strip():
+        if not box.running and e.code not in (0, None) and box.getvalue().strip():
             raise InputError(_condensed(box.getvalue())) from None
-        sys.stderr.write(box.getvalue())
+        if not box.running:
+            box.release()
         raise
-    sys.stderr.write(box.getvalue())  # a command's own warnings and progress bars, once it ran
+    finally:
+        _HELD.pop()
+    if not box.running:
+        box.release()
 
 
 def _condensed(box: str) -> str:
