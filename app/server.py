@@ -95,9 +95,11 @@ class App:
 
     def __init__(self, bundle: Bundle, study: TrialSet, *, robot: str = "panda", host: str = "127.0.0.1",
                  port: int = 8080, out_dir: Path | None = None, live_port: int | None = None,
-                 live_config: LiveConfig | None = None, light: bool = False, auto_light: bool = True) -> None:
+                 live_config: LiveConfig | None = None, light: bool = False, auto_light: bool = True,
+                 stored: bool = True) -> None:
         one_blas_thread.acquire()  # the app's products are small and come from many threads (kinencode._threads)
-        self.computations = Computations(bundle, study)
+        # stored: the trial menu and the ranking the bundle carries for this study, when it does (False computes them)
+        self.computations = Computations(bundle, study, stored=stored)
         self.computations.summaries()
         self.ranker = ranker_for(self.computations)
         """The study's ranking for the tabs' Stimuli panels, computed on a background thread from the start."""

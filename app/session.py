@@ -26,6 +26,7 @@ from kinencode.model.plausibility import HumanRanges
 from kinencode.robots.ik import IKResult, solve_trajectory
 from kinencode.robots.registry import load_robot
 from kinencode.stimuli import human_ranges
+from kinencode.stimuli.precomputed import SUMMARY_METHOD, natural_e_des, stored_results
 from kinencode.trials import Trial, TrialSet
 from kinencode_app.readout import Readout
 from kinencode_app.settings import Settings, check_settings, t0_limit
@@ -77,9 +78,12 @@ class View:
 class Computations:
     """The library calls behind every view, cached per (trial, settings); shared by all sessions of a server."""
 
-    def __init__(self, bundle: Bundle, study: TrialSet, *, maxsize: int = 128) -> None:
+    def __init__(self, bundle: Bundle, study: TrialSet, *, maxsize: int = 128, stored: bool = True) -> None:
         self.bundle = bundle
         self.study = study
+        self.stored = stored
+        """Use the results the bundle carries for this study (:mod:`kinencode.stimuli.precomputed`), when it does: the
+        trial menu's here, the ranking's in the Stimuli panel; False computes them."""
         self.cache = LRUCache(maxsize)
         self._summaries: list[TrialSummary] | None = None
         self._summary_lock = threading.Lock()
@@ -109,11 +113,11 @@ class Computations:
 
     def default_e_des(self, trial: Trial) -> int:
         """Encode into a trial that does not encode; remove from one that does."""
-        return 0 if trial.label == 1 else 1
+        return natural_e_des(trial)
 
     def best(self, trial_id: str, e_des: int) -> Alteration:
         """The offline alteration at the best c (problem (8)): offline_exact without a fixed c."""
-        a = self.alteration(Settings.for_method(trial_id, "offline_exact", e_des=e_des))
+        a = self.alteration(Settings.for_method(trial_id, SUMMARY_METHOD, e_des=e_des))
         self._best_c[trial_id, e_des] = float(a.c[0])
         return a
 
@@ -151,8 +155,11 @@ class Computations:
                 self.eps_curve(("human", s.trial_id, len(a.human_velocity)), a.human_velocity))
 
     def summaries(self) -> list[TrialSummary]:
-        """One menu entry per study trial (computed once per server: ε̂ and problem (8) for every trial)."""
+        """One menu entry per study trial (once per server: ε̂ and problem (8) for every trial, or what the bundle
+        stored for this study)."""
         with self._summary_lock:
+            if self._summaries is None and self.stored:
+                self._summaries = self._stored_summaries()
             if self._summaries is None:
                 eps = np.asarray(self.bundle.encoder.predict(self.study.velocities(self.bundle.horizon),
                                                              self.study.lengths))
@@ -164,6 +171,20 @@ class Computations:
                                             best.final_distance))
                 self._summaries = out
             return self._summaries
+
+    def _stored_summaries(self) -> list[TrialSummary] | None:
+        results = stored_results(self.bundle, self.study)
+        if results is None:
+            return None
+        stored = results.summaries()
+        if set(stored) != set(self.study.ids):
+            return None
+        out = []
+        for t in self.study:
+            e_des, eps, best_c, final = stored[t.id]
+            out.append(TrialSummary(t.id, t.participant, t.label, e_des, eps, best_c, final))
+            self._best_c[t.id, e_des] = best_c
+        return out
 
     def first_trial(self) -> str:
         """A held-out trial that does not encode (the paper's validation case), else the study's first."""

@@ -3,7 +3,7 @@
 a zip download.
 
 The ranking (:func:`kinencode.stimuli.rank_trials`, cached per bundle, study and method) takes seconds the first
-time: a :class:`Ranker` shared by the tabs of one :class:`~kinencode_app.session.Computations` computes it on a
+time, unless the bundle carries it for the study (:mod:`kinencode.stimuli.precomputed`: then it is read at once): a :class:`Ranker` shared by the tabs of one :class:`~kinencode_app.session.Computations` computes it on a
 background thread one method at a time, the streams (the cheaper) first, and tells every panel after each method,
 so that a panel shows the methods ranked so far until every one is. Nothing the browser sends is used as a path: the
 study folder and the zip are named on the server (``study_<timestamp>_<hash>``) inside the output folder.
@@ -83,7 +83,8 @@ class Ranker:
         methods = self.order(e_des)
         try:
             for k in range(1, len(methods) + 1):
-                rank_trials(comp.bundle, comp.study, e_des=e_des, methods=methods[:k])  # computes method k only
+                # computes (or reads the stored rows of) method k only
+                rank_trials(comp.bundle, comp.study, e_des=e_des, methods=methods[:k], stored=comp.stored)
                 with self._lock:
                     self._ranked[e_des] = methods[:k]
                     if k == len(methods):
@@ -140,7 +141,7 @@ class Ranker:
             return None
         comp = self.computations
         return rank_trials(comp.bundle, comp.study, e_des=e_des, methods=ranked, sort_by=sort_by,
-                           plausible_only=plausible_only)
+                           plausible_only=plausible_only, stored=comp.stored)
 
 
 _RANKERS: "weakref.WeakKeyDictionary[Computations, Ranker]" = weakref.WeakKeyDictionary()

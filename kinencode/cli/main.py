@@ -131,6 +131,7 @@ def train(
     corrector: bool = True,
     control: bool = True,
     corrector_episodes: int | None = None,
+    ranking: bool = True,
     json: Path | None = None,
 ) -> None:
     """Train ε̂, the w̃ tables and the corrector on a labelled study and write them as one bundle folder.
@@ -147,6 +148,8 @@ def train(
         corrector: train the DQN terminal-condition corrector (Sec. IV); --no-corrector skips it.
         control: also train a classifier on the control contrast (CS- vs baseline) to show what the first learned.
         corrector_episodes: cap on corrector training episodes (default: the paper's 1100, stopping at σ).
+        ranking: also store the app's trial menu and Stimuli ranking of this study in the bundle (`kinencode rank`
+            adds them later); --no-ranking skips it.
         json: also write the bundle's metrics here.
     """
     from kinencode.model.bundle import save_bundle
@@ -162,7 +165,7 @@ def train(
             corrector_config = dataclasses.replace(corrector_config, episodes=corrector_episodes)
     bundle, _ = train_bundle(study, contrast=None if contrast == "labels" else contrast,
                              encoder_config=EncoderConfig(seed=seed), control=control,
-                             corrector=corrector_config, split=split)
+                             corrector=corrector_config, split=split, rank=ranking)
     save_bundle(bundle, out)
     _write_json(json, bundle.manifest["metrics"])
     cl = bundle.manifest["metrics"]["classifier"]
@@ -171,6 +174,25 @@ def train(
           f"{sp['n_select']} select, {sp['n_test']} test); classifier at 0.5 on the "
           f"{'validation' if sp['protocol'] == 'paper' else 'test'} trials "
           f"{cl['accuracy_encoding']:.3f} / {cl['accuracy_not_encoding']:.3f} (encoding / not)")
+
+
+def rank(data: Path | None = None, bundle: Path | None = None) -> None:
+    """Add (or refresh) the trial menu and Stimuli ranking a bundle carries for a study, so `kinencode serve` on that
+    study shows them at once: every method, both e_des, written atomically into the bundle folder (its models and
+    fingerprint stay as they are).
+
+    Args:
+        data: the study to rank (any readable format); default: the embedded one.
+        bundle: the bundle folder to add them to; default: the embedded one.
+    """
+    from kinencode.defaults import default_bundle_path
+    from kinencode.stimuli.rank import store_ranking
+
+    folder = Path(bundle) if bundle is not None else default_bundle_path()
+    load_bundle(folder)  # a bad bundle fails before the study is read
+    study = load_study(data)
+    path = store_ranking(folder, study)
+    print(f"wrote {path} (the trial menu and ranking of {len(study)} trials of {study.name or data or 'the embedded study'})")
 
 
 def evaluate(
@@ -598,7 +620,8 @@ def _live_cli(args: list[str]) -> None:
                                          description="Alter a motion-capture stream in real time, or replay recorded trials.")
 
 
-COMMANDS = {"synth": synth, "convert": convert, "train": train, "alter": alter, "evaluate": evaluate, "export": export,
+COMMANDS = {"synth": synth, "convert": convert, "train": train, "rank": rank, "alter": alter, "evaluate": evaluate,
+            "export": export,
             "readout": readout, "collect": collect, "bench": bench, "serve": serve, "publish": publish,
             "live": live}
 

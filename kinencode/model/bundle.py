@@ -5,11 +5,17 @@ velocities the tables index (so online alteration needs nothing else), the optio
 ``manifest.json`` with the format version, the kinencode version, the configuration, the dataset's fingerprint,
 the metrics, the creation time and a SHA-256 per file. Loading checks all of it; saving writes a temporary folder
 renamed into place. :func:`kinencode.model.train.train_bundle` makes one.
+
+A bundle may also carry results precomputed for one study (:data:`STORED_FILE`, the app's trial menu and the
+Stimuli ranking; :mod:`kinencode.stimuli.precomputed` makes and reads them): recorded under the manifest's ``stored``
+key with their own SHA-256 and the study's fingerprint, outside ``files``, so that adding or refreshing them
+leaves the bundle's fingerprint as it is and a damaged file costs only the time they save, never the bundle.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import gzip
 import hashlib
 import json
 import zipfile
@@ -24,15 +30,18 @@ from kinencode.model.blending import WTable
 from kinencode.corrector import Policy, SmoothPolicy
 from kinencode.corrector.curve import write_training_curve
 from kinencode.model.encoder import Encoder, EncoderConfig
-from kinencode.io.atomic import atomic_dir, sha256
+from kinencode.io.atomic import atomic_dir, atomic_write, sha256
 from kinencode.alter.online import OnlineAlterer, OnlineConfig
 from kinencode.model.plausibility import HumanRanges
 from kinencode.alter.smooth import SmoothAlterer
 from kinencode.errors import InputError
 
-__all__ = ["FORMAT_VERSION", "Bundle", "BundleError", "load_bundle", "save_bundle"]
+__all__ = ["FORMAT_VERSION", "STORED_FILE", "Bundle", "BundleError", "load_bundle", "read_stored", "save_bundle",
+           "write_stored"]
 
 FORMAT_VERSION = 1
+STORED_FILE = "stored.json.gz"
+"""The bundle file of the results precomputed for one study (gzip JSON; manifest key ``stored``)."""
 
 
 class BundleError(InputError):
@@ -60,6 +69,11 @@ class Bundle:
     back)."""
     smooth_histories: dict[int, Any] = dataclasses.field(default_factory=dict)
     """Their training histories (not loaded back)."""
+    stored: dict[str, Any] | None = None
+    """Results precomputed for one study, to be written by :func:`save_bundle` (:mod:`kinencode.stimuli.precomputed`);
+    a loaded bundle leaves it None and :func:`read_stored` reads its folder's."""
+    path: Path | None = None
+    """The folder the bundle was loaded from or saved to (None: only in memory)."""
     _sets: dict[int, tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict, init=False, repr=False)
     _checked: set[tuple[int, int]] = dataclasses.field(default_factory=set, init=False, repr=False)
     _ranges: dict[tuple[float, float], HumanRanges] = dataclasses.field(default_factory=dict, init=False,
@@ -168,11 +182,73 @@ def save_bundle(bundle: Bundle, path: str | Path) -> Path:
                 policy.save(tmp / _corrector_file(scheme, e))
         if bundle.corrector_history is not None:
             write_training_curve(bundle.corrector_history, tmp)
-        manifest = dict(bundle.manifest)
+        stored = bundle.stored
+        if stored is None and bundle.path is not None and "stored" in bundle.manifest:
+            try:
+                stored = read_stored(bundle)  # a loaded bundle saved elsewhere keeps its results
+            except BundleError:
+                stored = None
+        manifest = {k: v for k, v in bundle.manifest.items() if k != "stored"}
         manifest["files"] = {p.name: sha256(p) for p in sorted(tmp.iterdir())}
+        if stored is not None:
+            manifest["stored"] = _write_stored_file(tmp / STORED_FILE, stored)
         (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
         bundle.manifest = manifest
+    bundle.path = path
     return path
+
+
+_STORED_KEYS = ("study_fingerprint", "kinencode_version")
+"""What the manifest's ``stored`` record repeats from the payload (beside ``file`` and ``sha256``)."""
+
+
+def _write_stored_file(path: Path, payload: dict[str, Any]) -> dict[str, Any]:
+    """Write the payload as gzip JSON at ``path`` (atomically); its manifest record."""
+    data = gzip.compress(json.dumps(payload, sort_keys=True, allow_nan=True).encode(), mtime=0)
+    with atomic_write(path, "wb") as f:
+        f.write(data)
+    return {"file": path.name, "sha256": hashlib.sha256(data).hexdigest(),
+            **{k: payload[k] for k in _STORED_KEYS if k in payload}}
+
+
+def write_stored(folder: str | Path, payload: dict[str, Any]) -> Path:
+    """Add (or replace) a bundle folder's precomputed results: :data:`STORED_FILE` then ``manifest.json``, each
+    written to a temporary file renamed into place (a crash between them leaves a file whose checksum the old
+    manifest does not match: ignored, never trusted). The models and the bundle's fingerprint are untouched."""
+    folder = Path(folder)
+    bundle = load_bundle(folder)  # a real, intact bundle only
+    record = _write_stored_file(folder / STORED_FILE, payload)
+    manifest = dict(bundle.manifest, stored=record)
+    with atomic_write(folder / "manifest.json") as f:
+        f.write(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+    return folder / STORED_FILE
+
+
+def read_stored(bundle: Bundle) -> dict[str, Any] | None:
+    """The bundle's precomputed results (the payload :func:`write_stored` wrote), or None when it has none.
+
+    Raises:
+        BundleError: naming the file, when the manifest records them but the file is missing, does not match its
+            checksum or cannot be read.
+    """
+    if bundle.stored is not None:
+        return bundle.stored
+    record = bundle.manifest.get("stored")
+    if record is None or bundle.path is None:
+        return None
+    f = bundle.path / str(record.get("file", STORED_FILE))
+    if not f.is_file():
+        raise BundleError(f"{f}: missing (the manifest records precomputed results there)")
+    data = f.read_bytes()
+    if hashlib.sha256(data).hexdigest() != record.get("sha256"):
+        raise BundleError(f"{f}: checksum does not match the manifest (corrupt, edited or half written)")
+    try:
+        payload = json.loads(gzip.decompress(data))
+    except (OSError, EOFError, ValueError) as e:
+        raise BundleError(f"{f}: corrupt or unreadable ({e})") from None
+    if not isinstance(payload, dict):
+        raise BundleError(f"{f}: corrupt (a JSON {type(payload).__name__}, not an object)")
+    return payload
 
 
 def _load_npz(path: Path) -> dict[str, np.ndarray]:
@@ -235,7 +311,7 @@ def load_bundle(path: str | Path) -> Bundle:
     correctors = {scheme: {e: kind.load(path / _corrector_file(scheme, e)) for e in (1, 0)
                            if (path / _corrector_file(scheme, e)).is_file()} for scheme, kind in kinds.items()}
     return Bundle(encoder, tables, v, ids, labels, tuple(str(i) for i in train["validation_ids"]), manifest, references,
-                  correctors)
+                  correctors, path=path)
 
 
 def _corrector_file(scheme: str, e_des: int) -> str:

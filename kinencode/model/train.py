@@ -96,7 +96,8 @@ def split_study(data: TrialSet, protocol: str = "auto", *, seed: int = 0) -> Spl
 def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config: EncoderConfig = EncoderConfig(),
                  threshold: float = 0.9, reference_threshold: float | None = None, progress: bool = True,
                  control: bool = True, corrector: CorrectorConfig | None = None,
-                 smooth_corrector: CorrectorConfig | None = None, split: str = "auto") -> tuple[Bundle, dict[str, Any]]:
+                 smooth_corrector: CorrectorConfig | None = None, split: str = "auto",
+                 rank: bool = True) -> tuple[Bundle, dict[str, Any]]:
     """Train ε̂, both w̃ tables on the training split, and the correctors.
 
     ``split`` is a protocol of :data:`SPLITS`: three splits (:func:`split_study`, seeded by the encoder's seed) in
@@ -117,6 +118,9 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
     with ε on them (an overfitted network does); a reference that ε̂ rejects makes problem (8) infeasible even at
     c = 0, which is what the reference implementation's fallback rule patches. Requiring the pool to pass the rule
     keeps c = 0 feasible for every pair. ``reference_threshold=0`` restores the paper's pool.
+
+    With ``rank``, the bundle also carries the app's trial menu and the Stimuli ranking of ``study`` (every method,
+    both e_des; :func:`kinencode.stimuli.rank.precompute`), written with it by ``save_bundle``.
     """
     if split not in SPLITS:
         raise InputError(f"unknown split protocol {split!r}; choose one of {', '.join(SPLITS)}")
@@ -206,6 +210,10 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
                 tables[e], ne, en, dt=bundle.dt, encoder=encoder, config=cfg, progress=progress, smooth=True,
                 ranges=ranges)
             metrics["smooth_corrector"][str(e)] = bundle.smooth_histories[e].summary()
+    if rank:
+        from kinencode.stimuli.rank import precompute
+
+        bundle.stored = precompute(bundle, study, progress=progress)
     return bundle, {"report": report}
 
 

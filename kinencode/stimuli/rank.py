@@ -1,32 +1,39 @@
 """Rank the trials worth showing: one :class:`Row` per trial and method, with every figure a psychologist sorts by.
 
 See :mod:`kinencode.stimuli` for what a row holds; the alterations and figures are computed once per (bundle, study,
-methods, e_des, online settings) and cached, so that sorting and filtering are free.
+methods, e_des, online settings) and cached, so that sorting and filtering are free. A bundle may carry the rows already, precomputed for its study
+(:mod:`kinencode.stimuli.precomputed`, :func:`precompute`, :func:`store_ranking`): :func:`rank_trials` then reads them
+instead of altering anything.
 """
 
 from __future__ import annotations
 
 import collections
 import dataclasses
+import warnings
 import weakref
 from collections.abc import Iterable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from tqdm.auto import tqdm
 
+import kinencode
 from kinencode import signals
 from kinencode.alter.alteration import DELTA_POS, Alteration
 from kinencode.alter.registry import METHODS, alter, available_methods
-from kinencode.model.bundle import Bundle
+from kinencode.model.bundle import Bundle, load_bundle, write_stored
 from kinencode.model.encoder import SUCCESS_THRESHOLD
 from kinencode.errors import InputError
 from kinencode.alter.online import OnlineConfig
 from kinencode.model.plausibility import Check, HumanRanges, check, figures
+from kinencode.stimuli.precomputed import FORMAT, StoredResultsWarning, menu_summaries, stored_results
 from kinencode.trials import CONTRASTS, Trial, TrialSet
 
 __all__ = ["CLOSENESS", "Ranking", "Row", "check_methods", "contrast_sets", "default_methods", "human_ranges",
-           "original_row", "rank_trials", "ranking", "rows_of", "usable"]
+           "original_row", "precompute", "rank_trials", "ranking", "row_from_json", "row_json", "rows_of", "store_ranking",
+           "usable"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -88,6 +95,39 @@ class Row:
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "checks"}
         d["failed"] = ";".join(self.failed)
         return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in d.items()}
+
+
+ROW_FIELDS = tuple(f.name for f in dataclasses.fields(Row))
+"""A row's fields in order (the stored payload's ``row_fields``)."""
+_TYPES = {f.name: f.type for f in dataclasses.fields(Row)}
+
+
+def row_json(row: Row) -> dict[str, Any]:
+    """A row as plain JSON values (floats exact, NaN kept; checks as [name, passed, value, low, high, unit])."""
+    out: dict[str, Any] = {}
+    for name in ROW_FIELDS:
+        v, kind = getattr(row, name), _TYPES[name]
+        if name == "checks":
+            out[name] = [[str(c.name), bool(c.passed), float(c.value), float(c.low), float(c.high), str(c.unit)]
+                         for c in v]
+        elif name == "failed":
+            out[name] = [str(x) for x in v]
+        else:
+            out[name] = {"float": float, "bool": bool, "int": int, "str": str}[kind](v)
+    return out
+
+
+def row_from_json(d: dict[str, Any]) -> Row:
+    """The row :func:`row_json` wrote."""
+    kw = {name: d[name] for name in ROW_FIELDS}
+    kw["failed"] = tuple(kw["failed"])
+    kw["checks"] = tuple(Check(str(n), bool(p), float(v), float(lo), float(hi), str(u))
+                         for n, p, v, lo, hi, u in kw["checks"])
+    for name in ROW_FIELDS:
+        kind = _TYPES[name]
+        if kind in ("float", "bool", "int", "str"):
+            kw[name] = {"float": float, "bool": bool, "int": int, "str": str}[kind](kw[name])
+    return Row(**kw)
 
 
 _DESCENDING = {"score", "eps_after", "eps_before", "c", "success", "plausible", "held_out"}
@@ -223,7 +263,7 @@ def rank_trials(bundle: Bundle, study: TrialSet, *, methods: Iterable[str] | Non
                 sort_by: str = "score", descending: bool | None = None, plausible_only: bool = False,
                 successful_only: bool = False, held_out_only: bool = False,
                 participants: Iterable[str] | None = None, online: OnlineConfig = OnlineConfig(),
-                progress: bool = False) -> list[Row]:
+                progress: bool = False, stored: bool = True) -> list[Row]:
     """Every trial of the study that does not encode e_des, altered by each method: one :class:`Row` each, sorted.
 
     Args:
@@ -242,12 +282,14 @@ def rank_trials(bundle: Bundle, study: TrialSet, *, methods: Iterable[str] | Non
         participants: Keep only these participants.
         online: T0, ΔT and matching of the online methods.
         progress: Show a progress bar while computing (the first call for a bundle and study only).
+        stored: Use the rows the bundle carries for this study, when it does (:func:`precompute`; the same rows);
+            False computes them.
     """
     methods = default_methods(bundle, e_des) if methods is None else check_methods(methods)
     fields = {f.name for f in dataclasses.fields(Row)} - {"checks"}
     if sort_by not in fields | {CLOSENESS}:
         raise InputError(f"cannot sort by {sort_by!r}; choose one of {', '.join(sorted(fields | {CLOSENESS}))}")
-    rows = ranking(bundle, study, methods, e_des, online, progress).rows
+    rows = _rows(bundle, study, methods, e_des, online, progress, stored)
     keep = set(participants) if participants is not None else None
     rows = [r for r in rows if (not plausible_only or r.plausible) and (not successful_only or r.success)
             and (not held_out_only or r.held_out) and (keep is None or r.participant in keep)]
@@ -264,6 +306,60 @@ def rank_trials(bundle: Bundle, study: TrialSet, *, methods: Iterable[str] | Non
 
     rows.sort(key=lambda r: (r.trial, r.method))
     return sorted(rows, key=key, reverse=desc)
+
+
+_ROWS: dict[tuple[int, str, str, int, OnlineConfig], tuple[weakref.ref, list[Row]]] = {}
+
+
+def _rows(bundle: Bundle, study: TrialSet, methods: tuple[str, ...], e_des: int, online: OnlineConfig,
+          progress: bool, stored: bool) -> list[Row]:
+    """The rows of every method in order: the stored ones where the bundle has them, the others computed."""
+    found: dict[str, list[Row]] = {}
+    results = stored_results(bundle, study, row_fields=ROW_FIELDS) if stored else None
+    if results is not None:
+        for m in methods:
+            key = (id(bundle), results.payload["study_fingerprint"], m, e_des, online)
+            hit = _ROWS.get(key)
+            if hit is not None and hit[0]() is bundle:
+                found[m] = hit[1]
+                continue
+            dicts = results.row_dicts(m, e_des, online)
+            if dicts is None:
+                continue
+            try:
+                found[m] = [row_from_json(d) for d in dicts]
+            except (KeyError, TypeError, ValueError) as e:
+                warnings.warn(f"{results.where}: corrupt stored row of {m} ({type(e).__name__}: {e}); ranking "
+                              f"instead", StoredResultsWarning, stacklevel=3)
+                continue
+            _ROWS[key] = (weakref.ref(bundle, lambda _, k=key: _ROWS.pop(k, None)), found[m])
+    todo = tuple(m for m in methods if m not in found)
+    computed = ranking(bundle, study, todo, e_des, online, progress).rows if todo else []
+    by_method: dict[str, list[Row]] = {m: [] for m in todo}
+    for r in computed:
+        by_method[r.method].append(r)
+    return [r for m in methods for r in (found[m] if m in found else by_method[m])]
+
+
+def precompute(bundle: Bundle, study: TrialSet, *, online: OnlineConfig = OnlineConfig(),
+               progress: bool = True) -> dict[str, Any]:
+    """The payload of :mod:`kinencode.stimuli.precomputed` for a study: the trial menu's summaries and the rows of every
+    method the bundle can run, both e_des (computed, never read back from the bundle)."""
+    rankings: dict[str, dict[str, list]] = {}
+    for e_des in (1, 0):
+        methods = default_methods(bundle, e_des)
+        rows = ranking(bundle, study, methods, e_des, online, progress).rows
+        rankings[str(e_des)] = {m: [row_json(r) for r in rows if r.method == m] for m in methods}
+    return {"format": FORMAT, "study_fingerprint": study.fingerprint(), "study_name": study.name,
+            "n_trials": len(study), "kinencode_version": kinencode.__version__,
+            "online": dataclasses.asdict(online), "row_fields": list(ROW_FIELDS),
+            "summaries": menu_summaries(bundle, study, progress=progress), "rankings": rankings}
+
+
+def store_ranking(folder: str | Path, study: TrialSet, *, progress: bool = True) -> Path:
+    """Compute :func:`precompute` for a study and add it to the bundle folder (replacing what it had); the file."""
+    bundle = load_bundle(folder)
+    return write_stored(folder, precompute(bundle, study, progress=progress))
 
 
 def original_row(trial: Trial, eps: float, e_des: int, ranges: HumanRanges, held: bool) -> Row:
