@@ -91,7 +91,9 @@ def test_a_damaged_file_is_a_warning_naming_it_and_the_ranking_is_computed(ranke
     assert stored_results(load_bundle(copy), study) is not None
     f = copy / STORED_FILE
     if damage == "edit":
-        f.write_bytes(f.read_bytes()[:-1] + b"\0")
+        data = bytearray(f.read_bytes())
+        data[len(data) // 2] ^= 0xFF
+        f.write_bytes(bytes(data))
     elif damage == "truncate":
         f.write_bytes(f.read_bytes()[:100])
     else:
