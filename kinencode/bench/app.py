@@ -8,6 +8,7 @@ plots, handed to viser, once the Stimuli ranking that the server starts in the b
 
 from __future__ import annotations
 
+import dataclasses
 import socket
 import threading
 import time
@@ -19,6 +20,7 @@ import viser
 from kinencode.bench.records import Record, record
 from kinencode._threads import one_blas_thread
 from kinencode.model.bundle import Bundle
+from kinencode.stimuli.precomputed import stored_results
 from kinencode.trials import TrialSet
 from kinencode_app.gui import Tab
 from kinencode_app.server import FRAME_S, App, Player
@@ -52,21 +54,55 @@ def _timed(tab: Tab, **change: Any) -> tuple[float, float]:
 
 
 def bench_app(bundle: Bundle, study: TrialSet, *, n_changes: int = 30, n_trials: int = 12,
-              playback_s: float = 3.0, n_playing: int = 2) -> list[dict[str, Any]]:
-    """``app.ranking_ready_s`` [s], ``app.change_c_p95``, ``app.new_trial_p95`` [ms] and ``app.playback_fps``
+              playback_s: float = 3.0, n_playing: int = 2, ranking_repeats: int = 1) -> list[dict[str, Any]]:
+    """``app.ranking_ready_s`` (baseline ``app.ranking_ready_computed_s``) [s], ``app.change_c_p95``, ``app.new_trial_p95`` [ms] and ``app.playback_fps``
     [frames/s] (docs/design.md records)."""
     # BLAS on one thread, as the app's server runs it (kinencode._threads); restored after.
     with one_blas_thread:
-        ranking = _ranking_ready(bundle, study)
+        ranking = _ranking_ready(bundle, study, repeats=ranking_repeats)
         return ranking + _bench_app(bundle, study, n_changes=n_changes, n_trials=n_trials, playback_s=playback_s,
                                     n_playing=n_playing)
 
 
-def _ranking_ready(bundle: Bundle, study: TrialSet) -> list[Record]:
+def _ranking_ready(bundle: Bundle, study: TrialSet, repeats: int = 1) -> list[Record]:
     """Seconds from the start of the app (as `kinencode serve` starts it, bundle and study loaded) until a tab's
-    Stimuli panel shows a ranking, and until it shows every method's."""
+    Stimuli panel shows a ranking, and until it shows every method's: with the trial menu and ranking the bundle
+    carries for the study (when it does) and, side by side, computed as without them (the baseline); the median of
+    ``repeats`` runs of each, alternated, each on a fresh copy of the bundle (no ranking cached in the process)."""
+    has = stored_results(bundle, study) is not None
+    runs: dict[bool, list[dict[str, Any]]] = {True: [], False: []}
+    for _ in range(repeats):
+        for use in ((True, False) if has else (False,)):
+            runs[use].append(_one_start(dataclasses.replace(bundle), study, stored=use))
+
+    def med(rs: list[dict[str, Any]], key: str) -> float:
+        return float(np.median([r[key] for r in rs]))
+
+    includes = ("from App(...) (the trial menu's ε̂ and best c of every trial, the ranking started on its thread, "
+                "or both read from the bundle) to the first tab's Stimuli table showing the rows of the methods "
+                "ranked so far; loading the bundle and the study before it is not included")
+    computed = runs[False]
+    out = [record("app.ranking_ready_computed_s", med(computed, "shown_s"), "s", target_s=3.0, stored=False,
+                  runs=[r["shown_s"] for r in computed], every_method_s=med(computed, "complete_s"),
+                  app_started_s=med(computed, "started_s"), methods_shown=computed[-1]["methods_shown"],
+                  methods=computed[-1]["methods"], trials=len(study), includes=includes)]
+    if has:
+        fast = runs[True]
+        value = med(fast, "shown_s")
+        out.insert(0, record("app.ranking_ready_s", value, "s", baseline="app.ranking_ready_computed_s",
+                             ratio=out[0]["value"] / value, target_s=3.0, stored=True,
+                             runs=[r["shown_s"] for r in fast], every_method_s=med(fast, "complete_s"),
+                             app_started_s=med(fast, "started_s"), methods_shown=fast[-1]["methods_shown"],
+                             methods=fast[-1]["methods"], trials=len(study), includes=includes))
+    else:  # the bundle carries nothing for this study: the figure is the computed one (`kinencode rank` adds it)
+        out.insert(0, record("app.ranking_ready_s", out[0]["value"], "s", **out[0]["detail"],
+                             note="no stored ranking for this study in the bundle (`kinencode rank --bundle B`)"))
+    return out
+
+
+def _one_start(bundle: Bundle, study: TrialSet, *, stored: bool) -> dict[str, Any]:
     t = time.perf_counter()
-    app = App(bundle, study, robot="panda", port=_free_port(), out_dir=None)
+    app = App(bundle, study, robot="panda", port=_free_port(), out_dir=None, stored=stored)
     try:
         started = time.perf_counter() - t
         panel = app.open_tab(app.server, key=-1).stimuli
@@ -77,12 +113,9 @@ def _ranking_ready(bundle: Bundle, study: TrialSet) -> list[Record]:
         complete_s = time.perf_counter() - t
     finally:
         app.stop()
-    return [record("app.ranking_ready_s", shown_s if shown else float("nan"), "s", target_s=3.0,
-                   app_started_s=started, methods_shown=ranked[0], methods=ranked[1],
-                   every_method_s=complete_s if complete else float("nan"), trials=len(study),
-                   includes="from App(...) (the trial menu's ε̂ and best c of every trial, the ranking started on "
-                            "its thread) to the first tab's Stimuli table showing the rows of the methods ranked so "
-                            "far; loading the bundle and the study before it is not included")]
+    return {"started_s": started, "shown_s": shown_s if shown else float("nan"),
+            "complete_s": complete_s if complete else float("nan"), "methods_shown": ranked[0],
+            "methods": ranked[1]}
 
 
 def _bench_app(bundle: Bundle, study: TrialSet, *, n_changes: int, n_trials: int, playback_s: float,
@@ -141,4 +174,4 @@ def _bench_app(bundle: Bundle, study: TrialSet, *, n_changes: int, n_trials: int
 def run(bundle: Bundle, study: TrialSet, repeats: int, quick: bool) -> list[Record]:
     """The ``app`` group."""
     return bench_app(bundle, study, n_changes=10 if quick else 30, n_trials=5 if quick else 12,
-                     playback_s=1.0 if quick else 3.0)
+                     playback_s=1.0 if quick else 3.0, ranking_repeats=1 if quick else min(repeats, 3))
