@@ -108,7 +108,7 @@ def test_what_the_select_split_chooses_never_sees_a_test_trial(toy_study):
     cfg = EncoderConfig(repetitions=2, max_epochs=80, patience=10, seed=1)
 
     def fit(s):
-        return train_bundle(s, encoder_config=cfg, progress=False, control=False, reference_threshold=0.0)[0]
+        return train_bundle(s, encoder_config=cfg, progress=False, control=False, reference_threshold=0.0, rank=False)[0]
 
     base = fit(study)
     sp = base.split
@@ -135,6 +135,6 @@ def test_the_paper_split_is_kept_reproducible(toy_study):
     from kinencode.model.encoder import EncoderConfig
 
     b, _ = train_bundle(toy_study, encoder_config=EncoderConfig(repetitions=1, max_epochs=20, patience=5, seed=1),
-                        progress=False, control=False, split="paper")
+                        progress=False, control=False, split="paper", rank=False)
     assert b.split["protocol"] == "paper" and b.select_ids == b.validation_ids
     assert b.manifest["config"]["retimed_candidates"] == 40

@@ -334,7 +334,7 @@ def test_on_the_default_study_the_corrector_brings_more_endpoints_within_delta_p
 
     torch.set_num_threads(1)
     study = make_study(0)
-    bundle, _ = train_bundle(study, control=False, progress=False)
+    bundle, _ = train_bundle(study, control=False, progress=False, rank=False)
     # σ is not asserted: a random policy's moving average met it on the earlier study, and the DQN need not on this
     # one; the claim is the endpoint rate itself, on trials training never saw.
     policy, _ = train_corrector(bundle, progress=False)

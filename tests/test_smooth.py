@@ -147,7 +147,7 @@ def test_a_bundle_trains_saves_and_loads_one_smooth_corrector_per_e_des(toy_stud
 
     cfg = CorrectorConfig(episodes=32, select_every=16, n_envs=16, learning_starts=64, batch_size=64)
     bundle, _ = train_bundle(toy_study, encoder_config=EncoderConfig(repetitions=1, max_epochs=40, patience=5, seed=1),
-                             progress=False, control=False, corrector=cfg, smooth_corrector=cfg)
+                             progress=False, control=False, corrector=cfg, smooth_corrector=cfg, rank=False)
     assert set(bundle.correctors["smooth"]) == {0, 1} and set(bundle.correctors["paper"]) == {1}
     for e in (0, 1):
         summary = bundle.manifest["metrics"]["smooth_corrector"][str(e)]
