@@ -12,6 +12,7 @@ from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 
 from kinencode import signals
+from kinencode.synth import model as study_model
 from kinencode.trials import Trial
 
 
@@ -54,3 +55,11 @@ def frechet_distance(mean_a: np.ndarray, cov_a: np.ndarray, mean_b: np.ndarray, 
 def moments(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Mean and covariance of rows."""
     return x.mean(axis=0), np.cov(x, rowvar=False)
+
+
+def model_moments(model: study_model.StudyModel, group: str, n: int = 20000,
+                  seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """A study model's mean and covariance of x for ``group``, from ``n`` draws (each its own participant)."""
+    rng = np.random.default_rng(seed)
+    effects = study_model.participant_effects(model, n, rng)[group][0]
+    return moments(study_model.draw(model, group, effects, rng))

@@ -13,7 +13,7 @@ from kinencode.synth import model as study_model
 from kinencode.synth.embedded import EMBEDDED_SEED, deviations, first_seed
 from kinencode.synth.generator import make_study
 from kinencode_assets import DEFAULT_MODEL, DEFAULT_STUDY
-from synth_checks import frechet_distance, moments, participant_split_accuracy
+from synth_checks import frechet_distance, model_moments, moments, participant_split_accuracy
 
 # docs/synth.md: the figures these tests state.
 ROUND_TRIP_ACCURACY = 0.60  # participant-split discriminator, a study against a study sampled from its fit
@@ -69,16 +69,10 @@ def test_a_study_sampled_from_a_fit_cannot_be_told_from_the_study(large, refitte
     assert power >= POWER_ACCURACY, f"the discriminator tells the old generator at only {power:.3f}"
 
 
-def _model_moments(model, group, n=20000, seed=0):
-    rng = np.random.default_rng(seed)
-    effects = study_model.participant_effects(model, n, rng)[group][0]
-    return moments(study_model.draw(model, group, effects, rng))
-
-
 def test_the_embedded_study_is_close_to_the_shared_model_in_frechet_distance(shared, embedded):
     """The baseline reaches' x (50-point profiles per axis and log duration) against the shared model's mean and
     covariance: within FRECHET_BOUND, against the old generator's study (the trivial baseline) far above it."""
-    mean, cov = _model_moments(shared, "baseline")
+    mean, cov = model_moments(shared, "baseline")
     fd = frechet_distance(*moments(study_model.features(_baseline(embedded))), mean, cov)
     old = frechet_distance(*moments(study_model.features(_baseline(make_study(0)))), mean, cov)
     assert fd <= FRECHET_BOUND, f"Fréchet distance {fd:.3f}"

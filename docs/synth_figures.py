@@ -1,0 +1,228 @@
+"""Measure every figure docs/synth.md states about the study model and the embedded study, and print them as markdown.
+
+Each section runs what the tests check (tests/test_synth_model.py, tests/test_synth.py, tests/synth_checks.py) and
+prints the figure beside the test's bound; nothing here is chosen by its result.
+
+    PYTHONPATH=. .venv/bin/python docs/synth_figures.py                      # every section (about 10 min, 1 thread)
+    PYTHONPATH=. .venv/bin/python docs/synth_figures.py --only seeds frechet # some of them
+
+Progress goes to stderr, the markdown to stdout. BLAS, OpenMP and torch run on one thread each (a shared machine).
+"""
+
+from __future__ import annotations
+
+import os
+
+for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
+
+import argparse  # noqa: E402
+import statistics  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))  # the checks' helpers and bounds live with the tests
+
+from kinencode.io.tidy_csv import read_csv  # noqa: E402
+from kinencode.synth import embedded  # noqa: E402
+from kinencode.synth import model as study_model  # noqa: E402
+from kinencode.synth.generator import (RECORDED_SMOOTHNESS, RECORDED_STATISTICS, make_study,  # noqa: E402
+                                       study_statistics)
+from kinencode_assets import DEFAULT_MODEL, DEFAULT_STUDY  # noqa: E402
+from synth_checks import frechet_distance, model_moments, moments, participant_split_accuracy  # noqa: E402
+from test_synth import SEPARABILITY  # noqa: E402
+from test_synth_model import FRECHET_BOUND, POWER_ACCURACY, ROUND_TRIP_ACCURACY  # noqa: E402
+
+SECTIONS = ("round_trip", "frechet", "cli", "separability", "seeds", "noise")
+CLI_TRIALS = 650
+CLI_REPEATS = 3
+FLOOR_SEEDS = range(embedded.EMBEDDED_SEED + 1, embedded.EMBEDDED_SEED + 6)  # fresh, unselected samples
+
+
+def _log(message: str) -> None:
+    print(f"[{time.strftime('%H:%M:%S')}] {message}", file=sys.stderr, flush=True)
+
+
+def _baseline(trials) -> list:
+    return [t for t in trials if t.metadata["phase"] == "baseline"]
+
+
+def round_trip(shared: study_model.StudyModel) -> list[str]:
+    """tests/test_synth_model.py's round trip and power check, on all four discriminators for both."""
+    _log("round trip: sampling 33 participants (seed 10), fitting, sampling the fit (seed 11)")
+    large = study_model.sample(shared, 33, seed=10)
+    refitted = study_model.fit(large)
+    again = study_model.sample(refitted, 33, seed=11)
+    old = make_study(0, n_participants=33)
+    a, b, c = _baseline(large), _baseline(again), _baseline(old)
+    out = [f"Baseline trials: {len(a)} sampled from the embedded model (33 participants, seed 10), {len(b)} sampled "
+           f"from the model fitted to them (seed 11; fitted coupling ρ = {refitted.coupling:.3f}, the embedded "
+           f"model's {shared.coupling:.2f}), {len(c)} from the old parametric generator (`make_study(0, "
+           f"n_participants=33)`). Participant-split balanced accuracy, 5 folds (0.5 = indistinguishable).", "",
+           f"| discriminator | profiles | round trip (bound ≤ {ROUND_TRIP_ACCURACY:.2f}) | against the old generator "
+           f"(power; the test asks ≥ {POWER_ACCURACY:.2f} of logistic, peak-scaled) |", "|---|---|---|---|"]
+    for model in ("logistic", "mlp"):
+        for peak_scaled in (False, True):
+            _log(f"round trip: {model}, peak scaled {peak_scaled}")
+            trip = participant_split_accuracy(a, b, model=model, peak_scaled=peak_scaled)
+            power = participant_split_accuracy(a, c, model=model, peak_scaled=peak_scaled)
+            out.append(f"| {model} | {'scaled to peak speed' if peak_scaled else 'raw'} | {trip:.3f} | {power:.3f} |")
+    off = embedded.deviations(large)
+    out += ["", f"The same unselected 33-participant study against §5/§5b at the embedded study's tolerances misses "
+                f"{len(off)} check(s): " + ("; ".join(off) if off else "none") + "."]
+    return out
+
+
+def frechet(shared: study_model.StudyModel, study) -> list[str]:
+    """tests/test_synth_model.py's Fréchet distance, with a floor: unselected samples of the same size."""
+    _log("Fréchet: the model's moments (20 000 draws)")
+    mean, cov = model_moments(shared, "baseline")
+
+    def distance(trials) -> float:
+        return frechet_distance(*moments(study_model.features(_baseline(trials))), mean, cov)
+
+    rows = [("the embedded study (seed 10, selected)", distance(study), len(_baseline(study)))]
+    floor = []
+    for seed in FLOOR_SEEDS:
+        _log(f"Fréchet: a fresh sample, seed {seed}")
+        fresh = study_model.sample(shared, seed=seed)
+        floor.append(distance(fresh))
+        rows.append((f"a fresh sample of the model, seed {seed} (unselected)", floor[-1], len(_baseline(fresh))))
+    old = make_study(0)
+    rows.append(("the old parametric generator, `make_study(0)`", distance(old), len(_baseline(old))))
+    out = ["Baseline x (50-point profile per axis [m/s] and log duration [s]) of 11-participant studies against the "
+           "embedded model's baseline mean and covariance (20 000 draws, seed 0); the test's bound "
+           f"≤ {FRECHET_BOUND:.2f} for the embedded study.", "",
+           "| study | baseline trials | Fréchet distance |", "|---|---|---|"]
+    out += [f"| {name} | {n} | {d:.3f} |" for name, d, n in rows]
+    out += ["", f"Floor: unselected samples of the same size give {min(floor):.3f}–{max(floor):.3f} "
+                f"(median {statistics.median(floor):.3f}): what 11 people's sampling alone leaves."]
+    return out
+
+
+def cli() -> list[str]:
+    """`kinencode synth --fit` then `kinencode synth --model` on a 650-trial study, each timed in its own process."""
+    command = [sys.executable, "-m", "kinencode", "synth"]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
+    times: dict[str, list[float]] = {"fit": [], "model": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        study, fitted, back = Path(tmp, "study.csv.gz"), Path(tmp, "model.npz"), Path(tmp, "back.csv.gz")
+        _log(f"cli: writing a {CLI_TRIALS}-trial study")
+        subprocess.run(command + ["--n-trials", str(CLI_TRIALS), "--out", str(study)], env=env, check=True,
+                       stdout=subprocess.DEVNULL)
+        steps = {"fit": ["--fit", str(study), "--out", str(fitted)],
+                 "model": ["--model", str(fitted), "--n-trials", str(CLI_TRIALS), "--out", str(back)]}
+        for repeat in range(CLI_REPEATS):
+            for step, args in steps.items():
+                _log(f"cli: synth --{step} ({repeat + 1} of {CLI_REPEATS})")
+                start = time.perf_counter()
+                subprocess.run(command + args, env=env, check=True, stdout=subprocess.DEVNULL)
+                times[step].append(time.perf_counter() - start)
+        _log("cli: the interpreter and kinencode's import alone")
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "import kinencode.cli.main"], env=env, check=True)
+        startup = time.perf_counter() - start
+        n_back = len(read_csv(back))
+    load = os.getloadavg()[0]
+    med = {step: statistics.median(t) for step, t in times.items()}
+    out = [f"A {CLI_TRIALS}-trial study (`kinencode synth --n-trials {CLI_TRIALS}`), fitted and sampled back "
+           f"({n_back} trials), each command in a fresh process (wall time, median of {CLI_REPEATS}, one BLAS "
+           "thread; the issue's target is under 10 s for both):", "",
+           "| step | median [s] | runs [s] |", "|---|---|---|"]
+    for step, label in (("fit", "`kinencode synth --fit study.csv.gz --out model.npz`"),
+                        ("model", f"`kinencode synth --model model.npz --n-trials {CLI_TRIALS} --out back.csv.gz`")):
+        out.append(f"| {label} | {med[step]:.2f} | {', '.join(f'{t:.2f}' for t in times[step])} |")
+    out.append(f"| **round trip** | **{med['fit'] + med['model']:.2f}** | |")
+    out += ["", f"Of each command, {startup:.2f} s is the interpreter starting and importing kinencode's CLI. The "
+                f"machine's load average was {load:.1f} on {os.cpu_count()} cores when the runs ended."]
+    return out
+
+
+def separability(study) -> list[str]:
+    """tests/test_synth.py's separabilities: the paper's classifier protocol on the embedded study."""
+    import torch
+
+    from kinencode.model.encoder import EncoderConfig, train_encoder
+
+    torch.set_num_threads(1)
+    out = ["The paper's classifier protocol (`train_encoder`, default `EncoderConfig`: random 70/30 splits by "
+           "trial, 5 repetitions, accuracy at 0.5) on the embedded study; the original's figures are docs/method.md "
+           "§5's.", "", "| contrast | accuracy (mean ± sd over repetitions) | range (tests/test_synth.py) | in range |",
+           "|---|---|---|---|"]
+    for contrast, (low, high) in SEPARABILITY.items():
+        _log(f"separability: {contrast}")
+        _, report = train_encoder(study.with_contrast(contrast), EncoderConfig(), progress=False)
+        acc = report.mean_accuracy
+        out.append(f"| {contrast} | {acc:.3f} ± {report.sd_accuracy:.3f} | {low:.2f}–{high:.2f} | "
+                   f"{'yes' if low <= acc <= high else '**no**'} |")
+    return out
+
+
+def seeds(shared: study_model.StudyModel) -> list[str]:
+    """What each seed before the embedded one missed (kinencode/synth/embedded.py's first_seed, run again)."""
+    def sample(seed: int):
+        _log(f"seeds: seed {seed}")
+        return study_model.sample(shared, seed=seed)
+
+    seed, missed = embedded.first_seed(sample, range(embedded.EMBEDDED_SEED + 1))
+    counts = [len(off) for _, off in missed]
+    out = [f"`embedded.first_seed` over seeds 0–{embedded.EMBEDDED_SEED} of the embedded model's 11-participant "
+           f"studies: the first with no deviation is seed **{seed}** (`EMBEDDED_SEED` = {embedded.EMBEDDED_SEED}). "
+           f"Seeds 0–{seed - 1} miss {min(counts)} to {max(counts)} checks each:", "",
+           "| seed | checks missed | which |", "|---|---|---|"]
+    out += [f"| {s} | {len(off)} | {'; '.join(off)} |" for s, off in missed]
+    out.append(f"| {seed} | 0 | — |")
+    return out
+
+
+def noise(shared: study_model.StudyModel) -> list[str]:
+    """The recording noise's scale (NOISE_GAIN) against §5b's smoothness, on the embedded seed's study."""
+    recorded = dict(zip((1, 50, 99), RECORDED_SMOOTHNESS["normalised_jerk"]))
+    out = [f"The embedded seed's study ({embedded.EMBEDDED_SEED}) sampled with the recording noise scaled by each "
+           f"gain (`sample(..., noise_gain=g)`; the default `NOISE_GAIN` = {study_model.NOISE_GAIN}), its baseline "
+           f"trials' `plausibility.figures` against §5b's recordings:", "",
+           "| noise gain | normalised jerk p1 / p50 / p99 | acceleration jump median [m/s²] | velocity jump median "
+           "[m/s] | peak speed sd [mm/s] |", "|---|---|---|---|---|",
+           f"| §5b, recordings | {recorded[1]} / {recorded[50]} / {recorded[99]} | "
+           f"{RECORDED_SMOOTHNESS['acceleration_jump'][1]} | {RECORDED_SMOOTHNESS['velocity_jump'][1]} | "
+           f"{RECORDED_STATISTICS['baseline']['peak_speed'][1]} |"]
+    for gain in (0.0, 0.5, 1.0, 1.5):
+        _log(f"noise: gain {gain}")
+        study = study_model.sample(shared, seed=embedded.EMBEDDED_SEED, noise_gain=gain)
+        smooth = embedded.smoothness(study)
+        jerk = np.percentile(smooth["normalised_jerk"], [1, 50, 99])
+        sd = study_statistics(study)["baseline"]["peak_speed_sd"]
+        out.append(f"| {gain:g} | {jerk[0]:.1f} / {jerk[1]:.1f} / {jerk[2]:.1f} | "
+                   f"{np.median(smooth['acceleration_jump']):.3f} | {np.median(smooth['velocity_jump']):.3f} | "
+                   f"{sd:.0f} |")
+    return out
+
+
+def main(only: list[str]) -> None:
+    shared = study_model.load(DEFAULT_MODEL)
+    study = read_csv(DEFAULT_STUDY)
+    titles = {"round_trip": "Round trip: fit a sampled study, sample the fit",
+              "frechet": "Fréchet distance to the shared model", "cli": "`synth --fit` then `synth --model`",
+              "separability": "The three separabilities of docs/method.md §5",
+              "seeds": "The seeds tried for the embedded study", "noise": "The recording noise's scale"}
+    runs = {"round_trip": lambda: round_trip(shared), "frechet": lambda: frechet(shared, study), "cli": cli,
+            "separability": lambda: separability(study), "seeds": lambda: seeds(shared), "noise": lambda: noise(shared)}
+    print(f"<!-- PYTHONPATH=. python docs/synth_figures.py{' --only ' + ' '.join(only) if only != list(SECTIONS) else ''} -->")
+    for name in only:
+        start = time.perf_counter()
+        lines = runs[name]()
+        _log(f"{name}: {time.perf_counter() - start:.0f} s")
+        print(f"\n#### {titles[name]}\n")
+        print("\n".join(lines), flush=True)
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--only", nargs="+", choices=SECTIONS, default=list(SECTIONS))
+    main(parser.parse_args().only)
