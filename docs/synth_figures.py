@@ -17,6 +17,8 @@ for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUM
     os.environ.setdefault(_name, "1")
 
 import argparse  # noqa: E402
+import contextlib  # noqa: E402
+import dataclasses  # noqa: E402
 import statistics  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
@@ -29,7 +31,7 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))  # the checks' helpers and bounds live with the tests
 
-from kinencode.io.tidy_csv import read_csv  # noqa: E402
+from kinencode.io.tidy_csv import read_csv, write_csv  # noqa: E402
 from kinencode.synth import embedded  # noqa: E402
 from kinencode.synth import model as study_model  # noqa: E402
 from kinencode.synth.generator import (RECORDED_SMOOTHNESS, RECORDED_STATISTICS, make_study,  # noqa: E402
@@ -39,7 +41,8 @@ from synth_checks import frechet_distance, model_moments, moments, participant_s
 from test_synth import SEPARABILITY  # noqa: E402
 from test_synth_model import FRECHET_BOUND, POWER_ACCURACY, ROUND_TRIP_ACCURACY  # noqa: E402
 
-SECTIONS = ("round_trip", "frechet", "cli", "separability", "seeds", "noise")
+SECTIONS = ("round_trip", "frechet", "cli", "separability", "coupling", "seeds", "noise")
+COUPLINGS = (0.5, 0.7, 0.8, 0.9, 0.95, 1.0)
 CLI_TRIALS = 650
 CLI_REPEATS = 3
 FLOOR_SEEDS = range(embedded.EMBEDDED_SEED + 1, embedded.EMBEDDED_SEED + 6)  # fresh, unselected samples
@@ -53,29 +56,52 @@ def _baseline(trials) -> list:
     return [t for t in trials if t.metadata["phase"] == "baseline"]
 
 
+@contextlib.contextmanager
+def _independent_participants():
+    """A diagnostic: participants drawn as plain normals, not moment-matched over the study
+    (:func:`kinencode.synth.model._matched_normal`), to show what the matching does to a participant split."""
+    matched = study_model._matched_normal
+    study_model._matched_normal = lambda n, root, rng: rng.standard_normal((n, len(root)))
+    try:
+        yield
+    finally:
+        study_model._matched_normal = matched
+
+
+DISCRIMINATORS = (("logistic", False), ("logistic", True), ("mlp", False), ("mlp", True))
+
+
 def round_trip(shared: study_model.StudyModel) -> list[str]:
-    """tests/test_synth_model.py's round trip and power check, on all four discriminators for both."""
+    """tests/test_synth_model.py's round trip and power check on all four discriminators, with two controls."""
     _log("round trip: sampling 33 participants (seed 10), fitting, sampling the fit (seed 11)")
     large = study_model.sample(shared, 33, seed=10)
     refitted = study_model.fit(large)
-    again = study_model.sample(refitted, 33, seed=11)
-    old = make_study(0, n_participants=33)
-    a, b, c = _baseline(large), _baseline(again), _baseline(old)
-    out = [f"Baseline trials: {len(a)} sampled from the embedded model (33 participants, seed 10), {len(b)} sampled "
-           f"from the model fitted to them (seed 11; fitted coupling ρ = {refitted.coupling:.3f}, the embedded "
-           f"model's {shared.coupling:.2f}), {len(c)} from the old parametric generator (`make_study(0, "
-           f"n_participants=33)`). Participant-split balanced accuracy, 5 folds (0.5 = indistinguishable).", "",
-           f"| discriminator | profiles | round trip (bound ≤ {ROUND_TRIP_ACCURACY:.2f}) | against the old generator "
-           f"(power; the test asks ≥ {POWER_ACCURACY:.2f} of logistic, peak-scaled) |", "|---|---|---|---|"]
-    for model in ("logistic", "mlp"):
-        for peak_scaled in (False, True):
-            _log(f"round trip: {model}, peak scaled {peak_scaled}")
-            trip = participant_split_accuracy(a, b, model=model, peak_scaled=peak_scaled)
-            power = participant_split_accuracy(a, c, model=model, peak_scaled=peak_scaled)
-            out.append(f"| {model} | {'scaled to peak speed' if peak_scaled else 'raw'} | {trip:.3f} | {power:.3f} |")
+    pairs = {"round trip: the study against a sample of its fit (tests/test_synth_model.py)":
+             (large, study_model.sample(refitted, 33, seed=11)),
+             "null: two samples of the embedded model (seeds 10, 11)": (large, study_model.sample(shared, 33, seed=11)),
+             "power: the study against the old parametric generator (`make_study(0, n_participants=33)`)":
+             (large, make_study(0, n_participants=33))}
+    _log("round trip: the controls, participants drawn independently")
+    with _independent_participants():
+        free = study_model.sample(shared, 33, seed=10)
+        pairs["round trip, participants drawn independently (diagnostic)"] = (
+            free, study_model.sample(study_model.fit(free), 33, seed=11))
+        pairs["null, participants drawn independently (diagnostic)"] = (free, study_model.sample(shared, 33, seed=11))
+    header = " | ".join(f"{m}, {'peak-scaled' if p else 'raw'}" for m, p in DISCRIMINATORS)
+    out = [f"Baseline trials of 33-participant studies ({len(_baseline(large))} a side). Participant-split balanced "
+           "accuracy, 5 folds by participant name (0.5 = indistinguishable). The test's bounds: round trip "
+           f"≤ {ROUND_TRIP_ACCURACY:.2f} on all four, power ≥ {POWER_ACCURACY:.2f} on logistic, peak-scaled. The fit "
+           f"of the round trip has coupling ρ = {refitted.coupling:.3f} (the embedded model's {shared.coupling:.2f}).",
+           "", f"| pair | {header} |", "|---|" + "---|" * len(DISCRIMINATORS)]
+    for name, (a, b) in pairs.items():
+        cells = []
+        for model, peak_scaled in DISCRIMINATORS:
+            _log(f"round trip: {name.split(':')[0]}, {model}, peak scaled {peak_scaled}")
+            cells.append(f"{participant_split_accuracy(_baseline(a), _baseline(b), model=model, peak_scaled=peak_scaled):.3f}")
+        out.append(f"| {name} | {' | '.join(cells)} |")
     off = embedded.deviations(large)
-    out += ["", f"The same unselected 33-participant study against §5/§5b at the embedded study's tolerances misses "
-                f"{len(off)} check(s): " + ("; ".join(off) if off else "none") + "."]
+    out += ["", f"The unselected 33-participant study (seed 10) against §5/§5b at the embedded study's tolerances "
+                f"misses {len(off)} check(s): " + ("; ".join(off) if off else "none") + "."]
     return out
 
 
@@ -129,6 +155,19 @@ def cli() -> list[str]:
         subprocess.run([sys.executable, "-c", "import kinencode.cli.main"], env=env, check=True)
         startup = time.perf_counter() - start
         n_back = len(read_csv(back))
+        _log("cli: the same steps in one process")
+        start = time.perf_counter()
+        trials = read_csv(study)
+        parts = {"read the study": time.perf_counter() - start}
+        start = time.perf_counter()
+        refit = study_model.fit(trials)
+        parts["fit"] = time.perf_counter() - start
+        start = time.perf_counter()
+        again = study_model.sample(refit, seed=embedded.EMBEDDED_SEED)
+        parts[f"sample {len(again)} trials"] = time.perf_counter() - start
+        start = time.perf_counter()
+        write_csv(again, Path(tmp, "again.csv.gz"))
+        parts["write the study (.csv.gz)"] = time.perf_counter() - start
     load = os.getloadavg()[0]
     med = {step: statistics.median(t) for step, t in times.items()}
     out = [f"A {CLI_TRIALS}-trial study (`kinencode synth --n-trials {CLI_TRIALS}`), fitted and sampled back "
@@ -140,7 +179,8 @@ def cli() -> list[str]:
         out.append(f"| {label} | {med[step]:.2f} | {', '.join(f'{t:.2f}' for t in times[step])} |")
     out.append(f"| **round trip** | **{med['fit'] + med['model']:.2f}** | |")
     out += ["", f"Of each command, {startup:.2f} s is the interpreter starting and importing kinencode's CLI. The "
-                f"machine's load average was {load:.1f} on {os.cpu_count()} cores when the runs ended."]
+                f"machine's load average was {load:.1f} on {os.cpu_count()} cores when the runs ended. In one "
+                "process, once: " + ", ".join(f"{k} {v:.2f} s" for k, v in parts.items()) + "."]
     return out
 
 
@@ -161,6 +201,29 @@ def separability(study) -> list[str]:
         acc = report.mean_accuracy
         out.append(f"| {contrast} | {acc:.3f} ± {report.sd_accuracy:.3f} | {low:.2f}–{high:.2f} | "
                    f"{'yes' if low <= acc <= high else '**no**'} |")
+    return out
+
+
+def coupling(shared: study_model.StudyModel) -> list[str]:
+    """The separabilities as ρ (``coupling``) moves, on the embedded seed: what DEFAULT_COUPLING was chosen by."""
+    import torch
+
+    from kinencode.model.encoder import EncoderConfig, train_encoder
+
+    torch.set_num_threads(1)
+    out = [f"The embedded seed's study ({embedded.EMBEDDED_SEED}, 11 participants) sampled with each coupling ρ "
+           f"(`dataclasses.replace(model, coupling=ρ)`; the shared file does not state one, `DEFAULT_COUPLING` = "
+           f"{study_model.DEFAULT_COUPLING}), and the paper's classifier protocol on it, as above (mean over 5 "
+           "repetitions):", "", "| ρ | " + " | ".join(f"{c} ({lo:.2f}–{hi:.2f})" for c, (lo, hi) in SEPARABILITY.items())
+           + " |", "|---|" + "---|" * len(SEPARABILITY)]
+    for rho in COUPLINGS:
+        study = study_model.sample(dataclasses.replace(shared, coupling=rho), seed=embedded.EMBEDDED_SEED)
+        cells = []
+        for contrast, (low, high) in SEPARABILITY.items():
+            _log(f"coupling {rho}: {contrast}")
+            acc = train_encoder(study.with_contrast(contrast), EncoderConfig(), progress=False)[1].mean_accuracy
+            cells.append(f"{acc:.3f}" if low <= acc <= high else f"**{acc:.3f}** (out)")
+        out.append(f"| {rho:g} | {' | '.join(cells)} |")
     return out
 
 
@@ -210,9 +273,11 @@ def main(only: list[str]) -> None:
     titles = {"round_trip": "Round trip: fit a sampled study, sample the fit",
               "frechet": "Fréchet distance to the shared model", "cli": "`synth --fit` then `synth --model`",
               "separability": "The three separabilities of docs/method.md §5",
+              "coupling": "The coupling ρ against the separabilities",
               "seeds": "The seeds tried for the embedded study", "noise": "The recording noise's scale"}
     runs = {"round_trip": lambda: round_trip(shared), "frechet": lambda: frechet(shared, study), "cli": cli,
-            "separability": lambda: separability(study), "seeds": lambda: seeds(shared), "noise": lambda: noise(shared)}
+            "separability": lambda: separability(study), "coupling": lambda: coupling(shared),
+            "seeds": lambda: seeds(shared), "noise": lambda: noise(shared)}
     print(f"<!-- PYTHONPATH=. python docs/synth_figures.py{' --only ' + ' '.join(only) if only != list(SECTIONS) else ''} -->")
     for name in only:
         start = time.perf_counter()

@@ -200,7 +200,8 @@ def test_the_embedded_seed_is_the_first_that_shows_the_recordings(shared):
 
 def test_an_unselected_study_of_33_participants_shows_the_recordings(large):
     """The model's own figures, on a sample no choice has seen: §5's means, §5b's mean profile and smoothness at the
-    tolerances the embedded study meets (kinencode/synth/embedded.py). Its sds are not claimed here: an unselected
-    study misses one or two of them (net z sd 23 mm against 17, CS+ samples sd 18 against 27: docs/synth.md)."""
+    tolerances the embedded study meets (kinencode/synth/embedded.py). Its sds are not claimed here: unselected
+    studies miss some of them (this one the profile sd ratio, 0.87–1.31; 11-participant seeds miss e.g. baseline net z
+    sd 23 mm against 17 (seed 5), CS+ samples sd 18 against 27 (seed 3): docs/synth.md)."""
     off = [d for d in deviations(large) if " sd " not in d and "sd ratio" not in d]
     assert off == []
