@@ -255,7 +255,7 @@ def noise(shared: study_model.StudyModel) -> list[str]:
            f"| §5b, recordings | {recorded[1]} / {recorded[50]} / {recorded[99]} | "
            f"{RECORDED_SMOOTHNESS['acceleration_jump'][1]} | {RECORDED_SMOOTHNESS['velocity_jump'][1]} | "
            f"{RECORDED_STATISTICS['baseline']['peak_speed'][1]} |"]
-    for gain in (0.0, 0.5, 1.0, 1.5):
+    for gain in (0.0, 0.5, 0.7, 0.85, 1.0, 1.5):
         _log(f"noise: gain {gain}")
         study = study_model.sample(shared, seed=embedded.EMBEDDED_SEED, noise_gain=gain)
         smooth = embedded.smoothness(study)
@@ -283,7 +283,7 @@ def main(only: list[str]) -> None:
         start = time.perf_counter()
         lines = runs[name]()
         _log(f"{name}: {time.perf_counter() - start:.0f} s")
-        print(f"\n#### {titles[name]}\n")
+        print(f"\n### 4.{SECTIONS.index(name) + 1}. {titles[name]}\n")
         print("\n".join(lines), flush=True)
 
 
