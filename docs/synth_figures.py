@@ -3,7 +3,7 @@
 Each section runs what the tests check (tests/test_synth_model.py, tests/test_synth.py, tests/synth_checks.py) and
 prints the figure beside the test's bound; nothing here is chosen by its result.
 
-    PYTHONPATH=. .venv/bin/python docs/synth_figures.py                      # every section (about 10 min, 1 thread)
+    PYTHONPATH=. .venv/bin/python docs/synth_figures.py                      # every section (about 15 min, 1 thread)
     PYTHONPATH=. .venv/bin/python docs/synth_figures.py --only seeds frechet # some of them
 
 Progress goes to stderr, the markdown to stdout. BLAS, OpenMP and torch run on one thread each (a shared machine).
@@ -138,7 +138,8 @@ def cli() -> list[str]:
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
     times: dict[str, list[float]] = {"fit": [], "model": []}
     with tempfile.TemporaryDirectory() as tmp:
-        study, fitted, back = Path(tmp, "study.csv.gz"), Path(tmp, "model.npz"), Path(tmp, "back.csv.gz")
+        # Plain .csv, as issue 22's commands (a .csv.gz adds gzip's time to both ends).
+        study, fitted, back = Path(tmp, "study.csv"), Path(tmp, "model.npz"), Path(tmp, "back.csv")
         _log(f"cli: writing a {CLI_TRIALS}-trial study")
         subprocess.run(command + ["--n-trials", str(CLI_TRIALS), "--out", str(study)], env=env, check=True,
                        stdout=subprocess.DEVNULL)
@@ -166,16 +167,16 @@ def cli() -> list[str]:
         again = study_model.sample(refit, seed=embedded.EMBEDDED_SEED)
         parts[f"sample {len(again)} trials"] = time.perf_counter() - start
         start = time.perf_counter()
-        write_csv(again, Path(tmp, "again.csv.gz"))
-        parts["write the study (.csv.gz)"] = time.perf_counter() - start
+        write_csv(again, Path(tmp, "again.csv"))
+        parts["write the study"] = time.perf_counter() - start
     load = os.getloadavg()[0]
     med = {step: statistics.median(t) for step, t in times.items()}
     out = [f"A {CLI_TRIALS}-trial study (`kinencode synth --n-trials {CLI_TRIALS}`), fitted and sampled back "
            f"({n_back} trials), each command in a fresh process (wall time, median of {CLI_REPEATS}, one BLAS "
            "thread; the issue's target is under 10 s for both):", "",
            "| step | median [s] | runs [s] |", "|---|---|---|"]
-    for step, label in (("fit", "`kinencode synth --fit study.csv.gz --out model.npz`"),
-                        ("model", f"`kinencode synth --model model.npz --n-trials {CLI_TRIALS} --out back.csv.gz`")):
+    for step, label in (("fit", "`kinencode synth --fit study.csv --out model.npz`"),
+                        ("model", f"`kinencode synth --model model.npz --n-trials {CLI_TRIALS} --out back.csv`")):
         out.append(f"| {label} | {med[step]:.2f} | {', '.join(f'{t:.2f}' for t in times[step])} |")
     out.append(f"| **round trip** | **{med['fit'] + med['model']:.2f}** | |")
     out += ["", f"Of each command, {startup:.2f} s is the interpreter starting and importing kinencode's CLI. The "
