@@ -3,7 +3,7 @@
 Each section runs what the tests check (tests/test_synth_model.py, tests/test_synth.py, tests/synth_checks.py) and
 prints the figure beside the test's bound; nothing here is chosen by its result.
 
-    PYTHONPATH=. .venv/bin/python docs/synth_figures.py                      # every section (about 15 min, 1 thread)
+    PYTHONPATH=. .venv/bin/python docs/synth_figures.py                      # every section (about 10 min, 1 thread)
     PYTHONPATH=. .venv/bin/python docs/synth_figures.py --only seeds frechet # some of them
 
 Progress goes to stderr, the markdown to stdout. BLAS, OpenMP and torch run on one thread each (a shared machine).
