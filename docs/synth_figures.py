@@ -17,7 +17,6 @@ for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUM
     os.environ.setdefault(_name, "1")
 
 import argparse  # noqa: E402
-import contextlib  # noqa: E402
 import dataclasses  # noqa: E402
 import statistics  # noqa: E402
 import subprocess  # noqa: E402
@@ -56,18 +55,6 @@ def _baseline(trials) -> list:
     return [t for t in trials if t.metadata["phase"] == "baseline"]
 
 
-@contextlib.contextmanager
-def _independent_participants():
-    """A diagnostic: participants drawn as plain normals, not moment-matched over the study
-    (:func:`kinencode.synth.model._matched_normal`), to show what the matching does to a participant split."""
-    matched = study_model._matched_normal
-    study_model._matched_normal = lambda n, root, rng: rng.standard_normal((n, len(root)))
-    try:
-        yield
-    finally:
-        study_model._matched_normal = matched
-
-
 DISCRIMINATORS = (("logistic", False), ("logistic", True), ("mlp", False), ("mlp", True))
 
 
@@ -76,17 +63,16 @@ def round_trip(shared: study_model.StudyModel) -> list[str]:
     _log("round trip: sampling 33 participants (seed 10), fitting, sampling the fit (seed 11)")
     large = study_model.sample(shared, 33, seed=10)
     refitted = study_model.fit(large)
-    pairs = {"round trip: the study against a sample of its fit (tests/test_synth_model.py)":
+    pairs = {"round trip, participants moment-matched (the default draw; biased low)":
              (large, study_model.sample(refitted, 33, seed=11)),
              "null: two samples of the embedded model (seeds 10, 11)": (large, study_model.sample(shared, 33, seed=11)),
              "power: the study against the old parametric generator (`make_study(0, n_participants=33)`)":
              (large, make_study(0, n_participants=33))}
     _log("round trip: the controls, participants drawn independently")
-    with _independent_participants():
-        free = study_model.sample(shared, 33, seed=10)
-        pairs["round trip, participants drawn independently (diagnostic)"] = (
-            free, study_model.sample(study_model.fit(free), 33, seed=11))
-        pairs["null, participants drawn independently (diagnostic)"] = (free, study_model.sample(shared, 33, seed=11))
+    free = study_model.sample(shared, 33, seed=10, matched=False)
+    pairs["round trip, participants drawn independently (the test)"] = (
+        free, study_model.sample(study_model.fit(free), 33, seed=11, matched=False))
+    pairs["null, participants drawn independently"] = (free, study_model.sample(shared, 33, seed=11, matched=False))
     header = " | ".join(f"{m}, {'peak-scaled' if p else 'raw'}" for m, p in DISCRIMINATORS)
     out = [f"Baseline trials of 33-participant studies ({len(_baseline(large))} a side). Participant-split balanced "
            "accuracy, 5 folds by participant name (0.5 = indistinguishable). The test's bounds: round trip "

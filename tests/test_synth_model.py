@@ -54,14 +54,18 @@ def test_the_embedded_study_is_sampled_from_the_embedded_model(shared, embedded)
         np.testing.assert_allclose(a.velocity, b.velocity, rtol=0, atol=1e-9, err_msg=a.id)
 
 
-def test_a_study_sampled_from_a_fit_cannot_be_told_from_the_study(large, refitted, shared):
+def test_a_study_sampled_from_a_fit_cannot_be_told_from_the_study(large, shared):
     """Issue 22: fit a sampled study, sample from the fit; a participant-split discriminator on the 20-point
     profiles (raw, and scaled to each trial's peak speed) is at most 0.60 — and the same discriminator tells the old
     parametric generator's reaches from the model's, so it is not blind."""
-    again = study_model.sample(refitted, 33, seed=11)
+    # Participants drawn independently on both sides, as new people come: the default, moment-matched draw puts a
+    # held-out fold's people opposite the others', and two samples of one model then score 0.26, not 0.5
+    # (docs/synth.md §4.1), which would make the bound weaker than it reads.
+    free = study_model.sample(shared, 33, seed=10, matched=False)
+    again = study_model.sample(study_model.fit(free), 33, seed=11, matched=False)
     for model in ("logistic", "mlp"):
         for peak_scaled in (False, True):
-            accuracy = participant_split_accuracy(_baseline(large), _baseline(again), model=model,
+            accuracy = participant_split_accuracy(_baseline(free), _baseline(again), model=model,
                                                   peak_scaled=peak_scaled)
             assert accuracy <= ROUND_TRIP_ACCURACY, f"{model}, peak scaled {peak_scaled}: {accuracy:.3f}"
     old = make_study(0, n_participants=33)

@@ -263,8 +263,8 @@ def _forward_displacement(x: np.ndarray, n_points: int, dt: float) -> np.ndarray
     return (np.exp(x[:, -1]) - dt) * (x[:, n_points: 2 * n_points] @ weights)
 
 
-def participant_effects(model: StudyModel, n_participants: int,
-                        rng: np.random.Generator) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def participant_effects(model: StudyModel, n_participants: int, rng: np.random.Generator, *,
+                        matched: bool = True) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Per group: Δ (n_participants, D) and the endpoint offsets (n_participants, 3) [m].
 
     Δ_pg = ρ·Σ̄^½·u_p + √(1−ρ²)·Σ_g^½·u_pb with Σ̄ the groups' mean Σ_g and b the block of g (baseline, or the
@@ -272,10 +272,13 @@ def participant_effects(model: StudyModel, n_participants: int,
     reaching from the baseline to the conditioning blocks (cross-covariance ρ²Σ̄); the endpoint offsets likewise. The
     normal draws are moment-matched over the participants (:func:`_matched_normal`): a study's people have, together,
     the model's mean and its participants' covariance in its leading directions, not by chance more or less.
+    ``matched=False`` draws them independently (plain normals), as new people would come: a participant-split
+    comparison needs that, since matched draws put a held-out fold's people opposite the others (docs/synth.md §4.1).
     """
+    normal = _matched_normal if matched else (lambda n, root, rng: rng.standard_normal((n, len(root))))
     present = [name for name in GROUPS if name in model.groups]
     pooled = _sqrt_psd(np.mean([_between_x(model.groups[name]) for name in present], axis=0))
-    shared, shared_end = _matched_normal(n_participants, pooled, rng), _matched_normal(n_participants, np.eye(3), rng)
+    shared, shared_end = normal(n_participants, pooled, rng), normal(n_participants, np.eye(3), rng)
     rho, rest = model.coupling, np.sqrt(1.0 - model.coupling**2)
     out = {}
     blocks: dict[str, tuple[np.ndarray, np.ndarray]] = {}
@@ -285,7 +288,7 @@ def participant_effects(model: StudyModel, n_participants: int,
         # CS+ and CS− trials alternate within the same blocks: they share the participant's own part.
         block = "baseline" if name == "baseline" else "conditioning"
         if block not in blocks:
-            blocks[block] = (_matched_normal(n_participants, root, rng), _matched_normal(n_participants, np.eye(3), rng))
+            blocks[block] = (normal(n_participants, root, rng), normal(n_participants, np.eye(3), rng))
         own, own_end = blocks[block]
         if g is not None:
             end_sd = g.endpoint.between_sd if g.endpoint is not None else np.zeros(3)
@@ -336,20 +339,22 @@ def _profile_to_samples(x: np.ndarray, n_points: int, n_samples: int) -> np.ndar
 
 
 def sample(model: StudyModel, n_participants: int | None = None, trials_per_group: int | Mapping[str, int] | None = None,
-           seed: int = 0, *, noise_gain: float = NOISE_GAIN) -> TrialSet:
+           seed: int = 0, *, noise_gain: float = NOISE_GAIN, matched: bool = True) -> TrialSet:
     """A study drawn from ``model``: the design of :mod:`kinencode.synth.design`, velocities [m/s], positions [m].
 
     ``trials_per_group``: trials kept per group in total (a mapping by group name, or one count for each; default:
     the model's counts, scaled to ``n_participants``). Each trial's profile is interpolated to its duration
     (round(exp(log duration) / dt) samples), gets the recording's noise (:func:`recording_noise` times
     ``noise_gain``) and is integrated from :data:`kinencode.lab.START_POSITION`. The same seed gives the same study.
+    ``matched``: participants moment-matched over the study (the default) or drawn independently
+    (:func:`participant_effects`).
     """
     with one_blas_thread:
-        return _sample(model, n_participants, trials_per_group, seed, noise_gain)
+        return _sample(model, n_participants, trials_per_group, seed, noise_gain, matched)
 
 
 def _sample(model: StudyModel, n_participants: int | None, trials_per_group: int | Mapping[str, int] | None,
-            seed: int, noise_gain: float) -> TrialSet:
+            seed: int, noise_gain: float, matched: bool = True) -> TrialSet:
     people = model.n_participants if n_participants is None else int(n_participants)
     if people < 1:
         raise InputError(f"a study needs at least one participant, got {people}")
@@ -366,7 +371,7 @@ def _sample(model: StudyModel, n_participants: int | None, trials_per_group: int
         if not 0 <= c <= capacity:
             raise InputError(f"{c} {g} trials: the design gives {capacity} for {people} participant(s)")
     rng = np.random.default_rng(seed)
-    effects = participant_effects(model, people, rng)
+    effects = participant_effects(model, people, rng, matched=matched)
     rows = [(i, meta) for i in range(people) for meta in design.schedule(design.feared_colour(i), rng)]
     classes = np.array([design.class_of_metadata(meta) for _, meta in rows])
     keep = design.keep_counts(classes, {_CLASS_OF_GROUP[g]: counts.get(g, 0) for g in GROUPS}, rng)
