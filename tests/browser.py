@@ -65,11 +65,37 @@ def browser():
         b.close()
 
 
+COUNT_DRAWS = """
+window.__draws = 0;
+for (const C of [self.WebGLRenderingContext, self.WebGL2RenderingContext]) {
+  if (!C) continue;
+  for (const name of ["drawArrays", "drawElements", "drawArraysInstanced", "drawElementsInstanced"]) {
+    const draw = C.prototype[name];
+    if (draw) C.prototype[name] = function (...args) { window.__draws += 1; return draw.apply(this, args); };
+  }
+}
+"""
+"""An init script: ``window.__draws`` counts the page's WebGL draw calls (viser's scene is drawn with them)."""
+
+
+def draws(page) -> int:
+    """The WebGL draw calls the page made so far (a page with :data:`COUNT_DRAWS`)."""
+    return int(page.evaluate("window.__draws"))
+
+
+def next_draw(page, after: int) -> None:
+    """Block until the page drew more than ``after`` WebGL calls in all (only a hang reaches the cap)."""
+    from conftest import HANG_S
+
+    page.wait_for_function(f"window.__draws > {int(after)}", timeout=1000 * HANG_S)
+
+
 def open_page(browser, app, tmp_path: Path, *, name: str = "page"):
     """A new tab on the app, waited for until its session exists (the client sent its camera); returns (page, tab)."""
     from conftest import HANG_S
 
     context = browser.new_context(viewport={"width": 1400, "height": 900}, accept_downloads=True)
+    context.add_init_script(COUNT_DRAWS)
     page = context.new_page()
     before = set(app.tabs)
     page.goto(app.url)

@@ -15,7 +15,7 @@ from kinencode import io
 from kinencode.alter.registry import alter
 from kinencode.alter.online import OnlineConfig
 
-from browser import app, app_data, browser, open_page  # noqa: F401  (fixtures)
+from browser import app, app_data, browser, draws, next_draw, open_page  # noqa: F401  (fixtures)
 from conftest import HANG_S
 
 pytestmark = pytest.mark.browser
@@ -209,12 +209,14 @@ def test_the_scene_screenshot_shows_the_arm_and_paths(page, tmp_path):
         grey = (abs(r - g) < 8) & (abs(g - b) < 8) & (r > 120) & (r < 235)
         return scene, blue, red, grey
 
-    # The page draws the scene when its WebGL gets to it (software here, slow under load): screenshots until the
-    # paths and the arm are there, at most HANG_S, instead of one taken after a fixed wait.
+    # The page draws the scene when its WebGL gets to it (software here, slow under load): a new screenshot after
+    # each new drawing of the page, until the paths and the arm are there (only a hang reaches HANG_S).
     deadline = time.monotonic() + HANG_S
+    drawn = draws(p)
     scene, blue, red, grey = counts()
     while not (blue.sum() > 150 and red.sum() > 50 and grey.sum() > 2000) and time.monotonic() < deadline:
-        p.wait_for_timeout(250)
+        next_draw(p, drawn)
+        drawn = draws(p)
         scene, blue, red, grey = counts()
     assert scene.std() > 10, f"blank scene ({shot})"
     assert blue.sum() > 150, f"altered path not visible ({blue.sum()} blue pixels, {shot})"

@@ -11,9 +11,10 @@ from pathlib import Path
 
 os.environ["LSLAPICFG"] = str(Path(__file__).with_name("lsl_api.cfg"))  # before any LSL call
 
+import queue
+import re
 import socket
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -82,11 +83,18 @@ def test_lsl_end_to_end_equals_offline(toy_bundle, trials):
     name = f"{TAG}_e2e"
     received = _Lines()
     stop = threading.Event()
-    with LiveSession(toy_bundle, config, source="lsl", stream=f"{name}_in", name=name, robot="panda") as session:
+    last_in = threading.Event()  # the session answered the last input: the replay's outlet may go
+
+    def on_sample(s):
+        if s.seq == len(values) - 1:
+            last_in.set()
+
+    with LiveSession(toy_bundle, config, source="lsl", stream=f"{name}_in", name=name, robot="panda",
+                     on_sample=on_sample) as session:
         def reader():
-            info = pylsl.resolve_byprop("name", f"{name}_altered", 1, 10.0)[0]
+            info = pylsl.resolve_byprop("name", f"{name}_altered", 1, HANG_S)[0]
             inlet = pylsl.StreamInlet(info, max_buflen=10, max_chunklen=1)
-            inlet.open_stream(10.0)
+            inlet.open_stream(HANG_S)
             ready.set()
             while not stop.is_set():
                 s, ts = inlet.pull_sample(0.05)
@@ -96,12 +104,13 @@ def test_lsl_end_to_end_equals_offline(toy_bundle, trials):
         ready = threading.Event()
         th = threading.Thread(target=reader, daemon=True)
         th.start()
-        assert ready.wait(15)
-        time.sleep(0.3)
-        replay(values, dt, transport="lsl", kind="velocity", name=f"{name}_in", speed=2.0)
+        assert ready.wait(HANG_S)
+        assert session.wait_for_output_client(HANG_S)  # the session's outlet has the reader: no output is lost
+        replay(values, dt, transport="lsl", kind="velocity", name=f"{name}_in", speed=2.0, wait_s=HANG_S,
+               until=last_in)
         assert received.wait_for(len(values))  # every input answered
         stop.set()
-        th.join(5)
+        th.join(HANG_S)
         joints = session.q
     # The session ends cleanly and streamed joint angles.
     assert session.error is None and joints is not None
@@ -139,8 +148,8 @@ class _Lines(list):
 
 
 def _tcp_collect(port: int, stop: threading.Event, lines: _Lines, ready: threading.Event):
-    sock = socket.create_connection(("127.0.0.1", port), timeout=10)
-    sock.settimeout(0.05)
+    sock = socket.create_connection(("127.0.0.1", port), timeout=HANG_S)
+    sock.settimeout(0.05)  # a look at ``stop`` every 50 ms while no line comes
     ready.set()
     buf = b""
     while not stop.is_set():
@@ -178,7 +187,8 @@ def test_tcp_end_to_end_positions_in_mm_equal_offline(toy_bundle, trials):
     values, dt = replay_signal(trials, "position", rest_s=1.6)  # rests longer than the settling, see _check_reaches
     session, lines, stop, th = _start_tcp(toy_bundle, config)
     try:
-        replay(values, dt, transport="tcp", unit="mm", port=session.ports["input"], speed=2.0)
+        replay(values, dt, transport="tcp", unit="mm", port=session.ports["input"], speed=2.0,
+               wait_s=HANG_S)
         assert lines.wait_for(len(values))
     finally:
         session.stop()  # closes the output: the reader gets every line the session sent, then EOF
@@ -300,10 +310,10 @@ def test_a_disconnect_mid_reach_ends_it_cleanly_and_the_next_client_works(toy_bu
     cut = segment_reaches(np.diff(values, axis=0) / dt, dt, config, toy_bundle.horizon)[0]
     half = (cut[0] + cut[1]) // 2
     try:
-        replay(values[:half], dt, transport="tcp", unit="mm", port=session.ports["input"], speed=4.0)
+        replay(values[:half], dt, transport="tcp", unit="mm", port=session.ports["input"], speed=4.0, wait_s=HANG_S)
         assert session.stats.wait_for(lambda: session.stats.stalls == 1, HANG_S)  # the client hung up mid-reach
         n_first = len(lines)
-        replay(values, dt, transport="tcp", unit="mm", port=session.ports["input"], speed=4.0)
+        replay(values, dt, transport="tcp", unit="mm", port=session.ports["input"], speed=4.0, wait_s=HANG_S)
         assert lines.wait_for(n_first + len(values))
     finally:
         session.stop()  # closes the output: the reader gets every line the session sent, then EOF
@@ -325,7 +335,8 @@ def test_a_stalled_lsl_stream_ends_the_reach(toy_bundle, trials):
     cut = segment_reaches(values, dt, config, toy_bundle.horizon)[0]
     name = f"{TAG}_stall"
     with LiveSession(toy_bundle, config, source="lsl", stream=f"{name}_in", name=name, robot=None, stall_s=0.2) as s:
-        replay(values, dt, transport="lsl", kind="velocity", name=f"{name}_in", speed=4.0, limit=cut[0] + 30)
+        replay(values, dt, transport="lsl", kind="velocity", name=f"{name}_in", speed=4.0, limit=cut[0] + 30,
+               wait_s=HANG_S)
         assert s.stats.wait_for(lambda: s.stats.stalls == 1, HANG_S)
         assert not s.engine.active
         snap = s.monitor.snapshot()
@@ -434,12 +445,6 @@ def test_the_joint_stream_is_the_ik_of_the_altered_stream_inline_or_threaded(toy
         np.testing.assert_allclose(q_got, q, atol=1e-12)
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_cli_functions_run_the_chain_over_tcp(toy_bundle, toy_study, tmp_path):
     """`kinencode live run` and `kinencode live replay` as processes: replay → TCP → live → TCP → this reader."""
     import subprocess
@@ -452,39 +457,50 @@ def test_cli_functions_run_the_chain_over_tcp(toy_bundle, toy_study, tmp_path):
     data = tmp_path / "study.csv"
     write(toy_study, data)
     ids = [t.id for t in toy_study if t.label == 0][:2]
-    port, out_port = _free_port(), _free_port()
     env = dict(os.environ)
-    log = open(tmp_path / "run.log", "w")
+    # Free ports picked by the command itself, printed once its sockets listen; it stops at HANG_S at the latest.
     run = subprocess.Popen([sys.executable, "-c", "import sys; from kinencode.cli.live import live_run; "
-                            f"live_run(bundle=sys.argv[1], source='tcp', port={port}, out_port={out_port}, robot='none', "
-                            "duration=25.0)", str(bundle_dir)], env=env, stdout=log, stderr=subprocess.STDOUT)
+                            "live_run(bundle=sys.argv[1], source='tcp', port=0, out_port=0, robot='none', "
+                            f"duration={HANG_S})", str(bundle_dir)], env=env, stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True)
+    printed, log, reader_taken = queue.Queue(), [], threading.Event()
+
+    def read_stdout():
+        for line in run.stdout:
+            printed.put(line)
+        printed.put("")
+
+    def read_log():
+        for line in run.stderr:
+            log.append(line)
+            if "TCP output client" in line:
+                reader_taken.set()
+
+    for fn in (read_stdout, read_log):
+        threading.Thread(target=fn, daemon=True).start()
     try:
-        deadline = time.monotonic() + HANG_S  # the command is up when it accepts a reader
-        while True:
-            try:
-                reader = socket.create_connection(("127.0.0.1", out_port), timeout=1)
-                break
-            except OSError:
-                assert time.monotonic() < deadline and run.poll() is None, (tmp_path / "run.log").read_text()
-                time.sleep(0.2)
-        reader.settimeout(0.2)
+        up = printed.get(timeout=HANG_S)
+        assert up.startswith("kinencode live: reading"), up + "".join(log)
+        ports = {k: int(v) for k, v in re.findall(r"(input|output) port (\d+)", up)}
+        reader = socket.create_connection(("127.0.0.1", ports["output"]), timeout=HANG_S)
+        assert reader_taken.wait(HANG_S), "".join(log)  # the command took the reader: no output is sent before
         rep = subprocess.run([sys.executable, "-c", "import sys; from kinencode.cli.live import live_replay; "
-                              f"live_replay(data=sys.argv[1], trial=tuple(sys.argv[2:]), transport='tcp', port={port}, "
-                              "speed=4.0, rest=0.5)", str(data), *ids], env=env, capture_output=True, text=True, timeout=60)
+                              "live_replay(data=sys.argv[1], trial=tuple(sys.argv[2:]), transport='tcp', "
+                              f"port={ports['input']}, speed=4.0, rest=0.5)", str(data), *ids], env=env,
+                             capture_output=True, text=True, timeout=HANG_S)
         assert rep.returncode == 0, rep.stdout + rep.stderr
         n_sent = int(rep.stdout.strip().split()[-2])
         buf = b""
-        end = time.monotonic() + HANG_S
-        while buf.count(b"\n") < n_sent and time.monotonic() < end:
-            try:
-                buf += reader.recv(1 << 16)
-            except (socket.timeout, TimeoutError):
-                pass
+        reader.settimeout(HANG_S)  # only a hang reaches it: every line comes, or the command closes the socket
+        while buf.count(b"\n") < n_sent:
+            chunk = reader.recv(1 << 16)
+            if not chunk:
+                break
+            buf += chunk
         reader.close()
     finally:
         run.terminate()
-        run.wait(10)
-        log.close()
+        run.wait(HANG_S)
     lines = [x for x in buf.decode().splitlines() if x]
     assert len(lines) >= n_sent
     _, ex = _parse_out(lines)
@@ -497,15 +513,17 @@ def test_lsl_in_tcp_out(toy_bundle, trials):
     values, dt = replay_signal(trials[:1], "velocity", rest_s=0.5)
     name = f"{TAG}_cross"
     session, lines, stop, th = None, _Lines(), threading.Event(), None
+    last_in = threading.Event()  # the session answered the last input: the replay's outlet may go
     session = LiveSession(toy_bundle, config, source="lsl", sink="tcp", stream=f"{name}_in", name=name, robot=None,
-                          out_port=0).start()
+                          out_port=0, on_sample=lambda s: s.seq == len(values) - 1 and last_in.set()).start()
     ready = threading.Event()
     th = threading.Thread(target=_tcp_collect, args=(session.ports["output"], stop, lines, ready), daemon=True)
     th.start()
     try:
         assert ready.wait(HANG_S)
         assert session.wait_for_output_client(HANG_S)
-        replay(values, dt, transport="lsl", kind="velocity", name=f"{name}_in", speed=4.0)
+        replay(values, dt, transport="lsl", kind="velocity", name=f"{name}_in", speed=4.0, wait_s=HANG_S,
+               until=last_in)
         assert lines.wait_for(len(values))
     finally:
         stop.set()

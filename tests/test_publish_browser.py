@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from browser import app_data, browser  # noqa: F401  (fixtures)
+from browser import COUNT_DRAWS, app_data, browser, draws, next_draw  # noqa: F401  (fixtures)
 from conftest import HANG_S
 
 pytestmark = pytest.mark.browser
@@ -38,6 +38,14 @@ for (const C of [self.CanvasRenderingContext2D, self.OffscreenCanvasRenderingCon
 }
 """
 
+# The playback bar's clock (viser's own, in tenths of a second) has moved since the first look.
+_CLOCK_MOVES = """() => {
+  const t = [...document.querySelectorAll("input")].map((i) => i.value).filter((v) => /^[0-9]+[.][0-9]$/.test(v));
+  if (!t.length) return false;
+  window.__clock0 ??= t[0];
+  return t[0] !== window.__clock0;
+}"""
+
 
 def test_the_page_plays_from_disk_with_the_network_refused(browser, published, tmp_path):  # noqa: F811
     from PIL import Image
@@ -55,28 +63,36 @@ def test_the_page_plays_from_disk_with_the_network_refused(browser, published, t
 
     context.route("**/*", route)
     context.add_init_script(_RECORD_TEXT)
+    context.add_init_script(COUNT_DRAWS)
     page = context.new_page()
     page.on("pageerror", lambda e: errors.append(str(e)))
     try:
         page.goto(path.as_uri())
         page.wait_for_selector("canvas", timeout=1000 * HANG_S)
         page.wait_for_function(f"window.__measured.some(t => t.includes({trial_id!r}))", timeout=1000 * HANG_S)
-        page.wait_for_timeout(2000)
+        box = page.locator("canvas").first.bounding_box()  # the scene only: the playback bar's clock changes too
 
         def shot():
-            return np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB"), dtype=np.int16)
+            return np.asarray(Image.open(io.BytesIO(page.screenshot(clip=box))).convert("RGB"), dtype=np.int16)
 
-        # Software WebGL on a loaded 2-core machine can draw under one frame a second: a later screenshot, taken a
-        # second apart up to 20 s, must show another frame.
-        a, deadline = shot(), time.monotonic() + 20.0
-        while True:
-            page.wait_for_timeout(1000)
-            b = shot()
-            if np.abs(a - b).max() > 30 or time.monotonic() > deadline:
-                break
+        page.wait_for_function(_CLOCK_MOVES, timeout=1000 * HANG_S)  # the playback bar's clock runs by itself
+        # Software WebGL on a loaded 2-core machine can draw under one frame a second: a new screenshot of the canvas
+        # after each new drawing, until one is drawn (not blank) and a later one differs from it (only a hang
+        # reaches HANG_S).
+        a = b = None
+        deadline = time.monotonic() + HANG_S
+        while b is None and time.monotonic() < deadline:
+            drawn = draws(page)
+            img = shot()
+            if a is None and img.std() > 10:
+                a = img
+            elif a is not None and np.abs(a - img).max() > 30:
+                b = img
+            if b is None:
+                next_draw(page, drawn)
         assert refused == [] and errors == []
-        assert a.std() > 10, "the canvas is drawn, not blank"
-        assert np.abs(a - b).max() > 30, "screenshots a second apart differ within 20 s: it plays"
+        assert a is not None, "the canvas is drawn, not blank"
+        assert b is not None, "a later drawing of the canvas differs: it plays"
         assert any(f"trial {trial_id} · online" in t for t in page.evaluate("window.__measured"))
     except AssertionError:
         page.screenshot(path=str(tmp_path / "published.png"))

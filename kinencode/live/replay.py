@@ -55,7 +55,8 @@ def replay_signal(trials: Sequence, kind: str = "position", *, rest_s: float = 1
 def replay(values: np.ndarray, dt: float, *, transport: str = "lsl", unit: str = "m", kind: str = "position",
            name: str = "kinencode_wrist", host: str = "127.0.0.1", port: int = 7007, speed: float = 1.0,
            loop: bool = False, wait_s: float = 30.0, per_packet: int = 1, stop: threading.Event | None = None,
-           on_push: Callable[[int, float], None] | None = None, limit: int | None = None) -> int:
+           on_push: Callable[[int, float], None] | None = None, limit: int | None = None,
+           until: threading.Event | None = None) -> int:
     """Publish ``values`` (N, 3) [SI] in real time; returns the number of samples sent.
 
     Args:
@@ -71,6 +72,8 @@ def replay(values: np.ndarray, dt: float, *, transport: str = "lsl", unit: str =
         stop: set it to stop early.
         on_push: called with (sample index, time.monotonic()) right before each sample is sent.
         limit: stop after this many samples.
+        until: LSL only: after the last sample, keep the outlet until this is set (at most ``wait_s``), e.g. when
+            the consumer got the last sample; without it the outlet lingers 0.2 s.
     """
     values = np.asarray(values, np.float64)
     scale = TO_METRES[unit.lower()]
@@ -127,7 +130,9 @@ def replay(values: np.ndarray, dt: float, *, transport: str = "lsl", unit: str =
             k += 1
         if transport == "tcp" and pending:
             sock.sendall(b"".join(pending))
-        if transport == "lsl":
+        if transport == "lsl" and until is not None:
+            until.wait(wait_s)  # the consumer has the last samples: the outlet may go
+        elif transport == "lsl":
             time.sleep(0.2)  # let the last samples leave before the outlet is destroyed
     finally:
         if transport == "tcp":

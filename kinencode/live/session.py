@@ -232,10 +232,16 @@ class LiveSession:
             self._send_joints(t, seq, p)
 
     def wait_for_output_client(self, timeout: float | None = None) -> bool:
-        """Block until a client reads the altered TCP stream (or ``timeout`` [s]); whether one does."""
-        if self._tcp_out is None:
-            raise InputError("this session has no TCP output (sink='tcp' with an out_port)")
-        return self._tcp_out.wait_clients(1, timeout)
+        """Block until a reader takes the altered stream on every output transport (a TCP client, an LSL inlet), or
+        ``timeout`` [s]; whether one does on each."""
+        end = None if timeout is None else time.monotonic() + timeout
+        left = (lambda: None) if end is None else (lambda: max(0.0, end - time.monotonic()))
+        ok = True
+        if self._tcp_out is not None:
+            ok = self._tcp_out.wait_clients(1, left())
+        if self._lsl_out is not None:
+            ok = ok and self._lsl_out.wait_for_consumers(left())
+        return ok
 
     def _run_housekeeping(self) -> None:
         outs = [o for o in (self._tcp_out, self._tcp_joints) if o is not None]

@@ -133,6 +133,10 @@ class LslSink:
         """Some inlet is connected."""
         return self.outlet.have_consumers()
 
+    def wait_for_consumers(self, timeout: float | None = None) -> bool:
+        """Block until some inlet is connected (or ``timeout`` [s]; None: no limit); whether one is."""
+        return bool(self.outlet.wait_for_consumers(1e9 if timeout is None else timeout))
+
     def close(self) -> None:
         """Destroy the outlet."""
         self.outlet = None

@@ -45,9 +45,10 @@ class TcpBroadcast:
         """Take pending connections (called by the session's housekeeping loop)."""
         while True:
             try:
-                c, _ = self.sock.accept()
+                c, peer = self.sock.accept()
             except (BlockingIOError, OSError):
                 return
+            log.info("TCP output client %s:%d connected on port %d", *peer[:2], self.port)
             c.setblocking(False)
             c.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             with self._lock:
