@@ -20,6 +20,8 @@ from kinencode.stimuli.collect import MAX_BODY, Collector
 from kinencode.stimuli.orders import OrderDesign, observer_order, order_seed
 from kinencode.stimuli.store import AnswerStore, set_sha256
 
+from conftest import HANG_S
+
 
 @pytest.fixture()
 def served(tmp_path):
@@ -32,7 +34,7 @@ def served(tmp_path):
 def _request(url: str, body: bytes | None = None, headers: dict | None = None) -> tuple[int, dict | str]:
     req = urllib.request.Request(url, data=body, headers={"Content-Type": "application/json", **(headers or {})})
     try:
-        with urllib.request.urlopen(req, timeout=30) as r:
+        with urllib.request.urlopen(req, timeout=HANG_S) as r:
             raw, status = r.read(), r.status
     except urllib.error.HTTPError as e:
         raw, status = e.read(), e.code
@@ -94,7 +96,7 @@ def test_bad_input_gets_a_4xx_and_stores_nothing(served, body, status, message):
 
 def test_a_body_over_the_limit_without_a_content_length_is_refused_too(served):
     _, server = served
-    conn = http.client.HTTPConnection("127.0.0.1", server.port, timeout=30)
+    conn = http.client.HTTPConnection("127.0.0.1", server.port, timeout=HANG_S)
     conn.putrequest("POST", "/api/answers")
     conn.putheader("Transfer-Encoding", "chunked")
     conn.putheader("Content-Type", "application/json")

@@ -18,7 +18,7 @@ from kinencode.cli.main import entrypoint
 from kinencode.stimuli.store import AnswerStore, set_sha256
 
 from browser import app_data, browser, free_port  # noqa: F401  (fixtures)
-from conftest import require
+from conftest import HANG_S, require
 from test_experiment_browser import PLAYING, expected_order
 
 pytestmark = pytest.mark.browser
@@ -59,7 +59,7 @@ class Server:
     def stop(self) -> None:
         self.proc.terminate()
         # uvicorn shuts down gracefully on SIGTERM, then re-raises it: the exit status is the signal's
-        assert self.proc.wait(timeout=60) in (0, -signal.SIGTERM)
+        assert self.proc.wait(timeout=HANG_S) in (0, -signal.SIGTERM)
 
 
 class Observer:
@@ -76,28 +76,28 @@ class Observer:
         self.page.goto(self.url)
 
     def begin(self, n_practice: int) -> None:
-        self.page.get_by_text("moving dots").wait_for(timeout=60_000)
+        self.page.get_by_text("moving dots").wait_for(timeout=1000 * HANG_S)
         self.page.keyboard.press("ArrowRight")
         self.page.keyboard.press("ArrowRight")
         for k in range(n_practice):
             self.answer(practice=True)
-        self.page.get_by_text("The experiment starts now").wait_for(timeout=20_000)
+        self.page.get_by_text("The experiment starts now").wait_for(timeout=1000 * HANG_S)
         self.page.keyboard.press(" ")
 
     def answer(self, practice: bool = False) -> None:
         page = self.page
-        page.locator("video").wait_for(timeout=20_000)
-        page.wait_for_function(PLAYING, timeout=30_000)
+        page.locator("video").wait_for(timeout=1000 * HANG_S)
+        page.wait_for_function(PLAYING, timeout=1000 * HANG_S)
         data = page.evaluate(CURRENT)
         assert data["task"] == "choice" and data["phase"] == ("practice" if practice else "test")
         k = len(self.answers)
         key = "f" if (k + len(self.oid)) % 3 else "j"
         page.keyboard.press(key)
-        page.get_by_text("How sure are you?").wait_for(timeout=20_000)
+        page.get_by_text("How sure are you?").wait_for(timeout=1000 * HANG_S)
         page.keyboard.press(str(1 + k % 4))
         page.wait_for_function(f"() => KINENCODE.jsPsych.getCurrentTrial().data.stimulus_id !== "
                                f"{json.dumps(data['stimulus_id'])} || KINENCODE.jsPsych.getCurrentTrial().data.task "
-                               "!== 'confidence'", timeout=20_000)
+                               "!== 'confidence'", timeout=1000 * HANG_S)
         if practice:
             return
         choice = page.evaluate(LAST_CHOICE)
@@ -130,7 +130,7 @@ def test_five_observers_at_once_lose_nothing_through_a_closed_tab_and_a_server_r
                 server.stop()  # the server goes away: each tab answers one trial meanwhile, kept in localStorage
                 for t in tabs:
                     t.answer()
-                    t.page.get_by_text("waiting for the server").wait_for(timeout=20_000)
+                    t.page.get_by_text("waiting for the server").wait_for(timeout=1000 * HANG_S)
                     assert t.pending() >= 1
                 server.start()
                 restarted = True
@@ -138,7 +138,7 @@ def test_five_observers_at_once_lose_nothing_through_a_closed_tab_and_a_server_r
                 s01 = tabs[0]
                 s01.page.close()
                 s01.open()
-                s01.page.get_by_text("You go on at trial 11 of 12").wait_for(timeout=60_000)
+                s01.page.get_by_text("You go on at trial 11 of 12").wait_for(timeout=1000 * HANG_S)
                 s01.page.keyboard.press(" ")
                 reopened = True
             for t in tabs:
@@ -146,9 +146,9 @@ def test_five_observers_at_once_lose_nothing_through_a_closed_tab_and_a_server_r
                     t.answer()
         assert restarted and reopened
         for t in tabs:
-            t.page.get_by_text("Press the space bar to save").wait_for(timeout=20_000)
+            t.page.get_by_text("Press the space bar to save").wait_for(timeout=1000 * HANG_S)
             t.page.keyboard.press(" ")
-            t.page.get_by_text("Your answers are saved.").wait_for(timeout=60_000)
+            t.page.get_by_text("Your answers are saved.").wait_for(timeout=1000 * HANG_S)
             assert t.pending() == 0
     except Exception:
         for t in tabs:

@@ -13,7 +13,7 @@ from kinencode.cli.main import entrypoint
 from kinencode.stimuli.orders import OrderDesign, observer_order, order_seed
 
 from browser import app_data, browser  # noqa: F401  (fixtures)
-from conftest import require
+from conftest import HANG_S, require
 
 pytestmark = pytest.mark.browser
 
@@ -65,26 +65,26 @@ def test_the_experiment_runs_offline_from_disk_and_its_answers_read_back(browser
     page = context.new_page()
     try:
         page.goto((stimulus_set / "experiment" / "index.html").as_uri() + "?observer=obs-7")
-        page.get_by_text("moving dots").wait_for(timeout=30_000)
+        page.get_by_text("moving dots").wait_for(timeout=1000 * HANG_S)
         page.keyboard.press("ArrowRight")
         page.keyboard.press("ArrowRight")
         shown, answers = [], {}
         for k in range(n_practice + len(order)):
             if k == n_practice:
-                page.get_by_text("The experiment starts now").wait_for(timeout=10_000)
+                page.get_by_text("The experiment starts now").wait_for(timeout=1000 * HANG_S)
                 page.keyboard.press(" ")
-            page.locator("video").wait_for(timeout=10_000)
-            page.wait_for_function(PLAYING, timeout=30_000)  # the video loads from ../video/ and plays
+            page.locator("video").wait_for(timeout=1000 * HANG_S)
+            page.wait_for_function(PLAYING, timeout=1000 * HANG_S)  # the video loads from ../video/ and plays
             src = page.locator("video").evaluate("v => v.currentSrc")
             shown.append(src.rsplit("/", 1)[-1].removesuffix(".mp4"))
             key = "f" if k % 3 else "j"
             page.keyboard.press(key)
-            page.get_by_text("How sure are you?").wait_for(timeout=10_000)
+            page.get_by_text("How sure are you?").wait_for(timeout=1000 * HANG_S)
             page.keyboard.press(str(1 + k % 4))
             if k >= n_practice:
                 answers[shown[-1]] = (int(key == "f"), 1 + k % 4)
-        page.get_by_text("Press the space bar to save").wait_for(timeout=10_000)
-        with page.expect_download(timeout=30_000) as download:
+        page.get_by_text("Press the space bar to save").wait_for(timeout=1000 * HANG_S)
+        with page.expect_download(timeout=1000 * HANG_S) as download:
             page.keyboard.press(" ")
         saved = tmp_path / "responses.csv"
         download.value.save_as(saved)
@@ -117,13 +117,13 @@ def test_without_an_observer_in_the_url_a_first_screen_asks_for_a_valid_one(brow
     page = context.new_page()
     try:
         page.goto((stimulus_set / "experiment" / "index.html").as_uri())
-        page.get_by_text("Your observer id").wait_for(timeout=30_000)
+        page.get_by_text("Your observer id").wait_for(timeout=1000 * HANG_S)
         page.locator("input[type=text]").fill("obs 9/..")
         page.locator("#jspsych-survey-text-next").click()
-        page.get_by_text("Use 1 to 64 letters").wait_for(timeout=10_000)
+        page.get_by_text("Use 1 to 64 letters").wait_for(timeout=1000 * HANG_S)
         page.locator("input[type=text]").fill("obs-9")
         page.locator("#jspsych-survey-text-next").click()
-        page.get_by_text("moving dots").wait_for(timeout=10_000)
+        page.get_by_text("moving dots").wait_for(timeout=1000 * HANG_S)
         observer = page.evaluate("() => [KINENCODE.observer, new URL(location.href).searchParams.get('observer')]")
     finally:
         context.close()
@@ -138,7 +138,7 @@ def test_the_pages_orders_are_the_pythons(browser, stimulus_set):  # noqa: F811
     designs = [OrderDesign(2, 2, 1, 3), OrderDesign(9, 4, 3, 123456789), OrderDesign(40, 2, 1, 0)]
     try:
         page.goto((stimulus_set / "experiment" / "index.html").as_uri() + "?observer=S01")
-        page.get_by_text("moving dots").wait_for(timeout=30_000)
+        page.get_by_text("moving dots").wait_for(timeout=1000 * HANG_S)
         for d in designs:
             got = page.evaluate("([d, ids]) => ids.map((id) => KINENCODE_ORDERS.observerOrder(d, id))",
                                 [d.__dict__, ids])

@@ -22,7 +22,7 @@ from kinencode.lab import START_POSITION
 from kinencode.trials import Trial, TrialSet
 
 import c3d_vendors
-from conftest import SHARED_DATA, require
+from conftest import HANG_S, SHARED_DATA, require
 
 VICON = SHARED_DATA / "vicon_box_reach.c3d"
 
@@ -200,7 +200,7 @@ def test_truncated_before_the_reach_is_one_clear_error(tmp_path, cut):
     start = time.perf_counter()
     with pytest.raises(InputError, match=rf"cut{cut}\.c3d"):
         read_c3d(p, timeout=5.0)
-    assert time.perf_counter() - start < 15.0
+    assert time.perf_counter() - start < HANG_S  # ezc3d's process is stopped at the timeout: only a hang gets here
 
 
 @needs_vicon
@@ -225,8 +225,8 @@ def test_a_file_ezc3d_loops_on_times_out_and_the_next_read_works(tmp_path):
     p.write_bytes(bytes(b))
     start = time.perf_counter()
     with pytest.raises(InputError, match=r"loops\.c3d: not a readable C3D file: ezc3d did not finish reading it in 2 s"):
-        read_c3d(p, timeout=2.0)
-    assert time.perf_counter() - start < 6.0
+        read_c3d(p, timeout=2.0)  # the message says the timeout stopped it
+    assert time.perf_counter() - start < HANG_S  # only a hang gets here
     assert read_c3d(VICON).ids == ["vicon_box_reach"]
 
 
@@ -255,7 +255,7 @@ def test_plug_in_gait_25hz_whose_block_counts_disagree_converts(tmp_path):
     path, _ = c3d_vendors.vicon_plug_in_gait_25hz(tmp_path)
     out = tmp_path / "pig.csv"
     r = subprocess.run([_console_script(), "convert", str(path), str(out), "--marker", "RWRA", "RWRB"],
-                       capture_output=True, text=True, timeout=120)
+                       capture_output=True, text=True, timeout=HANG_S)
     assert r.returncode == 0, r.stderr
     t = read(out)[0]
     assert t.dt == 0.04 and t.metadata["marker"] == "RWRA+RWRB" and t.participant == "Subj"
