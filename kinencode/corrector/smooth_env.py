@@ -1,22 +1,11 @@
 """The smooth corrector's problem: problem (15) plus what an observer sees, as batched episodes of the smooth scheme.
 
-Episodes replay D_¬e training trials through exactly the arithmetic of :class:`kinencode.alter.smooth.SmoothAlterer`
-(c ramped to each new table value, the gain g ramped to each chosen level; a test checks both give the same v_a).
+Episodes replay D_¬e training trials through the arithmetic of :class:`kinencode.alter.smooth.SmoothAlterer`. The
+state is :data:`N_SMOOTH_STATE` values (:func:`smooth_state`), the actions the gain levels :data:`GAINS`, the reward
+the shaped reward of :func:`kinencode.corrector.env.reward` plus gain, jerk and switching penalties and, where the
+endpoint is judged, ε̂ and the plausibility checks (:func:`plausible_episodes`).
 
-* **State** (:data:`N_SMOOTH_STATE` = 18 values, each of order one): the paper's ξ in the scaled coordinates of
-  :func:`kinencode.corrector.env.state` (p_h, p_h − p_a, v_h, v_h − v_a, k_s) plus what the person is doing and
-  what the scheme will do: their speed ‖v_h‖, the progress t / k_s, the c the ramp is heading to, the gain now,
-  the reference's remaining share of its length (1 − t / len v_r, floored at 0) and the error predicted at the end
-  ê / δ_pos (:func:`kinencode.alter.smooth.aim_correction`).
-* **Actions**: a target gain level g ∈ :data:`GAINS` of the aim correction (graded, 0 to 1.5), reached along a
-  minimum-jerk ramp over the next ΔT samples.
-* **Reward** per sample: ``−k_r‖p_h − p_a‖ − k_g·g − k_jerk·‖Δ²v_a/Δt²‖² Δt + r^c`` with the TCST shaping
-  r^c of :func:`kinencode.corrector.env.reward` (r_in inside the goal region, r_exit on leaving it), so the
-  endpoint guarantee of the shaped reward holds unchanged; at each decision ``−k_switch·|Δg|``; and at the sample
-  the endpoint is judged (H − 1, H = max(len v_h, len v_r)), ``k_eps·(2·score(ε̂(v_a)) − 1)`` with ε̂ on v_a cut to
-  the reference's length, exactly as ``evaluate`` scores it: the information must still be there at the end;
-  and then ``k_plausible·(±1)`` as the movement passes every plausibility check against the training trials'
-  ranges or not (:func:`plausible_episodes`, the checks of ``evaluate``).
+State, actions and reward in full: docs/corrector.md, "The episodes, state, actions and reward".
 """
 
 from __future__ import annotations

@@ -1,34 +1,16 @@
 """C3D motion-capture files (via ezc3d): one recording -> the wrist marker's reach(es) as trials [m, m/s, s].
 
-Reading
-    Units from ``POINT:UNITS`` (mm, cm or m; an absent parameter means mm, the C3D default), rate from
-    ``POINT:RATE``. Analog, force-platform and other groups are ignored. A point is missing when ezc3d marks it
-    (residual < 0, returned as NaN) or when all three coordinates are exactly 0. Gaps, marker lookup and the reach
-    cut follow :mod:`kinencode.io.mocap`. ``first_frame`` metadata is the cut's first frame in ezc3d's 0-based
-    numbering of the file (the header's first frame, 0-based, plus the index in the data). With
-    ``events=("Reach start", "Reach end")`` the cut comes from the ``EVENT`` group instead of the speed: an event at
-    time t [s] is at 0-based frame ``round(t * rate)``; events with other labels (``Foot Strike``...) are ignored.
-    With ``frame="lab"`` (the default) each reach is moved rigidly into kinencode's lab frame (z = the file's
-    ``up`` axis, y = the reach's horizontal direction, start at ``lab.START_POSITION``, so the table is assumed 5 cm
-    below the wrist's start; see :mod:`kinencode.io.mocap`), the transform kept in the ``frame``, ``up``,
-    ``lab_rotation`` and ``lab_offset`` metadata; ``frame="file"`` keeps the file's coordinates. A file whose
-    ``KINENCODE:FRAME`` parameter is ``lab`` (written by :func:`write_c3d`) is already in the lab frame and kept.
+Reading: units from ``POINT:UNITS`` (mm, cm or m; mm when absent), rate from ``POINT:RATE``; only the point data is
+read. Marker lookup, gaps, the reach cut (by speed, or by ``events=`` labels of the ``EVENT`` group) and the frame
+(``frame="lab"``, the default, or ``"file"``) follow :mod:`kinencode.io.mocap`; ``first_frame`` metadata is the cut's
+first frame, 0-based. ezc3d runs in a reused process of its own (:mod:`kinencode.io.isolated`) under a time limit;
+every failure is one :class:`~kinencode.errors.InputError` naming the file.
 
-    ezc3d reads the file in a process of its own (:mod:`kinencode.io.isolated`), started once and reused, with a
-    time limit: ezc3d loops for ever on some corrupt parameter sections, and such a file then costs a timeout and
-    a restart, not a hung command. Whatever ezc3d reads is read, whatever the header's block counts say (real files
-    often disagree with them); only a file shorter than the header or without the C3D signature is refused before.
-    A data section cut short is read up to its last whole frame, as ezc3d does. Every failure is one
-    :class:`~kinencode.errors.InputError` naming the file.
+Writing: one trial per file, one point ``Participant:MARKER`` in ``units`` at ``POINT:RATE = 1/dt``; per-sample extras
+(``c``, ``eps``...) as analog channels at the point rate (:func:`read_c3d_analogs`), the label in ``KINENCODE:LABEL``,
+the frame in ``KINENCODE:FRAME``.
 
-Writing
-    One trial per file (a C3D holds one recording): one point ``Participant:MARKER`` (or ``MARKER`` without a
-    participant) in ``units``, ``POINT:RATE = 1/dt``, the header's first frame from the ``first_frame`` metadata.
-    Per-sample extras (``c``, ``eps``, ``alpha_x``...) are written as **analog channels** sampled at the point rate
-    (one analog sample per frame, ``ANALOG:SCALE = 1``, ``OFFSET = 0``, ``GEN_SCALE = 1``), labelled by their names;
-    :func:`read_c3d_analogs` reads them back. The label is kept in a ``KINENCODE:LABEL`` parameter (-1 = unknown),
-    the frame in ``KINENCODE:FRAME`` (``file`` for a trial read with ``frame="file"``, else ``lab``: kinencode's
-    trials are in the lab frame).
+The full rules (missing points, events, truncated files, analog scaling): docs/design.md, "C3D files".
 """
 
 from __future__ import annotations

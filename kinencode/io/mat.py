@@ -1,21 +1,11 @@
 """The original study's MATLAB files: ``VelocityData.<participant>(k)`` trial structs -> velocity-only trials.
 
-Each trial struct has ``Phase`` (BASELINE / ASSOCIATION / EXTINCTION), ``Subphase``, ``Condition`` (1 = CS+,
-0 = CS-), ``Movement_Time`` (kept as stored), ``Trial_Number`` and ``Vxyzf`` (T x 3 filtered wrist velocity, mm/s).
-Velocities are converted to m/s; positions are integrated from the origin; dt = 0.01 s (100 Hz).
+``Vxyzf`` (T x 3 wrist velocity [mm/s]) becomes m/s, positions are integrated from the origin, dt = 0.01 s. Labels:
+1 for CS+ trials of association subphase 3 and extinction subphase 1, 0 for baseline, None otherwise; metadata
+``phase``, ``subphase``, ``condition``, ``trial_number``, ``movement_time``; ids ``{participant}_T{trial number:03d}``.
+MAT v5 and v7.3 (HDF5) files are read, in the reader process of :mod:`kinencode.io.isolated`.
 
-Labels (docs/method.md §3): 1 for CS+ trials of association subphase 3 and extinction subphase 1, 0 for all
-baseline trials, None for the rest. Metadata: ``phase`` (lower case), ``subphase``, ``condition`` ("CS+" / "CS-",
-"" for baseline), ``trial_number``, ``movement_time`` -- the keys :data:`kinencode.trials.CONTRASTS` reads.
-Trial ids are ``{participant}_T{trial number:03d}`` (``_2``, ``_3``... appended to repeats).
-
-Both MAT v5 (scipy.io.loadmat) and v7.3 (HDF5, h5py) files are read. In v7.3 MATLAB stores a struct as a group
-(``MATLAB_class = "struct"``); a scalar struct's fields are its members, a struct array's fields are datasets of
-object references (one per element, the array's dims reversed) into ``/#refs#``; char arrays are uint16 codes;
-numeric arrays are stored transposed (a T x 3 matrix is a (3, T) dataset).
-
-The file is opened (:func:`load_records`) in the reader process of :mod:`kinencode.io.isolated` (scipy can crash on a damaged file), which
-returns the records; the trials are built here.
+The full rules (the struct fields, repeated ids, the v7.3 layout): docs/design.md, "The original study's MATLAB files".
 """
 
 from __future__ import annotations

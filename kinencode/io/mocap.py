@@ -1,35 +1,13 @@
 """Helpers shared by the motion-capture readers (C3D, Vicon Nexus CSV): marker lookup, units, gaps, reach cuts.
 
-All functions take the file's ``source`` (its path or name) only to name it in error messages.
+Positions are (T, 3) [m], the sampling time dt [s]; ``source`` (a path or name) only names the file in errors.
+:func:`find_reaches` cuts reaches at speed thresholds [m/s] of the low-passed wrist speed (eq. (1)); the returned
+positions are the recorded, gap-filled ones. :func:`lab_transform` moves a reach rigidly into the lab frame
+(docs/design.md, "Units and frames"), ``p_lab = R @ p_file + o``, kept in the ``frame``, ``up``, ``lab_rotation``
+(3x3, row-major) and ``lab_offset`` [m] metadata.
 
-Segmentation (:func:`find_reaches`) works on the wrist speed ``||p(t+1) - p(t)|| / dt`` (eq. (1)), smoothed by a
-zero-phase 2nd-order Butterworth low-pass at 10 Hz (``scipy.signal.sosfiltfilt``; the cut-off is lowered to
-0.4 x Nyquist for slow recordings). The filter is used only to find the frames; the returned positions are the
-recorded (gap-filled) ones.
-
-- The main reach is the one with the largest speed peak. Its **onset** is the first frame after which the speed
-  stays above ``onset_speed`` up to the peak (the frame after the last one at or below it); its **offset** is the
-  first frame after the peak where the speed drops below ``offset_speed`` -- unless a new movement starts first
-  (the speed falls below ``min_peak_speed`` and rises above it again before dropping below ``offset_speed``, as in a
-  grasp followed by a lift), then it is the slowest frame between the peak and that new movement. So a cut starts and ends at a speed
-  threshold, like the original recordings (docs/method.md §5). A recording that is already moving when it
-  starts (or still moving when it ends) is cut at its first (last) frame.
-- With several reaches, the peaks above ``min_peak_speed`` are taken in time order; a peak inside the window of an
-  earlier one belongs to that reach. A later reach's onset is searched only after the earlier reach's offset; if the
-  speed never falls to ``onset_speed`` in between, the onset is the slowest frame there.
-- Long gaps (more than ``max_gap`` frames) are bridged linearly for the speed only; a cut that overlaps one raises.
-
-Frame (``frame="lab"``, the default; :func:`lab_transform`): after gap filling and cutting, each reach is moved
-rigidly (rotation + translation, no scaling) into kinencode's lab frame (docs/design.md): z = the recording's vertical
-axis ``up``, y = the horizontal direction (orthogonal to ``up``) from the reach's first sample to its last, x = y x z
-(lateral, right-handed), and the first sample at :data:`kinencode.lab.START_POSITION` -- i.e. the table is
-*assumed* to lie 5 cm below the wrist's start, whatever its height in the file. Velocities are those of the moved
-positions (eq. (1) is linear, so they are the file's velocities rotated; speeds are unchanged). The transform is
-kept in the trial metadata: ``frame="lab"``, ``up``, ``lab_rotation`` (the 3x3 rotation R, row-major, as a string of
-9 numbers) and ``lab_offset`` (o [m], a string of 3 numbers), with ``p_lab = R @ p_file + o`` and back
-``p_file = R.T @ (p_lab - o)`` (velocities: ``v_lab = R @ v_file``). ``frame="file"`` keeps the file's coordinates
-(in metres) and records ``frame="file"``. A file that says it is already in the lab frame (written by kinencode,
-``file_frame="lab"``) is kept as it is, with an identity transform.
+The full rules (the filter, onsets and offsets, several reaches, gaps, the frame): docs/design.md, "Motion-capture
+helpers".
 """
 
 from __future__ import annotations

@@ -1,31 +1,11 @@
 """The transport-free core of the live path: one online alterer per segmented reach, gaps, stalls, the way back.
 
-:class:`LiveEngine` takes wrist samples one at a time (position [m] or velocity [m/s], with their time stamps [s])
-and returns the altered samples, each with c(t), ε̂ and flags. It holds no thread and no socket, so it is tested and
-benchmarked on its own; the transports (:mod:`kinencode.live.transport_lsl`, :mod:`kinencode.live.transport_tcp`)
-only feed it.
+:class:`LiveEngine` takes wrist samples one at a time (position [m] or velocity [m/s], with time stamps [s]) and
+returns the altered samples (:class:`~kinencode.live.sample.LiveSample`), each with c(t), ε̂ and flags (``FILLED``,
+``TAIL``, ``STALLED``...); it holds no thread and no socket. A stream's state is one :class:`Mode`.
 
-Rules (documented here once; the state of a stream is one :class:`Mode`):
-
-* **Segmentation**: :mod:`kinencode.live.segment` (the loaders' thresholds, applied causally).
-* **Alteration**: each reach gets a fresh :meth:`Bundle.alterer`. After the end, the tail of the online scheme
-  (``finish()``: the reference goes on until H = max(len v_r, len v_h)) is emitted one sample per incoming sample,
-  pushing zero human velocity, exactly as ``finish`` does. A new onset during a tail cuts the tail short.
-* **Between reaches** the output is the human's. So that the avatar does not jump when a reach ends away from the
-  person's hand, the difference is carried as an offset that decays linearly to zero over ``settle`` samples.
-* **Position input**: v(t−1) = (p(t) − p(t−1))/dt (eq. (1)) is known when p(t) arrives, and the altered position
-  p_a(t) depends only on v_a up to t−1, so every position sample is answered at once, with no added delay.
-* **Gaps** (dropped samples) are found from the time stamps: k = round(Δt/dt) − 1 missing samples. Up to
-  ``max_gap`` of them are filled by linear interpolation of the input (position or velocity) and processed as if
-  received (flag ``FILLED``, sequence −1), so the alterer's clock stays on the real one. A longer gap ends the
-  running reach as a stall does and restarts the stream (a position jump across it is never read as a velocity).
-* **Stall / disconnect** (:meth:`LiveEngine.end_stream`): the running reach is finished at once with ``finish()``,
-  its tail emitted in one go with time stamps extrapolated at dt (flags ``TAIL | STALLED``), so a consumer playing by
-  time stamps still sees the whole movement.
-* **ε̂** of the altered signal so far (a classifier call, milliseconds) is evaluated every ``eps_every`` samples of a
-  reach, after the sample that made it due went out (:meth:`LiveEngine.update_eps`), so it never adds latency; the
-  channel carries the latest value.
-* Non-finite input is counted as malformed and skipped (the next sample then sees a one-sample gap).
+The rules (segmentation, tails, the offset between reaches, position input, gaps, stalls, ε̂, bad input):
+docs/design.md, "The live engine".
 """
 
 from __future__ import annotations

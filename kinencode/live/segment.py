@@ -1,18 +1,10 @@
 """Causal reach segmentation of a wrist stream: where a live reach starts and ends.
 
-The rule uses the loaders' speed thresholds (``find_reaches`` in :mod:`kinencode.io.mocap`: onset, offset, minimum
-peak) on the speed ‖v‖ smoothed by a *causal* 2nd-order Butterworth low-pass at the loaders' cut-off (the loaders'
-zero-phase filter needs the future).
+The loaders' speed thresholds [m/s] (onset, offset, minimum peak; :func:`kinencode.io.mocap.find_reaches`) on the
+speed ‖v‖ smoothed by a causal 2nd-order Butterworth low-pass at the loaders' cut-off; a reach is at most
+``max_reach`` samples.
 
-* A reach starts at the first sample above ``onset_speed``. It is confirmed once its speed reaches
-  ``min_peak_speed``, and cancelled if it falls back to ``onset_speed`` before (a twitch: before T0 the output copied
-  the input anyway).
-* After a reach, the next onset waits until the speed has fallen to ``onset_speed`` (or rises to ``min_peak_speed``
-  again), as the loaders search a later onset only after the earlier offset.
-* A confirmed reach ends at the first sample below ``offset_speed`` (inclusive). When the speed dips below
-  ``min_peak_speed`` and rises above it again first (a grasp then a lift), it ends just before the rise, where a new
-  reach starts (the loaders cut at the slowest sample in between, which a stream only knows afterwards).
-* A reach longer than ``max_reach`` samples ends there.
+The rules (confirmation, cancellation, the next onset, the end): docs/design.md, "Live reach segmentation".
 """
 
 from __future__ import annotations

@@ -1,13 +1,10 @@
 """A live session: an input transport feeding a :class:`LiveEngine`, the altered and joint streams going out.
 
 Threads: one reads the input, runs the engine (the only one touching it) and, right after each altered sample went
-out, solves that sample's IK and sends the joints; one does the TCP housekeeping (accepting output clients, flushing
-their buffers). Every send is non-blocking, so the output never blocks the input. The IK runs inline because it is
-bounded (a few warm-started iterations of a solver set up once, :class:`kinencode.robots.ik.StreamSolver`), while a
-hand-over to an IK thread adds a wait for the interpreter's scheduling to every joint sample. ``ik_thread=True`` keeps
-that hand-over, through a bounded queue that drops the oldest pose; ``kinencode bench --only live`` measures both
-designs side by side, with liblsl's own relay and the session's own work per sample (``session_work``). While a
-session runs, BLAS is limited to one thread (:mod:`kinencode._threads`).
+out, solves that sample's IK and sends the joints (``ik_thread=True``: in a thread of its own, fed by a bounded queue
+that drops the oldest pose); one does the TCP housekeeping (accepting output clients, flushing their buffers). Every
+send is non-blocking. While a session runs, BLAS is limited to one thread (:mod:`kinencode._threads`). Why the IK
+runs inline: docs/rationale.md, "live/session.py".
 """
 
 from __future__ import annotations

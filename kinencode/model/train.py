@@ -33,7 +33,7 @@ SMOOTH_TRAINING: dict[str, Any] = {"episodes": 400, "select_every": 32}
 """How the smooth correctors' training differs from the paper corrector's config: fewer episodes (two of them must
 fit in the bundle's time budget), selection every 32 episodes."""
 USABLE_TARGET = {1: 0.80, 0: 0.70}
-"""The usable rate the smooth corrector of each e_des is timed to reach on the training trials (issue 11)."""
+"""The usable rate the smooth corrector of each e_des is timed to reach on the training trials (docs/corrector.md)."""
 
 
 SPLITS = ("auto", "participant", "trial", "paper")
