@@ -38,13 +38,8 @@ for (const C of [self.CanvasRenderingContext2D, self.OffscreenCanvasRenderingCon
 }
 """
 
-# The playback bar's clock (viser's own, in tenths of a second) has moved since the first look.
-_CLOCK_MOVES = """() => {
-  const t = [...document.querySelectorAll("input")].map((i) => i.value).filter((v) => /^[0-9]+[.][0-9]$/.test(v));
-  if (!t.length) return false;
-  window.__clock0 ??= t[0];
-  return t[0] !== window.__clock0;
-}"""
+_CLOCK = "() => Number(document.querySelector('[role=slider]')?.getAttribute('aria-valuenow') ?? -1)"
+"""The playback bar's clock [s] (its slider's value; -1 before the bar exists)."""
 
 
 def test_the_page_plays_from_disk_with_the_network_refused(browser, published, tmp_path):  # noqa: F811
@@ -66,20 +61,25 @@ def test_the_page_plays_from_disk_with_the_network_refused(browser, published, t
     context.add_init_script(COUNT_DRAWS)
     page = context.new_page()
     page.on("pageerror", lambda e: errors.append(str(e)))
+    # The test drives the page's clock: viser plays by a timer that a loaded machine's Chromium fires about once a
+    # second, longer than this recording's loop (0.73 s), so each firing would start the loop again.
+    page.clock.install()
     try:
         page.goto(path.as_uri())
         page.wait_for_selector("canvas", timeout=1000 * HANG_S)
         page.wait_for_function(f"window.__measured.some(t => t.includes({trial_id!r}))", timeout=1000 * HANG_S)
-        box = page.locator("canvas").first.bounding_box()  # the scene only: the playback bar's clock changes too
+        # The scene's canvas (the largest) only: the playback bar's clock changes too.
+        box = page.evaluate("""() => { const r = [...document.querySelectorAll("canvas")].map((c) => c.getBoundingClientRect())
+            .sort((p, q) => q.width * q.height - p.width * p.height)[0];
+            return {x: r.x, y: r.y, width: r.width, height: r.height}; }""")
 
         def shot():
             return np.asarray(Image.open(io.BytesIO(page.screenshot(clip=box))).convert("RGB"), dtype=np.int16)
 
-        page.wait_for_function(_CLOCK_MOVES, timeout=1000 * HANG_S)  # the playback bar's clock runs by itself
-        # Software WebGL on a loaded 2-core machine can draw under one frame a second: a new screenshot of the canvas
-        # after each new drawing, until one is drawn (not blank) and a later one differs from it (only a hang
-        # reaches HANG_S).
+        # A new screenshot of the canvas after each 100 ms of the page's clock and a new drawing, until one is drawn
+        # (not blank) and a later one differs from it (only a hang reaches HANG_S).
         a = b = None
+        clock = []
         deadline = time.monotonic() + HANG_S
         while b is None and time.monotonic() < deadline:
             drawn = draws(page)
@@ -89,10 +89,13 @@ def test_the_page_plays_from_disk_with_the_network_refused(browser, published, t
             elif a is not None and np.abs(a - img).max() > 30:
                 b = img
             if b is None:
+                page.clock.run_for(100)
+                clock.append(page.evaluate(_CLOCK))
                 next_draw(page, drawn)
         assert refused == [] and errors == []
         assert a is not None, "the canvas is drawn, not blank"
         assert b is not None, "a later drawing of the canvas differs: it plays"
+        assert max(clock, default=0.0) > 0.0, "the playback bar's clock moved"
         assert any(f"trial {trial_id} · online" in t for t in page.evaluate("window.__measured"))
     except AssertionError:
         page.screenshot(path=str(tmp_path / "published.png"))
