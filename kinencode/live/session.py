@@ -1,13 +1,10 @@
 """A live session: an input transport feeding a :class:`LiveEngine`, the altered and joint streams going out.
 
 Threads: one reads the input, runs the engine (the only one touching it) and, right after each altered sample went
-out, solves that sample's IK and sends the joints; one does the TCP housekeeping (accepting output clients, flushing
-their buffers). Every send is non-blocking, so the output never blocks the input. The IK runs inline because it is
-bounded (a few warm-started iterations of a solver set up once, :class:`kinencode.robots.ik.StreamSolver`), while a
-hand-over to an IK thread adds a wait for the interpreter's scheduling to every joint sample. ``ik_thread=True`` keeps
-that hand-over, through a bounded queue that drops the oldest pose; ``kinencode bench --only live`` measures both
-designs side by side, with liblsl's own relay and the session's own work per sample (``session_work``). While a
-session runs, BLAS is limited to one thread (:mod:`kinencode._threads`).
+out, solves that sample's IK and sends the joints (``ik_thread=True``: in a thread of its own, fed by a bounded queue
+that drops the oldest pose); one does the TCP housekeeping (accepting output clients, flushing their buffers). Every
+send is non-blocking. While a session runs, BLAS is limited to one thread (:mod:`kinencode._threads`). Why the IK
+runs inline: docs/rationale.md, "live/session.py".
 """
 
 from __future__ import annotations
@@ -232,10 +229,16 @@ class LiveSession:
             self._send_joints(t, seq, p)
 
     def wait_for_output_client(self, timeout: float | None = None) -> bool:
-        """Block until a client reads the altered TCP stream (or ``timeout`` [s]); whether one does."""
-        if self._tcp_out is None:
-            raise InputError("this session has no TCP output (sink='tcp' with an out_port)")
-        return self._tcp_out.wait_clients(1, timeout)
+        """Block until a reader takes the altered stream on every output transport (a TCP client, an LSL inlet), or
+        ``timeout`` [s]; whether one does on each."""
+        end = None if timeout is None else time.monotonic() + timeout
+        left = (lambda: None) if end is None else (lambda: max(0.0, end - time.monotonic()))
+        ok = True
+        if self._tcp_out is not None:
+            ok = self._tcp_out.wait_clients(1, left())
+        if self._lsl_out is not None:
+            ok = ok and self._lsl_out.wait_for_consumers(left())
+        return ok
 
     def _run_housekeeping(self) -> None:
         outs = [o for o in (self._tcp_out, self._tcp_joints) if o is not None]
