@@ -121,3 +121,27 @@ def test_a_stored_payload_that_is_valid_json_but_wrong_is_refused(ranked, tmp_pa
     (copy / "manifest.json").write_text(json.dumps(manifest))
     with pytest.warns(StoredResultsWarning, match="corrupt"):
         assert stored_results(load_bundle(copy), study) is None
+
+
+def test_the_embedded_bundles_stored_results_are_what_this_code_computes(monkeypatch):
+    """The shipped ranking is not stale: the embedded bundle's stored trial menu, and its stored rows of
+    `offline_retimed` (the README's and export's method), are what this kinencode computes now. When this fails,
+    refresh them: `kinencode rank --bundle assets/bundle`."""
+    import numpy as np
+
+    from kinencode.defaults import load_bundle as load_embedded, load_study
+    from kinencode.stimuli.precomputed import menu_summaries
+
+    bundle, study = load_embedded(), load_study()
+    stored = stored_results(bundle, study)
+    assert stored is not None, "the embedded bundle carries no stored results for the embedded study"
+    menu = menu_summaries(bundle, study)
+    got = stored.summaries()
+    assert list(got) == menu["trials"]
+    np.testing.assert_allclose([got[t][1:] for t in menu["trials"]],
+                               np.c_[menu["eps_original"], menu["best_c"], menu["final_distance"]], rtol=0, atol=1e-9)
+    assert [got[t][0] for t in menu["trials"]] == menu["e_des"]
+    computed = rank_trials(bundle, study, methods=["offline_retimed"], e_des=1, sort_by="closeness", stored=False)
+    _no_computing(monkeypatch)
+    assert _canon(rank_trials(bundle, study, methods=["offline_retimed"], e_des=1, sort_by="closeness")) == \
+        _canon(computed)
