@@ -358,7 +358,7 @@ def _cli_cases() -> list[Case]:
         Case("cli", "missing_output_folder", _alter("--trial", TRIAL, out="nodir/out.csv"),
              r"nodir/out\.csv: the folder .*nodir does not exist"),
         Case("cli", "train_one_class", _train(12, (1,)), r"study\.csv: the set has only class 1"),
-        Case("cli", "train_two_trials", _train(2, (1, 0)), r"study\.csv.*has only class"),
+        Case("cli", "train_two_trials", _train(2, (1, 0)), r"study\.csv: three splits by trial need 3 trials, has 2"),
     ]
 
 
