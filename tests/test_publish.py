@@ -145,7 +145,7 @@ def test_export_html_adds_a_page_per_stimulus_and_an_index_linking_them(comp, tm
     from kinencode.stimuli import export_stimuli
     from kinencode_app.publish import stimulus_html
 
-    out = export_stimuli(comp.bundle, comp.study, tmp_path / "set", n=1, methods=("online",), video="none",
+    out = export_stimuli(comp.bundle, comp.study, tmp_path / "set", n=1, methods=("offline_retimed",), video="none",
                          html=stimulus_html, progress=False)
     manifest = json.loads((out / "manifest.json").read_text())
     pages = [s["files"]["html"] for s in manifest["stimuli"]]

@@ -105,7 +105,7 @@ def _probe(path: Path) -> dict:
 def exported(pair, tmp_path_factory):
     bundle, study = pair
     out = tmp_path_factory.mktemp("stim") / "set"
-    return export_stimuli(bundle, study, out, n=5, methods=("online",), fps=50, seed=1, progress=False)
+    return export_stimuli(bundle, study, out, n=5, methods=("offline_retimed",), fps=50, seed=1, progress=False)
 
 
 @pytest.fixture(scope="module")
@@ -131,9 +131,9 @@ def test_export_writes_every_file_and_each_reloads(exported, pair):
     assert manifest["kind"] == "kinencode-stimuli" and len(manifest["trials"]) == 5
     stims = manifest["stimuli"]
     test = [s for s in stims if s["phase"] == "test"]
-    assert len(test) == 10 and {s["method"] for s in test} == {"original", "online"}
+    assert len(test) == 10 and {s["method"] for s in test} == {"original", "offline_retimed"}
     practice = [s for s in stims if s["phase"] == "practice"]  # other trials, one version each (issue 23)
-    assert len(practice) == 2 and {s["method"] for s in practice} == {"original", "online"}
+    assert len(practice) == 2 and {s["method"] for s in practice} == {"original", "offline_retimed"}
     assert not {s["trial"] for s in practice} & set(manifest["trials"])
     for s in stims:
         files = s["files"]
@@ -280,9 +280,10 @@ def test_default_export_picks_usable_held_out_stimuli_close_to_the_original(pair
     chosen = sel["chosen"]
     assert [c["trial"] for c in chosen] == manifest["trials"] and len(chosen) == n
     assert all(c["usable"] for c in chosen)
-    held = [r.trial for r in ranking if stimuli.usable(r) and r.held_out]
-    if len(held) >= n:
-        assert all(c["held_out"] for c in chosen)
+    # Held-out trials first, within the spread over participants: by participant split the held-out trials are a
+    # few people's (the test split's), so each of them gives its held-out trials up to the per-person cap.
+    held_people = {r.participant for r in ranking if stimuli.usable(r) and r.held_out}
+    assert sum(c["held_out"] for c in chosen) >= min(n, len(held_people))
     assert len({c["participant"] for c in chosen}) == min(n, len({r.participant for r in ranking}))
     with open(out / "conditions.csv", newline="") as f:
         rows = list(csv.DictReader(f))
