@@ -614,10 +614,12 @@ def live() -> None:
     _live_cli(["--help"])
 
 
-def _live_cli(args: list[str]) -> None:
+def _live_cli(args: list[str], box: _HeldUntilRun | None = None) -> None:
     from kinencode.cli.live import live_replay, live_run
 
-    tyro.extras.subcommand_cli_from_dict({"run": _released(live_run), "replay": _released(live_replay)},
+    if box is not None:
+        live_run, live_replay = _released(live_run, box), _released(live_replay, box)
+    tyro.extras.subcommand_cli_from_dict({"run": live_run, "replay": live_replay},
                                          prog="kinencode live", args=args,
                                          description="Alter a motion-capture stream in real time, or replay recorded trials.")
 
@@ -653,16 +655,12 @@ class _HeldUntilRun(io_.StringIO):
         return self.running and self.real.isatty()
 
 
-_HELD: list[_HeldUntilRun] = []
-
-
-def _released(command):
-    """``command`` for tyro, releasing the held stderr when it starts (parsing is over by then)."""
+def _released(command, box: _HeldUntilRun):
+    """``command`` for tyro, releasing ``box`` (the held stderr) when it starts: parsing is over by then."""
 
     @functools.wraps(command)
     def run(*args, **kwargs):
-        if _HELD:
-            _HELD[-1].release()
+        box.release()
         return command(*args, **kwargs)
 
     return run
@@ -676,13 +674,12 @@ def _parse_and_run(args: list[str]) -> None:
     the commands' stderr (progress bars, warnings) as it is written.
     """
     box = _HeldUntilRun(sys.stderr)
-    _HELD.append(box)
     try:
         with contextlib.redirect_stderr(box):
             if args[:1] == ["live"]:  # two levels: `kinencode live run …`, `kinencode live replay …`
-                _live_cli(args[1:])
+                _live_cli(args[1:], box)
             else:
-                commands = {name: _released(fn) for name, fn in COMMANDS.items()}
+                commands = {name: _released(fn, box) for name, fn in COMMANDS.items()}
                 tyro.extras.subcommand_cli_from_dict(commands, prog="kinencode", args=args, description=DESCRIPTION)
     except SystemExit as e:
         if not box.running and e.code not in (0, None) and box.getvalue().strip():
@@ -690,8 +687,6 @@ def _parse_and_run(args: list[str]) -> None:
         if not box.running:
             box.release()
         raise
-    finally:
-        _HELD.pop()
     if not box.running:
         box.release()
 
