@@ -83,11 +83,13 @@ def _label(text: str, path: Path, trial_id: str, line: str) -> int | None:
     return int(value)
 
 
-def _read_rows(reader: csv.DictReader, path: Path) -> tuple[list[str], dict[str, list[dict[str, str]]]]:
-    """(columns, rows by trial id, in order): checks the header, then that every row has the header's cells."""
-    if reader.fieldnames is None:
+def _read_rows(reader, path: Path) -> tuple[list[str], dict[str, list[list[str]]], dict[str, list[int]]]:
+    """(columns, rows by trial id in order, their line numbers): checks the header, then that every row has the
+    header's cells. Rows stay lists (no dict per row: a 650-trial study has 65 000 of them)."""
+    header = next(reader, None)
+    if header is None:
         raise InputError(f"{path}: empty file, expected a header {','.join(_BASE + _POS)}")
-    cols = [c.strip() for c in reader.fieldnames]
+    cols = [c.strip() for c in header]
     missing = [c for c in ("trial", "t") if c not in cols]
     if missing:
         hint = ""
@@ -99,26 +101,41 @@ def _read_rows(reader: csv.DictReader, path: Path) -> tuple[list[str], dict[str,
         raise InputError(f"{path}: missing column(s) {', '.join(missing)}{hint}; has {shown!r}")
     if not (all(c in cols for c in _POS) or all(c in cols for c in _VEL)):
         raise InputError(f"{path}: needs x,y,z (m) and/or vx,vy,vz (m/s) columns; has {', '.join(cols)}")
-    reader.fieldnames = cols
-    rows: dict[str, list[dict[str, str]]] = {}
+    width, trial_col = len(cols), cols.index("trial")
+    rows: dict[str, list[list[str]]] = {}
+    lines: dict[str, list[int]] = {}
     for row in reader:
-        lineno = reader.line_num
-        if None in row:
-            raise InputError(f"{path}: line {lineno} has more cells than the header")
-        if None in row.values():
-            raise InputError(f"{path}: line {lineno} has fewer cells than the header ({len(cols)})")
-        row["_line"] = str(lineno)
-        rows.setdefault(row["trial"], []).append(row)
-    return cols, rows
+        if not row:  # a blank line, skipped as csv.DictReader does
+            continue
+        if len(row) != width:
+            lineno = reader.line_num
+            if len(row) > width:
+                raise InputError(f"{path}: line {lineno} has more cells than the header")
+            raise InputError(f"{path}: line {lineno} has fewer cells than the header ({width})")
+        key = row[trial_col]
+        if key not in rows:
+            rows[key], lines[key] = [], []
+        rows[key].append(row)
+        lines[key].append(reader.line_num)
+    return cols, rows, lines
+
+
+def _number_column(trows: list[list[str]], index: int) -> np.ndarray | None:
+    """The column as floats when every cell is a finite number, else None (the caller then names the bad cell)."""
+    try:
+        out = np.array([r[index] for r in trows], dtype=float)
+    except (TypeError, ValueError):
+        return None
+    return out if np.isfinite(out).all() else None
 
 
 def read_csv(path: str | Path, *, dt: float | None = None) -> TrialSet:
     """Read a tidy CSV [m, m/s, s]; errors name the file, the trial and the row."""
     path = Path(path)
     with _open_text(path) as f:
-        reader = csv.DictReader(f)
+        reader = csv.reader(f)
         try:
-            cols, rows = _read_rows(reader, path)
+            cols, rows, lines = _read_rows(reader, path)
         except (UnicodeDecodeError, EOFError, zlib.error, gzip.BadGzipFile, csv.Error) as e:
             where = f"near line {reader.line_num + 1}: " if reader.line_num else ""
             raise InputError(f"{path}: {where}{_decode_problem(e)}") from None
@@ -127,41 +144,51 @@ def read_csv(path: str | Path, *, dt: float | None = None) -> TrialSet:
     if not rows:
         raise InputError(f"{path}: no samples")
 
+    at = {c: i for i, c in enumerate(cols)}
     numeric = set(_BASE[3:] + _POS + _VEL)
     meta_cols = [c for c in cols if c not in set(_BASE) | numeric | set(_START) | set(SAMPLE_EXTRAS)]
+    label_at, participant_at = at.get("label"), at.get("participant")
     trials = []
     for trial_id, trows in rows.items():
+        tlines = lines[trial_id]
+
         def column(name: str) -> np.ndarray:
-            out = np.empty(len(trows))
-            for i, r in enumerate(trows):
+            out = _number_column(trows, at[name])
+            if out is not None:
+                return out
+            for r, line in zip(trows, tlines):  # the first cell that is not a finite number, named
                 try:
-                    out[i] = float(r[name])
+                    value = float(r[at[name]])
                 except (TypeError, ValueError):
-                    raise InputError(f"{path}: trial {trial_id}, line {r['_line']}: column {name} is not a number: {r[name]!r}") from None
-                if not math.isfinite(out[i]):
-                    raise InputError(f"{path}: trial {trial_id}, line {r['_line']}: column {name} is not finite (a gap?)")
-            return out
+                    raise InputError(f"{path}: trial {trial_id}, line {line}: column {name} is not a number: "
+                                     f"{r[at[name]]!r}") from None
+                if not math.isfinite(value):
+                    raise InputError(f"{path}: trial {trial_id}, line {line}: column {name} is not finite (a gap?)")
+            raise AssertionError("unreachable: a column that fails as a whole has a failing cell")
 
         t = column("t")
         if len(t) > 1 and np.any(np.diff(t) <= 0):
             bad = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
-            raise InputError(f"{path}: trial {trial_id}, line {trows[bad]['_line']}: time does not increase")
+            raise InputError(f"{path}: trial {trial_id}, line {tlines[bad]}: time does not increase")
         # The rate is what a lab sets (100 Hz); rounding it undoes the float noise of the written times.
         trial_dt = dt if dt is not None else (1.0 / round(1.0 / float(np.median(np.diff(t))), 3) if len(t) > 1 else 0.01)
         meta: dict[str, Any] = {}
         for c in meta_cols:
-            values = {r[c] for r in trows}
+            values = {r[at[c]] for r in trows}
             if len(values) != 1:
                 raise InputError(f"{path}: trial {trial_id}: column {c!r} is not constant within the trial")
             v = values.pop()
             if v != "":
                 meta[c] = _parse_value(v)
-        label = _label(trows[0].get("label", "") or "", path, trial_id, trows[0]["_line"])
-        changed = next((r for r in trows if (r.get("label") or "").strip() != (trows[0].get("label") or "").strip()), None)
-        if changed is not None:
-            raise InputError(f"{path}: trial {trial_id}, line {changed['_line']}: the label changes within the trial "
-                             f"({trows[0].get('label')!r}, then {changed.get('label')!r})")
-        participant = trows[0].get("participant", "") or ""
+        first_label = trows[0][label_at] if label_at is not None else ""
+        label = _label(first_label, path, trial_id, str(tlines[0]))
+        if label_at is not None:
+            first = first_label.strip()
+            changed = next((i for i, r in enumerate(trows) if r[label_at].strip() != first), None)
+            if changed is not None:
+                raise InputError(f"{path}: trial {trial_id}, line {tlines[changed]}: the label changes within the trial "
+                                 f"({first_label!r}, then {trows[changed][label_at]!r})")
+        participant = trows[0][participant_at] if participant_at is not None else ""
         pos = np.stack([column(c) for c in _POS], 1) if has_pos else None
         vel = np.stack([column(c) for c in _VEL], 1) if has_vel else None
         try:
@@ -170,7 +197,7 @@ def read_csv(path: str | Path, *, dt: float | None = None) -> TrialSet:
             elif pos is not None:
                 trial = Trial.from_position(trial_id, participant, label, trial_dt, pos, **meta)
             else:
-                p0 = [float(trows[0][c]) if c in cols and trows[0][c] != "" else 0.0 for c in _START]
+                p0 = [float(trows[0][at[c]]) if c in at and trows[0][at[c]] != "" else 0.0 for c in _START]
                 trial = Trial.from_velocity(trial_id, participant, label, trial_dt, vel, p0, **meta)
         except ValueError as e:
             raise InputError(f"{path}: {e}") from None
@@ -204,11 +231,13 @@ def write_csv(trials: TrialSet | list[Trial], path: str | Path, *, extras: dict[
             label = "" if tr.label is None else str(tr.label)
             ex = (extras or {}).get(tr.id, {})
             meta = [_format_value(tr.metadata[k]) if k in tr.metadata else "" for k in meta_cols]
+            # Python floats: the csv module writes them as repr does, the shortest text that reads back exactly.
+            times = [repr(round(i * tr.dt, 12)) for i in range(tr.n_samples)]
+            samples = np.hstack([tr.position, tr.velocity]).astype(float).tolist()
+            columns = [np.asarray(ex[k], dtype=float).tolist() if k in ex else None for k in extra_cols]
+            head = [tr.id, tr.participant, label]
             for i in range(tr.n_samples):
-                row = [tr.id, tr.participant, label, repr(round(i * tr.dt, 12))]
-                row += [repr(float(x)) for x in tr.position[i]] + [repr(float(x)) for x in tr.velocity[i]]
-                row += [repr(float(ex[k][i])) if k in ex else "" for k in extra_cols]
-                w.writerow(row + meta)
+                w.writerow(head + [times[i]] + samples[i] + [("" if c is None else c[i]) for c in columns] + meta)
         if gz:
             f.close()
     return Path(path)
