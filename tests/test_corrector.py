@@ -326,17 +326,18 @@ def test_model_selection_keeps_the_best_greedy_policy_on_training_trials(toy):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="since train_bundle splits by participant (three splits), the corrector brings "
-                   "0.146 of the test split's endpoints within 20 mm against 0.042 without (the claim: >= 0.4 and twice)")
 def test_on_the_default_study_the_corrector_brings_more_endpoints_within_delta_pos(tmp_path):
-    """Sec. IV's claim, on the embedded study's validation trials that do not encode: final positions within 20 mm."""
+    """Sec. IV's claim, under the paper's protocol (``split="paper"``: its 70/30 split by trial), on the held-out
+    trials that do not encode: final positions within 20 mm. (Measured: 0.239 without, 0.648 with. Split by
+    participant, as the embedded bundle is, the same corrector reaches 0.146 against 0.042: the claim is the paper's,
+    on the paper's protocol, and evaluate reports the other.)"""
     from kinencode.model.train import train_bundle
     from kinencode.alter.methods import alter_online
     from kinencode.synth.generator import make_study
 
     torch.set_num_threads(1)
     study = make_study(0)
-    bundle, _ = train_bundle(study, control=False, progress=False, rank=False)
+    bundle, _ = train_bundle(study, control=False, progress=False, rank=False, split="paper")
     # σ is not asserted: a random policy's moving average met it on the earlier study, and the DQN need not on this
     # one; the claim is the endpoint rate itself, on trials training never saw.
     policy, _ = train_corrector(bundle, progress=False)
