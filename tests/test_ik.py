@@ -145,8 +145,11 @@ def test_joint_csv_round_trips(tmp_path):
 
 
 @pytest.mark.parametrize("name", ["panda", pytest.param("avatar", marks=pytest.mark.xfail(
-    strict=True, reason="on the new embedded study the avatar's largest joint step between 100 Hz frames is 0.162 rad "
-                        "(bound 0.1): not yet investigated"))])
+    strict=True, reason="one trial of the embedded study, P012_T003, reaches up to 5 cm beyond the avatar's arm (its "
+                        "frames 80-100 are 34-50 mm off even from home with 1000 iterations): the elbow straightens at "
+                        "the edge of reach by 0.162 rad in one 100 Hz frame (bound 0.1; every other trial 0.070 or "
+                        "less). Damping 0.05 m instead of 0.01 keeps it at 0.088, its cost in accuracy and in the live "
+                        "path's latency not yet measured"))])
 def test_every_trial_of_the_study_is_tracked(name, study_path):
     from kinencode import io
 
