@@ -26,6 +26,23 @@ def _canon(rows):
                            for c in r.checks]) for r in rows]
 
 
+def _same(got, expected, where="rows") -> None:
+    """Field by field: equal, floats to 1e-9 relative (BLAS's thread count moves the last bits of a distance; a stale
+    ranking moves them by far more)."""
+    if isinstance(expected, float) and isinstance(got, float):
+        assert math.isclose(got, expected, rel_tol=1e-9, abs_tol=1e-12), f"{where}: {got!r} != {expected!r}"
+    elif isinstance(expected, dict):
+        assert isinstance(got, dict) and list(got) == list(expected), f"{where}: keys {list(got)} != {list(expected)}"
+        for k in expected:
+            _same(got[k], expected[k], f"{where}.{k}")
+    elif isinstance(expected, (list, tuple)):
+        assert type(got) is type(expected) and len(got) == len(expected), f"{where}: {got!r} != {expected!r}"
+        for i, (g, e) in enumerate(zip(got, expected)):
+            _same(g, e, f"{where}[{i}]")
+    else:
+        assert got == expected, f"{where}: {got!r} != {expected!r}"
+
+
 @pytest.fixture(scope="module")
 def ranked(toy_bundle, toy_study, tmp_path_factory):
     """A copy of the toy bundle with the ranking added by `kinencode rank`, and the study as the command read it."""
@@ -57,10 +74,10 @@ def test_the_stored_rows_are_the_ones_rank_trials_computes(ranked, monkeypatch):
     for (e_des, sort_by), rows in expected.items():
         got = rank_trials(stored_bundle, study, e_des=e_des, sort_by=sort_by)
         assert {r.method for r in got} == set(default_methods(stored_bundle, e_des))
-        assert _canon(got) == _canon(rows)
+        _same(_canon(got), _canon(rows))
         one = default_methods(stored_bundle, e_des)[:1]
-        assert _canon(rank_trials(stored_bundle, study, e_des=e_des, methods=one, sort_by=sort_by)) == \
-            _canon([r for r in rows if r.method in one])
+        _same(_canon(rank_trials(stored_bundle, study, e_des=e_des, methods=one, sort_by=sort_by)),
+              _canon([r for r in rows if r.method in one]))
 
 
 def test_the_app_menu_reads_the_stored_summaries(ranked, monkeypatch):
@@ -143,5 +160,34 @@ def test_the_embedded_bundles_stored_results_are_what_this_code_computes(monkeyp
     assert [got[t][0] for t in menu["trials"]] == menu["e_des"]
     computed = rank_trials(bundle, study, methods=["offline_retimed"], e_des=1, sort_by="closeness", stored=False)
     _no_computing(monkeypatch)
-    assert _canon(rank_trials(bundle, study, methods=["offline_retimed"], e_des=1, sort_by="closeness")) == \
-        _canon(computed)
+    _same(_canon(rank_trials(bundle, study, methods=["offline_retimed"], e_des=1, sort_by="closeness")),
+          _canon(computed))
+
+
+def test_an_export_chooses_from_the_stored_rows_and_alters_only_the_trials_it_writes(ranked, toy_bundle, tmp_path,
+                                                                                      monkeypatch):
+    """`kinencode export` without named methods or trials on a bundle that stores its study's ranking: the method and
+    the trials come from the stored rows, and only the written trials are altered; the set is the one computing
+    everything gives."""
+    from kinencode.stimuli import export_stimuli
+    from kinencode.stimuli import select as select_module
+
+    folder, study, _ = ranked
+    options = dict(n=3, video="none", experiment=None, progress=False)
+    expected = json.loads((export_stimuli(toy_bundle, study, tmp_path / "computed", **options)
+                           / "manifest.json").read_text())
+    altered, alter = [], select_module.alter
+
+    def counted(bundle, trial, method, **kw):
+        altered.append((trial.id, method))
+        return alter(bundle, trial, method, **kw)
+
+    monkeypatch.setattr(rank_module, "ranking", lambda *a, **k: pytest.fail("ranked although the bundle stores it"))
+    monkeypatch.setattr(select_module, "alter", counted)
+    got = json.loads((export_stimuli(load_bundle(folder), study, tmp_path / "stored", **options)
+                      / "manifest.json").read_text())
+    written = {(s["trial"], s["method"]) for s in got["stimuli"] if s["method"] != "original"}
+    assert len(written) >= options["n"]
+    assert set(altered) == written and len(altered) == len(written), "altered only what the set holds, once each"
+    assert got["selection"] == expected["selection"]
+    _same(got["stimuli"], expected["stimuli"])

@@ -31,7 +31,7 @@ from kinencode.model.plausibility import Check, HumanRanges, check, figures
 from kinencode.stimuli.precomputed import FORMAT, StoredResultsWarning, menu_summaries, stored_results
 from kinencode.trials import CONTRASTS, Trial, TrialSet
 
-__all__ = ["CLOSENESS", "Ranking", "Row", "check_methods", "contrast_sets", "default_methods", "human_ranges",
+__all__ = ["CLOSENESS", "Ranking", "Row", "check_methods", "contrast_sets", "default_methods", "human_ranges", "method_rows",
            "original_row", "precompute", "rank_trials", "ranking", "row_from_json", "row_json", "rows_of", "store_ranking",
            "usable"]
 
@@ -289,7 +289,7 @@ def rank_trials(bundle: Bundle, study: TrialSet, *, methods: Iterable[str] | Non
     fields = {f.name for f in dataclasses.fields(Row)} - {"checks"}
     if sort_by not in fields | {CLOSENESS}:
         raise InputError(f"cannot sort by {sort_by!r}; choose one of {', '.join(sorted(fields | {CLOSENESS}))}")
-    rows = _rows(bundle, study, methods, e_des, online, progress, stored)
+    rows = method_rows(bundle, study, methods, e_des, online, progress=progress, stored=stored)
     keep = set(participants) if participants is not None else None
     rows = [r for r in rows if (not plausible_only or r.plausible) and (not successful_only or r.success)
             and (not held_out_only or r.held_out) and (keep is None or r.participant in keep)]
@@ -311,9 +311,10 @@ def rank_trials(bundle: Bundle, study: TrialSet, *, methods: Iterable[str] | Non
 _ROWS: dict[tuple[int, str, str, int, OnlineConfig], tuple[weakref.ref, list[Row]]] = {}
 
 
-def _rows(bundle: Bundle, study: TrialSet, methods: tuple[str, ...], e_des: int, online: OnlineConfig,
-          progress: bool, stored: bool) -> list[Row]:
-    """The rows of every method in order: the stored ones where the bundle has them, the others computed."""
+def method_rows(bundle: Bundle, study: TrialSet, methods: tuple[str, ...], e_des: int, online: OnlineConfig, *,
+                progress: bool = False, stored: bool = True) -> list[Row]:
+    """The rows of every method in order (method by method, each in the study's trial order): the stored ones where
+    the bundle has them, the others computed by :func:`ranking`."""
     found: dict[str, list[Row]] = {}
     results = stored_results(bundle, study, row_fields=ROW_FIELDS) if stored else None
     if results is not None:

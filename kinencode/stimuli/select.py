@@ -14,7 +14,7 @@ from kinencode.alter.registry import alter, available_methods
 from kinencode.model.bundle import Bundle
 from kinencode.errors import InputError
 from kinencode.alter.online import OnlineConfig
-from kinencode.stimuli.rank import CLOSENESS, Row, contrast_sets, ranking, rows_of, usable
+from kinencode.stimuli.rank import CLOSENESS, Row, contrast_sets, human_ranges, method_rows, rows_of, usable
 from kinencode.trials import Trial, TrialSet
 
 __all__ = ["ALTERED_MIN", "BEST_CANDIDATES", "CONTROL_MAX", "SELECTION_RULE", "Clarity", "best_methods", "choose",
@@ -76,10 +76,24 @@ def best_methods(bundle: Bundle, study: TrialSet, n: int, e_des: int, online: On
     """The best available method when the caller names none, and why: of :data:`BEST_CANDIDATES` the bundle can run
     for e_des, the one giving the most :func:`usable` stimuli (encode, plausible, final ≤ δ_pos)."""
     candidates = [m for m in BEST_CANDIDATES if m in available_methods(bundle, e_des)]
-    count = {m: sum(usable(r) for r in ranking(bundle, study, (m,), e_des, online).rows) for m in candidates}
+    count = {m: sum(usable(r) for r in method_rows(bundle, study, (m,), e_des, online)) for m in candidates}
     best = max(candidates, key=lambda m: (count[m], -candidates.index(m)))
     others = ", ".join(f"{m} {count[m]}" for m in candidates if m != best) or "no other candidate"
     return (best,), f"{best}: the most usable stimuli ({count[best]}; {others}) for e_des={e_des}"
+
+
+class Alterations(dict):
+    """Alterations by (trial id, method), each computed when first asked for: a stimulus set uses a few trials of the
+    ranking, and the rows that chose them may be the bundle's stored ones (the same :func:`alter` gave them)."""
+
+    def __init__(self, bundle: Bundle, study: TrialSet, e_des: int, online: OnlineConfig) -> None:
+        super().__init__()
+        self.bundle, self.study, self.e_des, self.online = bundle, study, e_des, online
+
+    def __missing__(self, key: tuple[str, str]) -> Alteration:
+        trial_id, method = key
+        self[key] = alter(self.bundle, self.study.by_id(trial_id), method, e_des=self.e_des, online=self.online)
+        return self[key]
 
 
 def choose(bundle: Bundle, study: TrialSet, trial_ids: Sequence[str], n: int, methods: tuple[str, ...],
@@ -91,25 +105,23 @@ def choose(bundle: Bundle, study: TrialSet, trial_ids: Sequence[str], n: int, me
     Raises:
         InputError: fewer than n trials qualify; the message says how many did and how many each threshold excluded.
     """
-    ranked = ranking(bundle, study, methods, e_des, online)
-    rows = {(r.trial, r.method): r for r in ranked.rows}
-    alts = dict(ranked.alterations)
+    rows = {(r.trial, r.method): r for r in method_rows(bundle, study, methods, e_des, online)}
+    alts = Alterations(bundle, study, e_des, online)
     if trial_ids:
         chosen = [study.by_id(t) for t in dict.fromkeys(trial_ids)]
-        todo = [(t, m) for t in chosen for m in methods if (t.id, m) not in alts]
-        if todo:
+        todo = [(t, m) for t in chosen for m in methods if (t.id, m) not in rows]
+        if todo:  # named trials the ranking has no row for (they encode already): scored here
             encoding, _ = contrast_sets(bundle, study, e_des)
             same = study.fingerprint() == bundle.manifest["dataset"]["fingerprint"]
-            extra = [alter(bundle, t, m, e_des=e_des, online=online) for t, m in todo]
-            for r, a in zip(rows_of(extra, ranked.ranges, encoding, set(bundle.validation_ids) if same else None), extra):
+            extra = [alts[(t.id, m)] for t, m in todo]
+            for r in rows_of(extra, human_ranges(study), encoding, set(bundle.validation_ids) if same else None):
                 rows[(r.trial, r.method)] = r
-                alts[(a.trial.id, a.method)] = a
         return chosen, rows, alts, {"rule": "trials named by the caller", "sort_by": None,
                                     "clarity": dataclasses.asdict(clarity)}
     if n < 1:
         raise InputError(f"n must be at least 1, got {n}")
     by_trial: dict[str, list[Row]] = collections.defaultdict(list)
-    for r in ranked.rows:
+    for r in rows.values():
         by_trial[r.trial].append(r)
 
     def key(t: str) -> tuple:

@@ -138,6 +138,8 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
         raise InputError(f"unknown robot {robot!r}; choose one of {', '.join(ROBOTS)}")
     if not fps > 0:
         raise InputError(f"fps must be positive, got {fps}")
+    if not trial_ids and n < 1:  # before the ranking: a wrong count fails at once, not after the work
+        raise InputError(f"n must be at least 1, got {n}")
     controls = tuple(dict.fromkeys(controls))
     unknown = [c for c in controls if c not in CONTROLS]
     if unknown:
