@@ -24,8 +24,10 @@ setup: $(STAMP) $(JSPSYCH)
 demo: $(STAMP) $(JSPSYCH)
 	$(BIN)/kinencode serve
 
+# One worker per core (at most 4), each test file on one worker (its module fixtures computed once), one BLAS/torch
+# thread per worker (tests/conftest.py).
 test: $(STAMP) $(JSPSYCH)
-	$(BIN)/python -m pytest -q -rs
+	$(BIN)/python -m pytest -q -rs -n auto --maxprocesses 4 --dist loadfile
 
 bench: $(STAMP)
 	$(BIN)/kinencode bench --json bench.json

@@ -7,6 +7,14 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # One thread per worker (make test runs one worker per core): BLAS's, OpenMP's and torch's pools in every worker
+    # otherwise take every core each, and the workers slow each other down (the fit round trip of test_synth_model
+    # ran 4.8x slower on 2 cores with 2 workers). Set before numpy and torch load; the command-line tests' child
+    # processes inherit it.
+    for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_var, "1")
+
 import numpy as np
 import pytest
 
@@ -98,3 +106,10 @@ def stream(kind, sets, velocity: np.ndarray, n: int | None = None, **options):
     padded = np.zeros((n, 3))
     padded[: min(n, len(velocity))] = velocity[:n]
     return np.array([a.push(x) for x in padded]), a
+
+
+def pytest_collection_modifyitems(config, items):
+    """The files that hold a slow test (training) run first, the others in their order: with one file per worker
+    (``make test``), a long file started last is what every other worker ends up waiting for."""
+    slow_files = {item.path for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.path not in slow_files)
