@@ -163,8 +163,9 @@ def test_every_trial_of_the_study_is_tracked(name, study_path):
 
 
 @pytest.mark.parametrize("name", ["panda", pytest.param("avatar", marks=pytest.mark.xfail(
-    strict=True, reason="on the new embedded study the avatar follows online_smooth_corrector's path with joint steps "
-                        "up to 0.128 rad (bound 0.1): not yet investigated"))])
+    strict=True, reason="the same trial as above, P012_T003 (beyond the avatar's arm; 35 mm off at worst): "
+                        "online_smooth_corrector's path of it makes the elbow step 0.128 rad (bound 0.1); the other "
+                        "782 altered paths 0.059 or less"))])
 def test_every_online_altered_path_of_the_study_is_tracked(name, study_path):
     """The altered wrist paths (with and without the corrector) stay inside the arm's or avatar's reach."""
     from kinencode import io
