@@ -138,3 +138,51 @@ def test_the_paper_split_is_kept_reproducible(toy_study):
                         progress=False, control=False, split="paper", rank=False)
     assert b.split["protocol"] == "paper" and b.select_ids == b.validation_ids
     assert b.manifest["config"]["retimed_candidates"] == 40
+
+
+def test_the_correctors_snapshots_are_chosen_on_the_select_split_and_never_see_a_test_trial(toy_study):
+    """Issue 21: every corrector (the paper's and both smooth ones) is trained on the training trials and its snapshot
+    chosen on the select split's trials; replacing every test trial leaves their weights as they were, and the
+    manifest says where each snapshot was chosen."""
+    from kinencode.corrector import CorrectorConfig
+    from kinencode.model.encoder import EncoderConfig
+
+    study = _six_people(toy_study)
+    short = CorrectorConfig(seed=1, episodes=48, select_every=16, learning_starts=256, batch_size=256)
+
+    def fit(s):
+        return train_bundle(s, encoder_config=EncoderConfig(repetitions=1, max_epochs=60, patience=10, seed=1),
+                            progress=False, control=False, reference_threshold=0.0, rank=False, corrector=short,
+                            smooth_corrector=short)[0]
+
+    base = fit(study)
+    metrics = base.manifest["metrics"]
+    assert metrics["corrector"]["selected_on"] == "select"
+    assert {metrics["smooth_corrector"][e]["selected_on"] for e in ("0", "1")} == {"select"}
+    same = fit(_replaced(study, set(base.validation_ids), 1))
+    for scheme, by_e in base.correctors.items():
+        for e, policy in by_e.items():
+            got = same.correctors[scheme][e]
+            for name, value in vars(policy).items():
+                if isinstance(value, np.ndarray):
+                    np.testing.assert_array_equal(getattr(got, name), value, err_msg=f"{scheme} {e} {name}")
+    assert same.manifest["metrics"]["corrector"] == {**metrics["corrector"], "seconds": same.manifest["metrics"]
+                                                     ["corrector"]["seconds"], "seconds_to_sigma": same.manifest[
+                                                     "metrics"]["corrector"]["seconds_to_sigma"]}
+
+
+def test_the_snapshot_is_chosen_on_the_trials_given_to_choose_not_on_the_training_ones(toy_bundle):
+    """The same training (same seed, same training trials) chosen on two different sets of trials: the training runs
+    alike, the figures the choice is made from differ, and they are the given trials' (one figure per trial)."""
+    from kinencode.corrector import CorrectorConfig, train_corrector
+
+    not_encoding, encoding = toy_bundle.sets(1)
+    cfg = CorrectorConfig(seed=2, episodes=48, select_every=16, learning_starts=256, batch_size=256)
+    rng = np.random.default_rng(3)
+    other = not_encoding[:5] * rng.uniform(0.6, 1.4, size=(5, 1, 1))
+    runs = [train_corrector(toy_bundle.tables[1], not_encoding, encoding, dt=toy_bundle.dt, encoder=toy_bundle.encoder,
+                            config=cfg, progress=False, select_trials=s)[1] for s in (None, other)]
+    assert runs[0].returns == runs[1].returns
+    assert [runs[0].summary()["selected_on"], runs[1].summary()["selected_on"]] == ["training", "select"]
+    assert [e["constraint_rate"] for e in runs[0].evaluations] != [e["constraint_rate"] for e in runs[1].evaluations]
+    assert all(abs(e["constraint_rate"] * 5 - round(e["constraint_rate"] * 5)) < 1e-9 for e in runs[1].evaluations)

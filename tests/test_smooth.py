@@ -151,7 +151,7 @@ def test_a_bundle_trains_saves_and_loads_one_smooth_corrector_per_e_des(toy_stud
     assert set(bundle.correctors["smooth"]) == {0, 1} and set(bundle.correctors["paper"]) == {1}
     for e in (0, 1):
         summary = bundle.manifest["metrics"]["smooth_corrector"][str(e)]
-        assert summary["selected_training_usable_rate"] is not None and "seconds_to_target" in summary
+        assert summary["selected_usable_rate"] is not None and "seconds_to_target" in summary
     save_bundle(bundle, tmp_path / "b")
     loaded = load_bundle(tmp_path / "b")
     trial = toy_study.partition(1)[1][0]

@@ -35,7 +35,7 @@ def bench_corrector(bundle: Bundle, study: TrialSet, *, e_des: int = 1,
     seconds = summary["seconds_to_target"]
     return [record("corrector.train_to_target", float("nan") if seconds is None else seconds, "s",
                    usable_target=cfg.usable_target, met=seconds is not None,
-                   selected_training_usable_rate=summary.get("selected_training_usable_rate"),
+                   selected_usable_rate=summary.get("selected_usable_rate"),
                    selected_constant_gain=summary.get("selected_constant_gain"), episodes_run=summary["episodes_run"],
                    seconds_total=summary["seconds"], e_des=e_des)]
 

@@ -16,7 +16,8 @@ condition of problem (15), ``‖p_h − p_a‖ ≤ δ_pos`` once the person has 
 
 The smooth scheme's corrector reuses the loop: :class:`SmoothCorrectionEnv` (:mod:`kinencode.corrector.smooth_env`)
 replays :class:`kinencode.alter.smooth.SmoothAlterer`, with 6 graded gain levels as actions;
-``train_corrector(..., smooth=True)`` selects by the usable rate on the training trials; :class:`SmoothPolicy` is its
+``train_corrector(..., smooth=True)`` selects by the usable rate on the select split's trials (``select_trials``; the
+training trials without them); :class:`SmoothPolicy` is its
 policy. Deviations from the reference implementation and the measurements behind each setting: ``docs/corrector.md``.
 """
 

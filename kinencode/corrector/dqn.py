@@ -118,18 +118,20 @@ class TrainingHistory:
     r_in: float
     r_exit: float
     evaluations: list[dict[str, float]] = dataclasses.field(default_factory=list)
-    """The model-selection runs: greedy policy on every training trial (episode, return, constraint_rate,
-    final_distance [m])."""
+    """The model-selection runs: greedy policy on every trial of the selection (``selected_on``; episode, return,
+    constraint_rate, final_distance [m])."""
     selected_episode: int | None = None
     """Episodes run when the kept weights were taken (None: the last weights, no selection)."""
     select_by: str = "return"
     """The model-selection criterion (see ``CorrectorConfig.select_by``)."""
     seconds_to_target: float | None = None
-    """Smooth corrector: wall time [s] until the kept policy first met ``usable_target`` on the training trials."""
+    """Smooth corrector: wall time [s] until the kept policy first met ``usable_target`` on the selection's trials."""
     usable_target: float | None = None
-    """The usable rate on training trials that ``seconds_to_target`` waits for."""
+    """The usable rate on the selection's trials that ``seconds_to_target`` waits for."""
     selected_index: int | None = None
     """Which of ``evaluations`` the kept weights are (several candidates can share an episode count)."""
+    selected_on: str = "training"
+    """Which trials the snapshots were chosen on: "select" (the select split's) or "training"."""
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready facts of the run (for the bundle's manifest)."""
@@ -148,11 +150,12 @@ class TrainingHistory:
             "seconds": round(float(self.seconds), 3),
             "select_by": self.select_by,
             "selected_episode": self.selected_episode,
-            "selected_training_return": None if chosen is None else float(chosen["return"]),
-            "selected_training_constraint_rate": None if chosen is None else float(chosen["constraint_rate"]),
-            "selected_training_usable_rate": None if chosen is None else chosen.get("usable_rate"),
-            "selected_training_success_rate": None if chosen is None else chosen.get("success_rate"),
-            "selected_training_plausible_rate": None if chosen is None else chosen.get("plausible_rate"),
+            "selected_on": self.selected_on,
+            "selected_return": None if chosen is None else float(chosen["return"]),
+            "selected_constraint_rate": None if chosen is None else float(chosen["constraint_rate"]),
+            "selected_usable_rate": None if chosen is None else chosen.get("usable_rate"),
+            "selected_success_rate": None if chosen is None else chosen.get("success_rate"),
+            "selected_plausible_rate": None if chosen is None else chosen.get("plausible_rate"),
             "selected_constant_gain": None if chosen is None else chosen.get("constant_gain"),
             "usable_target": self.usable_target,
             "seconds_to_target": None if self.seconds_to_target is None else round(float(self.seconds_to_target), 3),
@@ -249,33 +252,34 @@ def _smooth_evaluation(env: SmoothCorrectionEnv, q_network: QNetwork, trials: np
 
 def train_corrector(table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, *, dt: float,
                     encoder: Encoder | None = None, config: CorrectorConfig = CorrectorConfig(),
-                    progress: bool = True, smooth: bool = False,
-                    ranges: HumanRanges | None = None) -> tuple[Policy, TrainingHistory]:
+                    progress: bool = True, smooth: bool = False, ranges: HumanRanges | None = None,
+                    select_trials: np.ndarray | None = None) -> tuple[Policy, TrainingHistory]:
     """Train the corrector by DQN on D_¬e training trials (Sec. IV); returns the greedy policy and the history.
 
     ``table`` is w̃ for the wanted e_des, ``not_encoding`` and ``encoding`` its rows' and columns' velocities
     (N, H, 3) [m/s]; ``encoder`` is needed by ``select_by="joint"`` and by the smooth corrector. The policy returned
-    is the one the model selection kept (``select_by``), on training trials only.
+    is the one the model selection kept (``select_by``): on ``select_trials``, the select split's D_¬e velocities
+    (N, H, 3) [m/s], when given, else on the training trials (the paper's protocol, which has no select split).
 
     ``smooth`` trains the graded corrector of the smooth scheme (:class:`SmoothCorrectionEnv`, a
-    :class:`SmoothPolicy`) and selects by ``select_by="usable"``: the fraction of training trials that encode, end
-    within δ_pos and pass every plausibility check against ``ranges`` (the training trials' own human ranges). The
+    :class:`SmoothPolicy`) and selects by ``select_by="usable"``: the fraction of the selection's trials that encode,
+    end within δ_pos and pass every plausibility check against ``ranges`` (the training trials' human ranges). The
     candidates are the greedy network every ``select_every`` episodes and, first, the constant policies that hold one
-    gain level throughout (a network with a zero-weight head), so the kept policy is never worse on the training
-    trials than the best fixed gain. Each episode leaves its own trial out of the candidates for η.
+    gain level throughout (a network with a zero-weight head), so the kept policy is never worse on the selection's
+    trials than the best fixed gain. Each training episode leaves its own trial out of the candidates for η.
     """
     e_des = table.e_des
     if smooth:
         env = SmoothCorrectionEnv(table, not_encoding, encoding, dt=dt, encoder=encoder, config=config,
                                   leave_one_out=True, ranges=ranges)
         eval_env = SmoothCorrectionEnv(table, not_encoding, encoding, dt=dt, encoder=encoder, config=config,
-                                       leave_one_out=True, ranges=ranges)
+                                       leave_one_out=True, ranges=ranges, humans=select_trials)
         n_state, n_actions = SmoothCorrectionEnv.n_state, SmoothCorrectionEnv.n_actions
     else:
         env = CorrectionEnv(table, not_encoding, encoding, dt=dt, config=config)
-        eval_env = CorrectionEnv(table, not_encoding, encoding, dt=dt, config=config)
+        eval_env = CorrectionEnv(table, not_encoding, encoding, dt=dt, config=config, humans=select_trials)
         n_state, n_actions = N_STATE, len(ALPHAS)
-    all_trials = np.arange(len(not_encoding))
+    all_trials = np.arange(len(not_encoding) if select_trials is None else len(select_trials))
     rng = np.random.default_rng(config.seed)
     with torch.random.fork_rng():
         torch.manual_seed(config.seed)
@@ -403,5 +407,6 @@ def train_corrector(table: WTable, not_encoding: np.ndarray, encoding: np.ndarra
         selected, selected_index = best[2], best[3]
     history = TrainingHistory(returns, epsilons, config.sigma, config.average_window, reached, seconds_to_sigma,
                               time.perf_counter() - start, env.k_s, env.r_in, env.r_exit, evaluations, selected,
-                              select_by, seconds_to_target, config.usable_target if smooth else None, selected_index)
+                              select_by, seconds_to_target, config.usable_target if smooth else None, selected_index,
+                              "training" if select_trials is None else "select")
     return policy_of(q_network, k_s=env.k_s, config=config, kind=SmoothPolicy if smooth else Policy), history

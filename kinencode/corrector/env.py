@@ -14,8 +14,8 @@ from kinencode.corrector.config import CorrectorConfig
 from kinencode.errors import InputError
 from kinencode.alter.online import correction
 
-__all__ = ["ALPHAS", "N_STATE", "CorrectionEnv", "episode_constants", "reward", "semi_mdp_step", "settling_time",
-           "shaping_constants", "state"]
+__all__ = ["ALPHAS", "N_STATE", "CorrectionEnv", "episode_constants", "episode_humans", "reward", "semi_mdp_step",
+           "settling_time", "shaping_constants", "state"]
 
 ALPHAS = np.array([[(a >> i) & 1 for i in range(3)] for a in range(8)], dtype=np.float64)
 """The 8 actions: row a is α ∈ {0,1}³ with α_i = bit i of a (x, y, z)."""
@@ -84,6 +84,21 @@ def episode_constants(not_encoding: np.ndarray, encoding: np.ndarray,
     return k_s, r_in, r_exit, t_end
 
 
+def episode_humans(humans: np.ndarray, horizon: int) -> np.ndarray:
+    """Human streams (N, H', 3) [m/s] for an environment of ``horizon`` samples: zero-padded to it, or refused when
+    they move beyond it."""
+    humans = np.asarray(humans, np.float64)
+    if humans.ndim != 3 or humans.shape[2] != 3 or not len(humans):
+        raise InputError(f"the episodes' human streams must be (N, H, 3) with N > 0, got {humans.shape}")
+    if humans.shape[1] > horizon:
+        if np.any(humans[:, horizon:]):
+            raise InputError(f"a human stream moves after the environment's horizon of {horizon} samples")
+        humans = humans[:, :horizon]
+    out = np.zeros((len(humans), horizon, 3))
+    out[:, : humans.shape[1]] = humans
+    return out
+
+
 def semi_mdp_step(env, action: np.ndarray, *, then: np.ndarray | None):
     """From a decision instant to the next one (or the time limit): ``action`` on the first sample, ``then`` on the
     held ones. Returns (state at the next decision, R = Σ_k γ^k r_k, γ^m with m the samples held, terminated,
@@ -121,14 +136,17 @@ class CorrectionEnv:
         encoding: D_e velocities (N_e, H, 3) [m/s], the table's columns in order.
         dt: sampling time [s].
         config: the reward, horizon and online settings.
+        humans: the episodes' human streams (N, H, 3) [m/s], when they are not the table's rows (the select split's
+            D_¬e trials, on which the snapshots are chosen); default: ``not_encoding``.
     """
 
     def __init__(self, table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, *, dt: float,
-                 config: CorrectorConfig = CorrectorConfig()) -> None:
+                 config: CorrectorConfig = CorrectorConfig(), humans: np.ndarray | None = None) -> None:
         self.table, self.config, self.dt = table, config, dt
         self._ne = np.asarray(not_encoding, np.float64)
         self._en = np.asarray(encoding, np.float64)
         self.horizon = self._ne.shape[1]
+        self._humans = self._ne if humans is None else episode_humans(humans, self.horizon)
         self.k_s, self.r_in, self.r_exit, self.t_end = episode_constants(self._ne, self._en, config)
 
     @property
@@ -137,12 +155,12 @@ class CorrectionEnv:
         return (self.t - self.config.online.t0) % self.config.online.delta_t == 0
 
     def reset(self, trials: np.ndarray) -> np.ndarray:
-        """Start one episode per D_¬e index in ``trials`` (B,); run the pass-through up to T0; return ξ(T0) (B, 13)."""
+        """Start one episode per human index in ``trials`` (B,); run the pass-through up to T0; return ξ(T0) (B, 13)."""
         trials = np.asarray(trials, dtype=np.int64)
         b = len(trials)
         length = max(self.horizon, self.t_end)
         self.v_h_all = np.zeros((b, length, 3))
-        self.v_h_all[:, : self.horizon] = self._ne[trials]
+        self.v_h_all[:, : self.horizon] = self._humans[trials]
         self.trials = trials
         self.t = 0
         self.c = np.ones(b)
@@ -219,5 +237,5 @@ class CorrectionEnv:
     @property
     def final_time(self) -> np.ndarray:
         """t at which each episode's p is judged, H − 1 with H = max(len v_h, len v_r) (as ``evaluate``), (B,)."""
-        h = np.maximum(signals.signal_length(self._ne[self.trials]), signals.signal_length(self._en[self.reference]))
+        h = np.maximum(signals.signal_length(self._humans[self.trials]), signals.signal_length(self._en[self.reference]))
         return np.minimum(np.asarray(h, np.int64) - 1, self.t_end)

@@ -19,7 +19,7 @@ from kinencode import signals
 from kinencode.model import blending
 from kinencode.model.blending import WTable, blend
 from kinencode.corrector.config import CorrectorConfig
-from kinencode.corrector.env import episode_constants, reward, semi_mdp_step, state
+from kinencode.corrector.env import episode_constants, episode_humans, reward, semi_mdp_step, state
 from kinencode.model.plausibility import HumanRanges, figures
 from kinencode.alter.smooth import REST, aim_correction, min_jerk, ramp, remaining, rested_references, resting
 
@@ -92,6 +92,9 @@ class SmoothCorrectionEnv:
             trial as it would a new person's, whose future η only predicts; without it η is the trial itself from
             T0 on and the predicted end is exact). The episode is then the alterer run on D_¬e without that trial.
         ranges: the human ranges of the plausibility reward (None: that term is 0).
+        humans: the episodes' human streams (N, H, 3) [m/s], when they are not the table's rows (the select split's
+            D_¬e trials, on which the snapshots are chosen; never among η's candidates, so ``leave_one_out`` has
+            nothing to leave out); default: ``not_encoding``.
     """
 
     n_state = N_SMOOTH_STATE
@@ -99,14 +102,16 @@ class SmoothCorrectionEnv:
 
     def __init__(self, table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, *, dt: float,
                  encoder: Encoder | None = None, config: CorrectorConfig = CorrectorConfig(),
-                 leave_one_out: bool = False, ranges: HumanRanges | None = None) -> None:
+                 leave_one_out: bool = False, ranges: HumanRanges | None = None,
+                 humans: np.ndarray | None = None) -> None:
         self.table, self.config, self.dt, self.encoder, self.ranges = table, config, dt, encoder, ranges
-        self.leave_one_out = leave_one_out
+        self.leave_one_out = leave_one_out and humans is None
         self.e_des = table.e_des
         self._ne = np.asarray(not_encoding, np.float64)
         self._en = np.asarray(encoding, np.float64)
         self.horizon = self._ne.shape[1]
-        self._ne_len = np.asarray(signals.signal_length(self._ne), np.int64)
+        self._humans = self._ne if humans is None else episode_humans(humans, self.horizon)
+        self._humans_len = np.asarray(signals.signal_length(self._humans), np.int64)
         self._en_len = np.asarray(signals.signal_length(self._en), np.int64)
         # Exactly what SmoothAlterer reads for its one reference: the references brought to rest, what is to come.
         self._en_rest, self._d_ref, self._l_ref = rested_references(self._en, dt, self.horizon)
@@ -119,12 +124,12 @@ class SmoothCorrectionEnv:
         return self.t >= self.config.online.t0 and (self.t - self.config.online.t0) % self.config.online.delta_t == 0
 
     def reset(self, trials: np.ndarray) -> np.ndarray:
-        """Start one episode per D_¬e index (B,); run the pass-through up to T0; return the state at T0 (B, 18)."""
+        """Start one episode per human index (B,); run the pass-through up to T0; return the state at T0 (B, 18)."""
         trials = np.asarray(trials, dtype=np.int64)
         b = len(trials)
         length = max(self.horizon, self.t_end) + 1
         self.v_h_all = np.zeros((b, length, 3))
-        self.v_h_all[:, : self.horizon] = self._ne[trials]
+        self.v_h_all[:, : self.horizon] = self._humans[trials]
         self.v_a_all = np.zeros((b, length, 3))
         self.c_all = np.ones((b, length))
         self.g_all = np.zeros((b, length))
@@ -164,7 +169,7 @@ class SmoothCorrectionEnv:
     @property
     def final_time(self) -> np.ndarray:
         """t at which each episode's endpoint is judged, H − 1 with H = max(len v_h, len v_r) (as ``evaluate``)."""
-        h = np.maximum(self._ne_len[self.trials], self._en_len[self.reference])
+        h = np.maximum(self._humans_len[self.trials], self._en_len[self.reference])
         return np.minimum(h - 1, self.t_end)
 
     def state(self) -> np.ndarray:

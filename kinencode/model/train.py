@@ -106,8 +106,10 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
 
     With a ``corrector`` config, the DQN corrector of Sec. IV is trained for e_des = 1 on the bundle's own training
     trials and kept with its training history, and the smooth scheme's graded corrector is trained once per e_des
-    (``smooth_corrector``, default: ``corrector`` with :data:`SMOOTH_TRAINING`), selected on the training trials by
-    the usable rate against the training trials' own human ranges; None leaves the bundle without correctors.
+    (``smooth_corrector``, default: ``corrector`` with :data:`SMOOTH_TRAINING`), selected by the usable rate against
+    the training trials' human ranges. Every corrector is trained on the training trials and its snapshot chosen on
+    the select split's (on the training trials under ``paper``, which has none); None leaves the bundle without
+    correctors.
 
     ``contrast`` picks the classes from metadata (e.g. "cs+_vs_cs-"); by default the study's own labels.
     With ``control`` and CS− trials present, a second network is trained on the control contrast and its
@@ -194,9 +196,18 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
         (CANDIDATES, {"retimed_candidates": "fixed (the paper's protocol has no select split)"}) if split == "paper"
         else _choose_candidates(bundle, data.subset([by_id[i] for i in select_ids]), progress=progress))
     if corrector is not None:
+        chooser_set = None if split == "paper" else data.subset([by_id[i] for i in select_ids])
+
+        def choosing(e: int) -> np.ndarray | None:
+            """The select split's trials that do not encode e: the correctors' snapshots are chosen on them."""
+            if chooser_set is None:
+                return None
+            return chooser_set.subset(chooser_set.labels == 1 - e).velocities(horizon)
+
         not_encoding, encoding = bundle.sets(1)
         bundle.correctors["paper"][1], bundle.corrector_history = train_corrector(
-            tables[1], not_encoding, encoding, dt=bundle.dt, encoder=encoder, config=corrector, progress=progress)
+            tables[1], not_encoding, encoding, dt=bundle.dt, encoder=encoder, config=corrector, progress=progress,
+            select_trials=choosing(1))
         metrics["corrector"] = bundle.corrector_history.summary()
         manifest["config"]["corrector"] = dataclasses.asdict(corrector)
         smooth = smooth_corrector or dataclasses.replace(corrector, **SMOOTH_TRAINING)
@@ -208,7 +219,7 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
             cfg = dataclasses.replace(smooth, usable_target=USABLE_TARGET[e])
             bundle.correctors["smooth"][e], bundle.smooth_histories[e] = train_corrector(
                 tables[e], ne, en, dt=bundle.dt, encoder=encoder, config=cfg, progress=progress, smooth=True,
-                ranges=ranges)
+                ranges=ranges, select_trials=choosing(e))
             metrics["smooth_corrector"][str(e)] = bundle.smooth_histories[e].summary()
     if rank:
         from kinencode.stimuli.rank import precompute
