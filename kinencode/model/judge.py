@@ -1,8 +1,9 @@
 """An independent judge of realism: can a classifier tell altered movements from recorded ones?
 
 :func:`discriminability` is the cross-validated balanced accuracy of a logistic regression (scikit-learn) trained
-to tell one set of movements (e.g. a method's altered test trials) from recorded movements of other participants:
-0.5 means indistinguishable, 1.0 always told apart. Its features (:func:`features`) go beyond ε̂'s inputs: per
+to tell one set of movements (e.g. a method's altered test trials) from recorded movements of other participants,
+averaged over :data:`REPEATS` repetitions of :data:`FOLDS` stratified folds: 0.5 means indistinguishable, 1.0
+always told apart. Its features (:func:`features`) go beyond ε̂'s inputs: per
 movement, the three velocity components, the speed, the acceleration's and the jerk's magnitudes, each resampled
 to :data:`N_POINTS` points over the movement's own duration, plus the duration, the peak speed, the path length,
 the log normalised jerk and the largest velocity and acceleration jumps. No method uses it to choose anything.
@@ -16,12 +17,15 @@ from kinencode import signals
 from kinencode.errors import InputError
 from kinencode.model.plausibility import figures
 
-__all__ = ["FOLDS", "N_POINTS", "discriminability", "features"]
+__all__ = ["FOLDS", "N_POINTS", "REPEATS", "discriminability", "features"]
 
 N_POINTS = 20
 """Points per profile (as ε̂ reads a movement)."""
 FOLDS = 5
 """Cross-validation folds (stratified, shuffled with the seed; fewer when a side has fewer movements)."""
+REPEATS = 10
+"""Repetitions of the cross-validation, each with its own shuffle: the figure is their mean, so that it does not
+hang on one way of cutting a few dozen movements into folds."""
 
 
 def features(velocities: list[np.ndarray], dt: float) -> np.ndarray:
@@ -44,11 +48,13 @@ def features(velocities: list[np.ndarray], dt: float) -> np.ndarray:
     return np.array(rows)
 
 
-def discriminability(movements: list[np.ndarray], recorded: list[np.ndarray], *, dt: float, seed: int = 0) -> float:
+def discriminability(movements: list[np.ndarray], recorded: list[np.ndarray], *, dt: float, seed: int = 0,
+                     repeats: int = REPEATS) -> float:
     """Cross-validated balanced accuracy of telling ``movements`` from ``recorded`` (both lists of unpadded
-    velocities (T, 3) [m/s]); 0.5 = indistinguishable."""
+    velocities (T, 3) [m/s]), the mean over ``repeats`` repetitions of the stratified folds; 0.5 =
+    indistinguishable."""
     from sklearn.linear_model import LogisticRegression
-    from sklearn.model_selection import StratifiedKFold, cross_val_score
+    from sklearn.model_selection import RepeatedStratifiedKFold, cross_val_score
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
 
@@ -59,5 +65,7 @@ def discriminability(movements: list[np.ndarray], recorded: list[np.ndarray], *,
     x = np.concatenate([features(movements, dt), features(recorded, dt)])
     y = np.r_[np.ones(len(movements)), np.zeros(len(recorded))]
     model = make_pipeline(StandardScaler(), LogisticRegression(C=1.0, class_weight="balanced", max_iter=5000))
-    folds = StratifiedKFold(folds_n, shuffle=True, random_state=seed)
+    if repeats < 1:
+        raise InputError(f"the judge needs at least one repetition of its folds, got {repeats}")
+    folds = RepeatedStratifiedKFold(n_splits=folds_n, n_repeats=repeats, random_state=seed)
     return float(np.mean(cross_val_score(model, x, y, cv=folds, scoring="balanced_accuracy")))
