@@ -17,8 +17,9 @@ __all__ = ["bench_corrector", "run"]
 
 def bench_corrector(bundle: Bundle, study: TrialSet, *, e_des: int = 1,
                     config: CorrectorConfig | None = None) -> list[Record]:
-    """``corrector.train_to_target`` [s]: the smooth corrector trained as the bundle trains it, and the seconds
-    until the selected policy first meets the usable target on the training trials (NaN: never met).
+    """``corrector.train_to_target`` [s]: the smooth corrector trained as the bundle trains it (its snapshots chosen
+    on the bundle's select split, on the training trials under the paper's protocol), and the seconds until the
+    selected policy first meets the usable target on those trials (NaN: never met).
 
     It replaces ``corrector.train_to_sigma``: the paper's σ says nothing here, as a random policy's moving average
     already exceeded it on the earlier embedded study. The per-sample cost of a corrected stream is in
@@ -29,8 +30,13 @@ def bench_corrector(bundle: Bundle, study: TrialSet, *, e_des: int = 1,
     train_ids = set(bundle.train_ids)  # the training trials' own human ranges, as train_bundle takes them
     ranges = HumanRanges.from_trials(study.subset([k for k, t in enumerate(study) if t.id in train_ids]))
     not_encoding, encoding = bundle.sets(e_des)
+    select_trials = None
+    if bundle.split["protocol"] != "paper":
+        select_ids = set(bundle.select_ids)
+        chosen = study.subset([k for k, t in enumerate(study) if t.id in select_ids and t.label == 1 - e_des])
+        select_trials = chosen.velocities(not_encoding.shape[1]) if len(chosen) else None
     _, history = train_corrector(bundle.tables[e_des], not_encoding, encoding, dt=bundle.dt, encoder=bundle.encoder,
-                                 config=cfg, progress=False, smooth=True, ranges=ranges)
+                                 config=cfg, progress=False, smooth=True, ranges=ranges, select_trials=select_trials)
     summary = history.summary()
     seconds = summary["seconds_to_target"]
     return [record("corrector.train_to_target", float("nan") if seconds is None else seconds, "s",

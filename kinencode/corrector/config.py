@@ -48,7 +48,7 @@ class CorrectorConfig:
     k_switch: float = 20.0
     """Smooth corrector: cost of changing the gain level by |Δg| at a decision."""
     usable_target: float | None = 0.8
-    """Smooth corrector: the usable rate on training trials whose first meeting is timed (``seconds_to_target``)."""
+    """Smooth corrector: the usable rate on the selection trials whose first meeting is timed (``seconds_to_target``)."""
     episodes: int = 1100
     """E: episodes at most."""
     stop_at_sigma: bool = False
@@ -83,11 +83,12 @@ class CorrectorConfig:
     grad_clip: float = 0.0
     """Clip the gradient's global norm to this (0: no clipping)."""
     select_every: int = 16
-    """Every this many episodes (and at the end) the greedy policy is run on every training trial and the weights
-    are kept if they are the best so far by ``select_by``; 0 returns the last weights."""
+    """Every this many episodes (and at the end) the greedy policy is run on every selection trial (the select
+    split's; the training trials when none are given) and the weights are kept if they are the best so far by
+    ``select_by``; 0 returns the last weights."""
     select_by: str = "constraint"
     """"return": the best mean discounted return of the greedy policy (ties: the constraint rate);
-    "constraint": the best fraction of training trials satisfying the terminal condition (ties: the return);
+    "constraint": the best fraction of selection trials satisfying the terminal condition (ties: the return);
     "joint": the best fraction satisfying it and scored as encoding by ε̂ (ties: the return)."""
     dueling: bool = True
     """Dueling head (V + A − mean A) instead of a plain 8-output layer; see :class:`QNetwork`."""

@@ -1,7 +1,8 @@
 """DQN for the corrector, top to bottom: Q-network, replay buffer, greedy evaluation, the training loop.
 
 Semi-MDP transitions (one per decision instant, the action held ΔT samples), a target network copied after each
-batch of ``n_envs`` episodes, ε-greedy per episode, and model selection of the greedy policy on training trials.
+batch of ``n_envs`` episodes, ε-greedy per episode, and model selection of the greedy policy on the selection
+trials (the bundle's select split; the training trials when none are given).
 """
 
 from __future__ import annotations

@@ -33,7 +33,7 @@ SMOOTH_TRAINING: dict[str, Any] = {"episodes": 400, "select_every": 32}
 """How the smooth correctors' training differs from the paper corrector's config: fewer episodes (two of them must
 fit in the bundle's time budget), selection every 32 episodes."""
 USABLE_TARGET = {1: 0.80, 0: 0.70}
-"""The usable rate the smooth corrector of each e_des is timed to reach on the training trials (docs/corrector.md)."""
+"""The usable rate the smooth corrector of each e_des is timed to reach on its selection trials (docs/corrector.md)."""
 
 
 SPLITS = ("auto", "participant", "trial", "paper")
@@ -102,7 +102,8 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
 
     ``split`` is a protocol of :data:`SPLITS`: three splits (:func:`split_study`, seeded by the encoder's seed) in
     which train fits ε̂, the tables, the reference pools and the correctors, select chooses (ε̂'s early stopping and
-    kept run, ``offline_retimed``'s candidate count) and test is left for evaluate; or ``paper``, the paper's.
+    kept run, ``offline_retimed``'s candidate count, every corrector's snapshot) and test is left for evaluate; or
+    ``paper``, the paper's.
 
     With a ``corrector`` config, the DQN corrector of Sec. IV is trained for e_des = 1 on the bundle's own training
     trials and kept with its training history, and the smooth scheme's graded corrector is trained once per e_des
