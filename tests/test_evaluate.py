@@ -25,7 +25,10 @@ def test_report_follows_the_design_schema(toy_bundle, toy_study):
     assert set(r["methods"]) == {"offline_exact", "offline_table", "offline_retimed", "online", "online_smooth"}
     for m in r["methods"].values():
         assert set(m) == {"success_rate", "success_rate_clipped", "final_position_rate", "plausible_rate", "usable_rate",
-                          "mean_final_distance_m", "mean_c", "n", "discriminability", "failing_checks", "steps"}
+                          "usable_interval", "mean_final_distance_m", "mean_c", "n", "discriminability",
+                          "failing_checks", "steps"}
+        low, high = m["usable_interval"]
+        assert 0.0 <= low <= m["usable_rate"] <= high <= 1.0
         assert 0.0 <= m["discriminability"] <= 1.0
         assert set(m["failing_checks"]) == set(CHECKS)
         assert all(0.0 <= m[k] <= 1.0 for k in ("success_rate", "success_rate_clipped", "final_position_rate",
@@ -34,7 +37,9 @@ def test_report_follows_the_design_schema(toy_bundle, toy_study):
         assert m["usable_rate"] <= min(m["success_rate"], m["final_position_rate"], m["plausible_rate"])
     assert "offline_exact" in format_report(r) and "usable" in format_report(r)
     table = format_markdown(r)
-    assert f"| **{r['methods']['offline_retimed']['usable_rate']:.3f}** |" in table and "floor" in table
+    retimed = r["methods"]["offline_retimed"]
+    low, high = retimed["usable_interval"]
+    assert f"| **{retimed['usable_rate']:.3f}** ({low:.2f}–{high:.2f}) |" in table and "floor" in table
 
 
 def test_usable_is_encodes_and_ends_and_plausible_at_once(toy_bundle, toy_study):
@@ -112,3 +117,14 @@ def test_unknown_method_and_missing_corrector_are_clear(toy_bundle, toy_study):
     for method in ("online_corrector", "online_smooth_corrector"):
         with pytest.raises(ValueError, match=f"{method} needs a corrector trained for e_des=1"):
             alter(toy_bundle, toy_study[0], method)
+
+
+@pytest.mark.parametrize("usable, n", [(0, 36), (45, 47), (47, 47), (17, 36)])
+def test_the_usable_interval_is_wilsons(usable, n):
+    """The 95 % interval of a usable rate is Wilson's score interval, written out here from its formula."""
+    from kinencode.model.evaluate import usable_interval
+
+    z, p = 1.959963984540054, usable / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    assert usable_interval(usable, n) == pytest.approx([centre - half, centre + half], abs=1e-12)

@@ -97,6 +97,7 @@ def _scores(alts: list[Alteration], ranges: HumanRanges, recorded: list[np.ndarr
         "final_position_rate": float(np.mean(ends)),
         "plausible_rate": float(np.mean(ok)),
         "usable_rate": float(np.mean(encodes & ends & ok)),
+        "usable_interval": usable_interval(int(np.sum(encodes & ends & ok)), len(alts)),
         "mean_final_distance_m": float(np.mean([a.final_distance for a in alts])),
         "mean_c": float(np.mean([a.mean_c for a in alts])),
         "n": len(alts),
@@ -106,6 +107,17 @@ def _scores(alts: list[Alteration], ranges: HumanRanges, recorded: list[np.ndarr
                   "trials_elsewhere": int(sum(any(not s.at_switch for s in w) for w in where))},
         "discriminability": judge.discriminability([_cut(a.velocity) for a in alts], recorded, dt=dt),
     }
+
+
+def usable_interval(usable: int, n: int) -> list[float]:
+    """Wilson's 95 % interval [low, high] of a rate of ``usable`` in ``n`` trials (statsmodels). It treats the trials as
+    independent; trials of one person are not, so with few test participants it understates the uncertainty."""
+    from statsmodels.stats.proportion import proportion_confint
+
+    if n == 0:
+        return [0.0, 1.0]
+    low, high = proportion_confint(usable, n, alpha=0.05, method="wilson")
+    return [float(low), float(high)]
 
 
 def _baseline(bundle: Bundle, trials: TrialSet, e_des: int) -> list[Alteration]:
@@ -228,12 +240,13 @@ def format_markdown(report: dict[str, Any]) -> str:
     out = [f"*{ds['split']} split ({ds['protocol']} protocol), e_des = {ds['e_des']}, n = {ds['n_evaluated']}; "
            f"`offline_retimed` over {ds['retimed_candidates']} candidates; judge against "
            f"{ds['n_recorded_for_judge']} recorded trials that encode e_des, of other participants.*", "",
-           "| method | encodes (ε̂ > 0.5) | clipped (ε̂ > 0.9) | final ≤ 20 mm | plausible | **usable** | "
+           "| method | encodes (ε̂ > 0.5) | clipped (ε̂ > 0.9) | final ≤ 20 mm | plausible | **usable** (95 % interval) | "
            "discriminability | mean final distance | mean c |",
            "|---|---|---|---|---|---|---|---|---|"]
     for name, m in _rows(report):
         out.append(f"| `{name}` | {m['success_rate']:.3f} | {m['success_rate_clipped']:.3f} | "
-                   f"{m['final_position_rate']:.3f} | {m['plausible_rate']:.3f} | **{m['usable_rate']:.3f}** | "
+                   f"{m['final_position_rate']:.3f} | {m['plausible_rate']:.3f} | **{m['usable_rate']:.3f}** "
+                   f"({m['usable_interval'][0]:.2f}–{m['usable_interval'][1]:.2f}) | "
                    f"{m['discriminability']:.3f} | {1000 * m['mean_final_distance_m']:.1f} mm | {m['mean_c']:.3f} |")
     u = report["unaltered"]
     out.append(f"| the same test trials unaltered | {u['success_rate']:.3f} | — | — | {u['plausible_rate']:.3f} | — | "
