@@ -144,9 +144,8 @@ def train(
         contrast: which classes to learn: the study's own labels, or a contrast chosen from phase/condition metadata.
         split: auto, participant or trial: three splits (train fits; select chooses the encoder's stopping and run,
             offline_retimed's candidate count and the correctors' snapshots; test only reports), by participant when
-            the study has 6 or more
-            (auto), else by trial; paper: the paper's protocol (5 random 70/30 splits by trial, the best on its own
-            validation trials kept, which evaluate then reports on).
+            the study has 6 or more (auto), else by trial; paper: the paper's protocol (5 random 70/30 splits by
+            trial, the best on its own validation trials kept, which evaluate then reports on).
         corrector: train the DQN terminal-condition corrector (Sec. IV); --no-corrector skips it.
         control: also train a classifier on the control contrast (CS- vs baseline) to show what the first learned.
         corrector_episodes: cap on corrector training episodes (default: the paper's 1100, all run: the paper's early

@@ -34,7 +34,7 @@ from kinencode.model.encoder import SUCCESS_THRESHOLD
 from kinencode.model.plausibility import CHECKS, HumanRanges, check, steps
 from kinencode.trials import CONTRASTS, TrialSet
 
-__all__ = ["available_methods", "evaluate", "format_markdown", "format_report", "plausible", "validation_trials"]
+__all__ = ["available_methods", "evaluate", "format_markdown", "format_report", "plausible", "usable_interval", "validation_trials"]
 
 BASELINE = "reference_retimed"
 """The trivial baseline's name in the report."""
