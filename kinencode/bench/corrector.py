@@ -7,7 +7,7 @@ import dataclasses
 
 from kinencode.bench.records import Record, record
 from kinencode.model.bundle import Bundle
-from kinencode.model.train import SMOOTH_TRAINING, USABLE_TARGET
+from kinencode.model.train import SMOOTH_TRAINING, USABLE_TARGET, selection_trials
 from kinencode.corrector import CorrectorConfig, train_corrector
 from kinencode.model.plausibility import HumanRanges
 from kinencode.trials import TrialSet
@@ -30,11 +30,8 @@ def bench_corrector(bundle: Bundle, study: TrialSet, *, e_des: int = 1,
     train_ids = set(bundle.train_ids)  # the training trials' own human ranges, as train_bundle takes them
     ranges = HumanRanges.from_trials(study.subset([k for k, t in enumerate(study) if t.id in train_ids]))
     not_encoding, encoding = bundle.sets(e_des)
-    select_trials = None
-    if bundle.split["protocol"] != "paper":
-        select_ids = set(bundle.select_ids)
-        chosen = study.subset([k for k, t in enumerate(study) if t.id in select_ids and t.label == 1 - e_des])
-        select_trials = chosen.velocities(not_encoding.shape[1]) if len(chosen) else None
+    select_trials = (None if bundle.split["protocol"] == "paper"
+                     else selection_trials(study, bundle.select_ids, e_des, not_encoding.shape[1]))
     _, history = train_corrector(bundle.tables[e_des], not_encoding, encoding, dt=bundle.dt, encoder=bundle.encoder,
                                  config=cfg, progress=False, smooth=True, ranges=ranges, select_trials=select_trials)
     summary = history.summary()

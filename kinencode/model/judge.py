@@ -58,6 +58,8 @@ def discriminability(movements: list[np.ndarray], recorded: list[np.ndarray], *,
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
 
+    if repeats < 1:
+        raise InputError(f"the judge needs at least one repetition of its folds, got {repeats}")
     folds_n = min(FOLDS, len(movements), len(recorded))
     if folds_n < 2:
         raise InputError(f"the judge needs at least 2 movements on each side, got {len(movements)} and "
@@ -65,7 +67,5 @@ def discriminability(movements: list[np.ndarray], recorded: list[np.ndarray], *,
     x = np.concatenate([features(movements, dt), features(recorded, dt)])
     y = np.r_[np.ones(len(movements)), np.zeros(len(recorded))]
     model = make_pipeline(StandardScaler(), LogisticRegression(C=1.0, class_weight="balanced", max_iter=5000))
-    if repeats < 1:
-        raise InputError(f"the judge needs at least one repetition of its folds, got {repeats}")
     folds = RepeatedStratifiedKFold(n_splits=folds_n, n_repeats=repeats, random_state=seed)
     return float(np.mean(cross_val_score(model, x, y, cv=folds, scoring="balanced_accuracy")))

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -23,7 +24,7 @@ from kinencode.model.encoder import (SUCCESS_THRESHOLD, EncoderConfig, accuracy_
 from kinencode.model.plausibility import HumanRanges
 from kinencode.trials import CONTROL_OF, TrialSet
 
-__all__ = ["SPLITS", "Split", "split_study", "train_bundle"]
+__all__ = ["SPLITS", "Split", "selection_trials", "split_study", "train_bundle"]
 
 MIN_HORIZON = 200
 """Signals are zero-padded to at least 200 samples, as in the reference implementation."""
@@ -197,13 +198,8 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
         (CANDIDATES, {"retimed_candidates": "fixed (the paper's protocol has no select split)"}) if split == "paper"
         else _choose_candidates(bundle, data.subset([by_id[i] for i in select_ids]), progress=progress))
     if corrector is not None:
-        chooser_set = None if split == "paper" else data.subset([by_id[i] for i in select_ids])
-
         def choosing(e: int) -> np.ndarray | None:
-            """The select split's trials that do not encode e: the correctors' snapshots are chosen on them."""
-            if chooser_set is None:
-                return None
-            return chooser_set.subset(chooser_set.labels == 1 - e).velocities(horizon)
+            return None if split == "paper" else selection_trials(data, select_ids, e, horizon)
 
         not_encoding, encoding = bundle.sets(1)
         bundle.correctors["paper"][1], bundle.corrector_history = train_corrector(
@@ -227,6 +223,14 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
 
         bundle.stored = precompute(bundle, study, progress=progress)
     return bundle, {"report": report}
+
+
+def selection_trials(study: TrialSet, select_ids: Iterable[str], e_des: int, horizon: int) -> np.ndarray | None:
+    """The select split's trials that do not encode e_des, velocities (N, horizon, 3) [m/s]: the correctors' snapshots
+    are chosen on them, in the order of ``select_ids`` (None when there are none)."""
+    index = {t.id: k for k, t in enumerate(study)}
+    chosen = study.subset([index[i] for i in select_ids if study[index[i]].label == 1 - e_des])
+    return chosen.velocities(horizon) if len(chosen) else None
 
 
 _CLASSIFIER_KEYS = ("accuracy_encoding", "accuracy_not_encoding", "clipped_accuracy_encoding",
