@@ -1,9 +1,11 @@
-"""The bad-input corpus (issue 14): every case runs the `kinencode` console script on a bad file, bundle or flag and
+"""The bad-input corpus (issue 14): every case runs the `kinencode` command line on a bad file, bundle or flag and
 asserts exit status 2, exactly one line on stderr that names the file, trial, line or flag and the problem (never
 a traceback), and nothing left at the output path (nor a temporary file beside it).
 
 Each case is ``(command line, output path)`` built in a fresh folder, and a pattern the one line must match.
 Commands are chosen to fail before heavy work: `convert` for the readers, `alter --trial` for bundles and flags.
+The corpus runs through :func:`kinencode.cli.main.entrypoint` (what the console script calls) in this process;
+one case of each category also runs through the installed console script, in a process of its own.
 """
 
 from __future__ import annotations
@@ -374,14 +376,37 @@ def _fixed(case: Case) -> Case:
     return dataclasses.replace(case, build=build)
 
 
-@pytest.mark.parametrize("case", [pytest.param(_fixed(c), id=f"{c.category}-{c.name}",
-                                               marks=[pytest.mark.xfail(reason=c.xfail, strict=True)] if c.xfail else [])
-                                  for c in CASES])
-def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, case):
-    args, out = case.build(tmp_path)
+@dataclasses.dataclass(frozen=True)
+class Ran:
+    returncode: int
+    stderr: str
+
+
+def _in_process(args: list[str], cwd: Path, capsys, monkeypatch) -> Ran:
+    """``entrypoint(args)`` as the console script runs it: its exit status and what it wrote on stderr."""
+    from kinencode.cli.main import entrypoint
+
+    monkeypatch.chdir(cwd)
+    monkeypatch.setenv("COLUMNS", "120")
+    capsys.readouterr()
+    try:
+        entrypoint(list(args))
+        code = 0
+    except SystemExit as e:
+        code = e.code if isinstance(e.code, int) else 1
+    return Ran(code, capsys.readouterr().err)
+
+
+def _console_script(args: list[str], cwd: Path) -> Ran:
+    r = subprocess.run([str(KINENCODE), *args], capture_output=True, text=True, timeout=120, cwd=cwd,
+                       env={**os.environ, "COLUMNS": "120"})
+    return Ran(r.returncode, r.stderr)
+
+
+def _check(case: Case, folder: Path, run: Callable[[list[str], Path], Ran]) -> None:
+    args, out = case.build(folder)
     before = set(out.parent.iterdir()) if out.parent.is_dir() else set()
-    env = {**os.environ, "COLUMNS": "120"}
-    r = subprocess.run([str(KINENCODE), *args], capture_output=True, text=True, timeout=120, cwd=tmp_path, env=env)
+    r = run(args, folder)
     lines = r.stderr.splitlines()
     assert r.returncode == 2, f"exit {r.returncode}; stderr:\n{r.stderr}"
     assert "Traceback" not in r.stderr and "internal error" not in r.stderr, r.stderr
@@ -393,8 +418,29 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, case):
         assert set(out.parent.iterdir()) == before, "a temporary file was left beside the output"
 
 
+def _params(cases: list[Case]) -> list:
+    return [pytest.param(_fixed(c), id=f"{c.category}-{c.name}",
+                         marks=[pytest.mark.xfail(reason=c.xfail, strict=True)] if c.xfail else [])
+            for c in cases]
+
+
+@pytest.mark.parametrize("case", _params(CASES))
+def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, case, capsys, monkeypatch):
+    _check(case, tmp_path, lambda args, cwd: _in_process(args, cwd, capsys, monkeypatch))
+
+
+# The first case of each category that is not an expected failure, through the installed script.
+SCRIPT_CASES = list({c.category: c for c in reversed(CASES) if not c.xfail}.values())
+
+
+@pytest.mark.parametrize("case", _params(SCRIPT_CASES))
+def test_the_console_script_says_the_same_in_a_process_of_its_own(tmp_path, case):
+    _check(case, tmp_path, _console_script)
+
+
 def test_the_corpus_covers_every_category():
     per = {}
     for c in CASES:
         per[c.category] = per.get(c.category, 0) + 1
     assert len(CASES) >= 40 and set(per) == {"csv", "c3d", "nexus", "mat", "bundle", "cli"}, per
+    assert {c.category for c in SCRIPT_CASES} == set(per), SCRIPT_CASES

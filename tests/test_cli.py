@@ -31,12 +31,13 @@ def test_synth_writes_a_study_that_reads_back(tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (("convert", "missing.c3d", "out.csv"), "missing.c3d: no such file"),
-    (("convert", "{bad}", "out.xyz"), "unknown format"),
+    (("convert", "{bad}", "out.csv"), "unknown format"),
+    (("convert", "{bad}", "out.xyz"), "cannot write '.xyz'"),  # the output is checked before the input is read
 ])
 def test_bad_input_is_one_clear_line_and_writes_nothing(tmp_path, args, message):
     if args[1] == "{bad}":
         (tmp_path / "in.txt").write_text("x")
-        args = ("convert", str(tmp_path / "in.txt"), str(tmp_path / "out.xyz"))
+        args = ("convert", str(tmp_path / "in.txt"), str(tmp_path / args[2]))
     else:
         args = (args[0], str(tmp_path / args[1]), str(tmp_path / args[2]))
     out = run(*args)

@@ -306,7 +306,7 @@ def bench_live(bundle, study=None, repeats: int = 1, *, n_samples: int = 10_000,
         prefix = "live" if transport == "lsl" else f"live.{transport}"
         detail = {k: v for k, v in m.items() if k != "p99_ms"}
         if transport == "lsl" and compare:  # liblsl's own floor, measured right after on the same machine
-            detail |= lsl_floor(max(n_samples // 5, 500), 1.0 / float(bundle.dt))
+            detail |= lsl_floor(max(n_samples // 5, min(n_samples, 500)), 1.0 / float(bundle.dt))
             detail |= session_work(bundle, study, n_samples=min(n_samples, 1_000), robot=robot)  # and kinencode's own work, warm and as it runs live
         out.append(record(f"{prefix}.end_to_end_p99", m["p99_ms"], "ms", target_ms=1.0, **detail))
         if "joints_p99_ms" in m and not compare:
@@ -315,8 +315,8 @@ def bench_live(bundle, study=None, repeats: int = 1, *, n_samples: int = 10_000,
         elif "joints_p99_ms" in m:
             # What dominates the joint stream: the same chain with the IK handed to a thread of its own (the
             # previous design), run right after on a fifth of the samples.
-            threaded = measure_latency(bundle, study, n_samples=max(n_samples // 5, 500), transport=transport,
-                                       robot=robot, ik_thread=True)
+            threaded = measure_latency(bundle, study, n_samples=max(n_samples // 5, min(n_samples, 500)),
+                                       transport=transport, robot=robot, ik_thread=True)
             out.append(record(f"{prefix}.joints.end_to_end_p99", m["joints_p99_ms"], "ms", target_ms=1.5,
                               what="input sample pushed -> its joint angles received (IK inline, after the wrist "
                                    "sample went out)", ik_thread_joints_p99_ms=threaded.get("joints_p99_ms"),

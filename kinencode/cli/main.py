@@ -89,6 +89,7 @@ def synth(out: Path = Path("study.csv"), fit: Path | None = None, model: Path | 
     from kinencode.synth.embedded import EMBEDDED_SEED
     from kinencode_assets import DEFAULT_MODEL
 
+    io.check_writable(out)
     source = study_model.load(model if model is not None else DEFAULT_MODEL)
     seed = EMBEDDED_SEED if seed is None else seed
     if n_trials is not None:
@@ -118,6 +119,7 @@ def convert(src: Path, dst: Path, /, marker: tuple[str, ...] = (), frame: Litera
             reach, start 5 cm above the table); "file" keeps the file's coordinates.
         up: mocap input only: the file's vertical axis (the reader's default: z).
     """
+    io.check_writable(dst)
     trials = load_study(src, marker=marker, frame=frame, up=up)
     io.write(trials, dst)
     print(f"wrote {len(trials)} trial(s) from {src} to {dst}")
@@ -221,11 +223,11 @@ def evaluate(
         split: test (trials no choice has seen; the default) or select (the trials that chose).
         markdown: print the evaluation table as Markdown (the README's) instead of the readable table.
     """
-    from kinencode.model.evaluate import evaluate as run, format_markdown, format_report
-
     online = _online(t0, delta_t)
     b = load_bundle(bundle)
     study = load_study(data)
+    from kinencode.model.evaluate import evaluate as run, format_markdown, format_report  # torch: after the checks
+
     report = run(b, study, e_des=e_des, online=online, split=split)
     print(format_markdown(report) if markdown else format_report(report))
     _write_json(json, report)
@@ -260,20 +262,21 @@ def alter(
         t0: T0 of the online scheme [samples].
         delta_t: ΔT of the online scheme [samples].
     """
-    from kinencode.alter.alteration import altered_trial_set
     from kinencode.alter.registry import alter as run
 
     _check_c(c, method)
     online = _online(t0, delta_t)
-    b = load_bundle(bundle)
+    io.check_writable(out)
     study = load_study(data)
     chosen = [study.by_id(t) for t in trial] if trial else [t for t in study if t.label == 1 - e_des]
     if not chosen:
         raise InputError(f"{study.name}: no trial labelled as not encoding e_des={e_des}; name trials with --trial")
+    b = load_bundle(bundle)  # the trials first: the bundle's models take seconds to load
+    from kinencode.alter.alteration import DELTA_POS, altered_trial_set
+
     alterations = [run(b, t, method, e_des=e_des, online=online, c=c) for t in chosen]
     trials, extras = altered_trial_set(alterations, b.encoder)
     io.write(trials, out, extras=extras)
-    from kinencode.alter.alteration import DELTA_POS
 
     ok = sum(a.success for a in alterations)
     ends = sum(a.ends_on_object for a in alterations)

@@ -12,7 +12,7 @@ from kinencode.io.tidy_csv import read_csv, write_csv
 from kinencode.trials import TrialSet
 from kinencode.errors import InputError
 
-__all__ = ["read", "read_csv", "write", "write_csv"]
+__all__ = ["check_writable", "read", "read_csv", "write", "write_csv"]
 
 
 def _is_nexus_csv(path: Path) -> bool:
@@ -51,14 +51,23 @@ def read(path: str | Path, **options: Any) -> TrialSet:
     return read_csv(path)
 
 
+def check_writable(path: str | Path) -> Path:
+    """What :func:`write` checks before it writes (a type it writes, an existing folder), for a caller to check
+    before long work; raises :class:`InputError` or :class:`FileNotFoundError` naming the path."""
+    path = Path(path)
+    if not (path.name.lower().endswith((".csv", ".csv.gz", ".c3d")) or path.suffix == "" or path.is_dir()):
+        raise InputError(f"{path}: cannot write {path.suffix!r} (writable: .csv, .csv.gz, .c3d, or a folder of .c3d "
+                         f"files)")
+    if not path.parent.is_dir():
+        raise FileNotFoundError(f"{path}: the folder {path.parent} does not exist")
+    return path
+
+
 def write(trials: TrialSet, path: str | Path, **options: Any) -> Path:
     """Write trials atomically: tidy CSV (.csv, .csv.gz), C3D (.c3d), or a folder of C3D files (one per trial)."""
-    path = Path(path)
-    name = path.name.lower()
-    if name.endswith((".csv", ".csv.gz")):
+    path = check_writable(path)
+    if path.name.lower().endswith((".csv", ".csv.gz")):
         return write_csv(trials, path, **options)
-    if name.endswith(".c3d") or path.suffix == "" or path.is_dir():
-        from kinencode.io.c3d import write_c3d
+    from kinencode.io.c3d import write_c3d
 
-        return write_c3d(trials, path, **options)
-    raise InputError(f"{path}: cannot write {path.suffix!r} (writable: .csv, .csv.gz, .c3d, or a folder of .c3d files)")
+    return write_c3d(trials, path, **options)

@@ -20,21 +20,21 @@ import hashlib
 import json
 import zipfile
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 import kinencode
 from kinencode import signals
 from kinencode.model.blending import WTable
-from kinencode.corrector import Policy, SmoothPolicy
-from kinencode.corrector.curve import write_training_curve
-from kinencode.model.encoder import Encoder, EncoderConfig
 from kinencode.io.atomic import atomic_dir, atomic_write, sha256
 from kinencode.alter.online import OnlineAlterer, OnlineConfig
 from kinencode.model.plausibility import HumanRanges
 from kinencode.alter.smooth import SmoothAlterer
 from kinencode.errors import InputError
+
+if TYPE_CHECKING:  # torch: imported when a bundle is read or written, after its folder and manifest are checked
+    from kinencode.model.encoder import Encoder
 
 __all__ = ["FORMAT_VERSION", "STORED_FILE", "Bundle", "BundleError", "load_bundle", "read_stored", "save_bundle",
            "write_stored"]
@@ -181,6 +181,8 @@ def save_bundle(bundle: Bundle, path: str | Path) -> Path:
             for e, policy in pool.items():
                 policy.save(tmp / _corrector_file(scheme, e))
         if bundle.corrector_history is not None:
+            from kinencode.corrector.curve import write_training_curve
+
             write_training_curve(bundle.corrector_history, tmp)
         stored = bundle.stored
         if stored is None and bundle.path is not None and "stored" in bundle.manifest:
@@ -282,6 +284,9 @@ def load_bundle(path: str | Path) -> Bundle:
         if sha256(f) != digest:
             raise BundleError(f"{f}: checksum does not match the manifest (corrupt or edited)")
     config = manifest["config"]
+    from kinencode.corrector import Policy, SmoothPolicy
+    from kinencode.model.encoder import Encoder, EncoderConfig
+
     try:
         encoder = Encoder.from_state_dict(_load_npz(path / "encoder.npz"), EncoderConfig(**config["encoder"]))
     except ValueError as e:
