@@ -19,7 +19,8 @@ from kinencode import signals
 from kinencode.model import blending
 from kinencode.model.blending import WTable, blend
 from kinencode.corrector.config import CorrectorConfig
-from kinencode.corrector.env import episode_constants, episode_humans, reward, semi_mdp_step, state
+from kinencode.corrector.env import (episode_constants, episode_humans, reward, sample_major, semi_mdp_step,
+                                     squared_distances, state)
 from kinencode.model.plausibility import HumanRanges, figures
 from kinencode.alter.smooth import REST, aim_correction, min_jerk, ramp, remaining, rested_references, resting
 
@@ -117,6 +118,7 @@ class SmoothCorrectionEnv:
         self._en_rest, self._d_ref, self._l_ref = rested_references(self._en, dt, self.horizon)
         self._d_ne, self._l_ne = remaining(self._ne, dt)
         self.k_s, self.r_in, self.r_exit, self.t_end = episode_constants(self._ne, self._en, config)
+        self._ne_by_t, self._en_by_t = sample_major(self._ne), sample_major(self._en)
 
     @property
     def deciding(self) -> bool:
@@ -212,9 +214,9 @@ class SmoothCorrectionEnv:
                                        self.gain)
         if t < self.horizon:
             matched = v_h if on.match == "human" else v_a
-            self._cum_ne += np.sum((self._ne[None, :, t] - matched[:, None]) ** 2, axis=2)
+            self._cum_ne += squared_distances(self._ne_by_t[t], matched)
             if t < on.t0:
-                self._cum_en += np.sum((self._en[None, :, t] - v_h[:, None]) ** 2, axis=2)
+                self._cum_en += squared_distances(self._en_by_t[t], v_h)
         self.nearest_now = np.argmin(self._cum_ne, axis=1)
         self.p_h = self.p_h + self.dt * v_h
         self.p_a = self.p_a + self.dt * v_a
