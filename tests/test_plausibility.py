@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from kinencode import signals
+from kinencode.alter.registry import alter
 from kinencode.model.plausibility import CHECKS, HumanRanges, check, figures, is_plausible, steps
 from kinencode.trials import Trial
 
@@ -146,3 +147,28 @@ def test_a_late_peak_fails_peak_time(typical, ranges):
     bad = failed(check(late, ranges))
     assert "peak_time" in bad
     assert "duration" not in bad
+
+
+def test_the_smooth_correctors_training_judges_as_evaluate_does(toy_bundle, toy_study):
+    """Issue 21, "no method is exempt": the smooth corrector's reward and snapshot choice judge plausibility with
+    :func:`plausible_episodes`, which must agree with :func:`check` movement by movement, a step at a sample that is
+    no switching instant included (the smooth stream's own output, stepped after T0 + 15 samples)."""
+    from kinencode.corrector.smooth_env import plausible_episodes
+
+    toy_ranges = HumanRanges.from_trials(toy_study)
+    movements = []
+    for trial in [t for t in toy_study if t.label == 0][:6]:
+        v = alter(toy_bundle, trial, "online_smooth").velocity
+        movements.append(v)
+        stepped = v.copy()
+        n, s = int(signals.signal_length(v)), 10 + 15 + 3  # T0 = 10, ΔT = 10: 28 is no decision instant
+        stepped[s:n] += 0.5 * v[s] / np.linalg.norm(v[s])
+        movements.append(stepped)
+    horizon = max(len(v) for v in movements)
+    batch = np.zeros((len(movements), horizon + 5, 3))
+    for i, v in enumerate(movements):
+        batch[i, :len(v)] = v
+    got = plausible_episodes(batch, np.array([len(v) for v in movements]), toy_ranges, toy_study.dt)
+    want = np.array([all(c.passed for c in check(v, toy_ranges)) for v in movements])
+    np.testing.assert_array_equal(got, want)
+    assert not got[1::2].any() and got[0::2].any(), got  # every stepped one fails; some unstepped pass

@@ -224,7 +224,7 @@ def _smooth_evaluation(env: SmoothCorrectionEnv, q_network: QNetwork, trials: np
 
     ``constraint_rate``: final distance ≤ δ_pos at H − 1 and never left the goal region; ``success_rate``: ε̂ of v_a
     (cut to the reference's length) scores > 0.5; ``plausible_rate``: every plausibility check within ``ranges``
-    (jumps at T0 and wherever c or g changes, as ``evaluate`` takes them); ``usable_rate``: all three at once.
+    (the jumps at every sample, as ``evaluate`` judges them); ``usable_rate``: all three at once.
     """
     gamma = env.config.gamma
     obs = env.reset(trials)

@@ -21,7 +21,7 @@ from kinencode.model.blending import WTable, blend
 from kinencode.corrector.config import CorrectorConfig
 from kinencode.corrector.env import (episode_constants, episode_humans, reward, sample_major, semi_mdp_step,
                                      squared_distances, state)
-from kinencode.model.plausibility import HumanRanges, figures
+from kinencode.model.plausibility import CHECKS, HumanRanges, figures
 from kinencode.alter.smooth import REST, aim_correction, min_jerk, ramp, remaining, rested_references, resting
 
 if TYPE_CHECKING:
@@ -51,31 +51,17 @@ def smooth_state(t: np.ndarray | int, p_h: np.ndarray, p_a: np.ndarray, v_h: np.
     return np.concatenate([base, extra, predicted / config.error_scale], axis=-1)
 
 
-def plausible_episodes(v_a: np.ndarray, horizon: np.ndarray, c: np.ndarray, gain: np.ndarray, t0: int,
-                       ranges: HumanRanges, dt: float) -> np.ndarray:
+def plausible_episodes(v_a: np.ndarray, horizon: np.ndarray, ranges: HumanRanges, dt: float) -> np.ndarray:
     """Whether each episode's v_a (B, T, 3) [m/s], cut to its horizon (B,), passes every check of
-    :func:`kinencode.model.plausibility.check`, the jumps taken at T0 and wherever c (B, T) or the gain (B, T) changes."""
-    b, n = v_a.shape[:2]
-    t = np.arange(n)
+    :func:`kinencode.model.plausibility.check`: the same figures, the jumps at every sample, as ``evaluate`` judges."""
+    t = np.arange(v_a.shape[1])
     v = np.where(t[None, :, None] < horizon[:, None, None], v_a, 0.0)
     lens = np.maximum(np.asarray(signals.signal_length(v), np.int64), 1)
     f = figures(v, lens, dt=dt)
-    m = min(c.shape[1], gain.shape[1], n)
-    switch = np.zeros((b, n), bool)
-    switch[:, 1:m] = (np.diff(c[:, :m], axis=1) != 0) | (np.diff(gain[:, :m], axis=1) != 0)
-    switch[:, t0] = True
-    d1 = np.linalg.norm(np.diff(v, axis=1), axis=-1)  # d1[:, s-1] = ‖v(s) − v(s−1)‖
-    d2 = np.linalg.norm(v[:, 2:] - 2 * v[:, 1:-1] + v[:, :-2], axis=-1) / dt  # d2[:, s-1] is centred at s
-    s1 = switch[:, 1:] & (t[None, 1:] < lens[:, None])
-    s2 = switch[:, 1:-1] & (t[None, 1:-1] < lens[:, None] - 1)
-    vel_jump = np.where(s1, d1, 0.0).max(axis=1)
-    acc_jump = np.where(s2, d2, 0.0).max(axis=1)
     ok = f["n_peaks"] == 1
-    for name, value in (("peak_time", f["peak_time"]), ("peak_speed", f["peak_speed"]), ("duration", f["duration"]),
-                        ("normalised_jerk", f["normalised_jerk"]), ("velocity_jump", vel_jump),
-                        ("acceleration_jump", acc_jump)):
+    for name in CHECKS[1:]:
         lo, hi = ranges.range(name)
-        ok &= (value >= lo) & (value <= hi)
+        ok &= (f[name] >= lo) & (f[name] <= hi)
     return ok
 
 
@@ -133,8 +119,6 @@ class SmoothCorrectionEnv:
         self.v_h_all = np.zeros((b, length, 3))
         self.v_h_all[:, : self.horizon] = self._humans[trials]
         self.v_a_all = np.zeros((b, length, 3))
-        self.c_all = np.ones((b, length))
-        self.g_all = np.zeros((b, length))
         self.trials = trials
         self.t = 0
         self.c_from = np.ones(b)
@@ -222,8 +206,6 @@ class SmoothCorrectionEnv:
         self.p_a = self.p_a + self.dt * v_a
         self.v_h, self.v_a = v_h, v_a
         self.v_a_all[:, t] = v_a
-        self.c_all[:, t] = c
-        self.g_all[:, t] = self.gain
         self.t = t + 1
         if self.t == on.t0:
             self.reference = np.argmin(self._cum_en, axis=1)
@@ -254,8 +236,7 @@ class SmoothCorrectionEnv:
             self.scores[idx] = blending.score(np.atleast_1d(self.encoder.predict(v)), self.e_des)
             out[idx] = self.config.k_eps * (2.0 * self.scores[idx] - 1.0)
         if self.ranges is not None:
-            self.plausible[idx] = plausible_episodes(self.v_a_all[idx], self.final_time[idx] + 1, self.c_all[idx],
-                                                     self.g_all[idx], self.config.online.t0, self.ranges, self.dt)
+            self.plausible[idx] = plausible_episodes(self.v_a_all[idx], self.final_time[idx] + 1, self.ranges, self.dt)
             out[idx] += self.config.k_plausible * (2.0 * self.plausible[idx] - 1.0)
         return out
 
