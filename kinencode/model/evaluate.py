@@ -34,7 +34,8 @@ from kinencode.model.encoder import SUCCESS_THRESHOLD
 from kinencode.model.plausibility import CHECKS, HumanRanges, check, steps
 from kinencode.trials import CONTRASTS, TrialSet
 
-__all__ = ["available_methods", "evaluate", "format_markdown", "format_report", "plausible", "usable_interval", "validation_trials"]
+__all__ = ["available_methods", "evaluate", "format_markdown", "format_report", "judged_pools", "plausible", "usable_interval",
+           "validation_trials"]
 
 BASELINE = "reference_retimed"
 """The trivial baseline's name in the report."""
@@ -64,7 +65,7 @@ def validation_trials(bundle: Bundle, study: TrialSet, e_des: int = 1,
     return not_enc, same
 
 
-def _judged_pools(bundle: Bundle, study: TrialSet, judged: TrialSet, same: bool,
+def judged_pools(bundle: Bundle, study: TrialSet, judged: TrialSet, same: bool,
                   e_des: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """(recorded, floor) for the judge: recorded movements that encode e_des of the participants outside the test
     split (what an altered movement claims to be), and the test split's own recorded movements that encode e_des (the
@@ -146,7 +147,7 @@ def evaluate(bundle: Bundle, study: TrialSet, *, e_des: int = 1, methods: tuple[
     if methods is None:
         methods = available_methods(bundle, e_des)
     trials, held_out = validation_trials(bundle, study, e_des, split)
-    recorded, floor = _judged_pools(bundle, study, trials, held_out, e_des)
+    recorded, floor = judged_pools(bundle, study, trials, held_out, e_des)
     held = set(bundle.validation_ids) if held_out else set(trials.ids)
     seen = study.subset([i for i, t in enumerate(study) if t.id not in held])
     ranges = HumanRanges.from_trials(seen if len(seen) else study)

@@ -17,7 +17,7 @@ from kinencode import signals
 from kinencode.errors import InputError
 from kinencode.model.plausibility import figures
 
-__all__ = ["FOLDS", "N_POINTS", "REPEATS", "discriminability", "features"]
+__all__ = ["FOLDS", "N_POINTS", "REPEATS", "discriminability", "features", "separability"]
 
 N_POINTS = 20
 """Points per profile (as ε̂ reads a movement)."""
@@ -53,19 +53,26 @@ def discriminability(movements: list[np.ndarray], recorded: list[np.ndarray], *,
     """Cross-validated balanced accuracy of telling ``movements`` from ``recorded`` (both lists of unpadded
     velocities (T, 3) [m/s]), the mean over ``repeats`` repetitions of the stratified folds; 0.5 =
     indistinguishable."""
+    if repeats < 1:
+        raise InputError(f"the judge needs at least one repetition of its folds, got {repeats}")
+    if min(FOLDS, len(movements), len(recorded)) < 2:
+        raise InputError(f"the judge needs at least 2 movements on each side, got {len(movements)} and "
+                         f"{len(recorded)}")
+    return separability(features(movements, dt), features(recorded, dt), seed=seed, repeats=repeats)
+
+
+def separability(x: np.ndarray, x_recorded: np.ndarray, *, seed: int = 0, repeats: int = REPEATS) -> float:
+    """The judge's figure on feature rows (N, F) and (M, F) (:func:`features`, or some of its columns): the
+    cross-validated balanced accuracy of a standardised logistic regression, the mean over ``repeats`` repetitions
+    of min(FOLDS, N, M) stratified folds."""
     from sklearn.linear_model import LogisticRegression
     from sklearn.model_selection import RepeatedStratifiedKFold, cross_val_score
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
 
-    if repeats < 1:
-        raise InputError(f"the judge needs at least one repetition of its folds, got {repeats}")
-    folds_n = min(FOLDS, len(movements), len(recorded))
-    if folds_n < 2:
-        raise InputError(f"the judge needs at least 2 movements on each side, got {len(movements)} and "
-                         f"{len(recorded)}")
-    x = np.concatenate([features(movements, dt), features(recorded, dt)])
-    y = np.r_[np.ones(len(movements)), np.zeros(len(recorded))]
+    folds_n = min(FOLDS, len(x), len(x_recorded))
+    y = np.r_[np.ones(len(x)), np.zeros(len(x_recorded))]
     model = make_pipeline(StandardScaler(), LogisticRegression(C=1.0, class_weight="balanced", max_iter=5000))
     folds = RepeatedStratifiedKFold(n_splits=folds_n, n_repeats=repeats, random_state=seed)
-    return float(np.mean(cross_val_score(model, x, y, cv=folds, scoring="balanced_accuracy")))
+    return float(np.mean(cross_val_score(model, np.concatenate([x, x_recorded]), y, cv=folds,
+                                         scoring="balanced_accuracy")))
