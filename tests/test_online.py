@@ -70,3 +70,16 @@ def test_a_trial_shorter_than_t0_is_a_clear_error(toy_sets, toy_study):
     short = toy_study[0].replace(velocity=toy_study[0].velocity[:5], position=toy_study[0].position[:5])
     with pytest.raises(ValueError, match=f"trial {short.id}: 5 samples, shorter than T0 = 10"):
         alter_online(short, table, ne, en)
+
+
+def test_the_stream_and_the_correctors_replay_add_the_same_distances():
+    """eq. (3)'s per-sample term, for one sample (the stream) and for a batch (the correctors' environments), is
+    np.sum's figure to the bit: the batched replay must pick the same nearest trials as the stream it replays."""
+    from kinencode.alter.online import squared_distances
+
+    rng = np.random.default_rng(3)
+    for b, n in ((1, 5), (7, 1), (40, 163), (300, 20)):
+        pool, x = rng.normal(scale=0.3, size=(n, 3)), rng.normal(scale=0.3, size=(b, 3))
+        want = np.sum((pool[None] - x[:, None]) ** 2, axis=2)
+        assert np.array_equal(squared_distances(pool, x), want), (b, n)
+        assert np.array_equal(squared_distances(pool, x[0]), want[0]), (b, n)

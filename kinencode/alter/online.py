@@ -31,7 +31,8 @@ from kinencode.errors import InputError
 if TYPE_CHECKING:
     from kinencode.model.encoder import Encoder
 
-__all__ = ["Corrector", "OnlineAlterer", "OnlineConfig", "correction", "eps_so_far", "per_array"]
+__all__ = ["Corrector", "OnlineAlterer", "OnlineConfig", "correction", "eps_so_far", "per_array", "squared_distances",
+           "time_major"]
 
 
 class Corrector(Protocol):
@@ -93,8 +94,8 @@ class OnlineAlterer:
         self.horizon = self._ne.shape[1]
         if not assumption_checked:
             signals.check_assumption_1(self._ne, min(config.t0, self.horizon), ids=list(table.not_encoding_ids) or None)
-        self._ne_by_t = _time_major(self._ne)
-        self._en_by_t = _time_major(self._en)
+        self._ne_by_t = time_major(self._ne)
+        self._en_by_t = time_major(self._en)
         self._cum_ne = np.zeros(len(self._ne))
         self._cum_en = np.zeros(len(self._en))
         self.t = 0
@@ -137,9 +138,9 @@ class OnlineAlterer:
         self._v_a.append(v_a)
         if t < self.horizon:
             matched = v_h if self.config.match == "human" else v_a
-            self._cum_ne += _squared_distances(self._ne_by_t[t], matched)
+            self._cum_ne += squared_distances(self._ne_by_t[t], matched)
             if t < self.config.t0:
-                self._cum_en += _squared_distances(self._en_by_t[t], v_h)
+                self._cum_en += squared_distances(self._en_by_t[t], v_h)
         self.nearest = int(self._cum_ne.argmin())
         self.nearest_history.append(self.nearest)
         self.p_h = self.p_h + self.dt * v_h
@@ -189,15 +190,17 @@ def per_array(velocities: np.ndarray, compute: Callable[[], Any], *key: Hashable
     return _PER_ARRAY.get_for(velocities, compute, *key)
 
 
-def _time_major(velocities: np.ndarray) -> np.ndarray:
-    """A training set (N, H, 3) as a contiguous (H, N, 3) copy: sample t of every signal is then one contiguous
-    block, which the per-sample distance update reads."""
+def time_major(velocities: np.ndarray) -> np.ndarray:
+    """A training set (N, H, 3) as a contiguous (H, N, 3) copy, made once per array: sample t of every signal is then
+    one contiguous block, which the per-sample distance update reads."""
     return per_array(velocities, lambda: np.ascontiguousarray(np.swapaxes(velocities, 0, 1)), "time-major")
 
 
-def _squared_distances(samples: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """‖samples[i] − v‖² for every row of samples (N, 3): the per-sample term of eq. (3)'s dist², in one temporary."""
-    d = samples - v
+def squared_distances(samples: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """‖samples[i] − v‖² for every row of samples (N, 3) and a sample v (3,) -> (N,), or B samples v (B, 3) -> (B, N):
+    the per-sample term of eq. (3)'s dist², in one temporary (the stream and the correctors' batched replay share it,
+    so they add the same figures)."""
+    d = samples - v[..., None, :] if v.ndim == 2 else samples - v
     d *= d
     return d @ _ONES3
 

@@ -12,10 +12,10 @@ from kinencode import signals
 from kinencode.model.blending import WTable, blend
 from kinencode.corrector.config import CorrectorConfig
 from kinencode.errors import InputError
-from kinencode.alter.online import correction
+from kinencode.alter.online import correction, squared_distances, time_major
 
-__all__ = ["ALPHAS", "N_STATE", "CorrectionEnv", "episode_constants", "episode_humans", "reward", "sample_major",
-           "semi_mdp_step", "settling_time", "shaping_constants", "squared_distances", "state"]
+__all__ = ["ALPHAS", "N_STATE", "CorrectionEnv", "episode_constants", "episode_humans", "reward", "semi_mdp_step",
+           "settling_time", "shaping_constants", "state"]
 
 ALPHAS = np.array([[(a >> i) & 1 for i in range(3)] for a in range(8)], dtype=np.float64)
 """The 8 actions: row a is α ∈ {0,1}³ with α_i = bit i of a (x, y, z)."""
@@ -121,19 +121,6 @@ def semi_mdp_step(env, action: np.ndarray, *, then: np.ndarray | None):
     return obs, ret, np.full(len(ret), gamma ** m), terminated, truncated
 
 
-def sample_major(signals_: np.ndarray) -> np.ndarray:
-    """(N, H, 3) signals as (H, N, 3), contiguous: a step reads one sample of every trial from one block."""
-    return np.ascontiguousarray(signals_.transpose(1, 0, 2))
-
-
-def squared_distances(pool: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """(B, N) squared distances between B samples ``x`` (B, 3) and N pool samples (N, 3), summed x + y + z in that
-    order (as ``np.sum(..., axis=2)`` does, so the figures are the same to the bit), without a reduction call."""
-    d = pool[None] - x[:, None]
-    d *= d
-    return d[..., 0] + d[..., 1] + d[..., 2]
-
-
 class CorrectionEnv:
     """B episodes of the online scheme with eq. (16), stepped together one sample at a time.
 
@@ -161,7 +148,7 @@ class CorrectionEnv:
         self.horizon = self._ne.shape[1]
         self._humans = self._ne if humans is None else episode_humans(humans, self.horizon)
         self.k_s, self.r_in, self.r_exit, self.t_end = episode_constants(self._ne, self._en, config)
-        self._ne_by_t, self._en_by_t = sample_major(self._ne), sample_major(self._en)
+        self._ne_by_t, self._en_by_t = time_major(self._ne), time_major(self._en)
 
     @property
     def deciding(self) -> bool:

@@ -19,10 +19,10 @@ from kinencode import signals
 from kinencode.model import blending
 from kinencode.model.blending import WTable, blend
 from kinencode.corrector.config import CorrectorConfig
-from kinencode.corrector.env import (episode_constants, episode_humans, reward, sample_major, semi_mdp_step,
-                                     squared_distances, state)
+from kinencode.corrector.env import episode_constants, episode_humans, reward, semi_mdp_step, state
 from kinencode.model.plausibility import CHECKS, HumanRanges, figures
 from kinencode.alter.smooth import REST, aim_correction, min_jerk, ramp, remaining, rested_references, resting
+from kinencode.alter.online import squared_distances, time_major
 
 if TYPE_CHECKING:
     from kinencode.model.encoder import Encoder
@@ -104,7 +104,7 @@ class SmoothCorrectionEnv:
         self._en_rest, self._d_ref, self._l_ref = rested_references(self._en, dt, self.horizon)
         self._d_ne, self._l_ne = remaining(self._ne, dt)
         self.k_s, self.r_in, self.r_exit, self.t_end = episode_constants(self._ne, self._en, config)
-        self._ne_by_t, self._en_by_t = sample_major(self._ne), sample_major(self._en)
+        self._ne_by_t, self._en_by_t = time_major(self._ne), time_major(self._en)
 
     @property
     def deciding(self) -> bool:
