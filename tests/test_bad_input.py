@@ -17,6 +17,7 @@ import os
 import shutil
 import subprocess
 import sys
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -359,6 +360,14 @@ def _cli_cases() -> list[Case]:
                                                         d / "out.csv"), r"nosuch\.c3d: no such file"),
         Case("cli", "missing_output_folder", _alter("--trial", TRIAL, out="nodir/out.csv"),
              r"nodir/out\.csv: the folder .*nodir does not exist"),
+        Case("cli", "several_trials_to_one_c3d", _alter(out="out.c3d"),
+             r"out\.c3d: a C3D file holds one recording; \d+ trials need a folder"),
+        Case("cli", "csv_name_is_a_folder", lambda d: (d / "out.csv").mkdir() or (["alter", "--trial", TRIAL, "--out",
+                                                                                   str(d / "out.csv")], d / "out.csv" / "nothing"),
+             r"out\.csv: is a folder; name a \.csv file"),
+        Case("cli", "train_output_folder_missing", lambda d: (["train", "--out", str(d / "nodir" / "bundle")],
+                                                              d / "nodir" / "bundle"),
+             r"nodir/bundle: the folder .*nodir does not exist"),
         Case("cli", "train_one_class", _train(12, (1,)), r"study\.csv: the set has only class 1"),
         Case("cli", "train_two_trials", _train(2, (1, 0)), r"study\.csv: three splits by trial need 3 trials, has 2"),
     ]
@@ -382,19 +391,24 @@ class Ran:
     stderr: str
 
 
-def _in_process(args: list[str], cwd: Path, capsys, monkeypatch) -> Ran:
-    """``entrypoint(args)`` as the console script runs it: its exit status and what it wrote on stderr."""
+def _in_process(args: list[str], cwd: Path, capfd, monkeypatch) -> Ran:
+    """``entrypoint(args)`` as the console script runs it: its exit status and what reached file descriptor 2,
+    Python's warnings included (the script would print each; pytest would otherwise keep them)."""
     from kinencode.cli.main import entrypoint
 
     monkeypatch.chdir(cwd)
     monkeypatch.setenv("COLUMNS", "120")
-    capsys.readouterr()
-    try:
-        entrypoint(list(args))
-        code = 0
-    except SystemExit as e:
-        code = e.code if isinstance(e.code, int) else 1
-    return Ran(code, capsys.readouterr().err)
+    capfd.readouterr()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")  # what a script prints: Python's default filters
+        for quiet in (DeprecationWarning, PendingDeprecationWarning, ImportWarning, ResourceWarning):
+            warnings.filterwarnings("ignore", category=quiet)
+        try:
+            entrypoint(list(args))
+            code = 0
+        except SystemExit as e:
+            code = e.code if isinstance(e.code, int) else 1
+    return Ran(code, capfd.readouterr().err + "".join(f"{w.category.__name__}: {w.message}\n" for w in caught))
 
 
 def _console_script(args: list[str], cwd: Path) -> Ran:
@@ -425,8 +439,8 @@ def _params(cases: list[Case]) -> list:
 
 
 @pytest.mark.parametrize("case", _params(CASES))
-def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, case, capsys, monkeypatch):
-    _check(case, tmp_path, lambda args, cwd: _in_process(args, cwd, capsys, monkeypatch))
+def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, case, capfd, monkeypatch):
+    _check(case, tmp_path, lambda args, cwd: _in_process(args, cwd, capfd, monkeypatch))
 
 
 # The first case of each category that is not an expected failure, through the installed script.
@@ -444,3 +458,15 @@ def test_the_corpus_covers_every_category():
         per[c.category] = per.get(c.category, 0) + 1
     assert len(CASES) >= 40 and set(per) == {"csv", "c3d", "nexus", "mat", "bundle", "cli"}, per
     assert {c.category for c in SCRIPT_CASES} == set(per), SCRIPT_CASES
+
+
+@pytest.mark.parametrize("args", [["evaluate", "--bundle", "{d}/nosuch"], ["alter", "--trial", "nosuch"],
+                                  ["alter", "--trial", TRIAL, "--out", "{d}/nodir/out.csv"],
+                                  ["train", "--out", "{d}/nodir/bundle"]])
+def test_a_bad_path_or_trial_is_refused_before_torch_is_imported(tmp_path, args):
+    """The models take seconds to load (torch): a wrong path or trial id is refused before that."""
+    code = ("import sys\nfrom kinencode.cli.main import entrypoint\ntry:\n    entrypoint(sys.argv[1:])\n"
+            "except SystemExit as e:\n    print(e.code, 'torch' in sys.modules)\n")
+    r = subprocess.run([sys.executable, "-c", code, *[a.replace("{d}", str(tmp_path)) for a in args]],
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert r.stdout.split() == ["2", "False"], (r.stdout, r.stderr)

@@ -151,19 +151,32 @@ def test_a_late_peak_fails_peak_time(typical, ranges):
 
 def test_the_smooth_correctors_training_judges_as_evaluate_does(toy_bundle, toy_study):
     """Issue 21, "no method is exempt": the smooth corrector's reward and snapshot choice judge plausibility with
-    :func:`plausible_episodes`, which must agree with :func:`check` movement by movement, a step at a sample that is
-    no switching instant included (the smooth stream's own output, stepped after T0 + 15 samples)."""
+    :func:`plausible_episodes`, which must agree with :func:`check` movement by movement. The smooth stream's own
+    plausible outputs, each also with a brief step at a sample that is no switching instant (nor next to one) and
+    that leaves every other check passing: a judge that took the jumps only at the switching instants would pass
+    those; both must fail them."""
     from kinencode.corrector.smooth_env import plausible_episodes
+    from kinencode.model.plausibility import switching_instants
 
     toy_ranges = HumanRanges.from_trials(toy_study)
+    size = 1.5 * toy_ranges.range("velocity_jump")[1]
     movements = []
-    for trial in [t for t in toy_study if t.label == 0][:6]:
-        v = alter(toy_bundle, trial, "online_smooth").velocity
-        movements.append(v)
+    for trial in [t for t in toy_study if t.label == 0]:
+        a = alter(toy_bundle, trial, "online_smooth")
+        v, n = a.velocity, int(signals.signal_length(a.velocity))
+        if failed(check(v, toy_ranges)):
+            continue
+        near = {k + d for k in switching_instants(a).tolist() for d in (-1, 0, 1)}
+        s = next(k for k in range(a.t0 + 15, n - 20) if k not in near)
         stepped = v.copy()
-        n, s = int(signals.signal_length(v)), 10 + 15 + 3  # T0 = 10, ΔT = 10: 28 is no decision instant
-        stepped[s:n] += 0.5 * v[s] / np.linalg.norm(v[s])
-        movements.append(stepped)
+        stepped[s:n] += size * (v[s] / np.linalg.norm(v[s])) * np.exp(-np.arange(n - s) / 5.0)[:, None]
+        if failed(check(stepped, toy_ranges)) - {"velocity_jump", "acceleration_jump"}:
+            continue  # the step must be all that is wrong with it
+        assert {st.sample for st in steps(stepped, toy_ranges) if not st.at_switch} >= {s}
+        movements += [v, stepped]
+        if len(movements) == 8:
+            break
+    assert len(movements) == 8, f"only {len(movements) // 2} movements to step"
     horizon = max(len(v) for v in movements)
     batch = np.zeros((len(movements), horizon + 5, 3))
     for i, v in enumerate(movements):
@@ -171,4 +184,4 @@ def test_the_smooth_correctors_training_judges_as_evaluate_does(toy_bundle, toy_
     got = plausible_episodes(batch, np.array([len(v) for v in movements]), toy_ranges, toy_study.dt)
     want = np.array([all(c.passed for c in check(v, toy_ranges)) for v in movements])
     np.testing.assert_array_equal(got, want)
-    assert not got[1::2].any() and got[0::2].any(), got  # every stepped one fails; some unstepped pass
+    assert got[0::2].all() and not got[1::2].any(), got

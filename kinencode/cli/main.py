@@ -50,6 +50,15 @@ def _online(t0: int, delta_t: int):
     return OnlineConfig(t0=t0, delta_t=delta_t)
 
 
+def _check_outputs(*paths: Path | None) -> None:
+    """Before the work: every output named has an existing folder to go in (each is written atomically after)."""
+    from kinencode.io.atomic import check_parent
+
+    for path in paths:
+        if path is not None:
+            check_parent(path)
+
+
 def _write_json(path: Path | None, payload) -> None:
     if path is None:
         return
@@ -80,6 +89,7 @@ def synth(out: Path = Path("study.csv"), fit: Path | None = None, model: Path | 
             raise InputError("--fit writes a model: --model, --n-participants, --n-trials and --seed sample one, not with --fit")
         if out.suffix != ".npz":
             raise InputError(f"{out}: --fit writes a study model, give --out a .npz name")
+        _check_outputs(out)
         fitted = study_model.fit(load_study(fit))
         study_model.save(fitted, out)
         groups = ", ".join(f"{name} {g.n_trials} trials / {g.n_participants} participants / {len(g.components)} "
@@ -156,12 +166,15 @@ def train(
             adds them later); --no-ranking skips it.
         json: also write the bundle's metrics here.
     """
-    from kinencode.model.bundle import save_bundle
-    from kinencode.model.train import train_bundle
+    from kinencode.model.bundle import check_bundle_out, save_bundle
+
+    check_bundle_out(out)
+    _check_outputs(json)
+    study = load_study(data)
+    from kinencode.model.train import train_bundle  # torch: after the checks
     from kinencode.corrector import CorrectorConfig
     from kinencode.model.encoder import EncoderConfig
 
-    study = load_study(data)
     corrector_config = None
     if corrector:
         corrector_config = CorrectorConfig(seed=seed)
@@ -224,8 +237,9 @@ def evaluate(
         markdown: print the evaluation table as Markdown (the README's) instead of the readable table.
     """
     online = _online(t0, delta_t)
-    b = load_bundle(bundle)
+    _check_outputs(json, figures)
     study = load_study(data)
+    b = load_bundle(bundle)
     from kinencode.model.evaluate import evaluate as run, format_markdown, format_report  # torch: after the checks
 
     report = run(b, study, e_des=e_des, online=online, split=split)
@@ -271,6 +285,7 @@ def alter(
     chosen = [study.by_id(t) for t in trial] if trial else [t for t in study if t.label == 1 - e_des]
     if not chosen:
         raise InputError(f"{study.name}: no trial labelled as not encoding e_des={e_des}; name trials with --trial")
+    io.check_writable(out, len(chosen))
     b = load_bundle(bundle)  # the trials first: the bundle's models take seconds to load
     from kinencode.alter.alteration import DELTA_POS, altered_trial_set
 

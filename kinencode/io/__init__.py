@@ -8,6 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from kinencode.io.atomic import check_parent
 from kinencode.io.tidy_csv import read_csv, write_csv
 from kinencode.trials import TrialSet
 from kinencode.errors import InputError
@@ -51,21 +52,26 @@ def read(path: str | Path, **options: Any) -> TrialSet:
     return read_csv(path)
 
 
-def check_writable(path: str | Path) -> Path:
-    """What :func:`write` checks before it writes (a type it writes, an existing folder), for a caller to check
-    before long work; raises :class:`InputError` or :class:`FileNotFoundError` naming the path."""
+def check_writable(path: str | Path, n_trials: int | None = None) -> Path:
+    """What :func:`write` checks before it writes ``n_trials`` trials (when known) to ``path``: a type it writes, a
+    CSV name that is no folder, one trial per .c3d file, and that the folder holding ``path`` exists. For a caller to
+    check before long work; raises :class:`InputError` or :class:`FileNotFoundError` naming the path."""
     path = Path(path)
-    if not (path.name.lower().endswith((".csv", ".csv.gz", ".c3d")) or path.suffix == "" or path.is_dir()):
+    name = path.name.lower()
+    if not (name.endswith((".csv", ".csv.gz", ".c3d")) or path.suffix == "" or path.is_dir()):
         raise InputError(f"{path}: cannot write {path.suffix!r} (writable: .csv, .csv.gz, .c3d, or a folder of .c3d "
                          f"files)")
-    if not path.parent.is_dir():
-        raise FileNotFoundError(f"{path}: the folder {path.parent} does not exist")
+    if name.endswith((".csv", ".csv.gz")) and path.is_dir():
+        raise InputError(f"{path}: is a folder; name a .csv file")
+    if n_trials is not None and n_trials > 1 and path.suffix.lower() == ".c3d":
+        raise InputError(f"{path}: a C3D file holds one recording; {n_trials} trials need a folder, not a .c3d path")
+    check_parent(path)
     return path
 
 
 def write(trials: TrialSet, path: str | Path, **options: Any) -> Path:
     """Write trials atomically: tidy CSV (.csv, .csv.gz), C3D (.c3d), or a folder of C3D files (one per trial)."""
-    path = check_writable(path)
+    path = check_writable(path, len(trials))
     if path.name.lower().endswith((".csv", ".csv.gz")):
         return write_csv(trials, path, **options)
     from kinencode.io.c3d import write_c3d

@@ -19,8 +19,9 @@ _FILE_MODE = 0o644
 _DIR_MODE = 0o755
 
 
-def _check_parent(path: Path) -> None:
-    # A typo in an output path should be an error, not a new folder tree somewhere.
+def check_parent(path: str | Path) -> None:
+    """Refuse an output path whose folder does not exist (a typo should be an error, not a new folder tree)."""
+    path = Path(path)
     if not path.parent.is_dir():
         raise FileNotFoundError(f"{path}: the folder {path.parent} does not exist")
 
@@ -29,7 +30,7 @@ def _check_parent(path: Path) -> None:
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """A temporary file path beside ``path`` for libraries that write by name (ezc3d, ffmpeg); renamed on success."""
     path = Path(path)
-    _check_parent(path)
+    check_parent(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
     os.close(fd)
     os.chmod(tmp, _FILE_MODE)
@@ -55,7 +56,7 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
     path = Path(path).resolve()
     if path == Path.cwd() or path in Path.cwd().parents or path.parent == path:
         raise InputError(f"{path}: will not replace the current folder or one above it; name a new folder")
-    _check_parent(path)
+    check_parent(path)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
     os.chmod(tmp, _DIR_MODE)
     try:

@@ -46,7 +46,7 @@ def _format_value(value: Any) -> str:
 def _open_text(path: Path):
     # A ".csv.gz" study (the embedded default) reads like a plain one; "utf-8-sig" drops the byte-order mark that
     # Excel and Nexus write, and newline="" lets the csv module take CRLF line ends.
-    raw = gzip.open(path, "rb") if path.suffix == ".gz" else path.open("rb")
+    raw = gzip.open(path, "rb") if path.suffix.lower() == ".gz" else path.open("rb")
     try:
         start = raw.peek(2)[:2] if hasattr(raw, "peek") else b""
     except (EOFError, OSError, zlib.error) as e:
@@ -221,7 +221,7 @@ def write_csv(trials: TrialSet | list[Trial], path: str | Path, *, extras: dict[
             if k not in extra_cols:
                 extra_cols.append(k)
     header = list(_BASE + _POS + _VEL) + extra_cols + meta_cols
-    gz = str(path).endswith(".gz")
+    gz = str(path).lower().endswith(".gz")
     with atomic_write(path, "wb" if gz else "w", **({} if gz else {"newline": ""})) as raw:
         # No name and no time in the gzip header: the same trials give the same bytes.
         f = io.TextIOWrapper(gzip.GzipFile(filename="", fileobj=raw, mode="wb", mtime=0), newline="") if gz else raw

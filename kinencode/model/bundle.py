@@ -27,7 +27,7 @@ import numpy as np
 import kinencode
 from kinencode import signals
 from kinencode.model.blending import WTable
-from kinencode.io.atomic import atomic_dir, atomic_write, sha256
+from kinencode.io.atomic import atomic_dir, atomic_write, check_parent, sha256
 from kinencode.alter.online import OnlineAlterer, OnlineConfig
 from kinencode.model.plausibility import HumanRanges
 from kinencode.alter.smooth import SmoothAlterer
@@ -36,8 +36,8 @@ from kinencode.errors import InputError
 if TYPE_CHECKING:  # torch: imported when a bundle is read or written, after its folder and manifest are checked
     from kinencode.model.encoder import Encoder
 
-__all__ = ["FORMAT_VERSION", "STORED_FILE", "Bundle", "BundleError", "load_bundle", "read_stored", "save_bundle",
-           "write_stored"]
+__all__ = ["FORMAT_VERSION", "STORED_FILE", "Bundle", "BundleError", "check_bundle_out", "load_bundle", "read_stored",
+           "save_bundle", "write_stored"]
 
 FORMAT_VERSION = 1
 STORED_FILE = "stored.json.gz"
@@ -162,14 +162,22 @@ def _check_e_des(e_des: int) -> None:
         raise InputError(f"e_des must be 1 (encode) or 0 (remove), got {e_des!r}")
 
 
+def check_bundle_out(path: str | Path) -> Path:
+    """What :func:`save_bundle` checks of its folder before it writes, for a caller to check before training: the
+    folder holding it exists, and it is new, empty or a bundle (anything else is refused, never deleted)."""
+    path = Path(path)
+    if path.exists() and (not path.is_dir() or (any(path.iterdir()) and not (path / "manifest.json").is_file())):
+        raise BundleError(f"{path}: exists and is not a kinencode bundle; choose another --out or remove it yourself")
+    check_parent(path)
+    return path
+
+
 def save_bundle(bundle: Bundle, path: str | Path) -> Path:
     """Write the bundle folder atomically (a temporary folder renamed into place); returns its path.
 
     An existing folder is replaced only if it is empty or a bundle: anything else is refused, never deleted.
     """
-    path = Path(path)
-    if path.exists() and (not path.is_dir() or (any(path.iterdir()) and not (path / "manifest.json").is_file())):
-        raise BundleError(f"{path}: exists and is not a kinencode bundle; choose another --out or remove it yourself")
+    path = check_bundle_out(path)
     with atomic_dir(path) as tmp:
         np.savez_compressed(tmp / "encoder.npz", **bundle.encoder.state_dict())
         np.savez_compressed(tmp / "tables.npz", **{f"index_e{e}": t.index for e, t in bundle.tables.items()},
@@ -254,8 +262,8 @@ def read_stored(bundle: Bundle) -> dict[str, Any] | None:
 
 
 def _load_npz(path: Path) -> dict[str, np.ndarray]:
-    try:
-        with np.load(path, allow_pickle=False) as z:
+    try:  # the file opened here, so that it is closed when numpy refuses it
+        with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
         raise BundleError(f"{path}: corrupt or unreadable ({e})") from None
