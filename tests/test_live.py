@@ -397,9 +397,12 @@ def test_bench_live_records_p99_and_median(toy_bundle, toy_study):
     assert rec["name"] == "live.end_to_end_p99" and rec["unit"] == "ms"
     d = rec["detail"]
     assert d["received"] >= 290 and 0 < d["median_ms"] <= rec["value"] and d["ik"]
-    # The joint stream answers the same inputs, later than the altered wrist (IK runs after the sample went out).
-    assert joints["name"] == "live.joints.end_to_end_p99" and d["joints_received"] >= 250
-    assert 0 < d["joints_median_ms"] <= joints["value"] and d["joints_median_ms"] >= d["median_ms"] * 0.5
+    # The joint stream answers the same inputs. (That each altered sample gets its joints, in order, is tested
+    # without the transports in test_the_joint_stream_is_the_ik_of_the_altered_stream_inline_or_threaded; here the
+    # two streams arrive on two reader threads, whose order under load is the scheduler's: a loaded clean-clone run
+    # measured the joints' median at 0.79 ms against the wrist's 1.88 ms.)
+    assert joints["name"] == "live.joints.end_to_end_p99" and 250 <= d["joints_received"] <= d["received"]
+    assert 0 < d["joints_median_ms"] <= joints["value"]
     # The same run measured liblsl alone (one hop, and a relay: the floor of the chain) and the IK-thread design.
     assert 0 < d["lsl_hop_median_ms"] <= d["lsl_hop_p99_ms"] and 0 < d["lsl_relay_median_ms"] <= d["lsl_relay_p99_ms"]
     assert 0 < joints["detail"]["ik_thread_joints_median_ms"] <= joints["detail"]["ik_thread_joints_p99_ms"]
