@@ -200,7 +200,7 @@ def squared_distances(samples: np.ndarray, v: np.ndarray) -> np.ndarray:
     """‖samples[i] − v‖² for every row of samples (N, 3) and a sample v (3,) -> (N,), or B samples v (B, 3) -> (B, N):
     the per-sample term of eq. (3)'s dist², in one temporary (the stream and the correctors' batched replay share it,
     so they add the same figures)."""
-    d = samples - v[..., None, :] if v.ndim == 2 else samples - v
+    d = samples - v[..., None, :]
     d *= d
     return d @ _ONES3
 

@@ -63,8 +63,10 @@ def check_writable(path: str | Path, n_trials: int | None = None) -> Path:
                          f"files)")
     if name.endswith((".csv", ".csv.gz")) and path.is_dir():
         raise InputError(f"{path}: is a folder; name a .csv file")
-    if n_trials is not None and n_trials > 1 and path.suffix.lower() == ".c3d":
-        raise InputError(f"{path}: a C3D file holds one recording; {n_trials} trials need a folder, not a .c3d path")
+    if n_trials is not None:
+        from kinencode.io.c3d import check_c3d_target
+
+        check_c3d_target(path, n_trials)
     check_parent(path)
     return path
 

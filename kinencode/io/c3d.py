@@ -25,11 +25,11 @@ import numpy as np
 
 from kinencode.io import isolated
 from kinencode.io import mocap
-from kinencode.io.atomic import atomic_path
+from kinencode.io.atomic import atomic_path, check_parent
 from kinencode.trials import Trial, TrialSet
 from kinencode.errors import InputError
 
-__all__ = ["read_c3d", "read_c3d_analogs", "write_c3d"]
+__all__ = ["check_c3d_target", "read_c3d", "read_c3d_analogs", "write_c3d"]
 
 _BLOCK = 512
 
@@ -162,6 +162,12 @@ def _fits_uint16(x: Any) -> bool:
     return isinstance(x, (int, np.integer)) and 0 <= int(x) < 65535
 
 
+def check_c3d_target(path: Path, n_trials: int) -> None:
+    """A C3D file holds one recording: ``n_trials`` > 1 need a folder, not a .c3d path."""
+    if n_trials > 1 and path.suffix.lower() == ".c3d":
+        raise InputError(f"{path}: a C3D file holds one recording; {n_trials} trials need a folder, not a .c3d path")
+
+
 def write_c3d(
     trials: TrialSet | Sequence[Trial] | Trial,
     path: str | Path,
@@ -186,8 +192,7 @@ def write_c3d(
         raise InputError(f"{path}: unknown position unit {units!r} (known: {', '.join(mocap.TO_METRES)})")
     if ":" in marker or not marker.strip():
         raise InputError(f"{path}: marker name {marker!r} must be non-empty and without a subject prefix")
-    if len(items) > 1 and path.suffix.lower() == ".c3d":
-        raise InputError(f"{path}: a C3D file holds one recording; {len(items)} trials need a folder, not a .c3d path")
+    check_c3d_target(path, len(items))
     as_folder = len(items) > 1 or path.is_dir() or path.suffix.lower() != ".c3d"
     targets = []
     for t in items:
@@ -206,8 +211,7 @@ def write_c3d(
     scale = 1.0 / mocap.TO_METRES[units.strip().lower()]
     created = as_folder and not path.exists()
     if created:
-        if not path.parent.is_dir():
-            raise FileNotFoundError(f"{path}: the folder {path.parent} does not exist")
+        check_parent(path)
         path.mkdir()  # the output folder itself (one level); removed again if a write fails
     try:
         with contextlib.ExitStack() as stack:

@@ -34,8 +34,8 @@ from kinencode.model.encoder import SUCCESS_THRESHOLD
 from kinencode.model.plausibility import CHECKS, HumanRanges, check, steps
 from kinencode.trials import CONTRASTS, TrialSet
 
-__all__ = ["available_methods", "evaluate", "format_markdown", "format_report", "judged_pools", "plausible", "usable_interval",
-           "validation_trials"]
+__all__ = ["available_methods", "evaluate", "format_markdown", "format_report", "judged_pools", "plausible",
+           "usable_interval", "validation_trials"]
 
 BASELINE = "reference_retimed"
 """The trivial baseline's name in the report."""
@@ -66,7 +66,7 @@ def validation_trials(bundle: Bundle, study: TrialSet, e_des: int = 1,
 
 
 def judged_pools(bundle: Bundle, study: TrialSet, judged: TrialSet, same: bool,
-                  e_des: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
+                 e_des: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """(recorded, floor) for the judge: recorded movements that encode e_des of the participants outside the test
     split (what an altered movement claims to be), and the test split's own recorded movements that encode e_des (the
     floor: another person's real movement of that class). On another study: its trials outside ``judged``."""
