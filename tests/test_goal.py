@@ -9,7 +9,8 @@ from conftest import stream
 from kinencode import Trial
 from kinencode.alter.goal import RATES, GoalAlterer, GoalConfig, retimed_references
 from kinencode.alter.goal_eval import endpoint, judge, learned_goals, run_goal
-from kinencode.alter.smooth import REST, ramp
+from kinencode.alter.retime import retime
+from kinencode.alter.smooth import ramp, rest_plan
 from kinencode.errors import InputError
 from kinencode.model.plausibility import HumanRanges
 
@@ -87,7 +88,11 @@ def test_retimed_references_are_played_rate_times_as_long_then_brought_to_rest(s
     ne, en, _ = setup
     _, d, _, lengths = retimed_references(en, 0.01, ne.shape[1])
     own = np.array([int(np.flatnonzero(np.any(x != 0, axis=1)).max()) + 1 for x in en])
-    np.testing.assert_array_equal(lengths, np.round(RATES[None] * own[:, None]).astype(int) + REST - 1)
+    played = np.round(RATES[None] * own[:, None]).astype(int)
+    # Each retimed reference comes to rest as rest_plan says from its own last two samples (the last rest sample is 0).
+    rest = np.array([[rest_plan(*retime(x, float(rate))[[n - 1, n - 2]], 0.01)[1] for rate, n in zip(RATES, row)]
+                     for x, row in zip(en, played)])
+    np.testing.assert_array_equal(lengths, played + rest - 1)
     # The reach scales with the rate: displacement ∝ ρ within 3 % on every reference.
     ratio = np.linalg.norm(d[:, :, 0], axis=-1) / np.linalg.norm(d[:, [list(RATES).index(1.0)], 0], axis=-1)
     np.testing.assert_allclose(ratio, RATES[None].repeat(len(en), 0), rtol=0.03)

@@ -8,7 +8,7 @@ from kinencode.alter.registry import alter
 from kinencode.corrector import GAINS, CorrectorConfig, SmoothCorrectionEnv
 from kinencode.errors import InputError
 from kinencode.alter.online import OnlineConfig
-from kinencode.alter.smooth import SmoothAlterer, min_jerk
+from kinencode.alter.smooth import REST_CURVATURE, REST_STOP, SmoothAlterer, come_to_rest, min_jerk, rest_plan
 
 from conftest import stream
 
@@ -28,6 +28,32 @@ def test_the_minimum_jerk_ramp_is_flat_at_both_ends():
     tau = np.array([0.0, 1e-4, 1 - 1e-4, 1.0])
     np.testing.assert_allclose(min_jerk(tau), [0.0, 0.0, 1.0, 1.0], atol=1e-10)
     assert np.all(np.diff(min_jerk(np.linspace(0, 1, 101))) >= 0)
+
+
+def test_a_recording_that_ends_turning_comes_to_rest_without_an_acceleration_jump():
+    # The end of a reach as the embedded study records it (select split, e_des = 1): still at 70 mm/s, and turning,
+    # its velocity changing by 54 mm/s a sample. A rest that starts flat jumps by that change over dt, 5.4 m/s².
+    dt = 0.01
+    last = np.array([0.0605, 0.0286, 0.0191])
+    change = np.array([0.0277, -0.0391, 0.0260])
+    k = np.arange(-8, 1)[:, None]
+    recording = last + k * change + 0.5 * k * (k + 1) * np.array([0.0, 0.002, -0.001])  # a smooth, curving end
+    n = len(recording)
+    rested = come_to_rest(recording, 0, dt)
+    _, length = rest_plan(recording[-1], recording[-2], dt)
+    assert len(rested) == n + length and np.all(rested[-1] == 0.0)
+    jumps = np.linalg.norm(np.diff(rested, 2, axis=0), axis=1) / dt
+    human = np.max(jumps[: n - 2])
+    # At the last recorded sample the jump is at most what the rest stops at once, plus the recording's own curvature;
+    # within the rest, the quintic's bound.
+    assert jumps[n - 2] <= REST_STOP + human + 1e-9
+    assert np.max(jumps[n - 1:]) <= REST_CURVATURE + 1e-9
+    flat = np.vstack([recording, np.repeat(recording[-1:], 2, axis=0)])  # a rest that starts flat, its first samples
+    assert np.linalg.norm(np.diff(flat, 2, axis=0)[n - 2]) / dt > 5.0
+    # A recording that ends slowing down along its direction has no overshoot to stop: its speed falls to rest.
+    slowing = np.outer(np.linspace(0.3, 0.04, 20), [0.2, 0.97, 0.1])
+    speed = np.linalg.norm(come_to_rest(slowing, 0, dt), axis=1)
+    assert np.all(np.diff(speed[19:]) <= 1e-12)
 
 
 def test_c_and_the_gain_are_continuous_and_change_only_along_ramps(toy_sets, toy_study):

@@ -31,7 +31,7 @@ import numpy as np
 from kinencode import signals
 from kinencode.alter.online import OnlineConfig, per_array
 from kinencode.alter.retime import retime
-from kinencode.alter.smooth import AIM_RADIUS, L_MIN, REST, come_to_rest, min_jerk, ramp, remaining
+from kinencode.alter.smooth import AIM_RADIUS, L_MIN, come_to_rest, ramp, remaining, rest_plan, resting
 from kinencode.errors import InputError
 from kinencode.model.blending import WTable
 from kinencode.model.plausibility import CHECKS, HumanRanges, figures
@@ -66,7 +66,7 @@ def retimed_references(encoding: np.ndarray, dt: float, horizon: int) -> tuple[n
     one length H': (velocities (N, K, H', 3) [m/s], the displacement still to come (N, K, H', 3) [m], the path still
     to come (N, K, H') [m], lengths (N, K) [samples, rest included]). Computed once per array."""
     def compute() -> tuple[np.ndarray, ...]:
-        out = [[come_to_rest(retime(v, float(rate)), REST, horizon) for rate in RATES]
+        out = [[come_to_rest(retime(v, float(rate)), horizon, dt) for rate in RATES]
                for v in np.asarray(encoding, np.float64)]
         h = max(len(r) for row in out for r in row)
         v = np.zeros((len(out), len(RATES), h, 3))
@@ -145,6 +145,8 @@ class GoalAlterer:
         self.late_at = 0
         self.nearest = -1
         self._moving = np.zeros(3)
+        self._before = np.zeros(3)
+        self._rest: tuple[np.ndarray, int] = (np.zeros(3), 1)
         self._since = 0
         self._v_a: list[np.ndarray] = []
         self.c_history: list[float] = []
@@ -168,11 +170,14 @@ class GoalAlterer:
         c = ramp(self.c_from, self.c_to, k, self._ramp_len)
         gain = ramp(self.g_from, self.g_to, k, self._ramp_len)
         if t == 0 or np.any(v_h != 0.0):
-            self._moving, self._since = v_h, 0
+            self._before, self._moving, self._since = self._moving, v_h, 0
             v_person = v_h
         else:
             self._since += 1
-            v_person = self._moving * (1.0 - min_jerk(self._since / REST))
+            if self._since == 1:
+                slope, length = rest_plan(self._moving, self._before, self.dt)
+                self._rest = (slope, int(length))
+            v_person = resting(self._moving, self._rest[0], self._since, self._rest[1])
         j, r = self.reference, self.rate_index
         inside = j is not None and t < self._rv.shape[2]
         v_r = self._rv[j, r, t] if inside else np.zeros(3)
@@ -204,8 +209,9 @@ class GoalAlterer:
             end, r_h = self.goal, self.goal - self.p_h
             l_h = math.sqrt(float(r_h @ r_h))
         else:
-            left = sum(1.0 - min_jerk(s / REST) for s in range(self._since, REST))
-            end, r_h = self.p_h, self._moving * (left * self.dt)
+            slope, length = self._rest
+            left = resting(self._moving, slope, np.arange(self._since, length + 1), length).sum(axis=0)
+            end, r_h = self.p_h, left * self.dt
             l_h = math.sqrt(float(r_h @ r_h))
         predicted = end - self.p_a - c * r_h - (1.0 - c) * d_r
         norm = math.sqrt(float(predicted @ predicted))

@@ -6,7 +6,8 @@ but nothing the output depends on jumps:
 * **c ramps**: at T_i the new target c_i is reached along the minimum-jerk ramp ``s(τ) = 10τ³ − 15τ⁴ + 6τ⁵``
   over the ΔT samples that follow (from c = 1 at T0), so c(t) is continuous with zero first and second derivative.
 * **Recordings come to rest**: where the reference ends, and where the person's stream gives a zero sample after a
-  moving one, the last moving sample is brought to 0 along the ramp (:data:`REST`, :func:`come_to_rest`).
+  moving one, the last moving sample is brought to 0 along a quintic that carries on the recording's last change of
+  velocity and ends flat (:func:`rest_plan`, :func:`resting`, :func:`come_to_rest`).
 * **The correction aims at the end** (:func:`aim_correction`): ``v_u = g·ê·‖v_b‖ / max(L_b, L_MIN)``, with
   v_b = c·v_h + (1−c)·v_r, ê = (p_h − p_a) + (1−c)·(D_η − D_r) the end error predicted from the nearest D_¬e trial
   η less :data:`AIM_RADIUS` (D: displacement still to come), L_b = c·L_η + (1−c)·L_r the path still to come. A
@@ -40,14 +41,20 @@ embedded study, constant g = 0.5: encodes 0.44 → 0.50 at 0 → 8 mm, 0.53 at 1
 L_MIN = 0.02
 """[m]: the remaining path below which the aim correction no longer speeds up (it would divide by ~0 at the end)."""
 
-REST = 6
-"""Samples over which an ended recording is brought to rest. On the embedded study's training trials (seed-0 bundle,
-e_des = 1, the smooth stream without correction) 3, 6, 10 and 20 leave 0.768, 0.845, 0.807 and 0.757 of the
-movements plausible: shorter rests jerk, longer ones lengthen the movement (the normalised jerk grows with
-duration⁵)."""
+REST = 20
+"""The most samples over which an ended recording is brought to rest (:func:`rest_plan`)."""
+REST_CURVATURE = 1.0
+"""[m/s²]: the acceleration jump, per sample, that bringing a recording to rest may reach (:func:`rest_plan`; about half
+the human range's upper bound on the embedded study, 2.3)."""
+REST_STOP = 1.0
+"""[m/s²]: how much of the recording's last change of velocity its rest stops at once (:func:`rest_plan`). On the
+embedded bundle's select split (e_des = 1 / 0, ``online_smooth_corrector``'s usable rate, the bundle trained before
+the rest changed): 0
+gives 0.354 / 0.543 with 6 / 5 trials double-peaked, 0.5 gives 0.354 / 0.543 (5 / 3), 1.0 gives 0.354 / 0.543
+(3 / 2), 1.5 gives 0.333 / 0.571 (3 / 1); the rest that starts flat (before) 0.292 / 0.457."""
 
 __all__ = ["AIM_RADIUS", "L_MIN", "REST", "GainCorrector", "aim_correction", "remaining", "SmoothAlterer", "come_to_rest",
-           "min_jerk", "ramp", "rested_references", "resting"]
+           "min_jerk", "ramp", "REST_CURVATURE", "REST_STOP", "rest_plan", "rested_references", "resting"]
 
 
 def min_jerk(tau: np.ndarray | float) -> np.ndarray | float:
@@ -65,22 +72,60 @@ def ramp(start: np.ndarray | float, target: np.ndarray | float, k: np.ndarray | 
     return start + (target - start) * min_jerk(tau)
 
 
-def resting(last: np.ndarray, k: np.ndarray | int, length: int) -> np.ndarray:
-    """A velocity ``last`` (..., 3) [m/s] brought to rest: its value k ≥ 1 samples on, along the ramp of ``length``."""
-    if isinstance(k, int):
-        return last * (1.0 - min_jerk(k / length))
-    return last * (1.0 - min_jerk(np.asarray(k, np.float64) / length))[..., None]
+_H0_CURVATURE, _H1_CURVATURE = 10.0 / math.sqrt(3.0), 3.94
+"""The largest |h₀''| and |h₁''| on [0, 1] of :func:`resting`'s quintics (at τ = 0.211 and 0.243)."""
 
 
-def come_to_rest(velocity: np.ndarray, length: int, horizon: int) -> np.ndarray:
-    """A recorded velocity (T, 3) [m/s] whose last moving sample is brought to rest over ``length`` samples after
-    it; zero-padded (or cut) to ``max(horizon, its length + length)`` samples."""
+def rest_plan(last: np.ndarray, before: np.ndarray, dt: float, longest: int = REST,
+              curvature: float = REST_CURVATURE, stop: float = REST_STOP) -> tuple[np.ndarray, np.ndarray]:
+    """How a recording that stops at ``last`` (..., 3) [m/s], the sample after ``before``, comes to rest: the slope
+    (..., 3) [m/s per sample] its rest starts with and the rest's length (...) [samples].
+
+    A recording ends at a speed threshold while its velocity still changes, often turning as the hand closes on the
+    object (docs/method.md §5). A rest that starts flat stops that change at once: an acceleration jump of the last
+    change over dt (up to 5.5 m/s² on the embedded study, against a human bound near 2.3). So the rest stops only
+    ``stop``·dt of the last change A = last − before at once (an acceleration jump of at most ``stop``), carries on
+    the rest of it, A' = A·max(0, 1 − ``stop``·dt / |A|), and comes to zero with zero slope and curvature
+    (:func:`resting`). Carrying on a change overshoots (the hand turning at the end speeds up again, a second speed
+    peak); stopping part of it at once bounds that. The rest's length L is the shortest for which the quintic's
+    second difference stays within ``curvature``·dt: |last|·5.77 / L² + |A'|·3.94 / L ≤ ``curvature``·dt, clipped
+    to [2, ``longest``]."""
+    last = np.asarray(last, np.float64)
+    change = last - np.asarray(before, np.float64)
+    v = np.sqrt(np.sum(last * last, axis=-1))
+    a = np.sqrt(np.sum(change * change, axis=-1))
+    keep = np.maximum(0.0, 1.0 - stop * dt / np.maximum(a, 1e-12))
+    change, a = change * keep[..., None], a * keep
+    k = curvature * dt
+    shortest = (_H1_CURVATURE * a + np.sqrt((_H1_CURVATURE * a) ** 2 + 4.0 * k * _H0_CURVATURE * v)) / (2.0 * k)
+    return change, np.clip(np.ceil(shortest - 1e-9), 2, longest).astype(np.int64)
+
+
+def resting(last: np.ndarray, slope: np.ndarray, k: np.ndarray | int, length: np.ndarray | int) -> np.ndarray:
+    """A velocity ``last`` (..., 3) [m/s] brought to rest along :func:`rest_plan`'s quintic: its value k ≥ 1 samples
+    on, ``last``·h₀(τ) + ``length``·``slope``·h₁(τ) with τ = k / ``length`` (clipped to 1) and the quintic Hermite
+    basis h₀ = 1 − 10τ³ + 15τ⁴ − 6τ⁵, h₁ = τ − 6τ³ + 8τ⁴ − 3τ⁵: the recording's value and slope and no curvature at
+    τ = 0, rest with zero slope and curvature at 1."""
+    n = np.asarray(length, np.float64)
+    tau = np.clip(np.asarray(k, np.float64) / n, 0.0, 1.0)
+    t3 = tau * tau * tau
+    h0 = 1.0 + t3 * (-10.0 + tau * (15.0 - 6.0 * tau))
+    h1 = (tau + t3 * (-6.0 + tau * (8.0 - 3.0 * tau))) * n
+    return np.asarray(last, np.float64) * h0[..., None] + np.asarray(slope, np.float64) * h1[..., None]
+
+
+def come_to_rest(velocity: np.ndarray, horizon: int, dt: float) -> np.ndarray:
+    """A recorded velocity (T, 3) [m/s] whose last moving sample is brought to rest after it (:func:`rest_plan`,
+    :func:`resting`); zero-padded (or cut) to ``max(horizon, its length + the rest's)`` samples."""
     v = np.asarray(velocity, np.float64)
     n = int(signals.signal_length(v))
+    if not n:
+        return np.zeros((max(horizon, 0), 3))
+    slope, length = rest_plan(v[n - 1], v[n - 2] if n >= 2 else np.zeros(3), dt)
+    length = int(length)
     out = np.zeros((max(horizon, n + length), 3))
     out[:n] = v[:n]
-    if n:
-        out[n: n + length] = resting(v[n - 1], np.arange(1, length + 1), length)
+    out[n: n + length] = resting(v[n - 1], slope, np.arange(1, length + 1), length)
     return out
 
 
@@ -128,7 +173,7 @@ def rested_references(encoding: np.ndarray, dt: float, horizon: int) -> tuple[np
     so that choosing the reference at T0 is a lookup, not a pass over the signal (it fell on 1 % of the samples and set
     the stream's p99); trailing zeros change none of the values."""
     def compute() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        rest = [come_to_rest(v, REST, horizon) for v in np.asarray(encoding, np.float64)]
+        rest = [come_to_rest(v, horizon, dt) for v in np.asarray(encoding, np.float64)]
         rested = np.zeros((len(rest), max(len(r) for r in rest), 3))
         for i, r in enumerate(rest):
             rested[i, : len(r)] = r
@@ -203,7 +248,7 @@ class SmoothAlterer(OnlineAlterer):
             forward = (np.ones(21), np.zeros((21, 1)), np.zeros(1), np.zeros((1, 1)), np.zeros(1), np.zeros((1, 1)),
                        np.zeros(1), np.zeros(1))
         self._config = np.array([config.t0, config.delta_t, config.match == "altered", mode, dt, REST, AIM_RADIUS,
-                                 L_MIN, k_s / k_out, k_s], np.float64)
+                                 L_MIN, k_s / k_out, k_s, REST_CURVATURE, REST_STOP], np.float64)
         self._arrays = (self._ne_by_t, self._en_by_t, self._cum_ne, self._cum_en, rested, d_ref, l_ref,
                         _lengths_of(self._en).astype(np.int64), d_ne, l_ne, np.ascontiguousarray(table.index),
                         np.asarray(table.grid, np.float64), *forward)

@@ -18,14 +18,15 @@ import numpy as np
 
 from kinencode._numba import compiled
 
-__all__ = ["ASK", "C", "C_FROM", "C_TO", "DECIDED", "ETA_FROM", "ETA_TO", "G_FROM", "G_TO", "GAIN", "MOVING",
-           "N_F", "N_N", "NEAREST", "PA", "PH", "PRED", "PSTART", "RAMP_START", "REF_LEN", "REFERENCE", "SINCE",
-           "STEP", "T", "step"]
+__all__ = ["ASK", "BEFORE", "C", "C_FROM", "C_TO", "DECIDED", "ETA_FROM", "ETA_TO", "G_FROM", "G_TO", "GAIN", "MOVING",
+           "N_F", "N_N", "NEAREST", "PA", "PH", "PRED", "PSTART", "RAMP_START", "REF_LEN", "REFERENCE", "REST_LEN",
+           "SINCE", "SLOPE", "STEP", "T", "step"]
 
 # f: the float state.
 C_FROM, C_TO, G_FROM, G_TO, C, GAIN = 0, 1, 2, 3, 4, 5
 PH, PA, MOVING, PSTART, PRED = 6, 9, 12, 15, 18  # 3 each: p_h, p_a, the last moving v_h, p_start, ê at a decision
-N_F = 21
+BEFORE, SLOPE, REST_LEN = 21, 24, 27  # the moving v_h before the last, the rest's slope (3 each), its length
+N_F = 28
 # n: the integer state.
 T, RAMP_START, SINCE, ETA_FROM, ETA_TO, NEAREST, REFERENCE, REF_LEN = 0, 1, 2, 3, 4, 5, 6, 7
 N_N = 8
@@ -44,6 +45,24 @@ def _min_jerk(tau):
 @compiled(inline=True)
 def _ramp(start, target, k, length):
     return start + (target - start) * _min_jerk(k / length)
+
+
+@compiled(inline=True)
+def _rest_plan(f, dt, longest, curvature, stop):
+    """:func:`kinencode.alter.smooth.rest_plan` of the last two moving samples, into f[SLOPE:SLOPE + 3], f[REST_LEN]."""
+    v2, a2 = 0.0, 0.0
+    for x in range(3):
+        d = f[MOVING + x] - f[BEFORE + x]
+        v2 += f[MOVING + x] * f[MOVING + x]
+        a2 += d * d
+    a = math.sqrt(a2)
+    keep = max(0.0, 1.0 - stop * dt / max(a, 1e-12))
+    for x in range(3):
+        f[SLOPE + x] = (f[MOVING + x] - f[BEFORE + x]) * keep
+    h1a = 3.94 * (a * keep)
+    k = curvature * dt
+    shortest = (h1a + math.sqrt(h1a * h1a + 4.0 * k * (10.0 / math.sqrt(3.0)) * math.sqrt(v2))) / (2.0 * k)
+    f[REST_LEN] = min(max(math.ceil(shortest - 1e-9), 2.0), longest)
 
 
 @compiled(inline=True)
@@ -105,7 +124,8 @@ def step(f, n, v_h, v_a, config, ne_by_t, en_by_t, cum_ne, cum_en, rested, d_ref
     :data:`STEP`, :data:`DECIDED` or :data:`ASK`.
 
     ``config`` = (t0, ΔT, match by the altered signal (1) or the human's (0), corrector: 0 none, 1 the policy given
-    by ``w*``, ``b*``, 2 the caller's; dt, REST, AIM_RADIUS, L_MIN, k_s / k_out, k_s) as floats. The arrays are those
+    by ``w*``, ``b*``, 2 the caller's; dt, REST, AIM_RADIUS, L_MIN, k_s / k_out, k_s, REST_CURVATURE, REST_STOP) as
+    floats. The arrays are those
     of :class:`kinencode.alter.smooth.SmoothAlterer` (time-major D_¬e and D_e, running dist², the rested references with
     their remaining displacement and path and their lengths, D_¬e's remaining displacement and path, the table, the
     policy's state scale, weights and gain levels).
@@ -120,16 +140,22 @@ def step(f, n, v_h, v_a, config, ne_by_t, en_by_t, cum_ne, cum_en, rested, d_ref
     # The blend's human part: v_h, or once the person has stopped their last moving sample brought to rest.
     if v_h[0] != 0.0 or v_h[1] != 0.0 or v_h[2] != 0.0 or t == 0:
         for x in range(3):
+            f[BEFORE + x] = f[MOVING + x]
             f[MOVING + x] = v_h[x]
         n[SINCE] = 0
-        keep = 1.0
+        h00 = h10 = 0.0
     else:
         n[SINCE] += 1
-        keep = 1.0 - _min_jerk(n[SINCE] / rest)
+        if n[SINCE] == 1:
+            _rest_plan(f, dt, rest, config[10], config[11])
+        tau = min(n[SINCE] / f[REST_LEN], 1.0)
+        t3 = tau * tau * tau
+        h00 = 1.0 + t3 * (-10.0 + tau * (15.0 - 6.0 * tau))
+        h10 = (tau + t3 * (-6.0 + tau * (8.0 - 3.0 * tau))) * f[REST_LEN]
     r = n[REFERENCE]
     has_ref = r >= 0 and t < rested.shape[1]
     for x in range(3):
-        v_blend = f[MOVING + x] * keep if n[SINCE] else v_h[x]
+        v_blend = f[MOVING + x] * h00 + f[SLOPE + x] * h10 if n[SINCE] else v_h[x]
         v_r = rested[r, t, x] if has_ref else 0.0
         v_a[x] = c * v_blend + (1.0 - c) * v_r
     fut = np.empty(6)

@@ -21,7 +21,7 @@ from kinencode.model.blending import WTable, blend
 from kinencode.corrector.config import CorrectorConfig
 from kinencode.corrector.env import episode_constants, episode_humans, reward, semi_mdp_step, state
 from kinencode.model.plausibility import CHECKS, HumanRanges, figures
-from kinencode.alter.smooth import REST, aim_correction, min_jerk, ramp, remaining, rested_references, resting
+from kinencode.alter.smooth import aim_correction, min_jerk, ramp, remaining, rest_plan, rested_references, resting
 from kinencode.alter.online import squared_distances, time_major
 
 if TYPE_CHECKING:
@@ -142,6 +142,9 @@ class SmoothCorrectionEnv:
         self.v_h = np.zeros((b, 3))
         self.v_a = np.zeros((b, 3))
         self._moving = np.zeros((b, 3))
+        self._before = np.zeros((b, 3))
+        self._rest_slope = np.zeros((b, 3))
+        self._rest_length = np.ones(b, np.int64)
         self._since_moving = np.zeros(b, np.int64)
         self.inside = np.zeros(b, dtype=bool)
         self.alive = np.ones(b, dtype=bool)
@@ -190,8 +193,14 @@ class SmoothCorrectionEnv:
         v_r = self._en_rest[self.reference, t] if t < self._en_rest.shape[1] else np.zeros_like(v_h)
         moving = np.any(v_h != 0, axis=1) | (t == 0)
         self._since_moving = np.where(moving, 0, self._since_moving + 1)
+        self._before = np.where(moving[:, None], self._moving, self._before)
         self._moving = np.where(moving[:, None], v_h, self._moving)
-        v_blend = np.where(moving[:, None], v_h, resting(self._moving, self._since_moving, REST))
+        stopped = self._since_moving == 1
+        if stopped.any():
+            slope, length = rest_plan(self._moving[stopped], self._before[stopped], self.dt)
+            self._rest_slope[stopped], self._rest_length[stopped] = slope, length
+        v_blend = np.where(moving[:, None], v_h,
+                           resting(self._moving, self._rest_slope, self._since_moving, self._rest_length))
         v_a = blend(v_blend, v_r, c[:, None])
         if t >= on.t0:
             v_a = v_a + aim_correction(self.p_h - self.p_a, c, *self._future(t, float(min_jerk(k / on.delta_t))), v_a,
