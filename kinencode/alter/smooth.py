@@ -72,10 +72,6 @@ def ramp(start: np.ndarray | float, target: np.ndarray | float, k: np.ndarray | 
     return start + (target - start) * min_jerk(tau)
 
 
-_H0_CURVATURE, _H1_CURVATURE = 10.0 / math.sqrt(3.0), 3.94
-"""The largest |h₀''| and |h₁''| on [0, 1] of :func:`resting`'s quintics (at τ = 0.211 and 0.243)."""
-
-
 def rest_plan(last: np.ndarray, before: np.ndarray, dt: float, longest: int = REST,
               curvature: float = REST_CURVATURE, stop: float = REST_STOP) -> tuple[np.ndarray, np.ndarray]:
     """How a recording that stops at ``last`` (..., 3) [m/s], the sample after ``before``, comes to rest: the slope
@@ -88,7 +84,7 @@ def rest_plan(last: np.ndarray, before: np.ndarray, dt: float, longest: int = RE
     the rest of it, A' = A·max(0, 1 − ``stop``·dt / |A|), and comes to zero with zero slope and curvature
     (:func:`resting`). Carrying on a change overshoots (the hand turning at the end speeds up again, a second speed
     peak); stopping part of it at once bounds that. The rest's length L is the shortest for which the quintic's
-    second difference stays within ``curvature``·dt: |last|·5.77 / L² + |A'|·3.94 / L ≤ ``curvature``·dt, clipped
+    second difference stays within ``curvature``·dt: |last|·5.774 / L² + |A'|·3.940 / L ≤ ``curvature``·dt, clipped
     to [2, ``longest``]."""
     last = np.asarray(last, np.float64)
     change = last - np.asarray(before, np.float64)
@@ -97,7 +93,8 @@ def rest_plan(last: np.ndarray, before: np.ndarray, dt: float, longest: int = RE
     keep = np.maximum(0.0, 1.0 - stop * dt / np.maximum(a, 1e-12))
     change, a = change * keep[..., None], a * keep
     k = curvature * dt
-    shortest = (_H1_CURVATURE * a + np.sqrt((_H1_CURVATURE * a) ** 2 + 4.0 * k * _H0_CURVATURE * v)) / (2.0 * k)
+    h1a = kernel.H1_CURVATURE * a
+    shortest = (h1a + np.sqrt(h1a * h1a + 4.0 * k * kernel.H0_CURVATURE * v)) / (2.0 * k)
     return change, np.clip(np.ceil(shortest - 1e-9), 2, longest).astype(np.int64)
 
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from kinencode._numba import compiled
 
-__all__ = ["ASK", "BEFORE", "C", "C_FROM", "C_TO", "DECIDED", "ETA_FROM", "ETA_TO", "G_FROM", "G_TO", "GAIN", "MOVING",
+__all__ = ["ASK", "BEFORE", "C", "C_FROM", "C_TO", "DECIDED", "ETA_FROM", "ETA_TO", "G_FROM", "G_TO", "GAIN", "H0_CURVATURE", "H1_CURVATURE", "MOVING",
            "N_F", "N_N", "NEAREST", "PA", "PH", "PRED", "PSTART", "RAMP_START", "REF_LEN", "REFERENCE", "REST_LEN",
            "SINCE", "SLOPE", "STEP", "T", "step"]
 
@@ -34,6 +34,13 @@ N_N = 8
 STEP, DECIDED, ASK = 0, 1, 2
 """A sample with no decision after it; a decision taken (c's target, and the gain's by the policy); a decision whose
 gain target the caller's corrector must give (``f[G_TO]``) before the next sample."""
+
+# The quintic rest's curvature bounds (rest_plan), shared with kinencode.alter.smooth.
+_H1_AT = (192.0 - math.sqrt(192.0 ** 2 - 4.0 * 180.0 * 36.0)) / 360.0  # where h₁'' = −36τ + 96τ² − 60τ³ peaks
+H0_CURVATURE = 10.0 / math.sqrt(3.0)
+H1_CURVATURE = -(-36.0 * _H1_AT + 96.0 * _H1_AT ** 2 - 60.0 * _H1_AT ** 3)
+"""The largest |h₀''| and |h₁''| on [0, 1] of the quintic rest (:func:`kinencode.alter.smooth.resting`): 5.774 at
+τ = 0.211 and 3.940 at τ = 0.243."""
 
 
 @compiled(inline=True)
@@ -59,9 +66,9 @@ def _rest_plan(f, dt, longest, curvature, stop):
     keep = max(0.0, 1.0 - stop * dt / max(a, 1e-12))
     for x in range(3):
         f[SLOPE + x] = (f[MOVING + x] - f[BEFORE + x]) * keep
-    h1a = 3.94 * (a * keep)
+    h1a = H1_CURVATURE * (a * keep)
     k = curvature * dt
-    shortest = (h1a + math.sqrt(h1a * h1a + 4.0 * k * (10.0 / math.sqrt(3.0)) * math.sqrt(v2))) / (2.0 * k)
+    shortest = (h1a + math.sqrt(h1a * h1a + 4.0 * k * H0_CURVATURE * math.sqrt(v2))) / (2.0 * k)
     f[REST_LEN] = min(max(math.ceil(shortest - 1e-9), 2.0), longest)
 
 
