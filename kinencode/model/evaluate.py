@@ -34,8 +34,8 @@ from kinencode.model.encoder import SUCCESS_THRESHOLD
 from kinencode.model.plausibility import CHECKS, HumanRanges, check, steps
 from kinencode.trials import CONTRASTS, TrialSet
 
-__all__ = ["available_methods", "evaluate", "format_markdown", "format_report", "judged_pools", "plausible",
-           "usable_interval", "validation_trials"]
+__all__ = ["available_methods", "evaluate", "format_markdown", "format_report", "judged_pools", "judging_ranges",
+           "plausible", "usable_interval", "validation_trials"]
 
 BASELINE = "reference_retimed"
 """The trivial baseline's name in the report."""
@@ -140,6 +140,14 @@ def _baseline(bundle: Bundle, trials: TrialSet, e_des: int) -> list[Alteration]:
     return out
 
 
+def judging_ranges(bundle: Bundle, study: TrialSet, trials: TrialSet, held_out: bool) -> HumanRanges:
+    """The human ranges ``evaluate`` judges plausibility against: those of the study's recorded trials outside the
+    held-out ones (outside ``trials`` when the study is not the bundle's), or of the whole study when none is left."""
+    held = set(bundle.validation_ids) if held_out else set(trials.ids)
+    seen = study.subset([i for i, t in enumerate(study) if t.id not in held])
+    return HumanRanges.from_trials(seen if len(seen) else study)
+
+
 def evaluate(bundle: Bundle, study: TrialSet, *, e_des: int = 1, methods: tuple[str, ...] | None = None,
              online: OnlineConfig = OnlineConfig(), progress: bool = True,
              split: Literal["test", "select"] = "test", baseline: bool = True) -> dict[str, Any]:
@@ -148,9 +156,7 @@ def evaluate(bundle: Bundle, study: TrialSet, *, e_des: int = 1, methods: tuple[
         methods = available_methods(bundle, e_des)
     trials, held_out = validation_trials(bundle, study, e_des, split)
     recorded, floor = judged_pools(bundle, study, trials, held_out, e_des)
-    held = set(bundle.validation_ids) if held_out else set(trials.ids)
-    seen = study.subset([i for i, t in enumerate(study) if t.id not in held])
-    ranges = HumanRanges.from_trials(seen if len(seen) else study)
+    ranges = judging_ranges(bundle, study, trials, held_out)
     ds = bundle.manifest["dataset"]
     sp = bundle.split
     name = ("paper" if sp["protocol"] == "paper" else split) if held_out else "other study"
