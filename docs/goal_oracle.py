@@ -14,7 +14,7 @@ import tyro
 
 from kinencode.alter.goal_eval import SELECTED, endpoint, goal_report, judge, run_goal, select_on_training
 from kinencode.defaults import load_bundle, load_study
-from kinencode.model import blending
+from kinencode.model import decision
 from kinencode.model.evaluate import validation_trials
 from kinencode.model.plausibility import HumanRanges
 
@@ -34,7 +34,7 @@ def why(b, study, e_des: int) -> None:
         t0, dT = a.config.t0, a.config.delta_t
         where = "T0 ramp" if t0 <= at < t0 + dT + 2 else "last 15 samples" if at >= len(v) - 15 else "between"
         ref = a._rv[a.reference, a.rate_index, : a.reference_length]
-        alone = float(blending.score(np.asarray(b.encoder.predict(ref)), e_des)) > 0.5
+        alone = float(decision.score(np.asarray(b.encoder.predict(ref)), e_des)) > 0.5
         rows.append((j, where, alone, float(np.mean(a.c_history[t0:]))))
     bad = [r for r in rows if not r[0]["encodes"]]
     print(f"e_des = {e_des}: {len(bad)} of {len(rows)} do not encode; the chosen retimed reference alone encodes in "

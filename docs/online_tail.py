@@ -23,8 +23,8 @@ from kinencode.alter.alteration import DELTA_POS
 from kinencode.alter.registry import alter
 from kinencode.alter.smooth import come_to_rest
 from kinencode.defaults import load_bundle, load_study
-from kinencode.model import blending
-from kinencode.model.encoder import SUCCESS_THRESHOLD
+from kinencode.model import decision
+from kinencode.model.decision import SUCCESS_THRESHOLD
 from kinencode.model.evaluate import available_methods, judging_ranges, validation_trials
 from kinencode.model.plausibility import check
 
@@ -63,7 +63,7 @@ def main(e_des: Literal[0, 1] = 1, thresholds: tuple[float, ...] = (0.0, 0.02, 0
             for trial, a in zip(trials, altered):
                 v = ended_at(a.velocity, int(signals.signal_length(trial.velocity)), threshold, study.dt)
                 eps = a.eps if threshold <= 0 else float(bundle.encoder.predict(v[None])[0])
-                encodes = float(blending.score(np.asarray(eps), e_des)) > SUCCESS_THRESHOLD
+                encodes = float(decision.score(np.asarray(eps), e_des)) > SUCCESS_THRESHOLD
                 miss = np.linalg.norm((trial.velocity.sum(axis=0) - v.sum(axis=0)) * study.dt)
                 ends = a.ends_on_object if threshold <= 0 else miss <= DELTA_POS
                 plausible = all(c.passed for c in check(v, ranges, dt=study.dt))

@@ -462,9 +462,11 @@ def test_the_corpus_covers_every_category():
 
 @pytest.mark.parametrize("args", [["evaluate", "--bundle", "{d}/nosuch"], ["alter", "--trial", "nosuch"],
                                   ["alter", "--trial", TRIAL, "--out", "{d}/nodir/out.csv"],
-                                  ["train", "--out", "{d}/nodir/bundle"]])
+                                  ["train", "--out", "{d}/nodir/bundle"],
+                                  ["export", "--n", "0", "--out", "{d}/stimuli"],
+                                  ["export", "--fps", "0", "--out", "{d}/stimuli"]])
 def test_a_bad_path_or_trial_is_refused_before_torch_is_imported(tmp_path, args):
-    """The models take seconds to load (torch): a wrong path or trial id is refused before that."""
+    """The models take seconds to load (torch): a wrong path, trial id or export setting is refused before that."""
     code = ("import sys\nfrom kinencode.cli.main import entrypoint\ntry:\n    entrypoint(sys.argv[1:])\n"
             "except SystemExit as e:\n    print(e.code, 'torch' in sys.modules)\n")
     r = subprocess.run([sys.executable, "-c", code, *[a.replace("{d}", str(tmp_path)) for a in args]],

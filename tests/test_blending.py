@@ -10,7 +10,7 @@ import pytest
 
 from kinencode import signals
 
-from kinencode.model import blending
+from kinencode.model import blending, decision
 from kinencode.errors import InputError
 
 
@@ -185,9 +185,9 @@ def _dense_scores(encoder, ne, en, i, j, grid, e_des):
     c = grid[inner][None, :, None]
     w, b = encoder.head
     scores = np.empty((len(i), len(grid)))
-    scores[:, inner] = blending.score(encoder.from_first_layer(c * z_h[:, None] + (1 - c) * z_r[:, None]), e_des)
-    scores[:, grid == 0] = blending.score(encoder.predict(en[j]), e_des)[:, None]
-    scores[:, grid == 1] = blending.score(encoder.predict(ne[i]), e_des)[:, None]
+    scores[:, inner] = decision.score(encoder.from_first_layer(c * z_h[:, None] + (1 - c) * z_r[:, None]), e_des)
+    scores[:, grid == 0] = decision.score(encoder.predict(en[j]), e_des)[:, None]
+    scores[:, grid == 1] = decision.score(encoder.predict(ne[i]), e_des)[:, None]
     return scores
 
 

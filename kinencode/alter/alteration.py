@@ -2,7 +2,7 @@
 (:func:`altered_trial`; :func:`original_trial` is the unaltered control). The methods that make one are in
 :mod:`kinencode.alter.methods`, called by :func:`kinencode.alter.registry.alter`.
 
-Success is ``score(ε̂(v_a)) > 0.5`` (:data:`kinencode.model.encoder.SUCCESS_THRESHOLD`; score = ε̂ for e_des = 1,
+Success is ``score(ε̂(v_a)) > 0.5`` (:data:`kinencode.model.decision.SUCCESS_THRESHOLD`; score = ε̂ for e_des = 1,
 1 − ε̂ for e_des = 0). For the online methods ε̂ is taken on v_a cut to the reference's length, as the reference
 implementation does; for the offline methods on the whole blend, the signal problem (8) judged. Final position:
 ``‖p_h(H−1) − p_a(H−1)‖ ≤ δ_pos`` with H = max(len v_r, len v_h) and positions integrated from the person's start.
@@ -17,8 +17,8 @@ import numpy as np
 
 from kinencode import signals
 
-from kinencode.model import blending
-from kinencode.model.encoder import SUCCESS_THRESHOLD
+from kinencode.model import decision
+from kinencode.model.decision import SUCCESS_THRESHOLD
 from kinencode.alter.online import eps_so_far
 from kinencode.trials import Trial, TrialSet
 
@@ -66,7 +66,7 @@ class Alteration:
     @property
     def score(self) -> float:
         """How strongly ε̂ says e_des for the altered movement."""
-        return float(blending.score(self.eps, self.e_des))
+        return float(decision.score(self.eps, self.e_des))
 
     @property
     def success(self) -> bool:

@@ -25,8 +25,8 @@ from kinencode.alter.alteration import DELTA_POS
 from kinencode.alter.goal import RATES, GoalAlterer, GoalConfig, plausible_references, retimed_references
 from kinencode.alter.online import OnlineConfig
 from kinencode.alter.registry import alter
-from kinencode.model import blending
-from kinencode.model.encoder import SUCCESS_THRESHOLD
+from kinencode.model import decision
+from kinencode.model.decision import SUCCESS_THRESHOLD
 from kinencode.model.evaluate import validation_trials
 from kinencode.model.plausibility import HumanRanges, check
 
@@ -78,7 +78,7 @@ def judge(v_a: np.ndarray, trial: Trial, encoder: Encoder, e_des: int, ranges: H
     """One altered movement (T, 3) [m/s] of ``trial`` judged as a bare velocity (module docstring)."""
     v = np.asarray(v_a, np.float64)
     v = v[: max(int(signals.signal_length(v)), 1)]
-    score = float(blending.score(np.asarray(encoder.predict(v)), e_des))
+    score = float(decision.score(np.asarray(encoder.predict(v)), e_des))
     final = float(np.linalg.norm(trial.position[0] + v.sum(axis=0) * trial.dt - endpoint(trial)))
     checks = check(v, ranges, dt=trial.dt)
     plausible = all(c.passed for c in checks)

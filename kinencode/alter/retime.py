@@ -23,8 +23,8 @@ import numpy as np
 from kinencode import signals
 from kinencode._threads import one_blas_thread
 
-from kinencode.model import blending
-from kinencode.model.encoder import SUCCESS_THRESHOLD
+from kinencode.model import blending, decision
+from kinencode.model.decision import SUCCESS_THRESHOLD
 from kinencode.model.plausibility import check
 
 if TYPE_CHECKING:
@@ -117,7 +117,7 @@ def candidate_table(bundle: Bundle, trial: Trial, e_des: int = 1, *, candidates:
         s = duration_factor(v_b, v_h)
         v_a = retime(v_b, s)
         eps = float(enc.predict(v_a[None])[0])
-        encodes = float(blending.score(np.asarray(eps), e_des)) > SUCCESS_THRESHOLD
+        encodes = float(decision.score(np.asarray(eps), e_des)) > SUCCESS_THRESHOLD
         ends = float(np.linalg.norm(v_a.sum(axis=0) * trial.dt - d_h)) <= delta_pos
         human = all(ch.passed for ch in check(v_a, ranges, dt=trial.dt))
         flags.append((encodes and ends and human, ends, encodes, float(c_j)))

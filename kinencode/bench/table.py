@@ -6,7 +6,7 @@ import statistics
 
 import numpy as np
 
-from kinencode.model import blending
+from kinencode.model import blending, decision
 from kinencode.bench.records import Record, median_time, record, time_once
 from kinencode.model.bundle import Bundle
 from kinencode.trials import TrialSet
@@ -20,7 +20,7 @@ def batched_table(encoder, not_encoding: np.ndarray, encoding: np.ndarray, *, e_
     out = np.empty((len(not_encoding), len(encoding)), dtype=np.uint8)
     for i, v_ne in enumerate(not_encoding):
         for j, v_r in enumerate(encoding):
-            scores = blending.score(np.asarray(encoder.predict(blending.blend(v_ne[None], v_r[None], grid))), e_des)
+            scores = decision.score(np.asarray(encoder.predict(blending.blend(v_ne[None], v_r[None], grid))), e_des)
             out[i, j] = blending.choose(scores, scores[0], threshold)  # grid[0] = 0: the reference itself
     return out
 

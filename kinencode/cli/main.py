@@ -417,7 +417,7 @@ def export(
         other_label: what observers read for other_key.
         practice: practice stimuli before the test: other trials than the test's, one version each, never scored.
     """
-    from kinencode.stimuli import CONTROLS, export_stimuli
+    from kinencode.stimuli import CONTROLS, check_export, export_stimuli
     from kinencode.stimuli.experiment import ExperimentConfig
     from kinencode.stimuli.select import Clarity
 
@@ -425,6 +425,9 @@ def export(
     if html:
         from kinencode_app.publish import stimulus_html as page
     kinds = [c for c in CONTROLS if c != "scrambled" or video == "robot"] if controls else []
+    # What needs no study or bundle to be wrong is refused before either is loaded.
+    check_export(out, trial_ids=trials, n=n, methods=methods, robot=robot, video=video, view=view, fps=fps,
+                 controls=kinds, experiment=experiment, jspsych=jspsych)
     config = ExperimentConfig(encodes_key=encodes_key, other_key=other_key, encodes_label=encodes_label,
                               other_label=other_label, n_practice=practice) if experiment else None
     path = export_stimuli(load_bundle(bundle), load_study(data), out, trial_ids=trials, n=n,

@@ -18,14 +18,15 @@ from tqdm.auto import tqdm
 
 from kinencode import signals
 
-from kinencode.model import blending
+from kinencode.model import decision
 from kinencode.model.blending import WTable
+from kinencode.model.decision import SUCCESS_THRESHOLD
 from kinencode.corrector.config import CorrectorConfig
 from kinencode.corrector.env import ALPHAS, N_STATE, CorrectionEnv
 from kinencode.corrector.policy import Policy, SmoothPolicy
 from kinencode.corrector.smooth_env import GAINS, SmoothCorrectionEnv
 from kinencode.model.plausibility import HumanRanges
-from kinencode.model.encoder import SUCCESS_THRESHOLD, Encoder
+from kinencode.model.encoder import Encoder
 
 __all__ = ["QNetwork", "TrainingHistory", "policy_of", "train_corrector"]
 
@@ -212,7 +213,7 @@ def _greedy_evaluation(env: CorrectionEnv, q_network: QNetwork, trials: np.ndarr
         v = np.concatenate(v_a, axis=1)
         ref_len = np.maximum(np.asarray(signals.signal_length(env._en[env.reference])), 1)
         v = np.where(np.arange(v.shape[1])[None, :, None] < ref_len[:, None, None], v, 0.0)
-        encodes = blending.score(np.asarray(encoder.predict(v)), e_des) > SUCCESS_THRESHOLD
+        encodes = decision.score(np.asarray(encoder.predict(v)), e_des) > SUCCESS_THRESHOLD
         out["success_rate"] = float(np.mean(encodes))
         out["joint_rate"] = float(np.mean(encodes & ok))
     return out

@@ -16,7 +16,7 @@ import numpy as np
 
 from kinencode import signals
 
-from kinencode.model import blending
+from kinencode.model import decision
 from kinencode.model.blending import WTable, blend
 from kinencode.corrector.config import CorrectorConfig
 from kinencode.corrector.env import episode_constants, episode_humans, reward, semi_mdp_step, state
@@ -242,7 +242,7 @@ class SmoothCorrectionEnv:
             ref_len = np.maximum(self._en_len[self.reference[idx]], 1)
             v = self.v_a_all[idx]
             v = np.where(np.arange(v.shape[1])[None, :, None] < ref_len[:, None, None], v, 0.0)
-            self.scores[idx] = blending.score(np.atleast_1d(self.encoder.predict(v)), self.e_des)
+            self.scores[idx] = decision.score(np.atleast_1d(self.encoder.predict(v)), self.e_des)
             out[idx] = self.config.k_eps * (2.0 * self.scores[idx] - 1.0)
         if self.ranges is not None:
             self.plausible[idx] = plausible_episodes(self.v_a_all[idx], self.final_time[idx] + 1, self.ranges, self.dt)

@@ -38,6 +38,7 @@ from tqdm.auto import tqdm
 from kinencode import signals
 from kinencode._threads import one_blas_thread
 from kinencode.errors import InputError
+from kinencode.model.decision import score
 
 if TYPE_CHECKING:
     from kinencode.model.encoder import Encoder
@@ -53,7 +54,6 @@ __all__ = [
     "blend_positions",
     "literal_table",
     "normalised_length",
-    "score",
     "w_hat",
     "choose",
     "w_table",
@@ -80,11 +80,6 @@ def blend(v_h: np.ndarray, v_r: np.ndarray, c: float | np.ndarray) -> np.ndarray
 def blend_positions(v_a: np.ndarray, p_start: np.ndarray, dt: float) -> np.ndarray:
     """Positions [m] of an altered velocity, integrated by eq. (1) from the human's start ``p_a(1) = p_h(1)``."""
     return signals.integrate(v_a, p_start, dt)
-
-
-def score(eps: np.ndarray, e_des: int) -> np.ndarray:
-    """How strongly a classifier output says e_des: ε̂ for e_des = 1, 1 − ε̂ for e_des = 0."""
-    return eps if e_des == 1 else 1.0 - eps
 
 
 def choose(scores: np.ndarray, ref_score: np.ndarray, threshold: float) -> np.ndarray:

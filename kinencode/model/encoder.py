@@ -28,11 +28,11 @@ from tqdm.auto import tqdm
 from kinencode import signals
 from kinencode.trials import TrialSet
 from kinencode.errors import InputError
+from kinencode.model.decision import SUCCESS_THRESHOLD
 
-__all__ = ["SUCCESS_THRESHOLD", "Encoder", "EncoderConfig", "EncoderReport", "accuracy_report", "train_encoder"]
+__all__ = ["Encoder", "EncoderConfig", "EncoderReport", "accuracy_report", "train_encoder"]
 
-SUCCESS_THRESHOLD = 0.5
-"""ε̂ above this says "encodes": the classifier's decision, and the success criterion of every alteration."""
+
 
 
 @dataclasses.dataclass(frozen=True)

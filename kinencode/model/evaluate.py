@@ -28,9 +28,8 @@ from kinencode.alter.online import OnlineConfig
 from kinencode.alter.registry import alter, available_methods
 from kinencode.errors import InputError
 from kinencode.model import judge
-from kinencode.model.blending import score
+from kinencode.model.decision import SUCCESS_THRESHOLD, score
 from kinencode.model.bundle import Bundle
-from kinencode.model.encoder import SUCCESS_THRESHOLD
 from kinencode.model.plausibility import CHECKS, HumanRanges, check, steps
 from kinencode.trials import CONTRASTS, TrialSet
 

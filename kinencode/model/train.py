@@ -17,10 +17,10 @@ from kinencode.alter import retime
 from kinencode.alter.retime import CANDIDATES
 from kinencode.corrector import CorrectorConfig, train_corrector
 from kinencode.errors import InputError
-from kinencode.model.blending import C_GRID, score, w_table
+from kinencode.model.blending import C_GRID, w_table
 from kinencode.model.bundle import FORMAT_VERSION, Bundle
-from kinencode.model.encoder import (SUCCESS_THRESHOLD, EncoderConfig, accuracy_report, check_two_classes,
-                                     train_encoder)
+from kinencode.model.decision import SUCCESS_THRESHOLD, score
+from kinencode.model.encoder import EncoderConfig, accuracy_report, check_two_classes, train_encoder
 from kinencode.model.plausibility import HumanRanges
 from kinencode.trials import CONTROL_OF, TrialSet
 

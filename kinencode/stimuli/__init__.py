@@ -44,8 +44,8 @@ reads what observers answered.
 from kinencode.stimuli.rank import CLOSENESS, Row, human_ranges, rank_trials, usable
 from kinencode.stimuli.experiment import ExperimentConfig
 from kinencode.stimuli.select import ALTERED_MIN, CONTROL_MAX, SELECTION_RULE, Clarity
-from kinencode.stimuli.write import CONTROLS, STIMULUS_KIND, VIDEO_KINDS, export_stimuli
+from kinencode.stimuli.write import CONTROLS, STIMULUS_KIND, VIDEO_KINDS, check_export, export_stimuli
 
 __all__ = ["ALTERED_MIN", "CLOSENESS", "CONTROLS", "CONTROL_MAX", "SELECTION_RULE", "STIMULUS_KIND", "VIDEO_KINDS",
-           "Clarity", "ExperimentConfig", "Row", "export_stimuli", "human_ranges",
+           "Clarity", "ExperimentConfig", "Row", "check_export", "export_stimuli", "human_ranges",
            "rank_trials", "usable"]

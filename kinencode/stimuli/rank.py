@@ -24,7 +24,7 @@ from kinencode import signals
 from kinencode.alter.alteration import DELTA_POS, Alteration
 from kinencode.alter.registry import METHODS, alter, available_methods
 from kinencode.model.bundle import Bundle, load_bundle, write_stored
-from kinencode.model.encoder import SUCCESS_THRESHOLD
+from kinencode.model.decision import SUCCESS_THRESHOLD
 from kinencode.errors import InputError
 from kinencode.alter.online import OnlineConfig
 from kinencode.model.plausibility import Check, HumanRanges, check, figures

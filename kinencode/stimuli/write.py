@@ -20,7 +20,7 @@ from kinencode.alter.alteration import Alteration, altered_trial, original_trial
 from kinencode.io.atomic import atomic_dir, sha256
 from kinencode.io.filenames import safe_names
 from kinencode.alter.online import OnlineConfig
-from kinencode.stimuli.video import VIEWS, camera_for, frame_count, render_video
+from kinencode.stimuli.video import VIEWS, Camera, camera_for, frame_count, render_video
 from kinencode.stimuli.experiment import ExperimentConfig, jspsych_dir, write_experiment
 from kinencode.stimuli.rank import check_methods, human_ranges, original_row, usable
 from kinencode.stimuli.orders import ORDER_RULE, OrderDesign
@@ -30,7 +30,7 @@ from kinencode.trials import TrialSet
 if TYPE_CHECKING:
     from kinencode.robots.ik import IKResult
 
-__all__ = ["CONTROLS", "STIMULUS_KIND", "VIDEO_KINDS", "PageWriter", "export_stimuli"]
+__all__ = ["CONTROLS", "STIMULUS_KIND", "VIDEO_KINDS", "PageWriter", "check_export", "export_stimuli"]
 
 PageWriter = Callable[[Alteration, "IKResult", "IKResult", str, bool], str]
 """Builds one stimulus's HTML page: (alteration, IK of the altered path, IK of the human path, robot, original) to
@@ -77,6 +77,45 @@ _CONDITION_COLUMNS = ("phase", "stimulus", "trial", "trial_index", "version_inde
                       "csv", "c3d", "joints", "order_rule")
 
 
+def check_export(out: str | Path, *, trial_ids: Sequence[str] = (), n: int = 5, methods: Iterable[str] | None = (),
+                 robot: str = "avatar", video: str = "point-light", view: str = "observer", fps: float = 50,
+                 size: tuple[int, int] = (640, 480), controls: Sequence[str] = (), experiment: bool = True,
+                 jspsych: str | Path | None = None) -> tuple[tuple[str, ...], tuple[str, ...], Camera, Path | None]:
+    """Refuse :func:`export_stimuli`'s arguments that need no study or bundle to be wrong (one :class:`InputError`
+    each), so that a caller can check them before loading either; returns the methods and controls checked and
+    deduplicated, the video's camera and jsPsych's folder (None without an experiment or a video)."""
+    from kinencode.robots.registry import ROBOTS
+
+    out = Path(out)
+    methods = tuple(methods or ())
+    if methods:
+        methods = check_methods(methods)
+    if "original" in methods:
+        raise InputError("'original' is always exported as the control; list only alteration methods")
+    if video not in VIDEO_KINDS:
+        raise InputError(f"unknown video {video!r}; choose one of {', '.join(VIDEO_KINDS)}")
+    if view not in VIEWS:
+        raise InputError(f"unknown view {view!r}; choose one of {', '.join(VIEWS)}")
+    if robot not in ROBOTS:
+        raise InputError(f"unknown robot {robot!r}; choose one of {', '.join(ROBOTS)}")
+    if not fps > 0:
+        raise InputError(f"fps must be positive, got {fps}")
+    if not trial_ids and n < 1:
+        raise InputError(f"n must be at least 1, got {n}")
+    controls = tuple(dict.fromkeys(controls))
+    unknown = [c for c in controls if c not in CONTROLS]
+    if unknown:
+        raise InputError(f"unknown control(s) {', '.join(unknown)}; choose from {', '.join(CONTROLS)}")
+    if controls and video == "none":
+        raise InputError("the display controls are videos; export with --video point-light or robot")
+    if "scrambled" in controls and video != "robot":
+        raise InputError("the scrambled control needs the stick figure (--video robot)")
+    camera = camera_for(view, video, size)
+    node_modules = jspsych_dir(jspsych) if experiment and video != "none" else None
+    _check_out(out)
+    return methods, controls, camera, node_modules
+
+
 def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_ids: Sequence[str] = (), n: int = 5,
                    methods: Iterable[str] | None = (), e_des: int = 1, robot: str = "avatar",
                    video: str = "point-light", view: str = "observer", fps: float = 50, seed: int = 0,
@@ -121,36 +160,13 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
     from kinencode.robots.ik import solve_trajectory, write_joint_csv
     from kinencode.io.c3d import write_c3d
     from kinencode.io.tidy_csv import write_csv
-    from kinencode.robots.registry import ROBOTS, load_robot
+    from kinencode.robots.registry import load_robot
 
     out = Path(out)
-    methods = tuple(methods or ())
+    methods, controls, camera, node_modules = check_export(
+        out, trial_ids=trial_ids, n=n, methods=methods, robot=robot, video=video, view=view, fps=fps, size=size,
+        controls=controls, experiment=experiment is not None, jspsych=jspsych)
     methods_rule = "given by the caller"
-    if methods:
-        methods = check_methods(methods)
-    if "original" in methods:
-        raise InputError("'original' is always exported as the control; list only alteration methods")
-    if video not in VIDEO_KINDS:
-        raise InputError(f"unknown video {video!r}; choose one of {', '.join(VIDEO_KINDS)}")
-    if view not in VIEWS:
-        raise InputError(f"unknown view {view!r}; choose one of {', '.join(VIEWS)}")
-    if robot not in ROBOTS:
-        raise InputError(f"unknown robot {robot!r}; choose one of {', '.join(ROBOTS)}")
-    if not fps > 0:
-        raise InputError(f"fps must be positive, got {fps}")
-    if not trial_ids and n < 1:  # before the ranking: a wrong count fails at once, not after the work
-        raise InputError(f"n must be at least 1, got {n}")
-    controls = tuple(dict.fromkeys(controls))
-    unknown = [c for c in controls if c not in CONTROLS]
-    if unknown:
-        raise InputError(f"unknown control(s) {', '.join(unknown)}; choose from {', '.join(CONTROLS)}")
-    if controls and video == "none":
-        raise InputError("the display controls are videos; export with --video point-light or robot")
-    if "scrambled" in controls and video != "robot":
-        raise InputError("the scrambled control needs the stick figure (--video robot)")
-    camera = camera_for(view, video, size)
-    node_modules = jspsych_dir(jspsych) if experiment is not None and video != "none" else None
-    _check_out(out)
     if not methods:
         methods, methods_rule = best_methods(bundle, study, n, e_des, online)
     trials, rows, alts, selection = choose(bundle, study, tuple(trial_ids), n, methods, e_des, online, clarity)
