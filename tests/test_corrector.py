@@ -325,6 +325,31 @@ def test_model_selection_keeps_the_best_greedy_policy_on_training_trials(toy):
             "seconds"} <= set(s)
 
 
+def test_constrained_selection_keeps_the_best_encoder_among_the_snapshots_that_meet_the_level(toy):
+    """Problem (15) as a selection: encoding is maximised subject to the terminal condition's rate; when no snapshot
+    meets the level, the best constraint rate is kept."""
+    from kinencode.corrector.dqn import _constrained_key
+
+    snapshots = [{"constraint_rate": 0.95, "success_rate": 0.40, "return": 3.0},
+                 {"constraint_rate": 0.88, "success_rate": 0.60, "return": 1.0},
+                 {"constraint_rate": 0.70, "success_rate": 0.90, "return": 2.0}]
+    def kept(level):
+        return max(range(3), key=lambda k: _constrained_key(snapshots[k], level))
+    assert kept(0.85) == 1  # the best encoder of the two that end within δ_pos often enough
+    assert kept(0.90) == 0  # only one meets 0.90
+    assert kept(0.0) == 2  # every snapshot meets the level: the best encoder
+    assert kept(0.99) == 0  # none meets it: the best constraint rate
+    # Trained: with a level no snapshot meets, the selection is the constraint rule's, and the encoder scored them.
+    _, _, _, bundle = toy
+    cfg = CorrectorConfig(episodes=32, n_envs=8, batch_size=64, learning_starts=64, seed=2, average_window=8,
+                          k_out=60, stop_at_sigma=False, select_every=8, select_by="constrained",
+                          constraint_level=1.01)
+    _, hist = train_corrector(bundle, config=cfg, progress=False)
+    assert all("success_rate" in e for e in hist.evaluations)
+    best = max(hist.evaluations, key=lambda e: (e["constraint_rate"], e["return"]))
+    assert hist.selected_episode == best["episode"]
+
+
 @pytest.mark.slow
 def test_on_the_default_study_the_corrector_brings_more_endpoints_within_delta_pos(tmp_path):
     """Sec. IV's claim, under the paper's protocol (``split="paper"``: its 70/30 split by trial), on the held-out

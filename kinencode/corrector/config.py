@@ -89,7 +89,12 @@ class CorrectorConfig:
     select_by: str = "constraint"
     """"return": the best mean discounted return of the greedy policy (ties: the constraint rate);
     "constraint": the best fraction of selection trials satisfying the terminal condition (ties: the return);
-    "joint": the best fraction satisfying it and scored as encoding by ε̂ (ties: the return)."""
+    "joint": the best fraction satisfying it and scored as encoding by ε̂ (ties: the return);
+    "constrained": problem (15) as a selection, the best fraction scored as encoding among the snapshots that satisfy
+    the terminal condition on at least ``constraint_level`` of the trials (when none does, the best constraint
+    rate; ties: the return)."""
+    constraint_level: float = 0.85
+    """The terminal condition's rate a snapshot must reach to be chosen by its encoding (``select_by="constrained"``)."""
     dueling: bool = True
     """Dueling head (V + A − mean A) instead of a plain 8-output layer; see :class:`QNetwork`."""
     double_q: bool = False

@@ -177,6 +177,13 @@ def _moving_average(returns: np.ndarray, window: int) -> np.ndarray:
     return out
 
 
+def _constrained_key(ev: dict[str, float], level: float) -> tuple[bool, float, float]:
+    """``select_by="constrained"``'s order: the snapshots whose constraint rate reaches ``level`` first, by their
+    success rate; the others after them, by their constraint rate; ties by the return."""
+    met = ev["constraint_rate"] >= level
+    return met, ev.get("success_rate", 0.0) if met else ev["constraint_rate"], ev["return"]
+
+
 def _greedy_evaluation(env: CorrectionEnv, q_network: QNetwork, trials: np.ndarray, encoder: Any = None,
                        e_des: int = 1) -> dict[str, float]:
     """Run the greedy policy (no exploration) once on every trial in ``trials``, all at once.
@@ -311,15 +318,16 @@ def train_corrector(table: WTable, not_encoding: np.ndarray, encoding: np.ndarra
             if constant is not None:
                 ev["constant_gain"] = constant
         else:
-            ev = _greedy_evaluation(eval_env, q_network, all_trials, encoder if config.select_by == "joint" else None,
-                                    e_des)
+            scored = config.select_by in ("joint", "constrained")
+            ev = _greedy_evaluation(eval_env, q_network, all_trials, encoder if scored else None, e_des)
         ev["episode"] = len(returns)
         evaluations.append(ev)
         if select_by == "usable":
             key = (ev.get("usable_rate", 0.0), ev["success_rate"] + ev["constraint_rate"])
         else:
             key = {"return": (ev["return"], ev["constraint_rate"]), "constraint": (ev["constraint_rate"], ev["return"]),
-                   "joint": (ev.get("joint_rate", 0.0), ev["return"])}[select_by]
+                   "joint": (ev.get("joint_rate", 0.0), ev["return"]),
+                   "constrained": _constrained_key(ev, config.constraint_level)}[select_by]
         if best is None or key > best[0]:
             best = (key, {k: v.clone() for k, v in net.state_dict().items()}, len(returns), len(evaluations) - 1)
             if (seconds_to_target is None and smooth and config.usable_target is not None
