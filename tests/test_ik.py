@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from kinencode import lab
+from kinencode.errors import InputError
 
 from kinencode.robots import ik, registry as robots
 from kinencode.bench.ik import min_jerk_reach
@@ -144,12 +145,26 @@ def test_joint_csv_round_trips(tmp_path):
     assert list(tmp_path.joinpath("out").iterdir()) == [path], "no temporary file left behind"
 
 
-@pytest.mark.parametrize("name", ["panda", pytest.param("avatar", marks=pytest.mark.xfail(
-    strict=True, reason="one trial of the embedded study, P012_T003, reaches up to 5 cm beyond the avatar's arm (its "
-                        "frames 80-100 are 34-50 mm off even from home with 1000 iterations): the elbow straightens at "
-                        "the edge of reach by 0.162 rad in one 100 Hz frame (bound 0.1; every other trial 0.070 or "
-                        "less). Damping 0.05 m instead of 0.01 keeps it at 0.088, its cost in accuracy and in the live "
-                        "path's latency not yet measured"))])
+def test_an_arm_straightening_at_the_edge_of_its_reach_does_not_snap(study_path):
+    """Near a singularity plain damped least squares asks for joint speeds that grow as 1/σ; the variable damping
+    (ik.SINGULAR_MARGIN) bounds them. The embedded study's trial P012_T003 reaches up to 5 cm beyond the avatar's arm:
+    without the margin its elbow straightens by over 0.1 rad in one 100 Hz frame; with it, by less, and the frames
+    the arm can reach are still reached."""
+    from kinencode import io
+
+    robot = robots.load_robot("avatar")
+    trial = next(t for t in io.read(study_path) if t.id == "P012_T003")
+    plain = ik.solve_trajectory(robot, trial.position, singular_margin=0.0)
+    damped = ik.solve_trajectory(robot, trial.position)
+    assert plain.max_joint_step > 0.15, "the plain solver snaps here (the case this guards against)"
+    assert damped.max_joint_step < 0.1
+    assert damped.reachable.sum() >= plain.reachable.sum() - 3, "at most a few frames at the edge of reach lag"
+    assert within_limits(robot, damped.q)
+    with pytest.raises(InputError, match="singular margin"):
+        ik.solve_trajectory(robot, trial.position, singular_margin=-0.01)
+
+
+@pytest.mark.parametrize("name", ["panda", "avatar"])
 def test_every_trial_of_the_study_is_tracked(name, study_path):
     from kinencode import io
 
@@ -162,10 +177,7 @@ def test_every_trial_of_the_study_is_tracked(name, study_path):
     assert max(r.max_joint_step for r in results) < 0.1, "joint steps between 100 Hz frames stay small"
 
 
-@pytest.mark.parametrize("name", ["panda", pytest.param("avatar", marks=pytest.mark.xfail(
-    strict=True, reason="the same trial as above, P012_T003 (beyond the avatar's arm; 35 mm off at worst): "
-                        "online_smooth_corrector's path of it makes the elbow step 0.128 rad (bound 0.1); the other "
-                        "782 altered paths 0.059 or less"))])
+@pytest.mark.parametrize("name", ["panda", "avatar"])
 def test_every_online_altered_path_of_the_study_is_tracked(name, study_path):
     """The altered wrist paths (with and without the corrector) stay inside the arm's or avatar's reach."""
     from kinencode import io

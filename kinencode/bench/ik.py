@@ -13,7 +13,7 @@ import pinocchio as pin
 
 from kinencode import lab
 from kinencode.bench.records import Record, record, time_once
-from kinencode.robots.ik import solve_trajectory
+from kinencode.robots.ik import SINGULAR_MARGIN, solve_trajectory
 from kinencode.robots.registry import Robot, load_robot
 
 __all__ = ["bench_ik", "benchmark_targets", "min_jerk_reach", "pink_solve_trajectory", "run"]
@@ -96,14 +96,18 @@ def _pink_available() -> str | None:
 
 
 def bench_ik(n_repeats: int = 7, *, tol: float = 1e-3) -> list[dict[str, Any]]:
-    """Per-frame IK time [ms] of ours (Panda and the avatar) and pink's (Panda), medians over ``n_repeats`` runs."""
+    """Per-frame IK time [ms] of ours (Panda and the avatar) and pink's (Panda), medians over ``n_repeats`` runs. The
+    Panda's is the plain damped least squares (``singular_margin=0``), pink's problem exactly; the avatar's the
+    default, with the variable damping near singularities."""
     paths, source = benchmark_targets()
     n_frames = sum(len(p) for p in paths)
     panda, avatar = load_robot("panda"), load_robot("avatar")
     pink_missing = _pink_available()
 
     def ours(robot: Robot) -> list:
-        return [solve_trajectory(robot, p, tol=tol) for p in paths]
+        # Against pink, the same problem: no variable damping near singularities (pink's posture task is constant).
+        margin = 0.0 if robot is panda else SINGULAR_MARGIN
+        return [solve_trajectory(robot, p, tol=tol, singular_margin=margin) for p in paths]
 
     def pink_all() -> list:
         return [pink_solve_trajectory(panda, p, tol=tol) for p in paths]
@@ -138,7 +142,8 @@ def bench_ik(n_repeats: int = 7, *, tol: float = 1e-3) -> list[dict[str, Any]]:
         records.append(record("ik.panda.per_frame", ours_ms, "ms", baseline="ik.pink.per_frame", ratio=pink_ms / ours_ms,
                               **common, **mine, pink=pink_accuracy,
                               same_problem="min |J dq - e|^2 + 0.01^2 |dq - 0.05 (q_home - q)|^2, configuration "
-                                           "limits only, same tol and iteration caps (4 per frame, 100 first)"))
+                                           "limits only, same tol and iteration caps (4 per frame, 100 first); "
+                                           "ours without its variable damping near singularities"))
         records.append(record("ik.pink.per_frame", pink_ms, "ms", **common, solver="daqp", **pink_accuracy))
     else:
         records.append(record("ik.panda.per_frame", ours_ms, "ms", baseline="ik.pink.per_frame", **common,

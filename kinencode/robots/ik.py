@@ -1,8 +1,10 @@
 """Position-only inverse kinematics: a lab-frame wrist path -> a joint trajectory with per-frame residuals.
 
 Damped least squares on Pinocchio's frame Jacobian (translation rows, LOCAL_WORLD_ALIGNED), with a null-space pull
-toward the home posture, clipped to the joint limits, each frame warm-started from the previous one. A target out of
-reach is never an error: its frame is flagged (``reachable`` false) and the posture stays finite and within limits.
+toward the home posture, clipped to the joint limits, each frame warm-started from the previous one. Near a
+singularity the damping grows (Nakamura & Hanafusa's variable damping, :data:`SINGULAR_MARGIN`), so that an arm
+straightening at the edge of its reach does not snap. A target out of reach is never an error: its frame is flagged
+(``reachable`` false) and the posture stays finite and within limits.
 """
 
 from __future__ import annotations
@@ -15,14 +17,25 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg.lapack import dgesv
+from scipy.linalg.lapack import dgesv, dsyev
 
 from kinencode.io.atomic import atomic_write
 from kinencode.robots.registry import Robot
 from kinencode.errors import InputError
 
-__all__ = ["FrameSolver", "IKResult", "StreamSolver", "solve_trajectories", "solve_trajectory", "write_joint_csv"]
+__all__ = ["FrameSolver", "IKResult", "SINGULAR_MARGIN", "StreamSolver", "solve_trajectories", "solve_trajectory",
+           "write_joint_csv"]
 
+SINGULAR_MARGIN = 0.06
+"""ε [m]: where the position Jacobian's smallest singular value σ falls below it, the damping λ² grows by ε² − σ²
+(Nakamura & Hanafusa's variable damping with λ_max = ε), so JJᵀ + λ²I never has an eigenvalue below ε² + λ₀² and a
+step never exceeds what a lever arm of ε allows. Without it (0), the avatar's elbow straightens by 0.162 rad in one
+100 Hz frame where the embedded study's trial P012_T003 reaches beyond the arm (σ falls to 0.018 m). Measured over
+every trial of the embedded study (tests/test_ik.py): the avatar's largest joint step 0.162 → 0.086 rad, its frames
+within 1 mm 0.9987 → 0.9981 (the frames at the edge of reach lag a little); the Panda's, which never comes so near a
+singularity, unchanged (0.036 rad, 1.0000)."""
+
+_EYE3 = np.eye(3)
 _LIMIT_MARGIN = 1e-6
 """A joint within this distance of a limit [rad] counts as at the limit."""
 
@@ -67,6 +80,7 @@ def solve_trajectory(
     damping: float = 1e-2,
     posture_gain: float = 0.05,
     max_error: float = 0.05,
+    singular_margin: float = SINGULAR_MARGIN,
     q0: np.ndarray | None = None,
 ) -> IKResult:
     """Joint trajectory whose end effector follows lab-frame targets (T, 3) [m].
@@ -80,6 +94,7 @@ def solve_trajectory(
         damping: λ [m] of the damped least squares (JJᵀ + λ²I).
         posture_gain: Fraction of the distance to the home posture pulled back per iteration, in the null space.
         max_error: The task error is clipped to this norm [m] per iteration, which bounds the step far from reach.
+        singular_margin: ε [m] of the variable damping near singularities (:data:`SINGULAR_MARGIN`; 0: none).
         q0: Starting posture (nq,) [rad]; default the robot's home.
     """
     targets = np.asarray(targets, dtype=np.float64)
@@ -87,7 +102,8 @@ def solve_trajectory(
         raise InputError(f"targets must be (T, 3), got {targets.shape}")
     if not np.all(np.isfinite(targets)):
         raise InputError(f"targets are not finite at frame {int(np.flatnonzero(~np.isfinite(targets).all(1))[0])}")
-    solver = FrameSolver(robot, tol=tol, damping=damping, posture_gain=posture_gain, max_error=max_error)
+    solver = FrameSolver(robot, tol=tol, damping=damping, posture_gain=posture_gain, max_error=max_error,
+                         singular_margin=singular_margin)
     q = np.clip(robot.q_home if q0 is None else np.asarray(q0, dtype=np.float64), solver.lo, solver.hi)
     base_targets = robot.lab_to_base(targets)
     n_frames = len(targets)
@@ -110,16 +126,20 @@ class FrameSolver:
     :func:`solve_trajectory`'s."""
 
     def __init__(self, robot: Robot, *, tol: float = 1e-3, damping: float = 1e-2, posture_gain: float = 0.05,
-                 max_error: float = 0.05) -> None:
+                 max_error: float = 0.05, singular_margin: float = SINGULAR_MARGIN) -> None:
+        if not singular_margin >= 0.0:
+            raise InputError(f"the IK's singular margin must be >= 0 m, got {singular_margin}")
         self.robot, self.tol, self.posture_gain, self.max_error = robot, tol, posture_gain, max_error
         self.model, self.data, self.fid = robot.model, robot.model.createData(), robot.ee_frame_id
         self.lo, self.hi = self.model.lowerPositionLimit.copy(), self.model.upperPositionLimit.copy()
         self.damp = damping**2 * np.eye(3)
+        self.margin2 = singular_margin**2
 
     def solve(self, q: np.ndarray, target: np.ndarray, budget: int) -> tuple[np.ndarray, float, int]:
         """(posture, residual [m], iterations spent) for a base-frame target (3,) [m] from posture q, in at most
         ``budget`` iterations; the residual is that of the returned posture."""
-        model, data, fid, lo, hi, damp = self.model, self.data, self.fid, self.lo, self.hi, self.damp
+        model, data, fid, lo, hi, damp0 = self.model, self.data, self.fid, self.lo, self.hi, self.damp
+        margin2, eye = self.margin2, _EYE3
         q_home, tol, max_error, gain = self.robot.q_home, self.tol, self.max_error, self.posture_gain
         # Pinocchio's C++ calls do the kinematics; per iteration Python only forms one 3x3 system. Each call below is
         # the cheapest of its kind (LAPACK's dgesv without np.linalg.solve's checks, ‖e‖ as √(e·e), the limits as
@@ -135,7 +155,13 @@ class FrameSolver:
             if err > max_error:
                 e *= max_error / err
             pull = gain * (q_home - q)
-            dq = J.T @ _solve(J @ J.T + damp, e - J @ pull) + pull
+            jj = J @ J.T
+            damp = damp0
+            if margin2:
+                sigma2 = dsyev(jj, compute_v=0)[0][0]  # the smallest eigenvalue of JJᵀ, σ² (LAPACK, ascending)
+                if sigma2 < margin2:
+                    damp = damp0 + (margin2 - sigma2) * eye
+            dq = J.T @ _solve(jj + damp, e - J @ pull) + pull
             q_next = integrate(model, q, dq)
             clipped = upper(lower(q_next, lo), hi)
             q = clipped if (clipped == q_next).all() else _limited_step(model, q, q_next, dq, J, e, pull, damp)
