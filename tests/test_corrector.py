@@ -9,6 +9,7 @@ from kinencode.corrector import (ALPHAS, CorrectionEnv, CorrectorConfig, Policy,
                                  shaping_constants)
 from kinencode.corrector import train_corrector as _train
 from kinencode.corrector.dqn import policy_of
+from kinencode.corrector.env import N_STATE
 from kinencode.corrector.curve import write_training_curve
 
 from conftest import stream
@@ -323,6 +324,23 @@ def test_model_selection_keeps_the_best_greedy_policy_on_training_trials(toy):
     assert s["episodes_run"] == 32 and s["selected_episode"] == best["episode"]
     assert {"episode_reached_sigma", "seconds_to_sigma", "final_moving_average", "k_s", "r_in", "r_exit",
             "seconds"} <= set(s)
+
+
+def test_every_scored_snapshot_is_handed_out_and_the_kept_policy_is_one_of_them(toy):
+    """on_snapshot sees every candidate the selection scores, with its figures, in order; the policy returned is the
+    kept one's (the same Q-values), and the callback changes nothing of the training."""
+    _, _, _, bundle = toy
+    cfg = CorrectorConfig(episodes=32, n_envs=8, batch_size=64, learning_starts=64, seed=2, average_window=8,
+                          k_out=60, stop_at_sigma=False, select_every=8)
+    seen = []
+    policy, hist = train_corrector(bundle, config=cfg, progress=False, on_snapshot=lambda p, ev: seen.append((p, ev)))
+    assert [ev for _, ev in seen] == hist.evaluations
+    kept = seen[hist.selected_index][0]
+    x = np.random.default_rng(0).normal(size=(16, N_STATE))
+    assert np.array_equal(kept.q_values(x), policy.q_values(x))
+    assert any(not np.array_equal(p.q_values(x), policy.q_values(x)) for p, _ in seen), "the snapshots differ"
+    plain, plain_hist = train_corrector(bundle, config=cfg, progress=False)
+    assert np.array_equal(plain.q_values(x), policy.q_values(x)) and plain_hist.evaluations == hist.evaluations
 
 
 def test_constrained_selection_keeps_the_best_encoder_among_the_snapshots_that_meet_the_level(toy):

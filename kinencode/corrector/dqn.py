@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -262,7 +263,9 @@ def _smooth_evaluation(env: SmoothCorrectionEnv, q_network: QNetwork, trials: np
 def train_corrector(table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, *, dt: float,
                     encoder: Encoder | None = None, config: CorrectorConfig = CorrectorConfig(),
                     progress: bool = True, smooth: bool = False, ranges: HumanRanges | None = None,
-                    select_trials: np.ndarray | None = None) -> tuple[Policy, TrainingHistory]:
+                    select_trials: np.ndarray | None = None,
+                    on_snapshot: Callable[[Policy, dict[str, float]], None] | None = None
+                    ) -> tuple[Policy, TrainingHistory]:
     """Train the corrector by DQN on D_¬e training trials (Sec. IV); returns the greedy policy and the history.
 
     ``table`` is w̃ for the wanted e_des, ``not_encoding`` and ``encoding`` its rows' and columns' velocities
@@ -319,9 +322,11 @@ def train_corrector(table: WTable, not_encoding: np.ndarray, encoding: np.ndarra
                 ev["constant_gain"] = constant
         else:
             scored = config.select_by in ("joint", "constrained")
-            ev = _greedy_evaluation(eval_env, q_network, all_trials, encoder if scored else None, e_des)
+            ev = _greedy_evaluation(eval_env, net, all_trials, encoder if scored else None, e_des)
         ev["episode"] = len(returns)
         evaluations.append(ev)
+        if on_snapshot is not None:
+            on_snapshot(policy_of(net, k_s=env.k_s, config=config, kind=SmoothPolicy if smooth else Policy), dict(ev))
         if select_by == "usable":
             key = (ev.get("usable_rate", 0.0), ev["success_rate"] + ev["constraint_rate"])
         else:
