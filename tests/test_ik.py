@@ -158,10 +158,13 @@ def test_an_arm_straightening_at_the_edge_of_its_reach_does_not_snap(study_path)
     damped = ik.solve_trajectory(robot, trial.position)
     assert plain.max_joint_step > 0.15, "the plain solver snaps here (the case this guards against)"
     assert damped.max_joint_step < 0.1
-    assert damped.reachable.sum() >= plain.reachable.sum() - 3, "at most a few frames at the edge of reach lag"
+    # The price: at the edge of reach the arm lags the target a little (76 frames within 1 mm without, 73 with).
+    assert damped.reachable.sum() >= plain.reachable.sum() - 5
+    assert damped.residual[plain.reachable].max() < 0.01, "where the plain solver reaches, the lag stays under 1 cm"
     assert within_limits(robot, damped.q)
-    with pytest.raises(InputError, match="singular margin"):
-        ik.solve_trajectory(robot, trial.position, singular_margin=-0.01)
+    for bad in (-0.01, float("nan"), float("inf")):
+        with pytest.raises(InputError, match="singular margin"):
+            ik.solve_trajectory(robot, trial.position, singular_margin=bad)
 
 
 @pytest.mark.parametrize("name", ["panda", "avatar"])

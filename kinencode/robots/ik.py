@@ -2,7 +2,7 @@
 
 Damped least squares on Pinocchio's frame Jacobian (translation rows, LOCAL_WORLD_ALIGNED), with a null-space pull
 toward the home posture, clipped to the joint limits, each frame warm-started from the previous one. Near a
-singularity the damping grows (Nakamura & Hanafusa's variable damping, :data:`SINGULAR_MARGIN`), so that an arm
+singularity the damping grows (Maciejewski & Klein's variable damping, :data:`SINGULAR_MARGIN`), so that an arm
 straightening at the edge of its reach does not snap. A target out of reach is never an error: its frame is flagged
 (``reachable`` false) and the posture stays finite and within limits.
 """
@@ -28,7 +28,8 @@ __all__ = ["FrameSolver", "IKResult", "SINGULAR_MARGIN", "StreamSolver", "solve_
 
 SINGULAR_MARGIN = 0.06
 """ε [m]: where the position Jacobian's smallest singular value σ falls below it, the damping λ² grows by ε² − σ²
-(Nakamura & Hanafusa's variable damping with λ_max = ε), so JJᵀ + λ²I never has an eigenvalue below ε² + λ₀² and a
+(the variable damping of Maciejewski & Klein, on the smallest singular value, with λ_max = ε), so JJᵀ + λ²I never
+has an eigenvalue below ε² + λ₀² and a
 step never exceeds what a lever arm of ε allows. Without it (0), the avatar's elbow straightens by 0.162 rad in one
 100 Hz frame where the embedded study's trial P012_T003 reaches beyond the arm (σ falls to 0.018 m). Measured over
 every trial of the embedded study (tests/test_ik.py): the avatar's largest joint step 0.162 → 0.086 rad, its frames
@@ -127,8 +128,8 @@ class FrameSolver:
 
     def __init__(self, robot: Robot, *, tol: float = 1e-3, damping: float = 1e-2, posture_gain: float = 0.05,
                  max_error: float = 0.05, singular_margin: float = SINGULAR_MARGIN) -> None:
-        if not singular_margin >= 0.0:
-            raise InputError(f"the IK's singular margin must be >= 0 m, got {singular_margin}")
+        if not (math.isfinite(singular_margin) and singular_margin >= 0.0):
+            raise InputError(f"the IK's singular margin must be a finite value >= 0 m, got {singular_margin}")
         self.robot, self.tol, self.posture_gain, self.max_error = robot, tol, posture_gain, max_error
         self.model, self.data, self.fid = robot.model, robot.model.createData(), robot.ee_frame_id
         self.lo, self.hi = self.model.lowerPositionLimit.copy(), self.model.upperPositionLimit.copy()
@@ -139,7 +140,7 @@ class FrameSolver:
         """(posture, residual [m], iterations spent) for a base-frame target (3,) [m] from posture q, in at most
         ``budget`` iterations; the residual is that of the returned posture."""
         model, data, fid, lo, hi, damp0 = self.model, self.data, self.fid, self.lo, self.hi, self.damp
-        margin2, eye = self.margin2, _EYE3
+        margin2 = self.margin2
         q_home, tol, max_error, gain = self.robot.q_home, self.tol, self.max_error, self.posture_gain
         # Pinocchio's C++ calls do the kinematics; per iteration Python only forms one 3x3 system. Each call below is
         # the cheapest of its kind (LAPACK's dgesv without np.linalg.solve's checks, ‖e‖ as √(e·e), the limits as
@@ -156,15 +157,11 @@ class FrameSolver:
                 e *= max_error / err
             pull = gain * (q_home - q)
             jj = J @ J.T
-            damp = damp0
-            if margin2:
-                sigma2 = dsyev(jj, compute_v=0)[0][0]  # the smallest eigenvalue of JJᵀ, σ² (LAPACK, ascending)
-                if sigma2 < margin2:
-                    damp = damp0 + (margin2 - sigma2) * eye
-            dq = J.T @ _solve(jj + damp, e - J @ pull) + pull
+            dq = J.T @ _solve(jj + _damping(jj, damp0, margin2), e - J @ pull) + pull
             q_next = integrate(model, q, dq)
             clipped = upper(lower(q_next, lo), hi)
-            q = clipped if (clipped == q_next).all() else _limited_step(model, q, q_next, dq, J, e, pull, damp)
+            q = clipped if (clipped == q_next).all() else _limited_step(model, q, q_next, dq, J, e, pull, damp0,
+                                                                         margin2)
         return q, err, k
 
 
@@ -191,16 +188,27 @@ class StreamSolver:
         return q, err, err <= self.solver.tol
 
 
+def _damping(jj: np.ndarray, damp0: np.ndarray, margin2: float) -> np.ndarray:
+    """λ²I for the system JJᵀ + λ²I: λ₀²I, plus (ε² − σ²)I where JJᵀ's smallest eigenvalue σ² is below ε² =
+    ``margin2`` (:data:`SINGULAR_MARGIN`; σ² from LAPACK's dsyev, ascending)."""
+    if margin2:
+        sigma2 = dsyev(jj, compute_v=0)[0][0]
+        if sigma2 < margin2:
+            return damp0 + (margin2 - sigma2) * _EYE3
+    return damp0
+
+
 def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """x of a·x = b for the loop's damped 3x3 systems (never singular: JJᵀ + λ²I), by LAPACK's dgesv directly."""
     return dgesv(a, b)[2]
 
 
 def _limited_step(model: pin.Model, q: np.ndarray, q_next: np.ndarray, dq: np.ndarray, J: np.ndarray,
-                  e: np.ndarray, pull: np.ndarray, damp: np.ndarray) -> np.ndarray:
+                  e: np.ndarray, pull: np.ndarray, damp0: np.ndarray, margin2: float) -> np.ndarray:
     """The posture after a step from q that took some joint past a limit (to q_next), clipped to the limits.
 
-    Joints pushing past a limit drop out of this step; the free ones take up the task.
+    Joints pushing past a limit drop out of this step; the free ones take up the task, damped by their own Jacobian's
+    smallest singular value (dropping columns can only lower it).
     """
     lo, hi = model.lowerPositionLimit, model.upperPositionLimit
     blocked = ((q_next < lo) & (dq < 0)) | ((q_next > hi) & (dq > 0))
@@ -209,7 +217,8 @@ def _limited_step(model: pin.Model, q: np.ndarray, q_next: np.ndarray, dq: np.nd
         Jf = J[:, free]
         pf = pull[free]
         dq = np.zeros_like(dq)
-        dq[free] = Jf.T @ _solve(Jf @ Jf.T + damp, e - Jf @ pf) + pf
+        jj = Jf @ Jf.T
+        dq[free] = Jf.T @ _solve(jj + _damping(jj, damp0, margin2), e - Jf @ pf) + pf
         q_next = pin.integrate(model, q, dq)
     return np.clip(q_next, lo, hi)
 
