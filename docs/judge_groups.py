@@ -5,6 +5,9 @@ its 10 repetitions of 5 folds) run on each group of its features alone and on al
 test movements against the recorded movements it is judged against, and for the floor (the test participants' own
 recorded movements that encode e_des) against the same. A group where the method's figure stands far above the
 floor's is what gives the method away. Then each summary figure's mean, as a z-score against the recorded pool.
+`--by-weight` prints instead the judge's figure of `offline_retimed`'s search with the blend weight c held fixed (c = 0:
+another person's encoding movement whole, retimed, the trivial baseline; c = 1: the person's own movement), beside
+the method's own choice and the floor: how far from recorded movements a blend of two people lies, whatever its c.
 Prints Markdown; nothing is typed by hand.
 """
 
@@ -16,6 +19,7 @@ import numpy as np
 import tyro
 
 from kinencode import signals
+from kinencode.alter import retime
 from kinencode.alter.registry import alter
 from kinencode.defaults import load_bundle, load_study
 from kinencode.model import judge
@@ -34,16 +38,50 @@ def _groups() -> dict[str, list[int]]:
     return out
 
 
-def main(method: str = "offline_retimed", e_des: Literal[0, 1] = 1) -> None:
+WEIGHTS = (0.0, 0.25, 0.5, 0.75, 1.0)
+"""The blend weights c of ``--by-weight`` (c = 1: the unaltered movement)."""
+
+
+def _cut(v: np.ndarray) -> np.ndarray:
+    return v[: int(signals.signal_length(v))]
+
+
+def judge_by_weight(bundle, study, trials, recorded: list[np.ndarray], floor: list[np.ndarray], e_des: int) -> None:
+    """The judge's figure of the retimed search at each fixed c of :data:`WEIGHTS`, the method's own, the floor's."""
+    print(f"*`offline_retimed`'s search with c held fixed, e_des = {e_des}, test split: {len(trials)} altered, "
+          f"{len(floor)} in the floor, {len(recorded)} recorded.*\n")
+    print("| c | judge | usable by the method's own checks (any candidate) |")
+    print("|---|---|---|")
+    for c in WEIGHTS:
+        if c == 1.0:
+            moved, usable = [t.velocity for t in trials], "—"
+        else:
+            kept = [retime.retimed(bundle, t, e_des, c=c) for t in trials]
+            moved, usable = [_cut(k.velocity) for k in kept], f"{np.mean([k.n_usable > 0 for k in kept]):.3f}"
+        label = f"{c:g}" + (" (the unaltered movements)" if c == 1.0 else " (the trivial baseline)" if c == 0.0 else "")
+        print(f"| {label} | {judge.discriminability(moved, recorded, dt=study.dt):.3f} | {usable} |", flush=True)
+    own = [retime.retimed(bundle, t, e_des) for t in trials]
+    print(f"| the method's own (mean c {np.mean([k.c for k in own]):.2f}) | "
+          f"{judge.discriminability([_cut(k.velocity) for k in own], recorded, dt=study.dt):.3f} | "
+          f"{np.mean([k.n_usable > 0 for k in own]):.3f} |")
+    print(f"| the floor (recorded, the test participants') | {judge.discriminability(floor, recorded, dt=study.dt):.3f} "
+          f"| — |")
+
+
+def main(method: str = "offline_retimed", e_des: Literal[0, 1] = 1, by_weight: bool = False) -> None:
     """Print the judge's figure per feature group for one method on the embedded bundle's test split.
 
     Args:
         method: the alteration method (kinencode.alter.registry.METHODS).
         e_des: 1 adds the information, 0 removes it.
+        by_weight: instead, the judge's figure of offline_retimed's search at fixed blend weights c.
     """
     bundle, study = load_bundle(), load_study()
     trials, held_out = validation_trials(bundle, study, e_des, "test")
     recorded, floor = judged_pools(bundle, study, trials, held_out, e_des)
+    if by_weight:
+        judge_by_weight(bundle, study, trials, recorded, floor, e_des)
+        return
     altered = [a.velocity[: int(signals.signal_length(a.velocity))]
                for a in (alter(bundle, t, method, e_des=e_des) for t in trials)]
     x_alt, x_rec, x_floor = (judge.features(v, study.dt) for v in (altered, recorded, floor))
