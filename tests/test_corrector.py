@@ -343,6 +343,21 @@ def test_every_scored_snapshot_is_handed_out_and_the_kept_policy_is_one_of_them(
     assert np.array_equal(plain.q_values(x), policy.q_values(x)) and plain_hist.evaluations == hist.evaluations
 
 
+def test_the_smooth_correctors_constant_gain_candidates_are_handed_out_too(toy, toy_study):
+    from kinencode.corrector.smooth_env import GAINS
+    from kinencode.model.plausibility import HumanRanges
+
+    _, _, _, bundle = toy
+    cfg = CorrectorConfig(episodes=16, n_envs=8, batch_size=64, learning_starts=64, seed=2, average_window=8,
+                          k_out=60, stop_at_sigma=False, select_every=8)
+    seen = []
+    _, hist = train_corrector(bundle, config=cfg, progress=False, smooth=True,
+                              ranges=HumanRanges.from_trials(toy_study), on_snapshot=lambda p, ev: seen.append(ev))
+    assert seen == hist.evaluations
+    assert [ev.get("constant_gain") for ev in seen[: len(GAINS)]] == list(GAINS), "the constant policies come first"
+    assert len(seen) == len(GAINS) + 2, "then the network at episodes 8 and 16"
+
+
 def test_constrained_selection_keeps_the_best_encoder_among_the_snapshots_that_meet_the_level(toy):
     """Problem (15) as a selection: encoding is maximised subject to the terminal condition's rate; when no snapshot
     meets the level, the best constraint rate is kept."""

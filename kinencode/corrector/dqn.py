@@ -227,6 +227,13 @@ def _greedy_evaluation(env: CorrectionEnv, q_network: QNetwork, trials: np.ndarr
     return out
 
 
+def _mean_judged(distances: np.ndarray) -> float:
+    """The mean of the final distances of the episodes judged so far (NaN where an episode was not: NaN, not a
+    warning, when none was)."""
+    judged = distances[np.isfinite(distances)]
+    return float(judged.mean()) if len(judged) else float("nan")
+
+
 def _smooth_evaluation(env: SmoothCorrectionEnv, q_network: QNetwork, trials: np.ndarray,
                        ranges: HumanRanges | None) -> dict[str, float]:
     """The greedy smooth policy once on every trial in ``trials``: return, and the rates ``evaluate`` reports.
@@ -252,7 +259,7 @@ def _smooth_evaluation(env: SmoothCorrectionEnv, q_network: QNetwork, trials: np
     ok = (env.final_distance <= env.config.delta_pos) & env.alive
     encodes = env.scores > SUCCESS_THRESHOLD
     out = {"return": float(np.mean(ret)), "constraint_rate": float(np.mean(ok)),
-           "final_distance": float(np.nanmean(env.final_distance)), "success_rate": float(np.mean(encodes))}
+           "final_distance": _mean_judged(env.final_distance), "success_rate": float(np.mean(encodes))}
     if ranges is not None:
         plausible = env.plausible
         out["plausible_rate"] = float(np.mean(plausible))
