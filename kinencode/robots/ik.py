@@ -29,9 +29,9 @@ __all__ = ["FrameSolver", "IKResult", "SINGULAR_MARGIN", "StreamSolver", "solve_
 SINGULAR_MARGIN = 0.06
 """ε [m]: where the position Jacobian's smallest singular value σ falls below it, the damping λ² grows by ε² − σ²
 (the variable damping of Maciejewski & Klein, on the smallest singular value, with λ_max = ε), so JJᵀ + λ²I never
-has an eigenvalue below ε² + λ₀² and a
-step never exceeds what a lever arm of ε allows. Without it (0), the avatar's elbow straightens by 0.162 rad in one
-100 Hz frame where the embedded study's trial P012_T003 reaches beyond the arm (σ falls to 0.018 m). Measured over
+has an eigenvalue below ε² + λ₀² and a step never exceeds what a lever arm of ε allows. Without it (0), the avatar's
+elbow straightens by 0.162 rad in one 100 Hz frame where the embedded study's trial P012_T003 reaches beyond the arm
+(σ falls to 0.018 m). Measured over
 every trial of the embedded study (tests/test_ik.py): the avatar's largest joint step 0.162 → 0.086 rad, its frames
 within 1 mm 0.9987 → 0.9981 (the frames at the edge of reach lag a little); the Panda's, which never comes so near a
 singularity, unchanged (0.036 rad, 1.0000)."""
