@@ -16,7 +16,12 @@ def test_report_follows_the_design_schema(toy_bundle, toy_study):
     r = evaluate(toy_bundle, toy_study, progress=False)
     assert set(r["dataset"]) >= {"n_train", "n_validation", "contrast", "split", "n_select", "n_test"}
     assert r["dataset"]["split"] == "test"
-    assert 0.0 <= r["unaltered"]["discriminability"] <= 1.0
+    # Each toy participant moves in one class only: no one's altered movement can be told from their own recorded
+    # encoding movements, so the identity-balanced judge says NaN rather than compare different people.
+    assert np.isnan(r["unaltered"]["discriminability"])
+    assert np.isnan(r["recorded"]["judge_encodes"]) and r["recorded"]["n"] == 0
+    assert 0.0 <= r["unaltered"]["judge_encodes"] <= 1.0
+    assert np.isnan(r["identity_baseline"])  # split by trial: every toy participant is tested, no "other people"
     base = r["baseline"]["reference_retimed"]
     assert base["mean_c"] == 0.0 and 0.0 <= base["usable_rate"] <= 1.0
     assert set(r["classifier"]) == {"accuracy_encoding", "accuracy_not_encoding", "clipped_accuracy_encoding",
@@ -24,12 +29,14 @@ def test_report_follows_the_design_schema(toy_bundle, toy_study):
     # Without correctors, the methods needing one are left out (not borrowed, not failed).
     assert set(r["methods"]) == {"offline_exact", "offline_table", "offline_retimed", "online", "online_smooth"}
     for m in r["methods"].values():
-        assert set(m) == {"success_rate", "success_rate_clipped", "final_position_rate", "plausible_rate", "usable_rate",
-                          "usable_interval", "mean_final_distance_m", "mean_c", "n", "discriminability",
-                          "failing_checks", "steps"}
-        low, high = m["usable_interval"]
-        assert 0.0 <= low <= m["usable_rate"] <= high <= 1.0
-        assert 0.0 <= m["discriminability"] <= 1.0
+        rates = ("success_rate", "success_rate_clipped", "final_position_rate", "plausible_rate", "usable_rate")
+        assert set(m) == {*rates, *(f"{k}_ci" for k in rates), "usable_interval", "mean_final_distance_m", "mean_c",
+                          "n", "discriminability", "discriminability_p", "discriminability_chance", "judge_encodes",
+                          "judge_encodes_uncentred", "failing_checks", "steps"}
+        for low, high in (m["usable_interval"], m["usable_rate_ci"]):
+            assert 0.0 <= low <= m["usable_rate"] <= high <= 1.0
+        assert np.isnan(m["discriminability"]) and np.isnan(m["discriminability_p"])
+        assert 0.0 <= m["judge_encodes"] <= 1.0
         assert set(m["failing_checks"]) == set(CHECKS)
         assert all(0.0 <= m[k] <= 1.0 for k in ("success_rate", "success_rate_clipped", "final_position_rate",
                                                  "plausible_rate", "usable_rate", "mean_c"))
@@ -38,12 +45,13 @@ def test_report_follows_the_design_schema(toy_bundle, toy_study):
     assert "offline_exact" in format_report(r) and "usable" in format_report(r)
     table = format_markdown(r)
     retimed = r["methods"]["offline_retimed"]
-    low, high = retimed["usable_interval"]
-    assert f"| **{retimed['usable_rate']:.3f}** ({low:.2f}–{high:.2f}) |" in table and "floor" in table
+    low, high = retimed["usable_rate_ci"]
+    assert f"| **{retimed['usable_rate']:.3f}** ({low:.2f}–{high:.2f}) |" in table and "unaltered" in table
 
 
 def test_usable_is_encodes_and_ends_and_plausible_at_once(toy_bundle, toy_study):
-    """usable_rate counts the trials meeting all three, with ranges from the study's trials outside the test split."""
+    """usable_rate counts the trials meeting all three, with ranges from the study's trials outside the test split
+    (the toy study is split by trial: its test trials are what is held out)."""
     from kinencode.model.evaluate import plausible, validation_trials
     from kinencode.model.plausibility import HumanRanges
 

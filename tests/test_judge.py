@@ -49,3 +49,77 @@ def test_the_judge_refuses_no_repetition(toy_study):
     a, b = _split(toy_study)
     with pytest.raises(InputError, match="repetition"):
         judge.discriminability(a, b, dt=toy_study.dt, repeats=0)
+
+
+# The identity-balanced judge (issue 32): both sides from the same people, folds grouped by participant.
+
+@pytest.fixture(scope="module")
+def embedded_labelled():
+    from kinencode.defaults import load_study
+
+    return load_study().labelled()
+
+
+def _halves(trials):
+    return [t for k, t in enumerate(trials) if k % 2 == 0], [t for k, t in enumerate(trials) if k % 2 == 1]
+
+
+def test_two_halves_of_the_same_peoples_recorded_movements_are_at_chance(embedded_labelled):
+    a, b = _halves([t for t in embedded_labelled if t.label == 1])
+    out = judge.identity_balanced(judge.Judged.recorded(a), judge.Judged.recorded(b), dt=embedded_labelled.dt,
+                                  permutations=20)
+    assert out["n_participants"] == 11
+    assert 0.45 <= out["discriminability"] <= 0.55, out
+    assert 0.45 <= out["chance"] <= 0.55 and out["p"] > 0.05, out
+
+
+def _plateau(v: np.ndarray, samples: int = 4) -> np.ndarray:
+    """The velocity held for ``samples`` extra samples at peak speed (40 ms at 100 Hz)."""
+    k = int(np.argmax(np.linalg.norm(v, axis=1)))
+    return np.concatenate([v[:k], np.repeat(v[k:k + 1], samples, axis=0), v[k:]])
+
+
+def test_a_plateau_at_peak_speed_that_no_check_catches_is_told_apart(embedded_labelled):
+    from kinencode.model.plausibility import HumanRanges, check
+    from kinencode.trials import Trial
+
+    ranges = HumanRanges.from_trials(embedded_labelled)
+    a, b = _halves([t for t in embedded_labelled if t.label == 1])
+    doctored = [Trial.from_velocity(t.id, t.participant, 1, t.dt, _plateau(t.velocity), p0=t.position[0]) for t in a]
+    unseen = [t for t in doctored if all(c.passed for c in check(t, ranges))]
+    assert len(unseen) >= 40, "the plateau should mostly pass the plausibility checks"
+    out = judge.identity_balanced(judge.Judged.recorded(unseen), judge.Judged.recorded(b), dt=embedded_labelled.dt,
+                                  permutations=20)
+    assert out["discriminability"] >= 0.75 and out["p"] <= 0.05, out
+
+
+def test_movements_sharing_a_reference_never_straddle_a_fold():
+    who = np.array(["A", "A", "B", "B", "C", "C"])
+    keys = [frozenset({"r1"}), frozenset({"A1"}), frozenset({"r1"}), frozenset({"B1"}), frozenset({"r2"}),
+            frozenset({"r1"})]
+    train, test = judge._fold_plan(who, keys, ["A"])
+    assert set(test.tolist()) == {0, 1}
+    assert set(train.tolist()) == {3, 4}  # B's and C's copies of r1 are left out of the training
+
+
+def test_the_encoding_judge_reads_people_it_never_saw(embedded_labelled):
+    """Leave one participant out: both readings tell the new person's fear from their neutral reaches (balanced
+    accuracy over people, 0.5 = chance; the embedded study's people differ, so no single person is asserted)."""
+    people = sorted(set(embedded_labelled.participants.tolist()))
+    for centred in (True, False):
+        accuracy = []
+        for person in people:
+            seen = [t for t in embedded_labelled if t.participant != person]
+            new = [t for t in embedded_labelled if t.participant == person]
+            j = judge.EncodingJudge(seen, dt=embedded_labelled.dt, centred=centred)
+            calls = j.calls([t.velocity for t in new], [person] * len(new), 1, neutral_pool=new)
+            labels = np.array([t.label for t in new])
+            accuracy.append((calls[labels == 1].mean() + 1 - calls[labels == 0].mean()) / 2)
+        assert np.mean(accuracy) >= 0.65, (centred, np.round(accuracy, 2))
+
+
+def test_the_encoding_judge_needs_the_persons_reaches_to_read_against(embedded_labelled):
+    j = judge.EncodingJudge(embedded_labelled, dt=embedded_labelled.dt)
+    t = embedded_labelled[0]
+    with pytest.raises(InputError, match="no reach of participant"):
+        j.calls([t.velocity], ["nobody"], 1, neutral_pool=embedded_labelled)

@@ -112,7 +112,10 @@ def test_the_corrector_pool_is_the_entrys_and_never_borrowed(toy_bundle):
     assert corrector_for(paper_only, "online", 1) is None
     with pytest.raises(InputError, match="online_smooth_corrector needs a corrector trained for e_des=1"):
         corrector_for(paper_only, "online_smooth_corrector", 1)
-    assert available_methods(paper_only, 1) == tuple(n for n in METHODS if n != "online_smooth_corrector")
+    assert available_methods(paper_only, 1) == tuple(n for n, m in METHODS.items()
+                                                     if n != "online_smooth_corrector" and not m.trivial)
+    assert set(available_methods(paper_only, 1, trivial=True)) - set(available_methods(paper_only, 1)) == {
+        "reference_retimed"}
     assert "online_corrector" not in available_methods(paper_only, 0)
 
 

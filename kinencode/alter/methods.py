@@ -115,9 +115,11 @@ def _alter_offline(bundle: Bundle, trial: Trial, method: str, e_des: int, c: flo
                       float(np.linalg.norm(p_h[-1] - p_a[-1])), 0, int(j))
 
 
-def run_offline_retimed(bundle: Bundle, trial: Trial, *, method: str, e_des: int, **_: Any) -> Alteration:
-    """``offline_retimed`` as an Alteration on the horizon of the longer of v_a, v_h and v_r."""
-    r = retime.retimed(bundle, trial, e_des)
+def run_offline_retimed(bundle: Bundle, trial: Trial, *, method: str, e_des: int, c: float | None = None,
+                        **_: Any) -> Alteration:
+    """``offline_retimed`` as an Alteration on the horizon of the longer of v_a, v_h and v_r (``c`` forces every
+    candidate's blend weight)."""
+    r = retime.retimed(bundle, trial, e_des, c=c)
     _, en = bundle.sets(e_des)
     v_r = en[r.reference_index, : int(signals.signal_length(en[r.reference_index]))]
     h = max(len(r.velocity), trial.n_samples, len(v_r))
@@ -129,3 +131,9 @@ def run_offline_retimed(bundle: Bundle, trial: Trial, *, method: str, e_des: int
                       ids[r.reference_index] if ids else str(r.reference_index), np.full(h, r.c), np.zeros((h, 3)),
                       r.eps, float(bundle.encoder.predict(trial.velocity)), float(np.linalg.norm(p_h[-1] - p_a[-1])),
                       0, r.reference_index)
+
+
+def run_reference_retimed(bundle: Bundle, trial: Trial, *, method: str, e_des: int, **_: Any) -> Alteration:
+    """The trivial baseline: ``offline_retimed``'s search with c = 0, another person's encoding movement whole,
+    retimed to end where the person ends. A method that scores no better than it has not shown anything."""
+    return run_offline_retimed(bundle, trial, method=method, e_des=e_des, c=0.0)

@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from kinencode.model.bundle import Bundle
     from kinencode.trials import Trial
 
-__all__ = ["METHODS", "SCHEMES", "Method", "alter", "available_methods", "corrector_for", "lookup"]
+__all__ = ["METHODS", "SCHEMES", "Method", "alter", "available_methods", "baselines", "corrector_for", "lookup"]
 
 Scheme = Literal["paper", "smooth"]
 SCHEMES: tuple[Scheme, ...] = ("paper", "smooth")
@@ -54,6 +54,8 @@ class Method:
     app does not offer it."""
     summary: str = ""
     """One line for the help texts."""
+    trivial: bool = False
+    """A trivial baseline: reported beside the methods, never offered as one (:func:`available_methods`)."""
 
     @property
     def runner(self) -> Callable[..., Alteration]:
@@ -79,6 +81,8 @@ METHODS: dict[str, Method] = {m.name: m for m in (
            summary="the smooth scheme: the same decisions, c ramped"),
     Method("online_smooth_corrector", "online", "kinencode.alter.methods:run_online", scheme="smooth",
            corrector="smooth", app_mode="online", summary="the smooth scheme with its graded corrector"),
+    Method("reference_retimed", "offline", "kinencode.alter.methods:run_reference_retimed", trivial=True,
+           summary="the trivial baseline: offline_retimed with c = 0 (another person's movement, retimed)"),
 )}
 """Every method by name, in the order the reports list them."""
 
@@ -107,10 +111,17 @@ def corrector_for(bundle: Bundle, name: str, e_des: int) -> Any:
     return trained[e_des]
 
 
-def available_methods(bundle: Bundle, e_des: int = 1) -> tuple[str, ...]:
-    """The methods this bundle can run for e_des (those needing a corrector only if it has one for e_des)."""
+def available_methods(bundle: Bundle, e_des: int = 1, *, trivial: bool = False) -> tuple[str, ...]:
+    """The methods this bundle can run for e_des (those needing a corrector only if it has one for e_des); the
+    trivial baselines only with ``trivial``."""
     return tuple(name for name, m in METHODS.items()
-                 if m.corrector is None or e_des in bundle.correctors.get(m.corrector, {}))
+                 if (m.corrector is None or e_des in bundle.correctors.get(m.corrector, {}))
+                 and (trivial or not m.trivial))
+
+
+def baselines() -> tuple[str, ...]:
+    """The trivial baselines' names."""
+    return tuple(name for name, m in METHODS.items() if m.trivial)
 
 
 def alter(bundle: Bundle, trial: Trial, method: str = "online", *, e_des: int = 1,

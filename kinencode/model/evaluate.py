@@ -2,15 +2,24 @@
 score the result, as the JSON of docs/design.md (``kinencode evaluate --json``).
 
 Per method: the paper's rates; ``plausible_rate`` (every check of :func:`kinencode.model.plausibility.check`, every
-sample of the movement, against the human ranges of the study's recorded trials outside the test split);
-``usable_rate`` (encodes at 0.5, ends within δ_pos and plausible, at once); ``failing_checks`` ({check: trials});
-``steps`` (jumps beyond the human range, at a switching instant or elsewhere: where the step is); and
-``discriminability`` (:mod:`kinencode.model.judge`: altered test movements against recorded movements that encode
-e_des of the participants outside the test split). ``unaltered.discriminability`` is the same judge on the test
-split's recorded movements that encode e_des (the floor: real movements of that class, other people);
-``unaltered.discriminability_source`` on the unaltered test trials that were altered (the class difference);
-``baseline.reference_retimed`` is the trivial way to the rates: the retimed search with c = 0 (another person's
-encoding movement whole, retimed).
+sample of the movement, against the human ranges of the study's recorded trials of the participants outside the
+test split); ``usable_rate`` (encodes at 0.5, ends within δ_pos and plausible, at once) with Wilson's interval over
+trials (``usable_interval``) and the bootstrap over participants (``usable_rate_ci``); ``failing_checks`` ({check:
+trials}); ``steps`` (jumps beyond the human range, at a switching instant or elsewhere). Two judges that no method
+uses to choose (:mod:`kinencode.model.judge`):
+
+- ``discriminability``: the identity-balanced realism judge, the altered movements against the same participants'
+  own recorded movements that encode e_des (folds grouped by participant; 0.5 = indistinguishable), with
+  ``discriminability_p`` and ``discriminability_chance`` from label permutations within each participant;
+- ``judge_encodes``: the share an encoding judge trained on the participants outside the test split calls e_des,
+  reading each movement against the person's own neutral reaches (``judge_encodes_uncentred`` without).
+
+``unaltered`` holds the same figures for the test trials as recorded (``discriminability``: the class difference the
+alteration has to cross), ``recorded`` the judge's share for the test participants' recorded movements that encode
+(its sensitivity on people it never saw), ``identity_baseline`` the old judge of the test participants' own
+encoding movements against other people's (what recognising who moved is worth). ``baseline`` is the trivial way to
+the rates, a registry entry (:func:`kinencode.alter.registry.baselines`): the retimed search with c = 0.
+:mod:`kinencode.model.crossval` runs all of it once per fold of participants.
 """
 
 from __future__ import annotations
@@ -20,24 +29,24 @@ from typing import Any, Literal
 import numpy as np
 from tqdm.auto import tqdm
 
-from kinencode import signals
 from kinencode._threads import one_blas_thread
 from kinencode.alter import retime
 from kinencode.alter.alteration import Alteration
 from kinencode.alter.online import OnlineConfig
-from kinencode.alter.registry import alter, available_methods
+from kinencode.alter.registry import alter, available_methods, baselines
 from kinencode.errors import InputError
 from kinencode.model import judge
-from kinencode.model.decision import SUCCESS_THRESHOLD, score
 from kinencode.model.bundle import Bundle
-from kinencode.model.plausibility import CHECKS, HumanRanges, check, steps
+from kinencode.model.decision import SUCCESS_THRESHOLD, score
+from kinencode.model.plausibility import HumanRanges, check
+from kinencode.model.scoring import Scored, rates, score_alterations
 from kinencode.trials import CONTRASTS, TrialSet
 
-__all__ = ["available_methods", "evaluate", "format_markdown", "format_report", "judged_pools", "judging_ranges",
-           "plausible", "usable_interval", "validation_trials"]
+__all__ = ["available_methods", "encoding_calls", "evaluate", "format_markdown", "format_report", "judged_pools",
+           "judging_ranges", "plausible", "usable_interval", "validation_trials"]
 
 BASELINE = "reference_retimed"
-"""The trivial baseline's name in the report."""
+"""The trivial baseline's name in the report (the registry's entry)."""
 
 
 def plausible(alteration: Alteration, ranges: HumanRanges) -> bool:
@@ -64,54 +73,42 @@ def validation_trials(bundle: Bundle, study: TrialSet, e_des: int = 1,
     return not_enc, same
 
 
+def _data(bundle: Bundle, study: TrialSet) -> TrialSet:
+    """The study's labelled trials in the bundle's contrast."""
+    return study.with_contrast(bundle.contrast) if bundle.contrast in CONTRASTS else study.labelled()
+
+
+def _held_out(bundle: Bundle, study: TrialSet, trials: TrialSet, same: bool) -> TrialSet:
+    """Every trial of the study that belongs to the held-out part: on the bundle's own study split by participant,
+    every trial (any label) of the test participants; else the test trials themselves (``trials`` on another
+    study)."""
+    if not same:
+        held = set(trials.ids)
+        return study.subset([i for i, t in enumerate(study) if t.id in held])
+    if bundle.split.get("protocol") == "participant":
+        people = set(bundle.split.get("test_participants", ()))
+        return study.subset([i for i, t in enumerate(study) if t.participant in people])
+    held = set(bundle.validation_ids)
+    return study.subset([i for i, t in enumerate(study) if t.id in held])
+
+
 def judged_pools(bundle: Bundle, study: TrialSet, judged: TrialSet, same: bool,
                  e_des: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """(recorded, floor) for the judge: recorded movements that encode e_des of the participants outside the test
-    split (what an altered movement claims to be), and the test split's own recorded movements that encode e_des (the
-    floor: another person's real movement of that class). On another study: its trials outside ``judged``."""
-    data = study.with_contrast(bundle.contrast) if bundle.contrast in CONTRASTS else study.labelled()
-    test = set(bundle.validation_ids) if same else set(judged.ids)
+    """(others, own) recorded movements that encode e_des: of the participants outside the test split, and of the
+    test participants themselves (on another study: outside and inside ``judged``). The old judge of ``own``
+    against ``others`` is the report's ``identity_baseline``: what recognising who moved is worth."""
     people = set(judged.participants.tolist())
-    encoding = [t for t in data if t.label == e_des]
-    recorded = [t.velocity for t in encoding if t.id not in test and t.participant not in people]
-    if len(recorded) < judge.FOLDS:  # by trial (or too few people): every encoding trial outside the test split
-        recorded = [t.velocity for t in encoding if t.id not in test]
-    floor = [t.velocity for t in encoding if t.id in test] if same else []
-    return recorded, floor
-
-
-def _cut(v: np.ndarray) -> np.ndarray:
-    return v[: int(signals.signal_length(v)) or len(v)]
-
-
-def _scores(alts: list[Alteration], ranges: HumanRanges, recorded: list[np.ndarray], dt: float) -> dict[str, Any]:
-    scores = np.array([a.score for a in alts])
-    checks = [check(a, ranges) for a in alts]
-    ok = np.array([all(c.passed for c in cs) for cs in checks])
-    encodes = scores > SUCCESS_THRESHOLD
-    ends = np.array([a.ends_on_object for a in alts])
-    where = [steps(a, ranges) for a in alts]
-    return {
-        "success_rate": float(np.mean(encodes)),
-        "success_rate_clipped": float(np.mean(scores > 0.9)),
-        "final_position_rate": float(np.mean(ends)),
-        "plausible_rate": float(np.mean(ok)),
-        "usable_rate": float(np.mean(encodes & ends & ok)),
-        "usable_interval": usable_interval(int(np.sum(encodes & ends & ok)), len(alts)),
-        "mean_final_distance_m": float(np.mean([a.final_distance for a in alts])),
-        "mean_c": float(np.mean([a.mean_c for a in alts])),
-        "n": len(alts),
-        "failing_checks": {name: int(sum(not c.passed for cs in checks for c in cs if c.name == name))
-                           for name in CHECKS},
-        "steps": {"trials_at_switching_instant": int(sum(any(s.at_switch for s in w) for w in where)),
-                  "trials_elsewhere": int(sum(any(not s.at_switch for s in w) for w in where))},
-        "discriminability": judge.discriminability([_cut(a.velocity) for a in alts], recorded, dt=dt),
-    }
+    held = set(_held_out(bundle, study, judged, same).ids)
+    encoding = [t for t in _data(bundle, study) if t.label == e_des]
+    others = [t.velocity for t in encoding if t.id not in held and t.participant not in people]
+    own = [t.velocity for t in encoding if t.participant in people]
+    return others, own
 
 
 def usable_interval(usable: int, n: int) -> list[float]:
     """Wilson's 95 % interval [low, high] of a rate of ``usable`` in ``n`` trials (statsmodels). It treats the trials as
-    independent; trials of one person are not, so with few test participants it understates the uncertainty."""
+    independent; trials of one person are not, so with few test participants it understates the uncertainty (the
+    report's ``usable_rate_ci`` resamples participants instead)."""
     from statsmodels.stats.proportion import proportion_confint
 
     if n == 0:
@@ -120,89 +117,139 @@ def usable_interval(usable: int, n: int) -> list[float]:
     return [float(low), float(high)]
 
 
-def _baseline(bundle: Bundle, trials: TrialSet, e_des: int) -> list[Alteration]:
-    """The trivial baseline as Alterations: retimed search over the same candidates with c = 0."""
-    out = []
-    ids = bundle.tables[e_des].encoding_ids
-    _, en = bundle.sets(e_des)
-    for t in trials:
-        r = retime.retimed(bundle, t, e_des, c=0.0)
-        v_r = _cut(en[r.reference_index])
-        h = max(len(r.velocity), t.n_samples, len(v_r))
-        v_a, v_h, v_r = (signals.pad(x, h) for x in (r.velocity, t.velocity, v_r))
-        p0 = t.position[0]
-        p_a, p_h, p_r = (signals.integrate(x, p0, t.dt) for x in (v_a, v_h, v_r))
-        out.append(Alteration(t, BASELINE, e_des, v_a, p_a, v_h, p_h, v_r, p_r,
-                              ids[r.reference_index] if ids else str(r.reference_index), np.zeros(h),
-                              np.zeros((h, 3)), r.eps, float(bundle.encoder.predict(t.velocity)),
-                              float(np.linalg.norm(p_h[-1] - p_a[-1])), 0, r.reference_index))
-    return out
-
-
 def judging_ranges(bundle: Bundle, study: TrialSet, trials: TrialSet, held_out: bool) -> HumanRanges:
     """The human ranges ``evaluate`` judges plausibility against: those of the study's recorded trials outside the
-    held-out ones (outside ``trials`` when the study is not the bundle's), or of the whole study when none is left."""
-    held = set(bundle.validation_ids) if held_out else set(trials.ids)
+    held-out part (every trial of the test participants, any label, when the split is by participant; outside
+    ``trials`` when the study is not the bundle's), or of the whole study when none is left."""
+    held = set(_held_out(bundle, study, trials, held_out).ids)
     seen = study.subset([i for i, t in enumerate(study) if t.id not in held])
     return HumanRanges.from_trials(seen if len(seen) else study)
 
 
+def encoding_calls(learn_from: TrialSet, neutral_pool: TrialSet, velocities: list[np.ndarray],
+                   participants: list[str], e_des: int) -> dict[str, np.ndarray]:
+    """The encoding judge's verdicts (bool per movement: called e_des), trained on ``learn_from``'s recorded trials,
+    reading each movement against its person's reaches in ``neutral_pool`` ("centred") and as it is ("uncentred")."""
+    return {reading: judge.EncodingJudge(learn_from, dt=learn_from.dt, centred=reading == "centred").calls(
+                velocities, participants, e_des, neutral_pool=neutral_pool)
+            for reading in ("centred", "uncentred")}
+
+
 def evaluate(bundle: Bundle, study: TrialSet, *, e_des: int = 1, methods: tuple[str, ...] | None = None,
              online: OnlineConfig = OnlineConfig(), progress: bool = True,
-             split: Literal["test", "select"] = "test", baseline: bool = True) -> dict[str, Any]:
+             split: Literal["test", "select"] = "test", baseline: bool = True,
+             permutations: int = judge.PERMUTATIONS) -> dict[str, Any]:
     """The validation as the JSON of docs/design.md (plus the control contrast when the bundle has it)."""
     if methods is None:
         methods = available_methods(bundle, e_des)
     trials, held_out = validation_trials(bundle, study, e_des, split)
-    recorded, floor = judged_pools(bundle, study, trials, held_out, e_des)
     ranges = judging_ranges(bundle, study, trials, held_out)
-    ds = bundle.manifest["dataset"]
-    sp = bundle.split
-    name = ("paper" if sp["protocol"] == "paper" else split) if held_out else "other study"
-    report: dict[str, Any] = {
-        "dataset": {"n_train": int(ds["n_train"]), "n_validation": int(ds["n_validation"]), "contrast": bundle.contrast,
-                    "split": name, "protocol": sp["protocol"], "n_select": int(sp["n_select"]),
-                    "n_test": int(sp["n_test"]), "n_evaluated": len(trials), "held_out": held_out, "e_des": e_des,
-                    "n_recorded_for_judge": len(recorded), "retimed_candidates":
-                        int(bundle.manifest["config"].get("retimed_candidates", retime.CANDIDATES))},
-        "classifier": dict(bundle.manifest["metrics"]["classifier"]),
-        "methods": {},
-    }
+    data = _data(bundle, study)
+    held = set(_held_out(bundle, study, trials, held_out).ids)
+    tested = set(trials.participants.tolist())
     with one_blas_thread:
-        _run(report, bundle, trials, methods, e_des, online, ranges, recorded, study.dt, baseline, progress)
-        u = report["unaltered"]
-        u["discriminability_source"] = u.pop("discriminability")
-        u["discriminability"] = (judge.discriminability(floor, recorded, dt=study.dt) if len(floor) >= 2
-                                 else float("nan"))
-        u["n_floor"] = len(floor)
+        scored = alter_all(bundle, trials, methods + (baselines() if baseline else ()), e_des, online, ranges,
+                           progress=progress)
+        judged = judge_report(scored, data.subset([i for i, t in enumerate(data) if t.participant in tested]), trials,
+                              data.subset([i for i, t in enumerate(data) if t.id not in held]), e_des,
+                              permutations=permutations)
+        others, own = judged_pools(bundle, study, trials, held_out, e_des)
+        identity = judge.discriminability(own, others, dt=study.dt) if min(len(own), len(others)) >= 2 else float("nan")
+    report = _report_head(bundle, study, trials, held_out, split, e_des)
+    for name, figures in judged["methods"].items():
+        usable = int(scored[name].usable.sum())
+        report["baseline" if name in baselines() else "methods"][name] = {
+            **rates(scored[name], intervals=True), "usable_interval": usable_interval(usable, len(scored[name])),
+            **figures}
+    report["unaltered"] = {**judged["unaltered"], **_unaltered_rates(bundle, trials, ranges, e_des)}
+    report["recorded"] = judged["recorded"]
+    report["identity_baseline"] = identity
     control = bundle.manifest["metrics"].get("control")
     if control:
         report["control"] = dict(control)
     return report
 
 
-def _run(report: dict[str, Any], bundle: Bundle, trials: TrialSet, methods: tuple[str, ...], e_des: int,
-         online: OnlineConfig, ranges: HumanRanges, recorded: list[np.ndarray], dt: float, baseline: bool,
-         progress: bool) -> None:
-    """Alter and score every trial by every method, the baseline and the unaltered floor, into ``report``."""
-    bar = tqdm(total=(len(methods) + baseline) * len(trials), desc="evaluate", unit="trial", disable=not progress)
+def _report_head(bundle: Bundle, study: TrialSet, trials: TrialSet, held_out: bool, split: str,
+                 e_des: int) -> dict[str, Any]:
+    """The report's dataset and classifier parts, and empty method tables."""
+    ds, sp = bundle.manifest["dataset"], bundle.split
+    name = ("paper" if sp["protocol"] == "paper" else split) if held_out else "other study"
+    return {
+        "dataset": {"n_train": int(ds["n_train"]), "n_validation": int(ds["n_validation"]), "contrast": bundle.contrast,
+                    "split": name, "protocol": sp["protocol"], "n_select": int(sp["n_select"]),
+                    "n_test": int(sp["n_test"]), "n_evaluated": len(trials), "held_out": held_out, "e_des": e_des,
+                    "test_participants": sorted(set(trials.participants.tolist())),
+                    "retimed_candidates": int(bundle.manifest["config"].get("retimed_candidates", retime.CANDIDATES))},
+        "classifier": dict(bundle.manifest["metrics"]["classifier"]),
+        "methods": {}, "baseline": {},
+    }
+
+
+def alter_all(bundle: Bundle, trials: TrialSet, methods: tuple[str, ...], e_des: int, online: OnlineConfig,
+              ranges: HumanRanges, *, progress: bool = True, bar: Any = None) -> dict[str, Scored]:
+    """Every trial altered by every method (and baseline) and scored against ``ranges``, by method."""
+    own_bar = bar is None
+    if own_bar:
+        bar = tqdm(total=len(methods) * len(trials), desc="evaluate", unit="trial", disable=not progress)
+    out = {}
     for method in methods:
         alts = []
         for t in trials:
             alts.append(alter(bundle, t, method, e_des=e_des, online=online))
             bar.update(1)
-        report["methods"][method] = _scores(alts, ranges, recorded, dt)
-    if baseline:
-        alts = _baseline(bundle, trials, e_des)
-        bar.update(len(trials))
-        report["baseline"] = {BASELINE: _scores(alts, ranges, recorded, dt)}
-    bar.close()
+        out[method] = score_alterations(alts, ranges, method=method, e_des=e_des)
+    if own_bar:
+        bar.close()
+    return out
+
+
+def judge_report(scored: dict[str, Scored], own: TrialSet, unaltered: TrialSet, learn_from: TrialSet, e_des: int,
+                 *, permutations: int = judge.PERMUTATIONS) -> dict[str, Any]:
+    """Both judges' figures for every method, for the unaltered trials and for the people's recorded movements.
+
+    ``own``: the judged participants' labelled recorded trials (their encoding ones are what an altered movement is
+    told from; all of them are the reaches the encoding judge reads a person against); ``unaltered``: the trials
+    that were altered, as recorded; ``learn_from``: the recorded trials the encoding judge is trained on (people
+    outside those judged).
+    """
+    encoding = own.subset([i for i, t in enumerate(own) if t.label == e_des])
+    recorded = judge.Judged.recorded(encoding)
+    dt = own.dt
+
+    def both(velocities: list[np.ndarray], participants: list[str], keys: list[frozenset[str]]) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        if len(velocities) >= 2 and len(encoding) >= 2 and len(set(participants) & set(encoding.participants)) >= 2:
+            r = judge.identity_balanced(judge.Judged(velocities, participants, keys), recorded, dt=dt,
+                                        permutations=permutations)
+            out.update(discriminability=r["discriminability"], discriminability_p=r["p"],
+                       discriminability_chance=r["chance"])
+        else:
+            out.update(discriminability=float("nan"), discriminability_p=float("nan"),
+                       discriminability_chance=float("nan"))
+        calls = encoding_calls(learn_from, own, velocities, participants, e_des)
+        out.update(judge_encodes=_share(calls["centred"]), judge_encodes_uncentred=_share(calls["uncentred"]))
+        return out
+
+    methods = {name: both(s.velocities, s.participants, [frozenset({r}) for r in s.references])
+               for name, s in scored.items()}
+    source = judge.Judged.recorded(unaltered)
+    rec_calls = encoding_calls(learn_from, own, recorded.velocities, recorded.participants, e_des)
+    return {"methods": methods, "unaltered": both(source.velocities, source.participants, source.keys),
+            "recorded": {"judge_encodes": _share(rec_calls["centred"]),
+                         "judge_encodes_uncentred": _share(rec_calls["uncentred"]), "n": len(encoding)}}
+
+
+def _share(flags: np.ndarray) -> float:
+    """The share of True flags (NaN of none)."""
+    return float(np.mean(flags)) if len(flags) else float("nan")
+
+
+def _unaltered_rates(bundle: Bundle, trials: TrialSet, ranges: HumanRanges, e_des: int) -> dict[str, Any]:
+    """ε̂'s and the checks' figures of the unaltered test trials."""
     eps = np.atleast_1d(bundle.encoder.predict(trials.velocities()))
-    report["unaltered"] = {
-        "discriminability": judge.discriminability([t.velocity for t in trials], recorded, dt=dt),
-        "plausible_rate": float(np.mean([all(c.passed for c in check(t, ranges)) for t in trials])),
-        "success_rate": float(np.mean(score(eps, e_des) > SUCCESS_THRESHOLD)),
-        "n": len(trials)}
+    return {"plausible_rate": float(np.mean([all(c.passed for c in check(t, ranges)) for t in trials])),
+            "success_rate": float(np.mean(score(eps, e_des) > SUCCESS_THRESHOLD)), "n": len(trials)}
 
 
 def format_report(report: dict[str, Any]) -> str:
@@ -210,8 +257,7 @@ def format_report(report: dict[str, Any]) -> str:
     ds, cl = report["dataset"], report["classifier"]
     lines = [f"contrast {ds['contrast']}: {ds['n_train']} training trials, split {ds['split']} "
              f"(protocol {ds['protocol']}; {ds['n_select']} select, {ds['n_test']} test); {ds['n_evaluated']} "
-             f"trials altered (e_des = {ds['e_des']}); judge against {ds['n_recorded_for_judge']} recorded trials that "
-             f"encode",
+             f"trials altered (e_des = {ds['e_des']}) of {', '.join(ds['test_participants'])}",
              f"classifier at 0.5: encoding {cl['accuracy_encoding']:.3f}, not {cl['accuracy_not_encoding']:.3f}; "
              f"clipped: {cl['clipped_accuracy_encoding']:.3f} / {cl['clipped_accuracy_not_encoding']:.3f}, "
              f"undecided {cl['undecided_rate']:.3f}"]
@@ -221,18 +267,23 @@ def format_report(report: dict[str, Any]) -> str:
                      + (f"; CS- trials called encoding by the main classifier: {c['cs-_called_encoding_rate']:.3f}"
                         if "cs-_called_encoding_rate" in c else ""))
     lines.append("")
-    lines.append(f"{'method':<25}{'success':>9}{'clipped':>9}{'final<=20mm':>13}{'plausible':>11}{'usable':>8}"
-                 f"{'discrim':>9}{'final mm':>10}{'mean c':>8}{'n':>5}  failing checks")
+    lines.append(f"{'method':<27}{'success':>8}{'final<=20mm':>12}{'plausible':>10}{'usable':>7}{'(participants)':>15}"
+                 f"{'judge enc':>10}{'discrim':>8}{'p':>6}{'mean c':>7}{'n':>5}  failing checks")
     for name, m in _rows(report):
         fails = ", ".join(f"{k} {v}" for k, v in m["failing_checks"].items() if v)
-        lines.append(f"{name:<25}{m['success_rate']:>9.3f}{m['success_rate_clipped']:>9.3f}{m['final_position_rate']:>13.3f}"
-                     f"{m['plausible_rate']:>11.3f}{m['usable_rate']:>8.3f}{m['discriminability']:>9.3f}"
-                     f"{1000 * m['mean_final_distance_m']:>10.1f}{m['mean_c']:>8.3f}{m['n']:>5}  {fails}")
-    u = report["unaltered"]
-    lines.append(f"{'unaltered (own movement)':<25}{u['success_rate']:>9.3f}{'':>9}{'':>13}{u['plausible_rate']:>11.3f}"
-                 f"{'':>8}{u['discriminability_source']:>9.3f}{'':>10}{'':>8}{u['n']:>5}")
-    lines.append(f"{'encoding test (floor)':<25}{'':>9}{'':>9}{'':>13}{'':>11}{'':>8}"
-                 f"{u['discriminability']:>9.3f}{'':>10}{'':>8}{u['n_floor']:>5}")
+        low, high = m["usable_rate_ci"]
+        lines.append(f"{name:<27}{m['success_rate']:>8.3f}{m['final_position_rate']:>12.3f}{m['plausible_rate']:>10.3f}"
+                     f"{m['usable_rate']:>7.3f}{f'{low:.2f}-{high:.2f}':>15}{m['judge_encodes']:>10.3f}"
+                     f"{m['discriminability']:>8.3f}{m['discriminability_p']:>6.2f}{m['mean_c']:>7.3f}{m['n']:>5}  "
+                     f"{fails}")
+    u, r = report["unaltered"], report["recorded"]
+    lines.append(f"{'unaltered (as recorded)':<27}{u['success_rate']:>8.3f}{'':>12}{u['plausible_rate']:>10.3f}{'':>7}"
+                 f"{'':>15}{u['judge_encodes']:>10.3f}{u['discriminability']:>8.3f}{u['discriminability_p']:>6.2f}"
+                 f"{'':>7}{u['n']:>5}")
+    lines.append(f"{'recorded, encoding':<27}{'':>8}{'':>12}{'':>10}{'':>7}{'':>15}{r['judge_encodes']:>10.3f}"
+                 f"{'':>8}{'':>6}{'':>7}{r['n']:>5}")
+    lines.append(f"identity baseline (the test participants' encoding movements against other people's, the old "
+                 f"judge): {report['identity_baseline']:.3f}")
     return "\n".join(lines)
 
 
@@ -241,22 +292,23 @@ def _rows(report: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
 
 
 def format_markdown(report: dict[str, Any]) -> str:
-    """The evaluation table as Markdown, as the README quotes it (`kinencode evaluate --markdown`)."""
+    """The evaluation table as Markdown, as docs quote it (`kinencode evaluate --markdown`)."""
     ds = report["dataset"]
-    out = [f"*{ds['split']} split ({ds['protocol']} protocol), e_des = {ds['e_des']}, n = {ds['n_evaluated']}; "
-           f"`offline_retimed` over {ds['retimed_candidates']} candidates; judge against "
-           f"{ds['n_recorded_for_judge']} recorded trials that encode e_des, of other participants.*", "",
-           "| method | encodes (ε̂ > 0.5) | clipped (ε̂ > 0.9) | final ≤ 20 mm | plausible | **usable** (95 % interval) | "
-           "discriminability | mean final distance | mean c |",
-           "|---|---|---|---|---|---|---|---|---|"]
+    out = [f"*{ds['split']} split ({ds['protocol']} protocol), e_des = {ds['e_des']}, n = {ds['n_evaluated']} trials of "
+           f"{len(ds['test_participants'])} participants; `offline_retimed` over {ds['retimed_candidates']} "
+           f"candidates.*", "",
+           "| method | encodes (ε̂ > 0.5) | clipped (ε̂ > 0.9) | final ≤ 20 mm | plausible | **usable** (95 %, over "
+           "participants) | judge: encodes | judge: told from own recorded (p) | mean final distance | mean c |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
     for name, m in _rows(report):
+        low, high = m["usable_rate_ci"]
         out.append(f"| `{name}` | {m['success_rate']:.3f} | {m['success_rate_clipped']:.3f} | "
                    f"{m['final_position_rate']:.3f} | {m['plausible_rate']:.3f} | **{m['usable_rate']:.3f}** "
-                   f"({m['usable_interval'][0]:.2f}–{m['usable_interval'][1]:.2f}) | "
-                   f"{m['discriminability']:.3f} | {1000 * m['mean_final_distance_m']:.1f} mm | {m['mean_c']:.3f} |")
-    u = report["unaltered"]
-    out.append(f"| the same test trials unaltered | {u['success_rate']:.3f} | — | — | {u['plausible_rate']:.3f} | — | "
-               f"{u['discriminability_source']:.3f} | — | 1 |")
-    out.append(f"| recorded test trials that encode (the judge's floor, n = {u['n_floor']}) | — | — | — | — | — | "
-               f"{u['discriminability']:.3f} | — | — |")
+                   f"({low:.2f}–{high:.2f}) | {m['judge_encodes']:.3f} | {m['discriminability']:.3f} "
+                   f"({m['discriminability_p']:.2f}) | {1000 * m['mean_final_distance_m']:.1f} mm | {m['mean_c']:.3f} |")
+    u, r = report["unaltered"], report["recorded"]
+    out.append(f"| the same trials unaltered | {u['success_rate']:.3f} | — | — | {u['plausible_rate']:.3f} | — | "
+               f"{u['judge_encodes']:.3f} | {u['discriminability']:.3f} ({u['discriminability_p']:.2f}) | — | 1 |")
+    out.append(f"| their recorded movements that encode (n = {r['n']}) | — | — | — | — | — | {r['judge_encodes']:.3f} | "
+               f"— | — | — |")
     return "\n".join(out)

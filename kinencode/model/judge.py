@@ -11,13 +11,22 @@ the log normalised jerk and the largest velocity and acceleration jumps. No meth
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Iterable
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from kinencode import signals
+from kinencode._threads import one_blas_thread
 from kinencode.errors import InputError
 from kinencode.model.plausibility import figures
 
-__all__ = ["FOLDS", "N_POINTS", "REPEATS", "discriminability", "features", "separability"]
+if TYPE_CHECKING:
+    from kinencode.trials import Trial
+
+__all__ = ["FOLDS", "N_POINTS", "PERMUTATIONS", "REPEATS", "EncodingJudge", "Judged", "discriminability", "features",
+           "identity_balanced", "neutral_means", "separability"]
 
 N_POINTS = 20
 """Points per profile (as ε̂ reads a movement)."""
@@ -30,7 +39,7 @@ hang on one way of cutting a few dozen movements into folds."""
 
 def features(velocities: list[np.ndarray], dt: float) -> np.ndarray:
     """(N, 6·N_POINTS + 6) features of movements given as unpadded velocities (T_i, 3) [m/s]."""
-    rows = []
+    rows = [np.empty((0, 6 * N_POINTS + 6))]
     for v in velocities:
         v = np.asarray(v, np.float64)
         n = len(v)
@@ -44,8 +53,8 @@ def features(velocities: list[np.ndarray], dt: float) -> np.ndarray:
         f = {k: float(a[0]) for k, a in figures(v[None], np.array([n]), dt=dt).items()}
         path = float(np.linalg.norm(v, axis=1).sum() * dt)
         rows.append(np.concatenate(profiles + [np.array([n * dt, f["peak_speed"], path, np.log(min(max(f["normalised_jerk"], 1.0), 1e6)),
-                                                         f["velocity_jump"], f["acceleration_jump"]])]))
-    return np.array(rows)
+                                                         f["velocity_jump"], f["acceleration_jump"]])])[None])
+    return np.concatenate(rows)
 
 
 def discriminability(movements: list[np.ndarray], recorded: list[np.ndarray], *, dt: float, seed: int = 0,
@@ -76,3 +85,167 @@ def separability(x: np.ndarray, x_recorded: np.ndarray, *, seed: int = 0, repeat
     folds = RepeatedStratifiedKFold(n_splits=folds_n, n_repeats=repeats, random_state=seed)
     return float(np.mean(cross_val_score(model, np.concatenate([x, x_recorded]), y, cv=folds,
                                          scoring="balanced_accuracy")))
+
+
+PERMUTATIONS = 100
+"""Label permutations behind :func:`identity_balanced`'s p-value and chance level."""
+BALANCED_REPEATS = 3
+"""Repetitions of the participant folds behind :func:`identity_balanced`'s figure (each with its own shuffle)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Judged:
+    """Movements to judge: unpadded velocities (T_i, 3) [m/s], who moved each, and its reference key.
+
+    ``keys`` name what a movement was made from (an altered movement: its reference's trial id; a recorded one: its
+    own id): movements whose keys meet are never on both sides of a fold's train/test cut.
+    """
+
+    velocities: list[np.ndarray]
+    participants: list[str]
+    keys: list[frozenset[str]]
+
+    @classmethod
+    def recorded(cls, trials: Iterable[Trial]) -> Judged:
+        """Recorded trials, each keyed by its own id."""
+        trials = list(trials)
+        return cls([t.velocity for t in trials], [t.participant for t in trials],
+                    [frozenset({t.id}) for t in trials])
+
+    def __len__(self) -> int:
+        return len(self.velocities)
+
+
+def identity_balanced(altered: Judged, recorded: Judged, *, dt: float, seed: int = 0,
+                      permutations: int = PERMUTATIONS, repeats: int = BALANCED_REPEATS) -> dict[str, float]:
+    """The realism judge that cannot win by recognising who moved: altered movements against recorded ones of the same
+    participants, cross-validated with folds grouped by participant.
+
+    Each fold tests some participants (both sides of them) and trains on the others, leaving out of the training
+    every movement whose reference key meets one of the tested movements' (a copy of a tested recording, or a
+    sibling of a tested copy). The figure is the balanced accuracy of the pooled out-of-fold verdicts, the mean over
+    ``repeats`` shuffles of the participants into folds; ``p`` is the share of ``permutations`` that reach it when
+    the labels are permuted within each participant (identity then carries nothing), and ``chance`` their mean.
+    Returns {discriminability, p, chance, n_altered, n_recorded, n_participants}.
+    """
+    with one_blas_thread:  # many small fits: BLAS's worker threads only oversubscribe the cores
+        return _identity_balanced(altered, recorded, dt=dt, seed=seed, permutations=permutations, repeats=repeats)
+
+
+def _identity_balanced(altered: Judged, recorded: Judged, *, dt: float, seed: int, permutations: int,
+                       repeats: int) -> dict[str, float]:
+    people = sorted(set(altered.participants) & set(recorded.participants))
+    if len(people) < 2:
+        raise InputError(f"the identity-balanced judge needs at least 2 participants on both sides, got {len(people)}")
+    keep_a = [k for k, p in enumerate(altered.participants) if p in people]
+    keep_r = [k for k, p in enumerate(recorded.participants) if p in people]
+    x = np.concatenate([features([altered.velocities[k] for k in keep_a], dt),
+                        features([recorded.velocities[k] for k in keep_r], dt)])
+    y = np.r_[np.ones(len(keep_a)), np.zeros(len(keep_r))]
+    who = np.array([altered.participants[k] for k in keep_a] + [recorded.participants[k] for k in keep_r])
+    keys = [altered.keys[k] for k in keep_a] + [recorded.keys[k] for k in keep_r]
+    rng = np.random.default_rng(seed)
+    cuts = [_participant_folds(people, rng) for _ in range(repeats)]
+    plans = [[_fold_plan(who, keys, fold) for fold in cut] for cut in cuts]
+    observed = float(np.mean([_grouped_accuracy(x, y, plan) for plan in plans]))
+    null = np.array([_grouped_accuracy(x, _permuted_within(y, who, rng), plans[k % repeats])
+                     for k in range(permutations)])
+    p = float((1 + np.sum(null >= observed - 1e-12)) / (1 + permutations)) if permutations else float("nan")
+    return {"discriminability": observed, "p": p, "chance": float(null.mean()) if permutations else float("nan"),
+            "n_altered": len(keep_a), "n_recorded": len(keep_r), "n_participants": len(people)}
+
+
+def _participant_folds(people: list[str], rng: np.random.Generator) -> list[list[str]]:
+    """The participants shuffled into min(FOLDS, n) folds."""
+    order = rng.permutation(len(people))
+    n = min(FOLDS, len(people))
+    return [[people[k] for k in order[j::n]] for j in range(n)]
+
+
+def _fold_plan(who: np.ndarray, keys: list[frozenset[str]], fold: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """(train, test) indices of one fold: test is the fold's participants; train the rest, less what shares a key."""
+    test = np.flatnonzero(np.isin(who, fold))
+    tested_keys = frozenset().union(*(keys[k] for k in test))
+    train = np.array([k for k in np.flatnonzero(~np.isin(who, fold)) if not keys[k] & tested_keys], dtype=int)
+    return train, test
+
+
+def _grouped_accuracy(x: np.ndarray, y: np.ndarray, plan: list[tuple[np.ndarray, np.ndarray]]) -> float:
+    """Balanced accuracy of the out-of-fold verdicts of a standardised logistic regression over ``plan``'s folds."""
+    from sklearn.metrics import balanced_accuracy_score
+
+    verdict = np.full(len(y), np.nan)
+    for train, test in plan:
+        if len(set(y[train].tolist())) < 2:
+            continue
+        verdict[test] = _model().fit(x[train], y[train]).predict(x[test])
+    judged = ~np.isnan(verdict)
+    return float(balanced_accuracy_score(y[judged], verdict[judged]))
+
+
+def _permuted_within(y: np.ndarray, who: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """The labels permuted among each participant's own movements."""
+    out = y.copy()
+    for p in np.unique(who):
+        idx = np.flatnonzero(who == p)
+        out[idx] = y[rng.permutation(idx)]
+    return out
+
+
+def _model():
+    """The judges' classifier: a standardised, class-balanced logistic regression (scikit-learn)."""
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import StandardScaler
+
+    return make_pipeline(StandardScaler(), LogisticRegression(C=1.0, class_weight="balanced", max_iter=5000))
+
+
+class EncodingJudge:
+    """The independent encoding judge: a logistic regression on :func:`features`, trained on recorded movements of
+    participants outside those it judges, encoding against not.
+
+    ``centred`` reads each movement against the person's own neutral reaches: a person's features less the mean of
+    their reaches labelled 0 (all their reaches when none is). Never used by a method to choose.
+    """
+
+    def __init__(self, trials: Iterable[Trial], *, dt: float, centred: bool = True) -> None:
+        trials = [t for t in trials if t.label in (0, 1)]
+        labels = np.array([t.label for t in trials])
+        if len(set(labels.tolist())) < 2:
+            raise InputError("the encoding judge needs recorded movements of both classes to learn from")
+        self.dt, self.centred = dt, centred
+        x = features([t.velocity for t in trials], dt)
+        with one_blas_thread:
+            self._model = _model().fit(self._read(x, trials, trials) if centred else x, labels)
+
+    def _read(self, x: np.ndarray, who: list, neutral_pool: Iterable[Trial]) -> np.ndarray:
+        """Rows less their person's neutral mean (from ``neutral_pool``)."""
+        means = neutral_means(neutral_pool, self.dt)
+        missing = sorted({getattr(w, "participant", w) for w in who} - set(means))
+        if missing:
+            raise InputError(f"the encoding judge has no reach of participant {', '.join(missing)} to read against")
+        return x - np.array([means[getattr(w, "participant", w)] for w in who])
+
+    def calls(self, velocities: list[np.ndarray], participants: list[str], e_des: int,
+              neutral_pool: Iterable[Trial] = ()) -> np.ndarray:
+        """Whether the judge calls each movement e_des (bool (N,)); centred on the people's reaches in
+        ``neutral_pool``."""
+        x = features(velocities, self.dt)
+        if not len(x):
+            return np.zeros(0, dtype=bool)
+        if self.centred:
+            x = self._read(x, list(participants), neutral_pool)
+        return self._model.predict(x) == e_des
+
+
+def neutral_means(trials: Iterable[Trial], dt: float) -> dict[str, np.ndarray]:
+    """Per participant, the mean feature row of their reaches labelled 0 (of all their reaches when none is)."""
+    by_person: dict[str, list[Trial]] = {}
+    for t in trials:
+        by_person.setdefault(t.participant, []).append(t)
+    out = {}
+    for person, own in by_person.items():
+        neutral = [t for t in own if t.label == 0] or own
+        out[person] = features([t.velocity for t in neutral], dt).mean(axis=0)
+    return out

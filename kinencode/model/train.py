@@ -64,14 +64,19 @@ class Split:
                 **{f"{k}_participants": sorted({who[i] for i in getattr(self, k)}) for k in ("train", "select", "test")}}
 
 
-def split_study(data: TrialSet, protocol: str = "auto", *, seed: int = 0) -> Split:
+def split_study(data: TrialSet, protocol: str = "auto", *, seed: int = 0,
+                test_participants: Iterable[str] | None = None) -> Split:
     """Three disjoint splits of a labelled study (:data:`SPLIT_FRACTIONS`), each holding both classes.
 
     By participant (whole people in each), or by trial; ``auto`` picks participants when there are at least
     :data:`MIN_PARTICIPANTS`. Not for ``paper`` (that protocol's splits are the encoder's own).
+    ``test_participants`` fixes the test split (a fold of a cross-validation, :mod:`kinencode.model.crossval`): the
+    other participants are split into train and select as they would be otherwise.
     """
     check_two_classes(data, "the set")
     people = sorted(set(data.participants.tolist()))
+    if test_participants is not None:
+        return _split_around(data, people, sorted(set(test_participants)), seed)
     if protocol == "auto":
         protocol = "participant" if len(people) >= MIN_PARTICIPANTS else "trial"
     if protocol not in ("participant", "trial"):
@@ -94,17 +99,39 @@ def split_study(data: TrialSet, protocol: str = "auto", *, seed: int = 0) -> Spl
     raise InputError(f"{data.name or 'the study'}: no split by {protocol} gives every part both classes")
 
 
+def _split_around(data: TrialSet, people: list[str], test: list[str], seed: int) -> Split:
+    """Train and select among the participants outside ``test`` (the test split), both classes in each part."""
+    unknown = sorted(set(test) - set(people))
+    if unknown:
+        raise InputError(f"{data.name or 'the study'}: no participant {', '.join(unknown)} to test")
+    rest = [p for p in people if p not in test]
+    n_select = max(1, int(round(SPLIT_FRACTIONS[1] * len(people))))
+    if len(rest) < n_select + 1:
+        raise InputError(f"{data.name or 'the study'}: testing {len(test)} of {len(people)} participants leaves too few "
+                         f"to train and select")
+    ids = np.array(data.ids, dtype=object)
+    in_test = np.isin(data.participants, test)
+    for attempt in range(100):
+        order = np.random.default_rng([seed, attempt]).permutation(len(rest))
+        in_select = np.isin(data.participants, [rest[k] for k in order[:n_select]])
+        parts = (~(in_test | in_select), in_select, in_test)
+        if all(set(data.labels[m].tolist()) == {0, 1} for m in parts):
+            return Split("participant", *(tuple(ids[m].tolist()) for m in parts))
+    raise InputError(f"{data.name or 'the study'}: no split around the test participants {', '.join(test)} gives "
+                     f"every part both classes")
+
+
 def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config: EncoderConfig = EncoderConfig(),
                  threshold: float = 0.9, reference_threshold: float | None = None, progress: bool = True,
                  control: bool = True, corrector: CorrectorConfig | None = None,
                  smooth_corrector: CorrectorConfig | None = None, split: str = "auto",
-                 rank: bool = True) -> tuple[Bundle, dict[str, Any]]:
+                 rank: bool = True, test_participants: Iterable[str] | None = None) -> tuple[Bundle, dict[str, Any]]:
     """Train ε̂, both w̃ tables on the training split, and the correctors.
 
     ``split`` is a protocol of :data:`SPLITS`: three splits (:func:`split_study`, seeded by the encoder's seed) in
     which train fits ε̂, the tables, the reference pools and the correctors, select chooses (ε̂'s early stopping and
     kept run, ``offline_retimed``'s candidate count, every corrector's snapshot) and test is left for evaluate; or
-    ``paper``, the paper's.
+    ``paper``, the paper's. ``test_participants`` fixes the test split (:func:`split_study`; by participant).
 
     With a ``corrector`` config, the DQN corrector of Sec. IV is trained for e_des = 1 on the bundle's own training
     trials and kept with its training history, and the smooth scheme's graded corrector is trained once per e_des
@@ -128,6 +155,8 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
     """
     if split not in SPLITS:
         raise InputError(f"unknown split protocol {split!r}; choose one of {', '.join(SPLITS)}")
+    if test_participants is not None and split in ("trial", "paper"):
+        raise InputError(f"test participants fix a split by participant, not the {split!r} protocol")
     data = study.with_contrast(contrast) if contrast else study.labelled()
     contrast_name = contrast or study.contrast_of_labels()
     by_id = {tid: k for k, tid in enumerate(data.ids)}
@@ -138,7 +167,7 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
                         "n_test": report.n_validation}
         classifier = {k: getattr(report, k) for k in _CLASSIFIER_KEYS}
     else:
-        sp = split_study(data, split, seed=encoder_config.seed)
+        sp = split_study(data, split, seed=encoder_config.seed, test_participants=test_participants)
         fit, chooser, tester = (data.subset([by_id[i] for i in ids]) for ids in (sp.train, sp.select, sp.test))
         encoder, report = train_encoder(fit, encoder_config, progress=progress, select=chooser)
         select_ids, test_ids = sp.select, sp.test
