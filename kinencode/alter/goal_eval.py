@@ -8,7 +8,7 @@ trivial baselines of the same run, and judges each output the same way (:func:`j
 * encodes: score(ε̂(v_a)) > 0.5, ε̂ on the whole altered movement (cut to its unpadded length);
 * ends: ‖p_a(end) − p_h(end)‖ ≤ δ_pos, the person's own end (not the goal);
 * plausible: every check of :func:`kinencode.model.plausibility.check` on v_a as a bare velocity, so the velocity and
-  acceleration jumps are taken at every sample, against the study's own ranges (every trial, as ``evaluate``);
+  acceleration jumps are taken at every sample, against the ranges ``evaluate`` judges with (the study's trials outside the test participants');
 * usable: all three at once.
 """
 
@@ -27,7 +27,7 @@ from kinencode.alter.online import OnlineConfig
 from kinencode.alter.registry import alter
 from kinencode.model import decision
 from kinencode.model.decision import SUCCESS_THRESHOLD
-from kinencode.model.evaluate import validation_trials
+from kinencode.model.evaluate import judging_ranges, validation_trials
 from kinencode.model.plausibility import HumanRanges, check
 
 if TYPE_CHECKING:
@@ -167,8 +167,8 @@ def goal_report(bundle: Bundle, study: TrialSet, e_des: int = 1, *, goal_config:
     from tqdm.auto import tqdm
 
     goal_config = SELECTED.get(e_des, GoalConfig()) if goal_config is None else goal_config
-    trials, _ = validation_trials(bundle, study, e_des)
-    ranges = HumanRanges.from_trials(study)
+    trials, held_out = validation_trials(bundle, study, e_des)
+    ranges = judging_ranges(bundle, study, trials, held_out)
     enc = bundle.encoder
     goal_of = learned_goals(study, k, by_target=by_target) if goals == "learned" else None
     c0 = GoalConfig(tolerance=goal_config.tolerance, late_gain=0.0, c=0.0)

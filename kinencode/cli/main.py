@@ -13,7 +13,7 @@ import io as io_
 import json
 import sys
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import tyro
 
@@ -209,7 +209,9 @@ def rank(data: Path | None = None, bundle: Path | None = None) -> None:
     load_bundle(folder)  # a bad bundle fails before the study is read
     study = load_study(data)
     path = store_ranking(folder, study)
-    print(f"wrote {path} (the trial menu and ranking of {len(study)} trials of {study.name or data or 'the embedded study'})")
+    print(f"wrote {path} (the trial menu and ranking of {len(study)} trials of {study.name or data or 'the embedded study'}; "
+          f"in-sample: the ranking judges plausibility against the whole study's ranges, test participants included, "
+          f"to choose stimuli, not to report a method's figures)")
 
 
 def evaluate(
@@ -222,22 +224,33 @@ def evaluate(
     figures: Path | None = None,
     split: Literal["test", "select"] = "test",
     markdown: bool = False,
+    cv: int | None = None,
+    cv_dir: Path | None = None,
+    corrector: bool = True,
+    seed: int = 0,
 ) -> None:
     """The paper's validation: alter every test trial that does not encode, by each method, and score it.
 
     Args:
         data: the study (default: the embedded one); its held-out trials are used when it is the training study.
-        bundle: the bundle folder (default: the embedded one).
+        bundle: the bundle folder (default: the embedded one; unused with --cv, which trains one per fold).
         e_des: 1 adds the information, 0 removes it.
         t0: T0 of the online scheme [samples].
         delta_t: ΔT of the online scheme [samples].
         json: write the machine-readable results here (docs/design.md schema).
         figures: write PNG figures here (training curves, the w̃ heat map, an example alteration).
         split: test (trials no choice has seen; the default) or select (the trials that chose).
-        markdown: print the evaluation table as Markdown (the README's) instead of the readable table.
+        markdown: print the evaluation table as Markdown (the docs') instead of the readable table.
+        cv: cross-validate over participants in this many folds (0: one participant per fold): a bundle trained per
+            fold as `kinencode train --seed` trains it, every participant tested once, intervals over participants.
+        cv_dir: cache each fold here (its bundle and scored trials), so an interrupted --cv run resumes.
+        corrector: with --cv, train and evaluate the correctors too (--no-corrector: the other methods alone).
+        seed: with --cv, seeds the folds and each fold's training.
     """
     online = _online(t0, delta_t)
     _check_outputs(json, figures)
+    if cv is not None:
+        return _evaluate_cv(data, cv, cv_dir, corrector, seed, e_des, online, json, markdown, figures)
     study = load_study(data)
     b = load_bundle(bundle)
     from kinencode.model.evaluate import evaluate as run, format_markdown, format_report  # torch: after the checks
@@ -250,6 +263,24 @@ def evaluate(
 
         for path in write_figures(b, study, figures, e_des=e_des, online=online):
             print(f"wrote {path}")
+
+
+def _evaluate_cv(data: Path | None, k: int, cv_dir: Path | None, corrector: bool, seed: int, e_des: int,
+                 online: Any, json: Path | None, markdown: bool, figures: Path | None) -> None:
+    """`evaluate --cv`: the cross-validated report, printed and written."""
+    if figures is not None:
+        raise InputError("--figures draws one bundle's figures; with --cv there is one bundle per fold (see --cv-dir)")
+    if cv_dir is not None:
+        from kinencode.io.atomic import check_parent
+
+        check_parent(cv_dir)
+    study = load_study(data)
+    from kinencode.model.crossval import CVConfig, cross_validate, format_cv_markdown  # torch: after the checks
+
+    config = CVConfig(k=k, seed=seed, corrector=corrector, online=online)
+    report = cross_validate(study, config, e_des=e_des, folder=cv_dir)
+    print(format_cv_markdown(report))
+    _write_json(json, report)
 
 
 def alter(

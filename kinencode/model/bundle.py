@@ -208,7 +208,7 @@ def save_bundle(bundle: Bundle, path: str | Path) -> Path:
     return path
 
 
-_STORED_KEYS = ("study_fingerprint", "kinencode_version")
+_STORED_KEYS = ("study_fingerprint", "study_key", "kinencode_version", "code_fingerprint")
 """What the manifest's ``stored`` record repeats from the payload (beside ``file`` and ``sha256``)."""
 
 

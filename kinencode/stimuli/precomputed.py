@@ -2,12 +2,13 @@
 that the app starts with its trial menu and Stimuli ranking instead of computing them.
 
 The payload (gzip JSON) holds ``format``, ``study_fingerprint`` (:meth:`kinencode.trials.TrialSet.fingerprint`),
-``kinencode_version``, ``online`` (the :class:`~kinencode.alter.online.OnlineConfig` the rows were ranked with),
+``study_key`` (the same with every trial's metadata, :func:`kinencode._fingerprint.study_key`), ``kinencode_version``,
+``code_fingerprint`` (:func:`kinencode._fingerprint.code_fingerprint`: the code that computed it), ``online`` (the :class:`~kinencode.alter.online.OnlineConfig` the rows were ranked with),
 ``summaries`` (per study trial, in study order: ``trials``, ``e_des``, ``eps_original``, ``best_c`` and
 ``final_distance`` [m] of :func:`menu_summaries`) and ``rankings`` (``{"1"|"0": {method: [row, ...]}}``, each row a
 :class:`kinencode.stimuli.rank.Row` as :func:`kinencode.stimuli.rank.row_json` writes it, fields named by
 ``row_fields``). :func:`kinencode.stimuli.rank.precompute` makes it; :func:`stored_results` reads it back for a study
-and trusts it only when the fingerprint, the kinencode version and the row fields match; a damaged file is a
+and trusts it only when the study (its metadata included), the code that computed it and the row fields match; a damaged file is a
 warning naming it, and the results are then computed as without it.
 """
 
@@ -21,7 +22,7 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-import kinencode
+from kinencode._fingerprint import code_fingerprint, study_key
 from kinencode.alter.registry import alter
 from kinencode.alter.online import OnlineConfig
 from kinencode.model.bundle import Bundle, BundleError, read_stored
@@ -91,7 +92,8 @@ _LOCK = threading.Lock()
 
 def stored_results(bundle: Bundle, study: TrialSet, *, row_fields: tuple[str, ...] | None = None,
                    fingerprint: str | None = None) -> StoredResults | None:
-    """The bundle's precomputed results when they were made from this study by this kinencode (and, if given, with
+    """The bundle's precomputed results when they were made from this study (its metadata included) by this very code
+    (and, if given, with
     these row fields), else None; read once per bundle. A file the manifest records but that is missing, corrupt
     or of another layout is a :class:`StoredResultsWarning` naming it (then None: the caller computes)."""
     if "stored" not in bundle.manifest and bundle.stored is None:
@@ -107,7 +109,7 @@ def stored_results(bundle: Bundle, study: TrialSet, *, row_fields: tuple[str, ..
         found = per_bundle[""]
     if found is None or found.payload.get("study_fingerprint") != fp:
         return None
-    if found.payload.get("kinencode_version") != kinencode.__version__:
+    if found.payload.get("study_key") != study_key(study) or found.payload.get("code_fingerprint") != code_fingerprint():
         return None
     if row_fields is not None and tuple(found.payload.get("row_fields", ())) != tuple(row_fields):
         _warn(f"{found.where}: its rows have other fields than this kinencode's; ranking instead (refresh it with "

@@ -20,6 +20,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 import kinencode
+from kinencode._fingerprint import code_fingerprint, study_key
 from kinencode import signals
 from kinencode.alter.alteration import DELTA_POS, Alteration
 from kinencode.alter.registry import METHODS, alter, available_methods
@@ -351,8 +352,9 @@ def precompute(bundle: Bundle, study: TrialSet, *, online: OnlineConfig = Online
         methods = default_methods(bundle, e_des)
         rows = ranking(bundle, study, methods, e_des, online, progress).rows
         rankings[str(e_des)] = {m: [row_json(r) for r in rows if r.method == m] for m in methods}
-    return {"format": FORMAT, "study_fingerprint": study.fingerprint(), "study_name": study.name,
-            "n_trials": len(study), "kinencode_version": kinencode.__version__,
+    return {"format": FORMAT, "study_fingerprint": study.fingerprint(), "study_key": study_key(study),
+            "study_name": study.name, "n_trials": len(study), "kinencode_version": kinencode.__version__,
+            "code_fingerprint": code_fingerprint(),
             "online": dataclasses.asdict(online), "row_fields": list(ROW_FIELDS),
             "summaries": menu_summaries(bundle, study, progress=progress), "rankings": rankings}
 

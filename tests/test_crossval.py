@@ -1,0 +1,115 @@
+"""Cross-validation by participant (issue 32): every participant tested once, rates pooled over people with
+intervals over people, folds cached and never read back stale."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from kinencode.errors import InputError
+from kinencode.model import crossval
+from kinencode.model.crossval import CVConfig, cross_validate, participant_folds
+
+
+@pytest.fixture(scope="module")
+def small_study():
+    """Six of the embedded study's participants, 15 labelled reaches of each class each."""
+    from kinencode.defaults import load_study
+    from kinencode.trials import TrialSet
+
+    study = load_study().labelled()
+    people = sorted(set(study.participants.tolist()))[:6]
+    kept = []
+    for p in people:
+        for label in (0, 1):
+            kept += [t for t in study if t.participant == p and t.label == label][:15]
+    return TrialSet(kept, name="small")
+
+
+@pytest.fixture(scope="module")
+def config():
+    from kinencode.model.encoder import EncoderConfig
+
+    return CVConfig(k=3, corrector=False, permutations=5,
+                    encoder=EncoderConfig(repetitions=1, max_epochs=200, patience=30, seed=0))
+
+
+@pytest.fixture(scope="module")
+def cv_run(small_study, config, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("cv")
+    return folder, cross_validate(small_study, config, e_des=1, folder=folder, progress=False)
+
+
+def test_every_participant_is_in_exactly_one_fold(small_study):
+    people = sorted(set(small_study.participants.tolist()))
+    for k in (2, 3, 0):
+        folds = participant_folds(small_study, k, seed=4)
+        assert sorted(p for f in folds for p in f) == people
+        assert len(folds) == (len(people) if k == 0 else k)
+    assert participant_folds(small_study, 3, seed=4) == participant_folds(small_study, 3, seed=4)
+
+
+@pytest.mark.parametrize("k", [1, 7, -1])
+def test_an_impossible_fold_count_is_refused(small_study, k):
+    with pytest.raises(InputError, match="folds over its 6 participants"):
+        participant_folds(small_study, k)
+
+
+def test_the_report_tests_every_participant_once_and_pools_their_trials(cv_run, small_study):
+    _, report = cv_run
+    people = sorted(set(small_study.participants.tolist()))
+    assert sorted(p for f in report["cv"]["folds"] for p in f) == people
+    neutral = sum(1 for t in small_study if t.label == 0)
+    for name, m in {**report["methods"], **report["baseline"]}.items():
+        assert m["n"] == neutral, name  # every neutral trial of every participant altered once
+        assert sorted(m["per_participant"]) == people
+        pooled = sum(v["usable_rate"] * v["n"] for v in m["per_participant"].values()) / m["n"]
+        assert m["usable_rate"] == pytest.approx(pooled)
+        assert sum(f["n"] for f in m["per_fold"]) == m["n"]
+        for rate in ("usable_rate", "success_rate", "final_position_rate", "plausible_rate", "judge_encodes"):
+            low, high = m[f"{rate}_ci"]
+            assert low <= m[rate] + 1e-12 and m[rate] <= high + 1e-12, (name, rate)
+        assert 0.0 <= m["discriminability"] <= 1.0 and 0.0 < m["discriminability_p"] <= 1.0
+    assert "reference_retimed" in report["baseline"] and report["baseline"]["reference_retimed"]["mean_c"] == 0.0
+    assert report["unaltered"]["n"] == neutral and report["recorded"]["n"] == len(small_study) - neutral
+    assert 0.0 <= report["classifier"]["balanced_accuracy"] <= 1.0
+    json.dumps(report)  # the CLI writes it as JSON
+
+
+def test_a_cached_run_is_read_back_without_training(cv_run, small_study, config, monkeypatch):
+    folder, report = cv_run
+    import kinencode.model.train as train
+
+    monkeypatch.setattr(train, "train_bundle", lambda *a, **k: pytest.fail("a cached fold was trained again"))
+    again = cross_validate(small_study, config, e_des=1, folder=folder, progress=False)
+    assert again["methods"] == report["methods"] and again["cv"]["folds"] == report["cv"]["folds"]
+
+
+def test_a_fold_of_other_settings_or_code_is_not_read_back(cv_run, small_study, config, monkeypatch):
+    folder, _ = cv_run
+    fold = participant_folds(small_study, config.k, seed=config.seed)[0]
+    key = crossval._fold_key(small_study, fold, config)
+    assert crossval._read_fold(folder / "fold_00", key) is not None
+    monkeypatch.setattr(crossval, "code_fingerprint", lambda: "another version of the code")
+    assert crossval._read_fold(folder / "fold_00", crossval._fold_key(small_study, fold, config)) is None
+    monkeypatch.undo()
+    relabelled = small_study.subset(np.arange(len(small_study)))
+    relabelled.trials[0] = relabelled.trials[0].replace(metadata={**relabelled.trials[0].metadata, "phase": "x"})
+    assert crossval._fold_key(relabelled, fold, config)["study"] != key["study"]
+
+
+def test_no_test_participant_sets_a_range(cv_run, small_study, config):
+    """The ranges a fold judges plausibility against come from the other participants only, every label."""
+    from kinencode.model.bundle import load_bundle
+    from kinencode.model.evaluate import judging_ranges, validation_trials
+    from kinencode.model.plausibility import HumanRanges
+
+    folder, report = cv_run
+    bundle = load_bundle(folder / "fold_00" / "bundle")
+    tested = set(report["cv"]["folds"][0])
+    assert set(bundle.split["test_participants"]) == tested
+    trials, held = validation_trials(bundle, small_study, 1)
+    others = small_study.subset([i for i, t in enumerate(small_study) if t.participant not in tested])
+    assert judging_ranges(bundle, small_study, trials, held) == HumanRanges.from_trials(others)
