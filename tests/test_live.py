@@ -19,6 +19,7 @@ import threading
 import numpy as np
 import pytest
 
+from kinencode.alter.registry import online_alterer
 from kinencode.live import (END, FILLED, REACH, STALLED, TAIL, LineBuffer, LiveConfig, LiveEngine, LiveMonitor,
                             LiveSession, parse_line, replay, replay_signal, segment_reaches)
 from kinencode.live.protocol import parse_extras
@@ -42,7 +43,7 @@ def offline(bundle, vel, dt, config, p_wire=None):
     out = []
     for a, e, cancelled in segment_reaches(vel, dt, config, bundle.horizon, with_cancelled=True):
         p_start = None if p_wire is None else p_wire[a]
-        alt = bundle.alterer(config.e_des, config=config.online, p_start=p_start, smooth=config.smooth)
+        alt = online_alterer(bundle, config.method_for(bundle), config.e_des, config=config.online, p_start=p_start)
         v, p = [], []
         for x in vel[a:e + 1]:
             v.append(alt.push(x))

@@ -4,7 +4,7 @@ and a corrector trained for one e_des is never used for the other."""
 import numpy as np
 import pytest
 
-from kinencode.alter.registry import alter
+from kinencode.alter.registry import alter, online_alterer
 from kinencode.corrector import GAINS, CorrectorConfig, SmoothCorrectionEnv
 from kinencode.errors import InputError
 from kinencode.alter.online import OnlineConfig
@@ -153,7 +153,7 @@ def test_a_corrector_for_one_e_des_is_never_used_for_the_other(toy_bundle, toy_s
     with pytest.raises(InputError, match="e_des=0"):
         alter(bundle, encoding_trial, "online_smooth_corrector", e_des=0)
     with pytest.raises(InputError, match="e_des=0"):
-        bundle.alterer(0, corrector=True, smooth=True)
+        online_alterer(bundle, "online_smooth_corrector", 0)
     assert not used
     # The paper's corrector is trained for e_des = 1 only: e_des = 0 says so instead of borrowing it.
     paper = dataclasses.replace(toy_bundle, correctors={"paper": {1: _Tagged()}, "smooth": {}})

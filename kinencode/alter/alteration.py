@@ -63,6 +63,32 @@ class Alteration:
     nearest: np.ndarray | None = None
     """Online methods: the nearest D_¬e row after each sample, (H,)."""
 
+    @classmethod
+    def from_velocities(cls, trial: Trial, *, method: str, e_des: int, velocity: np.ndarray,
+                        reference_velocity: np.ndarray, reference_id: str, reference_index: int,
+                        c: float | np.ndarray, eps: float, eps_original: float, alpha: np.ndarray | None = None,
+                        t0: int = 0, nearest: np.ndarray | None = None, horizon: int | None = None) -> Alteration:
+        """The alteration of ``trial`` whose altered velocities are ``velocity`` (v_a, [m/s]) against the reference
+        v_r: v_a, the person's v_h and v_r zero-padded (or cut) to H, positions [m] integrated from the person's start,
+        the final distance ‖p_h(H−1) − p_a(H−1)‖ [m].
+
+        Args:
+            horizon: H; default the longest of v_a, v_h and v_r.
+            c: c(t) (H,), or one weight for every sample.
+            alpha: α(t) (H, 3); default zeros (no corrector).
+            eps: ε̂ of the altered movement (the caller chooses on what; NaN without an encoder).
+            eps_original: ε̂ of the person's movement.
+        """
+        h = horizon if horizon is not None else max(len(velocity), trial.n_samples, len(reference_velocity))
+        v_a, v_h, v_r = (signals.pad(x, h) for x in (velocity, trial.velocity, reference_velocity))
+        p0 = trial.position[0]
+        p_a, p_h, p_r = (signals.integrate(x, p0, trial.dt) for x in (v_a, v_h, v_r))
+        c_t = np.full(h, float(c)) if np.ndim(c) == 0 else np.asarray(c, np.float64)
+        alpha_t = np.zeros((h, 3)) if alpha is None else np.asarray(alpha, np.float64)
+        return cls(trial, method, e_des, v_a, p_a, v_h, p_h, v_r, p_r, reference_id, c_t, alpha_t, float(eps),
+                   float(eps_original), float(np.linalg.norm(p_h[-1] - p_a[-1])), t0=t0,
+                   reference_index=int(reference_index), nearest=nearest)
+
     @property
     def score(self) -> float:
         """How strongly ε̂ says e_des for the altered movement."""

@@ -18,8 +18,7 @@ import numpy as np
 from kinencode import signals
 from kinencode.alter import retime
 from kinencode.alter.alteration import Alteration
-from kinencode.alter.online import Corrector, OnlineAlterer, OnlineConfig
-from kinencode.alter.smooth import GainCorrector, SmoothAlterer
+from kinencode.alter.online import OnlineAlterer, OnlineConfig
 from kinencode.errors import InputError
 from kinencode.model import blending
 from kinencode.model.blending import WTable
@@ -33,46 +32,63 @@ __all__ = ["alter_online", "run_offline_exact", "run_offline_retimed", "run_offl
 
 
 def alter_online(trial: Trial, table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, *,
-                 config: OnlineConfig = OnlineConfig(), corrector: Corrector | GainCorrector | None = None,
-                 encoder: Encoder | None = None, method: str = "online", smooth: bool = False) -> Alteration:
-    """Run the stream (Sec. III-C) over a recorded trial; the whole altered movement with c(t), α(t).
-
-    ``smooth`` runs :class:`kinencode.alter.smooth.SmoothAlterer` (``corrector`` a GainCorrector; α(t) then holds the
-    gain g(t) on every axis), otherwise the paper's :class:`OnlineAlterer`; ``method`` names the result. With an
-    ``encoder``, ε̂ of v_a (cut to the reference's length) and of the person's movement are filled in.
-    """
-    if trial.n_samples < config.t0:
-        raise InputError(f"trial {trial.id}: {trial.n_samples} samples, shorter than T0 = {config.t0}")
-    kind = SmoothAlterer if smooth else OnlineAlterer
+                 config: OnlineConfig = OnlineConfig(), corrector: Any = None, encoder: Encoder | None = None,
+                 method: str = "online", kind: type[OnlineAlterer] = OnlineAlterer) -> Alteration:
+    """Run a stream of alterer class ``kind`` (the paper's Sec. III-C by default) over a recorded trial, from sets
+    and a table of one's own; the whole altered movement with c(t), α(t). ``method`` names the result; with an
+    ``encoder``, ε̂ of v_a (cut to the reference's length) and of the person's movement are filled in. A bundle's
+    method is :func:`run_online`'s."""
+    _check_t0(trial, config)
     alterer = kind(table, not_encoding, encoding, dt=trial.dt, config=config, corrector=corrector,
                    p_start=trial.position[0])
+    return _streamed(trial, alterer, method=method, e_des=table.e_des, encoding=encoding,
+                     encoding_ids=table.encoding_ids, encoder=encoder)
+
+
+def run_online(bundle: Bundle, trial: Trial, *, method: str, e_des: int, online: OnlineConfig | None,
+               **_: Any) -> Alteration:
+    """An online method: its streaming alterer (:func:`~kinencode.alter.registry.online_alterer`, with its
+    corrector) over the recorded trial, then its tail."""
+    from kinencode.alter.registry import online_alterer
+
+    config = online or OnlineConfig()
+    _check_t0(trial, config)
+    alterer = online_alterer(bundle, method, e_des, config=config, p_start=trial.position[0])
+    return _streamed(trial, alterer, method=method, e_des=e_des, encoding=bundle.sets(e_des)[1],
+                     encoding_ids=bundle.tables[e_des].encoding_ids, encoder=bundle.encoder)
+
+
+def _check_t0(trial: Trial, config: OnlineConfig) -> None:
+    if trial.n_samples < config.t0:
+        raise InputError(f"trial {trial.id}: {trial.n_samples} samples, shorter than T0 = {config.t0}")
+
+
+def _streamed(trial: Trial, alterer: OnlineAlterer, *, method: str, e_des: int, encoding: np.ndarray,
+              encoding_ids: tuple[str, ...], encoder: Encoder | None) -> Alteration:
+    """The trial pushed through a fresh ``alterer``, then its tail (to the longer of the reference and the person);
+    ε̂ of v_a cut to the reference's length, and of the person's movement (NaN without an encoder)."""
     for v in trial.velocity:
         alterer.push(v)
     alterer.finish(trial.n_samples)
-    h = alterer.t
-    v_a = alterer.velocity
-    v_h = signals.pad(trial.velocity, h)
     ref = int(alterer.reference)
-    v_r = signals.pad(encoding[ref], h)
-    p0 = trial.position[0]
-    p_a, p_h, p_r = (signals.integrate(x, p0, trial.dt) for x in (v_a, v_h, v_r))
+    v_r = encoding[ref, : int(signals.signal_length(encoding[ref]))]
+    v_a = alterer.velocity
     eps = eps_orig = float("nan")
     if encoder is not None:
-        ref_len = int(signals.signal_length(v_r))
-        eps = float(encoder.predict(v_a[: max(ref_len, 1)]))
+        eps = float(encoder.predict(v_a[: max(len(v_r), 1)]))
         eps_orig = float(encoder.predict(trial.velocity))
-    ref_id = table.encoding_ids[ref] if table.encoding_ids else str(ref)
-    return Alteration(trial, method, table.e_des, v_a, p_a, v_h, p_h, v_r, p_r, ref_id, np.array(alterer.c_history),
-                      np.array(alterer.alpha_history), eps, eps_orig, float(np.linalg.norm(p_h[-1] - p_a[-1])),
-                      config.t0, ref, np.array(alterer.nearest_history))
+    return Alteration.from_velocities(trial, method=method, e_des=e_des, velocity=v_a, reference_velocity=v_r,
+                                      reference_id=encoding_ids[ref] if encoding_ids else str(ref),
+                                      reference_index=ref, c=np.array(alterer.c_history),
+                                      alpha=np.array(alterer.alpha_history), eps=eps, eps_original=eps_orig,
+                                      t0=alterer.config.t0, nearest=np.array(alterer.nearest_history),
+                                      horizon=alterer.t)
 
 
-def run_online(bundle: Bundle, trial: Trial, *, method: str, scheme: str, e_des: int, online: OnlineConfig | None,
-               corrector: Corrector | GainCorrector | None, **_: Any) -> Alteration:
-    """An online method: the stream of ``scheme`` ("paper" or "smooth") over the recorded trial."""
-    ne, en = bundle.sets(e_des)
-    return alter_online(trial, bundle.tables[e_des], ne, en, config=online or OnlineConfig(), corrector=corrector,
-                        encoder=bundle.encoder, method=method, smooth=scheme == "smooth")
+def _reference_id(bundle: Bundle, e_des: int, index: int) -> str:
+    """The trial id of column ``index`` of the w̃ table for e_des (its index when the table has no ids)."""
+    ids = bundle.tables[e_des].encoding_ids
+    return ids[index] if ids else str(index)
 
 
 def run_offline_exact(bundle: Bundle, trial: Trial, *, method: str, e_des: int, c: float | None,
@@ -106,13 +122,10 @@ def _alter_offline(bundle: Bundle, trial: Trial, method: str, e_des: int, c: flo
     # Eq. (7) on the movements' normalised time: both end together (no step where the shorter one runs out).
     horizon = max(trial.n_samples, int(signals.signal_length(v_r)))
     v_a = signals.pad(blending.blend_normalised(v_h, v_r, float(c))[0][0], horizon)
-    v_h, v_r = v_h[:horizon], v_r[:horizon]
-    p0 = trial.position[0]
-    p_a, p_h, p_r = (signals.integrate(x, p0, trial.dt) for x in (v_a, v_h, v_r))
-    return Alteration(trial, method, e_des, v_a, p_a, v_h, p_h, v_r, p_r,
-                      table.encoding_ids[j] if table.encoding_ids else str(j), np.full(horizon, float(c)),
-                      np.zeros((horizon, 3)), float(enc.predict(v_a)), float(enc.predict(trial.velocity)),
-                      float(np.linalg.norm(p_h[-1] - p_a[-1])), 0, int(j))
+    return Alteration.from_velocities(trial, method=method, e_des=e_des, velocity=v_a, reference_velocity=v_r,
+                                      reference_id=_reference_id(bundle, e_des, j), reference_index=int(j),
+                                      c=float(c), eps=float(enc.predict(v_a)),
+                                      eps_original=float(enc.predict(trial.velocity)), horizon=horizon)
 
 
 def run_offline_retimed(bundle: Bundle, trial: Trial, *, method: str, e_des: int, **_: Any) -> Alteration:
@@ -120,12 +133,7 @@ def run_offline_retimed(bundle: Bundle, trial: Trial, *, method: str, e_des: int
     r = retime.retimed(bundle, trial, e_des)
     _, en = bundle.sets(e_des)
     v_r = en[r.reference_index, : int(signals.signal_length(en[r.reference_index]))]
-    h = max(len(r.velocity), trial.n_samples, len(v_r))
-    v_a, v_h, v_r = (signals.pad(x, h) for x in (r.velocity, trial.velocity, v_r))
-    p0 = trial.position[0]
-    p_a, p_h, p_r = (signals.integrate(x, p0, trial.dt) for x in (v_a, v_h, v_r))
-    ids = bundle.tables[e_des].encoding_ids
-    return Alteration(trial, method, e_des, v_a, p_a, v_h, p_h, v_r, p_r,
-                      ids[r.reference_index] if ids else str(r.reference_index), np.full(h, r.c), np.zeros((h, 3)),
-                      r.eps, float(bundle.encoder.predict(trial.velocity)), float(np.linalg.norm(p_h[-1] - p_a[-1])),
-                      0, r.reference_index)
+    return Alteration.from_velocities(trial, method=method, e_des=e_des, velocity=r.velocity, reference_velocity=v_r,
+                                      reference_id=_reference_id(bundle, e_des, r.reference_index),
+                                      reference_index=r.reference_index, c=r.c, eps=r.eps,
+                                      eps_original=float(bundle.encoder.predict(trial.velocity)))

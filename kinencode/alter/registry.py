@@ -1,8 +1,10 @@
 """The alteration methods by name: one :class:`Method` record each in :data:`METHODS`, and the lookups on it.
 
 :func:`alter` runs a method on one trial, :func:`available_methods` lists those a bundle can run,
-:func:`corrector_for` gives a method's trained corrector. The CLI's choices and ``--c`` rule, the app's Mode list
-and evaluate's method list are read from :data:`METHODS`; adding a method is one function and one entry here.
+:func:`corrector_for` gives a method's trained corrector, :func:`online_alterer` a fresh streaming alterer of an
+online method (what ``run_online`` replays a recorded trial through and ``kinencode live run`` feeds sample by
+sample). The CLI's choices and ``--c`` rule, ``live run``'s ``--method`` choices, the app's Mode list and evaluate's
+method list are read from :data:`METHODS`; adding a method is one function (or alterer class) and one entry here.
 
 Reading the registry imports nothing heavy (a method's function is named by its import path and loaded on first
 use), so that the command line can build its choices without torch.
@@ -18,12 +20,15 @@ from typing import TYPE_CHECKING, Any, Literal
 from kinencode.errors import InputError
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from kinencode.alter.alteration import Alteration
-    from kinencode.alter.online import OnlineConfig
+    from kinencode.alter.online import OnlineAlterer, OnlineConfig
     from kinencode.model.bundle import Bundle
     from kinencode.trials import Trial
 
-__all__ = ["METHODS", "SCHEMES", "Method", "alter", "available_methods", "corrector_for", "lookup"]
+__all__ = ["METHODS", "SCHEMES", "Method", "alter", "available_methods", "corrector_for", "lookup", "online_alterer",
+           "online_methods"]
 
 Scheme = Literal["paper", "smooth"]
 SCHEMES: tuple[Scheme, ...] = ("paper", "smooth")
@@ -54,15 +59,38 @@ class Method:
     app does not offer it."""
     summary: str = ""
     """One line for the help texts."""
+    alterer: str | type[OnlineAlterer] | None = None
+    """Online methods: the streaming alterer class (:class:`~kinencode.alter.online.OnlineAlterer`'s constructor,
+    ``push``/``finish``), or its import path ``"module:Class"``; :func:`online_alterer` builds it."""
+
+    def __post_init__(self) -> None:
+        if (self.timing == "online") != (self.alterer is not None):
+            raise ValueError(f"method {self.name}: an online method names its streaming alterer, an offline one none")
 
     @property
     def runner(self) -> Callable[..., Alteration]:
         """The function that runs the method (imported on first use)."""
-        if callable(self.run):
-            return self.run
-        module, _, name = self.run.partition(":")
-        return getattr(importlib.import_module(module), name)
+        return _load(self.run)
 
+    @property
+    def alterer_class(self) -> type[OnlineAlterer]:
+        """The streaming alterer class of an online method (imported on first use)."""
+        if self.alterer is None:
+            raise InputError(f"{self.name} is an offline method; a stream runs one of {', '.join(online_methods())}")
+        return _load(self.alterer)
+
+
+def _load(target: str | Any) -> Any:
+    """``target`` itself, or the object its import path ``"module:name"`` names."""
+    if not isinstance(target, str):
+        return target
+    module, _, name = target.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+_RUN_ONLINE = "kinencode.alter.methods:run_online"
+_PAPER = "kinencode.alter.online:OnlineAlterer"
+_SMOOTH = "kinencode.alter.smooth:SmoothAlterer"
 
 METHODS: dict[str, Method] = {m.name: m for m in (
     Method("offline_exact", "offline", "kinencode.alter.methods:run_offline_exact", takes_c=True, app_mode="offline",
@@ -71,14 +99,14 @@ METHODS: dict[str, Method] = {m.name: m for m in (
            summary="ŵ of eq. (11), c read from the w̃ table"),
     Method("offline_retimed", "offline", "kinencode.alter.methods:run_offline_retimed", app_mode="retimed",
            summary="problem (8) over the nearest references, retimed to end where the person ends"),
-    Method("online", "online", "kinencode.alter.methods:run_online", scheme="paper", app_mode="online",
+    Method("online", "online", _RUN_ONLINE, scheme="paper", app_mode="online", alterer=_PAPER,
            summary="the stream of Sec. III-C"),
-    Method("online_corrector", "online", "kinencode.alter.methods:run_online", scheme="paper", corrector="paper",
-           app_mode="online", summary="the stream with eq. (16)'s DQN corrector (Sec. IV)"),
-    Method("online_smooth", "online", "kinencode.alter.methods:run_online", scheme="smooth", app_mode="online",
+    Method("online_corrector", "online", _RUN_ONLINE, scheme="paper", corrector="paper", app_mode="online",
+           alterer=_PAPER, summary="the stream with eq. (16)'s DQN corrector (Sec. IV)"),
+    Method("online_smooth", "online", _RUN_ONLINE, scheme="smooth", app_mode="online", alterer=_SMOOTH,
            summary="the smooth scheme: the same decisions, c ramped"),
-    Method("online_smooth_corrector", "online", "kinencode.alter.methods:run_online", scheme="smooth",
-           corrector="smooth", app_mode="online", summary="the smooth scheme with its graded corrector"),
+    Method("online_smooth_corrector", "online", _RUN_ONLINE, scheme="smooth", corrector="smooth", app_mode="online",
+           alterer=_SMOOTH, summary="the smooth scheme with its graded corrector"),
 )}
 """Every method by name, in the order the reports list them."""
 
@@ -125,3 +153,19 @@ def alter(bundle: Bundle, trial: Trial, method: str = "online", *, e_des: int = 
         raise InputError(f"{method} chooses c itself; a fixed c applies to {takes}")
     return m.runner(bundle, trial, method=method, scheme=m.scheme, e_des=e_des, online=online, c=c,
                     corrector=corrector_for(bundle, method, e_des))
+
+
+def online_methods() -> tuple[str, ...]:
+    """The names of the online methods (those with a streaming alterer), in the registry's order."""
+    return tuple(name for name, m in METHODS.items() if m.alterer is not None)
+
+
+def online_alterer(bundle: Bundle, method: str, e_des: int = 1, *, config: OnlineConfig | None = None,
+                   p_start: np.ndarray | None = None) -> OnlineAlterer:
+    """A fresh streaming alterer of an online method for one movement starting at ``p_start`` [m], with the method's
+    corrector for e_des (:func:`corrector_for`); ``config`` sets T0 and ΔT (None: OnlineConfig's defaults)."""
+    from kinencode.alter.online import OnlineConfig
+
+    kind = lookup(method).alterer_class
+    return bundle.alterer(e_des, kind=kind, config=config or OnlineConfig(),
+                          corrector=corrector_for(bundle, method, e_des), p_start=p_start)

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from kinencode.alter.registry import lookup
 from kinencode.bench.records import Record, memory_mb, record
 from kinencode.live.config import LiveConfig
 from kinencode.live.sample import FILLED, STALLED
@@ -133,7 +134,8 @@ def measure_latency(bundle, study=None, *, n_samples: int = 10_000, transport: s
         machine_only_config(session=f"kinencode-bench-{os.getpid()}")
     values, dt = replay_signal(_trials(bundle, study), kind, rest_s=rest_s)
     unit = "m" if transport == "lsl" else "mm"
-    config = LiveConfig(kind=kind, unit=unit, corrector=corrector)
+    config = LiveConfig(kind=kind, unit=unit, method={None: None, True: "online_smooth_corrector",
+                                                      False: "online_smooth"}[corrector])
     tag = f"kinencode_bench_{os.getpid()}_{time.monotonic_ns() % 10**6}"
     pushed = np.full(n_samples, np.nan)
     arrival = np.full(n_samples, np.nan)  # preallocated: the harness itself does not grow during a soak
@@ -194,7 +196,8 @@ def measure_latency(bundle, study=None, *, n_samples: int = 10_000, transport: s
         "joints_p99_ms": float(np.percentile(joint_lat, 99)), "joints_max_ms": float(joint_lat.max())}
     return {**joints, "samples": int(sent), "received": int(len(lat)), "median_ms": float(np.median(lat)),
             "p99_ms": float(np.percentile(lat, 99)), "max_ms": float(lat.max()), "transport": transport,
-            "robot": robot, "corrector": session.engine.corrector, "ik": robot is not None, "kind": kind,
+            "robot": robot, "corrector": lookup(session.engine.method).corrector is not None,
+            "method": session.engine.method, "ik": robot is not None, "kind": kind,
             "rate_hz": 1.0 / dt, "wall_s": wall, "rss_start_mb": rss0, "rss_end_mb": rss_mb(), "stats": st}
 
 

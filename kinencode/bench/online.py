@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 
+from kinencode.alter.registry import online_alterer
 from kinencode.bench.records import Record, record
 from kinencode.model.bundle import Bundle
 from kinencode.model.evaluate import validation_trials
@@ -20,7 +21,7 @@ def bench_online(bundle: Bundle, study: TrialSet, *, corrector: bool = False, li
     trials = list(trials)[:limit] if limit else list(trials)
     lat = []
     for trial in trials:
-        alterer = bundle.alterer(1, corrector=corrector, p_start=trial.position[0])
+        alterer = online_alterer(bundle, "online_corrector" if corrector else "online", 1, p_start=trial.position[0])
         for v in trial.velocity:
             t = time.perf_counter()
             alterer.push(v)
@@ -44,13 +45,14 @@ def bench_online_corrector(bundle: Bundle, study: TrialSet, *, smooth: bool = Tr
     """
     prefix = "online.corrector" if smooth else "online.corrector.paper"
     scheme = "smooth" if smooth else "paper"
+    method = "online_smooth_corrector" if smooth else "online_corrector"
     if 1 not in bundle.correctors[scheme]:
         return [record(f"{prefix}.per_sample_p99", float("nan"), "ms", skipped=f"the bundle has no {scheme} corrector")]
     trials, _ = validation_trials(bundle, study, 1)
     trials = list(trials)[:limit] if limit else list(trials)
     push, decision, eps_call = [], [], []
     for trial in trials:
-        alterer = bundle.alterer(1, corrector=True, p_start=trial.position[0], smooth=smooth)
+        alterer = online_alterer(bundle, method, 1, p_start=trial.position[0])
         on = alterer.config
         for k, v in enumerate(trial.velocity):
             t = time.perf_counter()

@@ -5,7 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-__all__ = ["live_replay", "live_run"]
+from kinencode.alter.registry import online_methods
+
+__all__ = ["LiveMethodName", "live_replay", "live_run"]
+
+LiveMethodName = Literal[("auto", *online_methods())]  # type: ignore[valid-type]
+"""``--method``'s choices: auto and the online methods of :data:`kinencode.alter.registry.METHODS`, read when this
+module is imported."""
 
 
 def live_run(
@@ -17,8 +23,7 @@ def live_run(
     kind: Literal["position", "velocity"] = "position",
     unit: Literal["mm", "cm", "m"] | None = None,
     e_des: Literal[0, 1] = 1,
-    corrector: Literal["auto", "on", "off"] = "auto",
-    scheme: Literal["smooth", "paper"] = "smooth",
+    method: LiveMethodName = "auto",
     robot: Literal["panda", "ur5", "xarm7", "avatar", "none"] = "panda",
     host: str = "127.0.0.1",
     port: int = 7007,
@@ -43,8 +48,10 @@ def live_run(
         kind: the input samples are wrist positions or velocities (the output is the same kind).
         unit: length unit on the wire; default m for LSL, mm for TCP (the line protocol's).
         e_des: 1 adds the information, 0 removes it.
-        corrector: the scheme's corrector for e_des: auto uses it when the bundle has one.
-        scheme: smooth (no kink at T0, at a change of c or when the correction engages) or paper (Sec. III-C).
+        method: the online method that alters each reach (`kinencode alter --help` lists them): online_smooth is
+            the smooth scheme (no kink at T0, at a change of c or when the correction engages), online the paper's
+            Sec. III-C, *_corrector with the scheme's corrector for e_des; auto: online_smooth_corrector where the
+            bundle has that corrector for e_des, online_smooth otherwise.
         robot: the arm or avatar whose joint angles are streamed; none: no IK.
         host: TCP interface; 127.0.0.1 unless you mean to serve other machines.
         port: TCP input port.
@@ -74,14 +81,14 @@ def live_run(
     b = load_bundle(bundle)
     config = LiveConfig(kind=kind, unit=unit or ("mm" if source == "tcp" else "m"), e_des=e_des,
                         online=OnlineConfig(t0=t0, delta_t=delta_t), max_gap=max_gap, origin=tuple(origin),
-                        corrector={"auto": None, "on": True, "off": False}[corrector], smooth=scheme == "smooth")
+                        method=None if method == "auto" else method)
     session = LiveSession(b, config, source=source, sink=sink, stream=stream, name=name,
                           robot=None if robot == "none" else robot, host=host, port=port, out_port=out_port,
                           joint_port=joint_port, stall_s=stall_s)
     where = f"LSL stream {stream!r}" if source == "lsl" else f"TCP {host}:{session.ports['input']}"
     ports = ", ".join(f"{k} port {v}" for k, v in session.ports.items())
-    print(f"kinencode live: reading {where}; outputs: {session.sink}{' (' + ports + ')' if ports else ''}; Ctrl-C stops",
-          flush=True)
+    print(f"kinencode live: reading {where}; method {session.engine.method}; outputs: {session.sink}"
+          f"{' (' + ports + ')' if ports else ''}; Ctrl-C stops", flush=True)
     try:
         with session:
             session.wait(duration)

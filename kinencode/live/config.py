@@ -5,11 +5,12 @@ from __future__ import annotations
 import dataclasses
 import inspect
 
+from kinencode.alter.registry import available_methods, online_methods
 from kinencode.errors import InputError
 from kinencode.io.mocap import SMOOTHING_CUTOFF_HZ, TO_METRES, find_reaches
 from kinencode.alter.online import OnlineConfig
 
-__all__ = ["MIN_PEAK_SPEED", "OFFSET_SPEED", "ONSET_SPEED", "LiveConfig"]
+__all__ = ["DEFAULT_METHODS", "MIN_PEAK_SPEED", "OFFSET_SPEED", "ONSET_SPEED", "LiveConfig"]
 
 _FIND = inspect.signature(find_reaches).parameters
 ONSET_SPEED = float(_FIND["onset_speed"].default)
@@ -18,6 +19,9 @@ OFFSET_SPEED = float(_FIND["offset_speed"].default)
 """[m/s] the loaders' offset threshold."""
 MIN_PEAK_SPEED = float(_FIND["min_peak_speed"].default)
 """[m/s] the loaders' minimum peak speed of a reach."""
+DEFAULT_METHODS = ("online_smooth_corrector", "online_smooth")
+"""What a stream runs when no method is named: the first of these the bundle can run for e_des (the smooth scheme,
+with its corrector where the bundle has one)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,10 +36,9 @@ class LiveConfig:
     """1 adds the information, 0 removes it."""
     online: OnlineConfig = OnlineConfig()
     """T0, ΔT, matching, k_u of the online scheme."""
-    corrector: bool | None = None
-    """Use the scheme's corrector for e_des: None = when the bundle has one (never another e_des's)."""
-    smooth: bool = True
-    """The smooth online scheme (no kink at its switching instants); False: the paper's Sec. III-C as published."""
+    method: str | None = None
+    """The online method of :data:`kinencode.alter.registry.METHODS` that alters each reach (its streaming alterer
+    and corrector); None: the first of :data:`DEFAULT_METHODS` the bundle can run for e_des."""
     onset_speed: float = ONSET_SPEED
     """[m/s] a reach starts above it."""
     offset_speed: float = OFFSET_SPEED
@@ -66,6 +69,16 @@ class LiveConfig:
             raise InputError(f"e_des must be 0 or 1, got {self.e_des!r}")
         if not 0 < self.onset_speed < self.min_peak_speed:
             raise InputError("need 0 < onset_speed < min_peak_speed")
+        if self.method is not None and self.method not in online_methods():
+            raise InputError(f"a stream runs an online method ({', '.join(online_methods())}), not {self.method!r}")
+
+    def method_for(self, bundle) -> str:
+        """The online method this stream runs with ``bundle``: :attr:`method`, or the first of
+        :data:`DEFAULT_METHODS` the bundle can run for e_des."""
+        if self.method is not None:
+            return self.method
+        can = available_methods(bundle, self.e_des)
+        return next(m for m in DEFAULT_METHODS if m in can)
 
     @property
     def scale(self) -> float:

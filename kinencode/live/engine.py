@@ -18,7 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from kinencode import signals
-from kinencode.errors import InputError
+from kinencode.alter.registry import online_alterer
 from kinencode.live.config import LiveConfig
 from kinencode.live.monitor import LiveMonitor, LiveStats
 from kinencode.live.sample import END, FILLED, REACH, STALLED, TAIL, LiveSample
@@ -55,12 +55,7 @@ class LiveEngine:
         self.bundle, self.config, self.monitor = bundle, config, monitor
         self.stats = stats or LiveStats()
         self.dt = float(bundle.dt)
-        scheme = "smooth" if config.smooth else "paper"
-        has = config.e_des in bundle.correctors[scheme]
-        self.corrector = has if config.corrector is None else bool(config.corrector)
-        if self.corrector and not has:
-            raise InputError(f"the bundle has no {scheme} corrector for "
-                             f"e_des={config.e_des} (retrain it with `kinencode train`, or --corrector off)")
+        self.method = config.method_for(bundle)  # the registry's online method each reach runs
         self._encoding = bundle.sets(config.e_des)[1]
         self.max_reach = config.max_reach or 4 * bundle.horizon
         self.segmenter = ReachSegmenter(self.dt, onset_speed=config.onset_speed, offset_speed=config.offset_speed,
@@ -77,9 +72,9 @@ class LiveEngine:
         self._pending_sample: LiveSample | None = None
         self.last_eps = math.nan
         # The first reach must not wait for the compiled step (kinencode.alter.smooth_step) to be loaded from its cache, or
-        # compiled on a fresh install (~5 s): an alterer of this very kind takes one sample now.
-        self.bundle.alterer(config.e_des, config=config.online, corrector=self.corrector, p_start=self._p_h,
-                            smooth=config.smooth).push(self._zero)
+        # compiled on a fresh install (~5 s): an alterer of this very kind takes one sample now. A corrector the
+        # bundle lacks for e_des is the InputError of registry.corrector_for, here, before any input.
+        self._new_alterer(self._p_h).push(self._zero)
         self.new_stream()
 
     # --- stream state -------------------------------------------------------------------------------------------
@@ -244,9 +239,12 @@ class LiveEngine:
             self._eps = e
         self.last_eps = e
 
+    def _new_alterer(self, p_start: np.ndarray):
+        """A fresh alterer of :attr:`method` for a reach starting at p_start [m] (the registry builds it)."""
+        return online_alterer(self.bundle, self.method, self.config.e_des, config=self.config.online, p_start=p_start)
+
     def _start(self, p_start: np.ndarray) -> None:
-        self.alterer = self.bundle.alterer(self.config.e_des, config=self.config.online, corrector=self.corrector,
-                                           p_start=p_start, smooth=self.config.smooth)
+        self.alterer = self._new_alterer(p_start)
         self.mode = Mode.REACH
         self._eps = math.nan
         self._reach_id = self._n_reach

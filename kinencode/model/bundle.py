@@ -30,7 +30,6 @@ from kinencode.model.blending import WTable
 from kinencode.io.atomic import atomic_dir, atomic_write, check_parent, sha256
 from kinencode.alter.online import OnlineAlterer, OnlineConfig
 from kinencode.model.plausibility import HumanRanges
-from kinencode.alter.smooth import SmoothAlterer
 from kinencode.errors import InputError
 
 if TYPE_CHECKING:  # torch: imported when a bundle is read or written, after its folder and manifest are checked
@@ -137,22 +136,17 @@ class Bundle:
         """A (T, 3) signal zero-padded (or cut) to the bundle's horizon."""
         return signals.pad(velocity, self.horizon)
 
-    def alterer(self, e_des: int = 1, *, config: OnlineConfig = OnlineConfig(), corrector: bool = False,
-                p_start: np.ndarray | None = None, smooth: bool = False) -> OnlineAlterer:
-        """A fresh streaming alterer for one movement: the paper's (Sec. III-C) or, with ``smooth``, the smooth
-        scheme (:mod:`kinencode.alter.smooth`); with the corrector trained for this e_des if asked."""
-        pool = self.correctors["smooth" if smooth else "paper"]
-        if corrector and e_des not in pool:
-            have = ", ".join(f"e_des={e}" for e in sorted(pool)) or "none"
-            raise BundleError(f"this bundle has no {'smooth ' if smooth else ''}corrector for e_des={e_des} "
-                              f"(it has {have}; retrain with `kinencode train`)")
+    def alterer(self, e_des: int = 1, *, kind: type[OnlineAlterer], config: OnlineConfig = OnlineConfig(),
+                corrector: Any = None, p_start: np.ndarray | None = None) -> OnlineAlterer:
+        """A fresh streaming alterer of class ``kind`` over this bundle's w̃ table and sets for e_des, with the
+        corrector policy given (None: none). A method's alterer, with its corrector, is
+        :func:`kinencode.alter.registry.online_alterer`'s."""
+        _check_e_des(e_des)
         ne, en = self.sets(e_des)
         # Assumption 1 is a property of D_¬e and T0, not of a movement: check it once per bundle, not per alterer.
         checked = (e_des, config.t0) in self._checked
-        kind = SmoothAlterer if smooth else OnlineAlterer
-        alterer = kind(self.tables[e_des], ne, en, dt=self.dt, config=config,
-                       corrector=pool[e_des] if corrector else None, p_start=p_start, encoder=self.encoder,
-                       assumption_checked=checked)
+        alterer = kind(self.tables[e_des], ne, en, dt=self.dt, config=config, corrector=corrector, p_start=p_start,
+                       encoder=self.encoder, assumption_checked=checked)
         self._checked.add((e_des, config.t0))
         return alterer
 
