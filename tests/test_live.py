@@ -449,23 +449,22 @@ def test_the_joint_stream_is_the_ik_of_the_altered_stream_inline_or_threaded(toy
         np.testing.assert_allclose(q_got, q, atol=1e-12)
 
 
-def test_cli_functions_run_the_chain_over_tcp(toy_bundle, toy_study, tmp_path):
-    """`kinencode live run` and `kinencode live replay` as processes: replay → TCP → live → TCP → this reader."""
+def _live_chain(tmp_path, bundle, study, run_code: str) -> tuple[str, list[str], int]:
+    """`kinencode live run` (the process ``run_code`` starts, given the bundle folder as argv[1]; it must pick free
+    ports, print them, and stop by HANG_S at the latest) and `kinencode live replay` as processes: replay → TCP →
+    live → TCP → this reader. The run's first line, the lines read, and the number of samples replayed."""
     import subprocess
     import sys
 
     from kinencode.model.bundle import save_bundle
     from kinencode.io import write
 
-    bundle_dir = save_bundle(toy_bundle, tmp_path / "bundle")
+    bundle_dir = save_bundle(bundle, tmp_path / "bundle")
     data = tmp_path / "study.csv"
-    write(toy_study, data)
-    ids = [t.id for t in toy_study if t.label == 0][:2]
+    write(study, data)
+    ids = [t.id for t in study if t.label == 0][:2]
     env = dict(os.environ)
-    # Free ports picked by the command itself, printed once its sockets listen; it stops at HANG_S at the latest.
-    run = subprocess.Popen([sys.executable, "-c", "import sys; from kinencode.cli.live import live_run; "
-                            "live_run(bundle=sys.argv[1], source='tcp', port=0, out_port=0, robot='none', "
-                            f"duration={HANG_S})", str(bundle_dir)], env=env, stdout=subprocess.PIPE,
+    run = subprocess.Popen([sys.executable, "-c", run_code, str(bundle_dir)], env=env, stdout=subprocess.PIPE,
                            stderr=subprocess.PIPE, text=True)
     printed, log, reader_taken = queue.Queue(), [], threading.Event()
 
@@ -505,10 +504,78 @@ def test_cli_functions_run_the_chain_over_tcp(toy_bundle, toy_study, tmp_path):
     finally:
         run.terminate()
         run.wait(HANG_S)
-    lines = [x for x in buf.decode().splitlines() if x]
+    return up, [x for x in buf.decode().splitlines() if x], n_sent
+
+
+def test_cli_functions_run_the_chain_over_tcp(toy_bundle, toy_study, tmp_path):
+    """`kinencode live run` and `kinencode live replay` as processes: replay → TCP → live → TCP → this reader."""
+    up, lines, n_sent = _live_chain(tmp_path, toy_bundle, toy_study,
+                                    "import sys; from kinencode.cli.live import live_run; "
+                                    "live_run(bundle=sys.argv[1], source='tcp', port=0, out_port=0, robot='none', "
+                                    f"duration={HANG_S})")
     assert len(lines) >= n_sent
     _, ex = _parse_out(lines)
     assert (ex["REACH"] >= 0).any() and ex["SEQ"].max() == n_sent - 1
+    # No method named: the smooth scheme, with its corrector where the bundle has one for e_des = 1.
+    default = "online_smooth_corrector" if 1 in toy_bundle.correctors["smooth"] else "online_smooth"
+    assert f"method {default};" in up
+
+
+@pytest.fixture
+def toy_online():
+    """The registry with the toy online method added, and `kinencode live run`'s module re-read from it."""
+    import importlib
+
+    import kinencode.cli.live as live_cli
+    import toy_online as toy
+    from kinencode.alter.registry import METHODS
+
+    toy.register()
+    try:
+        yield importlib.reload(live_cli), toy
+    finally:
+        del METHODS[toy.TOY_ONLINE.name]
+        importlib.reload(live_cli)
+
+
+def test_a_toy_online_method_of_the_registry_is_a_choice_of_live_run_and_alters_its_stream(
+        toy_online, toy_bundle, toy_study, tmp_path, capsys):
+    """One registry entry (an alterer class) is all a new online method needs to reach `kinencode live run`."""
+    from kinencode.cli import entrypoint
+
+    _, toy = toy_online
+    with pytest.raises(SystemExit) as e:
+        entrypoint(["live", "run", "--help"])
+    assert e.value.code == 0 and "toy_half_stream" in capsys.readouterr().out
+    tests = str(Path(__file__).parent)
+    up, lines, n_sent = _live_chain(
+        tmp_path, toy_bundle, toy_study,
+        f"import sys; sys.path.insert(0, {tests!r}); import toy_online; toy_online.register(); "
+        "from kinencode.cli import entrypoint; entrypoint(['live', 'run', '--bundle', sys.argv[1], '--method', "
+        f"'toy_half_stream', '--source', 'tcp', '--port', '0', '--out-port', '0', '--robot', 'none', '--duration', "
+        f"'{HANG_S}'])")
+    assert "method toy_half_stream;" in up
+    _, ex = _parse_out(lines)
+    assert ex["SEQ"].max() == n_sent - 1
+    # Every reach streams the toy's c: the person's movement (c = 1) before T0, then c = 0.5 to its end.
+    t0 = 10
+    reaches = [ex["C"][ex["REACH"] == r] for r in np.unique(ex["REACH"]) if r >= 0]
+    assert any(len(c) > t0 for c in reaches)
+    for c in reaches:
+        np.testing.assert_array_equal(c, np.where(np.arange(len(c)) < t0, 1.0, toy.TOY_C))
+    # The whole-trial run (evaluate's and the app's) goes through the same alterer.
+    from kinencode.alter.registry import alter
+
+    whole = alter(toy_bundle, toy_study.partition(1)[1][0], "toy_half_stream")
+    np.testing.assert_array_equal(whole.c, np.where(np.arange(len(whole.c)) < t0, 1.0, toy.TOY_C))
+
+
+def test_without_the_entry_live_run_refuses_the_toy_name(capsys):
+    from kinencode.cli import entrypoint
+
+    with pytest.raises(SystemExit) as e:
+        entrypoint(["live", "run", "--method", "toy_half_stream", "--duration", "0"])
+    assert e.value.code == 2 and "toy_half_stream" in capsys.readouterr().err
 
 
 def test_lsl_in_tcp_out(toy_bundle, trials):
