@@ -125,6 +125,77 @@ def _greedy_gain(state, w0, b0, w1, b1, w2, b2, gains):
 
 
 @compiled
+def _human_part(f, n, v_h, t, dt, rest, curvature, stop):
+    """The blend's human part: v_h, or once the person has stopped their last moving sample brought to rest; returns
+    the rest's Hermite weights (h₀₀, h₁₀) of f[MOVING] and f[SLOPE] (0, 0 while moving)."""
+    if v_h[0] != 0.0 or v_h[1] != 0.0 or v_h[2] != 0.0 or t == 0:
+        for x in range(3):
+            f[BEFORE + x] = f[MOVING + x]
+            f[MOVING + x] = v_h[x]
+        n[SINCE] = 0
+        return 0.0, 0.0
+    n[SINCE] += 1
+    if n[SINCE] == 1:
+        _rest_plan(f, dt, rest, curvature, stop)
+    tau = min(n[SINCE] / f[REST_LEN], 1.0)
+    t3 = tau * tau * tau
+    return 1.0 + t3 * (-10.0 + tau * (15.0 - 6.0 * tau)), (tau + t3 * (-6.0 + tau * (8.0 - 3.0 * tau))) * f[REST_LEN]
+
+
+@compiled
+def _aim(f, n, t, s, c, gain, v_a, aim_radius, l_min, d_ne, l_ne, d_ref, l_ref, fut):
+    """aim_correction for one stream: the gain's share of the predicted end error added to v_a (3,) [m/s]."""
+    l_eta, l_r = _future(f, n, t, s, d_ne, l_ne, d_ref, l_ref, fut)
+    pred = np.empty(3)
+    for x in range(3):
+        pred[x] = (f[PH + x] - f[PA + x]) + (1.0 - c) * (fut[x] - fut[3 + x])
+    norm = math.sqrt(pred[0] * pred[0] + pred[1] * pred[1] + pred[2] * pred[2])
+    path = max(c * l_eta + (1.0 - c) * l_r, l_min)
+    shrink = max(0.0, 1.0 - aim_radius / max(norm, 1e-12))
+    speed = math.sqrt(v_a[0] * v_a[0] + v_a[1] * v_a[1] + v_a[2] * v_a[2])
+    g = gain * speed / path * shrink
+    for x in range(3):
+        v_a[x] += g * pred[x]
+
+
+@compiled
+def _add_distances(t, t0, m, v_h, ne_by_t, en_by_t, cum_ne, cum_en):
+    """Eq. (3)'s dist² over the samples so far: sample t of D_¬e against the matched m, of D_e (before T0) against v_h."""
+    if t >= ne_by_t.shape[0]:
+        return
+    rows = ne_by_t[t]
+    for i in range(len(cum_ne)):
+        d0, d1, d2 = rows[i, 0] - m[0], rows[i, 1] - m[1], rows[i, 2] - m[2]
+        cum_ne[i] += d0 * d0 + d1 * d1 + d2 * d2
+    if t < t0:
+        rows = en_by_t[t]
+        for i in range(len(cum_en)):
+            d0, d1, d2 = rows[i, 0] - v_h[0], rows[i, 1] - v_h[1], rows[i, 2] - v_h[2]
+            cum_en[i] += d0 * d0 + d1 * d1 + d2 * d2
+
+
+@compiled
+def _policy_state(f, n, t, v_h, v_a, ks_kout, k_s, scale):
+    """The policy's scaled state (SmoothPolicy.state): positions relative to the start, as the caller's corrector
+    gets them."""
+    s = np.empty(21)
+    for x in range(3):
+        rel_h, rel_a = f[PH + x] - f[PSTART + x], f[PA + x] - f[PSTART + x]
+        s[x], s[3 + x] = rel_h, rel_h - rel_a
+        s[6 + x], s[9 + x] = v_h[x], v_h[x] - v_a[x]
+        s[18 + x] = f[PRED + x]
+    s[12] = ks_kout
+    s[13] = math.sqrt(v_h[0] * v_h[0] + v_h[1] * v_h[1] + v_h[2] * v_h[2])
+    s[14] = t / k_s
+    s[15] = f[C_TO]
+    s[16] = f[G_FROM]
+    s[17] = max(1.0 - t / max(float(n[REF_LEN]), 1.0), 0.0)
+    for i in range(21):
+        s[i] *= scale[i]
+    return s
+
+
+@compiled
 def step(f, n, v_h, v_a, config, ne_by_t, en_by_t, cum_ne, cum_en, rested, d_ref, l_ref, ref_lengths, d_ne, l_ne,
          index, grid, scale, w0, b0, w1, b1, w2, b2, gains):
     """One sample: v_h (3,) [m/s] in, the altered v_a (3,) written; the state ``f``, ``n`` advanced. Returns
@@ -144,21 +215,7 @@ def step(f, n, v_h, v_a, config, ne_by_t, en_by_t, cum_ne, cum_en, rested, d_ref
     c = _ramp(f[C_FROM], f[C_TO], k, dT)
     gain = _ramp(f[G_FROM], f[G_TO], k, dT)
     f[C], f[GAIN] = c, gain
-    # The blend's human part: v_h, or once the person has stopped their last moving sample brought to rest.
-    if v_h[0] != 0.0 or v_h[1] != 0.0 or v_h[2] != 0.0 or t == 0:
-        for x in range(3):
-            f[BEFORE + x] = f[MOVING + x]
-            f[MOVING + x] = v_h[x]
-        n[SINCE] = 0
-        h00 = h10 = 0.0
-    else:
-        n[SINCE] += 1
-        if n[SINCE] == 1:
-            _rest_plan(f, dt, rest, config[10], config[11])
-        tau = min(n[SINCE] / f[REST_LEN], 1.0)
-        t3 = tau * tau * tau
-        h00 = 1.0 + t3 * (-10.0 + tau * (15.0 - 6.0 * tau))
-        h10 = (tau + t3 * (-6.0 + tau * (8.0 - 3.0 * tau))) * f[REST_LEN]
+    h00, h10 = _human_part(f, n, v_h, t, dt, rest, config[10], config[11])
     r = n[REFERENCE]
     has_ref = r >= 0 and t < rested.shape[1]
     for x in range(3):
@@ -166,30 +223,9 @@ def step(f, n, v_h, v_a, config, ne_by_t, en_by_t, cum_ne, cum_en, rested, d_ref
         v_r = rested[r, t, x] if has_ref else 0.0
         v_a[x] = c * v_blend + (1.0 - c) * v_r
     fut = np.empty(6)
-    if corrector != 0 and r >= 0:  # aim_correction, one stream
-        l_eta, l_r = _future(f, n, t, _min_jerk(k / dT), d_ne, l_ne, d_ref, l_ref, fut)
-        pred = np.empty(3)
-        for x in range(3):
-            pred[x] = (f[PH + x] - f[PA + x]) + (1.0 - c) * (fut[x] - fut[3 + x])
-        norm = math.sqrt(pred[0] * pred[0] + pred[1] * pred[1] + pred[2] * pred[2])
-        path = max(c * l_eta + (1.0 - c) * l_r, l_min)
-        shrink = max(0.0, 1.0 - aim_radius / max(norm, 1e-12))
-        speed = math.sqrt(v_a[0] * v_a[0] + v_a[1] * v_a[1] + v_a[2] * v_a[2])
-        g = gain * speed / path * shrink
-        for x in range(3):
-            v_a[x] += g * pred[x]
-    # eq. (3)'s dist² over the samples so far, the nearest D_¬e trial, the positions.
-    if t < ne_by_t.shape[0]:
-        m = v_a if match_altered else v_h
-        rows = ne_by_t[t]
-        for i in range(len(cum_ne)):
-            d0, d1, d2 = rows[i, 0] - m[0], rows[i, 1] - m[1], rows[i, 2] - m[2]
-            cum_ne[i] += d0 * d0 + d1 * d1 + d2 * d2
-        if t < t0:
-            rows = en_by_t[t]
-            for i in range(len(cum_en)):
-                d0, d1, d2 = rows[i, 0] - v_h[0], rows[i, 1] - v_h[1], rows[i, 2] - v_h[2]
-                cum_en[i] += d0 * d0 + d1 * d1 + d2 * d2
+    if corrector != 0 and r >= 0:
+        _aim(f, n, t, _min_jerk(k / dT), c, gain, v_a, aim_radius, l_min, d_ne, l_ne, d_ref, l_ref, fut)
+    _add_distances(t, t0, v_a if match_altered else v_h, v_h, ne_by_t, en_by_t, cum_ne, cum_en)
     n[NEAREST] = _argmin(cum_ne)
     for x in range(3):
         f[PH + x] += dt * v_h[x]
@@ -219,20 +255,5 @@ def step(f, n, v_h, v_a, config, ne_by_t, en_by_t, cum_ne, cum_en, rested, d_ref
         f[PRED + x] = (f[PH + x] - f[PA + x]) + (1.0 - f[C_TO]) * (fut[x] - fut[3 + x])
     if corrector == 2:
         return ASK
-    # The policy's state (SmoothPolicy.state): positions relative to the start, as the caller's corrector gets them.
-    s = np.empty(21)
-    for x in range(3):
-        rel_h, rel_a = f[PH + x] - f[PSTART + x], f[PA + x] - f[PSTART + x]
-        s[x], s[3 + x] = rel_h, rel_h - rel_a
-        s[6 + x], s[9 + x] = v_h[x], v_h[x] - v_a[x]
-        s[18 + x] = f[PRED + x]
-    s[12] = ks_kout
-    s[13] = math.sqrt(v_h[0] * v_h[0] + v_h[1] * v_h[1] + v_h[2] * v_h[2])
-    s[14] = t / k_s
-    s[15] = f[C_TO]
-    s[16] = f[G_FROM]
-    s[17] = max(1.0 - t / max(float(n[REF_LEN]), 1.0), 0.0)
-    for i in range(21):
-        s[i] *= scale[i]
-    f[G_TO] = _greedy_gain(s, w0, b0, w1, b1, w2, b2, gains)
+    f[G_TO] = _greedy_gain(_policy_state(f, n, t, v_h, v_a, ks_kout, k_s, scale), w0, b0, w1, b1, w2, b2, gains)
     return DECIDED

@@ -65,7 +65,6 @@ def live_run(
         duration: stop after this many seconds (default: run until Ctrl-C).
         machine_only: keep LSL on this machine (resolve scope machine, loopback only).
     """
-    import dataclasses
     import logging
 
     from kinencode.defaults import load_bundle
@@ -85,7 +84,14 @@ def live_run(
     session = LiveSession(b, config, source=source, sink=sink, stream=stream, name=name,
                           robot=None if robot == "none" else robot, host=host, port=port, out_port=out_port,
                           joint_port=joint_port, stall_s=stall_s)
-    where = f"LSL stream {stream!r}" if source == "lsl" else f"TCP {host}:{session.ports['input']}"
+    _run(session, f"LSL stream {stream!r}" if source == "lsl" else f"TCP {host}:{session.ports['input']}", duration)
+
+
+def _run(session, where: str, duration: float | None) -> None:
+    """Run a live session for ``duration`` [s] (None: until Ctrl-C), saying what it reads and writes, then its
+    counters."""
+    import dataclasses
+
     ports = ", ".join(f"{k} port {v}" for k, v in session.ports.items())
     print(f"kinencode live: reading {where}; method {session.engine.method}; outputs: {session.sink}"
           f"{' (' + ports + ')' if ports else ''}; Ctrl-C stops", flush=True)

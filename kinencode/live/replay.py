@@ -80,61 +80,96 @@ def replay(values: np.ndarray, dt: float, *, transport: str = "lsl", unit: str =
     stop = stop or threading.Event()
     total = limit if limit is not None else (None if loop else len(values))
     if transport == "lsl":
-        import pylsl
-
-        info = pylsl.StreamInfo(name, "Wrist", 3, 1.0 / dt, pylsl.cf_double64, name)
-        chans = info.desc().append_child("channels")
-        for ch in ("x", "y", "z"):
-            c = chans.append_child("channel")
-            c.append_child_value("label", ch)
-            c.append_child_value("unit", unit + ("" if kind == "position" else "/s"))
-        outlet = pylsl.StreamOutlet(info, chunk_size=1, max_buffered=10)
-        if not outlet.wait_for_consumers(wait_s):
-            raise TimeoutError(f"no consumer connected to LSL stream {name!r} within {wait_s} s")
-        clock0 = pylsl.local_clock()
-
-        def send(k: int, row: np.ndarray) -> None:
-            outlet.push_sample((row / scale).tolist(), clock0 + k * dt)
+        send, done, close = _lsl_outlet(name, unit, kind, dt, scale, wait_s, until)
     elif transport == "tcp":
-        deadline = time.monotonic() + wait_s
-        while True:
-            try:
-                sock = socket.create_connection((host, port), timeout=1.0)
-                break
-            except OSError:
-                if time.monotonic() > deadline or stop.is_set():
-                    raise ConnectionError(f"no kinencode live server on {host}:{port}") from None
-                time.sleep(0.1)
-        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        pending: list[bytes] = []
-
-        def send(k: int, row: np.ndarray) -> None:
-            pending.append(format_sample(row / scale, dt))
-            if len(pending) >= per_packet:
-                sock.sendall(b"".join(pending))
-                pending.clear()
+        send, done, close = _tcp_client(host, port, dt, scale, wait_s, stop, per_packet)
     else:
         raise InputError(f"transport must be 'lsl' or 'tcp', got {transport!r}")
-    period = dt / speed
+    try:
+        k = _paced(values, dt / speed, send, stop, total, on_push)
+        done()
+    finally:
+        close()
+    return k
+
+
+_Sender = tuple[Callable[[int, np.ndarray], None], Callable[[], None], Callable[[], None]]
+"""send(k, row [SI]), done() after the last sample, close() in any case."""
+
+
+def _nothing() -> None:
+    pass
+
+
+def _lsl_outlet(name: str, unit: str, kind: str, dt: float, scale: float, wait_s: float,
+                until: threading.Event | None) -> _Sender:
+    """An LSL outlet named ``name`` with a consumer (or a TimeoutError after wait_s [s]); samples stamped on a
+    schedule of dt [s] from the first."""
+    import pylsl
+
+    info = pylsl.StreamInfo(name, "Wrist", 3, 1.0 / dt, pylsl.cf_double64, name)
+    chans = info.desc().append_child("channels")
+    for ch in ("x", "y", "z"):
+        c = chans.append_child("channel")
+        c.append_child_value("label", ch)
+        c.append_child_value("unit", unit + ("" if kind == "position" else "/s"))
+    outlet = pylsl.StreamOutlet(info, chunk_size=1, max_buffered=10)
+    if not outlet.wait_for_consumers(wait_s):
+        raise TimeoutError(f"no consumer connected to LSL stream {name!r} within {wait_s} s")
+    clock0 = pylsl.local_clock()
+
+    def send(k: int, row: np.ndarray) -> None:
+        outlet.push_sample((row / scale).tolist(), clock0 + k * dt)
+
+    def done() -> None:
+        if until is not None:
+            until.wait(wait_s)  # the consumer has the last samples: the outlet may go
+        else:
+            time.sleep(0.2)  # let the last samples leave before the outlet is destroyed
+
+    return send, done, _nothing
+
+
+def _tcp_client(host: str, port: int, dt: float, scale: float, wait_s: float, stop: threading.Event,
+                per_packet: int) -> _Sender:
+    """A TCP connection to a live server on host:port (retried for wait_s [s]), ``per_packet`` lines a packet."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        try:
+            sock = socket.create_connection((host, port), timeout=1.0)
+            break
+        except OSError:
+            if time.monotonic() > deadline or stop.is_set():
+                raise ConnectionError(f"no kinencode live server on {host}:{port}") from None
+            time.sleep(0.1)
+    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    pending: list[bytes] = []
+
+    def send(k: int, row: np.ndarray) -> None:
+        pending.append(format_sample(row / scale, dt))
+        if len(pending) >= per_packet:
+            sock.sendall(b"".join(pending))
+            pending.clear()
+
+    def done() -> None:
+        if pending:
+            sock.sendall(b"".join(pending))
+
+    return send, done, sock.close
+
+
+def _paced(values: np.ndarray, period: float, send: Callable[[int, np.ndarray], None], stop: threading.Event,
+           total: int | None, on_push: Callable[[int, float], None] | None) -> int:
+    """Sample k sent at k·period [s] after the first (never early), until stop or ``total``; the number sent."""
     t0 = time.monotonic()
     k = 0
-    try:
-        while not stop.is_set() and (total is None or k < total):
-            due = t0 + k * period
-            wait = due - time.monotonic()
-            if wait > 0:
-                time.sleep(wait)
-            if on_push is not None:
-                on_push(k, time.monotonic())
-            send(k, values[k % len(values)])
-            k += 1
-        if transport == "tcp" and pending:
-            sock.sendall(b"".join(pending))
-        if transport == "lsl" and until is not None:
-            until.wait(wait_s)  # the consumer has the last samples: the outlet may go
-        elif transport == "lsl":
-            time.sleep(0.2)  # let the last samples leave before the outlet is destroyed
-    finally:
-        if transport == "tcp":
-            sock.close()
+    while not stop.is_set() and (total is None or k < total):
+        due = t0 + k * period
+        wait = due - time.monotonic()
+        if wait > 0:
+            time.sleep(wait)
+        if on_push is not None:
+            on_push(k, time.monotonic())
+        send(k, values[k % len(values)])
+        k += 1
     return k

@@ -127,7 +127,7 @@ def build_app(folder: str | Path, db: str | Path, *, token: str | None = None):
     from starlette.middleware import Middleware
     from starlette.middleware.base import BaseHTTPMiddleware
     from starlette.concurrency import run_in_threadpool
-    from starlette.requests import ClientDisconnect, Request
+    from starlette.requests import Request
     from starlette.responses import FileResponse, HTMLResponse, JSONResponse, RedirectResponse, Response
     from starlette.routing import Route
 
@@ -136,22 +136,9 @@ def build_app(folder: str | Path, db: str | Path, *, token: str | None = None):
     store = AnswerStore(db, set_sha256(folder))
 
     async def answers(request: Request):
-        size = request.headers.get("content-length")
-        if size is not None and (not size.isdigit() or int(size) > MAX_BODY):
-            return _error(413, f"the body is over {MAX_BODY} bytes")
-        chunks, total = [], 0
-        try:
-            async for chunk in request.stream():
-                total += len(chunk)
-                if total > MAX_BODY:
-                    return _error(413, f"the body is over {MAX_BODY} bytes")
-                chunks.append(chunk)
-        except ClientDisconnect:
-            return _error(400, "the body was cut short")
-        try:
-            body = json.loads(b"".join(chunks))
-        except (ValueError, UnicodeDecodeError):
-            return _error(400, "the body is not JSON")
+        body, refused = await _json_body(request)
+        if refused is not None:
+            return refused
         answer = _check(study, body)
         if isinstance(answer, str):
             return _error(422, answer)
@@ -173,14 +160,7 @@ def build_app(folder: str | Path, db: str | Path, *, token: str | None = None):
         return JSONResponse({"n_trials": study.n_trials, "observers": progress_rows()})
 
     def page(request: Request):
-        rows = "\n".join(f"<tr><td>{html.escape(p['observer'])}</td><td>{p['answered']} / {p['n_trials']}</td>"
-                         f"<td>{html.escape(p['last_answer_at'] or '')}</td></tr>" for p in progress_rows())
-        return HTMLResponse(
-            '<!doctype html><html lang="en"><head><meta charset="utf-8"><meta http-equiv="refresh" content="5">'
-            f"<title>kinencode collect</title></head><body><h1>kinencode collect: {html.escape(folder.name)}</h1>"
-            '<p>Observers open <a href="experiment/">experiment/</a>?observer=ID.</p>'
-            "<table><tr><th>observer</th><th>answered</th><th>last answer (UTC)</th></tr>"
-            f"{rows}</table></body></html>")
+        return HTMLResponse(_progress_page(folder.name, progress_rows()))
 
     def collect_js(request: Request):
         cfg = {"answers": "../api/answers", "observers": "../api/observers/"}
@@ -198,7 +178,59 @@ def build_app(folder: str | Path, db: str | Path, *, token: str | None = None):
             return _error(404, "not found")
         return FileResponse(path)
 
-    async def gate(request: Request, call_next):
+    routes = [Route("/", page), Route("/api/progress", progress), Route("/api/answers", answers, methods=["POST"]),
+              Route("/api/observers/{observer}", observer), Route("/experiment", experiment_dir),
+              Route("/experiment/collect.js", collect_js), Route("/{path:path}", static)]
+    @contextlib.asynccontextmanager
+    async def lifespan(app):
+        yield
+        store.close()
+
+    gated = [Middleware(BaseHTTPMiddleware, dispatch=_token_gate(token))] if token is not None else []
+    app = Starlette(routes=routes, middleware=gated, lifespan=lifespan)
+    app.state.store = store
+    return app
+
+
+async def _json_body(request) -> tuple[Any, Any]:
+    """(the request's JSON body, None), read up to :data:`MAX_BODY` bytes, or (None, the error response saying why
+    not: 413, 400)."""
+    from starlette.requests import ClientDisconnect
+
+    size = request.headers.get("content-length")
+    if size is not None and (not size.isdigit() or int(size) > MAX_BODY):
+        return None, _error(413, f"the body is over {MAX_BODY} bytes")
+    chunks, total = [], 0
+    try:
+        async for chunk in request.stream():
+            total += len(chunk)
+            if total > MAX_BODY:
+                return None, _error(413, f"the body is over {MAX_BODY} bytes")
+            chunks.append(chunk)
+    except ClientDisconnect:
+        return None, _error(400, "the body was cut short")
+    try:
+        return json.loads(b"".join(chunks)), None
+    except (ValueError, UnicodeDecodeError):
+        return None, _error(400, "the body is not JSON")
+
+
+def _progress_page(name: str, rows: list[dict]) -> str:
+    """The progress page of set ``name``: one table row per observer (answered / trials, last answer)."""
+    cells = "\n".join(f"<tr><td>{html.escape(p['observer'])}</td><td>{p['answered']} / {p['n_trials']}</td>"
+                      f"<td>{html.escape(p['last_answer_at'] or '')}</td></tr>" for p in rows)
+    return ('<!doctype html><html lang="en"><head><meta charset="utf-8"><meta http-equiv="refresh" content="5">'
+            f"<title>kinencode collect</title></head><body><h1>kinencode collect: {html.escape(name)}</h1>"
+            '<p>Observers open <a href="experiment/">experiment/</a>?observer=ID.</p>'
+            "<table><tr><th>observer</th><th>answered</th><th>last answer (UTC)</th></tr>"
+            f"{cells}</table></body></html>")
+
+
+def _token_gate(token: str):
+    """The middleware's dispatch: a request without ``token`` (query, cookie or header) is a 401; a request that
+    gave it in the query gets it as a cookie."""
+
+    async def gate(request, call_next):
         given = (request.query_params.get("token") or request.cookies.get(_COOKIE)
                  or request.headers.get("x-kinencode-token") or "")
         if not hmac.compare_digest(given.encode(), token.encode()):
@@ -208,18 +240,7 @@ def build_app(folder: str | Path, db: str | Path, *, token: str | None = None):
             response.set_cookie(_COOKIE, token, httponly=True, samesite="strict")
         return response
 
-    routes = [Route("/", page), Route("/api/progress", progress), Route("/api/answers", answers, methods=["POST"]),
-              Route("/api/observers/{observer}", observer), Route("/experiment", experiment_dir),
-              Route("/experiment/collect.js", collect_js), Route("/{path:path}", static)]
-    @contextlib.asynccontextmanager
-    async def lifespan(app):
-        yield
-        store.close()
-
-    gated = [Middleware(BaseHTTPMiddleware, dispatch=gate)] if token is not None else []
-    app = Starlette(routes=routes, middleware=gated, lifespan=lifespan)
-    app.state.store = store
-    return app
+    return gate
 
 
 def listen(host: str, port: int) -> socket.socket:

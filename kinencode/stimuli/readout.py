@@ -248,53 +248,76 @@ def readout(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], *, 
     """
     responses = sorted(responses, key=lambda r: (r.observer, r.stimulus))
     observers, sids, y = _matrix(stimuli, responses)
-    by_stim: dict[str, list[Response]] = {}
-    for r in responses:
-        by_stim.setdefault(r.stimulus, []).append(r)
-    per_stimulus = []
-    for sid in sids:
-        rs, info = by_stim[sid], stimuli[sid]
-        rt = np.array([r.rt_ms for r in rs])
-        conf = np.array([r.confidence for r in rs])
-        per_stimulus.append({
-            "stimulus": sid, "condition": info.condition, "method": info.method, "display": info.display,
-            "n": len(rs), "p_encodes": float(np.mean([r.response for r in rs])),
-            "rt_mean_ms": _nan(np.nanmean(rt)) if np.isfinite(rt).any() else None,
-            "rt_median_ms": _nan(np.nanmedian(rt)) if np.isfinite(rt).any() else None,
-            "confidence_mean": _nan(np.nanmean(conf)) if np.isfinite(conf).any() else None,
-            "eps_before": _nan(info.eps_before), "eps_after": _nan(info.eps_after)})
-
     rng = np.random.default_rng(seed)
     boot = rng.integers(0, len(observers), size=(n_boot, len(observers)))
     weights = np.stack([np.bincount(b, minlength=len(observers)) for b in boot])  # (n_boot, observers)
     methods: dict[str, Any] = {}
     per_observer: dict[str, dict[str, float]] = {o: {} for o in observers}
     for g, (sub, signal, members) in _groups(stimuli, observers, sids, y).items():
-        seen = np.isfinite(sub)
-        yy = np.where(seen, sub, 0.0)
-        hs, ns = (yy * signal).sum(1), (seen * signal).sum(1)
-        fs, nn = (yy * ~signal).sum(1), (seen * ~signal).sum(1)
-        w = weights[:, members]
-        d, c = d_prime(hs.sum(), ns.sum(), fs.sum(), nn.sum())
-        db, cb = d_prime(w @ hs, w @ ns, w @ fs, w @ nn)
-        do, co = d_prime(hs, ns, fs, nn)
-        mean_d = crossed_mean(sub, lambda m: observer_sdt(m, signal)[0])
-        mean_c = crossed_mean(sub, lambda m: observer_sdt(m, signal)[1])
-        listed = [{"observer": observers[k], "hit_rate": float(h), "false_alarm_rate": float(f), "d_prime": float(dd),
-                   "criterion": float(cc), "n": int(m)}
-                  for k, h, f, dd, cc, m in zip(members, rates(hs, ns), rates(fs, nn), do, co, ns + nn)]
-        methods[g] = {"hit_rate": float(hs.sum() / ns.sum()), "false_alarm_rate": float(fs.sum() / nn.sum()),
-                      "d_prime": float(d), "d_prime_ci": _interval(db), "criterion": float(c),
-                      "criterion_ci": _interval(cb), "n_signal": int(ns.sum()), "n_noise": int(nn.sum()),
-                      "n_observers": len(members), "per_observer": listed,
-                      "d_prime_mean": mean_d["mean"], "d_prime_mean_ci": mean_d["ci"], "d_prime_mean_se": mean_d["se"],
-                      "criterion_mean": mean_c["mean"], "criterion_mean_ci": mean_c["ci"],
-                      "mixed_model": signal_model(sub, signal, seed=seed) if mixed else None}
-        for row in listed:
+        methods[g] = _method_report(sub, signal, members, observers, weights, seed=seed, mixed=mixed)
+        for row in methods[g]["per_observer"]:
             per_observer[row["observer"]][g] = row["d_prime"]
     if not methods:
         raise InputError("no responses to an altered stimulus: nothing to compare with the controls")
+    return {"n_observers": len(observers), "n_responses": len(responses),
+            "stimuli": _per_stimulus(stimuli, responses, sids), "methods": methods, "observers": per_observer,
+            "eps_slope": _eps_slope(stimuli, observers, sids, y, weights, seed=seed, mixed=mixed),
+            "pooled": POOLED, "correction": "log-linear: (k + 0.5) / (n + 1)",
+            "interval": f"pooled: 95 % percentile bootstrap over observers, {n_boot} resamples (slope: "
+                        f"{min(n_boot, 1000)}), seed {seed}; means: t interval crossed over observers and stimuli "
+                        "(kinencode.stimuli.sdt.crossed_mean)"}
 
+
+def _per_stimulus(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], sids: list[str]) -> list[dict]:
+    """The report's ``stimuli``: per stimulus its answers' share of "encodes", response times [ms], confidence, ε̂."""
+    by_stim: dict[str, list[Response]] = {}
+    for r in responses:
+        by_stim.setdefault(r.stimulus, []).append(r)
+    out = []
+    for sid in sids:
+        rs, info = by_stim[sid], stimuli[sid]
+        rt = np.array([r.rt_ms for r in rs])
+        conf = np.array([r.confidence for r in rs])
+        out.append({
+            "stimulus": sid, "condition": info.condition, "method": info.method, "display": info.display,
+            "n": len(rs), "p_encodes": float(np.mean([r.response for r in rs])),
+            "rt_mean_ms": _nan(np.nanmean(rt)) if np.isfinite(rt).any() else None,
+            "rt_median_ms": _nan(np.nanmedian(rt)) if np.isfinite(rt).any() else None,
+            "confidence_mean": _nan(np.nanmean(conf)) if np.isfinite(conf).any() else None,
+            "eps_before": _nan(info.eps_before), "eps_after": _nan(info.eps_after)})
+    return out
+
+
+def _method_report(sub: np.ndarray, signal: np.ndarray, members: np.ndarray, observers: list[str],
+                   weights: np.ndarray, *, seed: int, mixed: bool) -> dict[str, Any]:
+    """The report's ``methods.<m>`` for one group's answers ``sub`` (observers × stimuli, NaN unanswered):
+    pooled and per-observer d′ and criterion, bootstrap intervals from the observer ``weights``, crossed means."""
+    seen = np.isfinite(sub)
+    yy = np.where(seen, sub, 0.0)
+    hs, ns = (yy * signal).sum(1), (seen * signal).sum(1)
+    fs, nn = (yy * ~signal).sum(1), (seen * ~signal).sum(1)
+    w = weights[:, members]
+    d, c = d_prime(hs.sum(), ns.sum(), fs.sum(), nn.sum())
+    db, cb = d_prime(w @ hs, w @ ns, w @ fs, w @ nn)
+    do, co = d_prime(hs, ns, fs, nn)
+    mean_d = crossed_mean(sub, lambda m: observer_sdt(m, signal)[0])
+    mean_c = crossed_mean(sub, lambda m: observer_sdt(m, signal)[1])
+    listed = [{"observer": observers[k], "hit_rate": float(h), "false_alarm_rate": float(f), "d_prime": float(dd),
+               "criterion": float(cc), "n": int(m)}
+              for k, h, f, dd, cc, m in zip(members, rates(hs, ns), rates(fs, nn), do, co, ns + nn)]
+    return {"hit_rate": float(hs.sum() / ns.sum()), "false_alarm_rate": float(fs.sum() / nn.sum()),
+            "d_prime": float(d), "d_prime_ci": _interval(db), "criterion": float(c),
+            "criterion_ci": _interval(cb), "n_signal": int(ns.sum()), "n_noise": int(nn.sum()),
+            "n_observers": len(members), "per_observer": listed,
+            "d_prime_mean": mean_d["mean"], "d_prime_mean_ci": mean_d["ci"], "d_prime_mean_se": mean_d["se"],
+            "criterion_mean": mean_c["mean"], "criterion_mean_ci": mean_c["ci"],
+            "mixed_model": signal_model(sub, signal, seed=seed) if mixed else None}
+
+
+def _eps_slope(stimuli: dict[str, StimulusInfo], observers: list[str], sids: list[str], y: np.ndarray,
+               weights: np.ndarray, *, seed: int, mixed: bool) -> dict[str, Any]:
+    """The report's ``eps_slope``: the logistic fit of the answers to the normally displayed stimuli on their ε̂,
+    pooled (bootstrap over at most 1000 of the observer ``weights``) and per observer."""
     normal = np.array([stimuli[s].display == "normal" for s in sids])
     eps = np.array([stimuli[s].eps_after for s in sids])
     ys, xs = y[:, normal], eps[normal]
@@ -302,23 +325,16 @@ def readout(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], *, 
     obs = np.repeat(np.arange(len(observers)), mask.sum(1))
     x_all, y_all = np.broadcast_to(xs, ys.shape)[mask], ys[mask]
     a, b = logistic_fit(x_all, y_all)
-    slopes = np.array([logistic_fit(x_all, y_all, wk[obs].astype(float)) for wk in weights[: min(n_boot, 1000)]])
+    slopes = np.array([logistic_fit(x_all, y_all, wk[obs].astype(float)) for wk in weights[:1000]])
     answered = mask.sum(1) > 0
     ia, ib = observer_slopes(ys[answered], xs)
     mean_b = crossed_mean(ys[answered], lambda m: observer_slopes(m, xs)[1])
-    return {"n_observers": len(observers), "n_responses": len(responses), "stimuli": per_stimulus,
-            "methods": methods, "observers": per_observer,
-            "eps_slope": {"intercept": a, "slope": b, "ci": _interval(slopes[:, 1]),
-                          "intercept_ci": _interval(slopes[:, 0]), "n": int(mask.sum()),
-                          "per_observer": [{"observer": o, "intercept": float(p), "slope": float(q), "n": int(k)}
-                                           for o, p, q, k in zip(np.array(observers)[answered], ia, ib,
-                                                                 mask.sum(1)[answered])],
-                          "slope_mean": mean_b["mean"], "slope_mean_ci": mean_b["ci"],
-                          "mixed_model": slope_model(ys[answered], xs, seed=seed) if mixed else None},
-            "pooled": POOLED, "correction": "log-linear: (k + 0.5) / (n + 1)",
-            "interval": f"pooled: 95 % percentile bootstrap over observers, {n_boot} resamples (slope: "
-                        f"{min(n_boot, 1000)}), seed {seed}; means: t interval crossed over observers and stimuli "
-                        "(kinencode.stimuli.sdt.crossed_mean)"}
+    return {"intercept": a, "slope": b, "ci": _interval(slopes[:, 1]), "intercept_ci": _interval(slopes[:, 0]),
+            "n": int(mask.sum()),
+            "per_observer": [{"observer": o, "intercept": float(p), "slope": float(q), "n": int(k)}
+                             for o, p, q, k in zip(np.array(observers)[answered], ia, ib, mask.sum(1)[answered])],
+            "slope_mean": mean_b["mean"], "slope_mean_ci": mean_b["ci"],
+            "mixed_model": slope_model(ys[answered], xs, seed=seed) if mixed else None}
 
 
 def _nan(v: float) -> float | None:
