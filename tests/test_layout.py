@@ -280,3 +280,57 @@ def test_the_library_imports_each_name_from_the_module_that_defines_it(path):
                  and isinstance(n.value, ast.Name) and n.value.id == "kinencode" and f"kinencode.{n.attr}" not in MODULES]
     bad = [(n, line) for n, line in used if n not in defined]
     assert not bad, f"{path.relative_to(ROOT)} takes re-exported names from kinencode: {bad}"
+
+
+MAX_FUNCTION_LINES = 80
+"""No function in kinencode/ or app/ runs over this many lines (decorators and docstring included)."""
+
+LONG_FUNCTIONS_BEING_SPLIT = {
+    "kinencode/stimuli/write.py::export_stimuli",
+    "kinencode/corrector/dqn.py::train_corrector",
+    "kinencode/model/train.py::train_bundle",
+    "kinencode/cli/main.py::readout",
+    "kinencode/cli/main.py::export",
+    "kinencode/io/nexus.py::read_nexus",
+    "app/gui.py::Tab._build_gui",
+}
+"""The functions still over the limit, each in a module another change of this round is rewriting. This list must
+shrink to empty: an entry whose function is split (or gone) fails the test until it is struck off."""
+
+
+def _function_lengths(path: Path, root: Path = ROOT) -> dict[str, int]:
+    """``<path>::<Class.name>`` -> lines of every (async) function of a file, nested ones included."""
+    rel = path.relative_to(root).as_posix()
+    out: dict[str, int] = {}
+
+    def visit(node: ast.AST, prefix: str) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                start = min([child.lineno] + [d.lineno for d in child.decorator_list])
+                out[f"{rel}::{prefix}{child.name}"] = child.end_lineno - start + 1
+                visit(child, f"{prefix}{child.name}.")
+            elif isinstance(child, ast.ClassDef):
+                visit(child, f"{prefix}{child.name}.")
+            else:
+                visit(child, prefix)
+
+    visit(ast.parse(path.read_text(), str(path)), "")
+    return out
+
+
+def test_no_function_runs_over_80_lines():
+    lengths = {k: n for p in _sources(LIBRARY) + _sources(APP) for k, n in _function_lengths(p).items()}
+    long = {k: n for k, n in lengths.items() if n > MAX_FUNCTION_LINES}
+    new = {k: n for k, n in long.items() if k not in LONG_FUNCTIONS_BEING_SPLIT}
+    assert not new, f"over {MAX_FUNCTION_LINES} lines (split them into named helpers): {new}"
+    done = sorted(LONG_FUNCTIONS_BEING_SPLIT - set(long))
+    assert not done, f"no longer over {MAX_FUNCTION_LINES} lines: strike them off LONG_FUNCTIONS_BEING_SPLIT: {done}"
+
+
+def test_the_length_rule_counts_decorators_docstrings_and_nested_functions(tmp_path):
+    body = "\n".join(f"        x{i} = {i}" for i in range(76))
+    source = f'@decorator\ndef outer():\n    """Doc."""\n    def inner():\n{body}\n    return inner\n'
+    path = tmp_path / "probe.py"
+    path.write_text(source)
+    lengths = _function_lengths(path, tmp_path)
+    assert lengths == {"probe.py::outer": 81, "probe.py::outer.inner": 77}

@@ -46,15 +46,14 @@ def alter_online(trial: Trial, table: WTable, not_encoding: np.ndarray, encoding
 
 
 def run_online(bundle: Bundle, trial: Trial, *, method: str, e_des: int, online: OnlineConfig | None,
-               **_: Any) -> Alteration:
-    """An online method: its streaming alterer (:func:`~kinencode.alter.registry.online_alterer`, with its
-    corrector) over the recorded trial, then its tail."""
-    from kinencode.alter.registry import online_alterer
-
+               alterer: type[OnlineAlterer], corrector: Any, **_: Any) -> Alteration:
+    """An online method: a fresh streaming alterer of the entry's class, with its corrector (what
+    :func:`~kinencode.alter.registry.online_alterer` builds for a live stream), over the recorded trial, then its
+    tail."""
     config = online or OnlineConfig()
     _check_t0(trial, config)
-    alterer = online_alterer(bundle, method, e_des, config=config, p_start=trial.position[0])
-    return _streamed(trial, alterer, method=method, e_des=e_des, encoding=bundle.sets(e_des)[1],
+    stream = bundle.alterer(e_des, kind=alterer, config=config, corrector=corrector, p_start=trial.position[0])
+    return _streamed(trial, stream, method=method, e_des=e_des, encoding=bundle.sets(e_des)[1],
                      encoding_ids=bundle.tables[e_des].encoding_ids, encoder=bundle.encoder)
 
 

@@ -40,7 +40,8 @@ class Method:
     """One alteration method.
 
     ``run`` is called as ``run(bundle, trial, method=name, scheme=scheme, e_des=…, online=OnlineConfig | None,
-    c=float | None, corrector=policy | None)`` and returns an :class:`~kinencode.alter.alteration.Alteration`.
+    c=float | None, corrector=policy | None, alterer=class | None)`` (``alterer``: an online method's streaming alterer
+    class, :attr:`alterer_class`) and returns an :class:`~kinencode.alter.alteration.Alteration`.
     """
 
     name: str
@@ -152,7 +153,8 @@ def alter(bundle: Bundle, trial: Trial, method: str = "online", *, e_des: int = 
         takes = ", ".join(n for n, x in METHODS.items() if x.takes_c)
         raise InputError(f"{method} chooses c itself; a fixed c applies to {takes}")
     return m.runner(bundle, trial, method=method, scheme=m.scheme, e_des=e_des, online=online, c=c,
-                    corrector=corrector_for(bundle, method, e_des))
+                    corrector=corrector_for(bundle, method, e_des),
+                    alterer=None if m.alterer is None else m.alterer_class)
 
 
 def online_methods() -> tuple[str, ...]:
