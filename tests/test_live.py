@@ -508,7 +508,7 @@ def _live_chain(tmp_path, bundle, study, run_code: str) -> tuple[str, list[str],
 
 
 def test_cli_functions_run_the_chain_over_tcp(toy_bundle, toy_study, tmp_path):
-    """`kinencode live run` and `kinencode live replay` as processes: replay → TCP → live → TCP → this reader."""
+    """`kinencode live run` and `kinencode live replay` as processes: replay → TCP → live → TCP → a reader."""
     up, lines, n_sent = _live_chain(tmp_path, toy_bundle, toy_study,
                                     "import sys; from kinencode.cli.live import live_run; "
                                     "live_run(bundle=sys.argv[1], source='tcp', port=0, out_port=0, robot='none', "

@@ -160,7 +160,8 @@ def _aim(f, n, t, s, c, gain, v_a, aim_radius, l_min, d_ne, l_ne, d_ref, l_ref, 
 
 @compiled
 def _add_distances(t, t0, m, v_h, ne_by_t, en_by_t, cum_ne, cum_en):
-    """Eq. (3)'s dist² over the samples so far: sample t of D_¬e against the matched m, of D_e (before T0) against v_h."""
+    """Eq. (3)'s dist² over the samples so far: sample t of D_¬e against the matched m, of D_e (before T0) against
+    v_h."""
     if t >= ne_by_t.shape[0]:
         return
     rows = ne_by_t[t]
