@@ -192,7 +192,7 @@ class App:
 
 def serve(*, data: Path | None = None, bundle: Path | None = None, robot: str = "panda", host: str = "127.0.0.1",
           port: int = 8080, out_dir: Path | None = Path("kinencode-exports"), live_port: int | None = None,
-          light: bool = False, auto_light: bool = True) -> None:
+          light: bool = False, auto_light: bool = True, allow_truncated: bool = False) -> None:
     """Load the study and bundle (default: the embedded ones), start the app, print its URL and serve until Ctrl-C.
 
     With ``live_port``, the app also listens on 127.0.0.1:live_port for a TCP wrist stream
@@ -201,7 +201,7 @@ def serve(*, data: Path | None = None, bundle: Path | None = None, robot: str = 
     from kinencode.defaults import load_bundle, load_study
 
     b = load_bundle(bundle)
-    study = load_study(data)
+    study = load_study(data, allow_truncated=allow_truncated)
     print(f"kinencode: preparing {len(study)} trials of {study.name or data or 'the embedded study'} "
           f"(bundle {b.fingerprint})", flush=True)
     app = App(b, study, robot=robot, host=host, port=port, out_dir=out_dir, live_port=live_port, light=light,

@@ -33,14 +33,19 @@ def default_bundle_path() -> Path:
     return DEFAULT_BUNDLE
 
 
-def load_study(data: str | Path | None = None, *, marker: tuple[str, ...] = (), **mocap_options: Any) -> TrialSet:
-    """The study at ``data`` in any readable format, or the embedded one; ``marker`` and options go to mocap readers.
+def load_study(data: str | Path | None = None, *, marker: tuple[str, ...] = (), allow_truncated: bool = False,
+               **mocap_options: Any) -> TrialSet:
+    """The study at ``data`` in any readable format, or the embedded one; ``marker``, ``allow_truncated`` and the
+    options (fields of :class:`~kinencode.io.mocap.MocapOptions`) go to mocap readers.
 
-    Options left at None are the reader's defaults (so a command can pass its unset flags through).
+    Options left at None (and ``allow_truncated`` left False) are the reader's defaults, so that a command can pass
+    its unset flags through; a study that is no mocap file refuses any other.
     """
     path = Path(data) if data is not None else default_study_path()
     options: dict[str, Any] = {"marker": list(marker) if len(marker) > 1 else marker[0]} if marker else {}
     options.update({k: v for k, v in mocap_options.items() if v is not None})
+    if allow_truncated:
+        options["allow_truncated"] = True
     return io.read(path, **options)
 
 

@@ -1,8 +1,9 @@
-"""The one error class for bad input, so that a user's mistake and a bug in kinencode never look the same."""
+"""The one error class for bad input, so that a user's mistake and a bug in kinencode never look the same; and the
+warning for input read with a loss the user asked to accept."""
 
 from __future__ import annotations
 
-__all__ = ["InputError"]
+__all__ = ["InputError", "InputWarning"]
 
 
 class InputError(ValueError):
@@ -12,3 +13,8 @@ class InputError(ValueError):
     (status 1, "internal error" and the traceback). It subclasses ValueError so that callers who caught the
     ValueError of earlier versions still do.
     """
+
+
+class InputWarning(UserWarning):
+    """Input read with a loss the user asked to accept (e.g. the frames a truncated recording lacks); the message
+    names the file and what was lost. The command line prints it on one line."""

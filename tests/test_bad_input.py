@@ -171,7 +171,7 @@ def _c3d_cases() -> list[Case]:
         Case("c3d", "truncated_at_the_data", _convert_built(_c3d_cut(1536), "--marker", "r.wrist"),
              r"cut\.c3d: not a readable C3D file"),
         Case("c3d", "truncated_after_two_frames", _convert_built(_c3d_cut(1536 + 2 * 64), "--marker", "r.wrist"),
-             r"cut\.c3d: recording too short"),
+             r"cut\.c3d: truncated: the file promises \d+ frames but holds 2 "),
         Case("c3d", "bad_signature", _convert_built(_c3d_patched(1, 0x51)), r"bad\.c3d: .*bad header signature"),
         Case("c3d", "unknown_marker", _convert_built(_c3d_vendor, "--marker", "LWRA"),
              r"bts\.c3d: no marker 'LWRA'; the file has 4 labels: r\.shoulder"),

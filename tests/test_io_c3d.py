@@ -15,7 +15,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from kinencode.errors import InputError
+from kinencode.errors import InputError, InputWarning
 from kinencode.io import read
 from kinencode.io.c3d import read_c3d, read_c3d_analogs, write_c3d
 from kinencode.lab import START_POSITION
@@ -206,14 +206,19 @@ def test_truncated_before_the_reach_is_one_clear_error(tmp_path, cut):
 @needs_vicon
 @pytest.mark.parametrize("cut", [1_000_000, 2_250_000])
 def test_truncated_after_the_reach_reads_the_frames_it_holds(tmp_path, cut):
-    # A data section cut short is read up to its last whole frame (3856 bytes a frame here), as ezc3d reads it.
+    # Asked to (allow_truncated), a data section cut short is read up to its last whole frame (3856 bytes a frame
+    # here), as ezc3d reads it, with a warning naming both counts; without, it is refused (test_io_truncated.py).
     p = tmp_path / f"cut{cut}.c3d"
     p.write_bytes(VICON.read_bytes()[:cut])
-    whole, short = read_c3d(VICON, segment=False, frame="file")[0], read_c3d(p, segment=False, frame="file")[0]
     held = (cut - 28 * 512) // 3856
+    with pytest.warns(InputWarning, match=rf"cut{cut}\.c3d: truncated: the file promises 580 frames but holds {held}"):
+        short = read_c3d(p, segment=False, frame="file", allow_truncated=True)[0]
+    whole = read_c3d(VICON, segment=False, frame="file")[0]
     assert short.n_samples == held
     np.testing.assert_array_equal(short.position, whole.position[:held])
-    np.testing.assert_array_equal(read_c3d(p)[0].position, read_c3d(VICON)[0].position)
+    with pytest.warns(InputWarning):
+        reach = read_c3d(p, allow_truncated=True)[0]
+    np.testing.assert_array_equal(reach.position, read_c3d(VICON)[0].position)
 
 
 @needs_vicon

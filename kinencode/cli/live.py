@@ -5,7 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
+from kinencode.robots.registry import ROBOTS
+
 __all__ = ["live_replay", "live_run"]
+
+RobotOrNone = Literal[(*ROBOTS, "none")]  # type: ignore[valid-type]
+"""A name of :data:`kinencode.robots.registry.ROBOTS`, or "none" (no IK)."""
 
 
 def live_run(
@@ -19,7 +24,7 @@ def live_run(
     e_des: Literal[0, 1] = 1,
     corrector: Literal["auto", "on", "off"] = "auto",
     scheme: Literal["smooth", "paper"] = "smooth",
-    robot: Literal["panda", "ur5", "xarm7", "avatar", "none"] = "panda",
+    robot: RobotOrNone = "panda",
     host: str = "127.0.0.1",
     port: int = 7007,
     out_port: int = 7008,

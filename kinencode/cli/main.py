@@ -12,6 +12,7 @@ import functools
 import io as io_
 import json
 import sys
+import warnings
 from pathlib import Path
 from typing import Literal
 
@@ -20,7 +21,8 @@ import tyro
 from kinencode import io
 from kinencode.alter.registry import METHODS
 from kinencode.defaults import load_bundle, load_study
-from kinencode.errors import InputError
+from kinencode.errors import InputError, InputWarning
+from kinencode.robots.registry import ROBOTS
 
 __all__ = ["entrypoint"]
 
@@ -28,6 +30,8 @@ MethodName = Literal[tuple(METHODS)]  # type: ignore[valid-type]
 """The names of :data:`kinencode.alter.registry.METHODS`, read when this module is imported."""
 AppMethodName = Literal[tuple(name for name, m in METHODS.items() if m.app_mode)]  # type: ignore[valid-type]
 """The methods the app shows (`publish` draws the app's page)."""
+RobotName = Literal[tuple(ROBOTS)]  # type: ignore[valid-type]
+"""The names of :data:`kinencode.robots.registry.ROBOTS` (the registry loads Pinocchio only to build a model)."""
 
 
 def _check_c(c: float | None, method: str) -> None:
@@ -118,7 +122,7 @@ def synth(out: Path = Path("study.csv"), fit: Path | None = None, model: Path | 
 
 
 def convert(src: Path, dst: Path, /, marker: tuple[str, ...] = (), frame: Literal["lab", "file"] | None = None,
-            up: Literal["x", "y", "z", "-x", "-y", "-z"] | None = None) -> None:
+            up: Literal["x", "y", "z", "-x", "-y", "-z"] | None = None, allow_truncated: bool = False) -> None:
     """Convert a study between formats: any reader (CSV, Nexus CSV, C3D, .mat) to tidy CSV or C3D.
 
     Args:
@@ -128,15 +132,18 @@ def convert(src: Path, dst: Path, /, marker: tuple[str, ...] = (), frame: Litera
         frame: mocap input only: "lab" (the reader's default) turns each reach into the lab frame (z up, y along the
             reach, start 5 cm above the table); "file" keeps the file's coordinates.
         up: mocap input only: the file's vertical axis (the reader's default: z).
+        allow_truncated: C3D input cut short (fewer frames than it says): write the frames it holds, with a warning,
+            instead of refusing it.
     """
     io.check_writable(dst)
-    trials = load_study(src, marker=marker, frame=frame, up=up)
+    trials = load_study(src, marker=marker, frame=frame, up=up, allow_truncated=allow_truncated)
     io.write(trials, dst)
     print(f"wrote {len(trials)} trial(s) from {src} to {dst}")
 
 
 def train(
     data: Path | None = None,
+    allow_truncated: bool = False,
     out: Path = Path("bundle"),
     seed: int = 0,
     contrast: Literal["labels", "cs+_vs_baseline", "cs+_vs_cs-", "cs-_vs_baseline"] = "labels",
@@ -151,6 +158,7 @@ def train(
 
     Args:
         data: the study (any readable format); default: the embedded synthetic study.
+        allow_truncated: a C3D study cut short (fewer frames than it says): read the frames it holds, with a warning.
         out: the bundle folder to write (replaced whole, atomically).
         seed: seeds the splits, the networks and the corrector.
         contrast: which classes to learn: the study's own labels, or a contrast chosen from phase/condition metadata.
@@ -170,7 +178,7 @@ def train(
 
     check_bundle_out(out)
     _check_outputs(json)
-    study = load_study(data)
+    study = load_study(data, allow_truncated=allow_truncated)
     from kinencode.model.train import train_bundle  # torch: after the checks
     from kinencode.corrector import CorrectorConfig
     from kinencode.model.encoder import EncoderConfig
@@ -193,13 +201,14 @@ def train(
           f"{cl['accuracy_encoding']:.3f} / {cl['accuracy_not_encoding']:.3f} (encoding / not)")
 
 
-def rank(data: Path | None = None, bundle: Path | None = None) -> None:
+def rank(data: Path | None = None, bundle: Path | None = None, allow_truncated: bool = False) -> None:
     """Add (or refresh) the trial menu and Stimuli ranking a bundle carries for a study, so `kinencode serve` on that
     study shows them at once: every method, both e_des, written atomically into the bundle folder (its models and
     fingerprint stay as they are).
 
     Args:
         data: the study to rank (any readable format); default: the embedded one.
+        allow_truncated: a C3D study cut short (fewer frames than it says): read the frames it holds, with a warning.
         bundle: the bundle folder to add them to; default: the embedded one.
     """
     from kinencode.defaults import default_bundle_path
@@ -207,13 +216,14 @@ def rank(data: Path | None = None, bundle: Path | None = None) -> None:
 
     folder = Path(bundle) if bundle is not None else default_bundle_path()
     load_bundle(folder)  # a bad bundle fails before the study is read
-    study = load_study(data)
+    study = load_study(data, allow_truncated=allow_truncated)
     path = store_ranking(folder, study)
     print(f"wrote {path} (the trial menu and ranking of {len(study)} trials of {study.name or data or 'the embedded study'})")
 
 
 def evaluate(
     data: Path | None = None,
+    allow_truncated: bool = False,
     bundle: Path | None = None,
     e_des: Literal[0, 1] = 1,
     t0: int = 10,
@@ -227,6 +237,7 @@ def evaluate(
 
     Args:
         data: the study (default: the embedded one); its held-out trials are used when it is the training study.
+        allow_truncated: a C3D study cut short (fewer frames than it says): read the frames it holds, with a warning.
         bundle: the bundle folder (default: the embedded one).
         e_des: 1 adds the information, 0 removes it.
         t0: T0 of the online scheme [samples].
@@ -238,7 +249,7 @@ def evaluate(
     """
     online = _online(t0, delta_t)
     _check_outputs(json, figures)
-    study = load_study(data)
+    study = load_study(data, allow_truncated=allow_truncated)
     b = load_bundle(bundle)
     from kinencode.model.evaluate import evaluate as run, format_markdown, format_report  # torch: after the checks
 
@@ -254,6 +265,7 @@ def evaluate(
 
 def alter(
     data: Path | None = None,
+    allow_truncated: bool = False,
     bundle: Path | None = None,
     out: Path = Path("altered.csv"),
     trial: tuple[str, ...] = (),
@@ -267,6 +279,7 @@ def alter(
 
     Args:
         data: the study holding the trials (default: the embedded one).
+        allow_truncated: a C3D study cut short (fewer frames than it says): read the frames it holds, with a warning.
         bundle: the bundle folder (default: the embedded one).
         out: output file: tidy CSV (.csv/.csv.gz) with per-sample c and eps columns, or C3D (a folder for several).
         trial: trial ids to alter; default: every trial labelled as not encoding e_des.
@@ -281,7 +294,7 @@ def alter(
     _check_c(c, method)
     online = _online(t0, delta_t)
     io.check_writable(out)
-    study = load_study(data)
+    study = load_study(data, allow_truncated=allow_truncated)
     chosen = [study.by_id(t) for t in trial] if trial else [t for t in study if t.label == 1 - e_des]
     if not chosen:
         raise InputError(f"{study.name}: no trial labelled as not encoding e_des={e_des}; name trials with --trial")
@@ -326,8 +339,9 @@ def bench(only: tuple[str, ...] = (), repeats: int = 5, json: Path | None = None
 
 def serve(
     data: Path | None = None,
+    allow_truncated: bool = False,
     bundle: Path | None = None,
-    robot: Literal["panda", "ur5", "xarm7", "avatar"] = "panda",
+    robot: RobotName = "panda",
     host: str = "127.0.0.1",
     port: int = 8080,
     out: Path = Path("kinencode-exports"),
@@ -339,6 +353,7 @@ def serve(
 
     Args:
         data: the study whose trials the app offers (any readable format).
+        allow_truncated: a C3D study cut short (fewer frames than it says): read the frames it holds, with a warning.
         bundle: the bundle folder.
         robot: the arm or avatar shown first.
         host: interface to listen on; 127.0.0.1 unless you mean to serve other machines.
@@ -354,18 +369,19 @@ def serve(
     from kinencode_app.server import serve as run
 
     run(data=data, bundle=bundle, robot=robot, host=host, port=port, out_dir=out, live_port=live_port, light=light,
-        auto_light=auto_light)
+        auto_light=auto_light, allow_truncated=allow_truncated)
 
 
 def export(
     data: Path | None = None,
+    allow_truncated: bool = False,
     bundle: Path | None = None,
     out: Path = Path("stimuli"),
     trials: tuple[str, ...] = (),
     n: int = 5,
     methods: tuple[MethodName, ...] = (),
     e_des: Literal[0, 1] = 1,
-    robot: Literal["panda", "ur5", "xarm7", "avatar"] = "avatar",
+    robot: RobotName = "avatar",
     video: Literal["point-light", "robot", "none"] = "point-light",
     view: Literal["side", "front", "top", "observer"] = "observer",
     fps: int = 50,
@@ -387,6 +403,7 @@ def export(
 
     Args:
         data: the study (default: the embedded one).
+        allow_truncated: a C3D study cut short (fewer frames than it says): read the frames it holds, with a warning.
         bundle: the bundle folder (default: the embedded one).
         out: the stimulus folder to write (written whole into a temporary folder, then renamed).
         trials: trial ids to export; default: the n closest stimuli that encode, are plausible and end within 20 mm,
@@ -430,7 +447,8 @@ def export(
                  controls=kinds, experiment=experiment, jspsych=jspsych)
     config = ExperimentConfig(encodes_key=encodes_key, other_key=other_key, encodes_label=encodes_label,
                               other_label=other_label, n_practice=practice) if experiment else None
-    path = export_stimuli(load_bundle(bundle), load_study(data), out, trial_ids=trials, n=n,
+    study = load_study(data, allow_truncated=allow_truncated)
+    path = export_stimuli(load_bundle(bundle), study, out, trial_ids=trials, n=n,
                           methods=methods, e_des=e_des, robot=robot, video=video, view=view, fps=fps, seed=seed,
                           clarity=Clarity(control_max=control_max, altered_min=altered_min), controls=kinds,
                           experiment=config, jspsych=jspsych, html=page)
@@ -584,6 +602,7 @@ def collect(stimuli: Path, db: Path = Path("responses.sqlite"), host: str = "127
 def publish(
     out: Path = Path("demo.html"),
     data: Path | None = None,
+    allow_truncated: bool = False,
     bundle: Path | None = None,
     trial: str | None = None,
     method: AppMethodName = "online_smooth",
@@ -591,7 +610,7 @@ def publish(
     c: float | None = None,
     t0: int = 10,
     delta_t: int = 10,
-    robot: Literal["panda", "ur5", "xarm7", "avatar"] = "panda",
+    robot: RobotName = "panda",
     ghost: bool = False,
     compare: bool = False,
 ) -> None:
@@ -600,6 +619,7 @@ def publish(
     Args:
         out: the HTML file to write.
         data: the study holding the trial (default: the embedded one).
+        allow_truncated: a C3D study cut short (fewer frames than it says): read the frames it holds, with a warning.
         bundle: the bundle folder (default: the embedded one).
         trial: the trial id; default: the app's first trial (a held-out trial that does not encode).
         method: as in `alter`, one the app shows (online_smooth is the app's default view).
@@ -615,7 +635,7 @@ def publish(
     from kinencode_app.session import Computations
     from kinencode_app.settings import Settings, check_settings
 
-    comp = Computations(load_bundle(bundle), load_study(data))
+    comp = Computations(load_bundle(bundle), load_study(data, allow_truncated=allow_truncated))
     trial_id = comp.first_trial() if trial is None else comp.trial(trial).id
     _check_c(c, method)
     settings = Settings.for_method(trial_id, method, e_des=comp.default_e_des(comp.trial(trial_id)) if e_des is None
@@ -725,12 +745,29 @@ def _condensed(box: str) -> str:
 DESCRIPTION = "Encode information in the kinematics of reach-to-grasp movements."
 
 
+@contextlib.contextmanager
+def _input_warnings_on_one_line(cmd: str):
+    """An :class:`InputWarning` (a loss the user asked to accept) printed as one line on stderr, as errors are."""
+    with warnings.catch_warnings():
+        shown = warnings.showwarning
+
+        def show(message, category, filename, lineno, file=None, line=None):
+            if issubclass(category, InputWarning):
+                print(f"kinencode {cmd}: warning: {message}", file=sys.stderr, flush=True)
+            else:
+                shown(message, category, filename, lineno, file, line)
+
+        warnings.showwarning = show
+        yield
+
+
 def entrypoint(argv: list[str] | None = None) -> None:
     """The console script: dispatch to a subcommand; bad input is one line and exit 2, a bug exit 1."""
     args = sys.argv[1:] if argv is None else argv
     cmd = next((a for a in args if a in COMMANDS), "")
     try:
-        _parse_and_run(args)
+        with _input_warnings_on_one_line(cmd):
+            _parse_and_run(args)
     except (InputError, FileNotFoundError, NotADirectoryError, IsADirectoryError, PermissionError) as e:
         print(f"kinencode {cmd}: error: {e}".replace("  ", " "), file=sys.stderr)
         raise SystemExit(2) from None

@@ -1,19 +1,51 @@
 """Readers and writers, one module per format, each to and from a :class:`~kinencode.trials.TrialSet`.
 
-:func:`read` and :func:`write` pick the format from the file's extension.
+:func:`read` picks the reader from :data:`READERS`, the table of formats by file-name suffix; :func:`write` picks the
+writer from the extension. A new format is its module, a row of the table and a test.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import importlib
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from kinencode.io.atomic import check_parent
+from kinencode.io.mocap import MocapOptions
 from kinencode.io.tidy_csv import read_csv, write_csv
 from kinencode.trials import TrialSet
 from kinencode.errors import InputError
 
-__all__ = ["check_writable", "read", "read_csv", "write", "write_csv"]
+__all__ = ["READERS", "MocapOptions", "Reader", "check_writable", "read", "read_csv", "reader_for", "write",
+           "write_csv"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Reader:
+    """One format's reader, a row of :data:`READERS`.
+
+    Attributes:
+        name: What the format is called in messages ("C3D").
+        read: The reader, or its ``"module:function"`` (imported at first use, so that a command that reads CSV
+            never imports another format's module). A ``mocap`` reader is called ``read(path, options)`` with a
+            :class:`~kinencode.io.mocap.MocapOptions`; any other ``read(path)``, and refuses the options.
+        mocap: Whether the file is a motion-capture recording that the options (marker, reach cut, frame...) apply to.
+        accepts: For a suffix several formats share (.csv), whether this one reads the file; None: always.
+    """
+
+    name: str
+    read: str | Callable[..., TrialSet]
+    mocap: bool = False
+    accepts: Callable[[Path], bool] | None = None
+
+    def function(self) -> Callable[..., TrialSet]:
+        """The reader itself (its module imported on the first call)."""
+        if callable(self.read):
+            return self.read
+        module, _, name = self.read.partition(":")
+        return getattr(importlib.import_module(module), name)
 
 
 def _is_nexus_csv(path: Path) -> bool:
@@ -23,33 +55,53 @@ def _is_nexus_csv(path: Path) -> bool:
     return first in ("trajectories", "model outputs", "devices")
 
 
-def read(path: str | Path, **options: Any) -> TrialSet:
-    """Read a study in any supported format: tidy CSV, Vicon Nexus CSV, C3D or MATLAB (.mat).
+READERS: dict[str, tuple[Reader, ...]] = {
+    ".csv": (Reader("Vicon Nexus CSV", "kinencode.io.nexus:read_nexus", mocap=True, accepts=_is_nexus_csv),
+             Reader("tidy CSV", read_csv)),
+    ".csv.gz": (Reader("tidy CSV", read_csv),),
+    ".c3d": (Reader("C3D", "kinencode.io.c3d:read_c3d", mocap=True),),
+    ".mat": (Reader("MATLAB", "kinencode.io.mat:read_mat"),),
+}
+"""The readable formats: file-name suffix (lower case) -> its readers, the first that accepts the file reads it."""
 
-    ``options`` go to the mocap readers (C3D, Nexus CSV: marker, thresholds, frame, ...); the other formats take none.
+
+def _suffix(path: Path) -> str:
+    """The longest suffix of the table that ends the file's name, or the file's own last suffix."""
+    name = path.name.lower()
+    known = [s for s in READERS if name.endswith(s)]
+    return max(known, key=len) if known else path.suffix.lower()
+
+
+def reader_for(path: str | Path) -> Reader:
+    """The row of :data:`READERS` that reads ``path`` (an existing file); InputError for an unknown suffix."""
+    path = Path(path)
+    suffix = _suffix(path)
+    if suffix not in READERS:
+        raise InputError(f"{path}: unknown format {suffix or '(no extension)'!r} (readable: {', '.join(READERS)})")
+    for reader in READERS[suffix]:
+        if reader.accepts is None or reader.accepts(path):
+            return reader
+    names = ", ".join(r.name for r in READERS[suffix])
+    raise InputError(f"{path}: not a {suffix} file kinencode reads ({names})")
+
+
+def read(path: str | Path, options: MocapOptions | None = None, **keywords: Any) -> TrialSet:
+    """Read a study in any format of :data:`READERS`: tidy CSV, Vicon Nexus CSV, C3D or MATLAB (.mat).
+
+    ``options`` (a :class:`~kinencode.io.mocap.MocapOptions`), with any of its fields replaced by ``keywords``
+    (marker, thresholds, frame, allow_truncated...), go to the motion-capture readers; the other formats refuse them.
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
-    suffix = "".join(path.suffixes[-2:]).lower() if path.name.lower().endswith(".csv.gz") else path.suffix.lower()
-    if suffix == ".c3d":
-        from kinencode.io.c3d import read_c3d
-
-        return read_c3d(path, **options)
-    if suffix == ".csv" and _is_nexus_csv(path):
-        from kinencode.io.nexus import read_nexus
-
-        return read_nexus(path, **options)
-    if suffix not in (".csv", ".csv.gz", ".mat"):
-        raise InputError(f"{path}: unknown format {suffix or '(no extension)'!r} (readable: .csv, .csv.gz, .c3d, .mat)")
-    if options:
-        raise InputError(f"{path}: the option(s) {', '.join(sorted(options))} apply only to motion-capture files "
-                         f"(C3D, Nexus CSV); this is a {'MATLAB' if suffix == '.mat' else 'tidy CSV'} study")
-    if suffix == ".mat":
-        from kinencode.io.mat import read_mat
-
-        return read_mat(path)
-    return read_csv(path)
+    reader = reader_for(path)
+    if reader.mocap:
+        return reader.function()(path, MocapOptions.of(options, **keywords))
+    given = sorted(set(keywords) | set(options.changed() if options is not None else ()))
+    if given:
+        raise InputError(f"{path}: the option(s) {', '.join(given)} apply only to motion-capture files "
+                         f"(C3D, Nexus CSV); this is a {reader.name} study")
+    return reader.function()(path)
 
 
 def check_writable(path: str | Path, n_trials: int | None = None) -> Path:

@@ -2,9 +2,12 @@
 
 Reading: units from ``POINT:UNITS`` (mm, cm or m; mm when absent), rate from ``POINT:RATE``; only the point data is
 read. Marker lookup, gaps, the reach cut (by speed, or by ``events=`` labels of the ``EVENT`` group) and the frame
-(``frame="lab"``, the default, or ``"file"``) follow :mod:`kinencode.io.mocap`; ``first_frame`` metadata is the cut's
-first frame, 0-based. ezc3d runs in a reused process of its own (:mod:`kinencode.io.isolated`) under a time limit;
-every failure is one :class:`~kinencode.errors.InputError` naming the file.
+(``frame="lab"``, the default, or ``"file"``) follow :mod:`kinencode.io.mocap` (its :class:`~kinencode.io.mocap.
+MocapOptions`); ``first_frame`` metadata is the cut's first frame, 0-based. ezc3d runs in a reused process of its
+own (:mod:`kinencode.io.isolated`) under a time limit; every failure is one :class:`~kinencode.errors.InputError`
+naming the file. A file that holds fewer frames than it promises (its header, or ``POINT:FRAMES`` when smaller) is
+refused, naming both counts, unless ``allow_truncated``: then its frames are read with an
+:class:`~kinencode.errors.InputWarning` naming both.
 
 Writing: one trial per file, one point ``Participant:MARKER`` in ``units`` at ``POINT:RATE = 1/dt``; per-sample extras
 (``c``, ``eps``...) as analog channels at the point rate (:func:`read_c3d_analogs`), the label in ``KINENCODE:LABEL``,
@@ -16,7 +19,9 @@ The full rules (missing points, events, truncated files, analog scaling): docs/d
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -27,7 +32,7 @@ from kinencode.io import isolated
 from kinencode.io import mocap
 from kinencode.io.atomic import atomic_path, check_parent
 from kinencode.trials import Trial, TrialSet
-from kinencode.errors import InputError
+from kinencode.errors import InputError, InputWarning
 
 __all__ = ["check_c3d_target", "read_c3d", "read_c3d_analogs", "write_c3d"]
 
@@ -74,25 +79,23 @@ def _number(c: dict[str, Any], group: str, name: str, default: float) -> float:
     return float(a[0]) if a.size else default
 
 
-def read_c3d(
-    path: str | Path,
-    *,
-    marker: str | Sequence[str] = "WRIST",
-    onset_speed: float = 0.024,
-    offset_speed: float = 0.040,
-    max_gap: int = 10,
-    segment: bool = True,
-    events: tuple[str, str] | None = None,
-    all_reaches: bool = False,
-    min_peak_speed: float = 0.1,
-    participant: str | None = None,
-    label: int | None = None,
-    frame: mocap.Frame = "lab",
-    up: mocap.Up = "z",
-    timeout: float | None = None,
-) -> TrialSet:
-    """Read a C3D recording as trials [m, m/s, s]: the main reach of ``marker`` (speeds in m/s), or all reaches.
+def _check_whole(c: dict[str, Any], path: Path, allow_truncated: bool) -> None:
+    """Refuse a recording cut short (fewer point frames than promised), or with ``allow_truncated`` warn of it."""
+    promised, held = c.get("promised_frames"), c["points"].shape[2] if c["points"].ndim == 3 else 0
+    if promised is None or held >= promised:
+        return
+    if not allow_truncated:
+        raise InputError(f"{path}: truncated: the file promises {promised} frames but holds {held} (an interrupted "
+                         f"copy?); --allow-truncated (allow_truncated=True) reads the {held} it holds")
+    warnings.warn(f"{path}: truncated: the file promises {promised} frames but holds {held}; reading the {held}",
+                  InputWarning, stacklevel=3)
 
+
+def read_c3d(path: str | Path, options: mocap.MocapOptions | None = None, *, timeout: float | None = None,
+             **keywords: Any) -> TrialSet:
+    """Read a C3D recording as trials [m, m/s, s]: the main reach of the marker (speeds in m/s), or all reaches.
+
+    ``options`` (:class:`~kinencode.io.mocap.MocapOptions`), with any of its fields replaced by ``keywords``:
     ``marker`` is a name with or without subject prefix, or several names (their centroid). ``segment=False``
     keeps the whole recording; ``events`` cuts by a (start, stop) pair of event labels instead of the speed.
     ``frame="lab"`` (default) expresses each reach in the lab frame: z = the file's vertical axis ``up`` (Vicon:
@@ -103,8 +106,10 @@ def read_c3d(
     :data:`kinencode.io.isolated.READ_TIMEOUT_S` plus 1 s per 10 MB).
     """
     path = Path(path)
-    mocap.check_frame(frame, up, path)
+    o = mocap.MocapOptions.of(options, **keywords)
+    mocap.check_frame(o.frame, o.up, path)
     c = _load(path, timeout=timeout)
+    _check_whole(c, path, o.allow_truncated)
     labels = [str(s) for s in _strings(c, "POINT", "LABELS")]
     pts = c["points"]  # (4, n, T)
     n = pts.shape[1] if pts.ndim == 3 else 0
@@ -119,33 +124,33 @@ def read_c3d(
     if not (np.isfinite(rate) and rate > 0):
         raise InputError(f"{path}: not a usable C3D file: the point rate (POINT:RATE) is {rate:g} Hz")
     first = int(c["header"]["points"]["first_frame"])
-    if label is None:
+    if o.label is None:
         stored = _number(c, "KINENCODE", "LABEL", -1.0)
         if stored in (0.0, 1.0):
-            label = int(stored)
-    event_frames = None
-    if events is not None:
-        ev_labels = [str(s) for s in _strings(c, "EVENT", "LABELS")]
-        times = np.asarray(_param(c, "EVENT", "TIMES", np.zeros((2, 0))), dtype=np.float64)
-        if times.size % 2 or not np.all(np.isfinite(times)):
-            raise InputError(f"{path}: not a usable C3D file: EVENT:TIMES is not a finite 2 x n array")
-        seconds = times.reshape(2, -1)
-        seconds = seconds[0] * 60.0 + seconds[1]
-        frames = [int(round(t * rate)) - first for t in seconds[: len(ev_labels)]]
-        event_frames = mocap.cut_by_events(ev_labels, frames, tuple(events), points.shape[1], path)
-        if not all_reaches:
-            event_frames = event_frames[:1]
+            o = dataclasses.replace(o, label=int(stored))
+    event_frames = None if o.events is None else _event_cuts(c, o, rate, first, points.shape[1], path)
     if n == 0 or points.shape[1] == 0:
         what = "no points" if n == 0 else f"{n} points but no frames"
-        raise InputError(f"{path}: {what} in the file (no marker {marker!r} to read)")
+        raise InputError(f"{path}: {what} in the file (no marker {o.marker!r} to read)")
     stored_frame = _strings(c, "KINENCODE", "FRAME")
     file_frame = str(stored_frame[0]).strip().lower() if stored_frame else None
-    trials = mocap.trials_from_points(
-        labels, points, unit, rate, path, stem=path.stem, marker=marker, onset_speed=onset_speed,
-        offset_speed=offset_speed, max_gap=max_gap, segment=segment, all_reaches=all_reaches,
-        min_peak_speed=min_peak_speed, event_frames=event_frames, participant=participant, label=label,
-        frame_offset=first, frame=frame, up=up, file_frame=file_frame)
+    trials = mocap.trials_from_points(labels, points, unit, rate, path, o, stem=path.stem, event_frames=event_frames,
+                                      frame_offset=first, file_frame=file_frame)
     return TrialSet(trials, name=path.stem)
+
+
+def _event_cuts(c: dict[str, Any], o: mocap.MocapOptions, rate: float, first: int, n_frames: int,
+                path: Path) -> list[tuple[int, int]]:
+    """The (start, stop) frame pairs of ``o.events`` in the ``EVENT`` group (only the first unless all_reaches)."""
+    ev_labels = [str(s) for s in _strings(c, "EVENT", "LABELS")]
+    times = np.asarray(_param(c, "EVENT", "TIMES", np.zeros((2, 0))), dtype=np.float64)
+    if times.size % 2 or not np.all(np.isfinite(times)):
+        raise InputError(f"{path}: not a usable C3D file: EVENT:TIMES is not a finite 2 x n array")
+    seconds = times.reshape(2, -1)
+    seconds = seconds[0] * 60.0 + seconds[1]
+    frames = [int(round(t * rate)) - first for t in seconds[: len(ev_labels)]]
+    event_frames = mocap.cut_by_events(ev_labels, frames, tuple(o.events), n_frames, path)
+    return event_frames if o.all_reaches else event_frames[:1]
 
 
 def read_c3d_analogs(path: str | Path, *, timeout: float | None = None) -> tuple[float, dict[str, np.ndarray]]:

@@ -126,8 +126,9 @@ atexit.register(_PROCESS.close)
 
 
 def run(task: str, path: Path, *, what: str, library: str, timeout: float | None = None, **options: Any) -> Any:
-    """Run the worker's ``task`` (``"c3d"``, ``"mat"``) on ``path`` within ``timeout`` [s] (default
-    :data:`READ_TIMEOUT_S` plus 1 s per 10 MB); a hang, a crash or an unreadable file is one InputError naming it.
+    """Run ``task`` on ``path`` in the reader process within ``timeout`` [s] (default :data:`READ_TIMEOUT_S` plus
+    1 s per 10 MB); a hang, a crash or an unreadable file is one InputError naming it. ``task`` is a format module's
+    ``"module:function"`` (called with the path and ``options``), or ``"c3d"`` (:mod:`kinencode.io.isolated_worker`).
     """
     if timeout is None:
         timeout = READ_TIMEOUT_S + path.stat().st_size / 10e6

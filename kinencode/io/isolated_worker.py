@@ -2,15 +2,18 @@
 
 Run as a script (``python isolated_worker.py READ_FD WRITE_FD PARENT_PID``). It answers one request at a time on a
 :class:`multiprocessing.connection.Connection`: a request is ``(task, path as given, absolute path, the caller's
-folder, options)``, the answer
-``("ok", value)`` with plain values and arrays, ``("input", message)`` for a file the task cannot read (the message
-names the shown path), or ``("error", traceback)`` for anything else, a bug. It exits when its request pipe
-closes, which is also what happens when the reading process dies. The C3D task needs numpy and ezc3d only, so the
-process starts in a quarter of a second; the MATLAB tasks import kinencode's reader at their first use.
+folder, options)``, the answer ``("ok", value)`` with plain values and arrays, ``("input", message)`` for a file
+the task cannot read (the message names the shown path), or ``("error", traceback)`` for anything else, a bug.
+A task is ``"module:function"``, named by the format's reader (its module; :data:`kinencode.io.READERS` lists the
+formats), imported at its first use and called as ``function(path)``; an :class:`~kinencode.errors.InputError` it
+raises is the file's fault. The one task without a module, ``"c3d"``, is this module's :func:`c3d`: it needs numpy
+and ezc3d only, so that a C3D read never waits for kinencode's imports (0.7 s) here. The process exits when its
+request pipe closes, which is also what happens when the reading process dies.
 """
 
 from __future__ import annotations
 
+import struct
 import sys
 from typing import Any
 
@@ -44,8 +47,59 @@ def _one_line(message: str) -> str:
     return message
 
 
+def _section_frames(section: bytes, order: str) -> int | None:
+    """POINT:FRAMES of a C3D parameter section (after its 4-byte head), or None when it is absent or unreadable."""
+    groups: dict[int, str] = {}
+    params: list[tuple[int, str, int]] = []
+    pos = 0
+    while pos + 2 <= len(section) and section[pos] != 0:
+        n, gid = abs(struct.unpack_from("b", section, pos)[0]), struct.unpack_from("b", section, pos + 1)[0]
+        name = section[pos + 2:pos + 2 + n].decode("ascii", "replace").strip().upper()
+        after = pos + 2 + n
+        (step,) = struct.unpack_from(order + "h", section, after)
+        if gid < 0:
+            groups[-gid] = name
+        else:
+            params.append((gid, name, after + 2))
+        if step <= 0:
+            break
+        pos = after + step
+    for gid, name, at in params:
+        if name == "FRAMES" and groups.get(gid) == "POINT":
+            kind, n_dims = struct.unpack_from("bB", section, at)
+            at += 2 + n_dims
+            codes = {1: "B", 2: "H", 4: "f"}  # 16-bit counts above 32767 are written unsigned
+            return int(struct.unpack_from(order + codes[kind], section, at)[0]) if kind in codes else None
+    return None
+
+
+def promised_frames(path: str) -> int | None:
+    """The point frames a C3D file says it holds: the header's first-to-last count, or POINT:FRAMES when smaller
+    (a header count some systems never update); None when neither can be read.
+
+    By hand, 40 lines of the C3D layout: ezc3d rewrites both counts to the frames it read, and stops without a word
+    at the end of a data section cut short.
+    """
+    try:
+        with open(path, "rb") as f:
+            head = f.read(512)
+            f.seek((head[0] - 1) * 512)
+            section = f.read(4 + 255 * 512)
+        processor = section[3] - 83  # 1 Intel, 2 DEC, 3 MIPS (big-endian)
+        order = ">" if processor == 3 else "<"
+        first, last = struct.unpack_from(order + "HH", head, 6)
+        counts = [last - first + 1] if last >= first >= 1 else []
+        frames = None if processor == 2 else _section_frames(section[4:4 + max(section[2], 1) * 512 - 4], order)
+        if frames is not None and frames > 0:
+            counts.append(frames)
+    except (OSError, IndexError, KeyError, ValueError, struct.error, OverflowError):
+        return None
+    return min(counts) if counts else None
+
+
 def c3d(path: str, shown: str, with_analogs: bool = False) -> dict[str, Any]:
-    """ezc3d's reading of ``path`` as plain data: header, parameters (group -> name -> value), points, residuals."""
+    """ezc3d's reading of ``path`` as plain data: header, parameters (group -> name -> value), points, residuals,
+    and the point frames the file promised (:func:`promised_frames`)."""
     import ezc3d
     import numpy as np
 
@@ -59,26 +113,33 @@ def c3d(path: str, shown: str, with_analogs: bool = False) -> dict[str, Any]:
         "parameters": _c3d_parameters(c),
         "points": np.asarray(c["data"]["points"], dtype=np.float64),
         "residuals": np.asarray(c["data"]["meta_points"]["residuals"], dtype=np.float64),
+        "promised_frames": promised_frames(path),
     }
     if with_analogs:
         record["analogs"] = np.asarray(c["data"]["analogs"], dtype=np.float64)
     return record
 
 
-def mat(path: str, shown: str) -> dict[str, list[dict[str, Any]]]:
-    """The trial records of a MATLAB file (v5 through scipy, v7.3 through h5py), as :mod:`kinencode.io.mat` reads them."""
-    from pathlib import Path
-
-    from kinencode.errors import InputError
-    from kinencode.io import mat as reader
-
-    try:
-        return reader.load_records(Path(path))
-    except InputError as e:
-        raise _Unreadable(str(e)) from None
+_TASKS: dict[str, Any] = {"c3d": c3d}
+"""Tasks resolved so far, by name ("c3d", or "module:function" once imported)."""
 
 
-TASKS = {"c3d": c3d, "mat": mat}
+def _task(name: str) -> Any:
+    """The function a request names: this module's ``c3d``, or ``module:function`` imported at first use."""
+    if name not in _TASKS:
+        import importlib
+
+        module, _, function = name.partition(":")
+        if not function:
+            raise KeyError(f"unknown task {name!r}: expected 'module:function'")
+        _TASKS[name] = getattr(importlib.import_module(module), function)
+    return _TASKS[name]
+
+
+def _is_input_error(e: BaseException) -> bool:
+    # kinencode's InputError can only have been raised by a task that imported kinencode: look it up, not import it.
+    errors = sys.modules.get("kinencode.errors")
+    return errors is not None and isinstance(e, errors.InputError)
 
 
 def _limit_memory() -> None:
@@ -138,13 +199,14 @@ def main(read_fd: int, write_fd: int, parent: int) -> None:
                 path = shown
             except OSError:
                 path = absolute
-            answer = ("ok", TASKS[task](path, shown, **options))
+            fn = _task(task)
+            answer = ("ok", fn(path, shown, **options) if fn is c3d else fn(path, **options))
         except _Unreadable as e:
             answer = ("input", str(e))
         except MemoryError:
             answer = ("input", f"{shown}: not readable: it asks for more memory than this machine has (corrupt?)")
-        except BaseException:
-            answer = ("error", traceback.format_exc())
+        except BaseException as e:
+            answer = ("input", str(e)) if _is_input_error(e) else ("error", traceback.format_exc())
         answers.send(answer)
 
 

@@ -21,6 +21,8 @@ from kinencode.errors import InputError
 __all__ = ["load_records", "read_mat"]
 
 DT = 0.01
+NATIVE = "kinencode.io.mat:load_records"
+"""The task :mod:`kinencode.io.isolated` runs in its process: scipy.io.loadmat can crash on a damaged file."""
 _FIELDS = ("Phase", "Subphase", "Condition", "Movement_Time", "Trial_Number", "Vxyzf")
 _PHASES = ("baseline", "association", "extinction")
 
@@ -208,10 +210,13 @@ def _trial(rec: dict[str, Any], pid: str, k: int, path: Path) -> tuple[int, dict
     return number, meta, v * 1e-3, label
 
 
-def load_records(path: Path) -> dict[str, list[dict[str, Any]]]:
-    """The trial structs of a MAT file, v5 (scipy) or v7.3 (h5py), as plain dicts by participant, in file order."""
+def load_records(path: str | Path) -> dict[str, list[dict[str, Any]]]:
+    """The trial structs of a MAT file, v5 (scipy) or v7.3 (h5py), as plain dicts by participant, in file order.
+
+    What the reader process runs (:data:`NATIVE`)."""
     import h5py
 
+    path = Path(path)
     return _v73_trials(path) if h5py.is_hdf5(str(path)) else _v5_trials(path)
 
 
@@ -223,7 +228,7 @@ def read_mat(path: str | Path) -> TrialSet:
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
     # scipy.io.loadmat can crash on a damaged file (a segmentation fault): the file is read in a process of its own.
-    by_participant = isolated.run("mat", path, what="MATLAB", library="scipy.io/h5py")
+    by_participant = isolated.run(NATIVE, path, what="MATLAB", library="scipy.io/h5py")
     trials = []
     seen: set[str] = set()
     for pid, recs in by_participant.items():

@@ -19,7 +19,6 @@ from typing import Literal
 
 import numpy as np
 import scipy.interpolate
-import scipy.signal
 
 from kinencode.lab import START_POSITION
 from kinencode.trials import Trial
@@ -29,6 +28,11 @@ Frame = Literal["lab", "file"]
 Up = Literal["x", "y", "z", "-x", "-y", "-z"]
 
 __all__ = [
+    "MAX_GAP",
+    "MIN_PEAK_SPEED",
+    "OFFSET_SPEED",
+    "ONSET_SPEED",
+    "MocapOptions",
     "Reach",
     "TO_METRES",
     "cut_by_events",
@@ -51,6 +55,68 @@ UP_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0),
            "-x": (-1.0, 0.0, 0.0), "-y": (0.0, -1.0, 0.0), "-z": (0.0, 0.0, -1.0)}
 MIN_HORIZONTAL_M = 0.005
 """Shortest horizontal start-to-end displacement [m] that defines the lab frame's forward axis."""
+ONSET_SPEED = 0.024
+"""[m/s] a reach starts after the last frame at or below it before its peak (smoothed wrist speed)."""
+OFFSET_SPEED = 0.040
+"""[m/s] a reach ends at the first frame below it after its peak."""
+MIN_PEAK_SPEED = 0.1
+"""[m/s] a speed peak below it is no movement."""
+MAX_GAP = 10
+"""[frames] the longest run of missing samples that is filled by interpolation."""
+
+
+@dataclasses.dataclass(frozen=True)
+class MocapOptions:
+    """How a motion-capture reader (C3D, Nexus CSV) turns a recording into trials; speeds in m/s.
+
+    Attributes:
+        marker: The wrist marker, with or without subject prefix, or several names (their centroid).
+        onset_speed: [m/s] see :data:`ONSET_SPEED`.
+        offset_speed: [m/s] see :data:`OFFSET_SPEED`.
+        max_gap: [frames] see :data:`MAX_GAP`; a longer gap inside a cut is an error.
+        segment: Cut the reach(es) out; False keeps the whole recording.
+        events: A (start, stop) pair of event labels to cut by instead of the speed (C3D only).
+        all_reaches: Every reach as a trial, not only the one with the highest speed peak.
+        min_peak_speed: [m/s] see :data:`MIN_PEAK_SPEED`.
+        participant: The trials' participant (default: the marker's subject prefix).
+        label: The trials' label (default: the file's, or None).
+        frame: "lab" moves each reach into the lab frame (module doc); "file" keeps the file's coordinates.
+        up: The file's vertical axis, for ``frame="lab"``.
+        allow_truncated: Read what a file cut short holds (with a warning) instead of refusing it.
+    """
+
+    marker: str | tuple[str, ...] = "WRIST"
+    onset_speed: float = ONSET_SPEED
+    offset_speed: float = OFFSET_SPEED
+    max_gap: int = MAX_GAP
+    segment: bool = True
+    events: tuple[str, str] | None = None
+    all_reaches: bool = False
+    min_peak_speed: float = MIN_PEAK_SPEED
+    participant: str | None = None
+    label: int | None = None
+    frame: Frame = "lab"
+    up: Up = "z"
+    allow_truncated: bool = False
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.marker, str):  # a list of names (the command line's) is kept as a tuple
+            object.__setattr__(self, "marker", tuple(self.marker))
+        if self.events is not None:
+            object.__setattr__(self, "events", tuple(self.events))
+
+    @classmethod
+    def of(cls, options: MocapOptions | None = None, **keywords: object) -> MocapOptions:
+        """``options`` (default: the defaults) with the fields named in ``keywords`` replaced."""
+        base = cls() if options is None else options
+        unknown = sorted(set(keywords) - {f.name for f in dataclasses.fields(cls)})
+        if unknown:
+            raise TypeError(f"unknown motion-capture option(s) {', '.join(unknown)}")
+        return dataclasses.replace(base, **keywords) if keywords else base
+
+    def changed(self) -> list[str]:
+        """The names of the fields that differ from the defaults."""
+        return [f.name for f in dataclasses.fields(self) if getattr(self, f.name) != f.default]
 
 
 def check_frame(frame: str, up: str, source: str | Path) -> None:
@@ -197,6 +263,8 @@ def speed(position: np.ndarray, dt: float, *, smooth: bool = True) -> np.ndarray
     s = np.linalg.norm(np.diff(p, axis=0), axis=1) / dt
     s = np.append(s, s[-1])
     if smooth and len(s) > 9:
+        import scipy.signal  # here, not at the top: io's table imports this module, a command's start never needs it
+
         nyquist = 0.5 / dt
         cutoff = min(SMOOTHING_CUTOFF_HZ, 0.4 * nyquist)
         sos = scipy.signal.butter(2, cutoff / nyquist, output="sos")
@@ -226,8 +294,8 @@ def _bridge(position: np.ndarray) -> np.ndarray:
     return p
 
 
-def find_reaches(position_m: np.ndarray, dt: float, source: str | Path, *, onset_speed: float = 0.024,
-                 offset_speed: float = 0.040, min_peak_speed: float = 0.1) -> list[Reach]:
+def find_reaches(position_m: np.ndarray, dt: float, source: str | Path, *, onset_speed: float = ONSET_SPEED,
+                 offset_speed: float = OFFSET_SPEED, min_peak_speed: float = MIN_PEAK_SPEED) -> list[Reach]:
     """Reaches in a recording of wrist positions [m], in time order (see the module doc for the rule).
 
     Speeds in m/s. A recording whose smoothed speed never reaches ``min_peak_speed`` has no movement: ValueError.
@@ -237,6 +305,8 @@ def find_reaches(position_m: np.ndarray, dt: float, source: str | Path, *, onset
         raise InputError(f"{source}: recording too short to find a reach ({len(p)} frames)")
     if not np.isfinite(p).any():
         raise InputError(f"{source}: the marker is missing in every frame")
+    import scipy.signal
+
     s = speed(_bridge(p), dt)
     peaks, _ = scipy.signal.find_peaks(s, height=min_peak_speed)
     if s[0] >= min_peak_speed and s[0] >= s[1]:
@@ -310,21 +380,48 @@ def cut_by_events(labels: Sequence[str], frames: Sequence[int], events: tuple[st
     return pairs
 
 
-def trials_from_points(labels: Sequence[str], points: np.ndarray, unit: str, rate: float, source: str | Path, *,
-                       stem: str, marker: str | Sequence[str] = "WRIST", onset_speed: float = 0.024,
-                       offset_speed: float = 0.040, max_gap: int = 10, segment: bool = True, all_reaches: bool = False,
-                       min_peak_speed: float = 0.1, event_frames: list[tuple[int, int]] | None = None,
-                       participant: str | None = None, label: int | None = None, frame_offset: int = 0,
-                       metadata: dict | None = None, frame: Frame = "lab", up: Up = "z",
+def _cuts(pos: np.ndarray, dt: float, source: str | Path, options: MocapOptions,
+          event_frames: list[tuple[int, int]] | None) -> tuple[list[tuple[int, int]], list[float | None]]:
+    """(start, stop) frame pairs (inclusive) to keep, and the speed peak [m/s] of each (None when not cut by speed)."""
+    if event_frames is not None:
+        return list(event_frames), [None] * len(event_frames)
+    if not options.segment:
+        return [(0, len(pos) - 1)], [None]
+    reaches = find_reaches(pos, dt, source, onset_speed=options.onset_speed, offset_speed=options.offset_speed,
+                           min_peak_speed=options.min_peak_speed)
+    chosen = reaches if options.all_reaches else [main_reach(reaches)]
+    return [(r.onset, r.offset) for r in chosen], [r.peak_speed for r in chosen]
+
+
+def _check_cut(a: int, b: int, labels: Sequence[str], idx: Sequence[int], filled: Sequence[np.ndarray],
+               source: str | Path, max_gap: int, frame_offset: int) -> None:
+    """A cut of at least 2 frames with no unfilled gap of any of its markers; else an error naming the frames."""
+    for i, f in zip(idx, filled):
+        bad = ~np.isfinite(f).all(axis=1)
+        if bad[a:b + 1].any():
+            for ra, rb in _runs(bad):
+                if rb > a and ra <= b:
+                    raise InputError(f"{source}: marker {labels[i].strip()} has a gap of {rb - ra} frames "
+                                     f"({frame_offset + ra}-{frame_offset + rb - 1}) inside the cut "
+                                     f"{frame_offset + a}-{frame_offset + b}, longer than max_gap={max_gap} "
+                                     "(or at an end of the recording)")
+    if b - a + 1 < 2:
+        raise InputError(f"{source}: the cut at frame {frame_offset + a} is empty (fewer than 2 frames)")
+
+
+def trials_from_points(labels: Sequence[str], points: np.ndarray, unit: str, rate: float, source: str | Path,
+                       options: MocapOptions, *, stem: str, event_frames: list[tuple[int, int]] | None = None,
+                       frame_offset: int = 0, metadata: dict | None = None,
                        file_frame: str | None = None) -> list[Trial]:
     """The common pipeline of the mocap readers: marker(s) -> gap filling -> metres -> cuts -> frame -> trials.
 
     ``points`` is (n_markers, T, 3) in ``unit`` with NaN for missing samples, ``rate`` in Hz. ``event_frames``
     (inclusive, file-relative frame pairs) replaces speed segmentation when given. A long gap is an error only when
     it overlaps a returned cut. Trial ids: ``stem``, or ``stem_r{k}`` (k from 1) when several reaches are returned.
-    ``frame``/``up``: each cut is moved into the lab frame or kept in the file's (module doc); ``file_frame="lab"``
-    says the file's coordinates are already the lab frame's.
+    ``options.frame``/``up``: each cut is moved into the lab frame or kept in the file's (module doc);
+    ``file_frame="lab"`` says the file's coordinates are already the lab frame's.
     """
+    frame, up = options.frame, options.up
     check_frame(frame, up, source)
     if not rate > 0:
         raise InputError(f"{source}: the point rate must be positive, got {rate}")
@@ -332,40 +429,20 @@ def trials_from_points(labels: Sequence[str], points: np.ndarray, unit: str, rat
     if n_frames == 0:
         raise InputError(f"{source}: empty recording (no frames)")
     dt = 1.0 / float(rate)
-    names = [marker] if isinstance(marker, str) else list(marker)
+    names = [options.marker] if isinstance(options.marker, str) else list(options.marker)
     if not names:
         raise InputError(f"{source}: no marker name given")
     idx = [lookup_marker(labels, n, source) for n in names]
     to_metres(np.zeros(1), unit, source)  # an unknown unit fails before any work
-    filled = [fill_gaps(points[i], max_gap, source, labels[i].strip(), frame_offset=frame_offset, strict=False) for i in idx]
+    filled = [fill_gaps(points[i], options.max_gap, source, labels[i].strip(), frame_offset=frame_offset, strict=False)
+              for i in idx]
     pos = to_metres(np.mean(filled, axis=0), unit, source)
     shown = "+".join(split_label(labels[i])[1] for i in idx)
-    if event_frames is not None:
-        cuts = list(event_frames)
-        peak_speeds = [None] * len(cuts)
-    elif segment:
-        reaches = find_reaches(pos, dt, source, onset_speed=onset_speed, offset_speed=offset_speed,
-                               min_peak_speed=min_peak_speed)
-        chosen = reaches if all_reaches else [main_reach(reaches)]
-        cuts = [(r.onset, r.offset) for r in chosen]
-        peak_speeds = [r.peak_speed for r in chosen]
-    else:
-        cuts = [(0, n_frames - 1)]
-        peak_speeds = [None]
-    subject = participant if participant is not None else split_label(labels[idx[0]])[0]
+    cuts, peak_speeds = _cuts(pos, dt, source, options, event_frames)
+    subject = options.participant if options.participant is not None else split_label(labels[idx[0]])[0]
     trials = []
     for k, ((a, b), pk) in enumerate(zip(cuts, peak_speeds), start=1):
-        for i, f in zip(idx, filled):
-            bad = ~np.isfinite(f).all(axis=1)
-            if bad[a:b + 1].any():
-                for ra, rb in _runs(bad):
-                    if rb > a and ra <= b:
-                        raise InputError(f"{source}: marker {labels[i].strip()} has a gap of {rb - ra} frames "
-                                         f"({frame_offset + ra}-{frame_offset + rb - 1}) inside the cut "
-                                         f"{frame_offset + a}-{frame_offset + b}, longer than max_gap={max_gap} "
-                                         "(or at an end of the recording)")
-        if b - a + 1 < 2:
-            raise InputError(f"{source}: the cut at frame {frame_offset + a} is empty (fewer than 2 frames)")
+        _check_cut(a, b, labels, idx, filled, source, options.max_gap, frame_offset)
         tid = stem if len(cuts) == 1 else f"{stem}_r{k}"
         meta = dict(metadata or {})
         meta.update(source=Path(str(source)).name, marker=shown, first_frame=int(frame_offset + a))
@@ -383,7 +460,7 @@ def trials_from_points(labels: Sequence[str], points: np.ndarray, unit: str, rat
         else:
             meta["frame"] = "file"
         try:
-            trials.append(Trial.from_position(tid, subject, label, dt, cut, **meta))
+            trials.append(Trial.from_position(tid, subject, options.label, dt, cut, **meta))
         except ValueError as e:
             raise InputError(f"{source}: {e}") from None
     return trials

@@ -14,8 +14,8 @@ get the written coordinates back).
 from __future__ import annotations
 
 import csv
-from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -33,26 +33,14 @@ def _blank(row: list[str]) -> bool:
     return all(not c.strip() for c in row)
 
 
-def read_nexus(
-    path: str | Path,
-    *,
-    marker: str | Sequence[str] = "WRIST",
-    onset_speed: float = 0.024,
-    offset_speed: float = 0.040,
-    max_gap: int = 10,
-    segment: bool = True,
-    events: tuple[str, str] | None = None,
-    all_reaches: bool = False,
-    min_peak_speed: float = 0.1,
-    participant: str | None = None,
-    label: int | None = None,
-    frame: mocap.Frame = "lab",
-    up: mocap.Up = "z",
-) -> TrialSet:
-    """Read a Vicon Nexus CSV export as trials [m, m/s, s] (speeds in m/s); options (``frame``, ``up``...) as :func:`read_c3d`."""
+def read_nexus(path: str | Path, options: mocap.MocapOptions | None = None, **keywords: Any) -> TrialSet:
+    """Read a Vicon Nexus CSV export as trials [m, m/s, s] (speeds in m/s); ``options`` and ``keywords`` as
+    :func:`~kinencode.io.c3d.read_c3d`'s (``events`` excepted: an export has none; ``allow_truncated`` has nothing
+    to check: an export does not say how many frames it holds)."""
     path = Path(path)
-    mocap.check_frame(frame, up, path)
-    if events is not None:
+    o = mocap.MocapOptions.of(options, **keywords)
+    mocap.check_frame(o.frame, o.up, path)
+    if o.events is not None:
         raise InputError(f"{path}: a Nexus CSV export has no event block to cut by; use segment=True or a C3D file")
     # "utf-8-sig": a Nexus export may start with a byte-order mark; newline="": CRLF line ends read like LF.
     try:
@@ -114,11 +102,8 @@ def read_nexus(
     if n_frames > 1 and np.any(np.diff(frames) != 1):
         bad = int(np.flatnonzero(np.diff(frames) != 1)[0]) + 1
         raise InputError(f"{path}: line {data_rows[bad][0]}: frame {frames[bad]} does not follow frame {frames[bad - 1]}")
-    trials = mocap.trials_from_points(
-        labels, points, unit, rate, path, stem=path.stem, marker=marker, onset_speed=onset_speed,
-        offset_speed=offset_speed, max_gap=max_gap, segment=segment, all_reaches=all_reaches,
-        min_peak_speed=min_peak_speed, participant=participant, label=label, frame_offset=int(frames[0]) - 1,
-        frame=frame, up=up)
+    trials = mocap.trials_from_points(labels, points, unit, rate, path, o, stem=path.stem,
+                                      frame_offset=int(frames[0]) - 1)
     return TrialSet(trials, name=path.stem)
 
 

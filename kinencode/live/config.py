@@ -3,21 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
-import inspect
 
 from kinencode.errors import InputError
-from kinencode.io.mocap import SMOOTHING_CUTOFF_HZ, TO_METRES, find_reaches
+from kinencode.io.mocap import MIN_PEAK_SPEED, OFFSET_SPEED, ONSET_SPEED, SMOOTHING_CUTOFF_HZ, TO_METRES
 from kinencode.alter.online import OnlineConfig
 
+# The loaders' reach thresholds [m/s] (kinencode.io.mocap's, which find_reaches defaults to): re-exported here.
 __all__ = ["MIN_PEAK_SPEED", "OFFSET_SPEED", "ONSET_SPEED", "LiveConfig"]
-
-_FIND = inspect.signature(find_reaches).parameters
-ONSET_SPEED = float(_FIND["onset_speed"].default)
-"""[m/s] the loaders' onset threshold (read from :func:`find_reaches` so the two never disagree)."""
-OFFSET_SPEED = float(_FIND["offset_speed"].default)
-"""[m/s] the loaders' offset threshold."""
-MIN_PEAK_SPEED = float(_FIND["min_peak_speed"].default)
-"""[m/s] the loaders' minimum peak speed of a reach."""
 
 
 @dataclasses.dataclass(frozen=True)

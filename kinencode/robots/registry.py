@@ -12,12 +12,14 @@ from __future__ import annotations
 import dataclasses
 import functools
 import importlib.metadata
-import xml.etree.ElementTree as ET
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pinocchio as pin
 from kinencode.errors import InputError
+
+if TYPE_CHECKING:  # Pinocchio is imported where a model is built: the command line reads ROBOTS' names without it
+    import pinocchio as pin
 
 __all__ = ["ROBOTS", "Robot", "RobotSpec", "erd_root", "load_robot", "robot_names"]
 
@@ -33,7 +35,8 @@ class RobotSpec:
         ee_frame: The frame that follows the wrist path.
         q_home: Home posture of ``joints`` [rad], end effector mid-workspace: the IK's first guess and its
             null-space target.
-        lab_in_base: The lab frame expressed in the robot's base (URDF root) frame: p_base = lab_in_base * p_lab.
+        lab_in_base: The lab frame expressed in the robot's base (URDF root) frame: p_base = lab_in_base * p_lab;
+            a ``pin.SE3`` or its 4x4 homogeneous matrix (rows), as the registry writes it.
         locked: Posture [rad] of locked joints that are not at 0, as (joint name, value) pairs.
         description: One line for menus.
     """
@@ -43,19 +46,24 @@ class RobotSpec:
     joints: tuple[str, ...]
     ee_frame: str
     q_home: tuple[float, ...]
-    lab_in_base: pin.SE3
+    lab_in_base: pin.SE3 | tuple[tuple[float, ...], ...]
     locked: tuple[tuple[str, float], ...] = ()
     description: str = ""
 
 
-def _base_in_lab(xyz: tuple[float, float, float], rotation: np.ndarray) -> pin.SE3:
-    """The lab frame in the base frame, from the base's position [m] and orientation in the lab."""
-    return pin.SE3(np.asarray(rotation, dtype=np.float64), np.asarray(xyz, dtype=np.float64)).inverse()
+def _base_in_lab(xyz: tuple[float, float, float], rotation: np.ndarray) -> tuple[tuple[float, ...], ...]:
+    """The lab frame in the base frame (4x4 homogeneous, rows), from the base's position [m] and orientation in the
+    lab: the inverse of (rotation, xyz)."""
+    r = np.asarray(rotation, dtype=np.float64)
+    m = np.eye(4)
+    m[:3, :3], m[:3, 3] = r.T, -r.T @ np.asarray(xyz, dtype=np.float64)
+    return tuple(tuple(float(v) for v in row) for row in m)
 
 
 def _yaw(angle: float) -> np.ndarray:
     """Rotation about the lab's z (up) axis [rad]."""
-    return pin.utils.rotate("z", angle)
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 # The arms stand on the table behind the start, facing forward (their base x axis along the lab's y axis), the way
@@ -144,6 +152,8 @@ def erd_root() -> Path:
 
 def _mesh_files(urdf: Path, package_dir: Path) -> list[Path]:
     """Every mesh file a URDF refers to, resolved (package:// against ``package_dir``, else against the URDF)."""
+    import xml.etree.ElementTree as ET
+
     paths = []
     for mesh in ET.parse(urdf).getroot().iter("mesh"):
         name = mesh.get("filename", "")
@@ -213,6 +223,8 @@ class Robot:
 
     def fk(self, q: np.ndarray) -> np.ndarray:
         """Lab-frame end-effector position(s) [m] of posture(s) q: (nq,) -> (3,), (T, nq) -> (T, 3)."""
+        import pinocchio as pin
+
         q = np.asarray(q, dtype=np.float64)
         qs = np.atleast_2d(q)
         data = self.model.createData()
@@ -228,9 +240,18 @@ class Robot:
         return self.lab_in_base.inverse()
 
 
+def _se3(placement: pin.SE3 | tuple[tuple[float, ...], ...]) -> pin.SE3:
+    """A spec's placement as a ``pin.SE3`` (a copy)."""
+    import pinocchio as pin
+
+    return pin.SE3(placement) if isinstance(placement, pin.SE3) else pin.SE3(np.array(placement, dtype=np.float64))
+
+
 @functools.lru_cache(maxsize=None)
 def load_robot(name: str) -> Robot:
     """Build (once per process) the reduced model, data and geometry of a registered robot."""
+    import pinocchio as pin
+
     if name not in ROBOTS:
         raise InputError(f"unknown robot {name!r}; registered robots: {', '.join(ROBOTS)}")
     spec = ROBOTS[name]
@@ -267,4 +288,4 @@ def load_robot(name: str) -> Robot:
     joint_names = tuple(model.names[j] for j in range(1, model.njoints))
     return Robot(spec=spec, model=model, data=model.createData(), visual_model=visual_model,
                  collision_model=collision_model, ee_frame_id=model.getFrameId(spec.ee_frame), q_home=q_home,
-                 lab_in_base=spec.lab_in_base, joint_names=joint_names, full_model=full, q_full=q_full)
+                 lab_in_base=_se3(spec.lab_in_base), joint_names=joint_names, full_model=full, q_full=q_full)
