@@ -89,14 +89,18 @@ def read(path: str | Path, options: MocapOptions | None = None, **keywords: Any)
     """Read a study in any format of :data:`READERS`: tidy CSV, Vicon Nexus CSV, C3D or MATLAB (.mat).
 
     ``options`` (a :class:`~kinencode.io.mocap.MocapOptions`), with any of its fields replaced by ``keywords``
-    (marker, thresholds, frame, allow_truncated...), go to the motion-capture readers; the other formats refuse them.
+    (marker, thresholds, frame, allow_truncated...), go to the motion-capture readers, and any other keyword to the
+    reader itself (C3D: ``timeout``); the other formats refuse them.
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
     reader = reader_for(path)
     if reader.mocap:
-        return reader.function()(path, MocapOptions.of(options, **keywords))
+        fields = {f.name for f in dataclasses.fields(MocapOptions)}
+        extra = {k: v for k, v in keywords.items() if k not in fields}  # the reader's own (C3D: timeout)
+        chosen = MocapOptions.of(options, **{k: v for k, v in keywords.items() if k in fields})
+        return reader.function()(path, chosen, **extra)
     given = sorted(set(keywords) | set(options.changed() if options is not None else ()))
     if given:
         raise InputError(f"{path}: the option(s) {', '.join(given)} apply only to motion-capture files "

@@ -47,8 +47,9 @@ def _one_line(message: str) -> str:
     return message
 
 
-def _section_frames(section: bytes, order: str) -> int | None:
-    """POINT:FRAMES of a C3D parameter section (after its 4-byte head), or None when it is absent or unreadable."""
+def _section_frames(section: bytes, order: str, dec: bool) -> int | None:
+    """POINT:FRAMES of a C3D parameter section (after its 4-byte head), or None when it is absent or unreadable
+    (or a DEC float, which is no IEEE float)."""
     groups: dict[int, str] = {}
     params: list[tuple[int, str, int]] = []
     pos = 0
@@ -68,7 +69,7 @@ def _section_frames(section: bytes, order: str) -> int | None:
         if name == "FRAMES" and groups.get(gid) == "POINT":
             kind, n_dims = struct.unpack_from("bB", section, at)
             at += 2 + n_dims
-            codes = {1: "B", 2: "H", 4: "f"}  # 16-bit counts above 32767 are written unsigned
+            codes = {1: "B", 2: "H"} if dec else {1: "B", 2: "H", 4: "f"}  # 16-bit counts above 32767: unsigned
             return int(struct.unpack_from(order + codes[kind], section, at)[0]) if kind in codes else None
     return None
 
@@ -89,7 +90,7 @@ def promised_frames(path: str) -> int | None:
         order = ">" if processor == 3 else "<"
         first, last = struct.unpack_from(order + "HH", head, 6)
         counts = [last - first + 1] if last >= first >= 1 else []
-        frames = None if processor == 2 else _section_frames(section[4:4 + max(section[2], 1) * 512 - 4], order)
+        frames = _section_frames(section[4:4 + max(section[2], 1) * 512 - 4], order, dec=processor == 2)
         if frames is not None and frames > 0:
             counts.append(frames)
     except (OSError, IndexError, KeyError, ValueError, struct.error, OverflowError):
