@@ -144,3 +144,15 @@ def test_a_tidy_csv_refuses_the_flag(tmp_path):
     io.write(read_c3d(VICON), study)
     with pytest.raises(InputError, match=r"s\.csv: the option\(s\) allow_truncated apply only to motion-capture"):
         load_study(study, allow_truncated=True)
+
+
+def test_every_command_with_data_takes_the_flag():
+    import inspect
+
+    from kinencode.cli.live import live_replay
+    from kinencode.cli.main import COMMANDS
+
+    with_data = [f for f in (*COMMANDS.values(), live_replay) if "data" in inspect.signature(f).parameters]
+    assert {f.__name__ for f in with_data} >= {"train", "rank", "evaluate", "alter", "serve", "export", "publish",
+                                               "live_replay"}
+    assert [f.__name__ for f in with_data if "allow_truncated" not in inspect.signature(f).parameters] == []

@@ -108,6 +108,7 @@ def live_replay(
     speed: float = 1.0,
     loop: bool = False,
     machine_only: bool = False,
+    allow_truncated: bool = False,
 ) -> None:
     """Publish recorded trials at their real rate (LSL outlet or TCP client), to drive `kinencode live run`.
 
@@ -124,6 +125,7 @@ def live_replay(
         speed: playback speed (1 = real time).
         loop: replay until Ctrl-C.
         machine_only: keep LSL on this machine (resolve scope machine, loopback only).
+        allow_truncated: a C3D study cut short (fewer frames than it says): read the frames it holds, with a warning.
     """
     from kinencode.defaults import load_study
     from kinencode.live.replay import replay, replay_signal
@@ -132,7 +134,7 @@ def live_replay(
         from kinencode.live.transport_lsl import machine_only_config
 
         machine_only_config()
-    study = load_study(data)
+    study = load_study(data, allow_truncated=allow_truncated)
     trials = [study.by_id(t) for t in trial] if trial else [t for t in study if t.label != 1][:5]
     values, dt = replay_signal(trials, kind, rest_s=rest)
     print(f"kinencode live replay: {len(trials)} trial(s), {len(values)} samples at {1 / dt:g} Hz over {transport}", flush=True)
