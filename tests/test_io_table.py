@@ -101,7 +101,8 @@ def test_a_format_without_options_refuses_them(monkeypatch, tmp_path):
 def test_an_unknown_suffix_lists_the_table(tmp_path):
     path = tmp_path / "x.trc"
     path.write_text("")
-    with pytest.raises(InputError, match=r"x\.trc: unknown format '\.trc' \(readable: \.csv, \.csv\.gz, \.c3d, \.mat\)"):
+    readable = r"\(readable: \.csv, \.csv\.gz, \.c3d, \.mat\)"
+    with pytest.raises(InputError, match=rf"x\.trc: unknown format '\.trc' {readable}"):
         io.read(path)
 
 

@@ -13,7 +13,8 @@ Writing: one trial per file, one point ``Participant:MARKER`` in ``units`` at ``
 (``c``, ``eps``...) as analog channels at the point rate (:func:`read_c3d_analogs`), the label in ``KINENCODE:LABEL``,
 the frame in ``KINENCODE:FRAME``.
 
-The full rules (missing points, events, truncated files, analog scaling): docs/design.md, "C3D files".
+The full rules (missing points, events, analog scaling): docs/design.md, "C3D files"; truncated files:
+docs/readers.md.
 """
 
 from __future__ import annotations

@@ -7,7 +7,8 @@ the task cannot read (the message names the shown path), or ``("error", tracebac
 A task is ``"module:function"``, named by the format's reader (its module; :data:`kinencode.io.READERS` lists the
 formats), imported at its first use and called as ``function(path)``; an :class:`~kinencode.errors.InputError` it
 raises is the file's fault. The one task without a module, ``"c3d"``, is this module's :func:`c3d`: it needs numpy
-and ezc3d only, so that a C3D read never waits for kinencode's imports (0.7 s) here. The process exits when its
+and ezc3d only, so that a C3D read never waits for kinencode's imports here (measured on a loaded machine:
+numpy and ezc3d 0.35-0.5 s, then ``kinencode.io.c3d`` 1.3-2.1 s more). The process exits when its
 request pipe closes, which is also what happens when the reading process dies.
 """
 
