@@ -6,12 +6,16 @@ from pathlib import Path
 from typing import Literal
 
 from kinencode.alter.registry import online_methods
+from kinencode.robots.registry import ROBOTS
 
 __all__ = ["LiveMethodName", "live_replay", "live_run"]
 
 LiveMethodName = Literal[("auto", *online_methods())]  # type: ignore[valid-type]
 """``--method``'s choices: auto and the online methods of :data:`kinencode.alter.registry.METHODS`, read when this
 module is imported."""
+
+RobotOrNone = Literal[(*ROBOTS, "none")]  # type: ignore[valid-type]
+"""A name of :data:`kinencode.robots.registry.ROBOTS`, or "none" (no IK)."""
 
 
 def live_run(
@@ -24,7 +28,7 @@ def live_run(
     unit: Literal["mm", "cm", "m"] | None = None,
     e_des: Literal[0, 1] = 1,
     method: LiveMethodName = "auto",
-    robot: Literal["panda", "ur5", "xarm7", "avatar", "none"] = "panda",
+    robot: RobotOrNone = "panda",
     host: str = "127.0.0.1",
     port: int = 7007,
     out_port: int = 7008,
@@ -116,6 +120,7 @@ def live_replay(
     speed: float = 1.0,
     loop: bool = False,
     machine_only: bool = False,
+    allow_truncated: bool = False,
 ) -> None:
     """Publish recorded trials at their real rate (LSL outlet or TCP client), to drive `kinencode live run`.
 
@@ -132,6 +137,7 @@ def live_replay(
         speed: playback speed (1 = real time).
         loop: replay until Ctrl-C.
         machine_only: keep LSL on this machine (resolve scope machine, loopback only).
+        allow_truncated: a C3D study cut short (fewer frames than it says): read the frames it holds, with a warning.
     """
     from kinencode.defaults import load_study
     from kinencode.live.replay import replay, replay_signal
@@ -140,7 +146,7 @@ def live_replay(
         from kinencode.live.transport_lsl import machine_only_config
 
         machine_only_config()
-    study = load_study(data)
+    study = load_study(data, allow_truncated=allow_truncated)
     trials = [study.by_id(t) for t in trial] if trial else [t for t in study if t.label != 1][:5]
     values, dt = replay_signal(trials, kind, rest_s=rest)
     print(f"kinencode live replay: {len(trials)} trial(s), {len(values)} samples at {1 / dt:g} Hz over {transport}", flush=True)
