@@ -1,4 +1,5 @@
-# Everything from nothing into .venv: `make demo` runs the app, `make test` the tests, `make bench` the benchmarks.
+# Everything from nothing into .venv: `make demo` runs the app, `make test` the tests, `make bench` the benchmarks,
+# `make lint` ruff (its rules in pyproject.toml).
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
@@ -6,7 +7,7 @@ STAMP := $(VENV)/.installed
 # jsPsych for the exported browser experiment, at the versions package-lock.json pins (never copied into the repository).
 JSPSYCH := node_modules/.package-lock.json
 
-.PHONY: setup demo test bench clean
+.PHONY: setup demo test bench lint clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -31,6 +32,9 @@ test: $(STAMP) $(JSPSYCH)
 
 bench: $(STAMP)
 	$(BIN)/kinencode bench --json bench.json
+
+lint: $(STAMP)
+	$(BIN)/ruff check kinencode app tests examples docs
 
 clean:
 	rm -rf $(VENV) node_modules

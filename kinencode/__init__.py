@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 from kinencode.errors import InputError
 from kinencode.trials import CONTRASTS, Contrast, Trial, TrialSet
 
-__version__ = "0.1.0"
+__version__ = "0.3.0"  # the one source (pyproject reads it); raised as the outputs change
 
 _LAZY = {
     "load_study": "kinencode.defaults", "load_bundle": "kinencode.defaults",

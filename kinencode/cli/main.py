@@ -722,12 +722,17 @@ def _condensed(box: str) -> str:
     return " ".join(kept)
 
 
-DESCRIPTION = "Encode information in the kinematics of reach-to-grasp movements."
+DESCRIPTION = "Encode information in the kinematics of reach-to-grasp movements (`kinencode --version`: the version)."
 
 
 def entrypoint(argv: list[str] | None = None) -> None:
     """The console script: dispatch to a subcommand; bad input is one line and exit 2, a bug exit 1."""
     args = sys.argv[1:] if argv is None else argv
+    if args in (["--version"], ["-V"]):  # before tyro: the subcommand parser has no top-level flags of its own
+        import kinencode
+
+        print(f"kinencode {kinencode.__version__}")
+        return
     cmd = next((a for a in args if a in COMMANDS), "")
     try:
         _parse_and_run(args)
