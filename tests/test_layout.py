@@ -141,10 +141,21 @@ def _entries(picture: str) -> dict[str, str]:
     return out
 
 
-@pytest.mark.parametrize("page", ["README.md", "docs/design.md"])
-def test_the_layout_pictures_match_the_tree(page):
-    """Every path a picture names exists; every package is there, with each of its modules named under it or in
-    its description."""
+LAYOUT_PAGE = "docs/design.md"
+"""The one page with a picture of the layout (issue 35: two pictures drifted apart)."""
+
+
+def test_there_is_one_picture_of_the_layout():
+    """Only docs/design.md draws the tree; the README and the other pages link to it."""
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    drawn = [p.relative_to(ROOT).as_posix() for p in pages if "```\nkinencode/" in p.read_text()]
+    assert drawn == [LAYOUT_PAGE], f"pictures of the layout in {drawn}; keep the one in {LAYOUT_PAGE}"
+
+
+@pytest.mark.parametrize("page", [LAYOUT_PAGE])
+def test_the_layout_picture_matches_the_tree(page):
+    """Every path the picture names exists; every package is there, with each of its modules named under it or in
+    its description; every top-level folder and every example is named."""
     entries = _entries(_picture(ROOT / page))
     missing = [name for name in entries if not (ROOT / name).exists()]
     assert not missing, f"{page} names what is not in the tree: {missing}"
@@ -157,6 +168,12 @@ def test_the_layout_pictures_match_the_tree(page):
                 continue
             if module.name != "__init__.py":
                 assert folder + module.name in entries or module.stem in known, f"{page}: {folder}{module.name}"
+    top = ("kinencode/", "app/", "assets/", "docs/", "examples/", "tests/")
+    assert not [f for f in top if f not in entries], f"{page} leaves out top-level folders"
+    described = " ".join(v for k, v in entries.items() if k.startswith("examples/"))
+    examples = sorted(p.name for p in (ROOT / "examples").glob("[0-9][0-9]_*.py"))
+    assert not [e for e in examples if "examples/" + e not in entries and e not in described], \
+        f"{page} leaves out examples"
 
 
 # The import graph: every import of the library and the app, at module level, inside functions and under

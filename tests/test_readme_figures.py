@@ -1,5 +1,6 @@
-"""The README's evaluation tables are what `kinencode evaluate --markdown` prints on the embedded bundle and study,
-character for character (issue 21: every figure from a command the README names)."""
+"""The results page's evaluation tables (docs/results.md, linked from the README) are what `kinencode evaluate
+--markdown` prints on the embedded bundle and study, character for character (issue 21: every figure from a command
+the page names)."""
 
 from __future__ import annotations
 
@@ -8,14 +9,15 @@ from pathlib import Path
 
 import pytest
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "docs" / "results.md"
 
 
 def readme_block(e_des: int) -> str:
-    """The README's block between ``<!-- evaluate e_des=N -->`` and ``<!-- /evaluate -->``."""
-    text = README.read_text()
+    """The results page's block between ``<!-- evaluate e_des=N -->`` and ``<!-- /evaluate -->``."""
+    text = RESULTS.read_text()
     m = re.search(rf"<!-- evaluate e_des={e_des} [^>]*-->\n(.*?)\n<!-- /evaluate -->", text, re.S)
-    assert m, f"README.md has no evaluation block for e_des={e_des}"
+    assert m, f"{RESULTS} has no evaluation block for e_des={e_des}"
     return m.group(1).strip()
 
 
@@ -56,11 +58,11 @@ def test_the_readme_seed_table_row_of_the_embedded_bundle_is_evaluates(reports, 
     """Seed 0's row of the table over seeds (docs/seed_table.py) is the embedded bundle's report."""
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location("seed_table", README.parent / "docs" / "seed_table.py")
+    spec = importlib.util.spec_from_file_location("seed_table", ROOT / "docs" / "seed_table.py")
     seed_table = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(seed_table)
-    m = re.search(r"<!-- seed table [^>]*-->\n(.*?)\n<!-- /seed table -->", README.read_text(), re.S)
-    assert m, "README.md has no seed table"
+    m = re.search(r"<!-- seed table [^>]*-->\n(.*?)\n<!-- /seed table -->", RESULTS.read_text(), re.S)
+    assert m, f"{RESULTS} has no seed table"
     row = next(line for line in m.group(1).splitlines() if line.startswith("| 0 |"))
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[1 if e_des == 1 else 2] == seed_table._cell(reports(e_des))
