@@ -30,6 +30,12 @@ def test_the_version_is_one_literal_that_setuptools_reads_without_importing():
              and [getattr(t, "id", None) for t in n.targets] == ["__version__"]]
     assert found == [kinencode.__version__] and re.fullmatch(r"\d+\.\d+\.\d+", found[0])
     assert kinencode.__version__ == "0.3.0"  # this round's outputs (issue 35)
+    # What a wheel's isolated build does: setuptools and nothing else, numpy unimportable.
+    code = ("import sys; sys.modules['numpy'] = None; from setuptools.config.expand import read_attr; "
+            "print(read_attr('kinencode.__version__', {'kinencode': 'kinencode'}, sys.argv[1])); "
+            "assert 'kinencode' not in sys.modules")
+    done = subprocess.run([sys.executable, "-c", code, str(ROOT)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.strip() == kinencode.__version__, done.stderr
 
 
 def test_the_installed_metadata_says_the_same_version():
