@@ -3,11 +3,12 @@
 This is what a game engine or an XR client does (docs/live.md). The example starts ``kinencode live run --source
 tcp`` as a subprocess on free ports of 127.0.0.1, then, as the client:
 
-- connects to the output port, where every input sample comes back altered, one for one:
-  ``X=<mm> Y=<mm> Z=<mm>; <delta_t s>; C=<c> EPS=<ε̂> REACH=<k> FLAGS=<bits> SEQ=<n>``;
-- connects to the input port and sends a recorded trial of the embedded study as a mocap system would, one line per
-  sample, ``X=<mm> Y=<mm> Z=<mm>; <delta_t s>``, at ``--speed`` times real time, with the hand still before and
-  after the reach (the engine cuts the reach from the stream by its speed);
+- connects to the output port, where every input sample comes back altered, one for one, its SEQ the input
+  sample's number: ``X=<mm> Y=<mm> Z=<mm>; <delta_t s>; C=<c> EPS=<ε̂> REACH=<k> FLAGS=<bits> SEQ=<n>``;
+- connects to the input port, holds the hand still until the engine answers (it sends nothing to an output
+  client before it has taken it), then sends a recorded trial of the embedded study as a mocap system would, one
+  line per sample, ``X=<mm> Y=<mm> Z=<mm>; <delta_t s>``, at ``--speed`` times real time, with the hand still
+  before and after the reach (the engine cuts the reach from the stream by its speed);
 - writes what came back as a CSV, and stops the engine with Ctrl-C's signal (it prints its counts).
 
     python examples/04_live_tcp_client.py --out live/
@@ -35,8 +36,8 @@ TIMEOUT_S = 60.0
 OUT_LINE = re.compile(r"X=(\S+) Y=(\S+) Z=(\S+); (\S+); C=(\S+) EPS=(\S+) REACH=(\S+) FLAGS=(\S+) SEQ=(\S+)")
 
 
-def start_engine(e_des: int) -> tuple[subprocess.Popen, dict[str, int], threading.Event]:
-    """`kinencode live run` on free TCP ports; its ports, and an event set once it has taken our output connection."""
+def start_engine(e_des: int) -> tuple[subprocess.Popen, dict[str, int]]:
+    """`kinencode live run` on free TCP ports of 127.0.0.1, and its ports, once it listens."""
     cmd = [sys.executable, "-m", "kinencode", "live", "run", "--source", "tcp", "--port", "0", "--out-port", "0",
            "--robot", "none", "--e-des", str(e_des), "--duration", str(10 * TIMEOUT_S)]
     engine = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -45,28 +46,55 @@ def start_engine(e_des: int) -> tuple[subprocess.Popen, dict[str, int], threadin
         engine.kill()
         raise SystemExit(f"kinencode live run did not start: {up}{engine.stderr.read()}")
     print(up.strip())
-    taken = threading.Event()
-
-    def drain_log() -> None:  # the engine logs on stderr; read it so that its pipe never fills
-        for line in engine.stderr:
-            if "TCP output client" in line:
-                taken.set()
-
-    threading.Thread(target=drain_log, daemon=True).start()
-    return engine, {k: int(v) for k, v in re.findall(r"(input|output) port (\d+)", up)}, taken
+    # The engine logs on stderr: read it, so that its pipe never fills.
+    threading.Thread(target=lambda: engine.stderr.read(), daemon=True).start()
+    return engine, {k: int(v) for k, v in re.findall(r"(input|output) port (\d+)", up)}
 
 
-def read_lines(sock: socket.socket, n: int, lines: list[str], done: threading.Event) -> None:
-    """Collect output lines until n have come (or the engine closes the connection)."""
-    buf = b""
-    while len(lines) < n:
-        chunk = sock.recv(1 << 16)
-        if not chunk:
-            break
-        buf += chunk
-        *complete, buf = buf.split(b"\n")
-        lines.extend(x.decode() for x in complete if x.strip())
-    done.set()
+class Answers:
+    """The output lines, by SEQ (the input sample each answers), collected by a thread of their own."""
+
+    def __init__(self, sock: socket.socket) -> None:
+        self.by_seq: dict[int, tuple[str, ...]] = {}
+        self.changed = threading.Condition()
+        threading.Thread(target=self._read, args=(sock,), daemon=True).start()
+
+    def _read(self, sock: socket.socket) -> None:
+        buf = b""
+        while chunk := sock.recv(1 << 16):
+            *complete, buf = (buf + chunk).split(b"\n")
+            with self.changed:
+                for line in complete:
+                    if m := OUT_LINE.match(line.decode()):
+                        self.by_seq[int(m.group(9))] = m.groups()
+                self.changed.notify_all()
+
+    def wait_for(self, seq: int, timeout: float) -> bool:
+        """Block until the answer to input sample ``seq`` has come (or ``timeout`` [s]); whether it has."""
+        with self.changed:
+            return self.changed.wait_for(lambda: seq in self.by_seq, timeout)
+
+
+def stream(wrist_in: socket.socket, answers: Answers, wrist_mm: np.ndarray, dt: float, speed: float) -> int:
+    """Send the wrist path at ``speed`` times real time; returns the SEQ of its first sample.
+
+    The engine takes an output connection on a clock of its own, and sends nothing to a client it has not taken
+    yet. So the client first holds the hand still, one sample per period, until one of them is answered; the path
+    proper starts after it (its first sample is SEQ = the number of samples sent before it)."""
+    period = dt / speed
+    line = f"X={wrist_mm[0, 0]:.3f} Y={wrist_mm[0, 1]:.3f} Z={wrist_mm[0, 2]:.3f}; {dt}\n".encode()
+    sent = 0
+    while not answers.by_seq:
+        if sent * period > TIMEOUT_S:
+            raise SystemExit("the engine never answered on its output port")
+        wrist_in.sendall(line)
+        sent += 1
+        answers.wait_for(sent - 1, period)  # paces the still hand, and ends the wait as soon as one is answered
+    t0 = time.perf_counter()
+    for i, (x, y, z) in enumerate(wrist_mm):
+        wrist_in.sendall(f"X={x:.3f} Y={y:.3f} Z={z:.3f}; {dt}\n".encode())
+        time.sleep(max(0.0, t0 + (i + 1) * period - time.perf_counter()))  # the client's clock
+    return sent
 
 
 def main(out: Path = Path("live"), trial: str | None = None, e_des: int = 1, speed: float = 4.0,
@@ -86,28 +114,23 @@ def main(out: Path = Path("live"), trial: str | None = None, e_des: int = 1, spe
     wrist_mm = 1000 * np.concatenate([np.repeat(person.position[:1], rest, 0), person.position,
                                       np.repeat(person.position[-1:], rest, 0)])
 
-    engine, ports, taken = start_engine(e_des)
-    lines: list[str] = []
-    done = threading.Event()
+    engine, ports = start_engine(e_des)
     try:
-        output = socket.create_connection(("127.0.0.1", ports["output"]), timeout=TIMEOUT_S)
-        if not taken.wait(TIMEOUT_S):  # what the engine sends before it took the connection would be lost
-            raise SystemExit("the engine never took the output connection")
-        threading.Thread(target=read_lines, args=(output, len(wrist_mm), lines, done), daemon=True).start()
-        with socket.create_connection(("127.0.0.1", ports["input"]), timeout=TIMEOUT_S) as wrist_in:
-            t0 = time.perf_counter()
-            for i, (x, y, z) in enumerate(wrist_mm):
-                wrist_in.sendall(f"X={x:.3f} Y={y:.3f} Z={z:.3f}; {person.dt}\n".encode())
-                time.sleep(max(0.0, t0 + (i + 1) * person.dt / speed - time.perf_counter()))  # the client's clock
-            if not done.wait(TIMEOUT_S):
-                raise SystemExit(f"the engine answered {len(lines)} of {len(wrist_mm)} samples")
-        output.close()
+        with socket.create_connection(("127.0.0.1", ports["output"]), timeout=TIMEOUT_S) as output, \
+                socket.create_connection(("127.0.0.1", ports["input"]), timeout=TIMEOUT_S) as wrist_in:
+            answers = Answers(output)
+            first = stream(wrist_in, answers, wrist_mm, person.dt, speed)
+            if not answers.wait_for(first + len(wrist_mm) - 1, TIMEOUT_S):
+                raise SystemExit(f"the engine answered {len(answers.by_seq)} of {first + len(wrist_mm)} samples")
     finally:
         engine.send_signal(signal.SIGINT)  # Ctrl-C: the engine stops and prints its counts
-        tail, _ = engine.communicate(timeout=TIMEOUT_S)
-    print(tail.strip())
+        print(engine.communicate(timeout=TIMEOUT_S)[0].strip())
 
-    rows = [OUT_LINE.match(line).groups() for line in lines]
+    seqs = range(first, first + len(wrist_mm))
+    missing = [s for s in seqs if s not in answers.by_seq]
+    if missing:
+        raise SystemExit(f"no answer to samples {missing}: the engine answers every sample once")
+    rows = [answers.by_seq[s] for s in seqs]
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"{person.id}_live.csv"
     with path.open("w", newline="") as f:
@@ -119,9 +142,10 @@ def main(out: Path = Path("live"), trial: str | None = None, e_des: int = 1, spe
     in_reach = np.array([int(r[6]) for r in rows]) >= 0
     moved = np.linalg.norm(np.array([[float(v) for v in r[:3]] for r in rows]) - wrist_mm, axis=1)
     eps = np.array([float(r[5]) for r in rows])[in_reach]
-    print(f"sent {len(wrist_mm)} samples of {person.id}, got {len(rows)} back; {int(in_reach.sum())} in a reach, "
-          f"c down to {c.min():.3f}, ε̂ at its last sample {eps[-1] if len(eps) else float('nan'):.3f}; the altered "
-          f"wrist up to {moved.max():.0f} mm from the person's; wrote {path}")
+    print(f"sent {first} still samples until the engine answered, then {len(wrist_mm)} samples of {person.id}, each "
+          f"answered; {int(in_reach.sum())} in a reach, c down to {c.min():.3f}, ε̂ at its last sample "
+          f"{eps[-1] if len(eps) else float('nan'):.3f}; the altered wrist up to {moved.max():.0f} mm from the "
+          f"person's; wrote {path}")
 
 
 if __name__ == "__main__":

@@ -124,8 +124,9 @@ def test_04_a_tcp_client_gets_every_sample_back_altered(tmp_path):
     person = kinencode.load_study().by_id("P006_T003")
     rows = _rows(out / "P006_T003_live.csv")
     rest = int(round(1.6 / person.dt))
-    assert len(rows) == person.n_samples + 2 * rest  # one output line per input line
-    assert [int(r["seq"]) for r in rows] == list(range(len(rows)))
+    first = int(re.search(r"sent (\d+) still samples until the engine answered", printed).group(1))
+    assert len(rows) == person.n_samples + 2 * rest  # one output line per input line, each by its number
+    assert [int(r["seq"]) for r in rows] == list(range(first, first + len(rows)))
     sent = np.array([[float(r[k]) for k in ("x_in_mm", "y_in_mm", "z_in_mm")] for r in rows])
     np.testing.assert_allclose(sent[rest: rest + person.n_samples], 1000 * person.position, atol=1e-3)
     reach = np.array([int(r["reach"]) for r in rows]) >= 0
@@ -134,8 +135,8 @@ def test_04_a_tcp_client_gets_every_sample_back_altered(tmp_path):
     assert (c[:rest // 2] == 1).all() and not reach[:rest // 2].any()  # the still hand before it was not
     got = np.array([[float(r[k]) for k in ("x_mm", "y_mm", "z_mm")] for r in rows])
     assert np.abs(got[reach] - sent[reach]).max() > 1.0  # the altered wrist left the person's path
-    m = re.search(r"samples_in=(\d+), samples_out=(\d+)", printed)
-    assert m and int(m.group(1)) == int(m.group(2)) == len(rows)
+    m = re.search(r"samples_in=(\d+), samples_out=(\d+)", printed)  # the engine's own counts, at Ctrl-C
+    assert m and int(m.group(1)) == int(m.group(2)) == first + len(rows)
 
 
 def test_05_fits_a_model_of_a_study_csv_and_samples_a_study_from_it(tmp_path):
