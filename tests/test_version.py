@@ -56,8 +56,8 @@ def test_alter_is_the_function_even_after_its_subpackage_is_imported():
     from kinencode.alter.registry import alter
 
     assert kinencode.alter is alter and callable(kinencode.alter)
-    code = "import kinencode; kinencode.load_bundle(); import kinencode.alter.retime; print(kinencode.alter.__module__)"
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    code = "import kinencode.alter.registry, kinencode.alter.alteration; print(kinencode.alter.__module__)"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.stdout.strip() == "kinencode.alter.registry", done.stderr
 
 
