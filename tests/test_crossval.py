@@ -15,17 +15,13 @@ from kinencode.model.crossval import CVConfig, cross_validate, participant_folds
 
 @pytest.fixture(scope="module")
 def small_study():
-    """Six of the embedded study's participants, 15 labelled reaches of each class each."""
+    """Six of the embedded study's participants, every labelled reach of theirs."""
     from kinencode.defaults import load_study
     from kinencode.trials import TrialSet
 
     study = load_study().labelled()
     people = sorted(set(study.participants.tolist()))[:6]
-    kept = []
-    for p in people:
-        for label in (0, 1):
-            kept += [t for t in study if t.participant == p and t.label == label][:15]
-    return TrialSet(kept, name="small")
+    return TrialSet([t for t in study if t.participant in people], name="small")
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +29,7 @@ def config():
     from kinencode.model.encoder import EncoderConfig
 
     return CVConfig(k=3, corrector=False, permutations=5,
-                    encoder=EncoderConfig(repetitions=1, max_epochs=200, patience=30, seed=0))
+                    encoder=EncoderConfig(repetitions=1, patience=300, seed=0))
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +64,8 @@ def test_the_report_tests_every_participant_once_and_pools_their_trials(cv_run, 
         pooled = sum(v["usable_rate"] * v["n"] for v in m["per_participant"].values()) / m["n"]
         assert m["usable_rate"] == pytest.approx(pooled)
         assert sum(f["n"] for f in m["per_fold"]) == m["n"]
-        for rate in ("usable_rate", "success_rate", "final_position_rate", "plausible_rate", "judge_encodes"):
+        for rate in ("usable_rate", "success_rate", "final_position_rate", "plausible_rate", "judge_encodes",
+                     "discriminability"):
             low, high = m[f"{rate}_ci"]
             assert low <= m[rate] + 1e-12 and m[rate] <= high + 1e-12, (name, rate)
         assert 0.0 <= m["discriminability"] <= 1.0 and 0.0 < m["discriminability_p"] <= 1.0

@@ -259,14 +259,16 @@ def pooled_report(study: TrialSet, results: Sequence[FoldResult], config: CVConf
         balanced = judge.identity_balanced(
             judge.Judged(pooled.velocities, pooled.participants, [frozenset({r}) for r in pooled.references]),
             recorded, dt=study.dt, seed=config.seed, permutations=config.permutations)
-        figures.update(discriminability=balanced["discriminability"], discriminability_p=balanced["p"],
+        figures.update(discriminability=balanced["discriminability"],
+                       discriminability_ci=balanced["discriminability_ci"], discriminability_p=balanced["p"],
                        discriminability_chance=balanced["chance"], per_participant=per_participant(pooled),
                        per_fold=[rates(p) | {"participants": list(r.participants)} for p, r in zip(parts, results)])
         report["baseline" if name in baselines() else "methods"][name] = figures
     source = [by_id[i] for r in results for i in r.unaltered[e_des]]
     balanced = judge.identity_balanced(judge.Judged.recorded(source), recorded, dt=study.dt, seed=config.seed,
                                        permutations=config.permutations)
-    report["unaltered"] = {"discriminability": balanced["discriminability"], "discriminability_p": balanced["p"],
+    report["unaltered"] = {"discriminability": balanced["discriminability"],
+                           "discriminability_ci": balanced["discriminability_ci"], "discriminability_p": balanced["p"],
                            "discriminability_chance": balanced["chance"], "n": len(source),
                            **_judge_figures(results, e_des, "unaltered", [t.participant for t in source], config.seed)}
     report["recorded"] = {"n": len(encoding), **_judge_figures(
@@ -322,7 +324,7 @@ def format_cv_markdown(report: dict[str, Any]) -> str:
            f"tested once; e_des = {ds['e_des']}, n = {ds['n_evaluated']} trials; correctors "
            f"{'included' if cv['corrector'] else 'left out'}; intervals: 95 %, bootstrap over participants.*", "",
            "| method | encodes (ε̂ > 0.5) | final ≤ 20 mm | plausible | **usable** | judge: encodes | "
-           "judge: told from own recorded (p) | mean c |",
+           "judge: told from own recorded | mean c |",
            "|---|---|---|---|---|---|---|---|"]
 
     def ci(m: dict[str, Any], key: str, bold: bool = False) -> str:
@@ -334,10 +336,10 @@ def format_cv_markdown(report: dict[str, Any]) -> str:
     for name, m in rows:
         out.append(f"| `{name}` | {ci(m, 'success_rate')} | {ci(m, 'final_position_rate')} | "
                    f"{ci(m, 'plausible_rate')} | {ci(m, 'usable_rate', True)} | {ci(m, 'judge_encodes')} | "
-                   f"{m['discriminability']:.3f} ({m['discriminability_p']:.2f}) | {m['mean_c']:.3f} |")
+                   f"{ci(m, 'discriminability')}, p {m['discriminability_p']:.2f} | {m['mean_c']:.3f} |")
     u, r = report["unaltered"], report["recorded"]
     out.append(f"| the same trials unaltered | — | — | — | — | {ci(u, 'judge_encodes')} | "
-               f"{u['discriminability']:.3f} ({u['discriminability_p']:.2f}) | 1 |")
+               f"{ci(u, 'discriminability')}, p {u['discriminability_p']:.2f} | 1 |")
     out.append(f"| their recorded movements that encode (n = {r['n']}) | — | — | — | — | {ci(r, 'judge_encodes')} | "
                f"— | — |")
     c = report["classifier"]

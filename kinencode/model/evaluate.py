@@ -222,11 +222,11 @@ def judge_report(scored: dict[str, Scored], own: TrialSet, unaltered: TrialSet, 
         if len(velocities) >= 2 and len(encoding) >= 2 and len(set(participants) & set(encoding.participants)) >= 2:
             r = judge.identity_balanced(judge.Judged(velocities, participants, keys), recorded, dt=dt,
                                         permutations=permutations)
-            out.update(discriminability=r["discriminability"], discriminability_p=r["p"],
-                       discriminability_chance=r["chance"])
+            out.update(discriminability=r["discriminability"], discriminability_ci=r["discriminability_ci"],
+                       discriminability_p=r["p"], discriminability_chance=r["chance"])
         else:
-            out.update(discriminability=float("nan"), discriminability_p=float("nan"),
-                       discriminability_chance=float("nan"))
+            out.update(discriminability=float("nan"), discriminability_ci=[float("nan")] * 2,
+                       discriminability_p=float("nan"), discriminability_chance=float("nan"))
         calls = encoding_calls(learn_from, own, velocities, participants, e_des)
         out.update(judge_encodes=_share(calls["centred"]), judge_encodes_uncentred=_share(calls["uncentred"]))
         return out

@@ -126,7 +126,8 @@ def identity_balanced(altered: Judged, recorded: Judged, *, dt: float, seed: int
     sibling of a tested copy). The figure is the balanced accuracy of the pooled out-of-fold verdicts, the mean over
     ``repeats`` shuffles of the participants into folds; ``p`` is the share of ``permutations`` that reach it when
     the labels are permuted within each participant (identity then carries nothing), and ``chance`` their mean.
-    Returns {discriminability, p, chance, n_altered, n_recorded, n_participants}.
+    ``discriminability_ci`` is its 95 % interval from a bootstrap over participants of the out-of-fold verdicts.
+    Returns {discriminability, discriminability_ci, p, chance, n_altered, n_recorded, n_participants}.
     """
     with one_blas_thread:  # many small fits: BLAS's worker threads only oversubscribe the cores
         return _identity_balanced(altered, recorded, dt=dt, seed=seed, permutations=permutations, repeats=repeats)
@@ -147,12 +148,40 @@ def _identity_balanced(altered: Judged, recorded: Judged, *, dt: float, seed: in
     rng = np.random.default_rng(seed)
     cuts = [_participant_folds(people, rng) for _ in range(repeats)]
     plans = [[_fold_plan(who, keys, fold) for fold in cut] for cut in cuts]
-    observed = float(np.mean([_grouped_accuracy(x, y, plan) for plan in plans]))
-    null = np.array([_grouped_accuracy(x, _permuted_within(y, who, rng), plans[k % repeats])
-                     for k in range(permutations)])
+    verdicts = [_verdicts(x, y, plan) for plan in plans]
+    observed = float(np.mean([_balanced(y, v) for v in verdicts]))
+    null = np.array([_balanced(yp, _verdicts(x, yp, plans[k % repeats]))
+                     for k, yp in ((k, _permuted_within(y, who, rng)) for k in range(permutations))])
     p = float((1 + np.sum(null >= observed - 1e-12)) / (1 + permutations)) if permutations else float("nan")
-    return {"discriminability": observed, "p": p, "chance": float(null.mean()) if permutations else float("nan"),
+    return {"discriminability": observed, "discriminability_ci": _interval_over_people(y, verdicts, who, seed),
+            "p": p, "chance": float(null.mean()) if permutations else float("nan"),
             "n_altered": len(keep_a), "n_recorded": len(keep_r), "n_participants": len(people)}
+
+
+def _interval_over_people(y: np.ndarray, verdicts: list[np.ndarray], who: np.ndarray, seed: int) -> list[float]:
+    """95 % interval of the balanced accuracy of the out-of-fold verdicts (every repeat's, stacked: their balanced
+    accuracy is the mean over repeats) from a bootstrap over participants (scipy, percentile)."""
+    from scipy.stats import bootstrap
+
+    people = np.unique(who)
+    rows = {p: np.flatnonzero(who == p) for p in people}
+    ys, vs = np.concatenate([y] * len(verdicts)), np.concatenate(verdicts)
+    stacked = {p: np.concatenate([r + k * len(y) for k in range(len(verdicts))]) for p, r in rows.items()}
+
+    def statistic(idx: np.ndarray) -> float:
+        take = np.concatenate([stacked[people[int(k)]] for k in idx])
+        return _balanced(ys[take], vs[take]) if len(set(ys[take].tolist())) == 2 else np.nan
+
+    res = bootstrap((np.arange(len(people)),), statistic, vectorized=False, n_resamples=999, method="percentile",
+                    random_state=np.random.default_rng(seed))
+    return [float(v) for v in res.confidence_interval]
+
+
+def _balanced(y: np.ndarray, verdict: np.ndarray) -> float:
+    """Balanced accuracy of the verdicts that were given (NaN: no verdict)."""
+    judged = ~np.isnan(verdict)
+    y, v = y[judged], verdict[judged]
+    return float(0.5 * (np.mean(v[y == 1] == 1) + np.mean(v[y == 0] == 0)))
 
 
 def _participant_folds(people: list[str], rng: np.random.Generator) -> list[list[str]]:
@@ -170,17 +199,14 @@ def _fold_plan(who: np.ndarray, keys: list[frozenset[str]], fold: list[str]) -> 
     return train, test
 
 
-def _grouped_accuracy(x: np.ndarray, y: np.ndarray, plan: list[tuple[np.ndarray, np.ndarray]]) -> float:
-    """Balanced accuracy of the out-of-fold verdicts of a standardised logistic regression over ``plan``'s folds."""
-    from sklearn.metrics import balanced_accuracy_score
-
+def _verdicts(x: np.ndarray, y: np.ndarray, plan: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """The out-of-fold verdicts of a standardised logistic regression over ``plan``'s folds (NaN: not judged)."""
     verdict = np.full(len(y), np.nan)
     for train, test in plan:
         if len(set(y[train].tolist())) < 2:
             continue
         verdict[test] = _model().fit(x[train], y[train]).predict(x[test])
-    judged = ~np.isnan(verdict)
-    return float(balanced_accuracy_score(y[judged], verdict[judged]))
+    return verdict
 
 
 def _permuted_within(y: np.ndarray, who: np.ndarray, rng: np.random.Generator) -> np.ndarray:
