@@ -54,6 +54,8 @@ class CVConfig:
         online: T0 and ΔT of the online methods.
         permutations: label permutations behind the realism judge's p-value.
         encoder: ε̂'s training settings (default: ``kinencode train``'s, seeded with ``seed``).
+        methods: the methods to evaluate (default: every one each fold's bundle can run); the trivial baselines
+            always.
     """
 
     k: int = 5
@@ -62,6 +64,7 @@ class CVConfig:
     online: OnlineConfig = OnlineConfig()
     permutations: int = judge.PERMUTATIONS
     encoder: EncoderConfig | None = None
+    methods: tuple[str, ...] | None = None
 
 
 def participant_folds(study: TrialSet, k: int, *, seed: int = 0) -> list[tuple[str, ...]]:
@@ -176,7 +179,8 @@ def _evaluate_fold(bundle: Any, study: TrialSet, fold: Sequence[str], config: CV
         for e_des in (1, 0):
             trials, _ = validation_trials(bundle, study, e_des)
             ranges = judging_ranges(bundle, study, trials, True)
-            methods = available_methods(bundle, e_des) + baselines()
+            runnable = available_methods(bundle, e_des)
+            methods = tuple(m for m in config.methods or runnable if m in runnable) + baselines()
             scored[e_des] = alter_all(bundle, trials, methods, e_des, config.online, ranges, progress=progress)
             encoding = tested.subset([i for i, t in enumerate(tested) if t.label == e_des])
             judged = {**{m: (s.velocities, s.participants) for m, s in scored[e_des].items()},
