@@ -366,11 +366,13 @@ def export(
     methods: tuple[MethodName, ...] = (),
     e_des: Literal[0, 1] = 1,
     robot: Literal["panda", "ur5", "xarm7", "avatar"] = "avatar",
-    video: Literal["point-light", "robot", "none"] = "point-light",
+    video: Literal["point-light", "point-light-arm", "robot", "none"] = "point-light",
     view: Literal["side", "front", "top", "observer"] = "observer",
     fps: int = 50,
     seed: int = 0,
     html: bool = False,
+    gltf: bool = False,
+    bvh: bool = False,
     control_max: float = 0.1,
     altered_min: float = 0.9,
     controls: bool = False,
@@ -396,18 +398,22 @@ def export(
             offline_exact and online_corrector, the one giving the most usable stimuli.
         e_des: 1 adds the information, 0 removes it.
         robot: the arm or avatar whose joint trajectory is exported (and rendered with --video robot).
-        video: MP4 of a point-light wrist, of the robot/avatar, or none.
+        video: MP4 of a point-light wrist, of the avatar's arm as point-lights (shoulder, elbow, wrist, hand; also
+            written as arm/*.csv and arm/*.c3d; --robot avatar), of the robot/avatar as a stick figure, or none.
         view: the observer's viewpoint of the video.
         fps: video frame rate (the movement is resampled to it).
         seed: seeds the counterbalanced order of the conditions file.
         html: also one self-contained HTML page per stimulus (html/, as `kinencode publish` writes) and an
             index.html linking them.
+        gltf: also each stimulus as an animated binary glTF 2.0 (gltf/*.glb): the robot's or avatar's meshes, one
+            animated node per link, the human and altered wrist paths (docs/formats_motion.md).
+        bvh: also the avatar's joint trajectory of each stimulus as BVH (bvh/*.bvh); needs --robot avatar.
         control_max: a control (original) is shown only when its ε̂ is below this (clear non-encoder; the paper's
             0.1); raise it to relax. Applies to the automatic choice; for e_des=0, mirrored.
         altered_min: an altered stimulus is shown only when its ε̂ is above this (clear encoder; 0.9), plausible and
             within 20 mm at the end; lower it to relax.
         controls: also export the display controls of every stimulus: inverted, time-reversed, duration-matched,
-            and with --video robot, scrambled.
+            and with --video robot or point-light-arm, scrambled.
         experiment: write experiment/index.html, the jsPsych experiment (needs a video); --no-experiment skips it.
         jspsych: the node_modules folder holding jsPsych (default: $KINENCODE_JSPSYCH, else the repository's,
             filled by `npm ci`).
@@ -424,16 +430,16 @@ def export(
     page = None
     if html:
         from kinencode_app.publish import stimulus_html as page
-    kinds = [c for c in CONTROLS if c != "scrambled" or video == "robot"] if controls else []
+    kinds = [c for c in CONTROLS if c != "scrambled" or video in ("robot", "point-light-arm")] if controls else []
     # What needs no study or bundle to be wrong is refused before either is loaded.
     check_export(out, trial_ids=trials, n=n, methods=methods, robot=robot, video=video, view=view, fps=fps,
-                 controls=kinds, experiment=experiment, jspsych=jspsych)
+                 controls=kinds, experiment=experiment, jspsych=jspsych, bvh=bvh)
     config = ExperimentConfig(encodes_key=encodes_key, other_key=other_key, encodes_label=encodes_label,
                               other_label=other_label, n_practice=practice) if experiment else None
     path = export_stimuli(load_bundle(bundle), load_study(data), out, trial_ids=trials, n=n,
                           methods=methods, e_des=e_des, robot=robot, video=video, view=view, fps=fps, seed=seed,
                           clarity=Clarity(control_max=control_max, altered_min=altered_min), controls=kinds,
-                          experiment=config, jspsych=jspsych, html=page)
+                          experiment=config, jspsych=jspsych, html=page, gltf=gltf, bvh=bvh)
     manifest = json.loads((path / "manifest.json").read_text())
     eps = {c: [s["figures"]["eps_after"] for s in manifest["stimuli"] if s["condition"] == c and s["display"] == "normal"]
            for c in ("control", "altered")}

@@ -15,6 +15,9 @@ each altered version into one folder, built in a temporary folder and renamed in
     c3d/<stimulus>.c3d           the wrist as one C3D point [mm], c(t) and ε̂(t) as analog channels
     joints/<stimulus>_<robot>.csv  the IK joint trajectory [rad] at the data's rate
     video/<stimulus>.mp4         the rendered stimulus (H.264, yuv420p, constant fps, no audio)
+    arm/<stimulus>.csv, .c3d     with the point-light arm: shoulder, elbow, wrist, hand [m; C3D in mm]
+    gltf/<stimulus>.glb          with gltf: the robot's or avatar's meshes animated, the wrist paths (glTF 2.0)
+    bvh/<stimulus>.bvh           with bvh (the avatar only): its joint trajectory as BVH
     experiment/index.html        the browser experiment on jsPsych (lib/: its files, copied from node_modules)
     conditions.csv               one row per stimulus (practice first), with how each observer's order is formed
     manifest.json                every setting, seed, the bundle's fingerprint, figures, checks, SHA-256 of each file

@@ -1,8 +1,10 @@
-"""Off-screen video of a stimulus: a point-light wrist or a stick-figure arm, rasterised with NumPy, encoded to MP4.
+"""Off-screen video of a stimulus: a point-light wrist, a point-light arm or a stick-figure arm, rasterised with NumPy,
+encoded to MP4.
 
 No GPU and no display: lab-frame points [m] go through a pinhole camera (:class:`Camera`, a perspective
 projection looking from ``eye`` at ``target``) and are drawn as soft discs and lines into RGB frames. The point-light
-display is a white dot on black, optionally with the table and the cubes drawn faintly; the stick figure joins the
+display is a white dot on black, optionally with the table and the cubes drawn faintly; the point-light arm is four
+dots, the avatar's shoulder, elbow, wrist and hand (:mod:`kinencode.stimuli.arm`); the stick figure joins the
 frames of the robot's or avatar's kinematic tree, posed by forward kinematics of the IK joint trajectory.
 
 Timing: the movement sampled every ``dt`` is shown at ``fps``; frame k shows time ``k / fps`` (positions or joint
@@ -29,8 +31,8 @@ from kinencode.errors import InputError
 if TYPE_CHECKING:
     from kinencode.robots.registry import Robot
 
-__all__ = ["VIEWS", "Camera", "VideoInfo", "camera_for", "ffmpeg_exe", "frame_count", "point_light_frames", "render_video",
-           "stick_frames", "write_mp4"]
+__all__ = ["VIEWS", "Camera", "VideoInfo", "arm_frames", "camera_for", "ffmpeg_exe", "frame_count",
+           "point_light_frames", "render_video", "stick_frames", "write_mp4"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,7 +92,7 @@ def camera_for(view: str, kind: str = "point-light", size: tuple[int, int] = (64
     if view not in VIEWS:
         raise InputError(f"unknown view {view!r}; choose one of {', '.join(VIEWS)}")
     camera = VIEWS[view].sized(*size)
-    if kind == "robot":
+    if kind in ("robot", "point-light-arm"):
         tx, ty, tz = camera.target
         target = (tx, ty - 0.1, tz) if view == "top" else (tx, ty - 0.1, 0.35)
         camera = dataclasses.replace(camera, fov_deg=65.0, target=target)
@@ -200,6 +202,24 @@ def point_light_frames(positions: np.ndarray, dt: float, *, fps: float, camera: 
     for p in _resample(np.asarray(positions, np.float64), dt, fps):
         canvas = _Canvas(camera, background)
         canvas.discs(camera.project(p[None])[0], radius_px, (1.0, 1.0, 1.0))
+        yield canvas.img
+
+
+def arm_frames(robot: Robot, q: np.ndarray, dt: float, *, fps: float, camera: Camera, scene: bool = True,
+               radius_px: float = 6.0, scramble: int | None = None) -> Iterator[np.ndarray]:
+    """Frames of the avatar's arm as four white dots (shoulder, elbow, wrist, hand), posed by FK of the joint
+    trajectory q (T, nq) [rad] interpolated at the frame times; ``scramble`` (a seed) moves each dot to a start drawn
+    uniformly in the first frame's bounding box of the four, keeping its own trajectory."""
+    from kinencode.stimuli.arm import arm_points
+
+    background = _scene(camera) if scene else None
+    pts = arm_points(robot, _resample(np.asarray(q, np.float64), dt, fps))
+    if scramble is not None:
+        lo, hi = pts[0].min(0), pts[0].max(0)
+        pts = pts + (np.random.default_rng(scramble).uniform(lo, hi, pts[0].shape) - pts[0])
+    for p in pts:
+        canvas = _Canvas(camera, background)
+        canvas.discs(camera.project(p)[0], radius_px, (1.0, 1.0, 1.0))
         yield canvas.img
 
 
@@ -331,20 +351,22 @@ def render_video(path: str | Path, *, positions: np.ndarray, dt: float, fps: flo
                  kind: str = "point-light", robot: Robot | None = None, q: np.ndarray | None = None,
                  scene: bool = True, size: tuple[int, int] = (640, 480), inverted: bool = False,
                  scramble: int | None = None) -> VideoInfo:
-    """Render one stimulus to MP4: ``kind`` "point-light" (wrist positions (T, 3) [m]) or "robot" (stick figure of
-    ``robot`` posed by q (T, nq) [rad]), seen from a named view (:func:`camera_for`) or a :class:`Camera`;
-    ``inverted`` turns the picture upside down, ``scramble`` (a seed, robot only) scrambles the joints' dots."""
+    """Render one stimulus to MP4: ``kind`` "point-light" (wrist positions (T, 3) [m]), "point-light-arm" (the
+    avatar's arm as four dots) or "robot" (stick figure of ``robot``), the last two posed by q (T, nq) [rad], seen
+    from a named view (:func:`camera_for`) or a :class:`Camera`; ``inverted`` turns the picture upside down,
+    ``scramble`` (a seed, not for the wrist alone) scrambles the dots."""
     camera = camera_for(view, kind, size) if isinstance(view, str) else view
     if kind == "point-light":
         frames = point_light_frames(positions, dt, fps=fps, camera=camera, scene=scene)
-    elif kind == "robot":
+    elif kind in ("robot", "point-light-arm"):
         if robot is None or q is None:
-            raise InputError("a robot video needs the robot and its joint trajectory q")
-        frames = stick_frames(robot, q, dt, fps=fps, camera=camera, scene=scene, scramble=scramble)
+            raise InputError(f"a {kind} video needs the robot and its joint trajectory q")
+        draw = stick_frames if kind == "robot" else arm_frames
+        frames = draw(robot, q, dt, fps=fps, camera=camera, scene=scene, scramble=scramble)
     else:
-        raise InputError(f"unknown video kind {kind!r}; choose point-light or robot")
-    if scramble is not None and kind != "robot":
-        raise InputError("only the stick figure (video kind robot) can be scrambled")
+        raise InputError(f"unknown video kind {kind!r}; choose point-light, point-light-arm or robot")
+    if scramble is not None and kind == "point-light":
+        raise InputError("only the stick figure or the point-light arm can be scrambled, not the wrist alone")
     if inverted:
         frames = (np.ascontiguousarray(f[::-1]) for f in frames)
     return write_mp4(frames, path, fps=fps)

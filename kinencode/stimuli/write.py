@@ -22,6 +22,7 @@ from kinencode.io.filenames import safe_names
 from kinencode.alter.online import OnlineConfig
 from kinencode.stimuli.video import VIEWS, Camera, camera_for, frame_count, render_video
 from kinencode.stimuli.experiment import ExperimentConfig, jspsych_dir, write_experiment
+from kinencode.stimuli.motion import check_motion, write_motion
 from kinencode.stimuli.rank import check_methods, human_ranges, original_row, usable
 from kinencode.stimuli.orders import ORDER_RULE, OrderDesign
 from kinencode.stimuli.select import Clarity, best_methods, choose, practice_trials
@@ -40,14 +41,14 @@ the page's text; ``original`` asks for the person's own movement. The app provid
 STIMULUS_KIND = "kinencode-stimuli"
 """The ``kind`` of a stimulus folder's manifest (an existing folder is replaced only when it is one)."""
 
-VIDEO_KINDS = ("point-light", "robot", "none")
+VIDEO_KINDS = ("point-light", "point-light-arm", "robot", "none")
 
 CONTROLS = {
     "inverted": "the video upside down (the picture turned by 180 degrees about the horizontal axis)",
     "reversed": "the movement played backwards in time",
     "duration_matched": "the movement resampled to the median duration of the set's stimuli (speed cues removed)",
-    "scrambled": "stick figure only: one dot per joint, each moved to a random start in the figure's bounding box, "
-                 "keeping its own trajectory (seeded by the set's seed and the stimulus)",
+    "scrambled": "stick figure or point-light arm: one dot per joint, each moved to a random start in the figure's "
+                 "bounding box, keeping its own trajectory (seeded by the set's seed and the stimulus)",
 }
 """The display controls of biological-motion research: each is a video of a stimulus shown differently; the
 stimulus's csv, c3d and joints files are those of the movement as recorded or altered."""
@@ -80,7 +81,8 @@ _CONDITION_COLUMNS = ("phase", "stimulus", "trial", "trial_index", "version_inde
 def check_export(out: str | Path, *, trial_ids: Sequence[str] = (), n: int = 5, methods: Iterable[str] | None = (),
                  robot: str = "avatar", video: str = "point-light", view: str = "observer", fps: float = 50,
                  size: tuple[int, int] = (640, 480), controls: Sequence[str] = (), experiment: bool = True,
-                 jspsych: str | Path | None = None) -> tuple[tuple[str, ...], tuple[str, ...], Camera, Path | None]:
+                 jspsych: str | Path | None = None, bvh: bool = False
+                 ) -> tuple[tuple[str, ...], tuple[str, ...], Camera, Path | None]:
     """Refuse :func:`export_stimuli`'s arguments that need no study or bundle to be wrong (one :class:`InputError`
     each), so that a caller can check them before loading either; returns the methods and controls checked and
     deduplicated, the video's camera and jsPsych's folder (None without an experiment or a video)."""
@@ -108,8 +110,10 @@ def check_export(out: str | Path, *, trial_ids: Sequence[str] = (), n: int = 5, 
         raise InputError(f"unknown control(s) {', '.join(unknown)}; choose from {', '.join(CONTROLS)}")
     if controls and video == "none":
         raise InputError("the display controls are videos; export with --video point-light or robot")
-    if "scrambled" in controls and video != "robot":
-        raise InputError("the scrambled control needs the stick figure (--video robot)")
+    if "scrambled" in controls and video not in ("robot", "point-light-arm"):
+        raise InputError("the scrambled control needs the stick figure or the point-light arm (--video robot or "
+                         "point-light-arm)")
+    check_motion(robot, video, bvh=bvh)
     camera = camera_for(view, video, size)
     node_modules = jspsych_dir(jspsych) if experiment and video != "none" else None
     _check_out(out)
@@ -122,7 +126,8 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
                    online: OnlineConfig = OnlineConfig(), size: tuple[int, int] = (640, 480), scene: bool = True,
                    clarity: Clarity = Clarity(), controls: Sequence[str] = (),
                    experiment: ExperimentConfig | None = ExperimentConfig(), jspsych: str | Path | None = None,
-                   html: PageWriter | None = None, progress: bool = True) -> Path:
+                   html: PageWriter | None = None, progress: bool = True, gltf: bool = False, bvh: bool = False
+                   ) -> Path:
     """Write a complete stimulus set (layout and counterbalancing in the module docstring) and return its folder.
 
     Args:
@@ -156,6 +161,8 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
             with a video.
         jspsych: The node_modules folder holding jsPsych (:func:`kinencode.stimuli.experiment.jspsych_dir`).
         progress: Show a progress bar.
+        gltf: Also write each stimulus as an animated glTF (``gltf/<stimulus>.glb``, :mod:`kinencode.stimuli.gltf`).
+        bvh: Also write each stimulus's joint trajectory as BVH (``bvh/<stimulus>.bvh``); the avatar only.
     """
     from kinencode.robots.ik import solve_trajectory, write_joint_csv
     from kinencode.io.c3d import write_c3d
@@ -165,7 +172,7 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
     out = Path(out)
     methods, controls, camera, node_modules = check_export(
         out, trial_ids=trial_ids, n=n, methods=methods, robot=robot, video=video, view=view, fps=fps, size=size,
-        controls=controls, experiment=experiment is not None, jspsych=jspsych)
+        controls=controls, experiment=experiment is not None, jspsych=jspsych, bvh=bvh)
     methods_rule = "given by the caller"
     if not methods:
         methods, methods_rule = best_methods(bundle, study, n, e_des, online)
@@ -193,7 +200,7 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
     settings = dict(trial_ids=list(trial_ids), n=n, methods=list(methods), e_des=e_des, robot=robot, video=video,
                     view=view, fps=fps, seed=seed, size=list(size), scene=scene, online=dataclasses.asdict(online),
                     html=html is not None, clarity=dataclasses.asdict(clarity), controls=list(controls),
-                    n_practice=n_practice)
+                    n_practice=n_practice, gltf=gltf, bvh=bvh)
     # (trial, version, phase): every test trial in every version, then each practice trial in one version.
     jobs = [(t, v, "test") for t in trials for v in versions]
     jobs += [(t, versions[p % len(versions)], "practice") for p, t in enumerate(practice)]
@@ -220,6 +227,8 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
             write_c3d(stim, tmp / files["c3d"], extras={stim.id: extras})
             ik = solve_trajectory(rob, stim.position)
             write_joint_csv(ik, stim.dt, tmp / files["joints"])
+            files.update(write_motion(tmp, sid, stim, ik, rob, human=trial.position, altered=version != "original",
+                                      video=video, gltf=gltf, bvh=bvh))
             if version == "original":
                 human_ik = ik
             if html is not None and phase == "test":
