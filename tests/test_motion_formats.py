@@ -63,6 +63,25 @@ def exported(pair, tmp_path_factory):
     return out, manifest, normal, trial
 
 
+@pytest.fixture(scope="module")
+def arm_glbs(exported, tmp_path_factory):
+    """The altered stimulus's movement on each robot arm, as a .glb of its own: (robot, path, q, dt) each."""
+    from kinencode.robots.ik import solve_trajectory
+    from kinencode.stimuli.gltf import write_glb
+
+    out, _, normal, trial = exported
+    wrist = _positions(out / normal[1]["files"]["csv"])
+    folder = tmp_path_factory.mktemp("arms")
+    made = []
+    for name in ("panda", "ur5", "xarm7"):
+        robot = load_robot(name)
+        q = solve_trajectory(robot, wrist).q
+        path = write_glb(folder / f"{name}.glb", robot, q, normal[1]["dt"], wrist=wrist, human=trial.position,
+                         altered=True)
+        made.append((name, path, q, normal[1]["dt"]))
+    return made
+
+
 def _has_imageio_ffmpeg() -> bool:
     try:
         import imageio_ffmpeg
@@ -87,13 +106,14 @@ def _positions(path: Path) -> np.ndarray:
 
 # ---- glTF -------------------------------------------------------------------------------------------------------
 
-def test_every_glb_passes_the_khronos_validator_without_errors_or_warnings(exported):
+def test_every_glb_passes_the_khronos_validator_without_errors_or_warnings(exported, arm_glbs):
     out, manifest, normal, _ = exported
     node = shutil.which("node")
     require(node is not None and (VALIDATOR / "package.json").is_file(),
             "node or node_modules/gltf-validator is missing (npm ci installs it; .ci/run does)")
     glbs = sorted({s["files"]["gltf"] for s in manifest["stimuli"]})
     assert len(glbs) == len(normal) == 2 and all((out / g).is_file() for g in glbs)
+    glbs += [str(path) for _, path, _, _ in arm_glbs]
     script = ("const v = require(process.argv[1]); const fs = require('fs');"
               "(async () => { const r = []; for (const p of process.argv.slice(2)) {"
               " const x = await v.validateBytes(new Uint8Array(fs.readFileSync(p)), {maxIssues: 0});"
@@ -122,10 +142,9 @@ def _gltf(path: Path):
         a = g.accessors[i]
         view = g.bufferViews[a.bufferView]
         dtype = {pygltflib.FLOAT: np.float32, pygltflib.UNSIGNED_INT: np.uint32}[a.componentType]
-        n = a.count * width[a.type]
-        start = view.byteOffset + (a.byteOffset or 0)
-        return np.frombuffer(blob, dtype, n, start).reshape(a.count, -1).astype(np.float64).squeeze(-1 if
-                                                                                                    n == a.count else ())
+        k = width[a.type]
+        values = np.frombuffer(blob, dtype, a.count * k, view.byteOffset + (a.byteOffset or 0)).astype(np.float64)
+        return values if k == 1 else values.reshape(a.count, k)
 
     return g, accessor
 
@@ -137,13 +156,12 @@ def _fk(robot, q: np.ndarray) -> list[pin.SE3]:
     return [robot.base_in_lab() * data.oMi[j] for j in range(1, robot.model.njoints)]
 
 
-def test_glb_link_poses_match_forward_kinematics_and_the_animation_lasts_the_movement(exported):
+def test_glb_link_poses_match_forward_kinematics_and_the_animation_lasts_the_movement(exported, arm_glbs):
     out, manifest, normal, _ = exported
-    robot = load_robot("avatar")
-    for s in normal:
-        g, accessor = _gltf(out / s["files"]["gltf"])
-        _, q = _joints(out / s["files"]["joints"])
-        assert len(q) == s["n_samples"]
+    cases = [("avatar", out / s["files"]["gltf"], _joints(out / s["files"]["joints"])[1], s["dt"]) for s in normal]
+    for name, path, q, dt in cases + arm_glbs:
+        robot = load_robot(name)
+        g, accessor = _gltf(path)
         names = [n.name for n in g.nodes]
         lab = g.nodes[names.index("lab")]
         root = np.array(pin.Quaternion(np.array(lab.rotation)).matrix())
@@ -151,19 +169,19 @@ def test_glb_link_poses_match_forward_kinematics_and_the_animation_lasts_the_mov
         (animation,) = g.animations
         channels = {(g.nodes[c.target.node].name, c.target.path): animation.samplers[c.sampler]
                     for c in animation.channels}
-        links = [n for n in robot.joint_names]
+        links = list(robot.joint_names)
         assert {(n, p) for n in links for p in ("translation", "rotation")} <= set(channels)
         times = accessor(channels[(links[0], "translation")].input)
         # One keyframe per sample: the animation runs from the first sample to the last, (T - 1) dt.
-        assert len(times) == s["n_samples"]
-        assert abs(times[-1] - (s["n_samples"] - 1) * s["dt"]) < 1e-5 and times[0] == 0.0
+        assert len(times) == len(q) > 1
+        assert abs(times[-1] - (len(q) - 1) * dt) < 1e-5 and times[0] == 0.0
         assert abs(g.accessors[channels[(links[0], "translation")].input].max[0] - times[-1]) < 1e-9
         frames = np.linspace(0, len(q) - 1, 5).round().astype(int)
         for k in frames:
             fk = _fk(robot, q[k])
-            for j, name in enumerate(links):
-                t = accessor(channels[(name, "translation")].output)[k]
-                r = pin.Quaternion(accessor(channels[(name, "rotation")].output)[k]).normalized().matrix()
+            for j, joint in enumerate(links):
+                t = accessor(channels[(joint, "translation")].output)[k]
+                r = pin.Quaternion(accessor(channels[(joint, "rotation")].output)[k]).normalized().matrix()
                 # The node's pose seen in glTF's world (through the lab node) is FK's, turned to y up.
                 np.testing.assert_allclose(root @ t, GLTF_FROM_LAB @ fk[j].translation, atol=1e-4)
                 np.testing.assert_allclose(root @ r, GLTF_FROM_LAB @ fk[j].rotation, atol=1e-4)
