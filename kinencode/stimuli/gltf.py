@@ -82,10 +82,13 @@ def _mesh_file(path: str) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64)
 
 
-def _primitive(binary: _Binary, geom: pin.GeometryObject, material: int) -> gl.Primitive:
-    """One triangle primitive of a URDF visual, in its joint's frame [m], with unit vertex normals."""
+@functools.lru_cache(maxsize=256)
+def _baked(robot: Robot, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices (V, 3) [m] in the joint's frame, unit vertex normals (V, 3), float32, and triangles (F·3,) uint32 of
+    the robot's visual ``index``, computed once per process."""
     import trimesh
 
+    geom = robot.visual_model.geometryObjects[index]
     vertices, faces = _mesh_file(geom.meshPath)
     # Triangles repeating a vertex draw nothing (the validator counts them); the URDFs' meshes hold a few.
     faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])]
@@ -93,10 +96,16 @@ def _primitive(binary: _Binary, geom: pin.GeometryObject, material: int) -> gl.P
     normals = np.asarray(trimesh.Trimesh(v, faces, process=False).vertex_normals, np.float64)
     length = np.linalg.norm(normals, axis=1, keepdims=True)
     normals = np.where(length > 1e-9, normals / np.where(length > 1e-9, length, 1.0), [0.0, 0.0, 1.0])
-    attrs = gl.Attributes(POSITION=binary.add(v.astype(np.float32), target=gl.ARRAY_BUFFER, bounds=True),
-                          NORMAL=binary.add(normals.astype(np.float32), target=gl.ARRAY_BUFFER))
-    return gl.Primitive(attributes=attrs, indices=binary.add(faces.astype(np.uint32).ravel(),
-                                                             target=gl.ELEMENT_ARRAY_BUFFER), material=material)
+    return v.astype(np.float32), normals.astype(np.float32), faces.astype(np.uint32).ravel()
+
+
+def _primitive(binary: _Binary, robot: Robot, index: int, material: int) -> gl.Primitive:
+    """One triangle primitive of the robot's URDF visual ``index``, in its joint's frame [m], with vertex normals."""
+    v, normals, faces = _baked(robot, index)
+    attrs = gl.Attributes(POSITION=binary.add(v, target=gl.ARRAY_BUFFER, bounds=True),
+                          NORMAL=binary.add(normals, target=gl.ARRAY_BUFFER))
+    return gl.Primitive(attributes=attrs, indices=binary.add(faces, target=gl.ELEMENT_ARRAY_BUFFER),
+                        material=material)
 
 
 def _material(gltf: gl.GLTF2, rgba: tuple[float, ...], name: str) -> int:
@@ -141,8 +150,8 @@ def _link_nodes(gltf: gl.GLTF2, binary: _Binary, robot: Robot) -> list[int]:
     base = robot.base_in_lab()
     nodes = []
     for j in range(model.njoints):
-        prims = [_primitive(binary, g, _material(gltf, tuple(g.meshColor), g.name)) for g in visuals
-                 if g.parentJoint == j and g.meshPath and Path(g.meshPath).is_file()]
+        prims = [_primitive(binary, robot, i, _material(gltf, tuple(g.meshColor), g.name))
+                 for i, g in enumerate(visuals) if g.parentJoint == j and g.meshPath and Path(g.meshPath).is_file()]
         node = gl.Node(name="base" if j == 0 else model.names[j])
         if j == 0:
             node.translation = base.translation.tolist()
