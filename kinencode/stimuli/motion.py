@@ -18,7 +18,6 @@ import numpy as np
 
 from kinencode.stimuli.arm import arm_points, check_arm_robot, write_arm_c3d, write_arm_csv
 from kinencode.stimuli.bvh import check_bvh, write_bvh
-from kinencode.stimuli.gltf import write_glb
 
 if TYPE_CHECKING:
     from kinencode.robots.ik import IKResult
@@ -48,6 +47,8 @@ def write_motion(folder: Path, sid: str, stim: Trial, ik: IKResult, robot: Robot
         write_arm_csv(points, stim.dt, folder / files["arm_csv"])
         write_arm_c3d(points, stim.dt, folder / files["arm_c3d"], participant=stim.participant or "")
     if gltf:
+        from kinencode.stimuli.gltf import write_glb  # pygltflib takes 0.4 s to import: only when asked for
+
         files["gltf"] = f"gltf/{sid}.glb"
         _mkdirs(folder, [files["gltf"]])
         write_glb(folder / files["gltf"], robot, ik.q, stim.dt, wrist=stim.position, human=human, altered=altered)
