@@ -339,10 +339,16 @@ def test_avatar_only_formats_with_another_robot_are_refused_before_any_work(pair
     assert list(tmp_path.iterdir()) == []
 
 
-def test_cli_bvh_with_a_robot_that_is_not_the_avatar_is_one_line_and_writes_nothing(tmp_path):
-    run = subprocess.run([sys.executable, "-m", "kinencode.cli", "export", "--robot", "panda", "--bvh", "--out",
-                          str(tmp_path / "set")], capture_output=True, text=True, timeout=300)
-    assert run.returncode == 2
+@pytest.mark.parametrize("args, message", [
+    (["--robot", "panda", "--bvh"], "--bvh"),
+    (["--robot", "xarm7", "--video", "point-light-arm"], "--video point-light-arm"),
+])
+def test_cli_refuses_them_in_one_line_before_loading_anything_and_writes_nothing(tmp_path, args, message):
+    code = ("import sys\nfrom kinencode.cli.main import entrypoint\ntry:\n    entrypoint(sys.argv[1:])\n"
+            "except SystemExit as e:\n    print(e.code, 'torch' in sys.modules)\n")
+    run = subprocess.run([sys.executable, "-c", code, "export", *args, "--out", str(tmp_path / "set")],
+                         capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert run.stdout.split() == ["2", "False"], (run.stdout, run.stderr)  # the models (torch) never loaded
     lines = [ln for ln in run.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and "--bvh" in lines[0] and "avatar" in lines[0] and "Traceback" not in run.stderr
+    assert len(lines) == 1 and message in lines[0] and "avatar" in lines[0] and "Traceback" not in run.stderr
     assert list(tmp_path.iterdir()) == []
