@@ -29,7 +29,7 @@ from kinencode.io.atomic import atomic_path, atomic_write
 if TYPE_CHECKING:
     from kinencode.robots.registry import Robot
 
-__all__ = ["ARM_POINTS", "ARM_ROBOT", "arm_points", "write_arm_c3d", "write_arm_csv"]
+__all__ = ["ARM_POINTS", "ARM_ROBOT", "arm_points", "check_arm_robot", "write_arm_c3d", "write_arm_csv"]
 
 ARM_ROBOT = "avatar"
 """The only registered body with a human arm to put the lights on."""
