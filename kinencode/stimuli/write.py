@@ -25,7 +25,7 @@ from kinencode.stimuli.experiment import ExperimentConfig, jspsych_dir, write_ex
 from kinencode.stimuli.rank import check_methods, human_ranges, original_row, usable
 from kinencode.stimuli.orders import ORDER_RULE, OrderDesign
 from kinencode.stimuli.select import Clarity, best_methods, choose, practice_trials
-from kinencode.trials import TrialSet
+from kinencode.trials import Trial, TrialSet
 
 if TYPE_CHECKING:
     from kinencode.robots.ik import IKResult
@@ -157,170 +157,289 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
         jspsych: The node_modules folder holding jsPsych (:func:`kinencode.stimuli.experiment.jspsych_dir`).
         progress: Show a progress bar.
     """
-    from kinencode.robots.ik import solve_trajectory, write_joint_csv
-    from kinencode.io.c3d import write_c3d
-    from kinencode.io.tidy_csv import write_csv
     from kinencode.robots.registry import load_robot
 
     out = Path(out)
     methods, controls, camera, node_modules = check_export(
         out, trial_ids=trial_ids, n=n, methods=methods, robot=robot, video=video, view=view, fps=fps, size=size,
         controls=controls, experiment=experiment is not None, jspsych=jspsych)
+    n_practice = experiment.n_practice if experiment is not None and video != "none" else 0
+    ex = _prepare(bundle, study, tuple(trial_ids), n, methods, e_des, online, clarity, n_practice)
+    ex.writer = _Writer(robot, load_robot(robot), video, view, camera, fps, scene, seed, html, controls)
+    settings = dict(trial_ids=list(trial_ids), n=n, methods=list(ex.methods), e_des=e_des, robot=robot, video=video,
+                    view=view, fps=fps, seed=seed, size=list(size), scene=scene, online=dataclasses.asdict(online),
+                    html=html is not None, clarity=dataclasses.asdict(clarity), controls=list(controls),
+                    n_practice=n_practice)
+    with atomic_dir(out) as tmp:
+        stimuli, movements = _write_stimuli(ex, tmp, progress)
+        if html is not None:
+            (tmp / "index.html").write_text(_index_html(study.name, [s for s in stimuli.values()
+                                                                    if s["phase"] == "test"]), encoding="utf-8")
+        _write_controls(ex, tmp, stimuli, movements, progress)
+        design, listed = _presentation(ex, stimuli)
+        items = _write_conditions(tmp / "conditions.csv", listed, e_des, fps)
+        manifest = _manifest(ex, settings, design, listed, stimuli)
+        manifest["experiment"] = (write_experiment(tmp, items, design, experiment, node_modules)
+                                  if node_modules is not None else None)
+        manifest["files"] = {p.relative_to(tmp).as_posix(): sha256(p) for p in sorted(tmp.rglob("*")) if p.is_file()}
+        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True, default=_json) + "\n")
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class Job:
+    """One stimulus to write: a trial in one version (``original`` or a method), shown in the test or practice."""
+
+    trial: Trial
+    version: str
+    phase: str
+
+    @property
+    def original(self) -> bool:
+        """The person's own movement (the control)."""
+        return self.version == "original"
+
+
+@dataclasses.dataclass(frozen=True)
+class _Writer:
+    """How each stimulus is written: the robot for the joints (and its video), the video's settings, the pages."""
+
+    robot_name: str
+    robot: Any
+    video: str
+    view: str
+    camera: Camera
+    fps: float
+    scene: bool
+    seed: int
+    html: PageWriter | None
+    controls: tuple[str, ...]
+
+
+@dataclasses.dataclass
+class _Export:
+    """Everything an export decides before its first file: the trials, their rows and alterations, the jobs."""
+
+    bundle: Bundle
+    study: TrialSet
+    e_des: int
+    methods: tuple[str, ...]
+    trials: list[Trial]
+    practice: list[Trial]
+    versions: tuple[str, ...]
+    jobs: list[Job]
+    rows: dict[tuple[str, str], Any]
+    alts: dict[tuple[str, str], Alteration]
+    selection: dict[str, Any]
+    ranges: Any
+    same: bool
+    held: set[str] | None
+    names: dict[str, str]
+    writer: _Writer | None = None
+
+
+def _prepare(bundle: Bundle, study: TrialSet, trial_ids: tuple[str, ...], n: int, methods: tuple[str, ...],
+             e_des: int, online: OnlineConfig, clarity: Clarity, n_practice: int) -> _Export:
+    """Choose the methods, the test and practice trials (:mod:`kinencode.stimuli.select`) and list the jobs."""
     methods_rule = "given by the caller"
     if not methods:
         methods, methods_rule = best_methods(bundle, study, n, e_des, online)
-    trials, rows, alts, selection = choose(bundle, study, tuple(trial_ids), n, methods, e_des, online, clarity)
-    selection["methods"] = list(methods)
-    selection["methods_rule"] = methods_rule
-    selection["chosen"] = [
-        {"trial": t.id, "participant": t.participant,
-         "held_out": bool(rows[(t.id, methods[0])].held_out),
-         "usable": all(usable(rows[(t.id, m)]) for m in methods),
-         "methods": {m: {k: rows[(t.id, m)].as_dict()[k]
-                         for k in ("success", "plausible", "score", "c", "distance", "final_distance", "failed")}
-                     for m in methods}}
-        for t in trials]
-    ranges = human_ranges(study)
-    same = study.fingerprint() == bundle.manifest["dataset"]["fingerprint"]
-    held = set(bundle.validation_ids) if same else None
-    rob = load_robot(robot)
-    versions = ("original", *methods)
-    n_practice = experiment.n_practice if experiment is not None and video != "none" else 0
+    trials, rows, alts, selection = choose(bundle, study, trial_ids, n, methods, e_des, online, clarity)
+    selection.update(methods=list(methods), methods_rule=methods_rule, chosen=_chosen(trials, rows, methods))
     practice = [study.by_id(t) for t in practice_trials(rows, [t.id for t in trials], methods, n_practice)]
     selection["practice"] = {"rule": "trials not chosen for the test: usable by every method first, then the "
                                      "closest (mean dist), then id; the p-th shown in version p mod k",
                              "trials": [t.id for t in practice]}
-    settings = dict(trial_ids=list(trial_ids), n=n, methods=list(methods), e_des=e_des, robot=robot, video=video,
-                    view=view, fps=fps, seed=seed, size=list(size), scene=scene, online=dataclasses.asdict(online),
-                    html=html is not None, clarity=dataclasses.asdict(clarity), controls=list(controls),
-                    n_practice=n_practice)
-    # (trial, version, phase): every test trial in every version, then each practice trial in one version.
-    jobs = [(t, v, "test") for t in trials for v in versions]
-    jobs += [(t, versions[p % len(versions)], "practice") for p, t in enumerate(practice)]
+    same = study.fingerprint() == bundle.manifest["dataset"]["fingerprint"]
+    versions = ("original", *methods)
+    # Every test trial in every version, then each practice trial in one version.
+    jobs = [Job(t, v, "test") for t in trials for v in versions]
+    jobs += [Job(t, versions[p % len(versions)], "practice") for p, t in enumerate(practice)]
+    # File names come from trial ids, i.e. from data: cleaned, and never outside the folder.
+    return _Export(bundle, study, e_des, tuple(methods), trials, practice, versions, jobs, rows, alts, selection,
+                   human_ranges(study), same, set(bundle.validation_ids) if same else None,
+                   safe_names([t.id for t in trials + practice]))
 
+
+def _chosen(trials: Sequence[Trial], rows: dict[tuple[str, str], Any], methods: Sequence[str]) -> list[dict]:
+    """The manifest's record of each chosen trial: held out, usable, and each method's figures."""
+    keys = ("success", "plausible", "score", "c", "distance", "final_distance", "failed")
+    return [{"trial": t.id, "participant": t.participant, "held_out": bool(rows[(t.id, methods[0])].held_out),
+             "usable": all(usable(rows[(t.id, m)]) for m in methods),
+             "methods": {m: {k: rows[(t.id, m)].as_dict()[k] for k in keys} for m in methods}}
+            for t in trials]
+
+
+def _movement(ex: _Export, job: Job) -> tuple[Any, Trial, dict[str, np.ndarray]]:
+    """A job's row of figures and its movement as a trial with per-sample columns (c(t), ε̂(t), …)."""
+    trial = job.trial
+    if job.original:
+        eps0 = float(ex.bundle.encoder.predict(trial.velocity))
+        row = original_row(trial, eps0, ex.e_des, ex.ranges, ex.held is None or trial.id in ex.held)
+        return (row, *original_trial(trial, ex.bundle.encoder))
+    return (ex.rows[(trial.id, job.version)], *altered_trial(ex.alts[(trial.id, job.version)], ex.bundle.encoder))
+
+
+def _write_motion(w: _Writer, tmp: Path, sid: str, stim: Trial, extras: dict[str, np.ndarray]) -> tuple[
+        dict[str, str], IKResult]:
+    """The per-stimulus motion files (csv, c3d, the robot's joints): each format one entry of ``files``."""
+    from kinencode.io.c3d import write_c3d
+    from kinencode.io.tidy_csv import write_csv
+    from kinencode.robots.ik import solve_trajectory, write_joint_csv
+
+    files = {"csv": f"csv/{sid}.csv", "c3d": f"c3d/{sid}.c3d", "joints": f"joints/{sid}_{w.robot_name}.csv"}
+    write_csv([stim], tmp / files["csv"], extras={stim.id: extras})
+    write_c3d(stim, tmp / files["c3d"], extras={stim.id: extras})
+    ik = solve_trajectory(w.robot, stim.position)
+    write_joint_csv(ik, stim.dt, tmp / files["joints"])
+    return files, ik
+
+
+def _write_stimulus(ex: _Export, tmp: Path, job: Job, sid: str, human_ik: IKResult | None) -> tuple[
+        dict[str, Any], Trial, IKResult]:
+    """Write one stimulus (motion files, page, video) and return its manifest record, movement and IK."""
+    w = ex.writer
+    row, stim, extras = _movement(ex, job)
+    files, ik = _write_motion(w, tmp, sid, stim, extras)
+    if job.original:
+        human_ik = ik
+    if w.html is not None and job.phase == "test":
+        files["html"] = f"html/{sid}.html"
+        alt = ex.alts[(job.trial.id, ex.methods[0] if job.original else job.version)]
+        page = w.html(alt, ik, human_ik, w.robot_name, job.original)
+        (tmp / files["html"]).write_text(page, encoding="utf-8")
+    info = None
+    if w.video != "none":
+        files["video"] = f"video/{sid}.mp4"
+        info = render_video(tmp / files["video"], positions=stim.position, dt=stim.dt, fps=w.fps, view=w.camera,
+                            kind=w.video, robot=w.robot, q=ik.q, scene=w.scene)
+    trial = job.trial
+    record = {
+        "stimulus": sid, "trial": trial.id, "participant": trial.participant, "method": job.version,
+        "condition": "control" if job.original else "altered", "display": "normal", "phase": job.phase,
+        "source_label": "" if trial.label is None else trial.label,
+        "figures": row.as_dict(), "checks": [dataclasses.asdict(c) for c in row.checks],
+        "n_samples": stim.n_samples, "dt": stim.dt,
+        "n_frames": info.n_frames if info else frame_count(stim.n_samples, stim.dt, w.fps),
+        "ik": {"reachable_fraction": ik.reachable_fraction, "max_residual_m": float(ik.residual.max()),
+               "max_joint_step_rad": ik.max_joint_step, "tol_m": ik.tol},
+        "files": files,
+    }
+    return record, stim, ik
+
+
+def _sid(ex: _Export, trial: Trial, version: str) -> str:
+    return f"{ex.names[trial.id]}_{version}"
+
+
+def _write_stimuli(ex: _Export, tmp: Path, progress: bool) -> tuple[dict[str, dict], dict[str, tuple]]:
+    """Every job's stimulus: the manifest records by stimulus id, and the test movements with their IK."""
+    w = ex.writer
+    for sub in ("csv", "c3d", "joints") + (("video",) if w.video != "none" else ()) + (("html",) if w.html else ()):
+        (tmp / sub).mkdir()
     stimuli: dict[str, dict[str, Any]] = {}
     movements: dict[str, tuple] = {}
-    with atomic_dir(out) as tmp:
-        for sub in ("csv", "c3d", "joints") + (("video",) if video != "none" else ()) + (("html",) if html else ()):
-            (tmp / sub).mkdir()
-        bar = tqdm(total=len(jobs), desc="export", unit="stimulus", disable=not progress)
-        # File names come from trial ids, i.e. from data: cleaned, and never outside the folder.
-        names = safe_names([t.id for t in trials + practice])
-        for trial, version, phase in jobs:
-            if version == "original":
-                eps0 = float(bundle.encoder.predict(trial.velocity))
-                row = original_row(trial, eps0, e_des, ranges, held is None or trial.id in held)
-                stim, extras = original_trial(trial, bundle.encoder)
-            else:
-                row = rows[(trial.id, version)]
-                stim, extras = altered_trial(alts[(trial.id, version)], bundle.encoder)
-            sid = f"{names[trial.id]}_{version}"
-            files = {"csv": f"csv/{sid}.csv", "c3d": f"c3d/{sid}.c3d", "joints": f"joints/{sid}_{robot}.csv"}
-            write_csv([stim], tmp / files["csv"], extras={stim.id: extras})
-            write_c3d(stim, tmp / files["c3d"], extras={stim.id: extras})
-            ik = solve_trajectory(rob, stim.position)
-            write_joint_csv(ik, stim.dt, tmp / files["joints"])
-            if version == "original":
-                human_ik = ik
-            if html is not None and phase == "test":
-                files["html"] = f"html/{sid}.html"
-                page = html(alts[(trial.id, methods[0] if version == "original" else version)],
-                            human_ik if version == "original" else ik, human_ik, robot, version == "original")
-                (tmp / files["html"]).write_text(page, encoding="utf-8")
-            info = None
-            if video != "none":
-                files["video"] = f"video/{sid}.mp4"
-                info = render_video(tmp / files["video"], positions=stim.position, dt=stim.dt, fps=fps, view=camera,
-                                    kind=video, robot=rob, q=ik.q, scene=scene)
-            if phase == "test":
-                movements[sid] = (stim, ik)
-            stimuli[sid] = {
-                "stimulus": sid, "trial": trial.id, "participant": trial.participant, "method": version,
-                "condition": "control" if version == "original" else "altered", "display": "normal", "phase": phase,
-                "source_label": "" if trial.label is None else trial.label,
-                "figures": row.as_dict(), "checks": [dataclasses.asdict(c) for c in row.checks],
-                "n_samples": stim.n_samples, "dt": stim.dt,
-                "n_frames": info.n_frames if info else frame_count(stim.n_samples, stim.dt, fps),
-                "ik": {"reachable_fraction": ik.reachable_fraction, "max_residual_m": float(ik.residual.max()),
-                       "max_joint_step_rad": ik.max_joint_step, "tol_m": ik.tol},
-                "files": files,
-            }
-            bar.update(1)
-        bar.close()
+    human_ik = None
+    for job in tqdm(ex.jobs, desc="export", unit="stimulus", disable=not progress):
+        sid = _sid(ex, job.trial, job.version)
+        stimuli[sid], stim, ik = _write_stimulus(ex, tmp, job, sid, human_ik)
+        if job.original:
+            human_ik = ik
+        if job.phase == "test":
+            movements[sid] = (stim, ik)
+    return stimuli, movements
 
-        if html is not None:
-            (tmp / "index.html").write_text(_index_html(study.name, [s for s in stimuli.values()
-                                                                    if s["phase"] == "test"]), encoding="utf-8")
-        median_duration = float(np.median([m.n_samples * m.dt for m, _ in movements.values()]))
-        for j, display in enumerate(controls):
-            for k, (sid, (stim, ik)) in enumerate(tqdm(list(movements.items()), desc=display, unit="video",
-                                                       disable=not progress)):
-                src = stimuli[sid]
-                cid = f"{sid}_{display}"
-                pos, q, dt = stim.position, ik.q, stim.dt
-                if display == "reversed":
-                    pos, q = pos[::-1], q[::-1]
-                elif display == "duration_matched":
-                    dt = median_duration / stim.n_samples
-                files = {**src["files"], "video": f"video/{cid}.mp4"}
-                info = render_video(tmp / files["video"], positions=pos, dt=dt, fps=fps, view=camera, kind=video,
-                                    robot=rob, q=q, scene=scene, inverted=display == "inverted",
-                                    scramble=seed * 1_000_003 + k if display == "scrambled" else None)
-                stimuli[cid] = {**src, "stimulus": cid, "display": display, "source_stimulus": sid,
-                                "n_frames": info.n_frames, "duration_s": info.n_frames / fps, "files": files}
 
-        displays = ("normal", *controls)
-        design = OrderDesign(n_trials=len(trials), n_versions=len(versions), n_displays=len(displays), seed=seed)
-        listed = [(stimuli[f"{names[t.id]}_{v}"], None) for t, v, phase in jobs if phase == "practice"]
-        listed += [(stimuli[f"{names[t.id]}_{v}" + ("" if d == "normal" else f"_{d}")], (i, j, di))
-                   for di, d in enumerate(displays) for i, t in enumerate(trials) for j, v in enumerate(versions)]
-        items = []
-        with (tmp / "conditions.csv").open("w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=_CONDITION_COLUMNS, lineterminator="\n")
-            w.writeheader()
-            for s, where in listed:
-                fig = s["figures"]
-                index = dict(zip(("trial_index", "version_index", "display_index"), where or ("", "", "")))
-                items.append({"stimulus": s["stimulus"], "video": s["files"].get("video"), "condition": s["condition"],
-                              "method": s["method"], "display": s["display"], "phase": s["phase"], **index})
-                w.writerow({"phase": s["phase"], "stimulus": s["stimulus"], "trial": s["trial"], **index,
-                            "participant": s["participant"], "method": s["method"], "condition": s["condition"],
-                            "display": s["display"], "e_des": e_des, "source_label": s["source_label"],
-                            **{c: _cell(fig[c]) for c in ("eps_before", "eps_after", "score", "success", "c", "distance",
-                                                          "final_distance", "duration", "peak_speed", "peak_time",
-                                                          "normalised_jerk", "plausible", "failed", "reference",
-                                                          "matched")},
-                            "n_frames": s["n_frames"], "fps": f"{fps:g}", "video": s["files"].get("video", ""),
-                            "csv": s["files"]["csv"], "c3d": s["files"]["c3d"], "joints": s["files"]["joints"],
-                            "order_rule": ORDER_RULE if where else "practice: the rows of phase practice, in this "
-                                                                   "order, before the test, for every observer"})
+def _write_controls(ex: _Export, tmp: Path, stimuli: dict[str, dict], movements: dict[str, tuple],
+                    progress: bool) -> None:
+    """The display controls' videos of every test stimulus (:data:`CONTROLS`), added to ``stimuli``."""
+    w = ex.writer
+    if not w.controls:
+        return
+    median_duration = float(np.median([m.n_samples * m.dt for m, _ in movements.values()]))
+    for display in w.controls:
+        for k, (sid, (stim, ik)) in enumerate(tqdm(list(movements.items()), desc=display, unit="video",
+                                                   disable=not progress)):
+            src = stimuli[sid]
+            cid = f"{sid}_{display}"
+            pos, q, dt = stim.position, ik.q, stim.dt
+            if display == "reversed":
+                pos, q = pos[::-1], q[::-1]
+            elif display == "duration_matched":
+                dt = median_duration / stim.n_samples
+            files = {**src["files"], "video": f"video/{cid}.mp4"}
+            info = render_video(tmp / files["video"], positions=pos, dt=dt, fps=w.fps, view=w.camera, kind=w.video,
+                                robot=w.robot, q=q, scene=w.scene, inverted=display == "inverted",
+                                scramble=w.seed * 1_000_003 + k if display == "scrambled" else None)
+            stimuli[cid] = {**src, "stimulus": cid, "display": display, "source_stimulus": sid,
+                            "n_frames": info.n_frames, "duration_s": info.n_frames / w.fps, "files": files}
 
-        manifest = {
-            "kind": STIMULUS_KIND, "format_version": 1, "kinencode_version": kinencode.__version__,
-            "created_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-            "settings": settings, "seed": seed,
-            "bundle": {"fingerprint": bundle.fingerprint, "contrast": bundle.contrast,
-                       "dataset_fingerprint": bundle.manifest["dataset"]["fingerprint"]},
-            "study": {"name": study.name, "fingerprint": study.fingerprint(), "n_trials": len(study),
-                      "is_training_study": same},
-            "human_ranges": ranges.to_dict(),
-            "selection": selection,
-            "counterbalancing": {"design": "latin-square per observer", **dataclasses.asdict(design),
-                                 "versions": list(versions), "displays": list(displays), "rule": ORDER_RULE,
-                                 "blocks": len(versions) * len(displays),
-                                 "practice": [s["stimulus"] for s, where in listed if where is None]},
-            "controls": {c: CONTROLS[c] for c in controls},
-            "video": None if video == "none" else {
-                "kind": video, "view": view, "camera": dataclasses.asdict(camera), "fps": fps, "codec": "h264",
-                "pix_fmt": "yuv420p", "audio": False, "frames": "round(n_samples * dt * fps); frame k shows t = k / fps"},
-            "experiment": (write_experiment(tmp, items, design, experiment, node_modules) if node_modules is not None
-                           else None),
-            "trials": [t.id for t in trials],
-            "stimuli": list(stimuli.values()),
-            "files": {p.relative_to(tmp).as_posix(): sha256(p) for p in sorted(tmp.rglob("*")) if p.is_file()},
-        }
-        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True, default=_json) + "\n")
-    return out
+
+def _presentation(ex: _Export, stimuli: dict[str, dict]) -> tuple[OrderDesign, list[tuple[dict, tuple | None]]]:
+    """The order design and every stimulus as presented: practice first (no place in the design), then each test
+    stimulus with its (trial, version, display) indices."""
+    displays = ("normal", *ex.writer.controls)
+    design = OrderDesign(n_trials=len(ex.trials), n_versions=len(ex.versions), n_displays=len(displays),
+                         seed=ex.writer.seed)
+    listed = [(stimuli[_sid(ex, j.trial, j.version)], None) for j in ex.jobs if j.phase == "practice"]
+    listed += [(stimuli[_sid(ex, t, v) + ("" if d == "normal" else f"_{d}")], (i, j, di))
+               for di, d in enumerate(displays) for i, t in enumerate(ex.trials) for j, v in enumerate(ex.versions)]
+    return design, listed
+
+
+_FIGURE_COLUMNS = ("eps_before", "eps_after", "score", "success", "c", "distance", "final_distance", "duration",
+                   "peak_speed", "peak_time", "normalised_jerk", "plausible", "failed", "reference", "matched")
+
+
+def _write_conditions(path: Path, listed: list[tuple[dict, tuple | None]], e_des: int, fps: float) -> list[dict]:
+    """``conditions.csv``, one row per stimulus as presented; returns the experiment's items."""
+    items = []
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=_CONDITION_COLUMNS, lineterminator="\n")
+        w.writeheader()
+        for s, where in listed:
+            fig = s["figures"]
+            index = dict(zip(("trial_index", "version_index", "display_index"), where or ("", "", "")))
+            items.append({"stimulus": s["stimulus"], "video": s["files"].get("video"), "condition": s["condition"],
+                          "method": s["method"], "display": s["display"], "phase": s["phase"], **index})
+            w.writerow({"phase": s["phase"], "stimulus": s["stimulus"], "trial": s["trial"], **index,
+                        "participant": s["participant"], "method": s["method"], "condition": s["condition"],
+                        "display": s["display"], "e_des": e_des, "source_label": s["source_label"],
+                        **{c: _cell(fig[c]) for c in _FIGURE_COLUMNS},
+                        "n_frames": s["n_frames"], "fps": f"{fps:g}", "video": s["files"].get("video", ""),
+                        "csv": s["files"]["csv"], "c3d": s["files"]["c3d"], "joints": s["files"]["joints"],
+                        "order_rule": ORDER_RULE if where else "practice: the rows of phase practice, in this "
+                                                               "order, before the test, for every observer"})
+    return items
+
+
+def _manifest(ex: _Export, settings: dict[str, Any], design: OrderDesign, listed: list[tuple[dict, tuple | None]],
+              stimuli: dict[str, dict]) -> dict[str, Any]:
+    """The manifest but for the experiment and the files' checksums (added once those are written)."""
+    w, bundle, study = ex.writer, ex.bundle, ex.study
+    displays = ("normal", *w.controls)
+    return {
+        "kind": STIMULUS_KIND, "format_version": 1, "kinencode_version": kinencode.__version__,
+        "created_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "settings": settings, "seed": w.seed,
+        "bundle": {"fingerprint": bundle.fingerprint, "contrast": bundle.contrast,
+                   "dataset_fingerprint": bundle.manifest["dataset"]["fingerprint"]},
+        "study": {"name": study.name, "fingerprint": study.fingerprint(), "n_trials": len(study),
+                  "is_training_study": ex.same},
+        "human_ranges": ex.ranges.to_dict(),
+        "selection": ex.selection,
+        "counterbalancing": {"design": "latin-square per observer", **dataclasses.asdict(design),
+                             "versions": list(ex.versions), "displays": list(displays), "rule": ORDER_RULE,
+                             "blocks": len(ex.versions) * len(displays),
+                             "practice": [s["stimulus"] for s, where in listed if where is None]},
+        "controls": {c: CONTROLS[c] for c in w.controls},
+        "video": None if w.video == "none" else {
+            "kind": w.video, "view": w.view,
+            "camera": dataclasses.asdict(w.camera), "fps": w.fps, "codec": "h264", "pix_fmt": "yuv420p",
+            "audio": False, "frames": "round(n_samples * dt * fps); frame k shows t = k / fps"},
+        "trials": [t.id for t in ex.trials],
+        "stimuli": list(stimuli.values()),
+    }
 
 
 def _index_html(title: str, stimuli: Iterable[dict[str, Any]]) -> str:
