@@ -285,3 +285,144 @@ def test_simulate_and_plan_from_the_command_line(tmp_path, capsys):
     assert k == 0 or widths[k - 1] > 0.9
     assert (tmp_path / "fig" / "plan.png").read_bytes()[:4] == b"\x89PNG"
     assert "observers for a mean-d′ 95 % CI" in capsys.readouterr().out
+
+
+# Continua: psychometric functions per observer (PSE, slope, lapse) and over observers.
+
+LEVELS = np.linspace(0.0, 1.0, 7)
+
+
+def _continuum_set(folder: Path, n_trials: int = 20, weights: np.ndarray = LEVELS) -> Path:
+    """A continuum as readout sees it: n trials, each at every weight (level 0 the control)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for i in range(n_trials):
+        for k, w in enumerate(weights):
+            rows.append({"stimulus": f"T{i}_L{k}", "trial": f"T{i}", "condition": "control" if k == 0 else "altered",
+                         "method": "original" if k == 0 else "offline_exact", "display": "normal", "phase": "test",
+                         "eps_before": 0.05, "eps_after": 0.05 + 0.9 * w / weights[-1], "level": k, "weight": w})
+    with (folder / "conditions.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    (folder / "manifest.json").write_text(json.dumps({"kind": "kinencode-stimuli"}))
+    return folder
+
+
+def _fits_part(fits, part: slice):
+    from dataclasses import fields
+
+    from kinencode.stimuli.psychometric import ObserverFits
+
+    return ObserverFits(*(getattr(fits, f.name)[part] for f in fields(fits)))
+
+
+def test_psychometric_pse_intervals_cover_the_truth_in_0_90_to_0_98_of_200_simulated_studies():
+    """The issue's claim: 20 simulated observers at known PSE and slope (7 levels, 20 answers per level and observer,
+    lapse 2 %); over 200 studies the per-observer PSE intervals cover each observer's PSE, and the population
+    model's interval the population's PSE, in 0.90-0.98 of the cases. The 4,000 observers are fitted at once.
+    Measured (seeds 11 / 12 / 13): per observer 0.938 / - / -, population 0.905 / 0.96 / 0.965 (a plain t interval
+    over the observers' PSEs: 0.91 / 0.965 / 0.965)."""
+    from kinencode.stimuli.psychometric import fit_observers, mixed_model
+    from kinencode.stimuli.simulate import PsychometricObservers
+
+    studies, n_obs, repeats = 200, 20, 20
+    truth = PsychometricObservers(n=n_obs, pse=0.45, pse_sd=0.1, slope=8.0, slope_sd=0.2, lapse=0.02)
+    pse, _, yes = truth.draw(LEVELS, repeats, np.random.default_rng(12), studies=studies)
+    fits = fit_observers(LEVELS, yes.reshape(-1, len(LEVELS)), np.full((studies * n_obs, len(LEVELS)), repeats))
+    # An observer whose answers jump from none to all between two levels has no finite slope (measured: 2 of 4,000).
+    assert fits.converged.mean() > 0.99
+    per_observer = np.mean((fits.pse_ci[:, 0] <= pse.ravel()) & (pse.ravel() <= fits.pse_ci[:, 1]))
+    models = [mixed_model(_fits_part(fits, slice(s * n_obs, (s + 1) * n_obs))) for s in range(studies)]
+    population = np.mean([m["pse_ci"][0] <= truth.pse <= m["pse_ci"][1] for m in models])
+    slopes = np.mean([m["slope_ci"][0] <= truth.slope <= m["slope_ci"][1] for m in models])
+    print(f"coverage: per observer {per_observer:.3f}, population PSE {population:.3f}, slope {slopes:.3f}")
+    assert 0.90 <= per_observer <= 0.98
+    assert 0.90 <= population <= 0.98
+    assert abs(np.median([m["pse"] for m in models]) - truth.pse) < 0.01
+
+
+def test_the_batched_fit_is_scipys_maximum_likelihood_observer_by_observer():
+    """The side-by-side Newton fit finds each observer's maximum: scipy.optimize.minimize (L-BFGS-B, one observer at
+    a time) reaches no higher likelihood from the batched fit's own start, nor from the batched fit's answer, where
+    it stays (the same PSE)."""
+    from scipy import optimize
+
+    from kinencode.stimuli import psychometric as P
+    from kinencode.stimuli.simulate import PsychometricObservers
+
+    for link in ("logit", "probit"):
+        obs = PsychometricObservers(n=8, lapse=0.04, link=link)
+        _, _, yes = obs.draw(LEVELS, 15, np.random.default_rng(3))
+        yes = yes[0].astype(float)
+        n = np.full_like(yes, 15.0)
+        fits = P.fit_observers(LEVELS, yes, n, link=link)
+        start = P._start(LEVELS, yes, n)
+        for o in range(len(yes)):
+            def nll(th, o=o):
+                f, g = P._nll_grad(th[None], LEVELS, yes[o:o + 1], n[o:o + 1], link)
+                return float(f[0]), g[0]
+
+            ref = optimize.minimize(nll, start[o], jac=True, method="L-BFGS-B",
+                                    bounds=[(-2, 3), (np.log(1e-2), np.log(1e3)), (-12, 12)])
+            ours = np.array([fits.pse[o], np.log(fits.slope[o]), P.special.logit(fits.lapse[o] / P.LAPSE_MAX)])
+            assert nll(ours)[0] <= ref.fun + 1e-6
+            polish = optimize.minimize(nll, ours, jac=True, method="L-BFGS-B",
+                                       bounds=[(-2, 3), (np.log(1e-2), np.log(1e3)), (-12, 12)])
+            assert polish.fun >= nll(ours)[0] - 1e-6 and abs(polish.x[0] - fits.pse[o]) < 1e-3
+
+
+def test_a_continuum_simulated_then_read_from_the_command_line_reports_pse_slope_and_lapse(tmp_path, capsys):
+    folder = _continuum_set(tmp_path / "set")
+    sim, truth = tmp_path / "sim.csv", tmp_path / "truth.json"
+    entrypoint(["readout", "--stimuli", str(folder), "--simulate", "--levels", "7", "--observers", "20", "--pse",
+                "0.4", "--slope", "9", "--lapse", "0.03", "--out", str(sim), "--json", str(truth), "--seed", "2"])
+    t = json.loads(truth.read_text())
+    assert t["pse"] == 0.4 and t["slope"] == 9.0 and len(t["observers"]) == 20
+    report = tmp_path / "r.json"
+    entrypoint(["readout", "--stimuli", str(folder), "--responses", str(sim), "--json", str(report),
+                "--n-boot", "200"])
+    p = json.loads(report.read_text())["psychometric"]
+    m = p["methods"]["offline_exact"]
+    assert m["weights"] == pytest.approx(LEVELS.tolist()) and m["n_answers"] == [20 * 20] * 7
+    listed = m["per_observer"]
+    assert len(listed) == 20 and {"observer", "pse", "pse_ci", "slope", "slope_ci", "lapse", "lapse_ci", "n"} <= set(
+        listed[0])
+    # Every observer read back near its own truth (20 answers per level), and the population near the stated one.
+    errors = [abs(o["pse"] - t["observers"][o["observer"]]["pse"]) for o in listed]
+    assert np.median(errors) < 0.05
+    mm = m["mixed_model"]
+    assert {"pse", "pse_ci", "slope", "slope_ci", "pse_sd", "method"} <= set(mm)
+    assert mm["pse_ci"][0] < 0.4 < mm["pse_ci"][1] and mm["slope_ci"][0] < 9 < mm["slope_ci"][1]
+    assert "continuum: PSE" in capsys.readouterr().out
+
+
+def test_readout_refuses_levels_below_two_or_other_than_the_sets(tmp_path):
+    folder = _continuum_set(tmp_path / "set", n_trials=2)
+    for levels, message in (("1", "at least 2"), ("5", "has 7 levels")):
+        with pytest.raises(SystemExit) as e:
+            entrypoint(["readout", "--stimuli", str(folder), "--simulate", "--levels", levels,
+                        "--out", str(tmp_path / "s.csv")])
+        assert e.value.code == 2
+        assert not (tmp_path / "s.csv").exists()
+    with pytest.raises(InputError, match="not a continuum"):
+        from kinencode.stimuli.simulate import PsychometricObservers, simulate_continuum
+
+        simulate_continuum(read_set(_fake_set(tmp_path / "two"))[0], PsychometricObservers())
+
+
+def test_plan_for_a_continuum_narrows_with_observers_and_answers_per_level(tmp_path, capsys):
+    from kinencode.stimuli.plan import plan_continuum
+    from kinencode.stimuli.simulate import PsychometricObservers
+
+    result = plan_continuum(PsychometricObservers(), LEVELS, 0.1, draws=12, grid=(4, 8, 16), repeats=(5, 20),
+                            progress=False)
+    w5, w20 = result["ci_width_median"]["5"], result["ci_width_median"]["20"]
+    assert w5[0] > w5[-1] and w20[0] > w20[-1] and all(a > b for a, b in zip(w5, w20))
+    need = result["needed"]["20"]
+    assert need is None or w20[result["n_observers"].index(need)] <= 0.1
+    out = tmp_path / "plan.json"
+    entrypoint(["readout", "--stimuli", str(_continuum_set(tmp_path / "set", n_trials=2)), "--plan",
+                "--target-ci", "0.15", "--draws", "4", "--json", str(out)])
+    assert json.loads(out.read_text())["target_ci"] == 0.15
+    assert "answers per level" in capsys.readouterr().out

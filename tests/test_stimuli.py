@@ -384,3 +384,115 @@ def test_display_controls_are_inverted_reversed_duration_matched_and_scrambled_v
     with pytest.raises(ValueError, match="stick figure"):
         export_stimuli(bundle, study, tmp_path / "x", trial_ids=[trial.id], methods=("offline_exact",),
                        controls=("scrambled",), progress=False)
+
+
+# Continua (issue 36): K graded stimuli per trial, from the original to the method's movement and past it.
+
+
+def test_a_continuum_writes_every_level_of_every_trial_with_its_weight_eps_checks_and_ends_on_object(pair, tmp_path):
+    from kinencode.stimuli.continuum import BEYOND_MAX, DESIGN
+    from kinencode.stimuli.orders import OrderDesign, observer_order
+
+    bundle, study = pair
+    k = 7  # weights 0, 0.25, ..., 1.5: level 4 is the method's movement
+    out = export_stimuli(bundle, study, tmp_path / "set", n=2, methods=("offline_exact",), levels=k, beyond=True,
+                         video="none", progress=False)
+    manifest = json.loads((out / "manifest.json").read_text())
+    cont = manifest["continuum"]
+    weights = np.linspace(0, BEYOND_MAX, k)
+    assert [lv["weight"] for lv in cont["levels"]] == pytest.approx(weights.tolist())
+    assert cont["design"] == {"offline_exact": DESIGN["offline_exact"]} and cont["beyond"] is True
+    test = [s for s in manifest["stimuli"] if s["phase"] == "test"]
+    assert len(test) == 2 * k  # failing levels are kept, not dropped
+    rows = {r["stimulus"]: r for r in csv.DictReader(open(out / "conditions.csv", newline=""))}
+    for s in test:
+        c = s["continuum"]
+        assert c["level"] == s["level"] and c["weight"] == pytest.approx(weights[s["level"]])
+        assert c["eps"] == s["figures"]["eps_after"] and len(c["checks"]) == len(s["checks"]) > 0
+        assert c["ends_on_object"] == (s["figures"]["final_distance"] <= 0.020)
+        failed = [ch["name"] for ch in c["checks"] if not ch["passed"]]
+        assert c["fails"] == failed + ([] if c["ends_on_object"] else ["ends_on_object"]) and c["passes"] == (not c["fails"])
+        assert float(rows[s["stimulus"]]["weight"]) == pytest.approx(s["weight"])
+        assert (out / s["files"]["csv"]).is_file()
+    for t in manifest["trials"]:
+        mine = sorted((s for s in test if s["trial"] == t), key=lambda s: s["level"])
+        assert [s["level"] for s in mine] == list(range(k))
+        assert mine[0]["method"] == "original" and mine[0]["condition"] == "control"
+        # Level 0 is the person's own movement; the level at weight 1 is the method's movement exactly.
+        chosen = next(c for c in manifest["selection"]["chosen"] if c["trial"] == t)
+        at_one = next(s for s in mine if s["weight"] == pytest.approx(1.0))
+        assert at_one["figures"]["eps_after"] == pytest.approx(chosen["methods"]["offline_exact"]["score"])
+        # ε̂ rises from the original towards the method's movement (the blend weight is the method's own c).
+        eps = [s["figures"]["eps_after"] for s in mine if s["weight"] <= 1.0]
+        assert eps[0] < 0.1 and eps[-1] > 0.9 and eps == sorted(eps)
+    judged = [lv["judge_discriminability"] for lv in cont["per_level"]]
+    assert len(judged) == k and all(0.0 <= j <= 1.0 for j in judged)
+    # Every observer sees every level of every trial once, in an order of their own.
+    design = OrderDesign(**{f: manifest["counterbalancing"][f] for f in ("n_trials", "n_versions", "n_displays",
+                                                                         "seed")})
+    assert design.n_versions == k
+    for observer in ("S01", "S02"):
+        order = observer_order(design, observer)
+        assert sorted((p.trial_index, p.version_index) for p in order) == [(i, j) for i in range(2) for j in range(k)]
+    assert [p.version_index for p in observer_order(design, "S01")] != [p.version_index for p in
+                                                                        observer_order(design, "S02")]
+
+
+def test_online_levels_morph_the_velocity_and_level_one_is_the_methods_movement(pair):
+    from kinencode.alter.registry import alter
+    from kinencode.stimuli.continuum import level_alteration
+
+    bundle, study = pair
+    trial = next(t for t in study if t.label == 0)
+    base = alter(bundle, trial, "online", e_des=1)
+    half = level_alteration(bundle, base, 0.5)
+    v_h = np.zeros_like(base.velocity)
+    v_h[: trial.n_samples] = trial.velocity
+    np.testing.assert_allclose(half.velocity, v_h + 0.5 * (base.velocity - v_h), atol=1e-12)
+    np.testing.assert_allclose(half.position, half.human_position + 0.5 * (base.position - base.human_position),
+                               atol=1e-9)
+    np.testing.assert_allclose(level_alteration(bundle, base, 1.0).velocity, base.velocity, atol=1e-12)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--levels", "1"], "at least 2"),
+    (["--levels", "0"], "at least 2"),
+    (["--levels", "5", "--beyond", "--methods", "online_smooth"], "online_smooth has none"),
+    (["--beyond", "--methods", "offline_exact"], "give --levels"),
+])
+def test_bad_levels_are_one_clear_error_before_any_work_and_nothing_is_written(tmp_path, capsys, args, message):
+    from kinencode.cli.main import entrypoint
+
+    out = tmp_path / "set"
+    t = time.perf_counter()
+    with pytest.raises(SystemExit) as e:
+        entrypoint(["export", "--out", str(out), "--video", "none", *args])
+    assert e.value.code == 2 and message in capsys.readouterr().err
+    assert time.perf_counter() - t < 5  # refused before the study or the bundle is loaded
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_practice_stimuli_obey_the_tests_thresholds(pair):
+    """Issue 36: `export --n 4` could pick as practice a "control" that ε̂ scores 0.946. Practice trials now pass the
+    test's thresholds: a clear control (ε̂ < 0.1) and, by every method, a clear encoder, plausible, on the object."""
+    from kinencode.stimuli.select import Clarity, best_methods, choose, practice_trials
+
+    bundle, study = pair
+    online = OnlineConfig()
+    methods, _ = best_methods(bundle, study, 4, 1, online)
+    trials, rows, _, _ = choose(bundle, study, (), 4, methods, 1, online)
+    chosen = [t.id for t in trials]
+    others = {t for t, _ in rows} - set(chosen)
+    unclear = [t for t in others if rows[(t, methods[0])].eps_before >= 0.1]
+    assert unclear, "the study has no unclear control to be wrongly picked: the test would prove nothing"
+    practice = practice_trials(rows, chosen, methods, 6)
+    assert len(practice) == 6 and not set(practice) & set(chosen)
+    for t in practice:
+        assert rows[(t, methods[0])].eps_before < 0.1
+        for m in methods:
+            r = rows[(t, m)]
+            assert r.score > 0.9 and r.plausible and r.final_distance <= 0.020
+    with pytest.raises(ValueError, match="pass the test's thresholds"):
+        practice_trials(rows, chosen, methods, len(others))
+    relaxed = Clarity(control_max=1.0, altered_min=0.0)  # the thresholds are the caller's: relaxed, more pass
+    assert len(practice_trials(rows, chosen, methods, len(practice) + 1, relaxed)) == len(practice) + 1

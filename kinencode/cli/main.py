@@ -13,7 +13,7 @@ import io as io_
 import json
 import sys
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 import tyro
 
@@ -381,6 +381,8 @@ def export(
     encodes_label: str = "afraid",
     other_label: str = "not afraid",
     practice: int = 2,
+    levels: int | None = None,
+    beyond: bool = False,
 ) -> None:
     """Export a stimulus set for a perception study: CSV, C3D, joint trajectories, MP4, a browser experiment
     (experiment/index.html, jsPsych), manifest and conditions.
@@ -416,32 +418,103 @@ def export(
         encodes_label: what observers read for encodes_key.
         other_label: what observers read for other_key.
         practice: practice stimuli before the test: other trials than the test's, one version each, never scored.
+        levels: a continuum: K stimuli per trial and method from the original (level 0) to the method's movement.
+        beyond: with --levels, weights up to 1.5, past the altered movement (methods with a blend weight only).
     """
     from kinencode.stimuli import CONTROLS, check_export, export_stimuli
     from kinencode.stimuli.experiment import ExperimentConfig
     from kinencode.stimuli.select import Clarity
 
-    page = None
-    if html:
-        from kinencode_app.publish import stimulus_html as page
+    page = _page_writer() if html else None
     kinds = [c for c in CONTROLS if c != "scrambled" or video == "robot"] if controls else []
     # What needs no study or bundle to be wrong is refused before either is loaded.
     check_export(out, trial_ids=trials, n=n, methods=methods, robot=robot, video=video, view=view, fps=fps,
-                 controls=kinds, experiment=experiment, jspsych=jspsych)
+                 controls=kinds, experiment=experiment, jspsych=jspsych, levels=levels, beyond=beyond)
     config = ExperimentConfig(encodes_key=encodes_key, other_key=other_key, encodes_label=encodes_label,
                               other_label=other_label, n_practice=practice) if experiment else None
     path = export_stimuli(load_bundle(bundle), load_study(data), out, trial_ids=trials, n=n,
                           methods=methods, e_des=e_des, robot=robot, video=video, view=view, fps=fps, seed=seed,
                           clarity=Clarity(control_max=control_max, altered_min=altered_min), controls=kinds,
-                          experiment=config, jspsych=jspsych, html=page)
+                          experiment=config, jspsych=jspsych, html=page, levels=levels, beyond=beyond)
+    _print_export(path)
+
+
+def _page_writer():
+    """The app's stimulus page (``--html``): the library never imports the app."""
+    from kinencode_app.publish import stimulus_html
+
+    return stimulus_html
+
+
+def _print_export(path: Path) -> None:
+    """One line on what an export wrote: the stimuli, the controls' and altered ones' ε̂, the qualifying trials."""
     manifest = json.loads((path / "manifest.json").read_text())
     eps = {c: [s["figures"]["eps_after"] for s in manifest["stimuli"] if s["condition"] == c and s["display"] == "normal"]
            for c in ("control", "altered")}
-    print(f"wrote stimulus set {path}: {len(manifest['stimuli'])} stimuli; ε̂ of the controls "
+    levels = f", {len(manifest['continuum']['levels'])} levels per trial" if manifest.get("continuum") else ""
+    print(f"wrote stimulus set {path}{levels}: {len(manifest['stimuli'])} stimuli; ε̂ of the controls "
           f"{min(eps['control']):.3f}-{max(eps['control']):.3f}, of the altered {min(eps['altered']):.3f}-"
           f"{max(eps['altered']):.3f} ({manifest['selection']['qualifying_candidates']} of "
           f"{manifest['selection']['candidates']} candidate trials qualify)"
           + ("; open experiment/index.html in a browser" if manifest["experiment"] else ""))
+
+
+@dataclasses.dataclass(frozen=True)
+class SimulateArgs:
+    """`readout --simulate`: write simulated observers' answers to every test stimulus of the set."""
+
+    simulate: bool = False
+    """write simulated answers to --out (tidy CSV): two-class observers from --d-prime … (probit units), or, for a
+    continuum, psychometric observers from --pse, --slope …"""
+    out: Path = Path("responses_simulated.csv")
+    """where --simulate writes."""
+    observers: int = 24
+    """how many observers (S01, S02, …)."""
+    d_prime: float = 1.5
+    """two classes: their mean d′ at a typical stimulus."""
+    d_prime_sd: float = 0.3
+    """two classes: the sd of their d′."""
+    criterion: float = 0.0
+    """two classes: their mean criterion c."""
+    criterion_sd: float = 0.5
+    """two classes: the sd of their criteria."""
+    stimulus_sd: float = 0.3
+    """two classes: the sd of the stimuli's strengths."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ContinuumArgs:
+    """A continuum's psychometric observers (`export --levels K`): P = lapse/2 + (1 − lapse) F(slope (w − pse))."""
+
+    levels: int | None = None
+    """the continuum's number of levels K (--simulate checks the set has them; --plan without a set's answers
+    plans for K evenly spaced levels from 0 to 1)."""
+    pse: float = 0.5
+    """the population's PSE, in weight units (0 = the person's movement, 1 = the method's)."""
+    pse_sd: float = 0.1
+    """the sd of the observers' PSEs."""
+    slope: float = 8.0
+    """the population's slope [1 / weight]."""
+    slope_sd: float = 0.2
+    """the sd of the observers' log slopes."""
+    lapse: float = 0.02
+    """every observer's lapse rate."""
+    link: Literal["logit", "probit"] = "logit"
+    """F: the logistic or the normal cdf (the fit uses the same)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanArgs:
+    """`readout --plan`: how many observers a study needs."""
+
+    plan: bool = False
+    """two classes: from the pilot's answers (--responses / --db), how many observers give a mean-d′ 95 % CI at most
+    --target-ci wide; a continuum: how many observers and answers per level give a population-PSE 95 % CI at most
+    --target-ci wide (simulated from --pse, --slope …, or from the pilot's fit when answers are given)."""
+    target_ci: float = 0.5
+    """the target width of the CI."""
+    draws: int = 50
+    """a continuum: simulated studies per number of observers and of answers per level."""
 
 
 def readout(
@@ -453,63 +526,68 @@ def readout(
     encodes_key: str | None = None,
     n_boot: int = 2000,
     seed: int = 0,
-    simulate: bool = False,
-    out: Path = Path("responses_simulated.csv"),
-    observers: int = 24,
-    d_prime: float = 1.5,
-    d_prime_sd: float = 0.3,
-    criterion: float = 0.0,
-    criterion_sd: float = 0.5,
-    stimulus_sd: float = 0.3,
-    plan: bool = False,
-    target_ci: float = 0.5,
+    sim: Annotated[SimulateArgs, tyro.conf.OmitArgPrefixes] = SimulateArgs(),
+    continuum: Annotated[ContinuumArgs, tyro.conf.OmitArgPrefixes] = ContinuumArgs(),
+    sizing: Annotated[PlanArgs, tyro.conf.OmitArgPrefixes] = PlanArgs(),
 ) -> None:
     """What observers read: per stimulus, per method against the controls (d′, c per observer, their mean, a mixed
-    model, the pooled figures), and P("encodes") against ε̂. Or --simulate answers, or --plan a study's size.
+    model, the pooled figures), P("encodes") against ε̂, and for a continuum each observer's psychometric function
+    (PSE, slope, lapse) and the population's. Or --simulate answers, or --plan a study's size.
 
     Args:
         stimuli: the stimulus set the observers saw (the folder of `kinencode export`).
         responses: response files: the set's experiment CSV, PsychoPy's CSV, or observer,stimulus,response,rt_ms.
         db: the answers database of `kinencode collect` (instead of, or beside, response files).
-        json: write the report here (n_observers, n_responses, stimuli, methods, observers, eps_slope); with
-            --simulate the truth the answers were drawn from; with --plan the plan.
+        json: write the report here (n_observers, n_responses, stimuli, methods, observers, eps_slope,
+            psychometric); with --simulate the truth the answers were drawn from; with --plan the plan.
         figures: write the psychometric plot, d′ per method and per-observer d′ here (PNG); with --plan the CI width
             against the number of observers (plan.png).
         encodes_key: the key meaning "encodes" in a PsychoPy file (default: the set's experiment's).
         n_boot: bootstrap resamples over observers for the pooled figures' 95 % intervals.
         seed: seeds the bootstrap, the mixed models' fits, --simulate and --plan.
-        simulate: write simulated observers' answers to every test stimulus of the set to --out (tidy CSV), drawn
-            from --observers, --d-prime, --d-prime-sd, --criterion, --criterion-sd, --stimulus-sd (probit units).
-        out: where --simulate writes.
-        observers: --simulate: how many observers (S01, S02, …).
-        d_prime: --simulate: their mean d′ at a typical stimulus.
-        d_prime_sd: --simulate: the sd of their d′.
-        criterion: --simulate: their mean criterion c.
-        criterion_sd: --simulate: the sd of their criteria.
-        stimulus_sd: --simulate: the sd of the stimuli's strengths.
-        plan: from the pilot's answers (--responses / --db), how many observers give a mean-d′ 95 % CI at most
-            --target-ci wide (resampling the pilot's observers and stimuli).
-        target_ci: --plan: the target width of the CI.
     """
-    from kinencode.stimuli.readout import read_responses, read_set
-    from kinencode.stimuli.readout import readout as run
+    from kinencode.stimuli.readout import read_set
 
     if n_boot < 100:
         raise InputError(f"--n-boot must be at least 100, got {n_boot}")
     info, manifest = read_set(stimuli)
-    if simulate:
-        from kinencode.stimuli.simulate import SimulatedObservers, simulate as draw, write_responses
+    weights = sorted({i.weight for i in info.values() if i.phase == "test" and i.weight == i.weight})
+    _check_levels(continuum.levels, weights, stimuli)
+    if sim.simulate:
+        return _simulate_readout(info, bool(weights), sim, continuum, seed, json)
+    answers = _answers(stimuli, info, manifest, responses, db, encodes_key, required=not (sizing.plan and weights))
+    if sizing.plan:
+        return _plan_readout(info, answers, weights, continuum, sizing, seed, json, figures)
+    from kinencode.stimuli.readout import readout as run
 
-        params = SimulatedObservers(n=observers, d_prime=d_prime, d_prime_sd=d_prime_sd, criterion=criterion,
-                                    criterion_sd=criterion_sd, stimulus_sd=stimulus_sd)
-        answers, truth = draw(info, params, seed=seed)
-        write_responses(answers, out)
-        print(f"wrote {len(answers)} simulated answers of {observers} observers to {out}; the truth: mean d′ over "
-              f"observers {truth['true_d_prime']:.3f} (d′ {d_prime:g} at a typical stimulus, stimulus sd "
-              f"{stimulus_sd:g})")
-        _write_json(json, truth)
+    report = run(info, answers, n_boot=n_boot, seed=seed, link=continuum.link)
+    _print_readout(report)
+    _write_json(json, report)
+    if figures is not None:
+        from kinencode.model.figures import write_readout_figures
+
+        for path in write_readout_figures(report, figures):
+            print(f"wrote {path}")
+
+
+def _check_levels(levels: int | None, weights: list[float], stimuli: Path) -> None:
+    """--levels K: at least 2, and the set's number of levels when it is a continuum."""
+    if levels is None:
         return
+    if levels < 2:
+        raise InputError(f"--levels must be at least 2, got {levels}")
+    if weights and len(weights) != levels:
+        raise InputError(f"{stimuli}: the continuum has {len(weights)} levels, not --levels {levels}")
+
+
+def _answers(stimuli: Path, info, manifest, responses: tuple[Path, ...], db: Path | None, encodes_key: str | None,
+             required: bool = True) -> list:
+    """The answers of the response files and the database (none is an error when ``required``)."""
+    from kinencode.stimuli.readout import read_responses
+
     if not responses and db is None:
+        if not required:
+            return []
         raise InputError("give response files (--responses FILE …) or the database of kinencode collect (--db FILE)")
     key = encodes_key or ((manifest.get("experiment") or {}).get("config") or {}).get("encodes_key")
     answers = read_responses(responses, info, encodes_key=key) if responses else []
@@ -523,20 +601,87 @@ def readout(
             store.close()
         if not answers:
             raise InputError(f"{db}: no answers yet")
-    if plan:
-        from kinencode.stimuli.plan import plan as size, write_plan_figure
+    return answers
 
-        result = size(info, answers, target_ci, seed=seed)
-        for m, r in result["methods"].items():
-            widths = ", ".join(f"{n}: {w:.2f}" for n, w in zip(r["n_observers"], r["ci_width_median"]))
-            print(f"{m}: {r['needed'] or 'more than ' + str(max(r['n_observers']))} observers for a mean-d′ 95 % CI "
-                  f"at most {target_ci:g} wide (median width by observers: {widths})")
+
+def _psychometric_observers(continuum: ContinuumArgs, n: int):
+    from kinencode.stimuli.simulate import PsychometricObservers
+
+    return PsychometricObservers(n=n, pse=continuum.pse, pse_sd=continuum.pse_sd, slope=continuum.slope,
+                                 slope_sd=continuum.slope_sd, lapse=continuum.lapse, link=continuum.link)
+
+
+def _simulate_readout(info, is_continuum: bool, sim: SimulateArgs, continuum: ContinuumArgs, seed: int,
+                      json: Path | None) -> None:
+    """--simulate: answers of observers with stated parameters, to --out; the truth to --json."""
+    from kinencode.stimuli.simulate import SimulatedObservers, simulate, simulate_continuum, write_responses
+
+    _check_outputs(sim.out, json)
+    if is_continuum:
+        answers, truth = simulate_continuum(info, _psychometric_observers(continuum, sim.observers), seed=seed)
+        what = f"PSE {continuum.pse:g} (sd {continuum.pse_sd:g}), slope {continuum.slope:g}, lapse {continuum.lapse:g}"
+    else:
+        params = SimulatedObservers(n=sim.observers, d_prime=sim.d_prime, d_prime_sd=sim.d_prime_sd,
+                                    criterion=sim.criterion, criterion_sd=sim.criterion_sd,
+                                    stimulus_sd=sim.stimulus_sd)
+        answers, truth = simulate(info, params, seed=seed)
+        what = (f"mean d′ over observers {truth['true_d_prime']:.3f} (d′ {sim.d_prime:g} at a typical stimulus, "
+                f"stimulus sd {sim.stimulus_sd:g})")
+    write_responses(answers, sim.out)
+    print(f"wrote {len(answers)} simulated answers of {sim.observers} observers to {sim.out}; the truth: {what}")
+    _write_json(json, truth)
+
+
+def _plan_readout(info, answers: list, weights: list[float], continuum: ContinuumArgs, sizing: PlanArgs, seed: int,
+                  json: Path | None, figures: Path | None) -> None:
+    """--plan: a continuum's observers and answers per level, or the two-class set's observers."""
+    target_ci = sizing.target_ci
+    if weights or continuum.levels is not None:
+        from kinencode.stimuli.plan import plan_continuum
+
+        observers = _psychometric_observers(continuum, 1)
+        if answers:  # the pilot's fitted population stands in for the stated one
+            observers = _pilot_observers(info, answers, observers)
+        w = weights or [k / (continuum.levels - 1) for k in range(continuum.levels)]
+        result = plan_continuum(observers, w, target_ci, seed=seed, draws=sizing.draws)
+        for r, widths in result["ci_width_median"].items():
+            got = ", ".join(f"{n}: {x:.3f}" for n, x in zip(result["n_observers"], widths))
+            need = result["needed"][r]
+            print(f"{r} answers per level: {need or 'more than ' + str(max(result['n_observers']))} observers for a "
+                  f"PSE 95 % CI at most {target_ci:g} wide (median width by observers: {got})")
         _write_json(json, result)
-        if figures is not None:
-            figures.mkdir(parents=True, exist_ok=True)
-            print(f"wrote {write_plan_figure(result, figures / 'plan.png')}")
         return
-    report = run(info, answers, n_boot=n_boot, seed=seed)
+    from kinencode.stimuli.plan import plan as size, write_plan_figure
+
+    result = size(info, answers, target_ci, seed=seed)
+    for m, r in result["methods"].items():
+        widths = ", ".join(f"{n}: {w:.2f}" for n, w in zip(r["n_observers"], r["ci_width_median"]))
+        print(f"{m}: {r['needed'] or 'more than ' + str(max(r['n_observers']))} observers for a mean-d′ 95 % CI "
+              f"at most {target_ci:g} wide (median width by observers: {widths})")
+    _write_json(json, result)
+    if figures is not None:
+        figures.mkdir(parents=True, exist_ok=True)
+        print(f"wrote {write_plan_figure(result, figures / 'plan.png')}")
+
+
+def _pilot_observers(info, answers: list, stated):
+    """The population a pilot's answers give (its first method's model): PSE, its spread, slope, median lapse."""
+    from kinencode.stimuli.readout import psychometric
+
+    import numpy as np
+
+    got = psychometric(info, answers, link=stated.link)
+    m = next(iter(got["methods"].values()), None) if got else None
+    if m is None or m["mixed_model"] is None:
+        raise InputError("the pilot's answers give no population fit (too few observers); plan from stated values")
+    mm = m["mixed_model"]
+    lapse = float(np.median([o["lapse"] for o in m["per_observer"]]))
+    return dataclasses.replace(stated, pse=mm["pse"], pse_sd=mm["pse_sd"], slope=mm["slope"],
+                               slope_sd=mm["slope_sd_log"], lapse=lapse)
+
+
+def _print_readout(report: dict) -> None:
+    """The report's table: d′ per method, the slope on ε̂, and a continuum's PSE and slope."""
     print(f"{report['n_observers']} observer(s), {report['n_responses']} response(s)")
     print(f"{'method':<24} {'mean d′':>7}  {'95 % CI':<15} {'mixed d′':>8}  {'95 % CI':<15} {'pooled d′':>9} "
           f"{'pooled c':>8}")
@@ -549,12 +694,12 @@ def readout(
     print(f"slope of P(encodes) on ε̂ (logit): mean over observers {s['slope_mean']:.2f} "
           f"[{s['slope_mean_ci'][0]:.2f}, {s['slope_mean_ci'][1]:.2f}]; pooled σ({s['intercept']:.2f} + "
           f"{s['slope']:.2f} ε̂), 95 % CI [{s['ci'][0]:.2f}, {s['ci'][1]:.2f}]")
-    _write_json(json, report)
-    if figures is not None:
-        from kinencode.model.figures import write_readout_figures
-
-        for path in write_readout_figures(report, figures):
-            print(f"wrote {path}")
+    for m, r in ((report.get("psychometric") or {}).get("methods") or {}).items():
+        mm = r["mixed_model"]
+        if mm is not None:
+            print(f"{m} continuum: PSE {mm['pse']:.3f} [{mm['pse_ci'][0]:.3f}, {mm['pse_ci'][1]:.3f}] (weight), "
+                  f"slope {mm['slope']:.2f} [{mm['slope_ci'][0]:.2f}, {mm['slope_ci'][1]:.2f}] over "
+                  f"{mm['n_observers']} observers")
 
 
 def collect(stimuli: Path, db: Path = Path("responses.sqlite"), host: str = "127.0.0.1", port: int = 8090,

@@ -5,10 +5,15 @@ pilot's, and as many signal and noise stimuli as the pilot had, with replacement
 stimuli too, since the interval counts both; :func:`kinencode.stimuli.sdt.crossed_mean`); compute the 95 % interval
 of the mean d′ of that study. The median width over the draws, against n, says how many observers give an interval
 narrower than a target. The pilot's observers stand in for the population, so a small pilot gives a rough answer.
+
+For a continuum (:func:`plan_continuum`): studies simulated from stated psychometric observers (or a pilot's
+fitted population) over numbers of observers and answers per level; the median width of the population PSE's
+interval says which pairs meet a target.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -19,8 +24,9 @@ from tqdm.auto import tqdm
 from kinencode.errors import InputError
 from kinencode.stimuli.readout import Response, StimulusInfo, method_matrices
 from kinencode.stimuli.sdt import crossed_mean, observer_sdt
+from kinencode.stimuli.simulate import PsychometricObservers
 
-__all__ = ["OBSERVER_GRID", "plan", "write_plan_figure"]
+__all__ = ["OBSERVER_GRID", "PSE_OBSERVERS", "PSE_REPEATS", "plan", "plan_continuum", "write_plan_figure"]
 
 OBSERVER_GRID = (4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128)
 """The numbers of observers tried."""
@@ -82,3 +88,49 @@ def write_plan_figure(result: dict[str, Any], path: str | Path) -> Path:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+PSE_OBSERVERS = (4, 8, 12, 16, 24, 32)
+"""The numbers of observers a continuum's plan tries."""
+PSE_REPEATS = (5, 10, 20, 40)
+"""The answers per level and observer it tries (trials per level × presentations of each stimulus)."""
+
+
+def plan_continuum(observers: PsychometricObservers, weights: Sequence[float], target_ci: float, *,
+                   draws: int = 50, seed: int = 0, grid: Sequence[int] = PSE_OBSERVERS,
+                   repeats: Sequence[int] = PSE_REPEATS, progress: bool = True) -> dict[str, Any]:
+    """How many observers and answers per level give a population PSE interval at most ``target_ci`` wide: for
+    each pair, ``draws`` studies simulated from ``observers`` (their ``n`` ignored) at ``weights``, each read with
+    :func:`kinencode.stimuli.psychometric.mixed_model`; the median width per pair, and for each number of answers
+    per level the fewest observers meeting the target (None if none of ``grid`` does).
+
+    Raises:
+        InputError: a target that is not positive, fewer than 2 draws or weights.
+    """
+    from kinencode.stimuli.psychometric import ObserverFits, fit_observers, mixed_model
+
+    if not target_ci > 0:
+        raise InputError(f"--target-ci must be positive, got {target_ci}")
+    if draws < 2 or len(set(weights)) < 2:
+        raise InputError("plan needs at least 2 draws and 2 levels")
+    rng = np.random.default_rng(seed)
+    w = np.asarray(weights, float)
+    widths: dict[int, list[float]] = {}
+    for r in tqdm(repeats, desc="plan", unit="repeats", disable=not progress):
+        widths[r] = []
+        for n_obs in grid:
+            params = dataclasses.replace(observers, n=int(n_obs))
+            _, _, yes = params.draw(w, r, rng, studies=draws)
+            f = fit_observers(w, yes.reshape(-1, len(w)), np.full((draws * n_obs, len(w)), r), link=params.link)
+            got = []
+            for d in range(draws):
+                part = slice(d * n_obs, (d + 1) * n_obs)
+                m = mixed_model(ObserverFits(*(getattr(f, x.name)[part] for x in dataclasses.fields(f))))
+                got.append(np.inf if m is None else m["pse_ci"][1] - m["pse_ci"][0])
+            widths[r].append(float(np.median(got)))
+    needed = {r: next((n for n, x in zip(grid, widths[r]) if x <= target_ci), None) for r in repeats}
+    return {"target_ci": target_ci, "draws": draws, "seed": seed, "weights": w.tolist(),
+            "parameters": dataclasses.asdict(observers), "n_observers": list(grid), "repeats": list(repeats),
+            "ci_width_median": {str(r): widths[r] for r in repeats}, "needed": {str(r): needed[r] for r in repeats},
+            "rule": "simulate the stated observers at the set's weights, fit each study's psychometric functions and "
+                    "their population model; the median width of the population PSE's 95 % interval"}

@@ -41,10 +41,11 @@ import numpy as np
 
 from kinencode.errors import InputError
 from kinencode.stimuli.mixed import signal_model, slope_model
+from kinencode.stimuli.psychometric import Link, fit_observers, mixed_model as population_model
 from kinencode.stimuli.sdt import crossed_mean, d_prime, logistic_fit, observer_sdt, observer_slopes, rates
 
-__all__ = ["POOLED", "Response", "StimulusInfo", "d_prime", "logistic_fit", "method_matrices", "rates", "read_responses",
-           "read_set", "readout"]
+__all__ = ["POOLED", "Response", "StimulusInfo", "continuum_answers", "d_prime", "logistic_fit", "method_matrices",
+           "psychometric", "rates", "read_responses", "read_set", "readout"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,6 +59,11 @@ class StimulusInfo:
     eps_before: float
     eps_after: float
     phase: str = "test"
+    trial: str = ""
+    level: float = float("nan")
+    """A continuum's level (0 …; NaN outside a continuum)."""
+    weight: float = float("nan")
+    """A continuum's weight w (0 = the person's movement, 1 = the method's altered one; NaN outside a continuum)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,7 +89,9 @@ def read_set(folder: str | Path) -> tuple[dict[str, StimulusInfo], dict[str, Any
         for row in csv.DictReader(fh):
             out[row["stimulus"]] = StimulusInfo(row["stimulus"], row["condition"], row["method"],
                                                 row.get("display") or "normal", _float(row["eps_before"]),
-                                                _float(row["eps_after"]), row.get("phase") or "test")
+                                                _float(row["eps_after"]), row.get("phase") or "test",
+                                                row.get("trial") or "", _float(row.get("level")),
+                                                _float(row.get("weight")))
     return out, manifest
 
 
@@ -228,26 +236,8 @@ def method_matrices(stimuli: dict[str, StimulusInfo], responses: Sequence[Respon
     return {g: (sub, signal) for g, (sub, signal, _) in _groups(stimuli, observers, sids, y).items()}
 
 
-def readout(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], *, n_boot: int = 2000,
-            seed: int = 0, mixed: bool = True) -> dict[str, Any]:
-    """The report: per stimulus, per method (against the controls) per observer and across them, the slope on ε̂.
-
-    The result depends on the answers only, not on their order. Keys: ``n_observers``, ``n_responses``,
-    ``stimuli`` (a list), ``methods.<m>`` with the pooled ``hit_rate, false_alarm_rate`` (as observed), ``d_prime,
-    d_prime_ci, criterion, criterion_ci, n_signal, n_noise, n_observers`` and ``per_observer`` (a list of
-    ``{observer, hit_rate, false_alarm_rate, d_prime, criterion, n}``, rates log-linear corrected),
-    ``d_prime_mean``, ``d_prime_mean_ci``, ``d_prime_mean_se``, ``criterion_mean``, ``criterion_mean_ci``,
-    ``mixed_model`` (``{estimate, ci, method}``; None with ``mixed=False`` or when the answers are all alike);
-    ``observers.<id>.<m>`` (d′);
-    ``eps_slope`` with the pooled ``intercept, slope, ci, intercept_ci, n`` and ``per_observer`` (``{observer,
-    intercept, slope, n}``), ``slope_mean``, ``slope_mean_ci``, ``mixed_model``.
-
-    Raises:
-        InputError: no responses to the controls, none to an altered stimulus, or two answers of one observer to
-            one stimulus.
-    """
-    responses = sorted(responses, key=lambda r: (r.observer, r.stimulus))
-    observers, sids, y = _matrix(stimuli, responses)
+def _per_stimulus(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], sids: list[str]) -> list[dict]:
+    """Each stimulus's answers: P("encodes"), response times, confidence, ε̂."""
     by_stim: dict[str, list[Response]] = {}
     for r in responses:
         by_stim.setdefault(r.stimulus, []).append(r)
@@ -263,6 +253,31 @@ def readout(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], *, 
             "rt_median_ms": _nan(np.nanmedian(rt)) if np.isfinite(rt).any() else None,
             "confidence_mean": _nan(np.nanmean(conf)) if np.isfinite(conf).any() else None,
             "eps_before": _nan(info.eps_before), "eps_after": _nan(info.eps_after)})
+    return per_stimulus
+
+
+def readout(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], *, n_boot: int = 2000,
+            seed: int = 0, mixed: bool = True, link: Link = "logit") -> dict[str, Any]:
+    """The report: per stimulus, per method (against the controls) per observer and across them, the slope on ε̂.
+
+    The result depends on the answers only, not on their order. Keys: ``n_observers``, ``n_responses``,
+    ``stimuli`` (a list), ``methods.<m>`` with the pooled ``hit_rate, false_alarm_rate`` (as observed), ``d_prime,
+    d_prime_ci, criterion, criterion_ci, n_signal, n_noise, n_observers`` and ``per_observer`` (a list of
+    ``{observer, hit_rate, false_alarm_rate, d_prime, criterion, n}``, rates log-linear corrected),
+    ``d_prime_mean``, ``d_prime_mean_ci``, ``d_prime_mean_se``, ``criterion_mean``, ``criterion_mean_ci``,
+    ``mixed_model`` (``{estimate, ci, method}``; None with ``mixed=False`` or when the answers are all alike);
+    ``observers.<id>.<m>`` (d′);
+    ``eps_slope`` with the pooled ``intercept, slope, ci, intercept_ci, n`` and ``per_observer`` (``{observer,
+    intercept, slope, n}``), ``slope_mean``, ``slope_mean_ci``, ``mixed_model``; ``psychometric`` for a continuum
+    (:func:`psychometric`; None otherwise).
+
+    Raises:
+        InputError: no responses to the controls, none to an altered stimulus, or two answers of one observer to
+            one stimulus.
+    """
+    responses = sorted(responses, key=lambda r: (r.observer, r.stimulus))
+    observers, sids, y = _matrix(stimuli, responses)
+    per_stimulus = _per_stimulus(stimuli, responses, sids)
 
     rng = np.random.default_rng(seed)
     boot = rng.integers(0, len(observers), size=(n_boot, len(observers)))
@@ -315,10 +330,69 @@ def readout(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], *, 
                                                                  mask.sum(1)[answered])],
                           "slope_mean": mean_b["mean"], "slope_mean_ci": mean_b["ci"],
                           "mixed_model": slope_model(ys[answered], xs, seed=seed) if mixed else None},
+            "psychometric": psychometric(stimuli, responses, link=link),
             "pooled": POOLED, "correction": "log-linear: (k + 0.5) / (n + 1)",
             "interval": f"pooled: 95 % percentile bootstrap over observers, {n_boot} resamples (slope: "
                         f"{min(n_boot, 1000)}), seed {seed}; means: t interval crossed over observers and stimuli "
                         "(kinencode.stimuli.sdt.crossed_mean)"}
+
+
+def continuum_answers(stimuli: dict[str, StimulusInfo], responses: Sequence[Response]) -> dict[
+        str, tuple[list[str], np.ndarray, np.ndarray, np.ndarray]]:
+    """Per method of a continuum (normal display): (observers, weights (L,), "encodes" answers (O, L), answers
+    (O, L)); the controls (weight 0) belong to every method's continuum. Empty outside a continuum."""
+    levelled = {sid: i for sid, i in stimuli.items() if i.phase == "test" and i.display == "normal"
+                and np.isfinite(i.weight)}
+    methods = sorted({i.method for i in levelled.values() if i.condition == "altered"})
+    observers = sorted({r.observer for r in responses if r.stimulus in levelled})
+    oi = {o: k for k, o in enumerate(observers)}
+    out = {}
+    for m in methods:
+        mine = {sid: i for sid, i in levelled.items() if i.condition == "control" or i.method == m}
+        weights = np.array(sorted({i.weight for i in mine.values()}))
+        wi = {w: k for k, w in enumerate(weights)}
+        yes, n = np.zeros((len(observers), len(weights))), np.zeros((len(observers), len(weights)))
+        for r in responses:
+            if r.stimulus in mine:
+                k = (oi[r.observer], wi[mine[r.stimulus].weight])
+                yes[k] += r.response
+                n[k] += 1
+        keep = (n > 0).sum(1) >= 2
+        out[m] = ([o for o, k in zip(observers, keep) if k], weights, yes[keep], n[keep])
+    return out
+
+
+PSYCHOMETRIC_MODEL = ("P(encodes | w) = lapse / 2 + (1 - lapse) F(slope (w - pse)), w the level's weight (0 = the "
+                      "person's movement, 1 = the method's altered one), F the logistic (logit) or normal (probit) "
+                      "cdf; per observer by maximum likelihood with 95 % Wald intervals "
+                      "(kinencode.stimuli.psychometric)")
+
+
+def psychometric(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], *,
+                 link: Link = "logit") -> dict[str, Any] | None:
+    """A continuum's psychometric readout: per method, each observer's ``pse``, ``slope``, ``lapse`` with ``_ci``,
+    and ``mixed_model`` (random PSE and slope over observers, :func:`kinencode.stimuli.psychometric.mixed_model`);
+    None outside a continuum."""
+    per = continuum_answers(stimuli, responses)
+    if not per:
+        return None
+    methods = {}
+    for m, (observers, w, yes, n) in per.items():
+        if len(observers) == 0:
+            continue
+        f = fit_observers(w, yes, n, link=link)
+        listed = [{"observer": o, "pse": float(f.pse[k]), "pse_ci": _finite(f.pse_ci[k]),
+                   "slope": float(f.slope[k]), "slope_ci": _finite(f.slope_ci[k]), "lapse": float(f.lapse[k]),
+                   "lapse_ci": _finite(f.lapse_ci[k]), "n": int(n[k].sum()), "converged": bool(f.converged[k])}
+                  for k, o in enumerate(observers)]
+        methods[m] = {"weights": w.tolist(), "p_encodes": (yes.sum(0) / np.maximum(n.sum(0), 1)).tolist(),
+                      "n_answers": n.sum(0).astype(int).tolist(), "per_observer": listed,
+                      "mixed_model": population_model(f), "converged": int(f.converged.sum())}
+    return {"link": link, "model": PSYCHOMETRIC_MODEL, "methods": methods}
+
+
+def _finite(v: Sequence[float]) -> list[float | None]:
+    return [float(x) if np.isfinite(x) else None for x in v]
 
 
 def _nan(v: float) -> float | None:

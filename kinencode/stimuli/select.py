@@ -17,8 +17,8 @@ from kinencode.alter.online import OnlineConfig
 from kinencode.stimuli.rank import CLOSENESS, Row, contrast_sets, human_ranges, method_rows, rows_of, usable
 from kinencode.trials import Trial, TrialSet
 
-__all__ = ["ALTERED_MIN", "BEST_CANDIDATES", "CONTROL_MAX", "SELECTION_RULE", "Clarity", "best_methods", "choose",
-           "practice_trials"]
+__all__ = ["ALTERED_MIN", "BEST_CANDIDATES", "CONTROL_MAX", "PRACTICE_RULE", "SELECTION_RULE", "Clarity",
+           "best_methods", "choose", "practice_trials"]
 
 CONTROL_MAX = 0.1
 """A control is a clear non-encoder when ε̂ of the original is below this (the paper's clipping; mirrored for
@@ -72,10 +72,12 @@ retimed offline blend (built to be usable), the smooth scheme with its corrector
 stream), the offline optimum, the paper's corrector."""
 
 
-def best_methods(bundle: Bundle, study: TrialSet, n: int, e_des: int, online: OnlineConfig) -> tuple[tuple[str, ...], str]:
-    """The best available method when the caller names none, and why: of :data:`BEST_CANDIDATES` the bundle can run
-    for e_des, the one giving the most :func:`usable` stimuli (encode, plausible, final ≤ δ_pos)."""
-    candidates = [m for m in BEST_CANDIDATES if m in available_methods(bundle, e_des)]
+def best_methods(bundle: Bundle, study: TrialSet, n: int, e_des: int, online: OnlineConfig,
+                 only: Sequence[str] | None = None) -> tuple[tuple[str, ...], str]:
+    """The best available method when the caller names none, and why: of :data:`BEST_CANDIDATES` (those in ``only``
+    when given) the bundle can run for e_des, the one giving the most :func:`usable` stimuli (encode, plausible,
+    final ≤ δ_pos)."""
+    candidates = [m for m in BEST_CANDIDATES if m in available_methods(bundle, e_des) and (only is None or m in only)]
     count = {m: sum(usable(r) for r in method_rows(bundle, study, (m,), e_des, online)) for m in candidates}
     best = max(candidates, key=lambda m: (count[m], -candidates.index(m)))
     others = ", ".join(f"{m} {count[m]}" for m in candidates if m != best) or "no other candidate"
@@ -168,19 +170,37 @@ def choose(bundle: Bundle, study: TrialSet, trial_ids: Sequence[str], n: int, me
     return [trials[t] for t in chosen_ids], rows, alts, selection
 
 
+PRACTICE_RULE = ("trials not chosen for the test that pass the test's thresholds (Clarity: the original a clear "
+                 "control, every method's movement a clear encoder, plausible and ending within delta_pos), the "
+                 "closest (mean dist) first, then id; the p-th shown in version p mod k of (original, methods)")
+"""How practice trials are chosen, as the manifest records it."""
+
+
 def practice_trials(rows: dict[tuple[str, str], Row], chosen: Sequence[str], methods: Sequence[str],
-                    n: int) -> list[str]:
-    """n trials for practice, none of them chosen for the test: usable by every method first, then the closest to
-    the person's own movement (mean dist over the methods), then by id.
+                    n: int, clarity: Clarity = Clarity(), e_des: int = 1) -> list[str]:
+    """n trials for practice, none of them chosen for the test, each passing the test's thresholds (``clarity``:
+    practice must not teach an observer that a movement ε̂ reads as encoding is a control), the closest to the
+    person's own movement (mean dist over the methods) first, then by id.
 
     Raises:
-        InputError: fewer than n other trials.
+        InputError: fewer than n other trials pass; the message names the thresholds.
     """
+    if n <= 0:
+        return []
     taken = set(chosen)
     candidates = sorted({t for t, _ in rows} - taken)
     candidates = [t for t in candidates if all((t, m) in rows for m in methods)]
-    if len(candidates) < n:
-        raise InputError(f"{n} practice trials asked for, but only {len(candidates)} trials are left beside the "
-                         f"{len(taken)} of the test; ask for fewer (--practice)")
-    return sorted(candidates, key=lambda t: (not all(usable(rows[(t, m)]) for m in methods),
-                                             float(np.mean([rows[(t, m)].distance for m in methods])), t))[:n]
+    clear = [t for t in candidates
+             if not clarity.failures(_control_score(rows[(t, methods[0])].eps_before, e_des),
+                                     [rows[(t, m)] for m in methods])]
+    if len(clear) < n:
+        raise InputError(f"{n} practice trials asked for, but only {len(clear)} of the {len(candidates)} trials "
+                         f"left beside the {len(taken)} of the test pass the test's thresholds (control eps < "
+                         f"{clarity.control_max:g}, altered eps > {clarity.altered_min:g}, plausible, ending within "
+                         f"{1000 * DELTA_POS:g} mm); ask for fewer (--practice) or fewer test trials (--n)")
+    return sorted(clear, key=lambda t: (float(np.mean([rows[(t, m)].distance for m in methods])), t))[:n]
+
+
+def _control_score(eps: float, e_des: int) -> float:
+    """How strongly the original says e_des (ε̂, or 1 − ε̂ for e_des = 0): a clear control scores low."""
+    return eps if e_des == 1 else 1.0 - eps

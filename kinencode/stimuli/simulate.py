@@ -26,7 +26,7 @@ from kinencode.errors import InputError
 from kinencode.io.atomic import atomic_write
 from kinencode.stimuli.readout import Response, StimulusInfo
 
-__all__ = ["SimulatedObservers", "simulate", "write_responses"]
+__all__ = ["PsychometricObservers", "SimulatedObservers", "simulate", "simulate_continuum", "write_responses"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,3 +101,76 @@ def write_responses(responses: list[Response], path: str | Path) -> Path:
         w.writerow(["observer", "stimulus", "response", "rt_ms"])
         w.writerows((r.observer, r.stimulus, r.response, repr(r.rt_ms)) for r in responses)
     return path
+
+
+@dataclasses.dataclass(frozen=True)
+class PsychometricObservers:
+    """Simulated observers of a continuum (:mod:`kinencode.stimuli.psychometric`'s model): observer o has
+    PSE_o ~ N(pse, pse_sd²), slope β_o = slope · exp(N(0, slope_sd²)) [1 / weight], the same lapse rate; each answer
+    is "encodes" with P(w) = λ/2 + (1 − λ) F(β_o (w − PSE_o)), independently.
+
+    Attributes:
+        n: How many observers (S01, S02, …).
+        pse: The population's PSE, in weight units.
+        pse_sd: The spread of the observers' PSEs.
+        slope: The population's (median) slope.
+        slope_sd: The spread of the observers' log slopes.
+        lapse: The lapse rate λ (every observer).
+        link: "logit" or "probit" (F).
+        rt_ms: Median response time [ms] (log-normal, 0.25 log-sd).
+    """
+
+    n: int = 20
+    pse: float = 0.5
+    pse_sd: float = 0.1
+    slope: float = 8.0
+    slope_sd: float = 0.2
+    lapse: float = 0.02
+    link: str = "logit"
+    rt_ms: float = 900.0
+
+    def __post_init__(self) -> None:
+        from kinencode.stimuli.psychometric import LAPSE_MAX
+
+        if self.n < 1:
+            raise InputError(f"simulate at least 1 observer, got {self.n}")
+        if self.slope <= 0 or min(self.pse_sd, self.slope_sd) < 0:
+            raise InputError("the slope must be positive and the standard deviations not negative")
+        if not 0 <= self.lapse <= LAPSE_MAX:
+            raise InputError(f"the lapse rate must be in [0, {LAPSE_MAX}], got {self.lapse}")
+        if self.link not in ("logit", "probit"):
+            raise InputError(f"link must be logit or probit, got {self.link!r}")
+
+    def draw(self, weights: np.ndarray, repeats: np.ndarray | int, rng: np.random.Generator,
+             studies: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``studies`` studies at once: each observer's PSE and slope (studies, n) and "encodes" counts
+        (studies, n, L) out of ``repeats`` answers at each weight."""
+        from kinencode.stimuli.psychometric import probability
+
+        pse = rng.normal(self.pse, self.pse_sd, (studies, self.n))
+        slope = self.slope * np.exp(rng.normal(0.0, self.slope_sd, (studies, self.n)))
+        p = probability(np.asarray(weights, float), pse[..., None], slope[..., None], self.lapse, self.link)
+        return pse, slope, rng.binomial(np.broadcast_to(repeats, p.shape), p)
+
+
+def simulate_continuum(stimuli: Mapping[str, StimulusInfo], observers: PsychometricObservers,
+                       seed: int = 0) -> tuple[list[Response], dict]:
+    """Every simulated observer's answer to every test stimulus of a continuum, and the truth they were drawn from.
+
+    Raises:
+        InputError: the set is not a continuum (no test stimulus has a level's weight).
+    """
+    test = sorted(s for s, i in stimuli.items() if i.phase == "test" and np.isfinite(i.weight))
+    if not test:
+        raise InputError("the stimulus set is not a continuum (export it with --levels K)")
+    rng = np.random.default_rng(seed)
+    weights = np.array([stimuli[s].weight for s in test])
+    pse, slope, yes = observers.draw(weights, 1, rng)
+    rt = observers.rt_ms * np.exp(rng.normal(0.0, 0.25, yes.shape[1:]))
+    ids = [f"S{k + 1:02d}" for k in range(observers.n)]
+    responses = [Response(ids[i], s, int(yes[0, i, j]), round(float(rt[i, j]), 1)) for i in range(observers.n)
+                 for j, s in enumerate(test)]
+    truth = {"parameters": dataclasses.asdict(observers), "seed": seed, "pse": observers.pse,
+             "slope": observers.slope, "lapse": observers.lapse,
+             "observers": {i: {"pse": float(a), "slope": float(b)} for i, a, b in zip(ids, pse[0], slope[0])}}
+    return responses, truth

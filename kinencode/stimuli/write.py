@@ -24,7 +24,9 @@ from kinencode.stimuli.video import VIEWS, Camera, camera_for, frame_count, rend
 from kinencode.stimuli.experiment import ExperimentConfig, jspsych_dir, write_experiment
 from kinencode.stimuli.rank import check_methods, human_ranges, original_row, usable
 from kinencode.stimuli.orders import ORDER_RULE, OrderDesign
-from kinencode.stimuli.select import Clarity, best_methods, choose, practice_trials
+from kinencode.stimuli.continuum import (WEIGHTED, Level, check_levels, design_of, level_alteration, level_record,
+                                         levels_of)
+from kinencode.stimuli.select import PRACTICE_RULE, Clarity, best_methods, choose, practice_trials
 from kinencode.trials import Trial, TrialSet
 
 if TYPE_CHECKING:
@@ -74,13 +76,14 @@ _CONDITION_COLUMNS = ("phase", "stimulus", "trial", "trial_index", "version_inde
                       "method", "condition", "display", "e_des", "source_label", "eps_before", "eps_after", "score",
                       "success", "c", "distance", "final_distance", "duration", "peak_speed", "peak_time",
                       "normalised_jerk", "plausible", "failed", "reference", "matched", "n_frames", "fps", "video",
-                      "csv", "c3d", "joints", "order_rule")
+                      "csv", "c3d", "joints", "level", "weight", "order_rule")
 
 
 def check_export(out: str | Path, *, trial_ids: Sequence[str] = (), n: int = 5, methods: Iterable[str] | None = (),
                  robot: str = "avatar", video: str = "point-light", view: str = "observer", fps: float = 50,
                  size: tuple[int, int] = (640, 480), controls: Sequence[str] = (), experiment: bool = True,
-                 jspsych: str | Path | None = None) -> tuple[tuple[str, ...], tuple[str, ...], Camera, Path | None]:
+                 jspsych: str | Path | None = None, levels: int | None = None,
+                 beyond: bool = False) -> tuple[tuple[str, ...], tuple[str, ...], Camera, Path | None]:
     """Refuse :func:`export_stimuli`'s arguments that need no study or bundle to be wrong (one :class:`InputError`
     each), so that a caller can check them before loading either; returns the methods and controls checked and
     deduplicated, the video's camera and jsPsych's folder (None without an experiment or a video)."""
@@ -92,6 +95,7 @@ def check_export(out: str | Path, *, trial_ids: Sequence[str] = (), n: int = 5, 
         methods = check_methods(methods)
     if "original" in methods:
         raise InputError("'original' is always exported as the control; list only alteration methods")
+    check_levels(levels, beyond, methods)
     if video not in VIDEO_KINDS:
         raise InputError(f"unknown video {video!r}; choose one of {', '.join(VIDEO_KINDS)}")
     if view not in VIEWS:
@@ -122,7 +126,8 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
                    online: OnlineConfig = OnlineConfig(), size: tuple[int, int] = (640, 480), scene: bool = True,
                    clarity: Clarity = Clarity(), controls: Sequence[str] = (),
                    experiment: ExperimentConfig | None = ExperimentConfig(), jspsych: str | Path | None = None,
-                   html: PageWriter | None = None, progress: bool = True) -> Path:
+                   html: PageWriter | None = None, levels: int | None = None, beyond: bool = False,
+                   progress: bool = True) -> Path:
     """Write a complete stimulus set (layout and counterbalancing in the module docstring) and return its folder.
 
     Args:
@@ -155,6 +160,11 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
         experiment: The browser experiment's task (``experiment/index.html``, on jsPsych); None: none. Written only
             with a video.
         jspsych: The node_modules folder holding jsPsych (:func:`kinencode.stimuli.experiment.jspsych_dir`).
+        levels: K graded stimuli per trial and method instead of one (:mod:`kinencode.stimuli.continuum`): level 0
+            the original, level K − 1 the method's movement (weight 1), evenly spaced weights between; each level a
+            version of the trial in the observers' orders. None: the original and each method's movement.
+        beyond: With ``levels``, weights up to :data:`kinencode.stimuli.continuum.BEYOND_MAX`, past the method's
+            movement (only for the methods with a weight, :data:`kinencode.stimuli.continuum.WEIGHTED`).
         progress: Show a progress bar.
     """
     from kinencode.robots.registry import load_robot
@@ -162,14 +172,15 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
     out = Path(out)
     methods, controls, camera, node_modules = check_export(
         out, trial_ids=trial_ids, n=n, methods=methods, robot=robot, video=video, view=view, fps=fps, size=size,
-        controls=controls, experiment=experiment is not None, jspsych=jspsych)
+        controls=controls, experiment=experiment is not None, jspsych=jspsych, levels=levels, beyond=beyond)
     n_practice = experiment.n_practice if experiment is not None and video != "none" else 0
-    ex = _prepare(bundle, study, tuple(trial_ids), n, methods, e_des, online, clarity, n_practice)
+    ex = _prepare(bundle, study, tuple(trial_ids), n, methods, e_des, online, clarity, n_practice,
+                  levels_of(levels, beyond) if levels else (), progress)
     ex.writer = _Writer(robot, load_robot(robot), video, view, camera, fps, scene, seed, html, controls)
     settings = dict(trial_ids=list(trial_ids), n=n, methods=list(ex.methods), e_des=e_des, robot=robot, video=video,
                     view=view, fps=fps, seed=seed, size=list(size), scene=scene, online=dataclasses.asdict(online),
                     html=html is not None, clarity=dataclasses.asdict(clarity), controls=list(controls),
-                    n_practice=n_practice)
+                    n_practice=n_practice, levels=levels, beyond=beyond)
     with atomic_dir(out) as tmp:
         stimuli, movements = _write_stimuli(ex, tmp, progress)
         if html is not None:
@@ -179,6 +190,7 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
         design, listed = _presentation(ex, stimuli)
         items = _write_conditions(tmp / "conditions.csv", listed, e_des, fps)
         manifest = _manifest(ex, settings, design, listed, stimuli)
+        manifest["continuum"] = _continuum_record(ex, beyond) if ex.levels else None
         manifest["experiment"] = (write_experiment(tmp, items, design, experiment, node_modules)
                                   if node_modules is not None else None)
         manifest["files"] = {p.relative_to(tmp).as_posix(): sha256(p) for p in sorted(tmp.rglob("*")) if p.is_file()}
@@ -231,6 +243,9 @@ class _Export:
     rows: dict[tuple[str, str], Any]
     alts: dict[tuple[str, str], Alteration]
     selection: dict[str, Any]
+    levels: tuple[Level, ...]
+    continuum: dict[str, tuple[str, Level]]
+    """Continua only: each test version's method and level (``original`` is level 0 of every method)."""
     ranges: Any
     same: bool
     held: set[str] | None
@@ -239,26 +254,49 @@ class _Export:
 
 
 def _prepare(bundle: Bundle, study: TrialSet, trial_ids: tuple[str, ...], n: int, methods: tuple[str, ...],
-             e_des: int, online: OnlineConfig, clarity: Clarity, n_practice: int) -> _Export:
-    """Choose the methods, the test and practice trials (:mod:`kinencode.stimuli.select`) and list the jobs."""
+             e_des: int, online: OnlineConfig, clarity: Clarity, n_practice: int, levels: tuple[Level, ...] = (),
+             progress: bool = False) -> _Export:
+    """Choose the methods, the test and practice trials (:mod:`kinencode.stimuli.select`) and list the jobs; with
+    ``levels``, every level of every method is a version of each test trial."""
     methods_rule = "given by the caller"
     if not methods:
-        methods, methods_rule = best_methods(bundle, study, n, e_des, online)
+        methods, methods_rule = best_methods(bundle, study, n, e_des, online,
+                                             WEIGHTED if levels and levels[-1].weight > 1 else None)
     trials, rows, alts, selection = choose(bundle, study, trial_ids, n, methods, e_des, online, clarity)
     selection.update(methods=list(methods), methods_rule=methods_rule, chosen=_chosen(trials, rows, methods))
-    practice = [study.by_id(t) for t in practice_trials(rows, [t.id for t in trials], methods, n_practice)]
-    selection["practice"] = {"rule": "trials not chosen for the test: usable by every method first, then the "
-                                     "closest (mean dist), then id; the p-th shown in version p mod k",
-                             "trials": [t.id for t in practice]}
+    practice = [study.by_id(t) for t in practice_trials(rows, [t.id for t in trials], methods, n_practice,
+                                                        clarity, e_des)]
+    selection["practice"] = {"rule": PRACTICE_RULE, "trials": [t.id for t in practice]}
     same = study.fingerprint() == bundle.manifest["dataset"]["fingerprint"]
-    versions = ("original", *methods)
-    # Every test trial in every version, then each practice trial in one version.
+    held = set(bundle.validation_ids) if same else None
+    continuum = {"original": ("original", levels[0])} if levels else {}
+    continuum.update({lv.version(m): (m, lv) for m in methods for lv in levels[1:]})
+    versions = tuple(continuum) if levels else ("original", *methods)
+    if levels:
+        _level_rows(bundle, study, trials, continuum, rows, alts, e_des, held, progress)
+    # Every test trial in every version, then each practice trial in one version (the original or a method's own
+    # movement, never an intermediate level: practice teaches the two ends).
+    ends = ("original", *methods)
     jobs = [Job(t, v, "test") for t in trials for v in versions]
-    jobs += [Job(t, versions[p % len(versions)], "practice") for p, t in enumerate(practice)]
+    jobs += [Job(t, ends[p % len(ends)], "practice") for p, t in enumerate(practice)]
     # File names come from trial ids, i.e. from data: cleaned, and never outside the folder.
     return _Export(bundle, study, e_des, tuple(methods), trials, practice, versions, jobs, rows, alts, selection,
-                   human_ranges(study), same, set(bundle.validation_ids) if same else None,
-                   safe_names([t.id for t in trials + practice]))
+                   levels, continuum, human_ranges(study), same, held, safe_names([t.id for t in trials + practice]))
+
+
+def _level_rows(bundle: Bundle, study: TrialSet, trials: Sequence[Trial], continuum: dict[str, tuple[str, Level]],
+                rows: dict, alts: dict, e_des: int, held: set[str] | None, progress: bool) -> None:
+    """Every level's alteration and row (:func:`kinencode.stimuli.continuum.level_alteration`), added to ``rows``
+    and ``alts`` under (trial, version)."""
+    from kinencode.stimuli.rank import contrast_sets, rows_of
+
+    todo = [(t, v, m, lv) for t in trials for v, (m, lv) in continuum.items() if lv.level > 0]
+    made = [level_alteration(bundle, alts[(t.id, m)], lv.weight)
+            for t, v, m, lv in tqdm(todo, desc="levels", unit="level", disable=not progress)]
+    encoding, _ = contrast_sets(bundle, study, e_des)
+    for (t, v, _, _), a, row in zip(todo, made, rows_of(made, human_ranges(study), encoding, held)):
+        alts[(t.id, v)] = a
+        rows[(t.id, v)] = row
 
 
 def _chosen(trials: Sequence[Trial], rows: dict[tuple[str, str], Any], methods: Sequence[str]) -> list[dict]:
@@ -277,7 +315,12 @@ def _movement(ex: _Export, job: Job) -> tuple[Any, Trial, dict[str, np.ndarray]]
         eps0 = float(ex.bundle.encoder.predict(trial.velocity))
         row = original_row(trial, eps0, ex.e_des, ex.ranges, ex.held is None or trial.id in ex.held)
         return (row, *original_trial(trial, ex.bundle.encoder))
-    return (ex.rows[(trial.id, job.version)], *altered_trial(ex.alts[(trial.id, job.version)], ex.bundle.encoder))
+    stim, extras = altered_trial(ex.alts[(trial.id, job.version)], ex.bundle.encoder)
+    if job.version in ex.continuum:  # a level: named by its version, its level and weight in the metadata
+        _, level = ex.continuum[job.version]
+        stim = dataclasses.replace(stim, id=f"{trial.id}_{job.version}",
+                                   metadata={**stim.metadata, "level": level.level, "weight": level.weight})
+    return ex.rows[(trial.id, job.version)], stim, extras
 
 
 def _write_motion(w: _Writer, tmp: Path, sid: str, stim: Trial, extras: dict[str, np.ndarray]) -> tuple[
@@ -325,6 +368,10 @@ def _write_stimulus(ex: _Export, tmp: Path, job: Job, sid: str, human_ik: IKResu
                "max_joint_step_rad": ik.max_joint_step, "tol_m": ik.tol},
         "files": files,
     }
+    if job.phase == "test" and job.version in ex.continuum:
+        method, level = ex.continuum[job.version]
+        record.update(method=method, version=job.version, level=level.level, weight=level.weight,
+                      continuum=level_record(level, row))
     return record, stim, ik
 
 
@@ -408,6 +455,7 @@ def _write_conditions(path: Path, listed: list[tuple[dict, tuple | None]], e_des
                         **{c: _cell(fig[c]) for c in _FIGURE_COLUMNS},
                         "n_frames": s["n_frames"], "fps": f"{fps:g}", "video": s["files"].get("video", ""),
                         "csv": s["files"]["csv"], "c3d": s["files"]["c3d"], "joints": s["files"]["joints"],
+                        "level": s.get("level", ""), "weight": _cell(s.get("weight")),
                         "order_rule": ORDER_RULE if where else "practice: the rows of phase practice, in this "
                                                                "order, before the test, for every observer"})
     return items
@@ -440,6 +488,41 @@ def _manifest(ex: _Export, settings: dict[str, Any], design: OrderDesign, listed
         "trials": [t.id for t in ex.trials],
         "stimuli": list(stimuli.values()),
     }
+
+
+def _continuum_record(ex: _Export, beyond: bool) -> dict[str, Any]:
+    """The manifest's ``continuum``: the levels, how each method's are made, and per level over the test trials
+    the figures and the realism judge's reading (:mod:`kinencode.model.judge`, against recorded movements that
+    encode e_des of other participants, as ``kinencode evaluate`` judges)."""
+    from kinencode.model.evaluate import judged_pools
+    from kinencode.model.judge import discriminability
+
+    recorded, _ = judged_pools(ex.bundle, ex.study, TrialSet(list(ex.trials), name="chosen"), ex.same, ex.e_des)
+    per_level = []
+    for version, (method, level) in ex.continuum.items():
+        rows = [ex.rows[(t.id, version)] if level.level else None for t in ex.trials]
+        moves = ([_cut(ex.alts[(t.id, version)].velocity) for t in ex.trials] if level.level
+                 else [t.velocity for t in ex.trials])
+        judge = (discriminability(moves, recorded, dt=ex.study.dt) if min(len(moves), len(recorded)) >= 2 else None)
+        entry = {"version": version, "method": method, "level": level.level, "weight": level.weight,
+                 "judge_discriminability": judge, "n_trials": len(moves), "n_recorded_for_judge": len(recorded)}
+        if level.level:
+            entry.update(eps_mean=float(np.mean([r.eps_after for r in rows])),
+                         passing=sum(level_record(level, r)["passes"] for r in rows))
+        per_level.append(entry)
+    return {"levels": [dataclasses.asdict(lv) for lv in ex.levels], "beyond": beyond,
+            "design": {m: design_of(m) for m in ex.methods},
+            "rule": "level 0 is the original (the control, shared by every method); a level that fails a check or "
+                    "ends off the object is kept, marked in its stimulus's continuum.fails",
+            "judge": "discriminability (kinencode.model.judge): cross-validated balanced accuracy of telling the "
+                     "level's movements from recorded ones that encode e_des; 0.5 = indistinguishable",
+            "per_level": per_level}
+
+
+def _cut(v: np.ndarray) -> np.ndarray:
+    from kinencode import signals
+
+    return v[: int(signals.signal_length(v)) or len(v)]
 
 
 def _index_html(title: str, stimuli: Iterable[dict[str, Any]]) -> str:
