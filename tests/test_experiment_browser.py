@@ -47,13 +47,9 @@ def expected_order(stimulus_set, observer: str) -> tuple[list[str], list[str]]:
             [by[(p.display_index, p.trial_index, p.version_index)] for p in observer_order(design, observer)])
 
 
-def test_the_experiment_runs_offline_from_disk_and_its_answers_read_back(browser, stimulus_set, tmp_path):  # noqa: F811
-    practice, order = expected_order(stimulus_set, "obs-7")
-    manifest = json.loads((stimulus_set / "manifest.json").read_text())
-    n_practice = manifest["experiment"]["n_practice"]
-    assert n_practice == len(practice) == 2 and not set(practice) & set(order)
-    assert {s.rsplit("_", 1)[0] for s in practice}.isdisjoint(s.rsplit("_", 1)[0] for s in order), \
-        "practice shows other trials than the test"
+def _play(browser, stimulus_set, observer: str, tmp_path, n_shown: int, n_practice: int):  # noqa: F811
+    """Run the experiment in Chromium offline as ``observer``, answering every stimulus; (the stimuli shown in
+    turn, the test answers by stimulus, the saved CSV, the URLs asked of the network)."""
     context = browser.new_context(accept_downloads=True, offline=True)
     asked = []  # anything but the set's own files is refused, and recorded
 
@@ -64,12 +60,12 @@ def test_the_experiment_runs_offline_from_disk_and_its_answers_read_back(browser
     context.route("http*://**/*", refuse)
     page = context.new_page()
     try:
-        page.goto((stimulus_set / "experiment" / "index.html").as_uri() + "?observer=obs-7")
+        page.goto((stimulus_set / "experiment" / "index.html").as_uri() + f"?observer={observer}")
         page.get_by_text("moving dots").wait_for(timeout=1000 * HANG_S)
         page.keyboard.press("ArrowRight")
         page.keyboard.press("ArrowRight")
         shown, answers = [], {}
-        for k in range(n_practice + len(order)):
+        for k in range(n_shown):
             if k == n_practice:
                 page.get_by_text("The experiment starts now").wait_for(timeout=1000 * HANG_S)
                 page.keyboard.press(" ")
@@ -93,6 +89,17 @@ def test_the_experiment_runs_offline_from_disk_and_its_answers_read_back(browser
         raise
     finally:
         context.close()
+    return shown, answers, saved, asked
+
+
+def test_the_experiment_runs_offline_from_disk_and_its_answers_read_back(browser, stimulus_set, tmp_path):  # noqa: F811
+    practice, order = expected_order(stimulus_set, "obs-7")
+    manifest = json.loads((stimulus_set / "manifest.json").read_text())
+    n_practice = manifest["experiment"]["n_practice"]
+    assert n_practice == len(practice) == 2 and not set(practice) & set(order)
+    assert {s.rsplit("_", 1)[0] for s in practice}.isdisjoint(s.rsplit("_", 1)[0] for s in order), \
+        "practice shows other trials than the test"
+    shown, answers, saved, asked = _play(browser, stimulus_set, "obs-7", tmp_path, n_practice + len(order), n_practice)
     assert shown == practice + order, "the practice, then the observer's own order (kinencode.stimuli.orders)"
     assert asked == [], f"the experiment asked the network for {asked}"
     report_path = tmp_path / "report.json"
@@ -148,3 +155,37 @@ def test_the_pages_orders_are_the_pythons(browser, stimulus_set):  # noqa: F811
     finally:
         context.close()
     assert seeds == [order_seed(7, i) for i in ids]
+
+
+@pytest.fixture(scope="module")
+def continuum_set(app_data, tmp_path_factory):  # noqa: F811
+    from kinencode.stimuli import export_stimuli
+    from kinencode.stimuli.experiment import jspsych_dir
+
+    try:
+        jspsych_dir()
+    except ValueError as e:
+        require(False, str(e))
+    bundle, study = app_data
+    out = tmp_path_factory.mktemp("cont") / "set"
+    return export_stimuli(bundle, study, out, n=2, methods=("offline_exact",), levels=3, fps=25, size=(320, 240),
+                          seed=4, progress=False)
+
+
+def test_a_continuum_plays_every_level_of_every_trial_in_the_observers_own_order(browser, continuum_set, tmp_path):  # noqa: F811
+    """Issue 36: the experiment presents every level in per-observer orders; practice shows only the two ends."""
+    practice, order = expected_order(continuum_set, "S02")
+    manifest = json.loads((continuum_set / "manifest.json").read_text())
+    levels = {s["stimulus"]: s["level"] for s in manifest["stimuli"] if s["phase"] == "test"}
+    assert sorted(levels[s] for s in order) == [0, 0, 1, 1, 2, 2]
+    assert all(s.endswith(("_original", "_offline_exact")) for s in practice)
+    shown, answers, saved, asked = _play(browser, continuum_set, "S02", tmp_path, len(practice) + len(order),
+                                         len(practice))
+    assert shown == practice + order and asked == []
+    assert order != expected_order(continuum_set, "S03")[1], "each observer has an order of their own"
+    report_path = tmp_path / "report.json"
+    entrypoint(["readout", "--stimuli", str(continuum_set), "--responses", str(saved), "--json", str(report_path),
+                "--n-boot", "200"])
+    p = json.loads(report_path.read_text())["psychometric"]["methods"]["offline_exact"]
+    assert p["weights"] == [0.0, 0.5, 1.0] and p["n_answers"] == [2, 2, 2]
+    assert [o["observer"] for o in p["per_observer"]] == ["S02"]

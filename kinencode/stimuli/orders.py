@@ -1,7 +1,7 @@
 """Each observer's own presentation order, derived from the observer id and the set's seed (so it reproduces).
 
-The set's test stimuli are the n trials in k versions (the original, then each method), in each display (normal,
-then each display control). For one observer:
+The set's test stimuli are the n trials in k versions (the original, then each method; for a continuum, each level
+of each method), in each display (normal, then each display control). For one observer:
 
 - the Latin-square row is r = :func:`observer_index` mod k (the number of at most 9 digits ending the id, ``S07`` →
   7, else a hash of the id), so observers numbered in turn rotate through the rows;

@@ -495,7 +495,7 @@ def _continuum_record(ex: _Export, beyond: bool) -> dict[str, Any]:
     the figures and the realism judge's reading (:mod:`kinencode.model.judge`, against recorded movements that
     encode e_des of other participants, as ``kinencode evaluate`` judges)."""
     from kinencode.model.evaluate import judged_pools
-    from kinencode.model.judge import discriminability
+    from kinencode.model.judge import REPEATS, discriminability
 
     recorded, _ = judged_pools(ex.bundle, ex.study, TrialSet(list(ex.trials), name="chosen"), ex.same, ex.e_des)
     per_level = []
@@ -503,7 +503,8 @@ def _continuum_record(ex: _Export, beyond: bool) -> dict[str, Any]:
         rows = [ex.rows[(t.id, version)] if level.level else None for t in ex.trials]
         moves = ([_cut(ex.alts[(t.id, version)].velocity) for t in ex.trials] if level.level
                  else [t.velocity for t in ex.trials])
-        judge = (discriminability(moves, recorded, dt=ex.study.dt) if min(len(moves), len(recorded)) >= 2 else None)
+        judge = (discriminability(moves, recorded, dt=ex.study.dt, repeats=_JUDGE_REPEATS)
+                 if min(len(moves), len(recorded)) >= 2 else None)
         entry = {"version": version, "method": method, "level": level.level, "weight": level.weight,
                  "judge_discriminability": judge, "n_trials": len(moves), "n_recorded_for_judge": len(recorded)}
         if level.level:
@@ -515,8 +516,14 @@ def _continuum_record(ex: _Export, beyond: bool) -> dict[str, Any]:
             "rule": "level 0 is the original (the control, shared by every method); a level that fails a check or "
                     "ends off the object is kept, marked in its stimulus's continuum.fails",
             "judge": "discriminability (kinencode.model.judge): cross-validated balanced accuracy of telling the "
-                     "level's movements from recorded ones that encode e_des; 0.5 = indistinguishable",
+                     "level's movements from recorded ones that encode e_des; 0.5 = indistinguishable; "
+                     f"{_JUDGE_REPEATS} repetitions of its folds (evaluate uses {REPEATS})",
             "per_level": per_level}
+
+
+_JUDGE_REPEATS = 2
+"""Repetitions of the judge's folds per level: 10 (evaluate's) took 7.8 s a level on this machine, most of a
+7-level export."""
 
 
 def _cut(v: np.ndarray) -> np.ndarray:
