@@ -25,7 +25,6 @@ import numpy as np
 from kinencode import signals
 from kinencode.alter import retime
 from kinencode.alter.alteration import Alteration
-from kinencode.alter.registry import METHODS
 from kinencode.errors import InputError
 from kinencode.model import blending
 
@@ -33,8 +32,8 @@ if TYPE_CHECKING:
     from kinencode.model.bundle import Bundle
     from kinencode.stimuli.rank import Row
 
-__all__ = ["BEYOND_MAX", "DESIGN", "WEIGHTED", "Level", "check_levels", "level_alteration", "level_record",
-           "level_weights", "levels_of"]
+__all__ = ["BEYOND_MAX", "DESIGN", "WEIGHTED", "Level", "check_levels", "design_of", "level_alteration",
+           "level_record", "level_weights", "levels_of"]
 
 BEYOND_MAX = 1.5
 """The largest weight with ``beyond``: half as far again past the method's movement."""
@@ -91,9 +90,6 @@ def check_levels(levels: int | None, beyond: bool, methods: tuple[str, ...]) -> 
     if beyond and unweighted:
         raise InputError(f"--beyond extrapolates a method's blend weight; {', '.join(unweighted)} "
                          f"{'has' if len(unweighted) == 1 else 'have'} none (methods with one: {', '.join(WEIGHTED)})")
-    unknown = [m for m in methods if m not in METHODS]
-    if unknown:
-        raise InputError(f"unknown method(s) {', '.join(unknown)}")
 
 
 def level_alteration(bundle: Bundle, base: Alteration, weight: float) -> Alteration:
