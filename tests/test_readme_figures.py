@@ -53,16 +53,50 @@ def test_the_readme_evaluation_table_is_evaluates_output(reports, e_des):
     assert readme_block(e_des) == format_markdown(report).strip()
 
 
-@pytest.mark.parametrize("e_des", [1, 0])
-def test_the_readme_seed_table_row_of_the_embedded_bundle_is_evaluates(reports, e_des):
-    """Seed 0's row of the table over seeds (docs/seed_table.py) is the embedded bundle's report."""
-    import importlib.util
+CV_JSON = ROOT / "docs" / "results"
+"""Where the cross-validated reports live: ``cv_e1.json`` and ``cv_e0.json``, as `kinencode evaluate --cv` wrote them."""
 
-    spec = importlib.util.spec_from_file_location("seed_table", ROOT / "docs" / "seed_table.py")
-    seed_table = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(seed_table)
-    m = re.search(r"<!-- seed table [^>]*-->\n(.*?)\n<!-- /seed table -->", RESULTS.read_text(), re.S)
-    assert m, f"{RESULTS} has no seed table"
-    row = next(line for line in m.group(1).splitlines() if line.startswith("| 0 |"))
-    cells = [c.strip() for c in row.strip("|").split("|")]
-    assert cells[1 if e_des == 1 else 2] == seed_table._cell(reports(e_des))
+
+def cv_report(e_des: int) -> dict:
+    import json
+
+    return json.loads((CV_JSON / f"cv_e{e_des}.json").read_text())
+
+
+def cv_block(e_des: int) -> str:
+    """The results page's block between ``<!-- cv e_des=N ... -->`` and ``<!-- /cv -->``."""
+    m = re.search(rf"<!-- cv e_des={e_des} [^>]*-->\n(.*?)\n<!-- /cv -->", RESULTS.read_text(), re.S)
+    assert m, f"{RESULTS} has no cross-validated block for e_des={e_des}"
+    return m.group(1).strip()
+
+
+@pytest.mark.parametrize("e_des", [1, 0])
+def test_the_cross_validated_table_is_the_commands_output_and_tests_everyone_once(embedded, e_des):
+    from kinencode.model.crossval import format_cv_markdown
+
+    _, study = embedded
+    report = cv_report(e_des)
+    tested = [p for fold in report["cv"]["folds"] for p in fold]
+    assert sorted(tested) == sorted(set(study.participants.tolist()))  # each participant in exactly one fold
+    assert report["dataset"]["e_des"] == e_des
+    assert cv_block(e_des) == format_cv_markdown(report).strip()
+
+
+def test_a_fold_of_the_stored_cross_validation_recomputes_to_its_figures(embedded):
+    """The stored report is the command's, not typed: its smallest fold, trained and evaluated from scratch by this
+    code, gives the same per-fold rates for every method and the baseline (both e_des)."""
+    from kinencode.alter.online import OnlineConfig
+    from kinencode.model.crossval import CVConfig, run_fold
+    from kinencode.model.scoring import RATES, rates
+
+    _, study = embedded
+    report = cv_report(1)
+    cv = report["cv"]
+    k = min(range(len(cv["folds"])), key=lambda f: len(cv["folds"][f]))
+    config = CVConfig(k=cv["k"], seed=cv["seed"], corrector=cv["corrector"], online=OnlineConfig())
+    result = run_fold(study, cv["folds"][k], config)
+    for e_des in (1, 0):
+        stored = cv_report(e_des)
+        for name, m in {**stored["methods"], **stored["baseline"]}.items():
+            got = rates(result.scored[e_des][name])
+            assert {r: got[r] for r in RATES} == pytest.approx({r: m["per_fold"][k][r] for r in RATES}), (e_des, name)

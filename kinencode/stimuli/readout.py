@@ -41,10 +41,11 @@ import numpy as np
 
 from kinencode.errors import InputError
 from kinencode.stimuli.mixed import signal_model, slope_model
+from kinencode.stimuli.psychometric import Link, fit_observers, mixed_model as population_model
 from kinencode.stimuli.sdt import crossed_mean, d_prime, logistic_fit, observer_sdt, observer_slopes, rates
 
-__all__ = ["POOLED", "Response", "StimulusInfo", "d_prime", "logistic_fit", "method_matrices", "rates", "read_responses",
-           "read_set", "readout"]
+__all__ = ["POOLED", "Response", "StimulusInfo", "continuum_answers", "d_prime", "logistic_fit", "method_matrices",
+           "psychometric", "rates", "read_responses", "read_set", "readout"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,6 +59,11 @@ class StimulusInfo:
     eps_before: float
     eps_after: float
     phase: str = "test"
+    trial: str = ""
+    level: float = float("nan")
+    """A continuum's level (0 …; NaN outside a continuum)."""
+    weight: float = float("nan")
+    """A continuum's weight w (0 = the person's movement, 1 = the method's altered one; NaN outside a continuum)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,7 +89,9 @@ def read_set(folder: str | Path) -> tuple[dict[str, StimulusInfo], dict[str, Any
         for row in csv.DictReader(fh):
             out[row["stimulus"]] = StimulusInfo(row["stimulus"], row["condition"], row["method"],
                                                 row.get("display") or "normal", _float(row["eps_before"]),
-                                                _float(row["eps_after"]), row.get("phase") or "test")
+                                                _float(row["eps_after"]), row.get("phase") or "test",
+                                                row.get("trial") or "", _float(row.get("level")),
+                                                _float(row.get("weight")))
     return out, manifest
 
 
@@ -228,8 +236,28 @@ def method_matrices(stimuli: dict[str, StimulusInfo], responses: Sequence[Respon
     return {g: (sub, signal) for g, (sub, signal, _) in _groups(stimuli, observers, sids, y).items()}
 
 
+def _per_stimulus(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], sids: list[str]) -> list[dict]:
+    """Each stimulus's answers: P("encodes"), response times, confidence, ε̂."""
+    by_stim: dict[str, list[Response]] = {}
+    for r in responses:
+        by_stim.setdefault(r.stimulus, []).append(r)
+    per_stimulus = []
+    for sid in sids:
+        rs, info = by_stim[sid], stimuli[sid]
+        rt = np.array([r.rt_ms for r in rs])
+        conf = np.array([r.confidence for r in rs])
+        per_stimulus.append({
+            "stimulus": sid, "condition": info.condition, "method": info.method, "display": info.display,
+            "n": len(rs), "p_encodes": float(np.mean([r.response for r in rs])),
+            "rt_mean_ms": _nan(np.nanmean(rt)) if np.isfinite(rt).any() else None,
+            "rt_median_ms": _nan(np.nanmedian(rt)) if np.isfinite(rt).any() else None,
+            "confidence_mean": _nan(np.nanmean(conf)) if np.isfinite(conf).any() else None,
+            "eps_before": _nan(info.eps_before), "eps_after": _nan(info.eps_after)})
+    return per_stimulus
+
+
 def readout(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], *, n_boot: int = 2000,
-            seed: int = 0, mixed: bool = True) -> dict[str, Any]:
+            seed: int = 0, mixed: bool = True, link: Link = "logit") -> dict[str, Any]:
     """The report: per stimulus, per method (against the controls) per observer and across them, the slope on ε̂.
 
     The result depends on the answers only, not on their order. Keys: ``n_observers``, ``n_responses``,
@@ -240,7 +268,8 @@ def readout(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], *, 
     ``mixed_model`` (``{estimate, ci, method}``; None with ``mixed=False`` or when the answers are all alike);
     ``observers.<id>.<m>`` (d′);
     ``eps_slope`` with the pooled ``intercept, slope, ci, intercept_ci, n`` and ``per_observer`` (``{observer,
-    intercept, slope, n}``), ``slope_mean``, ``slope_mean_ci``, ``mixed_model``.
+    intercept, slope, n}``), ``slope_mean``, ``slope_mean_ci``, ``mixed_model``; ``psychometric`` for a continuum
+    (:func:`psychometric`; None otherwise).
 
     Raises:
         InputError: no responses to the controls, none to an altered stimulus, or two answers of one observer to
@@ -248,76 +277,39 @@ def readout(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], *, 
     """
     responses = sorted(responses, key=lambda r: (r.observer, r.stimulus))
     observers, sids, y = _matrix(stimuli, responses)
+    per_stimulus = _per_stimulus(stimuli, responses, sids)
+
     rng = np.random.default_rng(seed)
     boot = rng.integers(0, len(observers), size=(n_boot, len(observers)))
     weights = np.stack([np.bincount(b, minlength=len(observers)) for b in boot])  # (n_boot, observers)
     methods: dict[str, Any] = {}
     per_observer: dict[str, dict[str, float]] = {o: {} for o in observers}
     for g, (sub, signal, members) in _groups(stimuli, observers, sids, y).items():
-        methods[g] = _method_report(sub, signal, members, observers, weights, seed=seed, mixed=mixed)
-        for row in methods[g]["per_observer"]:
+        seen = np.isfinite(sub)
+        yy = np.where(seen, sub, 0.0)
+        hs, ns = (yy * signal).sum(1), (seen * signal).sum(1)
+        fs, nn = (yy * ~signal).sum(1), (seen * ~signal).sum(1)
+        w = weights[:, members]
+        d, c = d_prime(hs.sum(), ns.sum(), fs.sum(), nn.sum())
+        db, cb = d_prime(w @ hs, w @ ns, w @ fs, w @ nn)
+        do, co = d_prime(hs, ns, fs, nn)
+        mean_d = crossed_mean(sub, lambda m: observer_sdt(m, signal)[0])
+        mean_c = crossed_mean(sub, lambda m: observer_sdt(m, signal)[1])
+        listed = [{"observer": observers[k], "hit_rate": float(h), "false_alarm_rate": float(f), "d_prime": float(dd),
+                   "criterion": float(cc), "n": int(m)}
+                  for k, h, f, dd, cc, m in zip(members, rates(hs, ns), rates(fs, nn), do, co, ns + nn)]
+        methods[g] = {"hit_rate": float(hs.sum() / ns.sum()), "false_alarm_rate": float(fs.sum() / nn.sum()),
+                      "d_prime": float(d), "d_prime_ci": _interval(db), "criterion": float(c),
+                      "criterion_ci": _interval(cb), "n_signal": int(ns.sum()), "n_noise": int(nn.sum()),
+                      "n_observers": len(members), "per_observer": listed,
+                      "d_prime_mean": mean_d["mean"], "d_prime_mean_ci": mean_d["ci"], "d_prime_mean_se": mean_d["se"],
+                      "criterion_mean": mean_c["mean"], "criterion_mean_ci": mean_c["ci"],
+                      "mixed_model": signal_model(sub, signal, seed=seed) if mixed else None}
+        for row in listed:
             per_observer[row["observer"]][g] = row["d_prime"]
     if not methods:
         raise InputError("no responses to an altered stimulus: nothing to compare with the controls")
-    return {"n_observers": len(observers), "n_responses": len(responses),
-            "stimuli": _per_stimulus(stimuli, responses, sids), "methods": methods, "observers": per_observer,
-            "eps_slope": _eps_slope(stimuli, observers, sids, y, weights, seed=seed, mixed=mixed),
-            "pooled": POOLED, "correction": "log-linear: (k + 0.5) / (n + 1)",
-            "interval": f"pooled: 95 % percentile bootstrap over observers, {n_boot} resamples (slope: "
-                        f"{min(n_boot, 1000)}), seed {seed}; means: t interval crossed over observers and stimuli "
-                        "(kinencode.stimuli.sdt.crossed_mean)"}
 
-
-def _per_stimulus(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], sids: list[str]) -> list[dict]:
-    """The report's ``stimuli``: per stimulus its answers' share of "encodes", response times [ms], confidence, ε̂."""
-    by_stim: dict[str, list[Response]] = {}
-    for r in responses:
-        by_stim.setdefault(r.stimulus, []).append(r)
-    out = []
-    for sid in sids:
-        rs, info = by_stim[sid], stimuli[sid]
-        rt = np.array([r.rt_ms for r in rs])
-        conf = np.array([r.confidence for r in rs])
-        out.append({
-            "stimulus": sid, "condition": info.condition, "method": info.method, "display": info.display,
-            "n": len(rs), "p_encodes": float(np.mean([r.response for r in rs])),
-            "rt_mean_ms": _nan(np.nanmean(rt)) if np.isfinite(rt).any() else None,
-            "rt_median_ms": _nan(np.nanmedian(rt)) if np.isfinite(rt).any() else None,
-            "confidence_mean": _nan(np.nanmean(conf)) if np.isfinite(conf).any() else None,
-            "eps_before": _nan(info.eps_before), "eps_after": _nan(info.eps_after)})
-    return out
-
-
-def _method_report(sub: np.ndarray, signal: np.ndarray, members: np.ndarray, observers: list[str],
-                   weights: np.ndarray, *, seed: int, mixed: bool) -> dict[str, Any]:
-    """The report's ``methods.<m>`` for one group's answers ``sub`` (observers × stimuli, NaN unanswered):
-    pooled and per-observer d′ and criterion, bootstrap intervals from the observer ``weights``, crossed means."""
-    seen = np.isfinite(sub)
-    yy = np.where(seen, sub, 0.0)
-    hs, ns = (yy * signal).sum(1), (seen * signal).sum(1)
-    fs, nn = (yy * ~signal).sum(1), (seen * ~signal).sum(1)
-    w = weights[:, members]
-    d, c = d_prime(hs.sum(), ns.sum(), fs.sum(), nn.sum())
-    db, cb = d_prime(w @ hs, w @ ns, w @ fs, w @ nn)
-    do, co = d_prime(hs, ns, fs, nn)
-    mean_d = crossed_mean(sub, lambda m: observer_sdt(m, signal)[0])
-    mean_c = crossed_mean(sub, lambda m: observer_sdt(m, signal)[1])
-    listed = [{"observer": observers[k], "hit_rate": float(h), "false_alarm_rate": float(f), "d_prime": float(dd),
-               "criterion": float(cc), "n": int(m)}
-              for k, h, f, dd, cc, m in zip(members, rates(hs, ns), rates(fs, nn), do, co, ns + nn)]
-    return {"hit_rate": float(hs.sum() / ns.sum()), "false_alarm_rate": float(fs.sum() / nn.sum()),
-            "d_prime": float(d), "d_prime_ci": _interval(db), "criterion": float(c),
-            "criterion_ci": _interval(cb), "n_signal": int(ns.sum()), "n_noise": int(nn.sum()),
-            "n_observers": len(members), "per_observer": listed,
-            "d_prime_mean": mean_d["mean"], "d_prime_mean_ci": mean_d["ci"], "d_prime_mean_se": mean_d["se"],
-            "criterion_mean": mean_c["mean"], "criterion_mean_ci": mean_c["ci"],
-            "mixed_model": signal_model(sub, signal, seed=seed) if mixed else None}
-
-
-def _eps_slope(stimuli: dict[str, StimulusInfo], observers: list[str], sids: list[str], y: np.ndarray,
-               weights: np.ndarray, *, seed: int, mixed: bool) -> dict[str, Any]:
-    """The report's ``eps_slope``: the logistic fit of the answers to the normally displayed stimuli on their ε̂,
-    pooled (bootstrap over at most 1000 of the observer ``weights``) and per observer."""
     normal = np.array([stimuli[s].display == "normal" for s in sids])
     eps = np.array([stimuli[s].eps_after for s in sids])
     ys, xs = y[:, normal], eps[normal]
@@ -325,16 +317,82 @@ def _eps_slope(stimuli: dict[str, StimulusInfo], observers: list[str], sids: lis
     obs = np.repeat(np.arange(len(observers)), mask.sum(1))
     x_all, y_all = np.broadcast_to(xs, ys.shape)[mask], ys[mask]
     a, b = logistic_fit(x_all, y_all)
-    slopes = np.array([logistic_fit(x_all, y_all, wk[obs].astype(float)) for wk in weights[:1000]])
+    slopes = np.array([logistic_fit(x_all, y_all, wk[obs].astype(float)) for wk in weights[: min(n_boot, 1000)]])
     answered = mask.sum(1) > 0
     ia, ib = observer_slopes(ys[answered], xs)
     mean_b = crossed_mean(ys[answered], lambda m: observer_slopes(m, xs)[1])
-    return {"intercept": a, "slope": b, "ci": _interval(slopes[:, 1]), "intercept_ci": _interval(slopes[:, 0]),
-            "n": int(mask.sum()),
-            "per_observer": [{"observer": o, "intercept": float(p), "slope": float(q), "n": int(k)}
-                             for o, p, q, k in zip(np.array(observers)[answered], ia, ib, mask.sum(1)[answered])],
-            "slope_mean": mean_b["mean"], "slope_mean_ci": mean_b["ci"],
-            "mixed_model": slope_model(ys[answered], xs, seed=seed) if mixed else None}
+    return {"n_observers": len(observers), "n_responses": len(responses), "stimuli": per_stimulus,
+            "methods": methods, "observers": per_observer,
+            "eps_slope": {"intercept": a, "slope": b, "ci": _interval(slopes[:, 1]),
+                          "intercept_ci": _interval(slopes[:, 0]), "n": int(mask.sum()),
+                          "per_observer": [{"observer": o, "intercept": float(p), "slope": float(q), "n": int(k)}
+                                           for o, p, q, k in zip(np.array(observers)[answered], ia, ib,
+                                                                 mask.sum(1)[answered])],
+                          "slope_mean": mean_b["mean"], "slope_mean_ci": mean_b["ci"],
+                          "mixed_model": slope_model(ys[answered], xs, seed=seed) if mixed else None},
+            "psychometric": psychometric(stimuli, responses, link=link),
+            "pooled": POOLED, "correction": "log-linear: (k + 0.5) / (n + 1)",
+            "interval": f"pooled: 95 % percentile bootstrap over observers, {n_boot} resamples (slope: "
+                        f"{min(n_boot, 1000)}), seed {seed}; means: t interval crossed over observers and stimuli "
+                        "(kinencode.stimuli.sdt.crossed_mean)"}
+
+
+def continuum_answers(stimuli: dict[str, StimulusInfo], responses: Sequence[Response]) -> dict[
+        str, tuple[list[str], np.ndarray, np.ndarray, np.ndarray]]:
+    """Per method of a continuum (normal display): (observers, weights (L,), "encodes" answers (O, L), answers
+    (O, L)); the controls (weight 0) belong to every method's continuum. Empty outside a continuum."""
+    levelled = {sid: i for sid, i in stimuli.items() if i.phase == "test" and i.display == "normal"
+                and np.isfinite(i.weight)}
+    methods = sorted({i.method for i in levelled.values() if i.condition == "altered"})
+    observers = sorted({r.observer for r in responses if r.stimulus in levelled})
+    oi = {o: k for k, o in enumerate(observers)}
+    out = {}
+    for m in methods:
+        mine = {sid: i for sid, i in levelled.items() if i.condition == "control" or i.method == m}
+        weights = np.array(sorted({i.weight for i in mine.values()}))
+        wi = {w: k for k, w in enumerate(weights)}
+        yes, n = np.zeros((len(observers), len(weights))), np.zeros((len(observers), len(weights)))
+        for r in responses:
+            if r.stimulus in mine:
+                k = (oi[r.observer], wi[mine[r.stimulus].weight])
+                yes[k] += r.response
+                n[k] += 1
+        keep = (n > 0).sum(1) >= 2
+        out[m] = ([o for o, k in zip(observers, keep) if k], weights, yes[keep], n[keep])
+    return out
+
+
+PSYCHOMETRIC_MODEL = ("P(encodes | w) = lapse / 2 + (1 - lapse) F(slope (w - pse)), w the level's weight (0 = the "
+                      "person's movement, 1 = the method's altered one), F the logistic (logit) or normal (probit) "
+                      "cdf; per observer by maximum likelihood with 95 % Wald intervals "
+                      "(kinencode.stimuli.psychometric)")
+
+
+def psychometric(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], *,
+                 link: Link = "logit") -> dict[str, Any] | None:
+    """A continuum's psychometric readout: per method, each observer's ``pse``, ``slope``, ``lapse`` with ``_ci``,
+    and ``mixed_model`` (random PSE and slope over observers, :func:`kinencode.stimuli.psychometric.mixed_model`);
+    None outside a continuum."""
+    per = continuum_answers(stimuli, responses)
+    if not per:
+        return None
+    methods = {}
+    for m, (observers, w, yes, n) in per.items():
+        if len(observers) == 0:
+            continue
+        f = fit_observers(w, yes, n, link=link)
+        listed = [{"observer": o, "pse": float(f.pse[k]), "pse_ci": _finite(f.pse_ci[k]),
+                   "slope": float(f.slope[k]), "slope_ci": _finite(f.slope_ci[k]), "lapse": float(f.lapse[k]),
+                   "lapse_ci": _finite(f.lapse_ci[k]), "n": int(n[k].sum()), "converged": bool(f.converged[k])}
+                  for k, o in enumerate(observers)]
+        methods[m] = {"weights": w.tolist(), "p_encodes": (yes.sum(0) / np.maximum(n.sum(0), 1)).tolist(),
+                      "n_answers": n.sum(0).astype(int).tolist(), "per_observer": listed,
+                      "mixed_model": population_model(f), "converged": int(f.converged.sum())}
+    return {"link": link, "model": PSYCHOMETRIC_MODEL, "methods": methods}
+
+
+def _finite(v: Sequence[float]) -> list[float | None]:
+    return [float(x) if np.isfinite(x) else None for x in v]
 
 
 def _nan(v: float) -> float | None:
