@@ -303,12 +303,9 @@ MAX_FUNCTION_LINES = 80
 """No function in kinencode/ or app/ runs over this many lines (decorators and docstring included)."""
 
 LONG_FUNCTIONS_BEING_SPLIT = {
-    "kinencode/stimuli/write.py::export_stimuli",
     "kinencode/corrector/dqn.py::train_corrector",
     "kinencode/model/train.py::train_bundle",
-    "kinencode/cli/main.py::readout",
     "kinencode/cli/main.py::export",
-    "kinencode/io/nexus.py::read_nexus",
     "app/gui.py::Tab._build_gui",
 }
 """The functions still over the limit, each in a module another change of this round is rewriting. This list must

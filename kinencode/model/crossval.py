@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from kinencode._fingerprint import code_fingerprint, study_key
+from kinencode._cache import code_fingerprint, study_key
 from kinencode.alter.online import OnlineConfig
 from kinencode.alter.registry import available_methods, baselines
 from kinencode.errors import InputError

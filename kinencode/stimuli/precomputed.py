@@ -2,8 +2,8 @@
 that the app starts with its trial menu and Stimuli ranking instead of computing them.
 
 The payload (gzip JSON) holds ``format``, ``study_fingerprint`` (:meth:`kinencode.trials.TrialSet.fingerprint`),
-``study_key`` (the same with every trial's metadata, :func:`kinencode._fingerprint.study_key`), ``kinencode_version``,
-``code_fingerprint`` (:func:`kinencode._fingerprint.code_fingerprint`: the code that computed it), ``online`` (the :class:`~kinencode.alter.online.OnlineConfig` the rows were ranked with),
+``study_key`` (the same with every trial's metadata, :func:`kinencode._cache.study_key`), ``kinencode_version``,
+``code_fingerprint`` (:func:`kinencode._cache.code_fingerprint`: the code that computed it), ``online`` (the :class:`~kinencode.alter.online.OnlineConfig` the rows were ranked with),
 ``summaries`` (per study trial, in study order: ``trials``, ``e_des``, ``eps_original``, ``best_c`` and
 ``final_distance`` [m] of :func:`menu_summaries`) and ``rankings`` (``{"1"|"0": {method: [row, ...]}}``, each row a
 :class:`kinencode.stimuli.rank.Row` as :func:`kinencode.stimuli.rank.row_json` writes it, fields named by
@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from kinencode._fingerprint import code_fingerprint, study_key
+from kinencode._cache import code_fingerprint, study_key
 from kinencode.alter.registry import alter
 from kinencode.alter.online import OnlineConfig
 from kinencode.model.bundle import Bundle, BundleError, read_stored

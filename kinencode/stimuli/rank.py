@@ -20,7 +20,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 import kinencode
-from kinencode._fingerprint import code_fingerprint, study_key
+from kinencode._cache import code_fingerprint, study_key
 from kinencode import signals
 from kinencode.alter.alteration import DELTA_POS, Alteration
 from kinencode.alter.registry import METHODS, alter, available_methods
