@@ -27,7 +27,7 @@ from tqdm.auto import tqdm
 
 from kinencode._cache import code_fingerprint, study_key
 from kinencode.alter.online import OnlineConfig
-from kinencode.alter.registry import available_methods, baselines
+from kinencode.alter.registry import METHODS, available_methods, baselines
 from kinencode.errors import InputError
 from kinencode.io.atomic import atomic_path, atomic_write
 from kinencode.model import judge
@@ -336,7 +336,9 @@ def format_cv_markdown(report: dict[str, Any]) -> str:
         v = f"**{m[key]:.3f}**" if bold else f"{m[key]:.3f}"
         return f"{v} ({low:.2f}–{high:.2f})"
 
-    rows = list(report["methods"].items()) + [(f"{k} (trivial, c = 0)", v) for k, v in report["baseline"].items()]
+    order = {name: k for k, name in enumerate(METHODS)}  # the registry's order, whatever order the JSON kept
+    rows = sorted(report["methods"].items(), key=lambda kv: order.get(kv[0], len(order)))
+    rows += [(f"{k} (trivial, c = 0)", v) for k, v in report["baseline"].items()]
     for name, m in rows:
         out.append(f"| `{name}` | {ci(m, 'success_rate')} | {ci(m, 'final_position_rate')} | "
                    f"{ci(m, 'plausible_rate')} | {ci(m, 'usable_rate', True)} | {ci(m, 'judge_encodes')} | "
