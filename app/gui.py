@@ -7,8 +7,10 @@ that would loop (the time slider, the trial menu) ignore those.
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +31,8 @@ from kinencode.errors import InputError
 
 __all__ = ["ROBOT_LABELS", "SOURCES", "SPEEDS", "Tab"]
 
+_log = logging.getLogger(__name__)
+
 ROBOT_LABELS = {"panda": "Panda", "ur5": "UR5", "xarm7": "xArm7", "avatar": "Human avatar"}
 SPEEDS = ("0.25×", "0.5×", "1×", "1.5×", "2×")
 SOURCES = ("recorded", "live")
@@ -37,6 +41,7 @@ _ALL = "all"
 
 T0_MAX = 60
 """The T0 slider's upper end [samples] for trials long enough."""
+_LIVE_VERDICT = "**Live stream**: not judged (the checks and the ranking judge a whole recorded movement)"
 
 
 def _speed(label: str) -> float:
@@ -55,13 +60,18 @@ class Tab:
         self.computations = computations
         self.out_dir = out_dir
         comp = computations
-        first = comp.first_trial()
-        self.session = Session(comp, Settings(first, e_des=comp.default_e_des(comp.trial(first)), robot=robot,
-                                              corrector=False))
-        self.playing = False
+        # The trial's most usable method by the ranking (stored where the bundle has it), not a fixed mode.
+        self.session = Session(comp, comp.opening(comp.first_trial(), robot=robot))
+        self._playing = False
         self.speed = 1.0
         self.loop = True
         self.time = 0.0
+        """The playback time [s] last drawn."""
+        self.anchor = (time.perf_counter(), 0.0)
+        """(wall clock [s], playback time [s]) when playback last started, was moved or changed speed: the time
+        shown is the anchor's plus the wall-clock time since, never a sum of the player's ticks."""
+        self.shown: tuple[float, int] = (time.perf_counter(), 0)
+        """(wall clock [s], frame) of the last frame the scene was moved to."""
         self.last_draw_s = 0.0
         self.scene_drawn_at = 0.0
         self.renderer: str | None = None
@@ -76,45 +86,20 @@ class Tab:
 
     # -- GUI -------------------------------------------------------------------------------------------------
     def _build_gui(self) -> None:
-        gui, s = self.target.gui, self.session.settings
-        comp = self.computations
+        gui = self.target.gui
         gui.configure_theme(control_width="large", show_share_button=False)
         gui.set_panel_label("kinencode")
         gui.main_panel.dock_right()
-        participants = sorted({t.participant for t in comp.study})
+        self.verdict = gui.add_markdown("")
+        """The verdict line: whether the movement on screen is usable, and what fails (first in the panel)."""
         with gui.add_folder("Trial"):
-            self.source_dd = gui.add_dropdown(
-                "Source", SOURCES, initial_value="recorded", disabled=self.live is None,
-                hint="A recorded study trial, or the live TCP stream" if self.live is not None
-                else "The server was started without a live port")
-            self.participant = gui.add_dropdown("Participant", (_ALL, *participants), initial_value=_ALL)
-            self.label = gui.add_dropdown("Label", (_ALL, "1 (encodes)", "0 (does not)"), initial_value=_ALL)
-            options = self._options()
-            self.trial = gui.add_dropdown("Trial", options, initial_value=self._summaries[s.trial_id].option)
-            buttons = gui.add_button_group("Step", ("◀ previous", "next ▶"))
+            buttons = self._build_trial(gui)
         with gui.add_folder("Alteration"):
-            self.e_des = gui.add_dropdown("e_des", ("encode (1)", "remove (0)"),
-                                          initial_value="encode (1)" if s.e_des == 1 else "remove (0)")
-            m = s.entry
-            self.mode = gui.add_dropdown("Mode", modes(), initial_value=s.mode,
-                                         hint="online: a stream (Sec. III-C); offline: problem (8) at c; retimed: "
-                                              "the blend retimed to end where the person ends")
-            self.scheme = gui.add_dropdown("Scheme", SCHEMES, initial_value=s.scheme, disabled=not s.offers_scheme,
-                                           hint="smooth: no kink at T0, at a change of c or when the correction "
-                                                "engages; paper: Sec. III-C as published")
-            self.c = gui.add_slider("c", 0.0, 1.0, 0.01, round(self.computations.best_c(s.trial_id, s.e_des), 2),
-                                    disabled=not m.takes_c, hint="Blend weight of eq. (7) (offline mode)")
-            self.best = gui.add_button("Best c", disabled=not m.takes_c, hint="Jump to problem (8)'s c")
-            self.t0 = gui.add_slider("T0", 1, T0_MAX, 1, s.t0, disabled=m.timing != "online", hint="samples")
-            self.delta_t = gui.add_slider("ΔT", 1, 40, 1, s.delta_t, disabled=m.timing != "online", hint="samples")
-            note = None if comp.has_corrector else "This bundle has no corrector (trained with --no-corrector)"
-            self.corrector = gui.add_checkbox(
-                "Corrector", False,
-                disabled=not s.offers_corrector or not comp.corrector_available(s.scheme, s.e_des),
-                hint=note or "The scheme's corrector (online mode): the paper's DQN of Sec. IV, or the smooth "
-                             "scheme's graded one; offered only where the bundle has one for this e_des")
+            self._build_alteration(gui)
         with gui.add_folder("Avatar"):
-            self.robot = gui.add_dropdown("Robot", tuple(ROBOT_LABELS[n] for n in ROBOTS), initial_value=ROBOT_LABELS[s.robot])
+            s = self.session.settings
+            self.robot = gui.add_dropdown("Robot", tuple(ROBOT_LABELS[n] for n in ROBOTS),
+                                          initial_value=ROBOT_LABELS[s.robot])
             self.ghost = gui.add_checkbox("Ghost (human path)", s.ghost)
             self.scene_note = gui.add_markdown("")
             """Which scene this tab draws, when it is not the full one."""
@@ -125,43 +110,102 @@ class Tab:
             self.loop_cb = gui.add_checkbox("Loop", True)
         with gui.add_folder("Readout"):
             self.notice = gui.add_markdown("")
-            """A setting this tab's trial cannot take, said here (and only in this tab)."""
+            """A setting this tab's trial cannot take (or a change that failed), said here and only in this tab."""
             self.readout = gui.add_markdown("")
         with gui.add_folder("Export", expand_by_default=False):
-            self.export_btn = gui.add_button("Download CSV, C3D, joints, JSON", icon=viser.Icon.DOWNLOAD,
-                                             disabled=self.out_dir is None)
-            self.export_note = gui.add_markdown("Files are also kept in the server's output folder."
-                                                if self.out_dir is not None else "Export is off (no output folder).")
-            self.publish_btn = gui.add_button("Publish (one HTML file)", icon=viser.Icon.WORLD_UPLOAD,
-                                              hint="This trial and these settings as one HTML page that plays "
-                                                   "offline, without a server")
-        self.stimuli = StimuliPanel(self.target, comp, lambda: self.session.settings.trial_id, out_dir=self.out_dir)
+            self._build_export(gui)
+        self.stimuli = StimuliPanel(self.target, self.computations, lambda: self.session.settings.trial_id,
+                                    out_dir=self.out_dir)
         panel = gui.add_panel()
         with panel.add_tab("Signals (Fig. 6)"):
             self.plots = Plots(gui)
         panel.float(x=15, y=-15, width=680, height=330)
+        self._wire(buttons)
 
-        self.source_dd.on_update(lambda e: self.set_source(self.source_dd.value))
-        self.participant.on_update(lambda e: self._refilter())
-        self.label.on_update(lambda e: self._refilter())
-        self.trial.on_update(self._on_trial)
-        buttons.on_click(lambda e: self._step(-1 if "previous" in e.target.value else 1))
-        self.e_des.on_update(lambda e: self.change(e_des=1 if "1" in self.e_des.value else 0, c=None))
-        self.mode.on_update(lambda e: self.change(mode=self.mode.value))
-        self.scheme.on_update(lambda e: self.change(scheme=self.scheme.value))
-        self.c.on_update(self._on_c)
-        self.best.on_click(lambda e: self._jump_best())
-        self.t0.on_update(lambda e: self.change(t0=int(self.t0.value)))
-        self.delta_t.on_update(lambda e: self.change(delta_t=int(self.delta_t.value)))
-        self.corrector.on_update(lambda e: self.change(corrector=bool(self.corrector.value)))
-        self.robot.on_update(lambda e: self.change(robot={v: k for k, v in ROBOT_LABELS.items()}[self.robot.value]))
-        self.ghost.on_update(lambda e: self.change(ghost=bool(self.ghost.value)))
-        self.play.on_click(lambda e: self.toggle_play())
-        self.time_slider.on_update(self._on_time)
-        self.speed_dd.on_update(lambda e: setattr(self, "speed", _speed(self.speed_dd.value)))
-        self.loop_cb.on_update(lambda e: setattr(self, "loop", bool(self.loop_cb.value)))
-        self.export_btn.on_click(lambda e: self.export())
-        self.publish_btn.on_click(lambda e: self.publish())
+    def _build_trial(self, gui: Any) -> Any:
+        """The Trial folder's controls; returns the step buttons."""
+        participants = sorted({t.participant for t in self.computations.study})
+        self.source_dd = gui.add_dropdown(
+            "Source", SOURCES, initial_value="recorded", disabled=self.live is None,
+            hint="A recorded study trial, or the live TCP stream" if self.live is not None
+            else "The server was started without a live port")
+        self.participant = gui.add_dropdown("Participant", (_ALL, *participants), initial_value=_ALL)
+        self.label = gui.add_dropdown("Label", (_ALL, "1 (encodes)", "0 (does not)"), initial_value=_ALL)
+        self.trial = gui.add_dropdown("Trial", self._options(),
+                                      initial_value=self._summaries[self.session.settings.trial_id].option)
+        return gui.add_button_group("Step", ("◀ previous", "next ▶"))
+
+    def _build_alteration(self, gui: Any) -> None:
+        """The Alteration folder's controls, set to the session's settings."""
+        s, comp = self.session.settings, self.computations
+        m = s.entry
+        self.e_des = gui.add_dropdown("e_des", ("encode (1)", "remove (0)"),
+                                      initial_value="encode (1)" if s.e_des == 1 else "remove (0)")
+        self.mode = gui.add_dropdown("Mode", modes(), initial_value=s.mode,
+                                     hint="online: a stream (Sec. III-C); offline: problem (8) at c; retimed: "
+                                          "the blend retimed to end where the person ends")
+        self.scheme = gui.add_dropdown("Scheme", SCHEMES, initial_value=s.scheme, disabled=not s.offers_scheme,
+                                       hint="smooth: no kink at T0, at a change of c or when the correction "
+                                            "engages; paper: Sec. III-C as published")
+        self.c = gui.add_slider("c", 0.0, 1.0, 0.01, round(comp.best_c(s.trial_id, s.e_des), 2),
+                                disabled=not m.takes_c, hint="Blend weight of eq. (7) (offline mode)")
+        self.best = gui.add_button("Best c", disabled=not m.takes_c, hint="Jump to problem (8)'s c")
+        self.t0 = gui.add_slider("T0", 1, T0_MAX, 1, s.t0, disabled=m.timing != "online", hint="samples")
+        self.delta_t = gui.add_slider("ΔT", 1, 40, 1, s.delta_t, disabled=m.timing != "online", hint="samples")
+        note = None if comp.has_corrector else "This bundle has no corrector (trained with --no-corrector)"
+        self.corrector = gui.add_checkbox(
+            "Corrector", s.corrector,
+            disabled=not s.offers_corrector or not comp.corrector_available(s.scheme, s.e_des),
+            hint=note or "The scheme's corrector (online mode): the paper's DQN of Sec. IV, or the smooth "
+                         "scheme's graded one; offered only where the bundle has one for this e_des")
+
+    def _build_export(self, gui: Any) -> None:
+        """The Export folder's controls."""
+        self.export_btn = gui.add_button("Download CSV, C3D, joints, JSON", icon=viser.Icon.DOWNLOAD,
+                                         disabled=self.out_dir is None)
+        self.export_note = gui.add_markdown("Files are also kept in the server's output folder."
+                                            if self.out_dir is not None else "Export is off (no output folder).")
+        self.publish_btn = gui.add_button("Publish (one HTML file)", icon=viser.Icon.WORLD_UPLOAD,
+                                          hint="This trial and these settings as one HTML page that plays "
+                                               "offline, without a server")
+
+    def _wire(self, buttons: Any) -> None:
+        """Every control's callback, each answered: a failure is logged and told in this tab (:meth:`_answered`)."""
+        on = self._answered
+        self.source_dd.on_update(on(lambda e: self.set_source(self.source_dd.value)))
+        self.participant.on_update(on(lambda e: self._refilter()))
+        self.label.on_update(on(lambda e: self._refilter()))
+        self.trial.on_update(on(self._on_trial))
+        buttons.on_click(on(lambda e: self._step(-1 if "previous" in e.target.value else 1)))
+        self.e_des.on_update(on(lambda e: self.change(e_des=1 if "1" in self.e_des.value else 0, c=None)))
+        self.mode.on_update(on(lambda e: self.change(mode=self.mode.value)))
+        self.scheme.on_update(on(lambda e: self.change(scheme=self.scheme.value)))
+        self.c.on_update(on(self._on_c))
+        self.best.on_click(on(lambda e: self._jump_best()))
+        self.t0.on_update(on(lambda e: self.change(t0=int(self.t0.value))))
+        self.delta_t.on_update(on(lambda e: self.change(delta_t=int(self.delta_t.value))))
+        self.corrector.on_update(on(lambda e: self.change(corrector=bool(self.corrector.value))))
+        self.robot.on_update(on(lambda e: self.change(
+            robot={v: k for k, v in ROBOT_LABELS.items()}[self.robot.value])))
+        self.ghost.on_update(on(lambda e: self.change(ghost=bool(self.ghost.value))))
+        self.play.on_click(on(lambda e: self.toggle_play()))
+        self.time_slider.on_update(on(self._on_time))
+        self.speed_dd.on_update(on(lambda e: self.set_speed(_speed(self.speed_dd.value))))
+        self.loop_cb.on_update(on(lambda e: setattr(self, "loop", bool(self.loop_cb.value))))
+        self.export_btn.on_click(on(lambda e: self.export()))
+        self.publish_btn.on_click(on(lambda e: self.publish()))
+
+    def _answered(self, fn: Callable[[Any], Any]) -> Callable[[Any], None]:
+        """``fn`` as a callback whose failure is never silent: logged (the server's log) and told in this tab."""
+        def callback(event: Any) -> None:
+            try:
+                fn(event)
+            except Exception as e:  # noqa: BLE001 - the tab is told; the server logs it and serves on
+                _log.exception("a change in one tab failed")
+                with self._lock:
+                    self.notice.content = f"**Not applied** (an error in the app, logged): {plain(str(e))}"
+                    self._show_settings()
+        return callback
 
     def _options(self) -> tuple[str, ...]:
         p, lab = self.participant.value, self.label.value
@@ -207,7 +251,14 @@ class Tab:
             return
         with self._lock:
             self.time = float(self.time_slider.value)
+            self.anchor = (time.perf_counter(), self.time)
             self.draw_frame(plots=True)
+
+    def set_speed(self, speed: float) -> None:
+        """Play at ``speed`` times the recording's pace from the time shown now."""
+        with self._lock:
+            self.anchor = (time.perf_counter(), self.playback_time())
+            self.speed = float(speed)
 
     # -- state -> page ---------------------------------------------------------------------------------------
     def change(self, **changes: Any) -> View:
@@ -240,6 +291,7 @@ class Tab:
         with self._lock:
             view = self.session.view
             self.time = min(self.time, view.dt * (view.n_frames - 1))
+            self.anchor = (time.perf_counter(), self.time)
             # One batch: the page applies the controls, readout and scene together, and the server's event loop is
             # woken once instead of once per message (each wake-up takes the GIL away from this thread).
             with self.target.atomic():
@@ -248,6 +300,7 @@ class Tab:
                     self.live.reset()
                     self.draw_live(force=True)
                     return
+                self.verdict.content = view.verdict.markdown()
                 self.readout.content = view.readout.markdown()
                 self.scene.show(view, self.frame)
             self.scene_drawn_at = time.perf_counter()
@@ -311,6 +364,7 @@ class Tab:
             if frame is None:
                 return False
             with self.target.atomic():
+                self.verdict.content = _LIVE_VERDICT
                 self.readout.content = frame.markdown()
                 self.scene.show_live(self.session.settings.robot, frame.human, frame.altered, frame.q)
             self.scene_drawn_at = time.perf_counter()
@@ -325,10 +379,24 @@ class Tab:
     def draw_frame(self, *, plots: bool = False) -> None:
         """Move the scene (and, when asked, the plot cursor) to the playback time."""
         t = time.perf_counter()
-        self.scene.pose(self.frame)
+        frame = self.frame
+        self.scene.pose(frame)
+        self.shown = (t, frame)
         if plots:
             self.plots.cursor(self.time)
         self.last_draw_s = time.perf_counter() - t
+
+    @property
+    def playing(self) -> bool:
+        """Whether the tab plays (from the time shown when it started)."""
+        return self._playing
+
+    @playing.setter
+    def playing(self, value: bool) -> None:
+        with self._lock:
+            if value and not self._playing:
+                self.anchor = (time.perf_counter(), self.time)
+            self._playing = bool(value)
 
     def toggle_play(self) -> None:
         """Play or pause."""
@@ -337,26 +405,32 @@ class Tab:
             self.play.label = "Pause" if self.playing else "Play"
             self.play.icon = viser.Icon.PLAYER_PAUSE if self.playing else viser.Icon.PLAYER_PLAY
 
-    def tick(self, elapsed: float, *, sync_gui: bool) -> None:
-        """Advance playback by ``elapsed`` wall seconds (times the speed) and draw; called by the server's player."""
+    def playback_time(self, now: float | None = None) -> float:
+        """The playback time [s] at wall-clock ``now`` (default: now): the anchor's time plus the wall-clock time
+        since it, times the speed; looped over the movement's frames, or held at its end."""
+        if not self.playing:
+            return self.time
+        wall, start = self.anchor
+        t = start + ((time.perf_counter() if now is None else now) - wall) * self.speed
+        view = self.session.view
+        if self.loop:
+            return float(t % (view.n_frames * view.dt))  # each frame shown for one sampling time, then again
+        return float(min(t, self.end_time))
+
+    def tick(self, *, sync_gui: bool, now: float | None = None) -> None:
+        """Draw the frame of the wall-clock time (:meth:`playback_time`); called by the server's player."""
         with self._lock:
             if self.live_mode:
                 self.draw_live()
                 return
             if not self.playing:
                 return
-            view = self.session.view
-            end = view.dt * (view.n_frames - 1)
-            self.time += elapsed * self.speed
-            if self.time > end:
-                if self.loop:
-                    self.time = 0.0
-                else:
-                    self.time = end
-                    self.toggle_play()
+            self.time = self.playback_time(now)
+            if not self.loop and self.time >= self.end_time:
+                self.toggle_play()
             self.draw_frame(plots=sync_gui)
             if sync_gui:
-                self.time_slider.value = round(self.time, 2)
+                self.time_slider.value = round(min(self.time, self.end_time), 2)
 
     def export(self) -> list[Path]:
         """Write the current alteration into the output folder and offer each file as a download."""

@@ -7,11 +7,56 @@ from typing import Any
 
 import numpy as np
 
-from kinencode.alter.alteration import Alteration
+from kinencode.alter.alteration import DELTA_POS, Alteration
+from kinencode.model.decision import SUCCESS_THRESHOLD
 from kinencode.model.plausibility import HumanRanges, check
 from kinencode.robots.ik import IKResult
+from kinencode.stimuli.rank import Row, usable
 
-__all__ = ["Readout"]
+__all__ = ["Readout", "Verdict"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Verdict:
+    """Whether the movement on screen is usable (:func:`kinencode.stimuli.rank.usable` of its ranking row), what
+    fails, and the evaluation's readings of its method where the bundle has them."""
+
+    row: Row
+    """The ranking's row of the alteration shown (:func:`kinencode.stimuli.rank.rows_of`)."""
+    judged: dict[str, Any] | None = None
+    """The evaluation's figures of the method (usable_rate, discriminability, n, split), or None."""
+
+    @property
+    def usable(self) -> bool:
+        """Encodes, is plausible and ends within δ_pos: what the ranking sorts first."""
+        return usable(self.row)
+
+    def reasons(self) -> list[str]:
+        """Each failing condition with its figure against its bound: the checks against the human range, then the
+        encoding and the end point."""
+        r = self.row
+        out = [str(c) for c in r.checks if not c.passed]
+        if not r.success:
+            out.append(f"encodes: FAIL (score {r.score:.3f}; needs > {SUCCESS_THRESHOLD}, e_des = {r.e_des})")
+        if r.final_distance > DELTA_POS:
+            out.append(f"end point: FAIL ({1000 * r.final_distance:.1f} mm from the person's; needs ≤ "
+                       f"{1000 * DELTA_POS:.0f} mm)")
+        return out
+
+    def markdown(self) -> str:
+        """The verdict line (and, below it, the failing conditions and the evaluation's readings)."""
+        r = self.row
+        if self.usable:
+            lines = [f"**Usable** · `{r.method}`: encodes (score {r.score:.2f}), ends {1000 * r.final_distance:.1f} "
+                     f"mm from the person's end, passes all {len(r.checks)} checks against the human range"]
+        else:
+            lines = [f"**Not usable** · `{r.method}`: " + "; ".join(self.reasons())]
+        if self.judged:
+            j = self.judged
+            lines.append(f"Evaluation of `{r.method}` ({j['split']} split, n = {j['n']}): usable in "
+                         f"{j['usable_rate']:.3f} of trials; discriminability {j['discriminability']:.3f} "
+                         "(0.5: the judge cannot tell it from recorded movements)")
+        return "\n\n".join(lines)
 
 
 @dataclasses.dataclass(frozen=True)

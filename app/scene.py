@@ -7,8 +7,11 @@ Colours follow the paper's figure: human red, reference green, altered blue. Eve
 from __future__ import annotations
 
 import functools
+import io
+import threading
 from typing import Any, Literal
 
+import coal
 import numpy as np
 import pinocchio as pin
 import trimesh
@@ -19,7 +22,7 @@ from kinencode.robots.registry import Robot, load_robot
 
 from kinencode_app.session import View
 
-__all__ = ["COLOURS", "LIGHT_MAX_FACES", "Scene", "light_lighting"]
+__all__ = ["COLOURS", "LIGHT_MAX_FACES", "Scene", "light_lighting", "preload"]
 
 COLOURS = {"human": (220, 40, 40), "reference": (30, 160, 60), "altered": (30, 90, 230)}
 """RGB of the three signals (the paper's Fig. 6)."""
@@ -38,9 +41,41 @@ Follow = Literal["altered", "human"]
 """Which movement a scene's arm follows: the altered one (the app), or the person's own (the original, alone)."""
 
 
-@functools.lru_cache(maxsize=256)
+_MESH_LOCK = threading.Lock()
+"""Held while a mesh file loads: tabs that connect together load each file once, not once each (20 tabs opened at
+once used to load the Panda's meshes 20 times over, a minute before the first readout)."""
+
+
 def _mesh(path: str, scale: tuple[float, float, float], single: bool, max_faces: int | None = None) -> Any:
-    """A mesh file loaded once per process (loading COLLADA is the slow part of drawing an arm).
+    """A mesh file loaded once per process (loading COLLADA is the slow part of drawing an arm), under a lock."""
+    with _MESH_LOCK:
+        return _load_mesh(path, scale, single, max_faces)
+
+
+def _glb(path: str, scale: tuple[float, float, float], max_faces: int | None) -> bytes:
+    """A mesh file with its own materials as GLB bytes, exported once per process (what ``add_mesh_trimesh`` would
+    export again for every tab)."""
+    with _MESH_LOCK:
+        return _export_glb(path, scale, max_faces)
+
+
+@functools.lru_cache(maxsize=256)
+def _export_glb(path: str, scale: tuple[float, float, float], max_faces: int | None) -> bytes:
+    with io.BytesIO() as buffer:
+        _load_mesh(path, scale, False, max_faces).export(buffer, file_type="glb")
+        return buffer.getvalue()
+
+
+def preload(robot: str, max_faces: int | None = None) -> None:
+    """Load a robot's meshes into the process's cache (a server does it before its first tab connects)."""
+    for g in load_robot(robot).visual_model.geometryObjects:
+        if g.meshPath and isinstance(g.geometry, (coal.BVHModelBase, coal.Convex)):
+            _glb(g.meshPath, tuple(map(float, g.meshScale)), max_faces)
+
+
+@functools.lru_cache(maxsize=256)
+def _load_mesh(path: str, scale: tuple[float, float, float], single: bool, max_faces: int | None) -> Any:
+    """A mesh file as trimesh loads it (see :func:`_mesh`).
 
     With ``max_faces``, every part with more faces is decimated to that many (quadric decimation), keeping its
     colour: a published demo embeds the meshes, and the Panda's full meshes are most of its size.
@@ -84,14 +119,23 @@ class _RobotDrawing(ViserVisualizer):
                                show_axes=False)
         self.loadViewerModel(rootNodeName=root, visual_color=list(rgba) if rgba else None)
 
-    def _add_mesh_from_path(self, name, mesh_path, color, scale):
+    def loadViewerGeometryObject(self, geometry_object, prefix="", color=None):  # noqa: N802 (Pinocchio's name)
+        """Pinocchio's own for every geometry but a mesh file, which comes from the shared cache (decimated to
+        ``max_faces`` when given) in the URDF's materials, or in ``rgba`` (the ghost)."""
+        path = getattr(geometry_object, "meshPath", "")
+        if not path or not isinstance(geometry_object.geometry, (coal.BVHModelBase, coal.Convex)):
+            return super().loadViewerGeometryObject(geometry_object, prefix, color)
+        name = f"{prefix}/{geometry_object.name}" if prefix else geometry_object.name
+        scale = tuple(map(float, geometry_object.meshScale))
         if self._rgba is None:
             # The URDF's own materials (COLLADA scenes keep their textures and colours).
-            return self.viewer.scene.add_mesh_trimesh(name, _mesh(mesh_path, tuple(map(float, scale)), False,
-                                                                  self._max_faces))
-        mesh = _mesh(mesh_path, tuple(map(float, scale)), True, self._max_faces)
-        return self.viewer.scene.add_mesh_simple(name, mesh.vertices, mesh.faces, color=tuple(color[:3]),
-                                                 opacity=float(color[3]))
+            handle = self.viewer.scene.add_glb(name, _glb(path, scale, self._max_faces))
+        else:
+            mesh = _mesh(path, scale, True, self._max_faces)
+            handle = self.viewer.scene.add_mesh_simple(name, mesh.vertices, mesh.faces, color=tuple(self._rgba[:3]),
+                                                       opacity=float(self._rgba[3]))
+        self.frames[name] = handle
+        return None
 
     def displayCollisions(self, visibility):  # noqa: N802 (Pinocchio's name) — no collision model is drawn
         pass

@@ -1,7 +1,8 @@
 """`kinencode serve`: the viser server, one :class:`~kinencode_app.gui.Tab` per browser tab, and the player.
 
-The player is one thread for all tabs: every 20 ms it advances each playing tab and moves its scene (50 pose
-updates a second, under the browser's ~60); the time slider and the plots' cursor follow at a tenth of that.
+The player is one thread for all tabs: every 20 ms it moves each playing tab's scene to the frame of the wall-clock
+time since that tab started playing (50 pose updates a second, under the browser's ~60; a late tick shows the right
+frame, never a frame behind); the time slider and the plots' cursor follow at a tenth of that.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from kinencode.trials import TrialSet
 from kinencode_app.gui import Tab
 from kinencode_app.live import start_live
 from kinencode_app.rendering import is_software, probe_renderer
-from kinencode_app.scene import LIGHT_MAX_FACES, light_lighting
+from kinencode_app.scene import LIGHT_MAX_FACES, light_lighting, preload
 from kinencode_app.session import Computations
 from kinencode_app.stimuli import ranker_for
 
@@ -35,7 +36,7 @@ GUI_EVERY = 10
 
 
 class Player:
-    """Advances every playing tab at 50 Hz on one thread; keeps wall-clock time so a slow frame is not drift."""
+    """Draws every playing tab at 50 Hz on one thread; each tab takes its frame from the wall clock."""
 
     def __init__(self, tabs: dict[int, Tab], lock: threading.Lock) -> None:
         self.tabs, self.lock = tabs, lock
@@ -55,14 +56,14 @@ class Player:
         self._stop.set()
         self._thread.join(timeout=2.0)
 
-    def step(self, elapsed: float) -> None:
+    def step(self) -> None:
         """One playback frame for every tab."""
         with self.lock:
             tabs = list(self.tabs.items())
         sync = self.frames % GUI_EVERY == 0
         for key, tab in tabs:
             try:
-                tab.tick(elapsed, sync_gui=sync)
+                tab.tick(sync_gui=sync)
             except Exception:  # noqa: BLE001 - one tab's failure must never stop the others' playback
                 with self.lock:
                     closed = key not in self.tabs
@@ -75,12 +76,9 @@ class Player:
         self.frames += 1
 
     def _run(self) -> None:
-        last = time.perf_counter()
-        deadline = last + FRAME_S
+        deadline = time.perf_counter() + FRAME_S
         while not self._stop.is_set():
-            now = time.perf_counter()
-            self.step(now - last)
-            last = now
+            self.step()
             deadline += FRAME_S
             wait = deadline - time.perf_counter()
             if wait > 0:
@@ -105,6 +103,7 @@ class App:
         """The study's ranking for the tabs' Stimuli panels, computed on a background thread from the start."""
         self.ranker.start(1)
         self.robot = robot
+        preload(robot, LIGHT_MAX_FACES if light else None)  # before any tab: the first tabs need not load the meshes
         self.out_dir = None if out_dir is None else Path(out_dir).resolve()
         self.tabs: dict[int, Tab] = {}
         self._lock = threading.Lock()

@@ -19,7 +19,7 @@ import numpy as np
 from kinencode import LRUCache
 from kinencode.alter.alteration import Alteration
 from kinencode.alter.online import OnlineConfig, eps_so_far
-from kinencode.alter.registry import alter
+from kinencode.alter.registry import METHODS, alter, available_methods
 from kinencode.model.bundle import Bundle
 from kinencode.model.evaluate import validation_trials
 from kinencode.model.plausibility import HumanRanges
@@ -27,8 +27,9 @@ from kinencode.robots.ik import IKResult, solve_trajectory
 from kinencode.robots.registry import load_robot
 from kinencode.stimuli import human_ranges
 from kinencode.stimuli.precomputed import SUMMARY_METHOD, natural_e_des, stored_results
+from kinencode.stimuli.rank import contrast_sets, rows_of, trial_rows
 from kinencode.trials import Trial, TrialSet
-from kinencode_app.readout import Readout
+from kinencode_app.readout import Readout, Verdict
 from kinencode_app.settings import Settings, check_settings, t0_limit
 
 __all__ = ["Computations", "Session", "TrialSummary", "View"]
@@ -63,6 +64,7 @@ class View:
     ghost: IKResult | None
     best_c: float
     readout: Readout
+    verdict: Verdict
 
     @property
     def n_frames(self) -> int:
@@ -87,6 +89,7 @@ class Computations:
         self.cache = LRUCache(maxsize)
         self._summaries: list[TrialSummary] | None = None
         self._summary_lock = threading.Lock()
+        self._encodings: dict[int, TrialSet] = {}
         self._best_c: dict[tuple[str, int], float] = {}
         """Problem (8)'s c per (trial, e_des), kept apart from the LRU: the menu computes it for every trial, more
         alterations than the LRU holds, and a new trial's view needs it."""
@@ -146,7 +149,43 @@ class Computations:
         a = self.alteration(s)
         ik = self.ik(s.alteration_key(), s.robot, a.position)
         ghost = self.ik(("human", s.trial_id, len(a.human_position)), s.robot, a.human_position) if s.ghost else None
-        return View(s, a, ik, ghost, self.best_c(s.trial_id, s.e_des), Readout.of(a, ik, self.ranges))
+        return View(s, a, ik, ghost, self.best_c(s.trial_id, s.e_des), Readout.of(a, ik, self.ranges),
+                    self.verdict(s.alteration_key(), a))
+
+    def verdict(self, key: Hashable, a: Alteration) -> Verdict:
+        """The alteration's row as the ranking computes it (:func:`kinencode.stimuli.rank.rows_of`, the study's human
+        ranges), cached under ``key``, with the evaluation's readings of its method where the bundle has them."""
+        def compute() -> Verdict:
+            same = self.study.fingerprint() == self.bundle.manifest["dataset"]["fingerprint"]
+            row = rows_of([a], self.ranges, self._encoding(a.e_des), set(self.bundle.validation_ids) if same else None)
+            return Verdict(row[0], self.judged(a.method, a.e_des))
+        return self.cache.get(("verdict", key), compute)
+
+    def _encoding(self, e_des: int) -> TrialSet:
+        """The study's trials that encode e_des (the ranking's matches), once per e_des."""
+        if e_des not in self._encodings:
+            self._encodings[e_des] = contrast_sets(self.bundle, self.study, e_des)[0]
+        return self._encodings[e_des]
+
+    def judged(self, method: str, e_des: int) -> dict[str, Any] | None:
+        """The evaluation's readings of a method (usable_rate, discriminability, n, split) that the bundle stores for
+        this study, or None."""
+        results = stored_results(self.bundle, self.study) if self.stored else None
+        return None if results is None else results.evaluation(method, e_des)
+
+    def app_methods(self, e_des: int) -> tuple[str, ...]:
+        """The methods the app shows that the bundle can run for e_des (registry order)."""
+        return tuple(m for m in available_methods(self.bundle, e_des) if METHODS[m].app_mode)
+
+    def opening(self, trial_id: str, **others: Any) -> Settings:
+        """The settings a tab opens a trial with: its most usable method by the ranking (stored where the bundle has
+        it; :func:`kinencode.stimuli.rank.trial_rows`), in the trial's natural direction."""
+        e_des = self.default_e_des(self.trial(trial_id))
+        s = Settings(trial_id, e_des=e_des)
+        online = OnlineConfig(t0=s.t0, delta_t=s.delta_t)
+        best = trial_rows(self.bundle, self.study, trial_id, self.app_methods(e_des), e_des=e_des, online=online,
+                          stored=self.stored)[0]
+        return Settings.for_method(trial_id, best.method, e_des=e_des, **others)
 
     def curves(self, view: View) -> tuple[np.ndarray, np.ndarray]:
         """ε̂(t) so far of the altered and of the human signal (H,), for the plots (drawn after the scene)."""

@@ -3,21 +3,30 @@ figures, exports that stay in their folder and load back, and a tab driven with 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
+import multiprocessing
+import os
 import socket
+import time
 
 import numpy as np
 import pytest
 
 from kinencode import io, signals
+from kinencode.alter.alteration import DELTA_POS
 from kinencode.alter.registry import alter
 from kinencode.robots.ik import solve_trajectory
 from kinencode.alter.online import OnlineConfig
 from kinencode.model.plausibility import HumanRanges, check
 from kinencode.robots.registry import load_robot
+from kinencode.stimuli import human_ranges
+from kinencode.stimuli.precomputed import stored_results
+from kinencode.stimuli.rank import rank_trials, trial_rows, usable
 from kinencode.trials import TrialSet
 from kinencode_app.export import export_files
+from kinencode_app.gui import Tab
 from kinencode_app.readout import Readout
 from kinencode_app.session import Computations, Session
 from kinencode_app.settings import Settings
@@ -160,11 +169,14 @@ def test_a_tab_driven_without_a_browser_shows_the_library_readout(comp, trial_id
         a = alter(comp.bundle, comp.trial(trial_id), "offline_exact", e_des=tab.session.settings.e_des, c=0.55)
         assert f"ε̂ altered: **{a.eps:.3f}**" in tab.readout.content
         assert f"final distance: {1000 * a.final_distance:.1f} mm" in tab.readout.content
-        tab.playing = True
-        before = tab.time
-        tab.tick(0.1, sync_gui=True)
-        assert tab.time == pytest.approx(before + 0.1)
+        tab.toggle_play()
+        wall, start = tab.anchor
+        tab.tick(sync_gui=True, now=wall + 0.1)
+        assert tab.time == pytest.approx(start + 0.1)
         assert tab.time_slider.value == pytest.approx(round(tab.time, 2))
+        # Ticks missed (a loaded machine) do not hold the movement back: the next one shows the wall clock's frame.
+        tab.tick(sync_gui=False, now=wall + 0.5)
+        assert tab.time == pytest.approx(start + 0.5) and tab.shown[1] == tab.frame == int(round(tab.time / a.trial.dt))
     finally:
         server.stop()
 
@@ -192,11 +204,11 @@ def test_an_impossible_t0_in_one_tab_is_refused_there_and_the_other_tab_plays_on
         player = Player({1: a, 2: b}, __import__("threading").Lock())
         a.playing = b.playing = True
         a.tick = lambda *args, **kw: (_ for _ in ()).throw(RuntimeError("this tab is broken"))  # any failure
-        t_b = b.time
+        t_b = b.shown[0]
         for _ in range(5):
-            player.step(0.02)
+            player.step()
         assert player.errors >= 1 and not a.playing
-        assert b.playing and b.time == pytest.approx(t_b + 5 * 0.02)
+        assert b.playing and b.shown[0] > t_b, "the other tab was drawn on"
     finally:
         server.stop()
 
@@ -216,3 +228,134 @@ def test_websocket_clients_that_behave_like_tabs_get_every_change_answered(app_d
     load, errors = app_load(bundle, study, tabs=3, seconds=6)
     assert errors["value"] == 0, errors["detail"]
     assert load["detail"]["changes"] >= 3 * 5 and all(np.isfinite(load["detail"]["per_tab_p95_ms"]))
+
+
+def _fresh_checks(comp, s):
+    """The alteration of settings and its plausibility checks, computed here afresh (not through the app)."""
+    a = alter(comp.bundle, comp.trial(s.trial_id), s.method, e_des=s.e_des,
+              online=OnlineConfig(t0=s.t0, delta_t=s.delta_t))
+    return a, check(a, human_ranges(comp.study))
+
+
+def test_a_trial_opens_on_its_most_usable_method_by_the_ranking(comp, trial_id):
+    """The opening method is the ranking's first row for the trial, the stored rows and rows computed afresh agree,
+    and the verdict is :func:`usable` of that row."""
+    e_des = comp.default_e_des(comp.trial(trial_id))
+    methods = comp.app_methods(e_des)
+    stored = trial_rows(comp.bundle, comp.study, trial_id, methods, e_des=e_des)
+    fresh = trial_rows(comp.bundle, comp.study, trial_id, methods, e_des=e_des, stored=False)
+    assert [r.method for r in stored] == [r.method for r in fresh]
+    assert [usable(r) for r in stored] == [usable(r) for r in fresh]
+    s = comp.opening(trial_id)
+    assert s.method == stored[0].method and s.e_des == e_des
+    view = Session(comp, s).view
+    a, checks = _fresh_checks(comp, s)
+    by_checks = all(c.passed for c in checks) and a.success and a.final_distance <= DELTA_POS
+    assert view.verdict.usable == by_checks == usable(stored[0])
+    if any(usable(r) for r in stored):
+        assert by_checks, "the trial has a usable method: it opens on one"
+
+
+def test_the_verdict_names_each_failing_check_with_its_figure_and_the_human_range(comp, trial_id):
+    s = Settings(trial_id, e_des=comp.default_e_des(comp.trial(trial_id)), mode="online", scheme="paper")
+    view = Session(comp, s).view
+    a, checks = _fresh_checks(comp, s)
+    failing = [c for c in checks if not c.passed]
+    assert failing, "the paper's scheme fails some check on this trial (its usable rate is 0 on the test split)"
+    text = view.verdict.markdown()
+    assert text.startswith("**Not usable** · `online`")
+    for c in failing:
+        assert f"{c.name}: FAIL ({c.value:.4g}" in text and f"human {c.low:.4g}–{c.high:.4g}" in text, c.name
+    for c in checks:
+        if c.passed:
+            assert f"{c.name}: FAIL" not in text
+    assert ("encodes: FAIL" in text) == (not a.success)
+    assert ("end point: FAIL" in text) == (a.final_distance > DELTA_POS)
+
+
+def test_a_trial_without_a_usable_method_opens_with_the_failing_checks_named(comp):
+    """Wherever no method the app shows is usable for a trial, its first view says which checks fail."""
+    e_des = 1
+    rows = rank_trials(comp.bundle, comp.study, methods=comp.app_methods(e_des), e_des=e_des)
+    by_trial: dict[str, list] = {}
+    for r in rows:
+        by_trial.setdefault(r.trial, []).append(r)
+    hopeless = sorted(t for t, rs in by_trial.items() if not any(usable(r) for r in rs))
+    if not hopeless:
+        pytest.skip("every trial has a usable method in this study")
+    s = comp.opening(hopeless[0])
+    view = Session(comp, s).view
+    a, checks = _fresh_checks(comp, s)
+    assert not view.verdict.usable
+    text = view.verdict.markdown()
+    assert text.startswith("**Not usable**")
+    assert all(c.name + ": FAIL" in text for c in checks if not c.passed)
+
+
+def test_the_evaluation_readings_are_shown_where_the_bundle_stores_them(comp, trial_id):
+    s = comp.opening(trial_id)
+    judged = stored_results(comp.bundle, comp.study).evaluation(s.method, s.e_des)
+    if judged is None:
+        pytest.skip("this bundle stores no evaluation (kinencode rank --bundle adds it)")
+    text = Session(comp, s).view.verdict.markdown()
+    assert f"usable in {judged['usable_rate']:.3f} of trials" in text
+    assert f"discriminability {judged['discriminability']:.3f}" in text and f"n = {judged['n']}" in text
+
+
+@contextlib.contextmanager
+def busy_cores():
+    """One busy process per core for the duration (a loaded machine), stopped after."""
+    stop = multiprocessing.Event()
+    procs = [multiprocessing.Process(target=_spin, args=(stop,), daemon=True) for _ in range(os.cpu_count() or 1)]
+    for p in procs:
+        p.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        for p in procs:
+            p.join(timeout=10)
+
+
+def _spin(stop) -> None:
+    while not stop.is_set():
+        pass
+
+
+def test_playback_shows_the_frame_of_the_wall_clock_on_a_loaded_machine(comp, trial_id):
+    """With every core busy, the frame the player last drew is the frame of the wall-clock time since Play within
+    100 ms (the median over instants sampled for 6 s, six loops of the movement), and it does not fall behind from
+    loop to loop: the frame comes from elapsed time, so a late tick is never carried into the next loop (a sum of
+    ticks restarted at each loop falls further behind with each)."""
+    import threading
+
+    import viser
+
+    from kinencode_app.server import Player
+
+    server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
+    player = None
+    try:
+        tab = Tab(server, comp, robot="panda")
+        view = tab.session.view
+        period = view.n_frames * view.dt
+        player = Player({1: tab}, threading.Lock())
+        with busy_cores():
+            player.start()
+            tab.toggle_play()
+            wall, start = tab.anchor
+            lags = []
+            for k in range(1, 61):  # sampled at wall-clock instants: 60 samples over 6 s
+                time.sleep(max(0.0, wall + 0.1 * k - time.perf_counter()))
+                now = time.perf_counter()
+                _, frame = tab.shown
+                expected = ((now - wall) + start) % period
+                lags.append(min(abs(frame * view.dt - expected), period - abs(frame * view.dt - expected)))
+        figures = (f"lag median {1000 * np.median(lags):.0f} ms, 90th percentile {1000 * np.percentile(lags, 90):.0f} "
+                   f"ms, first second {1000 * np.median(lags[:10]):.0f} ms, last {1000 * np.median(lags[-10:]):.0f} ms")
+        assert np.median(lags) <= 0.1, figures
+        assert np.median(lags[-10:]) <= np.median(lags[:10]) + 0.05, f"it falls behind: {figures}"
+    finally:
+        if player is not None:
+            player.stop()
+        server.stop()

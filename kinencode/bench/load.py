@@ -5,8 +5,9 @@ are a 16-byte header and zstd-compressed msgpack, client messages plain msgpack)
 does once it has drawn (only then is it a client with a tab of its own), learns its GUI from the messages it
 receives, then, until the time is up, changes c, steps to other trials and plays. The time of a change is from
 sending the control's update to receiving the readout's new content, the message that carries the new result;
-rendering is left out (no browser). Errors are the server's failed frames and callbacks, and the changes that
-got no answer within 10 s.
+rendering is left out (no browser). A change the tab refuses is answered by its notice ("Not applied ...", counted
+as ``refused``). Errors are the server's failed frames and callbacks (logged), and the changes that got neither
+answer within 10 s (``unanswered_detail`` names each, and whether an answer came later).
 """
 
 from __future__ import annotations
@@ -59,9 +60,14 @@ class _FakeTab:
         self.change_ms: list[float] = []
         self.trial_ms: list[float] = []
         self.unanswered = 0
+        self.unanswered_detail: list[dict[str, Any]] = []
+        """Per unanswered change: what was sent, the c the client believed shown, and whether a late answer came."""
         self.dropped = False
+        self.refused = 0
         self.trial: str | None = None
         self.c: float | None = None
+        self.mode: str | None = None
+        """The Mode shown (the tab opens on its trial's most usable method, which may be offline already)."""
         self.rss_at: float | None = None
         """When this client samples the process's RSS, once warmed up (a quarter of the way)."""
         self.rss_warm = float("nan")
@@ -75,6 +81,8 @@ class _FakeTab:
                 self.trial = props.get("value", self.trial)  # the tab's own first trial: never "changed" to
             if kind == "GuiSliderMessage" and props["label"] == "c":
                 self.c = props.get("value", self.c)
+            if kind == "GuiDropdownMessage" and props["label"] == "Mode":
+                self.mode = props.get("value", self.mode)
         elif kind == "GuiMarkdownMessage":
             self.markdowns.add(m["uuid"])
         elif kind == "GuiUpdateMessage":
@@ -83,9 +91,14 @@ class _FakeTab:
                 self.trial_options = list(updates["options"])
             if "value" in updates and m["uuid"] == self.uuids.get("GuiSliderMessage:c"):
                 self.c = updates["value"]  # the server moved c (to a new trial's best): a change must differ from it
+            if "value" in updates and m["uuid"] == self.uuids.get("GuiDropdownMessage:Mode"):
+                self.mode = updates["value"]
             content = updates.get("_markdown")  # a markdown's text travels as its "_markdown" property
             if isinstance(content, str) and m["uuid"] in self.markdowns and "ε̂ altered" in content:
                 self.readout = m["uuid"]
+                self.readout_changed.set()
+            elif isinstance(content, str) and m["uuid"] in self.markdowns and content.startswith("**Not applied"):
+                self.refused += 1  # the tab is told why its change was not applied: an answer, counted apart
                 self.readout_changed.set()
 
     async def _receive(self, ws: Any) -> None:
@@ -111,6 +124,10 @@ class _FakeTab:
             sink.append(1e3 * (time.perf_counter() - start))
         except asyncio.TimeoutError:
             self.unanswered += 1
+            control = next((k for k, u in self.uuids.items() if u == uuid), uuid)
+            late = await _answered_within(self.readout_changed, 3 * ANSWER_S)
+            self.unanswered_detail.append({"control": control, "value": value, "late_answer_s": None if late is None
+                                           else late + ANSWER_S})
 
     async def run(self, seconds: float, version: str) -> None:
         import msgspec
@@ -129,7 +146,8 @@ class _FakeTab:
                 self.unanswered += 1
                 receiver.cancel()
                 return
-            await self._timed(ws, self.uuids["GuiDropdownMessage:Mode"], "offline", self.change_ms)
+            if self.mode != "offline":  # a browser sends no change for the value a menu already shows
+                await self._timed(ws, self.uuids["GuiDropdownMessage:Mode"], "offline", self.change_ms)
             end = time.monotonic() + seconds
             if self.samples_rss:
                 self.rss_at = time.monotonic() + seconds / 4
@@ -153,6 +171,16 @@ class _FakeTab:
                 await asyncio.sleep(self.rng.uniform(0.2, 0.6))  # a person's pace between two changes
             self.dropped = receiver.done()
             receiver.cancel()
+
+
+async def _answered_within(event: asyncio.Event, seconds: float) -> float | None:
+    """Seconds until ``event`` is set, or None if it is not within ``seconds``."""
+    t = time.perf_counter()
+    try:
+        await asyncio.wait_for(event.wait(), seconds)
+    except asyncio.TimeoutError:
+        return None
+    return time.perf_counter() - t
 
 
 def app_load(bundle: Bundle, study: TrialSet, *, tabs: int = 20, seconds: float = 60.0) -> list[Record]:
@@ -195,7 +223,9 @@ def app_load(bundle: Bundle, study: TrialSet, *, tabs: int = 20, seconds: float 
                per_tab_p95_ms=per_tab, worst_tab_p95_ms=float(np.nanmax(per_tab)),
                new_trial_p95_ms=float(np.nanpercentile(new_trial, 95)), new_trials=int(np.isfinite(new_trial).sum())),
         record("app.load.errors", n_errors, "errors", **common, logged=errors.count, player=player_errors,
-               unanswered=sum(c.unanswered for c in clients), dropped_connections=sum(c.dropped for c in clients)),
+               unanswered=sum(c.unanswered for c in clients),
+               unanswered_detail=[d for c in clients for d in c.unanswered_detail],
+               refused=sum(c.refused for c in clients), dropped_connections=sum(c.dropped for c in clients)),
     ]
 
 

@@ -196,7 +196,8 @@ def train(
 def rank(data: Path | None = None, bundle: Path | None = None) -> None:
     """Add (or refresh) the trial menu and Stimuli ranking a bundle carries for a study, so `kinencode serve` on that
     study shows them at once: every method, both e_des, written atomically into the bundle folder (its models and
-    fingerprint stay as they are).
+    fingerprint stay as they are), with the evaluation's readings of each method (what the app shows beside its
+    verdict line).
 
     Args:
         data: the study to rank (any readable format); default: the embedded one.
@@ -209,7 +210,8 @@ def rank(data: Path | None = None, bundle: Path | None = None) -> None:
     load_bundle(folder)  # a bad bundle fails before the study is read
     study = load_study(data)
     path = store_ranking(folder, study)
-    print(f"wrote {path} (the trial menu and ranking of {len(study)} trials of {study.name or data or 'the embedded study'})")
+    print(f"wrote {path} (the trial menu, ranking and evaluation of {len(study)} trials of "
+          f"{study.name or data or 'the embedded study'})")
 
 
 def evaluate(

@@ -6,7 +6,9 @@ The payload (gzip JSON) holds ``format``, ``study_fingerprint`` (:meth:`kinencod
 ``summaries`` (per study trial, in study order: ``trials``, ``e_des``, ``eps_original``, ``best_c`` and
 ``final_distance`` [m] of :func:`menu_summaries`) and ``rankings`` (``{"1"|"0": {method: [row, ...]}}``, each row a
 :class:`kinencode.stimuli.rank.Row` as :func:`kinencode.stimuli.rank.row_json` writes it, fields named by
-``row_fields``). :func:`kinencode.stimuli.rank.precompute` makes it; :func:`stored_results` reads it back for a study
+``row_fields``), and optionally ``evaluation`` (``{"1"|"0": {method: {usable_rate, discriminability, n, split}}}``,
+the readings of :func:`kinencode.model.evaluate.evaluate` on the bundle's test split, see :func:`evaluation_readings`).
+:func:`kinencode.stimuli.rank.precompute` makes it; :func:`stored_results` reads it back for a study
 and trusts it only when the fingerprint, the kinencode version and the row fields match; a damaged file is a
 warning naming it, and the results are then computed as without it.
 """
@@ -27,8 +29,8 @@ from kinencode.alter.online import OnlineConfig
 from kinencode.model.bundle import Bundle, BundleError, read_stored
 from kinencode.trials import Trial, TrialSet
 
-__all__ = ["FORMAT", "SUMMARY_METHOD", "StoredResults", "StoredResultsWarning", "menu_summaries", "natural_e_des",
-           "stored_results"]
+__all__ = ["FORMAT", "SUMMARY_METHOD", "StoredResults", "StoredResultsWarning", "evaluation_readings", "menu_summaries",
+           "natural_e_des", "stored_results"]
 
 FORMAT = 1
 """The payload's layout version."""
@@ -38,6 +40,14 @@ SUMMARY_METHOD = "offline_exact"
 
 class StoredResultsWarning(UserWarning):
     """A bundle's precomputed results could not be used (missing, corrupt, or of another layout)."""
+
+
+def evaluation_readings(report: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Per method of an :func:`kinencode.model.evaluate.evaluate` report, the readings the app shows beside its
+    verdict: ``usable_rate``, ``discriminability`` (the judge), ``n`` and ``split``."""
+    split = report["dataset"]["split"]
+    return {m: {"usable_rate": float(r["usable_rate"]), "discriminability": float(r["discriminability"]),
+                "n": int(r["n"]), "split": str(split)} for m, r in report["methods"].items()}
 
 
 def natural_e_des(trial: Trial) -> int:
@@ -83,6 +93,12 @@ class StoredResults:
         if online != self.online:
             return None
         return self.payload["rankings"].get(str(int(e_des)), {}).get(method)
+
+    def evaluation(self, method: str, e_des: int) -> dict[str, Any] | None:
+        """The evaluation's readings of one method and e_des (``usable_rate``, ``discriminability``, ``n`` and
+        ``split``, from :func:`kinencode.model.evaluate.evaluate`), or None when the payload holds none."""
+        found = self.payload.get("evaluation", {}).get(str(int(e_des)), {}).get(method)
+        return None if found is None else dict(found)
 
 
 _CACHE: dict[int, tuple[weakref.ref, dict[str, StoredResults | None]]] = {}

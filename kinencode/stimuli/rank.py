@@ -28,12 +28,14 @@ from kinencode.model.decision import SUCCESS_THRESHOLD
 from kinencode.errors import InputError
 from kinencode.alter.online import OnlineConfig
 from kinencode.model.plausibility import Check, HumanRanges, check, figures
-from kinencode.stimuli.precomputed import FORMAT, StoredResultsWarning, menu_summaries, stored_results
+from kinencode.stimuli.precomputed import (FORMAT, StoredResultsWarning, evaluation_readings, menu_summaries,
+                                           stored_results)
 from kinencode.trials import CONTRASTS, Trial, TrialSet
 
-__all__ = ["CLOSENESS", "Ranking", "Row", "check_methods", "contrast_sets", "default_methods", "human_ranges", "method_rows",
+__all__ = ["CLOSENESS", "Ranking", "Row", "check_methods", "contrast_sets", "default_methods", "evaluation_payload",
+           "human_ranges", "method_rows",
            "original_row", "precompute", "rank_trials", "ranking", "row_from_json", "row_json", "rows_of", "store_ranking",
-           "usable"]
+           "trial_rows", "usable"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -343,24 +345,50 @@ def method_rows(bundle: Bundle, study: TrialSet, methods: tuple[str, ...], e_des
 
 
 def precompute(bundle: Bundle, study: TrialSet, *, online: OnlineConfig = OnlineConfig(),
-               progress: bool = True) -> dict[str, Any]:
+               progress: bool = True, evaluation: bool = False) -> dict[str, Any]:
     """The payload of :mod:`kinencode.stimuli.precomputed` for a study: the trial menu's summaries and the rows of every
-    method the bundle can run, both e_des (computed, never read back from the bundle)."""
+    method the bundle can run, both e_des (computed, never read back from the bundle), and (``evaluation``) the
+    evaluation's readings of each method on the bundle's test split."""
     rankings: dict[str, dict[str, list]] = {}
     for e_des in (1, 0):
         methods = default_methods(bundle, e_des)
         rows = ranking(bundle, study, methods, e_des, online, progress).rows
         rankings[str(e_des)] = {m: [row_json(r) for r in rows if r.method == m] for m in methods}
-    return {"format": FORMAT, "study_fingerprint": study.fingerprint(), "study_name": study.name,
-            "n_trials": len(study), "kinencode_version": kinencode.__version__,
-            "online": dataclasses.asdict(online), "row_fields": list(ROW_FIELDS),
-            "summaries": menu_summaries(bundle, study, progress=progress), "rankings": rankings}
+    payload = {"format": FORMAT, "study_fingerprint": study.fingerprint(), "study_name": study.name,
+               "n_trials": len(study), "kinencode_version": kinencode.__version__,
+               "online": dataclasses.asdict(online), "row_fields": list(ROW_FIELDS),
+               "summaries": menu_summaries(bundle, study, progress=progress), "rankings": rankings}
+    if evaluation:
+        payload["evaluation"] = evaluation_payload(bundle, study, online=online, progress=progress)
+    return payload
 
 
-def store_ranking(folder: str | Path, study: TrialSet, *, progress: bool = True) -> Path:
-    """Compute :func:`precompute` for a study and add it to the bundle folder (replacing what it had); the file."""
+def evaluation_payload(bundle: Bundle, study: TrialSet, *, online: OnlineConfig = OnlineConfig(),
+                       methods: dict[int, tuple[str, ...]] | None = None,
+                       progress: bool = True) -> dict[str, dict[str, dict[str, Any]]]:
+    """The payload's ``evaluation``: per e_des (as a string) with trials to validate on, the readings of
+    :func:`kinencode.model.evaluate.evaluate` of each method (``methods``: per e_des; default every one)."""
+    from kinencode.model.evaluate import evaluate
+
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    for e_des in (1, 0):
+        chosen = None if methods is None else methods.get(e_des)
+        if methods is not None and not chosen:
+            continue
+        try:
+            report = evaluate(bundle, study, e_des=e_des, methods=chosen, online=online, progress=progress,
+                              baseline=False)
+        except InputError:  # no held-out trial that does not encode e_des
+            continue
+        out[str(e_des)] = evaluation_readings(report)
+    return out
+
+
+def store_ranking(folder: str | Path, study: TrialSet, *, progress: bool = True, evaluation: bool = True) -> Path:
+    """Compute :func:`precompute` for a study (with the evaluation's readings, unless told not to) and add it to the
+    bundle folder (replacing what it had); the file."""
     bundle = load_bundle(folder)
-    return write_stored(folder, precompute(bundle, study, progress=progress))
+    return write_stored(folder, precompute(bundle, study, progress=progress, evaluation=evaluation))
 
 
 def original_row(trial: Trial, eps: float, e_des: int, ranges: HumanRanges, held: bool) -> Row:
@@ -377,3 +405,22 @@ def original_row(trial: Trial, eps: float, e_des: int, ranges: HumanRanges, held
                matched_distance=float("nan"), checks=checks)
 
 
+
+
+def trial_rows(bundle: Bundle, study: TrialSet, trial_id: str, methods: Iterable[str], *, e_des: int,
+               online: OnlineConfig = OnlineConfig(), stored: bool = True) -> list[Row]:
+    """One trial's row by each method, best first by :data:`CLOSENESS` (those that are :func:`usable` first, then
+    the nearest to the person's own movement, then the largest c; ties by method): the rows the bundle stores for
+    this study where it has every method's, else computed for this trial alone (never the whole ranking)."""
+    methods = check_methods(methods)
+    results = stored_results(bundle, study, row_fields=ROW_FIELDS) if stored else None
+    rows: list[Row] = []
+    if results is not None and all(results.row_dicts(m, e_des, online) is not None for m in methods):
+        rows = [r for r in method_rows(bundle, study, methods, e_des, online) if r.trial == trial_id]
+    if len(rows) != len(methods):  # not stored, or the trial is not among those the ranking alters
+        same = study.fingerprint() == bundle.manifest["dataset"]["fingerprint"]
+        trial = study.by_id(trial_id)
+        alts = [alter(bundle, trial, m, e_des=e_des, online=online) for m in methods]
+        rows = rows_of(alts, human_ranges(study), contrast_sets(bundle, study, e_des)[0],
+                       set(bundle.validation_ids) if same else None)
+    return sorted(sorted(rows, key=lambda r: r.method), key=_closeness)
