@@ -6,12 +6,20 @@ nothing from the network. The meshes are sent once, when the arm is drawn; each 
 arm's links and the markers, so a frame costs a few hundred bytes. The arm is drawn by the app's
 :class:`~kinencode_app.scene.Scene`, from the joint trajectory of the app's IK, with its meshes decimated.
 
+The page keeps time. viser's player adds the wall-clock time between two firings of its timer, whenever they come,
+but where the recording ends it starts again from zero and drops the time by which that firing overshot the end. A
+movement lasts under a second, and a loaded machine fires the timer about once a second: every firing overshot the
+end, so the page showed one still frame. :func:`keep_time` changes that one expression of viser's client in the page:
+the time past the end is carried into the next loop, so the frame shown is the frame of the elapsed time modulo the
+movement's duration, however late the timer fires (it fails, naming viser's version, where the client differs).
+
 The CLI (``kinencode publish``, ``kinencode export --html``) and the app's Publish button call this module.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import socket
 from pathlib import Path
 
@@ -25,7 +33,8 @@ from kinencode_app.readout import Readout
 from kinencode_app.session import Computations, View
 from kinencode_app.settings import Settings
 
-__all__ = ["COMPARE_OFFSET", "MAX_FACES", "demo_html", "frames_of", "legend", "publish", "stimulus_html", "write_html"]
+__all__ = ["COMPARE_OFFSET", "MAX_FACES", "demo_html", "frames_of", "keep_time", "legend", "publish", "stimulus_html",
+           "write_html"]
 
 MAX_FACES = 2000
 """Faces per mesh part of a published arm (the Panda's 135 000 faces become about 48 000)."""
@@ -98,7 +107,70 @@ def _record(server: viser.ViserServer, view: View, *, compare: bool, original: b
         for scene in scenes:
             scene.pose(k)
         serializer.insert_sleep(view.dt)
-    return serializer.as_html()
+    return keep_time(serializer.as_html())
+
+
+_PLAYER_TICK = "C.current.currentTime+=(r-t)/1e3*e,t=r,w()"
+"""viser's player (``FilePlayback.tsx``, as built): add the time since the last firing, then play up to it."""
+_PLAYER_TICK_KEEPING_TIME = (
+    "C.current.currentTime+=(r-t)/1e3*e,t=r,"
+    "f.durationSeconds>0&&C.current.currentTime>=f.durationSeconds&&(C.current.currentTime=f.messages[0][0]+"
+    "(C.current.currentTime-f.messages[0][0])%(f.durationSeconds-f.messages[0][0]||f.durationSeconds),"
+    "C.current.currentIndex=0),w()")
+"""The same, with the time past the end carried into the next loop (index 0: the scene is replayed up to it)."""
+_BASE88 = "!#$%()*+,-./0123456789:;=?@ABCDEFGHIJKLMNOPQRSTUVWXYZ[\\]^_abcdefghijklmnopqrstuvwxyz{|}~"
+"""The alphabet of viser's packed client (5 characters per 4 bytes; the page's ``de``)."""
+
+
+def keep_time(page: str) -> str:
+    """A viser page whose player takes the time shown from the elapsed time across loops (see the module docstring)."""
+    import re
+
+    m = re.search(r'<script data-p="([^"]*)" data-ss="(\d+)" data-cs="(\d+)">', page)
+    if m is None:
+        raise RuntimeError(f"viser {viser.__version__}: its page holds no packed client to make keep time")
+    return page[:m.start()] + _patched_client(m.group(0)) + page[m.end():]
+
+
+@functools.lru_cache(maxsize=2)
+def _patched_client(tag: str) -> str:
+    import re
+
+    import zstandard
+
+    packed, ss, cs = re.fullmatch(r'<script data-p="([^"]*)" data-ss="(\d+)" data-cs="(\d+)">', tag).groups()
+    data = zstandard.ZstdDecompressor().decompress(_unpack(packed), max_output_size=int(ss) + int(cs))
+    style, code = data[: int(ss)], data[int(ss):].decode("utf-8")
+    if code.count(_PLAYER_TICK) != 1:
+        raise RuntimeError(f"viser {viser.__version__}: its player's tick is not the one kinencode makes keep time")
+    code_bytes = code.replace(_PLAYER_TICK, _PLAYER_TICK_KEEPING_TIME).encode("utf-8")
+    packed = _pack(zstandard.ZstdCompressor(level=10).compress(style + code_bytes))
+    return f'<script data-p="{packed}" data-ss="{len(style)}" data-cs="{len(code_bytes)}">'
+
+
+def _unpack(text: str) -> bytes:
+    """viser's base-88 text as bytes (the page's ``de``)."""
+    digit = {ch: i for i, ch in enumerate(_BASE88)}
+    out = bytearray()
+    whole = len(text) // 5 * 5
+    for i in range(0, len(text), 5):
+        v = 0
+        for ch in text[i:i + 5]:
+            v = v * 88 + digit[ch]
+        out += v.to_bytes(4 if i < whole else len(text) - whole - 1, "big")
+    return bytes(out)
+
+
+def _pack(data: bytes) -> str:
+    """Bytes as viser's base-88 text (the inverse of :func:`_unpack`)."""
+    out = []
+    whole = len(data) // 4 * 4
+    for i in range(0, len(data), 4):
+        chunk = data[i:i + 4]
+        v = int.from_bytes(chunk, "big")
+        n = 5 if i < whole else len(chunk) + 1
+        out.append("".join(_BASE88[v // 88**k % 88] for k in reversed(range(n))))
+    return "".join(out)
 
 
 def publish(computations: Computations, settings: Settings, *, compare: bool = False,

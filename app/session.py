@@ -64,7 +64,8 @@ class View:
     ghost: IKResult | None
     best_c: float
     readout: Readout
-    verdict: Verdict
+    verdict: Verdict | None = None
+    """Whether the movement is usable (None: not judged, as on a page of a stimulus set)."""
 
     @property
     def n_frames(self) -> int:
@@ -90,6 +91,8 @@ class Computations:
         self._summaries: list[TrialSummary] | None = None
         self._summary_lock = threading.Lock()
         self._encodings: dict[int, TrialSet] = {}
+        self._openings: dict[str, str] = {}
+        """The method each trial opens on (:meth:`opening`)."""
         self._best_c: dict[tuple[str, int], float] = {}
         """Problem (8)'s c per (trial, e_des), kept apart from the LRU: the menu computes it for every trial, more
         alterations than the LRU holds, and a new trial's view needs it."""
@@ -156,10 +159,20 @@ class Computations:
         """The alteration's row as the ranking computes it (:func:`kinencode.stimuli.rank.rows_of`, the study's human
         ranges), cached under ``key``, with the evaluation's readings of its method where the bundle has them."""
         def compute() -> Verdict:
-            same = self.study.fingerprint() == self.bundle.manifest["dataset"]["fingerprint"]
-            row = rows_of([a], self.ranges, self._encoding(a.e_des), set(self.bundle.validation_ids) if same else None)
+            row = rows_of([a], self.ranges, self._encoding(a.e_des), self._held)
             return Verdict(row[0], self.judged(a.method, a.e_des))
         return self.cache.get(("verdict", key), compute)
+
+    @functools.cached_property
+    def _fingerprint(self) -> str:
+        """The study's fingerprint, a hash of every sample (computed once: it costs more than a verdict)."""
+        return self.study.fingerprint()
+
+    @functools.cached_property
+    def _held(self) -> set[str] | None:
+        """The trials the bundle was not trained on (None: another study, all of them)."""
+        same = self._fingerprint == self.bundle.manifest["dataset"]["fingerprint"]
+        return set(self.bundle.validation_ids) if same else None
 
     def _encoding(self, e_des: int) -> TrialSet:
         """The study's trials that encode e_des (the ranking's matches), once per e_des."""
@@ -170,7 +183,7 @@ class Computations:
     def judged(self, method: str, e_des: int) -> dict[str, Any] | None:
         """The evaluation's readings of a method (usable_rate, discriminability, n, split) that the bundle stores for
         this study, or None."""
-        results = stored_results(self.bundle, self.study) if self.stored else None
+        results = stored_results(self.bundle, self.study, fingerprint=self._fingerprint) if self.stored else None
         return None if results is None else results.evaluation(method, e_des)
 
     def app_methods(self, e_des: int) -> tuple[str, ...]:
@@ -181,11 +194,12 @@ class Computations:
         """The settings a tab opens a trial with: its most usable method by the ranking (stored where the bundle has
         it; :func:`kinencode.stimuli.rank.trial_rows`), in the trial's natural direction."""
         e_des = self.default_e_des(self.trial(trial_id))
-        s = Settings(trial_id, e_des=e_des)
-        online = OnlineConfig(t0=s.t0, delta_t=s.delta_t)
-        best = trial_rows(self.bundle, self.study, trial_id, self.app_methods(e_des), e_des=e_des, online=online,
-                          stored=self.stored)[0]
-        return Settings.for_method(trial_id, best.method, e_des=e_des, **others)
+        if trial_id not in self._openings:  # once per trial: every new tab opens on the same one
+            s = Settings(trial_id, e_des=e_des)
+            online = OnlineConfig(t0=s.t0, delta_t=s.delta_t)
+            self._openings[trial_id] = trial_rows(self.bundle, self.study, trial_id, self.app_methods(e_des),
+                                                  e_des=e_des, online=online, stored=self.stored)[0].method
+        return Settings.for_method(trial_id, self._openings[trial_id], e_des=e_des, **others)
 
     def curves(self, view: View) -> tuple[np.ndarray, np.ndarray]:
         """ε̂(t) so far of the altered and of the human signal (H,), for the plots (drawn after the scene)."""
@@ -227,6 +241,10 @@ class Computations:
 
     def first_trial(self) -> str:
         """A held-out trial that does not encode (the paper's validation case), else the study's first."""
+        return self._first_trial
+
+    @functools.cached_property
+    def _first_trial(self) -> str:
         try:
             trials, _ = validation_trials(self.bundle, self.study, 1)
             return trials[0].id

@@ -3,9 +3,12 @@ pages in Debian's Chromium (skipped with a reason when it is missing, failing in
 
 from __future__ import annotations
 
+import contextlib
+import multiprocessing
 import os
 import shutil
 import socket
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -105,3 +108,27 @@ def open_page(browser, app, tmp_path: Path, *, name: str = "page"):
         raise AssertionError(f"no session appeared for {name} within {HANG_S:.0f} s")
     page.get_by_text("Readout").first.wait_for(timeout=1000 * HANG_S)
     return page, tab
+
+
+@contextlib.contextmanager
+def busy_cores() -> Iterator[None]:
+    """A loaded machine: one busy process per core (``os.cpu_count()``) for the duration, stopped after."""
+    stop = multiprocessing.Event()
+    procs = [multiprocessing.Process(target=_spin, args=(stop,), daemon=True) for _ in range(os.cpu_count() or 1)]
+    for p in procs:
+        p.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        for p in procs:
+            p.join(timeout=HANG_S_JOIN)
+
+
+HANG_S_JOIN = 30.0
+"""How long a stopped busy process may take to notice (only a hang reaches it)."""
+
+
+def _spin(stop) -> None:
+    while not stop.is_set():
+        pass

@@ -3,11 +3,8 @@ figures, exports that stay in their folder and load back, and a tab driven with 
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
-import multiprocessing
-import os
 import socket
 import time
 
@@ -31,7 +28,7 @@ from kinencode_app.readout import Readout
 from kinencode_app.session import Computations, Session
 from kinencode_app.settings import Settings
 
-from browser import app_data  # noqa: F401  (fixture: the embedded study and bundle, or a skip)
+from browser import app_data, busy_cores  # noqa: F401  (fixture: the embedded study and bundle, or a skip)
 
 
 @pytest.fixture(scope="module")
@@ -300,26 +297,6 @@ def test_the_evaluation_readings_are_shown_where_the_bundle_stores_them(comp, tr
     text = Session(comp, s).view.verdict.markdown()
     assert f"usable in {judged['usable_rate']:.3f} of trials" in text
     assert f"discriminability {judged['discriminability']:.3f}" in text and f"n = {judged['n']}" in text
-
-
-@contextlib.contextmanager
-def busy_cores():
-    """One busy process per core for the duration (a loaded machine), stopped after."""
-    stop = multiprocessing.Event()
-    procs = [multiprocessing.Process(target=_spin, args=(stop,), daemon=True) for _ in range(os.cpu_count() or 1)]
-    for p in procs:
-        p.start()
-    try:
-        yield
-    finally:
-        stop.set()
-        for p in procs:
-            p.join(timeout=10)
-
-
-def _spin(stop) -> None:
-    while not stop.is_set():
-        pass
 
 
 def test_playback_shows_the_frame_of_the_wall_clock_on_a_loaded_machine(comp, trial_id):

@@ -69,6 +69,62 @@ def _expect_readout(page, a) -> None:
     expect(page.locator("li", has_text="ε̂ original:")).to_have_text(f"ε̂ original: {a.eps_original:.3f}")
 
 
+def _verdict_text(page) -> str:
+    """The verdict line as the page shows it (the first markdown of the panel)."""
+    from playwright.sync_api import expect
+
+    line = page.get_by_text(re.compile(r"^(Usable|Not usable) · ")).first
+    expect(line).to_be_visible(timeout=1000 * HANG_S)
+    return line.inner_text()
+
+
+def test_a_new_tab_first_shows_a_usable_movement_and_says_so(browser, app, tmp_path):  # noqa: F811
+    """The first view of a new tab is usable by the checks (computed here afresh) wherever the opening trial has a
+    usable method by the ranking; the verdict line says so, or names every failing check otherwise."""
+    from kinencode.model.plausibility import check
+    from kinencode.stimuli import human_ranges
+    from kinencode.stimuli.rank import trial_rows, usable
+
+    p, tab = open_page(browser, app, tmp_path, name="first-view")
+    try:
+        comp, s = app.computations, tab.session.settings
+        a = alter(comp.bundle, comp.trial(s.trial_id), s.method, e_des=s.e_des, online=OnlineConfig(s.t0, s.delta_t))
+        _expect_readout(p, a)
+        checks = check(a, human_ranges(comp.study))
+        ok = all(c.passed for c in checks) and a.success and a.ends_on_object
+        rows = trial_rows(comp.bundle, comp.study, s.trial_id, comp.app_methods(s.e_des), e_des=s.e_des)
+        text = _verdict_text(p)
+        p.screenshot(path=str(tmp_path / "first-view.png"))
+        if any(usable(r) for r in rows):
+            assert ok, f"the trial has a usable method, yet the first view ({s.method}) is not usable: {checks}"
+            assert text.startswith(f"Usable · {s.method}"), text
+        else:
+            assert text.startswith(f"Not usable · {s.method}"), text
+            assert all(f"{c.name}: FAIL" in text for c in checks if not c.passed), text
+    finally:
+        p.context.close()
+
+
+def test_the_verdict_line_names_each_failing_check_of_the_movement_shown(page, app):  # noqa: F811
+    from kinencode.model.plausibility import check
+    from kinencode.stimuli import human_ranges
+
+    p, tab = page
+    comp = app.computations
+    _choose(p, "Mode", "online")
+    _choose(p, "Scheme", "paper")  # as published: usable in none of the test trials
+    s = tab.session.settings
+    a = alter(comp.bundle, comp.trial(s.trial_id), "online", e_des=s.e_des, online=OnlineConfig(s.t0, s.delta_t))
+    _expect_readout(p, a)
+    failing = [c for c in check(a, human_ranges(comp.study)) if not c.passed]
+    assert failing
+    text = _verdict_text(p)
+    assert text.startswith("Not usable · online"), text
+    for c in failing:
+        assert f"{c.name}: FAIL ({c.value:.4g}" in text and f"human {c.low:.4g}–{c.high:.4g}" in text, (c, text)
+    _choose(p, "Scheme", "smooth")
+
+
 def test_the_page_connects_and_shows_every_control(page, app):  # noqa: F811
     p, tab = page
     assert tab.session.settings.trial_id in app.computations.study.ids
@@ -82,8 +138,9 @@ def test_choosing_another_trial_shows_its_alteration(page, app):  # noqa: F811
     comp = app.computations
     current = tab.session.settings.trial_id
     other = next(s for s in comp.summaries() if s.trial_id != current and s.label == 0)
+    method = tab.session.settings.method  # another trial keeps the mode, scheme and corrector
     _choose(p, "Trial", other.option)
-    a = alter(comp.bundle, comp.trial(other.trial_id), "online_smooth", e_des=1, online=OnlineConfig(10, 10))
+    a = alter(comp.bundle, comp.trial(other.trial_id), method, e_des=1, online=OnlineConfig(10, 10))
     _expect_readout(p, a)
     assert tab.session.settings.trial_id == other.trial_id
 

@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from browser import COUNT_DRAWS, app_data, browser, draws, next_draw  # noqa: F401  (fixtures)
+from browser import COUNT_DRAWS, app_data, browser, busy_cores, draws, next_draw  # noqa: F401  (fixtures)
 from conftest import HANG_S
 
 pytestmark = pytest.mark.browser
@@ -100,5 +100,39 @@ def test_the_page_plays_from_disk_with_the_network_refused(browser, published, t
     except AssertionError:
         page.screenshot(path=str(tmp_path / "published.png"))
         raise
+    finally:
+        context.close()
+
+
+def test_the_page_shows_the_frame_of_the_wall_clock_with_every_core_busy(browser, published, tmp_path):  # noqa: F811
+    """With a busy process on every core, the page's playback time (the frame it shows) is the wall-clock time since
+    it started, modulo the movement's duration, within 100 ms at the instants sampled over 6 s: the time past the
+    end of each loop is carried into the next (viser's own player dropped it, and a late timer firing restarted the
+    movement each time)."""
+    from kinencode_app.publish import frames_of
+
+    path, _ = published
+    period = max(t for t, _ in frames_of(path.read_text()))
+    context = browser.new_context(viewport={"width": 1200, "height": 800})
+    context.add_init_script(COUNT_DRAWS)
+    page = context.new_page()
+    try:
+        page.goto(path.as_uri())
+        page.wait_for_function(f"({_CLOCK})() > 0", timeout=1000 * HANG_S)  # it plays
+        sample = f"() => [performance.now() / 1000, ({_CLOCK})()]"
+        with busy_cores():
+            wall0, clock0 = page.evaluate(sample)
+            start = time.monotonic()
+            lags = []
+            for k in range(1, 31):  # at wall-clock instants: every 0.2 s for 6 s
+                time.sleep(max(0.0, start + 0.2 * k - time.monotonic()))
+                wall, clock = page.evaluate(sample)
+                ahead = ((wall - wall0) - (clock - clock0)) % period
+                lags.append(min(ahead, period - ahead))
+        page.screenshot(path=str(tmp_path / "published-busy.png"))
+        figures = (f"lag median {1000 * np.median(lags):.0f} ms, 90th percentile {1000 * np.percentile(lags, 90):.0f} "
+                   f"ms, first 2 s {1000 * np.median(lags[:10]):.0f} ms, last 2 s {1000 * np.median(lags[-10:]):.0f} ms")
+        assert np.median(lags) <= 0.1, figures
+        assert np.median(lags[-10:]) <= np.median(lags[:10]) + 0.05, f"it falls behind: {figures}"
     finally:
         context.close()
