@@ -78,14 +78,18 @@ class Player:
     def _run(self) -> None:
         deadline = time.perf_counter() + FRAME_S
         while not self._stop.is_set():
+            start = time.perf_counter()
             self.step()
+            took = time.perf_counter() - start
             deadline += FRAME_S
             wait = deadline - time.perf_counter()
-            if wait > 0:
-                self._stop.wait(wait)
-            else:
+            if wait <= 0:
+                # Overrun: rest as long as the frame took (at most a period) rather than draw again at once, so the
+                # tabs' changes get the interpreter at least half the time; the next frame is the wall clock's anyway.
                 self.late += 1
-                deadline = time.perf_counter()
+                wait = min(took, FRAME_S)
+                deadline = time.perf_counter() + wait
+            self._stop.wait(wait)
 
 
 class App:

@@ -109,16 +109,15 @@ def test_the_page_shows_the_frame_of_the_wall_clock_with_every_core_busy(browser
     it started, modulo the movement's duration, within 100 ms at the instants sampled over 6 s: the time past the
     end of each loop is carried into the next (viser's own player dropped it, and a late timer firing restarted the
     movement each time)."""
-    from kinencode_app.publish import frames_of
-
     path, _ = published
-    period = max(t for t, _ in frames_of(path.read_text()))
     context = browser.new_context(viewport={"width": 1200, "height": 800})
     context.add_init_script(COUNT_DRAWS)
     page = context.new_page()
     try:
         page.goto(path.as_uri())
         page.wait_for_function(f"({_CLOCK})() > 0", timeout=1000 * HANG_S)  # it plays
+        # The recording's duration: its frames and the sleep after the last (the playback bar's end).
+        period = page.evaluate("() => Number(document.querySelector('[role=slider]').getAttribute('aria-valuemax'))")
         sample = f"() => [performance.now() / 1000, ({_CLOCK})()]"
         with busy_cores():
             wall0, clock0 = page.evaluate(sample)

@@ -76,13 +76,16 @@ class _FakeTab:
         kind, props = m["type"], m.get("props", {})
         if kind in ("GuiSliderMessage", "GuiDropdownMessage", "GuiButtonMessage") and props.get("label"):
             self.uuids.setdefault(f"{kind}:{props['label']}", m["uuid"])
+            # A control's first value travels in the message itself, not in its props: read there, or a client that
+            # sends the value the server already holds waits for an answer viser never asks the app for.
+            value = m.get("value", props.get("value"))
             if kind == "GuiDropdownMessage" and props["label"] == "Trial":
                 self.trial_options = list(props.get("options", ()))
-                self.trial = props.get("value", self.trial)  # the tab's own first trial: never "changed" to
+                self.trial = value  # the tab's own first trial: never "changed" to
             if kind == "GuiSliderMessage" and props["label"] == "c":
-                self.c = props.get("value", self.c)
+                self.c = value
             if kind == "GuiDropdownMessage" and props["label"] == "Mode":
-                self.mode = props.get("value", self.mode)
+                self.mode = value
         elif kind == "GuiMarkdownMessage":
             self.markdowns.add(m["uuid"])
         elif kind == "GuiUpdateMessage":
