@@ -129,8 +129,9 @@ def test_the_page_shows_the_frame_of_the_wall_clock_with_every_core_busy(browser
                 ahead = ((wall - wall0) - (clock - clock0)) % period
                 lags.append(min(ahead, period - ahead))
         page.screenshot(path=str(tmp_path / "published-busy.png"))
-        figures = (f"lag median {1000 * np.median(lags):.0f} ms, 90th percentile {1000 * np.percentile(lags, 90):.0f} "
-                   f"ms, first 2 s {1000 * np.median(lags[:10]):.0f} ms, last 2 s {1000 * np.median(lags[-10:]):.0f} ms")
+        figures = (f"lag median {1000 * np.median(lags):.0f} ms, 90th percentile "
+                   f"{1000 * np.percentile(lags, 90):.0f} ms, first 2 s {1000 * np.median(lags[:10]):.0f} ms, "
+                   f"last 2 s {1000 * np.median(lags[-10:]):.0f} ms")
         assert np.median(lags) <= 0.1, figures
         assert np.median(lags[-10:]) <= np.median(lags[:10]) + 0.05, f"it falls behind: {figures}"
     finally:
