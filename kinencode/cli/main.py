@@ -12,6 +12,7 @@ import functools
 import io as io_
 import json
 import sys
+import time
 from pathlib import Path
 from typing import Literal
 
@@ -183,14 +184,23 @@ def train(
     bundle, _ = train_bundle(study, contrast=None if contrast == "labels" else contrast,
                              encoder_config=EncoderConfig(seed=seed), control=control,
                              corrector=corrector_config, split=split, rank=ranking)
+    start = time.perf_counter()
     save_bundle(bundle, out)
     _write_json(json, bundle.manifest["metrics"])
+    _print_timings(bundle.timings, save=time.perf_counter() - start)
     cl = bundle.manifest["metrics"]["classifier"]
     sp = bundle.split
     print(f"wrote bundle {out} (fingerprint {bundle.fingerprint}): split {sp['protocol']} ({sp['n_train']} train, "
           f"{sp['n_select']} select, {sp['n_test']} test); classifier at 0.5 on the "
           f"{'validation' if sp['protocol'] == 'paper' else 'test'} trials "
           f"{cl['accuracy_encoding']:.3f} / {cl['accuracy_not_encoding']:.3f} (encoding / not)")
+
+
+def _print_timings(timings: dict[str, float], *, save: float) -> None:
+    """One line per stage of the training with its wall seconds, then the bundle's writing and the total."""
+    stages = {k: v for k, v in timings.items() if k != "total"}
+    for stage, seconds in [*stages.items(), ("save", save), ("total", timings["total"] + save)]:
+        print(f"{stage + ':':<17}{seconds:8.1f} s")
 
 
 def rank(data: Path | None = None, bundle: Path | None = None) -> None:

@@ -300,10 +300,12 @@ def train_corrector(table: WTable, not_encoding: np.ndarray, encoding: np.ndarra
         n_state, n_actions = N_STATE, len(ALPHAS)
     all_trials = np.arange(len(not_encoding) if select_trials is None else len(select_trials))
     rng = np.random.default_rng(config.seed)
-    with torch.random.fork_rng():
+    with torch.random.fork_rng():  # the weights depend on the seed alone, never on what ran before in the process
         torch.manual_seed(config.seed)
         q_network = QNetwork(config.hidden, dueling=config.dueling, n_state=n_state, n_actions=n_actions)
-    target_network = QNetwork(config.hidden, dueling=config.dueling, n_state=n_state, n_actions=n_actions)
+        target_network = QNetwork(config.hidden, dueling=config.dueling, n_state=n_state, n_actions=n_actions)
+        constants = [QNetwork(config.hidden, dueling=config.dueling, n_state=n_state, n_actions=n_actions)
+                     for _ in range(n_actions if smooth and config.select_every else 0)]
     target_network.load_state_dict(q_network.state_dict())
     optimizer = torch.optim.Adam(q_network.parameters(), lr=config.lr)
     buffer = _ReplayBuffer(config.buffer_size, n_state)
@@ -348,8 +350,7 @@ def train_corrector(table: WTable, not_encoding: np.ndarray, encoding: np.ndarra
 
     if smooth and config.select_every:
         # The simplest candidates first: hold one gain level throughout (a network whose head ignores the state).
-        for level in range(n_actions):
-            constant = QNetwork(config.hidden, dueling=config.dueling, n_state=n_state, n_actions=n_actions)
+        for level, constant in enumerate(constants):
             with torch.no_grad():
                 constant.head.weight.zero_()
                 constant.head.bias.zero_()

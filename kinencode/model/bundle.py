@@ -92,6 +92,12 @@ class Bundle:
         return tuple(self.manifest["dataset"].get("select_ids", self.validation_ids))
 
     @property
+    def timings(self) -> dict[str, float]:
+        """Wall seconds per stage of the training that made the bundle (manifest ``timings``,
+        :data:`kinencode.model.train.STAGES` and ``total``); empty for a bundle trained before they were kept."""
+        return dict(self.manifest.get("timings", {}))
+
+    @property
     def horizon(self) -> int:
         """Samples every stored signal is padded to."""
         return int(self.train_velocities.shape[1])

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import time
 from collections.abc import Iterable
 from typing import Any
 
@@ -15,7 +16,8 @@ import kinencode
 from kinencode._threads import one_blas_thread
 from kinencode.alter import retime
 from kinencode.alter.retime import CANDIDATES
-from kinencode.corrector import CorrectorConfig, train_corrector
+from kinencode.corrector import CorrectorConfig
+from kinencode.corrector.jobs import CorrectorJob, train_jobs
 from kinencode.errors import InputError
 from kinencode.model.blending import C_GRID, w_table
 from kinencode.model.bundle import FORMAT_VERSION, Bundle
@@ -98,7 +100,7 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
                  threshold: float = 0.9, reference_threshold: float | None = None, progress: bool = True,
                  control: bool = True, corrector: CorrectorConfig | None = None,
                  smooth_corrector: CorrectorConfig | None = None, split: str = "auto",
-                 rank: bool = True) -> tuple[Bundle, dict[str, Any]]:
+                 rank: bool = True, workers: int | None = None) -> tuple[Bundle, dict[str, Any]]:
     """Train ε̂, both w̃ tables on the training split, and the correctors.
 
     ``split`` is a protocol of :data:`SPLITS`: three splits (:func:`split_study`, seeded by the encoder's seed) in
@@ -111,7 +113,12 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
     (``smooth_corrector``, default: ``corrector`` with :data:`SMOOTH_TRAINING`), selected by the usable rate against
     the training trials' human ranges. Every corrector is trained on the training trials and its snapshot chosen on
     the select split's (on the training trials under ``paper``, which has none); None leaves the bundle without
-    correctors.
+    correctors. The correctors train side by side in up to ``workers`` processes, each on one torch/BLAS thread
+    (:func:`kinencode.corrector.jobs.train_jobs`; default: the cores, capped by ``KINENCODE_WORKERS``; any count gives
+    the same correctors). ``workers=0`` trains them one after another in this process with its own thread counts:
+    the path before issue 33, kept as the benchmark's baseline (``train.full_s``).
+
+    The manifest's ``timings`` holds each stage's wall seconds (:data:`STAGES`).
 
     ``contrast`` picks the classes from metadata (e.g. "cs+_vs_cs-"); by default the study's own labels.
     With ``control`` and CS− trials present, a second network is trained on the control contrast and its
@@ -128,6 +135,7 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
     """
     if split not in SPLITS:
         raise InputError(f"unknown split protocol {split!r}; choose one of {', '.join(SPLITS)}")
+    clock = _Clock()
     data = study.with_contrast(contrast) if contrast else study.labelled()
     contrast_name = contrast or study.contrast_of_labels()
     by_id = {tid: k for k, tid in enumerate(data.ids)}
@@ -145,6 +153,7 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
         split_record = sp.to_manifest(data)
         scored = accuracy_report(encoder, tester, encoder_config.clip)
         classifier = {k: scored[k] for k in _CLASSIFIER_KEYS}
+    clock.lap("encoder")
     train = data.subset([by_id[i] for i in report.train_ids])
     horizon = max(MIN_HORIZON, data.horizon())
     v = train.velocities(horizon)
@@ -160,6 +169,7 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
         ne, en = train.subset(labels == 1 - e_des), train.subset(references[e_des])
         tables[e_des] = w_table(encoder, v[labels == 1 - e_des], v[references[e_des]], e_des=e_des, threshold=threshold,
                                 progress=progress, not_encoding_ids=tuple(ne.ids), encoding_ids=tuple(en.ids))
+    clock.lap("tables")
     metrics: dict[str, Any] = {
         "classifier": classifier,
         "classifier_select": {k: getattr(report, k) for k in _CLASSIFIER_KEYS},
@@ -181,6 +191,7 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
                 "undecided_rate")}}
             cs_minus = study.with_contrast("cs+_vs_cs-").partition(1)[1]
             metrics["control"]["cs-_called_encoding_rate"] = float(np.mean(encoder.predict(cs_minus.velocities()) > SUCCESS_THRESHOLD))
+    clock.lap("control encoder")
     manifest = {
         "format_version": FORMAT_VERSION,
         "kinencode_version": kinencode.__version__,
@@ -197,32 +208,64 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
     manifest["config"]["retimed_candidates"], metrics["selection"] = (
         (CANDIDATES, {"retimed_candidates": "fixed (the paper's protocol has no select split)"}) if split == "paper"
         else _choose_candidates(bundle, data.subset([by_id[i] for i in select_ids]), progress=progress))
+    clock.lap("candidate count")
     if corrector is not None:
-        def choosing(e: int) -> np.ndarray | None:
-            return None if split == "paper" else selection_trials(data, select_ids, e, horizon)
-
-        not_encoding, encoding = bundle.sets(1)
-        bundle.correctors["paper"][1], bundle.corrector_history = train_corrector(
-            tables[1], not_encoding, encoding, dt=bundle.dt, encoder=encoder, config=corrector, progress=progress,
-            select_trials=choosing(1))
-        metrics["corrector"] = bundle.corrector_history.summary()
-        manifest["config"]["corrector"] = dataclasses.asdict(corrector)
-        smooth = smooth_corrector or dataclasses.replace(corrector, **SMOOTH_TRAINING)
-        ranges = HumanRanges.from_trials(train)
-        manifest["config"]["smooth_corrector"] = dataclasses.asdict(smooth)
-        metrics["smooth_corrector"] = {}
-        for e in (1, 0):
-            ne, en = bundle.sets(e)
-            cfg = dataclasses.replace(smooth, usable_target=USABLE_TARGET[e])
-            bundle.correctors["smooth"][e], bundle.smooth_histories[e] = train_corrector(
-                tables[e], ne, en, dt=bundle.dt, encoder=encoder, config=cfg, progress=progress, smooth=True,
-                ranges=ranges, select_trials=choosing(e))
-            metrics["smooth_corrector"][str(e)] = bundle.smooth_histories[e].summary()
+        _train_correctors(bundle, data, corrector, smooth_corrector, split=split, workers=workers,
+                          ranges=HumanRanges.from_trials(train))
+        clock.lap("correctors")
     if rank:
         from kinencode.stimuli.rank import precompute
 
         bundle.stored = precompute(bundle, study, progress=progress)
+        clock.lap("ranking")
+    manifest["timings"] = clock.timings()
     return bundle, {"report": report}
+
+
+STAGES = ("encoder", "tables", "control encoder", "candidate count", "correctors", "ranking")
+"""The stages of :func:`train_bundle` the manifest's ``timings`` times (those that ran), with ``total``, in seconds."""
+
+
+class _Clock:
+    """Wall seconds per stage: :meth:`lap` closes the stage that ran since the last lap."""
+
+    def __init__(self) -> None:
+        self.start = self.last = time.perf_counter()
+        self.stages: dict[str, float] = {}
+
+    def lap(self, stage: str) -> None:
+        now = time.perf_counter()
+        self.stages[stage] = round(now - self.last, 3)
+        self.last = now
+
+    def timings(self) -> dict[str, float]:
+        return {**self.stages, "total": round(time.perf_counter() - self.start, 3)}
+
+
+def _train_correctors(bundle: Bundle, data: TrialSet, corrector: CorrectorConfig, smooth_corrector: CorrectorConfig | None,
+                      *, split: str, workers: int | None, ranges: HumanRanges) -> None:
+    """The paper corrector (e_des = 1) and the smooth ones (both e_des) of :func:`train_bundle`, into ``bundle``
+    with their histories, metrics and configs."""
+    manifest, metrics = bundle.manifest, bundle.manifest["metrics"]
+    select_ids, horizon = bundle.select_ids, bundle.horizon
+    smooth = smooth_corrector or dataclasses.replace(corrector, **SMOOTH_TRAINING)
+
+    def job(scheme: str, e: int, cfg: CorrectorConfig) -> CorrectorJob:
+        ne, en = bundle.sets(e)
+        return CorrectorJob(scheme, e, bundle.tables[e], ne, en, bundle.dt, cfg, bundle.encoder,
+                            ranges if scheme == "smooth" else None,
+                            None if split == "paper" else selection_trials(data, select_ids, e, horizon))
+
+    jobs = [job("paper", 1, corrector)] + [job("smooth", e, dataclasses.replace(smooth, usable_target=USABLE_TARGET[e]))
+                                           for e in (1, 0)]
+    (bundle.correctors["paper"][1], bundle.corrector_history, _), *smooth_results = train_jobs(jobs, workers=workers)
+    metrics["corrector"] = bundle.corrector_history.summary()
+    manifest["config"]["corrector"] = dataclasses.asdict(corrector)
+    manifest["config"]["smooth_corrector"] = dataclasses.asdict(smooth)
+    metrics["smooth_corrector"] = {}
+    for e, (policy, history, _) in zip((1, 0), smooth_results):
+        bundle.correctors["smooth"][e], bundle.smooth_histories[e] = policy, history
+        metrics["smooth_corrector"][str(e)] = history.summary()
 
 
 def selection_trials(study: TrialSet, select_ids: Iterable[str], e_des: int, horizon: int) -> np.ndarray | None:

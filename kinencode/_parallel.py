@@ -1,0 +1,144 @@
+"""``map_isolated``: a function over items, each item in a worker process on one thread, results in input order.
+
+kinencode's long jobs are several independent trainings (the correctors of a bundle, the folds of a cross-validated
+evaluation), each a long chain of small products that one core runs as fast as two. Run side by side, one process
+per core, they use the machine; run each on one BLAS/OpenMP/torch thread, the processes do not fight over the cores
+and the result of an item does not depend on how many there are: the same item gives the same floats whether it
+runs alone in this process (``workers=1``) or beside others in a worker.
+
+Workers are started with ``spawn`` (a fresh interpreter: no copy of this process's threads or locks, which ``fork``
+would make under torch) and import ``fn``'s module. Use a module-level function; a module that uses torch imports
+it at its top, so that the thread limit is set on it before ``fn`` runs. Inside a worker, ``map_isolated`` runs
+its items in that worker (no pool within a pool).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import sys
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any, TypeVar
+
+from kinencode.errors import InputError
+
+__all__ = ["WORKERS_ENV", "WorkerError", "default_workers", "map_isolated"]
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+WORKERS_ENV = "KINENCODE_WORKERS"
+"""An environment variable capping the worker processes (``KINENCODE_WORKERS=1``: everything in one process)."""
+
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+_in_worker = False
+
+
+class WorkerError(RuntimeError):
+    """An item of :func:`map_isolated` failed; the message names it, ``__cause__`` is what it raised."""
+
+    def __init__(self, message: str, *, index: int, item: Any) -> None:
+        super().__init__(message)
+        self.index, self.item = index, item
+
+
+def default_workers() -> int:
+    """Worker processes to use: the cores (``os.cpu_count()``), capped by :data:`WORKERS_ENV` when set; 1 inside a
+    worker of :func:`map_isolated`."""
+    if _in_worker:
+        return 1
+    n = os.cpu_count() or 1
+    cap = os.environ.get(WORKERS_ENV, "").strip()
+    if cap:
+        try:
+            limit = int(cap)
+        except ValueError:
+            limit = 0
+        if limit < 1:
+            raise InputError(f"{WORKERS_ENV}={cap!r}: must be a whole number of worker processes, at least 1")
+        n = min(n, limit)
+    return n
+
+
+def map_isolated(fn: Callable[[T], R], items: Iterable[T], *, workers: int | None = None,
+                 names: Sequence[str] | None = None) -> list[R]:
+    """``[fn(item) for item in items]``, each call on one BLAS/OpenMP/torch thread, in up to ``workers`` processes.
+
+    Args:
+        fn: a module-level function (it is pickled by name for the workers); items and results must pickle.
+        items: the work, one call each.
+        workers: processes at most (default :func:`default_workers`); 1 runs every item here, one after another,
+            under the same one-thread limit, so it gives the same results as any other count.
+        names: how an error names each item (default: its position and ``repr``).
+
+    Raises:
+        WorkerError: the first item (in input order) that raised, named, from the worker's exception; an
+            :class:`~kinencode.errors.InputError` stays one, its message prefixed with the item's name.
+    """
+    items = list(items)
+    if names is not None and len(names) != len(items):
+        raise ValueError(f"{len(names)} names for {len(items)} items")
+    n = min(default_workers() if workers is None else int(workers), len(items))
+    if n <= 1:
+        out = []
+        for k, item in enumerate(items):
+            try:
+                out.append(_run_isolated(fn, item))
+            except Exception as e:  # noqa: BLE001 - re-raised, named
+                raise _named(e, k, item, names) from e
+        return out
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(n, mp_context=context, initializer=_start_worker) as pool:
+        futures = [pool.submit(_run_isolated, fn, item) for item in items]
+        out = []
+        for k, (item, future) in enumerate(zip(items, futures)):
+            try:
+                out.append(future.result())
+            except BrokenProcessPool as e:
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise WorkerError(f"{_name(k, item, names)}: its worker process died ({e})", index=k, item=item) from e
+            except Exception as e:  # noqa: BLE001 - re-raised, named
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise _named(e, k, item, names) from e
+        return out
+
+
+def _start_worker() -> None:
+    """A worker's start: one thread for every library that reads its count from the environment when loaded."""
+    global _in_worker
+    _in_worker = True
+    for var in _THREAD_VARS:
+        os.environ[var] = "1"
+
+
+def _run_isolated(fn: Callable[[T], R], item: T) -> R:
+    """``fn(item)`` with BLAS/OpenMP (threadpoolctl) and torch on one thread, the previous counts restored after."""
+    from threadpoolctl import threadpool_limits
+
+    torch = sys.modules.get("torch")
+    before = torch.get_num_threads() if torch is not None else None
+    if torch is not None:
+        torch.set_num_threads(1)
+    try:
+        with threadpool_limits(limits=1):
+            return fn(item)
+    finally:
+        if torch is not None:
+            torch.set_num_threads(before)
+
+
+def _name(k: int, item: Any, names: Sequence[str] | None) -> str:
+    if names is not None:
+        return names[k]
+    text = repr(item)
+    return f"item {k} ({text if len(text) <= 80 else text[:77] + '...'})"
+
+
+def _named(e: Exception, k: int, item: Any, names: Sequence[str] | None) -> Exception:
+    """The error to raise for item k: an InputError stays one (the CLI's one clear line), anything else a
+    WorkerError; both name the item."""
+    if isinstance(e, InputError):
+        return InputError(f"{_name(k, item, names)}: {e}")
+    return WorkerError(f"{_name(k, item, names)}: {type(e).__name__}: {e}", index=k, item=item)

@@ -1,0 +1,76 @@
+"""The bundle's correctors trained side by side (kinencode/corrector/jobs.py, issue 33): the same seed gives the same
+correctors float for float on one process and on two; the manifest keeps each stage's seconds; bundles from before
+the timings still load."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from kinencode.corrector import CorrectorConfig
+from kinencode.model.bundle import load_bundle, save_bundle
+from kinencode.model.encoder import EncoderConfig
+from kinencode.model.train import STAGES, train_bundle
+
+_CFG = CorrectorConfig(episodes=48, select_every=16, n_envs=16, learning_starts=64, batch_size=64, seed=3)
+
+
+def _train(study, workers):
+    bundle, _ = train_bundle(study, encoder_config=EncoderConfig(repetitions=1, max_epochs=40, patience=5, seed=1),
+                             progress=False, control=False, corrector=_CFG, smooth_corrector=_CFG, rank=False,
+                             workers=workers)
+    return bundle
+
+
+def _weights(policy) -> list[bytes]:
+    return [a.tobytes() for w, b in policy.weights for a in (w, b)]
+
+
+@pytest.fixture(scope="module")
+def one_and_two(toy_study):
+    return _train(toy_study, 1), _train(toy_study, 2)
+
+
+def test_the_same_seed_gives_the_same_correctors_on_one_process_and_on_two(one_and_two):
+    one, two = one_and_two
+    for scheme, e in (("paper", 1), ("smooth", 1), ("smooth", 0)):
+        assert _weights(one.correctors[scheme][e]) == _weights(two.correctors[scheme][e]), (scheme, e)
+    assert one.corrector_history.returns == two.corrector_history.returns
+    assert one.corrector_history.evaluations == two.corrector_history.evaluations
+    for e in (1, 0):
+        assert one.smooth_histories[e].evaluations == two.smooth_histories[e].evaluations
+    drop = ("seconds", "seconds_to_sigma", "seconds_to_target")
+    for key in ("corrector", "smooth_corrector"):
+        a, b = one.manifest["metrics"][key], two.manifest["metrics"][key]
+        if key == "smooth_corrector":
+            a, b = a["1"], b["1"]
+        assert {k: v for k, v in a.items() if k not in drop} == {k: v for k, v in b.items() if k not in drop}
+    # and the three correctors are three different networks: nothing was handed to the wrong slot
+    assert len({_weights(one.correctors[s][e])[0] for s, e in (("paper", 1), ("smooth", 1), ("smooth", 0))}) == 3
+
+
+def test_the_manifest_keeps_each_stages_seconds_and_a_bundle_without_them_loads(one_and_two, tmp_path):
+    bundle = one_and_two[1]
+    timings = bundle.timings
+    assert list(timings) == [s for s in STAGES if s != "ranking"] + ["total"]  # rank=False: no ranking stage
+    assert all(v >= 0 for v in timings.values()) and timings["correctors"] > 0
+    assert sum(v for k, v in timings.items() if k != "total") == pytest.approx(timings["total"], abs=0.05)
+    path = save_bundle(bundle, tmp_path / "b")
+    assert load_bundle(path).timings == timings
+    manifest = json.loads((path / "manifest.json").read_text())
+    del manifest["timings"]  # a bundle trained before issue 33
+    (path / "manifest.json").write_text(json.dumps(manifest))
+    old = load_bundle(path)
+    assert old.timings == {}
+    np.testing.assert_array_equal(old.correctors["paper"][1].weights[0][0], bundle.correctors["paper"][1].weights[0][0])
+
+
+def test_a_failing_corrector_is_named(toy_study):
+    from kinencode.errors import InputError
+
+    bad = CorrectorConfig(episodes=16, k_out=5)  # no step after T0 = 10: the environment refuses it
+    with pytest.raises(InputError, match="^paper corrector e_des=1: k_out = 5 leaves no step after T0"):
+        train_bundle(toy_study, encoder_config=EncoderConfig(repetitions=1, max_epochs=5, patience=2, seed=1),
+                     progress=False, control=False, corrector=bad, smooth_corrector=_CFG, rank=False, workers=2)
