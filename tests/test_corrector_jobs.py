@@ -74,3 +74,23 @@ def test_a_failing_corrector_is_named(toy_study):
     with pytest.raises(InputError, match="^paper corrector e_des=1: k_out = 5 leaves no step after T0"):
         train_bundle(toy_study, encoder_config=EncoderConfig(repetitions=1, max_epochs=5, patience=2, seed=1),
                      progress=False, control=False, corrector=bad, smooth_corrector=_CFG, rank=False, workers=2)
+
+
+def test_train_prints_one_line_per_stage_with_its_seconds(toy_study, tmp_path, capsys):
+    import re
+
+    from kinencode import io
+    from kinencode.cli.main import entrypoint
+
+    data = tmp_path / "toy.csv"
+    io.write(toy_study, data)
+    entrypoint(["train", "--data", str(data), "--out", str(tmp_path / "b"), "--no-corrector", "--no-ranking"])
+    lines = capsys.readouterr().out.splitlines()
+    timed = dict(re.fullmatch(r"(.+?):\s+([0-9.]+) s", line).groups() for line in lines if line.endswith(" s"))
+    manifest = json.loads((tmp_path / "b" / "manifest.json").read_text())
+    stages = [s for s in STAGES if s in manifest["timings"]]
+    assert stages == ["encoder", "tables", "control encoder", "candidate count"]  # no corrector, no ranking asked
+    assert list(timed) == stages + ["save", "total"]
+    for stage in stages:
+        assert float(timed[stage]) == pytest.approx(manifest["timings"][stage], abs=0.051)
+    assert float(timed["total"]) >= manifest["timings"]["total"] - 0.051

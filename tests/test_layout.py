@@ -91,9 +91,10 @@ def _is_private_helper(module: str) -> bool:
     return len(parts) == 2 and parts[0] == "kinencode" and parts[1].startswith("_") and not parts[1].startswith("__")
 
 
-def test_the_top_level_holds_at_most_ten_modules_beside_the_subpackages():
+def test_the_top_level_holds_at_most_eleven_modules_beside_the_subpackages():
+    # eleven since issue 33's _parallel.py (map_isolated), the lead's choice of a private helper beside _threads.py
     modules = sorted(p.name for p in LIBRARY.glob("*.py"))
-    assert len(modules) <= 10, modules
+    assert len(modules) <= 11, modules
 
 
 def test_the_wheel_lists_every_package():

@@ -19,7 +19,7 @@ from kinencode.trials import TrialSet
 __all__ = ["GROUPS", "ON_REQUEST", "Record", "format_records", "record", "run_benchmarks"]
 
 GROUPS = ("table", "online", "encoder", "ik", "corrector", "stimuli", "live", "app", "load", "browser", "scale",
-          "collect")
+          "collect", "train")
 """The groups a plain ``kinencode bench`` runs, in order; group ``g`` is ``kinencode.bench.<g>.run``."""
 
 ON_REQUEST = ("soak",)

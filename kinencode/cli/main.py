@@ -150,6 +150,9 @@ def train(
 ) -> None:
     """Train ε̂, the w̃ tables and the corrector on a labelled study and write them as one bundle folder.
 
+    The correctors train side by side, one process per core (KINENCODE_WORKERS=N caps the processes; any number
+    gives the same bundle). The last lines give each stage's wall seconds, which the manifest keeps (timings).
+
     Args:
         data: the study (any readable format); default: the embedded synthetic study.
         out: the bundle folder to write (replaced whole, atomically).
@@ -316,7 +319,7 @@ def bench(only: tuple[str, ...] = (), repeats: int = 5, json: Path | None = None
 
     Args:
         only: benchmark groups to run (table, online, encoder, ik, corrector, stimuli, live, app, load, browser, scale,
-            collect; and soak, run only
+            collect, train; and soak, run only
             when named: the live chain over TCP and LSL at once for --soak-minutes); default: all but soak.
         repeats: repeats per timed figure (the median is reported).
         json: write the records here (docs/design.md schema).
