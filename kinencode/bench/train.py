@@ -54,8 +54,8 @@ def _run_once(workers: int, quick: bool, keep: Path | None = None) -> dict[str, 
         out = Path(tmp) / "bundle"
         peak = 0.0
         start = time.perf_counter()
-        child = subprocess.Popen([sys.executable, "-m", "kinencode.bench.train", str(out), str(workers), str(int(quick))],
-                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        command = [sys.executable, "-m", "kinencode.bench.train", str(out), str(workers), str(int(quick))]
+        child = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         done = threading.Event()
 
         def sample() -> None:

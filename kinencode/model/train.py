@@ -242,8 +242,9 @@ class _Clock:
         return {**self.stages, "total": round(time.perf_counter() - self.start, 3)}
 
 
-def _train_correctors(bundle: Bundle, data: TrialSet, corrector: CorrectorConfig, smooth_corrector: CorrectorConfig | None,
-                      *, split: str, workers: int | None, ranges: HumanRanges) -> None:
+def _train_correctors(bundle: Bundle, data: TrialSet, corrector: CorrectorConfig,
+                      smooth_corrector: CorrectorConfig | None, *, split: str, workers: int | None,
+                      ranges: HumanRanges) -> None:
     """The paper corrector (e_des = 1) and the smooth ones (both e_des) of :func:`train_bundle`, into ``bundle``
     with their histories, metrics and configs."""
     manifest, metrics = bundle.manifest, bundle.manifest["metrics"]
