@@ -12,6 +12,7 @@ import functools
 import io as io_
 import json
 import sys
+import time
 import warnings
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -156,6 +157,9 @@ def train(
 ) -> None:
     """Train ε̂, the w̃ tables and the corrector on a labelled study and write them as one bundle folder.
 
+    The correctors train side by side, one process per core (KINENCODE_WORKERS=N caps the processes; any number
+    gives the same bundle). The last lines give each stage's wall seconds, which the manifest keeps (timings).
+
     Args:
         data: the study (any readable format); default: the embedded synthetic study.
         allow_truncated: a C3D study cut short (fewer frames than it says): read the frames it holds, with a warning.
@@ -191,14 +195,23 @@ def train(
     bundle, _ = train_bundle(study, contrast=None if contrast == "labels" else contrast,
                              encoder_config=EncoderConfig(seed=seed), control=control,
                              corrector=corrector_config, split=split, rank=ranking)
+    start = time.perf_counter()
     save_bundle(bundle, out)
     _write_json(json, bundle.manifest["metrics"])
+    _print_timings(bundle.timings, save=time.perf_counter() - start)
     cl = bundle.manifest["metrics"]["classifier"]
     sp = bundle.split
     print(f"wrote bundle {out} (fingerprint {bundle.fingerprint}): split {sp['protocol']} ({sp['n_train']} train, "
           f"{sp['n_select']} select, {sp['n_test']} test); classifier at 0.5 on the "
           f"{'validation' if sp['protocol'] == 'paper' else 'test'} trials "
           f"{cl['accuracy_encoding']:.3f} / {cl['accuracy_not_encoding']:.3f} (encoding / not)")
+
+
+def _print_timings(timings: dict[str, float], *, save: float) -> None:
+    """One line per stage of the training with its wall seconds, then the bundle's writing and the total."""
+    stages = {k: v for k, v in timings.items() if k != "total"}
+    for stage, seconds in [*stages.items(), ("save", save), ("total", timings["total"] + save)]:
+        print(f"{stage + ':':<17}{seconds:8.1f} s")
 
 
 def rank(data: Path | None = None, bundle: Path | None = None, allow_truncated: bool = False) -> None:
@@ -352,7 +365,7 @@ def bench(only: tuple[str, ...] = (), repeats: int = 5, json: Path | None = None
 
     Args:
         only: benchmark groups to run (table, online, encoder, ik, corrector, stimuli, live, app, load, browser, scale,
-            collect; and soak, run only
+            collect, train; and soak, run only
             when named: the live chain over TCP and LSL at once for --soak-minutes); default: all but soak.
         repeats: repeats per timed figure (the median is reported).
         json: write the records here (docs/design.md schema).
