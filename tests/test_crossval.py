@@ -35,7 +35,7 @@ def config():
 @pytest.fixture(scope="module")
 def cv_run(small_study, config, tmp_path_factory):
     folder = tmp_path_factory.mktemp("cv")
-    return folder, cross_validate(small_study, config, e_des=1, folder=folder, progress=False)
+    return folder, cross_validate(small_study, config, e_des=1, folder=folder, progress=False, workers=2)
 
 
 def test_every_participant_is_in_exactly_one_fold(small_study):
@@ -76,11 +76,13 @@ def test_the_report_tests_every_participant_once_and_pools_their_trials(cv_run, 
 
 
 def test_a_cached_run_is_read_back_without_training(cv_run, small_study, config, monkeypatch):
+    """The fixture's run went through worker processes (one per core); read back here, in this process, nothing is
+    trained again and the report is the same."""
     folder, report = cv_run
     import kinencode.model.train as train
 
     monkeypatch.setattr(train, "train_bundle", lambda *a, **k: pytest.fail("a cached fold was trained again"))
-    again = cross_validate(small_study, config, e_des=1, folder=folder, progress=False)
+    again = cross_validate(small_study, config, e_des=1, folder=folder, progress=False, workers=1)
     assert again["methods"] == report["methods"] and again["cv"]["folds"] == report["cv"]["folds"]
 
 

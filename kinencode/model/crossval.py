@@ -18,7 +18,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -222,16 +222,28 @@ def _read_fold(folder: Path, key: dict[str, Any]) -> FoldResult | None:
 
 
 def cross_validate(study: TrialSet, config: CVConfig = CVConfig(), *, e_des: int = 1, folder: Path | None = None,
-                   progress: bool = True, map_folds: Callable[..., list[FoldResult]] | None = None) -> dict[str, Any]:
-    """The cross-validated report for e_des (module docstring), every fold run (or read back from ``folder``)."""
+                   progress: bool = True, workers: int | None = None) -> dict[str, Any]:
+    """The cross-validated report for e_des (module docstring), every fold run (or read back from ``folder``).
+
+    The folds run side by side in up to ``workers`` processes (default: one per core,
+    :func:`kinencode._parallel.map_isolated`, one BLAS/torch thread each, so the figures do not depend on the count);
+    with one, in this process, with a progress bar over the folds and each fold's trials.
+    """
+    from kinencode._parallel import default_workers, map_isolated
+
     start = time.perf_counter()
     folds = participant_folds(study, config.k, seed=config.seed)
-    jobs = [(study, fold, config, folder / f"fold_{f:02d}" if folder is not None else None)
+    jobs = [(study, fold, config, folder / f"fold_{f:02d}" if folder is not None else None, False)
             for f, fold in enumerate(folds)]
-    if map_folds is not None:
-        results = map_folds(_run_job, jobs)
+    n = min(default_workers() if workers is None else workers, len(jobs))
+    if n > 1:
+        if progress:
+            print(f"cross-validation: {len(jobs)} folds, {n} at a time in worker processes", flush=True)
+        results = map_isolated(_run_job, jobs, workers=n, names=[f"fold {f} ({', '.join(x)})"
+                                                                  for f, x in enumerate(folds)])
     else:
-        results = [_run_job(job) for job in tqdm(jobs, desc="cross-validation", unit="fold", disable=not progress)]
+        bar = tqdm(jobs, desc="cross-validation", unit="fold", disable=not progress)
+        results = [_run_job(job[:4] + (progress,)) for job in bar]
     report = pooled_report(study, results, config, e_des)
     report["cv"] = {"k": len(folds), "folds": [list(f) for f in folds], "seed": config.seed,
                     "seconds": time.perf_counter() - start, "fold_seconds": [r.seconds for r in results],
@@ -239,9 +251,9 @@ def cross_validate(study: TrialSet, config: CVConfig = CVConfig(), *, e_des: int
     return report
 
 
-def _run_job(job: tuple[TrialSet, Sequence[str], CVConfig, Path | None]) -> FoldResult:
-    study, fold, config, folder = job
-    return run_fold(study, fold, config, folder=folder)
+def _run_job(job: tuple[TrialSet, Sequence[str], CVConfig, Path | None, bool]) -> FoldResult:
+    study, fold, config, folder, progress = job
+    return run_fold(study, fold, config, folder=folder, progress=progress)
 
 
 def pooled_report(study: TrialSet, results: Sequence[FoldResult], config: CVConfig, e_des: int) -> dict[str, Any]:
