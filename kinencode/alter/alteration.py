@@ -16,10 +16,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from kinencode import signals
-
+from kinencode.alter.online import eps_so_far
 from kinencode.model import decision
 from kinencode.model.decision import SUCCESS_THRESHOLD
-from kinencode.alter.online import eps_so_far
 from kinencode.trials import Trial, TrialSet
 
 if TYPE_CHECKING:

@@ -25,8 +25,8 @@ import numpy as np
 
 from kinencode import signals
 from kinencode._cache import LRUCache
-from kinencode.model.blending import WTable, blend
 from kinencode.errors import InputError
+from kinencode.model.blending import WTable, blend
 
 if TYPE_CHECKING:
     from kinencode.model.encoder import Encoder

@@ -22,7 +22,6 @@ import numpy as np
 
 from kinencode import signals
 from kinencode._threads import one_blas_thread
-
 from kinencode.model import blending, decision
 from kinencode.model.decision import SUCCESS_THRESHOLD
 from kinencode.model.plausibility import check

@@ -27,8 +27,8 @@ import numpy as np
 
 from kinencode import signals
 from kinencode.alter import smooth_step as kernel
-from kinencode.model.blending import WTable
 from kinencode.alter.online import OnlineAlterer, OnlineConfig, per_array
+from kinencode.model.blending import WTable
 
 if TYPE_CHECKING:
     from kinencode.model.encoder import Encoder

@@ -71,10 +71,10 @@ def live_run(
     """
     import logging
 
+    from kinencode.alter.online import OnlineConfig
     from kinencode.defaults import load_bundle
     from kinencode.live.config import LiveConfig
     from kinencode.live.session import LiveSession
-    from kinencode.alter.online import OnlineConfig
 
     if machine_only:
         from kinencode.live.transport_lsl import machine_only_config

@@ -12,11 +12,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from kinencode.errors import InputError
 from kinencode.io.atomic import check_parent
 from kinencode.io.mocap import MocapOptions
 from kinencode.io.tidy_csv import read_csv, write_csv
 from kinencode.trials import TrialSet
-from kinencode.errors import InputError
 
 __all__ = ["READERS", "MocapOptions", "Reader", "check_writable", "read", "read_csv", "reader_for", "write",
            "write_csv"]

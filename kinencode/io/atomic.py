@@ -13,7 +13,6 @@ from typing import IO
 
 from kinencode.errors import InputError
 
-
 # mkstemp/mkdtemp create private (0600/0700) entries; what we publish should read like any other file.
 _FILE_MODE = 0o644
 _DIR_MODE = 0o755

@@ -29,11 +29,10 @@ from typing import Any
 
 import numpy as np
 
-from kinencode.io import isolated
-from kinencode.io import mocap
+from kinencode.errors import InputError, InputWarning
+from kinencode.io import isolated, mocap
 from kinencode.io.atomic import atomic_path, check_parent
 from kinencode.trials import Trial, TrialSet
-from kinencode.errors import InputError, InputWarning
 
 __all__ = ["check_c3d_target", "read_c3d", "read_c3d_analogs", "write_c3d"]
 

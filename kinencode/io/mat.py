@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from kinencode.trials import Trial, TrialSet
 from kinencode.errors import InputError
+from kinencode.trials import Trial, TrialSet
 
 __all__ = ["load_records", "read_mat"]
 

@@ -20,9 +20,9 @@ from typing import Literal
 import numpy as np
 import scipy.interpolate
 
+from kinencode.errors import InputError
 from kinencode.lab import START_POSITION
 from kinencode.trials import Trial
-from kinencode.errors import InputError
 
 Frame = Literal["lab", "file"]
 Up = Literal["x", "y", "z", "-x", "-y", "-z"]

@@ -19,10 +19,10 @@ from typing import Any
 
 import numpy as np
 
+from kinencode.errors import InputError
 from kinencode.io import mocap
 from kinencode.io.atomic import atomic_write
 from kinencode.trials import Trial, TrialSet
-from kinencode.errors import InputError
 
 __all__ = ["read_nexus", "write_nexus"]
 

@@ -12,9 +12,9 @@ from typing import Any
 
 import numpy as np
 
+from kinencode.errors import InputError
 from kinencode.io.atomic import atomic_write
 from kinencode.trials import Trial, TrialSet
-from kinencode.errors import InputError
 
 __all__ = ["read_csv", "write_csv"]
 

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 
+from kinencode.alter.online import OnlineConfig
 from kinencode.alter.registry import available_methods, online_methods
 from kinencode.errors import InputError
 from kinencode.io.mocap import MIN_PEAK_SPEED, OFFSET_SPEED, ONSET_SPEED, SMOOTHING_CUTOFF_HZ, TO_METRES
-from kinencode.alter.online import OnlineConfig
 
 # The loaders' reach thresholds [m/s] (kinencode.io.mocap's, which find_reaches defaults to): re-exported here.
 __all__ = ["DEFAULT_METHODS", "MIN_PEAK_SPEED", "OFFSET_SPEED", "ONSET_SPEED", "LiveConfig"]

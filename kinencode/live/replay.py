@@ -14,9 +14,9 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from kinencode.errors import InputError
 from kinencode.io.mocap import TO_METRES
 from kinencode.live.protocol import format_sample
-from kinencode.errors import InputError
 
 __all__ = ["replay", "replay_signal"]
 

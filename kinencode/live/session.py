@@ -19,14 +19,14 @@ from collections.abc import Callable
 import numpy as np
 
 from kinencode._threads import one_blas_thread
+from kinencode.errors import InputError
 from kinencode.live.config import LiveConfig
 from kinencode.live.engine import LiveEngine, warn_rate_limited
 from kinencode.live.monitor import LiveMonitor, LiveStats
-from kinencode.live.sample import LiveSample
 from kinencode.live.protocol import LineBuffer, format_joints, format_sample
+from kinencode.live.sample import LiveSample
 from kinencode.live.transport_lsl import ALTERED_CHANNELS
 from kinencode.live.transport_tcp import TcpBroadcast, listen
-from kinencode.errors import InputError
 
 __all__ = ["LiveSession"]
 
@@ -300,7 +300,7 @@ class LiveSession:
         while not self._stop.is_set():
             try:
                 conn, peer = lst.accept()
-            except (socket.timeout, TimeoutError):
+            except TimeoutError:
                 continue
             except OSError:
                 return
@@ -324,7 +324,7 @@ class LiveSession:
         while not self._stop.is_set():
             try:
                 data = conn.recv(1 << 16)
-            except (socket.timeout, TimeoutError):
+            except TimeoutError:
                 self._stall_check(last)
                 continue
             except OSError:

@@ -13,6 +13,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+
 from kinencode.errors import InputError
 
 __all__ = ["ALTERED_CHANNELS", "LslSink", "LslSource", "machine_only_config"]

@@ -220,7 +220,8 @@ def _decide_pairs(encoder: Encoder, all_v: np.ndarray, all_len: np.ndarray, n_ne
                   pool: ThreadPoolExecutor) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The fast path over every pair of rows all_v[:n_ne] and columns all_v[n_ne:]: index, fallback and the pairs
     it cannot vouch for (``near``), each (N_ne, N_e); blocks of rows on the pool's threads."""
-    from kinencode.model import table_kernel as wkernel  # numba: imported (and compiled, or loaded from its cache) on first use
+    # numba: imported (and compiled, or loaded from its cache) on first use
+    from kinencode.model import table_kernel as wkernel
 
     n_en = len(all_v) - n_ne
     z, pos = _first_layer_rows(encoder, all_v, _rows_needed(all_len[:n_ne], all_len[n_ne:], all_v.shape[1]), pool)

@@ -7,9 +7,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from kinencode.alter.online import OnlineConfig
 from kinencode.errors import InputError
 from kinencode.io.atomic import atomic_path
-from kinencode.alter.online import OnlineConfig
 from kinencode.trials import TrialSet
 
 if TYPE_CHECKING:

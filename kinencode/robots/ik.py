@@ -19,9 +19,9 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dgesv, dsyev
 
+from kinencode.errors import InputError
 from kinencode.io.atomic import atomic_write
 from kinencode.robots.registry import Robot
-from kinencode.errors import InputError
 
 __all__ = ["FrameSolver", "IKResult", "SINGULAR_MARGIN", "StreamSolver", "solve_trajectories", "solve_trajectory",
            "write_joint_csv"]

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+
 from kinencode.errors import InputError
 
 if TYPE_CHECKING:  # Pinocchio is imported where a model is built: the command line reads ROBOTS' names without it
@@ -247,7 +248,7 @@ def _se3(placement: pin.SE3 | tuple[tuple[float, ...], ...]) -> pin.SE3:
     return pin.SE3(placement) if isinstance(placement, pin.SE3) else pin.SE3(np.array(placement, dtype=np.float64))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def load_robot(name: str) -> Robot:
     """Build (once per process) the reduced model, data and geometry of a registered robot."""
     import pinocchio as pin

@@ -49,8 +49,8 @@ manifest; each control is a Latin square of its own after the normal blocks. :mo
 reads what observers answered.
 """
 
-from kinencode.stimuli.rank import CLOSENESS, Row, human_ranges, rank_trials, usable
 from kinencode.stimuli.experiment import ExperimentConfig
+from kinencode.stimuli.rank import CLOSENESS, Row, human_ranges, rank_trials, usable
 from kinencode.stimuli.select import ALTERED_MIN, CONTROL_MAX, SELECTION_RULE, Clarity
 from kinencode.stimuli.write import CONTROLS, STIMULUS_KIND, VIDEO_KINDS, check_export, export_stimuli
 

@@ -124,9 +124,9 @@ def build_app(folder: str | Path, db: str | Path, *, token: str | None = None):
         InputError: the folder is not a stimulus set of this kinencode, or the database belongs to another set.
     """
     from starlette.applications import Starlette
+    from starlette.concurrency import run_in_threadpool
     from starlette.middleware import Middleware
     from starlette.middleware.base import BaseHTTPMiddleware
-    from starlette.concurrency import run_in_threadpool
     from starlette.requests import Request
     from starlette.responses import FileResponse, HTMLResponse, JSONResponse, RedirectResponse, Response
     from starlette.routing import Route

@@ -41,7 +41,8 @@ import numpy as np
 
 from kinencode.errors import InputError
 from kinencode.stimuli.mixed import signal_model, slope_model
-from kinencode.stimuli.psychometric import Link, fit_observers, mixed_model as population_model
+from kinencode.stimuli.psychometric import Link, fit_observers
+from kinencode.stimuli.psychometric import mixed_model as population_model
 from kinencode.stimuli.sdt import crossed_mean, d_prime, logistic_fit, observer_sdt, observer_slopes, rates
 
 __all__ = ["POOLED", "Response", "StimulusInfo", "continuum_answers", "d_prime", "logistic_fit", "method_matrices",

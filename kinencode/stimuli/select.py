@@ -10,10 +10,10 @@ from typing import Any
 import numpy as np
 
 from kinencode.alter.alteration import DELTA_POS, Alteration
-from kinencode.alter.registry import alter, available_methods
-from kinencode.model.bundle import Bundle
-from kinencode.errors import InputError
 from kinencode.alter.online import OnlineConfig
+from kinencode.alter.registry import alter, available_methods
+from kinencode.errors import InputError
+from kinencode.model.bundle import Bundle
 from kinencode.stimuli.rank import CLOSENESS, Row, contrast_sets, human_ranges, method_rows, rows_of, usable
 from kinencode.trials import Trial, TrialSet
 

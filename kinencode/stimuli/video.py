@@ -25,8 +25,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from kinencode import lab
-from kinencode.io.atomic import atomic_path
 from kinencode.errors import InputError
+from kinencode.io.atomic import atomic_path
 
 if TYPE_CHECKING:
     from kinencode.robots.registry import Robot

@@ -14,20 +14,27 @@ import numpy as np
 from tqdm.auto import tqdm
 
 import kinencode
-from kinencode.model.bundle import Bundle
-from kinencode.errors import InputError
 from kinencode.alter.alteration import Alteration, altered_trial, original_trial
+from kinencode.alter.online import OnlineConfig
+from kinencode.errors import InputError
 from kinencode.io.atomic import atomic_dir, sha256
 from kinencode.io.filenames import safe_names
-from kinencode.alter.online import OnlineConfig
-from kinencode.stimuli.video import VIEWS, Camera, camera_for, frame_count, render_video
+from kinencode.model.bundle import Bundle
+from kinencode.stimuli.continuum import (
+    WEIGHTED,
+    Level,
+    check_levels,
+    design_of,
+    level_alteration,
+    level_record,
+    levels_of,
+)
 from kinencode.stimuli.experiment import ExperimentConfig, jspsych_dir, write_experiment
 from kinencode.stimuli.motion import check_motion, write_motion
-from kinencode.stimuli.rank import check_methods, human_ranges, original_row, usable
 from kinencode.stimuli.orders import ORDER_RULE, OrderDesign
-from kinencode.stimuli.continuum import (WEIGHTED, Level, check_levels, design_of, level_alteration, level_record,
-                                         levels_of)
+from kinencode.stimuli.rank import check_methods, human_ranges, original_row, usable
 from kinencode.stimuli.select import PRACTICE_RULE, Clarity, best_methods, choose, practice_trials
+from kinencode.stimuli.video import VIEWS, Camera, camera_for, frame_count, render_video
 from kinencode.trials import Trial, TrialSet
 
 if TYPE_CHECKING:

@@ -13,8 +13,14 @@ import numpy as np
 
 from kinencode.model import plausibility
 from kinencode.synth import design
-from kinencode.synth.generator import (RECORDED_PROFILE_MEAN, RECORDED_PROFILE_SD, RECORDED_SMOOTHNESS,
-                                       RECORDED_STATISTICS, baseline_profile, study_statistics)
+from kinencode.synth.generator import (
+    RECORDED_PROFILE_MEAN,
+    RECORDED_PROFILE_SD,
+    RECORDED_SMOOTHNESS,
+    RECORDED_STATISTICS,
+    baseline_profile,
+    study_statistics,
+)
 from kinencode.trials import TrialSet
 
 __all__ = ["EMBEDDED_SEED", "JERK_TOLERANCE", "JUMP_TOLERANCE", "MEAN_TOLERANCE", "PROFILE_MEAN_TOLERANCE", "PROFILE_SD_FLOOR",

@@ -74,9 +74,9 @@ import scipy.signal
 import scipy.special
 
 from kinencode import lab, signals
-from kinencode.trials import Trial, TrialSet
 from kinencode.errors import InputError
 from kinencode.synth.design import class_of, feared_colour, keep_counts, label_of, participant_name, schedule
+from kinencode.trials import Trial, TrialSet
 
 __all__ = ["RECORDED_NET_DISPLACEMENT", "RECORDED_PROFILE_MEAN", "RECORDED_PROFILE_SD", "RECORDED_SMOOTHNESS", "RECORDED_STATISTICS", "SynthConfig", "baseline_profile",
            "make_study", "recording_noise", "study_statistics"]
