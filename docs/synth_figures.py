@@ -30,15 +30,15 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))  # the checks' helpers and bounds live with the tests
 
-from kinencode.io.tidy_csv import read_csv, write_csv  # noqa: E402
-from kinencode.synth import embedded  # noqa: E402
-from kinencode.synth import model as study_model  # noqa: E402
-from kinencode.synth.generator import (RECORDED_SMOOTHNESS, RECORDED_STATISTICS, make_study,  # noqa: E402
-                                       study_statistics)
-from kinencode_assets import DEFAULT_MODEL, DEFAULT_STUDY  # noqa: E402
 from synth_checks import frechet_distance, model_moments, moments, participant_split_accuracy  # noqa: E402
 from test_synth import SEPARABILITY  # noqa: E402
 from test_synth_model import FRECHET_BOUND, POWER_ACCURACY, ROUND_TRIP_ACCURACY  # noqa: E402
+
+from kinencode.io.tidy_csv import read_csv, write_csv  # noqa: E402
+from kinencode.synth import embedded  # noqa: E402
+from kinencode.synth import model as study_model  # noqa: E402
+from kinencode.synth.generator import RECORDED_SMOOTHNESS, RECORDED_STATISTICS, make_study, study_statistics  # noqa: E402
+from kinencode_assets import DEFAULT_MODEL, DEFAULT_STUDY  # noqa: E402
 
 SECTIONS = ("round_trip", "frechet", "cli", "separability", "coupling", "seeds", "noise")
 COUPLINGS = (0.5, 0.7, 0.8, 0.9, 0.95, 1.0)

@@ -78,8 +78,8 @@ def toy_encoder(toy_study):
 @pytest.fixture(scope="session")
 def toy_bundle(toy_study):
     """A real bundle (ε̂ + both tables) trained on the toy study, without the corrector or a stored ranking."""
-    from kinencode.model.train import train_bundle
     from kinencode.model.encoder import EncoderConfig
+    from kinencode.model.train import train_bundle
 
     bundle, _ = train_bundle(toy_study, encoder_config=EncoderConfig(repetitions=1, max_epochs=80, patience=10, seed=1),
                              progress=False, control=False, rank=False)

@@ -21,12 +21,11 @@ import warnings
 from collections.abc import Callable
 from pathlib import Path
 
+import c3d_vendors
 import h5py
 import numpy as np
 import pytest
 import scipy.io
-
-import c3d_vendors
 
 KINENCODE = Path(sys.executable).with_name("kinencode")
 TRIAL = "P006_T001"  # a trial of the embedded study

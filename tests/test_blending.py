@@ -9,9 +9,8 @@ import numpy as np
 import pytest
 
 from kinencode import signals
-
-from kinencode.model import blending, decision
 from kinencode.errors import InputError
+from kinencode.model import blending, decision
 
 
 def _sets(study, horizon=120):
@@ -219,8 +218,8 @@ def test_the_kernel_logits_lie_well_within_the_rounding_bound_of_the_literal_one
     """The margin that sends a pair to the literal algorithm rests on a bound of how far the kernel's logit and the
     literal forward pass of the blended signal can differ: on 200 pairs of the study the largest difference is
     orders of magnitude below it."""
-    from kinencode.model import table_kernel as wkernel
     from kinencode.defaults import load_bundle
+    from kinencode.model import table_kernel as wkernel
 
     bundle = load_bundle(None)
     enc, (ne, en) = bundle.encoder, bundle.sets(1)

@@ -12,6 +12,7 @@ import urllib.error
 import urllib.request
 
 import pytest
+from conftest import HANG_S
 
 from kinencode.bench.collect import answer_set, post_answers
 from kinencode.cli.main import collect, entrypoint
@@ -19,8 +20,6 @@ from kinencode.errors import InputError
 from kinencode.stimuli.collect import MAX_BODY, Collector
 from kinencode.stimuli.orders import OrderDesign, observer_order, order_seed
 from kinencode.stimuli.store import AnswerStore, set_sha256
-
-from conftest import HANG_S
 
 
 @pytest.fixture()

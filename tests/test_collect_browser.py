@@ -13,13 +13,12 @@ import sys
 from pathlib import Path
 
 import pytest
-
-from kinencode.cli.main import entrypoint
-from kinencode.stimuli.store import AnswerStore, set_sha256
-
 from browser import app_data, browser, free_port  # noqa: F401  (fixtures)
 from conftest import HANG_S, require
 from test_experiment_browser import PLAYING, expected_order
+
+from kinencode.cli.main import entrypoint
+from kinencode.stimuli.store import AnswerStore, set_sha256
 
 pytestmark = pytest.mark.browser
 

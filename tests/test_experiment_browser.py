@@ -8,12 +8,11 @@ import csv
 import json
 
 import pytest
+from browser import app_data, browser  # noqa: F401  (fixtures)
+from conftest import HANG_S, require
 
 from kinencode.cli.main import entrypoint
 from kinencode.stimuli.orders import OrderDesign, observer_order, order_seed
-
-from browser import app_data, browser  # noqa: F401  (fixtures)
-from conftest import HANG_S, require
 
 pytestmark = pytest.mark.browser
 

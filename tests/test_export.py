@@ -7,8 +7,8 @@ import hashlib
 import numpy as np
 
 from kinencode.alter.alteration import original_trial
-from kinencode.io.atomic import sha256
 from kinencode.io import read_csv, write_csv
+from kinencode.io.atomic import sha256
 
 
 def test_original_trial_keeps_the_samples_with_c_one_and_eps_so_far(toy_study, toy_encoder, tmp_path):

@@ -10,18 +10,18 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import c3d_vendors
 import numpy as np
 import pytest
+from conftest import SHARED_DATA, require
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from test_io_mat import _records, _write_v5, _write_v73
 
-import c3d_vendors
-from conftest import SHARED_DATA, require
 from kinencode import Trial, TrialSet, io
 from kinencode.errors import InputError
 from kinencode.io.c3d import write_c3d
 from kinencode.io.nexus import write_nexus
-from test_io_mat import _records, _write_v5, _write_v73
 
 VICON = SHARED_DATA / "vicon_box_reach.c3d"
 LIMIT_S = 10.0

@@ -10,10 +10,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from kinencode import lab
-from kinencode.errors import InputError
-
-from kinencode.robots import ik, registry as robots
 from kinencode.bench.ik import min_jerk_reach
+from kinencode.errors import InputError
+from kinencode.robots import ik
+from kinencode.robots import registry as robots
 
 NAMES = robots.robot_names()
 TOL = 1e-3
@@ -184,8 +184,8 @@ def test_every_trial_of_the_study_is_tracked(name, study_path):
 def test_every_online_altered_path_of_the_study_is_tracked(name, study_path):
     """The altered wrist paths (with and without the corrector) stay inside the arm's or avatar's reach."""
     from kinencode import io
-    from kinencode.defaults import load_bundle
     from kinencode.alter.registry import alter
+    from kinencode.defaults import load_bundle
 
     robot = robots.load_robot(name)
     bundle, study = load_bundle(None), io.read(study_path)

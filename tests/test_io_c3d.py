@@ -9,9 +9,11 @@ import time
 from pathlib import Path
 
 import c3d as c3d_pkg
+import c3d_vendors
 import ezc3d
 import numpy as np
 import pytest
+from conftest import HANG_S, SHARED_DATA, require
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -20,9 +22,6 @@ from kinencode.io import read
 from kinencode.io.c3d import read_c3d, read_c3d_analogs, write_c3d
 from kinencode.lab import START_POSITION
 from kinencode.trials import Trial, TrialSet
-
-import c3d_vendors
-from conftest import HANG_S, SHARED_DATA, require
 
 VICON = SHARED_DATA / "vicon_box_reach.c3d"
 

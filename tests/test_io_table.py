@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import c3d_vendors
 import numpy as np
 import pytest
 
@@ -18,8 +19,6 @@ from kinencode.defaults import load_study
 from kinencode.errors import InputError
 from kinencode.io import isolated, mocap
 from kinencode.trials import TrialSet
-
-import c3d_vendors
 
 RATE = 100.0
 

@@ -13,16 +13,15 @@ import sys
 import warnings
 from pathlib import Path
 
+import c3d_vendors
 import ezc3d
 import pytest
+from conftest import HANG_S, SHARED_DATA, require
 
 from kinencode import io
 from kinencode.defaults import load_study
 from kinencode.errors import InputError, InputWarning
 from kinencode.io.c3d import read_c3d
-
-import c3d_vendors
-from conftest import HANG_S, SHARED_DATA, require
 
 VICON = SHARED_DATA / "vicon_box_reach.c3d"
 WHOLE_FRAMES = 580  # the Vicon recording's header and POINT:FRAMES

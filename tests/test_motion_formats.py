@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import require
 
 from kinencode.errors import InputError
 from kinencode.robots.registry import load_robot
@@ -26,8 +27,6 @@ from kinencode.stimuli.arm import ARM_POINTS
 from kinencode.stimuli.bvh import bvh_angles, bvh_skeleton
 from kinencode.stimuli.gltf import GLTF_FROM_LAB
 from kinencode.stimuli.video import Camera
-
-from conftest import require
 
 ROOT = Path(__file__).resolve().parents[1]
 ASSETS = ROOT / "assets"

@@ -2,11 +2,10 @@
 
 import numpy as np
 import pytest
+from conftest import stream
 
 from kinencode.alter.methods import alter_online
 from kinencode.alter.online import OnlineAlterer, OnlineConfig
-
-from conftest import stream
 
 
 def test_the_stream_is_causal(toy_sets, toy_study):

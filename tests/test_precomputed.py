@@ -146,7 +146,8 @@ def test_the_embedded_bundles_stored_results_are_what_this_code_computes(monkeyp
     refresh them: `kinencode rank --bundle assets/bundle`."""
     import numpy as np
 
-    from kinencode.defaults import load_bundle as load_embedded, load_study
+    from kinencode.defaults import load_bundle as load_embedded
+    from kinencode.defaults import load_study
     from kinencode.stimuli.precomputed import menu_summaries
 
     bundle, study = load_embedded(), load_study()

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from kinencode import signals
-
 from kinencode.alter import retime
 from kinencode.alter.registry import alter
 from kinencode.errors import InputError

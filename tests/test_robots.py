@@ -9,7 +9,6 @@ import pinocchio as pin
 import pytest
 
 from kinencode import lab
-
 from kinencode.robots import registry as robots
 from kinencode.robots.ik import solve_trajectory
 

@@ -3,14 +3,13 @@ and a corrector trained for one e_des is never used for the other."""
 
 import numpy as np
 import pytest
+from conftest import stream
 
+from kinencode.alter.online import OnlineConfig
 from kinencode.alter.registry import alter, online_alterer
+from kinencode.alter.smooth import REST_CURVATURE, REST_STOP, SmoothAlterer, come_to_rest, min_jerk, rest_plan
 from kinencode.corrector import GAINS, CorrectorConfig, SmoothCorrectionEnv
 from kinencode.errors import InputError
-from kinencode.alter.online import OnlineConfig
-from kinencode.alter.smooth import REST_CURVATURE, REST_STOP, SmoothAlterer, come_to_rest, min_jerk, rest_plan
-
-from conftest import stream
 
 
 class _Scripted:
@@ -168,8 +167,8 @@ def test_a_bundle_trains_saves_and_loads_one_smooth_corrector_per_e_des(toy_stud
     import shutil
 
     from kinencode.model.bundle import load_bundle, save_bundle
-    from kinencode.model.train import train_bundle
     from kinencode.model.encoder import EncoderConfig
+    from kinencode.model.train import train_bundle
 
     cfg = CorrectorConfig(episodes=32, select_every=16, n_envs=16, learning_starts=64, batch_size=64)
     bundle, _ = train_bundle(toy_study, encoder_config=EncoderConfig(repetitions=1, max_epochs=40, patience=5, seed=1),

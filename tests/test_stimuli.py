@@ -16,15 +16,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import require
 
 from kinencode import stimuli
-from kinencode.io.atomic import sha256
 from kinencode.alter.online import OnlineConfig
+from kinencode.io.atomic import sha256
 from kinencode.stimuli import export_stimuli, rank_trials, write
-from kinencode.stimuli.rank import contrast_sets, ranking
 from kinencode.stimuli.orders import ORDER_RULE
-
-from conftest import require
+from kinencode.stimuli.rank import contrast_sets, ranking
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
 
@@ -37,8 +36,8 @@ def pair():
         bundle_path = Path(os.environ.get("KINENCODE_TEST_BUNDLE", "/nonexistent"))
         require(study_path.is_file() and (bundle_path / "manifest.json").is_file(),
                 "the embedded bundle (assets/bundle) is absent and no KINENCODE_TEST_STUDY/_BUNDLE dev pair is set")
-    from kinencode.model.bundle import load_bundle
     from kinencode.io import read
+    from kinencode.model.bundle import load_bundle
 
     return load_bundle(bundle_path), read(study_path)
 

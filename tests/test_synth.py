@@ -8,14 +8,27 @@ import pytest
 import torch
 
 from kinencode import signals
-
-from kinencode.model.encoder import EncoderConfig, train_encoder
 from kinencode.io.tidy_csv import read_csv, write_csv
+from kinencode.model.encoder import EncoderConfig, train_encoder
 from kinencode.synth import embedded
-from kinencode.synth.embedded import (JERK_TOLERANCE, JUMP_TOLERANCE, MEAN_TOLERANCE, PROFILE_MEAN_TOLERANCE,
-                                      PROFILE_SD_FLOOR, PROFILE_SD_TOLERANCE, SD_TOLERANCE)
-from kinencode.synth.generator import (RECORDED_PROFILE_MEAN, RECORDED_PROFILE_SD, RECORDED_SMOOTHNESS,
-                                       RECORDED_STATISTICS, baseline_profile, make_study, study_statistics)
+from kinencode.synth.embedded import (
+    JERK_TOLERANCE,
+    JUMP_TOLERANCE,
+    MEAN_TOLERANCE,
+    PROFILE_MEAN_TOLERANCE,
+    PROFILE_SD_FLOOR,
+    PROFILE_SD_TOLERANCE,
+    SD_TOLERANCE,
+)
+from kinencode.synth.generator import (
+    RECORDED_PROFILE_MEAN,
+    RECORDED_PROFILE_SD,
+    RECORDED_SMOOTHNESS,
+    RECORDED_STATISTICS,
+    baseline_profile,
+    make_study,
+    study_statistics,
+)
 from kinencode_assets import DEFAULT_STUDY
 
 # docs/method.md §5, the original recordings: (mean, sd) over trials per class.

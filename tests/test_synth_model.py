@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from synth_checks import frechet_distance, model_moments, moments, participant_split_accuracy
 
 from kinencode.errors import InputError
 from kinencode.io.tidy_csv import read_csv, write_csv
@@ -13,7 +14,6 @@ from kinencode.synth import model as study_model
 from kinencode.synth.embedded import EMBEDDED_SEED, deviations, first_seed
 from kinencode.synth.generator import make_study
 from kinencode_assets import DEFAULT_MODEL, DEFAULT_STUDY
-from synth_checks import frechet_distance, model_moments, moments, participant_split_accuracy
 
 # docs/synth.md: the figures these tests state.
 ROUND_TRIP_ACCURACY = 0.60  # participant-split discriminator, a study against a study sampled from its fit
