@@ -15,8 +15,11 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+FIGURE = Path(__file__).with_suffix(".png")
+"""Where the figure goes by default: beside this script."""
 
-def main(bench_json: Path, out: Path = Path(__file__).with_suffix(".png")) -> None:
+
+def main(bench_json: Path, out: Path = FIGURE) -> None:
     data = json.loads(Path(bench_json).read_text())
     records = data["records"] if isinstance(data, dict) else data
     sizes = sorted((r for r in records if r["name"].startswith("scale.tables_") and not r["detail"].get("shard")),

@@ -21,8 +21,11 @@ from kinencode.io.tidy_csv import read_csv  # noqa: E402
 from kinencode.synth.generator import RECORDED_PROFILE_MEAN, RECORDED_PROFILE_SD, baseline_profile  # noqa: E402
 from kinencode_assets import DEFAULT_STUDY  # noqa: E402
 
+FIGURE = Path(__file__).with_suffix(".png")
+"""Where the figure goes by default: beside this script."""
 
-def main(study: Path = DEFAULT_STUDY, out: Path = Path(__file__).with_suffix(".png")) -> None:
+
+def main(study: Path = DEFAULT_STUDY, out: Path = FIGURE) -> None:
     mean, sd = baseline_profile(read_csv(study))
     points = np.arange(1, len(mean) + 1)
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), sharex=True, constrained_layout=True)

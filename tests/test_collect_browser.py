@@ -78,7 +78,7 @@ class Observer:
         self.page.get_by_text("moving dots").wait_for(timeout=1000 * HANG_S)
         self.page.keyboard.press("ArrowRight")
         self.page.keyboard.press("ArrowRight")
-        for k in range(n_practice):
+        for _ in range(n_practice):
             self.answer(practice=True)
         self.page.get_by_text("The experiment starts now").wait_for(timeout=1000 * HANG_S)
         self.page.keyboard.press(" ")

@@ -6,6 +6,7 @@ import csv
 
 import numpy as np
 import pytest
+from conftest import require
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -19,8 +20,6 @@ NAMES = robots.robot_names()
 TOL = 1e-3
 MAX_STEP = 0.1
 """Largest joint step between 100 Hz frames on a reach [rad]: 0.1 rad per 10 ms, i.e. under 10 rad/s."""
-
-from conftest import require
 
 try:
     import kinencode_assets

@@ -359,7 +359,7 @@ def test_the_batched_fit_is_scipys_maximum_likelihood_observer_by_observer():
         fits = P.fit_observers(LEVELS, yes, n, link=link)
         start = P._start(LEVELS, yes, n)
         for o in range(len(yes)):
-            def nll(th, o=o):
+            def nll(th, o=o, yes=yes, n=n, link=link):
                 f, g = P._nll_grad(th[None], LEVELS, yes[o:o + 1], n[o:o + 1], link)
                 return float(f[0]), g[0]
 
@@ -397,13 +397,14 @@ def test_a_continuum_simulated_then_read_from_the_command_line_reports_pse_slope
     assert "continuum: PSE" in capsys.readouterr().out
 
 
-def test_readout_refuses_levels_below_two_or_other_than_the_sets(tmp_path):
+def test_readout_refuses_levels_below_two_or_other_than_the_sets(tmp_path, capsys):
     folder = _continuum_set(tmp_path / "set", n_trials=2)
     for levels, message in (("1", "at least 2"), ("5", "has 7 levels")):
         with pytest.raises(SystemExit) as e:
             entrypoint(["readout", "--stimuli", str(folder), "--simulate", "--levels", levels,
                         "--out", str(tmp_path / "s.csv")])
         assert e.value.code == 2
+        assert message in capsys.readouterr().err
         assert not (tmp_path / "s.csv").exists()
     with pytest.raises(InputError, match="not a continuum"):
         from kinencode.stimuli.simulate import PsychometricObservers, simulate_continuum

@@ -165,7 +165,7 @@ class GoalAlterer:
     def push(self, v_h: np.ndarray) -> np.ndarray:
         """Take the human velocity sample at t [m/s]; return the altered one [m/s] and advance t."""
         v_h = np.asarray(v_h, np.float64).reshape(3)
-        t, dT = self.t, self.config.delta_t
+        t = self.t
         k = t - self.ramp_start
         c = ramp(self.c_from, self.c_to, k, self._ramp_len)
         gain = ramp(self.g_from, self.g_to, k, self._ramp_len)

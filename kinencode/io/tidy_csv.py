@@ -152,7 +152,8 @@ def read_csv(path: str | Path, *, dt: float | None = None) -> TrialSet:
     for trial_id, trows in rows.items():
         tlines = lines[trial_id]
 
-        def column(name: str) -> np.ndarray:
+        def column(name: str, trows: list[list[str]] = trows, tlines: list[int] = tlines,
+                   trial_id: str = trial_id) -> np.ndarray:
             out = _number_column(trows, at[name])
             if out is not None:
                 return out

@@ -70,9 +70,10 @@ class _Study:
         listed = ["experiment/index.html", *self.manifest.get("files", {})]
         self.files = {rel: folder / rel for rel in listed
                       if rel.startswith(("experiment/", "video/")) and (folder / rel).is_file()}
+        # A cache of this study's own (a method's lru_cache would keep every study alive in a class-wide cache).
+        self.places = functools.lru_cache(maxsize=4096)(self._places)
 
-    @functools.lru_cache(maxsize=4096)
-    def places(self, observer: str) -> dict[str, int]:
+    def _places(self, observer: str) -> dict[str, int]:
         """stimulus → its order_index in the observer's order."""
         return {self.by_index[(p.display_index, p.trial_index, p.version_index)]: p.order_index
                 for p in observer_order(self.design, observer)}

@@ -294,8 +294,8 @@ def readout(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], *, 
         d, c = d_prime(hs.sum(), ns.sum(), fs.sum(), nn.sum())
         db, cb = d_prime(w @ hs, w @ ns, w @ fs, w @ nn)
         do, co = d_prime(hs, ns, fs, nn)
-        mean_d = crossed_mean(sub, lambda m: observer_sdt(m, signal)[0])
-        mean_c = crossed_mean(sub, lambda m: observer_sdt(m, signal)[1])
+        mean_d = crossed_mean(sub, lambda m, signal=signal: observer_sdt(m, signal)[0])
+        mean_c = crossed_mean(sub, lambda m, signal=signal: observer_sdt(m, signal)[1])
         listed = [{"observer": observers[k], "hit_rate": float(h), "false_alarm_rate": float(f), "d_prime": float(dd),
                    "criterion": float(cc), "n": int(m)}
                   for k, h, f, dd, cc, m in zip(members, rates(hs, ns), rates(fs, nn), do, co, ns + nn)]
