@@ -69,7 +69,8 @@ def main(goals: Literal["oracle", "learned"] = "oracle", e_des: tuple[int, ...] 
         print(f"e_des = {e}, goals = {goals}" + (f" (k = {k}{', by target' if by_target else ''}; goal error median "
               f"{rep['goal_error']['median_mm']:.1f} mm, within 20 mm {rep['goal_error']['within_20mm']:.3f})"
               if goals == "learned" else ""))
-        print(f"  {'method':<36}{'usable':>8}{'encodes':>9}{'ends':>7}{'plausible':>11}{'final mm':>10}{'n':>5}  failed checks")
+        print(f"  {'method':<36}{'usable':>8}{'encodes':>9}{'ends':>7}{'plausible':>11}{'final mm':>10}{'n':>5}  "
+              "failed checks")
         for name, m in rep.items():
             if name in ("settings", "goal_error") or not m.get("n"):
                 continue

@@ -64,7 +64,8 @@ def judge_by_weight(bundle, study, trials, recorded: list[np.ndarray], floor: li
     print(f"| the method's own (mean c {np.mean([k.c for k in own]):.2f}) | "
           f"{judge.discriminability([_cut(k.velocity) for k in own], recorded, dt=study.dt):.3f} | "
           f"{np.mean([k.n_usable > 0 for k in own]):.3f} |")
-    print(f"| the floor (recorded, the test participants') | {judge.discriminability(floor, recorded, dt=study.dt):.3f} "
+    print("| the floor (recorded, the test participants') | "
+          f"{judge.discriminability(floor, recorded, dt=study.dt):.3f} "
           f"| — |")
 
 

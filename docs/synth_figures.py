@@ -265,7 +265,8 @@ def main(only: list[str]) -> None:
     runs = {"round_trip": lambda: round_trip(shared), "frechet": lambda: frechet(shared, study), "cli": cli,
             "separability": lambda: separability(study), "coupling": lambda: coupling(shared),
             "seeds": lambda: seeds(shared), "noise": lambda: noise(shared)}
-    print(f"<!-- PYTHONPATH=. python docs/synth_figures.py{' --only ' + ' '.join(only) if only != list(SECTIONS) else ''} -->")
+    print("<!-- PYTHONPATH=. python "
+          f"docs/synth_figures.py{' --only ' + ' '.join(only) if only != list(SECTIONS) else ''} -->")
     for name in only:
         start = time.perf_counter()
         lines = runs[name]()

@@ -146,7 +146,8 @@ def check_assumption_1(candidates: np.ndarray, tau: int, *, ids: list[str] | Non
     names = ids if ids is not None else [str(i) for i in range(len(candidates))]
     dup_row = heads[first[np.argmax(counts > 1)]]
     pair = np.flatnonzero(np.all(heads == dup_row, axis=1))[:2]
-    raise AssumptionError(f"Assumption 1 fails: signals {names[pair[0]]}, {names[pair[1]]} share their first {tau} samples")
+    raise AssumptionError(f"Assumption 1 fails: signals {names[pair[0]]}, {names[pair[1]]} share their first {tau} "
+                          "samples")
 
 
 def resample(

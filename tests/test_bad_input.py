@@ -74,7 +74,8 @@ def _csv_cases() -> list[Case]:
     cases = [
         ("empty", "s.csv", b"", r"s\.csv: empty file"),
         ("header_only", "s.csv", HEADER, r"s\.csv: no samples"),
-        ("no_position_nor_velocity", "s.csv", "trial,participant,label,t,q\na,P,1,0,1\n", r"s\.csv: needs x,y,z .*vx,vy,vz"),
+        ("no_position_nor_velocity", "s.csv", "trial,participant,label,t,q\na,P,1,0,1\n", r"s\.csv: needs x,y,z "
+                                                                                          r".*vx,vy,vz"),
         ("no_time_column", "s.csv", "trial,x,y,z\na,0,0,0\n", r"s\.csv: missing column\(s\) t\b"),
         ("word_for_a_number", "s.csv", HEADER + _tidy(2) + "a,P,1,0.02,0,oops,0\n",
          r"s\.csv: trial a, line 4: column y is not a number: 'oops'"),
@@ -91,7 +92,8 @@ def _csv_cases() -> list[Case]:
         ("semicolons", "s.csv", HEADER.replace(",", ";") + _tidy(3).replace(",", ";"), r"s\.csv: .*separated by ';'"),
         ("utf16", "s.csv", (HEADER + _tidy(3)).encode("utf-16"), r"s\.csv: the file is UTF-16 text"),
         ("short_row", "s.csv", HEADER + _tidy(2) + "a,P,1,0.02,0\n", r"s\.csv: line 4 has fewer cells than the header"),
-        ("long_row", "s.csv", HEADER + _tidy(2) + "a,P,1,0.02,0,0,0,9\n", r"s\.csv: line 4 has more cells than the header"),
+        ("long_row", "s.csv", HEADER + _tidy(2) + "a,P,1,0.02,0,0,0,9\n", r"s\.csv: line 4 has more cells than the "
+                                                                          r"header"),
         ("truncated_gz", "s.csv.gz", long_gz[: len(long_gz) // 2], r"s\.csv\.gz: .*truncated"),
         ("gz_that_is_not_gzip", "s.csv.gz", HEADER + _tidy(3), r"s\.csv\.gz: not a readable gzip file"),
         ("unknown_input_format", "s.txt", HEADER + _tidy(3), r"s\.txt: unknown format '\.txt'"),
@@ -162,11 +164,14 @@ def _c3d_cases() -> list[Case]:
     return [
         Case("c3d", "empty", _convert_file("e.c3d", b""), r"e\.c3d: not a readable C3D file: the file is empty"),
         Case("c3d", "random_bytes", _convert_built(_c3d_random(False)), r"noise\.c3d: not a readable C3D file"),
-        Case("c3d", "random_bytes_with_signature", _convert_built(_c3d_random(True)), r"noise\.c3d: not a readable C3D file"),
-        Case("c3d", "truncated_in_header", _convert_built(_c3d_cut(300)), r"cut\.c3d: .*shorter than the 512-byte header"),
+        Case("c3d", "random_bytes_with_signature", _convert_built(_c3d_random(True)), r"noise\.c3d: not a readable C3D "
+                                                                                      r"file"),
+        Case("c3d", "truncated_in_header", _convert_built(_c3d_cut(300)), r"cut\.c3d: .*shorter than the 512-byte "
+                                                                          r"header"),
         # ezc3d loops on this one: its process is stopped after READ_TIMEOUT_S.
         Case("c3d", "truncated_in_parameters", _convert_built(_c3d_cut(700)), r"cut\.c3d: not a readable C3D file"),
-        Case("c3d", "truncated_in_parameters_later", _convert_built(_c3d_cut(1200)), r"cut\.c3d: not a readable C3D file"),
+        Case("c3d", "truncated_in_parameters_later", _convert_built(_c3d_cut(1200)), r"cut\.c3d: not a readable C3D "
+                                                                                     r"file"),
         Case("c3d", "truncated_at_the_data", _convert_built(_c3d_cut(1536), "--marker", "r.wrist"),
              r"cut\.c3d: not a readable C3D file"),
         Case("c3d", "truncated_after_two_frames", _convert_built(_c3d_cut(1536 + 2 * 64), "--marker", "r.wrist"),
@@ -342,8 +347,10 @@ def _cli_cases() -> list[Case]:
              r"--c must be in \[0, 1\], got 1\.5"),
         Case("cli", "c_below_0", _alter("--method", "offline_exact", "--trial", TRIAL, "--c=-0.1"),
              r"--c must be in \[0, 1\], got -0\.1"),
-        Case("cli", "t0_zero", _alter("--trial", TRIAL, "--t0", "0"), r"--t0 and --delta-t must be at least 1 sample, got --t0 0,"),
-        Case("cli", "t0_negative", _alter("--trial", TRIAL, "--t0=-3"), r"--t0 and --delta-t must be at least 1 sample, got --t0 -3"),
+        Case("cli", "t0_zero", _alter("--trial", TRIAL, "--t0", "0"), r"--t0 and --delta-t must be at least 1 sample, "
+                                                                      r"got --t0 0,"),
+        Case("cli", "t0_negative", _alter("--trial", TRIAL, "--t0=-3"), r"--t0 and --delta-t must be at least 1 "
+                                                                        r"sample, got --t0 -3"),
         Case("cli", "delta_t_zero", _alter("--trial", TRIAL, "--delta-t", "0"), r"got --t0 10, --delta-t 0"),
         Case("cli", "unknown_output_type", _alter("--trial", TRIAL, out="out.txt"), r"out\.txt: cannot write '\.txt'"),
         Case("cli", "unknown_output_type_convert", lambda d: (["convert", _study(d, 2, (0, 1)).as_posix(),

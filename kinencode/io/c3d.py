@@ -45,11 +45,13 @@ def _cheap_checks(path: Path) -> None:
     if size == 0:
         raise InputError(f"{path}: not a readable C3D file: the file is empty")
     if size < _BLOCK:
-        raise InputError(f"{path}: not a readable C3D file: {size} bytes, shorter than the 512-byte header (truncated?)")
+        raise InputError(f"{path}: not a readable C3D file: {size} bytes, shorter than the 512-byte header "
+                         "(truncated?)")
     with path.open("rb") as f:
         head = f.read(2)
     if head[1] != 0x50:
-        raise InputError(f"{path}: not a readable C3D file: bad header signature (byte 2 is {head[1]:#04x}, expected 0x50)")
+        raise InputError(f"{path}: not a readable C3D file: bad header signature (byte 2 is {head[1]:#04x}, expected "
+                         "0x50)")
 
 
 def _load(path: Path, *, with_analogs: bool = False, timeout: float | None = None) -> dict[str, Any]:
@@ -210,7 +212,8 @@ def write_c3d(
         ex = (extras or {}).get(t.id, {})
         for k, v in ex.items():
             if np.shape(v) != (t.n_samples,):
-                raise InputError(f"{path}: trial {t.id}: extra {k!r} has shape {np.shape(v)}, expected ({t.n_samples},)")
+                raise InputError(f"{path}: trial {t.id}: extra {k!r} has shape {np.shape(v)}, expected "
+                                 f"({t.n_samples},)")
             if len(k.strip()) == 0 or len(k) > 255:
                 raise InputError(f"{path}: trial {t.id}: extra name {k!r} is not a valid channel label")
     scale = 1.0 / mocap.TO_METRES[units.strip().lower()]

@@ -104,8 +104,8 @@ class _ReaderProcess:
                 raise InputError(f"{path}: not a readable {what} file: {library} crashed reading it "
                                  f"({_describe_exit(status)})") from None
             self._stop()
-            raise InputError(f"{path}: not a readable {what} file: {library} did not finish reading it in {timeout:g} s "
-                             "(a corrupt or truncated file?)")
+            raise InputError(f"{path}: not a readable {what} file: {library} did not finish reading it in "
+                             f"{timeout:g} s (a corrupt or truncated file?)")
 
     def close(self) -> None:
         """Stop the process (at exit; the next read starts a new one)."""

@@ -194,7 +194,8 @@ def _trial(rec: dict[str, Any], pid: str, k: int, path: Path) -> tuple[int, dict
         condition = "CS+" if cond == 1.0 else "CS-"
     v = _numbers(rec["Vxyzf"])
     if v is None:
-        raise InputError(f"{path}: {where}: Vxyzf must be a T x 3 matrix of numbers, got a {type(rec['Vxyzf']).__name__}")
+        raise InputError(f"{path}: {where}: Vxyzf must be a T x 3 matrix of numbers, got a "
+                         f"{type(rec['Vxyzf']).__name__}")
     if v.ndim != 2 or v.shape[1] != 3 or v.shape[0] == 0:
         raise InputError(f"{path}: {where}: Vxyzf must be a non-empty T x 3 matrix, got shape {v.shape}")
     if not np.all(np.isfinite(v)):

@@ -178,7 +178,8 @@ def lookup_marker(labels: Sequence[str], name: str, source: str | Path) -> int:
         if len(short) == 1:
             return short[0]
         if len(short) > 1:
-            raise InputError(f"{source}: marker {name!r} is ambiguous, it matches {', '.join(clean[i] for i in short)}; "
+            raise InputError(f"{source}: marker {name!r} is ambiguous, it matches "
+                             f"{', '.join(clean[i] for i in short)}; "
                              "give the subject prefix")
     raise InputError(f"{source}: no marker {name!r}; the file has {len(clean)} labels: {', '.join(clean) or '(none)'}")
 
@@ -224,7 +225,8 @@ def fill_gaps(position: np.ndarray, max_gap: int, source: str | Path, marker: st
             short[a:b] = True
     if long_runs and strict:
         a, b = long_runs[0]
-        raise InputError(f"{source}: marker {marker} has a gap of {b - a} frames ({frame_offset + a}-{frame_offset + b - 1}), "
+        raise InputError(f"{source}: marker {marker} has a gap of {b - a} frames "
+                         f"({frame_offset + a}-{frame_offset + b - 1}), "
                          f"longer than max_gap={max_gap} (or at an end of the recording)")
     if short.any():
         if len(valid) >= 2:
@@ -376,7 +378,8 @@ def cut_by_events(labels: Sequence[str], frames: Sequence[int], events: tuple[st
             open_at = None
     if not pairs:
         have = ", ".join(sorted({lab.strip() for lab in labels})) or "(none)"
-        raise InputError(f"{source}: no {events[0]!r} ... {events[1]!r} event pair inside the recording; events: {have}")
+        raise InputError(f"{source}: no {events[0]!r} ... {events[1]!r} event pair inside the recording; events: "
+                         f"{have}")
     return pairs
 
 

@@ -53,7 +53,8 @@ def read_nexus(path: str | Path, options: mocap.MocapOptions | None = None, **ke
         raise InputError(f"{path}: no 'Trajectories' block (blocks found: "
                          f"{', '.join(r[0].strip() for r in rows if r and r[0].strip().lower() in _BLOCKS) or 'none'})")
     if len(rows) < start + 5:
-        raise InputError(f"{path}: the Trajectories block at line {start + 1} is truncated (needs rate, names, header, units)")
+        raise InputError(f"{path}: the Trajectories block at line {start + 1} is truncated (needs rate, names, header, "
+                         "units)")
     try:
         rate = float(rows[start + 1][0])
     except (ValueError, IndexError):
@@ -62,7 +63,8 @@ def read_nexus(path: str | Path, options: mocap.MocapOptions | None = None, **ke
         raise InputError(f"{path}: line {start + 2}: the rate must be a positive number of Hz, got {rate:g}")
     names_row, header, units_row = rows[start + 2], rows[start + 3], rows[start + 4]
     if len(header) < 2 or header[0].strip().lower() != "frame":
-        raise InputError(f"{path}: line {start + 4}: expected 'Frame,Sub Frame,X,Y,Z,...', got {','.join(header[:5])!r}")
+        raise InputError(f"{path}: line {start + 4}: expected 'Frame,Sub Frame,X,Y,Z,...', got "
+                         f"{','.join(header[:5])!r}")
     labels, cols = [], []
     for j in range(2, len(names_row)):
         if names_row[j].strip():
@@ -101,7 +103,8 @@ def read_nexus(path: str | Path, options: mocap.MocapOptions | None = None, **ke
                     raise InputError(f"{path}: line {lineno}: marker {labels[m]}: an infinite coordinate in {cells}")
     if n_frames > 1 and np.any(np.diff(frames) != 1):
         bad = int(np.flatnonzero(np.diff(frames) != 1)[0]) + 1
-        raise InputError(f"{path}: line {data_rows[bad][0]}: frame {frames[bad]} does not follow frame {frames[bad - 1]}")
+        raise InputError(f"{path}: line {data_rows[bad][0]}: frame {frames[bad]} does not follow frame "
+                         f"{frames[bad - 1]}")
     trials = mocap.trials_from_points(labels, points, unit, rate, path, o, stem=path.stem,
                                       frame_offset=int(frames[0]) - 1)
     return TrialSet(trials, name=path.stem)

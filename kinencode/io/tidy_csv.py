@@ -187,8 +187,8 @@ def read_csv(path: str | Path, *, dt: float | None = None) -> TrialSet:
             first = first_label.strip()
             changed = next((i for i, r in enumerate(trows) if r[label_at].strip() != first), None)
             if changed is not None:
-                raise InputError(f"{path}: trial {trial_id}, line {tlines[changed]}: the label changes within the trial "
-                                 f"({first_label!r}, then {trows[changed][label_at]!r})")
+                raise InputError(f"{path}: trial {trial_id}, line {tlines[changed]}: the label changes within "
+                                 f"the trial ({first_label!r}, then {trows[changed][label_at]!r})")
         participant = trows[0][participant_at] if participant_at is not None else ""
         pos = np.stack([column(c) for c in _POS], 1) if has_pos else None
         vel = np.stack([column(c) for c in _VEL], 1) if has_vel else None

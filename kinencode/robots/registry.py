@@ -263,7 +263,8 @@ def load_robot(name: str) -> Robot:
         raise FileNotFoundError(f"robot {name!r}: URDF {urdf} does not exist")
     missing = [str(p) for p in _mesh_files(urdf, package_dir) if not p.is_file()]
     if missing:
-        raise FileNotFoundError(f"robot {name!r}: {len(missing)} mesh file(s) of {urdf.name} missing, e.g. {missing[0]}")
+        raise FileNotFoundError(f"robot {name!r}: {len(missing)} mesh file(s) of {urdf.name} missing, e.g. "
+                                f"{missing[0]}")
     full, collision, visual = pin.buildModelsFromUrdf(str(urdf), package_dirs=[str(package_dir)])
 
     unknown = [j for j in spec.joints + tuple(j for j, _ in spec.locked) if not full.existJointName(j)]

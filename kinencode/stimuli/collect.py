@@ -53,7 +53,8 @@ class _Study:
         self.stimuli, self.manifest = read_set(folder)
         counter = self.manifest.get("counterbalancing") or {}
         if "n_versions" not in counter:
-            raise InputError(f"{folder}: a stimulus set of an older kinencode (no per-observer orders); export it again")
+            raise InputError(f"{folder}: a stimulus set of an older kinencode (no per-observer orders); export it "
+                             "again")
         self.design = OrderDesign(counter["n_trials"], counter["n_versions"], counter["n_displays"], counter["seed"])
         self.by_index: dict[tuple[int, int, int], str] = {}
         with (folder / "conditions.csv").open(newline="") as fh:

@@ -28,7 +28,8 @@ OBSERVER_ID = re.compile(r"[A-Za-z0-9_-]{1,64}")
 
 ORDER_RULE = ("per observer: Latin-square row r = observer_index mod k (observer_index: the number (at most 9 "
               "digits) ending the id, else FNV-1a of the id); in block b of a display, the trial with trial_index i "
-              "is shown in version (i + b + r) mod k (version_index); displays in display_index order, k blocks each; within a block a "
+              "is shown in version (i + b + r) mod k (version_index); displays in display_index order, k blocks each; "
+              "within a block a "
               "Fisher-Yates shuffle seeded by order_seed = FNV-1a('<set seed>:<observer>') "
               "(kinencode.stimuli.orders.observer_order)")
 """How orders are formed, as ``conditions.csv`` and the manifest state it."""

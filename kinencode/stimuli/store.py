@@ -82,7 +82,8 @@ class AnswerStore:
         if row is None:
             self._db.execute("INSERT INTO meta VALUES ('set_sha256', ?)", (set_id,))
         elif row[0] != set_id:
-            raise InputError(f"{self.path}: holds the answers to another stimulus set (manifest SHA-256 {row[0][:12]}…, "
+            raise InputError(f"{self.path}: holds the answers to another stimulus set (manifest SHA-256 "
+                             f"{row[0][:12]}…, "
                              f"this set's {set_id[:12]}…)")
 
     def close(self) -> None:

@@ -227,7 +227,8 @@ class SynthConfig:
         if not (self.start_threshold > 0 and self.end_threshold > 0):
             raise InputError("SynthConfig thresholds must be positive")
         if self.n_slow_fear > self.n_participants:
-            raise InputError(f"SynthConfig.n_slow_fear ({self.n_slow_fear}) exceeds n_participants ({self.n_participants})")
+            raise InputError(f"SynthConfig.n_slow_fear ({self.n_slow_fear}) exceeds n_participants "
+                             f"({self.n_participants})")
 
 
 # docs/method.md §5b: the original baseline recordings (261 trials) resampled to 20 points over each trial's own

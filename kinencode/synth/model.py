@@ -132,7 +132,8 @@ def _fit(study: TrialSet, n_components: int, n_points: int, source: str) -> Stud
     if len(unknown):
         t = study[int(unknown[0])]
         raise InputError(f"trial {t.id}: a study model needs phase/condition metadata (phase 'baseline', or condition "
-                         f"'CS+'/'CS-'), got phase {t.metadata.get('phase')!r}, condition {t.metadata.get('condition')!r}")
+                         f"'CS+'/'CS-'), got phase {t.metadata.get('phase')!r}, condition "
+                         f"{t.metadata.get('condition')!r}")
     x = features(study, n_points)
     net = np.stack([t.position[-1] - t.position[0] for t in study])
     people = study.participants
@@ -501,7 +502,8 @@ def load(path: str | Path, *, fingerprint: str | None = None) -> StudyModel:
         raise InputError(f"{path}: no format_version: not a kinencode study model (a model in the shared layout "
                          f"is read with kinencode.synth.model.read_layout)")
     if int(a["format_version"]) != FORMAT_VERSION:
-        raise InputError(f"{path}: study model format {int(a['format_version'])}, this kinencode reads {FORMAT_VERSION}")
+        raise InputError(f"{path}: study model format {int(a['format_version'])}, this kinencode reads "
+                         f"{FORMAT_VERSION}")
     if "checksum" not in a or str(a["checksum"]) != _checksum(a):
         raise InputError(f"{path}: the study model's checksum does not match its arrays (a damaged file)")
     model = _from_arrays(a, path, dt=float(a["dt"]), coupling=float(a["coupling"]), fingerprint=str(a["fingerprint"]),
