@@ -96,7 +96,8 @@ def main(method: str = "offline_retimed", e_des: Literal[0, 1] = 1, by_weight: b
     for name, cols in _groups().items():
         rest = [c for c in every if c not in cols]
         a, f = judge.separability(x_alt[:, cols], x_rec[:, cols]), judge.separability(x_floor[:, cols], x_rec[:, cols])
-        wa, wf = judge.separability(x_alt[:, rest], x_rec[:, rest]), judge.separability(x_floor[:, rest], x_rec[:, rest])
+        wa, wf = judge.separability(x_alt[:, rest], x_rec[:, rest]), judge.separability(x_floor[:, rest],
+                                                                                        x_rec[:, rest])
         print(f"| {name} | {a:.3f} | {f:.3f} | {a - f:+.3f} | {wa:.3f} | {wf:.3f} |", flush=True)
     print(f"\n| summary figure | recorded mean | `{method}` mean (z) | floor mean (z) |")
     print("|---|---|---|---|")

@@ -201,7 +201,8 @@ def coupling(shared: study_model.StudyModel) -> list[str]:
     out = [f"The embedded seed's study ({embedded.EMBEDDED_SEED}, 11 participants) sampled with each coupling ρ "
            f"(`dataclasses.replace(model, coupling=ρ)`; the shared file does not state one, `DEFAULT_COUPLING` = "
            f"{study_model.DEFAULT_COUPLING}), and the paper's classifier protocol on it, as above (mean over 5 "
-           "repetitions):", "", "| ρ | " + " | ".join(f"{c} ({lo:.2f}–{hi:.2f})" for c, (lo, hi) in SEPARABILITY.items())
+           "repetitions):", "", "| ρ | " + " | ".join(
+               f"{c} ({lo:.2f}–{hi:.2f})" for c, (lo, hi) in SEPARABILITY.items())
            + " |", "|---|" + "---|" * len(SEPARABILITY)]
     for rho in COUPLINGS:
         study = study_model.sample(dataclasses.replace(shared, coupling=rho), seed=embedded.EMBEDDED_SEED)

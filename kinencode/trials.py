@@ -54,13 +54,15 @@ class Trial:
             raise InputError(f"trial {self.id}: sampling time must be positive, got {self.dt}")
 
     @classmethod
-    def from_position(cls, id: str, participant: str, label: int | None, dt: float, position: np.ndarray, **metadata: Any) -> Trial:
+    def from_position(cls, id: str, participant: str, label: int | None, dt: float, position: np.ndarray,
+                      **metadata: Any) -> Trial:
         """A trial from positions [m]; velocities follow by eq. (1)."""
         p = np.asarray(position, dtype=np.float64)
         return cls(id, participant, label, dt, p, signals.differentiate(p, dt), metadata)
 
     @classmethod
-    def from_velocity(cls, id: str, participant: str, label: int | None, dt: float, velocity: np.ndarray, p0: Sequence[float] = (0.0, 0.0, 0.0), **metadata: Any) -> Trial:
+    def from_velocity(cls, id: str, participant: str, label: int | None, dt: float, velocity: np.ndarray,
+                      p0: Sequence[float] = (0.0, 0.0, 0.0), **metadata: Any) -> Trial:
         """A trial from velocities [m/s]; positions integrated by eq. (1) from ``p0`` [m]."""
         v = np.asarray(velocity, dtype=np.float64)
         return cls(id, participant, label, dt, signals.integrate(v, np.asarray(p0, np.float64), dt), v, metadata)
@@ -104,11 +106,14 @@ def _cs(t: Trial) -> str:
 CONTRASTS: dict[str, Contrast] = {
     c.name: c
     for c in (
-        Contrast("cs+_vs_baseline", lambda t: _phase(t) != "baseline" and _cs(t) == "CS+", lambda t: _phase(t) == "baseline",
+        Contrast("cs+_vs_baseline", lambda t: _phase(t) != "baseline" and _cs(t) == "CS+",
+                 lambda t: _phase(t) == "baseline",
                  "the paper's contrast: CS+ (feared cube) trials against all baseline trials"),
-        Contrast("cs+_vs_cs-", lambda t: _phase(t) != "baseline" and _cs(t) == "CS+", lambda t: _phase(t) != "baseline" and _cs(t) == "CS-",
+        Contrast("cs+_vs_cs-", lambda t: _phase(t) != "baseline" and _cs(t) == "CS+",
+                 lambda t: _phase(t) != "baseline" and _cs(t) == "CS-",
                  "the threat alone: CS+ against CS- trials of the same phases"),
-        Contrast("cs-_vs_baseline", lambda t: _phase(t) != "baseline" and _cs(t) == "CS-", lambda t: _phase(t) == "baseline",
+        Contrast("cs-_vs_baseline", lambda t: _phase(t) != "baseline" and _cs(t) == "CS-",
+                 lambda t: _phase(t) == "baseline",
                  "the control: CS- against baseline, i.e. the phase (practice) without the threat"),
     )
 }

@@ -41,7 +41,8 @@ def _markers_around(wrist: np.ndarray, n_markers: int, seed: int) -> np.ndarray:
     return wrist[None] + rng.uniform(-300, 300, size=(n_markers, 1, 3))
 
 
-def _write_ezc3d(path: Path, labels: list[str], points_mm: np.ndarray, rate: float, *, analogs: np.ndarray | None = None,
+def _write_ezc3d(path: Path, labels: list[str], points_mm: np.ndarray, rate: float, *,
+                 analogs: np.ndarray | None = None,
                  analog_rate: float | None = None, units: str = "mm", descriptions: list[str] | None = None) -> Path:
     c = ezc3d.c3d()
     if descriptions is not None:

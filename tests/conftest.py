@@ -71,7 +71,8 @@ def toy_study() -> TrialSet:
 def toy_encoder(toy_study):
     from kinencode.model.encoder import EncoderConfig, train_encoder
 
-    enc, report = train_encoder(toy_study, EncoderConfig(repetitions=1, max_epochs=80, patience=10, seed=1), progress=False)
+    enc, report = train_encoder(toy_study, EncoderConfig(repetitions=1, max_epochs=80, patience=10, seed=1),
+                                progress=False)
     return enc
 
 

@@ -79,8 +79,10 @@ def _csv_cases() -> list[Case]:
         ("no_time_column", "s.csv", "trial,x,y,z\na,0,0,0\n", r"s\.csv: missing column\(s\) t\b"),
         ("word_for_a_number", "s.csv", HEADER + _tidy(2) + "a,P,1,0.02,0,oops,0\n",
          r"s\.csv: trial a, line 4: column y is not a number: 'oops'"),
-        ("nan", "s.csv", HEADER + _tidy(2) + "a,P,1,0.02,0,nan,0\n", r"s\.csv: trial a, line 4: column y is not finite"),
-        ("inf", "s.csv", HEADER + _tidy(2) + "a,P,1,0.02,inf,0,0\n", r"s\.csv: trial a, line 4: column x is not finite"),
+        ("nan", "s.csv", HEADER + _tidy(2) + "a,P,1,0.02,0,nan,0\n",
+         r"s\.csv: trial a, line 4: column y is not finite"),
+        ("inf", "s.csv", HEADER + _tidy(2) + "a,P,1,0.02,inf,0,0\n",
+         r"s\.csv: trial a, line 4: column x is not finite"),
         ("time_backwards", "s.csv", HEADER + _tidy(3) + "a,P,1,0.01,0,0.5,0\n",
          r"s\.csv: trial a, line 5: time does not increase"),
         ("label_2", "s.csv", HEADER + _tidy(3, "b", "2"), r"s\.csv: trial b, line 2: label '2' is not 0, 1 or empty"),
@@ -300,7 +302,8 @@ def _bundle_cases() -> list[Case]:
         Case("bundle", "unknown_format_version", _bundle(lambda b: _rewrite_manifest(b, format_version=99)),
              r"bundle: bundle format version 99"),
         Case("bundle", "a_file_for_the_folder", _bundle_elsewhere(_a_file), r"bundle\.csv: not a kinencode bundle"),
-        Case("bundle", "missing_folder", _bundle_elsewhere(lambda d: d / "nowhere"), r"nowhere: not a kinencode bundle"),
+        Case("bundle", "missing_folder", _bundle_elsewhere(lambda d: d / "nowhere"),
+             r"nowhere: not a kinencode bundle"),
     ]
 
 
@@ -335,7 +338,8 @@ def _study(d: Path, n: int, labels: tuple[int, ...]) -> Path:
 
 def _train(n: int, labels: tuple[int, ...]) -> Callable[[Path], tuple[list[str], Path]]:
     def build(d: Path) -> tuple[list[str], Path]:
-        return ["train", "--data", str(_study(d, n, labels)), "--out", str(d / "bundle"), "--no-corrector"], d / "bundle"
+        return ["train", "--data", str(_study(d, n, labels)), "--out", str(d / "bundle"),
+                "--no-corrector"], d / "bundle"
 
     return build
 

@@ -80,7 +80,8 @@ def _transform(t: Trial) -> tuple[np.ndarray, np.ndarray]:
 
 @needs_vicon
 def test_real_recording_in_the_lab_frame():
-    # Vicon's frame: the reach runs along -x/-y and rises in z. The default lab frame turns it to +y from START_POSITION.
+    # Vicon's frame: the reach runs along -x/-y and rises in z. The default lab frame turns it to +y
+    # from START_POSITION.
     raw, lab = read_c3d(VICON, frame="file")[0], read_c3d(VICON)[0]
     assert raw.metadata["frame"] == "file" and "lab_rotation" not in raw.metadata
     assert lab.metadata["frame"] == "lab" and lab.metadata["up"] == "z"
@@ -228,7 +229,8 @@ def test_a_file_ezc3d_loops_on_times_out_and_the_next_read_works(tmp_path):
     p = tmp_path / "loops.c3d"
     p.write_bytes(bytes(b))
     start = time.perf_counter()
-    with pytest.raises(InputError, match=r"loops\.c3d: not a readable C3D file: ezc3d did not finish reading it in 2 s"):
+    with pytest.raises(InputError,
+                       match=r"loops\.c3d: not a readable C3D file: ezc3d did not finish reading it in 2 s"):
         read_c3d(p, timeout=2.0)  # the message says the timeout stopped it
     assert time.perf_counter() - start < HANG_S  # only a hang gets here
     assert read_c3d(VICON).ids == ["vicon_box_reach"]
@@ -298,7 +300,8 @@ def test_isolation_is_cheap_per_file(tmp_path):
 def test_round_trip_ezc3d_and_c3d_package(tmp_path):
     t = _reach(first_frame=12)
     n = t.n_samples
-    extras = {t.id: {"c": np.linspace(1, 0.3, n), "eps": np.linspace(0, 1, n), "alpha_x": (np.arange(n) % 2).astype(float)}}
+    extras = {t.id: {"c": np.linspace(1, 0.3, n), "eps": np.linspace(0, 1, n),
+                     "alpha_x": (np.arange(n) % 2).astype(float)}}
     out = write_c3d(TrialSet([t]), tmp_path / "rt.c3d", extras=extras)
     assert out == tmp_path / "rt.c3d" and not list(tmp_path.glob(".*"))
     back = read_c3d(out, segment=False)[0]

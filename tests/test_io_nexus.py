@@ -36,7 +36,8 @@ def write_export(path: Path, markers: dict[str, np.ndarray], *, rate: float = 10
             g = (gaps or {}).get(name)
             cells += ["", "", ""] if g is not None and g.start <= i < g.stop else [repr(float(x)) for x in p[i]]
         lines.append(f"{first_frame + i},0," + ",".join(cells))
-    lines += ["", "Model Outputs", "100", ",,Daphnee:LAngle,,", "Frame,Sub Frame,X,Y,Z", ",,deg,deg,deg", "1,0,1,2,3", ""]
+    lines += ["", "Model Outputs", "100", ",,Daphnee:LAngle,,", "Frame,Sub Frame,X,Y,Z", ",,deg,deg,deg", "1,0,1,2,3",
+              ""]
     path.write_text("\n".join(lines) + "\n")
     return path
 
@@ -45,7 +46,8 @@ def write_export(path: Path, markers: dict[str, np.ndarray], *, rate: float = 10
 def export(tmp_path):
     wrist = _path_mm()
     elbow = wrist + [0.0, -250.0, 80.0]
-    return write_export(tmp_path / "session1.csv", {"Daphnee:WRIST": wrist, "Daphnee:ELB": elbow}, first_frame=101), wrist
+    return write_export(tmp_path / "session1.csv", {"Daphnee:WRIST": wrist, "Daphnee:ELB": elbow},
+                        first_frame=101), wrist
 
 
 def test_read_whole_and_segmented(export):
@@ -145,7 +147,8 @@ def test_byte_order_mark_export_converts_on_the_command_line(tmp_path):
     p = tmp_path / "bom.csv"
     p.write_bytes(b"\xef\xbb\xbf" + text[text.index("Trajectories"):].encode())
     out = tmp_path / "out.csv"
-    r = subprocess.run([str(Path(sys.executable).with_name("kinencode")), "convert", str(p), str(out), "--marker", "WRIST"],
+    r = subprocess.run([str(Path(sys.executable).with_name("kinencode")), "convert", str(p), str(out), "--marker",
+                        "WRIST"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert read(out)[0].participant == "Daphnee"

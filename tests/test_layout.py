@@ -294,7 +294,8 @@ def test_the_library_imports_each_name_from_the_module_that_defines_it(path):
             if f"kinencode.{n}" not in MODULES]
     if any(m == "kinencode" and not names for m, names, _ in _imports(path)):
         used += [(n.attr, n.lineno) for n in ast.walk(tree) if isinstance(n, ast.Attribute)
-                 and isinstance(n.value, ast.Name) and n.value.id == "kinencode" and f"kinencode.{n.attr}" not in MODULES]
+                 and isinstance(n.value, ast.Name) and n.value.id == "kinencode"
+                 and f"kinencode.{n.attr}" not in MODULES]
     bad = [(n, line) for n, line in used if n not in defined]
     assert not bad, f"{path.relative_to(ROOT)} takes re-exported names from kinencode: {bad}"
 

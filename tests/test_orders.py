@@ -23,7 +23,8 @@ def test_two_observers_orders_differ_and_each_is_reproduced_from_its_id():
     assert sorted(_stimuli(a)) == sorted(_stimuli(b)), "the same stimuli, each once"
     # Same Latin-square row (1 and 4, mod 3), other ids: the blocks hold the same versions, in other orders.
     c, d = observer_order(DESIGN, "S01"), observer_order(DESIGN, "S04")
-    assert {(p.block, p.trial_index, p.version_index) for p in c} == {(p.block, p.trial_index, p.version_index) for p in d}
+    assert ({(p.block, p.trial_index, p.version_index) for p in c}
+            == {(p.block, p.trial_index, p.version_index) for p in d})
     assert _stimuli(c) != _stimuli(d)
 
 
@@ -40,7 +41,8 @@ def test_every_block_holds_each_trial_once_and_every_trial_is_shown_in_every_ver
         assert sorted(p.trial_index for p in ps) == list(range(n)) and {p.display_index for p in ps} == {(b - 1) // k}
     for d in range(DESIGN.n_displays):
         for i in range(n):
-            assert sorted(p.version_index for p in order if p.trial_index == i and p.display_index == d) == list(range(k))
+            versions = sorted(p.version_index for p in order if p.trial_index == i and p.display_index == d)
+            assert versions == list(range(k))
     # The blocks come in order: the normal display first, then each display control.
     assert [p.block for p in order] == sorted(p.block for p in order)
 

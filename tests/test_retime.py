@@ -34,7 +34,8 @@ def test_retiming_keeps_eps_and_scales_the_displacement(embedded, factor):
     after = np.array([bundle.encoder.predict(m[None])[0] for m in moved])
     assert np.max(np.abs(after - before)) < 5e-4  # the README's claim
     assert all(abs(len(m) - factor * n) <= 1 for m, n in zip(moved, lengths))
-    ratio = np.array([np.linalg.norm(m.sum(0)) / np.linalg.norm(v[i, : lengths[i]].sum(0)) for i, m in enumerate(moved)])
+    ratio = np.array([np.linalg.norm(m.sum(0)) / np.linalg.norm(v[i, : lengths[i]].sum(0))
+                      for i, m in enumerate(moved)])
     assert np.all(np.abs(ratio / factor - 1.0) < 0.02), (ratio.min(), ratio.max())
 
 

@@ -94,7 +94,8 @@ def test_avatar_is_upright_in_the_lab():
     avatar = robots.load_robot("avatar")
     full, data = avatar.full_model, avatar.full_model.createData()
     pin.framesForwardKinematics(full, data, avatar.q_full)
-    where = {n: avatar.base_to_lab(data.oMf[full.getFrameId(n)].translation) for n in ("middle_pelvis", "middle_head", "right_foot")}
+    where = {n: avatar.base_to_lab(data.oMf[full.getFrameId(n)].translation)
+             for n in ("middle_pelvis", "middle_head", "right_foot")}
     assert where["middle_head"][2] > where["middle_pelvis"][2] + 0.3 > where["right_foot"][2] + 0.3
     assert where["middle_head"][2] > 0.3, "the head is well above the table top"
     assert where["middle_pelvis"][1] < lab.START_POSITION[1], "the person sits behind the start"

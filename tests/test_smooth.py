@@ -79,7 +79,8 @@ def test_no_step_in_velocity_or_acceleration_at_the_switching_instants(toy_sets,
     ne, en, table = toy_sets
     worst_smooth, worst_paper, worst_human = 0.0, 0.0, 0.0
     for trial in toy_study.partition(1)[1][:10]:
-        smooth, a = stream(SmoothAlterer, toy_sets, trial.velocity, trial.n_samples, corrector=_Scripted([0.0, 1.0, 1.5, 0.5] * 10))
+        smooth, a = stream(SmoothAlterer, toy_sets, trial.velocity, trial.n_samples,
+                           corrector=_Scripted([0.0, 1.0, 1.5, 0.5] * 10))
         paper = OnlineAlterer(table, ne, en, dt=0.01)
         p = np.array([paper.push(x) for x in trial.velocity])
         switches = np.flatnonzero(np.diff(paper.c_history) != 0) + 1
@@ -206,7 +207,8 @@ def test_the_policys_state_of_one_stream_is_the_environments_state():
 
     rng = np.random.default_rng(0)
     h = 8
-    weights = [(rng.normal(size=(h, N_SMOOTH_STATE)), rng.normal(size=h)), (rng.normal(size=(h, h)), rng.normal(size=h)),
+    weights = [(rng.normal(size=(h, N_SMOOTH_STATE)), rng.normal(size=h)),
+               (rng.normal(size=(h, h)), rng.normal(size=h)),
                (rng.normal(size=(len(GAINS), h)), rng.normal(size=len(GAINS)))]
     cfg = CorrectorConfig()
     policy = SmoothPolicy(weights, k_s=150.0, position_scale=cfg.position_scale, error_scale=cfg.error_scale,
@@ -234,7 +236,8 @@ def test_the_compiled_step_decides_as_the_policys_numpy_forward_pass(toy_sets, t
 
     rng = np.random.default_rng(5)
     h = 32
-    weights = [(rng.normal(size=(h, N_SMOOTH_STATE)), rng.normal(size=h)), (rng.normal(size=(h, h)) / 4, rng.normal(size=h)),
+    weights = [(rng.normal(size=(h, N_SMOOTH_STATE)), rng.normal(size=h)),
+               (rng.normal(size=(h, h)) / 4, rng.normal(size=h)),
                (rng.normal(size=(len(GAINS), h)), rng.normal(size=len(GAINS)))]
     cfg = CorrectorConfig()
     policy = SmoothPolicy(weights, k_s=150.0, position_scale=cfg.position_scale, error_scale=cfg.error_scale,

@@ -410,7 +410,8 @@ def test_a_continuum_writes_every_level_of_every_trial_with_its_weight_eps_check
         assert c["eps"] == s["figures"]["eps_after"] and len(c["checks"]) == len(s["checks"]) > 0
         assert c["ends_on_object"] == (s["figures"]["final_distance"] <= 0.020)
         failed = [ch["name"] for ch in c["checks"] if not ch["passed"]]
-        assert c["fails"] == failed + ([] if c["ends_on_object"] else ["ends_on_object"]) and c["passes"] == (not c["fails"])
+        assert c["fails"] == failed + ([] if c["ends_on_object"] else ["ends_on_object"])
+        assert c["passes"] == (not c["fails"])
         assert float(rows[s["stimulus"]]["weight"]) == pytest.approx(s["weight"])
         assert (out / s["files"]["csv"]).is_file()
     for t in manifest["trials"]:

@@ -63,7 +63,8 @@ def test_the_mean_profile_has_the_recorded_shape(study):
     deviation = np.abs(mean - RECORDED_PROFILE_MEAN)
     for axis, name in enumerate("xyz"):
         worst = int(np.argmax(deviation[:, axis]))
-        assert deviation[worst, axis] <= PROFILE_MEAN_TOLERANCE, f"v_{name} at point {worst + 1}: {mean[worst, axis]:.3f}"
+        assert deviation[worst, axis] <= PROFILE_MEAN_TOLERANCE, (
+            f"v_{name} at point {worst + 1}: {mean[worst, axis]:.3f}")
     assert np.all(mean[:4, 0] > 0) and mean[-1, 0] > 0 and mean[9, 0] < 0
     assert int(np.argmax(mean[:, 2])) + 1 in (5, 6, 7) and np.all(mean[11:19, 2] < 0)
 
@@ -138,7 +139,8 @@ def test_the_old_generator_gives_the_same_bytes_for_the_same_seed(tmp_path):
 
 @pytest.mark.slow
 def test_separabilities_match_the_original(study):
-    # The paper's protocol as it is (about a minute on one thread): a faster early stopping drops CS+ vs CS- below range.
+    # The paper's protocol as it is (about a minute on one thread): a faster early stopping drops CS+ vs CS-
+    # below range.
     torch.set_num_threads(1)
     config = EncoderConfig()
     for contrast, (low, high) in SEPARABILITY.items():

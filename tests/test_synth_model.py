@@ -49,7 +49,8 @@ def refitted(large):
 
 def test_the_embedded_study_is_sampled_from_the_embedded_model(shared, embedded):
     again = study_model.sample(shared, seed=EMBEDDED_SEED)
-    assert [(t.id, t.participant, t.label, t.dt) for t in embedded] == [(t.id, t.participant, t.label, t.dt) for t in again]
+    assert ([(t.id, t.participant, t.label, t.dt) for t in embedded]
+            == [(t.id, t.participant, t.label, t.dt) for t in again])
     for a, b in zip(embedded, again):
         np.testing.assert_allclose(a.velocity, b.velocity, rtol=0, atol=1e-9, err_msg=a.id)
 

@@ -129,7 +129,8 @@ def altered_trial(a: Alteration, encoder: Encoder | None = None) -> tuple[Trial,
     return trial, extras
 
 
-def altered_trial_set(alterations: list[Alteration], encoder: Encoder | None = None) -> tuple[TrialSet, dict[str, dict[str, np.ndarray]]]:
+def altered_trial_set(alterations: list[Alteration],
+                      encoder: Encoder | None = None) -> tuple[TrialSet, dict[str, dict[str, np.ndarray]]]:
     """Several altered movements as one set, with their per-sample columns keyed by trial id."""
     pairs = [altered_trial(a, encoder) for a in alterations]
     return TrialSet([t for t, _ in pairs], name="altered"), {t.id: ex for t, ex in pairs}

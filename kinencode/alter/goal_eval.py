@@ -41,7 +41,8 @@ __all__ = ["SELECTED", "SELECTION_GRID", "SELECTION_PERCENTILES", "endpoint", "g
 SELECTION_PERCENTILES = (2.5, 97.5)
 """The training trials' ranges the reference choice holds retimed references against (as ``offline_retimed``)."""
 SELECTION_GRID = tuple(GoalConfig(tolerance=t, late_from=f, late_gain=g) for t in (0.010, 0.015, 0.020, 0.030)
-                       for f in (0.3, 0.5, 0.7) for g in (0.5, 1.0)) + tuple(GoalConfig(c_scale=s) for s in (0.8, 0.6)) + tuple(
+                       for f in (0.3, 0.5, 0.7) for g in (0.5, 1.0)) + tuple(
+                           GoalConfig(c_scale=s) for s in (0.8, 0.6)) + tuple(
                            GoalConfig(first_ramp=m) for m in (2, 3))
 """The settings :func:`select_on_training` compares (docs/goal.md)."""
 SELECTED = {1: GoalConfig(), 0: GoalConfig(c_scale=0.6)}
@@ -148,7 +149,8 @@ def select_on_training(bundle: Bundle, e_des: int = 1, *, grid: tuple[GoalConfig
     for cfg in tqdm(grid, desc="settings", disable=not progress):
         judged = [judge(run_goal(bundle, t, endpoint(t), e_des, goal_config=cfg, exclude=int(i)).velocity, t,
                         bundle.encoder, e_des, ranges) for i, t in zip(rows, trials)]
-        out.append((cfg, {k: float(np.mean([j[k] for j in judged])) for k in ("usable", "encodes", "ends", "plausible")}))
+        out.append((cfg,
+                    {k: float(np.mean([j[k] for j in judged])) for k in ("usable", "encodes", "ends", "plausible")}))
     order = sorted(range(len(out)), key=lambda i: (-out[i][1]["usable"], -out[i][0].c_scale, i))
     return [out[i] for i in order]
 

@@ -158,7 +158,8 @@ class OnlineAlterer:
         if t >= t0 and (t - t0) % dT == 0:
             self.c = float(self.table.c(self.nearest, self.reference))
             if self.corrector is not None:
-                self.alpha = np.asarray(self.corrector.act(t, self.p_h - self.p_start, self.p_a - self.p_start, v_h, v_a), np.float64)
+                self.alpha = np.asarray(
+                    self.corrector.act(t, self.p_h - self.p_start, self.p_a - self.p_start, v_h, v_a), np.float64)
 
     def finish(self, human_length: int | None = None) -> np.ndarray:
         """Emit the rest of the altered movement after the person stopped: up to H = max(len v_r, len v_h)."""

@@ -30,7 +30,8 @@ if TYPE_CHECKING:
     from kinencode.model.bundle import Bundle
     from kinencode.trials import Trial
 
-__all__ = ["CANDIDATES", "CANDIDATE_COUNTS", "best_index", "candidate_table", "RETIME_MAX", "RETIME_MIN", "Retimed", "duration_factor", "retime", "retimed"]
+__all__ = ["CANDIDATES", "CANDIDATE_COUNTS", "best_index", "candidate_table", "RETIME_MAX", "RETIME_MIN", "Retimed",
+           "duration_factor", "retime", "retimed"]
 
 CANDIDATES = 40
 """References tried per trial when the bundle chose no count (the largest of :data:`CANDIDATE_COUNTS`)."""

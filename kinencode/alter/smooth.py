@@ -53,7 +53,8 @@ the rest changed): 0
 gives 0.354 / 0.543 with 6 / 5 trials double-peaked, 0.5 gives 0.354 / 0.543 (5 / 3), 1.0 gives 0.354 / 0.543
 (3 / 2), 1.5 gives 0.333 / 0.571 (3 / 1); the rest that starts flat (before) 0.292 / 0.457."""
 
-__all__ = ["AIM_RADIUS", "L_MIN", "REST", "GainCorrector", "aim_correction", "remaining", "SmoothAlterer", "come_to_rest",
+__all__ = ["AIM_RADIUS", "L_MIN", "REST", "GainCorrector", "aim_correction", "remaining", "SmoothAlterer",
+           "come_to_rest",
            "min_jerk", "ramp", "REST_CURVATURE", "REST_STOP", "rest_plan", "rested_references", "resting"]
 
 

@@ -18,7 +18,8 @@ import numpy as np
 
 from kinencode._numba import compiled
 
-__all__ = ["ASK", "BEFORE", "C", "C_FROM", "C_TO", "DECIDED", "ETA_FROM", "ETA_TO", "G_FROM", "G_TO", "GAIN", "H0_CURVATURE", "H1_CURVATURE", "MOVING",
+__all__ = ["ASK", "BEFORE", "C", "C_FROM", "C_TO", "DECIDED", "ETA_FROM", "ETA_TO", "G_FROM", "G_TO", "GAIN",
+           "H0_CURVATURE", "H1_CURVATURE", "MOVING",
            "N_F", "N_N", "NEAREST", "PA", "PH", "PRED", "PSTART", "RAMP_START", "REF_LEN", "REFERENCE", "REST_LEN",
            "SINCE", "SLOPE", "STEP", "T", "step"]
 

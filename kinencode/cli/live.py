@@ -149,7 +149,8 @@ def live_replay(
     study = load_study(data, allow_truncated=allow_truncated)
     trials = [study.by_id(t) for t in trial] if trial else [t for t in study if t.label != 1][:5]
     values, dt = replay_signal(trials, kind, rest_s=rest)
-    print(f"kinencode live replay: {len(trials)} trial(s), {len(values)} samples at {1 / dt:g} Hz over {transport}", flush=True)
+    print(f"kinencode live replay: {len(trials)} trial(s), {len(values)} samples at {1 / dt:g} Hz over {transport}",
+          flush=True)
     try:
         n = replay(values, dt, transport=transport, unit=unit or ("mm" if transport == "tcp" else "m"), kind=kind,
                    name=stream, host=host, port=port, speed=speed, loop=loop)

@@ -46,7 +46,8 @@ class _ReaderProcess:
         req_r, req_w = os.pipe()
         ans_r, ans_w = os.pipe()
         try:
-            proc = subprocess.Popen([sys.executable, str(_WORKER), str(req_r), str(ans_w), str(os.getpid())], pass_fds=(req_r, ans_w),
+            proc = subprocess.Popen([sys.executable, str(_WORKER), str(req_r), str(ans_w), str(os.getpid())],
+                                    pass_fds=(req_r, ans_w),
                                     stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         except BaseException:
             for fd in (req_w, ans_r):

@@ -127,7 +127,8 @@ def check_frame(frame: str, up: str, source: str | Path) -> None:
         raise InputError(f"{source}: unknown up axis {up!r} (known: {', '.join(UP_AXES)})")
 
 
-def lab_transform(position_m: np.ndarray, up: str, source: str | Path, trial: str = "") -> tuple[np.ndarray, np.ndarray]:
+def lab_transform(position_m: np.ndarray, up: str, source: str | Path,
+                  trial: str = "") -> tuple[np.ndarray, np.ndarray]:
     """(R, o) moving a reach [m] into the lab frame, ``p_lab = R @ p + o`` (see the module doc); rigid, det R = +1.
 
     Rows of R are the lab's x, y, z axes in file coordinates. A reach whose horizontal start-to-end displacement is
@@ -251,7 +252,8 @@ def marker_positions(labels: Sequence[str], points: np.ndarray, marker: str | Se
     if not names:
         raise InputError(f"{source}: no marker name given")
     idx = [lookup_marker(labels, n, source) for n in names]
-    filled = [fill_gaps(points[i], max_gap, source, labels[i].strip(), frame_offset=frame_offset, strict=strict) for i in idx]
+    filled = [fill_gaps(points[i], max_gap, source, labels[i].strip(), frame_offset=frame_offset,
+                        strict=strict) for i in idx]
     pos = np.mean(filled, axis=0)
     shown = "+".join(split_label(labels[i])[1] for i in idx) if len(idx) > 1 else split_label(labels[idx[0]])[1]
     return pos, shown, idx

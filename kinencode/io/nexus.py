@@ -72,7 +72,8 @@ def read_nexus(path: str | Path, options: mocap.MocapOptions | None = None, **ke
             cols.append(j)
     if not labels:
         raise InputError(f"{path}: line {start + 3}: no marker names in the Trajectories block")
-    units = {units_row[j + k].strip() for j in cols for k in range(3) if j + k < len(units_row) and units_row[j + k].strip()}
+    units = {units_row[j + k].strip() for j in cols for k in range(3) if j + k < len(units_row)
+             and units_row[j + k].strip()}
     if len(units) > 1:
         raise InputError(f"{path}: line {start + 5}: mixed position units {sorted(units)}")
     unit = units.pop() if units else "mm"

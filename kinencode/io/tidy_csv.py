@@ -172,7 +172,8 @@ def read_csv(path: str | Path, *, dt: float | None = None) -> TrialSet:
             bad = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
             raise InputError(f"{path}: trial {trial_id}, line {tlines[bad]}: time does not increase")
         # The rate is what a lab sets (100 Hz); rounding it undoes the float noise of the written times.
-        trial_dt = dt if dt is not None else (1.0 / round(1.0 / float(np.median(np.diff(t))), 3) if len(t) > 1 else 0.01)
+        trial_dt = dt if dt is not None else (
+            1.0 / round(1.0 / float(np.median(np.diff(t))), 3) if len(t) > 1 else 0.01)
         meta: dict[str, Any] = {}
         for c in meta_cols:
             values = {r[at[c]] for r in trows}
@@ -206,7 +207,8 @@ def read_csv(path: str | Path, *, dt: float | None = None) -> TrialSet:
     return TrialSet(trials, name=path.name)
 
 
-def write_csv(trials: TrialSet | list[Trial], path: str | Path, *, extras: dict[str, dict[str, np.ndarray]] | None = None) -> Path:
+def write_csv(trials: TrialSet | list[Trial], path: str | Path, *,
+              extras: dict[str, dict[str, np.ndarray]] | None = None) -> Path:
     """Write trials as tidy CSV [m, m/s, s], atomically; ``extras[trial_id][column]`` adds per-sample columns."""
     trials = list(trials)
     if not trials:

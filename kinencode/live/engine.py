@@ -71,8 +71,8 @@ class LiveEngine:
         self._pending_final = False
         self._pending_sample: LiveSample | None = None
         self.last_eps = math.nan
-        # The first reach must not wait for the compiled step (kinencode.alter.smooth_step) to be loaded from its cache, or
-        # compiled on a fresh install (~5 s): an alterer of this very kind takes one sample now. A corrector the
+        # The first reach must not wait for the compiled step (kinencode.alter.smooth_step) to be loaded from its cache,
+        # or compiled on a fresh install (~5 s): an alterer of this very kind takes one sample now. A corrector the
         # bundle lacks for e_des is the InputError of registry.corrector_for, here, before any input.
         self._new_alterer(self._p_h).push(self._zero)
         self.new_stream()
@@ -286,7 +286,8 @@ class LiveEngine:
             off, off_v = self._offset()
             p, v = p + off, v + off_v
         reach = self._reach_id if flags & (REACH | TAIL) else -1
-        s = LiveSample(float(t), int(seq), np.array(p, np.float64), np.array(v, np.float64), float(c), float(eps), reach, flags)
+        s = LiveSample(float(t), int(seq), np.array(p, np.float64), np.array(v, np.float64), float(c), float(eps),
+                       reach, flags)
         self._last_out = s
         if flags & END and self._pending is not None:
             self._pending_sample = s

@@ -21,7 +21,8 @@ from kinencode.live.protocol import format_sample
 __all__ = ["replay", "replay_signal"]
 
 
-def replay_signal(trials: Sequence, kind: str = "position", *, rest_s: float = 1.0, return_s: float = 0.8) -> tuple[np.ndarray, float]:
+def replay_signal(trials: Sequence, kind: str = "position", *, rest_s: float = 1.0,
+                  return_s: float = 0.8) -> tuple[np.ndarray, float]:
     """The continuous signal a replay publishes: (N, 3) positions [m] or velocities [m/s], and dt [s]."""
     if not trials:
         raise InputError("no trials to replay")

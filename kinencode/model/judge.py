@@ -52,7 +52,8 @@ def features(velocities: list[np.ndarray], dt: float) -> np.ndarray:
             profiles.append(signals.resample(x[:, None], N_POINTS, kind="linear")[:, 0])
         f = {k: float(a[0]) for k, a in figures(v[None], np.array([n]), dt=dt).items()}
         path = float(np.linalg.norm(v, axis=1).sum() * dt)
-        rows.append(np.concatenate(profiles + [np.array([n * dt, f["peak_speed"], path, np.log(min(max(f["normalised_jerk"], 1.0), 1e6)),
+        rows.append(np.concatenate(profiles + [np.array([n * dt, f["peak_speed"], path,
+                                                         np.log(min(max(f["normalised_jerk"], 1.0), 1e6)),
                                                          f["velocity_jump"], f["acceleration_jump"]])])[None])
     return np.concatenate(rows)
 

@@ -100,7 +100,8 @@ class Scored:
     @classmethod
     def from_json(cls, record: dict[str, Any], velocities: list[np.ndarray]) -> Scored:
         """The record :meth:`to_json` wrote, with its velocities."""
-        arrays = {k: np.asarray(record[k], dtype=bool if k in ("ends", "plausible", "at_switch", "elsewhere") else float)
+        arrays = {k: np.asarray(record[k],
+                                dtype=bool if k in ("ends", "plausible", "at_switch", "elsewhere") else float)
                   for k in ("score", "ends", "plausible", "final_distance", "mean_c", "at_switch", "elsewhere")}
         return cls(record["method"], int(record["e_des"]), list(record["ids"]), list(record["participants"]),
                    list(record["references"]), failing=[tuple(f) for f in record["failing"]], velocities=velocities,

@@ -183,7 +183,8 @@ class StreamSolver:
             raise InputError(f"IK target {target.tolist()} is not finite")
         first = self.q is None
         q = np.clip(self.solver.robot.q_home, self.solver.lo, self.solver.hi) if first else self.q
-        q, err, _ = self.solver.solve(q, self.solver.robot.lab_to_base(target), self.first_iters if first else self.iters)
+        q, err, _ = self.solver.solve(q, self.solver.robot.lab_to_base(target),
+                                      self.first_iters if first else self.iters)
         self.q = q
         return q, err, err <= self.solver.tol
 

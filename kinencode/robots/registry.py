@@ -115,7 +115,8 @@ ROBOTS: dict[str, RobotSpec] = {
             joints=_RIGHT_ARM,
             ee_frame="right_hand",
             q_home=(0.48, -0.49, 0.26, 1.75, 0.0, 0.0, 0.0),
-            # Seated behind the table, pelvis 2 cm below the table top, leaning 30° forward; the left forearm rests on it.
+            # Seated behind the table, pelvis 2 cm below the table top, leaning 30° forward; the left forearm
+            # rests on it.
             lab_in_base=_base_in_lab((-0.09, -0.17, -0.02), _HUMAN_TO_LAB),
             locked=(
                 ("middle_lumbar_Z", 0.35), ("middle_thoracic_Z", 0.17), ("middle_cervical_Z", -0.3),

@@ -29,7 +29,8 @@ def rates(yes: np.ndarray, n: np.ndarray) -> np.ndarray:
     return (np.asarray(yes, float) + 0.5) / (np.asarray(n, float) + 1.0)
 
 
-def d_prime(hits: np.ndarray, n_signal: np.ndarray, fas: np.ndarray, n_noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def d_prime(hits: np.ndarray, n_signal: np.ndarray, fas: np.ndarray,
+            n_noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(d′, c) of counts, log-linear corrected: d′ = z(H) − z(F), c = −(z(H) + z(F)) / 2, element-wise."""
     zh, zf = ndtri(rates(hits, n_signal)), ndtri(rates(fas, n_noise))
     return zh - zf, -(zh + zf) / 2.0

@@ -347,7 +347,8 @@ def _chain(first: np.ndarray, rest: Iterator[np.ndarray]) -> Iterator[np.ndarray
     yield from rest
 
 
-def render_video(path: str | Path, *, positions: np.ndarray, dt: float, fps: float = 50.0, view: str | Camera = "observer",
+def render_video(path: str | Path, *, positions: np.ndarray, dt: float, fps: float = 50.0,
+                 view: str | Camera = "observer",
                  kind: str = "point-light", robot: Robot | None = None, q: np.ndarray | None = None,
                  scene: bool = True, size: tuple[int, int] = (640, 480), inverted: bool = False,
                  scramble: int | None = None) -> VideoInfo:

@@ -16,7 +16,8 @@ import numpy as np
 from kinencode import lab
 from kinencode.trials import Trial
 
-__all__ = ["CLASSES", "GROUP_OF_CLASS", "PER_PARTICIPANT", "class_of", "class_of_metadata", "feared_colour", "keep_counts",
+__all__ = ["CLASSES", "GROUP_OF_CLASS", "PER_PARTICIPANT", "class_of", "class_of_metadata", "feared_colour",
+           "keep_counts",
            "label_of", "participant_name", "schedule"]
 
 CLASSES = ("baseline", "CS+", "CS-")

@@ -23,7 +23,8 @@ from kinencode.synth.generator import (
 )
 from kinencode.trials import TrialSet
 
-__all__ = ["EMBEDDED_SEED", "JERK_TOLERANCE", "JUMP_TOLERANCE", "MEAN_TOLERANCE", "PROFILE_MEAN_TOLERANCE", "PROFILE_SD_FLOOR",
+__all__ = ["EMBEDDED_SEED", "JERK_TOLERANCE", "JUMP_TOLERANCE", "MEAN_TOLERANCE", "PROFILE_MEAN_TOLERANCE",
+           "PROFILE_SD_FLOOR",
            "PROFILE_SD_TOLERANCE", "SD_TOLERANCE", "deviations", "first_seed"]
 
 EMBEDDED_SEED = 10

@@ -37,7 +37,8 @@ from kinencode.synth import design
 from kinencode.synth.generator import RECORDED_NET_DISPLACEMENT, SynthConfig, recording_noise
 from kinencode.trials import Trial, TrialSet
 
-__all__ = ["DEFAULT_COUPLING", "END_SPEED_LIMIT", "FORMAT_VERSION", "GROUPS", "MIN_TRIALS", "NOISE_GAIN", "Endpoint", "GroupModel",
+__all__ = ["DEFAULT_COUPLING", "END_SPEED_LIMIT", "FORMAT_VERSION", "GROUPS", "MIN_TRIALS", "NOISE_GAIN", "Endpoint",
+           "GroupModel",
            "StudyModel", "draw", "features", "fit", "load", "participant_effects",
            "read_layout", "recorded_endpoints", "sample", "save"]
 
@@ -339,7 +340,8 @@ def _profile_to_samples(x: np.ndarray, n_points: int, n_samples: int) -> np.ndar
     return scipy.interpolate.CubicSpline(knots, profile, axis=0)(np.arange(n_samples))
 
 
-def sample(model: StudyModel, n_participants: int | None = None, trials_per_group: int | Mapping[str, int] | None = None,
+def sample(model: StudyModel, n_participants: int | None = None,
+           trials_per_group: int | Mapping[str, int] | None = None,
            seed: int = 0, *, noise_gain: float = NOISE_GAIN, matched: bool = True) -> TrialSet:
     """A study drawn from ``model``: the design of :mod:`kinencode.synth.design`, velocities [m/s], positions [m].
 
@@ -392,7 +394,8 @@ def _sample(model: StudyModel, n_participants: int | None, trials_per_group: int
         i, meta = rows[j]
         n = max(4, int(round(np.exp(xs[j, -1]) / model.dt)))
         velocity = _profile_to_samples(xs[j], model.n_points, n) + recording_noise(n, rng, gain=noise_gain)
-        # A recording starts where the speed first exceeds the start threshold and ends after it last exceeds the end one.
+        # A recording starts where the speed first exceeds the start threshold and ends after it last exceeds
+        # the end one.
         speed = np.linalg.norm(velocity, axis=1)
         moving = np.flatnonzero(speed > cfg.start_threshold)
         first = int(moving[0]) if len(moving) else 0
