@@ -1,4 +1,5 @@
-"""``compiled``: numba's ``njit`` as kinencode's kernels use it (:mod:`kinencode.model.table_kernel`, :mod:`kinencode.alter.smooth_step`).
+"""``compiled``: numba's ``njit`` as kinencode's kernels use it (:mod:`kinencode.model.table_kernel`,
+:mod:`kinencode.alter.smooth_step`).
 
 Compiled on first use and cached on disk (``cache=True``); where no cache directory is writable (a read-only
 install and home), numba refuses to cache at decoration time, and the function is compiled in memory once per

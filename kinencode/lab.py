@@ -1,4 +1,5 @@
-"""The lab's geometry in the lab frame (docs/design.md: z up, y forward, x lateral, origin on the table below the start).
+"""The lab's geometry in the lab frame (docs/design.md: z up, y forward, x lateral, origin on the table below the
+start).
 
 The reach-to-grasp of the original study: the wrist starts resting above the table and reaches one of two cubes,
 about 0.4 m forward (docs/method.md §5: net displacement -70, 384, 54 mm on average).

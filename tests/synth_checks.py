@@ -26,7 +26,8 @@ def profiles(trials: list[Trial], *, peak_scaled: bool = False) -> np.ndarray:
 
 def participant_split_accuracy(a: list[Trial], b: list[Trial], *, model: str = "logistic", peak_scaled: bool = False,
                                folds: int = 5, seed: int = 0) -> float:
-    """Balanced accuracy of telling ``a``'s trials from ``b``'s, cross-validated by participant (0.5: indistinguishable).
+    """Balanced accuracy of telling ``a``'s trials from ``b``'s, cross-validated by participant (0.5:
+    indistinguishable).
 
     A participant's trials in ``a`` and in ``b`` (by name) are held out together, so every test fold has unseen
     people on both sides.

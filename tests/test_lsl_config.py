@@ -1,4 +1,5 @@
-"""The LSL configuration file (issue 14, item 6): a private temporary file, never a fixed name, never a followed link."""
+"""The LSL configuration file (issue 14, item 6): a private temporary file, never a fixed name, never a followed
+link."""
 
 from __future__ import annotations
 

@@ -54,7 +54,8 @@ def test_the_readme_evaluation_table_is_evaluates_output(reports, e_des):
 
 
 CV_JSON = ROOT / "docs" / "results"
-"""Where the cross-validated reports live: ``cv_e1.json`` and ``cv_e0.json``, as `kinencode evaluate --cv` wrote them."""
+"""Where the cross-validated reports live: ``cv_e1.json`` and ``cv_e0.json``, as `kinencode evaluate --cv` wrote
+them."""
 
 
 def cv_report(e_des: int) -> dict:

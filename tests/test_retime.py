@@ -1,5 +1,5 @@
-"""offline_retimed (kinencode.alter.retime): retiming keeps ε̂ and scales the reach; the method's stimuli encode, end on the
-object and pass for a person's, keep more of the person than the paper's offline optimum, and are chosen without
+"""offline_retimed (kinencode.alter.retime): retiming keeps ε̂ and scales the reach; the method's stimuli encode, end
+on the object and pass for a person's, keep more of the person than the paper's offline optimum, and are chosen without
 looking at the trials they are judged on."""
 
 from __future__ import annotations

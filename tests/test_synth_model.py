@@ -1,4 +1,5 @@
-"""The study model (kinencode/synth/model.py): fit, sample, save/load, and how close its studies come (docs/synth.md)."""
+"""The study model (kinencode/synth/model.py): fit, sample, save/load, and how close its studies come
+(docs/synth.md)."""
 
 from __future__ import annotations
 

@@ -118,7 +118,8 @@ class Alteration:
 
 
 def altered_trial(a: Alteration, encoder: Encoder | None = None) -> tuple[Trial, dict[str, np.ndarray]]:
-    """The altered movement as a :class:`Trial` (label unknown) and its per-sample columns c, α and, with an encoder, ε̂(t)."""
+    """The altered movement as a :class:`Trial` (label unknown) and its per-sample columns c, α and, with an encoder,
+    ε̂(t)."""
     meta = dict(a.trial.metadata)
     meta.update(source_trial=a.trial.id, method=a.method, e_des=a.e_des, reference_trial=a.reference_id,
                 eps_altered=round(a.eps, 6), eps_original=round(a.eps_original, 6))

@@ -8,7 +8,8 @@ trivial baselines of the same run, and judges each output the same way (:func:`j
 * encodes: score(ε̂(v_a)) > 0.5, ε̂ on the whole altered movement (cut to its unpadded length);
 * ends: ‖p_a(end) − p_h(end)‖ ≤ δ_pos, the person's own end (not the goal);
 * plausible: every check of :func:`kinencode.model.plausibility.check` on v_a as a bare velocity, so the velocity and
-  acceleration jumps are taken at every sample, against the ranges ``evaluate`` judges with (the study's trials outside the test participants');
+  acceleration jumps are taken at every sample, against the ranges ``evaluate`` judges with (the study's trials outside
+  the test participants');
 * usable: all three at once.
 """
 
@@ -160,10 +161,10 @@ def goal_report(bundle: Bundle, study: TrialSet, e_des: int = 1, *, goal_config:
                 progress: bool = False) -> dict[str, Any]:
     """Usable, encodes, ends and plausible (:func:`judge`) over the held-out trials that do not encode e_des.
 
-    ``goal_config``: default :data:`SELECTED` for e_des. ``goals``: "oracle" (each trial's own endpoint) or "learned" (:func:`learned_goals` over the whole study in
-    trial order; trials without k earlier reaches are counted apart, under ``no_goal``, altered by
-    ``online_smooth_corrector`` when the bundle has it). Methods: ``goal`` (the scheme), ``goal_c0`` (the same with
-    c fixed at 0 and no correction: the retimed reference alone after T0), ``pure_reference``
+    ``goal_config``: default :data:`SELECTED` for e_des. ``goals``: "oracle" (each trial's own endpoint) or "learned"
+    (:func:`learned_goals` over the whole study in trial order; trials without k earlier reaches are counted apart,
+    under ``no_goal``, altered by ``online_smooth_corrector`` when the bundle has it). Methods: ``goal`` (the scheme),
+    ``goal_c0`` (the same with c fixed at 0 and no correction: the retimed reference alone after T0), ``pure_reference``
     (:func:`pure_reference`), and any method of :func:`kinencode.alter.registry.alter` named in ``compare``.
     """
     from tqdm.auto import tqdm

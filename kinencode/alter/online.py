@@ -39,7 +39,8 @@ class Corrector(Protocol):
     """A terminal-condition corrector: chooses α ∈ {0,1}³ from the stream's state (Sec. IV)."""
 
     def act(self, t: int, p_h: np.ndarray, p_a: np.ndarray, v_h: np.ndarray, v_a: np.ndarray) -> np.ndarray:
-        """α for samples t … t+ΔT−1, from positions p(t) [m] relative to the start and the last velocities v(t−1) [m/s]."""
+        """α for samples t … t+ΔT−1, from positions p(t) [m] relative to the start and the last velocities v(t−1)
+        [m/s]."""
         ...
 
 

@@ -1,9 +1,9 @@
 """The smooth stream's per-sample step, compiled (numba): :meth:`kinencode.alter.smooth.SmoothAlterer.push` in one call.
 
-The arithmetic is :mod:`kinencode.alter.smooth`'s, written out for one stream; :class:`kinencode.corrector.SmoothCorrectionEnv`
-replays the same arithmetic batched, and a test checks that both give the same output. A decision sample also runs
-the table, the predicted end and the corrector's 21→128→128→6 forward pass. Why compiled: docs/rationale.md,
-"smooth_step.py".
+The arithmetic is :mod:`kinencode.alter.smooth`'s, written out for one stream;
+:class:`kinencode.corrector.SmoothCorrectionEnv` replays the same arithmetic batched, and a test checks that both give
+the same output. A decision sample also runs the table, the predicted end and the corrector's 21→128→128→6 forward
+pass. Why compiled: docs/rationale.md, "smooth_step.py".
 
 The stream's state lives in two arrays the alterer owns, indexed by the constants below: ``f`` (floats) and ``n``
 (integers). A corrector that is not the trained policy (any :class:`kinencode.alter.smooth.GainCorrector`) is asked from

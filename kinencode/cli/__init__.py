@@ -1,4 +1,5 @@
-"""The ``kinencode`` command line: tyro subcommands over the library (:mod:`kinencode.cli.main`, :mod:`kinencode.cli.live`)."""
+"""The ``kinencode`` command line: tyro subcommands over the library (:mod:`kinencode.cli.main`,
+:mod:`kinencode.cli.live`)."""
 
 from kinencode.cli.main import COMMANDS, entrypoint
 

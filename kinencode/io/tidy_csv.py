@@ -1,4 +1,5 @@
-"""The tidy CSV interchange format (docs/design.md): one row per sample, SI units, trial metadata as constant columns."""
+"""The tidy CSV interchange format (docs/design.md): one row per sample, SI units, trial metadata as constant
+columns."""
 
 from __future__ import annotations
 

@@ -98,7 +98,8 @@ class LiveMonitor:
             self.version += 1
 
     def snapshot(self, which: str = "current") -> dict[str, Any]:
-        """Arrays of the latest ("current") or the last finished ("last") reach: t, human/altered position, c, eps, flags."""
+        """Arrays of the latest ("current") or the last finished ("last") reach: t, human/altered position, c, eps,
+        flags."""
         with self._lock:
             rows = list(self._current) if which == "current" else list(self._last)
             version = self.version

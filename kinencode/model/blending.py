@@ -13,9 +13,9 @@ The w̃ table holds that c for every pair (v_ne ∈ D_¬e, v_r ∈ D_e), as an i
 resampling and the classifier's first layer are affine, so wherever the blend's duration does not depend on c (the
 longer of the two movements, for every 0 < c < 1) the first layer's output is ``c·z(v_h) + (1−c)·z(v_r)``. The
 first-layer rows are computed once per signal and per duration it is actually blended over (the lengths of its
-longer partners, and its own if a partner is not longer). A compiled kernel (:mod:`kinencode.model.table_kernel`, numba, on
-every core) then takes each pair in one pass: the head over all of C from each hidden unit's breakpoint in c, and the
-rule from the top of C down, in logit space. The ends of the grid (c = 0 and c = 1, where the duration is the
+longer partners, and its own if a partner is not longer). A compiled kernel (:mod:`kinencode.model.table_kernel`,
+numba, on every core) then takes each pair in one pass: the head over all of C from each hidden unit's breakpoint in
+c, and the rule from the top of C down, in logit space. The ends of the grid (c = 0 and c = 1, where the duration is the
 reference's or the human's own) are the pure signals' scores.
 
 The table equals Algorithm 1 run literally (:func:`literal_table`), not just nearly: the two compute the same exact
@@ -380,7 +380,8 @@ def _last_samples(v: np.ndarray, lengths: np.ndarray) -> np.ndarray:
 
 def literal_table(encoder: Encoder, not_encoding: np.ndarray, encoding: np.ndarray, *, e_des: int = 1,
                   grid: np.ndarray = C_GRID, threshold: float = 0.9) -> np.ndarray:
-    """Algorithm 1 run literally, the baseline for tests and benchmarks: pair by pair, c from 1 down, one call per step."""
+    """Algorithm 1 run literally, the baseline for tests and benchmarks: pair by pair, c from 1 down, one call per
+    step."""
     out = np.empty((len(not_encoding), len(encoding)), dtype=np.uint8)
     for i, v_ne in enumerate(not_encoding):
         for j, v_r in enumerate(encoding):

@@ -32,8 +32,9 @@ each level's weight, ε̂, checks and ends-on-object in the manifest (failing le
 The automatic choice (no trials named) is :data:`SELECTION_RULE`: only clear stimuli are shown (:class:`Clarity`:
 a control's ε̂ < 0.1, an altered one's ε̂ > 0.9, plausible and still ending on the object, final distance ≤ δ_pos;
 fewer than n such trials is an error naming the thresholds that excluded the rest), held-out trials before trained
-ones, then the closest to the person's own movement, at most ⌈n / participants⌉ per participant; the manifest's ``selection`` records the rule,
-how the methods were chosen and each chosen trial's figures (c, dist, final distance, held out).
+ones, then the closest to the person's own movement, at most ⌈n / participants⌉ per participant; the manifest's
+``selection`` records the rule, how the methods were chosen and each chosen trial's figures (c, dist, final
+distance, held out).
 
 Orders (:mod:`kinencode.stimuli.orders`): each observer gets an order of their own, from the observer id and
 ``seed``: a Latin square over k = 1 + len(methods) versions (original first, then the methods in the order given),

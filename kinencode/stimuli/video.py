@@ -119,7 +119,8 @@ class _Canvas:
         self.img = np.zeros((camera.height, camera.width, 3), np.uint8) if background is None else background.copy()
 
     def discs(self, px: np.ndarray, radius: float, colour: tuple[float, float, float]) -> None:
-        """Soft discs of ``radius`` [px] at pixel centres (K, 2), colour in [0, 1]; NaN centres (behind the camera) skipped."""
+        """Soft discs of ``radius`` [px] at pixel centres (K, 2), colour in [0, 1]; NaN centres (behind the camera)
+        skipped."""
         px = px[np.isfinite(px).all(axis=1)]
         if not len(px):
             return

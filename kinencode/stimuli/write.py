@@ -150,8 +150,8 @@ def export_stimuli(bundle: Bundle, study: TrialSet, out: str | Path, *, trial_id
             (smallest dist(v_h, v_a)), spread over participants.
         n: How many trials when none are named.
         methods: Alteration methods per trial; the original is always added as the control. None or empty: the
-            best available: of :data:`kinencode.stimuli.select.BEST_CANDIDATES` the one giving the most usable stimuli (see
-            :func:`best_methods`).
+            best available: of :data:`kinencode.stimuli.select.BEST_CANDIDATES` the one giving the most usable stimuli
+            (see :func:`best_methods`).
         e_des: 1 adds the information, 0 removes it.
         robot: Robot or avatar of :mod:`kinencode.robots.registry` for the joint trajectory (and the "robot" video).
         video: "point-light" (white wrist dot on black), "robot" (stick figure from FK of the IK joints) or "none".

@@ -36,11 +36,11 @@ was calibrated against; the §5b targets are :data:`RECORDED_PROFILE_MEAN`, :dat
 * The grasp point is the cube centre raised by ``grasp_height`` and moved back by ``grasp_setback``; laterally the
   wrist ends a fraction ``target_x_gain`` of the way from the two cubes' midline to the cube's centre.
 * Participant level (drawn once per participant): log-duration offset (sd ``duration_between_sd``), lift height
-  (gamma distributed, mean ``lift_mean``, sd ``lift_between_sd``), session drift, grasp offset (sd ``endpoint_between_sd``
-  per axis), peak location (sd ``peak_between_sd``), practice rate (mean ``practice_mean``, sd ``practice_sd``)
-  and fear effect. Trial level: log-duration (sd ``duration_within_sd``), lift (sd ``lift_within_sd``) and its
-  timing (log-sd ``lift_skew_within_sd`` of the rise/fall ratio), outward drift and correction sizes, grasp point
-  (sd ``endpoint_within_sd``), peak location (sd ``peak_within_sd``), bell order (sd ``bell_order_within_sd``)
+  (gamma distributed, mean ``lift_mean``, sd ``lift_between_sd``), session drift, grasp offset (sd
+  ``endpoint_between_sd`` per axis), peak location (sd ``peak_between_sd``), practice rate (mean ``practice_mean``, sd
+  ``practice_sd``) and fear effect. Trial level: log-duration (sd ``duration_within_sd``), lift (sd ``lift_within_sd``)
+  and its timing (log-sd ``lift_skew_within_sd`` of the rise/fall ratio), outward drift and correction sizes, grasp
+  point (sd ``endpoint_within_sd``), peak location (sd ``peak_within_sd``), bell order (sd ``bell_order_within_sd``)
   and path deviation (sd ``path_noise_sd``).
 * Practice: the log-duration falls by ``practice · (1 − exp(−n / practice_tau))`` with the trial number ``n``, so
   conditioning trials are faster and shorter than baseline ones; with the same progress each participant's lift,
