@@ -83,7 +83,8 @@ def round_trip(shared: study_model.StudyModel) -> list[str]:
         cells = []
         for model, peak_scaled in DISCRIMINATORS:
             _log(f"round trip: {name.split(':')[0]}, {model}, peak scaled {peak_scaled}")
-            cells.append(f"{participant_split_accuracy(_baseline(a), _baseline(b), model=model, peak_scaled=peak_scaled):.3f}")
+            accuracy = participant_split_accuracy(_baseline(a), _baseline(b), model=model, peak_scaled=peak_scaled)
+            cells.append(f"{accuracy:.3f}")
         out.append(f"| {name} | {' | '.join(cells)} |")
     off = embedded.deviations(large)
     out += ["", f"The unselected 33-participant study (seed 10) against §5/§5b at the embedded study's tolerances "

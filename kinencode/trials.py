@@ -45,7 +45,8 @@ class Trial:
                 raise InputError(f"trial {self.id}: {name} is not finite at frame {frame}")
             object.__setattr__(self, name, arr)
         if self.position.shape != self.velocity.shape:
-            raise InputError(f"trial {self.id}: position {self.position.shape} and velocity {self.velocity.shape} differ")
+            raise InputError(f"trial {self.id}: position {self.position.shape} and velocity {self.velocity.shape} "
+                             "differ")
         if len(self.velocity) == 0:
             raise InputError(f"trial {self.id}: empty trial (no samples)")
         if self.label not in (0, 1, None):
@@ -149,7 +150,8 @@ class TrialSet(Sequence[Trial]):
 
     def __repr__(self) -> str:
         counts = {lab: int(np.sum(self.labels == lab)) for lab in (1, 0, -1)}
-        return f"TrialSet({self.name!r}, n={len(self)}, encodes={counts[1]}, does_not={counts[0]}, unknown={counts[-1]})"
+        return (f"TrialSet({self.name!r}, n={len(self)}, encodes={counts[1]}, does_not={counts[0]}, "
+                f"unknown={counts[-1]})")
 
     @property
     def dt(self) -> float:
@@ -230,7 +232,8 @@ class TrialSet(Sequence[Trial]):
             elif c.does_not(t):
                 kept.append(t.replace(label=0))
         if not kept:
-            raise InputError(f"{self.name or 'trial set'}: no trial matches contrast {c.name!r} (needs phase/condition metadata)")
+            raise InputError(f"{self.name or 'trial set'}: no trial matches contrast {c.name!r} "
+                             "(needs phase/condition metadata)")
         return TrialSet(kept, name=f"{self.name}:{c.name}")
 
     def contrast_of_labels(self) -> str:
@@ -262,7 +265,8 @@ class TrialSet(Sequence[Trial]):
         """(train, validation) with whole participants held out (at least one on each side)."""
         people = sorted(set(self.participants.tolist()))
         if len(people) < 2:
-            raise InputError(f"{self.name or 'trial set'}: a split by participant needs two participants, has {len(people)}")
+            raise InputError(f"{self.name or 'trial set'}: a split by participant needs two participants, "
+                             f"has {len(people)}")
         rng = np.random.default_rng(seed)
         n_val = int(np.clip(round(validation_fraction * len(people)), 1, len(people) - 1))
         held = set(rng.permutation(people)[:n_val].tolist())

@@ -93,7 +93,8 @@ def test_online_rows_are_checked_at_t0_and_at_every_change_of_c(pair):
 
 def _probe(path: Path) -> dict:
     out = subprocess.run(["ffprobe", "-v", "error", "-select_streams", "v:0", "-count_frames", "-show_entries",
-                          "stream=codec_name,pix_fmt,nb_read_frames,width,height,r_frame_rate", "-of", "json", str(path)],
+                          "stream=codec_name,pix_fmt,nb_read_frames,width,height,r_frame_rate", "-of", "json",
+                          str(path)],
                          check=True, capture_output=True, text=True).stdout
     audio = subprocess.run(["ffprobe", "-v", "error", "-select_streams", "a", "-show_entries", "stream=index",
                             "-of", "json", str(path)], check=True, capture_output=True, text=True).stdout

@@ -243,7 +243,8 @@ def write_c3d(
                 c.add_parameter("KINENCODE", "LABEL", [-1 if t.label is None else int(t.label)])
                 c.add_parameter("KINENCODE", "FRAME", ["file" if t.metadata.get("frame") == "file" else "lab"])
                 ff = t.metadata.get("first_frame", 0)
-                c["header"]["points"]["first_frame"] = int(ff) if _fits_uint16(ff) and int(ff) + t.n_samples < 65535 else 0
+                fits = _fits_uint16(ff) and int(ff) + t.n_samples < 65535
+                c["header"]["points"]["first_frame"] = int(ff) if fits else 0
                 try:
                     c.write(str(tmp))
                 except Exception as e:

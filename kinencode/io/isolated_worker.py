@@ -108,7 +108,8 @@ def c3d(path: str, shown: str, with_analogs: bool = False) -> dict[str, Any]:
     try:
         c = ezc3d.c3d(path)
     except Exception as e:  # ezc3d raises RuntimeError, OSError, ValueError, IndexError... on bad files
-        raise _Unreadable(f"{shown}: not a readable C3D file (ezc3d: {type(e).__name__}: {_one_line(str(e))})") from None
+        raise _Unreadable(f"{shown}: not a readable C3D file "
+                          f"(ezc3d: {type(e).__name__}: {_one_line(str(e))})") from None
     header = c["header"]
     record = {
         "header": {"points": dict(header["points"]), "analogs": dict(header["analogs"])},

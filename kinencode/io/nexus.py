@@ -58,7 +58,8 @@ def read_nexus(path: str | Path, options: mocap.MocapOptions | None = None, **ke
     try:
         rate = float(rows[start + 1][0])
     except (ValueError, IndexError):
-        raise InputError(f"{path}: line {start + 2}: expected the rate in Hz, got {','.join(rows[start + 1])!r}") from None
+        raise InputError(f"{path}: line {start + 2}: expected the rate in Hz, "
+                         f"got {','.join(rows[start + 1])!r}") from None
     if not (np.isfinite(rate) and rate > 0):
         raise InputError(f"{path}: line {start + 2}: the rate must be a positive number of Hz, got {rate:g}")
     names_row, header, units_row = rows[start + 2], rows[start + 3], rows[start + 4]

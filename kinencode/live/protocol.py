@@ -85,7 +85,8 @@ def format_sample(xyz, delta_t: float, *, c: float | None = None, eps: float | N
 
 def format_joints(q, delta_t: float, residual: float, seq: int) -> bytes:
     """One joint-stream line: the posture [rad], the IK residual [m] and the input sequence number."""
-    return (f"J={','.join(repr(float(a)) for a in q)}; {float(delta_t)!r}; RES={float(residual)!r} SEQ={int(seq)}\n").encode()
+    return (f"J={','.join(repr(float(a)) for a in q)}; {float(delta_t)!r}; "
+            f"RES={float(residual)!r} SEQ={int(seq)}\n").encode()
 
 
 def parse_extras(line: str) -> dict[str, float]:

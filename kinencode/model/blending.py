@@ -106,7 +106,8 @@ def best_c(encoder: Encoder, v_h: np.ndarray, v_r: np.ndarray, *, e_des: int = 1
 
 def normalised_length(n_h: int, n_r: int, c: float | np.ndarray) -> np.ndarray:
     """Samples of the normalised-time blend: round(c·L_h + (1−c)·L_r), at least 2 (the duration blends too)."""
-    return np.maximum(2, np.rint(np.asarray(c, np.float64) * n_h + (1.0 - np.asarray(c, np.float64)) * n_r)).astype(np.int64)
+    c = np.asarray(c, np.float64)
+    return np.maximum(2, np.rint(c * n_h + (1.0 - c) * n_r)).astype(np.int64)
 
 
 def blend_normalised(v_h: np.ndarray, v_r: np.ndarray, c: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:

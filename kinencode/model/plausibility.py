@@ -61,7 +61,8 @@ class Check:
 
     def __str__(self) -> str:
         verdict = "pass" if self.passed else "FAIL"
-        return f"{self.name}: {verdict} ({self.value:.4g} {self.unit}; human {self.low:.4g}–{self.high:.4g})".replace(" ;", ";")
+        return (f"{self.name}: {verdict} ({self.value:.4g} {self.unit}; "
+                f"human {self.low:.4g}–{self.high:.4g})").replace(" ;", ";")
 
 
 def _count_peaks(speed: np.ndarray) -> int:

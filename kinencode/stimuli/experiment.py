@@ -213,7 +213,8 @@ function observerOrder(design, id) {
         [block[j], block[r]] = [block[r], block[j]];
       }
       for (const [i, v] of block) {
-        out.push({order_index: out.length + 1, block: d * k + b + 1, trial_index: i, version_index: v, display_index: d});
+        out.push({order_index: out.length + 1, block: d * k + b + 1, trial_index: i, version_index: v,
+                  display_index: d});
       }
     }
   }
@@ -275,7 +276,8 @@ function askObserver() {
 
 async function run(observer) {
   const seed = orderSeed(SETTINGS.design.seed, observer);
-  const byIndex = new Map(SETTINGS.trials.map((t) => [t.display_index + ":" + t.trial_index + ":" + t.version_index, t]));
+  const byIndex = new Map(SETTINGS.trials.map(
+    (t) => [t.display_index + ":" + t.trial_index + ":" + t.version_index, t]));
   const order = observerOrder(SETTINGS.design, observer).map(
     (p) => ({...p, item: byIndex.get(p.display_index + ":" + p.trial_index + ":" + p.version_index)}));
   const done = new Set();

@@ -78,8 +78,8 @@ def write_plan_figure(result: dict[str, Any], path: str | Path) -> Path:
     path = Path(path)
     fig, ax = plt.subplots(figsize=(5.5, 3.8))
     for m, r in result["methods"].items():
-        ax.plot(r["n_observers"], r["ci_width_median"], marker="o", label=f"{m} (needs {r['needed'] or '>'}"
-                                                                           f"{'' if r['needed'] else max(r['n_observers'])})")
+        ax.plot(r["n_observers"], r["ci_width_median"], marker="o",
+                label=f"{m} (needs {r['needed'] or '>'}{'' if r['needed'] else max(r['n_observers'])})")
     ax.axhline(result["target_ci"], color="k", ls="--", lw=1, label=f"target {result['target_ci']:g}")
     ax.set(xscale="log", xlabel="observers", ylabel="width of the mean d′ 95 % CI",
            title=f"from the pilot, {result['draws']} draws each")

@@ -78,8 +78,9 @@ from kinencode.errors import InputError
 from kinencode.synth.design import class_of, feared_colour, keep_counts, label_of, participant_name, schedule
 from kinencode.trials import Trial, TrialSet
 
-__all__ = ["RECORDED_NET_DISPLACEMENT", "RECORDED_PROFILE_MEAN", "RECORDED_PROFILE_SD", "RECORDED_SMOOTHNESS", "RECORDED_STATISTICS", "SynthConfig", "baseline_profile",
-           "make_study", "recording_noise", "study_statistics"]
+__all__ = ["RECORDED_NET_DISPLACEMENT", "RECORDED_PROFILE_MEAN", "RECORDED_PROFILE_SD", "RECORDED_SMOOTHNESS",
+           "RECORDED_STATISTICS", "SynthConfig", "baseline_profile", "make_study", "recording_noise",
+           "study_statistics"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -235,14 +236,20 @@ class SynthConfig:
 # duration, as the classifier sees them; mean and sd over trials at points 1…20 [m/s], columns x (lateral),
 # y (forward), z (up). The calibration targets of the model's shape, variability and noise.
 RECORDED_PROFILE_MEAN = np.array([
-    [.008, .031, .050, .049, .025, -.014, -.062, -.112, -.154, -.181, -.192, -.187, -.168, -.143, -.118, -.095, -.074, -.051, -.018, .030],
-    [.006, .036, .101, .207, .348, .510, .667, .786, .848, .845, .784, .689, .577, .461, .353, .258, .178, .114, .063, .017],
-    [.018, .068, .140, .209, .264, .281, .254, .205, .142, .073, .012, -.032, -.055, -.068, -.076, -.082, -.087, -.086, -.063, -.007],
+    [.008, .031, .050, .049, .025, -.014, -.062, -.112, -.154, -.181,
+     -.192, -.187, -.168, -.143, -.118, -.095, -.074, -.051, -.018, .030],
+    [.006, .036, .101, .207, .348, .510, .667, .786, .848, .845,
+     .784, .689, .577, .461, .353, .258, .178, .114, .063, .017],
+    [.018, .068, .140, .209, .264, .281, .254, .205, .142, .073,
+     .012, -.032, -.055, -.068, -.076, -.082, -.087, -.086, -.063, -.007],
 ]).T
 RECORDED_PROFILE_SD = np.array([
-    [.009, .023, .041, .055, .066, .071, .068, .071, .079, .084, .081, .069, .058, .054, .052, .050, .051, .050, .038, .023],
-    [.007, .030, .084, .149, .199, .228, .237, .226, .203, .189, .197, .216, .225, .212, .180, .140, .100, .065, .037, .019],
-    [.006, .032, .070, .093, .107, .106, .101, .102, .108, .104, .092, .082, .071, .062, .056, .052, .050, .051, .044, .019],
+    [.009, .023, .041, .055, .066, .071, .068, .071, .079, .084,
+     .081, .069, .058, .054, .052, .050, .051, .050, .038, .023],
+    [.007, .030, .084, .149, .199, .228, .237, .226, .203, .189,
+     .197, .216, .225, .212, .180, .140, .100, .065, .037, .019],
+    [.006, .032, .070, .093, .107, .106, .101, .102, .108, .104,
+     .092, .082, .071, .062, .056, .052, .050, .051, .044, .019],
 ]).T
 # docs/method.md §5, the original recordings' table: (mean, sd) over trials per class, in samples, mm, mm/s (the
 # units of :func:`study_statistics`).
@@ -316,7 +323,8 @@ def _participants(cfg: SynthConfig, rng: np.random.Generator) -> list[_Participa
 def _grasp_point(target: str, cfg: SynthConfig) -> np.ndarray:
     cube = lab.CUBE_POSITIONS[target]
     midline = np.mean([c[0] for c in lab.CUBE_POSITIONS.values()])
-    return np.array([midline + cfg.target_x_gain * (cube[0] - midline), cube[1] - cfg.grasp_setback, cube[2] + cfg.grasp_height])
+    return np.array([midline + cfg.target_x_gain * (cube[0] - midline), cube[1] - cfg.grasp_setback,
+                     cube[2] + cfg.grasp_height])
 
 
 def _progress(s: np.ndarray, where: float, order: float) -> np.ndarray:
@@ -385,7 +393,8 @@ def recording_noise(n_samples: int, rng: np.random.Generator, *, gain: float = 1
     return np.diff(noise, axis=0)[pad: pad + n_samples] / cfg.dt
 
 
-def _movement(person: _Participant, meta: dict[str, Any], cfg: SynthConfig, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def _movement(person: _Participant, meta: dict[str, Any], cfg: SynthConfig,
+              rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """One reach: (velocity (T, 3) [m/s], first position (3,) [m]) of the recording, cut at the thresholds."""
     practised = 1.0 - np.exp(-meta["trial_number"] / cfg.practice_tau)
     log_d = (person.log_duration - person.practice * practised
@@ -436,7 +445,8 @@ def make_study(seed: int = 0, *, n_participants: int = 11, config: SynthConfig |
     if n_participants != cfg.n_participants:
         scale = n_participants / cfg.n_participants
         cfg = dataclasses.replace(cfg, n_participants=n_participants, n_baseline=max(1, round(cfg.n_baseline * scale)),
-                                  n_cs_plus=max(1, round(cfg.n_cs_plus * scale)), n_cs_minus=max(1, round(cfg.n_cs_minus * scale)))
+                                  n_cs_plus=max(1, round(cfg.n_cs_plus * scale)),
+                                  n_cs_minus=max(1, round(cfg.n_cs_minus * scale)))
     rng = np.random.default_rng(seed)
     people = _participants(cfg, rng)
     trials: list[Trial] = []
