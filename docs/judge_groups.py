@@ -64,7 +64,8 @@ def judge_by_weight(bundle, study, trials, recorded: list[np.ndarray], floor: li
     print(f"| the method's own (mean c {np.mean([k.c for k in own]):.2f}) | "
           f"{judge.discriminability([_cut(k.velocity) for k in own], recorded, dt=study.dt):.3f} | "
           f"{np.mean([k.n_usable > 0 for k in own]):.3f} |")
-    print(f"| the floor (recorded, the test participants') | {judge.discriminability(floor, recorded, dt=study.dt):.3f} "
+    print("| the floor (recorded, the test participants') | "
+          f"{judge.discriminability(floor, recorded, dt=study.dt):.3f} "
           f"| — |")
 
 
@@ -95,7 +96,8 @@ def main(method: str = "offline_retimed", e_des: Literal[0, 1] = 1, by_weight: b
     for name, cols in _groups().items():
         rest = [c for c in every if c not in cols]
         a, f = judge.separability(x_alt[:, cols], x_rec[:, cols]), judge.separability(x_floor[:, cols], x_rec[:, cols])
-        wa, wf = judge.separability(x_alt[:, rest], x_rec[:, rest]), judge.separability(x_floor[:, rest], x_rec[:, rest])
+        wa, wf = judge.separability(x_alt[:, rest], x_rec[:, rest]), judge.separability(x_floor[:, rest],
+                                                                                        x_rec[:, rest])
         print(f"| {name} | {a:.3f} | {f:.3f} | {a - f:+.3f} | {wa:.3f} | {wf:.3f} |", flush=True)
     print(f"\n| summary figure | recorded mean | `{method}` mean (z) | floor mean (z) |")
     print("|---|---|---|---|")

@@ -30,15 +30,15 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))  # the checks' helpers and bounds live with the tests
 
-from kinencode.io.tidy_csv import read_csv, write_csv  # noqa: E402
-from kinencode.synth import embedded  # noqa: E402
-from kinencode.synth import model as study_model  # noqa: E402
-from kinencode.synth.generator import (RECORDED_SMOOTHNESS, RECORDED_STATISTICS, make_study,  # noqa: E402
-                                       study_statistics)
-from kinencode_assets import DEFAULT_MODEL, DEFAULT_STUDY  # noqa: E402
 from synth_checks import frechet_distance, model_moments, moments, participant_split_accuracy  # noqa: E402
 from test_synth import SEPARABILITY  # noqa: E402
 from test_synth_model import FRECHET_BOUND, POWER_ACCURACY, ROUND_TRIP_ACCURACY  # noqa: E402
+
+from kinencode.io.tidy_csv import read_csv, write_csv  # noqa: E402
+from kinencode.synth import embedded  # noqa: E402
+from kinencode.synth import model as study_model  # noqa: E402
+from kinencode.synth.generator import RECORDED_SMOOTHNESS, RECORDED_STATISTICS, make_study, study_statistics  # noqa: E402
+from kinencode_assets import DEFAULT_MODEL, DEFAULT_STUDY  # noqa: E402
 
 SECTIONS = ("round_trip", "frechet", "cli", "separability", "coupling", "seeds", "noise")
 COUPLINGS = (0.5, 0.7, 0.8, 0.9, 0.95, 1.0)
@@ -83,7 +83,8 @@ def round_trip(shared: study_model.StudyModel) -> list[str]:
         cells = []
         for model, peak_scaled in DISCRIMINATORS:
             _log(f"round trip: {name.split(':')[0]}, {model}, peak scaled {peak_scaled}")
-            cells.append(f"{participant_split_accuracy(_baseline(a), _baseline(b), model=model, peak_scaled=peak_scaled):.3f}")
+            accuracy = participant_split_accuracy(_baseline(a), _baseline(b), model=model, peak_scaled=peak_scaled)
+            cells.append(f"{accuracy:.3f}")
         out.append(f"| {name} | {' | '.join(cells)} |")
     off = embedded.deviations(large)
     out += ["", f"The unselected 33-participant study (seed 10) against §5/§5b at the embedded study's tolerances "
@@ -201,7 +202,8 @@ def coupling(shared: study_model.StudyModel) -> list[str]:
     out = [f"The embedded seed's study ({embedded.EMBEDDED_SEED}, 11 participants) sampled with each coupling ρ "
            f"(`dataclasses.replace(model, coupling=ρ)`; the shared file does not state one, `DEFAULT_COUPLING` = "
            f"{study_model.DEFAULT_COUPLING}), and the paper's classifier protocol on it, as above (mean over 5 "
-           "repetitions):", "", "| ρ | " + " | ".join(f"{c} ({lo:.2f}–{hi:.2f})" for c, (lo, hi) in SEPARABILITY.items())
+           "repetitions):", "", "| ρ | " + " | ".join(
+               f"{c} ({lo:.2f}–{hi:.2f})" for c, (lo, hi) in SEPARABILITY.items())
            + " |", "|---|" + "---|" * len(SEPARABILITY)]
     for rho in COUPLINGS:
         study = study_model.sample(dataclasses.replace(shared, coupling=rho), seed=embedded.EMBEDDED_SEED)
@@ -265,7 +267,8 @@ def main(only: list[str]) -> None:
     runs = {"round_trip": lambda: round_trip(shared), "frechet": lambda: frechet(shared, study), "cli": cli,
             "separability": lambda: separability(study), "coupling": lambda: coupling(shared),
             "seeds": lambda: seeds(shared), "noise": lambda: noise(shared)}
-    print(f"<!-- PYTHONPATH=. python docs/synth_figures.py{' --only ' + ' '.join(only) if only != list(SECTIONS) else ''} -->")
+    print("<!-- PYTHONPATH=. python "
+          f"docs/synth_figures.py{' --only ' + ' '.join(only) if only != list(SECTIONS) else ''} -->")
     for name in only:
         start = time.perf_counter()
         lines = runs[name]()

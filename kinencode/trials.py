@@ -45,7 +45,8 @@ class Trial:
                 raise InputError(f"trial {self.id}: {name} is not finite at frame {frame}")
             object.__setattr__(self, name, arr)
         if self.position.shape != self.velocity.shape:
-            raise InputError(f"trial {self.id}: position {self.position.shape} and velocity {self.velocity.shape} differ")
+            raise InputError(f"trial {self.id}: position {self.position.shape} and velocity {self.velocity.shape} "
+                             "differ")
         if len(self.velocity) == 0:
             raise InputError(f"trial {self.id}: empty trial (no samples)")
         if self.label not in (0, 1, None):
@@ -54,13 +55,15 @@ class Trial:
             raise InputError(f"trial {self.id}: sampling time must be positive, got {self.dt}")
 
     @classmethod
-    def from_position(cls, id: str, participant: str, label: int | None, dt: float, position: np.ndarray, **metadata: Any) -> Trial:
+    def from_position(cls, id: str, participant: str, label: int | None, dt: float, position: np.ndarray,
+                      **metadata: Any) -> Trial:
         """A trial from positions [m]; velocities follow by eq. (1)."""
         p = np.asarray(position, dtype=np.float64)
         return cls(id, participant, label, dt, p, signals.differentiate(p, dt), metadata)
 
     @classmethod
-    def from_velocity(cls, id: str, participant: str, label: int | None, dt: float, velocity: np.ndarray, p0: Sequence[float] = (0.0, 0.0, 0.0), **metadata: Any) -> Trial:
+    def from_velocity(cls, id: str, participant: str, label: int | None, dt: float, velocity: np.ndarray,
+                      p0: Sequence[float] = (0.0, 0.0, 0.0), **metadata: Any) -> Trial:
         """A trial from velocities [m/s]; positions integrated by eq. (1) from ``p0`` [m]."""
         v = np.asarray(velocity, dtype=np.float64)
         return cls(id, participant, label, dt, signals.integrate(v, np.asarray(p0, np.float64), dt), v, metadata)
@@ -104,11 +107,14 @@ def _cs(t: Trial) -> str:
 CONTRASTS: dict[str, Contrast] = {
     c.name: c
     for c in (
-        Contrast("cs+_vs_baseline", lambda t: _phase(t) != "baseline" and _cs(t) == "CS+", lambda t: _phase(t) == "baseline",
+        Contrast("cs+_vs_baseline", lambda t: _phase(t) != "baseline" and _cs(t) == "CS+",
+                 lambda t: _phase(t) == "baseline",
                  "the paper's contrast: CS+ (feared cube) trials against all baseline trials"),
-        Contrast("cs+_vs_cs-", lambda t: _phase(t) != "baseline" and _cs(t) == "CS+", lambda t: _phase(t) != "baseline" and _cs(t) == "CS-",
+        Contrast("cs+_vs_cs-", lambda t: _phase(t) != "baseline" and _cs(t) == "CS+",
+                 lambda t: _phase(t) != "baseline" and _cs(t) == "CS-",
                  "the threat alone: CS+ against CS- trials of the same phases"),
-        Contrast("cs-_vs_baseline", lambda t: _phase(t) != "baseline" and _cs(t) == "CS-", lambda t: _phase(t) == "baseline",
+        Contrast("cs-_vs_baseline", lambda t: _phase(t) != "baseline" and _cs(t) == "CS-",
+                 lambda t: _phase(t) == "baseline",
                  "the control: CS- against baseline, i.e. the phase (practice) without the threat"),
     )
 }
@@ -144,7 +150,8 @@ class TrialSet(Sequence[Trial]):
 
     def __repr__(self) -> str:
         counts = {lab: int(np.sum(self.labels == lab)) for lab in (1, 0, -1)}
-        return f"TrialSet({self.name!r}, n={len(self)}, encodes={counts[1]}, does_not={counts[0]}, unknown={counts[-1]})"
+        return (f"TrialSet({self.name!r}, n={len(self)}, encodes={counts[1]}, does_not={counts[0]}, "
+                f"unknown={counts[-1]})")
 
     @property
     def dt(self) -> float:
@@ -225,7 +232,8 @@ class TrialSet(Sequence[Trial]):
             elif c.does_not(t):
                 kept.append(t.replace(label=0))
         if not kept:
-            raise InputError(f"{self.name or 'trial set'}: no trial matches contrast {c.name!r} (needs phase/condition metadata)")
+            raise InputError(f"{self.name or 'trial set'}: no trial matches contrast {c.name!r} "
+                             "(needs phase/condition metadata)")
         return TrialSet(kept, name=f"{self.name}:{c.name}")
 
     def contrast_of_labels(self) -> str:
@@ -257,7 +265,8 @@ class TrialSet(Sequence[Trial]):
         """(train, validation) with whole participants held out (at least one on each side)."""
         people = sorted(set(self.participants.tolist()))
         if len(people) < 2:
-            raise InputError(f"{self.name or 'trial set'}: a split by participant needs two participants, has {len(people)}")
+            raise InputError(f"{self.name or 'trial set'}: a split by participant needs two participants, "
+                             f"has {len(people)}")
         rng = np.random.default_rng(seed)
         n_val = int(np.clip(round(validation_fraction * len(people)), 1, len(people) - 1))
         held = set(rng.permutation(people)[:n_val].tolist())

@@ -71,15 +71,16 @@ def toy_study() -> TrialSet:
 def toy_encoder(toy_study):
     from kinencode.model.encoder import EncoderConfig, train_encoder
 
-    enc, report = train_encoder(toy_study, EncoderConfig(repetitions=1, max_epochs=80, patience=10, seed=1), progress=False)
+    enc, report = train_encoder(toy_study, EncoderConfig(repetitions=1, max_epochs=80, patience=10, seed=1),
+                                progress=False)
     return enc
 
 
 @pytest.fixture(scope="session")
 def toy_bundle(toy_study):
     """A real bundle (ε̂ + both tables) trained on the toy study, without the corrector or a stored ranking."""
-    from kinencode.model.train import train_bundle
     from kinencode.model.encoder import EncoderConfig
+    from kinencode.model.train import train_bundle
 
     bundle, _ = train_bundle(toy_study, encoder_config=EncoderConfig(repetitions=1, max_epochs=80, patience=10, seed=1),
                              progress=False, control=False, rank=False)

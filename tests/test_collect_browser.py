@@ -13,13 +13,12 @@ import sys
 from pathlib import Path
 
 import pytest
-
-from kinencode.cli.main import entrypoint
-from kinencode.stimuli.store import AnswerStore, set_sha256
-
 from browser import app_data, browser, free_port  # noqa: F401  (fixtures)
 from conftest import HANG_S, require
 from test_experiment_browser import PLAYING, expected_order
+
+from kinencode.cli.main import entrypoint
+from kinencode.stimuli.store import AnswerStore, set_sha256
 
 pytestmark = pytest.mark.browser
 
@@ -79,7 +78,7 @@ class Observer:
         self.page.get_by_text("moving dots").wait_for(timeout=1000 * HANG_S)
         self.page.keyboard.press("ArrowRight")
         self.page.keyboard.press("ArrowRight")
-        for k in range(n_practice):
+        for _ in range(n_practice):
             self.answer(practice=True)
         self.page.get_by_text("The experiment starts now").wait_for(timeout=1000 * HANG_S)
         self.page.keyboard.press(" ")

@@ -1,5 +1,5 @@
-"""offline_retimed (kinencode.alter.retime): retiming keeps ε̂ and scales the reach; the method's stimuli encode, end on the
-object and pass for a person's, keep more of the person than the paper's offline optimum, and are chosen without
+"""offline_retimed (kinencode.alter.retime): retiming keeps ε̂ and scales the reach; the method's stimuli encode, end
+on the object and pass for a person's, keep more of the person than the paper's offline optimum, and are chosen without
 looking at the trials they are judged on."""
 
 from __future__ import annotations
@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from kinencode import signals
-
 from kinencode.alter import retime
 from kinencode.alter.registry import alter
 from kinencode.errors import InputError
@@ -35,7 +34,8 @@ def test_retiming_keeps_eps_and_scales_the_displacement(embedded, factor):
     after = np.array([bundle.encoder.predict(m[None])[0] for m in moved])
     assert np.max(np.abs(after - before)) < 5e-4  # the README's claim
     assert all(abs(len(m) - factor * n) <= 1 for m, n in zip(moved, lengths))
-    ratio = np.array([np.linalg.norm(m.sum(0)) / np.linalg.norm(v[i, : lengths[i]].sum(0)) for i, m in enumerate(moved)])
+    ratio = np.array([np.linalg.norm(m.sum(0)) / np.linalg.norm(v[i, : lengths[i]].sum(0))
+                      for i, m in enumerate(moved)])
     assert np.all(np.abs(ratio / factor - 1.0) < 0.02), (ratio.min(), ratio.max())
 
 

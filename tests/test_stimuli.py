@@ -16,15 +16,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import require
 
 from kinencode import stimuli
-from kinencode.io.atomic import sha256
 from kinencode.alter.online import OnlineConfig
+from kinencode.io.atomic import sha256
 from kinencode.stimuli import export_stimuli, rank_trials, write
-from kinencode.stimuli.rank import contrast_sets, ranking
 from kinencode.stimuli.orders import ORDER_RULE
-
-from conftest import require
+from kinencode.stimuli.rank import contrast_sets, ranking
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
 
@@ -37,8 +36,8 @@ def pair():
         bundle_path = Path(os.environ.get("KINENCODE_TEST_BUNDLE", "/nonexistent"))
         require(study_path.is_file() and (bundle_path / "manifest.json").is_file(),
                 "the embedded bundle (assets/bundle) is absent and no KINENCODE_TEST_STUDY/_BUNDLE dev pair is set")
-    from kinencode.model.bundle import load_bundle
     from kinencode.io import read
+    from kinencode.model.bundle import load_bundle
 
     return load_bundle(bundle_path), read(study_path)
 
@@ -94,7 +93,8 @@ def test_online_rows_are_checked_at_t0_and_at_every_change_of_c(pair):
 
 def _probe(path: Path) -> dict:
     out = subprocess.run(["ffprobe", "-v", "error", "-select_streams", "v:0", "-count_frames", "-show_entries",
-                          "stream=codec_name,pix_fmt,nb_read_frames,width,height,r_frame_rate", "-of", "json", str(path)],
+                          "stream=codec_name,pix_fmt,nb_read_frames,width,height,r_frame_rate", "-of", "json",
+                          str(path)],
                          check=True, capture_output=True, text=True).stdout
     audio = subprocess.run(["ffprobe", "-v", "error", "-select_streams", "a", "-show_entries", "stream=index",
                             "-of", "json", str(path)], check=True, capture_output=True, text=True).stdout
@@ -411,7 +411,8 @@ def test_a_continuum_writes_every_level_of_every_trial_with_its_weight_eps_check
         assert c["eps"] == s["figures"]["eps_after"] and len(c["checks"]) == len(s["checks"]) > 0
         assert c["ends_on_object"] == (s["figures"]["final_distance"] <= 0.020)
         failed = [ch["name"] for ch in c["checks"] if not ch["passed"]]
-        assert c["fails"] == failed + ([] if c["ends_on_object"] else ["ends_on_object"]) and c["passes"] == (not c["fails"])
+        assert c["fails"] == failed + ([] if c["ends_on_object"] else ["ends_on_object"])
+        assert c["passes"] == (not c["fails"])
         assert float(rows[s["stimulus"]]["weight"]) == pytest.approx(s["weight"])
         assert (out / s["files"]["csv"]).is_file()
     for t in manifest["trials"]:

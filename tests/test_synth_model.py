@@ -1,4 +1,5 @@
-"""The study model (kinencode/synth/model.py): fit, sample, save/load, and how close its studies come (docs/synth.md)."""
+"""The study model (kinencode/synth/model.py): fit, sample, save/load, and how close its studies come
+(docs/synth.md)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from synth_checks import frechet_distance, model_moments, moments, participant_split_accuracy
 
 from kinencode.errors import InputError
 from kinencode.io.tidy_csv import read_csv, write_csv
@@ -13,7 +15,6 @@ from kinencode.synth import model as study_model
 from kinencode.synth.embedded import EMBEDDED_SEED, deviations, first_seed
 from kinencode.synth.generator import make_study
 from kinencode_assets import DEFAULT_MODEL, DEFAULT_STUDY
-from synth_checks import frechet_distance, model_moments, moments, participant_split_accuracy
 
 # docs/synth.md: the figures these tests state.
 ROUND_TRIP_ACCURACY = 0.60  # participant-split discriminator, a study against a study sampled from its fit
@@ -49,7 +50,8 @@ def refitted(large):
 
 def test_the_embedded_study_is_sampled_from_the_embedded_model(shared, embedded):
     again = study_model.sample(shared, seed=EMBEDDED_SEED)
-    assert [(t.id, t.participant, t.label, t.dt) for t in embedded] == [(t.id, t.participant, t.label, t.dt) for t in again]
+    assert ([(t.id, t.participant, t.label, t.dt) for t in embedded]
+            == [(t.id, t.participant, t.label, t.dt) for t in again])
     for a, b in zip(embedded, again):
         np.testing.assert_allclose(a.velocity, b.velocity, rtol=0, atol=1e-9, err_msg=a.id)
 

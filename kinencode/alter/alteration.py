@@ -16,10 +16,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from kinencode import signals
-
+from kinencode.alter.online import eps_so_far
 from kinencode.model import decision
 from kinencode.model.decision import SUCCESS_THRESHOLD
-from kinencode.alter.online import eps_so_far
 from kinencode.trials import Trial, TrialSet
 
 if TYPE_CHECKING:
@@ -119,7 +118,8 @@ class Alteration:
 
 
 def altered_trial(a: Alteration, encoder: Encoder | None = None) -> tuple[Trial, dict[str, np.ndarray]]:
-    """The altered movement as a :class:`Trial` (label unknown) and its per-sample columns c, α and, with an encoder, ε̂(t)."""
+    """The altered movement as a :class:`Trial` (label unknown) and its per-sample columns c, α and, with an encoder,
+    ε̂(t)."""
     meta = dict(a.trial.metadata)
     meta.update(source_trial=a.trial.id, method=a.method, e_des=a.e_des, reference_trial=a.reference_id,
                 eps_altered=round(a.eps, 6), eps_original=round(a.eps_original, 6))
@@ -130,7 +130,8 @@ def altered_trial(a: Alteration, encoder: Encoder | None = None) -> tuple[Trial,
     return trial, extras
 
 
-def altered_trial_set(alterations: list[Alteration], encoder: Encoder | None = None) -> tuple[TrialSet, dict[str, dict[str, np.ndarray]]]:
+def altered_trial_set(alterations: list[Alteration],
+                      encoder: Encoder | None = None) -> tuple[TrialSet, dict[str, dict[str, np.ndarray]]]:
     """Several altered movements as one set, with their per-sample columns keyed by trial id."""
     pairs = [altered_trial(a, encoder) for a in alterations]
     return TrialSet([t for t, _ in pairs], name="altered"), {t.id: ex for t, ex in pairs}

@@ -8,7 +8,8 @@ trivial baselines of the same run, and judges each output the same way (:func:`j
 * encodes: score(ε̂(v_a)) > 0.5, ε̂ on the whole altered movement (cut to its unpadded length);
 * ends: ‖p_a(end) − p_h(end)‖ ≤ δ_pos, the person's own end (not the goal);
 * plausible: every check of :func:`kinencode.model.plausibility.check` on v_a as a bare velocity, so the velocity and
-  acceleration jumps are taken at every sample, against the ranges ``evaluate`` judges with (the study's trials outside the test participants');
+  acceleration jumps are taken at every sample, against the ranges ``evaluate`` judges with (the study's trials outside
+  the test participants');
 * usable: all three at once.
 """
 
@@ -41,7 +42,8 @@ __all__ = ["SELECTED", "SELECTION_GRID", "SELECTION_PERCENTILES", "endpoint", "g
 SELECTION_PERCENTILES = (2.5, 97.5)
 """The training trials' ranges the reference choice holds retimed references against (as ``offline_retimed``)."""
 SELECTION_GRID = tuple(GoalConfig(tolerance=t, late_from=f, late_gain=g) for t in (0.010, 0.015, 0.020, 0.030)
-                       for f in (0.3, 0.5, 0.7) for g in (0.5, 1.0)) + tuple(GoalConfig(c_scale=s) for s in (0.8, 0.6)) + tuple(
+                       for f in (0.3, 0.5, 0.7) for g in (0.5, 1.0)) + tuple(
+                           GoalConfig(c_scale=s) for s in (0.8, 0.6)) + tuple(
                            GoalConfig(first_ramp=m) for m in (2, 3))
 """The settings :func:`select_on_training` compares (docs/goal.md)."""
 SELECTED = {1: GoalConfig(), 0: GoalConfig(c_scale=0.6)}
@@ -148,7 +150,8 @@ def select_on_training(bundle: Bundle, e_des: int = 1, *, grid: tuple[GoalConfig
     for cfg in tqdm(grid, desc="settings", disable=not progress):
         judged = [judge(run_goal(bundle, t, endpoint(t), e_des, goal_config=cfg, exclude=int(i)).velocity, t,
                         bundle.encoder, e_des, ranges) for i, t in zip(rows, trials)]
-        out.append((cfg, {k: float(np.mean([j[k] for j in judged])) for k in ("usable", "encodes", "ends", "plausible")}))
+        out.append((cfg,
+                    {k: float(np.mean([j[k] for j in judged])) for k in ("usable", "encodes", "ends", "plausible")}))
     order = sorted(range(len(out)), key=lambda i: (-out[i][1]["usable"], -out[i][0].c_scale, i))
     return [out[i] for i in order]
 
@@ -158,10 +161,10 @@ def goal_report(bundle: Bundle, study: TrialSet, e_des: int = 1, *, goal_config:
                 progress: bool = False) -> dict[str, Any]:
     """Usable, encodes, ends and plausible (:func:`judge`) over the held-out trials that do not encode e_des.
 
-    ``goal_config``: default :data:`SELECTED` for e_des. ``goals``: "oracle" (each trial's own endpoint) or "learned" (:func:`learned_goals` over the whole study in
-    trial order; trials without k earlier reaches are counted apart, under ``no_goal``, altered by
-    ``online_smooth_corrector`` when the bundle has it). Methods: ``goal`` (the scheme), ``goal_c0`` (the same with
-    c fixed at 0 and no correction: the retimed reference alone after T0), ``pure_reference``
+    ``goal_config``: default :data:`SELECTED` for e_des. ``goals``: "oracle" (each trial's own endpoint) or "learned"
+    (:func:`learned_goals` over the whole study in trial order; trials without k earlier reaches are counted apart,
+    under ``no_goal``, altered by ``online_smooth_corrector`` when the bundle has it). Methods: ``goal`` (the scheme),
+    ``goal_c0`` (the same with c fixed at 0 and no correction: the retimed reference alone after T0), ``pure_reference``
     (:func:`pure_reference`), and any method of :func:`kinencode.alter.registry.alter` named in ``compare``.
     """
     from tqdm.auto import tqdm

@@ -25,8 +25,8 @@ import numpy as np
 
 from kinencode import signals
 from kinencode._cache import LRUCache
-from kinencode.model.blending import WTable, blend
 from kinencode.errors import InputError
+from kinencode.model.blending import WTable, blend
 
 if TYPE_CHECKING:
     from kinencode.model.encoder import Encoder
@@ -39,7 +39,8 @@ class Corrector(Protocol):
     """A terminal-condition corrector: chooses α ∈ {0,1}³ from the stream's state (Sec. IV)."""
 
     def act(self, t: int, p_h: np.ndarray, p_a: np.ndarray, v_h: np.ndarray, v_a: np.ndarray) -> np.ndarray:
-        """α for samples t … t+ΔT−1, from positions p(t) [m] relative to the start and the last velocities v(t−1) [m/s]."""
+        """α for samples t … t+ΔT−1, from positions p(t) [m] relative to the start and the last velocities v(t−1)
+        [m/s]."""
         ...
 
 
@@ -158,7 +159,8 @@ class OnlineAlterer:
         if t >= t0 and (t - t0) % dT == 0:
             self.c = float(self.table.c(self.nearest, self.reference))
             if self.corrector is not None:
-                self.alpha = np.asarray(self.corrector.act(t, self.p_h - self.p_start, self.p_a - self.p_start, v_h, v_a), np.float64)
+                self.alpha = np.asarray(
+                    self.corrector.act(t, self.p_h - self.p_start, self.p_a - self.p_start, v_h, v_a), np.float64)
 
     def finish(self, human_length: int | None = None) -> np.ndarray:
         """Emit the rest of the altered movement after the person stopped: up to H = max(len v_r, len v_h)."""

@@ -46,7 +46,8 @@ class _ReaderProcess:
         req_r, req_w = os.pipe()
         ans_r, ans_w = os.pipe()
         try:
-            proc = subprocess.Popen([sys.executable, str(_WORKER), str(req_r), str(ans_w), str(os.getpid())], pass_fds=(req_r, ans_w),
+            proc = subprocess.Popen([sys.executable, str(_WORKER), str(req_r), str(ans_w), str(os.getpid())],
+                                    pass_fds=(req_r, ans_w),
                                     stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         except BaseException:
             for fd in (req_w, ans_r):
@@ -104,8 +105,8 @@ class _ReaderProcess:
                 raise InputError(f"{path}: not a readable {what} file: {library} crashed reading it "
                                  f"({_describe_exit(status)})") from None
             self._stop()
-            raise InputError(f"{path}: not a readable {what} file: {library} did not finish reading it in {timeout:g} s "
-                             "(a corrupt or truncated file?)")
+            raise InputError(f"{path}: not a readable {what} file: {library} did not finish reading it in "
+                             f"{timeout:g} s (a corrupt or truncated file?)")
 
     def close(self) -> None:
         """Stop the process (at exit; the next read starts a new one)."""

@@ -20,9 +20,9 @@ from typing import Literal
 import numpy as np
 import scipy.interpolate
 
+from kinencode.errors import InputError
 from kinencode.lab import START_POSITION
 from kinencode.trials import Trial
-from kinencode.errors import InputError
 
 Frame = Literal["lab", "file"]
 Up = Literal["x", "y", "z", "-x", "-y", "-z"]
@@ -127,7 +127,8 @@ def check_frame(frame: str, up: str, source: str | Path) -> None:
         raise InputError(f"{source}: unknown up axis {up!r} (known: {', '.join(UP_AXES)})")
 
 
-def lab_transform(position_m: np.ndarray, up: str, source: str | Path, trial: str = "") -> tuple[np.ndarray, np.ndarray]:
+def lab_transform(position_m: np.ndarray, up: str, source: str | Path,
+                  trial: str = "") -> tuple[np.ndarray, np.ndarray]:
     """(R, o) moving a reach [m] into the lab frame, ``p_lab = R @ p + o`` (see the module doc); rigid, det R = +1.
 
     Rows of R are the lab's x, y, z axes in file coordinates. A reach whose horizontal start-to-end displacement is
@@ -178,7 +179,8 @@ def lookup_marker(labels: Sequence[str], name: str, source: str | Path) -> int:
         if len(short) == 1:
             return short[0]
         if len(short) > 1:
-            raise InputError(f"{source}: marker {name!r} is ambiguous, it matches {', '.join(clean[i] for i in short)}; "
+            raise InputError(f"{source}: marker {name!r} is ambiguous, it matches "
+                             f"{', '.join(clean[i] for i in short)}; "
                              "give the subject prefix")
     raise InputError(f"{source}: no marker {name!r}; the file has {len(clean)} labels: {', '.join(clean) or '(none)'}")
 
@@ -224,7 +226,8 @@ def fill_gaps(position: np.ndarray, max_gap: int, source: str | Path, marker: st
             short[a:b] = True
     if long_runs and strict:
         a, b = long_runs[0]
-        raise InputError(f"{source}: marker {marker} has a gap of {b - a} frames ({frame_offset + a}-{frame_offset + b - 1}), "
+        raise InputError(f"{source}: marker {marker} has a gap of {b - a} frames "
+                         f"({frame_offset + a}-{frame_offset + b - 1}), "
                          f"longer than max_gap={max_gap} (or at an end of the recording)")
     if short.any():
         if len(valid) >= 2:
@@ -249,7 +252,8 @@ def marker_positions(labels: Sequence[str], points: np.ndarray, marker: str | Se
     if not names:
         raise InputError(f"{source}: no marker name given")
     idx = [lookup_marker(labels, n, source) for n in names]
-    filled = [fill_gaps(points[i], max_gap, source, labels[i].strip(), frame_offset=frame_offset, strict=strict) for i in idx]
+    filled = [fill_gaps(points[i], max_gap, source, labels[i].strip(), frame_offset=frame_offset,
+                        strict=strict) for i in idx]
     pos = np.mean(filled, axis=0)
     shown = "+".join(split_label(labels[i])[1] for i in idx) if len(idx) > 1 else split_label(labels[idx[0]])[1]
     return pos, shown, idx
@@ -376,7 +380,8 @@ def cut_by_events(labels: Sequence[str], frames: Sequence[int], events: tuple[st
             open_at = None
     if not pairs:
         have = ", ".join(sorted({lab.strip() for lab in labels})) or "(none)"
-        raise InputError(f"{source}: no {events[0]!r} ... {events[1]!r} event pair inside the recording; events: {have}")
+        raise InputError(f"{source}: no {events[0]!r} ... {events[1]!r} event pair inside the recording; events: "
+                         f"{have}")
     return pairs
 
 

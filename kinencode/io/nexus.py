@@ -19,10 +19,10 @@ from typing import Any
 
 import numpy as np
 
+from kinencode.errors import InputError
 from kinencode.io import mocap
 from kinencode.io.atomic import atomic_write
 from kinencode.trials import Trial, TrialSet
-from kinencode.errors import InputError
 
 __all__ = ["read_nexus", "write_nexus"]
 
@@ -53,16 +53,19 @@ def read_nexus(path: str | Path, options: mocap.MocapOptions | None = None, **ke
         raise InputError(f"{path}: no 'Trajectories' block (blocks found: "
                          f"{', '.join(r[0].strip() for r in rows if r and r[0].strip().lower() in _BLOCKS) or 'none'})")
     if len(rows) < start + 5:
-        raise InputError(f"{path}: the Trajectories block at line {start + 1} is truncated (needs rate, names, header, units)")
+        raise InputError(f"{path}: the Trajectories block at line {start + 1} is truncated (needs rate, names, header, "
+                         "units)")
     try:
         rate = float(rows[start + 1][0])
     except (ValueError, IndexError):
-        raise InputError(f"{path}: line {start + 2}: expected the rate in Hz, got {','.join(rows[start + 1])!r}") from None
+        raise InputError(f"{path}: line {start + 2}: expected the rate in Hz, "
+                         f"got {','.join(rows[start + 1])!r}") from None
     if not (np.isfinite(rate) and rate > 0):
         raise InputError(f"{path}: line {start + 2}: the rate must be a positive number of Hz, got {rate:g}")
     names_row, header, units_row = rows[start + 2], rows[start + 3], rows[start + 4]
     if len(header) < 2 or header[0].strip().lower() != "frame":
-        raise InputError(f"{path}: line {start + 4}: expected 'Frame,Sub Frame,X,Y,Z,...', got {','.join(header[:5])!r}")
+        raise InputError(f"{path}: line {start + 4}: expected 'Frame,Sub Frame,X,Y,Z,...', got "
+                         f"{','.join(header[:5])!r}")
     labels, cols = [], []
     for j in range(2, len(names_row)):
         if names_row[j].strip():
@@ -70,7 +73,8 @@ def read_nexus(path: str | Path, options: mocap.MocapOptions | None = None, **ke
             cols.append(j)
     if not labels:
         raise InputError(f"{path}: line {start + 3}: no marker names in the Trajectories block")
-    units = {units_row[j + k].strip() for j in cols for k in range(3) if j + k < len(units_row) and units_row[j + k].strip()}
+    units = {units_row[j + k].strip() for j in cols for k in range(3) if j + k < len(units_row)
+             and units_row[j + k].strip()}
     if len(units) > 1:
         raise InputError(f"{path}: line {start + 5}: mixed position units {sorted(units)}")
     unit = units.pop() if units else "mm"
@@ -101,7 +105,8 @@ def read_nexus(path: str | Path, options: mocap.MocapOptions | None = None, **ke
                     raise InputError(f"{path}: line {lineno}: marker {labels[m]}: an infinite coordinate in {cells}")
     if n_frames > 1 and np.any(np.diff(frames) != 1):
         bad = int(np.flatnonzero(np.diff(frames) != 1)[0]) + 1
-        raise InputError(f"{path}: line {data_rows[bad][0]}: frame {frames[bad]} does not follow frame {frames[bad - 1]}")
+        raise InputError(f"{path}: line {data_rows[bad][0]}: frame {frames[bad]} does not follow frame "
+                         f"{frames[bad - 1]}")
     trials = mocap.trials_from_points(labels, points, unit, rate, path, o, stem=path.stem,
                                       frame_offset=int(frames[0]) - 1)
     return TrialSet(trials, name=path.stem)

@@ -1,4 +1,5 @@
-"""The tidy CSV interchange format (docs/design.md): one row per sample, SI units, trial metadata as constant columns."""
+"""The tidy CSV interchange format (docs/design.md): one row per sample, SI units, trial metadata as constant
+columns."""
 
 from __future__ import annotations
 
@@ -12,9 +13,9 @@ from typing import Any
 
 import numpy as np
 
+from kinencode.errors import InputError
 from kinencode.io.atomic import atomic_write
 from kinencode.trials import Trial, TrialSet
-from kinencode.errors import InputError
 
 __all__ = ["read_csv", "write_csv"]
 
@@ -152,7 +153,8 @@ def read_csv(path: str | Path, *, dt: float | None = None) -> TrialSet:
     for trial_id, trows in rows.items():
         tlines = lines[trial_id]
 
-        def column(name: str) -> np.ndarray:
+        def column(name: str, trows: list[list[str]] = trows, tlines: list[int] = tlines,
+                   trial_id: str = trial_id) -> np.ndarray:
             out = _number_column(trows, at[name])
             if out is not None:
                 return out
@@ -171,7 +173,8 @@ def read_csv(path: str | Path, *, dt: float | None = None) -> TrialSet:
             bad = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
             raise InputError(f"{path}: trial {trial_id}, line {tlines[bad]}: time does not increase")
         # The rate is what a lab sets (100 Hz); rounding it undoes the float noise of the written times.
-        trial_dt = dt if dt is not None else (1.0 / round(1.0 / float(np.median(np.diff(t))), 3) if len(t) > 1 else 0.01)
+        trial_dt = dt if dt is not None else (
+            1.0 / round(1.0 / float(np.median(np.diff(t))), 3) if len(t) > 1 else 0.01)
         meta: dict[str, Any] = {}
         for c in meta_cols:
             values = {r[at[c]] for r in trows}
@@ -186,8 +189,8 @@ def read_csv(path: str | Path, *, dt: float | None = None) -> TrialSet:
             first = first_label.strip()
             changed = next((i for i, r in enumerate(trows) if r[label_at].strip() != first), None)
             if changed is not None:
-                raise InputError(f"{path}: trial {trial_id}, line {tlines[changed]}: the label changes within the trial "
-                                 f"({first_label!r}, then {trows[changed][label_at]!r})")
+                raise InputError(f"{path}: trial {trial_id}, line {tlines[changed]}: the label changes within "
+                                 f"the trial ({first_label!r}, then {trows[changed][label_at]!r})")
         participant = trows[0][participant_at] if participant_at is not None else ""
         pos = np.stack([column(c) for c in _POS], 1) if has_pos else None
         vel = np.stack([column(c) for c in _VEL], 1) if has_vel else None
@@ -205,7 +208,8 @@ def read_csv(path: str | Path, *, dt: float | None = None) -> TrialSet:
     return TrialSet(trials, name=path.name)
 
 
-def write_csv(trials: TrialSet | list[Trial], path: str | Path, *, extras: dict[str, dict[str, np.ndarray]] | None = None) -> Path:
+def write_csv(trials: TrialSet | list[Trial], path: str | Path, *,
+              extras: dict[str, dict[str, np.ndarray]] | None = None) -> Path:
     """Write trials as tidy CSV [m, m/s, s], atomically; ``extras[trial_id][column]`` adds per-sample columns."""
     trials = list(trials)
     if not trials:

@@ -13,9 +13,9 @@ The w̃ table holds that c for every pair (v_ne ∈ D_¬e, v_r ∈ D_e), as an i
 resampling and the classifier's first layer are affine, so wherever the blend's duration does not depend on c (the
 longer of the two movements, for every 0 < c < 1) the first layer's output is ``c·z(v_h) + (1−c)·z(v_r)``. The
 first-layer rows are computed once per signal and per duration it is actually blended over (the lengths of its
-longer partners, and its own if a partner is not longer). A compiled kernel (:mod:`kinencode.model.table_kernel`, numba, on
-every core) then takes each pair in one pass: the head over all of C from each hidden unit's breakpoint in c, and the
-rule from the top of C down, in logit space. The ends of the grid (c = 0 and c = 1, where the duration is the
+longer partners, and its own if a partner is not longer). A compiled kernel (:mod:`kinencode.model.table_kernel`,
+numba, on every core) then takes each pair in one pass: the head over all of C from each hidden unit's breakpoint in
+c, and the rule from the top of C down, in logit space. The ends of the grid (c = 0 and c = 1, where the duration is the
 reference's or the human's own) are the pure signals' scores.
 
 The table equals Algorithm 1 run literally (:func:`literal_table`), not just nearly: the two compute the same exact
@@ -106,7 +106,8 @@ def best_c(encoder: Encoder, v_h: np.ndarray, v_r: np.ndarray, *, e_des: int = 1
 
 def normalised_length(n_h: int, n_r: int, c: float | np.ndarray) -> np.ndarray:
     """Samples of the normalised-time blend: round(c·L_h + (1−c)·L_r), at least 2 (the duration blends too)."""
-    return np.maximum(2, np.rint(np.asarray(c, np.float64) * n_h + (1.0 - np.asarray(c, np.float64)) * n_r)).astype(np.int64)
+    c = np.asarray(c, np.float64)
+    return np.maximum(2, np.rint(c * n_h + (1.0 - c) * n_r)).astype(np.int64)
 
 
 def blend_normalised(v_h: np.ndarray, v_r: np.ndarray, c: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -220,7 +221,8 @@ def _decide_pairs(encoder: Encoder, all_v: np.ndarray, all_len: np.ndarray, n_ne
                   pool: ThreadPoolExecutor) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The fast path over every pair of rows all_v[:n_ne] and columns all_v[n_ne:]: index, fallback and the pairs
     it cannot vouch for (``near``), each (N_ne, N_e); blocks of rows on the pool's threads."""
-    from kinencode.model import table_kernel as wkernel  # numba: imported (and compiled, or loaded from its cache) on first use
+    # numba: imported (and compiled, or loaded from its cache) on first use
+    from kinencode.model import table_kernel as wkernel
 
     n_en = len(all_v) - n_ne
     z, pos = _first_layer_rows(encoder, all_v, _rows_needed(all_len[:n_ne], all_len[n_ne:], all_v.shape[1]), pool)
@@ -379,7 +381,8 @@ def _last_samples(v: np.ndarray, lengths: np.ndarray) -> np.ndarray:
 
 def literal_table(encoder: Encoder, not_encoding: np.ndarray, encoding: np.ndarray, *, e_des: int = 1,
                   grid: np.ndarray = C_GRID, threshold: float = 0.9) -> np.ndarray:
-    """Algorithm 1 run literally, the baseline for tests and benchmarks: pair by pair, c from 1 down, one call per step."""
+    """Algorithm 1 run literally, the baseline for tests and benchmarks: pair by pair, c from 1 down, one call per
+    step."""
     out = np.empty((len(not_encoding), len(encoding)), dtype=np.uint8)
     for i, v_ne in enumerate(not_encoding):
         for j, v_r in enumerate(encoding):

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+
 from kinencode.errors import InputError
 
 if TYPE_CHECKING:  # Pinocchio is imported where a model is built: the command line reads ROBOTS' names without it
@@ -114,7 +115,8 @@ ROBOTS: dict[str, RobotSpec] = {
             joints=_RIGHT_ARM,
             ee_frame="right_hand",
             q_home=(0.48, -0.49, 0.26, 1.75, 0.0, 0.0, 0.0),
-            # Seated behind the table, pelvis 2 cm below the table top, leaning 30° forward; the left forearm rests on it.
+            # Seated behind the table, pelvis 2 cm below the table top, leaning 30° forward; the left forearm
+            # rests on it.
             lab_in_base=_base_in_lab((-0.09, -0.17, -0.02), _HUMAN_TO_LAB),
             locked=(
                 ("middle_lumbar_Z", 0.35), ("middle_thoracic_Z", 0.17), ("middle_cervical_Z", -0.3),
@@ -247,7 +249,7 @@ def _se3(placement: pin.SE3 | tuple[tuple[float, ...], ...]) -> pin.SE3:
     return pin.SE3(placement) if isinstance(placement, pin.SE3) else pin.SE3(np.array(placement, dtype=np.float64))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def load_robot(name: str) -> Robot:
     """Build (once per process) the reduced model, data and geometry of a registered robot."""
     import pinocchio as pin
@@ -262,7 +264,8 @@ def load_robot(name: str) -> Robot:
         raise FileNotFoundError(f"robot {name!r}: URDF {urdf} does not exist")
     missing = [str(p) for p in _mesh_files(urdf, package_dir) if not p.is_file()]
     if missing:
-        raise FileNotFoundError(f"robot {name!r}: {len(missing)} mesh file(s) of {urdf.name} missing, e.g. {missing[0]}")
+        raise FileNotFoundError(f"robot {name!r}: {len(missing)} mesh file(s) of {urdf.name} missing, e.g. "
+                                f"{missing[0]}")
     full, collision, visual = pin.buildModelsFromUrdf(str(urdf), package_dirs=[str(package_dir)])
 
     unknown = [j for j in spec.joints + tuple(j for j, _ in spec.locked) if not full.existJointName(j)]

@@ -53,7 +53,8 @@ class _Study:
         self.stimuli, self.manifest = read_set(folder)
         counter = self.manifest.get("counterbalancing") or {}
         if "n_versions" not in counter:
-            raise InputError(f"{folder}: a stimulus set of an older kinencode (no per-observer orders); export it again")
+            raise InputError(f"{folder}: a stimulus set of an older kinencode (no per-observer orders); export it "
+                             "again")
         self.design = OrderDesign(counter["n_trials"], counter["n_versions"], counter["n_displays"], counter["seed"])
         self.by_index: dict[tuple[int, int, int], str] = {}
         with (folder / "conditions.csv").open(newline="") as fh:
@@ -70,9 +71,10 @@ class _Study:
         listed = ["experiment/index.html", *self.manifest.get("files", {})]
         self.files = {rel: folder / rel for rel in listed
                       if rel.startswith(("experiment/", "video/")) and (folder / rel).is_file()}
+        # A cache of this study's own (a method's lru_cache would keep every study alive in a class-wide cache).
+        self.places = functools.lru_cache(maxsize=4096)(self._places)
 
-    @functools.lru_cache(maxsize=4096)
-    def places(self, observer: str) -> dict[str, int]:
+    def _places(self, observer: str) -> dict[str, int]:
         """stimulus → its order_index in the observer's order."""
         return {self.by_index[(p.display_index, p.trial_index, p.version_index)]: p.order_index
                 for p in observer_order(self.design, observer)}
@@ -124,9 +126,9 @@ def build_app(folder: str | Path, db: str | Path, *, token: str | None = None):
         InputError: the folder is not a stimulus set of this kinencode, or the database belongs to another set.
     """
     from starlette.applications import Starlette
+    from starlette.concurrency import run_in_threadpool
     from starlette.middleware import Middleware
     from starlette.middleware.base import BaseHTTPMiddleware
-    from starlette.concurrency import run_in_threadpool
     from starlette.requests import Request
     from starlette.responses import FileResponse, HTMLResponse, JSONResponse, RedirectResponse, Response
     from starlette.routing import Route

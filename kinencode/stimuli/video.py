@@ -25,8 +25,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from kinencode import lab
-from kinencode.io.atomic import atomic_path
 from kinencode.errors import InputError
+from kinencode.io.atomic import atomic_path
 
 if TYPE_CHECKING:
     from kinencode.robots.registry import Robot
@@ -119,7 +119,8 @@ class _Canvas:
         self.img = np.zeros((camera.height, camera.width, 3), np.uint8) if background is None else background.copy()
 
     def discs(self, px: np.ndarray, radius: float, colour: tuple[float, float, float]) -> None:
-        """Soft discs of ``radius`` [px] at pixel centres (K, 2), colour in [0, 1]; NaN centres (behind the camera) skipped."""
+        """Soft discs of ``radius`` [px] at pixel centres (K, 2), colour in [0, 1]; NaN centres (behind the camera)
+        skipped."""
         px = px[np.isfinite(px).all(axis=1)]
         if not len(px):
             return
@@ -347,7 +348,8 @@ def _chain(first: np.ndarray, rest: Iterator[np.ndarray]) -> Iterator[np.ndarray
     yield from rest
 
 
-def render_video(path: str | Path, *, positions: np.ndarray, dt: float, fps: float = 50.0, view: str | Camera = "observer",
+def render_video(path: str | Path, *, positions: np.ndarray, dt: float, fps: float = 50.0,
+                 view: str | Camera = "observer",
                  kind: str = "point-light", robot: Robot | None = None, q: np.ndarray | None = None,
                  scene: bool = True, size: tuple[int, int] = (640, 480), inverted: bool = False,
                  scramble: int | None = None) -> VideoInfo:
