@@ -28,7 +28,8 @@ def export_files(view: View, bundle: Bundle, study: TrialSet, out_dir: Path) -> 
     s, a = view.settings, view.alteration
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    settings = dataclasses.asdict(s) | {"method": s.method, "c_used": float(a.c[-1]) if s.entry.timing == "offline" else None}
+    settings = dataclasses.asdict(s) | {"method": s.method,
+                                        "c_used": float(a.c[-1]) if s.entry.timing == "offline" else None}
     digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:8]
     stem = f"{safe_name(s.trial_id)}_{s.method}_{digest}"
     trials, extras = altered_trial_set([a], bundle.encoder)

@@ -16,18 +16,18 @@ from typing import Any
 
 import viser
 
+from kinencode.errors import InputError
+from kinencode.io.filenames import safe_name
 from kinencode.robots.registry import ROBOTS
 from kinencode_app.export import export_files
 from kinencode_app.live import LiveFollower
-from kinencode.io.filenames import safe_name
 from kinencode_app.plots import Plots
 from kinencode_app.publish import publish as publish_html
 from kinencode_app.rendering import plain
 from kinencode_app.scene import CAMERA_LOOK_AT, CAMERA_POSITION, Scene
 from kinencode_app.session import Computations, Session, View
-from kinencode_app.settings import SCHEMES, Settings, modes, t0_limit
+from kinencode_app.settings import SCHEMES, modes, t0_limit
 from kinencode_app.stimuli import StimuliPanel
-from kinencode.errors import InputError
 
 __all__ = ["ROBOT_LABELS", "SOURCES", "SPEEDS", "Tab"]
 

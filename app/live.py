@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from kinencode.robots.ik import solve_trajectory
 from kinencode.live import LiveConfig, LiveSession
+from kinencode.robots.ik import solve_trajectory
 from kinencode.robots.registry import load_robot
 
 __all__ = ["LIVE_PERIOD_S", "LiveFollower", "LiveFrame", "start_live"]

@@ -13,7 +13,6 @@ import numpy as np
 import viser.uplot
 
 from kinencode import signals
-
 from kinencode_app.scene import COLOURS
 from kinencode_app.session import View
 
@@ -56,7 +55,8 @@ class Plots:
         self._ranges: dict[str, tuple[float, float]] = {}
         empty = (np.zeros(2), np.zeros(2))
         self.handles: dict[str, Any] = {}
-        signal_series = [viser.uplot.Series(label=n, stroke=_rgb(n), width=2) for n in ("human", "reference", "altered")]
+        signal_series = [viser.uplot.Series(label=n, stroke=_rgb(n), width=2)
+                         for n in ("human", "reference", "altered")]
         for key, title, series in (
             ("c", "c(t), the correction α(t) or gain, and ε̂(t) of the signal so far", [
                 viser.uplot.Series(label="c", stroke="rgb(120,60,170)", width=2),

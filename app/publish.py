@@ -26,10 +26,10 @@ from pathlib import Path
 import viser
 
 from kinencode.alter.alteration import Alteration
-from kinencode.robots.ik import IKResult
 from kinencode.io.atomic import atomic_write
-from kinencode_app.scene import CAMERA_LOOK_AT, CAMERA_POSITION, Scene
+from kinencode.robots.ik import IKResult
 from kinencode_app.readout import Readout
+from kinencode_app.scene import CAMERA_LOOK_AT, CAMERA_POSITION, Scene
 from kinencode_app.session import Computations, View
 from kinencode_app.settings import Settings
 
@@ -64,8 +64,8 @@ def demo_html(view: View, *, compare: bool = False, original: bool = False, max_
 
     Args:
         view: What to show; its ghost (the IK of the human path) must be solved for ``compare`` and ``original``.
-        compare: The original movement (on the left, its arm on the human path) and the altered one (right) in one scene,
-            playing in sync.
+        compare: The original movement (on the left, its arm on the human path) and the altered one (right) in one
+            scene, playing in sync.
         original: The original movement alone (the control stimulus of a set).
         max_faces: Faces per mesh part of the arm (None: the full meshes).
     """

@@ -99,7 +99,8 @@ class Readout:
             f"- ε̂ original: {self.eps_original:.3f}",
             f"- success (e_des = {self.e_des}): **{'yes' if self.success else 'no'}**",
             f"- final distance: {self.final_distance_mm:.1f} mm",
-            "- plausible: not judged" if self.plausible is None else f"- plausible: **{'yes' if self.plausible else 'no'}**"
+            "- plausible: not judged" if self.plausible is None
+            else f"- plausible: **{'yes' if self.plausible else 'no'}**"
             + ("" if self.plausible else f" (fails {', '.join(self.failed_checks)})"),
             f"- dist(v_h, v_a): {self.distance_to_human:.4f}",
             f"- mean c: {self.mean_c:.3f}",

@@ -19,7 +19,6 @@ from pinocchio.visualize import ViserVisualizer
 
 from kinencode import lab
 from kinencode.robots.registry import Robot, load_robot
-
 from kinencode_app.session import View
 
 __all__ = ["COLOURS", "LIGHT_MAX_FACES", "Scene", "light_lighting", "preload"]
@@ -115,8 +114,8 @@ class _RobotDrawing(ViserVisualizer):
         self._rgba = rgba
         self._max_faces = max_faces
         base = robot.base_in_lab()
-        target.scene.add_frame(root, position=base.translation, wxyz=pin.Quaternion(base.rotation).coeffs()[[3, 0, 1, 2]],
-                               show_axes=False)
+        target.scene.add_frame(root, position=base.translation,
+                               wxyz=pin.Quaternion(base.rotation).coeffs()[[3, 0, 1, 2]], show_axes=False)
         self.loadViewerModel(rootNodeName=root, visual_color=list(rgba) if rgba else None)
 
     def loadViewerGeometryObject(self, geometry_object, prefix="", color=None):  # noqa: N802 (Pinocchio's name)

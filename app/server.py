@@ -15,8 +15,8 @@ from pathlib import Path
 import viser
 
 from kinencode import one_blas_thread
-from kinencode.model.bundle import Bundle
 from kinencode.live import LiveConfig, LiveSession
+from kinencode.model.bundle import Bundle
 from kinencode.trials import TrialSet
 from kinencode_app.gui import Tab
 from kinencode_app.live import start_live

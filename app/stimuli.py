@@ -3,7 +3,8 @@
 a zip download.
 
 The ranking (:func:`kinencode.stimuli.rank_trials`, cached per bundle, study and method) takes seconds the first
-time, unless the bundle carries it for the study (:mod:`kinencode.stimuli.precomputed`: then it is read at once): a :class:`Ranker` shared by the tabs of one :class:`~kinencode_app.session.Computations` computes it on a
+time, unless the bundle carries it for the study (:mod:`kinencode.stimuli.precomputed`: then it is read at once): a
+:class:`Ranker` shared by the tabs of one :class:`~kinencode_app.session.Computations` computes it on a
 background thread one method at a time, the streams (the cheaper) first, and tells every panel after each method,
 so that a panel shows the methods ranked so far until every one is. Nothing the browser sends is used as a path: the
 study folder and the zip are named on the server (``study_<timestamp>_<hash>``) inside the output folder.
@@ -16,18 +17,19 @@ import shutil
 import threading
 import time
 import weakref
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import viser
 
 from kinencode.alter.registry import METHODS
-from kinencode.stimuli import Row, export_stimuli, rank_trials
-from kinencode.stimuli.rank import default_methods
-from kinencode.stimuli.experiment import ExperimentConfig, jspsych_dir
-from kinencode.io.filenames import inside
-from kinencode_app.session import Computations
 from kinencode.errors import InputError
+from kinencode.io.filenames import inside
+from kinencode.stimuli import Row, export_stimuli, rank_trials
+from kinencode.stimuli.experiment import ExperimentConfig, jspsych_dir
+from kinencode.stimuli.rank import default_methods
+from kinencode_app.session import Computations
 
 __all__ = ["ROWS_SHOWN", "SORTS", "Ranker", "StimuliPanel", "ranker_for", "study_name"]
 
@@ -144,7 +146,7 @@ class Ranker:
                            plausible_only=plausible_only, stored=comp.stored)
 
 
-_RANKERS: "weakref.WeakKeyDictionary[Computations, Ranker]" = weakref.WeakKeyDictionary()
+_RANKERS: weakref.WeakKeyDictionary[Computations, Ranker] = weakref.WeakKeyDictionary()
 _RANKERS_LOCK = threading.Lock()
 
 

@@ -22,10 +22,9 @@ CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--use-angle=swiftshader", "--
 @pytest.fixture(scope="session")
 def app_data():
     """(bundle, study): the embedded defaults, or $KINENCODE_TEST_BUNDLE / $KINENCODE_TEST_STUDY when set."""
-    from kinencode_assets import DEFAULT_BUNDLE, DEFAULT_STUDY
-
     from kinencode import io
     from kinencode.model.bundle import load_bundle
+    from kinencode_assets import DEFAULT_BUNDLE, DEFAULT_STUDY
 
     bundle_dir = Path(os.environ.get("KINENCODE_TEST_BUNDLE", DEFAULT_BUNDLE))
     study_path = Path(os.environ.get("KINENCODE_TEST_STUDY", DEFAULT_STUDY))

@@ -10,13 +10,14 @@ import time
 
 import numpy as np
 import pytest
+from browser import app_data, busy_cores  # noqa: F401  (fixture: the embedded study and bundle, or a skip)
 
 from kinencode import io, signals
 from kinencode.alter.alteration import DELTA_POS
-from kinencode.alter.registry import alter
-from kinencode.robots.ik import solve_trajectory
 from kinencode.alter.online import OnlineConfig
+from kinencode.alter.registry import alter
 from kinencode.model.plausibility import HumanRanges, check
+from kinencode.robots.ik import solve_trajectory
 from kinencode.robots.registry import load_robot
 from kinencode.stimuli import human_ranges
 from kinencode.stimuli.precomputed import stored_results
@@ -27,8 +28,6 @@ from kinencode_app.gui import Tab
 from kinencode_app.readout import Readout
 from kinencode_app.session import Computations, Session
 from kinencode_app.settings import Settings
-
-from browser import app_data, busy_cores  # noqa: F401  (fixture: the embedded study and bundle, or a skip)
 
 
 @pytest.fixture(scope="module")

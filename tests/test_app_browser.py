@@ -10,13 +10,12 @@ import time
 
 import numpy as np
 import pytest
-
-from kinencode import io
-from kinencode.alter.registry import alter
-from kinencode.alter.online import OnlineConfig
-
 from browser import app, app_data, browser, draws, next_draw, open_page  # noqa: F401  (fixtures)
 from conftest import HANG_S
+
+from kinencode import io
+from kinencode.alter.online import OnlineConfig
+from kinencode.alter.registry import alter
 
 pytestmark = pytest.mark.browser
 
@@ -188,7 +187,8 @@ def test_the_corrector_toggle_shows_the_corrected_stream(page, app):  # noqa: F8
     s = tab.session.settings
     if not comp.corrector_available(s.scheme, s.e_des):
         assert box.is_disabled()
-        pytest.skip(f"the bundle has no {s.scheme} corrector for e_des={s.e_des}: the toggle is disabled, as it should be")
+        pytest.skip(f"the bundle has no {s.scheme} corrector for e_des={s.e_des}: the toggle is disabled, "
+                    "as it should be")
     box.check()
     trial = comp.trial(s.trial_id)
     _expect_readout(p, alter(comp.bundle, trial, "online_smooth_corrector", e_des=1,

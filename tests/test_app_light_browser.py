@@ -4,12 +4,11 @@ SwiftShader, so its tab switches (with a notice) and still shows the alteration;
 from __future__ import annotations
 
 import pytest
+from browser import app, app_data, browser, free_port, open_page  # noqa: F401  (fixtures)
+from conftest import HANG_S
 
 from kinencode_app.rendering import is_software, plain
 from kinencode_app.scene import LIGHT_MAX_FACES
-
-from browser import app, app_data, browser, free_port, open_page  # noqa: F401  (fixtures)
-from conftest import HANG_S
 
 
 @pytest.mark.parametrize("renderer, software", [

@@ -7,12 +7,11 @@ import socket
 
 import numpy as np
 import pytest
+from conftest import HANG_S
 
 from kinencode.defaults import load_bundle, load_study
 from kinencode.live import replay, replay_signal
 from kinencode.robots.registry import load_robot
-
-from conftest import HANG_S
 
 
 def _free_port() -> int:

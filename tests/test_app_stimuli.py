@@ -10,11 +10,10 @@ import socket
 import zipfile
 
 import pytest
+from conftest import HANG_S
 
 from kinencode.defaults import load_bundle, load_study
 from kinencode.stimuli import STIMULUS_KIND, rank_trials
-
-from conftest import HANG_S
 
 
 def _free_port() -> int:
@@ -48,7 +47,8 @@ def test_the_panel_shows_the_library_ranking_for_the_chosen_sort(app):
         text = panel.table.content
         assert "| trial | method | ε̂ before→after | c | final mm | plausible |" in text
         first = expected[0]
-        assert f"| `{first.trial}` | {first.method} | {first.eps_before:.2f}→{first.eps_after:.2f} | {first.c:.2f} |" in text
+        assert (f"| `{first.trial}` | {first.method} | {first.eps_before:.2f}→{first.eps_after:.2f} | "
+                f"{first.c:.2f} |") in text
     panel.plausible.value = True
     assert panel.rows == rank_trials(comp.bundle, comp.study, e_des=1, sort_by="final_distance", plausible_only=True)
     assert all(r.plausible for r in panel.rows)

@@ -63,7 +63,8 @@ def test_saving_over_a_bundle_replaces_it_whole_or_not_at_all(toy_bundle, tmp_pa
 
 def test_a_study_with_one_class_only_is_a_clear_error():
     rng = np.random.default_rng(0)
-    one = TrialSet([Trial.from_velocity(f"t{i}", "P", 1, 0.01, rng.normal(size=(30, 3))) for i in range(10)], name="onlyfear")
+    one = TrialSet([Trial.from_velocity(f"t{i}", "P", 1, 0.01, rng.normal(size=(30, 3))) for i in range(10)],
+                   name="onlyfear")
     with pytest.raises(ValueError, match="onlyfear: the set has only class 1"):
         train_bundle(one, progress=False)
 
@@ -92,7 +93,8 @@ def _replaced(study: TrialSet, ids: set[str], seed: int) -> TrialSet:
     rng = np.random.default_rng(seed)
     out = []
     for t in study:
-        v = t.velocity * rng.uniform(0.6, 1.5) + rng.normal(scale=0.02, size=t.velocity.shape) if t.id in ids else t.velocity
+        v = (t.velocity * rng.uniform(0.6, 1.5) + rng.normal(scale=0.02, size=t.velocity.shape) if t.id in ids
+             else t.velocity)
         out.append(Trial.from_velocity(t.id, t.participant, t.label, t.dt, v, tuple(t.position[0]), **t.metadata))
     return TrialSet(out, name=study.name)
 
@@ -108,7 +110,8 @@ def test_what_the_select_split_chooses_never_sees_a_test_trial(toy_study):
     cfg = EncoderConfig(repetitions=2, max_epochs=80, patience=10, seed=1)
 
     def fit(s):
-        return train_bundle(s, encoder_config=cfg, progress=False, control=False, reference_threshold=0.0, rank=False)[0]
+        return train_bundle(s, encoder_config=cfg, progress=False, control=False, reference_threshold=0.0,
+                            rank=False)[0]
 
     base = fit(study)
     sp = base.split

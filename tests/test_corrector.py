@@ -3,23 +3,21 @@
 import numpy as np
 import pytest
 import torch
+from conftest import stream
 
-from kinencode.model.bundle import Bundle
-from kinencode.corrector import (ALPHAS, CorrectionEnv, CorrectorConfig, Policy, QNetwork, reward,
-                                 shaping_constants)
+from kinencode.alter.online import OnlineAlterer, OnlineConfig
+from kinencode.corrector import ALPHAS, CorrectionEnv, CorrectorConfig, Policy, QNetwork, reward, shaping_constants
 from kinencode.corrector import train_corrector as _train
+from kinencode.corrector.curve import write_training_curve
 from kinencode.corrector.dqn import policy_of
 from kinencode.corrector.env import N_STATE
-from kinencode.corrector.curve import write_training_curve
-
-from conftest import stream
+from kinencode.model.bundle import Bundle
 
 
 def train_corrector(bundle, *, e_des=1, **kw):
     """Train on a bundle's own sets, as train_bundle does."""
     ne, en = bundle.sets(e_des)
     return _train(bundle.tables[e_des], ne, en, dt=bundle.dt, encoder=bundle.encoder, **kw)
-from kinencode.alter.online import OnlineAlterer, OnlineConfig
 
 
 @pytest.fixture(scope="module")
@@ -210,8 +208,8 @@ def test_a_policy_file_with_wrong_shapes_is_a_value_error_naming_it(tmp_path):
 
 def test_training_is_deterministic_with_a_seed(toy, tmp_path):
     _, _, _, bundle = toy
-    cfg = CorrectorConfig(episodes=16, n_envs=8, batch_size=128, learning_starts=128, seed=4, average_window=8, k_out=60,
-                          sigma_patience=4, stop_at_sigma=False)
+    cfg = CorrectorConfig(episodes=16, n_envs=8, batch_size=128, learning_starts=128, seed=4, average_window=8,
+                          k_out=60, sigma_patience=4, stop_at_sigma=False)
     p1, h1 = train_corrector(bundle, config=cfg, progress=False)
     p2, h2 = train_corrector(bundle, config=cfg, progress=False)
     for (w1, b1), (w2, b2) in zip(p1.weights, p2.weights):
@@ -389,8 +387,8 @@ def test_on_the_default_study_the_corrector_brings_more_endpoints_within_delta_p
     trials that do not encode: final positions within 20 mm. (Measured: 0.239 without, 0.648 with. Split by
     participant, as the embedded bundle is, the same corrector reaches 0.146 against 0.042: the claim is the paper's,
     on the paper's protocol, and evaluate reports the other.)"""
-    from kinencode.model.train import train_bundle
     from kinencode.alter.methods import alter_online
+    from kinencode.model.train import train_bundle
     from kinencode.synth.generator import make_study
 
     torch.set_num_threads(1)

@@ -50,7 +50,8 @@ def test_same_seed_same_weights_and_report(trained):
 def test_split_forward_pass_equals_predict(trained):
     enc, _, data = trained
     v = data.velocities()
-    np.testing.assert_allclose(enc.from_first_layer(enc.first_layer(enc.features(v))), enc.predict(v), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(enc.from_first_layer(enc.first_layer(enc.features(v))), enc.predict(v), rtol=0,
+                               atol=1e-12)
     single = enc.predict(data[0].velocity)
     assert isinstance(single, float)
     assert single == pytest.approx(enc.predict(v[:1])[0], abs=1e-12)
@@ -109,6 +110,7 @@ def test_one_class_set_is_refused():
 def test_by_participant_split_holds_out_whole_people():
     torch.set_num_threads(1)
     data = toy_set()
-    _, report = train_encoder(data, EncoderConfig(max_epochs=5, patience=2, repetitions=1, split="participant"), progress=False)
+    _, report = train_encoder(data, EncoderConfig(max_epochs=5, patience=2, repetitions=1, split="participant"),
+                              progress=False)
     people = {t.id: t.participant for t in data}
     assert not {people[i] for i in report.train_ids} & {people[i] for i in report.validation_ids}

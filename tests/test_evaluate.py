@@ -31,7 +31,8 @@ def test_report_follows_the_design_schema(toy_bundle, toy_study):
     for m in r["methods"].values():
         rates = ("success_rate", "success_rate_clipped", "final_position_rate", "plausible_rate", "usable_rate")
         assert set(m) == {*rates, *(f"{k}_ci" for k in rates), "usable_interval", "mean_final_distance_m", "mean_c",
-                          "n", "discriminability", "discriminability_ci", "discriminability_p", "discriminability_chance",
+                          "n", "discriminability", "discriminability_ci", "discriminability_p",
+                          "discriminability_chance",
                           "judge_encodes", "judge_encodes_uncentred", "failing_checks", "steps"}
         for low, high in (m["usable_interval"], m["usable_rate_ci"]):
             assert 0.0 <= low <= m["usable_rate"] <= high <= 1.0

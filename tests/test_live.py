@@ -18,13 +18,26 @@ import threading
 
 import numpy as np
 import pytest
+from conftest import HANG_S
 
 from kinencode.alter.registry import online_alterer
-from kinencode.live import (END, FILLED, REACH, STALLED, TAIL, LineBuffer, LiveConfig, LiveEngine, LiveMonitor,
-                            LiveSession, parse_line, replay, replay_signal, segment_reaches)
+from kinencode.live import (
+    END,
+    FILLED,
+    REACH,
+    STALLED,
+    TAIL,
+    LineBuffer,
+    LiveConfig,
+    LiveEngine,
+    LiveMonitor,
+    LiveSession,
+    parse_line,
+    replay,
+    replay_signal,
+    segment_reaches,
+)
 from kinencode.live.protocol import parse_extras
-
-from conftest import HANG_S
 
 TAG = f"kt{os.getpid()}"
 
@@ -60,7 +73,8 @@ def offline(bundle, vel, dt, config, p_wire=None):
 
 
 def _check_reaches(got: dict[int, np.ndarray], refs, key, scale=1.0, c=None):
-    """Each live reach equals its offline reference (the rests are longer than the settling, so no offset is carried)."""
+    """Each live reach equals its offline reference (the rests are longer than the settling, so no offset is
+    carried)."""
     assert sorted(got) == list(range(len(refs))), (sorted(got), len(refs))
     full = 0
     for r, ref in enumerate(refs):
@@ -156,7 +170,7 @@ def _tcp_collect(port: int, stop: threading.Event, lines: _Lines, ready: threadi
     while not stop.is_set():
         try:
             data = sock.recv(1 << 16)
-        except (socket.timeout, TimeoutError):
+        except TimeoutError:
             continue
         if not data:
             break
@@ -248,7 +262,8 @@ def test_tcp_malformed_lines_and_a_burst_of_1000_samples(toy_bundle, trials):
         from kinencode.live.protocol import format_sample
 
         payload = [format_sample(v / 1e-3, dt) for v in values]
-        garbage = [b"hello\n", b"X=1 Y=2 Z=; 0.01\n", b"X=1 Y=2 Z=3; 0.01 extra\n", b"\xff\xfe\n", b"X=inf Y=0 Z=0; 0.01\n"]
+        garbage = [b"hello\n", b"X=1 Y=2 Z=; 0.01\n", b"X=1 Y=2 Z=3; 0.01 extra\n", b"\xff\xfe\n",
+                   b"X=inf Y=0 Z=0; 0.01\n"]
         for i, g in enumerate(garbage):
             payload.insert(100 + 37 * i, g)
         sock = socket.create_connection(("127.0.0.1", session.ports["input"]))
@@ -456,8 +471,8 @@ def _live_chain(tmp_path, bundle, study, run_code: str) -> tuple[str, list[str],
     import subprocess
     import sys
 
-    from kinencode.model.bundle import save_bundle
     from kinencode.io import write
+    from kinencode.model.bundle import save_bundle
 
     bundle_dir = save_bundle(bundle, tmp_path / "bundle")
     data = tmp_path / "study.csv"
@@ -526,8 +541,9 @@ def toy_online():
     """The registry with the toy online method added, and `kinencode live run`'s module re-read from it."""
     import importlib
 
-    import kinencode.cli.live as live_cli
     import toy_online as toy
+
+    import kinencode.cli.live as live_cli
     from kinencode.alter.registry import METHODS
 
     toy.register()

@@ -11,16 +11,15 @@ import socket
 import numpy as np
 import pinocchio as pin
 import pytest
+from browser import app_data  # noqa: F401  (fixture: the embedded study and bundle, or a skip)
 
+from kinencode.alter.online import OnlineConfig
 from kinencode.alter.registry import alter
 from kinencode.robots.ik import solve_trajectory
-from kinencode.alter.online import OnlineConfig
 from kinencode.robots.registry import load_robot
 from kinencode_app.publish import frames_of, publish
 from kinencode_app.session import Computations
 from kinencode_app.settings import Settings
-
-from browser import app_data  # noqa: F401  (fixture: the embedded study and bundle, or a skip)
 
 MAX_BYTES = 15_000_000
 

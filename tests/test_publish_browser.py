@@ -8,7 +8,6 @@ import time
 
 import numpy as np
 import pytest
-
 from browser import COUNT_DRAWS, app_data, browser, busy_cores, draws, next_draw  # noqa: F401  (fixtures)
 from conftest import HANG_S
 
@@ -69,7 +68,8 @@ def test_the_page_plays_from_disk_with_the_network_refused(browser, published, t
         page.wait_for_selector("canvas", timeout=1000 * HANG_S)
         page.wait_for_function(f"window.__measured.some(t => t.includes({trial_id!r}))", timeout=1000 * HANG_S)
         # The scene's canvas (the largest) only: the playback bar's clock changes too.
-        box = page.evaluate("""() => { const r = [...document.querySelectorAll("canvas")].map((c) => c.getBoundingClientRect())
+        box = page.evaluate("""() => { const r = [...document.querySelectorAll("canvas")]"""
+                            """.map((c) => c.getBoundingClientRect())
             .sort((p, q) => q.width * q.height - p.width * p.height)[0];
             return {x: r.x, y: r.y, width: r.width, height: r.height}; }""")
 

@@ -8,14 +8,13 @@ import socket
 
 import numpy as np
 import pytest
+from conftest import HANG_S
 
 from kinencode.alter import registry
 from kinencode.alter.methods import run_offline_exact
 from kinencode.alter.registry import METHODS, Method, alter, available_methods, corrector_for
 from kinencode.errors import InputError
 from kinencode.model.evaluate import evaluate
-
-from conftest import HANG_S
 
 TOY_C = 0.5
 

@@ -11,9 +11,9 @@ import importlib
 from collections.abc import Callable
 
 from kinencode.bench.records import Record, record
-from kinencode.model.bundle import Bundle
 from kinencode.defaults import load_bundle, load_study
 from kinencode.errors import InputError
+from kinencode.model.bundle import Bundle
 from kinencode.trials import TrialSet
 
 __all__ = ["GROUPS", "ON_REQUEST", "Record", "format_records", "record", "run_benchmarks"]

@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 import viser
 
-from kinencode.bench.records import Record, record
 from kinencode._threads import one_blas_thread
+from kinencode.bench.records import Record, record
 from kinencode.model.bundle import Bundle
 from kinencode.stimuli.precomputed import stored_results
 from kinencode.trials import TrialSet
@@ -55,8 +55,8 @@ def _timed(tab: Tab, **change: Any) -> tuple[float, float]:
 
 def bench_app(bundle: Bundle, study: TrialSet, *, n_changes: int = 30, n_trials: int = 12,
               playback_s: float = 3.0, n_playing: int = 2, ranking_repeats: int = 1) -> list[dict[str, Any]]:
-    """``app.ranking_ready_s`` (baseline ``app.ranking_ready_computed_s``) [s], ``app.change_c_p95``, ``app.new_trial_p95`` [ms] and ``app.playback_fps``
-    [frames/s] (docs/design.md records)."""
+    """``app.ranking_ready_s`` (baseline ``app.ranking_ready_computed_s``) [s], ``app.change_c_p95``,
+    ``app.new_trial_p95`` [ms] and ``app.playback_fps`` [frames/s] (docs/design.md records)."""
     # BLAS on one thread, as the app's server runs it (kinencode._threads); restored after.
     with one_blas_thread:
         ranking = _ranking_ready(bundle, study, repeats=ranking_repeats)

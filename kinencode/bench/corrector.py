@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 
-
 from kinencode.bench.records import Record, record
-from kinencode.model.bundle import Bundle
-from kinencode.model.train import SMOOTH_TRAINING, USABLE_TARGET, selection_trials
 from kinencode.corrector import CorrectorConfig, train_corrector
+from kinencode.model.bundle import Bundle
 from kinencode.model.plausibility import HumanRanges
+from kinencode.model.train import SMOOTH_TRAINING, USABLE_TARGET, selection_trials
 from kinencode.trials import TrialSet
 
 __all__ = ["bench_corrector", "run"]

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-
-
 from kinencode.bench.records import Record, median_time, record
 from kinencode.model.bundle import Bundle
 from kinencode.trials import TrialSet

@@ -23,7 +23,8 @@ GRASP_OFFSET = np.array([0.0, -0.005, 0.08])
 
 
 def min_jerk_reach(cube: str = "blue", *, n_frames: int = 100, lift: float = 0.06) -> np.ndarray:
-    """A reach-to-grasp wrist path (n_frames, 3) [m]: minimum-jerk from the start to above a cube, arcing up by ``lift``."""
+    """A reach-to-grasp wrist path (n_frames, 3) [m]: minimum-jerk from the start to above a cube, arcing up by
+    ``lift``."""
     s = np.linspace(0.0, 1.0, n_frames)
     profile = 10 * s**3 - 15 * s**4 + 6 * s**5
     path = lab.START_POSITION + (lab.CUBE_POSITIONS[cube] + GRASP_OFFSET - lab.START_POSITION) * profile[:, None]
@@ -39,7 +40,8 @@ def benchmark_targets(max_trials: int = 4) -> tuple[list[np.ndarray], str]:
 
         if kinencode_assets.DEFAULT_STUDY.is_file():
             study = io.read(kinencode_assets.DEFAULT_STUDY)
-            return [trial.position for trial in list(study)[:max_trials]], f"study:{kinencode_assets.DEFAULT_STUDY.name}"
+            return ([trial.position for trial in list(study)[:max_trials]],
+                    f"study:{kinencode_assets.DEFAULT_STUDY.name}")
     except ImportError:
         pass
     return [min_jerk_reach("blue"), min_jerk_reach("yellow")], "min_jerk_reach(blue, yellow), 100 frames"
@@ -139,7 +141,8 @@ def bench_ik(n_repeats: int = 7, *, tol: float = 1e-3) -> list[dict[str, Any]]:
         mine = accuracy(ours(panda))
         pink_accuracy = {"max_residual_mm": float(residual.max() * 1e3), "within_tol": float(np.mean(residual <= tol)),
                          "iterations_per_frame": float(np.mean(pink_iters))}
-        records.append(record("ik.panda.per_frame", ours_ms, "ms", baseline="ik.pink.per_frame", ratio=pink_ms / ours_ms,
+        records.append(record("ik.panda.per_frame", ours_ms, "ms", baseline="ik.pink.per_frame",
+                              ratio=pink_ms / ours_ms,
                               **common, **mine, pink=pink_accuracy,
                               same_problem="min |J dq - e|^2 + 0.01^2 |dq - 0.05 (q_home - q)|^2, configuration "
                                            "limits only, same tol and iteration caps (4 per frame, 100 first); "

@@ -21,9 +21,9 @@ import numpy as np
 from kinencode.alter.registry import lookup
 from kinencode.bench.records import Record, memory_mb, record
 from kinencode.live.config import LiveConfig
-from kinencode.live.sample import FILLED, STALLED
 from kinencode.live.protocol import parse_extras
 from kinencode.live.replay import replay, replay_signal
+from kinencode.live.sample import FILLED, STALLED
 from kinencode.live.session import LiveSession
 
 __all__ = ["bench_live", "measure_latency", "rss_mb", "run", "session_work", "soak", "soak_records"]
@@ -61,7 +61,7 @@ def _read_outputs(transport: str, where: dict[str, Any], lsl_config: str | None,
         while not stop.is_set():
             try:
                 data = sock.recv(1 << 16)
-            except (socket.timeout, TimeoutError):
+            except TimeoutError:
                 continue
             if not data:
                 break
@@ -276,8 +276,8 @@ def session_work(bundle, study=None, *, n_samples: int = 1_000, robot: str | Non
     sample, the due ε̂ after it) [ms]: back to back, and with the stream's own idle time (dt) before each sample, as
     it runs live. On a shared virtual machine the second is several times the first: between samples the core goes
     idle or serves others, and the same Python runs from cold caches."""
-    from kinencode.robots.ik import StreamSolver
     from kinencode.live.engine import LiveEngine
+    from kinencode.robots.ik import StreamSolver
     from kinencode.robots.registry import load_robot
 
     values, dt = replay_signal(_trials(bundle, study), "position", rest_s=0.5)
@@ -310,7 +310,8 @@ def bench_live(bundle, study=None, repeats: int = 1, *, n_samples: int = 10_000,
         detail = {k: v for k, v in m.items() if k != "p99_ms"}
         if transport == "lsl" and compare:  # liblsl's own floor, measured right after on the same machine
             detail |= lsl_floor(max(n_samples // 5, min(n_samples, 500)), 1.0 / float(bundle.dt))
-            detail |= session_work(bundle, study, n_samples=min(n_samples, 1_000), robot=robot)  # and kinencode's own work, warm and as it runs live
+            # and kinencode's own work, warm and as it runs live
+            detail |= session_work(bundle, study, n_samples=min(n_samples, 1_000), robot=robot)
         out.append(record(f"{prefix}.end_to_end_p99", m["p99_ms"], "ms", target_ms=1.0, **detail))
         if "joints_p99_ms" in m and not compare:
             out.append(record(f"{prefix}.joints.end_to_end_p99", m["joints_p99_ms"], "ms", target_ms=1.5,

@@ -1,7 +1,8 @@
 """How training's table step scales with the study: both w̃ tables of synthetic studies of 500 to 5 000 trials.
 
 Each size runs in a fresh process, so that its peak memory is its own (``VmHWM``, not ``ru_maxrss``, which Linux
-carries over an exec from the parent): a synthetic study of that many trials (:func:`kinencode.synth.generator.study_of_size`), the embedded bundle's ε̂, and both tables of Algorithm 1 over every
+carries over an exec from the parent): a synthetic study of that many trials
+(:func:`kinencode.synth.generator.study_of_size`), the embedded bundle's ε̂, and both tables of Algorithm 1 over every
 baseline trial against every CS+ trial (the table grows as N_¬e · N_e). One shard, an eighth of the rows, is also
 timed: the rows of the table are independent, so that is what one worker of a sharded run would do.
 """
@@ -25,8 +26,8 @@ SHARDS = 8
 def _one_size(n_trials: int, shard: bool, out: Any) -> None:
     import numpy as np
 
-    from kinencode.model import blending
     from kinencode.defaults import load_bundle
+    from kinencode.model import blending
     from kinencode.synth.generator import study_of_size
 
     bundle = load_bundle(None)

@@ -13,8 +13,8 @@ import numpy as np
 from kinencode.bench.records import Record, record
 from kinencode.model.bundle import Bundle
 from kinencode.robots.ik import solve_trajectory
-from kinencode.stimuli.video import render_video
 from kinencode.robots.registry import load_robot
+from kinencode.stimuli.video import render_video
 from kinencode.trials import TrialSet
 
 __all__ = ["bench_continuum", "bench_render", "run"]

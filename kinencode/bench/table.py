@@ -6,8 +6,8 @@ import statistics
 
 import numpy as np
 
-from kinencode.model import blending, decision
 from kinencode.bench.records import Record, median_time, record, time_once
+from kinencode.model import blending, decision
 from kinencode.model.bundle import Bundle
 from kinencode.trials import TrialSet
 

@@ -183,9 +183,9 @@ def train(
     check_bundle_out(out)
     _check_outputs(json)
     study = load_study(data, allow_truncated=allow_truncated)
-    from kinencode.model.train import train_bundle  # torch: after the checks
     from kinencode.corrector import CorrectorConfig
     from kinencode.model.encoder import EncoderConfig
+    from kinencode.model.train import train_bundle  # torch: after the checks
 
     corrector_config = None
     if corrector:
@@ -279,7 +279,8 @@ def evaluate(
                             figures)
     study = load_study(data, allow_truncated=allow_truncated)
     b = load_bundle(bundle)
-    from kinencode.model.evaluate import evaluate as run, format_markdown, format_report  # torch: after the checks
+    from kinencode.model.evaluate import evaluate as run  # torch: after the checks
+    from kinencode.model.evaluate import format_markdown, format_report
 
     report = run(b, study, e_des=e_des, online=online, split=split)
     print(format_markdown(report) if markdown else format_report(report))
@@ -722,7 +723,8 @@ def _plan_readout(info, answers: list, weights: list[float], continuum: Continuu
                   f"PSE 95 % CI at most {target_ci:g} wide (median width by observers: {got})")
         _write_json(json, result)
         return
-    from kinencode.stimuli.plan import plan as size, write_plan_figure
+    from kinencode.stimuli.plan import plan as size
+    from kinencode.stimuli.plan import write_plan_figure
 
     result = size(info, answers, target_ci, seed=seed)
     for m, r in result["methods"].items():
@@ -737,9 +739,9 @@ def _plan_readout(info, answers: list, weights: list[float], continuum: Continuu
 
 def _pilot_observers(info, answers: list, stated):
     """The population a pilot's answers give (its first method's model): PSE, its spread, slope, median lapse."""
-    from kinencode.stimuli.readout import psychometric
-
     import numpy as np
+
+    from kinencode.stimuli.readout import psychometric
 
     got = psychometric(info, answers, link=stated.link)
     m = next(iter(got["methods"].values()), None) if got else None
@@ -829,7 +831,8 @@ def publish(
         ghost: also show a translucent arm on the human path.
         compare: the original and the altered movement side by side, two arms playing in sync.
     """
-    from kinencode_app.publish import publish as build, write_html
+    from kinencode_app.publish import publish as build
+    from kinencode_app.publish import write_html
     from kinencode_app.session import Computations
     from kinencode_app.settings import Settings, check_settings
 

@@ -48,7 +48,8 @@ class CorrectorConfig:
     k_switch: float = 20.0
     """Smooth corrector: cost of changing the gain level by |Δg| at a decision."""
     usable_target: float | None = 0.8
-    """Smooth corrector: the usable rate on the selection trials whose first meeting is timed (``seconds_to_target``)."""
+    """Smooth corrector: the usable rate on the selection trials whose first meeting is timed
+    (``seconds_to_target``)."""
     episodes: int = 1100
     """E: episodes at most."""
     stop_at_sigma: bool = False
@@ -94,7 +95,8 @@ class CorrectorConfig:
     the terminal condition on at least ``constraint_level`` of the trials (when none does, the best constraint
     rate; ties: the return)."""
     constraint_level: float = 0.85
-    """The terminal condition's rate a snapshot must reach to be chosen by its encoding (``select_by="constrained"``)."""
+    """The terminal condition's rate a snapshot must reach to be chosen by its encoding
+    (``select_by="constrained"``)."""
     dueling: bool = True
     """Dueling head (V + A − mean A) instead of a plain 8-output layer; see :class:`QNetwork`."""
     double_q: bool = False
@@ -118,4 +120,5 @@ class CorrectorConfig:
 
     def epsilon(self, episode: np.ndarray | int) -> np.ndarray | float:
         """ε of an episode (0-based): ε_start·decay^episode, floored."""
-        return np.maximum(self.epsilon_floor, self.epsilon_start * self.epsilon_decay ** np.asarray(episode, np.float64))
+        return np.maximum(self.epsilon_floor,
+                          self.epsilon_start * self.epsilon_decay ** np.asarray(episode, np.float64))

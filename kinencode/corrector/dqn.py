@@ -18,16 +18,15 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from kinencode import signals
-
-from kinencode.model import decision
-from kinencode.model.blending import WTable
-from kinencode.model.decision import SUCCESS_THRESHOLD
 from kinencode.corrector.config import CorrectorConfig
 from kinencode.corrector.env import ALPHAS, N_STATE, CorrectionEnv
 from kinencode.corrector.policy import Policy, SmoothPolicy
 from kinencode.corrector.smooth_env import GAINS, SmoothCorrectionEnv
-from kinencode.model.plausibility import HumanRanges
+from kinencode.model import decision
+from kinencode.model.blending import WTable
+from kinencode.model.decision import SUCCESS_THRESHOLD
 from kinencode.model.encoder import Encoder
+from kinencode.model.plausibility import HumanRanges
 
 __all__ = ["QNetwork", "TrainingHistory", "policy_of", "train_corrector"]
 
@@ -89,14 +88,16 @@ class _ReplayBuffer:
 
     def sample(self, rng: np.random.Generator, batch: int) -> tuple[torch.Tensor, ...]:
         idx = rng.integers(0, self.n, size=batch)
-        return tuple(torch.from_numpy(a[idx]) for a in (self.obs, self.action, self.reward, self.next_obs, self.discount,
+        return tuple(torch.from_numpy(a[idx])
+                     for a in (self.obs, self.action, self.reward, self.next_obs, self.discount,
                                                          self.done))
 
 
 def policy_of(net: QNetwork, *, k_s: float, config: CorrectorConfig, kind: type[Policy] = Policy) -> Policy:
         """The policy (``kind``: Policy or SmoothPolicy) of a trained Q-network."""
         linears = [m for m in net.network if isinstance(m, nn.Linear)]
-        weights = [(m.weight.detach().double().numpy().copy(), m.bias.detach().double().numpy().copy()) for m in linears]
+        weights = [(m.weight.detach().double().numpy().copy(), m.bias.detach().double().numpy().copy())
+                   for m in linears]
         weights.append(net.output_layer())
         return kind(weights, k_s=k_s, position_scale=config.position_scale, error_scale=config.error_scale,
                    velocity_scale=config.velocity_scale,

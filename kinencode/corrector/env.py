@@ -9,10 +9,10 @@ from __future__ import annotations
 import numpy as np
 
 from kinencode import signals
-from kinencode.model.blending import WTable, blend
+from kinencode.alter.online import correction, squared_distances, time_major
 from kinencode.corrector.config import CorrectorConfig
 from kinencode.errors import InputError
-from kinencode.alter.online import correction, squared_distances, time_major
+from kinencode.model.blending import WTable, blend
 
 __all__ = ["ALPHAS", "N_STATE", "CorrectionEnv", "episode_constants", "episode_humans", "reward", "semi_mdp_step",
            "settling_time", "shaping_constants", "state"]
@@ -238,5 +238,6 @@ class CorrectionEnv:
     @property
     def final_time(self) -> np.ndarray:
         """t at which each episode's p is judged, H − 1 with H = max(len v_h, len v_r) (as ``evaluate``), (B,)."""
-        h = np.maximum(signals.signal_length(self._humans[self.trials]), signals.signal_length(self._en[self.reference]))
+        h = np.maximum(signals.signal_length(self._humans[self.trials]),
+                       signals.signal_length(self._en[self.reference]))
         return np.minimum(np.asarray(h, np.int64) - 1, self.t_end)

@@ -62,7 +62,8 @@ class Policy:
     def save(self, path: str | Path) -> Path:
         """Write the weights and the state's scaling to an ``.npz`` file."""
         path = Path(path)
-        arrays = {f"w{i}": w for i, (w, _) in enumerate(self.weights)} | {f"b{i}": b for i, (_, b) in enumerate(self.weights)}
+        arrays = ({f"w{i}": w for i, (w, _) in enumerate(self.weights)}
+                  | {f"b{i}": b for i, (_, b) in enumerate(self.weights)})
         np.savez_compressed(path, **arrays, k_s=self.k_s, position_scale=self.position_scale,
                             error_scale=self.error_scale, velocity_scale=self.velocity_scale, k_out=self.k_out)
         return path
@@ -128,9 +129,9 @@ class SmoothPolicy(Policy):
         return np.array([pos] * 3 + [err] * 3 + [vel] * 6 + [1.0, vel, 1.0, 1.0, 1.0, 1.0] + [err] * 3)
 
     def as_arrays(self) -> dict[str, np.ndarray | float]:
-        """This greedy policy for the smooth stream's compiled step (:mod:`kinencode.alter.smooth_step`), which builds the
-        state and runs the forward pass itself: the state's scale, the weights as (in, out), the biases, the gain
-        levels, k_s and k_out."""
+        """This greedy policy for the smooth stream's compiled step (:mod:`kinencode.alter.smooth_step`), which builds
+        the state and runs the forward pass itself: the state's scale, the weights as (in, out), the biases, the
+        gain levels, k_s and k_out."""
         (w0, b0), (w1, b1), (w2, b2) = self._forward
         return dict(scale=self.state_scale, w0=w0, b0=b0, w1=w1, b1=b1, w2=w2, b2=b2,
                     gains=np.ascontiguousarray(GAINS, np.float64), k_s=self.k_s, k_out=float(self.k_out))

@@ -15,14 +15,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from kinencode import signals
-
-from kinencode.model import decision
-from kinencode.model.blending import WTable, blend
+from kinencode.alter.online import squared_distances, time_major
+from kinencode.alter.smooth import aim_correction, min_jerk, ramp, remaining, rest_plan, rested_references, resting
 from kinencode.corrector.config import CorrectorConfig
 from kinencode.corrector.env import episode_constants, episode_humans, reward, semi_mdp_step, state
+from kinencode.model import decision
+from kinencode.model.blending import WTable, blend
 from kinencode.model.plausibility import CHECKS, HumanRanges, figures
-from kinencode.alter.smooth import aim_correction, min_jerk, ramp, remaining, rest_plan, rested_references, resting
-from kinencode.alter.online import squared_distances, time_major
 
 if TYPE_CHECKING:
     from kinencode.model.encoder import Encoder
@@ -46,7 +45,8 @@ def smooth_state(t: np.ndarray | int, p_h: np.ndarray, p_a: np.ndarray, v_h: np.
     shape = p_h.shape[:-1]
     t = np.broadcast_to(np.asarray(t, np.float64), shape)
     extra = np.stack([np.linalg.norm(v_h, axis=-1) / config.velocity_scale, t / k_s,
-                      np.broadcast_to(np.asarray(c, np.float64), shape), np.broadcast_to(np.asarray(gain, np.float64), shape),
+                      np.broadcast_to(np.asarray(c, np.float64), shape),
+                      np.broadcast_to(np.asarray(gain, np.float64), shape),
                       np.maximum(1.0 - t / np.maximum(np.asarray(ref_len, np.float64), 1.0), 0.0)], axis=-1)
     return np.concatenate([base, extra, predicted / config.error_scale], axis=-1)
 

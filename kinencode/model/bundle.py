@@ -26,11 +26,11 @@ import numpy as np
 
 import kinencode
 from kinencode import signals
-from kinencode.model.blending import WTable
-from kinencode.io.atomic import atomic_dir, atomic_write, check_parent, sha256
 from kinencode.alter.online import OnlineAlterer, OnlineConfig
-from kinencode.model.plausibility import HumanRanges
 from kinencode.errors import InputError
+from kinencode.io.atomic import atomic_dir, atomic_write, check_parent, sha256
+from kinencode.model.blending import WTable
+from kinencode.model.plausibility import HumanRanges
 
 if TYPE_CHECKING:  # torch: imported when a bundle is read or written, after its folder and manifest are checked
     from kinencode.model.encoder import Encoder

@@ -26,9 +26,9 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from kinencode import signals
-from kinencode.trials import TrialSet
 from kinencode.errors import InputError
 from kinencode.model.decision import SUCCESS_THRESHOLD
+from kinencode.trials import TrialSet
 
 __all__ = ["Encoder", "EncoderConfig", "EncoderReport", "accuracy_report", "train_encoder"]
 

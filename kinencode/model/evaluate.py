@@ -263,7 +263,8 @@ def format_report(report: dict[str, Any]) -> str:
              f"undecided {cl['undecided_rate']:.3f}"]
     if "control" in report:
         c = report["control"]
-        lines.append(f"control {c['contrast']}: encoding {c['accuracy_encoding']:.3f}, not {c['accuracy_not_encoding']:.3f}"
+        lines.append(f"control {c['contrast']}: encoding {c['accuracy_encoding']:.3f}, "
+                     f"not {c['accuracy_not_encoding']:.3f}"
                      + (f"; CS- trials called encoding by the main classifier: {c['cs-_called_encoding_rate']:.3f}"
                         if "cs-_called_encoding_rate" in c else ""))
     lines.append("")
@@ -288,13 +289,15 @@ def format_report(report: dict[str, Any]) -> str:
 
 
 def _rows(report: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
-    return list(report["methods"].items()) + [(f"{k} (trivial, c = 0)", v) for k, v in report.get("baseline", {}).items()]
+    return list(report["methods"].items()) + [(f"{k} (trivial, c = 0)", v)
+                                              for k, v in report.get("baseline", {}).items()]
 
 
 def format_markdown(report: dict[str, Any]) -> str:
     """The evaluation table as Markdown, as docs quote it (`kinencode evaluate --markdown`)."""
     ds = report["dataset"]
-    out = [f"*{ds['split']} split ({ds['protocol']} protocol), e_des = {ds['e_des']}, n = {ds['n_evaluated']} trials of "
+    out = [f"*{ds['split']} split ({ds['protocol']} protocol), e_des = {ds['e_des']}, "
+           f"n = {ds['n_evaluated']} trials of "
            f"{len(ds['test_participants'])} participants; `offline_retimed` over {ds['retimed_candidates']} "
            f"candidates.*", "",
            "| method | encodes (ε̂ > 0.5) | clipped (ε̂ > 0.9) | final ≤ 20 mm | plausible | **usable** (95 %, over "
@@ -305,10 +308,12 @@ def format_markdown(report: dict[str, Any]) -> str:
         out.append(f"| `{name}` | {m['success_rate']:.3f} | {m['success_rate_clipped']:.3f} | "
                    f"{m['final_position_rate']:.3f} | {m['plausible_rate']:.3f} | **{m['usable_rate']:.3f}** "
                    f"({low:.2f}–{high:.2f}) | {m['judge_encodes']:.3f} | {m['discriminability']:.3f} "
-                   f"({m['discriminability_p']:.2f}) | {1000 * m['mean_final_distance_m']:.1f} mm | {m['mean_c']:.3f} |")
+                   f"({m['discriminability_p']:.2f}) | {1000 * m['mean_final_distance_m']:.1f} mm | "
+                   f"{m['mean_c']:.3f} |")
     u, r = report["unaltered"], report["recorded"]
     out.append(f"| the same trials unaltered | {u['success_rate']:.3f} | — | — | {u['plausible_rate']:.3f} | — | "
                f"{u['judge_encodes']:.3f} | {u['discriminability']:.3f} ({u['discriminability_p']:.2f}) | — | 1 |")
-    out.append(f"| their recorded movements that encode (n = {r['n']}) | — | — | — | — | — | {r['judge_encodes']:.3f} | "
+    out.append(f"| their recorded movements that encode (n = {r['n']}) | — | — | — | — | — | "
+               f"{r['judge_encodes']:.3f} | "
                f"— | — | — |")
     return "\n".join(out)

@@ -3,7 +3,8 @@ that the app starts with its trial menu and Stimuli ranking instead of computing
 
 The payload (gzip JSON) holds ``format``, ``study_fingerprint`` (:meth:`kinencode.trials.TrialSet.fingerprint`),
 ``study_key`` (the same with every trial's metadata, :func:`kinencode._cache.study_key`), ``kinencode_version``,
-``code_fingerprint`` (:func:`kinencode._cache.code_fingerprint`: the code that computed it), ``online`` (the :class:`~kinencode.alter.online.OnlineConfig` the rows were ranked with),
+``code_fingerprint`` (:func:`kinencode._cache.code_fingerprint`: the code that computed it), ``online`` (the
+:class:`~kinencode.alter.online.OnlineConfig` the rows were ranked with),
 ``summaries`` (per study trial, in study order: ``trials``, ``e_des``, ``eps_original``, ``best_c`` and
 ``final_distance`` [m] of :func:`menu_summaries`) and ``rankings`` (``{"1"|"0": {method: [row, ...]}}``, each row a
 :class:`kinencode.stimuli.rank.Row` as :func:`kinencode.stimuli.rank.row_json` writes it, fields named by
@@ -25,8 +26,8 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from kinencode._cache import code_fingerprint, study_key
-from kinencode.alter.registry import alter
 from kinencode.alter.online import OnlineConfig
+from kinencode.alter.registry import alter
 from kinencode.model.bundle import Bundle, BundleError, read_stored
 from kinencode.trials import Trial, TrialSet
 
@@ -119,13 +120,15 @@ def stored_results(bundle: Bundle, study: TrialSet, *, row_fields: tuple[str, ..
         ref, per_bundle = _CACHE.get(id(bundle), (None, None))
         if ref is None or ref() is not bundle:
             per_bundle = {}
-            _CACHE[id(bundle)] = (weakref.ref(bundle, lambda _, k=id(bundle): _CACHE.pop(k, None)), per_bundle)
+            bundle_key = id(bundle)
+            _CACHE[bundle_key] = (weakref.ref(bundle, lambda _, k=bundle_key: _CACHE.pop(k, None)), per_bundle)
         if "" not in per_bundle:
             per_bundle[""] = _load(bundle)
         found = per_bundle[""]
     if found is None or found.payload.get("study_fingerprint") != fp:
         return None
-    if found.payload.get("study_key") != study_key(study) or found.payload.get("code_fingerprint") != code_fingerprint():
+    if (found.payload.get("study_key") != study_key(study)
+            or found.payload.get("code_fingerprint") != code_fingerprint()):
         return None
     if row_fields is not None and tuple(found.payload.get("row_fields", ())) != tuple(row_fields):
         _warn(f"{found.where}: its rows have other fields than this kinencode's; ranking instead (refresh it with "

@@ -1,7 +1,8 @@
 """Rank the trials worth showing: one :class:`Row` per trial and method, with every figure a psychologist sorts by.
 
 See :mod:`kinencode.stimuli` for what a row holds; the alterations and figures are computed once per (bundle, study,
-methods, e_des, online settings) and cached, so that sorting and filtering are free. A bundle may carry the rows already, precomputed for its study
+methods, e_des, online settings) and cached, so that sorting and filtering are free. A bundle may carry the rows
+already, precomputed for its study
 (:mod:`kinencode.stimuli.precomputed`, :func:`precompute`, :func:`store_ranking`): :func:`rank_trials` then reads them
 instead of altering anything.
 """
@@ -20,22 +21,28 @@ import numpy as np
 from tqdm.auto import tqdm
 
 import kinencode
-from kinencode._cache import code_fingerprint, study_key
 from kinencode import signals
+from kinencode._cache import code_fingerprint, study_key
 from kinencode.alter.alteration import DELTA_POS, Alteration
+from kinencode.alter.online import OnlineConfig
 from kinencode.alter.registry import METHODS, alter, available_methods
+from kinencode.errors import InputError
 from kinencode.model.bundle import Bundle, load_bundle, write_stored
 from kinencode.model.decision import SUCCESS_THRESHOLD
-from kinencode.errors import InputError
-from kinencode.alter.online import OnlineConfig
 from kinencode.model.plausibility import Check, HumanRanges, check, figures
-from kinencode.stimuli.precomputed import (FORMAT, StoredResultsWarning, evaluation_readings, menu_summaries,
-                                           stored_results)
+from kinencode.stimuli.precomputed import (
+    FORMAT,
+    StoredResultsWarning,
+    evaluation_readings,
+    menu_summaries,
+    stored_results,
+)
 from kinencode.trials import CONTRASTS, Trial, TrialSet
 
 __all__ = ["CLOSENESS", "Ranking", "Row", "check_methods", "contrast_sets", "default_methods", "evaluation_payload",
            "human_ranges", "method_rows",
-           "original_row", "precompute", "rank_trials", "ranking", "row_from_json", "row_json", "rows_of", "store_ranking",
+           "original_row", "precompute", "rank_trials", "ranking", "row_from_json", "row_json", "rows_of",
+           "store_ranking",
            "trial_rows", "usable"]
 
 
@@ -226,7 +233,8 @@ def ranking(bundle: Bundle, study: TrialSet, methods: tuple[str, ...], e_des: in
     ref, per_bundle = _CACHE.get(id(bundle), (None, None))
     if ref is None or ref() is not bundle:
         per_bundle = collections.OrderedDict()
-        _CACHE[id(bundle)] = (weakref.ref(bundle, lambda _, k=id(bundle): _CACHE.pop(k, None)), per_bundle)
+        bundle_key = id(bundle)
+        _CACHE[bundle_key] = (weakref.ref(bundle, lambda _, k=bundle_key: _CACHE.pop(k, None)), per_bundle)
     fp = study.fingerprint()
     encoding, not_encoding = contrast_sets(bundle, study, e_des)
     same = fp == bundle.manifest["dataset"]["fingerprint"]
