@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from kinencode import signals
-from kinencode.alter import retime
+from kinencode.alter import retime, shift
 from kinencode.alter.alteration import Alteration
 from kinencode.alter.online import OnlineAlterer, OnlineConfig
 from kinencode.errors import InputError
@@ -28,7 +28,8 @@ from kinencode.trials import Trial
 if TYPE_CHECKING:
     from kinencode.model.bundle import Bundle
 
-__all__ = ["alter_online", "run_offline_exact", "run_offline_retimed", "run_offline_table", "run_online"]
+__all__ = ["alter_online", "run_offline_exact", "run_offline_retimed", "run_offline_table", "run_online",
+           "run_person_shift"]
 
 
 def alter_online(trial: Trial, table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, *,
@@ -144,3 +145,16 @@ def run_reference_retimed(bundle: Bundle, trial: Trial, *, method: str, e_des: i
     """The trivial baseline: ``offline_retimed``'s search with c = 0, another person's encoding movement whole,
     retimed to end where the person ends. A method that scores no better than it has not shown anything."""
     return run_offline_retimed(bundle, trial, method=method, e_des=e_des, c=0.0)
+
+
+def run_person_shift(bundle: Bundle, trial: Trial, *, method: str, e_des: int, **_: Any) -> Alteration:
+    """``person_shift`` (:mod:`kinencode.alter.shift`): the person's movement plus g times the population's
+    person-relative encoding difference, the endpoint kept exactly; the Alteration's c holds g (0: the person as
+    recorded), its reference the person with the whole difference (g = 1)."""
+    v_a, gain, eps = shift.shifted(bundle, trial, e_des)
+    v_h = trial.velocity[: int(signals.signal_length(trial.velocity))]
+    v_r = shift.shift_velocity(v_h, shift.population_shift(bundle, e_des), 1.0)
+    return Alteration.from_velocities(trial, method=method, e_des=e_des, velocity=v_a, reference_velocity=v_r,
+                                      reference_id=f"{trial.id}+shift", reference_index=-1, c=gain, eps=eps,
+                                      eps_original=float(bundle.encoder.predict(trial.velocity)),
+                                      horizon=max(len(v_a), len(v_h), len(v_r)) + 1)

@@ -34,6 +34,7 @@ from kinencode.errors import InputError
 
 if TYPE_CHECKING:  # torch: imported when a bundle is read or written, after its folder and manifest are checked
     from kinencode.model.encoder import Encoder
+    from kinencode.model.person import PersonEncoder
 
 __all__ = ["FORMAT_VERSION", "STORED_FILE", "Bundle", "BundleError", "check_bundle_out", "load_bundle", "read_stored",
            "save_bundle", "write_stored"]
@@ -68,6 +69,11 @@ class Bundle:
     back)."""
     smooth_histories: dict[int, Any] = dataclasses.field(default_factory=dict)
     """Their training histories (not loaded back)."""
+    person: PersonEncoder | None = None
+    """The person encoder (``train --encoder person``; None: the paper's population ε̂). ``encoder`` is then its
+    reading against the population's neutral mean; :meth:`for_person` reads against one person."""
+    train_participants: tuple[str, ...] | None = None
+    """The participant of each training trial (None in a bundle that predates them)."""
     stored: dict[str, Any] | None = None
     """Results precomputed for one study, to be written by :func:`save_bundle` (:mod:`kinencode.stimuli.precomputed`);
     a loaded bundle leaves it None and :func:`read_stored` reads its folder's."""
@@ -89,6 +95,19 @@ class Bundle:
     def select_ids(self) -> tuple[str, ...]:
         """The trials that chose (encoder stopping and run, candidate count); the test ids under ``paper``."""
         return tuple(self.manifest["dataset"].get("select_ids", self.validation_ids))
+
+    @property
+    def encoder_kind(self) -> str:
+        """Which encoder judges: "population" (the paper's ε̂) or "person" (:mod:`kinencode.model.person`)."""
+        return str(self.manifest["config"].get("encoder_kind", "population"))
+
+    def for_person(self, neutral: np.ndarray | None = None, lengths: np.ndarray | None = None, *,
+                   participant: str | None = None) -> Bundle:
+        """This bundle with ε̂ read against one person: their neutral reaches (N, T, 3) [m/s] when given, else a
+        training participant's stored mean, else the population's. A population bundle is returned as it is."""
+        if self.person is None:
+            return self
+        return dataclasses.replace(self, encoder=self.person.reading(participant, neutral, lengths), stored=None)
 
     @property
     def horizon(self) -> int:
@@ -176,9 +195,12 @@ def save_bundle(bundle: Bundle, path: str | Path) -> Path:
         np.savez_compressed(tmp / "encoder.npz", **bundle.encoder.state_dict())
         np.savez_compressed(tmp / "tables.npz", **{f"index_e{e}": t.index for e, t in bundle.tables.items()},
                             **{f"fallback_e{e}": t.fallback for e, t in bundle.tables.items()})
+        extra = {} if bundle.train_participants is None else {"participants": np.array(bundle.train_participants)}
         np.savez_compressed(tmp / "train.npz", velocities=bundle.train_velocities, labels=bundle.train_labels,
                             ids=np.array(bundle.train_ids), validation_ids=np.array(bundle.validation_ids),
-                            **{f"references_e{e}": m for e, m in bundle.references.items()})
+                            **{f"references_e{e}": m for e, m in bundle.references.items()}, **extra)
+        if bundle.person is not None:
+            np.savez_compressed(tmp / "person.npz", **bundle.person.state())
         for scheme, pool in bundle.correctors.items():
             for e, policy in pool.items():
                 policy.save(tmp / _corrector_file(scheme, e))
@@ -317,8 +339,25 @@ def load_bundle(path: str | Path) -> Bundle:
     kinds = {"paper": Policy, "smooth": SmoothPolicy}
     correctors = {scheme: {e: kind.load(path / _corrector_file(scheme, e)) for e in (1, 0)
                            if (path / _corrector_file(scheme, e)).is_file()} for scheme, kind in kinds.items()}
+    person = _person(path, encoder) if config.get("encoder_kind", "population") == "person" else None
+    who = tuple(str(p) for p in train["participants"]) if "participants" in train else None
+    if who is not None and len(who) != len(ids):
+        raise BundleError(f"{path / 'train.npz'}: {len(who)} participants for {len(ids)} training trials")
     return Bundle(encoder, tables, v, ids, labels, tuple(str(i) for i in train["validation_ids"]), manifest, references,
-                  correctors, path=path)
+                  correctors, person=person, train_participants=who, path=path)
+
+
+def _person(path: Path, encoder: Encoder) -> PersonEncoder:
+    """The person encoder of a bundle trained with ``--encoder person`` (its ``person.npz``)."""
+    from kinencode.model.person import PersonEncoder
+
+    f = path / "person.npz"
+    if not f.is_file():
+        raise BundleError(f"{f}: missing (the manifest says the person encoder judges)")
+    try:
+        return PersonEncoder.from_state(encoder, _load_npz(f))
+    except (KeyError, ValueError, InputError) as e:
+        raise BundleError(f"{f}: {e}") from None
 
 
 def _corrector_file(scheme: str, e_des: int) -> str:

@@ -323,11 +323,14 @@ def _train_one(x_tr: np.ndarray, y_tr: np.ndarray, x_va: np.ndarray, y_va: np.nd
 
 
 def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, progress: bool = True,
-                  select: TrialSet | None = None) -> tuple[Encoder, EncoderReport]:
+                  select: TrialSet | None = None,
+                  offsets: dict[str, np.ndarray] | None = None) -> tuple[Encoder, EncoderReport]:
     """Train ε̂ on the labelled trials of ``trials``; the best repetition is returned.
 
     Without ``select``, the paper's protocol (random validation splits of ``trials``). With ``select``, every
     repetition trains on all of ``trials`` (its own seed) and early-stops and is chosen on ``select`` only.
+    ``offsets`` (trial id → features) are subtracted from each trial's features first (the person encoder,
+    :mod:`kinencode.model.person`); None leaves ε̂'s inputs as they are.
     """
     data = trials.labelled()
     check_two_classes(data, "the set")
@@ -339,6 +342,8 @@ def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, 
     y_all = data.labels.astype(np.float64)
     probe = Encoder(config, np.zeros(config.n_inputs), np.ones(config.n_inputs), _Net(config.n_inputs, config.hidden, config.dropout))
     feats = probe.features(velocities)
+    if offsets is not None:
+        feats = feats - np.stack([offsets[tid] for tid in data.ids])
     index = {tid: i for i, tid in enumerate(data.ids)}
 
     # Every split is drawn and checked before the first epoch, so that a set too small to split fails at once,

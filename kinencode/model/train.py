@@ -20,7 +20,9 @@ from kinencode.errors import InputError
 from kinencode.model.blending import C_GRID, w_table
 from kinencode.model.bundle import FORMAT_VERSION, Bundle
 from kinencode.model.decision import SUCCESS_THRESHOLD, score
-from kinencode.model.encoder import EncoderConfig, accuracy_report, check_two_classes, train_encoder
+from kinencode.model.encoder import (Encoder, EncoderConfig, EncoderReport, accuracy_report, check_two_classes,
+                                     train_encoder)
+from kinencode.model.person import KINDS, PersonEncoder, train_person_encoder
 from kinencode.model.plausibility import HumanRanges
 from kinencode.trials import CONTROL_OF, TrialSet
 
@@ -125,7 +127,8 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
                  threshold: float = 0.9, reference_threshold: float | None = None, progress: bool = True,
                  control: bool = True, corrector: CorrectorConfig | None = None,
                  smooth_corrector: CorrectorConfig | None = None, split: str = "auto",
-                 rank: bool = True, test_participants: Iterable[str] | None = None) -> tuple[Bundle, dict[str, Any]]:
+                 rank: bool = True, test_participants: Iterable[str] | None = None,
+                 encoder_kind: str = "population") -> tuple[Bundle, dict[str, Any]]:
     """Train ε̂, both w̃ tables on the training split, and the correctors.
 
     ``split`` is a protocol of :data:`SPLITS`: three splits (:func:`split_study`, seeded by the encoder's seed) in
@@ -152,7 +155,13 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
 
     With ``rank``, the bundle also carries the app's trial menu and the Stimuli ranking of ``study`` (every method,
     both e_des; :func:`kinencode.stimuli.rank.precompute`), written with it by ``save_bundle``.
+
+    ``encoder_kind`` "person" trains the person encoder (:mod:`kinencode.model.person`) in ε̂'s place: the bundle's
+    ``encoder`` is then its reading against the population's neutral mean, the reference pools are chosen with each
+    training trial read against its own person, and the manifest's ``config.encoder_kind`` says which judged.
     """
+    if encoder_kind not in KINDS:
+        raise InputError(f"unknown encoder {encoder_kind!r}; choose one of {', '.join(KINDS)}")
     if split not in SPLITS:
         raise InputError(f"unknown split protocol {split!r}; choose one of {', '.join(SPLITS)}")
     if test_participants is not None and split in ("trial", "paper"):
@@ -160,8 +169,9 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
     data = study.with_contrast(contrast) if contrast else study.labelled()
     contrast_name = contrast or study.contrast_of_labels()
     by_id = {tid: k for k, tid in enumerate(data.ids)}
+    person = None
     if split == "paper":
-        encoder, report = train_encoder(data, encoder_config, progress=progress)
+        encoder, person, report = _fit_encoder(encoder_kind, data, encoder_config, None, progress)
         select_ids = test_ids = tuple(report.validation_ids)
         split_record = {"protocol": "paper", "n_train": report.n_train, "n_select": report.n_validation,
                         "n_test": report.n_validation}
@@ -169,16 +179,17 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
     else:
         sp = split_study(data, split, seed=encoder_config.seed, test_participants=test_participants)
         fit, chooser, tester = (data.subset([by_id[i] for i in ids]) for ids in (sp.train, sp.select, sp.test))
-        encoder, report = train_encoder(fit, encoder_config, progress=progress, select=chooser)
+        encoder, person, report = _fit_encoder(encoder_kind, fit, encoder_config, chooser, progress)
         select_ids, test_ids = sp.select, sp.test
         split_record = sp.to_manifest(data)
-        scored = accuracy_report(encoder, tester, encoder_config.clip)
+        scored = (accuracy_report(encoder, tester, encoder_config.clip) if person is None
+                  else person.accuracy_report(tester, encoder_config.clip))
         classifier = {k: scored[k] for k in _CLASSIFIER_KEYS}
     train = data.subset([by_id[i] for i in report.train_ids])
     horizon = max(MIN_HORIZON, data.horizon())
     v = train.velocities(horizon)
     labels = train.labels
-    eps_train = encoder.predict(v, train.lengths)
+    eps_train = encoder.predict(v, train.lengths) if person is None else person.predict_people(train)
     ref_thr = threshold if reference_threshold is None else reference_threshold
     references, tables = {}, {}
     for e_des in (1, 0):
@@ -214,7 +225,8 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
         "format_version": FORMAT_VERSION,
         "kinencode_version": kinencode.__version__,
         "created_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "config": {"encoder": dataclasses.asdict(encoder_config), "contrast": contrast_name, "threshold": threshold,
+        "config": {"encoder": dataclasses.asdict(encoder_config), "encoder_kind": encoder_kind,
+                   "contrast": contrast_name, "threshold": threshold,
                    "reference_threshold": ref_thr,
                    "grid_size": len(C_GRID), "horizon": horizon, "dt": study.dt},
         "dataset": {"name": study.name, "fingerprint": study.fingerprint(), "n_trials": len(study),
@@ -222,7 +234,8 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
                     "select_ids": list(select_ids)},
         "metrics": metrics,
     }
-    bundle = Bundle(encoder, tables, v, tuple(train.ids), labels, tuple(test_ids), manifest, references)
+    bundle = Bundle(encoder, tables, v, tuple(train.ids), labels, tuple(test_ids), manifest, references,
+                    person=person, train_participants=tuple(train.participants.tolist()))
     manifest["config"]["retimed_candidates"], metrics["selection"] = (
         (CANDIDATES, {"retimed_candidates": "fixed (the paper's protocol has no select split)"}) if split == "paper"
         else _choose_candidates(bundle, data.subset([by_id[i] for i in select_ids]), progress=progress))
@@ -252,6 +265,17 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
 
         bundle.stored = precompute(bundle, study, progress=progress)
     return bundle, {"report": report}
+
+
+def _fit_encoder(kind: str, fit: TrialSet, config: EncoderConfig, chooser: TrialSet | None,
+                 progress: bool) -> tuple[Encoder, PersonEncoder | None, EncoderReport]:
+    """ε̂ (``kind`` "population") or the person encoder and its default reading, trained on ``fit``, chosen on
+    ``chooser`` (None: the paper's random splits)."""
+    if kind == "person":
+        person, report = train_person_encoder(fit, config, progress=progress, select=chooser)
+        return person.default, person, report
+    encoder, report = train_encoder(fit, config, progress=progress, select=chooser)
+    return encoder, None, report
 
 
 def selection_trials(study: TrialSet, select_ids: Iterable[str], e_des: int, horizon: int) -> np.ndarray | None:
