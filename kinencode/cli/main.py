@@ -153,6 +153,7 @@ def train(
     corrector_episodes: int | None = None,
     ranking: bool = True,
     json: Path | None = None,
+    encoder: Literal["population", "person"] = "population",
 ) -> None:
     """Train ε̂, the w̃ tables and the corrector on a labelled study and write them as one bundle folder.
 
@@ -173,6 +174,8 @@ def train(
         ranking: also store the app's trial menu and Stimuli ranking of this study in the bundle (`kinencode rank`
             adds them later); --no-ranking skips it.
         json: also write the bundle's metrics here.
+        encoder: population: the paper's ε̂ (an observer who sees one clip of a stranger); person: ε̂ reading each
+            movement against the person's own neutral reaches (an observer who knows the actor; docs/person.md).
     """
     from kinencode.model.bundle import check_bundle_out, save_bundle
 
@@ -190,7 +193,7 @@ def train(
             corrector_config = dataclasses.replace(corrector_config, episodes=corrector_episodes)
     bundle, _ = train_bundle(study, contrast=None if contrast == "labels" else contrast,
                              encoder_config=EncoderConfig(seed=seed), control=control,
-                             corrector=corrector_config, split=split, rank=ranking)
+                             corrector=corrector_config, split=split, rank=ranking, encoder_kind=encoder)
     save_bundle(bundle, out)
     _write_json(json, bundle.manifest["metrics"])
     cl = bundle.manifest["metrics"]["classifier"]
@@ -238,6 +241,7 @@ def evaluate(
     cv_dir: Path | None = None,
     corrector: bool = True,
     seed: int = 0,
+    encoder: Literal["population", "person"] = "population",
 ) -> None:
     """The paper's validation: alter every test trial that does not encode, by each method, and score it.
 
@@ -257,12 +261,14 @@ def evaluate(
         cv_dir: cache each fold here (its bundle and scored trials), so an interrupted --cv run resumes.
         corrector: with --cv, train and evaluate the correctors too (--no-corrector: the other methods alone).
         seed: with --cv, seeds the folds and each fold's training.
+        encoder: with --cv, the encoder each fold trains (person: read against each person's own neutral reaches,
+            with the population ε̂ trained on the same folds beside it; docs/person.md).
     """
     online = _online(t0, delta_t)
     _check_outputs(json, figures)
     if cv is not None:
         return _evaluate_cv(data, allow_truncated, cv, cv_dir, corrector, seed, e_des, online, json, markdown,
-                            figures)
+                            figures, encoder)
     study = load_study(data, allow_truncated=allow_truncated)
     b = load_bundle(bundle)
     from kinencode.model.evaluate import evaluate as run, format_markdown, format_report  # torch: after the checks
@@ -278,7 +284,8 @@ def evaluate(
 
 
 def _evaluate_cv(data: Path | None, allow_truncated: bool, k: int, cv_dir: Path | None, corrector: bool, seed: int,
-                 e_des: int, online: Any, json: Path | None, markdown: bool, figures: Path | None) -> None:
+                 e_des: int, online: Any, json: Path | None, markdown: bool, figures: Path | None,
+                 encoder: str = "population") -> None:
     """`evaluate --cv`: the cross-validated report, printed and written."""
     if figures is not None:
         raise InputError("--figures draws one bundle's figures; with --cv there is one bundle per fold (see --cv-dir)")
@@ -289,7 +296,7 @@ def _evaluate_cv(data: Path | None, allow_truncated: bool, k: int, cv_dir: Path 
     study = load_study(data, allow_truncated=allow_truncated)
     from kinencode.model.crossval import CVConfig, cross_validate, format_cv_markdown  # torch: after the checks
 
-    config = CVConfig(k=k, seed=seed, corrector=corrector, online=online)
+    config = CVConfig(k=k, seed=seed, corrector=corrector, online=online, encoder_kind=encoder)
     report = cross_validate(study, config, e_des=e_des, folder=cv_dir)
     print(format_cv_markdown(report))
     _write_json(json, report)
@@ -334,7 +341,8 @@ def alter(
     b = load_bundle(bundle)  # the trials first: the bundle's models take seconds to load
     from kinencode.alter.alteration import DELTA_POS, altered_trial_set
 
-    alterations = [run(b, t, method, e_des=e_des, online=online, c=c) for t in chosen]
+    readings = {p: b.for_study_person(study, p) for p in sorted({t.participant for t in chosen})}
+    alterations = [run(readings[t.participant], t, method, e_des=e_des, online=online, c=c) for t in chosen]
     trials, extras = altered_trial_set(alterations, b.encoder)
     io.write(trials, out, extras=extras)
 

@@ -35,6 +35,7 @@ from kinencode.errors import InputError
 if TYPE_CHECKING:  # torch: imported when a bundle is read or written, after its folder and manifest are checked
     from kinencode.model.encoder import Encoder
     from kinencode.model.person import PersonEncoder
+    from kinencode.trials import TrialSet
 
 __all__ = ["FORMAT_VERSION", "STORED_FILE", "Bundle", "BundleError", "check_bundle_out", "load_bundle", "read_stored",
            "save_bundle", "write_stored"]
@@ -108,6 +109,17 @@ class Bundle:
         if self.person is None:
             return self
         return dataclasses.replace(self, encoder=self.person.reading(participant, neutral, lengths), stored=None)
+
+    def for_study_person(self, study: TrialSet, participant: str) -> Bundle:
+        """:meth:`for_person` with the participant's neutral reaches in ``study`` (their label-0 trials, else all
+        theirs: :func:`kinencode.model.person.neutral_mask`); a population bundle is returned as it is."""
+        if self.person is None:
+            return self
+        from kinencode.model.person import neutral_mask
+
+        mine = study.subset(study.participants == participant)
+        own = mine.subset(neutral_mask(mine))
+        return self.for_person(own.velocities(), own.lengths) if len(own) else self.for_person(participant=participant)
 
     @property
     def horizon(self) -> int:

@@ -54,6 +54,9 @@ class CVConfig:
         online: T0 and ΔT of the online methods.
         permutations: label permutations behind the realism judge's p-value.
         encoder: ε̂'s training settings (default: ``kinencode train``'s, seeded with ``seed``).
+        encoder_kind: "population" (the paper's ε̂) or "person" (:mod:`kinencode.model.person`: every test person's
+            trials are altered and judged with the encoder read against their own neutral reaches, and a population
+            ε̂ is trained on the same split beside it for ``classifier_population``).
     """
 
     k: int = 5
@@ -62,6 +65,7 @@ class CVConfig:
     online: OnlineConfig = OnlineConfig()
     permutations: int = judge.PERMUTATIONS
     encoder: EncoderConfig | None = None
+    encoder_kind: str = "population"
 
 
 def participant_folds(study: TrialSet, k: int, *, seed: int = 0) -> list[tuple[str, ...]]:
@@ -91,6 +95,10 @@ class FoldResult:
     classifier: dict[str, list]
     """ε̂ on the fold's test trials: ids, participants, labels, eps."""
     seconds: float
+    classifier_population: dict[str, list] | None = None
+    """With the person encoder: the population ε̂ trained on the same split, on the same trials."""
+    neutral_curve: dict[str, list[list[int]]] | None = None
+    """With the person encoder: :func:`kinencode.model.person.curve_counts` on the fold's test people."""
 
     def to_json(self) -> dict[str, Any]:
         return {"format": FOLD_FORMAT, "participants": list(self.participants),
@@ -98,7 +106,8 @@ class FoldResult:
                 "scored": {str(e): {m: s.to_json() for m, s in ms.items()} for e, ms in self.scored.items()},
                 "verdicts": {str(e): v for e, v in self.verdicts.items()},
                 "unaltered": {str(e): v for e, v in self.unaltered.items()},
-                "classifier": self.classifier, "seconds": self.seconds}
+                "classifier": self.classifier, "seconds": self.seconds,
+                "classifier_population": self.classifier_population, "neutral_curve": self.neutral_curve}
 
     @classmethod
     def from_files(cls, record: dict[str, Any], velocities: dict[str, np.ndarray]) -> FoldResult:
@@ -106,7 +115,8 @@ class FoldResult:
                            for m, s in ms.items()} for e, ms in record["scored"].items()}
         return cls(tuple(record["participants"]), tuple(record["select_participants"]), scored,
                    {int(e): v for e, v in record["verdicts"].items()},
-                   {int(e): v for e, v in record["unaltered"].items()}, record["classifier"], float(record["seconds"]))
+                   {int(e): v for e, v in record["unaltered"].items()}, record["classifier"], float(record["seconds"]),
+                   record.get("classifier_population"), record.get("neutral_curve"))
 
     def velocity_arrays(self) -> dict[str, np.ndarray]:
         return {f"{e}/{m}/{k}": v for e, ms in self.scored.items() for m, s in ms.items()
@@ -153,7 +163,7 @@ def _fold_bundle(study: TrialSet, fold: Sequence[str], config: CVConfig, folder:
     encoder = config.encoder or EncoderConfig(seed=config.seed)
     bundle, _ = train_bundle(study, encoder_config=encoder, control=False, rank=False,
                              corrector=CorrectorConfig(seed=config.seed) if config.corrector else None,
-                             test_participants=fold, progress=progress)
+                             test_participants=fold, progress=progress, encoder_kind=config.encoder_kind)
     if where is not None:
         folder.mkdir(parents=True, exist_ok=True)
         save_bundle(bundle, where)
@@ -166,7 +176,7 @@ def _evaluate_fold(bundle: Any, study: TrialSet, fold: Sequence[str], config: CV
     """Alter and score the fold's test trials by every method and baseline, for both e_des, with the encoding
     judge's verdicts (trained on the participants outside the fold)."""
     from kinencode._threads import one_blas_thread
-    from kinencode.model.evaluate import alter_all, encoding_calls, judging_ranges, validation_trials
+    from kinencode.model.evaluate import encoding_calls, judging_ranges, validation_trials
 
     data = study.with_contrast(bundle.contrast) if bundle.contrast in CONTRASTS else study.labelled()
     tested = data.subset([i for i, t in enumerate(data) if t.participant in fold])
@@ -177,7 +187,7 @@ def _evaluate_fold(bundle: Any, study: TrialSet, fold: Sequence[str], config: CV
             trials, _ = validation_trials(bundle, study, e_des)
             ranges = judging_ranges(bundle, study, trials, True)
             methods = available_methods(bundle, e_des) + baselines()
-            scored[e_des] = alter_all(bundle, trials, methods, e_des, config.online, ranges, progress=progress)
+            scored[e_des] = _alter_people(bundle, tested, trials, methods, e_des, config, ranges, progress)
             encoding = tested.subset([i for i, t in enumerate(tested) if t.label == e_des])
             judged = {**{m: (s.velocities, s.participants) for m, s in scored[e_des].items()},
                       "unaltered": ([t.velocity for t in trials], trials.participants.tolist()),
@@ -185,11 +195,53 @@ def _evaluate_fold(bundle: Any, study: TrialSet, fold: Sequence[str], config: CV
             verdicts[e_des] = {name: {r: v.tolist() for r, v in encoding_calls(outside, tested, *vp, e_des).items()}
                                for name, vp in judged.items()}
             unaltered[e_des] = list(trials.ids)
-        eps = np.atleast_1d(bundle.encoder.predict(tested.velocities(), tested.lengths))
+        if bundle.person is None:
+            eps = np.atleast_1d(bundle.encoder.predict(tested.velocities(), tested.lengths))
+        else:
+            eps = bundle.person.predict_people(tested)
     classifier = {"ids": list(tested.ids), "participants": tested.participants.tolist(),
                   "labels": tested.labels.tolist(), "eps": eps.tolist()}
-    return FoldResult(tuple(fold), tuple(bundle.split.get("select_participants", ())), scored, verdicts, unaltered,
-                      classifier, 0.0)
+    result = FoldResult(tuple(fold), tuple(bundle.split.get("select_participants", ())), scored, verdicts,
+                        unaltered, classifier, 0.0)
+    if bundle.person is not None:
+        from kinencode.model.person import curve_counts
+
+        population = _population_encoder(data, fold, config, progress)
+        result.classifier_population = {**classifier, "eps": np.atleast_1d(
+            population.predict(tested.velocities(), tested.lengths)).tolist()}
+        result.neutral_curve = curve_counts(bundle.person, tested, seed=config.seed)
+    return result
+
+
+def _alter_people(bundle: Any, tested: TrialSet, trials: TrialSet, methods: tuple[str, ...], e_des: int,
+                  config: CVConfig, ranges: Any, progress: bool) -> dict[str, Scored]:
+    """Every trial altered by every method: with the person encoder, each person's trials with the bundle read
+    against that person's neutral reaches (:func:`kinencode.model.person.neutral_mask` of the fold's trials)."""
+    from kinencode.model.evaluate import alter_all
+    from kinencode.model.person import neutral_mask
+
+    if bundle.person is None:
+        return alter_all(bundle, trials, methods, e_des, config.online, ranges, progress=progress)
+    mask = neutral_mask(tested)
+    parts = []
+    for p in sorted(set(trials.participants.tolist())):
+        own = tested.subset(mask & (tested.participants == p))
+        reading = bundle.for_person(own.velocities(bundle.horizon), own.lengths)
+        mine = trials.subset(trials.participants == p)
+        parts.append(alter_all(reading, mine, methods, e_des, config.online, ranges, progress=progress))
+    return {m: Scored.concat([part[m] for part in parts]) for m in methods}
+
+
+def _population_encoder(data: TrialSet, fold: Sequence[str], config: CVConfig, progress: bool) -> Any:
+    """The paper's population ε̂ trained on the fold's own train and select split (as ``train`` splits it)."""
+    from kinencode.model.encoder import EncoderConfig, train_encoder
+    from kinencode.model.train import split_study
+
+    encoder = config.encoder or EncoderConfig(seed=config.seed)
+    sp = split_study(data, seed=encoder.seed, test_participants=fold)
+    by_id = {t: k for k, t in enumerate(data.ids)}
+    fit, chooser = (data.subset([by_id[i] for i in ids]) for ids in (sp.train, sp.select))
+    return train_encoder(fit, encoder, progress=progress, select=chooser)[0]
 
 
 def _write_text(path: Path, text: str) -> None:
@@ -250,7 +302,16 @@ def pooled_report(study: TrialSet, results: Sequence[FoldResult], config: CVConf
     report: dict[str, Any] = {"dataset": {"n_participants": len(set(study.participants.tolist())), "e_des": e_des,
                                           "split": "cross-validation", "protocol": "participant",
                                           "n_evaluated": int(sum(len(r.unaltered[e_des]) for r in results))},
-                              "classifier": _classifier(results), "methods": {}, "baseline": {}}
+                              "classifier": _classifier([r.classifier for r in results]), "methods": {},
+                              "baseline": {}}
+    report["classifier"]["encoder"] = config.encoder_kind
+    if all(r.classifier_population is not None for r in results):
+        from kinencode.model.person import curve
+
+        report["classifier"]["neutral_reaches"] = "all the person's other neutral reaches (leave one out)"
+        report["classifier"]["by_neutral_reaches"] = curve([r.neutral_curve for r in results])
+        report["classifier_population"] = {**_classifier([r.classifier_population for r in results]),
+                                           "encoder": "population"}
     for name in names:
         parts = [r.scored[e_des][name] for r in results]
         pooled = Scored.concat(parts)
@@ -289,14 +350,14 @@ def _judge_figures(results: Sequence[FoldResult], e_des: int, name: str, partici
     return out
 
 
-def _classifier(results: Sequence[FoldResult]) -> dict[str, Any]:
+def _classifier(records: Sequence[dict[str, list]]) -> dict[str, Any]:
     """ε̂ (each fold's own) on every participant's labelled trials: accuracies at 0.5 and the balanced accuracy with
     its interval over participants."""
     from scipy.stats import bootstrap
 
-    labels = np.array([x for r in results for x in r.classifier["labels"]])
-    said = np.array([x for r in results for x in r.classifier["eps"]]) > 0.5
-    who = np.array([x for r in results for x in r.classifier["participants"]])
+    labels = np.array([x for r in records for x in r["labels"]])
+    said = np.array([x for r in records for x in r["eps"]]) > 0.5
+    who = np.array([x for r in records for x in r["participants"]])
     people = sorted(set(who.tolist()))
 
     def balanced(idx: np.ndarray) -> float:
@@ -342,6 +403,11 @@ def format_cv_markdown(report: dict[str, Any]) -> str:
                f"— | — |")
     c = report["classifier"]
     out.append("")
-    out.append(f"ε̂ (each fold's own) on the tested participants: balanced accuracy {c['balanced_accuracy']:.3f} "
-               f"({c['balanced_accuracy_ci'][0]:.2f}–{c['balanced_accuracy_ci'][1]:.2f}).")
+    out.append(f"ε̂ (each fold's own, {c.get('encoder', 'population')} encoder) on the tested participants: balanced "
+               f"accuracy {c['balanced_accuracy']:.3f} ({c['balanced_accuracy_ci'][0]:.2f}–"
+               f"{c['balanced_accuracy_ci'][1]:.2f}).")
+    if "classifier_population" in report:
+        p = report["classifier_population"]
+        out.append(f"The population ε̂ trained on the same folds: {p['balanced_accuracy']:.3f} "
+                   f"({p['balanced_accuracy_ci'][0]:.2f}–{p['balanced_accuracy_ci'][1]:.2f}).")
     return "\n".join(out)

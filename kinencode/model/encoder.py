@@ -165,6 +165,12 @@ class Encoder:
         out = self.from_first_layer(self.first_layer(self.features(velocities, lengths)))
         return float(out) if np.ndim(out) == 0 else out
 
+    @classmethod
+    def untrained(cls, config: EncoderConfig) -> Encoder:
+        """An encoder with fresh weights and no standardisation: for its :meth:`features` alone."""
+        return cls(config, np.zeros(config.n_inputs), np.ones(config.n_inputs),
+                   _Net(config.n_inputs, config.hidden, config.dropout))
+
     def state_dict(self) -> dict[str, np.ndarray]:
         """Weights and standardisation as plain float64 arrays (for the bundle)."""
         d = {"mean": self.mean.copy(), "std": self.std.copy()}
@@ -262,6 +268,11 @@ def _scores(p: np.ndarray, y: np.ndarray, clip: float) -> dict[str, float]:
         "n_encoding": int(pos.sum()),
         "n_not_encoding": int(neg.sum()),
     }
+
+
+def scores(p: np.ndarray, y: np.ndarray, clip: float = 0.9) -> dict[str, float]:
+    """:func:`accuracy_report`'s figures of outputs ``p`` (N,) in [0, 1] against labels ``y`` (N,) in {0, 1}."""
+    return _scores(np.asarray(p, np.float64), np.asarray(y), clip)
 
 
 def accuracy_report(encoder: Encoder, trials: TrialSet, clip: float = 0.9) -> dict[str, float]:

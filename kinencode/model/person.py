@@ -118,10 +118,10 @@ class PersonEncoder:
     def accuracy_report(self, trials: TrialSet, clip: float = 0.9) -> dict[str, float]:
         """:func:`kinencode.model.encoder.accuracy_report`'s figures with each trial read against its person's
         other neutral reaches in ``trials``."""
-        from kinencode.model.encoder import _scores
+        from kinencode.model.encoder import scores
 
         labelled = trials.labelled()
-        return _scores(self.predict_people(labelled), labelled.labels, clip)
+        return scores(self.predict_people(labelled), labelled.labels, clip)
 
     def predict_people(self, trials: TrialSet) -> np.ndarray:
         """ε̂ of each trial read against its person's other neutral reaches in ``trials`` (leave one out), (N,)."""
@@ -137,8 +137,7 @@ def train_person_encoder(fit: TrialSet, config: EncoderConfig = EncoderConfig(),
     docstring); the training people's neutral means are kept."""
     data = fit.labelled()
     both = TrialSet(list(data) + list(select.labelled()), name=data.name) if select is not None else data
-    probe = Encoder(config, np.zeros(config.n_inputs), np.ones(config.n_inputs), _probe_net(config))
-    feats = probe.features(both.velocities())
+    feats = Encoder.untrained(config).features(both.velocities())
     per_trial, means = neutral_offsets(feats, both)
     offsets = {tid: per_trial[k] for k, tid in enumerate(both.ids)}
     centred, report = train_encoder(data, config, progress=progress, select=select, offsets=offsets)
@@ -146,12 +145,6 @@ def train_person_encoder(fit: TrialSet, config: EncoderConfig = EncoderConfig(),
     references = {p: means[p] for p in fitted}
     population = np.mean([references[p] for p in fitted], axis=0)
     return PersonEncoder(centred, references, population), report
-
-
-def _probe_net(config: EncoderConfig):  # noqa: ANN202 - a torch module only used for its shape
-    from kinencode.model.encoder import _Net
-
-    return _Net(config.n_inputs, config.hidden, config.dropout)
 
 
 def curve_counts(person: PersonEncoder, trials: TrialSet, *, draws: int = 20, seed: int = 0,

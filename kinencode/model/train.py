@@ -194,6 +194,8 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
     references, tables = {}, {}
     for e_des in (1, 0):
         references[e_des] = (labels == e_des) & (score(eps_train, e_des) >= ref_thr)
+        if person is not None and not references[e_des].any():
+            references[e_des] = _upper_half(labels == e_des, score(eps_train, e_des))
         if not references[e_des].any():
             raise InputError(f"{study.name or 'the study'}: ε̂ accepts none of the {int((labels == e_des).sum())} training "
                              f"trials labelled {e_des} at {ref_thr}; lower reference_threshold")
@@ -276,6 +278,12 @@ def _fit_encoder(kind: str, fit: TrialSet, config: EncoderConfig, chooser: Trial
         return person.default, person, report
     encoder, report = train_encoder(fit, config, progress=progress, select=chooser)
     return encoder, None, report
+
+
+def _upper_half(labelled: np.ndarray, scores: np.ndarray) -> np.ndarray:
+    """The person encoder's reference pool when it accepts none at the threshold: the labelled trials scoring at
+    least their median (so that a pool exists; c = 0 may then miss the threshold, as in the paper's pool)."""
+    return labelled & (scores >= np.median(scores[labelled]))
 
 
 def selection_trials(study: TrialSet, select_ids: Iterable[str], e_des: int, horizon: int) -> np.ndarray | None:
