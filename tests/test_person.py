@@ -88,3 +88,74 @@ def test_the_person_encoder_reads_a_new_person_from_a_few_neutral_reaches_better
         assert row["balanced_accuracy"] > 0.55, row
     # with all their other neutral reaches it reads them better than the population ε̂ of the same folds
     assert cv_person["classifier"]["balanced_accuracy"] > cv_person["classifier_population"]["balanced_accuracy"]
+
+
+@pytest.fixture(scope="module")
+def toy_person_bundle(toy_study):
+    """A real bundle trained with the person encoder on the toy study."""
+    from kinencode.model.encoder import EncoderConfig
+    from kinencode.model.train import train_bundle
+
+    bundle, _ = train_bundle(toy_study, encoder_config=EncoderConfig(repetitions=1, max_epochs=80, patience=10, seed=1),
+                             progress=False, control=False, rank=False, encoder_kind="person")
+    return bundle
+
+
+def test_the_person_reading_is_the_centred_network_on_the_persons_offset(toy_person_bundle, toy_study):
+    from kinencode.model.person import neutral_mask
+
+    person = toy_person_bundle.person
+    mine = toy_study.subset(toy_study.participants == "P0")
+    neutral = mine.subset(neutral_mask(mine))
+    assert len(neutral) == int((mine.labels == 0).sum()) > 0
+    reading = toy_person_bundle.for_person(neutral.velocities(), neutral.lengths).encoder
+    feats = person.centred.features(mine.velocities(), mine.lengths)
+    offset = person.centred.features(neutral.velocities(), neutral.lengths).mean(axis=0)
+    c = person.centred
+    np.testing.assert_allclose(reading.predict(mine.velocities(), mine.lengths),
+                               c.from_first_layer(c.first_layer(feats - offset)), atol=1e-12)
+    assert toy_person_bundle.encoder_kind == "person"
+
+
+def test_a_person_bundle_says_which_encoder_judged_and_loads_back(toy_person_bundle, toy_bundle, tmp_path):
+    from kinencode.model.bundle import load_bundle, save_bundle
+
+    save_bundle(toy_person_bundle, tmp_path / "person")
+    back = load_bundle(tmp_path / "person")
+    assert back.manifest["config"]["encoder_kind"] == "person" and back.person is not None
+    assert back.train_participants == toy_person_bundle.train_participants
+    v = toy_person_bundle.train_velocities[:5]
+    for p in ("P0", "P3", "unseen"):
+        np.testing.assert_allclose(back.for_person(participant=p).encoder.predict(v),
+                                   toy_person_bundle.for_person(participant=p).encoder.predict(v), atol=1e-12)
+    assert toy_bundle.encoder_kind == "population" and toy_bundle.person is None
+    assert toy_bundle.for_person(v) is toy_bundle
+
+
+def test_person_shift_reaches_evaluate_with_either_encoder(toy_person_bundle, toy_bundle, toy_study):
+    from kinencode.model.evaluate import evaluate
+
+    for bundle in (toy_bundle, toy_person_bundle):
+        report = evaluate(bundle, toy_study, methods=("person_shift",), progress=False, baseline=False,
+                          permutations=5)
+        m = report["methods"]["person_shift"]
+        assert m["n"] == report["dataset"]["n_evaluated"] > 0
+        assert m["final_position_rate"] == 1.0  # the endpoint is kept exactly, whatever g
+        assert 0.0 <= m["mean_c"] <= shift.GAINS[-1]
+
+
+def test_person_shift_reaches_alter_on_the_command_line(tmp_path):
+    from kinencode.cli.main import entrypoint
+    from kinencode.defaults import load_study
+    from kinencode.io import read
+
+    study = load_study()
+    trial = next(t for t in study if t.label == 0)
+    out = tmp_path / "shifted.csv"
+    entrypoint(["alter", "--method", "person_shift", "--trial", trial.id, "--out", str(out)])
+    altered = read(out)
+    assert len(altered) == 1
+    a = altered[0]
+    assert a.metadata["method"] == "person_shift" and a.metadata["source_trial"] == trial.id
+    end = trial.position[0] + trial.velocity.sum(axis=0) * trial.dt
+    np.testing.assert_allclose(a.position[0] + a.velocity.sum(axis=0) * a.dt, end, atol=1e-5)

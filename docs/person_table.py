@@ -1,0 +1,103 @@
+"""docs/person.md's measured part, from the JSON of ``kinencode evaluate --cv 6 --no-corrector --encoder person``.
+
+    python docs/person_table.py cv_e1.json cv_e0.json > /tmp/measured.md
+
+Every figure below the marker of docs/person.md comes from these files; the script replaces that part of the page
+when given ``--write``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+MARKER = "<!-- measured: docs/person_table.py writes everything below -->"
+NEW = "person_shift"
+AGAINST = ("offline_retimed", "reference_retimed")
+
+
+def _ci(m: dict, key: str) -> str:
+    low, high = m[f"{key}_ci"]
+    return f"{m[key]:.3f} ({low:.2f}–{high:.2f})"
+
+
+def _classifier(r: dict) -> list[str]:
+    c, p = r["classifier"], r["classifier_population"]
+    out = ["| encoder | balanced accuracy (95 % interval over participants) | encoding | not encoding |",
+           "|---|---|---|---|"]
+    for name, x in (("person (all their other neutral reaches)", c), ("population ε̂, same folds", p)):
+        out.append(f"| {name} | {_ci(x, 'balanced_accuracy')} | {x['accuracy_encoding']:.3f} | "
+                   f"{x['accuracy_not_encoding']:.3f} |")
+    out += ["", "Balanced accuracy of the person encoder against the number k of the new person's neutral reaches it "
+            "is given (20 random choices of k per person, every other labelled trial of theirs classified):", "",
+            "| k | " + " | ".join(str(row["k"]) for row in c["by_neutral_reaches"]) + " |",
+            "|---|" + "---|" * len(c["by_neutral_reaches"]),
+            "| balanced accuracy | " + " | ".join(f"{row['balanced_accuracy']:.3f}"
+                                                  for row in c["by_neutral_reaches"]) + " |"]
+    return out
+
+
+def _methods(r: dict) -> list[str]:
+    out = ["| method | usable | encodes (ε̂) | final ≤ 20 mm | plausible | judge: encodes | told from own recorded "
+           "(p) | mean c (g for person_shift) |", "|---|---|---|---|---|---|---|---|"]
+    rows = list(r["methods"].items()) + [(f"{k} (trivial, c = 0)", v) for k, v in r["baseline"].items()]
+    for name, m in rows:
+        out.append(f"| `{name}` | {_ci(m, 'usable_rate')} | {_ci(m, 'success_rate')} | "
+                   f"{_ci(m, 'final_position_rate')} | {_ci(m, 'plausible_rate')} | {_ci(m, 'judge_encodes')} | "
+                   f"{m['discriminability']:.3f} ({m['discriminability_p']:.2f}) | {m['mean_c']:.3f} |")
+    u, rec = r["unaltered"], r["recorded"]
+    out.append(f"| the same trials unaltered | — | — | — | — | {_ci(u, 'judge_encodes')} | "
+               f"{u['discriminability']:.3f} ({u['discriminability_p']:.2f}) | — |")
+    out.append(f"| their recorded movements that encode (n = {rec['n']}) | — | — | — | — | "
+               f"{_ci(rec, 'judge_encodes')} | — | — |")
+    return out
+
+
+def _targets(r: dict) -> list[str]:
+    m, u, rec = r["methods"][NEW], r["unaltered"], r["recorded"]
+    checks = [
+        ("usable ≥ 0.90", m["usable_rate"], m["usable_rate"] >= 0.90),
+        ("usable interval's low end ≥ 0.80", m["usable_rate_ci"][0], m["usable_rate_ci"][0] >= 0.80),
+        ("discriminability ≤ 0.65", m["discriminability"], m["discriminability"] <= 0.65),
+        (f"discriminability ≥ 0.15 below unaltered ({u['discriminability']:.3f})",
+         u["discriminability"] - m["discriminability"], u["discriminability"] - m["discriminability"] >= 0.15),
+        (f"judge_encodes ≥ recorded ({rec['judge_encodes']:.3f})", m["judge_encodes"],
+         m["judge_encodes"] >= rec["judge_encodes"]),
+    ]
+    c, p = r["classifier"]["balanced_accuracy"], r["classifier_population"]["balanced_accuracy"]
+    checks.append(("person encoder ≥ 0.05 above the population ε̂", c - p, c - p >= 0.05))
+    out = [f"| target (`{NEW}`) | figure | met |", "|---|---|---|"]
+    out += [f"| {name} | {value:.3f} | {'yes' if ok else '**no**'} |" for name, value, ok in checks]
+    return out
+
+
+def measured(paths: list[Path]) -> str:
+    """The measured part of docs/person.md for the reports at ``paths`` (one per e_des)."""
+    out = [MARKER, ""]
+    for path in paths:
+        r = json.loads(path.read_text())
+        ds, cv = r["dataset"], r["cv"]
+        out += [f"### e_des = {ds['e_des']}", "",
+                f"*`kinencode evaluate --cv {cv['k']} --no-corrector --encoder person --e-des {ds['e_des']}`: "
+                f"{cv['k']} folds, each of the {ds['n_participants']} participants tested once, n = "
+                f"{ds['n_evaluated']} trials; {cv['seconds']:.0f} s; intervals 95 %, bootstrap over participants.*",
+                ""]
+        out += _classifier(r) + [""] + _methods(r) + [""] + _targets(r) + [""]
+    return "\n".join(out)
+
+
+def main(argv: list[str]) -> None:
+    write = "--write" in argv
+    paths = [Path(a) for a in argv if a != "--write"]
+    text = measured(paths)
+    if not write:
+        print(text)
+        return
+    page = Path(__file__).with_name("person.md")
+    head = page.read_text().split(MARKER)[0]
+    page.write_text(head + text)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
