@@ -6,7 +6,7 @@ velocity resampled to :data:`PROFILE_POINTS` points over its own duration and mu
 displacement profile U(s) [m/s · samples] that does not change when a movement is only played faster; per person the
 mean U of their trials labelled e_des minus the mean U of their trials labelled 1 − e_des, and the mean log ratio of
 the two classes' durations; then the means over the people who have both. (A bundle that does not record its
-training trials' participants pools every training trial as one person.)
+training trials' participants, or whose people each hold one class, pools every training trial as one person.)
 
 One trial (:func:`shifted`): its duration L becomes L' = round(L · exp(g · λ)) (λ the population's log duration
 ratio); its velocity is retimed to L' samples through a spline of its cumulative displacement, so that the retimed
@@ -27,6 +27,7 @@ from scipy.interpolate import CubicSpline
 
 from kinencode import signals
 from kinencode.alter.retime import SELECTION_PERCENTILES
+from kinencode.errors import InputError
 from kinencode.model import decision
 from kinencode.model.plausibility import check
 
@@ -67,15 +68,25 @@ def population_shift(bundle: Bundle, e_des: int) -> EncodingShift:
     v, labels = bundle.train_velocities, bundle.train_labels
     who = np.array(bundle.train_participants if bundle.train_participants is not None else ["all"] * len(v))
     u, lengths = _profiles(v)
-    diffs, ratios = [], []
+    found = _differences(u, lengths, labels, who, e_des) or _differences(u, lengths, labels, np.zeros(len(v)), e_des)
+    if not found:
+        raise InputError(f"person_shift: the bundle's training trials hold no trial labelled {1 - e_des} or none "
+                         f"labelled {e_des}")
+    diffs, ratios = zip(*found)
+    return EncodingShift(np.mean(diffs, axis=0), float(np.mean(ratios)), len(diffs))
+
+
+def _differences(u: np.ndarray, lengths: np.ndarray, labels: np.ndarray, who: np.ndarray,
+                 e_des: int) -> list[tuple[np.ndarray, float]]:
+    """Per person with both classes: (mean U of e_des − mean U of 1 − e_des, log duration ratio). A study whose
+    people hold one class each has none: :func:`population_shift` then pools every trial as one person's."""
+    out = []
     for p in sorted(set(who.tolist())):
         to, away = (who == p) & (labels == e_des), (who == p) & (labels == 1 - e_des)
         if to.any() and away.any():
-            diffs.append(u[to].mean(axis=0) - u[away].mean(axis=0))
-            ratios.append(np.log(lengths[to]).mean() - np.log(lengths[away]).mean())
-    if not diffs:
-        raise ValueError("person_shift: no training person has trials of both classes")
-    return EncodingShift(np.mean(diffs, axis=0), float(np.mean(ratios)), len(diffs))
+            out.append((u[to].mean(axis=0) - u[away].mean(axis=0),
+                        float(np.log(lengths[to]).mean() - np.log(lengths[away]).mean())))
+    return out
 
 
 def retime_exact(velocity: np.ndarray, n_out: int) -> np.ndarray:
