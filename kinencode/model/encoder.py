@@ -165,6 +165,12 @@ class Encoder:
         out = self.from_first_layer(self.first_layer(self.features(velocities, lengths)))
         return float(out) if np.ndim(out) == 0 else out
 
+    @classmethod
+    def untrained(cls, config: EncoderConfig) -> Encoder:
+        """An encoder with fresh weights and no standardisation: for its :meth:`features` alone."""
+        return cls(config, np.zeros(config.n_inputs), np.ones(config.n_inputs),
+                   _Net(config.n_inputs, config.hidden, config.dropout))
+
     def state_dict(self) -> dict[str, np.ndarray]:
         """Weights and standardisation as plain float64 arrays (for the bundle)."""
         d = {"mean": self.mean.copy(), "std": self.std.copy()}
@@ -264,6 +270,11 @@ def _scores(p: np.ndarray, y: np.ndarray, clip: float) -> dict[str, float]:
     }
 
 
+def scores(p: np.ndarray, y: np.ndarray, clip: float = 0.9) -> dict[str, float]:
+    """:func:`accuracy_report`'s figures of outputs ``p`` (N,) in [0, 1] against labels ``y`` (N,) in {0, 1}."""
+    return _scores(np.asarray(p, np.float64), np.asarray(y), clip)
+
+
 def accuracy_report(encoder: Encoder, trials: TrialSet, clip: float = 0.9) -> dict[str, float]:
     """Per-class accuracy at 0.5 and after clipping, undecided rate and overall accuracy on a labelled set."""
     labelled = trials.labelled()
@@ -323,11 +334,14 @@ def _train_one(x_tr: np.ndarray, y_tr: np.ndarray, x_va: np.ndarray, y_va: np.nd
 
 
 def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, progress: bool = True,
-                  select: TrialSet | None = None) -> tuple[Encoder, EncoderReport]:
+                  select: TrialSet | None = None,
+                  offsets: dict[str, np.ndarray] | None = None) -> tuple[Encoder, EncoderReport]:
     """Train ε̂ on the labelled trials of ``trials``; the best repetition is returned.
 
     Without ``select``, the paper's protocol (random validation splits of ``trials``). With ``select``, every
     repetition trains on all of ``trials`` (its own seed) and early-stops and is chosen on ``select`` only.
+    ``offsets`` (trial id → features) are subtracted from each trial's features first (the person encoder,
+    :mod:`kinencode.model.person`); None leaves ε̂'s inputs as they are.
     """
     data = trials.labelled()
     check_two_classes(data, "the set")
@@ -339,6 +353,8 @@ def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, 
     y_all = data.labels.astype(np.float64)
     probe = Encoder(config, np.zeros(config.n_inputs), np.ones(config.n_inputs), _Net(config.n_inputs, config.hidden, config.dropout))
     feats = probe.features(velocities)
+    if offsets is not None:
+        feats = feats - np.stack([offsets[tid] for tid in data.ids])
     index = {tid: i for i, tid in enumerate(data.ids)}
 
     # Every split is drawn and checked before the first epoch, so that a set too small to split fails at once,
