@@ -27,7 +27,8 @@ def test_report_follows_the_design_schema(toy_bundle, toy_study):
     assert set(r["classifier"]) == {"accuracy_encoding", "accuracy_not_encoding", "clipped_accuracy_encoding",
                                     "clipped_accuracy_not_encoding", "undecided_rate"}
     # Without correctors, the methods needing one are left out (not borrowed, not failed).
-    assert set(r["methods"]) == {"offline_exact", "offline_table", "offline_retimed", "online", "online_smooth"}
+    assert set(r["methods"]) == {"offline_exact", "offline_table", "offline_retimed", "online", "online_smooth",
+                                 "person_shift"}
     for m in r["methods"].values():
         rates = ("success_rate", "success_rate_clipped", "final_position_rate", "plausible_rate", "usable_rate")
         assert set(m) == {*rates, *(f"{k}_ci" for k in rates), "usable_interval", "mean_final_distance_m", "mean_c",

@@ -308,7 +308,6 @@ LONG_FUNCTIONS_BEING_SPLIT = {
     "kinencode/corrector/dqn.py::train_corrector",
     "kinencode/model/train.py::train_bundle",
     "kinencode/cli/main.py::export",
-    "app/gui.py::Tab._build_gui",
 }
 """The functions still over the limit, each in a module another change of this round is rewriting. This list must
 shrink to empty: an entry whose function is split (or gone) fails the test until it is struck off."""

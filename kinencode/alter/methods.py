@@ -4,9 +4,9 @@
 
 Methods: ``offline_exact`` (problem (8) solved for the trial itself, v_r = proj_{D_e}(v_h)), ``offline_table``
 (ŵ of eq. (11)), ``online`` (Sec. III-C) and ``online_corrector`` (Sec. IV), the paper's; ``online_smooth`` and
-``online_smooth_corrector`` (:mod:`kinencode.alter.smooth`: the same decisions with c and the correction gain ramped, so
-the stream has no step a person never makes); and ``offline_retimed`` (:mod:`kinencode.alter.retime`: problem (8) over the
-nearest references, each blend retimed to end where the person ends), each giving altered velocities v_a.
+``online_smooth_corrector`` (:mod:`kinencode.alter.smooth`: the same decisions with c and the correction gain ramped,
+so the stream has no step a person never makes); and ``offline_retimed`` (:mod:`kinencode.alter.retime`: problem (8)
+over the nearest references, each blend retimed to end where the person ends), each giving altered velocities v_a.
 """
 
 from __future__ import annotations

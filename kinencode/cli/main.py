@@ -91,7 +91,8 @@ def synth(out: Path = Path("study.csv"), fit: Path | None = None, model: Path | 
 
     if fit is not None:
         if model is not None or n_participants is not None or n_trials is not None or seed is not None:
-            raise InputError("--fit writes a model: --model, --n-participants, --n-trials and --seed sample one, not with --fit")
+            raise InputError("--fit writes a model: --model, --n-participants, --n-trials and --seed sample one, "
+                             "not with --fit")
         if out.suffix != ".npz":
             raise InputError(f"{out}: --fit writes a study model, give --out a .npz name")
         _check_outputs(out)
@@ -529,7 +530,8 @@ def _page_writer():
 def _print_export(path: Path) -> None:
     """One line on what an export wrote: the stimuli, the controls' and altered ones' ε̂, the qualifying trials."""
     manifest = json.loads((path / "manifest.json").read_text())
-    eps = {c: [s["figures"]["eps_after"] for s in manifest["stimuli"] if s["condition"] == c and s["display"] == "normal"]
+    eps = {c: [s["figures"]["eps_after"] for s in manifest["stimuli"]
+               if s["condition"] == c and s["display"] == "normal"]
            for c in ("control", "altered")}
     levels = f", {len(manifest['continuum']['levels'])} levels per trial" if manifest.get("continuum") else ""
     print(f"wrote stimulus set {path}{levels}: {len(manifest['stimuli'])} stimuli; ε̂ of the controls "
@@ -861,7 +863,8 @@ def publish(
 
 
 def live() -> None:
-    """Live streams: `kinencode live run …` alters a mocap stream (LSL or TCP), `kinencode live replay …` publishes trials."""
+    """Live streams: `kinencode live run …` alters a mocap stream (LSL or TCP), `kinencode live replay …` publishes
+    trials."""
     _live_cli(["--help"])
 
 
@@ -872,7 +875,8 @@ def _live_cli(args: list[str], box: _HeldUntilRun | None = None) -> None:
         live_run, live_replay = _released(live_run, box), _released(live_replay, box)
     tyro.extras.subcommand_cli_from_dict({"run": live_run, "replay": live_replay},
                                          prog="kinencode live", args=args,
-                                         description="Alter a motion-capture stream in real time, or replay recorded trials.")
+                                         description="Alter a motion-capture stream in real time, or replay recorded "
+                                                     "trials.")
 
 
 COMMANDS = {"synth": synth, "convert": convert, "train": train, "rank": rank, "alter": alter, "evaluate": evaluate,

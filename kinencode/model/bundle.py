@@ -350,7 +350,8 @@ def load_bundle(path: str | Path) -> Bundle:
             raise BundleError(f"{path / 'tables.npz'}: table for e_des={e} has shape "
                               f"{None if idx is None else idx.shape}, the training set needs {shape}")
         if idx.size and int(idx.max()) >= config["grid_size"]:
-            raise BundleError(f"{path / 'tables.npz'}: table for e_des={e} indexes past the {config['grid_size']}-value grid")
+            raise BundleError(f"{path / 'tables.npz'}: table for e_des={e} indexes past the "
+                              f"{config['grid_size']}-value grid")
         np_ids = np.array(ids)
         tables[e] = WTable(e, idx, np.linspace(0.0, 1.0, config["grid_size"]), tuple(np_ids[labels == 1 - e]),
                            tuple(np_ids[refs]), tables_npz[f"fallback_e{e}"])

@@ -351,7 +351,8 @@ def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, 
         data = TrialSet(list(data) + list(chosen), name=data.name)
     velocities = data.velocities()
     y_all = data.labels.astype(np.float64)
-    probe = Encoder(config, np.zeros(config.n_inputs), np.ones(config.n_inputs), _Net(config.n_inputs, config.hidden, config.dropout))
+    probe = Encoder(config, np.zeros(config.n_inputs), np.ones(config.n_inputs),
+                    _Net(config.n_inputs, config.hidden, config.dropout))
     feats = probe.features(velocities)
     if offsets is not None:
         feats = feats - np.stack([offsets[tid] for tid in data.ids])

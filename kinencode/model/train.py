@@ -22,8 +22,14 @@ from kinencode.errors import InputError
 from kinencode.model.blending import C_GRID, w_table
 from kinencode.model.bundle import FORMAT_VERSION, Bundle
 from kinencode.model.decision import SUCCESS_THRESHOLD, score
-from kinencode.model.encoder import (Encoder, EncoderConfig, EncoderReport, accuracy_report, check_two_classes,
-                                     train_encoder)
+from kinencode.model.encoder import (
+    Encoder,
+    EncoderConfig,
+    EncoderReport,
+    accuracy_report,
+    check_two_classes,
+    train_encoder,
+)
 from kinencode.model.person import KINDS, PersonEncoder, train_person_encoder
 from kinencode.model.plausibility import HumanRanges
 from kinencode.trials import CONTROL_OF, TrialSet
@@ -65,7 +71,8 @@ class Split:
         who = dict(zip(study.ids, study.participants.tolist()))
         return {"protocol": self.protocol, "n_train": len(self.train), "n_select": len(self.select),
                 "n_test": len(self.test),
-                **{f"{k}_participants": sorted({who[i] for i in getattr(self, k)}) for k in ("train", "select", "test")}}
+                **{f"{k}_participants": sorted({who[i] for i in getattr(self, k)})
+                   for k in ("train", "select", "test")}}
 
 
 def split_study(data: TrialSet, protocol: str = "auto", *, seed: int = 0,
@@ -111,8 +118,8 @@ def _split_around(data: TrialSet, people: list[str], test: list[str], seed: int)
     rest = [p for p in people if p not in test]
     n_select = max(1, int(round(SPLIT_FRACTIONS[1] * len(people))))
     if len(rest) < n_select + 1:
-        raise InputError(f"{data.name or 'the study'}: testing {len(test)} of {len(people)} participants leaves too few "
-                         f"to train and select")
+        raise InputError(f"{data.name or 'the study'}: testing {len(test)} of {len(people)} participants leaves "
+                         f"too few to train and select")
     ids = np.array(data.ids, dtype=object)
     in_test = np.isin(data.participants, test)
     for attempt in range(100):
@@ -206,8 +213,8 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
         if person is not None and not references[e_des].any():
             references[e_des] = _upper_half(labels == e_des, score(eps_train, e_des))
         if not references[e_des].any():
-            raise InputError(f"{study.name or 'the study'}: ε̂ accepts none of the {int((labels == e_des).sum())} training "
-                             f"trials labelled {e_des} at {ref_thr}; lower reference_threshold")
+            raise InputError(f"{study.name or 'the study'}: ε̂ accepts none of the {int((labels == e_des).sum())} "
+                             f"training trials labelled {e_des} at {ref_thr}; lower reference_threshold")
         ne, en = train.subset(labels == 1 - e_des), train.subset(references[e_des])
         tables[e_des] = w_table(encoder, v[labels == 1 - e_des], v[references[e_des]], e_des=e_des, threshold=threshold,
                                 progress=progress, not_encoding_ids=tuple(ne.ids), encoding_ids=tuple(en.ids))
@@ -218,7 +225,8 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
         "table": {str(e): {"mean_c": float(t.c(*np.indices(t.index.shape)).mean()), "fallback_rate": t.fallback_rate,
                            "references": int(references[e].sum()), "labelled": int((labels == e).sum())}
                   for e, t in tables.items()},
-        "training_curve": {"train_loss": list(map(float, report.train_loss)), "val_loss": list(map(float, report.val_loss))},
+        "training_curve": {"train_loss": list(map(float, report.train_loss)),
+                           "val_loss": list(map(float, report.val_loss))},
     }
     control_name = CONTROL_OF.get(contrast_name)
     if control and control_name and study.has_metadata("phase"):
@@ -229,10 +237,11 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
         if control_set is not None and len(set(control_set.labels.tolist())) == 2:
             _, control_report = train_encoder(control_set, encoder_config, progress=progress)
             metrics["control"] = {"contrast": control_name, **{k: getattr(control_report, k) for k in (
-                "accuracy_encoding", "accuracy_not_encoding", "clipped_accuracy_encoding", "clipped_accuracy_not_encoding",
-                "undecided_rate")}}
+                "accuracy_encoding", "accuracy_not_encoding", "clipped_accuracy_encoding",
+                "clipped_accuracy_not_encoding", "undecided_rate")}}
             cs_minus = study.with_contrast("cs+_vs_cs-").partition(1)[1]
-            metrics["control"]["cs-_called_encoding_rate"] = float(np.mean(encoder.predict(cs_minus.velocities()) > SUCCESS_THRESHOLD))
+            called = encoder.predict(cs_minus.velocities()) > SUCCESS_THRESHOLD
+            metrics["control"]["cs-_called_encoding_rate"] = float(np.mean(called))
     clock.lap("control encoder")
     manifest = {
         "format_version": FORMAT_VERSION,
