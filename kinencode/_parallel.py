@@ -1,10 +1,10 @@
 """``map_isolated``: a function over items, each item in a worker process on one thread, results in input order.
 
-kinencode's long jobs are several independent trainings (the correctors of a bundle, the folds of a cross-validated
-evaluation), each a long chain of small products that one core runs as fast as two. Run side by side, one process
-per core, they use the machine; run each on one BLAS/OpenMP/torch thread, the processes do not fight over the cores
-and the result of an item does not depend on how many there are: the same item gives the same floats whether it
-runs alone in this process (``workers=1``) or beside others in a worker.
+kinencode's long jobs are several independent trainings (the repetitions of ε̂, the correctors of a bundle, the folds
+of a cross-validated evaluation), each a long chain of small products that one core runs as fast as two. Run side by
+side, one process per core, they use the machine; run each on one BLAS/OpenMP/torch thread, the processes do not
+fight over the cores and the result of an item does not depend on how many there are: the same item gives the same
+floats whether it runs alone in this process (``workers=1``) or beside others in a worker.
 
 Workers are started with ``spawn`` (a fresh interpreter: no copy of this process's threads or locks, which ``fork``
 would make under torch) and import ``fn``'s module. Use a module-level function; a module that uses torch imports
@@ -63,7 +63,7 @@ def default_workers() -> int:
 
 
 def map_isolated(fn: Callable[[T], R], items: Iterable[T], *, workers: int | None = None,
-                 names: Sequence[str] | None = None) -> list[R]:
+                 names: Sequence[str] | None = None, on_result: Callable[[int], None] | None = None) -> list[R]:
     """``[fn(item) for item in items]``, each call on one BLAS/OpenMP/torch thread, in up to ``workers`` processes.
 
     Args:
@@ -72,6 +72,8 @@ def map_isolated(fn: Callable[[T], R], items: Iterable[T], *, workers: int | Non
         workers: processes at most (default :func:`default_workers`); 1 runs every item here, one after another,
             under the same one-thread limit, so it gives the same results as any other count.
         names: how an error names each item (default: its position and ``repr``).
+        on_result: called here with each item's position once its result is in (in input order): a progress bar's
+            update.
 
     Raises:
         WorkerError: the first item (in input order) that raised, named, from the worker's exception; an
@@ -88,6 +90,8 @@ def map_isolated(fn: Callable[[T], R], items: Iterable[T], *, workers: int | Non
                 out.append(_run_isolated(fn, item))
             except Exception as e:  # noqa: BLE001 - re-raised, named
                 raise _named(e, k, item, names) from e
+            if on_result is not None:
+                on_result(k)
         return out
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(n, mp_context=context, initializer=_start_worker) as pool:
@@ -102,6 +106,8 @@ def map_isolated(fn: Callable[[T], R], items: Iterable[T], *, workers: int | Non
             except Exception as e:  # noqa: BLE001 - re-raised, named
                 pool.shutdown(wait=False, cancel_futures=True)
                 raise _named(e, k, item, names) from e
+            if on_result is not None:
+                on_result(k)
         return out
 
 

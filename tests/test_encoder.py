@@ -47,6 +47,16 @@ def test_same_seed_same_weights_and_report(trained):
     assert report == report2
 
 
+def test_the_repetitions_give_the_same_network_on_one_process_and_on_two(trained, monkeypatch):
+    """Issue 33: the repetitions train side by side, one process per core, and no result depends on how many."""
+    enc, report, data = trained  # trained with the default worker count (two repetitions: two processes)
+    monkeypatch.setenv("KINENCODE_WORKERS", "1")
+    enc1, report1 = train_encoder(data, FAST, progress=False)
+    for k, v in enc.state_dict().items():
+        np.testing.assert_array_equal(v, enc1.state_dict()[k])
+    assert report == report1
+
+
 def test_split_forward_pass_equals_predict(trained):
     enc, _, data = trained
     v = data.velocities()

@@ -7,7 +7,9 @@ layer of ReLU units with dropout, a sigmoid output: ε̂(v) ∈ [0, 1], 1 meanin
 finishes the pass.
 
 Protocol: ``repetitions`` trainings (Adam, binary cross-entropy, early stopping on a held-out loss, the best epoch
-restored), the one with the best balanced accuracy at 0.5 on its held-out trials kept (ties: the lower loss). With
+restored; side by side, one process per core and one torch thread each, so the result does not depend on the
+cores: :func:`kinencode._parallel.map_isolated`), the one with the best balanced accuracy at 0.5 on its held-out
+trials kept (ties: the lower loss). With
 ``select`` (:func:`train_encoder`) every repetition trains on the given trials and stops and is chosen on the select
 split, stopping at its best balanced accuracy (a network that does not carry over to new people has its lowest
 select loss at the first epochs, before it learned anything: docs/method.md §1c); without it, the paper's random
@@ -26,6 +28,7 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from kinencode import signals
+from kinencode._parallel import map_isolated
 from kinencode.errors import InputError
 from kinencode.model.decision import SUCCESS_THRESHOLD
 from kinencode.trials import TrialSet
@@ -289,8 +292,28 @@ def _balanced(decided: np.ndarray, y: np.ndarray) -> float:
     return 0.5 * (float(decided[y == 1].mean()) + float((~decided[y == 0]).mean()))
 
 
+@dataclasses.dataclass(frozen=True)
+class _Repetition:
+    """One repetition's work, as :func:`_train_repetition` takes it in a worker process: standardised features and
+    labels of its training and held-out trials, the settings, its seed and what its early stopping watches."""
+
+    x_tr: np.ndarray
+    y_tr: np.ndarray
+    x_va: np.ndarray
+    y_va: np.ndarray
+    config: EncoderConfig
+    seed: int
+    stop_on: str
+
+
+def _train_repetition(job: _Repetition) -> tuple[dict[str, np.ndarray], list[float], list[float], int]:
+    """:func:`_train_one` of one repetition, its best net's weights returned as arrays (they cross processes)."""
+    net, tc, vc, best_epoch = _train_one(job.x_tr, job.y_tr, job.x_va, job.y_va, job.config, job.seed, job.stop_on)
+    return {k: v.numpy() for k, v in net.state_dict().items()}, tc, vc, best_epoch
+
+
 def _train_one(x_tr: np.ndarray, y_tr: np.ndarray, x_va: np.ndarray, y_va: np.ndarray, config: EncoderConfig,
-               seed: int, bar: tqdm | None, stop_on: str = "loss") -> tuple[_Net, list[float], list[float], int]:
+               seed: int, stop_on: str = "loss") -> tuple[_Net, list[float], list[float], int]:
     """One repetition: Adam on BCE with early stopping on the held-out loss (``stop_on="loss"``) or balanced
     accuracy at 0.5 (``"balanced"``, ties by the loss); returns the best epoch's net."""
     torch.manual_seed(seed)
@@ -324,8 +347,6 @@ def _train_one(x_tr: np.ndarray, y_tr: np.ndarray, x_va: np.ndarray, y_va: np.nd
         if key < best:
             best, best_epoch = key, epoch
             best_state = {k: v.clone() for k, v in net.state_dict().items()}
-        if bar is not None:
-            bar.set_postfix(epoch=epoch + 1, val_loss=f"{val:.3f}", refresh=False)
         if epoch - best_epoch >= config.patience:
             break
     assert best_state is not None
@@ -335,13 +356,18 @@ def _train_one(x_tr: np.ndarray, y_tr: np.ndarray, x_va: np.ndarray, y_va: np.nd
 
 def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, progress: bool = True,
                   select: TrialSet | None = None,
-                  offsets: dict[str, np.ndarray] | None = None) -> tuple[Encoder, EncoderReport]:
+                  offsets: dict[str, np.ndarray] | None = None,
+                  workers: int | None = None) -> tuple[Encoder, EncoderReport]:
     """Train ε̂ on the labelled trials of ``trials``; the best repetition is returned.
 
     Without ``select``, the paper's protocol (random validation splits of ``trials``). With ``select``, every
     repetition trains on all of ``trials`` (its own seed) and early-stops and is chosen on ``select`` only.
     ``offsets`` (trial id → features) are subtracted from each trial's features first (the person encoder,
     :mod:`kinencode.model.person`); None leaves ε̂'s inputs as they are.
+
+    The repetitions train in up to ``workers`` processes, one torch thread each (default: the cores, capped by
+    ``KINENCODE_WORKERS``; any count gives the same network). ``workers=0`` trains them one after another in this
+    process on torch's own threads: the path before issue 33, kept as the benchmark's baseline.
     """
     data = trials.labelled()
     check_two_classes(data, "the set")
@@ -375,25 +401,39 @@ def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, 
         check_two_classes(val, f"the validation split of repetition {rep}")
         splits.append((split_seed, train, val))
 
-    runs = []
-    bar = tqdm(range(config.repetitions), desc="encoder", unit="rep", disable=not progress)
-    for rep in bar:
-        split_seed, train, val = splits[rep]
+    standardised = []
+    for _, train, val in splits:
         tr = np.array([index[t] for t in train.ids])
         va = np.array([index[t] for t in val.ids])
         mean = feats[tr].mean(axis=0)
         std = feats[tr].std(axis=0)
         std = np.where(std > 1e-12, std, 1.0)
-        net, tc, vc, best_epoch = _train_one((feats[tr] - mean) / std, y_all[tr], (feats[va] - mean) / std, y_all[va],
-                                             config, split_seed, bar if progress else None,
-                                             "loss" if select is None else "balanced")
+        standardised.append((tr, va, mean, std))
+    jobs = [_Repetition((feats[tr] - mean) / std, y_all[tr], (feats[va] - mean) / std, y_all[va], config, split_seed,
+                        "loss" if select is None else "balanced")
+            for (split_seed, _, _), (tr, va, mean, std) in zip(splits, standardised)]
+    with tqdm(total=config.repetitions, desc="encoder", unit="rep", disable=not progress) as bar:
+        if workers == 0:
+            trained = []
+            for job in jobs:
+                trained.append(_train_repetition(job))
+                bar.update()
+        else:
+            trained = map_isolated(_train_repetition, jobs, workers=workers, on_result=lambda _k: bar.update(),
+                                   names=[f"encoder repetition {rep}" for rep in range(len(jobs))])
+
+    runs = []
+    for rep, ((_, train, val), (_, va, mean, std), (weights, tc, vc, best_epoch)) in enumerate(
+            zip(splits, standardised, trained)):
+        net = _Net(config.n_inputs, config.hidden, config.dropout)
+        net.load_state_dict({k: torch.from_numpy(w) for k, w in weights.items()})
+        net.eval()
         enc = Encoder(config, mean, std, net)
         p = enc.from_first_layer(enc.first_layer(feats[va]))
         scores = _scores(p, data.labels[va], config.clip)
         scores.update(val_loss=vc[best_epoch], epochs=len(vc), best_epoch=best_epoch)
         balanced = 0.5 * (scores["accuracy_encoding"] + scores["accuracy_not_encoding"])
         runs.append((balanced, -vc[best_epoch], rep, enc, scores, tc, vc, train.ids, val.ids))
-    bar.close()
 
     _, _, kept, enc, scores, tc, vc, train_ids, val_ids = max(runs, key=lambda r: (r[0], r[1]))
     report = EncoderReport(

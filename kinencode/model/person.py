@@ -132,15 +132,17 @@ class PersonEncoder:
 
 
 def train_person_encoder(fit: TrialSet, config: EncoderConfig = EncoderConfig(), *, progress: bool = True,
-                         select: TrialSet | None = None) -> tuple[PersonEncoder, EncoderReport]:
-    """Train the person encoder as :func:`train_encoder` trains ε̂, on features centred per person (module
-    docstring); the training people's neutral means are kept."""
+                         select: TrialSet | None = None,
+                         workers: int | None = None) -> tuple[PersonEncoder, EncoderReport]:
+    """Train the person encoder as :func:`train_encoder` trains ε̂ (its repetitions in up to ``workers``
+    processes), on features centred per person (module docstring); the training people's neutral means are kept."""
     data = fit.labelled()
     both = TrialSet(list(data) + list(select.labelled()), name=data.name) if select is not None else data
     feats = Encoder.untrained(config).features(both.velocities())
     per_trial, means = neutral_offsets(feats, both)
     offsets = {tid: per_trial[k] for k, tid in enumerate(both.ids)}
-    centred, report = train_encoder(data, config, progress=progress, select=select, offsets=offsets)
+    centred, report = train_encoder(data, config, progress=progress, select=select, offsets=offsets,
+                                    workers=workers)
     fitted = sorted(set(data.participants.tolist()))
     references = {p: means[p] for p in fitted}
     population = np.mean([references[p] for p in fitted], axis=0)

@@ -186,7 +186,7 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
     by_id = {tid: k for k, tid in enumerate(data.ids)}
     person = None
     if split == "paper":
-        encoder, person, report = _fit_encoder(encoder_kind, data, encoder_config, None, progress)
+        encoder, person, report = _fit_encoder(encoder_kind, data, encoder_config, None, progress, workers)
         select_ids = test_ids = tuple(report.validation_ids)
         split_record = {"protocol": "paper", "n_train": report.n_train, "n_select": report.n_validation,
                         "n_test": report.n_validation}
@@ -194,7 +194,7 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
     else:
         sp = split_study(data, split, seed=encoder_config.seed, test_participants=test_participants)
         fit, chooser, tester = (data.subset([by_id[i] for i in ids]) for ids in (sp.train, sp.select, sp.test))
-        encoder, person, report = _fit_encoder(encoder_kind, fit, encoder_config, chooser, progress)
+        encoder, person, report = _fit_encoder(encoder_kind, fit, encoder_config, chooser, progress, workers)
         select_ids, test_ids = sp.select, sp.test
         split_record = sp.to_manifest(data)
         scored = (accuracy_report(encoder, tester, encoder_config.clip) if person is None
@@ -235,7 +235,7 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
         except ValueError:
             control_set = None
         if control_set is not None and len(set(control_set.labels.tolist())) == 2:
-            _, control_report = train_encoder(control_set, encoder_config, progress=progress)
+            _, control_report = train_encoder(control_set, encoder_config, progress=progress, workers=workers)
             metrics["control"] = {"contrast": control_name, **{k: getattr(control_report, k) for k in (
                 "accuracy_encoding", "accuracy_not_encoding", "clipped_accuracy_encoding",
                 "clipped_accuracy_not_encoding", "undecided_rate")}}
@@ -269,7 +269,8 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
     if rank:
         from kinencode.stimuli.rank import precompute
 
-        bundle.stored = precompute(bundle, study, progress=progress)
+        bundle.stored = precompute(bundle, study, progress=progress,
+                                   workers=None if workers is None else max(workers, 1))
         clock.lap("ranking")
     manifest["timings"] = clock.timings()
     return bundle, {"report": report}
@@ -323,13 +324,13 @@ def _train_correctors(bundle: Bundle, data: TrialSet, corrector: CorrectorConfig
 
 
 def _fit_encoder(kind: str, fit: TrialSet, config: EncoderConfig, chooser: TrialSet | None,
-                 progress: bool) -> tuple[Encoder, PersonEncoder | None, EncoderReport]:
+                 progress: bool, workers: int | None) -> tuple[Encoder, PersonEncoder | None, EncoderReport]:
     """ε̂ (``kind`` "population") or the person encoder and its default reading, trained on ``fit``, chosen on
-    ``chooser`` (None: the paper's random splits)."""
+    ``chooser`` (None: the paper's random splits), its repetitions in up to ``workers`` processes."""
     if kind == "person":
-        person, report = train_person_encoder(fit, config, progress=progress, select=chooser)
+        person, report = train_person_encoder(fit, config, progress=progress, select=chooser, workers=workers)
         return person.default, person, report
-    encoder, report = train_encoder(fit, config, progress=progress, select=chooser)
+    encoder, report = train_encoder(fit, config, progress=progress, select=chooser, workers=workers)
     return encoder, None, report
 
 

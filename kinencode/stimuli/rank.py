@@ -354,23 +354,55 @@ def method_rows(bundle: Bundle, study: TrialSet, methods: tuple[str, ...], e_des
 
 
 def precompute(bundle: Bundle, study: TrialSet, *, online: OnlineConfig = OnlineConfig(),
-               progress: bool = True, evaluation: bool = False) -> dict[str, Any]:
+               progress: bool = True, evaluation: bool = False, workers: int | None = None) -> dict[str, Any]:
     """The payload of :mod:`kinencode.stimuli.precomputed` for a study: the trial menu's summaries and the rows of every
     method the bundle can run, both e_des (computed, never read back from the bundle), and (``evaluation``) the
-    evaluation's readings of each method on the bundle's test split."""
-    rankings: dict[str, dict[str, list]] = {}
-    for e_des in (1, 0):
-        methods = default_methods(bundle, e_des)
-        rows = ranking(bundle, study, methods, e_des, online, progress).rows
-        rankings[str(e_des)] = {m: [row_json(r) for r in rows if r.method == m] for m in methods}
+    evaluation's readings of each method on the bundle's test split.
+
+    The menu and each (e_des, method) part are computed side by side in up to ``workers`` processes, one thread each
+    (:func:`kinencode._parallel.map_isolated`; default: the cores; any count gives the same payload)."""
+    from kinencode._parallel import map_isolated
+
+    parts = [_PayloadPart(bundle, study, online, None, None)] + [
+        _PayloadPart(bundle, study, online, e_des, m) for e_des in (1, 0) for m in default_methods(bundle, e_des)]
+    with tqdm(total=len(parts), desc="rank", unit="part", disable=not progress) as bar:
+        summaries, *rows = map_isolated(_compute_part, parts, workers=workers, on_result=lambda _k: bar.update(),
+                                        names=[part.name for part in parts])
+    rankings: dict[str, dict[str, list]] = {"1": {}, "0": {}}
+    for part, part_rows in zip(parts[1:], rows):
+        rankings[str(part.e_des)][part.method] = part_rows
     payload = {"format": FORMAT, "study_fingerprint": study.fingerprint(), "study_key": study_key(study),
                "study_name": study.name, "n_trials": len(study), "kinencode_version": kinencode.__version__,
                "code_fingerprint": code_fingerprint(),
                "online": dataclasses.asdict(online), "row_fields": list(ROW_FIELDS),
-               "summaries": menu_summaries(bundle, study, progress=progress), "rankings": rankings}
+               "summaries": summaries, "rankings": rankings}
     if evaluation:
         payload["evaluation"] = evaluation_payload(bundle, study, online=online, progress=progress)
     return payload
+
+
+@dataclasses.dataclass(frozen=True)
+class _PayloadPart:
+    """One part of :func:`precompute`'s payload: the trial menu (``method`` None) or one method's rows for e_des."""
+
+    bundle: Bundle
+    study: TrialSet
+    online: OnlineConfig
+    e_des: int | None
+    method: str | None
+
+    @property
+    def name(self) -> str:
+        return "the trial menu" if self.method is None else f"the ranking of {self.method} for e_des={self.e_des}"
+
+
+def _compute_part(part: _PayloadPart) -> Any:
+    """A part's payload: the menu's summaries, or a method's rows as JSON."""
+    if part.method is None:
+        return menu_summaries(part.bundle, part.study)
+    assert part.e_des is not None
+    rows = ranking(part.bundle, part.study, (part.method,), part.e_des, part.online).rows
+    return [row_json(r) for r in rows]
 
 
 def evaluation_payload(bundle: Bundle, study: TrialSet, *, online: OnlineConfig = OnlineConfig(),
