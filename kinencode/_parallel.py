@@ -14,17 +14,19 @@ its items in that worker (no pool within a pool).
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import sys
-from collections.abc import Callable, Iterable, Sequence
+import threading
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
 
 from kinencode.errors import InputError
 
-__all__ = ["WORKERS_ENV", "WorkerError", "default_workers", "map_isolated"]
+__all__ = ["WORKERS_ENV", "WorkerError", "default_workers", "map_isolated", "shared_workers"]
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -34,6 +36,8 @@ WORKERS_ENV = "KINENCODE_WORKERS"
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 _in_worker = False
+_shared: ProcessPoolExecutor | None = None
+_shared_lock = threading.Lock()
 
 
 class WorkerError(RuntimeError):
@@ -62,18 +66,46 @@ def default_workers() -> int:
     return n
 
 
+@contextlib.contextmanager
+def shared_workers(workers: int | None = None) -> Iterator[int]:
+    """Inside the block, every :func:`map_isolated` of this process (from any thread) runs on one pool of
+    ``workers`` processes (default :func:`default_workers`), started once: a worker's start (a fresh interpreter
+    importing torch and kinencode, about 5 s on this machine) is paid once for a sequence of stages, and stages
+    mapped from several threads at once share the cores. Yields the pool's size; with one worker (or inside a
+    worker) there is no pool and everything runs in this process, as without the block. Results are the same as
+    without it."""
+    global _shared
+    n = default_workers() if workers is None else int(workers)
+    if n <= 1 or _shared is not None:
+        yield max(n, 1) if _shared is None else _shared._max_workers  # type: ignore[attr-defined]
+        return
+    pool = ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"), initializer=_start_worker)
+    with _shared_lock:
+        _shared = pool
+    try:
+        yield n
+    finally:
+        with _shared_lock:
+            _shared = None
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
 def map_isolated(fn: Callable[[T], R], items: Iterable[T], *, workers: int | None = None,
-                 names: Sequence[str] | None = None, on_result: Callable[[int], None] | None = None) -> list[R]:
+                 names: Sequence[str] | None = None, on_result: Callable[[int], None] | None = None,
+                 on_submitted: Callable[[], None] | None = None) -> list[R]:
     """``[fn(item) for item in items]``, each call on one BLAS/OpenMP/torch thread, in up to ``workers`` processes.
 
     Args:
         fn: a module-level function (it is pickled by name for the workers); items and results must pickle.
         items: the work, one call each.
         workers: processes at most (default :func:`default_workers`); 1 runs every item here, one after another,
-            under the same one-thread limit, so it gives the same results as any other count.
+            under the same one-thread limit, so it gives the same results as any other count. Inside
+            :func:`shared_workers` the items go to its pool (unless ``workers`` is 1).
         names: how an error names each item (default: its position and ``repr``).
         on_result: called here with each item's position once its result is in (in input order): a progress bar's
             update.
+        on_submitted: called once every item is queued (at once when they run here): another thread may then
+            queue its own work behind these on a shared pool.
 
     Raises:
         WorkerError: the first item (in input order) that raised, named, from the worker's exception; an
@@ -83,7 +115,10 @@ def map_isolated(fn: Callable[[T], R], items: Iterable[T], *, workers: int | Non
     if names is not None and len(names) != len(items):
         raise ValueError(f"{len(names)} names for {len(items)} items")
     n = min(default_workers() if workers is None else int(workers), len(items))
-    if n <= 1:
+    shared = _shared
+    if n <= 1 or (shared is None and _in_worker):
+        if on_submitted is not None:
+            on_submitted()
         out = []
         for k, item in enumerate(items):
             try:
@@ -93,22 +128,42 @@ def map_isolated(fn: Callable[[T], R], items: Iterable[T], *, workers: int | Non
             if on_result is not None:
                 on_result(k)
         return out
+    if shared is not None:
+        return _gather(shared, fn, items, names, on_result, on_submitted, own_pool=False)
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(n, mp_context=context, initializer=_start_worker) as pool:
-        futures = [pool.submit(_run_isolated, fn, item) for item in items]
-        out = []
-        for k, (item, future) in enumerate(zip(items, futures)):
-            try:
-                out.append(future.result())
-            except BrokenProcessPool as e:
-                pool.shutdown(wait=False, cancel_futures=True)
-                raise WorkerError(f"{_name(k, item, names)}: its worker process died ({e})", index=k, item=item) from e
-            except Exception as e:  # noqa: BLE001 - re-raised, named
-                pool.shutdown(wait=False, cancel_futures=True)
-                raise _named(e, k, item, names) from e
-            if on_result is not None:
-                on_result(k)
-        return out
+        return _gather(pool, fn, items, names, on_result, on_submitted, own_pool=True)
+
+
+def _gather(pool: ProcessPoolExecutor, fn: Callable[[T], R], items: list[T], names: Sequence[str] | None,
+            on_result: Callable[[int], None] | None, on_submitted: Callable[[], None] | None, *,
+            own_pool: bool) -> list[R]:
+    """Queue every item on ``pool`` and collect the results in input order; on the first failure the items not
+    started yet are cancelled (the whole pool when it is this call's own) and the failure raised, named."""
+    futures = [pool.submit(_run_isolated, fn, item) for item in items]
+    if on_submitted is not None:
+        on_submitted()
+    out = []
+    for k, (item, future) in enumerate(zip(items, futures)):
+        try:
+            out.append(future.result())
+        except BrokenProcessPool as e:
+            _cancel(pool, futures, own_pool)
+            raise WorkerError(f"{_name(k, item, names)}: its worker process died ({e})", index=k, item=item) from e
+        except Exception as e:  # noqa: BLE001 - re-raised, named
+            _cancel(pool, futures, own_pool)
+            raise _named(e, k, item, names) from e
+        if on_result is not None:
+            on_result(k)
+    return out
+
+
+def _cancel(pool: ProcessPoolExecutor, futures: list[Any], own_pool: bool) -> None:
+    if own_pool:
+        pool.shutdown(wait=False, cancel_futures=True)
+    else:
+        for f in futures:
+            f.cancel()
 
 
 def _start_worker() -> None:

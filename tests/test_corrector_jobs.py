@@ -54,9 +54,12 @@ def test_the_same_seed_gives_the_same_correctors_on_one_process_and_on_two(one_a
 def test_the_manifest_keeps_each_stages_seconds_and_a_bundle_without_them_loads(one_and_two, tmp_path):
     bundle = one_and_two[1]
     timings = bundle.timings
-    assert list(timings) == [s for s in STAGES if s != "ranking"] + ["total"]  # rank=False: no ranking stage
+    # control=False, rank=False: neither the control encoder nor the ranking
+    assert list(timings) == ["encoder", "tables", "candidate count", "correctors", "total"]
     assert all(v >= 0 for v in timings.values()) and timings["correctors"] > 0
-    assert sum(v for k, v in timings.items() if k != "total") == pytest.approx(timings["total"], abs=0.05)
+    # nothing overlaps here: the stages add up to the total
+    one_after_another = ("encoder", "tables", "candidate count", "correctors")
+    assert sum(timings[k] for k in one_after_another) == pytest.approx(timings["total"], abs=0.05)
     path = save_bundle(bundle, tmp_path / "b")
     assert load_bundle(path).timings == timings
     manifest = json.loads((path / "manifest.json").read_text())
@@ -89,8 +92,42 @@ def test_train_prints_one_line_per_stage_with_its_seconds(toy_study, tmp_path, c
     timed = dict(re.fullmatch(r"(.+?):\s+([0-9.]+) s", line).groups() for line in lines if line.endswith(" s"))
     manifest = json.loads((tmp_path / "b" / "manifest.json").read_text())
     stages = [s for s in STAGES if s in manifest["timings"]]
-    assert stages == ["encoder", "tables", "control encoder", "candidate count"]  # no corrector, no ranking asked
+    assert stages == ["encoder", "tables", "candidate count", "control encoder"]  # no corrector, no ranking asked
     assert list(timed) == stages + ["save", "total"]
     for stage in stages:
         assert float(timed[stage]) == pytest.approx(manifest["timings"][stage], abs=0.051)
     assert float(timed["total"]) >= manifest["timings"]["total"] - 0.051
+
+
+def _close(got, expected, where="payload") -> None:
+    """Equal, floats to 1e-9 relative (NaN equal to NaN)."""
+    if isinstance(expected, float):
+        assert isinstance(got, float) and (got == expected or np.isclose(got, expected, rtol=1e-9, atol=1e-12)
+                                           or (np.isnan(got) and np.isnan(expected))), f"{where}: {got} != {expected}"
+    elif isinstance(expected, dict):
+        assert list(got) == list(expected), f"{where}: keys {list(got)} != {list(expected)}"
+        for k in expected:
+            _close(got[k], expected[k], f"{where}.{k}")
+    elif isinstance(expected, list):
+        assert len(got) == len(expected), f"{where}: {len(got)} items != {len(expected)}"
+        for k, (g, e) in enumerate(zip(got, expected)):
+            _close(g, e, f"{where}[{k}]")
+    else:
+        assert got == expected, f"{where}: {got!r} != {expected!r}"
+
+
+def test_the_ranking_that_overlaps_the_correctors_is_the_finished_bundles(toy_study):
+    """The control encoder and the offline methods' ranking run while the correctors train (issue 33): the bundle's
+    ranking is the one computed afterwards from the finished bundle in this process."""
+    from kinencode.stimuli.rank import precompute
+
+    config = EncoderConfig(repetitions=2, max_epochs=40, patience=5, seed=1)
+    side_by_side, _ = train_bundle(toy_study, encoder_config=config, progress=False, control=True, corrector=_CFG,
+                                   smooth_corrector=_CFG, rank=True, workers=2)
+    timings = side_by_side.timings
+    assert {"control encoder", "offline ranking", "correctors", "ranking"} <= set(timings)
+    assert timings["offline ranking"] <= timings["total"] and timings["control encoder"] <= timings["total"]
+    again = precompute(side_by_side, toy_study, progress=False, workers=1)
+    for key in ("summaries", "rankings"):
+        _close(side_by_side.stored[key], again[key], key)
+    assert set(again["rankings"]["1"]) > {m for m in again["rankings"]["1"] if m.startswith("offline")}  # online too

@@ -4,12 +4,13 @@ processes; an error names its item; the worker count is the cores capped by KINE
 from __future__ import annotations
 
 import os
+import threading
 
 import numpy as np
 import pytest
 import torch
 
-from kinencode._parallel import WORKERS_ENV, WorkerError, default_workers, map_isolated
+from kinencode._parallel import WORKERS_ENV, WorkerError, default_workers, map_isolated, shared_workers
 from kinencode.errors import InputError
 
 
@@ -88,3 +89,26 @@ def test_the_worker_count_is_the_cores_capped_by_the_environment(monkeypatch):
 def test_no_items_no_work():
     assert map_isolated(_refuse_three, [], workers=2) == []
     assert np.array_equal(map_isolated(np.square, [np.arange(3)], workers=2)[0], [0, 1, 4])
+
+
+def test_a_shared_pool_starts_its_workers_once_and_serves_maps_from_several_threads():
+    """Issue 33: inside shared_workers every map goes to one pool of two processes (started once), maps from two
+    threads at once share it (the second queued once the first called on_submitted), results are the serial map's,
+    and a failing map cancels only its own items: the pool serves the next map."""
+    serial = [b for _, b in map_isolated(_train_a_little, range(6), workers=1)]
+    with shared_workers(2) as n:
+        assert n == 2
+        first = map_isolated(_train_a_little, range(6))
+        queued = threading.Event()
+        other: list = []
+        thread = threading.Thread(target=lambda: (queued.wait(), other.extend(map_isolated(_train_a_little, range(3)))))
+        thread.start()
+        second = map_isolated(_train_a_little, range(6), on_submitted=queued.set)
+        thread.join()
+        with pytest.raises(WorkerError, match="item 3"):
+            map_isolated(_refuse_three, range(6))
+        after = map_isolated(_train_a_little, range(2))
+    assert [b for _, b in first] == [b for _, b in second] == serial
+    assert [b for _, b in other] == serial[:3] and [b for _, b in after] == serial[:2]
+    pids = {pid for results in (first, second, other, after) for pid, _ in results}
+    assert len(pids) == 2 and os.getpid() not in pids  # the same two workers throughout

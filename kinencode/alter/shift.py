@@ -20,6 +20,7 @@ best scoring one.
 from __future__ import annotations
 
 import dataclasses
+import weakref
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -63,8 +64,23 @@ def _profiles(velocities: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return u * lengths[:, None, None], np.asarray(lengths, np.float64)
 
 
+_SHIFTS: dict[int, tuple[weakref.ref, dict[int, EncodingShift]]] = {}
+"""Each live bundle's shifts by e_des (they depend on its training trials only; bundles are not hashable)."""
+
+
 def population_shift(bundle: Bundle, e_des: int) -> EncodingShift:
-    """ΔU and λ over the bundle's training people (module docstring)."""
+    """ΔU and λ over the bundle's training people (module docstring), computed once per bundle and e_des."""
+    ref, shifts = _SHIFTS.get(id(bundle), (None, None))
+    if ref is None or ref() is not bundle:
+        key = id(bundle)
+        shifts = {}
+        _SHIFTS[key] = (weakref.ref(bundle, lambda _, k=key: _SHIFTS.pop(k, None)), shifts)
+    if e_des not in shifts:
+        shifts[e_des] = _population_shift(bundle, e_des)
+    return shifts[e_des]
+
+
+def _population_shift(bundle: Bundle, e_des: int) -> EncodingShift:
     v, labels = bundle.train_velocities, bundle.train_labels
     who = np.array(bundle.train_participants if bundle.train_participants is not None else ["all"] * len(v))
     u, lengths = _profiles(v)
@@ -89,23 +105,35 @@ def _differences(u: np.ndarray, lengths: np.ndarray, labels: np.ndarray, who: np
     return out
 
 
+class Displacement:
+    """A velocity's (L, 3) [m/s] cumulative displacement and the spline through it, over normalised time [0, 1]."""
+
+    def __init__(self, velocity: np.ndarray) -> None:
+        v = np.asarray(velocity, np.float64)
+        self.n_samples = len(v)
+        self.cumulative = np.concatenate([np.zeros((1, 3)), np.cumsum(v, axis=0)])
+        self.spline = CubicSpline(np.linspace(0.0, 1.0, len(v) + 1), self.cumulative, axis=0)
+
+    def retimed(self, n_out: int) -> np.ndarray:
+        """The velocity played over ``n_out`` samples (:func:`retime_exact`)."""
+        at = self.spline(np.linspace(0.0, 1.0, n_out + 1))
+        at[0], at[-1] = self.cumulative[0], self.cumulative[-1]
+        return np.diff(at, axis=0)
+
+
 def retime_exact(velocity: np.ndarray, n_out: int) -> np.ndarray:
     """A velocity (L, 3) [m/s] played over ``n_out`` samples along a spline of its cumulative displacement: the
     same path, the same displacement to the last bit (the sum of the samples is kept)."""
-    v = np.asarray(velocity, np.float64)
-    cumulative = np.concatenate([np.zeros((1, 3)), np.cumsum(v, axis=0)])
-    spline = CubicSpline(np.linspace(0.0, 1.0, len(v) + 1), cumulative, axis=0)
-    at = spline(np.linspace(0.0, 1.0, n_out + 1))
-    at[0], at[-1] = cumulative[0], cumulative[-1]
-    return np.diff(at, axis=0)
+    return Displacement(velocity).retimed(n_out)
 
 
-def shift_velocity(velocity: np.ndarray, shift: EncodingShift, gain: float) -> np.ndarray:
-    """The person's velocity (L, 3) [m/s] with g = ``gain`` times the shift: retimed to round(L·exp(g·λ)) samples,
-    plus g·ΔU/L' with zero sum (module docstring). Its samples sum exactly to the person's."""
-    v = np.asarray(velocity, np.float64)
-    n_out = max(4, int(round(len(v) * np.exp(gain * shift.log_duration))))
-    base = retime_exact(v, n_out)
+def shift_velocity(velocity: np.ndarray | Displacement, shift: EncodingShift, gain: float) -> np.ndarray:
+    """The person's velocity (L, 3) [m/s] (or its :class:`Displacement`, built once for many gains) with g = ``gain``
+    times the shift: retimed to round(L·exp(g·λ)) samples, plus g·ΔU/L' with zero sum (module docstring). Its
+    samples sum exactly to the person's."""
+    path = velocity if isinstance(velocity, Displacement) else Displacement(velocity)
+    n_out = max(4, int(round(path.n_samples * np.exp(gain * shift.log_duration))))
+    base = path.retimed(n_out)
     d = signals.resample(shift.profile, n_out, lengths=PROFILE_POINTS, kind="cubic") / n_out
     taper = np.sin(np.pi * (np.arange(n_out) + 0.5) / n_out) ** 2
     d = d - taper[:, None] * (d.sum(axis=0) / taper.sum())[None]
@@ -117,7 +145,8 @@ def shifted(bundle: Bundle, trial: Trial, e_des: int, *, gain: float | None = No
     shift = population_shift(bundle, e_des)
     v_h = np.asarray(trial.velocity, np.float64)[: int(signals.signal_length(trial.velocity))]
     gains = GAINS if gain is None else np.array([float(gain)])
-    cands = [shift_velocity(v_h, shift, g) for g in gains]
+    path = Displacement(v_h)
+    cands = [shift_velocity(path, shift, g) for g in gains]
     h = max(len(c) for c in cands)
     eps = np.atleast_1d(bundle.encoder.predict(np.stack([signals.pad(c, h) for c in cands]),
                                                np.array([len(c) for c in cands])))

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -68,7 +68,8 @@ def _train(job: CorrectorJob) -> tuple[Policy, TrainingHistory, float]:
     return policy, history, time.perf_counter() - start
 
 
-def train_jobs(jobs: Sequence[CorrectorJob], *, workers: int | None = None
+def train_jobs(jobs: Sequence[CorrectorJob], *, workers: int | None = None,
+               on_submitted: Callable[[], None] | None = None
                ) -> list[tuple[Policy, TrainingHistory, float]]:
     """Train every job, side by side in up to ``workers`` processes (default: the cores, capped by
     ``KINENCODE_WORKERS``), the longest started first; (policy, history, seconds) in the jobs' order.
@@ -76,11 +77,13 @@ def train_jobs(jobs: Sequence[CorrectorJob], *, workers: int | None = None
     Each job runs on one torch/BLAS thread wherever it runs, so its policy is the same float for float on any
     number of workers (``workers=1``: one after another in this process). ``workers=0`` runs them one after another
     in this process with its own thread counts, the path before issue 33 (the benchmark's baseline; its policies
-    may differ in the last bits, as torch's sums do between thread counts)."""
+    may differ in the last bits, as torch's sums do between thread counts). ``on_submitted`` is called once every
+    job is queued (:func:`kinencode._parallel.map_isolated`)."""
     if workers == 0:
         return [_train(job) for job in jobs]
     order = sorted(range(len(jobs)), key=lambda k: -jobs[k].work)
-    done = map_isolated(_train, [jobs[k] for k in order], workers=workers, names=[jobs[k].name for k in order])
+    done = map_isolated(_train, [jobs[k] for k in order], workers=workers, names=[jobs[k].name for k in order],
+                        on_submitted=on_submitted)
     out: list[Any] = [None] * len(jobs)
     for k, result in zip(order, done):
         out[k] = result

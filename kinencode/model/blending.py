@@ -110,13 +110,15 @@ def normalised_length(n_h: int, n_r: int, c: float | np.ndarray) -> np.ndarray:
     return np.maximum(2, np.rint(c * n_h + (1.0 - c) * n_r)).astype(np.int64)
 
 
-def blend_normalised(v_h: np.ndarray, v_r: np.ndarray, c: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def blend_normalised(v_h: np.ndarray, v_r: np.ndarray, c: float | np.ndarray, *,
+                     resampled_h: dict[int, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Eq. (7) on the movements' own normalised time: v_h and v_r (T, 3) [m/s] are each resampled (cubic, as ε̂
     reads them) over their unpadded lengths to L = :func:`normalised_length` samples, then ``c·ṽ_h + (1−c)·ṽ_r``.
 
     Both signals end together, so the blend has no step where the shorter one runs out; c = 1 is v_h and c = 0 is
     v_r exactly. Returns the blends (K, H, 3) zero-padded to H = max(L_h, L_r) and their lengths (K,), K = the
-    number of values of c (a scalar c gives K = 1).
+    number of values of c (a scalar c gives K = 1). ``resampled_h`` keeps v_h resampled to each length, for calls
+    that blend the same v_h with many references (the same floats as without it).
     """
     n_h, n_r = int(signals.signal_length(v_h)), int(signals.signal_length(v_r))
     cs = np.atleast_1d(np.asarray(c, np.float64))
@@ -125,7 +127,11 @@ def blend_normalised(v_h: np.ndarray, v_r: np.ndarray, c: float | np.ndarray) ->
     h, r = np.asarray(v_h, np.float64)[:n_h], np.asarray(v_r, np.float64)[:n_r]
     for length in np.unique(lengths):
         k = np.flatnonzero(lengths == length)
-        a = signals.resampling_matrix(n_h, int(length), "cubic") @ h
+        a = resampled_h.get(int(length)) if resampled_h is not None else None
+        if a is None:
+            a = signals.resampling_matrix(n_h, int(length), "cubic") @ h
+            if resampled_h is not None:
+                resampled_h[int(length)] = a
         b = signals.resampling_matrix(n_r, int(length), "cubic") @ r
         out[k, :length] = blend(a[None], b[None], cs[k])
     return out, lengths
@@ -143,7 +149,8 @@ def best_c_normalised_many(encoder: Encoder, v_h: np.ndarray, references: np.nda
                            grid: np.ndarray = C_GRID, threshold: float = 0.9) -> tuple[np.ndarray, np.ndarray]:
     """:func:`best_c_normalised` for one v_h (T, 3) and several references (K, T', 3), in one classifier call:
     c (K,) and ε̂ of each chosen blend (K,)."""
-    parts = [blend_normalised(v_h, v_r, grid) for v_r in references]
+    resampled_h: dict[int, np.ndarray] = {}
+    parts = [blend_normalised(v_h, v_r, grid, resampled_h=resampled_h) for v_r in references]
     h = max(p[0].shape[1] for p in parts)
     blends = np.concatenate([np.pad(b, ((0, 0), (0, h - b.shape[1]), (0, 0))) for b, _ in parts])
     eps = np.asarray(encoder.predict(blends, np.concatenate([n for _, n in parts]))).reshape(len(parts), len(grid))

@@ -3,18 +3,24 @@
 
 from __future__ import annotations
 
+import contextlib
+import copy
 import dataclasses
 import datetime
+import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
 from tqdm.auto import tqdm
 
 import kinencode
+from kinencode._parallel import shared_workers
 from kinencode._threads import one_blas_thread
 from kinencode.alter import retime
+from kinencode.alter.registry import METHODS
 from kinencode.alter.retime import CANDIDATES
 from kinencode.corrector import CorrectorConfig
 from kinencode.corrector.jobs import CorrectorJob, train_jobs
@@ -180,31 +186,72 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
         raise InputError(f"unknown split protocol {split!r}; choose one of {', '.join(SPLITS)}")
     if test_participants is not None and split in ("trial", "paper"):
         raise InputError(f"test participants fix a split by participant, not the {split!r} protocol")
-    clock = _Clock()
-    data = study.with_contrast(contrast) if contrast else study.labelled()
-    contrast_name = contrast or study.contrast_of_labels()
-    by_id = {tid: k for k, tid in enumerate(data.ids)}
-    person = None
+    with shared_workers(workers) if workers != 0 else contextlib.nullcontext():  # one pool for every stage
+        clock = _Clock()
+        data = study.with_contrast(contrast) if contrast else study.labelled()
+        fitted = _fit(data, split, encoder_kind, encoder_config, test_participants, progress, workers)
+        clock.lap("encoder")
+        by_id = {tid: k for k, tid in enumerate(data.ids)}
+        train = data.subset([by_id[i] for i in fitted.report.train_ids])
+        v = train.velocities(max(MIN_HORIZON, data.horizon()))
+        references, tables = _references_and_tables(fitted, train, v, threshold, reference_threshold, progress,
+                                                    study.name)
+        clock.lap("tables")
+        manifest = _manifest(study, train, fitted, tables, references, encoder_config, encoder_kind,
+                             contrast or study.contrast_of_labels(), threshold,
+                             threshold if reference_threshold is None else reference_threshold, v.shape[1])
+        bundle = Bundle(fitted.encoder, tables, v, tuple(train.ids), train.labels, tuple(fitted.test_ids), manifest,
+                        references, person=fitted.person, train_participants=tuple(train.participants.tolist()))
+        select = data.subset([by_id[i] for i in fitted.select_ids])
+        manifest["config"]["retimed_candidates"], manifest["metrics"]["selection"] = (
+            (CANDIDATES, {"retimed_candidates": "fixed (the paper's protocol has no select split)"})
+            if split == "paper" else _choose_candidates(bundle, select, progress=progress))
+        clock.lap("candidate count")
+        _last_stages(bundle, study, data, clock, contrast_name=manifest["config"]["contrast"],
+                     encoder_config=encoder_config, control=control, corrector=corrector,
+                     smooth_corrector=smooth_corrector, split=split, ranges=HumanRanges.from_trials(train), rank=rank,
+                     progress=progress, workers=workers)
+        manifest["timings"] = clock.timings()
+        return bundle, {"report": fitted.report}
+
+
+@dataclasses.dataclass(frozen=True)
+class _Fitted:
+    """The encoder stage of :func:`train_bundle`: the split and the encoder fitted on it."""
+
+    encoder: Encoder
+    person: PersonEncoder | None
+    report: EncoderReport
+    select_ids: tuple[str, ...]
+    test_ids: tuple[str, ...]
+    split_record: dict[str, Any]
+    classifier: dict[str, Any]
+
+
+def _fit(data: TrialSet, split: str, encoder_kind: str, config: EncoderConfig,
+         test_participants: Iterable[str] | None, progress: bool, workers: int | None) -> _Fitted:
+    """Split ``data`` by the protocol and fit the encoder (:func:`_fit_encoder`), its test-split accuracies with it."""
     if split == "paper":
-        encoder, person, report = _fit_encoder(encoder_kind, data, encoder_config, None, progress, workers)
-        select_ids = test_ids = tuple(report.validation_ids)
-        split_record = {"protocol": "paper", "n_train": report.n_train, "n_select": report.n_validation,
-                        "n_test": report.n_validation}
-        classifier = {k: getattr(report, k) for k in _CLASSIFIER_KEYS}
-    else:
-        sp = split_study(data, split, seed=encoder_config.seed, test_participants=test_participants)
-        fit, chooser, tester = (data.subset([by_id[i] for i in ids]) for ids in (sp.train, sp.select, sp.test))
-        encoder, person, report = _fit_encoder(encoder_kind, fit, encoder_config, chooser, progress, workers)
-        select_ids, test_ids = sp.select, sp.test
-        split_record = sp.to_manifest(data)
-        scored = (accuracy_report(encoder, tester, encoder_config.clip) if person is None
-                  else person.accuracy_report(tester, encoder_config.clip))
-        classifier = {k: scored[k] for k in _CLASSIFIER_KEYS}
-    clock.lap("encoder")
-    train = data.subset([by_id[i] for i in report.train_ids])
-    horizon = max(MIN_HORIZON, data.horizon())
-    v = train.velocities(horizon)
-    labels = train.labels
+        encoder, person, report = _fit_encoder(encoder_kind, data, config, None, progress, workers)
+        ids = tuple(report.validation_ids)
+        record = {"protocol": "paper", "n_train": report.n_train, "n_select": report.n_validation,
+                  "n_test": report.n_validation}
+        return _Fitted(encoder, person, report, ids, ids, record, {k: getattr(report, k) for k in _CLASSIFIER_KEYS})
+    by_id = {tid: k for k, tid in enumerate(data.ids)}
+    sp = split_study(data, split, seed=config.seed, test_participants=test_participants)
+    fit, chooser, tester = (data.subset([by_id[i] for i in ids]) for ids in (sp.train, sp.select, sp.test))
+    encoder, person, report = _fit_encoder(encoder_kind, fit, config, chooser, progress, workers)
+    scored = (accuracy_report(encoder, tester, config.clip) if person is None
+              else person.accuracy_report(tester, config.clip))
+    return _Fitted(encoder, person, report, sp.select, sp.test, sp.to_manifest(data),
+                   {k: scored[k] for k in _CLASSIFIER_KEYS})
+
+
+def _references_and_tables(fitted: _Fitted, train: TrialSet, v: np.ndarray, threshold: float,
+                           reference_threshold: float | None, progress: bool, name: str | None
+                           ) -> tuple[dict[int, np.ndarray], dict[int, Any]]:
+    """The reference pool D_e of each e_des (the training trials labelled e_des that ε̂ accepts) and both w̃ tables."""
+    encoder, person, labels = fitted.encoder, fitted.person, train.labels
     eps_train = encoder.predict(v, train.lengths) if person is None else person.predict_people(train)
     ref_thr = threshold if reference_threshold is None else reference_threshold
     references, tables = {}, {}
@@ -213,71 +260,123 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
         if person is not None and not references[e_des].any():
             references[e_des] = _upper_half(labels == e_des, score(eps_train, e_des))
         if not references[e_des].any():
-            raise InputError(f"{study.name or 'the study'}: ε̂ accepts none of the {int((labels == e_des).sum())} "
+            raise InputError(f"{name or 'the study'}: ε̂ accepts none of the {int((labels == e_des).sum())} "
                              f"training trials labelled {e_des} at {ref_thr}; lower reference_threshold")
         ne, en = train.subset(labels == 1 - e_des), train.subset(references[e_des])
-        tables[e_des] = w_table(encoder, v[labels == 1 - e_des], v[references[e_des]], e_des=e_des, threshold=threshold,
-                                progress=progress, not_encoding_ids=tuple(ne.ids), encoding_ids=tuple(en.ids))
-    clock.lap("tables")
+        tables[e_des] = w_table(encoder, v[labels == 1 - e_des], v[references[e_des]], e_des=e_des,
+                                threshold=threshold, progress=progress, not_encoding_ids=tuple(ne.ids),
+                                encoding_ids=tuple(en.ids))
+    return references, tables
+
+
+def _manifest(study: TrialSet, train: TrialSet, fitted: _Fitted, tables: dict[int, Any],
+              references: dict[int, np.ndarray], encoder_config: EncoderConfig, encoder_kind: str,
+              contrast_name: str, threshold: float, ref_thr: float, horizon: int) -> dict[str, Any]:
+    """The bundle's manifest as far as the tables: settings, the data and its split, the classifier's metrics."""
+    report, labels = fitted.report, train.labels
     metrics: dict[str, Any] = {
-        "classifier": classifier,
+        "classifier": fitted.classifier,
         "classifier_select": {k: getattr(report, k) for k in _CLASSIFIER_KEYS},
-        "table": {str(e): {"mean_c": float(t.c(*np.indices(t.index.shape)).mean()), "fallback_rate": t.fallback_rate,
-                           "references": int(references[e].sum()), "labelled": int((labels == e).sum())}
+        "table": {str(e): {"mean_c": float(t.c(*np.indices(t.index.shape)).mean()),
+                           "fallback_rate": t.fallback_rate, "references": int(references[e].sum()),
+                           "labelled": int((labels == e).sum())}
                   for e, t in tables.items()},
         "training_curve": {"train_loss": list(map(float, report.train_loss)),
                            "val_loss": list(map(float, report.val_loss))},
     }
-    control_name = CONTROL_OF.get(contrast_name)
-    if control and control_name and study.has_metadata("phase"):
-        try:
-            control_set = study.with_contrast(control_name)
-        except ValueError:
-            control_set = None
-        if control_set is not None and len(set(control_set.labels.tolist())) == 2:
-            _, control_report = train_encoder(control_set, encoder_config, progress=progress, workers=workers)
-            metrics["control"] = {"contrast": control_name, **{k: getattr(control_report, k) for k in (
-                "accuracy_encoding", "accuracy_not_encoding", "clipped_accuracy_encoding",
-                "clipped_accuracy_not_encoding", "undecided_rate")}}
-            cs_minus = study.with_contrast("cs+_vs_cs-").partition(1)[1]
-            called = encoder.predict(cs_minus.velocities()) > SUCCESS_THRESHOLD
-            metrics["control"]["cs-_called_encoding_rate"] = float(np.mean(called))
-    clock.lap("control encoder")
-    manifest = {
+    return {
         "format_version": FORMAT_VERSION,
         "kinencode_version": kinencode.__version__,
         "created_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "config": {"encoder": dataclasses.asdict(encoder_config), "encoder_kind": encoder_kind,
-                   "contrast": contrast_name, "threshold": threshold,
-                   "reference_threshold": ref_thr,
+                   "contrast": contrast_name, "threshold": threshold, "reference_threshold": ref_thr,
                    "grid_size": len(C_GRID), "horizon": horizon, "dt": study.dt},
         "dataset": {"name": study.name, "fingerprint": study.fingerprint(), "n_trials": len(study),
-                    "n_train": len(train), "n_validation": len(test_ids), "split": split_record,
-                    "select_ids": list(select_ids)},
+                    "n_train": len(train), "n_validation": len(fitted.test_ids), "split": fitted.split_record,
+                    "select_ids": list(fitted.select_ids)},
         "metrics": metrics,
     }
-    bundle = Bundle(encoder, tables, v, tuple(train.ids), labels, tuple(test_ids), manifest, references,
-                    person=person, train_participants=tuple(train.participants.tolist()))
-    manifest["config"]["retimed_candidates"], metrics["selection"] = (
-        (CANDIDATES, {"retimed_candidates": "fixed (the paper's protocol has no select split)"}) if split == "paper"
-        else _choose_candidates(bundle, data.subset([by_id[i] for i in select_ids]), progress=progress))
-    clock.lap("candidate count")
-    if corrector is not None:
-        _train_correctors(bundle, data, corrector, smooth_corrector, split=split, workers=workers,
-                          ranges=HumanRanges.from_trials(train))
-        clock.lap("correctors")
+
+
+STAGES = ("encoder", "tables", "candidate count", "control encoder", "correctors", "offline ranking", "ranking")
+"""The stages of :func:`train_bundle` the manifest's ``timings`` times (those that ran), with ``total``, in seconds.
+The control encoder and the offline methods' ranking run while the correctors train: their seconds overlap the
+correctors' (``ranking`` is what is left of it after them)."""
+
+
+def _last_stages(bundle: Bundle, study: TrialSet, data: TrialSet, clock: _Clock, *, contrast_name: str,
+                 encoder_config: EncoderConfig, control: bool, corrector: CorrectorConfig | None,
+                 smooth_corrector: CorrectorConfig | None, split: str, ranges: HumanRanges, rank: bool,
+                 progress: bool, workers: int | None) -> None:
+    """The control encoder, the correctors and the ranking of :func:`train_bundle`, into ``bundle``.
+
+    The correctors are queued first (the longest work); the control encoder and the ranking of the methods that need
+    no corrector are then queued behind them on the same workers, from two threads, so that the cores stay busy
+    while the longest corrector trains (``workers=0``, the path before issue 33: one after another)."""
+    from kinencode.stimuli.rank import MENU, default_methods, precompute, precompute_parts
+
+    queued = threading.Event()
+    offline = [MENU] + [(e, m) for e in (1, 0) for m in default_methods(bundle, e) if METHODS[m].corrector is None]
+    alone = dataclasses.replace(bundle, correctors={"paper": {}, "smooth": {}},
+                                manifest=copy.deepcopy(bundle.manifest))  # what the ranking threads pickle
+
+    def after_the_correctors(stage: str, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+        if workers != 0:
+            queued.wait()
+        start = time.perf_counter()
+        out = fn(*args, **kwargs)
+        clock.stages[stage] = round(time.perf_counter() - start, 3)
+        return out
+
+    with ThreadPoolExecutor(2, thread_name_prefix="train") as threads:
+        control_metrics = (threads.submit(after_the_correctors, "control encoder", _control_metrics, study,
+                                          contrast_name, bundle.encoder, encoder_config, progress, workers)
+                           if control else None)
+        ranked = (threads.submit(after_the_correctors, "offline ranking", precompute_parts, alone, study, offline,
+                                 progress=False, workers=_ranking_workers(workers)) if rank else None)
+        try:
+            if corrector is not None:
+                start = time.perf_counter()
+                _train_correctors(bundle, data, corrector, smooth_corrector, split=split, workers=workers,
+                                  ranges=ranges, on_submitted=queued.set)
+                clock.stages["correctors"] = round(time.perf_counter() - start, 3)
+        finally:
+            queued.set()
+        if control_metrics is not None and (found := control_metrics.result()) is not None:
+            bundle.manifest["metrics"]["control"] = found
+        done = ranked.result() if ranked is not None else None
+    clock.last = time.perf_counter()
     if rank:
-        from kinencode.stimuli.rank import precompute
-
-        bundle.stored = precompute(bundle, study, progress=progress,
-                                   workers=None if workers is None else max(workers, 1))
+        bundle.stored = precompute(bundle, study, progress=progress, workers=_ranking_workers(workers), done=done)
         clock.lap("ranking")
-    manifest["timings"] = clock.timings()
-    return bundle, {"report": report}
 
 
-STAGES = ("encoder", "tables", "control encoder", "candidate count", "correctors", "ranking")
-"""The stages of :func:`train_bundle` the manifest's ``timings`` times (those that ran), with ``total``, in seconds."""
+def _ranking_workers(workers: int | None) -> int | None:
+    """The ranking's workers: the given count; the baseline's 0 is one process (its parts run here)."""
+    return None if workers is None else max(workers, 1)
+
+
+def _control_metrics(study: TrialSet, contrast_name: str, encoder: Encoder, encoder_config: EncoderConfig,
+                     progress: bool, workers: int | None) -> dict[str, Any] | None:
+    """The control contrast's classifier (CS− against baseline), trained as ε̂ is, and how often ε̂ calls the CS−
+    trials encoding: the manifest's ``metrics.control`` (None: the study has no such contrast)."""
+    control_name = CONTROL_OF.get(contrast_name)
+    if not control_name or not study.has_metadata("phase"):
+        return None
+    try:
+        control_set = study.with_contrast(control_name)
+    except ValueError:
+        return None
+    if len(set(control_set.labels.tolist())) != 2:
+        return None
+    _, control_report = train_encoder(control_set, encoder_config, progress=progress, workers=workers)
+    out = {"contrast": control_name, **{k: getattr(control_report, k) for k in (
+        "accuracy_encoding", "accuracy_not_encoding", "clipped_accuracy_encoding",
+        "clipped_accuracy_not_encoding", "undecided_rate")}}
+    cs_minus = study.with_contrast("cs+_vs_cs-").partition(1)[1]
+    called = encoder.predict(cs_minus.velocities()) > SUCCESS_THRESHOLD
+    out["cs-_called_encoding_rate"] = float(np.mean(called))
+    return out
 
 
 class _Clock:
@@ -293,12 +392,14 @@ class _Clock:
         self.last = now
 
     def timings(self) -> dict[str, float]:
-        return {**self.stages, "total": round(time.perf_counter() - self.start, 3)}
+        """Each stage's seconds in :data:`STAGES` order, and the total."""
+        ordered = {k: self.stages[k] for k in STAGES if k in self.stages}
+        return {**ordered, "total": round(time.perf_counter() - self.start, 3)}
 
 
 def _train_correctors(bundle: Bundle, data: TrialSet, corrector: CorrectorConfig,
                       smooth_corrector: CorrectorConfig | None, *, split: str, workers: int | None,
-                      ranges: HumanRanges) -> None:
+                      ranges: HumanRanges, on_submitted: Callable[[], None] | None = None) -> None:
     """The paper corrector (e_des = 1) and the smooth ones (both e_des) of :func:`train_bundle`, into ``bundle``
     with their histories, metrics and configs."""
     manifest, metrics = bundle.manifest, bundle.manifest["metrics"]
@@ -313,7 +414,8 @@ def _train_correctors(bundle: Bundle, data: TrialSet, corrector: CorrectorConfig
 
     jobs = [job("paper", 1, corrector)] + [job("smooth", e, dataclasses.replace(smooth, usable_target=USABLE_TARGET[e]))
                                            for e in (1, 0)]
-    (bundle.correctors["paper"][1], bundle.corrector_history, _), *smooth_results = train_jobs(jobs, workers=workers)
+    (bundle.correctors["paper"][1], bundle.corrector_history, _), *smooth_results = train_jobs(
+        jobs, workers=workers, on_submitted=on_submitted)
     metrics["corrector"] = bundle.corrector_history.summary()
     manifest["config"]["corrector"] = dataclasses.asdict(corrector)
     manifest["config"]["smooth_corrector"] = dataclasses.asdict(smooth)

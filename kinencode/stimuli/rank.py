@@ -13,7 +13,7 @@ import collections
 import dataclasses
 import warnings
 import weakref
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -353,32 +353,51 @@ def method_rows(bundle: Bundle, study: TrialSet, methods: tuple[str, ...], e_des
     return [r for m in methods for r in (found[m] if m in found else by_method[m])]
 
 
+PartKey = tuple  # (e_des, method) of one method's rows; (None, None) for the trial menu
+"""A part of the payload :func:`precompute` computes: the trial menu, or one method's rows for one e_des."""
+
+MENU: PartKey = (None, None)
+
+
 def precompute(bundle: Bundle, study: TrialSet, *, online: OnlineConfig = OnlineConfig(),
-               progress: bool = True, evaluation: bool = False, workers: int | None = None) -> dict[str, Any]:
+               progress: bool = True, evaluation: bool = False, workers: int | None = None,
+               done: dict[PartKey, Any] | None = None) -> dict[str, Any]:
     """The payload of :mod:`kinencode.stimuli.precomputed` for a study: the trial menu's summaries and the rows of every
     method the bundle can run, both e_des (computed, never read back from the bundle), and (``evaluation``) the
     evaluation's readings of each method on the bundle's test split.
 
-    The menu and each (e_des, method) part are computed side by side in up to ``workers`` processes, one thread each
-    (:func:`kinencode._parallel.map_isolated`; default: the cores; any count gives the same payload)."""
-    from kinencode._parallel import map_isolated
-
-    parts = [_PayloadPart(bundle, study, online, None, None)] + [
-        _PayloadPart(bundle, study, online, e_des, m) for e_des in (1, 0) for m in default_methods(bundle, e_des)]
-    with tqdm(total=len(parts), desc="rank", unit="part", disable=not progress) as bar:
-        summaries, *rows = map_isolated(_compute_part, parts, workers=workers, on_result=lambda _k: bar.update(),
-                                        names=[part.name for part in parts])
+    The parts are computed by :func:`precompute_parts` (side by side, any worker count giving the same payload);
+    ``done`` holds parts already computed by it for this bundle and study (``train`` computes the offline methods'
+    while the correctors train)."""
+    keys = [MENU] + [(e_des, m) for e_des in (1, 0) for m in default_methods(bundle, e_des)]
+    parts = dict(done or {})
+    parts.update(precompute_parts(bundle, study, [k for k in keys if k not in parts], online=online, workers=workers,
+                                  progress=progress))
     rankings: dict[str, dict[str, list]] = {"1": {}, "0": {}}
-    for part, part_rows in zip(parts[1:], rows):
-        rankings[str(part.e_des)][part.method] = part_rows
+    for e_des, method in keys[1:]:
+        rankings[str(e_des)][method] = parts[(e_des, method)]
     payload = {"format": FORMAT, "study_fingerprint": study.fingerprint(), "study_key": study_key(study),
                "study_name": study.name, "n_trials": len(study), "kinencode_version": kinencode.__version__,
                "code_fingerprint": code_fingerprint(),
                "online": dataclasses.asdict(online), "row_fields": list(ROW_FIELDS),
-               "summaries": summaries, "rankings": rankings}
+               "summaries": parts[MENU], "rankings": rankings}
     if evaluation:
         payload["evaluation"] = evaluation_payload(bundle, study, online=online, progress=progress)
     return payload
+
+
+def precompute_parts(bundle: Bundle, study: TrialSet, keys: Iterable[PartKey], *,
+                     online: OnlineConfig = OnlineConfig(), workers: int | None = None, progress: bool = True,
+                     on_submitted: Callable[[], None] | None = None) -> dict[PartKey, Any]:
+    """The parts ``keys`` of :func:`precompute`'s payload, side by side in up to ``workers`` processes, one thread
+    each (:func:`kinencode._parallel.map_isolated`; default: the cores; any count gives the same parts)."""
+    from kinencode._parallel import map_isolated
+
+    parts = [_PayloadPart(bundle, study, online, *key) for key in keys]
+    with tqdm(total=len(parts), desc="rank", unit="part", disable=not progress) as bar:
+        results = map_isolated(_compute_part, parts, workers=workers, on_result=lambda _k: bar.update(),
+                               on_submitted=on_submitted, names=[part.name for part in parts])
+    return {(part.e_des, part.method): result for part, result in zip(parts, results)}
 
 
 @dataclasses.dataclass(frozen=True)
