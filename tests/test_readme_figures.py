@@ -83,6 +83,17 @@ def test_the_cross_validated_table_is_the_commands_output_and_tests_everyone_onc
     assert cv_block(e_des) == format_cv_markdown(report).strip()
 
 
+def test_the_results_page_quotes_the_stored_runs_seconds():
+    """The cost quoted beside the cross-validated tables is the stored reports' ``cv.seconds`` and fold seconds."""
+    text = " ".join(RESULTS.read_text().split())
+    one, zero = cv_report(1)["cv"], cv_report(0)["cv"]
+    folds = one["fold_seconds"]
+    assert (f"the e_des = 1 run took {one['seconds']:.0f} s in all (`cv.seconds`; folds {min(folds):.0f}–"
+            f"{max(folds):.0f} s each, `cv.fold_seconds`), and the e_des = 0 run, reading the folds back, "
+            f"{zero['seconds']:.0f} s") in text
+    assert one["corrector"] and zero["corrector"]  # the correctors included
+
+
 def test_a_fold_of_the_stored_cross_validation_recomputes_to_its_figures(embedded):
     """The stored report is the command's, not typed: its smallest fold, trained and evaluated from scratch by this
     code, gives the same per-fold rates for every method and the baseline (both e_des)."""
