@@ -112,3 +112,22 @@ def test_a_fold_of_the_stored_cross_validation_recomputes_to_its_figures(embedde
         for name, m in {**stored["methods"], **stored["baseline"]}.items():
             got = rates(result.scored[e_des][name])
             assert {r: got[r] for r in RATES} == pytest.approx({r: m["per_fold"][k][r] for r in RATES}), (e_des, name)
+
+
+def test_the_person_page_is_its_scripts_output_of_the_stored_reports():
+    """docs/person.md's measured part is what docs/person_table.py makes of the stored cross-validated reports of
+    `kinencode evaluate --cv 6 --no-corrector --encoder person` (both e_des), each participant tested once."""
+    import importlib.util
+    import json
+
+    spec = importlib.util.spec_from_file_location("person_table", ROOT / "docs" / "person_table.py")
+    table = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(table)
+    paths = [CV_JSON / f"person_e{e}.json" for e in (1, 0)]
+    page = (ROOT / "docs" / "person.md").read_text()
+    assert page.split(table.MARKER)[1].strip() == table.measured(paths).split(table.MARKER)[1].strip()
+    for path in paths:
+        report = json.loads(path.read_text())
+        assert report["classifier"]["encoder"] == "person" and "classifier_population" in report
+        tested = sorted(p for fold in report["cv"]["folds"] for p in fold)
+        assert tested == sorted(set(tested)) and len(tested) == report["dataset"]["n_participants"]
