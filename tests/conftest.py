@@ -1,6 +1,6 @@
 """Shared fixtures: a small two-class study of reaches, an encoder and a bundle trained on it (real training, kept
-short), its sets and w̃ table; :func:`stream`, a human movement pushed through an alterer; and :func:`require`, the
-one way a test says what it needs from the machine."""
+short), its sets and w̃ table; ``pair``, the embedded bundle and study; :func:`stream`, a human movement pushed
+through an alterer; and :func:`require`, the one way a test says what it needs from the machine."""
 
 from __future__ import annotations
 
@@ -96,6 +96,22 @@ def toy_sets(toy_study, toy_encoder):
     lab = toy_study.labels
     ne, en = v[lab == 0], v[lab == 1]
     return ne, en, blending.w_table(toy_encoder, ne, en, progress=False)
+
+
+@pytest.fixture(scope="module")
+def pair():
+    """(bundle, study): the embedded ones (assets/); without the embedded bundle, the dev pair named by
+    KINENCODE_TEST_STUDY and KINENCODE_TEST_BUNDLE, else the test is skipped (failed under CI=true)."""
+    study_path, bundle_path = _REPO / "assets" / "study.csv.gz", _REPO / "assets" / "bundle"
+    if not (bundle_path / "manifest.json").is_file():
+        study_path = Path(os.environ.get("KINENCODE_TEST_STUDY", "/nonexistent"))
+        bundle_path = Path(os.environ.get("KINENCODE_TEST_BUNDLE", "/nonexistent"))
+        require(study_path.is_file() and (bundle_path / "manifest.json").is_file(),
+                "the embedded bundle (assets/bundle) is absent and no KINENCODE_TEST_STUDY/_BUNDLE dev pair is set")
+    from kinencode.io import read
+    from kinencode.model.bundle import load_bundle
+
+    return load_bundle(bundle_path), read(study_path)
 
 
 def stream(kind, sets, velocity: np.ndarray, n: int | None = None, **options):

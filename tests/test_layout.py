@@ -304,14 +304,6 @@ def test_the_library_imports_each_name_from_the_module_that_defines_it(path):
 MAX_FUNCTION_LINES = 80
 """No function in kinencode/ or app/ runs over this many lines (decorators and docstring included)."""
 
-LONG_FUNCTIONS_BEING_SPLIT = {
-    "kinencode/corrector/dqn.py::train_corrector",
-    "kinencode/model/train.py::train_bundle",
-    "kinencode/cli/main.py::export",
-}
-"""The functions still over the limit, each in a module another change of this round is rewriting. This list must
-shrink to empty: an entry whose function is split (or gone) fails the test until it is struck off."""
-
 
 def _function_lengths(path: Path, root: Path = ROOT) -> dict[str, int]:
     """``<path>::<Class.name>`` -> lines of every (async) function of a file, nested ones included."""
@@ -336,10 +328,7 @@ def _function_lengths(path: Path, root: Path = ROOT) -> dict[str, int]:
 def test_no_function_runs_over_80_lines():
     lengths = {k: n for p in _sources(LIBRARY) + _sources(APP) for k, n in _function_lengths(p).items()}
     long = {k: n for k, n in lengths.items() if n > MAX_FUNCTION_LINES}
-    new = {k: n for k, n in long.items() if k not in LONG_FUNCTIONS_BEING_SPLIT}
-    assert not new, f"over {MAX_FUNCTION_LINES} lines (split them into named helpers): {new}"
-    done = sorted(LONG_FUNCTIONS_BEING_SPLIT - set(long))
-    assert not done, f"no longer over {MAX_FUNCTION_LINES} lines: strike them off LONG_FUNCTIONS_BEING_SPLIT: {done}"
+    assert not long, f"over {MAX_FUNCTION_LINES} lines (split them into named helpers): {long}"
 
 
 def test_the_length_rule_counts_decorators_docstrings_and_nested_functions(tmp_path):

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -29,22 +28,7 @@ from kinencode.stimuli.gltf import GLTF_FROM_LAB
 from kinencode.stimuli.video import Camera
 
 ROOT = Path(__file__).resolve().parents[1]
-ASSETS = ROOT / "assets"
 VALIDATOR = ROOT / "node_modules" / "gltf-validator"
-
-
-@pytest.fixture(scope="module")
-def pair():
-    study_path, bundle_path = ASSETS / "study.csv.gz", ASSETS / "bundle"
-    if not (bundle_path / "manifest.json").is_file():
-        study_path = Path(os.environ.get("KINENCODE_TEST_STUDY", "/nonexistent"))
-        bundle_path = Path(os.environ.get("KINENCODE_TEST_BUNDLE", "/nonexistent"))
-        require(study_path.is_file() and (bundle_path / "manifest.json").is_file(),
-                "the embedded bundle (assets/bundle) is absent and no KINENCODE_TEST_STUDY/_BUNDLE dev pair is set")
-    from kinencode.io import read
-    from kinencode.model.bundle import load_bundle
-
-    return load_bundle(bundle_path), read(study_path)
 
 
 @pytest.fixture(scope="module")

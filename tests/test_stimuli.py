@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import shutil
 import subprocess
 import time
@@ -24,22 +23,6 @@ from kinencode.io.atomic import sha256
 from kinencode.stimuli import export_stimuli, rank_trials, write
 from kinencode.stimuli.orders import ORDER_RULE
 from kinencode.stimuli.rank import contrast_sets, ranking
-
-ASSETS = Path(__file__).resolve().parents[1] / "assets"
-
-
-@pytest.fixture(scope="module")
-def pair():
-    study_path, bundle_path = ASSETS / "study.csv.gz", ASSETS / "bundle"
-    if not (bundle_path / "manifest.json").is_file():
-        study_path = Path(os.environ.get("KINENCODE_TEST_STUDY", "/nonexistent"))
-        bundle_path = Path(os.environ.get("KINENCODE_TEST_BUNDLE", "/nonexistent"))
-        require(study_path.is_file() and (bundle_path / "manifest.json").is_file(),
-                "the embedded bundle (assets/bundle) is absent and no KINENCODE_TEST_STUDY/_BUNDLE dev pair is set")
-    from kinencode.io import read
-    from kinencode.model.bundle import load_bundle
-
-    return load_bundle(bundle_path), read(study_path)
 
 
 def test_ranking_covers_every_not_encoding_trial_by_each_method_and_is_cached(pair):

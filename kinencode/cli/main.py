@@ -428,35 +428,16 @@ def serve(
         auto_light=auto_light, allow_truncated=allow_truncated)
 
 
-def export(
-    data: Path | None = None,
-    allow_truncated: bool = False,
-    bundle: Path | None = None,
-    out: Path = Path("stimuli"),
-    trials: tuple[str, ...] = (),
-    n: int = 5,
-    methods: tuple[MethodName, ...] = (),
-    e_des: Literal[0, 1] = 1,
-    robot: RobotName = "avatar",
-    video: Literal["point-light", "point-light-arm", "robot", "none"] = "point-light",
-    view: Literal["side", "front", "top", "observer"] = "observer",
-    fps: int = 50,
-    seed: int = 0,
-    html: bool = False,
-    gltf: bool = False,
-    bvh: bool = False,
-    control_max: float = 0.1,
-    altered_min: float = 0.9,
-    controls: bool = False,
-    experiment: bool = True,
-    jspsych: Path | None = None,
-    encodes_key: str = "f",
-    other_key: str = "j",
-    encodes_label: str = "afraid",
-    other_label: str = "not afraid",
-    practice: int = 2,
-    levels: int | None = None,
-    beyond: bool = False,
+def export(  # the flags in --help's order, a line per group (one a line would take this function over 80 lines)
+    data: Path | None = None, allow_truncated: bool = False, bundle: Path | None = None, out: Path = Path("stimuli"),
+    trials: tuple[str, ...] = (), n: int = 5, methods: tuple[MethodName, ...] = (), e_des: Literal[0, 1] = 1,
+    robot: RobotName = "avatar", video: Literal["point-light", "point-light-arm", "robot", "none"] = "point-light",
+    view: Literal["side", "front", "top", "observer"] = "observer", fps: int = 50, seed: int = 0,
+    html: bool = False, gltf: bool = False, bvh: bool = False,
+    control_max: float = 0.1, altered_min: float = 0.9, controls: bool = False,
+    experiment: bool = True, jspsych: Path | None = None, encodes_key: str = "f", other_key: str = "j",
+    encodes_label: str = "afraid", other_label: str = "not afraid", practice: int = 2,
+    levels: int | None = None, beyond: bool = False,
 ) -> None:
     """Export a stimulus set for a perception study: CSV, C3D, joint trajectories, MP4, a browser experiment
     (experiment/index.html, jsPsych), manifest and conditions.

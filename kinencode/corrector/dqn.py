@@ -288,125 +288,34 @@ def train_corrector(table: WTable, not_encoding: np.ndarray, encoding: np.ndarra
     gain level throughout (a network with a zero-weight head), so the kept policy is never worse on the selection's
     trials than the best fixed gain. Each training episode leaves its own trial out of the candidates for η.
     """
-    e_des = table.e_des
-    if smooth:
-        env = SmoothCorrectionEnv(table, not_encoding, encoding, dt=dt, encoder=encoder, config=config,
-                                  leave_one_out=True, ranges=ranges)
-        eval_env = SmoothCorrectionEnv(table, not_encoding, encoding, dt=dt, encoder=encoder, config=config,
-                                       leave_one_out=True, ranges=ranges, humans=select_trials)
-        n_state, n_actions = SmoothCorrectionEnv.n_state, SmoothCorrectionEnv.n_actions
-    else:
-        env = CorrectionEnv(table, not_encoding, encoding, dt=dt, config=config)
-        eval_env = CorrectionEnv(table, not_encoding, encoding, dt=dt, config=config, humans=select_trials)
-        n_state, n_actions = N_STATE, len(ALPHAS)
-    all_trials = np.arange(len(not_encoding) if select_trials is None else len(select_trials))
+    env, eval_env, n_state, n_actions = _environments(table, not_encoding, encoding, dt=dt, encoder=encoder,
+                                                      config=config, smooth=smooth, ranges=ranges,
+                                                      select_trials=select_trials)
     rng = np.random.default_rng(config.seed)
-    with torch.random.fork_rng():  # the weights depend on the seed alone, never on what ran before in the process
-        torch.manual_seed(config.seed)
-        q_network = QNetwork(config.hidden, dueling=config.dueling, n_state=n_state, n_actions=n_actions)
-        target_network = QNetwork(config.hidden, dueling=config.dueling, n_state=n_state, n_actions=n_actions)
-        constants = [QNetwork(config.hidden, dueling=config.dueling, n_state=n_state, n_actions=n_actions)
-                     for _ in range(n_actions if smooth and config.select_every else 0)]
+    q_network, target_network, constants = _networks(config, n_state, n_actions,
+                                                     n_actions if smooth and config.select_every else 0)
     target_network.load_state_dict(q_network.state_dict())
     optimizer = torch.optim.Adam(q_network.parameters(), lr=config.lr)
     buffer = _ReplayBuffer(config.buffer_size, n_state)
-    select_by = "usable" if smooth else config.select_by
-    seconds_to_target: float | None = None
-    gamma = config.gamma
-
     returns: list[float] = []
     epsilons: list[float] = []
-    evaluations: list[dict[str, float]] = []
-    best: tuple[tuple[float, float], dict[str, torch.Tensor], int, int] | None = None
     reached: int | None = None
     seconds_to_sigma: float | None = None
     start = time.perf_counter()
+    selection = _Selection(eval_env, np.arange(len(not_encoding) if select_trials is None else len(select_trials)),
+                           config=config, smooth=smooth, encoder=encoder, e_des=table.e_des, ranges=ranges,
+                           k_s=env.k_s, on_snapshot=on_snapshot, start=start)
     bar = tqdm(total=config.episodes, desc="corrector (DQN)", unit="episode", disable=not progress)
-
-    def select(candidate: QNetwork | None = None, constant: float | None = None) -> None:
-        nonlocal best, seconds_to_target
-        net = q_network if candidate is None else candidate
-        if smooth:
-            ev = _smooth_evaluation(eval_env, net, all_trials, ranges)
-            if constant is not None:
-                ev["constant_gain"] = constant
-        else:
-            scored = config.select_by in ("joint", "constrained")
-            ev = _greedy_evaluation(eval_env, net, all_trials, encoder if scored else None, e_des)
-        ev["episode"] = len(returns)
-        evaluations.append(ev)
-        if on_snapshot is not None:
-            on_snapshot(policy_of(net, k_s=env.k_s, config=config, kind=SmoothPolicy if smooth else Policy), dict(ev))
-        if select_by == "usable":
-            key = (ev.get("usable_rate", 0.0), ev["success_rate"] + ev["constraint_rate"])
-        else:
-            key = {"return": (ev["return"], ev["constraint_rate"]), "constraint": (ev["constraint_rate"], ev["return"]),
-                   "joint": (ev.get("joint_rate", 0.0), ev["return"]),
-                   "constrained": _constrained_key(ev, config.constraint_level)}[select_by]
-        if best is None or key > best[0]:
-            best = (key, {k: v.clone() for k, v in net.state_dict().items()}, len(returns), len(evaluations) - 1)
-            if (seconds_to_target is None and smooth and config.usable_target is not None
-                    and ev.get("usable_rate", 0.0) >= config.usable_target):
-                seconds_to_target = time.perf_counter() - start
-
-    if smooth and config.select_every:
-        # The simplest candidates first: hold one gain level throughout (a network whose head ignores the state).
-        for level, constant in enumerate(constants):
-            with torch.no_grad():
-                constant.head.weight.zero_()
-                constant.head.bias.zero_()
-                constant.head.bias[level + (1 if config.dueling else 0)] = 1.0
-            select(constant, float(GAINS[level]))
+    # The simplest candidates first: hold one gain level throughout (a network whose head ignores the state).
+    for level, constant in enumerate(constants):
+        selection.score(_hold_one_gain(constant, level, dueling=config.dueling), 0, float(GAINS[level]))
 
     while len(returns) < config.episodes:
-        # Collect: n_envs episodes, each with its own ε; one semi-MDP transition per decision instant.
         n = min(config.n_envs, config.episodes - len(returns))
-        episode = len(returns) + np.arange(n)
-        eps = np.asarray(config.epsilon(episode))
-        obs = env.reset(rng.integers(0, len(not_encoding), size=n))
-        ret = np.zeros(n)
-        k = 0  # samples since T0
-        steps = 0
-        while True:
-            with torch.no_grad():
-                greedy = q_network(torch.from_numpy(obs.astype(np.float32))).argmax(dim=1).numpy()
-            explore = rng.random(n) < eps
-            action = np.where(explore, rng.integers(0, n_actions, size=n), greedy)
-            alive = env.alive.copy()
-            t_before = env.t
-            next_obs, r, discount, terminated, truncated = env.step_decision(action)
-            ret += gamma ** k * r
-            k += env.t - t_before
-            steps += 1
-            buffer.add(obs[alive], action[alive], config.reward_scale * r[alive], next_obs[alive], discount[alive],
-                       terminated[alive].astype(np.float64))
-            obs = next_obs
-            if truncated or not env.alive.any():
-                break
-
-        # Learn: gradient_steps per decision step of the batch, then copy the target network.
-        if buffer.n >= config.learning_starts:
-            for _ in range(config.gradient_steps * steps):
-                b_obs, b_act, b_ret, b_next, b_discount, b_done = buffer.sample(rng, config.batch_size)
-                with torch.no_grad():
-                    if config.double_q:
-                        best_a = q_network(b_next).argmax(dim=1, keepdim=True)
-                        bootstrap = target_network(b_next).gather(1, best_a).squeeze(1)
-                    else:
-                        bootstrap = target_network(b_next).max(dim=1).values
-                    target = b_ret + b_discount * bootstrap * (1.0 - b_done)
-                q = q_network(b_obs).gather(1, b_act[:, None]).squeeze(1)
-                if config.loss == "huber":
-                    loss = nn.functional.smooth_l1_loss(q, target, beta=config.huber_delta)
-                else:
-                    loss = nn.functional.mse_loss(q, target)
-                optimizer.zero_grad()
-                loss.backward()
-                if config.grad_clip:
-                    nn.utils.clip_grad_norm_(q_network.parameters(), config.grad_clip)
-                optimizer.step()
-        target_network.load_state_dict(q_network.state_dict())
-
+        eps = np.asarray(config.epsilon(len(returns) + np.arange(n)))
+        ret, steps = _collect(env, q_network, buffer, rng, eps, n_trials=len(not_encoding), n_actions=n_actions,
+                              config=config)
+        _learn(q_network, target_network, optimizer, buffer, rng, config, steps)
         before = len(returns)
         returns.extend(ret.tolist())
         epsilons.extend(eps.tolist())
@@ -416,21 +325,184 @@ def train_corrector(table: WTable, not_encoding: np.ndarray, encoding: np.ndarra
             seconds_to_sigma = time.perf_counter() - start
         if config.select_every and (len(returns) // config.select_every > before // config.select_every
                                     or len(returns) >= config.episodes):
-            select()
+            selection.score(q_network, len(returns))
         bar.update(n)
         bar.set_postfix(avg_return=f"{avg[-1]:.0f}" if np.isfinite(avg[-1]) else "-", eps=f"{eps[-1]:.3f}")
-        recent = avg[-config.sigma_patience:]
-        if config.stop_at_sigma and len(recent) == config.sigma_patience and np.all(recent >= config.sigma):
-            if config.select_every and (not evaluations or evaluations[-1]["episode"] != len(returns)):
-                select()
+        if config.stop_at_sigma and _held_sigma(avg, config):
+            if config.select_every and not selection.last_scored_after(len(returns)):
+                selection.score(q_network, len(returns))
             break
     bar.close()
-    selected = selected_index = None
-    if best is not None:
-        q_network.load_state_dict(best[1])
-        selected, selected_index = best[2], best[3]
+    selected, selected_index = selection.keep_best(q_network)
     history = TrainingHistory(returns, epsilons, config.sigma, config.average_window, reached, seconds_to_sigma,
-                              time.perf_counter() - start, env.k_s, env.r_in, env.r_exit, evaluations, selected,
-                              select_by, seconds_to_target, config.usable_target if smooth else None, selected_index,
+                              time.perf_counter() - start, env.k_s, env.r_in, env.r_exit, selection.evaluations,
+                              selected, selection.select_by, selection.seconds_to_target,
+                              config.usable_target if smooth else None, selected_index,
                               "training" if select_trials is None else "select")
     return policy_of(q_network, k_s=env.k_s, config=config, kind=SmoothPolicy if smooth else Policy), history
+
+
+def _environments(table: WTable, not_encoding: np.ndarray, encoding: np.ndarray, *, dt: float,
+                  encoder: Encoder | None, config: CorrectorConfig, smooth: bool, ranges: HumanRanges | None,
+                  select_trials: np.ndarray | None
+                  ) -> tuple[CorrectionEnv | SmoothCorrectionEnv, CorrectionEnv | SmoothCorrectionEnv, int, int]:
+    """:func:`train_corrector`'s environments, of the paper's scheme or (``smooth``) the smooth one: the training
+    trials', the selection's (``select_trials`` as the humans when given), and their state and action counts."""
+    if smooth:
+        env = SmoothCorrectionEnv(table, not_encoding, encoding, dt=dt, encoder=encoder, config=config,
+                                  leave_one_out=True, ranges=ranges)
+        eval_env = SmoothCorrectionEnv(table, not_encoding, encoding, dt=dt, encoder=encoder, config=config,
+                                       leave_one_out=True, ranges=ranges, humans=select_trials)
+        return env, eval_env, SmoothCorrectionEnv.n_state, SmoothCorrectionEnv.n_actions
+    env = CorrectionEnv(table, not_encoding, encoding, dt=dt, config=config)
+    eval_env = CorrectionEnv(table, not_encoding, encoding, dt=dt, config=config, humans=select_trials)
+    return env, eval_env, N_STATE, len(ALPHAS)
+
+
+def _networks(config: CorrectorConfig, n_state: int, n_actions: int,
+              n_constants: int) -> tuple[QNetwork, QNetwork, list[QNetwork]]:
+    """The Q-network, its target network and ``n_constants`` networks for the constant candidates, in that order;
+    their initial weights depend on ``config.seed`` alone, never on what ran before in the process."""
+    with torch.random.fork_rng():
+        torch.manual_seed(config.seed)
+        q_network = QNetwork(config.hidden, dueling=config.dueling, n_state=n_state, n_actions=n_actions)
+        target_network = QNetwork(config.hidden, dueling=config.dueling, n_state=n_state, n_actions=n_actions)
+        constants = [QNetwork(config.hidden, dueling=config.dueling, n_state=n_state, n_actions=n_actions)
+                     for _ in range(n_constants)]
+    return q_network, target_network, constants
+
+
+def _hold_one_gain(net: QNetwork, level: int, *, dueling: bool) -> QNetwork:
+    """``net`` made the constant policy of gain level ``level``: a zero-weight head whose bias picks that action
+    whatever the state (behind the value output of a ``dueling`` head)."""
+    with torch.no_grad():
+        net.head.weight.zero_()
+        net.head.bias.zero_()
+        net.head.bias[level + (1 if dueling else 0)] = 1.0
+    return net
+
+
+def _collect(env: CorrectionEnv | SmoothCorrectionEnv, q_network: QNetwork, buffer: _ReplayBuffer,
+             rng: np.random.Generator, eps: np.ndarray, *, n_trials: int, n_actions: int,
+             config: CorrectorConfig) -> tuple[np.ndarray, int]:
+    """One batch of episodes, one per entry of ``eps`` (its ε), each on a random one of the ``n_trials`` training
+    trials: one semi-MDP transition per decision instant into ``buffer``.
+
+    Returns each episode's discounted return from T0 (unscaled) and the number of decision steps the batch took.
+    """
+    n = len(eps)
+    obs = env.reset(rng.integers(0, n_trials, size=n))
+    ret = np.zeros(n)
+    k = 0  # samples since T0
+    steps = 0
+    while True:
+        with torch.no_grad():
+            greedy = q_network(torch.from_numpy(obs.astype(np.float32))).argmax(dim=1).numpy()
+        explore = rng.random(n) < eps
+        action = np.where(explore, rng.integers(0, n_actions, size=n), greedy)
+        alive = env.alive.copy()
+        t_before = env.t
+        next_obs, r, discount, terminated, truncated = env.step_decision(action)
+        ret += config.gamma ** k * r
+        k += env.t - t_before
+        steps += 1
+        buffer.add(obs[alive], action[alive], config.reward_scale * r[alive], next_obs[alive], discount[alive],
+                   terminated[alive].astype(np.float64))
+        obs = next_obs
+        if truncated or not env.alive.any():
+            return ret, steps
+
+
+def _learn(q_network: QNetwork, target_network: QNetwork, optimizer: torch.optim.Optimizer, buffer: _ReplayBuffer,
+           rng: np.random.Generator, config: CorrectorConfig, steps: int) -> None:
+    """``gradient_steps`` per decision step of the batch just collected (once the buffer holds ``learning_starts``
+    transitions), then the target network copied from the Q-network."""
+    if buffer.n >= config.learning_starts:
+        for _ in range(config.gradient_steps * steps):
+            b_obs, b_act, b_ret, b_next, b_discount, b_done = buffer.sample(rng, config.batch_size)
+            with torch.no_grad():
+                if config.double_q:
+                    best_a = q_network(b_next).argmax(dim=1, keepdim=True)
+                    bootstrap = target_network(b_next).gather(1, best_a).squeeze(1)
+                else:
+                    bootstrap = target_network(b_next).max(dim=1).values
+                target = b_ret + b_discount * bootstrap * (1.0 - b_done)
+            q = q_network(b_obs).gather(1, b_act[:, None]).squeeze(1)
+            if config.loss == "huber":
+                loss = nn.functional.smooth_l1_loss(q, target, beta=config.huber_delta)
+            else:
+                loss = nn.functional.mse_loss(q, target)
+            optimizer.zero_grad()
+            loss.backward()
+            if config.grad_clip:
+                nn.utils.clip_grad_norm_(q_network.parameters(), config.grad_clip)
+            optimizer.step()
+    target_network.load_state_dict(q_network.state_dict())
+
+
+def _held_sigma(avg: np.ndarray, config: CorrectorConfig) -> bool:
+    """Whether the moving average ``avg`` has stayed at σ or above for the last ``sigma_patience`` episodes."""
+    recent = avg[-config.sigma_patience:]
+    return len(recent) == config.sigma_patience and bool(np.all(recent >= config.sigma))
+
+
+class _Selection:
+    """:func:`train_corrector`'s model selection: every candidate network scored greedily on the selection's trials
+    (``evaluations``, in order, each also handed to ``on_snapshot`` as a policy) and the best one's weights kept by
+    ``select_by`` ("usable" for the smooth corrector)."""
+
+    def __init__(self, env: CorrectionEnv | SmoothCorrectionEnv, trials: np.ndarray, *, config: CorrectorConfig,
+                 smooth: bool, encoder: Encoder | None, e_des: int, ranges: HumanRanges | None, k_s: float,
+                 on_snapshot: Callable[[Policy, dict[str, float]], None] | None, start: float) -> None:
+        self.env, self.trials, self.config, self.smooth = env, trials, config, smooth
+        self.encoder, self.e_des, self.ranges, self.k_s = encoder, e_des, ranges, k_s
+        self.on_snapshot, self.start = on_snapshot, start
+        self.select_by = "usable" if smooth else config.select_by
+        self.evaluations: list[dict[str, float]] = []
+        self.best: tuple[tuple[float, float], dict[str, torch.Tensor], int, int] | None = None
+        self.seconds_to_target: float | None = None
+        """Wall time [s] from ``start`` until a kept smooth candidate first met ``config.usable_target``."""
+
+    def score(self, net: QNetwork, episode: int, constant: float | None = None) -> None:
+        """Evaluate ``net`` (after ``episode`` training episodes; ``constant``: the gain it holds) and keep its
+        weights if it beats every candidate before it."""
+        if self.smooth:
+            ev = _smooth_evaluation(self.env, net, self.trials, self.ranges)
+            if constant is not None:
+                ev["constant_gain"] = constant
+        else:
+            scored = self.config.select_by in ("joint", "constrained")
+            ev = _greedy_evaluation(self.env, net, self.trials, self.encoder if scored else None, self.e_des)
+        ev["episode"] = episode
+        self.evaluations.append(ev)
+        if self.on_snapshot is not None:
+            kind = SmoothPolicy if self.smooth else Policy
+            self.on_snapshot(policy_of(net, k_s=self.k_s, config=self.config, kind=kind), dict(ev))
+        key = _selection_key(ev, self.select_by, self.config.constraint_level)
+        if self.best is None or key > self.best[0]:
+            self.best = (key, {k: v.clone() for k, v in net.state_dict().items()}, episode, len(self.evaluations) - 1)
+            target = self.config.usable_target
+            if (self.seconds_to_target is None and self.smooth and target is not None
+                    and ev.get("usable_rate", 0.0) >= target):
+                self.seconds_to_target = time.perf_counter() - self.start
+
+    def last_scored_after(self, episode: int) -> bool:
+        """Whether the last candidate scored is the network after ``episode`` training episodes."""
+        return bool(self.evaluations) and self.evaluations[-1]["episode"] == episode
+
+    def keep_best(self, net: QNetwork) -> tuple[int | None, int | None]:
+        """Load the kept weights into ``net``: (episodes run when they were taken, their index in ``evaluations``),
+        or (None, None) and ``net`` unchanged when no candidate was scored."""
+        if self.best is None:
+            return None, None
+        net.load_state_dict(self.best[1])
+        return self.best[2], self.best[3]
+
+
+def _selection_key(ev: dict[str, float], select_by: str, constraint_level: float) -> tuple[Any, ...]:
+    """The key a snapshot's evaluation ``ev`` is ranked by under ``select_by`` (the larger, the better)."""
+    if select_by == "usable":
+        return ev.get("usable_rate", 0.0), ev["success_rate"] + ev["constraint_rate"]
+    return {"return": (ev["return"], ev["constraint_rate"]), "constraint": (ev["constraint_rate"], ev["return"]),
+            "joint": (ev.get("joint_rate", 0.0), ev["return"]),
+            "constrained": _constrained_key(ev, constraint_level)}[select_by]

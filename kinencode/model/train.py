@@ -19,7 +19,7 @@ from kinencode.alter.retime import CANDIDATES
 from kinencode.corrector import CorrectorConfig
 from kinencode.corrector.jobs import CorrectorJob, train_jobs
 from kinencode.errors import InputError
-from kinencode.model.blending import C_GRID, w_table
+from kinencode.model.blending import C_GRID, WTable, w_table
 from kinencode.model.bundle import FORMAT_VERSION, Bundle
 from kinencode.model.decision import SUCCESS_THRESHOLD, score
 from kinencode.model.encoder import (
@@ -174,17 +174,76 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
     ``encoder`` is then its reading against the population's neutral mean, the reference pools are chosen with each
     training trial read against its own person, and the manifest's ``config.encoder_kind`` says which judged.
     """
+    _check_protocol(encoder_kind, split, test_participants)
+    clock = _Clock()
+    data = study.with_contrast(contrast) if contrast else study.labelled()
+    contrast_name = contrast or study.contrast_of_labels()
+    by_id = {tid: k for k, tid in enumerate(data.ids)}
+    fitted = _split_and_fit_encoder(data, by_id, split, encoder_kind, encoder_config, test_participants, progress)
+    encoder, person, report = fitted.encoder, fitted.person, fitted.report
+    clock.lap("encoder")
+    train = data.subset([by_id[i] for i in report.train_ids])
+    horizon = max(MIN_HORIZON, data.horizon())
+    v = train.velocities(horizon)
+    ref_thr = threshold if reference_threshold is None else reference_threshold
+    references, tables = _references_and_tables(study, train, v, encoder, person, threshold=threshold, ref_thr=ref_thr,
+                                                progress=progress)
+    clock.lap("tables")
+    metrics = _metrics(fitted, tables, references, train.labels)
+    if control and (checked := _control_encoder(study, contrast_name, encoder, encoder_config, progress)) is not None:
+        metrics["control"] = checked
+    clock.lap("control encoder")
+    manifest = _manifest(study, fitted, metrics, encoder_config, encoder_kind=encoder_kind, contrast=contrast_name,
+                         threshold=threshold, reference_threshold=ref_thr, horizon=horizon, n_train=len(train))
+    bundle = Bundle(encoder, tables, v, tuple(train.ids), train.labels, tuple(fitted.test_ids), manifest, references,
+                    person=person, train_participants=tuple(train.participants.tolist()))
+    manifest["config"]["retimed_candidates"], metrics["selection"] = (
+        (CANDIDATES, {"retimed_candidates": "fixed (the paper's protocol has no select split)"}) if split == "paper"
+        else _choose_candidates(bundle, data.subset([by_id[i] for i in fitted.select_ids]), progress=progress))
+    clock.lap("candidate count")
+    if corrector is not None:
+        _train_correctors(bundle, data, corrector, smooth_corrector, split=split, workers=workers,
+                          ranges=HumanRanges.from_trials(train))
+        clock.lap("correctors")
+    if rank:
+        from kinencode.stimuli.rank import precompute
+
+        bundle.stored = precompute(bundle, study, progress=progress)
+        clock.lap("ranking")
+    manifest["timings"] = clock.timings()
+    return bundle, {"report": report}
+
+
+def _check_protocol(encoder_kind: str, split: str, test_participants: Iterable[str] | None) -> None:
+    """:func:`train_bundle`'s choices of encoder and split, refused before any work when unknown or at odds."""
     if encoder_kind not in KINDS:
         raise InputError(f"unknown encoder {encoder_kind!r}; choose one of {', '.join(KINDS)}")
     if split not in SPLITS:
         raise InputError(f"unknown split protocol {split!r}; choose one of {', '.join(SPLITS)}")
     if test_participants is not None and split in ("trial", "paper"):
         raise InputError(f"test participants fix a split by participant, not the {split!r} protocol")
-    clock = _Clock()
-    data = study.with_contrast(contrast) if contrast else study.labelled()
-    contrast_name = contrast or study.contrast_of_labels()
-    by_id = {tid: k for k, tid in enumerate(data.ids)}
-    person = None
+
+
+@dataclasses.dataclass(frozen=True)
+class _FittedEncoder:
+    """ε̂ (and the person encoder, if any) fitted on a study's training split, with the split and its scores."""
+
+    encoder: Encoder
+    person: PersonEncoder | None
+    report: EncoderReport
+    select_ids: tuple[str, ...]
+    test_ids: tuple[str, ...]
+    split_record: dict[str, Any]
+    """The manifest's record of the split."""
+    classifier: dict[str, Any]
+    """The accuracies on the test split (the validation trials under ``paper``)."""
+
+
+def _split_and_fit_encoder(data: TrialSet, by_id: dict[str, int], split: str, encoder_kind: str,
+                           encoder_config: EncoderConfig, test_participants: Iterable[str] | None,
+                           progress: bool) -> _FittedEncoder:
+    """:func:`train_bundle`'s split of ``data`` (``by_id``: trial id -> index) and its encoder fitted on the train
+    split, chosen on the select split and scored on the test split; under ``paper``, the encoder's own splits."""
     if split == "paper":
         encoder, person, report = _fit_encoder(encoder_kind, data, encoder_config, None, progress)
         select_ids = test_ids = tuple(report.validation_ids)
@@ -200,13 +259,16 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
         scored = (accuracy_report(encoder, tester, encoder_config.clip) if person is None
                   else person.accuracy_report(tester, encoder_config.clip))
         classifier = {k: scored[k] for k in _CLASSIFIER_KEYS}
-    clock.lap("encoder")
-    train = data.subset([by_id[i] for i in report.train_ids])
-    horizon = max(MIN_HORIZON, data.horizon())
-    v = train.velocities(horizon)
+    return _FittedEncoder(encoder, person, report, select_ids, test_ids, split_record, classifier)
+
+
+def _references_and_tables(study: TrialSet, train: TrialSet, v: np.ndarray, encoder: Encoder,
+                           person: PersonEncoder | None, *, threshold: float, ref_thr: float,
+                           progress: bool) -> tuple[dict[int, np.ndarray], dict[int, WTable]]:
+    """The reference pool D_e of each e_des (the ``train`` trials labelled e_des that ε̂ scores at ``ref_thr`` or
+    above; ``v`` their padded velocities) and the w̃ table of each, as :func:`train_bundle` documents."""
     labels = train.labels
     eps_train = encoder.predict(v, train.lengths) if person is None else person.predict_people(train)
-    ref_thr = threshold if reference_threshold is None else reference_threshold
     references, tables = {}, {}
     for e_des in (1, 0):
         references[e_des] = (labels == e_des) & (score(eps_train, e_des) >= ref_thr)
@@ -218,9 +280,15 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
         ne, en = train.subset(labels == 1 - e_des), train.subset(references[e_des])
         tables[e_des] = w_table(encoder, v[labels == 1 - e_des], v[references[e_des]], e_des=e_des, threshold=threshold,
                                 progress=progress, not_encoding_ids=tuple(ne.ids), encoding_ids=tuple(en.ids))
-    clock.lap("tables")
-    metrics: dict[str, Any] = {
-        "classifier": classifier,
+    return references, tables
+
+
+def _metrics(fitted: _FittedEncoder, tables: dict[int, WTable], references: dict[int, np.ndarray],
+             labels: np.ndarray) -> dict[str, Any]:
+    """The manifest's metrics of the encoder and the tables (the later stages add theirs)."""
+    report = fitted.report
+    return {
+        "classifier": fitted.classifier,
         "classifier_select": {k: getattr(report, k) for k in _CLASSIFIER_KEYS},
         "table": {str(e): {"mean_c": float(t.c(*np.indices(t.index.shape)).mean()), "fallback_rate": t.fallback_rate,
                            "references": int(references[e].sum()), "labelled": int((labels == e).sum())}
@@ -228,51 +296,48 @@ def train_bundle(study: TrialSet, *, contrast: str | None = None, encoder_config
         "training_curve": {"train_loss": list(map(float, report.train_loss)),
                            "val_loss": list(map(float, report.val_loss))},
     }
+
+
+def _control_encoder(study: TrialSet, contrast_name: str, encoder: Encoder, encoder_config: EncoderConfig,
+                     progress: bool) -> dict[str, Any] | None:
+    """The metrics of a second network trained on the control contrast of ``contrast_name`` (:data:`CONTROL_OF`),
+    and how often ``encoder`` calls the CS− trials encoding; None when the study has no such contrast."""
     control_name = CONTROL_OF.get(contrast_name)
-    if control and control_name and study.has_metadata("phase"):
-        try:
-            control_set = study.with_contrast(control_name)
-        except ValueError:
-            control_set = None
-        if control_set is not None and len(set(control_set.labels.tolist())) == 2:
-            _, control_report = train_encoder(control_set, encoder_config, progress=progress)
-            metrics["control"] = {"contrast": control_name, **{k: getattr(control_report, k) for k in (
-                "accuracy_encoding", "accuracy_not_encoding", "clipped_accuracy_encoding",
-                "clipped_accuracy_not_encoding", "undecided_rate")}}
-            cs_minus = study.with_contrast("cs+_vs_cs-").partition(1)[1]
-            called = encoder.predict(cs_minus.velocities()) > SUCCESS_THRESHOLD
-            metrics["control"]["cs-_called_encoding_rate"] = float(np.mean(called))
-    clock.lap("control encoder")
-    manifest = {
+    if not (control_name and study.has_metadata("phase")):
+        return None
+    try:
+        control_set = study.with_contrast(control_name)
+    except ValueError:
+        control_set = None
+    if control_set is None or len(set(control_set.labels.tolist())) != 2:
+        return None
+    _, control_report = train_encoder(control_set, encoder_config, progress=progress)
+    control = {"contrast": control_name, **{k: getattr(control_report, k) for k in (
+        "accuracy_encoding", "accuracy_not_encoding", "clipped_accuracy_encoding",
+        "clipped_accuracy_not_encoding", "undecided_rate")}}
+    cs_minus = study.with_contrast("cs+_vs_cs-").partition(1)[1]
+    called = encoder.predict(cs_minus.velocities()) > SUCCESS_THRESHOLD
+    control["cs-_called_encoding_rate"] = float(np.mean(called))
+    return control
+
+
+def _manifest(study: TrialSet, fitted: _FittedEncoder, metrics: dict[str, Any], encoder_config: EncoderConfig, *,
+              encoder_kind: str, contrast: str, threshold: float, reference_threshold: float, horizon: int,
+              n_train: int) -> dict[str, Any]:
+    """The bundle's manifest: versions, the training's config, the dataset and its split, and ``metrics``."""
+    return {
         "format_version": FORMAT_VERSION,
         "kinencode_version": kinencode.__version__,
         "created_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "config": {"encoder": dataclasses.asdict(encoder_config), "encoder_kind": encoder_kind,
-                   "contrast": contrast_name, "threshold": threshold,
-                   "reference_threshold": ref_thr,
+                   "contrast": contrast, "threshold": threshold,
+                   "reference_threshold": reference_threshold,
                    "grid_size": len(C_GRID), "horizon": horizon, "dt": study.dt},
         "dataset": {"name": study.name, "fingerprint": study.fingerprint(), "n_trials": len(study),
-                    "n_train": len(train), "n_validation": len(test_ids), "split": split_record,
-                    "select_ids": list(select_ids)},
+                    "n_train": n_train, "n_validation": len(fitted.test_ids), "split": fitted.split_record,
+                    "select_ids": list(fitted.select_ids)},
         "metrics": metrics,
     }
-    bundle = Bundle(encoder, tables, v, tuple(train.ids), labels, tuple(test_ids), manifest, references,
-                    person=person, train_participants=tuple(train.participants.tolist()))
-    manifest["config"]["retimed_candidates"], metrics["selection"] = (
-        (CANDIDATES, {"retimed_candidates": "fixed (the paper's protocol has no select split)"}) if split == "paper"
-        else _choose_candidates(bundle, data.subset([by_id[i] for i in select_ids]), progress=progress))
-    clock.lap("candidate count")
-    if corrector is not None:
-        _train_correctors(bundle, data, corrector, smooth_corrector, split=split, workers=workers,
-                          ranges=HumanRanges.from_trials(train))
-        clock.lap("correctors")
-    if rank:
-        from kinencode.stimuli.rank import precompute
-
-        bundle.stored = precompute(bundle, study, progress=progress)
-        clock.lap("ranking")
-    manifest["timings"] = clock.timings()
-    return bundle, {"report": report}
 
 
 STAGES = ("encoder", "tables", "control encoder", "candidate count", "correctors", "ranking")
