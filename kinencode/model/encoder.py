@@ -354,6 +354,42 @@ def _train_one(x_tr: np.ndarray, y_tr: np.ndarray, x_va: np.ndarray, y_va: np.nd
     return net, train_curve, val_curve, best_epoch
 
 
+def _draw_splits(data: TrialSet, n_select: int | None, config: EncoderConfig) -> list[tuple[int, TrialSet, TrialSet]]:
+    """Each repetition's (seed, training, held-out) trials: with a select split (its ``n_select`` trials last in
+    ``data``) every repetition trains on the rest and holds it out; else the paper's random splits. Every split is
+    drawn and checked before the first epoch, so that a set too small to split fails at once."""
+    splits = []
+    for rep in range(config.repetitions):
+        split_seed = config.seed * 1000 + rep
+        if n_select is not None:
+            n_fit = len(data) - n_select
+            splits.append((split_seed, data.subset(np.arange(n_fit)), data.subset(np.arange(n_fit, len(data)))))
+            continue
+        if config.split == "trial":
+            train, val = data.split_random(config.validation_fraction, seed=split_seed)
+        else:
+            train, val = data.split_by_participant(config.validation_fraction, seed=split_seed)
+        check_two_classes(train, f"the training split of repetition {rep}")
+        check_two_classes(val, f"the validation split of repetition {rep}")
+        splits.append((split_seed, train, val))
+    return splits
+
+
+def _train_repetitions(jobs: list[_Repetition], workers: int | None,
+                       progress: bool) -> list[tuple[dict[str, np.ndarray], list[float], list[float], int]]:
+    """Every repetition, side by side in up to ``workers`` processes (0: one after another here, torch's threads),
+    with a progress bar over them."""
+    with tqdm(total=len(jobs), desc="encoder", unit="rep", disable=not progress) as bar:
+        if workers == 0:
+            trained = []
+            for job in jobs:
+                trained.append(_train_repetition(job))
+                bar.update()
+            return trained
+        return map_isolated(_train_repetition, jobs, workers=workers, on_result=lambda _k: bar.update(),
+                            names=[f"encoder repetition {rep}" for rep in range(len(jobs))])
+
+
 def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, progress: bool = True,
                   select: TrialSet | None = None,
                   offsets: dict[str, np.ndarray] | None = None,
@@ -382,25 +418,8 @@ def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, 
     feats = probe.features(velocities)
     if offsets is not None:
         feats = feats - np.stack([offsets[tid] for tid in data.ids])
+    splits = _draw_splits(data, len(chosen) if select is not None else None, config)
     index = {tid: i for i, tid in enumerate(data.ids)}
-
-    # Every split is drawn and checked before the first epoch, so that a set too small to split fails at once,
-    # with no progress bar started.
-    splits = []
-    for rep in range(config.repetitions):
-        split_seed = config.seed * 1000 + rep
-        if select is not None:
-            n_fit = len(data) - len(chosen)
-            splits.append((split_seed, data.subset(np.arange(n_fit)), data.subset(np.arange(n_fit, len(data)))))
-            continue
-        if config.split == "trial":
-            train, val = data.split_random(config.validation_fraction, seed=split_seed)
-        else:
-            train, val = data.split_by_participant(config.validation_fraction, seed=split_seed)
-        check_two_classes(train, f"the training split of repetition {rep}")
-        check_two_classes(val, f"the validation split of repetition {rep}")
-        splits.append((split_seed, train, val))
-
     standardised = []
     for _, train, val in splits:
         tr = np.array([index[t] for t in train.ids])
@@ -412,15 +431,7 @@ def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, 
     jobs = [_Repetition((feats[tr] - mean) / std, y_all[tr], (feats[va] - mean) / std, y_all[va], config, split_seed,
                         "loss" if select is None else "balanced")
             for (split_seed, _, _), (tr, va, mean, std) in zip(splits, standardised)]
-    with tqdm(total=config.repetitions, desc="encoder", unit="rep", disable=not progress) as bar:
-        if workers == 0:
-            trained = []
-            for job in jobs:
-                trained.append(_train_repetition(job))
-                bar.update()
-        else:
-            trained = map_isolated(_train_repetition, jobs, workers=workers, on_result=lambda _k: bar.update(),
-                                   names=[f"encoder repetition {rep}" for rep in range(len(jobs))])
+    trained = _train_repetitions(jobs, workers, progress)
 
     runs = []
     for rep, ((_, train, val), (_, va, mean, std), (weights, tc, vc, best_epoch)) in enumerate(
