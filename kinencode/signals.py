@@ -179,8 +179,13 @@ def resample(
     return out[0] if single else out
 
 
-_MATRICES = LRUCache(maxsize=None)
-_SPLINES = LRUCache(maxsize=None)
+_MATRICES = LRUCache(maxsize=2048)
+"""Resampling matrices by (length, n, kind). Bounded: the blends of a study's ranking ask for ~7 500 pairs, about
+680 MB in all, where the 2 048 most recent keep its speed at about 340 MB (each worker process of ``train`` holds
+its own)."""
+_SPLINES = LRUCache(maxsize=256)
+"""The identity basis's cubic spline by length (its banded solve is the costly part of a matrix; ~2 MB at 250
+samples)."""
 
 
 def resampling_matrix(length: int, n: int, kind: str = "cubic") -> np.ndarray:
