@@ -312,23 +312,24 @@ def _last_stages(bundle: Bundle, study: TrialSet, data: TrialSet, clock: _Clock,
 
     The correctors are queued first (the longest work); the control encoder and the ranking of the methods that need
     no corrector are then queued behind them on the same workers, from two threads, so that the cores stay busy
-    while the longest corrector trains (``workers=0``, the path before issue 33: one after another)."""
+    while the longest corrector trains. ``workers=0``, the path before issue 33, runs them one after another: the
+    correctors, then the control encoder, then the ranking."""
     from kinencode.stimuli.rank import MENU, default_methods, precompute, precompute_parts
 
-    queued = threading.Event()
+    serial = workers == 0  # the path before issue 33: one stage after another
+    gate = threading.Event()  # set once the correctors are queued (or, serially, trained)
     offline = [MENU] + [(e, m) for e in (1, 0) for m in default_methods(bundle, e) if METHODS[m].corrector is None]
     alone = dataclasses.replace(bundle, correctors={"paper": {}, "smooth": {}},
                                 manifest=copy.deepcopy(bundle.manifest))  # what the ranking threads pickle
 
     def after_the_correctors(stage: str, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
-        if workers != 0:
-            queued.wait()
+        gate.wait()
         start = time.perf_counter()
         out = fn(*args, **kwargs)
         clock.stages[stage] = round(time.perf_counter() - start, 3)
         return out
 
-    with ThreadPoolExecutor(2, thread_name_prefix="train") as threads:
+    with ThreadPoolExecutor(1 if serial else 2, thread_name_prefix="train") as threads:
         control_metrics = (threads.submit(after_the_correctors, "control encoder", _control_metrics, study,
                                           contrast_name, bundle.encoder, encoder_config, progress, workers)
                            if control else None)
@@ -338,10 +339,10 @@ def _last_stages(bundle: Bundle, study: TrialSet, data: TrialSet, clock: _Clock,
             if corrector is not None:
                 start = time.perf_counter()
                 _train_correctors(bundle, data, corrector, smooth_corrector, split=split, workers=workers,
-                                  ranges=ranges, on_submitted=queued.set)
+                                  ranges=ranges, on_submitted=None if serial else gate.set)
                 clock.stages["correctors"] = round(time.perf_counter() - start, 3)
         finally:
-            queued.set()
+            gate.set()
         if control_metrics is not None and (found := control_metrics.result()) is not None:
             bundle.manifest["metrics"]["control"] = found
         done = ranked.result() if ranked is not None else None
