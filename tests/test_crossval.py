@@ -112,3 +112,29 @@ def test_no_test_participant_sets_a_range(cv_run, small_study, config):
     trials, held = validation_trials(bundle, small_study, 1)
     others = small_study.subset([i for i, t in enumerate(small_study) if t.participant not in tested])
     assert judging_ranges(bundle, small_study, trials, held) == HumanRanges.from_trials(others)
+
+
+def test_the_classifiers_vectorised_interval_is_the_per_resample_one():
+    """ε̂'s balanced accuracy and its interval over people from each person's counts are the floats of the figure
+    recomputed on every resample's trials (a person of one class included)."""
+    from scipy.stats import bootstrap
+
+    rng = np.random.default_rng(5)
+    who = np.array([f"P{k}" for k in rng.integers(0, 5, 80)])
+    labels = (rng.random(80) < 0.5).astype(int)
+    labels[who == "P4"] = 0
+    eps = rng.random(80)
+    records = [{"labels": labels[:40].tolist(), "eps": eps[:40].tolist(), "participants": who[:40].tolist()},
+               {"labels": labels[40:].tolist(), "eps": eps[40:].tolist(), "participants": who[40:].tolist()}]
+    said, people = eps > 0.5, sorted(set(who.tolist()))
+
+    def balanced(idx):
+        take = np.concatenate([np.flatnonzero(who == people[int(k)]) for k in idx])
+        lab, s = labels[take], said[take]
+        return 0.5 * (np.mean(s[lab == 1]) + np.mean(~s[lab == 0])) if len(set(lab.tolist())) == 2 else np.nan
+
+    expected = bootstrap((np.arange(len(people)),), balanced, vectorized=False, n_resamples=999, method="percentile",
+                         random_state=np.random.default_rng(0)).confidence_interval
+    got = crossval._classifier(records)
+    assert got["balanced_accuracy"] == balanced(np.arange(len(people)))
+    assert got["balanced_accuracy_ci"] == [float(v) for v in expected]

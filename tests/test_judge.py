@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -123,3 +125,58 @@ def test_the_encoding_judge_needs_the_persons_reaches_to_read_against(embedded_l
     t = embedded_labelled[0]
     with pytest.raises(InputError, match="no reach of participant"):
         j.calls([t.velocity], ["nobody"], 1, neutral_pool=embedded_labelled)
+
+
+# The report's judges are computed once per report where they used to be recomputed per method (issue 32's cost):
+# the shortcuts must give the same floats as the long way.
+
+def test_features_computed_once_give_the_same_verdicts_as_computed_per_call(toy_study):
+    half = [t for k, t in enumerate(toy_study) if k % 8 < 4], [t for k, t in enumerate(toy_study) if k % 8 >= 4]
+    altered, recorded = (judge.Judged.recorded(h) for h in half)  # the same four people on both sides
+    b = recorded.velocities
+    plain = judge.identity_balanced(altered, recorded, dt=toy_study.dt, permutations=4)
+    featured = judge.identity_balanced(altered.with_features(toy_study.dt), recorded.with_features(toy_study.dt),
+                                       dt=toy_study.dt, permutations=4)
+    assert featured == plain
+    other_dt = recorded.with_features(2 * toy_study.dt)  # rows of another dt are not used
+    np.testing.assert_array_equal(other_dt.feature_rows([0, 2], toy_study.dt),
+                                  judge.features([b[0], b[2]], toy_study.dt))
+
+
+def test_the_encoding_judges_trained_once_call_as_judges_trained_per_call(toy_study):
+    from kinencode.model.evaluate import EncodingCalls
+
+    learn = toy_study.subset(toy_study.participants != "P0")
+    pool = toy_study.subset(toy_study.participants == "P0")
+    calls = EncodingCalls(learn, pool)
+    velocities, who = [t.velocity for t in pool], pool.participants.tolist()
+    for e_des in (1, 0):
+        got = calls(velocities, who, e_des)
+        for reading in ("centred", "uncentred"):
+            fresh = judge.EncodingJudge(learn, dt=learn.dt, centred=reading == "centred")
+            np.testing.assert_array_equal(got[reading], fresh.calls(velocities, who, e_des, neutral_pool=pool))
+
+
+def test_the_vectorised_interval_over_people_is_the_per_resample_one():
+    """The bootstrap's statistic from each person's counts gives the floats of the balanced accuracy recomputed on
+    every resample's movements (unjudged movements and resamples of one class included)."""
+    from scipy.stats import bootstrap
+
+    rng = np.random.default_rng(3)
+    who = np.array([f"P{k}" for k in rng.integers(0, 6, 90)])
+    y = (rng.random(90) < 0.5).astype(float)
+    y[who == "P5"] = 1.0  # a person of one class: some resamples hold one class only
+    verdicts = [np.where(rng.random(90) < 0.15, np.nan, (rng.random(90) < 0.6).astype(float)) for _ in range(3)]
+    people = np.unique(who)
+    ys, vs = np.concatenate([y] * 3), np.concatenate(verdicts)
+    rows = {p: np.flatnonzero(np.concatenate([who] * 3) == p) for p in people}
+
+    def per_resample(idx):
+        take = np.concatenate([rows[people[int(k)]] for k in idx])
+        return judge._balanced(ys[take], vs[take]) if len(set(ys[take].tolist())) == 2 else np.nan
+
+    with warnings.catch_warnings():  # the per-resample means of an empty class warn
+        warnings.simplefilter("ignore", RuntimeWarning)
+        expected = bootstrap((np.arange(len(people)),), per_resample, vectorized=False, n_resamples=999,
+                             method="percentile", random_state=np.random.default_rng(11)).confidence_interval
+    assert judge._interval_over_people(y, verdicts, who, 11) == [float(v) for v in expected]

@@ -179,13 +179,14 @@ def _evaluate_fold(bundle: Any, study: TrialSet, fold: Sequence[str], config: CV
     """Alter and score the fold's test trials by every method and baseline, for both e_des, with the encoding
     judge's verdicts (trained on the participants outside the fold)."""
     from kinencode._threads import one_blas_thread
-    from kinencode.model.evaluate import encoding_calls, judging_ranges, validation_trials
+    from kinencode.model.evaluate import EncodingCalls, judging_ranges, validation_trials
 
     data = study.with_contrast(bundle.contrast) if bundle.contrast in CONTRASTS else study.labelled()
     tested = data.subset([i for i, t in enumerate(data) if t.participant in fold])
     outside = data.subset([i for i, t in enumerate(data) if t.participant not in fold])
     scored, verdicts, unaltered = {}, {}, {}
     with one_blas_thread:
+        encoding_calls = EncodingCalls(outside, tested)  # trained once per fold, for both e_des and every method
         for e_des in (1, 0):
             trials, _ = validation_trials(bundle, study, e_des)
             ranges = judging_ranges(bundle, study, trials, True)
@@ -196,7 +197,7 @@ def _evaluate_fold(bundle: Any, study: TrialSet, fold: Sequence[str], config: CV
             judged = {**{m: (s.velocities, s.participants) for m, s in scored[e_des].items()},
                       "unaltered": ([t.velocity for t in trials], trials.participants.tolist()),
                       "recorded": ([t.velocity for t in encoding], encoding.participants.tolist())}
-            verdicts[e_des] = {name: {r: v.tolist() for r, v in encoding_calls(outside, tested, *vp, e_des).items()}
+            verdicts[e_des] = {name: {r: v.tolist() for r, v in encoding_calls(*vp, e_des).items()}
                                for name, vp in judged.items()}
             unaltered[e_des] = list(trials.ids)
         if bundle.person is None:
@@ -313,7 +314,7 @@ def pooled_report(study: TrialSet, results: Sequence[FoldResult], config: CVConf
     data = study.labelled()
     by_id = {t.id: t for t in data}
     encoding = [t for t in data if t.label == e_des]
-    recorded = judge.Judged.recorded(encoding)
+    recorded = judge.Judged.recorded(encoding).with_features(study.dt)  # every method is told from it: featured once
     names = list(results[0].scored[e_des])
     report: dict[str, Any] = {"dataset": {"n_participants": len(set(study.participants.tolist())), "e_des": e_des,
                                           "split": "cross-validation", "protocol": "participant",
@@ -370,21 +371,25 @@ def _judge_figures(results: Sequence[FoldResult], e_des: int, name: str, partici
 
 def _classifier(records: Sequence[dict[str, list]]) -> dict[str, Any]:
     """ε̂ (each fold's own) on every participant's labelled trials: accuracies at 0.5 and the balanced accuracy with
-    its interval over participants."""
+    its interval over participants (the statistic vectorised over the resamples: each person's counts, summed over a
+    resample's people, give the two shares as ratios of whole numbers, the floats the trials would give)."""
     from scipy.stats import bootstrap
 
     labels = np.array([x for r in records for x in r["labels"]])
     said = np.array([x for r in records for x in r["eps"]]) > 0.5
     who = np.array([x for r in records for x in r["participants"]])
     people = sorted(set(who.tolist()))
+    # per person (columns in ``people``'s order): [encoding, not encoding, encoding said, not encoding not said]
+    counts = np.array([[np.sum(mine & (labels == 1)), np.sum(mine & (labels == 0)), np.sum(mine & (labels == 1) & said),
+                        np.sum(mine & (labels == 0) & ~said)] for mine in (who == p for p in people)]).T
 
-    def balanced(idx: np.ndarray) -> float:
-        take = np.concatenate([np.flatnonzero(who == people[int(k)]) for k in idx])
-        lab, s = labels[take], said[take]
-        return 0.5 * (np.mean(s[lab == 1]) + np.mean(~s[lab == 0])) if len(set(lab.tolist())) == 2 else np.nan
+    def balanced(idx: np.ndarray, axis: int = -1) -> np.ndarray:
+        n1, n0, h1, h0 = counts[:, np.asarray(idx, dtype=int)].sum(axis=axis)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where((n1 > 0) & (n0 > 0), 0.5 * (h1 / n1 + h0 / n0), np.nan)
 
     value = balanced(np.arange(len(people)))
-    res = bootstrap((np.arange(len(people)),), balanced, vectorized=False, n_resamples=999, method="percentile",
+    res = bootstrap((np.arange(len(people)),), balanced, vectorized=True, n_resamples=999, method="percentile",
                     random_state=np.random.default_rng(0))
     low, high = res.confidence_interval
     return {"accuracy_encoding": float(np.mean(said[labels == 1])),

@@ -42,7 +42,7 @@ from kinencode.model.plausibility import HumanRanges, check
 from kinencode.model.scoring import Scored, rates, score_alterations
 from kinencode.trials import CONTRASTS, TrialSet
 
-__all__ = ["available_methods", "encoding_calls", "evaluate", "format_markdown", "format_report", "judged_pools",
+__all__ = ["EncodingCalls", "available_methods", "evaluate", "format_markdown", "format_report", "judged_pools",
            "judging_ranges", "plausible", "usable_interval", "validation_trials"]
 
 BASELINE = "reference_retimed"
@@ -126,13 +126,26 @@ def judging_ranges(bundle: Bundle, study: TrialSet, trials: TrialSet, held_out: 
     return HumanRanges.from_trials(seen if len(seen) else study)
 
 
-def encoding_calls(learn_from: TrialSet, neutral_pool: TrialSet, velocities: list[np.ndarray],
-                   participants: list[str], e_des: int) -> dict[str, np.ndarray]:
-    """The encoding judge's verdicts (bool per movement: called e_des), trained on ``learn_from``'s recorded trials,
-    reading each movement against its person's reaches in ``neutral_pool`` ("centred") and as it is ("uncentred")."""
-    return {reading: judge.EncodingJudge(learn_from, dt=learn_from.dt, centred=reading == "centred").calls(
-                velocities, participants, e_des, neutral_pool=neutral_pool)
-            for reading in ("centred", "uncentred")}
+class EncodingCalls:
+    """The encoding judge's verdicts (bool per movement: called e_des), trained once on ``learn_from``'s recorded
+    trials, reading each movement against its person's reaches in ``neutral_pool`` ("centred") and as it is
+    ("uncentred"): called for every method of a report, the judges are fitted and the people's neutral means taken
+    once, not once per method."""
+
+    READINGS = ("centred", "uncentred")
+
+    def __init__(self, learn_from: TrialSet, neutral_pool: TrialSet) -> None:
+        self.dt = learn_from.dt
+        rows = judge.features([t.velocity for t in learn_from], self.dt)  # both readings learn from the same rows
+        self.judges = {reading: judge.EncodingJudge(learn_from, dt=self.dt, centred=reading == "centred", rows=rows)
+                       for reading in self.READINGS}
+        self.means = judge.neutral_means(neutral_pool, self.dt)
+
+    def __call__(self, velocities: list[np.ndarray], participants: list[str], e_des: int, *,
+                 rows: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """Both readings' verdicts on the movements (``rows``: their features at :attr:`dt`, when computed)."""
+        x = judge.features(velocities, self.dt) if rows is None else rows
+        return {reading: j.calls_on(x, participants, e_des, self.means) for reading, j in self.judges.items()}
 
 
 def evaluate(bundle: Bundle, study: TrialSet, *, e_des: int = 1, methods: tuple[str, ...] | None = None,
@@ -214,28 +227,30 @@ def judge_report(scored: dict[str, Scored], own: TrialSet, unaltered: TrialSet, 
     outside those judged).
     """
     encoding = own.subset([i for i, t in enumerate(own) if t.label == e_des])
-    recorded = judge.Judged.recorded(encoding)
     dt = own.dt
+    recorded = judge.Judged.recorded(encoding).with_features(dt)  # told from by every method: featured once
+    encoding_calls = EncodingCalls(learn_from, own)
 
-    def both(velocities: list[np.ndarray], participants: list[str], keys: list[frozenset[str]]) -> dict[str, Any]:
+    def both(judged: judge.Judged) -> dict[str, Any]:
         out: dict[str, Any] = {}
-        if len(velocities) >= 2 and len(encoding) >= 2 and len(set(participants) & set(encoding.participants)) >= 2:
-            r = judge.identity_balanced(judge.Judged(velocities, participants, keys), recorded, dt=dt,
-                                        permutations=permutations)
+        judged = judged.with_features(dt)  # both judges read the same features
+        if len(judged) >= 2 and len(encoding) >= 2 and len(set(judged.participants) & set(encoding.participants)) >= 2:
+            r = judge.identity_balanced(judged, recorded, dt=dt, permutations=permutations)
             out.update(discriminability=r["discriminability"], discriminability_ci=r["discriminability_ci"],
                        discriminability_p=r["p"], discriminability_chance=r["chance"])
         else:
             out.update(discriminability=float("nan"), discriminability_ci=[float("nan")] * 2,
                        discriminability_p=float("nan"), discriminability_chance=float("nan"))
-        calls = encoding_calls(learn_from, own, velocities, participants, e_des)
+        calls = encoding_calls(judged.velocities, judged.participants, e_des,
+                               rows=judged.feature_rows(range(len(judged)), encoding_calls.dt))
         out.update(judge_encodes=_share(calls["centred"]), judge_encodes_uncentred=_share(calls["uncentred"]))
         return out
 
-    methods = {name: both(s.velocities, s.participants, [frozenset({r}) for r in s.references])
+    methods = {name: both(judge.Judged(s.velocities, s.participants, [frozenset({r}) for r in s.references]))
                for name, s in scored.items()}
-    source = judge.Judged.recorded(unaltered)
-    rec_calls = encoding_calls(learn_from, own, recorded.velocities, recorded.participants, e_des)
-    return {"methods": methods, "unaltered": both(source.velocities, source.participants, source.keys),
+    rec_calls = encoding_calls(recorded.velocities, recorded.participants, e_des,
+                               rows=recorded.feature_rows(range(len(recorded)), encoding_calls.dt))
+    return {"methods": methods, "unaltered": both(judge.Judged.recorded(unaltered)),
             "recorded": {"judge_encodes": _share(rec_calls["centred"]),
                          "judge_encodes_uncentred": _share(rec_calls["uncentred"]), "n": len(encoding)}}
 

@@ -12,7 +12,7 @@ the log normalised jerk and the largest velocity and acceleration jumps. No meth
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -105,6 +105,10 @@ class Judged:
     velocities: list[np.ndarray]
     participants: list[str]
     keys: list[frozenset[str]]
+    rows: np.ndarray | None = dataclasses.field(default=None, repr=False, compare=False)
+    """Their :func:`features`, one row each, when computed once for several judgements (:meth:`with_features`)."""
+    rows_dt: float | None = None
+    """The sampling interval ``rows`` were computed at [s]."""
 
     @classmethod
     def recorded(cls, trials: Iterable[Trial]) -> Judged:
@@ -112,6 +116,18 @@ class Judged:
         trials = list(trials)
         return cls([t.velocity for t in trials], [t.participant for t in trials],
                     [frozenset({t.id}) for t in trials])
+
+    def with_features(self, dt: float) -> Judged:
+        """The same movements with their features computed (e.g. the recorded side that every method of a report is
+        told from: computed once, not once per method)."""
+        return dataclasses.replace(self, rows=features(self.velocities, dt), rows_dt=dt)
+
+    def feature_rows(self, keep: Sequence[int], dt: float) -> np.ndarray:
+        """The features of the movements at ``keep``: the stored rows when they were computed at ``dt`` (each row
+        depends on its own movement alone, so they are the figures :func:`features` gives), else computed."""
+        if self.rows is not None and self.rows_dt == dt:
+            return self.rows[np.asarray(keep, dtype=int)]
+        return features([self.velocities[k] for k in keep], dt)
 
     def __len__(self) -> int:
         return len(self.velocities)
@@ -141,8 +157,7 @@ def _identity_balanced(altered: Judged, recorded: Judged, *, dt: float, seed: in
         raise InputError(f"the identity-balanced judge needs at least 2 participants on both sides, got {len(people)}")
     keep_a = [k for k, p in enumerate(altered.participants) if p in people]
     keep_r = [k for k, p in enumerate(recorded.participants) if p in people]
-    x = np.concatenate([features([altered.velocities[k] for k in keep_a], dt),
-                        features([recorded.velocities[k] for k in keep_r], dt)])
+    x = np.concatenate([altered.feature_rows(keep_a, dt), recorded.feature_rows(keep_r, dt)])
     y = np.r_[np.ones(len(keep_a)), np.zeros(len(keep_r))]
     who = np.array([altered.participants[k] for k in keep_a] + [recorded.participants[k] for k in keep_r])
     keys = [altered.keys[k] for k in keep_a] + [recorded.keys[k] for k in keep_r]
@@ -161,19 +176,30 @@ def _identity_balanced(altered: Judged, recorded: Judged, *, dt: float, seed: in
 
 def _interval_over_people(y: np.ndarray, verdicts: list[np.ndarray], who: np.ndarray, seed: int) -> list[float]:
     """95 % interval of the balanced accuracy of the out-of-fold verdicts (every repeat's, stacked: their balanced
-    accuracy is the mean over repeats) from a bootstrap over participants (scipy, percentile)."""
+    accuracy is the mean over repeats) from a bootstrap over participants (scipy, percentile).
+
+    The statistic is vectorised over the resamples: each person's counts (movements of each class, those judged,
+    those judged right) summed over a resample's people give :func:`_balanced`'s two shares as the same ratios of
+    whole numbers, so the same floats as per resample, at a fraction of the cost.
+    """
     from scipy.stats import bootstrap
 
     people = np.unique(who)
-    rows = {p: np.flatnonzero(who == p) for p in people}
     ys, vs = np.concatenate([y] * len(verdicts)), np.concatenate(verdicts)
-    stacked = {p: np.concatenate([r + k * len(y) for k in range(len(verdicts))]) for p, r in rows.items()}
+    whos = np.concatenate([who] * len(verdicts))
+    judged = ~np.isnan(vs)
+    # per person (columns in ``people``'s order): [class 1, class 0, judged 1, judged 0, right 1, right 0]
+    counts = np.array([[np.sum(mine & (ys == c)) for c in (1, 0)] + [np.sum(mine & judged & (ys == c)) for c in (1, 0)]
+                       + [np.sum(mine & judged & (ys == c) & (vs == c)) for c in (1, 0)]
+                       for mine in (whos == p for p in people)]).T
 
-    def statistic(idx: np.ndarray) -> float:
-        take = np.concatenate([stacked[people[int(k)]] for k in idx])
-        return _balanced(ys[take], vs[take]) if len(set(ys[take].tolist())) == 2 else np.nan
+    def statistic(idx: np.ndarray, axis: int = -1) -> np.ndarray:
+        n1, n0, j1, j0, r1, r0 = counts[:, np.asarray(idx, dtype=int)].sum(axis=axis)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            value = 0.5 * (r1 / j1 + r0 / j0)
+        return np.where((n1 > 0) & (n0 > 0), value, np.nan)
 
-    res = bootstrap((np.arange(len(people)),), statistic, vectorized=False, n_resamples=999, method="percentile",
+    res = bootstrap((np.arange(len(people)),), statistic, vectorized=True, n_resamples=999, method="percentile",
                     random_state=np.random.default_rng(seed))
     return [float(v) for v in res.confidence_interval]
 
@@ -233,26 +259,24 @@ class EncodingJudge:
     participants outside those it judges, encoding against not.
 
     ``centred`` reads each movement against the person's own neutral reaches: a person's features less the mean of
-    their reaches labelled 0 (all their reaches when none is). Never used by a method to choose.
+    their reaches labelled 0 (all their reaches when none is). ``rows``: the features of ``trials`` (one row each,
+    at ``dt``) when already computed, e.g. for a centred and an uncentred judge of the same trials. Never used by a
+    method to choose.
     """
 
-    def __init__(self, trials: Iterable[Trial], *, dt: float, centred: bool = True) -> None:
-        trials = [t for t in trials if t.label in (0, 1)]
+    def __init__(self, trials: Iterable[Trial], *, dt: float, centred: bool = True,
+                 rows: np.ndarray | None = None) -> None:
+        given = list(trials)
+        keep = [k for k, t in enumerate(given) if t.label in (0, 1)]
+        trials = [given[k] for k in keep]
         labels = np.array([t.label for t in trials])
         if len(set(labels.tolist())) < 2:
             raise InputError("the encoding judge needs recorded movements of both classes to learn from")
         self.dt, self.centred = dt, centred
-        x = features([t.velocity for t in trials], dt)
+        x = features([t.velocity for t in trials], dt) if rows is None else np.asarray(rows)[keep]
         with one_blas_thread:
-            self._model = _model().fit(self._read(x, trials, trials) if centred else x, labels)
-
-    def _read(self, x: np.ndarray, who: list, neutral_pool: Iterable[Trial]) -> np.ndarray:
-        """Rows less their person's neutral mean (from ``neutral_pool``)."""
-        means = neutral_means(neutral_pool, self.dt)
-        missing = sorted({getattr(w, "participant", w) for w in who} - set(means))
-        if missing:
-            raise InputError(f"the encoding judge has no reach of participant {', '.join(missing)} to read against")
-        return x - np.array([means[getattr(w, "participant", w)] for w in who])
+            self._model = _model().fit(_less_means(x, trials, neutral_means(trials, dt, rows=x)) if centred else x,
+                                       labels)
 
     def calls(self, velocities: list[np.ndarray], participants: list[str], e_des: int,
               neutral_pool: Iterable[Trial] = ()) -> np.ndarray:
@@ -261,18 +285,37 @@ class EncodingJudge:
         x = features(velocities, self.dt)
         if not len(x):
             return np.zeros(0, dtype=bool)
+        return self.calls_on(x, participants, e_des, neutral_means(neutral_pool, self.dt) if self.centred else {})
+
+    def calls_on(self, x: np.ndarray, participants: list[str], e_des: int,
+                 means: dict[str, np.ndarray]) -> np.ndarray:
+        """:meth:`calls` on feature rows (N, F) of movements (:func:`features` at the judge's dt), centred on
+        ``means`` (:func:`neutral_means` of the pool of reaches, computed once for many calls)."""
+        if not len(x):
+            return np.zeros(0, dtype=bool)
         if self.centred:
-            x = self._read(x, list(participants), neutral_pool)
+            x = _less_means(x, list(participants), means)
         return self._model.predict(x) == e_des
 
 
-def neutral_means(trials: Iterable[Trial], dt: float) -> dict[str, np.ndarray]:
-    """Per participant, the mean feature row of their reaches labelled 0 (of all their reaches when none is)."""
-    by_person: dict[str, list[Trial]] = {}
-    for t in trials:
-        by_person.setdefault(t.participant, []).append(t)
+def _less_means(x: np.ndarray, who: list, means: dict[str, np.ndarray]) -> np.ndarray:
+    """Rows less their person's neutral mean (``who``: a participant or a trial per row)."""
+    missing = sorted({getattr(w, "participant", w) for w in who} - set(means))
+    if missing:
+        raise InputError(f"the encoding judge has no reach of participant {', '.join(missing)} to read against")
+    return x - np.array([means[getattr(w, "participant", w)] for w in who])
+
+
+def neutral_means(trials: Iterable[Trial], dt: float, *, rows: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Per participant, the mean feature row of their reaches labelled 0 (of all their reaches when none is);
+    ``rows``: the trials' features (one row each) when already computed."""
+    trials = list(trials)
+    by_person: dict[str, list[int]] = {}
+    for k, t in enumerate(trials):
+        by_person.setdefault(t.participant, []).append(k)
     out = {}
     for person, own in by_person.items():
-        neutral = [t for t in own if t.label == 0] or own
-        out[person] = features([t.velocity for t in neutral], dt).mean(axis=0)
+        neutral = [k for k in own if trials[k].label == 0] or own
+        x = features([trials[k].velocity for k in neutral], dt) if rows is None else rows[neutral]
+        out[person] = x.mean(axis=0)
     return out
