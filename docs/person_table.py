@@ -12,14 +12,11 @@ import json
 import sys
 from pathlib import Path
 
+from kinencode.model.crossval import cv_table, with_interval
+
 MARKER = "<!-- measured: docs/person_table.py writes everything below -->"
 NEW = "person_shift"
 AGAINST = ("offline_retimed", "reference_retimed")
-
-
-def _ci(m: dict, key: str) -> str:
-    low, high = m[f"{key}_ci"]
-    return f"{m[key]:.3f} ({low:.2f}–{high:.2f})"
 
 
 def _classifier(r: dict) -> list[str]:
@@ -27,7 +24,7 @@ def _classifier(r: dict) -> list[str]:
     out = ["| encoder | balanced accuracy (95 % interval over participants) | encoding | not encoding |",
            "|---|---|---|---|"]
     for name, x in (("person (all their other neutral reaches)", c), ("population ε̂, same folds", p)):
-        out.append(f"| {name} | {_ci(x, 'balanced_accuracy')} | {x['accuracy_encoding']:.3f} | "
+        out.append(f"| {name} | {with_interval(x, 'balanced_accuracy')} | {x['accuracy_encoding']:.3f} | "
                    f"{x['accuracy_not_encoding']:.3f} |")
     out += ["", "Balanced accuracy of the person encoder against the number k of the new person's neutral reaches it "
             "is given (20 random choices of k per person, every other labelled trial of theirs classified):", "",
@@ -35,22 +32,6 @@ def _classifier(r: dict) -> list[str]:
             "|---|" + "---|" * len(c["by_neutral_reaches"]),
             "| balanced accuracy | " + " | ".join(f"{row['balanced_accuracy']:.3f}"
                                                   for row in c["by_neutral_reaches"]) + " |"]
-    return out
-
-
-def _methods(r: dict) -> list[str]:
-    out = ["| method | usable | encodes (ε̂) | final ≤ 20 mm | plausible | judge: encodes | told from own recorded "
-           "(p) | mean c (g for person_shift) |", "|---|---|---|---|---|---|---|---|"]
-    rows = list(r["methods"].items()) + [(f"{k} (trivial, c = 0)", v) for k, v in r["baseline"].items()]
-    for name, m in rows:
-        out.append(f"| `{name}` | {_ci(m, 'usable_rate')} | {_ci(m, 'success_rate')} | "
-                   f"{_ci(m, 'final_position_rate')} | {_ci(m, 'plausible_rate')} | {_ci(m, 'judge_encodes')} | "
-                   f"{m['discriminability']:.3f} ({m['discriminability_p']:.2f}) | {m['mean_c']:.3f} |")
-    u, rec = r["unaltered"], r["recorded"]
-    out.append(f"| the same trials unaltered | — | — | — | — | {_ci(u, 'judge_encodes')} | "
-               f"{u['discriminability']:.3f} ({u['discriminability_p']:.2f}) | — |")
-    out.append(f"| their recorded movements that encode (n = {rec['n']}) | — | — | — | — | "
-               f"{_ci(rec, 'judge_encodes')} | — | — |")
     return out
 
 
@@ -83,7 +64,7 @@ def measured(paths: list[Path]) -> str:
                 f"{cv['k']} folds, each of the {ds['n_participants']} participants tested once, n = "
                 f"{ds['n_evaluated']} trials; {cv['seconds']:.0f} s; intervals 95 %, bootstrap over participants.*",
                 ""]
-        out += _classifier(r) + [""] + _methods(r) + [""] + _targets(r) + [""]
+        out += _classifier(r) + [""] + cv_table(r, mean_c="mean c (g for person_shift)") + [""] + _targets(r) + [""]
     return "\n".join(out)
 
 

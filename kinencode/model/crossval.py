@@ -37,7 +37,8 @@ from kinencode.trials import CONTRASTS, TrialSet
 if TYPE_CHECKING:
     from kinencode.model.encoder import EncoderConfig
 
-__all__ = ["CVConfig", "FoldResult", "cross_validate", "participant_folds", "run_fold"]
+__all__ = ["CVConfig", "FoldResult", "cross_validate", "cv_table", "format_cv_markdown", "participant_folds",
+           "run_fold", "with_interval"]
 
 FOLD_FORMAT = 1
 """Version of a cached fold's files."""
@@ -398,22 +399,22 @@ def _classifier(records: Sequence[dict[str, list]]) -> dict[str, Any]:
             "n": int(len(labels))}
 
 
-def format_cv_markdown(report: dict[str, Any]) -> str:
-    """The cross-validated table as Markdown (docs/results.md quotes it): every method, the trivial baseline and the
-    unaltered and recorded rows, each figure with its 95 % interval over participants."""
-    ds, cv = report["dataset"], report["cv"]
-    out = [f"*Cross-validation by participant: {cv['k']} folds, every one of the {ds['n_participants']} participants "
-           f"tested once; e_des = {ds['e_des']}, n = {ds['n_evaluated']} trials; correctors "
-           f"{'included' if cv['corrector'] else 'left out'}; intervals: 95 %, bootstrap over participants.*", "",
-           "| method | encodes (ε̂ > 0.5) | final ≤ 20 mm | plausible | **usable** | judge: encodes | "
-           "judge: told from own recorded | mean c |",
+def with_interval(m: dict[str, Any], key: str, bold: bool = False) -> str:
+    """A report's figure ``key`` with its 95 % interval (``key_ci``), as the cross-validated tables print it:
+    ``0.912 (0.85–0.96)``, the figure in bold with ``bold``."""
+    low, high = m[f"{key}_ci"]
+    v = f"**{m[key]:.3f}**" if bold else f"{m[key]:.3f}"
+    return f"{v} ({low:.2f}–{high:.2f})"
+
+
+def cv_table(report: dict[str, Any], *, mean_c: str = "mean c") -> list[str]:
+    """The lines of the cross-validated table (Markdown): every method in the registry's order, the trivial
+    baseline, then the unaltered and recorded rows, each figure with its interval; ``mean_c``: the last column's
+    heading (docs/person_table.py says there what person_shift puts in it)."""
+    ci = with_interval
+    out = ["| method | encodes (ε̂ > 0.5) | final ≤ 20 mm | plausible | **usable** | judge: encodes | "
+           f"judge: told from own recorded | {mean_c} |",
            "|---|---|---|---|---|---|---|---|"]
-
-    def ci(m: dict[str, Any], key: str, bold: bool = False) -> str:
-        low, high = m[f"{key}_ci"]
-        v = f"**{m[key]:.3f}**" if bold else f"{m[key]:.3f}"
-        return f"{v} ({low:.2f}–{high:.2f})"
-
     order = {name: k for k, name in enumerate(METHODS)}  # the registry's order, whatever order the JSON kept
     rows = sorted(report["methods"].items(), key=lambda kv: order.get(kv[0], len(order)))
     rows += [(f"{k} (trivial, c = 0)", v) for k, v in report["baseline"].items()]
@@ -426,6 +427,17 @@ def format_cv_markdown(report: dict[str, Any]) -> str:
                f"{ci(u, 'discriminability')}, p {u['discriminability_p']:.2f} | 1 |")
     out.append(f"| their recorded movements that encode (n = {r['n']}) | — | — | — | — | {ci(r, 'judge_encodes')} | "
                f"— | — |")
+    return out
+
+
+def format_cv_markdown(report: dict[str, Any]) -> str:
+    """The cross-validated table as Markdown (docs/results.md quotes it): every method, the trivial baseline and the
+    unaltered and recorded rows, each figure with its 95 % interval over participants."""
+    ds, cv = report["dataset"], report["cv"]
+    out = [f"*Cross-validation by participant: {cv['k']} folds, every one of the {ds['n_participants']} participants "
+           f"tested once; e_des = {ds['e_des']}, n = {ds['n_evaluated']} trials; correctors "
+           f"{'included' if cv['corrector'] else 'left out'}; intervals: 95 %, bootstrap over participants.*", ""]
+    out += cv_table(report)
     c = report["classifier"]
     out.append("")
     out.append(f"ε̂ (each fold's own, {c.get('encoder', 'population')} encoder) on the tested participants: balanced "
