@@ -131,3 +131,21 @@ def test_the_person_page_is_its_scripts_output_of_the_stored_reports():
         assert report["classifier"]["encoder"] == "person" and "classifier_population" in report
         tested = sorted(p for fold in report["cv"]["folds"] for p in fold)
         assert tested == sorted(set(tested)) and len(tested) == report["dataset"]["n_participants"]
+
+
+def test_the_training_speed_page_quotes_the_stored_benchmark_record():
+    """docs/training_speed.md's figures of `train.full_s` are the stored record's (`kinencode bench --only train
+    --json docs/results/training/bench_train.json`), not typed."""
+    import json
+
+    record = next(r for r in json.loads((CV_JSON / "training" / "bench_train.json").read_text())
+                  if r["name"] == "train.full_s")
+    detail = record["detail"]
+    text = " ".join((ROOT / "docs" / "training_speed.md").read_text().split())
+    assert (f"**`train.full_s` {record['value']:.1f} s** against the path one after another (`train.serial_s`) "
+            f"{detail['serial_s']:.1f} s in the same run: **{record['ratio']:.2f}×**") in text
+    assert (f"Peak memory of the process tree {detail['peak_memory_mb'] / 1024:.2f} GB (the path one after another: "
+            f"{detail['serial_peak_memory_mb'] / 1024:.2f} GB)") in text
+    for path in ("parallel", "serial"):
+        timings = detail["runs"][path][0]["timings"]
+        assert f"total {timings['total']:.1f} s" in text
