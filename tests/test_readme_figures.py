@@ -149,3 +149,21 @@ def test_the_training_speed_page_quotes_the_stored_benchmark_record():
     for path in ("parallel", "serial"):
         timings = detail["runs"][path][0]["timings"]
         assert f"total {timings['total']:.1f} s" in text
+
+
+def test_the_training_speed_pages_before_and_after_table_is_its_scripts_output():
+    """Issue 33's "no loss" table is what docs/training_before_after.py makes of the stored manifests and evaluate
+    reports, and every corrector's select-split figure after lies within Wilson's interval of before."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("training_before_after", ROOT / "docs" / "training_before_after.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    stored = CV_JSON / "training"
+    text = script.tables(stored / "before_manifest.json", stored / "after_manifest.json",
+                         [stored / f"{w}_e{e}.json" for e in (1, 0) for w in ("before", "after")])
+    page = (ROOT / "docs" / "training_speed.md").read_text()
+    m = re.search(r"<!-- before-after [^>]*-->\n(.*?)\n<!-- /before-after -->", page, re.S)
+    assert m and m.group(1).strip() == text.strip()
+    select_rows = [line for line in text.splitlines() if line.startswith("| paper") or line.startswith("| smooth")]
+    assert select_rows and all(line.rstrip(" |").endswith("yes") for line in select_rows)
