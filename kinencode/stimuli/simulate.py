@@ -82,15 +82,22 @@ def simulate(stimuli: Mapping[str, StimulusInfo], observers: SimulatedObservers,
     x = np.array([1.0 if stimuli[s].condition == "altered" else -1.0 for s in test])
     p = ndtr(x * d[:, None] / 2 - c[:, None] + u)
     yes = rng.random(p.shape) < p
-    rt = o.rt_ms * np.exp(rng.normal(0.0, 0.25, p.shape))
-    ids = [f"S{k + 1:02d}" for k in range(o.n)]
-    responses = [Response(ids[i], s, int(yes[i, j]), round(float(rt[i, j]), 1)) for i in range(o.n)
-                 for j, s in enumerate(test)]
+    ids, responses = _responses(yes, test, o.rt_ms, rng)
     truth = {"parameters": dataclasses.asdict(o), "seed": seed, "true_d_prime": o.true_d_prime,
              "conditional_d_prime": o.d_prime, "observers": {i: {"d_prime": float(a), "criterion": float(b)}
                                                             for i, a, b in zip(ids, d, c)},
              "stimuli": {s: float(v) for s, v in zip(test, u)}}
     return responses, truth
+
+
+def _responses(yes: np.ndarray, stimuli: list[str], rt_ms: float, rng: np.random.Generator) -> tuple[
+        list[str], list[Response]]:
+    """The observers' ids (S01, S02, …) and their answers ``yes`` (observers × stimuli), each with a response
+    time drawn log-normal about ``rt_ms`` (0.25 log-sd)."""
+    rt = rt_ms * np.exp(rng.normal(0.0, 0.25, yes.shape))
+    ids = [f"S{k + 1:02d}" for k in range(len(yes))]
+    return ids, [Response(ids[i], s, int(yes[i, j]), round(float(rt[i, j]), 1)) for i in range(len(yes))
+                 for j, s in enumerate(stimuli)]
 
 
 def write_responses(responses: list[Response], path: str | Path) -> Path:
@@ -105,19 +112,21 @@ def write_responses(responses: list[Response], path: str | Path) -> Path:
 
 @dataclasses.dataclass(frozen=True)
 class PsychometricObservers:
-    """Simulated observers of a continuum (:mod:`kinencode.stimuli.psychometric`'s model): observer o has
-    PSE_o ~ N(pse, pse_sd²), slope β_o = slope · exp(N(0, slope_sd²)) [1 / weight], the same lapse rate; each answer
-    is "encodes" with P(w) = λ/2 + (1 − λ) F(β_o (w − PSE_o)), independently.
+    """Simulated observers of a continuum (:mod:`kinencode.stimuli.crossed`'s model): observer o has
+    PSE_o ~ N(pse, pse_sd²), slope β_o = slope · exp(N(0, slope_sd²)) [1 / weight], the same lapse rate; stimulus
+    (trial) s shifts every observer's PSE by v_s ~ N(0, stimulus_sd²); each answer is "encodes" with
+    P(w) = λ/2 + (1 − λ) F(β_o (w − PSE_o − v_s)), independently.
 
     Attributes:
         n: How many observers (S01, S02, …).
-        pse: The population's PSE, in weight units.
+        pse: The population's PSE at a typical stimulus, in weight units.
         pse_sd: The spread of the observers' PSEs.
         slope: The population's (median) slope.
         slope_sd: The spread of the observers' log slopes.
         lapse: The lapse rate λ (every observer).
         link: "logit" or "probit" (F).
         rt_ms: Median response time [ms] (log-normal, 0.25 log-sd).
+        stimulus_sd: The spread of the stimuli's shifts of the PSE (0: every trial alike).
     """
 
     n: int = 20
@@ -128,13 +137,14 @@ class PsychometricObservers:
     lapse: float = 0.02
     link: str = "logit"
     rt_ms: float = 900.0
+    stimulus_sd: float = 0.0
 
     def __post_init__(self) -> None:
         from kinencode.stimuli.psychometric import LAPSE_MAX
 
         if self.n < 1:
             raise InputError(f"simulate at least 1 observer, got {self.n}")
-        if self.slope <= 0 or min(self.pse_sd, self.slope_sd) < 0:
+        if self.slope <= 0 or min(self.pse_sd, self.slope_sd, self.stimulus_sd) < 0:
             raise InputError("the slope must be positive and the standard deviations not negative")
         if not 0 <= self.lapse <= LAPSE_MAX:
             raise InputError(f"the lapse rate must be in [0, {LAPSE_MAX}], got {self.lapse}")
@@ -143,19 +153,37 @@ class PsychometricObservers:
 
     def draw(self, weights: np.ndarray, repeats: np.ndarray | int, rng: np.random.Generator,
              studies: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``studies`` studies at once: each observer's PSE and slope (studies, n) and "encodes" counts
-        (studies, n, L) out of ``repeats`` answers at each weight."""
+        """``studies`` studies at once, stimuli alike (``stimulus_sd`` must be 0; :meth:`draw_crossed` shifts
+        them): each observer's PSE and slope (studies, n) and "encodes" counts (studies, n, L) out of ``repeats``
+        answers at each weight."""
+        if self.stimulus_sd:
+            raise InputError("draw has no stimuli to shift; draw_crossed simulates stimulus_sd")
+        pse, slope, _, yes = self.draw_crossed(weights, None, repeats, rng, studies)
+        return pse, slope, yes
+
+    def draw_crossed(self, weights: np.ndarray, stimulus: np.ndarray | None, repeats: np.ndarray | int,
+                     rng: np.random.Generator, studies: int = 1) -> tuple[
+            np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``studies`` studies at once: each observer's PSE and slope (studies, n), each stimulus's shift
+        (studies, S) and "encodes" counts (studies, n, L) out of ``repeats`` answers at each of the L ``weights``,
+        column j shown in stimulus ``stimulus[j]`` (an index in 0 … S − 1; None: no stimuli, no shifts)."""
         from kinencode.stimuli.psychometric import probability
 
         pse = rng.normal(self.pse, self.pse_sd, (studies, self.n))
         slope = self.slope * np.exp(rng.normal(0.0, self.slope_sd, (studies, self.n)))
-        p = probability(np.asarray(weights, float), pse[..., None], slope[..., None], self.lapse, self.link)
-        return pse, slope, rng.binomial(np.broadcast_to(repeats, p.shape), p)
+        w = np.asarray(weights, float)
+        shift = np.zeros((studies, 0))
+        if stimulus is not None:
+            shift = rng.normal(0.0, self.stimulus_sd, (studies, int(np.max(stimulus)) + 1))
+            w = w - shift[:, None, np.asarray(stimulus)]
+        p = probability(w, pse[..., None], slope[..., None], self.lapse, self.link)
+        return pse, slope, shift, rng.binomial(np.broadcast_to(repeats, p.shape), p)
 
 
 def simulate_continuum(stimuli: Mapping[str, StimulusInfo], observers: PsychometricObservers,
                        seed: int = 0) -> tuple[list[Response], dict]:
-    """Every simulated observer's answer to every test stimulus of a continuum, and the truth they were drawn from.
+    """Every simulated observer's answer to every test stimulus of a continuum, and the truth they were drawn from
+    (each stimulus's shift is its trial's; with ``stimulus_sd`` 0 none is drawn).
 
     Raises:
         InputError: the set is not a continuum (no test stimulus has a level's weight).
@@ -165,12 +193,12 @@ def simulate_continuum(stimuli: Mapping[str, StimulusInfo], observers: Psychomet
         raise InputError("the stimulus set is not a continuum (export it with --levels K)")
     rng = np.random.default_rng(seed)
     weights = np.array([stimuli[s].weight for s in test])
-    pse, slope, yes = observers.draw(weights, 1, rng)
-    rt = observers.rt_ms * np.exp(rng.normal(0.0, 0.25, yes.shape[1:]))
-    ids = [f"S{k + 1:02d}" for k in range(observers.n)]
-    responses = [Response(ids[i], s, int(yes[0, i, j]), round(float(rt[i, j]), 1)) for i in range(observers.n)
-                 for j, s in enumerate(test)]
+    trials = sorted({stimuli[s].trial for s in test})
+    index = np.array([trials.index(stimuli[s].trial) for s in test]) if observers.stimulus_sd else None
+    pse, slope, shift, yes = observers.draw_crossed(weights, index, 1, rng)
+    ids, responses = _responses(yes[0], test, observers.rt_ms, rng)
     truth = {"parameters": dataclasses.asdict(observers), "seed": seed, "pse": observers.pse,
-             "slope": observers.slope, "lapse": observers.lapse,
-             "observers": {i: {"pse": float(a), "slope": float(b)} for i, a, b in zip(ids, pse[0], slope[0])}}
+             "slope": observers.slope, "lapse": observers.lapse, "stimulus_sd": observers.stimulus_sd,
+             "observers": {i: {"pse": float(a), "slope": float(b)} for i, a, b in zip(ids, pse[0], slope[0])},
+             "stimuli": {t: float(v) for t, v in zip(trials, shift[0])} if index is not None else {}}
     return responses, truth
