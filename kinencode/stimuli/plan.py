@@ -107,7 +107,7 @@ def plan_continuum(observers: PsychometricObservers, weights: Sequence[float], t
     Raises:
         InputError: a target that is not positive, fewer than 2 draws or weights.
     """
-    from kinencode.stimuli.psychometric import ObserverFits, fit_observers, mixed_model
+    from kinencode.stimuli.psychometric import fit_observers, mixed_model
 
     if not target_ci > 0:
         raise InputError(f"--target-ci must be positive, got {target_ci}")
@@ -125,7 +125,7 @@ def plan_continuum(observers: PsychometricObservers, weights: Sequence[float], t
             got = []
             for d in range(draws):
                 part = slice(d * n_obs, (d + 1) * n_obs)
-                m = mixed_model(ObserverFits(*(getattr(f, x.name)[part] for x in dataclasses.fields(f))))
+                m = mixed_model(f.rows(part))
                 got.append(np.inf if m is None else m["pse_ci"][1] - m["pse_ci"][0])
             widths[r].append(float(np.median(got)))
     needed = {r: next((n for n, x in zip(grid, widths[r]) if x <= target_ci), None) for r in repeats}

@@ -15,7 +15,8 @@ random-effects model over observers (random PSE and slope), fitted in two stages
 (each observer's estimate and its standard error, then the population's mean and spread). statsmodels'
 BinomialBayesMixedGLM (logit, random intercept and slope per observer, random intercept per trial, variational
 Bayes) was tried first: 9 s per study of 20 observers on this machine and its PSE interval covered the truth in
-3 of 10 simulated studies (mean-field VB is known to understate posterior spread), so it is not used.
+3 of 10 simulated studies (mean-field VB is known to understate posterior spread), so it is not used. The trials as
+a second random effect (each trial's shift of the PSE): :mod:`kinencode.stimuli.crossed`.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from scipy import special, stats
 
 from kinencode.errors import InputError
 
-__all__ = ["LAPSE_MAX", "Link", "ObserverFits", "fit_observers", "mixed_model", "probability"]
+__all__ = ["LAPSE_MAX", "Link", "ObserverFits", "fit_observers", "mixed_model", "probability", "random_effects"]
 
 Link = Literal["logit", "probit"]
 LAPSE_MAX = 0.1
@@ -65,6 +66,10 @@ class ObserverFits:
     slope_ci: np.ndarray
     lapse_ci: np.ndarray
     converged: np.ndarray
+
+    def rows(self, part: slice) -> ObserverFits:
+        """The fits of some observers (one study's, of many fitted at once)."""
+        return ObserverFits(*(getattr(self, f.name)[part] for f in dataclasses.fields(self)))
 
 
 def _unpack(theta: np.ndarray, n_obs: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -186,13 +191,24 @@ def _covariances(h: np.ndarray, theta: np.ndarray) -> np.ndarray:
     return cov
 
 
+def random_effects(eff: np.ndarray, se: np.ndarray) -> dict[str, Any]:
+    """The random-effects mean of estimates seen with their standard errors: statsmodels' ``combine_effects``
+    (Paule–Mandel τ², a t interval on k − 1 degrees of freedom): ``mean``, ``se``, ``ci``, ``sd`` (τ), ``df``."""
+    from statsmodels.stats.meta_analysis import combine_effects
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # per-estimate intervals use the normal: only the pooled one matters
+        r = combine_effects(eff, se**2, method_re="iterated", use_t=True)
+        row = r.summary_frame().loc["random effect"]
+    return {"mean": float(row["eff"]), "se": float(row["sd_eff"]), "ci": [float(row["ci_low"]), float(row["ci_upp"])],
+            "sd": float(np.sqrt(r.tau2)), "df": int(r.df_resid)}
+
+
 def mixed_model(fits: ObserverFits) -> dict[str, Any] | None:
     """The population's PSE and slope with random PSE and slope over observers: PSE_o ~ N(μ, τ²) (log β_o alike),
     each observer's estimate seen with its own standard error, fitted by statsmodels' random-effects meta-analysis
-    (``combine_effects``, Paule–Mandel τ², a t interval on k − 1 degrees of freedom). None with fewer than 2
-    observers whose fit has an interval."""
-    from statsmodels.stats.meta_analysis import combine_effects
-
+    (``combine_effects``, Paule–Mandel τ², a t interval on k − 1 degrees of freedom; ``pse_se`` the standard error
+    of ``pse``). None with fewer than 2 observers whose fit has an interval."""
     cov_ok = np.isfinite(fits.pse_se) & (fits.pse_se > 0)
     log_b = np.log(fits.slope)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -202,16 +218,12 @@ def mixed_model(fits: ObserverFits) -> dict[str, Any] | None:
         return None
     out: dict[str, Any] = {"n_observers": int(ok.sum()), "n_left_out": int((~ok).sum())}
     for name, eff, se in (("pse", fits.pse, fits.pse_se), ("log_slope", log_b, log_b_se)):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # per-observer intervals use the normal: only the pooled one matters
-            r = combine_effects(eff[ok], se[ok] ** 2, method_re="iterated", use_t=True)
-            row = r.summary_frame().loc["random effect"]
-        out[name] = float(row["eff"])
-        out[f"{name}_ci"] = [float(row["ci_low"]), float(row["ci_upp"])]
-        out[f"{name}_sd"] = float(np.sqrt(r.tau2))
+        r = random_effects(eff[ok], se[ok])
+        out[name], out[f"{name}_ci"], out[f"{name}_sd"], out[f"{name}_se"] = r["mean"], r["ci"], r["sd"], r["se"]
     out["slope"] = float(np.exp(out.pop("log_slope")))
     out["slope_ci"] = [float(np.exp(v)) for v in out.pop("log_slope_ci")]
     out["slope_sd_log"] = out.pop("log_slope_sd")
+    out["slope_se_log"] = out.pop("log_slope_se")
     out["pse_sd"] = out.pop("pse_sd")
     out["method"] = ("random PSE and log slope over observers: PSE_o ~ N(pse, pse_sd^2), each fitted PSE seen with "
                      "its Wald standard error; statsmodels.stats.meta_analysis.combine_effects (Paule-Mandel tau^2, "
