@@ -27,7 +27,8 @@ each altered version into one folder, built in a temporary folder and renamed in
 Continua (``levels=K``, :mod:`kinencode.stimuli.continuum`): each trial in K graded versions, ``<trial>_original``
 (level 0) then ``<trial>_<method>_L<k>``, from the person's movement to the method's (and past it with ``beyond``);
 each level's weight, ε̂, checks and ends-on-object in the manifest (failing levels marked, not dropped), and
-:mod:`kinencode.stimuli.psychometric` reads the answers (PSE, slope, lapse per observer).
+:mod:`kinencode.stimuli.psychometric` reads the answers (PSE, slope, lapse per observer), and
+:mod:`kinencode.stimuli.crossed` the model over observers and trials (each trial's shift of the PSE).
 
 The automatic choice (no trials named) is :data:`SELECTION_RULE`: only clear stimuli are shown (:class:`Clarity`:
 a control's ε̂ < 0.1, an altered one's ε̂ > 0.9, plausible and still ending on the object, final distance ≤ δ_pos;

@@ -40,13 +40,14 @@ from typing import Any
 import numpy as np
 
 from kinencode.errors import InputError
+from kinencode.stimuli.crossed import crossed_model, trial_shifts
 from kinencode.stimuli.mixed import signal_model, slope_model
 from kinencode.stimuli.psychometric import Link, fit_observers
 from kinencode.stimuli.psychometric import mixed_model as population_model
 from kinencode.stimuli.sdt import crossed_mean, d_prime, logistic_fit, observer_sdt, observer_slopes, rates
 
-__all__ = ["POOLED", "Response", "StimulusInfo", "continuum_answers", "d_prime", "logistic_fit", "method_matrices",
-           "psychometric", "rates", "read_responses", "read_set", "readout"]
+__all__ = ["POOLED", "Response", "StimulusInfo", "continuum_answers", "continuum_cells", "d_prime", "logistic_fit",
+           "method_matrices", "psychometric", "rates", "read_responses", "read_set", "readout"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -341,7 +342,17 @@ def readout(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], *, 
 def continuum_answers(stimuli: dict[str, StimulusInfo], responses: Sequence[Response]) -> dict[
         str, tuple[list[str], np.ndarray, np.ndarray, np.ndarray]]:
     """Per method of a continuum (normal display): (observers, weights (L,), "encodes" answers (O, L), answers
-    (O, L)); the controls (weight 0) belong to every method's continuum. Empty outside a continuum."""
+    (O, L)) of the observers who answered at two levels or more; the controls (weight 0) belong to every method's
+    continuum. Empty outside a continuum."""
+    return {m: (observers, w, yes.sum(1), n.sum(1))
+            for m, (observers, _, w, yes, n) in continuum_cells(stimuli, responses).items()}
+
+
+def continuum_cells(stimuli: dict[str, StimulusInfo], responses: Sequence[Response]) -> dict[
+        str, tuple[list[str], list[str], np.ndarray, np.ndarray, np.ndarray]]:
+    """Per method of a continuum (normal display): (observers, trials, weights (L,), "encodes" answers (O, T, L),
+    answers (O, T, L)), a trial's control (weight 0) in its row of every method; the observers who answered at two
+    levels or more, the trials someone answered. Empty outside a continuum."""
     levelled = {sid: i for sid, i in stimuli.items() if i.phase == "test" and i.display == "normal"
                 and np.isfinite(i.weight)}
     methods = sorted({i.method for i in levelled.values() if i.condition == "altered"})
@@ -351,15 +362,18 @@ def continuum_answers(stimuli: dict[str, StimulusInfo], responses: Sequence[Resp
     for m in methods:
         mine = {sid: i for sid, i in levelled.items() if i.condition == "control" or i.method == m}
         weights = np.array(sorted({i.weight for i in mine.values()}))
-        wi = {w: k for k, w in enumerate(weights)}
-        yes, n = np.zeros((len(observers), len(weights))), np.zeros((len(observers), len(weights)))
+        trials = sorted({i.trial for i in mine.values()})
+        wi, ti = {w: k for k, w in enumerate(weights)}, {t: k for k, t in enumerate(trials)}
+        yes, n = (np.zeros((len(observers), len(trials), len(weights))) for _ in range(2))
         for r in responses:
             if r.stimulus in mine:
-                k = (oi[r.observer], wi[mine[r.stimulus].weight])
+                k = (oi[r.observer], ti[mine[r.stimulus].trial], wi[mine[r.stimulus].weight])
                 yes[k] += r.response
                 n[k] += 1
-        keep = (n > 0).sum(1) >= 2
-        out[m] = ([o for o, k in zip(observers, keep) if k], weights, yes[keep], n[keep])
+        keep = (n.sum(1) > 0).sum(1) >= 2
+        shown = n[keep].sum((0, 2)) > 0
+        out[m] = ([o for o, k in zip(observers, keep) if k], [t for t, k in zip(trials, shown) if k], weights,
+                  yes[keep][:, shown], n[keep][:, shown])
     return out
 
 
@@ -372,23 +386,28 @@ PSYCHOMETRIC_MODEL = ("P(encodes | w) = lapse / 2 + (1 - lapse) F(slope (w - pse
 def psychometric(stimuli: dict[str, StimulusInfo], responses: Sequence[Response], *,
                  link: Link = "logit") -> dict[str, Any] | None:
     """A continuum's psychometric readout: per method, each observer's ``pse``, ``slope``, ``lapse`` with ``_ci``,
-    and ``mixed_model`` (random PSE and slope over observers, :func:`kinencode.stimuli.psychometric.mixed_model`);
-    None outside a continuum."""
-    per = continuum_answers(stimuli, responses)
+    ``mixed_model`` (random PSE and slope over observers, :func:`kinencode.stimuli.psychometric.mixed_model`) and
+    ``crossed_model`` (over observers and trials: each trial's shift of the PSE, the trials' spread, the population
+    PSE's interval counting both, :func:`kinencode.stimuli.crossed.crossed_model`; None with fewer than 2 trials or
+    observers to measure the shifts); None outside a continuum."""
+    per = continuum_cells(stimuli, responses)
     if not per:
         return None
     methods = {}
-    for m, (observers, w, yes, n) in per.items():
+    for m, (observers, trials, w, cells_yes, cells_n) in per.items():
         if len(observers) == 0:
             continue
+        yes, n = cells_yes.sum(1), cells_n.sum(1)
         f = fit_observers(w, yes, n, link=link)
         listed = [{"observer": o, "pse": float(f.pse[k]), "pse_ci": _finite(f.pse_ci[k]),
                    "slope": float(f.slope[k]), "slope_ci": _finite(f.slope_ci[k]), "lapse": float(f.lapse[k]),
                    "lapse_ci": _finite(f.lapse_ci[k]), "n": int(n[k].sum()), "converged": bool(f.converged[k])}
                   for k, o in enumerate(observers)]
+        crossed = crossed_model(f, trial_shifts(w, cells_yes, cells_n), trials)
         methods[m] = {"weights": w.tolist(), "p_encodes": (yes.sum(0) / np.maximum(n.sum(0), 1)).tolist(),
                       "n_answers": n.sum(0).astype(int).tolist(), "per_observer": listed,
-                      "mixed_model": population_model(f), "converged": int(f.converged.sum())}
+                      "mixed_model": population_model(f), "crossed_model": crossed,
+                      "converged": int(f.converged.sum())}
     return {"link": link, "model": PSYCHOMETRIC_MODEL, "methods": methods}
 
 
