@@ -583,6 +583,9 @@ class ContinuumArgs:
     """every observer's lapse rate."""
     link: Literal["logit", "probit"] = "logit"
     """F: the logistic or the normal cdf (the fit uses the same)."""
+    stimulus_pse_sd: float = 0.0
+    """--simulate: the sd of the trials' shifts of the PSE (weight units; each trial's levels shifted alike, for every
+    observer); 0: every trial alike."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -690,7 +693,8 @@ def _psychometric_observers(continuum: ContinuumArgs, n: int):
     from kinencode.stimuli.simulate import PsychometricObservers
 
     return PsychometricObservers(n=n, pse=continuum.pse, pse_sd=continuum.pse_sd, slope=continuum.slope,
-                                 slope_sd=continuum.slope_sd, lapse=continuum.lapse, link=continuum.link)
+                                 slope_sd=continuum.slope_sd, lapse=continuum.lapse, link=continuum.link,
+                                 stimulus_sd=continuum.stimulus_pse_sd)
 
 
 def _simulate_readout(info, is_continuum: bool, sim: SimulateArgs, continuum: ContinuumArgs, seed: int,
@@ -701,7 +705,8 @@ def _simulate_readout(info, is_continuum: bool, sim: SimulateArgs, continuum: Co
     _check_outputs(sim.out, json)
     if is_continuum:
         answers, truth = simulate_continuum(info, _psychometric_observers(continuum, sim.observers), seed=seed)
-        what = f"PSE {continuum.pse:g} (sd {continuum.pse_sd:g}), slope {continuum.slope:g}, lapse {continuum.lapse:g}"
+        what = (f"PSE {continuum.pse:g} (sd {continuum.pse_sd:g}; trials' shifts sd {continuum.stimulus_pse_sd:g}), "
+                f"slope {continuum.slope:g}, lapse {continuum.lapse:g}")
     else:
         params = SimulatedObservers(n=sim.observers, d_prime=sim.d_prime, d_prime_sd=sim.d_prime_sd,
                                     criterion=sim.criterion, criterion_sd=sim.criterion_sd,
@@ -719,6 +724,8 @@ def _plan_readout(info, answers: list, weights: list[float], continuum: Continuu
     """--plan: a continuum's observers and answers per level, or the two-class set's observers."""
     target_ci = sizing.target_ci
     if weights or continuum.levels is not None:
+        if continuum.stimulus_pse_sd:
+            raise InputError("--plan simulates observers only: leave --stimulus-pse-sd at 0")
         from kinencode.stimuli.plan import plan_continuum
 
         observers = _psychometric_observers(continuum, 1)
@@ -783,6 +790,21 @@ def _print_readout(report: dict) -> None:
             print(f"{m} continuum: PSE {mm['pse']:.3f} [{mm['pse_ci'][0]:.3f}, {mm['pse_ci'][1]:.3f}] (weight), "
                   f"slope {mm['slope']:.2f} [{mm['slope_ci'][0]:.2f}, {mm['slope_ci'][1]:.2f}] over "
                   f"{mm['n_observers']} observers")
+        _print_crossed(m, r.get("crossed_model"))
+
+
+def _print_crossed(method: str, cm: dict | None) -> None:
+    """A continuum's model over observers and trials: the PSE's interval counting both, the trials' spread and
+    each trial's shift of the PSE."""
+    if cm is None:
+        return
+    print(f"{method} over observers and trials: PSE {cm['pse']:.3f} [{cm['pse_ci'][0]:.3f}, {cm['pse_ci'][1]:.3f}] "
+          f"(observers only [{cm['pse_ci_observers_only'][0]:.3f}, {cm['pse_ci_observers_only'][1]:.3f}]); sd of "
+          f"the trials' shifts of the PSE {cm['stimulus_sd']:.3f} over {cm['n_stimuli']} trials, of the observers' "
+          f"PSEs {cm['pse_sd']:.3f}")
+    shifts = [f"{t['trial']} {t['shift']:+.3f}" + (f" [{t['shift_ci'][0]:+.3f}, {t['shift_ci'][1]:+.3f}]"
+                                                   if t["shift_ci"] else " [no interval]") for t in cm["stimuli"]]
+    print("  each trial's shift of the PSE (weight, 95 % CI): " + "; ".join(shifts))
 
 
 def collect(stimuli: Path, db: Path = Path("responses.sqlite"), host: str = "127.0.0.1", port: int = 8090,
