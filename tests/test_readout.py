@@ -342,6 +342,91 @@ def test_psychometric_pse_intervals_cover_the_truth_in_0_90_to_0_98_of_200_simul
     assert abs(np.median([m["pse"] for m in models]) - truth.pse) < 0.01
 
 
+def _crossed_studies(stimulus_sd: float, seed: int, studies: int = 200, n_obs: int = 20, n_trials: int = 20):
+    """Simulated studies of a continuum (every level of every trial once per observer), each read by the model over
+    observers and trials: (truth, the trials' true shifts (studies, trials), the models)."""
+    from kinencode.stimuli.crossed import crossed_model, trial_shifts
+    from kinencode.stimuli.psychometric import fit_observers
+    from kinencode.stimuli.simulate import PsychometricObservers
+
+    truth = PsychometricObservers(n=n_obs, pse=0.45, pse_sd=0.1, slope=8.0, slope_sd=0.2, lapse=0.02,
+                                  stimulus_sd=stimulus_sd)
+    trial = np.repeat(np.arange(n_trials), len(LEVELS))
+    _, _, shift, yes = truth.draw_crossed(np.tile(LEVELS, n_trials), trial, 1, np.random.default_rng(seed), studies)
+    yes = yes.reshape(studies, n_obs, n_trials, len(LEVELS))
+    n = np.ones_like(yes)
+    fits = fit_observers(LEVELS, yes.sum(2).reshape(-1, len(LEVELS)), n.sum(2).reshape(-1, len(LEVELS)))
+    names = [f"T{k}" for k in range(n_trials)]
+    return truth, shift, [crossed_model(_fits_part(fits, slice(j * n_obs, (j + 1) * n_obs)),
+                                        trial_shifts(LEVELS, yes[j], n[j]), names) for j in range(studies)]
+
+
+def _covers(interval, value) -> bool:
+    return interval[0] <= value <= interval[1]
+
+
+def test_with_trials_that_shift_the_pse_its_interval_over_observers_and_trials_covers_the_truth():
+    """Issue 36's model over observers and stimuli (kinencode.stimuli.crossed): 200 simulated studies of 20 observers
+    and 20 trials (7 levels, each level of each trial once per observer, lapse 2 %), each trial shifting every
+    observer's PSE alike, the shifts drawn with sd 0.1 (weight units). The population PSE interval counting the
+    trials covers the truth in 0.90-0.98 of the studies, and the observers-only interval (mixed_model, the trials
+    taken as fixed) less often; each trial's shift interval covers its true shift (from the study's mean trial) in
+    0.90-0.98 of the 4,000 cases; the median over the studies of the trials' estimated sd is within 10 % of 0.1.
+    Measured (seeds 12 / 11 / 13): crossed 0.930 / 0.965 / 0.965, observers only 0.865 / 0.885 / 0.845, shifts 0.956
+    / 0.947 / 0.954, median sd 0.0982 / 0.0970 / 0.0969; 13 s of CPU. With 5 trials (seed 12): 0.920, 0.700, 0.957,
+    0.0910."""
+    truth, shift, models = _crossed_studies(0.1, seed=12)
+    assert all(m is not None for m in models)
+    crossed = np.mean([_covers(m["pse_ci"], truth.pse) for m in models])
+    observers_only = np.mean([_covers(m["pse_ci_observers_only"], truth.pse) for m in models])
+    centred = shift - shift.mean(1, keepdims=True)
+    trials = np.mean([_covers(t["shift_ci"], c) for m, row in zip(models, centred) for t, c in zip(m["stimuli"], row)])
+    sd = float(np.median([m["stimulus_sd"] for m in models]))
+    print(f"coverage of the PSE: over observers and trials {crossed:.3f}, observers only {observers_only:.3f}; "
+          f"of the trials' shifts {trials:.3f}; median trials' sd {sd:.4f} (truth 0.1)")
+    assert 0.90 <= crossed <= 0.98
+    assert observers_only < crossed
+    assert 0.90 <= trials <= 0.98
+    assert abs(sd - 0.1) < 0.01
+
+
+def test_with_trials_alike_the_interval_over_observers_and_trials_still_covers_the_truth():
+    """The same with no trial effects (the simulation's default): the interval over observers and trials covers the
+    population's PSE in 0.90-0.98 of 200 studies, and the trials' sd estimated stays near 0 (median below 0.02).
+    Measured (seed 12): 0.955, the observers-only interval 0.955; median sd 0.0086 (5 trials: 0.915, 0.910,
+    0.0102)."""
+    truth, _, models = _crossed_studies(0.0, seed=12)
+    crossed = np.mean([_covers(m["pse_ci"], truth.pse) for m in models])
+    sd = float(np.median([m["stimulus_sd"] for m in models]))
+    print(f"coverage of the PSE with trials alike: {crossed:.3f}; median trials' sd {sd:.4f}")
+    assert 0.90 <= crossed <= 0.98
+    assert sd < 0.02
+
+
+def test_simulated_trial_shifts_are_read_back_from_the_command_line(tmp_path, capsys):
+    """--stimulus-pse-sd shifts each trial's levels alike for every observer; the readout's crossed_model gives each
+    trial's shift near its truth (from the mean trial) and prints the part over observers and trials."""
+    folder = _continuum_set(tmp_path / "set", n_trials=12)
+    sim, truth = tmp_path / "sim.csv", tmp_path / "truth.json"
+    entrypoint(["readout", "--stimuli", str(folder), "--simulate", "--observers", "30", "--stimulus-pse-sd", "0.15",
+                "--out", str(sim), "--json", str(truth), "--seed", "5"])
+    t = json.loads(truth.read_text())
+    assert t["stimulus_sd"] == 0.15 and sorted(t["stimuli"]) == sorted(f"T{i}" for i in range(12))
+    report = tmp_path / "r.json"
+    entrypoint(["readout", "--stimuli", str(folder), "--responses", str(sim), "--json", str(report), "--n-boot", "200"])
+    cm = json.loads(report.read_text())["psychometric"]["methods"]["offline_exact"]["crossed_model"]
+    assert cm["n_stimuli"] == 12 and cm["n_observers"] == 30
+    true = np.array([t["stimuli"][s["trial"]] for s in cm["stimuli"]])
+    got = np.array([s["shift"] for s in cm["stimuli"]])
+    assert np.corrcoef(true, got)[0, 1] > 0.9
+    assert np.max(np.abs(got - (true - true.mean()))) < 0.1
+    assert cm["pse_ci"][1] - cm["pse_ci"][0] > cm["pse_ci_observers_only"][1] - cm["pse_ci_observers_only"][0]
+    assert "offline_exact over observers and trials" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        entrypoint(["readout", "--stimuli", str(folder), "--plan", "--stimulus-pse-sd", "0.1"])
+    assert "--plan simulates observers only" in capsys.readouterr().err
+
+
 def test_the_batched_fit_is_scipys_maximum_likelihood_observer_by_observer():
     """The side-by-side Newton fit finds each observer's maximum: scipy.optimize.minimize (L-BFGS-B, one observer at
     a time) reaches no higher likelihood from the batched fit's own start, nor from the batched fit's answer, where
