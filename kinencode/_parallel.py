@@ -15,8 +15,6 @@ its items in that worker (no pool within a pool).
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import gc
 import multiprocessing
 import os
 import sys
@@ -190,19 +188,6 @@ def _run_isolated(fn: Callable[[T], R], item: T) -> R:
     finally:
         if torch is not None:
             torch.set_num_threads(before)
-        if _in_worker:
-            _give_back_memory()
-
-
-def _give_back_memory() -> None:
-    """A worker between items: collect the item's garbage and hand the freed heap back to the system (glibc's
-    ``malloc_trim``), so that a long-lived worker holds only what its next item needs (the workers' memory adds up
-    with this process's)."""
-    gc.collect()
-    try:
-        ctypes.CDLL("libc.so.6").malloc_trim(0)
-    except (OSError, AttributeError):  # not glibc: the heap stays as the allocator keeps it
-        pass
 
 
 def _name(k: int, item: Any, names: Sequence[str] | None) -> str:
