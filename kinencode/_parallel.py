@@ -20,13 +20,13 @@ import os
 import sys
 import threading
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
 
 from kinencode.errors import InputError
 
-__all__ = ["WORKERS_ENV", "WorkerError", "default_workers", "map_isolated", "shared_workers"]
+__all__ = ["WORKERS_ENV", "WorkerError", "cancel_shared", "default_workers", "map_isolated", "shared_workers"]
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -38,6 +38,7 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "N
 _in_worker = False
 _shared: ProcessPoolExecutor | None = None
 _shared_lock = threading.Lock()
+_shared_futures: set[Any] = set()  # what the shared pool has queued and not finished (guarded by _shared_lock)
 
 
 class WorkerError(RuntimeError):
@@ -84,10 +85,28 @@ def shared_workers(workers: int | None = None) -> Iterator[int]:
         _shared = pool
     try:
         yield n
+    except BaseException:
+        cancel_shared(stop_running=True)  # nothing the workers still do is wanted: stop them now
+        raise
     finally:
         with _shared_lock:
             _shared = None
+            _shared_futures.clear()
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+def cancel_shared(*, stop_running: bool = False) -> None:
+    """Cancel every item queued on :func:`shared_workers`' pool that has not started: each :func:`map_isolated`
+    waiting on one raises :class:`concurrent.futures.CancelledError`. Items already running finish, unless
+    ``stop_running``: then the pool's worker processes are terminated, and a map waiting on a running item raises a
+    :class:`WorkerError` (the pool is of no further use). Without a shared pool, nothing happens."""
+    with _shared_lock:
+        pool, queued = _shared, list(_shared_futures)
+    for future in queued:
+        future.cancel()
+    if stop_running and pool is not None:
+        for process in list((getattr(pool, "_processes", None) or {}).values()):  # CPython's pool keeps them here
+            process.terminate()
 
 
 def map_isolated(fn: Callable[[T], R], items: Iterable[T], *, workers: int | None = None,
@@ -108,7 +127,7 @@ def map_isolated(fn: Callable[[T], R], items: Iterable[T], *, workers: int | Non
             queue its own work behind these on a shared pool.
 
     Raises:
-        WorkerError: the first item (in input order) that raised, named, from the worker's exception; an
+        WorkerError: the first item to fail (on a pool; here, the first in input order), named, from the worker's exception; an
             :class:`~kinencode.errors.InputError` stays one, its message prefixed with the item's name.
     """
     items = list(items)
@@ -138,24 +157,41 @@ def map_isolated(fn: Callable[[T], R], items: Iterable[T], *, workers: int | Non
 def _gather(pool: ProcessPoolExecutor, fn: Callable[[T], R], items: list[T], names: Sequence[str] | None,
             on_result: Callable[[int], None] | None, on_submitted: Callable[[], None] | None, *,
             own_pool: bool) -> list[R]:
-    """Queue every item on ``pool`` and collect the results in input order; on the first failure the items not
-    started yet are cancelled (the whole pool when it is this call's own) and the failure raised, named."""
+    """Queue every item on ``pool`` and collect the results in input order; on the first failure (the first to
+    fail, not to wait for the items before it) the items not started yet are cancelled (the whole pool when it is
+    this call's own) and the failure raised, named."""
     futures = [pool.submit(_run_isolated, fn, item) for item in items]
+    if not own_pool:
+        with _shared_lock:
+            _shared_futures.update(futures)
+        for f in futures:
+            f.add_done_callback(_forget)
     if on_submitted is not None:
         on_submitted()
-    out = []
-    for k, (item, future) in enumerate(zip(items, futures)):
+    position = {f: k for k, f in enumerate(futures)}
+    results: dict[int, Any] = {}
+    reported = 0
+    for future in as_completed(futures):
+        k = position[future]
         try:
-            out.append(future.result())
+            results[k] = future.result()
         except BrokenProcessPool as e:
             _cancel(pool, futures, own_pool)
-            raise WorkerError(f"{_name(k, item, names)}: its worker process died ({e})", index=k, item=item) from e
+            raise WorkerError(f"{_name(k, items[k], names)}: its worker process died ({e})", index=k,
+                              item=items[k]) from e
         except Exception as e:  # noqa: BLE001 - re-raised, named
             _cancel(pool, futures, own_pool)
-            raise _named(e, k, item, names) from e
-        if on_result is not None:
-            on_result(k)
-    return out
+            raise _named(e, k, items[k], names) from e
+        while reported in results:  # progress in input order
+            if on_result is not None:
+                on_result(reported)
+            reported += 1
+    return [results[k] for k in range(len(items))]
+
+
+def _forget(future: Any) -> None:
+    with _shared_lock:
+        _shared_futures.discard(future)
 
 
 def _cancel(pool: ProcessPoolExecutor, futures: list[Any], own_pool: bool) -> None:

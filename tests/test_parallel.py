@@ -112,3 +112,44 @@ def test_a_shared_pool_starts_its_workers_once_and_serves_maps_from_several_thre
     assert [b for _, b in other] == serial[:3] and [b for _, b in after] == serial[:2]
     pids = {pid for results in (first, second, other, after) for pid, _ in results}
     assert len(pids) == 2 and os.getpid() not in pids  # the same two workers throughout
+
+
+def _fail_or_linger(k: int) -> int:
+    """Item 0 fails at once; every other item would run for ten minutes."""
+    import time
+
+    if k == 0:
+        raise ValueError("zero fails")
+    time.sleep(600)
+    return k
+
+
+def test_a_failure_stops_the_shared_pool_s_other_work_instead_of_waiting_for_it():
+    """The train leftover of issue 33: a corrector that fails must not wait for the other correctors and the stages
+    queued behind them. On a shared pool, the first item to fail raises without waiting for the items queued before
+    it, and cancel_shared(stop_running=True) ends every other map on the pool (running or queued) with an error, so
+    nothing runs out its ten minutes: this test ends when the errors arrive."""
+    from kinencode._parallel import cancel_shared
+
+    errors: list[BaseException] = []
+
+    def behind() -> None:
+        try:
+            map_isolated(_fail_or_linger, [1, 2, 3])
+        except BaseException as e:  # noqa: BLE001 - what the test inspects
+            errors.append(e)
+
+    with pytest.raises(RuntimeError, match="the corrector failed"):
+        with shared_workers(2):
+            queued = threading.Event()
+            thread = threading.Thread(target=lambda: (queued.wait(), behind()))
+            thread.start()
+            try:
+                # item 1 is queued first and lingers: item 0's failure must still come through at once
+                map_isolated(_fail_or_linger, [1, 0], on_submitted=queued.set)
+            except WorkerError as e:
+                assert "zero fails" in str(e)
+                cancel_shared(stop_running=True)
+                thread.join()
+                raise RuntimeError("the corrector failed") from e
+    assert len(errors) == 1 and isinstance(errors[0], Exception)

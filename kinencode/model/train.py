@@ -17,7 +17,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 import kinencode
-from kinencode._parallel import shared_workers
+from kinencode._parallel import cancel_shared, shared_workers
 from kinencode._threads import one_blas_thread
 from kinencode.alter import retime
 from kinencode.alter.registry import METHODS
@@ -318,12 +318,15 @@ def _last_stages(bundle: Bundle, study: TrialSet, data: TrialSet, clock: _Clock,
 
     serial = workers == 0  # the path before issue 33: one stage after another
     gate = threading.Event()  # set once the correctors are queued (or, serially, trained)
+    failed = threading.Event()  # set when a corrector failed
     offline = [MENU] + [(e, m) for e in (1, 0) for m in default_methods(bundle, e) if METHODS[m].corrector is None]
     alone = dataclasses.replace(bundle, correctors={"paper": {}, "smooth": {}},
                                 manifest=copy.deepcopy(bundle.manifest))  # what the ranking threads pickle
 
     def after_the_correctors(stage: str, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
         gate.wait()
+        if failed.is_set():  # a corrector failed: its error is what the user gets, nothing else is wanted
+            return None
         start = time.perf_counter()
         out = fn(*args, **kwargs)
         clock.stages[stage] = round(time.perf_counter() - start, 3)
@@ -341,6 +344,10 @@ def _last_stages(bundle: Bundle, study: TrialSet, data: TrialSet, clock: _Clock,
                 _train_correctors(bundle, data, corrector, smooth_corrector, split=split, workers=workers,
                                   ranges=ranges, on_submitted=None if serial else gate.set)
                 clock.stages["correctors"] = round(time.perf_counter() - start, 3)
+        except BaseException:
+            failed.set()
+            cancel_shared(stop_running=True)  # the other correctors, and what the threads queued behind them
+            raise
         finally:
             gate.set()
         if control_metrics is not None and (found := control_metrics.result()) is not None:
