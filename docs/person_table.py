@@ -1,6 +1,10 @@
 """docs/person.md's measured part, from the JSON of ``kinencode evaluate --cv 6 --no-corrector --encoder person``.
 
     python docs/person_table.py cv_e1.json cv_e0.json > /tmp/measured.md
+    python docs/person_table.py cv_e1.json cv_e0.json --people people_e1.json people_e0.json --write
+
+``--people``: the same reports of a study sampled by :data:`PEOPLE_STUDY` (people who differ as the recordings' do),
+given after the embedded study's.
 
 Every figure below the marker of docs/person.md comes from these files; the script replaces that part of the page
 when given ``--write``.
@@ -15,6 +19,8 @@ from pathlib import Path
 from kinencode.model.crossval import cv_table, with_interval
 
 MARKER = "<!-- measured: docs/person_table.py writes everything below -->"
+PEOPLE_STUDY = "kinencode synth --coupling 0.8 --match-groups --seed 0 --out people.csv.gz"
+"""The command that writes the study of the ``--people`` reports (docs/synth.md §4.8: an unselected seed)."""
 NEW = "person_shift"
 AGAINST = ("offline_retimed", "reference_retimed")
 
@@ -53,25 +59,38 @@ def _targets(r: dict) -> list[str]:
     return out
 
 
-def measured(paths: list[Path]) -> str:
-    """The measured part of docs/person.md for the reports at ``paths`` (one per e_des)."""
-    out = [MARKER, ""]
+def measured(paths: list[Path], people: list[Path] = ()) -> str:
+    """The measured part of docs/person.md for the reports at ``paths`` (one per e_des) and, under a heading of its
+    own, those of the ``people`` study."""
+    out = [MARKER, ""] + _reports(paths, "", "###")
+    if people:
+        out += ["## On a study whose people differ as the recordings' do", "",
+                f"The study is `{PEOPLE_STUDY}` (docs/synth.md §4.8: its people transfer to one another as the "
+                "recordings' do), and each report is `kinencode evaluate --data people.csv.gz` with the options "
+                "shown.", ""]
+        out += _reports(people, "--data people.csv.gz ", "###")
+    return "\n".join(out)
+
+
+def _reports(paths: list[Path], data: str, level: str) -> list[str]:
+    out: list[str] = []
     for path in paths:
         r = json.loads(path.read_text())
         ds, cv = r["dataset"], r["cv"]
-        out += [f"### e_des = {ds['e_des']}", "",
-                f"*`kinencode evaluate --cv {cv['k']} --no-corrector --encoder person --e-des {ds['e_des']}`: "
+        out += [f"{level} e_des = {ds['e_des']}", "",
+                f"*`kinencode evaluate {data}--cv {cv['k']} --no-corrector --encoder person --e-des {ds['e_des']}`: "
                 f"{cv['k']} folds, each of the {ds['n_participants']} participants tested once, n = "
                 f"{ds['n_evaluated']} trials; {cv['seconds']:.0f} s; intervals 95 %, bootstrap over participants.*",
                 ""]
         out += _classifier(r) + [""] + cv_table(r, mean_c="mean c (g for person_shift)") + [""] + _targets(r) + [""]
-    return "\n".join(out)
+    return out
 
 
 def main(argv: list[str]) -> None:
     write = "--write" in argv
-    paths = [Path(a) for a in argv if a != "--write"]
-    text = measured(paths)
+    args = [a for a in argv if a != "--write"]
+    split = args.index("--people") if "--people" in args else len(args)
+    text = measured([Path(a) for a in args[:split]], [Path(a) for a in args[split + 1:]])
     if not write:
         print(text)
         return

@@ -37,13 +37,17 @@ from test_synth_model import FRECHET_BOUND, POWER_ACCURACY, ROUND_TRIP_ACCURACY 
 from kinencode.io.tidy_csv import read_csv, write_csv  # noqa: E402
 from kinencode.synth import embedded  # noqa: E402
 from kinencode.synth import model as study_model  # noqa: E402
+from kinencode.synth import people as study_people  # noqa: E402
 from kinencode.synth.generator import RECORDED_SMOOTHNESS, RECORDED_STATISTICS, make_study, study_statistics  # noqa: E402
 from kinencode_assets import DEFAULT_MODEL, DEFAULT_STUDY  # noqa: E402
 
-SECTIONS = ("round_trip", "frechet", "cli", "separability", "coupling", "seeds", "noise")
+SECTIONS = ("round_trip", "frechet", "cli", "separability", "coupling", "seeds", "noise", "people")
 COUPLINGS = (0.5, 0.7, 0.8, 0.9, 0.95, 1.0)
 CLI_TRIALS = 650
 CLI_REPEATS = 3
+PEOPLE_ROWS = ((0.5, False), (0.6, False), (0.7, False), (0.9, False), (0.6, True), (0.7, True), (0.8, True),
+               (0.9, True))  # (ρ, match_groups)
+PEOPLE_SEEDS = range(10)  # unselected draws
 FLOOR_SEEDS = range(embedded.EMBEDDED_SEED + 1, embedded.EMBEDDED_SEED + 6)  # fresh, unselected samples
 
 
@@ -256,6 +260,58 @@ def noise(shared: study_model.StudyModel) -> list[str]:
     return out
 
 
+def people(shared: study_model.StudyModel, study) -> list[str]:
+    """How the people differ (kinencode/synth/people.py) against ρ, on unselected draws, beside the recordings'."""
+    rec = study_people.RECORDED
+    head = ["| study | draws | transfer to a new person (raw) | centred per person | within a person | distance from "
+            "own neutral | draws meeting §5 / §5b |", "|---|---|---|---|---|---|---|",
+            f"| the original recordings (issue 34) | 11 people | {rec['raw']:.2f} | {rec['centred']:.2f} | "
+            f"{rec['within']:.2f} | — | — |"]
+    embedded_figures = study_people.people_figures(study).mean()
+    head.append(f"| the embedded study (seed {embedded.EMBEDDED_SEED}, ρ {shared.coupling:g}, selected) | 1 | "
+                + " | ".join(f"{embedded_figures[name]:.3f}" for name in study_people.MEASURES) + " | 1 of 1 |")
+    missed: dict[str, list[int]] = {}  # at the recordings' coupling: which seeds miss each check
+    for rho, match_groups in PEOPLE_ROWS:
+        figures, passing = [], 0
+        for seed in PEOPLE_SEEDS:
+            _log(f"people: ρ {rho}, groups matched {match_groups}, seed {seed}")
+            draw = study_model.sample(dataclasses.replace(shared, coupling=rho), seed=seed, match_groups=match_groups)
+            figures.append(study_people.people_figures(draw).mean())
+            off = embedded.deviations(draw)
+            passing += not off
+            if (rho, match_groups) == (study_people.RECORDINGS_COUPLING, True):
+                for line in off:
+                    missed.setdefault(_check_name(line), []).append(seed)
+        cells = []
+        for name in study_people.MEASURES:
+            values = [f[name] for f in figures]
+            cells.append(f"{np.mean(values):.3f} ({min(values):.2f}–{max(values):.2f})")
+        what = f"ρ {rho:g}" + (", each group's people matched (`match_groups`)" if match_groups else "")
+        if (rho, match_groups) == (study_people.RECORDINGS_COUPLING, True):
+            what = f"**{what}**"
+        head.append(f"| {what} | seeds {PEOPLE_SEEDS[0]}–{PEOPLE_SEEDS[-1]} | {' | '.join(cells)} | "
+                    f"{passing} of {len(PEOPLE_SEEDS)} |")
+    checks = ["", f"The checks of `embedded.deviations` that the draws at ρ {study_people.RECORDINGS_COUPLING:g} with "
+              f"each group's people matched miss, over seeds {PEOPLE_SEEDS[0]}–{PEOPLE_SEEDS[-1]}:", "",
+              "| check | seeds that miss it |", "|---|---|"]
+    checks += [f"| {name} | {len(seeds_)}: {', '.join(map(str, seeds_))} |"
+               for name, seeds_ in sorted(missed.items(), key=lambda kv: (-len(kv[1]), kv[0]))]
+    return ["Baseline against CS+, logistic regression on each reach's 20-point velocity, speed, |acceleration| and "
+            "|jerk| profiles, duration, peak speed and path length (`kinencode.synth.people`): the mean over people "
+            "of the balanced accuracy, for the model's draws the mean over seeds (lowest–highest seed). Distance from "
+            "own neutral: leave one person out on one feature, how far a reach lies from the person's other baseline "
+            "reaches.", ""] + head + checks
+
+
+def _check_name(deviation: str) -> str:
+    """The check a line of ``embedded.deviations`` reports, without its figures ("baseline net_x sd", ...)."""
+    for prefix in ("profile mean", "profile sd", "normalised jerk p50", "normalised jerk p99", "acceleration_jump",
+                   "velocity_jump"):
+        if deviation.startswith(prefix):
+            return prefix
+    return " ".join(deviation.split()[:3])
+
+
 def main(only: list[str]) -> None:
     shared = study_model.load(DEFAULT_MODEL)
     study = read_csv(DEFAULT_STUDY)
@@ -263,10 +319,11 @@ def main(only: list[str]) -> None:
               "frechet": "Fréchet distance to the shared model", "cli": "`synth --fit` then `synth --model`",
               "separability": "The three separabilities of docs/method.md §5",
               "coupling": "The coupling ρ against the separabilities",
-              "seeds": "The seeds tried for the embedded study", "noise": "The recording noise's scale"}
+              "seeds": "The seeds tried for the embedded study", "noise": "The recording noise's scale",
+              "people": "How the people differ: the class difference from some people, tried on a new one"}
     runs = {"round_trip": lambda: round_trip(shared), "frechet": lambda: frechet(shared, study), "cli": cli,
             "separability": lambda: separability(study), "coupling": lambda: coupling(shared),
-            "seeds": lambda: seeds(shared), "noise": lambda: noise(shared)}
+            "seeds": lambda: seeds(shared), "noise": lambda: noise(shared), "people": lambda: people(shared, study)}
     print("<!-- PYTHONPATH=. python "
           f"docs/synth_figures.py{' --only ' + ' '.join(only) if only != list(SECTIONS) else ''} -->")
     for name in only:

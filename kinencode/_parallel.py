@@ -127,8 +127,8 @@ def map_isolated(fn: Callable[[T], R], items: Iterable[T], *, workers: int | Non
             queue its own work behind these on a shared pool.
 
     Raises:
-        WorkerError: the first item to fail (on a pool; here, the first in input order), named, from the worker's exception; an
-            :class:`~kinencode.errors.InputError` stays one, its message prefixed with the item's name.
+        WorkerError: the first item to fail (on a pool; here, the first in input order), named, from the worker's
+            exception; an :class:`~kinencode.errors.InputError` stays one, its message prefixed with the item's name.
     """
     items = list(items)
     if names is not None and len(names) != len(items):

@@ -114,9 +114,10 @@ def test_a_fold_of_the_stored_cross_validation_recomputes_to_its_figures(embedde
             assert {r: got[r] for r in RATES} == pytest.approx({r: m["per_fold"][k][r] for r in RATES}), (e_des, name)
 
 
-def test_the_person_page_is_its_scripts_output_of_the_stored_reports():
+def test_the_person_page_is_its_scripts_output_of_the_stored_reports(tmp_path):
     """docs/person.md's measured part is what docs/person_table.py makes of the stored cross-validated reports of
-    `kinencode evaluate --cv 6 --no-corrector --encoder person` (both e_des), each participant tested once."""
+    `kinencode evaluate --cv 6 --no-corrector --encoder person` (both e_des), each participant tested once, on the
+    embedded study and on the study of docs/person_table.py's PEOPLE_STUDY command (whose fingerprint they record)."""
     import importlib.util
     import json
 
@@ -124,13 +125,22 @@ def test_the_person_page_is_its_scripts_output_of_the_stored_reports():
     table = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(table)
     paths = [CV_JSON / f"person_e{e}.json" for e in (1, 0)]
+    people = [CV_JSON / f"person_people_e{e}.json" for e in (1, 0)]
     page = (ROOT / "docs" / "person.md").read_text()
-    assert page.split(table.MARKER)[1].strip() == table.measured(paths).split(table.MARKER)[1].strip()
-    for path in paths:
+    assert page.split(table.MARKER)[1].strip() == table.measured(paths, people).split(table.MARKER)[1].strip()
+    for path in paths + people:
         report = json.loads(path.read_text())
         assert report["classifier"]["encoder"] == "person" and "classifier_population" in report
         tested = sorted(p for fold in report["cv"]["folds"] for p in fold)
         assert tested == sorted(set(tested)) and len(tested) == report["dataset"]["n_participants"]
+    # the people study's reports are of the study its command writes
+    from kinencode.cli.main import entrypoint
+    from kinencode.io.tidy_csv import read_csv
+
+    out = tmp_path / "people.csv.gz"
+    command = table.PEOPLE_STUDY.split()
+    entrypoint(command[1:command.index("--out") + 1] + [str(out)])
+    assert {json.loads(p.read_text())["dataset"]["study"] for p in people} == {read_csv(out).fingerprint()}
 
 
 def test_the_training_speed_page_quotes_the_stored_benchmark_record():

@@ -75,7 +75,8 @@ def _write_json(path: Path | None, payload) -> None:
 
 
 def synth(out: Path = Path("study.csv"), fit: Path | None = None, model: Path | None = None, seed: int | None = None,
-          n_participants: int | None = None, n_trials: int | None = None) -> None:
+          n_participants: int | None = None, n_trials: int | None = None, coupling: float | None = None,
+          match_groups: bool = False) -> None:
     """Sample a study from a study model (default: the embedded model of the recordings), or fit one with --fit.
 
     Args:
@@ -86,13 +87,18 @@ def synth(out: Path = Path("study.csv"), fit: Path | None = None, model: Path | 
             embedded model and its 11 participants gives the embedded study).
         n_participants: participants to sample (default: the model's; the trials per group scale with them).
         n_trials: exactly this many trials instead (as many participants as it takes, the last one cut short).
+        coupling: sample with this coupling ρ in [0, 1] instead of the model's: how much of a participant's own way
+            of reaching carries over from the baseline to the conditioning blocks (docs/synth.md §6: 0.6 makes the
+            people differ as the recordings' do).
+        match_groups: moment-match each group's participant effects as a whole (docs/synth.md §6).
     """
     from kinencode.synth import model as study_model
 
     if fit is not None:
-        if model is not None or n_participants is not None or n_trials is not None or seed is not None:
-            raise InputError("--fit writes a model: --model, --n-participants, --n-trials and --seed sample one, "
-                             "not with --fit")
+        if (model is not None or n_participants is not None or n_trials is not None or seed is not None
+                or coupling is not None or match_groups):
+            raise InputError("--fit writes a model: --model, --n-participants, --n-trials, --seed, --coupling and "
+                             "--match-groups sample one, not with --fit")
         if out.suffix != ".npz":
             raise InputError(f"{out}: --fit writes a study model, give --out a .npz name")
         _check_outputs(out)
@@ -107,16 +113,20 @@ def synth(out: Path = Path("study.csv"), fit: Path | None = None, model: Path | 
 
     io.check_writable(out)
     source = study_model.load(model if model is not None else DEFAULT_MODEL)
+    if coupling is not None:
+        if not 0.0 <= coupling <= 1.0:
+            raise InputError(f"--coupling must lie in [0, 1], got {coupling}")
+        source = dataclasses.replace(source, coupling=float(coupling))
     seed = EMBEDDED_SEED if seed is None else seed
     if n_trials is not None:
         if n_trials < 1:
             raise InputError(f"--n-trials must be at least 1, got {n_trials}")
         total = sum(g.n_trials for g in source.groups.values())
         people = max(1, -(-n_trials * source.n_participants // total))
-        study = study_model.sample(source, people, seed=seed)
+        study = study_model.sample(source, people, seed=seed, match_groups=match_groups)
         study = study.subset(list(range(min(n_trials, len(study)))), name=f"sampled study of {n_trials} trials")
     else:
-        study = study_model.sample(source, n_participants, seed=seed)
+        study = study_model.sample(source, n_participants, seed=seed, match_groups=match_groups)
     io.write(study, out)
     lab = study.labels
     print(f"wrote {len(study)} trials ({int((lab == 1).sum())} encode, {int((lab == 0).sum())} do not, "

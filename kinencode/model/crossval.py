@@ -319,6 +319,7 @@ def pooled_report(study: TrialSet, results: Sequence[FoldResult], config: CVConf
     names = list(results[0].scored[e_des])
     report: dict[str, Any] = {"dataset": {"n_participants": len(set(study.participants.tolist())), "e_des": e_des,
                                           "split": "cross-validation", "protocol": "participant",
+                                          "study": study.fingerprint(),
                                           "n_evaluated": int(sum(len(r.unaltered[e_des]) for r in results))},
                               "classifier": _classifier([r.classifier for r in results]), "methods": {},
                               "baseline": {}}

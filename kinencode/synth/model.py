@@ -266,7 +266,7 @@ def _forward_displacement(x: np.ndarray, n_points: int, dt: float) -> np.ndarray
 
 
 def participant_effects(model: StudyModel, n_participants: int, rng: np.random.Generator, *,
-                        matched: bool = True) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+                        matched: bool = True, match_groups: bool = False) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Per group: Δ (n_participants, D) and the endpoint offsets (n_participants, 3) [m].
 
     Δ_pg = ρ·Σ̄^½·u_p + √(1−ρ²)·Σ_g^½·u_pb with Σ̄ the groups' mean Σ_g and b the block of g (baseline, or the
@@ -276,6 +276,11 @@ def participant_effects(model: StudyModel, n_participants: int, rng: np.random.G
     the model's mean and its participants' covariance in its leading directions, not by chance more or less.
     ``matched=False`` draws them independently (plain normals), as new people would come: a participant-split
     comparison needs that, since matched draws put a held-out fold's people opposite the others (docs/synth.md §4.1).
+
+    ``match_groups`` (with ``matched``) then matches each group's effects as drawn, the sum of the shared and the
+    block's part: their sample covariance becomes Σ_g along its n − 1 leading directions, and the endpoint offsets'
+    sds the group's (:func:`_match_to`). Matching the two parts alone leaves their sample cross-covariance, so a
+    group's people still scatter from the model by chance; this takes that out too (docs/synth.md §6).
     """
     normal = _matched_normal if matched else (lambda n, root, rng: rng.standard_normal((n, len(root))))
     present = [name for name in GROUPS if name in model.groups]
@@ -294,8 +299,31 @@ def participant_effects(model: StudyModel, n_participants: int, rng: np.random.G
         own, own_end = blocks[block]
         if g is not None:
             end_sd = g.endpoint.between_sd if g.endpoint is not None else np.zeros(3)
-            out[name] = (rho * shared @ pooled + rest * own @ root, (rho * shared_end + rest * own_end) * end_sd)
+            shape, ends = rho * shared @ pooled + rest * own @ root, (rho * shared_end + rest * own_end) * end_sd
+            if matched and match_groups:
+                shape, ends = _match_to(shape, _between_x(g)), _match_to(ends, np.diag(end_sd**2))
+            out[name] = (shape, ends)
     return out
+
+
+def _match_to(effects: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """``effects`` (n, d) centred, and moved as little as possible (a symmetric, Löwdin, orthonormalisation) so that
+    their sample covariance is ``cov`` along its n − 1 leading eigenvectors; the other directions are kept."""
+    n = len(effects)
+    centred = effects - effects.mean(axis=0)
+    vals, vecs = np.linalg.eigh((cov + cov.T) / 2.0)
+    order = np.argsort(vals)[::-1]
+    vals, vecs = vals[order], vecs[:, order]
+    r = min(n - 1, int(np.sum(vals > 1e-12 * max(vals[0], 1e-300))))
+    if r < 1:
+        return centred
+    a = centred @ vecs
+    lead = a[:, :r] / np.sqrt(vals[:r])
+    gram_vals, gram_vecs = np.linalg.eigh(lead.T @ lead / (n - 1))
+    if gram_vals.min() <= 1e-12:  # the draws do not span the leading directions (never for normal draws)
+        return centred
+    a[:, :r] = lead @ (gram_vecs / np.sqrt(gram_vals)) @ gram_vecs.T * np.sqrt(vals[:r])
+    return a @ vecs.T
 
 
 def _matched_normal(n: int, root: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -342,22 +370,23 @@ def _profile_to_samples(x: np.ndarray, n_points: int, n_samples: int) -> np.ndar
 
 def sample(model: StudyModel, n_participants: int | None = None,
            trials_per_group: int | Mapping[str, int] | None = None,
-           seed: int = 0, *, noise_gain: float = NOISE_GAIN, matched: bool = True) -> TrialSet:
+           seed: int = 0, *, noise_gain: float = NOISE_GAIN, matched: bool = True,
+           match_groups: bool = False) -> TrialSet:
     """A study drawn from ``model``: the design of :mod:`kinencode.synth.design`, velocities [m/s], positions [m].
 
     ``trials_per_group``: trials kept per group in total (a mapping by group name, or one count for each; default:
     the model's counts, scaled to ``n_participants``). Each trial's profile is interpolated to its duration
     (round(exp(log duration) / dt) samples), gets the recording's noise (:func:`recording_noise` times
     ``noise_gain``) and is integrated from :data:`kinencode.lab.START_POSITION`. The same seed gives the same study.
-    ``matched``: participants moment-matched over the study (the default) or drawn independently
-    (:func:`participant_effects`).
+    ``matched``: participants moment-matched over the study (the default) or drawn independently; ``match_groups``:
+    each group's effects matched as a whole (:func:`participant_effects`).
     """
     with one_blas_thread:
-        return _sample(model, n_participants, trials_per_group, seed, noise_gain, matched)
+        return _sample(model, n_participants, trials_per_group, seed, noise_gain, matched, match_groups)
 
 
 def _sample(model: StudyModel, n_participants: int | None, trials_per_group: int | Mapping[str, int] | None,
-            seed: int, noise_gain: float, matched: bool = True) -> TrialSet:
+            seed: int, noise_gain: float, matched: bool = True, match_groups: bool = False) -> TrialSet:
     people = model.n_participants if n_participants is None else int(n_participants)
     if people < 1:
         raise InputError(f"a study needs at least one participant, got {people}")
@@ -374,7 +403,7 @@ def _sample(model: StudyModel, n_participants: int | None, trials_per_group: int
         if not 0 <= c <= capacity:
             raise InputError(f"{c} {g} trials: the design gives {capacity} for {people} participant(s)")
     rng = np.random.default_rng(seed)
-    effects = participant_effects(model, people, rng, matched=matched)
+    effects = participant_effects(model, people, rng, matched=matched, match_groups=match_groups)
     rows = [(i, meta) for i in range(people) for meta in design.schedule(design.feared_colour(i), rng)]
     classes = np.array([design.class_of_metadata(meta) for _, meta in rows])
     keep = design.keep_counts(classes, {_CLASS_OF_GROUP[g]: counts.get(g, 0) for g in GROUPS}, rng)
