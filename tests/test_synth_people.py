@@ -40,8 +40,8 @@ def test_at_the_recordings_coupling_the_model_s_people_differ_as_the_recordings_
     """Unselected draws (seeds 0–4) with ρ = RECORDINGS_COUPLING and each group's people matched transfer within
     0.05 of the recordings' 0.62, centred within 0.05 of their 0.67, and keep the within-person separability near
     their 0.98, and how far a reach lies from the person's ordinary ones reads a new person better than the other
-    people's direction of fear does. In the same run the embedded coupling (0.9, the draws as the embedded study's) does not: its people
-    are too alike, which is what the issue found."""
+    people's direction of fear does. In the same run the embedded coupling (0.9, the draws as the embedded study's)
+    does not transfer as the recordings do: its people are too alike, which is what the issue found."""
     def mean_over_seeds(model, match_groups):
         per_seed = [people_figures(study_model.sample(model, seed=s, match_groups=match_groups)).mean()
                     for s in range(5)]
