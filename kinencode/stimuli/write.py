@@ -512,15 +512,17 @@ def _continuum_record(ex: _Export, beyond: bool) -> dict[str, Any]:
     the figures and the realism judge's reading (:mod:`kinencode.model.judge`, against recorded movements that
     encode e_des of other participants, as ``kinencode evaluate`` judges)."""
     from kinencode.model.evaluate import judged_pools
-    from kinencode.model.judge import REPEATS, discriminability
+    from kinencode.model.judge import REPEATS, features, separability
 
     recorded, _ = judged_pools(ex.bundle, ex.study, TrialSet(list(ex.trials), name="chosen"), ex.same, ex.e_des)
+    recorded_x = features(recorded, ex.study.dt)  # the same recorded side for every level: its features once
     per_level = []
     for version, (method, level) in ex.continuum.items():
         rows = [ex.rows[(t.id, version)] if level.level else None for t in ex.trials]
         moves = ([_cut(ex.alts[(t.id, version)].velocity) for t in ex.trials] if level.level
                  else [t.velocity for t in ex.trials])
-        judge = (discriminability(moves, recorded, dt=ex.study.dt, repeats=_JUDGE_REPEATS)
+        # model.judge.discriminability, its recorded features computed once
+        judge = (separability(features(moves, ex.study.dt), recorded_x, repeats=_JUDGE_REPEATS)
                  if min(len(moves), len(recorded)) >= 2 else None)
         entry = {"version": version, "method": method, "level": level.level, "weight": level.weight,
                  "judge_discriminability": judge, "n_trials": len(moves), "n_recorded_for_judge": len(recorded)}
