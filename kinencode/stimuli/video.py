@@ -16,6 +16,7 @@ even dimensions: the form experiment software (PsychoPy, jsPsych in a browser) p
 from __future__ import annotations
 
 import dataclasses
+import functools
 import shutil
 import subprocess
 from collections.abc import Iterable, Iterator
@@ -173,8 +174,10 @@ SCENE_CUBES = 0.5
 """Fraction of each cube's own colour it is drawn at (its visible faces' edges at 1.4 times this, capped at 1)."""
 
 
+@functools.lru_cache(maxsize=16)
 def _scene(camera: Camera, table: float = SCENE_TABLE, cubes: float = SCENE_CUBES) -> np.ndarray:
-    """The static background: the table top (with its edge) and both cubes (with their edges), faint on black.
+    """The static background: the table top (with its edge) and both cubes (with their edges), faint on black;
+    drawn once per camera and kept (read-only: every frame copies it), as every stimulus of a set shares it.
 
     Faint but clearly visible: the table's fill is 16 % grey and its outline 32 %, a cube is drawn at half of its
     colour and its edges at 70 %, while the wrist dot stays pure white, so it is by far the brightest thing in view.
@@ -193,6 +196,7 @@ def _scene(camera: Camera, table: float = SCENE_TABLE, cubes: float = SCENE_CUBE
         cpx = camera.project(centre + unit * lab.CUBE_SIZE)[0]
         canvas.polygon(cpx, tuple(cubes * rgb))
         canvas.lines(cpx[edges[:, 0]], cpx[edges[:, 1]], 1.5, tuple(np.minimum(1.4 * cubes * rgb, 1.0)))
+    canvas.img.setflags(write=False)
     return canvas.img
 
 
@@ -200,9 +204,9 @@ def point_light_frames(positions: np.ndarray, dt: float, *, fps: float, camera: 
                        radius_px: float = 6.0) -> Iterator[np.ndarray]:
     """Frames (H, W, 3) uint8 of a white dot following lab-frame wrist positions (T, 3) [m] sampled every dt [s]."""
     background = _scene(camera) if scene else None
-    for p in _resample(np.asarray(positions, np.float64), dt, fps):
+    for px in camera.project(_resample(np.asarray(positions, np.float64), dt, fps))[0]:
         canvas = _Canvas(camera, background)
-        canvas.discs(camera.project(p[None])[0], radius_px, (1.0, 1.0, 1.0))
+        canvas.discs(px[None], radius_px, (1.0, 1.0, 1.0))
         yield canvas.img
 
 
@@ -218,9 +222,9 @@ def arm_frames(robot: Robot, q: np.ndarray, dt: float, *, fps: float, camera: Ca
     if scramble is not None:
         lo, hi = pts[0].min(0), pts[0].max(0)
         pts = pts + (np.random.default_rng(scramble).uniform(lo, hi, pts[0].shape) - pts[0])
-    for p in pts:
+    for px in camera.project(pts)[0]:
         canvas = _Canvas(camera, background)
-        canvas.discs(camera.project(p)[0], radius_px, (1.0, 1.0, 1.0))
+        canvas.discs(px, radius_px, (1.0, 1.0, 1.0))
         yield canvas.img
 
 
@@ -330,7 +334,7 @@ def write_mp4(frames: Iterable[np.ndarray], path: str | Path, *, fps: float, crf
             for frame in _chain(first, it):
                 if frame.shape != first.shape:
                     raise InputError(f"{path}: frame {n} has shape {frame.shape}, the first {first.shape}")
-                proc.stdin.write(np.ascontiguousarray(frame, np.uint8).tobytes())
+                proc.stdin.write(np.ascontiguousarray(frame, np.uint8).data)  # the frame's buffer, not a copy
                 n += 1
             proc.stdin.close()
         except BaseException:
