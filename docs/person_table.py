@@ -4,7 +4,9 @@
     python docs/person_table.py cv_e1.json cv_e0.json --people people_e1.json people_e0.json --write
 
 ``--people``: the same reports of a study sampled by :data:`PEOPLE_STUDY` (people who differ as the recordings' do),
-given after the embedded study's.
+given after the embedded study's. Beside a report ``X_e1.json`` or ``X_e0.json``, a report ``X_no_flips_e1.json`` of
+the same command run before the person encoder trained on sign-flipped copies (:data:`NO_FLIPS`) adds its person
+encoder's figures as a row of their own.
 
 Every figure below the marker of docs/person.md comes from these files; the script replaces that part of the page
 when given ``--write``.
@@ -13,23 +15,29 @@ when given ``--write``.
 from __future__ import annotations
 
 import json
+import re
 import sys
 from pathlib import Path
 
 from kinencode.model.crossval import cv_table, with_interval
 
 MARKER = "<!-- measured: docs/person_table.py writes everything below -->"
+NO_FLIPS = "commit d140f08"
+"""Where the ``_no_flips`` reports come from: the same commands at the last commit before the sign-flipped copies."""
 PEOPLE_STUDY = "kinencode synth --coupling 0.8 --match-groups --seed 0 --out people.csv.gz"
 """The command that writes the study of the ``--people`` reports (docs/synth.md §4.8: an unselected seed)."""
 NEW = "person_shift"
 AGAINST = ("offline_retimed", "reference_retimed")
 
 
-def _classifier(r: dict) -> list[str]:
+def _classifier(r: dict, before: dict | None) -> list[str]:
     c, p = r["classifier"], r["classifier_population"]
     out = ["| encoder | balanced accuracy (95 % interval over participants) | encoding | not encoding |",
            "|---|---|---|---|"]
-    for name, x in (("person (all their other neutral reaches)", c), ("population ε̂, same folds", p)):
+    rows = [("person (all their other neutral reaches)", c)]
+    if before is not None:
+        rows.append((f"person without the sign-flipped copies ({NO_FLIPS})", before["classifier"]))
+    for name, x in rows + [("population ε̂, same folds", p)]:
         out.append(f"| {name} | {with_interval(x, 'balanced_accuracy')} | {x['accuracy_encoding']:.3f} | "
                    f"{x['accuracy_not_encoding']:.3f} |")
     out += ["", "Balanced accuracy of the person encoder against the number k of the new person's neutral reaches it "
@@ -76,13 +84,16 @@ def _reports(paths: list[Path], data: str, level: str) -> list[str]:
     out: list[str] = []
     for path in paths:
         r = json.loads(path.read_text())
+        earlier = path.with_name(re.sub(r"_e[01]\.json$", "_no_flips_e1.json", path.name))
+        before = json.loads(earlier.read_text()) if earlier.exists() else None
         ds, cv = r["dataset"], r["cv"]
         out += [f"{level} e_des = {ds['e_des']}", "",
                 f"*`kinencode evaluate {data}--cv {cv['k']} --no-corrector --encoder person --e-des {ds['e_des']}`: "
                 f"{cv['k']} folds, each of the {ds['n_participants']} participants tested once, n = "
                 f"{ds['n_evaluated']} trials; {cv['seconds']:.0f} s; intervals 95 %, bootstrap over participants.*",
                 ""]
-        out += _classifier(r) + [""] + cv_table(r, mean_c="mean c (g for person_shift)") + [""] + _targets(r) + [""]
+        out += _classifier(r, before) + [""] + cv_table(r, mean_c="mean c (g for person_shift)") + [""]
+        out += _targets(r) + [""]
     return out
 
 

@@ -159,3 +159,30 @@ def test_person_shift_reaches_alter_on_the_command_line(tmp_path):
     assert a.metadata["method"] == "person_shift" and a.metadata["source_trial"] == trial.id
     end = trial.position[0] + trial.velocity.sum(axis=0) * trial.dt
     np.testing.assert_allclose(a.position[0] + a.velocity.sum(axis=0) * a.dt, end, atol=1e-5)
+
+
+def test_the_sign_flipped_copies_flip_each_person_s_features_one_way_per_copy():
+    """The person encoder's training copies (kinencode.model.encoder._sign_flipped): the originals first, then each
+    copy with every feature's sign flipped at random, the same flips for all of one person's trials and others for
+    another person's; the labels follow; the same seed gives the same copies; no copy, the trials unchanged."""
+    from kinencode.model.encoder import _sign_flipped
+
+    rng = np.random.default_rng(0)
+    x, y = rng.standard_normal((12, 60)), rng.integers(0, 2, 12).astype(float)
+    who = np.array(["P1"] * 5 + ["P2"] * 7)
+    big, labels = _sign_flipped(x, y, who, 3, seed=7)
+    assert big.shape == (48, 60) and np.array_equal(labels, np.tile(y, 4))
+    np.testing.assert_array_equal(big[:12], x)
+    signs = []
+    for copy in range(1, 4):
+        ratio = big[12 * copy: 12 * (copy + 1)] / x
+        assert np.all(np.isin(ratio, [-1.0, 1.0]))
+        for person in ("P1", "P2"):
+            mine = ratio[who == person]
+            assert np.all(mine == mine[0])  # one sign per feature for all of a person's trials
+            signs.append(mine[0])
+    assert not all(np.array_equal(signs[0], s) for s in signs[1:])  # the flips differ between people and copies
+    again, _ = _sign_flipped(x, y, who, 3, seed=7)
+    np.testing.assert_array_equal(again, big)
+    same, same_y = _sign_flipped(x, y, who, 0, seed=7)
+    assert same is x and same_y is y

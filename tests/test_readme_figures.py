@@ -133,6 +133,12 @@ def test_the_person_page_is_its_scripts_output_of_the_stored_reports(tmp_path):
         assert report["classifier"]["encoder"] == "person" and "classifier_population" in report
         tested = sorted(p for fold in report["cv"]["folds"] for p in fold)
         assert tested == sorted(set(tested)) and len(tested) == report["dataset"]["n_participants"]
+    # the reports before the sign-flipped copies are of the same folds: the same population ε̂ beside them
+    for new, old in ((paths[0], CV_JSON / "person_no_flips_e1.json"),
+                     (people[0], CV_JSON / "person_people_no_flips_e1.json")):
+        before, after = json.loads(old.read_text()), json.loads(new.read_text())
+        assert before["classifier_population"] == after["classifier_population"]
+        assert before["cv"]["folds"] == after["cv"]["folds"]
     # the people study's reports are of the study its command writes
     from kinencode.cli.main import entrypoint
     from kinencode.io.tidy_csv import read_csv

@@ -390,16 +390,39 @@ def _train_repetitions(jobs: list[_Repetition], workers: int | None,
                             names=[f"encoder repetition {rep}" for rep in range(len(jobs))])
 
 
+def _sign_flipped(x: np.ndarray, y: np.ndarray, who: np.ndarray, copies: int,
+                  seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Standardised features x (N, F) and labels y, and ``copies`` more of them in which every person's features
+    have their signs flipped at random, one sign per person and feature and copy (seeded by ``seed``).
+
+    The person encoder reads a movement against the person's neutral reaches. Each person's fear moves them away
+    from those in a direction of their own, so a few training people's directions say little about a new person's:
+    the flipped copies show the network people who depart from their neutral reaches along other directions, and
+    it learns to read how far a movement departs more than which way (docs/person.md)."""
+    if copies <= 0:
+        return x, y
+    rng = np.random.default_rng([int(seed), 34])
+    people, row = np.unique(who, return_inverse=True)
+    xs, ys = [x], [y]
+    for _ in range(copies):
+        signs = rng.choice(np.array([-1.0, 1.0]), size=(len(people), x.shape[1]))
+        xs.append(x * signs[row])
+        ys.append(y)
+    return np.concatenate(xs), np.concatenate(ys)
+
+
 def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, progress: bool = True,
                   select: TrialSet | None = None,
-                  offsets: dict[str, np.ndarray] | None = None,
+                  offsets: dict[str, np.ndarray] | None = None, sign_flips: int = 0,
                   workers: int | None = None) -> tuple[Encoder, EncoderReport]:
     """Train ε̂ on the labelled trials of ``trials``; the best repetition is returned.
 
     Without ``select``, the paper's protocol (random validation splits of ``trials``). With ``select``, every
     repetition trains on all of ``trials`` (its own seed) and early-stops and is chosen on ``select`` only.
     ``offsets`` (trial id → features) are subtracted from each trial's features first (the person encoder,
-    :mod:`kinencode.model.person`); None leaves ε̂'s inputs as they are.
+    :mod:`kinencode.model.person`); None leaves ε̂'s inputs as they are. ``sign_flips`` adds each repetition's
+    training trials again that many times, each copy with the sign of every standardised feature flipped at random
+    per person (:func:`_sign_flipped`); 0, ε̂'s protocol, adds none. The held-out trials are never flipped.
 
     The repetitions train in up to ``workers`` processes, one torch thread each (default: the cores, capped by
     ``KINENCODE_WORKERS``; any count gives the same network). ``workers=0`` trains them one after another in this
@@ -428,7 +451,9 @@ def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, 
         std = feats[tr].std(axis=0)
         std = np.where(std > 1e-12, std, 1.0)
         standardised.append((tr, va, mean, std))
-    jobs = [_Repetition((feats[tr] - mean) / std, y_all[tr], (feats[va] - mean) / std, y_all[va], config, split_seed,
+    who = data.participants
+    jobs = [_Repetition(*_sign_flipped((feats[tr] - mean) / std, y_all[tr], who[tr], sign_flips, split_seed),
+                        (feats[va] - mean) / std, y_all[va], config, split_seed,
                         "loss" if select is None else "balanced")
             for (split_seed, _, _), (tr, va, mean, std) in zip(splits, standardised)]
     trained = _train_repetitions(jobs, workers, progress)

@@ -29,8 +29,11 @@ from kinencode.errors import InputError
 from kinencode.model.encoder import Encoder, EncoderConfig, EncoderReport, train_encoder
 from kinencode.trials import TrialSet
 
-__all__ = ["KINDS", "PersonEncoder", "neutral_mask", "neutral_offsets", "train_person_encoder"]
+__all__ = ["KINDS", "SIGN_FLIPS", "PersonEncoder", "neutral_mask", "neutral_offsets", "train_person_encoder"]
 
+SIGN_FLIPS = 8
+"""Copies of the training people with their centred features' signs flipped at random that the person encoder
+trains on beside them (:func:`kinencode.model.encoder._sign_flipped`, docs/person.md)."""
 KINDS = ("population", "person")
 """The encoders ``kinencode train --encoder`` offers: the paper's ε̂, and this module's."""
 
@@ -142,7 +145,7 @@ def train_person_encoder(fit: TrialSet, config: EncoderConfig = EncoderConfig(),
     per_trial, means = neutral_offsets(feats, both)
     offsets = {tid: per_trial[k] for k, tid in enumerate(both.ids)}
     centred, report = train_encoder(data, config, progress=progress, select=select, offsets=offsets,
-                                    workers=workers)
+                                    sign_flips=SIGN_FLIPS, workers=workers)
     fitted = sorted(set(data.participants.tolist()))
     references = {p: means[p] for p in fitted}
     population = np.mean([references[p] for p in fitted], axis=0)
