@@ -56,23 +56,33 @@ class Answers:
 
     def __init__(self, sock: socket.socket) -> None:
         self.by_seq: dict[int, tuple[str, ...]] = {}
+        self.failed: OSError | None = None  # why the output connection ended early, if it did
         self.changed = threading.Condition()
+        sock.settimeout(None)  # a slow engine is not an error here: wait_for bounds every wait
         threading.Thread(target=self._read, args=(sock,), daemon=True).start()
 
     def _read(self, sock: socket.socket) -> None:
         buf = b""
-        while chunk := sock.recv(1 << 16):
-            *complete, buf = (buf + chunk).split(b"\n")
+        try:
+            while chunk := sock.recv(1 << 16):
+                *complete, buf = (buf + chunk).split(b"\n")
+                with self.changed:
+                    for line in complete:
+                        if m := OUT_LINE.match(line.decode()):
+                            self.by_seq[int(m.group(9))] = m.groups()
+                    self.changed.notify_all()
+        except OSError as e:  # the engine went away: the waits below end, and say why
             with self.changed:
-                for line in complete:
-                    if m := OUT_LINE.match(line.decode()):
-                        self.by_seq[int(m.group(9))] = m.groups()
+                self.failed = e
                 self.changed.notify_all()
 
     def wait_for(self, seq: int, timeout: float) -> bool:
         """Block until the answer to input sample ``seq`` has come (or ``timeout`` [s]); whether it has."""
         with self.changed:
-            return self.changed.wait_for(lambda: seq in self.by_seq, timeout)
+            self.changed.wait_for(lambda: seq in self.by_seq or self.failed is not None, timeout)
+            if self.failed is not None and seq not in self.by_seq:
+                raise SystemExit(f"the engine's output connection failed: {self.failed}")
+            return seq in self.by_seq
 
 
 def stream(wrist_in: socket.socket, answers: Answers, wrist_mm: np.ndarray, dt: float, speed: float) -> int:
