@@ -5,8 +5,8 @@
 
 ``--people``: the same reports of a study sampled by :data:`PEOPLE_STUDY` (people who differ as the recordings' do),
 given after the embedded study's. Beside a report ``X_e1.json`` or ``X_e0.json``, a report ``X_no_flips_e1.json`` of
-the same command run before the person encoder trained on sign-flipped copies (:data:`NO_FLIPS`) adds its person
-encoder's figures as a row of their own.
+the same command run before the person encoder trained on sign-flipped copies adds its person encoder's figures as
+a row of their own, and, at e_des = 1, what the copies change in every method's figures.
 
 Every figure below the marker of docs/person.md comes from these files; the script replaces that part of the page
 when given ``--write``.
@@ -22,8 +22,6 @@ from pathlib import Path
 from kinencode.model.crossval import cv_table, with_interval
 
 MARKER = "<!-- measured: docs/person_table.py writes everything below -->"
-NO_FLIPS = "commit d140f08"
-"""Where the ``_no_flips`` reports come from: the same commands at the last commit before the sign-flipped copies."""
 PEOPLE_STUDY = "kinencode synth --coupling 0.8 --match-groups --seed 0 --out people.csv.gz"
 """The command that writes the study of the ``--people`` reports (docs/synth.md §4.8: an unselected seed)."""
 NEW = "person_shift"
@@ -36,7 +34,7 @@ def _classifier(r: dict, before: dict | None) -> list[str]:
            "|---|---|---|---|"]
     rows = [("person (all their other neutral reaches)", c)]
     if before is not None:
-        rows.append((f"person without the sign-flipped copies ({NO_FLIPS})", before["classifier"]))
+        rows.append(("person without the sign-flipped copies (the stored report before them)", before["classifier"]))
     for name, x in rows + [("population ε̂, same folds", p)]:
         out.append(f"| {name} | {with_interval(x, 'balanced_accuracy')} | {x['accuracy_encoding']:.3f} | "
                    f"{x['accuracy_not_encoding']:.3f} |")
@@ -45,7 +43,23 @@ def _classifier(r: dict, before: dict | None) -> list[str]:
             "| k | " + " | ".join(str(row["k"]) for row in c["by_neutral_reaches"]) + " |",
             "|---|" + "---|" * len(c["by_neutral_reaches"]),
             "| balanced accuracy | " + " | ".join(f"{row['balanced_accuracy']:.3f}"
-                                                  for row in c["by_neutral_reaches"]) + " |"]
+                                                  for row in c["by_neutral_reaches"]) + " |",
+            "| participants with k + 1 or more | " + " | ".join(str(row["participants"])
+                                                             for row in c["by_neutral_reaches"]) + " |"]
+    return out
+
+
+def _what_the_copies_change(r: dict, before: dict) -> list[str]:
+    """Each method's figures with the person encoder as trained now and without the sign-flipped copies."""
+    out = ["What the sign-flipped copies change, method by method (the same folds; without → with):", "",
+           "| method | usable | judge: encodes | judge: told from own recorded |", "|---|---|---|---|"]
+    for name, now in r["methods"].items():
+        then = before["methods"].get(name)
+        if then is None:
+            continue
+        out.append(f"| `{name}` | {then['usable_rate']:.3f} → {now['usable_rate']:.3f} | "
+                   f"{then['judge_encodes']:.3f} → {now['judge_encodes']:.3f} | "
+                   f"{then['discriminability']:.3f} → {now['discriminability']:.3f} |")
     return out
 
 
@@ -92,7 +106,9 @@ def _reports(paths: list[Path], data: str, level: str) -> list[str]:
                 f"{cv['k']} folds, each of the {ds['n_participants']} participants tested once, n = "
                 f"{ds['n_evaluated']} trials; {cv['seconds']:.0f} s; intervals 95 %, bootstrap over participants.*",
                 ""]
-        out += _classifier(r, before) + [""] + cv_table(r, mean_c="mean c (g for person_shift)") + [""]
+        out += _classifier(r, before) + [""] + cv_table(r, mean_c="mean c (person_shift: g, 0 = as recorded)") + [""]
+        if before is not None and before["dataset"]["e_des"] == ds["e_des"]:
+            out += _what_the_copies_change(r, before) + [""]
         out += _targets(r) + [""]
     return out
 

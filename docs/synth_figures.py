@@ -264,13 +264,19 @@ def people(shared: study_model.StudyModel, study) -> list[str]:
     """How the people differ (kinencode/synth/people.py) against ρ, on unselected draws, beside the recordings'."""
     rec = study_people.RECORDED
     head = ["| study | draws | transfer to a new person (raw) | centred per person | within a person | distance from "
-            "own neutral | draws meeting §5 / §5b |", "|---|---|---|---|---|---|---|",
+            "own neutral | draws meeting method.md §5 / §5b |", "|---|---|---|---|---|---|---|",
             f"| the original recordings (issue 34) | 11 people | {rec['raw']:.2f} | {rec['centred']:.2f} | "
             f"{rec['within']:.2f} | — | — |"]
     embedded_figures = study_people.people_figures(study).mean()
     head.append(f"| the embedded study (seed {embedded.EMBEDDED_SEED}, ρ {shared.coupling:g}, selected) | 1 | "
                 + " | ".join(f"{embedded_figures[name]:.3f}" for name in study_people.MEASURES) + " | 1 of 1 |")
     missed: dict[str, list[int]] = {}  # at the recordings' coupling: which seeds miss each check
+    person_study = study_model.sample(dataclasses.replace(shared, coupling=study_people.RECORDINGS_COUPLING), seed=0,
+                                      match_groups=True)
+    figures_0 = study_people.people_figures(person_study).mean()
+    head.append(f"| docs/person.md's people study (ρ {study_people.RECORDINGS_COUPLING:g}, groups matched, seed 0) "
+                "| 1 | " + " | ".join(f"{figures_0[name]:.3f}" for name in study_people.MEASURES)
+                + f" | {0 if embedded.deviations(person_study) else 1} of 1 |")
     for rho, match_groups in PEOPLE_ROWS:
         figures, passing = [], 0
         for seed in PEOPLE_SEEDS:

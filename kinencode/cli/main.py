@@ -88,8 +88,8 @@ def synth(out: Path = Path("study.csv"), fit: Path | None = None, model: Path | 
         n_participants: participants to sample (default: the model's; the trials per group scale with them).
         n_trials: exactly this many trials instead (as many participants as it takes, the last one cut short).
         coupling: sample with this coupling ρ in [0, 1] instead of the model's: how much of a participant's own way
-            of reaching carries over from the baseline to the conditioning blocks (docs/synth.md §6: 0.6 makes the
-            people differ as the recordings' do).
+            of reaching carries over from the baseline to the conditioning blocks (docs/synth.md §6: 0.8 with
+            --match-groups makes the people differ as the recordings' do).
         match_groups: moment-match each group's participant effects as a whole (docs/synth.md §6).
     """
     from kinencode.synth import model as study_model

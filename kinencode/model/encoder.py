@@ -392,8 +392,9 @@ def _train_repetitions(jobs: list[_Repetition], workers: int | None,
 
 def _sign_flipped(x: np.ndarray, y: np.ndarray, who: np.ndarray, copies: int,
                   seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Standardised features x (N, F) and labels y, and ``copies`` more of them in which every person's features
-    have their signs flipped at random, one sign per person and feature and copy (seeded by ``seed``).
+    """Features x (N, F) and labels y, and ``copies`` more of them in which every person's features have their signs
+    flipped at random, one sign per person and feature and copy (seeded by ``seed``). The person encoder's features
+    are centred on each person's neutral reaches, so a flip turns a departure from them about them.
 
     The person encoder reads a movement against the person's neutral reaches. Each person's fear moves them away
     from those in a direction of their own, so a few training people's directions say little about a new person's:
@@ -411,6 +412,18 @@ def _sign_flipped(x: np.ndarray, y: np.ndarray, who: np.ndarray, copies: int,
     return np.concatenate(xs), np.concatenate(ys)
 
 
+def _repetitions(feats: np.ndarray, y: np.ndarray, who: np.ndarray, splits: list, standardised: list,
+                 config: EncoderConfig, stop_on: str, sign_flips: int) -> list[_Repetition]:
+    """Each repetition's work: its training trials (with their sign-flipped copies, flipped as given, for the person
+    encoder about each person's neutral reaches, then standardised) and its held-out ones."""
+    jobs = []
+    for (split_seed, _, _), (tr, va, mean, std) in zip(splits, standardised):
+        x_tr, y_tr = _sign_flipped(feats[tr], y[tr], who[tr], sign_flips, split_seed)
+        jobs.append(_Repetition((x_tr - mean) / std, y_tr, (feats[va] - mean) / std, y[va], config, split_seed,
+                                stop_on))
+    return jobs
+
+
 def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, progress: bool = True,
                   select: TrialSet | None = None,
                   offsets: dict[str, np.ndarray] | None = None, sign_flips: int = 0,
@@ -421,8 +434,9 @@ def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, 
     repetition trains on all of ``trials`` (its own seed) and early-stops and is chosen on ``select`` only.
     ``offsets`` (trial id → features) are subtracted from each trial's features first (the person encoder,
     :mod:`kinencode.model.person`); None leaves ε̂'s inputs as they are. ``sign_flips`` adds each repetition's
-    training trials again that many times, each copy with the sign of every standardised feature flipped at random
-    per person (:func:`_sign_flipped`); 0, ε̂'s protocol, adds none. The held-out trials are never flipped.
+    training trials again that many times, each copy with the sign of every feature (after ``offsets``, before the
+    standardisation, whose mean and sd are the unflipped trials') flipped at random per person
+    (:func:`_sign_flipped`); 0, ε̂'s protocol, adds none. The held-out trials are never flipped.
 
     The repetitions train in up to ``workers`` processes, one torch thread each (default: the cores, capped by
     ``KINENCODE_WORKERS``; any count gives the same network). ``workers=0`` trains them one after another in this
@@ -451,11 +465,8 @@ def train_encoder(trials: TrialSet, config: EncoderConfig = EncoderConfig(), *, 
         std = feats[tr].std(axis=0)
         std = np.where(std > 1e-12, std, 1.0)
         standardised.append((tr, va, mean, std))
-    who = data.participants
-    jobs = [_Repetition(*_sign_flipped((feats[tr] - mean) / std, y_all[tr], who[tr], sign_flips, split_seed),
-                        (feats[va] - mean) / std, y_all[va], config, split_seed,
-                        "loss" if select is None else "balanced")
-            for (split_seed, _, _), (tr, va, mean, std) in zip(splits, standardised)]
+    jobs = _repetitions(feats, y_all, data.participants, splits, standardised, config,
+                        "loss" if select is None else "balanced", sign_flips)
     trained = _train_repetitions(jobs, workers, progress)
 
     runs = []

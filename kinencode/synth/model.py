@@ -280,7 +280,9 @@ def participant_effects(model: StudyModel, n_participants: int, rng: np.random.G
     ``match_groups`` (with ``matched``) then matches each group's effects as drawn, the sum of the shared and the
     block's part: their sample covariance becomes Σ_g along its n − 1 leading directions, and the endpoint offsets'
     sds the group's (:func:`_match_to`). Matching the two parts alone leaves their sample cross-covariance, so a
-    group's people still scatter from the model by chance; this takes that out too (docs/synth.md §6).
+    group's people still scatter from the model by chance; this takes that out too (docs/synth.md §6). Each group
+    is moved on its own, so the cross-covariance ρ²Σ̄ between groups, and CS+ and CS−'s shared block part, then hold
+    only approximately.
     """
     normal = _matched_normal if matched else (lambda n, root, rng: rng.standard_normal((n, len(root))))
     present = [name for name in GROUPS if name in model.groups]

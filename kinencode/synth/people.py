@@ -7,14 +7,16 @@ with a logistic regression on each reach's 20-point profiles of velocity (per ax
 * **transfer** (``raw``): leave one participant out, train on the others' baseline against CS+ trials, and classify
   the left-out person's (balanced accuracy, one figure per person);
 * **centred**: the same, each person's features minus the mean of all of their trials in the contrast;
-* **within**: each person alone, their baseline against their own CS+ trials, 5-fold cross-validated;
+* **within**: each person alone, their baseline against their own CS+ trials, cross-validated in 5 folds (fewer for
+  a person with fewer trials of a class);
 * **distance**: leave one participant out, as ``raw``, on one feature: how far a reach lies from the person's other
   baseline reaches (the mean square of its features minus their mean, each over the training people's pooled
   within-person sd of baseline reaches; its log). An observer who knows the actor's ordinary reach and calls
   anything unlike it fear. Not measured on the recordings.
 
-The recordings gave 0.62 / 0.67 / 0.98 and the embedded study 0.738 / 0.784 / 0.88: fear learned from other people
-transfers to a new person of the embedded study far better than to a real one. docs/synth.md §6 measures these on
+The recordings gave 0.62 / 0.67 / 0.98 and the embedded study 0.738 / 0.784 / 0.88 (within: over the bundle's test pair
+of two people only; here, the mean over every person): fear learned from other people transfers to a new person of
+the embedded study far better than to a real one. docs/synth.md §6 measures these on
 the study model's draws.
 """
 
@@ -30,7 +32,8 @@ from kinencode.trials import Trial, TrialSet
 __all__ = ["MEASURES", "RECORDED", "RECORDINGS_COUPLING", "PeopleFigures", "people_figures", "reach_features"]
 
 RECORDED = {"raw": 0.62, "centred": 0.67, "within": 0.98}
-"""The original recordings' figures (issue 34's table, logistic regression): mean balanced accuracy over people."""
+"""The original recordings' figures (issue 34's table, logistic regression): mean balanced accuracy over people
+(within: over their test pair of two people)."""
 MEASURES = (*RECORDED, "distance")
 """What :func:`people_figures` measures (module docstring)."""
 RECORDINGS_COUPLING = 0.8
@@ -42,7 +45,7 @@ _POINTS = 20
 
 @dataclasses.dataclass(frozen=True)
 class PeopleFigures:
-    """Balanced accuracy per person (participant order of ``participants``) for each of the three measurements."""
+    """Balanced accuracy per person (participant order of ``participants``) for each of the four measurements."""
 
     participants: tuple[str, ...]
     raw: np.ndarray
@@ -83,7 +86,7 @@ def _classifier():
 
 
 def people_figures(study: TrialSet) -> PeopleFigures:
-    """The three measurements of the module's docstring on ``study``'s trials labelled 0 (baseline) and 1 (CS+)."""
+    """The four measurements of the module's docstring on ``study``'s trials labelled 0 (baseline) and 1 (CS+)."""
     from sklearn.metrics import balanced_accuracy_score
     from sklearn.model_selection import StratifiedKFold, cross_val_predict
 
