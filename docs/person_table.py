@@ -84,24 +84,24 @@ def _targets(r: dict) -> list[str]:
 def measured(paths: list[Path], people: list[Path] = ()) -> str:
     """The measured part of docs/person.md for the reports at ``paths`` (one per e_des) and, under a heading of its
     own, those of the ``people`` study."""
-    out = [MARKER, ""] + _reports(paths, "", "###")
+    out = [MARKER, ""] + _reports(paths, "")
     if people:
         out += ["## On a study whose people differ as the recordings' do", "",
                 f"The study is `{PEOPLE_STUDY}` (docs/synth.md §4.8: its people transfer to one another as the "
                 "recordings' do), and each report is `kinencode evaluate --data people.csv.gz` with the options "
                 "shown.", ""]
-        out += _reports(people, "--data people.csv.gz ", "###")
+        out += _reports(people, "--data people.csv.gz ")
     return "\n".join(out)
 
 
-def _reports(paths: list[Path], data: str, level: str) -> list[str]:
+def _reports(paths: list[Path], data: str) -> list[str]:
     out: list[str] = []
     for path in paths:
         r = json.loads(path.read_text())
         earlier = path.with_name(re.sub(r"_e[01]\.json$", "_no_flips_e1.json", path.name))
         before = json.loads(earlier.read_text()) if earlier.exists() else None
         ds, cv = r["dataset"], r["cv"]
-        out += [f"{level} e_des = {ds['e_des']}", "",
+        out += [f"### e_des = {ds['e_des']}", "",
                 f"*`kinencode evaluate {data}--cv {cv['k']} --no-corrector --encoder person --e-des {ds['e_des']}`: "
                 f"{cv['k']} folds, each of the {ds['n_participants']} participants tested once, n = "
                 f"{ds['n_evaluated']} trials; {cv['seconds']:.0f} s; intervals 95 %, bootstrap over participants.*",

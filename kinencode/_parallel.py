@@ -20,7 +20,7 @@ import os
 import sys
 import threading
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
 
@@ -127,8 +127,8 @@ def map_isolated(fn: Callable[[T], R], items: Iterable[T], *, workers: int | Non
             queue its own work behind these on a shared pool.
 
     Raises:
-        WorkerError: the first item to fail (on a pool; here, the first in input order), named, from the worker's
-            exception; an :class:`~kinencode.errors.InputError` stays one, its message prefixed with the item's name.
+        WorkerError: the first item (in input order) that raised, named, from the worker's exception; an
+            :class:`~kinencode.errors.InputError` stays one, its message prefixed with the item's name.
     """
     items = list(items)
     if names is not None and len(names) != len(items):
@@ -157,9 +157,10 @@ def map_isolated(fn: Callable[[T], R], items: Iterable[T], *, workers: int | Non
 def _gather(pool: ProcessPoolExecutor, fn: Callable[[T], R], items: list[T], names: Sequence[str] | None,
             on_result: Callable[[int], None] | None, on_submitted: Callable[[], None] | None, *,
             own_pool: bool) -> list[R]:
-    """Queue every item on ``pool`` and collect the results in input order; on the first failure (the first to
-    fail, not to wait for the items before it) the items not started yet are cancelled (the whole pool when it is
-    this call's own) and the failure raised, named."""
+    """Queue every item on ``pool`` and collect the results in input order; on the first failure (in input order:
+    the error does not depend on which item the machine finished first) the items not started yet are cancelled
+    (the whole pool when it is this call's own) and the failure raised, named. On a shared pool, the items are also
+    :func:`cancel_shared`'s to stop."""
     futures = [pool.submit(_run_isolated, fn, item) for item in items]
     if not own_pool:
         with _shared_lock:
@@ -168,25 +169,19 @@ def _gather(pool: ProcessPoolExecutor, fn: Callable[[T], R], items: list[T], nam
             f.add_done_callback(_forget)
     if on_submitted is not None:
         on_submitted()
-    position = {f: k for k, f in enumerate(futures)}
-    results: dict[int, Any] = {}
-    reported = 0
-    for future in as_completed(futures):
-        k = position[future]
+    out = []
+    for k, (item, future) in enumerate(zip(items, futures)):
         try:
-            results[k] = future.result()
+            out.append(future.result())
         except BrokenProcessPool as e:
             _cancel(pool, futures, own_pool)
-            raise WorkerError(f"{_name(k, items[k], names)}: its worker process died ({e})", index=k,
-                              item=items[k]) from e
+            raise WorkerError(f"{_name(k, item, names)}: its worker process died ({e})", index=k, item=item) from e
         except Exception as e:  # noqa: BLE001 - re-raised, named
             _cancel(pool, futures, own_pool)
-            raise _named(e, k, items[k], names) from e
-        while reported in results:  # progress in input order
-            if on_result is not None:
-                on_result(reported)
-            reported += 1
-    return [results[k] for k in range(len(items))]
+            raise _named(e, k, item, names) from e
+        if on_result is not None:
+            on_result(k)
+    return out
 
 
 def _forget(future: Any) -> None:

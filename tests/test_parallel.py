@@ -126,9 +126,9 @@ def _fail_or_linger(k: int) -> int:
 
 def test_a_failure_stops_the_shared_pool_s_other_work_instead_of_waiting_for_it():
     """The train leftover of issue 33: a corrector that fails must not wait for the other correctors and the stages
-    queued behind them. On a shared pool, the first item to fail raises without waiting for the items queued before
-    it, and cancel_shared(stop_running=True) ends every other map on the pool (running or queued) with an error, so
-    nothing runs out its ten minutes: this test ends when the errors arrive."""
+    queued behind them. On a shared pool, a failing item raises (in input order, as ever), and
+    cancel_shared(stop_running=True) then ends every other item on the pool, running or queued, its own map's and
+    another thread's, with an error, so nothing runs out its ten minutes: this test ends when the errors arrive."""
     from kinencode._parallel import cancel_shared
 
     errors: list[BaseException] = []
@@ -145,8 +145,8 @@ def test_a_failure_stops_the_shared_pool_s_other_work_instead_of_waiting_for_it(
             thread = threading.Thread(target=lambda: (queued.wait(), behind()))
             thread.start()
             try:
-                # item 1 is queued first and lingers: item 0's failure must still come through at once
-                map_isolated(_fail_or_linger, [1, 0], on_submitted=queued.set)
+                # item 0 fails while item 1 lingers on the other worker, then the other thread's items
+                map_isolated(_fail_or_linger, [0, 1], on_submitted=queued.set)
             except WorkerError as e:
                 assert "zero fails" in str(e)
                 cancel_shared(stop_running=True)

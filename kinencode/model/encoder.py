@@ -396,8 +396,8 @@ def _sign_flipped(x: np.ndarray, y: np.ndarray, who: np.ndarray, copies: int,
     flipped at random, one sign per person and feature and copy (seeded by ``seed``). The person encoder's features
     are centred on each person's neutral reaches, so a flip turns a departure from them about them.
 
-    The person encoder reads a movement against the person's neutral reaches. Each person's fear moves them away
-    from those in a direction of their own, so a few training people's directions say little about a new person's:
+    The person encoder reads a movement against the person's neutral reaches. Where each person departs from those
+    in a direction of their own, a few training people's directions say little about a new person's:
     the flipped copies show the network people who depart from their neutral reaches along other directions, and
     it learns to read how far a movement departs more than which way (docs/person.md)."""
     if copies <= 0:
