@@ -51,6 +51,49 @@ def test_the_shift_keeps_the_endpoint_exactly():
                 np.testing.assert_allclose(v.sum(axis=0), t.velocity.sum(axis=0), atol=1e-12)
 
 
+def test_every_knob_keeps_the_endpoint_and_the_warp_moves_the_peak_and_keeps_both_ends():
+    from kinencode.defaults import load_bundle, load_study
+
+    bundle, study = load_bundle(), load_study()
+    t = next(t for t in study if t.label == 0)
+    v = t.velocity[: t.n_samples]
+    difference = shift.population_shift(bundle, 1)
+    for g, h, a in [(0.0, -1.0, 0.4), (2.5, 0.0, -0.4), (5.0, 3.0, 0.2), (1.0, -0.5, 0.0)]:
+        out = shift.shift_velocity(v, difference, g, duration_gain=h, warp=a)
+        np.testing.assert_allclose(out.sum(axis=0), v.sum(axis=0), atol=1e-12)
+        assert len(out) == max(4, round(len(v) * np.exp(h * difference.log_duration)))
+    speed = {a: np.linalg.norm(shift.shift_velocity(v, difference, 0.0, duration_gain=0.0, warp=a), axis=1)
+             for a in (-0.4, 0.0, 0.4)}
+    peaks = {a: int(np.argmax(s)) for a, s in speed.items()}
+    assert peaks[0.4] < peaks[0.0] < peaks[-0.4], peaks  # a > 0 reads the person's time ahead: an earlier peak
+    # at the ends the warped time runs at 1 ± a, so the movement starts and ends at rest as the person's does
+    for a, s in speed.items():
+        assert s[0] <= 1.5 * speed[0.0][0] + 1e-3 and s[-1] <= 1.5 * speed[0.0][-1] + 1e-3, a
+
+
+def test_the_knobs_are_taken_smallest_change_first_within_human_ranges():
+    from kinencode.defaults import load_study
+    from kinencode.model.plausibility import HumanRanges, check
+
+    study = load_study()
+    ranges = HumanRanges.from_trials(study)
+    t = next(t for t in study if all(c.passed for c in check(t, ranges)))
+    plausible = t.velocity[: t.n_samples]
+    implausible = shift.retime_exact(plausible, len(plausible) // 3)  # three times as fast: out of every range
+    assert not all(c.passed for c in check(implausible, ranges, dt=t.dt))
+    cands = [implausible, plausible]
+    choose = shift._choose
+    assert choose(cands, np.array([0.95, 0.95]), 0.9, ranges, t.dt) == 1  # at the threshold and within the ranges
+    assert choose(cands, np.array([0.95, 0.7]), 0.9, ranges, t.dt) == 1  # within the ranges beats the threshold
+    assert choose(cands, np.array([0.95, 0.5]), 0.9, ranges, t.dt) == 0  # below the floor: the threshold's
+    assert choose(cands, np.array([0.3, 0.5]), 0.9, ranges, t.dt) == 1  # nothing scores: the best scoring
+    assert choose([plausible, plausible], np.array([0.95, 0.95]), 0.9, ranges, t.dt) == 0  # the smaller change
+    knobs = shift._KNOBS
+    changes = [shift.change(*k) for k in knobs]
+    assert knobs[0] == (0.0, 0.0, 0.0) and changes == sorted(changes)
+    assert len(knobs) == len(shift.GAINS) * len(shift.DURATION_GAINS) * len(shift.WARPS)
+
+
 def test_a_zero_gain_is_the_persons_own_movement():
     from kinencode.defaults import load_bundle, load_study
 
@@ -78,6 +121,15 @@ def test_the_cross_validated_report_carries_both_encoders(cv_person, small_study
     assert report["methods"]["person_shift"]["n"] == neutral
     assert 0.0 <= report["methods"]["person_shift"]["usable_rate"] <= 1.0
     json.dumps(report)
+
+
+def test_the_recorded_row_scores_the_peoples_own_movements_as_a_methods_are(cv_person, small_study):
+    rec, c = cv_person["recorded"], cv_person["classifier"]
+    assert rec["n"] == sum(1 for t in small_study if t.label == 1)
+    # usable needs the fold's ε̂ to call them fear too: never above either share
+    assert rec["usable_rate"] <= rec["plausible_rate"] <= 1.0
+    assert rec["usable_rate"] <= c["accuracy_encoding"] + 1e-12
+    assert rec["usable_rate_ci"][0] <= rec["usable_rate"] <= rec["usable_rate_ci"][1]
 
 
 def test_the_person_encoder_reads_a_new_person_from_a_few_neutral_reaches_better_than_chance(cv_person):

@@ -149,9 +149,10 @@ def run_reference_retimed(bundle: Bundle, trial: Trial, *, method: str, e_des: i
 
 def run_person_shift(bundle: Bundle, trial: Trial, *, method: str, e_des: int, **_: Any) -> Alteration:
     """``person_shift`` (:mod:`kinencode.alter.shift`): the person's movement plus g times the population's
-    person-relative encoding difference, the endpoint kept exactly; the Alteration's c holds g (0: the person as
-    recorded), its reference the person with the whole difference (g = 1)."""
-    v_a, gain, eps = shift.shifted(bundle, trial, e_des)
+    person-relative encoding difference, its duration and timing moved by the knobs h and a, the endpoint kept
+    exactly; the Alteration's c holds g (0: the person's shape as recorded), its reference the person with the whole
+    difference (g = h = 1, a = 0)."""
+    v_a, (gain, _, _), eps = shift.shifted(bundle, trial, e_des)
     v_h = trial.velocity[: int(signals.signal_length(trial.velocity))]
     v_r = shift.shift_velocity(v_h, shift.population_shift(bundle, e_des), 1.0)
     return Alteration.from_velocities(trial, method=method, e_des=e_des, velocity=v_a, reference_velocity=v_r,

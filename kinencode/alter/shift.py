@@ -8,13 +8,20 @@ mean U of their trials labelled e_des minus the mean U of their trials labelled 
 the two classes' durations; then the means over the people who have both. (A bundle that does not record its
 training trials' participants, or whose people each hold one class, pools every training trial as one person.)
 
-One trial (:func:`shifted`): its duration L becomes L' = round(L · exp(g · λ)) (λ the population's log duration
-ratio); its velocity is retimed to L' samples through a spline of its cumulative displacement, so that the retimed
-movement covers exactly the same displacement; the difference ΔU, resampled to L' points and divided by L', is made
-to sum to zero with a sin² taper (its ends stay as they are), so that adding g times it leaves the endpoint exactly
-where the person ends. g is the smallest of :data:`GAINS` whose movement ε̂ scores at the bundle's threshold (0.9)
-within the training trials' human ranges, as the other methods choose c; else the smallest that scores, else the
-best scoring one.
+One trial (:func:`shift_velocity`) has three knobs, each 0 for the person as recorded: the gain g on the difference
+ΔU, a gain h on its duration (L becomes L' = round(L · exp(h · λ)), λ the population's log duration ratio) and a
+warp a of the person's own timing (normalised time u read at u + a · sin(πu)/π, which moves the peak of speed
+earlier for a > 0 and keeps both ends). The person's cumulative displacement is read through a spline at the warped
+times of L' + 1 points, so the retimed movement covers exactly the same displacement; ΔU, resampled to L' points and
+divided by L', is made to sum to zero with a sin² taper (its ends stay as they are), so that adding g times it leaves
+the endpoint exactly where the person ends.
+
+The knobs are chosen (:func:`shifted`) on a grid (:data:`GAINS`, :data:`DURATION_GAINS`, :data:`WARPS`), smallest
+change first by :func:`change`: the first candidate that ε̂ scores at the bundle's threshold (0.9) and that lies
+within the training trials' human ranges (every check, as the other methods choose c); else the first within them
+that still scores :data:`FLOOR`; else, of the candidates at the threshold, the one failing the fewest checks; else the
+best scoring one. Separate gains for the shape and the duration, and the warp, are what let a person whose reaches
+already lie near a human range's edge (a slow mover, an early peak) be shifted without leaving it.
 """
 
 from __future__ import annotations
@@ -30,19 +37,25 @@ from kinencode import signals
 from kinencode.alter.retime import SELECTION_PERCENTILES
 from kinencode.errors import InputError
 from kinencode.model import decision
-from kinencode.model.plausibility import check
+from kinencode.model.plausibility import HumanRanges, check
 
 if TYPE_CHECKING:
     from kinencode.model.bundle import Bundle
     from kinencode.trials import Trial
 
-__all__ = ["GAINS", "PROFILE_POINTS", "EncodingShift", "population_shift", "retime_exact", "shift_velocity",
-           "shifted"]
+__all__ = ["DURATION_GAINS", "FLOOR", "GAINS", "PROFILE_POINTS", "WARPS", "EncodingShift", "change",
+           "population_shift", "retime_exact", "shift_velocity", "shifted"]
 
 PROFILE_POINTS = 50
 """Points of the normalised-time profiles the difference is measured on."""
-GAINS = np.round(np.linspace(0.0, 3.0, 61), 3)
-"""The gains g tried, smallest first (0: the person's movement as recorded)."""
+GAINS = np.round(np.linspace(0.0, 5.0, 21), 3)
+"""The gains g on the shape difference ΔU tried (0: the person's shape as recorded)."""
+DURATION_GAINS = np.round(np.linspace(-1.0, 3.0, 9), 3)
+"""The gains h on the log duration ratio λ tried (0: the person's duration; below 0 against the population's way)."""
+WARPS = np.round(np.linspace(-0.4, 0.4, 9), 3)
+"""The warps a of the person's normalised time tried (0: their own timing; |a| < 1 keeps it monotone)."""
+FLOOR = 0.6
+"""The score a candidate within the human ranges must still reach when none at the threshold is within them."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -114,9 +127,11 @@ class Displacement:
         self.cumulative = np.concatenate([np.zeros((1, 3)), np.cumsum(v, axis=0)])
         self.spline = CubicSpline(np.linspace(0.0, 1.0, len(v) + 1), self.cumulative, axis=0)
 
-    def retimed(self, n_out: int) -> np.ndarray:
-        """The velocity played over ``n_out`` samples (:func:`retime_exact`)."""
-        at = self.spline(np.linspace(0.0, 1.0, n_out + 1))
+    def retimed(self, n_out: int, warp: float = 0.0) -> np.ndarray:
+        """The velocity played over ``n_out`` samples (:func:`retime_exact`), its normalised time u read at
+        u + warp · sin(πu)/π."""
+        u = np.linspace(0.0, 1.0, n_out + 1)
+        at = self.spline(u + warp * np.sin(np.pi * u) / np.pi if warp else u)
         at[0], at[-1] = self.cumulative[0], self.cumulative[-1]
         return np.diff(at, axis=0)
 
@@ -127,33 +142,86 @@ def retime_exact(velocity: np.ndarray, n_out: int) -> np.ndarray:
     return Displacement(velocity).retimed(n_out)
 
 
-def shift_velocity(velocity: np.ndarray | Displacement, shift: EncodingShift, gain: float) -> np.ndarray:
-    """The person's velocity (L, 3) [m/s] (or its :class:`Displacement`, built once for many gains) with g = ``gain``
-    times the shift: retimed to round(L·exp(g·λ)) samples, plus g·ΔU/L' with zero sum (module docstring). Its
-    samples sum exactly to the person's."""
+def shift_velocity(velocity: np.ndarray | Displacement, shift: EncodingShift, gain: float, *,
+                   duration_gain: float | None = None, warp: float = 0.0) -> np.ndarray:
+    """The person's velocity (L, 3) [m/s] (or its :class:`Displacement`, built once for many candidates) with
+    g = ``gain`` times the shift, its duration moved by h = ``duration_gain`` (default g) and its timing warped by
+    a = ``warp`` (module docstring). Its samples sum exactly to the person's."""
     path = velocity if isinstance(velocity, Displacement) else Displacement(velocity)
-    n_out = max(4, int(round(path.n_samples * np.exp(gain * shift.log_duration))))
-    base = path.retimed(n_out)
+    h = gain if duration_gain is None else duration_gain
+    n_out = max(4, int(round(path.n_samples * np.exp(h * shift.log_duration))))
+    base = path.retimed(n_out, warp)
+    return base + gain * _difference(shift, n_out) if gain else base
+
+
+def _difference(shift: EncodingShift, n_out: int) -> np.ndarray:
+    """ΔU over ``n_out`` samples, divided by n_out and made to sum to zero with a sin² taper (module docstring)."""
     d = signals.resample(shift.profile, n_out, lengths=PROFILE_POINTS, kind="cubic") / n_out
     taper = np.sin(np.pi * (np.arange(n_out) + 0.5) / n_out) ** 2
-    d = d - taper[:, None] * (d.sum(axis=0) / taper.sum())[None]
-    return base + gain * d
+    return d - taper[:, None] * (d.sum(axis=0) / taper.sum())[None]
 
 
-def shifted(bundle: Bundle, trial: Trial, e_des: int, *, gain: float | None = None) -> tuple[np.ndarray, float, float]:
-    """One trial's ``person_shift`` (module docstring): (v_a (L', 3) [m/s], g, ε̂ of v_a); ``gain`` forces g."""
+def _candidates(path: Displacement, shift: EncodingShift, knobs: list[tuple[float, float, float]]) -> list[np.ndarray]:
+    """:func:`shift_velocity` for every (g, h, a) of ``knobs``, each retiming and difference computed once."""
+    bases: dict[tuple[float, float], np.ndarray] = {}
+    diffs: dict[int, np.ndarray] = {}
+    out = []
+    for g, h, a in knobs:
+        if (h, a) not in bases:
+            n_out = max(4, int(round(path.n_samples * np.exp(h * shift.log_duration))))
+            bases[h, a] = path.retimed(n_out, a)
+        base = bases[h, a]
+        if not g:
+            out.append(base)
+            continue
+        if len(base) not in diffs:
+            diffs[len(base)] = _difference(shift, len(base))
+        out.append(base + g * diffs[len(base)])
+    return out
+
+
+def change(gain: float, duration_gain: float, warp: float) -> float:
+    """How far a candidate's knobs take the person from their recorded movement: each knob over its grid's reach,
+    squared and summed (0: the person as recorded)."""
+    return float((gain / GAINS[-1]) ** 2 + (duration_gain / DURATION_GAINS[-1]) ** 2 + (warp / WARPS[-1]) ** 2)
+
+
+_KNOBS = sorted(((float(g), float(h), float(a)) for g in GAINS for h in DURATION_GAINS for a in WARPS),
+                key=lambda k: (change(*k), k))
+"""Every (g, h, a) of the grid, smallest change first."""
+
+
+def shifted(bundle: Bundle, trial: Trial, e_des: int, *,
+            gain: float | None = None) -> tuple[np.ndarray, tuple[float, float, float], float]:
+    """One trial's ``person_shift`` (module docstring): (v_a (L', 3) [m/s], its knobs (g, h, a), ε̂ of v_a);
+    ``gain`` forces g = h = ``gain`` and a = 0 (the shift of the population's difference alone)."""
     shift = population_shift(bundle, e_des)
     v_h = np.asarray(trial.velocity, np.float64)[: int(signals.signal_length(trial.velocity))]
-    gains = GAINS if gain is None else np.array([float(gain)])
+    knobs = _KNOBS if gain is None else [(float(gain), float(gain), 0.0)]
     path = Displacement(v_h)
-    cands = [shift_velocity(path, shift, g) for g in gains]
+    cands = _candidates(path, shift, knobs)
     h = max(len(c) for c in cands)
     eps = np.atleast_1d(bundle.encoder.predict(np.stack([signals.pad(c, h) for c in cands]),
                                                np.array([len(c) for c in cands])))
-    scores = decision.score(eps, e_des)
-    threshold = float(bundle.manifest["config"].get("threshold", 0.9))
-    ranges = bundle.training_ranges(SELECTION_PERCENTILES)
-    reach = np.flatnonzero(scores >= threshold)
-    pick = next((int(k) for k in reach if all(ch.passed for ch in check(cands[k], ranges, dt=trial.dt))),
-                int(reach[0]) if len(reach) else int(np.argmax(scores)))
-    return cands[pick], float(gains[pick]), float(eps[pick])
+    pick = _choose(cands, decision.score(eps, e_des), float(bundle.manifest["config"].get("threshold", 0.9)),
+                   bundle.training_ranges(SELECTION_PERCENTILES), trial.dt)
+    return cands[pick], knobs[pick], float(eps[pick])
+
+
+def _choose(cands: list[np.ndarray], scores: np.ndarray, threshold: float, ranges: HumanRanges, dt: float) -> int:
+    """The index of the candidate :func:`shifted` takes (module docstring); ``cands`` are smallest change first."""
+    failed: dict[int, int] = {}
+
+    def fails(k: int) -> int:
+        if k not in failed:
+            failed[k] = sum(not c.passed for c in check(cands[k], ranges, dt=dt))
+        return failed[k]
+
+    at_threshold, at_floor = np.flatnonzero(scores >= threshold), np.flatnonzero(scores >= FLOOR)
+    for pool in (at_threshold, at_floor):
+        k = next((int(k) for k in pool if fails(int(k)) == 0), None)
+        if k is not None:
+            return k
+    if len(at_threshold):
+        return min((int(k) for k in at_threshold), key=lambda k: (fails(k), k))
+    return int(np.argmax(scores))

@@ -30,7 +30,8 @@ from kinencode.alter.online import OnlineConfig
 from kinencode.alter.registry import METHODS, available_methods, baselines
 from kinencode.errors import InputError
 from kinencode.io.atomic import atomic_path, atomic_write
-from kinencode.model import judge
+from kinencode.model import decision, judge
+from kinencode.model.plausibility import check
 from kinencode.model.scoring import Scored, participant_interval, per_participant, rates
 from kinencode.trials import CONTRASTS, TrialSet
 
@@ -103,6 +104,9 @@ class FoldResult:
     """With the person encoder: the population ε̂ trained on the same split, on the same trials."""
     neutral_curve: dict[str, list[list[int]]] | None = None
     """With the person encoder: :func:`kinencode.model.person.curve_counts` on the fold's test people."""
+    recorded_plausible: dict[int, dict[str, bool]] | None = None
+    """e_des → id → the fold's test people's recorded encoding movements within the human ranges their
+    alterations are judged against (what a method that kept them as they are would get)."""
 
     def to_json(self) -> dict[str, Any]:
         return {"format": FOLD_FORMAT, "participants": list(self.participants),
@@ -111,7 +115,9 @@ class FoldResult:
                 "verdicts": {str(e): v for e, v in self.verdicts.items()},
                 "unaltered": {str(e): v for e, v in self.unaltered.items()},
                 "classifier": self.classifier, "seconds": self.seconds,
-                "classifier_population": self.classifier_population, "neutral_curve": self.neutral_curve}
+                "classifier_population": self.classifier_population, "neutral_curve": self.neutral_curve,
+                "recorded_plausible": None if self.recorded_plausible is None
+                else {str(e): v for e, v in self.recorded_plausible.items()}}
 
     @classmethod
     def from_files(cls, record: dict[str, Any], velocities: dict[str, np.ndarray]) -> FoldResult:
@@ -120,7 +126,9 @@ class FoldResult:
         return cls(tuple(record["participants"]), tuple(record["select_participants"]), scored,
                    {int(e): v for e, v in record["verdicts"].items()},
                    {int(e): v for e, v in record["unaltered"].items()}, record["classifier"], float(record["seconds"]),
-                   record.get("classifier_population"), record.get("neutral_curve"))
+                   record.get("classifier_population"), record.get("neutral_curve"),
+                   {int(e): v for e, v in record["recorded_plausible"].items()}
+                   if record.get("recorded_plausible") else None)
 
     def velocity_arrays(self) -> dict[str, np.ndarray]:
         return {f"{e}/{m}/{k}": v for e, ms in self.scored.items() for m, s in ms.items()
@@ -185,7 +193,7 @@ def _evaluate_fold(bundle: Any, study: TrialSet, fold: Sequence[str], config: CV
     data = study.with_contrast(bundle.contrast) if bundle.contrast in CONTRASTS else study.labelled()
     tested = data.subset([i for i, t in enumerate(data) if t.participant in fold])
     outside = data.subset([i for i, t in enumerate(data) if t.participant not in fold])
-    scored, verdicts, unaltered = {}, {}, {}
+    scored, verdicts, unaltered, plausible = {}, {}, {}, {}
     with one_blas_thread:
         encoding_calls = EncodingCalls(outside, tested)  # trained once per fold, for both e_des and every method
         for e_des in (1, 0):
@@ -201,6 +209,8 @@ def _evaluate_fold(bundle: Any, study: TrialSet, fold: Sequence[str], config: CV
             verdicts[e_des] = {name: {r: v.tolist() for r, v in encoding_calls(*vp, e_des).items()}
                                for name, vp in judged.items()}
             unaltered[e_des] = list(trials.ids)
+            plausible[e_des] = {t.id: all(c.passed for c in check(t.velocity[: t.n_samples], ranges, dt=t.dt))
+                                for t in encoding}
         if bundle.person is None:
             eps = np.atleast_1d(bundle.encoder.predict(tested.velocities(), tested.lengths))
         else:
@@ -208,7 +218,7 @@ def _evaluate_fold(bundle: Any, study: TrialSet, fold: Sequence[str], config: CV
     classifier = {"ids": list(tested.ids), "participants": tested.participants.tolist(),
                   "labels": tested.labels.tolist(), "eps": eps.tolist()}
     result = FoldResult(tuple(fold), tuple(bundle.split.get("select_participants", ())), scored, verdicts,
-                        unaltered, classifier, 0.0)
+                        unaltered, classifier, 0.0, recorded_plausible=plausible)
     if bundle.person is not None:
         from kinencode.model.person import curve_counts
 
@@ -352,8 +362,30 @@ def pooled_report(study: TrialSet, results: Sequence[FoldResult], config: CVConf
                            "discriminability_chance": balanced["chance"], "n": len(source),
                            **_judge_figures(results, e_des, "unaltered", [t.participant for t in source], config.seed)}
     report["recorded"] = {"n": len(encoding), **_judge_figures(
-        results, e_des, "recorded", [p for r in results for p in _recorded_people(r, data, e_des)], config.seed)}
+        results, e_des, "recorded", [p for r in results for p in _recorded_people(r, data, e_des)], config.seed),
+        **_recorded_usable(results, data, e_des, config.seed)}
     return report
+
+
+def _recorded_usable(results: Sequence[FoldResult], data: TrialSet, e_des: int, seed: int) -> dict[str, Any]:
+    """The tested people's recorded encoding movements scored as an alteration is: within the human ranges their
+    alterations are judged against, and usable (also called e_des by the fold's ε̂; they end on the object as
+    recorded), with intervals over participants: what a method that left them as they are would reach at best."""
+    if any(r.recorded_plausible is None for r in results):
+        return {}
+    ids, who, plausible, encodes = [], [], [], []
+    for r in results:
+        eps = dict(zip(r.classifier["ids"], r.classifier["eps"]))
+        for t in data:
+            if t.participant in r.participants and t.label == e_des:
+                ids.append(t.id)
+                who.append(t.participant)
+                plausible.append(bool(r.recorded_plausible[e_des][t.id]))
+                encodes.append(bool(decision.score(np.float64(eps[t.id]), e_des) > decision.SUCCESS_THRESHOLD))
+    usable = np.array(plausible) & np.array(encodes)
+    return {"plausible_rate": float(np.mean(plausible)),
+            "plausible_rate_ci": participant_interval(plausible, who, seed=seed),
+            "usable_rate": float(np.mean(usable)), "usable_rate_ci": participant_interval(usable, who, seed=seed)}
 
 
 def _recorded_people(result: FoldResult, data: TrialSet, e_des: int) -> list[str]:
@@ -426,8 +458,10 @@ def cv_table(report: dict[str, Any], *, mean_c: str = "mean c") -> list[str]:
     u, r = report["unaltered"], report["recorded"]
     out.append(f"| the same trials unaltered | — | — | — | — | {ci(u, 'judge_encodes')} | "
                f"{ci(u, 'discriminability')}, p {u['discriminability_p']:.2f} | 1 |")
-    out.append(f"| their recorded movements that encode (n = {r['n']}) | — | — | — | — | {ci(r, 'judge_encodes')} | "
-               f"— | — |")
+    plausible, usable = ((ci(r, "plausible_rate"), ci(r, "usable_rate", True)) if "usable_rate" in r
+                         else ("—", "—"))
+    out.append(f"| their recorded movements that encode (n = {r['n']}) | — | — | {plausible} | {usable} | "
+               f"{ci(r, 'judge_encodes')} | — | — |")
     return out
 
 

@@ -1,0 +1,163 @@
+"""What the study's people allow at best: ``person_shift`` given each tested person's *own* encoding difference.
+
+    python docs/person_bounds.py --cv-dir cv_person/ [--data people.csv.gz] [--write]
+
+``--cv-dir`` is the folder a ``kinencode evaluate --cv 6 --no-corrector --encoder person --cv-dir …`` run wrote (the
+same ``--data``): its folds' bundles and results are read back, nothing is trained. For every fold and e_des, each
+tested person's trials are altered by ``person_shift``'s own search (the same knobs, the same choice, the same
+person reading of ε̂) with one change: the difference ΔU and the log duration ratio λ are the person's own, from
+their recorded trials of both classes, instead of the training people's mean. The altered movements are then scored
+and judged exactly as ``evaluate --cv`` judges a method.
+
+That is a bound, not a method: it looks at the tested person's own recorded encoding movements, which a lab's new
+actor does not have and which the identity-balanced judge compares the altered movements with. It says how far the
+shift's family can go when it knows the person's fear exactly; the gap to ``person_shift`` is what the transfer of
+fear between people costs.
+
+``--write`` puts the table into docs/person.md between its ``bounds`` markers (each study its own pair).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from kinencode._cache import study_key
+from kinencode._threads import one_blas_thread
+from kinencode.alter import shift
+from kinencode.alter.methods import run_person_shift
+from kinencode.defaults import load_study
+from kinencode.model.bundle import load_bundle
+from kinencode.model.crossval import CVConfig, FoldResult, pooled_report, with_interval
+from kinencode.model.evaluate import EncodingCalls, judging_ranges, validation_trials
+from kinencode.model.person import neutral_mask
+from kinencode.model.scoring import Scored, score_alterations
+from kinencode.trials import CONTRASTS, TrialSet
+
+NAME = "person_shift, own difference"
+PAGE = Path(__file__).with_name("person.md")
+
+
+def own_shifts(data: TrialSet) -> dict[tuple[str, int], shift.EncodingShift]:
+    """(participant, e_des) → the person's own ΔU and λ (:func:`kinencode.alter.shift._differences` on their
+    trials alone)."""
+    out = {}
+    for p in sorted(set(data.participants.tolist())):
+        mine = data.subset(data.participants == p)
+        u, lengths = shift._profiles(mine.velocities())
+        for e_des in (0, 1):
+            found = shift._differences(u, lengths, mine.labels, np.zeros(len(mine)), e_des)
+            if found:
+                (d, ratio), = found
+                out[p, e_des] = shift.EncodingShift(d, ratio, 1)
+    return out
+
+
+KNOBS: dict[tuple[str, int], list[tuple[float, float, float]]] = {}
+"""(variant, e_des) → every altered trial's (g, duration L'/L, a), for the knobs' table."""
+
+
+def _knobs(reading, trial, e_des: int, variant: str) -> None:
+    v_a, (g, _, a), _ = shift.shifted(reading, trial, e_des)
+    KNOBS.setdefault((variant, e_des), []).append((g, len(v_a) / trial.n_samples, a))
+
+
+def _fold(folder: Path, study: TrialSet, own: dict, key: str) -> FoldResult:
+    record = json.loads((folder / "result.json").read_text())
+    if record["key"]["study"] != key:
+        raise SystemExit(f"{folder}: its folds were run on another study than the one given (--data)")
+    with np.load(folder / "velocities.npz") as npz:
+        result = FoldResult.from_files(record["result"], {k: npz[k] for k in npz.files})
+    bundle = load_bundle(folder / "bundle")
+    data = study.with_contrast(bundle.contrast) if bundle.contrast in CONTRASTS else study.labelled()
+    tested = data.subset([i for i, t in enumerate(data) if t.participant in result.participants])
+    outside = data.subset([i for i, t in enumerate(data) if t.participant not in result.participants])
+    mask = neutral_mask(tested)
+    original = shift.population_shift
+    with one_blas_thread:
+        calls = EncodingCalls(outside, tested)
+        for e_des in (1, 0):
+            trials, _ = validation_trials(bundle, study, e_des)
+            ranges = judging_ranges(bundle, study, trials, True)
+            parts = []
+            for p in sorted(set(trials.participants.tolist())):
+                reading = bundle.for_person(*_neutral(tested, mask, p, bundle.horizon))
+                mine = trials.subset(trials.participants == p)
+                for t in mine:
+                    _knobs(reading, t, e_des, "person_shift")
+                shift.population_shift = lambda _bundle, e, p=p: own[p, e]
+                try:
+                    alts = [run_person_shift(reading, t, method=NAME, e_des=e_des) for t in mine]
+                    for t in mine:
+                        _knobs(reading, t, e_des, NAME)
+                finally:
+                    shift.population_shift = original
+                parts.append(score_alterations(alts, ranges, method=NAME, e_des=e_des))
+            scored = Scored.concat(parts)
+            result.scored[e_des] = {NAME: scored}
+            result.verdicts[e_des][NAME] = {r: v.tolist() for r, v in
+                                            calls(scored.velocities, scored.participants, e_des).items()}
+    return result
+
+
+def _neutral(tested: TrialSet, mask: np.ndarray, participant: str, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    own = tested.subset(mask & (tested.participants == participant))
+    return own.velocities(horizon), own.lengths
+
+
+def table(cv_dir: Path, data: str | None) -> str:
+    study = load_study(data)
+    own, key = own_shifts(study.labelled()), study_key(study)
+    folds = sorted(cv_dir.glob("fold_*"))
+    if not folds:
+        raise SystemExit(f"{cv_dir}: no fold_* folder (run kinencode evaluate --cv … --cv-dir {cv_dir} first)")
+    results = [_fold(f, study, own, key) for f in folds]
+    data_opt = f" --data {Path(data).name}" if data else ""
+    out = [f"*`python docs/person_bounds.py --cv-dir …{data_opt}` on the folds of `kinencode evaluate{data_opt} "
+           f"--cv {len(folds)} --no-corrector --encoder person`: intervals 95 %, bootstrap over participants.*", "",
+           "| e_des | `person_shift` with the person's own difference | usable | judge: encodes | "
+           "judge: told from own recorded | mean g | their recorded movements: usable (plausible) | "
+           "unaltered: told from own recorded |", "|---|---|---|---|---|---|---|---|"]
+    for e_des in (1, 0):
+        r = pooled_report(study, results, CVConfig(encoder_kind="person"), e_des)
+        m, rec, u = r["methods"][NAME], r["recorded"], r["unaltered"]
+        out.append(f"| {e_des} | n = {m['n']} | {with_interval(m, 'usable_rate', True)} | "
+                   f"{with_interval(m, 'judge_encodes')} | {with_interval(m, 'discriminability')} | "
+                   f"{m['mean_c']:.3f} | {rec['usable_rate']:.3f} ({rec['plausible_rate']:.3f}) | "
+                   f"{u['discriminability']:.3f} |")
+    out += ["", "How far each variant moves the person (over the same trials): the gain g on the shape difference, the "
+            "duration's factor L'/L, and the warp a of the person's timing (0: their own).", "",
+            "| e_des | variant | mean g | median L'/L (middle half) | trials with L' = L | mean abs(a) | "
+            "trials with a = 0 |",
+            "|---|---|---|---|---|---|---|"]
+    for e_des in (1, 0):
+        for variant in ("person_shift", NAME):
+            g, ratio, a = np.array(KNOBS[variant, e_des]).T
+            q1, q2, q3 = np.percentile(ratio, [25, 50, 75])
+            out.append(f"| {e_des} | `{variant}` | {g.mean():.2f} | {q2:.2f} ({q1:.2f}–{q3:.2f}) | "
+                       f"{np.mean(ratio == 1.0):.2f} | {np.abs(a).mean():.2f} | {np.mean(a == 0):.2f} |")
+    return "\n".join(out)
+
+
+def main(argv: list[str]) -> None:
+    args = [a for a in argv if a != "--write"]
+    cv_dir = Path(args[args.index("--cv-dir") + 1])
+    data = args[args.index("--data") + 1] if "--data" in args else None
+    text = table(cv_dir, data)
+    if "--write" not in argv:
+        print(text)
+        return
+    which = "people" if data else "embedded"
+    page = PAGE.read_text()
+    pattern = rf"(<!-- bounds {which}: docs/person_bounds.py -->\n).*?(\n<!-- /bounds {which} -->)"
+    if not re.search(pattern, page, re.S):
+        raise SystemExit(f"{PAGE} has no bounds markers for the {which} study")
+    PAGE.write_text(re.sub(pattern, lambda mm: mm.group(1) + text + mm.group(2), page, flags=re.S))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
