@@ -1,4 +1,4 @@
-"""What the study's people allow at best: ``person_shift`` given each tested person's *own* encoding difference.
+"""What knowing the person's own fear would add: ``person_shift`` given each tested person's *own* encoding difference.
 
     python docs/person_bounds.py --cv-dir cv_person/ [--data people.csv.gz] [--write]
 
@@ -9,10 +9,11 @@ person reading of ε̂) with one change: the difference ΔU and the log duration
 their recorded trials of both classes, instead of the training people's mean. The altered movements are then scored
 and judged exactly as ``evaluate --cv`` judges a method.
 
-That is a bound, not a method: it looks at the tested person's own recorded encoding movements, which a lab's new
-actor does not have and which the identity-balanced judge compares the altered movements with. It says how far the
-shift's family can go when it knows the person's fear exactly; the gap to ``person_shift`` is what the transfer of
-fear between people costs.
+That is an oracle, not a method: it looks at the tested person's own recorded encoding movements, which a lab's new
+actor does not have and which the identity-balanced judge compares the altered movements with. Its gap to
+``person_shift`` is what not knowing the person's fear costs the shift's family, as the family chooses its knobs (the
+smallest change that ε̂, read against the person, accepts). Beside it the table gives the people's recorded encoding
+movements scored as a method's are (``recorded.usable_rate``): what leaving them as they are would reach.
 
 ``--write`` puts the table into docs/person.md between its ``bounds`` markers (each study its own pair).
 """
@@ -153,10 +154,10 @@ def main(argv: list[str]) -> None:
         return
     which = "people" if data else "embedded"
     page = PAGE.read_text()
-    pattern = rf"(<!-- bounds {which}: docs/person_bounds.py -->\n).*?(\n<!-- /bounds {which} -->)"
+    pattern = rf"(<!-- bounds {which}: docs/person_bounds.py -->\n)(?:.*?\n)?(<!-- /bounds {which} -->)"
     if not re.search(pattern, page, re.S):
         raise SystemExit(f"{PAGE} has no bounds markers for the {which} study")
-    PAGE.write_text(re.sub(pattern, lambda mm: mm.group(1) + text + mm.group(2), page, flags=re.S))
+    PAGE.write_text(re.sub(pattern, lambda mm: mm.group(1) + text + "\n" + mm.group(2), page, count=1, flags=re.S))
 
 
 if __name__ == "__main__":

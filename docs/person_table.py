@@ -50,12 +50,14 @@ def _classifier(r: dict, before: dict | None) -> list[str]:
 
 
 def _what_the_copies_change(r: dict, before: dict) -> list[str]:
-    """Each method's figures with the person encoder as trained now and without the sign-flipped copies."""
-    out = ["What the sign-flipped copies change, method by method (the same folds; without → with):", "",
+    """Each method's figures with the person encoder as trained now and without the sign-flipped copies
+    (``person_shift`` is left out: its knobs changed after the reports without the copies were made)."""
+    out = ["What the sign-flipped copies change, method by method (the same folds; without → with; "
+           f"`{NEW}` is left out, its search changed since):", "",
            "| method | usable | judge: encodes | judge: told from own recorded |", "|---|---|---|---|"]
     for name, now in r["methods"].items():
         then = before["methods"].get(name)
-        if then is None:
+        if then is None or name == NEW:
             continue
         out.append(f"| `{name}` | {then['usable_rate']:.3f} → {now['usable_rate']:.3f} | "
                    f"{then['judge_encodes']:.3f} → {now['judge_encodes']:.3f} | "
@@ -78,6 +80,9 @@ def _targets(r: dict) -> list[str]:
     checks.append(("person encoder ≥ 0.05 above the population ε̂", c - p, c - p >= 0.05))
     out = [f"| target (`{NEW}`) | figure | met |", "|---|---|---|"]
     out += [f"| {name} | {value:.3f} | {'yes' if ok else '**no**'} |" for name, value, ok in checks]
+    if "usable_rate" in rec:
+        out.append(f"| at best: the people's own recorded encoding movements, usable (plausible) | "
+                   f"{rec['usable_rate']:.3f} ({rec['plausible_rate']:.3f}) | — |")
     return out
 
 

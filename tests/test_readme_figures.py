@@ -183,3 +183,22 @@ def test_the_training_speed_pages_before_and_after_table_is_its_scripts_output()
     assert m and m.group(1).strip() == text.strip()
     select_rows = [line for line in text.splitlines() if line.startswith("| paper") or line.startswith("| smooth")]
     assert select_rows and all(line.rstrip(" |").endswith("yes") for line in select_rows)
+
+
+@pytest.mark.parametrize("which, prefix", [("embedded", "person"), ("people", "person_people")])
+def test_the_person_pages_at_best_tables_are_of_the_stored_runs_folds(which, prefix):
+    """docs/person.md's "At best" tables (docs/person_bounds.py, read from the folds of the stored person runs): their
+    column of the people's own recorded movements is the stored reports' `recorded` row, and every e_des is there."""
+    import json
+
+    page = (ROOT / "docs" / "person.md").read_text()
+    m = re.search(rf"<!-- bounds {which}: docs/person_bounds.py -->\n(.*?)\n<!-- /bounds {which} -->", page, re.S)
+    assert m and "python docs/person_bounds.py --cv-dir" in m.group(1), f"docs/person.md: no bounds for {which}"
+    rows = {int(r.split("|")[1]): [c.strip() for c in r.split("|")[1:-1]]
+            for r in m.group(1).splitlines() if re.match(r"\| [01] \| n = ", r)}
+    assert sorted(rows) == [0, 1]
+    for e_des, cells in rows.items():
+        rec = json.loads((CV_JSON / f"{prefix}_e{e_des}.json").read_text())["recorded"]
+        assert cells[6] == f"{rec['usable_rate']:.3f} ({rec['plausible_rate']:.3f})", (which, e_des)
+        unaltered = json.loads((CV_JSON / f"{prefix}_e{e_des}.json").read_text())["unaltered"]
+        assert cells[7] == f"{unaltered['discriminability']:.3f}", (which, e_des)
