@@ -13,7 +13,8 @@ That is an oracle, not a method: it looks at the tested person's own recorded en
 actor does not have and which the identity-balanced judge compares the altered movements with. Its gap to
 ``person_shift`` is what not knowing the person's fear costs the shift's family, as the family chooses its knobs (the
 smallest change that ε̂, read against the person, accepts). Beside it the table gives the people's recorded encoding
-movements scored as a method's are (``recorded.usable_rate``): what leaving them as they are would reach.
+movements scored as a method's are (``recorded.usable_rate``): what leaving them as recorded reaches, which ε̂ (read
+against the person) judges as it judges a method, so a method chosen on that ε̂ can exceed it.
 
 ``--write`` puts the table into docs/person.md between its ``bounds`` markers (each study its own pair).
 """
@@ -23,6 +24,7 @@ from __future__ import annotations
 import json
 import re
 import sys
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +38,7 @@ from kinencode.model.bundle import load_bundle
 from kinencode.model.crossval import CVConfig, FoldResult, pooled_report, with_interval
 from kinencode.model.evaluate import EncodingCalls, judging_ranges, validation_trials
 from kinencode.model.person import neutral_mask
+from kinencode.model.plausibility import check
 from kinencode.model.scoring import Scored, score_alterations
 from kinencode.trials import CONTRASTS, TrialSet
 
@@ -58,6 +61,9 @@ def own_shifts(data: TrialSet) -> dict[tuple[str, int], shift.EncodingShift]:
     return out
 
 
+OUTSIDE: dict[str, Counter] = {}
+"""participant → how many of their recorded labelled reaches fail each check against their fold's judging ranges
+(key "trials": how many were checked, "any": how many fail one or more)."""
 KNOBS: dict[tuple[str, int], list[tuple[float, float, float]]] = {}
 """(variant, e_des) → every altered trial's (g, duration L'/L, a), for the knobs' table."""
 
@@ -84,6 +90,8 @@ def _fold(folder: Path, study: TrialSet, own: dict, key: str) -> FoldResult:
         for e_des in (1, 0):
             trials, _ = validation_trials(bundle, study, e_des)
             ranges = judging_ranges(bundle, study, trials, True)
+            if e_des == 1:
+                _outside(tested, ranges)
             parts = []
             for p in sorted(set(trials.participants.tolist())):
                 reading = bundle.for_person(*_neutral(tested, mask, p, bundle.horizon))
@@ -105,6 +113,12 @@ def _fold(folder: Path, study: TrialSet, own: dict, key: str) -> FoldResult:
     return result
 
 
+def _outside(tested: TrialSet, ranges) -> None:
+    for t in tested:
+        failed = [c.name for c in check(t, ranges) if not c.passed]
+        OUTSIDE.setdefault(t.participant, Counter()).update(failed + ["trials"] + (["any"] if failed else []))
+
+
 def _neutral(tested: TrialSet, mask: np.ndarray, participant: str, horizon: int) -> tuple[np.ndarray, np.ndarray]:
     own = tested.subset(mask & (tested.participants == participant))
     return own.velocities(horizon), own.lengths
@@ -121,14 +135,14 @@ def table(cv_dir: Path, data: str | None) -> str:
     out = [f"*`python docs/person_bounds.py --cv-dir …{data_opt}` on the folds of `kinencode evaluate{data_opt} "
            f"--cv {len(folds)} --no-corrector --encoder person`: intervals 95 %, bootstrap over participants.*", "",
            "| e_des | `person_shift` with the person's own difference | usable | judge: encodes | "
-           "judge: told from own recorded | mean g | their recorded movements: usable (plausible) | "
+           "judge: told from own recorded | mean g | left as recorded: usable (plausible), n | "
            "unaltered: told from own recorded |", "|---|---|---|---|---|---|---|---|"]
     for e_des in (1, 0):
         r = pooled_report(study, results, CVConfig(encoder_kind="person"), e_des)
         m, rec, u = r["methods"][NAME], r["recorded"], r["unaltered"]
         out.append(f"| {e_des} | n = {m['n']} | {with_interval(m, 'usable_rate', True)} | "
                    f"{with_interval(m, 'judge_encodes')} | {with_interval(m, 'discriminability')} | "
-                   f"{m['mean_c']:.3f} | {rec['usable_rate']:.3f} ({rec['plausible_rate']:.3f}) | "
+                   f"{m['mean_c']:.3f} | {rec['usable_rate']:.3f} ({rec['plausible_rate']:.3f}), n = {rec['n']} | "
                    f"{u['discriminability']:.3f} |")
     out += ["", "How far each variant moves the person (over the same trials): the gain g on the shape difference, the "
             "duration's factor L'/L, and the warp a of the person's timing (0: their own).", "",
@@ -141,6 +155,12 @@ def table(cv_dir: Path, data: str | None) -> str:
             q1, q2, q3 = np.percentile(ratio, [25, 50, 75])
             out.append(f"| {e_des} | `{variant}` | {g.mean():.2f} | {q2:.2f} ({q1:.2f}–{q3:.2f}) | "
                        f"{np.mean(ratio == 1.0):.2f} | {np.abs(a).mean():.2f} | {np.mean(a == 0):.2f} |")
+    worst = sorted(OUTSIDE.items(), key=lambda kv: -kv[1]["any"] / kv[1]["trials"])[:2]
+    out += ["", "The two people whose recorded reaches (both labels) lie outside the human ranges their alterations "
+            "are judged against most often, and the checks they fail:", ""]
+    for p, n in worst:
+        checks = ", ".join(f"{name} {k}" for name, k in n.most_common() if name not in ("trials", "any"))
+        out.append(f"- {p}: {n['any']} of {n['trials']} ({checks})")
     return "\n".join(out)
 
 

@@ -81,7 +81,7 @@ def _targets(r: dict) -> list[str]:
     out = [f"| target (`{NEW}`) | figure | met |", "|---|---|---|"]
     out += [f"| {name} | {value:.3f} | {'yes' if ok else '**no**'} |" for name, value, ok in checks]
     if "usable_rate" in rec:
-        out.append(f"| at best: the people's own recorded encoding movements, usable (plausible) | "
+        out.append(f"| left as recorded: the people's own encoding movements, usable (plausible) | "
                    f"{rec['usable_rate']:.3f} ({rec['plausible_rate']:.3f}) | — |")
     return out
 
@@ -111,7 +111,8 @@ def _reports(paths: list[Path], data: str) -> list[str]:
                 f"{cv['k']} folds, each of the {ds['n_participants']} participants tested once, n = "
                 f"{ds['n_evaluated']} trials; {cv['seconds']:.0f} s; intervals 95 %, bootstrap over participants.*",
                 ""]
-        out += _classifier(r, before) + [""] + cv_table(r, mean_c="mean c (person_shift: g, 0 = as recorded)") + [""]
+        out += _classifier(r, before) + [""]
+        out += cv_table(r, mean_c="mean c (person_shift: g, 0 = shape as recorded)") + [""]
         if before is not None and before["dataset"]["e_des"] == ds["e_des"]:
             out += _what_the_copies_change(r, before) + [""]
         out += _targets(r) + [""]

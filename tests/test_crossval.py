@@ -84,6 +84,43 @@ def test_a_cached_run_is_read_back_without_training(cv_run, small_study, config,
     monkeypatch.setattr(train, "train_bundle", lambda *a, **k: pytest.fail("a cached fold was trained again"))
     again = cross_validate(small_study, config, e_des=1, folder=folder, progress=False, workers=1)
     assert again["methods"] == report["methods"] and again["cv"]["folds"] == report["cv"]["folds"]
+    assert again["recorded"] == report["recorded"] and "usable_rate" in again["recorded"]
+
+
+def test_the_recorded_row_is_the_peoples_own_movements_judged_as_a_methods_are(cv_run, small_study, config):
+    """Each fold's record of its test people's recorded fear: within the very ranges the fold judges alterations
+    against, and usable when the fold's ε̂ also reads it as fear; a fold cached before the record has no such row."""
+    from kinencode.model.bundle import load_bundle
+    from kinencode.model.decision import SUCCESS_THRESHOLD
+    from kinencode.model.evaluate import judging_ranges, validation_trials
+    from kinencode.model.plausibility import check
+
+    folder, report = cv_run
+    folds = participant_folds(small_study, config.k, seed=config.seed)
+    plausible, usable = [], []
+    results = []
+    for f, fold in enumerate(folds):
+        result = crossval._read_fold(folder / f"fold_{f:02d}", crossval._fold_key(small_study, fold, config))
+        results.append(result)
+        bundle = load_bundle(folder / f"fold_{f:02d}" / "bundle")
+        trials, _ = validation_trials(bundle, small_study, 1)
+        ranges = judging_ranges(bundle, small_study, trials, True)
+        eps = dict(zip(result.classifier["ids"], result.classifier["eps"]))
+        fear = [t for t in small_study.labelled() if t.participant in fold and t.label == 1]
+        assert list(result.recorded_plausible[1]) == [t.id for t in fear]
+        for t in fear:
+            ok = all(c.passed for c in check(t, ranges))
+            assert result.recorded_plausible[1][t.id] == ok, t.id
+            plausible.append(ok)
+            usable.append(ok and eps[t.id] > SUCCESS_THRESHOLD)
+    assert report["recorded"]["plausible_rate"] == pytest.approx(np.mean(plausible))
+    assert report["recorded"]["usable_rate"] == pytest.approx(np.mean(usable))
+    for r in results:
+        r.recorded_plausible = None
+    old = crossval.pooled_report(small_study, results, config, 1)
+    assert "usable_rate" not in old["recorded"]
+    assert crossval.cv_table(old)[-1].startswith(f"| their recorded movements that encode (n = {old['recorded']['n']}) "
+                                                 "| — | — | — | — |")
 
 
 def test_a_fold_of_other_settings_or_code_is_not_read_back(cv_run, small_study, config, monkeypatch):

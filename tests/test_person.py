@@ -61,7 +61,11 @@ def test_every_knob_keeps_the_endpoint_and_the_warp_moves_the_peak_and_keeps_bot
     for g, h, a in [(0.0, -1.0, 0.4), (2.5, 0.0, -0.4), (5.0, 3.0, 0.2), (1.0, -0.5, 0.0)]:
         out = shift.shift_velocity(v, difference, g, duration_gain=h, warp=a)
         np.testing.assert_allclose(out.sum(axis=0), v.sum(axis=0), atol=1e-12)
-        assert len(out) == max(4, round(len(v) * np.exp(h * difference.log_duration)))
+    # h moves the duration the population's way (λ's sign) for h > 0 and against it for h < 0; 0 keeps it
+    lam = difference.log_duration
+    assert abs(lam) * len(v) > 1  # one unit of h moves it by more than a sample
+    longer = {h: len(shift.shift_velocity(v, difference, 0.0, duration_gain=h)) - len(v) for h in (-1.0, 0.0, 3.0)}
+    assert longer[0.0] == 0 and np.sign(longer[3.0]) == np.sign(lam) == -np.sign(longer[-1.0]), (lam, longer)
     speed = {a: np.linalg.norm(shift.shift_velocity(v, difference, 0.0, duration_gain=0.0, warp=a), axis=1)
              for a in (-0.4, 0.0, 0.4)}
     peaks = {a: int(np.argmax(s)) for a, s in speed.items()}
@@ -86,12 +90,28 @@ def test_the_knobs_are_taken_smallest_change_first_within_human_ranges():
     assert choose(cands, np.array([0.95, 0.95]), 0.9, ranges, t.dt) == 1  # at the threshold and within the ranges
     assert choose(cands, np.array([0.95, 0.7]), 0.9, ranges, t.dt) == 1  # within the ranges beats the threshold
     assert choose(cands, np.array([0.95, 0.5]), 0.9, ranges, t.dt) == 0  # below the floor: the threshold's
-    assert choose(cands, np.array([0.3, 0.5]), 0.9, ranges, t.dt) == 1  # nothing scores: the best scoring
+    assert choose(cands, np.array([0.5, 0.3]), 0.9, ranges, t.dt) == 0  # nothing scores: the best scoring
     assert choose([plausible, plausible], np.array([0.95, 0.95]), 0.9, ranges, t.dt) == 0  # the smaller change
-    knobs = shift._KNOBS
-    changes = [shift.change(*k) for k in knobs]
-    assert knobs[0] == (0.0, 0.0, 0.0) and changes == sorted(changes)
-    assert len(knobs) == len(shift.GAINS) * len(shift.DURATION_GAINS) * len(shift.WARPS)
+    # at the threshold but outside the ranges, both: the one failing fewer checks, though it comes later
+    slightly = shift.retime_exact(plausible, int(len(plausible) * 2.0))  # twice as slow: fewer checks fail
+    fails = [sum(not c.passed for c in check(x, ranges, dt=t.dt)) for x in (implausible, slightly)]
+    assert 0 < fails[1] < fails[0], fails
+    assert choose([implausible, slightly], np.array([0.95, 0.95]), 0.9, ranges, t.dt) == 1
+    assert shift._KNOBS[0] == (0.0, 0.0, 0.0) and shift.change(0.0, 0.0, 0.0) == 0.0
+    assert shift.change(1.0, 0.0, 0.0) < shift.change(2.0, 0.0, 0.0) and shift.change(0.0, 0.0, -0.1) > 0
+
+
+def test_the_candidates_built_once_are_shift_velocitys_own():
+    """:func:`shift._candidates` shares each retiming and difference between knobs: it gives shift_velocity's arrays."""
+    from kinencode.defaults import load_bundle, load_study
+
+    bundle, study = load_bundle(), load_study()
+    t = next(t for t in study if t.label == 0)
+    path = shift.Displacement(t.velocity[: t.n_samples])
+    difference = shift.population_shift(bundle, 1)
+    knobs = shift._KNOBS[::17]
+    for (g, h, a), got in zip(knobs, shift._candidates(path, difference, knobs)):
+        np.testing.assert_array_equal(got, shift.shift_velocity(path, difference, g, duration_gain=h, warp=a))
 
 
 def test_a_zero_gain_is_the_persons_own_movement():

@@ -186,19 +186,24 @@ def test_the_training_speed_pages_before_and_after_table_is_its_scripts_output()
 
 
 @pytest.mark.parametrize("which, prefix", [("embedded", "person"), ("people", "person_people")])
-def test_the_person_pages_at_best_tables_are_of_the_stored_runs_folds(which, prefix):
-    """docs/person.md's "At best" tables (docs/person_bounds.py, read from the folds of the stored person runs): their
-    column of the people's own recorded movements is the stored reports' `recorded` row, and every e_des is there."""
+def test_the_person_pages_left_as_recorded_tables_are_of_the_stored_runs_folds(which, prefix):
+    """docs/person.md's "Left as recorded" tables (docs/person_bounds.py, read from the folds of the stored person
+    runs): the people's own recorded movements and the unaltered ones are the stored reports' rows, and the mean g of
+    `person_shift`, which the script finds again by re-running its search, is the stored reports' mean c."""
     import json
 
     page = (ROOT / "docs" / "person.md").read_text()
     m = re.search(rf"<!-- bounds {which}: docs/person_bounds.py -->\n(.*?)\n<!-- /bounds {which} -->", page, re.S)
     assert m and "python docs/person_bounds.py --cv-dir" in m.group(1), f"docs/person.md: no bounds for {which}"
-    rows = {int(r.split("|")[1]): [c.strip() for c in r.split("|")[1:-1]]
-            for r in m.group(1).splitlines() if re.match(r"\| [01] \| n = ", r)}
-    assert sorted(rows) == [0, 1]
+    lines = m.group(1).splitlines()
+    rows = {int(r.split("|")[1]): [c.strip() for c in r.split("|")[1:-1]] for r in lines
+            if re.match(r"\| [01] \| n = ", r)}
+    knobs = {int(r.split("|")[1]): [c.strip() for c in r.split("|")[1:-1]] for r in lines
+             if re.match(r"\| [01] \| `person_shift` \|", r)}
+    assert sorted(rows) == sorted(knobs) == [0, 1]
     for e_des, cells in rows.items():
-        rec = json.loads((CV_JSON / f"{prefix}_e{e_des}.json").read_text())["recorded"]
-        assert cells[6] == f"{rec['usable_rate']:.3f} ({rec['plausible_rate']:.3f})", (which, e_des)
-        unaltered = json.loads((CV_JSON / f"{prefix}_e{e_des}.json").read_text())["unaltered"]
+        report = json.loads((CV_JSON / f"{prefix}_e{e_des}.json").read_text())
+        rec, unaltered = report["recorded"], report["unaltered"]
+        assert cells[6] == f"{rec['usable_rate']:.3f} ({rec['plausible_rate']:.3f}), n = {rec['n']}", (which, e_des)
         assert cells[7] == f"{unaltered['discriminability']:.3f}", (which, e_des)
+        assert knobs[e_des][2] == f"{report['methods']['person_shift']['mean_c']:.2f}", (which, e_des)

@@ -112,7 +112,7 @@ METHODS: dict[str, Method] = {m.name: m for m in (
            alterer=_SMOOTH, summary="the smooth scheme with its graded corrector"),
     Method("person_shift", "offline", "kinencode.alter.methods:run_person_shift", app_mode="person shift",
            summary="the person's own movement plus g times the population's person-relative encoding difference, "
-                   "its duration and timing moved to stay within human ranges (endpoint kept)"),
+                   "its duration and timing moved by two more knobs as the search needs (endpoint kept)"),
     Method("reference_retimed", "offline", "kinencode.alter.methods:run_reference_retimed", trivial=True,
            summary="the trivial baseline: offline_retimed with c = 0 (another person's movement, retimed)"),
 )}

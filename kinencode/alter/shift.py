@@ -1,5 +1,7 @@
 """``person_shift``: the person's own movement plus a gain g times the population's person-relative encoding
-difference, so that what encodes changes and the rest of the person stays (their path, its timing and variability).
+difference, so that what encodes changes and the rest of the person stays: their path, the shape of their speed and
+their variability, each trial shifted from itself; its duration and the timing of its phases move by two more knobs
+only as far as the search needs.
 
 The difference is measured in each training person against themselves (:func:`population_shift`): every trial's
 velocity resampled to :data:`PROFILE_POINTS` points over its own duration and multiplied by its length L, a
@@ -17,11 +19,13 @@ divided by L', is made to sum to zero with a sin² taper (its ends stay as they 
 the endpoint exactly where the person ends.
 
 The knobs are chosen (:func:`shifted`) on a grid (:data:`GAINS`, :data:`DURATION_GAINS`, :data:`WARPS`), smallest
-change first by :func:`change`: the first candidate that ε̂ scores at the bundle's threshold (0.9) and that lies
-within the training trials' human ranges (every check, as the other methods choose c); else the first within them
-that still scores :data:`FLOOR`; else, of the candidates at the threshold, the one failing the fewest checks; else the
-best scoring one. Separate gains for the shape and the duration, and the warp, are what let a person whose reaches
-already lie near a human range's edge (a slow mover, an early peak) be shifted without leaving it.
+change first by :func:`change` (ties in the grid's order: the smaller value of each knob first, so h < 0 before
+h > 0): the first candidate that ε̂ scores at the bundle's threshold (0.9) and that lies within the training trials'
+human ranges at :data:`~kinencode.alter.retime.SELECTION_PERCENTILES` (every check, the ranges ``offline_retimed``
+also selects within); else the first within them that still scores :data:`FLOOR`; else, of the candidates at the
+threshold, the one failing the fewest checks; else the best scoring one. So a trial can end outside the ranges, and
+below the threshold. Separate gains for the shape and the duration, and the warp, are what let a person whose
+reaches already lie near a human range's edge (a slow mover, an early peak) be shifted without leaving it.
 """
 
 from __future__ import annotations
@@ -182,7 +186,9 @@ def _candidates(path: Displacement, shift: EncodingShift, knobs: list[tuple[floa
 
 def change(gain: float, duration_gain: float, warp: float) -> float:
     """How far a candidate's knobs take the person from their recorded movement: each knob over its grid's reach,
-    squared and summed (0: the person as recorded)."""
+    squared and summed (0: the person as recorded). The knobs are weighed in their own units, not by what they do
+    to the movement: h's effect on the duration scales with λ (λ = −0.065 on the embedded bundle: h = 0.5 is 3 %), and
+    two values of h whose durations round to the same number of samples give the same candidate."""
     return float((gain / GAINS[-1]) ** 2 + (duration_gain / DURATION_GAINS[-1]) ** 2 + (warp / WARPS[-1]) ** 2)
 
 

@@ -363,25 +363,26 @@ def pooled_report(study: TrialSet, results: Sequence[FoldResult], config: CVConf
                            **_judge_figures(results, e_des, "unaltered", [t.participant for t in source], config.seed)}
     report["recorded"] = {"n": len(encoding), **_judge_figures(
         results, e_des, "recorded", [p for r in results for p in _recorded_people(r, data, e_des)], config.seed),
-        **_recorded_usable(results, data, e_des, config.seed)}
+        **_recorded_usable(results, e_des, config.seed)}
     return report
 
 
-def _recorded_usable(results: Sequence[FoldResult], data: TrialSet, e_des: int, seed: int) -> dict[str, Any]:
+def _recorded_usable(results: Sequence[FoldResult], e_des: int, seed: int) -> dict[str, Any]:
     """The tested people's recorded encoding movements scored as an alteration is: within the human ranges their
-    alterations are judged against, and usable (also called e_des by the fold's ε̂; they end on the object as
-    recorded), with intervals over participants: what a method that left them as they are would reach at best."""
+    alterations are judged against, and usable (also called e_des by the fold's ε̂, as ``classifier`` read them;
+    they end on the object as recorded), with intervals over participants: what leaving them as recorded reaches.
+    Every id is the fold's own (``recorded_plausible`` and ``classifier`` come from the same trials)."""
     if any(r.recorded_plausible is None for r in results):
         return {}
-    ids, who, plausible, encodes = [], [], [], []
+    who, plausible, encodes = [], [], []
     for r in results:
-        eps = dict(zip(r.classifier["ids"], r.classifier["eps"]))
-        for t in data:
-            if t.participant in r.participants and t.label == e_des:
-                ids.append(t.id)
-                who.append(t.participant)
-                plausible.append(bool(r.recorded_plausible[e_des][t.id]))
-                encodes.append(bool(decision.score(np.float64(eps[t.id]), e_des) > decision.SUCCESS_THRESHOLD))
+        read = {i: (p, eps) for i, p, eps in zip(r.classifier["ids"], r.classifier["participants"],
+                                                  r.classifier["eps"])}
+        for i, ok in r.recorded_plausible[e_des].items():
+            participant, eps = read[i]
+            who.append(participant)
+            plausible.append(bool(ok))
+            encodes.append(bool(decision.score(np.float64(eps), e_des) > decision.SUCCESS_THRESHOLD))
     usable = np.array(plausible) & np.array(encodes)
     return {"plausible_rate": float(np.mean(plausible)),
             "plausible_rate_ci": participant_interval(plausible, who, seed=seed),
