@@ -68,8 +68,8 @@ KNOBS: dict[tuple[str, int], list[tuple[float, float, float]]] = {}
 """(variant, e_des) → every altered trial's (g, duration L'/L, a), for the knobs' table."""
 
 
-def _knobs(reading, trial, e_des: int, variant: str) -> None:
-    v_a, (g, _, a), _ = shift.shifted(reading, trial, e_des)
+def _knobs(reading, trial, e_des: int, variant: str, difference=None) -> None:
+    v_a, (g, _, a), _ = shift.shifted(reading, trial, e_des, difference=difference)
     KNOBS.setdefault((variant, e_des), []).append((g, len(v_a) / trial.n_samples, a))
 
 
@@ -84,7 +84,6 @@ def _fold(folder: Path, study: TrialSet, own: dict, key: str) -> FoldResult:
     tested = data.subset([i for i, t in enumerate(data) if t.participant in result.participants])
     outside = data.subset([i for i, t in enumerate(data) if t.participant not in result.participants])
     mask = neutral_mask(tested)
-    original = shift.population_shift
     with one_blas_thread:
         calls = EncodingCalls(outside, tested)
         for e_des in (1, 0):
@@ -98,13 +97,10 @@ def _fold(folder: Path, study: TrialSet, own: dict, key: str) -> FoldResult:
                 mine = trials.subset(trials.participants == p)
                 for t in mine:
                     _knobs(reading, t, e_des, "person_shift")
-                shift.population_shift = lambda _bundle, e, p=p: own[p, e]
-                try:
-                    alts = [run_person_shift(reading, t, method=NAME, e_des=e_des) for t in mine]
-                    for t in mine:
-                        _knobs(reading, t, e_des, NAME)
-                finally:
-                    shift.population_shift = original
+                alts = [run_person_shift(reading, t, method=NAME, e_des=e_des, difference=own[p, e_des])
+                        for t in mine]
+                for t in mine:
+                    _knobs(reading, t, e_des, NAME, own[p, e_des])
                 parts.append(score_alterations(alts, ranges, method=NAME, e_des=e_des))
             scored = Scored.concat(parts)
             result.scored[e_des] = {NAME: scored}

@@ -147,14 +147,16 @@ def run_reference_retimed(bundle: Bundle, trial: Trial, *, method: str, e_des: i
     return run_offline_retimed(bundle, trial, method=method, e_des=e_des, c=0.0)
 
 
-def run_person_shift(bundle: Bundle, trial: Trial, *, method: str, e_des: int, **_: Any) -> Alteration:
+def run_person_shift(bundle: Bundle, trial: Trial, *, method: str, e_des: int,
+                     difference: shift.EncodingShift | None = None, **_: Any) -> Alteration:
     """``person_shift`` (:mod:`kinencode.alter.shift`): the person's movement plus g times the population's
     person-relative encoding difference, its duration and timing moved by the knobs h and a, the endpoint kept
     exactly; the Alteration's c holds g (0: the person's shape as recorded), its reference the person with the whole
-    difference (g = h = 1, a = 0)."""
-    v_a, (gain, _, _), eps = shift.shifted(bundle, trial, e_des)
+    difference (g = h = 1, a = 0); ``difference`` replaces the population's (:func:`kinencode.alter.shift.shifted`)."""
+    difference = shift.population_shift(bundle, e_des) if difference is None else difference
+    v_a, (gain, _, _), eps = shift.shifted(bundle, trial, e_des, difference=difference)
     v_h = trial.velocity[: int(signals.signal_length(trial.velocity))]
-    v_r = shift.shift_velocity(v_h, shift.population_shift(bundle, e_des), 1.0)
+    v_r = shift.shift_velocity(v_h, difference, 1.0)
     return Alteration.from_velocities(trial, method=method, e_des=e_des, velocity=v_a, reference_velocity=v_r,
                                       reference_id=f"{trial.id}+shift", reference_index=-1, c=gain, eps=eps,
                                       eps_original=float(bundle.encoder.predict(trial.velocity)),

@@ -152,10 +152,7 @@ def shift_velocity(velocity: np.ndarray | Displacement, shift: EncodingShift, ga
     g = ``gain`` times the shift, its duration moved by h = ``duration_gain`` (default g) and its timing warped by
     a = ``warp`` (module docstring). Its samples sum exactly to the person's."""
     path = velocity if isinstance(velocity, Displacement) else Displacement(velocity)
-    h = gain if duration_gain is None else duration_gain
-    n_out = max(4, int(round(path.n_samples * np.exp(h * shift.log_duration))))
-    base = path.retimed(n_out, warp)
-    return base + gain * _difference(shift, n_out) if gain else base
+    return _candidates(path, shift, [(gain, gain if duration_gain is None else duration_gain, warp)])[0]
 
 
 def _difference(shift: EncodingShift, n_out: int) -> np.ndarray:
@@ -197,11 +194,12 @@ _KNOBS = sorted(((float(g), float(h), float(a)) for g in GAINS for h in DURATION
 """Every (g, h, a) of the grid, smallest change first."""
 
 
-def shifted(bundle: Bundle, trial: Trial, e_des: int, *,
-            gain: float | None = None) -> tuple[np.ndarray, tuple[float, float, float], float]:
+def shifted(bundle: Bundle, trial: Trial, e_des: int, *, gain: float | None = None,
+            difference: EncodingShift | None = None) -> tuple[np.ndarray, tuple[float, float, float], float]:
     """One trial's ``person_shift`` (module docstring): (v_a (L', 3) [m/s], its knobs (g, h, a), ε̂ of v_a);
-    ``gain`` forces g = h = ``gain`` and a = 0 (the shift of the population's difference alone)."""
-    shift = population_shift(bundle, e_des)
+    ``gain`` forces g = h = ``gain`` and a = 0 (the shift of the population's difference alone); ``difference``
+    replaces the population's (docs/person_bounds.py gives each person their own)."""
+    shift = population_shift(bundle, e_des) if difference is None else difference
     v_h = np.asarray(trial.velocity, np.float64)[: int(signals.signal_length(trial.velocity))]
     knobs = _KNOBS if gain is None else [(float(gain), float(gain), 0.0)]
     path = Displacement(v_h)
