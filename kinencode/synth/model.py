@@ -34,11 +34,11 @@ from kinencode._threads import one_blas_thread
 from kinencode.errors import InputError
 from kinencode.io.atomic import atomic_write, sha256
 from kinencode.synth import design
-from kinencode.synth.generator import RECORDED_NET_DISPLACEMENT, SynthConfig, recording_noise
+from kinencode.synth.generator import RECORDED_NET_DISPLACEMENT, RECORDED_STATISTICS, SynthConfig, recording_noise
 from kinencode.trials import Trial, TrialSet
 
-__all__ = ["DEFAULT_COUPLING", "END_SPEED_LIMIT", "FORMAT_VERSION", "GROUPS", "MIN_TRIALS", "NOISE_GAIN", "Endpoint",
-           "GroupModel",
+__all__ = ["CALIBRATED_FIGURES", "DEFAULT_COUPLING", "END_SPEED_LIMIT", "FORMAT_VERSION", "GROUPS", "MIN_TRIALS",
+           "MODEL_BETWEEN_FIGURES", "NOISE_GAIN", "Endpoint", "GroupModel",
            "StudyModel", "draw", "features", "fit", "load", "participant_effects",
            "read_layout", "recorded_endpoints", "sample", "save"]
 
@@ -266,7 +266,8 @@ def _forward_displacement(x: np.ndarray, n_points: int, dt: float) -> np.ndarray
 
 
 def participant_effects(model: StudyModel, n_participants: int, rng: np.random.Generator, *,
-                        matched: bool = True, match_groups: bool = False) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+                        matched: bool = True, match_groups: bool = False,
+                        calibrated: bool = False) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Per group: Δ (n_participants, D) and the endpoint offsets (n_participants, 3) [m].
 
     Δ_pg = ρ·Σ̄^½·u_p + √(1−ρ²)·Σ_g^½·u_pb with Σ̄ the groups' mean Σ_g and b the block of g (baseline, or the
@@ -283,6 +284,11 @@ def participant_effects(model: StudyModel, n_participants: int, rng: np.random.G
     group's people still scatter from the model by chance; this takes that out too (docs/synth.md §6). Each group
     is moved on its own, so the cross-covariance ρ²Σ̄ between groups, and CS+ and CS−'s shared block part, then hold
     only approximately.
+
+    ``calibrated`` then moves each participant's effect, along the conditional direction Σ_g·aᵀ(a·Σ_g·aᵀ)⁻¹, so that
+    the reach figures of :data:`CALIBRATED_FIGURES` of the participants' own reaches have, over the study's people,
+    the between-participant sds those figures need for docs/method.md §5's sds over trials, the model's own within
+    part taken off (:func:`_calibrate`). It draws no random number from ``rng``.
     """
     normal = _matched_normal if matched else (lambda n, root, rng: rng.standard_normal((n, len(root))))
     present = [name for name in GROUPS if name in model.groups]
@@ -304,7 +310,105 @@ def participant_effects(model: StudyModel, n_participants: int, rng: np.random.G
             shape, ends = rho * shared @ pooled + rest * own @ root, (rho * shared_end + rest * own_end) * end_sd
             if matched and match_groups:
                 shape, ends = _match_to(shape, _between_x(g)), _match_to(ends, np.diag(end_sd**2))
+            if calibrated:
+                shape = _calibrate(model, name, shape)
             out[name] = (shape, ends)
+    return out
+
+CALIBRATED_FIGURES = ("samples", "peak_speed", "net_x", "net_z", "highest_z")
+"""The figures of docs/method.md §5 (``RECORDED_STATISTICS``) whose sds ``sample(..., calibrated=True)`` aims at:
+each is a smooth enough function of a reach's x (the peak time, an arg max, is not; the net y is imposed)."""
+
+
+def _reach_figures(model: StudyModel, x: np.ndarray, forward: float) -> np.ndarray:
+    """:data:`CALIBRATED_FIGURES` of a reach x (D,) scaled to go ``forward`` [m], in the units of
+    ``RECORDED_STATISTICS`` (samples, mm/s, mm), on its n_points profile."""
+    n, dt = model.n_points, model.dt
+    x = x.copy()
+    x[:-1] *= forward / _forward_displacement(x[None], n, dt)[0]
+    duration = np.exp(x[-1])
+    v = x[: 3 * n].reshape(3, n)
+    step = (duration - dt) / (n - 1)
+    z = np.concatenate([[0.0], np.cumsum((v[2, 1:] + v[2, :-1]) / 2.0) * step])
+    net = np.array([z[-1] if axis == 2 else np.sum((v[axis, 1:] + v[axis, :-1]) / 2.0) * step for axis in (0, 2)])
+    return np.array([duration / dt, np.linalg.norm(v, axis=0).max() * 1e3, net[0] * 1e3, net[1] * 1e3,
+                     max(z.max(), 0.0) * 1e3])
+
+
+def _figure_gradients(model: StudyModel, x: np.ndarray, forward: float,
+                      step: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """Central differences of :func:`_reach_figures` at x: (m, D) with respect to x, (m,) to ``forward``."""
+    grad = np.empty((len(CALIBRATED_FIGURES), len(x)))
+    for j in range(len(x)):
+        e = np.zeros(len(x))
+        e[j] = step
+        grad[:, j] = (_reach_figures(model, x + e, forward) - _reach_figures(model, x - e, forward)) / (2 * step)
+    dforward = (_reach_figures(model, x, forward + step) - _reach_figures(model, x, forward - step)) / (2 * step)
+    return grad, dforward
+
+
+def _within_figures(model: StudyModel, g: GroupModel, forward: float, n_draws: int = 4000) -> np.ndarray:
+    """The variance (m,) of :func:`_reach_figures` over a participant's own reaches: the group's mean plus the
+    within scores of :func:`draw`, forward the endpoint model's within spread, by a fixed quadrature (its own
+    generator, seed 0: the study's draws are not touched)."""
+    rng = np.random.default_rng(0)
+    z = rng.standard_normal((n_draws, len(g.components))) @ _sqrt_psd(g.within_corr)
+    u = scipy.stats.norm.cdf(z)
+    w = np.stack([np.interp(u[:, j], model.quantile_levels, g.within_quantiles[:, j])
+                  for j in range(len(g.components))], axis=1)
+    spread = g.endpoint.within_sd[1] if g.endpoint is not None else 0.0
+    forwards = forward + spread * rng.standard_normal(n_draws)
+    figures = np.stack([_reach_figures(model, g.mean + row @ g.components, f) for row, f in zip(w, forwards)])
+    return figures.var(axis=0, ddof=1)
+
+
+MODEL_BETWEEN_FIGURES = ("highest_z",)
+"""Of :data:`CALIBRATED_FIGURES`, those whose participants' part keeps the fitted model's own sd (√(a·Σ_g·aᵀ)) rather
+than §5's less the within part: for the highest z that would be 30 mm of 32 in the baseline, and the baseline
+profile's z sd then overshoots §5b (docs/synth.md §6)."""
+
+
+def _calibrate(model: StudyModel, name: str, shape: np.ndarray, rounds: int = 3) -> np.ndarray:
+    """``shape`` (n, D), one group's participant effects, moved so that the :data:`CALIBRATED_FIGURES` of each
+    participant's own reach (the group's mean plus their effect) have, over the study's people, the sd D: §5's sd
+    over trials less the model's within part (:func:`_within_figures`) and the endpoint model's forward offsets'
+    share (for :data:`MODEL_BETWEEN_FIGURES`, √(a·Σ_g·aᵀ), a the gradient at the group's mean reach). Each figure
+    as drawn is scaled about its mean over the people to that sd; each participant is then moved along
+    Σ_g·aᵀ(a·Σ_g·aᵀ)⁻¹, a their own gradient, in a few Newton rounds. A figure §5 does not give, or a group without
+    §5's figures, is left as drawn."""
+    g = model.groups[name]
+    recorded = RECORDED_STATISTICS.get(_CLASS_OF_GROUP[name])
+    if recorded is None or len(shape) < 3:
+        return shape
+    keep = [j for j, f in enumerate(CALIBRATED_FIGURES) if f in recorded]
+    if not keep:
+        return shape
+    forward = float(g.endpoint.mean[1]) if g.endpoint is not None else float(
+        _forward_displacement(g.mean[None], model.n_points, model.dt)[0])
+    grad, dforward = _figure_gradients(model, g.mean, forward)
+    a, dforward = grad[keep], dforward[keep]
+    sigma = _between_x(g)
+    within = _within_figures(model, g, forward)[keep]
+    if g.endpoint is not None:
+        within = within + dforward**2 * g.endpoint.between_sd[1] ** 2
+    sd = np.array([recorded[CALIBRATED_FIGURES[j]][1] for j in keep], np.float64)
+    target_sd = np.sqrt(np.clip(sd**2 - within, 0.0, None))
+    for i, j in enumerate(keep):
+        if CALIBRATED_FIGURES[j] in MODEL_BETWEEN_FIGURES:
+            target_sd[i] = np.sqrt(a[i] @ sigma @ a[i])
+
+    def figures(x: np.ndarray) -> np.ndarray:
+        return np.stack([_reach_figures(model, g.mean + row, forward) for row in x])[:, keep]
+
+    now = figures(shape)
+    spread = now.std(axis=0, ddof=1)
+    wanted = now.mean(axis=0) + (now - now.mean(axis=0)) * np.divide(target_sd, spread, out=np.ones_like(spread),
+                                                                      where=spread > 0)
+    out = shape.copy()
+    for _ in range(rounds):
+        for p in range(len(out)):
+            a_p = _figure_gradients(model, g.mean + out[p], forward)[0][keep]
+            out[p] += (wanted[p] - figures(out[p: p + 1])[0]) @ np.linalg.pinv(a_p @ sigma @ a_p.T) @ a_p @ sigma
     return out
 
 
@@ -373,7 +477,7 @@ def _profile_to_samples(x: np.ndarray, n_points: int, n_samples: int) -> np.ndar
 def sample(model: StudyModel, n_participants: int | None = None,
            trials_per_group: int | Mapping[str, int] | None = None,
            seed: int = 0, *, noise_gain: float = NOISE_GAIN, matched: bool = True,
-           match_groups: bool = False) -> TrialSet:
+           match_groups: bool = False, calibrated: bool = False) -> TrialSet:
     """A study drawn from ``model``: the design of :mod:`kinencode.synth.design`, velocities [m/s], positions [m].
 
     ``trials_per_group``: trials kept per group in total (a mapping by group name, or one count for each; default:
@@ -381,14 +485,17 @@ def sample(model: StudyModel, n_participants: int | None = None,
     (round(exp(log duration) / dt) samples), gets the recording's noise (:func:`recording_noise` times
     ``noise_gain``) and is integrated from :data:`kinencode.lab.START_POSITION`. The same seed gives the same study.
     ``matched``: participants moment-matched over the study (the default) or drawn independently; ``match_groups``:
-    each group's effects matched as a whole (:func:`participant_effects`).
+    each group's effects matched as a whole (:func:`participant_effects`); ``calibrated``: each group's effects then
+    give §5's sds of the :data:`CALIBRATED_FIGURES` (:func:`participant_effects`; off by default, and off gives the
+    same study as before it existed).
     """
     with one_blas_thread:
-        return _sample(model, n_participants, trials_per_group, seed, noise_gain, matched, match_groups)
+        return _sample(model, n_participants, trials_per_group, seed, noise_gain, matched, match_groups, calibrated)
 
 
 def _sample(model: StudyModel, n_participants: int | None, trials_per_group: int | Mapping[str, int] | None,
-            seed: int, noise_gain: float, matched: bool = True, match_groups: bool = False) -> TrialSet:
+            seed: int, noise_gain: float, matched: bool = True, match_groups: bool = False,
+            calibrated: bool = False) -> TrialSet:
     people = model.n_participants if n_participants is None else int(n_participants)
     if people < 1:
         raise InputError(f"a study needs at least one participant, got {people}")
@@ -405,7 +512,7 @@ def _sample(model: StudyModel, n_participants: int | None, trials_per_group: int
         if not 0 <= c <= capacity:
             raise InputError(f"{c} {g} trials: the design gives {capacity} for {people} participant(s)")
     rng = np.random.default_rng(seed)
-    effects = participant_effects(model, people, rng, matched=matched, match_groups=match_groups)
+    effects = participant_effects(model, people, rng, matched=matched, match_groups=match_groups, calibrated=calibrated)
     rows = [(i, meta) for i in range(people) for meta in design.schedule(design.feared_colour(i), rng)]
     classes = np.array([design.class_of_metadata(meta) for _, meta in rows])
     keep = design.keep_counts(classes, {_CLASS_OF_GROUP[g]: counts.get(g, 0) for g in GROUPS}, rng)
