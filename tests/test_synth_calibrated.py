@@ -1,0 +1,40 @@
+"""sample(..., calibrated=True) (issue 34, part 3): the study model's unselected draws at the recordings' coupling,
+each group's people matched, meet the aggregate checks of kinencode.synth.embedded more often; off by default, and
+off the draws are the same as before the option existed."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from kinencode.synth import embedded
+from kinencode.synth import model as study_model
+from kinencode.synth.people import RECORDINGS_COUPLING
+from kinencode_assets import DEFAULT_MODEL
+
+SEEDS = range(10)
+
+
+@pytest.fixture(scope="module")
+def people_model():
+    return dataclasses.replace(study_model.load(DEFAULT_MODEL), coupling=RECORDINGS_COUPLING)
+
+
+def test_the_default_draws_are_unchanged(people_model):
+    """The fingerprints of the ρ 0.8 matched study of seed 0 (docs/person.md's people study) and of the embedded seed's
+    study, as drawn before ``calibrated`` existed."""
+    assert study_model.sample(people_model, seed=0, match_groups=True, calibrated=False).fingerprint() == (
+        "a7ffa5d4f58d781a6ca562d530f096fd28d55137ea8b08c844b39215f10f035f")
+    assert study_model.sample(study_model.load(DEFAULT_MODEL), seed=embedded.EMBEDDED_SEED).fingerprint() == (
+        "29a3972a808937fa833b4bb189646745cb85d8a26a35ae0e71961981e0338b82")
+
+
+def test_calibrated_draws_meet_the_checks_in_more_seeds(people_model):
+    """Over seeds 0–9 (unselected) at ρ 0.8 with the groups matched: 7 or more meet every check of
+    ``embedded.deviations`` with ``calibrated=True``, 4 without (issue 34 asks for 9: not reached)."""
+    met = {flag: sum(not embedded.deviations(study_model.sample(people_model, seed=s, match_groups=True,
+                                                                  calibrated=flag)) for s in SEEDS)
+           for flag in (False, True)}
+    assert met[False] == 4, met
+    assert met[True] >= 7, met
