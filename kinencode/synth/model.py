@@ -34,7 +34,14 @@ from kinencode._threads import one_blas_thread
 from kinencode.errors import InputError
 from kinencode.io.atomic import atomic_write, sha256
 from kinencode.synth import design
-from kinencode.synth.generator import RECORDED_NET_DISPLACEMENT, RECORDED_STATISTICS, SynthConfig, recording_noise
+from kinencode.synth.generator import (
+    RECORDED_NET_DISPLACEMENT,
+    RECORDED_PROFILE_MEAN,
+    RECORDED_PROFILE_SD,
+    RECORDED_STATISTICS,
+    SynthConfig,
+    recording_noise,
+)
 from kinencode.trials import Trial, TrialSet
 
 __all__ = ["CALIBRATED_FIGURES", "DEFAULT_COUPLING", "END_SPEED_LIMIT", "FORMAT_VERSION", "GROUPS", "MIN_TRIALS",
@@ -288,7 +295,8 @@ def participant_effects(model: StudyModel, n_participants: int, rng: np.random.G
     ``calibrated`` then moves each participant's effect, along the conditional direction Σ_g·aᵀ(a·Σ_g·aᵀ)⁻¹, so that
     the reach figures of :data:`CALIBRATED_FIGURES` of the participants' own reaches have, over the study's people,
     the between-participant sds those figures need for docs/method.md §5's sds over trials, the model's own within
-    part taken off (:func:`_calibrate`). It draws no random number from ``rng``.
+    part taken off (:func:`_calibrate`); the baseline group's effects then also give docs/method.md §5b's profile
+    (:func:`_calibrate_profile`): its sds at the points most off, and its mean. It draws no random number from ``rng``.
     """
     normal = _matched_normal if matched else (lambda n, root, rng: rng.standard_normal((n, len(root))))
     present = [name for name in GROUPS if name in model.groups]
@@ -368,6 +376,56 @@ than §5's less the within part: for the highest z that would be 30 mm of 32 in 
 profile's z sd then overshoots §5b (docs/synth.md §6)."""
 
 
+PROFILE_CLASS = "baseline"
+"""The class whose trials docs/method.md §5b's profile (``RECORDED_PROFILE_MEAN``, ``RECORDED_PROFILE_SD``) is of."""
+PROFILE_SD_MARGIN = 0.15
+"""``sample(..., calibrated=True)``: a point of §5b's profile whose sd over trials, as the people's own reaches and
+the model's within part predict it, is off §5b's by more than this (relative) gets its people's sd moved to §5b's
+less the within part, with :data:`CALIBRATED_FIGURES` (half of :data:`kinencode.synth.embedded`'s tolerance)."""
+PROFILE_SD_FLOOR = 0.03
+"""[m/s] §5b's profile sds below this are not aimed at (as :data:`kinencode.synth.embedded.PROFILE_SD_FLOOR`)."""
+PROFILE_SD_PASSES = 4
+"""Most passes of :func:`_calibrate_profile`, each taking in the worst point of each axis still over the margin."""
+PROFILE_FIGURE_SLACK = 0.1
+"""A pass of :func:`_calibrate_profile` that leaves the :data:`CALIBRATED_FIGURES` off their aim by more than this
+(rms over the people, relative to their sd) is not kept; of the others and the effects before the passes, the one
+whose profile sds are, at their worst point, closest to §5b's is."""
+
+
+def _reach_profiles(model: StudyModel, x: np.ndarray, forward: float) -> np.ndarray:
+    """The profiles (N, P·3) of reaches x (N, D) scaled to go ``forward`` [m], resampled to §5b's P points over
+    their duration (:func:`kinencode.signals.resample`, as :func:`kinencode.synth.generator.baseline_profile`)."""
+    n = model.n_points
+    scale = forward / _forward_displacement(x, n, model.dt)
+    v = (x[:, : 3 * n] * scale[:, None]).reshape(len(x), 3, n).transpose(0, 2, 1)
+    return signals.resample(v, len(RECORDED_PROFILE_MEAN), lengths=n).reshape(len(x), -1)
+
+
+def _profile_gradients(model: StudyModel, x: np.ndarray, forward: float, step: float = 1e-6) -> np.ndarray:
+    """Central differences (P·3, D) of :func:`_reach_profiles` at x (D,)."""
+    e = np.eye(len(x)) * step
+    return ((_reach_profiles(model, x + e, forward) - _reach_profiles(model, x - e, forward)) / (2 * step)).T
+
+
+def _trial_profiles(model: StudyModel, name: str, forward: float, n_draws: int = 1000) -> tuple[np.ndarray,
+                                                                                                   np.ndarray]:
+    """What a recording adds to the profile of a participant's own reach (:func:`_reach_profiles` of the group's
+    mean): the mean (P·3,) and variance (P·3,) over the group's reaches about it of the recorded trials' profiles
+    (within scores, the endpoint model's forward spread between and within people, the recording's noise and
+    thresholds, as :func:`sample` draws them), by a fixed quadrature (its own generator, seed 0)."""
+    g = model.groups[name]
+    rng = np.random.default_rng(0)
+    x = draw(model, name, np.zeros((n_draws, len(g.mean))), rng, residual=False)
+    spread = np.hypot(g.endpoint.within_sd[1], g.endpoint.between_sd[1]) if g.endpoint is not None else 0.0
+    x[:, :-1] *= ((forward + spread * rng.standard_normal(n_draws)) / _forward_displacement(x, model.n_points,
+                                                                                             model.dt))[:, None]
+    x = x[np.linalg.norm(x[:, model.n_points - 1: 3 * model.n_points: model.n_points], axis=1) <= END_SPEED_LIMIT]
+    cfg = SynthConfig()
+    profiles = np.stack([signals.resample(_recorded_velocity(model, row, rng, NOISE_GAIN, cfg),
+                                          len(RECORDED_PROFILE_MEAN)).ravel() for row in x])
+    return profiles.mean(axis=0) - _reach_profiles(model, g.mean[None], forward)[0], profiles.var(axis=0, ddof=1)
+
+
 def _calibrate(model: StudyModel, name: str, shape: np.ndarray, rounds: int = 3) -> np.ndarray:
     """``shape`` (n, D), one group's participant effects, moved so that the :data:`CALIBRATED_FIGURES` of each
     participant's own reach (the group's mean plus their effect) have, over the study's people, the sd D: §5's sd
@@ -375,7 +433,7 @@ def _calibrate(model: StudyModel, name: str, shape: np.ndarray, rounds: int = 3)
     share (for :data:`MODEL_BETWEEN_FIGURES`, √(a·Σ_g·aᵀ), a the gradient at the group's mean reach). Each figure
     as drawn is scaled about its mean over the people to that sd; each participant is then moved along
     Σ_g·aᵀ(a·Σ_g·aᵀ)⁻¹, a their own gradient, in a few Newton rounds. A figure §5 does not give, or a group without
-    §5's figures, is left as drawn."""
+    §5's figures, is left as drawn. The baseline group is then moved for §5b's profile (:func:`_calibrate_profile`)."""
     g = model.groups[name]
     recorded = RECORDED_STATISTICS.get(_CLASS_OF_GROUP[name])
     if recorded is None or len(shape) < 3:
@@ -409,6 +467,60 @@ def _calibrate(model: StudyModel, name: str, shape: np.ndarray, rounds: int = 3)
         for p in range(len(out)):
             a_p = _figure_gradients(model, g.mean + out[p], forward)[0][keep]
             out[p] += (wanted[p] - figures(out[p: p + 1])[0]) @ np.linalg.pinv(a_p @ sigma @ a_p.T) @ a_p @ sigma
+    if _CLASS_OF_GROUP[name] != PROFILE_CLASS:
+        return out
+    return _calibrate_profile(model, name, out, forward, sigma, keep, figures, wanted, rounds)
+
+
+def _calibrate_profile(model: StudyModel, name: str, shape: np.ndarray, forward: float, sigma: np.ndarray,
+                       keep: list[int], figures, wanted: np.ndarray, rounds: int) -> np.ndarray:
+    """``shape`` (n, D), the group's effects with :data:`CALIBRATED_FIGURES` calibrated (to ``wanted``), moved so
+    that its trials' profile has §5b's sds and mean: the points of §5b's profile whose sd (the people's own reaches'
+    and :func:`_trial_profiles`' within variance) is off §5b's by more than :data:`PROFILE_SD_MARGIN` get the
+    people's sd §5b's less the within part, in the same Newton rounds as the figures (which keep ``wanted``), the
+    worst point of each axis per pass, for at most :data:`PROFILE_SD_PASSES` passes (the pass kept is chosen as
+    :data:`PROFILE_FIGURE_SLACK` says); then one shift common to the people, along Σ_g·Jᵀ(J·Σ_g·Jᵀ)⁺ (J the
+    profile's gradient at the people's mean), puts their own reaches' mean profile at §5b's mean less what the
+    recording adds (:func:`_trial_profiles`)."""
+    g = model.groups[name]
+    bias, within = _trial_profiles(model, name, forward)
+    recorded_sd = RECORDED_PROFILE_SD.ravel()
+    out = shape.copy()
+    points: list[int] = []
+    best, best_off = out, np.inf
+    for step in range(PROFILE_SD_PASSES + 1):
+        now = _reach_profiles(model, g.mean + out, forward)
+        spread = now.std(axis=0, ddof=1)
+        off = np.where(recorded_sd >= PROFILE_SD_FLOOR,
+                       np.abs(np.sqrt(spread**2 + within) / np.maximum(recorded_sd, 1e-12) - 1.0), 0.0).reshape(-1, 3)
+        miss = np.sqrt(np.mean((figures(out) - wanted) ** 2, axis=0)) / wanted.std(axis=0, ddof=1)
+        if (step == 0 or np.max(miss) <= PROFILE_FIGURE_SLACK) and off.max() < best_off:
+            best, best_off = out.copy(), off.max()
+        # The worst point of each axis (neighbouring points move together: aiming at each would over-determine);
+        # a point the move puts over the margin is taken in the next pass.
+        new = [int(np.argmax(off[:, k])) * 3 + k for k in range(3) if off[:, k].max() > PROFILE_SD_MARGIN]
+        new = [q for q in new if q not in points]
+        if not new or step == PROFILE_SD_PASSES:
+            break
+        points += new
+        target = np.sqrt(np.clip(recorded_sd[points] ** 2 - within[points], 0.0, None))
+        centre = now[:, points].mean(axis=0)
+        aim = centre + (now[:, points] - centre) * np.divide(target, spread[points], out=np.ones(len(points)),
+                                                             where=spread[points] > 0)
+        goal = np.concatenate([wanted, aim], axis=1)
+        for _ in range(rounds):
+            for p in range(len(out)):
+                x = g.mean + out[p]
+                a_p = np.concatenate([_figure_gradients(model, x, forward)[0][keep],
+                                      _profile_gradients(model, x, forward)[points]])
+                have = np.concatenate([figures(out[p: p + 1])[0], _reach_profiles(model, x[None], forward)[0, points]])
+                out[p] += (goal[p] - have) @ np.linalg.pinv(a_p @ sigma @ a_p.T, rcond=1e-10) @ a_p @ sigma
+    out = best
+    aim = RECORDED_PROFILE_MEAN.ravel() - bias
+    for _ in range(rounds):
+        jac = _profile_gradients(model, g.mean + out.mean(axis=0), forward)
+        miss = aim - _reach_profiles(model, g.mean + out, forward).mean(axis=0)
+        out += miss @ np.linalg.pinv(jac @ sigma @ jac.T, rcond=1e-10, hermitian=True) @ jac @ sigma
     return out
 
 
@@ -474,6 +586,21 @@ def _profile_to_samples(x: np.ndarray, n_points: int, n_samples: int) -> np.ndar
     return scipy.interpolate.CubicSpline(knots, profile, axis=0)(np.arange(n_samples))
 
 
+def _recorded_velocity(model: StudyModel, x: np.ndarray, rng: np.random.Generator, noise_gain: float,
+                       cfg: SynthConfig) -> np.ndarray:
+    """The velocity (T, 3) [m/s] a recording of the reach x (D,) keeps: its profile at its duration's samples, the
+    recording's noise, and the samples between the start and end thresholds."""
+    n = max(4, int(round(np.exp(x[-1]) / model.dt)))
+    velocity = _profile_to_samples(x, model.n_points, n) + recording_noise(n, rng, gain=noise_gain)
+    # A recording starts where the speed first exceeds the start threshold and ends after it last exceeds
+    # the end one.
+    speed = np.linalg.norm(velocity, axis=1)
+    moving = np.flatnonzero(speed > cfg.start_threshold)
+    first = int(moving[0]) if len(moving) else 0
+    last = n - 1 - int(np.argmax(speed[::-1] > cfg.end_threshold)) if np.any(speed > cfg.end_threshold) else n - 1
+    return velocity[first: max(last, first + 3) + 1]
+
+
 def sample(model: StudyModel, n_participants: int | None = None,
            trials_per_group: int | Mapping[str, int] | None = None,
            seed: int = 0, *, noise_gain: float = NOISE_GAIN, matched: bool = True,
@@ -486,8 +613,8 @@ def sample(model: StudyModel, n_participants: int | None = None,
     ``noise_gain``) and is integrated from :data:`kinencode.lab.START_POSITION`. The same seed gives the same study.
     ``matched``: participants moment-matched over the study (the default) or drawn independently; ``match_groups``:
     each group's effects matched as a whole (:func:`participant_effects`); ``calibrated``: each group's effects then
-    give §5's sds of the :data:`CALIBRATED_FIGURES` (:func:`participant_effects`; off by default, and off gives the
-    same study as before it existed).
+    give §5's sds of the :data:`CALIBRATED_FIGURES`, and the baseline's §5b's profile mean and sds
+    (:func:`participant_effects`; off by default, and off gives the same study as before it existed).
     """
     with one_blas_thread:
         return _sample(model, n_participants, trials_per_group, seed, noise_gain, matched, match_groups, calibrated)
@@ -530,15 +657,7 @@ def _sample(model: StudyModel, n_participants: int | None, trials_per_group: int
     trials = []
     for j in np.flatnonzero(keep):
         i, meta = rows[j]
-        n = max(4, int(round(np.exp(xs[j, -1]) / model.dt)))
-        velocity = _profile_to_samples(xs[j], model.n_points, n) + recording_noise(n, rng, gain=noise_gain)
-        # A recording starts where the speed first exceeds the start threshold and ends after it last exceeds
-        # the end one.
-        speed = np.linalg.norm(velocity, axis=1)
-        moving = np.flatnonzero(speed > cfg.start_threshold)
-        first = int(moving[0]) if len(moving) else 0
-        last = n - 1 - int(np.argmax(speed[::-1] > cfg.end_threshold)) if np.any(speed > cfg.end_threshold) else n - 1
-        velocity = velocity[first: max(last, first + 3) + 1]
+        velocity = _recorded_velocity(model, xs[j], rng, noise_gain, cfg)
         name = design.participant_name(i)
         trials.append(Trial.from_velocity(f"{name}_T{meta['trial_number']:03d}", name, design.label_of(meta), model.dt,
                                           velocity, lab.START_POSITION, participant_feared=design.feared_colour(i),
