@@ -1,6 +1,6 @@
 """sample(..., calibrated=True) (issue 34, part 3): the study model's unselected draws at the recordings' coupling,
-each group's people matched, meet the aggregate checks of kinencode.synth.embedded more often; off by default, and
-off the draws are the same as before the option existed."""
+each group's people matched, meet the aggregate checks of kinencode.synth.embedded more often (9 or more of seeds
+0–9); off by default, and off the draws are the same as before the option existed."""
 
 from __future__ import annotations
 
@@ -31,10 +31,12 @@ def test_the_default_draws_are_unchanged(people_model):
 
 
 def test_calibrated_draws_meet_the_checks_in_more_seeds(people_model):
-    """Over seeds 0–9 (unselected) at ρ 0.8 with the groups matched: 7 or more meet every check of
-    ``embedded.deviations`` with ``calibrated=True``, 4 without (issue 34 asks for 9: not reached)."""
+    """Over seeds 0–9 (unselected) at ρ 0.8 with the groups matched: with ``calibrated=True`` (§5's figures and
+    the baseline's §5b profile mean and worst-point sds) all 10 met every check of ``embedded.deviations`` when
+    measured, 4 without; asserted: 9 or more (issue 34's aim; seed 5's profile sd ratio 1.29 is near the 1.30
+    tolerance, and with 6 profile passes instead of 4 seed 7 missed its highest z sd)."""
     met = {flag: sum(not embedded.deviations(study_model.sample(people_model, seed=s, match_groups=True,
                                                                   calibrated=flag)) for s in SEEDS)
            for flag in (False, True)}
     assert met[False] == 4, met
-    assert met[True] >= 7, met
+    assert met[True] >= 9, met
