@@ -40,3 +40,30 @@ def test_calibrated_draws_meet_the_checks_in_more_seeds(people_model):
            for flag in (False, True)}
     assert met[False] == 4, met
     assert met[True] >= 9, met
+
+
+def test_synth_calibrated_writes_the_calibrated_draw(people_model, tmp_path):
+    from kinencode.cli.main import entrypoint
+    from kinencode.io.tidy_csv import read_csv
+
+    out = tmp_path / "calibrated.csv.gz"
+    entrypoint(["synth", "--coupling", "0.8", "--match-groups", "--calibrated", "--seed", "3", "--n-participants", "4",
+                "--out", str(out)])
+    again = study_model.sample(people_model, 4, seed=3, match_groups=True, calibrated=True)
+    assert read_csv(out).fingerprint() == again.fingerprint()
+    assert again.fingerprint() != study_model.sample(people_model, 4, seed=3, match_groups=True).fingerprint()
+
+
+def test_share_conditioning_gives_cs_minus_each_persons_cs_plus_effect(people_model):
+    """docs/synth.md §6: CS+ and CS− alternate in the same blocks; with ``share_conditioning`` a person's CS− effect is
+    their CS+ one (the endpoint offsets stay each group's), off by default."""
+    import numpy as np
+
+    def effects(**kw):
+        return study_model.participant_effects(people_model, 11, np.random.default_rng(0), match_groups=True, **kw)
+
+    shared, apart = effects(share_conditioning=True), effects()
+    np.testing.assert_array_equal(shared["csminus"][0], shared["csplus"][0])
+    np.testing.assert_array_equal(shared["csminus"][1], apart["csminus"][1])
+    np.testing.assert_array_equal(shared["csplus"][0], apart["csplus"][0])
+    assert np.abs(apart["csminus"][0] - apart["csplus"][0]).max() > 0.01

@@ -91,6 +91,8 @@ def test_synth_samples_at_a_given_coupling_and_refuses_one_out_of_range(tmp_path
     for args, message in ((["--coupling", "1.5", "--out", str(tmp_path / "x.csv")],
                            "kinencode synth: error: --coupling must lie in [0, 1], got 1.5"),
                           (["--fit", str(out), "--coupling", "0.8", "--out", str(tmp_path / "m.npz")],
+                           "kinencode synth: error: --fit writes a model:"),
+                          (["--fit", str(out), "--calibrated", "--out", str(tmp_path / "m.npz")],
                            "kinencode synth: error: --fit writes a model:")):
         with pytest.raises(SystemExit) as exit_:
             entrypoint(["synth", *args])

@@ -76,7 +76,7 @@ def _write_json(path: Path | None, payload) -> None:
 
 def synth(out: Path = Path("study.csv"), fit: Path | None = None, model: Path | None = None, seed: int | None = None,
           n_participants: int | None = None, n_trials: int | None = None, coupling: float | None = None,
-          match_groups: bool = False) -> None:
+          match_groups: bool = False, calibrated: bool = False) -> None:
     """Sample a study from a study model (default: the embedded model of the recordings), or fit one with --fit.
 
     Args:
@@ -91,14 +91,17 @@ def synth(out: Path = Path("study.csv"), fit: Path | None = None, model: Path | 
             of reaching carries over from the baseline to the conditioning blocks (docs/synth.md §6: 0.8 with
             --match-groups makes the people differ as the recordings' do).
         match_groups: moment-match each group's participant effects as a whole (docs/synth.md §6).
+        calibrated: then move the participants so that their between-person sds give docs/method.md §5's figures and
+            §5b's baseline profile (``sample(..., calibrated=True)``; docs/synth.md §6: with --coupling 0.8
+            --match-groups, every aggregate check met in 10 of seeds 0–9, but not the paper's CS+/CS− separability).
     """
     from kinencode.synth import model as study_model
 
     if fit is not None:
         if (model is not None or n_participants is not None or n_trials is not None or seed is not None
-                or coupling is not None or match_groups):
-            raise InputError("--fit writes a model: --model, --n-participants, --n-trials, --seed, --coupling and "
-                             "--match-groups sample one, not with --fit")
+                or coupling is not None or match_groups or calibrated):
+            raise InputError("--fit writes a model: --model, --n-participants, --n-trials, --seed, --coupling, "
+                             "--match-groups and --calibrated sample one, not with --fit")
         if out.suffix != ".npz":
             raise InputError(f"{out}: --fit writes a study model, give --out a .npz name")
         _check_outputs(out)
@@ -123,10 +126,11 @@ def synth(out: Path = Path("study.csv"), fit: Path | None = None, model: Path | 
             raise InputError(f"--n-trials must be at least 1, got {n_trials}")
         total = sum(g.n_trials for g in source.groups.values())
         people = max(1, -(-n_trials * source.n_participants // total))
-        study = study_model.sample(source, people, seed=seed, match_groups=match_groups)
+        study = study_model.sample(source, people, seed=seed, match_groups=match_groups, calibrated=calibrated)
         study = study.subset(list(range(min(n_trials, len(study)))), name=f"sampled study of {n_trials} trials")
     else:
-        study = study_model.sample(source, n_participants, seed=seed, match_groups=match_groups)
+        study = study_model.sample(source, n_participants, seed=seed, match_groups=match_groups,
+                                   calibrated=calibrated)
     io.write(study, out)
     lab = study.labels
     print(f"wrote {len(study)} trials ({int((lab == 1).sum())} encode, {int((lab == 0).sum())} do not, "

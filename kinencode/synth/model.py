@@ -273,8 +273,8 @@ def _forward_displacement(x: np.ndarray, n_points: int, dt: float) -> np.ndarray
 
 
 def participant_effects(model: StudyModel, n_participants: int, rng: np.random.Generator, *,
-                        matched: bool = True, match_groups: bool = False,
-                        calibrated: bool = False) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+                        matched: bool = True, match_groups: bool = False, calibrated: bool = False,
+                        share_conditioning: bool = False) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Per group: Δ (n_participants, D) and the endpoint offsets (n_participants, 3) [m].
 
     Δ_pg = ρ·Σ̄^½·u_p + √(1−ρ²)·Σ_g^½·u_pb with Σ̄ the groups' mean Σ_g and b the block of g (baseline, or the
@@ -297,6 +297,10 @@ def participant_effects(model: StudyModel, n_participants: int, rng: np.random.G
     the between-participant sds those figures need for docs/method.md §5's sds over trials, the model's own within
     part taken off (:func:`_calibrate`); the baseline group's effects then also give docs/method.md §5b's profile
     (:func:`_calibrate_profile`): its sds at the points most off, and its mean. It draws no random number from ``rng``.
+
+    ``share_conditioning`` gives the CS− group each participant's CS+ effect as it comes out of the steps above (the
+    two alternate in the same blocks; its endpoint offsets stay its own): a person's CS+ and CS− reaches then differ
+    only by the groups' means and within scores. docs/synth.md §4.9 measures what it does to the separabilities.
     """
     normal = _matched_normal if matched else (lambda n, root, rng: rng.standard_normal((n, len(root))))
     present = [name for name in GROUPS if name in model.groups]
@@ -318,7 +322,9 @@ def participant_effects(model: StudyModel, n_participants: int, rng: np.random.G
             shape, ends = rho * shared @ pooled + rest * own @ root, (rho * shared_end + rest * own_end) * end_sd
             if matched and match_groups:
                 shape, ends = _match_to(shape, _between_x(g)), _match_to(ends, np.diag(end_sd**2))
-            if calibrated:
+            if share_conditioning and name == "csminus" and "csplus" in out:
+                shape = out["csplus"][0].copy()
+            elif calibrated:
                 shape = _calibrate(model, name, shape)
             out[name] = (shape, ends)
     return out
@@ -604,7 +610,7 @@ def _recorded_velocity(model: StudyModel, x: np.ndarray, rng: np.random.Generato
 def sample(model: StudyModel, n_participants: int | None = None,
            trials_per_group: int | Mapping[str, int] | None = None,
            seed: int = 0, *, noise_gain: float = NOISE_GAIN, matched: bool = True,
-           match_groups: bool = False, calibrated: bool = False) -> TrialSet:
+           match_groups: bool = False, calibrated: bool = False, share_conditioning: bool = False) -> TrialSet:
     """A study drawn from ``model``: the design of :mod:`kinencode.synth.design`, velocities [m/s], positions [m].
 
     ``trials_per_group``: trials kept per group in total (a mapping by group name, or one count for each; default:
@@ -614,15 +620,17 @@ def sample(model: StudyModel, n_participants: int | None = None,
     ``matched``: participants moment-matched over the study (the default) or drawn independently; ``match_groups``:
     each group's effects matched as a whole (:func:`participant_effects`); ``calibrated``: each group's effects then
     give §5's sds of the :data:`CALIBRATED_FIGURES`, and the baseline's §5b's profile mean and sds
-    (:func:`participant_effects`; off by default, and off gives the same study as before it existed).
+    (:func:`participant_effects`; off by default, and off gives the same study as before it existed);
+    ``share_conditioning``: CS− trials get the participant's CS+ effect (:func:`participant_effects`; off by default).
     """
     with one_blas_thread:
-        return _sample(model, n_participants, trials_per_group, seed, noise_gain, matched, match_groups, calibrated)
+        return _sample(model, n_participants, trials_per_group, seed, noise_gain, matched, match_groups, calibrated,
+                       share_conditioning)
 
 
 def _sample(model: StudyModel, n_participants: int | None, trials_per_group: int | Mapping[str, int] | None,
             seed: int, noise_gain: float, matched: bool = True, match_groups: bool = False,
-            calibrated: bool = False) -> TrialSet:
+            calibrated: bool = False, share_conditioning: bool = False) -> TrialSet:
     people = model.n_participants if n_participants is None else int(n_participants)
     if people < 1:
         raise InputError(f"a study needs at least one participant, got {people}")
@@ -639,7 +647,8 @@ def _sample(model: StudyModel, n_participants: int | None, trials_per_group: int
         if not 0 <= c <= capacity:
             raise InputError(f"{c} {g} trials: the design gives {capacity} for {people} participant(s)")
     rng = np.random.default_rng(seed)
-    effects = participant_effects(model, people, rng, matched=matched, match_groups=match_groups, calibrated=calibrated)
+    effects = participant_effects(model, people, rng, matched=matched, match_groups=match_groups, calibrated=calibrated,
+                                  share_conditioning=share_conditioning)
     rows = [(i, meta) for i in range(people) for meta in design.schedule(design.feared_colour(i), rng)]
     classes = np.array([design.class_of_metadata(meta) for _, meta in rows])
     keep = design.keep_counts(classes, {_CLASS_OF_GROUP[g]: counts.get(g, 0) for g in GROUPS}, rng)
