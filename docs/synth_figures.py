@@ -41,7 +41,7 @@ from kinencode.synth import people as study_people  # noqa: E402
 from kinencode.synth.generator import RECORDED_SMOOTHNESS, RECORDED_STATISTICS, make_study, study_statistics  # noqa: E402
 from kinencode_assets import DEFAULT_MODEL, DEFAULT_STUDY  # noqa: E402
 
-SECTIONS = ("round_trip", "frechet", "cli", "separability", "coupling", "seeds", "noise", "people")
+SECTIONS = ("round_trip", "frechet", "cli", "separability", "coupling", "seeds", "noise", "people", "calibrated")
 COUPLINGS = (0.5, 0.7, 0.8, 0.9, 0.95, 1.0)
 CLI_TRIALS = 650
 CLI_REPEATS = 3
@@ -309,6 +309,73 @@ def people(shared: study_model.StudyModel, study) -> list[str]:
             "reaches.", ""] + head + checks
 
 
+CALIBRATED_ROWS = (("the model's draws (ρ 0.9)", None, False, False, False),
+                   ("ρ 0.8, each group's people matched", 0.8, True, False, False),
+                   ("ρ 0.8, each group's people matched, calibrated (`synth --coupling 0.8 --match-groups "
+                    "--calibrated`)", 0.8, True, True, False),
+                   ("the same, CS− given each person's CS+ effect (`share_conditioning`)", 0.8, True, True, True),
+                   ("ρ 0.9, each group's people matched, calibrated, CS− given the CS+ effect", 0.9, True, True, True))
+"""(what, ρ (None: the model's), match_groups, calibrated, share_conditioning)"""
+CALIBRATED_SEEDS = range(10)  # unselected draws
+
+
+def _draw_figures(job: tuple[float | None, bool, bool, bool, int]) -> dict:
+    """One draw's aggregate checks, people figures and the paper's three separabilities (a worker's job)."""
+    import torch
+
+    from kinencode.model.encoder import EncoderConfig, train_encoder
+
+    torch.set_num_threads(1)
+    rho, match_groups, calibrated, share, seed = job
+    shared = study_model.load(DEFAULT_MODEL)
+    if rho is not None:
+        shared = dataclasses.replace(shared, coupling=rho)
+    draw = study_model.sample(shared, seed=seed, match_groups=match_groups, calibrated=calibrated,
+                              share_conditioning=share)
+    return {"deviations": embedded.deviations(draw), "people": study_people.people_figures(draw).mean(),
+            "separability": {c: train_encoder(draw.with_contrast(c), EncoderConfig(), progress=False,
+                                              workers=0)[1].mean_accuracy for c in SEPARABILITY}}
+
+
+def calibrated() -> list[str]:
+    """``sample(..., calibrated=True)`` on unselected seeds beside the draws it calibrates and the model's own: the
+    aggregate checks, the transfer of the class difference to a new person, and the paper's separabilities."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    jobs = [(*row[1:], seed) for row in CALIBRATED_ROWS for seed in CALIBRATED_SEEDS]
+    with ProcessPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
+        results = []
+        for k, result in enumerate(pool.map(_draw_figures, jobs)):
+            _log(f"calibrated: draw {k + 1} of {len(jobs)} {jobs[k]}")
+            results.append(result)
+    span = f"seeds {CALIBRATED_SEEDS[0]}–{CALIBRATED_SEEDS[-1]}"
+    out = [f"Each row: the 11-participant draws of {span} (unselected). "
+           "Aggregate checks: `embedded.deviations` (§2). Transfer and within: §4.8's raw and within, mean over the "
+           "draws (lowest–highest). Separabilities: §4.4's protocol, mean (lowest–highest), and how many draws lie in "
+           "`tests/test_synth.py`'s range; the last column counts the draws meeting every aggregate check and all "
+           "three ranges.", "",
+           "| draws | meet every aggregate check | transfer (raw; recordings 0.62) | within (0.98) | "
+           + " | ".join(f"{c} ({lo:.2f}–{hi:.2f})" for c, (lo, hi) in SEPARABILITY.items()) + " | meet both |",
+           "|---|---|---|---|" + "---|" * len(SEPARABILITY) + "---|"]
+    for r, (what, *_rest) in enumerate(CALIBRATED_ROWS):
+        row = results[r * len(CALIBRATED_SEEDS): (r + 1) * len(CALIBRATED_SEEDS)]
+        n = len(row)
+
+        def spread(values: list[float]) -> str:
+            return f"{np.mean(values):.3f} ({min(values):.2f}–{max(values):.2f})"
+
+        checks = [not x["deviations"] for x in row]
+        inside = [all(lo <= x["separability"][c] <= hi for c, (lo, hi) in SEPARABILITY.items()) for x in row]
+        cells = [f"{sum(checks)} of {n}", spread([x["people"]["raw"] for x in row]),
+                 spread([x["people"]["within"] for x in row])]
+        for c, (lo, hi) in SEPARABILITY.items():
+            values = [x["separability"][c] for x in row]
+            cells.append(f"{spread(values)}, {sum(lo <= v <= hi for v in values)} of {n} in range")
+        cells.append(f"{sum(a and b for a, b in zip(checks, inside))} of {n}")
+        out.append(f"| {what}, {span} | " + " | ".join(cells) + " |")
+    return out
+
+
 def _check_name(deviation: str) -> str:
     """The check a line of ``embedded.deviations`` reports, without its figures ("baseline net_x sd", ...)."""
     for prefix in ("profile mean", "profile sd", "normalised jerk p50", "normalised jerk p99", "acceleration_jump",
@@ -326,10 +393,12 @@ def main(only: list[str]) -> None:
               "separability": "The three separabilities of docs/method.md §5",
               "coupling": "The coupling ρ against the separabilities",
               "seeds": "The seeds tried for the embedded study", "noise": "The recording noise's scale",
-              "people": "How the people differ: the class difference from some people, tried on a new one"}
+              "people": "How the people differ: the class difference from some people, tried on a new one",
+              "calibrated": "Calibrated draws: the aggregate checks, the transfer and the separabilities"}
     runs = {"round_trip": lambda: round_trip(shared), "frechet": lambda: frechet(shared, study), "cli": cli,
             "separability": lambda: separability(study), "coupling": lambda: coupling(shared),
-            "seeds": lambda: seeds(shared), "noise": lambda: noise(shared), "people": lambda: people(shared, study)}
+            "seeds": lambda: seeds(shared), "noise": lambda: noise(shared), "people": lambda: people(shared, study),
+            "calibrated": calibrated}
     print("<!-- PYTHONPATH=. python "
           f"docs/synth_figures.py{' --only ' + ' '.join(only) if only != list(SECTIONS) else ''} -->")
     for name in only:
