@@ -16,7 +16,12 @@ smallest change that ε̂, read against the person, accepts). Beside it the tabl
 movements scored as a method's are (``recorded.usable_rate``): what leaving them as recorded reaches, which ε̂ (read
 against the person) judges as it judges a method, so a method chosen on that ε̂ can exceed it.
 
-``--write`` puts the table into docs/person.md between its ``bounds`` markers (each study its own pair).
+A second bound is the issue's own example: each altered trial replaced by one of the same person's recorded reaches
+of the target class (their own fear, for e_des = 1), retimed to the duration of the reach it replaces and ending
+where that reach ends (:func:`own_retimed`). It is what the person's own encoding movement gives at the duration of
+the movement being altered: neither ε̂ nor any search chose it, so it reads the judges on the people themselves.
+
+``--write`` puts the tables into docs/person.md between its ``bounds`` markers (each study its own pair).
 """
 
 from __future__ import annotations
@@ -43,6 +48,7 @@ from kinencode.model.scoring import Scored, score_alterations
 from kinencode.trials import CONTRASTS, TrialSet
 
 NAME = "person_shift, own difference"
+RETIMED = "own encoding reach, retimed"
 PAGE = Path(__file__).with_name("person.md")
 
 
@@ -61,6 +67,30 @@ def own_shifts(data: TrialSet) -> dict[tuple[str, int], shift.EncodingShift]:
     return out
 
 
+def own_retimed(reading, trial, own: list, *, e_des: int, k: int):
+    """The Alteration of ``trial`` by the person's own recorded reach ``own[k % len(own)]`` of the target class,
+    played over ``trial``'s duration along its cumulative displacement (:func:`kinencode.alter.shift.retime_exact`)
+    and given, with the sin² taper of ``person_shift``, the displacement ``trial`` has, so that it ends where
+    ``trial`` ends and keeps both ends' speeds. c = 0: nothing of ``trial``'s own time course is kept."""
+    from kinencode import signals
+    from kinencode.alter.alteration import Alteration
+
+    ref = own[k % len(own)]
+    v_h = trial.velocity[: int(signals.signal_length(trial.velocity))]
+    v_r = ref.velocity[: int(signals.signal_length(ref.velocity))]
+    v_a = shift.retime_exact(v_r, len(v_h))
+    taper = np.sin(np.pi * (np.arange(len(v_a)) + 0.5) / len(v_a)) ** 2
+    v_a = v_a + taper[:, None] * ((v_h.sum(axis=0) - v_a.sum(axis=0)) / taper.sum())[None]
+    RETIMING.setdefault(e_des, []).append(len(v_a) / len(v_r))
+    return Alteration.from_velocities(trial, method=RETIMED, e_des=e_des, velocity=v_a, reference_velocity=v_r,
+                                      reference_id=ref.id, reference_index=-1, c=0.0,
+                                      eps=float(reading.encoder.predict(v_a)),
+                                      eps_original=float(reading.encoder.predict(trial.velocity)),
+                                      horizon=max(len(v_a), len(v_h), len(v_r)) + 1)
+
+
+RETIMING: dict[int, list[float]] = {}
+"""e_des → each retimed reach's duration factor (the replaced reach's duration over its own)."""
 OUTSIDE: dict[str, Counter] = {}
 """participant → how many of their recorded labelled reaches fail each check against their fold's judging ranges
 (key "trials": how many were checked, "any": how many fail one or more)."""
@@ -91,7 +121,7 @@ def _fold(folder: Path, study: TrialSet, own: dict, key: str) -> FoldResult:
             ranges = judging_ranges(bundle, study, trials, True)
             if e_des == 1:
                 _outside(tested, ranges)
-            parts = []
+            parts, retimed = [], []
             for p in sorted(set(trials.participants.tolist())):
                 reading = bundle.for_person(*_neutral(tested, mask, p, bundle.horizon))
                 mine = trials.subset(trials.participants == p)
@@ -102,10 +132,14 @@ def _fold(folder: Path, study: TrialSet, own: dict, key: str) -> FoldResult:
                 for t in mine:
                     _knobs(reading, t, e_des, NAME, own[p, e_des])
                 parts.append(score_alterations(alts, ranges, method=NAME, e_des=e_des))
-            scored = Scored.concat(parts)
-            result.scored[e_des] = {NAME: scored}
-            result.verdicts[e_des][NAME] = {r: v.tolist() for r, v in
-                                            calls(scored.velocities, scored.participants, e_des).items()}
+                targets = [t for t in tested if t.participant == p and t.label == e_des]
+                retimed.append(score_alterations([own_retimed(reading, t, targets, e_des=e_des, k=k)
+                                                  for k, t in enumerate(mine)], ranges, method=RETIMED, e_des=e_des))
+            result.scored[e_des] = {NAME: Scored.concat(parts), RETIMED: Scored.concat(retimed)}
+            for name in (NAME, RETIMED):
+                scored = result.scored[e_des][name]
+                result.verdicts[e_des][name] = {r: v.tolist() for r, v in
+                                                calls(scored.velocities, scored.participants, e_des).items()}
     return result
 
 
@@ -140,6 +174,18 @@ def table(cv_dir: Path, data: str | None) -> str:
                    f"{with_interval(m, 'judge_encodes')} | {with_interval(m, 'discriminability')} | "
                    f"{m['mean_c']:.3f} | {rec['usable_rate']:.3f} ({rec['plausible_rate']:.3f}), n = {rec['n']} | "
                    f"{u['discriminability']:.3f} |")
+    out += ["", "Each altered trial replaced by one of the same person's own recorded reaches of the target class "
+            "(for e_des = 1 their fear, for 0 their neutral reaches, taken in turn), retimed to the duration of the "
+            "reach it replaces and ending where that reach ends: nothing chosen by ε̂ or by a search.", "",
+            "| e_des | variant | usable | judge: encodes | judge: told from own recorded | duration factor, median "
+            "(middle half) | recorded: judge encodes |", "|---|---|---|---|---|---|---|"]
+    for e_des in (1, 0):
+        r = pooled_report(study, results, CVConfig(encoder_kind="person"), e_des)
+        m, rec = r["methods"][RETIMED], r["recorded"]
+        q1, q2, q3 = np.percentile(RETIMING[e_des], [25, 50, 75])
+        out.append(f"| {e_des} | `{RETIMED}`, n = {m['n']} | {with_interval(m, 'usable_rate', True)} | "
+                   f"{with_interval(m, 'judge_encodes')} | {with_interval(m, 'discriminability')} | "
+                   f"{q2:.2f} ({q1:.2f}–{q3:.2f}) | {rec['judge_encodes']:.3f} |")
     out += ["", "How far each variant moves the person (over the same trials): the gain g on the shape difference, the "
             "duration's factor L'/L, and the warp a of the person's timing (0: their own).", "",
             "| e_des | variant | mean g | median L'/L (middle half) | trials with L' = L | mean abs(a) | "

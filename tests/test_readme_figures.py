@@ -188,8 +188,9 @@ def test_the_training_speed_pages_before_and_after_table_is_its_scripts_output()
 @pytest.mark.parametrize("which, prefix", [("embedded", "person"), ("people", "person_people")])
 def test_the_person_pages_left_as_recorded_tables_are_of_the_stored_runs_folds(which, prefix):
     """docs/person.md's "Left as recorded" tables (docs/person_bounds.py, read from the folds of the stored person
-    runs): the people's own recorded movements and the unaltered ones are the stored reports' rows, and the mean g of
-    `person_shift`, which the script finds again by re-running its search, is the stored reports' mean c."""
+    runs): the people's own recorded movements and the unaltered ones are the stored reports' rows, the mean g of
+    `person_shift`, which the script finds again by re-running its search, is the stored reports' mean c, and the
+    people's own encoding reaches retimed replace as many trials as `person_shift` altered."""
     import json
 
     page = (ROOT / "docs" / "person.md").read_text()
@@ -200,9 +201,13 @@ def test_the_person_pages_left_as_recorded_tables_are_of_the_stored_runs_folds(w
             if re.match(r"\| [01] \| n = ", r)}
     knobs = {int(r.split("|")[1]): [c.strip() for c in r.split("|")[1:-1]] for r in lines
              if re.match(r"\| [01] \| `person_shift` \|", r)}
-    assert sorted(rows) == sorted(knobs) == [0, 1]
+    retimed = {int(r.split("|")[1]): r for r in lines if re.match(r"\| [01] \| `own encoding reach, retimed`, n = ", r)}
+    assert sorted(rows) == sorted(knobs) == sorted(retimed) == [0, 1]
     for e_des, cells in rows.items():
         report = json.loads((CV_JSON / f"{prefix}_e{e_des}.json").read_text())
+        # the own reaches retimed replace the very trials person_shift altered, and sit beside the recorded row
+        assert f"n = {report['methods']['person_shift']['n']} |" in retimed[e_des], (which, e_des)
+        assert retimed[e_des].rstrip(" |").endswith(f"| {report['recorded']['judge_encodes']:.3f}"), (which, e_des)
         rec, unaltered = report["recorded"], report["unaltered"]
         assert cells[6] == f"{rec['usable_rate']:.3f} ({rec['plausible_rate']:.3f}), n = {rec['n']}", (which, e_des)
         assert cells[7] == f"{unaltered['discriminability']:.3f}", (which, e_des)
