@@ -16,10 +16,10 @@ smallest change that ε̂, read against the person, accepts). Beside it the tabl
 movements scored as a method's are (``recorded.usable_rate``): what leaving them as recorded reaches, which ε̂ (read
 against the person) judges as it judges a method, so a method chosen on that ε̂ can exceed it.
 
-A second bound is the issue's own example: each altered trial replaced by one of the same person's recorded reaches
-of the target class (their own fear, for e_des = 1), retimed to the duration of the reach it replaces and ending
-where that reach ends (:func:`own_retimed`). It is what the person's own encoding movement gives at the duration of
-the movement being altered: neither ε̂ nor any search chose it, so it reads the judges on the people themselves.
+A second reading is the issue's own example: each altered trial replaced by the same person's recorded reach of the
+target class (their own fear, for e_des = 1) that ends nearest where it ends, retimed to the duration of the reach
+it replaces and moved to end exactly there (:func:`own_retimed`). It is what the person's own encoding movement gives
+at the duration of the movement being altered: neither ε̂ nor any search chose it.
 
 ``--write`` puts the tables into docs/person.md between its ``bounds`` markers (each study its own pair).
 """
@@ -67,21 +67,27 @@ def own_shifts(data: TrialSet) -> dict[tuple[str, int], shift.EncodingShift]:
     return out
 
 
-def own_retimed(reading, trial, own: list, *, e_des: int, k: int):
-    """The Alteration of ``trial`` by the person's own recorded reach ``own[k % len(own)]`` of the target class,
-    played over ``trial``'s duration along its cumulative displacement (:func:`kinencode.alter.shift.retime_exact`)
-    and given, with the sin² taper of ``person_shift``, the displacement ``trial`` has, so that it ends where
-    ``trial`` ends and keeps both ends' speeds. c = 0: nothing of ``trial``'s own time course is kept."""
+def own_retimed(reading, trial, own: list, *, e_des: int):
+    """The Alteration of ``trial`` by the person's own recorded reach of the target class (of ``own``) that ends
+    nearest where ``trial`` ends, played over ``trial``'s duration along its cumulative displacement
+    (:func:`kinencode.alter.shift.retime_exact`), then given, with the sin² taper of ``person_shift``, the
+    displacement ``trial`` has, so that it ends exactly where ``trial`` ends. The taper is zero at both ends, so the
+    first and last samples are the retimed reach's. c = 0: nothing of ``trial``'s own time course is kept."""
     from kinencode import signals
     from kinencode.alter.alteration import Alteration
 
-    ref = own[k % len(own)]
+    if not own:
+        raise SystemExit(f"{trial.participant}: no recorded reach of class {e_des} to retime")
     v_h = trial.velocity[: int(signals.signal_length(trial.velocity))]
+    ends = [t.velocity[: int(signals.signal_length(t.velocity))].sum(axis=0) for t in own]
+    k = int(np.argmin([np.linalg.norm(end - v_h.sum(axis=0)) for end in ends]))
+    ref = own[k]
     v_r = ref.velocity[: int(signals.signal_length(ref.velocity))]
     v_a = shift.retime_exact(v_r, len(v_h))
     taper = np.sin(np.pi * (np.arange(len(v_a)) + 0.5) / len(v_a)) ** 2
     v_a = v_a + taper[:, None] * ((v_h.sum(axis=0) - v_a.sum(axis=0)) / taper.sum())[None]
-    RETIMING.setdefault(e_des, []).append(len(v_a) / len(v_r))
+    RETIMING.setdefault(e_des, []).append((len(v_a) / len(v_r),
+                                           float(np.linalg.norm(v_h.sum(axis=0) - ends[k]) * trial.dt)))
     return Alteration.from_velocities(trial, method=RETIMED, e_des=e_des, velocity=v_a, reference_velocity=v_r,
                                       reference_id=ref.id, reference_index=-1, c=0.0,
                                       eps=float(reading.encoder.predict(v_a)),
@@ -89,8 +95,9 @@ def own_retimed(reading, trial, own: list, *, e_des: int, k: int):
                                       horizon=max(len(v_a), len(v_h), len(v_r)) + 1)
 
 
-RETIMING: dict[int, list[float]] = {}
-"""e_des → each retimed reach's duration factor (the replaced reach's duration over its own)."""
+RETIMING: dict[int, list[tuple[float, float]]] = {}
+"""e_des → each retimed reach's duration factor (the replaced reach's duration over its own) and how far [m] its
+endpoint was moved onto the replaced reach's."""
 OUTSIDE: dict[str, Counter] = {}
 """participant → how many of their recorded labelled reaches fail each check against their fold's judging ranges
 (key "trials": how many were checked, "any": how many fail one or more)."""
@@ -133,8 +140,8 @@ def _fold(folder: Path, study: TrialSet, own: dict, key: str) -> FoldResult:
                     _knobs(reading, t, e_des, NAME, own[p, e_des])
                 parts.append(score_alterations(alts, ranges, method=NAME, e_des=e_des))
                 targets = [t for t in tested if t.participant == p and t.label == e_des]
-                retimed.append(score_alterations([own_retimed(reading, t, targets, e_des=e_des, k=k)
-                                                  for k, t in enumerate(mine)], ranges, method=RETIMED, e_des=e_des))
+                retimed.append(score_alterations([own_retimed(reading, t, targets, e_des=e_des) for t in mine],
+                                                 ranges, method=RETIMED, e_des=e_des))
             result.scored[e_des] = {NAME: Scored.concat(parts), RETIMED: Scored.concat(retimed)}
             for name in (NAME, RETIMED):
                 scored = result.scored[e_des][name]
@@ -174,18 +181,21 @@ def table(cv_dir: Path, data: str | None) -> str:
                    f"{with_interval(m, 'judge_encodes')} | {with_interval(m, 'discriminability')} | "
                    f"{m['mean_c']:.3f} | {rec['usable_rate']:.3f} ({rec['plausible_rate']:.3f}), n = {rec['n']} | "
                    f"{u['discriminability']:.3f} |")
-    out += ["", "Each altered trial replaced by one of the same person's own recorded reaches of the target class "
-            "(for e_des = 1 their fear, for 0 their neutral reaches, taken in turn), retimed to the duration of the "
-            "reach it replaces and ending where that reach ends: nothing chosen by ε̂ or by a search.", "",
+    out += ["", "Each altered trial replaced by the same person's own recorded reach of the target class (for "
+            "e_des = 1 their fear, for 0 their neutral reaches) that ends nearest where it ends, retimed to its "
+            "duration and moved to end exactly there: nothing chosen by ε̂ or by a search.", "",
             "| e_des | variant | usable | judge: encodes | judge: told from own recorded | duration factor, median "
-            "(middle half) | recorded: judge encodes |", "|---|---|---|---|---|---|---|"]
+            "(middle half) | endpoint moved [mm], median (90th pct) | recorded: judge encodes |",
+            "|---|---|---|---|---|---|---|---|"]
     for e_des in (1, 0):
         r = pooled_report(study, results, CVConfig(encoder_kind="person"), e_des)
         m, rec = r["methods"][RETIMED], r["recorded"]
-        q1, q2, q3 = np.percentile(RETIMING[e_des], [25, 50, 75])
+        factor, moved = np.array(RETIMING[e_des]).T
+        q1, q2, q3 = np.percentile(factor, [25, 50, 75])
+        mm = np.percentile(moved, [50, 90]) * 1e3
         out.append(f"| {e_des} | `{RETIMED}`, n = {m['n']} | {with_interval(m, 'usable_rate', True)} | "
                    f"{with_interval(m, 'judge_encodes')} | {with_interval(m, 'discriminability')} | "
-                   f"{q2:.2f} ({q1:.2f}–{q3:.2f}) | {rec['judge_encodes']:.3f} |")
+                   f"{q2:.2f} ({q1:.2f}–{q3:.2f}) | {mm[0]:.0f} ({mm[1]:.0f}) | {rec['judge_encodes']:.3f} |")
     out += ["", "How far each variant moves the person (over the same trials): the gain g on the shape difference, the "
             "duration's factor L'/L, and the warp a of the person's timing (0: their own).", "",
             "| e_des | variant | mean g | median L'/L (middle half) | trials with L' = L | mean abs(a) | "

@@ -3,10 +3,11 @@
 Each section runs what the tests check (tests/test_synth_model.py, tests/test_synth.py, tests/synth_checks.py) and
 prints the figure beside the test's bound; nothing here is chosen by its result.
 
-    PYTHONPATH=. .venv/bin/python docs/synth_figures.py                      # every section (about 10 min, 1 thread)
+    PYTHONPATH=. .venv/bin/python docs/synth_figures.py                      # every section (about 25 min)
     PYTHONPATH=. .venv/bin/python docs/synth_figures.py --only seeds frechet # some of them
 
-Progress goes to stderr, the markdown to stdout. BLAS, OpenMP and torch run on one thread each (a shared machine).
+Progress goes to stderr, the markdown to stdout. BLAS, OpenMP and torch run on one thread each (a shared machine);
+the section "calibrated" (about 13 min) runs its 50 draws in two processes.
 """
 
 from __future__ import annotations
@@ -316,6 +317,7 @@ CALIBRATED_ROWS = (("the model's draws (ρ 0.9)", None, False, False, False),
                    ("the same, CS− given each person's CS+ effect (`share_conditioning`)", 0.8, True, True, True),
                    ("ρ 0.9, each group's people matched, calibrated, CS− given the CS+ effect", 0.9, True, True, True))
 """(what, ρ (None: the model's), match_groups, calibrated, share_conditioning)"""
+CALIBRATED_DETAIL = (2, 3)  # the rows whose every seed is shown
 CALIBRATED_SEEDS = range(10)  # unselected draws
 
 
@@ -373,6 +375,15 @@ def calibrated() -> list[str]:
             cells.append(f"{spread(values)}, {sum(lo <= v <= hi for v in values)} of {n} in range")
         cells.append(f"{sum(a and b for a, b in zip(checks, inside))} of {n}")
         out.append(f"| {what}, {span} | " + " | ".join(cells) + " |")
+    for r in CALIBRATED_DETAIL:
+        row = results[r * len(CALIBRATED_SEEDS): (r + 1) * len(CALIBRATED_SEEDS)]
+        out += ["", f"Each seed of the row \"{CALIBRATED_ROWS[r][0]}\":", "",
+                "| seed | aggregate checks missed | transfer | within | " + " | ".join(SEPARABILITY) + " |",
+                "|---|---|---|---|" + "---|" * len(SEPARABILITY)]
+        for seed, x in zip(CALIBRATED_SEEDS, row):
+            out.append(f"| {seed} | {'; '.join(x['deviations']) or '—'} | {x['people']['raw']:.3f} | "
+                       f"{x['people']['within']:.3f} | "
+                       + " | ".join(f"{x['separability'][c]:.3f}" for c in SEPARABILITY) + " |")
     return out
 
 

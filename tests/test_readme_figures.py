@@ -190,7 +190,8 @@ def test_the_person_pages_left_as_recorded_tables_are_of_the_stored_runs_folds(w
     """docs/person.md's "Left as recorded" tables (docs/person_bounds.py, read from the folds of the stored person
     runs): the people's own recorded movements and the unaltered ones are the stored reports' rows, the mean g of
     `person_shift`, which the script finds again by re-running its search, is the stored reports' mean c, and the
-    people's own encoding reaches retimed replace as many trials as `person_shift` altered."""
+    people's own encoding reaches retimed replace as many trials as `person_shift` altered. The oracle's and the
+    retimed reaches' own figures are not recomputed here (the script re-runs every fold's search, minutes a study)."""
     import json
 
     page = (ROOT / "docs" / "person.md").read_text()

@@ -54,6 +54,19 @@ def test_synth_calibrated_writes_the_calibrated_draw(people_model, tmp_path):
     assert again.fingerprint() != study_model.sample(people_model, 4, seed=3, match_groups=True).fingerprint()
 
 
+@pytest.mark.parametrize("args, message", [
+    (["--model", "lab.npz"], "--calibrated aims at the published recordings' figures"),
+    (["--n-participants", "2"], "--calibrated needs 3 or more participants")])
+def test_synth_calibrated_refuses_another_model_and_too_few_people(tmp_path, capsys, args, message):
+    from kinencode.cli.main import entrypoint
+
+    out = tmp_path / "x.csv"
+    with pytest.raises(SystemExit) as exit_:
+        entrypoint(["synth", "--calibrated", *args, "--out", str(out)])
+    assert exit_.value.code == 2 and message in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_share_conditioning_gives_cs_minus_each_persons_cs_plus_effect(people_model):
     """docs/synth.md §6: CS+ and CS− alternate in the same blocks; with ``share_conditioning`` a person's CS− effect is
     their CS+ one (the endpoint offsets stay each group's), off by default."""

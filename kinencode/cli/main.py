@@ -91,9 +91,10 @@ def synth(out: Path = Path("study.csv"), fit: Path | None = None, model: Path | 
             of reaching carries over from the baseline to the conditioning blocks (docs/synth.md §6: 0.8 with
             --match-groups makes the people differ as the recordings' do).
         match_groups: moment-match each group's participant effects as a whole (docs/synth.md §6).
-        calibrated: then move the participants so that their between-person sds give docs/method.md §5's figures and
-            §5b's baseline profile (``sample(..., calibrated=True)``; docs/synth.md §6: with --coupling 0.8
-            --match-groups, every aggregate check met in 10 of seeds 0–9, but not the paper's CS+/CS− separability).
+        calibrated: move the sampled participants so that their between-person sds give the published recordings'
+            figures (docs/method.md §5, and §5b's baseline profile); the embedded model only, 3 or more participants.
+            With --coupling 0.8 --match-groups every aggregate check is met in 10 of seeds 0–9, the paper's CS+/CS−
+            separability in 1 (docs/synth.md §4.9 and §6).
     """
     from kinencode.synth import model as study_model
 
@@ -114,6 +115,11 @@ def synth(out: Path = Path("study.csv"), fit: Path | None = None, model: Path | 
     from kinencode.synth.embedded import EMBEDDED_SEED
     from kinencode_assets import DEFAULT_MODEL
 
+    if calibrated and model is not None:
+        raise InputError(f"--calibrated aims at the published recordings' figures: it samples the embedded model, not "
+                         f"{model}")
+    if calibrated and n_participants is not None and n_participants < 3:
+        raise InputError(f"--calibrated needs 3 or more participants to give them a spread, got {n_participants}")
     io.check_writable(out)
     source = study_model.load(model if model is not None else DEFAULT_MODEL)
     if coupling is not None:
