@@ -70,9 +70,9 @@ def own_shifts(data: TrialSet) -> dict[tuple[str, int], shift.EncodingShift]:
 def own_retimed(reading, trial, own: list, *, e_des: int):
     """The Alteration of ``trial`` by the person's own recorded reach of the target class (of ``own``) that ends
     nearest where ``trial`` ends, played over ``trial``'s duration along its cumulative displacement
-    (:func:`kinencode.alter.shift.retime_exact`), then given, with the sin² taper of ``person_shift``, the
-    displacement ``trial`` has, so that it ends exactly where ``trial`` ends. The taper is zero at both ends, so the
-    first and last samples are the retimed reach's. c = 0: nothing of ``trial``'s own time course is kept."""
+    (:func:`kinencode.alter.shift.retime_exact`), then given, with the sin² taper of ``person_shift``
+    (:func:`kinencode.alter.shift.tapered_to_sum`), the displacement ``trial`` has, so that it ends exactly where
+    ``trial`` ends; the taper is near zero at both ends. c = 0: nothing of ``trial``'s own time course is kept."""
     from kinencode import signals
     from kinencode.alter.alteration import Alteration
 
@@ -83,9 +83,7 @@ def own_retimed(reading, trial, own: list, *, e_des: int):
     k = int(np.argmin([np.linalg.norm(end - v_h.sum(axis=0)) for end in ends]))
     ref = own[k]
     v_r = ref.velocity[: int(signals.signal_length(ref.velocity))]
-    v_a = shift.retime_exact(v_r, len(v_h))
-    taper = np.sin(np.pi * (np.arange(len(v_a)) + 0.5) / len(v_a)) ** 2
-    v_a = v_a + taper[:, None] * ((v_h.sum(axis=0) - v_a.sum(axis=0)) / taper.sum())[None]
+    v_a = shift.tapered_to_sum(shift.retime_exact(v_r, len(v_h)), v_h.sum(axis=0))
     RETIMING.setdefault(e_des, []).append((len(v_a) / len(v_r),
                                            float(np.linalg.norm(v_h.sum(axis=0) - ends[k]) * trial.dt)))
     return Alteration.from_velocities(trial, method=RETIMED, e_des=e_des, velocity=v_a, reference_velocity=v_r,

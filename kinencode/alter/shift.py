@@ -48,7 +48,7 @@ if TYPE_CHECKING:
     from kinencode.trials import Trial
 
 __all__ = ["DURATION_GAINS", "FLOOR", "GAINS", "PROFILE_POINTS", "WARPS", "EncodingShift", "change",
-           "population_shift", "retime_exact", "shift_velocity", "shifted"]
+           "population_shift", "retime_exact", "shift_velocity", "shifted", "tapered_to_sum"]
 
 PROFILE_POINTS = 50
 """Points of the normalised-time profiles the difference is measured on."""
@@ -158,8 +158,14 @@ def shift_velocity(velocity: np.ndarray | Displacement, shift: EncodingShift, ga
 def _difference(shift: EncodingShift, n_out: int) -> np.ndarray:
     """ΔU over ``n_out`` samples, divided by n_out and made to sum to zero with a sin² taper (module docstring)."""
     d = signals.resample(shift.profile, n_out, lengths=PROFILE_POINTS, kind="cubic") / n_out
-    taper = np.sin(np.pi * (np.arange(n_out) + 0.5) / n_out) ** 2
-    return d - taper[:, None] * (d.sum(axis=0) / taper.sum())[None]
+    return tapered_to_sum(d, np.zeros(3))
+
+
+def tapered_to_sum(velocity: np.ndarray, total: np.ndarray) -> np.ndarray:
+    """``velocity`` (L, 3) plus a sin² taper in time scaled so that its samples sum to ``total`` (3,): the ends,
+    where the taper is near zero, barely move."""
+    taper = np.sin(np.pi * (np.arange(len(velocity)) + 0.5) / len(velocity)) ** 2
+    return velocity - taper[:, None] * ((velocity.sum(axis=0) - total) / taper.sum())[None]
 
 
 def _candidates(path: Displacement, shift: EncodingShift, knobs: list[tuple[float, float, float]]) -> list[np.ndarray]:
