@@ -7,7 +7,7 @@ prints the figure beside the test's bound; nothing here is chosen by its result.
     PYTHONPATH=. .venv/bin/python docs/synth_figures.py --only seeds frechet # some of them
 
 Progress goes to stderr, the markdown to stdout. BLAS, OpenMP and torch run on one thread each (a shared machine);
-the section "calibrated" (about 13 min) runs its 50 draws in two processes.
+the section "calibrated" (about 25 min) runs its 60 draws in two processes.
 """
 
 from __future__ import annotations
@@ -310,30 +310,33 @@ def people(shared: study_model.StudyModel, study) -> list[str]:
             "reaches.", ""] + head + checks
 
 
-CALIBRATED_ROWS = (("the model's draws (ρ 0.9)", None, False, False, False),
-                   ("ρ 0.8, each group's people matched", 0.8, True, False, False),
+CALIBRATED_ROWS = (("the model's draws (ρ 0.9)", None, False, False, False, 0),
+                   ("ρ 0.8, each group's people matched", 0.8, True, False, False, 0),
                    ("ρ 0.8, each group's people matched, calibrated (`synth --coupling 0.8 --match-groups "
-                    "--calibrated`)", 0.8, True, True, False),
-                   ("the same, CS− given each person's CS+ effect (`share_conditioning`)", 0.8, True, True, True),
-                   ("ρ 0.9, each group's people matched, calibrated, CS− given the CS+ effect", 0.9, True, True, True))
-"""(what, ρ (None: the model's), match_groups, calibrated, share_conditioning)"""
-CALIBRATED_DETAIL = (2, 3)  # the rows whose every seed is shown
+                    "--calibrated`)", 0.8, True, True, False, 0),
+                   ("the same, CS− given each person's CS+ effect (`share_conditioning`)", 0.8, True, True, True, 0),
+                   ("ρ 0.9, each group's people matched, calibrated, CS− given the CS+ effect", 0.9, True, True, True,
+                    0),
+                   ("ρ 0.8, each group's people matched, calibrated, CS+'s extra spread on one person "
+                    "(`--fear-carriers 1`)", 0.8, True, True, False, 1))
+"""(what, ρ (None: the model's), match_groups, calibrated, share_conditioning, fear_carriers)"""
+CALIBRATED_DETAIL = (2, 3, 5)  # the rows whose every seed is shown
 CALIBRATED_SEEDS = range(10)  # unselected draws
 
 
-def _draw_figures(job: tuple[float | None, bool, bool, bool, int]) -> dict:
+def _draw_figures(job: tuple[float | None, bool, bool, bool, int, int]) -> dict:
     """One draw's aggregate checks, people figures and the paper's three separabilities (a worker's job)."""
     import torch
 
     from kinencode.model.encoder import EncoderConfig, train_encoder
 
     torch.set_num_threads(1)
-    rho, match_groups, calibrated, share, seed = job
+    rho, match_groups, calibrated, share, carriers, seed = job
     shared = study_model.load(DEFAULT_MODEL)
     if rho is not None:
         shared = dataclasses.replace(shared, coupling=rho)
     draw = study_model.sample(shared, seed=seed, match_groups=match_groups, calibrated=calibrated,
-                              share_conditioning=share)
+                              share_conditioning=share, fear_carriers=carriers)
     return {"deviations": embedded.deviations(draw), "people": study_people.people_figures(draw).mean(),
             "separability": {c: train_encoder(draw.with_contrast(c), EncoderConfig(), progress=False,
                                               workers=0)[1].mean_accuracy for c in SEPARABILITY}}

@@ -213,3 +213,36 @@ def test_the_person_pages_left_as_recorded_tables_are_of_the_stored_runs_folds(w
         assert cells[6] == f"{rec['usable_rate']:.3f} ({rec['plausible_rate']:.3f}), n = {rec['n']}", (which, e_des)
         assert cells[7] == f"{unaltered['discriminability']:.3f}", (which, e_des)
         assert knobs[e_des][2] == f"{report['methods']['person_shift']['mean_c']:.2f}", (which, e_des)
+
+
+CARRIER_STUDY = "kinencode synth --coupling 0.8 --match-groups --calibrated --fear-carriers 1 --seed 0 --out"
+"""The command docs/person.md gives for the study of its one-fear-carrier section (docs/synth.md §6)."""
+
+
+def test_the_person_pages_fear_carrier_tables_are_the_stored_runs_of_the_study_its_command_writes(tmp_path):
+    """docs/person.md's section on the one-fear-carrier study: each table is `kinencode evaluate --cv`'s Markdown of
+    the stored person-encoder report (every participant tested once, the population ε̂ beside it), the reports are
+    of the study the section's command writes, and the person encoder's figures given k neutral reaches are the
+    report's."""
+    import json
+
+    from kinencode.cli.main import entrypoint
+    from kinencode.io.tidy_csv import read_csv
+    from kinencode.model.crossval import format_cv_markdown
+
+    page = (ROOT / "docs" / "person.md").read_text()
+    assert f"`{CARRIER_STUDY} carrier.csv.gz`" in page
+    reports = {e: json.loads((CV_JSON / f"person_carrier_e{e}.json").read_text()) for e in (1, 0)}
+    for e_des, report in reports.items():
+        m = re.search(rf"<!-- cv carrier e_des={e_des} -->\n(.*?)\n<!-- /cv carrier -->", page, re.S)
+        assert m and m.group(1).strip() == format_cv_markdown(report).strip(), e_des
+        assert report["dataset"]["e_des"] == e_des
+        assert report["classifier"]["encoder"] == "person" and "classifier_population" in report
+        tested = sorted(p for fold in report["cv"]["folds"] for p in fold)
+        assert tested == sorted(set(tested)) and len(tested) == report["dataset"]["n_participants"] == 11
+    by_k = {row["k"]: row["balanced_accuracy"] for row in reports[1]["classifier"]["by_neutral_reaches"]}
+    text = " ".join(page.split())
+    assert (f"it gives {by_k[2]:.3f}, {by_k[3]:.3f}, {by_k[4]:.3f} and {by_k[5]:.3f} for k = 2, 3, 4 and 5") in text
+    out = tmp_path / "carrier.csv.gz"
+    entrypoint(CARRIER_STUDY.split()[1:] + [str(out)])
+    assert {r["dataset"]["study"] for r in reports.values()} == {read_csv(out).fingerprint()}

@@ -34,12 +34,16 @@ def test_calibrated_draws_meet_the_checks_in_more_seeds(people_model):
     """Over seeds 0–9 (unselected) at ρ 0.8 with the groups matched: with ``calibrated=True`` (§5's figures and
     the baseline's §5b profile mean and worst-point sds) all 10 met every check of ``embedded.deviations`` when
     measured, 4 without; asserted: 9 or more (issue 34's aim; seed 5's profile sd ratio 1.29 is near the 1.30
-    tolerance, and with 6 profile passes instead of 4 seed 7 missed its highest z sd)."""
-    met = {flag: sum(not embedded.deviations(study_model.sample(people_model, seed=s, match_groups=True,
-                                                                  calibrated=flag)) for s in SEEDS)
-           for flag in (False, True)}
-    assert met[False] == 4, met
-    assert met[True] >= 9, met
+    tolerance, and with 6 profile passes instead of 4 seed 7 missed its highest z sd). With CS+'s extra spread on
+    one person (``fear_carriers=1``, the embedded study's draw) 9 met them when measured (seed 5's profile sd ratio
+    reached 1.32); asserted: 9 or more."""
+    recipes = {"matched": {}, "calibrated": {"calibrated": True},
+               "one fear carrier": {"calibrated": True, "fear_carriers": 1}}
+    met = {name: sum(not embedded.deviations(study_model.sample(people_model, seed=s, match_groups=True, **kw))
+                     for s in SEEDS) for name, kw in recipes.items()}
+    assert met["matched"] == 4, met
+    assert met["calibrated"] >= 9, met
+    assert met["one fear carrier"] >= 9, met
 
 
 def test_synth_calibrated_writes_the_calibrated_draw(people_model, tmp_path):
@@ -80,3 +84,61 @@ def test_share_conditioning_gives_cs_minus_each_persons_cs_plus_effect(people_mo
     np.testing.assert_array_equal(shared["csminus"][1], apart["csminus"][1])
     np.testing.assert_array_equal(shared["csplus"][0], apart["csplus"][0])
     assert np.abs(apart["csminus"][0] - apart["csplus"][0]).max() > 0.01
+
+
+def test_one_fear_carrier_keeps_cs_minus_and_moves_the_slowest_under_threat(people_model):
+    """docs/synth.md §6: with ``fear_carriers=1`` every participant's CS+ effect is their calibrated CS− one but one
+    person's, whose CS+ reach is longer and slower than their CS− effect would make it, and the CS+ figures' sds over
+    the people are the calibration's aims (which the CS− effects alone fall short of in duration)."""
+    import numpy as np
+
+    def effects(**kw):
+        return study_model.participant_effects(people_model, 11, np.random.default_rng(0), match_groups=True,
+                                               calibrated=True, **kw)
+
+    carried, calibrated = effects(fear_carriers=1), effects()
+    np.testing.assert_array_equal(carried["csminus"][0], calibrated["csminus"][0])
+    moved = np.flatnonzero(np.abs(carried["csplus"][0] - carried["csminus"][0]).max(axis=1) > 0)
+    assert len(moved) == 1
+    keep, _, _, aims, figures = study_model._figure_aims(people_model, "csplus")
+    names = [study_model.CALIBRATED_FIGURES[j] for j in keep]
+    plus, minus = figures(carried["csplus"][0]), figures(carried["csminus"][0])
+    p = moved[0]
+    assert plus[p, names.index("samples")] > minus[p, names.index("samples")] + 20
+    assert plus[p, names.index("peak_speed")] < minus[p, names.index("peak_speed")]
+    np.testing.assert_allclose(plus.std(axis=0, ddof=1), aims, rtol=0.01)
+    assert minus[:, names.index("samples")].std(ddof=1) < 0.8 * aims[names.index("samples")]
+
+
+def test_fear_carriers_need_calibrated_draws(people_model, tmp_path, capsys):
+    from kinencode.cli.main import entrypoint
+    from kinencode.errors import InputError
+
+    with pytest.raises(InputError, match="needs calibrated"):
+        study_model.sample(people_model, 4, seed=0, fear_carriers=1)
+    out = tmp_path / "x.csv"
+    with pytest.raises(SystemExit) as exit_:
+        entrypoint(["synth", "--fear-carriers", "1", "--out", str(out)])
+    assert exit_.value.code == 2 and "add --calibrated" in capsys.readouterr().err
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_one_fear_carrier_draws_a_study_that_meets_every_check_of_the_paper_at_seed_0(people_model):
+    """The first seed of the draw the embedded study would take (docs/synth.md §6: ρ 0.8, each group's people
+    matched, calibrated, one fear carrier) meets every aggregate check, the paper's three random-split
+    separabilities in tests/test_synth.py's ranges (the protocol as that test runs it: measured 0.949 / 0.665 /
+    0.916) and the recordings' transfer of the class difference to a new person within 0.05 (measured 0.647)."""
+    import torch
+    from test_synth import SEPARABILITY
+
+    from kinencode.model.encoder import EncoderConfig, train_encoder
+    from kinencode.synth.people import RECORDED, people_figures
+
+    study = study_model.sample(people_model, seed=0, match_groups=True, calibrated=True, fear_carriers=1)
+    assert embedded.deviations(study) == []
+    assert abs(people_figures(study).mean()["raw"] - RECORDED["raw"]) <= 0.05
+    torch.set_num_threads(1)
+    for contrast, (low, high) in SEPARABILITY.items():
+        _, report = train_encoder(study.with_contrast(contrast), EncoderConfig(), progress=False)
+        assert low <= report.mean_accuracy <= high, f"{contrast}: {report.mean_accuracy:.3f}"

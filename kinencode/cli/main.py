@@ -76,7 +76,7 @@ def _write_json(path: Path | None, payload) -> None:
 
 def synth(out: Path = Path("study.csv"), fit: Path | None = None, model: Path | None = None, seed: int | None = None,
           n_participants: int | None = None, n_trials: int | None = None, coupling: float | None = None,
-          match_groups: bool = False, calibrated: bool = False) -> None:
+          match_groups: bool = False, calibrated: bool = False, fear_carriers: int = 0) -> None:
     """Sample a study from a study model (default: the embedded model of the recordings), or fit one with --fit.
 
     Args:
@@ -95,14 +95,17 @@ def synth(out: Path = Path("study.csv"), fit: Path | None = None, model: Path | 
             figures (docs/method.md §5, and §5b's baseline profile); the embedded model only, 3 or more participants.
             With --coupling 0.8 --match-groups every aggregate check is met in 10 of seeds 0–9, the paper's CS+/CS−
             separability in 1 (docs/synth.md §4.9 and §6).
+        fear_carriers: with --calibrated, give CS+ each participant's CS− effect and put the rest of CS+'s spread on
+            this many participants alone, the slowest under threat (docs/synth.md §6): with --coupling 0.8
+            --match-groups and 1, 9 of seeds 0–9 meet every aggregate check and 8 the paper's CS+/CS− separability.
     """
     from kinencode.synth import model as study_model
 
     if fit is not None:
         if (model is not None or n_participants is not None or n_trials is not None or seed is not None
-                or coupling is not None or match_groups or calibrated):
+                or coupling is not None or match_groups or calibrated or fear_carriers):
             raise InputError("--fit writes a model: --model, --n-participants, --n-trials, --seed, --coupling, "
-                             "--match-groups and --calibrated sample one, not with --fit")
+                             "--match-groups, --calibrated and --fear-carriers sample one, not with --fit")
         if out.suffix != ".npz":
             raise InputError(f"{out}: --fit writes a study model, give --out a .npz name")
         _check_outputs(out)
@@ -120,6 +123,8 @@ def synth(out: Path = Path("study.csv"), fit: Path | None = None, model: Path | 
                          f"{model}")
     if calibrated and n_participants is not None and n_participants < 3:
         raise InputError(f"--calibrated needs 3 or more participants to give them a spread, got {n_participants}")
+    if fear_carriers and not calibrated:
+        raise InputError("--fear-carriers moves the CS+ spread beyond the calibrated CS− effects: add --calibrated")
     io.check_writable(out)
     source = study_model.load(model if model is not None else DEFAULT_MODEL)
     if coupling is not None:
@@ -132,11 +137,12 @@ def synth(out: Path = Path("study.csv"), fit: Path | None = None, model: Path | 
             raise InputError(f"--n-trials must be at least 1, got {n_trials}")
         total = sum(g.n_trials for g in source.groups.values())
         people = max(1, -(-n_trials * source.n_participants // total))
-        study = study_model.sample(source, people, seed=seed, match_groups=match_groups, calibrated=calibrated)
+        study = study_model.sample(source, people, seed=seed, match_groups=match_groups, calibrated=calibrated,
+                                   fear_carriers=fear_carriers)
         study = study.subset(list(range(min(n_trials, len(study)))), name=f"sampled study of {n_trials} trials")
     else:
         study = study_model.sample(source, n_participants, seed=seed, match_groups=match_groups,
-                                   calibrated=calibrated)
+                                   calibrated=calibrated, fear_carriers=fear_carriers)
     io.write(study, out)
     lab = study.labels
     print(f"wrote {len(study)} trials ({int((lab == 1).sum())} encode, {int((lab == 0).sum())} do not, "

@@ -274,7 +274,8 @@ def _forward_displacement(x: np.ndarray, n_points: int, dt: float) -> np.ndarray
 
 def participant_effects(model: StudyModel, n_participants: int, rng: np.random.Generator, *,
                         matched: bool = True, match_groups: bool = False, calibrated: bool = False,
-                        share_conditioning: bool = False) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+                        share_conditioning: bool = False, fear_carriers: int = 0
+                        ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Per group: Δ (n_participants, D) and the endpoint offsets (n_participants, 3) [m].
 
     Δ_pg = ρ·Σ̄^½·u_p + √(1−ρ²)·Σ_g^½·u_pb with Σ̄ the groups' mean Σ_g and b the block of g (baseline, or the
@@ -297,6 +298,11 @@ def participant_effects(model: StudyModel, n_participants: int, rng: np.random.G
     the between-participant sds those figures need for docs/method.md §5's sds over trials, the model's own within
     part taken off (:func:`_calibrate`); the baseline group's effects then also give docs/method.md §5b's profile
     (:func:`_calibrate_profile`): its sds at the points most off, and its mean. It draws no random number from ``rng``.
+
+    ``fear_carriers`` k (with ``calibrated``) gives the CS+ group each participant's calibrated CS− effect instead
+    of its own calibrated one, and puts the spread CS+'s sds need beyond it on the k participants whose drawn CS+
+    effect lengthens their reach most (:func:`_carry_fear`): most people's fear is then their CS− reaching, a few
+    differ far (docs/method.md §5 names one participant 48 samples slower under threat). docs/synth.md §6 says why.
 
     ``share_conditioning`` gives the CS− group each participant's CS+ effect as it comes out of the steps above (the
     two alternate in the same blocks; its endpoint offsets stay its own): a person's CS+ and CS− reaches then differ
@@ -322,12 +328,16 @@ def participant_effects(model: StudyModel, n_participants: int, rng: np.random.G
             shape, ends = rho * shared @ pooled + rest * own @ root, (rho * shared_end + rest * own_end) * end_sd
             if matched and match_groups:
                 shape, ends = _match_to(shape, _between_x(g)), _match_to(ends, np.diag(end_sd**2))
+            carried = fear_carriers and name == "csplus" and "csminus" in model.groups
             if share_conditioning and name == "csminus" and "csplus" in out:
                 shape = out["csplus"][0].copy()
-            elif calibrated:
+            elif calibrated and not carried:
                 shape = _calibrate(model, name, shape)
             out[name] = (shape, ends)
+    if fear_carriers and "csplus" in out and "csminus" in out and n_participants >= 3:
+        out["csplus"] = (_carry_fear(model, out["csplus"][0], out["csminus"][0], fear_carriers), out["csplus"][1])
     return out
+
 
 CALIBRATED_FIGURES = ("samples", "peak_speed", "net_x", "net_z", "highest_z")
 """The figures of docs/method.md §5 (``RECORDED_STATISTICS``) whose sds ``sample(..., calibrated=True)`` aims at:
@@ -432,21 +442,19 @@ def _trial_profiles(model: StudyModel, name: str, forward: float, n_draws: int =
     return profiles.mean(axis=0) - _reach_profiles(model, g.mean[None], forward)[0], profiles.var(axis=0, ddof=1)
 
 
-def _calibrate(model: StudyModel, name: str, shape: np.ndarray, rounds: int = 3) -> np.ndarray:
-    """``shape`` (n, D), one group's participant effects, moved so that the :data:`CALIBRATED_FIGURES` of each
-    participant's own reach (the group's mean plus their effect) have, over the study's people, the sd D: §5's sd
-    over trials less the model's within part (:func:`_within_figures`) and the endpoint model's forward offsets'
-    share (for :data:`MODEL_BETWEEN_FIGURES`, √(a·Σ_g·aᵀ), a the gradient at the group's mean reach). Each figure
-    as drawn is scaled about its mean over the people to that sd; each participant is then moved along
-    Σ_g·aᵀ(a·Σ_g·aᵀ)⁻¹, a their own gradient, in a few Newton rounds. A figure §5 does not give, or a group without
-    §5's figures, is left as drawn. The baseline group is then moved for §5b's profile (:func:`_calibrate_profile`)."""
+def _figure_aims(model: StudyModel, name: str):
+    """What :func:`_calibrate` aims a group at: the indices of :data:`CALIBRATED_FIGURES` §5 gives for it, its
+    forward displacement [m], Σ_g, the people's sds of those figures (§5's sd over trials less the model's within
+    part, :func:`_within_figures`, and the endpoint model's forward offsets' share; for
+    :data:`MODEL_BETWEEN_FIGURES`, √(a·Σ_g·aᵀ), a the gradient at the group's mean reach) and the function giving a
+    set of effects' figures; None for a group without §5's figures."""
     g = model.groups[name]
     recorded = RECORDED_STATISTICS.get(_CLASS_OF_GROUP[name])
-    if recorded is None or len(shape) < 3:
-        return shape
+    if recorded is None:
+        return None
     keep = [j for j, f in enumerate(CALIBRATED_FIGURES) if f in recorded]
     if not keep:
-        return shape
+        return None
     forward = float(g.endpoint.mean[1]) if g.endpoint is not None else float(
         _forward_displacement(g.mean[None], model.n_points, model.dt)[0])
     grad, dforward = _figure_gradients(model, g.mean, forward)
@@ -464,6 +472,22 @@ def _calibrate(model: StudyModel, name: str, shape: np.ndarray, rounds: int = 3)
     def figures(x: np.ndarray) -> np.ndarray:
         return np.stack([_reach_figures(model, g.mean + row, forward) for row in x])[:, keep]
 
+    return keep, forward, sigma, target_sd, figures
+
+
+def _calibrate(model: StudyModel, name: str, shape: np.ndarray, rounds: int = 3) -> np.ndarray:
+    """``shape`` (n, D), one group's participant effects, moved so that the :data:`CALIBRATED_FIGURES` of each
+    participant's own reach (the group's mean plus their effect) have, over the study's people, the sd D: §5's sd
+    over trials less the model's within part (:func:`_within_figures`) and the endpoint model's forward offsets'
+    share (for :data:`MODEL_BETWEEN_FIGURES`, √(a·Σ_g·aᵀ), a the gradient at the group's mean reach). Each figure
+    as drawn is scaled about its mean over the people to that sd; each participant is then moved along
+    Σ_g·aᵀ(a·Σ_g·aᵀ)⁻¹, a their own gradient, in a few Newton rounds. A figure §5 does not give, or a group without
+    §5's figures, is left as drawn. The baseline group is then moved for §5b's profile (:func:`_calibrate_profile`)."""
+    aims = _figure_aims(model, name) if len(shape) >= 3 else None
+    if aims is None:
+        return shape
+    keep, forward, sigma, target_sd, figures = aims
+    g = model.groups[name]
     now = figures(shape)
     spread = now.std(axis=0, ddof=1)
     wanted = now.mean(axis=0) + (now - now.mean(axis=0)) * np.divide(target_sd, spread, out=np.ones_like(spread),
@@ -527,6 +551,59 @@ def _calibrate_profile(model: StudyModel, name: str, shape: np.ndarray, forward:
         jac = _profile_gradients(model, g.mean + out.mean(axis=0), forward)
         miss = aim - _reach_profiles(model, g.mean + out, forward).mean(axis=0)
         out += miss @ np.linalg.pinv(jac @ sigma @ jac.T, rcond=1e-10, hermitian=True) @ jac @ sigma
+    return out
+
+
+FEAR_CARRIER_SIGNS = {"samples": 1.0, "peak_speed": -1.0}
+"""``fear_carriers``: the carriers' duration goes up and their peak speed down (docs/method.md §5: one participant
+reached 48 samples longer and 157 mm/s slower under threat); their other figures move the way their drawn CS+
+effect differs from their CS− one."""
+
+
+def _carry_fear(model: StudyModel, drawn: np.ndarray, csminus: np.ndarray, carriers: int,
+                rounds: int = 3) -> np.ndarray:
+    """CS+ effects (n, D) for ``sample(..., fear_carriers=carriers)``: each participant's CS− effect ``csminus``
+    (calibrated), and the spread of the CS+ group's :data:`CALIBRATED_FIGURES` that CS+'s sds need beyond what the
+    CS− effects give it carried by ``carriers`` participants alone: those whose ``drawn`` CS+ effect lengthens their
+    reach most against their CS− one. Each figure of theirs moves by one common step, of the sign
+    :data:`FEAR_CARRIER_SIGNS` or their drawn difference gives, found by bisection so that the figure's sd over the
+    people is the one :func:`_calibrate` aims at (a figure whose sd is already there is kept); they are then moved
+    there along Σ_g·aᵀ(a·Σ_g·aᵀ)⁻¹ in a few Newton rounds, as :func:`_calibrate` moves people."""
+    aims = _figure_aims(model, "csplus")
+    if aims is None:
+        return csminus.copy()
+    keep, forward, sigma, target_sd, figures = aims
+    names = [CALIBRATED_FIGURES[j] for j in keep]
+    now = figures(csminus)
+    differs = figures(drawn) - now
+    who = np.argsort(-differs[:, names.index("samples")] if "samples" in names else -np.linalg.norm(differs, axis=1))
+    who = who[:carriers]
+    wanted = now.copy()
+    for i, name in enumerate(names):
+        if target_sd[i] ** 2 <= now[:, i].var(ddof=1):
+            continue
+        sign = np.where(differs[who, i] < 0, -1.0, 1.0)
+        if name in FEAR_CARRIER_SIGNS:
+            sign = np.full(len(who), FEAR_CARRIER_SIGNS[name])
+
+        def sd_at(step: float, i: int = i, sign: np.ndarray = sign) -> float:
+            values = now[:, i].copy()
+            values[who] += sign * step
+            return float(values.std(ddof=1))
+
+        low, high = 0.0, float(target_sd[i])
+        while sd_at(high) < target_sd[i]:
+            high *= 2.0
+        for _ in range(60):
+            middle = (low + high) / 2.0
+            low, high = (middle, high) if sd_at(middle) < target_sd[i] else (low, middle)
+        wanted[who, i] += sign * high
+    g = model.groups["csplus"]
+    out = csminus.copy()
+    for _ in range(rounds):
+        for p in who:
+            a_p = _figure_gradients(model, g.mean + out[p], forward)[0][keep]
+            out[p] += (wanted[p] - figures(out[p: p + 1])[0]) @ np.linalg.pinv(a_p @ sigma @ a_p.T) @ a_p @ sigma
     return out
 
 
@@ -610,7 +687,8 @@ def _recorded_velocity(model: StudyModel, x: np.ndarray, rng: np.random.Generato
 def sample(model: StudyModel, n_participants: int | None = None,
            trials_per_group: int | Mapping[str, int] | None = None,
            seed: int = 0, *, noise_gain: float = NOISE_GAIN, matched: bool = True,
-           match_groups: bool = False, calibrated: bool = False, share_conditioning: bool = False) -> TrialSet:
+           match_groups: bool = False, calibrated: bool = False, share_conditioning: bool = False,
+           fear_carriers: int = 0) -> TrialSet:
     """A study drawn from ``model``: the design of :mod:`kinencode.synth.design`, velocities [m/s], positions [m].
 
     ``trials_per_group``: trials kept per group in total (a mapping by group name, or one count for each; default:
@@ -621,16 +699,18 @@ def sample(model: StudyModel, n_participants: int | None = None,
     each group's effects matched as a whole (:func:`participant_effects`); ``calibrated``: each group's effects then
     give §5's sds of the :data:`CALIBRATED_FIGURES`, and the baseline's §5b's profile mean and sds
     (:func:`participant_effects`; off by default, and off gives the same study as before it existed);
-    ``share_conditioning``: CS− trials get the participant's CS+ effect (:func:`participant_effects`; off by default).
+    ``share_conditioning``: CS− trials get the participant's CS+ effect (:func:`participant_effects`; off by default);
+    ``fear_carriers`` (with ``calibrated``): CS+ trials get the participant's CS− effect, CS+'s extra spread carried
+    by that many participants (:func:`participant_effects`; 0 by default).
     """
     with one_blas_thread:
         return _sample(model, n_participants, trials_per_group, seed, noise_gain, matched, match_groups, calibrated,
-                       share_conditioning)
+                       share_conditioning, fear_carriers)
 
 
 def _sample(model: StudyModel, n_participants: int | None, trials_per_group: int | Mapping[str, int] | None,
             seed: int, noise_gain: float, matched: bool = True, match_groups: bool = False,
-            calibrated: bool = False, share_conditioning: bool = False) -> TrialSet:
+            calibrated: bool = False, share_conditioning: bool = False, fear_carriers: int = 0) -> TrialSet:
     people = model.n_participants if n_participants is None else int(n_participants)
     if people < 1:
         raise InputError(f"a study needs at least one participant, got {people}")
@@ -646,9 +726,13 @@ def _sample(model: StudyModel, n_participants: int | None, trials_per_group: int
         capacity = design.PER_PARTICIPANT[_CLASS_OF_GROUP[g]] * people
         if not 0 <= c <= capacity:
             raise InputError(f"{c} {g} trials: the design gives {capacity} for {people} participant(s)")
+    if fear_carriers and not calibrated:
+        raise InputError("fear_carriers carries the CS+ spread beyond the calibrated CS− effects: it needs calibrated")
+    if not 0 <= fear_carriers <= people:
+        raise InputError(f"fear_carriers must lie in [0, {people}] (the participants), got {fear_carriers}")
     rng = np.random.default_rng(seed)
     effects = participant_effects(model, people, rng, matched=matched, match_groups=match_groups, calibrated=calibrated,
-                                  share_conditioning=share_conditioning)
+                                  share_conditioning=share_conditioning, fear_carriers=fear_carriers)
     rows = [(i, meta) for i in range(people) for meta in design.schedule(design.feared_colour(i), rng)]
     classes = np.array([design.class_of_metadata(meta) for _, meta in rows])
     keep = design.keep_counts(classes, {_CLASS_OF_GROUP[g]: counts.get(g, 0) for g in GROUPS}, rng)
