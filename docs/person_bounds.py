@@ -1,6 +1,6 @@
 """What knowing the person's own fear would add: ``person_shift`` given each tested person's *own* encoding difference.
 
-    python docs/person_bounds.py --cv-dir cv_person/ [--data people.csv.gz] [--write]
+    python docs/person_bounds.py --cv-dir cv_person/ [--data people.csv.gz] [--write [--study NAME]]
 
 ``--cv-dir`` is the folder a ``kinencode evaluate --cv 6 --no-corrector --encoder person --cv-dir …`` run wrote (the
 same ``--data``): its folds' bundles and results are read back, nothing is trained. For every fold and e_des, each
@@ -21,7 +21,9 @@ target class (their own fear, for e_des = 1) that ends nearest where it ends, re
 it replaces and moved to end exactly there (:func:`own_retimed`). It is what the person's own encoding movement gives
 at the duration of the movement being altered: neither ε̂ nor any search chose it.
 
-``--write`` puts the tables into docs/person.md between its ``bounds`` markers (each study its own pair).
+``--write`` puts the tables into docs/person.md between its ``bounds`` markers (each study its own pair: ``--study``
+names it, by default ``embedded`` without ``--data`` and ``people`` with it; ``carrier`` for the one-fear-carrier
+study).
 """
 
 from __future__ import annotations
@@ -216,13 +218,14 @@ def table(cv_dir: Path, data: str | None) -> str:
 
 def main(argv: list[str]) -> None:
     args = [a for a in argv if a != "--write"]
+    study = args[args.index("--study") + 1] if "--study" in args else None
     cv_dir = Path(args[args.index("--cv-dir") + 1])
     data = args[args.index("--data") + 1] if "--data" in args else None
     text = table(cv_dir, data)
     if "--write" not in argv:
         print(text)
         return
-    which = "people" if data else "embedded"
+    which = study or ("people" if data else "embedded")
     page = PAGE.read_text()
     pattern = rf"(<!-- bounds {which}: docs/person_bounds.py -->\n)(?:.*?\n)?(<!-- /bounds {which} -->)"
     if not re.search(pattern, page, re.S):

@@ -42,7 +42,8 @@ from kinencode.synth import people as study_people  # noqa: E402
 from kinencode.synth.generator import RECORDED_SMOOTHNESS, RECORDED_STATISTICS, make_study, study_statistics  # noqa: E402
 from kinencode_assets import DEFAULT_MODEL, DEFAULT_STUDY  # noqa: E402
 
-SECTIONS = ("round_trip", "frechet", "cli", "separability", "coupling", "seeds", "noise", "people", "calibrated")
+SECTIONS = ("round_trip", "frechet", "cli", "separability", "coupling", "seeds", "noise", "people", "calibrated",
+            "fresh")
 COUPLINGS = (0.5, 0.7, 0.8, 0.9, 0.95, 1.0)
 CLI_TRIALS = 650
 CLI_REPEATS = 3
@@ -322,6 +323,7 @@ CALIBRATED_ROWS = (("the model's draws (ρ 0.9)", None, False, False, False, 0),
 """(what, ρ (None: the model's), match_groups, calibrated, share_conditioning, fear_carriers)"""
 CALIBRATED_DETAIL = (2, 3, 5)  # the rows whose every seed is shown
 CALIBRATED_SEEDS = range(10)  # unselected draws
+FRESH_SEEDS = range(10, 30)  # seeds no choice of the one-fear-carrier draw looked at (it was chosen on 0–9)
 
 
 def _draw_figures(job: tuple[float | None, bool, bool, bool, int, int]) -> dict:
@@ -342,52 +344,105 @@ def _draw_figures(job: tuple[float | None, bool, bool, bool, int, int]) -> dict:
                                               workers=0)[1].mean_accuracy for c in SEPARABILITY}}
 
 
+def _run_draws(section: str, work, jobs: list[tuple]) -> list[dict]:
+    """``work`` on every job in two processes, in order, logging each draw as it comes."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
+        results = []
+        for k, result in enumerate(pool.map(work, jobs)):
+            _log(f"{section}: draw {k + 1} of {len(jobs)} {jobs[k]}")
+            results.append(result)
+    return results
+
+
 def calibrated() -> list[str]:
     """``sample(..., calibrated=True)`` on unselected seeds beside the draws it calibrates and the model's own: the
     aggregate checks, the transfer of the class difference to a new person, and the paper's separabilities."""
-    from concurrent.futures import ProcessPoolExecutor
-
     jobs = [(*row[1:], seed) for row in CALIBRATED_ROWS for seed in CALIBRATED_SEEDS]
-    with ProcessPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
-        results = []
-        for k, result in enumerate(pool.map(_draw_figures, jobs)):
-            _log(f"calibrated: draw {k + 1} of {len(jobs)} {jobs[k]}")
-            results.append(result)
+    results = _run_draws("calibrated", _draw_figures, jobs)
     span = f"seeds {CALIBRATED_SEEDS[0]}–{CALIBRATED_SEEDS[-1]}"
-    out = [f"Each row: the 11-participant draws of {span} (unselected). "
-           "Aggregate checks: `embedded.deviations` (§2). Transfer and within: §4.8's raw and within, mean over the "
-           "draws (lowest–highest). Separabilities: §4.4's protocol, mean (lowest–highest), and how many draws lie in "
-           "`tests/test_synth.py`'s range; the last column counts the draws meeting every aggregate check and all "
-           "three ranges.", "",
-           "| draws | meet every aggregate check | transfer (raw; recordings 0.62) | within (0.98) | "
-           + " | ".join(f"{c} ({lo:.2f}–{hi:.2f})" for c, (lo, hi) in SEPARABILITY.items()) + " | meet both |",
-           "|---|---|---|---|" + "---|" * len(SEPARABILITY) + "---|"]
+    out = [f"Each row: the 11-participant draws of {span} (unselected). " + SUMMARY_KEY, "", *SUMMARY_HEAD]
     for r, (what, *_rest) in enumerate(CALIBRATED_ROWS):
-        row = results[r * len(CALIBRATED_SEEDS): (r + 1) * len(CALIBRATED_SEEDS)]
-        n = len(row)
-
-        def spread(values: list[float]) -> str:
-            return f"{np.mean(values):.3f} ({min(values):.2f}–{max(values):.2f})"
-
-        checks = [not x["deviations"] for x in row]
-        inside = [all(lo <= x["separability"][c] <= hi for c, (lo, hi) in SEPARABILITY.items()) for x in row]
-        cells = [f"{sum(checks)} of {n}", spread([x["people"]["raw"] for x in row]),
-                 spread([x["people"]["within"] for x in row])]
-        for c, (lo, hi) in SEPARABILITY.items():
-            values = [x["separability"][c] for x in row]
-            cells.append(f"{spread(values)}, {sum(lo <= v <= hi for v in values)} of {n} in range")
-        cells.append(f"{sum(a and b for a, b in zip(checks, inside))} of {n}")
-        out.append(f"| {what}, {span} | " + " | ".join(cells) + " |")
+        out.append(_summary_row(f"{what}, {span}", results[r * len(CALIBRATED_SEEDS): (r + 1) * len(CALIBRATED_SEEDS)]))
     for r in CALIBRATED_DETAIL:
         row = results[r * len(CALIBRATED_SEEDS): (r + 1) * len(CALIBRATED_SEEDS)]
-        out += ["", f"Each seed of the row \"{CALIBRATED_ROWS[r][0]}\":", "",
-                "| seed | aggregate checks missed | transfer | within | " + " | ".join(SEPARABILITY) + " |",
-                "|---|---|---|---|" + "---|" * len(SEPARABILITY)]
-        for seed, x in zip(CALIBRATED_SEEDS, row):
-            out.append(f"| {seed} | {'; '.join(x['deviations']) or '—'} | {x['people']['raw']:.3f} | "
-                       f"{x['people']['within']:.3f} | "
-                       + " | ".join(f"{x['separability'][c]:.3f}" for c in SEPARABILITY) + " |")
+        out += ["", f"Each seed of the row \"{CALIBRATED_ROWS[r][0]}\":", "", *_per_seed_rows(CALIBRATED_SEEDS, row)]
     return out
+
+
+SUMMARY_KEY = ("Aggregate checks: `embedded.deviations` (§2). Transfer and within: §4.8's raw and within, mean over "
+               "the draws (lowest–highest). Separabilities: §4.4's protocol, mean (lowest–highest), and how many draws "
+               "lie in `tests/test_synth.py`'s range; the last column counts the draws meeting every aggregate check "
+               "and all three ranges.")
+SUMMARY_HEAD = ("| draws | meet every aggregate check | transfer (raw; recordings 0.62) | within (0.98) | "
+                + " | ".join(f"{c} ({lo:.2f}–{hi:.2f})" for c, (lo, hi) in SEPARABILITY.items())
+                + " | meet the checks and all three ranges |",
+                "|---|---|---|---|" + "---|" * len(SEPARABILITY) + "---|")
+
+
+def _summary_row(what: str, row: list[dict]) -> str:
+    """One row of the summary tables: :func:`_draw_figures`' results of a recipe's draws."""
+    n = len(row)
+
+    def spread(values: list[float]) -> str:
+        return f"{np.mean(values):.3f} ({min(values):.2f}–{max(values):.2f})"
+
+    checks = [not x["deviations"] for x in row]
+    inside = [all(lo <= x["separability"][c] <= hi for c, (lo, hi) in SEPARABILITY.items()) for x in row]
+    cells = [f"{sum(checks)} of {n}", spread([x["people"]["raw"] for x in row]),
+             spread([x["people"]["within"] for x in row])]
+    for c, (lo, hi) in SEPARABILITY.items():
+        values = [x["separability"][c] for x in row]
+        cells.append(f"{spread(values)}, {sum(lo <= v <= hi for v in values)} of {n} in range")
+    cells.append(f"{sum(a and b for a, b in zip(checks, inside))} of {n}")
+    return f"| {what} | " + " | ".join(cells) + " |"
+
+
+def _per_seed_rows(seeds, row: list[dict]) -> list[str]:
+    out = ["| seed | aggregate checks missed | transfer | within | " + " | ".join(SEPARABILITY) + " |",
+           "|---|---|---|---|" + "---|" * len(SEPARABILITY)]
+    for seed, x in zip(seeds, row):
+        out.append(f"| {seed} | {'; '.join(x['deviations']) or '—'} | {x['people']['raw']:.3f} | "
+                   f"{x['people']['within']:.3f} | "
+                   + " | ".join(f"{x['separability'][c]:.3f}" for c in SEPARABILITY) + " |")
+    return out
+
+
+def fresh() -> list[str]:
+    """The one-fear-carrier draw (``CALIBRATED_ROWS``' last row) on seeds its choice did not look at, beside
+    ``calibrated`` alone (the row it changes) on the same seeds."""
+    recipes = (CALIBRATED_ROWS[2], CALIBRATED_ROWS[-1])
+    jobs = [(*recipe[1:], seed) for recipe in recipes for seed in FRESH_SEEDS]
+    results = _run_draws("fresh", _draw_figures_or_error, jobs)
+    span = f"seeds {FRESH_SEEDS[0]}–{FRESH_SEEDS[-1]}"
+    out = [f"§4.9's `calibrated` row and its one-fear-carrier row on the 11-participant draws of {span}: the "
+           f"carrier's form (one carrier, slower) was chosen on seeds {CALIBRATED_SEEDS[0]}–{CALIBRATED_SEEDS[-1]}, "
+           "these seeds were not looked at. A seed that draws no study (`sample` raises) is left out of its row, "
+           "which says how many do draw. " + SUMMARY_KEY, "", *SUMMARY_HEAD]
+    per_recipe = []
+    for r, recipe in enumerate(recipes):
+        row = results[r * len(FRESH_SEEDS): (r + 1) * len(FRESH_SEEDS)]
+        drawn = [(seed, x) for seed, x in zip(FRESH_SEEDS, row) if "error" not in x]
+        failed = [(seed, x["error"]) for seed, x in zip(FRESH_SEEDS, row) if "error" in x]
+        out.append(_summary_row(f"{recipe[0]}, {span}, the {len(drawn)} of {len(row)} that draw",
+                                [x for _, x in drawn]))
+        per_recipe.append((recipe[0], drawn, failed))
+    for what, drawn, failed in per_recipe:
+        out += ["", f"Each seed of the row \"{what}\":", "",
+                *_per_seed_rows([seed for seed, _ in drawn], [x for _, x in drawn])]
+        out += [f"- seed {seed} draws no study: {error}" for seed, error in failed]
+    return out
+
+
+def _draw_figures_or_error(job: tuple) -> dict:
+    """:func:`_draw_figures`, or the draw's error (a study the model cannot draw, such as reaches that do not stop)."""
+    from kinencode.errors import InputError
+
+    try:
+        return _draw_figures(job)
+    except InputError as error:
+        return {"error": str(error)}
 
 
 def _check_name(deviation: str) -> str:
@@ -408,11 +463,12 @@ def main(only: list[str]) -> None:
               "coupling": "The coupling ρ against the separabilities",
               "seeds": "The seeds tried for the embedded study", "noise": "The recording noise's scale",
               "people": "How the people differ: the class difference from some people, tried on a new one",
-              "calibrated": "Calibrated draws: the aggregate checks, the transfer and the separabilities"}
+              "calibrated": "Calibrated draws: the aggregate checks, the transfer and the separabilities",
+              "fresh": "The one-fear-carrier draw on fresh seeds"}
     runs = {"round_trip": lambda: round_trip(shared), "frechet": lambda: frechet(shared, study), "cli": cli,
             "separability": lambda: separability(study), "coupling": lambda: coupling(shared),
             "seeds": lambda: seeds(shared), "noise": lambda: noise(shared), "people": lambda: people(shared, study),
-            "calibrated": calibrated}
+            "calibrated": calibrated, "fresh": fresh}
     print("<!-- PYTHONPATH=. python "
           f"docs/synth_figures.py{' --only ' + ' '.join(only) if only != list(SECTIONS) else ''} -->")
     for name in only:

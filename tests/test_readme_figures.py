@@ -185,7 +185,8 @@ def test_the_training_speed_pages_before_and_after_table_is_its_scripts_output()
     assert select_rows and all(line.rstrip(" |").endswith("yes") for line in select_rows)
 
 
-@pytest.mark.parametrize("which, prefix", [("embedded", "person"), ("people", "person_people")])
+@pytest.mark.parametrize("which, prefix", [("embedded", "person"), ("people", "person_people"),
+                                           ("carrier", "person_carrier")])
 def test_the_person_pages_left_as_recorded_tables_are_of_the_stored_runs_folds(which, prefix):
     """docs/person.md's "Left as recorded" tables (docs/person_bounds.py, read from the folds of the stored person
     runs): the people's own recorded movements and the unaltered ones are the stored reports' rows, the mean g of
@@ -222,8 +223,8 @@ CARRIER_STUDY = "kinencode synth --coupling 0.8 --match-groups --calibrated --fe
 def test_the_person_pages_fear_carrier_tables_are_the_stored_runs_of_the_study_its_command_writes(tmp_path):
     """docs/person.md's section on the one-fear-carrier study: each table is `kinencode evaluate --cv`'s Markdown of
     the stored person-encoder report (every participant tested once, the population ε̂ beside it), the reports are
-    of the study the section's command writes, and the person encoder's figures given k neutral reaches are the
-    report's."""
+    of the study the section's command writes, and the figures its bullets quote (the encoders, `person_shift`
+    against the targets, the baselines, the person encoder given k neutral reaches) are the reports'."""
     import json
 
     from kinencode.cli.main import entrypoint
@@ -243,6 +244,29 @@ def test_the_person_pages_fear_carrier_tables_are_the_stored_runs_of_the_study_i
     by_k = {row["k"]: row["balanced_accuracy"] for row in reports[1]["classifier"]["by_neutral_reaches"]}
     text = " ".join(page.split())
     assert (f"it gives {by_k[2]:.3f}, {by_k[3]:.3f}, {by_k[4]:.3f} and {by_k[5]:.3f} for k = 2, 3, 4 and 5") in text
+    # the figures the targets' bullets quote are the reports'
+    one, zero = reports[1], reports[0]
+    c, pop = one["classifier"]["balanced_accuracy"], one["classifier_population"]["balanced_accuracy"]
+    shift1, shift0 = one["methods"]["person_shift"], zero["methods"]["person_shift"]
+    margin1 = one["unaltered"]["discriminability"] - 0.15
+    margin0 = zero["unaltered"]["discriminability"] - 0.15
+    for quoted in (f"at {c:.3f} against the population ε̂'s {pop:.3f}, {c - pop:+.3f}",
+                   f"usable {shift1['usable_rate']:.3f} ({shift1['usable_rate_ci'][0]:.2f}–"
+                   f"{shift1['usable_rate_ci'][1]:.2f})",
+                   f"recorded fear at {shift1['discriminability']:.3f} (≤ 0.65)",
+                   f"by the judge at {shift1['judge_encodes']:.3f}, against {one['recorded']['judge_encodes']:.3f}",
+                   f"unaltered movements ({one['unaltered']['discriminability']:.3f}), which would need ≤ "
+                   f"{margin1:.3f}",
+                   f"than `person_shift`, at {one['baseline']['reference_retimed']['discriminability']:.3f}",
+                   f"more, at {one['methods']['offline_retimed']['discriminability']:.3f}",
+                   f"({shift0['discriminability']:.3f}, below both 0.65 and {margin0:.3f})",
+                   f"usable {shift0['usable_rate']:.3f} ({shift0['usable_rate_ci'][0]:.2f}–"
+                   f"{shift0['usable_rate_ci'][1]:.2f})",
+                   f"at {shift0['judge_encodes']:.3f}, less often than the people's recorded reaches that encode it "
+                   f"({zero['recorded']['judge_encodes']:.3f})",
+                   f"g of {shift1['mean_c']:.2f} (e_des = 1) and {shift0['mean_c']:.2f} (e_des = 0)"):
+        assert quoted in text, quoted
+    assert margin1 < shift1["discriminability"] <= 0.65  # the bullets' "meets ≤ 0.65, misses the margin"
     out = tmp_path / "carrier.csv.gz"
     entrypoint(CARRIER_STUDY.split()[1:] + [str(out)])
     assert {r["dataset"]["study"] for r in reports.values()} == {read_csv(out).fingerprint()}

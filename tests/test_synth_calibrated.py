@@ -35,8 +35,10 @@ def test_calibrated_draws_meet_the_checks_in_more_seeds(people_model):
     the baseline's §5b profile mean and worst-point sds) all 10 met every check of ``embedded.deviations`` when
     measured, 4 without; asserted: 9 or more (issue 34's aim; seed 5's profile sd ratio 1.29 is near the 1.30
     tolerance, and with 6 profile passes instead of 4 seed 7 missed its highest z sd). With CS+'s extra spread on
-    one person (``fear_carriers=1``, the embedded study's draw) 9 met them when measured (seed 5's profile sd ratio
-    reached 1.32); asserted: 9 or more."""
+    one person (``fear_carriers=1``) 9 met them when measured (seed 5's profile sd ratio
+    reached 1.32; the form of ``fear_carriers`` was chosen on these seeds: on seeds 10–29, docs/synth.md §4.10, it
+    meets them in 13 of 20 and `calibrated` alone in 16);
+    asserted: 9 or more."""
     recipes = {"matched": {}, "calibrated": {"calibrated": True},
                "one fear carrier": {"calibrated": True, "fear_carriers": 1}}
     met = {name: sum(not embedded.deviations(study_model.sample(people_model, seed=s, match_groups=True, **kw))
@@ -97,6 +99,7 @@ def test_one_fear_carrier_keeps_cs_minus_and_moves_the_slowest_under_threat(peop
                                                calibrated=True, **kw)
 
     carried, calibrated = effects(fear_carriers=1), effects()
+    drawn = study_model.participant_effects(people_model, 11, np.random.default_rng(0), match_groups=True)
     np.testing.assert_array_equal(carried["csminus"][0], calibrated["csminus"][0])
     moved = np.flatnonzero(np.abs(carried["csplus"][0] - carried["csminus"][0]).max(axis=1) > 0)
     assert len(moved) == 1
@@ -104,23 +107,39 @@ def test_one_fear_carrier_keeps_cs_minus_and_moves_the_slowest_under_threat(peop
     names = [study_model.CALIBRATED_FIGURES[j] for j in keep]
     plus, minus = figures(carried["csplus"][0]), figures(carried["csminus"][0])
     p = moved[0]
+    # the carrier is the person whose drawn CS+ effect (calibration draws no random number) lengthens the reach most
+    lengthens = figures(drawn["csplus"][0])[:, names.index("samples")] - minus[:, names.index("samples")]
+    assert p == np.argmax(lengthens) and np.sort(lengthens)[-1] > np.sort(lengthens)[-2]
     assert plus[p, names.index("samples")] > minus[p, names.index("samples")] + 20
     assert plus[p, names.index("peak_speed")] < minus[p, names.index("peak_speed")]
     np.testing.assert_allclose(plus.std(axis=0, ddof=1), aims, rtol=0.01)
     assert minus[:, names.index("samples")].std(ddof=1) < 0.8 * aims[names.index("samples")]
 
 
-def test_fear_carriers_need_calibrated_draws(people_model, tmp_path, capsys):
-    from kinencode.cli.main import entrypoint
+@pytest.mark.parametrize("people, kw, message", [
+    (4, {"fear_carriers": 1}, "it needs calibrated"),
+    (4, {"calibrated": True, "fear_carriers": 4}, "between 1 and 3"),
+    (4, {"calibrated": True, "fear_carriers": -1}, "0 or more"),
+    (2, {"calibrated": True, "fear_carriers": 1}, "3 or more participants"),
+    (4, {"calibrated": True, "fear_carriers": 1, "share_conditioning": True}, "not both")])
+def test_fear_carriers_refuse_what_they_cannot_honour(people_model, people, kw, message):
+    """Every carrier alike moves no spread (the step would grow without end); share_conditioning would undo it."""
     from kinencode.errors import InputError
 
-    with pytest.raises(InputError, match="needs calibrated"):
-        study_model.sample(people_model, 4, seed=0, fear_carriers=1)
-    out = tmp_path / "x.csv"
+    with pytest.raises(InputError, match=message):
+        study_model.sample(people_model, people, seed=0, **kw)
+
+
+@pytest.mark.parametrize("args, message", [(["--fear-carriers", "1"], "add --calibrated"),
+                                           (["--calibrated", "--fear-carriers", "11"], "between 1 and 10"),
+                                           (["--calibrated", "--fear-carriers", "1", "--n-trials", "100"],
+                                            "3 or more participants")])
+def test_synth_fear_carriers_refusals_are_one_clear_error(tmp_path, capsys, args, message):
+    from kinencode.cli.main import entrypoint
+
     with pytest.raises(SystemExit) as exit_:
-        entrypoint(["synth", "--fear-carriers", "1", "--out", str(out)])
-    assert exit_.value.code == 2 and "add --calibrated" in capsys.readouterr().err
-    assert not out.exists()
+        entrypoint(["synth", *args, "--out", str(tmp_path / "x.csv")])
+    assert exit_.value.code == 2 and message in capsys.readouterr().err
 
 
 @pytest.mark.slow
@@ -128,7 +147,8 @@ def test_one_fear_carrier_draws_a_study_that_meets_every_check_of_the_paper_at_s
     """The first seed of the draw the embedded study would take (docs/synth.md §6: ρ 0.8, each group's people
     matched, calibrated, one fear carrier) meets every aggregate check, the paper's three random-split
     separabilities in tests/test_synth.py's ranges (the protocol as that test runs it: measured 0.949 / 0.665 /
-    0.916) and the recordings' transfer of the class difference to a new person within 0.05 (measured 0.647)."""
+    0.916; CS+ against baseline is 0.001 inside its range, so another torch or BLAS build could tip it) and the
+    recordings' transfer of the class difference to a new person within 0.05 (measured 0.647)."""
     import torch
     from test_synth import SEPARABILITY
 

@@ -96,8 +96,10 @@ def synth(out: Path = Path("study.csv"), fit: Path | None = None, model: Path | 
             With --coupling 0.8 --match-groups every aggregate check is met in 10 of seeds 0–9, the paper's CS+/CS−
             separability in 1 (docs/synth.md §4.9 and §6).
         fear_carriers: with --calibrated, give CS+ each participant's CS− effect and put the rest of CS+'s spread on
-            this many participants alone, the slowest under threat (docs/synth.md §6): with --coupling 0.8
-            --match-groups and 1, 9 of seeds 0–9 meet every aggregate check and 8 the paper's CS+/CS− separability.
+            this many participants alone (1 up to one fewer than the participants), those whose drawn CS+ effect
+            lengthens their reach most against their CS− one (docs/synth.md §6, measured with 11 participants): with
+            --coupling 0.8 --match-groups and 1, 9 of seeds 0–9 (on which it was chosen) meet every aggregate check
+            and 8 the paper's CS+/CS− separability, 13 and 18 of fresh seeds 10–29 (2 of which draw no study).
     """
     from kinencode.synth import model as study_model
 
@@ -123,7 +125,7 @@ def synth(out: Path = Path("study.csv"), fit: Path | None = None, model: Path | 
                          f"{model}")
     if calibrated and n_participants is not None and n_participants < 3:
         raise InputError(f"--calibrated needs 3 or more participants to give them a spread, got {n_participants}")
-    if fear_carriers and not calibrated:
+    if fear_carriers > 0 and not calibrated:
         raise InputError("--fear-carriers moves the CS+ spread beyond the calibrated CS− effects: add --calibrated")
     io.check_writable(out)
     source = study_model.load(model if model is not None else DEFAULT_MODEL)

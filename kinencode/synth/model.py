@@ -301,13 +301,16 @@ def participant_effects(model: StudyModel, n_participants: int, rng: np.random.G
 
     ``fear_carriers`` k (with ``calibrated``) gives the CS+ group each participant's calibrated CS− effect instead
     of its own calibrated one, and puts the spread CS+'s sds need beyond it on the k participants whose drawn CS+
-    effect lengthens their reach most (:func:`_carry_fear`): most people's fear is then their CS− reaching, a few
-    differ far (docs/method.md §5 names one participant 48 samples slower under threat). docs/synth.md §6 says why.
+    effect lengthens their reach most against their CS− one (:func:`_carry_fear`; 1 ≤ k < n_participants, 3 or
+    more participants): most people's CS+ reaching is then their CS− reaching, a few differ far. docs/synth.md §6
+    says why, and that it was measured at 11 participants.
 
     ``share_conditioning`` gives the CS− group each participant's CS+ effect as it comes out of the steps above (the
     two alternate in the same blocks; its endpoint offsets stay its own): a person's CS+ and CS− reaches then differ
     only by the groups' means and within scores. docs/synth.md §4.9 measures what it does to the separabilities.
     """
+    if fear_carriers:
+        _check_fear_carriers(model, n_participants, fear_carriers, calibrated, share_conditioning)
     normal = _matched_normal if matched else (lambda n, root, rng: rng.standard_normal((n, len(root))))
     present = [name for name in GROUPS if name in model.groups]
     pooled = _sqrt_psd(np.mean([_between_x(model.groups[name]) for name in present], axis=0))
@@ -334,9 +337,25 @@ def participant_effects(model: StudyModel, n_participants: int, rng: np.random.G
             elif calibrated and not carried:
                 shape = _calibrate(model, name, shape)
             out[name] = (shape, ends)
-    if fear_carriers and "csplus" in out and "csminus" in out and n_participants >= 3:
+    if fear_carriers:
         out["csplus"] = (_carry_fear(model, out["csplus"][0], out["csminus"][0], fear_carriers), out["csplus"][1])
     return out
+
+
+def _check_fear_carriers(model: StudyModel, n_participants: int, carriers: int, calibrated: bool,
+                         share_conditioning: bool) -> None:
+    """Refuse a ``fear_carriers`` that :func:`_carry_fear` cannot honour, naming why."""
+    if not calibrated:
+        raise InputError("fear_carriers carries the CS+ spread beyond the calibrated CS− effects: it needs calibrated")
+    if share_conditioning:
+        raise InputError("fear_carriers gives CS+ the CS− effects and share_conditioning CS− the CS+ ones: not both")
+    if not {"csplus", "csminus"} <= set(model.groups) or _figure_aims(model, "csplus") is None:
+        raise InputError("fear_carriers needs a model with CS+ and CS− groups and docs/method.md §5's CS+ figures")
+    if n_participants < 3:
+        raise InputError(f"fear_carriers needs 3 or more participants to give them a spread, got {n_participants}")
+    if not 0 < carriers < n_participants:
+        raise InputError(f"fear_carriers must lie between 1 and {n_participants - 1} (fewer than the "
+                         f"{n_participants} participants: moving everyone alike changes no spread), got {carriers}")
 
 
 CALIBRATED_FIGURES = ("samples", "peak_speed", "net_x", "net_z", "highest_z")
@@ -555,9 +574,9 @@ def _calibrate_profile(model: StudyModel, name: str, shape: np.ndarray, forward:
 
 
 FEAR_CARRIER_SIGNS = {"samples": 1.0, "peak_speed": -1.0}
-"""``fear_carriers``: the carriers' duration goes up and their peak speed down (docs/method.md §5: one participant
-reached 48 samples longer and 157 mm/s slower under threat); their other figures move the way their drawn CS+
-effect differs from their CS− one."""
+"""``fear_carriers``: the carriers' duration goes up and their peak speed down (a reach made shorter and faster by
+the step drew reaches that do not stop: docs/synth.md §6); their other figures move the way their drawn CS+ effect
+differs from their CS− one."""
 
 
 def _carry_fear(model: StudyModel, drawn: np.ndarray, csminus: np.ndarray, carriers: int,
@@ -592,8 +611,12 @@ def _carry_fear(model: StudyModel, drawn: np.ndarray, csminus: np.ndarray, carri
             return float(values.std(ddof=1))
 
         low, high = 0.0, float(target_sd[i])
-        while sd_at(high) < target_sd[i]:
+        for _ in range(40):
+            if sd_at(high) >= target_sd[i]:
+                break
             high *= 2.0
+        else:
+            raise InputError(f"fear_carriers: no step of the {carriers} carrier(s) gives CS+'s {name} its sd")
         for _ in range(60):
             middle = (low + high) / 2.0
             low, high = (middle, high) if sd_at(middle) < target_sd[i] else (low, middle)
@@ -726,10 +749,8 @@ def _sample(model: StudyModel, n_participants: int | None, trials_per_group: int
         capacity = design.PER_PARTICIPANT[_CLASS_OF_GROUP[g]] * people
         if not 0 <= c <= capacity:
             raise InputError(f"{c} {g} trials: the design gives {capacity} for {people} participant(s)")
-    if fear_carriers and not calibrated:
-        raise InputError("fear_carriers carries the CS+ spread beyond the calibrated CS− effects: it needs calibrated")
-    if not 0 <= fear_carriers <= people:
-        raise InputError(f"fear_carriers must lie in [0, {people}] (the participants), got {fear_carriers}")
+    if fear_carriers < 0:
+        raise InputError(f"fear_carriers must be 0 or more, got {fear_carriers}")
     rng = np.random.default_rng(seed)
     effects = participant_effects(model, people, rng, matched=matched, match_groups=match_groups, calibrated=calibrated,
                                   share_conditioning=share_conditioning, fear_carriers=fear_carriers)
