@@ -331,7 +331,7 @@ def participant_effects(model: StudyModel, n_participants: int, rng: np.random.G
             shape, ends = rho * shared @ pooled + rest * own @ root, (rho * shared_end + rest * own_end) * end_sd
             if matched and match_groups:
                 shape, ends = _match_to(shape, _between_x(g)), _match_to(ends, np.diag(end_sd**2))
-            carried = fear_carriers and name == "csplus" and "csminus" in model.groups
+            carried = fear_carriers and name == "csplus"
             if share_conditioning and name == "csminus" and "csplus" in out:
                 shape = out["csplus"][0].copy()
             elif calibrated and not carried:
@@ -349,11 +349,13 @@ def _check_fear_carriers(model: StudyModel, n_participants: int, carriers: int, 
         raise InputError("fear_carriers carries the CS+ spread beyond the calibrated CS− effects: it needs calibrated")
     if share_conditioning:
         raise InputError("fear_carriers gives CS+ the CS− effects and share_conditioning CS− the CS+ ones: not both")
-    if not {"csplus", "csminus"} <= set(model.groups) or _figure_aims(model, "csplus") is None:
-        raise InputError("fear_carriers needs a model with CS+ and CS− groups and docs/method.md §5's CS+ figures")
+    if not {"csplus", "csminus"} <= set(model.groups):
+        raise InputError("fear_carriers needs a model with CS+ and CS− groups")
     if n_participants < 3:
         raise InputError(f"fear_carriers needs 3 or more participants to give them a spread, got {n_participants}")
-    if not 0 < carriers < n_participants:
+    if carriers < 0:
+        raise InputError(f"fear_carriers must be 0 or more, got {carriers}")
+    if carriers >= n_participants:
         raise InputError(f"fear_carriers must lie between 1 and {n_participants - 1} (fewer than the "
                          f"{n_participants} participants: moving everyone alike changes no spread), got {carriers}")
 
@@ -588,15 +590,11 @@ def _carry_fear(model: StudyModel, drawn: np.ndarray, csminus: np.ndarray, carri
     :data:`FEAR_CARRIER_SIGNS` or their drawn difference gives, found by bisection so that the figure's sd over the
     people is the one :func:`_calibrate` aims at (a figure whose sd is already there is kept); they are then moved
     there along Σ_g·aᵀ(a·Σ_g·aᵀ)⁻¹ in a few Newton rounds, as :func:`_calibrate` moves people."""
-    aims = _figure_aims(model, "csplus")
-    if aims is None:
-        return csminus.copy()
-    keep, forward, sigma, target_sd, figures = aims
+    keep, forward, sigma, target_sd, figures = _figure_aims(model, "csplus")  # §5 gives CS+'s figures
     names = [CALIBRATED_FIGURES[j] for j in keep]
     now = figures(csminus)
     differs = figures(drawn) - now
-    who = np.argsort(-differs[:, names.index("samples")] if "samples" in names else -np.linalg.norm(differs, axis=1))
-    who = who[:carriers]
+    who = np.argsort(-differs[:, names.index("samples")])[:carriers]
     wanted = now.copy()
     for i, name in enumerate(names):
         if target_sd[i] ** 2 <= now[:, i].var(ddof=1):
@@ -749,8 +747,6 @@ def _sample(model: StudyModel, n_participants: int | None, trials_per_group: int
         capacity = design.PER_PARTICIPANT[_CLASS_OF_GROUP[g]] * people
         if not 0 <= c <= capacity:
             raise InputError(f"{c} {g} trials: the design gives {capacity} for {people} participant(s)")
-    if fear_carriers < 0:
-        raise InputError(f"fear_carriers must be 0 or more, got {fear_carriers}")
     rng = np.random.default_rng(seed)
     effects = participant_effects(model, people, rng, matched=matched, match_groups=match_groups, calibrated=calibrated,
                                   share_conditioning=share_conditioning, fear_carriers=fear_carriers)
