@@ -318,12 +318,13 @@ CALIBRATED_ROWS = (("the model's draws (ρ 0.9)", None, False, False, False, 0),
                    ("the same, CS− given each person's CS+ effect (`share_conditioning`)", 0.8, True, True, True, 0),
                    ("ρ 0.9, each group's people matched, calibrated, CS− given the CS+ effect", 0.9, True, True, True,
                     0),
-                   ("ρ 0.8, each group's people matched, calibrated, CS+'s extra spread on one person "
-                    "(`--fear-carriers 1`)", 0.8, True, True, False, 1))
+                   ("ρ 0.8, each group's people matched, calibrated, CS+'s extra duration spread on one person, "
+                    "slower along the same path (`--fear-carriers 1`)", 0.8, True, True, False, 1))
 """(what, ρ (None: the model's), match_groups, calibrated, share_conditioning, fear_carriers)"""
 CALIBRATED_DETAIL = (2, 3, 5)  # the rows whose every seed is shown
 CALIBRATED_SEEDS = range(10)  # unselected draws
-FRESH_SEEDS = range(10, 30)  # seeds no choice of the one-fear-carrier draw looked at (it was chosen on 0–9)
+DEVELOPED_SEEDS = range(10, 30)  # the one-fear-carrier draw's present form was developed on these
+FRESH_SEEDS = range(30, 50)  # seeds no choice of the one-fear-carrier draw or the calibration looked at
 
 
 def _draw_figures(job: tuple[float | None, bool, bool, bool, int, int]) -> dict:
@@ -410,25 +411,27 @@ def _per_seed_rows(seeds, row: list[dict]) -> list[str]:
 
 
 def fresh() -> list[str]:
-    """The one-fear-carrier draw (``CALIBRATED_ROWS``' last row) on seeds its choice did not look at, beside
-    ``calibrated`` alone (the row it changes) on the same seeds."""
-    recipes = (CALIBRATED_ROWS[2], CALIBRATED_ROWS[-1])
-    jobs = [(*recipe[1:], seed) for recipe in recipes for seed in FRESH_SEEDS]
+    """The one-fear-carrier draw (``CALIBRATED_ROWS``' last row) on the seeds its present form was developed on, and
+    on seeds no choice looked at beside ``calibrated`` alone (the row it changes)."""
+    rows = ((CALIBRATED_ROWS[-1], DEVELOPED_SEEDS, "developed on"), (CALIBRATED_ROWS[2], FRESH_SEEDS, "fresh"),
+            (CALIBRATED_ROWS[-1], FRESH_SEEDS, "fresh"))
+    jobs = [(*recipe[1:], seed) for recipe, seeds_, _ in rows for seed in seeds_]
     results = _run_draws("fresh", _draw_figures_or_error, jobs)
-    span = f"seeds {FRESH_SEEDS[0]}–{FRESH_SEEDS[-1]}"
-    out = [f"§4.9's `calibrated` row and its one-fear-carrier row on the 11-participant draws of {span}: the "
-           f"carrier's form (one carrier, slower) was chosen on seeds {CALIBRATED_SEEDS[0]}–{CALIBRATED_SEEDS[-1]}, "
-           "these seeds were not looked at. A seed that draws no study (`sample` raises) is left out of its row, "
-           "which says how many do draw. " + SUMMARY_KEY, "", *SUMMARY_HEAD]
-    per_recipe = []
-    for r, recipe in enumerate(recipes):
-        row = results[r * len(FRESH_SEEDS): (r + 1) * len(FRESH_SEEDS)]
-        drawn = [(seed, x) for seed, x in zip(FRESH_SEEDS, row) if "error" not in x]
-        failed = [(seed, x["error"]) for seed, x in zip(FRESH_SEEDS, row) if "error" in x]
-        out.append(_summary_row(f"{recipe[0]}, {span}, the {len(drawn)} of {len(row)} that draw",
-                                [x for _, x in drawn]))
-        per_recipe.append((recipe[0], drawn, failed))
-    for what, drawn, failed in per_recipe:
+    out = [f"§4.9's `calibrated` row and its one-fear-carrier row on 11-participant draws of other seeds. The "
+           f"calibration's end-velocity hold and the carrier's present form (slower along the same path) were "
+           f"developed on seeds {DEVELOPED_SEEDS[0]}–{DEVELOPED_SEEDS[-1]} (and checked on "
+           f"{CALIBRATED_SEEDS[0]}–{CALIBRATED_SEEDS[-1]}); seeds {FRESH_SEEDS[0]}–{FRESH_SEEDS[-1]} were not looked "
+           "at before this section ran. A seed that draws no study (`sample` raises) is left out of its row, which "
+           "says how many do draw. " + SUMMARY_KEY, "", *SUMMARY_HEAD]
+    per_row, start = [], 0
+    for recipe, seeds_, kind in rows:
+        row, start = results[start: start + len(seeds_)], start + len(seeds_)
+        drawn = [(seed, x) for seed, x in zip(seeds_, row) if "error" not in x]
+        failed = [(seed, x["error"]) for seed, x in zip(seeds_, row) if "error" in x]
+        what = f"{recipe[0]}, seeds {seeds_[0]}–{seeds_[-1]} ({kind})"
+        out.append(_summary_row(f"{what}, the {len(drawn)} of {len(row)} that draw", [x for _, x in drawn]))
+        per_row.append((what, drawn, failed))
+    for what, drawn, failed in per_row:
         out += ["", f"Each seed of the row \"{what}\":", "",
                 *_per_seed_rows([seed for seed, _ in drawn], [x for _, x in drawn])]
         out += [f"- seed {seed} draws no study: {error}" for seed, error in failed]

@@ -243,7 +243,6 @@ def test_the_person_pages_fear_carrier_tables_are_the_stored_runs_of_the_study_i
         assert tested == sorted(set(tested)) and len(tested) == report["dataset"]["n_participants"] == 11
     by_k = {row["k"]: row["balanced_accuracy"] for row in reports[1]["classifier"]["by_neutral_reaches"]}
     text = " ".join(page.split())
-    assert (f"it gives {by_k[2]:.3f}, {by_k[3]:.3f}, {by_k[4]:.3f} and {by_k[5]:.3f} for k = 2, 3, 4 and 5") in text
     # the figures the targets' bullets quote are the reports'
     one, zero = reports[1], reports[0]
     c, pop = one["classifier"]["balanced_accuracy"], one["classifier_population"]["balanced_accuracy"]
@@ -259,14 +258,25 @@ def test_the_person_pages_fear_carrier_tables_are_the_stored_runs_of_the_study_i
                    f"{margin1:.3f}",
                    f"than `person_shift`, at {one['baseline']['reference_retimed']['discriminability']:.3f}",
                    f"more, at {one['methods']['offline_retimed']['discriminability']:.3f}",
-                   f"({shift0['discriminability']:.3f}, below both 0.65 and {margin0:.3f})",
-                   f"usable {shift0['usable_rate']:.3f} ({shift0['usable_rate_ci'][0]:.2f}–"
+                   f"told apart at {shift0['discriminability']:.3f}, below 0.65 (though "
+                   f"{shift0['discriminability'] - margin0:.3f} above the margin's {margin0:.3f})",
+                   f"usable: {shift0['usable_rate']:.3f} ({shift0['usable_rate_ci'][0]:.2f}–"
                    f"{shift0['usable_rate_ci'][1]:.2f})",
-                   f"at {shift0['judge_encodes']:.3f}, less often than the people's recorded reaches that encode it "
+                   f"at {shift0['judge_encodes']:.3f}, as often as the people's recorded reaches that encode it "
                    f"({zero['recorded']['judge_encodes']:.3f})",
+                   f"it gives {by_k[2]:.3f}, {by_k[3]:.3f}, {by_k[4]:.3f} and {by_k[5]:.3f} for k = 2, 3, 4 and 5, "
+                   f"and {by_k[1]:.3f} for k = 1",
                    f"g of {shift1['mean_c']:.2f} (e_des = 1) and {shift0['mean_c']:.2f} (e_des = 0)"):
         assert quoted in text, quoted
-    assert margin1 < shift1["discriminability"] <= 0.65  # the bullets' "meets ≤ 0.65, misses the margin"
+    # the bullets' verdicts: the encoder meets +0.05 and beats the population ε̂ by more than 0.04 from k = 2;
+    # e_des 1 meets ≤ 0.65 and misses the margin; e_des 0 meets ≤ 0.65, misses the margin, meets the judge and
+    # misses usable
+    assert c - pop >= 0.05 and min(by_k[k] for k in (2, 3, 4, 5)) - pop > 0.04
+    assert margin1 < shift1["discriminability"] <= 0.65
+    assert margin0 < shift0["discriminability"] <= 0.65
+    assert f"the person encoder beats the population ε̂ by {c - pop:+.3f}" in " ".join(
+        (ROOT / "README.md").read_text().split())  # the README's quote of it
+    assert shift0["judge_encodes"] >= zero["recorded"]["judge_encodes"] and shift0["usable_rate"] < 0.90
     out = tmp_path / "carrier.csv.gz"
     entrypoint(CARRIER_STUDY.split()[1:] + [str(out)])
     assert {r["dataset"]["study"] for r in reports.values()} == {read_csv(out).fingerprint()}

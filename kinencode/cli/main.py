@@ -93,13 +93,14 @@ def synth(out: Path = Path("study.csv"), fit: Path | None = None, model: Path | 
         match_groups: moment-match each group's participant effects as a whole (docs/synth.md §6).
         calibrated: move the sampled participants so that their between-person sds give the published recordings'
             figures (docs/method.md §5, and §5b's baseline profile); the embedded model only, 3 or more participants.
-            With --coupling 0.8 --match-groups every aggregate check is met in 10 of seeds 0–9, the paper's CS+/CS−
-            separability in 1 (docs/synth.md §4.9 and §6).
-        fear_carriers: with --calibrated, give CS+ each participant's CS− effect and put the rest of CS+'s spread on
-            this many participants alone (1 up to one fewer than the participants), those whose drawn CS+ effect
-            lengthens their reach most against their CS− one (docs/synth.md §6, measured with 11 participants): with
-            --coupling 0.8 --match-groups and 1, 9 of seeds 0–9 (on which it was chosen) meet every aggregate check
-            and 8 the paper's CS+/CS− separability, 13 and 18 of fresh seeds 10–29 (2 of which draw no study).
+            With --coupling 0.8 --match-groups every aggregate check is met in 8 of seeds 0–9 and 17 of fresh
+            seeds 30–49, the paper's CS+/CS− separability in none of seeds 0–9 (docs/synth.md §4.9, §4.10 and §6).
+        fear_carriers: with --calibrated, give CS+ each participant's CS− effect and put the rest of CS+'s duration
+            spread on this many participants alone (1 up to one fewer than the participants), those whose drawn CS+
+            effect lengthens their reach most against their CS− one, made slower along their own path (docs/synth.md
+            §6, measured with 11 participants): with --coupling 0.8 --match-groups and 1, every aggregate check is
+            met in 10 of seeds 0–9 and 19 of fresh seeds 30–49, the paper's CS+/CS− separability in 9 of seeds
+            0–9, its CS−/baseline one in 3.
     """
     from kinencode.synth import model as study_model
 

@@ -296,14 +296,16 @@ def participant_effects(model: StudyModel, n_participants: int, rng: np.random.G
     ``calibrated`` then moves each participant's effect, along the conditional direction Σ_g·aᵀ(a·Σ_g·aᵀ)⁻¹, so that
     the reach figures of :data:`CALIBRATED_FIGURES` of the participants' own reaches have, over the study's people,
     the between-participant sds those figures need for docs/method.md §5's sds over trials, the model's own within
-    part taken off (:func:`_calibrate`); the baseline group's effects then also give docs/method.md §5b's profile
+    part taken off, and in CS+ and CS− the velocity at the end of each person's reach kept as drawn
+    (:func:`_calibrate`); the baseline group's effects then also give docs/method.md §5b's profile
     (:func:`_calibrate_profile`): its sds at the points most off, and its mean. It draws no random number from ``rng``.
 
     ``fear_carriers`` k (with ``calibrated``) gives the CS+ group each participant's calibrated CS− effect instead
-    of its own calibrated one, and puts the spread CS+'s sds need beyond it on the k participants whose drawn CS+
-    effect lengthens their reach most against their CS− one (:func:`_carry_fear`; 1 ≤ k < n_participants, 3 or
-    more participants): most people's CS+ reaching is then their CS− reaching, a few differ far. docs/synth.md §6
-    says why, and that it was measured at 11 participants.
+    of its own calibrated one, and puts the spread CS+'s duration needs beyond it on the k participants whose drawn
+    CS+ effect lengthens their reach most against their CS− one, whose CS+ reach is then their CS− reach made slower
+    along the same path (:func:`_carry_fear`; 1 ≤ k < n_participants, 3 or more participants): most people's CS+
+    reaching is then their CS− reaching, a few are much slower under threat. docs/synth.md §6 says why, and that it
+    was measured at 11 participants.
 
     ``share_conditioning`` gives the CS− group each participant's CS+ effect as it comes out of the steps above (the
     two alternate in the same blocks; its endpoint offsets stay its own): a person's CS+ and CS− reaches then differ
@@ -380,16 +382,25 @@ def _reach_figures(model: StudyModel, x: np.ndarray, forward: float) -> np.ndarr
                      max(z.max(), 0.0) * 1e3])
 
 
+def _central_differences(f, x: np.ndarray, step: float = 1e-6) -> np.ndarray:
+    """The Jacobian (m, D) of f: (D,) → (m,) at x, by central differences."""
+    e = np.eye(len(x)) * step
+    return np.stack([(f(x + e[j]) - f(x - e[j])) / (2 * step) for j in range(len(x))], axis=1)
+
+
 def _figure_gradients(model: StudyModel, x: np.ndarray, forward: float,
                       step: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
     """Central differences of :func:`_reach_figures` at x: (m, D) with respect to x, (m,) to ``forward``."""
-    grad = np.empty((len(CALIBRATED_FIGURES), len(x)))
-    for j in range(len(x)):
-        e = np.zeros(len(x))
-        e[j] = step
-        grad[:, j] = (_reach_figures(model, x + e, forward) - _reach_figures(model, x - e, forward)) / (2 * step)
+    grad = _central_differences(lambda y: _reach_figures(model, y, forward), x, step)
     dforward = (_reach_figures(model, x, forward + step) - _reach_figures(model, x, forward - step)) / (2 * step)
     return grad, dforward
+
+
+def _reach_end(model: StudyModel, x: np.ndarray, forward: float) -> np.ndarray:
+    """The velocity (3,) [m/s] at the last point of the profile of a reach x (D,) scaled to go ``forward`` [m]: what
+    :func:`_draw_reaches` requires to be under :data:`END_SPEED_LIMIT`."""
+    n = model.n_points
+    return x[n - 1: 3 * n: n] * (forward / _forward_displacement(x[None], n, model.dt)[0])
 
 
 def _within_figures(model: StudyModel, g: GroupModel, forward: float, n_draws: int = 4000) -> np.ndarray:
@@ -408,20 +419,21 @@ def _within_figures(model: StudyModel, g: GroupModel, forward: float, n_draws: i
 
 
 MODEL_BETWEEN_FIGURES = ("highest_z",)
-"""Of :data:`CALIBRATED_FIGURES`, those whose participants' part keeps the fitted model's own sd (√(a·Σ_g·aᵀ)) rather
-than §5's less the within part: for the highest z that would be 30 mm of 32 in the baseline, and the baseline
-profile's z sd then overshoots §5b (docs/synth.md §6)."""
+"""Of :data:`CALIBRATED_FIGURES`, those whose participants' part keeps, in the :data:`PROFILE_CLASS` group, the fitted
+model's own sd (√(a·Σ_g·aᵀ)) rather than §5's less the within part: for the highest z that would be 30 mm of 32 in
+the baseline, and the baseline profile's z sd then overshoots §5b. CS+ and CS−, which have no profile to keep, aim
+at §5's (kept at the model's own, CS−'s highest z sd over trials missed §5's in 3 of seeds 10–29: docs/synth.md §6)."""
 
 
 PROFILE_CLASS = "baseline"
 """The class whose trials docs/method.md §5b's profile (``RECORDED_PROFILE_MEAN``, ``RECORDED_PROFILE_SD``) is of."""
-PROFILE_SD_MARGIN = 0.15
+PROFILE_SD_MARGIN = 0.10
 """``sample(..., calibrated=True)``: a point of §5b's profile whose sd over trials, as the people's own reaches and
 the model's within part predict it, is off §5b's by more than this (relative) gets its people's sd moved to §5b's
-less the within part, with :data:`CALIBRATED_FIGURES` (half of :data:`kinencode.synth.embedded`'s tolerance)."""
+less the within part, with :data:`CALIBRATED_FIGURES` (a third of :data:`kinencode.synth.embedded`'s tolerance)."""
 PROFILE_SD_FLOOR = 0.03
 """[m/s] §5b's profile sds below this are not aimed at (as :data:`kinencode.synth.embedded.PROFILE_SD_FLOOR`)."""
-PROFILE_SD_PASSES = 4
+PROFILE_SD_PASSES = 8
 """Most passes of :func:`_calibrate_profile`, each taking in the worst point of each axis still over the margin."""
 PROFILE_FIGURE_SLACK = 0.1
 """A pass of :func:`_calibrate_profile` that leaves the :data:`CALIBRATED_FIGURES` off their aim by more than this
@@ -487,7 +499,7 @@ def _figure_aims(model: StudyModel, name: str):
     sd = np.array([recorded[CALIBRATED_FIGURES[j]][1] for j in keep], np.float64)
     target_sd = np.sqrt(np.clip(sd**2 - within, 0.0, None))
     for i, j in enumerate(keep):
-        if CALIBRATED_FIGURES[j] in MODEL_BETWEEN_FIGURES:
+        if CALIBRATED_FIGURES[j] in MODEL_BETWEEN_FIGURES and _CLASS_OF_GROUP[name] == PROFILE_CLASS:
             target_sd[i] = np.sqrt(a[i] @ sigma @ a[i])
 
     def figures(x: np.ndarray) -> np.ndarray:
@@ -500,10 +512,13 @@ def _calibrate(model: StudyModel, name: str, shape: np.ndarray, rounds: int = 3)
     """``shape`` (n, D), one group's participant effects, moved so that the :data:`CALIBRATED_FIGURES` of each
     participant's own reach (the group's mean plus their effect) have, over the study's people, the sd D: §5's sd
     over trials less the model's within part (:func:`_within_figures`) and the endpoint model's forward offsets'
-    share (for :data:`MODEL_BETWEEN_FIGURES`, √(a·Σ_g·aᵀ), a the gradient at the group's mean reach). Each figure
-    as drawn is scaled about its mean over the people to that sd; each participant is then moved along
-    Σ_g·aᵀ(a·Σ_g·aᵀ)⁻¹, a their own gradient, in a few Newton rounds. A figure §5 does not give, or a group without
-    §5's figures, is left as drawn. The baseline group is then moved for §5b's profile (:func:`_calibrate_profile`)."""
+    share (for :data:`MODEL_BETWEEN_FIGURES` in the baseline, √(a·Σ_g·aᵀ), a the gradient at the group's mean reach).
+    Each figure as drawn is scaled about its mean over the people to that sd; each participant is then moved along
+    Σ_g·aᵀ(a·Σ_g·aᵀ)⁻¹, a their own gradient, in a few Newton rounds, each step halved until it brings the figures
+    closer (in units of D). In CS+ and CS−, a also holds the velocity at the reach's end (:func:`_reach_end`), kept as
+    drawn: without it a move could make a person's reaches not stop (docs/synth.md §6). A figure §5 does not give, or
+    a group without §5's figures, is left as drawn. The baseline group is then moved for §5b's profile
+    (:func:`_calibrate_profile`)."""
     aims = _figure_aims(model, name) if len(shape) >= 3 else None
     if aims is None:
         return shape
@@ -513,12 +528,27 @@ def _calibrate(model: StudyModel, name: str, shape: np.ndarray, rounds: int = 3)
     spread = now.std(axis=0, ddof=1)
     wanted = now.mean(axis=0) + (now - now.mean(axis=0)) * np.divide(target_sd, spread, out=np.ones_like(spread),
                                                                       where=spread > 0)
+    profiled = _CLASS_OF_GROUP[name] == PROFILE_CLASS
+    scale = np.concatenate([np.maximum(target_sd, 1e-12), [] if profiled else np.full(3, END_SPEED_LIMIT)])
+
+    def have(effect: np.ndarray) -> np.ndarray:
+        x = g.mean + effect
+        return np.concatenate([figures(effect[None])[0], [] if profiled else _reach_end(model, x, forward)])
+
+    goal = np.concatenate([wanted, np.empty((len(shape), 0)) if profiled else
+                           np.stack([_reach_end(model, g.mean + row, forward) for row in shape])], axis=1)
     out = shape.copy()
     for _ in range(rounds):
         for p in range(len(out)):
-            a_p = _figure_gradients(model, g.mean + out[p], forward)[0][keep]
-            out[p] += (wanted[p] - figures(out[p: p + 1])[0]) @ np.linalg.pinv(a_p @ sigma @ a_p.T) @ a_p @ sigma
-    if _CLASS_OF_GROUP[name] != PROFILE_CLASS:
+            a_p = _central_differences(have, out[p])
+            miss = goal[p] - have(out[p])
+            step = miss @ np.linalg.pinv(a_p @ sigma @ a_p.T) @ a_p @ sigma
+            for _ in range(12):
+                if np.linalg.norm((goal[p] - have(out[p] + step)) / scale) < np.linalg.norm(miss / scale):
+                    out[p] += step
+                    break
+                step /= 2.0
+    if not profiled:
         return out
     return _calibrate_profile(model, name, out, forward, sigma, keep, figures, wanted, rounds)
 
@@ -575,56 +605,35 @@ def _calibrate_profile(model: StudyModel, name: str, shape: np.ndarray, forward:
     return out
 
 
-FEAR_CARRIER_SIGNS = {"samples": 1.0, "peak_speed": -1.0}
-"""``fear_carriers``: the carriers' duration goes up and their peak speed down (a reach made shorter and faster by
-the step drew reaches that do not stop: docs/synth.md §6); their other figures move the way their drawn CS+ effect
-differs from their CS− one."""
-
-
-def _carry_fear(model: StudyModel, drawn: np.ndarray, csminus: np.ndarray, carriers: int,
-                rounds: int = 3) -> np.ndarray:
+def _carry_fear(model: StudyModel, drawn: np.ndarray, csminus: np.ndarray, carriers: int) -> np.ndarray:
     """CS+ effects (n, D) for ``sample(..., fear_carriers=carriers)``: each participant's CS− effect ``csminus``
-    (calibrated), and the spread of the CS+ group's :data:`CALIBRATED_FIGURES` that CS+'s sds need beyond what the
-    CS− effects give it carried by ``carriers`` participants alone: those whose ``drawn`` CS+ effect lengthens their
-    reach most against their CS− one. Each figure of theirs moves by one common step, of the sign
-    :data:`FEAR_CARRIER_SIGNS` or their drawn difference gives, found by bisection so that the figure's sd over the
-    people is the one :func:`_calibrate` aims at (a figure whose sd is already there is kept); they are then moved
-    there along Σ_g·aᵀ(a·Σ_g·aᵀ)⁻¹ in a few Newton rounds, as :func:`_calibrate` moves people."""
-    keep, forward, sigma, target_sd, figures = _figure_aims(model, "csplus")  # §5 gives CS+'s figures
-    names = [CALIBRATED_FIGURES[j] for j in keep]
-    now = figures(csminus)
-    differs = figures(drawn) - now
-    who = np.argsort(-differs[:, names.index("samples")])[:carriers]
-    wanted = now.copy()
-    for i, name in enumerate(names):
-        if target_sd[i] ** 2 <= now[:, i].var(ddof=1):
-            continue
-        sign = np.where(differs[who, i] < 0, -1.0, 1.0)
-        if name in FEAR_CARRIER_SIGNS:
-            sign = np.full(len(who), FEAR_CARRIER_SIGNS[name])
-
-        def sd_at(step: float, i: int = i, sign: np.ndarray = sign) -> float:
-            values = now[:, i].copy()
-            values[who] += sign * step
-            return float(values.std(ddof=1))
-
-        low, high = 0.0, float(target_sd[i])
-        for _ in range(40):
-            if sd_at(high) >= target_sd[i]:
-                break
-            high *= 2.0
-        else:
-            raise InputError(f"fear_carriers: no step of the {carriers} carrier(s) gives CS+'s {name} its sd")
-        for _ in range(60):
-            middle = (low + high) / 2.0
-            low, high = (middle, high) if sd_at(middle) < target_sd[i] else (low, middle)
-        wanted[who, i] += sign * high
-    g = model.groups["csplus"]
+    (calibrated), and the spread of CS+'s duration that §5 needs beyond what the CS− effects give it (the sd
+    :func:`_calibrate` aims at) carried by ``carriers`` participants alone: those whose ``drawn`` CS+ effect
+    lengthens their reach most against their CS− one. Their reach is their CS− reach made slower along the same
+    path: one common step on the log duration alone, found by bisection. Their velocity profile keeps its shape and,
+    scaled to the same forward distance, its speeds (the end's too) fall in the duration's ratio; their path (net x,
+    net z, highest z) is kept. (The first form moved the carrier's figures one by one and took their reach far from
+    every person's on 4 of seeds 10–29: docs/synth.md §6.)"""
+    keep, forward, _, target_sd, figures = _figure_aims(model, "csplus")  # §5 gives CS+'s figures
+    i = [CALIBRATED_FIGURES[j] for j in keep].index("samples")
+    samples = figures(csminus)[:, i]
+    who = np.argsort(-(figures(drawn)[:, i] - samples))[:carriers]
     out = csminus.copy()
-    for _ in range(rounds):
-        for p in who:
-            a_p = _figure_gradients(model, g.mean + out[p], forward)[0][keep]
-            out[p] += (wanted[p] - figures(out[p: p + 1])[0]) @ np.linalg.pinv(a_p @ sigma @ a_p.T) @ a_p @ sigma
+    if samples.std(ddof=1) >= target_sd[i]:
+        return out
+
+    def sd_at(step: float) -> float:
+        values = samples.copy()
+        values[who] *= np.exp(step)  # the duration is exp of the last coordinate
+        return float(values.std(ddof=1))
+
+    low, high = 0.0, 0.1
+    while sd_at(high) < target_sd[i]:  # the carriers' duration grows without bound: this ends
+        low, high = high, 2.0 * high
+    for _ in range(60):
+        middle = (low + high) / 2.0
+        low, high = (middle, high) if sd_at(middle) < target_sd[i] else (low, middle)
+    out[who, -1] += high
     return out
 
 
