@@ -467,7 +467,7 @@ def main(only: list[str]) -> None:
               "seeds": "The seeds tried for the embedded study", "noise": "The recording noise's scale",
               "people": "How the people differ: the class difference from some people, tried on a new one",
               "calibrated": "Calibrated draws: the aggregate checks, the transfer and the separabilities",
-              "fresh": "The one-fear-carrier draw on fresh seeds"}
+              "fresh": "The one-fear-carrier draw on other seeds: developed on 10–29, fresh 30–49"}
     runs = {"round_trip": lambda: round_trip(shared), "frechet": lambda: frechet(shared, study), "cli": cli,
             "separability": lambda: separability(study), "coupling": lambda: coupling(shared),
             "seeds": lambda: seeds(shared), "noise": lambda: noise(shared), "people": lambda: people(shared, study),

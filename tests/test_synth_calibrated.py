@@ -34,7 +34,8 @@ def test_the_default_draws_are_unchanged(people_model):
 def test_calibrated_draws_meet_the_checks_in_more_seeds(people_model):
     """Over seeds 0–9 (unselected) at ρ 0.8 with the groups matched: 4 draws meet every check of
     ``embedded.deviations``; with ``calibrated=True`` (§5's figures and the baseline's §5b profile mean and worst-point
-    sds) more do (8 when measured: seed 4's CS+ peak speed sd and seed 5's profile sd ratio 1.33 miss), and with
+    sds) more do (8 when measured, 7 or more asserted: seed 4's CS+ peak speed sd and seed 5's profile sd ratio 1.33
+    miss), and with
     CS+'s extra duration spread on one person (``fear_carriers=1``) 9 or more (10 when measured: docs/synth.md §4.9;
     the calibration's present form was developed on seeds 10–29, and the test on fresh seeds is below)."""
     recipes = {"matched": {}, "calibrated": {"calibrated": True},
@@ -42,7 +43,7 @@ def test_calibrated_draws_meet_the_checks_in_more_seeds(people_model):
     met = {name: sum(not embedded.deviations(study_model.sample(people_model, seed=s, match_groups=True, **kw))
                      for s in SEEDS) for name, kw in recipes.items()}
     assert met["matched"] == 4, met
-    assert met["calibrated"] > met["matched"], met
+    assert met["calibrated"] >= 7, met  # measured 8: one seed of slack
     assert met["one fear carrier"] >= 9, met
 
 
@@ -166,12 +167,16 @@ def test_calibration_keeps_how_each_persons_conditioning_reaches_end(people_mode
         ends = [np.stack([study_model._reach_end(people_model, mean + e, forward) for e in effects[name][0]])
                 for effects in (drawn, calibrated)]
         np.testing.assert_allclose(ends[1], ends[0], atol=2e-3)  # m/s; END_SPEED_LIMIT is 0.1
+        # and the calibration did move them: CS+'s and CS−'s highest z sd, far below its aim as drawn, reaches it
+        *_, aims, figures = study_model._figure_aims(people_model, name)
+        before, after = (figures(effects[name][0])[:, -1].std(ddof=1) for effects in (drawn, calibrated))
+        assert abs(after - aims[-1]) < 0.1 * aims[-1] < abs(before - aims[-1]), (name, before, after, aims[-1])
 
 
 def test_seeds_whose_reaches_did_not_stop_draw_a_study(people_model):
     """Seeds 14 and 16 drew no study with the first form of the carrier (its figures moved one by one: a CS+ reach
     still moving at its end), seed 22 none with CS−'s highest z aimed at §5 before the calibration held the end
-    velocity (docs/synth.md §6); now each draws one."""
+    velocity (docs/synth.md §6); now each draws one (``sample`` raises when a reach does not stop)."""
     for seed in (14, 16, 22):
         study = study_model.sample(people_model, seed=seed, match_groups=True, calibrated=True, fear_carriers=1)
         assert len(study) > 600
@@ -210,7 +215,7 @@ def test_one_fear_carrier_draws_a_study_that_meets_the_checks_and_the_cs_plus_se
     difference to a new person within 0.05 (measured 0.643), and the paper's two CS+ random-split separabilities in
     tests/test_synth.py's ranges (the protocol as that test runs it: CS+ against baseline 0.944, CS+ against CS−
     0.635, the one `calibrated` alone misses). CS− against baseline is above its range (0.936 against 0.92), as in 7
-    of seeds 0–9 (docs/synth.md §6 says why): it is not asserted."""
+    of seeds 0–9 (docs/synth.md §6: not yet explained): it is not asserted."""
     import torch
     from test_synth import SEPARABILITY
 

@@ -302,10 +302,10 @@ def participant_effects(model: StudyModel, n_participants: int, rng: np.random.G
 
     ``fear_carriers`` k (with ``calibrated``) gives the CS+ group each participant's calibrated CS− effect instead
     of its own calibrated one, and puts the spread CS+'s duration needs beyond it on the k participants whose drawn
-    CS+ effect lengthens their reach most against their CS− one, whose CS+ reach is then their CS− reach made slower
-    along the same path (:func:`_carry_fear`; 1 ≤ k < n_participants, 3 or more participants): most people's CS+
-    reaching is then their CS− reaching, a few are much slower under threat. docs/synth.md §6 says why, and that it
-    was measured at 11 participants.
+    CS+ effect lengthens their reach most against their CS− one, whose CS+ reach (the CS+ mean plus their CS−
+    effect) is then made slower along the same path (:func:`_carry_fear`; 1 ≤ k < n_participants, 3 or more
+    participants): most people's CS+ reaching is then their CS− reaching, a few are much slower under threat.
+    docs/synth.md §6 says why, and that it was measured at 11 participants.
 
     ``share_conditioning`` gives the CS− group each participant's CS+ effect as it comes out of the steps above (the
     two alternate in the same blocks; its endpoint offsets stay its own): a person's CS+ and CS− reaches then differ
@@ -397,8 +397,8 @@ def _figure_gradients(model: StudyModel, x: np.ndarray, forward: float,
 
 
 def _reach_end(model: StudyModel, x: np.ndarray, forward: float) -> np.ndarray:
-    """The velocity (3,) [m/s] at the last point of the profile of a reach x (D,) scaled to go ``forward`` [m]: what
-    :func:`_draw_reaches` requires to be under :data:`END_SPEED_LIMIT`."""
+    """The velocity (3,) [m/s] at the last point of the profile of a reach x (D,) scaled to go ``forward`` [m]: of a
+    person's own reach, what :func:`_draw_reaches` requires, per trial, to be under :data:`END_SPEED_LIMIT` in norm."""
     n = model.n_points
     return x[n - 1: 3 * n: n] * (forward / _forward_displacement(x[None], n, model.dt)[0])
 
@@ -422,7 +422,8 @@ MODEL_BETWEEN_FIGURES = ("highest_z",)
 """Of :data:`CALIBRATED_FIGURES`, those whose participants' part keeps, in the :data:`PROFILE_CLASS` group, the fitted
 model's own sd (√(a·Σ_g·aᵀ)) rather than §5's less the within part: for the highest z that would be 30 mm of 32 in
 the baseline, and the baseline profile's z sd then overshoots §5b. CS+ and CS−, which have no profile to keep, aim
-at §5's (kept at the model's own, CS−'s highest z sd over trials missed §5's in 3 of seeds 10–29: docs/synth.md §6)."""
+at §5's (aimed, as before, at the model's own sd, CS−'s highest z sd over trials missed §5's in 3 of seeds 10–29:
+the §4.10 of commit c310755, docs/synth.md §6)."""
 
 
 PROFILE_CLASS = "baseline"
@@ -479,7 +480,8 @@ def _figure_aims(model: StudyModel, name: str):
     """What :func:`_calibrate` aims a group at: the indices of :data:`CALIBRATED_FIGURES` §5 gives for it, its
     forward displacement [m], Σ_g, the people's sds of those figures (§5's sd over trials less the model's within
     part, :func:`_within_figures`, and the endpoint model's forward offsets' share; for
-    :data:`MODEL_BETWEEN_FIGURES`, √(a·Σ_g·aᵀ), a the gradient at the group's mean reach) and the function giving a
+    :data:`MODEL_BETWEEN_FIGURES` in the baseline, √(a·Σ_g·aᵀ), a the gradient at the group's mean reach) and the
+    function giving a
     set of effects' figures; None for a group without §5's figures."""
     g = model.groups[name]
     recorded = RECORDED_STATISTICS.get(_CLASS_OF_GROUP[name])
@@ -514,11 +516,14 @@ def _calibrate(model: StudyModel, name: str, shape: np.ndarray, rounds: int = 3)
     over trials less the model's within part (:func:`_within_figures`) and the endpoint model's forward offsets'
     share (for :data:`MODEL_BETWEEN_FIGURES` in the baseline, √(a·Σ_g·aᵀ), a the gradient at the group's mean reach).
     Each figure as drawn is scaled about its mean over the people to that sd; each participant is then moved along
-    Σ_g·aᵀ(a·Σ_g·aᵀ)⁻¹, a their own gradient, in a few Newton rounds, each step halved until it brings the figures
-    closer (in units of D). In CS+ and CS−, a also holds the velocity at the reach's end (:func:`_reach_end`), kept as
-    drawn: without it a move could make a person's reaches not stop (docs/synth.md §6). A figure §5 does not give, or
-    a group without §5's figures, is left as drawn. The baseline group is then moved for §5b's profile
-    (:func:`_calibrate_profile`)."""
+    Σ_g·aᵀ(a·Σ_g·aᵀ)⁻¹, a their own gradient, in a few Newton rounds. In CS+ and CS−, a also holds the velocity at
+    the end of the person's own reach (:func:`_reach_end`), kept as drawn: without it a move could make a person's
+    reaches not stop (docs/synth.md §6). Each step is halved, up to 12 times, until it brings the person closer to
+    their aims (the figures' misses in units of their aimed sds and the end velocity's in
+    :data:`END_SPEED_LIMIT`, one norm); a person no halving brings closer stays where they are for that round. A
+    figure §5 does not give, or a group without §5's figures, is left as drawn. The baseline group is then moved for
+    §5b's profile (:func:`_calibrate_profile`, with neither the hold nor the halving: in every draw of docs/synth.md
+    §4.9 and §4.10, seeds 0–49, the baseline's reaches stop)."""
     aims = _figure_aims(model, name) if len(shape) >= 3 else None
     if aims is None:
         return shape
@@ -609,11 +614,13 @@ def _carry_fear(model: StudyModel, drawn: np.ndarray, csminus: np.ndarray, carri
     """CS+ effects (n, D) for ``sample(..., fear_carriers=carriers)``: each participant's CS− effect ``csminus``
     (calibrated), and the spread of CS+'s duration that §5 needs beyond what the CS− effects give it (the sd
     :func:`_calibrate` aims at) carried by ``carriers`` participants alone: those whose ``drawn`` CS+ effect
-    lengthens their reach most against their CS− one. Their reach is their CS− reach made slower along the same
-    path: one common step on the log duration alone, found by bisection. Their velocity profile keeps its shape and,
-    scaled to the same forward distance, its speeds (the end's too) fall in the duration's ratio; their path (net x,
-    net z, highest z) is kept. (The first form moved the carrier's figures one by one and took their reach far from
-    every person's on 4 of seeds 10–29: docs/synth.md §6.)"""
+    lengthens their reach most against their CS− one. Their CS+ reach (the CS+ mean plus their CS− effect) is made
+    slower along the same path: one common step on the log duration alone, found by bisection (with k > 1 the
+    people's sd need not grow monotonically with the step; the bisection finds a step that gives the aim). Their
+    velocity profile keeps its shape and, scaled to the same forward distance, its speeds (the end's too) fall in the
+    ratio of the duration less one sample; their path (net x, net z, highest z) is kept. If the CS− effects already
+    give CS+'s duration sd, nobody is moved. (The first form moved the carrier's figures one by one; on seeds 10–29
+    it drew no study on 2 and took CS+'s figures far off on 2 more: docs/synth.md §6.)"""
     keep, forward, _, target_sd, figures = _figure_aims(model, "csplus")  # §5 gives CS+'s figures
     i = [CALIBRATED_FIGURES[j] for j in keep].index("samples")
     samples = figures(csminus)[:, i]
@@ -730,8 +737,8 @@ def sample(model: StudyModel, n_participants: int | None = None,
     give §5's sds of the :data:`CALIBRATED_FIGURES`, and the baseline's §5b's profile mean and sds
     (:func:`participant_effects`; off by default, and off gives the same study as before it existed);
     ``share_conditioning``: CS− trials get the participant's CS+ effect (:func:`participant_effects`; off by default);
-    ``fear_carriers`` (with ``calibrated``): CS+ trials get the participant's CS− effect, CS+'s extra spread carried
-    by that many participants (:func:`participant_effects`; 0 by default).
+    ``fear_carriers`` (with ``calibrated``): CS+ trials get the participant's CS− effect, CS+'s extra duration spread
+    carried by that many participants, made slower along their path (:func:`participant_effects`; 0 by default).
     """
     with one_blas_thread:
         return _sample(model, n_participants, trials_per_group, seed, noise_gain, matched, match_groups, calibrated,
