@@ -621,7 +621,7 @@ def _carry_fear(model: StudyModel, drawn: np.ndarray, csminus: np.ndarray, carri
     ratio of the duration less one sample; their path (net x, net z, highest z) is kept. If the CS− effects already
     give CS+'s duration sd, nobody is moved. (The first form moved the carrier's figures one by one; on seeds 10–29
     it drew no study on 2 and took CS+'s figures far off on 2 more: docs/synth.md §6.)"""
-    keep, forward, _, target_sd, figures = _figure_aims(model, "csplus")  # §5 gives CS+'s figures
+    keep, _, _, target_sd, figures = _figure_aims(model, "csplus")  # §5 gives CS+'s figures
     i = [CALIBRATED_FIGURES[j] for j in keep].index("samples")
     samples = figures(csminus)[:, i]
     who = np.argsort(-(figures(drawn)[:, i] - samples))[:carriers]
